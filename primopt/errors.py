@@ -1,0 +1,59 @@
+"""The primopt exception family: every error carries what is needed to debug it."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class PrimoptError(Exception):
+    """Base of every error primopt raises on purpose.
+
+    The CLI prints ``str(error)`` on one line and exits with :attr:`exit_code`.
+    """
+
+    exit_code: int = 1
+
+
+class InputError(PrimoptError, ValueError):
+    """A value given by the user is invalid (shape, finiteness, range, unknown name).
+
+    Parameters
+    ----------
+    name
+        The argument or option that holds the bad value.
+    value
+        The bad value itself.
+    expected
+        What would have been valid, in words (a range, a shape, a list of names).
+    """
+
+    exit_code = 2
+
+    def __init__(self, name: str, value: Any, expected: str) -> None:
+        self.name = name
+        self.value = value
+        self.expected = expected
+        super().__init__(f"{name}: got {value!r}, expected {expected}")
+
+
+class ModelError(PrimoptError):
+    """An arm model cannot be loaded or does not have the frames and joints asked for."""
+
+    exit_code = 2
+
+
+class DatabaseError(PrimoptError):
+    """A database or primitives file is missing, foreign, corrupt or incompatible."""
+
+    exit_code = 2
+
+
+class SolverError(PrimoptError):
+    """A numerical solve failed; carries the solver status and statistics."""
+
+    exit_code = 1
+
+    def __init__(self, message: str, status: str, stats: dict[str, Any] | None = None) -> None:
+        self.status = status
+        self.stats = dict(stats or {})
+        super().__init__(f"{message} (solver status: {status})")

@@ -1,0 +1,106 @@
+"""A reaching task and the movement that solves it: the records every module exchanges."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from primopt.errors import InputError
+
+#: Solver statuses that count as converged.
+CONVERGED_STATUSES = frozenset({"Solve_Succeeded", "Solved_To_Acceptable_Level"})
+
+
+def as_vector(name: str, value: object, size: int) -> np.ndarray:
+    """Return ``value`` as a finite float vector of length ``size`` or raise :class:`InputError`."""
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InputError(name, value, f"{size} finite numbers") from None
+    if arr.size != size:
+        raise InputError(name, value, f"{size} finite numbers, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(name, value, f"{size} finite numbers (no nan/inf)")
+    return arr
+
+
+@dataclass(frozen=True)
+class Task:
+    """One reaching task.
+
+    Parameters
+    ----------
+    q0
+        Start posture, shape (n,), rad. The arm starts at rest there.
+    target
+        Hand target in the base frame, shape (3,), m.
+    duration
+        Movement duration T, s.
+    start_index, target_index
+        Grid indices of the start and target points (-1: the rest posture / no grid point).
+    """
+
+    q0: np.ndarray
+    target: np.ndarray
+    duration: float = 1.0
+    start_index: int = -1
+    target_index: int = -1
+
+    def __post_init__(self) -> None:
+        q0 = np.asarray(self.q0, dtype=float).reshape(-1)
+        object.__setattr__(self, "q0", as_vector("q0", q0, q0.size))
+        object.__setattr__(self, "target", as_vector("target", self.target, 3))
+        if not (np.isfinite(self.duration) and 0.05 <= self.duration <= 60.0):
+            raise InputError("duration", self.duration, "a number of seconds in [0.05, 60]")
+        object.__setattr__(self, "duration", float(self.duration))
+
+
+@dataclass
+class Movement:
+    """An optimal (or failed) movement sampled at J instants spanning [0, T].
+
+    Attributes
+    ----------
+    task
+        The task it solves.
+    t
+        Sample times, shape (J,), s.
+    q, qd
+        Joint angles and velocities, shape (J, n), rad and rad/s.
+    u
+        Neural commands of the 2n muscles (agonist of joint h at column 2h, antagonist at
+        2h + 1), shape (J, 2n), non-negative, N*m-equivalent units of force.
+    force
+        Muscle forces (filtered commands), shape (J, 2n), same units as ``u``.
+    hand
+        Hand (tip frame) positions, shape (J, 3), m.
+    status
+        Solver return status (Ipopt's ``return_status``).
+    iterations
+        Solver iterations.
+    cost
+        Integral of the sum of squared commands over [0, T].
+    solve_s
+        Wall-clock seconds spent in the solver.
+    final_error_m
+        Distance from the hand at T to the target, m.
+    """
+
+    task: Task
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    u: np.ndarray
+    force: np.ndarray
+    hand: np.ndarray
+    status: str
+    iterations: int
+    cost: float
+    solve_s: float
+    final_error_m: float
+
+    @property
+    def converged(self) -> bool:
+        """Whether the solver reported success."""
+        return self.status in CONVERGED_STATUSES
