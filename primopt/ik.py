@@ -1,0 +1,263 @@
+"""Numeric position inverse kinematics of one frame of a pinocchio model.
+
+Used to build initial guesses for the optimal-control solver and to check that targets are
+reachable inside the joint limits. The solver is damped least squares on the 3 position rows of
+the ``LOCAL_WORLD_ALIGNED`` frame Jacobian; the redundancy of the arm (n joints for a 3D task) is
+resolved by a small pull toward the initial posture projected on the null space of the task, and
+the joint limits (shrunk by a margin) are enforced by clamping every step. Everything is
+deterministic: the same inputs always give the same answer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from primopt.errors import InputError, ModelError
+from primopt.movement import as_vector
+
+#: Damping of the least-squares step, m (regularises the step near singular postures).
+DAMPING = 1e-3
+#: Extra damping per metre of requested correction (Levenberg-Marquardt style: strong far from
+#: the target, vanishing as the solve converges), dimensionless.
+DAMPING_PER_ERROR = 1.0
+#: Gain of the null-space pull toward the initial posture, per iteration (dimensionless).
+NULL_SPACE_GAIN = 0.1
+#: Largest task-space correction asked for in one iteration, m.
+MAX_TASK_STEP_M = 0.1
+#: Singular values below this fraction of the largest one count as zero in the null space.
+RANK_RTOL = 1e-8
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """The outcome of an inverse-kinematics solve.
+
+    Parameters
+    ----------
+    q
+        Final posture, shape (n,), rad, always inside the (margin-shrunk) joint limits.
+    error_m
+        Distance from the frame to the target at ``q``, m.
+    converged
+        Whether ``error_m`` is within the tolerance that was asked for.
+    iterations
+        Number of steps taken.
+    """
+
+    q: np.ndarray
+    error_m: float
+    converged: bool
+    iterations: int
+
+    def __post_init__(self) -> None:
+        q = np.asarray(self.q, dtype=float).reshape(-1)
+        q = as_vector("q", q, q.size).copy()
+        q.setflags(write=False)
+        object.__setattr__(self, "q", q)
+        if not (np.isfinite(self.error_m) and self.error_m >= 0.0):
+            raise InputError("error_m", self.error_m, "a finite distance >= 0 m")
+        object.__setattr__(self, "error_m", float(self.error_m))
+        object.__setattr__(self, "converged", bool(self.converged))
+        if int(self.iterations) != self.iterations or self.iterations < 0:
+            raise InputError("iterations", self.iterations, "an integer >= 0")
+        object.__setattr__(self, "iterations", int(self.iterations))
+
+
+def _bounds(model: pin.Model, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """Return the joint limits shrunk by ``margin``, each of shape (n,), rad."""
+    if model.nq != model.nv:
+        raise ModelError(
+            f"inverse kinematics needs one coordinate per joint velocity, got nq={model.nq} "
+            f"and nv={model.nv} (continuous or free joints are not supported)"
+        )
+    lower = np.asarray(model.lowerPositionLimit, dtype=float)
+    upper = np.asarray(model.upperPositionLimit, dtype=float)
+    if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(lower < upper)):
+        raise ModelError(f"the model needs finite joint limits lower < upper, got {lower}, {upper}")
+    if not (np.isfinite(margin) and margin >= 0.0):
+        raise InputError("margin", margin, "a finite angle >= 0 rad")
+    half_range = float(np.min(upper / 2.0 - lower / 2.0))
+    if margin > half_range:
+        raise InputError("margin", margin, f"at most half the smallest joint range, {half_range}")
+    return lower + margin, upper - margin
+
+
+def _check_frame(model: pin.Model, frame_id: int) -> int:
+    """Return ``frame_id`` as an int (InputError if not an integer, ModelError if absent)."""
+    if isinstance(frame_id, bool) or not isinstance(frame_id, int | np.integer):
+        raise InputError("frame_id", frame_id, "an integer frame index")
+    if not 0 <= frame_id < len(model.frames):
+        raise ModelError(f"frame index {frame_id} out of range: the model has {len(model.frames)}")
+    return int(frame_id)
+
+
+def _step(
+    jac: np.ndarray, error: np.ndarray, pull: np.ndarray, free: np.ndarray, damping: float
+) -> np.ndarray:
+    """Return one damped least-squares step restricted to the free joints.
+
+    Parameters
+    ----------
+    jac
+        Position Jacobian, shape (3, n), m/rad.
+    error
+        Task-space correction to realise, shape (3,), m.
+    pull
+        Desired joint motion of the secondary task, shape (n,), rad.
+    free
+        Which joints may move, shape (n,), bool.
+    damping
+        Damping of the least-squares step, m.
+
+    Returns
+    -------
+    numpy.ndarray
+        Joint step, shape (n,), rad, zero on the joints that are not free.
+    """
+    step = np.zeros(jac.shape[1])
+    jac_free = jac[:, free]
+    if jac_free.shape[1] == 0:
+        return step
+    u, s, vt = np.linalg.svd(jac_free, full_matrices=False)
+    primary = vt.T @ ((s / (s**2 + damping**2)) * (u.T @ error))
+    rows = vt[s > RANK_RTOL * max(float(s[0]), RANK_RTOL)]
+    secondary = pull[free] - rows.T @ (rows @ pull[free])
+    step[free] = primary + secondary
+    return step
+
+
+def solve_ik(
+    model: pin.Model,
+    frame_id: int,
+    target: np.ndarray,
+    q_init: np.ndarray,
+    *,
+    margin: float = 0.0,
+    tol: float = 1e-6,
+    max_iter: int = 200,
+) -> IKResult:
+    """Find a posture that brings a frame to a target position inside the joint limits.
+
+    Parameters
+    ----------
+    model
+        Pinocchio model with one coordinate per joint (revolute or prismatic joints) and
+        finite joint limits.
+    frame_id
+        Index of the frame to place (``model.getFrameId(name)``).
+    target
+        Target position of the frame in the world (base) frame, shape (3,), m.
+    q_init
+        Initial posture, shape (n,), rad; clamped into the limits first. The redundancy is
+        resolved toward it.
+    margin
+        Distance kept from every joint limit, rad: the result lies in
+        ``[lower + margin, upper - margin]``.
+    tol
+        Position tolerance, m: the solve has converged when the frame is within ``tol`` of the
+        target.
+    max_iter
+        Largest number of steps.
+
+    Returns
+    -------
+    IKResult
+        The last posture reached. An unreachable target is not an error: the result then has
+        ``converged=False`` and the remaining distance in ``error_m``.
+
+    Raises
+    ------
+    InputError
+        If ``target`` or ``q_init`` have the wrong size or are not finite, or ``margin``,
+        ``tol`` or ``max_iter`` are out of range.
+    ModelError
+        If the model has no frame ``frame_id``, joints without a single coordinate, or
+        infinite joint limits.
+    """
+    frame_id = _check_frame(model, frame_id)
+    lower, upper = _bounds(model, margin)
+    target = as_vector("target", target, 3)
+    q_home = np.clip(as_vector("q_init", q_init, model.nq), lower, upper)
+    if not (np.isfinite(tol) and tol > 0.0):
+        raise InputError("tol", tol, "a finite distance > 0 m")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer) or max_iter < 1:
+        raise InputError("max_iter", max_iter, "an integer >= 1")
+
+    data = model.createData()
+    q = q_home.copy()
+    iterations = 0
+    while True:
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacement(model, data, frame_id)
+        error = target - data.oMf[frame_id].translation
+        error_m = float(np.linalg.norm(error))
+        if error_m <= tol or iterations == max_iter:
+            break
+        if error_m > MAX_TASK_STEP_M:
+            error = error * (MAX_TASK_STEP_M / error_m)
+        damping = float(np.hypot(DAMPING, DAMPING_PER_ERROR * np.linalg.norm(error)))
+        jac = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
+        pull = NULL_SPACE_GAIN * (q_home - q)
+        # Clamping loop: joints whose step would cross a limit are stopped on it and the
+        # remaining joints re-solve for what is left of the correction.
+        free = np.ones(model.nv, dtype=bool)
+        stopped = np.zeros(model.nv)
+        for _ in range(model.nv):
+            step = stopped + _step(jac, error - jac @ stopped, pull, free, damping)
+            over = free & ((q + step < lower) | (q + step > upper))
+            if not np.any(over):
+                break
+            stopped[over] = np.clip(q + step, lower, upper)[over] - q[over]
+            free &= ~over
+        q = np.clip(q + step, lower, upper)
+        iterations += 1
+    return IKResult(q=q, error_m=error_m, converged=error_m <= tol, iterations=iterations)
+
+
+def reachable(
+    model: pin.Model,
+    frame_id: int,
+    target: np.ndarray,
+    q_seeds: np.ndarray,
+    margin: float = 0.0,
+    *,
+    tol: float = 1e-6,
+    max_iter: int = 200,
+) -> IKResult:
+    """Solve the inverse kinematics from several initial postures and return the best result.
+
+    Parameters
+    ----------
+    model, frame_id, target, margin, tol, max_iter
+        As in :func:`solve_ik`.
+    q_seeds
+        Initial postures tried in order, shape (S, n), rad, S >= 1.
+
+    Returns
+    -------
+    IKResult
+        The result of the first seed that converges; if none does, the one with the smallest
+        remaining error (the earliest seed on ties).
+
+    Raises
+    ------
+    InputError
+        If ``q_seeds`` is not a finite (S, n) array, or as :func:`solve_ik`.
+    ModelError
+        As :func:`solve_ik`.
+    """
+    seeds = np.asarray(q_seeds, dtype=float)
+    if seeds.ndim != 2 or seeds.shape[0] < 1 or seeds.shape[1] != model.nq:
+        raise InputError("q_seeds", q_seeds, f"an array of shape (S, {model.nq}) with S >= 1")
+    if not np.all(np.isfinite(seeds)):
+        raise InputError("q_seeds", q_seeds, "finite joint angles (no nan/inf)")
+    results = []
+    for seed in seeds:
+        result = solve_ik(model, frame_id, target, seed, margin=margin, tol=tol, max_iter=max_iter)
+        if result.converged:
+            return result
+        results.append(result)
+    return min(results, key=lambda result: result.error_m)

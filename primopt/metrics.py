@@ -1,0 +1,185 @@
+"""Human-likeness measures of one hand path.
+
+Human reaching movements have quasi-straight hand paths and bell-shaped, nearly symmetric hand
+speed profiles; the minimum-jerk path of :func:`min_jerk` is the classical model of both. These
+functions measure how close a synthesised movement comes to them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from primopt.errors import InputError
+from primopt.movement import as_vector
+
+#: Chords shorter than this are treated as zero-length, m.
+MIN_CHORD_M = 1e-9
+
+
+def _path(name: str, value: object, min_samples: int = 2) -> np.ndarray:
+    """Return ``value`` as a finite (J, 3) float array with J >= ``min_samples``."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(name, value, "finite positions of shape (J, 3), m") from None
+    if arr.ndim != 2 or arr.shape[1] != 3 or arr.shape[0] < min_samples:
+        raise InputError(name, value, f"an array of shape (J, 3) with J >= {min_samples}")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(name, value, "finite positions in m (no nan/inf)")
+    return arr
+
+
+def straightness(hand: np.ndarray) -> float:
+    """Return the largest deviation of a hand path from its chord, relative to the chord.
+
+    Parameters
+    ----------
+    hand
+        Hand positions, shape (J, 3), m, J >= 2.
+
+    Returns
+    -------
+    float
+        Largest distance of a sample from the straight line through the first and last samples,
+        divided by the distance between them (dimensionless; 0 for a straight path, 1/2 for a
+        half circle).
+
+    Raises
+    ------
+    InputError
+        If ``hand`` is not a finite (J, 3) array, or its first and last samples coincide (the
+        ratio is then undefined).
+    """
+    hand = _path("hand", hand)
+    chord = hand[-1] - hand[0]
+    length = float(np.linalg.norm(chord))
+    if length < MIN_CHORD_M:
+        raise InputError(
+            "hand", hand, f"a path whose end is at least {MIN_CHORD_M} m from its start"
+        )
+    axis = chord / length
+    offsets = hand - hand[0]
+    lateral = offsets - np.outer(offsets @ axis, axis)
+    return float(np.max(np.linalg.norm(lateral, axis=1)) / length)
+
+
+def peak_speed_time(hand: np.ndarray, t: np.ndarray, threshold: float = 0.03) -> float:
+    """Return when the hand speed peaks, as a fraction of the movement.
+
+    Parameters
+    ----------
+    hand
+        Hand positions, shape (J, 3), m, J >= 3.
+    t
+        Sample times, shape (J,), s, strictly increasing.
+    threshold
+        Fraction of the peak speed that marks the movement: onset and offset are the first and
+        last samples whose speed is at least ``threshold`` times the peak, in (0, 1).
+
+    Returns
+    -------
+    float
+        ``(t_peak - t_onset) / (t_offset - t_onset)``, in [0, 1] (0.5 for a symmetric profile,
+        such as the minimum-jerk one). Speeds are computed by :func:`numpy.gradient`; the peak is
+        the first sample of largest speed.
+
+    Raises
+    ------
+    InputError
+        If the shapes do not match, ``t`` is not strictly increasing, ``threshold`` is out of
+        range, or the hand does not move over at least two samples above the threshold.
+    """
+    hand = _path("hand", hand, min_samples=3)
+    t = as_vector("t", t, hand.shape[0])
+    if np.any(np.diff(t) <= 0.0):
+        raise InputError("t", t, "strictly increasing sample times in s")
+    if not (np.isfinite(threshold) and 0.0 < threshold < 1.0):
+        raise InputError("threshold", threshold, "a fraction in (0, 1)")
+    speed = np.linalg.norm(np.gradient(hand, t, axis=0), axis=1)
+    peak = int(np.argmax(speed))
+    moving = np.flatnonzero(speed >= threshold * speed[peak])
+    if speed[peak] <= 0.0 or moving.size < 2:
+        raise InputError(
+            "hand", hand, "a moving hand: speed above threshold at two samples or more"
+        )
+    onset, offset = t[moving[0]], t[moving[-1]]
+    return float((t[peak] - onset) / (offset - onset))
+
+
+def joint_limit_contact(
+    q: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float = 1e-3
+) -> bool:
+    """Return whether a joint trajectory touches its limits.
+
+    Parameters
+    ----------
+    q
+        Joint angles, shape (J, n), rad.
+    lower, upper
+        Joint limits, shape (n,) each, rad, ``lower < upper``.
+    tol
+        Distance to a limit that counts as contact, rad, >= 0.
+
+    Returns
+    -------
+    bool
+        True if any sample of any joint is within ``tol`` of (or beyond) one of its limits.
+
+    Raises
+    ------
+    InputError
+        If the shapes do not match, a value is not finite, ``lower >= upper`` for some joint, or
+        ``tol`` is negative.
+    """
+    try:
+        q = np.asarray(q, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("q", q, "finite joint angles of shape (J, n), rad") from None
+    if q.ndim != 2 or q.shape[0] < 1:
+        raise InputError("q", q, "an array of shape (J, n) with J >= 1")
+    if not np.all(np.isfinite(q)):
+        raise InputError("q", q, "finite joint angles in rad (no nan/inf)")
+    lower = as_vector("lower", lower, q.shape[1])
+    upper = as_vector("upper", upper, q.shape[1])
+    if np.any(lower >= upper):
+        raise InputError("upper", upper, "limits above the lower ones for every joint")
+    if not (np.isfinite(tol) and tol >= 0.0):
+        raise InputError("tol", tol, "a finite angle >= 0 rad")
+    return bool(np.any((q <= lower + tol) | (q >= upper - tol)))
+
+
+def min_jerk(h1: np.ndarray, hf: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """Return the minimum-jerk hand path between two points.
+
+    ``h(tau) = h1 + (hf - h1) (10 tau^3 - 15 tau^4 + 6 tau^5)``: a straight path with zero
+    velocity and acceleration at both ends and a symmetric bell-shaped speed profile. (The
+    reference paper prints it as ``H1 + (H1 - Hf)(15 tau^4 - 6 tau^5 - 10 tau^3)``, the same
+    polynomial.)
+
+    Parameters
+    ----------
+    h1, hf
+        Start and end positions, shape (3,) each, m.
+    tau
+        Normalised times t / T, shape (J,), in [0, 1].
+
+    Returns
+    -------
+    numpy.ndarray
+        Positions, shape (J, 3), m.
+
+    Raises
+    ------
+    InputError
+        If a point is not 3 finite numbers or ``tau`` is not a finite 1-D array in [0, 1].
+    """
+    h1 = as_vector("h1", h1, 3)
+    hf = as_vector("hf", hf, 3)
+    tau_arr = np.asarray(tau, dtype=float)
+    if tau_arr.ndim != 1:
+        raise InputError("tau", tau, "a 1-D array of normalised times")
+    tau_arr = as_vector("tau", tau_arr, tau_arr.size)
+    if np.any(tau_arr < 0.0) or np.any(tau_arr > 1.0):
+        raise InputError("tau", tau, "normalised times in [0, 1]")
+    s = tau_arr**3 * (10.0 - 15.0 * tau_arr + 6.0 * tau_arr**2)
+    return h1 + np.outer(s, hf - h1)

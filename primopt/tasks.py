@@ -1,0 +1,322 @@
+"""The reaching task sets of the paper and the order in which their movements are solved.
+
+The paper's subjects reached 32 targets laid out on two parallel vertical 4 x 4 grids in front of
+the shoulder, every target being reached from every other. A :class:`Grid` holds such a set of
+points; :func:`make_plan` turns it into a :class:`TaskPlan`: the list of movements with, for each,
+the movement whose final posture is its start posture (start postures are not known in advance:
+they are the end postures of optimal movements).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from primopt.errors import InputError
+from primopt.movement import Task, as_vector
+
+#: Names accepted by :func:`grid`.
+GRID_NAMES = ("paper", "small")
+#: Sequences accepted by :func:`make_plan`.
+SEQUENCES = ("chain", "pairs")
+
+
+#: Rest posture of the HRP-2 right arm, shape (6,), rad: upper arm slightly forward (shoulder
+#: pitch -0.2) and abducted (roll -0.1), elbow flexed by 0.9 rad, wrist straight. The palm is at
+#: about (0.361, -0.047, -0.401) m, in front of the body between the two planes of the ``paper``
+#: grid and 0.10 m below its bottom row; reaching any ``paper`` grid point from it is a movement of
+#: 0.12 m to 0.52 m. Every joint is at least 0.27 rad away from its limits. Read-only.
+REST_POSTURE = np.array([-0.2, -0.1, 0.0, -0.9, 0.0, 0.0])
+REST_POSTURE.setflags(write=False)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A named set of hand targets.
+
+    Parameters
+    ----------
+    name
+        Name of the set.
+    points
+        Target positions in the base frame, shape (P, 3), m, P >= 2, pairwise distinct.
+        Stored as a read-only copy.
+    """
+
+    name: str
+    points: np.ndarray
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise InputError("name", self.name, "a non-empty string")
+        points = np.array(self.points, dtype=float)
+        if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] < 2:
+            raise InputError("points", self.points, "an array of shape (P, 3) with P >= 2")
+        if not np.all(np.isfinite(points)):
+            raise InputError("points", self.points, "finite coordinates in m (no nan/inf)")
+        distances = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
+        if np.min(distances[np.triu_indices(len(points), 1)]) <= 0.0:
+            raise InputError("points", self.points, "pairwise distinct points")
+        points.setflags(write=False)
+        object.__setattr__(self, "points", points)
+
+
+def _planar_grid(xs: tuple[float, ...], ys: np.ndarray, zs: np.ndarray) -> np.ndarray:
+    """Return the points of vertical grids in the planes x = ``xs``, shape (len(xs)*Z*Y, 3), m.
+
+    Point ``(k * Z + r) * Y + c`` is in plane ``xs[k]``, row ``r`` (at height ``zs[r]``) and
+    column ``c`` (at ``ys[c]``).
+    """
+    return np.array([(x, y, z) for x in xs for z in zs for y in ys])
+
+
+def grid(name: str) -> Grid:
+    """Return a predefined task grid.
+
+    Parameters
+    ----------
+    name
+        ``"paper"``: the 32 targets of the paper scaled to HRP-2, two vertical 4 x 4 grids in the
+        planes x = 0.30 m and x = 0.40 m, facing the robot, with y in {-0.25, -0.125, 0, 0.125} m
+        and z in {0.075, -0.05, -0.175, -0.30} m (0.125 m spacing, the grid centre
+        (0.35, -0.0625, -0.1125) m is in front of and slightly below the right shoulder).
+        Movement amplitudes between points range from 0.10 m to 0.54 m and every point is at
+        most 0.56 m from the shoulder. Every point is reachable inside the joint limits shrunk
+        by 0.1 rad (by :func:`primopt.ik.reachable`; each point is in fact reachable with more
+        than 0.5 rad to spare on every joint).
+        ``"small"``: 4 targets for tests, a 2 x 2 grid in the plane x = 0.35 m with
+        y in {-0.15, 0.05} m and z in {-0.08, -0.20} m (amplitudes 0.12 m, 0.20 m and 0.23 m).
+        Points are numbered plane by plane (near plane first), row by row from the top, and from
+        the robot's right to its left within a row.
+
+    Returns
+    -------
+    Grid
+        The grid.
+
+    Raises
+    ------
+    InputError
+        If ``name`` is not one of :data:`GRID_NAMES`.
+    """
+    if name == "paper":
+        points = _planar_grid(
+            (0.30, 0.40), np.linspace(-0.25, 0.125, 4), np.linspace(0.075, -0.30, 4)
+        )
+    elif name == "small":
+        points = _planar_grid((0.35,), np.array([-0.15, 0.05]), np.array([-0.08, -0.20]))
+    else:
+        raise InputError("grid", name, f"one of {', '.join(GRID_NAMES)}")
+    return Grid(name=name, points=points)
+
+
+def _index_array(name: str, value: object) -> np.ndarray:
+    """Return ``value`` as a read-only 1-D int64 array or raise :class:`InputError`."""
+    arr = np.array(value)
+    if arr.ndim != 1 or arr.size < 1 or arr.dtype.kind not in "iu":
+        raise InputError(name, value, "a non-empty 1-D integer array")
+    arr = arr.astype(np.int64)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class TaskPlan:
+    """The movements of a task set, in an order where every start posture is known in time.
+
+    Parameters
+    ----------
+    sequence
+        ``"chain"`` or ``"pairs"`` (see :func:`make_plan`).
+    grid
+        The targets.
+    rest_posture
+        Start posture of the movements that start at rest, shape (n,), rad.
+    duration
+        Duration of every movement, s.
+    start_index
+        Grid index of the start point of each movement, -1 for the rest posture, shape (M,).
+    target_index
+        Grid index of the target of each movement, shape (M,).
+    depends_on
+        Index of the movement whose final posture is the start posture of each movement, -1 when
+        it starts at the rest posture, shape (M,). Always smaller than the movement's own index.
+    """
+
+    sequence: str
+    grid: Grid
+    rest_posture: np.ndarray
+    duration: float
+    start_index: np.ndarray
+    target_index: np.ndarray
+    depends_on: np.ndarray
+
+    def __post_init__(self) -> None:
+        if self.sequence not in SEQUENCES:
+            raise InputError("sequence", self.sequence, f"one of {', '.join(SEQUENCES)}")
+        if not isinstance(self.grid, Grid):
+            raise InputError("grid", self.grid, "a Grid")
+        rest = np.asarray(self.rest_posture, dtype=float).reshape(-1)
+        rest = as_vector("rest_posture", rest, rest.size).copy()
+        rest.setflags(write=False)
+        object.__setattr__(self, "rest_posture", rest)
+        if not (np.isfinite(self.duration) and 0.05 <= self.duration <= 60.0):
+            raise InputError("duration", self.duration, "a number of seconds in [0.05, 60]")
+        object.__setattr__(self, "duration", float(self.duration))
+        start = _index_array("start_index", self.start_index)
+        target = _index_array("target_index", self.target_index)
+        depends = _index_array("depends_on", self.depends_on)
+        if not start.size == target.size == depends.size:
+            raise InputError(
+                "start_index, target_index, depends_on",
+                (start.size, target.size, depends.size),
+                "three arrays of the same length",
+            )
+        n_points = len(self.grid.points)
+        if np.any(target < 0) or np.any(target >= n_points):
+            raise InputError("target_index", self.target_index, f"indices in [0, {n_points})")
+        if np.any(start < -1) or np.any(start >= n_points) or np.any(start == target):
+            raise InputError(
+                "start_index", self.start_index, f"indices in [-1, {n_points}) unlike the targets"
+            )
+        if np.any(depends < -1) or np.any(depends >= np.arange(depends.size)):
+            raise InputError(
+                "depends_on", self.depends_on, "-1 or the index of an earlier movement"
+            )
+        expected_start = np.where(depends < 0, -1, target[np.maximum(depends, 0)])
+        if np.any(start != expected_start):
+            raise InputError(
+                "start_index",
+                self.start_index,
+                "-1 where depends_on is -1, else the target of the movement depended on",
+            )
+        object.__setattr__(self, "start_index", start)
+        object.__setattr__(self, "target_index", target)
+        object.__setattr__(self, "depends_on", depends)
+
+    def task(self, i: int, q0: np.ndarray) -> Task:
+        """Return the task of movement ``i``.
+
+        Parameters
+        ----------
+        i
+            Movement index, in [0, M).
+        q0
+            Its start posture, shape (n,), rad: :attr:`rest_posture` if ``depends_on[i]`` is -1,
+            else the final posture of movement ``depends_on[i]``.
+
+        Returns
+        -------
+        Task
+            Target at grid point ``target_index[i]``, with the plan's duration and the start and
+            target indices.
+
+        Raises
+        ------
+        InputError
+            If ``i`` is out of range or ``q0`` is not a finite vector of length n.
+        """
+        n_movements = self.target_index.size
+        if isinstance(i, bool) or not isinstance(i, int | np.integer) or not 0 <= i < n_movements:
+            raise InputError("i", i, f"a movement index in [0, {n_movements})")
+        q0 = as_vector("q0", q0, self.rest_posture.size)
+        return Task(
+            q0=q0,
+            target=self.grid.points[self.target_index[i]],
+            duration=self.duration,
+            start_index=int(self.start_index[i]),
+            target_index=int(self.target_index[i]),
+        )
+
+
+def _eulerian_circuit(points: np.ndarray) -> list[int]:
+    """Return an Eulerian circuit of the complete directed graph on the points (Hierholzer).
+
+    The circuit starts and ends at point 0 and uses every ordered pair (i, j), i != j, once.
+    When it extends a walk, it takes the unused edge whose length differs most from the length
+    of the edge that led to the current point (ties: smallest index), so that long and short
+    movements alternate.
+
+    Parameters
+    ----------
+    points
+        Shape (P, 3), m.
+
+    Returns
+    -------
+    list of int
+        The P * (P - 1) + 1 visited point indices.
+    """
+    n_points = len(points)
+    lengths = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
+    unused = [[j for j in range(n_points) if j != i] for i in range(n_points)]
+    stack = [0]
+    circuit: list[int] = []
+    while stack:
+        here = stack[-1]
+        if unused[here]:
+            previous = lengths[stack[-2], here] if len(stack) > 1 else 0.0
+            contrast = [abs(lengths[here, j] - previous) for j in unused[here]]
+            stack.append(unused[here].pop(int(np.argmax(contrast))))
+        else:
+            circuit.append(stack.pop())
+    return circuit[::-1]
+
+
+def make_plan(
+    grid: Grid, sequence: str, rest_posture: np.ndarray, duration: float = 1.0
+) -> TaskPlan:
+    """Return the movements reaching every grid point from every other.
+
+    Parameters
+    ----------
+    grid
+        The targets, P points.
+    sequence
+        ``"chain"`` (as in the paper): movement 0 goes from the rest posture to point 0, then
+        an Eulerian circuit goes through every ordered pair (i, j), i != j, each movement starting
+        where the previous one ended (``depends_on[i] = i - 1``): 1 + P(P - 1) movements, solved
+        one after the other. ``"pairs"`` (parallel): movements 0 to P - 1 go from the rest posture
+        to point p (``depends_on = -1``), then every ordered pair (i, j), i != j, in lexicographic
+        order, starts at the final posture of movement i (``depends_on = i``): P + P(P - 1)
+        movements, all independent once the first P are solved.
+    rest_posture
+        Start posture of the movements from rest, shape (n,), rad (e.g. :data:`REST_POSTURE`).
+    duration
+        Duration of every movement, s.
+
+    Returns
+    -------
+    TaskPlan
+        The plan; deterministic.
+
+    Raises
+    ------
+    InputError
+        If ``sequence`` is unknown, or ``rest_posture`` or ``duration`` are invalid.
+    """
+    if not isinstance(grid, Grid):
+        raise InputError("grid", grid, "a Grid")
+    if sequence == "chain":
+        visits = _eulerian_circuit(grid.points)
+        start = [-1, *visits[:-1]]
+        target = visits
+        depends = list(range(-1, len(visits) - 1))
+    elif sequence == "pairs":
+        n_points = len(grid.points)
+        pairs = [(i, j) for i in range(n_points) for j in range(n_points) if j != i]
+        start = [-1] * n_points + [i for i, _ in pairs]
+        target = list(range(n_points)) + [j for _, j in pairs]
+        depends = [-1] * n_points + [i for i, _ in pairs]
+    else:
+        raise InputError("sequence", sequence, f"one of {', '.join(SEQUENCES)}")
+    return TaskPlan(
+        sequence=sequence,
+        grid=grid,
+        rest_posture=rest_posture,
+        duration=duration,
+        start_index=np.array(start),
+        target_index=np.array(target),
+        depends_on=np.array(depends),
+    )
