@@ -1,0 +1,344 @@
+"""Energy-optimal reaching (Guigon's model) as a direct-transcription NLP solved by Ipopt.
+
+State per node: joint angles and velocities q, q' (rad, rad/s), muscle forces and their rates
+T, T' (2n muscles). Controls per node: non-negative neural commands u (2n) and the joint
+accelerations q'' (rad/s^2), tied to the muscles by the implicit inverse dynamics
+``M(q) q'' + C(q, q') q' (+ g(q)) = B T``. Trapezoidal collocation on N intervals, cost
+``integral of sum_j u_j^2 dt``. The NLP is built once, with the task (q0, target, duration) as
+parameters, and solved many times.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from primopt.arm import ArmModel
+from primopt.errors import InputError
+from primopt.ik import solve_ik
+from primopt.movement import Movement, Task
+from primopt.muscle import MuscleParams
+from primopt.tasks import REST_POSTURE
+
+
+@dataclass(frozen=True)
+class OCPSettings:
+    """Transcription and solver settings.
+
+    Parameters
+    ----------
+    samples
+        J, the number of stored samples spanning [0, T] (the paper: 100).
+    refine
+        Collocation intervals per sample interval (N = refine * (J - 1)).
+    tol
+        Ipopt's convergence tolerance.
+    max_iter
+        Ipopt's iteration limit.
+    final_tol_m
+        Largest final hand error, m, that counts as reaching the target.
+    limit_margin
+        Margin kept from the joint limits at every node, rad.
+    ipopt
+        Extra Ipopt options (name, value) pairs. The default turns MUMPS's own scaling off
+        (``mumps_scaling=0``): measured 1.5-2x faster per iteration on these KKT systems
+        (``scripts/bench_synthesis.py``).
+    """
+
+    samples: int = 100
+    refine: int = 1
+    tol: float = 1e-8
+    max_iter: int = 1000
+    final_tol_m: float = 1e-4
+    limit_margin: float = 0.0
+    ipopt: tuple[tuple[str, object], ...] = (("mumps_scaling", 0),)
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.samples, int) and 3 <= self.samples <= 10_000):
+            raise InputError("samples", self.samples, "an integer in [3, 10000]")
+        if not (isinstance(self.refine, int) and 1 <= self.refine <= 20):
+            raise InputError("refine", self.refine, "an integer in [1, 20]")
+        if not (np.isfinite(self.tol) and 0 < self.tol < 1):
+            raise InputError("tol", self.tol, "a number in (0, 1)")
+        if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
+            raise InputError("max_iter", self.max_iter, "a positive integer")
+        if not (np.isfinite(self.final_tol_m) and self.final_tol_m > 0):
+            raise InputError("final_tol_m", self.final_tol_m, "a positive distance in m")
+        if not (np.isfinite(self.limit_margin) and 0 <= self.limit_margin < 0.5):
+            raise InputError("limit_margin", self.limit_margin, "a margin in [0, 0.5) rad")
+
+    @property
+    def intervals(self) -> int:
+        """N, the number of collocation intervals."""
+        return self.refine * (self.samples - 1)
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain-data form, for file attributes."""
+        d = asdict(self)
+        d["ipopt"] = {k: v for k, v in self.ipopt}
+        return d
+
+
+@dataclass(frozen=True)
+class SynthesisConfig:
+    """All that defines a database's movements besides the tasks: model, muscles, settings.
+
+    Hashable and picklable, so that each Dask worker builds its solver once
+    (:func:`synthesizer`).
+
+    Parameters
+    ----------
+    model
+        A bundled model name (``hrp2``) or a URDF path.
+    tip_frame
+        Hand frame of a URDF model (bundled models know theirs).
+    gravity
+        Include gravity in the dynamics (default False: the separation principle).
+    muscles
+        Muscle parameters; gains left at ``None`` are scaled on the mass matrix at
+        ``rest_posture``.
+    settings
+        Transcription and solver settings.
+    rest_posture
+        Reference posture of the gains, shape (n,), rad.
+    """
+
+    model: str = "hrp2"
+    tip_frame: str | None = None
+    gravity: bool = False
+    muscles: MuscleParams = MuscleParams()
+    settings: OCPSettings = OCPSettings()
+    rest_posture: tuple[float, ...] = tuple(REST_POSTURE)
+
+    def arm(self) -> ArmModel:
+        """Load the arm model."""
+        return ArmModel.from_spec(self.model, tip_frame=self.tip_frame, gravity=self.gravity)
+
+    def resolved_muscles(self, arm: ArmModel) -> MuscleParams:
+        """The muscle parameters with their gains resolved for ``arm``."""
+        q_ref = arm.check_posture("rest_posture", self.rest_posture)
+        return self.muscles.with_inertia_gains(np.array(arm.mass_matrix(q_ref)))
+
+    def params(self, arm: ArmModel) -> dict[str, object]:
+        """Every parameter of the movements, as plain data for file attributes."""
+        muscles = self.resolved_muscles(arm)
+        return {
+            "model": self.model,
+            "tip_frame": arm.tip_frame,
+            "joints": arm.joint_names,
+            "lower_rad": arm.lower.tolist(),
+            "upper_rad": arm.upper.tolist(),
+            "gravity": self.gravity,
+            "muscles": {"te": muscles.te, "ta": muscles.ta, "gains": list(muscles.gains)},
+            "ocp": self.settings.to_dict(),
+            "rest_posture": list(self.rest_posture),
+        }
+
+
+@lru_cache(maxsize=4)
+def synthesizer(config: SynthesisConfig) -> Synthesizer:
+    """The solver of ``config``, built once per process (a Dask worker keeps it across tasks)."""
+    arm = config.arm()
+    return Synthesizer(arm, config.resolved_muscles(arm), config.settings)
+
+
+def solve_task(config: SynthesisConfig, task: Task) -> Movement:
+    """Solve one task with the (cached) solver of ``config``: the unit of work of a batch."""
+    return synthesizer(config).solve(task)[0]
+
+
+class _Layout:
+    """Index bookkeeping of the decision vector: per node [q, qd, qdd, T, T', u]."""
+
+    def __init__(self, n: int, nodes: int) -> None:
+        self.n, self.nodes = n, nodes
+        sizes = {"q": n, "qd": n, "qdd": n, "F": 2 * n, "Fd": 2 * n, "u": 2 * n}
+        self.offsets: dict[str, slice] = {}
+        start = 0
+        for key, size in sizes.items():
+            self.offsets[key] = slice(start, start + size)
+            start += size
+        self.per_node = start
+        self.size = start * nodes
+
+    def split(self, w: np.ndarray | ca.SX) -> dict[str, np.ndarray | ca.SX]:
+        """Per-variable arrays, shape (nodes, size) for numpy and lists of columns for SX."""
+        if isinstance(w, np.ndarray):
+            grid = w.reshape(self.nodes, self.per_node)
+            return {k: grid[:, s] for k, s in self.offsets.items()}
+        cols = ca.reshape(w, self.per_node, self.nodes)
+        return {k: cols[s, :] for k, s in self.offsets.items()}
+
+    def join(self, parts: dict[str, np.ndarray]) -> np.ndarray:
+        """Inverse of :meth:`split` for numpy arrays of shape (nodes, size)."""
+        grid = np.zeros((self.nodes, self.per_node))
+        for k, s in self.offsets.items():
+            grid[:, s] = parts[k]
+        return grid.reshape(-1)
+
+
+class Synthesizer:
+    """Builds the reaching NLP once for an arm and muscle set, then solves tasks.
+
+    Parameters
+    ----------
+    arm
+        The arm model (its gravity setting applies).
+    muscles
+        Muscle time constants and gains (``len(gains) == arm.n``).
+    settings
+        Transcription and solver settings.
+    """
+
+    def __init__(
+        self, arm: ArmModel, muscles: MuscleParams, settings: OCPSettings | None = None
+    ) -> None:
+        if muscles.gains is None:
+            raise InputError(
+                "muscles.gains", None, "resolved gains (MuscleParams.with_inertia_gains)"
+            )
+        if len(muscles.gains) != arm.n:
+            raise InputError("muscles.gains", muscles.gains, f"{arm.n} gains, one per joint")
+        self.arm, self.muscles = arm, muscles
+        self.settings = settings or OCPSettings()
+        self.layout = _Layout(arm.n, self.settings.intervals + 1)
+        self._build()
+
+    # ---------------------------------------------------------------- build
+    def _build(self) -> None:
+        n, nodes, s = self.arm.n, self.layout.nodes, self.settings
+        w = ca.SX.sym("w", self.layout.size)
+        p = ca.SX.sym("p", n + 3 + 1)  # q0, target, duration
+        q0, target, duration = p[:n], p[n : n + 3], p[n + 3]
+        h = duration / s.intervals
+        v = self.layout.split(w)
+        b = ca.DM(self.muscles.torque_matrix())
+        rnea = self.arm.inverse_dynamics
+        fdd = self.muscles.force_acceleration(v["u"], v["F"], v["Fd"])
+
+        def rates(k: int) -> ca.SX:
+            return ca.vertcat(v["qd"][:, k], v["qdd"][:, k], v["Fd"][:, k], fdd[:, k])
+
+        def state(k: int) -> ca.SX:
+            return ca.vertcat(v["q"][:, k], v["qd"][:, k], v["F"][:, k], v["Fd"][:, k])
+
+        g = []
+        for k in range(nodes):
+            g.append(rnea(v["q"][:, k], v["qd"][:, k], v["qdd"][:, k]) - b @ v["F"][:, k])
+            if k + 1 < nodes:
+                g.append(state(k + 1) - state(k) - 0.5 * h * (rates(k) + rates(k + 1)))
+        last = nodes - 1
+        g += [
+            self.arm.fk(v["q"][:, last]) - target,
+            v["qd"][:, last],
+            v["qdd"][:, last],
+            v["Fd"][:, last],
+            fdd[:, last],
+        ]
+        g += [v["q"][:, 0] - q0]
+        weights = np.full(nodes, 1.0)
+        weights[[0, -1]] = 0.5
+        cost = h * ca.sum2(ca.sum1(v["u"] ** 2) * ca.DM(weights).T)
+        nlp = {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
+        opts = {
+            "ipopt.tol": s.tol,
+            "ipopt.max_iter": s.max_iter,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "print_time": False,
+            **{f"ipopt.{k}": val for k, val in s.ipopt},
+        }
+        self.solver = ca.nlpsol("reach_ocp", "ipopt", nlp, opts)
+        self.ng = int(nlp["g"].shape[0])
+        self._bounds()
+
+    def _bounds(self) -> None:
+        lay, m = self.layout, self.settings.limit_margin
+        lo = {k: np.full((lay.nodes, sl.stop - sl.start), -np.inf) for k, sl in lay.offsets.items()}
+        hi = {k: np.full_like(a, np.inf) for k, a in lo.items()}
+        lo["q"][:] = self.arm.lower + m
+        hi["q"][:] = self.arm.upper - m
+        lo["u"][:] = 0.0
+        # at rest at the start: zero velocity, resting muscles, zero command
+        for key in ("qd", "F", "Fd", "u"):
+            lo[key][0] = hi[key][0] = 0.0
+        self.lbw, self.ubw = lay.join(lo), lay.join(hi)
+
+    # ---------------------------------------------------------------- solve
+    def initial_guess(self, task: Task, q_final: np.ndarray | None = None) -> np.ndarray:
+        """Minimum-jerk joint path from ``task.q0`` to an IK posture at the target.
+
+        Returns the decision vector; forces and commands follow from the inverse dynamics
+        and the inverse muscle filter of that path.
+        """
+        arm, lay, mus = self.arm, self.layout, self.muscles
+        if q_final is None:
+            q_final = solve_ik(arm.model, arm.tip_id, task.target, task.q0, margin=0.05).q
+        tau_n = np.linspace(0.0, 1.0, lay.nodes)
+        T = task.duration
+        s = 10 * tau_n**3 - 15 * tau_n**4 + 6 * tau_n**5
+        sd = (30 * tau_n**2 - 60 * tau_n**3 + 30 * tau_n**4) / T
+        sdd = (60 * tau_n - 180 * tau_n**2 + 120 * tau_n**3) / T**2
+        dq = q_final - task.q0
+        q = task.q0 + s[:, None] * dq
+        qd, qdd = sd[:, None] * dq, sdd[:, None] * dq
+        tau = np.array(
+            [np.array(arm.inverse_dynamics(q[k], qd[k], qdd[k])).ravel() for k in range(lay.nodes)]
+        )
+        net = tau / np.asarray(mus.gains)
+        force = np.zeros((lay.nodes, 2 * arm.n))
+        force[:, 0::2], force[:, 1::2] = np.maximum(net, 0), np.maximum(-net, 0)
+        t = tau_n * T
+        fd = np.gradient(force, t, axis=0)
+        u = mus.te * mus.ta * np.gradient(fd, t, axis=0) + (mus.te + mus.ta) * fd + force
+        parts = {"q": q, "qd": qd, "qdd": qdd, "F": force, "Fd": fd, "u": np.maximum(u, 0)}
+        return lay.join(parts)
+
+    def solve(self, task: Task, warm: np.ndarray | None = None) -> tuple[Movement, np.ndarray]:
+        """Solve one task; return the movement and the raw decision vector (for warm starts).
+
+        Never raises on solver failure: the returned movement's ``status`` says what happened.
+        """
+        q0 = self.arm.check_posture("q0", task.q0, self.settings.limit_margin)
+        p = np.concatenate([q0, task.target, [task.duration]])
+        x0 = self.initial_guess(task) if warm is None else warm
+        lbg = np.zeros(self.ng)
+        start = time.perf_counter()
+        sol = self.solver(x0=x0, p=p, lbx=self.lbw, ubx=self.ubw, lbg=lbg, ubg=lbg)
+        elapsed = time.perf_counter() - start
+        stats = self.solver.stats()
+        w = np.array(sol["x"]).ravel()
+        return self._movement(task, w, stats, float(sol["f"]), elapsed), w
+
+    def _movement(
+        self, task: Task, w: np.ndarray, stats: dict, cost: float, elapsed: float
+    ) -> Movement:
+        v = self.layout.split(w)
+        every = self.settings.refine
+        q = v["q"][::every]
+        hand = self.arm.hand(q)
+        error = float(np.linalg.norm(hand[-1] - task.target))
+        status = str(stats["return_status"])
+        if (
+            status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+            and error > self.settings.final_tol_m
+        ):
+            status = "Target_Missed"
+        return Movement(
+            task=task,
+            t=np.linspace(0.0, task.duration, self.settings.samples),
+            q=q,
+            qd=v["qd"][::every],
+            u=v["u"][::every],
+            force=v["F"][::every],
+            hand=hand,
+            status=status,
+            iterations=int(stats["iter_count"]),
+            cost=cost,
+            solve_s=elapsed,
+            final_error_m=error,
+        )
