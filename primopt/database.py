@@ -1,0 +1,838 @@
+"""Movement databases: one self-describing, versioned, crash-safe HDF5 file per database.
+
+A database file ``PATH`` holds its root attributes (schema, versions, model identity, sample
+count, parameters as JSON), the ``plan`` of the build and the ``movements`` finished so far,
+converged or failed (the ``status``/``converged`` columns tell which). The layout is
+documented in ``docs/hdf5_layout.md``. No pickle and no Python class names are stored.
+
+Crash safety
+------------
+Plain HDF5 is not safe against being killed mid-write, so ``PATH`` is never modified in
+place. It is only replaced atomically: a checkpoint copies it to ``PATH.tmp``, appends to
+the copy, fsyncs it, ``os.replace``-s it onto ``PATH`` and fsyncs the directory. Between
+checkpoints every finished movement goes into the journal directory ``PATH.journal/`` as
+one small HDF5 file ``<index>.h5``, written the same way (``<index>.h5.tmp``, fsync, rename,
+fsync), and :meth:`DatabaseWriter.write` returns after that rename: a movement is durable
+once ``write`` returns and a SIGKILL at any moment loses at most the movement in flight.
+A checkpoint runs every ``checkpoint_every`` movements or ``checkpoint_s`` seconds (checked
+after each write) and at close; it deletes the journal entries it merged. An entry that is
+also in ``PATH`` (a crash between the replace and the deletion) is ignored, ``PATH`` wins.
+:func:`read_database` and :meth:`DatabaseWriter.resume` include unmerged journal entries;
+the journal must therefore travel with the file until the writer is closed. Files ending
+in ``.tmp`` are leftovers of a crash: they are never read and are overwritten or deleted.
+One writer at a time holds an exclusive ``flock`` on the journal directory (POSIX only).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+import re
+import shutil
+import time
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
+from dataclasses import dataclass, fields
+from datetime import UTC, datetime
+from functools import partial
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Self
+
+import h5py
+import numpy as np
+
+from primopt import __version__
+from primopt.errors import DatabaseError, InputError
+from primopt.movement import Movement, Task
+
+SCHEMA = "primopt-database"
+SCHEMA_VERSION = 1
+SOURCES = ("synthesized", "recorded")
+SEQUENCES = ("chain", "pairs", "recorded")
+#: Caller attributes that identify a database: required by create, compared by resume.
+IDENTITY_ATTRS = ("source", "model_name", "model_sha256")
+_RESERVED_ATTRS = frozenset(
+    {"schema", "schema_version", "primopt_version", "samples", "n_joints", "created_utc", "params"}
+)
+_STR = h5py.string_dtype("utf-8")
+_ENTRY = re.compile(r"(\d+)\.h5")
+_Columns = dict[str, tuple[tuple[int, ...], Any]]
+
+_Scalar = str | bool | int | float
+
+
+def _int_array(name: str, value: object) -> np.ndarray:
+    """Return ``value`` as a read-only int64 vector or raise :class:`InputError`."""
+    arr = np.asarray(value)
+    if arr.ndim != 1 or (arr.size and arr.dtype.kind not in "iu"):
+        raise InputError(name, value, "a 1-d array of integers")
+    arr = arr.astype(np.int64)
+    arr.setflags(write=False)
+    return arr
+
+
+def _float_array(name: str, value: object, shape: tuple[int | None, ...]) -> np.ndarray:
+    """Return ``value`` as a read-only finite float64 array of ``shape`` (None: any size)."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(name, value, f"finite numbers of shape {shape}") from None
+    if arr.ndim != len(shape) or any(
+        s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)
+    ):
+        raise InputError(name, arr.shape, f"shape {shape} (None: any size)")
+    if not np.all(np.isfinite(arr)):
+        raise InputError(name, value, "finite numbers (no nan/inf)")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """What a build intends to do: M movements between points of a P-point grid.
+
+    Parameters
+    ----------
+    sequence
+        How the movements follow each other: "chain", "pairs" or "recorded".
+    start_index, target_index
+        Grid indices of each movement's start and target points, shape (M,), int
+        (-1: the rest posture / no grid point).
+    depends_on
+        Index of the movement whose final posture is movement i's start, shape (M,), int
+        (-1: movement i starts at ``rest_posture``).
+    duration
+        Movement durations, shape (M,), s.
+    grid_points
+        Grid point positions in the base frame, shape (P, 3), m.
+    rest_posture
+        Rest posture, shape (n,), rad.
+    """
+
+    sequence: str
+    start_index: np.ndarray
+    target_index: np.ndarray
+    depends_on: np.ndarray
+    duration: np.ndarray
+    grid_points: np.ndarray
+    rest_posture: np.ndarray
+
+    def __post_init__(self) -> None:
+        if self.sequence not in SEQUENCES:
+            raise InputError("plan.sequence", self.sequence, f"one of {', '.join(SEQUENCES)}")
+        for name in ("start_index", "target_index", "depends_on"):
+            object.__setattr__(self, name, _int_array(f"plan.{name}", getattr(self, name)))
+        size = self.start_index.size
+        shapes = {"duration": (size,), "grid_points": (None, 3), "rest_posture": (None,)}
+        for name, shape in shapes.items():
+            object.__setattr__(self, name, _float_array(f"plan.{name}", getattr(self, name), shape))
+        points = self.grid_points.shape[0]
+        for name, high in (("start_index", points), ("target_index", points), ("depends_on", size)):
+            arr = getattr(self, name)
+            if arr.shape != (size,) or np.any((arr < -1) | (arr >= high)):
+                raise InputError(f"plan.{name}", arr, f"{size} integers in [-1, {high})")
+        if np.any(self.depends_on == np.arange(size)):
+            raise InputError("plan.depends_on", self.depends_on, "no movement depending on itself")
+        if np.any(self.duration <= 0.0):
+            raise InputError("plan.duration", self.duration, "positive durations in s")
+        if self.rest_posture.size == 0:
+            raise InputError("plan.rest_posture", self.rest_posture, "at least one joint angle")
+
+    def __len__(self) -> int:
+        return int(self.start_index.size)
+
+
+_PLAN_ARRAYS = tuple(f.name for f in fields(Plan) if f.name != "sequence")
+
+
+def _columns(n_joints: int, samples: int) -> _Columns:
+    """Columns of the ``movements`` group: name -> (shape of one movement's row, dtype)."""
+    n, j, f, i = n_joints, samples, np.float64, np.int64
+    return {
+        "index": ((), i),
+        "q": ((n, j), f),
+        "qd": ((n, j), f),
+        "u": ((2 * n, j), f),
+        "force": ((2 * n, j), f),
+        "hand": ((3, j), f),
+        "t": ((j,), f),
+        "q0": ((n,), f),
+        "target": ((3,), f),
+        "duration": ((), f),
+        "start_index": ((), i),
+        "target_index": ((), i),
+        "status": ((), _STR),
+        "converged": ((), np.bool_),
+        "iterations": ((), i),
+        "cost": ((), f),
+        "solve_s": ((), f),
+        "final_error_m": ((), f),
+    }
+
+
+@dataclass(frozen=True, eq=False)
+class Database:
+    """A database read back: attributes, parameters, plan and the m stored movements.
+
+    The movement arrays are sorted by plan index; record k is movement ``index[k]`` of the
+    plan. n joints, J samples per movement.
+
+    Attributes
+    ----------
+    attrs
+        Root attributes (schema, schema_version, primopt_version, source, model_name,
+        model_sha256, samples, n_joints, created_utc and any extra caller attribute).
+    params
+        Every model/OCP parameter, as given at creation (JSON-normalized: tuples -> lists).
+    plan
+        The build's plan.
+    index
+        Plan index of each record, shape (m,), int.
+    q, qd
+        Joint angles and velocities, shape (m, n, J), rad and rad/s.
+    u, force
+        Muscle commands and forces, shape (m, 2n, J).
+    hand
+        Hand positions, shape (m, 3, J), m.
+    t
+        Sample times, shape (m, J), s.
+    q0, target, duration
+        Task start postures (m, n) rad, hand targets (m, 3) m and durations (m,) s.
+    start_index, target_index
+        Task grid indices, shape (m,), int.
+    status
+        Solver return statuses, shape (m,), str.
+    converged
+        Whether each movement converged, shape (m,), bool (the mask of usable records).
+    iterations, cost, solve_s, final_error_m
+        Solver iterations, cost, wall-clock solve time (s) and final hand error (m), (m,).
+    """
+
+    attrs: dict[str, Any]
+    params: dict[str, Any]
+    plan: Plan
+    index: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    u: np.ndarray
+    force: np.ndarray
+    hand: np.ndarray
+    t: np.ndarray
+    q0: np.ndarray
+    target: np.ndarray
+    duration: np.ndarray
+    start_index: np.ndarray
+    target_index: np.ndarray
+    status: np.ndarray
+    converged: np.ndarray
+    iterations: np.ndarray
+    cost: np.ndarray
+    solve_s: np.ndarray
+    final_error_m: np.ndarray
+
+    @property
+    def movements(self) -> int:
+        """Number m of stored movements."""
+        return int(self.index.size)
+
+    def movement(self, k: int) -> Movement:
+        """Rebuild record ``k`` (0 <= k < m, plan-index order) as a :class:`Movement`."""
+        if not 0 <= k < self.movements:
+            raise InputError("k", k, f"a record number in [0, {self.movements})")
+        task = Task(
+            q0=self.q0[k].copy(),
+            target=self.target[k].copy(),
+            duration=float(self.duration[k]),
+            start_index=int(self.start_index[k]),
+            target_index=int(self.target_index[k]),
+        )
+        return Movement(
+            task=task,
+            t=self.t[k].copy(),
+            q=self.q[k].T.copy(),
+            qd=self.qd[k].T.copy(),
+            u=self.u[k].T.copy(),
+            force=self.force[k].T.copy(),
+            hand=self.hand[k].T.copy(),
+            status=str(self.status[k]),
+            iterations=int(self.iterations[k]),
+            cost=float(self.cost[k]),
+            solve_s=float(self.solve_s[k]),
+            final_error_m=float(self.final_error_m[k]),
+        )
+
+
+def _is_int(value: object) -> bool:
+    """Whether ``value`` is an integer (Python or numpy, not bool)."""
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
+
+
+def _py(value: Any) -> Any:
+    """Return an HDF5 attribute value as a plain Python value."""
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _json_default(value: Any) -> Any:
+    """Make numpy scalars and arrays JSON-serializable."""
+    if isinstance(value, np.generic | np.ndarray):
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON-serializable")
+
+
+def _params_tree(params: Mapping[str, Any]) -> dict[str, Any]:
+    """``params`` normalized through JSON (what the file stores and resume compares)."""
+    if not isinstance(params, Mapping):
+        raise InputError("params", params, "a dict of model/OCP parameters")
+    try:
+        text = json.dumps(dict(params), sort_keys=True, default=_json_default)
+    except (TypeError, ValueError) as error:
+        raise InputError("params", params, f"JSON-serializable values ({error})") from None
+    return json.loads(text)
+
+
+def _flatten(tree: Any, prefix: str) -> dict[str, str]:
+    """Leaves of a JSON tree as ``{dotted.key: JSON text of the leaf}``."""
+    if isinstance(tree, dict) and tree:
+        flat: dict[str, str] = {}
+        for key, value in tree.items():
+            flat.update(_flatten(value, f"{prefix}.{key}"))
+        return flat
+    return {prefix: json.dumps(tree)}
+
+
+def _caller_attrs(attrs: Mapping[str, Any]) -> dict[str, _Scalar]:
+    """Check the caller's root attributes: identity keys present, none reserved, scalars."""
+    missing = [key for key in IDENTITY_ATTRS if key not in attrs]
+    if missing:
+        raise InputError("attrs", sorted(attrs), f"a dict with keys {', '.join(IDENTITY_ATTRS)}")
+    reserved = sorted(_RESERVED_ATTRS & set(attrs))
+    if reserved:
+        raise InputError("attrs", reserved, "no key primopt writes itself")
+    if attrs["source"] not in SOURCES:
+        raise InputError("attrs['source']", attrs["source"], f"one of {', '.join(SOURCES)}")
+    checked: dict[str, _Scalar] = {}
+    for key, value in attrs.items():
+        value = _py(value)
+        if not isinstance(value, _Scalar) or (key in IDENTITY_ATTRS and not isinstance(value, str)):
+            raise InputError(f"attrs[{key!r}]", value, "a str (str/int/float/bool for extras)")
+        checked[str(key)] = value
+    return checked
+
+
+def _plan_differences(stored: Plan, given: Plan) -> list[str]:
+    """One ``plan.<field>: file has ..., given ...`` line per field that differs."""
+    lines = []
+    for name in (f.name for f in fields(Plan)):
+        a, b = getattr(stored, name), getattr(given, name)
+        if isinstance(a, str):
+            if a != b:
+                lines.append(f"plan.{name}: file has {a!r}, given {b!r}")
+        elif a.shape != b.shape:
+            lines.append(f"plan.{name}: file has shape {a.shape}, given {b.shape}")
+        elif not np.array_equal(a, b):
+            at = tuple(int(k) for k in np.argwhere(a != b)[0])
+            lines.append(f"plan.{name}: file has {a[at]!r} at {list(at)}, given {b[at]!r}")
+    return lines
+
+
+def _fsync(path: Path) -> None:
+    """Flush ``path`` (a file or a directory) to disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _tmp(path: Path) -> Path:
+    """Return the temporary name ``path`` is written under before its atomic rename."""
+    return path.with_name(path.name + ".tmp")
+
+
+def _journal_dir(path: Path) -> Path:
+    """Return the journal directory of database ``path``."""
+    return path.with_name(path.name + ".journal")
+
+
+def _commit(tmp: Path, path: Path) -> None:
+    """Make ``tmp`` durable, rename it atomically onto ``path`` and make the rename durable."""
+    _fsync(tmp)
+    os.replace(tmp, path)
+    _fsync(path.parent)
+
+
+def _write_atomically(path: Path, fill: Callable[[h5py.File], None]) -> None:
+    """Write a new HDF5 file with ``fill`` under ``path``'s tmp name, then commit it."""
+    tmp = _tmp(path)
+    try:
+        with h5py.File(tmp, "w") as f:
+            fill(f)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    _commit(tmp, path)
+
+
+@contextmanager
+def _corrupt_as_error(path: Path) -> Iterator[None]:
+    """Turn errors raised by reading a malformed file into :class:`DatabaseError`."""
+    try:
+        yield
+    except (OSError, KeyError, ValueError, TypeError) as error:
+        raise DatabaseError(f"{path}: corrupt primopt database file ({error})") from error
+
+
+def _open(path: Path) -> h5py.File:
+    """Open ``path`` read-only after checking it is a primopt database this version reads."""
+    try:
+        f = h5py.File(path, "r")
+    except FileNotFoundError:
+        raise DatabaseError(f"{path}: no such database file") from None
+    except OSError as error:
+        raise DatabaseError(f"{path}: not an HDF5 file or unreadable ({error})") from None
+    schema, version = _py(f.attrs.get("schema")), _py(f.attrs.get("schema_version"))
+    if schema != SCHEMA:
+        f.close()
+        raise DatabaseError(f"{path}: not a primopt database (schema attribute {schema!r})")
+    if not isinstance(version, int) or not 1 <= version <= SCHEMA_VERSION:
+        f.close()
+        raise DatabaseError(
+            f"{path}: schema_version {version!r} is not readable by primopt {__version__} "
+            f"(reads 1 to {SCHEMA_VERSION}); upgrade primopt"
+        )
+    return f
+
+
+def _header(f: h5py.File) -> tuple[dict[str, Any], dict[str, Any], Plan]:
+    """Root attributes (without ``params``), parameters and plan of an open database."""
+    attrs = {key: _py(value) for key, value in f.attrs.items() if key != "params"}
+    group = f["plan"]
+    plan = Plan(str(group.attrs["sequence"]), *(group[name][()] for name in _PLAN_ARRAYS))
+    return attrs, json.loads(f.attrs["params"]), plan
+
+
+def _load(dataset: h5py.Dataset) -> np.ndarray:
+    """Whole dataset as a numpy array, variable-length strings decoded to ``str``."""
+    if h5py.check_string_dtype(dataset.dtype) is not None:
+        return np.asarray(dataset.asstr()[()], dtype=np.str_)
+    return np.asarray(dataset[()])
+
+
+def _journal_entries(journal: Path) -> dict[int, Path]:
+    """Return the committed journal entries by plan index (temporary files excluded)."""
+    if not journal.is_dir():
+        return {}
+    entries = (_ENTRY.fullmatch(p.name) for p in journal.iterdir())
+    return {int(m.group(1)): journal / m.group(0) for m in entries if m}
+
+
+def _read_entry(path: Path, columns: _Columns) -> dict[str, Any]:
+    """Row of journal entry ``path`` (0-d columns as scalars), checked against ``columns``."""
+    with _corrupt_as_error(path), h5py.File(path, "r") as f:
+        row = {name: _load(f[name])[()] for name in columns}
+    for name, (shape, _) in columns.items():
+        if np.shape(row[name]) != shape:
+            raise DatabaseError(f"{path}: {name} has shape {np.shape(row[name])}, not {shape}")
+    if f"{int(row['index']):08d}.h5" != path.name:
+        raise DatabaseError(f"{path}: holds movement {int(row['index'])}, not the one named")
+    return row
+
+
+def _stack(rows: list[dict[str, Any]], name: str, shape: tuple[int, ...], dtype: Any) -> np.ndarray:
+    """Column ``name`` of ``rows`` stacked into an array of shape (len(rows), *shape)."""
+    return np.array([row[name] for row in rows], dtype=dtype).reshape(len(rows), *shape)
+
+
+def _init_file(
+    f: h5py.File, *, plan: Plan, attrs: dict[str, Any], params: dict[str, Any], columns: _Columns
+) -> None:
+    """Fill a new database file: root attributes, ``params``, ``plan``, empty ``movements``."""
+    f.attrs.update(attrs)
+    f.attrs["params"] = json.dumps(params, sort_keys=True)
+    group = f.create_group("params")
+    for key, value in params.items():
+        if isinstance(value, _Scalar):
+            group.attrs[key] = value
+    group = f.create_group("plan")
+    group.attrs["sequence"] = plan.sequence
+    for name in _PLAN_ARRAYS:
+        group.create_dataset(name, data=getattr(plan, name))
+    group = f.create_group("movements")
+    for name, (shape, dtype) in columns.items():
+        rows = max(1, min(1024, 2**18 // (8 * int(np.prod(shape)))))
+        group.create_dataset(
+            name, (0, *shape), dtype=dtype, maxshape=(None, *shape), chunks=(rows, *shape)
+        )
+
+
+def _write_row(row: dict[str, Any], columns: _Columns, f: h5py.File) -> None:
+    """Fill a journal entry file with ``row``, one dataset per column."""
+    for name, (_, dtype) in columns.items():
+        f.create_dataset(name, data=row[name], dtype=dtype)
+
+
+def _shaped(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` as a float array of ``shape`` or :class:`InputError` naming ``name``."""
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != shape:
+        raise InputError(name, arr.shape, f"shape {shape}")
+    return arr
+
+
+def _lock(journal: Path) -> int:
+    """Create ``journal`` if needed and lock it for this writer; return the lock descriptor."""
+    journal.mkdir(exist_ok=True)
+    fd = os.open(journal, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise DatabaseError(f"{journal}: another writer has this database open") from None
+    return fd
+
+
+class DatabaseWriter:
+    """Stores finished movements durably in a database; make one with create or resume.
+
+    Parameters
+    ----------
+    path
+        The database file.
+    plan
+        The plan stored in the file.
+    samples, n_joints
+        J and n of the stored movements.
+    checkpoint_every, checkpoint_s
+        Merge the journal into ``path`` after this many writes or this many seconds.
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        *,
+        plan: Plan,
+        samples: int,
+        n_joints: int,
+        checkpoint_every: int,
+        checkpoint_s: float,
+    ) -> None:
+        if not (_is_int(checkpoint_every) and checkpoint_every >= 1 and checkpoint_s >= 0.0):
+            raise InputError(
+                "checkpoint_every/checkpoint_s",
+                (checkpoint_every, checkpoint_s),
+                "a count >= 1 and seconds >= 0",
+            )
+        self.path = path
+        self.plan = plan
+        self.samples = samples
+        self.n_joints = n_joints
+        self._journal = _journal_dir(path)
+        self._columns = _columns(n_joints, samples)
+        self._every = checkpoint_every
+        self._seconds = checkpoint_s
+        self._lock: int | None = _lock(self._journal)
+        self._final: dict[int, np.ndarray] = {}
+        self._merged: set[int] = set()
+        self._unmerged = 0
+        self._last = time.monotonic()
+
+    @classmethod
+    def create(
+        cls,
+        path: str | os.PathLike[str],
+        *,
+        plan: Plan,
+        attrs: Mapping[str, Any],
+        params: Mapping[str, Any],
+        samples: int,
+        n_joints: int,
+        checkpoint_every: int = 50,
+        checkpoint_s: float = 30.0,
+    ) -> DatabaseWriter:
+        """Create a new database holding ``plan`` and no movement yet; refuse existing files.
+
+        Parameters
+        ----------
+        path
+            The database file to create; it exists (committed) when this returns.
+        plan
+            What the build intends to do.
+        attrs
+            Root attributes: ``source`` ("synthesized" or "recorded"), ``model_name`` and
+            ``model_sha256`` (str), plus optional extra str/int/float/bool attributes.
+        params
+            Every model/OCP parameter, a JSON-serializable (nested) dict.
+        samples, n_joints
+            J samples per movement and n joints (``n_joints == plan.rest_posture.size``).
+        checkpoint_every, checkpoint_s
+            Merge the journal into the file after this many writes or seconds.
+        """
+        path = Path(path)
+        caller, tree = _caller_attrs(attrs), _params_tree(params)
+        if not (_is_int(samples) and samples >= 2):
+            raise InputError("samples", samples, "an integer >= 2")
+        if not (_is_int(n_joints) and n_joints == plan.rest_posture.size):
+            raise InputError("n_joints", n_joints, f"{plan.rest_posture.size}, the plan's")
+        exists = f"{path}: already exists; pass resume to continue it or pick another name"
+        if path.exists():
+            raise DatabaseError(exists)
+        writer = cls(
+            path,
+            plan=plan,
+            samples=int(samples),
+            n_joints=int(n_joints),
+            checkpoint_every=checkpoint_every,
+            checkpoint_s=checkpoint_s,
+        )
+        try:
+            if path.exists():
+                raise DatabaseError(exists)
+            if _journal_entries(writer._journal):
+                raise DatabaseError(
+                    f"{writer._journal}: holds movements of a database that is gone; "
+                    "remove it or pick another name"
+                )
+            writer._remove_tmp_files()
+            attrs = {
+                "schema": SCHEMA,
+                "schema_version": SCHEMA_VERSION,
+                "primopt_version": __version__,
+                **caller,
+                "samples": int(samples),
+                "n_joints": int(n_joints),
+                "created_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+            }
+            fill = partial(_init_file, plan=plan, attrs=attrs, params=tree, columns=writer._columns)
+            _write_atomically(path, fill)
+        except BaseException:
+            writer._unlock()
+            raise
+        return writer
+
+    @classmethod
+    def resume(
+        cls,
+        path: str | os.PathLike[str],
+        *,
+        attrs: Mapping[str, Any],
+        params: Mapping[str, Any],
+        plan: Plan,
+        samples: int | None = None,
+        n_joints: int | None = None,
+        checkpoint_every: int = 50,
+        checkpoint_s: float = 30.0,
+    ) -> DatabaseWriter:
+        """Open an existing database to continue its build; merge any leftover journal.
+
+        Refuses (:class:`DatabaseError`) a file that is not a primopt database, or whose
+        identity attributes (source, model_name, model_sha256), samples/n_joints (when
+        given), params or plan differ from the given ones; the message names each
+        differing key with both values. Other extra attributes are not compared.
+        Parameters are as for :meth:`create`.
+        """
+        path = Path(path)
+        caller, tree = _caller_attrs(attrs), _params_tree(params)
+        with _open(path) as f, _corrupt_as_error(path):
+            stored_attrs, stored_params, stored_plan = _header(f)
+        given: dict[str, Any] = {key: caller[key] for key in IDENTITY_ATTRS}
+        given |= {k: v for k, v in (("samples", samples), ("n_joints", n_joints)) if v is not None}
+        lines = [
+            f"{key}: file has {stored_attrs.get(key)!r}, given {value!r}"
+            for key, value in given.items()
+            if stored_attrs.get(key) != value
+        ]
+        old, new = _flatten(stored_params, "params"), _flatten(tree, "params")
+        lines += [
+            f"{key}: file has {old.get(key, '<missing>')}, given {new.get(key, '<missing>')}"
+            for key in sorted(old.keys() | new.keys())
+            if old.get(key) != new.get(key)
+        ]
+        lines += _plan_differences(stored_plan, plan)
+        if lines:
+            raise DatabaseError(
+                f"{path}: cannot resume, the database was made differently: " + "; ".join(lines)
+            )
+        writer = cls(
+            path,
+            plan=stored_plan,
+            samples=int(stored_attrs["samples"]),
+            n_joints=int(stored_attrs["n_joints"]),
+            checkpoint_every=checkpoint_every,
+            checkpoint_s=checkpoint_s,
+        )
+        try:
+            writer._remove_tmp_files()
+            with _open(path) as f, _corrupt_as_error(path):
+                index = f["movements/index"][()]
+                last = f["movements/q"][:, :, -1]
+            writer._final = {int(i): posture for i, posture in zip(index, last, strict=True)}
+            writer._merged = set(writer._final)
+            entries = _journal_entries(writer._journal)
+            for i, entry in entries.items():
+                if i not in writer._merged:
+                    writer._final[i] = _read_entry(entry, writer._columns)["q"][:, -1]
+            if entries:
+                writer.checkpoint()
+        except BaseException:
+            writer._unlock()
+            raise
+        return writer
+
+    def done(self) -> set[int]:
+        """Plan indices of the movements already stored (converged or failed)."""
+        return set(self._final)
+
+    def final_posture(self, i: int) -> np.ndarray:
+        """Return the stored joint angles at the last sample of movement ``i``, (n,), rad.
+
+        Also defined for a failed movement: the caller decides whether to start from it.
+        """
+        if i not in self._final:
+            raise DatabaseError(f"{self.path}: movement {i} is not stored")
+        return self._final[i].copy()
+
+    def write(self, i: int, movement: Movement) -> None:
+        """Store finished movement ``i`` of the plan, converged or failed.
+
+        The movement is durable when this returns (a committed journal entry); it may also
+        run a checkpoint. Raises :class:`DatabaseError` if movement ``i`` is already
+        stored, :class:`InputError` if ``i`` is not a plan index, the arrays do not have
+        the database's shapes or the task does not match the plan's movement ``i``.
+        """
+        if self._lock is None:
+            raise DatabaseError(f"{self.path}: the writer is closed")
+        if not (_is_int(i) and 0 <= i < len(self.plan)):
+            raise InputError("i", i, f"a plan index in [0, {len(self.plan)})")
+        if i in self._final:
+            raise DatabaseError(f"{self.path}: movement {i} is already stored (no duplicates)")
+        row = self._row(i, movement)
+        i = int(i)
+        _write_atomically(self._journal / f"{i:08d}.h5", partial(_write_row, row, self._columns))
+        self._final[i] = row["q"][:, -1].copy()
+        self._unmerged += 1
+        if self._unmerged >= self._every or time.monotonic() - self._last >= self._seconds:
+            self.checkpoint()
+
+    def checkpoint(self) -> None:
+        """Merge the journal into the file (atomic replace), then delete the merged entries."""
+        entries = _journal_entries(self._journal)
+        new = sorted(i for i in entries if i not in self._merged)
+        if new:
+            rows = [_read_entry(entries[i], self._columns) for i in new]
+            tmp = _tmp(self.path)
+            shutil.copyfile(self.path, tmp)
+            with h5py.File(tmp, "r+") as f:
+                group = f["movements"]
+                for name, (shape, dtype) in self._columns.items():
+                    dataset = group[name]
+                    dataset.resize(dataset.shape[0] + len(rows), axis=0)
+                    dataset[-len(rows) :] = _stack(rows, name, shape, dtype)
+            _commit(tmp, self.path)
+            self._merged.update(new)
+        for entry in entries.values():
+            entry.unlink()
+        if entries:
+            _fsync(self._journal)
+        self._unmerged = 0
+        self._last = time.monotonic()
+
+    def close(self) -> None:
+        """Checkpoint and release the database; closing twice does nothing."""
+        if self._lock is not None:
+            try:
+                self.checkpoint()
+            finally:
+                self._unlock()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        error: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def _unlock(self) -> None:
+        """Release the writer's lock on the journal directory."""
+        if self._lock is not None:
+            os.close(self._lock)
+            self._lock = None
+
+    def _remove_tmp_files(self) -> None:
+        """Delete the ``.tmp`` leftovers of a crashed writer."""
+        _tmp(self.path).unlink(missing_ok=True)
+        for leftover in self._journal.glob("*.tmp"):
+            leftover.unlink()
+
+    def _row(self, i: int, movement: Movement) -> dict[str, Any]:
+        """Movement ``i`` as one row of the ``movements`` group, checked against the plan."""
+        n, j, task = self.n_joints, self.samples, movement.task
+        for name in ("start_index", "target_index", "duration"):
+            planned = getattr(self.plan, name)[i]
+            if not np.isclose(getattr(task, name), planned, rtol=1e-12, atol=0.0):
+                raise InputError(
+                    f"movement {i}: task.{name}", getattr(task, name), f"{planned} (plan)"
+                )
+        return {
+            "index": i,
+            "q": _shaped("movement.q", movement.q, (j, n)).T,
+            "qd": _shaped("movement.qd", movement.qd, (j, n)).T,
+            "u": _shaped("movement.u", movement.u, (j, 2 * n)).T,
+            "force": _shaped("movement.force", movement.force, (j, 2 * n)).T,
+            "hand": _shaped("movement.hand", movement.hand, (j, 3)).T,
+            "t": _shaped("movement.t", movement.t, (j,)),
+            "q0": _shaped("movement.task.q0", task.q0, (n,)),
+            "target": task.target,
+            "duration": task.duration,
+            "start_index": task.start_index,
+            "target_index": task.target_index,
+            "status": str(movement.status),
+            "converged": movement.converged,
+            "iterations": int(movement.iterations),
+            "cost": float(movement.cost),
+            "solve_s": float(movement.solve_s),
+            "final_error_m": float(movement.final_error_m),
+        }
+
+
+def read_database(path: str | os.PathLike[str]) -> Database:
+    """Read a database with its not yet merged journal entries, sorted by plan index.
+
+    Safe while a writer is running: the journal is read before the main file, so an entry
+    merged and deleted meanwhile is found in the main file.
+
+    Raises
+    ------
+    DatabaseError
+        If ``path`` is missing, not HDF5, not a primopt database, of a newer schema_version
+        or corrupt.
+    """
+    path = Path(path)
+    with _open(path) as f, _corrupt_as_error(path):
+        attrs, params, plan = _header(f)
+    columns = _columns(int(attrs["n_joints"]), int(attrs["samples"]))
+    journal = []
+    for entry in sorted(_journal_entries(_journal_dir(path)).values()):
+        try:
+            journal.append(_read_entry(entry, columns))
+        except DatabaseError:
+            if entry.exists():
+                raise
+    with _open(path) as f, _corrupt_as_error(path):
+        stored = {name: _load(f["movements"][name]) for name in columns}
+    merged = set(stored["index"].tolist())
+    rows = [row for row in journal if int(row["index"]) not in merged]
+    data = {}
+    for name, (shape, _) in columns.items():
+        dtype = np.str_ if stored[name].dtype.kind == "U" else stored[name].dtype
+        data[name] = np.concatenate([stored[name], _stack(rows, name, shape, dtype)])
+    order = np.argsort(data["index"], kind="stable")
+    data = {name: column[order] for name, column in data.items()}
+    if np.unique(data["index"]).size != order.size:
+        raise DatabaseError(f"{path}: corrupt primopt database file (a movement stored twice)")
+    return Database(attrs=attrs, params=params, plan=plan, **data)
