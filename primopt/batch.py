@@ -1,0 +1,193 @@
+"""Batch database builds on Dask distributed: workers solve, one writer (this process) stores.
+
+Each movement is one Dask task; a movement that starts where another ended is submitted with
+that movement's future as an argument, so Dask itself orders the work (a chain is sequential,
+pairs run in parallel). Workers never touch the HDF5 file: results come back to the client,
+which writes each one durably as it completes. A worker that dies mid-task has its task
+rescheduled by the Dask scheduler; a movement index is written at most once.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from primopt.database import DatabaseWriter, Plan
+from primopt.errors import InputError
+from primopt.movement import Movement
+from primopt.synthesis import SynthesisConfig, solve_task
+from primopt.tasks import TaskPlan
+
+
+@dataclass
+class BuildReport:
+    """What a build did: counts and wall time."""
+
+    path: Path
+    planned: int
+    already_done: int
+    solved: int
+    failed: int
+    errors: list[str]
+    wall_s: float
+
+    @property
+    def complete(self) -> bool:
+        """Whether every planned movement is now in the file."""
+        return self.already_done + self.solved == self.planned
+
+
+def database_plan(plan: TaskPlan) -> Plan:
+    """The stored form of a task plan."""
+    return Plan(
+        sequence=plan.sequence,
+        start_index=plan.start_index,
+        target_index=plan.target_index,
+        depends_on=plan.depends_on,
+        duration=np.full(len(plan.start_index), plan.duration),
+        grid_points=plan.grid.points,
+        rest_posture=plan.rest_posture,
+    )
+
+
+def _solve_after(config: SynthesisConfig, plan: TaskPlan, i: int, start: object) -> Movement:
+    """Solve movement ``i`` of ``plan`` from ``start``: a posture (n,) rad or a Movement."""
+    q0 = start.q[-1] if isinstance(start, Movement) else np.asarray(start, dtype=float)
+    arm = config.arm()
+    return solve_task(config, plan.task(i, arm.check_posture("q0", q0)))
+
+
+@contextlib.contextmanager
+def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[object]:
+    """A Dask client: on ``scheduler`` (``tcp://host:port``) or on a new LocalCluster.
+
+    The LocalCluster has ``workers`` single-threaded worker processes (CasADi/Ipopt release
+    no GIL worth sharing, so processes, not threads).
+    """
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        with Client(scheduler, timeout="20s") as client:
+            yield client
+        return
+    if not (isinstance(workers, int) and 1 <= workers <= 256):
+        raise InputError("workers", workers, "an integer in [1, 256]")
+    with (
+        LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=40,
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        yield client
+
+
+def build_database(
+    out: str | Path,
+    plan: TaskPlan,
+    config: SynthesisConfig,
+    *,
+    client: object,
+    resume: bool = False,
+    progress: bool = True,
+) -> BuildReport:
+    """Solve every movement of ``plan`` on the Dask ``client`` and store them in ``out``.
+
+    Parameters
+    ----------
+    out
+        Database path (HDF5). Refused if it exists, unless ``resume``.
+    plan
+        The movements to build.
+    config
+        Model, muscles and solver settings (recorded in the file).
+    client
+        A ``distributed.Client``.
+    resume
+        Continue an existing database built with the same model, parameters and plan.
+    progress
+        Show a progress bar on stderr.
+
+    Returns
+    -------
+    BuildReport
+        Counts of movements solved, failed (stored, marked failed) and errored (not stored;
+        a resume retries them).
+    """
+    from distributed import as_completed
+    from tqdm import tqdm
+
+    start_time = time.perf_counter()
+    arm = config.arm()
+    out = Path(out)
+    stored_plan = database_plan(plan)
+    attrs = {
+        "source": "synthesized",
+        "model_name": arm.name,
+        "model_sha256": arm.urdf_sha256,
+    }
+    params = config.params(arm)
+    samples, n = config.settings.samples, arm.n
+    if resume:
+        writer = DatabaseWriter.resume(out, attrs=attrs, params=params, plan=stored_plan)
+    else:
+        writer = DatabaseWriter.create(
+            out, plan=stored_plan, attrs=attrs, params=params, samples=samples, n_joints=n
+        )
+    with writer:
+        done = writer.done()
+        futures: dict[int, object] = {}
+        for i in range(len(plan.start_index)):
+            if i in done:
+                continue
+            dep = int(plan.depends_on[i])
+            if dep < 0:
+                start: object = plan.rest_posture
+            elif dep in done:
+                start = writer.final_posture(dep)
+            else:
+                start = futures[dep]
+            futures[i] = client.submit(
+                _solve_after, config, plan, i, start, key=f"movement-{i}-{out.name}", pure=False
+            )
+        index_of = {f.key: i for i, f in futures.items()}
+        failed, errors = 0, []
+        bar = tqdm(
+            total=len(plan.start_index),
+            initial=len(done),
+            disable=not progress,
+            unit="mov",
+            file=sys.stderr,
+            dynamic_ncols=True,
+        )
+        with bar:
+            for future in as_completed(list(futures.values())):
+                i = index_of[future.key]
+                if future.status == "error":
+                    errors.append(f"movement {i}: {future.exception()!r}")
+                    continue
+                movement = future.result()
+                writer.write(i, movement)
+                failed += 0 if movement.converged else 1
+                bar.set_postfix(failed=failed, errors=len(errors), refresh=False)
+                bar.update(1)
+                future.release()
+    solved = len(futures) - len(errors)
+    return BuildReport(
+        path=out,
+        planned=len(plan.start_index),
+        already_done=len(done),
+        solved=solved,
+        failed=failed,
+        errors=errors,
+        wall_s=time.perf_counter() - start_time,
+    )

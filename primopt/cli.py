@@ -1,0 +1,271 @@
+"""The ``primopt`` command line: synthesize movements, build and inspect databases.
+
+Exit codes: 0 success, 1 runtime failure (a solve that did not converge, a build with
+failures), 2 usage errors (bad values, bad files). User errors print one line, no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from primopt import __version__
+from primopt.errors import InputError, PrimoptError
+
+
+def _floats(text: str) -> list[float]:
+    """Parse ``'a,b,c'`` into finite floats (argparse type)."""
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a comma-separated list of numbers"
+        ) from None
+    if not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"{text!r} has a non-finite number")
+    return values
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is not a positive integer") from None
+    return value
+
+
+def _duration(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (math.isfinite(value) and 0.05 <= value <= 60.0):
+        raise argparse.ArgumentTypeError(f"{text} s is outside [0.05, 60] s")
+    return value
+
+
+def _print_json(obj: object) -> None:
+    json.dump(obj, sys.stdout, separators=(",", ":"))
+    sys.stdout.write("\n")
+
+
+def _add_model_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--model", default="hrp2", help="bundled model name or URDF path [hrp2]")
+    p.add_argument("--tip-frame", help="hand frame of a URDF model")
+    p.add_argument("--gravity", action="store_true", help="include gravity in the dynamics")
+
+
+def _config(args: argparse.Namespace, samples: int = 100) -> object:
+    from primopt.synthesis import OCPSettings, SynthesisConfig
+
+    return SynthesisConfig(
+        model=args.model,
+        tip_frame=args.tip_frame,
+        gravity=args.gravity,
+        settings=OCPSettings(samples=samples),
+    )
+
+
+# ------------------------------------------------------------------------------- commands
+def cmd_synthesize(args: argparse.Namespace) -> int:
+    """Solve one energy-optimal movement."""
+    from primopt.movement import Task
+    from primopt.synthesis import synthesizer
+
+    config = _config(args, args.samples)
+    syn = synthesizer(config)
+    q0 = syn.arm.check_posture("--q0", args.q0)
+    movement, _ = syn.solve(Task(q0, args.target, args.duration))
+    result = {
+        "status": movement.status,
+        "converged": movement.converged,
+        "cost": movement.cost,
+        "iterations": movement.iterations,
+        "solve_s": movement.solve_s,
+        "final_error_m": movement.final_error_m,
+        "t": movement.t.tolist(),
+        "q": movement.q.tolist(),
+        "hand": movement.hand.tolist(),
+        "u": movement.u.tolist(),
+    }
+    if args.json:
+        _print_json(result)
+    else:
+        print(
+            f"{movement.status}: cost {movement.cost:.4g}, {movement.iterations} iterations, "
+            f"{movement.solve_s:.2f} s, final hand error {movement.final_error_m * 1e3:.4f} mm"
+        )
+    return 0 if movement.converged else 1
+
+
+def cmd_build_db(args: argparse.Namespace) -> int:
+    """Build a database of optimal movements on Dask."""
+    from primopt.batch import build_database, dask_client
+    from primopt.tasks import REST_POSTURE, grid, make_plan
+
+    out = Path(args.out)
+    if out.exists() and not args.resume:
+        raise InputError("OUT", str(out), "a new file name (or --resume to continue this one)")
+    resume = args.resume and out.exists()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    plan = make_plan(grid(args.grid), args.sequence, REST_POSTURE, duration=args.duration)
+    config = _config(args, args.samples)
+    with dask_client(args.workers, args.scheduler) as client:
+        report = build_database(
+            out, plan, config, client=client, resume=resume, progress=not args.quiet
+        )
+    summary = {
+        "path": str(report.path),
+        "planned": report.planned,
+        "already_done": report.already_done,
+        "solved": report.solved,
+        "failed": report.failed,
+        "errors": report.errors,
+        "complete": report.complete,
+        "wall_s": report.wall_s,
+    }
+    if args.json:
+        _print_json(summary)
+    elif not args.quiet:
+        print(
+            f"{out}: {report.already_done + report.solved}/{report.planned} movements "
+            f"({report.failed} failed, {len(report.errors)} errors) in {report.wall_s:.1f} s"
+        )
+    for error in report.errors:
+        print(f"primopt: {error}", file=sys.stderr)
+    return 0 if report.complete and report.failed == 0 else 1
+
+
+def cmd_db_info(args: argparse.Namespace) -> int:
+    """Summarize a database."""
+    from primopt.database import read_database
+    from primopt.summary import summarize
+
+    info = summarize(read_database(args.file))
+    if args.json:
+        _print_json(info)
+    else:
+        width = max(len(k) for k in info)
+        for key, value in info.items():
+            shown = f"{value:.6g}" if isinstance(value, float) else value
+            print(f"{key:<{width}}  {shown}")
+    return 0
+
+
+def cmd_db_tasks(args: argparse.Namespace) -> int:
+    """List the tasks of a database."""
+    from primopt.database import read_database
+
+    db = read_database(args.file)
+    rows = [
+        {
+            "index": int(db.index[k]),
+            "q0": db.q0[k].tolist(),
+            "target": db.target[k].tolist(),
+            "duration": float(db.duration[k]),
+            "start_index": int(db.start_index[k]),
+            "target_index": int(db.target_index[k]),
+            "status": str(db.status[k]),
+        }
+        for k in range(db.movements)
+    ]
+    if args.json:
+        _print_json(rows)
+    else:
+        for r in rows:
+            q0 = " ".join(f"{v:+.3f}" for v in r["q0"])
+            target = " ".join(f"{v:+.3f}" for v in r["target"])
+            print(f"{r['index']:5d}  q0 [{q0}]  target [{target}]  {r['status']}")
+    return 0
+
+
+# ------------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``primopt`` command."""
+    parser = argparse.ArgumentParser(
+        prog="primopt",
+        description="Human-like reaching from energy-optimal movement primitives.",
+    )
+    parser.add_argument("--version", action="version", version=f"primopt {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("synthesize", help="solve one energy-optimal reaching movement")
+    p.add_argument("--q0", type=_floats, required=True, help="start posture Q1,...,Qn (rad)")
+    p.add_argument("--target", type=_floats, required=True, help="hand target X,Y,Z (m)")
+    p.add_argument("--duration", type=_duration, default=1.0, help="movement duration (s) [1]")
+    p.add_argument("--samples", type=_positive_int, default=100, help="samples J [100]")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    _add_model_options(p)
+    p.set_defaults(func=cmd_synthesize)
+
+    p = sub.add_parser("build-db", help="build a database of optimal movements (Dask)")
+    p.add_argument("out", metavar="OUT.h5", help="database file to create")
+    p.add_argument("--grid", choices=("paper", "small"), default="paper", help="task grid")
+    p.add_argument(
+        "--sequence", choices=("pairs", "chain"), default="pairs", help="task sequencing"
+    )
+    p.add_argument("--duration", type=_duration, default=1.0, help="movement duration (s) [1]")
+    p.add_argument("--samples", type=_positive_int, default=100, help="samples J [100]")
+    p.add_argument("--workers", type=_positive_int, default=2, help="LocalCluster workers [2]")
+    p.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT)")
+    p.add_argument("--resume", action="store_true", help="continue OUT.h5 (or start it)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="machine-readable summary")
+    _add_model_options(p)
+    p.set_defaults(func=cmd_build_db)
+
+    p = sub.add_parser("db", help="inspect a database")
+    dbsub = p.add_subparsers(dest="db_command", required=True, metavar="DB_COMMAND")
+    q = dbsub.add_parser("info", help="summary of a database")
+    q.add_argument("file", metavar="FILE.h5")
+    q.add_argument("--json", action="store_true", help="machine-readable output")
+    q.set_defaults(func=cmd_db_info)
+    q = dbsub.add_parser("tasks", help="the tasks of a database")
+    q.add_argument("file", metavar="FILE.h5")
+    q.add_argument("--json", action="store_true", help="machine-readable output")
+    q.set_defaults(func=cmd_db_tasks)
+    return parser
+
+
+#: Options whose value is a comma-separated list of numbers that may start with a minus sign.
+_VECTOR_OPTIONS = ("--q0", "--target")
+_NUMBER_LIST = re.compile(r"^-[0-9.]")
+
+
+def _join_vector_values(argv: list[str]) -> list[str]:
+    """Turn ``--q0 -0.2,...`` into ``--q0=-0.2,...`` so argparse does not take it for an option."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        if argv[i] in _VECTOR_OPTIONS and i + 1 < len(argv) and _NUMBER_LIST.match(argv[i + 1]):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``primopt`` command; return its exit code."""
+    parser = build_parser()
+    args = parser.parse_args(_join_vector_values(list(sys.argv[1:] if argv is None else argv)))
+    try:
+        return int(args.func(args))
+    except PrimoptError as error:
+        print(f"primopt: error: {error}", file=sys.stderr)
+        return error.exit_code
+    except KeyboardInterrupt:
+        print("primopt: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,132 @@
+"""The primopt command line: outputs, exit codes, and no traceback or file on bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from primopt.tasks import REST_POSTURE
+
+REST = ",".join(str(v) for v in REST_POSTURE)
+
+
+def primopt(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "primopt.cli", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_version_and_help():
+    assert primopt("--version").stdout.startswith("primopt ")
+    for cmd in ([], ["synthesize"], ["build-db"], ["db", "info"]):
+        result = primopt(*cmd, "--help")
+        assert result.returncode == 0 and "usage:" in result.stdout
+
+
+def test_synthesize_json():
+    result = primopt(
+        "synthesize", "--q0", REST, "--target", "0.35,-0.15,-0.08", "--samples", "30", "--json"
+    )
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    for key in ("status", "cost", "iterations", "solve_s", "final_error_m", "q", "hand"):
+        assert key in out
+    assert out["status"] == "Solve_Succeeded"
+    assert len(out["q"]) == 30 and len(out["q"][0]) == 6
+    assert len(out["hand"]) == 30 and len(out["hand"][0]) == 3
+    assert out["final_error_m"] <= 1e-4
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--q0", "0,0,0", "--target", "0.3,0,-0.2"], "6 finite numbers"),
+        (["--q0", REST.replace("-0.9", "0.9"), "--target", "0.3,0,-0.2"], "R_ELBOW_P"),
+        (["--q0", REST, "--target", "0.3,nan,-0.2"], "non-finite"),
+        (["--q0", REST, "--target", "0.3,x,-0.2"], "not a comma-separated list"),
+        (["--q0", REST, "--target", "0.3,0"], "3 finite numbers"),
+        (["--q0", REST, "--target", "0.3,0,-0.2", "--duration", "-1"], "outside"),
+        (["--q0", REST, "--target", "0.3,0,-0.2", "--model", "nosuch"], "hrp2"),
+        (
+            [
+                "--q0",
+                REST,
+                "--target",
+                "0.3,0,-0.2",
+                "--model",
+                "missing.urdf",
+                "--tip-frame",
+                "palm",
+            ],
+            "not found",
+        ),
+    ],
+)
+def test_synthesize_usage_errors(args, needle):
+    result = primopt("synthesize", *args)
+    assert result.returncode == 2
+    assert needle in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_unreachable_target_is_a_runtime_failure():
+    result = primopt("synthesize", "--q0", REST, "--target", "2,0,0", "--samples", "20", "--json")
+    assert result.returncode == 1
+    assert json.loads(result.stdout)["status"] != "Solve_Succeeded"
+
+
+def test_build_db_bad_input_writes_nothing(tmp_path):
+    out = tmp_path / "db.h5"
+    result = primopt("build-db", str(out), "--grid", "huge")
+    assert result.returncode == 2 and "invalid choice" in result.stderr
+    result = primopt("build-db", str(out), "--workers", "0")
+    assert result.returncode == 2 and "positive integer" in result.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_db_info_and_tasks(tmp_path):
+    out = tmp_path / "db.h5"
+    build = primopt(
+        "build-db",
+        str(out),
+        "--grid",
+        "small",
+        "--sequence",
+        "chain",
+        "--samples",
+        "30",
+        "--workers",
+        "2",
+        "--quiet",
+        "--json",
+    )
+    assert build.returncode == 0, build.stderr
+    assert json.loads(build.stdout)["complete"] is True
+    info = json.loads(primopt("db", "info", str(out), "--json").stdout)
+    keys = (
+        "movements converged failed samples duration_s model model_sha256 "
+        "solve_seconds_median final_error_max_m straightness_median "
+        "peak_speed_time_median joint_limit_contact_fraction"
+    ).split()
+    assert set(keys) <= set(info)
+    assert info["movements"] == 13 and info["converged"] == 13 and info["samples"] == 30
+    assert info["final_error_max_m"] <= 1e-4
+    tasks = json.loads(primopt("db", "tasks", str(out), "--json").stdout)
+    assert len(tasks) == 13
+    assert set(tasks[0]) >= {"q0", "target", "duration", "status"}
+    # chain: each movement starts where the previous one ended
+    for prev, nxt in zip(tasks, tasks[1:], strict=False):
+        assert nxt["start_index"] == prev["target_index"]
+
+
+@pytest.mark.parametrize("content", [b"", b"not an hdf5 file"])
+def test_db_info_foreign_files(tmp_path, content):
+    bad = tmp_path / "bad.h5"
+    bad.write_bytes(content)
+    result = primopt("db", "info", str(bad))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    missing = primopt("db", "info", str(tmp_path / "missing.h5"))
+    assert missing.returncode == 2 and "missing.h5" in missing.stderr
