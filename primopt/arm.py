@@ -77,6 +77,8 @@ class ArmModel:
         self.joint_names = [str(n) for n in self.model.names[1:]]
         self.lower = np.array(self.model.lowerPositionLimit, dtype=float)
         self.upper = np.array(self.model.upperPositionLimit, dtype=float)
+        #: The CasADi SX Newton-Euler chain (refuses non-revolute joints at load time).
+        self.symbolic = SymbolicChain(self.model, self.tip_id)
 
     @classmethod
     def bundled(cls, name: str = "hrp2", *, gravity: bool = False) -> ArmModel:
@@ -107,17 +109,19 @@ class ArmModel:
     # ---------------------------------------------------------------- numeric (pinocchio)
     def check_posture(self, name: str, q: object, margin: float = 0.0) -> np.ndarray:
         """Return posture ``q`` (n,) rad as an array, or raise if not finite and within limits."""
-        arr = as_vector(name, q, self.n)
+        arr = as_vector(name, q, self.n, finite=False)
         # an optimiser's bounds are met to ~1e-8: clip such round-off, refuse anything more
         inside = (arr >= self.lower - 1e-6) & (arr <= self.upper + 1e-6)
         arr = np.where(inside, np.clip(arr, self.lower, self.upper), arr)
-        bad = (arr < self.lower + margin - 1e-12) | (arr > self.upper - margin + 1e-12)
+        bad = ~np.isfinite(arr)
+        bad |= (arr < self.lower + margin - 1e-12) | (arr > self.upper - margin + 1e-12)
         if np.any(bad):
             h = int(np.argmax(bad))
+            lo, hi = self.lower[h] + margin, self.upper[h] - margin
             raise InputError(
                 f"{name}[{h}] ({self.joint_names[h]})",
                 float(arr[h]),
-                f"a value in [{self.lower[h] + margin:.4f}, {self.upper[h] - margin:.4f}] rad",
+                f"a finite value in [{lo:.4f}, {hi:.4f}] rad",
             )
         return arr
 
@@ -130,11 +134,6 @@ class ArmModel:
         return np.array([self.hand(qj) for qj in q])
 
     # ---------------------------------------------------------------- symbolic (CasADi)
-    @cached_property
-    def symbolic(self) -> SymbolicChain:
-        """The CasADi SX Newton-Euler chain of this model."""
-        return SymbolicChain(self.model, self.tip_id)
-
     @cached_property
     def fk(self) -> ca.Function:
         """CasADi function ``fk(q) -> hand``: hand position (3,), m."""

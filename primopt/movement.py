@@ -12,15 +12,18 @@ from primopt.errors import InputError
 CONVERGED_STATUSES = frozenset({"Solve_Succeeded", "Solved_To_Acceptable_Level"})
 
 
-def as_vector(name: str, value: object, size: int) -> np.ndarray:
-    """Return ``value`` as a finite float vector of length ``size`` or raise :class:`InputError`."""
+def as_vector(name: str, value: object, size: int, *, finite: bool = True) -> np.ndarray:
+    """Return ``value`` as a float vector of length ``size`` or raise :class:`InputError`.
+
+    With ``finite`` (the default) nan and inf are refused too.
+    """
     try:
         arr = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
         raise InputError(name, value, f"{size} finite numbers") from None
     if arr.size != size:
         raise InputError(name, value, f"{size} finite numbers, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
+    if finite and not np.all(np.isfinite(arr)):
         raise InputError(name, value, f"{size} finite numbers (no nan/inf)")
     return arr
 

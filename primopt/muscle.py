@@ -36,14 +36,18 @@ class MuscleParams:
     def __post_init__(self) -> None:
         for name in ("te", "ta"):
             value = getattr(self, name)
-            if not (np.isfinite(value) and 1e-4 <= value <= 1.0):
+            ok = isinstance(value, int | float) and np.isfinite(value) and 1e-4 <= value <= 1.0
+            if not ok:
                 raise InputError(name, value, "a time constant in [1e-4, 1] s")
         if self.gains is None:
             return
-        gains = tuple(float(g) for g in self.gains)
-        if not gains or not all(np.isfinite(g) and g > 0 for g in gains):
+        try:
+            gains = np.asarray(self.gains, dtype=float)
+        except (TypeError, ValueError):
+            gains = np.zeros(0)
+        if gains.ndim != 1 or gains.size == 0 or not np.all(np.isfinite(gains) & (gains > 0)):
             raise InputError("gains", self.gains, "positive finite torque gains, one per joint")
-        object.__setattr__(self, "gains", gains)
+        object.__setattr__(self, "gains", tuple(float(g) for g in gains))
 
     def with_inertia_gains(self, mass_matrix: np.ndarray) -> MuscleParams:
         """These parameters with gains scaled on the joint inertias: G_h = sqrt(M_hh * max_k M_kk).

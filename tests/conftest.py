@@ -1,0 +1,69 @@
+"""Shared fixtures: the bundled HRP-2 URDF and a small skewed arm written for the tests."""
+
+from pathlib import Path
+
+import pytest
+
+HRP2_URDF = Path(__file__).resolve().parents[1] / "models" / "hrp2_right_arm.urdf"
+
+#: A 3-link arm unlike HRP-2 in every convention that an aligned model cannot exercise: two
+#: non-aligned revolute axes (pinocchio builds JointModelRevoluteUnaligned for them), non-zero
+#: rpy rotations on every joint origin, on every inertial frame and on the fixed tool frame,
+#: off-axis centres of mass and non-zero products of inertia.
+SKEW_URDF = """<?xml version="1.0"?>
+<robot name="skew3">
+  <link name="base"/>
+  <link name="l1">
+    <inertial>
+      <origin xyz="0.03 -0.02 0.11" rpy="0.3 -0.2 0.5"/>
+      <mass value="1.3"/>
+      <inertia ixx="0.012" iyy="0.009" izz="0.004" ixy="0.001" ixz="-0.0007" iyz="0.0005"/>
+    </inertial>
+  </link>
+  <link name="l2">
+    <inertial>
+      <origin xyz="-0.04 0.05 0.16" rpy="-0.4 0.1 0.2"/>
+      <mass value="0.9"/>
+      <inertia ixx="0.008" iyy="0.007" izz="0.002" ixy="-0.0006" ixz="0.0004" iyz="-0.0003"/>
+    </inertial>
+  </link>
+  <link name="l3">
+    <inertial>
+      <origin xyz="0.02 0.03 -0.07" rpy="0.2 0.6 -0.3"/>
+      <mass value="0.4"/>
+      <inertia ixx="0.002" iyy="0.0015" izz="0.001" ixy="0.0002" ixz="0.0001" iyz="-0.0002"/>
+    </inertial>
+  </link>
+  <link name="tool"/>
+  <joint name="j1" type="revolute">
+    <parent link="base"/><child link="l1"/>
+    <origin xyz="0.05 -0.1 0.2" rpy="0.1 0.2 -0.3"/>
+    <axis xyz="0 0.6 0.8"/>
+    <limit lower="-2.0" upper="1.5" effort="10" velocity="5"/>
+  </joint>
+  <joint name="j2" type="revolute">
+    <parent link="l1"/><child link="l2"/>
+    <origin xyz="0.02 0.04 0.3" rpy="-0.5 0.3 0.7"/>
+    <axis xyz="0.48 0.6 0.64"/>
+    <limit lower="-1.2" upper="2.2" effort="10" velocity="5"/>
+  </joint>
+  <joint name="j3" type="revolute">
+    <parent link="l2"/><child link="l3"/>
+    <origin xyz="0.1 -0.03 0.25" rpy="0.9 -0.4 0.2"/>
+    <axis xyz="1 0 0"/>
+    <limit lower="-1.0" upper="1.0" effort="10" velocity="5"/>
+  </joint>
+  <joint name="tool_fixed" type="fixed">
+    <parent link="l3"/><child link="tool"/>
+    <origin xyz="0.03 0.02 -0.15" rpy="0.4 0.1 -0.6"/>
+  </joint>
+</robot>
+"""
+
+
+@pytest.fixture(scope="session")
+def skew_urdf(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Path of :data:`SKEW_URDF` written to a temporary folder (tip frame ``tool``)."""
+    path = tmp_path_factory.mktemp("skew") / "skew3.urdf"
+    path.write_text(SKEW_URDF)
+    return path

@@ -1,0 +1,274 @@
+"""The reaching OCP: solutions checked against independent references.
+
+Two tasks of the ``small`` grid from the rest posture (movements 1 and 2 of the ``pairs`` plan:
+0.336 m up and a little to the robot's left, and 0.227 m up and to its right) are solved once
+at the paper's J = 100 samples with the default muscles. The references are a pinocchio model
+built here from the URDF (not ArmModel's), the muscle filter written out here, and scipy's
+integrator.
+"""
+
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import HRP2_URDF
+from scipy.integrate import solve_ivp
+
+from primopt.arm import ArmModel
+from primopt.errors import InputError
+from primopt.movement import CONVERGED_STATUSES, Movement, Task
+from primopt.muscle import MuscleParams
+from primopt.synthesis import OCPSettings, SynthesisConfig, Synthesizer
+from primopt.tasks import REST_POSTURE, grid, make_plan
+
+SAMPLES = 100
+MOVEMENTS = (1, 2)  # of the "pairs" plan of the small grid: rest -> point 1, rest -> point 2
+
+
+@pytest.fixture(scope="module")
+def arm() -> ArmModel:
+    return SynthesisConfig().arm()
+
+
+@pytest.fixture(scope="module")
+def muscles(arm) -> MuscleParams:
+    return SynthesisConfig().resolved_muscles(arm)
+
+
+@pytest.fixture(scope="module")
+def synth(arm, muscles) -> Synthesizer:
+    return Synthesizer(arm, muscles, OCPSettings(samples=SAMPLES))
+
+
+@pytest.fixture(scope="module")
+def ref() -> pin.Model:
+    model = pin.buildModelFromUrdf(str(HRP2_URDF))
+    model.gravity = pin.Motion.Zero()
+    return model
+
+
+def plan_task(i: int) -> Task:
+    return make_plan(grid("small"), "pairs", REST_POSTURE).task(i, REST_POSTURE)
+
+
+@pytest.fixture(scope="module", params=MOVEMENTS, ids=lambda i: f"movement{i}")
+def solved(request, synth) -> tuple[Task, Movement, np.ndarray]:
+    task = plan_task(request.param)
+    movement, w = synth.solve(task)
+    return task, movement, w
+
+
+def hand(ref: pin.Model, q: np.ndarray) -> np.ndarray:
+    data, tip = ref.createData(), ref.getFrameId("palm")
+    out = []
+    for qk in np.atleast_2d(q):
+        pin.framesForwardKinematics(ref, data, qk)
+        out.append(data.oMf[tip].translation.copy())
+    return np.array(out)
+
+
+def resimulate(ref: pin.Model, muscles: MuscleParams, m: Movement) -> np.ndarray:
+    """Open-loop replay of the commands of ``m``: states (J, 4n) at the sample times.
+
+    Forward dynamics by pin.aba, muscle filters written out here, u linear between samples
+    (what the trapezoidal transcription assumes), from the start state of ``m``.
+    """
+    n, data = ref.nq, ref.createData()
+    b = muscles.torque_matrix()
+    te, ta = muscles.te, muscles.ta
+    h = m.t[1] - m.t[0]
+
+    def rhs(t: float, x: np.ndarray) -> np.ndarray:
+        q, qd, f, fd = x[:n], x[n : 2 * n], x[2 * n : 4 * n], x[4 * n :]
+        k = min(int(t / h), len(m.t) - 2)
+        s = t / h - k
+        u = (1 - s) * m.u[k] + s * m.u[k + 1]
+        qdd = pin.aba(ref, data, q, qd, b @ f)
+        fdd = (u - f - (te + ta) * fd) / (te * ta)
+        return np.concatenate([qd, qdd, fd, fdd])
+
+    x0 = np.concatenate([m.q[0], m.qd[0], m.force[0], np.zeros(2 * n)])
+    sol = solve_ivp(rhs, (0.0, m.t[-1]), x0, t_eval=m.t, rtol=1e-8, atol=1e-10)
+    assert sol.success
+    return sol.y.T
+
+
+# ------------------------------------------------------------------------------ the solution
+
+
+def test_converged_on_target(solved, ref):
+    task, m, _ = solved
+    assert m.converged and m.status == "Solve_Succeeded"
+    assert m.final_error_m <= 1e-4
+    np.testing.assert_allclose(m.t, np.linspace(0.0, task.duration, SAMPLES))
+    assert m.q.shape == m.qd.shape == (SAMPLES, 6)
+    assert m.u.shape == m.force.shape == (SAMPLES, 12)
+    np.testing.assert_allclose(m.hand, hand(ref, m.q), atol=1e-12)
+    assert np.linalg.norm(hand(ref, m.q[-1])[0] - task.target) <= 1e-4
+    np.testing.assert_array_equal(m.q[0], task.q0)
+
+
+def test_at_rest_at_both_ends(solved, synth, muscles):
+    _, m, w = solved
+    raw = synth.layout.split(w)
+    # start: q' = 0, muscles at rest (T = T' = 0) and a zero command (docs/method.md)
+    np.testing.assert_array_equal(m.qd[0], 0.0)
+    np.testing.assert_array_equal(m.force[0], 0.0)
+    np.testing.assert_array_equal(raw["Fd"][0], 0.0)
+    np.testing.assert_array_equal(m.u[0], 0.0)
+    # end: q' = q'' = 0, T' = T'' = 0
+    assert np.abs(m.qd[-1]).max() <= 1e-9
+    assert np.abs(raw["qdd"][-1]).max() <= 1e-9
+    assert np.abs(raw["Fd"][-1]).max() <= 1e-9
+    # consequences visible in the samples alone: T'' = T' = 0 means u = T (filter at steady
+    # state), and q'' = 0 without gravity means no net torque (agonist and antagonist balance)
+    np.testing.assert_allclose(m.u[-1], m.force[-1], atol=1e-9)
+    np.testing.assert_allclose(muscles.torque_matrix() @ m.force[-1], 0.0, atol=1e-9)
+    assert m.u.min() >= -1e-9
+
+
+def test_joint_limits_hold_at_every_sample(solved, ref):
+    _, m, _ = solved
+    assert np.all(m.q >= ref.lowerPositionLimit - 1e-9)
+    assert np.all(m.q <= ref.upperPositionLimit + 1e-9)
+
+
+def test_cost_is_the_trapezoid_of_the_squared_commands(solved):
+    _, m, _ = solved
+    # refine = 1: the collocation nodes are the samples
+    cost = np.trapezoid(np.sum(m.u**2, axis=1), m.t)
+    assert m.cost == pytest.approx(cost, rel=1e-12)
+    assert m.cost > 0
+
+
+def test_inverse_dynamics_hold_at_the_samples(solved, ref, muscles):
+    _, m, _ = solved
+    data = ref.createData()
+    qdd = np.gradient(m.qd, m.t, axis=0, edge_order=2)
+    tau = np.array([pin.rnea(ref, data, *s) for s in zip(m.q, m.qd, qdd, strict=True)])
+    muscle_tau = m.force @ muscles.torque_matrix().T
+    # q'' by finite differences of the trapezoidal q' (h = 10.1 ms) is off by O(h^2 q'''') in
+    # the interior and O(h^2) one-sided at the two ends; the muscle forces change on the 30-40 ms
+    # scale of the filters, so q'' does too. Measured with J = 100: largest gap 1.1e-2 N*m for
+    # torques up to 0.78 N*m (movement 1), 6.3e-3 for 0.45 (movement 2), i.e. <= 1.5 %. A wrong
+    # sign or a missing Coriolis term would give gaps of the size of the torques themselves.
+    scale = np.abs(muscle_tau).max()
+    assert np.abs(tau - muscle_tau).max() <= 0.04 * scale
+
+
+def test_open_loop_replay_by_an_independent_integrator(solved, ref, muscles):
+    _, m, _ = solved
+    x = resimulate(ref, muscles, m)
+    q, qd, force = x[:, :6], x[:, 6:12], x[:, 12:24]
+    final_gap = np.linalg.norm(hand(ref, q[-1])[0] - m.hand[-1])
+    path_gap = np.linalg.norm(hand(ref, q) - m.hand, axis=1).max()
+    joint_gap = np.abs(q - m.q).max()
+    # Measured with J = 100 (1 s, 0.34 m and 0.23 m movements): final hand gap 0.082 mm and
+    # 0.004 mm, largest hand gap on the path 0.082 / 0.021 mm, joint gap 2.0e-3 / 1.2e-4 rad,
+    # final speed 8.4e-3 / 1.4e-3 rad/s, force gap 0.015 / 0.008 (forces up to 2.8 / 1.5).
+    # Bounds: ~5x the worst measured. For scale, re-solving with a transcription error gives:
+    # no Coriolis/centrifugal terms 46-61 mm, one gain 5 % off 5-13 mm, te 30 -> 35 ms
+    # 0.2-2.2 mm (see test_replay_detects_a_transcription_without_coriolis_terms).
+    assert final_gap < 0.5e-3
+    assert path_gap < 0.5e-3
+    assert joint_gap < 0.01
+    assert np.abs(qd[-1]).max() < 0.05
+    assert np.abs(force - m.force).max() < 0.03 * np.abs(m.force).max()
+
+
+class _NoCoriolisArm(ArmModel):
+    """A deliberately wrong arm for the transcription: tau = M(q) q'' only."""
+
+    @cached_property
+    def inverse_dynamics(self) -> ca.Function:
+        q, qd, qdd = (ca.SX.sym(s, self.n) for s in ("q", "qd", "qdd"))
+        return ca.Function("inverse_dynamics", [q, qd, qdd], [self.mass_matrix(q) @ qdd])
+
+
+def test_replay_detects_a_transcription_without_coriolis_terms(muscles, ref):
+    wrong = _NoCoriolisArm(HRP2_URDF, "palm")
+    m, _ = Synthesizer(wrong, muscles, OCPSettings(samples=30)).solve(plan_task(2))
+    assert m.converged  # the wrong problem is solved fine...
+    x = resimulate(ref, muscles, m)
+    gap = np.linalg.norm(hand(ref, x[-1, :6])[0] - m.hand[-1])
+    assert gap > 0.01  # ...but the real arm misses by centimetres (measured 49 mm)
+
+
+# ------------------------------------------------------------------------------ optimality
+
+
+def test_perturbed_warm_start_converges_to_the_same_cost(solved, synth, arm):
+    task, m, w = solved
+    parts = {k: v.copy() for k, v in synth.layout.split(w).items()}
+    bump = np.sin(np.pi * np.linspace(0.0, 1.0, synth.layout.nodes))[:, None] ** 2
+    parts["u"] = parts["u"] * (1.0 + 0.3 * bump)  # commands 30 % stronger mid-movement
+    parts["q"] = np.clip(parts["q"] + 0.03 * bump, arm.lower, arm.upper)
+    warm = synth.layout.join(parts)
+    again, _ = synth.solve(task, warm=warm)
+    assert again.converged
+    # measured: relative cost differences 5e-10 and 3e-10
+    assert again.cost == pytest.approx(m.cost, rel=1e-6)
+
+
+def test_optimal_cost_is_below_the_initial_guess(solved, synth):
+    task, m, _ = solved
+    guess = synth.layout.split(synth.initial_guess(task))
+    t = np.linspace(0.0, task.duration, synth.layout.nodes)
+    guess_cost = np.trapezoid(np.sum(guess["u"] ** 2, axis=1), t)
+    # Measured: 7.81 vs 5.24 (movement 1), 3.93 vs 2.30 (movement 2). A weak check only: the
+    # guess (minimum-jerk path, commands by inverting the filter, clipped at 0) is far from
+    # feasible (largest NLP constraint residual ~1e3, and T', u != 0 at the start).
+    assert m.cost < guess_cost
+
+
+def test_solving_again_gives_identical_results(synth):
+    task = plan_task(2)
+    first, w1 = synth.solve(task)
+    synth.solve(plan_task(1))  # a solve in between leaves no state behind
+    second, w2 = synth.solve(task)
+    np.testing.assert_array_equal(w1, w2)
+    assert first.cost == second.cost and first.iterations == second.iterations
+    for key in ("q", "qd", "u", "force", "hand"):
+        np.testing.assert_array_equal(getattr(first, key), getattr(second, key))
+
+
+# ------------------------------------------------------------------------------ bad input
+
+
+def test_start_posture_outside_the_limits(synth):
+    q0 = REST_POSTURE.copy()
+    q0[3] = 0.2  # elbow hyper-extended: its range is [-2.39, 0] rad
+    with pytest.raises(InputError, match="R_ELBOW_P"):
+        synth.solve(Task(q0=q0, target=[0.35, -0.15, -0.08]))
+
+
+def test_start_posture_of_the_wrong_length(synth):
+    with pytest.raises(InputError, match="q0"):
+        synth.solve(Task(q0=np.zeros(5), target=[0.35, -0.15, -0.08]))
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+def test_non_finite_target(bad):
+    with pytest.raises(InputError, match="target"):
+        Task(q0=REST_POSTURE, target=[0.35, bad, -0.08])
+
+
+def test_muscles_must_match_the_arm(arm):
+    with pytest.raises(InputError, match="gains"):
+        Synthesizer(arm, MuscleParams())  # unresolved gains
+    with pytest.raises(InputError, match="gains"):
+        Synthesizer(arm, MuscleParams(gains=(1.0, 1.0)))
+
+
+def test_unreachable_target_returns_a_failed_movement(arm, muscles):
+    synth = Synthesizer(arm, muscles, OCPSettings(samples=30, max_iter=200))
+    task = Task(q0=REST_POSTURE, target=[2.0, 0.0, 0.0])  # 1.4 m beyond a 0.6 m arm
+    m, w = synth.solve(task)  # no exception
+    # measured: Infeasible_Problem_Detected after 104 iterations, 2-8 s here depending on load
+    assert not m.converged and m.status not in CONVERGED_STATUSES
+    assert m.iterations <= 200
+    assert m.final_error_m > 1.0
+    assert m.solve_s < 60.0
+    assert np.all(np.isfinite(w))
