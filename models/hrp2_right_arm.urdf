@@ -18,6 +18,7 @@
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="-3.1416" upper="1.0472" effort="100" velocity="3.0"/>
+    <dynamics damping="0.05" friction="0"/>
   </joint>
 
   <link name="shoulder_roll_link">
@@ -33,6 +34,7 @@
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
     <limit lower="-1.6581" upper="0.1745" effort="100" velocity="3.0"/>
+    <dynamics damping="0.05" friction="0"/>
   </joint>
 
   <link name="upper_arm_link">
@@ -48,6 +50,7 @@
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-1.6057" upper="1.6057" effort="100" velocity="3.0"/>
+    <dynamics damping="0.05" friction="0"/>
   </joint>
 
   <link name="forearm_link">
@@ -63,6 +66,7 @@
     <origin xyz="0 0 -0.25" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="-2.3911" upper="0.0" effort="100" velocity="3.0"/>
+    <dynamics damping="0.05" friction="0"/>
   </joint>
 
   <link name="wrist_yaw_link">
@@ -78,6 +82,7 @@
     <origin xyz="0 0 -0.25" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-1.6057" upper="1.6057" effort="50" velocity="3.0"/>
+    <dynamics damping="0.02" friction="0"/>
   </joint>
 
   <link name="hand_link">
@@ -93,6 +98,7 @@
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="-1.5708" upper="1.5708" effort="50" velocity="3.0"/>
+    <dynamics damping="0.02" friction="0"/>
   </joint>
 
   <link name="palm"/>

@@ -77,6 +77,8 @@ class ArmModel:
         self.joint_names = [str(n) for n in self.model.names[1:]]
         self.lower = np.array(self.model.lowerPositionLimit, dtype=float)
         self.upper = np.array(self.model.upperPositionLimit, dtype=float)
+        #: Viscous joint damping D (URDF ``<dynamics damping>``), shape (n,), N*m*s/rad.
+        self.damping = np.array(self.model.damping, dtype=float)
         #: The CasADi SX Newton-Euler chain (refuses non-revolute joints at load time).
         self.symbolic = SymbolicChain(self.model, self.tip_id)
 
@@ -150,9 +152,13 @@ class ArmModel:
 
     @cached_property
     def inverse_dynamics(self) -> ca.Function:
-        """CasADi function ``inverse_dynamics(q, qd, qdd) -> tau`` (N*m), RNEA."""
+        """CasADi function ``inverse_dynamics(q, qd, qdd) -> tau`` (N*m).
+
+        ``tau = M(q) qdd + C(q, qd) qd + g(q) + D qd``: the RNEA torques (``pin.rnea``) plus
+        the viscous joint damping D of the URDF.
+        """
         q, qd, qdd = (ca.SX.sym(s, self.n) for s in ("q", "qd", "qdd"))
-        tau = self.symbolic.rnea(q, qd, qdd)
+        tau = self.symbolic.rnea(q, qd, qdd) + ca.DM(self.damping) * qd
         return ca.Function("inverse_dynamics", [q, qd, qdd], [tau], ["q", "qd", "qdd"], ["tau"])
 
     @cached_property

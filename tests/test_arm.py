@@ -145,7 +145,8 @@ def test_reduced_model_equals_full_model_with_locked_joints_at_zero(which, kept,
             np.array(arm.fk(q[idx])).ravel(), pin_hand(full, tip, q), atol=1e-12
         )
         tau = np.array(arm.inverse_dynamics(q[idx], qd[idx], qdd[idx])).ravel()
-        np.testing.assert_allclose(tau, pin.rnea(full, data, q, qd, qdd)[idx], atol=1e-10)
+        expected = pin.rnea(full, data, q, qd, qdd) + full.damping * qd
+        np.testing.assert_allclose(tau, expected[idx], atol=1e-10)
         mass = pin.crba(full, data, q)
         mass = np.triu(mass) + np.triu(mass, 1).T
         np.testing.assert_allclose(

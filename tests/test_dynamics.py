@@ -79,9 +79,15 @@ def test_jacobian_matches_local_world_aligned_frame_jacobian(case):
 
 
 def test_inverse_dynamics_matches_rnea(case):
+    """pin.rnea plus the URDF's viscous damping D qd (pinocchio's RNEA leaves damping out)."""
     arm, ref, data, _, q, qd, qdd = case
     expected = np.array([pin.rnea(ref, data, *s) for s in zip(q, qd, qdd, strict=True)])
-    close(evaluate(arm.inverse_dynamics, q, qd, qdd), expected)
+    close(evaluate(arm.inverse_dynamics, q, qd, qdd), expected + ref.damping * qd)
+
+
+def test_damping_is_read_from_the_urdf(case):
+    arm, ref, *_ = case
+    np.testing.assert_array_equal(arm.damping, ref.damping)
 
 
 def test_mass_matrix_matches_crba(case):
@@ -114,7 +120,7 @@ def test_gravity_flag(case):
 
 
 def test_power_balance_of_the_symbolic_dynamics(case):
-    """d/dt of the kinetic energy equals the power q'.(tau - g), a check independent of pinocchio.
+    """d/dt of the kinetic energy equals the power q'.(tau - g - D q'), independent of pinocchio.
 
     Along q(t) = q0 + v t + a t^2 / 2, by central differences of E(t) = q'^T M(q) q' / 2 with the
     symbolic mass matrix (step 1e-5 s: truncation ~1e-10, round-off ~1e-11).
@@ -131,7 +137,7 @@ def test_power_balance_of_the_symbolic_dynamics(case):
         tau = np.array(arm.inverse_dynamics(q0, v, a)).ravel()
         grav = np.array(arm.nonlinear_effects(q0, zero)).ravel()
         rate = (energy(dt, q0, v, a) - energy(-dt, q0, v, a)) / (2 * dt)
-        assert rate == pytest.approx(v @ (tau - grav), rel=1e-6, abs=1e-7)
+        assert rate == pytest.approx(v @ (tau - grav - arm.damping * v), rel=1e-6, abs=1e-7)
 
 
 def test_prismatic_joint_is_refused(tmp_path):
