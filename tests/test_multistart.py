@@ -1,0 +1,36 @@
+"""Multi-start solves keep the lowest-cost converged optimum."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from primopt.multistart import multistart_solve
+from primopt.synthesis import OCPSettings, SynthesisConfig, synthesizer
+from primopt.tasks import REST_POSTURE, grid, make_plan
+
+
+@pytest.fixture(scope="module")
+def syn():
+    return synthesizer(SynthesisConfig(settings=OCPSettings(samples=30)))
+
+
+def test_multistart_keeps_the_lowest_cost(syn):
+    task = make_plan(grid("small"), "pairs", REST_POSTURE).task(1, REST_POSTURE)
+    default = syn.solve(task)[0]
+    result = multistart_solve(syn, task, np.random.default_rng(3), starts=4)
+    assert result.costs[0] == pytest.approx(default.cost, rel=1e-12)  # the default guess first
+    assert len(result.costs) >= 2  # at least one other IK posture was reachable
+    assert result.best.converged
+    assert result.best.cost == pytest.approx(np.nanmin(result.costs), rel=1e-12)
+    assert result.best.cost <= default.cost
+    assert result.improvement >= 0.0
+    assert result.joint_rms_rad.min() == 0.0  # the best start itself
+    np.testing.assert_allclose(result.best.hand[-1], task.target, atol=1e-4)
+
+
+def test_multistart_is_reproducible(syn):
+    task = make_plan(grid("small"), "pairs", REST_POSTURE).task(2, REST_POSTURE)
+    a = multistart_solve(syn, task, np.random.default_rng(7), starts=3)
+    b = multistart_solve(syn, task, np.random.default_rng(7), starts=3)
+    np.testing.assert_array_equal(a.costs, b.costs)
