@@ -15,6 +15,7 @@ import json
 import numpy as np
 
 from primopt.database import read_database
+from primopt.errors import DatabaseError
 from primopt.multistart import multistart_solve
 from primopt.synthesis import OCPSettings, SynthesisConfig, synthesizer
 
@@ -31,6 +32,11 @@ def multistart_check(path: str, sample: int, starts: int, seed: int) -> dict[str
         rest_posture=tuple(p["rest_posture"]),
     )
     syn = synthesizer(config)
+    if syn.arm.urdf_sha256 != db.attrs["model_sha256"]:
+        raise DatabaseError(
+            f"{path} was built with model sha256 {db.attrs['model_sha256']}, "
+            f"the model file now has {syn.arm.urdf_sha256}: rebuild it first"
+        )
     rng = np.random.default_rng(seed)
     ok = np.flatnonzero(db.converged)
     picks = rng.choice(ok, size=min(sample, ok.size), replace=False)
