@@ -7,7 +7,7 @@ started for every task. Prints a table and one JSON line.
 
 The baseline is capped at 1000 iterations or 120 s per task (then counted as failed).
 
-Usage: ``python scripts/bench_synthesis.py [--tasks N]``.
+Usage: ``python scripts/bench_synthesis.py [--tasks N] [--samples J]``.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from primopt.movement import Task
-from primopt.synthesis import SynthesisConfig, Synthesizer
+from primopt.synthesis import OCPSettings, SynthesisConfig, Synthesizer
 from primopt.tasks import REST_POSTURE, grid, make_plan
 
 
@@ -65,9 +65,9 @@ def opti_baseline(syn: Synthesizer, task: Task) -> tuple[float, float, int, bool
     return time.perf_counter() - start, cost, iters, ok
 
 
-def bench(tasks: int) -> dict[str, object]:
-    """Solve ``tasks`` paper-grid tasks both ways; return the measured figures."""
-    config = SynthesisConfig()
+def bench(tasks: int, samples: int = 100) -> dict[str, object]:
+    """Solve ``tasks`` paper-grid tasks both ways at J = ``samples``; return the figures."""
+    config = SynthesisConfig(settings=OCPSettings(samples=samples))
     arm = config.arm()
     t0 = time.perf_counter()
     syn = Synthesizer(arm, config.resolved_muscles(arm), config.settings)
@@ -107,6 +107,7 @@ def bench(tasks: int) -> dict[str, object]:
     return {
         "bench": "synthesis",
         "tasks": len(rows),
+        "samples": samples,
         "build_s": build_s,
         "primopt_median_s": float(np.median(ours)),
         "primopt_max_s": float(ours.max()),
@@ -122,7 +123,9 @@ def bench(tasks: int) -> dict[str, object]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", type=int, default=8, help="number of tasks [8]")
-    result = bench(parser.parse_args().tasks)
+    parser.add_argument("--samples", type=int, default=100, help="samples J [100]")
+    args = parser.parse_args()
+    result = bench(args.tasks, args.samples)
     print(json.dumps(result))
 
 
