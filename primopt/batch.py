@@ -10,6 +10,7 @@ rescheduled by the Dask scheduler; a movement index is written at most once.
 from __future__ import annotations
 
 import contextlib
+import re
 import sys
 import time
 from collections.abc import Iterator
@@ -19,10 +20,17 @@ from pathlib import Path
 import numpy as np
 
 from primopt.database import DatabaseWriter, Plan
-from primopt.errors import InputError
+from primopt.errors import InputError, PrimoptError
 from primopt.movement import Movement
 from primopt.synthesis import SynthesisConfig, solve_task
 from primopt.tasks import TaskPlan
+
+#: A Dask scheduler address as ``--scheduler`` takes it.
+_ADDRESS = re.compile(r"^(tcp|tls)://[^\s:/]+:\d{1,5}$")
+
+
+class ClusterError(PrimoptError):
+    """The Dask cluster cannot be reached or started."""
 
 
 @dataclass
@@ -73,7 +81,13 @@ def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[obje
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
-        with Client(scheduler, timeout="20s") as client:
+        if not _ADDRESS.match(scheduler):
+            raise InputError("scheduler", scheduler, "an address tcp://HOST:PORT")
+        try:
+            client = Client(scheduler, timeout="20s")
+        except OSError as exc:
+            raise ClusterError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+        with client:
             yield client
         return
     if not (isinstance(workers, int) and 1 <= workers <= 256):
@@ -83,7 +97,7 @@ def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[obje
             n_workers=workers,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=None,
+            dashboard_address=":0",
             silence_logs=40,
         ) as cluster,
         Client(cluster) as client,

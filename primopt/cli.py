@@ -117,6 +117,7 @@ def cmd_build_db(args: argparse.Namespace) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     plan = make_plan(grid(args.grid), args.sequence, REST_POSTURE, duration=args.duration)
     config = _config(args, args.samples)
+    config.arm()  # a bad model fails here, before a cluster is started
     with dask_client(args.workers, args.scheduler) as client:
         report = build_database(
             out, plan, config, client=client, resume=resume, progress=not args.quiet

@@ -84,6 +84,11 @@ def test_build_db_bad_input_writes_nothing(tmp_path):
     assert result.returncode == 2 and "invalid choice" in result.stderr
     result = primopt("build-db", str(out), "--workers", "0")
     assert result.returncode == 2 and "positive integer" in result.stderr
+    result = primopt("build-db", str(out), "--scheduler", "notanaddress")
+    assert result.returncode == 2 and "tcp://HOST:PORT" in result.stderr
+    result = primopt("build-db", str(out), "--model", "missing.urdf", "--tip-frame", "palm")
+    assert result.returncode == 2 and "not found" in result.stderr
+    assert "Traceback" not in result.stderr
     assert list(tmp_path.iterdir()) == []
 
 
