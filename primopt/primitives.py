@@ -1,0 +1,261 @@
+"""Movement primitives by PCA over whole 6-joint trajectories (the paper's section III).
+
+A movement m is its displacement trajectory D_m = U_m - U_m(0), a 6 x J matrix flattened
+joint-major (the paper's Eq. 4) into a vector of N = 6J values, so that
+``q(t_j) = q(0) + sum_k alpha_k phi_k(t_j)``: the form the generalisation needs. PCA of the
+M x N matrix of these vectors by SVD gives the primitives phi_k (right singular vectors, each a
+6 x J trajectory), their eigenvalues lambda_k = s_k^2 / M, the coefficients alpha = <D_m, phi_k>,
+the variance accounted for VAF(K) and the reconstruction RMSE(K) = sqrt(E / (M 6 J)) (rad) of
+the paper's Eq. (3).
+
+Two variants besides the paper's uncentred one: ``centered`` (the mean displacement is kept as
+a fixed extra term and PCA runs on the deviations from it) and ``per_joint`` (PCA of each
+joint's J-sample trajectories separately, K primitives per joint, 6K coefficients).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from primopt import __version__
+from primopt.database import Database, _write_atomically, read_database
+from primopt.errors import DatabaseError, InputError
+
+SCHEMA = "primopt-primitives"
+SCHEMA_VERSION = 1
+
+
+def displacements(db: Database) -> np.ndarray:
+    """Displacement trajectories of the converged movements, shape (M, n, J), rad."""
+    q = db.q[db.converged]
+    return q - q[:, :, :1]
+
+
+@dataclass
+class Primitives:
+    """Primitives of one or several databases.
+
+    Attributes
+    ----------
+    phi
+        Primitives, shape (k_max, n, J), rad per unit coefficient; for ``per_joint``,
+        shape (k_max, n, J) with ``phi[k, h]`` the k-th primitive of joint h alone.
+    eigenvalues
+        lambda_k, shape (k_max,) (per joint: (k_max, n)), rad^2.
+    vaf
+        VAF(K) for K = 1..k_max, shape (k_max,), in [0, 1].
+    rmse_rad
+        RMSE(K) of the source movements, shape (k_max,), rad.
+    mean
+        Mean displacement, shape (n, J), rad (zeros for the uncentred form).
+    coefficients
+        alpha of every source movement, shape (M, k_max) (per joint: (M, k_max, n)).
+    centered, per_joint
+        The PCA variant.
+    samples, duration_s
+        J and the movement duration T the primitives are sampled on.
+    sources
+        One dict per source database: path, model_name, model_sha256, movements, excluded.
+    """
+
+    phi: np.ndarray
+    eigenvalues: np.ndarray
+    vaf: np.ndarray
+    rmse_rad: np.ndarray
+    mean: np.ndarray
+    coefficients: np.ndarray
+    centered: bool
+    per_joint: bool
+    samples: int
+    duration_s: float
+    sources: list[dict[str, object]]
+
+    @property
+    def k_max(self) -> int:
+        """Number of primitives kept."""
+        return int(self.phi.shape[0])
+
+    @property
+    def model_sha256(self) -> str:
+        """The model of the sources ('mixed' when they differ)."""
+        shas = {str(s["model_sha256"]) for s in self.sources}
+        return shas.pop() if len(shas) == 1 else "mixed"
+
+    def project(self, d: np.ndarray, k: int) -> np.ndarray:
+        """Coefficients of displacements ``d`` (M, n, J) on the first ``k`` primitives."""
+        self._check_k(k)
+        x = d - self.mean
+        if self.per_joint:
+            return np.einsum("mhj,khj->mkh", x, self.phi[:k])
+        return x.reshape(len(x), -1) @ self.phi[:k].reshape(k, -1).T
+
+    def reconstruct(self, alpha: np.ndarray, k: int) -> np.ndarray:
+        """Displacements (M, n, J) rad from coefficients ``alpha`` on the first ``k``."""
+        self._check_k(k)
+        if self.per_joint:
+            return self.mean + np.einsum("mkh,khj->mhj", alpha, self.phi[:k])
+        return self.mean + (alpha @ self.phi[:k].reshape(k, -1)).reshape(-1, *self.phi.shape[1:])
+
+    def rmse(self, d: np.ndarray, k: int) -> float:
+        """Reconstruction RMSE (rad) of displacements ``d`` (M, n, J) with ``k`` primitives."""
+        if d.shape[1:] != self.phi.shape[1:]:
+            raise InputError("movements", d.shape[1:], f"n x J = {self.phi.shape[1:]}")
+        err = d - self.reconstruct(self.project(d, k), k)
+        return float(np.sqrt(np.mean(err**2)))
+
+    def _check_k(self, k: int) -> None:
+        if not (isinstance(k, int | np.integer) and 1 <= k <= self.k_max):
+            raise InputError("k", k, f"a number of primitives in [1, {self.k_max}]")
+
+
+def _gather(dbs: list[Database], paths: list[str]) -> tuple[np.ndarray, list[dict[str, object]]]:
+    """Stack the converged displacements of ``dbs`` after checking they are compatible."""
+    shape, sources, blocks = None, [], []
+    for db, path in zip(dbs, paths, strict=True):
+        d = displacements(db)
+        here = (int(db.attrs["n_joints"]), int(db.attrs["samples"]))
+        if shape is None:
+            shape = here
+        elif here != shape:
+            raise DatabaseError(
+                f"{path}: {here[0]} joints x {here[1]} samples, but {paths[0]} has "
+                f"{shape[0]} x {shape[1]}: primitives need one trajectory size"
+            )
+        sources.append(
+            {
+                "path": str(path),
+                "model_name": str(db.attrs["model_name"]),
+                "model_sha256": str(db.attrs["model_sha256"]),
+                "movements": int(len(d)),
+                "excluded": int(db.movements - len(d)),
+            }
+        )
+        blocks.append(d)
+    data = np.concatenate(blocks) if blocks else np.zeros((0, 0, 0))
+    if len(data) == 0:
+        raise DatabaseError(
+            f"no converged movement in {', '.join(map(str, paths))}: nothing to extract from"
+        )
+    return data, sources
+
+
+def _pca(x: np.ndarray, k_max: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Uncentred PCA of rows ``x`` (M, N): (components (k, N), eigenvalues, vaf, squared error).
+
+    The squared error E(K) of the rows' reconstruction on the first K components, K = 1..k.
+    """
+    _, s, vt = np.linalg.svd(x, full_matrices=False)
+    rank = int(np.sum(s > s[0] * 1e-12)) if s.size and s[0] > 0 else 0
+    if k_max > rank:
+        raise InputError("k_max", k_max, f"at most the rank of the data, {rank}")
+    energy = s**2
+    total = float(np.sum(x**2))
+    error = total - np.cumsum(energy[:k_max])
+    return vt[:k_max], energy[:k_max] / len(x), np.cumsum(energy[:k_max]) / total, error
+
+
+def extract(
+    paths: list[str | Path], *, k_max: int = 30, centered: bool = False, per_joint: bool = False
+) -> Primitives:
+    """Extract primitives from the converged movements of the databases at ``paths``.
+
+    Failed movements are excluded and counted (``sources[i]["excluded"]``).
+    """
+    if not paths:
+        raise InputError("databases", paths, "at least one database file")
+    if not (isinstance(k_max, int) and k_max >= 1):
+        raise InputError("k_max", k_max, "a positive number of primitives")
+    dbs = [read_database(p) for p in paths]
+    d, sources = _gather(dbs, [str(p) for p in paths])
+    m, n, j = d.shape
+    mean = d.mean(axis=0) if centered else np.zeros((n, j))
+    x = d - mean
+    if per_joint:
+        parts = [_pca(x[:, h, :], k_max) for h in range(n)]
+        phi = np.stack([p[0] for p in parts], axis=1)  # (k, n, J)
+        eig = np.stack([p[1] for p in parts], axis=1)
+        error = np.sum([p[3] for p in parts], axis=0)
+        total = float(np.sum(x**2))
+        vaf = 1.0 - error / total
+        alpha = np.einsum("mhj,khj->mkh", x, phi)
+    else:
+        comps, eig, vaf, error = _pca(x.reshape(m, -1), k_max)
+        phi = comps.reshape(k_max, n, j)
+        alpha = x.reshape(m, -1) @ comps.T
+    rmse = np.sqrt(np.maximum(error, 0.0) / (m * n * j))
+    duration = float(np.median(np.concatenate([db.duration[db.converged] for db in dbs])))
+    return Primitives(
+        phi=phi,
+        eigenvalues=eig,
+        vaf=vaf,
+        rmse_rad=rmse,
+        mean=mean,
+        coefficients=alpha,
+        centered=centered,
+        per_joint=per_joint,
+        samples=j,
+        duration_s=duration,
+        sources=sources,
+    )
+
+
+_ARRAYS = ("phi", "eigenvalues", "vaf", "rmse_rad", "mean", "coefficients")
+
+
+def save_primitives(p: Primitives, path: str | Path) -> None:
+    """Write ``p`` to a new HDF5 file at ``path`` (refuses an existing file; atomic)."""
+    path = Path(path)
+    if path.exists():
+        raise DatabaseError(f"{path}: exists; choose another name for the primitives file")
+
+    def fill(f: h5py.File) -> None:
+        f.attrs.update(
+            schema=SCHEMA,
+            schema_version=SCHEMA_VERSION,
+            primopt_version=__version__,
+            k_max=p.k_max,
+            samples=p.samples,
+            n_joints=int(p.phi.shape[1]),
+            duration_s=p.duration_s,
+            centered=p.centered,
+            per_joint=p.per_joint,
+            model_sha256=p.model_sha256,
+            sources=json.dumps(p.sources),
+        )
+        for name in _ARRAYS:
+            f.create_dataset(name, data=getattr(p, name))
+
+    _write_atomically(path, fill)
+
+
+def load_primitives(path: str | Path) -> Primitives:
+    """Read a primitives file written by :func:`save_primitives`."""
+    path = Path(path)
+    try:
+        f = h5py.File(path, "r")
+    except FileNotFoundError:
+        raise DatabaseError(f"{path}: no such primitives file") from None
+    except OSError as error:
+        raise DatabaseError(f"{path}: not an HDF5 file or unreadable ({error})") from None
+    with f:
+        if f.attrs.get("schema") != SCHEMA:
+            raise DatabaseError(f"{path}: not a primopt primitives file")
+        if int(f.attrs.get("schema_version", 0)) > SCHEMA_VERSION:
+            raise DatabaseError(f"{path}: newer schema than primopt {__version__} reads")
+        try:
+            arrays = {name: np.array(f[name]) for name in _ARRAYS}
+            return Primitives(
+                **arrays,
+                centered=bool(f.attrs["centered"]),
+                per_joint=bool(f.attrs["per_joint"]),
+                samples=int(f.attrs["samples"]),
+                duration_s=float(f.attrs["duration_s"]),
+                sources=json.loads(f.attrs["sources"]),
+            )
+        except (KeyError, ValueError, TypeError) as error:
+            raise DatabaseError(f"{path}: corrupt primitives file ({error})") from None

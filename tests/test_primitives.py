@@ -1,0 +1,185 @@
+"""PCA primitives against numpy's own decompositions, on real HDF5 databases."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from primopt.database import DatabaseWriter, Plan
+from primopt.errors import DatabaseError, InputError
+from primopt.movement import Movement, Task
+from primopt.primitives import extract, load_primitives, save_primitives
+
+N, J = 6, 25
+
+
+def write_db(
+    path: Path, m: int, rank: int, *, samples: int = J, failed: int = 0, seed: int = 0
+) -> np.ndarray:
+    """A database of m movements whose displacements span ``rank`` fixed trajectories.
+
+    Returns the displacement trajectories (m - failed converged ones first), shape (m, n, J).
+    """
+    rng = np.random.default_rng(seed)
+    basis = rng.normal(size=(rank, N, samples))
+    basis[:, :, 0] = 0.0  # displacements start at 0
+    plan = Plan(
+        sequence="pairs",
+        start_index=np.full(m, -1),
+        target_index=np.zeros(m, int),
+        depends_on=np.full(m, -1),
+        duration=np.ones(m),
+        grid_points=np.zeros((1, 3)),
+        rest_posture=np.zeros(N),
+    )
+    attrs = {"source": "synthesized", "model_name": "toy", "model_sha256": "ab" * 32}
+    disp = np.einsum("mr,rhj->mhj", rng.normal(size=(m, rank)), basis)
+    with DatabaseWriter.create(
+        path, plan=plan, attrs=attrs, params={"toy": 1}, samples=samples, n_joints=N
+    ) as w:
+        for i in range(m):
+            q0 = rng.uniform(-1, 1, N)
+            w.write(
+                i,
+                Movement(
+                    task=Task(q0, np.zeros(3), 1.0, -1, 0),
+                    t=np.linspace(0, 1, samples),
+                    q=(q0[:, None] + disp[i]).T,
+                    qd=np.zeros((samples, N)),
+                    u=np.zeros((samples, 2 * N)),
+                    force=np.zeros((samples, 2 * N)),
+                    hand=np.zeros((samples, 3)),
+                    status="Maximum_Iterations_Exceeded" if i >= m - failed else "Solve_Succeeded",
+                    iterations=1,
+                    cost=1.0,
+                    solve_s=0.1,
+                    final_error_m=0.0,
+                ),
+            )
+    return disp
+
+
+@pytest.fixture
+def db(tmp_path):
+    path = tmp_path / "db.h5"
+    return path, write_db(path, m=40, rank=8, failed=3)
+
+
+def test_uncentred_pca_matches_numpy_eigendecomposition(db):
+    path, disp = db
+    p = extract([path], k_max=8)
+    x = disp[:37].reshape(37, -1)  # the 3 failed movements are excluded
+    lam, vec = np.linalg.eigh(x.T @ x / len(x))
+    lam, vec = lam[::-1][:8], vec[:, ::-1][:, :8]
+    np.testing.assert_allclose(p.eigenvalues, lam, rtol=1e-9)
+    overlap = np.abs(np.sum(p.phi.reshape(8, -1) * vec.T, axis=1))
+    np.testing.assert_allclose(overlap, 1.0, atol=1e-8)  # same directions, up to sign
+    np.testing.assert_allclose(p.coefficients, x @ p.phi.reshape(8, -1).T, atol=1e-12)
+    assert p.sources[0]["movements"] == 37 and p.sources[0]["excluded"] == 3
+
+
+def test_full_rank_reconstructs_exactly_and_vaf_is_monotone(db):
+    path, disp = db
+    p = extract([path], k_max=8)
+    assert np.all(np.diff(p.vaf) >= -1e-15)
+    assert p.vaf[-1] == pytest.approx(1.0, abs=1e-12)
+    assert p.rmse_rad[-1] == pytest.approx(0.0, abs=1e-9)
+    assert p.rmse(disp[:37], 8) == pytest.approx(0.0, abs=1e-9)
+    # RMSE(K) is the paper's sqrt(E / (M 6 J)) of the reconstruction on K primitives
+    for k in (1, 3, 5):
+        err = disp[:37] - p.reconstruct(p.project(disp[:37], k), k)
+        assert p.rmse_rad[k - 1] == pytest.approx(np.sqrt(np.mean(err**2)), rel=1e-9)
+        assert p.rmse(disp[:37], k) == pytest.approx(p.rmse_rad[k - 1], rel=1e-9)
+
+
+def test_k_above_rank_is_refused(db):
+    path, _ = db
+    with pytest.raises(InputError, match="rank of the data, 8"):
+        extract([path], k_max=9)
+
+
+def test_centred_pca_matches_numpy_covariance(db):
+    path, disp = db
+    p = extract([path], k_max=8, centered=True)
+    x = disp[:37].reshape(37, -1)
+    np.testing.assert_allclose(p.mean, disp[:37].mean(axis=0), atol=1e-12)
+    lam = np.linalg.eigvalsh(np.cov(x.T, bias=True))[::-1][:8]
+    np.testing.assert_allclose(p.eigenvalues, lam, rtol=1e-8)
+    # the deviations from the mean still span the 8 trajectories (37 random combinations)
+    assert p.rmse(disp[:37], 8) == pytest.approx(0.0, abs=1e-9)
+    assert p.rmse(disp[:37], 7) > 1e-3
+
+
+def test_per_joint_pca_matches_numpy_per_joint(db):
+    path, disp = db
+    p = extract([path], k_max=4, per_joint=True)
+    assert p.phi.shape == (4, N, J) and p.coefficients.shape == (37, 4, N)
+    for h in range(N):
+        xh = disp[:37, h, :]
+        s = np.linalg.svd(xh, compute_uv=False)
+        np.testing.assert_allclose(p.eigenvalues[:, h], s[:4] ** 2 / 37, rtol=1e-9)
+    assert np.all(np.diff(p.vaf) >= -1e-15)
+
+
+def test_save_load_round_trip(db, tmp_path):
+    path, _ = db
+    p = extract([path], k_max=5, centered=True)
+    out = tmp_path / "p.h5"
+    save_primitives(p, out)
+    q = load_primitives(out)
+    for name in ("phi", "eigenvalues", "vaf", "rmse_rad", "mean", "coefficients"):
+        np.testing.assert_array_equal(getattr(q, name), getattr(p, name))
+    assert (q.centered, q.per_joint, q.samples, q.sources) == (True, False, J, p.sources)
+    with pytest.raises(DatabaseError, match="exists"):
+        save_primitives(p, out)
+
+
+def test_bad_databases(tmp_path):
+    only_failed = tmp_path / "failed.h5"
+    write_db(only_failed, m=5, rank=2, failed=5)
+    with pytest.raises(DatabaseError, match="no converged movement"):
+        extract([only_failed])
+    a, b = tmp_path / "a.h5", tmp_path / "b.h5"
+    write_db(a, m=5, rank=2)
+    write_db(b, m=5, rank=2, samples=J + 1)
+    with pytest.raises(DatabaseError, match="samples"):
+        extract([a, b], k_max=2)
+    foreign = tmp_path / "foreign.h5"
+    foreign.write_bytes(b"\x89HDF not really")
+    with pytest.raises(DatabaseError):
+        extract([foreign])
+    with pytest.raises(DatabaseError, match="not a primopt primitives file"):
+        load_primitives(a)
+
+
+def cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "primopt.cli", *args], capture_output=True, text=True, timeout=120
+    )
+
+
+def test_cli_extract_info_eval(db, tmp_path):
+    path, _ = db
+    out = tmp_path / "p.h5"
+    made = cli("extract", str(path), str(out), "--k-max", "6", "--json")
+    assert made.returncode == 0, made.stderr
+    info = json.loads(cli("primitives", "info", str(out), "--json").stdout)
+    assert set(info) >= {"k_max", "samples", "vaf", "rmse_rad", "sources"}
+    assert info["k_max"] == 6 and info["samples"] == J and set(info["vaf"]) == set("123456")
+    ev = json.loads(
+        cli("primitives", "eval", str(out), str(path), "--k", "2", "6", "--json").stdout
+    )
+    assert ev["movements"] == 37
+    for k in ("2", "6"):  # a database evaluated on its own primitives: the info RMSE
+        assert ev["rmse_rad"][k] == pytest.approx(info["rmse_rad"][k], rel=1e-9)
+    again = cli("extract", str(path), str(out))
+    assert again.returncode == 2 and "new file name" in again.stderr
+    too_many = cli("primitives", "eval", str(out), str(path), "--k", "7")
+    assert too_many.returncode == 2 and "[1, 6]" in too_many.stderr
+    nothing = cli("extract", str(out))
+    assert nothing.returncode == 2
