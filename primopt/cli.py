@@ -265,6 +265,34 @@ def cmd_primitives_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    """Figures and table of the primitive analysis."""
+    from primopt.report import analyse, draw_figures, table
+
+    if args.robot is None and args.human is None:
+        raise InputError("--robot/--human", None, "at least one database")
+    analysis = analyse(args.robot, args.human, k_max=args.k_max)
+    out = Path(args.out)
+    figures = draw_figures(analysis, out)
+    markdown = table(analysis)
+    (out / "primitives_table.md").write_text(markdown)
+    if args.json:
+        _print_json(
+            {
+                "figures": [str(f) for f in figures],
+                "table": str(out / "primitives_table.md"),
+                "rmse_rad": {n: p.rmse_rad.tolist() for n, p in analysis.primitives.items()},
+                "vaf": {n: p.vaf.tolist() for n, p in analysis.primitives.items()},
+                "lopo_rmse_rad": analysis.lopo_rmse_rad,
+            }
+        )
+    else:
+        print(markdown, end="")
+        for f in figures:
+            print(f"wrote {f}")
+    return 0
+
+
 # ------------------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``primopt`` command."""
@@ -331,6 +359,14 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--k", type=_positive_int, nargs="+", help="numbers of primitives [all]")
     q.add_argument("--json", action="store_true", help="machine-readable output")
     q.set_defaults(func=cmd_primitives_eval)
+
+    p = sub.add_parser("report", help="figures (paper Figs. 2-4) and table of the primitives")
+    p.add_argument("--robot", metavar="DB.h5", help="synthesized (robot) database")
+    p.add_argument("--human", metavar="DB.h5", help="recorded (human) database")
+    p.add_argument("--out", default="docs/figures", help="output folder [docs/figures]")
+    p.add_argument("--k-max", type=_positive_int, default=30, help="primitives per database [30]")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=cmd_report)
     return parser
 
 

@@ -168,10 +168,29 @@ def extract(
     """
     if not paths:
         raise InputError("databases", paths, "at least one database file")
-    if not (isinstance(k_max, int) and k_max >= 1):
-        raise InputError("k_max", k_max, "a positive number of primitives")
     dbs = [read_database(p) for p in paths]
     d, sources = _gather(dbs, [str(p) for p in paths])
+    duration = float(np.median(np.concatenate([db.duration[db.converged] for db in dbs])))
+    return fit(
+        d, k_max=k_max, centered=centered, per_joint=per_joint, duration_s=duration, sources=sources
+    )
+
+
+def fit(
+    d: np.ndarray,
+    *,
+    k_max: int = 30,
+    centered: bool = False,
+    per_joint: bool = False,
+    duration_s: float = 1.0,
+    sources: list[dict[str, object]] | None = None,
+) -> Primitives:
+    """Primitives of displacement trajectories ``d``, shape (M, n, J), rad."""
+    if not (isinstance(k_max, int) and k_max >= 1):
+        raise InputError("k_max", k_max, "a positive number of primitives")
+    d = np.asarray(d, dtype=float)
+    if d.ndim != 3 or len(d) == 0:
+        raise InputError("displacements", d.shape, "a non-empty array of shape (M, n, J)")
     m, n, j = d.shape
     mean = d.mean(axis=0) if centered else np.zeros((n, j))
     x = d - mean
@@ -180,27 +199,24 @@ def extract(
         phi = np.stack([p[0] for p in parts], axis=1)  # (k, n, J)
         eig = np.stack([p[1] for p in parts], axis=1)
         error = np.sum([p[3] for p in parts], axis=0)
-        total = float(np.sum(x**2))
-        vaf = 1.0 - error / total
+        vaf = 1.0 - error / float(np.sum(x**2))
         alpha = np.einsum("mhj,khj->mkh", x, phi)
     else:
         comps, eig, vaf, error = _pca(x.reshape(m, -1), k_max)
         phi = comps.reshape(k_max, n, j)
         alpha = x.reshape(m, -1) @ comps.T
-    rmse = np.sqrt(np.maximum(error, 0.0) / (m * n * j))
-    duration = float(np.median(np.concatenate([db.duration[db.converged] for db in dbs])))
     return Primitives(
         phi=phi,
         eigenvalues=eig,
         vaf=vaf,
-        rmse_rad=rmse,
+        rmse_rad=np.sqrt(np.maximum(error, 0.0) / (m * n * j)),
         mean=mean,
         coefficients=alpha,
         centered=centered,
         per_joint=per_joint,
         samples=j,
-        duration_s=duration,
-        sources=sources,
+        duration_s=duration_s,
+        sources=sources or [],
     )
 
 

@@ -1,0 +1,59 @@
+"""The primitive report: figures are written and the table quotes the primitives' numbers."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+from toydb import write_db
+
+from primopt.primitives import extract
+from primopt.report import analyse, draw_figures, table
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def test_robot_report(tmp_path):
+    db = tmp_path / "robot.h5"
+    write_db(db, m=30, rank=24)
+    analysis = analyse(db, None, k_max=30)
+    p = analysis.primitives["robot"]
+    assert p.k_max == 24  # limited to the rank of the data
+    reference = extract([db], k_max=24)
+    assert p.rmse_rad[15] == pytest.approx(reference.rmse_rad[15], rel=1e-12)
+    md = table(analysis)
+    assert f"| robot | 30 | {100 * p.vaf[7]:.2f} |" in md
+    assert f"{p.rmse_rad[15]:.4f}" in md
+    for path in draw_figures(analysis, tmp_path / "fig"):
+        assert path.read_bytes().startswith(PNG) and path.stat().st_size > 10_000
+
+
+def test_report_cli(tmp_path):
+    db = tmp_path / "robot.h5"
+    write_db(db, m=20, rank=10)
+    out = tmp_path / "fig"
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "primopt.cli",
+            "report",
+            "--robot",
+            str(db),
+            "--out",
+            str(out),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stderr
+    result = json.loads(run.stdout)
+    assert len(result["figures"]) == 3 and (out / "primitives_table.md").exists()
+    assert len(result["rmse_rad"]["robot"]) == 10
+    none = subprocess.run(
+        [sys.executable, "-m", "primopt.cli", "report"], capture_output=True, text=True
+    )
+    assert none.returncode == 2 and "at least one database" in none.stderr
