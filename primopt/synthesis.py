@@ -3,9 +3,9 @@
 State per node: joint angles and velocities q, q' (rad, rad/s), muscle forces and their rates
 T, T' (2n muscles). Controls per node: non-negative neural commands u (2n) and the joint
 accelerations q'' (rad/s^2), tied to the muscles by the implicit inverse dynamics
-``M(q) q'' + C(q, q') q' (+ g(q)) = B T``. Trapezoidal collocation on N intervals, cost
-``integral of sum_j u_j^2 dt``. The NLP is built once, with the task (q0, target, duration) as
-parameters, and solved many times.
+``M(q) q'' + C(q, q') q' (+ g(q)) = B T``. Trapezoidal or Hermite-Simpson collocation on N
+intervals, cost ``integral of sum_j u_j^2 dt``. The NLP is built once, with the task (q0, target,
+duration) as parameters, and solved many times.
 """
 
 from __future__ import annotations
@@ -24,6 +24,8 @@ from primopt.movement import Movement, Task
 from primopt.muscle import MuscleParams
 from primopt.tasks import REST_POSTURE
 
+SCHEMES = ("trapezoidal", "hermite-simpson")
+
 
 @dataclass(frozen=True)
 class OCPSettings:
@@ -34,7 +36,8 @@ class OCPSettings:
     samples
         J, the number of stored samples spanning [0, T] (the paper: 100).
     refine
-        Collocation intervals per sample interval (N = refine * (J - 1)).
+        Trapezoidal collocation intervals per sample interval (N = refine * (J - 1)), when
+        ``n_intervals`` is not set.
     tol
         Ipopt's convergence tolerance.
     max_iter
@@ -42,11 +45,25 @@ class OCPSettings:
     final_tol_m
         Largest final hand error, m, that counts as reaching the target.
     limit_margin
-        Margin kept from the joint limits at every node, rad.
+        Margin kept from the joint limits at every collocation point, rad.
     ipopt
         Extra Ipopt options (name, value) pairs. The default turns MUMPS's own scaling off
         (``mumps_scaling=0``): measured 1.5-2x faster per iteration on these KKT systems
         (``scripts/bench_synthesis.py``).
+    scheme
+        The transcription: ``trapezoidal`` (the collocation points are the N + 1 nodes, the
+        samples are nodes) or ``hermite-simpson`` (separated form: the points are the nodes and
+        the N interval midpoints, each with its own variables; the states are sampled on the
+        scheme's cubic Hermite polynomials, the commands on the quadratics through their
+        node, midpoint and node values). Hermite-Simpson on 33 intervals measured 0.8x the
+        CPU time of trapezoidal on 99 (25 intervals: 0.55x), and replaying its own commands
+        misses the target by <= 0.02 mm (trapezoidal: 0.015 mm); but the J stored command
+        samples, linearly interpolated, miss it by up to 5 mm: the optimal command jumps from
+        u(0) = 0 within the first half-interval, faster than the samples can follow.
+    n_intervals
+        N; ``None`` for the scheme's default: ``refine * (J - 1)`` for ``trapezoidal``,
+        ``ceil((J - 1) / 3)`` (33 for J = 100) for ``hermite-simpson``. The trapezoidal N must
+        be a multiple of J - 1.
     """
 
     samples: int = 100
@@ -56,6 +73,8 @@ class OCPSettings:
     final_tol_m: float = 1e-4
     limit_margin: float = 0.0
     ipopt: tuple[tuple[str, object], ...] = (("mumps_scaling", 0),)
+    scheme: str = "trapezoidal"
+    n_intervals: int | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.samples, int) and 3 <= self.samples <= 10_000):
@@ -70,11 +89,31 @@ class OCPSettings:
             raise InputError("final_tol_m", self.final_tol_m, "a positive distance in m")
         if not (np.isfinite(self.limit_margin) and 0 <= self.limit_margin < 0.5):
             raise InputError("limit_margin", self.limit_margin, "a margin in [0, 0.5) rad")
+        if self.scheme not in SCHEMES:
+            raise InputError("scheme", self.scheme, f"one of {', '.join(SCHEMES)}")
+        n = self.n_intervals
+        if not (n is None or (isinstance(n, int) and 1 <= n <= 10_000)):
+            raise InputError("n_intervals", n, "None or an integer in [1, 10000]")
+        if self.scheme == "trapezoidal" and self.intervals % (self.samples - 1):
+            raise InputError(
+                "n_intervals", n, f"a multiple of samples - 1 = {self.samples - 1} (trapezoidal)"
+            )
+        if self.refine != 1 and (self.scheme != "trapezoidal" or n is not None):
+            raise InputError("refine", self.refine, "1 unless trapezoidal without n_intervals")
 
     @property
     def intervals(self) -> int:
         """N, the number of collocation intervals."""
-        return self.refine * (self.samples - 1)
+        if self.n_intervals is not None:
+            return self.n_intervals
+        if self.scheme == "trapezoidal":
+            return self.refine * (self.samples - 1)
+        return -(-(self.samples - 1) // 3)
+
+    @property
+    def points(self) -> int:
+        """Collocation points, equally spaced on [0, T]: the nodes (and midpoints)."""
+        return self.intervals * (1 if self.scheme == "trapezoidal" else 2) + 1
 
     def to_dict(self) -> dict[str, object]:
         """Plain-data form, for file attributes."""
@@ -152,7 +191,7 @@ def solve_task(config: SynthesisConfig, task: Task) -> Movement:
 
 
 class _Layout:
-    """Index bookkeeping of the decision vector: per node [q, qd, qdd, T, T', u]."""
+    """Index bookkeeping of the decision vector: per point [q, qd, qdd, T, T', u]."""
 
     def __init__(self, n: int, nodes: int) -> None:
         self.n, self.nodes = n, nodes
@@ -205,7 +244,7 @@ class Synthesizer:
             raise InputError("muscles.gains", muscles.gains, f"{arm.n} gains, one per joint")
         self.arm, self.muscles = arm, muscles
         self.settings = settings or OCPSettings()
-        self.layout = _Layout(arm.n, self.settings.intervals + 1)
+        self.layout = _Layout(arm.n, self.settings.points)
         self._build()
 
     # ---------------------------------------------------------------- build
@@ -226,11 +265,21 @@ class Synthesizer:
         def state(k: int) -> ca.SX:
             return ca.vertcat(v["q"][:, k], v["qd"][:, k], v["F"][:, k], v["Fd"][:, k])
 
+        def defects(a: int) -> list[ca.SX]:
+            """Collocation constraints of the interval that starts at point ``a``."""
+            if s.scheme == "trapezoidal":
+                return [state(a + 1) - state(a) - 0.5 * h * (rates(a) + rates(a + 1))]
+            m, c = a + 1, a + 2  # midpoint and end: the Hermite cubic and Simpson's rule
+            cubic = 0.5 * (state(a) + state(c)) + h / 8 * (rates(a) - rates(c))
+            simpson = state(c) - state(a) - h / 6 * (rates(a) + 4 * rates(m) + rates(c))
+            return [state(m) - cubic, simpson]
+
+        stride = (nodes - 1) // s.intervals
         g = []
         for k in range(nodes):
             g.append(rnea(v["q"][:, k], v["qd"][:, k], v["qdd"][:, k]) - b @ v["F"][:, k])
-            if k + 1 < nodes:
-                g.append(state(k + 1) - state(k) - 0.5 * h * (rates(k) + rates(k + 1)))
+            if k % stride == 0 and k + 1 < nodes:
+                g += defects(k)
         last = nodes - 1
         g += [
             self.arm.fk(v["q"][:, last]) - target,
@@ -240,9 +289,7 @@ class Synthesizer:
             fdd[:, last],
         ]
         g += [v["q"][:, 0] - q0]
-        weights = np.full(nodes, 1.0)
-        weights[[0, -1]] = 0.5
-        cost = h * ca.sum2(ca.sum1(v["u"] ** 2) * ca.DM(weights).T)
+        cost = h * ca.sum2(ca.sum1(v["u"] ** 2) * ca.DM(self._quadrature()).T)
         nlp = {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
         opts = {
             "ipopt.tol": s.tol,
@@ -255,6 +302,18 @@ class Synthesizer:
         self.solver = ca.nlpsol("reach_ocp", "ipopt", nlp, opts)
         self.ng = int(nlp["g"].shape[0])
         self._bounds()
+
+    def _quadrature(self) -> np.ndarray:
+        """Cost weights of the points, in units of the interval h: trapezoid or Simpson."""
+        nodes = self.layout.nodes
+        if self.settings.scheme == "trapezoidal":
+            weights = np.full(nodes, 1.0)
+            weights[[0, -1]] = 0.5
+            return weights
+        weights = np.full(nodes, 1.0 / 3.0)
+        weights[1::2] = 2.0 / 3.0
+        weights[[0, -1]] = 1.0 / 6.0
+        return weights
 
     def _bounds(self) -> None:
         lay, m = self.layout, self.settings.limit_margin
@@ -314,12 +373,41 @@ class Synthesizer:
         w = np.array(sol["x"]).ravel()
         return self._movement(task, w, stats, float(sol["f"]), elapsed), w
 
+    def _samples(self, w: np.ndarray, duration: float) -> tuple[np.ndarray, ...]:
+        """q, q', T and u of the solution ``w`` of a ``duration`` s task at the J sample times.
+
+        Trapezoidal: the samples are nodes. Hermite-Simpson: on interval k, at fraction s of
+        it, the states follow their cubic Hermite polynomials (end values and rates: the
+        polynomial the collocation constraints impose, exact at the nodes and midpoints) and u
+        the quadratic through its node, midpoint and node values, clipped at 0 (it dips below
+        between points next to an active bound u = 0: measured down to -0.16).
+        """
+        v, st = self.layout.split(w), self.settings
+        if st.scheme == "trapezoidal":
+            every = st.intervals // (st.samples - 1)
+            return tuple(v[key][::every] for key in ("q", "qd", "F", "u"))
+        k, rem = np.divmod(np.arange(st.samples) * st.intervals, st.samples - 1)
+        k[-1], rem[-1] = st.intervals - 1, st.samples - 1  # the end of the last interval
+        s, h = (rem / (st.samples - 1))[:, None], duration / st.intervals
+        a, m, c = 2 * k, 2 * k + 1, 2 * k + 2
+
+        def cubic(x: np.ndarray, rate: np.ndarray) -> np.ndarray:
+            return (
+                (2 * s**3 - 3 * s**2 + 1) * x[a]
+                + (s**3 - 2 * s**2 + s) * h * rate[a]
+                + (3 * s**2 - 2 * s**3) * x[c]
+                + (s**3 - s**2) * h * rate[c]
+            )
+
+        u = (2 * s - 1) * (s - 1) * v["u"][a] + 4 * s * (1 - s) * v["u"][m]
+        u += s * (2 * s - 1) * v["u"][c]
+        states = cubic(v["q"], v["qd"]), cubic(v["qd"], v["qdd"]), cubic(v["F"], v["Fd"])
+        return *states, np.maximum(u, 0.0)
+
     def _movement(
         self, task: Task, w: np.ndarray, stats: dict, cost: float, elapsed: float
     ) -> Movement:
-        v = self.layout.split(w)
-        every = self.settings.refine
-        q = v["q"][::every]
+        q, qd, force, u = self._samples(w, task.duration)
         hand = self.arm.hand(q)
         error = float(np.linalg.norm(hand[-1] - task.target))
         status = str(stats["return_status"])
@@ -332,9 +420,9 @@ class Synthesizer:
             task=task,
             t=np.linspace(0.0, task.duration, self.settings.samples),
             q=q,
-            qd=v["qd"][::every],
-            u=v["u"][::every],
-            force=v["F"][::every],
+            qd=qd,
+            u=u,
+            force=force,
             hand=hand,
             status=status,
             iterations=int(stats["iter_count"]),

@@ -2,9 +2,10 @@
 
 Two tasks of the ``small`` grid from the rest posture (movements 1 and 2 of the ``pairs`` plan:
 0.336 m up and a little to the robot's left, and 0.227 m up and to its right) are solved once
-at the paper's J = 100 samples with the default muscles. The references are a pinocchio model
-built here from the URDF (not ArmModel's), the muscle filter written out here, and scipy's
-integrator.
+per transcription at the paper's J = 100 samples with the default muscles: trapezoidal on 99
+intervals and Hermite-Simpson on 33. The references are a pinocchio model built here from the
+URDF (not ArmModel's), the muscle filter and the command interpolants written out here, and
+scipy's integrator and quadratures.
 """
 
 from functools import cached_property
@@ -14,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import HRP2_URDF
-from scipy.integrate import solve_ivp
+from scipy.integrate import simpson, solve_ivp
 
 from primopt.arm import ArmModel
 from primopt.errors import InputError
@@ -25,6 +26,10 @@ from primopt.tasks import REST_POSTURE, grid, make_plan
 
 SAMPLES = 100
 MOVEMENTS = (1, 2)  # of the "pairs" plan of the small grid: rest -> point 1, rest -> point 2
+SCHEMES = {
+    "trapezoidal": OCPSettings(samples=SAMPLES),
+    "hermite-simpson": OCPSettings(samples=SAMPLES, scheme="hermite-simpson"),
+}
 
 
 @pytest.fixture(scope="module")
@@ -37,9 +42,9 @@ def muscles(arm) -> MuscleParams:
     return SynthesisConfig().resolved_muscles(arm)
 
 
-@pytest.fixture(scope="module")
-def synth(arm, muscles) -> Synthesizer:
-    return Synthesizer(arm, muscles, OCPSettings(samples=SAMPLES))
+@pytest.fixture(scope="module", params=SCHEMES)
+def synth(request, arm, muscles) -> Synthesizer:
+    return Synthesizer(arm, muscles, SCHEMES[request.param])
 
 
 @pytest.fixture(scope="module")
@@ -69,23 +74,54 @@ def hand(ref: pin.Model, q: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
-def resimulate(ref: pin.Model, muscles: MuscleParams, m: Movement) -> np.ndarray:
+def points(synth: Synthesizer, task: Task) -> np.ndarray:
+    """Times of the collocation points (nodes, and midpoints for Hermite-Simpson), s."""
+    return np.linspace(0.0, task.duration, synth.layout.nodes)
+
+
+def quadrature(synth: Synthesizer, task: Task, values: np.ndarray) -> float:
+    """The scheme's integral over [0, T] of ``values`` given at the collocation points."""
+    rule = np.trapezoid if synth.settings.scheme == "trapezoidal" else simpson
+    return float(rule(values, points(synth, task)))
+
+
+def linear(t: np.ndarray, u: np.ndarray):
+    """u(t), linear between samples ``u`` at times ``t``."""
+    return lambda time: np.array([np.interp(time, t, col) for col in u.T])
+
+
+def scheme_commands(synth: Synthesizer, task: Task, w: np.ndarray):
+    """u(t) as the transcription assumes: linear between trapezoidal nodes, quadratic through
+    node, midpoint and node values on each Hermite-Simpson interval."""
+    u = synth.layout.split(w)["u"]
+    if synth.settings.scheme == "trapezoidal":
+        return linear(points(synth, task), u)
+    h = task.duration / synth.settings.intervals
+
+    def command(t: float) -> np.ndarray:
+        k = min(int(t / h), synth.settings.intervals - 1)
+        s = t / h - k
+        a, m, c = u[2 * k], u[2 * k + 1], u[2 * k + 2]
+        return a + s * (-3 * a + 4 * m - c) + s**2 * (2 * a - 4 * m + 2 * c)
+
+    return command
+
+
+def resimulate(ref: pin.Model, muscles: MuscleParams, m: Movement, command=None) -> np.ndarray:
     """Open-loop replay of the commands of ``m``: states (J, 4n) at the sample times.
 
-    Forward dynamics by pin.aba, muscle filters written out here, u linear between samples
-    (what the trapezoidal transcription assumes), from the start state of ``m``.
+    Forward dynamics by pin.aba, muscle filters written out here, u(t) by ``command``
+    (default: linear between the samples of ``m``), from the start state of ``m``.
     """
     n, data = ref.nq, ref.createData()
     b = muscles.torque_matrix()
     te, ta = muscles.te, muscles.ta
-    h = m.t[1] - m.t[0]
+    command = command or linear(m.t, m.u)
 
     def rhs(t: float, x: np.ndarray) -> np.ndarray:
         q, qd, f, fd = x[:n], x[n : 2 * n], x[2 * n : 4 * n], x[4 * n :]
-        k = min(int(t / h), len(m.t) - 2)
-        s = t / h - k
-        u = (1 - s) * m.u[k] + s * m.u[k + 1]
-        qdd = pin.aba(ref, data, q, qd, b @ f)
+        u = command(t)
+        qdd = pin.aba(ref, data, q, qd, b @ f - ref.damping * qd)  # aba has no damping
         fdd = (u - f - (te + ta) * fd) / (te * ta)
         return np.concatenate([qd, qdd, fd, fdd])
 
@@ -107,7 +143,7 @@ def test_converged_on_target(solved, ref):
     assert m.u.shape == m.force.shape == (SAMPLES, 12)
     np.testing.assert_allclose(m.hand, hand(ref, m.q), atol=1e-12)
     assert np.linalg.norm(hand(ref, m.q[-1])[0] - task.target) <= 1e-4
-    np.testing.assert_array_equal(m.q[0], task.q0)
+    np.testing.assert_allclose(m.q[0], task.q0, rtol=0, atol=1e-15)  # an equality constraint
 
 
 def test_at_rest_at_both_ends(solved, synth, muscles):
@@ -135,12 +171,38 @@ def test_joint_limits_hold_at_every_sample(solved, ref):
     assert np.all(m.q <= ref.upperPositionLimit + 1e-9)
 
 
-def test_cost_is_the_trapezoid_of_the_squared_commands(solved):
-    _, m, _ = solved
-    # refine = 1: the collocation nodes are the samples
-    cost = np.trapezoid(np.sum(m.u**2, axis=1), m.t)
+def test_cost_is_the_quadrature_of_the_squared_commands(solved, synth):
+    task, m, w = solved
+    u = synth.layout.split(w)["u"]
+    cost = quadrature(synth, task, np.sum(u**2, axis=1))
     assert m.cost == pytest.approx(cost, rel=1e-12)
     assert m.cost > 0
+    if synth.settings.scheme == "trapezoidal":  # the collocation nodes are the samples
+        assert m.cost == pytest.approx(np.trapezoid(np.sum(m.u**2, axis=1), m.t), rel=1e-12)
+
+
+def test_samples_follow_the_scheme(solved, synth):
+    task, m, w = solved
+    raw = synth.layout.split(w)
+    if synth.settings.scheme == "trapezoidal":
+        np.testing.assert_array_equal(m.u, raw["u"])
+        return
+    # N = 33 intervals for J = 100: every third sample is a node (every other point)
+    assert synth.settings.intervals == 33 and synth.layout.nodes == 67
+    for key, field in (("q", "q"), ("qd", "qd"), ("F", "force"), ("u", "u")):
+        np.testing.assert_allclose(getattr(m, field)[::3], raw[key][::2], rtol=0, atol=1e-12)
+    # between nodes: the commands are the clipped quadratics of the transcription
+    command = scheme_commands(synth, task, w)
+    expected = np.maximum([command(t) for t in m.t], 0.0)
+    np.testing.assert_allclose(m.u, expected, rtol=0, atol=1e-9)
+
+
+def test_inverse_dynamics_hold_at_every_collocation_point(solved, synth, ref, muscles):
+    _, _, w = solved
+    raw, data = synth.layout.split(w), ref.createData()
+    points_ = zip(raw["q"], raw["qd"], raw["qdd"], strict=True)
+    tau = np.array([pin.rnea(ref, data, *x) + ref.damping * x[1] for x in points_])
+    np.testing.assert_allclose(tau, raw["F"] @ muscles.torque_matrix().T, rtol=0, atol=1e-8)
 
 
 def test_inverse_dynamics_hold_at_the_samples(solved, ref, muscles):
@@ -148,34 +210,44 @@ def test_inverse_dynamics_hold_at_the_samples(solved, ref, muscles):
     data = ref.createData()
     qdd = np.gradient(m.qd, m.t, axis=0, edge_order=2)
     tau = np.array([pin.rnea(ref, data, *s) for s in zip(m.q, m.qd, qdd, strict=True)])
+    tau += ref.damping * m.qd  # the URDF's viscous damping, which pin.rnea leaves out
     muscle_tau = m.force @ muscles.torque_matrix().T
-    # q'' by finite differences of the trapezoidal q' (h = 10.1 ms) is off by O(h^2 q'''') in
-    # the interior and O(h^2) one-sided at the two ends; the muscle forces change on the 30-40 ms
+    # q'' by finite differences of the sampled q' (h = 10.1 ms) is off by O(h^2 q'''') in the
+    # interior and O(h^2) one-sided at the two ends; the muscle forces change on the 30-40 ms
     # scale of the filters, so q'' does too. Measured with J = 100: largest gap 1.1e-2 N*m for
-    # torques up to 0.78 N*m (movement 1), 6.3e-3 for 0.45 (movement 2), i.e. <= 1.5 %. A wrong
-    # sign or a missing Coriolis term would give gaps of the size of the torques themselves.
+    # torques up to 0.73 N*m (movement 1), 6.1e-3 for 0.41 (movement 2), i.e. <= 1.5 %
+    # (Hermite-Simpson: 1.3e-2 and 7.3e-3, 1.8 %). A wrong sign or a missing Coriolis term
+    # would give gaps of the size of the torques themselves.
     scale = np.abs(muscle_tau).max()
     assert np.abs(tau - muscle_tau).max() <= 0.04 * scale
 
 
-def test_open_loop_replay_by_an_independent_integrator(solved, ref, muscles):
-    _, m, _ = solved
-    x = resimulate(ref, muscles, m)
+def test_open_loop_replay_by_an_independent_integrator(solved, synth, ref, muscles):
+    task, m, w = solved
+    x = resimulate(ref, muscles, m, scheme_commands(synth, task, w))
     q, qd, force = x[:, :6], x[:, 6:12], x[:, 12:24]
     final_gap = np.linalg.norm(hand(ref, q[-1])[0] - m.hand[-1])
     path_gap = np.linalg.norm(hand(ref, q) - m.hand, axis=1).max()
     joint_gap = np.abs(q - m.q).max()
-    # Measured with J = 100 (1 s, 0.34 m and 0.23 m movements): final hand gap 0.082 mm and
-    # 0.004 mm, largest hand gap on the path 0.082 / 0.021 mm, joint gap 2.0e-3 / 1.2e-4 rad,
-    # final speed 8.4e-3 / 1.4e-3 rad/s, force gap 0.015 / 0.008 (forces up to 2.8 / 1.5).
-    # Bounds: ~5x the worst measured. For scale, re-solving with a transcription error gives:
-    # no Coriolis/centrifugal terms 46-61 mm, one gain 5 % off 5-13 mm, te 30 -> 35 ms
-    # 0.2-2.2 mm (see test_replay_detects_a_transcription_without_coriolis_terms).
-    assert final_gap < 0.5e-3
-    assert path_gap < 0.5e-3
-    assert joint_gap < 0.01
-    assert np.abs(qd[-1]).max() < 0.05
+    # Measured with J = 100 (1 s, 0.34 m and 0.23 m movements), trapezoidal / Hermite-Simpson:
+    # final hand gap 0.0095 and 0.0085 / 0.0086 and 0.0045 mm, largest hand gap on the path
+    # 0.029 and 0.017 / 0.0086 and 0.0045 mm, joint gap <= 2.2e-4 / 9.3e-5 rad, final speed
+    # <= 3.3e-3 / 2.0e-3 rad/s, force gap <= 0.5 / 0.7 % of the largest force. Bounds: ~5x the
+    # worst measured. For scale, re-solving with a transcription error gives: no
+    # Coriolis/centrifugal terms ~50 mm (test_replay_detects_a_transcription_without_coriolis_
+    # terms), one gain 5 % off 5-13 mm, te 30 -> 35 ms 0.2-2.2 mm (undamped arm).
+    assert final_gap < 0.05e-3
+    assert path_gap < 0.15e-3
+    assert joint_gap < 1e-3
+    assert np.abs(qd[-1]).max() < 0.02
     assert np.abs(force - m.force).max() < 0.03 * np.abs(m.force).max()
+    if synth.settings.scheme == "hermite-simpson":
+        # The stored samples, linearly interpolated, are another command: the optimum jumps
+        # from u(0) = 0 to ~6 within the first half-interval (15 ms), which samples 10 ms
+        # apart cannot follow. Measured: the hand misses by 2.9 and 1.5 mm (trapezoidal: the
+        # samples are the nodes, the replay above).
+        x = resimulate(ref, muscles, m)
+        assert np.linalg.norm(hand(ref, x[-1, :6])[0] - m.hand[-1]) < 10e-3
 
 
 class _NoCoriolisArm(ArmModel):
@@ -215,11 +287,11 @@ def test_perturbed_warm_start_converges_to_the_same_cost(solved, synth, arm):
 def test_optimal_cost_is_below_the_initial_guess(solved, synth):
     task, m, _ = solved
     guess = synth.layout.split(synth.initial_guess(task))
-    t = np.linspace(0.0, task.duration, synth.layout.nodes)
-    guess_cost = np.trapezoid(np.sum(guess["u"] ** 2, axis=1), t)
-    # Measured: 7.81 vs 5.24 (movement 1), 3.93 vs 2.30 (movement 2). A weak check only: the
-    # guess (minimum-jerk path, commands by inverting the filter, clipped at 0) is far from
-    # feasible (largest NLP constraint residual ~1e3, and T', u != 0 at the start).
+    guess_cost = quadrature(synth, task, np.sum(guess["u"] ** 2, axis=1))
+    # Measured: 8.01 vs 5.34 (movement 1), 4.02 vs 2.42 (movement 2), both schemes alike. A
+    # weak check only: the guess (minimum-jerk path, commands by inverting the filter, clipped
+    # at 0) is far from feasible (largest NLP constraint residual ~1e3, and T', u != 0 at the
+    # start).
     assert m.cost < guess_cost
 
 
@@ -253,6 +325,31 @@ def test_start_posture_of_the_wrong_length(synth):
 def test_non_finite_target(bad):
     with pytest.raises(InputError, match="target"):
         Task(q0=REST_POSTURE, target=[0.35, bad, -0.08])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"scheme": "simpson"}, "scheme"),
+        ({"n_intervals": 0}, "n_intervals"),
+        ({"n_intervals": 33.0, "scheme": "hermite-simpson"}, "n_intervals"),
+        ({"n_intervals": 50}, "n_intervals"),  # trapezoidal: a multiple of J - 1 = 99
+        ({"refine": 2, "scheme": "hermite-simpson"}, "refine"),
+        ({"refine": 2, "n_intervals": 198}, "refine"),
+    ],
+)
+def test_settings_refuse_a_bad_transcription(kwargs, name):
+    with pytest.raises(InputError, match=name):
+        OCPSettings(**kwargs)
+
+
+def test_settings_resolve_the_number_of_intervals():
+    assert OCPSettings().intervals == 99 and OCPSettings(refine=2).intervals == 198
+    assert OCPSettings(n_intervals=198).points == 199
+    hs = OCPSettings(scheme="hermite-simpson")
+    assert (hs.intervals, hs.points) == (33, 67)
+    assert OCPSettings(samples=30, scheme="hermite-simpson", n_intervals=25).points == 51
+    assert hs.to_dict()["scheme"] == "hermite-simpson" and hs.to_dict()["n_intervals"] is None
 
 
 def test_muscles_must_match_the_arm(arm):
