@@ -55,6 +55,9 @@ class Primitives:
         Mean displacement, shape (n, J), rad (zeros for the uncentred form).
     coefficients
         alpha of every source movement, shape (M, k_max) (per joint: (M, k_max, n)).
+    task_q0, task_target
+        Start posture (M, n) rad and hand target (M, 3) m of every source movement (what a
+        reach query looks up to warm start from the nearest known task).
     centered, per_joint
         The PCA variant.
     samples, duration_s
@@ -69,6 +72,8 @@ class Primitives:
     rmse_rad: np.ndarray
     mean: np.ndarray
     coefficients: np.ndarray
+    task_q0: np.ndarray
+    task_target: np.ndarray
     centered: bool
     per_joint: bool
     samples: int
@@ -113,8 +118,13 @@ class Primitives:
             raise InputError("k", k, f"a number of primitives in [1, {self.k_max}]")
 
 
-def _gather(dbs: list[Database], paths: list[str]) -> tuple[np.ndarray, list[dict[str, object]]]:
-    """Stack the converged displacements of ``dbs`` after checking they are compatible."""
+def _gather(
+    dbs: list[Database], paths: list[str]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, object]]]:
+    """Stack the converged displacements, start postures and targets of ``dbs``.
+
+    Checks first that the databases are compatible (same joints and samples).
+    """
     shape, sources, blocks = None, [], []
     for db, path in zip(dbs, paths, strict=True):
         d = displacements(db)
@@ -141,7 +151,9 @@ def _gather(dbs: list[Database], paths: list[str]) -> tuple[np.ndarray, list[dic
         raise DatabaseError(
             f"no converged movement in {', '.join(map(str, paths))}: nothing to extract from"
         )
-    return data, sources
+    q0 = np.concatenate([db.q0[db.converged] for db in dbs])
+    target = np.concatenate([db.target[db.converged] for db in dbs])
+    return data, q0, target, sources
 
 
 def _pca(x: np.ndarray, k_max: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -169,11 +181,13 @@ def extract(
     if not paths:
         raise InputError("databases", paths, "at least one database file")
     dbs = [read_database(p) for p in paths]
-    d, sources = _gather(dbs, [str(p) for p in paths])
+    d, q0, target, sources = _gather(dbs, [str(p) for p in paths])
     duration = float(np.median(np.concatenate([db.duration[db.converged] for db in dbs])))
-    return fit(
+    p = fit(
         d, k_max=k_max, centered=centered, per_joint=per_joint, duration_s=duration, sources=sources
     )
+    p.task_q0, p.task_target = q0, target
+    return p
 
 
 def fit(
@@ -212,6 +226,8 @@ def fit(
         rmse_rad=np.sqrt(np.maximum(error, 0.0) / (m * n * j)),
         mean=mean,
         coefficients=alpha,
+        task_q0=np.full((m, n), np.nan),
+        task_target=np.full((m, 3), np.nan),
         centered=centered,
         per_joint=per_joint,
         samples=j,
@@ -220,7 +236,16 @@ def fit(
     )
 
 
-_ARRAYS = ("phi", "eigenvalues", "vaf", "rmse_rad", "mean", "coefficients")
+_ARRAYS = (
+    "phi",
+    "eigenvalues",
+    "vaf",
+    "rmse_rad",
+    "mean",
+    "coefficients",
+    "task_q0",
+    "task_target",
+)
 
 
 def save_primitives(p: Primitives, path: str | Path) -> None:

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from toydb import J, N, write_db
 
+from primopt.database import read_database
 from primopt.errors import DatabaseError, InputError
 from primopt.primitives import extract, load_primitives, save_primitives
 
@@ -31,6 +32,9 @@ def test_uncentred_pca_matches_numpy_eigendecomposition(db):
     np.testing.assert_allclose(overlap, 1.0, atol=1e-8)  # same directions, up to sign
     np.testing.assert_allclose(p.coefficients, x @ p.phi.reshape(8, -1).T, atol=1e-12)
     assert p.sources[0]["movements"] == 37 and p.sources[0]["excluded"] == 3
+    stored = read_database(path)
+    np.testing.assert_array_equal(p.task_q0, stored.q0[stored.converged])
+    np.testing.assert_array_equal(p.task_target, stored.target[stored.converged])
 
 
 def test_full_rank_reconstructs_exactly_and_vaf_is_monotone(db):
@@ -82,7 +86,16 @@ def test_save_load_round_trip(db, tmp_path):
     out = tmp_path / "p.h5"
     save_primitives(p, out)
     q = load_primitives(out)
-    for name in ("phi", "eigenvalues", "vaf", "rmse_rad", "mean", "coefficients"):
+    for name in (
+        "phi",
+        "eigenvalues",
+        "vaf",
+        "rmse_rad",
+        "mean",
+        "coefficients",
+        "task_q0",
+        "task_target",
+    ):
         np.testing.assert_array_equal(getattr(q, name), getattr(p, name))
     assert (q.centered, q.per_joint, q.samples, q.sources) == (True, False, J, p.sources)
     with pytest.raises(DatabaseError, match="exists"):
