@@ -33,7 +33,7 @@ import shutil
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from datetime import UTC, datetime
 from functools import partial
 from pathlib import Path
@@ -59,6 +59,11 @@ _RESERVED_ATTRS = frozenset(
 _STR = h5py.string_dtype("utf-8")
 _ENTRY = re.compile(r"(\d+)\.h5")
 _Columns = dict[str, tuple[tuple[int, ...], Any]]
+#: Status of a recorded (measured) movement; such a row is stored as usable (converged).
+RECORDED_STATUS = "recorded"
+#: Kinds of the optional per-movement label columns: str (UTF-8) or float (float64).
+LABEL_KINDS = {"str": _STR, "float": np.float64}
+_LABEL_PREFIX = "labels/"
 
 _Scalar = str | bool | int | float
 
@@ -147,10 +152,27 @@ class Plan:
 _PLAN_ARRAYS = tuple(f.name for f in fields(Plan) if f.name != "sequence")
 
 
-def _columns(n_joints: int, samples: int) -> _Columns:
-    """Columns of the ``movements`` group: name -> (shape of one movement's row, dtype)."""
+def _label_kinds(name: str, labels: Mapping[str, str] | None) -> dict[str, str]:
+    """Check label columns ``{key: "str" | "float"}``; keys are plain names (no ``/``)."""
+    checked: dict[str, str] = {}
+    for key, kind in (labels or {}).items():
+        if not (isinstance(key, str) and re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", key)):
+            raise InputError(f"{name} key", key, "an identifier (letters, digits, _)")
+        if kind not in LABEL_KINDS:
+            raise InputError(f"{name}[{key!r}]", kind, f"one of {', '.join(LABEL_KINDS)}")
+        checked[key] = kind
+    return checked
+
+
+def _columns(n_joints: int, samples: int, labels: Mapping[str, str] | None = None) -> _Columns:
+    """Columns of the ``movements`` group: name -> (shape of one movement's row, dtype).
+
+    Label columns (``{key: "str" | "float"}``) are named ``labels/<key>``.
+    """
     n, j, f, i = n_joints, samples, np.float64, np.int64
-    return {
+    kinds = (labels or {}).items()
+    extra = {f"{_LABEL_PREFIX}{key}": ((), LABEL_KINDS[kind]) for key, kind in kinds}
+    return extra | {
         "index": ((), i),
         "q": ((n, j), f),
         "qd": ((n, j), f),
@@ -169,6 +191,17 @@ def _columns(n_joints: int, samples: int) -> _Columns:
         "cost": ((), f),
         "solve_s": ((), f),
         "final_error_m": ((), f),
+    }
+
+
+def _stored_labels(f: h5py.File) -> dict[str, str]:
+    """Label columns ``{key: kind}`` of an open database (empty if it has none)."""
+    group = f["movements"].get("labels")
+    if group is None:
+        return {}
+    return {
+        key: "str" if h5py.check_string_dtype(group[key].dtype) is not None else "float"
+        for key in group
     }
 
 
@@ -208,6 +241,9 @@ class Database:
         Whether each movement converged, shape (m,), bool (the mask of usable records).
     iterations, cost, solve_s, final_error_m
         Solver iterations, cost, wall-clock solve time (s) and final hand error (m), (m,).
+    labels
+        Optional per-movement label columns by key, shape (m,) each, str or float (e.g. the
+        participant and trial of a recorded movement); empty when the database has none.
     """
 
     attrs: dict[str, Any]
@@ -231,6 +267,7 @@ class Database:
     cost: np.ndarray
     solve_s: np.ndarray
     final_error_m: np.ndarray
+    labels: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def movements(self) -> int:
@@ -267,6 +304,11 @@ class Database:
 def _is_int(value: object) -> bool:
     """Whether ``value`` is an integer (Python or numpy, not bool)."""
     return isinstance(value, int | np.integer) and not isinstance(value, bool)
+
+
+def _is_number(value: object) -> bool:
+    """Whether ``value`` is a real number (int or float, not bool; nan allowed)."""
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def _py(value: Any) -> Any:
@@ -506,6 +548,8 @@ class DatabaseWriter:
         J and n of the stored movements.
     checkpoint_every, checkpoint_s
         Merge the journal into ``path`` after this many writes or this many seconds.
+    labels
+        Label columns ``{key: "str" | "float"}`` every :meth:`write` must fill.
     """
 
     def __init__(
@@ -517,6 +561,7 @@ class DatabaseWriter:
         n_joints: int,
         checkpoint_every: int,
         checkpoint_s: float,
+        labels: Mapping[str, str] | None = None,
     ) -> None:
         if not (_is_int(checkpoint_every) and checkpoint_every >= 1 and checkpoint_s >= 0.0):
             raise InputError(
@@ -529,7 +574,8 @@ class DatabaseWriter:
         self.samples = samples
         self.n_joints = n_joints
         self._journal = _journal_dir(path)
-        self._columns = _columns(n_joints, samples)
+        self.labels = dict(labels or {})
+        self._columns = _columns(n_joints, samples, self.labels)
         self._every = checkpoint_every
         self._seconds = checkpoint_s
         self._lock: int | None = _lock(self._journal)
@@ -550,6 +596,7 @@ class DatabaseWriter:
         n_joints: int,
         checkpoint_every: int = 50,
         checkpoint_s: float = 30.0,
+        labels: Mapping[str, str] | None = None,
     ) -> DatabaseWriter:
         """Create a new database holding ``plan`` and no movement yet; refuse existing files.
 
@@ -568,9 +615,13 @@ class DatabaseWriter:
             J samples per movement and n joints (``n_joints == plan.rest_posture.size``).
         checkpoint_every, checkpoint_s
             Merge the journal into the file after this many writes or seconds.
+        labels
+            Optional per-movement label columns ``{key: "str" | "float"}``, stored as
+            ``movements/labels/<key>``; every :meth:`write` then gives one value per key.
         """
         path = Path(path)
         caller, tree = _caller_attrs(attrs), _params_tree(params)
+        kinds = _label_kinds("labels", labels)
         if not (_is_int(samples) and samples >= 2):
             raise InputError("samples", samples, "an integer >= 2")
         if not (_is_int(n_joints) and n_joints == plan.rest_posture.size):
@@ -585,6 +636,7 @@ class DatabaseWriter:
             n_joints=int(n_joints),
             checkpoint_every=checkpoint_every,
             checkpoint_s=checkpoint_s,
+            labels=kinds,
         )
         try:
             if path.exists():
@@ -636,6 +688,7 @@ class DatabaseWriter:
         caller, tree = _caller_attrs(attrs), _params_tree(params)
         with _open(path) as f, _corrupt_as_error(path):
             stored_attrs, stored_params, stored_plan = _header(f)
+            stored_labels = _stored_labels(f)
         given: dict[str, Any] = {key: caller[key] for key in IDENTITY_ATTRS}
         given |= {k: v for k, v in (("samples", samples), ("n_joints", n_joints)) if v is not None}
         lines = [
@@ -661,6 +714,7 @@ class DatabaseWriter:
             n_joints=int(stored_attrs["n_joints"]),
             checkpoint_every=checkpoint_every,
             checkpoint_s=checkpoint_s,
+            labels=stored_labels,
         )
         try:
             writer._remove_tmp_files()
@@ -693,13 +747,18 @@ class DatabaseWriter:
             raise DatabaseError(f"{self.path}: movement {i} is not stored")
         return self._final[i].copy()
 
-    def write(self, i: int, movement: Movement) -> None:
+    def write(
+        self, i: int, movement: Movement, labels: Mapping[str, str | float] | None = None
+    ) -> None:
         """Store finished movement ``i`` of the plan, converged or failed.
 
         The movement is durable when this returns (a committed journal entry); it may also
-        run a checkpoint. Raises :class:`DatabaseError` if movement ``i`` is already
-        stored, :class:`InputError` if ``i`` is not a plan index, the arrays do not have
-        the database's shapes or the task does not match the plan's movement ``i``.
+        run a checkpoint. ``labels`` gives one value per label column of the database
+        (exactly its keys; str or float as declared at creation). A movement whose status
+        is :data:`RECORDED_STATUS` is stored as converged. Raises :class:`DatabaseError` if
+        movement ``i`` is already stored, :class:`InputError` if ``i`` is not a plan index,
+        the arrays do not have the database's shapes, the task does not match the plan's
+        movement ``i`` or the labels do not match the label columns.
         """
         if self._lock is None:
             raise DatabaseError(f"{self.path}: the writer is closed")
@@ -707,7 +766,7 @@ class DatabaseWriter:
             raise InputError("i", i, f"a plan index in [0, {len(self.plan)})")
         if i in self._final:
             raise DatabaseError(f"{self.path}: movement {i} is already stored (no duplicates)")
-        row = self._row(i, movement)
+        row = self._row(i, movement) | self._label_row(labels or {})
         i = int(i)
         _write_atomically(self._journal / f"{i:08d}.h5", partial(_write_row, row, self._columns))
         self._final[i] = row["q"][:, -1].copy()
@@ -769,6 +828,19 @@ class DatabaseWriter:
         for leftover in self._journal.glob("*.tmp"):
             leftover.unlink()
 
+    def _label_row(self, labels: Mapping[str, str | float]) -> dict[str, Any]:
+        """The label columns of one row, checked against the database's label columns."""
+        if set(labels) != set(self.labels):
+            raise InputError("labels", sorted(labels), f"the keys {sorted(self.labels)}")
+        row: dict[str, Any] = {}
+        for key, kind in self.labels.items():
+            value = _py(labels[key])
+            valid = isinstance(value, str) if kind == "str" else _is_number(value)
+            if not valid:
+                raise InputError(f"labels[{key!r}]", value, f"a {kind}")
+            row[f"{_LABEL_PREFIX}{key}"] = value if kind == "str" else float(value)
+        return row
+
     def _row(self, i: int, movement: Movement) -> dict[str, Any]:
         """Movement ``i`` as one row of the ``movements`` group, checked against the plan."""
         n, j, task = self.n_joints, self.samples, movement.task
@@ -792,7 +864,7 @@ class DatabaseWriter:
             "start_index": task.start_index,
             "target_index": task.target_index,
             "status": str(movement.status),
-            "converged": movement.converged,
+            "converged": movement.converged or movement.status == RECORDED_STATUS,
             "iterations": int(movement.iterations),
             "cost": float(movement.cost),
             "solve_s": float(movement.solve_s),
@@ -815,7 +887,8 @@ def read_database(path: str | os.PathLike[str]) -> Database:
     path = Path(path)
     with _open(path) as f, _corrupt_as_error(path):
         attrs, params, plan = _header(f)
-    columns = _columns(int(attrs["n_joints"]), int(attrs["samples"]))
+        labels = _stored_labels(f)
+    columns = _columns(int(attrs["n_joints"]), int(attrs["samples"]), labels)
     journal = []
     for entry in sorted(_journal_entries(_journal_dir(path)).values()):
         try:
@@ -835,4 +908,5 @@ def read_database(path: str | os.PathLike[str]) -> Database:
     data = {name: column[order] for name, column in data.items()}
     if np.unique(data["index"]).size != order.size:
         raise DatabaseError(f"{path}: corrupt primopt database file (a movement stored twice)")
-    return Database(attrs=attrs, params=params, plan=plan, **data)
+    label_data = {key: data.pop(f"{_LABEL_PREFIX}{key}") for key in labels}
+    return Database(attrs=attrs, params=params, plan=plan, labels=label_data, **data)

@@ -508,3 +508,81 @@ def test_sigkill_at_random_moments_loses_nothing_written(tmp_path: Path) -> None
         assert_same_movement(db.movement(k), expected_movement(plan, k))
     assert list((tmp_path / "db.h5.journal").iterdir()) == []
     assert not (tmp_path / "db.h5.tmp").exists()
+
+
+LABELS = {"participant": "str", "true_duration_s": "float"}
+
+
+def test_label_columns_round_trip_through_journal_and_checkpoint(tmp_path):
+    plan, path = make_plan(), tmp_path / "db.h5"
+    with DatabaseWriter.create(
+        path,
+        plan=plan,
+        attrs=ATTRS,
+        params=PARAMS,
+        samples=SAMPLES,
+        n_joints=3,
+        labels=LABELS,
+        checkpoint_every=2,
+    ) as writer:
+        for i in (2, 0, 1):
+            writer.write(
+                i,
+                fake_movement(plan, i),
+                labels={"participant": f"P{i}", "true_duration_s": 0.5 + i},
+            )
+        journal_read = read_database(path)  # entry 1 is still in the journal
+    assert journal_read.labels["participant"].tolist() == ["P0", "P1", "P2"]
+    with DatabaseWriter.resume(path, attrs=ATTRS, params=PARAMS, plan=plan) as writer:
+        writer.write(
+            3, fake_movement(plan, 3), labels={"participant": "P3", "true_duration_s": 9.0}
+        )
+    db = read_database(path)
+    assert db.labels["participant"].tolist() == ["P0", "P1", "P2", "P3"]
+    np.testing.assert_array_equal(db.labels["true_duration_s"], [0.5, 1.5, 2.5, 9.0])
+    with h5py.File(path) as f:
+        assert f["movements/labels/participant"].shape == (4,)
+
+
+def test_labels_are_absent_for_synthesized_databases_and_checked_on_write(tmp_path):
+    plan, path = make_plan(), tmp_path / "db.h5"
+    with DatabaseWriter.create(
+        path, plan=plan, attrs=ATTRS, params=PARAMS, samples=SAMPLES, n_joints=3
+    ) as writer:
+        writer.write(0, fake_movement(plan, 0))
+    assert read_database(path).labels == {}
+    with pytest.raises(InputError, match="labels"):
+        DatabaseWriter.create(
+            tmp_path / "bad.h5",
+            plan=plan,
+            attrs=ATTRS,
+            params=PARAMS,
+            samples=SAMPLES,
+            n_joints=3,
+            labels={"a/b": "str"},
+        )
+    with DatabaseWriter.create(
+        tmp_path / "l.h5",
+        plan=plan,
+        attrs=ATTRS,
+        params=PARAMS,
+        samples=SAMPLES,
+        n_joints=3,
+        labels=LABELS,
+    ) as writer:
+        with pytest.raises(InputError, match="keys"):
+            writer.write(0, fake_movement(plan, 0), labels={"participant": "P0"})
+        with pytest.raises(InputError, match="float"):
+            writer.write(
+                0, fake_movement(plan, 0), labels={"participant": "P0", "true_duration_s": "x"}
+            )
+
+
+def test_recorded_status_is_stored_as_converged(tmp_path):
+    plan, path = make_plan(), tmp_path / "db.h5"
+    with DatabaseWriter.create(
+        path, plan=plan, attrs=ATTRS, params=PARAMS, samples=SAMPLES, n_joints=3
+    ) as writer:
+        writer.write(0, fake_movement(plan, 0, status="recorded"))
+    db = read_database(path)
+    assert db.status[0] == "recorded" and bool(db.converged[0])

@@ -1,0 +1,322 @@
+"""Per-participant human arm models: a 6-joint URDF from measured and de Leva (1996) segments.
+
+The chain follows the angle definitions of the UE-ADL joint-angle files (``docs/mocap.md``):
+at q = 0 the arm is straight and points forward (the static calibration pose, where every
+angle of the files is about zero), and the joints are, in order,
+
+====  =============================  ====================  ===============================
+ #    joint                          axis (joint frame)    positive rotation
+====  =============================  ====================  ===============================
+ 0    shoulder_horizontal_adduction  +z (up)               arm toward the midline (+y)
+ 1    shoulder_flexion               -y                    arm up
+ 2    shoulder_internal_rotation     +x (along the arm)    about the upper arm
+ 3    elbow_flexion                  -y, at the elbow      forearm up
+ 4    forearm_pronation              +x (along the arm)    about the forearm
+ 5    wrist_flexion                  +z, at the wrist      hand toward the midline
+====  =============================  ====================  ===============================
+
+These axes and signs were selected by forward kinematics against the measured fingertip
+(the smallest error among the 3 shoulder orders x 2^6 sign/axis choices tried, see
+``docs/mocap.md``); they are a right arm's, and left arms are mirrored onto it.
+
+The base frame is the measurement's arm frame (origin at the shoulder-marker centre, x
+forward, y left, z up, :func:`primopt.mocap.arm_frame`). The true shoulder joint centre and
+the reference orientation of the angles are not measured: a fixed ``shoulder_calibration``
+joint places the chain in the base frame with a rigid :class:`BasePlacement` fitted per
+participant and side by least squares (:func:`fit_base_placement`).
+
+Segment lengths: upper arm and forearm as measured (``subjects.csv``); hand (wrist joint
+centre to the tip of the middle finger) and every mass, centre of mass and radius of
+gyration from de Leva P. (1996) "Adjustments to Zatsiorsky-Seluyanov's segment inertia
+parameters", J Biomech 29(9):1223-1230, Table 4 (:data:`DE_LEVA`).
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from primopt.errors import DatabaseError, InputError
+
+#: Arm sides and their subjects.csv column prefixes.
+SIDES = ("right", "left")
+
+#: de Leva 1996, Table 4, by sex: reference stature (mm), hand length WJC-DAC3 (mm), and per
+#: segment (mass % of body mass, centre of mass % of length from the proximal joint, radii
+#: of gyration % of length: sagittal, transverse, longitudinal).
+DE_LEVA = {
+    "M": {
+        "stature_mm": 1741.0,
+        "hand_mm": 187.9,
+        "upper_arm": (2.71, 57.72, (28.5, 26.9, 15.8)),
+        "forearm": (1.62, 45.74, (27.6, 26.5, 12.1)),
+        "hand": (0.61, 36.24, (28.8, 23.5, 18.4)),
+    },
+    "F": {
+        "stature_mm": 1735.0,
+        "hand_mm": 170.1,
+        "upper_arm": (2.55, 57.54, (27.8, 26.0, 14.8)),
+        "forearm": (1.38, 45.59, (26.1, 25.7, 9.4)),
+        "hand": (0.56, 34.27, (24.4, 20.8, 15.4)),
+    },
+}
+
+#: The six joints, in chain order: (name, axis in its joint frame).
+JOINTS = (
+    ("shoulder_horizontal_adduction", (0.0, 0.0, 1.0)),
+    ("shoulder_flexion", (0.0, -1.0, 0.0)),
+    ("shoulder_internal_rotation", (1.0, 0.0, 0.0)),
+    ("elbow_flexion", (0.0, -1.0, 0.0)),
+    ("forearm_pronation", (1.0, 0.0, 0.0)),
+    ("wrist_flexion", (0.0, 0.0, 1.0)),
+)
+#: Name of the tip frame (the fingertip).
+TIP_FRAME = "fingertip"
+
+
+@dataclass(frozen=True)
+class Subject:
+    """One participant's row of ``subjects.csv``.
+
+    Parameters
+    ----------
+    participant
+        Participant code, e.g. ``"ADL001"``.
+    sex
+        ``"M"`` or ``"F"``.
+    height_m, mass_kg
+        Stature (m) and body mass (kg).
+    upper_arm_m, forearm_m
+        Measured segment lengths by side (``{"right": ..., "left": ...}``), m.
+    """
+
+    participant: str
+    sex: str
+    height_m: float
+    mass_kg: float
+    upper_arm_m: dict[str, float]
+    forearm_m: dict[str, float]
+
+    def __post_init__(self) -> None:
+        if self.sex not in DE_LEVA:
+            raise InputError("sex", self.sex, f"one of {', '.join(DE_LEVA)}")
+        if not (0.5 < self.height_m < 2.5 and 10.0 < self.mass_kg < 300.0):
+            raise InputError(
+                "height_m/mass_kg", (self.height_m, self.mass_kg), "a human stature and mass"
+            )
+        for name in ("upper_arm_m", "forearm_m"):
+            lengths = getattr(self, name)
+            if set(lengths) != set(SIDES) or not all(0.1 < v < 0.6 for v in lengths.values()):
+                raise InputError(name, lengths, "lengths in (0.1, 0.6) m for right and left")
+
+
+def read_subjects(dataset_dir: str | Path) -> dict[str, Subject]:
+    """Read ``subjects.csv`` of a UE-ADL folder: participant code -> :class:`Subject`.
+
+    Raises
+    ------
+    DatabaseError
+        If the folder or its ``subjects.csv`` is missing or a row is malformed.
+    """
+    path = Path(dataset_dir) / "subjects.csv"
+    if not path.is_file():
+        raise DatabaseError(f"{dataset_dir}: not a UE-ADL dataset folder (no subjects.csv)")
+    subjects = {}
+    with path.open(newline="", encoding="utf-8-sig") as f:
+        for row in csv.DictReader(f):
+            try:
+                subject = Subject(
+                    participant=row["participant"],
+                    sex=row["sex"],
+                    height_m=float(row["height_m"]),
+                    mass_kg=float(row["mass_kg"]),
+                    upper_arm_m={s: float(row[f"{s}_upper_arm_mm"]) / 1000.0 for s in SIDES},
+                    forearm_m={s: float(row[f"{s}_forearm_mm"]) / 1000.0 for s in SIDES},
+                )
+            except (KeyError, TypeError, ValueError) as error:
+                raise DatabaseError(f"{path}: malformed row {row} ({error})") from None
+            subjects[subject.participant] = subject
+    return subjects
+
+
+@dataclass(frozen=True)
+class Segment:
+    """Length and inertia of one rigid arm segment (lying along its link's x axis).
+
+    Parameters
+    ----------
+    length_m
+        Proximal to distal joint (or fingertip), m.
+    mass_kg
+        Mass, kg.
+    com_m
+        Centre of mass, from the proximal joint along the segment, m.
+    inertia
+        Principal moments about the centre of mass, (I_xx longitudinal, I_yy, I_zz), kg m^2.
+    """
+
+    length_m: float
+    mass_kg: float
+    com_m: float
+    inertia: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        if not (self.length_m > 0.0 and self.mass_kg > 0.0 and 0.0 < self.com_m < self.length_m):
+            raise InputError("segment", self, "positive length and mass, com inside")
+
+
+def _segment(subject: Subject, name: str, length_m: float) -> Segment:
+    """Segment ``name`` of ``subject`` from de Leva's proportions at ``length_m``."""
+    mass_pct, com_pct, (r_sag, r_trans, r_long) = DE_LEVA[subject.sex][name]
+    mass = subject.mass_kg * mass_pct / 100.0
+    radii = (r_long, r_sag, r_trans)  # about x (along), y (flexion axis), z
+    inertia = tuple(mass * (r / 100.0 * length_m) ** 2 for r in radii)
+    return Segment(length_m, mass, com_pct / 100.0 * length_m, inertia)  # type: ignore[arg-type]
+
+
+def arm_segments(subject: Subject, side: str) -> tuple[Segment, Segment, Segment]:
+    """Upper arm, forearm and hand (to the fingertip) of one arm of ``subject``.
+
+    Upper arm and forearm lengths are the measured ones; the hand length is de Leva's
+    wrist-joint-centre-to-middle-fingertip length scaled by stature (187.9 mm of 1741 mm,
+    male; 170.1 mm of 1735 mm, female). Masses, centres of mass and radii of gyration are
+    de Leva's proportions (:data:`DE_LEVA`) of body mass and segment length.
+    """
+    if side not in SIDES:
+        raise InputError("side", side, f"one of {', '.join(SIDES)}")
+    table = DE_LEVA[subject.sex]
+    hand_m = subject.height_m * table["hand_mm"] / table["stature_mm"]
+    return (
+        _segment(subject, "upper_arm", subject.upper_arm_m[side]),
+        _segment(subject, "forearm", subject.forearm_m[side]),
+        _segment(subject, "hand", hand_m),
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class BasePlacement:
+    """Rigid placement of the shoulder joint in the base (arm) frame: p_base = R p + offset.
+
+    Parameters
+    ----------
+    rotation
+        Rotation matrix, shape (3, 3).
+    offset
+        Shoulder joint centre in the base frame, shape (3,), m.
+    """
+
+    rotation: np.ndarray
+    offset: np.ndarray
+
+    def __post_init__(self) -> None:
+        rotation = np.array(self.rotation, dtype=float)
+        offset = np.array(self.offset, dtype=float).reshape(-1)
+        if rotation.shape != (3, 3) or not np.allclose(rotation @ rotation.T, np.eye(3)):
+            raise InputError("rotation", self.rotation, "a 3x3 rotation matrix")
+        if np.linalg.det(rotation) < 0.0 or offset.shape != (3,):
+            raise InputError("rotation/offset", (self.rotation, self.offset), "proper, (3,)")
+        object.__setattr__(self, "rotation", rotation)
+        object.__setattr__(self, "offset", offset)
+
+    @classmethod
+    def identity(cls) -> BasePlacement:
+        """No rotation, shoulder joint at the base origin."""
+        return cls(np.eye(3), np.zeros(3))
+
+    def rpy(self) -> tuple[float, float, float]:
+        """URDF roll, pitch, yaw (rad) of :attr:`rotation` (R = Rz(yaw) Ry(pitch) Rx(roll))."""
+        r = self.rotation
+        pitch = float(np.arcsin(np.clip(-r[2, 0], -1.0, 1.0)))
+        return float(np.arctan2(r[2, 1], r[2, 2])), pitch, float(np.arctan2(r[1, 0], r[0, 0]))
+
+
+def fit_base_placement(model_points: np.ndarray, measured: np.ndarray) -> BasePlacement:
+    """Least-squares rigid placement (Kabsch) taking ``model_points`` onto ``measured``.
+
+    Parameters
+    ----------
+    model_points
+        Fingertip positions of the unplaced chain (identity placement), shape (N, 3), m.
+    measured
+        The measured fingertip positions at the same samples, shape (N, 3), m.
+    """
+    a, b = np.asarray(model_points, dtype=float), np.asarray(measured, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 3 or a.shape != b.shape or a.shape[0] < 3:
+        raise InputError("model_points/measured", (a.shape, b.shape), "equal shapes (N>=3, 3)")
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    u, _, vt = np.linalg.svd((a - ca).T @ (b - cb))
+    d = np.diag([1.0, 1.0, np.sign(np.linalg.det(vt.T @ u.T))])
+    rotation = vt.T @ d @ u.T
+    return BasePlacement(rotation, cb - rotation @ ca)
+
+
+def model_name(participant: str, side: str) -> str:
+    """Name of a participant's arm model, e.g. ``human_ADL001_right``."""
+    return f"human_{participant}_{side}"
+
+
+def _inertial(segment: Segment) -> str:
+    """URDF ``<inertial>`` element of ``segment`` (centre of mass on the link's x axis)."""
+    ixx, iyy, izz = (repr(float(v)) for v in segment.inertia)
+    return (
+        f'<inertial><origin xyz="{segment.com_m!r} 0 0" rpy="0 0 0"/>'
+        f'<mass value="{segment.mass_kg!r}"/>'
+        f'<inertia ixx="{ixx}" iyy="{iyy}" izz="{izz}" ixy="0" ixz="0" iyz="0"/></inertial>'
+    )
+
+
+def human_urdf(subject: Subject, side: str, placement: BasePlacement) -> str:
+    """URDF text of one arm of ``subject``, placed in the arm frame by ``placement``.
+
+    Links: ``arm_frame`` (base) -> fixed ``shoulder_calibration`` -> ``shoulder`` -> the six
+    revolute joints of :data:`JOINTS` -> fixed ``fingertip`` (tip frame). Joint limits are
+    placeholders of +-pi rad (primopt only reads them when synthesizing).
+    """
+    upper, fore, hand = arm_segments(subject, side)
+    xyz = " ".join(repr(float(v)) for v in placement.offset)
+    rpy = " ".join(repr(v) for v in placement.rpy())
+    links = ["shoulder", "shoulder_h", "shoulder_f", "upper_arm", "elbow", "forearm", "hand"]
+    inertials = {"upper_arm": _inertial(upper), "forearm": _inertial(fore), "hand": _inertial(hand)}
+    origins = [0.0, 0.0, 0.0, upper.length_m, 0.0, fore.length_m]
+    lines = [
+        '<?xml version="1.0"?>',
+        f'<robot name="{model_name(subject.participant, side)}">',
+        '  <link name="arm_frame"/>',
+        *(f'  <link name="{link}">{inertials.get(link, "")}</link>' for link in links),
+        f'  <link name="{TIP_FRAME}"/>',
+        '  <joint name="shoulder_calibration" type="fixed">',
+        f'    <parent link="arm_frame"/><child link="shoulder"/><origin xyz="{xyz}" rpy="{rpy}"/>',
+        "  </joint>",
+    ]
+    for (name, axis), parent, child, x in zip(JOINTS, links[:-1], links[1:], origins, strict=True):
+        lines += [
+            f'  <joint name="{name}" type="revolute">',
+            f'    <parent link="{parent}"/><child link="{child}"/>',
+            f'    <origin xyz="{x!r} 0 0" rpy="0 0 0"/><axis xyz="{" ".join(map(str, axis))}"/>',
+            '    <limit lower="-3.141592653589793" upper="3.141592653589793" effort="100"'
+            ' velocity="10"/>',
+            "  </joint>",
+        ]
+    lines += [
+        f'  <joint name="{TIP_FRAME}_fixed" type="fixed">',
+        f'    <parent link="hand"/><child link="{TIP_FRAME}"/>',
+        f'    <origin xyz="{hand.length_m!r} 0 0" rpy="0 0 0"/>',
+        "  </joint>",
+        "</robot>",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_human_urdf(
+    subject: Subject, side: str, placement: BasePlacement, folder: str | Path
+) -> tuple[Path, str]:
+    """Write :func:`human_urdf` to ``folder/<model name>.urdf``; return (path, sha256 hex)."""
+    text = human_urdf(subject, side, placement).encode()
+    path = Path(folder) / f"{model_name(subject.participant, side)}.urdf"
+    path.write_bytes(text)
+    return path, hashlib.sha256(text).hexdigest()

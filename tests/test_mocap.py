@@ -1,0 +1,262 @@
+"""Tests of primopt.mocap on real UE-ADL trials, checked against values read with csv."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from primopt import mocap
+from primopt.arm import ArmModel
+from primopt.database import read_database
+from primopt.errors import DatabaseError, InputError
+from primopt.human import TIP_FRAME, fit_base_placement
+from primopt.mocap import (
+    ANGLE_COLUMNS,
+    import_mocap,
+    lowpass,
+    map_trial,
+    read_angle_csv,
+    read_c3d,
+    read_marker_csv,
+    write_c3d,
+)
+
+DATASET = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "ue-adl"
+
+
+@pytest.fixture(scope="module")
+def dataset() -> Path:
+    if not (DATASET / "subjects.csv").is_file():
+        pytest.skip(f"UE-ADL dataset not found at {DATASET}")
+    return DATASET
+
+
+@pytest.fixture(scope="module")
+def full(dataset, tmp_path_factory):
+    """The whole dataset imported once (about 5 s)."""
+    out = tmp_path_factory.mktemp("full") / "human.h5"
+    return import_mocap(dataset, out), read_database(out)
+
+
+def _rows(path: Path) -> list[list[str]]:
+    with path.open(newline="", encoding="utf-8-sig") as f:
+        return list(csv.reader(f))
+
+
+def _record(db, trial: str) -> int:
+    return int(np.flatnonzero(db.labels["trial"] == trial)[0])
+
+
+def test_marker_reader_matches_the_csv_cells(dataset):
+    path = dataset / "ADL001" / "ADL001FR1.csv"
+    rows = _rows(path)
+    trial = read_marker_csv(path)
+    column = rows[2].index("ADL001:RFTP")
+    frames = [row for row in rows[5:] if row and row[0]]
+    assert trial.rate == 100.0 and trial.positions.shape[0] == len(frames) == 339
+    expected = [float(rows[5 + 10][column + d]) / 1000.0 for d in range(3)]
+    np.testing.assert_allclose(trial.marker("RFTP")[10], expected)
+    assert np.isnan(trial.marker("RLEP")).all()  # an empty column stays missing
+
+
+def test_imported_angles_and_target_match_the_csv(full, dataset):
+    report, db = full
+    for name in ("ADL001FR1", "ADL005AR3", "ADL010FL2"):
+        k = _record(db, name)
+        rows = _rows(dataset / name[:6] / f"{name}angles.csv")
+        header, values = rows[0], np.array(rows[1:], dtype=float)
+        n = values.shape[0]
+        for h, column in enumerate(ANGLE_COLUMNS):
+            deg = values[:, header.index(column)]
+            assert db.q[k, h, 0] == pytest.approx(np.radians(deg[0]))
+            assert db.q[k, h, -1] == pytest.approx(np.radians(deg[-1]))
+            at = 37 * (n - 1) / 99  # normalised sample 37 of 100
+            assert db.q[k, h, 37] == pytest.approx(np.radians(np.interp(at, np.arange(n), deg)))
+        assert db.labels["true_duration_s"][k] == pytest.approx((n - 1) / 100.0)
+        np.testing.assert_allclose(db.target[k], db.hand[k, :, -1])
+        np.testing.assert_allclose(db.t[k], np.linspace(0.0, 1.0, 100))
+        assert db.status[k] == "recorded" and db.converged[k]
+        assert np.isnan(db.u[k]).all() and np.isnan(db.cost[k])
+
+
+def test_target_is_the_fingertip_at_the_aligned_end(full, dataset):
+    report, db = full
+    for name in ("ADL001FR1", "ADL003FL2"):
+        k = _record(db, name)
+        trial = read_marker_csv(dataset / name[:6] / f"{name}.csv")
+        side = name[7]
+        end = int(db.labels["onset_frame"][k]) + round(db.labels["true_duration_s"][k] * 100)
+        centre = {
+            s: np.mean([trial.marker(f"{s}SHO{i}") for i in range(1, 5)], axis=0) for s in "RL"
+        }
+        lateral = (centre["L"] - centre["R"]).mean(axis=0)
+        y = np.array([lateral[0], lateral[1], 0.0]) / np.hypot(lateral[0], lateral[1])
+        frame = np.stack([np.cross(y, [0, 0, 1.0]), y, [0, 0, 1.0]])
+        raw = (trial.marker(f"{side}FTP")[end] - centre[side][end]) @ frame.T
+        if side == "L":
+            raw[1] = -raw[1]
+        # the stored path is low-pass filtered (10 Hz): a few mm from the raw end sample
+        assert np.linalg.norm(db.target[k] - raw) < 0.005
+
+
+def test_alignment_matches_the_finger_velocity_column(full):
+    _, db = full
+    # measured: residual median 0.031, max 0.061 over the 180 trials
+    assert np.median(db.labels["speed_fit_residual"]) < 0.05
+    assert db.labels["speed_fit_residual"].max() < 0.08
+
+
+def test_whole_dataset_counts_and_fk_error_per_participant(full):
+    report, db = full
+    assert len(report.imported) == 180 and db.movements == 180
+    assert set(report.rejected) == {
+        f"ADL009{t}{s}{i}" for t in "FA" for s in "LR" for i in range(1, 6)
+    }
+    assert all("faces lab -y" in reason for reason in report.rejected.values())
+    # measured RMS FK error (cm) per model, registered base placement:
+    # 001 R 5.8 L 6.3 | 002 R 10.0 L 8.8 | 003 R 9.9 L 7.4 | 004 R 4.7 L 5.6 | 005 R 6.4 L 6.0
+    # 006 R 5.9 L 4.7 | 007 R 5.4 L 5.2 | 008 R 5.0 L 5.6 | 010 R 5.6 L 5.6
+    assert len(report.fk_error_cm) == 18
+    assert max(report.fk_error_cm.values()) < 11.0
+    assert np.median(list(report.fk_error_cm.values())) < 6.5
+    # each movement records its model; the model file's sha256 matches
+    k = _record(db, "ADL004FL3")
+    name = db.labels["model_name"][k]
+    assert name == "human_ADL004_left"
+    urdf = report.models_dir / f"{name}.urdf"
+    assert hashlib.sha256(urdf.read_bytes()).hexdigest() == db.labels["model_sha256"][k]
+    arm = ArmModel(urdf, TIP_FRAME)
+    err = np.linalg.norm(arm.hand(db.q[k].T) - db.hand[k].T, axis=1)
+    assert np.sqrt(np.mean(err**2)) == pytest.approx(db.labels["fk_rms_error_m"][k])
+
+
+def _registered_rms(arm: ArmModel, q: np.ndarray, hand: np.ndarray) -> float:
+    """RMS fingertip error after the best rigid placement of the model's FK onto ``hand``."""
+    p = arm.hand(q)
+    placement = fit_base_placement(p, hand)
+    return float(
+        np.sqrt(np.mean(np.sum((p @ placement.rotation.T + placement.offset - hand) ** 2, 1)))
+    )
+
+
+def test_left_angles_need_no_sign_flip(full):
+    """Flipping the joints whose axis lies in the sagittal plane makes left-arm FK worse."""
+    report, db = full
+    left = db.labels["arm"] == "left"
+    for participant in ("ADL001", "ADL006"):
+        pick = np.flatnonzero(left & (db.labels["participant"] == participant))
+        q = np.concatenate([db.q[k].T for k in pick])
+        hand = np.concatenate([db.hand[k].T for k in pick])
+        arm = ArmModel(report.models_dir / f"human_{participant}_left.urdf", TIP_FRAME)
+        kept = _registered_rms(arm, q, hand)
+        for flips in ([-1, 1, 1, 1, 1, 1], [1, 1, -1, 1, 1, 1], [1, 1, 1, 1, -1, 1]):
+            assert _registered_rms(arm, q * np.array(flips, dtype=float), hand) > kept
+
+
+def _mirror(trial: mocap.MarkerTrial) -> mocap.MarkerTrial:
+    """Mirror a trial in the lab's sagittal plane (x -> -x) and swap the R/L marker names."""
+    swap = {"R": "L", "L": "R"}
+    names = tuple(swap.get(n[0], n[0]) + n[1:] if n[:1] in swap else n for n in trial.markers)
+    return mocap.MarkerTrial(trial.rate, names, trial.positions * np.array([-1.0, 1.0, 1.0]))
+
+
+def test_mirrored_right_trial_maps_onto_the_right_arm(dataset):
+    folder = dataset / "ADL001"
+    markers, angles = (
+        read_marker_csv(folder / "ADL001FR2.csv"),
+        read_angle_csv(folder / "ADL001FR2angles.csv"),
+    )
+    kwargs = {"participant": "ADL001", "name": "ADL001FR2", "task": "forward"}
+    right = map_trial(markers, angles, side="right", **kwargs)
+    left = map_trial(_mirror(markers), angles, side="left", **kwargs)
+    np.testing.assert_allclose(left.hand, right.hand, atol=1e-9)
+    np.testing.assert_allclose(left.q, right.q)
+    assert right.hand[-1, 0] > 0.3  # forward reach: the fingertip ends well in front
+
+
+def _blank(src: Path, dst: Path, marker: str, first: int, count: int) -> None:
+    rows = _rows(src)
+    column = next(i for i, name in enumerate(rows[2]) if name.endswith(f":{marker}"))
+    for row in rows[5 + first : 5 + first + count]:
+        row[column : column + 3] = ["", "", ""]
+    with dst.open("w", newline="") as f:
+        csv.writer(f).writerows(rows)
+
+
+def test_short_gaps_are_interpolated_long_ones_reject(dataset, tmp_path):
+    src = dataset / "ADL001" / "ADL001FR1.csv"
+    angles = read_angle_csv(dataset / "ADL001" / "ADL001FR1angles.csv")
+    kwargs = {"participant": "ADL001", "name": "ADL001FR1", "task": "forward", "side": "right"}
+    whole = map_trial(read_marker_csv(src), angles, **kwargs)
+    _blank(src, tmp_path / "short.csv", "RFTP", 100, 5)
+    short = map_trial(read_marker_csv(tmp_path / "short.csv"), angles, **kwargs)
+    assert np.abs(short.hand - whole.hand).max() < 0.003
+    _blank(src, tmp_path / "long.csv", "RSHO2", 100, 6)
+    with pytest.raises(mocap.TrialRejected, match="RSHO2: gap of 6 frames from frame 100"):
+        map_trial(read_marker_csv(tmp_path / "long.csv"), angles, **kwargs)
+
+
+def test_import_reports_every_rejected_trial(dataset, tmp_path):
+    data = tmp_path / "ue-adl"
+    (data / "ADL001").mkdir(parents=True)
+    shutil.copy(dataset / "subjects.csv", data)
+    for name in ("ADL001FR1", "ADL001FR2"):
+        shutil.copy(dataset / "ADL001" / f"{name}angles.csv", data / "ADL001")
+    shutil.copy(dataset / "ADL001" / "ADL001FR2.csv", data / "ADL001")
+    _blank(dataset / "ADL001" / "ADL001FR1.csv", data / "ADL001" / "ADL001FR1.csv", "RFTP", 90, 12)
+    report = import_mocap(data, tmp_path / "db.h5", subjects="ADL001", tasks="forward", arm="right")
+    assert report.imported == ("ADL001FR2",)
+    assert "gap of 12 frames" in report.rejected["ADL001FR1"]
+    assert set(report.rejected) == {f"ADL001FR{i}" for i in (1, 3, 4, 5)}
+    assert "missing file" in report.rejected["ADL001FR3"]
+    db = read_database(tmp_path / "db.h5")
+    assert db.attrs["source"] == "recorded" and db.plan.sequence == "recorded"
+    assert list(db.labels["trial"]) == ["ADL001FR2"] and db.labels["arm"][0] == "right"
+
+
+def test_c3d_round_trip(dataset, tmp_path):
+    trial = read_marker_csv(dataset / "ADL002" / "ADL002AL1.csv")
+    write_c3d(trial, tmp_path / "t.c3d")
+    back = read_c3d(tmp_path / "t.c3d")
+    assert back.markers == trial.markers and back.rate == trial.rate
+    assert np.array_equal(np.isnan(back.positions), np.isnan(trial.positions))
+    np.testing.assert_allclose(back.positions, trial.positions, atol=1e-6, equal_nan=True)
+
+
+def test_lowpass_is_scipy_filtfilt_of_a_2nd_order_butterworth():
+    from scipy.signal import butter, filtfilt
+
+    x = np.cumsum(np.random.default_rng(0).normal(size=(250, 3)), axis=0)
+    b, a = butter(2, 10.0 / 50.0)
+    np.testing.assert_allclose(lowpass(x, 100.0), filtfilt(b, a, x, axis=0), atol=1e-9)
+
+
+def test_bad_input(dataset, tmp_path):
+    with pytest.raises(DatabaseError, match="no subjects.csv"):
+        import_mocap(tmp_path, tmp_path / "x.h5")
+    with pytest.raises(InputError, match="ADL001"):
+        import_mocap(dataset, tmp_path / "x.h5", subjects=["ADL099"])
+    with pytest.raises(InputError, match="forward"):
+        import_mocap(dataset, tmp_path / "x.h5", tasks=("sideways",))
+    with pytest.raises(InputError, match="subjects"):
+        import_mocap(dataset, tmp_path / "x.h5", subjects=[])
+    with pytest.raises(InputError, match="both"):
+        import_mocap(dataset, tmp_path / "x.h5", arm="up")
+    with pytest.raises(DatabaseError, match="no usable trial"):
+        import_mocap(dataset, tmp_path / "x.h5", subjects="ADL009", tasks="forward")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_no_partial_output_on_error(dataset, tmp_path, monkeypatch):
+    def boom(*args, **kwargs):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(mocap.DatabaseWriter, "write", boom)
+    with pytest.raises(RuntimeError, match="disk full"):
+        import_mocap(dataset, tmp_path / "x.h5", subjects="ADL001", tasks="forward", arm="right")
+    assert list(tmp_path.iterdir()) == []
