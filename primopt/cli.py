@@ -51,8 +51,19 @@ def _duration(text: str) -> float:
     return value
 
 
+def _finite(obj: object) -> object:
+    """``obj`` with non-finite floats turned into None (JSON has no nan or inf)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    return obj
+
+
 def _print_json(obj: object) -> None:
-    json.dump(obj, sys.stdout, separators=(",", ":"))
+    json.dump(_finite(obj), sys.stdout, separators=(",", ":"), allow_nan=False)
     sys.stdout.write("\n")
 
 
@@ -184,6 +195,50 @@ def cmd_db_tasks(args: argparse.Namespace) -> int:
             q0 = " ".join(f"{v:+.3f}" for v in r["q0"])
             target = " ".join(f"{v:+.3f}" for v in r["target"])
             print(f"{r['index']:5d}  q0 [{q0}]  target [{target}]  {r['status']}")
+    return 0
+
+
+def _names(text: str) -> list[str]:
+    """Parse ``'a,b'`` into names (argparse type)."""
+    names = [x.strip() for x in text.split(",") if x.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError(f"{text!r} names nothing")
+    return names
+
+
+def cmd_import_mocap(args: argparse.Namespace) -> int:
+    """Import the recorded human reaching trials."""
+    from primopt.mocap import import_mocap
+
+    if Path(args.out).exists():
+        raise InputError("OUT.h5", args.out, "a new file name (databases are not overwritten)")
+    report = import_mocap(
+        args.dir,
+        args.out,
+        subjects=args.subjects,
+        tasks=args.tasks,
+        arm=args.arm,
+        progress=not args.quiet,
+    )
+    summary = {
+        "path": str(report.out_path),
+        "models_dir": str(report.models_dir),
+        "imported": len(report.imported),
+        "rejected": len(report.rejected),
+        "rejected_trials": report.rejected,
+        "fk_error_cm": report.fk_error_cm,
+    }
+    if args.json:
+        _print_json(summary)
+    else:
+        print(
+            f"{report.out_path}: {len(report.imported)} trials imported, "
+            f"{len(report.rejected)} rejected"
+        )
+        for trial, reason in report.rejected.items():
+            print(f"  rejected {trial}: {reason}")
+        for model, cm in report.fk_error_cm.items():
+            print(f"  model {model}: FK error {cm:.1f} cm RMS")
     return 0
 
 
@@ -339,6 +394,18 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--json", action="store_true", help="machine-readable output")
     q.set_defaults(func=cmd_db_tasks)
 
+    p = sub.add_parser("import-mocap", help="human database from the UE-ADL recordings")
+    p.add_argument("dir", metavar="DIR", help="dataset folder (with subjects.csv)")
+    p.add_argument("out", metavar="OUT.h5", help="database file to create")
+    p.add_argument("--subjects", type=_names, help="participants, e.g. ADL001,ADL002 [all]")
+    p.add_argument(
+        "--tasks", type=_names, default=["forward", "across"], help="tasks [forward,across]"
+    )
+    p.add_argument("--arm", choices=("right", "left", "both"), default="both", help="[both]")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="machine-readable summary")
+    p.set_defaults(func=cmd_import_mocap)
+
     p = sub.add_parser("extract", help="primitives by PCA from databases")
     p.add_argument("files", nargs="+", metavar="DB.h5 [DB2.h5 ...] OUT.h5")
     p.add_argument("--k-max", type=_positive_int, default=30, help="primitives kept [30]")
@@ -401,6 +468,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("primopt: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # output piped into a reader that stopped (head, less)
+        sys.stderr.close()
+        return 1
 
 
 if __name__ == "__main__":

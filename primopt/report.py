@@ -68,9 +68,7 @@ def analyse(robot: str | Path | None, human: str | Path | None, k_max: int = 30)
     for p in people if len(people) > 1 else []:
         others = np.concatenate([groups[o] for o in people if o != p])
         basis = fit(others, k_max=_rank_limited(others, k_max))
-        analysis.lopo_rmse_rad[p] = {
-            k: basis.rmse(groups[p], k) for k in QUOTED_K if k <= basis.k_max
-        }
+        analysis.lopo_rmse_rad[p] = {k: basis.rmse(groups[p], k) for k in range(1, basis.k_max + 1)}
     return analysis
 
 
@@ -116,13 +114,22 @@ def draw_figures(analysis: Analysis, out: str | Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(6, 4))
     for name in names:
         p = analysis.primitives[name]
+        k = min(p.k_max, len(analysis.displacements[name]) - 1)  # in-sample RMSE is 0 at rank
         style = {"lw": 2.5, "color": "k"} if name == "robot" else {"lw": 0.8, "alpha": 0.6}
-        ax.semilogy(np.arange(1, p.k_max + 1), p.rmse_rad, label=name, **style)
+        ax.semilogy(np.arange(1, k + 1), p.rmse_rad[:k], label=name, **style)
     people = analysis.participants
     if people:
-        k = min(analysis.primitives[p].k_max for p in people)
+        k = min(
+            min(analysis.primitives[p].k_max, len(analysis.displacements[p]) - 1) for p in people
+        )
         mean = np.mean([analysis.primitives[p].rmse_rad[:k] for p in people], axis=0)
         ax.semilogy(np.arange(1, k + 1), mean, "b", lw=2.5, label="participants' mean")
+    if analysis.lopo_rmse_rad:
+        k = min(len(v) for v in analysis.lopo_rmse_rad.values())
+        lopo = np.mean(
+            [[v[i] for i in range(1, k + 1)] for v in analysis.lopo_rmse_rad.values()], axis=0
+        )
+        ax.semilogy(np.arange(1, k + 1), lopo, "b--", lw=2, label="left-out participant (mean)")
     ax.set(xlabel="number of primitives K", ylabel="RMSE (rad)", title="Fig. 2: RMSE vs K")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=6, ncol=2)

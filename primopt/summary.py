@@ -9,7 +9,9 @@ from primopt.metrics import joint_limit_contact, peak_speed_time, straightness
 
 
 def _median(values: np.ndarray) -> float | None:
-    return float(np.median(values)) if values.size else None
+    """Median of the finite values, None when there are none (recorded databases: no solves)."""
+    finite = values[np.isfinite(values)]
+    return float(np.median(finite)) if finite.size else None
 
 
 def summarize(db: Database) -> dict[str, object]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -135,3 +136,37 @@ def test_db_info_foreign_files(tmp_path, content):
     assert result.returncode == 2 and "Traceback" not in result.stderr
     missing = primopt("db", "info", str(tmp_path / "missing.h5"))
     assert missing.returncode == 2 and "missing.h5" in missing.stderr
+
+
+DATASET = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "ue-adl"
+
+
+@pytest.mark.skipif(not DATASET.is_dir(), reason="the UE-ADL dataset is not beside the project")
+def test_import_mocap(tmp_path):
+    out = tmp_path / "human.h5"
+    run = primopt(
+        "import-mocap",
+        str(DATASET),
+        str(out),
+        "--subjects",
+        "ADL001",
+        "--tasks",
+        "forward",
+        "--arm",
+        "right",
+        "--quiet",
+        "--json",
+    )
+    assert run.returncode == 0, run.stderr
+    summary = json.loads(run.stdout)
+    assert summary["imported"] == 5 and summary["rejected"] == 0
+    info = json.loads(primopt("db", "info", str(out), "--json").stdout)
+    assert info["movements"] == 5 and info["source"] == "recorded"
+    assert info["solve_seconds_median"] is None  # no solver: JSON null, not NaN
+    for bad, needle in ((["--subjects", "ADL099"], "ADL001"), (["--tasks", "drink"], "forward")):
+        other = tmp_path / "other.h5"
+        result = primopt("import-mocap", str(DATASET), str(other), *bad)
+        assert result.returncode == 2 and needle in result.stderr
+        assert not other.exists()
+    again = primopt("import-mocap", str(DATASET), str(out))
+    assert again.returncode == 2 and "new file name" in again.stderr

@@ -6,10 +6,11 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from toydb import write_db
 
-from primopt.primitives import extract
+from primopt.primitives import extract, fit
 from primopt.report import analyse, draw_figures, table
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -28,6 +29,22 @@ def test_robot_report(tmp_path):
     assert f"{p.rmse_rad[15]:.4f}" in md
     for path in draw_figures(analysis, tmp_path / "fig"):
         assert path.read_bytes().startswith(PNG) and path.stat().st_size > 10_000
+
+
+def test_participants_and_leave_one_out(tmp_path):
+    robot, human = tmp_path / "robot.h5", tmp_path / "human.h5"
+    write_db(robot, m=30, rank=20)
+    disp = write_db(human, m=60, rank=20, participants=3, seed=1)
+    analysis = analyse(robot, human, k_max=20)
+    assert analysis.participants == ["P0", "P1", "P2"]
+    assert len(analysis.displacements["P1"]) == 20
+    np.testing.assert_allclose(analysis.displacements["P1"], disp[1::3])
+    # leave one out: P0's movements on primitives fitted to P1 and P2 only, by hand
+    others = np.concatenate([disp[1::3], disp[2::3]])
+    basis = fit(others, k_max=20)
+    assert analysis.lopo_rmse_rad["P0"][16] == pytest.approx(basis.rmse(disp[0::3], 16))
+    assert "| P2 | 20 |" in table(analysis)
+    assert len(draw_figures(analysis, tmp_path / "fig")) == 3
 
 
 def test_report_cli(tmp_path):

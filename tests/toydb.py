@@ -13,11 +13,19 @@ N, J = 6, 25
 
 
 def write_db(
-    path: Path, m: int, rank: int, *, samples: int = J, failed: int = 0, seed: int = 0
+    path: Path,
+    m: int,
+    rank: int,
+    *,
+    samples: int = J,
+    failed: int = 0,
+    seed: int = 0,
+    participants: int = 0,
 ) -> np.ndarray:
     """A database of m movements whose displacements span ``rank`` fixed trajectories.
 
     Returns the displacement trajectories (m - failed converged ones first), shape (m, n, J).
+    With ``participants``, movements are labelled P0, P1, ... in turn, like a recorded database.
     """
     rng = np.random.default_rng(seed)
     basis = rng.normal(size=(rank, N, samples))
@@ -33,8 +41,15 @@ def write_db(
     )
     attrs = {"source": "synthesized", "model_name": "toy", "model_sha256": "ab" * 32}
     disp = np.einsum("mr,rhj->mhj", rng.normal(size=(m, rank)), basis)
+    labels = {"participant": "str"} if participants else None
     with DatabaseWriter.create(
-        path, plan=plan, attrs=attrs, params={"toy": 1}, samples=samples, n_joints=N
+        path,
+        plan=plan,
+        attrs=attrs,
+        params={"toy": 1},
+        samples=samples,
+        n_joints=N,
+        labels=labels,
     ) as w:
         for i in range(m):
             q0 = rng.uniform(-1, 1, N)
@@ -54,5 +69,6 @@ def write_db(
                     solve_s=0.1,
                     final_error_m=0.0,
                 ),
+                labels={"participant": f"P{i % participants}"} if participants else None,
             )
     return disp
