@@ -320,6 +320,52 @@ def cmd_primitives_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_reach(args: argparse.Namespace) -> int:
+    """Reach queries from primitives."""
+    from primopt.arm import ArmModel
+    from primopt.primitives import load_primitives
+    from primopt.reach import Reacher, ReachSettings
+
+    if (args.tasks is None) == (args.q0 is None or args.target is None):
+        raise InputError("--q0/--target/--tasks", None, "--q0 and --target, or --tasks FILE")
+    arm = ArmModel.from_spec(args.model, tip_frame=args.tip_frame)
+    primitives = load_primitives(args.primitives)
+    k = args.k if args.k is not None else min(20, primitives.k_max)
+    settings = ReachSettings(k=k, objective=args.objective, exact_target=args.exact_target)
+    reacher = Reacher(arm, primitives, settings)
+    queries = _reach_tasks(args.tasks) if args.tasks else [(args.q0, args.target, args.duration)]
+    worst = 0
+    for q0, target, duration in queries:
+        result = reacher.solve(q0, target)
+        worst = max(worst, 0 if result.status == "ok" else 1)
+        if args.json or args.tasks:
+            _print_json({**result.to_dict(), "duration": duration})
+        else:
+            print(
+                f"{result.status}: K = {k}, final error {result.final_error_m * 1e3:.3f} mm, "
+                f"max path error {result.max_path_error_m * 1e3:.2f} mm, "
+                f"{result.solve_ms:.1f} ms, {result.iterations} iterations, "
+                f"limit margin {result.joint_limit_margin_rad:.3f} rad"
+            )
+    return worst
+
+
+def _reach_tasks(path: str) -> list[tuple[object, object, float]]:
+    """The queries of a tasks file: a JSON list of ``{q0, target, duration}``."""
+    try:
+        items = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as error:
+        raise InputError("--tasks", path, f"a readable JSON file ({error})") from None
+    if not isinstance(items, list) or not items:
+        raise InputError("--tasks", path, "a non-empty JSON list of {q0, target, duration}")
+    out = []
+    for i, item in enumerate(items):
+        if not isinstance(item, dict) or not {"q0", "target"} <= set(item):
+            raise InputError(f"--tasks[{i}]", item, "an object with q0, target (and duration)")
+        out.append((item["q0"], item["target"], float(item.get("duration", 1.0))))
+    return out
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     """Figures and table of the primitive analysis."""
     from primopt.report import analyse, draw_figures, table
@@ -426,6 +472,25 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--k", type=_positive_int, nargs="+", help="numbers of primitives [all]")
     q.add_argument("--json", action="store_true", help="machine-readable output")
     q.set_defaults(func=cmd_primitives_eval)
+
+    p = sub.add_parser("reach", help="new movements from primitives (reach queries)")
+    p.add_argument("--primitives", required=True, metavar="P.h5", help="primitives file")
+    p.add_argument("--q0", type=_floats, help="start posture Q1,...,Qn (rad)")
+    p.add_argument("--target", type=_floats, help="hand target X,Y,Z (m)")
+    p.add_argument("--tasks", metavar="TASKS.json", help="JSON list of {q0, target, duration}")
+    p.add_argument("--k", type=_positive_int, help="number of primitives [min(20, k_max)]")
+    p.add_argument("--duration", type=_duration, default=1.0, help="movement duration (s) [1]")
+    p.add_argument("--objective", choices=("paper", "squared"), default="paper")
+    p.add_argument(
+        "--exact-target",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="hard terminal constraint f(q_J) = target [on]",
+    )
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--model", default="hrp2", help="bundled model name or URDF path [hrp2]")
+    p.add_argument("--tip-frame", help="hand frame of a URDF model")
+    p.set_defaults(func=cmd_reach)
 
     p = sub.add_parser("report", help="figures (paper Figs. 2-4) and table of the primitives")
     p.add_argument("--robot", metavar="DB.h5", help="synthesized (robot) database")
