@@ -395,6 +395,16 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------- parser
+def _file_command(
+    sub: argparse._SubParsersAction, name: str, help: str, metavar: str, func: object
+) -> None:
+    """Add subcommand ``name`` taking one file and ``--json``."""
+    q = sub.add_parser(name, help=help)
+    q.add_argument("file", metavar=metavar)
+    q.add_argument("--json", action="store_true", help="machine-readable output")
+    q.set_defaults(func=func)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``primopt`` command."""
     parser = argparse.ArgumentParser(
@@ -431,14 +441,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("db", help="inspect a database")
     dbsub = p.add_subparsers(dest="db_command", required=True, metavar="DB_COMMAND")
-    q = dbsub.add_parser("info", help="summary of a database")
-    q.add_argument("file", metavar="FILE.h5")
-    q.add_argument("--json", action="store_true", help="machine-readable output")
-    q.set_defaults(func=cmd_db_info)
-    q = dbsub.add_parser("tasks", help="the tasks of a database")
-    q.add_argument("file", metavar="FILE.h5")
-    q.add_argument("--json", action="store_true", help="machine-readable output")
-    q.set_defaults(func=cmd_db_tasks)
+    _file_command(dbsub, "info", "summary of a database", "FILE.h5", cmd_db_info)
+    _file_command(dbsub, "tasks", "the tasks of a database", "FILE.h5", cmd_db_tasks)
 
     p = sub.add_parser("import-mocap", help="human database from the UE-ADL recordings")
     p.add_argument("dir", metavar="DIR", help="dataset folder (with subjects.csv)")
@@ -462,10 +466,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("primitives", help="inspect and evaluate primitives files")
     psub = p.add_subparsers(dest="primitives_command", required=True, metavar="COMMAND")
-    q = psub.add_parser("info", help="VAF and RMSE by K, sources")
-    q.add_argument("file", metavar="P.h5")
-    q.add_argument("--json", action="store_true", help="machine-readable output")
-    q.set_defaults(func=cmd_primitives_info)
+    _file_command(psub, "info", "VAF and RMSE by K, sources", "P.h5", cmd_primitives_info)
     q = psub.add_parser("eval", help="reconstruction RMSE of a database on these primitives")
     q.add_argument("primitives", metavar="P.h5")
     q.add_argument("database", metavar="DB.h5")

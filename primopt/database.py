@@ -405,7 +405,7 @@ def _commit(tmp: Path, path: Path) -> None:
     _fsync(path.parent)
 
 
-def _write_atomically(path: Path, fill: Callable[[h5py.File], None]) -> None:
+def write_atomically(path: Path, fill: Callable[[h5py.File], None]) -> None:
     """Write a new HDF5 file with ``fill`` under ``path``'s tmp name, then commit it."""
     tmp = _tmp(path)
     try:
@@ -426,14 +426,22 @@ def _corrupt_as_error(path: Path) -> Iterator[None]:
         raise DatabaseError(f"{path}: corrupt primopt database file ({error})") from error
 
 
-def _open(path: Path) -> h5py.File:
-    """Open ``path`` read-only after checking it is a primopt database this version reads."""
+def open_hdf5(path: Path, what: str) -> h5py.File:
+    """Open ``path`` read-only; a missing or non-HDF5 file is a :class:`DatabaseError`.
+
+    ``what`` names the expected kind of file in the message ("database", "primitives").
+    """
     try:
-        f = h5py.File(path, "r")
+        return h5py.File(path, "r")
     except FileNotFoundError:
-        raise DatabaseError(f"{path}: no such database file") from None
+        raise DatabaseError(f"{path}: no such {what} file") from None
     except OSError as error:
         raise DatabaseError(f"{path}: not an HDF5 file or unreadable ({error})") from None
+
+
+def _open(path: Path) -> h5py.File:
+    """Open ``path`` read-only after checking it is a primopt database this version reads."""
+    f = open_hdf5(path, "database")
     schema, version = _py(f.attrs.get("schema")), _py(f.attrs.get("schema_version"))
     if schema != SCHEMA:
         f.close()
@@ -657,7 +665,7 @@ class DatabaseWriter:
                 "created_utc": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
             }
             fill = partial(_init_file, plan=plan, attrs=attrs, params=tree, columns=writer._columns)
-            _write_atomically(path, fill)
+            write_atomically(path, fill)
         except BaseException:
             writer._unlock()
             raise
@@ -768,7 +776,7 @@ class DatabaseWriter:
             raise DatabaseError(f"{self.path}: movement {i} is already stored (no duplicates)")
         row = self._row(i, movement) | self._label_row(labels or {})
         i = int(i)
-        _write_atomically(self._journal / f"{i:08d}.h5", partial(_write_row, row, self._columns))
+        write_atomically(self._journal / f"{i:08d}.h5", partial(_write_row, row, self._columns))
         self._final[i] = row["q"][:, -1].copy()
         self._unmerged += 1
         if self._unmerged >= self._every or time.monotonic() - self._last >= self._seconds:

@@ -23,7 +23,7 @@ import h5py
 import numpy as np
 
 from primopt import __version__
-from primopt.database import Database, _write_atomically, read_database
+from primopt.database import Database, open_hdf5, read_database, write_atomically
 from primopt.errors import DatabaseError, InputError
 
 SCHEMA = "primopt-primitives"
@@ -271,19 +271,13 @@ def save_primitives(p: Primitives, path: str | Path) -> None:
         for name in _ARRAYS:
             f.create_dataset(name, data=getattr(p, name))
 
-    _write_atomically(path, fill)
+    write_atomically(path, fill)
 
 
 def load_primitives(path: str | Path) -> Primitives:
     """Read a primitives file written by :func:`save_primitives`."""
     path = Path(path)
-    try:
-        f = h5py.File(path, "r")
-    except FileNotFoundError:
-        raise DatabaseError(f"{path}: no such primitives file") from None
-    except OSError as error:
-        raise DatabaseError(f"{path}: not an HDF5 file or unreadable ({error})") from None
-    with f:
+    with open_hdf5(path, "primitives") as f:
         if f.attrs.get("schema") != SCHEMA:
             raise DatabaseError(f"{path}: not a primopt primitives file")
         if int(f.attrs.get("schema_version", 0)) > SCHEMA_VERSION:
