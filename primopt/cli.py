@@ -73,14 +73,15 @@ def _add_model_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gravity", action="store_true", help="include gravity in the dynamics")
 
 
-def _config(args: argparse.Namespace, samples: int = 100) -> object:
+def _config(args: argparse.Namespace, samples: int = 100, compile: bool = False) -> object:
+    """The synthesis configuration of the model options; ``compile`` for batch builds."""
     from primopt.synthesis import OCPSettings, SynthesisConfig
 
     return SynthesisConfig(
         model=args.model,
         tip_frame=args.tip_frame,
         gravity=args.gravity,
-        settings=OCPSettings(samples=samples),
+        settings=OCPSettings(samples=samples, compile=compile),
     )
 
 
@@ -127,7 +128,8 @@ def cmd_build_db(args: argparse.Namespace) -> int:
     resume = args.resume and out.exists()
     out.parent.mkdir(parents=True, exist_ok=True)
     plan = make_plan(grid(args.grid), args.sequence, REST_POSTURE, duration=args.duration)
-    config = _config(args, args.samples)
+    # a batch amortises the one-off ~8 s compile of the NLP functions (cached on disk)
+    config = _config(args, args.samples, compile=True)
     config.arm()  # a bad model fails here, before a cluster is started
     with dask_client(args.workers, args.scheduler) as client:
         report = build_database(

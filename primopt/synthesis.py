@@ -6,11 +6,23 @@ accelerations q'' (rad/s^2), tied to the muscles by the implicit inverse dynamic
 ``M(q) q'' + C(q, q') q' (+ g(q)) = B T``. Trapezoidal or Hermite-Simpson collocation on N
 intervals, cost ``integral of sum_j u_j^2 dt``. The NLP is built once, with the task (q0, target,
 duration) as parameters, and solved many times.
+
+The NLP is assembled in CasADi MX from one small SX function, the inverse-dynamics residual of
+one point, mapped over the points, so that its derivative functions stay small. With
+``OCPSettings.compile`` the functions Ipopt calls are generated to C, compiled once with gcc and
+cached on disk (``$PRIMOPT_CACHE``, default ``~/.cache/primopt``); without a working compiler
+the same NLP is solved uncompiled.
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
 import time
+import warnings
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 
@@ -47,9 +59,10 @@ class OCPSettings:
     limit_margin
         Margin kept from the joint limits at every collocation point, rad.
     ipopt
-        Extra Ipopt options (name, value) pairs. The default turns MUMPS's own scaling off
-        (``mumps_scaling=0``): measured 1.5-2x faster per iteration on these KKT systems
-        (``scripts/bench_synthesis.py``).
+        Extra Ipopt options (name, value) pairs. The default turns MUMPS's own scaling and its
+        permuting scaling off (``mumps_scaling=0``: measured 1.5-2x faster per iteration on
+        these KKT systems; ``mumps_permuting_scaling=0``: a further few %, same iterates;
+        ``scripts/bench_synthesis.py``).
     scheme
         The transcription: ``trapezoidal`` (the collocation points are the N + 1 nodes, the
         samples are nodes) or ``hermite-simpson`` (separated form: the points are the nodes and
@@ -57,13 +70,23 @@ class OCPSettings:
         scheme's cubic Hermite polynomials, the commands on the quadratics through their
         node, midpoint and node values). Hermite-Simpson on 33 intervals measured 0.8x the
         CPU time of trapezoidal on 99 (25 intervals: 0.55x), and replaying its own commands
-        misses the target by <= 0.02 mm (trapezoidal: 0.015 mm); but the J stored command
-        samples, linearly interpolated, miss it by up to 5 mm: the optimal command jumps from
-        u(0) = 0 within the first half-interval, faster than the samples can follow.
+        misses the target by <= 0.02 mm (trapezoidal: 0.015 mm); the J stored command
+        samples, linearly interpolated, by 0.006-0.011 mm (tests; up to 5 mm while u(0) = 0
+        was imposed: the optimum then rose from 0 within the first half-interval, faster than
+        the samples could follow). Timings measured before u(0) was freed.
     n_intervals
         N; ``None`` for the scheme's default: ``refine * (J - 1)`` for ``trapezoidal``,
         ``ceil((J - 1) / 3)`` (33 for J = 100) for ``hermite-simpson``. The trapezoidal N must
         be a multiple of J - 1.
+    compile
+        Generate C for the NLP functions Ipopt calls and compile them with gcc, once per
+        distinct NLP, cached in ``$PRIMOPT_CACHE`` (default ``~/.cache/primopt``); else CasADi
+        evaluates them in its virtual machine. Same NLP, same iterates either way; compiled
+        solves measured 0.65x the CPU time of uncompiled ones at J = 100 (0.85x that of the
+        SX NLP of earlier versions), after a one-off compile of ~8 s wall (~11 s CPU, any J).
+        Off by default so that short runs (tests, single solves) do not pay the compile;
+        worth it for a database. Without gcc, or if compiling fails, a warning and the
+        uncompiled solve.
     """
 
     samples: int = 100
@@ -72,9 +95,13 @@ class OCPSettings:
     max_iter: int = 1000
     final_tol_m: float = 1e-4
     limit_margin: float = 0.0
-    ipopt: tuple[tuple[str, object], ...] = (("mumps_scaling", 0),)
+    ipopt: tuple[tuple[str, object], ...] = (
+        ("mumps_scaling", 0),
+        ("mumps_permuting_scaling", 0),
+    )
     scheme: str = "trapezoidal"
     n_intervals: int | None = None
+    compile: bool = False
 
     def __post_init__(self) -> None:
         if not (isinstance(self.samples, int) and 3 <= self.samples <= 10_000):
@@ -100,6 +127,8 @@ class OCPSettings:
             )
         if self.refine != 1 and (self.scheme != "trapezoidal" or n is not None):
             raise InputError("refine", self.refine, "1 unless trapezoidal without n_intervals")
+        if not isinstance(self.compile, bool):
+            raise InputError("compile", self.compile, "True or False")
 
     @property
     def intervals(self) -> int:
@@ -190,6 +219,76 @@ def solve_task(config: SynthesisConfig, task: Task) -> Movement:
     return synthesizer(config).solve(task)[0]
 
 
+#: gcc flags of the compiled NLP functions (-O1: ~11 s CPU in all; -O2/-O3 gain little here).
+CFLAGS = ("-O1",)
+_warned: set[str] = set()
+
+
+def cache_dir() -> str:
+    """Folder of the compiled NLP libraries: ``$PRIMOPT_CACHE``, default ``~/.cache/primopt``."""
+    return os.environ.get("PRIMOPT_CACHE") or os.path.join(
+        os.path.expanduser("~"), ".cache", "primopt"
+    )
+
+
+def _warn_once(message: str) -> None:
+    if message not in _warned:
+        _warned.add(message)
+        warnings.warn(message, RuntimeWarning, stacklevel=4)
+
+
+def _compile(solver: ca.Function, key: str) -> str | None:
+    """Path of the shared library of ``solver``'s NLP functions, compiled once per ``key``.
+
+    One C file per function, compiled by parallel gcc processes (the Hessian of the Lagrangian
+    takes ~2/3 of the ~11 s CPU), linked into one library. Written atomically (built in a
+    private folder, then renamed), so that workers racing to compile the same library are
+    safe: every rename installs a complete library. Returns None, with a warning (once per
+    process), when it cannot compile.
+    """
+    folder = cache_dir()
+    library = os.path.join(folder, f"reach_ocp_{key}.so")
+    if os.path.exists(library):
+        return library
+    if shutil.which("gcc") is None:
+        _warn_once("no gcc on PATH: solving the reaching NLP uncompiled")
+        return None
+    jobs: list[tuple[subprocess.Popen, str]] = []
+    try:
+        os.makedirs(folder, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as tmp:
+            functions = [solver.oracle()]  # "nlp", then every function the Ipopt interface calls
+            functions += [solver.get_function(name) for name in solver.get_function()]
+            for f in functions:
+                cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
+                cg.add(f)
+                cg.generate(tmp + os.sep)
+                source, obj = (os.path.join(tmp, f"{f.name()}{ext}") for ext in (".c", ".o"))
+                command = ["gcc", "-c", "-fPIC", *CFLAGS, source, "-o", obj]
+                jobs.append((subprocess.Popen(command, stderr=subprocess.PIPE), obj))
+            failed = b""
+            for job, _ in jobs:
+                _, err = job.communicate(timeout=600)
+                failed += err if job.returncode else b""
+            if failed:
+                raise subprocess.CalledProcessError(1, "gcc", stderr=failed)
+            out = os.path.join(tmp, "lib.so")
+            objects = [obj for _, obj in jobs]
+            command = ["gcc", "-shared", *objects, "-o", out, "-lm"]
+            subprocess.run(command, check=True, capture_output=True, timeout=600)
+            os.replace(out, library)
+    except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
+        detail = (getattr(exc, "stderr", None) or b"").decode(errors="replace")[:500]
+        _warn_once(f"cannot compile the reaching NLP ({exc} {detail}); solving it uncompiled")
+        return None
+    finally:
+        for job, _ in jobs:
+            if job.poll() is None:
+                job.kill()
+                job.wait()
+    return library
+
+
 class _Layout:
     """Index bookkeeping of the decision vector: per point [q, qd, qdd, T, T', u]."""
 
@@ -204,8 +303,8 @@ class _Layout:
         self.per_node = start
         self.size = start * nodes
 
-    def split(self, w: np.ndarray | ca.SX) -> dict[str, np.ndarray | ca.SX]:
-        """Per-variable arrays, shape (nodes, size) for numpy and lists of columns for SX."""
+    def split(self, w: np.ndarray | ca.MX) -> dict[str, np.ndarray | ca.MX]:
+        """Per-variable arrays, shape (nodes, size) for numpy, (size, nodes) for CasADi."""
         if isinstance(w, np.ndarray):
             grid = w.reshape(self.nodes, self.per_node)
             return {k: grid[:, s] for k, s in self.offsets.items()}
@@ -250,47 +349,46 @@ class Synthesizer:
     # ---------------------------------------------------------------- build
     def _build(self) -> None:
         n, nodes, s = self.arm.n, self.layout.nodes, self.settings
-        w = ca.SX.sym("w", self.layout.size)
-        p = ca.SX.sym("p", n + 3 + 1)  # q0, target, duration
+        w = ca.MX.sym("w", self.layout.size)
+        p = ca.MX.sym("p", n + 3 + 1)  # q0, target, duration
         q0, target, duration = p[:n], p[n : n + 3], p[n + 3]
         h = duration / s.intervals
-        v = self.layout.split(w)
+        v = self.layout.split(w)  # one column per point
         b = ca.DM(self.muscles.torque_matrix())
-        rnea = self.arm.inverse_dynamics
+        # the inverse-dynamics residual of one point, an SX function mapped over the points
+        q, qd, qdd = (ca.SX.sym(x, n) for x in ("q", "qd", "qdd"))
+        force = ca.SX.sym("F", 2 * n)
+        tau = self.arm.inverse_dynamics(q, qd, qdd) - b @ force
+        residual = ca.Function("dyn_residual", [q, qd, qdd, force], [tau])
+        dyn = residual.map(nodes)(v["q"], v["qd"], v["qdd"], v["F"])
         fdd = self.muscles.force_acceleration(v["u"], v["F"], v["Fd"])
-
-        def rates(k: int) -> ca.SX:
-            return ca.vertcat(v["qd"][:, k], v["qdd"][:, k], v["Fd"][:, k], fdd[:, k])
-
-        def state(k: int) -> ca.SX:
-            return ca.vertcat(v["q"][:, k], v["qd"][:, k], v["F"][:, k], v["Fd"][:, k])
-
-        def defects(a: int) -> list[ca.SX]:
-            """Collocation constraints of the interval that starts at point ``a``."""
-            if s.scheme == "trapezoidal":
-                return [state(a + 1) - state(a) - 0.5 * h * (rates(a) + rates(a + 1))]
-            m, c = a + 1, a + 2  # midpoint and end: the Hermite cubic and Simpson's rule
-            cubic = 0.5 * (state(a) + state(c)) + h / 8 * (rates(a) - rates(c))
-            simpson = state(c) - state(a) - h / 6 * (rates(a) + 4 * rates(m) + rates(c))
-            return [state(m) - cubic, simpson]
-
-        stride = (nodes - 1) // s.intervals
-        g = []
-        for k in range(nodes):
-            g.append(rnea(v["q"][:, k], v["qd"][:, k], v["qdd"][:, k]) - b @ v["F"][:, k])
-            if k % stride == 0 and k + 1 < nodes:
-                g += defects(k)
+        state = ca.vertcat(v["q"], v["qd"], v["F"], v["Fd"])
+        rates = ca.vertcat(v["qd"], v["qdd"], v["Fd"], fdd)
         last = nodes - 1
-        g += [
+        # constraints point by point: the residual at k, then the collocation constraints of
+        # the interval that starts at k (trapezoid; Hermite cubic at the midpoint, Simpson)
+        if s.scheme == "trapezoidal":
+            x0, x1, f0, f1 = state[:, :-1], state[:, 1:], rates[:, :-1], rates[:, 1:]
+            blocks = [dyn[:, :-1], x1 - x0 - 0.5 * h * (f0 + f1)]
+        else:
+            a, m, c = slice(0, last, 2), slice(1, last, 2), slice(2, nodes, 2)
+            xa, xm, xc = state[:, a], state[:, m], state[:, c]
+            fa, fm, fc = rates[:, a], rates[:, m], rates[:, c]
+            cubic = xm - (0.5 * (xa + xc) + h / 8 * (fa - fc))
+            simpson = xc - xa - h / 6 * (fa + 4 * fm + fc)
+            blocks = [dyn[:, a], cubic, simpson, dyn[:, m]]
+        g = ca.vertcat(
+            ca.vec(ca.vertcat(*blocks)),
+            dyn[:, last],
             self.arm.fk(v["q"][:, last]) - target,
             v["qd"][:, last],
             v["qdd"][:, last],
             v["Fd"][:, last],
             fdd[:, last],
-        ]
-        g += [v["q"][:, 0] - q0]
-        cost = h * ca.sum2(ca.sum1(v["u"] ** 2) * ca.DM(self._quadrature()).T)
-        nlp = {"x": w, "p": p, "f": cost, "g": ca.vertcat(*g)}
+            v["q"][:, 0] - q0,
+        )
+        cost = h * ca.dot(ca.sum1(v["u"] ** 2).T, ca.DM(self._quadrature()))
+        nlp = {"x": w, "p": p, "f": cost, "g": g}
         opts = {
             "ipopt.tol": s.tol,
             "ipopt.max_iter": s.max_iter,
@@ -300,8 +398,29 @@ class Synthesizer:
             **{f"ipopt.{k}": val for k, val in s.ipopt},
         }
         self.solver = ca.nlpsol("reach_ocp", "ipopt", nlp, opts)
-        self.ng = int(nlp["g"].shape[0])
+        self.key = self._key(nlp)  # of the compiled library
+        self.compiled: str | None = None  # the shared library in use, if any
+        if s.compile:
+            library = _compile(self.solver, self.key)
+            if library is not None:
+                try:
+                    self.solver = ca.nlpsol("reach_ocp", "ipopt", library, opts)
+                    self.compiled = library
+                except RuntimeError as exc:
+                    _warn_once(f"cannot load {library} ({exc}); solving uncompiled")
+        self.ng = int(g.shape[0])
         self._bounds()
+
+    def _key(self, nlp: dict[str, ca.MX]) -> str:
+        """Cache key of the compiled library (a few ms, whatever the size of the NLP).
+
+        CasADi's version, the gcc flags, the serialized NLP and the names of the functions
+        Ipopt calls; not the Ipopt options, which the library does not depend on.
+        """
+        oracle = ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
+        parts = [ca.__version__, " ".join(CFLAGS), oracle.serialize()]
+        parts += sorted(self.solver.get_function())
+        return hashlib.sha256("\n".join(parts).encode()).hexdigest()[:24]
 
     def _quadrature(self) -> np.ndarray:
         """Cost weights of the points, in units of the interval h: trapezoid or Simpson."""
@@ -322,8 +441,8 @@ class Synthesizer:
         lo["q"][:] = self.arm.lower + m
         hi["q"][:] = self.arm.upper - m
         lo["u"][:] = 0.0
-        # at rest at the start: zero velocity, resting muscles, zero command
-        for key in ("qd", "F", "Fd", "u"):
+        # at rest at the start: zero velocity, resting muscles (the command may jump at 0+)
+        for key in ("qd", "F", "Fd"):
             lo[key][0] = hi[key][0] = 0.0
         self.lbw, self.ubw = lay.join(lo), lay.join(hi)
 

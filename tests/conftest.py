@@ -61,6 +61,16 @@ SKEW_URDF = """<?xml version="1.0"?>
 """
 
 
+@pytest.fixture(scope="session", autouse=True)
+def compile_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A fresh cache of compiled NLP libraries for the session (and its subprocesses)."""
+    import os
+
+    folder = tmp_path_factory.mktemp("primopt_cache")
+    os.environ["PRIMOPT_CACHE"] = str(folder)
+    return folder
+
+
 @pytest.fixture(scope="session")
 def skew_urdf(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Path of :data:`SKEW_URDF` written to a temporary folder (tip frame ``tool``)."""

@@ -8,6 +8,10 @@ URDF (not ArmModel's), the muscle filter and the command interpolants written ou
 scipy's integrator and quadratures.
 """
 
+import os
+import time
+import warnings
+from dataclasses import replace
 from functools import cached_property
 
 import casadi as ca
@@ -17,6 +21,7 @@ import pytest
 from conftest import HRP2_URDF
 from scipy.integrate import simpson, solve_ivp
 
+from primopt import synthesis
 from primopt.arm import ArmModel
 from primopt.errors import InputError
 from primopt.movement import CONVERGED_STATUSES, Movement, Task
@@ -149,11 +154,13 @@ def test_converged_on_target(solved, ref):
 def test_at_rest_at_both_ends(solved, synth, muscles):
     _, m, w = solved
     raw = synth.layout.split(w)
-    # start: q' = 0, muscles at rest (T = T' = 0) and a zero command (docs/method.md)
+    # start: q' = 0, muscles at rest (T = T' = 0) (docs/method.md); the command is free at
+    # t = 0 and jumps there: T'' = u / (te ta) pulls the forces off zero at once (measured
+    # largest u(0): 4.05 and 2.22, Hermite-Simpson 4.08 and 2.24)
     np.testing.assert_array_equal(m.qd[0], 0.0)
     np.testing.assert_array_equal(m.force[0], 0.0)
     np.testing.assert_array_equal(raw["Fd"][0], 0.0)
-    np.testing.assert_array_equal(m.u[0], 0.0)
+    assert m.u[0].max() > 1.0
     # end: q' = q'' = 0, T' = T'' = 0
     assert np.abs(m.qd[-1]).max() <= 1e-9
     assert np.abs(raw["qdd"][-1]).max() <= 1e-9
@@ -230,24 +237,26 @@ def test_open_loop_replay_by_an_independent_integrator(solved, synth, ref, muscl
     path_gap = np.linalg.norm(hand(ref, q) - m.hand, axis=1).max()
     joint_gap = np.abs(q - m.q).max()
     # Measured with J = 100 (1 s, 0.34 m and 0.23 m movements), trapezoidal / Hermite-Simpson:
-    # final hand gap 0.0095 and 0.0085 / 0.0086 and 0.0045 mm, largest hand gap on the path
-    # 0.029 and 0.017 / 0.0086 and 0.0045 mm, joint gap <= 2.2e-4 / 9.3e-5 rad, final speed
-    # <= 3.3e-3 / 2.0e-3 rad/s, force gap <= 0.5 / 0.7 % of the largest force. Bounds: ~5x the
+    # final hand gap 0.0088 and 0.0072 / 0.0049 and 0.0033 mm, largest hand gap on the path
+    # 0.036 and 0.023 / 0.0049 and 0.0033 mm, joint gap <= 2.6e-4 / 4.6e-5 rad, final speed
+    # <= 3.3e-3 / 2.0e-3 rad/s, force gap <= 0.5 / 0.5 % of the largest force. Bounds: ~4x the
     # worst measured. For scale, re-solving with a transcription error gives: no
-    # Coriolis/centrifugal terms ~50 mm (test_replay_detects_a_transcription_without_coriolis_
-    # terms), one gain 5 % off 5-13 mm, te 30 -> 35 ms 0.2-2.2 mm (undamped arm).
+    # Coriolis/centrifugal terms ~110 mm (test_replay_detects_a_transcription_without_coriolis_
+    # terms), one gain 5 % off 5-13 mm, te 30 -> 35 ms 0.2-2.2 mm (undamped arm; these two
+    # measured with u(0) = 0 imposed).
     assert final_gap < 0.05e-3
     assert path_gap < 0.15e-3
     assert joint_gap < 1e-3
     assert np.abs(qd[-1]).max() < 0.02
     assert np.abs(force - m.force).max() < 0.03 * np.abs(m.force).max()
     if synth.settings.scheme == "hermite-simpson":
-        # The stored samples, linearly interpolated, are another command: the optimum jumps
-        # from u(0) = 0 to ~6 within the first half-interval (15 ms), which samples 10 ms
-        # apart cannot follow. Measured: the hand misses by 2.9 and 1.5 mm (trapezoidal: the
+        # The stored samples, linearly interpolated, are another command, close to the
+        # scheme's now that u(0) is free (with u(0) = 0 imposed the optimum jumped from 0 to ~6
+        # within the first half-interval, which samples 10 ms apart could not follow: the hand
+        # missed by 2.9 and 1.5 mm, bound 10 mm). Measured: 0.0055 and 0.011 mm (trapezoidal: the
         # samples are the nodes, the replay above).
         x = resimulate(ref, muscles, m)
-        assert np.linalg.norm(hand(ref, x[-1, :6])[0] - m.hand[-1]) < 10e-3
+        assert np.linalg.norm(hand(ref, x[-1, :6])[0] - m.hand[-1]) < 0.05e-3
 
 
 class _NoCoriolisArm(ArmModel):
@@ -265,7 +274,7 @@ def test_replay_detects_a_transcription_without_coriolis_terms(muscles, ref):
     assert m.converged  # the wrong problem is solved fine...
     x = resimulate(ref, muscles, m)
     gap = np.linalg.norm(hand(ref, x[-1, :6])[0] - m.hand[-1])
-    assert gap > 0.01  # ...but the real arm misses by centimetres (measured 49 mm)
+    assert gap > 0.01  # ...but the real arm misses by centimetres (measured 114 mm)
 
 
 # ------------------------------------------------------------------------------ optimality
@@ -280,7 +289,7 @@ def test_perturbed_warm_start_converges_to_the_same_cost(solved, synth, arm):
     warm = synth.layout.join(parts)
     again, _ = synth.solve(task, warm=warm)
     assert again.converged
-    # measured: relative cost differences 5e-10 and 3e-10
+    # measured: relative cost differences 1.8e-7 and 7.8e-9 (Hermite-Simpson 1.7e-10, 5.1e-10)
     assert again.cost == pytest.approx(m.cost, rel=1e-6)
 
 
@@ -288,9 +297,9 @@ def test_optimal_cost_is_below_the_initial_guess(solved, synth):
     task, m, _ = solved
     guess = synth.layout.split(synth.initial_guess(task))
     guess_cost = quadrature(synth, task, np.sum(guess["u"] ** 2, axis=1))
-    # Measured: 8.01 vs 5.34 (movement 1), 4.02 vs 2.42 (movement 2), both schemes alike. A
+    # Measured: 8.01 vs 5.25 (movement 1), 4.02 vs 2.38 (movement 2), both schemes alike. A
     # weak check only: the guess (minimum-jerk path, commands by inverting the filter, clipped
-    # at 0) is far from feasible (largest NLP constraint residual ~1e3, and T', u != 0 at the
+    # at 0) is far from feasible (largest NLP constraint residual ~1e3, and T' != 0 at the
     # start).
     assert m.cost < guess_cost
 
@@ -363,9 +372,62 @@ def test_unreachable_target_returns_a_failed_movement(arm, muscles):
     synth = Synthesizer(arm, muscles, OCPSettings(samples=30, max_iter=200))
     task = Task(q0=REST_POSTURE, target=[2.0, 0.0, 0.0])  # 1.4 m beyond a 0.6 m arm
     m, w = synth.solve(task)  # no exception
-    # measured: Infeasible_Problem_Detected after 104 iterations, 2-8 s here depending on load
+    # measured: Infeasible_Problem_Detected after 62 iterations, 0.5-2 s here depending on load
     assert not m.converged and m.status not in CONVERGED_STATUSES
     assert m.iterations <= 200
     assert m.final_error_m > 1.0
     assert m.solve_s < 60.0
     assert np.all(np.isfinite(w))
+
+
+# ------------------------------------------------------------------------------ compiled NLP
+
+SMALL = {  # J = 15: the compile takes the same ~8 s wall at any size, the solves are quick
+    "trapezoidal": OCPSettings(samples=15),
+    "hermite-simpson": OCPSettings(samples=15, scheme="hermite-simpson"),
+}
+
+
+@pytest.mark.parametrize("scheme", SMALL)
+def test_compiled_nlp_gives_identical_iterates(scheme, arm, muscles, tmp_path, monkeypatch):
+    monkeypatch.setenv("PRIMOPT_CACHE", str(tmp_path))  # cold, private cache
+    settings = SMALL[scheme]
+    plain = Synthesizer(arm, muscles, settings)
+    start = time.perf_counter()
+    compiled = Synthesizer(arm, muscles, replace(settings, compile=True))
+    compile_s = time.perf_counter() - start
+    assert plain.compiled is None and compiled.compiled is not None
+    assert os.path.dirname(compiled.compiled) == str(tmp_path)
+    assert sorted(os.listdir(tmp_path)) == [os.path.basename(compiled.compiled)]  # no debris
+    # measured: 8-12 s wall on 2 loaded cores (parallel gcc -O1 per function)
+    assert compile_s < 120.0
+    for i in MOVEMENTS:
+        (m1, w1), (m2, w2) = plain.solve(plan_task(i)), compiled.solve(plan_task(i))
+        assert m1.converged and m2.converged
+        assert m1.iterations == m2.iterations
+        # the same operations in C as in CasADi's virtual machine: measured bit-identical
+        np.testing.assert_allclose(w2, w1, rtol=0, atol=1e-12)
+        assert m2.cost == pytest.approx(m1.cost, rel=1e-13)
+    # a second build (another worker, another process) loads the cached library
+    start = time.perf_counter()
+    again = Synthesizer(arm, muscles, replace(settings, compile=True, max_iter=500))
+    assert again.compiled == compiled.compiled  # Ipopt options are not part of the key
+    assert time.perf_counter() - start < 5.0
+    assert os.path.basename(again.compiled) == f"reach_ocp_{plain.key}.so"
+    assert Synthesizer(arm, muscles, replace(settings, samples=18)).key != plain.key
+
+
+def test_without_gcc_the_nlp_is_solved_uncompiled(arm, muscles, tmp_path, monkeypatch):
+    monkeypatch.setenv("PRIMOPT_CACHE", str(tmp_path))
+    monkeypatch.setenv("PATH", str(tmp_path / "nothing"))
+    monkeypatch.setattr(synthesis, "_warned", set())
+    settings = OCPSettings(samples=15, compile=True)
+    with pytest.warns(RuntimeWarning, match="gcc"):
+        syn = Synthesizer(arm, muscles, settings)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # warned once per process
+        Synthesizer(arm, muscles, settings)
+    assert syn.compiled is None and os.listdir(tmp_path) == []
+    m, _ = syn.solve(plan_task(2))
+    assert m.converged
+    assert settings.to_dict()["compile"] is True
