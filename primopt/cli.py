@@ -336,10 +336,13 @@ def cmd_reach(args: argparse.Namespace) -> int:
     settings = ReachSettings(k=k, objective=args.objective, exact_target=args.exact_target)
     reacher = Reacher(arm, primitives, settings)
     queries = _reach_tasks(args.tasks) if args.tasks else [(args.q0, args.target, args.duration)]
-    worst = 0
+    if args.rerun is not None and not args.rerun.endswith(".rrd"):
+        raise InputError("--rerun", args.rerun, "a file name ending in .rrd")
+    worst, logged = 0, []
     for q0, target, duration in queries:
         result = reacher.solve(q0, target)
         worst = max(worst, 0 if result.status == "ok" else 1)
+        logged.append({**result.to_dict(), "duration": duration})
         if args.json or args.tasks:
             _print_json({**result.to_dict(), "duration": duration})
         else:
@@ -349,7 +352,40 @@ def cmd_reach(args: argparse.Namespace) -> int:
                 f"{result.solve_ms:.1f} ms, {result.iterations} iterations, "
                 f"limit margin {result.joint_limit_margin_rad:.3f} rad"
             )
+    if args.rerun is not None:
+        _save_reach_rerun(logged, args.rerun, args)
     return worst
+
+
+def _save_reach_rerun(results: list[dict[str, object]], out: str, args: argparse.Namespace) -> None:
+    """Log reach results (with their reference paths) into the Rerun file ``out``."""
+    import tempfile
+
+    from primopt.viz import view
+
+    with tempfile.TemporaryDirectory() as tmp:
+        source = Path(tmp) / "reach.json"
+        source.write_text(json.dumps(_finite(results)))
+        view(source, save=out, model=args.model, tip_frame=args.tip_frame)
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    """Log a database, primitives file or reach result to Rerun."""
+    from primopt.viz import view
+
+    if args.save is None and not args.spawn:
+        raise InputError("--save/--spawn", None, "one of --save OUT.rrd or --spawn")
+    saved = view(
+        args.file,
+        movements=args.movements,
+        save=args.save,
+        spawn=args.spawn,
+        model=args.model,
+        tip_frame=args.tip_frame,
+    )
+    if saved is not None and not args.quiet:
+        print(f"wrote {saved}")
+    return 0
 
 
 def _reach_tasks(path: str) -> list[tuple[object, object, float]]:
@@ -491,9 +527,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="hard terminal constraint f(q_J) = target [on]",
     )
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--rerun", metavar="OUT.rrd", help="also log the result(s) to a Rerun file")
     p.add_argument("--model", default="hrp2", help="bundled model name or URDF path [hrp2]")
     p.add_argument("--tip-frame", help="hand frame of a URDF model")
     p.set_defaults(func=cmd_reach)
+
+    p = sub.add_parser("view", help="log a database, primitives or reach result to Rerun")
+    p.add_argument("file", metavar="DB.h5|P.h5|RESULT.json")
+    p.add_argument("--movements", metavar="SEL", help="movements to show, e.g. 0-9,15 [all]")
+    p.add_argument("--save", metavar="OUT.rrd", help="write a Rerun recording file")
+    p.add_argument("--spawn", action="store_true", help="open the Rerun viewer")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.add_argument("--model", default="hrp2", help="arm of reach results [hrp2]")
+    p.add_argument("--tip-frame", help="hand frame of a URDF model")
+    p.set_defaults(func=cmd_view)
 
     p = sub.add_parser("report", help="figures (paper Figs. 2-4) and table of the primitives")
     p.add_argument("--robot", metavar="DB.h5", help="synthesized (robot) database")

@@ -126,6 +126,14 @@ def test_db_info_and_tasks(tmp_path):
     # chain: each movement starts where the previous one ended
     for prev, nxt in zip(tasks, tasks[1:], strict=False):
         assert nxt["start_index"] == prev["target_index"]
+    rrd = tmp_path / "db.rrd"
+    shown = primopt("view", str(out), "--movements", "0-2", "--save", str(rrd))
+    assert shown.returncode == 0, shown.stderr
+    assert rrd.stat().st_size > 1000
+    for bad, needle in (([], "--save"), (["--movements", "99", "--save", "x.rrd"], "99")):
+        result = primopt("view", str(out), *bad)
+        assert result.returncode == 2 and needle in result.stderr
+    assert not (tmp_path / "x.rrd").exists()
 
 
 @pytest.mark.parametrize("content", [b"", b"not an hdf5 file"])
