@@ -404,6 +404,22 @@ def _reach_tasks(path: str) -> list[tuple[object, object, float]]:
     return out
 
 
+def cmd_demo(args: argparse.Namespace) -> int:
+    """Run the end-to-end demonstration."""
+    from primopt.demo import run_demo, summary_text
+
+    summary = run_demo(
+        args.out, workers=args.workers, dataset=args.dataset, progress=not args.quiet
+    )
+    text = summary_text(summary)
+    (Path(args.out) / "summary.txt").write_text(text)
+    if args.json:
+        _print_json(json.loads(json.dumps(summary, default=float)))
+    else:
+        print(text, end="")
+    return 0
+
+
 def cmd_report(args: argparse.Namespace) -> int:
     """Figures and table of the primitive analysis."""
     from primopt.report import analyse, draw_figures, table
@@ -541,6 +557,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", default="hrp2", help="arm of reach results [hrp2]")
     p.add_argument("--tip-frame", help="hand frame of a URDF model")
     p.set_defaults(func=cmd_view)
+
+    p = sub.add_parser("demo", help="every stage end to end on small bundled inputs")
+    p.add_argument("--out", default="out/demo", help="output folder [out/demo]")
+    p.add_argument("--workers", type=_positive_int, default=2, help="LocalCluster workers [2]")
+    p.add_argument("--dataset", help="UE-ADL folder [../shared/datasets/ue-adl if present]")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--json", action="store_true", help="machine-readable summary")
+    p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("report", help="figures (paper Figs. 2-4) and table of the primitives")
     p.add_argument("--robot", metavar="DB.h5", help="synthesized (robot) database")

@@ -1,0 +1,30 @@
+"""The end-to-end demo (the README's first command) runs and leaves every promised output."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+
+def test_demo_end_to_end(tmp_path):
+    out = tmp_path / "demo"
+    run = subprocess.run(
+        [sys.executable, "-m", "primopt.cli", "demo", "--out", str(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert run.returncode == 0, run.stderr
+    assert "robot database" in run.stdout and "reach query" in run.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    db = summary["robot_database"]
+    assert db["movements"] == db["converged"] == 16
+    assert db["final_error_max_m"] <= 1e-4
+    assert all(r["status"] == "ok" and r["final_error_m"] <= 1e-4 for r in summary["reach"])
+    for path in summary["rerun_files"].values():
+        assert Path(path).stat().st_size > 1000
+    for figure in summary["figures"]:
+        assert open(figure, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+    assert (out / "summary.txt").read_text().startswith("robot database")
