@@ -66,3 +66,10 @@ def test_multistart_check_tiny(tmp_path):
     result = json.loads(check.stdout.strip().splitlines()[-1])
     assert result["sampled"] == 2 and result["starts"] == 2
     assert 0.0 <= result["lower_cost_fraction"] <= 1.0
+
+
+def test_cli_reference_is_up_to_date():
+    committed = (SCRIPTS.parent / "docs" / "cli.md").read_text()
+    assert committed == load("cli_reference").cli_reference(), (
+        "docs/cli.md is stale: run python scripts/cli_reference.py"
+    )
