@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from primopt import __version__
-from primopt.errors import InputError, PrimoptError
+from primopt.errors import DatabaseError, InputError, PrimoptError
 
 
 def _floats(text: str) -> list[float]:
@@ -422,13 +422,20 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Figures and table of the primitive analysis."""
-    from primopt.report import analyse, draw_figures, table
+    from primopt.report import analyse, draw_fig5, draw_figures, table
 
     if args.robot is None and args.human is None:
         raise InputError("--robot/--human", None, "at least one database")
     analysis = analyse(args.robot, args.human, k_max=args.k_max)
     out = Path(args.out)
     figures = draw_figures(analysis, out)
+    fig5_errors = {}
+    if args.robot is not None:
+        try:
+            fig5, fig5_errors = draw_fig5(args.robot, out)
+            figures.append(fig5)
+        except DatabaseError as error:
+            print(f"primopt: Fig. 5 skipped: {error}", file=sys.stderr)
     markdown = table(analysis)
     (out / "primitives_table.md").write_text(markdown)
     if args.json:
@@ -439,6 +446,7 @@ def cmd_report(args: argparse.Namespace) -> int:
                 "rmse_rad": {n: p.rmse_rad.tolist() for n, p in analysis.primitives.items()},
                 "vaf": {n: p.vaf.tolist() for n, p in analysis.primitives.items()},
                 "lopo_rmse_rad": analysis.lopo_rmse_rad,
+                "fig5_final_error_m": fig5_errors,
             }
         )
     else:

@@ -50,7 +50,7 @@ def run_demo(
 ) -> dict[str, object]:
     """Run every stage into ``out``; return the summary (also written to ``summary.json``)."""
     from primopt.mocap import import_mocap
-    from primopt.report import analyse, draw_figures, table
+    from primopt.report import analyse, draw_fig5, draw_figures, table
     from primopt.viz import view
 
     rng = rng if rng is not None else np.random.default_rng(0)
@@ -100,6 +100,7 @@ def run_demo(
         rrd[name] = str(view(path, movements=sel, save=target_rrd))
     analysis = analyse(robot, human, k_max=30)
     figures = [str(p) for p in draw_figures(analysis, out / "figures")]
+    figures.append(str(draw_fig5(robot, out / "figures")[0]))
     (out / "figures" / "primitives_table.md").write_text(table(analysis))
 
     summary = {

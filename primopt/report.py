@@ -166,6 +166,68 @@ def draw_figures(analysis: Analysis, out: str | Path) -> list[Path]:
     return paths
 
 
+#: The numbers of primitives of the paper's Fig. 5.
+FIG5_K = (6, 8, 10, 12, 20)
+
+
+def draw_fig5(
+    robot: str | Path, out: str | Path, shift: tuple[float, float, float] = (0.03, -0.03, 0.03)
+) -> tuple[Path, dict[int, float]]:
+    """The paper's Fig. 5: one new task generated with K = 6, 8, 10, 12, 20 primitives.
+
+    The task starts where the database's longest movement starts and aims at its target
+    moved by ``shift`` (m). Returns the PNG path and the final hand error (m) for each K.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from primopt.arm import ArmModel
+    from primopt.primitives import extract
+    from primopt.reach import Reacher, ReachSettings
+
+    db = read_database(robot)
+    if "model" not in db.params:
+        raise DatabaseError(f"{robot}: no arm model recorded; Fig. 5 needs a synthesized database")
+    ok = np.flatnonzero(db.converged)
+    amplitude = np.linalg.norm(db.hand[ok, :, -1] - db.hand[ok, :, 0], axis=1)
+    k0 = int(ok[np.argmax(amplitude)])
+    q0, target = db.q0[k0], db.target[k0] + np.asarray(shift)
+    p = extract([robot], k_max=_rank_limited(displacements(db), max(FIG5_K)))
+    arm = ArmModel.from_spec(db.params["model"], tip_frame=db.params["tip_frame"])
+    ks = [k for k in FIG5_K if k <= p.k_max]
+    fig, axes = plt.subplots(len(ks), 4, figsize=(14, 2.6 * len(ks)), squeeze=False)
+    errors = {}
+    for row, k in zip(axes, ks, strict=True):
+        r = Reacher(arm, p, ReachSettings(k=k)).solve(q0, target)
+        errors[k] = r.final_error_m
+        t = np.linspace(0.0, float(db.duration[k0]), len(r.q))
+        row[0].plot(t, r.hand)
+        row[0].plot(t, r.reference, ":", color="grey")
+        row[0].set_ylabel(f"K = {k}\nhand (m)")
+        speed = np.linalg.norm(np.gradient(r.hand, t, axis=0), axis=1)
+        row[1].plot(t, speed)
+        row[1].plot(
+            t, np.linalg.norm(np.gradient(r.reference, t, axis=0), axis=1), ":", color="grey"
+        )
+        row[1].set_ylabel("speed (m/s)")
+        row[2].plot(t, np.degrees(r.q))
+        row[2].set_ylabel("joints (deg)")
+        row[3].plot(r.hand[:, 0], r.hand[:, 2])
+        row[3].plot(r.reference[:, 0], r.reference[:, 2], ":", color="grey")
+        row[3].set(
+            xlabel="x (m)",
+            ylabel="z (m)",
+            title=f"{r.status}, error {100 * r.final_error_m:.2f} cm",
+        )
+    fig.suptitle(
+        f"Fig. 5: a task of amplitude {100 * np.linalg.norm(target - arm.hand(q0)):.0f} cm with "
+        "K primitives (dotted: the minimum-jerk reference)"
+    )
+    return _save(fig, Path(out) / "fig5_generalisation.png", plt), errors
+
+
 def _save(fig: object, path: Path, plt: object) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=110)

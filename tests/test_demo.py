@@ -25,6 +25,12 @@ def test_demo_end_to_end(tmp_path):
     assert all(r["status"] == "ok" and r["final_error_m"] <= 1e-4 for r in summary["reach"])
     for path in summary["rerun_files"].values():
         assert Path(path).stat().st_size > 1000
+    assert [Path(f).name for f in summary["figures"]] == [
+        "fig2_rmse_vs_k.png",
+        "fig3_reconstruction_k16.png",
+        "fig4_primitives.png",
+        "fig5_generalisation.png",
+    ]
     for figure in summary["figures"]:
         assert open(figure, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
     assert (out / "summary.txt").read_text().startswith("robot database")
