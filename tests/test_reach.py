@@ -226,3 +226,106 @@ def test_cli_single_and_batch(source, tmp_path):
         text=True,
     )
     assert bad.returncode == 2 and "--tasks" in bad.stderr
+
+
+# ---------------------------------------------------------------- the Gauss-Newton solver
+def test_gn_is_the_default_and_bad_solver_settings_are_refused():
+    assert ReachSettings().solver == "gn"
+    with pytest.raises(InputError, match="solver"):
+        ReachSettings(solver="sqp")
+    with pytest.raises(InputError, match="gn_tol"):
+        ReachSettings(gn_tol=0.0)
+    with pytest.raises(InputError, match="max_iter"):
+        ReachSettings(max_iter=0)
+
+
+@pytest.mark.parametrize("objective", ["paper", "squared"])
+@pytest.mark.parametrize("exact", [True, False])
+def test_gn_and_ipopt_agree(source, objective, exact):
+    _, db, p = source
+    gn = Reacher(ARM, p, ReachSettings(k=15, objective=objective, exact_target=exact))
+    ip = Reacher(
+        ARM, p, ReachSettings(k=15, objective=objective, exact_target=exact, solver="ipopt")
+    )
+    agree = 0
+    for k, shift in ((2, [0.0, 0.0, 0.0]), (7, [0.02, -0.01, 0.01]), (11, [-0.01, 0.02, 0.0])):
+        target = db.target[k] + np.array(shift)
+        a, b = gn.solve(db.q0[k], target), ip.solve(db.q0[k], target)
+        assert a.status == b.status == "ok", (a.solver_status, b.solver_status)
+        assert a.joint_limit_margin_rad >= 0.0
+        if exact:
+            assert a.final_error_m <= 1e-6 and b.final_error_m <= 1e-6
+        # the same local optimum (or a better one): costs agree to 1e-4 relative
+        agree += a.cost <= b.cost * (1 + 1e-4) + 1e-12
+        # and Ipopt's optimum is one of GN's: from it GN stays at its cost and final error
+        c = gn.solve(db.q0[k], target, warm=b.alpha)
+        assert c.status == "ok" and c.cost <= b.cost * (1 + 1e-6) + 1e-14, (c.cost, b.cost)
+        assert abs(c.final_error_m - b.final_error_m) <= 1e-6
+    # the objective is not convex: from the same warm start the two solvers may end in
+    # different local optima (measured: 1 of the 12 queries here, Ipopt's the better one)
+    assert agree >= 2
+
+
+@pytest.mark.parametrize("objective", ["paper", "squared"])
+def test_gn_derivatives_match_finite_differences(source, objective):
+    """The GN model: gradient, terminal Jacobian and J'WJ against central differences."""
+    from primopt.reach import _GaussNewton
+
+    _, db, p = source
+    reacher = Reacher(ARM, p, ReachSettings(k=8, objective=objective))
+    q0, target = db.q0[5], db.target[5] + np.array([0.03, 0.0, -0.02])
+    gn = _GaussNewton(reacher, q0, np.concatenate([q0, target]))
+    x = np.array(p.coefficients[5, :8]) + 0.05
+    cost, c, hess, grad, cjac = gn.model(x)
+
+    def residuals(y):
+        return ARM.hand(gn._postures(y)) - gn.ref  # pinocchio, independent of the C code
+
+    np.testing.assert_allclose(residuals(x)[-1], c, atol=1e-12)
+    h = 1e-6
+    fd_grad, fd_c, fd_r = [], [], []
+    for i in range(8):
+        e = np.zeros(8)
+        e[i] = h
+        fd_grad.append((gn.merit(x + e)[0] - gn.merit(x - e)[0]) / (2 * h))
+        fd_c.append((gn.merit(x + e)[1] - gn.merit(x - e)[1]) / (2 * h))
+        fd_r.append((residuals(x + e) - residuals(x - e)) / (2 * h))
+    np.testing.assert_allclose(grad, fd_grad, rtol=1e-5, atol=1e-9 * np.abs(grad).max())
+    np.testing.assert_allclose(cjac, np.array(fd_c).T, rtol=1e-6, atol=1e-9)
+    jr = np.array(fd_r).transpose(1, 2, 0)  # (J, 3, K)
+    sq = np.sum(residuals(x) ** 2, axis=1)
+    w = 1 / np.sqrt(sq + reacher.settings.eps**2) if objective == "paper" else 2 * np.ones(len(sq))
+    w[-1] = 0.0  # the constrained sample is not in the model
+    expected = np.einsum("j,jak,jal->kl", w, jr, jr)
+    np.testing.assert_allclose(hess, expected, rtol=1e-5, atol=1e-7 * np.abs(expected).max())
+
+
+def test_gn_respects_the_limits_on_queries_that_press_against_them(source):
+    _, db, p = source
+    reacher = Reacher(ARM, p, ReachSettings(k=15))
+    rng = np.random.default_rng(3)
+    pressed = 0
+    for i in range(8):
+        k = int(rng.integers(len(db.q0)))
+        q0 = db.q0[k].copy()
+        h = int(rng.integers(ARM.n))
+        q0[h] = ARM.lower[h] if i % 2 else ARM.upper[h]  # start on a limit
+        target = db.target[k] + rng.uniform(-0.05, 0.05, 3)
+        result = reacher.solve(q0, target)
+        assert result.status in ("ok", "infeasible", "failed")
+        assert result.joint_limit_margin_rad >= 0.0, (i, result.solver_status)
+        pressed += result.joint_limit_margin_rad < 1e-6
+    assert pressed >= 4  # the queries did press against the limits
+
+
+def test_gn_unreachable_target_is_infeasible_in_bounded_time(source, reacher):
+    _, db, p = source
+    ip = Reacher(ARM, p, ReachSettings(k=15, solver="ipopt"))
+    for target in ([2.0, 0.0, 0.0], [0.0, 0.0, 0.0]):
+        result = reacher.solve(db.q0[0], target)
+        assert result.status == "infeasible", result.solver_status
+        assert result.solve_ms < 2000 and result.iterations <= reacher.settings.max_iter
+        assert result.joint_limit_margin_rad >= 0.0
+        # the closest result: as close as Ipopt's
+        reference = ip.solve(db.q0[0], target)
+        assert result.final_error_m <= reference.final_error_m + 1e-3

@@ -1,0 +1,134 @@
+"""Reach-query benchmark on the paper protocol: the GN solver against the Ipopt reference.
+
+Queries: a target = a ``paper`` grid point shifted uniformly in +-10 cm per axis; a start =
+a database start posture plus uniform +-5 deg per joint, clipped into the limits. Every query
+is solved by every solver in the same process (interleaved), per objective and with/without
+the terminal constraint. Prints a table and one JSON line.
+
+    python scripts/bench_reach.py --database out/paper.h5 \
+        --primitives out/primitives.h5 --tasks 200 --k 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from primopt.arm import ArmModel
+from primopt.database import read_database
+from primopt.primitives import load_primitives
+from primopt.reach import Reacher, ReachSettings
+from primopt.tasks import grid
+
+
+def queries(db, arm: ArmModel, tasks: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The paper protocol's queries (start posture, target)."""
+    rng = np.random.default_rng(seed)
+    points = grid("paper").points
+    out = []
+    for _ in range(tasks):
+        target = points[rng.integers(len(points))] + rng.uniform(-0.10, 0.10, 3)
+        q0 = db.q0[rng.integers(len(db.q0))] + np.deg2rad(rng.uniform(-5.0, 5.0, arm.n))
+        out.append((np.clip(q0, arm.lower, arm.upper), target))
+    return out
+
+
+def summary(results: list) -> dict[str, float]:
+    final = np.array([r.final_error_m for r in results]) * 1e3
+    ms = np.array([r.solve_ms for r in results])
+    return {
+        "final_mm_mean": float(np.mean(final)),
+        "final_mm_max": float(np.max(final)),
+        "ms_median": float(np.median(ms)),
+        "ms_p95": float(np.percentile(ms, 95)),
+        "ms_max": float(np.max(ms)),
+        "iter_median": float(np.median([r.iterations for r in results])),
+        "ok": sum(r.status == "ok" for r in results),
+        "infeasible": sum(r.status == "infeasible" for r in results),
+        "failed": sum(r.status == "failed" for r in results),
+        "min_margin_rad": float(min(r.joint_limit_margin_rad for r in results)),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--database", required=True, help="the database the starts come from")
+    ap.add_argument("--primitives", required=True, help="primitives of that database")
+    ap.add_argument("--tasks", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--k", type=int, nargs="+", default=[20])
+    ap.add_argument("--objective", nargs="+", default=["paper", "squared"])
+    ap.add_argument("--exact", nargs="+", default=["yes", "no"], choices=["yes", "no"])
+    ap.add_argument("--solver", nargs="+", default=["gn", "ipopt"])
+    args = ap.parse_args()
+    arm = ArmModel.bundled()
+    prims = load_primitives(args.primitives)
+    qs = queries(read_database(args.database), arm, args.tasks, args.seed)
+    rows = []
+    for k in args.k:
+        for objective in args.objective:
+            for exact in args.exact:
+                reachers = {}
+                for solver in args.solver:
+                    t = time.perf_counter()
+                    settings = ReachSettings(
+                        k=k, objective=objective, exact_target=exact == "yes", solver=solver
+                    )
+                    reachers[solver] = Reacher(arm, prims, settings)
+                    print(
+                        f"# built {solver} K={k} {objective} exact={exact}: "
+                        f"{time.perf_counter() - t:.2f} s",
+                        flush=True,
+                    )
+                results = {s: [] for s in args.solver}
+                for q0, target in qs:
+                    for s, reacher in reachers.items():
+                        results[s].append(reacher.solve(q0, target))
+                gn, ip = results.get("gn"), results.get("ipopt")
+                for s in args.solver:
+                    row = {"k": k, "objective": objective, "exact": exact, "solver": s}
+                    row.update(summary(results[s]))
+                    if gn and ip:
+                        ratio = [a.solve_ms / b.solve_ms for a, b in zip(ip, gn, strict=True)]
+                        row["ipopt_over_gn_median"] = float(np.median(ratio))
+                        both = [
+                            (a.cost, b.cost)
+                            for a, b in zip(gn, ip, strict=True)
+                            if a.status == b.status == "ok"
+                        ]
+                        rel = [(a - b) / abs(b) for a, b in both]
+                        row["cost_rel_gn_minus_ipopt_median"] = (
+                            float(np.median(rel)) if rel else None
+                        )
+                        row["cost_rel_gn_minus_ipopt_max"] = float(np.max(rel)) if rel else None
+                        row["gn_worse_1e-6"] = int(sum(r > 1e-6 for r in rel))
+                        row["status_mismatch"] = int(
+                            sum(a.status != b.status for a, b in zip(gn, ip, strict=True))
+                        )
+                    rows.append(row)
+    head = (
+        f"{'K':>3} {'objective':<8} {'exact':<5} {'solver':<6} {'final mm mean':>13} "
+        f"{'max':>9} {'ms med':>7} {'p95':>7} {'max':>7} {'it':>5} {'ok/inf/fail':>12} "
+        f"{'ip/gn':>6} {'dcost med':>10} {'dcost max':>10}"
+    )
+    print(head)
+    for r in rows:
+        ratio = r.get("ipopt_over_gn_median")
+        dmed, dmax = r.get("cost_rel_gn_minus_ipopt_median"), r.get("cost_rel_gn_minus_ipopt_max")
+        print(
+            f"{r['k']:>3} {r['objective']:<8} {r['exact']:<5} {r['solver']:<6} "
+            f"{r['final_mm_mean']:>13.2e} {r['final_mm_max']:>9.2e} {r['ms_median']:>7.2f} "
+            f"{r['ms_p95']:>7.2f} {r['ms_max']:>7.1f} {r['iter_median']:>5.0f} "
+            f"{r['ok']:>4}/{r['infeasible']}/{r['failed']:<3} "
+            f"{'' if ratio is None else f'{ratio:.1f}':>6} "
+            f"{'' if dmed is None else f'{dmed:.1e}':>10} "
+            f"{'' if dmax is None else f'{dmax:.1e}':>10}"
+        )
+    print(json.dumps({"tasks": args.tasks, "seed": args.seed, "rows": rows}))
+
+
+if __name__ == "__main__":
+    main()
