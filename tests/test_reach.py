@@ -11,6 +11,7 @@ import pinocchio as pin
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from toydb import build_small
 
 from primopt.arm import ArmModel
 from primopt.database import read_database
@@ -26,25 +27,7 @@ ARM = ArmModel.bundled()
 def source(tmp_path_factory):
     """A 16-movement database (small grid, J = 30) and its primitives."""
     out = tmp_path_factory.mktemp("reach") / "db.h5"
-    run = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "primopt.cli",
-            "build-db",
-            str(out),
-            "--grid",
-            "small",
-            "--samples",
-            "30",
-            "--workers",
-            "1",
-            "--quiet",
-        ],
-        capture_output=True,
-        text=True,
-    )
-    assert run.returncode == 0, run.stderr
+    build_small(out, samples=30)
     return out, read_database(out), extract([out], k_max=15)
 
 

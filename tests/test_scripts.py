@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from toydb import build_small
+
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 
 
@@ -28,27 +30,7 @@ def test_bench_synthesis_tiny(capsys):
 
 def test_multistart_check_tiny(tmp_path):
     out = tmp_path / "db.h5"
-    build = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "primopt.cli",
-            "build-db",
-            str(out),
-            "--grid",
-            "small",
-            "--sequence",
-            "chain",
-            "--samples",
-            "20",
-            "--workers",
-            "1",
-            "--quiet",
-        ],
-        capture_output=True,
-        text=True,
-    )
-    assert build.returncode == 0, build.stderr
+    build_small(out, samples=20, sequence="chain")
     check = subprocess.run(
         [
             sys.executable,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -72,3 +74,28 @@ def write_db(
                 labels={"participant": f"P{i % participants}"} if participants else None,
             )
     return disp
+
+
+def build_small(out: Path, *, samples: int, sequence: str = "pairs", workers: int = 1) -> None:
+    """Build a real database of the ``small`` grid with ``primopt build-db`` (a subprocess)."""
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "primopt.cli",
+            "build-db",
+            str(out),
+            "--grid",
+            "small",
+            "--sequence",
+            sequence,
+            "--samples",
+            str(samples),
+            "--workers",
+            str(workers),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stderr
