@@ -404,6 +404,35 @@ def _reach_tasks(path: str) -> list[tuple[object, object, float]]:
     return out
 
 
+def cmd_bench_table1(args: argparse.Namespace) -> int:
+    """The paper's Table I on our primitives."""
+    from dataclasses import asdict
+
+    import numpy as np
+
+    from primopt.table1 import markdown, table1
+
+    if not Path(args.database).exists():
+        raise InputError(
+            "--database",
+            args.database,
+            "an existing database (build it: python scripts/build_paper_db.py out/paper.h5)",
+        )
+    rows = table1(
+        args.database,
+        primitives=args.primitives,
+        ks=tuple(args.k),
+        tasks=args.tasks,
+        rng=np.random.default_rng(args.seed),
+    )
+    if args.json:
+        for row in rows:
+            _print_json(asdict(row))
+    else:
+        print(markdown(rows), end="")
+    return 0
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """Run the end-to-end demonstration."""
     from primopt.demo import run_demo, summary_text
@@ -565,6 +594,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", default="hrp2", help="arm of reach results [hrp2]")
     p.add_argument("--tip-frame", help="hand frame of a URDF model")
     p.set_defaults(func=cmd_view)
+
+    p = sub.add_parser("bench", help="benchmarks of the paper's tables")
+    bsub = p.add_subparsers(dest="bench_command", required=True, metavar="BENCH")
+    q = bsub.add_parser("table1", help="reach error and time vs K (the paper's Table I)")
+    q.add_argument("--database", default="out/paper.h5", help="database [out/paper.h5]")
+    q.add_argument("--primitives", metavar="P.h5", help="primitives [extracted from it]")
+    q.add_argument("--k", type=_positive_int, nargs="+", default=[6, 8, 10, 12, 14, 16, 18, 20])
+    q.add_argument("--tasks", type=_positive_int, default=100, help="queries per setting [100]")
+    q.add_argument("--seed", type=int, default=0, help="random seed [0]")
+    q.add_argument("--json", action="store_true", help="one JSON line per row")
+    q.set_defaults(func=cmd_bench_table1)
 
     p = sub.add_parser("demo", help="every stage end to end on small bundled inputs")
     p.add_argument("--out", default="out/demo", help="output folder [out/demo]")

@@ -21,19 +21,7 @@ from primopt.arm import ArmModel
 from primopt.database import read_database
 from primopt.primitives import load_primitives
 from primopt.reach import Reacher, ReachSettings
-from primopt.tasks import grid
-
-
-def queries(db, arm: ArmModel, tasks: int, seed: int) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The paper protocol's queries (start posture, target)."""
-    rng = np.random.default_rng(seed)
-    points = grid("paper").points
-    out = []
-    for _ in range(tasks):
-        target = points[rng.integers(len(points))] + rng.uniform(-0.10, 0.10, 3)
-        q0 = db.q0[rng.integers(len(db.q0))] + np.deg2rad(rng.uniform(-5.0, 5.0, arm.n))
-        out.append((np.clip(q0, arm.lower, arm.upper), target))
-    return out
+from primopt.table1 import paper_queries
 
 
 def summary(results: list) -> dict[str, float]:
@@ -66,7 +54,9 @@ def main() -> None:
     args = ap.parse_args()
     arm = ArmModel.bundled()
     prims = load_primitives(args.primitives)
-    qs = queries(read_database(args.database), arm, args.tasks, args.seed)
+    qs = paper_queries(
+        read_database(args.database), arm, args.tasks, np.random.default_rng(args.seed)
+    )
     rows = []
     for k in args.k:
         for objective in args.objective:

@@ -1,0 +1,115 @@
+"""The paper's Table I: reach error and solve time against the number of primitives K.
+
+The protocol of the paper's section IV-B: targets are the ``paper`` grid points shifted
+uniformly in +-10 cm per axis, start postures are database start postures plus uniform
++-5 deg per joint (clipped into the limits). Each query is answered for every K, objective
+and terminal-constraint setting with the same primitives.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from primopt.arm import ArmModel
+from primopt.database import Database, read_database
+from primopt.errors import InputError
+from primopt.primitives import Primitives, extract, load_primitives
+from primopt.reach import OBJECTIVES, Reacher, ReachSettings
+from primopt.tasks import grid
+
+#: The paper's numbers of primitives.
+PAPER_K = (6, 8, 10, 12, 14, 16, 18, 20)
+
+
+def paper_queries(
+    db: Database, arm: ArmModel, tasks: int, rng: np.random.Generator
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``tasks`` queries of the paper's protocol: (start posture (n,) rad, target (3,) m)."""
+    if not (isinstance(tasks, int) and tasks >= 1):
+        raise InputError("tasks", tasks, "a positive number of queries")
+    points = grid("paper").points
+    out = []
+    for _ in range(tasks):
+        target = points[rng.integers(len(points))] + rng.uniform(-0.10, 0.10, 3)
+        q0 = db.q0[rng.integers(len(db.q0))] + np.deg2rad(rng.uniform(-5.0, 5.0, arm.n))
+        out.append((np.clip(q0, arm.lower, arm.upper), target))
+    return out
+
+
+@dataclass
+class Row:
+    """One line of the table: a K, an objective, with or without the terminal constraint."""
+
+    k: int
+    objective: str
+    exact_target: bool
+    mean_error_cm: float
+    mean_ms: float
+    median_ms: float
+    p95_ms: float
+    ok: int
+    infeasible: int
+    failed: int
+
+
+def table1(
+    database: str | Path,
+    *,
+    primitives: str | Path | None = None,
+    ks: tuple[int, ...] = PAPER_K,
+    tasks: int = 100,
+    rng: np.random.Generator,
+    objectives: tuple[str, ...] = OBJECTIVES,
+    exact: tuple[bool, ...] = (True, False),
+) -> list[Row]:
+    """Answer the protocol's queries for every K, objective and terminal setting."""
+    db = read_database(database)
+    arm = ArmModel.from_spec(db.params["model"], tip_frame=db.params["tip_frame"])
+    p: Primitives = (
+        load_primitives(primitives) if primitives else extract([database], k_max=max(ks))
+    )
+    queries = paper_queries(db, arm, tasks, rng)
+    rows = []
+    for k in ks:
+        for objective in objectives:
+            for hard in exact:
+                reacher = Reacher(
+                    arm, p, ReachSettings(k=k, objective=objective, exact_target=hard)
+                )
+                results = [reacher.solve(q0, target) for q0, target in queries]
+                ms = np.array([r.solve_ms for r in results])
+                status = [r.status for r in results]
+                rows.append(
+                    Row(
+                        k=k,
+                        objective=objective,
+                        exact_target=hard,
+                        mean_error_cm=100 * float(np.mean([r.final_error_m for r in results])),
+                        mean_ms=float(ms.mean()),
+                        median_ms=float(np.median(ms)),
+                        p95_ms=float(np.percentile(ms, 95)),
+                        ok=status.count("ok"),
+                        infeasible=status.count("infeasible"),
+                        failed=status.count("failed"),
+                    )
+                )
+    return rows
+
+
+def markdown(rows: list[Row]) -> str:
+    """The table as markdown, one line per row."""
+    lines = [
+        "| K | objective | terminal constraint | mean error (cm) | mean / median / p95 time (ms) "
+        "| ok / infeasible / failed |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r.k} | {r.objective} | {'yes' if r.exact_target else 'no'} "
+            f"| {r.mean_error_cm:.4f} | {r.mean_ms:.1f} / {r.median_ms:.1f} / {r.p95_ms:.1f} "
+            f"| {r.ok} / {r.infeasible} / {r.failed} |"
+        )
+    return "\n".join(lines) + "\n"

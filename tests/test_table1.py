@@ -1,0 +1,89 @@
+"""The paper's Table I protocol and command, on a small real database."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from toydb import build_small
+
+from primopt.arm import ArmModel
+from primopt.database import read_database
+from primopt.errors import InputError
+from primopt.table1 import markdown, paper_queries, table1
+from primopt.tasks import grid
+
+
+@pytest.fixture(scope="module")
+def db_path(tmp_path_factory):
+    out = tmp_path_factory.mktemp("table1") / "db.h5"
+    build_small(out, samples=30)
+    return out
+
+
+def test_queries_follow_the_paper_protocol(db_path):
+    db, arm = read_database(db_path), ArmModel.bundled()
+    queries = paper_queries(db, arm, 200, np.random.default_rng(0))
+    points = grid("paper").points
+    for q0, target in queries:
+        assert np.all(q0 >= arm.lower) and np.all(q0 <= arm.upper)
+        nearest = np.abs(points - target).max(axis=1).min()
+        assert nearest <= 0.10 + 1e-12  # within +-10 cm of a grid point on every axis
+        start = np.abs(db.q0 - q0).max(axis=1).min()
+        assert start <= np.deg2rad(5.0) + 1e-12  # within +-5 deg of a database start
+    with pytest.raises(InputError):
+        paper_queries(db, arm, 0, np.random.default_rng(0))
+
+
+def test_table_rows(db_path):
+    rows = table1(db_path, ks=(4, 8), tasks=3, rng=np.random.default_rng(1))
+    assert [(r.k, r.objective, r.exact_target) for r in rows][:2] == [
+        (4, "paper", True),
+        (4, "paper", False),
+    ]
+    assert len(rows) == 2 * 2 * 2
+    for r in rows:
+        assert r.ok + r.infeasible + r.failed == 3
+        assert r.median_ms > 0 and r.mean_error_cm >= 0
+    assert markdown(rows).count("\n") == len(rows) + 2
+
+
+def test_cli(db_path, tmp_path):
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "primopt.cli",
+            "bench",
+            "table1",
+            "--database",
+            str(db_path),
+            "--k",
+            "4",
+            "--tasks",
+            "2",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stderr
+    rows = [json.loads(line) for line in run.stdout.splitlines()]
+    assert len(rows) == 4 and all(r["k"] == 4 for r in rows)
+    missing = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "primopt.cli",
+            "bench",
+            "table1",
+            "--database",
+            str(tmp_path / "none.h5"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert missing.returncode == 2 and "build_paper_db" in missing.stderr
