@@ -465,6 +465,20 @@ def cmd_report(args: argparse.Namespace) -> int:
             figures.append(fig5)
         except DatabaseError as error:
             print(f"primopt: Fig. 5 skipped: {error}", file=sys.stderr)
+    table1_path = None
+    if args.robot is not None and args.table1_tasks > 0 and fig5_errors:
+        import numpy as np
+
+        from primopt.database import read_database
+        from primopt.primitives import displacements, rank
+        from primopt.table1 import PAPER_K, table1
+        from primopt.table1 import markdown as table1_markdown
+
+        top = rank(displacements(read_database(args.robot)))
+        ks = tuple(k for k in PAPER_K if k <= top)  # the paper's Ks this database supports
+        rows = table1(args.robot, ks=ks, tasks=args.table1_tasks, rng=np.random.default_rng(0))
+        table1_path = out / "table1.md"
+        table1_path.write_text(table1_markdown(rows))
     markdown = table(analysis)
     (out / "primitives_table.md").write_text(markdown)
     if args.json:
@@ -476,6 +490,7 @@ def cmd_report(args: argparse.Namespace) -> int:
                 "vaf": {n: p.vaf.tolist() for n, p in analysis.primitives.items()},
                 "lopo_rmse_rad": analysis.lopo_rmse_rad,
                 "fig5_final_error_m": fig5_errors,
+                "table1": None if table1_path is None else str(table1_path),
             }
         )
     else:
@@ -614,11 +629,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="machine-readable summary")
     p.set_defaults(func=cmd_demo)
 
-    p = sub.add_parser("report", help="figures (paper Figs. 2-4) and table of the primitives")
+    p = sub.add_parser("report", help="the paper's Figs. 2-5, Table I and a primitives table")
     p.add_argument("--robot", metavar="DB.h5", help="synthesized (robot) database")
     p.add_argument("--human", metavar="DB.h5", help="recorded (human) database")
     p.add_argument("--out", default="docs/figures", help="output folder [docs/figures]")
     p.add_argument("--k-max", type=_positive_int, default=30, help="primitives per database [30]")
+    p.add_argument(
+        "--table1-tasks", type=int, default=100, help="queries per Table I setting, 0 skips [100]"
+    )
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=cmd_report)
     return parser

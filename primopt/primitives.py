@@ -156,6 +156,12 @@ def _gather(
     return data, q0, target, sources
 
 
+def rank(d: np.ndarray) -> int:
+    """Numerical rank of displacement trajectories ``d`` (M, n, J) as PCA rows (>= 1)."""
+    s = np.linalg.svd(np.reshape(d, (len(d), -1)), compute_uv=False)
+    return max(1, int(np.sum(s > s[0] * 1e-12))) if s.size and s[0] > 0 else 1
+
+
 def _pca(x: np.ndarray, k_max: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Uncentred PCA of rows ``x`` (M, N): (components (k, N), eigenvalues, vaf, squared error).
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from primopt.database import Database, read_database
 from primopt.errors import DatabaseError
-from primopt.primitives import Primitives, displacements, fit
+from primopt.primitives import Primitives, displacements, fit, rank
 
 #: Numbers of primitives quoted in the table (the paper's VAF at 8 and 20, RMSE at 16).
 QUOTED_K = (8, 16, 20)
@@ -74,8 +74,7 @@ def analyse(robot: str | Path | None, human: str | Path | None, k_max: int = 30)
 
 def _rank_limited(d: np.ndarray, k: int) -> int:
     """``k`` reduced to the numerical rank of ``d``'s rows."""
-    s = np.linalg.svd(d.reshape(len(d), -1), compute_uv=False)
-    return max(1, min(k, int(np.sum(s > s[0] * 1e-12))))
+    return min(k, rank(d))
 
 
 def table(analysis: Analysis) -> str:

@@ -16,7 +16,7 @@ import numpy as np
 from primopt.arm import ArmModel
 from primopt.database import Database, read_database
 from primopt.errors import InputError
-from primopt.primitives import Primitives, extract, load_primitives
+from primopt.primitives import Primitives, displacements, extract, load_primitives, rank
 from primopt.reach import OBJECTIVES, Reacher, ReachSettings
 from primopt.tasks import grid
 
@@ -68,9 +68,12 @@ def table1(
     """Answer the protocol's queries for every K, objective and terminal setting."""
     db = read_database(database)
     arm = ArmModel.from_spec(db.params["model"], tip_frame=db.params["tip_frame"])
-    p: Primitives = (
-        load_primitives(primitives) if primitives else extract([database], k_max=max(ks))
-    )
+    if primitives:
+        p: Primitives = load_primitives(primitives)
+    else:
+        p = extract([database], k_max=min(max(ks), rank(displacements(db))))
+    if not ks or max(ks) > p.k_max:
+        raise InputError("k", list(ks), f"numbers of primitives in [1, {p.k_max}]")
     queries = paper_queries(db, arm, tasks, rng)
     rows = []
     for k in ks:

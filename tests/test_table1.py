@@ -87,3 +87,32 @@ def test_cli(db_path, tmp_path):
         text=True,
     )
     assert missing.returncode == 2 and "build_paper_db" in missing.stderr
+
+
+def test_report_writes_table1_and_fig5(db_path, tmp_path):
+    out = tmp_path / "report"
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "primopt.cli",
+            "report",
+            "--robot",
+            str(db_path),
+            "--out",
+            str(out),
+            "--k-max",
+            "12",
+            "--table1-tasks",
+            "2",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stderr
+    result = json.loads(run.stdout)
+    assert result["table1"] == str(out / "table1.md")
+    assert (out / "table1.md").read_text().startswith("| K | objective")
+    assert any(f.endswith("fig5_generalisation.png") for f in result["figures"])
+    assert set(result["fig5_final_error_m"]) == {"6", "8", "10", "12"}
