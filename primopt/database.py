@@ -398,7 +398,7 @@ def _journal_dir(path: Path) -> Path:
     return path.with_name(path.name + ".journal")
 
 
-def _commit(tmp: Path, path: Path) -> None:
+def commit_file(tmp: Path, path: Path) -> None:
     """Make ``tmp`` durable, rename it atomically onto ``path`` and make the rename durable."""
     _fsync(tmp)
     os.replace(tmp, path)
@@ -414,7 +414,7 @@ def write_atomically(path: Path, fill: Callable[[h5py.File], None]) -> None:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    _commit(tmp, path)
+    commit_file(tmp, path)
 
 
 @contextmanager
@@ -796,7 +796,7 @@ class DatabaseWriter:
                     dataset = group[name]
                     dataset.resize(dataset.shape[0] + len(rows), axis=0)
                     dataset[-len(rows) :] = _stack(rows, name, shape, dtype)
-            _commit(tmp, self.path)
+            commit_file(tmp, self.path)
             self._merged.update(new)
         for entry in entries.values():
             entry.unlink()

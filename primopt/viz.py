@@ -693,14 +693,6 @@ def _check_display() -> None:
         )
 
 
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def view(
     path: str | os.PathLike[str],
     *,
@@ -785,6 +777,8 @@ def view(
         fill()
         rec.flush()
         return None
+    from primopt.database import commit_file
+
     tmp = out.with_name(out.name + ".tmp")
     try:
         rec.save(tmp)
@@ -793,8 +787,7 @@ def view(
         rec.disconnect()
         if not tmp.is_file():
             raise PrimoptError(f"{out}: Rerun wrote no recording")
-        _fsync(tmp)
-        os.replace(tmp, out)
+        commit_file(tmp, out)
     except BaseException:
         try:
             rec.disconnect()
