@@ -45,7 +45,7 @@ import numpy as np
 
 from primopt import __version__
 from primopt.errors import DatabaseError, InputError
-from primopt.movement import Movement, Task
+from primopt.movement import Movement, Task, as_index_vector
 
 SCHEMA = "primopt-database"
 SCHEMA_VERSION = 1
@@ -66,16 +66,6 @@ LABEL_KINDS = {"str": _STR, "float": np.float64}
 _LABEL_PREFIX = "labels/"
 
 _Scalar = str | bool | int | float
-
-
-def _int_array(name: str, value: object) -> np.ndarray:
-    """Return ``value`` as a read-only int64 vector or raise :class:`InputError`."""
-    arr = np.asarray(value)
-    if arr.ndim != 1 or (arr.size and arr.dtype.kind not in "iu"):
-        raise InputError(name, value, "a 1-d array of integers")
-    arr = arr.astype(np.int64)
-    arr.setflags(write=False)
-    return arr
 
 
 def _float_array(name: str, value: object, shape: tuple[int | None, ...]) -> np.ndarray:
@@ -128,7 +118,9 @@ class Plan:
         if self.sequence not in SEQUENCES:
             raise InputError("plan.sequence", self.sequence, f"one of {', '.join(SEQUENCES)}")
         for name in ("start_index", "target_index", "depends_on"):
-            object.__setattr__(self, name, _int_array(f"plan.{name}", getattr(self, name)))
+            object.__setattr__(
+                self, name, as_index_vector(f"plan.{name}", getattr(self, name), allow_empty=True)
+            )
         size = self.start_index.size
         shapes = {"duration": (size,), "grid_points": (None, 3), "rest_posture": (None,)}
         for name, shape in shapes.items():

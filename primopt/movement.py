@@ -28,6 +28,18 @@ def as_vector(name: str, value: object, size: int, *, finite: bool = True) -> np
     return arr
 
 
+def as_index_vector(name: str, value: object, *, allow_empty: bool = False) -> np.ndarray:
+    """Return ``value`` as a read-only int64 vector or raise :class:`InputError`."""
+    arr = np.asarray(value)
+    empty_ok = allow_empty and arr.ndim == 1 and arr.size == 0
+    if arr.ndim != 1 or (not empty_ok and (arr.size == 0 or arr.dtype.kind not in "iu")):
+        expected = "a 1-d array of integers" if allow_empty else "a non-empty 1-D integer array"
+        raise InputError(name, value, expected)
+    arr = arr.astype(np.int64)
+    arr.setflags(write=False)
+    return arr
+
+
 @dataclass(frozen=True)
 class Task:
     """One reaching task.

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from primopt.errors import InputError
-from primopt.movement import Task, as_vector
+from primopt.movement import Task, as_index_vector, as_vector
 
 #: Names accepted by :func:`grid`.
 GRID_NAMES = ("paper", "small")
@@ -111,16 +111,6 @@ def grid(name: str) -> Grid:
     return Grid(name=name, points=points)
 
 
-def _index_array(name: str, value: object) -> np.ndarray:
-    """Return ``value`` as a read-only 1-D int64 array or raise :class:`InputError`."""
-    arr = np.array(value)
-    if arr.ndim != 1 or arr.size < 1 or arr.dtype.kind not in "iu":
-        raise InputError(name, value, "a non-empty 1-D integer array")
-    arr = arr.astype(np.int64)
-    arr.setflags(write=False)
-    return arr
-
-
 @dataclass(frozen=True)
 class TaskPlan:
     """The movements of a task set, in an order where every start posture is known in time.
@@ -164,9 +154,9 @@ class TaskPlan:
         if not (np.isfinite(self.duration) and 0.05 <= self.duration <= 60.0):
             raise InputError("duration", self.duration, "a number of seconds in [0.05, 60]")
         object.__setattr__(self, "duration", float(self.duration))
-        start = _index_array("start_index", self.start_index)
-        target = _index_array("target_index", self.target_index)
-        depends = _index_array("depends_on", self.depends_on)
+        start = as_index_vector("start_index", self.start_index)
+        target = as_index_vector("target_index", self.target_index)
+        depends = as_index_vector("depends_on", self.depends_on)
         if not start.size == target.size == depends.size:
             raise InputError(
                 "start_index, target_index, depends_on",
