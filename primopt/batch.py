@@ -22,7 +22,7 @@ import numpy as np
 from primopt.database import DatabaseWriter, Plan
 from primopt.errors import InputError, PrimoptError
 from primopt.movement import Movement
-from primopt.synthesis import SynthesisConfig, solve_task
+from primopt.synthesis import SynthesisConfig, solve_task, synthesizer
 from primopt.tasks import TaskPlan
 
 #: A Dask scheduler address as ``--scheduler`` takes it.
@@ -67,7 +67,7 @@ def database_plan(plan: TaskPlan) -> Plan:
 def _solve_after(config: SynthesisConfig, plan: TaskPlan, i: int, start: object) -> Movement:
     """Solve movement ``i`` of ``plan`` from ``start``: a posture (n,) rad or a Movement."""
     q0 = start.q[-1] if isinstance(start, Movement) else np.asarray(start, dtype=float)
-    arm = config.arm()
+    arm = synthesizer(config).arm  # the worker's cached model, not a fresh URDF load per task
     return solve_task(config, plan.task(i, arm.check_posture("q0", q0)))
 
 
