@@ -330,10 +330,17 @@ class Synthesizer:
         Muscle time constants and gains (``len(gains) == arm.n``).
     settings
         Transcription and solver settings.
+    track_weight
+        Build the tracking form instead (see :meth:`track`): the cost adds
+        ``track_weight * integral of |q - q_ref|^2 dt`` (per rad^2 s), q_ref a parameter.
     """
 
     def __init__(
-        self, arm: ArmModel, muscles: MuscleParams, settings: OCPSettings | None = None
+        self,
+        arm: ArmModel,
+        muscles: MuscleParams,
+        settings: OCPSettings | None = None,
+        track_weight: float | None = None,
     ) -> None:
         if muscles.gains is None:
             raise InputError(
@@ -341,7 +348,9 @@ class Synthesizer:
             )
         if len(muscles.gains) != arm.n:
             raise InputError("muscles.gains", muscles.gains, f"{arm.n} gains, one per joint")
-        self.arm, self.muscles = arm, muscles
+        if track_weight is not None and not (np.isfinite(track_weight) and track_weight > 0):
+            raise InputError("track_weight", track_weight, "a positive weight per rad^2 s")
+        self.arm, self.muscles, self.track_weight = arm, muscles, track_weight
         self.settings = settings or OCPSettings()
         self.layout = _Layout(arm.n, self.settings.points)
         self._build()
@@ -350,7 +359,8 @@ class Synthesizer:
     def _build(self) -> None:
         n, nodes, s = self.arm.n, self.layout.nodes, self.settings
         w = ca.MX.sym("w", self.layout.size)
-        p = ca.MX.sym("p", n + 3 + 1)  # q0, target, duration
+        tracking = self.track_weight is not None
+        p = ca.MX.sym("p", n + 3 + 1 + (n * nodes if tracking else 0))  # q0, target, T, q_ref
         q0, target, duration = p[:n], p[n : n + 3], p[n + 3]
         h = duration / s.intervals
         v = self.layout.split(w)  # one column per point
@@ -387,7 +397,11 @@ class Synthesizer:
             fdd[:, last],
             v["q"][:, 0] - q0,
         )
-        cost = h * ca.dot(ca.sum1(v["u"] ** 2).T, ca.DM(self._quadrature()))
+        weights = ca.DM(self._quadrature())
+        cost = h * ca.dot(ca.sum1(v["u"] ** 2).T, weights)
+        if tracking:
+            gap = v["q"] - ca.reshape(p[n + 4 :], n, nodes)
+            cost += self.track_weight * h * ca.dot(ca.sum1(gap**2).T, weights)
         nlp = {"x": w, "p": p, "f": cost, "g": g}
         opts = {
             "ipopt.tol": s.tol,
@@ -400,7 +414,7 @@ class Synthesizer:
         self.solver = ca.nlpsol("reach_ocp", "ipopt", nlp, opts)
         self.key = self._key(nlp)  # of the compiled library
         self.compiled: str | None = None  # the shared library in use, if any
-        if s.compile:
+        if s.compile and not tracking:
             library = _compile(self.solver, self.key)
             if library is not None:
                 try:
@@ -453,7 +467,7 @@ class Synthesizer:
         Returns the decision vector; forces and commands follow from the inverse dynamics
         and the inverse muscle filter of that path.
         """
-        arm, lay, mus = self.arm, self.layout, self.muscles
+        arm, lay = self.arm, self.layout
         if q_final is None:
             q_final = solve_ik(arm.model, arm.tip_id, task.target, task.q0, margin=0.05).q
         tau_n = np.linspace(0.0, 1.0, lay.nodes)
@@ -463,34 +477,78 @@ class Synthesizer:
         sdd = (60 * tau_n - 180 * tau_n**2 + 120 * tau_n**3) / T**2
         dq = q_final - task.q0
         q = task.q0 + s[:, None] * dq
-        qd, qdd = sd[:, None] * dq, sdd[:, None] * dq
+        return self._guess(q, sd[:, None] * dq, sdd[:, None] * dq, tau_n * T)
+
+    def _guess(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Decision vector of a joint path at the nodes (rad, rad/s, rad/s^2 at times t, s).
+
+        Torques by inverse dynamics, split between each joint's muscle pair, and commands by
+        the inverse muscle filter (clipped at 0).
+        """
+        arm, mus = self.arm, self.muscles
         tau = np.array(
-            [np.array(arm.inverse_dynamics(q[k], qd[k], qdd[k])).ravel() for k in range(lay.nodes)]
+            [np.array(arm.inverse_dynamics(q[k], qd[k], qdd[k])).ravel() for k in range(len(t))]
         )
         net = tau / np.asarray(mus.gains)
-        force = np.zeros((lay.nodes, 2 * arm.n))
+        force = np.zeros((len(t), 2 * arm.n))
         force[:, 0::2], force[:, 1::2] = np.maximum(net, 0), np.maximum(-net, 0)
-        t = tau_n * T
         fd = np.gradient(force, t, axis=0)
         u = mus.te * mus.ta * np.gradient(fd, t, axis=0) + (mus.te + mus.ta) * fd + force
         parts = {"q": q, "qd": qd, "qdd": qdd, "F": force, "Fd": fd, "u": np.maximum(u, 0)}
-        return lay.join(parts)
+        return self.layout.join(parts)
 
     def solve(self, task: Task, warm: np.ndarray | None = None) -> tuple[Movement, np.ndarray]:
         """Solve one task; return the movement and the raw decision vector (for warm starts).
 
         Never raises on solver failure: the returned movement's ``status`` says what happened.
         """
+        if self.track_weight is not None:
+            raise InputError("solve", "a tracking synthesizer", "track() for tracking")
         q0 = self.arm.check_posture("q0", task.q0, self.settings.limit_margin)
         p = np.concatenate([q0, task.target, [task.duration]])
         x0 = self.initial_guess(task) if warm is None else warm
+        w, stats, cost, elapsed = self._run(x0, p)
+        return self._movement(task, w, stats, cost, elapsed), w
+
+    def track(self, q_ref: object, duration: float = 1.0) -> tuple[Movement, float]:
+        """The least-effort commands that make the arm follow the joint path ``q_ref``.
+
+        ``q_ref`` (J, n) rad at J = ``settings.samples`` equally spaced times over
+        ``duration`` s, from rest at ``q_ref[0]``; the movement must end at rest with the
+        hand at ``f(q_ref[-1])``, and follows q_ref up to the tracking term of the cost (see
+        ``track_weight``). Returns the tracked movement, whose ``cost`` is its effort alone
+        (integral of the squared commands), and the RMS tracking gap, rad.
+        """
+        if self.track_weight is None:
+            raise InputError("track", "a reaching synthesizer", "one built with track_weight")
+        arm, lay, st = self.arm, self.layout, self.settings
+        q_ref = np.asarray(q_ref, dtype=float)
+        if q_ref.shape != (st.samples, arm.n) or not np.all(np.isfinite(q_ref)):
+            raise InputError(
+                "q_ref", q_ref.shape, f"finite joint angles of shape ({st.samples}, {arm.n})"
+            )
+        task = Task(q_ref[0], arm.hand(q_ref[-1:])[0], duration)
+        q0 = arm.check_posture("q_ref[0]", q_ref[0], st.limit_margin)
+        t = np.linspace(0.0, duration, lay.nodes)
+        ts = np.linspace(0.0, duration, st.samples)
+        q = np.column_stack([np.interp(t, ts, q_ref[:, h]) for h in range(arm.n)])
+        qd = np.gradient(q, t, axis=0)
+        x0 = self._guess(q, qd, np.gradient(qd, t, axis=0), t)
+        p = np.concatenate([q0, task.target, [duration], q.reshape(-1)])
+        w, stats, _, elapsed = self._run(x0, p)
+        v = lay.split(w)
+        h = duration / st.intervals
+        effort = float(h * np.sum(v["u"] ** 2, axis=1) @ self._quadrature())
+        gap = float(np.sqrt(np.mean((v["q"] - q) ** 2)))
+        return self._movement(task, w, stats, effort, elapsed), gap
+
+    def _run(self, x0: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, dict, float, float]:
+        """One Ipopt solve: the solution, Ipopt's stats, the cost and the wall time, s."""
         lbg = np.zeros(self.ng)
         start = time.perf_counter()
         sol = self.solver(x0=x0, p=p, lbx=self.lbw, ubx=self.ubw, lbg=lbg, ubg=lbg)
         elapsed = time.perf_counter() - start
-        stats = self.solver.stats()
-        w = np.array(sol["x"]).ravel()
-        return self._movement(task, w, stats, float(sol["f"]), elapsed), w
+        return np.array(sol["x"]).ravel(), self.solver.stats(), float(sol["f"]), elapsed
 
     def _samples(self, w: np.ndarray, duration: float) -> tuple[np.ndarray, ...]:
         """q, q', T and u of the solution ``w`` of a ``duration`` s task at the J sample times.

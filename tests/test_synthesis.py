@@ -431,3 +431,37 @@ def test_without_gcc_the_nlp_is_solved_uncompiled(arm, muscles, tmp_path, monkey
     m, _ = syn.solve(plan_task(2))
     assert m.converged
     assert settings.to_dict()["compile"] is True
+
+
+@pytest.fixture(scope="module")
+def tracker(arm, muscles) -> Synthesizer:
+    return Synthesizer(arm, muscles, SCHEMES["trapezoidal"], track_weight=1e6)
+
+
+def test_tracking_an_optimal_movement_gives_back_its_effort(arm, muscles, tracker):
+    """The least effort that follows the optimum is the optimum's cost, and no other path's."""
+    syn = Synthesizer(arm, muscles, SCHEMES["trapezoidal"])
+    optimum, _ = syn.solve(plan_task(1))
+    tracked, gap = tracker.track(optimum.q, optimum.task.duration)
+    assert tracked.converged
+    assert gap < 1e-6  # measured 5e-11 rad
+    assert tracked.cost == pytest.approx(optimum.cost, rel=1e-5)  # measured 2e-11
+    np.testing.assert_allclose(tracked.hand[-1], optimum.hand[-1], atol=1e-9)
+    # a detour by 0.05 rad on every joint needs more effort (measured 2.3x, gap 5e-4 rad)
+    bump = 0.05 * np.sin(np.linspace(0, np.pi, SAMPLES)) ** 2
+    detour, gap = tracker.track(optimum.q + bump[:, None], optimum.task.duration)
+    assert detour.converged and gap < 0.01
+    assert detour.cost > 1.5 * optimum.cost
+
+
+def test_tracking_refuses_bad_paths(tracker, arm, muscles):
+    with pytest.raises(InputError, match="q_ref"):
+        tracker.track(np.zeros((SAMPLES - 1, arm.n)))
+    with pytest.raises(InputError, match="q_ref"):
+        tracker.track(np.full((SAMPLES, arm.n), np.nan))
+    with pytest.raises(InputError, match="track"):
+        tracker.solve(plan_task(1))
+    with pytest.raises(InputError, match="track_weight"):
+        Synthesizer(arm, muscles, SCHEMES["trapezoidal"], track_weight=-1.0)
+    with pytest.raises(InputError, match="track"):
+        Synthesizer(arm, muscles, SCHEMES["trapezoidal"]).track(np.zeros((SAMPLES, arm.n)))
