@@ -41,6 +41,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text} is not a positive finite number")
+    return value
+
+
 def _duration(text: str) -> float:
     try:
         value = float(text)
@@ -333,7 +343,13 @@ def cmd_reach(args: argparse.Namespace) -> int:
     arm = ArmModel.from_spec(args.model, tip_frame=args.tip_frame)
     primitives = load_primitives(args.primitives)
     k = args.k if args.k is not None else min(20, primitives.k_max)
-    settings = ReachSettings(k=k, objective=args.objective, exact_target=args.exact_target)
+    settings = ReachSettings(
+        k=k,
+        objective=args.objective,
+        exact_target=args.exact_target,
+        prior=args.prior,
+        prior_weight=args.prior_weight,
+    )
     reacher = Reacher(arm, primitives, settings)
     queries = _reach_tasks(args.tasks) if args.tasks else [(args.q0, args.target, args.duration)]
     if args.rerun is not None and not args.rerun.endswith(".rrd"):
@@ -424,6 +440,7 @@ def cmd_bench_table1(args: argparse.Namespace) -> int:
         ks=tuple(args.k),
         tasks=args.tasks,
         rng=np.random.default_rng(args.seed),
+        priors=tuple(args.prior),
     )
     if args.json:
         for row in rows:
@@ -589,6 +606,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=_duration, default=1.0, help="movement duration (s) [1]")
     p.add_argument("--objective", choices=("paper", "squared"), default="paper")
     p.add_argument(
+        "--prior",
+        choices=("task", "none"),
+        default="task",
+        help="weight prior learned from the source movements, or none (the paper's) [task]",
+    )
+    p.add_argument(
+        "--prior-weight",
+        type=_positive_float,
+        metavar="W",
+        help="prior weight (m for paper, m^2 for squared) [1e-2 paper, 1e-4 squared]",
+    )
+    p.add_argument(
         "--exact-target",
         action=argparse.BooleanOptionalAction,
         default=True,
@@ -618,6 +647,13 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--k", type=_positive_int, nargs="+", default=[6, 8, 10, 12, 14, 16, 18, 20])
     q.add_argument("--tasks", type=_positive_int, default=100, help="queries per setting [100]")
     q.add_argument("--seed", type=int, default=0, help="random seed [0]")
+    q.add_argument(
+        "--prior",
+        nargs="+",
+        choices=("task", "none"),
+        default=["task", "none"],
+        help="weight priors to compare [task none]",
+    )
     q.add_argument("--json", action="store_true", help="one JSON line per row")
     q.set_defaults(func=cmd_bench_table1)
 

@@ -55,9 +55,15 @@ from primopt.arm import ArmModel
 from primopt.errors import DatabaseError, InputError
 from primopt.movement import as_vector
 from primopt.primitives import Primitives
+from primopt.prior import WeightPrior
 
 OBJECTIVES = ("paper", "squared")
 SOLVERS = ("gn", "ipopt")
+PRIORS = ("none", "task")
+#: Default prior weights per objective (m for ``paper``, m^2 for ``squared``), measured on
+#: 30 held-out paper-protocol tasks against their energy-optimal movements (docs/benchmarks.md):
+#: joint RMSE median 0.038 / 0.037 rad (0.27 / 0.23 without the prior).
+PRIOR_WEIGHTS = {"paper": 1e-2, "squared": 1e-4}
 
 #: Joint limits are imposed this far inside (rad), so that a converged result never has a
 #: negative margin after a solver's constraint tolerance.
@@ -85,6 +91,14 @@ class ReachSettings:
     solver
         ``gn`` (constrained Gauss-Newton, the default: 10-100x faster) or ``ipopt`` (the
         exact-Hessian reference).
+    prior
+        ``task`` (the default): add the learned prior of the weights given the task
+        (:mod:`primopt.prior`), ``prior_weight * sum_k (alpha_k - m_k)^2 / v_k``, which pins
+        the arm's self-motions near the energy-optimal source movements; the warm start is
+        then the prior mean m. ``none``: the paper's objective alone, unchanged.
+    prior_weight
+        w, in the objective's units (m for ``paper``, m^2 for ``squared``); ``None`` for
+        the objective's default (:data:`PRIOR_WEIGHTS`).
     gn_tol
         ``gn``: stationarity tolerance, the objective decrease predicted by the next step
         relative to the objective. The problem has flat valleys (the arm is redundant for the
@@ -100,6 +114,8 @@ class ReachSettings:
     max_iter: int = 500
     solver: str = "gn"
     gn_tol: float = 1e-6
+    prior: str = "task"
+    prior_weight: float | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.k, int) and self.k >= 1):
@@ -112,6 +128,12 @@ class ReachSettings:
             raise InputError("solver", self.solver, f"one of {', '.join(SOLVERS)}")
         if not (np.isfinite(self.gn_tol) and 0 < self.gn_tol < 1):
             raise InputError("gn_tol", self.gn_tol, "a relative tolerance in (0, 1)")
+        if self.prior not in PRIORS:
+            raise InputError("prior", self.prior, f"one of {', '.join(PRIORS)}")
+        if self.prior_weight is None:
+            object.__setattr__(self, "prior_weight", PRIOR_WEIGHTS[self.objective])
+        elif not (np.isfinite(self.prior_weight) and self.prior_weight > 0):
+            raise InputError("prior_weight", self.prior_weight, "a positive weight")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
             raise InputError("max_iter", self.max_iter, "a positive iteration limit")
 
@@ -123,7 +145,8 @@ class ReachResult:
     ``status`` is ``ok``, ``infeasible`` (target outside the reachable set under the limits:
     the closest result found is returned) or ``failed`` (the solver stopped otherwise).
     ``q`` (J, n) rad, ``hand`` (J, 3) m, ``reference`` (J, 3) m the minimum-jerk path; ``cost``
-    the objective E of the result (m for ``paper``, m^2 for ``squared``).
+    the objective E of the result (m for ``paper``, m^2 for ``squared``), ``prior_cost``
+    the prior's term (0 without a prior): the solver minimises their sum.
     """
 
     status: str
@@ -139,6 +162,7 @@ class ReachResult:
     joint_limit_margin_rad: float
     solver_status: str
     cost: float = float("nan")
+    prior_cost: float = 0.0
 
     def to_dict(self) -> dict[str, object]:
         """Plain-data form (the CLI's JSON keys)."""
@@ -156,6 +180,7 @@ class ReachResult:
             "joint_limit_margin_rad": self.joint_limit_margin_rad,
             "solver_status": self.solver_status,
             "cost": self.cost,
+            "prior_cost": self.prior_cost,
         }
 
 
@@ -188,6 +213,7 @@ class Reacher:
         if primitives.phi.shape[1] != arm.n:
             raise InputError("primitives", primitives.phi.shape[1], f"{arm.n} joints")
         self.arm, self.primitives, self.settings = arm, primitives, settings
+        self.prior = WeightPrior.fit(primitives, settings.k) if settings.prior == "task" else None
         self._build()
 
     # ------------------------------------------------------------------------------ building
@@ -223,6 +249,10 @@ class Reacher:
         if s.solver == "ipopt":
             sq = ca.sum1((hand - ref) ** 2)
             cost = ca.sum2(ca.sqrt(sq + s.eps**2)) if s.objective == "paper" else ca.sum2(sq)
+            if self.prior is not None:  # the prior mean joins the parameters
+                m = ca.SX.sym("m", k)
+                cost += s.prior_weight * ca.sumsqr((alpha - m) / np.sqrt(self.prior.variance))
+                par = ca.vertcat(par, m)
             self._build_ipopt(alpha, par, q, hand, target, cost)
         else:
             self._build_gn()
@@ -269,11 +299,14 @@ class Reacher:
 
     # ------------------------------------------------------------------------------ queries
     def warm_start(self, q0: np.ndarray, target: np.ndarray) -> np.ndarray:
-        """Weights (K,) of the source movement whose task is nearest to (q0, target).
+        """Weights (K,) to start from: the prior mean, or the nearest source movement's.
 
-        Distance: joint-space distance of the start postures (rad) plus 10 x the distance
+        Without a prior, the weights of the source movement whose task is nearest to (q0,
+        target). Distance: joint-space distance of the start postures (rad) plus 10 x the distance
         of the targets (m), so that 1 cm of target counts like 0.1 rad of posture.
         """
+        if self.prior is not None:
+            return self.prior.mean(q0, target)
         p = self.primitives
         d = np.linalg.norm(p.task_q0 - q0, axis=1) + 10.0 * np.linalg.norm(
             p.task_target - target, axis=1
@@ -286,15 +319,18 @@ class Reacher:
         """Answer one query: start posture ``q0`` (n,) rad, hand target ``target`` (3,) m."""
         q0 = self.arm.check_posture("q0", q0)
         target = as_vector("target", target, 3)
-        x0 = (
-            self.warm_start(q0, target)
-            if warm is None
-            else as_vector("warm", warm, self.settings.k)
-        )
+        if warm is not None:
+            warm = as_vector("warm", warm, self.settings.k)
         par = np.concatenate([q0, target])
-        start = time.perf_counter()
+        start = time.perf_counter()  # from the prior mean or the nearest task on
+        m = None if self.prior is None else self.prior.mean(q0, target)
+        if warm is not None:
+            x0 = warm
+        else:
+            x0 = m if m is not None else self.warm_start(q0, target)
         if self.settings.solver == "ipopt":
-            sol = self.solver(x0=x0, p=par, lbg=self.lbg, ubg=self.ubg)
+            full = par if m is None else np.concatenate([par, m])
+            sol = self.solver(x0=x0, p=full, lbg=self.lbg, ubg=self.ubg)
             stats = self.solver.stats()
             alpha = np.array(sol["x"]).ravel()
             solver_status = str(stats["return_status"])
@@ -302,7 +338,7 @@ class Reacher:
             converged = solver_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
             unreachable = solver_status in ("Infeasible_Problem_Detected", "Restoration_Failed")
         else:
-            gn = _GaussNewton(self, q0, par)
+            gn = _GaussNewton(self, q0, par, m)
             alpha, solver_status, iterations = gn.run(x0)
             converged = solver_status in ("converged", "converged_elastic")
             unreachable = solver_status in ("converged_elastic", "limits_infeasible")
@@ -319,6 +355,11 @@ class Reacher:
             cost = float(np.sum(np.sqrt(dist2 + self.settings.eps**2)))
         else:
             cost = float(np.sum(dist2))
+        prior_cost = 0.0
+        if m is not None:
+            prior_cost = self.settings.prior_weight * float(
+                np.sum((alpha - m) ** 2 / self.prior.variance)
+            )
         return ReachResult(
             status=self._status(converged, unreachable, final, margin),
             k=self.settings.k,
@@ -333,6 +374,7 @@ class Reacher:
             joint_limit_margin_rad=margin,
             solver_status=solver_status,
             cost=cost,
+            prior_cost=prior_cost,
         )
 
     def _status(self, converged: bool, unreachable: bool, final: float, margin: float) -> str:
@@ -447,7 +489,9 @@ class _GaussNewton:
     #: Feasibility tolerance of a QP solution on the limit rows (rad).
     ROW_TOL = 1e-10
 
-    def __init__(self, reacher: Reacher, q0: np.ndarray, par: np.ndarray) -> None:
+    def __init__(
+        self, reacher: Reacher, q0: np.ndarray, par: np.ndarray, prior_mean: np.ndarray | None
+    ) -> None:
         self.r = reacher
         s = reacher.settings
         self.exact, self.k, self.eps = s.exact_target, s.k, s.eps
@@ -465,6 +509,11 @@ class _GaussNewton:
         self.ref = h1 + np.outer(reacher._shape, target - h1)  # (J, 3)
         self.mask = reacher._mask
         self.eye = np.eye(self.k)
+        # the prior w sum_k (x_k - m_k)^2 / v_k: its curvature 2 w / v_k on the diagonal
+        self.prior_mean = prior_mean
+        if prior_mean is not None:
+            self.prior_scale = s.prior_weight / reacher.prior.variance
+            self.prior_hess = np.diag(2.0 * self.prior_scale)
 
     # ------------------------------------------------------------------------ the model
     def _postures(self, x: np.ndarray) -> np.ndarray:
@@ -478,10 +527,17 @@ class _GaussNewton:
             return float(self.mask @ e), self.mask / e, e
         return float(self.mask @ sq), 2.0 * self.mask, sq
 
+    def _prior(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        """The prior's term of the objective and its gradient at x (0 without a prior)."""
+        if self.prior_mean is None:
+            return 0.0, 0.0
+        gap = x - self.prior_mean
+        return float(self.prior_scale @ gap**2), 2.0 * self.prior_scale * gap
+
     def merit(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         """Objective (without the constrained last sample) and terminal residual at x."""
         res = self.r._points.tip(self._postures(x)) - self.ref
-        return self._terms(res)[0], res[-1]
+        return self._terms(res)[0] + self._prior(x)[0], res[-1]
 
     def model(self, x: np.ndarray):
         """Objective, terminal residual, Gauss-Newton Hessian, gradient, terminal Jacobian."""
@@ -495,6 +551,9 @@ class _GaussNewton:
         weighted = (jr * w[:, None, None]).reshape(-1, self.k)
         hess = jr.reshape(-1, self.k).T @ weighted
         grad = weighted.T @ res.reshape(-1)
+        if self.prior_mean is not None:
+            prior, prior_grad = self._prior(x)
+            cost, grad, hess = cost + prior, grad + prior_grad, hess + self.prior_hess
         return cost, res[-1].copy(), hess, grad, jr[-1].copy()
 
     # ------------------------------------------------------------------------ the loop

@@ -9,6 +9,7 @@ and terminal-constraint setting with the same primitives.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import product
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,7 @@ from primopt.arm import ArmModel
 from primopt.database import Database, read_database
 from primopt.errors import InputError
 from primopt.primitives import Primitives, displacements, extract, load_primitives, rank
-from primopt.reach import OBJECTIVES, Reacher, ReachSettings
+from primopt.reach import OBJECTIVES, PRIORS, Reacher, ReachSettings
 from primopt.tasks import grid
 
 #: The paper's numbers of primitives.
@@ -41,11 +42,15 @@ def paper_queries(
 
 @dataclass
 class Row:
-    """One line of the table: a K, an objective, with or without the terminal constraint."""
+    """One line of the table: K, objective, terminal constraint, prior.
+
+    ``prior`` is ``task`` (the learned weight prior) or ``none`` (the paper's method).
+    """
 
     k: int
     objective: str
     exact_target: bool
+    prior: str
     mean_error_cm: float
     mean_ms: float
     median_ms: float
@@ -64,6 +69,7 @@ def table1(
     rng: np.random.Generator,
     objectives: tuple[str, ...] = OBJECTIVES,
     exact: tuple[bool, ...] = (True, False),
+    priors: tuple[str, ...] = PRIORS,
 ) -> list[Row]:
     """Answer the protocol's queries for every K, objective and terminal setting."""
     db = read_database(database)
@@ -77,41 +83,40 @@ def table1(
     queries = paper_queries(db, arm, tasks, rng)
     rows = []
     for k in ks:
-        for objective in objectives:
-            for hard in exact:
-                reacher = Reacher(
-                    arm, p, ReachSettings(k=k, objective=objective, exact_target=hard)
+        for objective, hard, prior in product(objectives, exact, priors):
+            settings = ReachSettings(k=k, objective=objective, exact_target=hard, prior=prior)
+            reacher = Reacher(arm, p, settings)
+            results = [reacher.solve(q0, target) for q0, target in queries]
+            ms = np.array([r.solve_ms for r in results])
+            status = [r.status for r in results]
+            rows.append(
+                Row(
+                    k=k,
+                    objective=objective,
+                    exact_target=hard,
+                    prior=prior,
+                    mean_error_cm=100 * float(np.mean([r.final_error_m for r in results])),
+                    mean_ms=float(ms.mean()),
+                    median_ms=float(np.median(ms)),
+                    p95_ms=float(np.percentile(ms, 95)),
+                    ok=status.count("ok"),
+                    infeasible=status.count("infeasible"),
+                    failed=status.count("failed"),
                 )
-                results = [reacher.solve(q0, target) for q0, target in queries]
-                ms = np.array([r.solve_ms for r in results])
-                status = [r.status for r in results]
-                rows.append(
-                    Row(
-                        k=k,
-                        objective=objective,
-                        exact_target=hard,
-                        mean_error_cm=100 * float(np.mean([r.final_error_m for r in results])),
-                        mean_ms=float(ms.mean()),
-                        median_ms=float(np.median(ms)),
-                        p95_ms=float(np.percentile(ms, 95)),
-                        ok=status.count("ok"),
-                        infeasible=status.count("infeasible"),
-                        failed=status.count("failed"),
-                    )
-                )
+            )
     return rows
 
 
 def markdown(rows: list[Row]) -> str:
     """The table as markdown, one line per row."""
     lines = [
-        "| K | objective | terminal constraint | mean error (cm) | mean / median / p95 time (ms) "
-        "| ok / infeasible / failed |",
-        "|---|---|---|---|---|---|",
+        "| K | objective | terminal constraint | prior | mean error (cm) "
+        "| mean / median / p95 time (ms) | ok / infeasible / failed |",
+        "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
-            f"| {r.k} | {r.objective} | {'yes' if r.exact_target else 'no'} "
+            f"| {r.k} | {r.objective} | {'yes' if r.exact_target else 'no'} | {r.prior} "
             f"| {r.mean_error_cm:.4f} | {r.mean_ms:.1f} / {r.median_ms:.1f} / {r.p95_ms:.1f} "
             f"| {r.ok} / {r.infeasible} / {r.failed} |"
         )

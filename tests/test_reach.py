@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
@@ -42,13 +43,24 @@ def test_a_database_task_is_recovered(source, reacher):
         result = reacher.solve(db.q0[k], db.target[k])
         assert result.status == "ok"
         assert result.final_error_m <= 1e-4
-        # close in the space the objective sees: the hand path. (In joint space the arm is
-        # redundant and the paper's objective does not look there: measured here 0.1-0.3 rad
-        # RMS from the energy-optimal movement, the open question of a weight prior.)
+        # close in the space the objective sees: the hand path
         gap = np.linalg.norm(result.hand - db.hand[k].T, axis=1).max()
         amplitude = np.linalg.norm(db.target[k] - db.hand[k][:, 0])
         assert gap < 0.10 * amplitude, (gap, amplitude)  # measured 5.0-5.7 % (timing, bow)
         assert result.joint_limit_margin_rad >= 0.0
+
+
+def test_the_prior_brings_a_database_task_closer_in_joint_space(source, reacher):
+    """The paper's objective leaves the self-motions free; the weight prior pins them."""
+    _, db, p = source
+    plain = Reacher(ARM, p, ReachSettings(k=15, prior="none"))
+    for k in (5, 9, 14):
+        with_prior = reacher.solve(db.q0[k], db.target[k])
+        without = plain.solve(db.q0[k], db.target[k])
+        assert with_prior.status == without.status == "ok"
+        rms = [np.sqrt(np.mean((r.q - db.q[k].T) ** 2)) for r in (with_prior, without)]
+        # measured 0.030-0.041 rad with the prior, 0.059-0.082 without
+        assert rms[0] < 0.05 and rms[0] < 0.8 * rms[1], rms
 
 
 def test_the_reference_is_the_closed_form_minimum_jerk_path(source, reacher):
@@ -75,7 +87,8 @@ def energy(p, q0, target, alpha, k):
 
 def test_squared_optimum_is_stationary_by_finite_differences(source):
     _, db, p = source
-    reacher = Reacher(ARM, p, ReachSettings(k=6, objective="squared", exact_target=False))
+    settings = ReachSettings(k=6, objective="squared", exact_target=False, prior="none")
+    reacher = Reacher(ARM, p, settings)
     q0, target = db.q0[7], db.target[7] + np.array([0.02, -0.01, 0.01])
     result = reacher.solve(q0, target)
     assert result.status == "ok"
@@ -224,12 +237,12 @@ def test_gn_is_the_default_and_bad_solver_settings_are_refused():
 
 @pytest.mark.parametrize("objective", ["paper", "squared"])
 @pytest.mark.parametrize("exact", [True, False])
-def test_gn_and_ipopt_agree(source, objective, exact):
+@pytest.mark.parametrize("prior", ["task", "none"])
+def test_gn_and_ipopt_agree(source, objective, exact, prior):
     _, db, p = source
-    gn = Reacher(ARM, p, ReachSettings(k=15, objective=objective, exact_target=exact))
-    ip = Reacher(
-        ARM, p, ReachSettings(k=15, objective=objective, exact_target=exact, solver="ipopt")
-    )
+    settings = ReachSettings(k=15, objective=objective, exact_target=exact, prior=prior)
+    gn = Reacher(ARM, p, settings)
+    ip = Reacher(ARM, p, replace(settings, solver="ipopt"))
     agree = 0
     for k, shift in ((2, [0.0, 0.0, 0.0]), (7, [0.02, -0.01, 0.01]), (11, [-0.01, 0.02, 0.0])):
         target = db.target[k] + np.array(shift)
@@ -239,10 +252,13 @@ def test_gn_and_ipopt_agree(source, objective, exact):
         if exact:
             assert a.final_error_m <= 1e-6 and b.final_error_m <= 1e-6
         # the same local optimum (or a better one): costs agree to 1e-4 relative
-        agree += a.cost <= b.cost * (1 + 1e-4) + 1e-12
+        # (the objective minimised: the hand's plus the prior's term)
+        fa, fb = a.cost + a.prior_cost, b.cost + b.prior_cost
+        agree += fa <= fb * (1 + 1e-4) + 1e-12
         # and Ipopt's optimum is one of GN's: from it GN stays at its cost and final error
         c = gn.solve(db.q0[k], target, warm=b.alpha)
-        assert c.status == "ok" and c.cost <= b.cost * (1 + 1e-6) + 1e-14, (c.cost, b.cost)
+        fc = c.cost + c.prior_cost
+        assert c.status == "ok" and fc <= fb * (1 + 1e-6) + 1e-14, (fc, fb)
         assert abs(c.final_error_m - b.final_error_m) <= 1e-6
     # the objective is not convex: from the same warm start the two solvers may end in
     # different local optima (measured: 1 of the 12 queries here, Ipopt's the better one)
@@ -250,14 +266,16 @@ def test_gn_and_ipopt_agree(source, objective, exact):
 
 
 @pytest.mark.parametrize("objective", ["paper", "squared"])
-def test_gn_derivatives_match_finite_differences(source, objective):
+@pytest.mark.parametrize("prior", ["task", "none"])
+def test_gn_derivatives_match_finite_differences(source, objective, prior):
     """The GN model: gradient, terminal Jacobian and J'WJ against central differences."""
     from primopt.reach import _GaussNewton
 
     _, db, p = source
-    reacher = Reacher(ARM, p, ReachSettings(k=8, objective=objective))
+    reacher = Reacher(ARM, p, ReachSettings(k=8, objective=objective, prior=prior))
     q0, target = db.q0[5], db.target[5] + np.array([0.03, 0.0, -0.02])
-    gn = _GaussNewton(reacher, q0, np.concatenate([q0, target]))
+    mean = None if reacher.prior is None else reacher.prior.mean(q0, target)
+    gn = _GaussNewton(reacher, q0, np.concatenate([q0, target]), mean)
     x = np.array(p.coefficients[5, :8]) + 0.05
     cost, c, hess, grad, cjac = gn.model(x)
 
@@ -280,6 +298,8 @@ def test_gn_derivatives_match_finite_differences(source, objective):
     w = 1 / np.sqrt(sq + reacher.settings.eps**2) if objective == "paper" else 2 * np.ones(len(sq))
     w[-1] = 0.0  # the constrained sample is not in the model
     expected = np.einsum("j,jak,jal->kl", w, jr, jr)
+    if prior == "task":  # plus the prior's curvature, 2 w / v_k
+        expected += np.diag(2 * reacher.settings.prior_weight / reacher.prior.variance)
     np.testing.assert_allclose(hess, expected, rtol=1e-5, atol=1e-7 * np.abs(expected).max())
 
 

@@ -40,11 +40,12 @@ def test_queries_follow_the_paper_protocol(db_path):
 
 def test_table_rows(db_path):
     rows = table1(db_path, ks=(4, 8), tasks=3, rng=np.random.default_rng(1))
-    assert [(r.k, r.objective, r.exact_target) for r in rows][:2] == [
-        (4, "paper", True),
-        (4, "paper", False),
+    assert [(r.k, r.objective, r.exact_target, r.prior) for r in rows][:3] == [
+        (4, "paper", True, "none"),
+        (4, "paper", True, "task"),
+        (4, "paper", False, "none"),
     ]
-    assert len(rows) == 2 * 2 * 2
+    assert len(rows) == 2 * 2 * 2 * 2
     for r in rows:
         assert r.ok + r.infeasible + r.failed == 3
         assert r.median_ms > 0 and r.mean_error_cm >= 0
@@ -72,7 +73,8 @@ def test_cli(db_path, tmp_path):
     )
     assert run.returncode == 0, run.stderr
     rows = [json.loads(line) for line in run.stdout.splitlines()]
-    assert len(rows) == 4 and all(r["k"] == 4 for r in rows)
+    assert len(rows) == 8 and all(r["k"] == 4 for r in rows)
+    assert {r["prior"] for r in rows} == {"task", "none"}
     missing = subprocess.run(
         [
             sys.executable,

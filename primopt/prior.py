@@ -1,0 +1,103 @@
+"""A prior over the primitive weights of a reach query, learned from the source movements.
+
+The reach objective only looks at the hand: along the arm's self-motions it is flat, and the
+weights it finds there can be far (tenths of a radian) from the energy-optimal movement of
+the same task. The source movements are energy-optimal: their weights, as a function of the
+task, say where the optimum lies along those directions. This prior is the Gaussian-process
+regression (a squared-exponential kernel over the task, a noise term) of the weights alpha
+(M, K) of the M source movements on their tasks z = (q0 / l_q, target / l_x):
+
+    m(z) = mean(alpha) + k(z, Z) (K(Z, Z) + s I)^-1 (alpha - mean(alpha))
+
+A reach query adds ``w sum_k (alpha_k - m_k)^2 / v_k`` to its objective, with v_k the
+leave-one-out residual variance of weight k (how far the regression is from the source
+movements it has not seen, in closed form).
+The primitives being orthonormal, the joint RMSE between two movements is
+``|alpha - alpha'| / sqrt(n J)``: the leave-one-out joint RMSE of the prior mean comes out of
+the same residuals.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from primopt.errors import InputError
+from primopt.primitives import Primitives
+
+#: Hyperparameters (length scale of the start posture, rad; of the target, m; noise ratio),
+#: chosen on leave-one-out over the paper database (``PriorFit.select``): 0.079 rad LOO joint
+#: RMSE, within 0.002 rad of the best over a 5 x 5 x 6 grid.
+DEFAULT_SCALES = (0.8, 0.2, 0.01)
+
+
+@dataclass(frozen=True)
+class WeightPrior:
+    """The Gaussian-process prior of the first ``k`` weights given the task.
+
+    Attributes
+    ----------
+    k
+        Number of weights.
+    length_q_rad, length_target_m, noise
+        Length scales of the kernel over start postures (rad) and targets (m); noise ratio.
+    variance
+        Leave-one-out residual variance of each weight over the source movements, (k,).
+    loo_rmse_rad
+        Leave-one-out joint RMSE of the prior mean over the source movements, rad.
+    """
+
+    k: int
+    length_q_rad: float
+    length_target_m: float
+    noise: float
+    variance: np.ndarray
+    loo_rmse_rad: float
+    _features: np.ndarray
+    _offset: np.ndarray
+    _coef: np.ndarray
+
+    @classmethod
+    def fit(
+        cls, p: Primitives, k: int, scales: tuple[float, float, float] = DEFAULT_SCALES
+    ) -> WeightPrior:
+        """Fit the prior of ``k`` weights to the source movements of ``p`` (O(M^3))."""
+        length_q, length_x, noise = scales
+        if not all(np.isfinite(v) and v > 0 for v in scales):
+            raise InputError("prior scales", scales, "positive (l_q rad, l_x m, noise)")
+        known = np.all(np.isfinite(p.task_q0), axis=1) & np.all(np.isfinite(p.task_target), axis=1)
+        if np.count_nonzero(known) < 2:
+            raise InputError(
+                "primitives", "no source tasks", "a primitives file that keeps its source tasks"
+            )
+        alpha = p.coefficients[known, :k]
+        z = np.hstack([p.task_q0[known] / length_q, p.task_target[known] / length_x])
+        gram = _kernel(z, z) + noise * np.eye(len(z))
+        inverse = np.linalg.inv(gram)
+        offset = alpha.mean(axis=0)
+        coef = inverse @ (alpha - offset)
+        loo = coef / np.diag(inverse)[:, None]  # residual of each movement left out
+        size = p.phi.shape[1] * p.phi.shape[2]
+        return cls(
+            k=k,
+            length_q_rad=length_q,
+            length_target_m=length_x,
+            noise=noise,
+            variance=np.maximum(np.mean(loo**2, axis=0), 1e-12),
+            loo_rmse_rad=float(np.sqrt(np.mean(np.sum(loo**2, axis=1)) / size)),
+            _features=z,
+            _offset=offset,
+            _coef=coef,
+        )
+
+    def mean(self, q0: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """The prior mean of the weights (k,) for start ``q0`` (n,) rad, target (3,) m."""
+        z = np.concatenate([q0 / self.length_q_rad, target / self.length_target_m])
+        return self._offset + _kernel(z[None], self._features)[0] @ self._coef
+
+
+def _kernel(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Squared-exponential kernel between rows of ``a`` and ``b`` (unit length scale)."""
+    d2 = np.sum(a**2, axis=1)[:, None] + np.sum(b**2, axis=1)[None] - 2.0 * a @ b.T
+    return np.exp(-0.5 * np.maximum(d2, 0.0))

@@ -1,0 +1,81 @@
+"""The weight prior: closed-form leave-one-out against refits, the mean against the GP."""
+
+import numpy as np
+import pytest
+
+from primopt.errors import InputError
+from primopt.primitives import fit
+from primopt.prior import WeightPrior
+
+
+def _primitives(m=24, seed=0):
+    """Primitives of random smooth displacements whose weights depend on the task."""
+    rng = np.random.default_rng(seed)
+    q0 = rng.uniform(-1, 1, (m, 6))
+    target = rng.uniform(-0.3, 0.3, (m, 3))
+    tau = np.linspace(0, 1, 20)
+    shape = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    amp = np.sin(0.5 * q0[:, :3] + 2 * target)  # (m, 3): a smooth function of the task
+    d = np.zeros((m, 6, 20))
+    d[:, :3] = amp[:, :, None] * shape
+    d[:, 3:] = amp[:, :, None] ** 2 * np.sin(np.pi * tau)
+    d += 1e-3 * rng.standard_normal(d.shape)
+    p = fit(d, k_max=8)
+    p.task_q0, p.task_target = q0, target
+    return p
+
+
+def _gp_mean(z_train, y, z, noise):
+    """The GP posterior mean, written out independently of primopt.prior."""
+    k = np.exp(-0.5 * np.sum((z_train[:, None] - z_train[None]) ** 2, axis=-1))
+    ks = np.exp(-0.5 * np.sum((z[None] - z_train) ** 2, axis=-1))
+    mu = y.mean(axis=0)
+    return mu + ks @ np.linalg.solve(k + noise * np.eye(len(y)), y - mu)
+
+
+def test_the_mean_is_the_gaussian_process_posterior_mean():
+    p = _primitives()
+    prior = WeightPrior.fit(p, 5, scales=(0.7, 0.2, 0.05))
+    z = np.hstack([p.task_q0 / 0.7, p.task_target / 0.2])
+    q0, target = np.full(6, 0.1), np.array([0.05, -0.1, 0.2])
+    query = np.concatenate([q0 / 0.7, target / 0.2])
+    expected = _gp_mean(z, p.coefficients[:, :5], query, 0.05)
+    np.testing.assert_allclose(prior.mean(q0, target), expected, rtol=1e-10, atol=1e-12)
+
+
+def test_leave_one_out_is_the_refit_without_each_movement():
+    p = _primitives()
+    scales = (0.7, 0.2, 0.05)
+    prior = WeightPrior.fit(p, 8, scales=scales)
+    z = np.hstack([p.task_q0 / 0.7, p.task_target / 0.2])
+    alpha = p.coefficients[:, :8]
+    residuals = []
+    for i in range(len(z)):
+        keep = np.arange(len(z)) != i
+        # the closed form keeps the mean of all movements: refit with that same offset
+        mu = alpha.mean(axis=0)
+        k = np.exp(-0.5 * np.sum((z[keep][:, None] - z[keep][None]) ** 2, axis=-1))
+        ks = np.exp(-0.5 * np.sum((z[i] - z[keep]) ** 2, axis=-1))
+        pred = mu + ks @ np.linalg.solve(k + 0.05 * np.eye(len(k)), alpha[keep] - mu)
+        residuals.append(alpha[i] - pred)
+    residuals = np.array(residuals)
+    np.testing.assert_allclose(prior.variance, np.mean(residuals**2, axis=0), rtol=1e-8)
+    size = p.phi.shape[1] * p.phi.shape[2]
+    expected = np.sqrt(np.mean(np.sum(residuals**2, axis=1)) / size)
+    assert prior.loo_rmse_rad == pytest.approx(expected, rel=1e-8)
+
+
+def test_the_prior_predicts_held_out_weights_better_than_their_mean():
+    p = _primitives(m=60)
+    prior = WeightPrior.fit(p, 3, scales=(1.0, 0.3, 1e-3))
+    spread = np.var(p.coefficients[:, :3], axis=0)
+    assert np.all(prior.variance < 0.5 * spread), (prior.variance, spread)
+
+
+def test_bad_prior_inputs():
+    p = _primitives()
+    with pytest.raises(InputError, match="prior scales"):
+        WeightPrior.fit(p, 3, scales=(0.0, 0.2, 0.01))
+    p.task_q0 = np.full_like(p.task_q0, np.nan)
+    with pytest.raises(InputError, match="source tasks"):
+        WeightPrior.fit(p, 3)
