@@ -222,7 +222,7 @@ def draw_fig5(
         )
     fig.suptitle(
         f"Fig. 5: a task of amplitude {100 * np.linalg.norm(target - arm.hand(q0)):.0f} cm with "
-        "K primitives (dotted: the minimum-jerk reference)"
+        "K primitives, paper objective + learned weight prior (dotted: the minimum-jerk reference)"
     )
     return _save(fig, Path(out) / "fig5_generalisation.png", plt), errors
 

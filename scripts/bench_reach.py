@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from itertools import product
 
 import numpy as np
 
@@ -51,6 +52,7 @@ def main() -> None:
     ap.add_argument("--objective", nargs="+", default=["paper", "squared"])
     ap.add_argument("--exact", nargs="+", default=["yes", "no"], choices=["yes", "no"])
     ap.add_argument("--solver", nargs="+", default=["gn", "ipopt"])
+    ap.add_argument("--prior", nargs="+", default=["task", "none"], choices=["task", "none"])
     args = ap.parse_args()
     arm = ArmModel.bundled()
     prims = load_primitives(args.primitives)
@@ -58,49 +60,45 @@ def main() -> None:
         read_database(args.database), arm, args.tasks, np.random.default_rng(args.seed)
     )
     rows = []
-    for k in args.k:
-        for objective in args.objective:
-            for exact in args.exact:
-                reachers = {}
-                for solver in args.solver:
-                    t = time.perf_counter()
-                    settings = ReachSettings(
-                        k=k, objective=objective, exact_target=exact == "yes", solver=solver
-                    )
-                    reachers[solver] = Reacher(arm, prims, settings)
-                    print(
-                        f"# built {solver} K={k} {objective} exact={exact}: "
-                        f"{time.perf_counter() - t:.2f} s",
-                        flush=True,
-                    )
-                results = {s: [] for s in args.solver}
-                for q0, target in qs:
-                    for s, reacher in reachers.items():
-                        results[s].append(reacher.solve(q0, target))
-                gn, ip = results.get("gn"), results.get("ipopt")
-                for s in args.solver:
-                    row = {"k": k, "objective": objective, "exact": exact, "solver": s}
-                    row.update(summary(results[s]))
-                    if gn and ip:
-                        ratio = [a.solve_ms / b.solve_ms for a, b in zip(ip, gn, strict=True)]
-                        row["ipopt_over_gn_median"] = float(np.median(ratio))
-                        both = [
-                            (a.cost, b.cost)
-                            for a, b in zip(gn, ip, strict=True)
-                            if a.status == b.status == "ok"
-                        ]
-                        rel = [(a - b) / abs(b) for a, b in both]
-                        row["cost_rel_gn_minus_ipopt_median"] = (
-                            float(np.median(rel)) if rel else None
-                        )
-                        row["cost_rel_gn_minus_ipopt_max"] = float(np.max(rel)) if rel else None
-                        row["gn_worse_1e-6"] = int(sum(r > 1e-6 for r in rel))
-                        row["status_mismatch"] = int(
-                            sum(a.status != b.status for a, b in zip(gn, ip, strict=True))
-                        )
-                    rows.append(row)
+    for k, objective, exact, prior in product(args.k, args.objective, args.exact, args.prior):
+        reachers = {}
+        for solver in args.solver:
+            t = time.perf_counter()
+            settings = ReachSettings(
+                k=k, objective=objective, exact_target=exact == "yes", solver=solver, prior=prior
+            )
+            reachers[solver] = Reacher(arm, prims, settings)
+            print(
+                f"# built {solver} K={k} {objective} exact={exact} prior={prior}: "
+                f"{time.perf_counter() - t:.2f} s",
+                flush=True,
+            )
+        results = {s: [] for s in args.solver}
+        for q0, target in qs:
+            for s, reacher in reachers.items():
+                results[s].append(reacher.solve(q0, target))
+        gn, ip = results.get("gn"), results.get("ipopt")
+        for s in args.solver:
+            row = {"k": k, "objective": objective, "exact": exact, "prior": prior, "solver": s}
+            row.update(summary(results[s]))
+            if gn and ip:
+                ratio = [a.solve_ms / b.solve_ms for a, b in zip(ip, gn, strict=True)]
+                row["ipopt_over_gn_median"] = float(np.median(ratio))
+                both = [
+                    (a.cost + a.prior_cost, b.cost + b.prior_cost)
+                    for a, b in zip(gn, ip, strict=True)
+                    if a.status == b.status == "ok"
+                ]
+                rel = [(a - b) / abs(b) for a, b in both]
+                row["cost_rel_gn_minus_ipopt_median"] = float(np.median(rel)) if rel else None
+                row["cost_rel_gn_minus_ipopt_max"] = float(np.max(rel)) if rel else None
+                row["gn_worse_1e-6"] = int(sum(r > 1e-6 for r in rel))
+                row["status_mismatch"] = int(
+                    sum(a.status != b.status for a, b in zip(gn, ip, strict=True))
+                )
+            rows.append(row)
     head = (
-        f"{'K':>3} {'objective':<8} {'exact':<5} {'solver':<6} {'final mm mean':>13} "
+        f"{'K':>3} {'objective':<8} {'exact':<5} {'prior':<5} {'solver':<6} {'final mm mean':>13} "
         f"{'max':>9} {'ms med':>7} {'p95':>7} {'max':>7} {'it':>5} {'ok/inf/fail':>12} "
         f"{'ip/gn':>6} {'dcost med':>10} {'dcost max':>10}"
     )
@@ -109,7 +107,7 @@ def main() -> None:
         ratio = r.get("ipopt_over_gn_median")
         dmed, dmax = r.get("cost_rel_gn_minus_ipopt_median"), r.get("cost_rel_gn_minus_ipopt_max")
         print(
-            f"{r['k']:>3} {r['objective']:<8} {r['exact']:<5} {r['solver']:<6} "
+            f"{r['k']:>3} {r['objective']:<8} {r['exact']:<5} {r['prior']:<5} {r['solver']:<6} "
             f"{r['final_mm_mean']:>13.2e} {r['final_mm_max']:>9.2e} {r['ms_median']:>7.2f} "
             f"{r['ms_p95']:>7.2f} {r['ms_max']:>7.1f} {r['iter_median']:>5.0f} "
             f"{r['ok']:>4}/{r['infeasible']}/{r['failed']:<3} "
