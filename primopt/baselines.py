@@ -52,10 +52,11 @@ class _ReachNLP:
 
     def __init__(self, reacher: Reacher, q0: np.ndarray, target: np.ndarray) -> None:
         self.reacher, self.target = reacher, target
-        self.par = np.concatenate([q0, target])
         self.paper = reacher.settings.objective == "paper"
         self.eps = reacher.settings.eps
         self.prior = _prior(reacher, q0, target)
+        # the parameters of the reacher's functions: q0, target and the prior mean if any
+        self.par = np.concatenate([q0, target, *([] if self.prior is None else [self.prior[0]])])
         self.cache: dict[bytes, tuple[float, np.ndarray]] = {}
         self.evaluations = 0
 

@@ -349,6 +349,7 @@ def cmd_reach(args: argparse.Namespace) -> int:
         exact_target=args.exact_target,
         prior=args.prior,
         prior_weight=args.prior_weight,
+        reference=args.reference,
     )
     reacher = Reacher(arm, primitives, settings)
     queries = _reach_tasks(args.tasks) if args.tasks else [(args.q0, args.target, args.duration)]
@@ -610,6 +611,13 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("task", "none"),
         default="task",
         help="weight prior learned from the source movements, or none (the paper's) [task]",
+    )
+    p.add_argument(
+        "--reference",
+        choices=("min-jerk", "prior"),
+        default="min-jerk",
+        help="hand path of the objective: the minimum-jerk line (the paper's) or the prior "
+        "movement's [min-jerk]",
     )
     p.add_argument(
         "--prior-weight",

@@ -60,6 +60,7 @@ from primopt.prior import WeightPrior
 OBJECTIVES = ("paper", "squared")
 SOLVERS = ("gn", "ipopt")
 PRIORS = ("none", "task")
+REFERENCES = ("min-jerk", "prior")
 #: Default prior weights per objective (m for ``paper``, m^2 for ``squared``), measured on
 #: 30 held-out paper-protocol tasks against their energy-optimal movements (docs/benchmarks.md):
 #: joint RMSE median 0.038 / 0.037 rad (0.27 / 0.23 without the prior).
@@ -99,6 +100,12 @@ class ReachSettings:
     prior_weight
         w, in the objective's units (m for ``paper``, m^2 for ``squared``); ``None`` for
         the objective's default (:data:`PRIOR_WEIGHTS`).
+    reference
+        The hand path g the objective measures distances to: ``min-jerk`` (the paper's: the
+        minimum-jerk straight path from H_1 to H_f) or ``prior`` (the hand path of the prior
+        mean's movement, its end error spread along the minimum-jerk profile,
+        ``g_j = f(q_j(m)) + s(tau_j) (H_f - f(q_J(m)))``: the bowed path and timing of the
+        energy-optimal source movements; needs ``prior="task"``).
     gn_tol
         ``gn``: stationarity tolerance, the objective decrease predicted by the next step
         relative to the objective. The problem has flat valleys (the arm is redundant for the
@@ -116,6 +123,7 @@ class ReachSettings:
     gn_tol: float = 1e-6
     prior: str = "task"
     prior_weight: float | None = None
+    reference: str = "min-jerk"
 
     def __post_init__(self) -> None:
         if not (isinstance(self.k, int) and self.k >= 1):
@@ -130,6 +138,10 @@ class ReachSettings:
             raise InputError("gn_tol", self.gn_tol, "a relative tolerance in (0, 1)")
         if self.prior not in PRIORS:
             raise InputError("prior", self.prior, f"one of {', '.join(PRIORS)}")
+        if self.reference not in REFERENCES:
+            raise InputError("reference", self.reference, f"one of {', '.join(REFERENCES)}")
+        if self.reference == "prior" and self.prior != "task":
+            raise InputError("reference", self.reference, "min-jerk without a prior")
         if self.prior_weight is None:
             object.__setattr__(self, "prior_weight", PRIOR_WEIGHTS[self.objective])
         elif not (np.isfinite(self.prior_weight) and self.prior_weight > 0):
@@ -237,8 +249,16 @@ class Reacher:
         tau = np.linspace(0.0, 1.0, j)
         self._shape = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
         shape = ca.DM(self._shape).T  # (1, J)
-        h1 = arm.fk(q1)
-        ref = ca.repmat(h1, 1, j) + (target - h1) @ shape
+        if self.prior is not None:  # the prior mean joins the parameters
+            m = ca.SX.sym("m", k)
+            par = ca.vertcat(par, m)
+        if s.reference == "prior":
+            q_m = ca.repmat(q1, 1, j) + ca.reshape(ca.DM(mean.reshape(-1)) + basis @ m, j, n).T
+            h_m = arm.fk.map(j)(q_m)
+            ref = h_m + (target - h_m[:, -1]) @ shape
+        else:
+            h1 = arm.fk(q1)
+            ref = ca.repmat(h1, 1, j) + (target - h1) @ shape
         self._trajectory = ca.Function("trajectory", [alpha, par], [q.T, hand.T, ref.T])
         # joint limits at samples 2..J: row (j - 1) * n + h is joint h at sample j, linear in
         # alpha; the bounds of a query subtract q1 (the first sample is q1 itself)
@@ -249,10 +269,8 @@ class Reacher:
         if s.solver == "ipopt":
             sq = ca.sum1((hand - ref) ** 2)
             cost = ca.sum2(ca.sqrt(sq + s.eps**2)) if s.objective == "paper" else ca.sum2(sq)
-            if self.prior is not None:  # the prior mean joins the parameters
-                m = ca.SX.sym("m", k)
+            if self.prior is not None:
                 cost += s.prior_weight * ca.sumsqr((alpha - m) / np.sqrt(self.prior.variance))
-                par = ca.vertcat(par, m)
             self._build_ipopt(alpha, par, q, hand, target, cost)
         else:
             self._build_gn()
@@ -315,22 +333,26 @@ class Reacher:
             return np.zeros(self.settings.k)
         return np.array(p.coefficients[int(np.nanargmin(d)), : self.settings.k])
 
+    def postures(self, q0: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+        """The joint path (J, n) rad of weights ``alpha`` (K,) from ``q0`` (n,) rad."""
+        k, n = self.settings.k, self.arm.n
+        return q0 + self._mean_k.T + (alpha @ self._phi_k.reshape(k, -1)).reshape(n, -1).T
+
     def solve(self, q0: object, target: object, warm: np.ndarray | None = None) -> ReachResult:
         """Answer one query: start posture ``q0`` (n,) rad, hand target ``target`` (3,) m."""
         q0 = self.arm.check_posture("q0", q0)
         target = as_vector("target", target, 3)
         if warm is not None:
             warm = as_vector("warm", warm, self.settings.k)
-        par = np.concatenate([q0, target])
         start = time.perf_counter()  # from the prior mean or the nearest task on
         m = None if self.prior is None else self.prior.mean(q0, target)
+        par = np.concatenate([q0, target] if m is None else [q0, target, m])
         if warm is not None:
             x0 = warm
         else:
             x0 = m if m is not None else self.warm_start(q0, target)
         if self.settings.solver == "ipopt":
-            full = par if m is None else np.concatenate([par, m])
-            sol = self.solver(x0=x0, p=full, lbg=self.lbg, ubg=self.ubg)
+            sol = self.solver(x0=x0, p=par, lbg=self.lbg, ubg=self.ubg)
             stats = self.solver.stats()
             alpha = np.array(sol["x"]).ravel()
             solver_status = str(stats["return_status"])
@@ -504,9 +526,13 @@ class _GaussNewton:
         self.active = np.zeros(0, dtype=int)  # working set of limit rows
         self.side = np.zeros(0)  # +1 upper, -1 lower
         self.start = reacher._mean + q0  # (J, n)
-        target = par[n:]
-        h1 = reacher.arm.hand(q0)
-        self.ref = h1 + np.outer(reacher._shape, target - h1)  # (J, 3)
+        target = par[n : n + 3]
+        if s.reference == "prior":
+            h_m = reacher._points.tip(self._postures(prior_mean))
+            self.ref = h_m + np.outer(reacher._shape, target - h_m[-1])  # (J, 3)
+        else:
+            h1 = reacher.arm.hand(q0)
+            self.ref = h1 + np.outer(reacher._shape, target - h1)
         self.mask = reacher._mask
         self.eye = np.eye(self.k)
         # the prior w sum_k (x_k - m_k)^2 / v_k: its curvature 2 w / v_k on the diagonal

@@ -6,6 +6,8 @@ solution of a multi-start solve of the reaching OCP (``primopt synthesize``), an
 generates a movement in the same process:
 
 - ``reach``: our default (GN, the paper's objective plus the learned weight prior);
+- ``reach-prior-path``: the same with the prior mean's hand path as the reference
+  (``--reference prior``) instead of the minimum-jerk straight line;
 - ``reach-paper``: the paper's objective alone (GN, ``--prior none``);
 - ``prior-mean``: the prior's mean weights alone, no optimisation;
 - ``slsqp``: the paper's method as a Python user would redo it: SciPy SLSQP with
@@ -42,13 +44,14 @@ from primopt.reach import Reacher, ReachSettings
 from primopt.synthesis import OCPSettings, SynthesisConfig, Synthesizer, synthesizer
 from primopt.table1 import paper_queries
 
-METHODS = ("reach", "reach-paper", "prior-mean", "slsqp", "ik", "promp")
+METHODS = ("reach", "reach-prior-path", "reach-paper", "prior-mean", "slsqp", "ik", "promp")
 
 
 def generators(arm, prims, db, k: int, methods: list[str]) -> dict:
     """One function (q0, target) -> (q (J, n), ms, final error or None) per method."""
     reach = Reacher(arm, prims, ReachSettings(k=k))
     paper = Reacher(arm, prims, ReachSettings(k=k, prior="none"))
+    prior_path = Reacher(arm, prims, ReachSettings(k=k, reference="prior"))
     promp = ProMPBaseline.from_database(db) if "promp" in methods else None
 
     def timed(f):
@@ -70,9 +73,8 @@ def generators(arm, prims, db, k: int, methods: list[str]) -> dict:
         "reach": solved(reach.solve),
         "reach-paper": solved(paper.solve),
         "slsqp": solved(lambda q0, x: slsqp_reach(paper, q0, x)),
-        "prior-mean": timed(
-            lambda q0, x: reach._trajectory(reach.prior.mean(q0, x), np.r_[q0, x])[0].full()
-        ),
+        "prior-mean": timed(lambda q0, x: reach.postures(q0, reach.prior.mean(q0, x))),
+        "reach-prior-path": solved(prior_path.solve),
         "ik": timed(lambda q0, x: ik_track(arm, q0, x, db.duration[0], prims.samples)),
         "promp": timed(lambda q0, x: promp.generate(arm, q0, x)[0]),  # with its IK
     }

@@ -332,3 +332,32 @@ def test_gn_unreachable_target_is_infeasible_in_bounded_time(source, reacher):
         # the closest result: as close as Ipopt's
         reference = ip.solve(db.q0[0], target)
         assert result.final_error_m <= reference.final_error_m + 1e-3
+
+
+def test_the_prior_reference_is_the_prior_movement_path_ending_on_the_target(source):
+    _, db, p = source
+    reacher = Reacher(ARM, p, ReachSettings(k=15, reference="prior"))
+    q0, target = db.q0[6], db.target[6] + np.array([0.02, 0.01, -0.02])
+    result = reacher.solve(q0, target)
+    assert result.status == "ok" and result.final_error_m <= 1e-4
+    # independently: the prior mean's movement through pinocchio, its end error spread
+    # along the minimum-jerk profile
+    mean = reacher.prior.mean(q0, target)
+    q_m = q0[:, None] + p.mean + np.tensordot(mean, p.phi[:15], axes=1)
+    h_m = ARM.hand(q_m.T)
+    tau = np.linspace(0, 1, q_m.shape[1])
+    expected = h_m + np.outer(10 * tau**3 - 15 * tau**4 + 6 * tau**5, target - h_m[-1])
+    np.testing.assert_allclose(result.reference, expected, atol=1e-12)
+    ip = Reacher(ARM, p, ReachSettings(k=15, reference="prior", solver="ipopt"))
+    other = ip.solve(q0, target)
+    np.testing.assert_allclose(other.reference, expected, atol=1e-12)
+    assert other.status == "ok"
+    total = [r.cost + r.prior_cost for r in (result, other)]
+    assert total[0] <= total[1] * (1 + 1e-4), total
+
+
+def test_reference_settings_are_checked():
+    with pytest.raises(InputError, match="reference"):
+        ReachSettings(reference="straight")
+    with pytest.raises(InputError, match="reference"):
+        ReachSettings(reference="prior", prior="none")
