@@ -5,6 +5,8 @@ from pathlib import Path
 import pytest
 
 HRP2_URDF = Path(__file__).resolve().parents[1] / "models" / "hrp2_right_arm.urdf"
+#: The UE-ADL recordings, beside the project (tests that need them skip without them).
+UE_ADL = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "ue-adl"
 
 #: A 3-link arm unlike HRP-2 in every convention that an aligned model cannot exercise: two
 #: non-aligned revolute axes (pinocchio builds JointModelRevoluteUnaligned for them), non-zero

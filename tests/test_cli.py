@@ -5,9 +5,9 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
+from conftest import UE_ADL
 
 from primopt.tasks import REST_POSTURE
 
@@ -146,15 +146,12 @@ def test_db_info_foreign_files(tmp_path, content):
     assert missing.returncode == 2 and "missing.h5" in missing.stderr
 
 
-DATASET = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "ue-adl"
-
-
-@pytest.mark.skipif(not DATASET.is_dir(), reason="the UE-ADL dataset is not beside the project")
+@pytest.mark.skipif(not UE_ADL.is_dir(), reason="the UE-ADL dataset is not beside the project")
 def test_import_mocap(tmp_path):
     out = tmp_path / "human.h5"
     run = primopt(
         "import-mocap",
-        str(DATASET),
+        str(UE_ADL),
         str(out),
         "--subjects",
         "ADL001",
@@ -173,8 +170,8 @@ def test_import_mocap(tmp_path):
     assert info["solve_seconds_median"] is None  # no solver: JSON null, not NaN
     for bad, needle in ((["--subjects", "ADL099"], "ADL001"), (["--tasks", "drink"], "forward")):
         other = tmp_path / "other.h5"
-        result = primopt("import-mocap", str(DATASET), str(other), *bad)
+        result = primopt("import-mocap", str(UE_ADL), str(other), *bad)
         assert result.returncode == 2 and needle in result.stderr
         assert not other.exists()
-    again = primopt("import-mocap", str(DATASET), str(out))
+    again = primopt("import-mocap", str(UE_ADL), str(out))
     assert again.returncode == 2 and "new file name" in again.stderr

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import UE_ADL
 
 from primopt.arm import ArmModel
 from primopt.errors import DatabaseError, InputError
@@ -20,20 +19,18 @@ from primopt.human import (
     write_human_urdf,
 )
 
-DATASET = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "ue-adl"
-
 
 @pytest.fixture(scope="module")
 def subjects():
-    if not (DATASET / "subjects.csv").is_file():
-        pytest.skip(f"UE-ADL dataset not found at {DATASET}")
-    return read_subjects(DATASET)
+    if not (UE_ADL / "subjects.csv").is_file():
+        pytest.skip(f"UE-ADL dataset not found at {UE_ADL}")
+    return read_subjects(UE_ADL)
 
 
 def _csv_rows() -> dict[str, dict[str, str]]:
     import csv
 
-    with (DATASET / "subjects.csv").open(newline="") as f:
+    with (UE_ADL / "subjects.csv").open(newline="") as f:
         return {row["participant"]: row for row in csv.DictReader(f)}
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import UE_ADL
 
 from primopt import mocap
 from primopt.arm import ArmModel
@@ -26,14 +27,12 @@ from primopt.mocap import (
     write_c3d,
 )
 
-DATASET = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "ue-adl"
-
 
 @pytest.fixture(scope="module")
 def dataset() -> Path:
-    if not (DATASET / "subjects.csv").is_file():
-        pytest.skip(f"UE-ADL dataset not found at {DATASET}")
-    return DATASET
+    if not (UE_ADL / "subjects.csv").is_file():
+        pytest.skip(f"UE-ADL dataset not found at {UE_ADL}")
+    return UE_ADL
 
 
 @pytest.fixture(scope="module")
