@@ -325,6 +325,10 @@ class Reacher:
         """
         if self.prior is not None:
             return self.prior.mean(q0, target)
+        return self._nearest(q0, target)
+
+    def _nearest(self, q0: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """Weights (K,) of the source movement whose task is nearest (see warm_start)."""
         p = self.primitives
         d = np.linalg.norm(p.task_q0 - q0, axis=1) + 10.0 * np.linalg.norm(
             p.task_target - target, axis=1
@@ -339,7 +343,15 @@ class Reacher:
         return q0 + self._mean_k.T + (alpha @ self._phi_k.reshape(k, -1)).reshape(n, -1).T
 
     def solve(self, q0: object, target: object, warm: np.ndarray | None = None) -> ReachResult:
-        """Answer one query: start posture ``q0`` (n,) rad, hand target ``target`` (3,) m."""
+        """Answer one query: start posture ``q0`` (n,) rad, hand target ``target`` (3,) m.
+
+        From ``warm`` if given, else from :meth:`warm_start`. With a prior, a result that is
+        not ``ok`` from the prior mean is solved again from the nearest source task's
+        weights, and the better of the two kept (``ok``, else the smaller final error): the
+        restoration of a target far from the prior's movement can end in a local minimum of
+        the terminal error (measured on 1 of 100 Table I queries at K = 10, then declared out
+        of reach at 12 cm while it is reachable). ``solve_ms`` and ``iterations`` count both.
+        """
         q0 = self.arm.check_posture("q0", q0)
         target = as_vector("target", target, 3)
         if warm is not None:
@@ -348,9 +360,27 @@ class Reacher:
         m = None if self.prior is None else self.prior.mean(q0, target)
         par = np.concatenate([q0, target] if m is None else [q0, target, m])
         if warm is not None:
-            x0 = warm
+            result = self._attempt(q0, target, par, m, warm)
         else:
-            x0 = m if m is not None else self.warm_start(q0, target)
+            result = self._attempt(
+                q0, target, par, m, m if m is not None else self.warm_start(q0, target)
+            )
+            if result.status != "ok" and m is not None:
+                nearest = self._nearest(q0, target)
+                again = self._attempt(q0, target, par, m, nearest)
+                iterations = result.iterations + again.iterations
+                if again.status == "ok" or (
+                    result.status != "ok" and again.final_error_m < result.final_error_m
+                ):
+                    result = again
+                result.iterations = iterations
+        result.solve_ms = 1e3 * (time.perf_counter() - start)
+        return result
+
+    def _attempt(
+        self, q0: np.ndarray, target: np.ndarray, par: np.ndarray, m: np.ndarray | None, x0
+    ) -> ReachResult:
+        """One solve from weights ``x0`` (``solve_ms`` left for the caller)."""
         if self.settings.solver == "ipopt":
             sol = self.solver(x0=x0, p=par, lbg=self.lbg, ubg=self.ubg)
             stats = self.solver.stats()
@@ -359,16 +389,13 @@ class Reacher:
             iterations = int(stats["iter_count"])
             converged = solver_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
             unreachable = solver_status in ("Infeasible_Problem_Detected", "Restoration_Failed")
+            q, hand, ref = (np.array(a) for a in self._trajectory(alpha, par))
         else:
             gn = _GaussNewton(self, q0, par, m)
             alpha, solver_status, iterations = gn.run(x0)
             converged = solver_status in ("converged", "converged_elastic")
             unreachable = solver_status in ("converged_elastic", "limits_infeasible")
-        elapsed = time.perf_counter() - start
-        if self.settings.solver == "ipopt":
-            q, hand, ref = (np.array(a) for a in self._trajectory(alpha, par))
-        else:  # the same numbers without the SX virtual machine (0.7 ms)
-            q = gn._postures(alpha)
+            q = gn._postures(alpha)  # the same numbers without the SX virtual machine
             hand, ref = self._points.tip(q), gn.ref
         final = float(np.linalg.norm(hand[-1] - target))
         margin = float(np.min(np.minimum(q - self.arm.lower, self.arm.upper - q)))
@@ -387,7 +414,7 @@ class Reacher:
             k=self.settings.k,
             final_error_m=final,
             max_path_error_m=float(np.max(np.sqrt(dist2))),
-            solve_ms=1e3 * elapsed,
+            solve_ms=float("nan"),
             iterations=iterations,
             alpha=alpha,
             q=q,

@@ -361,3 +361,30 @@ def test_reference_settings_are_checked():
         ReachSettings(reference="straight")
     with pytest.raises(InputError, match="reference"):
         ReachSettings(reference="prior", prior="none")
+
+
+def test_a_result_not_ok_from_the_prior_mean_is_solved_again_from_the_nearest_task(
+    source, monkeypatch
+):
+    _, db, p = source
+    reacher = Reacher(ARM, p, ReachSettings(k=15))
+    q0, target = db.q0[4], db.target[4] + np.array([0.01, 0.0, 0.01])
+    starts, attempt = [], reacher._attempt
+
+    def spoiled(q0, target, par, m, x0):
+        starts.append(np.array(x0))
+        result = attempt(q0, target, par, m, x0)
+        if len(starts) == 1:  # as if the first solve had stalled
+            result.status, result.final_error_m = "failed", 1.0
+        return result
+
+    monkeypatch.setattr(reacher, "_attempt", spoiled)
+    result = reacher.solve(q0, target)
+    assert len(starts) == 2
+    np.testing.assert_array_equal(starts[0], reacher.prior.mean(q0, target))
+    np.testing.assert_array_equal(starts[1], reacher._nearest(q0, target))
+    assert result.status == "ok" and result.final_error_m <= 1e-4
+    starts.clear()
+    given = reacher._nearest(q0, target)
+    reacher.solve(q0, target, warm=given)  # a given warm start is the only one
+    assert len(starts) == 1 and np.array_equal(starts[0], given)
