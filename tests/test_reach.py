@@ -10,7 +10,7 @@ from dataclasses import replace
 import numpy as np
 import pinocchio as pin
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from toydb import build_small
 
@@ -149,6 +149,86 @@ def test_random_queries_give_a_result_never_a_crash(reacher, frac, target):
     assert result.status in ("ok", "infeasible", "failed")
     assert result.q.shape == (30, 6) and result.hand.shape == (30, 3)
     if result.status == "ok":
+        assert result.joint_limit_margin_rad >= 0.0 and result.final_error_m <= 1e-4
+
+
+@st.composite
+def reach_inputs(draw):
+    """Valid settings and query, then (or not) one field spoilt: (kwargs, q0, target, bad)."""
+    kw = {
+        "k": draw(st.integers(1, 15)),
+        "objective": draw(st.sampled_from(["paper", "squared"])),
+        "prior": draw(st.sampled_from(["task", "none"])),
+        "prior_weight": draw(st.none() | st.floats(1e-6, 1.0)),
+    }
+    kw["reference"] = draw(
+        st.sampled_from(["min-jerk", "prior"] if kw["prior"] == "task" else ["min-jerk"])
+    )
+    frac = np.array(draw(st.lists(st.floats(0.0, 1.0), min_size=6, max_size=6)))
+    q0 = list(ARM.lower + frac * (ARM.upper - ARM.lower))
+    target = list(draw(st.tuples(st.floats(0.1, 0.5), st.floats(-0.3, 0.2), st.floats(-0.4, 0.1))))
+    bad = draw(
+        st.sampled_from(
+            [
+                None,
+                None,
+                None,
+                "k",
+                "objective",
+                "prior",
+                "prior_weight",
+                "reference",
+                "q0",
+                "target",
+            ]
+        )
+    )
+    spoilt = {
+        "k": st.sampled_from([0, -1, 16, 2.5]),
+        "objective": st.sampled_from(["cubic", ""]),
+        "prior": st.sampled_from(["gaussian", None]),
+        "prior_weight": st.sampled_from([0.0, -1.0, np.nan, np.inf]),
+        "reference": st.sampled_from(["straight"]),
+    }
+    if bad in spoilt:
+        kw[bad] = draw(spoilt[bad])
+    elif bad == "q0":
+        h = draw(st.integers(0, 5))
+        q0 = draw(
+            st.sampled_from(
+                [
+                    q0[:5],
+                    q0 + [0.0],
+                    q0[:h] + [np.nan] + q0[h + 1 :],
+                    q0[:h] + [ARM.upper[h] + 0.1] + q0[h + 1 :],
+                ]
+            )
+        )
+    elif bad == "target":
+        target = draw(
+            st.sampled_from([target[:2], target + [0.0], [np.nan, 0.0, 0.0], [0.0, np.inf, 0.0]])
+        )
+    return kw, q0, target, bad
+
+
+@settings(
+    max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(case=reach_inputs())
+def test_random_settings_and_queries_give_a_result_or_an_input_error(source, case):
+    """Valid inputs always give a result (limits kept when ok); one bad field, an InputError."""
+    kw, q0, target, bad = case
+    if bad is not None:
+        event(f"bad {bad}")
+        with pytest.raises(InputError):
+            Reacher(ARM, source[2], ReachSettings(**kw)).solve(q0, target)
+        return
+    result = Reacher(ARM, source[2], ReachSettings(**kw)).solve(q0, target)
+    event(result.status)
+    assert result.status in ("ok", "infeasible", "failed")
+    assert result.q.shape == (30, 6) and np.all(np.isfinite(result.q))
+    if result.status == "ok":  # (with few primitives the limits may admit no weights at all:
+        # "infeasible", solver_status limits_infeasible, a negative margin)
         assert result.joint_limit_margin_rad >= 0.0 and result.final_error_m <= 1e-4
 
 
