@@ -69,7 +69,9 @@ class WeightPrior:
         known = np.all(np.isfinite(p.task_q0), axis=1) & np.all(np.isfinite(p.task_target), axis=1)
         if np.count_nonzero(known) < 2:
             raise InputError(
-                "primitives", "no source tasks", "a primitives file that keeps its source tasks"
+                "primitives",
+                "no source tasks",
+                "a primitives file that keeps its source tasks (primopt extract), or prior none",
             )
         alpha = p.coefficients[known, :k]
         z = np.hstack([p.task_q0[known] / length_q, p.task_target[known] / length_x])
