@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from primopt.arm import ArmModel
-from primopt.metrics import peak_speed_time, straightness
+from primopt.metrics import min_jerk, peak_speed_time, straightness
 from primopt.movement import Movement, Task
 from primopt.multistart import multistart_solve
 from primopt.synthesis import Synthesizer
@@ -34,6 +34,9 @@ class Score:
         RMS gap between q and the movement that tracks it, rad.
     final_error_m
         Distance of the hand at the end of q from the target, m.
+    path_error_m
+        Largest distance of the hand from the minimum-jerk straight path to the target (the
+        paper's reference), m.
     straightness, peak_speed_time
         :func:`primopt.metrics.straightness` and :func:`primopt.metrics.peak_speed_time`
         of the hand path of q.
@@ -45,6 +48,7 @@ class Score:
     effort_ratio: float
     tracking_gap_rad: float
     final_error_m: float
+    path_error_m: float
     straightness: float
     peak_speed_time: float
     limit_violation_rad: float
@@ -62,6 +66,7 @@ def score(q: np.ndarray, best: Movement, arm: ArmModel, tracker: Synthesizer | N
     of q clipped into the limits; ``None`` skips it (nan).
     """
     hand = arm.hand(q)
+    reference = min_jerk(hand[0], best.task.target, best.t / best.t[-1])
     effort, gap = float("nan"), float("nan")
     if tracker is not None:
         tracked, gap = tracker.track(np.clip(q, arm.lower, arm.upper), best.task.duration)
@@ -72,6 +77,7 @@ def score(q: np.ndarray, best: Movement, arm: ArmModel, tracker: Synthesizer | N
         effort_ratio=effort,
         tracking_gap_rad=gap,
         final_error_m=float(np.linalg.norm(hand[-1] - best.task.target)),
+        path_error_m=float(np.max(np.linalg.norm(hand - reference, axis=1))),
         straightness=straightness(hand),
         peak_speed_time=peak_speed_time(hand, best.t),
         limit_violation_rad=float(max(np.max(outside), 0.0)),

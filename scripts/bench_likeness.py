@@ -94,6 +94,7 @@ def summarise(scores: list, ms: list[float]) -> dict[str, float]:
         "effort_ratio_p90": float(np.nanpercentile(effort, 90)),
         "effort_untracked": int(np.sum(~np.isfinite(effort))),
         "final_error_mm_mean": float(1e3 * np.mean(col("final_error_m"))),
+        "path_error_mm_median": float(1e3 * np.median(col("path_error_m"))),
         "straightness_median": float(np.median(col("straightness"))),
         "peak_speed_time_median": float(np.median(col("peak_speed_time"))),
         "limit_violations": int(np.sum(col("limit_violation_rad") > 0)),
@@ -158,16 +159,17 @@ def main() -> None:
         f"peak time {opt['peak_speed_time_median']:.3f} (medians)"
     )
     print(
-        f"{'method':<12} {'rmse med':>8} {'mean':>6} {'p90':>6} {'effort med':>10} {'p90':>6} "
-        f"{'final mm':>9} {'straight':>8} {'peak t':>6} {'lim':>4} {'ms med':>8} {'p95':>8} "
-        f"{'fail':>4}"
+        f"{'method':<16} {'rmse med':>8} {'mean':>6} {'p90':>6} {'effort med':>10} {'p90':>6} "
+        f"{'final mm':>9} {'path mm':>7} {'straight':>8} {'peak t':>6} {'lim':>4} "
+        f"{'ms med':>8} {'p95':>8} {'fail':>4}"
     )
     for r in rows:
         print(
-            f"{r['method']:<12} {r['joint_rmse_rad_median']:>8.3f} "
+            f"{r['method']:<16} {r['joint_rmse_rad_median']:>8.3f} "
             f"{r['joint_rmse_rad_mean']:>6.3f} {r['joint_rmse_rad_p90']:>6.3f} "
             f"{r['effort_ratio_median']:>10.2f} "
             f"{r['effort_ratio_p90']:>6.2f} {r['final_error_mm_mean']:>9.3f} "
+            f"{r['path_error_mm_median']:>7.2f} "
             f"{r['straightness_median']:>8.3f} {r['peak_speed_time_median']:>6.3f} "
             f"{r['limit_violations']:>4} {r['ms_median']:>8.2f} {r['ms_p95']:>8.2f} "
             f"{r['failed']:>4}"

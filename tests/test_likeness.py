@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from primopt.likeness import optimum, score
-from primopt.metrics import peak_speed_time, straightness
+from primopt.metrics import min_jerk, peak_speed_time, straightness
 from primopt.movement import Task
 from primopt.synthesis import OCPSettings, SynthesisConfig, Synthesizer
 from primopt.tasks import REST_POSTURE
@@ -32,6 +32,9 @@ def test_the_optimum_scores_as_itself(problem):
     assert s.effort_ratio == pytest.approx(1.0, abs=1e-5)
     assert s.tracking_gap_rad < 1e-6
     assert s.final_error_m < 1e-4
+    line = min_jerk(best.hand[0], best.task.target, np.linspace(0, 1, len(best.t)))
+    assert s.path_error_m == pytest.approx(np.linalg.norm(best.hand - line, axis=1).max())
+    assert s.path_error_m > 0.005  # the optimum bows away from the line (measured 1.0 cm)
     assert s.straightness == straightness(arm.hand(best.q))
     assert s.peak_speed_time == peak_speed_time(arm.hand(best.q), best.t)
     assert s.limit_violation_rad == 0.0
