@@ -47,11 +47,11 @@ from primopt.table1 import paper_queries
 METHODS = ("reach", "reach-prior-path", "reach-paper", "prior-mean", "slsqp", "ik", "promp")
 
 
-def generators(arm, prims, db, k: int, methods: list[str]) -> dict:
+def generators(arm, prims, db, k: int, methods: list[str], weight: float | None) -> dict:
     """One function (q0, target) -> (q (J, n), ms, final error or None) per method."""
-    reach = Reacher(arm, prims, ReachSettings(k=k))
+    reach = Reacher(arm, prims, ReachSettings(k=k, prior_weight=weight))
     paper = Reacher(arm, prims, ReachSettings(k=k, prior="none"))
-    prior_path = Reacher(arm, prims, ReachSettings(k=k, reference="prior"))
+    prior_path = Reacher(arm, prims, ReachSettings(k=k, reference="prior", prior_weight=weight))
     promp = ProMPBaseline.from_database(db) if "promp" in methods else None
 
     def timed(f):
@@ -113,6 +113,7 @@ def main() -> None:
     ap.add_argument("--starts", type=int, default=3, help="multi-start solves per optimum")
     ap.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
     ap.add_argument("--track-weight", type=float, default=1e6, help="per rad^2 s [1e6]")
+    ap.add_argument("--prior-weight", type=float, help="of the reach methods [the default]")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
     args = ap.parse_args()
     arm = ArmModel.bundled()
@@ -122,7 +123,7 @@ def main() -> None:
     syn = synthesizer(config)
     tracker = Synthesizer(arm, syn.muscles, config.settings, track_weight=args.track_weight)
     queries = paper_queries(db, arm, args.tasks, np.random.default_rng(args.seed))
-    gens = generators(arm, prims, db, args.k, args.methods)
+    gens = generators(arm, prims, db, args.k, args.methods, args.prior_weight)
     rng = np.random.default_rng(args.seed + 1)
     scores = {m: [] for m in gens}
     ms = {m: [] for m in gens}
@@ -183,6 +184,7 @@ def main() -> None:
                 "tasks": args.tasks,
                 "seed": args.seed,
                 "k": args.k,
+                "prior_weight": args.prior_weight,
                 "optimum": opt,
                 "rows": rows,
                 "slsqp_over_reach_paper_median": ratio,
