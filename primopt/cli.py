@@ -31,31 +31,30 @@ def _floats(text: str) -> list[float]:
     return values
 
 
-def _positive_int(text: str) -> int:
+def _parse(text: str, convert: type, what: str) -> int | float:
+    """``convert(text)``, or the argparse error that ``text`` is not ``what``."""
     try:
-        value = int(text)
+        return convert(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+
+
+def _positive_int(text: str) -> int:
+    value = _parse(text, int, "an integer")
     if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} is not a positive integer") from None
+        raise argparse.ArgumentTypeError(f"{value} is not a positive integer")
     return value
 
 
 def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    value = _parse(text, float, "a number")
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"{text} is not a positive finite number")
     return value
 
 
 def _duration(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    value = _parse(text, float, "a number of seconds")
     if not (math.isfinite(value) and 0.05 <= value <= 60.0):
         raise argparse.ArgumentTypeError(f"{text} s is outside [0.05, 60] s")
     return value
