@@ -359,21 +359,14 @@ class Reacher:
         start = time.perf_counter()  # from the prior mean or the nearest task on
         m = None if self.prior is None else self.prior.mean(q0, target)
         par = np.concatenate([q0, target] if m is None else [q0, target, m])
-        if warm is not None:
-            result = self._attempt(q0, target, par, m, warm)
-        else:
-            result = self._attempt(
-                q0, target, par, m, m if m is not None else self.warm_start(q0, target)
-            )
-            if result.status != "ok" and m is not None:
-                nearest = self._nearest(q0, target)
-                again = self._attempt(q0, target, par, m, nearest)
-                iterations = result.iterations + again.iterations
-                if again.status == "ok" or (
-                    result.status != "ok" and again.final_error_m < result.final_error_m
-                ):
-                    result = again
-                result.iterations = iterations
+        x0 = warm if warm is not None else (self._nearest(q0, target) if m is None else m)
+        result = self._attempt(q0, target, par, m, x0)
+        if warm is None and m is not None and result.status != "ok":
+            again = self._attempt(q0, target, par, m, self._nearest(q0, target))
+            iterations = result.iterations + again.iterations
+            if again.status == "ok" or again.final_error_m < result.final_error_m:
+                result = again
+            result.iterations = iterations
         result.solve_ms = 1e3 * (time.perf_counter() - start)
         return result
 
