@@ -52,11 +52,9 @@ class _ReachNLP:
 
     def __init__(self, reacher: Reacher, q0: np.ndarray, target: np.ndarray) -> None:
         self.reacher, self.target = reacher, target
-        self.paper = reacher.settings.objective == "paper"
-        self.eps = reacher.settings.eps
-        self.prior = _prior(reacher, q0, target)
+        self.mean = None if reacher.prior is None else reacher.prior.mean(q0, target)
         # the parameters of the reacher's functions: q0, target and the prior mean if any
-        self.par = np.concatenate([q0, target, *([] if self.prior is None else [self.prior[0]])])
+        self.par = np.concatenate([q0, target, *([] if self.mean is None else [self.mean])])
         self.cache: dict[bytes, tuple[float, np.ndarray]] = {}
         self.evaluations = 0
 
@@ -65,19 +63,9 @@ class _ReachNLP:
         q, hand, ref = self.reacher._trajectory(alpha, self.par)
         return np.array(q), np.array(hand), np.array(ref)
 
-    def cost(self, hand: np.ndarray, ref: np.ndarray) -> float:
-        """The objective over all J samples: m (``paper``) or m^2 (``squared``)."""
-        dist2 = np.sum((hand - ref) ** 2, axis=1)
-        if self.paper:
-            return float(np.sum(np.sqrt(dist2 + self.eps**2)))
-        return float(np.sum(dist2))
-
     def prior_term(self, alpha: np.ndarray) -> float:
         """The reacher's weight prior ``w sum_k (alpha_k - m_k)^2 / v_k`` (0 without one)."""
-        if self.prior is None:
-            return 0.0
-        mean, scale = self.prior
-        return float(scale @ (alpha - mean) ** 2)
+        return self.reacher.prior_term(alpha, self.mean)
 
     def evaluate(self, alpha: np.ndarray) -> tuple[float, np.ndarray]:
         """NLP objective (with the prior) and terminal residual f(q_J) - target (3,) m."""
@@ -87,18 +75,10 @@ class _ReachNLP:
             _, hand, ref = self.trajectory(alpha)
             if len(self.cache) >= _CACHE_SIZE:
                 self.cache.clear()
-            total = self.cost(hand, ref) + self.prior_term(alpha)
+            total = self.reacher.path_cost(hand, ref) + self.prior_term(alpha)
             self.cache[key] = (total, hand[-1] - self.target)
             self.evaluations += 1
         return self.cache[key]
-
-
-def _prior(reacher: Reacher, q0: np.ndarray, target: np.ndarray):
-    """(m (K,), w / v (K,)) of the reacher's weight prior at this task; None without one."""
-    prior = getattr(reacher, "prior", None)
-    if prior is None:
-        return None
-    return np.asarray(prior.mean(q0, target)), reacher.settings.prior_weight / prior.variance
 
 
 def reach_objective(reacher: Reacher, q0: object, target: object, alpha: object) -> float:
@@ -227,7 +207,7 @@ def slsqp_reach(
         reference=ref,
         joint_limit_margin_rad=margin,
         solver_status=str(res.message),
-        cost=nlp.cost(hand, ref),
+        cost=reacher.path_cost(hand, ref),
     )
 
 

@@ -226,6 +226,10 @@ class Reacher:
             raise InputError("primitives", primitives.phi.shape[1], f"{arm.n} joints")
         self.arm, self.primitives, self.settings = arm, primitives, settings
         self.prior = WeightPrior.fit(primitives, settings.k) if settings.prior == "task" else None
+        #: w / v_k (K,) of the prior's term ``sum_k w (alpha_k - m_k)^2 / v_k``; None without
+        self.prior_scale = (
+            None if self.prior is None else settings.prior_weight / self.prior.variance
+        )
         self._build()
 
     # ------------------------------------------------------------------------------ building
@@ -270,7 +274,7 @@ class Reacher:
             sq = ca.sum1((hand - ref) ** 2)
             cost = ca.sum2(ca.sqrt(sq + s.eps**2)) if s.objective == "paper" else ca.sum2(sq)
             if self.prior is not None:
-                cost += s.prior_weight * ca.sumsqr((alpha - m) / np.sqrt(self.prior.variance))
+                cost += ca.dot(ca.DM(self.prior_scale), (alpha - m) ** 2)
             self._build_ipopt(alpha, par, q, hand, target, cost)
         else:
             self._build_gn()
@@ -392,21 +396,11 @@ class Reacher:
             hand, ref = self._points.tip(q), gn.ref
         final = float(np.linalg.norm(hand[-1] - target))
         margin = float(np.min(np.minimum(q - self.arm.lower, self.arm.upper - q)))
-        dist2 = np.sum((hand - ref) ** 2, axis=1)
-        if self.settings.objective == "paper":
-            cost = float(np.sum(np.sqrt(dist2 + self.settings.eps**2)))
-        else:
-            cost = float(np.sum(dist2))
-        prior_cost = 0.0
-        if m is not None:
-            prior_cost = self.settings.prior_weight * float(
-                np.sum((alpha - m) ** 2 / self.prior.variance)
-            )
         return ReachResult(
             status=self._status(converged, unreachable, final, margin),
             k=self.settings.k,
             final_error_m=final,
-            max_path_error_m=float(np.max(np.sqrt(dist2))),
+            max_path_error_m=float(np.max(np.linalg.norm(hand - ref, axis=1))),
             solve_ms=float("nan"),
             iterations=iterations,
             alpha=alpha,
@@ -415,9 +409,20 @@ class Reacher:
             reference=ref,
             joint_limit_margin_rad=margin,
             solver_status=solver_status,
-            cost=cost,
-            prior_cost=prior_cost,
+            cost=self.path_cost(hand, ref),
+            prior_cost=self.prior_term(alpha, m),
         )
+
+    def path_cost(self, hand: np.ndarray, ref: np.ndarray) -> float:
+        """The objective E over all J samples of a hand path (J, 3) m: m or m^2."""
+        dist2 = np.sum((hand - ref) ** 2, axis=1)
+        if self.settings.objective == "paper":
+            return float(np.sum(np.sqrt(dist2 + self.settings.eps**2)))
+        return float(np.sum(dist2))
+
+    def prior_term(self, alpha: np.ndarray, m: np.ndarray | None) -> float:
+        """The prior's term ``sum_k w (alpha_k - m_k)^2 / v_k`` at weights ``alpha`` (0 if none)."""
+        return 0.0 if m is None else float(self.prior_scale @ (alpha - m) ** 2)
 
     def _status(self, converged: bool, unreachable: bool, final: float, margin: float) -> str:
         exact = self.settings.exact_target
@@ -558,7 +563,7 @@ class _GaussNewton:
         # the prior w sum_k (x_k - m_k)^2 / v_k: its curvature 2 w / v_k on the diagonal
         self.prior_mean = prior_mean
         if prior_mean is not None:
-            self.prior_scale = s.prior_weight / reacher.prior.variance
+            self.prior_scale = reacher.prior_scale
             self.prior_hess = np.diag(2.0 * self.prior_scale)
 
     # ------------------------------------------------------------------------ the model
