@@ -27,6 +27,20 @@ from primopt.tasks import TaskPlan
 
 #: A Dask scheduler address as ``--scheduler`` takes it.
 _ADDRESS = re.compile(r"^(tcp|tls)://[^\s:/]+:\d{1,5}$")
+#: A dashboard address as ``--dashboard`` takes it: ``PORT`` or ``HOST:PORT``.
+_DASHBOARD = re.compile(r"^(?:([^\s:/]+):)?(\d{1,5})$")
+#: The interface of a LocalCluster's scheduler, workers and (unless told) dashboard.
+LOCALHOST = "127.0.0.1"
+
+
+def dashboard_address(text: str | None) -> str | None:
+    """``--dashboard``'s value as Dask takes it: ``PORT`` binds 127.0.0.1; None: no dashboard."""
+    if text is None:
+        return None
+    match = _DASHBOARD.match(text)
+    if not match or int(match.group(2)) > 65535:
+        raise InputError("dashboard", text, "PORT or HOST:PORT (e.g. 8787, 127.0.0.1:8787)")
+    return f"{match.group(1) or LOCALHOST}:{match.group(2)}"
 
 
 class ClusterError(PrimoptError):
@@ -72,11 +86,15 @@ def _solve_after(config: SynthesisConfig, plan: TaskPlan, i: int, start: object)
 
 
 @contextlib.contextmanager
-def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[object]:
+def dask_client(
+    workers: int = 2, scheduler: str | None = None, dashboard: str | None = None
+) -> Iterator[object]:
     """A Dask client: on ``scheduler`` (``tcp://host:port``) or on a new LocalCluster.
 
     The LocalCluster has ``workers`` single-threaded worker processes (CasADi/Ipopt release
-    no GIL worth sharing, so processes, not threads).
+    no GIL worth sharing, so processes, not threads), all listening on 127.0.0.1 only, and no
+    dashboard unless ``dashboard`` (``PORT``, on 127.0.0.1, or ``HOST:PORT``) asks for one:
+    nothing of a local build is reachable from another machine.
     """
     from distributed import Client, LocalCluster
 
@@ -92,12 +110,17 @@ def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[obje
         return
     if not (isinstance(workers, int) and 1 <= workers <= 256):
         raise InputError("workers", workers, "an integer in [1, 256]")
+    address = dashboard_address(dashboard)
     with (
         LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=":0",
+            host=LOCALHOST,
+            # the scheduler's HTTP server (health, metrics) always runs: on a free loopback
+            # port, and without the dashboard's pages unless asked for
+            dashboard_address=address or f"{LOCALHOST}:0",
+            scheduler_kwargs={"dashboard": address is not None},
             silence_logs=40,
         ) as cluster,
         Client(cluster) as client,

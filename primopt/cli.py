@@ -128,9 +128,10 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
 
 def cmd_build_db(args: argparse.Namespace) -> int:
     """Build a database of optimal movements on Dask."""
-    from primopt.batch import build_database, dask_client
+    from primopt.batch import build_database, dashboard_address, dask_client
     from primopt.tasks import REST_POSTURE, grid, make_plan
 
+    dashboard_address(args.dashboard)  # a bad address fails before any work
     out = Path(args.out)
     if out.exists() and not args.resume:
         raise InputError("OUT", str(out), "a new file name (or --resume to continue this one)")
@@ -140,7 +141,7 @@ def cmd_build_db(args: argparse.Namespace) -> int:
     # a batch amortises the one-off ~8 s compile of the NLP functions (cached on disk)
     config = _config(args, args.samples, compile=True)
     config.arm()  # a bad model fails here, before a cluster is started
-    with dask_client(args.workers, args.scheduler) as client:
+    with dask_client(args.workers, args.scheduler, args.dashboard) as client:
         report = build_database(
             out, plan, config, client=client, resume=resume, progress=not args.quiet
         )
@@ -556,6 +557,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=_positive_int, default=100, help="samples J [100]")
     p.add_argument("--workers", type=_positive_int, default=2, help="LocalCluster workers [2]")
     p.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT)")
+    p.add_argument(
+        "--dashboard",
+        metavar="[HOST:]PORT",
+        help="serve the LocalCluster's Dask dashboard (PORT alone: on 127.0.0.1) [off]",
+    )
     p.add_argument("--resume", action="store_true", help="continue OUT.h5 (or start it)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="machine-readable summary")

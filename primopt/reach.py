@@ -41,16 +41,13 @@ Two solvers, from the weights of the nearest database task:
 from __future__ import annotations
 
 import hashlib
-import os
-import subprocess
-import tempfile
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from primopt import codegen
 from primopt.arm import ArmModel
 from primopt.errors import DatabaseError, InputError
 from primopt.movement import as_vector
@@ -65,6 +62,9 @@ REFERENCES = ("min-jerk", "prior")
 #: 30 held-out paper-protocol tasks against their energy-optimal movements (docs/benchmarks.md):
 #: joint RMSE median 0.038 / 0.037 rad (0.27 / 0.23 without the prior).
 PRIOR_WEIGHTS = {"paper": 1e-2, "squared": 1e-4}
+
+#: gcc flags of the compiled reach kinematics.
+_CFLAGS = ("-O2",)
 
 #: Joint limits are imposed this far inside (rad), so that a converged result never has a
 #: negative margin after a solver's constraint tolerance.
@@ -438,9 +438,10 @@ class _Points:
 
     A CasADi SX function of one posture (fk and d fk/dq: 3 + 3n numbers),
     mapped over the J samples. When a C compiler is there, its CasADi-generated C code is
-    compiled once (cached by source hash in the temporary folder) and called through ctypes on
-    numpy buffers, which avoids the ~40 ns per number of CasADi's Python conversion (about
-    15 us for all J samples instead of ~0.5 ms); otherwise the CasADi function is called.
+    compiled once (in the private cache of :mod:`primopt.codegen`, keyed by the source's hash)
+    and called through ctypes on numpy buffers, which avoids the ~40 ns per number of CasADi's
+    Python conversion (about 15 us for all J samples instead of ~0.5 ms); otherwise (with a
+    warning, once) the CasADi function is called.
     """
 
     def __init__(self, arm: ArmModel, samples: int) -> None:
@@ -459,34 +460,34 @@ class _Points:
         self._calls = None
         try:
             self._calls = self._compile()
-        except (OSError, RuntimeError, subprocess.SubprocessError):
-            self._calls = None  # no compiler: the CasADi virtual machine
+            probe = np.linspace(-0.5, 0.5, samples * n).reshape(samples, n)
+            for i, f in enumerate(self.functions):  # the compiled code must agree with CasADi
+                if not np.allclose(self._call(i, probe), f(probe.T).full().T):
+                    raise RuntimeError("they disagree with CasADi")
+        except (OSError, AttributeError, RuntimeError) as exc:
+            self._calls = None
+            codegen.warn_once(f"cannot use the compiled reach kinematics ({exc}); uncompiled")
 
-    def _compile(self) -> list:
+    def _compile(self) -> list | None:
+        """The ctypes calls of the compiled functions (None when they cannot be compiled)."""
         import ctypes
 
-        gen = ca.CodeGenerator(
-            "primopt_reach.c", {"with_header": False, "casadi_int": "long long int"}
-        )
+        options = {"casadi_int": "long long int"}
+        gen = ca.CodeGenerator("primopt_reach.c", {"with_header": False, **options})
         for f in self.functions:
             gen.add(f)
-        source = gen.dump()
-        digest = hashlib.sha256(source.encode()).hexdigest()[:16]
-        folder = Path(tempfile.gettempdir())
-        lib = folder / f"primopt_reach_{digest}.so"
-        if not lib.is_file():
-            src = folder / f"primopt_reach_{digest}_{os.getpid()}.c"
-            src.write_text(source)
-            tmp = folder / f"primopt_reach_{digest}_{os.getpid()}.so"
-            subprocess.run(
-                ["gcc", "-O2", "-shared", "-fPIC", "-o", str(tmp), str(src)],
-                check=True,
-                capture_output=True,
-                timeout=120,
-            )
-            os.replace(tmp, lib)
-            src.unlink(missing_ok=True)
-        dll = ctypes.CDLL(str(lib))
+        key = hashlib.sha256((gen.dump() + " ".join(_CFLAGS)).encode()).hexdigest()[:24]
+        lib = codegen.library(
+            f"reach_points_{key}",
+            self.functions,
+            what="the reach kinematics",
+            cflags=_CFLAGS,
+            options=options,
+            one_file=True,
+        )
+        if lib is None:
+            return None
+        dll = ctypes.CDLL(lib)
         calls = []
         for f, out in zip(self.functions, self._outputs, strict=True):
             fn = getattr(dll, f.name())
@@ -500,10 +501,6 @@ class _Points:
             calls.append(
                 (fn, ctypes.cast(arg, ctypes.c_void_p), ctypes.cast(res, ctypes.c_void_p), iw, w)
             )
-        probe = np.linspace(-0.5, 0.5, self.samples * self.n).reshape(self.samples, self.n)
-        for i in range(len(calls)):  # the compiled code must agree with CasADi
-            if not np.allclose(self._call(i, probe), self.functions[i](probe.T).full().T):
-                raise RuntimeError("compiled kinematics disagree with CasADi")
         return calls
 
     def _call(self, i: int, q: np.ndarray) -> np.ndarray:

@@ -10,25 +10,21 @@ duration) as parameters, and solved many times.
 The NLP is assembled in CasADi MX from one small SX function, the inverse-dynamics residual of
 one point, mapped over the points, so that its derivative functions stay small. With
 ``OCPSettings.compile`` the functions Ipopt calls are generated to C, compiled once with gcc and
-cached on disk (``$PRIMOPT_CACHE``, default ``~/.cache/primopt``); without a working compiler
+cached in the private folder of :mod:`primopt.codegen`; without a working compiler
 the same NLP is solved uncompiled.
 """
 
 from __future__ import annotations
 
 import hashlib
-import os
-import shutil
-import subprocess
-import tempfile
 import time
-import warnings
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 
 import casadi as ca
 import numpy as np
 
+from primopt import codegen
 from primopt.arm import ArmModel
 from primopt.errors import InputError
 from primopt.ik import solve_ik
@@ -80,7 +76,7 @@ class OCPSettings:
         be a multiple of J - 1.
     compile
         Generate C for the NLP functions Ipopt calls and compile them with gcc, once per
-        distinct NLP, cached in ``$PRIMOPT_CACHE`` (default ``~/.cache/primopt``); else CasADi
+        distinct NLP, cached in the private folder of :mod:`primopt.codegen`; else CasADi
         evaluates them in its virtual machine. Same NLP, same iterates either way; compiled
         solves measured 0.65x the CPU time of uncompiled ones at J = 100 (0.85x that of the
         SX NLP of earlier versions), after a one-off compile of ~8 s wall (~11 s CPU, any J).
@@ -221,72 +217,18 @@ def solve_task(config: SynthesisConfig, task: Task) -> Movement:
 
 #: gcc flags of the compiled NLP functions (-O1: ~11 s CPU in all; -O2/-O3 gain little here).
 CFLAGS = ("-O1",)
-_warned: set[str] = set()
-
-
-def cache_dir() -> str:
-    """Folder of the compiled NLP libraries: ``$PRIMOPT_CACHE``, default ``~/.cache/primopt``."""
-    return os.environ.get("PRIMOPT_CACHE") or os.path.join(
-        os.path.expanduser("~"), ".cache", "primopt"
-    )
-
-
-def _warn_once(message: str) -> None:
-    if message not in _warned:
-        _warned.add(message)
-        warnings.warn(message, RuntimeWarning, stacklevel=4)
 
 
 def _compile(solver: ca.Function, key: str) -> str | None:
     """Path of the shared library of ``solver``'s NLP functions, compiled once per ``key``.
 
     One C file per function, compiled by parallel gcc processes (the Hessian of the Lagrangian
-    takes ~2/3 of the ~11 s CPU), linked into one library. Written atomically (built in a
-    private folder, then renamed), so that workers racing to compile the same library are
-    safe: every rename installs a complete library. Returns None, with a warning (once per
-    process), when it cannot compile.
+    takes ~2/3 of the ~11 s CPU), linked into one library in the private cache of
+    :mod:`primopt.codegen`. None, with a warning once per process, when it cannot compile.
     """
-    folder = cache_dir()
-    library = os.path.join(folder, f"reach_ocp_{key}.so")
-    if os.path.exists(library):
-        return library
-    if shutil.which("gcc") is None:
-        _warn_once("no gcc on PATH: solving the reaching NLP uncompiled")
-        return None
-    jobs: list[tuple[subprocess.Popen, str]] = []
-    try:
-        os.makedirs(folder, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as tmp:
-            functions = [solver.oracle()]  # "nlp", then every function the Ipopt interface calls
-            functions += [solver.get_function(name) for name in solver.get_function()]
-            for f in functions:
-                cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
-                cg.add(f)
-                cg.generate(tmp + os.sep)
-                source, obj = (os.path.join(tmp, f"{f.name()}{ext}") for ext in (".c", ".o"))
-                command = ["gcc", "-c", "-fPIC", *CFLAGS, source, "-o", obj]
-                jobs.append((subprocess.Popen(command, stderr=subprocess.PIPE), obj))
-            failed = b""
-            for job, _ in jobs:
-                _, err = job.communicate(timeout=600)
-                failed += err if job.returncode else b""
-            if failed:
-                raise subprocess.CalledProcessError(1, "gcc", stderr=failed)
-            out = os.path.join(tmp, "lib.so")
-            objects = [obj for _, obj in jobs]
-            command = ["gcc", "-shared", *objects, "-o", out, "-lm"]
-            subprocess.run(command, check=True, capture_output=True, timeout=600)
-            os.replace(out, library)
-    except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
-        detail = (getattr(exc, "stderr", None) or b"").decode(errors="replace")[:500]
-        _warn_once(f"cannot compile the reaching NLP ({exc} {detail}); solving it uncompiled")
-        return None
-    finally:
-        for job, _ in jobs:
-            if job.poll() is None:
-                job.kill()
-                job.wait()
-    return library
+    functions = [solver.oracle()]  # "nlp", then every function the Ipopt interface calls
+    functions += [solver.get_function(name) for name in solver.get_function()]
+    return codegen.library(f"reach_ocp_{key}", functions, what="the reaching NLP", cflags=CFLAGS)
 
 
 class _Layout:
@@ -421,7 +363,7 @@ class Synthesizer:
                     self.solver = ca.nlpsol("reach_ocp", "ipopt", library, opts)
                     self.compiled = library
                 except RuntimeError as exc:
-                    _warn_once(f"cannot load {library} ({exc}); solving uncompiled")
+                    codegen.warn_once(f"cannot load {library} ({exc}); solving uncompiled")
         self.ng = int(g.shape[0])
         self._bounds()
 

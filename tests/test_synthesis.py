@@ -21,7 +21,7 @@ import pytest
 from conftest import HRP2_URDF
 from scipy.integrate import simpson, solve_ivp
 
-from primopt import synthesis
+from primopt import codegen
 from primopt.arm import ArmModel
 from primopt.errors import InputError
 from primopt.movement import CONVERGED_STATUSES, Movement, Task
@@ -398,7 +398,8 @@ def test_compiled_nlp_gives_identical_iterates(scheme, arm, muscles, tmp_path, m
     compile_s = time.perf_counter() - start
     assert plain.compiled is None and compiled.compiled is not None
     assert os.path.dirname(compiled.compiled) == str(tmp_path)
-    assert sorted(os.listdir(tmp_path)) == [os.path.basename(compiled.compiled)]  # no debris
+    name = os.path.basename(compiled.compiled)
+    assert sorted(os.listdir(tmp_path)) == [name, f"{name}.sha256"]  # no debris
     # measured: 8-12 s wall on 2 loaded cores (parallel gcc -O1 per function)
     assert compile_s < 120.0
     for i in MOVEMENTS:
@@ -420,7 +421,7 @@ def test_compiled_nlp_gives_identical_iterates(scheme, arm, muscles, tmp_path, m
 def test_without_gcc_the_nlp_is_solved_uncompiled(arm, muscles, tmp_path, monkeypatch):
     monkeypatch.setenv("PRIMOPT_CACHE", str(tmp_path))
     monkeypatch.setenv("PATH", str(tmp_path / "nothing"))
-    monkeypatch.setattr(synthesis, "_warned", set())
+    monkeypatch.setattr(codegen, "_warned", set())
     settings = OCPSettings(samples=15, compile=True)
     with pytest.warns(RuntimeWarning, match="gcc"):
         syn = Synthesizer(arm, muscles, settings)
