@@ -4,11 +4,22 @@ pinocchio is the single source of truth for the model (joint placements, axes, i
 limits). Its pip wheels have no CasADi bindings, so the symbolic functions are generated here
 by a recursive Newton-Euler pass in CasADi SX over the same ``pin.Model`` data (see
 :mod:`primopt.dynamics`); tests check them against pinocchio's numeric algorithms.
+
+Any serial arm of any URDF (a Panda, a UR5, one arm of a humanoid) is selected by an
+:class:`ArmSpec`: the URDF text, the tip (hand) frame, optionally the actuated joints, the base
+frame and the values of the locked joints. The arm is the chain of movable joints from the base
+frame to the tip; every other joint is locked. Positions (hand, targets, grids) and gravity are
+expressed in the base frame. The spec is plain data that databases and primitives files carry
+(:meth:`ArmSpec.to_dict`), so the arm a file was made for is rebuilt from the file itself.
+May use: pinocchio, casadi, numpy, :mod:`primopt.dynamics`, :mod:`primopt.errors`,
+:mod:`primopt.movement`.
 """
 
 from __future__ import annotations
 
 import hashlib
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 
@@ -23,8 +34,167 @@ from primopt.movement import as_vector
 #: Folder of the bundled models (``models/`` at the project root).
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 
-#: Bundled models by name: (URDF file, tip frame).
-BUNDLED = {"hrp2": ("hrp2_right_arm.urdf", "palm")}
+
+@dataclass(frozen=True)
+class BundledModel:
+    """A model shipped with primopt: its URDF, tip frame and rest posture (rad)."""
+
+    urdf: str
+    tip_frame: str
+    rest_posture: tuple[float, ...]
+
+
+#: Bundled models by name. HRP-2's rest posture: upper arm slightly forward (shoulder pitch
+#: -0.2) and abducted (roll -0.1), elbow flexed by 0.9 rad, wrist straight; the palm is at about
+#: (0.361, -0.047, -0.401) m, in front of the body between the two planes of the ``paper`` grid
+#: and 0.10 m below its bottom row; every joint is at least 0.27 rad from its limits.
+BUNDLED = {
+    "hrp2": BundledModel("hrp2_right_arm.urdf", "palm", (-0.2, -0.1, 0.0, -0.9, 0.0, 0.0)),
+}
+
+#: Limits written into the URDF for continuous joints before pinocchio reads it (rad); the
+#: arm's limits of such joints are then -inf and +inf (no limit rows anywhere).
+_UNBOUNDED = 1e6
+
+
+@dataclass(frozen=True)
+class ArmSpec:
+    """What selects an arm in a URDF: plain, hashable data that files carry.
+
+    Parameters
+    ----------
+    urdf
+        The URDF text.
+    tip_frame
+        The hand frame whose position is the task variable.
+    name
+        Model name recorded in files (default: the URDF's robot name).
+    joints
+        The actuated joints, in chain order; default: every movable joint on the chain from
+        ``base_frame`` to ``tip_frame``.
+    base_frame
+        The frame of positions and gravity; default: the parent link of the first actuated
+        joint (without ``joints``: the link where the tip's chain meets another movable
+        branch, e.g. the torso of a humanoid arm, else the URDF's root).
+    locked
+        Values (rad or m) of locked joints as (name, value) pairs; other locked joints are at
+        0 clipped into their limits.
+    damping
+        Viscous joint damping, N*m*s/rad, one per actuated joint (default: the URDF's).
+    rest_posture
+        Rest posture, rad (default: the bundled model's, else :func:`primopt.geometry`'s
+        automatic rule).
+    gravity
+        Whether the dynamics include gravity (default False, the separation principle).
+    source
+        Where the URDF came from (a path or a bundled name), for messages only.
+    """
+
+    urdf: str
+    tip_frame: str
+    name: str | None = None
+    joints: tuple[str, ...] | None = None
+    base_frame: str | None = None
+    locked: tuple[tuple[str, float], ...] = ()
+    damping: tuple[float, ...] | None = None
+    rest_posture: tuple[float, ...] | None = None
+    gravity: bool = False
+    source: str = field(default="<urdf>", compare=False)
+
+    @property
+    def sha256(self) -> str:
+        """SHA-256 of the URDF text (UTF-8): the model identity files record."""
+        return hashlib.sha256(self.urdf.encode()).hexdigest()
+
+    def load(self) -> ArmModel:
+        """Build the arm model."""
+        return ArmModel.from_spec(self)
+
+    def to_dict(self) -> dict[str, object]:
+        """Plain data (JSON) for file attributes; :meth:`from_dict` gives it back."""
+        return {
+            "urdf": self.urdf,
+            "urdf_sha256": self.sha256,
+            "name": self.name,
+            "tip_frame": self.tip_frame,
+            "joints": None if self.joints is None else list(self.joints),
+            "base_frame": self.base_frame,
+            "locked": {k: v for k, v in self.locked},
+            "damping": None if self.damping is None else list(self.damping),
+            "rest_posture": None if self.rest_posture is None else list(self.rest_posture),
+            "gravity": self.gravity,
+            "source": self.source,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, object], *, where: str = "file") -> ArmSpec:
+        """The spec recorded by :meth:`to_dict` (DatabaseError-free: ModelError if broken)."""
+        try:
+            spec = cls(
+                urdf=str(d["urdf"]),
+                tip_frame=str(d["tip_frame"]),
+                name=d.get("name"),
+                joints=None if d.get("joints") is None else tuple(map(str, d["joints"])),
+                base_frame=d.get("base_frame"),
+                locked=tuple((str(k), float(v)) for k, v in dict(d.get("locked") or {}).items()),
+                damping=None if d.get("damping") is None else tuple(map(float, d["damping"])),
+                rest_posture=None
+                if d.get("rest_posture") is None
+                else tuple(map(float, d["rest_posture"])),
+                gravity=bool(d.get("gravity", False)),
+                source=str(d.get("source", where)),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ModelError(f"{where}: the recorded arm model is incomplete ({exc})") from None
+        if d.get("urdf_sha256") not in (None, spec.sha256):
+            raise ModelError(f"{where}: the recorded URDF does not match its recorded sha256")
+        return spec
+
+    @classmethod
+    def resolve(
+        cls,
+        model: str,
+        *,
+        tip_frame: str | None = None,
+        joints: tuple[str, ...] | None = None,
+        base_frame: str | None = None,
+        locked: tuple[tuple[str, float], ...] = (),
+        damping: tuple[float, ...] | None = None,
+        rest_posture: tuple[float, ...] | None = None,
+        gravity: bool = False,
+    ) -> ArmSpec:
+        """The spec of ``model``: a bundled name (``hrp2``) or a URDF path (then ``tip_frame``)."""
+        if model in BUNDLED:
+            entry = BUNDLED[model]
+            path = MODELS_DIR / entry.urdf
+            default_rest = entry.rest_posture if joints is None else None
+            name: str | None = model
+            tip = tip_frame or entry.tip_frame
+        else:
+            if not model.endswith(".urdf"):
+                raise InputError("model", model, f"one of {sorted(BUNDLED)} or a .urdf path")
+            path = Path(model)
+            if tip_frame is None:
+                raise InputError("tip_frame", None, "the name of the hand frame of the URDF")
+            default_rest, name, tip = None, None, tip_frame
+        try:
+            text = path.read_bytes().decode()
+        except FileNotFoundError:
+            raise ModelError(f"URDF file not found: {path}") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ModelError(f"cannot read URDF {path}: {exc}") from None
+        return cls(
+            urdf=text,
+            tip_frame=tip,
+            name=name,
+            joints=joints,
+            base_frame=base_frame,
+            locked=tuple(locked),
+            damping=damping,
+            rest_posture=rest_posture if rest_posture is not None else default_rest,
+            gravity=gravity,
+            source=str(model),
+        )
 
 
 class ArmModel:
@@ -36,13 +206,8 @@ class ArmModel:
         Path of the URDF file.
     tip_frame
         Name of the hand frame whose position is the task variable.
-    joints
-        Names of the actuated joints, in order; the others are locked at 0. Default: every
-        joint of the URDF.
-    gravity
-        Whether the dynamics include gravity (default False, the separation principle).
-    name
-        Model name recorded in databases (default: the URDF's robot name).
+    joints, base_frame, locked, damping, rest_posture, gravity, name
+        As in :class:`ArmSpec`.
     """
 
     def __init__(
@@ -50,63 +215,148 @@ class ArmModel:
         urdf: str | Path,
         tip_frame: str,
         *,
-        joints: list[str] | None = None,
+        joints: list[str] | tuple[str, ...] | None = None,
+        base_frame: str | None = None,
+        locked: dict[str, float] | None = None,
+        damping: tuple[float, ...] | None = None,
+        rest_posture: tuple[float, ...] | None = None,
         gravity: bool = False,
         name: str | None = None,
     ) -> None:
         path = Path(urdf)
         if not path.is_file():
             raise ModelError(f"URDF file not found: {path}")
-        self.urdf_path = path
-        self.urdf_sha256 = hashlib.sha256(path.read_bytes()).hexdigest()
-        try:
-            full = pin.buildModelFromUrdf(str(path))
-        except (RuntimeError, ValueError) as exc:
-            raise ModelError(f"cannot load URDF {path}: {exc}") from None
-        self.model = _reduce(full, joints, path)
-        if not self.model.existFrame(tip_frame):
-            frames = sorted({f.name for f in self.model.frames})
-            raise ModelError(f"tip frame {tip_frame!r} not in {path.name}; frames: {frames}")
-        self.tip_frame = tip_frame
-        self.tip_id = self.model.getFrameId(tip_frame)
-        self.gravity = bool(gravity)
-        if not gravity:
-            self.model.gravity.linear[:] = 0.0
-        self.name = name or full.name
-        self.data = self.model.createData()
-        self.joint_names = [str(n) for n in self.model.names[1:]]
-        self.lower = np.array(self.model.lowerPositionLimit, dtype=float)
-        self.upper = np.array(self.model.upperPositionLimit, dtype=float)
-        #: Viscous joint damping D (URDF ``<dynamics damping>``), shape (n,), N*m*s/rad.
-        self.damping = np.array(self.model.damping, dtype=float)
-        #: The CasADi SX Newton-Euler chain (refuses non-revolute joints at load time).
-        self.symbolic = SymbolicChain(self.model, self.tip_id)
+        spec = ArmSpec(
+            urdf=path.read_bytes().decode(),
+            tip_frame=tip_frame,
+            name=name,
+            joints=None if joints is None else tuple(joints),
+            base_frame=base_frame,
+            locked=tuple((locked or {}).items()),
+            damping=damping,
+            rest_posture=rest_posture,
+            gravity=gravity,
+            source=str(path),
+        )
+        self._build(spec)
+        self.urdf_path: Path | None = path
+
+    @classmethod
+    def from_spec(cls, spec: ArmSpec | str, *, tip_frame: str | None = None, **kw) -> ArmModel:
+        """Build from an :class:`ArmSpec`, or from a bundled name or URDF path (see resolve)."""
+        if isinstance(spec, str):
+            spec = ArmSpec.resolve(spec, tip_frame=tip_frame, **kw)
+        arm = cls.__new__(cls)
+        arm._build(spec)
+        source = Path(spec.source)
+        arm.urdf_path = source if source.suffix == ".urdf" and source.is_file() else None
+        if spec.name in BUNDLED and spec.source == spec.name:
+            arm.urdf_path = MODELS_DIR / BUNDLED[spec.name].urdf
+        return arm
 
     @classmethod
     def bundled(cls, name: str = "hrp2", *, gravity: bool = False) -> ArmModel:
         """Load a bundled model by name (``hrp2``: HRP-2's right arm, tip frame ``palm``)."""
         if name not in BUNDLED:
             raise InputError("model", name, f"one of {sorted(BUNDLED)} or a URDF path")
-        urdf, tip = BUNDLED[name]
-        return cls(MODELS_DIR / urdf, tip, gravity=gravity, name=name)
+        return cls.from_spec(name, gravity=gravity)
 
-    @classmethod
-    def from_spec(
-        cls, spec: str, *, tip_frame: str | None = None, gravity: bool = False
-    ) -> ArmModel:
-        """Load ``spec``: a bundled model name, or a URDF path (then ``tip_frame`` is required)."""
-        if spec in BUNDLED:
-            return cls.bundled(spec, gravity=gravity)
-        if not spec.endswith(".urdf"):
-            raise InputError("model", spec, f"one of {sorted(BUNDLED)} or a path ending in .urdf")
-        if tip_frame is None:
-            raise InputError("tip_frame", None, "the name of the hand frame of the URDF")
-        return cls(spec, tip_frame, gravity=gravity)
+    def _build(self, spec: ArmSpec) -> None:
+        label = Path(spec.source).name
+        text, unbounded = _unbound_continuous(spec.urdf, label)
+        try:
+            full = pin.buildModelFromXML(text)
+        except (RuntimeError, ValueError) as exc:
+            raise ModelError(f"cannot load URDF {label}: {exc}") from None
+        if not full.existFrame(spec.tip_frame):
+            frames = sorted({f.name for f in full.frames if f.type == pin.FrameType.BODY})
+            raise ModelError(f"tip frame {spec.tip_frame!r} not in {label}; links: {frames}")
+        chain, base = _chain(full, spec, label)
+        locked = _locked_posture(full, chain, dict(spec.locked), label)
+        others = [j for j in range(1, full.njoints) if j not in chain]
+        model = pin.buildReducedModel(full, others, locked) if others else pin.Model(full)
+        #: Rotation from the URDF world's coordinates to the base frame's (3, 3).
+        self.base_rotation = _reroot(model, base, label)
+        self.spec = spec
+        self.model = model
+        self.urdf_sha256 = spec.sha256
+        self.name = spec.name or full.name
+        self.tip_frame = spec.tip_frame
+        self.tip_id = model.getFrameId(spec.tip_frame)
+        self.base_frame = base
+        #: Whether no movable joint lies above the base frame (a fixed-base arm).
+        self.fixed_base = full.frames[full.getFrameId(base)].parentJoint == 0
+        self.gravity = bool(spec.gravity)
+        if not self.gravity:
+            model.gravity = pin.Motion.Zero()
+        self.data = model.createData()
+        self.joint_names = [str(n) for n in model.names[1:]]
+        self.locked = {str(full.names[j]): float(locked[full.joints[j].idx_q]) for j in others}
+        lower = np.array(model.lowerPositionLimit, dtype=float)
+        upper = np.array(model.upperPositionLimit, dtype=float)
+        self.unbounded = [n in unbounded for n in self.joint_names]
+        lower[self.unbounded], upper[self.unbounded] = -np.inf, np.inf
+        model.lowerPositionLimit[:] = np.where(self.unbounded, -_UNBOUNDED, lower)
+        model.upperPositionLimit[:] = np.where(self.unbounded, _UNBOUNDED, upper)
+        bad = ~(lower < upper)
+        if np.any(bad):
+            h = int(np.argmax(bad))
+            raise ModelError(
+                f"{label}: joint {self.joint_names[h]!r} has lower limit {lower[h]} >= upper "
+                f"limit {upper[h]} rad"
+            )
+        self.lower, self.upper = lower, upper
+        if spec.damping is not None:
+            damping = as_vector("damping", spec.damping, self.n)
+            if np.any(damping < 0):
+                raise InputError("damping", spec.damping, f"{self.n} values >= 0 N*m*s/rad")
+            model.damping[:] = damping
+        #: Viscous joint damping D (URDF ``<dynamics damping>`` or the override), (n,), N*m*s/rad.
+        self.damping = np.array(model.damping, dtype=float)
+        #: The CasADi SX Newton-Euler chain.
+        self.symbolic = SymbolicChain(self.model, self.tip_id)
+        self._rest = spec.rest_posture
 
     @property
     def n(self) -> int:
         """Number of actuated joints."""
         return int(self.model.nq)
+
+    @cached_property
+    def rest_posture(self) -> np.ndarray:
+        """Rest posture (n,), rad: the spec's (bundled models have theirs), else automatic.
+
+        The automatic rule is :func:`primopt.geometry.automatic_rest_posture`. Read-only.
+        """
+        if self._rest is not None:
+            q = self.check_posture("rest_posture", self._rest)
+        else:
+            from primopt.geometry import automatic_rest_posture
+
+            q = automatic_rest_posture(self)
+        q = np.array(q)
+        q.setflags(write=False)
+        return q
+
+    def record(self) -> dict[str, object]:
+        """The spec as plain data, with the rest posture resolved (what files carry)."""
+        d = self.spec.to_dict()
+        d["rest_posture"] = self.rest_posture.tolist()
+        d["joints_resolved"] = self.joint_names
+        d["base_frame_resolved"] = self.base_frame
+        return d
+
+    def identity(self) -> dict[str, object]:
+        """What names this arm without its URDF text (reach results record it)."""
+        return {
+            "name": self.name,
+            "source": self.spec.source,
+            "urdf_sha256": self.urdf_sha256,
+            "tip_frame": self.tip_frame,
+            "base_frame": self.base_frame,
+            "joints": self.joint_names,
+            "locked": self.locked,
+        }
 
     # ---------------------------------------------------------------- numeric (pinocchio)
     def check_posture(self, name: str, q: object, margin: float = 0.0) -> np.ndarray:
@@ -155,7 +405,7 @@ class ArmModel:
         """CasADi function ``inverse_dynamics(q, qd, qdd) -> tau`` (N*m).
 
         ``tau = M(q) qdd + C(q, qd) qd + g(q) + D qd``: the RNEA torques (``pin.rnea``) plus
-        the viscous joint damping D of the URDF.
+        the viscous joint damping D.
         """
         q, qd, qdd = (ca.SX.sym(s, self.n) for s in ("q", "qd", "qdd"))
         tau = self.symbolic.rnea(q, qd, qdd) + ca.DM(self.damping) * qd
@@ -176,24 +426,200 @@ class ArmModel:
         h = self.symbolic.rnea(q, qd, ca.SX.zeros(self.n))
         return ca.Function("nonlinear_effects", [q, qd], [h], ["q", "qd"], ["h"])
 
+    def gravity_torque(self, q: np.ndarray) -> np.ndarray:
+        """g(q) (n,), N*m: the torques that hold posture ``q`` (zero without gravity)."""
+        if not self.gravity:
+            return np.zeros(self.n)
+        return np.asarray(pin.computeGeneralizedGravity(self.model, self.data, q)).copy()
 
-def _reduce(full: pin.Model, joints: list[str] | None, path: Path) -> pin.Model:
-    """Lock every joint of ``full`` not in ``joints`` at 0 (keep all when ``joints`` is None)."""
-    for j in range(1, full.njoints):
-        if full.joints[j].nq != 1 or full.joints[j].nv != 1:
+
+def _unbound_continuous(text: str, label: str) -> tuple[str, set[str]]:
+    """The URDF with continuous joints turned revolute (wide limits), and their names.
+
+    pinocchio models a continuous joint by (cos, sin) coordinates; primopt's arms have one
+    angle per joint, so such a joint becomes a revolute one whose limits the arm drops.
+    """
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise ModelError(f"cannot load URDF {label}: {exc}") from None
+    names = set()
+    for joint in root.iter("joint"):
+        if joint.get("type") == "continuous":
+            joint.set("type", "revolute")
+            limit = joint.find("limit")
+            if limit is None:
+                limit = ET.SubElement(joint, "limit", effort="0", velocity="0")
+            limit.set("lower", str(-_UNBOUNDED))
+            limit.set("upper", str(_UNBOUNDED))
+            names.add(joint.get("name"))
+    return (ET.tostring(root, encoding="unicode") if names else text), names
+
+
+def _ancestors(model: pin.Model, joint: int) -> list[int]:
+    """Joints from ``joint`` up to (not including) the universe, tip first."""
+    out = []
+    while joint > 0:
+        out.append(joint)
+        joint = int(model.parents[joint])
+    return out
+
+
+def _kind(model: pin.Model, j: int) -> str:
+    return model.joints[j].shortname()
+
+
+def _is_revolute(model: pin.Model, j: int) -> bool:
+    return model.joints[j].nq == 1 and _kind(model, j).startswith("JointModelR")
+
+
+def _chain(full: pin.Model, spec: ArmSpec, label: str) -> tuple[list[int], str]:
+    """The actuated joints (chain order) and the base frame's name."""
+    tip_joint = int(full.frames[full.getFrameId(spec.tip_frame)].parentJoint)
+    up = _ancestors(full, tip_joint)  # tip first
+    if spec.base_frame is not None:
+        if not full.existFrame(spec.base_frame):
+            raise ModelError(f"base frame {spec.base_frame!r} not in {label}")
+        base_joint = int(full.frames[full.getFrameId(spec.base_frame)].parentJoint)
+        above = set(_ancestors(full, base_joint)) | {0}
+        if base_joint != 0 and base_joint not in up:
             raise ModelError(
-                f"{path.name}: joint {full.names[j]!r} is not a 1-DOF joint "
-                f"(only revolute joints are supported)"
+                f"{label}: base frame {spec.base_frame!r} is not on the chain of "
+                f"{spec.tip_frame!r} (it must be upstream of the hand)"
             )
-    if joints is None:
-        return full
-    names = [str(n) for n in full.names[1:]]
-    unknown = [j for j in joints if j not in names]
-    if unknown:
-        raise ModelError(f"{path.name}: joints {unknown} not in the URDF; joints: {names}")
-    locked = [full.getJointId(n) for n in names if n not in joints]
-    reduced = pin.buildReducedModel(full, locked, np.zeros(full.nq))
-    order = [str(n) for n in reduced.names[1:]]
-    if order != list(joints):
-        raise ModelError(f"{path.name}: joints must be listed in chain order {order}")
-    return reduced
+        up = [j for j in up if j not in above]
+    if spec.joints is not None:
+        names = [str(n) for n in full.names]
+        ids = []
+        for name in spec.joints:
+            if name not in names:
+                movable = names[1:]
+                raise ModelError(f"{label}: joint {name!r} not in the URDF; joints: {movable}")
+            j = names.index(name)
+            if j not in up:
+                raise ModelError(
+                    f"{label}: joint {name!r} is not on the chain from the base to "
+                    f"{spec.tip_frame!r}; chain: {[names[i] for i in reversed(up)]}"
+                )
+            ids.append(j)
+        if ids != sorted(ids, key=lambda j: -up.index(j)):
+            order = [names[j] for j in reversed(up) if j in ids]
+            raise ModelError(f"{label}: joints must be listed in chain order {order}")
+        chain = ids
+    else:
+        chain = []
+        for j in up:  # from the tip up: stop where another movable branch joins
+            if full.joints[j].nq == 0:
+                continue
+            chain.append(j)
+            if spec.base_frame is None and _branches(full, int(full.parents[j]), j):
+                break
+        chain.reverse()
+    if not chain:
+        raise ModelError(f"{label}: no movable joint between the base and {spec.tip_frame!r}")
+    for j in chain:
+        if not _is_revolute(full, j):
+            kind = _kind(full, j)
+            prismatic = kind.startswith("JointModelP") and "Planar" not in kind
+            what = "prismatic" if prismatic else f"not revolute ({kind})"
+            raise ModelError(
+                f"{label}: joint {full.names[j]!r} on the arm's chain is {what}; only revolute "
+                f"and continuous joints can be actuated (lock it with --locked, or choose "
+                f"--joints / --base-frame to leave it out)"
+            )
+    base = spec.base_frame or _parent_link(spec.urdf, str(full.names[chain[0]]), label)
+    return chain, base
+
+
+def _branches(model: pin.Model, joint: int, child: int) -> bool:
+    """Whether joint ``joint``'s body carries another joint (a movable branch) than ``child``.
+
+    pinocchio's joints are all movable (fixed URDF joints become frames).
+    """
+    return any(int(model.parents[j]) == joint and j != child for j in range(1, model.njoints))
+
+
+def _parent_link(text: str, joint: str, label: str) -> str:
+    """The parent link of URDF joint ``joint``."""
+    for element in ET.fromstring(text).iter("joint"):
+        if element.get("name") == joint:
+            parent = element.find("parent")
+            if parent is not None and parent.get("link"):
+                return str(parent.get("link"))
+    raise ModelError(f"{label}: joint {joint!r} has no parent link")
+
+
+def _locked_posture(
+    full: pin.Model, chain: list[int], values: dict[str, float], label: str
+) -> np.ndarray:
+    """The configuration of the full model at which the other joints are locked."""
+    q = pin.neutral(full)
+    names = [str(n) for n in full.names]
+    for name in values:
+        if name not in names:
+            raise ModelError(f"{label}: locked joint {name!r} not in the URDF")
+        if names.index(name) in chain:
+            raise ModelError(f"{label}: joint {name!r} is actuated; it cannot be locked")
+    for j in range(1, full.njoints):
+        if j in chain or full.joints[j].nq != 1:
+            continue
+        i = full.joints[j].idx_q
+        lo, hi = full.lowerPositionLimit[i], full.upperPositionLimit[i]
+        value = values.get(names[j], 0.0)
+        if names[j] in values and not lo - 1e-9 <= value <= hi + 1e-9:
+            raise InputError(f"locked {names[j]}", value, f"a value in [{lo:.4f}, {hi:.4f}]")
+        q[i] = float(np.clip(value, lo, hi)) if lo <= hi else value
+    return q
+
+
+def _reroot(model: pin.Model, base: str, label: str) -> np.ndarray:
+    """Express ``model`` in frame ``base``: every placement on the universe, and gravity.
+
+    ``base`` is upstream of every joint left (the others are locked), so its placement in the
+    world is constant; pre-multiplying the universe's children by its inverse makes it the
+    world frame of the model. Returns the rotation from world to base coordinates (3, 3).
+    """
+    if not model.existFrame(base):
+        raise ModelError(f"{label}: base frame {base!r} not in the model")
+    frame = model.frames[model.getFrameId(base)]
+    if frame.parentJoint != 0:
+        raise ModelError(f"{label}: base frame {base!r} moves with the arm's joints")
+    inv = frame.placement.inverse()
+    if inv.isIdentity():
+        return np.eye(3)
+    for j in range(1, model.njoints):
+        if model.parents[j] == 0:
+            model.jointPlacements[j] = inv * model.jointPlacements[j]
+    for i, f in enumerate(model.frames):
+        if f.parentJoint == 0:
+            f.placement = inv * f.placement
+            model.frames[i] = f
+    gravity = model.gravity
+    gravity.linear = inv.rotation @ np.array(gravity.linear)
+    model.gravity = gravity
+    return np.array(inv.rotation)
+
+
+def arm_from_params(params: dict[str, object], where: str) -> ArmModel:
+    """The arm a file was made for, rebuilt from its parameters (``params["arm"]``).
+
+    Files written before the arm travelled with the data name a bundled model or a URDF path
+    (``params["model"]``, ``params["tip_frame"]``); those are loaded instead.
+    """
+    if isinstance(params.get("arm"), dict):
+        return ArmSpec.from_dict(params["arm"], where=where).load()
+    model = params.get("model")
+    if not isinstance(model, str):
+        raise ModelError(f"{where}: records no arm model; pass --model")
+    return ArmModel.from_spec(
+        model, tip_frame=params.get("tip_frame"), gravity=bool(params.get("gravity", False))
+    )
+
+
+def check_layout(arm: ArmModel, joints: list[str], where: str) -> None:
+    """Refuse ``arm`` for a file whose movements have the joint layout ``joints``."""
+    if list(arm.joint_names) != list(joints):
+        raise ModelError(
+            f"{where} was made for joints {list(joints)}; the arm model {arm.name} has "
+            f"{arm.joint_names}"
+        )

@@ -76,10 +76,73 @@ def _print_json(obj: object) -> None:
     sys.stdout.write("\n")
 
 
-def _add_model_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--model", default="hrp2", help="bundled model name or URDF path [hrp2]")
+def _locked(text: str) -> list[tuple[str, float]]:
+    """Parse ``'NAME=VALUE,...'`` into (name, value) pairs (argparse type)."""
+    out = []
+    for item in (x.strip() for x in text.split(",") if x.strip()):
+        name, sep, value = item.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = math.nan
+        if not sep or not name or not math.isfinite(number):
+            raise argparse.ArgumentTypeError(f"{item!r} is not NAME=VALUE (a finite number)")
+        out.append((name, number))
+    if not out:
+        raise argparse.ArgumentTypeError(f"{text!r} locks nothing")
+    return out
+
+
+def _add_model_options(p: argparse.ArgumentParser, *, override: bool = False) -> None:
+    """The arm selection options; ``override``: the file's own arm unless given."""
+    default = "the file's" if override else "hrp2"
+    p.add_argument("--model", help=f"bundled model name or URDF path [{default}]")
     p.add_argument("--tip-frame", help="hand frame of a URDF model")
-    p.add_argument("--gravity", action="store_true", help="include gravity in the dynamics")
+    p.add_argument(
+        "--joints", type=_names, help="actuated joints J1,...,Jn [the chain base -> tip]"
+    )
+    p.add_argument(
+        "--base-frame", help="frame of targets and hand positions [parent link of the chain]"
+    )
+    p.add_argument(
+        "--locked", type=_locked, help="values of locked joints NAME=VALUE,... [0, in limits]"
+    )
+    p.add_argument(
+        "--damping", type=_floats, help="joint damping D1,...,Dn (N*m*s/rad) [the URDF's]"
+    )
+    if not override:
+        p.add_argument(
+            "--rest-posture", type=_floats, help="rest posture Q1,...,Qn (rad) [the model's]"
+        )
+        p.add_argument("--gravity", action="store_true", help="include gravity in the dynamics")
+
+
+def _arm_spec(args: argparse.Namespace) -> object:
+    """The :class:`~primopt.arm.ArmSpec` of the model options."""
+    from primopt.arm import ArmSpec
+
+    rest = getattr(args, "rest_posture", None)
+    return ArmSpec.resolve(
+        args.model or "hrp2",
+        tip_frame=args.tip_frame,
+        joints=None if args.joints is None else tuple(args.joints),
+        base_frame=args.base_frame,
+        locked=tuple(args.locked or ()),
+        damping=None if args.damping is None else tuple(args.damping),
+        rest_posture=None if rest is None else tuple(rest),
+        gravity=bool(getattr(args, "gravity", False)),
+    )
+
+
+def _file_arm(args: argparse.Namespace, params: dict, joints: list[str], where: str) -> object:
+    """The arm of a file: rebuilt from it, or the model options' if given (checked)."""
+    from primopt.arm import arm_from_params, check_layout
+
+    if args.model is None:
+        return arm_from_params(params, where)
+    arm = _arm_spec(args).load()
+    check_layout(arm, joints, where)
+    return arm
 
 
 def _config(args: argparse.Namespace, samples: int = 100, compile: bool = False) -> object:
@@ -87,23 +150,41 @@ def _config(args: argparse.Namespace, samples: int = 100, compile: bool = False)
     from primopt.synthesis import OCPSettings, SynthesisConfig
 
     return SynthesisConfig(
-        model=args.model,
-        tip_frame=args.tip_frame,
-        gravity=args.gravity,
-        settings=OCPSettings(samples=samples, compile=compile),
+        model=_arm_spec(args), settings=OCPSettings(samples=samples, compile=compile)
     )
+
+
+def _check_reachable(arm: object, points: object, what: str) -> None:
+    """Refuse targets (P, 3) m that no posture inside the joint limits reaches (IK, < 1 s)."""
+    import numpy as np
+
+    from primopt.geometry import unreachable
+
+    points = np.atleast_2d(np.asarray(points, dtype=float))
+    bad = unreachable(arm, points, margin=0.0)
+    if bad:
+        shown = "; ".join(f"{i}: {points[i].round(4).tolist()}" for i in bad[:4])
+        raise InputError(
+            what,
+            points[0].tolist()
+            if len(points) == 1
+            else shown + (f" (+{len(bad) - 4} more)" if len(bad) > 4 else ""),
+            f"targets the arm {arm.name} reaches inside its joint limits (base frame "
+            f"{arm.base_frame}, m)",
+        )
 
 
 # ------------------------------------------------------------------------------- commands
 def cmd_synthesize(args: argparse.Namespace) -> int:
     """Solve one energy-optimal movement."""
-    from primopt.movement import Task
+    from primopt.movement import Task, as_vector
     from primopt.synthesis import synthesizer
 
     config = _config(args, args.samples)
-    syn = synthesizer(config)
-    q0 = syn.arm.check_posture("--q0", args.q0)
-    movement, _ = syn.solve(Task(q0, args.target, args.duration))
+    arm = config.arm()
+    q0 = arm.check_posture("--q0", args.q0)
+    _check_reachable(arm, as_vector("--target", args.target, 3), "--target")
+    movement, _ = synthesizer(config).solve(Task(q0, args.target, args.duration))
     result = {
         "status": movement.status,
         "converged": movement.converged,
@@ -129,18 +210,24 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
 def cmd_build_db(args: argparse.Namespace) -> int:
     """Build a database of optimal movements on Dask."""
     from primopt.batch import build_database, dashboard_address, dask_client
-    from primopt.tasks import REST_POSTURE, grid, make_plan
+    from primopt.geometry import task_grid
+    from primopt.tasks import make_plan, read_targets
 
     dashboard_address(args.dashboard)  # a bad address fails before any work
     out = Path(args.out)
     if out.exists() and not args.resume:
         raise InputError("OUT", str(out), "a new file name (or --resume to continue this one)")
     resume = args.resume and out.exists()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    plan = make_plan(grid(args.grid), args.sequence, REST_POSTURE, duration=args.duration)
     # a batch amortises the one-off ~8 s compile of the NLP functions (cached on disk)
-    config = _config(args, args.samples, compile=True)
-    config.arm()  # a bad model fails here, before a cluster is started
+    config = _config(args, args.samples, compile=args.compile)
+    arm = config.arm()  # a bad model fails here, before a cluster is started
+    if args.targets is not None:
+        targets = read_targets(args.targets)
+        _check_reachable(arm, targets.points, "--targets")
+    else:
+        targets = task_grid(arm, args.grid, forward=args.forward, up=args.up)
+    plan = make_plan(targets, args.sequence, arm.rest_posture, duration=args.duration)
+    out.parent.mkdir(parents=True, exist_ok=True)
     with dask_client(args.workers, args.scheduler, args.dashboard) as client:
         report = build_database(
             out, plan, config, client=client, resume=resume, progress=not args.quiet
@@ -334,14 +421,13 @@ def cmd_primitives_eval(args: argparse.Namespace) -> int:
 
 def cmd_reach(args: argparse.Namespace) -> int:
     """Reach queries from primitives."""
-    from primopt.arm import ArmModel
     from primopt.primitives import load_primitives
     from primopt.reach import Reacher, ReachSettings
 
     if (args.tasks is None) == (args.q0 is None or args.target is None):
         raise InputError("--q0/--target/--tasks", None, "--q0 and --target, or --tasks FILE")
-    arm = ArmModel.from_spec(args.model, tip_frame=args.tip_frame)
     primitives = load_primitives(args.primitives)
+    arm = _primitives_arm(args, primitives)
     k = args.k if args.k is not None else min(20, primitives.k_max)
     settings = ReachSettings(
         k=k,
@@ -358,10 +444,13 @@ def cmd_reach(args: argparse.Namespace) -> int:
     worst, logged = 0, []
     for q0, target, duration in queries:
         result = reacher.solve(q0, target)
+        if result.status == "infeasible" and args.tasks is None:
+            # out of reach of the arm itself (not only of its primitives): a usage error
+            _check_reachable(arm, target, "--target")
         worst = max(worst, 0 if result.status == "ok" else 1)
-        logged.append({**result.to_dict(), "duration": duration})
+        logged.append({**result.to_dict(), "duration": duration, "model": arm.identity()})
         if args.json or args.tasks:
-            _print_json({**result.to_dict(), "duration": duration})
+            _print_json(logged[-1])
         else:
             print(
                 f"{result.status}: K = {k}, final error {result.final_error_m * 1e3:.3f} mm, "
@@ -370,11 +459,27 @@ def cmd_reach(args: argparse.Namespace) -> int:
                 f"limit margin {result.joint_limit_margin_rad:.3f} rad"
             )
     if args.rerun is not None:
-        _save_reach_rerun(logged, args.rerun, args)
+        _save_reach_rerun(logged, args.rerun, arm)
     return worst
 
 
-def _save_reach_rerun(results: list[dict[str, object]], out: str, args: argparse.Namespace) -> None:
+def _primitives_arm(args: argparse.Namespace, primitives: object) -> object:
+    """The arm of a primitives file (its own, or the model options' if given)."""
+    from primopt.arm import BUNDLED, ArmModel
+
+    where = args.primitives
+    if primitives.arm is not None:
+        joints = primitives.arm.get("joints_resolved") or []
+        return _file_arm(args, {"arm": primitives.arm}, joints, where)
+    if args.model is not None:
+        return _arm_spec(args).load()
+    names = {str(s.get("model_name")) for s in primitives.sources}
+    if len(names) == 1 and (name := names.pop()) in BUNDLED:
+        return ArmModel.bundled(name)  # files from before the arm travelled with the data
+    raise InputError("--model", None, f"the arm of {where} (the file records none)")
+
+
+def _save_reach_rerun(results: list[dict[str, object]], out: str, arm: object) -> None:
     """Log reach results (with their reference paths) into the Rerun file ``out``."""
     import tempfile
 
@@ -383,7 +488,7 @@ def _save_reach_rerun(results: list[dict[str, object]], out: str, args: argparse
     with tempfile.TemporaryDirectory() as tmp:
         source = Path(tmp) / "reach.json"
         source.write_text(json.dumps(_finite(results)))
-        view(source, save=out, model=args.model, tip_frame=args.tip_frame)
+        view(source, save=out, model=arm)
 
 
 def cmd_view(args: argparse.Namespace) -> int:
@@ -565,6 +670,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue OUT.h5 (or start it)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="machine-readable summary")
+    p.add_argument(
+        "--targets", metavar="FILE.json|FILE.csv", help="your own targets X,Y,Z (m) [--grid]"
+    )
+    p.add_argument(
+        "--compile",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="compile the NLP functions once (~8 s, cached; worth it from ~20 movements) [on]",
+    )
+    p.add_argument("--forward", type=_floats, help="forward axis X,Y,Z of the grid [base x]")
+    p.add_argument("--up", type=_floats, help="up axis X,Y,Z of the grid [against gravity]")
     _add_model_options(p)
     p.set_defaults(func=cmd_build_db)
 
@@ -638,8 +754,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--rerun", metavar="OUT.rrd", help="also log the result(s) to a Rerun file")
-    p.add_argument("--model", default="hrp2", help="bundled model name or URDF path [hrp2]")
-    p.add_argument("--tip-frame", help="hand frame of a URDF model")
+    _add_model_options(p, override=True)
     p.set_defaults(func=cmd_reach)
 
     p = sub.add_parser("view", help="log a database, primitives or reach result to Rerun")
@@ -648,7 +763,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save", metavar="OUT.rrd", help="write a Rerun recording file")
     p.add_argument("--spawn", action="store_true", help="open the Rerun viewer")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
-    p.add_argument("--model", default="hrp2", help="arm of reach results [hrp2]")
+    p.add_argument("--model", help="arm of reach results [the one they record]")
     p.add_argument("--tip-frame", help="hand frame of a URDF model")
     p.set_defaults(func=cmd_view)
 

@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from primopt.arm import ArmModel
 from primopt.errors import DatabaseError, InputError
 
 #: Arm sides and their subjects.csv column prefixes.
@@ -76,6 +77,8 @@ JOINTS = (
 )
 #: Name of the tip frame (the fingertip).
 TIP_FRAME = "fingertip"
+#: Base frame of the arm models: the lab-aligned arm frame (positions are in it).
+BASE_FRAME = "arm_frame"
 
 
 @dataclass(frozen=True)
@@ -320,3 +323,8 @@ def write_human_urdf(
     path = Path(folder) / f"{model_name(subject.participant, side)}.urdf"
     path.write_bytes(text)
     return path, hashlib.sha256(text).hexdigest()
+
+
+def human_arm(urdf: str | Path, name: str | None = None) -> ArmModel:
+    """The arm model of a participant's URDF (:func:`human_urdf`), positions in the arm frame."""
+    return ArmModel(urdf, TIP_FRAME, base_frame=BASE_FRAME, name=name)

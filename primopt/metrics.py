@@ -116,7 +116,7 @@ def joint_limit_contact(
     q
         Joint angles, shape (J, n), rad.
     lower, upper
-        Joint limits, shape (n,) each, rad, ``lower < upper``.
+        Joint limits, shape (n,) each, rad, ``lower < upper`` (infinite for a continuous joint).
     tol
         Distance to a limit that counts as contact, rad, >= 0.
 
@@ -139,9 +139,9 @@ def joint_limit_contact(
         raise InputError("q", q, "an array of shape (J, n) with J >= 1")
     if not np.all(np.isfinite(q)):
         raise InputError("q", q, "finite joint angles in rad (no nan/inf)")
-    lower = as_vector("lower", lower, q.shape[1])
-    upper = as_vector("upper", upper, q.shape[1])
-    if np.any(lower >= upper):
+    lower = as_vector("lower", lower, q.shape[1], finite=False)
+    upper = as_vector("upper", upper, q.shape[1], finite=False)
+    if np.any(np.isnan(lower)) or np.any(np.isnan(upper)) or np.any(lower >= upper):
         raise InputError("upper", upper, "limits above the lower ones for every joint")
     if not (np.isfinite(tol) and tol >= 0.0):
         raise InputError("tol", tol, "a finite angle >= 0 rad")

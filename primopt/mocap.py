@@ -23,10 +23,10 @@ from primopt.arm import ArmModel
 from primopt.database import RECORDED_STATUS, DatabaseWriter, Plan
 from primopt.errors import DatabaseError, InputError
 from primopt.human import (
-    TIP_FRAME,
     BasePlacement,
     Subject,
     fit_base_placement,
+    human_arm,
     model_name,
     read_subjects,
     write_human_urdf,
@@ -531,9 +531,9 @@ def _fit_models(
         group = [t for t in trials if (t.participant, t.side) == key]
         q, hand = np.concatenate([t.q for t in group]), np.concatenate([t.hand for t in group])
         path, _ = write_human_urdf(subject, side, BasePlacement.identity(), folder)
-        placement = fit_base_placement(ArmModel(path, TIP_FRAME).hand(q), hand)
+        placement = fit_base_placement(human_arm(path).hand(q), hand)
         path, sha = write_human_urdf(subject, side, placement, folder)
-        models[key] = (ArmModel(path, TIP_FRAME, name=model_name(*key)), sha)
+        models[key] = (human_arm(path, model_name(*key)), sha)
     return models
 
 

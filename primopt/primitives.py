@@ -79,6 +79,9 @@ class Primitives:
     samples: int
     duration_s: float
     sources: list[dict[str, object]]
+    #: The arm the sources were made for (:meth:`primopt.arm.ArmModel.record`), when they all
+    #: carry the same one; None otherwise (older files, recorded databases of several people).
+    arm: dict[str, object] | None = None
 
     @property
     def k_max(self) -> int:
@@ -193,6 +196,9 @@ def extract(
         d, k_max=k_max, centered=centered, per_joint=per_joint, duration_s=duration, sources=sources
     )
     p.task_q0, p.task_target = q0, target
+    arms = [db.params.get("arm") for db in dbs]
+    if arms[0] is not None and all(a == arms[0] for a in arms):
+        p.arm = arms[0]
     return p
 
 
@@ -274,6 +280,8 @@ def save_primitives(p: Primitives, path: str | Path) -> None:
             model_sha256=p.model_sha256,
             sources=json.dumps(p.sources),
         )
+        if p.arm is not None:
+            f.attrs["arm"] = json.dumps(p.arm)
         for name in _ARRAYS:
             f.create_dataset(name, data=getattr(p, name))
 
@@ -297,6 +305,7 @@ def load_primitives(path: str | Path) -> Primitives:
                 samples=int(f.attrs["samples"]),
                 duration_s=float(f.attrs["duration_s"]),
                 sources=json.loads(f.attrs["sources"]),
+                arm=json.loads(f.attrs["arm"]) if "arm" in f.attrs else None,
             )
         except (KeyError, ValueError, TypeError) as error:
             raise DatabaseError(f"{path}: corrupt primitives file ({error})") from None

@@ -27,7 +27,10 @@ def summarize(db: Database) -> dict[str, object]:
     lower, upper = db.params.get("lower_rad"), db.params.get("upper_rad")
     contact = None
     if lower is not None and ok.size:
-        touches = [joint_limit_contact(db.q[k].T, np.array(lower), np.array(upper)) for k in ok]
+        # continuous joints have no limits (null in the file): never in contact
+        lo = np.array([-np.inf if v is None else v for v in lower], dtype=float)
+        hi = np.array([np.inf if v is None else v for v in upper], dtype=float)
+        touches = [joint_limit_contact(db.q[k].T, lo, hi) for k in ok]
         contact = float(np.mean(touches))
     return {
         "movements": db.movements,

@@ -25,14 +25,15 @@ import casadi as ca
 import numpy as np
 
 from primopt import codegen
-from primopt.arm import ArmModel
+from primopt.arm import ArmModel, ArmSpec
 from primopt.errors import InputError
 from primopt.ik import solve_ik
 from primopt.movement import Movement, Task
 from primopt.muscle import MuscleParams
-from primopt.tasks import REST_POSTURE
 
 SCHEMES = ("trapezoidal", "hermite-simpson")
+#: Smoothing of the holding forces under gravity (see ``Synthesizer._holding``), force units.
+HOLD_SMOOTHING = 1e-3
 
 
 @dataclass(frozen=True)
@@ -152,55 +153,77 @@ class SynthesisConfig:
     """All that defines a database's movements besides the tasks: model, muscles, settings.
 
     Hashable and picklable, so that each Dask worker builds its solver once
-    (:func:`synthesizer`).
+    (:func:`synthesizer`); an :class:`~primopt.arm.ArmSpec` carries the URDF text itself, so
+    workers on other machines need no copy of the file.
 
     Parameters
     ----------
     model
-        A bundled model name (``hrp2``) or a URDF path.
+        An :class:`~primopt.arm.ArmSpec`, a bundled model name (``hrp2``) or a URDF path.
     tip_frame
-        Hand frame of a URDF model (bundled models know theirs).
+        Hand frame of a URDF path (bundled models and specs know theirs).
     gravity
-        Include gravity in the dynamics (default False: the separation principle).
+        Include gravity in the dynamics (default False: the separation principle); for a
+        bundled name or a path (a spec says it itself).
     muscles
         Muscle parameters; gains left at ``None`` are scaled on the mass matrix at
         ``rest_posture``.
     settings
         Transcription and solver settings.
     rest_posture
-        Reference posture of the gains, shape (n,), rad.
+        Reference posture of the gains, shape (n,), rad; None: the arm's own
+        (:attr:`primopt.arm.ArmModel.rest_posture`).
     """
 
-    model: str = "hrp2"
+    model: str | ArmSpec = "hrp2"
     tip_frame: str | None = None
     gravity: bool = False
     muscles: MuscleParams = MuscleParams()
     settings: OCPSettings = OCPSettings()
-    rest_posture: tuple[float, ...] = tuple(REST_POSTURE)
+    rest_posture: tuple[float, ...] | None = None
 
     def arm(self) -> ArmModel:
         """Load the arm model."""
+        if isinstance(self.model, ArmSpec):
+            return ArmModel.from_spec(self.model)
         return ArmModel.from_spec(self.model, tip_frame=self.tip_frame, gravity=self.gravity)
 
+    def reference_posture(self, arm: ArmModel) -> np.ndarray:
+        """The posture of the gains (n,), rad: ``rest_posture`` or the arm's."""
+        if self.rest_posture is None:
+            return arm.rest_posture
+        return arm.check_posture("rest_posture", self.rest_posture)
+
     def resolved_muscles(self, arm: ArmModel) -> MuscleParams:
-        """The muscle parameters with their gains resolved for ``arm``."""
-        q_ref = arm.check_posture("rest_posture", self.rest_posture)
+        """The muscle parameters with their gains resolved for ``arm`` (at its rest posture)."""
+        q_ref = self.reference_posture(arm)
         return self.muscles.with_inertia_gains(np.array(arm.mass_matrix(q_ref)))
 
     def params(self, arm: ArmModel) -> dict[str, object]:
-        """Every parameter of the movements, as plain data for file attributes."""
+        """Every parameter of the movements, as plain data for file attributes.
+
+        ``arm`` is the arm's record (URDF text, selection, rest posture): files rebuild the
+        arm from it (:func:`primopt.arm.ArmSpec.from_dict`).
+        """
         muscles = self.resolved_muscles(arm)
+        model = self.model.source if isinstance(self.model, ArmSpec) else self.model
         return {
-            "model": self.model,
+            "model": model,
             "tip_frame": arm.tip_frame,
             "joints": arm.joint_names,
-            "lower_rad": arm.lower.tolist(),
-            "upper_rad": arm.upper.tolist(),
-            "gravity": self.gravity,
+            "lower_rad": _json_limits(arm.lower),
+            "upper_rad": _json_limits(arm.upper),
+            "gravity": arm.gravity,
             "muscles": {"te": muscles.te, "ta": muscles.ta, "gains": list(muscles.gains)},
             "ocp": self.settings.to_dict(),
-            "rest_posture": list(self.rest_posture),
+            "rest_posture": self.reference_posture(arm).tolist(),
+            "arm": arm.record(),
         }
+
+
+def _json_limits(values: np.ndarray) -> list[float | None]:
+    """Joint limits for JSON: None for the infinite ones of continuous joints."""
+    return [float(v) if np.isfinite(v) else None for v in values]
 
 
 @lru_cache(maxsize=4)
@@ -340,7 +363,11 @@ class Synthesizer:
             v["q"][:, 0] - q0,
         )
         weights = ca.DM(self._quadrature())
-        cost = h * ca.dot(ca.sum1(v["u"] ** 2).T, weights)
+        effort = v["u"]
+        if self.arm.gravity:  # the separation principle: the static effort is not minimised
+            held = ca.Function("holding", [q], [self._holding(self.arm.nonlinear_effects(q, 0))])
+            effort = effort - held.map(nodes)(v["q"])
+        cost = h * ca.dot(ca.sum1(effort**2).T, weights)
         if tracking:
             gap = v["q"] - ca.reshape(p[n + 4 :], n, nodes)
             cost += self.track_weight * h * ca.dot(ca.sum1(gap**2).T, weights)
@@ -397,7 +424,8 @@ class Synthesizer:
         lo["q"][:] = self.arm.lower + m
         hi["q"][:] = self.arm.upper - m
         lo["u"][:] = 0.0
-        # at rest at the start: zero velocity, resting muscles (the command may jump at 0+)
+        # at rest at the start: zero velocity, resting muscles (the command may jump at 0+);
+        # with gravity the start forces hold the arm (set per task in _run)
         for key in ("qd", "F", "Fd"):
             lo[key][0] = hi[key][0] = 0.0
         self.lbw, self.ubw = lay.join(lo), lay.join(hi)
@@ -484,11 +512,47 @@ class Synthesizer:
         gap = float(np.sqrt(np.mean((v["q"] - q) ** 2)))
         return self._movement(task, w, stats, effort, elapsed), gap
 
+    def _holding(self, torque: object) -> object:
+        """Muscle forces (2n,) whose torques are ``torque`` (n,) N*m, numpy or CasADi.
+
+        The least co-contraction, smoothed: x = torque / G is held by the agonist
+        ((sqrt(x^2 + e^2) + x) / 2) and the antagonist ((sqrt(x^2 + e^2) - x) / 2), e =
+        :data:`HOLD_SMOOTHING`, so that the forces are smooth in the posture.
+        """
+        gains = np.asarray(self.muscles.gains)
+        numeric = isinstance(torque, np.ndarray)
+        x = torque / (gains if numeric else ca.DM(gains))
+        root = (x**2 + HOLD_SMOOTHING**2) ** 0.5
+        ag, ant = (root + x) / 2, (root - x) / 2
+        if numeric:
+            return np.column_stack([ag, ant]).reshape(-1)
+        return ca.reshape(ca.horzcat(ag, ant).T, -1, 1)
+
+    def holding_forces(self, q0: np.ndarray) -> np.ndarray:
+        """Muscle forces (2n,) that hold posture ``q0`` at rest: zero without gravity.
+
+        With gravity the effort minimised is the command beyond these forces (the static
+        effort is handled apart, Guigon's separation principle), and a movement starts with
+        them (in equilibrium: no fall at t = 0).
+        """
+        if not self.arm.gravity:
+            return np.zeros(2 * self.arm.n)
+        return self._holding(self.arm.gravity_torque(q0))
+
     def _run(self, x0: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, dict, float, float]:
-        """One Ipopt solve: the solution, Ipopt's stats, the cost and the wall time, s."""
+        """One Ipopt solve: the solution, Ipopt's stats, the cost and the wall time, s.
+
+        The movement starts at rest in static equilibrium: with gravity, the muscle forces at
+        t = 0 are :meth:`holding_forces` of the start posture (no fall at t = 0).
+        """
         lbg = np.zeros(self.ng)
+        lbw, ubw = self.lbw, self.ubw
+        if self.arm.gravity:
+            lbw, ubw = lbw.copy(), ubw.copy()
+            at_start = self.layout.offsets["F"]  # node 0 comes first
+            lbw[at_start] = ubw[at_start] = self.holding_forces(p[: self.arm.n])
         start = time.perf_counter()
-        sol = self.solver(x0=x0, p=p, lbx=self.lbw, ubx=self.ubw, lbg=lbg, ubg=lbg)
+        sol = self.solver(x0=x0, p=p, lbx=lbw, ubx=ubw, lbg=lbg, ubg=lbg)
         elapsed = time.perf_counter() - start
         return np.array(sol["x"]).ravel(), self.solver.stats(), float(sol["f"]), elapsed
 

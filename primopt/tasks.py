@@ -9,10 +9,13 @@ they are the end postures of optimal movements).
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
+from primopt.arm import BUNDLED
 from primopt.errors import InputError
 from primopt.movement import Task, as_index_vector, as_vector
 
@@ -20,14 +23,14 @@ from primopt.movement import Task, as_index_vector, as_vector
 GRID_NAMES = ("paper", "small")
 #: Sequences accepted by :func:`make_plan`.
 SEQUENCES = ("chain", "pairs")
+#: Most targets a targets file may hold (every target is reached from every other: P (P - 1)).
+MAX_TARGETS = 200
 
 
-#: Rest posture of the HRP-2 right arm, shape (6,), rad: upper arm slightly forward (shoulder
-#: pitch -0.2) and abducted (roll -0.1), elbow flexed by 0.9 rad, wrist straight. The palm is at
-#: about (0.361, -0.047, -0.401) m, in front of the body between the two planes of the ``paper``
-#: grid and 0.10 m below its bottom row; reaching any ``paper`` grid point from it is a movement of
-#: 0.12 m to 0.52 m. Every joint is at least 0.27 rad away from its limits. Read-only.
-REST_POSTURE = np.array([-0.2, -0.1, 0.0, -0.9, 0.0, 0.0])
+#: Rest posture of the HRP-2 right arm, shape (6,), rad: the bundled model's entry
+#: (:data:`primopt.arm.BUNDLED`); the palm is 0.10 m below the ``paper`` grid's bottom row and
+#: reaching any ``paper`` grid point from it is a movement of 0.12 m to 0.52 m. Read-only.
+REST_POSTURE = np.array(BUNDLED["hrp2"].rest_posture)
 REST_POSTURE.setflags(write=False)
 
 
@@ -109,6 +112,42 @@ def grid(name: str) -> Grid:
     else:
         raise InputError("grid", name, f"one of {', '.join(GRID_NAMES)}")
     return Grid(name=name, points=points)
+
+
+def read_targets(path: str | Path) -> Grid:
+    """Your own targets, in the arm's base frame, m.
+
+    A JSON list of [x, y, z] (or ``{"targets": [...]}``) or a CSV file of rows x,y,z (an
+    optional header line).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError("--targets", str(path), f"a readable JSON or CSV file ({exc})") from None
+    if path.suffix.lower() == ".json":
+        try:
+            data = json.loads(text)
+        except ValueError as exc:
+            raise InputError("--targets", str(path), f"valid JSON ({exc})") from None
+        rows = data.get("targets") if isinstance(data, dict) else data
+    elif path.suffix.lower() == ".csv":
+        lines = [line for line in text.splitlines() if line.strip()]
+        if lines and not any(c.isdigit() for c in lines[0].split(",")[0]):
+            lines = lines[1:]  # a header
+        rows = [line.split(",") for line in lines]
+    else:
+        raise InputError("--targets", str(path), "a file ending in .json or .csv")
+    if not isinstance(rows, list) or len(rows) > MAX_TARGETS:
+        raise InputError("--targets", str(path), f"a list of 2 to {MAX_TARGETS} targets")
+    try:
+        points = np.array(rows, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError("--targets", str(path), "rows of 3 numbers x, y, z (m)") from None
+    try:
+        return Grid(name=path.stem, points=points)
+    except InputError as exc:
+        raise InputError("--targets", str(path), exc.expected) from None
 
 
 @dataclass(frozen=True)

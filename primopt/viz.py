@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 import h5py
 import numpy as np
 
-from primopt.errors import DatabaseError, InputError, ModelError, PrimoptError
+from primopt.errors import DatabaseError, InputError, PrimoptError
 
 if TYPE_CHECKING:
     import rerun as rr
@@ -311,8 +311,6 @@ def _log_urdf(
 # ------------------------------------------------------------------------------- databases
 def _arm_finder(db: Database, db_path: Path) -> Any:
     """Return ``arm(k) -> (ArmModel | None, notes)`` for record ``k`` of ``db``."""
-    from primopt.arm import ArmModel
-
     cache: dict[str, tuple[ArmModel | None, list[str]]] = {}
 
     def load(key: str, make: Any) -> tuple[ArmModel | None, list[str]]:
@@ -324,7 +322,7 @@ def _arm_finder(db: Database, db_path: Path) -> Any:
         return cache[key]
 
     if db.attrs.get("source") == "recorded":
-        from primopt.human import TIP_FRAME
+        from primopt.human import human_arm
 
         folder = db_path.parent / str(db.attrs.get("models_dir", f"{db_path.stem}_models"))
         names = db.labels.get("model_name")
@@ -335,30 +333,17 @@ def _arm_finder(db: Database, db_path: Path) -> Any:
                 return None, ["no model_name label: the per-movement arm model is unknown"]
             name = str(names[k])
             urdf = folder / f"{name}.urdf"
-            arm, notes = load(str(urdf), lambda: ArmModel(urdf, TIP_FRAME, name=name))
+            arm, notes = load(str(urdf), lambda: human_arm(urdf, name))
             if arm is not None and shas is not None and arm.urdf_sha256 != str(shas[k]):
                 notes = [*notes, f"{urdf.name} differs from the model the movement was fit with"]
             return arm, notes
 
         return recorded
 
-    spec = db.params.get("model")
-    tip = db.params.get("tip_frame")
+    from primopt.arm import arm_from_params
 
     def synthesized(k: int) -> tuple[ArmModel | None, list[str]]:
-        if not isinstance(spec, str):
-            return None, ["the database parameters name no arm model ('model')"]
-
-        def make() -> ArmModel:
-            try:
-                return ArmModel.from_spec(spec, tip_frame=tip)
-            except ModelError:
-                local = db_path.parent / spec
-                if spec.endswith(".urdf") and not Path(spec).is_absolute() and local.is_file():
-                    return ArmModel.from_spec(str(local), tip_frame=tip)
-                raise
-
-        return load(spec, make)
+        return load(str(db_path), lambda: arm_from_params(db.params, str(db_path)))
 
     return synthesized
 
@@ -693,13 +678,47 @@ def _check_display() -> None:
         )
 
 
+def _reach_arm(source: Path, model: object, tip_frame: str | None) -> Any:
+    """The arm of reach results: ``model`` if given, else the one the results record."""
+    from primopt.arm import ArmModel, ArmSpec
+
+    if isinstance(model, ArmModel):
+        return model
+    if model is not None:
+        return ArmModel.from_spec(str(model), tip_frame=tip_frame)
+    results = read_reach_results(source)
+    record = results[0].get("model") if results else None
+    if not isinstance(record, dict):
+        return ArmModel.bundled()  # results from before they recorded their arm: HRP-2's
+    source_name = str(record.get("source", ""))
+    try:
+        spec = ArmSpec.resolve(
+            source_name,
+            tip_frame=record.get("tip_frame"),
+            joints=None if record.get("joints") is None else tuple(record["joints"]),
+            base_frame=record.get("base_frame"),
+            locked=tuple((k, float(v)) for k, v in dict(record.get("locked") or {}).items()),
+        )
+    except (PrimoptError, TypeError, ValueError) as error:
+        raise DatabaseError(
+            f"{source}: its arm model {source_name!r} cannot be loaded ({error}); pass --model"
+        ) from None
+    if spec.sha256 != record.get("urdf_sha256"):
+        raise DatabaseError(
+            f"{source}: {source_name} is not the URDF the results were made with "
+            f"(sha256 {spec.sha256[:12]}..., recorded {str(record.get('urdf_sha256'))[:12]}...); "
+            f"pass --model"
+        )
+    return spec.load()
+
+
 def view(
     path: str | os.PathLike[str],
     *,
     movements: str | list[int] | None = None,
     save: str | os.PathLike[str] | None = None,
     spawn: bool = False,
-    model: str = "hrp2",
+    model: str | Any | None = None,
     tip_frame: str | None = None,
     urdf: bool = True,
 ) -> Path | None:
@@ -717,7 +736,8 @@ def view(
     spawn
         Start the Rerun viewer and stream the recording to it (needs a display).
     model, tip_frame
-        Arm model of reach results (a bundled name or a URDF path).
+        Arm model of reach results: an ``ArmModel``, a bundled name or a URDF path; None for
+        the model the results record (their ``model`` key).
     urdf
         Also animate the URDF frame tree of the arm when Rerun's URDF support loads it.
 
@@ -751,9 +771,7 @@ def view(
     chosen = _selection(source, kind, movements)
     arm = None
     if kind == "reach":
-        from primopt.arm import ArmModel
-
-        arm = ArmModel.from_spec(model, tip_frame=tip_frame)
+        arm = _reach_arm(source, model, tip_frame)
     if spawn:
         _check_display()
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=str(uuid.uuid4()))

@@ -198,7 +198,7 @@ def test_joints_out_of_chain_order():
         ArmModel(HRP2_URDF, "palm", joints=["R_ELBOW_P", "R_SHOULDER_P"])
 
 
-def test_continuous_joint_is_refused(tmp_path):
+def test_a_continuous_joint_is_an_actuated_joint_without_limits(tmp_path):
     path = tmp_path / "wheel.urdf"
     path.write_text(
         '<?xml version="1.0"?><robot name="w"><link name="a"/><link name="b"><inertial>'
@@ -206,8 +206,11 @@ def test_continuous_joint_is_refused(tmp_path):
         '</inertial></link><joint name="spin" type="continuous"><parent link="a"/>'
         '<child link="b"/><axis xyz="0 0 1"/></joint></robot>'
     )
-    with pytest.raises(ModelError, match="spin"):
-        ArmModel(path, "b")
+    arm = ArmModel(path, "b")
+    assert arm.joint_names == ["spin"] and arm.lower[0] == -np.inf and arm.upper[0] == np.inf
+    np.testing.assert_allclose(arm.check_posture("q", [40.0]), [40.0])
+    m = np.array(arm.mass_matrix([1.0]))
+    np.testing.assert_allclose(m, [[0.01]])  # izz about the axis
 
 
 def test_model_spec_errors():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 
 import pytest
 from conftest import UE_ADL
@@ -73,10 +74,12 @@ def test_synthesize_usage_errors(args, needle):
     assert "Traceback" not in result.stderr
 
 
-def test_unreachable_target_is_a_runtime_failure():
+def test_an_unreachable_target_is_refused_before_any_solve():
+    start = time.perf_counter()
     result = primopt("synthesize", "--q0", REST, "--target", "2,0,0", "--samples", "20", "--json")
-    assert result.returncode == 1
-    assert json.loads(result.stdout)["status"] != "Solve_Succeeded"
+    assert result.returncode == 2 and result.stdout == ""
+    assert result.stderr.count("\n") == 1 and "reaches inside its joint limits" in result.stderr
+    assert time.perf_counter() - start < 10.0  # measured ~0.6 s, Python's start-up included
 
 
 def test_build_db_bad_input_writes_nothing(tmp_path):

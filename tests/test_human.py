@@ -7,14 +7,13 @@ import pinocchio as pin
 import pytest
 from conftest import UE_ADL
 
-from primopt.arm import ArmModel
 from primopt.errors import DatabaseError, InputError
 from primopt.human import (
     DE_LEVA,
-    TIP_FRAME,
     BasePlacement,
     arm_segments,
     fit_base_placement,
+    human_arm,
     read_subjects,
     write_human_urdf,
 )
@@ -45,7 +44,7 @@ def test_urdf_loads_and_its_segment_lengths_are_subjects_csv(subjects, tmp_path)
     for participant, subject in subjects.items():
         for side in ("right", "left"):
             path, sha = write_human_urdf(subject, side, BasePlacement.identity(), tmp_path)
-            arm = ArmModel(path, TIP_FRAME)
+            arm = human_arm(path)
             assert arm.n == 6 and len(sha) == 64
             placements = [arm.model.jointPlacements[j].translation for j in range(1, 7)]
             assert placements[3][0] == pytest.approx(
@@ -74,7 +73,7 @@ def test_de_leva_masses_and_inertias(subjects):
 
 def test_joint_axes_follow_the_documented_signs(subjects, tmp_path):
     path, _ = write_human_urdf(subjects["ADL005"], "right", BasePlacement.identity(), tmp_path)
-    arm = ArmModel(path, TIP_FRAME)
+    arm = human_arm(path)
     up = np.zeros(6)
     up[1] = 0.5  # flexion: arm up
     assert arm.hand(up)[2] > 0.0
@@ -90,13 +89,13 @@ def test_placement_in_the_urdf_is_the_fitted_rigid_transform(subjects, tmp_path)
     rng = np.random.default_rng(3)
     q = rng.uniform(-1.0, 1.0, (40, 6))
     path, _ = write_human_urdf(subjects["ADL002"], "left", BasePlacement.identity(), tmp_path)
-    raw = ArmModel(path, TIP_FRAME).hand(q)
+    raw = human_arm(path).hand(q)
     placement = BasePlacement(_rotation(7), [0.03, -0.05, 0.1])
     measured = raw @ placement.rotation.T + placement.offset
     fitted = fit_base_placement(raw, measured)
     np.testing.assert_allclose(fitted.rotation, placement.rotation, atol=1e-10)
     path, _ = write_human_urdf(subjects["ADL002"], "left", fitted, tmp_path)
-    np.testing.assert_allclose(ArmModel(path, TIP_FRAME).hand(q), measured, atol=1e-10)
+    np.testing.assert_allclose(human_arm(path).hand(q), measured, atol=1e-10)
     assert pin.buildModelFromUrdf(str(path)).nq == 6
 
 

@@ -15,7 +15,7 @@ from primopt import mocap
 from primopt.arm import ArmModel
 from primopt.database import read_database
 from primopt.errors import DatabaseError, InputError
-from primopt.human import TIP_FRAME, fit_base_placement
+from primopt.human import fit_base_placement, human_arm
 from primopt.mocap import (
     ANGLE_COLUMNS,
     import_mocap,
@@ -129,7 +129,7 @@ def test_whole_dataset_counts_and_fk_error_per_participant(full):
     assert name == "human_ADL004_left"
     urdf = report.models_dir / f"{name}.urdf"
     assert hashlib.sha256(urdf.read_bytes()).hexdigest() == db.labels["model_sha256"][k]
-    arm = ArmModel(urdf, TIP_FRAME)
+    arm = human_arm(urdf)
     err = np.linalg.norm(arm.hand(db.q[k].T) - db.hand[k].T, axis=1)
     assert np.sqrt(np.mean(err**2)) == pytest.approx(db.labels["fk_rms_error_m"][k])
 
@@ -151,7 +151,7 @@ def test_left_angles_need_no_sign_flip(full):
         pick = np.flatnonzero(left & (db.labels["participant"] == participant))
         q = np.concatenate([db.q[k].T for k in pick])
         hand = np.concatenate([db.hand[k].T for k in pick])
-        arm = ArmModel(report.models_dir / f"human_{participant}_left.urdf", TIP_FRAME)
+        arm = human_arm(report.models_dir / f"human_{participant}_left.urdf")
         kept = _registered_rms(arm, q, hand)
         for flips in ([-1, 1, 1, 1, 1, 1], [1, 1, -1, 1, 1, 1], [1, 1, 1, 1, -1, 1]):
             assert _registered_rms(arm, q * np.array(flips, dtype=float), hand) > kept

@@ -341,8 +341,14 @@ def test_recorded_database_without_its_models(tmp_path: Path) -> None:
 def test_recorded_database_with_its_models(tmp_path: Path) -> None:
     db_path = _recorded_db(tmp_path / "human.h5", models_dir="human_models")
     (tmp_path / "human_models").mkdir()
-    # stand-in for the participant's URDF: the HRP-2 arm with a 'fingertip' frame
+    # stand-in for the participant's URDF: the HRP-2 arm with a 'fingertip' frame, on an
+    # 'arm_frame' base like the importer's models
     text = (Path(ArmModel.bundled().urdf_path)).read_text().replace('"palm"', '"fingertip"')
+    text = text.replace(
+        '<link name="shoulder_base"/>',
+        '<link name="arm_frame"/><link name="shoulder_base"/><joint name="calibration" '
+        'type="fixed"><parent link="arm_frame"/><child link="shoulder_base"/></joint>',
+    )
     (tmp_path / "human_models" / "human_X_right.urdf").write_text(text)
     with pytest.warns(RuntimeWarning, match="differs from the model"):
         out = viz.view(db_path, save=tmp_path / "human.rrd")

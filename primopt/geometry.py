@@ -1,0 +1,207 @@
+"""The reaching set-up of any arm, placed from its own geometry: rest posture and task grids.
+
+The paper scaled its human set-up (two vertical 4 x 4 target grids in front of the shoulder) to
+HRP-2's arm. :func:`task_grid` does the same for any arm: it measures the arm
+(:class:`ArmGeometry`: shoulder point, reach radius, forward, up and lateral axes) and places
+the grids of :mod:`primopt.tasks` scaled by the reach, then shrinks them (and moves them
+nearer, farther or lower: :data:`SHRINK`, :data:`PLACEMENTS`) until every target is reachable
+inside the joint limits with a margin (by inverse kinematics, before any optimal-control
+solve). The bundled HRP-2 keeps the paper's grids unchanged.
+
+The rules, in units of the reach radius R (HRP-2: R = 0.60 m, the numbers of its grids):
+
+- shoulder: the origin of the first actuated joint; R: the largest shoulder-to-hand distance
+  over 4000 postures drawn inside the limits (and q = 0);
+- up: minus gravity in the base frame (URDF worlds have gravity along -z), or ``--up``;
+  forward: the base frame's x axis made orthogonal to up, or ``--forward``; left = up x forward;
+- side: -1 for an arm whose shoulder lies to the right of the base origin by more than 0.05 R,
+  +1 to the left, else 0 (the grid is then centred in front of the shoulder);
+- mounted arms (no movable joint above the base frame and the first joint turns about up: a
+  Panda, a UR5 on a table) keep targets and the rest hand at least 0.15 R above the base plane;
+- ``paper`` grid: planes at 0.50 R and 0.667 R forward of the shoulder, rows at 0.125, -0.083,
+  -0.292, -0.50 R up, columns 0.208 R apart, from 0.417 R toward the arm's side to 0.208 R
+  across (centred when side = 0); ``small``: the 2 x 2 grid at 0.583 R forward, rows -0.133 and
+  -0.333 R, columns 0.25 R toward the side and 0.083 R across;
+- rest posture: the inverse-kinematics posture nearest to mid-range (0 for continuous joints)
+  that puts the hand at 0.60 R forward, 0.67 R below the shoulder and 0.08 R toward the arm's
+  side, kept 0.25 rad (at most 40 % of the range) inside every limit.
+May use: numpy, :mod:`primopt.arm`, :mod:`primopt.ik`, :mod:`primopt.tasks`, :mod:`primopt.errors`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from primopt.arm import BUNDLED, ArmModel
+from primopt.errors import InputError, ModelError
+from primopt.ik import reachable
+from primopt.movement import as_vector
+from primopt.tasks import GRID_NAMES, Grid, grid
+
+#: Margin kept from every joint limit by the targets' inverse kinematics, rad.
+TARGET_MARGIN = 0.1
+#: Sizes of the grid (about its centre) tried, largest first, until every target is reachable.
+SHRINK = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5)
+#: Placements of the grid centre tried for each size: (factor of the rule's distance from the
+#: shoulder, drop along up in units of R).
+PLACEMENTS = ((1.0, 0.0), (0.9, 0.0), (1.1, 0.0), (1.0, 0.1), (1.0, 0.2), (0.9, 0.15))
+#: Postures drawn to measure the reach radius.
+REACH_SAMPLES = 4000
+
+#: (forward, up, toward the side) offsets from the shoulder of each grid, in units of R.
+_LAYOUTS = {
+    "paper": ((0.5, 2.0 / 3.0), (0.125, -1.0 / 12.0, -7.0 / 24.0, -0.5), (5, 2.5, 0.0, -2.5)),
+    "small": ((7.0 / 12.0,), (-2.0 / 15.0, -1.0 / 3.0), (3.0, -1.0)),
+}
+#: Column spacing unit of the layouts above (columns are multiples of R / 12).
+_COLUMN_UNIT = 1.0 / 12.0
+
+
+@dataclass(frozen=True)
+class ArmGeometry:
+    """Where an arm is and how far it reaches, in its base frame.
+
+    Parameters
+    ----------
+    shoulder
+        Origin of the first actuated joint, shape (3,), m.
+    reach
+        Largest shoulder-to-hand distance R, m.
+    forward, up, left
+        Orthonormal axes, shape (3,) each.
+    side
+        -1 right arm, +1 left arm, 0 centred.
+    mounted
+        Whether targets must stay above the base plane (a fixed-base arm).
+    """
+
+    shoulder: np.ndarray
+    reach: float
+    forward: np.ndarray
+    up: np.ndarray
+    left: np.ndarray
+    side: float
+    mounted: bool
+
+    def point(self, forward: float, up: float, side: float) -> np.ndarray:
+        """The point at these offsets from the shoulder (units of R), m."""
+        r = self.reach
+        return self.shoulder + r * (forward * self.forward + up * self.up + side * self.left)
+
+    def lift(self, points: np.ndarray) -> np.ndarray:
+        """``points`` (P, 3) raised so that the lowest is 0.15 R above a mounted arm's base."""
+        if not self.mounted:
+            return points
+        low = float(np.min(points @ self.up))
+        return points + max(0.0, 0.15 * self.reach - low) * self.up
+
+
+def _unit(name: str, v: object) -> np.ndarray:
+    v = as_vector(name, v, 3)
+    norm = float(np.linalg.norm(v))
+    if norm < 1e-9:
+        raise InputError(name, v.tolist(), "a non-zero direction X,Y,Z")
+    return v / norm
+
+
+def arm_geometry(
+    arm: ArmModel, *, forward: object | None = None, up: object | None = None
+) -> ArmGeometry:
+    """Measure ``arm`` (see the module docstring); ``forward``/``up`` override the axes."""
+    model = arm.model
+    shoulder = np.array(model.jointPlacements[1].translation)
+    rng = np.random.default_rng(0)
+    lo = np.where(np.isfinite(arm.lower), arm.lower, -np.pi)
+    hi = np.where(np.isfinite(arm.upper), arm.upper, np.pi)
+    q = np.vstack([np.zeros(arm.n), rng.uniform(lo, hi, (REACH_SAMPLES, arm.n))])
+    q = np.clip(q, lo, hi)
+    reach = float(np.max(np.linalg.norm(arm.hand(q) - shoulder, axis=1)))
+    if reach < 1e-3:
+        raise ModelError(f"arm {arm.name}: the hand does not move away from the shoulder")
+    # gravity is the URDF world's -z: up is the world's +z in the base frame
+    up_v = arm.base_rotation[:, 2].copy() if up is None else _unit("up", up)
+    fwd = np.array([1.0, 0.0, 0.0]) if forward is None else _unit("forward", forward)
+    fwd = fwd - (fwd @ up_v) * up_v
+    if np.linalg.norm(fwd) < 1e-6:
+        raise InputError("forward", None if forward is None else list(forward), "not along up")
+    fwd /= np.linalg.norm(fwd)
+    left = np.cross(up_v, fwd)
+    lateral = float(shoulder @ left)
+    side = 0.0 if abs(lateral) <= 0.05 * reach else float(np.sign(lateral))
+    axis = np.array(model.jointPlacements[1].rotation) @ arm.symbolic.axes[1]
+    mounted = arm.fixed_base and abs(float(axis @ up_v)) > 0.9
+    return ArmGeometry(shoulder, reach, fwd, up_v, left, side, mounted)
+
+
+def automatic_rest_posture(arm: ArmModel) -> np.ndarray:
+    """The automatic rest posture of ``arm`` (rule in the module docstring), rad."""
+    geo = arm_geometry(arm)
+    target = geo.lift(geo.point(0.60, -0.67, 0.08 * geo.side)[None, :])[0]
+    lo = np.where(np.isfinite(arm.lower), arm.lower, 0.0)
+    hi = np.where(np.isfinite(arm.upper), arm.upper, 0.0)
+    mid = 0.5 * (lo + hi)
+    finite = np.isfinite(arm.lower) & np.isfinite(arm.upper)
+    span = np.min((arm.upper - arm.lower)[finite]) if np.any(finite) else np.inf
+    margin = float(min(0.25, 0.4 * span))
+    return np.array(reachable(arm.model, arm.tip_id, target, mid[None, :], margin).q)
+
+
+def unreachable(
+    arm: ArmModel, points: np.ndarray, margin: float = TARGET_MARGIN, *, first: bool = False
+) -> list[int]:
+    """Indices of ``points`` (P, 3) m that no posture inside the limits (with ``margin``) reaches.
+
+    Each point is tried by inverse kinematics from the rest posture, mid-range and a few
+    deterministic random postures; tolerance 1 mm. ``first``: stop at the first one.
+    """
+    rng = np.random.default_rng(1)
+    lo = np.where(np.isfinite(arm.lower), arm.lower, -np.pi) + margin
+    hi = np.where(np.isfinite(arm.upper), arm.upper, np.pi) - margin
+    seeds = np.vstack([arm.rest_posture, 0.5 * (lo + hi), rng.uniform(lo, hi, (6, arm.n))])
+    seeds = np.clip(seeds, lo, hi)
+    bad = []
+    for i, p in enumerate(np.asarray(points, dtype=float)):
+        if not reachable(arm.model, arm.tip_id, p, seeds, margin, tol=1e-3).converged:
+            bad.append(i)
+            if first:
+                break
+    return bad
+
+
+def task_grid(
+    arm: ArmModel, name: str, *, forward: object | None = None, up: object | None = None
+) -> Grid:
+    """The ``paper`` or ``small`` grid placed for ``arm`` (see the module docstring).
+
+    Raises
+    ------
+    ModelError
+        When no shrink of the grid toward the shoulder puts every target within reach.
+    """
+    if name not in GRID_NAMES:
+        raise InputError("grid", name, f"one of {', '.join(GRID_NAMES)}")
+    if arm.spec.name in BUNDLED and forward is None and up is None and arm.spec.joints is None:
+        return grid(name)  # the bundled model's own (the paper's, for HRP-2)
+    geo = arm_geometry(arm, forward=forward, up=up)
+    planes, rows, columns = _LAYOUTS[name]
+    toward = np.array(columns) * _COLUMN_UNIT  # toward the arm's own side
+    lefts = np.sort(toward - toward.mean() if geo.side == 0 else geo.side * toward)
+    # plane by plane, row by row from the top, from the arm's right to its left in a row
+    full = np.array([geo.point(f, u, s) for f in planes for u in rows for s in lefts])
+    centre = full.mean(axis=0)
+    for size in SHRINK:
+        for distance, drop in PLACEMENTS:
+            moved = geo.shoulder + distance * (centre - geo.shoulder) - drop * geo.reach * geo.up
+            points = geo.lift(moved + size * (full - centre))
+            if not unreachable(arm, points, first=True):
+                return Grid(name=f"{name}:{arm.name}", points=points)
+    points = geo.lift(full)
+    last = unreachable(arm, points)
+    shown = ", ".join(f"{i}: {np.round(points[i], 3).tolist()}" for i in last[:4])
+    raise ModelError(
+        f"arm {arm.name}: the {name} grid has targets out of reach inside the joint limits, also "
+        f"shrunk to {SHRINK[-1]:.0%} or moved (full size: {shown}); give --targets FILE.json "
+        f"or --forward/--up"
+    )
