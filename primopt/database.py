@@ -21,11 +21,11 @@ also in ``PATH`` (a crash between the replace and the deletion) is ignored, ``PA
 the journal must therefore travel with the file until the writer is closed. Files ending
 in ``.tmp`` are leftovers of a crash: they are never read and are overwritten or deleted.
 One writer at a time holds an exclusive ``flock`` on the journal directory (POSIX only).
+The generic machinery (fsync, atomic commit, locks) lives in :mod:`primopt.store`.
 """
 
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 import re
@@ -46,6 +46,8 @@ import numpy as np
 from primopt import __version__
 from primopt.errors import DatabaseError, InputError
 from primopt.movement import Movement, Task, as_index_vector
+from primopt.store import atomic, commit_file, journal_dir, lock_folder, tmp_name
+from primopt.store import fsync as _fsync
 
 SCHEMA = "primopt-database"
 SCHEMA_VERSION = 1
@@ -53,6 +55,10 @@ SOURCES = ("synthesized", "recorded")
 SEQUENCES = ("chain", "pairs", "recorded")
 #: Caller attributes that identify a database: required by create, compared by resume.
 IDENTITY_ATTRS = ("source", "model_name", "model_sha256")
+#: Largest sample count J of a movement (a bound on memory: a movement row is ~60 J floats).
+MAX_SAMPLES = 100_000
+#: Columns that must be finite in every converged movement (read_database checks them).
+FINITE_COLUMNS = ("q", "qd", "hand", "t", "q0", "target", "duration")
 _RESERVED_ATTRS = frozenset(
     {"schema", "schema_version", "primopt_version", "samples", "n_joints", "created_utc", "params"}
 )
@@ -371,42 +377,16 @@ def _plan_differences(stored: Plan, given: Plan) -> list[str]:
     return lines
 
 
-def _fsync(path: Path) -> None:
-    """Flush ``path`` (a file or a directory) to disk."""
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+def write_atomically(
+    path: Path, fill: Callable[[h5py.File], None], *, replace: bool = True
+) -> None:
+    """Write a new HDF5 file with ``fill`` under ``path``'s tmp name, then commit it.
 
-
-def _tmp(path: Path) -> Path:
-    """Return the temporary name ``path`` is written under before its atomic rename."""
-    return path.with_name(path.name + ".tmp")
-
-
-def _journal_dir(path: Path) -> Path:
-    """Return the journal directory of database ``path``."""
-    return path.with_name(path.name + ".journal")
-
-
-def commit_file(tmp: Path, path: Path) -> None:
-    """Make ``tmp`` durable, rename it atomically onto ``path`` and make the rename durable."""
-    _fsync(tmp)
-    os.replace(tmp, path)
-    _fsync(path.parent)
-
-
-def write_atomically(path: Path, fill: Callable[[h5py.File], None]) -> None:
-    """Write a new HDF5 file with ``fill`` under ``path``'s tmp name, then commit it."""
-    tmp = _tmp(path)
-    try:
+    ``replace=False``: never overwrite an existing ``path`` (see :func:`store.commit_file`).
+    """
+    with atomic(path, replace=replace) as tmp:
         with h5py.File(tmp, "w") as f:
             fill(f)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    commit_file(tmp, path)
 
 
 @contextmanager
@@ -423,12 +403,16 @@ def open_hdf5(path: Path, what: str) -> h5py.File:
 
     ``what`` names the expected kind of file in the message ("database", "primitives").
     """
+    if path.is_dir():
+        raise DatabaseError(f"{path}: is a folder, expected a {what} file")
     try:
         return h5py.File(path, "r")
     except FileNotFoundError:
         raise DatabaseError(f"{path}: no such {what} file") from None
     except OSError as error:
-        raise DatabaseError(f"{path}: not an HDF5 file or unreadable ({error})") from None
+        # HDF5's own message may span lines and dump its internals: keep the first line
+        reason = str(error).splitlines()[0][:200] if str(error) else "unreadable"
+        raise DatabaseError(f"{path}: not an HDF5 file or unreadable ({reason})") from None
 
 
 def _open(path: Path) -> h5py.File:
@@ -452,6 +436,15 @@ def _header(f: h5py.File) -> tuple[dict[str, Any], dict[str, Any], Plan]:
     attrs = {key: _py(value) for key, value in f.attrs.items() if key != "params"}
     group = f["plan"]
     plan = Plan(str(group.attrs["sequence"]), *(group[name][()] for name in _PLAN_ARRAYS))
+    samples, n_joints = attrs.get("samples"), attrs.get("n_joints")
+    if not (_is_int(samples) and 2 <= samples <= MAX_SAMPLES):
+        raise ValueError(
+            f"samples attribute is {samples!r}, expected an integer in [2, {MAX_SAMPLES}]"
+        )
+    if not (_is_int(n_joints) and n_joints == plan.rest_posture.size):
+        raise ValueError(
+            f"n_joints attribute is {n_joints!r}, expected {plan.rest_posture.size} (the plan's)"
+        )
     return attrs, json.loads(f.attrs["params"]), plan
 
 
@@ -523,18 +516,6 @@ def _shaped(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
     return arr
 
 
-def _lock(journal: Path) -> int:
-    """Create ``journal`` if needed and lock it for this writer; return the lock descriptor."""
-    journal.mkdir(exist_ok=True)
-    fd = os.open(journal, os.O_RDONLY)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        os.close(fd)
-        raise DatabaseError(f"{journal}: another writer has this database open") from None
-    return fd
-
-
 class DatabaseWriter:
     """Stores finished movements durably in a database; make one with create or resume.
 
@@ -573,12 +554,12 @@ class DatabaseWriter:
         self.plan = plan
         self.samples = samples
         self.n_joints = n_joints
-        self._journal = _journal_dir(path)
+        self._journal = journal_dir(path)
         self.labels = dict(labels or {})
         self._columns = _columns(n_joints, samples, self.labels)
         self._every = checkpoint_every
         self._seconds = checkpoint_s
-        self._lock: int | None = _lock(self._journal)
+        self._lock: int | None = lock_folder(self._journal)
         self._final: dict[int, np.ndarray] = {}
         self._merged: set[int] = set()
         self._unmerged = 0
@@ -780,7 +761,7 @@ class DatabaseWriter:
         new = sorted(i for i in entries if i not in self._merged)
         if new:
             rows = [_read_entry(entries[i], self._columns) for i in new]
-            tmp = _tmp(self.path)
+            tmp = tmp_name(self.path)
             shutil.copyfile(self.path, tmp)
             with h5py.File(tmp, "r+") as f:
                 group = f["movements"]
@@ -824,7 +805,7 @@ class DatabaseWriter:
 
     def _remove_tmp_files(self) -> None:
         """Delete the ``.tmp`` leftovers of a crashed writer."""
-        _tmp(self.path).unlink(missing_ok=True)
+        tmp_name(self.path).unlink(missing_ok=True)
         for leftover in self._journal.glob("*.tmp"):
             leftover.unlink()
 
@@ -872,17 +853,28 @@ class DatabaseWriter:
         }
 
 
-def read_database(path: str | os.PathLike[str]) -> Database:
+def read_database(path: str | os.PathLike[str], *, allow_partial: bool = True) -> Database:
     """Read a database with its not yet merged journal entries, sorted by plan index.
 
     Safe while a writer is running: the journal is read before the main file, so an entry
-    merged and deleted meanwhile is found in the main file.
+    merged and deleted meanwhile is found in the main file. Every converged movement is
+    checked finite in :data:`FINITE_COLUMNS`, every stored index is a plan index.
+
+    Parameters
+    ----------
+    path
+        The database file.
+    allow_partial
+        Also return a database whose plan is not finished (fewer movements stored than
+        planned: a build or import still running, interrupted, or with errored movements).
+        The commands that compute from a database (extract, primitives eval, report, bench,
+        demo) pass False unless given ``--allow-partial``.
 
     Raises
     ------
     DatabaseError
-        If ``path`` is missing, not HDF5, not a primopt database, of a newer schema_version
-        or corrupt.
+        If ``path`` is missing, not HDF5, not a primopt database, of a newer schema_version,
+        corrupt (non-finite values, indices outside the plan), or partial and not allowed.
     """
     path = Path(path)
     with _open(path) as f, _corrupt_as_error(path):
@@ -890,7 +882,7 @@ def read_database(path: str | os.PathLike[str]) -> Database:
         labels = _stored_labels(f)
     columns = _columns(int(attrs["n_joints"]), int(attrs["samples"]), labels)
     journal = []
-    for entry in sorted(_journal_entries(_journal_dir(path)).values()):
+    for entry in sorted(_journal_entries(journal_dir(path)).values()):
         try:
             journal.append(_read_entry(entry, columns))
         except DatabaseError:
@@ -898,6 +890,13 @@ def read_database(path: str | os.PathLike[str]) -> Database:
                 raise
     with _open(path) as f, _corrupt_as_error(path):
         stored = {name: _load(f["movements"][name]) for name in columns}
+        m = stored["index"].shape[:1]
+        for name, (shape, _) in columns.items():
+            if stored[name].shape != (*m, *shape):
+                raise ValueError(
+                    f"movements/{name} has shape {stored[name].shape}, expected "
+                    f"{(*m, *shape)} from the samples and n_joints attributes"
+                )
     merged = set(stored["index"].tolist())
     rows = [row for row in journal if int(row["index"]) not in merged]
     data = {}
@@ -908,5 +907,33 @@ def read_database(path: str | os.PathLike[str]) -> Database:
     data = {name: column[order] for name, column in data.items()}
     if np.unique(data["index"]).size != order.size:
         raise DatabaseError(f"{path}: corrupt primopt database file (a movement stored twice)")
+    _check_rows(path, data, len(plan))
+    if not allow_partial and order.size < len(plan):
+        raise DatabaseError(
+            f"{path}: partial database, {order.size} of {len(plan)} planned movements stored "
+            "(a build or import interrupted or still running): finish it (build-db --resume) "
+            "or pass --allow-partial"
+        )
     label_data = {key: data.pop(f"{_LABEL_PREFIX}{key}") for key in labels}
     return Database(attrs=attrs, params=params, plan=plan, labels=label_data, **data)
+
+
+def _check_rows(path: Path, data: dict[str, np.ndarray], planned: int) -> None:
+    """Refuse indices outside the plan and non-finite values in converged movements."""
+    index = data["index"]
+    outside = index[(index < 0) | (index >= planned)]
+    if outside.size:
+        raise DatabaseError(
+            f"{path}: corrupt primopt database file (movements/index {int(outside[0])}, "
+            f"expected a plan index in [0, {planned}))"
+        )
+    ok = data["converged"].astype(bool)
+    for name in FINITE_COLUMNS:
+        column = data[name][ok]
+        bad = ~np.isfinite(column).reshape(len(column), -1).all(axis=1) if column.size else []
+        if np.any(bad):
+            i = int(index[ok][np.argmax(bad)])
+            raise DatabaseError(
+                f"{path}: corrupt primopt database file (movement {i}: movements/{name} has "
+                "nan or inf values, expected finite numbers)"
+            )

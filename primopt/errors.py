@@ -33,7 +33,15 @@ class InputError(PrimoptError, ValueError):
         self.name = name
         self.value = value
         self.expected = expected
-        super().__init__(f"{name}: got {value!r}, expected {expected}")
+        super().__init__(f"{name}: got {_short(value)}, expected {expected}")
+
+
+def _short(value: Any, limit: int = 200) -> str:
+    """``repr(value)``, cut to about ``limit`` characters (a message stays one short line)."""
+    text = repr(value)
+    if len(text) <= limit:
+        return text
+    return f"{text[: limit // 2]}...{text[-limit // 4 :]} ({len(text)} characters)"
 
 
 class ModelError(PrimoptError):

@@ -178,15 +178,21 @@ def _pca(x: np.ndarray, k_max: int) -> tuple[np.ndarray, np.ndarray, np.ndarray,
 
 
 def extract(
-    paths: list[str | Path], *, k_max: int = 30, centered: bool = False, per_joint: bool = False
+    paths: list[str | Path],
+    *,
+    k_max: int = 30,
+    centered: bool = False,
+    per_joint: bool = False,
+    allow_partial: bool = True,
 ) -> Primitives:
     """Extract primitives from the converged movements of the databases at ``paths``.
 
-    Failed movements are excluded and counted (``sources[i]["excluded"]``).
+    Failed movements are excluded and counted (``sources[i]["excluded"]``). With
+    ``allow_partial=False`` a database whose plan is not finished is refused.
     """
     if not paths:
         raise InputError("databases", paths, "at least one database file")
-    dbs = [read_database(p) for p in paths]
+    dbs = [read_database(p, allow_partial=allow_partial) for p in paths]
     d, q0, target, sources = _gather(dbs, [str(p) for p in paths])
     duration = float(np.median(np.concatenate([db.duration[db.converged] for db in dbs])))
     p = fit(
@@ -277,7 +283,7 @@ def save_primitives(p: Primitives, path: str | Path) -> None:
         for name in _ARRAYS:
             f.create_dataset(name, data=getattr(p, name))
 
-    write_atomically(path, fill)
+    write_atomically(path, fill, replace=False)
 
 
 def load_primitives(path: str | Path) -> Primitives:
@@ -289,7 +295,8 @@ def load_primitives(path: str | Path) -> Primitives:
         if int(f.attrs.get("schema_version", 0)) > SCHEMA_VERSION:
             raise DatabaseError(f"{path}: newer schema than primopt {__version__} reads")
         try:
-            arrays = {name: np.array(f[name]) for name in _ARRAYS}
+            arrays = {name: np.array(f[name], dtype=float) for name in _ARRAYS}
+            _check_finite(path, arrays)
             return Primitives(
                 **arrays,
                 centered=bool(f.attrs["centered"]),
@@ -300,3 +307,38 @@ def load_primitives(path: str | Path) -> Primitives:
             )
         except (KeyError, ValueError, TypeError) as error:
             raise DatabaseError(f"{path}: corrupt primitives file ({error})") from None
+
+
+def _check_finite(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Refuse inconsistent shapes and nan/inf in a primitives file.
+
+    The task arrays may be all nan (primitives fitted without known tasks).
+    """
+    phi, coefficients = arrays["phi"], arrays["coefficients"]
+    if phi.ndim != 3 or 0 in phi.shape:
+        raise DatabaseError(f"{path}: corrupt primitives file (phi has shape {phi.shape})")
+    k, n, j = phi.shape
+    m = coefficients.shape[0] if coefficients.ndim else -1
+    expected = {
+        "vaf": [(k,)],
+        "rmse_rad": [(k,)],
+        "eigenvalues": [(k,), (k, n)],
+        "mean": [(n, j)],
+        "coefficients": [(m, k), (m, k, n)],
+        "task_q0": [(m, n)],
+        "task_target": [(m, 3)],
+    }
+    for name, shapes in expected.items():
+        if arrays[name].shape not in shapes:
+            raise DatabaseError(
+                f"{path}: corrupt primitives file ({name} has shape {arrays[name].shape}, "
+                f"expected {' or '.join(map(str, shapes))} for phi of shape {phi.shape})"
+            )
+    for name, arr in arrays.items():
+        if name in ("task_q0", "task_target") and np.all(np.isnan(arr)):
+            continue
+        if not np.all(np.isfinite(arr)):
+            raise DatabaseError(
+                f"{path}: corrupt primitives file ({name} has nan or inf values, "
+                "expected finite numbers)"
+            )

@@ -32,6 +32,7 @@ def summarize(db: Database) -> dict[str, object]:
     return {
         "movements": db.movements,
         "planned": len(db.plan),
+        "complete": db.movements == len(db.plan),
         "converged": int(ok.size),
         "failed": int(db.movements - ok.size),
         "samples": int(db.attrs["samples"]),

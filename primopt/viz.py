@@ -777,9 +777,9 @@ def view(
         fill()
         rec.flush()
         return None
-    from primopt.database import commit_file
+    from primopt.store import commit_file, tmp_name
 
-    tmp = out.with_name(out.name + ".tmp")
+    tmp = tmp_name(out)
     try:
         rec.save(tmp)
         fill()

@@ -1,0 +1,176 @@
+"""Durable files: atomic commits and the one-writer lock, for every file primopt writes.
+
+A file ``PATH`` is never written in place. It is written under its temporary sibling
+``PATH.tmp`` (:func:`tmp_name`), flushed to disk, renamed onto ``PATH`` and the rename is
+made durable by flushing the folder (:func:`commit_file`, :func:`atomic`): a reader or a
+kill at any moment sees the old file, or no file, or the whole new one, never half of one.
+Files ending in ``.tmp`` are leftovers of a crash and are never read.
+
+One writer per output: :func:`one_writer` holds an exclusive ``flock`` on ``PATH.lock``
+while a command writes ``PATH`` (a file or a folder); a second writer is refused at once with
+a one-line error instead of mixing its output with the first one's. The lock file is removed
+on release. :func:`lock_folder` locks a folder itself (the journal of a database).
+
+This module is infrastructure: it may use the standard library (POSIX ``fcntl``) and
+:mod:`primopt.errors` only; it knows nothing of HDF5 or of primopt's file schemas.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from primopt.errors import DatabaseError, InputError
+
+
+def fsync(path: Path) -> None:
+    """Flush ``path`` (a file or a folder) to disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def tmp_name(path: Path) -> Path:
+    """Return the temporary name ``path`` is written under before its atomic rename."""
+    return path.with_name(path.name + ".tmp")
+
+
+def journal_dir(path: Path) -> Path:
+    """Return the journal folder of ``path`` (a database's not yet merged movements)."""
+    return path.with_name(path.name + ".journal")
+
+
+def lock_name(path: Path) -> Path:
+    """Return the lock file held while ``path`` is being written."""
+    return path.with_name(path.name + ".lock")
+
+
+def commit_file(tmp: Path, path: Path, *, replace: bool = True) -> None:
+    """Make ``tmp`` durable, rename it atomically onto ``path`` and make the rename durable.
+
+    With ``replace=False`` an existing ``path`` is never overwritten: the commit is a hard
+    link (which fails on an existing name) followed by removing ``tmp``, and a
+    :class:`DatabaseError` names the file that appeared meanwhile.
+    """
+    fsync(tmp)
+    if replace:
+        os.replace(tmp, path)
+    else:
+        try:
+            os.link(tmp, path)
+        except FileExistsError:
+            tmp.unlink(missing_ok=True)
+            raise DatabaseError(
+                f"{path}: already exists (written meanwhile); not overwritten"
+            ) from None
+        tmp.unlink()
+    fsync(path.parent)
+
+
+@contextmanager
+def atomic(path: str | os.PathLike[str], *, replace: bool = True) -> Iterator[Path]:
+    """Yield the temporary name to write ``path`` under; commit it when the block ends.
+
+    On any error (or interruption) inside the block the temporary file is removed and
+    ``path`` is left as it was.
+    """
+    path = Path(path)
+    tmp = tmp_name(path)
+    try:
+        yield tmp
+        if not tmp.is_file():
+            raise DatabaseError(f"{path}: nothing was written")
+        commit_file(tmp, path, replace=replace)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_text(path: str | os.PathLike[str], text: str, *, replace: bool = True) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically; return ``path``."""
+    path = Path(path)
+    with atomic(path, replace=replace) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+    return path
+
+
+def check_output(name: str, path: str | os.PathLike[str], *, folder: bool = False) -> Path:
+    """Check, before any work, that ``path`` can be created: its parent is a writable folder.
+
+    ``folder``: ``path`` is an output folder (created with its parents when missing, so the
+    first existing ancestor must be writable; an existing ``path`` must be a folder).
+    Raises :class:`InputError` naming the option ``name``, the path and what was expected.
+    """
+    path = Path(path)
+    if folder and path.exists() and not path.is_dir():
+        raise InputError(name, str(path), "a folder (this is a file)")
+    parent = path if folder else path.parent
+    while folder and not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.exists():
+        raise InputError(name, str(path), f"a path in an existing folder ({parent} is missing)")
+    if not parent.is_dir():
+        raise InputError(name, str(path), f"a path in a folder ({parent} is not a folder)")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(name, str(path), f"a path in a writable folder ({parent} is read-only)")
+    if not folder and path.is_dir():
+        raise InputError(name, str(path), "a file name (this is a folder)")
+    return path
+
+
+def lock_folder(folder: Path, what: str = "this database") -> int:
+    """Create ``folder`` if needed and lock it for this writer; return the lock descriptor.
+
+    Release with ``os.close``. Raises :class:`DatabaseError` if another writer holds it.
+    """
+    if folder.exists() and not folder.is_dir():
+        raise DatabaseError(
+            f"{folder}: is not a folder, expected the journal/lock folder of {what}"
+        )
+    folder.mkdir(exist_ok=True)
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise DatabaseError(f"{folder}: another writer has {what} open") from None
+    return fd
+
+
+@contextmanager
+def one_writer(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Hold the exclusive lock on ``PATH.lock`` while the block writes ``path``.
+
+    Refuses at once (:class:`DatabaseError`) when another process holds it. The lock file
+    is removed on release; a lock file that was replaced while waiting is retried, so two
+    writers never hold locks on two different files of the same name.
+    """
+    path = Path(path)
+    name = lock_name(path)
+    while True:
+        fd = os.open(name, os.O_RDWR | os.O_CREAT, 0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise DatabaseError(
+                f"{path}: another primopt process is writing it (lock {name.name}); "
+                "wait for it or pick another name"
+            ) from None
+        try:
+            same = os.stat(name).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)  # the holder removed the file before we locked it: lock the new one
+    try:
+        yield path
+    finally:
+        name.unlink(missing_ok=True)
+        os.close(fd)
