@@ -77,6 +77,13 @@ class ArmModel:
         self.joint_names = [str(n) for n in self.model.names[1:]]
         self.lower = np.array(self.model.lowerPositionLimit, dtype=float)
         self.upper = np.array(self.model.upperPositionLimit, dtype=float)
+        inverted = np.flatnonzero(~(self.lower <= self.upper))
+        if inverted.size:
+            h = int(inverted[0])
+            raise ModelError(
+                f"{path}: joint {self.joint_names[h]!r} has lower limit {self.lower[h]:g} > "
+                f"upper limit {self.upper[h]:g} rad; expected lower <= upper"
+            )
         #: Viscous joint damping D (URDF ``<dynamics damping>``), shape (n,), N*m*s/rad.
         self.damping = np.array(self.model.damping, dtype=float)
         #: The CasADi SX Newton-Euler chain (refuses non-revolute joints at load time).
@@ -99,6 +106,8 @@ class ArmModel:
             return cls.bundled(spec, gravity=gravity)
         if not spec.endswith(".urdf"):
             raise InputError("model", spec, f"one of {sorted(BUNDLED)} or a path ending in .urdf")
+        if not Path(spec).is_file():
+            raise ModelError(f"URDF file not found: {spec}")
         if tip_frame is None:
             raise InputError("tip_frame", None, "the name of the hand frame of the URDF")
         return cls(spec, tip_frame, gravity=gravity)

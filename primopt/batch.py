@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from primopt.database import DatabaseWriter, Plan
-from primopt.errors import InputError, PrimoptError
+from primopt.errors import DatabaseError, InputError, PrimoptError
 from primopt.movement import Movement
 from primopt.synthesis import SynthesisConfig, solve_task, synthesizer
 from primopt.tasks import TaskPlan
@@ -150,7 +150,8 @@ def build_database(
     client
         A ``distributed.Client``.
     resume
-        Continue an existing database built with the same model, parameters and plan.
+        Continue an existing database built with the same model, parameters and plan, or
+        start it when it does not exist (also when another build creates it meanwhile).
     progress
         Show a progress bar on stderr.
 
@@ -174,12 +175,18 @@ def build_database(
     }
     params = config.params(arm)
     samples, n = config.settings.samples, arm.n
-    if resume:
+    if resume and out.exists():
         writer = DatabaseWriter.resume(out, attrs=attrs, params=params, plan=stored_plan)
     else:
-        writer = DatabaseWriter.create(
-            out, plan=stored_plan, attrs=attrs, params=params, samples=samples, n_joints=n
-        )
+        try:
+            writer = DatabaseWriter.create(
+                out, plan=stored_plan, attrs=attrs, params=params, samples=samples, n_joints=n
+            )
+        except DatabaseError:
+            if not (resume and out.exists()):
+                raise
+            # another build created it meanwhile: continue it (or be told it is busy)
+            writer = DatabaseWriter.resume(out, attrs=attrs, params=params, plan=stored_plan)
     with writer:
         done = writer.done()
         futures: dict[int, object] = {}

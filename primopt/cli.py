@@ -16,6 +16,7 @@ from pathlib import Path
 
 from primopt import __version__
 from primopt.errors import DatabaseError, InputError, PrimoptError
+from primopt.store import check_output, one_writer
 
 
 def _floats(text: str) -> list[float]:
@@ -44,6 +45,25 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"{value} is not a positive integer")
     return value
+
+
+def _count(high: int, low: int = 1) -> object:
+    """Argparse type: an integer in [low, high] (a bound on memory, checked before any work)."""
+
+    def parse(text: str) -> int:
+        value = _parse(text, int, "an integer")
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"{value} is outside [{low}, {high}]")
+        return value
+
+    parse.__name__ = f"count in [{low}, {high}]"
+    return parse
+
+
+#: Largest sample count J of a synthesized movement (``--samples``).
+MAX_SAMPLES = 10_000
+#: Most queries per setting of Table I (``bench table1 --tasks``, ``report --table1-tasks``).
+MAX_QUERIES = 100_000
 
 
 def _positive_float(text: str) -> float:
@@ -135,7 +155,7 @@ def cmd_build_db(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not args.resume:
         raise InputError("OUT", str(out), "a new file name (or --resume to continue this one)")
-    resume = args.resume and out.exists()
+    resume = args.resume
     out.parent.mkdir(parents=True, exist_ok=True)
     plan = make_plan(grid(args.grid), args.sequence, REST_POSTURE, duration=args.duration)
     # a batch amortises the one-off ~8 s compile of the NLP functions (cached on disk)
@@ -222,6 +242,7 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
     """Import the recorded human reaching trials."""
     from primopt.mocap import import_mocap
 
+    check_output("OUT.h5", args.out)
     if Path(args.out).exists():
         raise InputError("OUT.h5", args.out, "a new file name (databases are not overwritten)")
     report = import_mocap(
@@ -261,10 +282,20 @@ def cmd_extract(args: argparse.Namespace) -> int:
     *sources, out = args.files
     if not sources:
         raise InputError("DB.h5", args.files, "at least one database, then OUT.h5")
-    if Path(out).exists():
-        raise InputError("OUT.h5", out, "a new file name (primitives files are not overwritten)")
-    p = extract(sources, k_max=args.k_max, centered=args.centered, per_joint=args.per_joint)
-    save_primitives(p, out)
+    check_output("OUT.h5", out)
+    with one_writer(out):
+        if Path(out).exists():
+            raise InputError(
+                "OUT.h5", out, "a new file name (primitives files are not overwritten)"
+            )
+        p = extract(
+            sources,
+            k_max=args.k_max,
+            centered=args.centered,
+            per_joint=args.per_joint,
+            allow_partial=args.allow_partial,
+        )
+        save_primitives(p, out)
     info = _primitives_info(p)
     if args.json:
         _print_json({"path": out, **info})
@@ -318,7 +349,7 @@ def cmd_primitives_eval(args: argparse.Namespace) -> int:
     from primopt.primitives import displacements, load_primitives
 
     p = load_primitives(args.primitives)
-    d = displacements(read_database(args.database))
+    d = displacements(read_database(args.database, allow_partial=args.allow_partial))
     if len(d) == 0:
         raise InputError("DB.h5", args.database, "a database with converged movements")
     ks = args.k or list(range(1, p.k_max + 1))
@@ -340,6 +371,7 @@ def cmd_reach(args: argparse.Namespace) -> int:
 
     if (args.tasks is None) == (args.q0 is None or args.target is None):
         raise InputError("--q0/--target/--tasks", None, "--q0 and --target, or --tasks FILE")
+    items = None if args.tasks is None else _reach_tasks(args.tasks)  # before any loading
     arm = ArmModel.from_spec(args.model, tip_frame=args.tip_frame)
     primitives = load_primitives(args.primitives)
     k = args.k if args.k is not None else min(20, primitives.k_max)
@@ -352,16 +384,15 @@ def cmd_reach(args: argparse.Namespace) -> int:
         reference=args.reference,
     )
     reacher = Reacher(arm, primitives, settings)
-    queries = _reach_tasks(args.tasks) if args.tasks else [(args.q0, args.target, args.duration)]
-    if args.rerun is not None and not args.rerun.endswith(".rrd"):
-        raise InputError("--rerun", args.rerun, "a file name ending in .rrd")
-    worst, logged = 0, []
-    for q0, target, duration in queries:
-        result = reacher.solve(q0, target)
-        worst = max(worst, 0 if result.status == "ok" else 1)
-        logged.append({**result.to_dict(), "duration": duration})
-        if args.json or args.tasks:
-            _print_json({**result.to_dict(), "duration": duration})
+    if args.rerun is not None:
+        if not args.rerun.endswith(".rrd"):
+            raise InputError("--rerun", args.rerun, "a file name ending in .rrd")
+        check_output("--rerun", args.rerun)
+    if args.tasks is None:
+        result = reacher.solve(args.q0, args.target)
+        logged = [{**result.to_dict(), "duration": args.duration}]
+        if args.json:
+            _print_json(logged[0])
         else:
             print(
                 f"{result.status}: K = {k}, final error {result.final_error_m * 1e3:.3f} mm, "
@@ -369,9 +400,41 @@ def cmd_reach(args: argparse.Namespace) -> int:
                 f"{result.solve_ms:.1f} ms, {result.iterations} iterations, "
                 f"limit margin {result.joint_limit_margin_rad:.3f} rad"
             )
-    if args.rerun is not None:
+        worst = 0 if result.status == "ok" else 1
+    else:
+        worst, logged = _reach_batch(reacher, items, args.tasks)
+    if args.rerun is not None and logged:
         _save_reach_rerun(logged, args.rerun, args)
     return worst
+
+
+def _reach_batch(
+    reacher: object, items: list[object], path: str
+) -> tuple[int, list[dict[str, object]]]:
+    """Answer each task of a tasks file on its own, one JSON line each.
+
+    A bad task is one line ``{"index", "status": "error", "error"}`` and the batch goes on.
+    Returns the exit code (0 all ok, 1 any task not ok or in error) and the good results.
+    """
+    worst, logged, errors = 0, [], 0
+    for i, item in enumerate(items):
+        try:
+            q0, target, duration = _reach_task(i, item)
+            result = reacher.solve(q0, target)
+        except PrimoptError as error:
+            errors += 1
+            worst = 1
+            _print_json({"index": i, "status": "error", "error": str(error)})
+            continue
+        worst = max(worst, 0 if result.status == "ok" else 1)
+        logged.append({**result.to_dict(), "duration": duration})
+        _print_json({**result.to_dict(), "duration": duration})
+    if errors:
+        print(
+            f"primopt: error: {path}: {errors} of {len(items)} tasks failed (status error)",
+            file=sys.stderr,
+        )
+    return worst, logged
 
 
 def _save_reach_rerun(results: list[dict[str, object]], out: str, args: argparse.Namespace) -> None:
@@ -405,20 +468,41 @@ def cmd_view(args: argparse.Namespace) -> int:
     return 0
 
 
-def _reach_tasks(path: str) -> list[tuple[object, object, float]]:
-    """The queries of a tasks file: a JSON list of ``{q0, target, duration}``."""
+#: Most tasks in one ``reach --tasks`` file, and the largest such file (bytes).
+MAX_TASKS = 100_000
+MAX_TASKS_BYTES = 64 * 2**20
+
+
+def _reach_tasks(path: str) -> list[object]:
+    """The items of a tasks file: a JSON list of ``{q0, target, duration}`` (unchecked)."""
     try:
+        size = Path(path).stat().st_size
+        if size > MAX_TASKS_BYTES:
+            raise InputError("--tasks", path, f"a file of at most {MAX_TASKS_BYTES} bytes")
         items = json.loads(Path(path).read_text())
     except (OSError, ValueError) as error:
+        if isinstance(error, InputError):
+            raise
         raise InputError("--tasks", path, f"a readable JSON file ({error})") from None
     if not isinstance(items, list) or not items:
         raise InputError("--tasks", path, "a non-empty JSON list of {q0, target, duration}")
-    out = []
-    for i, item in enumerate(items):
-        if not isinstance(item, dict) or not {"q0", "target"} <= set(item):
-            raise InputError(f"--tasks[{i}]", item, "an object with q0, target (and duration)")
-        out.append((item["q0"], item["target"], float(item.get("duration", 1.0))))
-    return out
+    if len(items) > MAX_TASKS:
+        raise InputError("--tasks", f"{path} ({len(items)} tasks)", f"at most {MAX_TASKS} tasks")
+    return items
+
+
+def _reach_task(i: int, item: object) -> tuple[object, object, float]:
+    """Task ``i`` of a tasks file as (q0, target, duration s), duration checked like --duration."""
+    if not isinstance(item, dict) or not {"q0", "target"} <= set(item):
+        raise InputError(f"--tasks[{i}]", item, "an object with q0, target (and duration)")
+    duration = item.get("duration", 1.0)
+    if (
+        isinstance(duration, bool)
+        or not isinstance(duration, int | float)
+        or not (math.isfinite(duration) and 0.05 <= duration <= 60.0)
+    ):
+        raise InputError(f"--tasks[{i}].duration", duration, "a number of seconds in [0.05, 60]")
+    return item["q0"], item["target"], float(duration)
 
 
 def cmd_bench_table1(args: argparse.Namespace) -> int:
@@ -442,6 +526,7 @@ def cmd_bench_table1(args: argparse.Namespace) -> int:
         tasks=args.tasks,
         rng=np.random.default_rng(args.seed),
         priors=tuple(args.prior),
+        allow_partial=args.allow_partial,
     )
     if args.json:
         for row in rows:
@@ -454,12 +539,20 @@ def cmd_bench_table1(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     """Run the end-to-end demonstration."""
     from primopt.demo import run_demo, summary_text
+    from primopt.store import write_text
 
-    summary = run_demo(
-        args.out, workers=args.workers, dataset=args.dataset, progress=not args.quiet
-    )
-    text = summary_text(summary)
-    (Path(args.out) / "summary.txt").write_text(text)
+    check_output("--out", args.out, folder=True)
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    with one_writer(args.out):
+        summary = run_demo(
+            args.out,
+            workers=args.workers,
+            dataset=args.dataset,
+            progress=not args.quiet,
+            allow_partial=args.allow_partial,
+        )
+        text = summary_text(summary)
+        write_text(Path(args.out) / "summary.txt", text)
     if args.json:
         _print_json(json.loads(json.dumps(summary, default=float)))
     else:
@@ -469,17 +562,26 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     """Figures and table of the primitive analysis."""
-    from primopt.report import analyse, draw_fig5, draw_figures, table
-
     if args.robot is None and args.human is None:
         raise InputError("--robot/--human", None, "at least one database")
-    analysis = analyse(args.robot, args.human, k_max=args.k_max)
-    out = Path(args.out)
+    out = check_output("--out", args.out, folder=True)
+    out.mkdir(parents=True, exist_ok=True)
+    with one_writer(out):
+        return _report(args, out)
+
+
+def _report(args: argparse.Namespace, out: Path) -> int:
+    """The body of ``report``, run while holding the output folder's lock."""
+    from primopt.report import analyse, draw_fig5, draw_figures, table
+    from primopt.store import write_text
+
+    partial = args.allow_partial
+    analysis = analyse(args.robot, args.human, k_max=args.k_max, allow_partial=partial)
     figures = draw_figures(analysis, out)
     fig5_errors = {}
     if args.robot is not None:
         try:
-            fig5, fig5_errors = draw_fig5(args.robot, out)
+            fig5, fig5_errors = draw_fig5(args.robot, out, allow_partial=partial)
             figures.append(fig5)
         except DatabaseError as error:
             print(f"primopt: Fig. 5 skipped: {error}", file=sys.stderr)
@@ -492,13 +594,18 @@ def cmd_report(args: argparse.Namespace) -> int:
         from primopt.table1 import PAPER_K, table1
         from primopt.table1 import markdown as table1_markdown
 
-        top = rank(displacements(read_database(args.robot)))
+        top = rank(displacements(read_database(args.robot, allow_partial=partial)))
         ks = tuple(k for k in PAPER_K if k <= top)  # the paper's Ks this database supports
-        rows = table1(args.robot, ks=ks, tasks=args.table1_tasks, rng=np.random.default_rng(0))
-        table1_path = out / "table1.md"
-        table1_path.write_text(table1_markdown(rows))
+        rows = table1(
+            args.robot,
+            ks=ks,
+            tasks=args.table1_tasks,
+            rng=np.random.default_rng(0),
+            allow_partial=partial,
+        )
+        table1_path = write_text(out / "table1.md", table1_markdown(rows))
     markdown = table(analysis)
-    (out / "primitives_table.md").write_text(markdown)
+    write_text(out / "primitives_table.md", markdown)
     if args.json:
         _print_json(
             {
@@ -519,6 +626,14 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------------- parser
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line (``primopt CMD: error: ...``)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        """Print one line naming the command and the bad argument; exit 2."""
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _file_command(
     sub: argparse._SubParsersAction, name: str, help: str, metavar: str, func: object
 ) -> None:
@@ -531,7 +646,7 @@ def _file_command(
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``primopt`` command."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="primopt",
         description="Human-like reaching from energy-optimal movement primitives.",
     )
@@ -542,7 +657,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--q0", type=_floats, required=True, help="start posture Q1,...,Qn (rad)")
     p.add_argument("--target", type=_floats, required=True, help="hand target X,Y,Z (m)")
     p.add_argument("--duration", type=_duration, default=1.0, help="movement duration (s) [1]")
-    p.add_argument("--samples", type=_positive_int, default=100, help="samples J [100]")
+    p.add_argument("--samples", type=_count(MAX_SAMPLES, 2), default=100, help="samples J [100]")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     _add_model_options(p)
     p.set_defaults(func=cmd_synthesize)
@@ -554,7 +669,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--sequence", choices=("pairs", "chain"), default="pairs", help="task sequencing"
     )
     p.add_argument("--duration", type=_duration, default=1.0, help="movement duration (s) [1]")
-    p.add_argument("--samples", type=_positive_int, default=100, help="samples J [100]")
+    p.add_argument("--samples", type=_count(MAX_SAMPLES, 2), default=100, help="samples J [100]")
     p.add_argument("--workers", type=_positive_int, default=2, help="LocalCluster workers [2]")
     p.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT)")
     p.add_argument(
@@ -591,6 +706,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--centered", action="store_true", help="centred PCA (mean as fixed term)")
     p.add_argument("--per-joint", action="store_true", help="PCA of each joint separately")
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument(
+        "--allow-partial",
+        action="store_true",
+        help="also use a database whose plan is not finished (interrupted build or import)",
+    )
     p.set_defaults(func=cmd_extract)
 
     p = sub.add_parser("primitives", help="inspect and evaluate primitives files")
@@ -601,6 +721,11 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("database", metavar="DB.h5")
     q.add_argument("--k", type=_positive_int, nargs="+", help="numbers of primitives [all]")
     q.add_argument("--json", action="store_true", help="machine-readable output")
+    q.add_argument(
+        "--allow-partial",
+        action="store_true",
+        help="also use a database whose plan is not finished (interrupted build or import)",
+    )
     q.set_defaults(func=cmd_primitives_eval)
 
     p = sub.add_parser("reach", help="new movements from primitives (reach queries)")
@@ -658,8 +783,10 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--database", default="out/paper.h5", help="database [out/paper.h5]")
     q.add_argument("--primitives", metavar="P.h5", help="primitives [extracted from it]")
     q.add_argument("--k", type=_positive_int, nargs="+", default=[6, 8, 10, 12, 14, 16, 18, 20])
-    q.add_argument("--tasks", type=_positive_int, default=100, help="queries per setting [100]")
-    q.add_argument("--seed", type=int, default=0, help="random seed [0]")
+    q.add_argument(
+        "--tasks", type=_count(MAX_QUERIES), default=100, help="queries per setting [100]"
+    )
+    q.add_argument("--seed", type=_count(2**63 - 1, 0), default=0, help="random seed [0]")
     q.add_argument(
         "--prior",
         nargs="+",
@@ -668,6 +795,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="weight priors to compare [task none]",
     )
     q.add_argument("--json", action="store_true", help="one JSON line per row")
+    q.add_argument(
+        "--allow-partial",
+        action="store_true",
+        help="also use a database whose plan is not finished (interrupted build or import)",
+    )
     q.set_defaults(func=cmd_bench_table1)
 
     p = sub.add_parser("demo", help="every stage end to end on small bundled inputs")
@@ -676,6 +808,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dataset", help="UE-ADL folder [../shared/datasets/ue-adl if present]")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="machine-readable summary")
+    p.add_argument(
+        "--allow-partial",
+        action="store_true",
+        help="also use a database whose plan is not finished (interrupted build or import)",
+    )
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("report", help="the paper's Figs. 2-5, Table I and a primitives table")
@@ -684,9 +821,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="docs/figures", help="output folder [docs/figures]")
     p.add_argument("--k-max", type=_positive_int, default=30, help="primitives per database [30]")
     p.add_argument(
-        "--table1-tasks", type=int, default=100, help="queries per Table I setting, 0 skips [100]"
+        "--table1-tasks",
+        type=_count(MAX_QUERIES, 0),
+        default=100,
+        help="queries per Table I setting, 0 skips [100]",
     )
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument(
+        "--allow-partial",
+        action="store_true",
+        help="also use a database whose plan is not finished (interrupted build or import)",
+    )
     p.set_defaults(func=cmd_report)
     return parser
 
@@ -719,12 +864,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except PrimoptError as error:
         print(f"primopt: error: {error}", file=sys.stderr)
         return error.exit_code
-    except KeyboardInterrupt:
-        print("primopt: interrupted", file=sys.stderr)
-        return 130
     except BrokenPipeError:  # output piped into a reader that stopped (head, less)
         sys.stderr.close()
         return 1
+    except OSError as error:  # a file the checks could not foresee (disk full, I/O error)
+        where = f"{error.filename}: " if error.filename else ""
+        print(f"primopt: error: {where}{error.strerror or error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("primopt: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ from primopt.batch import build_database, dask_client
 from primopt.database import read_database
 from primopt.primitives import extract, load_primitives, save_primitives
 from primopt.reach import Reacher, ReachSettings
+from primopt.store import write_text
 from primopt.summary import summarize
 from primopt.synthesis import OCPSettings, SynthesisConfig
 from primopt.tasks import REST_POSTURE, grid, make_plan
@@ -47,8 +48,13 @@ def run_demo(
     queries: int = 3,
     progress: bool = True,
     rng: np.random.Generator | None = None,
+    allow_partial: bool = False,
 ) -> dict[str, object]:
-    """Run every stage into ``out``; return the summary (also written to ``summary.json``)."""
+    """Run every stage into ``out``; return the summary (also written to ``summary.json``).
+
+    Outputs of an earlier run in ``out`` are reused; a database whose plan is not finished
+    (an interrupted import) is refused unless ``allow_partial``.
+    """
     from primopt.mocap import import_mocap
     from primopt.report import analyse, draw_fig5, draw_figures, table
     from primopt.viz import view
@@ -79,7 +85,7 @@ def run_demo(
         target = db.target[k] + rng.uniform(-0.03, 0.03, 3)
         results.append(reacher.solve(q0, target).to_dict())
     reach_path = out / "reach.json"
-    reach_path.write_text(json.dumps(results))
+    write_text(reach_path, json.dumps(results))
 
     human_info, human = None, None
     folder = find_dataset(dataset)
@@ -87,7 +93,7 @@ def run_demo(
         human = out / "human.h5"
         if not human.exists():
             import_mocap(folder, human, progress=progress)
-        human_info = summarize(read_database(human))
+        human_info = summarize(read_database(human, allow_partial=allow_partial))
 
     rrd = {}
     for name, path, sel in (
@@ -98,10 +104,10 @@ def run_demo(
         target_rrd = out / f"{name}.rrd"
         target_rrd.unlink(missing_ok=True)
         rrd[name] = str(view(path, movements=sel, save=target_rrd))
-    analysis = analyse(robot, human, k_max=30)
+    analysis = analyse(robot, human, k_max=30, allow_partial=allow_partial)
     figures = [str(p) for p in draw_figures(analysis, out / "figures")]
     figures.append(str(draw_fig5(robot, out / "figures")[0]))
-    (out / "figures" / "primitives_table.md").write_text(table(analysis))
+    write_text(out / "figures" / "primitives_table.md", table(analysis))
 
     summary = {
         "out": str(out),
@@ -119,7 +125,7 @@ def run_demo(
         "rerun_files": rrd,
         "figures": figures,
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=_plain))
+    write_text(out / "summary.json", json.dumps(summary, indent=1, default=_plain))
     return summary
 
 

@@ -14,7 +14,7 @@ import hashlib
 import math
 import shutil
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +32,7 @@ from primopt.human import (
     write_human_urdf,
 )
 from primopt.movement import Movement, Task
+from primopt.store import commit_file, fsync, one_writer
 
 #: Samples per normalised movement (the paper: 1 s sampled every 0.01 s).
 SAMPLES = 100
@@ -142,10 +143,22 @@ class AngleTrial:
         return self.values[:, self.columns.index(name)]
 
 
+#: Largest magnitude of a number in a recording (mm or degrees); beyond it a cell is corrupt.
+MAX_CELL = 1e7
+
+
 def _cells(row: list[str], count: int) -> list[float]:
-    """``count`` numbers of a CSV row, nan for empty or absent cells."""
+    """``count`` numbers of a CSV row, nan for empty or absent cells.
+
+    Raises ValueError for a cell that is not a number, or is nan, inf or beyond
+    :data:`MAX_CELL` written out (only an empty cell is a gap).
+    """
     cells = [c.strip() for c in row[:count]] + [""] * max(0, count - len(row))
-    return [float(c) if c else math.nan for c in cells]
+    values = [float(c) if c else math.nan for c in cells]
+    for c, v in zip(cells, values, strict=True):
+        if c and not (math.isfinite(v) and abs(v) <= MAX_CELL):
+            raise ValueError(f"cell {c!r} is not a finite number within +-{MAX_CELL:g}")
+    return values
 
 
 def read_marker_csv(path: str | Path) -> MarkerTrial:
@@ -573,6 +586,10 @@ def import_mocap(
     DatabaseError
         If the folder is not a UE-ADL folder, a participant folder is missing, the output
         or its models folder exists, or no trial is usable. Nothing is left behind.
+        The import is atomic: trials are written into the hidden staging folder
+        ``.<name>.importing`` beside ``out_path``; the models folder and then the database
+        appear only when every trial is written. A killed import leaves only the staging
+        folder, which the next import to the same name removes.
     InputError
         For unknown subjects, tasks or arm, or an empty selection.
     """
@@ -585,9 +602,44 @@ def import_mocap(
     if not out_path.parent.is_dir():
         raise DatabaseError(f"{out_path.parent}: output folder does not exist")
     models_dir = out_path.with_name(f"{out_path.stem}_models")
-    for taken in (out_path, models_dir):
-        if taken.exists():
-            raise DatabaseError(f"{taken}: already exists; pick another output name")
+    with one_writer(out_path):
+        _clear_staging(out_path, models_dir)
+        for taken in (out_path, models_dir):
+            if taken.exists():
+                raise DatabaseError(f"{taken}: already exists; pick another output name")
+        return _import(dataset_dir, out_path, models_dir, table, chosen, letters, arm, progress)
+
+
+def _staging(out_path: Path) -> Path:
+    """The hidden folder an import writes into before its outputs appear (atomic import)."""
+    return out_path.with_name(f".{out_path.name}.importing")
+
+
+def _clear_staging(out_path: Path, models_dir: Path) -> None:
+    """Remove what a killed import left behind.
+
+    Its staging folder, and a models folder it had already moved into place when it was
+    killed before the database appeared (its staging folder then holds ``COMMITTING``).
+    """
+    staging = _staging(out_path)
+    if not staging.exists():
+        return
+    if (staging / "COMMITTING").exists() and not out_path.exists() and models_dir.is_dir():
+        shutil.rmtree(models_dir)
+    shutil.rmtree(staging)
+
+
+def _import(
+    dataset_dir: Path,
+    out_path: Path,
+    models_dir: Path,
+    table: dict[str, Subject],
+    chosen: list[str],
+    letters: list[str],
+    arm: str,
+    progress: bool,
+) -> ImportReport:
+    """Read, map and write the trials under the staging folder, then move them into place."""
     names = [
         (p, f"{p}{letter}{side[0].upper()}{i}", task, side)
         for p in chosen
@@ -599,13 +651,19 @@ def import_mocap(
     trials, rejected = _read_trials(dataset_dir, names, progress)
     if not trials:
         raise DatabaseError(f"{dataset_dir}: no usable trial in the selection ({rejected})")
+    staging = _staging(out_path)
+    staging.mkdir()
     try:
-        models_dir.mkdir()
-        report = _write(trials, rejected, table, out_path, models_dir)
-    except BaseException:
-        _remove(out_path, models_dir)
-        raise
-    return report
+        (staging / models_dir.name).mkdir()
+        report = _write(trials, rejected, table, staging / out_path.name, staging / models_dir.name)
+        # the commit: the models folder, then the database (the database appears last)
+        (staging / "COMMITTING").touch()
+        fsync(staging)
+        (staging / models_dir.name).rename(models_dir)
+        commit_file(staging / out_path.name, out_path, replace=False)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return replace(report, out_path=out_path, models_dir=models_dir)
 
 
 def _read_trials(
@@ -635,7 +693,7 @@ def _read_trials(
                     side=side,
                 )
             )
-        except (TrialRejected, DatabaseError) as error:
+        except (TrialRejected, DatabaseError, InputError) as error:
             rejected[name] = str(error)
     return trials, rejected
 
@@ -706,12 +764,3 @@ def _write(
             writer.write(i, _movement(trial, i, model, SAMPLES), labels=labels)
     fk_cm = {k: float(100 * np.sqrt(np.mean(np.concatenate(v) ** 2))) for k, v in errors.items()}
     return ImportReport(out_path, models_dir, tuple(t.name for t in trials), rejected, fk_cm)
-
-
-def _remove(out_path: Path, models_dir: Path) -> None:
-    """Delete a partial import: the database, its journal and tmp file, the models folder."""
-    for leftover in (out_path, out_path.with_name(out_path.name + ".tmp")):
-        leftover.unlink(missing_ok=True)
-    for folder in (out_path.with_name(out_path.name + ".journal"), models_dir):
-        if folder.is_dir():
-            shutil.rmtree(folder)

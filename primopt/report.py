@@ -14,6 +14,7 @@ import numpy as np
 from primopt.database import Database, read_database
 from primopt.errors import DatabaseError
 from primopt.primitives import Primitives, displacements, fit, rank
+from primopt.store import atomic
 
 #: Numbers of primitives quoted in the table (the paper's VAF at 8 and 20, RMSE at 16).
 QUOTED_K = (8, 16, 20)
@@ -53,13 +54,22 @@ def _by_participant(db: Database) -> dict[str, np.ndarray]:
     return {str(p): d[who == p] for p in sorted(set(who.tolist()))}
 
 
-def analyse(robot: str | Path | None, human: str | Path | None, k_max: int = 30) -> Analysis:
-    """Fit primitives to the robot database and to each participant of the human database."""
+def analyse(
+    robot: str | Path | None,
+    human: str | Path | None,
+    k_max: int = 30,
+    *,
+    allow_partial: bool = True,
+) -> Analysis:
+    """Fit primitives to the robot database and to each participant of the human database.
+
+    With ``allow_partial=False`` a database whose plan is not finished is refused.
+    """
     groups: dict[str, np.ndarray] = {}
     if robot is not None:
-        groups["robot"] = displacements(read_database(robot))
+        groups["robot"] = displacements(read_database(robot, allow_partial=allow_partial))
     if human is not None:
-        groups.update(_by_participant(read_database(human)))
+        groups.update(_by_participant(read_database(human, allow_partial=allow_partial)))
     if not groups:
         raise DatabaseError("no database given: pass a robot and/or a human database")
     prims = {name: fit(d, k_max=_rank_limited(d, k_max)) for name, d in groups.items()}
@@ -170,7 +180,11 @@ FIG5_K = (6, 8, 10, 12, 20)
 
 
 def draw_fig5(
-    robot: str | Path, out: str | Path, shift: tuple[float, float, float] = (0.03, -0.03, 0.03)
+    robot: str | Path,
+    out: str | Path,
+    shift: tuple[float, float, float] = (0.03, -0.03, 0.03),
+    *,
+    allow_partial: bool = True,
 ) -> tuple[Path, dict[int, float]]:
     """The paper's Fig. 5: one new task generated with K = 6, 8, 10, 12, 20 primitives.
 
@@ -186,14 +200,15 @@ def draw_fig5(
     from primopt.primitives import extract
     from primopt.reach import Reacher, ReachSettings
 
-    db = read_database(robot)
+    db = read_database(robot, allow_partial=allow_partial)
     if "model" not in db.params:
         raise DatabaseError(f"{robot}: no arm model recorded; Fig. 5 needs a synthesized database")
     ok = np.flatnonzero(db.converged)
     amplitude = np.linalg.norm(db.hand[ok, :, -1] - db.hand[ok, :, 0], axis=1)
     k0 = int(ok[np.argmax(amplitude)])
     q0, target = db.q0[k0], db.target[k0] + np.asarray(shift)
-    p = extract([robot], k_max=_rank_limited(displacements(db), max(FIG5_K)))
+    k_max = _rank_limited(displacements(db), max(FIG5_K))
+    p = extract([robot], k_max=k_max, allow_partial=allow_partial)
     arm = ArmModel.from_spec(db.params["model"], tip_frame=db.params["tip_frame"])
     ks = [k for k in FIG5_K if k <= p.k_max]
     fig, axes = plt.subplots(len(ks), 4, figsize=(14, 2.6 * len(ks)), squeeze=False)
@@ -228,7 +243,11 @@ def draw_fig5(
 
 
 def _save(fig: object, path: Path, plt: object) -> Path:
+    """Save ``fig`` as PNG ``path`` atomically (a reader never sees half a figure)."""
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        with atomic(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
+    finally:
+        plt.close(fig)
     return path

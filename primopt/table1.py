@@ -16,13 +16,15 @@ import numpy as np
 
 from primopt.arm import ArmModel
 from primopt.database import Database, read_database
-from primopt.errors import InputError
+from primopt.errors import DatabaseError, InputError
 from primopt.primitives import Primitives, displacements, extract, load_primitives, rank
 from primopt.reach import OBJECTIVES, PRIORS, Reacher, ReachSettings
 from primopt.tasks import grid
 
 #: The paper's numbers of primitives.
 PAPER_K = (6, 8, 10, 12, 14, 16, 18, 20)
+#: Most queries per setting (they are built up front: a bound on memory).
+MAX_QUERIES = 100_000
 
 
 def paper_queries(
@@ -70,14 +72,27 @@ def table1(
     objectives: tuple[str, ...] = OBJECTIVES,
     exact: tuple[bool, ...] = (True, False),
     priors: tuple[str, ...] = PRIORS,
+    allow_partial: bool = True,
 ) -> list[Row]:
-    """Answer the protocol's queries for every K, objective and terminal setting."""
-    db = read_database(database)
+    """Answer the protocol's queries for every K, objective and terminal setting.
+
+    Needs a synthesized database (its arm model); ``allow_partial=False`` refuses one whose
+    plan is not finished.
+    """
+    if not (isinstance(tasks, int) and 1 <= tasks <= MAX_QUERIES):
+        raise InputError("tasks", tasks, f"a number of queries in [1, {MAX_QUERIES}]")
+    db = read_database(database, allow_partial=allow_partial)
+    if "model" not in db.params or "tip_frame" not in db.params:
+        raise DatabaseError(
+            f"{database}: a {db.attrs.get('source')} database without an arm model; "
+            "Table I needs a synthesized database (build-db)"
+        )
     arm = ArmModel.from_spec(db.params["model"], tip_frame=db.params["tip_frame"])
     if primitives:
         p: Primitives = load_primitives(primitives)
     else:
-        p = extract([database], k_max=min(max(ks), rank(displacements(db))))
+        k_max = min(max(ks), rank(displacements(db)))
+        p = extract([database], k_max=k_max, allow_partial=allow_partial)
     if not ks or max(ks) > p.k_max:
         raise InputError("k", list(ks), f"numbers of primitives in [1, {p.k_max}]")
     queries = paper_queries(db, arm, tasks, rng)

@@ -12,6 +12,7 @@ import urllib.request
 from pathlib import Path
 
 import casadi as ca
+import h5py
 import numpy as np
 import psutil
 import pytest
@@ -130,7 +131,8 @@ def test_links_are_never_followed(cache, tmp_path):
 
 # ------------------------------------------------------------------- reach, through the CLI
 @pytest.fixture(scope="module")
-def primitives(tmp_path_factory):
+def small(tmp_path_factory):
+    """A real small database (built by build-db) and primitives extracted from it."""
     folder = tmp_path_factory.mktemp("hostile")
     db = folder / "db.h5"
     build_small(db, samples=20)
@@ -141,6 +143,12 @@ def primitives(tmp_path_factory):
         text=True,
     )
     assert run.returncode == 0, run.stderr
+    return db, prims
+
+
+@pytest.fixture(scope="module")
+def primitives(small):
+    db, prims = small
     return prims, read_database(db)
 
 
@@ -248,3 +256,308 @@ def test_the_compiled_reach_kinematics_match_pinocchio(cache):
             arm.model, arm.data, qj, arm.tip_id, pin.LOCAL_WORLD_ALIGNED
         )[:3]
         np.testing.assert_allclose(out[j, 3:].reshape(arm.n, 3).T, jac, atol=1e-12)
+
+
+# ------------------------------------------------------------------- lost work, bad files
+def cli(*args: object, timeout: float = 600) -> subprocess.CompletedProcess:
+    """Run ``primopt ARGS`` in a subprocess."""
+    return subprocess.run(
+        [sys.executable, "-m", "primopt.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def refused(run: subprocess.CompletedProcess, *words: str, code: int = 2) -> str:
+    """Assert ``run`` failed with ``code`` and one short stderr line holding ``words``."""
+    assert run.returncode == code, (run.returncode, run.stdout[-2000:], run.stderr[-2000:])
+    assert "Traceback" not in run.stderr
+    assert run.stderr.count("\n") == 1 and len(run.stderr) < 600, run.stderr
+    for word in words:
+        assert word in run.stderr, (word, run.stderr)
+    return run.stderr
+
+
+def leftovers(folder: Path) -> list[str]:
+    """Names of temporary, lock or staging files in ``folder``."""
+    return sorted(
+        p.name
+        for p in folder.iterdir()
+        if p.name.endswith((".tmp", ".lock")) or p.name.endswith(".importing")
+    )
+
+
+def copy(src: Path, dst: Path) -> Path:
+    dst.write_bytes(src.read_bytes())
+    return dst
+
+
+def task(db, k: int) -> dict[str, object]:
+    return {"q0": db.q0[k].tolist(), "target": db.target[k].tolist(), "duration": 1.0}
+
+
+def test_a_bad_task_in_a_batch_is_one_error_line_and_the_batch_goes_on(primitives, tmp_path):
+    prims, db = primitives
+    tasks = [task(db, 1), task(db, 2), {**task(db, 3), "q0": [0.1, 0.2, 0.3]}]
+    tasks += [{**task(db, 4), "duration": d} for d in ("abc", [1], -5)]
+    tasks += [{**task(db, 5), "q0": [0.0] * 10**6}, task(db, 6), "not a task"]
+    path = tmp_path / "tasks.json"
+    path.write_text(json.dumps(tasks))
+    rrd = tmp_path / "out.rrd"
+    run = cli("reach", "--primitives", prims, "--tasks", path, "--k", 10, "--rerun", rrd)
+    refused(run, str(path), "6 of 9 tasks failed", code=1)
+    lines = [json.loads(line) for line in run.stdout.splitlines()]
+    assert len(lines) == 9
+    good = {0, 1, 7}
+    for i, line in enumerate(lines):
+        if i in good:
+            assert line["status"] == "ok" and {"q", "hand", "duration", "k"} <= set(line)
+        else:
+            assert set(line) == {"index", "status", "error"} and len(line["error"]) < 600
+            assert line["index"] == i and line["status"] == "error"
+    assert "q0" in lines[2]["error"] and "duration" in lines[3]["error"]
+    assert all("[0.05, 60]" in lines[i]["error"] for i in (3, 4, 5))
+    assert "characters" in lines[6]["error"]  # the 10^6 numbers are cut, not printed
+    assert rrd.is_file() and leftovers(tmp_path) == []
+
+
+def test_an_output_that_cannot_be_written_is_refused_before_any_work(primitives, tmp_path):
+    prims, db = primitives
+    plain = tmp_path / "plain"
+    plain.write_text("a file, not a folder")
+    q0, target = ",".join(map(str, db.q0[1])), ",".join(map(str, db.target[1]))
+    reach = ["reach", "--primitives", prims, "--q0", q0, "--target", target, "--k", 10]
+    for out in (tmp_path / "missing" / "out.rrd", plain / "out.rrd"):
+        refused(cli(*reach, "--rerun", out), "--rerun", str(out))
+    refused(cli("extract", prims, tmp_path / "missing" / "p.h5"), "OUT.h5", "missing")
+    refused(cli("extract", prims, tmp_path), "OUT.h5", "folder")
+    refused(cli("import-mocap", tmp_path, plain / "h.h5"), "OUT.h5", "not a folder")
+    refused(cli("report", "--robot", prims, "--out", plain), "--out", "a file")
+    refused(cli("report", "--robot", prims, "--out", plain / "x"), "--out", "not a folder")
+    refused(cli("demo", "--out", plain / "demo"), "--out", "not a folder")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plain"]
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_a_read_only_output_folder_is_refused(primitives, tmp_path):
+    prims, _ = primitives
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o555)
+    refused(cli("extract", prims, locked / "p.h5"), "read-only")
+    refused(cli("report", "--robot", prims, "--out", locked), "read-only")
+    assert list(locked.iterdir()) == []
+
+
+def partial_copy(db: Path, out: Path, keep: int) -> Path:
+    """A copy of database ``db`` holding its first ``keep`` movements only (a killed build)."""
+    copy(db, out)
+    with h5py.File(out, "r+") as f:
+        f["movements"].visititems(
+            lambda _, item: item.resize(keep, axis=0) if isinstance(item, h5py.Dataset) else None
+        )
+    return out
+
+
+def test_a_partial_database_is_refused_unless_allowed(small, tmp_path):
+    db, prims = small
+    part = partial_copy(db, tmp_path / "part.h5", 5)
+    planned = len(read_database(db).plan)
+    out = tmp_path / "p.h5"
+    refused(cli("extract", part, out), str(part), f"5 of {planned}", "--allow-partial")
+    refused(cli("primitives", "eval", prims, part), "partial database")
+    refused(cli("report", "--robot", part, "--out", tmp_path / "fig"), "partial database")
+    refused(cli("bench", "table1", "--database", part, "--tasks", 1), "partial database")
+    assert not out.exists() and list((tmp_path / "fig").iterdir()) == []
+    info = cli("db", "info", part, "--json")  # describing it is fine, and says so
+    assert info.returncode == 0 and json.loads(info.stdout)["complete"] is False
+    assert json.loads(cli("db", "info", db, "--json").stdout)["complete"] is True
+    run = cli("extract", part, out, "--k-max", 3, "--allow-partial", "--json")
+    assert run.returncode == 0, run.stderr
+    assert json.loads(run.stdout)["sources"][0]["movements"] == 5
+
+
+def test_concurrent_extracts_to_one_output_one_wins_and_the_file_is_its_own(small, tmp_path):
+    db, _ = small
+    out = tmp_path / "p.h5"
+    command = [sys.executable, "-m", "primopt.cli", "extract", str(db), str(out), "--json"]
+    runs = [
+        subprocess.Popen(
+            [*command, "--k-max", str(k)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        for k in (3, 4, 5)
+    ]
+    results = [(p, *p.communicate(timeout=300)) for p in runs]
+    won = [json.loads(stdout) for p, stdout, _ in results if p.returncode == 0]
+    assert len(won) == 1, [(p.returncode, err) for p, _, err in results]
+    for p, _, stderr in results:
+        if p.returncode != 0:
+            assert p.returncode == 2 and stderr.count("\n") == 1 and "Traceback" not in stderr
+            assert str(out) in stderr
+    from primopt.primitives import load_primitives
+
+    assert load_primitives(out).k_max == won[0]["k_max"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["p.h5"]
+
+
+def test_nan_in_input_files_is_refused_at_read_time(small, tmp_path):
+    db, prims = small
+    good = read_database(db)
+    k = int(np.flatnonzero(good.converged)[0])
+    bad_db = copy(db, tmp_path / "nan_db.h5")
+    with h5py.File(bad_db, "r+") as f:
+        f["movements/q"][k, 2, 5] = np.nan
+    bad_p = copy(prims, tmp_path / "nan_p.h5")
+    with h5py.File(bad_p, "r+") as f:
+        f["phi"][0, 0, 3] = np.inf
+    refused(cli("extract", bad_db, tmp_path / "out.h5"), str(bad_db), "movements/q", "nan")
+    refused(cli("primitives", "eval", prims, bad_db), str(bad_db), "nan")
+    refused(cli("primitives", "info", bad_p), str(bad_p), "phi", "nan or inf")
+    q0, target = ",".join(map(str, good.q0[1])), ",".join(map(str, good.target[1]))
+    reach = cli("reach", "--primitives", bad_p, "--q0", q0, "--target", target, "--k", 5)
+    refused(reach, str(bad_p), "phi")
+    assert not (tmp_path / "out.h5").exists()
+
+
+def test_corrupt_database_attributes_and_indices_are_one_line(small, tmp_path):
+    db, _ = small
+    samples = copy(db, tmp_path / "samples.h5")
+    with h5py.File(samples, "r+") as f:
+        f.attrs["samples"] = 7
+    refused(cli("db", "info", samples), str(samples), "samples", "expected")
+    index = copy(db, tmp_path / "index.h5")
+    with h5py.File(index, "r+") as f:
+        f["movements/index"][0] = 10**9
+    planned = len(read_database(db).plan)
+    refused(cli("db", "info", index), str(index), "1000000000", f"[0, {planned})")
+    folder = tmp_path / "folder.h5"
+    folder.mkdir()
+    refused(cli("db", "info", folder), str(folder), "is a folder")
+    refused(cli("primitives", "info", folder), str(folder))
+    empty = tmp_path / "empty.h5"
+    empty.write_bytes(b"")
+    refused(cli("db", "tasks", empty), str(empty), "not an HDF5 file")
+
+
+def test_a_journal_that_is_a_plain_file_is_one_line(small, tmp_path):
+    db, _ = small
+    target = copy(db, tmp_path / "db.h5")
+    (tmp_path / "db.h5.journal").write_text("not a folder")
+    run = cli("build-db", target, "--grid", "small", "--samples", 20, "--resume", "--quiet")
+    refused(run, "db.h5.journal", "not a folder")
+    assert target.read_bytes() == db.read_bytes()
+
+
+def test_bench_and_count_bounds_are_checked_before_work(small, tmp_path):
+    db, _ = small
+    refused(cli("bench", "table1", "--tasks", "99999999999999999999"), "--tasks", "100000")
+    refused(cli("bench", "table1", "--seed", -1), "--seed")
+    refused(
+        cli("synthesize", "--q0", "0,0,0,0,0,0", "--target", "0,0,0", "--samples", 10**9),
+        "--samples",
+    )
+    refused(cli("build-db", tmp_path / "x.h5", "--samples", 10**9), "--samples")
+    refused(cli("report", "--robot", db, "--table1-tasks", -1), "--table1-tasks")
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_bench_table1_on_a_recorded_database_is_one_line(tmp_path):
+    from toydb import write_db
+
+    recorded = tmp_path / "toy.h5"
+    write_db(recorded, 6, 2)  # a database without an arm model in its parameters
+    refused(cli("bench", "table1", "--database", recorded, "--tasks", 1), "synthesized")
+
+
+def test_model_errors_name_the_real_fault(primitives, tmp_path):
+    prims, db = primitives
+    q0, target = ",".join(map(str, db.q0[1])), ",".join(map(str, db.target[1]))
+    reach = ["reach", "--primitives", prims, "--q0", q0, "--target", target]
+    refused(cli(*reach, "--model", tmp_path / "missing.urdf"), "missing.urdf", "not found")
+    from conftest import HRP2_URDF
+
+    text = HRP2_URDF.read_text()
+    inverted = tmp_path / "inverted.urdf"
+    first = text.index('lower="')
+    lower = text[first + 7 : text.index('"', first + 7)]
+    up = text.index('upper="', first)
+    upper = text[up + 7 : text.index('"', up + 7)]
+    inverted.write_text(
+        text[:first]
+        + f'lower="{upper}"'
+        + text[first + 8 + len(lower) : up]
+        + f'upper="{lower}"'
+        + text[up + 8 + len(upper) :]
+    )
+    refused(cli(*reach, "--model", inverted, "--tip-frame", "palm"), "lower limit", "upper")
+
+
+@pytest.fixture
+def dataset():
+    from conftest import UE_ADL
+
+    if not (UE_ADL / "subjects.csv").is_file():
+        pytest.skip(f"UE-ADL dataset not found at {UE_ADL}")
+    return UE_ADL
+
+
+def test_a_killed_import_leaves_no_database_and_a_rerun_completes(dataset, tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "human.h5"
+    command = [sys.executable, "-m", "primopt.cli", "import-mocap", str(dataset), str(out)]
+    command += ["--subjects", "ADL001,ADL002", "--quiet", "--json"]
+    run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    staging = tmp_path / ".human.h5.importing"
+    deadline = time.monotonic() + 300
+    while not (staging / "human_models").is_dir() and run.poll() is None:
+        assert time.monotonic() < deadline
+        time.sleep(0.005)
+    assert run.poll() is None, "the import ended before it could be killed"
+    run.send_signal(signal.SIGKILL)
+    run.communicate()
+    assert not out.exists() and not (tmp_path / "human_models").exists()
+    refused(cli("extract", out, tmp_path / "p.h5"), str(out), "no such database")
+    again = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr
+    summary = json.loads(again.stdout)
+    db = read_database(out, allow_partial=False)
+    assert db.movements == len(db.plan) == summary["imported"] > 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["human.h5", "human_models"]
+
+
+def test_one_corrupt_trial_is_rejected_not_the_import(dataset, tmp_path):
+    data = tmp_path / "ue-adl"
+    (data / "ADL001").mkdir(parents=True)
+    copy(dataset / "subjects.csv", data / "subjects.csv")
+    for i in range(1, 6):
+        for suffix in ("", "angles"):
+            name = f"ADL001FR{i}{suffix}.csv"
+            copy(dataset / "ADL001" / name, data / "ADL001" / name)
+    markers = data / "ADL001" / "ADL001FR3.csv"
+    lines = markers.read_text().splitlines(keepends=True)
+    cells = lines[10].split(",")
+    cells[3] = "1e308"
+    lines[10] = ",".join(cells)
+    markers.write_text("".join(lines))
+    out = tmp_path / "h.h5"
+    args = ("--subjects", "ADL001", "--tasks", "forward", "--arm", "right", "--json")
+    run = cli("import-mocap", data, out, *args)
+    assert run.returncode == 0, run.stderr
+    summary = json.loads(run.stdout)
+    assert "1e308" in summary["rejected_trials"]["ADL001FR3"]
+    good = json.loads(cli("import-mocap", dataset, tmp_path / "all.h5", *args).stdout)
+    assert summary["imported"] == good["imported"] - 1 > 0
+
+
+def test_readers_of_a_partial_import_refuse_it(dataset, small, tmp_path):
+    """A database left by an import killed in an older version: extract and demo refuse it."""
+    out = tmp_path / "human.h5"
+    run = cli("import-mocap", dataset, out, "--subjects", "ADL001", "--tasks", "forward")
+    assert run.returncode == 0, run.stderr
+    m = read_database(out).movements
+    partial_copy(out, tmp_path / "part.h5", 2)
+    refused(cli("extract", tmp_path / "part.h5", tmp_path / "p.h5"), f"2 of {m}")
+    refused(cli("report", "--human", tmp_path / "part.h5", "--out", tmp_path / "f"), f"2 of {m}")
+    assert not (tmp_path / "p.h5").exists()
