@@ -174,6 +174,8 @@ class ArmSpec:
             if not model.endswith(".urdf"):
                 raise InputError("model", model, f"one of {sorted(BUNDLED)} or a .urdf path")
             path = Path(model)
+            if not path.is_file():
+                raise ModelError(f"URDF file not found: {path}")
             if tip_frame is None:
                 raise InputError("tip_frame", None, "the name of the hand frame of the URDF")
             default_rest, name, tip = None, None, tip_frame
