@@ -477,7 +477,7 @@ def test_failure_while_logging_leaves_no_file(
         rec.log("/movement/0/target", rr.Points3D([[0.0, 0.0, 0.0]]), static=True)
         raise RuntimeError("disk on fire")
 
-    monkeypatch.setattr(viz, "log_database", broken)
+    monkeypatch.setattr(viz.record, "log_database", broken)
     with pytest.raises(RuntimeError, match="disk on fire"):
         viz.view(real_db, save=out)
     assert out.read_bytes() == b"previous"  # the old file is untouched

@@ -1,38 +1,30 @@
-"""Rerun inspection of primopt files: databases, primitives and reach results.
-
-:func:`view` detects the kind of a file (primopt database, primitives HDF5 file, reach-result
-JSON), logs it into a ``rerun.RecordingStream("primopt")`` and saves it as an ``.rrd`` file
-(atomically: ``OUT.rrd.tmp`` then a rename, removed on any error) or spawns the Rerun
-viewer. :func:`log_database`, :func:`log_primitives` and :func:`log_reach` log into a
-recording the caller owns. The entity tree, the timelines and their units are documented in
-``docs/rerun.md``.
+"""Logging primopt files into a Rerun recording: databases, primitives and reach results.
 
 Every movement is logged under ``/movement/{index}`` (the plan index of a database
-movement, the position of a reach result in its file): the arm as a kinematic skeleton
-(pinocchio forward kinematics of every sample), the hand path, the minimum-jerk reference,
-the target, one scalar series per joint and the hand speed, on the timelines ``time``
-(a duration, s) and ``sample`` (a sequence, the sample number j). When Rerun's URDF support
-loads the model, the URDF frame tree (``/movement/{index}/urdf``) is animated as well.
+movement, the position of a reach result in its file): the arm (:mod:`primopt.viz.robot`),
+the hand path, the minimum-jerk reference, the target, one scalar series per joint and the
+hand speed, on the timelines ``time`` (a duration, s) and ``sample`` (a sequence, the sample
+number j). The entity tree is documented in ``docs/rerun.md``.
 
-``rerun`` is imported inside the functions: ``import primopt`` does not need it.
+Uses h5py/numpy, the primopt readers, and rerun imported inside the functions.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import re
-import sys
-import uuid
 import warnings
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import h5py
 import numpy as np
 
 from primopt.errors import DatabaseError, InputError, ModelError, PrimoptError
+from primopt.viz.entities import part as _part
+from primopt.viz.entities import time_columns
+from primopt.viz.robot import log_urdf_frames, skeleton
+from primopt.viz.selection import check_indices
 
 if TYPE_CHECKING:
     import rerun as rr
@@ -40,106 +32,10 @@ if TYPE_CHECKING:
     from primopt.arm import ArmModel
     from primopt.database import Database
 
-#: Application id of every primopt recording.
-APPLICATION_ID = "primopt"
-#: Kinds of files :func:`view` shows.
-KINDS = ("database", "primitives", "reach")
-#: Length of the axes drawn at each URDF link frame, m.
-AXIS_LENGTH_M = 0.05
-
 _HAND = (31, 119, 180)
 _REFERENCE = (160, 160, 160)
 _TARGET = (214, 39, 40)
 _ARM = (255, 160, 40)
-_TOKEN = re.compile(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?")
-
-
-class ViewerError(PrimoptError):
-    """The Rerun viewer cannot be started here (no display, or the spawn failed)."""
-
-    exit_code = 2
-
-
-# ------------------------------------------------------------------------------- selection
-def parse_selection(text: str, n: int) -> list[int]:
-    """Parse a selection such as ``"0-9,15"`` of items in [0, n) into sorted unique indices.
-
-    Parameters
-    ----------
-    text
-        Comma-separated indices ``i`` and inclusive ranges ``a-b`` (``a <= b``).
-    n
-        Number of items: every index must be in [0, n).
-
-    Raises
-    ------
-    InputError
-        If ``text`` is empty, malformed, has a reversed range or an index outside [0, n).
-    """
-    expected = f"indices or ranges such as '0-9,15' in [0, {n})"
-    if not isinstance(text, str) or not text.strip():
-        raise InputError("selection", text, f"a non-empty selection: {expected}")
-    chosen: set[int] = set()
-    for token in text.split(","):
-        match = _TOKEN.fullmatch(token)
-        if match is None:
-            raise InputError("selection", text, f"{expected} (bad item {token!r})")
-        low = int(match.group(1))
-        high = int(match.group(2)) if match.group(2) is not None else low
-        if high < low:
-            raise InputError("selection", text, f"{expected} (range {token.strip()!r} reversed)")
-        if high >= n:
-            raise InputError("selection", text, f"{expected} ({high} is out of range)")
-        chosen.update(range(low, high + 1))
-    return sorted(chosen)
-
-
-def _check_indices(name: str, values: Iterable[int], valid: Sequence[int]) -> list[int]:
-    """Return ``values`` as sorted unique ints, all in ``valid``, or raise InputError."""
-    values = list(values)
-    if not values:
-        raise InputError(name, values, "a non-empty selection")
-    allowed = {int(v) for v in valid}
-    if not all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in values):
-        raise InputError(name, values, "integer indices")
-    missing = sorted({int(v) for v in values} - allowed)
-    if missing:
-        raise InputError(name, missing, f"indices among the stored ones ({_ranges(valid)})")
-    return sorted({int(v) for v in values})
-
-
-def _ranges(values: Sequence[int]) -> str:
-    """Compact text of integers: ``0-3,7`` (``none`` if empty)."""
-    items = sorted({int(v) for v in values})
-    if not items:
-        return "none"
-    parts, start, prev = [], items[0], items[0]
-    for v in items[1:] + [None]:
-        if v is not None and v == prev + 1:
-            prev = v
-            continue
-        parts.append(str(start) if start == prev else f"{start}-{prev}")
-        if v is not None:
-            start = prev = v
-    return ",".join(parts)
-
-
-# ------------------------------------------------------------------------------- helpers
-def _part(name: str) -> str:
-    """``name`` as one entity-path part (escaped if needed)."""
-    import rerun as rr
-
-    return rr.escape_entity_path_part(str(name))
-
-
-def _times(t: np.ndarray) -> list[Any]:
-    """The index columns of J samples: ``time`` (duration, s) and ``sample`` (sequence)."""
-    import rerun as rr
-
-    return [
-        rr.TimeColumn("time", duration=np.asarray(t, dtype=float)),
-        rr.TimeColumn("sample", sequence=np.arange(len(t))),
-    ]
 
 
 def _speed(hand: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -147,26 +43,6 @@ def _speed(hand: np.ndarray, t: np.ndarray) -> np.ndarray:
     if len(t) < 2:
         return np.zeros(len(t))
     return np.linalg.norm(np.gradient(hand, t, axis=0), axis=1)
-
-
-def skeleton(arm: ArmModel, q: np.ndarray) -> np.ndarray:
-    """Points of the kinematic skeleton of postures ``q`` (J, n), shape (J, njoints + 1, 3), m.
-
-    Per sample: the base origin, the origin of every joint (pinocchio ``forwardKinematics``)
-    and the hand frame, in the base frame.
-    """
-    import pinocchio as pin
-
-    model = arm.model
-    data = model.createData()
-    q = np.asarray(q, dtype=float)
-    points = np.empty((len(q), model.njoints + 1, 3))
-    for j, qj in enumerate(q):
-        pin.forwardKinematics(model, data, qj)
-        for i in range(model.njoints):
-            points[j, i] = data.oMi[i].translation
-        points[j, -1] = pin.updateFramePlacement(model, data, arm.tip_id).translation
-    return points
 
 
 def _warn(note: str) -> None:
@@ -204,7 +80,7 @@ def _log_movement(
     import rerun as rr
 
     base = f"/movement/{index}"
-    times = _times(t)
+    times = time_columns(t)
     samples = len(t)
     notes = list(notes)
     if arm is not None and arm.n != q.shape[1]:
@@ -226,7 +102,7 @@ def _log_movement(
         )
         rec.log(f"{base}/arm/segments", rr.LineStrips3D.from_fields(colors=[_ARM]), static=True)
         if urdf:
-            note = _log_urdf(rec, base, index, arm, q, times)
+            note = log_urdf_frames(rec, base, index, arm, q, times)
             if note:
                 notes.append(note)
     elif notes:
@@ -257,55 +133,6 @@ def _log_movement(
         _warn(f"movement {index}: {note}")
     text = _info_text(f"movement {index}", info, notes)
     rec.log(f"{base}/info", rr.TextDocument(text, media_type="text/markdown"), static=True)
-
-
-def _log_urdf(
-    rec: rr.RecordingStream,
-    base: str,
-    index: int,
-    arm: ArmModel,
-    q: np.ndarray,
-    times: list[Any],
-) -> str | None:
-    """Animate the URDF frame tree of ``arm`` with Rerun's URDF support; a note on failure.
-
-    Frames are named ``movement{index}/<link>``; the joint transforms (parent link -> child
-    link) are logged on ``{base}/urdf/joints/<joint>`` (static for fixed joints and joints
-    the model locks), the link axes on ``{base}/urdf/links/<link>``, and the root link is
-    attached to the movement's entity frame ``tf#{base}``.
-    """
-    import rerun as rr
-
-    try:
-        tree = rr.urdf.UrdfTree.from_file_path(arm.urdf_path, frame_prefix=f"movement{index}/")
-        prefix = tree.frame_prefix or ""
-        root = tree.root_link().name
-        column = {name: h for h, name in enumerate(arm.joint_names)}
-        rec.log(
-            f"{base}/urdf/root",
-            rr.Transform3D(parent_frame=f"tf#{base}", child_frame=prefix + root),
-            static=True,
-        )
-        links = [root]
-        for joint in tree.joints():
-            entity = f"{base}/urdf/joints/{_part(joint.name)}"
-            if joint.name in column:
-                values = q[:, column[joint.name]]
-                cols = joint.compute_transform_columns(values.tolist(), clamp=False)
-                rec.send_columns(entity, indexes=times, columns=cols)
-            else:
-                rec.log(entity, joint.compute_transform(0.0, clamp=False), static=True)
-            links.append(joint.child_link)
-        for link in links:
-            rec.log(
-                f"{base}/urdf/links/{_part(link)}",
-                rr.CoordinateFrame(prefix + link),
-                rr.TransformAxes3D(AXIS_LENGTH_M),
-                static=True,
-            )
-    except Exception as error:  # Rerun's URDF support is experimental: fall back to the skeleton
-        return f"URDF frames not logged (Rerun's URDF support failed: {error})"
-    return None
 
 
 # ------------------------------------------------------------------------------- databases
@@ -403,7 +230,7 @@ def log_database(
     if db.movements == 0:
         raise DatabaseError(f"{path}: holds no movement yet: nothing to show")
     stored = db.index.tolist()
-    chosen = stored if movements is None else _check_indices("movements", movements, stored)
+    chosen = stored if movements is None else check_indices("movements", movements, stored)
     record = {int(i): k for k, i in enumerate(stored)}
     arm_of = _arm_finder(db, path)
     fallback = db.params.get("joints")
@@ -499,11 +326,11 @@ def log_primitives(
     chosen = (
         list(range(k_max))
         if primitives is None
-        else _check_indices("primitives", primitives, range(k_max))
+        else check_indices("primitives", primitives, range(k_max))
     )
     names = _primitive_joint_names(p.sources, n)
     t = np.linspace(0.0, p.duration_s, samples)
-    times = _times(t)
+    times = time_columns(t)
     curves = [(f"/primitives/{k}", f"phi{k}", p.phi[k]) for k in chosen]
     if p.centered:
         curves.append(("/primitives/mean", "mean", p.mean))
@@ -608,7 +435,7 @@ def log_reach(
         chosen = (
             list(range(len(items)))
             if results is None
-            else _check_indices("results", results, range(len(items)))
+            else check_indices("results", results, range(len(items)))
         )
         pairs = [(i, items[i]) for i in chosen]
         source = str(result)
@@ -651,168 +478,3 @@ def log_reach(
             urdf=urdf,
         )
     return [i for i, _ in pairs]
-
-
-# ------------------------------------------------------------------------------- view
-def detect_kind(path: str | os.PathLike[str]) -> str:
-    """Kind of a file: ``database``, ``primitives`` or ``reach`` (else DatabaseError)."""
-    from primopt.database import SCHEMA as DB_SCHEMA
-    from primopt.primitives import SCHEMA as P_SCHEMA
-
-    path = Path(path)
-    if not path.exists():
-        raise DatabaseError(f"{path}: no such file")
-    if not path.is_file():
-        raise DatabaseError(f"{path}: not a file")
-    if h5py.is_hdf5(path):
-        try:
-            with h5py.File(path, "r") as f:
-                schema = f.attrs.get("schema")
-        except OSError as error:
-            raise DatabaseError(f"{path}: unreadable HDF5 file ({error})") from None
-        schema = schema.decode() if isinstance(schema, bytes) else schema
-        kinds = {DB_SCHEMA: "database", P_SCHEMA: "primitives"}
-        if schema not in kinds:
-            raise DatabaseError(
-                f"{path}: an HDF5 file but not a primopt database or primitives file "
-                f"(schema attribute {schema!r})"
-            )
-        return kinds[schema]
-    read_reach_results(path)
-    return "reach"
-
-
-def _check_display() -> None:
-    """Raise ViewerError when no graphical display is available (Linux/BSD)."""
-    if sys.platform.startswith(("linux", "freebsd", "openbsd")) and not (
-        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
-    ):
-        raise ViewerError(
-            "no display to open the Rerun viewer on (neither DISPLAY nor WAYLAND_DISPLAY is "
-            "set): use --save OUT.rrd and open it with `rerun OUT.rrd` on a machine with a display"
-        )
-
-
-def view(
-    path: str | os.PathLike[str],
-    *,
-    movements: str | list[int] | None = None,
-    save: str | os.PathLike[str] | None = None,
-    spawn: bool = False,
-    model: str = "hrp2",
-    tip_frame: str | None = None,
-    urdf: bool = True,
-) -> Path | None:
-    """Show a primopt file in Rerun: save it as an ``.rrd`` file or spawn the viewer.
-
-    Parameters
-    ----------
-    path
-        A primopt database, a primitives HDF5 file or a reach-result JSON file (detected).
-    movements
-        A selection (``"0-9,15"`` or a list of ints): plan indices of a database, primitive
-        indices (0-based) of a primitives file, result positions of a reach file. Default all.
-    save
-        Write the recording to this ``.rrd`` file (atomically; replaces an existing one).
-    spawn
-        Start the Rerun viewer and stream the recording to it (needs a display).
-    model, tip_frame
-        Arm model of reach results (a bundled name or a URDF path).
-    urdf
-        Also animate the URDF frame tree of the arm when Rerun's URDF support loads it.
-
-    Returns
-    -------
-    pathlib.Path or None
-        The ``.rrd`` file written, or None when the viewer was spawned.
-
-    Raises
-    ------
-    InputError
-        Neither or both of ``save``/``spawn``, a ``save`` path not ending in ``.rrd`` or in
-        a missing folder, a bad selection.
-    DatabaseError
-        A missing or foreign file.
-    ViewerError
-        ``spawn`` without a display, or the viewer could not be started.
-    """
-    import rerun as rr
-
-    source = Path(path)
-    if (save is None) == (not spawn):
-        raise InputError("save/spawn", (save, spawn), "exactly one of save=OUT.rrd or spawn")
-    out = None if save is None else Path(save)
-    if out is not None:
-        if out.suffix != ".rrd":
-            raise InputError("save", str(out), "a file name ending in .rrd")
-        if not out.parent.is_dir():
-            raise InputError("save", str(out), "a file in an existing folder")
-    kind = detect_kind(source)
-    chosen = _selection(source, kind, movements)
-    arm = None
-    if kind == "reach":
-        from primopt.arm import ArmModel
-
-        arm = ArmModel.from_spec(model, tip_frame=tip_frame)
-    if spawn:
-        _check_display()
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=str(uuid.uuid4()))
-
-    def fill() -> None:
-        rec.send_recording_name(source.name)
-        if kind == "database":
-            log_database(source, rec, movements=chosen, urdf=urdf)
-        elif kind == "primitives":
-            log_primitives(source, rec, primitives=chosen)
-        else:
-            log_reach(source, rec, arm, results=chosen, urdf=urdf)
-
-    if out is None:
-        try:
-            rec.spawn()
-        except Exception as error:
-            raise ViewerError(
-                f"the Rerun viewer could not be started ({error}): use --save OUT.rrd instead"
-            ) from None
-        fill()
-        rec.flush()
-        return None
-    from primopt.database import commit_file
-
-    tmp = out.with_name(out.name + ".tmp")
-    try:
-        rec.save(tmp)
-        fill()
-        rec.flush()
-        rec.disconnect()
-        if not tmp.is_file():
-            raise PrimoptError(f"{out}: Rerun wrote no recording")
-        commit_file(tmp, out)
-    except BaseException:
-        try:
-            rec.disconnect()
-        finally:
-            tmp.unlink(missing_ok=True)
-        raise
-    return out
-
-
-def _selection(path: Path, kind: str, movements: str | list[int] | None) -> list[int] | None:
-    """The items selected by ``movements`` (None: all), checked against the file."""
-    if movements is None:
-        return None
-    if isinstance(movements, str):
-        if kind == "database":
-            from primopt.database import read_database
-
-            n = len(read_database(path).plan)
-        elif kind == "primitives":
-            from primopt.primitives import load_primitives
-
-            n = load_primitives(path).k_max
-        else:
-            n = len(read_reach_results(path))
-        return parse_selection(movements, n)
-    if not movements:
-        raise InputError("movements", movements, "a non-empty selection")
-    return list(movements)

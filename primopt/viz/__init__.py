@@ -1,0 +1,36 @@
+"""Rerun inspection of primopt files: databases, primitives and reach results.
+
+:func:`view` (``primopt view``) logs a file into a recording with a layout (blueprint) and
+saves it as an ``.rrd`` file or spawns the viewer; :func:`log_database`,
+:func:`log_primitives` and :func:`log_reach` log into a recording the caller owns. The entity
+tree, the timelines and the layouts are documented in ``docs/rerun.md``.
+
+Modules, one concern each (none imports rerun at import time, so ``import primopt.viz``
+does not need it):
+
+- :mod:`primopt.viz.selection`: selection strings (``0-9,15``) and their checks;
+- :mod:`primopt.viz.entities`: entity-path parts and timelines;
+- :mod:`primopt.viz.robot`: the arm drawn from its model (skeleton, URDF frames);
+- :mod:`primopt.viz.record`: logging databases, primitives and reach results;
+- :mod:`primopt.viz.show`: the entry point :func:`view`.
+"""
+
+from primopt.viz.record import log_database, log_primitives, log_reach, read_reach_results
+from primopt.viz.robot import AXIS_LENGTH_M, skeleton
+from primopt.viz.selection import parse_selection
+from primopt.viz.show import APPLICATION_ID, KINDS, ViewerError, detect_kind, view
+
+__all__ = [
+    "APPLICATION_ID",
+    "AXIS_LENGTH_M",
+    "KINDS",
+    "ViewerError",
+    "detect_kind",
+    "log_database",
+    "log_primitives",
+    "log_reach",
+    "parse_selection",
+    "read_reach_results",
+    "skeleton",
+    "view",
+]
