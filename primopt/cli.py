@@ -399,6 +399,9 @@ def cmd_view(args: argparse.Namespace) -> int:
         spawn=args.spawn,
         model=args.model,
         tip_frame=args.tip_frame,
+        layout=args.layout,
+        against=args.against,
+        axes=args.axes,
     )
     if saved is not None and not args.quiet:
         print(f"wrote {saved}")
@@ -650,6 +653,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.add_argument("--model", default="hrp2", help="arm of reach results [hrp2]")
     p.add_argument("--tip-frame", help="hand frame of a URDF model")
+    p.add_argument(
+        "--layout",
+        choices=("single", "compare", "overview"),
+        help="views of the recording [compare with --against, overview above 4 movements, "
+        "else single]",
+    )
+    p.add_argument(
+        "--against",
+        metavar="DB.h5|RESULT.json",
+        help="overlay each movement with the one of the nearest task in this file",
+    )
+    p.add_argument("--axes", action="store_true", help="draw the URDF link frame axes")
     p.set_defaults(func=cmd_view)
 
     p = sub.add_parser("bench", help="benchmarks of the paper's tables")

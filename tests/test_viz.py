@@ -335,7 +335,7 @@ def test_recorded_database_without_its_models(tmp_path: Path) -> None:
     np.testing.assert_array_equal(q, db.q[0, 3])
     ((text,),) = static(entities["/movement/0/info"], "TextDocument:text")
     assert "could not be loaded" in text and "human_X_right" in text
-    assert "skeleton is not drawn" in text
+    assert "arm is not drawn" in text
 
 
 def test_recorded_database_with_its_models(tmp_path: Path) -> None:
@@ -473,11 +473,11 @@ def test_failure_while_logging_leaves_no_file(
     out = tmp_path / "out.rrd"
     out.write_bytes(b"previous")
 
-    def broken(path: Path, rec: object, **kwargs: object) -> None:
+    def broken(rec: object, m: object, **kwargs: object) -> None:
         rec.log("/movement/0/target", rr.Points3D([[0.0, 0.0, 0.0]]), static=True)
         raise RuntimeError("disk on fire")
 
-    monkeypatch.setattr(viz.record, "log_database", broken)
+    monkeypatch.setattr(viz.record, "log_movement", broken)
     with pytest.raises(RuntimeError, match="disk on fire"):
         viz.view(real_db, save=out)
     assert out.read_bytes() == b"previous"  # the old file is untouched
@@ -491,3 +491,286 @@ def test_spawn_without_display(real_db: Path, monkeypatch: pytest.MonkeyPatch) -
     with pytest.raises(viz.ViewerError, match="--save") as caught:
         viz.view(real_db, spawn=True)
     assert isinstance(caught.value, PrimoptError) and caught.value.exit_code == 2
+
+
+# ------------------------------------------------------------------------------- layouts
+KIND = {1: "tabs", 2: "horizontal", 3: "vertical", 4: "grid"}
+
+
+def read_blueprint(path: Path) -> dict[str, dict]:
+    """The blueprint of an .rrd file: its views, containers and panels by blueprint path."""
+    reader = rr.chunk.RrdReader(path)
+    (store,) = reader.blueprints()
+    assert store.application_id == "primopt"
+    parts: dict[str, dict] = {}
+    for chunk in reader.stream(store=store):
+        batch = chunk.to_record_batch()
+        entry = parts.setdefault(chunk.entity_path.lstrip("/"), {})
+        for name in batch.schema.names:
+            if ":" in name:
+                values = batch.column(name).to_pylist()[-1]
+                entry[name.split(":", 1)[1]] = values
+    return parts
+
+
+def views(parts: dict[str, dict], cls: str | None = None) -> dict[str, dict]:
+    """Views (``view/<id>``) with their contents query and properties, of one class."""
+    out = {}
+    for path, entry in parts.items():
+        if path.startswith("view/") and path.count("/") == 1:
+            if cls is None or entry["class_identifier"] == [cls]:
+                props = {
+                    p.rsplit("/", 1)[1]: e for p, e in parts.items() if p.startswith(path + "/")
+                }
+                out[path] = {**entry, **props}
+    return out
+
+
+def share(parts: dict[str, dict], target: str) -> float:
+    """Fraction of the window a view or container gets (tabs give all of theirs)."""
+    (root,) = parts["viewport"]["root_container"]
+    # the root container id is a UUID of 16 bytes
+    import uuid as _uuid
+
+    path = f"container/{_uuid.UUID(bytes=bytes(root))}"
+
+    def walk(node: str, fraction: float) -> float | None:
+        if node == target:
+            return fraction
+        entry = parts.get(node, {})
+        kids = entry.get("contents") or []
+        kind = KIND.get(entry.get("container_kind", [0])[0])
+        shares = entry.get("col_shares" if kind == "horizontal" else "row_shares")
+        weights = shares or [1.0] * len(kids)
+        for kid, weight in zip(kids, weights, strict=True):
+            f = fraction if kind in ("tabs", "grid") else fraction * weight / sum(weights)
+            found = walk(kid, f)
+            if found is not None:
+                return found
+        return None
+
+    found = walk(path, 1.0)
+    assert found is not None, target
+    return found
+
+
+def query(view: dict) -> list[str]:
+    return view["ViewContents"]["query"]
+
+
+def one_3d_view(parts: dict) -> tuple[str, dict]:
+    ((path, view),) = views(parts, "3D").items()
+    assert {"+ /movement/**", "+ /against/**"} <= set(query(view))
+    return path, view
+
+
+@pytest.fixture(scope="module")
+def small_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The demo's database: 16 real HRP-2 movements of the small grid (primopt build-db)."""
+    from toydb import build_small
+
+    path = tmp_path_factory.mktemp("small") / "robot_small.h5"
+    build_small(path, samples=15)
+    return path
+
+
+def test_single_layout(real_db: Path, tmp_path: Path) -> None:
+    out = viz.view(real_db, layout="single", save=tmp_path / "single.rrd")
+    parts = read_blueprint(out)
+    path, space = one_3d_view(parts)
+    assert share(parts, path) >= 0.5
+    grid = space["LineGrid3D"]
+    assert grid["visible"] == [True]
+    assert grid["plane"][0][:3] == [0.0, 0.0, 1.0]
+    assert grid["plane"][0][3] == pytest.approx(-0.45)
+    plots = views(parts, "TimeSeries")
+    for i in (0, 1):
+        (joints,) = [v for v in plots.values() if query(v) == [f"+ /movement/{i}/joints/**"]]
+        assert joints["display_name"] == [f"movement {i}: joint angles (rad)"]
+        (speed,) = [v for v in plots.values() if f"+ /movement/{i}/hand/speed" in query(v)]
+        assert f"+ /movement/{i}/hand/reference_speed" in query(speed)
+        assert "min-jerk" in speed["display_name"][0]
+    texts = {v["space_origin"][0] for v in views(parts, "TextDocument").values()}
+    assert texts == {"/info", "/movement/0/info", "/movement/1/info"}
+    panel = parts["time_panel"]
+    assert panel["timeline"] == ["time"] and panel["play_state"] == [1]  # paused
+    # the 3D camera looks at the middle of the base and the hand paths, from in front
+    eye = space["EyeControls3D"]
+    db = read_database(real_db)
+    points = np.vstack([np.zeros((1, 3)), *db.hand.transpose(0, 2, 1)])
+    middle = (points.min(axis=0) + points.max(axis=0)) / 2
+    np.testing.assert_allclose(eye["look_target"][0], middle, atol=1e-6)
+    assert eye["position"][0][0] > middle[0] + 0.3  # x forward: the camera is in front
+
+
+@pytest.mark.parametrize("layout", viz.LAYOUTS)
+def test_every_layout_gives_the_3d_view_half_the_window(
+    small_db: Path, tmp_path: Path, layout: str
+) -> None:
+    out = viz.view(small_db, layout=layout, save=tmp_path / f"{layout}.rrd")
+    parts = read_blueprint(out)
+    path, _ = one_3d_view(parts)
+    assert share(parts, path) >= 0.5
+    plots = views(parts, "TimeSeries")
+    shown = set()
+    for view in plots.values():
+        for q in query(view):
+            if q.endswith("/hand/speed"):
+                shown.add(int(q.split("/")[2]))
+                assert q.replace("speed", "reference_speed") in query(view)
+    assert shown == set(range(16))  # every movement's speed beside its min-jerk speed
+    containers = [e for p, e in parts.items() if p.startswith("container/")]
+    kinds = {KIND[e["container_kind"][0]] for e in containers}
+    if layout == "overview":
+        joint_plots = [v for v in plots.values() if "every movement" in v["display_name"][0]]
+        assert len(joint_plots) == 7  # 6 joints + the speed of every movement
+        r_elbow = [v for v in joint_plots if v["display_name"][0].startswith("R_ELBOW_P")]
+        assert query(r_elbow[0]) == [f"+ /movement/{i}/joints/R_ELBOW_P" for i in range(16)]
+    else:
+        per_movement = [v for v in plots.values() if v["display_name"][0].endswith("(rad)")]
+        assert len(per_movement) == 16
+    if layout == "compare":
+        assert "grid" in kinds
+
+
+def test_palette_is_the_same_in_3d_and_plots(real_db: Path, real_rrd: dict) -> None:
+    from primopt.viz import style
+
+    def rgb(packed: int) -> tuple[int, int, int]:
+        return (packed >> 24 & 255, packed >> 16 & 255, packed >> 8 & 255)
+
+    seen = []
+    for position, i in enumerate((0, 1)):
+        base = f"/movement/{i}"
+        (path,) = static(real_rrd[f"{base}/hand/path"], "LineStrips3D:colors")
+        (speed,) = static(real_rrd[f"{base}/hand/speed"], "SeriesLines:colors")
+        (target,) = static(real_rrd[f"{base}/target"], "Points3D:colors")
+        (marker,) = static(real_rrd[f"{base}/hand/position"], "Points3D:colors")
+        (links,) = static(real_rrd[f"{base}/arm/links"], "Capsules3D:colors")
+        colours = {rgb(c[0]) for c in (path, speed, target, marker, links)}
+        assert colours == {style.colour(position)}
+        (radius,) = static(real_rrd[f"{base}/hand/position"], "Points3D:radii")
+        assert radius[0] >= 0.015  # a hand marker one sees
+        (ref,) = static(real_rrd[f"{base}/hand/reference_speed"], "SeriesLines:colors")
+        assert rgb(ref[0]) == style.REFERENCE
+        names = [
+            static(b, "SeriesLines:names")[0][0]
+            for e, b in real_rrd.items()
+            if f"{base}/joints/" in e
+        ]
+        assert all(n.startswith(f"movement {i} ") and n.endswith(" (rad)") for n in names)
+        seen.append(style.colour(position))
+    assert seen[0] != seen[1]
+
+
+def test_link_axes_only_when_asked(real_db: Path, real_rrd: dict, tmp_path: Path) -> None:
+    def axes(entities: dict) -> list[str]:
+        return [
+            e
+            for e, batches in entities.items()
+            if any("TransformAxes3D:axis_length" in b.schema.names for b in batches)
+        ]
+
+    assert axes(real_rrd) == []
+    assert "/movement/0/urdf/links/palm" in real_rrd  # the frames are there, without axes
+    shown = read_rrd(viz.view(real_db, movements="0", axes=True, save=tmp_path / "axes.rrd"))
+    assert "/movement/0/urdf/links/palm" in axes(shown)
+
+
+def test_capsules_between_the_joints(real_db: Path, real_rrd: dict, arm: ArmModel) -> None:
+    db = read_database(real_db)
+    batches = real_rrd["/movement/0/arm/links"]
+    _, lengths = column(batches, "Capsules3D:lengths")
+    _, starts = column(batches, "Capsules3D:translations")
+    _, quats = column(batches, "Capsules3D:quaternions")
+    j = db.t.shape[1] - 1
+    ends = [
+        np.array(s) + _quat_matrix(*qq) @ np.array([0.0, 0.0, length])
+        for s, qq, length in zip(starts[j], quats[j], lengths[j], strict=True)
+    ]
+    # upper arm, forearm, wrist to palm: the last capsule ends at the hand
+    assert len(ends) == 3
+    np.testing.assert_allclose(ends[-1], db.hand[0, :, j], atol=1e-5)
+    np.testing.assert_allclose(np.array(starts[j][0]), 0.0, atol=1e-7)
+    np.testing.assert_allclose(lengths[j], [0.25, 0.25, 0.05 + 0.05], atol=0.06)
+    (torso,) = static(real_rrd["/scene/torso"], "Boxes3D:half_sizes")
+    assert len(torso) == 1
+    (coords,) = static(real_rrd["/"], "ViewCoordinates:xyz")
+    assert coords  # z up
+
+
+def test_big_database_gets_a_default_selection(tmp_path: Path) -> None:
+    write_db(tmp_path / "big.h5", 40, 3)
+    with pytest.warns(RuntimeWarning, match="showing 16 of 40"):
+        out = viz.view(tmp_path / "big.h5", save=tmp_path / "big.rrd")
+    entities = read_rrd(out)
+    shown = sorted({int(e.split("/")[2]) for e in entities if e.startswith("/movement/")})
+    assert len(shown) == 16 and shown[0] == 0 and shown[-1] == 39
+    ((text,),) = static(entities["/info"], "TextDocument:text")
+    assert "16 of 40" in text and "--movements" in text
+    explicit = read_rrd(viz.view(tmp_path / "big.h5", movements="0-19", save=tmp_path / "m.rrd"))
+    assert {int(e.split("/")[2]) for e in explicit if e.startswith("/movement/")} == set(range(20))
+
+
+def test_primitives_layout(tmp_path: Path) -> None:
+    write_db(tmp_path / "toy.h5", 20, 8)
+    p_path = tmp_path / "p.h5"
+    save_primitives(extract([tmp_path / "toy.h5"], k_max=8), p_path)
+    p = load_primitives(p_path)
+    out = viz.view(p_path, save=tmp_path / "p.rrd")
+    entities = read_rrd(out)
+    for entity, expected in (
+        ("/primitives/by_k/vaf", p.vaf),
+        ("/primitives/by_k/rmse_rad", p.rmse_rad),
+    ):
+        (values,) = static(entities[entity], "BarChart:values")
+        (abscissa,) = static(entities[entity], "BarChart:abscissa")
+        np.testing.assert_allclose(np.array(values[0]["buffer"]), expected)  # type: ignore[index]
+        np.testing.assert_array_equal(np.array(abscissa[0]["buffer"]), np.arange(1, 9))  # type: ignore[index]
+    parts = read_blueprint(out)
+    bars = {v["space_origin"][0] for v in views(parts, "BarChart").values()}
+    assert bars == {"/primitives/by_k/vaf", "/primitives/by_k/rmse_rad"}
+    origins = {v["space_origin"][0] for v in views(parts, "TimeSeries").values()}
+    assert {f"/primitives/{k}" for k in range(8)} <= origins  # every primitive, not 8 of 30
+    tabs = [
+        e for p_, e in parts.items() if e.get("display_name", [""])[0].startswith("primitives ")
+    ]
+    assert sorted(t["display_name"][0] for t in tabs) == ["primitives 0-5", "primitives 6-7"]
+
+
+def test_against_overlays_the_optimal_movement(
+    real_db: Path, tmp_path: Path, arm: ArmModel
+) -> None:
+    db = read_database(real_db)
+    k = 1  # a reach result towards the target of movement 1
+    q = db.q[k].T + 0.01
+    hand = arm.hand(q)
+    reference = min_jerk(hand[0], db.target[k], np.linspace(0, 1, len(q)))
+    result = {
+        "status": "ok",
+        "q": q.tolist(),
+        "hand": hand.tolist(),
+        "reference": reference.tolist(),
+    }
+    path = tmp_path / "r.json"
+    path.write_text(json.dumps([result]))
+    out = viz.view(path, against=real_db, save=tmp_path / "against.rrd")
+    entities = read_rrd(out)
+    _, q_against = scalars(entities["/against/0/joints/R_ELBOW_P"])
+    np.testing.assert_array_equal(q_against, db.q[k, 3])  # the optimal movement of that task
+    ((text,),) = static(entities["/against/0/info"], "TextDocument:text")
+    assert "plan index 1" in text
+    (name,) = static(entities["/against/0/hand/speed"], "SeriesLines:names")
+    assert name == ["optimal 0 hand speed (m/s)"]
+    parts = read_blueprint(out)
+    path3d, _ = one_3d_view(parts)
+    assert share(parts, path3d) >= 0.5
+    plots = views(parts, "TimeSeries")
+    assert any(
+        set(query(v)) == {"+ /movement/0/joints/**", "+ /against/0/joints/**"}
+        for v in plots.values()
+    )
+    assert any("+ /against/0/hand/speed" in query(v) for v in plots.values())
+    with pytest.raises(InputError, match="layout"):
+        viz.view(path, layout="nope", save=tmp_path / "x.rrd")
+    assert not (tmp_path / "x.rrd").exists()

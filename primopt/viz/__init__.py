@@ -10,26 +10,34 @@ does not need it):
 
 - :mod:`primopt.viz.selection`: selection strings (``0-9,15``) and their checks;
 - :mod:`primopt.viz.entities`: entity-path parts and timelines;
-- :mod:`primopt.viz.robot`: the arm drawn from its model (skeleton, URDF frames);
+- :mod:`primopt.viz.style`: the palette (one colour per movement) and marker sizes;
+- :mod:`primopt.viz.robot`: the arm drawn from its model (meshes or capsules, skeleton,
+  URDF frames) and the scenery (view coordinates, torso, ground height);
 - :mod:`primopt.viz.record`: logging databases, primitives and reach results;
-- :mod:`primopt.viz.show`: the entry point :func:`view`.
+- :mod:`primopt.viz.layout`: the blueprints (layouts ``single``, ``compare``, ``overview``);
+- :mod:`primopt.viz.show`: the entry point :func:`view` (selection, ``--against``, layout).
 """
 
+from primopt.viz.layout import LAYOUTS, Shown, blueprint
 from primopt.viz.record import log_database, log_primitives, log_reach, read_reach_results
 from primopt.viz.robot import AXIS_LENGTH_M, skeleton
 from primopt.viz.selection import parse_selection
-from primopt.viz.show import APPLICATION_ID, KINDS, ViewerError, detect_kind, view
+from primopt.viz.show import APPLICATION_ID, KINDS, MAX_SHOWN, ViewerError, detect_kind, view
 
 __all__ = [
     "APPLICATION_ID",
     "AXIS_LENGTH_M",
     "KINDS",
+    "LAYOUTS",
+    "MAX_SHOWN",
+    "Shown",
     "ViewerError",
     "detect_kind",
     "log_database",
     "log_primitives",
     "log_reach",
     "parse_selection",
+    "blueprint",
     "read_reach_results",
     "skeleton",
     "view",

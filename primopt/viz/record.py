@@ -15,15 +15,17 @@ import json
 import os
 import warnings
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from primopt.errors import DatabaseError, InputError, ModelError, PrimoptError
+from primopt.viz import style
 from primopt.viz.entities import part as _part
 from primopt.viz.entities import time_columns
-from primopt.viz.robot import log_urdf_frames, skeleton
+from primopt.viz.robot import link_visuals, log_capsules, log_meshes, log_urdf_frames, skeleton
 from primopt.viz.selection import check_indices
 
 if TYPE_CHECKING:
@@ -32,10 +34,35 @@ if TYPE_CHECKING:
     from primopt.arm import ArmModel
     from primopt.database import Database
 
-_HAND = (31, 119, 180)
-_REFERENCE = (160, 160, 160)
-_TARGET = (214, 39, 40)
-_ARM = (255, 160, 40)
+
+@dataclass
+class MovementData:
+    """One movement to log: a database record or a reach result, with what draws it.
+
+    ``t`` (J,) s from 0; ``q`` (J, n) rad; ``hand`` and ``reference`` (J, 3) m in the arm's
+    base frame; ``target`` (3,) m; ``arm`` draws the robot (None: not drawn, with a note).
+    """
+
+    index: int
+    t: np.ndarray
+    q: np.ndarray
+    hand: np.ndarray
+    reference: np.ndarray
+    target: np.ndarray
+    arm: ArmModel | None
+    joint_names: list[str]
+    info: dict[str, object]
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def q0(self) -> np.ndarray:
+        """Start posture (n,), rad."""
+        return self.q[0]
+
+    @property
+    def status(self) -> str:
+        """Status of the movement (the solver's or the reach query's)."""
+        return str(self.info.get("status"))
 
 
 def _speed(hand: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -49,7 +76,8 @@ def _warn(note: str) -> None:
     warnings.warn(note, RuntimeWarning, stacklevel=3)
 
 
-def _info_text(title: str, items: Mapping[str, object], notes: list[str]) -> str:
+def info_text(title: str, items: Mapping[str, object], notes: Sequence[str]) -> str:
+    """A markdown document: a title, ``- **key**: value`` lines and the notes as quotes."""
     lines = [f"# {title}", ""]
     for key, value in items.items():
         if isinstance(value, np.ndarray):
@@ -61,37 +89,42 @@ def _info_text(title: str, items: Mapping[str, object], notes: list[str]) -> str
     return "\n".join(lines) + "\n"
 
 
-def _log_movement(
+def log_movement(
     rec: rr.RecordingStream,
-    index: int,
+    m: MovementData,
     *,
-    t: np.ndarray,
-    q: np.ndarray,
-    hand: np.ndarray,
-    reference: np.ndarray,
-    target: np.ndarray,
-    arm: ArmModel | None,
-    joint_names: Sequence[str],
-    info: Mapping[str, object],
-    notes: list[str],
-    urdf: bool,
+    rgb: style.Rgb = style.PALETTE[0],
+    root: str = "/movement",
+    label: str = "movement",
+    urdf: bool = True,
+    axes: bool = False,
 ) -> None:
-    """Log one movement under ``/movement/{index}``: q (J, n) rad, hand/reference (J, 3) m."""
+    """Log movement ``m`` under ``{root}/{m.index}`` in colour ``rgb``.
+
+    ``label`` starts the series names (``movement 3 hand speed (m/s)``); ``urdf`` also
+    animates the URDF frame tree, ``axes`` draws its link axes.
+    """
     import rerun as rr
 
-    base = f"/movement/{index}"
-    times = time_columns(t)
-    samples = len(t)
-    notes = list(notes)
-    if arm is not None and arm.n != q.shape[1]:
-        notes.append(f"the arm model {arm.name} has {arm.n} joints, the movement {q.shape[1]}")
+    base = f"{root}/{m.index}"
+    times = time_columns(m.t)
+    samples = len(m.t)
+    notes = list(m.notes)
+    arm = m.arm
+    if arm is not None and arm.n != m.q.shape[1]:
+        notes.append(f"the arm model {arm.name} has {arm.n} joints, the movement {m.q.shape[1]}")
         arm = None
     if arm is not None:
-        points = skeleton(arm, q)
+        points = skeleton(arm, m.q)
         rec.send_columns(
             f"{base}/arm/segments",
             indexes=times,
             columns=rr.LineStrips3D.columns(strips=points).partition(np.ones(samples, int)),
+        )
+        rec.log(
+            f"{base}/arm/segments",
+            rr.LineStrips3D.from_fields(colors=[style.mix(rgb, (0, 0, 0), 0.5)], radii=0.004),
+            static=True,
         )
         rec.send_columns(
             f"{base}/arm/joints",
@@ -100,38 +133,74 @@ def _log_movement(
                 np.full(samples, points.shape[1])
             ),
         )
-        rec.log(f"{base}/arm/segments", rr.LineStrips3D.from_fields(colors=[_ARM]), static=True)
+        rec.log(
+            f"{base}/arm/joints",
+            rr.Points3D.from_fields(colors=[(230, 230, 230)], radii=style.LINK_RADIUS_M * 1.1),
+            static=True,
+        )
+        visuals = link_visuals(arm)
+        if visuals:
+            log_meshes(rec, f"{base}/arm/links", arm, visuals, m.q, times, rgb)
+        else:
+            log_capsules(rec, f"{base}/arm/links", points, times, rgb)
         if urdf:
-            note = log_urdf_frames(rec, base, index, arm, q, times)
+            prefix = f"{root.strip('/').replace('/', '_')}{m.index}/"
+            note = log_urdf_frames(rec, base, prefix, arm, m.q, times, axes=axes)
             if note:
                 notes.append(note)
     elif notes:
-        notes[-1] += "; the skeleton is not drawn"
+        notes[-1] += "; the arm is not drawn"
     else:
-        notes.append("no arm model: the skeleton is not drawn")
+        notes.append("no arm model: the arm is not drawn")
     rec.send_columns(
         f"{base}/hand/position",
         indexes=times,
-        columns=rr.Points3D.columns(positions=hand).partition(np.ones(samples, int)),
+        columns=rr.Points3D.columns(positions=m.hand).partition(np.ones(samples, int)),
     )
-    rec.log(f"{base}/hand/path", rr.LineStrips3D([hand], colors=[_HAND]), static=True)
     rec.log(
-        f"{base}/hand/reference", rr.LineStrips3D([reference], colors=[_REFERENCE]), static=True
+        f"{base}/hand/position",
+        rr.Points3D.from_fields(colors=[rgb], radii=style.HAND_MARKER_RADIUS_M),
+        static=True,
     )
-    rec.log(f"{base}/target", rr.Points3D([target], colors=[_TARGET], radii=0.01), static=True)
-    for h, name in enumerate(joint_names):
-        entity = f"{base}/joints/{_part(name)}"
-        rec.log(entity, rr.SeriesLines(names=str(name)), static=True)
-        rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=q[:, h]))
-    for entity, values, label in (
-        (f"{base}/hand/speed", _speed(hand, t), "hand speed (m/s)"),
-        (f"{base}/hand/reference_speed", _speed(reference, t), "min-jerk speed (m/s)"),
+    rec.log(
+        f"{base}/hand/path",
+        rr.LineStrips3D([m.hand], colors=[rgb], radii=style.PATH_RADIUS_M),
+        static=True,
+    )
+    rec.log(
+        f"{base}/hand/reference",
+        rr.LineStrips3D([m.reference], colors=[style.REFERENCE], radii=style.REFERENCE_RADIUS_M),
+        static=True,
+    )
+    rec.log(
+        f"{base}/target",
+        rr.Points3D([m.target], colors=[rgb], radii=style.TARGET_RADIUS_M),
+        static=True,
+    )
+    for h, (name, shade) in enumerate(
+        zip(m.joint_names, style.joint_shades(rgb, len(m.joint_names)), strict=True)
     ):
-        rec.log(entity, rr.SeriesLines(names=label), static=True)
+        entity = f"{base}/joints/{_part(name)}"
+        rec.log(
+            entity,
+            rr.SeriesLines(names=f"{label} {m.index} {name} (rad)", colors=[shade]),
+            static=True,
+        )
+        rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=m.q[:, h]))
+    for entity, values, what, line in (
+        (f"{base}/hand/speed", _speed(m.hand, m.t), "hand speed", rgb),
+        (f"{base}/hand/reference_speed", _speed(m.reference, m.t), "min-jerk speed", None),
+    ):
+        colour = line if line is not None else style.REFERENCE
+        rec.log(
+            entity,
+            rr.SeriesLines(names=f"{label} {m.index} {what} (m/s)", colors=[colour]),
+            static=True,
+        )
         rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=values))
     for note in notes:
-        _warn(f"movement {index}: {note}")
-    text = _info_text(f"movement {index}", info, notes)
+        _warn(f"{label} {m.index}: {note}")
+    text = info_text(f"{label} {m.index}", m.info, notes)
     rec.log(f"{base}/info", rr.TextDocument(text, media_type="text/markdown"), static=True)
 
 
@@ -190,37 +259,16 @@ def _arm_finder(db: Database, db_path: Path) -> Any:
     return synthesized
 
 
-def log_database(
-    db_path: str | os.PathLike[str],
-    rec: rr.RecordingStream,
-    *,
-    movements: list[int] | None = None,
-    urdf: bool = True,
-) -> list[int]:
-    """Log the movements of a database under ``/movement/{plan index}``.
+def database_movements(
+    db_path: str | os.PathLike[str], movements: list[int] | None = None
+) -> list[MovementData]:
+    """The movements of a database (plan indices ``movements``, default all stored) to log.
 
-    Parameters
-    ----------
-    db_path
-        A primopt database (:func:`primopt.database.read_database`).
-    rec
-        The recording to log into.
-    movements
-        Plan indices of the movements to log (default: every stored movement).
-    urdf
-        Also animate the URDF frame tree (Rerun's URDF support) when it loads.
+    The reference is ``metrics.min_jerk(hand[0], target, (t - t0) / (T - t0))``; the arm model
+    is found as documented in ``docs/rerun.md`` (a note says why when it is not).
 
-    Returns
-    -------
-    list[int]
-        The plan indices logged.
-
-    Raises
-    ------
-    DatabaseError
-        If the file is not a readable primopt database or holds no movement.
-    InputError
-        If ``movements`` is empty or names a movement that is not stored.
+    Raises DatabaseError if the file is not a readable primopt database or holds no movement,
+    InputError if ``movements`` is empty or names a movement that is not stored.
     """
     from primopt.database import read_database
     from primopt.metrics import min_jerk
@@ -234,10 +282,11 @@ def log_database(
     record = {int(i): k for k, i in enumerate(stored)}
     arm_of = _arm_finder(db, path)
     fallback = db.params.get("joints")
+    out = []
     for i in chosen:
         k = record[i]
         arm, notes = arm_of(k)
-        t = db.t[k]
+        t = np.asarray(db.t[k], dtype=float)
         hand = db.hand[k].T
         span = t[-1] - t[0]
         tau = np.clip((t - t[0]) / span, 0.0, 1.0) if span > 0 else np.zeros_like(t)
@@ -263,21 +312,62 @@ def log_database(
             "cost": float(db.cost[k]),
         }
         info |= {f"label {key}": values[k] for key, values in db.labels.items()}
-        _log_movement(
-            rec,
-            i,
-            t=t,
-            q=db.q[k].T,
-            hand=hand,
-            reference=reference,
-            target=db.target[k],
-            arm=arm,
-            joint_names=names,
-            info=info,
-            notes=notes,
-            urdf=urdf,
+        out.append(
+            MovementData(
+                index=i,
+                t=t,
+                q=db.q[k].T,
+                hand=hand,
+                reference=reference,
+                target=db.target[k],
+                arm=arm,
+                joint_names=names,
+                info=info,
+                notes=notes,
+            )
         )
-    return chosen
+    return out
+
+
+def log_database(
+    db_path: str | os.PathLike[str],
+    rec: rr.RecordingStream,
+    *,
+    movements: list[int] | None = None,
+    urdf: bool = True,
+    axes: bool = False,
+) -> list[int]:
+    """Log the movements of a database under ``/movement/{plan index}``, one colour each.
+
+    Parameters
+    ----------
+    db_path
+        A primopt database (:func:`primopt.database.read_database`).
+    rec
+        The recording to log into.
+    movements
+        Plan indices of the movements to log (default: every stored movement).
+    urdf
+        Also animate the URDF frame tree (Rerun's URDF support) when it loads.
+    axes
+        Draw the axes of the URDF link frames.
+
+    Returns
+    -------
+    list[int]
+        The plan indices logged.
+
+    Raises
+    ------
+    DatabaseError
+        If the file is not a readable primopt database or holds no movement.
+    InputError
+        If ``movements`` is empty or names a movement that is not stored.
+    """
+    items = database_movements(db_path, movements)
+    for position, m in enumerate(items):
+        log_movement(rec, m, rgb=style.colour(position), urdf=urdf, axes=axes)
+    return [m.index for m in items]
 
 
 # ------------------------------------------------------------------------------- primitives
@@ -311,7 +401,10 @@ def log_primitives(
     Primitive k (0-based, ``phi[k]``) is logged as one scalar series per joint on the
     timelines ``time`` (tau * duration_s, s) and ``sample`` (j); the mean displacement of a
     centred set under ``/primitives/mean/{joint}``; VAF(K) and RMSE(K) under
-    ``/primitives/vaf`` and ``/primitives/rmse_rad`` on the timeline ``K`` (sequence 1..k_max).
+    ``/primitives/vaf`` and ``/primitives/rmse_rad`` on the timeline ``K`` (sequence 1..k_max),
+    and as static bar charts over K (``/primitives/by_k/vaf``, ``/primitives/by_k/rmse_rad``:
+    a time-series view only plots against the timeline of the time panel, ``time`` here).
+    Joint h has the colour ``style.PALETTE[h]`` in every primitive's plot.
 
     Returns the primitive indices logged. Raises DatabaseError for a file that is not a
     primitives file, InputError for an empty or out-of-range ``primitives`` selection.
@@ -337,12 +430,20 @@ def log_primitives(
     for root, label, values in curves:
         for h, name in enumerate(names):
             entity = f"{root}/{_part(name)}"
-            rec.log(entity, rr.SeriesLines(names=f"{label} {name}"), static=True)
+            line = rr.SeriesLines(names=f"{label} {name}", colors=[style.colour(h)])
+            rec.log(entity, line, static=True)
             rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=values[h]))
     ks = [rr.TimeColumn("K", sequence=np.arange(1, k_max + 1))]
     for entity, values in (("/primitives/vaf", p.vaf), ("/primitives/rmse_rad", p.rmse_rad)):
         rec.log(entity, rr.SeriesLines(names=entity.rsplit("/", 1)[1]), static=True)
         rec.send_columns(entity, indexes=ks, columns=rr.Scalars.columns(scalars=values))
+    k_axis = np.arange(1, k_max + 1, dtype=float)
+    for entity, values, rgb in (
+        ("/primitives/by_k/vaf", p.vaf, style.PALETTE[2]),
+        ("/primitives/by_k/rmse_rad", p.rmse_rad, style.PALETTE[1]),
+    ):
+        bars = rr.BarChart(np.asarray(values, dtype=float), abscissa=k_axis, color=rgb)
+        rec.log(entity, bars, static=True)
     info = {
         "file": str(path),
         "k_max": k_max,
@@ -353,7 +454,7 @@ def log_primitives(
         "model_sha256": p.model_sha256,
         "sources": ", ".join(f"{s.get('path')} ({s.get('movements')})" for s in p.sources),
     }
-    text = _info_text("primitives", info, [])
+    text = info_text("primitives", info, [])
     rec.log("/primitives/info", rr.TextDocument(text, media_type="text/markdown"), static=True)
     return chosen
 
@@ -413,22 +514,19 @@ def _reach_arrays(result: Mapping[str, Any], where: str) -> tuple[np.ndarray, ..
     return q, hand, reference
 
 
-def log_reach(
+def reach_movements(
     result: Mapping[str, Any] | str | os.PathLike[str],
-    rec: rr.RecordingStream,
     arm: ArmModel | None,
     *,
     index: int = 0,
     results: list[int] | None = None,
-    urdf: bool = True,
-) -> list[int]:
-    """Log reach results (``ReachResult.to_dict()`` or a JSON file of them) as movements.
+) -> list[MovementData]:
+    """Reach results (a ``ReachResult.to_dict()`` dict or a JSON file of them) to log.
 
-    A dict is logged under ``/movement/{index}``; the results of a file under
-    ``/movement/{position in the file}`` (``results`` selects some). The time is
-    ``linspace(0, duration, J)`` s with the result's ``duration`` (1 s if absent); the target
-    is the last point of the minimum-jerk ``reference``. ``arm`` draws the skeleton (None:
-    none). Returns the indices logged.
+    A dict becomes movement ``index``; the results of a file keep their position in the file
+    (``results`` selects some). The time is ``linspace(0, duration, J)`` s with the result's
+    ``duration`` (1 s if absent); the target is the last point of the minimum-jerk
+    ``reference``. ``arm`` draws the arm (None: not drawn).
     """
     if isinstance(result, str | os.PathLike):
         items = read_reach_results(result)
@@ -445,6 +543,7 @@ def log_reach(
         if not _is_reach(result):
             raise InputError("result", sorted(result), f"a reach result with {_REACH_KEYS}")
         pairs, source = [(int(index), result)], "(in memory)"
+    out = []
     for i, item in pairs:
         q, hand, reference = _reach_arrays(item, f"result[{i}]")
         duration = item.get("duration")
@@ -456,6 +555,8 @@ def log_reach(
             "solver status": item.get("solver_status"),
             "K": item.get("k"),
             "duration (s)": duration,
+            "q0 (rad)": q[0],
+            "target (m)": reference[-1],
             "final error (m)": item.get("final_error_m"),
             "max path error (m)": item.get("max_path_error_m"),
             "joint limit margin (rad)": item.get("joint_limit_margin_rad"),
@@ -463,18 +564,40 @@ def log_reach(
         names = arm.joint_names if arm is not None else [f"joint_{h}" for h in range(q.shape[1])]
         if len(names) != q.shape[1]:
             names = [f"joint_{h}" for h in range(q.shape[1])]
-        _log_movement(
-            rec,
-            i,
-            t=np.linspace(0.0, duration, len(q)),
-            q=q,
-            hand=hand,
-            reference=reference,
-            target=reference[-1],
-            arm=arm,
-            joint_names=names,
-            info=info,
-            notes=[],
-            urdf=urdf,
+        out.append(
+            MovementData(
+                index=i,
+                t=np.linspace(0.0, duration, len(q)),
+                q=q,
+                hand=hand,
+                reference=reference,
+                target=reference[-1],
+                arm=arm,
+                joint_names=list(names),
+                info=info,
+            )
         )
-    return [i for i, _ in pairs]
+    return out
+
+
+def log_reach(
+    result: Mapping[str, Any] | str | os.PathLike[str],
+    rec: rr.RecordingStream,
+    arm: ArmModel | None,
+    *,
+    index: int = 0,
+    results: list[int] | None = None,
+    urdf: bool = True,
+    axes: bool = False,
+) -> list[int]:
+    """Log reach results (``ReachResult.to_dict()`` or a JSON file of them) as movements.
+
+    A dict is logged under ``/movement/{index}``; the results of a file under
+    ``/movement/{position in the file}`` (``results`` selects some), one colour each; see
+    :func:`reach_movements`. ``arm`` draws the arm (None: not drawn). Returns the indices
+    logged.
+    """
+    items = reach_movements(result, arm, index=index, results=results)
+    for position, m in enumerate(items):
+        log_movement(rec, m, rgb=style.colour(position), urdf=urdf, axes=axes)
+    return [m.index for m in items]

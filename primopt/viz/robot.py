@@ -1,15 +1,26 @@
-"""The arm drawn as a robot: forward-kinematics skeleton and the URDF frame tree.
+"""The arm drawn as a robot: link meshes or capsules, skeleton, URDF frames, scenery.
 
-Uses pinocchio (through :class:`primopt.arm.ArmModel`) for the kinematics and rerun (imported
-inside the functions) for logging.
+Every pose comes from pinocchio forward kinematics of the stored joint angles (through
+:class:`primopt.arm.ArmModel`): the link visuals of the URDF where it has meshes Rerun reads
+(STL, OBJ, glTF; a link whose visual is another format, e.g. COLLADA ``.dae``, uses its
+collision mesh if that one is readable), capsules between the joints otherwise (the bundled
+HRP-2 and the human models have no meshes). The URDF frame tree (Rerun's URDF support) is
+animated alongside, its link axes hidden unless asked for. :data:`SCENERY` holds the static
+scenery of a bundled model (HRP-2's torso, the height of the ground grid).
+
+Uses numpy, pinocchio and the standard library's XML parser; rerun inside the functions.
 """
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from primopt.viz import style
 from primopt.viz.entities import part as _part
 
 if TYPE_CHECKING:
@@ -19,6 +30,33 @@ if TYPE_CHECKING:
 
 #: Length of the axes drawn at each URDF link frame, m.
 AXIS_LENGTH_M = 0.05
+#: Mesh formats Rerun's ``Asset3D`` reads.
+MESH_SUFFIXES = (".stl", ".obj", ".glb", ".gltf")
+
+
+@dataclass(frozen=True)
+class Scenery:
+    """Static scenery of a model, in its base frame.
+
+    Parameters
+    ----------
+    ground_z
+        Height of the ground grid, m (None: the base plane z = 0, or just below the lowest
+        point shown if the arm reaches lower).
+    boxes
+        Boxes ``(centre (3,), half sizes (3,))``, m, drawn in grey (a torso).
+    """
+
+    ground_z: float | None = None
+    boxes: tuple[tuple[tuple[float, float, float], tuple[float, float, float]], ...] = ()
+
+
+#: Scenery by model name. HRP-2's base is its right shoulder (x forward, y left, z up): its
+#: torso is a box to the left of the shoulder, and the grid is drawn at the waist (z = -0.45 m;
+#: the floor, ~1.2 m lower, would push the arm to a corner of the view).
+SCENERY: dict[str, Scenery] = {
+    "hrp2": Scenery(ground_z=-0.45, boxes=(((-0.02, 0.22, -0.2), (0.1, 0.15, 0.25)),)),
+}
 
 
 def skeleton(arm: ArmModel, q: np.ndarray) -> np.ndarray:
@@ -44,22 +82,25 @@ def skeleton(arm: ArmModel, q: np.ndarray) -> np.ndarray:
 def log_urdf_frames(
     rec: rr.RecordingStream,
     base: str,
-    index: int,
+    frame_prefix: str,
     arm: ArmModel,
     q: np.ndarray,
     times: list[Any],
+    *,
+    axes: bool = False,
 ) -> str | None:
     """Animate the URDF frame tree of ``arm`` with Rerun's URDF support; a note on failure.
 
-    Frames are named ``movement{index}/<link>``; the joint transforms (parent link -> child
-    link) are logged on ``{base}/urdf/joints/<joint>`` (static for fixed joints and joints
-    the model locks), the link axes on ``{base}/urdf/links/<link>``, and the root link is
-    attached to the movement's entity frame ``tf#{base}``.
+    Frames are named ``{frame_prefix}<link>`` (``movement{i}/``); the joint transforms
+    (parent link -> child link) are logged on ``{base}/urdf/joints/<joint>`` (static for fixed
+    joints and joints the model locks), the link frames on ``{base}/urdf/links/<link>`` (with
+    axes of :data:`AXIS_LENGTH_M` only if ``axes``), and the root link is attached to the
+    movement's entity frame ``tf#{base}``.
     """
     import rerun as rr
 
     try:
-        tree = rr.urdf.UrdfTree.from_file_path(arm.urdf_path, frame_prefix=f"movement{index}/")
+        tree = rr.urdf.UrdfTree.from_file_path(arm.urdf_path, frame_prefix=frame_prefix)
         prefix = tree.frame_prefix or ""
         root = tree.root_link().name
         column = {name: h for h, name in enumerate(arm.joint_names)}
@@ -79,12 +120,216 @@ def log_urdf_frames(
                 rec.log(entity, joint.compute_transform(0.0, clamp=False), static=True)
             links.append(joint.child_link)
         for link in links:
-            rec.log(
-                f"{base}/urdf/links/{_part(link)}",
-                rr.CoordinateFrame(prefix + link),
-                rr.TransformAxes3D(AXIS_LENGTH_M),
-                static=True,
-            )
+            frame = rr.CoordinateFrame(prefix + link)
+            shown = [rr.TransformAxes3D(AXIS_LENGTH_M)] if axes else []
+            rec.log(f"{base}/urdf/links/{_part(link)}", frame, *shown, static=True)
     except Exception as error:  # Rerun's URDF support is experimental: fall back to the skeleton
         return f"URDF frames not logged (Rerun's URDF support failed: {error})"
     return None
+
+
+# ------------------------------------------------------------------------------- capsules
+def _z_to(direction: np.ndarray) -> np.ndarray:
+    """Unit quaternions (x, y, z, w) turning +z onto each row of ``direction`` (S, 3)."""
+    d = direction / np.linalg.norm(direction, axis=1, keepdims=True)
+    quat = np.column_stack([-d[:, 1], d[:, 0], np.zeros(len(d)), 1.0 + d[:, 2]])
+    flipped = quat[:, 3] < 1e-9  # direction = -z: half a turn about x
+    quat[flipped] = [1.0, 0.0, 0.0, 0.0]
+    return quat / np.linalg.norm(quat, axis=1, keepdims=True)
+
+
+def capsules(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Capsules between consecutive skeleton points (J, P, 3) m, zero-length segments skipped.
+
+    Returns lengths (J, S) m, start points (J, S, 3) m and quaternions (J, S, 4) (x, y, z, w)
+    turning +z (the capsule axis) onto each segment. The segments kept are those of the
+    first sample (a serial chain keeps its segment lengths).
+    """
+    seg = np.diff(points, axis=1)
+    keep = np.linalg.norm(seg[0], axis=1) > 1e-6
+    seg, starts = seg[:, keep], points[:, :-1][:, keep]
+    lengths = np.linalg.norm(seg, axis=2)
+    quats = _z_to(seg.reshape(-1, 3)).reshape(*seg.shape[:2], 4)
+    return lengths, starts, quats
+
+
+def log_capsules(
+    rec: rr.RecordingStream, entity: str, points: np.ndarray, times: list[Any], rgb: style.Rgb
+) -> None:
+    """Log capsules of radius :data:`style.LINK_RADIUS_M` between the skeleton ``points``."""
+    import rerun as rr
+
+    lengths, starts, quats = capsules(points)
+    samples, count = lengths.shape
+    columns = rr.Capsules3D.columns(
+        lengths=lengths.reshape(-1),
+        radii=np.full(samples * count, style.LINK_RADIUS_M),
+        translations=starts.reshape(-1, 3),
+        quaternions=quats.reshape(-1, 4),
+    ).partition(np.full(samples, count))
+    rec.send_columns(entity, indexes=times, columns=columns)
+    rec.log(entity, rr.Capsules3D.from_fields(colors=[rgb]), static=True)
+
+
+# ------------------------------------------------------------------------------- meshes
+@dataclass(frozen=True)
+class Visual:
+    """One mesh of a link: the file, its pose in the link frame, its scale."""
+
+    link: str
+    mesh: Path
+    translation: np.ndarray
+    rotation: np.ndarray
+    scale: np.ndarray
+
+
+def resolve_uri(uri: str, urdf: Path) -> Path | None:
+    """The file of a URDF mesh ``uri`` (``package://``, ``file://`` or relative), or None.
+
+    ``package://NAME/rest`` is looked up in every folder above the URDF: a folder called
+    ``NAME`` that holds ``rest``, or a folder holding ``NAME/rest``.
+    """
+    if uri.startswith("file://"):
+        path = Path(uri[len("file://") :])
+        return path if path.is_file() else None
+    if uri.startswith("package://"):
+        name, _, rest = uri[len("package://") :].partition("/")
+        for folder in urdf.resolve().parents:
+            for candidate in (folder / rest if folder.name == name else None, folder / name / rest):
+                if candidate is not None and candidate.is_file():
+                    return candidate
+        return None
+    path = (urdf.parent / uri).resolve()
+    return path if path.is_file() else None
+
+
+def _rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """URDF ``rpy``: R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    cr, sr, cp, sp, cy, sy = (f(a) for a in (roll, pitch, yaw) for f in (np.cos, np.sin))
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def _mesh_of(element: ET.Element, urdf: Path) -> tuple[Path, Any, Any, Any] | None:
+    """(file, translation, rotation, scale) of a ``<visual>``/``<collision>`` mesh Rerun reads."""
+    mesh = element.find("geometry/mesh")
+    if mesh is None:
+        return None
+    path = resolve_uri(mesh.get("filename", ""), urdf)
+    if path is None or path.suffix.lower() not in MESH_SUFFIXES:
+        return None
+    origin = element.find("origin")
+    xyz = np.array((origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split(), float)
+    rpy = np.array((origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split(), float)
+    scale = np.array(mesh.get("scale", "1 1 1").split(), float)
+    return path, xyz, _rpy_matrix(*rpy), scale
+
+
+def link_visuals(arm: ArmModel) -> list[Visual]:
+    """The link meshes of ``arm``'s URDF that Rerun can draw (empty if it has none).
+
+    Per link: its ``<visual>`` meshes in a format Rerun reads; if none is, its ``<collision>``
+    meshes that are. Links the reduced model does not know are skipped.
+    """
+    try:
+        root = ET.parse(arm.urdf_path).getroot()
+    except (OSError, ET.ParseError):
+        return []
+    out = []
+    for link in root.iter("link"):
+        name = link.get("name", "")
+        if not arm.model.existFrame(name):
+            continue
+        for kind in ("visual", "collision"):
+            meshes = [m for m in (_mesh_of(e, arm.urdf_path) for e in link.findall(kind)) if m]
+            if meshes:
+                out += [Visual(name, *mesh) for mesh in meshes]
+                break
+    return out
+
+
+def _quaternions(rotations: np.ndarray) -> np.ndarray:
+    """Unit quaternions (x, y, z, w) of rotation matrices (S, 3, 3)."""
+    import pinocchio as pin
+
+    return np.array([pin.Quaternion(r).coeffs() for r in rotations])
+
+
+def visual_poses(arm: ArmModel, q: np.ndarray, visual: Visual) -> tuple[np.ndarray, np.ndarray]:
+    """World translation (J, 3) m and quaternion (J, 4) (x, y, z, w) of a mesh over ``q`` (J, n)."""
+    import pinocchio as pin
+
+    model = arm.model
+    data = model.createData()
+    frame = model.getFrameId(visual.link)
+    translations, rotations = np.empty((len(q), 3)), np.empty((len(q), 3, 3))
+    for j, qj in enumerate(np.asarray(q, dtype=float)):
+        pin.forwardKinematics(model, data, qj)
+        placement = pin.updateFramePlacement(model, data, frame)
+        rotations[j] = placement.rotation @ visual.rotation
+        translations[j] = placement.rotation @ visual.translation + placement.translation
+    return translations, _quaternions(rotations)
+
+
+def log_meshes(
+    rec: rr.RecordingStream,
+    base: str,
+    arm: ArmModel,
+    visuals: list[Visual],
+    q: np.ndarray,
+    times: list[Any],
+    rgb: style.Rgb,
+) -> None:
+    """Log each mesh on ``{base}/{link}/{k}``: its pose over time, the mesh (static) below."""
+    import rerun as rr
+
+    count: dict[str, int] = {}
+    for visual in visuals:
+        k = count[visual.link] = count.get(visual.link, -1) + 1
+        entity = f"{base}/{_part(visual.link)}/{k}"
+        translation, quaternion = visual_poses(arm, q, visual)
+        rec.send_columns(
+            entity,
+            indexes=times,
+            columns=rr.Transform3D.columns(translation=translation, quaternion=quaternion),
+        )
+        rec.log(
+            f"{entity}/mesh",
+            rr.Asset3D(path=visual.mesh, albedo_factor=[*rgb, 255]),
+            rr.Transform3D(scale=visual.scale),
+            static=True,
+        )
+
+
+# ------------------------------------------------------------------------------- scenery
+def log_scenery(rec: rr.RecordingStream, arm_name: str | None) -> None:
+    """Log the view coordinates (z up) and the static scenery of the model ``arm_name``."""
+    import rerun as rr
+
+    rec.log("/", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    scenery = SCENERY.get(str(arm_name))
+    if scenery is not None and scenery.boxes:
+        centres, halves = zip(*scenery.boxes, strict=True)
+        rec.log(
+            "/scene/torso",
+            rr.Boxes3D(
+                centers=centres,
+                half_sizes=halves,
+                colors=[style.SCENERY],
+                fill_mode="solid",
+            ),
+            static=True,
+        )
+
+
+def ground_height(arm_name: str | None, lowest_z: float) -> float:
+    """Height of the ground grid, m: the model's scenery, else min(0, lowest point - 5 cm)."""
+    scenery = SCENERY.get(str(arm_name))
+    if scenery is not None and scenery.ground_z is not None:
+        return scenery.ground_z
+    return min(0.0, float(lowest_z) - 0.05)

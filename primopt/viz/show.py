@@ -11,18 +11,34 @@ from __future__ import annotations
 import os
 import sys
 import uuid
+import warnings
+from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import h5py
+import numpy as np
 
 from primopt.errors import DatabaseError, InputError, PrimoptError
-from primopt.viz import record
-from primopt.viz.selection import parse_selection
+from primopt.viz import record, style
+from primopt.viz.entities import part
+from primopt.viz.layout import Shown, blueprint, check_layout
+from primopt.viz.record import MovementData
+from primopt.viz.robot import ground_height, log_scenery
+from primopt.viz.selection import parse_selection, ranges
+
+if TYPE_CHECKING:
+    import rerun as rr
+
+    from primopt.arm import ArmModel
 
 #: Application id of every primopt recording.
 APPLICATION_ID = "primopt"
 #: Kinds of files :func:`view` shows.
 KINDS = ("database", "primitives", "reach")
+#: Movements a database or reach file shows when no selection is given (evenly spread).
+MAX_SHOWN = 16
 
 
 class ViewerError(PrimoptError):
@@ -79,8 +95,11 @@ def view(
     model: str = "hrp2",
     tip_frame: str | None = None,
     urdf: bool = True,
+    layout: str | None = None,
+    against: str | os.PathLike[str] | None = None,
+    axes: bool = False,
 ) -> Path | None:
-    """Show a primopt file in Rerun: save it as an ``.rrd`` file or spawn the viewer.
+    """Show a primopt file in Rerun with its layout: save an ``.rrd`` file or spawn the viewer.
 
     Parameters
     ----------
@@ -88,7 +107,9 @@ def view(
         A primopt database, a primitives HDF5 file or a reach-result JSON file (detected).
     movements
         A selection (``"0-9,15"`` or a list of ints): plan indices of a database, primitive
-        indices (0-based) of a primitives file, result positions of a reach file. Default all.
+        indices (0-based) of a primitives file, result positions of a reach file. Default:
+        all, except that a database or reach file of more than :data:`MAX_SHOWN` movements
+        shows :data:`MAX_SHOWN` of them, evenly spread (the info panel says how to pick others).
     save
         Write the recording to this ``.rrd`` file (atomically; replaces an existing one).
     spawn
@@ -97,6 +118,15 @@ def view(
         Arm model of reach results (a bundled name or a URDF path).
     urdf
         Also animate the URDF frame tree of the arm when Rerun's URDF support loads it.
+    layout
+        ``single``, ``compare`` or ``overview`` (:mod:`primopt.viz.layout`); default
+        ``compare`` with ``against``, ``overview`` for more than 4 movements, else ``single``.
+    against
+        A database or reach-result file: each shown movement is overlaid with the movement
+        of this file with the nearest task (target, then start posture), under
+        ``/against/{i}``.
+    axes
+        Draw the axes of the URDF link frames (hidden by default).
 
     Returns
     -------
@@ -107,7 +137,7 @@ def view(
     ------
     InputError
         Neither or both of ``save``/``spawn``, a ``save`` path not ending in ``.rrd`` or in
-        a missing folder, a bad selection.
+        a missing folder, a bad selection or layout, ``against`` with a primitives file.
     DatabaseError
         A missing or foreign file.
     ViewerError
@@ -124,10 +154,14 @@ def view(
             raise InputError("save", str(out), "a file name ending in .rrd")
         if not out.parent.is_dir():
             raise InputError("save", str(out), "a file in an existing folder")
+    check_layout(layout)
     kind = detect_kind(source)
+    against_kind = None if against is None else detect_kind(against)
+    if against_kind == "primitives" or (against is not None and kind == "primitives"):
+        raise InputError("against", str(against), "a database or reach file, shown with one")
     chosen = _selection(source, kind, movements)
     arm = None
-    if kind == "reach":
+    if "reach" in (kind, against_kind):
         from primopt.arm import ArmModel
 
         arm = ArmModel.from_spec(model, tip_frame=tip_frame)
@@ -137,12 +171,18 @@ def view(
 
     def fill() -> None:
         rec.send_recording_name(source.name)
-        if kind == "database":
-            record.log_database(source, rec, movements=chosen, urdf=urdf)
-        elif kind == "primitives":
-            record.log_primitives(source, rec, primitives=chosen)
+        if kind == "primitives":
+            logged = record.log_primitives(source, rec, primitives=chosen)
+            from primopt.primitives import load_primitives
+
+            centered = bool(load_primitives(source).centered)
+            shown = Shown(kind=kind, primitives=tuple(logged), centered=centered)
+            _log_overview(rec, source, kind, [], [], shown, None, [])
         else:
-            record.log_reach(source, rec, arm, results=chosen, urdf=urdf)
+            shown = _log_movements(
+                rec, source, kind, chosen, arm, against, against_kind, urdf=urdf, axes=axes
+            )
+        rec.send_blueprint(blueprint(shown, layout), make_active=True, make_default=True)
 
     if out is None:
         try:
@@ -172,6 +212,185 @@ def view(
             tmp.unlink(missing_ok=True)
         raise
     return out
+
+
+def _movements_of(
+    path: Path, kind: str, chosen: list[int] | None, arm: ArmModel | None
+) -> list[MovementData]:
+    if kind == "database":
+        return record.database_movements(path, chosen)
+    return record.reach_movements(path, arm, results=chosen)
+
+
+def spread(stored: Sequence[int], count: int) -> list[int]:
+    """``count`` items of ``stored`` evenly spread from the first to the last (all if fewer)."""
+    if len(stored) <= count:
+        return list(stored)
+    picks = np.unique(np.round(np.linspace(0, len(stored) - 1, count)).astype(int))
+    return [int(stored[p]) for p in picks]
+
+
+def _stored(path: Path, kind: str) -> list[int]:
+    if kind == "database":
+        from primopt.database import read_database
+
+        return read_database(path).index.tolist()
+    return list(range(len(record.read_reach_results(path))))
+
+
+def match(m: MovementData, candidates: Sequence[MovementData]) -> tuple[int, float, float]:
+    """The candidate with the nearest task to ``m``: (position, target distance m, q0 distance rad).
+
+    Nearest target first; start postures (1 rad counts as 5 cm) break near-ties.
+    """
+    best, key = 0, np.inf
+    for position, c in enumerate(candidates):
+        dt = float(np.linalg.norm(np.asarray(c.target) - m.target))
+        dq = float(np.linalg.norm(c.q0 - m.q0)) if c.q0.shape == m.q0.shape else np.inf
+        score = dt + 0.05 * (dq if np.isfinite(dq) else 100.0)
+        if score < key:
+            best, key = position, score
+    c = candidates[best]
+    dq = float(np.linalg.norm(c.q0 - m.q0)) if c.q0.shape == m.q0.shape else float("nan")
+    return best, float(np.linalg.norm(np.asarray(c.target) - m.target)), dq
+
+
+def camera(points: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """A 3D camera (position, look target), m, that sees ``points`` (P, 3) from front right.
+
+    Looks at the centre of the points' bounding box from the direction (1, -1, 0.6) (x
+    forward, y left, z up: in front of the arm, on its right side, a little above), from
+    1.6 times the box's diagonal (at least 1 m).
+    """
+    low, high = points.min(axis=0), points.max(axis=0)
+    centre = (low + high) / 2
+    distance = max(1.0, 1.6 * float(np.linalg.norm(high - low)))
+    direction = np.array([1.0, -1.0, 0.6]) / np.linalg.norm([1.0, -1.0, 0.6])
+    position = centre + distance * direction
+    return tuple(float(v) for v in position), tuple(float(v) for v in centre)
+
+
+def _against_label(path: Path, kind: str) -> str:
+    if kind == "reach":
+        return "result"
+    from primopt.database import read_database
+
+    return "recorded" if read_database(path).attrs.get("source") == "recorded" else "optimal"
+
+
+def _log_movements(
+    rec: rr.RecordingStream,
+    source: Path,
+    kind: str,
+    chosen: list[int] | None,
+    arm: ArmModel | None,
+    against: str | os.PathLike[str] | None,
+    against_kind: str | None,
+    *,
+    urdf: bool,
+    axes: bool,
+) -> Shown:
+    """Log the movements (and their compared movements) of a database or reach file."""
+    notes = []
+    if chosen is None:
+        stored = _stored(source, kind)
+        if len(stored) > MAX_SHOWN:
+            chosen = spread(stored, MAX_SHOWN)
+            notes.append(
+                f"showing {len(chosen)} of {len(stored)} movements, evenly spread "
+                f"({ranges(chosen)}); pick others with `primopt view {source.name} "
+                f"--movements 0-9,15` (or `view(..., movements=...)`)"
+            )
+    items = _movements_of(source, kind, chosen, arm)
+    for note in notes:
+        warnings.warn(note, RuntimeWarning, stacklevel=3)
+    lowest = min(float(np.min(np.r_[m.hand[:, 2], m.reference[:, 2]])) for m in items)
+    log_scenery(rec, items[0].arm.name if items[0].arm is not None else None)
+    for position, m in enumerate(items):
+        record.log_movement(rec, m, rgb=style.colour(position), urdf=urdf, axes=axes)
+    pairs = []
+    if against is not None and against_kind is not None:
+        other = Path(against)
+        candidates = _movements_of(other, against_kind, None, arm)
+        label = _against_label(other, against_kind)
+        for position, m in enumerate(items):
+            best, dt, dq = match(m, candidates)
+            c = candidates[best]
+            what = "plan index" if against_kind == "database" else "result"
+            info = {
+                f"compared with movement {m.index} of": source.name,
+                "matched": f"{what} {c.index} of {other.name}",
+                "target distance (m)": dt,
+                "start posture distance (rad)": dq,
+                **c.info,
+            }
+            shown_c = replace(c, index=m.index, info=info)
+            record.log_movement(
+                rec,
+                shown_c,
+                rgb=style.tint(style.colour(position)),
+                root="/against",
+                label=label,
+                urdf=False,
+            )
+            pairs.append((m.index, c.index, dt, dq))
+    joints = tuple(part(name) for name in items[0].joint_names)
+    points = np.vstack([np.zeros((1, 3)), *(np.r_[m.hand, m.target[None]] for m in items)])
+    shown = Shown(
+        kind=kind,
+        movements=tuple(m.index for m in items),
+        joints=joints,
+        against=tuple(i for i, *_ in pairs),
+        ground_z=ground_height(items[0].arm.name if items[0].arm else None, lowest),
+        eye=camera(points),
+    )
+    _log_overview(rec, source, kind, items, notes, shown, against, pairs)
+    return shown
+
+
+def _log_overview(
+    rec: rr.RecordingStream,
+    source: Path,
+    kind: str,
+    items: Sequence[MovementData],
+    notes: Sequence[str],
+    shown: Shown,
+    against: str | os.PathLike[str] | None,
+    pairs: Sequence[tuple[int, int, float, float]],
+) -> None:
+    """The ``/info`` document: the file, what is shown and how to show other things."""
+    import rerun as rr
+
+    lines = [f"# {source.name} ({kind})", ""]
+    if kind == "primitives":
+        lines.append(f"- **shown**: primitives {ranges(shown.primitives)}")
+    else:
+        lines += [
+            f"- **shown**: {len(items)} movement(s): {ranges([m.index for m in items])}",
+            "- **layout**: `--layout single|compare|overview` (`view(..., layout=)`)",
+        ]
+    if against is not None:
+        lines.append(f"- **compared with**: {Path(against).name} (light colours, `/against/`)")
+    lines += ["", *(f"> {note}" for note in notes), ""]
+    if items:
+        lines += [
+            "| movement | colour | status | duration (s) | target (m) | final error (mm) |",
+            "|---|---|---|---|---|---|",
+        ]
+        for position, m in enumerate(items):
+            error = m.info.get("final error (m)")
+            error = f"{1e3 * float(error):.3g}" if isinstance(error, int | float) else "-"
+            target = ", ".join(f"{v:.3f}" for v in m.target)
+            lines.append(
+                f"| {m.index} | {style.hex_colour(style.colour(position))} | {m.status} "
+                f"| {m.t[-1] - m.t[0]:.3g} | {target} | {error} |"
+            )
+    if pairs:
+        lines += ["", "| movement | compared with | target distance (mm) | q0 distance (rad) |"]
+        lines.append("|---|---|---|---|")
+        lines += [f"| {i} | {j} | {1e3 * dt:.3g} | {dq:.3g} |" for i, j, dt, dq in pairs]
+    text = "\n".join(lines) + "\n"
+    rec.log("/info", rr.TextDocument(text, media_type="text/markdown"), static=True)
 
 
 def _selection(path: Path, kind: str, movements: str | list[int] | None) -> list[int] | None:

@@ -1,0 +1,253 @@
+"""The layouts (Rerun blueprints) of primopt recordings: which views, where, showing what.
+
+A recording of movements opens on a large 3D view (arm, hand paths, minimum-jerk references,
+targets, the ground grid) beside its plots; :data:`LAYOUTS`:
+
+- ``single``: the 3D view (3/5 of the width) and, in one tab per movement, its joint angles
+  (all joints, rad) above its hand speed with the minimum-jerk speed; the info panels below;
+- ``compare``: the 3D view on top (3/5 of the height) and the movements side by side below
+  (joint angles over speed, up to 4 columns) beside the info panels: the layout of
+  ``--against`` comparisons;
+- ``overview``: the 3D view (1/2 of the width), one speed plot with every shown movement, and
+  one plot per joint with every movement in its colour (tabs).
+
+A primitives file opens on VAF and RMSE versus K (bar charts), the info panel, and the
+primitives grouped six per tab, one plot each with all joints. The time panel shows the
+``time`` timeline, paused (at its start).
+
+Uses rerun (its ``blueprint`` module) inside the functions, and :mod:`primopt.viz.style`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from primopt.errors import InputError
+from primopt.viz import style
+
+if TYPE_CHECKING:
+    import rerun.blueprint as rrb
+
+#: Layouts of a recording of movements.
+LAYOUTS = ("single", "compare", "overview")
+#: Primitives per tab of a primitives recording.
+PRIMITIVES_PER_TAB = 6
+#: Columns of movements side by side in the ``compare`` layout.
+COMPARE_COLUMNS = 4
+
+
+@dataclass(frozen=True)
+class Shown:
+    """What a recording holds, as its layout needs it.
+
+    Parameters
+    ----------
+    kind
+        ``database``, ``reach`` or ``primitives``.
+    movements
+        Indices of the movements logged under ``/movement/{i}``, in colour order.
+    joints
+        Joint names (entity-path parts) of the movements, for the per-joint plots.
+    against
+        Movements that have a compared movement under ``/against/{i}``.
+    primitives
+        Primitive indices logged under ``/primitives/{k}``; ``centered``: a mean is logged too.
+    ground_z
+        Height of the ground grid, m.
+    eye
+        Camera of the 3D view: (position, look target), m (None: Rerun's default).
+    """
+
+    kind: str
+    movements: tuple[int, ...] = ()
+    joints: tuple[str, ...] = ()
+    against: tuple[int, ...] = ()
+    primitives: tuple[int, ...] = ()
+    centered: bool = False
+    ground_z: float = 0.0
+    eye: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+
+
+def default_layout(shown: Shown) -> str:
+    """``compare`` with compared movements, ``overview`` above 4 movements, else ``single``."""
+    if shown.against:
+        return "compare"
+    return "overview" if len(shown.movements) > 4 else "single"
+
+
+def check_layout(layout: str | None) -> None:
+    """Raise InputError unless ``layout`` is None or one of :data:`LAYOUTS`."""
+    if layout is not None and layout not in LAYOUTS:
+        raise InputError("layout", layout, f"one of {', '.join(LAYOUTS)}")
+
+
+def blueprint(shown: Shown, layout: str | None = None) -> rrb.Blueprint:
+    """The blueprint of a recording: ``layout`` (default :func:`default_layout`) of ``shown``."""
+    import rerun.blueprint as rrb
+
+    check_layout(layout)
+    if shown.kind == "primitives":
+        root = _primitives(shown)
+    else:
+        layout = layout or default_layout(shown)
+        root = {"single": _single, "compare": _compare, "overview": _overview}[layout](shown)
+    return rrb.Blueprint(
+        root,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline="time", play_state="paused", state="collapsed"),
+        auto_layout=False,
+        auto_views=False,
+    )
+
+
+# ------------------------------------------------------------------------------- views
+def _space(shown: Shown) -> Any:
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    eye = None
+    if shown.eye is not None:
+        eye = rrb.archetypes.EyeControls3D(
+            position=shown.eye[0], look_target=shown.eye[1], eye_up=(0.0, 0.0, 1.0)
+        )
+    return rrb.Spatial3DView(
+        origin="/",
+        eye_controls=eye,
+        contents=["+ /", "+ /movement/**", "+ /against/**", "+ /scene/**"],
+        name="3D: arm, hand paths, min-jerk references (grey), targets",
+        line_grid=rrb.archetypes.LineGrid3D(
+            visible=True,
+            spacing=0.1,
+            plane=rr.components.Plane3D((0.0, 0.0, 1.0), shown.ground_z),
+            color=(90, 90, 90, 255),
+        ),
+    )
+
+
+def _joints(shown: Shown, i: int) -> Any:
+    import rerun.blueprint as rrb
+
+    contents = [f"+ /movement/{i}/joints/**"]
+    if i in shown.against:
+        contents.append(f"+ /against/{i}/joints/**")
+    return rrb.TimeSeriesView(
+        origin="/", contents=contents, name=f"movement {i}: joint angles (rad)"
+    )
+
+
+def _speed(shown: Shown, movements: Sequence[int], name: str, *, legend: bool = True) -> Any:
+    import rerun.blueprint as rrb
+
+    contents = []
+    for i in movements:
+        contents += [f"+ /movement/{i}/hand/speed", f"+ /movement/{i}/hand/reference_speed"]
+        if i in shown.against:
+            contents.append(f"+ /against/{i}/hand/speed")
+    return rrb.TimeSeriesView(
+        origin="/",
+        contents=contents,
+        name=name,
+        plot_legend=rrb.PlotLegend(visible=legend),
+    )
+
+
+def _movement_speed(shown: Shown, i: int) -> Any:
+    return _speed(shown, [i], f"movement {i}: hand speed vs min-jerk (m/s)")
+
+
+def _info(shown: Shown) -> Any:
+    import rerun.blueprint as rrb
+
+    docs = [rrb.TextDocumentView(origin="/info", name="task and status")]
+    docs += [
+        rrb.TextDocumentView(origin=f"/movement/{i}/info", name=f"movement {i}")
+        for i in shown.movements
+    ]
+    docs += [
+        rrb.TextDocumentView(origin=f"/against/{i}/info", name=f"compared {i}")
+        for i in shown.against
+    ]
+    return rrb.Tabs(*docs, name="info")
+
+
+def _pair(shown: Shown, i: int) -> Any:
+    import rerun.blueprint as rrb
+
+    return rrb.Vertical(_joints(shown, i), _movement_speed(shown, i), name=f"movement {i}")
+
+
+# ------------------------------------------------------------------------------- layouts
+def _single(shown: Shown) -> Any:
+    import rerun.blueprint as rrb
+
+    plots = rrb.Tabs(*(_pair(shown, i) for i in shown.movements), name="movements")
+    side = rrb.Vertical(plots, _info(shown), row_shares=[3, 1])
+    return rrb.Horizontal(_space(shown), side, column_shares=[3, 2])
+
+
+def _compare(shown: Shown) -> Any:
+    import rerun.blueprint as rrb
+
+    pairs = [_pair(shown, i) for i in shown.movements]
+    columns = min(COMPARE_COLUMNS, max(1, len(pairs)))
+    grid = rrb.Grid(*pairs, grid_columns=columns, name="movements side by side")
+    below = rrb.Horizontal(grid, _info(shown), column_shares=[4, 1])
+    return rrb.Vertical(_space(shown), below, row_shares=[3, 2])
+
+
+def _overview(shown: Shown) -> Any:
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    per_joint = []
+    for name in shown.joints:
+        overrides = {
+            f"/movement/{i}/joints/{name}": rr.SeriesLines.from_fields(
+                colors=[style.colour(position)], names=[f"movement {i}"]
+            )
+            for position, i in enumerate(shown.movements)
+        }
+        per_joint.append(
+            rrb.TimeSeriesView(
+                origin="/",
+                contents=[f"+ /movement/{i}/joints/{name}" for i in shown.movements],
+                name=f"{name} (rad), every movement",
+                overrides=overrides,
+            )
+        )
+    speed = _speed(
+        shown,
+        shown.movements,
+        "hand speed (colours) vs min-jerk (grey) (m/s), every movement",
+        legend=False,
+    )
+    joints = rrb.Tabs(*per_joint, name="joint angles")
+    side = rrb.Vertical(speed, joints, _info(shown), row_shares=[2, 2, 1])
+    return rrb.Horizontal(_space(shown), side, column_shares=[1, 1])
+
+
+def _primitives(shown: Shown) -> Any:
+    import rerun.blueprint as rrb
+
+    summary = rrb.Vertical(
+        rrb.BarChartView(origin="/primitives/by_k/vaf", name="VAF vs K (fraction)"),
+        rrb.BarChartView(origin="/primitives/by_k/rmse_rad", name="RMSE vs K (rad)"),
+        rrb.TextDocumentView(origin="/primitives/info", name="primitives"),
+        row_shares=[2, 2, 1],
+    )
+    ks = list(shown.primitives)
+    tabs = []
+    for start in range(0, len(ks), PRIMITIVES_PER_TAB):
+        group = ks[start : start + PRIMITIVES_PER_TAB]
+        views = [
+            rrb.TimeSeriesView(origin=f"/primitives/{k}", name=f"primitive {k} (rad per unit)")
+            for k in group
+        ]
+        name = f"primitives {group[0]}-{group[-1]}" if len(group) > 1 else f"primitive {group[0]}"
+        tabs.append(rrb.Grid(*views, grid_columns=2, name=name))
+    if shown.centered:
+        tabs.append(rrb.TimeSeriesView(origin="/primitives/mean", name="mean displacement (rad)"))
+    return rrb.Horizontal(summary, rrb.Tabs(*tabs, name="primitives"), column_shares=[1, 2])
