@@ -774,3 +774,52 @@ def test_against_overlays_the_optimal_movement(
     with pytest.raises(InputError, match="layout"):
         viz.view(path, layout="nope", save=tmp_path / "x.rrd")
     assert not (tmp_path / "x.rrd").exists()
+
+
+def test_urdf_meshes_follow_pinocchio_geometry(tmp_path: Path) -> None:
+    """UR5 (example-robot-data): its link meshes, posed like pinocchio's GeometryModel."""
+    import sysconfig
+
+    import pinocchio as pin
+
+    share_dir = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "share"
+    urdf = share_dir / "example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
+    if not urdf.is_file():
+        pytest.skip("example-robot-data is not installed")
+    ur5 = ArmModel(urdf, "tool0")
+    tau = np.linspace(0.0, 1.0, 10)
+    q = np.array([0.0, -1.2, 1.5, -1.8, -1.57, 0.0]) + np.outer(
+        tau, [0.8, -0.6, 0.9, -0.5, 0.4, 0.3]
+    )
+    hand = ur5.hand(q)
+    result = {
+        "q": q.tolist(),
+        "hand": hand.tolist(),
+        "reference": min_jerk(hand[0], hand[-1], tau).tolist(),
+    }
+    path = tmp_path / "ur5.json"
+    path.write_text(json.dumps(result))
+    out = viz.view(path, model=str(urdf), tip_frame="tool0", save=tmp_path / "ur5.rrd")
+    entities = read_rrd(out)
+    assert "/movement/0/arm/links" not in entities  # meshes, not capsules
+    # pinocchio's own reading of the URDF's (readable, STL) collision meshes
+    geometry = pin.buildGeomFromUrdf(
+        ur5.model, str(urdf), pin.GeometryType.COLLISION, package_dirs=[str(share_dir)]
+    )
+    data, gdata = ur5.model.createData(), pin.GeometryData(geometry)
+    pin.forwardKinematics(ur5.model, data, q[-1])
+    pin.updateGeometryPlacements(ur5.model, data, geometry, gdata)
+    checked = 0
+    for g, obj in enumerate(geometry.geometryObjects):
+        if not obj.meshPath.endswith(".stl"):
+            continue
+        link = obj.name.rsplit("_", 1)[0]
+        entity = f"/movement/0/arm/links/{link}/0"
+        (media,) = static(entities[f"{entity}/mesh"], "Asset3D:media_type")
+        assert media == ["model/stl"]
+        _, translation = column(entities[entity], "Transform3D:translation")
+        _, quat = column(entities[entity], "Transform3D:quaternion")
+        np.testing.assert_allclose(translation[-1][0], gdata.oMg[g].translation, atol=1e-5)
+        np.testing.assert_allclose(_quat_matrix(*quat[-1][0]), gdata.oMg[g].rotation, atol=1e-5)
+        checked += 1
+    assert checked == 7
