@@ -91,7 +91,7 @@ def run_demo(
 
     rrd = {}
     for name, path, sel in (
-        ("robot", robot, "0-3"),
+        ("robot", robot, None),
         ("primitives", prims_path, None),
         ("reach", reach_path, None),
     ):

@@ -23,8 +23,12 @@ def test_demo_end_to_end(tmp_path):
     assert db["movements"] == db["converged"] == 16
     assert db["final_error_max_m"] <= 1e-4
     assert all(r["status"] == "ok" and r["final_error_m"] <= 1e-4 for r in summary["reach"])
+    import rerun as rr
+
     for path in summary["rerun_files"].values():
         assert Path(path).stat().st_size > 1000
+        (blueprint,) = rr.chunk.RrdReader(path).blueprints()  # every file opens on its layout
+        assert blueprint.application_id == "primopt"
     assert [Path(f).name for f in summary["figures"]] == [
         "fig2_rmse_vs_k.png",
         "fig3_reconstruction_k16.png",

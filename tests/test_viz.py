@@ -823,3 +823,47 @@ def test_urdf_meshes_follow_pinocchio_geometry(tmp_path: Path) -> None:
         np.testing.assert_allclose(_quat_matrix(*quat[-1][0]), gdata.oMg[g].rotation, atol=1e-5)
         checked += 1
     assert checked == 7
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "primopt.cli", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_cli_view_and_reach_rerun_carry_their_blueprint(small_db: Path, tmp_path: Path) -> None:
+    p_path = tmp_path / "p.h5"
+    assert _cli("extract", str(small_db), str(p_path), "--k-max", "8").returncode == 0
+    db = read_database(small_db)
+    q0 = ",".join(f"{v:.6f}" for v in db.q0[3])
+    target = ",".join(f"{v:.6f}" for v in db.target[3] + 0.01)
+    reach_rrd = tmp_path / "reach.rrd"
+    run = _cli(
+        "reach",
+        "--primitives",
+        str(p_path),
+        "--q0",
+        q0,
+        "--target",
+        target,
+        "--rerun",
+        str(reach_rrd),
+    )
+    assert run.returncode == 0, run.stderr
+    parts = read_blueprint(reach_rrd)
+    path3d, _ = one_3d_view(parts)
+    assert share(parts, path3d) >= 0.5
+    names = {v["display_name"][0] for v in views(parts, "TimeSeries").values()}
+    assert names == {"movement 0: joint angles (rad)", "movement 0: hand speed vs min-jerk (m/s)"}
+    out = tmp_path / "view.rrd"
+    run = _cli(
+        "view", str(small_db), "--movements", "0-5", "--layout", "compare", "--save", str(out)
+    )
+    assert run.returncode == 0, run.stderr
+    parts = read_blueprint(out)
+    grids = [
+        e for p, e in parts.items() if p.startswith("container/") and e["container_kind"] == [4]
+    ]
+    assert len(grids) == 1 and len(grids[0]["contents"]) == 6
+    run = _cli("view", str(small_db), "--layout", "nope", "--save", str(out))
+    assert run.returncode == 2 and "--layout" in run.stderr
