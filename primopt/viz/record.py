@@ -1,0 +1,588 @@
+"""Logging primopt files into a Rerun recording: databases, primitives and reach results.
+
+Every movement is logged under ``/movement/{index}`` (the plan index of a database
+movement, the position of a reach result in its file): the arm (:mod:`primopt.viz.robot`),
+the hand path, the minimum-jerk reference, the target, one scalar series per joint and the
+hand speed, on the timelines ``time`` (a duration, s) and ``sample`` (a sequence, the sample
+number j). The entity tree is documented in ``docs/rerun.md``.
+
+Uses h5py/numpy, the primopt readers, and rerun imported inside the functions.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from primopt.errors import DatabaseError, InputError, PrimoptError
+from primopt.viz import style
+from primopt.viz.entities import part as _part
+from primopt.viz.entities import time_columns
+from primopt.viz.robot import link_visuals, log_capsules, log_meshes, log_urdf_frames, skeleton
+from primopt.viz.selection import check_indices
+
+if TYPE_CHECKING:
+    import rerun as rr
+
+    from primopt.arm import ArmModel
+    from primopt.database import Database
+
+
+@dataclass
+class MovementData:
+    """One movement to log: a database record or a reach result, with what draws it.
+
+    ``t`` (J,) s from 0; ``q`` (J, n) rad; ``hand`` and ``reference`` (J, 3) m in the arm's
+    base frame; ``target`` (3,) m; ``arm`` draws the robot (None: not drawn, with a note).
+    """
+
+    index: int
+    t: np.ndarray
+    q: np.ndarray
+    hand: np.ndarray
+    reference: np.ndarray
+    target: np.ndarray
+    arm: ArmModel | None
+    joint_names: list[str]
+    info: dict[str, object]
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def q0(self) -> np.ndarray:
+        """Start posture (n,), rad."""
+        return self.q[0]
+
+    @property
+    def status(self) -> str:
+        """Status of the movement (the solver's or the reach query's)."""
+        return str(self.info.get("status"))
+
+
+def _speed(hand: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Hand speed |d hand / dt| of a (J, 3) path, m/s."""
+    if len(t) < 2:
+        return np.zeros(len(t))
+    return np.linalg.norm(np.gradient(hand, t, axis=0), axis=1)
+
+
+def _warn(note: str) -> None:
+    warnings.warn(note, RuntimeWarning, stacklevel=3)
+
+
+def info_text(title: str, items: Mapping[str, object], notes: Sequence[str]) -> str:
+    """A markdown document: a title, ``- **key**: value`` lines and the notes as quotes."""
+    lines = [f"# {title}", ""]
+    for key, value in items.items():
+        if isinstance(value, np.ndarray):
+            value = np.array2string(value, precision=4, separator=", ")
+        elif isinstance(value, float):
+            value = f"{value:.6g}"
+        lines.append(f"- **{key}**: {value}")
+    lines += ["", *(f"> {note}" for note in notes)] if notes else []
+    return "\n".join(lines) + "\n"
+
+
+def log_movement(
+    rec: rr.RecordingStream,
+    m: MovementData,
+    *,
+    rgb: style.Rgb = style.PALETTE[0],
+    root: str = "/movement",
+    label: str = "movement",
+    urdf: bool = True,
+    axes: bool = False,
+) -> None:
+    """Log movement ``m`` under ``{root}/{m.index}`` in colour ``rgb``.
+
+    ``label`` starts the series names (``movement 3 hand speed (m/s)``); ``urdf`` also
+    animates the URDF frame tree, ``axes`` draws its link axes.
+    """
+    import rerun as rr
+
+    base = f"{root}/{m.index}"
+    times = time_columns(m.t)
+    samples = len(m.t)
+    notes = list(m.notes)
+    arm = m.arm
+    if arm is not None and arm.n != m.q.shape[1]:
+        notes.append(f"the arm model {arm.name} has {arm.n} joints, the movement {m.q.shape[1]}")
+        arm = None
+    if arm is not None:
+        points = skeleton(arm, m.q)
+        rec.send_columns(
+            f"{base}/arm/segments",
+            indexes=times,
+            columns=rr.LineStrips3D.columns(strips=points).partition(np.ones(samples, int)),
+        )
+        rec.log(
+            f"{base}/arm/segments",
+            rr.LineStrips3D.from_fields(colors=[style.mix(rgb, (0, 0, 0), 0.5)], radii=0.004),
+            static=True,
+        )
+        rec.send_columns(
+            f"{base}/arm/joints",
+            indexes=times,
+            columns=rr.Points3D.columns(positions=points.reshape(-1, 3)).partition(
+                np.full(samples, points.shape[1])
+            ),
+        )
+        rec.log(
+            f"{base}/arm/joints",
+            rr.Points3D.from_fields(colors=[(230, 230, 230)], radii=style.LINK_RADIUS_M * 1.1),
+            static=True,
+        )
+        visuals = link_visuals(arm)
+        if visuals:
+            log_meshes(rec, f"{base}/arm/links", arm, visuals, m.q, times, rgb)
+        else:
+            log_capsules(rec, f"{base}/arm/links", points, times, rgb)
+        if urdf:
+            prefix = f"{root.strip('/').replace('/', '_')}{m.index}/"
+            note = log_urdf_frames(rec, base, prefix, arm, m.q, times, axes=axes)
+            if note:
+                notes.append(note)
+    elif notes:
+        notes[-1] += "; the arm is not drawn"
+    else:
+        notes.append("no arm model: the arm is not drawn")
+    rec.send_columns(
+        f"{base}/hand/position",
+        indexes=times,
+        columns=rr.Points3D.columns(positions=m.hand).partition(np.ones(samples, int)),
+    )
+    rec.log(
+        f"{base}/hand/position",
+        rr.Points3D.from_fields(colors=[rgb], radii=style.HAND_MARKER_RADIUS_M),
+        static=True,
+    )
+    rec.log(
+        f"{base}/hand/path",
+        rr.LineStrips3D([m.hand], colors=[rgb], radii=style.PATH_RADIUS_M),
+        static=True,
+    )
+    rec.log(
+        f"{base}/hand/reference",
+        rr.LineStrips3D([m.reference], colors=[style.REFERENCE], radii=style.REFERENCE_RADIUS_M),
+        static=True,
+    )
+    rec.log(
+        f"{base}/target",
+        rr.Points3D([m.target], colors=[rgb], radii=style.TARGET_RADIUS_M),
+        static=True,
+    )
+    for h, (name, shade) in enumerate(
+        zip(m.joint_names, style.joint_shades(rgb, len(m.joint_names)), strict=True)
+    ):
+        entity = f"{base}/joints/{_part(name)}"
+        rec.log(
+            entity,
+            rr.SeriesLines(names=f"{label} {m.index} {name} (rad)", colors=[shade]),
+            static=True,
+        )
+        rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=m.q[:, h]))
+    for entity, values, what, line in (
+        (f"{base}/hand/speed", _speed(m.hand, m.t), "hand speed", rgb),
+        (f"{base}/hand/reference_speed", _speed(m.reference, m.t), "min-jerk speed", None),
+    ):
+        colour = line if line is not None else style.REFERENCE
+        rec.log(
+            entity,
+            rr.SeriesLines(names=f"{label} {m.index} {what} (m/s)", colors=[colour]),
+            static=True,
+        )
+        rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=values))
+    for note in notes:
+        _warn(f"{label} {m.index}: {note}")
+    text = info_text(f"{label} {m.index}", m.info, notes)
+    rec.log(f"{base}/info", rr.TextDocument(text, media_type="text/markdown"), static=True)
+
+
+# ------------------------------------------------------------------------------- databases
+def _arm_finder(db: Database, db_path: Path) -> Any:
+    """Return ``arm(k) -> (ArmModel | None, notes)`` for record ``k`` of ``db``."""
+    cache: dict[str, tuple[ArmModel | None, list[str]]] = {}
+
+    def load(key: str, make: Any) -> tuple[ArmModel | None, list[str]]:
+        if key not in cache:
+            try:
+                cache[key] = (make(), [])
+            except (PrimoptError, OSError, RuntimeError, ValueError) as error:
+                cache[key] = (None, [f"arm model {key} could not be loaded ({error})"])
+        return cache[key]
+
+    if db.attrs.get("source") == "recorded":
+        from primopt.human import human_arm
+
+        folder = db_path.parent / str(db.attrs.get("models_dir", f"{db_path.stem}_models"))
+        names = db.labels.get("model_name")
+        shas = db.labels.get("model_sha256")
+
+        def recorded(k: int) -> tuple[ArmModel | None, list[str]]:
+            if names is None:
+                return None, ["no model_name label: the per-movement arm model is unknown"]
+            name = str(names[k])
+            urdf = folder / f"{name}.urdf"
+            arm, notes = load(str(urdf), lambda: human_arm(urdf, name))
+            if arm is not None and shas is not None and arm.urdf_sha256 != str(shas[k]):
+                notes = [*notes, f"{urdf.name} differs from the model the movement was fit with"]
+            return arm, notes
+
+        return recorded
+
+    from primopt.arm import arm_from_params
+
+    def synthesized(k: int) -> tuple[ArmModel | None, list[str]]:
+        return load(str(db_path), lambda: arm_from_params(db.params, str(db_path)))
+
+    return synthesized
+
+
+def database_movements(
+    db_path: str | os.PathLike[str], movements: list[int] | None = None
+) -> list[MovementData]:
+    """The movements of a database (plan indices ``movements``, default all stored) to log.
+
+    The reference is ``metrics.min_jerk(hand[0], target, (t - t0) / (T - t0))``; the arm model
+    is found as documented in ``docs/rerun.md`` (a note says why when it is not).
+
+    Raises DatabaseError if the file is not a readable primopt database or holds no movement,
+    InputError if ``movements`` is empty or names a movement that is not stored.
+    """
+    from primopt.database import read_database
+    from primopt.metrics import min_jerk
+
+    path = Path(db_path)
+    db = read_database(path)
+    if db.movements == 0:
+        raise DatabaseError(f"{path}: holds no movement yet: nothing to show")
+    stored = db.index.tolist()
+    chosen = stored if movements is None else check_indices("movements", movements, stored)
+    record = {int(i): k for k, i in enumerate(stored)}
+    arm_of = _arm_finder(db, path)
+    fallback = db.params.get("joints")
+    out = []
+    for i in chosen:
+        k = record[i]
+        arm, notes = arm_of(k)
+        t = np.asarray(db.t[k], dtype=float)
+        hand = db.hand[k].T
+        span = t[-1] - t[0]
+        tau = np.clip((t - t[0]) / span, 0.0, 1.0) if span > 0 else np.zeros_like(t)
+        reference = min_jerk(hand[0], db.target[k], tau)
+        n = db.q.shape[1]
+        if arm is not None and arm.n == n:
+            names = arm.joint_names
+        elif isinstance(fallback, list) and len(fallback) == n:
+            names = [str(x) for x in fallback]
+        else:
+            names = [f"joint_{h}" for h in range(n)]
+        info: dict[str, object] = {
+            "file": str(path),
+            "source": db.attrs.get("source"),
+            "model": arm.name if arm is not None else db.attrs.get("model_name"),
+            "plan index": i,
+            "status": str(db.status[k]),
+            "converged": bool(db.converged[k]),
+            "duration (s)": float(db.duration[k]),
+            "q0 (rad)": db.q0[k],
+            "target (m)": db.target[k],
+            "final error (m)": float(db.final_error_m[k]),
+            "cost": float(db.cost[k]),
+        }
+        info |= {f"label {key}": values[k] for key, values in db.labels.items()}
+        out.append(
+            MovementData(
+                index=i,
+                t=t,
+                q=db.q[k].T,
+                hand=hand,
+                reference=reference,
+                target=db.target[k],
+                arm=arm,
+                joint_names=names,
+                info=info,
+                notes=notes,
+            )
+        )
+    return out
+
+
+def log_database(
+    db_path: str | os.PathLike[str],
+    rec: rr.RecordingStream,
+    *,
+    movements: list[int] | None = None,
+    urdf: bool = True,
+    axes: bool = False,
+) -> list[int]:
+    """Log the movements of a database under ``/movement/{plan index}``, one colour each.
+
+    Parameters
+    ----------
+    db_path
+        A primopt database (:func:`primopt.database.read_database`).
+    rec
+        The recording to log into.
+    movements
+        Plan indices of the movements to log (default: every stored movement).
+    urdf
+        Also animate the URDF frame tree (Rerun's URDF support) when it loads.
+    axes
+        Draw the axes of the URDF link frames.
+
+    Returns
+    -------
+    list[int]
+        The plan indices logged.
+
+    Raises
+    ------
+    DatabaseError
+        If the file is not a readable primopt database or holds no movement.
+    InputError
+        If ``movements`` is empty or names a movement that is not stored.
+    """
+    items = database_movements(db_path, movements)
+    for position, m in enumerate(items):
+        log_movement(rec, m, rgb=style.colour(position), urdf=urdf, axes=axes)
+    return [m.index for m in items]
+
+
+# ------------------------------------------------------------------------------- primitives
+def _primitive_joint_names(sources: list[dict[str, object]], n: int) -> list[str]:
+    """Joint names of primitives whose sources all used one known model, else ``joint_h``."""
+    from primopt.arm import BUNDLED, ArmModel
+    from primopt.human import JOINTS
+
+    models = {str(s.get("model_name")) for s in sources}
+    names: list[str] = []
+    if len(models) == 1:
+        (model,) = models
+        if model in BUNDLED:
+            try:
+                names = ArmModel.bundled(model).joint_names
+            except PrimoptError:
+                names = []
+        elif model.startswith("human"):
+            names = [name for name, _ in JOINTS]
+    return names if len(names) == n else [f"joint_{h}" for h in range(n)]
+
+
+def log_primitives(
+    p_path: str | os.PathLike[str],
+    rec: rr.RecordingStream,
+    *,
+    primitives: list[int] | None = None,
+) -> list[int]:
+    """Log primitives as curves: ``/primitives/{k}/{joint}`` over the movement time.
+
+    Primitive k (0-based, ``phi[k]``) is logged as one scalar series per joint on the
+    timelines ``time`` (tau * duration_s, s) and ``sample`` (j); the mean displacement of a
+    centred set under ``/primitives/mean/{joint}``; VAF(K) and RMSE(K) under
+    ``/primitives/vaf`` and ``/primitives/rmse_rad`` on the timeline ``K`` (sequence 1..k_max),
+    and as static bar charts over K (``/primitives/by_k/vaf``, ``/primitives/by_k/rmse_rad``:
+    a time-series view only plots against the timeline of the time panel, ``time`` here).
+    Joint h has the colour ``style.PALETTE[h]`` in every primitive's plot.
+
+    Returns the primitive indices logged. Raises DatabaseError for a file that is not a
+    primitives file, InputError for an empty or out-of-range ``primitives`` selection.
+    """
+    import rerun as rr
+
+    from primopt.primitives import load_primitives
+
+    path = Path(p_path)
+    p = load_primitives(path)
+    k_max, n, samples = p.phi.shape
+    chosen = (
+        list(range(k_max))
+        if primitives is None
+        else check_indices("primitives", primitives, range(k_max))
+    )
+    names = _primitive_joint_names(p.sources, n)
+    t = np.linspace(0.0, p.duration_s, samples)
+    times = time_columns(t)
+    curves = [(f"/primitives/{k}", f"phi{k}", p.phi[k]) for k in chosen]
+    if p.centered:
+        curves.append(("/primitives/mean", "mean", p.mean))
+    for root, label, values in curves:
+        for h, name in enumerate(names):
+            entity = f"{root}/{_part(name)}"
+            line = rr.SeriesLines(names=f"{label} {name}", colors=[style.colour(h)])
+            rec.log(entity, line, static=True)
+            rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=values[h]))
+    ks = [rr.TimeColumn("K", sequence=np.arange(1, k_max + 1))]
+    for entity, values in (("/primitives/vaf", p.vaf), ("/primitives/rmse_rad", p.rmse_rad)):
+        rec.log(entity, rr.SeriesLines(names=entity.rsplit("/", 1)[1]), static=True)
+        rec.send_columns(entity, indexes=ks, columns=rr.Scalars.columns(scalars=values))
+    k_axis = np.arange(1, k_max + 1, dtype=float)
+    for entity, values, rgb in (
+        ("/primitives/by_k/vaf", p.vaf, style.PALETTE[2]),
+        ("/primitives/by_k/rmse_rad", p.rmse_rad, style.PALETTE[1]),
+    ):
+        bars = rr.BarChart(np.asarray(values, dtype=float), abscissa=k_axis, color=rgb)
+        rec.log(entity, bars, static=True)
+    info = {
+        "file": str(path),
+        "k_max": k_max,
+        "samples": samples,
+        "duration (s)": p.duration_s,
+        "centered": p.centered,
+        "per_joint": p.per_joint,
+        "model_sha256": p.model_sha256,
+        "sources": ", ".join(f"{s.get('path')} ({s.get('movements')})" for s in p.sources),
+    }
+    text = info_text("primitives", info, [])
+    rec.log("/primitives/info", rr.TextDocument(text, media_type="text/markdown"), static=True)
+    return chosen
+
+
+# ------------------------------------------------------------------------------- reach results
+_REACH_KEYS = ("q", "hand", "reference")
+
+
+def _is_reach(item: object) -> bool:
+    return isinstance(item, Mapping) and all(key in item for key in _REACH_KEYS)
+
+
+def read_reach_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """The reach results of a JSON file: one object, a list of objects or JSON lines.
+
+    Raises DatabaseError if the file is missing or holds no reach result (the keys q, hand
+    and reference of :meth:`primopt.reach.ReachResult.to_dict`).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise DatabaseError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise DatabaseError(f"{path}: not a reach-result JSON file ({error})") from None
+    try:
+        data: object = json.loads(text)
+    except ValueError:
+        try:
+            data = [json.loads(line) for line in text.splitlines() if line.strip()]
+        except ValueError:
+            data = None
+    items = [data] if isinstance(data, Mapping) else data
+    if not (isinstance(items, list) and items and all(_is_reach(item) for item in items)):
+        raise DatabaseError(
+            f"{path}: not a primopt database, primitives file or reach-result JSON "
+            f"(a JSON object, list or lines with the keys {', '.join(_REACH_KEYS)})"
+        )
+    return [dict(item) for item in items]
+
+
+def _reach_arrays(result: Mapping[str, Any], where: str) -> tuple[np.ndarray, ...]:
+    """Return q (J, n), hand (J, 3) and reference (J, 3) of a reach result, checked."""
+    arrays = []
+    for key in _REACH_KEYS:
+        try:
+            arr = np.array(result[key], dtype=float)
+        except (KeyError, TypeError, ValueError):
+            raise InputError(f"{where}.{key}", result.get(key), "an array of numbers") from None
+        arrays.append(arr)
+    q, hand, reference = arrays
+    if q.ndim != 2 or len(q) < 2:
+        raise InputError(f"{where}.q", q.shape, "shape (J, n) with J >= 2")
+    for key, arr in (("hand", hand), ("reference", reference)):
+        if arr.shape != (len(q), 3):
+            raise InputError(f"{where}.{key}", arr.shape, f"shape ({len(q)}, 3) like q")
+    return q, hand, reference
+
+
+def reach_movements(
+    result: Mapping[str, Any] | str | os.PathLike[str],
+    arm: ArmModel | None,
+    *,
+    index: int = 0,
+    results: list[int] | None = None,
+) -> list[MovementData]:
+    """Reach results (a ``ReachResult.to_dict()`` dict or a JSON file of them) to log.
+
+    A dict becomes movement ``index``; the results of a file keep their position in the file
+    (``results`` selects some). The time is ``linspace(0, duration, J)`` s with the result's
+    ``duration`` (1 s if absent); the target is the last point of the minimum-jerk
+    ``reference``. ``arm`` draws the arm (None: not drawn).
+    """
+    if isinstance(result, str | os.PathLike):
+        items = read_reach_results(result)
+        chosen = (
+            list(range(len(items)))
+            if results is None
+            else check_indices("results", results, range(len(items)))
+        )
+        pairs = [(i, items[i]) for i in chosen]
+        source = str(result)
+    else:
+        if hasattr(result, "to_dict"):
+            result = result.to_dict()
+        if not _is_reach(result):
+            raise InputError("result", sorted(result), f"a reach result with {_REACH_KEYS}")
+        pairs, source = [(int(index), result)], "(in memory)"
+    out = []
+    for i, item in pairs:
+        q, hand, reference = _reach_arrays(item, f"result[{i}]")
+        duration = item.get("duration")
+        duration = float(duration) if isinstance(duration, int | float) and duration > 0 else 1.0
+        info = {
+            "file": source,
+            "result": i,
+            "status": item.get("status"),
+            "solver status": item.get("solver_status"),
+            "K": item.get("k"),
+            "duration (s)": duration,
+            "q0 (rad)": q[0],
+            "target (m)": reference[-1],
+            "final error (m)": item.get("final_error_m"),
+            "max path error (m)": item.get("max_path_error_m"),
+            "joint limit margin (rad)": item.get("joint_limit_margin_rad"),
+        }
+        names = arm.joint_names if arm is not None else [f"joint_{h}" for h in range(q.shape[1])]
+        if len(names) != q.shape[1]:
+            names = [f"joint_{h}" for h in range(q.shape[1])]
+        out.append(
+            MovementData(
+                index=i,
+                t=np.linspace(0.0, duration, len(q)),
+                q=q,
+                hand=hand,
+                reference=reference,
+                target=reference[-1],
+                arm=arm,
+                joint_names=list(names),
+                info=info,
+            )
+        )
+    return out
+
+
+def log_reach(
+    result: Mapping[str, Any] | str | os.PathLike[str],
+    rec: rr.RecordingStream,
+    arm: ArmModel | None,
+    *,
+    index: int = 0,
+    results: list[int] | None = None,
+    urdf: bool = True,
+    axes: bool = False,
+) -> list[int]:
+    """Log reach results (``ReachResult.to_dict()`` or a JSON file of them) as movements.
+
+    A dict is logged under ``/movement/{index}``; the results of a file under
+    ``/movement/{position in the file}`` (``results`` selects some), one colour each; see
+    :func:`reach_movements`. ``arm`` draws the arm (None: not drawn). Returns the indices
+    logged.
+    """
+    items = reach_movements(result, arm, index=index, results=results)
+    for position, m in enumerate(items):
+        log_movement(rec, m, rgb=style.colour(position), urdf=urdf, axes=axes)
+    return [m.index for m in items]
