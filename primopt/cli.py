@@ -165,6 +165,11 @@ def _file_arm(args: argparse.Namespace, params: dict, joints: list[str], where: 
     return arm
 
 
+def _override_arm(args: argparse.Namespace) -> object | None:
+    """The arm of the model options when ``--model`` is given (files are checked against it)."""
+    return None if args.model is None else _arm_spec(args).load()
+
+
 def _config(args: argparse.Namespace, samples: int = 100, compile: bool = False) -> object:
     """The synthesis configuration of the model options; ``compile`` for batch builds."""
     from primopt.synthesis import OCPSettings, SynthesisConfig
@@ -637,6 +642,7 @@ def cmd_bench_table1(args: argparse.Namespace) -> int:
         rng=np.random.default_rng(args.seed),
         priors=tuple(args.prior),
         allow_partial=args.allow_partial,
+        arm=_override_arm(args),
     )
     if args.json:
         for row in rows:
@@ -691,7 +697,9 @@ def _report(args: argparse.Namespace, out: Path) -> int:
     fig5_errors = {}
     if args.robot is not None:
         try:
-            fig5, fig5_errors = draw_fig5(args.robot, out, allow_partial=partial)
+            fig5, fig5_errors = draw_fig5(
+                args.robot, out, allow_partial=partial, arm=_override_arm(args)
+            )
             figures.append(fig5)
         except DatabaseError as error:
             print(f"primopt: Fig. 5 skipped: {error}", file=sys.stderr)
@@ -708,6 +716,7 @@ def _report(args: argparse.Namespace, out: Path) -> int:
         ks = tuple(k for k in PAPER_K if k <= top)  # the paper's Ks this database supports
         rows = table1(
             args.robot,
+            arm=_override_arm(args),
             ks=ks,
             tasks=args.table1_tasks,
             rng=np.random.default_rng(0),
@@ -932,6 +941,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also use a database whose plan is not finished (interrupted build or import)",
     )
+    _add_model_options(q, override=True)
     q.set_defaults(func=cmd_bench_table1)
 
     p = sub.add_parser("demo", help="every stage end to end on small bundled inputs")
@@ -964,6 +974,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also use a database whose plan is not finished (interrupted build or import)",
     )
+    _add_model_options(p, override=True)
     p.set_defaults(func=cmd_report)
     return parser
 

@@ -185,8 +185,11 @@ def draw_fig5(
     shift: tuple[float, float, float] = (0.03, -0.03, 0.03),
     *,
     allow_partial: bool = True,
+    arm: object | None = None,
 ) -> tuple[Path, dict[int, float]]:
     """The paper's Fig. 5: one new task generated with K = 6, 8, 10, 12, 20 primitives.
+
+    The arm is rebuilt from the database unless ``arm`` (an ArmModel of the same joints).
 
     The task starts where the database's longest movement starts and aims at its target
     moved by ``shift`` (m). Returns the PNG path and the final hand error (m) for each K.
@@ -196,12 +199,12 @@ def draw_fig5(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from primopt.arm import ArmModel
+    from primopt.arm import arm_from_params, check_layout
     from primopt.primitives import extract
     from primopt.reach import Reacher, ReachSettings
 
     db = read_database(robot, allow_partial=allow_partial)
-    if "model" not in db.params:
+    if not ({"arm", "model"} & set(db.params)):
         raise DatabaseError(f"{robot}: no arm model recorded; Fig. 5 needs a synthesized database")
     ok = np.flatnonzero(db.converged)
     amplitude = np.linalg.norm(db.hand[ok, :, -1] - db.hand[ok, :, 0], axis=1)
@@ -209,7 +212,9 @@ def draw_fig5(
     q0, target = db.q0[k0], db.target[k0] + np.asarray(shift)
     k_max = _rank_limited(displacements(db), max(FIG5_K))
     p = extract([robot], k_max=k_max, allow_partial=allow_partial)
-    arm = ArmModel.from_spec(db.params["model"], tip_frame=db.params["tip_frame"])
+    if arm is None:
+        arm = arm_from_params(db.params, str(robot))
+    check_layout(arm, list(db.params.get("joints") or arm.joint_names), str(robot))
     ks = [k for k in FIG5_K if k <= p.k_max]
     fig, axes = plt.subplots(len(ks), 4, figsize=(14, 2.6 * len(ks)), squeeze=False)
     errors = {}

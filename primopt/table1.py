@@ -1,9 +1,9 @@
 """The paper's Table I: reach error and solve time against the number of primitives K.
 
-The protocol of the paper's section IV-B: targets are the ``paper`` grid points shifted
-uniformly in +-10 cm per axis, start postures are database start postures plus uniform
-+-5 deg per joint (clipped into the limits). Each query is answered for every K, objective
-and terminal-constraint setting with the same primitives.
+The protocol of the paper's section IV-B: targets are the database's grid points (the
+``paper`` grid for HRP-2) shifted uniformly in +-10 cm per axis, start postures are database
+start postures plus uniform +-5 deg per joint (clipped into the limits). Each query is
+answered for every K, objective and terminal-constraint setting with the same primitives.
 """
 
 from __future__ import annotations
@@ -14,12 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from primopt.arm import ArmModel
+from primopt.arm import ArmModel, arm_from_params, check_layout
 from primopt.database import Database, read_database
 from primopt.errors import DatabaseError, InputError
 from primopt.primitives import Primitives, displacements, extract, load_primitives, rank
 from primopt.reach import OBJECTIVES, PRIORS, Reacher, ReachSettings
-from primopt.tasks import grid
 
 #: The paper's numbers of primitives.
 PAPER_K = (6, 8, 10, 12, 14, 16, 18, 20)
@@ -30,10 +29,14 @@ MAX_QUERIES = 100_000
 def paper_queries(
     db: Database, arm: ArmModel, tasks: int, rng: np.random.Generator
 ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """``tasks`` queries of the paper's protocol: (start posture (n,) rad, target (3,) m)."""
+    """``tasks`` queries of the paper's protocol: (start posture (n,) rad, target (3,) m).
+
+    A target is a point of the database's own grid (the paper's for HRP-2) shifted by
+    +-10 cm per axis; a start is a database start posture plus +-5 deg per joint.
+    """
     if not (isinstance(tasks, int) and tasks >= 1):
         raise InputError("tasks", tasks, "a positive number of queries")
-    points = grid("paper").points
+    points = db.plan.grid_points
     out = []
     for _ in range(tasks):
         target = points[rng.integers(len(points))] + rng.uniform(-0.10, 0.10, 3)
@@ -73,21 +76,24 @@ def table1(
     exact: tuple[bool, ...] = (True, False),
     priors: tuple[str, ...] = PRIORS,
     allow_partial: bool = True,
+    arm: ArmModel | None = None,
 ) -> list[Row]:
     """Answer the protocol's queries for every K, objective and terminal setting.
 
-    Needs a synthesized database (its arm model); ``allow_partial=False`` refuses one whose
-    plan is not finished.
+    Needs a synthesized database; its arm is rebuilt from the file unless ``arm`` (of the
+    same joints) is given. ``allow_partial=False`` refuses one whose plan is not finished.
     """
     if not (isinstance(tasks, int) and 1 <= tasks <= MAX_QUERIES):
         raise InputError("tasks", tasks, f"a number of queries in [1, {MAX_QUERIES}]")
     db = read_database(database, allow_partial=allow_partial)
-    if "model" not in db.params or "tip_frame" not in db.params:
+    if not ({"arm", "model"} & set(db.params)):
         raise DatabaseError(
             f"{database}: a {db.attrs.get('source')} database without an arm model; "
             "Table I needs a synthesized database (build-db)"
         )
-    arm = ArmModel.from_spec(db.params["model"], tip_frame=db.params["tip_frame"])
+    if arm is None:
+        arm = arm_from_params(db.params, str(database))
+    check_layout(arm, list(db.params.get("joints") or arm.joint_names), str(database))
     if primitives:
         p: Primitives = load_primitives(primitives)
     else:
