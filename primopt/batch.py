@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from primopt.database import DatabaseWriter, Plan
-from primopt.errors import DatabaseError, InputError, PrimoptError
+from primopt.errors import ClusterError, DatabaseError, InputError
 from primopt.movement import Movement
 from primopt.synthesis import SynthesisConfig, solve_task, synthesizer
 from primopt.tasks import TaskPlan
@@ -41,10 +41,6 @@ def dashboard_address(text: str | None) -> str | None:
     if not match or int(match.group(2)) > 65535:
         raise InputError("dashboard", text, "PORT or HOST:PORT (e.g. 8787, 127.0.0.1:8787)")
     return f"{match.group(1) or LOCALHOST}:{match.group(2)}"
-
-
-class ClusterError(PrimoptError):
-    """The Dask cluster cannot be reached or started."""
 
 
 @dataclass

@@ -73,10 +73,20 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _weight(text: str) -> float:
+    value = _parse(text, float, "a number")
+    if not (math.isfinite(value) and 0 <= value <= 1e6):
+        raise argparse.ArgumentTypeError(f"{text} is outside [0, 1e6]")
+    return value
+
+
 def _duration(text: str) -> float:
+    from primopt.movement import DURATION_RANGE_S
+
     value = _parse(text, float, "a number of seconds")
-    if not (math.isfinite(value) and 0.05 <= value <= 60.0):
-        raise argparse.ArgumentTypeError(f"{text} s is outside [0.05, 60] s")
+    lo, hi = DURATION_RANGE_S
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise argparse.ArgumentTypeError(f"{text} s is outside [{lo:g}, {hi:g}] s")
     return value
 
 
@@ -135,6 +145,13 @@ def _add_model_options(p: argparse.ArgumentParser, *, override: bool = False) ->
             "--rest-posture", type=_floats, help="rest posture Q1,...,Qn (rad) [the model's]"
         )
         p.add_argument("--gravity", action="store_true", help="include gravity in the dynamics")
+        p.add_argument(
+            "--soft-limits",
+            type=_weight,
+            default=0.0,
+            metavar="W",
+            help="weight of the soft joint limits that keep movements off them [0: off]",
+        )
 
 
 def _arm_spec(args: argparse.Namespace) -> object:
@@ -174,9 +191,8 @@ def _config(args: argparse.Namespace, samples: int = 100, compile: bool = False)
     """The synthesis configuration of the model options; ``compile`` for batch builds."""
     from primopt.synthesis import OCPSettings, SynthesisConfig
 
-    return SynthesisConfig(
-        model=_arm_spec(args), settings=OCPSettings(samples=samples, compile=compile)
-    )
+    settings = OCPSettings(samples=samples, compile=compile, soft_limits=args.soft_limits)
+    return SynthesisConfig(model=_arm_spec(args), settings=settings)
 
 
 def _check_reachable(arm: object, points: object, what: str) -> None:
@@ -610,14 +626,10 @@ def _reach_task(i: int, item: object) -> tuple[object, object, float]:
     """Task ``i`` of a tasks file as (q0, target, duration s), duration checked like --duration."""
     if not isinstance(item, dict) or not {"q0", "target"} <= set(item):
         raise InputError(f"--tasks[{i}]", item, "an object with q0, target (and duration)")
-    duration = item.get("duration", 1.0)
-    if (
-        isinstance(duration, bool)
-        or not isinstance(duration, int | float)
-        or not (math.isfinite(duration) and 0.05 <= duration <= 60.0)
-    ):
-        raise InputError(f"--tasks[{i}].duration", duration, "a number of seconds in [0.05, 60]")
-    return item["q0"], item["target"], float(duration)
+    from primopt.movement import check_duration
+
+    duration = check_duration(f"--tasks[{i}].duration", item.get("duration", 1.0))
+    return item["q0"], item["target"], duration
 
 
 def cmd_bench_table1(args: argparse.Namespace) -> int:

@@ -65,3 +65,13 @@ class SolverError(PrimoptError):
         self.status = status
         self.stats = dict(stats or {})
         super().__init__(f"{message} (solver status: {status})")
+
+
+class ClusterError(PrimoptError):
+    """The Dask cluster cannot be reached or started."""
+
+
+class ViewerError(PrimoptError):
+    """The Rerun viewer cannot be started here (no display, or the spawn failed)."""
+
+    exit_code = 2

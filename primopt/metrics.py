@@ -148,6 +148,22 @@ def joint_limit_contact(
     return bool(np.any((q <= lower + tol) | (q >= upper - tol)))
 
 
+def min_jerk_profile(tau: np.ndarray, derivative: int = 0) -> np.ndarray:
+    """The minimum-jerk profile s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 or its derivative.
+
+    ``tau`` normalised times in [0, 1] (no check: the callers own their grids); ``derivative``
+    0, 1 or 2 (d/dtau, per unit normalised time). The one source of the polynomial.
+    """
+    tau = np.asarray(tau, dtype=float)
+    if derivative == 0:
+        return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+    if derivative == 1:
+        return 30.0 * tau**2 * (1.0 - tau) ** 2
+    if derivative == 2:
+        return 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * tau**2)
+    raise InputError("derivative", derivative, "0, 1 or 2")
+
+
 def min_jerk(h1: np.ndarray, hf: np.ndarray, tau: np.ndarray) -> np.ndarray:
     """Return the minimum-jerk hand path between two points.
 
@@ -181,5 +197,4 @@ def min_jerk(h1: np.ndarray, hf: np.ndarray, tau: np.ndarray) -> np.ndarray:
     tau_arr = as_vector("tau", tau_arr, tau_arr.size)
     if np.any(tau_arr < 0.0) or np.any(tau_arr > 1.0):
         raise InputError("tau", tau, "normalised times in [0, 1]")
-    s = tau_arr**3 * (10.0 - 15.0 * tau_arr + 6.0 * tau_arr**2)
-    return h1 + np.outer(s, hf - h1)
+    return h1 + np.outer(min_jerk_profile(tau_arr), hf - h1)

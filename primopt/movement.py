@@ -10,6 +10,17 @@ from primopt.errors import InputError
 
 #: Solver statuses that count as converged.
 CONVERGED_STATUSES = frozenset({"Solve_Succeeded", "Solved_To_Acceptable_Level"})
+#: Movement durations primopt accepts, s.
+DURATION_RANGE_S = (0.05, 60.0)
+
+
+def check_duration(name: str, value: object) -> float:
+    """Return ``value`` as a duration in :data:`DURATION_RANGE_S` (s) or raise InputError."""
+    lo, hi = DURATION_RANGE_S
+    ok = isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool)
+    if not (ok and np.isfinite(value) and lo <= value <= hi):
+        raise InputError(name, value, f"a number of seconds in [{lo:g}, {hi:g}]")
+    return float(value)
 
 
 def as_vector(name: str, value: object, size: int, *, finite: bool = True) -> np.ndarray:
@@ -66,9 +77,7 @@ class Task:
         q0 = np.asarray(self.q0, dtype=float).reshape(-1)
         object.__setattr__(self, "q0", as_vector("q0", q0, q0.size))
         object.__setattr__(self, "target", as_vector("target", self.target, 3))
-        if not (np.isfinite(self.duration) and 0.05 <= self.duration <= 60.0):
-            raise InputError("duration", self.duration, "a number of seconds in [0.05, 60]")
-        object.__setattr__(self, "duration", float(self.duration))
+        object.__setattr__(self, "duration", check_duration("duration", self.duration))
 
 
 @dataclass

@@ -50,7 +50,8 @@ import numpy as np
 from primopt import codegen
 from primopt.arm import ArmModel
 from primopt.errors import DatabaseError, InputError
-from primopt.movement import as_vector
+from primopt.metrics import min_jerk_profile
+from primopt.movement import CONVERGED_STATUSES, as_vector
 from primopt.primitives import Primitives
 from primopt.prior import WeightPrior
 
@@ -251,7 +252,7 @@ class Reacher:
         q = ca.repmat(q1, 1, j) + ca.reshape(flat, j, n).T  # (n, J)
         hand = arm.fk.map(j)(q)  # (3, J)
         tau = np.linspace(0.0, 1.0, j)
-        self._shape = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+        self._shape = min_jerk_profile(tau)
         shape = ca.DM(self._shape).T  # (1, J)
         if self.prior is not None:  # the prior mean joins the parameters
             m = ca.SX.sym("m", k)
@@ -384,7 +385,7 @@ class Reacher:
             alpha = np.array(sol["x"]).ravel()
             solver_status = str(stats["return_status"])
             iterations = int(stats["iter_count"])
-            converged = solver_status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+            converged = solver_status in CONVERGED_STATUSES
             unreachable = solver_status in ("Infeasible_Problem_Detected", "Restoration_Failed")
             q, hand, ref = (np.array(a) for a in self._trajectory(alpha, par))
         else:

@@ -28,7 +28,8 @@ from primopt import codegen
 from primopt.arm import ArmModel, ArmSpec
 from primopt.errors import InputError
 from primopt.ik import solve_ik
-from primopt.movement import Movement, Task
+from primopt.metrics import min_jerk_profile
+from primopt.movement import CONVERGED_STATUSES, Movement, Task
 from primopt.muscle import MuscleParams
 
 SCHEMES = ("trapezoidal", "hermite-simpson")
@@ -84,6 +85,14 @@ class OCPSettings:
         Off by default so that short runs (tests, single solves) do not pay the compile;
         worth it for a database. Without gcc, or if compiling fails, a warning and the
         uncompiled solve.
+    soft_limits
+        Weight w of the soft joint limits (0: off, the default): the cost adds
+        ``w * integral of sum_h (r_h(q_h) / z_h)^2 dt``, r_h the depth of q_h inside the zone
+        z_h = min(soft_zone, range_h / 4) next to either limit of joint h (0 outside it;
+        continuous joints have none), so that movements keep off their limits as people do
+        (ligaments resist the ends of the range). ``docs/model.md`` measures it.
+    soft_zone
+        Width of that zone, rad.
     """
 
     samples: int = 100
@@ -99,6 +108,8 @@ class OCPSettings:
     scheme: str = "trapezoidal"
     n_intervals: int | None = None
     compile: bool = False
+    soft_limits: float = 0.0
+    soft_zone: float = 0.15
 
     def __post_init__(self) -> None:
         if not (isinstance(self.samples, int) and 3 <= self.samples <= 10_000):
@@ -126,6 +137,10 @@ class OCPSettings:
             raise InputError("refine", self.refine, "1 unless trapezoidal without n_intervals")
         if not isinstance(self.compile, bool):
             raise InputError("compile", self.compile, "True or False")
+        if not (np.isfinite(self.soft_limits) and 0 <= self.soft_limits <= 1e6):
+            raise InputError("soft_limits", self.soft_limits, "a weight in [0, 1e6]")
+        if not (np.isfinite(self.soft_zone) and 0 < self.soft_zone <= 1.0):
+            raise InputError("soft_zone", self.soft_zone, "a zone in (0, 1] rad")
 
     @property
     def intervals(self) -> int:
@@ -368,6 +383,9 @@ class Synthesizer:
             held = ca.Function("holding", [q], [self._holding(self.arm.nonlinear_effects(q, 0))])
             effort = effort - held.map(nodes)(v["q"])
         cost = h * ca.dot(ca.sum1(effort**2).T, weights)
+        self._effort = ca.Function("effort", [w, p], [cost])  # the movement's cost
+        if s.soft_limits > 0:
+            cost += s.soft_limits * h * ca.dot(ca.sum1(self._limit_depth(v["q"]) ** 2).T, weights)
         if tracking:
             gap = v["q"] - ca.reshape(p[n + 4 :], n, nodes)
             cost += self.track_weight * h * ca.dot(ca.sum1(gap**2).T, weights)
@@ -393,6 +411,17 @@ class Synthesizer:
                     codegen.warn_once(f"cannot load {library} ({exc}); solving uncompiled")
         self.ng = int(g.shape[0])
         self._bounds()
+
+    def _limit_depth(self, q: ca.MX) -> ca.MX:
+        """Depth (n, points) of ``q`` inside the soft zones of the limits, in zone units."""
+        arm, zone = self.arm, self.settings.soft_zone
+        finite = np.isfinite(arm.lower) & np.isfinite(arm.upper)
+        width = np.where(finite, np.minimum(zone, (arm.upper - arm.lower) / 4), 1.0)
+        lo = ca.DM(np.where(finite, arm.lower + width, -1e20))
+        hi = ca.DM(np.where(finite, arm.upper - width, 1e20))
+        nodes = q.shape[1]
+        lo, hi, z = (ca.repmat(x, 1, nodes) for x in (lo, hi, ca.DM(width)))
+        return (ca.fmax(0, lo - q) + ca.fmax(0, q - hi)) / z
 
     def _key(self, nlp: dict[str, ca.MX]) -> str:
         """Cache key of the compiled library (a few ms, whatever the size of the NLP).
@@ -442,9 +471,7 @@ class Synthesizer:
             q_final = solve_ik(arm.model, arm.tip_id, task.target, task.q0, margin=0.05).q
         tau_n = np.linspace(0.0, 1.0, lay.nodes)
         T = task.duration
-        s = 10 * tau_n**3 - 15 * tau_n**4 + 6 * tau_n**5
-        sd = (30 * tau_n**2 - 60 * tau_n**3 + 30 * tau_n**4) / T
-        sdd = (60 * tau_n - 180 * tau_n**2 + 120 * tau_n**3) / T**2
+        s, sd, sdd = (min_jerk_profile(tau_n, d) / T**d for d in range(3))
         dq = q_final - task.q0
         q = task.q0 + s[:, None] * dq
         return self._guess(q, sd[:, None] * dq, sdd[:, None] * dq, tau_n * T)
@@ -478,6 +505,8 @@ class Synthesizer:
         p = np.concatenate([q0, task.target, [task.duration]])
         x0 = self.initial_guess(task) if warm is None else warm
         w, stats, cost, elapsed = self._run(x0, p)
+        if self.settings.soft_limits > 0:  # the movement's cost is its effort alone
+            cost = float(self._effort(w, p))
         return self._movement(task, w, stats, cost, elapsed), w
 
     def track(self, q_ref: object, duration: float = 1.0) -> tuple[Movement, float]:
@@ -595,7 +624,7 @@ class Synthesizer:
         error = float(np.linalg.norm(hand[-1] - task.target))
         status = str(stats["return_status"])
         if (
-            status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+            status in CONVERGED_STATUSES
             and error > self.settings.final_tol_m
         ):
             status = "Target_Missed"

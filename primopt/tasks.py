@@ -17,7 +17,7 @@ import numpy as np
 
 from primopt.arm import BUNDLED
 from primopt.errors import InputError
-from primopt.movement import Task, as_index_vector, as_vector
+from primopt.movement import Task, as_index_vector, as_vector, check_duration
 
 #: Names accepted by :func:`grid`.
 GRID_NAMES = ("paper", "small")
@@ -190,9 +190,7 @@ class TaskPlan:
         rest = as_vector("rest_posture", rest, rest.size).copy()
         rest.setflags(write=False)
         object.__setattr__(self, "rest_posture", rest)
-        if not (np.isfinite(self.duration) and 0.05 <= self.duration <= 60.0):
-            raise InputError("duration", self.duration, "a number of seconds in [0.05, 60]")
-        object.__setattr__(self, "duration", float(self.duration))
+        object.__setattr__(self, "duration", check_duration("duration", self.duration))
         start = as_index_vector("start_index", self.start_index)
         target = as_index_vector("target_index", self.target_index)
         depends = as_index_vector("depends_on", self.depends_on)

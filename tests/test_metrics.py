@@ -135,3 +135,20 @@ def test_joint_limit_contact():
 def test_bad_input_raises_input_error(call):
     with pytest.raises(InputError):
         call()
+
+
+def test_min_jerk_profile_and_its_derivatives():
+    from primopt.metrics import min_jerk_profile
+
+    tau = np.linspace(0.0, 1.0, 201)
+    s = min_jerk_profile(tau)
+    np.testing.assert_allclose(s[[0, -1]], [0.0, 1.0])
+    np.testing.assert_allclose(s, 10 * tau**3 - 15 * tau**4 + 6 * tau**5, atol=1e-15)
+    h = 1e-6
+    for d in (1, 2):
+        fd = (min_jerk_profile(tau + h, d - 1) - min_jerk_profile(tau - h, d - 1)) / (2 * h)
+        np.testing.assert_allclose(min_jerk_profile(tau, d), fd, atol=1e-6)
+    np.testing.assert_allclose(min_jerk_profile([0.0, 1.0], 1), 0.0)  # at rest at both ends
+    np.testing.assert_allclose(min_jerk_profile([0.0, 1.0], 2), 0.0, atol=1e-12)
+    with pytest.raises(InputError, match="derivative"):
+        min_jerk_profile(tau, 3)

@@ -466,3 +466,36 @@ def test_tracking_refuses_bad_paths(tracker, arm, muscles):
         Synthesizer(arm, muscles, SCHEMES["trapezoidal"], track_weight=-1.0)
     with pytest.raises(InputError, match="track"):
         Synthesizer(arm, muscles, SCHEMES["trapezoidal"]).track(np.zeros((SAMPLES, arm.n)))
+
+
+def test_soft_limit_depth_is_the_closed_form_ramp():
+    arm = ArmModel.bundled()
+    syn = Synthesizer(arm, SynthesisConfig().resolved_muscles(arm), OCPSettings(samples=5))
+    q = np.random.default_rng(4).uniform(arm.lower - 0.05, arm.upper + 0.05, (7, arm.n)).T
+    depth = np.array(syn._limit_depth(ca.DM(q)))
+    zone = np.minimum(0.15, (arm.upper - arm.lower) / 4)[:, None]
+    lo, hi = arm.lower[:, None] + zone, arm.upper[:, None] - zone
+    expected = (np.maximum(0, lo - q) + np.maximum(0, q - hi)) / zone
+    np.testing.assert_allclose(depth, expected, atol=1e-12)
+    assert np.all(depth[(q > lo) & (q < hi)] == 0)
+
+
+def test_soft_limits_keep_a_movement_off_the_limit_it_touched():
+    from primopt.metrics import joint_limit_contact
+    from primopt.tasks import grid, make_plan
+
+    arm = ArmModel.bundled()
+    muscles = SynthesisConfig().resolved_muscles(arm)
+    plan = make_plan(grid("small"), "pairs", arm.rest_posture)
+    plain = Synthesizer(arm, muscles, OCPSettings(samples=30))
+    soft = Synthesizer(arm, muscles, OCPSettings(samples=30, soft_limits=3.0))
+    first, _ = plain.solve(plan.task(0, arm.rest_posture))
+    task = plan.task(5, first.q[-1])  # point 0 -> point 2: presses on the shoulder roll limit
+    a, _ = plain.solve(task)
+    b, _ = soft.solve(task)
+    assert a.converged and b.converged and b.final_error_m < 1e-4
+    assert joint_limit_contact(a.q, arm.lower, arm.upper)
+    assert not joint_limit_contact(b.q, arm.lower, arm.upper)
+    # b's cost is its effort alone, which the plain optimum minimises: never lower
+    assert b.cost >= a.cost * (1 - 1e-6)
+    assert b.cost <= 1.5 * a.cost

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 import h5py
 import numpy as np
 
-from primopt.errors import DatabaseError, InputError, PrimoptError
+from primopt.errors import DatabaseError, InputError, PrimoptError, ViewerError
 from primopt.viz import record, style
 from primopt.viz.entities import part
 from primopt.viz.layout import Shown, blueprint, check_layout
@@ -39,12 +39,6 @@ APPLICATION_ID = "primopt"
 KINDS = ("database", "primitives", "reach")
 #: Movements a database or reach file shows when no selection is given (evenly spread).
 MAX_SHOWN = 16
-
-
-class ViewerError(PrimoptError):
-    """The Rerun viewer cannot be started here (no display, or the spawn failed)."""
-
-    exit_code = 2
 
 
 def detect_kind(path: str | os.PathLike[str]) -> str:
