@@ -623,10 +623,7 @@ class Synthesizer:
         hand = self.arm.hand(q)
         error = float(np.linalg.norm(hand[-1] - task.target))
         status = str(stats["return_status"])
-        if (
-            status in CONVERGED_STATUSES
-            and error > self.settings.final_tol_m
-        ):
+        if status in CONVERGED_STATUSES and error > self.settings.final_tol_m:
             status = "Target_Missed"
         return Movement(
             task=task,
