@@ -13,8 +13,9 @@ from toydb import build_small
 from primopt.arm import ArmModel
 from primopt.database import read_database
 from primopt.errors import InputError
+from primopt.primitives import extract
+from primopt.reach import Reacher, ReachSettings
 from primopt.table1 import markdown, paper_queries, table1
-from primopt.tasks import grid
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +28,7 @@ def db_path(tmp_path_factory):
 def test_queries_follow_the_paper_protocol(db_path):
     db, arm = read_database(db_path), ArmModel.bundled()
     queries = paper_queries(db, arm, 200, np.random.default_rng(0))
-    points = grid("paper").points
+    points = db.plan.grid_points  # the database's own grid (the paper's for a paper database)
     for q0, target in queries:
         assert np.all(q0 >= arm.lower) and np.all(q0 <= arm.upper)
         nearest = np.abs(points - target).max(axis=1).min()
@@ -46,9 +47,25 @@ def test_table_rows(db_path):
         (4, "paper", False, "none"),
     ]
     assert len(rows) == 2 * 2 * 2 * 2
+    # each row against an independent recomputation: the same queries, the final hand error
+    # by pinocchio's forward kinematics of the returned postures
+    db, arm = read_database(db_path), ArmModel.bundled()
+    queries = paper_queries(db, arm, 3, np.random.default_rng(1))
+    p = extract([db_path], k_max=8)
     for r in rows:
-        assert r.ok + r.infeasible + r.failed == 3
-        assert r.median_ms > 0 and r.mean_error_cm >= 0
+        settings = ReachSettings(
+            k=r.k, objective=r.objective, exact_target=r.exact_target, prior=r.prior
+        )
+        results = [Reacher(arm, p, settings).solve(q0, t) for q0, t in queries]
+        errors = [
+            np.linalg.norm(arm.hand(x.q[-1]) - t)
+            for x, (_, t) in zip(results, queries, strict=True)
+        ]
+        assert r.mean_error_cm == pytest.approx(100 * np.mean(errors), abs=1e-9)
+        assert r.ok == sum(x.status == "ok" for x in results)
+        if r.exact_target:  # with the terminal constraint, every ok result is on its target
+            ok = [e for e, x in zip(errors, results, strict=True) if x.status == "ok"]
+            assert all(e <= settings.final_tol_m for e in ok)
     assert markdown(rows).count("\n") == len(rows) + 2
 
 
