@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import re
-import sys
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -22,6 +21,7 @@ import numpy as np
 from primopt.database import DatabaseWriter, Plan
 from primopt.errors import ClusterError, DatabaseError, InputError
 from primopt.movement import Movement
+from primopt.progress import Progress
 from primopt.synthesis import SynthesisConfig, solve_task, synthesizer
 from primopt.tasks import TaskPlan
 
@@ -149,7 +149,7 @@ def build_database(
         Continue an existing database built with the same model, parameters and plan, or
         start it when it does not exist (also when another build creates it meanwhile).
     progress
-        Show a progress bar on stderr.
+        Show progress on stderr: a bar on a terminal, a plain line every 10 s otherwise.
 
     Returns
     -------
@@ -158,7 +158,6 @@ def build_database(
         a resume retries them).
     """
     from distributed import as_completed
-    from tqdm import tqdm
 
     start_time = time.perf_counter()
     arm = config.arm()
@@ -201,13 +200,12 @@ def build_database(
             )
         index_of = {f.key: i for i, f in futures.items()}
         failed, errors = 0, []
-        bar = tqdm(
-            total=len(plan.start_index),
+        bar = Progress(
+            len(plan.start_index),
             initial=len(done),
-            disable=not progress,
-            unit="mov",
-            file=sys.stderr,
-            dynamic_ncols=True,
+            unit="movement",
+            desc=f"build-db {out.name}",
+            enabled=progress,
         )
         with bar:
             for future in as_completed(list(futures.values())):
@@ -218,8 +216,7 @@ def build_database(
                 movement = future.result()
                 writer.write(i, movement)
                 failed += 0 if movement.converged else 1
-                bar.set_postfix(failed=failed, errors=len(errors), refresh=False)
-                bar.update(1)
+                bar.update(1, failed=failed, errors=len(errors))
                 future.release()
     solved = len(futures) - len(errors)
     return BuildReport(

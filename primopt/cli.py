@@ -196,23 +196,10 @@ def _config(args: argparse.Namespace, samples: int = 100, compile: bool = False)
 
 
 def _check_reachable(arm: object, points: object, what: str) -> None:
-    """Refuse targets (P, 3) m that no posture inside the joint limits reaches (IK, < 1 s)."""
-    import numpy as np
+    """Refuse targets that no posture inside the joint limits reaches (IK, < 1 s)."""
+    from primopt.geometry import require_reachable
 
-    from primopt.geometry import unreachable
-
-    points = np.atleast_2d(np.asarray(points, dtype=float))
-    bad = unreachable(arm, points, margin=0.0)
-    if bad:
-        shown = "; ".join(f"{i}: {points[i].round(4).tolist()}" for i in bad[:4])
-        raise InputError(
-            what,
-            points[0].tolist()
-            if len(points) == 1
-            else shown + (f" (+{len(bad) - 4} more)" if len(bad) > 4 else ""),
-            f"targets the arm {arm.name} reaches inside its joint limits (base frame "
-            f"{arm.base_frame}, m)",
-        )
+    require_reachable(arm, points, what)
 
 
 # ------------------------------------------------------------------------------- commands
@@ -489,6 +476,7 @@ def cmd_reach(args: argparse.Namespace) -> int:
         prior=args.prior,
         prior_weight=args.prior_weight,
         reference=args.reference,
+        solver=args.solver,
     )
     reacher = Reacher(arm, primitives, settings)
     if args.rerun is not None:
@@ -512,38 +500,42 @@ def cmd_reach(args: argparse.Namespace) -> int:
             )
         worst = 0 if result.status == "ok" else 1
     else:
-        worst, logged = _reach_batch(reacher, items, args.tasks)
+        worst, logged = _reach_batch(reacher, items, args)
     if args.rerun is not None and logged:
         _save_reach_rerun(logged, args.rerun, arm)
     return worst
 
 
 def _reach_batch(
-    reacher: object, items: list[object], path: str
+    reacher: object, items: list[object], args: argparse.Namespace
 ) -> tuple[int, list[dict[str, object]]]:
-    """Answer each task of a tasks file on its own, one JSON line each.
+    """Answer each task of a tasks file on its own, one JSON line each, in file order.
 
     A bad task is one line ``{"index", "status": "error", "error"}`` and the batch goes on.
+    With ``--workers`` > 1 or ``--scheduler`` the tasks are answered on Dask workers.
     Returns the exit code (0 all ok, 1 any task not ok or in error) and the good results.
     """
+    from primopt.queries import answer_all
+
     worst, logged, errors = 0, [], 0
-    for i, item in enumerate(items):
-        try:
-            q0, target, duration = _reach_task(i, item)
-            result = reacher.solve(q0, target)
-            if result.status == "infeasible":  # out of the arm's reach: a bad task
-                _check_reachable(reacher.arm, target, f"--tasks[{i}].target")
-        except PrimoptError as error:
+    if args.workers > 1 or args.scheduler is not None:
+        from primopt.batch import dask_client
+
+        with dask_client(args.workers, args.scheduler) as client:
+            lines = list(answer_all(reacher, items, client=client, primitives=args.primitives))
+    else:
+        lines = answer_all(reacher, items)
+    for line in lines:
+        if line["status"] == "error":
             errors += 1
             worst = 1
-            _print_json({"index": i, "status": "error", "error": str(error)})
-            continue
-        worst = max(worst, 0 if result.status == "ok" else 1)
-        logged.append({**result.to_dict(), "duration": duration, "model": reacher.arm.identity()})
-        _print_json(logged[-1])
+        else:
+            worst = max(worst, 0 if line["status"] == "ok" else 1)
+            logged.append(line)
+        _print_json(line)
     if errors:
         print(
-            f"primopt: error: {path}: {errors} of {len(items)} tasks failed (status error)",
+            f"primopt: error: {args.tasks}: {errors} of {len(items)} tasks failed (status error)",
             file=sys.stderr,
         )
     return worst, logged
@@ -620,16 +612,6 @@ def _reach_tasks(path: str) -> list[object]:
     if len(items) > MAX_TASKS:
         raise InputError("--tasks", f"{path} ({len(items)} tasks)", f"at most {MAX_TASKS} tasks")
     return items
-
-
-def _reach_task(i: int, item: object) -> tuple[object, object, float]:
-    """Task ``i`` of a tasks file as (q0, target, duration s), duration checked like --duration."""
-    if not isinstance(item, dict) or not {"q0", "target"} <= set(item):
-        raise InputError(f"--tasks[{i}]", item, "an object with q0, target (and duration)")
-    from primopt.movement import check_duration
-
-    duration = check_duration(f"--tasks[{i}].duration", item.get("duration", 1.0))
-    return item["q0"], item["target"], duration
 
 
 def cmd_bench_table1(args: argparse.Namespace) -> int:
@@ -905,6 +887,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--rerun", metavar="OUT.rrd", help="also log the result(s) to a Rerun file")
+    p.add_argument(
+        "--solver",
+        choices=("gn", "ipopt"),
+        default="gn",
+        help="Gauss-Newton (fast) or Ipopt with the exact Hessian (the reference) [gn]",
+    )
+    p.add_argument(
+        "--workers", type=_positive_int, default=1, help="Dask workers for --tasks [1: here]"
+    )
+    p.add_argument("--scheduler", help="answer --tasks on a running Dask scheduler")
     _add_model_options(p, override=True)
     p.set_defaults(func=cmd_reach)
 

@@ -205,3 +205,25 @@ def task_grid(
         f"shrunk to {SHRINK[-1]:.0%} or moved (full size: {shown}); give --targets FILE.json "
         f"or --forward/--up"
     )
+
+
+def require_reachable(arm: ArmModel, points: object, what: str) -> None:
+    """Refuse targets (P, 3) or (3,) m that no posture inside the joint limits reaches.
+
+    Raises
+    ------
+    InputError
+        Naming ``what``, the unreachable targets and the arm (inverse kinematics: < 1 s).
+    """
+    points = np.atleast_2d(np.asarray(points, dtype=float))
+    bad = unreachable(arm, points, margin=0.0)
+    if not bad:
+        return
+    shown = "; ".join(f"{i}: {points[i].round(4).tolist()}" for i in bad[:4])
+    more = f" (+{len(bad) - 4} more)" if len(bad) > 4 else ""
+    raise InputError(
+        what,
+        points[0].tolist() if len(points) == 1 else shown + more,
+        f"targets the arm {arm.name} reaches inside its joint limits (base frame "
+        f"{arm.base_frame}, m)",
+    )

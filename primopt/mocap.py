@@ -670,32 +670,45 @@ def _read_trials(
     dataset_dir: Path, names: list[tuple[str, str, str, str]], progress: bool
 ) -> tuple[list[RecordedTrial], dict[str, str]]:
     """Read and map the named trials; return the usable ones and the rejected with reasons."""
-    from tqdm import tqdm
+    from primopt.progress import Progress
 
     trials, rejected = [], {}
-    for participant, name, task, side in tqdm(names, disable=not progress, unit="trial"):
-        folder = dataset_dir / participant
-        if not folder.is_dir():
-            raise DatabaseError(f"{folder}: participant folder missing")
-        files = folder / f"{name}.csv", folder / f"{name}angles.csv"
-        absent = [f.name for f in files if not f.is_file()]
-        if absent:
-            rejected[name] = f"missing file(s) {absent}"
-            continue
-        try:
-            trials.append(
-                map_trial(
-                    read_marker_csv(files[0]),
-                    read_angle_csv(files[1]),
-                    participant=participant,
-                    name=name,
-                    task=task,
-                    side=side,
-                )
-            )
-        except (TrialRejected, DatabaseError, InputError) as error:
-            rejected[name] = str(error)
+    with Progress(len(names), unit="trial", desc="import-mocap", enabled=progress) as shown:
+        for entry in names:
+            _read_trial(dataset_dir, entry, trials, rejected)
+            shown.update(1, rejected=len(rejected))
     return trials, rejected
+
+
+def _read_trial(
+    dataset_dir: Path,
+    entry: tuple[str, str, str, str],
+    trials: list[RecordedTrial],
+    rejected: dict[str, str],
+) -> None:
+    """Read and map one named trial into ``trials``, or its reason into ``rejected``."""
+    participant, name, task, side = entry
+    folder = dataset_dir / participant
+    if not folder.is_dir():
+        raise DatabaseError(f"{folder}: participant folder missing")
+    files = folder / f"{name}.csv", folder / f"{name}angles.csv"
+    absent = [f.name for f in files if not f.is_file()]
+    if absent:
+        rejected[name] = f"missing file(s) {absent}"
+        return
+    try:
+        trials.append(
+            map_trial(
+                read_marker_csv(files[0]),
+                read_angle_csv(files[1]),
+                participant=participant,
+                name=name,
+                task=task,
+                side=side,
+            )
+        )
+    except (TrialRejected, DatabaseError, InputError) as error:
+        rejected[name] = str(error)
 
 
 def _write(

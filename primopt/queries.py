@@ -1,0 +1,113 @@
+"""Batches of reach queries: each task checked and answered on its own, here or on Dask workers.
+
+A task is ``{"q0": [...], "target": [x, y, z], "duration": s}``; its answer is the result's
+JSON (:meth:`primopt.reach.ReachResult.to_dict` plus ``duration``, ``model`` and ``index``)
+or ``{"index", "status": "error", "error"}`` for a bad task (wrong shape or value, a target
+out of the arm's reach): one bad task never stops the batch. On a Dask cluster the tasks go
+out in chunks; each worker builds its :class:`~primopt.reach.Reacher` once per primitives
+file, arm and settings, and the answers come back in task order.
+May use: numpy, :mod:`primopt.reach`, :mod:`primopt.geometry`, :mod:`primopt.movement`,
+:mod:`primopt.errors`, distributed (on a client given by the caller).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Iterator
+from pathlib import Path
+
+from primopt.errors import InputError, PrimoptError
+from primopt.movement import check_duration
+
+#: Tasks per Dask task: a query takes a few ms, a Dask task ~1 ms of overhead.
+CHUNK = 50
+
+#: Each worker's reachers, by (primitives digest, arm spec, settings).
+_REACHERS: dict[tuple[object, ...], object] = {}
+
+
+def parse_task(i: int, item: object) -> tuple[object, object, float]:
+    """Task ``i`` as (q0, target, duration s); the duration is checked like ``--duration``."""
+    if not isinstance(item, dict) or not {"q0", "target"} <= set(item):
+        raise InputError(f"--tasks[{i}]", item, "an object with q0, target (and duration)")
+    duration = check_duration(f"--tasks[{i}].duration", item.get("duration", 1.0))
+    return item["q0"], item["target"], duration
+
+
+def answer(reacher: object, i: int, item: object) -> dict[str, object]:
+    """The JSON answer of task ``i`` (an error line for a bad task, never an exception)."""
+    from primopt.geometry import require_reachable
+
+    try:
+        q0, target, duration = parse_task(i, item)
+        result = reacher.solve(q0, target)
+        if result.status == "infeasible":  # out of the arm's own reach: a bad task
+            require_reachable(reacher.arm, target, f"--tasks[{i}].target")
+    except PrimoptError as error:
+        return {"index": i, "status": "error", "error": str(error)}
+    return {"index": i, **result.to_dict(), "duration": duration, "model": reacher.arm.identity()}
+
+
+def answer_all(
+    reacher: object,
+    items: list[object],
+    *,
+    client: object | None = None,
+    primitives: str | Path | None = None,
+    chunk: int = CHUNK,
+) -> Iterator[dict[str, object]]:
+    """Answers of ``items`` in order: here, or on the Dask ``client``'s workers.
+
+    On workers, each rebuilds ``reacher``'s problem (its arm spec and settings) from the
+    ``primitives`` file's content, sent once to every worker.
+    """
+    if client is None:
+        for i, item in enumerate(items):
+            yield answer(reacher, i, item)
+        return
+    if primitives is None:
+        raise InputError("primitives", None, "the primitives file of the reacher")
+    data = Path(primitives).read_bytes()
+    digest = hashlib.sha256(data).hexdigest()
+    [shared] = client.scatter([data], broadcast=True, hash=False)
+    spec, settings = reacher.arm.spec, reacher.settings
+    futures = [
+        client.submit(
+            _answer_chunk,
+            digest,
+            shared,
+            spec,
+            settings,
+            start,
+            items[start : start + chunk],
+            pure=False,
+        )
+        for start in range(0, len(items), chunk)
+    ]
+    for future in futures:  # in order: a later chunk that is done waits for the earlier
+        yield from future.result()
+
+
+def _answer_chunk(
+    digest: str, data: bytes, spec: object, settings: object, start: int, items: list[object]
+) -> list[dict[str, object]]:
+    """A worker's answers of ``items`` (tasks ``start``, ``start + 1``, ...)."""
+    key = (digest, spec, settings)
+    if key not in _REACHERS:
+        _REACHERS[key] = _build(data, spec, settings)
+    reacher = _REACHERS[key]
+    return [answer(reacher, start + j, item) for j, item in enumerate(items)]
+
+
+def _build(data: bytes, spec: object, settings: object) -> object:
+    """The reacher of a primitives file's bytes on this worker."""
+    import tempfile
+
+    from primopt.primitives import load_primitives
+    from primopt.reach import Reacher
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "primitives.h5"
+        path.write_bytes(data)
+        primitives = load_primitives(path)
+    return Reacher(spec.load(), primitives, settings)

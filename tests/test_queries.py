@@ -1,0 +1,79 @@
+"""Batches of reach queries: here and on a real Dask LocalCluster, the same answers in order."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from toydb import build_small
+
+from primopt.arm import ArmModel
+from primopt.batch import dask_client
+from primopt.database import read_database
+from primopt.primitives import extract, save_primitives
+from primopt.queries import answer_all
+from primopt.reach import Reacher, ReachSettings
+
+
+@pytest.fixture(scope="module")
+def source(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("queries")
+    db = folder / "db.h5"
+    build_small(db, samples=20)
+    prims = folder / "p.h5"
+    save_primitives(extract([db], k_max=10), prims)
+    return db, prims
+
+
+def tasks(db) -> list[object]:
+    rng = np.random.default_rng(2)
+    items = [
+        {"q0": db.q0[i].tolist(), "target": (db.target[i] + rng.uniform(-0.01, 0.01, 3)).tolist()}
+        for i in range(db.movements)
+    ]
+    items.insert(3, {"q0": [0.0, 0.0, 0.0], "target": [0.3, 0, 0]})  # a bad task
+    items.insert(7, {"q0": db.q0[0].tolist(), "target": [3.0, 0.0, 0.0]})  # out of reach
+    return items
+
+
+def test_dask_workers_give_the_same_answers_in_order(source):
+    db_path, prims = source
+    db = read_database(db_path)
+    items = tasks(db)
+    from primopt.primitives import load_primitives
+
+    reacher = Reacher(ArmModel.bundled(), load_primitives(prims), ReachSettings(k=10))
+    here = list(answer_all(reacher, items))
+    with dask_client(workers=2) as client:
+        there = list(answer_all(reacher, items, client=client, primitives=prims, chunk=4))
+    assert [a["index"] for a in there] == list(range(len(items)))
+    assert [a["status"] for a in there] == [a["status"] for a in here]
+    assert here[3]["status"] == "error" and "6 finite numbers" in here[3]["error"]
+    assert here[7]["status"] == "error" and "reaches inside its joint limits" in here[7]["error"]
+    assert sum(a["status"] == "ok" for a in here) == len(items) - 2
+    for a, b in zip(here, there, strict=True):
+        if a["status"] != "error":
+            np.testing.assert_allclose(a["alpha"], b["alpha"], atol=1e-9)
+            assert a["model"] == b["model"]
+
+
+def test_reach_tasks_on_workers_through_the_cli(source, tmp_path):
+    db_path, prims = source
+    items = tasks(read_database(db_path))
+    path = tmp_path / "tasks.json"
+    path.write_text(json.dumps(items))
+    run = subprocess.run(
+        [sys.executable, "-m", "primopt.cli", "reach", "--primitives", str(prims), "--k", "10"]
+        + ["--tasks", str(path), "--workers", "2"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert run.returncode == 1  # two tasks in error
+    lines = [json.loads(line) for line in run.stdout.splitlines()]
+    assert [line["index"] for line in lines] == list(range(len(items)))
+    assert [line["status"] for line in lines].count("error") == 2
+    assert run.stderr.strip().endswith("2 of 18 tasks failed (status error)")
