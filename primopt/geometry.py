@@ -46,7 +46,18 @@ TARGET_MARGIN = 0.1
 SHRINK = (1.0, 0.9, 0.8, 0.7, 0.6, 0.5)
 #: Placements of the grid centre tried for each size: (factor of the rule's distance from the
 #: shoulder, drop along up in units of R).
-PLACEMENTS = ((1.0, 0.0), (0.9, 0.0), (1.1, 0.0), (1.0, 0.1), (1.0, 0.2), (0.9, 0.15))
+PLACEMENTS = (
+    (1.0, 0.0),
+    (0.9, 0.0),
+    (1.1, 0.0),
+    (1.0, 0.1),
+    (1.0, 0.2),
+    (0.9, 0.15),
+    (1.2, 0.0),  # arms that reach only near full extension (Romeo's wrist)
+    (1.3, 0.0),
+    (1.2, 0.15),
+    (1.4, 0.1),
+)
 #: Postures drawn to measure the reach radius.
 REACH_SAMPLES = 4000
 

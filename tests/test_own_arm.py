@@ -58,8 +58,29 @@ ROBOTS = {
 }
 
 
+#: More arms, checked without a database build (chain, full-model match, placement).
+MORE = {
+    "romeo_right_arm": (
+        "romeo_description/urdf/romeo.urdf",
+        "r_wrist",
+        ["RShoulderPitch", "RShoulderYaw", "RElbowRoll", "RElbowYaw"]
+        + ["RWristRoll", "RWristYaw", "RWristPitch"],
+        "torso",
+    ),
+    "g1_right_arm": (
+        "g1_description/urdf/g1_29dof_rev_1_0.urdf",
+        "right_wrist_yaw_link",
+        ["right_shoulder_pitch_joint", "right_shoulder_roll_joint", "right_shoulder_yaw_joint"]
+        + ["right_elbow_joint", "right_wrist_roll_joint", "right_wrist_pitch_joint"]
+        + ["right_wrist_yaw_joint"],
+        "torso_link",
+    ),
+}
+ROBOTS_AND_MORE = {**ROBOTS, **MORE}
+
+
 def robot(name: str, **kw) -> ArmModel:
-    urdf, tip, _, _ = ROBOTS[name]
+    urdf, tip, _, _ = ROBOTS_AND_MORE[name]
     return ArmModel(ROBOTS_DIR / urdf, tip, **kw)
 
 
@@ -80,9 +101,9 @@ def full_model_view(arm: ArmModel, q: np.ndarray):
     return hand, np.asarray(gravity)[index]
 
 
-@pytest.mark.parametrize("name", sorted(ROBOTS))
+@pytest.mark.parametrize("name", sorted(ROBOTS_AND_MORE))
 def test_the_chain_and_base_are_found_and_match_the_full_model(name):
-    _, _, joints, base = ROBOTS[name]
+    _, _, joints, base = ROBOTS_AND_MORE[name]
     arm = robot(name, gravity=True)
     assert arm.joint_names == joints and arm.base_frame == base
     rng = np.random.default_rng(3)
@@ -188,7 +209,7 @@ def test_the_spec_travels_as_plain_data(name):
         ArmSpec.from_dict(record)
 
 
-@pytest.mark.parametrize("name", sorted(ROBOTS))
+@pytest.mark.parametrize("name", sorted(ROBOTS_AND_MORE))
 def test_rest_posture_and_small_grid_are_placed_for_each_arm(name):
     arm = robot(name)
     geo = arm_geometry(arm)
