@@ -36,6 +36,11 @@ def parse_task(i: int, item: object) -> tuple[object, object, float]:
 
 def answer(reacher: object, i: int, item: object) -> dict[str, object]:
     """The JSON answer of task ``i`` (an error line for a bad task, never an exception)."""
+    return _as_json(i, *_solve(reacher, i, item), reacher.arm.identity())
+
+
+def _solve(reacher: object, i: int, item: object) -> tuple[object, float]:
+    """(ReachResult, duration s) of task ``i``, or (the error's message, nan)."""
     from primopt.geometry import require_reachable
 
     try:
@@ -44,8 +49,14 @@ def answer(reacher: object, i: int, item: object) -> dict[str, object]:
         if result.status == "infeasible":  # out of the arm's own reach: a bad task
             require_reachable(reacher.arm, target, f"--tasks[{i}].target")
     except PrimoptError as error:
-        return {"index": i, "status": "error", "error": str(error)}
-    return {"index": i, **result.to_dict(), "duration": duration, "model": reacher.arm.identity()}
+        return str(error), float("nan")
+    return result, duration
+
+
+def _as_json(i: int, result: object, duration: float, model: dict) -> dict[str, object]:
+    if isinstance(result, str):
+        return {"index": i, "status": "error", "error": result}
+    return {"index": i, **result.to_dict(), "duration": duration, "model": model}
 
 
 def answer_all(
@@ -84,19 +95,23 @@ def answer_all(
         )
         for start in range(0, len(items), chunk)
     ]
-    for future in futures:  # in order: a later chunk that is done waits for the earlier
-        yield from future.result()
+    model = reacher.arm.identity()
+    for start, future in zip(range(0, len(items), chunk), futures, strict=True):
+        # in order: a later chunk that is done waits for the earlier ones; the results come
+        # back as arrays (compact to send), their JSON is made here
+        for j, (result, duration) in enumerate(future.result()):
+            yield _as_json(start + j, result, duration, model)
 
 
 def _answer_chunk(
     digest: str, data: bytes, spec: object, settings: object, start: int, items: list[object]
-) -> list[dict[str, object]]:
-    """A worker's answers of ``items`` (tasks ``start``, ``start + 1``, ...)."""
+) -> list[tuple[object, float]]:
+    """A worker's (result, duration) of ``items`` (tasks ``start``, ``start + 1``, ...)."""
     key = (digest, spec, settings)
     if key not in _REACHERS:
         _REACHERS[key] = _build(data, spec, settings)
     reacher = _REACHERS[key]
-    return [answer(reacher, start + j, item) for j, item in enumerate(items)]
+    return [_solve(reacher, start + j, item) for j, item in enumerate(items)]
 
 
 def _build(data: bytes, spec: object, settings: object) -> object:

@@ -1,0 +1,90 @@
+"""Batch reach throughput: the same tasks on Dask LocalClusters of 1 and 2 worker processes.
+
+Tasks: the paper protocol's queries (``primopt.table1.paper_queries``) on a database and its
+primitives. Each cluster answers every task once after a warm-up chunk (the workers' reachers
+built); the throughput ratio is measured in the same process, clusters alternated. Prints a
+table and one JSON line.
+
+    OPENBLAS_NUM_THREADS=1 python scripts/bench_reach_batch.py \
+        --database out/paper.h5 --primitives out/primitives.h5 --tasks 1000 --k 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from primopt.arm import arm_from_params
+from primopt.batch import dask_client
+from primopt.database import read_database
+from primopt.primitives import load_primitives
+from primopt.queries import answer_all
+from primopt.reach import Reacher, ReachSettings
+from primopt.table1 import paper_queries
+
+
+def bench(
+    database: str, primitives: str, *, tasks: int, k: int, seed: int, rounds: int
+) -> dict[str, object]:
+    db = read_database(database)
+    arm = arm_from_params(db.params, database)
+    reacher = Reacher(arm, load_primitives(primitives), ReachSettings(k=k))
+    queries = paper_queries(db, arm, tasks, np.random.default_rng(seed))
+    items = [{"q0": q0.tolist(), "target": t.tolist()} for q0, t in queries]
+    start = time.perf_counter()
+    here = list(answer_all(reacher, items))
+    in_process_s = time.perf_counter() - start
+    walls: dict[int, list[float]] = {1: [], 2: []}
+    statuses = {}
+    for _ in range(rounds):
+        for workers in (1, 2):
+            with dask_client(workers) as client:
+                list(answer_all(reacher, items[:100], client=client, primitives=primitives))
+                start = time.perf_counter()
+                out = list(answer_all(reacher, items, client=client, primitives=primitives))
+                walls[workers].append(time.perf_counter() - start)
+                statuses[workers] = [a["status"] for a in out]
+    assert statuses[1] == statuses[2] == [a["status"] for a in here]
+    one, two = (float(np.median(walls[w])) for w in (1, 2))
+    return {
+        "tasks": tasks,
+        "k": k,
+        "in_process_s": in_process_s,
+        "one_worker_s": one,
+        "two_workers_s": two,
+        "speedup": one / two,
+        "ok": statuses[1].count("ok"),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--database", required=True)
+    parser.add_argument("--primitives", required=True)
+    parser.add_argument("--tasks", type=int, default=1000)
+    parser.add_argument("--k", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--rounds", type=int, default=2)
+    args = parser.parse_args()
+    r = bench(
+        args.database,
+        args.primitives,
+        tasks=args.tasks,
+        k=args.k,
+        seed=args.seed,
+        rounds=args.rounds,
+    )
+    print("| tasks | K | in process s | 1 worker s | 2 workers s | speed-up | ok |")
+    print("|---|---|---|---|---|---|---|")
+    print(
+        f"| {r['tasks']} | {r['k']} | {r['in_process_s']:.2f} | {r['one_worker_s']:.2f} | "
+        f"{r['two_workers_s']:.2f} | {r['speedup']:.2f}x | {r['ok']} |"
+    )
+    print(json.dumps({"benchmark": "reach_batch", **r}))
+
+
+if __name__ == "__main__":
+    main()
