@@ -18,6 +18,7 @@ May use: pinocchio, casadi, numpy, :mod:`primopt.dynamics`, :mod:`primopt.errors
 from __future__ import annotations
 
 import hashlib
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -625,3 +626,31 @@ def check_layout(arm: ArmModel, joints: list[str], where: str) -> None:
             f"{where} was made for joints {list(joints)}; the arm model {arm.name} has "
             f"{arm.joint_names}"
         )
+
+
+#: Name tokens that say which side a joint is on, not what it does (dropped from its role).
+_SIDE_TOKENS = frozenset({"l", "r", "left", "right"})
+
+
+def joint_role(name: str) -> str:
+    """What a joint does, from its name without the side: ``R_SHOULDER_P`` -> ``shoulder_p``.
+
+    Lower case, split on non-alphanumerics, the side tokens (``l``, ``r``, ``left``,
+    ``right``) dropped: the left and right arms of a robot, or two people's arm models, give
+    their homologous joints the same role.
+    """
+    tokens = [t for t in re.split(r"[^0-9a-z]+", name.lower()) if t]
+    return "_".join(t for t in tokens if t not in _SIDE_TOKENS)
+
+
+def layouts_agree(joints: list[str], other: list[str]) -> bool:
+    """Whether two joint layouts agree: same count and, joint by joint in order, the same
+    name or the same :func:`joint_role`.
+
+    This, not the URDF's hash, is what makes primitives usable on an arm: a movement is
+    a trajectory of each joint in turn, whatever the segment lengths and masses.
+    """
+    joints, other = list(joints), list(other)
+    return len(joints) == len(other) and all(
+        a == b or joint_role(a) == joint_role(b) for a, b in zip(joints, other, strict=True)
+    )

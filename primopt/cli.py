@@ -529,19 +529,62 @@ def _reach_batch(
 
 
 def _primitives_arm(args: argparse.Namespace, primitives: object) -> object:
-    """The arm of a primitives file (its own, or the model options' if given)."""
-    from primopt.arm import BUNDLED, ArmModel
+    """The arm of a reach: ``--subject``'s model, ``--model``, or the primitives file's own.
+
+    The Reacher then checks that its joint layout is the primitives' (not its URDF hash), so
+    one person's or several people's primitives drive another person's arm model.
+    """
+    from primopt.arm import BUNDLED, ArmModel, arm_from_params
 
     where = args.primitives
-    if primitives.arm is not None:
-        joints = primitives.arm.get("joints_resolved") or []
-        return _file_arm(args, {"arm": primitives.arm}, joints, where)
+    if args.subject is not None:
+        if args.model is not None:
+            raise InputError("--subject", args.subject, "either --subject or --model, not both")
+        return _subject_arm(args, primitives)
     if args.model is not None:
+        from primopt.human import human_arm, is_human_urdf
+
+        if args.model.endswith(".urdf") and is_human_urdf(Path(args.model)):
+            if args.tip_frame is None and args.base_frame is None and args.joints is None:
+                return human_arm(args.model)  # a participant's model: fingertip in arm_frame
         return _arm_spec(args).load()
+    if primitives.arm is not None:
+        return arm_from_params({"arm": primitives.arm}, where)
     names = {str(s.get("model_name")) for s in primitives.sources}
     if len(names) == 1 and (name := names.pop()) in BUNDLED:
         return ArmModel.bundled(name)  # files from before the arm travelled with the data
-    raise InputError("--model", None, f"the arm of {where} (the file records none)")
+    raise InputError(
+        "--model", None, f"the arm of {where} (the file records none): --model or --subject"
+    )
+
+
+def _subject_arm(args: argparse.Namespace, primitives: object) -> object:
+    """The arm model of ``--subject`` and ``--arm`` from the models folder of a human database.
+
+    The folder is ``--models`` if given, else ``<database stem>_models`` beside each source
+    database of the primitives (where ``primopt import-mocap`` writes it).
+    """
+    from primopt.human import human_arm, model_name
+
+    name = model_name(args.subject, args.arm)
+    if args.models is not None:
+        folders = [Path(args.models)]
+    else:
+        folders = []
+        for source in primitives.sources:
+            path = Path(str(source.get("path", "")))
+            folders.append(path.with_name(f"{path.stem}_models"))
+    for folder in folders:
+        urdf = folder / f"{name}.urdf"
+        if urdf.is_file():
+            return human_arm(urdf, name)
+    known = sorted({u.stem for f in folders if f.is_dir() for u in f.glob("*.urdf")})
+    raise InputError(
+        "--subject/--arm",
+        f"{args.subject} {args.arm}",
+        f"a model in {', '.join(map(str, folders)) or 'a models folder (--models)'}"
+        + (f": one of {', '.join(known)}" if known else " (none found)"),
+    )
 
 
 def _save_reach_rerun(results: list[dict[str, object]], out: str, arm: object) -> None:
@@ -885,6 +928,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--rerun", metavar="OUT.rrd", help="also log the result(s) to a Rerun file")
     _add_model_options(p, override=True)
+    p.add_argument(
+        "--subject",
+        metavar="CODE",
+        help="arm model of this participant (e.g. ADL005), from the models folder of a human "
+        "database",
+    )
+    p.add_argument("--arm", choices=("right", "left"), default="right", help="with --subject")
+    p.add_argument(
+        "--models",
+        metavar="DIR",
+        help="with --subject: models folder [<db stem>_models beside the primitives' sources]",
+    )
     p.set_defaults(func=cmd_reach)
 
     p = sub.add_parser("view", help="log a database, primitives or reach result to Rerun")

@@ -325,6 +325,15 @@ def write_human_urdf(
     return path, hashlib.sha256(text).hexdigest()
 
 
+def is_human_urdf(path: Path) -> bool:
+    """Whether the URDF at ``path`` is a human arm model of this module (frames checked)."""
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError):
+        return False
+    return f'<link name="{BASE_FRAME}"/>' in text and f'<link name="{TIP_FRAME}"/>' in text
+
+
 def human_arm(urdf: str | Path, name: str | None = None) -> ArmModel:
     """The arm model of a participant's URDF (:func:`human_urdf`), positions in the arm frame."""
     return ArmModel(urdf, TIP_FRAME, base_frame=BASE_FRAME, name=name)

@@ -23,6 +23,7 @@ from primopt.arm import ArmModel
 from primopt.database import RECORDED_STATUS, DatabaseWriter, Plan
 from primopt.errors import DatabaseError, InputError
 from primopt.human import (
+    JOINTS,
     BasePlacement,
     Subject,
     fit_base_placement,
@@ -32,6 +33,7 @@ from primopt.human import (
     write_human_urdf,
 )
 from primopt.movement import Movement, Task
+from primopt.primitives import RECORDED_HUMAN_MODEL
 from primopt.store import commit_file, fsync, one_writer
 
 #: Samples per normalised movement (the paper: 1 s sampled every 0.01 s).
@@ -721,7 +723,7 @@ def _write(
     )
     attrs = {
         "source": "recorded",
-        "model_name": "human_ue_adl",
+        "model_name": RECORDED_HUMAN_MODEL,
         "model_sha256": hashlib.sha256(manifest.encode()).hexdigest(),
         "models_manifest": manifest,
         "models_dir": models_dir.name,
@@ -732,6 +734,7 @@ def _write(
         "cutoff_hz": CUTOFF_HZ,
         "max_gap_frames": MAX_GAP_FRAMES,
         "left_signs": list(LEFT_SIGNS),
+        "joints": [name for name, _ in JOINTS],
     }
     errors: dict[str, list[np.ndarray]] = {}
     with DatabaseWriter.create(

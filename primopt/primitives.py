@@ -28,6 +28,8 @@ from primopt.errors import DatabaseError, InputError
 
 SCHEMA = "primopt-primitives"
 SCHEMA_VERSION = 1
+#: ``model_name`` of a recorded UE-ADL database (one arm model per participant and side).
+RECORDED_HUMAN_MODEL = "human_ue_adl"
 
 
 def displacements(db: Database) -> np.ndarray:
@@ -84,6 +86,21 @@ class Primitives:
     arm: dict[str, object] | None = None
 
     @property
+    def joints(self) -> list[str] | None:
+        """The joint layout of the sources (names in order), or None when unknown or mixed.
+
+        From the recorded arm when the sources share one, else from the sources' ``joints``
+        (databases of several people record one layout); files written before the layout
+        was recorded: the human arm's joints for recorded UE-ADL sources, else None.
+        """
+        if self.arm is not None and self.arm.get("joints_resolved"):
+            return [str(j) for j in self.arm["joints_resolved"]]
+        layouts = [_source_joints(s) for s in self.sources]
+        if not layouts or any(j is None for j in layouts) or any(j != layouts[0] for j in layouts):
+            return None
+        return layouts[0]
+
+    @property
     def k_max(self) -> int:
         """Number of primitives kept."""
         return int(self.phi.shape[0])
@@ -121,6 +138,29 @@ class Primitives:
             raise InputError("k", k, f"a number of primitives in [1, {self.k_max}]")
 
 
+def _source_joints(source: dict[str, object]) -> list[str] | None:
+    """The joint names a source database records (None when it records none)."""
+    joints = source.get("joints")
+    if isinstance(joints, list) and joints:
+        return [str(j) for j in joints]
+    if source.get("model_name") == RECORDED_HUMAN_MODEL:
+        from primopt.human import JOINTS
+
+        return [name for name, _ in JOINTS]
+    return None
+
+
+def database_joints(db: Database) -> list[str] | None:
+    """The joint layout of a database: its arm's joints, or its ``joints`` parameter."""
+    arm = db.params.get("arm")
+    if isinstance(arm, dict) and arm.get("joints_resolved"):
+        return [str(j) for j in arm["joints_resolved"]]
+    joints = db.params.get("joints")
+    if isinstance(joints, list) and joints:
+        return [str(j) for j in joints]
+    return _source_joints({"model_name": db.attrs.get("model_name")})
+
+
 def _gather(
     dbs: list[Database], paths: list[str]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, object]]]:
@@ -146,6 +186,7 @@ def _gather(
                 "model_sha256": str(db.attrs["model_sha256"]),
                 "movements": int(len(d)),
                 "excluded": int(db.movements - len(d)),
+                "joints": database_joints(db),
             }
         )
         blocks.append(d)

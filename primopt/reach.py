@@ -48,11 +48,11 @@ import casadi as ca
 import numpy as np
 
 from primopt import codegen
-from primopt.arm import ArmModel
+from primopt.arm import ArmModel, layouts_agree
 from primopt.errors import DatabaseError, InputError
 from primopt.movement import as_vector
 from primopt.primitives import Primitives
-from primopt.prior import WeightPrior
+from primopt.prior import DEFAULT_SCALES, WeightPrior
 
 OBJECTIVES = ("paper", "squared")
 SOLVERS = ("gn", "ipopt")
@@ -106,6 +106,10 @@ class ReachSettings:
         mean's movement, its end error spread along the minimum-jerk profile,
         ``g_j = f(q_j(m)) + s(tau_j) (H_f - f(q_J(m)))``: the bowed path and timing of the
         energy-optimal source movements; needs ``prior="task"``).
+    prior_scales
+        The prior's kernel length scales and noise ratio (l_q rad, l_x m, s); ``None`` for
+        :data:`primopt.prior.DEFAULT_SCALES` (chosen on the paper database). Recorded human
+        data are noisier: :data:`primopt.prior.RECORDED_SCALES` (docs/reach.md).
     gn_tol
         ``gn``: stationarity tolerance, the objective decrease predicted by the next step
         relative to the objective. The problem has flat valleys (the arm is redundant for the
@@ -124,6 +128,7 @@ class ReachSettings:
     prior: str = "task"
     prior_weight: float | None = None
     reference: str = "min-jerk"
+    prior_scales: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.k, int) and self.k >= 1):
@@ -148,6 +153,15 @@ class ReachSettings:
             raise InputError("prior_weight", self.prior_weight, "a positive weight")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
             raise InputError("max_iter", self.max_iter, "a positive iteration limit")
+        if self.prior_scales is not None:
+            scales = tuple(self.prior_scales)
+            if len(scales) != 3 or not all(
+                isinstance(v, int | float) and np.isfinite(v) and v > 0 for v in scales
+            ):
+                raise InputError(
+                    "prior_scales", self.prior_scales, "three positive numbers (l_q rad, l_x m, s)"
+                )
+            object.__setattr__(self, "prior_scales", tuple(float(v) for v in scales))
 
 
 @dataclass
@@ -202,7 +216,9 @@ class Reacher:
     Parameters
     ----------
     arm
-        The arm model; it must be the model the primitives were extracted for.
+        The arm model; its joint layout must be the primitives' (names or roles, order and
+        count, :func:`primopt.arm.layouts_agree`); another URDF of that layout (another
+        person's arm, another robot) is accepted.
     primitives
         Whole-trajectory primitives (not ``per_joint``).
     settings
@@ -215,17 +231,16 @@ class Reacher:
         settings = settings or ReachSettings()
         if primitives.per_joint:
             raise InputError("primitives", "per_joint", "whole-trajectory primitives")
-        if primitives.model_sha256 != arm.urdf_sha256:
-            raise DatabaseError(
-                f"the primitives were extracted for model sha256 {primitives.model_sha256}, "
-                f"the arm model {arm.name} has sha256 {arm.urdf_sha256}"
-            )
+        _check_layout(arm, primitives)
         if settings.k > primitives.k_max:
             raise InputError("k", settings.k, f"a number of primitives in [1, {primitives.k_max}]")
         if primitives.phi.shape[1] != arm.n:
             raise InputError("primitives", primitives.phi.shape[1], f"{arm.n} joints")
         self.arm, self.primitives, self.settings = arm, primitives, settings
-        self.prior = WeightPrior.fit(primitives, settings.k) if settings.prior == "task" else None
+        self.prior = None
+        if settings.prior == "task":
+            scales = settings.prior_scales or DEFAULT_SCALES
+            self.prior = WeightPrior.fit(primitives, settings.k, scales)
         #: w / v_k (K,) of the prior's term ``sum_k w (alpha_k - m_k)^2 / v_k``; None without
         self.prior_scale = (
             None if self.prior is None else settings.prior_weight / self.prior.variance
@@ -431,6 +446,28 @@ class Reacher:
         if unreachable or (converged and margin >= 0):
             return "infeasible"
         return "failed"
+
+
+def _check_layout(arm: ArmModel, primitives: Primitives) -> None:
+    """Refuse primitives whose joint layout is not the arm's (:func:`layouts_agree`).
+
+    The layout, not the URDF's hash, decides: primitives of one person drive another's arm
+    model, those of several people (mixed models) too, and a robot's those of another robot
+    with the same joints. Files that record no layout fall back on the model hash.
+    """
+    layout = primitives.joints
+    if layout is None:
+        if primitives.model_sha256 != arm.urdf_sha256:
+            raise DatabaseError(
+                "the primitives record no joint layout (or their sources disagree on it) and "
+                f"were extracted for model sha256 {primitives.model_sha256}; the arm model "
+                f"{arm.name} has sha256 {arm.urdf_sha256} and joints {arm.joint_names}"
+            )
+    elif not layouts_agree(layout, arm.joint_names):
+        raise DatabaseError(
+            f"the primitives are for joints {layout}; the arm model {arm.name} has "
+            f"{arm.joint_names} (the layouts must agree in names or roles, order and count)"
+        )
 
 
 class _Points:

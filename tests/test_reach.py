@@ -126,14 +126,46 @@ def test_bad_queries(source, reacher):
         ReachSettings(objective="fast")
 
 
-def test_primitives_of_another_model_are_refused(source, tmp_path):
-    _, _, p = source
-    urdf = tmp_path / "arm.urdf"
-    urdf.write_text(ARM.urdf_path.read_text().replace('mass value="1.8"', 'mass value="1.9"'))
-    other = ArmModel(urdf, "palm")
+def test_primitives_drive_another_model_of_the_same_layout_and_refuse_another_layout(
+    source, tmp_path
+):
+    """Compatibility is the joint layout (names or roles, order, count), not the URDF hash."""
+    _, db, p = source
+    text = ARM.urdf_path.read_text()
+    heavier = tmp_path / "heavier.urdf"
+    heavier.write_text(text.replace('mass value="1.8"', 'mass value="1.9"'))
+    other = ArmModel(heavier, "palm")
+    assert other.urdf_sha256 != p.model_sha256
+    result = Reacher(other, p, ReachSettings(k=5)).solve(db.q0[4], db.target[4])
+    assert result.status == "ok"
+    # the left arm's names: the same roles (R_/L_ is the side, not the joint)
+    left = tmp_path / "left.urdf"
+    left.write_text(text.replace('"R_', '"L_'))
+    assert ArmModel(left, "palm").joint_names[0] == "L_SHOULDER_P"
+    Reacher(ArmModel(left, "palm"), p, ReachSettings(k=5))
+    # two joints swapped: another layout, refused naming both
+    swapped = tmp_path / "swapped.urdf"
+    swapped.write_text(
+        text.replace('"R_WRIST_Y"', '"TMP"').replace('"R_WRIST_P"', '"R_WRIST_Y"')
+        .replace('"TMP"', '"R_WRIST_P"')
+    )
+    arm = ArmModel(swapped, "palm")
+    assert arm.joint_names[-2:] == ["R_WRIST_P", "R_WRIST_Y"]
     with pytest.raises(DatabaseError) as error:
-        Reacher(other, p, ReachSettings(k=5))
-    assert p.model_sha256 in str(error.value) and other.urdf_sha256 in str(error.value)
+        Reacher(arm, p, ReachSettings(k=5))
+    message = str(error.value)
+    assert str(ARM.joint_names) in message and str(arm.joint_names) in message
+
+
+def test_layouts_agree_by_name_or_role_in_order():
+    from primopt.arm import joint_role, layouts_agree
+
+    assert joint_role("R_SHOULDER_P") == joint_role("l_shoulder_p") == "shoulder_p"
+    assert joint_role("left_elbow") == joint_role("elbow_right") == "elbow"
+    assert layouts_agree(["a", "b"], ["a", "b"])
+    assert not layouts_agree(["a", "b"], ["b", "a"])
+    assert not layouts_agree(["a", "b"], ["a", "b", "c"])
+    assert not layouts_agree(["R_SHOULDER_P"], ["R_SHOULDER_R"])
 
 
 @settings(
