@@ -644,11 +644,11 @@ def joint_role(name: str) -> str:
 
 
 def layouts_agree(joints: list[str], other: list[str]) -> bool:
-    """Whether two joint layouts agree: same count and, joint by joint in order, the same
-    name or the same :func:`joint_role`.
+    """Whether two joint layouts agree: same count, and the same name or role in order.
 
-    This, not the URDF's hash, is what makes primitives usable on an arm: a movement is
-    a trajectory of each joint in turn, whatever the segment lengths and masses.
+    Joint by joint in order, the same name or the same :func:`joint_role`. This, not the
+    URDF's hash, is what makes primitives usable on an arm: a movement is a trajectory of
+    each joint in turn, whatever the segment lengths and masses.
     """
     joints, other = list(joints), list(other)
     return len(joints) == len(other) and all(

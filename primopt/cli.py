@@ -466,8 +466,7 @@ def cmd_reach(args: argparse.Namespace) -> int:
         objective=args.objective,
         exact_target=args.exact_target,
         prior=args.prior,
-        prior_weight=args.prior_weight,
-        reference=args.reference,
+        **_reach_defaults(args, primitives),
     )
     reacher = Reacher(arm, primitives, settings)
     if args.rerun is not None:
@@ -495,6 +494,30 @@ def cmd_reach(args: argparse.Namespace) -> int:
     if args.rerun is not None and logged:
         _save_reach_rerun(logged, args.rerun, arm)
     return worst
+
+
+def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, object]:
+    """Reference, prior weight and scales: the options', else the primitives' defaults.
+
+    Primitives of recorded people (every source a recorded database) get the human-like
+    choice of docs/reach.md when the prior is on: the prior movement's hand path, w = 0.1 m
+    (paper objective) and :data:`primopt.prior.RECORDED_SCALES`; others the paper's line.
+    """
+    from primopt.humanbench import HUMAN_PRIOR_WEIGHT
+    from primopt.primitives import RECORDED_HUMAN_MODEL
+    from primopt.prior import RECORDED_SCALES
+
+    human = (
+        args.prior == "task"
+        and bool(primitives.sources)
+        and all(s.get("model_name") == RECORDED_HUMAN_MODEL for s in primitives.sources)
+    )
+    reference = args.reference or ("prior" if human else "min-jerk")
+    weight = args.prior_weight
+    if weight is None and human and reference == "prior" and args.objective == "paper":
+        weight = HUMAN_PRIOR_WEIGHT
+    scales = args.prior_scales or (RECORDED_SCALES if human else None)
+    return {"reference": reference, "prior_weight": weight, "prior_scales": scales}
 
 
 def _reach_batch(
@@ -686,6 +709,78 @@ def cmd_bench_table1(args: argparse.Namespace) -> int:
             _print_json(asdict(row))
     else:
         print(markdown(rows), end="")
+    return 0
+
+
+def cmd_bench_human(args: argparse.Namespace) -> int:
+    """Leave-one-participant-out reaches on a recorded database."""
+    from primopt.humanbench import markdown, run
+
+    if not Path(args.database).exists():
+        raise InputError("DB.h5", args.database, "an existing recorded database")
+    for k in args.k:
+        bench = run(
+            args.database,
+            k=k,
+            methods=tuple(args.methods),
+            participants=args.participants,
+            models_dir=args.models,
+            centered=args.centered,
+            prior_weight=args.prior_weight,
+            progress=not args.quiet and not args.json,
+        )
+        line = {"k": k, "summary": bench.summary(), "scales": bench.scales}
+        if not args.json:
+            print(f"K = {k}, leave-one-participant-out over {args.database}")
+            print(markdown(bench), end="")
+        _print_json(line)
+    return 0
+
+
+def cmd_human_model(args: argparse.Namespace) -> int:
+    """A 6-joint arm URDF for a person who was not recorded (de Leva's segments)."""
+    from primopt.human import BasePlacement, arm_segments, human_arm, human_urdf, new_person
+
+    if not args.out.endswith(".urdf"):
+        raise InputError("OUT.urdf", args.out, "a file name ending in .urdf")
+    check_output("OUT.urdf", args.out)
+    if Path(args.out).exists():
+        raise InputError("OUT.urdf", args.out, "a new file (it exists; choose another name)")
+    if not (10.0 < args.mass < 300.0):
+        raise InputError("--mass", args.mass, "a body mass in (10, 300) kg")
+    lengths = {}
+    for name in ("upper_arm", "forearm"):
+        value = getattr(args, name)
+        if value is not None and not (100.0 < value < 600.0):
+            raise InputError(f"--{name.replace('_', '-')}", value, "a length in (100, 600) mm")
+        lengths[f"{name}_m"] = None if value is None else value / 1000.0
+    person = new_person(args.height, args.mass, args.sex, code=args.name, **lengths)
+    text = human_urdf(person, args.arm, BasePlacement.identity())
+    with open(args.out, "x", encoding="utf-8") as f:
+        f.write(text)
+    arm = human_arm(args.out)
+    upper, fore, hand = arm_segments(person, args.arm)
+    info = {
+        "out": args.out,
+        "name": arm.name,
+        "urdf_sha256": arm.urdf_sha256,
+        "joints": arm.joint_names,
+        "tip_frame": arm.tip_frame,
+        "base_frame": arm.base_frame,
+        "segments_m": {
+            "upper_arm": upper.length_m,
+            "forearm": fore.length_m,
+            "hand": hand.length_m,
+        },
+        "masses_kg": {"upper_arm": upper.mass_kg, "forearm": fore.mass_kg, "hand": hand.mass_kg},
+    }
+    if args.json:
+        _print_json(info)
+    else:
+        print(
+            f"wrote {args.out} ({arm.name}): upper arm {upper.length_m:.3f} m, forearm "
+            f"{fore.length_m:.3f} m, hand {hand.length_m:.3f} m"
+        )
     return 0
 
 
@@ -909,15 +1004,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--reference",
         choices=("min-jerk", "prior"),
-        default="min-jerk",
+        default=None,
         help="hand path of the objective: the minimum-jerk line (the paper's) or the prior "
-        "movement's [min-jerk]",
+        "movement's [min-jerk; prior for primitives of recorded people]",
+    )
+    p.add_argument(
+        "--prior-scales",
+        type=_floats,
+        metavar="LQ,LX,S",
+        help="prior kernel scales l_q (rad), l_x (m) and noise ratio [0.8,0.2,0.01; "
+        "1.6,0.8,0.1 for primitives of recorded people]",
     )
     p.add_argument(
         "--prior-weight",
         type=_positive_float,
         metavar="W",
-        help="prior weight (m for paper, m^2 for squared) [1e-2 paper, 1e-4 squared]",
+        help="prior weight (m for paper, m^2 for squared) [1e-2 paper, 1e-4 squared; 0.1 "
+        "for primitives of recorded people with the prior reference]",
     )
     p.add_argument(
         "--exact-target",
@@ -988,6 +1091,39 @@ def build_parser() -> argparse.ArgumentParser:
         help="also use a database whose plan is not finished (interrupted build or import)",
     )
     q.set_defaults(func=cmd_bench_table1)
+    from primopt.humanbench import HUMAN_PRIOR_WEIGHT, METHODS
+
+    q = bsub.add_parser(
+        "human", help="leave-one-participant-out reaches on a recorded (human) database"
+    )
+    q.add_argument("database", metavar="DB.h5", help="recorded database (primopt import-mocap)")
+    q.add_argument("--k", type=_positive_int, nargs="+", default=[20], help="primitives K [20]")
+    q.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS), help="[all]")
+    q.add_argument("--participants", type=_names, help="participants left out in turn [all]")
+    q.add_argument("--models", metavar="DIR", help="arm models folder [the database's]")
+    q.add_argument("--centered", action="store_true", help="centred PCA (mean as fixed term)")
+    q.add_argument(
+        "--prior-weight",
+        type=_positive_float,
+        default=HUMAN_PRIOR_WEIGHT,
+        metavar="W",
+        help=f"prior weight of the human method, m [{HUMAN_PRIOR_WEIGHT}]",
+    )
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
+    q.add_argument("--json", action="store_true", help="only the JSON line per K")
+    q.set_defaults(func=cmd_bench_human)
+
+    p = sub.add_parser("human-model", help="a human arm URDF from a person's measurements")
+    p.add_argument("out", metavar="OUT.urdf", help="URDF file to create")
+    p.add_argument("--height", type=_positive_float, required=True, metavar="M", help="stature (m)")
+    p.add_argument("--mass", type=_positive_float, required=True, metavar="KG", help="mass (kg)")
+    p.add_argument("--sex", choices=("M", "F"), default="M", help="de Leva's table [M]")
+    p.add_argument("--upper-arm", type=_positive_float, metavar="MM", help="[de Leva, by stature]")
+    p.add_argument("--forearm", type=_positive_float, metavar="MM", help="[de Leva, by stature]")
+    p.add_argument("--arm", choices=("right", "left"), default="right", help="side [right]")
+    p.add_argument("--name", default="new", help="code in the model name human_<NAME>_<arm>")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=cmd_human_model)
 
     p = sub.add_parser("demo", help="every stage end to end on small bundled inputs")
     p.add_argument("--out", default="out/demo", help="output folder [out/demo]")

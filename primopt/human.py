@@ -66,6 +66,14 @@ DE_LEVA = {
     },
 }
 
+#: de Leva 1996, Table 1: upper arm (shoulder to elbow joint centre) and forearm (elbow to
+#: wrist joint centre) lengths of the reference stature, mm, by sex; used when a new
+#: person's lengths are not measured (scaled by their stature).
+DE_LEVA_LENGTHS_MM = {
+    "M": {"upper_arm": 281.7, "forearm": 268.9},
+    "F": {"upper_arm": 275.1, "forearm": 264.3},
+}
+
 #: The six joints, in chain order: (name, axis in its joint frame).
 JOINTS = (
     ("shoulder_horizontal_adduction", (0.0, 0.0, 1.0)),
@@ -323,6 +331,42 @@ def write_human_urdf(
     path = Path(folder) / f"{model_name(subject.participant, side)}.urdf"
     path.write_bytes(text)
     return path, hashlib.sha256(text).hexdigest()
+
+
+def new_person(
+    height_m: float,
+    mass_kg: float,
+    sex: str = "M",
+    *,
+    upper_arm_m: float | None = None,
+    forearm_m: float | None = None,
+    code: str = "new",
+) -> Subject:
+    """A person who was not recorded, from their stature, mass and (optionally) lengths.
+
+    Lengths not given are de Leva's (:data:`DE_LEVA_LENGTHS_MM`) scaled by stature; the same
+    on both sides. With :func:`human_urdf` and the identity placement, the model follows the
+    importer's conventions (joints, axes, ``arm_frame`` base at the shoulder joint centre,
+    ``fingertip`` tip, a left arm mirrored onto the right-arm convention).
+    """
+    if sex not in DE_LEVA:
+        raise InputError("sex", sex, f"one of {', '.join(DE_LEVA)}")
+    if not (isinstance(height_m, int | float) and 0.5 < height_m < 2.5):
+        raise InputError("height", height_m, "a stature in (0.5, 2.5) m")
+    table = DE_LEVA[sex]
+    scale = height_m * 1000.0 / table["stature_mm"]
+    upper = (
+        DE_LEVA_LENGTHS_MM[sex]["upper_arm"] * scale / 1000 if upper_arm_m is None else upper_arm_m
+    )
+    fore = DE_LEVA_LENGTHS_MM[sex]["forearm"] * scale / 1000 if forearm_m is None else forearm_m
+    return Subject(
+        participant=code,
+        sex=sex,
+        height_m=float(height_m),
+        mass_kg=float(mass_kg),
+        upper_arm_m={side: float(upper) for side in SIDES},
+        forearm_m={side: float(fore) for side in SIDES},
+    )
 
 
 def is_human_urdf(path: Path) -> bool:

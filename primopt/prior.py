@@ -30,6 +30,15 @@ from primopt.primitives import Primitives
 #: chosen on leave-one-out over the paper database (``PriorFit.select``): 0.079 rad LOO joint
 #: RMSE, within 0.002 rad of the best over a 5 x 5 x 6 grid.
 DEFAULT_SCALES = (0.8, 0.2, 0.01)
+#: Hyperparameters for recorded human primitives: what leave-one-participant-out over the
+#: training participants (:meth:`WeightPrior.select`) picks in 7 of the 9 folds of
+#: ``primopt bench human`` on UE-ADL (docs/benchmarks.md); human data are noisier than
+#: energy-optimal ones (noise ratio 0.1, not 0.01) and vary over longer scales.
+RECORDED_SCALES = (1.6, 0.8, 0.1)
+#: The grid :meth:`WeightPrior.select` searches (l_q rad, l_x m, noise ratio).
+SCALE_GRID = tuple(
+    (lq, lx, s) for lq in (0.8, 1.6, 3.2) for lx in (0.2, 0.4, 0.8) for s in (0.01, 0.1, 1.0)
+)
 
 
 @dataclass(frozen=True)
@@ -92,6 +101,42 @@ class WeightPrior:
             _offset=offset,
             _coef=coef,
         )
+
+    @classmethod
+    def select(
+        cls,
+        p: Primitives,
+        k: int,
+        groups: np.ndarray,
+        grid: tuple[tuple[float, float, float], ...] = SCALE_GRID,
+    ) -> tuple[tuple[float, float, float], float]:
+        """The scales of ``grid`` of least leave-one-group-out joint RMSE of the prior mean.
+
+        ``groups`` (M,) labels the source movements (e.g. by participant): each group is
+        predicted from the others, in closed form (``r_g = inv_gg^-1 coef_g``), so the scales
+        are chosen for people (or robots) the prior has not seen. Returns the scales and
+        their RMSE, rad.
+        """
+        groups = np.asarray(groups)
+        known = np.all(np.isfinite(p.task_q0), axis=1) & np.all(np.isfinite(p.task_target), axis=1)
+        if groups.shape != (len(p.task_q0),) or len(set(groups[known].tolist())) < 2:
+            raise InputError("groups", groups.shape, f"({len(p.task_q0)},) with 2 groups or more")
+        alpha, g = p.coefficients[known, :k], groups[known]
+        size = p.phi.shape[1] * p.phi.shape[2]
+        best = (grid[0], np.inf)
+        for length_q, length_x, noise in grid:
+            z = np.hstack([p.task_q0[known] / length_q, p.task_target[known] / length_x])
+            inverse = np.linalg.inv(_kernel(z, z) + noise * np.eye(len(z)))
+            coef = inverse @ (alpha - alpha.mean(axis=0))
+            sq = 0.0
+            for label in set(g.tolist()):
+                rows = np.flatnonzero(g == label)
+                res = np.linalg.solve(inverse[np.ix_(rows, rows)], coef[rows])
+                sq += float(np.sum(res**2))
+            rmse = float(np.sqrt(sq / (len(alpha) * size)))
+            if rmse < best[1]:
+                best = ((length_q, length_x, noise), rmse)
+        return best
 
     def mean(self, q0: np.ndarray, target: np.ndarray) -> np.ndarray:
         """The prior mean of the weights (k,) for start ``q0`` (n,) rad, target (3,) m."""

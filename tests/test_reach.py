@@ -146,7 +146,8 @@ def test_primitives_drive_another_model_of_the_same_layout_and_refuse_another_la
     # two joints swapped: another layout, refused naming both
     swapped = tmp_path / "swapped.urdf"
     swapped.write_text(
-        text.replace('"R_WRIST_Y"', '"TMP"').replace('"R_WRIST_P"', '"R_WRIST_Y"')
+        text.replace('"R_WRIST_Y"', '"TMP"')
+        .replace('"R_WRIST_P"', '"R_WRIST_Y"')
         .replace('"TMP"', '"R_WRIST_P"')
     )
     arm = ArmModel(swapped, "palm")

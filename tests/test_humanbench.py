@@ -1,0 +1,162 @@
+"""Reaches on people's arm models, and the leave-one-participant-out benchmark (3 people)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import UE_ADL
+
+from primopt.human import JOINTS, human_arm
+from primopt.humanbench import run
+from primopt.primitives import fit, load_primitives
+from primopt.prior import WeightPrior, _kernel
+
+pytestmark = pytest.mark.skipif(not UE_ADL.is_dir(), reason="UE-ADL recordings not present")
+
+PEOPLE = ["ADL001", "ADL002", "ADL003"]
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    """15 forward right-arm reaches of three participants, and their primitives file."""
+    from primopt.mocap import import_mocap
+
+    folder = tmp_path_factory.mktemp("people")
+    out = folder / "people.h5"
+    import_mocap(UE_ADL, out, subjects=PEOPLE, tasks=("forward",), arm="right")
+    prims = folder / "people_p.h5"
+    assert primopt("extract", str(out), str(prims), "--k-max", "8").returncode == 0
+    return out, prims
+
+
+def primopt(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "primopt.cli", *args], capture_output=True, text=True
+    )
+
+
+def test_primitives_of_several_people_record_their_layout(small):
+    out, prims = small
+    p = load_primitives(prims)
+    one = human_arm(out.with_name("people_models") / "human_ADL001_right.urdf")
+    assert p.model_sha256 != one.urdf_sha256  # the manifest's hash: no URDF has it
+    assert p.joints == [name for name, _ in JOINTS]
+    assert p.sources[0]["joints"] == p.joints
+
+
+def test_reach_on_a_persons_model_by_subject_or_by_urdf(small):
+    out, prims = small
+    models = out.with_name("people_models")
+    arm = human_arm(models / "human_ADL002_right.urdf")
+    q0 = [0.1, 0.3, 0.2, 1.2, 0.4, 0.0]
+    target = arm.hand(np.array([0.2, 1.0, 0.1, 0.3, 0.4, 0.0]))
+    common = ["--primitives", str(prims), "--k", "8", "--json"]
+    point = ["--q0=" + ",".join(map(str, q0)), "--target=" + ",".join(map(str, target))]
+    by_subject = primopt("reach", *common, *point, "--subject", "ADL002", "--arm", "right")
+    assert by_subject.returncode == 0, by_subject.stderr
+    result = json.loads(by_subject.stdout)
+    assert result["status"] == "ok" and result["model"]["name"] == "human_ADL002_right"
+    assert result["model"]["base_frame"] == "arm_frame"
+    assert np.linalg.norm(np.array(result["hand"][-1]) - target) <= 1e-4
+    by_urdf = primopt("reach", *common, *point, "--model", str(models / "human_ADL002_right.urdf"))
+    assert by_urdf.returncode == 0, by_urdf.stderr
+    np.testing.assert_allclose(json.loads(by_urdf.stdout)["q"], result["q"], atol=1e-9)
+    missing = primopt("reach", *common, *point, "--subject", "ADL009")
+    assert missing.returncode == 2 and missing.stderr.count("\n") == 1
+    assert "human_ADL001_right" in missing.stderr  # the models there are named
+    robot = primopt("reach", *common, *point, "--model", "hrp2")
+    assert robot.returncode == 2 and "R_SHOULDER_P" in robot.stderr
+    assert "shoulder_flexion" in robot.stderr
+
+
+def test_group_leave_out_of_the_prior_is_the_refit_without_the_group(small):
+    """The closed form of WeightPrior.select against refitting the GP without each group."""
+    out, _ = small
+    from primopt.database import read_database
+
+    db = read_database(out)
+    d = db.q - db.q[:, :, :1]
+    p = fit(d, k_max=6)
+    p.task_q0, p.task_target = db.q0, db.target
+    groups = db.labels["participant"]
+    scales = (1.6, 0.4, 0.1)
+    chosen, rmse = WeightPrior.select(p, 6, groups, grid=(scales,))
+    assert chosen == scales
+    sq = 0.0
+    for g in PEOPLE:
+        rest, held = groups != g, groups == g
+        z = np.hstack([p.task_q0 / scales[0], p.task_target / scales[1]])
+        alpha = p.coefficients[:, :6]
+        offset = alpha.mean(axis=0)  # the full-data offset, as in the closed form
+        gram = _kernel(z[rest], z[rest]) + scales[2] * np.eye(int(rest.sum()))
+        # the held-out rows' own noise stays in the joint Gaussian: condition on the rest
+        pred = _kernel(z[held], z[rest]) @ np.linalg.solve(gram, alpha[rest] - offset)
+        sq += float(np.sum((alpha[held] - offset - pred) ** 2))
+    assert rmse == pytest.approx(np.sqrt(sq / (len(d) * 6 * d.shape[2])), rel=1e-8)
+
+
+def test_leave_one_participant_out_bench(small):
+    out, _ = small
+    bench = run(out, k=8, methods=("human", "paper", "oracle"))
+    summary = bench.summary()
+    assert {m: summary[m]["movements"] for m in ("human", "paper", "oracle")} == {
+        "human": 15,
+        "paper": 15,
+        "oracle": 15,
+    }
+    assert set(bench.scales) == set(PEOPLE)
+    oracle = [r for r in bench.rows if r.method == "oracle"]
+    assert all(r.end_rmse_rad <= 1e-12 for r in oracle)  # the true final posture
+    human = [r for r in bench.rows if r.method == "human" and r.status == "ok"]
+    assert len(human) >= 14 and all(r.final_error_m <= 1e-4 for r in human)
+    # the human-like choice is closer to what the people did than the paper's objective
+    assert summary["human"]["joint_rmse_rad"] < summary["paper"]["joint_rmse_rad"]
+
+
+def test_bench_human_cli_prints_a_table_and_a_json_line(small):
+    out, _ = small
+    res = primopt(
+        "bench", "human", str(out), "--k", "6", "--methods", "oracle", "ik-min-jerk", "--quiet"
+    )
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.splitlines()
+    assert any(line.startswith("| oracle |") for line in lines)
+    last = json.loads(lines[-1])
+    assert last["k"] == 6 and set(last["summary"]) == {"oracle", "ik-min-jerk", "recorded"}
+    bad = primopt("bench", "human", str(out), "--participants", "ADL099", "--quiet")
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1
+
+
+def test_human_model_of_a_new_person_and_a_reach_on_it(small, tmp_path):
+    from primopt.human import DE_LEVA, DE_LEVA_LENGTHS_MM
+
+    _, prims = small
+    out = tmp_path / "anna.urdf"
+    made = primopt(
+        "human-model", str(out), "--height", "1.65", "--mass", "60", "--sex", "F",
+        "--forearm", "250", "--arm", "left", "--name", "anna", "--json",
+    )  # fmt: skip
+    assert made.returncode == 0, made.stderr
+    info = json.loads(made.stdout)
+    assert info["name"] == "human_anna_left" and info["base_frame"] == "arm_frame"
+    arm = human_arm(out)
+    lengths = [arm.model.jointPlacements[j].translation[0] for j in (4, 6)]
+    upper = DE_LEVA_LENGTHS_MM["F"]["upper_arm"] * 1.65 / DE_LEVA["F"]["stature_mm"]
+    assert lengths == pytest.approx([upper, 0.250])
+    assert info["masses_kg"]["forearm"] == pytest.approx(60 * 0.0138)
+    # q = 0: the straight arm along +x from the shoulder joint centre at the origin
+    hand = DE_LEVA["F"]["hand_mm"] * 1.65 / DE_LEVA["F"]["stature_mm"]
+    np.testing.assert_allclose(arm.hand(np.zeros(6)), [upper + 0.25 + hand, 0, 0], atol=1e-12)
+    again = primopt("human-model", str(out), "--height", "1.65", "--mass", "60")
+    assert again.returncode == 2 and again.stderr.count("\n") == 1
+    target = arm.hand(np.array([0.2, 1.0, 0.1, 0.3, 0.4, 0.0]))
+    reach = primopt(
+        "reach", "--primitives", str(prims), "--model", str(out), "--k", "8", "--json",
+        "--q0=0.1,0.3,0.2,1.2,0.4,0", "--target=" + ",".join(map(str, target)),
+    )  # fmt: skip
+    assert reach.returncode == 0, reach.stderr
+    assert json.loads(reach.stdout)["status"] == "ok"
