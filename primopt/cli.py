@@ -171,17 +171,6 @@ def _arm_spec(args: argparse.Namespace) -> object:
     )
 
 
-def _file_arm(args: argparse.Namespace, params: dict, joints: list[str], where: str) -> object:
-    """The arm of a file: rebuilt from it, or the model options' if given (checked)."""
-    from primopt.arm import arm_from_params, check_layout
-
-    if args.model is None:
-        return arm_from_params(params, where)
-    arm = _arm_spec(args).load()
-    check_layout(arm, joints, where)
-    return arm
-
-
 def _override_arm(args: argparse.Namespace) -> object | None:
     """The arm of the model options when ``--model`` is given (files are checked against it)."""
     return None if args.model is None else _arm_spec(args).load()
@@ -474,9 +463,8 @@ def cmd_reach(args: argparse.Namespace) -> int:
         objective=args.objective,
         exact_target=args.exact_target,
         prior=args.prior,
-        prior_weight=args.prior_weight,
-        reference=args.reference,
         solver=args.solver,
+        **_reach_defaults(args, primitives),
     )
     reacher = Reacher(arm, primitives, settings)
     if args.rerun is not None:
@@ -504,6 +492,30 @@ def cmd_reach(args: argparse.Namespace) -> int:
     if args.rerun is not None and logged:
         _save_reach_rerun(logged, args.rerun, arm)
     return worst
+
+
+def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, object]:
+    """Reference, prior weight and scales: the options', else the primitives' defaults.
+
+    Primitives of recorded people (every source a recorded database) get the human-like
+    choice of docs/reach.md when the prior is on: the prior movement's hand path, w = 0.1 m
+    (paper objective) and :data:`primopt.prior.RECORDED_SCALES`; others the paper's line.
+    """
+    from primopt.humanbench import HUMAN_PRIOR_WEIGHT
+    from primopt.primitives import RECORDED_HUMAN_MODEL
+    from primopt.prior import RECORDED_SCALES
+
+    human = (
+        args.prior == "task"
+        and bool(primitives.sources)
+        and all(s.get("model_name") == RECORDED_HUMAN_MODEL for s in primitives.sources)
+    )
+    reference = args.reference or ("prior" if human else "min-jerk")
+    weight = args.prior_weight
+    if weight is None and human and reference == "prior" and args.objective == "paper":
+        weight = HUMAN_PRIOR_WEIGHT
+    scales = args.prior_scales or (RECORDED_SCALES if human else None)
+    return {"reference": reference, "prior_weight": weight, "prior_scales": scales}
 
 
 def _reach_batch(
@@ -542,19 +554,62 @@ def _reach_batch(
 
 
 def _primitives_arm(args: argparse.Namespace, primitives: object) -> object:
-    """The arm of a primitives file (its own, or the model options' if given)."""
-    from primopt.arm import BUNDLED, ArmModel
+    """The arm of a reach: ``--subject``'s model, ``--model``, or the primitives file's own.
+
+    The Reacher then checks that its joint layout is the primitives' (not its URDF hash), so
+    one person's or several people's primitives drive another person's arm model.
+    """
+    from primopt.arm import BUNDLED, ArmModel, arm_from_params
 
     where = args.primitives
-    if primitives.arm is not None:
-        joints = primitives.arm.get("joints_resolved") or []
-        return _file_arm(args, {"arm": primitives.arm}, joints, where)
+    if args.subject is not None:
+        if args.model is not None:
+            raise InputError("--subject", args.subject, "either --subject or --model, not both")
+        return _subject_arm(args, primitives)
     if args.model is not None:
+        from primopt.human import human_arm, is_human_urdf
+
+        if args.model.endswith(".urdf") and is_human_urdf(Path(args.model)):
+            if args.tip_frame is None and args.base_frame is None and args.joints is None:
+                return human_arm(args.model)  # a participant's model: fingertip in arm_frame
         return _arm_spec(args).load()
+    if primitives.arm is not None:
+        return arm_from_params({"arm": primitives.arm}, where)
     names = {str(s.get("model_name")) for s in primitives.sources}
     if len(names) == 1 and (name := names.pop()) in BUNDLED:
         return ArmModel.bundled(name)  # files from before the arm travelled with the data
-    raise InputError("--model", None, f"the arm of {where} (the file records none)")
+    raise InputError(
+        "--model", None, f"the arm of {where} (the file records none): --model or --subject"
+    )
+
+
+def _subject_arm(args: argparse.Namespace, primitives: object) -> object:
+    """The arm model of ``--subject`` and ``--arm`` from the models folder of a human database.
+
+    The folder is ``--models`` if given, else ``<database stem>_models`` beside each source
+    database of the primitives (where ``primopt import-mocap`` writes it).
+    """
+    from primopt.human import human_arm, model_name
+
+    name = model_name(args.subject, args.arm)
+    if args.models is not None:
+        folders = [Path(args.models)]
+    else:
+        folders = []
+        for source in primitives.sources:
+            path = Path(str(source.get("path", "")))
+            folders.append(path.with_name(f"{path.stem}_models"))
+    for folder in folders:
+        urdf = folder / f"{name}.urdf"
+        if urdf.is_file():
+            return human_arm(urdf, name)
+    known = sorted({u.stem for f in folders if f.is_dir() for u in f.glob("*.urdf")})
+    raise InputError(
+        "--subject/--arm",
+        f"{args.subject} {args.arm}",
+        f"a model in {', '.join(map(str, folders)) or 'a models folder (--models)'}"
+        + (f": one of {', '.join(known)}" if known else " (none found)"),
+    )
 
 
 def _save_reach_rerun(results: list[dict[str, object]], out: str, arm: object) -> None:
@@ -643,6 +698,78 @@ def cmd_bench_table1(args: argparse.Namespace) -> int:
             _print_json(asdict(row))
     else:
         print(markdown(rows), end="")
+    return 0
+
+
+def cmd_bench_human(args: argparse.Namespace) -> int:
+    """Leave-one-participant-out reaches on a recorded database."""
+    from primopt.humanbench import markdown, run
+
+    if not Path(args.database).exists():
+        raise InputError("DB.h5", args.database, "an existing recorded database")
+    for k in args.k:
+        bench = run(
+            args.database,
+            k=k,
+            methods=tuple(args.methods),
+            participants=args.participants,
+            models_dir=args.models,
+            centered=args.centered,
+            prior_weight=args.prior_weight,
+            progress=not args.quiet and not args.json,
+        )
+        line = {"k": k, "summary": bench.summary(), "scales": bench.scales}
+        if not args.json:
+            print(f"K = {k}, leave-one-participant-out over {args.database}")
+            print(markdown(bench), end="")
+        _print_json(line)
+    return 0
+
+
+def cmd_human_model(args: argparse.Namespace) -> int:
+    """A 6-joint arm URDF for a person who was not recorded (de Leva's segments)."""
+    from primopt.human import BasePlacement, arm_segments, human_arm, human_urdf, new_person
+
+    if not args.out.endswith(".urdf"):
+        raise InputError("OUT.urdf", args.out, "a file name ending in .urdf")
+    check_output("OUT.urdf", args.out)
+    if Path(args.out).exists():
+        raise InputError("OUT.urdf", args.out, "a new file (it exists; choose another name)")
+    if not (10.0 < args.mass < 300.0):
+        raise InputError("--mass", args.mass, "a body mass in (10, 300) kg")
+    lengths = {}
+    for name in ("upper_arm", "forearm"):
+        value = getattr(args, name)
+        if value is not None and not (100.0 < value < 600.0):
+            raise InputError(f"--{name.replace('_', '-')}", value, "a length in (100, 600) mm")
+        lengths[f"{name}_m"] = None if value is None else value / 1000.0
+    person = new_person(args.height, args.mass, args.sex, code=args.name, **lengths)
+    text = human_urdf(person, args.arm, BasePlacement.identity())
+    with open(args.out, "x", encoding="utf-8") as f:
+        f.write(text)
+    arm = human_arm(args.out)
+    upper, fore, hand = arm_segments(person, args.arm)
+    info = {
+        "out": args.out,
+        "name": arm.name,
+        "urdf_sha256": arm.urdf_sha256,
+        "joints": arm.joint_names,
+        "tip_frame": arm.tip_frame,
+        "base_frame": arm.base_frame,
+        "segments_m": {
+            "upper_arm": upper.length_m,
+            "forearm": fore.length_m,
+            "hand": hand.length_m,
+        },
+        "masses_kg": {"upper_arm": upper.mass_kg, "forearm": fore.mass_kg, "hand": hand.mass_kg},
+    }
+    if args.json:
+        _print_json(info)
+    else:
+        print(
+            f"wrote {args.out} ({arm.name}): upper arm {upper.length_m:.3f} m, forearm "
+            f"{fore.length_m:.3f} m, hand {hand.length_m:.3f} m"
+        )
     return 0
 
 
@@ -869,15 +996,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--reference",
         choices=("min-jerk", "prior"),
-        default="min-jerk",
+        default=None,
         help="hand path of the objective: the minimum-jerk line (the paper's) or the prior "
-        "movement's [min-jerk]",
+        "movement's [min-jerk; prior for primitives of recorded people]",
+    )
+    p.add_argument(
+        "--prior-scales",
+        type=_floats,
+        metavar="LQ,LX,S",
+        help="prior kernel scales l_q (rad), l_x (m) and noise ratio [0.8,0.2,0.01; "
+        "1.6,0.8,0.1 for primitives of recorded people]",
     )
     p.add_argument(
         "--prior-weight",
         type=_positive_float,
         metavar="W",
-        help="prior weight (m for paper, m^2 for squared) [1e-2 paper, 1e-4 squared]",
+        help="prior weight (m for paper, m^2 for squared) [1e-2 paper, 1e-4 squared; 0.1 "
+        "for primitives of recorded people with the prior reference]",
     )
     p.add_argument(
         "--exact-target",
@@ -898,6 +1033,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--scheduler", help="answer --tasks on a running Dask scheduler")
     _add_model_options(p, override=True)
+    p.add_argument(
+        "--subject",
+        metavar="CODE",
+        help="arm model of this participant (e.g. ADL005), from the models folder of a human "
+        "database",
+    )
+    p.add_argument("--arm", choices=("right", "left"), default="right", help="with --subject")
+    p.add_argument(
+        "--models",
+        metavar="DIR",
+        help="with --subject: models folder [<db stem>_models beside the primitives' sources]",
+    )
     p.set_defaults(func=cmd_reach)
 
     p = sub.add_parser("view", help="log a database, primitives or reach result to Rerun")
@@ -947,6 +1094,39 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_model_options(q, override=True)
     q.set_defaults(func=cmd_bench_table1)
+    from primopt.humanbench import HUMAN_PRIOR_WEIGHT, METHODS
+
+    q = bsub.add_parser(
+        "human", help="leave-one-participant-out reaches on a recorded (human) database"
+    )
+    q.add_argument("database", metavar="DB.h5", help="recorded database (primopt import-mocap)")
+    q.add_argument("--k", type=_positive_int, nargs="+", default=[20], help="primitives K [20]")
+    q.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS), help="[all]")
+    q.add_argument("--participants", type=_names, help="participants left out in turn [all]")
+    q.add_argument("--models", metavar="DIR", help="arm models folder [the database's]")
+    q.add_argument("--centered", action="store_true", help="centred PCA (mean as fixed term)")
+    q.add_argument(
+        "--prior-weight",
+        type=_positive_float,
+        default=HUMAN_PRIOR_WEIGHT,
+        metavar="W",
+        help=f"prior weight of the human method, m [{HUMAN_PRIOR_WEIGHT}]",
+    )
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
+    q.add_argument("--json", action="store_true", help="only the JSON line per K")
+    q.set_defaults(func=cmd_bench_human)
+
+    p = sub.add_parser("human-model", help="a human arm URDF from a person's measurements")
+    p.add_argument("out", metavar="OUT.urdf", help="URDF file to create")
+    p.add_argument("--height", type=_positive_float, required=True, metavar="M", help="stature (m)")
+    p.add_argument("--mass", type=_positive_float, required=True, metavar="KG", help="mass (kg)")
+    p.add_argument("--sex", choices=("M", "F"), default="M", help="de Leva's table [M]")
+    p.add_argument("--upper-arm", type=_positive_float, metavar="MM", help="[de Leva, by stature]")
+    p.add_argument("--forearm", type=_positive_float, metavar="MM", help="[de Leva, by stature]")
+    p.add_argument("--arm", choices=("right", "left"), default="right", help="side [right]")
+    p.add_argument("--name", default="new", help="code in the model name human_<NAME>_<arm>")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=cmd_human_model)
 
     p = sub.add_parser("demo", help="every stage end to end on small bundled inputs")
     p.add_argument("--out", default="out/demo", help="output folder [out/demo]")
