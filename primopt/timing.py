@@ -32,6 +32,9 @@ from primopt.errors import InputError
 #: Tolerance of a limit check: a peak breaks its limit by more than
 #: ``LIMIT_RTOL * max(1, |limit|)`` (round-off of the exact fit is not a violation).
 LIMIT_RTOL = 1e-9
+#: Tolerance of a position limit, rad: the optimiser meets its bounds to ~1e-8 rad (Ipopt's
+#: bound relaxation), the round-off :meth:`primopt.arm.ArmModel.check_posture` accepts.
+POSITION_ATOL = 1e-6
 #: The kinds of limits, in report order, and their units.
 LIMIT_UNITS = {"position": "rad", "velocity": "rad/s", "acceleration": "rad/s^2", "effort": "N*m"}
 
@@ -202,11 +205,14 @@ def shortest_duration(peaks: dict[str, np.ndarray], limits: Limits) -> float:
     return float(max(np.max(by_velocity, initial=0.0), math.sqrt(np.max(by_acc, initial=0.0))))
 
 
-def _check(peak: np.ndarray, limit: np.ndarray) -> np.ndarray:
-    """Margins ``limit - peak`` (n,); a margin above ``-LIMIT_RTOL * max(1, |limit|)`` is 0."""
+def _check(peak: np.ndarray, limit: np.ndarray, atol: float = 0.0) -> np.ndarray:
+    """Margins ``limit - peak`` (n,), round-off set to 0.
+
+    A margin above ``-max(atol, LIMIT_RTOL * max(1, |limit|))`` is round-off, not a violation.
+    """
     with np.errstate(invalid="ignore"):
         margin = np.asarray(limit - peak, dtype=float)
-        tolerance = LIMIT_RTOL * np.maximum(1.0, np.abs(limit))
+        tolerance = np.maximum(atol, LIMIT_RTOL * np.maximum(1.0, np.abs(limit)))
         close = (margin < 0) & (margin >= -tolerance)
     return np.where(close, 0.0, margin)
 
@@ -243,8 +249,8 @@ def margins(
         breaks the limit.
     """
     report: dict[str, Any] = {}
-    low = _check(limits.lower, peaks["min"])
-    high = _check(peaks["max"], limits.upper)
+    low = _check(limits.lower, peaks["min"], POSITION_ATOL)
+    high = _check(peaks["max"], limits.upper, POSITION_ATOL)
     report["position"] = {
         "peak": {"min": peaks["min"], "max": peaks["max"]},
         "limit": {"lower": limits.lower, "upper": limits.upper},
