@@ -79,3 +79,18 @@ def skew_urdf(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("skew") / "skew3.urdf"
     path.write_text(SKEW_URDF)
     return path
+
+
+@pytest.fixture(scope="session")
+def hrp2_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small HRP-2 database (grid ``small``, 16 movements of 1 s, 100 samples), built once."""
+    import subprocess
+    import sys
+
+    path = tmp_path_factory.mktemp("hrp2_db") / "hrp2.h5"
+    args = ["build-db", str(path), "--grid", "small", "--no-compile", "--workers", "2", "--quiet"]
+    run = subprocess.run(
+        [sys.executable, "-m", "primopt.cli", *args], capture_output=True, text=True, timeout=600
+    )
+    assert run.returncode == 0, run.stderr
+    return path

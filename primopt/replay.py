@@ -1,0 +1,544 @@
+"""Replaying exported trajectories under real physics: the arm's URDF simulated in MuJoCo.
+
+:func:`mujoco_model` loads the arm's own URDF text into MuJoCo (an independent parser and
+physics engine: pinocchio is not involved): visual and collision geometry dropped (the
+inertias are what matter), every locked joint turned into a fixed joint at its locked value
+(a humanoid's legs, a gripper's fingers), the joint damping the arm uses, and one torque
+motor per actuated joint limited to the URDF's effort (a limit of 0 means none).
+
+:func:`replay` tracks a :class:`primopt.export.Trajectory` with a controller running at the
+trajectory's rate (zero-order hold; the physics steps at 1 kHz or faster):
+
+- ``computed-torque``: tau = M(q) (qdd_ref + Kp e + Kd de) + h(q, qd) + D qd, from the
+  arm's pinocchio model with gravity, Kp = w^2, Kd = 2 w (critically damped error dynamics
+  of bandwidth w = 2 pi f);
+- ``pd``: tau = Kp_h e_h + Kd_h de_h + g(q) (PD with gravity compensation), gains
+  Kp_h = w^2 M_hh(q_ref(0)), Kd_h = 2 w M_hh(q_ref(0)) (the same bandwidth on the
+  diagonal inertia of the start posture: a rule for any arm, no per-robot constant). It
+  runs like a joint drive's servo loop, at every physics step on the set point interpolated
+  linearly between control samples: at the control rate (100 Hz) these decoupled gains make
+  the coupled arm unstable (HRP-2: M^-1 diag(M) has eigenvalues up to 7.6).
+
+A command beyond an effort limit is clipped by the motor (MuJoCo's ``ctrlrange``) and the
+time spent so is reported (``saturation_s``). The simulated hand is MuJoCo's tip body in the
+base body's frame; the planned hand is pinocchio's forward kinematics of the plan.
+
+May use: numpy, pinocchio, mujoco (imported inside the functions), :mod:`primopt.arm`,
+:mod:`primopt.export`, :mod:`primopt.store`, :mod:`primopt.errors`; rerun and matplotlib for
+:func:`log_replay` and :func:`plot_replay`, imported inside them.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from primopt.errors import InputError, ModelError, PrimoptError
+
+if TYPE_CHECKING:
+    import mujoco
+    import rerun as rr
+
+    from primopt.arm import ArmModel
+    from primopt.export import Trajectory
+
+#: Controllers of :func:`replay`.
+CONTROLLERS = ("computed-torque", "pd")
+#: Default closed-loop bandwidth, Hz.
+BANDWIDTH_HZ = 5.0
+#: Lowest physics rate, Hz (the control period is split into this many steps or more).
+PHYSICS_RATE_HZ = 1000.0
+#: Entity root of the replays in a Rerun recording.
+ROOT = "/replay"
+
+
+class SimulatorError(PrimoptError):
+    """MuJoCo is missing or cannot load the arm's URDF."""
+
+    exit_code = 2
+
+
+def _mujoco() -> Any:
+    try:
+        import mujoco
+    except ImportError:
+        raise SimulatorError(
+            "replay needs MuJoCo: pip install mujoco (or primopt[robot])"
+        ) from None
+    return mujoco
+
+
+def _floats(text: str | None, count: int, default: str) -> np.ndarray:
+    values = np.array([float(v) for v in (text or default).split()])
+    if values.shape != (count,):
+        raise ModelError(f"URDF attribute {text!r}: expected {count} numbers")
+    return values
+
+
+def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation matrix of ``angle`` rad about unit ``axis`` (Rodrigues)."""
+    x, y, z = axis
+    k = np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]])
+    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
+
+
+def _rpy(r: np.ndarray) -> np.ndarray:
+    """URDF roll-pitch-yaw of rotation ``r`` (R = Rz(y) Ry(p) Rx(r))."""
+    import pinocchio as pin
+
+    return np.asarray(pin.rpy.matrixToRpy(r), dtype=float)
+
+
+def mujoco_urdf(arm: ArmModel) -> str:
+    """The arm's URDF text as MuJoCo loads it for a replay (see the module docstring).
+
+    Locked joints become fixed joints whose origin includes the locked rotation (revolute)
+    or translation (prismatic); the actuated joints are kept; the static bodies are not
+    fused (``<mujoco><compiler fusestatic="false"/>``) so the tip and base links exist.
+    """
+    import pinocchio as pin
+
+    try:
+        root = ET.fromstring(arm.spec.urdf)
+    except ET.ParseError as error:
+        raise ModelError(f"cannot parse the URDF of {arm.name}: {error}") from None
+    for link in root.findall("link"):
+        for tag in ("visual", "collision"):
+            for element in link.findall(tag):
+                link.remove(element)
+    actuated = set(arm.joint_names)
+    for joint in root.findall("joint"):
+        name, kind = joint.get("name"), joint.get("type")
+        if name in actuated or kind == "fixed":
+            continue
+        if kind not in ("revolute", "continuous", "prismatic"):
+            raise ModelError(f"{arm.name}: joint {name!r} of type {kind!r} cannot be locked")
+        value = float(arm.locked.get(name, 0.0))
+        origin = joint.find("origin")
+        if origin is None:
+            origin = ET.SubElement(joint, "origin")
+        xyz = _floats(origin.get("xyz"), 3, "0 0 0")
+        rpy = _floats(origin.get("rpy"), 3, "0 0 0")
+        axis_element = joint.find("axis")
+        axis = _floats(None if axis_element is None else axis_element.get("xyz"), 3, "1 0 0")
+        axis = axis / np.linalg.norm(axis)
+        rot = np.asarray(pin.rpy.rpyToMatrix(*rpy))
+        if kind == "prismatic":
+            xyz = xyz + rot @ (axis * value)
+        else:
+            rot = rot @ _rotation(axis, value)
+        origin.set("xyz", " ".join(f"{v:.17g}" for v in xyz))
+        origin.set("rpy", " ".join(f"{v:.17g}" for v in _rpy(rot)))
+        joint.set("type", "fixed")
+        for tag in ("axis", "limit", "dynamics", "mimic", "calibration", "safety_controller"):
+            for element in joint.findall(tag):
+                joint.remove(element)
+    for element in root.findall("mujoco"):
+        root.remove(element)
+    extension = ET.SubElement(root, "mujoco")
+    ET.SubElement(
+        extension, "compiler", fusestatic="false", discardvisual="true", balanceinertia="false"
+    )
+    return ET.tostring(root, encoding="unicode")
+
+
+def mujoco_model(arm: ArmModel, timestep: float = 1e-3) -> mujoco.MjModel:
+    """The MuJoCo model of ``arm``: its URDF, locked joints fixed, effort-limited motors.
+
+    One ``motor`` actuator per actuated joint (named like it), ``ctrlrange`` +-effort
+    (unlimited for an effort of 0); joint damping ``arm.damping``; no armature; gravity
+    -9.81 m/s^2 along the URDF world's z (pinocchio's default).
+    """
+    mujoco = _mujoco()
+    try:
+        spec = mujoco.MjSpec.from_string(mujoco_urdf(arm))
+    except ValueError as error:
+        raise SimulatorError(f"MuJoCo cannot load the URDF of {arm.name}: {error}") from None
+    joints = {j.name: j for j in spec.joints}
+    if sorted(joints) != sorted(arm.joint_names):
+        raise SimulatorError(
+            f"MuJoCo's joints of {arm.name} are {sorted(joints)}, expected {arm.joint_names}"
+        )
+    effort = np.asarray(arm.model.effortLimit, dtype=float)
+    for h, name in enumerate(arm.joint_names):
+        damping = float(arm.damping[h])
+        if np.ndim(joints[name].damping):  # mujoco >= 4: polynomial coefficients
+            damping = [damping] + [0.0] * (np.size(joints[name].damping) - 1)
+        joints[name].damping = damping
+        joints[name].armature = 0.0
+        joints[name].frictionloss = 0.0
+        motor = spec.add_actuator(name=name, target=name)
+        motor.trntype = mujoco.mjtTrn.mjTRN_JOINT
+        motor.gainprm[0] = 1.0
+        if effort[h] > 0:
+            motor.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            motor.ctrlrange = [-effort[h], effort[h]]
+        else:
+            motor.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+    spec.option.timestep = timestep
+    spec.option.gravity = [0.0, 0.0, -9.81]
+    try:
+        model = spec.compile()
+    except ValueError as error:
+        raise SimulatorError(f"MuJoCo cannot compile the model of {arm.name}: {error}") from None
+    order = [model.joint(i).name for i in range(model.njnt)]
+    if order != list(arm.joint_names):
+        raise SimulatorError(f"MuJoCo orders the joints {order}, the arm {arm.joint_names}")
+    return model
+
+
+def mass_matrix(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+    """MuJoCo's dense joint-space inertia matrix (nv, nv) at ``data``'s state (after forward)."""
+    mujoco = _mujoco()
+    out = np.zeros((model.nv, model.nv))
+    try:
+        mujoco.mj_fullM(model, data, out)  # mujoco >= 4
+    except TypeError:
+        mujoco.mj_fullM(model, out, data.qM)
+    return out
+
+
+def hand_position(model: mujoco.MjModel, data: mujoco.MjData, arm: ArmModel) -> np.ndarray:
+    """The tip link's origin in the base link's frame (3,), m, from MuJoCo's kinematics."""
+    tip = model.body(arm.tip_frame).id
+    base = model.body(arm.base_frame).id
+    rotation = data.xmat[base].reshape(3, 3)
+    return rotation.T @ (data.xpos[tip] - data.xpos[base])
+
+
+@dataclass(frozen=True, eq=False)
+class Replay:
+    """A trajectory tracked in MuJoCo.
+
+    Attributes
+    ----------
+    movement
+        The movement (as in the trajectory).
+    controller, bandwidth_hz
+        The controller and its bandwidth.
+    t
+        Control times (N + 1,), s.
+    q_planned, q
+        Planned and simulated joint angles (N + 1, n), rad.
+    command, applied
+        Commanded and applied (clipped) torques (N + 1, n), N*m (the last row repeats the
+        one before: no command is applied at the end).
+    effort
+        Effort limits (n,), N*m (inf: none).
+    hand_planned, hand
+        Planned (pinocchio) and simulated (MuJoCo) hand positions (N + 1, 3), m.
+    joint_names
+        The n joint names.
+    metrics
+        :meth:`summary`'s numbers.
+    """
+
+    movement: int
+    controller: str
+    bandwidth_hz: float
+    t: np.ndarray
+    q_planned: np.ndarray
+    q: np.ndarray
+    command: np.ndarray
+    applied: np.ndarray
+    effort: np.ndarray
+    hand_planned: np.ndarray
+    hand: np.ndarray
+    joint_names: tuple[str, ...]
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+
+def _metrics(
+    t: np.ndarray,
+    q_ref: np.ndarray,
+    q: np.ndarray,
+    hand_ref: np.ndarray,
+    hand: np.ndarray,
+    saturated: np.ndarray,
+    names: tuple[str, ...],
+) -> dict[str, Any]:
+    error = q - q_ref
+    hand_error = np.linalg.norm(hand - hand_ref, axis=1)
+    period = float(t[1] - t[0])
+    return {
+        "joint_rms_error_rad": float(np.sqrt(np.mean(error**2))),
+        "joint_max_error_rad": float(np.max(np.abs(error))),
+        "joint_max_error_by_joint_rad": dict(
+            zip(names, np.max(np.abs(error), axis=0).tolist(), strict=True)
+        ),
+        "final_joint_error_rad": float(np.max(np.abs(error[-1]))),
+        "hand_rms_error_m": float(np.sqrt(np.mean(hand_error**2))),
+        "hand_max_error_m": float(np.max(hand_error)),
+        "final_hand_error_m": float(hand_error[-1]),
+        "saturation_s": float(np.count_nonzero(saturated[:-1]) * period),
+    }
+
+
+def replay(
+    arm: ArmModel,
+    trajectory: Trajectory,
+    *,
+    controller: str = "computed-torque",
+    bandwidth: float = BANDWIDTH_HZ,
+    model: mujoco.MjModel | None = None,
+) -> Replay:
+    """Track ``trajectory`` with ``controller`` in MuJoCo (see the module docstring).
+
+    Parameters
+    ----------
+    arm
+        The arm the trajectory was made for (its dynamics with gravity are the controller's
+        model; built with gravity if it has none).
+    trajectory
+        Times (N + 1,) at a constant rate, angles, velocities, accelerations (N + 1, n).
+    controller
+        ``computed-torque`` or ``pd``.
+    bandwidth
+        Closed-loop bandwidth f, Hz, in (0, rate / 4].
+    model
+        A model from :func:`mujoco_model` (built here if None; its timestep is replaced).
+
+    Raises
+    ------
+    InputError
+        An unknown controller, a bandwidth out of range, a trajectory of another arm.
+    SimulatorError
+        MuJoCo missing or unable to load the arm, a simulation that diverged.
+    """
+    import pinocchio as pin
+
+    from primopt.export import gravity_arm
+
+    mujoco = _mujoco()
+    if controller not in CONTROLLERS:
+        raise InputError("--controller", controller, f"one of {', '.join(CONTROLLERS)}")
+    if tuple(trajectory.joint_names) != tuple(arm.joint_names):
+        raise InputError("trajectory", list(trajectory.joint_names), f"joints {arm.joint_names}")
+    t = np.asarray(trajectory.t, dtype=float)
+    if len(t) < 2:
+        raise InputError("trajectory", len(t), "at least 2 samples")
+    period = float(t[1] - t[0])
+    if not np.allclose(np.diff(t), period, rtol=1e-6, atol=1e-9):
+        raise InputError("trajectory.t", t[:4].tolist(), "times at a constant rate")
+    rate = 1.0 / period
+    if not (math.isfinite(bandwidth) and 0 < bandwidth <= rate / 4):
+        raise InputError("--bandwidth", bandwidth, f"a bandwidth in (0, {rate / 4:g}] Hz")
+    gravity = gravity_arm(arm)
+    pm, pd_ = gravity.model, gravity.data
+    substeps = max(1, math.ceil(PHYSICS_RATE_HZ / rate - 1e-9))
+    if model is None:
+        model = mujoco_model(arm, timestep=period / substeps)
+    else:
+        model.opt.timestep = period / substeps
+    data = mujoco.MjData(model)
+    q_ref, qd_ref, qdd_ref = trajectory.q, trajectory.qd, trajectory.qdd
+    data.qpos[:] = q_ref[0]
+    data.qvel[:] = qd_ref[0]
+    mujoco.mj_forward(model, data)
+    w = 2 * math.pi * bandwidth
+    inertia = np.diag(pin.crba(pm, pd_, q_ref[0])).copy()
+    kp, kd = w**2 * inertia, 2 * w * inertia
+    effort = np.asarray(arm.model.effortLimit, dtype=float).copy()
+    effort[~(effort > 0)] = np.inf
+    count, n = len(t), arm.n
+    q = np.empty((count, n))
+    command = np.zeros((count, n))
+    applied = np.zeros((count, n))
+    hand = np.empty((count, 3))
+    saturated = np.zeros(count, dtype=bool)
+    for k in range(count):
+        q[k] = data.qpos
+        hand[k] = hand_position(model, data, arm)
+        if k == count - 1:
+            break
+        for i in range(substeps):
+            qk, vk = data.qpos.copy(), data.qvel.copy()
+            if controller == "computed-torque":
+                if i == 0:  # once per control period, held (zero-order hold)
+                    e, de = q_ref[k] - qk, qd_ref[k] - vk
+                    acc = qdd_ref[k] + w**2 * e + 2 * w * de
+                    tau = pin.rnea(pm, pd_, qk, vk, acc) + gravity.damping * vk
+            else:  # the drive's servo loop: every physics step, on the interpolated set point
+                x = i / substeps
+                target = (1 - x) * q_ref[k] + x * q_ref[k + 1]
+                speed = (1 - x) * qd_ref[k] + x * qd_ref[k + 1]
+                tau = kp * (target - qk) + kd * (speed - vk)
+                tau = tau + pin.computeGeneralizedGravity(pm, pd_, qk)
+            if i == 0:
+                command[k] = tau
+                applied[k] = np.clip(tau, -effort, effort)
+            saturated[k] |= bool(np.any(np.abs(tau) > effort))
+            data.ctrl[:] = tau
+            mujoco.mj_step(model, data)
+        if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+            raise SimulatorError(
+                f"movement {trajectory.movement}: the simulation diverged at t = {t[k]:.3f} s"
+            )
+    command[-1], applied[-1] = command[-2], applied[-2]
+    hand_ref = arm.hand(q_ref)
+    names = tuple(arm.joint_names)
+    metrics = _metrics(t, q_ref, q, hand_ref, hand, saturated, names)
+    return Replay(
+        trajectory.movement,
+        controller,
+        float(bandwidth),
+        t,
+        np.asarray(q_ref),
+        q,
+        command,
+        applied,
+        effort,
+        hand_ref,
+        hand,
+        names,
+        metrics,
+    )
+
+
+def summary(result: Replay, trajectory: Trajectory | None = None) -> dict[str, Any]:
+    """The JSON summary of a replay: the metrics, the controller and the trajectory's timing."""
+    out: dict[str, Any] = {
+        "movement": result.movement,
+        "controller": result.controller,
+        "bandwidth_hz": result.bandwidth_hz,
+        "duration_s": float(result.t[-1] - result.t[0]),
+        "rate_hz": 1.0 / float(result.t[1] - result.t[0]),
+        **result.metrics,
+    }
+    if trajectory is not None and trajectory.report:
+        out["within_limits"] = trajectory.report.get("within_limits")
+        out["violations"] = trajectory.report.get("violations")
+    return out
+
+
+# ------------------------------------------------------------------------------ output
+def log_replay(rec: rr.RecordingStream, results: list[Replay]) -> None:
+    """Log planned vs simulated replays into ``rec`` under ``/replay/{movement}``.
+
+    Per joint: ``joints/{name}/planned`` and ``/simulated`` (rad), ``effort/{name}/command``,
+    ``/applied`` and ``/limit`` (N*m); ``hand_error_mm``; the hand paths
+    ``hand/planned`` and ``hand/simulated`` (3D line strips) and ``hand/now`` (points over
+    time). Timeline ``time`` (a duration, s).
+    """
+    import rerun as rr
+
+    from primopt.viz.entities import part
+
+    for r in results:
+        root = f"{ROOT}/{r.movement}"
+        times = [rr.TimeColumn("time", duration=r.t)]
+
+        def series(entity: str, values: np.ndarray, times: list[Any] = times) -> None:
+            rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=values))
+
+        for h, name in enumerate(r.joint_names):
+            joint = part(name)
+            series(f"{root}/joints/{joint}/planned", r.q_planned[:, h])
+            series(f"{root}/joints/{joint}/simulated", r.q[:, h])
+            series(f"{root}/effort/{joint}/command", r.command[:, h])
+            series(f"{root}/effort/{joint}/applied", r.applied[:, h])
+            if np.isfinite(r.effort[h]):
+                series(f"{root}/effort/{joint}/limit", np.full(len(r.t), r.effort[h]))
+        error = 1e3 * np.linalg.norm(r.hand - r.hand_planned, axis=1)
+        series(f"{root}/hand_error_mm", error)
+        rec.log(
+            f"{root}/hand/planned",
+            rr.LineStrips3D([r.hand_planned], colors=[[120, 120, 120]], radii=0.002),
+            static=True,
+        )
+        rec.log(
+            f"{root}/hand/simulated",
+            rr.LineStrips3D([r.hand], colors=[[230, 85, 13]], radii=0.002),
+            static=True,
+        )
+        rec.send_columns(
+            f"{root}/hand/now",
+            indexes=times,
+            columns=rr.Points3D.columns(positions=r.hand).partition([1] * len(r.t)),
+        )
+        lines = [f"# replay of movement {r.movement} ({r.controller}, {r.bandwidth_hz:g} Hz)", ""]
+        lines += [f"- **{k}**: {v:.6g}" for k, v in r.metrics.items() if isinstance(v, float)]
+        rec.log(
+            f"{root}/info",
+            rr.TextDocument("\n".join(lines), media_type="text/markdown"),
+            static=True,
+        )
+
+
+def save_rerun(results: list[Replay], out: str | os.PathLike[str]) -> Path:
+    """Write the replays to the Rerun file ``out`` (``.rrd``) atomically."""
+    import uuid
+
+    import rerun as rr
+
+    from primopt.store import commit_file, tmp_name
+    from primopt.viz.show import APPLICATION_ID
+
+    out = Path(out)
+    tmp = tmp_name(out)
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=str(uuid.uuid4()))
+    try:
+        rec.save(tmp)
+        rec.send_recording_name(f"replay {out.stem}")
+        log_replay(rec, results)
+        rec.flush()
+        rec.disconnect()
+        if not tmp.is_file():
+            raise PrimoptError(f"{out}: Rerun wrote no recording")
+        commit_file(tmp, out)
+    except BaseException:
+        try:
+            rec.disconnect()
+        finally:
+            tmp.unlink(missing_ok=True)
+        raise
+    return out
+
+
+def plot_replay(result: Replay, out: str | os.PathLike[str]) -> Path:
+    """A PNG of one replay: joint angles planned vs simulated, torques, hand error."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from primopt.store import atomic
+
+    r = result
+    fig, axes = plt.subplots(3, 1, figsize=(8, 9), sharex=True, constrained_layout=True)
+    colours = plt.cm.tab10(np.arange(len(r.joint_names)) % 10)
+    for h, name in enumerate(r.joint_names):
+        axes[0].plot(r.t, r.q_planned[:, h], "--", color=colours[h], lw=1.2)
+        axes[0].plot(r.t, r.q[:, h], "-", color=colours[h], lw=1.0, label=name)
+        axes[1].plot(r.t, r.applied[:, h], "-", color=colours[h], lw=1.0)
+        if np.isfinite(r.effort[h]):
+            axes[1].axhline(r.effort[h], color=colours[h], lw=0.6, ls=":")
+            axes[1].axhline(-r.effort[h], color=colours[h], lw=0.6, ls=":")
+    axes[0].set_ylabel("joint angle (rad)\n-- planned, - simulated")
+    axes[0].legend(fontsize=7, ncol=3, loc="best")
+    low, high = float(r.applied.min()), float(r.applied.max())
+    pad = 0.2 * max(high - low, 1e-3)
+    axes[1].set_ylim(low - pad, high + pad)
+    axes[1].set_ylabel("applied torque (N*m)\n(dotted: effort limits)")
+    error = 1e3 * np.linalg.norm(r.hand - r.hand_planned, axis=1)
+    axes[2].plot(r.t, error, color="black", lw=1.0)
+    axes[2].set_ylabel("hand error (mm)")
+    axes[2].set_xlabel("time (s)")
+    m = r.metrics
+    fig.suptitle(
+        f"movement {r.movement}, {r.controller} at {r.bandwidth_hz:g} Hz: final hand error "
+        f"{1e3 * m['final_hand_error_m']:.3g} mm, joint RMS {m['joint_rms_error_rad']:.2g} rad, "
+        f"saturated {m['saturation_s']:.3g} s",
+        fontsize=9,
+    )
+    out = Path(out)
+    with atomic(out) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+    return out

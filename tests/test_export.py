@@ -1,0 +1,235 @@
+"""primopt export: timed joint trajectories with torques, their limits and their files."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+from primopt.arm import ArmModel
+from primopt.database import read_database
+from primopt.errors import DatabaseError, InputError
+from primopt.export import (
+    Timing,
+    arm_limits,
+    export,
+    read_trajectories,
+    torques,
+    write_trajectories,
+)
+from primopt.replay import mujoco_model
+
+
+def primopt(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "primopt.cli", *args], capture_output=True, text=True, timeout=600
+    )
+
+
+def test_hrp2_limits_come_from_the_urdf():
+    arm = ArmModel.bundled()
+    limits = arm_limits(arm, [20.0])
+    np.testing.assert_array_equal(limits.velocity, 3.0)
+    np.testing.assert_array_equal(limits.effort, [100, 100, 100, 100, 50, 50])
+    np.testing.assert_array_equal(limits.acceleration, 20.0)
+    np.testing.assert_array_equal(limits.lower, arm.lower)
+    assert np.all(np.isinf(arm_limits(arm).acceleration))
+    with pytest.raises(InputError, match="max-acc"):
+        arm_limits(arm, [1.0, 2.0])
+
+
+def test_torques_with_gravity_match_mujocos_inverse_dynamics(hrp2_db):
+    """pinocchio's RNEA + damping on the arm with gravity vs MuJoCo's mj_inverse of the URDF."""
+    arm, (tr,) = export(hrp2_db, Timing(rate=100, duration=2.0), movements="3")
+    assert arm.gravity
+    model = mujoco_model(arm)
+    data = mujoco.MjData(model)
+    for k in range(0, len(tr.t), 20):
+        data.qpos[:], data.qvel[:], data.qacc[:] = tr.q[k], tr.qd[k], tr.qdd[k]
+        mujoco.mj_inverse(model, data)
+        np.testing.assert_allclose(tr.tau[k], data.qfrc_inverse, atol=1e-9)
+    # the gravity part is most of it when slow: not a zero-gravity torque
+    still = torques(arm, tr.q[:1], 0 * tr.qd[:1], 0 * tr.qdd[:1])
+    assert np.abs(still).max() > 1.0
+
+
+def test_export_keeps_the_path_and_the_duration(hrp2_db):
+    db = read_database(hrp2_db)
+    _, (tr,) = export(hrp2_db, Timing(rate=100, duration=2.0), movements="5")
+    k = int(np.flatnonzero(db.index == 5)[0])
+    assert tr.t[-1] == 2.0 and len(tr.t) == 201
+    np.testing.assert_allclose(tr.q[0], db.q[k][:, 0], atol=1e-12)
+    np.testing.assert_allclose(tr.q[-1], db.q[k][:, -1], atol=1e-12)
+    np.testing.assert_allclose(tr.qd[[0, -1]], 0.0, atol=1e-12)
+    # the samples of the database at 2x their time: the spline goes through them
+    s = np.interp(2 * db.t[k], tr.t, np.arange(len(tr.t)))
+    on_grid = np.isclose(s, np.round(s), atol=1e-9)
+    idx = np.round(s[on_grid]).astype(int)
+    np.testing.assert_allclose(tr.q[idx], db.q[k][:, on_grid].T, atol=1e-12)
+    assert tr.report["time_scale"] == 2.0 and tr.within_limits
+
+
+def test_fit_limits_gives_the_shortest_duration_within_them(hrp2_db):
+    _, trs = export(hrp2_db, Timing(rate=100, fit_limits=True, max_acc=(20.0,)), "0-3")
+    for tr in trs:
+        r = tr.report
+        assert r["within_limits"] and r["duration_s"] == r["fit_duration_s"]
+        assert np.abs(tr.qd).max() <= 3.0 and np.abs(tr.qdd).max() <= 20.0
+        _, (faster,) = export(
+            hrp2_db,
+            Timing(rate=100, duration=r["duration_s"] - 0.01, max_acc=(20.0,)),
+            str(tr.movement),
+        )
+        assert not faster.within_limits
+
+
+@pytest.mark.parametrize("fmt", ["csv", "json", "npz"])
+def test_the_exported_files_read_back_equal(hrp2_db, tmp_path, fmt):
+    out = tmp_path / f"traj.{fmt}"
+    run = primopt(
+        "export",
+        str(hrp2_db),
+        "--movements",
+        "2,7",
+        "--rate",
+        "100",
+        "--duration",
+        "2",
+        str(out),
+        "--quiet",
+    )
+    assert run.returncode == 0, run.stderr
+    _, expected = export(hrp2_db, Timing(rate=100, duration=2.0), "2,7")
+    back = read_trajectories(out)
+    assert [tr.movement for tr in back] == [2, 7]
+    for a, b in zip(expected, back, strict=True):
+        assert a.joint_names == b.joint_names
+        np.testing.assert_array_equal(a.t, b.t)  # 100 Hz: times exact to the nanosecond too
+        for name in ("q", "qd", "qdd", "tau"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    if fmt == "csv":
+        header = out.read_text().splitlines()[0].split(",")
+        assert header[:3] == ["movement", "time", "position_R_SHOULDER_P"]
+        assert header[-1] == "effort_R_WRIST_P"
+    if fmt == "json":
+        body = json.loads(out.read_text())
+        message = body["trajectories"][0]["joint_trajectory"]
+        assert message["joint_names"][0] == "R_SHOULDER_P"
+        assert set(message["points"][1]) == {
+            "positions",
+            "velocities",
+            "accelerations",
+            "effort",
+            "time_from_start",
+        }
+        assert message["points"][1]["time_from_start"] == {"sec": 0, "nanosec": 10_000_000}
+        assert body["model"]["name"] == "hrp2"
+        assert body["trajectories"][0]["report"]["within_limits"] is True
+
+
+def test_a_velocity_violation_is_reported_and_nothing_written(hrp2_db, tmp_path):
+    out = tmp_path / "fast.csv"
+    run = primopt(
+        "export",
+        str(hrp2_db),
+        "--movements",
+        "0",
+        "--rate",
+        "100",
+        "--time-scale",
+        "0.3",
+        str(out),
+        "--json",
+    )
+    assert run.returncode == 1
+    assert run.stderr.count("\n") == 1 and "velocity of R_ELBOW_P" in run.stderr
+    report = json.loads(run.stdout.splitlines()[0])
+    assert report["within_limits"] is False and report["velocity"]["ok"] is False
+    assert report["velocity"]["min_margin"] < 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    # written on request, and not clipped: the file's velocities break the limit
+    run = primopt(
+        "export",
+        str(hrp2_db),
+        "--movements",
+        "0",
+        "--rate",
+        "100",
+        "--time-scale",
+        "0.3",
+        str(out),
+        "--allow-violations",
+    )
+    assert run.returncode == 1 and "VIOLATED velocity of R_ELBOW_P" in run.stdout
+    (tr,) = read_trajectories(out)
+    assert np.abs(tr.qd).max() > 6.0
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--rate", "0"], "--rate"),
+        (["--rate", "abc"], "--rate"),
+        (["--rate", "20000"], "--rate"),
+        (["--rate", "100", "--movements", "99"], "selection"),
+        (["--rate", "100", "--movements", "1-"], "selection"),
+        (["--rate", "100", "--duration", "1", "--fit-limits"], "not allowed with"),
+        (["--rate", "100", "--max-acc", "1,2"], "--max-acc"),
+        (["--rate", "100", "--max-acc", "-1"], "--max-acc"),
+        (["--rate", "100", "--duration", "100"], "--duration"),
+        (["--rate", "100", "--format", "xml"], "--format"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_and_no_file(hrp2_db, tmp_path, args, message):
+    out = tmp_path / "out.csv"
+    run = primopt("export", str(hrp2_db), *args, str(out))
+    assert run.returncode == 2, run.stderr
+    assert run.stderr.count("\n") == 1 and message in run.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_files_are_one_line_exit_2(hrp2_db, tmp_path):
+    for source, out in [
+        (tmp_path / "missing.h5", tmp_path / "a.csv"),
+        (hrp2_db, tmp_path / "no" / "a.csv"),
+        (hrp2_db, tmp_path / "a.txt"),
+    ]:
+        run = primopt("export", str(source), "--rate", "100", str(out))
+        assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr
+        assert run.stderr.startswith("primopt: error: ") or "error:" in run.stderr
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(DatabaseError):
+        read_trajectories(tmp_path / "missing.json")
+
+
+def test_reach_results_export_with_their_arm(hrp2_db, tmp_path):
+    """A reach-result JSON (its ``model`` key names the arm) exports like a database movement."""
+    db = read_database(hrp2_db)
+    arm = ArmModel.bundled()
+    result = {
+        "status": "ok",
+        "q": db.q[4].T.tolist(),
+        "hand": db.hand[4].T.tolist(),
+        "reference": db.hand[4].T.tolist(),
+        "duration": 1.0,
+        "model": arm.identity(),
+    }
+    source = tmp_path / "reach.json"
+    source.write_text(json.dumps(result))
+    _, (from_reach,) = export(source, Timing(rate=200, time_scale=2.0))
+    _, (from_db,) = export(hrp2_db, Timing(rate=200, time_scale=2.0), str(int(db.index[4])))
+    assert from_reach.movement == 0
+    np.testing.assert_allclose(from_reach.q, from_db.q, atol=1e-12)
+    np.testing.assert_allclose(from_reach.tau, from_db.tau, atol=1e-9)
+
+
+def test_write_refuses_joint_names_that_break_a_csv(tmp_path, hrp2_db):
+    arm, (tr,) = export(hrp2_db, Timing(rate=100), "0")
+    bad = type(tr)(tr.movement, tr.t, tr.q, tr.qd, tr.qdd, tr.tau, ("a,b",) * arm.n)
+    with pytest.raises(InputError, match="joint name"):
+        write_trajectories([bad], tmp_path / "x.csv", "csv", arm)
+    assert list(tmp_path.iterdir()) == []

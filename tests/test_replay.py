@@ -1,0 +1,180 @@
+"""primopt replay: the exported trajectories tracked in MuJoCo, on every arm.
+
+MuJoCo parses the URDF itself, so its mass matrix, gravity torques and hand position are an
+independent reference for pinocchio's (the arm's) at random postures.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+from test_own_arm import ROBOTS, robot
+
+from primopt.arm import ArmModel
+from primopt.errors import InputError
+from primopt.export import Timing, Trajectory, export, gravity_arm, torques
+from primopt.replay import hand_position, mass_matrix, mujoco_model, replay
+
+
+def primopt(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "primopt.cli", *args], capture_output=True, text=True, timeout=600
+    )
+
+
+def arms() -> dict[str, ArmModel]:
+    out = {"hrp2": ArmModel.bundled()}
+    out.update({name: robot(name) for name in ROBOTS})
+    # the Panda's fingers locked half open: locked joints at a value other than 0
+    out["panda_fingers"] = robot(
+        "panda", locked={"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.03}
+    )
+    return out
+
+
+ARMS = arms()
+
+
+def postures(arm: ArmModel, rng: np.random.Generator, count: int) -> np.ndarray:
+    low = np.maximum(arm.lower, -np.pi)
+    high = np.minimum(arm.upper, np.pi)
+    return rng.uniform(low, high, size=(count, arm.n))
+
+
+@pytest.mark.parametrize("name", sorted(ARMS))
+def test_mujoco_loads_the_same_arm(name):
+    arm = ARMS[name]
+    g = gravity_arm(arm)
+    model = mujoco_model(arm)
+    data = mujoco.MjData(model)
+    assert model.nu == arm.n and model.nv == arm.n
+    assert [model.joint(i).name for i in range(model.njnt)] == arm.joint_names
+    np.testing.assert_allclose(model.dof_damping, arm.damping)
+    effort = np.asarray(arm.model.effortLimit)
+    np.testing.assert_allclose(model.actuator_ctrlrange[:, 1], effort)
+    rng = np.random.default_rng(7)
+    for q in postures(arm, rng, 4):
+        data.qpos[:], data.qvel[:] = q, 0.0
+        mujoco.mj_forward(model, data)
+        m_pin = pin.crba(g.model, g.data, q)
+        m_pin = np.triu(m_pin) + np.triu(m_pin, 1).T
+        np.testing.assert_allclose(mass_matrix(model, data), m_pin, atol=1e-10)
+        np.testing.assert_allclose(data.qfrc_bias, g.gravity_torque(q), atol=1e-9)
+        np.testing.assert_allclose(hand_position(model, data, arm), arm.hand(q), atol=1e-12)
+
+
+def test_locked_joints_are_fixed_in_mujoco():
+    arm = ARMS["panda_fingers"]
+    model = mujoco_model(arm)
+    names = [model.joint(i).name for i in range(model.njnt)]
+    assert "panda_finger_joint1" not in names
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    # the finger's body sits at its locked opening: 0.02 m from the hand along its axis
+    f1 = data.xpos[model.body("panda_leftfinger").id]
+    f2 = data.xpos[model.body("panda_rightfinger").id]
+    assert abs(np.linalg.norm(f1 - f2) - 0.05) < 1e-9
+
+
+def min_jerk_trajectory(arm: ArmModel, duration: float, rate: float) -> Trajectory:
+    """A rest-to-rest minimum-jerk joint move of 0.3 rad (inward from the nearer limit)."""
+    q0 = arm.rest_posture
+    step = np.where(np.isfinite(arm.upper) & (arm.upper - q0 < 0.35), -0.3, 0.3)
+    t = np.arange(round(duration * rate) + 1) / rate
+    s = t / duration
+    shape = 10 * s**3 - 15 * s**4 + 6 * s**5
+    d1 = (30 * s**2 - 60 * s**3 + 30 * s**4) / duration
+    d2 = (60 * s - 180 * s**2 + 120 * s**3) / duration**2
+    q = q0 + shape[:, None] * step
+    qd, qdd = d1[:, None] * step, d2[:, None] * step
+    tau = torques(gravity_arm(arm), q, qd, qdd)
+    return Trajectory(0, t, q, qd, qdd, tau, tuple(arm.joint_names))
+
+
+@pytest.mark.parametrize("name", sorted(ARMS))
+def test_computed_torque_tracks_on_every_arm(name):
+    arm = ARMS[name]
+    tr = min_jerk_trajectory(arm, 2.0, 100.0)
+    result = replay(arm, tr, controller="computed-torque")
+    m = result.metrics
+    assert m["final_hand_error_m"] <= 5e-3, m
+    assert m["joint_max_error_rad"] <= 0.01, m
+    assert m["saturation_s"] == 0.0
+
+
+def test_hrp2_database_movement_slowed_to_2s_tracks_within_5mm(hrp2_db):
+    """The issue's acceptance: computed torque, final hand error <= 5 mm (measured ~0.01 mm)."""
+    arm, trs = export(hrp2_db, Timing(rate=100, duration=2.0), movements="0-3")
+    for tr in trs:
+        assert tr.within_limits
+        ct = replay(arm, tr, controller="computed-torque").metrics
+        assert ct["final_hand_error_m"] <= 5e-3, ct
+        assert ct["hand_rms_error_m"] <= 5e-3 and ct["saturation_s"] == 0.0
+        pd = replay(arm, tr, controller="pd").metrics
+        assert pd["final_hand_error_m"] <= 5e-3, pd
+        # the model-based controller tracks better than PD with gravity compensation
+        assert ct["joint_rms_error_rad"] < pd["joint_rms_error_rad"]
+
+
+def test_saturation_is_measured_when_the_plan_needs_more_than_the_effort_limits():
+    arm = ARMS["hrp2"]
+    # an HRP-2 whose shoulder and elbow motors give 2 N*m: gravity alone needs more
+    text = arm.spec.urdf.replace('effort="100"', 'effort="2"')
+    from dataclasses import replace as dc_replace
+
+    weak = dc_replace(arm.spec, urdf=text).load()
+    tr = min_jerk_trajectory(weak, 2.0, 100.0)
+    assert np.abs(tr.tau[:, :4]).max() > 2.0
+    result = replay(weak, tr, controller="computed-torque")
+    assert result.metrics["saturation_s"] > 0.5
+    assert np.all(np.abs(result.applied[:, :4]) <= 2.0 + 1e-12)
+    assert result.metrics["final_hand_error_m"] > 5e-3
+
+
+def test_bad_controller_and_bandwidth_are_refused():
+    arm = ARMS["hrp2"]
+    tr = min_jerk_trajectory(arm, 1.0, 100.0)
+    with pytest.raises(InputError, match="controller"):
+        replay(arm, tr, controller="lqr")
+    with pytest.raises(InputError, match="bandwidth"):
+        replay(arm, tr, bandwidth=30.0)
+
+
+def test_replay_command_line(hrp2_db, tmp_path):
+    rrd, png = tmp_path / "r.rrd", tmp_path / "r.png"
+    run = primopt(
+        "replay",
+        str(hrp2_db),
+        "--movements",
+        "3",
+        "--rate",
+        "100",
+        "--duration",
+        "2",
+        "--json",
+        "--rerun",
+        str(rrd),
+        "--plot",
+        str(png),
+    )
+    assert run.returncode == 0, run.stderr
+    info = json.loads(run.stdout)
+    for key in (
+        "joint_rms_error_rad",
+        "joint_max_error_rad",
+        "hand_rms_error_m",
+        "final_hand_error_m",
+        "saturation_s",
+    ):
+        assert isinstance(info[key], float)
+    assert info["final_hand_error_m"] <= 5e-3 and info["controller"] == "computed-torque"
+    assert rrd.stat().st_size > 0 and png.read_bytes()[:4] == b"\x89PNG"
+    bad = primopt("replay", str(hrp2_db), "--rate", "100", "--rerun", str(tmp_path / "x.txt"))
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.png", "r.rrd"]
