@@ -525,7 +525,18 @@ def plot_replay(result: Replay, out: str | os.PathLike[str]) -> Path:
     low, high = float(r.applied.min()), float(r.applied.max())
     pad = 0.2 * max(high - low, 1e-3)
     axes[1].set_ylim(low - pad, high + pad)
-    axes[1].set_ylabel("applied torque (N*m)\n(dotted: effort limits)")
+    axes[1].set_ylabel("applied torque (N*m)")
+    finite = sorted({float(v) for v in r.effort if np.isfinite(v)}, reverse=True)
+    if finite:
+        shown = ", ".join(f"+-{v:g}" for v in finite)
+        axes[1].text(
+            0.01,
+            0.97,
+            f"effort limits {shown} N*m (dotted when in view)",
+            transform=axes[1].transAxes,
+            va="top",
+            fontsize=8,
+        )
     error = 1e3 * np.linalg.norm(r.hand - r.hand_planned, axis=1)
     axes[2].plot(r.t, error, color="black", lw=1.0)
     axes[2].set_ylabel("hand error (mm)")
