@@ -155,12 +155,14 @@ def min_jerk_profile(tau: np.ndarray, derivative: int = 0) -> np.ndarray:
     0, 1 or 2 (d/dtau, per unit normalised time). The one source of the polynomial.
     """
     tau = np.asarray(tau, dtype=float)
+    # expanded forms, term by term as reach and synthesis always computed them: the flat
+    # valleys of reach queries make their iterates sensitive to the last bit
     if derivative == 0:
-        return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+        return 10 * tau**3 - 15 * tau**4 + 6 * tau**5
     if derivative == 1:
-        return 30.0 * tau**2 * (1.0 - tau) ** 2
+        return 30 * tau**2 - 60 * tau**3 + 30 * tau**4
     if derivative == 2:
-        return 60.0 * tau * (1.0 - 3.0 * tau + 2.0 * tau**2)
+        return 60 * tau - 180 * tau**2 + 120 * tau**3
     raise InputError("derivative", derivative, "0, 1 or 2")
 
 

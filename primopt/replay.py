@@ -543,7 +543,7 @@ def plot_replay(result: Replay, out: str | os.PathLike[str]) -> Path:
     axes[2].set_xlabel("time (s)")
     m = r.metrics
     fig.suptitle(
-        f"movement {r.movement}, {r.controller} at {r.bandwidth_hz:g} Hz: final hand error "
+        f"movement {r.movement}, {r.controller}, {r.bandwidth_hz:g} Hz bandwidth: final hand error "
         f"{1e3 * m['final_hand_error_m']:.3g} mm, joint RMS {m['joint_rms_error_rad']:.2g} rad, "
         f"saturated {m['saturation_s']:.3g} s",
         fontsize=9,

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -116,11 +117,25 @@ def check_output(name: str, path: str | os.PathLike[str], *, folder: bool = Fals
         raise InputError(name, str(path), f"a path in an existing folder ({parent} is missing)")
     if not parent.is_dir():
         raise InputError(name, str(path), f"a path in a folder ({parent} is not a folder)")
-    if not os.access(parent, os.W_OK | os.X_OK):
+    if not _writable(parent):
         raise InputError(name, str(path), f"a path in a writable folder ({parent} is read-only)")
     if not folder and path.is_dir():
         raise InputError(name, str(path), "a file name (this is a folder)")
     return path
+
+
+def _writable(folder: Path) -> bool:
+    """Whether a file can be created in ``folder``: tried, not guessed from its mode bits.
+
+    (``os.access`` says yes to root even where the file system refuses every write.)
+    """
+    try:
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".primopt-probe-")
+    except OSError:
+        return False
+    os.close(fd)
+    os.unlink(probe)
+    return True
 
 
 def lock_folder(folder: Path, what: str = "this database") -> int:

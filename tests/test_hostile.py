@@ -339,14 +339,21 @@ def test_an_output_that_cannot_be_written_is_refused_before_any_work(primitives,
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plain"]
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
 def test_a_read_only_output_folder_is_refused(primitives, tmp_path):
     prims, _ = primitives
     locked = tmp_path / "locked"
     locked.mkdir(mode=0o555)
+    if os.geteuid() == 0:  # root writes into 0555 folders: a folder no write reaches instead
+        locked = Path("/sys")
+        try:
+            (locked / ".primopt-probe").touch()
+            pytest.skip("this machine lets root write into /sys")
+        except OSError:
+            pass
+    before = sorted(p.name for p in locked.iterdir())
     refused(cli("extract", prims, locked / "p.h5"), "read-only")
-    refused(cli("report", "--robot", prims, "--out", locked), "read-only")
-    assert list(locked.iterdir()) == []
+    refused(cli("report", "--robot", prims, "--out", locked / "report"), "read-only")
+    assert sorted(p.name for p in locked.iterdir()) == before
 
 
 def partial_copy(db: Path, out: Path, keep: int) -> Path:
