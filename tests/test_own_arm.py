@@ -365,13 +365,9 @@ def recorded_entities(path: Path) -> set[str]:
     return {str(chunk.entity_path) for chunk in reader.stream(store=store)}
 
 
-def test_a_model_that_does_not_fit_the_primitives_is_refused(tmp_path):
-    from toydb import build_small
-
-    db = tmp_path / "db.h5"
-    build_small(db, samples=12)
+def test_a_model_that_does_not_fit_the_primitives_is_refused(hrp2_db, tmp_path):
     prims = tmp_path / "p.h5"
-    assert primopt("extract", str(db), str(prims), "--k-max", "6").returncode == 0
+    assert primopt("extract", str(hrp2_db), str(prims), "--k-max", "6").returncode == 0
     run = primopt(
         "reach",
         "--primitives",
