@@ -123,6 +123,10 @@ def _locked(text: str) -> list[tuple[str, float]]:
     return out
 
 
+#: The arm options besides ``--model`` (they select inside the URDF ``--model`` names).
+ARM_OPTIONS = ("tip_frame", "joints", "base_frame", "locked", "damping")
+
+
 def _add_model_options(p: argparse.ArgumentParser, *, override: bool = False) -> None:
     """The arm selection options; ``override``: the file's own arm unless given."""
     default = "the file's" if override else "hrp2"
@@ -562,6 +566,9 @@ def _primitives_arm(args: argparse.Namespace, primitives: object) -> object:
     from primopt.arm import BUNDLED, ArmModel, arm_from_params
 
     where = args.primitives
+    given = [f"--{o.replace('_', '-')}" for o in ARM_OPTIONS if getattr(args, o, None) is not None]
+    if args.model is None and args.subject is None and given:
+        raise InputError(given[0], getattr(args, given[0][2:].replace("-", "_")), "--model too")
     if args.subject is not None:
         if args.model is not None:
             raise InputError("--subject", args.subject, "either --subject or --model, not both")
@@ -1344,7 +1351,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 #: Options whose value is a comma-separated list of numbers that may start with a minus sign.
-_VECTOR_OPTIONS = ("--q0", "--target")
+_VECTOR_OPTIONS = ("--q0", "--target", "--damping", "--rest-posture", "--forward", "--up")
 _NUMBER_LIST = re.compile(r"^-[0-9.]")
 
 

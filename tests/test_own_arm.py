@@ -397,3 +397,42 @@ def test_build_db_refuses_unreachable_targets_at_once(tmp_path):
         bad = tmp_path / "bad.csv"
         bad.write_text("x,y,z\n1,2\n")
         read_targets(bad)
+
+
+@pytest.mark.parametrize(
+    ("extra", "needle"),
+    [
+        (["--locked", "nope=1"], "locked joint 'nope' not in the URDF"),
+        (["--locked", "shoulder_pan_joint"], "NAME=VALUE"),
+        (["--joints", "nope"], "joint 'nope' not in the URDF"),
+        (["--damping", "-1,0,0,0,0,0"], "values >= 0"),
+        (["--damping", "1,2"], "6 finite numbers"),
+        (["--rest-posture", "9,9,9,9,9,9"], "rest_posture[0] (shoulder_pan_joint)"),
+        (["--forward", "0,0,1"], "not along up"),
+        (["--base-frame", "nope"], "base frame 'nope'"),
+        (["--soft-limits", "-1"], "outside [0, 1e6]"),
+        (["--tip-frame", "nope"], "tip frame 'nope'"),
+    ],
+)
+def test_bad_arm_options_are_one_line_and_write_nothing(extra, needle, tmp_path):
+    urdf, tip, _, _ = ROBOTS["ur5"]
+    args = ["--model", str(ROBOTS_DIR / urdf), "--tip-frame", tip, *extra]
+    run = primopt("build-db", str(tmp_path / "db.h5"), *args)
+    assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr
+    assert needle in run.stderr and "Traceback" not in run.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_arm_options_without_a_model_are_refused_not_ignored(hrp2_db, tmp_path):
+    prims = tmp_path / "p.h5"
+    assert primopt("extract", str(hrp2_db), str(prims), "--k-max", "6").returncode == 0
+    run = primopt(
+        "reach",
+        "--primitives",
+        str(prims),
+        "--q0=-0.2,-0.1,0,-0.9,0,0",
+        "--target=0.35,0,-0.1",
+        "--locked",
+        "R_WRIST_P=0",
+    )
+    assert run.returncode == 2 and "--locked" in run.stderr and "--model too" in run.stderr
