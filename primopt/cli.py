@@ -1020,7 +1020,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
         save_rerun(results, args.rerun)
     if args.plot is not None:
         plot_replay(results[0], args.plot)
-    return 0
+    broken = [tr.movement for tr in trajectories if not tr.within_limits]
+    if broken:  # replayed as planned, but the robot's limits do not allow it: a failure
+        print(
+            f"primopt: error: movements {broken} break the robot's limits at this timing "
+            "(see primopt export; --fit-limits gives the shortest timing that fits)",
+            file=sys.stderr,
+        )
+    return 1 if broken else 0
 
 
 # ------------------------------------------------------------------------------- parser

@@ -178,3 +178,20 @@ def test_replay_command_line(hrp2_db, tmp_path):
     bad = primopt("replay", str(hrp2_db), "--rate", "100", "--rerun", str(tmp_path / "x.txt"))
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.png", "r.rrd"]
+
+
+def test_a_replay_of_a_plan_that_breaks_the_limits_is_a_failure(hrp2_db):
+    import json
+    import subprocess
+    import sys
+
+    run = subprocess.run(
+        [sys.executable, "-m", "primopt.cli", "replay", str(hrp2_db), "--movements", "0"]
+        + ["--rate", "100", "--duration", "0.1", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert run.returncode == 1 and run.stderr.count("\n") == 1 and "[0]" in run.stderr
+    info = json.loads(run.stdout)
+    assert info["within_limits"] is False and info["violations"]
