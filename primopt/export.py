@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from primopt.errors import DatabaseError, InputError, PrimoptError
+from primopt.store import json_safe
 from primopt.timing import JointPath, Limits, margins, round_up, shortest_duration
 
 if TYPE_CHECKING:
@@ -450,17 +451,6 @@ def joint_trajectory(trajectory: Trajectory, frame_id: str = "") -> dict[str, An
     }
 
 
-def _finite(obj: Any) -> Any:
-    """``obj`` with non-finite floats turned into None (JSON has no inf)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj
-
-
 def write_trajectories(
     trajectories: Sequence[Trajectory],
     out: str | os.PathLike[str],
@@ -490,13 +480,13 @@ def write_trajectories(
         if any(c in name for c in ',"\n\r'):
             raise InputError("joint name", name, "a name without commas, quotes or newlines")
     fmt = format_of(out, fmt)
-    reports = [_finite(tr.report) for tr in trajectories]
+    reports = [json_safe(tr.report) for tr in trajectories]
     header = {
         "schema": SCHEMA,
         "schema_version": SCHEMA_VERSION,
         "primopt_version": __version__,
         "model": arm.identity(),
-        "timing": None if timing is None else _finite(timing.to_dict()),
+        "timing": None if timing is None else json_safe(timing.to_dict()),
     }
     with atomic(out) as tmp:
         if fmt == "csv":

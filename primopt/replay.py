@@ -477,28 +477,16 @@ def save_rerun(results: list[Replay], out: str | os.PathLike[str]) -> Path:
 
     import rerun as rr
 
-    from primopt.store import commit_file, tmp_name
-    from primopt.viz.show import APPLICATION_ID
+    from primopt.viz.show import APPLICATION_ID, save_recording
 
     out = Path(out)
-    tmp = tmp_name(out)
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=str(uuid.uuid4()))
-    try:
-        rec.save(tmp)
+
+    def fill() -> None:
         rec.send_recording_name(f"replay {out.stem}")
         log_replay(rec, results)
-        rec.flush()
-        rec.disconnect()
-        if not tmp.is_file():
-            raise PrimoptError(f"{out}: Rerun wrote no recording")
-        commit_file(tmp, out)
-    except BaseException:
-        try:
-            rec.disconnect()
-        finally:
-            tmp.unlink(missing_ok=True)
-        raise
-    return out
+
+    return save_recording(rec, out, fill)
 
 
 def plot_replay(result: Replay, out: str | os.PathLike[str]) -> Path:

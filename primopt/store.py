@@ -18,11 +18,13 @@ This module is infrastructure: it may use the standard library (POSIX ``fcntl``)
 from __future__ import annotations
 
 import fcntl
+import math
 import os
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from primopt.errors import DatabaseError, InputError
 
@@ -189,3 +191,14 @@ def one_writer(path: str | os.PathLike[str]) -> Iterator[Path]:
     finally:
         name.unlink(missing_ok=True)
         os.close(fd)
+
+
+def json_safe(obj: Any) -> Any:
+    """``obj`` with non-finite floats turned into None: JSON has no nan or inf."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_safe(v) for v in obj]
+    return obj

@@ -221,6 +221,15 @@ def view(
         fill()
         rec.flush()
         return None
+    return save_recording(rec, out, fill)
+
+
+def save_recording(rec: rr.RecordingStream, out: Path, fill: Any) -> Path:
+    """Save what ``fill()`` logs into ``rec`` as the ``.rrd`` file ``out``, atomically.
+
+    The recording goes to a temporary sibling first and is renamed onto ``out`` only when
+    complete; on any failure the temporary file is removed and ``out`` is untouched.
+    """
     from primopt.store import commit_file, tmp_name
 
     tmp = tmp_name(out)
