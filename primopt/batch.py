@@ -18,12 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from primopt.database import DatabaseWriter, Plan
+from primopt.database import DatabaseWriter
 from primopt.errors import ClusterError, DatabaseError, InputError
 from primopt.movement import Movement
+from primopt.plan import Plan
 from primopt.progress import Progress
 from primopt.synthesis import SynthesisConfig, solve_task, synthesizer
-from primopt.tasks import TaskPlan
 
 #: A Dask scheduler address as ``--scheduler`` takes it.
 _ADDRESS = re.compile(r"^(tcp|tls)://[^\s:/]+:\d{1,5}$")
@@ -61,20 +61,12 @@ class BuildReport:
         return self.already_done + self.solved == self.planned
 
 
-def database_plan(plan: TaskPlan) -> Plan:
-    """The stored form of a task plan."""
-    return Plan(
-        sequence=plan.sequence,
-        start_index=plan.start_index,
-        target_index=plan.target_index,
-        depends_on=plan.depends_on,
-        duration=np.full(len(plan.start_index), plan.duration),
-        grid_points=plan.grid.points,
-        rest_posture=plan.rest_posture,
-    )
+def database_plan(plan: Plan) -> Plan:
+    """The stored form of a plan: the plan itself, checked solvable (:meth:`Plan.check_order`)."""
+    return plan.check_order()
 
 
-def _solve_after(config: SynthesisConfig, plan: TaskPlan, i: int, start: object) -> Movement:
+def _solve_after(config: SynthesisConfig, plan: Plan, i: int, start: object) -> Movement:
     """Solve movement ``i`` of ``plan`` from ``start``: a posture (n,) rad or a Movement."""
     q0 = start.q[-1] if isinstance(start, Movement) else np.asarray(start, dtype=float)
     arm = synthesizer(config).arm  # the worker's cached model, not a fresh URDF load per task
@@ -126,7 +118,7 @@ def dask_client(
 
 def build_database(
     out: str | Path,
-    plan: TaskPlan,
+    plan: Plan,
     config: SynthesisConfig,
     *,
     client: object,

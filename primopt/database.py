@@ -45,14 +45,16 @@ import numpy as np
 
 from primopt import __version__
 from primopt.errors import DatabaseError, InputError
-from primopt.movement import Movement, Task, as_index_vector
+from primopt.movement import Movement, Task
+from primopt.plan import PLAN_ARRAYS as _PLAN_ARRAYS
+from primopt.plan import SEQUENCES as SEQUENCES
+from primopt.plan import Plan
 from primopt.store import atomic, commit_file, journal_dir, lock_folder, tmp_name
 from primopt.store import fsync as _fsync
 
 SCHEMA = "primopt-database"
 SCHEMA_VERSION = 1
 SOURCES = ("synthesized", "recorded")
-SEQUENCES = ("chain", "pairs", "recorded")
 #: Caller attributes that identify a database: required by create, compared by resume.
 IDENTITY_ATTRS = ("source", "model_name", "model_sha256")
 #: Largest sample count J of a movement (a bound on memory: a movement row is ~60 J floats).
@@ -72,82 +74,6 @@ LABEL_KINDS = {"str": _STR, "float": np.float64}
 _LABEL_PREFIX = "labels/"
 
 _Scalar = str | bool | int | float
-
-
-def _float_array(name: str, value: object, shape: tuple[int | None, ...]) -> np.ndarray:
-    """Return ``value`` as a read-only finite float64 array of ``shape`` (None: any size)."""
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(name, value, f"finite numbers of shape {shape}") from None
-    if arr.ndim != len(shape) or any(
-        s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)
-    ):
-        raise InputError(name, arr.shape, f"shape {shape} (None: any size)")
-    if not np.all(np.isfinite(arr)):
-        raise InputError(name, value, "finite numbers (no nan/inf)")
-    arr.setflags(write=False)
-    return arr
-
-
-@dataclass(frozen=True, eq=False)
-class Plan:
-    """What a build intends to do: M movements between points of a P-point grid.
-
-    Parameters
-    ----------
-    sequence
-        How the movements follow each other: "chain", "pairs" or "recorded".
-    start_index, target_index
-        Grid indices of each movement's start and target points, shape (M,), int
-        (-1: the rest posture / no grid point).
-    depends_on
-        Index of the movement whose final posture is movement i's start, shape (M,), int
-        (-1: movement i starts at ``rest_posture``).
-    duration
-        Movement durations, shape (M,), s.
-    grid_points
-        Grid point positions in the base frame, shape (P, 3), m.
-    rest_posture
-        Rest posture, shape (n,), rad.
-    """
-
-    sequence: str
-    start_index: np.ndarray
-    target_index: np.ndarray
-    depends_on: np.ndarray
-    duration: np.ndarray
-    grid_points: np.ndarray
-    rest_posture: np.ndarray
-
-    def __post_init__(self) -> None:
-        if self.sequence not in SEQUENCES:
-            raise InputError("plan.sequence", self.sequence, f"one of {', '.join(SEQUENCES)}")
-        for name in ("start_index", "target_index", "depends_on"):
-            object.__setattr__(
-                self, name, as_index_vector(f"plan.{name}", getattr(self, name), allow_empty=True)
-            )
-        size = self.start_index.size
-        shapes = {"duration": (size,), "grid_points": (None, 3), "rest_posture": (None,)}
-        for name, shape in shapes.items():
-            object.__setattr__(self, name, _float_array(f"plan.{name}", getattr(self, name), shape))
-        points = self.grid_points.shape[0]
-        for name, high in (("start_index", points), ("target_index", points), ("depends_on", size)):
-            arr = getattr(self, name)
-            if arr.shape != (size,) or np.any((arr < -1) | (arr >= high)):
-                raise InputError(f"plan.{name}", arr, f"{size} integers in [-1, {high})")
-        if np.any(self.depends_on == np.arange(size)):
-            raise InputError("plan.depends_on", self.depends_on, "no movement depending on itself")
-        if np.any(self.duration <= 0.0):
-            raise InputError("plan.duration", self.duration, "positive durations in s")
-        if self.rest_posture.size == 0:
-            raise InputError("plan.rest_posture", self.rest_posture, "at least one joint angle")
-
-    def __len__(self) -> int:
-        return int(self.start_index.size)
-
-
-_PLAN_ARRAYS = tuple(f.name for f in fields(Plan) if f.name != "sequence")
 
 
 def _label_kinds(name: str, labels: Mapping[str, str] | None) -> dict[str, str]:

@@ -2,9 +2,9 @@
 
 The paper's subjects reached 32 targets laid out on two parallel vertical 4 x 4 grids in front of
 the shoulder, every target being reached from every other. A :class:`Grid` holds such a set of
-points; :func:`make_plan` turns it into a :class:`TaskPlan`: the list of movements with, for each,
-the movement whose final posture is its start posture (start postures are not known in advance:
-they are the end postures of optimal movements).
+points; :func:`make_plan` turns it into a :class:`primopt.plan.Plan`: the list of movements with,
+for each, the movement whose final posture is its start posture (start postures are not known in
+advance: they are the end postures of optimal movements).
 """
 
 from __future__ import annotations
@@ -17,7 +17,8 @@ import numpy as np
 
 from primopt.arm import BUNDLED
 from primopt.errors import InputError
-from primopt.movement import Task, as_index_vector, as_vector, check_duration
+from primopt.movement import as_vector, check_duration
+from primopt.plan import Plan
 
 #: Names accepted by :func:`grid`.
 GRID_NAMES = ("paper", "small")
@@ -150,111 +151,8 @@ def read_targets(path: str | Path) -> Grid:
         raise InputError("--targets", str(path), exc.expected) from None
 
 
-@dataclass(frozen=True)
-class TaskPlan:
-    """The movements of a task set, in an order where every start posture is known in time.
-
-    Parameters
-    ----------
-    sequence
-        ``"chain"`` or ``"pairs"`` (see :func:`make_plan`).
-    grid
-        The targets.
-    rest_posture
-        Start posture of the movements that start at rest, shape (n,), rad.
-    duration
-        Duration of every movement, s.
-    start_index
-        Grid index of the start point of each movement, -1 for the rest posture, shape (M,).
-    target_index
-        Grid index of the target of each movement, shape (M,).
-    depends_on
-        Index of the movement whose final posture is the start posture of each movement, -1 when
-        it starts at the rest posture, shape (M,). Always smaller than the movement's own index.
-    """
-
-    sequence: str
-    grid: Grid
-    rest_posture: np.ndarray
-    duration: float
-    start_index: np.ndarray
-    target_index: np.ndarray
-    depends_on: np.ndarray
-
-    def __post_init__(self) -> None:
-        if self.sequence not in SEQUENCES:
-            raise InputError("sequence", self.sequence, f"one of {', '.join(SEQUENCES)}")
-        if not isinstance(self.grid, Grid):
-            raise InputError("grid", self.grid, "a Grid")
-        rest = np.asarray(self.rest_posture, dtype=float).reshape(-1)
-        rest = as_vector("rest_posture", rest, rest.size).copy()
-        rest.setflags(write=False)
-        object.__setattr__(self, "rest_posture", rest)
-        object.__setattr__(self, "duration", check_duration("duration", self.duration))
-        start = as_index_vector("start_index", self.start_index)
-        target = as_index_vector("target_index", self.target_index)
-        depends = as_index_vector("depends_on", self.depends_on)
-        if not start.size == target.size == depends.size:
-            raise InputError(
-                "start_index, target_index, depends_on",
-                (start.size, target.size, depends.size),
-                "three arrays of the same length",
-            )
-        n_points = len(self.grid.points)
-        if np.any(target < 0) or np.any(target >= n_points):
-            raise InputError("target_index", self.target_index, f"indices in [0, {n_points})")
-        if np.any(start < -1) or np.any(start >= n_points) or np.any(start == target):
-            raise InputError(
-                "start_index", self.start_index, f"indices in [-1, {n_points}) unlike the targets"
-            )
-        if np.any(depends < -1) or np.any(depends >= np.arange(depends.size)):
-            raise InputError(
-                "depends_on", self.depends_on, "-1 or the index of an earlier movement"
-            )
-        expected_start = np.where(depends < 0, -1, target[np.maximum(depends, 0)])
-        if np.any(start != expected_start):
-            raise InputError(
-                "start_index",
-                self.start_index,
-                "-1 where depends_on is -1, else the target of the movement depended on",
-            )
-        object.__setattr__(self, "start_index", start)
-        object.__setattr__(self, "target_index", target)
-        object.__setattr__(self, "depends_on", depends)
-
-    def task(self, i: int, q0: np.ndarray) -> Task:
-        """Return the task of movement ``i``.
-
-        Parameters
-        ----------
-        i
-            Movement index, in [0, M).
-        q0
-            Its start posture, shape (n,), rad: :attr:`rest_posture` if ``depends_on[i]`` is -1,
-            else the final posture of movement ``depends_on[i]``.
-
-        Returns
-        -------
-        Task
-            Target at grid point ``target_index[i]``, with the plan's duration and the start and
-            target indices.
-
-        Raises
-        ------
-        InputError
-            If ``i`` is out of range or ``q0`` is not a finite vector of length n.
-        """
-        n_movements = self.target_index.size
-        if isinstance(i, bool) or not isinstance(i, int | np.integer) or not 0 <= i < n_movements:
-            raise InputError("i", i, f"a movement index in [0, {n_movements})")
-        q0 = as_vector("q0", q0, self.rest_posture.size)
-        return Task(
-            q0=q0,
-            target=self.grid.points[self.target_index[i]],
-            duration=self.duration,
-            start_index=int(self.start_index[i]),
-            target_index=int(self.target_index[i]),
-        )
+#: The former name of :class:`primopt.plan.Plan`, kept importable.
+TaskPlan = Plan
 
 
 def _eulerian_circuit(points: np.ndarray) -> list[int]:
@@ -291,9 +189,7 @@ def _eulerian_circuit(points: np.ndarray) -> list[int]:
     return circuit[::-1]
 
 
-def make_plan(
-    grid: Grid, sequence: str, rest_posture: np.ndarray, duration: float = 1.0
-) -> TaskPlan:
+def make_plan(grid: Grid, sequence: str, rest_posture: np.ndarray, duration: float = 1.0) -> Plan:
     """Return the movements reaching every grid point from every other.
 
     Parameters
@@ -315,8 +211,8 @@ def make_plan(
 
     Returns
     -------
-    TaskPlan
-        The plan; deterministic.
+    Plan
+        The plan, in solvable order (:meth:`Plan.check_order`); deterministic.
 
     Raises
     ------
@@ -338,12 +234,13 @@ def make_plan(
         depends = [-1] * n_points + [i for i, _ in pairs]
     else:
         raise InputError("sequence", sequence, f"one of {', '.join(SEQUENCES)}")
-    return TaskPlan(
+    rest = np.asarray(rest_posture, dtype=float).reshape(-1)
+    return Plan(
         sequence=sequence,
-        grid=grid,
-        rest_posture=rest_posture,
-        duration=duration,
         start_index=np.array(start),
         target_index=np.array(target),
         depends_on=np.array(depends),
-    )
+        duration=check_duration("duration", duration),
+        grid_points=grid.points,
+        rest_posture=as_vector("rest_posture", rest, rest.size),
+    ).check_order()

@@ -34,7 +34,7 @@ def measure(
     arm = config.arm()
     muscles = config.resolved_muscles(arm)
     plan = make_plan(task_grid(arm, grid_name), "pairs", arm.rest_posture)
-    points = len(plan.grid.points)
+    points = len(plan.grid_points)
     rng = np.random.default_rng(seed)
     chosen = rng.choice(np.arange(points, len(plan.target_index)), pairs, replace=False)
     order = list(range(points)) + sorted(int(i) for i in chosen)

@@ -83,7 +83,7 @@ def bench(tasks: int, samples: int = 100, compile: bool = False) -> dict[str, ob
     fast = Synthesizer(arm, muscles, replace(config.settings, compile=True)) if compile else syn
     compile_s = time.perf_counter() - t0 if compile else 0.0
     plan = make_plan(grid("paper"), "pairs", REST_POSTURE)
-    picks = np.linspace(0, len(plan.grid.points) - 1, tasks).round().astype(int)
+    picks = np.linspace(0, len(plan.grid_points) - 1, tasks).round().astype(int)
     rows = []
     for i in picks:
         task = plan.task(int(i), REST_POSTURE)

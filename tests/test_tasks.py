@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 from primopt.errors import InputError
 from primopt.ik import reachable
 from primopt.movement import Task
+from primopt.plan import PLAN_ARRAYS, Plan
 from primopt.tasks import GRID_NAMES, REST_POSTURE, Grid, TaskPlan, grid, make_plan
 
 URDF = Path(__file__).resolve().parents[1] / "models" / "hrp2_right_arm.urdf"
@@ -92,8 +93,8 @@ def test_bad_grid_points_raise(points):
         Grid(name="bad", points=points)
 
 
-def check_chain(plan: TaskPlan) -> None:
-    n_points = len(plan.grid.points)
+def check_chain(plan: Plan) -> None:
+    n_points = len(plan.grid_points)
     assert len(plan.target_index) == 1 + n_points * (n_points - 1)
     assert (plan.start_index[0], plan.target_index[0], plan.depends_on[0]) == (-1, 0, -1)
     np.testing.assert_array_equal(plan.depends_on[1:], np.arange(len(plan.target_index) - 1))
@@ -126,7 +127,7 @@ def test_chain_is_eulerian_on_any_grid(cells):
 
 def test_chain_alternates_long_and_short_movements():
     plan = make_plan(grid("paper"), "chain", REST_POSTURE)
-    points = plan.grid.points
+    points = plan.grid_points
     moves = points[plan.target_index[1:]] - points[plan.start_index[1:]]
     lengths = np.linalg.norm(moves, axis=1)
     assert np.corrcoef(lengths[:-1], lengths[1:])[0, 1] < -0.3
@@ -173,7 +174,7 @@ def test_task_of_a_movement():
     task = plan.task(3, q0)
     assert isinstance(task, Task)
     np.testing.assert_array_equal(task.q0, q0)
-    np.testing.assert_array_equal(task.target, plan.grid.points[plan.target_index[3]])
+    np.testing.assert_array_equal(task.target, plan.grid_points[plan.target_index[3]])
     assert task.start_index == plan.start_index[3] and task.target_index == plan.target_index[3]
     assert task.duration == 0.7
     first = plan.task(0, plan.rest_posture)
@@ -192,7 +193,7 @@ def test_plan_arrays_are_read_only():
     with pytest.raises(ValueError):
         plan.depends_on[0] = 3
     with pytest.raises(ValueError):
-        plan.grid.points[0, 0] = 1.0
+        plan.grid_points[0, 0] = 1.0
 
 
 @pytest.mark.parametrize(
@@ -211,13 +212,38 @@ def test_plan_arrays_are_read_only():
 def test_inconsistent_plan_raises(change):
     fields = {
         "sequence": "chain",
-        "grid": grid("small"),
+        "grid_points": grid("small").points,
         "rest_posture": REST_POSTURE,
         "duration": 1.0,
         "start_index": [-1, 0, 1],
         "target_index": [0, 1, 0],
         "depends_on": [-1, 0, 1],
     }
-    TaskPlan(**fields)
+    Plan(**fields).check_order()
     with pytest.raises(InputError):
-        TaskPlan(**(fields | change))
+        Plan(**(fields | change)).check_order()
+
+
+@pytest.mark.parametrize("duration", [0.0, 0.01, 61.0, np.nan])
+def test_make_plan_refuses_durations_outside_the_range(duration):
+    with pytest.raises(InputError, match="duration"):
+        make_plan(grid("small"), "pairs", REST_POSTURE, duration=duration)
+
+
+def test_one_plan_type_is_what_a_database_stores(tmp_path):
+    from primopt import database
+
+    assert TaskPlan is Plan and database.Plan is Plan
+    plan = make_plan(grid("small"), "chain", REST_POSTURE, duration=0.7)
+    np.testing.assert_array_equal(plan.duration, np.full(13, 0.7))
+    attrs = {"source": "synthesized", "model_name": "hrp2", "model_sha256": "ab" * 32}
+    path = tmp_path / "db.h5"
+    with database.DatabaseWriter.create(
+        path, plan=plan, attrs=attrs, params={}, samples=5, n_joints=6
+    ):
+        pass
+    stored = database.read_database(path, allow_partial=True).plan
+    assert stored.sequence == "chain"
+    for name in PLAN_ARRAYS:
+        np.testing.assert_array_equal(getattr(stored, name), getattr(plan, name))
+        assert getattr(stored, name).dtype == getattr(plan, name).dtype
