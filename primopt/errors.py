@@ -67,6 +67,22 @@ class SolverError(PrimoptError):
         super().__init__(f"{message} (solver status: {status})")
 
 
+class TrialRejected(PrimoptError):
+    """A recorded trial that cannot be imported (missing markers, long gaps, bad files).
+
+    Parameters
+    ----------
+    reason
+        Why, naming where (the marker, the frame, the file column); ``str(error)`` is it.
+    """
+
+    exit_code = 2
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+        super().__init__(reason)
+
+
 class ClusterError(PrimoptError):
     """The Dask cluster cannot be reached or started."""
 

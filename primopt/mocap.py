@@ -21,7 +21,7 @@ import numpy as np
 
 from primopt.arm import ArmModel
 from primopt.database import RECORDED_STATUS, DatabaseWriter, Plan
-from primopt.errors import DatabaseError, InputError
+from primopt.errors import DatabaseError, InputError, TrialRejected
 from primopt.human import (
     JOINTS,
     BasePlacement,
@@ -76,10 +76,6 @@ LABELS = {
     "speed_fit_residual": "float",
     "fk_rms_error_m": "float",
 }
-
-
-class TrialRejected(Exception):
-    """A trial that cannot be imported; ``str(error)`` is the reason."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -259,3 +259,17 @@ def test_no_partial_output_on_error(dataset, tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="disk full"):
         import_mocap(dataset, tmp_path / "x.h5", subjects="ADL001", tasks="forward", arm="right")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_rejected_trial_is_a_primopt_error_with_its_reason():
+    from primopt.errors import PrimoptError, TrialRejected
+
+    path = np.zeros((20, 3))
+    path[5:9] = np.nan  # a gap of 4 frames
+    np.testing.assert_array_equal(mocap.fill_gaps(path, max_gap=4), np.zeros((20, 3)))
+    with pytest.raises(TrialRejected) as caught:
+        mocap.fill_gaps(path, max_gap=3)
+    assert mocap.TrialRejected is TrialRejected
+    assert isinstance(caught.value, PrimoptError) and caught.value.exit_code == 2
+    assert caught.value.reason == "gap of 4 frames from frame 5 (at most 3 are interpolated)"
+    assert str(caught.value) == caught.value.reason
