@@ -324,7 +324,7 @@ def _names(text: str) -> list[str]:
 
 def cmd_import_mocap(args: argparse.Namespace) -> int:
     """Import the recorded human reaching trials."""
-    from primopt.mocap import import_mocap
+    from primopt.human.importer import import_mocap
 
     check_output("OUT.h5", args.out)
     if Path(args.out).exists():
@@ -501,7 +501,7 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
     choice of docs/reach.md when the prior is on: the prior movement's hand path, w = 0.1 m
     (paper objective) and :data:`primopt.prior.RECORDED_SCALES`; others the paper's line.
     """
-    from primopt.humanbench import HUMAN_PRIOR_WEIGHT
+    from primopt.human.bench import HUMAN_PRIOR_WEIGHT
     from primopt.primitives import RECORDED_HUMAN_MODEL
     from primopt.prior import RECORDED_SCALES
 
@@ -567,7 +567,7 @@ def _primitives_arm(args: argparse.Namespace, primitives: object) -> object:
             raise InputError("--subject", args.subject, "either --subject or --model, not both")
         return _subject_arm(args, primitives)
     if args.model is not None:
-        from primopt.human import human_arm, is_human_urdf
+        from primopt.human.model import human_arm, is_human_urdf
 
         if args.model.endswith(".urdf") and is_human_urdf(Path(args.model)):
             if args.tip_frame is None and args.base_frame is None and args.joints is None:
@@ -589,7 +589,7 @@ def _subject_arm(args: argparse.Namespace, primitives: object) -> object:
     The folder is ``--models`` if given, else ``<database stem>_models`` beside each source
     database of the primitives (where ``primopt import-mocap`` writes it).
     """
-    from primopt.human import human_arm, model_name
+    from primopt.human.model import human_arm, model_name
 
     name = model_name(args.subject, args.arm)
     if args.models is not None:
@@ -703,7 +703,7 @@ def cmd_bench_table1(args: argparse.Namespace) -> int:
 
 def cmd_bench_human(args: argparse.Namespace) -> int:
     """Leave-one-participant-out reaches on a recorded database."""
-    from primopt.humanbench import markdown, run
+    from primopt.human.bench import markdown, run
 
     if not Path(args.database).exists():
         raise InputError("DB.h5", args.database, "an existing recorded database")
@@ -728,7 +728,7 @@ def cmd_bench_human(args: argparse.Namespace) -> int:
 
 def cmd_human_model(args: argparse.Namespace) -> int:
     """A 6-joint arm URDF for a person who was not recorded (de Leva's segments)."""
-    from primopt.human import BasePlacement, arm_segments, human_arm, human_urdf, new_person
+    from primopt.human.model import BasePlacement, arm_segments, human_arm, human_urdf, new_person
 
     if not args.out.endswith(".urdf"):
         raise InputError("OUT.urdf", args.out, "a file name ending in .urdf")
@@ -1245,7 +1245,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_model_options(q, override=True)
     q.set_defaults(func=cmd_bench_table1)
-    from primopt.humanbench import HUMAN_PRIOR_WEIGHT, METHODS
+    from primopt.human.bench import HUMAN_PRIOR_WEIGHT, METHODS
 
     q = bsub.add_parser(
         "human", help="leave-one-participant-out reaches on a recorded (human) database"

@@ -55,7 +55,7 @@ def run_demo(
     Outputs of an earlier run in ``out`` are reused; a database whose plan is not finished
     (an interrupted import) is refused unless ``allow_partial``.
     """
-    from primopt.mocap import import_mocap
+    from primopt.human.importer import import_mocap
     from primopt.report import analyse, draw_fig5, draw_figures, table
     from primopt.viz import view
 

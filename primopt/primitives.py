@@ -144,7 +144,7 @@ def _source_joints(source: dict[str, object]) -> list[str] | None:
     if isinstance(joints, list) and joints:
         return [str(j) for j in joints]
     if source.get("model_name") == RECORDED_HUMAN_MODEL:
-        from primopt.human import JOINTS
+        from primopt.human.model import JOINTS
 
         return [name for name, _ in JOINTS]
     return None

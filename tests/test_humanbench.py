@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from conftest import UE_ADL
 
-from primopt.human import JOINTS, human_arm
-from primopt.humanbench import run
+from primopt.human.bench import run
+from primopt.human.model import JOINTS, human_arm
 from primopt.primitives import fit, load_primitives
 from primopt.prior import WeightPrior, _kernel
 
@@ -23,7 +23,7 @@ PEOPLE = ["ADL001", "ADL002", "ADL003"]
 @pytest.fixture(scope="module")
 def small(tmp_path_factory):
     """15 forward right-arm reaches of three participants, and their primitives file."""
-    from primopt.mocap import import_mocap
+    from primopt.human.importer import import_mocap
 
     folder = tmp_path_factory.mktemp("people")
     out = folder / "people.h5"
@@ -132,7 +132,7 @@ def test_bench_human_cli_prints_a_table_and_a_json_line(small):
 
 
 def test_human_model_of_a_new_person_and_a_reach_on_it(small, tmp_path):
-    from primopt.human import DE_LEVA, DE_LEVA_LENGTHS_MM
+    from primopt.human.model import DE_LEVA, DE_LEVA_LENGTHS_MM
 
     _, prims = small
     out = tmp_path / "anna.urdf"

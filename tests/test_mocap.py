@@ -11,21 +11,15 @@ import numpy as np
 import pytest
 from conftest import UE_ADL
 
-from primopt import mocap
 from primopt.arm import ArmModel
 from primopt.database import read_database
-from primopt.errors import DatabaseError, InputError
-from primopt.human import fit_base_placement, human_arm
-from primopt.mocap import (
-    ANGLE_COLUMNS,
-    import_mocap,
-    lowpass,
-    map_trial,
-    read_angle_csv,
-    read_c3d,
-    read_marker_csv,
-    write_c3d,
-)
+from primopt.errors import DatabaseError, InputError, TrialRejected
+from primopt.human import importer, readers, signals
+from primopt.human.importer import import_mocap
+from primopt.human.model import fit_base_placement, human_arm
+from primopt.human.readers import read_angle_csv, read_c3d, read_marker_csv, write_c3d
+from primopt.human.signals import lowpass
+from primopt.human.trials import ANGLE_COLUMNS, map_trial
 
 
 @pytest.fixture(scope="module")
@@ -157,11 +151,11 @@ def test_left_angles_need_no_sign_flip(full):
             assert _registered_rms(arm, q * np.array(flips, dtype=float), hand) > kept
 
 
-def _mirror(trial: mocap.MarkerTrial) -> mocap.MarkerTrial:
+def _mirror(trial: readers.MarkerTrial) -> readers.MarkerTrial:
     """Mirror a trial in the lab's sagittal plane (x -> -x) and swap the R/L marker names."""
     swap = {"R": "L", "L": "R"}
     names = tuple(swap.get(n[0], n[0]) + n[1:] if n[:1] in swap else n for n in trial.markers)
-    return mocap.MarkerTrial(trial.rate, names, trial.positions * np.array([-1.0, 1.0, 1.0]))
+    return readers.MarkerTrial(trial.rate, names, trial.positions * np.array([-1.0, 1.0, 1.0]))
 
 
 def test_mirrored_right_trial_maps_onto_the_right_arm(dataset):
@@ -196,7 +190,7 @@ def test_short_gaps_are_interpolated_long_ones_reject(dataset, tmp_path):
     short = map_trial(read_marker_csv(tmp_path / "short.csv"), angles, **kwargs)
     assert np.abs(short.hand - whole.hand).max() < 0.003
     _blank(src, tmp_path / "long.csv", "RSHO2", 100, 6)
-    with pytest.raises(mocap.TrialRejected, match="RSHO2: gap of 6 frames from frame 100"):
+    with pytest.raises(TrialRejected, match="RSHO2: gap of 6 frames from frame 100"):
         map_trial(read_marker_csv(tmp_path / "long.csv"), angles, **kwargs)
 
 
@@ -255,21 +249,48 @@ def test_no_partial_output_on_error(dataset, tmp_path, monkeypatch):
     def boom(*args, **kwargs):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(mocap.DatabaseWriter, "write", boom)
+    monkeypatch.setattr(importer.DatabaseWriter, "write", boom)
     with pytest.raises(RuntimeError, match="disk full"):
         import_mocap(dataset, tmp_path / "x.h5", subjects="ADL001", tasks="forward", arm="right")
     assert list(tmp_path.iterdir()) == []
 
 
 def test_a_rejected_trial_is_a_primopt_error_with_its_reason():
-    from primopt.errors import PrimoptError, TrialRejected
+    from primopt import mocap
+    from primopt.errors import PrimoptError
 
     path = np.zeros((20, 3))
     path[5:9] = np.nan  # a gap of 4 frames
-    np.testing.assert_array_equal(mocap.fill_gaps(path, max_gap=4), np.zeros((20, 3)))
+    np.testing.assert_array_equal(signals.fill_gaps(path, max_gap=4), np.zeros((20, 3)))
     with pytest.raises(TrialRejected) as caught:
-        mocap.fill_gaps(path, max_gap=3)
+        signals.fill_gaps(path, max_gap=3)
     assert mocap.TrialRejected is TrialRejected
     assert isinstance(caught.value, PrimoptError) and caught.value.exit_code == 2
     assert caught.value.reason == "gap of 4 frames from frame 5 (at most 3 are interpolated)"
     assert str(caught.value) == caught.value.reason
+
+
+def test_the_former_module_paths_serve_the_same_objects():
+    import subprocess
+    import sys
+
+    from primopt import errors, human, humanbench, mocap
+    from primopt.human import bench, model, trials
+
+    homes = (importer, readers, signals, trials, errors)
+    for name in mocap.__all__:
+        assert any(getattr(home, name, None) is getattr(mocap, name) for home in homes), name
+    assert mocap.import_mocap is importer.import_mocap and mocap.map_trial is trials.map_trial
+    for name in human.__all__:
+        assert getattr(human, name) is getattr(model, name)
+    for name in humanbench.__all__:
+        assert getattr(humanbench, name) is getattr(bench, name)
+    with pytest.raises(AttributeError, match="nope"):
+        human.nope  # noqa: B018
+    # the CLI parser reads the benchmark's methods: that import stays light
+    code = (
+        "import sys, primopt.humanbench, primopt.human.bench; "
+        "print([m for m in ('casadi', 'pinocchio', 'numpy') if m in sys.modules])"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert run.returncode == 0 and run.stdout.strip() == "[]", run.stderr

@@ -218,7 +218,7 @@ def _arm_finder(db: Database, db_path: Path) -> Any:
         return cache[key]
 
     if db.attrs.get("source") == "recorded":
-        from primopt.human import human_arm
+        from primopt.human.model import human_arm
 
         folder = db_path.parent / str(db.attrs.get("models_dir", f"{db_path.stem}_models"))
         names = db.labels.get("model_name")
@@ -359,7 +359,7 @@ def log_database(
 def _primitive_joint_names(sources: list[dict[str, object]], n: int) -> list[str]:
     """Joint names of primitives whose sources all used one known model, else ``joint_h``."""
     from primopt.arm import BUNDLED, ArmModel
-    from primopt.human import JOINTS
+    from primopt.human.model import JOINTS
 
     models = {str(s.get("model_name")) for s in sources}
     names: list[str] = []

@@ -20,7 +20,7 @@ These axes and signs were selected by forward kinematics against the measured fi
 ``docs/mocap.md``); they are a right arm's, and left arms are mirrored onto it.
 
 The base frame is the measurement's arm frame (origin at the shoulder-marker centre, x
-forward, y left, z up, :func:`primopt.mocap.arm_frame`). The true shoulder joint centre and
+forward, y left, z up, :func:`primopt.human.signals.arm_frame`). The true shoulder joint centre and
 the reference orientation of the angles are not measured: a fixed ``shoulder_calibration``
 joint places the chain in the base frame with a rigid :class:`BasePlacement` fitted per
 participant and side by least squares (:func:`fit_base_placement`).

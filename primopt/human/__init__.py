@@ -1,0 +1,58 @@
+"""Human reaching: the arm model of a person, their recorded movements and the benchmark on them.
+
+One concept per module:
+
+- :mod:`primopt.human.model`: a person's 6-joint arm (URDF) from body measurements and
+  de Leva (1996) segment parameters, placed on the measurements;
+- :mod:`primopt.human.readers`: Vicon marker and joint-angle CSV exports, C3D files;
+- :mod:`primopt.human.signals`: gap filling, zero-lag low-pass, the arm frame, alignment;
+- :mod:`primopt.human.trials`: one trial mapped onto the arm convention, time-normalised;
+- :mod:`primopt.human.importer`: the UE-ADL folder into one recorded database;
+- :mod:`primopt.human.bench`: the leave-one-participant-out benchmark of reach queries.
+
+The names of :mod:`primopt.human.model` are importable from here (as before the package),
+loaded on first use so that ``primopt.human.bench`` stays light for the CLI parser;
+:mod:`primopt.mocap` and :mod:`primopt.humanbench` re-export the others under their old paths.
+May use: the standard library only (the submodules say what they use).
+"""
+
+from importlib import import_module
+
+#: Names of :mod:`primopt.human.model` served from the package.
+_MODEL_NAMES = frozenset(
+    {
+        "SIDES",
+        "DE_LEVA",
+        "DE_LEVA_LENGTHS_MM",
+        "JOINTS",
+        "TIP_FRAME",
+        "BASE_FRAME",
+        "Subject",
+        "read_subjects",
+        "Segment",
+        "arm_segments",
+        "BasePlacement",
+        "fit_base_placement",
+        "model_name",
+        "human_urdf",
+        "write_human_urdf",
+        "new_person",
+        "is_human_urdf",
+        "human_arm",
+    }
+)
+
+__all__ = sorted(_MODEL_NAMES)
+
+
+def __getattr__(name: str) -> object:
+    """Load a name of :mod:`primopt.human.model` on first use (PEP 562)."""
+    if name not in _MODEL_NAMES:
+        raise AttributeError(f"module 'primopt.human' has no attribute {name!r}")
+    value = getattr(import_module("primopt.human.model"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_MODEL_NAMES})

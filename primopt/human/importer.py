@@ -1,0 +1,370 @@
+"""The import of the UE-ADL recordings into one ``source = "recorded"`` movement database.
+
+The UE-ADL folder (``../shared/datasets/ue-adl``, README there) holds, per participant and
+trial, a Vicon Nexus marker export ``ADL0NN<T><S><i>.csv`` and the processed joint angles
+``...angles.csv``. :func:`import_mocap` maps every usable trial onto the 6-joint arm
+(:func:`primopt.human.trials.map_trial`), fits one arm model per participant and side
+(:mod:`primopt.human.model`) and writes the database in the layout of ``docs/hdf5_layout.md``,
+atomically. Formats, conventions and the measured numbers: ``docs/mocap.md``.
+May use: numpy, the other :mod:`primopt.human` modules except ``bench``, :mod:`primopt.database`,
+:mod:`primopt.plan`, :mod:`primopt.movement`, :mod:`primopt.primitives` (a constant),
+:mod:`primopt.store`, :mod:`primopt.progress`, :mod:`primopt.errors`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import shutil
+from collections.abc import Iterable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from primopt.arm import ArmModel
+from primopt.database import RECORDED_STATUS, DatabaseWriter
+from primopt.errors import DatabaseError, InputError, TrialRejected
+from primopt.human.model import (
+    JOINTS,
+    BasePlacement,
+    Subject,
+    fit_base_placement,
+    human_arm,
+    model_name,
+    read_subjects,
+    write_human_urdf,
+)
+from primopt.human.readers import read_angle_csv, read_marker_csv
+from primopt.human.signals import CUTOFF_HZ, MAX_GAP_FRAMES
+from primopt.human.trials import LEFT_SIGNS, SAMPLES, RecordedTrial, map_trial
+from primopt.movement import Movement, Task
+from primopt.plan import Plan
+from primopt.primitives import RECORDED_HUMAN_MODEL
+from primopt.store import commit_file, fsync, one_writer
+
+#: Task names and their letter in the trial names.
+TASKS = {"forward": "F", "across": "A"}
+#: Arm choices and the sides they select.
+ARMS = {"right": ("right",), "left": ("left",), "both": ("right", "left")}
+#: Label columns of a recorded database.
+LABELS = {
+    "participant": "str",
+    "trial": "str",
+    "task": "str",
+    "arm": "str",
+    "model_name": "str",
+    "model_sha256": "str",
+    "true_duration_s": "float",
+    "onset_frame": "float",
+    "speed_fit_residual": "float",
+    "fk_rms_error_m": "float",
+}
+
+
+@dataclass(frozen=True)
+class ImportReport:
+    """Outcome of :func:`import_mocap`.
+
+    Parameters
+    ----------
+    out_path
+        The database written.
+    models_dir
+        The folder of the per-participant URDFs.
+    imported
+        Names of the imported trials, in database (plan) order.
+    rejected
+        Rejected trial name -> reason.
+    fk_error_cm
+        RMS fingertip error of each model, FK(model, measured q) vs the measured path,
+        over its imported trials, by model name, cm.
+    """
+
+    out_path: Path
+    models_dir: Path
+    imported: tuple[str, ...]
+    rejected: dict[str, str] = field(default_factory=dict)
+    fk_error_cm: dict[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if set(self.imported) & set(self.rejected):
+            raise InputError("imported/rejected", self.imported, "disjoint trial names")
+
+
+def _choices(name: str, given: Iterable[str] | str | None, valid: Iterable[str]) -> list[str]:
+    """``given`` (None: all of ``valid``) checked against ``valid``, in ``valid`` order."""
+    valid = list(valid)
+    if given is None:
+        return valid
+    chosen = [given] if isinstance(given, str) else list(given)
+    unknown = [g for g in chosen if g not in valid]
+    if unknown or not chosen:
+        raise InputError(name, unknown or chosen, f"a non-empty selection of {valid}")
+    return [v for v in valid if v in chosen]
+
+
+def _movement(trial: RecordedTrial, i: int, model: ArmModel, samples: int) -> Movement:
+    """``trial`` as the :class:`Movement` of plan index ``i`` (neutral solver columns)."""
+    t = np.linspace(0.0, 1.0, samples)
+    nan = np.full((samples, 12), np.nan)
+    return Movement(
+        task=Task(q0=trial.q[0], target=trial.hand[-1], duration=1.0, target_index=i),
+        t=t,
+        q=trial.q,
+        qd=np.gradient(trial.q, t, axis=0),
+        u=nan,
+        force=nan.copy(),
+        hand=trial.hand,
+        status=RECORDED_STATUS,
+        iterations=0,
+        cost=math.nan,
+        solve_s=math.nan,
+        final_error_m=0.0,
+    )
+
+
+def _fit_models(
+    trials: list[RecordedTrial], subjects: dict[str, Subject], folder: Path
+) -> dict[tuple[str, str], tuple[ArmModel, str]]:
+    """Fit and write one URDF per (participant, side); return the loaded models and sha256."""
+    models = {}
+    for key in sorted({(t.participant, t.side) for t in trials}):
+        subject, side = subjects[key[0]], key[1]
+        group = [t for t in trials if (t.participant, t.side) == key]
+        q, hand = np.concatenate([t.q for t in group]), np.concatenate([t.hand for t in group])
+        path, _ = write_human_urdf(subject, side, BasePlacement.identity(), folder)
+        placement = fit_base_placement(human_arm(path).hand(q), hand)
+        path, sha = write_human_urdf(subject, side, placement, folder)
+        models[key] = (human_arm(path, model_name(*key)), sha)
+    return models
+
+
+def import_mocap(
+    dataset_dir: str | Path,
+    out_path: str | Path,
+    *,
+    subjects: Iterable[str] | str | None = None,
+    tasks: Iterable[str] | str = ("forward", "across"),
+    arm: str = "both",
+    progress: bool = False,
+) -> ImportReport:
+    """Import the UE-ADL reaching trials into one recorded database.
+
+    Parameters
+    ----------
+    dataset_dir
+        The UE-ADL folder (``subjects.csv`` and one folder per participant).
+    out_path
+        Database file to create; the URDFs go to the sibling folder ``<stem>_models``.
+    subjects
+        Participant codes to import (default: every row of ``subjects.csv``).
+    tasks
+        Any of ``"forward"``, ``"across"``.
+    arm
+        ``"right"``, ``"left"`` or ``"both"``.
+    progress
+        Show a progress bar over the trials.
+
+    Returns
+    -------
+    ImportReport
+        Imported and rejected trials (with reasons) and the models' FK errors.
+
+    Raises
+    ------
+    DatabaseError
+        If the folder is not a UE-ADL folder, a participant folder is missing, the output
+        or its models folder exists, or no trial is usable. Nothing is left behind.
+        The import is atomic: trials are written into the hidden staging folder
+        ``.<name>.importing`` beside ``out_path``; the models folder and then the database
+        appear only when every trial is written. A killed import leaves only the staging
+        folder, which the next import to the same name removes.
+    InputError
+        For unknown subjects, tasks or arm, or an empty selection.
+    """
+    dataset_dir, out_path = Path(dataset_dir), Path(out_path)
+    table = read_subjects(dataset_dir)
+    chosen = _choices("subjects", subjects, table)
+    letters = [TASKS[t] for t in _choices("tasks", tasks, TASKS)]
+    if arm not in ARMS:
+        raise InputError("arm", arm, f"one of {', '.join(ARMS)}")
+    if not out_path.parent.is_dir():
+        raise DatabaseError(f"{out_path.parent}: output folder does not exist")
+    models_dir = out_path.with_name(f"{out_path.stem}_models")
+    with one_writer(out_path):
+        _clear_staging(out_path, models_dir)
+        for taken in (out_path, models_dir):
+            if taken.exists():
+                raise DatabaseError(f"{taken}: already exists; pick another output name")
+        return _import(dataset_dir, out_path, models_dir, table, chosen, letters, arm, progress)
+
+
+def _staging(out_path: Path) -> Path:
+    """The hidden folder an import writes into before its outputs appear (atomic import)."""
+    return out_path.with_name(f".{out_path.name}.importing")
+
+
+def _clear_staging(out_path: Path, models_dir: Path) -> None:
+    """Remove what a killed import left behind.
+
+    Its staging folder, and a models folder it had already moved into place when it was
+    killed before the database appeared (its staging folder then holds ``COMMITTING``).
+    """
+    staging = _staging(out_path)
+    if not staging.exists():
+        return
+    if (staging / "COMMITTING").exists() and not out_path.exists() and models_dir.is_dir():
+        shutil.rmtree(models_dir)
+    shutil.rmtree(staging)
+
+
+def _import(
+    dataset_dir: Path,
+    out_path: Path,
+    models_dir: Path,
+    table: dict[str, Subject],
+    chosen: list[str],
+    letters: list[str],
+    arm: str,
+    progress: bool,
+) -> ImportReport:
+    """Read, map and write the trials under the staging folder, then move them into place."""
+    names = [
+        (p, f"{p}{letter}{side[0].upper()}{i}", task, side)
+        for p in chosen
+        for task, letter in TASKS.items()
+        if letter in letters
+        for side in ARMS[arm]
+        for i in range(1, 6)
+    ]
+    trials, rejected = _read_trials(dataset_dir, names, progress)
+    if not trials:
+        raise DatabaseError(f"{dataset_dir}: no usable trial in the selection ({rejected})")
+    staging = _staging(out_path)
+    staging.mkdir()
+    try:
+        (staging / models_dir.name).mkdir()
+        report = _write(trials, rejected, table, staging / out_path.name, staging / models_dir.name)
+        # the commit: the models folder, then the database (the database appears last)
+        (staging / "COMMITTING").touch()
+        fsync(staging)
+        (staging / models_dir.name).rename(models_dir)
+        commit_file(staging / out_path.name, out_path, replace=False)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return replace(report, out_path=out_path, models_dir=models_dir)
+
+
+def _read_trials(
+    dataset_dir: Path, names: list[tuple[str, str, str, str]], progress: bool
+) -> tuple[list[RecordedTrial], dict[str, str]]:
+    """Read and map the named trials; return the usable ones and the rejected with reasons."""
+    from primopt.progress import Progress
+
+    trials, rejected = [], {}
+    with Progress(len(names), unit="trial", desc="import-mocap", enabled=progress) as shown:
+        for entry in names:
+            _read_trial(dataset_dir, entry, trials, rejected)
+            shown.update(1, rejected=len(rejected))
+    return trials, rejected
+
+
+def _read_trial(
+    dataset_dir: Path,
+    entry: tuple[str, str, str, str],
+    trials: list[RecordedTrial],
+    rejected: dict[str, str],
+) -> None:
+    """Read and map one named trial into ``trials``, or its reason into ``rejected``."""
+    participant, name, task, side = entry
+    folder = dataset_dir / participant
+    if not folder.is_dir():
+        raise DatabaseError(f"{folder}: participant folder missing")
+    files = folder / f"{name}.csv", folder / f"{name}angles.csv"
+    absent = [f.name for f in files if not f.is_file()]
+    if absent:
+        rejected[name] = f"missing file(s) {absent}"
+        return
+    try:
+        trials.append(
+            map_trial(
+                read_marker_csv(files[0]),
+                read_angle_csv(files[1]),
+                participant=participant,
+                name=name,
+                task=task,
+                side=side,
+            )
+        )
+    except (TrialRejected, DatabaseError, InputError) as error:
+        rejected[name] = str(error)
+
+
+def _write(
+    trials: list[RecordedTrial],
+    rejected: dict[str, str],
+    table: dict[str, Subject],
+    out_path: Path,
+    models_dir: Path,
+) -> ImportReport:
+    """Fit the models, then write the database of ``trials``; return the report."""
+    models = _fit_models(trials, table, models_dir)
+    manifest = "".join(f"{model_name(*k)} {sha}\n" for k, (_, sha) in sorted(models.items()))
+    targets = np.array([t.hand[-1] for t in trials])
+    m = len(trials)
+    plan = Plan(
+        sequence="recorded",
+        start_index=np.full(m, -1),
+        target_index=np.arange(m),
+        depends_on=np.full(m, -1),
+        duration=np.ones(m),
+        grid_points=targets,
+        rest_posture=np.mean([t.q[0] for t in trials], axis=0),
+    )
+    attrs = {
+        "source": "recorded",
+        "model_name": RECORDED_HUMAN_MODEL,
+        "model_sha256": hashlib.sha256(manifest.encode()).hexdigest(),
+        "models_manifest": manifest,
+        "models_dir": models_dir.name,
+    }
+    params = {
+        "dataset": "ue-adl",
+        "samples": SAMPLES,
+        "cutoff_hz": CUTOFF_HZ,
+        "max_gap_frames": MAX_GAP_FRAMES,
+        "left_signs": list(LEFT_SIGNS),
+        "joints": [name for name, _ in JOINTS],
+    }
+    errors: dict[str, list[np.ndarray]] = {}
+    with DatabaseWriter.create(
+        out_path,
+        plan=plan,
+        attrs=attrs,
+        params=params,
+        samples=SAMPLES,
+        n_joints=6,
+        labels=LABELS,
+        checkpoint_every=10_000,
+        checkpoint_s=3600.0,
+    ) as writer:
+        for i, trial in enumerate(trials):
+            model, sha = models[(trial.participant, trial.side)]
+            err = np.linalg.norm(model.hand(trial.q) - trial.hand, axis=1)
+            errors.setdefault(model.name, []).append(err)
+            labels = {
+                "participant": trial.participant,
+                "trial": trial.name,
+                "task": trial.task,
+                "arm": trial.side,
+                "model_name": model.name,
+                "model_sha256": sha,
+                "true_duration_s": trial.duration_s,
+                "onset_frame": float(trial.onset_frame),
+                "speed_fit_residual": trial.speed_fit_residual,
+                "fk_rms_error_m": float(np.sqrt(np.mean(err**2))),
+            }
+            writer.write(i, _movement(trial, i, model, SAMPLES), labels=labels)
+    fk_cm = {k: float(100 * np.sqrt(np.mean(np.concatenate(v) ** 2))) for k, v in errors.items()}
+    return ImportReport(out_path, models_dir, tuple(t.name for t in trials), rejected, fk_cm)

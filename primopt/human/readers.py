@@ -1,0 +1,178 @@
+"""Readers of recorded motion: Vicon Nexus marker and joint-angle CSV exports, C3D files.
+
+Each reader returns the measured samples as they are (markers in m in the lab frame, angles in
+degrees), with nan for a missing sample; cleaning and mapping are :mod:`primopt.human.signals`
+and :mod:`primopt.human.trials`. Formats: ``docs/mocap.md``.
+May use: csv, numpy, ezc3d (inside the C3D functions), :mod:`primopt.errors`.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from primopt.errors import DatabaseError, InputError
+
+
+@dataclass(frozen=True, eq=False)
+class MarkerTrial:
+    """Marker trajectories of one trial.
+
+    Parameters
+    ----------
+    rate
+        Frame rate, Hz.
+    markers
+        Marker names without the subject prefix (``RSHO1``, ...), M of them.
+    positions
+        Positions, shape (F, M, 3), m, in the lab frame; nan where a marker is missing.
+    """
+
+    rate: float
+    markers: tuple[str, ...]
+    positions: np.ndarray
+
+    def __post_init__(self) -> None:
+        positions = np.asarray(self.positions, dtype=float)
+        if not (math.isfinite(self.rate) and self.rate > 0.0):
+            raise InputError("rate", self.rate, "a positive frame rate in Hz")
+        if positions.ndim != 3 or positions.shape[1:] != (len(self.markers), 3):
+            raise InputError("positions", positions.shape, f"(F, {len(self.markers)}, 3)")
+        object.__setattr__(self, "markers", tuple(self.markers))
+        object.__setattr__(self, "positions", positions)
+
+    def marker(self, name: str) -> np.ndarray:
+        """Path of marker ``name``, shape (F, 3), m (nan where missing)."""
+        if name not in self.markers:
+            raise InputError("marker", name, f"one of {', '.join(self.markers)}")
+        return self.positions[:, self.markers.index(name)]
+
+
+@dataclass(frozen=True, eq=False)
+class AngleTrial:
+    """Processed joint angles of one trial.
+
+    Parameters
+    ----------
+    columns
+        Column names, C of them.
+    values
+        One row per frame, shape (F, C), degrees (``Finger Velocity``: see docs/mocap.md).
+    """
+
+    columns: tuple[str, ...]
+    values: np.ndarray
+
+    def __post_init__(self) -> None:
+        values = np.asarray(self.values, dtype=float)
+        if values.ndim != 2 or values.shape[1] != len(self.columns):
+            raise InputError("values", values.shape, f"(F, {len(self.columns)})")
+        object.__setattr__(self, "columns", tuple(self.columns))
+        object.__setattr__(self, "values", values)
+
+    def column(self, name: str) -> np.ndarray:
+        """Column ``name``, shape (F,)."""
+        if name not in self.columns:
+            raise InputError("column", name, f"one of {', '.join(self.columns)}")
+        return self.values[:, self.columns.index(name)]
+
+
+#: Largest magnitude of a number in a recording (mm or degrees); beyond it a cell is corrupt.
+MAX_CELL = 1e7
+
+
+def _cells(row: list[str], count: int) -> list[float]:
+    """``count`` numbers of a CSV row, nan for empty or absent cells.
+
+    Raises ValueError for a cell that is not a number, or is nan, inf or beyond
+    :data:`MAX_CELL` written out (only an empty cell is a gap).
+    """
+    cells = [c.strip() for c in row[:count]] + [""] * max(0, count - len(row))
+    values = [float(c) if c else math.nan for c in cells]
+    for c, v in zip(cells, values, strict=True):
+        if c and not (math.isfinite(v) and abs(v) <= MAX_CELL):
+            raise ValueError(f"cell {c!r} is not a finite number within +-{MAX_CELL:g}")
+    return values
+
+
+def read_marker_csv(path: str | Path) -> MarkerTrial:
+    """Read a Vicon Nexus 'Trajectories' CSV export (mm) into a :class:`MarkerTrial` (m).
+
+    Raises
+    ------
+    DatabaseError
+        If the file is missing or not such an export.
+    """
+    path = Path(path)
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as f:
+            rows = list(csv.reader(f))
+        if rows[0][0].strip() != "Trajectories" or rows[3][:2] != ["Frame", "Sub Frame"]:
+            raise ValueError("no 'Trajectories' header")
+        rate = float(rows[1][0])
+        markers = tuple(name.split(":")[-1] for name in rows[2][2::3] if name)
+        frames = [_cells(row[2:], 3 * len(markers)) for row in rows[5:] if row and row[0]]
+    except (OSError, IndexError, ValueError) as error:
+        raise DatabaseError(f"{path}: not a Vicon marker CSV export ({error})") from None
+    positions = np.array(frames, dtype=float).reshape(len(frames), len(markers), 3) / 1000.0
+    return MarkerTrial(rate, markers, positions)
+
+
+def read_angle_csv(path: str | Path) -> AngleTrial:
+    """Read a UE-ADL joint-angle CSV (one header line, one row per frame, degrees).
+
+    Raises
+    ------
+    DatabaseError
+        If the file is missing or malformed.
+    """
+    path = Path(path)
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as f:
+            rows = list(csv.reader(f))
+        columns = tuple(name.strip() for name in rows[0])
+        values = [_cells(row, len(columns)) for row in rows[1:] if row]
+        if not values:
+            raise ValueError("no data rows")
+    except (OSError, IndexError, ValueError) as error:
+        raise DatabaseError(f"{path}: not a joint-angle CSV ({error})") from None
+    return AngleTrial(columns, np.array(values, dtype=float))
+
+
+def read_c3d(path: str | Path) -> MarkerTrial:
+    """Read the marker points of a C3D file through ezc3d (units from ``POINT:UNITS``)."""
+    import ezc3d
+
+    path = Path(path)
+    if not path.is_file():
+        raise DatabaseError(f"{path}: no such C3D file")
+    try:
+        c3d = ezc3d.c3d(str(path))
+    except RuntimeError as error:
+        raise DatabaseError(f"{path}: not a C3D file ({error})") from None
+    point = c3d["parameters"]["POINT"]
+    units = point["UNITS"]["value"][0] if "UNITS" in point else "mm"
+    scale = {"mm": 1e-3, "m": 1.0}.get(units.strip())
+    if scale is None:
+        raise DatabaseError(f"{path}: unsupported POINT:UNITS {units!r} (mm or m)")
+    points = np.asarray(c3d["data"]["points"], dtype=float)[:3]  # (3, M, F)
+    markers = tuple(label.split(":")[-1] for label in point["LABELS"]["value"])
+    return MarkerTrial(float(point["RATE"]["value"][0]), markers, points.transpose(2, 1, 0) * scale)
+
+
+def write_c3d(trial: MarkerTrial, path: str | Path) -> None:
+    """Write ``trial`` as a C3D file (points in mm, missing samples as nan) through ezc3d."""
+    import ezc3d
+
+    c3d = ezc3d.c3d()
+    c3d["parameters"]["POINT"]["RATE"]["value"] = [trial.rate]
+    c3d["parameters"]["POINT"]["LABELS"]["value"] = list(trial.markers)
+    c3d["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
+    points = np.ones((4, len(trial.markers), trial.positions.shape[0]))
+    points[:3] = trial.positions.transpose(2, 1, 0) * 1000.0
+    c3d["data"]["points"] = points
+    c3d.write(str(path))

@@ -1,0 +1,142 @@
+"""Signal processing of recorded motion: gap filling, zero-lag low-pass, arm frame, alignment.
+
+Plain numpy functions on sampled paths; a recording that cannot be cleaned raises
+:class:`primopt.errors.TrialRejected` with the reason.
+May use: numpy, :mod:`primopt.errors`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from primopt.errors import InputError, TrialRejected
+
+#: Longest marker gap (frames) that is interpolated; a longer one rejects the trial.
+MAX_GAP_FRAMES = 5
+#: Low-pass cut-off of the marker paths (the angle files' 10 Hz), Hz.
+CUTOFF_HZ = 10.0
+#: Low-pass cut-off of the fingertip speed used for the alignment: the angle files' Finger
+#: Velocity is smoother than a 10 Hz speed; 2 Hz matches it best (docs/mocap.md), Hz.
+ALIGN_CUTOFF_HZ = 2.0
+
+
+def fill_gaps(path: np.ndarray, max_gap: int = MAX_GAP_FRAMES) -> np.ndarray:
+    """Linearly interpolate the gaps (nan runs) of a marker path up to ``max_gap`` frames.
+
+    Parameters
+    ----------
+    path
+        Positions, shape (F, 3), nan where missing.
+    max_gap
+        Longest gap that is filled, frames.
+
+    Returns
+    -------
+    numpy.ndarray
+        The filled path, shape (F, 3); gaps at the ends take the nearest sample.
+
+    Raises
+    ------
+    TrialRejected
+        If a gap is longer than ``max_gap`` or no sample is present (the reason says where).
+    """
+    missing = np.isnan(path).any(axis=1)
+    if missing.all():
+        raise TrialRejected("marker missing in every frame")
+    edges = np.diff(np.concatenate([[0], missing.astype(int), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    longest = int(np.argmax(stops - starts)) if starts.size else -1
+    if starts.size and stops[longest] - starts[longest] > max_gap:
+        raise TrialRejected(
+            f"gap of {stops[longest] - starts[longest]} frames from frame {starts[longest]} "
+            f"(at most {max_gap} are interpolated)"
+        )
+    frames, present = np.arange(path.shape[0]), ~missing
+    return np.column_stack([np.interp(frames, frames[present], path[present, d]) for d in range(3)])
+
+
+def lowpass(x: np.ndarray, rate: float, cutoff: float = CUTOFF_HZ) -> np.ndarray:
+    """Zero-lag 4th-order Butterworth low-pass: a 2nd-order one run forward and backward.
+
+    Parameters
+    ----------
+    x
+        Signal, shape (F, ...), sampled at ``rate`` Hz along axis 0.
+    rate, cutoff
+        Sampling rate and cut-off frequency, Hz (0 < cutoff < rate / 2).
+
+    Returns
+    -------
+    numpy.ndarray
+        Filtered signal, shape of ``x``; the ends are padded by odd reflection of 9 frames
+        (as ``scipy.signal.filtfilt``'s default for a 2nd-order filter).
+    """
+    if not 0.0 < cutoff < rate / 2.0:
+        raise InputError("cutoff", cutoff, f"a frequency in (0, {rate / 2}) Hz")
+    w = math.tan(math.pi * cutoff / rate)
+    k = 1.0 + math.sqrt(2.0) * w + w * w
+    b = np.array([w * w, 2.0 * w * w, w * w]) / k
+    a = np.array([1.0, 2.0 * (w * w - 1.0) / k, (1.0 - math.sqrt(2.0) * w + w * w) / k])
+    pad = min(9, x.shape[0] - 1)
+    y = np.concatenate([2 * x[:1] - x[pad:0:-1], x, 2 * x[-1:] - x[-2 : -pad - 2 : -1]])
+    for _ in range(2):
+        y = _biquad(b, a, y)[::-1]
+    return y[pad : pad + x.shape[0]]
+
+
+def _biquad(b: np.ndarray, a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Direct-form II transposed biquad along axis 0, state started at the first sample."""
+    y = np.empty_like(x)
+    gain = b.sum() / a.sum()  # steady state of a constant input: y = gain x
+    z1, z2 = (gain - b[0]) * x[0], (b[2] - a[2] * gain) * x[0]
+    for n in range(x.shape[0]):
+        y[n] = b[0] * x[n] + z1
+        z1 = b[1] * x[n] - a[1] * y[n] + z2
+        z2 = b[2] * x[n] - a[2] * y[n]
+    return y
+
+
+def arm_frame(right_shoulder: np.ndarray, left_shoulder: np.ndarray) -> np.ndarray:
+    """Rotation from the lab to the arm frame, from the two shoulder-marker centres.
+
+    y (left) is the horizontal part of the mean right-to-left shoulder vector, z is the lab
+    vertical (Vicon z, up) and x = y x z (forward).
+
+    Parameters
+    ----------
+    right_shoulder, left_shoulder
+        Shoulder-marker centres over the movement, shape (F, 3), m, lab frame.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (3, 3); its rows are the arm frame's x, y, z axes in lab coordinates.
+    """
+    y = np.mean(left_shoulder - right_shoulder, axis=0)
+    y[2] = 0.0
+    y /= np.linalg.norm(y)
+    z = np.array([0.0, 0.0, 1.0])
+    return np.stack([np.cross(y, z), y, z])
+
+
+def align_speed(speed: np.ndarray, finger_velocity: np.ndarray) -> tuple[int, float, float]:
+    """Frame offset at which a marker speed profile best matches an angle file's.
+
+    Every offset k is tried; the angle file's ``Finger Velocity`` v (n rows) is compared with
+    ``c * speed[k:k+n]`` for the least-squares scale c.
+
+    Returns
+    -------
+    tuple
+        (k, c, relative residual ``|v - c s| / |v|``).
+    """
+    n = finger_velocity.size
+    if speed.size < n:
+        raise TrialRejected(f"marker trial ({speed.size} frames) shorter than its angles ({n})")
+    windows = np.lib.stride_tricks.sliding_window_view(speed, n)
+    scale = windows @ finger_velocity / np.maximum(np.einsum("kn,kn->k", windows, windows), 1e-30)
+    residual = np.linalg.norm(finger_velocity - scale[:, None] * windows, axis=1)
+    k = int(np.argmin(residual))
+    return k, float(scale[k]), float(residual[k] / np.linalg.norm(finger_velocity))
