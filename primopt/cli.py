@@ -1043,7 +1043,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"primopt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_synthesis_commands(sub)
+    _add_database_commands(sub)
+    _add_primitives_commands(sub)
+    _add_reach_commands(sub)
+    _add_view_commands(sub)
+    _add_bench_commands(sub)
+    _add_human_commands(sub)
+    _add_end_to_end_commands(sub)
+    _add_robot_commands(sub)
+    return parser
 
+
+def _add_synthesis_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that solve movements: one (synthesize) or a database of them (build-db)."""
     p = sub.add_parser("synthesize", help="solve one energy-optimal reaching movement")
     p.add_argument("--q0", type=_floats, required=True, help="start posture Q1,...,Qn (rad)")
     p.add_argument("--target", type=_floats, required=True, help="hand target X,Y,Z (m)")
@@ -1085,6 +1098,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_model_options(p)
     p.set_defaults(func=cmd_build_db)
 
+
+def _add_database_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that inspect databases (db) and import human recordings (import-mocap)."""
     p = sub.add_parser("db", help="inspect a database")
     dbsub = p.add_subparsers(dest="db_command", required=True, metavar="DB_COMMAND")
     _file_command(dbsub, "info", "summary of a database", "FILE.h5", cmd_db_info)
@@ -1102,17 +1118,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="machine-readable summary")
     p.set_defaults(func=cmd_import_mocap)
 
+
+def _add_primitives_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that extract primitives (extract) and inspect them (primitives)."""
     p = sub.add_parser("extract", help="primitives by PCA from databases")
     p.add_argument("files", nargs="+", metavar="DB.h5 [DB2.h5 ...] OUT.h5")
     p.add_argument("--k-max", type=_positive_int, default=30, help="primitives kept [30]")
     p.add_argument("--centered", action="store_true", help="centred PCA (mean as fixed term)")
     p.add_argument("--per-joint", action="store_true", help="PCA of each joint separately")
     p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.add_argument(
-        "--allow-partial",
-        action="store_true",
-        help="also use a database whose plan is not finished (interrupted build or import)",
-    )
+    _add_allow_partial(p)
     p.set_defaults(func=cmd_extract)
 
     p = sub.add_parser("primitives", help="inspect and evaluate primitives files")
@@ -1123,13 +1138,12 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("database", metavar="DB.h5")
     q.add_argument("--k", type=_positive_int, nargs="+", help="numbers of primitives [all]")
     q.add_argument("--json", action="store_true", help="machine-readable output")
-    q.add_argument(
-        "--allow-partial",
-        action="store_true",
-        help="also use a database whose plan is not finished (interrupted build or import)",
-    )
+    _add_allow_partial(q)
     q.set_defaults(func=cmd_primitives_eval)
 
+
+def _add_reach_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that answer reach queries (reach)."""
     p = sub.add_parser("reach", help="new movements from primitives (reach queries)")
     p.add_argument("--primitives", required=True, metavar="P.h5", help="primitives file")
     p.add_argument("--q0", type=_floats, help="start posture Q1,...,Qn (rad)")
@@ -1198,6 +1212,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_reach)
 
+
+def _add_view_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that log files to Rerun (view)."""
     p = sub.add_parser("view", help="log a database, primitives or reach result to Rerun")
     p.add_argument("file", metavar="DB.h5|P.h5|RESULT.json")
     p.add_argument("--movements", metavar="SEL", help="movements to show, e.g. 0-9,15 [all]")
@@ -1220,6 +1237,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--axes", action="store_true", help="draw the URDF link frame axes")
     p.set_defaults(func=cmd_view)
 
+
+def _add_bench_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that run the benchmarks (bench table1, bench human)."""
     p = sub.add_parser("bench", help="benchmarks of the paper's tables")
     bsub = p.add_subparsers(dest="bench_command", required=True, metavar="BENCH")
     q = bsub.add_parser("table1", help="reach error and time vs K (the paper's Table I)")
@@ -1238,11 +1258,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="weight priors to compare [task none]",
     )
     q.add_argument("--json", action="store_true", help="one JSON line per row")
-    q.add_argument(
-        "--allow-partial",
-        action="store_true",
-        help="also use a database whose plan is not finished (interrupted build or import)",
-    )
+    _add_allow_partial(q)
     _add_model_options(q, override=True)
     q.set_defaults(func=cmd_bench_table1)
     from primopt.human.bench import HUMAN_PRIOR_WEIGHT, METHODS
@@ -1267,6 +1283,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--json", action="store_true", help="only the JSON line per K")
     q.set_defaults(func=cmd_bench_human)
 
+
+def _add_human_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that make a new person's arm model (human-model)."""
     p = sub.add_parser("human-model", help="a human arm URDF from a person's measurements")
     p.add_argument("out", metavar="OUT.urdf", help="URDF file to create")
     p.add_argument("--height", type=_positive_float, required=True, metavar="M", help="stature (m)")
@@ -1279,17 +1298,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=cmd_human_model)
 
+
+def _add_end_to_end_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that run every stage (demo) and make the paper's figures (report)."""
     p = sub.add_parser("demo", help="every stage end to end on small bundled inputs")
     p.add_argument("--out", default="out/demo", help="output folder [out/demo]")
     p.add_argument("--workers", type=_positive_int, default=2, help="LocalCluster workers [2]")
     p.add_argument("--dataset", help="UE-ADL folder [../shared/datasets/ue-adl if present]")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="machine-readable summary")
-    p.add_argument(
-        "--allow-partial",
-        action="store_true",
-        help="also use a database whose plan is not finished (interrupted build or import)",
-    )
+    _add_allow_partial(p)
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("report", help="the paper's Figs. 2-5, Table I and a primitives table")
@@ -1304,14 +1322,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="queries per Table I setting, 0 skips [100]",
     )
     p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.add_argument(
-        "--allow-partial",
-        action="store_true",
-        help="also use a database whose plan is not finished (interrupted build or import)",
-    )
+    _add_allow_partial(p)
     _add_model_options(p, override=True)
     p.set_defaults(func=cmd_report)
 
+
+def _add_robot_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that run movements on a robot: export, and a MuJoCo replay."""
     p = sub.add_parser("export", help="joint trajectories for a robot controller (CSV, JSON, npz)")
     _add_timing_options(p)
     p.add_argument("out", metavar="OUT", help="trajectory file to write (.csv, .json, .npz)")
@@ -1340,7 +1357,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rerun", metavar="OUT.rrd", help="log planned vs simulated to a Rerun file")
     p.add_argument("--plot", metavar="OUT.png", help="plot the first movement's replay")
     p.set_defaults(func=cmd_replay)
-    return parser
+
+
+def _add_allow_partial(p: argparse.ArgumentParser) -> None:
+    """Add ``--allow-partial`` (read a database whose plan is not finished)."""
+    p.add_argument(
+        "--allow-partial",
+        action="store_true",
+        help="also use a database whose plan is not finished (interrupted build or import)",
+    )
 
 
 #: Options whose value is a comma-separated list of numbers that may start with a minus sign.
