@@ -6,14 +6,13 @@ import json
 import subprocess
 import sys
 
+import matplotlib.image as mpimg
 import numpy as np
 import pytest
 from toydb import write_db
 
 from primopt.primitives import extract, fit
 from primopt.report import analyse, draw_figures, table
-
-PNG = b"\x89PNG\r\n\x1a\n"
 
 
 def test_robot_report(tmp_path):
@@ -27,8 +26,15 @@ def test_robot_report(tmp_path):
     md = table(analysis)
     assert f"| robot | 30 | {100 * p.vaf[7]:.2f} |" in md
     assert f"{p.rmse_rad[15]:.4f}" in md
-    for path in draw_figures(analysis, tmp_path / "fig"):
-        assert path.read_bytes().startswith(PNG) and path.stat().st_size > 10_000
+    # the PNGs read back: figure size (inches) x 110 dpi, and not blank
+    sizes = {"fig2_rmse_vs_k.png": (440, 660), "fig3_reconstruction_k16.png": (385, 550)}
+    sizes["fig4_primitives.png"] = (1320, 330)
+    paths = draw_figures(analysis, tmp_path / "fig")
+    assert sorted(p.name for p in paths) == sorted(sizes)
+    for path in paths:
+        image = mpimg.imread(path)
+        assert image.shape[:2] == sizes[path.name]
+        assert np.ptp(image[..., :3]) > 0.5  # lines on a white page
 
 
 def test_participants_and_leave_one_out(tmp_path):
@@ -49,7 +55,7 @@ def test_participants_and_leave_one_out(tmp_path):
 
 def test_report_cli(tmp_path):
     db = tmp_path / "robot.h5"
-    write_db(db, m=20, rank=10)
+    disp = write_db(db, m=20, rank=10)
     out = tmp_path / "fig"
     run = subprocess.run(
         [
@@ -69,7 +75,14 @@ def test_report_cli(tmp_path):
     assert run.returncode == 0, run.stderr
     result = json.loads(run.stdout)
     assert len(result["figures"]) == 3 and (out / "primitives_table.md").exists()
+    # Fig. 2's RMSE values, as the JSON writes them, are the reconstruction RMSE of the very
+    # trajectories written (the rank-10 data: exact at K = 10)
     assert len(result["rmse_rad"]["robot"]) == 10
+    basis = fit(disp, k_max=10)
+    for k, value in enumerate(result["rmse_rad"]["robot"], start=1):
+        assert value == pytest.approx(basis.rmse(disp, k), rel=1e-9, abs=1e-12)
+    assert result["rmse_rad"]["robot"][-1] < 1e-12
+    assert mpimg.imread(out / "fig2_rmse_vs_k.png").shape[:2] == (440, 660)
     none = subprocess.run(
         [sys.executable, "-m", "primopt.cli", "report"], capture_output=True, text=True
     )

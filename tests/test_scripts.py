@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import h5py
+import pytest
 from toydb import build_small
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
@@ -24,7 +26,11 @@ def test_bench_synthesis_tiny(capsys):
     result = load("bench_synthesis").bench(tasks=1, samples=15)
     assert result["tasks"] == 1 and result["samples"] == 15
     assert result["primopt_converged"] == 1
-    assert result["median_ratio"] > 0
+    # the independent reference: the same task built and solved with casadi.Opti
+    assert result["baseline_converged"] == 1
+    assert result["max_cost_rel_diff"] < 1e-6  # measured 6e-11
+    assert result["final_error_max_m"] < 1e-9  # the hard terminal constraint
+    assert result["median_ratio"] == result["baseline_median_s"] / result["compiled_median_s"]
     assert "primopt s" in capsys.readouterr().out  # the table
 
 
@@ -47,7 +53,20 @@ def test_multistart_check_tiny(tmp_path):
     assert check.returncode == 0, check.stderr
     result = json.loads(check.stdout.strip().splitlines()[-1])
     assert result["sampled"] == 2 and result["starts"] == 2
-    assert 0.0 <= result["lower_cost_fraction"] <= 1.0
+    # the table's stored costs are the file's (read here with h5py, by plan index)
+    with h5py.File(out) as f:
+        stored = dict(zip(f["movements/index"][()], f["movements/cost"][()], strict=True))
+    rows = [line.split() for line in check.stdout.splitlines()[1:-1]]
+    assert len(rows) == 2
+    for index, stored_cost, best_cost, *_ in rows:
+        assert float(stored_cost) == pytest.approx(stored[int(index)], abs=5e-5)  # 4 decimals
+        assert float(best_cost) <= float(stored_cost)
+    # the first start re-solves the stored movement from its default guess: nothing is worse,
+    # and without a lower optimum the best one is the stored movement itself
+    assert result["improvement_max"] >= -1e-9
+    assert result["lower_cost_fraction"] == result["lower_cost_found"] / 2
+    if result["lower_cost_found"] == 0:
+        assert result["joint_rms_to_stored_max_rad"] < 1e-6
 
 
 def test_cli_reference_is_up_to_date():
