@@ -12,6 +12,7 @@ so ``import primopt`` stays fast and pulls in neither CasADi nor Rerun.
 - reach queries: :class:`Reacher`, :class:`ReachSettings`;
 - inspection: :func:`view` (Rerun);
 - errors: :class:`PrimoptError` and its family.
+May use: the standard library only (each public name is imported from its module on first use).
 """
 
 from importlib import import_module

@@ -5,6 +5,8 @@ that movement's future as an argument, so Dask itself orders the work (a chain i
 pairs run in parallel). Workers never touch the HDF5 file: results come back to the client,
 which writes each one durably as it completes. A worker that dies mid-task has its task
 rescheduled by the Dask scheduler; a movement index is written at most once.
+May use: numpy, Dask distributed, :mod:`primopt.database`, :mod:`primopt.errors`,
+:mod:`primopt.movement`, :mod:`primopt.plan`, :mod:`primopt.progress`, :mod:`primopt.synthesis`.
 """
 
 from __future__ import annotations

@@ -2,6 +2,8 @@
 
 Exit codes: 0 success, 1 runtime failure (a solve that did not converge, a build with
 failures), 2 usage errors (bad values, bad files). User errors print one line, no traceback.
+May use: every primopt module (imported inside the commands, so that ``primopt --help`` stays
+fast), numpy, scipy (a check of the robot extra).
 """
 
 from __future__ import annotations

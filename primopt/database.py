@@ -22,6 +22,8 @@ the journal must therefore travel with the file until the writer is closed. File
 in ``.tmp`` are leftovers of a crash: they are never read and are overwritten or deleted.
 One writer at a time holds an exclusive ``flock`` on the journal directory (POSIX only).
 The generic machinery (fsync, atomic commit, locks) lives in :mod:`primopt.store`.
+May use: numpy, h5py, :mod:`primopt.errors`, :mod:`primopt.movement`, :mod:`primopt.plan`,
+:mod:`primopt.store`, :mod:`primopt` (the version).
 """
 
 from __future__ import annotations

@@ -3,6 +3,10 @@
 A small energy-optimal HRP-2 database (Dask LocalCluster), its primitives, a few reach
 queries, the recorded human database when the UE-ADL recordings are at hand, Rerun files,
 the paper's figures and a short text summary. Re-running it reuses what is already built.
+May use: numpy, :mod:`primopt.arm`, :mod:`primopt.batch`, :mod:`primopt.database`,
+:mod:`primopt.human.importer`, :mod:`primopt.primitives`, :mod:`primopt.reach`,
+:mod:`primopt.report`, :mod:`primopt.store`, :mod:`primopt.summary`, :mod:`primopt.synthesis`,
+:mod:`primopt.tasks`, :mod:`primopt.viz`.
 """
 
 from __future__ import annotations

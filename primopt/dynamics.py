@@ -4,6 +4,7 @@ The chain is read from a ``pin.Model`` (joint placements, axes from each joint's
 subspace, body inertias, gravity), so the symbolic expressions and pinocchio's numeric
 algorithms describe the same arm. Spatial quantities follow pinocchio's (Featherstone's)
 convention: a motion is (linear, angular) at the frame origin, expressed in the body frame.
+May use: numpy, casadi, pinocchio, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations

@@ -1,4 +1,7 @@
-"""The primopt exception family: every error carries what is needed to debug it."""
+"""The primopt exception family: every error carries what is needed to debug it.
+
+May use: the standard library only (every other module may use it).
+"""
 
 from __future__ import annotations
 

@@ -6,6 +6,7 @@ the ``LOCAL_WORLD_ALIGNED`` frame Jacobian; the redundancy of the arm (n joints 
 resolved by a small pull toward the initial posture projected on the null space of the task, and
 the joint limits (shrunk by a margin) are enforced by clamping every step. Everything is
 deterministic: the same inputs always give the same answer.
+May use: numpy, pinocchio, :mod:`primopt.errors`, :mod:`primopt.movement`.
 """
 
 from __future__ import annotations

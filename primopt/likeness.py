@@ -5,6 +5,8 @@ same task from the reaching OCP (the lowest-cost solution of a multi-start solve
 not being unique): joint RMSE to it, and the effort of q itself when the muscle model tracks
 it (:meth:`primopt.synthesis.Synthesizer.track`) relative to the optimum's; next to the
 hand-space measures of the paper (final error, straightness, time of peak speed).
+May use: numpy, :mod:`primopt.arm`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
+:mod:`primopt.multistart`, :mod:`primopt.synthesis`.
 """
 
 from __future__ import annotations

@@ -3,6 +3,7 @@
 Human reaching movements have quasi-straight hand paths and bell-shaped, nearly symmetric hand
 speed profiles; the minimum-jerk path of :func:`min_jerk` is the classical model of both. These
 functions measure how close a synthesised movement comes to them.
+May use: numpy, :mod:`primopt.errors`, :mod:`primopt.movement`.
 """
 
 from __future__ import annotations

@@ -1,4 +1,7 @@
-"""A reaching task and the movement that solves it: the records every module exchanges."""
+"""A reaching task and the movement that solves it: the records every module exchanges.
+
+May use: numpy, :mod:`primopt.errors`.
+"""
 
 from __future__ import annotations
 

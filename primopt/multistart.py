@@ -4,6 +4,7 @@ The arm is redundant (6 joints for a 3-D target), and the energy-optimal problem
 optima whose joint paths can differ by tenths of a radian. A multi-start solve re-solves a
 task from initial guesses that end at other inverse-kinematics postures of the same target
 and keeps the lowest-cost converged solution.
+May use: numpy, :mod:`primopt.ik`, :mod:`primopt.movement`, :mod:`primopt.synthesis`.
 """
 
 from __future__ import annotations

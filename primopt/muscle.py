@@ -3,6 +3,7 @@
 Muscle j turns its non-negative neural command u_j into a force T_j through
 ``te * ta * T_j'' + (te + ta) * T_j' + T_j = u_j``; joint h receives the torque
 ``tau_h = G_h * (T_agonist - T_antagonist)``.
+May use: numpy, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations

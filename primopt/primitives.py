@@ -11,6 +11,8 @@ the paper's Eq. (3).
 Two variants besides the paper's uncentred one: ``centered`` (the mean displacement is kept as
 a fixed extra term and PCA runs on the deviations from it) and ``per_joint`` (PCA of each
 joint's J-sample trajectories separately, K primitives per joint, 6K coefficients).
+May use: numpy, h5py, :mod:`primopt.database`, :mod:`primopt.errors`, :mod:`primopt.human.model`,
+:mod:`primopt` (the version).
 """
 
 from __future__ import annotations

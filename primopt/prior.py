@@ -15,6 +15,7 @@ movements it has not seen, in closed form).
 The primitives being orthonormal, the joint RMSE between two movements is
 ``|alpha - alpha'| / sqrt(n J)``: the leave-one-out joint RMSE of the prior mean comes out of
 the same residuals.
+May use: numpy, :mod:`primopt.errors`, :mod:`primopt.primitives`.
 """
 
 from __future__ import annotations
@@ -27,8 +28,9 @@ from primopt.errors import InputError
 from primopt.primitives import Primitives
 
 #: Hyperparameters (length scale of the start posture, rad; of the target, m; noise ratio),
-#: chosen on leave-one-out over the paper database (``PriorFit.select``): 0.079 rad LOO joint
-#: RMSE, within 0.002 rad of the best over a 5 x 5 x 6 grid.
+#: chosen on leave-one-out over the paper database (:attr:`WeightPrior.loo_rmse_rad`, which is
+#: :meth:`WeightPrior.select` with one group per movement): 0.079 rad LOO joint RMSE, within
+#: 0.002 rad of the best over a 5 x 5 x 6 grid (docs/reach.md).
 DEFAULT_SCALES = (0.8, 0.2, 0.01)
 #: Hyperparameters for recorded human primitives: what leave-one-participant-out over the
 #: training participants (:meth:`WeightPrior.select`) picks in 7 of the 9 folds of

@@ -2,6 +2,8 @@
 
 Figures are PNG files drawn with matplotlib on its headless Agg backend; the numbers behind
 them are returned (and written as markdown) so that they can be checked and quoted.
+May use: numpy, matplotlib, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.errors`,
+:mod:`primopt.primitives`, :mod:`primopt.reach`, :mod:`primopt.store`.
 """
 
 from __future__ import annotations

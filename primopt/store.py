@@ -11,8 +11,8 @@ while a command writes ``PATH`` (a file or a folder); a second writer is refused
 a one-line error instead of mixing its output with the first one's. The lock file is removed
 on release. :func:`lock_folder` locks a folder itself (the journal of a database).
 
-This module is infrastructure: it may use the standard library (POSIX ``fcntl``) and
-:mod:`primopt.errors` only; it knows nothing of HDF5 or of primopt's file schemas.
+This module is infrastructure: it knows nothing of HDF5 or of primopt's file schemas.
+May use: the standard library (POSIX ``fcntl``) and :mod:`primopt.errors` only.
 """
 
 from __future__ import annotations

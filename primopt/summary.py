@@ -1,4 +1,7 @@
-"""Database summaries: solver records and the human-likeness of the stored movements."""
+"""Database summaries: solver records and the human-likeness of the stored movements.
+
+May use: numpy, :mod:`primopt.database`, :mod:`primopt.metrics`.
+"""
 
 from __future__ import annotations
 

@@ -12,6 +12,9 @@ one point, mapped over the points, so that its derivative functions stay small. 
 ``OCPSettings.compile`` the functions Ipopt calls are generated to C, compiled once with gcc and
 cached in the private folder of :mod:`primopt.codegen`; without a working compiler
 the same NLP is solved uncompiled.
+May use: numpy, casadi, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.ik`,
+:mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.muscle`, :mod:`primopt` (the
+version).
 """
 
 from __future__ import annotations

@@ -4,6 +4,8 @@ The protocol of the paper's section IV-B: targets are the database's grid points
 ``paper`` grid for HRP-2) shifted uniformly in +-10 cm per axis, start postures are database
 start postures plus uniform +-5 deg per joint (clipped into the limits). Each query is
 answered for every K, objective and terminal-constraint setting with the same primitives.
+May use: numpy, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.errors`,
+:mod:`primopt.primitives`, :mod:`primopt.reach`.
 """
 
 from __future__ import annotations

@@ -5,6 +5,8 @@ the shoulder, every target being reached from every other. A :class:`Grid` holds
 points; :func:`make_plan` turns it into a :class:`primopt.plan.Plan`: the list of movements with,
 for each, the movement whose final posture is its start posture (start postures are not known in
 advance: they are the end postures of optimal movements).
+May use: numpy, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.movement`,
+:mod:`primopt.plan`.
 """
 
 from __future__ import annotations

@@ -63,6 +63,9 @@ def test_leave_one_out_is_the_refit_without_each_movement():
     size = p.phi.shape[1] * p.phi.shape[2]
     expected = np.sqrt(np.mean(np.sum(residuals**2, axis=1)) / size)
     assert prior.loo_rmse_rad == pytest.approx(expected, rel=1e-8)
+    # with one group per movement, the group selection scores the same leave-one-out RMSE
+    chosen, rmse = WeightPrior.select(p, 8, np.arange(len(z)), grid=(scales,))
+    assert chosen == scales and rmse == pytest.approx(expected, rel=1e-8)
 
 
 def test_the_prior_predicts_held_out_weights_better_than_their_mean():

@@ -27,6 +27,9 @@ is compared with the recorded one. The same tasks go to the baselines:
 ``oracle``
     Minimum-jerk joint interpolation to the TRUE final posture (not a method: the floor of
     joint interpolation).
+May use: numpy, tqdm, :mod:`primopt.baselines`, :mod:`primopt.database`, :mod:`primopt.errors`,
+:mod:`primopt.human.model`, :mod:`primopt.ik`, :mod:`primopt.metrics`, :mod:`primopt.primitives`,
+:mod:`primopt.prior`, :mod:`primopt.reach`.
 """
 
 from __future__ import annotations

@@ -29,6 +29,7 @@ Segment lengths: upper arm and forearm as measured (``subjects.csv``); hand (wri
 centre to the tip of the middle finger) and every mass, centre of mass and radius of
 gyration from de Leva P. (1996) "Adjustments to Zatsiorsky-Seluyanov's segment inertia
 parameters", J Biomech 29(9):1223-1230, Table 4 (:data:`DE_LEVA`).
+May use: numpy, :mod:`primopt.arm`, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations

@@ -16,6 +16,7 @@ does not need it):
 - :mod:`primopt.viz.record`: logging databases, primitives and reach results;
 - :mod:`primopt.viz.layout`: the blueprints (layouts ``single``, ``compare``, ``overview``);
 - :mod:`primopt.viz.show`: the entry point :func:`view` (selection, ``--against``, layout).
+May use: the :mod:`primopt.viz` modules (re-exports).
 """
 
 from primopt.viz.layout import LAYOUTS, Shown, blueprint

@@ -1,6 +1,7 @@
 """Entity-path parts and timelines: the names every primopt recording is logged under.
 
 Imports rerun inside the functions only.
+May use: numpy, rerun.
 """
 
 from __future__ import annotations

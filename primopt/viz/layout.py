@@ -16,6 +16,7 @@ primitives grouped six per tab, one plot each with all joints. The time panel sh
 ``time`` timeline, paused (at its start).
 
 Uses rerun (its ``blueprint`` module) inside the functions, and :mod:`primopt.viz.style`.
+May use: rerun, :mod:`primopt.errors`, :mod:`primopt.viz.style`.
 """
 
 from __future__ import annotations

@@ -7,6 +7,10 @@ hand speed, on the timelines ``time`` (a duration, s) and ``sample`` (a sequence
 number j). The entity tree is documented in ``docs/rerun.md``.
 
 Uses h5py/numpy, the primopt readers, and rerun imported inside the functions.
+May use: numpy, rerun, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.errors`,
+:mod:`primopt.human.model`, :mod:`primopt.metrics`, :mod:`primopt.primitives`,
+:mod:`primopt.viz.style`, :mod:`primopt.viz.entities`, :mod:`primopt.viz.robot`,
+:mod:`primopt.viz.selection`.
 """
 
 from __future__ import annotations

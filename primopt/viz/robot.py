@@ -9,6 +9,8 @@ animated alongside, its link axes hidden unless asked for. :data:`SCENERY` holds
 scenery of a bundled model (HRP-2's torso, the height of the ground grid).
 
 Uses numpy, pinocchio and the standard library's XML parser; rerun inside the functions.
+May use: numpy, pinocchio, rerun, :mod:`primopt.arm`, :mod:`primopt.viz.style`,
+:mod:`primopt.viz.entities`.
 """
 
 from __future__ import annotations

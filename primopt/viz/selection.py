@@ -1,6 +1,7 @@
 """Which items of a file to show: selection strings such as ``0-9,15`` and their checks.
 
 Pure Python and numpy (no rerun): used by :mod:`primopt.viz.show` and :mod:`primopt.viz.record`.
+May use: numpy, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations

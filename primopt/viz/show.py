@@ -4,6 +4,8 @@
 JSON), logs it (:mod:`primopt.viz.record`) into a ``rerun.RecordingStream("primopt")`` and
 saves it as an ``.rrd`` file (atomically: ``OUT.rrd.tmp`` then a rename, removed on any
 error) or spawns the Rerun viewer. Imports rerun inside the functions.
+May use: numpy, h5py, rerun, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.errors`,
+:mod:`primopt.primitives`, :mod:`primopt.store`, the other :mod:`primopt.viz` modules.
 """
 
 from __future__ import annotations

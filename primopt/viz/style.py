@@ -5,6 +5,7 @@ that movement in the 3D view and in the plots: the arm, the hand path, the hand 
 target, the hand speed; its joint curves are shades of that colour. The minimum-jerk
 reference is grey; the movement it is compared with (``--against``) is a light tint of the
 same colour. Pure Python: no rerun, no numpy.
+May use: the standard library only.
 """
 
 from __future__ import annotations
