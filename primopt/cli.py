@@ -18,6 +18,7 @@ from pathlib import Path
 
 from primopt import __version__
 from primopt.errors import DatabaseError, InputError, PrimoptError
+from primopt.jsonsafe import finite
 from primopt.store import check_output, one_writer
 
 
@@ -92,19 +93,8 @@ def _duration(text: str) -> float:
     return value
 
 
-def _finite(obj: object) -> object:
-    """``obj`` with non-finite floats turned into None (JSON has no nan or inf)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj
-
-
 def _print_json(obj: object) -> None:
-    json.dump(_finite(obj), sys.stdout, separators=(",", ":"), allow_nan=False)
+    json.dump(finite(obj), sys.stdout, separators=(",", ":"), allow_nan=False)
     sys.stdout.write("\n")
 
 
@@ -622,7 +612,7 @@ def _save_reach_rerun(results: list[dict[str, object]], out: str, arm: object) -
 
     with tempfile.TemporaryDirectory() as tmp:
         source = Path(tmp) / "reach.json"
-        source.write_text(json.dumps(_finite(results)))
+        source.write_text(json.dumps(finite(results)))
         view(source, save=out, model=arm)
 
 

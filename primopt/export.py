@@ -13,7 +13,7 @@ messages) or npz; :func:`read_trajectories` reads any of them back.
 
 May use: numpy, pinocchio, :mod:`primopt.timing`, :mod:`primopt.arm`, the primopt readers
 (:mod:`primopt.database`, :mod:`primopt.viz` for reach results, imported inside functions),
-:mod:`primopt.store`, :mod:`primopt.errors`.
+:mod:`primopt.store`, :mod:`primopt.jsonsafe`, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from primopt.errors import DatabaseError, InputError, PrimoptError
+from primopt.jsonsafe import finite
 from primopt.timing import JointPath, Limits, margins, round_up, shortest_duration
 
 if TYPE_CHECKING:
@@ -450,17 +451,6 @@ def joint_trajectory(trajectory: Trajectory, frame_id: str = "") -> dict[str, An
     }
 
 
-def _finite(obj: Any) -> Any:
-    """``obj`` with non-finite floats turned into None (JSON has no inf)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj
-
-
 def write_trajectories(
     trajectories: Sequence[Trajectory],
     out: str | os.PathLike[str],
@@ -490,13 +480,13 @@ def write_trajectories(
         if any(c in name for c in ',"\n\r'):
             raise InputError("joint name", name, "a name without commas, quotes or newlines")
     fmt = format_of(out, fmt)
-    reports = [_finite(tr.report) for tr in trajectories]
+    reports = [finite(tr.report) for tr in trajectories]
     header = {
         "schema": SCHEMA,
         "schema_version": SCHEMA_VERSION,
         "primopt_version": __version__,
         "model": arm.identity(),
-        "timing": None if timing is None else _finite(timing.to_dict()),
+        "timing": None if timing is None else finite(timing.to_dict()),
     }
     with atomic(out) as tmp:
         if fmt == "csv":
