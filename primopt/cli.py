@@ -2,6 +2,8 @@
 
 Exit codes: 0 success, 1 runtime failure (a solve that did not converge, a build with
 failures), 2 usage errors (bad values, bad files). User errors print one line, no traceback.
+May use: every primopt module (imported inside the commands, so that ``primopt --help`` stays
+fast), numpy, scipy (a check of the robot extra).
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ from pathlib import Path
 
 from primopt import __version__
 from primopt.errors import DatabaseError, InputError, PrimoptError
-from primopt.store import check_output, json_safe, one_writer
+from primopt.jsonsafe import finite
+from primopt.store import check_output, one_writer
 
 
 def _floats(text: str) -> list[float]:
@@ -91,7 +94,7 @@ def _duration(text: str) -> float:
 
 
 def _print_json(obj: object) -> None:
-    json.dump(json_safe(obj), sys.stdout, separators=(",", ":"), allow_nan=False)
+    json.dump(finite(obj), sys.stdout, separators=(",", ":"), allow_nan=False)
     sys.stdout.write("\n")
 
 
@@ -317,7 +320,7 @@ def _names(text: str) -> list[str]:
 
 def cmd_import_mocap(args: argparse.Namespace) -> int:
     """Import the recorded human reaching trials."""
-    from primopt.mocap import import_mocap
+    from primopt.human.importer import import_mocap
 
     check_output("OUT.h5", args.out)
     if Path(args.out).exists():
@@ -494,7 +497,7 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
     choice of docs/reach.md when the prior is on: the prior movement's hand path, w = 0.1 m
     (paper objective) and :data:`primopt.prior.RECORDED_SCALES`; others the paper's line.
     """
-    from primopt.humanbench import HUMAN_PRIOR_WEIGHT
+    from primopt.human.bench import HUMAN_PRIOR_WEIGHT
     from primopt.primitives import RECORDED_HUMAN_MODEL
     from primopt.prior import RECORDED_SCALES
 
@@ -563,7 +566,7 @@ def _primitives_arm(args: argparse.Namespace, primitives: object) -> object:
             raise InputError("--subject", args.subject, "either --subject or --model, not both")
         return _subject_arm(args, primitives)
     if args.model is not None:
-        from primopt.human import human_arm, is_human_urdf
+        from primopt.human.model import human_arm, is_human_urdf
 
         if args.model.endswith(".urdf") and is_human_urdf(Path(args.model)):
             if args.tip_frame is None and args.base_frame is None and args.joints is None:
@@ -585,7 +588,7 @@ def _subject_arm(args: argparse.Namespace, primitives: object) -> object:
     The folder is ``--models`` if given, else ``<database stem>_models`` beside each source
     database of the primitives (where ``primopt import-mocap`` writes it).
     """
-    from primopt.human import human_arm, model_name
+    from primopt.human.model import human_arm, model_name
 
     name = model_name(args.subject, args.arm)
     if args.models is not None:
@@ -616,7 +619,7 @@ def _save_reach_rerun(results: list[dict[str, object]], out: str, arm: object) -
 
     with tempfile.TemporaryDirectory() as tmp:
         source = Path(tmp) / "reach.json"
-        source.write_text(json.dumps(json_safe(results)))
+        source.write_text(json.dumps(finite(results)))
         view(source, save=out, model=arm)
 
 
@@ -699,7 +702,7 @@ def cmd_bench_table1(args: argparse.Namespace) -> int:
 
 def cmd_bench_human(args: argparse.Namespace) -> int:
     """Leave-one-participant-out reaches on a recorded database."""
-    from primopt.humanbench import markdown, run
+    from primopt.human.bench import markdown, run
 
     if not Path(args.database).exists():
         raise InputError("DB.h5", args.database, "an existing recorded database")
@@ -724,7 +727,7 @@ def cmd_bench_human(args: argparse.Namespace) -> int:
 
 def cmd_human_model(args: argparse.Namespace) -> int:
     """A 6-joint arm URDF for a person who was not recorded (de Leva's segments)."""
-    from primopt.human import BasePlacement, arm_segments, human_arm, human_urdf, new_person
+    from primopt.human.model import BasePlacement, arm_segments, human_arm, human_urdf, new_person
 
     if not args.out.endswith(".urdf"):
         raise InputError("OUT.urdf", args.out, "a file name ending in .urdf")
@@ -1046,7 +1049,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"primopt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_synthesis_commands(sub)
+    _add_database_commands(sub)
+    _add_primitives_commands(sub)
+    _add_reach_commands(sub)
+    _add_view_commands(sub)
+    _add_bench_commands(sub)
+    _add_human_commands(sub)
+    _add_end_to_end_commands(sub)
+    _add_robot_commands(sub)
+    return parser
 
+
+def _add_synthesis_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that solve movements: one (synthesize) or a database of them (build-db)."""
     p = sub.add_parser("synthesize", help="solve one energy-optimal reaching movement")
     p.add_argument("--q0", type=_floats, required=True, help="start posture Q1,...,Qn (rad)")
     p.add_argument("--target", type=_floats, required=True, help="hand target X,Y,Z (m)")
@@ -1088,6 +1104,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_model_options(p)
     p.set_defaults(func=cmd_build_db)
 
+
+def _add_database_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that inspect databases (db) and import human recordings (import-mocap)."""
     p = sub.add_parser("db", help="inspect a database")
     dbsub = p.add_subparsers(dest="db_command", required=True, metavar="DB_COMMAND")
     _file_command(dbsub, "info", "summary of a database", "FILE.h5", cmd_db_info)
@@ -1105,17 +1124,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="machine-readable summary")
     p.set_defaults(func=cmd_import_mocap)
 
+
+def _add_primitives_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that extract primitives (extract) and inspect them (primitives)."""
     p = sub.add_parser("extract", help="primitives by PCA from databases")
     p.add_argument("files", nargs="+", metavar="DB.h5 [DB2.h5 ...] OUT.h5")
     p.add_argument("--k-max", type=_positive_int, default=30, help="primitives kept [30]")
     p.add_argument("--centered", action="store_true", help="centred PCA (mean as fixed term)")
     p.add_argument("--per-joint", action="store_true", help="PCA of each joint separately")
     p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.add_argument(
-        "--allow-partial",
-        action="store_true",
-        help="also use a database whose plan is not finished (interrupted build or import)",
-    )
+    _add_allow_partial(p)
     p.set_defaults(func=cmd_extract)
 
     p = sub.add_parser("primitives", help="inspect and evaluate primitives files")
@@ -1126,13 +1144,12 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("database", metavar="DB.h5")
     q.add_argument("--k", type=_positive_int, nargs="+", help="numbers of primitives [all]")
     q.add_argument("--json", action="store_true", help="machine-readable output")
-    q.add_argument(
-        "--allow-partial",
-        action="store_true",
-        help="also use a database whose plan is not finished (interrupted build or import)",
-    )
+    _add_allow_partial(q)
     q.set_defaults(func=cmd_primitives_eval)
 
+
+def _add_reach_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that answer reach queries (reach)."""
     p = sub.add_parser("reach", help="new movements from primitives (reach queries)")
     p.add_argument("--primitives", required=True, metavar="P.h5", help="primitives file")
     p.add_argument("--q0", type=_floats, help="start posture Q1,...,Qn (rad)")
@@ -1201,6 +1218,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_reach)
 
+
+def _add_view_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that log files to Rerun (view)."""
     p = sub.add_parser("view", help="log a database, primitives or reach result to Rerun")
     p.add_argument("file", metavar="DB.h5|P.h5|RESULT.json")
     p.add_argument("--movements", metavar="SEL", help="movements to show, e.g. 0-9,15 [all]")
@@ -1223,6 +1243,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--axes", action="store_true", help="draw the URDF link frame axes")
     p.set_defaults(func=cmd_view)
 
+
+def _add_bench_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that run the benchmarks (bench table1, bench human)."""
     p = sub.add_parser("bench", help="benchmarks of the paper's tables")
     bsub = p.add_subparsers(dest="bench_command", required=True, metavar="BENCH")
     q = bsub.add_parser("table1", help="reach error and time vs K (the paper's Table I)")
@@ -1241,14 +1264,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="weight priors to compare [task none]",
     )
     q.add_argument("--json", action="store_true", help="one JSON line per row")
-    q.add_argument(
-        "--allow-partial",
-        action="store_true",
-        help="also use a database whose plan is not finished (interrupted build or import)",
-    )
+    _add_allow_partial(q)
     _add_model_options(q, override=True)
     q.set_defaults(func=cmd_bench_table1)
-    from primopt.humanbench import HUMAN_PRIOR_WEIGHT, METHODS
+    from primopt.human.bench import HUMAN_PRIOR_WEIGHT, METHODS
 
     q = bsub.add_parser(
         "human", help="leave-one-participant-out reaches on a recorded (human) database"
@@ -1270,6 +1289,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--json", action="store_true", help="only the JSON line per K")
     q.set_defaults(func=cmd_bench_human)
 
+
+def _add_human_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that make a new person's arm model (human-model)."""
     p = sub.add_parser("human-model", help="a human arm URDF from a person's measurements")
     p.add_argument("out", metavar="OUT.urdf", help="URDF file to create")
     p.add_argument("--height", type=_positive_float, required=True, metavar="M", help="stature (m)")
@@ -1282,17 +1304,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=cmd_human_model)
 
+
+def _add_end_to_end_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that run every stage (demo) and make the paper's figures (report)."""
     p = sub.add_parser("demo", help="every stage end to end on small bundled inputs")
     p.add_argument("--out", default="out/demo", help="output folder [out/demo]")
     p.add_argument("--workers", type=_positive_int, default=2, help="LocalCluster workers [2]")
     p.add_argument("--dataset", help="UE-ADL folder [../shared/datasets/ue-adl if present]")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--json", action="store_true", help="machine-readable summary")
-    p.add_argument(
-        "--allow-partial",
-        action="store_true",
-        help="also use a database whose plan is not finished (interrupted build or import)",
-    )
+    _add_allow_partial(p)
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("report", help="the paper's Figs. 2-5, Table I and a primitives table")
@@ -1307,14 +1328,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="queries per Table I setting, 0 skips [100]",
     )
     p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.add_argument(
-        "--allow-partial",
-        action="store_true",
-        help="also use a database whose plan is not finished (interrupted build or import)",
-    )
+    _add_allow_partial(p)
     _add_model_options(p, override=True)
     p.set_defaults(func=cmd_report)
 
+
+def _add_robot_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that run movements on a robot: export, and a MuJoCo replay."""
     p = sub.add_parser("export", help="joint trajectories for a robot controller (CSV, JSON, npz)")
     _add_timing_options(p)
     p.add_argument("out", metavar="OUT", help="trajectory file to write (.csv, .json, .npz)")
@@ -1343,7 +1363,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rerun", metavar="OUT.rrd", help="log planned vs simulated to a Rerun file")
     p.add_argument("--plot", metavar="OUT.png", help="plot the first movement's replay")
     p.set_defaults(func=cmd_replay)
-    return parser
+
+
+def _add_allow_partial(p: argparse.ArgumentParser) -> None:
+    """Add ``--allow-partial`` (read a database whose plan is not finished)."""
+    p.add_argument(
+        "--allow-partial",
+        action="store_true",
+        help="also use a database whose plan is not finished (interrupted build or import)",
+    )
 
 
 #: Options whose value is a comma-separated list of numbers that may start with a minus sign.

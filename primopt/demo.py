@@ -3,6 +3,10 @@
 A small energy-optimal HRP-2 database (Dask LocalCluster), its primitives, a few reach
 queries, the recorded human database when the UE-ADL recordings are at hand, Rerun files,
 the paper's figures and a short text summary. Re-running it reuses what is already built.
+May use: numpy, :mod:`primopt.arm`, :mod:`primopt.batch`, :mod:`primopt.database`,
+:mod:`primopt.human.importer`, :mod:`primopt.primitives`, :mod:`primopt.reach`,
+:mod:`primopt.report`, :mod:`primopt.store`, :mod:`primopt.summary`, :mod:`primopt.synthesis`,
+:mod:`primopt.tasks`, :mod:`primopt.viz`.
 """
 
 from __future__ import annotations
@@ -55,7 +59,7 @@ def run_demo(
     Outputs of an earlier run in ``out`` are reused; a database whose plan is not finished
     (an interrupted import) is refused unless ``allow_partial``.
     """
-    from primopt.mocap import import_mocap
+    from primopt.human.importer import import_mocap
     from primopt.report import analyse, draw_fig5, draw_figures, table
     from primopt.viz import view
 

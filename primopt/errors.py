@@ -1,4 +1,7 @@
-"""The primopt exception family: every error carries what is needed to debug it."""
+"""The primopt exception family: every error carries what is needed to debug it.
+
+May use: the standard library only (every other module may use it).
+"""
 
 from __future__ import annotations
 
@@ -65,6 +68,22 @@ class SolverError(PrimoptError):
         self.status = status
         self.stats = dict(stats or {})
         super().__init__(f"{message} (solver status: {status})")
+
+
+class TrialRejected(PrimoptError):
+    """A recorded trial that cannot be imported (missing markers, long gaps, bad files).
+
+    Parameters
+    ----------
+    reason
+        Why, naming where (the marker, the frame, the file column); ``str(error)`` is it.
+    """
+
+    exit_code = 2
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+        super().__init__(reason)
 
 
 class ClusterError(PrimoptError):

@@ -7,6 +7,10 @@ hand speed, on the timelines ``time`` (a duration, s) and ``sample`` (a sequence
 number j). The entity tree is documented in ``docs/rerun.md``.
 
 Uses h5py/numpy, the primopt readers, and rerun imported inside the functions.
+May use: numpy, rerun, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.errors`,
+:mod:`primopt.human.model`, :mod:`primopt.metrics`, :mod:`primopt.primitives`,
+:mod:`primopt.viz.style`, :mod:`primopt.viz.entities`, :mod:`primopt.viz.robot`,
+:mod:`primopt.viz.selection`.
 """
 
 from __future__ import annotations
@@ -218,7 +222,7 @@ def _arm_finder(db: Database, db_path: Path) -> Any:
         return cache[key]
 
     if db.attrs.get("source") == "recorded":
-        from primopt.human import human_arm
+        from primopt.human.model import human_arm
 
         folder = db_path.parent / str(db.attrs.get("models_dir", f"{db_path.stem}_models"))
         names = db.labels.get("model_name")
@@ -359,7 +363,7 @@ def log_database(
 def _primitive_joint_names(sources: list[dict[str, object]], n: int) -> list[str]:
     """Joint names of primitives whose sources all used one known model, else ``joint_h``."""
     from primopt.arm import BUNDLED, ArmModel
-    from primopt.human import JOINTS
+    from primopt.human.model import JOINTS
 
     models = {str(s.get("model_name")) for s in sources}
     names: list[str] = []
