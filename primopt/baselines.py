@@ -51,17 +51,14 @@ class _ReachNLP:
     """
 
     def __init__(self, reacher: Reacher, q0: np.ndarray, target: np.ndarray) -> None:
-        self.reacher, self.target = reacher, target
+        self.reacher, self.q0, self.target = reacher, q0, target
         self.mean = None if reacher.prior is None else reacher.prior.mean(q0, target)
-        # the parameters of the reacher's functions: q0, target and the prior mean if any
-        self.par = np.concatenate([q0, target, *([] if self.mean is None else [self.mean])])
         self.cache: dict[bytes, tuple[float, np.ndarray]] = {}
         self.evaluations = 0
 
     def trajectory(self, alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Postures (J, n) rad, hand (J, 3) m and minimum-jerk reference (J, 3) m."""
-        q, hand, ref = self.reacher._trajectory(alpha, self.par)
-        return np.array(q), np.array(hand), np.array(ref)
+        return self.reacher.trajectory(alpha, self.q0, self.target, self.mean)
 
     def prior_term(self, alpha: np.ndarray) -> float:
         """The reacher's weight prior ``w sum_k (alpha_k - m_k)^2 / v_k`` (0 without one)."""
@@ -97,9 +94,7 @@ def _limit_rows(reacher: Reacher, q0: np.ndarray):
     """The joint limits at samples 2..J as a linear constraint on the weights (rad)."""
     from scipy.optimize import LinearConstraint
 
-    rows = reacher._rows
-    shift = np.tile(q0, len(rows) // reacher.arm.n)
-    return LinearConstraint(rows, reacher._row_lower - shift, reacher._row_upper - shift)
+    return LinearConstraint(*reacher.limit_rows(q0))
 
 
 def slsqp_reach(
@@ -113,7 +108,7 @@ def slsqp_reach(
 ) -> ReachResult:
     """Answer a reach query with SciPy's SLSQP and finite-difference gradients.
 
-    The NLP is the one of the reacher's Ipopt path (``Reacher._build_ipopt``): the objective
+    The NLP is the one of the reacher's Ipopt path (``solver="ipopt"``): the objective
     of ``reacher.settings.objective`` summed over **all** J samples (unlike the GN solver,
     which leaves the constrained last sample out of its model; at a point that meets the
     terminal constraint the two differ by the constant ``eps`` for ``paper``, by 0 for
@@ -123,7 +118,7 @@ def slsqp_reach(
     when ``exact_target``. The gradients of the objective and of the terminal constraint are
     SciPy's default forward differences (absolute step 1.5e-8); the limit rows are linear
     and given with their exact matrix, as ``fmincon`` takes its ``A, b``. The trajectory is
-    evaluated by the reacher's CasADi function ``_trajectory``.
+    evaluated by the reacher's CasADi function (:meth:`Reacher.trajectory`).
 
     SLSQP has no restoration phase: from a warm start far from meeting the terminal
     constraint inside the limits it can stall (``failed``, "Positive directional derivative
@@ -193,7 +188,7 @@ def slsqp_reach(
     q, hand, ref = nlp.trajectory(alpha)
     final = float(np.linalg.norm(hand[-1] - target))
     margin = float(np.min(np.minimum(q - reacher.arm.lower, reacher.arm.upper - q)))
-    status = reacher._status(bool(res.success), res.status == _SLSQP_INCOMPATIBLE, final, margin)
+    status = reacher.status(bool(res.success), res.status == _SLSQP_INCOMPATIBLE, final, margin)
     return ReachResult(
         status=status,
         k=s.k,

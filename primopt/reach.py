@@ -28,7 +28,9 @@ Two solvers, from the weights of the nearest database task:
     linearisation cannot be met inside the limits, a restoration phase minimises |c|^2 inside
     the limits: if it cannot reach the target the result (the closest found) is
     ``infeasible``. The hand and its Jacobian at the J samples come from CasADi-generated C
-    compiled once and called through ctypes (see :class:`_Points`).
+    compiled once and called through ctypes (:mod:`primopt.reach_kinematics`). The solver is
+    generic (:mod:`primopt.solvers`): this module states the problem (:class:`ReachProblem`)
+    and reads the solver's result.
 
     The objective is flat along the arm's self-motions (J'WJ has eigenvalues from ~1e-8 to
     ~0.5), so both solvers need many iterations to converge tightly; ``gn_tol`` sets where
@@ -36,24 +38,35 @@ Two solvers, from the weights of the nearest database task:
     at the same optimum but sometimes at different ones (either may be the better).
 ``ipopt``
     The same NLP with an exact Hessian (the reference: slower, 100-400 iterations).
+
+May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.reach_kinematics` and the
+arm, primitives, prior, metrics, movement and errors modules.
 """
 
 from __future__ import annotations
 
-import hashlib
 import time
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from primopt import codegen
 from primopt.arm import ArmModel, layouts_agree
 from primopt.errors import DatabaseError, InputError
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, as_vector
 from primopt.primitives import Primitives
 from primopt.prior import DEFAULT_SCALES, WeightPrior
+from primopt.reach_kinematics import ReachKinematics
+from primopt.solvers import (
+    CONVERGED,
+    UNREACHABLE,
+    GaussNewton,
+    GaussNewtonOptions,
+    QuadraticPrior,
+    ResidualProblem,
+    SolverResult,
+)
 
 OBJECTIVES = ("paper", "squared")
 SOLVERS = ("gn", "ipopt")
@@ -63,9 +76,6 @@ REFERENCES = ("min-jerk", "prior")
 #: 30 held-out paper-protocol tasks against their energy-optimal movements (docs/benchmarks.md):
 #: joint RMSE median 0.038 / 0.037 rad (0.27 / 0.23 without the prior).
 PRIOR_WEIGHTS = {"paper": 1e-2, "squared": 1e-4}
-
-#: gcc flags of the compiled reach kinematics.
-_CFLAGS = ("-O2",)
 
 #: Joint limits are imposed this far inside (rad), so that a converged result never has a
 #: negative margin after a solver's constraint tolerance.
@@ -316,10 +326,10 @@ class Reacher:
         self.ubg = np.concatenate([upper, extra])
 
     def _build_gn(self) -> None:
-        """The Gauss-Newton data: per-sample kinematics, the basis, the QP solver."""
+        """The Gauss-Newton data: per-sample kinematics, the basis, the solver."""
         arm, p, s = self.arm, self.primitives, self.settings
         k, n, j = s.k, arm.n, p.samples
-        self._points = _Points(arm, j)
+        self._points = ReachKinematics(arm, j)
         phi, mean = self._phi_k, self._mean_k
         self._basis = np.ascontiguousarray(phi.reshape(k, n * j))  # alpha @ -> (n*J)
         self._phi = np.ascontiguousarray(phi.transpose(2, 1, 0))  # (J, n, K)
@@ -327,13 +337,10 @@ class Reacher:
         self._mask = np.ones(j)
         if s.exact_target:
             self._mask[-1] = 0.0  # the last residual is the constraint, not part of the model
-        m = self._rows.shape[0]
-        self._qp = ca.conic(
-            "reach_qp",
-            "daqp",
-            {"h": ca.Sparsity.dense(k, k), "a": ca.Sparsity.dense(m + 3, k)},
-            {"error_on_fail": False},
-        )
+        # a step may overshoot a limit row by half of the _INSIDE margin (then it is shortened)
+        options = GaussNewtonOptions(max_iter=s.max_iter, tol=s.gn_tol, overshoot=0.5 * _INSIDE)
+        self._gn = GaussNewton(options)
+        self._gn.prepare(k, self._rows.shape[0], 3 if s.exact_target else 0)
 
     # ------------------------------------------------------------------------------ queries
     def warm_start(self, q0: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -361,6 +368,66 @@ class Reacher:
         """The joint path (J, n) rad of weights ``alpha`` (K,) from ``q0`` (n,) rad."""
         k, n = self.settings.k, self.arm.n
         return q0 + self._mean_k.T + (alpha @ self._phi_k.reshape(k, -1)).reshape(n, -1).T
+
+    def parameters(
+        self, q0: np.ndarray, target: np.ndarray, prior_mean: np.ndarray | None = None
+    ) -> np.ndarray:
+        """The parameters of the reacher's CasADi functions: q0, target (and the prior mean)."""
+        if self.prior is None:
+            return np.concatenate([q0, target])
+        if prior_mean is None:
+            prior_mean = self.prior.mean(q0, target)
+        return np.concatenate([q0, target, prior_mean])
+
+    def trajectory(
+        self,
+        alpha: np.ndarray,
+        q0: np.ndarray,
+        target: np.ndarray,
+        prior_mean: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Postures (J, n) rad, hand (J, 3) m and reference path (J, 3) m of weights ``alpha``.
+
+        Evaluated by the reacher's CasADi function (the NLP's own expressions) for start
+        ``q0`` (n,) rad and ``target`` (3,) m; ``prior_mean`` (K,) the prior mean of the query
+        (computed when the reacher has a prior and it is not given; ignored without a prior).
+        """
+        par = self.parameters(q0, target, prior_mean)
+        q, hand, ref = (np.array(a) for a in self._trajectory(alpha, par))
+        return q, hand, ref
+
+    def limit_rows(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The joint limits at samples 2..J as rows on the weights: (A, lower, upper).
+
+        ``lower <= A alpha <= upper`` (A (n(J-1), K), bounds in rad) for start ``q0`` (n,)
+        rad; row ``(j - 1) n + h`` is joint h at sample j; imposed 1e-7 rad inside the limits.
+        """
+        shift = np.tile(q0, len(self._rows) // self.arm.n)
+        return self._rows, self._row_lower - shift, self._row_upper - shift
+
+    def problem(
+        self, q0: np.ndarray, target: np.ndarray, prior_mean: np.ndarray | None = None
+    ) -> ReachProblem:
+        """The GN problem of one query (:class:`ReachProblem`; needs ``solver="gn"``).
+
+        ``prior_mean`` (K,) the prior mean of the query when the reacher has a prior (computed
+        when not given).
+        """
+        if self.settings.solver != "gn":
+            raise InputError("solver", self.settings.solver, "gn (the GN problem's data)")
+        if self.prior is not None and prior_mean is None:
+            prior_mean = self.prior.mean(q0, target)
+        return ReachProblem(self, q0, target, prior_mean)
+
+    def solve_problem(
+        self, problem: ReachProblem, x0: np.ndarray, *, callback=None, trace: bool = False
+    ) -> SolverResult:
+        """Run the reacher's GN solver on ``problem`` from weights ``x0`` (K,).
+
+        ``callback`` receives each :class:`primopt.solvers.Iteration` (e.g. a
+        :class:`primopt.solvers.SolverLog`); ``trace`` keeps them in the result.
+        """
+        return self._gn.solve(problem, x0, callback=callback, trace=trace)
 
     def solve(self, q0: object, target: object, warm: np.ndarray | None = None) -> ReachResult:
         """Answer one query: start posture ``q0`` (n,) rad, hand target ``target`` (3,) m.
@@ -404,16 +471,17 @@ class Reacher:
             unreachable = solver_status in ("Infeasible_Problem_Detected", "Restoration_Failed")
             q, hand, ref = (np.array(a) for a in self._trajectory(alpha, par))
         else:
-            gn = _GaussNewton(self, q0, par, m)
-            alpha, solver_status, iterations = gn.run(x0)
-            converged = solver_status in ("converged", "converged_elastic")
-            unreachable = solver_status in ("converged_elastic", "limits_infeasible")
-            q = gn._postures(alpha)  # the same numbers without the SX virtual machine
-            hand, ref = self._points.tip(q), gn.ref
+            problem = self.problem(q0, target, m)
+            out = self._gn.solve(problem, x0)
+            alpha, solver_status, iterations = out.x, out.status, out.iterations
+            converged = solver_status in CONVERGED
+            unreachable = solver_status in UNREACHABLE
+            q = problem.postures(alpha)  # the same numbers without the SX virtual machine
+            hand, ref = self._points.tip(q), problem.ref
         final = float(np.linalg.norm(hand[-1] - target))
         margin = float(np.min(np.minimum(q - self.arm.lower, self.arm.upper - q)))
         return ReachResult(
-            status=self._status(converged, unreachable, final, margin),
+            status=self.status(converged, unreachable, final, margin),
             k=self.settings.k,
             final_error_m=final,
             max_path_error_m=float(np.max(np.linalg.norm(hand - ref, axis=1))),
@@ -440,7 +508,14 @@ class Reacher:
         """The prior's term ``sum_k w (alpha_k - m_k)^2 / v_k`` at weights ``alpha`` (0 if none)."""
         return 0.0 if m is None else float(self.prior_scale @ (alpha - m) ** 2)
 
-    def _status(self, converged: bool, unreachable: bool, final: float, margin: float) -> str:
+    def status(self, converged: bool, unreachable: bool, final: float, margin: float) -> str:
+        """A result's status by the reach rules: ``ok``, ``infeasible`` or ``failed``.
+
+        ``ok`` when the solver ``converged``, the joint limit ``margin`` (rad) is >= 0 and,
+        with ``exact_target``, the ``final`` hand error (m) is at most ``final_tol_m``;
+        ``infeasible`` when the solver found the target ``unreachable`` or converged
+        otherwise inside the limits; ``failed`` else.
+        """
         exact = self.settings.exact_target
         if converged and margin >= 0 and (not exact or final <= self.settings.final_tol_m):
             return "ok"
@@ -471,429 +546,58 @@ def _check_layout(arm: ArmModel, primitives: Primitives) -> None:
         )
 
 
-class _Points:
-    """Hand position and its Jacobian wrt q at the J samples of a movement.
+class ReachProblem(ResidualProblem):
+    """One reach query as a :class:`~primopt.solvers.ResidualProblem` (see the module docstring).
 
-    A CasADi SX function of one posture (fk and d fk/dq: 3 + 3n numbers),
-    mapped over the J samples. When a C compiler is there, its CasADi-generated C code is
-    compiled once (in the private cache of :mod:`primopt.codegen`, keyed by the source's hash)
-    and called through ctypes on numpy buffers, which avoids the ~40 ns per number of CasADi's
-    Python conversion (about 15 us for all J samples instead of ~0.5 ms); otherwise (with a
-    warning, once) the CasADi function is called.
+    Residual blocks r_j = f(q_j(alpha)) - g_j, j = 1..J (m), weighted 1 except the last when
+    ``exact_target`` (it is the equation f(q_J) = H_f instead); loss ``norm`` (the paper's)
+    or ``squared``; rows: the joint limits at samples 2..J, shifted by q0; prior: the learned
+    weight prior ``w (alpha_k - m_k)^2 / v_k``.
     """
 
-    def __init__(self, arm: ArmModel, samples: int) -> None:
-        n = arm.n
-        q = ca.SX.sym("q", n)
-        tip = arm.fk(q)
-        full = ca.densify(ca.vertcat(tip, ca.vec(ca.jacobian(tip, q))))
-        self.samples, self.n = samples, n
-        self.functions = [
-            ca.Function(name, [q], [out]).map(f"primopt_reach_{name}", "serial", samples, [], [])
-            for name, out in (("full", full), ("tip", ca.densify(tip)))
-        ]
-        self.width = [int(f.size1_out(0)) for f in self.functions]
-        self._input = np.zeros((samples, n))
-        self._outputs = [np.zeros((samples, w)) for w in self.width]
-        self._calls = None
-        try:
-            self._calls = self._compile()
-            probe = np.linspace(-0.5, 0.5, samples * n).reshape(samples, n)
-            for i, f in enumerate(self.functions):  # the compiled code must agree with CasADi
-                if not np.allclose(self._call(i, probe), f(probe.T).full().T):
-                    raise RuntimeError("they disagree with CasADi")
-        except (OSError, AttributeError, RuntimeError) as exc:
-            self._calls = None
-            codegen.warn_once(f"cannot use the compiled reach kinematics ({exc}); uncompiled")
-
-    def _compile(self) -> list | None:
-        """The ctypes calls of the compiled functions (None when they cannot be compiled)."""
-        import ctypes
-
-        options = {"casadi_int": "long long int"}
-        gen = ca.CodeGenerator("primopt_reach.c", {"with_header": False, **options})
-        for f in self.functions:
-            gen.add(f)
-        key = hashlib.sha256((gen.dump() + " ".join(_CFLAGS)).encode()).hexdigest()[:24]
-        lib = codegen.library(
-            f"reach_points_{key}",
-            self.functions,
-            what="the reach kinematics",
-            cflags=_CFLAGS,
-            options=options,
-            one_file=True,
-        )
-        if lib is None:
-            return None
-        dll = ctypes.CDLL(lib)
-        calls = []
-        for f, out in zip(self.functions, self._outputs, strict=True):
-            fn = getattr(dll, f.name())
-            fn.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int]
-            fn.restype = ctypes.c_int
-            arg = (ctypes.c_void_p * max(int(f.sz_arg()), 1))()
-            res = (ctypes.c_void_p * max(int(f.sz_res()), 1))()
-            iw = np.zeros(max(int(f.sz_iw()), 1), dtype=np.int64)
-            w = np.zeros(max(int(f.sz_w()), 1))
-            arg[0], res[0] = self._input.ctypes.data, out.ctypes.data
-            calls.append(
-                (fn, ctypes.cast(arg, ctypes.c_void_p), ctypes.cast(res, ctypes.c_void_p), iw, w)
-            )
-        return calls
-
-    def _call(self, i: int, q: np.ndarray) -> np.ndarray:
-        if self._calls is None:
-            return self.functions[i](q.T).full().T
-        fn, arg, res, iw, w = self._calls[i]
-        self._input[...] = q
-        if fn(arg, res, iw.ctypes.data, w.ctypes.data, 0) != 0:
-            raise RuntimeError("compiled kinematics failed")
-        return self._outputs[i].copy()
-
-    def full(self, q: np.ndarray) -> np.ndarray:
-        """(J, 3 + 3n): hand, vec(d hand/dq) (column-major)."""
-        return self._call(0, q)
-
-    def tip(self, q: np.ndarray) -> np.ndarray:
-        """(J, 3): hand positions."""
-        return self._call(1, q)
-
-
-class _GaussNewton:
-    """One GN/SQP solve of a reach query (see the module docstring)."""
-
-    #: Terminal residual (m) below which the terminal constraint counts as met.
-    C_TOL = 1e-9
-    #: Iterations in a row within 100 x gn_tol that count as converged.
-    ACCEPTABLE_ITER = 15
-    #: Terminal residual (m) below which a stationary iterate is polished onto c = 0.
-    POLISH_FROM = 1e-4
-    #: Feasibility tolerance of a QP solution on the limit rows (rad).
-    ROW_TOL = 1e-10
-
     def __init__(
-        self, reacher: Reacher, q0: np.ndarray, par: np.ndarray, prior_mean: np.ndarray | None
+        self,
+        reacher: Reacher,
+        q0: np.ndarray,
+        target: np.ndarray,
+        prior_mean: np.ndarray | None,
     ) -> None:
-        self.r = reacher
         s = reacher.settings
-        self.exact, self.k, self.eps = s.exact_target, s.k, s.eps
-        self.paper = s.objective == "paper"
-        self.rows = reacher._rows
-        n = reacher.arm.n
-        shift = np.tile(q0, len(self.rows) // n)
-        self.lower = reacher._row_lower - shift
-        self.upper = reacher._row_upper - shift
-        self.active = np.zeros(0, dtype=int)  # working set of limit rows
-        self.side = np.zeros(0)  # +1 upper, -1 lower
+        self.size, self.eps = s.k, s.eps
+        self.loss = "norm" if s.objective == "paper" else "squared"
+        self.equalities = 3 if s.exact_target else 0
+        self.rows, self.lower, self.upper = reacher.limit_rows(q0)
+        self.block_weights = reacher._mask
+        self.prior = (
+            None
+            if prior_mean is None
+            else QuadraticPrior(mean=prior_mean, scale=reacher.prior_scale)
+        )
+        self._points, self._basis, self._phi = reacher._points, reacher._basis, reacher._phi
+        self._n = reacher.arm.n
         self.start = reacher._mean + q0  # (J, n)
-        target = par[n : n + 3]
         if s.reference == "prior":
-            h_m = reacher._points.tip(self._postures(prior_mean))
+            h_m = self._points.tip(self.postures(prior_mean))
             self.ref = h_m + np.outer(reacher._shape, target - h_m[-1])  # (J, 3)
         else:
             h1 = reacher.arm.hand(q0)
             self.ref = h1 + np.outer(reacher._shape, target - h1)
-        self.mask = reacher._mask
-        self.eye = np.eye(self.k)
-        # the prior w sum_k (x_k - m_k)^2 / v_k: its curvature 2 w / v_k on the diagonal
-        self.prior_mean = prior_mean
-        if prior_mean is not None:
-            self.prior_scale = reacher.prior_scale
-            self.prior_hess = np.diag(2.0 * self.prior_scale)
 
-    # ------------------------------------------------------------------------ the model
-    def _postures(self, x: np.ndarray) -> np.ndarray:
-        r = self.r
-        return self.start + (x @ r._basis).reshape(r.arm.n, -1).T
+    def postures(self, x: np.ndarray) -> np.ndarray:
+        """The joint path (J, n) rad of weights x (K,)."""
+        return self.start + (x @ self._basis).reshape(self._n, -1).T
 
-    def _terms(self, res: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-        sq = np.einsum("ja,ja->j", res, res)
-        if self.paper:
-            e = np.sqrt(sq + self.eps**2)
-            return float(self.mask @ e), self.mask / e, e
-        return float(self.mask @ sq), 2.0 * self.mask, sq
+    def residuals(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Hand minus reference (J, 3) m and, with the terminal equation, its last row (E,)."""
+        res = self._points.tip(self.postures(x)) - self.ref
+        return res, res[-1, : self.equalities]
 
-    def _prior(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        """The prior's term of the objective and its gradient at x (0 without a prior)."""
-        if self.prior_mean is None:
-            return 0.0, 0.0
-        gap = x - self.prior_mean
-        return float(self.prior_scale @ gap**2), 2.0 * self.prior_scale * gap
-
-    def merit(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        """Objective (without the constrained last sample) and terminal residual at x."""
-        res = self.r._points.tip(self._postures(x)) - self.ref
-        return self._terms(res)[0] + self._prior(x)[0], res[-1]
-
-    def model(self, x: np.ndarray):
-        """Objective, terminal residual, Gauss-Newton Hessian, gradient, terminal Jacobian."""
-        n, phi = self.r.arm.n, self.r._phi
+    def jacobians(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Residuals (J, 3) m, their Jacobian (J, 3, K), c (E,) and its Jacobian (E, K)."""
+        n, phi, e = self._n, self._phi, self.equalities
         jn = len(phi)
-        out = self.r._points.full(self._postures(x))
+        out = self._points.full(self.postures(x))
         res = out[:, :3] - self.ref
         jac = out[:, 3 : 3 + 3 * n].reshape(jn, n, 3).transpose(0, 2, 1)  # (J, 3, n)
         jr = jac @ phi  # (J, 3, K): d r_j / d alpha
-        cost, w, _ = self._terms(res)
-        weighted = (jr * w[:, None, None]).reshape(-1, self.k)
-        hess = jr.reshape(-1, self.k).T @ weighted
-        grad = weighted.T @ res.reshape(-1)
-        if self.prior_mean is not None:
-            prior, prior_grad = self._prior(x)
-            cost, grad, hess = cost + prior, grad + prior_grad, hess + self.prior_hess
-        return cost, res[-1].copy(), hess, grad, jr[-1].copy()
-
-    # ------------------------------------------------------------------------ the loop
-    def run(self, x: np.ndarray) -> tuple[np.ndarray, str, int]:
-        x = np.array(x, dtype=float)
-        ax = self.rows @ x
-        if np.any(ax < self.lower - self.ROW_TOL) or np.any(ax > self.upper + self.ROW_TOL):
-            slack = (self.lower - ax, self.upper - ax)
-            d = self._daqp(np.eye(self.k), np.zeros(self.k), slack, None, None)
-            if d is None:
-                return x, "limits_infeasible", 0
-            x = x + d[0]
-        cost, c, hess, grad, cjac = self.model(x)
-        rho, mu, nu, status, it, restorations, calm = 0.0, 1e-8, 2.0, "max_iter", 0, 0, 0
-        max_iter = self.r.settings.max_iter
-        tol = self.r.settings.gn_tol
-        while it < max_iter:
-            it += 1
-            top = max(float(np.max(np.diag(hess))), 1e-300)
-            qp_hess = hess + (mu + 1e-12) * top * self.eye
-            step = self._step(qp_hess, grad, cjac, c, x) if mu <= 1e6 else None
-            if step is None:
-                # the terminal linearisation cannot be met inside the limits, or only by steps
-                # the merit rejects however damped: restoration towards the target
-                restorations += 1
-                if restorations > 3 or not self.exact:
-                    status = "step_rejected"
-                    break
-                x, reached, used = self._restore(x, max_iter - it)
-                it += used
-                if not reached:
-                    status = "converged_elastic" if it < max_iter else "max_iter"
-                    break
-                cost, c, hess, grad, cjac = self.model(x)
-                mu, nu = 1e-8, 2.0
-                continue
-            d, lam = step
-            if not self.exact:
-                cnorm = cnew = 0.0
-            else:
-                cnorm = float(np.linalg.norm(c))
-                cnew = float(np.linalg.norm(c + cjac @ d))
-                rho = max(rho, 1.5 * float(np.linalg.norm(lam)) + 1e-8)
-            model_gain = -(grad @ d + 0.5 * d @ qp_hess @ d)
-            if model_gain < 0 and cnorm > cnew:  # the penalty must pay for the objective
-                rho = max(rho, -2.0 * model_gain / (cnorm - cnew))
-            phi = cost + rho * cnorm
-            pred = model_gain + rho * (cnorm - cnew)
-            # acceptable (as Ipopt's acceptable level): ACCEPTABLE_ITER iterations in a row
-            # within 100 x gn_tol, the slow slide along a flat valley
-            loose = abs(model_gain) <= 100.0 * tol * max(cost, 1e-12)
-            calm = calm + 1 if loose and cnorm <= self.POLISH_FROM else 0
-            if abs(model_gain) <= tol * max(cost, 1e-12) or calm >= self.ACCEPTABLE_ITER:
-                if cnorm <= self.C_TOL:
-                    status = "converged"
-                    break
-                polished = self._polish(x, qp_hess, cjac, c) if cnorm <= self.POLISH_FROM else None
-                if polished is not None:
-                    x, status = polished, "converged"
-                    break
-            if pred <= 1e-300:  # no descent left (round-off)
-                status = "converged" if cnorm <= self.C_TOL else "stalled"
-                break
-            ct, cc = self.merit(x + d)
-            actual = phi - ct - rho * float(np.linalg.norm(cc))
-            if actual < 1e-4 * pred and self.exact:
-                corrected = self._second_order(qp_hess, cjac, cc, x, d)
-                if corrected is not None:
-                    ct, cc = self.merit(x + corrected)
-                    soc = phi - ct - rho * float(np.linalg.norm(cc))
-                    if soc >= 1e-4 * pred:
-                        d, actual = corrected, soc
-            ratio = actual / pred
-            if ratio < 1e-4:  # rejected: damp more (Levenberg-Marquardt, Nielsen's rule)
-                mu = max(mu * nu, 1e-12)
-                nu *= 2.0
-                continue
-            mu *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
-            nu = 2.0
-            x = x + d
-            cost, c, hess, grad, cjac = self.model(x)
-        return x, status, it
-
-    def _restore(self, x, budget: int) -> tuple[np.ndarray, bool, int]:
-        """Minimise |c|^2 inside the limits (Levenberg-Marquardt): the closest reach.
-
-        Returns the point, whether it meets the terminal constraint to POLISH_FROM (then the
-        main loop goes on from it), and the iterations used.
-        """
-        _, c, _, _, cjac = self.model(x)
-        mu, nu, used = 1e-6, 2.0, 0
-        while used < budget:
-            used += 1
-            f = float(c @ c)
-            if np.sqrt(f) <= self.POLISH_FROM:
-                return x, True, used
-            hess = cjac.T @ cjac
-            top = max(float(np.max(np.diag(hess))), 1e-300)
-            qp_hess = hess + (mu + 1e-12) * top * self.eye
-            grad = cjac.T @ c
-            ax = self.rows @ x
-            slack = (self.lower - ax, self.upper - ax)
-            d = self._working_set(qp_hess, grad, None, None, slack)
-            if d is None:
-                d = self._daqp(qp_hess, grad, slack, None, None)
-            if d is None:
-                return x, False, used
-            d = self._inside(d[0], slack)
-            pred = -(2.0 * grad @ d + d @ qp_hess @ d)
-            if pred <= self.r.settings.gn_tol * f:
-                return x, False, used
-            _, c1 = self.merit(x + d)
-            ratio = (f - float(c1 @ c1)) / pred
-            if ratio < 1e-4:
-                mu, nu = mu * nu, 2.0 * nu
-                if mu > 1e6:
-                    return x, False, used
-                continue
-            mu, nu = mu * max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3), 2.0
-            x = x + d
-            _, c, _, _, cjac = self.model(x)
-        return x, False, used
-
-    def _polish(self, x, hess, cjac, c, steps: int = 6):
-        """Meet the terminal constraint to C_TOL from a stationary x: Newton steps on c alone.
-
-        Once the objective has converged the remaining terminal error is removed by minimum-
-        norm (in the QP metric) corrections, which converge quadratically, instead of by
-        further SQP steps that also slide along the flat valley of the objective. None when
-        a correction would leave the limits or it does not converge.
-        """
-        for _ in range(steps):
-            out = self._second_order(hess, cjac, c, x, np.zeros(self.k))
-            if out is None:
-                return None
-            x = x + out
-            _, c, _, _, cjac = self.model(x)
-            if np.linalg.norm(c) <= self.C_TOL:
-                return x
-        return None
-
-    def _second_order(self, hess, cjac, c1, x, d):
-        """The step d plus a second-order correction of the terminal residual c(x + d).
-
-        The correction -H^-1 C'(C H^-1 C')^-1 c(x + d) removes the curvature of the terminal
-        constraint that makes a full SQP step look worse on the merit (the Maratos effect).
-        None when it would leave the limits.
-        """
-        try:
-            hc = np.linalg.solve(hess, cjac.T)
-            dc = -hc @ np.linalg.solve(cjac @ hc, c1)
-        except np.linalg.LinAlgError:
-            return None
-        out = d + dc
-        ax = self.rows @ (x + out)
-        if np.any(ax < self.lower - self.ROW_TOL) or np.any(ax > self.upper + self.ROW_TOL):
-            return None
-        return out
-
-    def _step(self, hess, grad, cjac, c, x):
-        """The QP step d and the terminal multipliers; None when the QP is infeasible.
-
-        Without ``exact_target``, or with ``cjac`` None, the QP has only the limit rows and is
-        always feasible (d = 0 is, the iterates being inside the limits).
-        """
-        ax = self.rows @ x
-        slack = (self.lower - ax, self.upper - ax)
-        ceq, beq = (cjac, -c) if self.exact and cjac is not None else (None, None)
-        d = self._working_set(hess, grad, ceq, beq, slack)
-        if d is None:
-            d = self._daqp(hess, grad, slack, ceq, beq)
-            if d is None:
-                return None
-            # refine DAQP's solution (its tolerance is ~1e-8) on its active set; else keep it
-            d = self._working_set(hess, grad, ceq, beq, slack, tries=1) or d
-        return self._inside(d[0], slack), d[1] if ceq is not None else np.zeros(3)
-
-    def _inside(self, d: np.ndarray, slack) -> np.ndarray:
-        """d, shortened if needed (ratio test) so that x + d stays inside the joint limits.
-
-        The rows are imposed _INSIDE within the limits and met to ROW_TOL; a QP solution
-        (DAQP's tolerance is ~1e-8) may overshoot them by more: it is shortened to use at most
-        half of the _INSIDE margin, which keeps the margin positive.
-        """
-        ad = self.rows @ d
-        lo, hi = slack[0] - 0.5 * _INSIDE, slack[1] + 0.5 * _INSIDE
-        over = (ad > hi) | (ad < lo)
-        if not np.any(over):
-            return d
-        t = np.where(ad[over] > 0, hi[over], lo[over]) / ad[over]
-        return d * float(np.clip(np.min(t), 0.0, 1.0))
-
-    def _working_set(self, hess, grad, ceq, beq, slack, tries: int = 6):
-        """The QP solution from the previous active limit rows, if its KKT conditions hold.
-
-        Each try solves the equality-constrained QP of the working set (the terminal
-        linearisation and the active limit rows at their bounds) by its KKT system, then adds
-        the most violated limit row or drops the active row of wrong-signed multiplier; the
-        first solution that satisfies every row and every sign is the QP's (it is convex).
-        """
-        k, rows = self.k, self.rows
-        slack_lo, slack_hi = slack
-        active, side = self.active, self.side
-        neq = 0 if ceq is None else ceq.shape[0]
-        rhs0 = -grad if ceq is None else np.concatenate([-grad, beq])
-        for _ in range(tries):
-            m = neq + len(active)
-            kkt = np.zeros((k + m, k + m))
-            kkt[:k, :k] = hess
-            if neq:
-                kkt[k : k + neq, :k] = ceq
-            if len(active):
-                kkt[k + neq :, :k] = rows[active]
-                bound = np.where(side > 0, slack_hi[active], slack_lo[active])
-                rhs = np.concatenate([rhs0, bound])
-            else:
-                rhs = rhs0
-            kkt[:k, k:] = kkt[k:, :k].T
-            try:
-                sol = np.linalg.solve(kkt, rhs)
-            except np.linalg.LinAlgError:
-                return None
-            d, lam = sol[:k], sol[k:]
-            ad = rows @ d
-            viol = np.maximum(ad - slack_hi, slack_lo - ad)
-            if len(active):
-                viol[active] = 0.0
-            worst = int(np.argmax(viol))
-            if not viol[worst] <= self.ROW_TOL:  # also catches NaN
-                if not np.isfinite(viol[worst]):
-                    return None
-                active = np.append(active, worst)
-                side = np.append(side, 1.0 if ad[worst] > slack_hi[worst] else -1.0)
-                continue
-            if len(active):
-                sign = lam[neq:] * side
-                drop = int(np.argmin(sign))
-                if sign[drop] < -1e-12 * (1.0 + float(np.max(np.abs(grad)))):
-                    active, side = np.delete(active, drop), np.delete(side, drop)
-                    continue
-            self.active, self.side = active, side
-            return d, lam[:neq]
-        return None
-
-    def _daqp(self, hess, grad, slack, ceq, beq):
-        """The QP solution by DAQP over all limit rows (None when the QP is infeasible)."""
-        inf = np.full(3, np.inf)
-        lba = np.concatenate([-inf if ceq is None else beq, slack[0]])
-        uba = np.concatenate([inf if ceq is None else beq, slack[1]])
-        a = np.vstack([np.zeros((3, self.k)) if ceq is None else ceq, self.rows])
-        sol = self.r._qp(h=hess, g=grad, a=a, lba=lba, uba=uba)
-        if not self.r._qp.stats()["success"]:
-            return None
-        d, lam = np.array(sol["x"]).ravel(), np.array(sol["lam_a"]).ravel()
-        on = np.flatnonzero(lam[3:] != 0.0)
-        self.active, self.side = on, np.sign(lam[3:][on])
-        return d, lam[:3]
+        return res, jr, res[-1, :e].copy(), jr[-1, :e].copy()

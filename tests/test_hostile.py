@@ -243,10 +243,10 @@ def test_the_compiled_reach_kinematics_match_pinocchio(cache):
     import pinocchio as pin
 
     from primopt.arm import ArmModel
-    from primopt.reach import _Points
+    from primopt.reach_kinematics import ReachKinematics
 
     arm = ArmModel.bundled()
-    points = _Points(arm, 7)
+    points = ReachKinematics(arm, 7)
     assert points._calls is not None  # compiled, in the private cache
     q = np.random.default_rng(0).uniform(arm.lower, arm.upper, (7, arm.n))
     out = points.full(q)

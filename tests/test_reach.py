@@ -382,18 +382,17 @@ def test_gn_and_ipopt_agree(source, objective, exact, prior):
 @pytest.mark.parametrize("prior", ["task", "none"])
 def test_gn_derivatives_match_finite_differences(source, objective, prior):
     """The GN model: gradient, terminal Jacobian and J'WJ against central differences."""
-    from primopt.reach import _GaussNewton
+    from primopt.solvers import gauss_newton_model
 
     _, db, p = source
     reacher = Reacher(ARM, p, ReachSettings(k=8, objective=objective, prior=prior))
     q0, target = db.q0[5], db.target[5] + np.array([0.03, 0.0, -0.02])
-    mean = None if reacher.prior is None else reacher.prior.mean(q0, target)
-    gn = _GaussNewton(reacher, q0, np.concatenate([q0, target]), mean)
+    gn = reacher.problem(q0, target)
     x = np.array(p.coefficients[5, :8]) + 0.05
-    cost, c, hess, grad, cjac = gn.model(x)
+    cost, c, hess, grad, cjac = gauss_newton_model(gn, x)
 
     def residuals(y):
-        return ARM.hand(gn._postures(y)) - gn.ref  # pinocchio, independent of the C code
+        return ARM.hand(gn.postures(y)) - gn.ref  # pinocchio, independent of the C code
 
     np.testing.assert_allclose(residuals(x)[-1], c, atol=1e-12)
     h = 1e-6
@@ -401,8 +400,8 @@ def test_gn_derivatives_match_finite_differences(source, objective, prior):
     for i in range(8):
         e = np.zeros(8)
         e[i] = h
-        fd_grad.append((gn.merit(x + e)[0] - gn.merit(x - e)[0]) / (2 * h))
-        fd_c.append((gn.merit(x + e)[1] - gn.merit(x - e)[1]) / (2 * h))
+        fd_grad.append((gn.objective(x + e)[0] - gn.objective(x - e)[0]) / (2 * h))
+        fd_c.append((gn.objective(x + e)[1] - gn.objective(x - e)[1]) / (2 * h))
         fd_r.append((residuals(x + e) - residuals(x - e)) / (2 * h))
     np.testing.assert_allclose(grad, fd_grad, rtol=1e-5, atol=1e-9 * np.abs(grad).max())
     np.testing.assert_allclose(cjac, np.array(fd_c).T, rtol=1e-6, atol=1e-9)

@@ -1,0 +1,436 @@
+"""A constrained Gauss-Newton (SQP) solver of :class:`~primopt.solvers.problem.ResidualProblem`.
+
+Each iteration linearises the residuals and the equations at x and solves the convex QP
+
+    min 1/2 d'(J'WJ + P + mu I)d + (J'Wr + p)'d   s.t.  C d = -c,  A(x + d) in [lower, upper]
+
+(W the blocks' Gauss-Newton weights, P and p the prior's curvature and gradient) by
+:class:`~primopt.solvers.qp.BoundedQP`. The step is accepted on the ratio of actual to
+predicted decrease of the merit ``f + rho |c|`` (with a second-order correction of c against
+the Maratos effect) and ``mu`` (Levenberg damping, Nielsen's update) adapts to it. The rows
+are linear, so every iterate stays inside them (a start outside is first projected). Once
+the objective is stationary the remaining equation error is removed by Newton steps on c
+alone (the polish). When the linearised equations cannot be met inside the rows, a
+restoration phase minimises |c|^2 inside them: if it cannot meet them the result (the closest
+found) is ``converged_elastic``.
+
+Statuses: ``converged``, ``converged_elastic`` (stationary at the closest point to c = 0),
+``max_iter``, ``step_rejected``, ``stalled`` (no predicted descent left with c not met) and
+``limits_infeasible`` (the rows admit no point).
+
+Progress is reported through an optional callback, called once per iteration with an
+:class:`Iteration` (:class:`SolverLog` prints them, as crocoddyl's ``CallbackVerbose``).
+
+May use: numpy, :mod:`primopt.solvers.problem`, :mod:`primopt.solvers.qp`, the standard
+library.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import NamedTuple, TextIO
+
+import numpy as np
+
+from primopt.solvers.problem import ResidualProblem, block_terms
+from primopt.solvers.qp import BoundedQP, daqp_solver
+
+#: Statuses of a solution that stopped stationary (the equations met, or as nearly as the
+#: rows allow: ``converged_elastic``).
+CONVERGED = ("converged", "converged_elastic")
+#: Statuses that say the equations cannot be met inside the rows.
+UNREACHABLE = ("converged_elastic", "limits_infeasible")
+
+
+@dataclass(frozen=True)
+class GaussNewtonOptions:
+    """Settings of :class:`GaussNewton`.
+
+    Parameters
+    ----------
+    max_iter
+        Iteration limit (restoration iterations included).
+    tol
+        Stationarity: the objective decrease predicted by the next step relative to the
+        objective.
+    c_tol
+        |c| below which the equations count as met (c's unit).
+    polish_from
+        |c| below which a stationary iterate is polished onto c = 0.
+    acceptable_iter
+        Iterations in a row within 100 x ``tol`` (with |c| <= ``polish_from``) that count
+        as stationary, as Ipopt's acceptable level: the slow slide along a flat valley.
+    row_tol
+        Feasibility tolerance of a QP solution on the rows (A x's unit).
+    overshoot
+        How far past a row's bound a QP step may reach before it is shortened (ratio test);
+        a problem whose bounds sit a margin inside hard limits sets it below that margin.
+    """
+
+    max_iter: int = 500
+    tol: float = 1e-6
+    c_tol: float = 1e-9
+    polish_from: float = 1e-4
+    acceptable_iter: int = 15
+    row_tol: float = 1e-10
+    overshoot: float = 5e-8
+
+
+@dataclass(frozen=True)
+class Iteration:
+    """One iteration's record, as the callback receives it.
+
+    ``phase`` ``sqp`` or ``restoration``; ``cost`` the objective and ``constraint`` |c| at
+    the iterate the step starts from; ``step`` |d| (NaN when no step was computed); ``mu``
+    the damping the step was computed with; ``accepted`` whether x moved.
+    """
+
+    iteration: int
+    phase: str
+    cost: float
+    constraint: float
+    step: float
+    mu: float
+    accepted: bool
+
+
+@dataclass
+class SolverResult:
+    """The solution x (K,), its status, the iterations and (if asked) their trace."""
+
+    x: np.ndarray
+    status: str
+    iterations: int
+    trace: list[Iteration] = field(default_factory=list)
+
+
+class Model(NamedTuple):
+    """The Gauss-Newton model at x: f, c (E,), J'WJ + P (K, K), gradient (K,), C (E, K)."""
+
+    cost: float
+    c: np.ndarray
+    hess: np.ndarray
+    grad: np.ndarray
+    cjac: np.ndarray
+
+
+def gauss_newton_model(
+    problem: ResidualProblem, x: np.ndarray, prior_hess: np.ndarray | None = None
+) -> Model:
+    """The objective, equality residual, Gauss-Newton Hessian, gradient and C at x.
+
+    ``prior_hess`` the prior's curvature ``diag(2 s)`` if already computed.
+    """
+    res, jr, c, cjac = problem.jacobians(x)
+    k = problem.size
+    cost, w = block_terms(problem, res)
+    weighted = (jr * w[:, None, None]).reshape(-1, k)
+    hess = jr.reshape(-1, k).T @ weighted
+    grad = weighted.T @ res.reshape(-1)
+    prior = problem.prior
+    if prior is not None:
+        if prior_hess is None:
+            prior_hess = np.diag(2.0 * prior.scale)
+        cost, grad, hess = cost + prior.value(x), grad + prior.gradient(x), hess + prior_hess
+    return Model(cost, c, hess, grad, cjac)
+
+
+class SolverLog:
+    """A callback that prints one line per iteration (as crocoddyl's ``CallbackVerbose``).
+
+    Parameters
+    ----------
+    stream
+        Where to print (default: standard output).
+    every
+        Header every this many lines.
+    """
+
+    HEADER = f"{'iter':>5} {'phase':<11} {'cost':>12} {'|c|':>10} {'|d|':>10} {'mu':>9} acc"
+
+    def __init__(self, stream: TextIO | None = None, every: int = 20) -> None:
+        self.stream, self.every, self.lines = stream, every, 0
+
+    def __call__(self, it: Iteration) -> None:
+        """Print the iteration ``it``."""
+        out = self.stream or sys.stdout
+        if self.lines % self.every == 0:
+            print(self.HEADER, file=out)
+        self.lines += 1
+        print(
+            f"{it.iteration:>5} {it.phase:<11} {it.cost:>12.6e} {it.constraint:>10.3e} "
+            f"{it.step:>10.3e} {it.mu:>9.2e} {'yes' if it.accepted else 'no'}",
+            file=out,
+        )
+
+
+class GaussNewton:
+    """The constrained Gauss-Newton/SQP solver (see the module docstring).
+
+    Built once, it solves many problems; it keeps the DAQP QP solver of each problem shape.
+    """
+
+    def __init__(self, options: GaussNewtonOptions | None = None) -> None:
+        self.options = options or GaussNewtonOptions()
+        self._daqp: dict[tuple[int, int], object] = {}
+
+    def prepare(self, size: int, rows: int, equalities: int):
+        """The DAQP solver of problems of ``size`` variables, ``rows`` rows, ``equalities``."""
+        key = (size, rows + equalities)
+        if key not in self._daqp:
+            self._daqp[key] = daqp_solver(*key)
+        return self._daqp[key]
+
+    def solve(
+        self,
+        problem: ResidualProblem,
+        x0: np.ndarray,
+        *,
+        callback: Callable[[Iteration], None] | None = None,
+        trace: bool = False,
+    ) -> SolverResult:
+        """Solve ``problem`` from x0 (K,): its :class:`SolverResult`.
+
+        ``callback`` receives each :class:`Iteration`; with ``trace`` they are also kept in
+        the result's ``trace``.
+        """
+        return _Run(self, problem, callback, trace).run(x0)
+
+
+class _Run:
+    """The state of one solve: the problem, the QP's working set, the trace."""
+
+    def __init__(self, solver: GaussNewton, problem, callback, trace: bool) -> None:
+        self.p, self.o = problem, solver.options
+        self.k = problem.size
+        self.exact = problem.equalities > 0
+        self.rows, self.lower, self.upper = problem.rows, problem.lower, problem.upper
+        daqp = solver.prepare(self.k, len(self.rows), problem.equalities)
+        self.qp = BoundedQP(self.rows, problem.equalities, self.o.row_tol, daqp)
+        self.eye = np.eye(self.k)
+        self.prior_hess = None if problem.prior is None else np.diag(2.0 * problem.prior.scale)
+        self.trace: list[Iteration] = []
+        self.report = None
+        if callback is not None or trace:
+
+            def report(it: Iteration) -> None:
+                if trace:
+                    self.trace.append(it)
+                if callback is not None:
+                    callback(it)
+
+            self.report = report
+
+    def model(self, x: np.ndarray) -> Model:
+        return gauss_newton_model(self.p, x, self.prior_hess)
+
+    def merit(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        return self.p.objective(x)
+
+    def log(self, it, phase, cost, c, d, mu, accepted) -> None:
+        if self.report is not None:
+            step = float("nan") if d is None else float(np.linalg.norm(d))
+            cn = float(np.linalg.norm(c)) if self.exact else 0.0
+            self.report(Iteration(it, phase, float(cost), cn, step, float(mu), accepted))
+
+    def result(self, x, status, it) -> SolverResult:
+        return SolverResult(x, status, it, self.trace)
+
+    # ------------------------------------------------------------------------ the loop
+    def run(self, x: np.ndarray) -> SolverResult:
+        o = self.o
+        x = np.array(x, dtype=float)
+        ax = self.rows @ x
+        if np.any(ax < self.lower - o.row_tol) or np.any(ax > self.upper + o.row_tol):
+            slack = (self.lower - ax, self.upper - ax)
+            d = self.qp.daqp(np.eye(self.k), np.zeros(self.k), slack, None, None)
+            if d is None:
+                return self.result(x, "limits_infeasible", 0)
+            x = x + d[0]
+        cost, c, hess, grad, cjac = self.model(x)
+        rho, mu, nu, status, it, restorations, calm = 0.0, 1e-8, 2.0, "max_iter", 0, 0, 0
+        max_iter, tol = o.max_iter, o.tol
+        while it < max_iter:
+            it += 1
+            top = max(float(np.max(np.diag(hess))), 1e-300)
+            qp_hess = hess + (mu + 1e-12) * top * self.eye
+            step = self._step(qp_hess, grad, cjac, c, x) if mu <= 1e6 else None
+            if step is None:
+                # the linearised equations cannot be met inside the rows, or only by steps
+                # the merit rejects however damped: restoration towards c = 0
+                self.log(it, "sqp", cost, c, None, mu, False)
+                restorations += 1
+                if restorations > 3 or not self.exact:
+                    status = "step_rejected"
+                    break
+                x, reached, used = self._restore(x, max_iter - it, it)
+                it += used
+                if not reached:
+                    status = "converged_elastic" if it < max_iter else "max_iter"
+                    break
+                cost, c, hess, grad, cjac = self.model(x)
+                mu, nu = 1e-8, 2.0
+                continue
+            d, lam = step
+            if not self.exact:
+                cnorm = cnew = 0.0
+            else:
+                cnorm = float(np.linalg.norm(c))
+                cnew = float(np.linalg.norm(c + cjac @ d))
+                rho = max(rho, 1.5 * float(np.linalg.norm(lam)) + 1e-8)
+            model_gain = -(grad @ d + 0.5 * d @ qp_hess @ d)
+            if model_gain < 0 and cnorm > cnew:  # the penalty must pay for the objective
+                rho = max(rho, -2.0 * model_gain / (cnorm - cnew))
+            phi = cost + rho * cnorm
+            pred = model_gain + rho * (cnorm - cnew)
+            # acceptable (as Ipopt's acceptable level): acceptable_iter iterations in a row
+            # within 100 x tol, the slow slide along a flat valley
+            loose = abs(model_gain) <= 100.0 * tol * max(cost, 1e-12)
+            calm = calm + 1 if loose and cnorm <= o.polish_from else 0
+            if abs(model_gain) <= tol * max(cost, 1e-12) or calm >= o.acceptable_iter:
+                if cnorm <= o.c_tol:
+                    self.log(it, "sqp", cost, c, d, mu, False)
+                    status = "converged"
+                    break
+                polished = self._polish(x, qp_hess, cjac, c) if cnorm <= o.polish_from else None
+                if polished is not None:
+                    self.log(it, "sqp", cost, c, polished - x, mu, True)
+                    x, status = polished, "converged"
+                    break
+            if pred <= 1e-300:  # no descent left (round-off)
+                self.log(it, "sqp", cost, c, d, mu, False)
+                status = "converged" if cnorm <= o.c_tol else "stalled"
+                break
+            ct, cc = self.merit(x + d)
+            actual = phi - ct - rho * float(np.linalg.norm(cc))
+            if actual < 1e-4 * pred and self.exact:
+                corrected = self._second_order(qp_hess, cjac, cc, x, d)
+                if corrected is not None:
+                    ct, cc = self.merit(x + corrected)
+                    soc = phi - ct - rho * float(np.linalg.norm(cc))
+                    if soc >= 1e-4 * pred:
+                        d, actual = corrected, soc
+            ratio = actual / pred
+            if ratio < 1e-4:  # rejected: damp more (Levenberg-Marquardt, Nielsen's rule)
+                self.log(it, "sqp", cost, c, d, mu, False)
+                mu = max(mu * nu, 1e-12)
+                nu *= 2.0
+                continue
+            self.log(it, "sqp", cost, c, d, mu, True)
+            mu *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
+            nu = 2.0
+            x = x + d
+            cost, c, hess, grad, cjac = self.model(x)
+        return self.result(x, status, it)
+
+    def _restore(self, x, budget: int, it: int) -> tuple[np.ndarray, bool, int]:
+        """Minimise |c|^2 inside the rows (Levenberg-Marquardt): the closest point.
+
+        Returns the point, whether it meets the equations to ``polish_from`` (then the main
+        loop goes on from it), and the iterations used.
+        """
+        cost, c, _, _, cjac = self.model(x)
+        mu, nu, used = 1e-6, 2.0, 0
+        while used < budget:
+            used += 1
+            f = float(c @ c)
+            if np.sqrt(f) <= self.o.polish_from:
+                self.log(it + used, "restoration", cost, c, None, mu, False)
+                return x, True, used
+            hess = cjac.T @ cjac
+            top = max(float(np.max(np.diag(hess))), 1e-300)
+            qp_hess = hess + (mu + 1e-12) * top * self.eye
+            grad = cjac.T @ c
+            ax = self.rows @ x
+            slack = (self.lower - ax, self.upper - ax)
+            d = self.qp.working_set(qp_hess, grad, None, None, slack)
+            if d is None:
+                d = self.qp.daqp(qp_hess, grad, slack, None, None)
+            if d is None:
+                self.log(it + used, "restoration", cost, c, None, mu, False)
+                return x, False, used
+            d = self._inside(d[0], slack)
+            pred = -(2.0 * grad @ d + d @ qp_hess @ d)
+            if pred <= self.o.tol * f:
+                self.log(it + used, "restoration", cost, c, d, mu, False)
+                return x, False, used
+            _, c1 = self.merit(x + d)
+            ratio = (f - float(c1 @ c1)) / pred
+            if ratio < 1e-4:
+                self.log(it + used, "restoration", cost, c, d, mu, False)
+                mu, nu = mu * nu, 2.0 * nu
+                if mu > 1e6:
+                    return x, False, used
+                continue
+            self.log(it + used, "restoration", cost, c, d, mu, True)
+            mu, nu = mu * max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3), 2.0
+            x = x + d
+            cost, c, _, _, cjac = self.model(x)
+        return x, False, used
+
+    def _polish(self, x, hess, cjac, c, steps: int = 6):
+        """Meet the equations to ``c_tol`` from a stationary x: Newton steps on c alone.
+
+        Once the objective has converged the remaining equation error is removed by minimum-
+        norm (in the QP metric) corrections, which converge quadratically, instead of by
+        further SQP steps that also slide along the flat valley of the objective. None when
+        a correction would leave the rows or it does not converge.
+        """
+        for _ in range(steps):
+            out = self._second_order(hess, cjac, c, x, np.zeros(self.k))
+            if out is None:
+                return None
+            x = x + out
+            _, c, _, _, cjac = self.model(x)
+            if np.linalg.norm(c) <= self.o.c_tol:
+                return x
+        return None
+
+    def _second_order(self, hess, cjac, c1, x, d):
+        """The step d plus a second-order correction of the equation residual c(x + d).
+
+        The correction -H^-1 C'(C H^-1 C')^-1 c(x + d) removes the curvature of the
+        equations that makes a full SQP step look worse on the merit (the Maratos effect).
+        None when it would leave the rows.
+        """
+        try:
+            hc = np.linalg.solve(hess, cjac.T)
+            dc = -hc @ np.linalg.solve(cjac @ hc, c1)
+        except np.linalg.LinAlgError:
+            return None
+        out = d + dc
+        ax = self.rows @ (x + out)
+        tol = self.o.row_tol
+        if np.any(ax < self.lower - tol) or np.any(ax > self.upper + tol):
+            return None
+        return out
+
+    def _step(self, hess, grad, cjac, c, x):
+        """The QP step d and the equation multipliers; None when the QP is infeasible.
+
+        Without equations the QP has only the rows and is always feasible (d = 0 is, the
+        iterates being inside the rows).
+        """
+        ax = self.rows @ x
+        slack = (self.lower - ax, self.upper - ax)
+        ceq, beq = (cjac, -c) if self.exact else (None, None)
+        d = self.qp.solve(hess, grad, ceq, beq, slack)
+        if d is None:
+            return None
+        return self._inside(d[0], slack), d[1]
+
+    def _inside(self, d: np.ndarray, slack) -> np.ndarray:
+        """d, shortened if needed (ratio test) so that x + d stays inside the rows.
+
+        The rows are met to ``row_tol``; a QP solution (DAQP's tolerance is ~1e-8) may
+        overshoot them by more: it is shortened to reach at most ``overshoot`` past them.
+        """
+        ad = self.rows @ d
+        lo, hi = slack[0] - self.o.overshoot, slack[1] + self.o.overshoot
+        over = (ad > hi) | (ad < lo)
+        if not np.any(over):
+            return d
+        t = np.where(ad[over] > 0, hi[over], lo[over]) / ad[over]
+        return d * float(np.clip(np.min(t), 0.0, 1.0))

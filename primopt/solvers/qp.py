@@ -1,0 +1,135 @@
+"""The convex QP of a Gauss-Newton step, warm-started from the previous step's active rows.
+
+    minimize    1/2 d' H d + g' d
+    subject to  C d = b                   (E equations, E may be 0)
+                lo <= A d <= hi           (M linear rows)
+
+H (K, K) positive definite. :meth:`BoundedQP.solve` first tries the working set of the
+previous solve (a few KKT solves, adding the most violated row or dropping a row of
+wrong-signed multiplier) and accepts its solution only when every KKT condition holds;
+otherwise DAQP (CasADi's bundled dual active-set solver) solves it over all rows.
+
+May use: numpy, casadi, the standard library.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+
+class BoundedQP:
+    """The QPs of one solve over fixed rows A (M, K) with E equations.
+
+    Parameters
+    ----------
+    rows
+        A, shape (M, K).
+    equalities
+        E, the number of equations of every QP (0 for none).
+    row_tol
+        Feasibility tolerance of a working-set solution on the rows (A's unit).
+    daqp
+        A CasADi ``conic`` (DAQP) for H (K, K) and constraints (E + M, K) dense, built by
+        :func:`daqp_solver` (built once, shared by the solves of one problem shape).
+    """
+
+    def __init__(self, rows: np.ndarray, equalities: int, row_tol: float, daqp) -> None:
+        self.rows, self.equalities, self.row_tol, self.daqp_solver = rows, equalities, row_tol, daqp
+        self.k = rows.shape[1]
+        self.active = np.zeros(0, dtype=int)  # working set of rows
+        self.side = np.zeros(0)  # +1 upper, -1 lower
+
+    def solve(self, hess, grad, ceq, beq, slack):
+        """(d, equality multipliers) of the QP, or None when it is infeasible.
+
+        ``ceq``/``beq`` None: no equations; ``slack`` the pair (lo, hi) of the rows' bounds.
+        A DAQP solution is refined on its active set (its tolerance is ~1e-8) when that works.
+        """
+        d = self.working_set(hess, grad, ceq, beq, slack)
+        if d is None:
+            d = self.daqp(hess, grad, slack, ceq, beq)
+            if d is None:
+                return None
+            d = self.working_set(hess, grad, ceq, beq, slack, tries=1) or d
+        return d
+
+    def working_set(self, hess, grad, ceq, beq, slack, tries: int = 6):
+        """The QP solution from the previous active rows, if its KKT conditions hold.
+
+        Each try solves the equality-constrained QP of the working set (the equations and the
+        active rows at their bounds) by its KKT system, then adds the most violated row or
+        drops the active row of wrong-signed multiplier; the first solution that satisfies
+        every row and every sign is the QP's (it is convex). None after ``tries``.
+        """
+        k, rows = self.k, self.rows
+        slack_lo, slack_hi = slack
+        active, side = self.active, self.side
+        neq = 0 if ceq is None else ceq.shape[0]
+        rhs0 = -grad if ceq is None else np.concatenate([-grad, beq])
+        for _ in range(tries):
+            m = neq + len(active)
+            kkt = np.zeros((k + m, k + m))
+            kkt[:k, :k] = hess
+            if neq:
+                kkt[k : k + neq, :k] = ceq
+            if len(active):
+                kkt[k + neq :, :k] = rows[active]
+                bound = np.where(side > 0, slack_hi[active], slack_lo[active])
+                rhs = np.concatenate([rhs0, bound])
+            else:
+                rhs = rhs0
+            kkt[:k, k:] = kkt[k:, :k].T
+            try:
+                sol = np.linalg.solve(kkt, rhs)
+            except np.linalg.LinAlgError:
+                return None
+            d, lam = sol[:k], sol[k:]
+            ad = rows @ d
+            viol = np.maximum(ad - slack_hi, slack_lo - ad)
+            if len(active):
+                viol[active] = 0.0
+            worst = int(np.argmax(viol))
+            if not viol[worst] <= self.row_tol:  # also catches NaN
+                if not np.isfinite(viol[worst]):
+                    return None
+                active = np.append(active, worst)
+                side = np.append(side, 1.0 if ad[worst] > slack_hi[worst] else -1.0)
+                continue
+            if len(active):
+                sign = lam[neq:] * side
+                drop = int(np.argmin(sign))
+                if sign[drop] < -1e-12 * (1.0 + float(np.max(np.abs(grad)))):
+                    active, side = np.delete(active, drop), np.delete(side, drop)
+                    continue
+            self.active, self.side = active, side
+            return d, lam[:neq]
+        return None
+
+    def daqp(self, hess, grad, slack, ceq, beq):
+        """The QP solution by DAQP over all rows (None when the QP is infeasible).
+
+        Its active rows become the working set of the next solve.
+        """
+        e = self.equalities
+        inf = np.full(e, np.inf)
+        lba = np.concatenate([-inf if ceq is None else beq, slack[0]])
+        uba = np.concatenate([inf if ceq is None else beq, slack[1]])
+        a = np.vstack([np.zeros((e, self.k)) if ceq is None else ceq, self.rows])
+        sol = self.daqp_solver(h=hess, g=grad, a=a, lba=lba, uba=uba)
+        if not self.daqp_solver.stats()["success"]:
+            return None
+        d, lam = np.array(sol["x"]).ravel(), np.array(sol["lam_a"]).ravel()
+        on = np.flatnonzero(lam[e:] != 0.0)
+        self.active, self.side = on, np.sign(lam[e:][on])
+        return d, lam[:e]
+
+
+def daqp_solver(k: int, constraints: int):
+    """A CasADi DAQP ``conic`` for dense H (k, k) and A (constraints, k)."""
+    return ca.conic(
+        "reach_qp",
+        "daqp",
+        {"h": ca.Sparsity.dense(k, k), "a": ca.Sparsity.dense(constraints, k)},
+        {"error_on_fail": False},
+    )

@@ -1,0 +1,176 @@
+"""The generic Gauss-Newton/SQP solver against independent references on small problems."""
+
+from __future__ import annotations
+
+import io
+
+import casadi as ca
+import numpy as np
+import pytest
+from scipy.optimize import lsq_linear, minimize
+
+from primopt.solvers import (
+    CONVERGED,
+    GaussNewton,
+    GaussNewtonOptions,
+    QuadraticPrior,
+    ResidualProblem,
+    SolverLog,
+    gauss_newton_model,
+)
+
+
+class Linear(ResidualProblem):
+    """r = (A x - b) in blocks of 2, c = C x - d, rows lower <= R x <= upper."""
+
+    def __init__(self, a, b, rows, lower, upper, c=None, d=None, prior=None, loss="squared"):
+        self.a, self.b = a, b
+        self.size = a.shape[1]
+        self.loss, self.eps = loss, 1e-3
+        self.block_weights = np.ones(len(b) // 2)
+        self.rows, self.lower, self.upper = rows, lower, upper
+        self.cm = np.zeros((0, self.size)) if c is None else c
+        self.cd = np.zeros(0) if d is None else d
+        self.equalities = len(self.cd)
+        self.prior = prior
+
+    def residuals(self, x):
+        return (self.a @ x - self.b).reshape(-1, 2), self.cm @ x - self.cd
+
+    def jacobians(self, x):
+        res, c = self.residuals(x)
+        return res, self.a.reshape(-1, 2, self.size), c, self.cm.copy()
+
+
+def random_problem(rng, k=6, blocks=8):
+    a = rng.normal(size=(2 * blocks, k))
+    b = rng.normal(size=2 * blocks)
+    return a, b
+
+
+def qrqp(h, g, a, lba, uba):
+    """CasADi's qrqp (not the solver's DAQP) on min 1/2 x'Hx + g'x, lba <= A x <= uba."""
+    solver = ca.conic(
+        "ref",
+        "qrqp",
+        {"h": ca.Sparsity.dense(*h.shape), "a": ca.Sparsity.dense(*a.shape)},
+        {"print_iter": False, "print_header": False, "print_info": False},
+    )
+    return np.array(solver(h=h, g=g, a=a, lba=lba, uba=uba)["x"]).ravel()
+
+
+def test_box_bounded_least_squares_matches_scipy_lsq_linear():
+    rng = np.random.default_rng(0)
+    a, b = random_problem(rng)
+    k = a.shape[1]
+    lo, hi = np.full(k, -0.2), np.full(k, 0.3)
+    ref = lsq_linear(a, b, bounds=(lo, hi), tol=1e-14, method="bvls").x
+    assert np.sum((ref <= lo + 1e-9) | (ref >= hi - 1e-9)) >= 2  # the bounds are active
+    out = GaussNewton(GaussNewtonOptions(tol=1e-12)).solve(
+        Linear(a, b, np.eye(k), lo, hi), np.zeros(k)
+    )
+    assert out.status == "converged"
+    np.testing.assert_allclose(out.x, ref, atol=1e-7)
+
+
+def test_equality_rows_and_prior_match_an_independent_qp():
+    """With linear residuals the problem is a QP: CasADi's qrqp solves it directly."""
+    rng = np.random.default_rng(1)
+    a, b = random_problem(rng)
+    k = a.shape[1]
+    rows = rng.normal(size=(5, k))
+    lower, upper = np.full(5, -0.4), np.full(5, 0.25)
+    c, d = rng.normal(size=(2, k)), np.array([0.1, -0.2])
+    prior = QuadraticPrior(mean=rng.normal(size=k), scale=np.full(k, 0.05))
+    h = 2 * a.T @ a + np.diag(2 * prior.scale)
+    g = -2 * a.T @ b - 2 * prior.scale * prior.mean
+    ref = qrqp(h, g, np.vstack([c, rows]), np.r_[d, lower], np.r_[d, upper])
+    assert np.sum(np.abs(rows @ ref - np.clip(rows @ ref, lower + 1e-9, upper - 1e-9)) > 0) >= 1
+    problem = Linear(a, b, rows, lower, upper, c, d, prior)
+    out = GaussNewton(GaussNewtonOptions(tol=1e-12)).solve(problem, np.zeros(k))
+    assert out.status == "converged"
+    np.testing.assert_allclose(out.x, ref, atol=1e-7)
+    np.testing.assert_allclose(c @ out.x, d, atol=1e-9)
+    assert np.all(rows @ out.x >= lower - 1e-9) and np.all(rows @ out.x <= upper + 1e-9)
+
+
+def test_norm_loss_matches_scipy_on_a_geometric_median():
+    """sum_j sqrt(|x - p_j|^2 + eps^2) over a box: the IRLS Gauss-Newton against SLSQP."""
+    rng = np.random.default_rng(2)
+    pts = rng.normal(size=(7, 2))
+    a, b = np.tile(np.eye(2), (7, 1)), pts.ravel()
+    problem = Linear(a, b, np.eye(2), np.full(2, -5.0), np.full(2, 5.0), loss="norm")
+    out = GaussNewton(GaussNewtonOptions(tol=1e-12)).solve(problem, np.zeros(2))
+    assert out.status in CONVERGED
+
+    def f(x):
+        return np.sum(np.sqrt(np.sum((x - pts) ** 2, axis=1) + problem.eps**2))
+
+    ref = minimize(f, pts.mean(axis=0), method="BFGS", options={"gtol": 1e-12}).x
+    # the sum of distances is flat near its minimum (GN's stationarity test is on the
+    # predicted decrease): the costs agree to ~1e-10 relative, the points to ~3e-5
+    assert problem.objective(out.x)[0] == pytest.approx(f(ref), rel=1e-9)
+    np.testing.assert_allclose(out.x, ref, atol=1e-4)
+
+
+def test_the_model_is_the_gauss_newton_of_the_residuals():
+    rng = np.random.default_rng(3)
+    a, b = random_problem(rng)
+    k = a.shape[1]
+    prior = QuadraticPrior(mean=rng.normal(size=k), scale=np.full(k, 0.1))
+    problem = Linear(a, b, np.eye(k), -np.ones(k), np.ones(k), prior=prior)
+    x = rng.normal(size=k)
+    m = gauss_newton_model(problem, x)
+    np.testing.assert_allclose(m.hess, 2 * a.T @ a + np.diag(2 * prior.scale), rtol=1e-12)
+    expected = 2 * a.T @ (a @ x - b) + 2 * prior.scale * (x - prior.mean)
+    np.testing.assert_allclose(m.grad, expected, rtol=1e-12, atol=1e-12)
+    assert m.cost == pytest.approx(np.sum((a @ x - b) ** 2) + prior.value(x), rel=1e-12)
+
+
+def test_rows_that_admit_no_point_are_reported():
+    rng = np.random.default_rng(4)
+    a, b = random_problem(rng, k=3)
+    rows = np.array([[1.0, 0, 0], [-1.0, 0, 0]])  # x0 >= 1 and x0 <= -1
+    out = GaussNewton().solve(
+        Linear(a, b, rows, np.array([1.0, 1.0]), np.full(2, np.inf)), np.zeros(3)
+    )
+    assert out.status == "limits_infeasible" and out.iterations == 0
+
+
+def test_unreachable_equations_end_at_the_closest_point_inside_the_rows():
+    rng = np.random.default_rng(5)
+    a, b = random_problem(rng, k=3)
+    c, d = np.array([[1.0, 0.0, 0.0]]), np.array([5.0])  # x0 = 5, but x0 <= 1
+    problem = Linear(a, b, np.eye(3), -np.ones(3), np.ones(3), c, d)
+    out = GaussNewton().solve(problem, np.zeros(3))
+    assert out.status == "converged_elastic"
+    assert out.x[0] == pytest.approx(1.0, abs=1e-6)
+
+
+def test_the_callback_reports_every_iteration_and_the_trace_keeps_them():
+    rng = np.random.default_rng(6)
+    pts = rng.normal(size=(9, 2))
+    a, b = np.tile(np.eye(2), (9, 1)), pts.ravel()
+    c, d = np.array([[1.0, 1.0]]), np.array([0.3])
+    problem = Linear(a, b, np.eye(2), np.full(2, -5.0), np.full(2, 5.0), c, d, loss="norm")
+    seen, stream = [], io.StringIO()
+    log = SolverLog(stream)
+
+    def callback(it):
+        seen.append(it)
+        log(it)
+
+    solver = GaussNewton(GaussNewtonOptions(tol=1e-10))
+    out = solver.solve(problem, np.array([2.0, -1.0]), callback=callback, trace=True)
+    assert out.status == "converged"
+    assert out.trace == seen and len(seen) == out.iterations >= 2
+    assert [it.iteration for it in seen] == list(range(1, out.iterations + 1))
+    # the first iterate is the start: its cost and |c| are the problem's there
+    f0, c0 = problem.objective(np.array([2.0, -1.0]))
+    assert seen[0].cost == pytest.approx(f0) and seen[0].constraint == pytest.approx(abs(c0[0]))
+    assert seen[-1].constraint <= 1e-9
+    lines = stream.getvalue().splitlines()
+    assert lines[0] == SolverLog.HEADER and len(lines) == out.iterations + 1
+    # without a callback or trace the same answer and an empty trace
+    plain = solver.solve(problem, np.array([2.0, -1.0]))
+    assert plain.trace == [] and np.array_equal(plain.x, out.x)
