@@ -575,6 +575,7 @@ class ReachProblem(ResidualProblem):
         )
         self._points, self._basis, self._phi = reacher._points, reacher._basis, reacher._phi
         self._n = reacher.arm.n
+        self._last: tuple[bytes, np.ndarray] | None = None  # x and the kinematics there
         self.start = reacher._mean + q0  # (J, n)
         if s.reference == "prior":
             h_m = self._points.tip(self.postures(prior_mean))
@@ -588,15 +589,25 @@ class ReachProblem(ResidualProblem):
         return self.start + (x @ self._basis).reshape(self._n, -1).T
 
     def residuals(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Hand minus reference (J, 3) m and, with the terminal equation, its last row (E,)."""
-        res = self._points.tip(self.postures(x)) - self.ref
+        """Hand minus reference (J, 3) m and, with the terminal equation, its last row (E,).
+
+        Evaluates the hand and its Jacobian together (the compiled call costs about the
+        same) and keeps them: the solver asks for the Jacobians at an accepted trial point.
+        """
+        out = self._points.full(self.postures(x))
+        self._last = (x.tobytes(), out)
+        res = out[:, :3] - self.ref
         return res, res[-1, : self.equalities]
 
     def jacobians(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Residuals (J, 3) m, their Jacobian (J, 3, K), c (E,) and its Jacobian (E, K)."""
         n, phi, e = self._n, self._phi, self.equalities
         jn = len(phi)
-        out = self._points.full(self.postures(x))
+        key = x.tobytes()
+        if self._last is not None and self._last[0] == key:
+            out = self._last[1]
+        else:
+            out = self._points.full(self.postures(x))
         res = out[:, :3] - self.ref
         jac = out[:, 3 : 3 + 3 * n].reshape(jn, n, 3).transpose(0, 2, 1)  # (J, 3, n)
         jr = jac @ phi  # (J, 3, K): d r_j / d alpha

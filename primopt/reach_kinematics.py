@@ -45,6 +45,7 @@ class ReachKinematics:
         self._input = np.zeros((samples, n))
         self._outputs = [np.zeros((samples, w)) for w in self.width]
         self._calls = None
+        self._keep: list = []  # the buffers the compiled calls point into
         try:
             self._calls = self._compile()
             probe = np.linspace(-0.5, 0.5, samples * n).reshape(samples, n)
@@ -85,8 +86,16 @@ class ReachKinematics:
             iw = np.zeros(max(int(f.sz_iw()), 1), dtype=np.int64)
             w = np.zeros(max(int(f.sz_w()), 1))
             arg[0], res[0] = self._input.ctypes.data, out.ctypes.data
+            # the pointers as plain ints, once: ``array.ctypes`` costs ~2 us per call
+            self._keep.append((arg, res, iw, w))
             calls.append(
-                (fn, ctypes.cast(arg, ctypes.c_void_p), ctypes.cast(res, ctypes.c_void_p), iw, w)
+                (
+                    fn,
+                    ctypes.cast(arg, ctypes.c_void_p),
+                    ctypes.cast(res, ctypes.c_void_p),
+                    iw.ctypes.data,
+                    w.ctypes.data,
+                )
             )
         return calls
 
@@ -95,7 +104,7 @@ class ReachKinematics:
             return self.functions[i](q.T).full().T
         fn, arg, res, iw, w = self._calls[i]
         self._input[...] = q
-        if fn(arg, res, iw.ctypes.data, w.ctypes.data, 0) != 0:
+        if fn(arg, res, iw, w, 0) != 0:
             raise RuntimeError("compiled kinematics failed")
         return self._outputs[i].copy()
 

@@ -3,7 +3,10 @@
 Queries: a target = a ``paper`` grid point shifted uniformly in +-10 cm per axis; a start =
 a database start posture plus uniform +-5 deg per joint, clipped into the limits. Every query
 is solved by every solver in the same process (interleaved), per objective and with/without
-the terminal constraint. Prints a table and one JSON line.
+the terminal constraint. Prints a table and one JSON line. With ``--promp``, the ProMP
+baseline (``primopt.baselines.ProMPBaseline``, conditioned on q0 and an IK goal posture, its
+time including the IK) generates each query too, interleaved, and each row reports the
+solver's median and p95 time over ProMP's median on the same tasks.
 
     python scripts/bench_reach.py --database out/paper.h5 \
         --primitives out/primitives.h5 --tasks 200 --k 20
@@ -19,7 +22,9 @@ from itertools import product
 import numpy as np
 
 from primopt.arm import ArmModel
+from primopt.baselines import ProMPBaseline
 from primopt.database import read_database
+from primopt.errors import PrimoptError
 from primopt.primitives import load_primitives
 from primopt.reach import Reacher, ReachSettings
 from primopt.table1 import paper_queries
@@ -53,12 +58,13 @@ def main() -> None:
     ap.add_argument("--exact", nargs="+", default=["yes", "no"], choices=["yes", "no"])
     ap.add_argument("--solver", nargs="+", default=["gn", "ipopt"])
     ap.add_argument("--prior", nargs="+", default=["task", "none"], choices=["task", "none"])
+    ap.add_argument("--promp", action="store_true", help="time the ProMP baseline too")
     args = ap.parse_args()
     arm = ArmModel.bundled()
     prims = load_primitives(args.primitives)
-    qs = paper_queries(
-        read_database(args.database), arm, args.tasks, np.random.default_rng(args.seed)
-    )
+    db = read_database(args.database)
+    qs = paper_queries(db, arm, args.tasks, np.random.default_rng(args.seed))
+    promp = ProMPBaseline.from_database(db) if args.promp else None
     rows = []
     for k, objective, exact, prior in product(args.k, args.objective, args.exact, args.prior):
         reachers = {}
@@ -74,13 +80,25 @@ def main() -> None:
                 flush=True,
             )
         results = {s: [] for s in args.solver}
+        promp_ms = []
         for q0, target in qs:
             for s, reacher in reachers.items():
                 results[s].append(reacher.solve(q0, target))
+            if promp is not None:
+                t = time.perf_counter()
+                try:
+                    promp.generate(arm, q0, target)
+                except PrimoptError:  # its IK did not converge: timed all the same
+                    pass
+                promp_ms.append(1e3 * (time.perf_counter() - t))
         gn, ip = results.get("gn"), results.get("ipopt")
         for s in args.solver:
             row = {"k": k, "objective": objective, "exact": exact, "prior": prior, "solver": s}
             row.update(summary(results[s]))
+            if promp_ms:
+                row["promp_ms_median"] = float(np.median(promp_ms))
+                row["ms_median_over_promp"] = row["ms_median"] / row["promp_ms_median"]
+                row["ms_p95_over_median"] = row["ms_p95"] / row["ms_median"]
             if gn and ip:
                 ratio = [a.solve_ms / b.solve_ms for a, b in zip(ip, gn, strict=True)]
                 row["ipopt_over_gn_median"] = float(np.median(ratio))
@@ -115,6 +133,13 @@ def main() -> None:
             f"{'' if dmed is None else f'{dmed:.1e}':>10} "
             f"{'' if dmax is None else f'{dmax:.1e}':>10}"
         )
+    for r in rows:
+        if "promp_ms_median" in r:
+            print(
+                f"# {r['solver']} {r['objective']} exact={r['exact']} prior={r['prior']}: "
+                f"median {r['ms_median']:.2f} ms = {r['ms_median_over_promp']:.2f} x ProMP's "
+                f"{r['promp_ms_median']:.2f} ms; p95 = {r['ms_p95_over_median']:.2f} x median"
+            )
     print(json.dumps({"tasks": args.tasks, "seed": args.seed, "rows": rows}))
 
 

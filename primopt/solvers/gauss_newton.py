@@ -27,6 +27,7 @@ library.
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -166,6 +167,11 @@ class SolverLog:
         )
 
 
+def _norm(v: np.ndarray) -> float:
+    """|v| of a vector: what ``np.linalg.norm`` computes (sqrt of the dot), without its checks."""
+    return math.sqrt(v @ v)
+
+
 class GaussNewton:
     """The constrained Gauss-Newton/SQP solver (see the module docstring).
 
@@ -231,8 +237,8 @@ class _Run:
 
     def log(self, it, phase, cost, c, d, mu, accepted) -> None:
         if self.report is not None:
-            step = float("nan") if d is None else float(np.linalg.norm(d))
-            cn = float(np.linalg.norm(c)) if self.exact else 0.0
+            step = float("nan") if d is None else _norm(d)
+            cn = _norm(c) if self.exact else 0.0
             self.report(Iteration(it, phase, float(cost), cn, step, float(mu), accepted))
 
     def result(self, x, status, it) -> SolverResult:
@@ -277,9 +283,9 @@ class _Run:
             if not self.exact:
                 cnorm = cnew = 0.0
             else:
-                cnorm = float(np.linalg.norm(c))
-                cnew = float(np.linalg.norm(c + cjac @ d))
-                rho = max(rho, 1.5 * float(np.linalg.norm(lam)) + 1e-8)
+                cnorm = _norm(c)
+                cnew = _norm(c + cjac @ d)
+                rho = max(rho, 1.5 * _norm(lam) + 1e-8)
             model_gain = -(grad @ d + 0.5 * d @ qp_hess @ d)
             if model_gain < 0 and cnorm > cnew:  # the penalty must pay for the objective
                 rho = max(rho, -2.0 * model_gain / (cnorm - cnew))
@@ -304,12 +310,12 @@ class _Run:
                 status = "converged" if cnorm <= o.c_tol else "stalled"
                 break
             ct, cc = self.merit(x + d)
-            actual = phi - ct - rho * float(np.linalg.norm(cc))
+            actual = phi - ct - rho * _norm(cc)
             if actual < 1e-4 * pred and self.exact:
                 corrected = self._second_order(qp_hess, cjac, cc, x, d)
                 if corrected is not None:
                     ct, cc = self.merit(x + corrected)
-                    soc = phi - ct - rho * float(np.linalg.norm(cc))
+                    soc = phi - ct - rho * _norm(cc)
                     if soc >= 1e-4 * pred:
                         d, actual = corrected, soc
             ratio = actual / pred
@@ -384,7 +390,7 @@ class _Run:
                 return None
             x = x + out
             _, c, _, _, cjac = self.model(x)
-            if np.linalg.norm(c) <= self.o.c_tol:
+            if _norm(c) <= self.o.c_tol:
                 return x
         return None
 
