@@ -20,6 +20,7 @@ from primopt.errors import DatabaseError, InputError
 from primopt.metrics import min_jerk
 from primopt.primitives import extract
 from primopt.reach import Reacher, ReachSettings
+from primopt.solvers.gauss_newton import CONVERGED, UNREACHABLE
 
 ARM = ArmModel.bundled()
 
@@ -107,11 +108,33 @@ def test_squared_optimum_is_stationary_by_finite_differences(source):
         assert energy(p, q0, target, result.alpha + 100 * step, 6) >= f0
 
 
+def assert_status_explained(result, exact: bool = True) -> None:
+    """A result's status is what its numbers and its solver's status say it is."""
+    if result.status == "ok":
+        assert result.joint_limit_margin_rad >= 0.0
+        assert not exact or result.final_error_m <= 1e-4
+        assert result.solver_status in {*CONVERGED, "Solve_Succeeded", "Solved_To_Acceptable_Level"}
+    elif result.status == "infeasible":
+        assert result.solver_status in {
+            *UNREACHABLE,
+            *CONVERGED,
+            "Infeasible_Problem_Detected",
+            "Restoration_Failed",
+            "Solve_Succeeded",
+            "Solved_To_Acceptable_Level",
+        }
+    else:
+        assert result.status == "failed", result.status
+        assert result.solver_status not in CONVERGED
+
+
 def test_an_unreachable_target_is_infeasible_not_a_crash(source, reacher):
     _, db, _ = source
     result = reacher.solve(db.q0[0], [2.0, 0.0, 0.0])
-    assert result.status in ("infeasible", "failed")
-    assert result.final_error_m > 0.5
+    assert result.status == "infeasible" and result.solver_status in UNREACHABLE
+    # a known bound: the hand stays within the arm's length (0.60 m) of the shoulder (origin)
+    assert result.final_error_m >= 2.0 - 0.60 - 1e-9
+    assert np.all(np.linalg.norm(result.hand, axis=1) <= 0.60 + 1e-9)
 
 
 def test_bad_queries(source, reacher):
@@ -179,10 +202,9 @@ def test_layouts_agree_by_name_or_role_in_order():
 def test_random_queries_give_a_result_never_a_crash(reacher, frac, target):
     q0 = ARM.lower + np.array(frac) * (ARM.upper - ARM.lower)
     result = reacher.solve(q0, target)
-    assert result.status in ("ok", "infeasible", "failed")
+    assert_status_explained(result)
     assert result.q.shape == (30, 6) and result.hand.shape == (30, 3)
-    if result.status == "ok":
-        assert result.joint_limit_margin_rad >= 0.0 and result.final_error_m <= 1e-4
+    np.testing.assert_allclose(result.hand, ARM.hand(result.q), atol=1e-12)
 
 
 @st.composite
@@ -258,11 +280,10 @@ def test_random_settings_and_queries_give_a_result_or_an_input_error(source, cas
         return
     result = Reacher(ARM, source[2], ReachSettings(**kw)).solve(q0, target)
     event(result.status)
-    assert result.status in ("ok", "infeasible", "failed")
     assert result.q.shape == (30, 6) and np.all(np.isfinite(result.q))
-    if result.status == "ok":  # (with few primitives the limits may admit no weights at all:
-        # "infeasible", solver_status limits_infeasible, a negative margin)
-        assert result.joint_limit_margin_rad >= 0.0 and result.final_error_m <= 1e-4
+    # (with few primitives the limits may admit no weights at all: "infeasible", solver
+    # status limits_infeasible, a negative margin)
+    assert_status_explained(result, exact=kw.get("exact_target", True))
 
 
 def test_cli_single_and_batch(source, tmp_path):
@@ -427,7 +448,7 @@ def test_gn_respects_the_limits_on_queries_that_press_against_them(source):
         q0[h] = ARM.lower[h] if i % 2 else ARM.upper[h]  # start on a limit
         target = db.target[k] + rng.uniform(-0.05, 0.05, 3)
         result = reacher.solve(q0, target)
-        assert result.status in ("ok", "infeasible", "failed")
+        assert_status_explained(result)
         assert result.joint_limit_margin_rad >= 0.0, (i, result.solver_status)
         pressed += result.joint_limit_margin_rad < 1e-6
     assert pressed >= 4  # the queries did press against the limits
