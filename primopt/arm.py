@@ -83,7 +83,7 @@ class ArmSpec:
     damping
         Viscous joint damping, N*m*s/rad, one per actuated joint (default: the URDF's).
     rest_posture
-        Rest posture, rad (default: the bundled model's, else :func:`primopt.geometry`'s
+        Rest posture, rad (default: the bundled model's, else :mod:`primopt.workspace`'s
         automatic rule).
     gravity
         Whether the dynamics include gravity (default False, the separation principle).
@@ -329,12 +329,12 @@ class ArmModel:
     def rest_posture(self) -> np.ndarray:
         """Rest posture (n,), rad: the spec's (bundled models have theirs), else automatic.
 
-        The automatic rule is :func:`primopt.geometry.automatic_rest_posture`. Read-only.
+        The automatic rule is :func:`primopt.workspace.automatic_rest_posture`. Read-only.
         """
         if self._rest is not None:
             q = self.check_posture("rest_posture", self._rest)
         else:
-            from primopt.geometry import automatic_rest_posture
+            from primopt.workspace import automatic_rest_posture
 
             q = automatic_rest_posture(self)
         q = np.array(q)

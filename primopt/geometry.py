@@ -1,8 +1,9 @@
-"""The reaching set-up of any arm, placed from its own geometry: rest posture and task grids.
+"""The task grids of any arm, placed from its own workspace, and the reachability checks.
 
 The paper scaled its human set-up (two vertical 4 x 4 target grids in front of the shoulder) to
 HRP-2's arm. :func:`task_grid` does the same for any arm: it measures the arm
-(:class:`ArmGeometry`: shoulder point, reach radius, forward, up and lateral axes) and places
+(:func:`primopt.workspace.arm_geometry`: shoulder point, reach radius, forward, up and lateral
+axes) and places
 the grids of :mod:`primopt.tasks` scaled by the reach, then shrinks them (and moves them
 nearer, farther or lower: :data:`SHRINK`, :data:`PLACEMENTS`) until every target is reachable
 inside the joint limits with a margin (by inverse kinematics, before any optimal-control
@@ -22,23 +23,20 @@ The rules, in units of the reach radius R (HRP-2: R = 0.60 m, the numbers of its
   -0.292, -0.50 R up, columns 0.208 R apart, from 0.417 R toward the arm's side to 0.208 R
   across (centred when side = 0); ``small``: the 2 x 2 grid at 0.583 R forward, rows -0.133 and
   -0.333 R, columns 0.25 R toward the side and 0.083 R across;
-- rest posture: the inverse-kinematics posture nearest to mid-range (0 for continuous joints)
-  that puts the hand at 0.60 R forward, 0.67 R below the shoulder and 0.08 R toward the arm's
-  side, kept 0.25 rad (at most 40 % of the range) inside every limit.
-May use: numpy, :mod:`primopt.arm`, :mod:`primopt.ik`, :mod:`primopt.tasks`, :mod:`primopt.errors`.
+- the automatic rest posture: :func:`primopt.workspace.automatic_rest_posture`.
+May use: numpy, :mod:`primopt.arm`, :mod:`primopt.workspace`, :mod:`primopt.ik`,
+:mod:`primopt.tasks`, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 
 from primopt.arm import BUNDLED, ArmModel
 from primopt.errors import InputError, ModelError
 from primopt.ik import reachable
-from primopt.movement import as_vector
 from primopt.tasks import GRID_NAMES, Grid, grid
+from primopt.workspace import arm_geometry
 
 #: Margin kept from every joint limit by the targets' inverse kinematics, rad.
 TARGET_MARGIN = 0.1
@@ -58,8 +56,6 @@ PLACEMENTS = (
     (1.2, 0.15),
     (1.4, 0.1),
 )
-#: Postures drawn to measure the reach radius.
-REACH_SAMPLES = 4000
 
 #: (forward, up, toward the side) offsets from the shoulder of each grid, in units of R.
 _LAYOUTS = {
@@ -68,95 +64,6 @@ _LAYOUTS = {
 }
 #: Column spacing unit of the layouts above (columns are multiples of R / 12).
 _COLUMN_UNIT = 1.0 / 12.0
-
-
-@dataclass(frozen=True)
-class ArmGeometry:
-    """Where an arm is and how far it reaches, in its base frame.
-
-    Parameters
-    ----------
-    shoulder
-        Origin of the first actuated joint, shape (3,), m.
-    reach
-        Largest shoulder-to-hand distance R, m.
-    forward, up, left
-        Orthonormal axes, shape (3,) each.
-    side
-        -1 right arm, +1 left arm, 0 centred.
-    mounted
-        Whether targets must stay above the base plane (a fixed-base arm).
-    """
-
-    shoulder: np.ndarray
-    reach: float
-    forward: np.ndarray
-    up: np.ndarray
-    left: np.ndarray
-    side: float
-    mounted: bool
-
-    def point(self, forward: float, up: float, side: float) -> np.ndarray:
-        """The point at these offsets from the shoulder (units of R), m."""
-        r = self.reach
-        return self.shoulder + r * (forward * self.forward + up * self.up + side * self.left)
-
-    def lift(self, points: np.ndarray) -> np.ndarray:
-        """``points`` (P, 3) raised so that the lowest is 0.15 R above a mounted arm's base."""
-        if not self.mounted:
-            return points
-        low = float(np.min(points @ self.up))
-        return points + max(0.0, 0.15 * self.reach - low) * self.up
-
-
-def _unit(name: str, v: object) -> np.ndarray:
-    v = as_vector(name, v, 3)
-    norm = float(np.linalg.norm(v))
-    if norm < 1e-9:
-        raise InputError(name, v.tolist(), "a non-zero direction X,Y,Z")
-    return v / norm
-
-
-def arm_geometry(
-    arm: ArmModel, *, forward: object | None = None, up: object | None = None
-) -> ArmGeometry:
-    """Measure ``arm`` (see the module docstring); ``forward``/``up`` override the axes."""
-    model = arm.model
-    shoulder = np.array(model.jointPlacements[1].translation)
-    rng = np.random.default_rng(0)
-    lo = np.where(np.isfinite(arm.lower), arm.lower, -np.pi)
-    hi = np.where(np.isfinite(arm.upper), arm.upper, np.pi)
-    q = np.vstack([np.zeros(arm.n), rng.uniform(lo, hi, (REACH_SAMPLES, arm.n))])
-    q = np.clip(q, lo, hi)
-    reach = float(np.max(np.linalg.norm(arm.hand(q) - shoulder, axis=1)))
-    if reach < 1e-3:
-        raise ModelError(f"arm {arm.name}: the hand does not move away from the shoulder")
-    # gravity is the URDF world's -z: up is the world's +z in the base frame
-    up_v = arm.base_rotation[:, 2].copy() if up is None else _unit("up", up)
-    fwd = np.array([1.0, 0.0, 0.0]) if forward is None else _unit("forward", forward)
-    fwd = fwd - (fwd @ up_v) * up_v
-    if np.linalg.norm(fwd) < 1e-6:
-        raise InputError("forward", None if forward is None else list(forward), "not along up")
-    fwd /= np.linalg.norm(fwd)
-    left = np.cross(up_v, fwd)
-    lateral = float(shoulder @ left)
-    side = 0.0 if abs(lateral) <= 0.05 * reach else float(np.sign(lateral))
-    axis = np.array(model.jointPlacements[1].rotation) @ arm.symbolic.axes[1]
-    mounted = arm.fixed_base and abs(float(axis @ up_v)) > 0.9
-    return ArmGeometry(shoulder, reach, fwd, up_v, left, side, mounted)
-
-
-def automatic_rest_posture(arm: ArmModel) -> np.ndarray:
-    """The automatic rest posture of ``arm`` (rule in the module docstring), rad."""
-    geo = arm_geometry(arm)
-    target = geo.lift(geo.point(0.60, -0.67, 0.08 * geo.side)[None, :])[0]
-    lo = np.where(np.isfinite(arm.lower), arm.lower, 0.0)
-    hi = np.where(np.isfinite(arm.upper), arm.upper, 0.0)
-    mid = 0.5 * (lo + hi)
-    finite = np.isfinite(arm.lower) & np.isfinite(arm.upper)
-    span = np.min((arm.upper - arm.lower)[finite]) if np.any(finite) else np.inf
-    margin = float(min(0.25, 0.4 * span))
-    return np.array(reachable(arm.model, arm.tip_id, target, mid[None, :], margin).q)
 
 
 def unreachable(
