@@ -325,14 +325,28 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
     check_output("OUT.h5", args.out)
     if Path(args.out).exists():
         raise InputError("OUT.h5", args.out, "a new file name (databases are not overwritten)")
-    report = import_mocap(
-        args.dir,
-        args.out,
-        subjects=args.subjects,
-        tasks=args.tasks,
-        arm=args.arm,
-        progress=not args.quiet,
-    )
+    if args.markers is not None:
+        from primopt.human.importer import import_c3d
+
+        report = import_c3d(
+            args.dir,
+            args.out,
+            args.markers,
+            subjects_csv=args.subjects_csv,
+            subjects=args.subjects,
+            progress=not args.quiet,
+        )
+    elif args.subjects_csv is not None:
+        raise InputError("--subjects-csv", args.subjects_csv, "used with --markers (C3D folders)")
+    else:
+        report = import_mocap(
+            args.dir,
+            args.out,
+            subjects=args.subjects,
+            tasks=args.tasks,
+            arm=args.arm,
+            progress=not args.quiet,
+        )
     summary = {
         "path": str(report.out_path),
         "models_dir": str(report.models_dir),
@@ -1112,14 +1126,27 @@ def _add_database_commands(sub: argparse._SubParsersAction) -> None:
     _file_command(dbsub, "info", "summary of a database", "FILE.h5", cmd_db_info)
     _file_command(dbsub, "tasks", "the tasks of a database", "FILE.h5", cmd_db_tasks)
 
-    p = sub.add_parser("import-mocap", help="human database from the UE-ADL recordings")
-    p.add_argument("dir", metavar="DIR", help="dataset folder (with subjects.csv)")
+    p = sub.add_parser(
+        "import-mocap", help="human database from the UE-ADL recordings or C3D trials"
+    )
+    p.add_argument("dir", metavar="DIR", help="dataset folder (with subjects.csv) or C3D folder")
     p.add_argument("out", metavar="OUT.h5", help="database file to create")
     p.add_argument("--subjects", type=_names, help="participants, e.g. ADL001,ADL002 [all]")
     p.add_argument(
         "--tasks", type=_names, default=["forward", "across"], help="tasks [forward,across]"
     )
     p.add_argument("--arm", choices=("right", "left", "both"), default="both", help="[both]")
+    p.add_argument(
+        "--markers",
+        metavar="MAP.json",
+        help="DIR is a folder of *.c3d trials; MAP names their shoulder, elbow, wrist, hand "
+        "markers and the side (docs/mocap.md); angles from the markers [UE-ADL CSV layout]",
+    )
+    p.add_argument(
+        "--subjects-csv",
+        metavar="FILE",
+        help="subjects table for --markers (layout of UE-ADL subjects.csv) [DIR/subjects.csv]",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="machine-readable summary")
     p.set_defaults(func=cmd_import_mocap)

@@ -25,6 +25,7 @@ import numpy as np
 from primopt.arm import ArmModel
 from primopt.database import RECORDED_STATUS, DatabaseWriter
 from primopt.errors import DatabaseError, InputError, TrialRejected
+from primopt.human.markers import MarkerMap, check_markers, map_marker_trial, read_marker_map
 from primopt.human.model import (
     JOINTS,
     BasePlacement,
@@ -33,9 +34,10 @@ from primopt.human.model import (
     human_arm,
     model_name,
     read_subjects,
+    read_subjects_csv,
     write_human_urdf,
 )
-from primopt.human.readers import read_angle_csv, read_marker_csv
+from primopt.human.readers import read_angle_csv, read_c3d, read_marker_csv
 from primopt.human.signals import CUTOFF_HZ, MAX_GAP_FRAMES
 from primopt.human.trials import LEFT_SIGNS, SAMPLES, RecordedTrial, map_trial
 from primopt.movement import Movement, Task
@@ -239,13 +241,28 @@ def _import(
         for i in range(1, 6)
     ]
     trials, rejected = _read_trials(dataset_dir, names, progress)
+    return _commit(dataset_dir, out_path, models_dir, trials, rejected, table, {})
+
+
+def _commit(
+    dataset_dir: Path,
+    out_path: Path,
+    models_dir: Path,
+    trials: list[RecordedTrial],
+    rejected: dict[str, str],
+    table: dict[str, Subject],
+    params: dict,
+) -> ImportReport:
+    """Write ``trials`` under the staging folder, then move the models and database into place."""
     if not trials:
         raise DatabaseError(f"{dataset_dir}: no usable trial in the selection ({rejected})")
     staging = _staging(out_path)
     staging.mkdir()
     try:
         (staging / models_dir.name).mkdir()
-        report = _write(trials, rejected, table, staging / out_path.name, staging / models_dir.name)
+        report = _write(
+            trials, rejected, table, staging / out_path.name, staging / models_dir.name, params
+        )
         # the commit: the models folder, then the database (the database appears last)
         (staging / "COMMITTING").touch()
         fsync(staging)
@@ -307,8 +324,12 @@ def _write(
     table: dict[str, Subject],
     out_path: Path,
     models_dir: Path,
+    extra_params: dict | None = None,
 ) -> ImportReport:
-    """Fit the models, then write the database of ``trials``; return the report."""
+    """Fit the models, then write the database of ``trials``; return the report.
+
+    ``extra_params`` are added to (and may override) the UE-ADL import parameters.
+    """
     models = _fit_models(trials, table, models_dir)
     manifest = "".join(f"{model_name(*k)} {sha}\n" for k, (_, sha) in sorted(models.items()))
     targets = np.array([t.hand[-1] for t in trials])
@@ -336,6 +357,7 @@ def _write(
         "max_gap_frames": MAX_GAP_FRAMES,
         "left_signs": list(LEFT_SIGNS),
         "joints": [name for name, _ in JOINTS],
+        **(extra_params or {}),
     }
     errors: dict[str, list[np.ndarray]] = {}
     with DatabaseWriter.create(
@@ -368,3 +390,95 @@ def _write(
             writer.write(i, _movement(trial, i, model, SAMPLES), labels=labels)
     fk_cm = {k: float(100 * np.sqrt(np.mean(np.concatenate(v) ** 2))) for k, v in errors.items()}
     return ImportReport(out_path, models_dir, tuple(t.name for t in trials), rejected, fk_cm)
+
+
+def import_c3d(
+    c3d_dir: str | Path,
+    out_path: str | Path,
+    marker_map: str | Path | MarkerMap,
+    *,
+    subjects_csv: str | Path | None = None,
+    subjects: Iterable[str] | str | None = None,
+    progress: bool = False,
+) -> ImportReport:
+    """Import a folder of C3D trials of one arm, joint angles computed from the markers.
+
+    Parameters
+    ----------
+    c3d_dir
+        Folder of ``*.c3d`` files (marker points only; no joint angles are read). The
+        participant of a file is the longest participant code of the subjects table that
+        starts its name.
+    out_path
+        Database file to create; the URDFs go to the sibling folder ``<stem>_models``.
+    marker_map
+        A :class:`primopt.human.markers.MarkerMap` or its JSON file (``docs/mocap.md``).
+    subjects_csv
+        Subjects table (layout of UE-ADL's ``subjects.csv``) [``c3d_dir/subjects.csv``].
+    subjects
+        Participant codes to import [every row of the table].
+    progress
+        Show a progress bar over the trials.
+
+    Raises
+    ------
+    InputError
+        A bad marker map, a file lacking one of its markers, unknown subjects.
+    DatabaseError
+        No C3D file or usable trial, a missing subjects table, an unreadable C3D file, an
+        existing output. Nothing is written then (the import is atomic as
+        :func:`import_mocap`'s).
+    """
+    c3d_dir, out_path = Path(c3d_dir), Path(out_path)
+    if not isinstance(marker_map, MarkerMap):
+        marker_map = read_marker_map(marker_map)
+    table = read_subjects_csv(
+        subjects_csv if subjects_csv is not None else c3d_dir / "subjects.csv"
+    )
+    chosen = _choices("subjects", subjects, table)
+    files = sorted(c3d_dir.glob("*.c3d")) if c3d_dir.is_dir() else []
+    if not files:
+        raise DatabaseError(f"{c3d_dir}: no *.c3d file")
+    if not out_path.parent.is_dir():
+        raise DatabaseError(f"{out_path.parent}: output folder does not exist")
+    recordings = [(f, read_c3d(f)) for f in files]  # every file read and checked before writing
+    for path, recording in recordings:
+        check_markers(marker_map, recording, path.name)
+    models_dir = out_path.with_name(f"{out_path.stem}_models")
+    with one_writer(out_path):
+        _clear_staging(out_path, models_dir)
+        for taken in (out_path, models_dir):
+            if taken.exists():
+                raise DatabaseError(f"{taken}: already exists; pick another output name")
+        from primopt.progress import Progress
+
+        trials, rejected = [], {}
+        with Progress(len(files), unit="trial", desc="import-mocap", enabled=progress) as shown:
+            for path, recording in recordings:
+                codes = [c for c in table if path.stem.startswith(c)]
+                if not codes:
+                    rejected[path.stem] = "no participant of the subjects table starts its name"
+                elif max(codes, key=len) in chosen:
+                    try:
+                        trials.append(
+                            map_marker_trial(
+                                recording,
+                                marker_map,
+                                participant=max(codes, key=len),
+                                name=path.stem,
+                            )
+                        )
+                    except TrialRejected as error:
+                        rejected[path.stem] = str(error)
+                shown.update(1, rejected=len(rejected))
+        params = {
+            "dataset": "c3d",
+            "angles": "from markers (primopt.human.markers.angles_from_points)",
+            "marker_map": {
+                "side": marker_map.side,
+                "task": marker_map.task,
+                "opposite_shoulder": list(marker_map.opposite_shoulder),
+                **{k: list(v) for k, v in marker_map.points.items()},
+            },
+        }
+        return _commit(c3d_dir, out_path, models_dir, trials, rejected, table, params)

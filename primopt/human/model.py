@@ -137,6 +137,23 @@ def read_subjects(dataset_dir: str | Path) -> dict[str, Subject]:
     path = Path(dataset_dir) / "subjects.csv"
     if not path.is_file():
         raise DatabaseError(f"{dataset_dir}: not a UE-ADL dataset folder (no subjects.csv)")
+    return read_subjects_csv(path)
+
+
+def read_subjects_csv(path: str | Path) -> dict[str, Subject]:
+    """Read a subjects table in the layout of UE-ADL's ``subjects.csv``: code -> :class:`Subject`.
+
+    Columns used: ``participant``, ``sex``, ``height_m``, ``mass_kg``,
+    ``{left,right}_upper_arm_mm``, ``{left,right}_forearm_mm``.
+
+    Raises
+    ------
+    DatabaseError
+        If the file is missing or a row is malformed.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise DatabaseError(f"{path}: no such subjects CSV")
     subjects = {}
     with path.open(newline="", encoding="utf-8-sig") as f:
         for row in csv.DictReader(f):

@@ -1,0 +1,150 @@
+"""C3D import: UE-ADL trials written as C3D (ezc3d), read back, imported through the CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from c3dwriter import RIGHT_MAP, read_analogs, write_trial_c3d
+from conftest import UE_ADL
+
+from primopt.database import read_database
+from primopt.human.markers import angles_from_points
+from primopt.human.readers import read_angle_csv, read_c3d, read_marker_csv
+
+TRIALS = [f"ADL001FR{i}" for i in range(1, 6)]
+
+
+@pytest.fixture(scope="module")
+def c3d_dir(tmp_path_factory) -> Path:
+    """Five right forward reaches of ADL001 as marker-only C3D files, with subjects.csv."""
+    if not (UE_ADL / "subjects.csv").is_file():
+        pytest.skip(f"UE-ADL dataset not found at {UE_ADL}")
+    folder = tmp_path_factory.mktemp("c3d")
+    for name in TRIALS:
+        write_trial_c3d(
+            read_marker_csv(UE_ADL / "ADL001" / f"{name}.csv"), None, folder / f"{name}.c3d"
+        )
+    (folder / "subjects.csv").write_text((UE_ADL / "subjects.csv").read_text())
+    (folder / "map.json").write_text(json.dumps(RIGHT_MAP))
+    return folder
+
+
+def primopt(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "primopt.cli", *args], capture_output=True, text=True, check=False
+    )
+
+
+def test_written_c3d_reads_back_the_csv_values(tmp_path):
+    if not (UE_ADL / "subjects.csv").is_file():
+        pytest.skip(f"UE-ADL dataset not found at {UE_ADL}")
+    for name in ("ADL001FR1", "ADL004AL3"):
+        folder = UE_ADL / name[:6]
+        markers, angles = (
+            read_marker_csv(folder / f"{name}.csv"),
+            read_angle_csv(folder / f"{name}angles.csv"),
+        )
+        write_trial_c3d(markers, angles, tmp_path / f"{name}.c3d")
+        back = read_c3d(tmp_path / f"{name}.c3d")
+        assert back.rate == markers.rate and back.markers == markers.markers
+        # the file holds float32 mm: equal to the CSV's mm rounded to float32
+        mm32 = (markers.positions * 1000.0).astype(np.float32).astype(float)
+        np.testing.assert_allclose(back.positions, mm32 / 1000.0, rtol=1e-15, atol=0)
+        assert np.array_equal(np.isnan(back.positions), np.isnan(markers.positions))
+        labels, analogs = read_analogs(tmp_path / f"{name}.c3d")
+        n = angles.values.shape[0]
+        assert labels == list(angles.columns)
+        np.testing.assert_array_equal(analogs[:, :n].T, angles.values.astype(np.float32))
+        assert np.isnan(analogs[:, n:]).all()
+
+
+def test_angles_from_points_invert_the_arm_convention():
+    """Points placed by the convention's forward kinematics give back their angles."""
+    from primopt.human.markers import _rx, _ry, _rz
+
+    rng = np.random.default_rng(3)
+    q = np.column_stack(
+        [
+            rng.uniform(-1, 1, 50),
+            rng.uniform(-1, 1, 50),
+            rng.uniform(-1.5, 1.5, 50),
+            rng.uniform(0.2, 2.0, 50),
+            np.zeros(50),
+            rng.uniform(-1, 1, 50),
+        ]
+    )
+    pts = np.zeros((4, 50, 3))
+    for k, (a, b, c, d, e, f) in enumerate(q):
+        rs = _rz(a) @ _ry(-b) @ _rx(c)
+        re = rs @ _ry(-d)
+        pts[1, k] = rs @ [0.3, 0, 0]
+        pts[2, k] = pts[1, k] + re @ [0.25, 0, 0]
+        pts[3, k] = pts[2, k] + re @ _rx(e) @ _rz(f) @ [0.18, 0, 0]
+    np.testing.assert_allclose(angles_from_points(*pts), q, atol=1e-9)
+
+
+def test_import_c3d_folder_through_the_cli(c3d_dir, tmp_path):
+    out = tmp_path / "c3d.h5"
+    run = primopt(
+        "import-mocap",
+        str(c3d_dir),
+        str(out),
+        "--markers",
+        str(c3d_dir / "map.json"),
+        "--quiet",
+        "--json",
+    )
+    assert run.returncode == 0, run.stderr
+    summary = json.loads(run.stdout)
+    assert summary["imported"] == 5 and summary["rejected"] == 0
+    db = read_database(out)
+    assert db.movements == 5 and db.attrs["source"] == "recorded"
+    assert sorted(db.labels["trial"]) == TRIALS
+    assert set(db.labels["participant"]) == {"ADL001"} and set(db.labels["arm"]) == {"right"}
+    assert db.q.shape == (5, 6, 100) and np.isfinite(db.q).all()
+    # the hand path is the fingertip relative to the shoulder centre, as in the CSV import
+    csv_out = tmp_path / "csv.h5"
+    assert (
+        primopt(
+            "import-mocap",
+            str(UE_ADL),
+            str(csv_out),
+            "--subjects",
+            "ADL001",
+            "--tasks",
+            "forward",
+            "--arm",
+            "right",
+            "--quiet",
+        ).returncode
+        == 0
+    )
+    ref = read_database(csv_out)
+    for k, trial in enumerate(db.labels["trial"]):
+        j = int(np.flatnonzero(ref.labels["trial"] == trial)[0])
+        reach, ref_reach = np.linalg.norm(db.hand[k, :, -1]), np.linalg.norm(ref.hand[j, :, -1])
+        assert abs(reach - ref_reach) < 0.02  # the same end of reach within 2 cm
+
+
+@pytest.mark.parametrize(
+    "edit, needle",
+    [
+        (lambda m: {**m, "elbow": ["RUAR1", "NOPE"]}, "NOPE"),
+        (lambda m: {k: v for k, v in m.items() if k != "wrist"}, "wrist"),
+        (lambda m: {**m, "side": "middle"}, "middle"),
+        (None, "JSON"),
+    ],
+)
+def test_bad_marker_map_is_one_line_exit_2_nothing_written(c3d_dir, tmp_path, edit, needle):
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json" if edit is None else json.dumps(edit(RIGHT_MAP)))
+    out = tmp_path / "out.h5"
+    run = primopt("import-mocap", str(c3d_dir), str(out), "--markers", str(bad), "--quiet")
+    assert run.returncode == 2 and needle in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1, run.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.json"]
