@@ -98,7 +98,9 @@ def read_marker_map(path: str | Path) -> MarkerMap:
     return MarkerMap(
         side=data["side"],
         points={k: _marker_list(path, k, data[k]) for k in POINTS},
-        opposite_shoulder=() if opposite is None else _marker_list(path, "opposite", opposite),
+        opposite_shoulder=()
+        if opposite is None
+        else _marker_list(path, "opposite_shoulder", opposite),
         task=task,
     )
 
