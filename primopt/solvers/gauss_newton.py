@@ -35,8 +35,8 @@ from typing import NamedTuple, TextIO
 
 import numpy as np
 
-from primopt.solvers.problem import ResidualProblem, block_terms
-from primopt.solvers.qp import BoundedQP, daqp_solver
+from primopt.solvers.problem import ResidualProblem, block_terms, prior_value
+from primopt.solvers.qp import BoundedQP, daqp_solver, solve
 
 #: Statuses of a solution that stopped stationary (the equations met, or as nearly as the
 #: rows allow: ``converged_elastic``).
@@ -118,15 +118,19 @@ class Model(NamedTuple):
 
 
 def gauss_newton_model(
-    problem: ResidualProblem, x: np.ndarray, prior_hess: np.ndarray | None = None
+    problem: ResidualProblem,
+    x: np.ndarray,
+    prior_hess: np.ndarray | None = None,
+    terms: tuple[float, np.ndarray] | None = None,
 ) -> Model:
     """The objective, equality residual, Gauss-Newton Hessian, gradient and C at x.
 
-    ``prior_hess`` the prior's curvature ``diag(2 s)`` if already computed.
+    ``prior_hess`` the prior's curvature ``diag(2 s)`` if already computed; ``terms``
+    :func:`~primopt.solvers.problem.block_terms` of the residuals at x if already computed.
     """
     res, jr, c, cjac = problem.jacobians(x)
     k = problem.size
-    cost, w = block_terms(problem, res)
+    cost, w = block_terms(problem, res) if terms is None else terms
     weighted = (jr * w[:, None, None]).reshape(-1, k)
     hess = jr.reshape(-1, k).T @ weighted
     grad = weighted.T @ res.reshape(-1)
@@ -217,6 +221,10 @@ class _Run:
         self.qp = BoundedQP(self.rows, problem.equalities, self.o.row_tol, daqp)
         self.eye = np.eye(self.k)
         self.prior_hess = None if problem.prior is None else np.diag(2.0 * problem.prior.scale)
+        self._slack_at, self._slack = None, None  # the rows' slack at the iterate x
+        # the problem keeps ResidualProblem's objective: merit keeps its block terms
+        self._own_objective = type(problem).objective is ResidualProblem.objective
+        self._terms: tuple[bytes, tuple[float, np.ndarray]] | None = None
         self.trace: list[Iteration] = []
         self.report = None
         if callback is not None or trace:
@@ -230,10 +238,19 @@ class _Run:
             self.report = report
 
     def model(self, x: np.ndarray) -> Model:
-        return gauss_newton_model(self.p, x, self.prior_hess)
+        terms = None
+        if self._terms is not None and self._terms[0] == x.tobytes():
+            terms = self._terms[1]  # the residuals' terms at the accepted trial point
+        return gauss_newton_model(self.p, x, self.prior_hess, terms)
 
     def merit(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        return self.p.objective(x)
+        if not self._own_objective:
+            return self.p.objective(x)
+        # what ResidualProblem.objective computes, keeping the block terms for the model
+        res, c = self.p.residuals(x)
+        terms = block_terms(self.p, res)
+        self._terms = (x.tobytes(), terms)
+        return terms[0] + prior_value(self.p, x), c
 
     def log(self, it, phase, cost, c, d, mu, accepted) -> None:
         if self.report is not None:
@@ -260,7 +277,7 @@ class _Run:
         max_iter, tol = o.max_iter, o.tol
         while it < max_iter:
             it += 1
-            top = max(float(np.max(np.diag(hess))), 1e-300)
+            top = max(float(hess.diagonal().max()), 1e-300)
             qp_hess = hess + (mu + 1e-12) * top * self.eye
             step = self._step(qp_hess, grad, cjac, c, x) if mu <= 1e6 else None
             if step is None:
@@ -346,7 +363,7 @@ class _Run:
                 self.log(it + used, "restoration", cost, c, None, mu, False)
                 return x, True, used
             hess = cjac.T @ cjac
-            top = max(float(np.max(np.diag(hess))), 1e-300)
+            top = max(float(hess.diagonal().max()), 1e-300)
             qp_hess = hess + (mu + 1e-12) * top * self.eye
             grad = cjac.T @ c
             ax = self.rows @ x
@@ -357,7 +374,7 @@ class _Run:
             if d is None:
                 self.log(it + used, "restoration", cost, c, None, mu, False)
                 return x, False, used
-            d = self._inside(d[0], slack)
+            d = self._inside(d[0], slack, self.qp.row_values)
             pred = -(2.0 * grad @ d + d @ qp_hess @ d)
             if pred <= self.o.tol * f:
                 self.log(it + used, "restoration", cost, c, d, mu, False)
@@ -402,14 +419,14 @@ class _Run:
         None when it would leave the rows.
         """
         try:
-            hc = np.linalg.solve(hess, cjac.T)
-            dc = -hc @ np.linalg.solve(cjac @ hc, c1)
+            hc = solve(hess, cjac.T)
+            dc = -hc @ solve(cjac @ hc, c1)
         except np.linalg.LinAlgError:
             return None
         out = d + dc
         ax = self.rows @ (x + out)
         tol = self.o.row_tol
-        if np.any(ax < self.lower - tol) or np.any(ax > self.upper + tol):
+        if (ax < self.lower - tol).any() or (ax > self.upper + tol).any():
             return None
         return out
 
@@ -419,24 +436,28 @@ class _Run:
         Without equations the QP has only the rows and is always feasible (d = 0 is, the
         iterates being inside the rows).
         """
-        ax = self.rows @ x
-        slack = (self.lower - ax, self.upper - ax)
+        if self._slack_at is not x:  # the same x after a rejected step: the same slack
+            ax = self.rows @ x
+            self._slack_at, self._slack = x, (self.lower - ax, self.upper - ax)
+        slack = self._slack
         ceq, beq = (cjac, -c) if self.exact else (None, None)
         d = self.qp.solve(hess, grad, ceq, beq, slack)
         if d is None:
             return None
-        return self._inside(d[0], slack), d[1]
+        return self._inside(d[0], slack, self.qp.row_values), d[1]
 
-    def _inside(self, d: np.ndarray, slack) -> np.ndarray:
+    def _inside(self, d: np.ndarray, slack, ad: np.ndarray | None = None) -> np.ndarray:
         """d, shortened if needed (ratio test) so that x + d stays inside the rows.
 
         The rows are met to ``row_tol``; a QP solution (DAQP's tolerance is ~1e-8) may
         overshoot them by more: it is shortened to reach at most ``overshoot`` past them.
+        ``ad`` A d when the QP already has it.
         """
-        ad = self.rows @ d
+        if ad is None:
+            ad = self.rows @ d
         lo, hi = slack[0] - self.o.overshoot, slack[1] + self.o.overshoot
         over = (ad > hi) | (ad < lo)
-        if not np.any(over):
+        if not over.any():
             return d
         t = np.where(ad[over] > 0, hi[over], lo[over]) / ad[over]
         return d * float(np.clip(np.min(t), 0.0, 1.0))

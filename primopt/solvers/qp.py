@@ -17,6 +17,27 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+try:  # the LAPACK gesv gufunc behind np.linalg.solve, without its ~7 us of checks
+    from numpy.linalg import _umath_linalg
+
+    _GESV = (_umath_linalg.solve1, _umath_linalg.solve)
+except (ImportError, AttributeError):  # pragma: no cover - another numpy layout
+    _GESV = None
+
+
+def solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.linalg.solve(a, b)`` for a float (m, m) a and (m,) or (m, r) b: the same call.
+
+    Raises ``np.linalg.LinAlgError`` for a singular a, as ``np.linalg.solve``.
+    """
+    if _GESV is None:
+        return np.linalg.solve(a, b)
+    try:
+        with np.errstate(invalid="raise", over="ignore", divide="ignore", under="ignore"):
+            return _GESV[b.ndim - 1](a, b, signature="dd->d")
+    except FloatingPointError as exc:
+        raise np.linalg.LinAlgError("Singular matrix") from exc
+
 
 class BoundedQP:
     """The QPs of one solve over fixed rows A (M, K) with E equations.
@@ -39,6 +60,9 @@ class BoundedQP:
         self.k = rows.shape[1]
         self.active = np.zeros(0, dtype=int)  # working set of rows
         self.side = np.zeros(0)  # +1 upper, -1 lower
+        #: A d of the last working-set solution (None after a DAQP one): its caller's ratio
+        #: test reuses it instead of computing the same product again
+        self.row_values: np.ndarray | None = None
 
     def solve(self, hess, grad, ceq, beq, slack):
         """(d, equality multipliers) of the QP, or None when it is infeasible.
@@ -48,6 +72,7 @@ class BoundedQP:
         """
         d = self.working_set(hess, grad, ceq, beq, slack)
         if d is None:
+            self.row_values = None
             d = self.daqp(hess, grad, slack, ceq, beq)
             if d is None:
                 return None
@@ -81,7 +106,7 @@ class BoundedQP:
                 rhs = rhs0
             kkt[:k, k:] = kkt[k:, :k].T
             try:
-                sol = np.linalg.solve(kkt, rhs)
+                sol = solve(kkt, rhs)
             except np.linalg.LinAlgError:
                 return None
             d, lam = sol[:k], sol[k:]
@@ -89,7 +114,7 @@ class BoundedQP:
             viol = np.maximum(ad - slack_hi, slack_lo - ad)
             if len(active):
                 viol[active] = 0.0
-            worst = int(np.argmax(viol))
+            worst = int(viol.argmax())
             if not viol[worst] <= self.row_tol:  # also catches NaN
                 if not np.isfinite(viol[worst]):
                     return None
@@ -98,11 +123,11 @@ class BoundedQP:
                 continue
             if len(active):
                 sign = lam[neq:] * side
-                drop = int(np.argmin(sign))
-                if sign[drop] < -1e-12 * (1.0 + float(np.max(np.abs(grad)))):
+                drop = int(sign.argmin())
+                if sign[drop] < -1e-12 * (1.0 + float(abs(grad).max())):
                     active, side = np.delete(active, drop), np.delete(side, drop)
                     continue
-            self.active, self.side = active, side
+            self.active, self.side, self.row_values = active, side, ad
             return d, lam[:neq]
         return None
 
@@ -116,6 +141,7 @@ class BoundedQP:
         lba = np.concatenate([-inf if ceq is None else beq, slack[0]])
         uba = np.concatenate([inf if ceq is None else beq, slack[1]])
         a = np.vstack([np.zeros((e, self.k)) if ceq is None else ceq, self.rows])
+        self.row_values = None
         sol = self.daqp_solver(h=hess, g=grad, a=a, lba=lba, uba=uba)
         if not self.daqp_solver.stats()["success"]:
             return None
