@@ -63,6 +63,8 @@ class BoundedQP:
         #: A d of the last working-set solution (None after a DAQP one): its caller's ratio
         #: test reuses it instead of computing the same product again
         self.row_values: np.ndarray | None = None
+        self._kkt_key: tuple | None = None  # the working set the KKT buffers hold
+        self._kkt, self._rhs = np.zeros((0, 0)), np.zeros(0)
 
     def solve(self, hess, grad, ceq, beq, slack):
         """(d, equality multipliers) of the QP, or None when it is infeasible.
@@ -91,20 +93,16 @@ class BoundedQP:
         slack_lo, slack_hi = slack
         active, side = self.active, self.side
         neq = 0 if ceq is None else ceq.shape[0]
-        rhs0 = -grad if ceq is None else np.concatenate([-grad, beq])
         for _ in range(tries):
-            m = neq + len(active)
-            kkt = np.zeros((k + m, k + m))
+            kkt, rhs = self._system(active, neq)
             kkt[:k, :k] = hess
+            rhs[:k] = -grad
             if neq:
                 kkt[k : k + neq, :k] = ceq
+                kkt[:k, k : k + neq] = ceq.T
+                rhs[k : k + neq] = beq
             if len(active):
-                kkt[k + neq :, :k] = rows[active]
-                bound = np.where(side > 0, slack_hi[active], slack_lo[active])
-                rhs = np.concatenate([rhs0, bound])
-            else:
-                rhs = rhs0
-            kkt[:k, k:] = kkt[k:, :k].T
+                rhs[k + neq :] = np.where(side > 0, slack_hi[active], slack_lo[active])
             try:
                 sol = solve(kkt, rhs)
             except np.linalg.LinAlgError:
@@ -130,6 +128,23 @@ class BoundedQP:
             self.active, self.side, self.row_values = active, side, ad
             return d, lam[:neq]
         return None
+
+    def _system(self, active: np.ndarray, neq: int) -> tuple[np.ndarray, np.ndarray]:
+        """The KKT matrix and right-hand side buffers of working set ``active``.
+
+        The rows' blocks (A_w and A_w') are written when the working set changes; the
+        caller writes the Hessian, the equations and the right-hand side.
+        """
+        key = (neq, active.tobytes())
+        if self._kkt_key != key:
+            k, m = self.k, neq + len(active)
+            kkt = np.zeros((k + m, k + m))
+            if len(active):
+                block = self.rows[active]
+                kkt[k + neq :, :k] = block
+                kkt[:k, k + neq :] = block.T
+            self._kkt_key, self._kkt, self._rhs = key, kkt, np.zeros(k + m)
+        return self._kkt, self._rhs
 
     def daqp(self, hess, grad, slack, ceq, beq):
         """The QP solution by DAQP over all rows (None when the QP is infeasible).
