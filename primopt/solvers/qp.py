@@ -17,6 +17,27 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+try:  # the LAPACK gesv gufunc behind np.linalg.solve, without its ~7 us of checks
+    from numpy.linalg import _umath_linalg
+
+    _GESV = (_umath_linalg.solve1, _umath_linalg.solve)
+except (ImportError, AttributeError):  # pragma: no cover - another numpy layout
+    _GESV = None
+
+
+def solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.linalg.solve(a, b)`` for a float (m, m) a and (m,) or (m, r) b: the same call.
+
+    Raises ``np.linalg.LinAlgError`` for a singular a, as ``np.linalg.solve``.
+    """
+    if _GESV is None:
+        return np.linalg.solve(a, b)
+    try:
+        with np.errstate(invalid="raise", over="ignore", divide="ignore", under="ignore"):
+            return _GESV[b.ndim - 1](a, b, signature="dd->d")
+    except FloatingPointError as exc:
+        raise np.linalg.LinAlgError("Singular matrix") from exc
+
 
 class BoundedQP:
     """The QPs of one solve over fixed rows A (M, K) with E equations.
@@ -39,6 +60,11 @@ class BoundedQP:
         self.k = rows.shape[1]
         self.active = np.zeros(0, dtype=int)  # working set of rows
         self.side = np.zeros(0)  # +1 upper, -1 lower
+        #: A d of the last working-set solution (None after a DAQP one): its caller's ratio
+        #: test reuses it instead of computing the same product again
+        self.row_values: np.ndarray | None = None
+        self._kkt_key: tuple | None = None  # the working set the KKT buffers hold
+        self._kkt, self._rhs = np.zeros((0, 0)), np.zeros(0)
 
     def solve(self, hess, grad, ceq, beq, slack):
         """(d, equality multipliers) of the QP, or None when it is infeasible.
@@ -48,6 +74,7 @@ class BoundedQP:
         """
         d = self.working_set(hess, grad, ceq, beq, slack)
         if d is None:
+            self.row_values = None
             d = self.daqp(hess, grad, slack, ceq, beq)
             if d is None:
                 return None
@@ -66,22 +93,18 @@ class BoundedQP:
         slack_lo, slack_hi = slack
         active, side = self.active, self.side
         neq = 0 if ceq is None else ceq.shape[0]
-        rhs0 = -grad if ceq is None else np.concatenate([-grad, beq])
         for _ in range(tries):
-            m = neq + len(active)
-            kkt = np.zeros((k + m, k + m))
+            kkt, rhs = self._system(active, neq)
             kkt[:k, :k] = hess
+            rhs[:k] = -grad
             if neq:
                 kkt[k : k + neq, :k] = ceq
+                kkt[:k, k : k + neq] = ceq.T
+                rhs[k : k + neq] = beq
             if len(active):
-                kkt[k + neq :, :k] = rows[active]
-                bound = np.where(side > 0, slack_hi[active], slack_lo[active])
-                rhs = np.concatenate([rhs0, bound])
-            else:
-                rhs = rhs0
-            kkt[:k, k:] = kkt[k:, :k].T
+                rhs[k + neq :] = np.where(side > 0, slack_hi[active], slack_lo[active])
             try:
-                sol = np.linalg.solve(kkt, rhs)
+                sol = solve(kkt, rhs)
             except np.linalg.LinAlgError:
                 return None
             d, lam = sol[:k], sol[k:]
@@ -89,7 +112,7 @@ class BoundedQP:
             viol = np.maximum(ad - slack_hi, slack_lo - ad)
             if len(active):
                 viol[active] = 0.0
-            worst = int(np.argmax(viol))
+            worst = int(viol.argmax())
             if not viol[worst] <= self.row_tol:  # also catches NaN
                 if not np.isfinite(viol[worst]):
                     return None
@@ -98,13 +121,30 @@ class BoundedQP:
                 continue
             if len(active):
                 sign = lam[neq:] * side
-                drop = int(np.argmin(sign))
-                if sign[drop] < -1e-12 * (1.0 + float(np.max(np.abs(grad)))):
+                drop = int(sign.argmin())
+                if sign[drop] < -1e-12 * (1.0 + float(abs(grad).max())):
                     active, side = np.delete(active, drop), np.delete(side, drop)
                     continue
-            self.active, self.side = active, side
+            self.active, self.side, self.row_values = active, side, ad
             return d, lam[:neq]
         return None
+
+    def _system(self, active: np.ndarray, neq: int) -> tuple[np.ndarray, np.ndarray]:
+        """The KKT matrix and right-hand side buffers of working set ``active``.
+
+        The rows' blocks (A_w and A_w') are written when the working set changes; the
+        caller writes the Hessian, the equations and the right-hand side.
+        """
+        key = (neq, active.tobytes())
+        if self._kkt_key != key:
+            k, m = self.k, neq + len(active)
+            kkt = np.zeros((k + m, k + m))
+            if len(active):
+                block = self.rows[active]
+                kkt[k + neq :, :k] = block
+                kkt[:k, k + neq :] = block.T
+            self._kkt_key, self._kkt, self._rhs = key, kkt, np.zeros(k + m)
+        return self._kkt, self._rhs
 
     def daqp(self, hess, grad, slack, ceq, beq):
         """The QP solution by DAQP over all rows (None when the QP is infeasible).
@@ -116,6 +156,7 @@ class BoundedQP:
         lba = np.concatenate([-inf if ceq is None else beq, slack[0]])
         uba = np.concatenate([inf if ceq is None else beq, slack[1]])
         a = np.vstack([np.zeros((e, self.k)) if ceq is None else ceq, self.rows])
+        self.row_values = None
         sol = self.daqp_solver(h=hess, g=grad, a=a, lba=lba, uba=uba)
         if not self.daqp_solver.stats()["success"]:
             return None
