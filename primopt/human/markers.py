@@ -20,8 +20,8 @@ import numpy as np
 
 from primopt.errors import InputError, TrialRejected
 from primopt.human.readers import MarkerTrial
-from primopt.human.signals import arm_frame, fill_gaps, lowpass
-from primopt.human.trials import SAMPLES, RecordedTrial
+from primopt.human.signals import arm_frame, lowpass
+from primopt.human.trials import SAMPLES, RecordedTrial, marker_mean
 
 #: The points a marker map names, proximal to distal.
 POINTS = ("shoulder", "elbow", "wrist", "hand")
@@ -173,16 +173,6 @@ def movement_window(speed: np.ndarray, fraction: float = ONSET_FRACTION) -> tupl
     )
 
 
-def _point(trial: MarkerTrial, names: tuple[str, ...]) -> np.ndarray:
-    paths = []
-    for name in names:
-        try:
-            paths.append(fill_gaps(trial.marker(name)))
-        except TrialRejected as error:
-            raise TrialRejected(f"{name}: {error}") from None
-    return np.mean(paths, axis=0)
-
-
 def map_marker_trial(
     markers: MarkerTrial,
     marker_map: MarkerMap,
@@ -205,10 +195,10 @@ def map_marker_trial(
         A long gap, no movement, or a movement shorter than 3 frames.
     """
     rate = markers.rate
-    raw = {k: _point(markers, v) for k, v in marker_map.points.items()}
+    raw = {k: marker_mean(markers, v) for k, v in marker_map.points.items()}
     shoulder = raw["shoulder"]
     if marker_map.opposite_shoulder:
-        other = _point(markers, marker_map.opposite_shoulder)
+        other = marker_mean(markers, marker_map.opposite_shoulder)
         right, left = (shoulder, other) if marker_map.side == "right" else (other, shoulder)
         frame = arm_frame(right, left)
     else:

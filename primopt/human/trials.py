@@ -72,11 +72,13 @@ class RecordedTrial:
             raise InputError("q/hand", self.name, "finite angles and positions")
 
 
-def _centre(trial: MarkerTrial, prefix: str) -> np.ndarray:
-    """Mean of the 4-marker shoulder cluster ``<prefix>SHO1..4``, gaps filled, (F, 3) m."""
+def marker_mean(trial: MarkerTrial, names: list[str] | tuple[str, ...]) -> np.ndarray:
+    """Mean path of the markers ``names``, each with its gaps filled, (F, 3) m.
+
+    Raises TrialRejected naming a marker the trial lacks or whose gaps cannot be filled.
+    """
     paths = []
-    for i in range(1, 5):
-        name = f"{prefix}SHO{i}"
+    for name in names:
         if name not in trial.markers:
             raise TrialRejected(f"no marker {name}")
         try:
@@ -84,6 +86,11 @@ def _centre(trial: MarkerTrial, prefix: str) -> np.ndarray:
         except TrialRejected as error:
             raise TrialRejected(f"{name}: {error}") from None
     return np.mean(paths, axis=0)
+
+
+def _centre(trial: MarkerTrial, prefix: str) -> np.ndarray:
+    """Mean of the 4-marker shoulder cluster ``<prefix>SHO1..4``, gaps filled, (F, 3) m."""
+    return marker_mean(trial, [f"{prefix}SHO{i}" for i in range(1, 5)])
 
 
 def map_trial(
