@@ -511,9 +511,7 @@ def _chain(full: pin.Model, spec: ArmSpec, label: str) -> tuple[list[int], str]:
         chain = ids
     else:
         chain = []
-        for j in up:  # from the tip up: stop where another movable branch joins
-            if full.joints[j].nq == 0:
-                continue
+        for j in up:  # from the tip up (fixed joints are frames): stop at another branch
             chain.append(j)
             if spec.base_frame is None and _branches(full, int(full.parents[j]), j):
                 break

@@ -386,8 +386,8 @@ class Synthesizer:
             held = ca.Function("holding", [q], [self._holding(self.arm.nonlinear_effects(q, 0))])
             effort = effort - held.map(nodes)(v["q"])
         cost = h * ca.dot(ca.sum1(effort**2).T, weights)
-        self._effort = ca.Function("effort", [w, p], [cost])  # the movement's cost
         if s.soft_limits > 0:
+            self._effort = ca.Function("effort", [w, p], [cost])  # the movement's cost
             cost += s.soft_limits * h * ca.dot(ca.sum1(self._limit_depth(v["q"]) ** 2).T, weights)
         if tracking:
             gap = v["q"] - ca.reshape(p[n + 4 :], n, nodes)
