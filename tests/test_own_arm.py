@@ -365,9 +365,16 @@ def recorded_entities(path: Path) -> set[str]:
     return {str(chunk.entity_path) for chunk in reader.stream(store=store)}
 
 
-def test_a_model_that_does_not_fit_the_primitives_is_refused(hrp2_db, tmp_path):
-    prims = tmp_path / "p.h5"
+@pytest.fixture(scope="module")
+def hrp2_primitives(hrp2_db, tmp_path_factory):
+    """Primitives (K <= 6) of the session's small HRP-2 database, by ``primopt extract``."""
+    prims = tmp_path_factory.mktemp("hrp2_primitives") / "p.h5"
     assert primopt("extract", str(hrp2_db), str(prims), "--k-max", "6").returncode == 0
+    return prims
+
+
+def test_a_model_that_does_not_fit_the_primitives_is_refused(hrp2_primitives):
+    prims = hrp2_primitives
     run = primopt(
         "reach",
         "--primitives",
@@ -423,9 +430,8 @@ def test_bad_arm_options_are_one_line_and_write_nothing(extra, needle, tmp_path)
     assert list(tmp_path.iterdir()) == []
 
 
-def test_arm_options_without_a_model_are_refused_not_ignored(hrp2_db, tmp_path):
-    prims = tmp_path / "p.h5"
-    assert primopt("extract", str(hrp2_db), str(prims), "--k-max", "6").returncode == 0
+def test_arm_options_without_a_model_are_refused_not_ignored(hrp2_primitives):
+    prims = hrp2_primitives
     run = primopt(
         "reach",
         "--primitives",
