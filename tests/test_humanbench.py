@@ -160,3 +160,26 @@ def test_human_model_of_a_new_person_and_a_reach_on_it(small, tmp_path):
     )  # fmt: skip
     assert reach.returncode == 0, reach.stderr
     assert json.loads(reach.stdout)["status"] == "ok"
+
+
+def test_end_bias_share_splits_each_group_mean_from_the_scatter():
+    """Two groups: one a pure offset (all bias), one a zero-mean scatter (no bias)."""
+    from primopt.human.bench import HumanBench, Row
+
+    def row(group: str, error: tuple[float, ...]) -> Row:
+        return Row("m", "p", "t", *[0.1] * 7, group=group, end_error_rad=error)
+
+    offset = [row("a", (0.2, 0.0)), row("a", (0.2, 0.0))]
+    scatter = [row("b", (0.0, 0.1)), row("b", (0.0, -0.1))]
+    lone = [row("c", (5.0, 5.0))]  # a group of one says nothing: left out
+    bench = HumanBench(offset + scatter + lone, [0.1], [0.4], [0.1], [0.4], 2)
+    errors = np.array([r.end_error_rad for r in offset + scatter])
+    bias = np.array([[0.2, 0.0]] * 2 + [[0.0, 0.0]] * 2)  # each group's mean, by hand
+    expected = np.sum(bias**2) / np.sum(errors**2)
+    assert bench.summary()["m"]["end_bias_share"] == pytest.approx(expected)
+    assert 0.0 < expected < 1.0
+    assert bench.summary()["m"]["end_bias_share"] == pytest.approx(0.08 / 0.10)
+    exact = HumanBench(
+        [row("a", (1e-17, 0.0)), row("a", (0.0, 2e-17))], [0.1], [0.4], [0.1], [0.4], 2
+    )
+    assert np.isnan(exact.summary()["m"]["end_bias_share"])  # the oracle's rounding: no share

@@ -75,6 +75,10 @@ class Row:
         Wall-clock time of the query, ms (nan for the oracle).
     status
         ``ok`` or why the method gave no movement (then the measures are nan).
+    group
+        The recorded movement's participant, task and arm (its repetitions share it).
+    end_error_rad
+        Final posture minus the recorded one, per joint, rad (empty without a movement).
     """
 
     method: str
@@ -88,6 +92,8 @@ class Row:
     peak_speed_time: float
     solve_ms: float
     status: str = "ok"
+    group: str = ""
+    end_error_rad: tuple[float, ...] = ()
 
 
 @dataclass
@@ -127,6 +133,7 @@ class HumanBench:
                 "straightness": med("straightness"),
                 "peak_speed_time": med("peak_speed_time"),
                 "solve_ms": med("solve_ms"),
+                "end_bias_share": _bias_share(good),
             }
         out["recorded"] = {
             "movements": len(self.recorded_straightness),
@@ -138,6 +145,27 @@ class HumanBench:
             "measured_peak_speed_time": float(np.median(self.measured_peak_speed_time)),
         }
         return out
+
+
+def _bias_share(rows: list[Row]) -> float:
+    """Share of the end-posture squared error that is each group's mean error.
+
+    The repetitions of one participant, task and arm share a group; a share near 1 says the
+    method misses a person's consistent way of ending the movement rather than trial-to-trial
+    variation (groups of one movement are left out; nan without any, or when the errors are
+    at rounding level, below 1e-12 rad RMS).
+    """
+    import numpy as np
+
+    groups: dict[str, list[tuple[float, ...]]] = {}
+    for r in rows:
+        groups.setdefault(r.group, []).append(r.end_error_rad)
+    errors = [np.array(e) for e in groups.values() if len(e) > 1]
+    total = sum(float(np.sum(e**2)) for e in errors)
+    if not errors or total <= 1e-24 * sum(e.size for e in errors):
+        return float("nan")
+    bias = sum(len(e) * float(np.sum(e.mean(axis=0) ** 2)) for e in errors)
+    return bias / total
 
 
 def _models_dir(db: Database, path: Path, models_dir: str | Path | None) -> Path:
@@ -296,6 +324,7 @@ def run(
                     )
                     continue
                 hand = arm.hand(gen)
+                group = f"{left_out} {db.labels['task'][i]} {db.labels['arm'][i]}"
                 rows.append(
                     Row(
                         method=method,
@@ -308,6 +337,8 @@ def run(
                         straightness=straightness(hand),
                         peak_speed_time=peak_speed_time(hand, t),
                         solve_ms=float(ms),
+                        group=group,
+                        end_error_rad=tuple(float(v) for v in gen[-1] - rec[-1]),
                     )
                 )
     return bench
@@ -322,6 +353,7 @@ _COLUMNS = (
     ("straightness", "straightness", "{:.3f}"),
     ("peak_speed_time", "peak speed (T)", "{:.2f}"),
     ("solve_ms", "solve (ms)", "{:.1f}"),
+    ("end_bias_share", "end bias share", "{:.2f}"),
     ("ok", "ok", "{}"),
 )
 
@@ -344,10 +376,10 @@ def markdown(bench: HumanBench) -> str:
     r = summary["recorded"]
     lines.append(
         f"| recorded (FK of the model) | | | | | {r['straightness']:.3f} | "
-        f"{r['peak_speed_time']:.2f} | | {r['movements']} |"
+        f"{r['peak_speed_time']:.2f} | | | {r['movements']} |"
     )
     lines.append(
         f"| recorded (measured fingertip) | | | | | {r['measured_straightness']:.3f} | "
-        f"{r['measured_peak_speed_time']:.2f} | | {r['movements']} |"
+        f"{r['measured_peak_speed_time']:.2f} | | | {r['movements']} |"
     )
     return "\n".join(lines) + "\n"
