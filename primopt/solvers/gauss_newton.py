@@ -176,6 +176,32 @@ def _norm(v: np.ndarray) -> float:
     return math.sqrt(v @ v)
 
 
+class _Damping:
+    """Levenberg-Marquardt damping ``mu`` with Nielsen's update, shared by both loops.
+
+    ``mu`` is relative to the largest diagonal entry of the Hessian it damps; ``floor`` the
+    least ``mu`` a rejection leaves.
+    """
+
+    def __init__(self, mu: float, floor: float = 0.0) -> None:
+        self.mu, self.nu, self.floor = mu, 2.0, floor
+
+    def damped(self, hess: np.ndarray, eye: np.ndarray) -> np.ndarray:
+        """``hess + mu max(diag hess) I`` (the QP's Hessian)."""
+        top = max(float(hess.diagonal().max()), 1e-300)
+        return hess + (self.mu + 1e-12) * top * eye
+
+    def reject(self) -> None:
+        """A rejected step: damp more."""
+        self.mu = max(self.mu * self.nu, self.floor)
+        self.nu *= 2.0
+
+    def accept(self, ratio: float) -> None:
+        """An accepted step of ``ratio`` actual to predicted decrease: damp less."""
+        self.mu *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
+        self.nu = 2.0
+
+
 class GaussNewton:
     """The constrained Gauss-Newton/SQP solver (see the module docstring).
 
@@ -273,12 +299,13 @@ class _Run:
                 return self.result(x, "limits_infeasible", 0)
             x = x + d[0]
         cost, c, hess, grad, cjac = self.model(x)
-        rho, mu, nu, status, it, restorations, calm = 0.0, 1e-8, 2.0, "max_iter", 0, 0, 0
+        rho, status, it, restorations, calm = 0.0, "max_iter", 0, 0, 0
+        damping = _Damping(1e-8, floor=1e-12)
         max_iter, tol = o.max_iter, o.tol
         while it < max_iter:
             it += 1
-            top = max(float(hess.diagonal().max()), 1e-300)
-            qp_hess = hess + (mu + 1e-12) * top * self.eye
+            mu = damping.mu
+            qp_hess = damping.damped(hess, self.eye)
             step = self._step(qp_hess, grad, cjac, c, x) if mu <= 1e6 else None
             if step is None:
                 # the linearised equations cannot be met inside the rows, or only by steps
@@ -294,7 +321,7 @@ class _Run:
                     status = "converged_elastic" if it < max_iter else "max_iter"
                     break
                 cost, c, hess, grad, cjac = self.model(x)
-                mu, nu = 1e-8, 2.0
+                damping = _Damping(1e-8, floor=1e-12)
                 continue
             d, lam = step
             if not self.exact:
@@ -336,14 +363,12 @@ class _Run:
                     if soc >= 1e-4 * pred:
                         d, actual = corrected, soc
             ratio = actual / pred
-            if ratio < 1e-4:  # rejected: damp more (Levenberg-Marquardt, Nielsen's rule)
+            if ratio < 1e-4:  # rejected: damp more
                 self.log(it, "sqp", cost, c, d, mu, False)
-                mu = max(mu * nu, 1e-12)
-                nu *= 2.0
+                damping.reject()
                 continue
             self.log(it, "sqp", cost, c, d, mu, True)
-            mu *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
-            nu = 2.0
+            damping.accept(ratio)
             x = x + d
             cost, c, hess, grad, cjac = self.model(x)
         return self.result(x, status, it)
@@ -355,19 +380,17 @@ class _Run:
         loop goes on from it), and the iterations used.
         """
         cost, c, _, _, cjac = self.model(x)
-        mu, nu, used = 1e-6, 2.0, 0
+        damping, used = _Damping(1e-6), 0
         while used < budget:
             used += 1
+            mu = damping.mu
             f = float(c @ c)
             if np.sqrt(f) <= self.o.polish_from:
                 self.log(it + used, "restoration", cost, c, None, mu, False)
                 return x, True, used
-            hess = cjac.T @ cjac
-            top = max(float(hess.diagonal().max()), 1e-300)
-            qp_hess = hess + (mu + 1e-12) * top * self.eye
+            qp_hess = damping.damped(cjac.T @ cjac, self.eye)
             grad = cjac.T @ c
-            ax = self.rows @ x
-            slack = (self.lower - ax, self.upper - ax)
+            slack = self._slack_of(x)
             d = self.qp.working_set(qp_hess, grad, None, None, slack)
             if d is None:
                 d = self.qp.daqp(qp_hess, grad, slack, None, None)
@@ -383,12 +406,12 @@ class _Run:
             ratio = (f - float(c1 @ c1)) / pred
             if ratio < 1e-4:
                 self.log(it + used, "restoration", cost, c, d, mu, False)
-                mu, nu = mu * nu, 2.0 * nu
-                if mu > 1e6:
+                damping.reject()
+                if damping.mu > 1e6:
                     return x, False, used
                 continue
             self.log(it + used, "restoration", cost, c, d, mu, True)
-            mu, nu = mu * max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3), 2.0
+            damping.accept(ratio)
             x = x + d
             cost, c, _, _, cjac = self.model(x)
         return x, False, used
@@ -436,15 +459,19 @@ class _Run:
         Without equations the QP has only the rows and is always feasible (d = 0 is, the
         iterates being inside the rows).
         """
-        if self._slack_at is not x:  # the same x after a rejected step: the same slack
-            ax = self.rows @ x
-            self._slack_at, self._slack = x, (self.lower - ax, self.upper - ax)
-        slack = self._slack
+        slack = self._slack_of(x)
         ceq, beq = (cjac, -c) if self.exact else (None, None)
         d = self.qp.solve(hess, grad, ceq, beq, slack)
         if d is None:
             return None
         return self._inside(d[0], slack, self.qp.row_values), d[1]
+
+    def _slack_of(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The rows' slack (lower - A x, upper - A x) at x, kept while x stays (rejected steps)."""
+        if self._slack_at is not x:
+            ax = self.rows @ x
+            self._slack_at, self._slack = x, (self.lower - ax, self.upper - ax)
+        return self._slack
 
     def _inside(self, d: np.ndarray, slack, ad: np.ndarray | None = None) -> np.ndarray:
         """d, shortened if needed (ratio test) so that x + d stays inside the rows.
