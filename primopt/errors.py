@@ -70,6 +70,30 @@ class SolverError(PrimoptError):
         super().__init__(f"{message} (solver status: {status})")
 
 
+class LimitError(PrimoptError):
+    """A trajectory breaks a joint limit (it is reported, never clipped); carries the reports.
+
+    Parameters
+    ----------
+    message
+        What is broken and what to do; ``str(error)`` is it.
+    reports
+        The margin reports of the trajectories (:attr:`primopt.export.Trajectory.report`).
+    """
+
+    exit_code = 1
+
+    def __init__(self, message: str, reports: list[dict[str, Any]]) -> None:
+        self.reports = reports
+        super().__init__(message)
+
+
+class SimulatorError(PrimoptError):
+    """MuJoCo is missing or cannot load the arm's URDF."""
+
+    exit_code = 2
+
+
 class TrialRejected(PrimoptError):
     """A recorded trial that cannot be imported (missing markers, long gaps, bad files).
 

@@ -30,7 +30,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from primopt.errors import DatabaseError, InputError, PrimoptError
+from primopt.errors import DatabaseError, InputError
+from primopt.errors import LimitError as LimitError  # importable here too, its former home
 from primopt.jsonsafe import finite
 from primopt.timing import JointPath, Limits, margins, round_up, shortest_duration
 
@@ -55,16 +56,6 @@ FIELDS = {
     "acceleration": "rad/s^2",
     "effort": "N*m",
 }
-
-
-class LimitError(PrimoptError):
-    """A trajectory breaks a joint limit (it is reported, never clipped); carries the reports."""
-
-    exit_code = 1
-
-    def __init__(self, message: str, reports: list[dict[str, Any]]) -> None:
-        self.reports = reports
-        super().__init__(message)
 
 
 @dataclass(frozen=True)

@@ -39,7 +39,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from primopt.errors import InputError, ModelError, PrimoptError
+from primopt.errors import InputError, ModelError, SimulatorError
 
 if TYPE_CHECKING:
     import mujoco
@@ -56,12 +56,6 @@ BANDWIDTH_HZ = 5.0
 PHYSICS_RATE_HZ = 1000.0
 #: Entity root of the replays in a Rerun recording.
 ROOT = "/replay"
-
-
-class SimulatorError(PrimoptError):
-    """MuJoCo is missing or cannot load the arm's URDF."""
-
-    exit_code = 2
 
 
 def _mujoco() -> Any:
