@@ -11,7 +11,7 @@ the paper's Eq. (3).
 Two variants besides the paper's uncentred one: ``centered`` (the mean displacement is kept as
 a fixed extra term and PCA runs on the deviations from it) and ``per_joint`` (PCA of each
 joint's J-sample trajectories separately, K primitives per joint, 6K coefficients).
-May use: numpy, h5py, :mod:`primopt.database`, :mod:`primopt.errors`, :mod:`primopt.human.model`,
+May use: numpy, h5py, :mod:`primopt.database`, :mod:`primopt.errors`, :mod:`primopt.recorded`,
 :mod:`primopt` (the version).
 """
 
@@ -27,11 +27,10 @@ import numpy as np
 from primopt import __version__
 from primopt.database import Database, open_hdf5, read_database, write_atomically
 from primopt.errors import DatabaseError, InputError
+from primopt.recorded import JOINTS, RECORDED_HUMAN_MODEL
 
 SCHEMA = "primopt-primitives"
 SCHEMA_VERSION = 1
-#: ``model_name`` of a recorded UE-ADL database (one arm model per participant and side).
-RECORDED_HUMAN_MODEL = "human_ue_adl"
 
 
 def displacements(db: Database) -> np.ndarray:
@@ -146,8 +145,6 @@ def _source_joints(source: dict[str, object]) -> list[str] | None:
     if isinstance(joints, list) and joints:
         return [str(j) for j in joints]
     if source.get("model_name") == RECORDED_HUMAN_MODEL:
-        from primopt.human.model import JOINTS
-
         return [name for name, _ in JOINTS]
     return None
 

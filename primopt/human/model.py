@@ -29,7 +29,7 @@ Segment lengths: upper arm and forearm as measured (``subjects.csv``); hand (wri
 centre to the tip of the middle finger) and every mass, centre of mass and radius of
 gyration from de Leva P. (1996) "Adjustments to Zatsiorsky-Seluyanov's segment inertia
 parameters", J Biomech 29(9):1223-1230, Table 4 (:data:`DE_LEVA`).
-May use: numpy, :mod:`primopt.arm`, :mod:`primopt.errors`.
+May use: numpy, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.recorded`.
 """
 
 from __future__ import annotations
@@ -43,6 +43,7 @@ import numpy as np
 
 from primopt.arm import ArmModel
 from primopt.errors import DatabaseError, InputError
+from primopt.recorded import JOINTS  # the six joints, in chain order: (name, axis)
 
 #: Arm sides and their subjects.csv column prefixes.
 SIDES = ("right", "left")
@@ -75,15 +76,6 @@ DE_LEVA_LENGTHS_MM = {
     "F": {"upper_arm": 275.1, "forearm": 264.3},
 }
 
-#: The six joints, in chain order: (name, axis in its joint frame).
-JOINTS = (
-    ("shoulder_horizontal_adduction", (0.0, 0.0, 1.0)),
-    ("shoulder_flexion", (0.0, -1.0, 0.0)),
-    ("shoulder_internal_rotation", (1.0, 0.0, 0.0)),
-    ("elbow_flexion", (0.0, -1.0, 0.0)),
-    ("forearm_pronation", (1.0, 0.0, 0.0)),
-    ("wrist_flexion", (0.0, 0.0, 1.0)),
-)
 #: Name of the tip frame (the fingertip).
 TIP_FRAME = "fingertip"
 #: Base frame of the arm models: the lab-aligned arm frame (positions are in it).

@@ -9,8 +9,8 @@ number j). The entity tree is documented in ``docs/rerun.md``.
 Uses h5py/numpy, the primopt readers, and rerun imported inside the functions.
 May use: numpy, rerun, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.errors`,
 :mod:`primopt.human.model`, :mod:`primopt.metrics`, :mod:`primopt.primitives`,
-:mod:`primopt.viz.style`, :mod:`primopt.viz.entities`, :mod:`primopt.viz.robot`,
-:mod:`primopt.viz.selection`.
+:mod:`primopt.recorded`, :mod:`primopt.viz.style`, :mod:`primopt.viz.entities`,
+:mod:`primopt.viz.robot`, :mod:`primopt.viz.selection`.
 """
 
 from __future__ import annotations
@@ -363,7 +363,7 @@ def log_database(
 def _primitive_joint_names(sources: list[dict[str, object]], n: int) -> list[str]:
     """Joint names of primitives whose sources all used one known model, else ``joint_h``."""
     from primopt.arm import BUNDLED, ArmModel
-    from primopt.human.model import JOINTS
+    from primopt.recorded import JOINTS
 
     models = {str(s.get("model_name")) for s in sources}
     names: list[str] = []
