@@ -1,0 +1,127 @@
+"""The benchmark commands: bench table1 (the paper's Table I), bench human (recorded people).
+
+May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.errors`,
+numpy; :mod:`primopt.table1` inside the command, :mod:`primopt.human.bench` (its defaults
+for the help texts).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from primopt.cli.options import (
+    MAX_QUERIES,
+    add_allow_partial,
+    add_model_options,
+    int_in,
+    name_list,
+    override_arm,
+    positive_float,
+    positive_int,
+)
+from primopt.cli.output import print_json
+from primopt.errors import InputError
+
+
+def cmd_bench_table1(args: argparse.Namespace) -> int:
+    """The paper's Table I on our primitives."""
+    from dataclasses import asdict
+
+    import numpy as np
+
+    from primopt.table1 import markdown, table1
+
+    if not Path(args.database).exists():
+        raise InputError(
+            "--database",
+            args.database,
+            "an existing database (build it: python scripts/build_paper_db.py out/paper.h5)",
+        )
+    rows = table1(
+        args.database,
+        primitives=args.primitives,
+        ks=tuple(args.k),
+        tasks=args.tasks,
+        rng=np.random.default_rng(args.seed),
+        priors=tuple(args.prior),
+        allow_partial=args.allow_partial,
+        arm=override_arm(args),
+    )
+    if args.json:
+        for row in rows:
+            print_json(asdict(row))
+    else:
+        print(markdown(rows), end="")
+    return 0
+
+
+def cmd_bench_human(args: argparse.Namespace) -> int:
+    """Leave-one-participant-out reaches on a recorded database."""
+    from primopt.human.bench import markdown, run
+
+    if not Path(args.database).exists():
+        raise InputError("DB.h5", args.database, "an existing recorded database")
+    for k in args.k:
+        bench = run(
+            args.database,
+            k=k,
+            methods=tuple(args.methods),
+            participants=args.participants,
+            models_dir=args.models,
+            centered=args.centered,
+            prior_weight=args.prior_weight,
+            progress=not args.quiet and not args.json,
+        )
+        line = {"k": k, "summary": bench.summary(), "scales": bench.scales}
+        if not args.json:
+            print(f"K = {k}, leave-one-participant-out over {args.database}")
+            print(markdown(bench), end="")
+        print_json(line)
+    return 0
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that run the benchmarks (bench table1, bench human)."""
+    p = sub.add_parser("bench", help="benchmarks of the paper's tables")
+    bsub = p.add_subparsers(dest="bench_command", required=True, metavar="BENCH")
+    q = bsub.add_parser("table1", help="reach error and time vs K (the paper's Table I)")
+    q.add_argument("--database", default="out/paper.h5", help="database [out/paper.h5]")
+    q.add_argument("--primitives", metavar="P.h5", help="primitives [extracted from it]")
+    q.add_argument("--k", type=positive_int, nargs="+", default=[6, 8, 10, 12, 14, 16, 18, 20])
+    q.add_argument(
+        "--tasks", type=int_in(MAX_QUERIES), default=100, help="queries per setting [100]"
+    )
+    q.add_argument("--seed", type=int_in(2**63 - 1, 0), default=0, help="random seed [0]")
+    q.add_argument(
+        "--prior",
+        nargs="+",
+        choices=("task", "none"),
+        default=["task", "none"],
+        help="weight priors to compare [task none]",
+    )
+    q.add_argument("--json", action="store_true", help="one JSON line per row")
+    add_allow_partial(q)
+    add_model_options(q, override=True)
+    q.set_defaults(func=cmd_bench_table1)
+    from primopt.human.bench import HUMAN_PRIOR_WEIGHT, METHODS
+
+    q = bsub.add_parser(
+        "human", help="leave-one-participant-out reaches on a recorded (human) database"
+    )
+    q.add_argument("database", metavar="DB.h5", help="recorded database (primopt import-mocap)")
+    q.add_argument("--k", type=positive_int, nargs="+", default=[20], help="primitives K [20]")
+    q.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS), help="[all]")
+    q.add_argument("--participants", type=name_list, help="participants left out in turn [all]")
+    q.add_argument("--models", metavar="DIR", help="arm models folder [the database's]")
+    q.add_argument("--centered", action="store_true", help="centred PCA (mean as fixed term)")
+    q.add_argument(
+        "--prior-weight",
+        type=positive_float,
+        default=HUMAN_PRIOR_WEIGHT,
+        metavar="W",
+        help=f"prior weight of the human method, m [{HUMAN_PRIOR_WEIGHT}]",
+    )
+    q.add_argument("--quiet", action="store_true", help="no progress bar")
+    q.add_argument("--json", action="store_true", help="only the JSON line per K")
+    q.set_defaults(func=cmd_bench_human)

@@ -1,0 +1,204 @@
+"""Commands that solve movements and build and inspect databases: synthesize, build-db, db.
+
+May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
+:mod:`primopt.errors`; inside the commands :mod:`primopt.movement`, :mod:`primopt.synthesis`,
+:mod:`primopt.batch`, :mod:`primopt.geometry`, :mod:`primopt.tasks`, :mod:`primopt.database`,
+:mod:`primopt.summary`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from primopt.cli.options import (
+    add_model_options,
+    check_reachable,
+    duration_s,
+    file_command,
+    int_in,
+    number_list,
+    positive_int,
+    synthesis_config,
+)
+from primopt.cli.output import print_json
+from primopt.errors import InputError
+
+#: Largest sample count J of a synthesized movement (``--samples``).
+MAX_SAMPLES = 10_000
+
+
+def cmd_synthesize(args: argparse.Namespace) -> int:
+    """Solve one energy-optimal movement."""
+    from primopt.movement import Task, as_vector
+    from primopt.synthesis import synthesizer
+
+    config = synthesis_config(args, args.samples)
+    arm = config.arm()
+    q0 = arm.check_posture("--q0", args.q0)
+    check_reachable(arm, as_vector("--target", args.target, 3), "--target")
+    movement, _ = synthesizer(config).solve(Task(q0, args.target, args.duration))
+    result = {
+        "status": movement.status,
+        "converged": movement.converged,
+        "cost": movement.cost,
+        "iterations": movement.iterations,
+        "solve_s": movement.solve_s,
+        "final_error_m": movement.final_error_m,
+        "t": movement.t.tolist(),
+        "q": movement.q.tolist(),
+        "hand": movement.hand.tolist(),
+        "u": movement.u.tolist(),
+    }
+    if args.json:
+        print_json(result)
+    else:
+        print(
+            f"{movement.status}: cost {movement.cost:.4g}, {movement.iterations} iterations, "
+            f"{movement.solve_s:.2f} s, final hand error {movement.final_error_m * 1e3:.4f} mm"
+        )
+    return 0 if movement.converged else 1
+
+
+def cmd_build_db(args: argparse.Namespace) -> int:
+    """Build a database of optimal movements on Dask."""
+    from primopt.batch import build_database, dashboard_address, dask_client
+    from primopt.geometry import task_grid
+    from primopt.tasks import make_plan, read_targets
+
+    dashboard_address(args.dashboard)  # a bad address fails before any work
+    out = Path(args.out)
+    if out.exists() and not args.resume:
+        raise InputError("OUT", str(out), "a new file name (or --resume to continue this one)")
+    resume = args.resume
+    # a batch amortises the one-off ~8 s compile of the NLP functions (cached on disk)
+    config = synthesis_config(args, args.samples, compile=args.compile)
+    arm = config.arm()  # a bad model fails here, before a cluster is started
+    if args.targets is not None:
+        targets = read_targets(args.targets)
+        check_reachable(arm, targets.points, "--targets")
+    else:
+        targets = task_grid(arm, args.grid, forward=args.forward, up=args.up)
+    plan = make_plan(targets, args.sequence, arm.rest_posture, duration=args.duration)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with dask_client(args.workers, args.scheduler, args.dashboard) as client:
+        report = build_database(
+            out, plan, config, client=client, resume=resume, progress=not args.quiet
+        )
+    summary = {
+        "path": str(report.path),
+        "planned": report.planned,
+        "already_done": report.already_done,
+        "solved": report.solved,
+        "failed": report.failed,
+        "errors": report.errors,
+        "complete": report.complete,
+        "wall_s": report.wall_s,
+    }
+    if args.json:
+        print_json(summary)
+    elif not args.quiet:
+        print(
+            f"{out}: {report.already_done + report.solved}/{report.planned} movements "
+            f"({report.failed} failed, {len(report.errors)} errors) in {report.wall_s:.1f} s"
+        )
+    for error in report.errors:
+        print(f"primopt: {error}", file=sys.stderr)
+    return 0 if report.complete and report.failed == 0 else 1
+
+
+def cmd_db_info(args: argparse.Namespace) -> int:
+    """Summarize a database."""
+    from primopt.database import read_database
+    from primopt.summary import summarize
+
+    info = summarize(read_database(args.file))
+    if args.json:
+        print_json(info)
+    else:
+        width = max(len(k) for k in info)
+        for key, value in info.items():
+            shown = f"{value:.6g}" if isinstance(value, float) else value
+            print(f"{key:<{width}}  {shown}")
+    return 0
+
+
+def cmd_db_tasks(args: argparse.Namespace) -> int:
+    """List the tasks of a database."""
+    from primopt.database import read_database
+
+    db = read_database(args.file)
+    rows = [
+        {
+            "index": int(db.index[k]),
+            "q0": db.q0[k].tolist(),
+            "target": db.target[k].tolist(),
+            "duration": float(db.duration[k]),
+            "start_index": int(db.start_index[k]),
+            "target_index": int(db.target_index[k]),
+            "status": str(db.status[k]),
+        }
+        for k in range(db.movements)
+    ]
+    if args.json:
+        print_json(rows)
+    else:
+        for r in rows:
+            q0 = " ".join(f"{v:+.3f}" for v in r["q0"])
+            target = " ".join(f"{v:+.3f}" for v in r["target"])
+            print(f"{r['index']:5d}  q0 [{q0}]  target [{target}]  {r['status']}")
+    return 0
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that solve movements (synthesize, build-db) and inspect databases (db)."""
+    p = sub.add_parser("synthesize", help="solve one energy-optimal reaching movement")
+    p.add_argument("--q0", type=number_list, required=True, help="start posture Q1,...,Qn (rad)")
+    p.add_argument("--target", type=number_list, required=True, help="hand target X,Y,Z (m)")
+    p.add_argument("--duration", type=duration_s, default=1.0, help="movement duration (s) [1]")
+    p.add_argument("--samples", type=int_in(MAX_SAMPLES, 2), default=100, help="samples J [100]")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    add_model_options(p)
+    p.set_defaults(func=cmd_synthesize)
+
+    p = sub.add_parser("build-db", help="build a database of optimal movements (Dask)")
+    p.add_argument("out", metavar="OUT.h5", help="database file to create")
+    p.add_argument("--grid", choices=("paper", "small"), default="paper", help="task grid")
+    p.add_argument(
+        "--sequence", choices=("pairs", "chain"), default="pairs", help="task sequencing"
+    )
+    p.add_argument("--duration", type=duration_s, default=1.0, help="movement duration (s) [1]")
+    p.add_argument("--samples", type=int_in(MAX_SAMPLES, 2), default=100, help="samples J [100]")
+    p.add_argument("--workers", type=positive_int, default=2, help="LocalCluster workers [2]")
+    p.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT)")
+    p.add_argument(
+        "--dashboard",
+        metavar="[HOST:]PORT",
+        help="serve the LocalCluster's Dask dashboard (PORT alone: on 127.0.0.1) [off]",
+    )
+    p.add_argument("--resume", action="store_true", help="continue OUT.h5 (or start it)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="machine-readable summary")
+    p.add_argument(
+        "--targets", metavar="FILE.json|FILE.csv", help="your own targets X,Y,Z (m) [--grid]"
+    )
+    p.add_argument(
+        "--compile",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="compile the NLP functions once (~8 s, cached; worth it from ~20 movements) [on]",
+    )
+    p.add_argument("--forward", type=number_list, help="forward axis X,Y,Z of the grid [base x]")
+    p.add_argument("--up", type=number_list, help="up axis X,Y,Z of the grid [against gravity]")
+    add_model_options(p)
+    p.set_defaults(func=cmd_build_db)
+    _add_inspect_commands(sub)
+
+
+def _add_inspect_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that inspect databases (db info, db tasks)."""
+    p = sub.add_parser("db", help="inspect a database")
+    dbsub = p.add_subparsers(dest="db_command", required=True, metavar="DB_COMMAND")
+    file_command(dbsub, "info", "summary of a database", "FILE.h5", cmd_db_info)
+    file_command(dbsub, "tasks", "the tasks of a database", "FILE.h5", cmd_db_tasks)

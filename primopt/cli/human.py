@@ -1,0 +1,156 @@
+"""Commands of human reaching: import-mocap (recordings into a database), human-model.
+
+May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
+:mod:`primopt.errors`; :mod:`primopt.human` inside the commands.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from primopt.cli.options import name_list, positive_float
+from primopt.cli.output import print_json
+from primopt.errors import InputError
+from primopt.store import check_output
+
+
+def cmd_import_mocap(args: argparse.Namespace) -> int:
+    """Import the recorded human reaching trials."""
+    from primopt.human.importer import import_mocap
+
+    check_output("OUT.h5", args.out)
+    if Path(args.out).exists():
+        raise InputError("OUT.h5", args.out, "a new file name (databases are not overwritten)")
+    if args.markers is not None:
+        from primopt.human.importer import import_c3d
+
+        report = import_c3d(
+            args.dir,
+            args.out,
+            args.markers,
+            subjects_csv=args.subjects_csv,
+            subjects=args.subjects,
+            progress=not args.quiet,
+        )
+    elif args.subjects_csv is not None:
+        raise InputError("--subjects-csv", args.subjects_csv, "used with --markers (C3D folders)")
+    else:
+        report = import_mocap(
+            args.dir,
+            args.out,
+            subjects=args.subjects,
+            tasks=args.tasks,
+            arm=args.arm,
+            progress=not args.quiet,
+        )
+    summary = {
+        "path": str(report.out_path),
+        "models_dir": str(report.models_dir),
+        "imported": len(report.imported),
+        "rejected": len(report.rejected),
+        "rejected_trials": report.rejected,
+        "fk_error_cm": report.fk_error_cm,
+    }
+    if args.json:
+        print_json(summary)
+    else:
+        print(
+            f"{report.out_path}: {len(report.imported)} trials imported, "
+            f"{len(report.rejected)} rejected"
+        )
+        for trial, reason in report.rejected.items():
+            print(f"  rejected {trial}: {reason}")
+        for model, cm in report.fk_error_cm.items():
+            print(f"  model {model}: FK error {cm:.1f} cm RMS")
+    return 0
+
+
+def cmd_human_model(args: argparse.Namespace) -> int:
+    """A 6-joint arm URDF for a person who was not recorded (de Leva's segments)."""
+    from primopt.human.model import BasePlacement, arm_segments, human_arm, human_urdf, new_person
+
+    if not args.out.endswith(".urdf"):
+        raise InputError("OUT.urdf", args.out, "a file name ending in .urdf")
+    check_output("OUT.urdf", args.out)
+    if Path(args.out).exists():
+        raise InputError("OUT.urdf", args.out, "a new file (it exists; choose another name)")
+    if not (10.0 < args.mass < 300.0):
+        raise InputError("--mass", args.mass, "a body mass in (10, 300) kg")
+    lengths = {}
+    for name in ("upper_arm", "forearm"):
+        value = getattr(args, name)
+        if value is not None and not (100.0 < value < 600.0):
+            raise InputError(f"--{name.replace('_', '-')}", value, "a length in (100, 600) mm")
+        lengths[f"{name}_m"] = None if value is None else value / 1000.0
+    person = new_person(args.height, args.mass, args.sex, code=args.name, **lengths)
+    text = human_urdf(person, args.arm, BasePlacement.identity())
+    with open(args.out, "x", encoding="utf-8") as f:
+        f.write(text)
+    arm = human_arm(args.out)
+    upper, fore, hand = arm_segments(person, args.arm)
+    info = {
+        "out": args.out,
+        "name": arm.name,
+        "urdf_sha256": arm.urdf_sha256,
+        "joints": arm.joint_names,
+        "tip_frame": arm.tip_frame,
+        "base_frame": arm.base_frame,
+        "segments_m": {
+            "upper_arm": upper.length_m,
+            "forearm": fore.length_m,
+            "hand": hand.length_m,
+        },
+        "masses_kg": {"upper_arm": upper.mass_kg, "forearm": fore.mass_kg, "hand": hand.mass_kg},
+    }
+    if args.json:
+        print_json(info)
+    else:
+        print(
+            f"wrote {args.out} ({arm.name}): upper arm {upper.length_m:.3f} m, forearm "
+            f"{fore.length_m:.3f} m, hand {hand.length_m:.3f} m"
+        )
+    return 0
+
+
+def add_model_command(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that make a new person's arm model (human-model)."""
+    p = sub.add_parser("human-model", help="a human arm URDF from a person's measurements")
+    p.add_argument("out", metavar="OUT.urdf", help="URDF file to create")
+    p.add_argument("--height", type=positive_float, required=True, metavar="M", help="stature (m)")
+    p.add_argument("--mass", type=positive_float, required=True, metavar="KG", help="mass (kg)")
+    p.add_argument("--sex", choices=("M", "F"), default="M", help="de Leva's table [M]")
+    p.add_argument("--upper-arm", type=positive_float, metavar="MM", help="[de Leva, by stature]")
+    p.add_argument("--forearm", type=positive_float, metavar="MM", help="[de Leva, by stature]")
+    p.add_argument("--arm", choices=("right", "left"), default="right", help="side [right]")
+    p.add_argument("--name", default="new", help="code in the model name human_<NAME>_<arm>")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=cmd_human_model)
+
+
+def add_import_command(sub: argparse._SubParsersAction) -> None:
+    """Add the command that imports human recordings (import-mocap)."""
+    p = sub.add_parser(
+        "import-mocap", help="human database from the UE-ADL recordings or C3D trials"
+    )
+    p.add_argument("dir", metavar="DIR", help="dataset folder (with subjects.csv) or C3D folder")
+    p.add_argument("out", metavar="OUT.h5", help="database file to create")
+    p.add_argument("--subjects", type=name_list, help="participants, e.g. ADL001,ADL002 [all]")
+    p.add_argument(
+        "--tasks", type=name_list, default=["forward", "across"], help="tasks [forward,across]"
+    )
+    p.add_argument("--arm", choices=("right", "left", "both"), default="both", help="[both]")
+    p.add_argument(
+        "--markers",
+        metavar="MAP.json",
+        help="DIR is a folder of *.c3d trials; MAP names their shoulder, elbow, wrist, hand "
+        "markers and the side (docs/mocap.md); angles from the markers [UE-ADL CSV layout]",
+    )
+    p.add_argument(
+        "--subjects-csv",
+        metavar="FILE",
+        help="subjects table for --markers (layout of UE-ADL subjects.csv) [DIR/subjects.csv]",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="machine-readable summary")
+    p.set_defaults(func=cmd_import_mocap)

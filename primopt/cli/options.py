@@ -1,0 +1,223 @@
+"""The command line's values and shared options: argparse types, the arm options, ``--json``.
+
+Every type checks its value before any work and raises :class:`argparse.ArgumentTypeError`
+naming the bad value and the valid range (a usage error, exit code 2).
+May use: the standard library, :mod:`primopt.arm`, :mod:`primopt.synthesis`,
+:mod:`primopt.geometry`, :mod:`primopt.movement` (imported inside the functions).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+
+
+def _parse(text: str, convert: type, what: str) -> int | float:
+    """``convert(text)``, or the argparse error that ``text`` is not ``what``."""
+    try:
+        return convert(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+
+
+def number_list(text: str) -> list[float]:
+    """Parse ``'a,b,c'`` into finite floats (argparse type)."""
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a comma-separated list of numbers"
+        ) from None
+    if not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"{text!r} has a non-finite number")
+    return values
+
+
+def positive_int(text: str) -> int:
+    """Argparse type: an integer >= 1."""
+    value = _parse(text, int, "an integer")
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is not a positive integer")
+    return value
+
+
+def int_in(high: int, low: int = 1) -> object:
+    """Argparse type: an integer in [low, high] (a bound on memory, checked before any work)."""
+
+    def parse(text: str) -> int:
+        value = _parse(text, int, "an integer")
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"{value} is outside [{low}, {high}]")
+        return value
+
+    parse.__name__ = f"count in [{low}, {high}]"
+    return parse
+
+
+def positive_float(text: str) -> float:
+    """Argparse type: a finite number > 0."""
+    value = _parse(text, float, "a number")
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text} is not a positive finite number")
+    return value
+
+
+def weight_value(text: str) -> float:
+    """Argparse type: a weight in [0, 1e6]."""
+    value = _parse(text, float, "a number")
+    if not (math.isfinite(value) and 0 <= value <= 1e6):
+        raise argparse.ArgumentTypeError(f"{text} is outside [0, 1e6]")
+    return value
+
+
+def duration_s(text: str) -> float:
+    """Argparse type: a movement duration (s) in :data:`primopt.movement.DURATION_RANGE_S`."""
+    from primopt.movement import DURATION_RANGE_S
+
+    value = _parse(text, float, "a number of seconds")
+    lo, hi = DURATION_RANGE_S
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise argparse.ArgumentTypeError(f"{text} s is outside [{lo:g}, {hi:g}] s")
+    return value
+
+
+def name_list(text: str) -> list[str]:
+    """Parse ``'a,b'`` into names (argparse type)."""
+    names = [x.strip() for x in text.split(",") if x.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError(f"{text!r} names nothing")
+    return names
+
+
+def _locked(text: str) -> list[tuple[str, float]]:
+    """Parse ``'NAME=VALUE,...'`` into (name, value) pairs (argparse type)."""
+    out = []
+    for item in (x.strip() for x in text.split(",") if x.strip()):
+        name, sep, value = item.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = math.nan
+        if not sep or not name or not math.isfinite(number):
+            raise argparse.ArgumentTypeError(f"{item!r} is not NAME=VALUE (a finite number)")
+        out.append((name, number))
+    if not out:
+        raise argparse.ArgumentTypeError(f"{text!r} locks nothing")
+    return out
+
+
+#: Most queries per setting of Table I (``bench table1 --tasks``, ``report --table1-tasks``).
+MAX_QUERIES = 100_000
+
+
+#: The arm options besides ``--model`` (they select inside the URDF ``--model`` names).
+ARM_OPTIONS = ("tip_frame", "joints", "base_frame", "locked", "damping")
+
+
+def add_model_options(p: argparse.ArgumentParser, *, override: bool = False) -> None:
+    """The arm selection options; ``override``: the file's own arm unless given."""
+    default = "the file's" if override else "hrp2"
+    p.add_argument("--model", help=f"bundled model name or URDF path [{default}]")
+    p.add_argument("--tip-frame", help="hand frame of a URDF model")
+    p.add_argument(
+        "--joints", type=name_list, help="actuated joints J1,...,Jn [the chain base -> tip]"
+    )
+    p.add_argument(
+        "--base-frame", help="frame of targets and hand positions [parent link of the chain]"
+    )
+    p.add_argument(
+        "--locked", type=_locked, help="values of locked joints NAME=VALUE,... [0, in limits]"
+    )
+    p.add_argument(
+        "--damping", type=number_list, help="joint damping D1,...,Dn (N*m*s/rad) [the URDF's]"
+    )
+    if not override:
+        p.add_argument(
+            "--rest-posture", type=number_list, help="rest posture Q1,...,Qn (rad) [the model's]"
+        )
+        p.add_argument("--gravity", action="store_true", help="include gravity in the dynamics")
+        p.add_argument(
+            "--soft-limits",
+            type=weight_value,
+            default=0.0,
+            metavar="W",
+            help="weight of the soft joint limits that keep movements off them [0: off]",
+        )
+
+
+def arm_spec(args: argparse.Namespace) -> object:
+    """The :class:`~primopt.arm.ArmSpec` of the model options."""
+    from primopt.arm import ArmSpec
+
+    rest = getattr(args, "rest_posture", None)
+    return ArmSpec.resolve(
+        args.model or "hrp2",
+        tip_frame=args.tip_frame,
+        joints=None if args.joints is None else tuple(args.joints),
+        base_frame=args.base_frame,
+        locked=tuple(args.locked or ()),
+        damping=None if args.damping is None else tuple(args.damping),
+        rest_posture=None if rest is None else tuple(rest),
+        gravity=bool(getattr(args, "gravity", False)),
+    )
+
+
+def override_arm(args: argparse.Namespace) -> object | None:
+    """The arm of the model options when ``--model`` is given (files are checked against it)."""
+    return None if args.model is None else arm_spec(args).load()
+
+
+def synthesis_config(args: argparse.Namespace, samples: int = 100, compile: bool = False) -> object:
+    """The synthesis configuration of the model options; ``compile`` for batch builds."""
+    from primopt.synthesis import OCPSettings, SynthesisConfig
+
+    settings = OCPSettings(samples=samples, compile=compile, soft_limits=args.soft_limits)
+    return SynthesisConfig(model=arm_spec(args), settings=settings)
+
+
+def check_reachable(arm: object, points: object, what: str) -> None:
+    """Refuse targets that no posture inside the joint limits reaches (IK, < 1 s)."""
+    from primopt.geometry import require_reachable
+
+    require_reachable(arm, points, what)
+
+
+def add_allow_partial(p: argparse.ArgumentParser) -> None:
+    """Add ``--allow-partial`` (read a database whose plan is not finished)."""
+    p.add_argument(
+        "--allow-partial",
+        action="store_true",
+        help="also use a database whose plan is not finished (interrupted build or import)",
+    )
+
+
+def file_command(
+    sub: argparse._SubParsersAction, name: str, help: str, metavar: str, func: object
+) -> None:
+    """Add subcommand ``name`` taking one file and ``--json``."""
+    q = sub.add_parser(name, help=help)
+    q.add_argument("file", metavar=metavar)
+    q.add_argument("--json", action="store_true", help="machine-readable output")
+    q.set_defaults(func=func)
+
+
+#: Options whose value is a comma-separated list of numbers that may start with a minus sign.
+_VECTOR_OPTIONS = ("--q0", "--target", "--damping", "--rest-posture", "--forward", "--up")
+
+
+_NUMBER_LIST = re.compile(r"^-[0-9.]")
+
+
+def join_vector_values(argv: list[str]) -> list[str]:
+    """Turn ``--q0 -0.2,...`` into ``--q0=-0.2,...`` so argparse does not take it for an option."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        if argv[i] in _VECTOR_OPTIONS and i + 1 < len(argv) and _NUMBER_LIST.match(argv[i + 1]):
+            out.append(f"{argv[i]}={argv[i + 1]}")
+            i += 2
+        else:
+            out.append(argv[i])
+            i += 1
+    return out

@@ -1,0 +1,304 @@
+"""The command that answers reach queries (reach): one query, or a tasks file on Dask.
+
+May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
+:mod:`primopt.errors`, :mod:`primopt.jsonsafe`; inside the functions :mod:`primopt.reach`,
+:mod:`primopt.primitives`, :mod:`primopt.prior`, :mod:`primopt.queries`, :mod:`primopt.batch`,
+:mod:`primopt.arm`, :mod:`primopt.human`, :mod:`primopt.viz`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from primopt.cli.options import (
+    ARM_OPTIONS,
+    add_model_options,
+    arm_spec,
+    check_reachable,
+    duration_s,
+    number_list,
+    positive_float,
+    positive_int,
+)
+from primopt.cli.output import print_json
+from primopt.errors import InputError
+from primopt.jsonsafe import finite
+from primopt.store import check_output
+
+#: Most tasks in one ``reach --tasks`` file, and the largest such file (bytes).
+MAX_TASKS = 100_000
+
+
+MAX_TASKS_BYTES = 64 * 2**20
+
+
+def cmd_reach(args: argparse.Namespace) -> int:
+    """Reach queries from primitives."""
+    from primopt.primitives import load_primitives
+    from primopt.reach import Reacher, ReachSettings
+
+    if (args.tasks is None) == (args.q0 is None or args.target is None):
+        raise InputError("--q0/--target/--tasks", None, "--q0 and --target, or --tasks FILE")
+    items = None if args.tasks is None else _reach_tasks(args.tasks)  # before any loading
+    primitives = load_primitives(args.primitives)
+    arm = _primitives_arm(args, primitives)
+    k = args.k if args.k is not None else min(20, primitives.k_max)
+    settings = ReachSettings(
+        k=k,
+        objective=args.objective,
+        exact_target=args.exact_target,
+        prior=args.prior,
+        solver=args.solver,
+        **_reach_defaults(args, primitives),
+    )
+    reacher = Reacher(arm, primitives, settings)
+    if args.rerun is not None:
+        if not args.rerun.endswith(".rrd"):
+            raise InputError("--rerun", args.rerun, "a file name ending in .rrd")
+        check_output("--rerun", args.rerun)
+    if args.tasks is None:
+        result = reacher.solve(args.q0, args.target)
+        if result.status == "infeasible":
+            # out of reach of the arm itself (not only of its primitives): a usage error
+            check_reachable(arm, args.target, "--target")
+        logged = [{**result.to_dict(), "duration": args.duration, "model": arm.identity()}]
+        if args.json:
+            print_json(logged[0])
+        else:
+            print(
+                f"{result.status}: K = {k}, final error {result.final_error_m * 1e3:.3f} mm, "
+                f"max path error {result.max_path_error_m * 1e3:.2f} mm, "
+                f"{result.solve_ms:.1f} ms, {result.iterations} iterations, "
+                f"limit margin {result.joint_limit_margin_rad:.3f} rad"
+            )
+        worst = 0 if result.status == "ok" else 1
+    else:
+        worst, logged = _reach_batch(reacher, items, args)
+    if args.rerun is not None and logged:
+        _save_reach_rerun(logged, args.rerun, arm)
+    return worst
+
+
+def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, object]:
+    """Reference, prior weight and scales: the options', else the primitives' defaults.
+
+    Primitives of recorded people (every source a recorded database) get the human-like
+    choice of docs/reach.md when the prior is on: the prior movement's hand path, w = 0.1 m
+    (paper objective) and :data:`primopt.prior.RECORDED_SCALES`; others the paper's line.
+    """
+    from primopt.human.bench import HUMAN_PRIOR_WEIGHT
+    from primopt.primitives import RECORDED_HUMAN_MODEL
+    from primopt.prior import RECORDED_SCALES
+
+    human = (
+        args.prior == "task"
+        and bool(primitives.sources)
+        and all(s.get("model_name") == RECORDED_HUMAN_MODEL for s in primitives.sources)
+    )
+    reference = args.reference or ("prior" if human else "min-jerk")
+    weight = args.prior_weight
+    if weight is None and human and reference == "prior" and args.objective == "paper":
+        weight = HUMAN_PRIOR_WEIGHT
+    scales = args.prior_scales or (RECORDED_SCALES if human else None)
+    return {"reference": reference, "prior_weight": weight, "prior_scales": scales}
+
+
+def _reach_batch(
+    reacher: object, items: list[object], args: argparse.Namespace
+) -> tuple[int, list[dict[str, object]]]:
+    """Answer each task of a tasks file on its own, one JSON line each, in file order.
+
+    A bad task is one line ``{"index", "status": "error", "error"}`` and the batch goes on.
+    With ``--workers`` > 1 or ``--scheduler`` the tasks are answered on Dask workers.
+    Returns the exit code (0 all ok, 1 any task not ok or in error) and the good results.
+    """
+    from primopt.queries import answer_all
+
+    worst, logged, errors = 0, [], 0
+    if args.workers > 1 or args.scheduler is not None:
+        from primopt.batch import dask_client
+
+        with dask_client(args.workers, args.scheduler) as client:
+            lines = list(answer_all(reacher, items, client=client, primitives=args.primitives))
+    else:
+        lines = answer_all(reacher, items)
+    for line in lines:
+        if line["status"] == "error":
+            errors += 1
+            worst = 1
+        else:
+            worst = max(worst, 0 if line["status"] == "ok" else 1)
+            logged.append(line)
+        print_json(line)
+    if errors:
+        print(
+            f"primopt: error: {args.tasks}: {errors} of {len(items)} tasks failed (status error)",
+            file=sys.stderr,
+        )
+    return worst, logged
+
+
+def _primitives_arm(args: argparse.Namespace, primitives: object) -> object:
+    """The arm of a reach: ``--subject``'s model, ``--model``, or the primitives file's own.
+
+    The Reacher then checks that its joint layout is the primitives' (not its URDF hash), so
+    one person's or several people's primitives drive another person's arm model.
+    """
+    from primopt.arm import BUNDLED, ArmModel, arm_from_params
+
+    where = args.primitives
+    given = [f"--{o.replace('_', '-')}" for o in ARM_OPTIONS if getattr(args, o, None) is not None]
+    if args.model is None and args.subject is None and given:
+        raise InputError(given[0], getattr(args, given[0][2:].replace("-", "_")), "--model too")
+    if args.subject is not None:
+        if args.model is not None:
+            raise InputError("--subject", args.subject, "either --subject or --model, not both")
+        return _subject_arm(args, primitives)
+    if args.model is not None:
+        from primopt.human.model import human_arm, is_human_urdf
+
+        if args.model.endswith(".urdf") and is_human_urdf(Path(args.model)):
+            if args.tip_frame is None and args.base_frame is None and args.joints is None:
+                return human_arm(args.model)  # a participant's model: fingertip in arm_frame
+        return arm_spec(args).load()
+    if primitives.arm is not None:
+        return arm_from_params({"arm": primitives.arm}, where)
+    names = {str(s.get("model_name")) for s in primitives.sources}
+    if len(names) == 1 and (name := names.pop()) in BUNDLED:
+        return ArmModel.bundled(name)  # files from before the arm travelled with the data
+    raise InputError(
+        "--model", None, f"the arm of {where} (the file records none): --model or --subject"
+    )
+
+
+def _subject_arm(args: argparse.Namespace, primitives: object) -> object:
+    """The arm model of ``--subject`` and ``--arm`` from the models folder of a human database.
+
+    The folder is ``--models`` if given, else ``<database stem>_models`` beside each source
+    database of the primitives (where ``primopt import-mocap`` writes it).
+    """
+    from primopt.human.model import human_arm, model_name
+
+    name = model_name(args.subject, args.arm)
+    if args.models is not None:
+        folders = [Path(args.models)]
+    else:
+        folders = []
+        for source in primitives.sources:
+            path = Path(str(source.get("path", "")))
+            folders.append(path.with_name(f"{path.stem}_models"))
+    for folder in folders:
+        urdf = folder / f"{name}.urdf"
+        if urdf.is_file():
+            return human_arm(urdf, name)
+    known = sorted({u.stem for f in folders if f.is_dir() for u in f.glob("*.urdf")})
+    raise InputError(
+        "--subject/--arm",
+        f"{args.subject} {args.arm}",
+        f"a model in {', '.join(map(str, folders)) or 'a models folder (--models)'}"
+        + (f": one of {', '.join(known)}" if known else " (none found)"),
+    )
+
+
+def _save_reach_rerun(results: list[dict[str, object]], out: str, arm: object) -> None:
+    """Log reach results (with their reference paths) into the Rerun file ``out``."""
+    import tempfile
+
+    from primopt.viz import view
+
+    with tempfile.TemporaryDirectory() as tmp:
+        source = Path(tmp) / "reach.json"
+        source.write_text(json.dumps(finite(results)))
+        view(source, save=out, model=arm)
+
+
+def _reach_tasks(path: str) -> list[object]:
+    """The items of a tasks file: a JSON list of ``{q0, target, duration}`` (unchecked)."""
+    try:
+        size = Path(path).stat().st_size
+        if size > MAX_TASKS_BYTES:
+            raise InputError("--tasks", path, f"a file of at most {MAX_TASKS_BYTES} bytes")
+        items = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as error:
+        if isinstance(error, InputError):
+            raise
+        raise InputError("--tasks", path, f"a readable JSON file ({error})") from None
+    if not isinstance(items, list) or not items:
+        raise InputError("--tasks", path, "a non-empty JSON list of {q0, target, duration}")
+    if len(items) > MAX_TASKS:
+        raise InputError("--tasks", f"{path} ({len(items)} tasks)", f"at most {MAX_TASKS} tasks")
+    return items
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that answer reach queries (reach)."""
+    p = sub.add_parser("reach", help="new movements from primitives (reach queries)")
+    p.add_argument("--primitives", required=True, metavar="P.h5", help="primitives file")
+    p.add_argument("--q0", type=number_list, help="start posture Q1,...,Qn (rad)")
+    p.add_argument("--target", type=number_list, help="hand target X,Y,Z (m)")
+    p.add_argument("--tasks", metavar="TASKS.json", help="JSON list of {q0, target, duration}")
+    p.add_argument("--k", type=positive_int, help="number of primitives [min(20, k_max)]")
+    p.add_argument("--duration", type=duration_s, default=1.0, help="movement duration (s) [1]")
+    p.add_argument("--objective", choices=("paper", "squared"), default="paper")
+    p.add_argument(
+        "--prior",
+        choices=("task", "none"),
+        default="task",
+        help="weight prior learned from the source movements, or none (the paper's) [task]",
+    )
+    p.add_argument(
+        "--reference",
+        choices=("min-jerk", "prior"),
+        default=None,
+        help="hand path of the objective: the minimum-jerk line (the paper's) or the prior "
+        "movement's [min-jerk; prior for primitives of recorded people]",
+    )
+    p.add_argument(
+        "--prior-scales",
+        type=number_list,
+        metavar="LQ,LX,S",
+        help="prior kernel scales l_q (rad), l_x (m) and noise ratio [0.8,0.2,0.01; "
+        "1.6,0.8,0.1 for primitives of recorded people]",
+    )
+    p.add_argument(
+        "--prior-weight",
+        type=positive_float,
+        metavar="W",
+        help="prior weight (m for paper, m^2 for squared) [1e-2 paper, 1e-4 squared; 0.1 "
+        "for primitives of recorded people with the prior reference]",
+    )
+    p.add_argument(
+        "--exact-target",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="hard terminal constraint f(q_J) = target [on]",
+    )
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--rerun", metavar="OUT.rrd", help="also log the result(s) to a Rerun file")
+    p.add_argument(
+        "--solver",
+        choices=("gn", "ipopt"),
+        default="gn",
+        help="Gauss-Newton (fast) or Ipopt with the exact Hessian (the reference) [gn]",
+    )
+    p.add_argument(
+        "--workers", type=positive_int, default=1, help="Dask workers for --tasks [1: here]"
+    )
+    p.add_argument("--scheduler", help="answer --tasks on a running Dask scheduler")
+    add_model_options(p, override=True)
+    p.add_argument(
+        "--subject",
+        metavar="CODE",
+        help="arm model of this participant (e.g. ADL005), from the models folder of a human "
+        "database",
+    )
+    p.add_argument("--arm", choices=("right", "left"), default="right", help="with --subject")
+    p.add_argument(
+        "--models",
+        metavar="DIR",
+        help="with --subject: models folder [<db stem>_models beside the primitives' sources]",
+    )
+    p.set_defaults(func=cmd_reach)

@@ -1,0 +1,207 @@
+"""Commands that run movements on a robot: export (controller files), replay (MuJoCo).
+
+May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
+:mod:`primopt.errors`; :mod:`primopt.export` and :mod:`primopt.replay` inside the commands,
+scipy (a check of the robot extra).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+from primopt.cli.options import number_list, positive_float
+from primopt.cli.output import print_json
+from primopt.errors import InputError, LimitError, PrimoptError
+from primopt.store import check_output, one_writer
+
+
+def _add_timing_options(p: argparse.ArgumentParser) -> None:
+    """The source and timing options of ``export`` and ``replay``."""
+    p.add_argument("file", metavar="RESULT.json|DB.h5", help="reach results or a database")
+    p.add_argument(
+        "--movements",
+        metavar="SEL",
+        help="plan indices of a database or positions of reach results, e.g. 0-9,15 [all "
+        "converged]",
+    )
+    p.add_argument("--rate", type=positive_float, required=True, metavar="HZ", help="control rate")
+    when = p.add_mutually_exclusive_group()
+    when.add_argument(
+        "--duration", type=positive_float, metavar="S", help="duration of each movement (s)"
+    )
+    when.add_argument(
+        "--time-scale", type=positive_float, metavar="F", help="duration x F (2: twice as slow)"
+    )
+    when.add_argument(
+        "--fit-limits",
+        action="store_true",
+        help="the shortest duration within the velocity, acceleration and effort limits",
+    )
+    p.add_argument(
+        "--max-acc",
+        type=number_list,
+        metavar="A|A1,...,An",
+        help="acceleration limit of every joint or of each (rad/s^2) [none]",
+    )
+
+
+def _timing(args: argparse.Namespace) -> object:
+    from primopt.export import Timing
+
+    return Timing(
+        rate=args.rate,
+        duration=args.duration,
+        time_scale=args.time_scale,
+        fit_limits=args.fit_limits,
+        max_acc=None if args.max_acc is None else tuple(args.max_acc),
+    )
+
+
+def _needs_robot_extra() -> None:
+    """Refuse at once when the ``robot`` extra (SciPy) is missing."""
+    try:
+        import scipy.interpolate  # noqa: F401
+    except ImportError:
+        raise PrimoptError("export and replay need SciPy: pip install primopt[robot]") from None
+
+
+def _limits_line(report: dict) -> str:
+    """One line of margins of a trajectory's report."""
+    parts = []
+    for kind in ("position", "velocity", "acceleration", "effort"):
+        entry = report[kind]
+        margin = entry["min_margin"]
+        if math.isfinite(margin):
+            parts.append(f"{kind} {margin:.4g} {entry['unit']} ({entry['worst_joint']})")
+        else:
+            parts.append(f"{kind} no limit")
+    return "margins: " + ", ".join(parts)
+
+
+def _print_export_report(reports: list[dict], as_json: bool, path: str | None) -> None:
+    for r in reports:
+        if as_json:
+            print_json({"path": path, **r})
+            continue
+        fit = r["fit_duration_s"]
+        fit = "none up to 60 s" if fit is None else f"{fit:.4g} s"
+        print(
+            f"movement {r['movement']}: {r['duration_s']:.4g} s at {r['rate_hz']:g} Hz, "
+            f"{r['samples']} samples (time scale {r['time_scale']:.4g}; shortest within "
+            f"limits {fit}); {_limits_line(r)}"
+        )
+        for violation in r["violations"]:
+            print(f"  VIOLATED {violation}")
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    """Export movements as joint trajectories for a robot controller."""
+    _needs_robot_extra()
+    from primopt.export import export, format_of, write_trajectories
+
+    fmt = format_of(args.out, args.format)
+    check_output("OUT", args.out)
+    timing = _timing(args)
+    with one_writer(args.out):
+        arm, trajectories = export(args.file, timing, movements=args.movements)
+        reports = [tr.report for tr in trajectories]
+        bad = [tr for tr in trajectories if not tr.within_limits]
+        if bad and not args.allow_violations:
+            _print_export_report(reports, args.json, None)
+            first = bad[0].report["violations"][0]
+            raise LimitError(
+                f"{len(bad)} of {len(trajectories)} movements break a joint limit (movement "
+                f"{bad[0].movement}: {first}); nothing written: slow down (--fit-limits, "
+                "--duration, --time-scale) or pass --allow-violations",
+                reports,
+            )
+        write_trajectories(trajectories, args.out, fmt, arm, timing)
+    _print_export_report(reports, args.json, args.out)
+    if not args.json and not args.quiet:
+        print(f"wrote {args.out} ({len(trajectories)} movements, {fmt})")
+    return 1 if bad else 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """Track exported trajectories in MuJoCo."""
+    _needs_robot_extra()
+    from primopt.export import export
+    from primopt.replay import (
+        mujoco_model,
+        plot_replay,
+        replay,
+        save_rerun,
+        summary,
+    )
+
+    for option, path, suffix in (("--rerun", args.rerun, ".rrd"), ("--plot", args.plot, ".png")):
+        if path is not None:
+            if not path.endswith(suffix):
+                raise InputError(option, path, f"a file name ending in {suffix}")
+            check_output(option, path)
+    timing = _timing(args)
+    arm, trajectories = export(args.file, timing, movements=args.movements)
+    model = mujoco_model(arm)
+    results = []
+    for tr in trajectories:
+        result = replay(arm, tr, controller=args.controller, bandwidth=args.bandwidth, model=model)
+        results.append(result)
+        info = summary(result, tr)
+        if args.json:
+            print_json(info)
+        else:
+            print(
+                f"movement {tr.movement} ({info['duration_s']:.4g} s, {args.controller}): "
+                f"joint error RMS {info['joint_rms_error_rad']:.3g} rad, max "
+                f"{info['joint_max_error_rad']:.3g} rad; hand error RMS "
+                f"{1e3 * info['hand_rms_error_m']:.3g} mm, final "
+                f"{1e3 * info['final_hand_error_m']:.3g} mm; saturated "
+                f"{info['saturation_s']:.3g} s"
+                + ("" if tr.within_limits else "; the plan breaks a limit (see export)")
+            )
+    if args.rerun is not None:
+        save_rerun(results, args.rerun)
+    if args.plot is not None:
+        plot_replay(results[0], args.plot)
+    broken = [tr.movement for tr in trajectories if not tr.within_limits]
+    if broken:  # replayed as planned, but the robot's limits do not allow it: a failure
+        print(
+            f"primopt: error: movements {broken} break the robot's limits at this timing "
+            "(see primopt export; --fit-limits gives the shortest timing that fits)",
+            file=sys.stderr,
+        )
+    return 1 if broken else 0
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that run movements on a robot: export, and a MuJoCo replay."""
+    p = sub.add_parser("export", help="joint trajectories for a robot controller (CSV, JSON, npz)")
+    _add_timing_options(p)
+    p.add_argument("out", metavar="OUT", help="trajectory file to write (.csv, .json, .npz)")
+    p.add_argument("--format", choices=("csv", "json", "npz"), help="file format [OUT's suffix]")
+    p.add_argument(
+        "--allow-violations",
+        action="store_true",
+        help="write the file even if a limit is broken (exit code 1 all the same)",
+    )
+    p.add_argument("--json", action="store_true", help="one JSON line of limits per movement")
+    p.add_argument("--quiet", action="store_true", help="no 'wrote' line")
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("replay", help="track exported trajectories in MuJoCo (physics)")
+    _add_timing_options(p)
+    p.add_argument(
+        "--controller",
+        choices=("pd", "computed-torque"),
+        default="computed-torque",
+        help="joint PD with gravity compensation, or computed torque [computed-torque]",
+    )
+    p.add_argument(
+        "--bandwidth", type=positive_float, default=5.0, metavar="HZ", help="gains (Hz) [5]"
+    )
+    p.add_argument("--json", action="store_true", help="one JSON line per movement")
+    p.add_argument("--rerun", metavar="OUT.rrd", help="log planned vs simulated to a Rerun file")
+    p.add_argument("--plot", metavar="OUT.png", help="plot the first movement's replay")
+    p.set_defaults(func=cmd_replay)

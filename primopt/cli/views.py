@@ -1,0 +1,57 @@
+"""The command that logs files to Rerun (view).
+
+May use: :mod:`primopt.errors`; :mod:`primopt.viz` inside the command.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from primopt.errors import InputError
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    """Log a database, primitives file or reach result to Rerun."""
+    from primopt.viz import view
+
+    if args.save is None and not args.spawn:
+        raise InputError("--save/--spawn", None, "one of --save OUT.rrd or --spawn")
+    saved = view(
+        args.file,
+        movements=args.movements,
+        save=args.save,
+        spawn=args.spawn,
+        model=args.model,
+        tip_frame=args.tip_frame,
+        layout=args.layout,
+        against=args.against,
+        axes=args.axes,
+    )
+    if saved is not None and not args.quiet:
+        print(f"wrote {saved}")
+    return 0
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that log files to Rerun (view)."""
+    p = sub.add_parser("view", help="log a database, primitives or reach result to Rerun")
+    p.add_argument("file", metavar="DB.h5|P.h5|RESULT.json")
+    p.add_argument("--movements", metavar="SEL", help="movements to show, e.g. 0-9,15 [all]")
+    p.add_argument("--save", metavar="OUT.rrd", help="write a Rerun recording file")
+    p.add_argument("--spawn", action="store_true", help="open the Rerun viewer")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.add_argument("--model", help="arm of reach results [the one they record]")
+    p.add_argument("--tip-frame", help="hand frame of a URDF model")
+    p.add_argument(
+        "--layout",
+        choices=("single", "compare", "overview"),
+        help="views of the recording [compare with --against, overview above 4 movements, "
+        "else single]",
+    )
+    p.add_argument(
+        "--against",
+        metavar="DB.h5|RESULT.json",
+        help="overlay each movement with the one of the nearest task in this file",
+    )
+    p.add_argument("--axes", action="store_true", help="draw the URDF link frame axes")
+    p.set_defaults(func=cmd_view)
