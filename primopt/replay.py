@@ -24,8 +24,9 @@ time spent so is reported (``saturation_s``). The simulated hand is MuJoCo's tip
 base body's frame; the planned hand is pinocchio's forward kinematics of the plan.
 
 May use: numpy, pinocchio, mujoco (imported inside the functions), :mod:`primopt.arm`,
-:mod:`primopt.export`, :mod:`primopt.store`, :mod:`primopt.errors`; rerun and matplotlib for
-:func:`log_replay` and :func:`plot_replay`, imported inside them.
+:mod:`primopt.export`, :mod:`primopt.store`, :mod:`primopt.errors`; rerun, matplotlib and
+:mod:`primopt.viz` (the entity names and the recording file) for :func:`log_replay`,
+:func:`save_rerun` and :func:`plot_replay`, imported inside them.
 """
 
 from __future__ import annotations

@@ -1,8 +1,12 @@
 """Shared fixtures: the bundled HRP-2 URDF and a small skewed arm written for the tests."""
 
+import json
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from clirun import primopt
+from toydb import build_small
 
 HRP2_URDF = Path(__file__).resolve().parents[1] / "models" / "hrp2_right_arm.urdf"
 #: The UE-ADL recordings, beside the project (tests that need them skip without them).
@@ -82,15 +86,44 @@ def skew_urdf(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def adl001_forward(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    """ADL001's five forward reaches of the right arm, imported by ``primopt import-mocap``.
+
+    Returns the recorded database and the command's JSON summary; tests only read them.
+    """
+    if not (UE_ADL / "subjects.csv").is_file():
+        pytest.skip(f"UE-ADL dataset not found at {UE_ADL}")
+    out = tmp_path_factory.mktemp("adl001") / "human.h5"
+    args = ["--subjects", "ADL001", "--tasks", "forward", "--arm", "right", "--quiet", "--json"]
+    run = primopt("import-mocap", UE_ADL, out, *args)
+    assert run.returncode == 0, run.stderr
+    return out, json.loads(run.stdout)
+
+
+@pytest.fixture(scope="session")
+def small_grid(tmp_path_factory: pytest.TempPathFactory) -> Callable[[int], Path]:
+    """Real HRP-2 databases of the ``small`` grid (16 movements, ``primopt build-db``).
+
+    ``small_grid(samples)`` builds the one of ``samples`` samples J once per session; tests
+    only read it (they change copies).
+    """
+    built: dict[int, Path] = {}
+
+    def database(samples: int) -> Path:
+        if samples not in built:
+            path = tmp_path_factory.mktemp(f"small_grid_{samples}") / "db.h5"
+            build_small(path, samples=samples)
+            built[samples] = path
+        return built[samples]
+
+    return database
+
+
+@pytest.fixture(scope="session")
 def hrp2_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A small HRP-2 database (grid ``small``, 16 movements of 1 s, 100 samples), built once."""
-    import subprocess
-    import sys
-
     path = tmp_path_factory.mktemp("hrp2_db") / "hrp2.h5"
     args = ["build-db", str(path), "--grid", "small", "--no-compile", "--workers", "2", "--quiet"]
-    run = subprocess.run(
-        [sys.executable, "-m", "primopt.cli", *args], capture_output=True, text=True, timeout=600
-    )
+    run = primopt(*args)
     assert run.returncode == 0, run.stderr
     return path

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from toydb import build_small
 
 from primopt.arm import ArmModel
 from primopt.baselines import (
@@ -26,10 +25,9 @@ J = 30
 
 
 @pytest.fixture(scope="module")
-def source(tmp_path_factory):
+def source(small_grid):
     """A 16-movement energy-optimal database (small grid, J = 30) and its primitives."""
-    out = tmp_path_factory.mktemp("baselines") / "db.h5"
-    build_small(out, samples=J)
+    out = small_grid(J)
     return read_database(out), extract([out], k_max=8)
 
 

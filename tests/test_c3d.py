@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from c3dwriter import RIGHT_MAP, read_analogs, write_trial_c3d
+from clirun import primopt
 from conftest import UE_ADL
 
 from primopt.database import read_database
@@ -32,12 +31,6 @@ def c3d_dir(tmp_path_factory) -> Path:
     (folder / "subjects.csv").write_text((UE_ADL / "subjects.csv").read_text())
     (folder / "map.json").write_text(json.dumps(RIGHT_MAP))
     return folder
-
-
-def primopt(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "primopt.cli", *args], capture_output=True, text=True, check=False
-    )
 
 
 def test_written_c3d_reads_back_the_csv_values(tmp_path):
@@ -88,7 +81,7 @@ def test_angles_from_points_invert_the_arm_convention():
     np.testing.assert_allclose(angles_from_points(*pts), q, atol=1e-9)
 
 
-def test_import_c3d_folder_through_the_cli(c3d_dir, tmp_path):
+def test_import_c3d_folder_through_the_cli(c3d_dir, adl001_forward, tmp_path):
     out = tmp_path / "c3d.h5"
     run = primopt(
         "import-mocap",
@@ -108,23 +101,7 @@ def test_import_c3d_folder_through_the_cli(c3d_dir, tmp_path):
     assert set(db.labels["participant"]) == {"ADL001"} and set(db.labels["arm"]) == {"right"}
     assert db.q.shape == (5, 6, 100) and np.isfinite(db.q).all()
     # the hand path is the fingertip relative to the shoulder centre, as in the CSV import
-    csv_out = tmp_path / "csv.h5"
-    assert (
-        primopt(
-            "import-mocap",
-            str(UE_ADL),
-            str(csv_out),
-            "--subjects",
-            "ADL001",
-            "--tasks",
-            "forward",
-            "--arm",
-            "right",
-            "--quiet",
-        ).returncode
-        == 0
-    )
-    ref = read_database(csv_out)
+    ref = read_database(adl001_forward[0])
     for k, trial in enumerate(db.labels["trial"]):
         j = int(np.flatnonzero(ref.labels["trial"] == trial)[0])
         reach, ref_reach = np.linalg.norm(db.hand[k, :, -1]), np.linalg.norm(ref.hand[j, :, -1])

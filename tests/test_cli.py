@@ -3,22 +3,15 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import time
 
 import pytest
+from clirun import primopt
 from conftest import UE_ADL
 
 from primopt.tasks import REST_POSTURE
 
 REST = ",".join(str(v) for v in REST_POSTURE)
-
-
-def primopt(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "primopt.cli", *args], capture_output=True, text=True, timeout=300
-    )
 
 
 def test_version_and_help():
@@ -149,24 +142,8 @@ def test_db_info_foreign_files(tmp_path, content):
     assert missing.returncode == 2 and "missing.h5" in missing.stderr
 
 
-@pytest.mark.skipif(not UE_ADL.is_dir(), reason="the UE-ADL dataset is not beside the project")
-def test_import_mocap(tmp_path):
-    out = tmp_path / "human.h5"
-    run = primopt(
-        "import-mocap",
-        str(UE_ADL),
-        str(out),
-        "--subjects",
-        "ADL001",
-        "--tasks",
-        "forward",
-        "--arm",
-        "right",
-        "--quiet",
-        "--json",
-    )
-    assert run.returncode == 0, run.stderr
-    summary = json.loads(run.stdout)
+def test_import_mocap(adl001_forward, tmp_path):
+    out, summary = adl001_forward
     assert summary["imported"] == 5 and summary["rejected"] == 0
     info = json.loads(primopt("db", "info", str(out), "--json").stdout)
     assert info["movements"] == 5 and info["source"] == "recorded"

@@ -3,19 +3,14 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
+
+from clirun import primopt
 
 
 def test_demo_end_to_end(tmp_path):
     out = tmp_path / "demo"
-    run = subprocess.run(
-        [sys.executable, "-m", "primopt.cli", "demo", "--out", str(out), "--quiet"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    run = primopt("demo", "--out", str(out), "--quiet")
     assert run.returncode == 0, run.stderr
     assert "robot database" in run.stdout and "reach query" in run.stdout
     summary = json.loads((out / "summary.json").read_text())

@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import mujoco
 import numpy as np
 import pytest
+from clirun import primopt
 
 from primopt.arm import ArmModel
 from primopt.database import read_database
@@ -22,12 +21,6 @@ from primopt.export import (
     write_trajectories,
 )
 from primopt.replay import mujoco_model
-
-
-def primopt(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "primopt.cli", *args], capture_output=True, text=True, timeout=600
-    )
 
 
 def test_hrp2_limits_come_from_the_urdf():
@@ -133,18 +126,8 @@ def test_the_exported_files_read_back_equal(hrp2_db, tmp_path, fmt):
 
 def test_a_velocity_violation_is_reported_and_nothing_written(hrp2_db, tmp_path):
     out = tmp_path / "fast.csv"
-    run = primopt(
-        "export",
-        str(hrp2_db),
-        "--movements",
-        "0",
-        "--rate",
-        "100",
-        "--time-scale",
-        "0.3",
-        str(out),
-        "--json",
-    )
+    fast = ["export", hrp2_db, "--movements", 0, "--rate", 100, "--time-scale", 0.3, out]
+    run = primopt(*fast, "--json")
     assert run.returncode == 1
     assert run.stderr.count("\n") == 1 and "velocity of R_ELBOW_P" in run.stderr
     report = json.loads(run.stdout.splitlines()[0])
@@ -152,18 +135,7 @@ def test_a_velocity_violation_is_reported_and_nothing_written(hrp2_db, tmp_path)
     assert report["velocity"]["min_margin"] < 0
     assert sorted(p.name for p in tmp_path.iterdir()) == []
     # written on request, and not clipped: the file's velocities break the limit
-    run = primopt(
-        "export",
-        str(hrp2_db),
-        "--movements",
-        "0",
-        "--rate",
-        "100",
-        "--time-scale",
-        "0.3",
-        str(out),
-        "--allow-violations",
-    )
+    run = primopt(*fast, "--allow-violations")
     assert run.returncode == 1 and "VIOLATED velocity of R_ELBOW_P" in run.stdout
     (tr,) = read_trajectories(out)
     assert np.abs(tr.qd).max() > 6.0

@@ -16,7 +16,7 @@ import h5py
 import numpy as np
 import psutil
 import pytest
-from toydb import build_small
+from clirun import primopt
 
 from primopt import codegen
 from primopt.batch import dashboard_address, dask_client
@@ -131,17 +131,11 @@ def test_links_are_never_followed(cache, tmp_path):
 
 # ------------------------------------------------------------------- reach, through the CLI
 @pytest.fixture(scope="module")
-def small(tmp_path_factory):
+def small(small_grid, tmp_path_factory):
     """A real small database (built by build-db) and primitives extracted from it."""
-    folder = tmp_path_factory.mktemp("hostile")
-    db = folder / "db.h5"
-    build_small(db, samples=20)
-    prims = folder / "p.h5"
-    run = subprocess.run(
-        [sys.executable, "-m", "primopt.cli", "extract", str(db), str(prims), "--k-max", "10"],
-        capture_output=True,
-        text=True,
-    )
+    db = small_grid(20)
+    prims = tmp_path_factory.mktemp("hostile") / "p.h5"
+    run = primopt("extract", str(db), str(prims), "--k-max", "10")
     assert run.returncode == 0, run.stderr
     return db, prims
 
@@ -155,14 +149,8 @@ def primitives(small):
 def reach(prims: Path, db, env: dict[str, str]) -> subprocess.CompletedProcess:
     q0 = ",".join(str(v) for v in db.q0[5])
     target = ",".join(str(v) for v in db.target[5])
-    return subprocess.run(
-        [sys.executable, "-m", "primopt.cli", "reach", "--primitives", str(prims)]
-        + ["--q0", q0, "--target", target, "--k", "10", "--json"],
-        capture_output=True,
-        text=True,
-        env={**os.environ, **env},
-        timeout=300,
-    )
+    args = ["--primitives", prims, "--q0", q0, "--target", target, "--k", 10, "--json"]
+    return primopt("reach", *args, env={**os.environ, **env}, timeout=300)
 
 
 def test_reach_never_loads_or_writes_code_in_shared_folders(primitives, tmp_path):
@@ -228,11 +216,7 @@ def test_dashboard_addresses_are_checked():
 
 def test_build_db_refuses_a_bad_dashboard_before_any_work(tmp_path):
     out = tmp_path / "db.h5"
-    run = subprocess.run(
-        [sys.executable, "-m", "primopt.cli", "build-db", str(out), "--dashboard", "x:y"],
-        capture_output=True,
-        text=True,
-    )
+    run = primopt("build-db", str(out), "--dashboard", "x:y")
     assert run.returncode == 2
     assert run.stderr.count("\n") == 1 and "dashboard" in run.stderr
     assert list(tmp_path.iterdir()) == []
@@ -259,16 +243,6 @@ def test_the_compiled_reach_kinematics_match_pinocchio(cache):
 
 
 # ------------------------------------------------------------------- lost work, bad files
-def cli(*args: object, timeout: float = 600) -> subprocess.CompletedProcess:
-    """Run ``primopt ARGS`` in a subprocess."""
-    return subprocess.run(
-        [sys.executable, "-m", "primopt.cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
-
-
 def refused(run: subprocess.CompletedProcess, *words: str, code: int = 2) -> str:
     """Assert ``run`` failed with ``code`` and one short stderr line holding ``words``."""
     assert run.returncode == code, (run.returncode, run.stdout[-2000:], run.stderr[-2000:])
@@ -305,7 +279,7 @@ def test_a_bad_task_in_a_batch_is_one_error_line_and_the_batch_goes_on(primitive
     path = tmp_path / "tasks.json"
     path.write_text(json.dumps(tasks))
     rrd = tmp_path / "out.rrd"
-    run = cli("reach", "--primitives", prims, "--tasks", path, "--k", 10, "--rerun", rrd)
+    run = primopt("reach", "--primitives", prims, "--tasks", path, "--k", 10, "--rerun", rrd)
     refused(run, str(path), "6 of 9 tasks failed", code=1)
     lines = [json.loads(line) for line in run.stdout.splitlines()]
     assert len(lines) == 9
@@ -329,13 +303,13 @@ def test_an_output_that_cannot_be_written_is_refused_before_any_work(primitives,
     q0, target = ",".join(map(str, db.q0[1])), ",".join(map(str, db.target[1]))
     reach = ["reach", "--primitives", prims, "--q0", q0, "--target", target, "--k", 10]
     for out in (tmp_path / "missing" / "out.rrd", plain / "out.rrd"):
-        refused(cli(*reach, "--rerun", out), "--rerun", str(out))
-    refused(cli("extract", prims, tmp_path / "missing" / "p.h5"), "OUT.h5", "missing")
-    refused(cli("extract", prims, tmp_path), "OUT.h5", "folder")
-    refused(cli("import-mocap", tmp_path, plain / "h.h5"), "OUT.h5", "not a folder")
-    refused(cli("report", "--robot", prims, "--out", plain), "--out", "a file")
-    refused(cli("report", "--robot", prims, "--out", plain / "x"), "--out", "not a folder")
-    refused(cli("demo", "--out", plain / "demo"), "--out", "not a folder")
+        refused(primopt(*reach, "--rerun", out), "--rerun", str(out))
+    refused(primopt("extract", prims, tmp_path / "missing" / "p.h5"), "OUT.h5", "missing")
+    refused(primopt("extract", prims, tmp_path), "OUT.h5", "folder")
+    refused(primopt("import-mocap", tmp_path, plain / "h.h5"), "OUT.h5", "not a folder")
+    refused(primopt("report", "--robot", prims, "--out", plain), "--out", "a file")
+    refused(primopt("report", "--robot", prims, "--out", plain / "x"), "--out", "not a folder")
+    refused(primopt("demo", "--out", plain / "demo"), "--out", "not a folder")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plain"]
 
 
@@ -351,8 +325,8 @@ def test_a_read_only_output_folder_is_refused(primitives, tmp_path):
         except OSError:
             pass
     before = sorted(p.name for p in locked.iterdir())
-    refused(cli("extract", prims, locked / "p.h5"), "read-only")
-    refused(cli("report", "--robot", prims, "--out", locked / "report"), "read-only")
+    refused(primopt("extract", prims, locked / "p.h5"), "read-only")
+    refused(primopt("report", "--robot", prims, "--out", locked / "report"), "read-only")
     assert sorted(p.name for p in locked.iterdir()) == before
 
 
@@ -371,15 +345,15 @@ def test_a_partial_database_is_refused_unless_allowed(small, tmp_path):
     part = partial_copy(db, tmp_path / "part.h5", 5)
     planned = len(read_database(db).plan)
     out = tmp_path / "p.h5"
-    refused(cli("extract", part, out), str(part), f"5 of {planned}", "--allow-partial")
-    refused(cli("primitives", "eval", prims, part), "partial database")
-    refused(cli("report", "--robot", part, "--out", tmp_path / "fig"), "partial database")
-    refused(cli("bench", "table1", "--database", part, "--tasks", 1), "partial database")
+    refused(primopt("extract", part, out), str(part), f"5 of {planned}", "--allow-partial")
+    refused(primopt("primitives", "eval", prims, part), "partial database")
+    refused(primopt("report", "--robot", part, "--out", tmp_path / "fig"), "partial database")
+    refused(primopt("bench", "table1", "--database", part, "--tasks", 1), "partial database")
     assert not out.exists() and list((tmp_path / "fig").iterdir()) == []
-    info = cli("db", "info", part, "--json")  # describing it is fine, and says so
+    info = primopt("db", "info", part, "--json")  # describing it is fine, and says so
     assert info.returncode == 0 and json.loads(info.stdout)["complete"] is False
-    assert json.loads(cli("db", "info", db, "--json").stdout)["complete"] is True
-    run = cli("extract", part, out, "--k-max", 3, "--allow-partial", "--json")
+    assert json.loads(primopt("db", "info", db, "--json").stdout)["complete"] is True
+    run = primopt("extract", part, out, "--k-max", 3, "--allow-partial", "--json")
     assert run.returncode == 0, run.stderr
     assert json.loads(run.stdout)["sources"][0]["movements"] == 5
 
@@ -417,11 +391,11 @@ def test_nan_in_input_files_is_refused_at_read_time(small, tmp_path):
     bad_p = copy(prims, tmp_path / "nan_p.h5")
     with h5py.File(bad_p, "r+") as f:
         f["phi"][0, 0, 3] = np.inf
-    refused(cli("extract", bad_db, tmp_path / "out.h5"), str(bad_db), "movements/q", "nan")
-    refused(cli("primitives", "eval", prims, bad_db), str(bad_db), "nan")
-    refused(cli("primitives", "info", bad_p), str(bad_p), "phi", "nan or inf")
+    refused(primopt("extract", bad_db, tmp_path / "out.h5"), str(bad_db), "movements/q", "nan")
+    refused(primopt("primitives", "eval", prims, bad_db), str(bad_db), "nan")
+    refused(primopt("primitives", "info", bad_p), str(bad_p), "phi", "nan or inf")
     q0, target = ",".join(map(str, good.q0[1])), ",".join(map(str, good.target[1]))
-    reach = cli("reach", "--primitives", bad_p, "--q0", q0, "--target", target, "--k", 5)
+    reach = primopt("reach", "--primitives", bad_p, "--q0", q0, "--target", target, "--k", 5)
     refused(reach, str(bad_p), "phi")
     assert not (tmp_path / "out.h5").exists()
 
@@ -431,40 +405,40 @@ def test_corrupt_database_attributes_and_indices_are_one_line(small, tmp_path):
     samples = copy(db, tmp_path / "samples.h5")
     with h5py.File(samples, "r+") as f:
         f.attrs["samples"] = 7
-    refused(cli("db", "info", samples), str(samples), "samples", "expected")
+    refused(primopt("db", "info", samples), str(samples), "samples", "expected")
     index = copy(db, tmp_path / "index.h5")
     with h5py.File(index, "r+") as f:
         f["movements/index"][0] = 10**9
     planned = len(read_database(db).plan)
-    refused(cli("db", "info", index), str(index), "1000000000", f"[0, {planned})")
+    refused(primopt("db", "info", index), str(index), "1000000000", f"[0, {planned})")
     folder = tmp_path / "folder.h5"
     folder.mkdir()
-    refused(cli("db", "info", folder), str(folder), "is a folder")
-    refused(cli("primitives", "info", folder), str(folder))
+    refused(primopt("db", "info", folder), str(folder), "is a folder")
+    refused(primopt("primitives", "info", folder), str(folder))
     empty = tmp_path / "empty.h5"
     empty.write_bytes(b"")
-    refused(cli("db", "tasks", empty), str(empty), "not an HDF5 file")
+    refused(primopt("db", "tasks", empty), str(empty), "not an HDF5 file")
 
 
 def test_a_journal_that_is_a_plain_file_is_one_line(small, tmp_path):
     db, _ = small
     target = copy(db, tmp_path / "db.h5")
     (tmp_path / "db.h5.journal").write_text("not a folder")
-    run = cli("build-db", target, "--grid", "small", "--samples", 20, "--resume", "--quiet")
+    run = primopt("build-db", target, "--grid", "small", "--samples", 20, "--resume", "--quiet")
     refused(run, "db.h5.journal", "not a folder")
     assert target.read_bytes() == db.read_bytes()
 
 
 def test_bench_and_count_bounds_are_checked_before_work(small, tmp_path):
     db, _ = small
-    refused(cli("bench", "table1", "--tasks", "99999999999999999999"), "--tasks", "100000")
-    refused(cli("bench", "table1", "--seed", -1), "--seed")
+    refused(primopt("bench", "table1", "--tasks", "99999999999999999999"), "--tasks", "100000")
+    refused(primopt("bench", "table1", "--seed", -1), "--seed")
     refused(
-        cli("synthesize", "--q0", "0,0,0,0,0,0", "--target", "0,0,0", "--samples", 10**9),
+        primopt("synthesize", "--q0", "0,0,0,0,0,0", "--target", "0,0,0", "--samples", 10**9),
         "--samples",
     )
-    refused(cli("build-db", tmp_path / "x.h5", "--samples", 10**9), "--samples")
-    refused(cli("report", "--robot", db, "--table1-tasks", -1), "--table1-tasks")
+    refused(primopt("build-db", tmp_path / "x.h5", "--samples", 10**9), "--samples")
+    refused(primopt("report", "--robot", db, "--table1-tasks", -1), "--table1-tasks")
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 
@@ -473,14 +447,14 @@ def test_bench_table1_on_a_recorded_database_is_one_line(tmp_path):
 
     recorded = tmp_path / "toy.h5"
     write_db(recorded, 6, 2)  # a database without an arm model in its parameters
-    refused(cli("bench", "table1", "--database", recorded, "--tasks", 1), "synthesized")
+    refused(primopt("bench", "table1", "--database", recorded, "--tasks", 1), "synthesized")
 
 
 def test_model_errors_name_the_real_fault(primitives, tmp_path):
     prims, db = primitives
     q0, target = ",".join(map(str, db.q0[1])), ",".join(map(str, db.target[1]))
     reach = ["reach", "--primitives", prims, "--q0", q0, "--target", target]
-    refused(cli(*reach, "--model", tmp_path / "missing.urdf"), "missing.urdf", "not found")
+    refused(primopt(*reach, "--model", tmp_path / "missing.urdf"), "missing.urdf", "not found")
     from conftest import HRP2_URDF
 
     text = HRP2_URDF.read_text()
@@ -496,7 +470,7 @@ def test_model_errors_name_the_real_fault(primitives, tmp_path):
         + f'upper="{lower}"'
         + text[up + 8 + len(upper) :]
     )
-    refused(cli(*reach, "--model", inverted, "--tip-frame", "palm"), "lower limit", "upper")
+    refused(primopt(*reach, "--model", inverted, "--tip-frame", "palm"), "lower limit", "upper")
 
 
 @pytest.fixture
@@ -525,7 +499,7 @@ def test_a_killed_import_leaves_no_database_and_a_rerun_completes(dataset, tmp_p
     run.send_signal(signal.SIGKILL)
     run.communicate()
     assert not out.exists() and not (tmp_path / "human_models").exists()
-    refused(cli("extract", out, tmp_path / "p.h5"), str(out), "no such database")
+    refused(primopt("extract", out, tmp_path / "p.h5"), str(out), "no such database")
     again = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stderr
     summary = json.loads(again.stdout)
@@ -550,21 +524,23 @@ def test_one_corrupt_trial_is_rejected_not_the_import(dataset, tmp_path):
     markers.write_text("".join(lines))
     out = tmp_path / "h.h5"
     args = ("--subjects", "ADL001", "--tasks", "forward", "--arm", "right", "--json")
-    run = cli("import-mocap", data, out, *args)
+    run = primopt("import-mocap", data, out, *args)
     assert run.returncode == 0, run.stderr
     summary = json.loads(run.stdout)
     assert "1e308" in summary["rejected_trials"]["ADL001FR3"]
-    good = json.loads(cli("import-mocap", dataset, tmp_path / "all.h5", *args).stdout)
+    good = json.loads(primopt("import-mocap", dataset, tmp_path / "all.h5", *args).stdout)
     assert summary["imported"] == good["imported"] - 1 > 0
 
 
 def test_readers_of_a_partial_import_refuse_it(dataset, small, tmp_path):
     """A database left by an import killed in an older version: extract and demo refuse it."""
     out = tmp_path / "human.h5"
-    run = cli("import-mocap", dataset, out, "--subjects", "ADL001", "--tasks", "forward")
+    run = primopt("import-mocap", dataset, out, "--subjects", "ADL001", "--tasks", "forward")
     assert run.returncode == 0, run.stderr
     m = read_database(out).movements
     partial_copy(out, tmp_path / "part.h5", 2)
-    refused(cli("extract", tmp_path / "part.h5", tmp_path / "p.h5"), f"2 of {m}")
-    refused(cli("report", "--human", tmp_path / "part.h5", "--out", tmp_path / "f"), f"2 of {m}")
+    refused(primopt("extract", tmp_path / "part.h5", tmp_path / "p.h5"), f"2 of {m}")
+    refused(
+        primopt("report", "--human", tmp_path / "part.h5", "--out", tmp_path / "f"), f"2 of {m}"
+    )
     assert not (tmp_path / "p.h5").exists()

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from clirun import primopt
 from conftest import UE_ADL
 
 from primopt.human.bench import run
@@ -31,12 +30,6 @@ def small(tmp_path_factory):
     prims = folder / "people_p.h5"
     assert primopt("extract", str(out), str(prims), "--k-max", "8").returncode == 0
     return out, prims
-
-
-def primopt(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "primopt.cli", *args], capture_output=True, text=True
-    )
 
 
 def test_primitives_of_several_people_record_their_layout(small):

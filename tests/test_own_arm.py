@@ -8,14 +8,13 @@ from __future__ import annotations
 
 import importlib.metadata
 import json
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from clirun import primopt
 from conftest import SKEW_URDF
 
 from primopt.arm import ArmModel, ArmSpec
@@ -280,15 +279,6 @@ def test_with_gravity_the_arm_starts_held_in_equilibrium():
 
 
 # ------------------------------------------------------------------------ through the CLI
-def primopt(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "primopt.cli", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
-
-
 def model_args(name: str) -> list[str]:
     urdf, tip, _, _ = ROBOTS[name]
     return ["--model", str(ROBOTS_DIR / urdf), "--tip-frame", tip]

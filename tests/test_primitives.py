@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
+from dataclasses import fields
 
 import numpy as np
 import pytest
+from clirun import primopt
 from toydb import J, N, write_db
 
 from primopt.database import read_database
@@ -86,16 +86,9 @@ def test_save_load_round_trip(db, tmp_path):
     out = tmp_path / "p.h5"
     save_primitives(p, out)
     q = load_primitives(out)
-    for name in (
-        "phi",
-        "eigenvalues",
-        "vaf",
-        "rmse_rad",
-        "mean",
-        "coefficients",
-        "task_q0",
-        "task_target",
-    ):
+    arrays = [f.name for f in fields(p) if isinstance(getattr(p, f.name), np.ndarray)]
+    assert {"phi", "eigenvalues", "vaf", "rmse_rad", "coefficients", "task_q0"} <= set(arrays)
+    for name in arrays:  # every array the primitives hold, whatever the writer lists
         np.testing.assert_array_equal(getattr(q, name), getattr(p, name))
     assert (q.centered, q.per_joint, q.samples, q.sources) == (True, False, J, p.sources)
     with pytest.raises(DatabaseError, match="exists"):
@@ -120,29 +113,23 @@ def test_bad_databases(tmp_path):
         load_primitives(a)
 
 
-def cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "primopt.cli", *args], capture_output=True, text=True, timeout=120
-    )
-
-
 def test_cli_extract_info_eval(db, tmp_path):
     path, _ = db
     out = tmp_path / "p.h5"
-    made = cli("extract", str(path), str(out), "--k-max", "6", "--json")
+    made = primopt("extract", str(path), str(out), "--k-max", "6", "--json")
     assert made.returncode == 0, made.stderr
-    info = json.loads(cli("primitives", "info", str(out), "--json").stdout)
+    info = json.loads(primopt("primitives", "info", str(out), "--json").stdout)
     assert set(info) >= {"k_max", "samples", "vaf", "rmse_rad", "sources"}
     assert info["k_max"] == 6 and info["samples"] == J and set(info["vaf"]) == set("123456")
     ev = json.loads(
-        cli("primitives", "eval", str(out), str(path), "--k", "2", "6", "--json").stdout
+        primopt("primitives", "eval", str(out), str(path), "--k", "2", "6", "--json").stdout
     )
     assert ev["movements"] == 37
     for k in ("2", "6"):  # a database evaluated on its own primitives: the info RMSE
         assert ev["rmse_rad"][k] == pytest.approx(info["rmse_rad"][k], rel=1e-9)
-    again = cli("extract", str(path), str(out))
+    again = primopt("extract", str(path), str(out))
     assert again.returncode == 2 and "new file name" in again.stderr
-    too_many = cli("primitives", "eval", str(out), str(path), "--k", "7")
+    too_many = primopt("primitives", "eval", str(out), str(path), "--k", "7")
     assert too_many.returncode == 2 and "[1, 6]" in too_many.stderr
-    nothing = cli("extract", str(out))
+    nothing = primopt("extract", str(out))
     assert nothing.returncode == 2

@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
-from toydb import build_small
+from clirun import primopt
 
 from primopt.arm import ArmModel
 from primopt.batch import dask_client
@@ -19,11 +17,9 @@ from primopt.reach import Reacher, ReachSettings
 
 
 @pytest.fixture(scope="module")
-def source(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("queries")
-    db = folder / "db.h5"
-    build_small(db, samples=20)
-    prims = folder / "p.h5"
+def source(small_grid, tmp_path_factory):
+    db = small_grid(20)
+    prims = tmp_path_factory.mktemp("queries") / "p.h5"
     save_primitives(extract([db], k_max=10), prims)
     return db, prims
 
@@ -65,13 +61,7 @@ def test_reach_tasks_on_workers_through_the_cli(source, tmp_path):
     items = tasks(read_database(db_path))
     path = tmp_path / "tasks.json"
     path.write_text(json.dumps(items))
-    run = subprocess.run(
-        [sys.executable, "-m", "primopt.cli", "reach", "--primitives", str(prims), "--k", "10"]
-        + ["--tasks", str(path), "--workers", "2"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    run = primopt("reach", "--primitives", prims, "--k", 10, "--tasks", path, "--workers", 2)
     assert run.returncode == 1  # two tasks in error
     lines = [json.loads(line) for line in run.stdout.splitlines()]
     assert [line["index"] for line in lines] == list(range(len(items)))

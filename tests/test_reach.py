@@ -3,16 +3,14 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from clirun import primopt
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
-from toydb import build_small
 
 from primopt.arm import ArmModel
 from primopt.database import read_database
@@ -26,10 +24,9 @@ ARM = ArmModel.bundled()
 
 
 @pytest.fixture(scope="module")
-def source(tmp_path_factory):
+def source(small_grid):
     """A 16-movement database (small grid, J = 30) and its primitives."""
-    out = tmp_path_factory.mktemp("reach") / "db.h5"
-    build_small(out, samples=30)
+    out = small_grid(30)
     return out, read_database(out), extract([out], k_max=15)
 
 
@@ -289,31 +286,11 @@ def test_random_settings_and_queries_give_a_result_or_an_input_error(source, cas
 def test_cli_single_and_batch(source, tmp_path):
     out, db, p = source
     prims = tmp_path / "p.h5"
-    subprocess.run(
-        [sys.executable, "-m", "primopt.cli", "extract", str(out), str(prims), "--k-max", "15"],
-        check=True,
-        capture_output=True,
-    )
+    primopt("extract", str(out), str(prims), "--k-max", "15", check=True)
     q0 = ",".join(str(v) for v in db.q0[4])
     target = ",".join(str(v) for v in db.target[4])
-    one = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "primopt.cli",
-            "reach",
-            "--primitives",
-            str(prims),
-            "--q0",
-            q0,
-            "--target",
-            target,
-            "--k",
-            "15",
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
+    one = primopt(
+        "reach", "--primitives", str(prims), "--q0", q0, "--target", target, "--k", "15", "--json"
     )
     assert one.returncode == 0, one.stderr
     result = json.loads(one.stdout)
@@ -331,30 +308,11 @@ def test_cli_single_and_batch(source, tmp_path):
             ]
         )
     )
-    batch = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "primopt.cli",
-            "reach",
-            "--primitives",
-            str(prims),
-            "--tasks",
-            str(tasks),
-            "--k",
-            "10",
-        ],
-        capture_output=True,
-        text=True,
-    )
+    batch = primopt("reach", "--primitives", str(prims), "--tasks", str(tasks), "--k", "10")
     assert batch.returncode == 0, batch.stderr
     lines = [json.loads(line) for line in batch.stdout.splitlines()]
     assert len(lines) == 2 and all(r["k"] == 10 for r in lines)
-    bad = subprocess.run(
-        [sys.executable, "-m", "primopt.cli", "reach", "--primitives", str(prims), "--q0", q0],
-        capture_output=True,
-        text=True,
-    )
+    bad = primopt("reach", "--primitives", str(prims), "--q0", q0)
     assert bad.returncode == 2 and "--tasks" in bad.stderr
 
 

@@ -7,25 +7,18 @@ independent reference for pinocchio's (the arm's) at random postures.
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
+from clirun import primopt
 from test_own_arm import ROBOTS, robot
 
 from primopt.arm import ArmModel
 from primopt.errors import InputError
 from primopt.export import Timing, Trajectory, export, gravity_arm, torques
 from primopt.replay import hand_position, mass_matrix, mujoco_model, replay
-
-
-def primopt(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "primopt.cli", *args], capture_output=True, text=True, timeout=600
-    )
 
 
 def arms() -> dict[str, ArmModel]:
@@ -182,16 +175,9 @@ def test_replay_command_line(hrp2_db, tmp_path):
 
 def test_a_replay_of_a_plan_that_breaks_the_limits_is_a_failure(hrp2_db):
     import json
-    import subprocess
-    import sys
 
-    run = subprocess.run(
-        [sys.executable, "-m", "primopt.cli", "replay", str(hrp2_db), "--movements", "0"]
-        + ["--rate", "100", "--duration", "0.1", "--json"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    args = ["--movements", 0, "--rate", 100, "--duration", 0.1, "--json"]
+    run = primopt("replay", hrp2_db, *args, timeout=300)
     assert run.returncode == 1 and run.stderr.count("\n") == 1 and "[0]" in run.stderr
     info = json.loads(run.stdout)
     assert info["within_limits"] is False and info["violations"]

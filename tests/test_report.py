@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
+from clirun import primopt
 from toydb import write_db
 
 from primopt.primitives import extract, fit
@@ -57,21 +56,7 @@ def test_report_cli(tmp_path):
     db = tmp_path / "robot.h5"
     disp = write_db(db, m=20, rank=10)
     out = tmp_path / "fig"
-    run = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "primopt.cli",
-            "report",
-            "--robot",
-            str(db),
-            "--out",
-            str(out),
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
-    )
+    run = primopt("report", "--robot", str(db), "--out", str(out), "--json")
     assert run.returncode == 0, run.stderr
     result = json.loads(run.stdout)
     assert len(result["figures"]) == 3 and (out / "primitives_table.md").exists()
@@ -83,7 +68,5 @@ def test_report_cli(tmp_path):
         assert value == pytest.approx(basis.rmse(disp, k), rel=1e-9, abs=1e-12)
     assert result["rmse_rad"]["robot"][-1] < 1e-12
     assert mpimg.imread(out / "fig2_rmse_vs_k.png").shape[:2] == (440, 660)
-    none = subprocess.run(
-        [sys.executable, "-m", "primopt.cli", "report"], capture_output=True, text=True
-    )
+    none = primopt("report")
     assert none.returncode == 2 and "at least one database" in none.stderr

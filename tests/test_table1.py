@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
-from toydb import build_small
+from clirun import primopt
 
 from primopt.arm import ArmModel
 from primopt.database import read_database
@@ -19,10 +17,8 @@ from primopt.table1 import markdown, paper_queries, table1
 
 
 @pytest.fixture(scope="module")
-def db_path(tmp_path_factory):
-    out = tmp_path_factory.mktemp("table1") / "db.h5"
-    build_small(out, samples=30)
-    return out
+def db_path(small_grid):
+    return small_grid(30)
 
 
 def test_queries_follow_the_paper_protocol(db_path):
@@ -70,64 +66,30 @@ def test_table_rows(db_path):
 
 
 def test_cli(db_path, tmp_path):
-    run = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "primopt.cli",
-            "bench",
-            "table1",
-            "--database",
-            str(db_path),
-            "--k",
-            "4",
-            "--tasks",
-            "2",
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
+    run = primopt(
+        "bench", "table1", "--database", str(db_path), "--k", "4", "--tasks", "2", "--json"
     )
     assert run.returncode == 0, run.stderr
     rows = [json.loads(line) for line in run.stdout.splitlines()]
     assert len(rows) == 8 and all(r["k"] == 4 for r in rows)
     assert {r["prior"] for r in rows} == {"task", "none"}
-    missing = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "primopt.cli",
-            "bench",
-            "table1",
-            "--database",
-            str(tmp_path / "none.h5"),
-        ],
-        capture_output=True,
-        text=True,
-    )
+    missing = primopt("bench", "table1", "--database", str(tmp_path / "none.h5"))
     assert missing.returncode == 2 and "build_paper_db" in missing.stderr
 
 
 def test_report_writes_table1_and_fig5(db_path, tmp_path):
     out = tmp_path / "report"
-    run = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "primopt.cli",
-            "report",
-            "--robot",
-            str(db_path),
-            "--out",
-            str(out),
-            "--k-max",
-            "12",
-            "--table1-tasks",
-            "2",
-            "--json",
-        ],
-        capture_output=True,
-        text=True,
+    run = primopt(
+        "report",
+        "--robot",
+        str(db_path),
+        "--out",
+        str(out),
+        "--k-max",
+        "12",
+        "--table1-tasks",
+        "2",
+        "--json",
     )
     assert run.returncode == 0, run.stderr
     result = json.loads(run.stdout)

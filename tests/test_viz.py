@@ -6,11 +6,13 @@ import json
 import shutil
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
+from clirun import primopt
 from toydb import write_db
 
 from primopt import viz
@@ -19,7 +21,7 @@ from primopt.database import DatabaseWriter, Plan, read_database
 from primopt.errors import DatabaseError, InputError, PrimoptError
 from primopt.metrics import min_jerk
 from primopt.movement import Movement, Task
-from primopt.primitives import extract, load_primitives, save_primitives
+from primopt.primitives import Primitives, extract, load_primitives, save_primitives
 from primopt.tasks import REST_POSTURE
 
 rr = pytest.importorskip("rerun")
@@ -139,13 +141,18 @@ def _reach_result(arm: ArmModel, samples: int = 12) -> dict[str, object]:
 
 
 # ------------------------------------------------------------------------------- reading back
+def rrd_chunks(path: Path, stores: str = "recordings") -> Iterator:
+    """The chunks of the .rrd file's one store of ``stores`` (``recordings``, ``blueprints``)."""
+    reader = rr.chunk.RrdReader(path)
+    (store,) = getattr(reader, stores)()
+    assert store.application_id == "primopt"
+    return reader.stream(store=store)
+
+
 def read_rrd(path: Path) -> dict[str, list]:
     """Record batches of every chunk of the .rrd file's recording, by entity path."""
-    reader = rr.chunk.RrdReader(path)
-    (store,) = reader.recordings()
-    assert store.application_id == "primopt"
     out: dict[str, list] = {}
-    for chunk in reader.stream(store=store):
+    for chunk in rrd_chunks(path):
         out.setdefault(chunk.entity_path, []).append(chunk.to_record_batch())
     return out
 
@@ -358,11 +365,16 @@ def test_recorded_database_with_its_models(tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------------------------- primitives
+def toy_primitives(folder: Path, m: int, rank: int) -> tuple[Path, Primitives]:
+    """A primitives file of ``rank`` primitives from a toy database of ``m`` movements."""
+    write_db(folder / "toy.h5", m, rank)
+    path = folder / "p.h5"
+    save_primitives(extract([folder / "toy.h5"], k_max=rank), path)
+    return path, load_primitives(path)
+
+
 def test_primitives_curves(tmp_path: Path) -> None:
-    write_db(tmp_path / "toy.h5", 8, 3)
-    p_path = tmp_path / "p.h5"
-    save_primitives(extract([tmp_path / "toy.h5"], k_max=3), p_path)
-    p = load_primitives(p_path)
+    p_path, p = toy_primitives(tmp_path, 8, 3)
     out = viz.view(p_path, save=tmp_path / "p.rrd")
     entities = read_rrd(out)
     for k in range(3):
@@ -505,11 +517,8 @@ KIND = {1: "tabs", 2: "horizontal", 3: "vertical", 4: "grid"}
 
 def read_blueprint(path: Path) -> dict[str, dict]:
     """The blueprint of an .rrd file: its views, containers and panels by blueprint path."""
-    reader = rr.chunk.RrdReader(path)
-    (store,) = reader.blueprints()
-    assert store.application_id == "primopt"
     parts: dict[str, dict] = {}
-    for chunk in reader.stream(store=store):
+    for chunk in rrd_chunks(path, "blueprints"):
         batch = chunk.to_record_batch()
         entry = parts.setdefault(chunk.entity_path.lstrip("/"), {})
         for name in batch.schema.names:
@@ -719,10 +728,7 @@ def test_big_database_gets_a_default_selection(tmp_path: Path) -> None:
 
 
 def test_primitives_layout(tmp_path: Path) -> None:
-    write_db(tmp_path / "toy.h5", 20, 8)
-    p_path = tmp_path / "p.h5"
-    save_primitives(extract([tmp_path / "toy.h5"], k_max=8), p_path)
-    p = load_primitives(p_path)
+    p_path, p = toy_primitives(tmp_path, 20, 8)
     out = viz.view(p_path, save=tmp_path / "p.rrd")
     entities = read_rrd(out)
     for entity, expected in (
@@ -831,20 +837,14 @@ def test_urdf_meshes_follow_pinocchio_geometry(tmp_path: Path) -> None:
     assert checked == 7
 
 
-def _cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "primopt.cli", *args], capture_output=True, text=True, timeout=300
-    )
-
-
 def test_cli_view_and_reach_rerun_carry_their_blueprint(small_db: Path, tmp_path: Path) -> None:
     p_path = tmp_path / "p.h5"
-    assert _cli("extract", str(small_db), str(p_path), "--k-max", "8").returncode == 0
+    assert primopt("extract", str(small_db), str(p_path), "--k-max", "8").returncode == 0
     db = read_database(small_db)
     q0 = ",".join(f"{v:.6f}" for v in db.q0[3])
     target = ",".join(f"{v:.6f}" for v in db.target[3] + 0.01)
     reach_rrd = tmp_path / "reach.rrd"
-    run = _cli(
+    run = primopt(
         "reach",
         "--primitives",
         str(p_path),
@@ -862,7 +862,7 @@ def test_cli_view_and_reach_rerun_carry_their_blueprint(small_db: Path, tmp_path
     names = {v["display_name"][0] for v in views(parts, "TimeSeries").values()}
     assert names == {"movement 0: joint angles (rad)", "movement 0: hand speed vs min-jerk (m/s)"}
     out = tmp_path / "view.rrd"
-    run = _cli(
+    run = primopt(
         "view", str(small_db), "--movements", "0-5", "--layout", "compare", "--save", str(out)
     )
     assert run.returncode == 0, run.stderr
@@ -871,5 +871,5 @@ def test_cli_view_and_reach_rerun_carry_their_blueprint(small_db: Path, tmp_path
         e for p, e in parts.items() if p.startswith("container/") and e["container_kind"] == [4]
     ]
     assert len(grids) == 1 and len(grids[0]["contents"]) == 6
-    run = _cli("view", str(small_db), "--layout", "nope", "--save", str(out))
+    run = primopt("view", str(small_db), "--layout", "nope", "--save", str(out))
     assert run.returncode == 2 and "--layout" in run.stderr

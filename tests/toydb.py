@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
+from clirun import primopt
 
 from primopt.database import DatabaseWriter, Plan
 from primopt.movement import Movement, Task
@@ -78,24 +77,6 @@ def write_db(
 
 def build_small(out: Path, *, samples: int, sequence: str = "pairs", workers: int = 1) -> None:
     """Build a real database of the ``small`` grid with ``primopt build-db`` (a subprocess)."""
-    run = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "primopt.cli",
-            "build-db",
-            str(out),
-            "--grid",
-            "small",
-            "--sequence",
-            sequence,
-            "--samples",
-            str(samples),
-            "--workers",
-            str(workers),
-            "--quiet",
-        ],
-        capture_output=True,
-        text=True,
-    )
+    args = ["--grid", "small", "--sequence", sequence, "--samples", samples, "--workers", workers]
+    run = primopt("build-db", out, *args, "--quiet")
     assert run.returncode == 0, run.stderr
