@@ -153,6 +153,12 @@ def cmd_db_tasks(args: argparse.Namespace) -> int:
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
     """Add the commands that solve movements (synthesize, build-db) and inspect databases (db)."""
+    _add_solve_commands(sub)
+    _add_inspect_commands(sub)
+
+
+def _add_solve_commands(sub: argparse._SubParsersAction) -> None:
+    """Add the commands that solve one movement (synthesize) or a database of them (build-db)."""
     p = sub.add_parser("synthesize", help="solve one energy-optimal reaching movement")
     p.add_argument("--q0", type=number_list, required=True, help="start posture Q1,...,Qn (rad)")
     p.add_argument("--target", type=number_list, required=True, help="hand target X,Y,Z (m)")
@@ -193,7 +199,6 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--up", type=number_list, help="up axis X,Y,Z of the grid [against gravity]")
     add_model_options(p)
     p.set_defaults(func=cmd_build_db)
-    _add_inspect_commands(sub)
 
 
 def _add_inspect_commands(sub: argparse._SubParsersAction) -> None:

@@ -113,21 +113,6 @@ def cmd_human_model(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_model_command(sub: argparse._SubParsersAction) -> None:
-    """Add the commands that make a new person's arm model (human-model)."""
-    p = sub.add_parser("human-model", help="a human arm URDF from a person's measurements")
-    p.add_argument("out", metavar="OUT.urdf", help="URDF file to create")
-    p.add_argument("--height", type=positive_float, required=True, metavar="M", help="stature (m)")
-    p.add_argument("--mass", type=positive_float, required=True, metavar="KG", help="mass (kg)")
-    p.add_argument("--sex", choices=("M", "F"), default="M", help="de Leva's table [M]")
-    p.add_argument("--upper-arm", type=positive_float, metavar="MM", help="[de Leva, by stature]")
-    p.add_argument("--forearm", type=positive_float, metavar="MM", help="[de Leva, by stature]")
-    p.add_argument("--arm", choices=("right", "left"), default="right", help="side [right]")
-    p.add_argument("--name", default="new", help="code in the model name human_<NAME>_<arm>")
-    p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.set_defaults(func=cmd_human_model)
-
-
 def add_import_command(sub: argparse._SubParsersAction) -> None:
     """Add the command that imports human recordings (import-mocap)."""
     p = sub.add_parser(
@@ -154,3 +139,18 @@ def add_import_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="machine-readable summary")
     p.set_defaults(func=cmd_import_mocap)
+
+
+def add_model_command(sub: argparse._SubParsersAction) -> None:
+    """Add the command that makes a new person's arm model (human-model)."""
+    p = sub.add_parser("human-model", help="a human arm URDF from a person's measurements")
+    p.add_argument("out", metavar="OUT.urdf", help="URDF file to create")
+    p.add_argument("--height", type=positive_float, required=True, metavar="M", help="stature (m)")
+    p.add_argument("--mass", type=positive_float, required=True, metavar="KG", help="mass (kg)")
+    p.add_argument("--sex", choices=("M", "F"), default="M", help="de Leva's table [M]")
+    p.add_argument("--upper-arm", type=positive_float, metavar="MM", help="[de Leva, by stature]")
+    p.add_argument("--forearm", type=positive_float, metavar="MM", help="[de Leva, by stature]")
+    p.add_argument("--arm", choices=("right", "left"), default="right", help="side [right]")
+    p.add_argument("--name", default="new", help="code in the model name human_<NAME>_<arm>")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=cmd_human_model)

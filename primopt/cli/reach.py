@@ -3,7 +3,7 @@
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
 :mod:`primopt.errors`, :mod:`primopt.jsonsafe`; inside the functions :mod:`primopt.reach`,
 :mod:`primopt.primitives`, :mod:`primopt.prior`, :mod:`primopt.queries`, :mod:`primopt.batch`,
-:mod:`primopt.arm`, :mod:`primopt.human`, :mod:`primopt.viz`.
+:mod:`primopt.arm`, :mod:`primopt.recorded`, :mod:`primopt.human`, :mod:`primopt.viz`.
 """
 
 from __future__ import annotations
@@ -90,8 +90,8 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
     (paper objective) and :data:`primopt.prior.RECORDED_SCALES`; others the paper's line.
     """
     from primopt.human.bench import HUMAN_PRIOR_WEIGHT
-    from primopt.primitives import RECORDED_HUMAN_MODEL
     from primopt.prior import RECORDED_SCALES
+    from primopt.recorded import RECORDED_HUMAN_MODEL
 
     human = (
         args.prior == "task"
