@@ -125,3 +125,15 @@ def test_bad_marker_map_is_one_line_exit_2_nothing_written(c3d_dir, tmp_path, ed
     assert run.returncode == 2 and needle in run.stderr
     assert len(run.stderr.strip().splitlines()) == 1, run.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.json"]
+
+
+@pytest.mark.parametrize("flag", [["--arm", "left"], ["--tasks", "across"]])
+def test_arm_or_tasks_with_a_marker_map_is_a_usage_error(c3d_dir, tmp_path, flag):
+    """The map sets the side and the task: a second, ignored choice is refused, not dropped."""
+    out = tmp_path / "out.h5"
+    run = primopt(
+        "import-mocap", str(c3d_dir), str(out), "--markers", str(c3d_dir / "map.json"), *flag
+    )
+    assert run.returncode == 2 and flag[0] in run.stderr and "MAP.json" in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1, run.stderr
+    assert not out.exists()

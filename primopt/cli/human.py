@@ -25,6 +25,14 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
     if args.markers is not None:
         from primopt.human.importer import import_c3d
 
+        for flag, value in (("--tasks", args.tasks), ("--arm", args.arm)):
+            if value is not None:  # the marker map names the side and the task
+                raise InputError(
+                    flag,
+                    ",".join(value) if flag == "--tasks" else value,
+                    "not with --markers (MAP.json sets the side and the task)",
+                )
+
         report = import_c3d(
             args.dir,
             args.out,
@@ -40,8 +48,8 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
             args.dir,
             args.out,
             subjects=args.subjects,
-            tasks=args.tasks,
-            arm=args.arm,
+            tasks=args.tasks or ["forward", "across"],
+            arm=args.arm or "both",
             progress=not args.quiet,
         )
     summary = {
@@ -121,10 +129,8 @@ def add_import_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("dir", metavar="DIR", help="dataset folder (with subjects.csv) or C3D folder")
     p.add_argument("out", metavar="OUT.h5", help="database file to create")
     p.add_argument("--subjects", type=name_list, help="participants, e.g. ADL001,ADL002 [all]")
-    p.add_argument(
-        "--tasks", type=name_list, default=["forward", "across"], help="tasks [forward,across]"
-    )
-    p.add_argument("--arm", choices=("right", "left", "both"), default="both", help="[both]")
+    p.add_argument("--tasks", type=name_list, help="tasks [forward,across]")
+    p.add_argument("--arm", choices=("right", "left", "both"), help="[both]")
     p.add_argument(
         "--markers",
         metavar="MAP.json",
