@@ -19,6 +19,7 @@ from primopt.human.importer import import_mocap
 from primopt.human.model import fit_base_placement, human_arm
 from primopt.human.readers import read_angle_csv, read_c3d, read_marker_csv, write_c3d
 from primopt.human.signals import lowpass
+from primopt.human.static import read_static_pose
 from primopt.human.trials import ANGLE_COLUMNS, map_trial
 
 
@@ -31,7 +32,7 @@ def dataset() -> Path:
 
 @pytest.fixture(scope="module")
 def full(dataset, tmp_path_factory):
-    """The whole dataset imported once (about 5 s)."""
+    """The whole dataset imported once, calibrated (about 30 s)."""
     out = tmp_path_factory.mktemp("full") / "human.h5"
     return import_mocap(dataset, out), read_database(out)
 
@@ -77,24 +78,61 @@ def test_imported_angles_and_target_match_the_csv(full, dataset):
         assert np.isnan(db.u[k]).all() and np.isnan(db.cost[k])
 
 
+def _arm_axes(right: np.ndarray, left: np.ndarray) -> np.ndarray:
+    lateral = (left - right).reshape(-1, 3).mean(axis=0)
+    y = np.array([lateral[0], lateral[1], 0.0]) / np.hypot(lateral[0], lateral[1])
+    return np.stack([np.cross(y, [0, 0, 1.0]), y, [0, 0, 1.0]])
+
+
 def test_target_is_the_fingertip_at_the_aligned_end(full, dataset):
+    """Full calibration: the fingertip in the shoulder frame (moving with the acromion
+    cluster, axes of the static pose's arm frame), rebuilt with scipy's Kabsch."""
+    from scipy.spatial.transform import Rotation
+
     report, db = full
-    for name in ("ADL001FR1", "ADL003FL2"):
+    for name in ("ADL001FR1", "ADL003FL2", "ADL009AR4"):
         k = _record(db, name)
         trial = read_marker_csv(dataset / name[:6] / f"{name}.csv")
+        static = read_marker_csv(dataset / name[:6] / f"{name[:6]}_static.csv")
         side = name[7]
         end = int(db.labels["onset_frame"][k]) + round(db.labels["true_duration_s"][k] * 100)
-        centre = {
-            s: np.mean([trial.marker(f"{s}SHO{i}") for i in range(1, 5)], axis=0) for s in "RL"
-        }
-        lateral = (centre["L"] - centre["R"]).mean(axis=0)
-        y = np.array([lateral[0], lateral[1], 0.0]) / np.hypot(lateral[0], lateral[1])
-        frame = np.stack([np.cross(y, [0, 0, 1.0]), y, [0, 0, 1.0]])
-        raw = (trial.marker(f"{side}FTP")[end] - centre[side][end]) @ frame.T
+
+        def cluster(t, s, frame=None):
+            points = np.array([t.marker(f"{s}SHO{i}") for i in range(1, 5)])
+            return np.nanmean(points, axis=1) if frame is None else points[:, frame]
+
+        ref, now = cluster(static, side), cluster(trial, side, end)
+        turn, _ = Rotation.align_vectors(now - now.mean(0), ref - ref.mean(0))
+        axes = _arm_axes(cluster(static, "R").mean(0), cluster(static, "L").mean(0))
+        raw = axes @ turn.inv().apply(trial.marker(f"{side}FTP")[end] - now.mean(0))
         if side == "L":
             raw[1] = -raw[1]
         # the stored path is low-pass filtered (10 Hz): a few mm from the raw end sample
         assert np.linalg.norm(db.target[k] - raw) < 0.005
+
+
+def test_rigid_hand_path_is_the_fingertip_in_the_trial_arm_frame(dataset):
+    for name in ("ADL001FR1", "ADL003FL2"):
+        folder, side = dataset / name[:6], {"R": "right", "L": "left"}[name[7]]
+        trial = read_marker_csv(folder / f"{name}.csv")
+        mapped = map_trial(
+            trial,
+            read_angle_csv(folder / f"{name}angles.csv"),
+            participant=name[:6],
+            name=name,
+            task="forward",
+            side=side,
+        )
+        end = mapped.onset_frame + round(mapped.duration_s * 100)
+        centre = {
+            s: np.mean([trial.marker(f"{s}SHO{i}") for i in range(1, 5)], axis=0) for s in "RL"
+        }
+        raw = (trial.marker(f"{name[7]}FTP")[end] - centre[name[7]][end]) @ _arm_axes(
+            centre["R"], centre["L"]
+        ).T
+        if side == "left":
+            raw[1] = -raw[1]
+        assert np.linalg.norm(mapped.hand[-1] - raw) < 0.005
 
 
 def test_alignment_matches_the_finger_velocity_column(full):
@@ -106,17 +144,13 @@ def test_alignment_matches_the_finger_velocity_column(full):
 
 def test_whole_dataset_counts_and_fk_error_per_participant(full):
     report, db = full
-    assert len(report.imported) == 180 and db.movements == 180
-    assert set(report.rejected) == {
-        f"ADL009{t}{s}{i}" for t in "FA" for s in "LR" for i in range(1, 6)
-    }
-    assert all("faces lab -y" in reason for reason in report.rejected.values())
-    # measured RMS FK error (cm) per model, registered base placement:
-    # 001 R 5.8 L 6.3 | 002 R 10.0 L 8.8 | 003 R 9.9 L 7.4 | 004 R 4.7 L 5.6 | 005 R 6.4 L 6.0
-    # 006 R 5.9 L 4.7 | 007 R 5.4 L 5.2 | 008 R 5.0 L 5.6 | 010 R 5.6 L 5.6
-    assert len(report.fk_error_cm) == 18
-    assert max(report.fk_error_cm.values()) < 11.0
-    assert np.median(list(report.fk_error_cm.values())) < 6.5
+    assert len(report.imported) == 200 and db.movements == 200 and report.rejected == {}
+    assert report.calibration == "full" and db.params["calibration"] == "full"
+    # measured RMS FK error (cm) per model, calibrated on all its trials (in-sample):
+    # 0.9-2.4, median 1.6 (held-back trials: tests/test_calibration.py)
+    assert len(report.fk_error_cm) == 20
+    assert max(report.fk_error_cm.values()) < 2.6
+    assert np.median(list(report.fk_error_cm.values())) < 1.8
     # each movement records its model; the model file's sha256 matches
     k = _record(db, "ADL004FL3")
     name = db.labels["model_name"][k]
@@ -170,6 +204,21 @@ def test_mirrored_right_trial_maps_onto_the_right_arm(dataset):
     np.testing.assert_allclose(left.hand, right.hand, atol=1e-9)
     np.testing.assert_allclose(left.q, right.q)
     assert right.hand[-1, 0] > 0.3  # forward reach: the fingertip ends well in front
+    # the same in the shoulder frame of the (mirrored) static pose, joint centres included
+    static = read_marker_csv(folder / "ADL001_static.csv")
+    right = map_trial(
+        markers, angles, side="right", static=read_static_pose(static, "right"), **kwargs
+    )
+    left = map_trial(
+        _mirror(markers),
+        angles,
+        side="left",
+        static=read_static_pose(_mirror(static), "left"),
+        **kwargs,
+    )
+    for point in ("hand", "elbow", "wrist"):
+        np.testing.assert_allclose(getattr(left, point), getattr(right, point), atol=1e-9)
+    assert right.hand[-1, 0] > 0.3
 
 
 def _blank(src: Path, dst: Path, marker: str, first: int, count: int) -> None:
@@ -198,6 +247,9 @@ def test_import_reports_every_rejected_trial(dataset, tmp_path):
     data = tmp_path / "ue-adl"
     (data / "ADL001").mkdir(parents=True)
     shutil.copy(dataset / "subjects.csv", data)
+    with pytest.raises(DatabaseError, match="no static trial ADL001_static.csv"):
+        import_mocap(data, tmp_path / "db.h5", subjects="ADL001", tasks="forward", arm="right")
+    shutil.copy(dataset / "ADL001" / "ADL001_static.csv", data / "ADL001")
     for name in ("ADL001FR1", "ADL001FR2"):
         shutil.copy(dataset / "ADL001" / f"{name}angles.csv", data / "ADL001")
     shutil.copy(dataset / "ADL001" / "ADL001FR2.csv", data / "ADL001")
@@ -240,8 +292,8 @@ def test_bad_input(dataset, tmp_path):
         import_mocap(dataset, tmp_path / "x.h5", subjects=[])
     with pytest.raises(InputError, match="both"):
         import_mocap(dataset, tmp_path / "x.h5", arm="up")
-    with pytest.raises(DatabaseError, match="no usable trial"):
-        import_mocap(dataset, tmp_path / "x.h5", subjects="ADL009", tasks="forward")
+    with pytest.raises(InputError, match="full, rigid"):
+        import_mocap(dataset, tmp_path / "x.h5", calibration="elastic")
     assert list(tmp_path.iterdir()) == []
 
 

@@ -3,9 +3,9 @@
 The UE-ADL folder (``../shared/datasets/ue-adl``, README there) holds, per participant and
 trial, a Vicon Nexus marker export ``ADL0NN<T><S><i>.csv`` and the processed joint angles
 ``...angles.csv``. :func:`import_mocap` maps every usable trial onto the 6-joint arm
-(:func:`primopt.human.trials.map_trial`), fits one arm model per participant and side
-(:mod:`primopt.human.model`) and writes the database in the layout of ``docs/hdf5_layout.md``,
-atomically. Formats, conventions and the measured numbers: ``docs/mocap.md``.
+(:func:`primopt.human.trials.map_trial`), calibrates one arm model per participant and side
+(:mod:`primopt.human.calibration`, :mod:`primopt.human.model`) and writes the database in
+the layout of ``docs/hdf5_layout.md``, atomically. Formats, conventions and the measured numbers: ``docs/mocap.md``.
 May use: numpy, the other :mod:`primopt.human` modules except ``bench``, :mod:`primopt.database`,
 :mod:`primopt.plan`, :mod:`primopt.movement`, :mod:`primopt.primitives` (a constant),
 :mod:`primopt.store`, :mod:`primopt.progress`, :mod:`primopt.errors`.
@@ -25,12 +25,11 @@ import numpy as np
 from primopt.arm import ArmModel
 from primopt.database import RECORDED_STATUS, DatabaseWriter
 from primopt.errors import DatabaseError, InputError, TrialRejected
+from primopt.human.calibration import CALIBRATIONS, PARAMETERS, fit_arm
 from primopt.human.markers import MarkerMap, check_markers, map_marker_trial, read_marker_map
 from primopt.human.model import (
     JOINTS,
-    BasePlacement,
     Subject,
-    fit_base_placement,
     human_arm,
     model_name,
     read_subjects,
@@ -39,6 +38,7 @@ from primopt.human.model import (
 )
 from primopt.human.readers import read_angle_csv, read_c3d, read_marker_csv
 from primopt.human.signals import CUTOFF_HZ, MAX_GAP_FRAMES
+from primopt.human.static import StaticPose, read_static_pose
 from primopt.human.trials import LEFT_SIGNS, SAMPLES, RecordedTrial, map_trial
 from primopt.movement import Movement, Task
 from primopt.plan import Plan
@@ -80,7 +80,9 @@ class ImportReport:
         Rejected trial name -> reason.
     fk_error_cm
         RMS fingertip error of each model, FK(model, measured q) vs the measured path,
-        over its imported trials, by model name, cm.
+        over its imported trials (the trials it was calibrated on), by model name, cm.
+    calibration
+        The calibration of the models (:data:`primopt.human.calibration.CALIBRATIONS`).
     """
 
     out_path: Path
@@ -88,6 +90,7 @@ class ImportReport:
     imported: tuple[str, ...]
     rejected: dict[str, str] = field(default_factory=dict)
     fk_error_cm: dict[str, float] = field(default_factory=dict)
+    calibration: str = CALIBRATIONS[0]
 
     def __post_init__(self) -> None:
         if set(self.imported) & set(self.rejected):
@@ -127,17 +130,16 @@ def _movement(trial: RecordedTrial, i: int, model: ArmModel, samples: int) -> Mo
 
 
 def _fit_models(
-    trials: list[RecordedTrial], subjects: dict[str, Subject], folder: Path
+    trials: list[RecordedTrial], subjects: dict[str, Subject], folder: Path, calibration: str
 ) -> dict[tuple[str, str], tuple[ArmModel, str]]:
-    """Fit and write one URDF per (participant, side); return the loaded models and sha256."""
+    """Calibrate and write one URDF per (participant, side); return the models and sha256."""
     models = {}
     for key in sorted({(t.participant, t.side) for t in trials}):
         subject, side = subjects[key[0]], key[1]
         group = [t for t in trials if (t.participant, t.side) == key]
-        q, hand = np.concatenate([t.q for t in group]), np.concatenate([t.hand for t in group])
-        path, _ = write_human_urdf(subject, side, BasePlacement.identity(), folder)
-        placement = fit_base_placement(human_arm(path).hand(q), hand)
-        path, sha = write_human_urdf(subject, side, placement, folder)
+        path, sha = write_human_urdf(
+            subject, side, fit_arm(group, subject, side, calibration), folder
+        )
         models[key] = (human_arm(path, model_name(*key)), sha)
     return models
 
@@ -149,6 +151,7 @@ def import_mocap(
     subjects: Iterable[str] | str | None = None,
     tasks: Iterable[str] | str = ("forward", "across"),
     arm: str = "both",
+    calibration: str = CALIBRATIONS[0],
     progress: bool = False,
 ) -> ImportReport:
     """Import the UE-ADL reaching trials into one recorded database.
@@ -165,6 +168,11 @@ def import_mocap(
         Any of ``"forward"``, ``"across"``.
     arm
         ``"right"``, ``"left"`` or ``"both"``.
+    calibration
+        ``"full"`` (default): each arm's chain calibrated on its trials, the hand path in
+        the shoulder frame of the participant's static trial (a participant without a usable
+        static trial has every trial rejected); ``"rigid"``: the measured chain placed by a
+        rigid fit, the hand path in the trial's arm frame (:mod:`primopt.human.calibration`).
     progress
         Show a progress bar over the trials.
 
@@ -183,9 +191,11 @@ def import_mocap(
         appear only when every trial is written. A killed import leaves only the staging
         folder, which the next import to the same name removes.
     InputError
-        For unknown subjects, tasks or arm, or an empty selection.
+        For unknown subjects, tasks, arm or calibration, or an empty selection.
     """
     dataset_dir, out_path = Path(dataset_dir), Path(out_path)
+    if calibration not in CALIBRATIONS:
+        raise InputError("calibration", calibration, f"one of {', '.join(CALIBRATIONS)}")
     table = read_subjects(dataset_dir)
     chosen = _choices("subjects", subjects, table)
     letters = [TASKS[t] for t in _choices("tasks", tasks, TASKS)]
@@ -199,7 +209,9 @@ def import_mocap(
         for taken in (out_path, models_dir):
             if taken.exists():
                 raise DatabaseError(f"{taken}: already exists; pick another output name")
-        return _import(dataset_dir, out_path, models_dir, table, chosen, letters, arm, progress)
+        return _import(
+            dataset_dir, out_path, models_dir, table, chosen, letters, arm, calibration, progress
+        )
 
 
 def _staging(out_path: Path) -> Path:
@@ -229,9 +241,11 @@ def _import(
     chosen: list[str],
     letters: list[str],
     arm: str,
+    calibration: str,
     progress: bool,
 ) -> ImportReport:
     """Read, map and write the trials under the staging folder, then move them into place."""
+    poses = _static_poses(dataset_dir, chosen, ARMS[arm]) if calibration == "full" else None
     names = [
         (p, f"{p}{letter}{side[0].upper()}{i}", task, side)
         for p in chosen
@@ -240,8 +254,26 @@ def _import(
         for side in ARMS[arm]
         for i in range(1, 6)
     ]
-    trials, rejected = _read_trials(dataset_dir, names, progress)
-    return _commit(dataset_dir, out_path, models_dir, trials, rejected, table, {})
+    trials, rejected = _read_trials(dataset_dir, names, poses, progress)
+    params = {"calibration": calibration, "calibration_parameters": PARAMETERS[calibration]}
+    return _commit(dataset_dir, out_path, models_dir, trials, rejected, table, params)
+
+
+def _static_poses(
+    dataset_dir: Path, participants: list[str], sides: tuple[str, ...]
+) -> dict[tuple[str, str], StaticPose | str]:
+    """Each (participant, side)'s static pose, or the reason it is unusable."""
+    poses: dict[tuple[str, str], StaticPose | str] = {}
+    for participant in participants:
+        path = dataset_dir / participant / f"{participant}_static.csv"
+        for side in sides:
+            try:
+                if not path.is_file():
+                    raise TrialRejected(f"no static trial {path.name}")
+                poses[participant, side] = read_static_pose(read_marker_csv(path), side, path.name)
+            except (TrialRejected, DatabaseError, InputError) as error:
+                poses[participant, side] = f"{error} (needed by the full calibration)"
+    return poses
 
 
 def _commit(
@@ -274,15 +306,26 @@ def _commit(
 
 
 def _read_trials(
-    dataset_dir: Path, names: list[tuple[str, str, str, str]], progress: bool
+    dataset_dir: Path,
+    names: list[tuple[str, str, str, str]],
+    poses: dict[tuple[str, str], StaticPose | str] | None,
+    progress: bool,
 ) -> tuple[list[RecordedTrial], dict[str, str]]:
-    """Read and map the named trials; return the usable ones and the rejected with reasons."""
+    """Read and map the named trials; return the usable ones and the rejected with reasons.
+
+    ``poses``: the static pose (or the reason there is none) of each (participant, side),
+    for the shoulder-frame hand path; None: the trials' arm frames.
+    """
     from primopt.progress import Progress
 
     trials, rejected = [], {}
     with Progress(len(names), unit="trial", desc="import-mocap", enabled=progress) as shown:
         for entry in names:
-            _read_trial(dataset_dir, entry, trials, rejected)
+            pose = None if poses is None else poses[entry[0], entry[3]]
+            if isinstance(pose, str):
+                rejected[entry[1]] = pose
+            else:
+                _read_trial(dataset_dir, entry, pose, trials, rejected)
             shown.update(1, rejected=len(rejected))
     return trials, rejected
 
@@ -290,6 +333,7 @@ def _read_trials(
 def _read_trial(
     dataset_dir: Path,
     entry: tuple[str, str, str, str],
+    pose: StaticPose | None,
     trials: list[RecordedTrial],
     rejected: dict[str, str],
 ) -> None:
@@ -312,6 +356,7 @@ def _read_trial(
                 name=name,
                 task=task,
                 side=side,
+                static=pose,
             )
         )
     except (TrialRejected, DatabaseError, InputError) as error:
@@ -324,13 +369,15 @@ def _write(
     table: dict[str, Subject],
     out_path: Path,
     models_dir: Path,
-    extra_params: dict | None = None,
+    extra_params: dict,
 ) -> ImportReport:
-    """Fit the models, then write the database of ``trials``; return the report.
+    """Calibrate the models, then write the database of ``trials``; return the report.
 
-    ``extra_params`` are added to (and may override) the UE-ADL import parameters.
+    ``extra_params`` are added to (and may override) the UE-ADL import parameters; their
+    ``calibration`` is the models' (:data:`CALIBRATIONS`).
     """
-    models = _fit_models(trials, table, models_dir)
+    calibration = extra_params["calibration"]
+    models = _fit_models(trials, table, models_dir, calibration)
     manifest = "".join(f"{model_name(*k)} {sha}\n" for k, (_, sha) in sorted(models.items()))
     targets = np.array([t.hand[-1] for t in trials])
     m = len(trials)
@@ -357,7 +404,7 @@ def _write(
         "max_gap_frames": MAX_GAP_FRAMES,
         "left_signs": list(LEFT_SIGNS),
         "joints": [name for name, _ in JOINTS],
-        **(extra_params or {}),
+        **extra_params,
     }
     errors: dict[str, list[np.ndarray]] = {}
     with DatabaseWriter.create(
@@ -389,7 +436,9 @@ def _write(
             }
             writer.write(i, _movement(trial, i, model, SAMPLES), labels=labels)
     fk_cm = {k: float(100 * np.sqrt(np.mean(np.concatenate(v) ** 2))) for k, v in errors.items()}
-    return ImportReport(out_path, models_dir, tuple(t.name for t in trials), rejected, fk_cm)
+    return ImportReport(
+        out_path, models_dir, tuple(t.name for t in trials), rejected, fk_cm, calibration
+    )
 
 
 def import_c3d(
@@ -473,6 +522,8 @@ def import_c3d(
                 shown.update(1, rejected=len(rejected))
         params = {
             "dataset": "c3d",
+            "calibration": "rigid",
+            "calibration_parameters": PARAMETERS["rigid"],
             "angles": "from markers (primopt.human.markers.angles_from_points)",
             "marker_map": {
                 "side": marker_map.side,

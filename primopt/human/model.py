@@ -242,14 +242,8 @@ class BasePlacement:
     offset: np.ndarray
 
     def __post_init__(self) -> None:
-        rotation = np.array(self.rotation, dtype=float)
-        offset = np.array(self.offset, dtype=float).reshape(-1)
-        if rotation.shape != (3, 3) or not np.allclose(rotation @ rotation.T, np.eye(3)):
-            raise InputError("rotation", self.rotation, "a 3x3 rotation matrix")
-        if np.linalg.det(rotation) < 0.0 or offset.shape != (3,):
-            raise InputError("rotation/offset", (self.rotation, self.offset), "proper, (3,)")
-        object.__setattr__(self, "rotation", rotation)
-        object.__setattr__(self, "offset", offset)
+        object.__setattr__(self, "rotation", _rotation_matrix("rotation", self.rotation))
+        object.__setattr__(self, "offset", _vector("offset", self.offset))
 
     @classmethod
     def identity(cls) -> BasePlacement:
@@ -258,9 +252,102 @@ class BasePlacement:
 
     def rpy(self) -> tuple[float, float, float]:
         """URDF roll, pitch, yaw (rad) of :attr:`rotation` (R = Rz(yaw) Ry(pitch) Rx(roll))."""
-        r = self.rotation
-        pitch = float(np.arcsin(np.clip(-r[2, 0], -1.0, 1.0)))
-        return float(np.arctan2(r[2, 1], r[2, 2])), pitch, float(np.arctan2(r[1, 0], r[0, 0]))
+        return rpy(self.rotation)
+
+
+def rpy(rotation: np.ndarray) -> tuple[float, float, float]:
+    """URDF roll, pitch, yaw (rad) of a rotation matrix (R = Rz(yaw) Ry(pitch) Rx(roll))."""
+    r = rotation
+    pitch = float(np.arcsin(np.clip(-r[2, 0], -1.0, 1.0)))
+    if np.hypot(r[0, 0], r[1, 0]) < 1e-9:  # pitch = +-pi/2: roll and yaw share one axis
+        return 0.0, pitch, float(np.arctan2(-r[0, 1], r[1, 1]))
+    return float(np.arctan2(r[2, 1], r[2, 2])), pitch, float(np.arctan2(r[1, 0], r[0, 0]))
+
+
+def _rotation_matrix(name: str, value: object) -> np.ndarray:
+    """``value`` as a proper 3x3 rotation matrix, or InputError naming ``name``."""
+    rotation = np.array(value, dtype=float)
+    if (
+        rotation.shape != (3, 3)
+        or not np.allclose(rotation @ rotation.T, np.eye(3))
+        or np.linalg.det(rotation) < 0.0
+    ):
+        raise InputError(name, value, "a proper 3x3 rotation matrix")
+    return rotation
+
+
+def _vector(name: str, value: object) -> np.ndarray:
+    """``value`` as a finite vector of shape (3,), or InputError naming ``name``."""
+    vector = np.array(value, dtype=float).reshape(-1)
+    if vector.shape != (3,) or not np.all(np.isfinite(vector)):
+        raise InputError(name, value, "a finite vector of shape (3,)")
+    return vector
+
+
+#: Plausible range of a fitted segment length (shoulder-elbow, elbow-wrist, wrist-tip), m.
+SEGMENT_RANGE_M = (0.05, 0.8)
+
+
+@dataclass(frozen=True, eq=False)
+class ArmGeometry:
+    """The kinematic parameters of one arm model (the chain of :data:`JOINTS`).
+
+    A joint's fixed origin is applied before its rotation (as in URDF):
+    shoulder_calibration = ``placement``; the three shoulder joints at the shoulder joint
+    centre; the elbow joint at ``upper_arm`` rotated by ``elbow_rotation``; pronation at the
+    elbow; the wrist joint at ``forearm`` rotated by ``wrist_rotation``; the fingertip at
+    ``hand``. :meth:`nominal` is the measured chain: every segment along x, no rotation.
+
+    Parameters
+    ----------
+    placement
+        The shoulder joint centre and reference orientation in the base frame.
+    upper_arm
+        Shoulder joint centre to elbow joint, in the upper-arm frame, shape (3,), m.
+    elbow_rotation
+        Elbow joint frame in the upper-arm frame, shape (3, 3).
+    forearm
+        Elbow joint to wrist joint, in the forearm frame (after pronation), shape (3,), m.
+    wrist_rotation
+        Wrist joint frame in the forearm frame, shape (3, 3).
+    hand
+        Wrist joint to fingertip, in the hand frame, shape (3,), m.
+    """
+
+    placement: BasePlacement
+    upper_arm: np.ndarray
+    elbow_rotation: np.ndarray
+    forearm: np.ndarray
+    wrist_rotation: np.ndarray
+    hand: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("upper_arm", "forearm", "hand"):
+            vector = _vector(name, getattr(self, name))
+            if not SEGMENT_RANGE_M[0] < np.linalg.norm(vector) < SEGMENT_RANGE_M[1]:
+                raise InputError(name, vector, f"a segment of length in {SEGMENT_RANGE_M} m")
+            object.__setattr__(self, name, vector)
+        for name in ("elbow_rotation", "wrist_rotation"):
+            object.__setattr__(self, name, _rotation_matrix(name, getattr(self, name)))
+
+    @classmethod
+    def nominal(
+        cls, subject: Subject, side: str, placement: BasePlacement | None = None
+    ) -> ArmGeometry:
+        """The measured chain of :func:`arm_segments`: segments along x, no fixed rotation."""
+        upper, fore, hand = arm_segments(subject, side)
+        return cls(
+            placement or BasePlacement.identity(),
+            np.array([upper.length_m, 0.0, 0.0]),
+            np.eye(3),
+            np.array([fore.length_m, 0.0, 0.0]),
+            np.eye(3),
+            np.array([hand.length_m, 0.0, 0.0]),
+        )
+
+    def lengths(self) -> tuple[float, float, float]:
+        """Upper arm, forearm and hand (to the fingertip) lengths, m."""
+        return tuple(float(np.linalg.norm(v)) for v in (self.upper_arm, self.forearm, self.hand))  # type: ignore[return-value]
 
 
 def fit_base_placement(model_points: np.ndarray, measured: np.ndarray) -> BasePlacement:
@@ -288,29 +375,63 @@ def model_name(participant: str, side: str) -> str:
     return f"human_{participant}_{side}"
 
 
-def _inertial(segment: Segment) -> str:
-    """URDF ``<inertial>`` element of ``segment`` (centre of mass on the link's x axis)."""
+def _numbers(values: object) -> str:
+    """URDF text of a vector (``repr`` of each float, space-separated)."""
+    return " ".join(repr(float(v)) for v in np.ravel(values))
+
+
+def _along(direction: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking the x axis onto the unit vector ``direction``."""
+    x = np.array([1.0, 0.0, 0.0])
+    axis, cos = np.cross(x, direction), float(direction @ x)
+    if np.linalg.norm(axis) < 1e-12:
+        return np.eye(3) if cos > 0.0 else np.diag([-1.0, -1.0, 1.0])
+    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + k + k @ k / (1.0 + cos)
+
+
+def _inertial(segment: Segment, vector: np.ndarray) -> str:
+    """URDF ``<inertial>`` of ``segment`` lying along ``vector`` (its principal axes turned so)."""
+    direction = vector / np.linalg.norm(vector)
     ixx, iyy, izz = (repr(float(v)) for v in segment.inertia)
     return (
-        f'<inertial><origin xyz="{segment.com_m!r} 0 0" rpy="0 0 0"/>'
+        f'<inertial><origin xyz="{_numbers(segment.com_m * direction)}" '
+        f'rpy="{_numbers(rpy(_along(direction)))}"/>'
         f'<mass value="{segment.mass_kg!r}"/>'
         f'<inertia ixx="{ixx}" iyy="{iyy}" izz="{izz}" ixy="0" ixz="0" iyz="0"/></inertial>'
     )
 
 
-def human_urdf(subject: Subject, side: str, placement: BasePlacement) -> str:
-    """URDF text of one arm of ``subject``, placed in the arm frame by ``placement``.
+def human_urdf(subject: Subject, side: str, geometry: BasePlacement | ArmGeometry) -> str:
+    """URDF text of one arm of ``subject`` with ``geometry`` (a placement: the nominal chain).
 
     Links: ``arm_frame`` (base) -> fixed ``shoulder_calibration`` -> ``shoulder`` -> the six
-    revolute joints of :data:`JOINTS` -> fixed ``fingertip`` (tip frame). Joint limits are
-    placeholders of +-pi rad (primopt only reads them when synthesizing).
+    revolute joints of :data:`JOINTS` -> fixed ``fingertip`` (tip frame). Segment inertia:
+    de Leva's proportions of the geometry's segment lengths (:func:`arm_segments`), the
+    long axis along the segment. Joint limits are placeholders of +-pi rad (primopt only
+    reads them when synthesizing).
     """
-    upper, fore, hand = arm_segments(subject, side)
-    xyz = " ".join(repr(float(v)) for v in placement.offset)
-    rpy = " ".join(repr(v) for v in placement.rpy())
+    if isinstance(geometry, BasePlacement):
+        geometry = ArmGeometry.nominal(subject, side, geometry)
+    if side not in SIDES:
+        raise InputError("side", side, f"one of {', '.join(SIDES)}")
+    names = ("upper_arm", "forearm", "hand")
+    vectors = (geometry.upper_arm, geometry.forearm, geometry.hand)
+    inertials = {
+        name: _inertial(_segment(subject, name, float(np.linalg.norm(v))), v)
+        for name, v in zip(names, vectors, strict=True)
+    }
     links = ["shoulder", "shoulder_h", "shoulder_f", "upper_arm", "elbow", "forearm", "hand"]
-    inertials = {"upper_arm": _inertial(upper), "forearm": _inertial(fore), "hand": _inertial(hand)}
-    origins = [0.0, 0.0, 0.0, upper.length_m, 0.0, fore.length_m]
+    zero, none = np.zeros(3), np.eye(3)
+    origins = [
+        (zero, none),
+        (zero, none),
+        (zero, none),
+        (geometry.upper_arm, geometry.elbow_rotation),
+        (zero, none),
+        (geometry.forearm, geometry.wrist_rotation),
+    ]
+    placement = geometry.placement
     lines = [
         '<?xml version="1.0"?>',
         f'<robot name="{model_name(subject.participant, side)}">',
@@ -318,14 +439,18 @@ def human_urdf(subject: Subject, side: str, placement: BasePlacement) -> str:
         *(f'  <link name="{link}">{inertials.get(link, "")}</link>' for link in links),
         f'  <link name="{TIP_FRAME}"/>',
         '  <joint name="shoulder_calibration" type="fixed">',
-        f'    <parent link="arm_frame"/><child link="shoulder"/><origin xyz="{xyz}" rpy="{rpy}"/>',
+        '    <parent link="arm_frame"/><child link="shoulder"/>'
+        f'<origin xyz="{_numbers(placement.offset)}" rpy="{_numbers(placement.rpy())}"/>',
         "  </joint>",
     ]
-    for (name, axis), parent, child, x in zip(JOINTS, links[:-1], links[1:], origins, strict=True):
+    for (name, axis), parent, child, (xyz, rot) in zip(
+        JOINTS, links[:-1], links[1:], origins, strict=True
+    ):
         lines += [
             f'  <joint name="{name}" type="revolute">',
             f'    <parent link="{parent}"/><child link="{child}"/>',
-            f'    <origin xyz="{x!r} 0 0" rpy="0 0 0"/><axis xyz="{" ".join(map(str, axis))}"/>',
+            f'    <origin xyz="{_numbers(xyz)}" rpy="{_numbers(rpy(rot))}"/>'
+            f'<axis xyz="{" ".join(map(str, axis))}"/>',
             '    <limit lower="-3.141592653589793" upper="3.141592653589793" effort="100"'
             ' velocity="10"/>',
             "  </joint>",
@@ -333,7 +458,7 @@ def human_urdf(subject: Subject, side: str, placement: BasePlacement) -> str:
     lines += [
         f'  <joint name="{TIP_FRAME}_fixed" type="fixed">',
         f'    <parent link="hand"/><child link="{TIP_FRAME}"/>',
-        f'    <origin xyz="{hand.length_m!r} 0 0" rpy="0 0 0"/>',
+        f'    <origin xyz="{_numbers(geometry.hand)}" rpy="0 0 0"/>',
         "  </joint>",
         "</robot>",
         "",
@@ -342,10 +467,10 @@ def human_urdf(subject: Subject, side: str, placement: BasePlacement) -> str:
 
 
 def write_human_urdf(
-    subject: Subject, side: str, placement: BasePlacement, folder: str | Path
+    subject: Subject, side: str, geometry: BasePlacement | ArmGeometry, folder: str | Path
 ) -> tuple[Path, str]:
     """Write :func:`human_urdf` to ``folder/<model name>.urdf``; return (path, sha256 hex)."""
-    text = human_urdf(subject, side, placement).encode()
+    text = human_urdf(subject, side, geometry).encode()
     path = Path(folder) / f"{model_name(subject.participant, side)}.urdf"
     path.write_bytes(text)
     return path, hashlib.sha256(text).hexdigest()
