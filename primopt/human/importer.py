@@ -5,7 +5,8 @@ trial, a Vicon Nexus marker export ``ADL0NN<T><S><i>.csv`` and the processed joi
 ``...angles.csv``. :func:`import_mocap` maps every usable trial onto the 6-joint arm
 (:func:`primopt.human.trials.map_trial`), calibrates one arm model per participant and side
 (:mod:`primopt.human.calibration`, :mod:`primopt.human.model`) and writes the database in
-the layout of ``docs/hdf5_layout.md``, atomically. Formats, conventions and the measured numbers: ``docs/mocap.md``.
+the layout of ``docs/hdf5_layout.md``, atomically. Formats, conventions and the measured
+numbers: ``docs/mocap.md``.
 May use: numpy, the other :mod:`primopt.human` modules except ``bench``, :mod:`primopt.database`,
 :mod:`primopt.plan`, :mod:`primopt.movement`, :mod:`primopt.primitives` (a constant),
 :mod:`primopt.store`, :mod:`primopt.progress`, :mod:`primopt.errors`.
