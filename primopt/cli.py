@@ -328,6 +328,8 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
     if args.markers is not None:
         from primopt.human.importer import import_c3d
 
+        if args.calibration == "full":
+            raise InputError("--calibration", "full", "rigid with --markers (no static trial)")
         report = import_c3d(
             args.dir,
             args.out,
@@ -345,6 +347,7 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
             subjects=args.subjects,
             tasks=args.tasks,
             arm=args.arm,
+            calibration=args.calibration or "full",
             progress=not args.quiet,
         )
     summary = {
@@ -354,6 +357,7 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
         "rejected": len(report.rejected),
         "rejected_trials": report.rejected,
         "fk_error_cm": report.fk_error_cm,
+        "calibration": report.calibration,
     }
     if args.json:
         _print_json(summary)
@@ -1146,6 +1150,12 @@ def _add_database_commands(sub: argparse._SubParsersAction) -> None:
         "--subjects-csv",
         metavar="FILE",
         help="subjects table for --markers (layout of UE-ADL subjects.csv) [DIR/subjects.csv]",
+    )
+    p.add_argument(
+        "--calibration",
+        choices=("full", "rigid"),
+        help="arm models: full = every chain parameter fitted to the markers, rigid = the "
+        "measured chain placed by a rigid fit (docs/mocap.md) [full; rigid with --markers]",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="machine-readable summary")
