@@ -107,23 +107,37 @@ def test_import_c3d_folder_through_the_cli(c3d_dir, tmp_path):
     assert sorted(db.labels["trial"]) == TRIALS
     assert set(db.labels["participant"]) == {"ADL001"} and set(db.labels["arm"]) == {"right"}
     assert db.q.shape == (5, 6, 100) and np.isfinite(db.q).all()
+    assert summary["calibration"] == db.params["calibration"] == "rigid"
     # the hand path is the fingertip relative to the shoulder centre, as in the CSV import
+    # with the rigid calibration (the full one needs a static trial, which C3D folders lack)
     csv_out = tmp_path / "csv.h5"
-    assert (
-        primopt(
-            "import-mocap",
-            str(UE_ADL),
-            str(csv_out),
-            "--subjects",
-            "ADL001",
-            "--tasks",
-            "forward",
-            "--arm",
-            "right",
-            "--quiet",
-        ).returncode
-        == 0
+    csv_run = primopt(
+        "import-mocap",
+        str(UE_ADL),
+        str(csv_out),
+        "--subjects",
+        "ADL001",
+        "--tasks",
+        "forward",
+        "--arm",
+        "right",
+        "--calibration",
+        "rigid",
+        "--quiet",
+        "--json",
     )
+    assert csv_run.returncode == 0 and json.loads(csv_run.stdout)["calibration"] == "rigid"
+    full = primopt(
+        "import-mocap",
+        str(c3d_dir),
+        str(tmp_path / "no.h5"),
+        "--markers",
+        str(c3d_dir / "map.json"),
+        "--calibration",
+        "full",
+    )
+    assert full.returncode == 2 and "--calibration" in full.stderr
+    assert not (tmp_path / "no.h5").exists()
     ref = read_database(csv_out)
     for k, trial in enumerate(db.labels["trial"]):
         j = int(np.flatnonzero(ref.labels["trial"] == trial)[0])

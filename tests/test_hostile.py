@@ -538,6 +538,7 @@ def test_one_corrupt_trial_is_rejected_not_the_import(dataset, tmp_path):
     data = tmp_path / "ue-adl"
     (data / "ADL001").mkdir(parents=True)
     copy(dataset / "subjects.csv", data / "subjects.csv")
+    copy(dataset / "ADL001" / "ADL001_static.csv", data / "ADL001" / "ADL001_static.csv")
     for i in range(1, 6):
         for suffix in ("", "angles"):
             name = f"ADL001FR{i}{suffix}.csv"
