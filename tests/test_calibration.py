@@ -7,6 +7,8 @@ References: pinocchio's FK of the written URDF (for the chain's points), scipy's
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -155,6 +157,10 @@ def test_bad_inputs():
         fit_arm([], PERSON, "right", "elastic")
     with pytest.raises(InputError, match="trials"):
         fit_arm([], PERSON, "right", "full")
+    q = np.zeros((100, 6))
+    bare = replace(_trials(q, chain_points(nominal, q))[0], elbow=None, wrist=None)
+    with pytest.raises(InputError, match="joint centres"):
+        fit_arm([bare], PERSON, "right", "full")
 
 
 @pytest.fixture(scope="module")

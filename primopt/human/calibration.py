@@ -138,8 +138,8 @@ def fit_arm(
     Parameters
     ----------
     trials
-        Recorded trials of this participant and side; for ``full``, the trials'
-        elbow and wrist joint centres are used when every trial has them.
+        Recorded trials of this participant and side; for ``full``, with their elbow and
+        wrist joint centres (:func:`primopt.human.trials.map_trial` with a static pose).
     subject, side
         The participant (tape-measured lengths: the starting chain) and the arm.
     calibration
@@ -161,13 +161,19 @@ def fit_arm(
     if calibration == "rigid":
         return start
     landmarks = [_stack(trials, "elbow"), _stack(trials, "wrist")]
-    used = [(model, p) for model, p in enumerate(landmarks) if p is not None]
+    if any(p is None for p in landmarks):
+        raise InputError(
+            "trials",
+            [t.name for t in trials if t.elbow is None or t.wrist is None],
+            "trials with elbow and wrist joint centres (a static trial) for the full "
+            "calibration (without them the fingertip alone lets the segments grow or vanish)",
+        )
     r = _joint_rotations(q)
 
     def residual(x: np.ndarray) -> np.ndarray:
         points = _points(_parts(x), r)
         parts = [(points[2] - tip).ravel()]
-        parts += [LANDMARK_WEIGHT * (points[k] - measured).ravel() for k, measured in used]
+        parts += [LANDMARK_WEIGHT * (points[k] - p).ravel() for k, p in enumerate(landmarks)]
         return np.concatenate(parts)
 
     solution = least_squares(residual, geometry_vector(start), x_scale=_SCALE)
