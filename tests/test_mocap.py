@@ -162,6 +162,26 @@ def test_whole_dataset_counts_and_fk_error_per_participant(full):
     assert np.sqrt(np.mean(err**2)) == pytest.approx(db.labels["fk_rms_error_m"][k])
 
 
+def test_calibrated_lengths_are_near_the_measured_ones(full, dataset):
+    """Fitted segments vs the tape (subjects.csv) and de Leva's hand (docs/mocap.md table)."""
+    from primopt.human.model import arm_segments, read_subjects
+
+    report, _ = full
+    # measured: upper arm -35..+63 mm, forearm -20..+35 mm, hand -27..+10 mm
+    for participant, subject in read_subjects(dataset).items():
+        for side in ("right", "left"):
+            arm = human_arm(report.models_dir / f"human_{participant}_{side}.urdf")
+            joints = arm.model.jointPlacements
+            fitted = (
+                np.linalg.norm(joints[arm.model.getJointId("elbow_flexion")].translation),
+                np.linalg.norm(joints[arm.model.getJointId("wrist_flexion")].translation),
+                np.linalg.norm(arm.model.frames[arm.tip_id].placement.translation),
+            )
+            nominal = [segment.length_m for segment in arm_segments(subject, side)]
+            for length, reference, bound in zip(fitted, nominal, (0.07, 0.04, 0.035), strict=True):
+                assert abs(length - reference) < bound, (participant, side, length, reference)
+
+
 def _registered_rms(arm: ArmModel, q: np.ndarray, hand: np.ndarray) -> float:
     """RMS fingertip error after the best rigid placement of the model's FK onto ``hand``."""
     p = arm.hand(q)
