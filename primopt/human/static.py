@@ -115,16 +115,19 @@ def read_static_pose(trial: MarkerTrial, side: str, where: str = "") -> StaticPo
     return StaticPose(side, clusters, centres["elbow"], centres["wrist"], arm_frame(right, left))
 
 
-def _cluster_points(trial: MarkerTrial, letter: str, names: tuple[str, ...]) -> np.ndarray:
-    """The cluster's markers over the trial, gaps filled, shape (F, M, 3), m."""
+def marker_paths(trial: MarkerTrial, names: list[str] | tuple[str, ...]) -> np.ndarray:
+    """The paths of the markers ``names``, each with its gaps filled, shape (F, M, 3), m.
+
+    Raises TrialRejected naming a marker the trial lacks or whose gaps cannot be filled.
+    """
     paths = []
     for name in names:
-        if letter + name not in trial.markers:
-            raise TrialRejected(f"no marker {letter}{name}")
+        if name not in trial.markers:
+            raise TrialRejected(f"no marker {name}")
         try:
-            paths.append(fill_gaps(trial.marker(letter + name)))
+            paths.append(fill_gaps(trial.marker(name)))
         except TrialRejected as error:
-            raise TrialRejected(f"{letter}{name}: {error}") from None
+            raise TrialRejected(f"{name}: {error}") from None
     return np.stack(paths, axis=1)
 
 
@@ -156,7 +159,10 @@ def shoulder_frame_points(
     moved = {}
     for name, names in CLUSTERS.items():
         reference = pose.clusters[name]
-        moved[name] = (reference, *cluster_motion(reference, _cluster_points(trial, letter, names)))
+        moved[name] = (
+            reference,
+            *cluster_motion(reference, marker_paths(trial, [letter + n for n in names])),
+        )
     lab = {"hand": tip}
     for name, cluster in (("elbow", "upper_arm"), ("wrist", "forearm")):
         reference, rotation, centre = moved[cluster]

@@ -16,7 +16,7 @@ import numpy as np
 from primopt.errors import InputError, TrialRejected
 from primopt.human.readers import AngleTrial, MarkerTrial
 from primopt.human.signals import ALIGN_CUTOFF_HZ, align_speed, arm_frame, fill_gaps, lowpass
-from primopt.human.static import StaticPose, shoulder_frame_points
+from primopt.human.static import StaticPose, marker_paths, shoulder_frame_points
 
 #: Samples per normalised movement (the paper: 1 s sampled every 0.01 s).
 SAMPLES = 100
@@ -98,15 +98,7 @@ def marker_mean(trial: MarkerTrial, names: list[str] | tuple[str, ...]) -> np.nd
 
     Raises TrialRejected naming a marker the trial lacks or whose gaps cannot be filled.
     """
-    paths = []
-    for name in names:
-        if name not in trial.markers:
-            raise TrialRejected(f"no marker {name}")
-        try:
-            paths.append(fill_gaps(trial.marker(name)))
-        except TrialRejected as error:
-            raise TrialRejected(f"{name}: {error}") from None
-    return np.mean(paths, axis=0)
+    return marker_paths(trial, names).mean(axis=1)
 
 
 def _centre(trial: MarkerTrial, prefix: str) -> np.ndarray:
