@@ -6,7 +6,9 @@ One concept per module:
   de Leva (1996) segment parameters, placed on the measurements;
 - :mod:`primopt.human.readers`: Vicon marker and joint-angle CSV exports, C3D files;
 - :mod:`primopt.human.signals`: gap filling, zero-lag low-pass, the arm frame, alignment;
+- :mod:`primopt.human.static`: the static trial: joint centres, the shoulder frame;
 - :mod:`primopt.human.trials`: one trial mapped onto the arm convention, time-normalised;
+- :mod:`primopt.human.calibration`: a person's arm model fitted to their markers;
 - :mod:`primopt.human.importer`: the UE-ADL folder into one recorded database;
 - :mod:`primopt.human.bench`: the leave-one-participant-out benchmark of reach queries.
 
@@ -32,6 +34,7 @@ _MODEL_NAMES = frozenset(
         "Segment",
         "arm_segments",
         "BasePlacement",
+        "ArmGeometry",
         "fit_base_placement",
         "model_name",
         "human_urdf",
