@@ -314,6 +314,13 @@ def test_bad_input(dataset, tmp_path):
         import_mocap(dataset, tmp_path / "x.h5", arm="up")
     with pytest.raises(InputError, match="full, rigid"):
         import_mocap(dataset, tmp_path / "x.h5", calibration="elastic")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    shutil.copy(dataset / "subjects.csv", empty)
+    for calibration in ("full", "rigid"):
+        with pytest.raises(DatabaseError, match="participant folder missing"):
+            import_mocap(empty, tmp_path / "x.h5", subjects="ADL001", calibration=calibration)
+    shutil.rmtree(empty)
     assert list(tmp_path.iterdir()) == []
 
 

@@ -266,6 +266,8 @@ def _static_poses(
     """Each (participant, side)'s static pose, or the reason it is unusable."""
     poses: dict[tuple[str, str], StaticPose | str] = {}
     for participant in participants:
+        if not (dataset_dir / participant).is_dir():
+            raise DatabaseError(f"{dataset_dir / participant}: participant folder missing")
         path = dataset_dir / participant / f"{participant}_static.csv"
         for side in sides:
             try:
