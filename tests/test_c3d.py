@@ -81,7 +81,7 @@ def test_angles_from_points_invert_the_arm_convention():
     np.testing.assert_allclose(angles_from_points(*pts), q, atol=1e-9)
 
 
-def test_import_c3d_folder_through_the_cli(c3d_dir, adl001_forward, tmp_path):
+def test_import_c3d_folder_through_the_cli(c3d_dir, tmp_path):
     out = tmp_path / "c3d.h5"
     run = primopt(
         "import-mocap",
@@ -100,8 +100,38 @@ def test_import_c3d_folder_through_the_cli(c3d_dir, adl001_forward, tmp_path):
     assert sorted(db.labels["trial"]) == TRIALS
     assert set(db.labels["participant"]) == {"ADL001"} and set(db.labels["arm"]) == {"right"}
     assert db.q.shape == (5, 6, 100) and np.isfinite(db.q).all()
+    assert summary["calibration"] == db.params["calibration"] == "rigid"
     # the hand path is the fingertip relative to the shoulder centre, as in the CSV import
-    ref = read_database(adl001_forward[0])
+    # with the rigid calibration (the full one needs a static trial, which C3D folders lack)
+    csv_out = tmp_path / "csv.h5"
+    csv_run = primopt(
+        "import-mocap",
+        str(UE_ADL),
+        str(csv_out),
+        "--subjects",
+        "ADL001",
+        "--tasks",
+        "forward",
+        "--arm",
+        "right",
+        "--calibration",
+        "rigid",
+        "--quiet",
+        "--json",
+    )
+    assert csv_run.returncode == 0 and json.loads(csv_run.stdout)["calibration"] == "rigid"
+    full = primopt(
+        "import-mocap",
+        str(c3d_dir),
+        str(tmp_path / "no.h5"),
+        "--markers",
+        str(c3d_dir / "map.json"),
+        "--calibration",
+        "full",
+    )
+    assert full.returncode == 2 and "--calibration" in full.stderr
+    assert not (tmp_path / "no.h5").exists()
+    ref = read_database(csv_out)
     for k, trial in enumerate(db.labels["trial"]):
         j = int(np.flatnonzero(ref.labels["trial"] == trial)[0])
         reach, ref_reach = np.linalg.norm(db.hand[k, :, -1]), np.linalg.norm(ref.hand[j, :, -1])

@@ -32,7 +32,8 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
                     ",".join(value) if flag == "--tasks" else value,
                     "not with --markers (MAP.json sets the side and the task)",
                 )
-
+        if args.calibration == "full":
+            raise InputError("--calibration", "full", "rigid with --markers (no static trial)")
         report = import_c3d(
             args.dir,
             args.out,
@@ -50,6 +51,7 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
             subjects=args.subjects,
             tasks=args.tasks or ["forward", "across"],
             arm=args.arm or "both",
+            calibration=args.calibration or "full",
             progress=not args.quiet,
         )
     summary = {
@@ -59,6 +61,7 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
         "rejected": len(report.rejected),
         "rejected_trials": report.rejected,
         "fk_error_cm": report.fk_error_cm,
+        "calibration": report.calibration,
     }
     if args.json:
         print_json(summary)
@@ -141,6 +144,12 @@ def add_import_command(sub: argparse._SubParsersAction) -> None:
         "--subjects-csv",
         metavar="FILE",
         help="subjects table for --markers (layout of UE-ADL subjects.csv) [DIR/subjects.csv]",
+    )
+    p.add_argument(
+        "--calibration",
+        choices=("full", "rigid"),
+        help="arm models: full = every chain parameter fitted to the markers, rigid = the "
+        "measured chain placed by a rigid fit (docs/mocap.md) [full; rigid with --markers]",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="machine-readable summary")

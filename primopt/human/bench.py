@@ -29,7 +29,7 @@ is compared with the recorded one. The same tasks go to the baselines:
     joint interpolation).
 May use: numpy, tqdm, :mod:`primopt.baselines`, :mod:`primopt.database`, :mod:`primopt.errors`,
 :mod:`primopt.human.model`, :mod:`primopt.ik`, :mod:`primopt.metrics`, :mod:`primopt.primitives`,
-:mod:`primopt.prior`, :mod:`primopt.reach`.
+:mod:`primopt.prior`, :mod:`primopt.reach`, :mod:`primopt.recorded`.
 """
 
 from __future__ import annotations
@@ -229,9 +229,10 @@ def run(
     from primopt.human.model import human_arm
     from primopt.ik import solve_ik
     from primopt.metrics import peak_speed_time, straightness
-    from primopt.primitives import RECORDED_HUMAN_MODEL, fit
+    from primopt.primitives import fit
     from primopt.prior import WeightPrior
     from primopt.reach import Reacher, ReachSettings
+    from primopt.recorded import RECORDED_HUMAN_MODEL
 
     path = Path(database)
     db = read_database(path)
