@@ -37,10 +37,14 @@ Two solvers, from the weights of the nearest database task:
     GN stops. The objective is not convex: from the same warm start GN and Ipopt usually end
     at the same optimum but sometimes at different ones (either may be the better).
 ``ipopt``
-    The same NLP with an exact Hessian (the reference: slower, 100-400 iterations).
+    The same NLP solved by Ipopt with its exact Hessian (the reference the tests check GN
+    against; 5-10x GN's time, 10-60 iterations): :mod:`primopt.reach_ipopt` builds it (the
+    Hessian from the linear structure q(alpha), compiled functions, the limit rows in rounds
+    of a working set). ``iterations`` counts Ipopt's over all rounds.
 
-May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.reach_kinematics` and the
-arm, primitives, prior, metrics, movement and errors modules.
+May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.reach_kinematics`,
+:mod:`primopt.reach_ipopt` and the arm, primitives, prior, metrics, movement and errors
+modules.
 """
 
 from __future__ import annotations
@@ -57,6 +61,7 @@ from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, as_vector
 from primopt.primitives import Primitives
 from primopt.prior import DEFAULT_SCALES, WeightPrior
+from primopt.reach_ipopt import ReachNLP
 from primopt.reach_kinematics import ReachKinematics
 from primopt.solvers import (
     CONVERGED,
@@ -99,9 +104,9 @@ class ReachSettings:
     final_tol_m
         Largest final hand error (m) of a result with status ``ok`` when ``exact_target``.
     max_iter
-        Iteration limit of the solver.
+        Iteration limit of the solver (``ipopt``: of each round, :mod:`primopt.reach_ipopt`).
     solver
-        ``gn`` (constrained Gauss-Newton, the default: 10-100x faster) or ``ipopt`` (the
+        ``gn`` (constrained Gauss-Newton, the default: 5-10x faster) or ``ipopt`` (the
         exact-Hessian reference).
     prior
         ``task`` (the default): add the learned prior of the weights given the task
@@ -262,9 +267,6 @@ class Reacher:
     def _build(self) -> None:
         arm, p, s = self.arm, self.primitives, self.settings
         k, n, j = s.k, arm.n, p.samples
-        alpha = ca.SX.sym("alpha", k)
-        par = ca.SX.sym("p", n + 3)
-        q1, target = par[:n], par[n:]
         # the first sample of every primitive (and of the mean) is a displacement from q1,
         # zero up to the PCA's round-off (~1e-14 rad): made exactly zero, so that a start on
         # a joint limit is not a violation of it
@@ -272,23 +274,11 @@ class Reacher:
         if np.max(np.abs(phi[:, :, 0]), initial=0.0) < 1e-9 and np.max(np.abs(mean[:, 0])) < 1e-9:
             phi[:, :, 0], mean[:, 0] = 0.0, 0.0
         self._phi_k, self._mean_k = phi, mean
-        basis = ca.DM(phi.reshape(k, n * j).T)  # (n*J, K), joint-major
-        flat = ca.DM(mean.reshape(-1)) + basis @ alpha
-        q = ca.repmat(q1, 1, j) + ca.reshape(flat, j, n).T  # (n, J)
+        self._shape = min_jerk_profile(np.linspace(0.0, 1.0, j))
+        alpha = ca.SX.sym("alpha", k)
+        par = ca.SX.sym("p", n + 3 + (0 if self.prior is None else k))
+        q, ref = self._path(alpha, par)
         hand = arm.fk.map(j)(q)  # (3, J)
-        tau = np.linspace(0.0, 1.0, j)
-        self._shape = min_jerk_profile(tau)
-        shape = ca.DM(self._shape).T  # (1, J)
-        if self.prior is not None:  # the prior mean joins the parameters
-            m = ca.SX.sym("m", k)
-            par = ca.vertcat(par, m)
-        if s.reference == "prior":
-            q_m = ca.repmat(q1, 1, j) + ca.reshape(ca.DM(mean.reshape(-1)) + basis @ m, j, n).T
-            h_m = arm.fk.map(j)(q_m)
-            ref = h_m + (target - h_m[:, -1]) @ shape
-        else:
-            h1 = arm.fk(q1)
-            ref = ca.repmat(h1, 1, j) + (target - h1) @ shape
         self._trajectory = ca.Function("trajectory", [alpha, par], [q.T, hand.T, ref.T])
         # joint limits at samples 2..J: row (j - 1) * n + h is joint h at sample j, linear in
         # alpha; the bounds of a query subtract q1 (the first sample is q1 itself)
@@ -297,33 +287,42 @@ class Reacher:
         self._row_lower = np.tile(arm.lower + _INSIDE, j - 1) - mean_rows
         self._row_upper = np.tile(arm.upper - _INSIDE, j - 1) - mean_rows
         if s.solver == "ipopt":
-            sq = ca.sum1((hand - ref) ** 2)
-            cost = ca.sum2(ca.sqrt(sq + s.eps**2)) if s.objective == "paper" else ca.sum2(sq)
-            if self.prior is not None:
-                cost += ca.dot(ca.DM(self.prior_scale), (alpha - m) ** 2)
-            self._build_ipopt(alpha, par, q, hand, target, cost)
+            self._nlp = ReachNLP(
+                arm,
+                self._path,
+                phi,
+                objective=s.objective,
+                eps=s.eps,
+                exact_target=s.exact_target,
+                prior_scale=self.prior_scale,
+                n_rows=len(self._rows),
+                max_iter=s.max_iter,
+            )
         else:
             self._build_gn()
 
-    def _build_ipopt(self, alpha, par, q, hand, target, cost) -> None:
-        s, j = self.settings, self.primitives.samples
-        g = [ca.reshape(q[:, 1:], -1, 1)]
-        if s.exact_target:
-            g.append(hand[:, -1] - target)
-        nlp = {"x": alpha, "p": par, "f": cost, "g": ca.vertcat(*g)}
-        opts = {
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            "print_time": False,
-            "ipopt.max_iter": s.max_iter,
-            "ipopt.tol": 1e-10,
-        }
-        self.solver = ca.nlpsol("reach", "ipopt", nlp, opts)
-        lower = np.repeat(self.arm.lower[:, None] + _INSIDE, j - 1, axis=1).T.reshape(-1)
-        upper = np.repeat(self.arm.upper[:, None] - _INSIDE, j - 1, axis=1).T.reshape(-1)
-        extra = np.zeros(3 if s.exact_target else 0)
-        self.lbg = np.concatenate([lower, extra])
-        self.ubg = np.concatenate([upper, extra])
+    def _path(self, alpha, par):
+        """Postures q (n, J) rad and reference path g (3, J) m as CasADi expressions (SX or MX).
+
+        ``alpha`` (K,) the weights; ``par`` the parameters: q0 (n) rad, target (3) m and,
+        with a prior, its mean (K).
+        """
+        n, k, j = self.arm.n, self.settings.k, self.primitives.samples
+        q1, target = par[:n], par[n : n + 3]
+        basis = ca.DM(self._phi_k.reshape(k, n * j).T)  # (n*J, K), joint-major
+        offset = ca.DM(self._mean_k.reshape(-1))
+
+        def postures(weights):
+            return ca.repmat(q1, 1, j) + ca.reshape(offset + basis @ weights, j, n).T
+
+        shape = ca.DM(self._shape).T  # (1, J)
+        if self.settings.reference == "prior":
+            h_m = self.arm.fk.map(j)(postures(par[n + 3 :]))
+            ref = h_m + (target - h_m[:, -1]) @ shape
+        else:
+            h1 = self.arm.fk(q1)
+            ref = ca.repmat(h1, 1, j) + (target - h1) @ shape
+        return postures(alpha), ref
 
     def _build_gn(self) -> None:
         """The Gauss-Newton data: per-sample kinematics, the basis, the solver."""
@@ -462,11 +461,8 @@ class Reacher:
     ) -> ReachResult:
         """One solve from weights ``x0`` (``solve_ms`` left for the caller)."""
         if self.settings.solver == "ipopt":
-            sol = self.solver(x0=x0, p=par, lbg=self.lbg, ubg=self.ubg)
-            stats = self.solver.stats()
-            alpha = np.array(sol["x"]).ravel()
-            solver_status = str(stats["return_status"])
-            iterations = int(stats["iter_count"])
+            out = self._nlp.solve(par, x0, *self.limit_rows(q0))
+            alpha, solver_status, iterations = out.x, out.status, out.iterations
             converged = solver_status in CONVERGED_STATUSES
             unreachable = solver_status in ("Infeasible_Problem_Detected", "Restoration_Failed")
             q, hand, ref = (np.array(a) for a in self._trajectory(alpha, par))

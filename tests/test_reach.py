@@ -399,6 +399,90 @@ def test_gn_and_ipopt_agree(source, objective, exact, prior):
     assert agree >= 2
 
 
+@pytest.mark.parametrize(
+    ("objective", "exact", "prior", "reference"),
+    [
+        ("paper", True, "task", "min-jerk"),
+        ("squared", False, "none", "min-jerk"),
+        ("squared", True, "task", "prior"),
+    ],
+)
+def test_ipopt_hessian_is_the_lagrangian_hessian(source, objective, exact, prior, reference):
+    """The Hessian Ipopt is given (per sample, compiled) against CasADi's of the whole NLP."""
+    import casadi as ca
+
+    _, db, p = source
+    settings = ReachSettings(
+        k=8, objective=objective, exact_target=exact, prior=prior, reference=reference
+    )
+    reacher = Reacher(ARM, p, replace(settings, solver="ipopt"))
+    # the Lagrangian written from the module docstring (the limit rows are linear)
+    x, par = ca.MX.sym("x", 8), ca.MX.sym("p", len(reacher.parameters(db.q0[0], db.target[0])))
+    q, ref = reacher._path(x, par)
+    dist2 = ca.sum1((ARM.fk.map(q.shape[1])(q) - ref) ** 2)
+    f = ca.sum2(ca.sqrt(dist2 + settings.eps**2) if objective == "paper" else dist2)
+    if prior == "task":
+        f += ca.dot(ca.DM(reacher.prior_scale), (x - par[-8:]) ** 2)
+    lam_f, lam_c = ca.MX.sym("lam_f"), ca.MX.sym("lam_c", 3)
+    lagrangian = lam_f * f
+    if exact:
+        lagrangian += ca.dot(lam_c, ARM.fk(q[:, -1]) - par[ARM.n : ARM.n + 3])
+    whole = ca.Function("whole", [x, par, lam_f, lam_c], [ca.hessian(lagrangian, x)[0]])
+    rng = np.random.default_rng(4)
+    for size, solver in reacher._nlp._solvers.items():  # every working-set size, as loaded
+        given = solver.get_function("nlp_hess_l")
+        for i in (3, 10):
+            q0, target = db.q0[i], db.target[i] + rng.uniform(-0.03, 0.03, 3)
+            alpha = np.array(p.coefficients[i, :8]) + rng.normal(0, 0.3, 8)
+            values = [
+                alpha,
+                reacher.parameters(q0, target),
+                rng.uniform(0.5, 2.0),
+                rng.normal(0, 1, 3),
+            ]
+            rows = rng.normal(0, 1, size * 8)  # the rows' data and multipliers: no curvature
+            lam_g = np.concatenate([rng.normal(0, 1, size), values[3][: 3 if exact else 0]])
+            h = np.array(
+                ca.densify(given(alpha, np.concatenate([values[1], rows]), values[2], lam_g))
+            )
+            expected = np.array(whole(*values))
+            np.testing.assert_allclose(
+                np.triu(h), np.triu(expected), rtol=1e-9, atol=1e-9 * np.abs(expected).max()
+            )
+            assert np.all(np.tril(h, -1) == 0)  # Ipopt reads the upper triangle
+
+
+def test_ipopt_rounds_add_the_limit_rows_the_first_working_set_left_out(source, monkeypatch):
+    """Started without any limit row, Ipopt's answer still meets them all, as with every row."""
+    import primopt.reach_ipopt as reach_ipopt
+
+    _, db, p = source
+    reacher = Reacher(ARM, p, ReachSettings(k=15, objective="squared", solver="ipopt"))
+    outcomes, solve = [], reacher._nlp.solve
+
+    def spied(*args):
+        outcomes.append(solve(*args))
+        return outcomes[-1]
+
+    monkeypatch.setattr(reacher._nlp, "solve", spied)
+    pressed = 0
+    for i, (q0, target) in enumerate(pressing_queries(db, 6)):
+        monkeypatch.setattr(reach_ipopt, "SCREEN_RAD", -np.inf)  # no row in the first round
+        late = reacher.solve(q0, target)
+        monkeypatch.setattr(reach_ipopt, "SCREEN_RAD", np.inf)  # every row from the start
+        full = reacher.solve(q0, target)
+        assert outcomes[-1].rounds == 1 and outcomes[-1].rows == len(reacher._rows)
+        assert_status_explained(late)
+        assert late.status == full.status
+        assert late.joint_limit_margin_rad >= 0.0, (i, late.solver_status)
+        if full.joint_limit_margin_rad < 1e-6:  # a limit is active: a second round added it
+            pressed += 1
+            assert outcomes[-2].rounds >= 2 and outcomes[-2].rows > 0
+        a, b = late.cost + late.prior_cost, full.cost + full.prior_cost
+        assert abs(a - b) <= 1e-6 * abs(b), (i, a, b)
+    assert pressed >= 3  # the queries did press against the limits
+
+
 @pytest.mark.parametrize("objective", ["paper", "squared"])
 @pytest.mark.parametrize("prior", ["task", "none"])
 def test_gn_derivatives_match_finite_differences(source, objective, prior):
@@ -436,17 +520,22 @@ def test_gn_derivatives_match_finite_differences(source, objective, prior):
     np.testing.assert_allclose(hess, expected, rtol=1e-5, atol=1e-7 * np.abs(expected).max())
 
 
-def test_gn_respects_the_limits_on_queries_that_press_against_them(source):
-    _, db, p = source
-    reacher = Reacher(ARM, p, ReachSettings(k=15))
+def pressing_queries(db, count: int):
+    """``count`` queries (q0, target) near database tasks whose start is on a joint limit."""
     rng = np.random.default_rng(3)
-    pressed = 0
-    for i in range(8):
+    for i in range(count):
         k = int(rng.integers(len(db.q0)))
         q0 = db.q0[k].copy()
         h = int(rng.integers(ARM.n))
         q0[h] = ARM.lower[h] if i % 2 else ARM.upper[h]  # start on a limit
-        target = db.target[k] + rng.uniform(-0.05, 0.05, 3)
+        yield q0, db.target[k] + rng.uniform(-0.05, 0.05, 3)
+
+
+def test_gn_respects_the_limits_on_queries_that_press_against_them(source):
+    _, db, p = source
+    reacher = Reacher(ARM, p, ReachSettings(k=15))
+    pressed = 0
+    for i, (q0, target) in enumerate(pressing_queries(db, 8)):
         result = reacher.solve(q0, target)
         assert_status_explained(result)
         assert result.joint_limit_margin_rad >= 0.0, (i, result.solver_status)

@@ -1,0 +1,248 @@
+"""The Ipopt path of reach queries: the reach NLP for Ipopt, its limit rows in rounds.
+
+The NLP is the one of :mod:`primopt.reach` (its docstring states it): K weights alpha, the
+objective summed over the J samples (plus the prior's term), the terminal equation
+f(q_J) = H_f and the joint limits at samples 2..J, ``lower <= A alpha <= upper`` (n(J-1)
+rows, linear in alpha). Ipopt solves it with its exact Hessian; what makes it fast (measured
+in docs/reach.md) leaves the problem as it is:
+
+- **The exact Hessian built from its structure.** q_j is linear in alpha, q_j = c_j + Phi_j
+  alpha, so the Hessian of the Lagrangian is ``sum_j Phi_j' H_j Phi_j``, H_j the (n, n)
+  Hessian wrt q of sample j's term (plus, at q_J, that of the terminal equation weighted by
+  its multipliers): n directions per sample instead of K through the whole movement.
+- **The limit rows as linear constraints** whose Jacobian is a parameter (Ipopt's
+  ``jac_d_constant``), and **only the rows that matter in the linear algebra**: an Ipopt
+  iteration costs in proportion to its rows, and at an optimum few limit rows (often none)
+  are active. Ipopt solves the NLP with a working set of rows (first: those within
+  ``SCREEN_RAD`` of a bound at the warm start); at its solution every other row is checked,
+  and if one is within ``MARGIN_RAD`` of a bound (or past it) all such rows join and Ipopt
+  solves again from there (the last of ``ROUNDS`` rounds with every row). The answer meets
+  every row; it is a KKT point of the NLP with the working rows whose other rows are
+  inactive, so a KKT point of the whole NLP (the other multipliers zero).
+- **No second-order corrections** (``max_soc`` 0): with them Ipopt wandered for tens of
+  iterations along corrections that traded path error for terminal error (measured in
+  docs/reach.md: about a third of the iterations with the paper's objective).
+- **Compiled functions**: the C that CasADi generates for the NLP's functions, built once
+  in the private cache of :mod:`primopt.codegen` (about 3x faster iterations).
+
+May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.codegen`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from primopt import codegen
+from primopt.arm import ArmModel
+
+#: Rows within this much (rad) of a bound at the warm start are in the first working set.
+SCREEN_RAD = 0.05
+#: A left-out row must be met by this margin (rad) at a solution; rows within it join.
+MARGIN_RAD = 0.01
+#: Working-set sizes Ipopt is built for (the largest built is all the rows).
+SLOTS = (32, 128)
+#: Rounds of a query at most; the last one has every row.
+ROUNDS = 3
+#: Ipopt's convergence tolerance (its ``tol``).
+TOL = 1e-10
+
+
+@dataclass(frozen=True)
+class IpoptOutcome:
+    """The end of an Ipopt solve: weights x (K,), Ipopt's status, iterations, rounds, rows."""
+
+    x: np.ndarray
+    status: str
+    iterations: int
+    rounds: int
+    rows: int
+
+
+class ReachNLP:
+    """The reach NLP built for Ipopt once per reacher; solved per query over working rows.
+
+    Parameters
+    ----------
+    arm
+        The arm (its ``fk``).
+    path
+        ``(alpha, p) -> (q (n, J) rad, reference path (3, J) m)`` as CasADi expressions,
+        p = [q0 (n) rad, target (3) m, the prior mean (K) when there is a prior].
+    phi
+        The primitives (K, n, J) of the path: d q_j / d alpha = phi[:, :, j].T.
+    objective, eps, exact_target
+        As :class:`primopt.reach.ReachSettings`.
+    prior_scale
+        w / v_k (K,) of the prior's term, or None without a prior.
+    n_rows
+        Number of limit rows of a query (their data come with each solve).
+    max_iter
+        Ipopt's iteration limit of one round.
+    compile
+        Compile the NLP's functions (CasADi-generated C, :mod:`primopt.codegen`), about 3x
+        faster iterations; without a C compiler (with a warning, once) they run uncompiled.
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        path: Callable[[ca.MX, ca.MX], tuple[ca.MX, ca.MX]],
+        phi: np.ndarray,
+        *,
+        objective: str,
+        eps: float,
+        exact_target: bool,
+        prior_scale: np.ndarray | None,
+        n_rows: int,
+        max_iter: int,
+        compile: bool = True,
+    ) -> None:
+        k, n, j = phi.shape
+        self.k, self.exact_target = k, exact_target
+        x = ca.MX.sym("alpha", k)
+        par = ca.MX.sym("p", n + 3 + (0 if prior_scale is None else k))
+        target = par[n : n + 3]
+        q, ref = path(x, par)  # (n, J) rad, (3, J) m
+        # one sample's term of the objective and its weighted Hessian wrt q, projected
+        qs, rs, ws = ca.SX.sym("q", n), ca.SX.sym("r", 3), ca.SX.sym("w")
+        phis = ca.SX.sym("phi", n, k)
+        d2 = ca.sumsqr(arm.fk(qs) - rs)
+        term = ca.sqrt(d2 + eps**2) if objective == "paper" else d2
+        sample = ca.Function("reach_sample", [qs, rs], [term])
+        hess_q = ca.hessian(ws * term, qs)[0]
+        projected = ca.Function("reach_sample_hess", [qs, rs, ws, phis], [phis.T @ hess_q @ phis])
+        cost = ca.sum2(sample.map(j)(q, ref))
+        lam_f = ca.MX.sym("lam_f")
+        phi_all = ca.DM(np.concatenate([phi[:, :, i].T for i in range(j)], axis=1))  # (n, K*J)
+        hess = projected.map("reach_hess", "serial", j, [2], [0])(q, ref, lam_f, phi_all)
+        if prior_scale is not None:
+            cost += ca.dot(ca.DM(prior_scale), (x - par[n + 3 :]) ** 2)  # par ends with the mean
+            hess += lam_f * ca.diag(ca.DM(2.0 * prior_scale))
+        terminal = []
+        lam_c = ca.MX.sym("lam_c", 3 if exact_target else 0)
+        if exact_target:
+            terminal = [arm.fk(q[:, -1]) - target]
+            lc = ca.SX.sym("lc", 3)
+            hess_c = ca.Function(
+                "reach_end_hess", [qs, lc], [ca.hessian(ca.dot(lc, arm.fk(qs)), qs)[0]]
+            )
+            phi_end = ca.DM(phi[:, :, -1].T)  # (n, K)
+            hess += phi_end.T @ hess_c(q[:, -1], lam_c) @ phi_end
+        self._sizes = sorted({min(size, n_rows) for size in SLOTS} | {n_rows})
+        opts = {
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            "print_time": False,
+            "ipopt.tol": TOL,
+            "ipopt.max_iter": max_iter,
+            "ipopt.jac_d_constant": "yes",
+            "ipopt.max_soc": 0,
+        }
+        #: The shared libraries in use (one per working-set size; empty when uncompiled).
+        self.compiled: list[str] = []
+        self._solvers = {}
+        for size in self._sizes:
+            rows = ca.MX.sym("rows", size, k)  # the working rows, a parameter
+            p_all = ca.vertcat(par, ca.vec(rows))
+            lam_rows = ca.MX.sym("lam_rows", size)
+            hess_lag = ca.Function(
+                "nlp_hess_l",
+                [x, p_all, lam_f, ca.vertcat(lam_rows, lam_c)],
+                [ca.triu(hess)],
+                ["x", "p", "lam_f", "lam_g"],
+                ["triu_hess_gamma_x_x"],
+            )
+            nlp = {"x": x, "p": p_all, "f": cost, "g": ca.vertcat(rows @ x, *terminal)}
+            self._solvers[size], library = _solver(f"reach_{size}", nlp, hess_lag, opts, compile)
+            if library is not None:
+                self.compiled.append(library)
+
+    def solve(
+        self,
+        par: np.ndarray,
+        x0: np.ndarray,
+        rows: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+    ) -> IpoptOutcome:
+        """Solve one query from weights ``x0`` (K,).
+
+        ``par`` the NLP's parameters (q0 rad, target m, the prior mean); ``rows`` (R, K),
+        ``lower``, ``upper`` (R,) rad the query's limit rows ``lower <= rows @ x <= upper``.
+        """
+        x = np.asarray(x0, dtype=float)
+        working = self._near(rows, lower, upper, x, SCREEN_RAD)
+        end = np.zeros(3 if self.exact_target else 0)
+        iterations = 0
+        for rounds in range(1, ROUNDS + 1):
+            if rounds == ROUNDS:
+                working = np.arange(len(rows))
+            size = next(s for s in self._sizes if s >= len(working))
+            slots = np.zeros((size, self.k))
+            lbg, ubg = np.full(size, -np.inf), np.full(size, np.inf)
+            slots[: len(working)] = rows[working]
+            lbg[: len(working)], ubg[: len(working)] = lower[working], upper[working]
+            solver = self._solvers[size]
+            sol = solver(
+                x0=x,
+                p=np.concatenate([par, slots.reshape(-1, order="F")]),
+                lbg=np.concatenate([lbg, end]),
+                ubg=np.concatenate([ubg, end]),
+            )
+            stats = solver.stats()
+            x = np.array(sol["x"]).ravel()
+            iterations += int(stats["iter_count"])
+            if len(working) == len(rows):
+                break
+            missing = np.setdiff1d(self._near(rows, lower, upper, x, MARGIN_RAD), working)
+            if len(missing) == 0:
+                break
+            working = np.union1d(working, missing)
+        status = str(stats["return_status"])
+        return IpoptOutcome(x, status, iterations, rounds, len(working))
+
+    @staticmethod
+    def _near(
+        rows: np.ndarray, lower: np.ndarray, upper: np.ndarray, x: np.ndarray, margin: float
+    ) -> np.ndarray:
+        """Indices of the rows within ``margin`` (rad) of a bound at x (or past it)."""
+        value = rows @ x
+        return np.flatnonzero((value - lower < margin) | (upper - value < margin))
+
+
+#: gcc flags of the compiled NLP functions.
+CFLAGS = ("-O1",)
+
+
+def _solver(
+    name: str, nlp: dict[str, ca.MX], hess_lag: ca.Function, opts: dict, compile: bool
+) -> tuple[ca.Function, str | None]:
+    """The Ipopt solver of ``nlp`` with the Hessian ``hess_lag``, and its library if compiled.
+
+    Compiled: every function the Ipopt interface calls, generated as C once per key (CasADi's
+    version, the flags, the serialized NLP and Hessian) in the private cache of
+    :mod:`primopt.codegen` (a few seconds of gcc), then loaded by Ipopt.
+    """
+    solver = ca.nlpsol(name, "ipopt", nlp, {**opts, "hess_lag": hess_lag})
+    if not compile:
+        return solver, None
+    oracle = ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
+    parts = [ca.__version__, " ".join(CFLAGS), oracle.serialize(), hess_lag.serialize()]
+    parts += sorted(solver.get_function())
+    key = hashlib.sha256("\n".join(parts).encode()).hexdigest()[:24]
+    functions = [solver.oracle()] + [solver.get_function(f) for f in solver.get_function()]
+    library = codegen.library(
+        f"reach_nlp_{key}", functions, what="the reach NLP", cflags=CFLAGS, one_file=True
+    )
+    if library is None:
+        return solver, None
+    try:
+        return ca.nlpsol(name, "ipopt", library, opts), library
+    except RuntimeError as exc:
+        codegen.warn_once(f"cannot load {library} ({exc}); solving the reach NLP uncompiled")
+        return solver, None
