@@ -16,7 +16,8 @@ in docs/reach.md) leaves the problem as it is:
   are active. Ipopt solves the NLP with a working set of rows (first: those within
   ``SCREEN_RAD`` of a bound at the warm start); at its solution every other row is checked,
   and if one is within ``MARGIN_RAD`` of a bound (or past it) all such rows join and Ipopt
-  solves again from there (the last of ``ROUNDS`` rounds with every row). The answer meets
+  solves again from the warm start (from the first round's solution, outside the limits,
+  its restoration phase could fail); the last of ``ROUNDS`` rounds has every row. The answer meets
   every row; it is a KKT point of the NLP with the working rows whose other rows are
   inactive, so a KKT point of the whole NLP (the other multipliers zero).
 - **No second-order corrections** (``max_soc`` 0): with them Ipopt wandered for tens of
@@ -45,7 +46,7 @@ SCREEN_RAD = 0.05
 #: A left-out row must be met by this margin (rad) at a solution; rows within it join.
 MARGIN_RAD = 0.01
 #: Working-set sizes Ipopt is built for (the largest built is all the rows).
-SLOTS = (32, 128)
+SLOTS = (4, 32, 128)
 #: Rounds of a query at most; the last one has every row.
 ROUNDS = 3
 #: Ipopt's convergence tolerance (its ``tol``).
@@ -175,8 +176,8 @@ class ReachNLP:
         ``par`` the NLP's parameters (q0 rad, target m, the prior mean); ``rows`` (R, K),
         ``lower``, ``upper`` (R,) rad the query's limit rows ``lower <= rows @ x <= upper``.
         """
-        x = np.asarray(x0, dtype=float)
-        working = self._near(rows, lower, upper, x, SCREEN_RAD)
+        x0 = np.asarray(x0, dtype=float)
+        working = self._near(rows, lower, upper, x0, SCREEN_RAD)
         end = np.zeros(3 if self.exact_target else 0)
         iterations = 0
         for rounds in range(1, ROUNDS + 1):
@@ -189,7 +190,7 @@ class ReachNLP:
             lbg[: len(working)], ubg[: len(working)] = lower[working], upper[working]
             solver = self._solvers[size]
             sol = solver(
-                x0=x,
+                x0=x0,
                 p=np.concatenate([par, slots.reshape(-1, order="F")]),
                 lbg=np.concatenate([lbg, end]),
                 ubg=np.concatenate([ubg, end]),
