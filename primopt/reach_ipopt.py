@@ -109,31 +109,15 @@ class ReachNLP:
         par = ca.MX.sym("p", n + 3 + (0 if prior_scale is None else k))
         target = par[n : n + 3]
         q, ref = path(x, par)  # (n, J) rad, (3, J) m
-        # one sample's term of the objective and its weighted Hessian wrt q, projected
-        qs, rs, ws = ca.SX.sym("q", n), ca.SX.sym("r", 3), ca.SX.sym("w")
-        phis = ca.SX.sym("phi", n, k)
-        d2 = ca.sumsqr(arm.fk(qs) - rs)
-        term = ca.sqrt(d2 + eps**2) if objective == "paper" else d2
-        sample = ca.Function("reach_sample", [qs, rs], [term])
-        hess_q = ca.hessian(ws * term, qs)[0]
-        projected = ca.Function("reach_sample_hess", [qs, rs, ws, phis], [phis.T @ hess_q @ phis])
-        cost = ca.sum2(sample.map(j)(q, ref))
-        lam_f = ca.MX.sym("lam_f")
-        phi_all = ca.DM(np.concatenate([phi[:, :, i].T for i in range(j)], axis=1))  # (n, K*J)
-        hess = projected.map("reach_hess", "serial", j, [2], [0])(q, ref, lam_f, phi_all)
+        lam_f, lam_c = ca.MX.sym("lam_f"), ca.MX.sym("lam_c", 3 if exact_target else 0)
+        cost, hess = _path_terms(arm, q, ref, phi, objective, eps, lam_f)
         if prior_scale is not None:
             cost += ca.dot(ca.DM(prior_scale), (x - par[n + 3 :]) ** 2)  # par ends with the mean
             hess += lam_f * ca.diag(ca.DM(2.0 * prior_scale))
         terminal = []
-        lam_c = ca.MX.sym("lam_c", 3 if exact_target else 0)
         if exact_target:
             terminal = [arm.fk(q[:, -1]) - target]
-            lc = ca.SX.sym("lc", 3)
-            hess_c = ca.Function(
-                "reach_end_hess", [qs, lc], [ca.hessian(ca.dot(lc, arm.fk(qs)), qs)[0]]
-            )
-            phi_end = ca.DM(phi[:, :, -1].T)  # (n, K)
-            hess += phi_end.T @ hess_c(q[:, -1], lam_c) @ phi_end
+            hess += _terminal_hessian(arm, q[:, -1], phi[:, :, -1].T, lam_c)
         self._sizes = sorted({min(size, n_rows) for size in SLOTS} | {n_rows})
         opts = {
             "ipopt.print_level": 0,
@@ -214,6 +198,33 @@ class ReachNLP:
         """Indices of the rows within ``margin`` (rad) of a bound at x (or past it)."""
         value = rows @ x
         return np.flatnonzero((value - lower < margin) | (upper - value < margin))
+
+
+def _path_terms(
+    arm: ArmModel, q: ca.MX, ref: ca.MX, phi: np.ndarray, objective: str, eps: float, lam_f: ca.MX
+) -> tuple[ca.MX, ca.MX]:
+    """The path objective (sum over the J samples) and lam_f times its Hessian (K, K) wrt alpha.
+
+    ``q`` (n, J) rad, ``ref`` (3, J) m; sample j's term is ``|f(q_j) - g_j|^2`` (squared) or
+    its smoothed norm (paper), its Hessian ``Phi_j' H_j Phi_j`` with H_j wrt q_j (n, n).
+    """
+    k, n, j = phi.shape
+    qs, rs, ws, phis = ca.SX.sym("q", n), ca.SX.sym("r", 3), ca.SX.sym("w"), ca.SX.sym("phi", n, k)
+    d2 = ca.sumsqr(arm.fk(qs) - rs)
+    term = ca.sqrt(d2 + eps**2) if objective == "paper" else d2
+    sample = ca.Function("reach_sample", [qs, rs], [term])
+    hess_q = ca.hessian(ws * term, qs)[0]
+    projected = ca.Function("reach_sample_hess", [qs, rs, ws, phis], [phis.T @ hess_q @ phis])
+    phi_all = ca.DM(np.concatenate([phi[:, :, i].T for i in range(j)], axis=1))  # (n, K*J)
+    hess = projected.map("reach_hess", "serial", j, [2], [0])(q, ref, lam_f, phi_all)
+    return ca.sum2(sample.map(j)(q, ref)), hess
+
+
+def _terminal_hessian(arm: ArmModel, q_end: ca.MX, phi_end: np.ndarray, lam_c: ca.MX) -> ca.MX:
+    """Hessian (K, K) wrt alpha of ``lam_c' f(q_J)``; ``phi_end`` (n, K) = d q_J / d alpha."""
+    qs, lc = ca.SX.sym("q", arm.n), ca.SX.sym("lc", 3)
+    hess_q = ca.Function("reach_end_hess", [qs, lc], [ca.hessian(ca.dot(lc, arm.fk(qs)), qs)[0]])
+    return ca.DM(phi_end).T @ hess_q(q_end, lam_c) @ ca.DM(phi_end)
 
 
 #: gcc flags of the compiled NLP functions.
