@@ -38,7 +38,7 @@ Two solvers, from the weights of the nearest database task:
     at the same optimum but sometimes at different ones (either may be the better).
 ``ipopt``
     The same NLP solved by Ipopt with its exact Hessian (the reference the tests check GN
-    against; 5-10x GN's time, 10-60 iterations): :mod:`primopt.reach_ipopt` builds it (the
+    against; 4-9x GN's time, 10-60 iterations): :mod:`primopt.reach_ipopt` builds it (the
     Hessian from the linear structure q(alpha), compiled functions, the limit rows in rounds
     of a working set). ``iterations`` counts Ipopt's over all rounds.
 
@@ -106,7 +106,7 @@ class ReachSettings:
     max_iter
         Iteration limit of the solver (``ipopt``: of each round, :mod:`primopt.reach_ipopt`).
     solver
-        ``gn`` (constrained Gauss-Newton, the default: 5-10x faster) or ``ipopt`` (the
+        ``gn`` (constrained Gauss-Newton, the default: 4-9x faster) or ``ipopt`` (the
         exact-Hessian reference).
     prior
         ``task`` (the default): add the learned prior of the weights given the task
