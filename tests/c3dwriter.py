@@ -52,3 +52,46 @@ def read_analogs(path: Path) -> tuple[list[str], np.ndarray]:
 
     c3d = ezc3d.c3d(str(path))
     return list(c3d["parameters"]["ANALOG"]["LABELS"]["value"]), c3d["data"]["analogs"][0]
+
+
+def write_aligned_angles_c3d(
+    markers: MarkerTrial,
+    angles: AngleTrial,
+    onset: int,
+    path: Path,
+    *,
+    analog_columns: tuple[str, ...],
+    point_columns: tuple[str, ...],
+    per_frame: int = 2,
+) -> np.ndarray:
+    """Markers, and angles at their marker frames as a lab's export stores them.
+
+    The angle file's rows stand at frames ``onset...``; before and after, the first and last
+    row are held (an export has angles at every frame). ``analog_columns`` become analog
+    channels at ``per_frame`` samples a frame (each value repeated), ``point_columns`` the x
+    components of points named after them (y, z zero), as Vicon writes model angles.
+    Returns the angles written, (F, columns) deg, analog columns first.
+    """
+    import ezc3d
+
+    frames = markers.positions.shape[0]
+    columns = (*analog_columns, *point_columns)
+    rows = np.column_stack([angles.column(c) for c in columns])
+    at = np.clip(np.arange(frames) - onset, 0, len(rows) - 1)
+    held = rows[at]
+    c3d = ezc3d.c3d()
+    c3d["parameters"]["POINT"]["RATE"]["value"] = [markers.rate]
+    c3d["parameters"]["POINT"]["LABELS"]["value"] = [*markers.markers, *point_columns]
+    c3d["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
+    points = np.zeros((4, len(markers.markers) + len(point_columns), frames))
+    points[3] = 1.0
+    points[:3, : len(markers.markers)] = markers.positions.transpose(2, 1, 0) * 1000.0
+    points[0, len(markers.markers) :] = held[:, len(analog_columns) :].T
+    c3d["data"]["points"] = points
+    c3d["parameters"]["ANALOG"]["RATE"]["value"] = [markers.rate * per_frame]
+    c3d["parameters"]["ANALOG"]["LABELS"]["value"] = list(analog_columns)
+    c3d["parameters"]["ANALOG"]["UNITS"]["value"] = ["deg"] * len(analog_columns)
+    analogs = np.repeat(held[:, : len(analog_columns)].T, per_frame, axis=1)
+    c3d["data"]["analogs"] = analogs[None]
+    c3d.write(str(path))
+    return held

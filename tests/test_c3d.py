@@ -144,6 +144,8 @@ def test_import_c3d_folder_through_the_cli(c3d_dir, tmp_path):
         (lambda m: {**m, "elbow": ["RUAR1", "NOPE"]}, "NOPE"),
         (lambda m: {k: v for k, v in m.items() if k != "wrist"}, "wrist"),
         (lambda m: {**m, "side": "middle"}, "middle"),
+        (lambda m: {**m, "angles": {"elbow_flexion": "RElbow"}}, "shoulder_flexion"),
+        (lambda m: {**m, "angle_unit": "grad"}, "grad"),
         (None, "JSON"),
     ],
 )
@@ -167,3 +169,51 @@ def test_arm_or_tasks_with_a_marker_map_is_a_usage_error(c3d_dir, tmp_path, flag
     assert run.returncode == 2 and flag[0] in run.stderr and "MAP.json" in run.stderr
     assert len(run.stderr.strip().splitlines()) == 1, run.stderr
     assert not out.exists()
+
+
+def test_c3d_angles_of_the_file_are_imported_as_recorded(adl001_forward, tmp_path):
+    """C3D files with the CSV angles at their marker frames (analog channels at twice the
+    point rate, and Vicon-style angle points): the database holds the CSV's angles over the
+    cut the import reports, not angles computed from the markers."""
+    from c3dwriter import write_aligned_angles_c3d
+
+    from primopt.human.trials import ANGLE_COLUMNS
+    from primopt.recorded import JOINTS
+
+    csv_db = read_database(adl001_forward[0])
+    folder = tmp_path / "c3d"
+    folder.mkdir()
+    analog_columns, point_columns = ANGLE_COLUMNS[:4], ANGLE_COLUMNS[4:]
+    written = {}
+    for name in TRIALS[:3]:
+        onset = int(csv_db.labels["onset_frame"][list(csv_db.labels["trial"]).index(name)])
+        written[name] = write_aligned_angles_c3d(
+            read_marker_csv(UE_ADL / "ADL001" / f"{name}.csv"),
+            read_angle_csv(UE_ADL / "ADL001" / f"{name}angles.csv"),
+            onset,
+            folder / f"{name}.c3d",
+            analog_columns=analog_columns,
+            point_columns=point_columns,
+        )
+    (folder / "subjects.csv").write_text((UE_ADL / "subjects.csv").read_text())
+    channels = [*analog_columns, *([c, 0] for c in point_columns)]
+    angle_map = {**RIGHT_MAP, "angles": dict(zip([j for j, _ in JOINTS], channels, strict=True))}
+    (folder / "map.json").write_text(json.dumps(angle_map))
+    out = tmp_path / "angles.h5"
+    run = primopt("import-mocap", folder, out, "--markers", folder / "map.json", "--quiet")
+    assert run.returncode == 0, run.stderr
+    db = read_database(out)
+    assert db.params["angles"].startswith("from the file")
+    for k, name in enumerate(db.labels["trial"]):
+        start = int(db.labels["onset_frame"][k])
+        n = round(float(db.labels["true_duration_s"][k]) * 100.0) + 1
+        cut = np.deg2rad(written[name][start : start + n].astype(np.float32).astype(float))
+        at = np.linspace(0.0, n - 1.0, db.q.shape[2])
+        expected = np.array([np.interp(at, np.arange(n), col) for col in cut.T])
+        np.testing.assert_allclose(db.q[k], expected, rtol=0, atol=1e-12)
+    # a channel the files lack: one line, exit 2, nothing written
+    bad = {**angle_map, "angles": {**angle_map["angles"], "wrist_flexion": "NOPE"}}
+    (folder / "bad.json").write_text(json.dumps(bad))
+    missing = primopt("import-mocap", folder, tmp_path / "no.h5", "--markers", folder / "bad.json")
+    assert missing.returncode == 2 and "NOPE" in missing.stderr
+    assert len(missing.stderr.strip().splitlines()) == 1 and not (tmp_path / "no.h5").exists()

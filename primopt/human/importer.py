@@ -37,7 +37,7 @@ from primopt.human.model import (
     read_subjects_csv,
     write_human_urdf,
 )
-from primopt.human.readers import read_angle_csv, read_c3d, read_marker_csv
+from primopt.human.readers import read_angle_csv, read_c3d, read_c3d_angles, read_marker_csv
 from primopt.human.signals import CUTOFF_HZ, MAX_GAP_FRAMES
 from primopt.human.static import StaticPose, read_static_pose
 from primopt.human.trials import LEFT_SIGNS, SAMPLES, RecordedTrial, map_trial
@@ -453,12 +453,13 @@ def import_c3d(
     subjects: Iterable[str] | str | None = None,
     progress: bool = False,
 ) -> ImportReport:
-    """Import a folder of C3D trials of one arm, joint angles computed from the markers.
+    """Import a folder of C3D trials of one arm, joint angles from the file or the markers.
 
     Parameters
     ----------
     c3d_dir
-        Folder of ``*.c3d`` files (marker points only; no joint angles are read). The
+        Folder of ``*.c3d`` files: marker points, and the joint angles of the map's
+        ``angles`` channels if it names them (else computed from the markers). The
         participant of a file is the longest participant code of the subjects table that
         starts its name.
     out_path
@@ -496,6 +497,12 @@ def import_c3d(
     recordings = [(f, read_c3d(f)) for f in files]  # every file read and checked before writing
     for path, recording in recordings:
         check_markers(marker_map, recording, path.name)
+    angles = {
+        path: read_c3d_angles(path, marker_map.angles, marker_map.angle_unit)
+        if marker_map.angles
+        else None
+        for path, _ in recordings
+    }
     models_dir = out_path.with_name(f"{out_path.stem}_models")
     with one_writer(out_path):
         _clear_staging(out_path, models_dir)
@@ -518,6 +525,7 @@ def import_c3d(
                                 marker_map,
                                 participant=max(codes, key=len),
                                 name=path.stem,
+                                angles=angles[path],
                             )
                         )
                     except TrialRejected as error:
@@ -527,12 +535,22 @@ def import_c3d(
             "dataset": "c3d",
             "calibration": "rigid",
             "calibration_parameters": PARAMETERS["rigid"],
-            "angles": "from markers (primopt.human.markers.angles_from_points)",
+            "angles": "from the file's channels (marker_map.angles)"
+            if marker_map.angles
+            else "from markers (primopt.human.markers.angles_from_points)",
             "marker_map": {
                 "side": marker_map.side,
                 "task": marker_map.task,
                 "opposite_shoulder": list(marker_map.opposite_shoulder),
                 **{k: list(v) for k, v in marker_map.points.items()},
+                **(
+                    {
+                        "angles": [[label, i] for label, i in marker_map.angles],
+                        "angle_unit": marker_map.angle_unit,
+                    }
+                    if marker_map.angles
+                    else {}
+                ),
             },
         }
         return _commit(c3d_dir, out_path, models_dir, trials, rejected, table, params)

@@ -1,13 +1,15 @@
-"""C3D trials without joint angles: a marker map, angles from markers, movement segmentation.
+"""C3D trials: a marker map, joint angles from the file or from markers, segmentation.
 
 A marker map (JSON, ``import-mocap --markers``) names which markers of a file are the
-shoulder, elbow, wrist and hand of one arm (each a marker or a list of markers, averaged);
+shoulder, elbow, wrist and hand of one arm (each a marker or a list of markers, averaged)
+and, optionally, which of the file's channels hold the 6 joint angles (``angles``);
 :func:`map_marker_trial` cuts one marker trial to its movement (3 % of the peak hand speed),
-computes the 6 joint angles of the arm convention from the four points
-(:func:`angles_from_points`) and resamples it like :func:`primopt.human.trials.map_trial`.
-Method and accuracy against the recorded UE-ADL angles: ``docs/mocap.md``.
+takes the 6 joint angles of the arm convention from those channels or computes them from the
+four points (:func:`angles_from_points`) and resamples it like
+:func:`primopt.human.trials.map_trial`. Method and accuracy against the recorded UE-ADL
+angles: ``docs/mocap.md``.
 May use: json, numpy, :mod:`primopt.human.readers`, :mod:`primopt.human.signals`,
-:mod:`primopt.human.trials`, :mod:`primopt.errors`.
+:mod:`primopt.human.trials`, :mod:`primopt.recorded`, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from primopt.errors import InputError, TrialRejected
 from primopt.human.readers import MarkerTrial
 from primopt.human.signals import arm_frame, lowpass
 from primopt.human.trials import SAMPLES, RecordedTrial, marker_mean
+from primopt.recorded import JOINTS
 
 #: The points a marker map names, proximal to distal.
 POINTS = ("shoulder", "elbow", "wrist", "hand")
@@ -46,12 +49,20 @@ class MarkerMap:
         the lab's y axis is the lateral one.
     task
         Task label of the imported movements.
+    angles
+        The file's channel of each of the 6 joints, in :data:`primopt.recorded.JOINTS` order:
+        ``(label, None)`` for an analog channel, ``(label, i)`` for component i of a point
+        (Vicon's model outputs, e.g. ``RShoulderAngles``); empty: angles from the markers.
+    angle_unit
+        ``"deg"`` or ``"rad"``, the unit of those channels.
     """
 
     side: str
     points: dict[str, tuple[str, ...]]
     opposite_shoulder: tuple[str, ...] = ()
     task: str = "reach"
+    angles: tuple[tuple[str, int | None], ...] = ()
+    angle_unit: str = "deg"
 
     def names(self) -> set[str]:
         """Every marker the map uses."""
@@ -63,6 +74,33 @@ def _marker_list(path: Path, key: str, value: object) -> tuple[str, ...]:
     if not (isinstance(names, list) and names and all(isinstance(n, str) and n for n in names)):
         raise InputError(f"{path}: {key}", value, "a marker name or a non-empty list of names")
     return tuple(names)
+
+
+def _angle_channels(path: Path, value: object) -> tuple[tuple[str, int | None], ...]:
+    """The ``angles`` entry: joint name -> ``"ANALOG"`` or ``["POINT", i]``, all six joints."""
+    joints = [name for name, _ in JOINTS]
+    if not isinstance(value, dict) or sorted(value) != sorted(joints):
+        got = sorted(value) if isinstance(value, dict) else value
+        raise InputError(f"{path}: angles", got, f"an object with the joints {', '.join(joints)}")
+    out = []
+    for joint in joints:
+        spec = value[joint]
+        if isinstance(spec, str) and spec:
+            out.append((spec, None))
+        elif (
+            isinstance(spec, list)
+            and len(spec) == 2
+            and isinstance(spec[0], str)
+            and spec[0]
+            and spec[1] in (0, 1, 2)
+            and not isinstance(spec[1], bool)
+        ):
+            out.append((spec[0], int(spec[1])))
+        else:
+            raise InputError(
+                f"{path}: angles.{joint}", spec, 'an analog label or ["POINT label", 0|1|2]'
+            )
+    return tuple(out)
 
 
 def read_marker_map(path: str | Path) -> MarkerMap:
@@ -80,14 +118,14 @@ def read_marker_map(path: str | Path) -> MarkerMap:
         raise InputError("--markers", str(path), f"a readable JSON marker map ({error})") from None
     if not isinstance(data, dict):
         raise InputError("--markers", str(path), "a JSON object")
-    known = {"side", "task", "opposite_shoulder", *POINTS}
+    known = {"side", "task", "opposite_shoulder", "angles", "angle_unit", *POINTS}
     unknown = sorted(set(data) - known)
     missing = [k for k in ("side", *POINTS) if k not in data]
     if unknown or missing:
         raise InputError(
             f"{path}: keys",
             unknown or missing,
-            f"keys side, {', '.join(POINTS)} [task, opposite_shoulder]",
+            f"keys side, {', '.join(POINTS)} [task, opposite_shoulder, angles, angle_unit]",
         )
     if data["side"] not in ("right", "left"):
         raise InputError(f"{path}: side", data["side"], "right or left")
@@ -95,6 +133,9 @@ def read_marker_map(path: str | Path) -> MarkerMap:
     if not (isinstance(task, str) and task):
         raise InputError(f"{path}: task", task, "a non-empty string")
     opposite = data.get("opposite_shoulder")
+    unit = data.get("angle_unit", "deg")
+    if unit not in ("deg", "rad"):
+        raise InputError(f"{path}: angle_unit", unit, "deg or rad")
     return MarkerMap(
         side=data["side"],
         points={k: _marker_list(path, k, data[k]) for k in POINTS},
@@ -102,6 +143,8 @@ def read_marker_map(path: str | Path) -> MarkerMap:
         if opposite is None
         else _marker_list(path, "opposite_shoulder", opposite),
         task=task,
+        angles=_angle_channels(path, data["angles"]) if "angles" in data else (),
+        angle_unit=unit,
     )
 
 
@@ -180,8 +223,13 @@ def map_marker_trial(
     participant: str,
     name: str,
     samples: int = SAMPLES,
+    angles: np.ndarray | None = None,
 ) -> RecordedTrial:
-    """One marker-only trial onto the right-arm convention, cut and resampled.
+    """One marker trial onto the right-arm convention, cut and resampled.
+
+    ``angles`` (F, 6) rad, the file's joint angles at the marker frames
+    (:func:`primopt.human.readers.read_c3d_angles`), are used where given; otherwise the
+    angles are computed from the map's points.
 
     Gaps up to :data:`primopt.human.signals.MAX_GAP_FRAMES` are filled, the points low-passed
     (10 Hz), the movement cut at :data:`ONSET_FRACTION` of the peak hand speed, the angles
@@ -192,7 +240,8 @@ def map_marker_trial(
     Raises
     ------
     TrialRejected
-        A long gap, no movement, or a movement shorter than 3 frames.
+        A long gap, no movement, a movement shorter than 3 frames, or a file angle missing
+        inside the movement.
     """
     rate = markers.rate
     raw = {k: marker_mean(markers, v) for k, v in marker_map.points.items()}
@@ -212,7 +261,13 @@ def map_marker_trial(
     if stop - start < 2:
         raise TrialRejected(f"movement of {stop - start + 1} frames (at least 3)")
     cut = {k: p[start : stop + 1] for k, p in local.items()}
-    q = angles_from_points(*(cut[k] for k in POINTS))
+    if angles is None:
+        q = angles_from_points(*(cut[k] for k in POINTS))
+    else:
+        q = angles[start : stop + 1]
+        missing = np.flatnonzero(~np.all(np.isfinite(q), axis=1))
+        if missing.size:
+            raise TrialRejected(f"joint angles missing at frame {start + int(missing[0])}")
     n = stop - start + 1
     frames, at = np.arange(n), np.linspace(0.0, n - 1.0, samples)
     q = np.column_stack([np.interp(at, frames, col) for col in q.T])

@@ -164,6 +164,44 @@ def read_c3d(path: str | Path) -> MarkerTrial:
     return MarkerTrial(float(point["RATE"]["value"][0]), markers, points.transpose(2, 1, 0) * scale)
 
 
+def read_c3d_angles(
+    path: str | Path, channels: tuple[tuple[str, int | None], ...], unit: str = "deg"
+) -> np.ndarray:
+    """Joint angles stored in a C3D file, at its point frames, shape (F, len(channels)), rad.
+
+    ``channels``: ``(label, None)`` for an analog channel (sampled at each point frame:
+    every ``ANALOG:RATE / POINT:RATE``-th sample), ``(label, i)`` for component i of a point
+    (Vicon writes its model's angles as points). Labels match without a ``Subject:`` prefix.
+
+    Raises
+    ------
+    InputError
+        A label the file lacks (naming the labels it has).
+    """
+    import ezc3d
+
+    c3d = ezc3d.c3d(str(path))
+    params = c3d["parameters"]
+    points = np.asarray(c3d["data"]["points"], dtype=float)  # (4, P, F)
+    frames = points.shape[2]
+    point_labels = [v.split(":")[-1] for v in params["POINT"]["LABELS"]["value"]]
+    analog = params.get("ANALOG", {})
+    analog_labels = [v.split(":")[-1].strip() for v in analog.get("LABELS", {}).get("value", [])]
+    analogs = np.asarray(c3d["data"]["analogs"], dtype=float)  # (1, A, F * per_frame)
+    per_frame = max(1, round(analogs.shape[-1] / frames)) if frames else 1
+    out = np.empty((frames, len(channels)))
+    for j, (label, component) in enumerate(channels):
+        if component is None and label in analog_labels:
+            out[:, j] = analogs[0, analog_labels.index(label), ::per_frame][:frames]
+        elif component is not None and label in point_labels:
+            out[:, j] = points[component, point_labels.index(label)]
+        else:
+            kind = "analog channel" if component is None else "point"
+            have = analog_labels if component is None else point_labels
+            raise InputError(f"{Path(path).name}: {kind} {label!r}", "absent", f"one of {have}")
+    return np.deg2rad(out) if unit == "deg" else out
+
+
 def write_c3d(trial: MarkerTrial, path: str | Path) -> None:
     """Write ``trial`` as a C3D file (points in mm, missing samples as nan) through ezc3d."""
     import ezc3d
