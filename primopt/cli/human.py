@@ -138,7 +138,8 @@ def add_import_command(sub: argparse._SubParsersAction) -> None:
         "--markers",
         metavar="MAP.json",
         help="DIR is a folder of *.c3d trials; MAP names their shoulder, elbow, wrist, hand "
-        "markers and the side (docs/mocap.md); angles from the markers [UE-ADL CSV layout]",
+        "markers, the side and optionally the angle channels (docs/mocap.md); angles from the "
+        "markers where it names none [UE-ADL CSV layout]",
     )
     p.add_argument(
         "--subjects-csv",
