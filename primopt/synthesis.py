@@ -62,8 +62,12 @@ class OCPSettings:
     ipopt
         Extra Ipopt options (name, value) pairs. The default turns MUMPS's own scaling and its
         permuting scaling off (``mumps_scaling=0``: measured 1.5-2x faster per iteration on
-        these KKT systems; ``mumps_permuting_scaling=0``: a further few %, same iterates;
-        ``scripts/bench_synthesis.py``).
+        these KKT systems; ``mumps_permuting_scaling=0``: a further few %), orders the KKT
+        matrix with METIS (``mumps_pivot_order=5``: 0.86-0.89x the time of MUMPS's automatic
+        choice), pivots less (``mumps_pivtol=1e-8``, from 1e-6) and lets MUMPS allocate 100 %
+        more working memory than its estimate, not 1000 % (``mumps_mem_percent=100``: fewer
+        pages to zero): together 0.74-0.77x the time per solve, with the same iterates
+        (costs equal to 1e-13; ``scripts/bench_synthesis.py --compare``).
     scheme
         The transcription: ``trapezoidal`` (the collocation points are the N + 1 nodes, the
         samples are nodes) or ``hermite-simpson`` (separated form: the points are the nodes and
@@ -107,6 +111,9 @@ class OCPSettings:
     ipopt: tuple[tuple[str, object], ...] = (
         ("mumps_scaling", 0),
         ("mumps_permuting_scaling", 0),
+        ("mumps_pivot_order", 5),
+        ("mumps_pivtol", 1e-8),
+        ("mumps_mem_percent", 100),
     )
     scheme: str = "trapezoidal"
     n_intervals: int | None = None

@@ -9,7 +9,17 @@ task; the ratio column is baseline / compiled. Prints a table and one JSON line.
 
 The baseline is capped at 1000 iterations or 120 s per task (then counted as failed).
 
-Usage: ``python scripts/bench_synthesis.py [--tasks N] [--samples J] [--no-compile]``.
+``--compare NAME:OPT=VALUE,...`` (repeatable) measures Ipopt option sets instead: the tasks go
+from the final posture of a rest -> point movement to every other grid point in a serpentine
+order (each target next to the previous one), solved compiled with the default settings and
+with each option set (added to the defaults, a repeated name overrides) interleaved task by
+task, CPU time, and once with ``tol = 1e-12`` as the reference of the optimum. ``--warm``
+adds a variant that starts each task from the previous task's solution and multipliers
+(Ipopt's ``warm_start_init_point``), the neighbour's in a build. Costs are compared with the
+default's (relative) and with the reference's.
+
+Usage: ``python scripts/bench_synthesis.py [--tasks N] [--samples J] [--no-compile]
+[--compare NAME:OPT=VALUE,... ...] [--warm] [--starts P,...]``.
 """
 
 from __future__ import annotations
@@ -25,6 +35,15 @@ import numpy as np
 from primopt.movement import Task
 from primopt.synthesis import OCPSettings, SynthesisConfig, Synthesizer
 from primopt.tasks import REST_POSTURE, grid, make_plan
+
+#: Ipopt warm start of ``--warm``: from the neighbour's primal-dual point, at a small barrier.
+WARM_OPTIONS = (
+    ("warm_start_init_point", "yes"),
+    ("mu_init", 1e-3),
+    ("warm_start_bound_push", 1e-3),
+    ("warm_start_mult_bound_push", 1e-3),
+    ("warm_start_slack_bound_push", 1e-3),
+)
 
 
 def opti_baseline(syn: Synthesizer, task: Task) -> tuple[float, float, int, bool]:
@@ -140,6 +159,126 @@ def bench(tasks: int, samples: int = 100, compile: bool = False) -> dict[str, ob
     }
 
 
+def option_set(text: str) -> tuple[str, tuple[tuple[str, object], ...]]:
+    """``NAME:OPT=VALUE,...`` as (name, Ipopt options); numbers become int or float."""
+    name, _, body = text.partition(":")
+    options = []
+    for item in filter(None, body.split(",")):
+        key, sep, value = item.partition("=")
+        if not (name and sep and key):
+            raise SystemExit(f"--compare {text!r}: expected NAME:OPT=VALUE,...")
+        options.append((key, _number(value)))
+    return name, tuple(options)
+
+
+def _number(value: str) -> object:
+    for kind in (int, float):
+        try:
+            return kind(value)
+        except ValueError:
+            pass
+    return value
+
+
+def serpentine(points: int, per_row: int = 4) -> list[int]:
+    """Grid point numbers in an order where each is next to the previous one (rows of 4)."""
+    rows = [list(range(r, min(r + per_row, points))) for r in range(0, points, per_row)]
+    planes = [rows[i : i + per_row] for i in range(0, len(rows), per_row)]
+    order: list[int] = []
+    for k, plane in enumerate(planes):
+        for row in plane if k % 2 == 0 else plane[::-1]:
+            order += row if (len(order) // per_row) % 2 == 0 else row[::-1]
+    return order
+
+
+def _ipopt(syn: Synthesizer, task: Task, x0: np.ndarray, lam: tuple | None) -> dict:
+    """One solve from ``x0`` (and multipliers ``lam``): CPU s, iterations, cost, the point."""
+    p = np.concatenate([task.q0, task.target, [task.duration]])
+    zeros = np.zeros(syn.ng)
+    args = {"x0": x0, "p": p, "lbx": syn.lbw, "ubx": syn.ubw, "lbg": zeros, "ubg": zeros}
+    if lam is not None:
+        args |= {"lam_x0": lam[0], "lam_g0": lam[1]}
+    start = time.process_time()
+    sol = syn.solver(**args)
+    cpu = time.process_time() - start
+    stats = syn.solver.stats()
+    return {
+        "cpu": cpu,
+        "it": int(stats["iter_count"]),
+        "cost": float(sol["f"]),
+        "ok": bool(stats["success"]),
+        "x": np.array(sol["x"]).ravel(),
+        "lam": (np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()),
+    }
+
+
+def compare(
+    variants: dict[str, tuple[tuple[str, object], ...]],
+    starts: list[int],
+    *,
+    warm: bool = False,
+    samples: int = 100,
+) -> dict[str, object]:
+    """Option sets against the defaults on the movements from the grid points ``starts``."""
+    config = SynthesisConfig(settings=OCPSettings(samples=samples, compile=True))
+    arm, settings = config.arm(), config.settings
+    muscles = config.resolved_muscles(arm)
+
+    def synth(extra: tuple = (), **changes: object) -> Synthesizer:
+        return Synthesizer(arm, muscles, replace(settings, ipopt=settings.ipopt + extra, **changes))
+
+    default, reference = synth(), synth(tol=1e-12)
+    solvers = {name: synth(extra) for name, extra in variants.items()}
+    if warm:
+        solvers["warm"] = synth(WARM_OPTIONS)
+    points = grid("paper").points
+    rows: dict[str, list[dict]] = {name: [] for name in ["default", *solvers]}
+    for s in starts:
+        q0 = default.solve(Task(REST_POSTURE, points[s], 1.0))[0].q[-1]
+        previous = None
+        for j in [j for j in serpentine(len(points)) if j != s]:
+            task = Task(q0, points[j], 1.0)
+            x0 = default.initial_guess(task)
+            best = _ipopt(reference, task, x0, None)["cost"]
+            base = _ipopt(default, task, x0, None)
+            rows["default"].append(base | {"ratio": 1.0, "d_ref": _rel(base["cost"], best)})
+            for name, syn in solvers.items():
+                warm_now = name == "warm" and previous is not None
+                guess = (previous["x"], previous["lam"]) if warm_now else (x0, None)
+                r = _ipopt(syn, task, *guess)
+                r |= {"ratio": r["cpu"] / base["cpu"], "d_ref": _rel(r["cost"], best)}
+                rows[name].append(r | {"d_default": _rel(r["cost"], base["cost"])})
+                if name == "warm":
+                    previous = r
+    table = {name: _summary(r) for name, r in rows.items()}
+    print(f"{'variant':>10} {'CPU s':>7} {'ratio':>6} {'it':>5} {'d default':>9} {'d ref':>9} fail")
+    for name, t in table.items():
+        print(
+            f"{name:>10} {t['cpu_median_s']:7.3f} {t['ratio_median']:6.3f} "
+            f"{t['iterations_median']:5.1f} {t['cost_rel_diff_default_max']:9.1e} "
+            f"{t['cost_rel_diff_ref_max']:9.1e} {t['failed']:4d}"
+        )
+    return {"bench": "synthesis_options", "starts": starts, "tasks": len(rows["default"]), **table}
+
+
+def _rel(cost: float, ref: float) -> float:
+    return abs(cost - ref) / abs(ref)
+
+
+def _summary(rows: list[dict]) -> dict[str, float]:
+    return {
+        "cpu_median_s": float(np.median([r["cpu"] for r in rows])),
+        "ratio_median": float(np.median([r["ratio"] for r in rows])),
+        "ratio_mean": float(np.mean([r["ratio"] for r in rows])),
+        "iterations_median": float(np.median([r["it"] for r in rows])),
+        "iterations_max": int(max(r["it"] for r in rows)),
+        "cost_rel_diff_default_max": float(max(r.get("d_default", 0.0) for r in rows)),
+        "cost_rel_diff_default_over_1e-6": int(sum(r.get("d_default", 0.0) > 1e-6 for r in rows)),
+        "cost_rel_diff_ref_max": float(max(r["d_ref"] for r in rows)),
+        "failed": int(sum(not r["ok"] for r in rows)),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tasks", type=int, default=8, help="number of tasks [8]")
@@ -147,8 +286,26 @@ def main() -> None:
     parser.add_argument(
         "--no-compile", action="store_true", help="leave out the compiled NLP (no gcc needed)"
     )
+    parser.add_argument(
+        "--compare",
+        action="append",
+        default=[],
+        metavar="NAME:OPT=VALUE,...",
+        help="an Ipopt option set to compare with the defaults (repeatable)",
+    )
+    parser.add_argument(
+        "--warm", action="store_true", help="compare warm starts from the previous task"
+    )
+    parser.add_argument(
+        "--starts", default="5", help="grid points P,... whose movements --compare solves [5]"
+    )
     args = parser.parse_args()
-    result = bench(args.tasks, args.samples, compile=not args.no_compile)
+    if args.compare or args.warm:
+        variants = dict(option_set(text) for text in args.compare)
+        starts = [int(p) for p in args.starts.split(",")]
+        result = compare(variants, starts, warm=args.warm, samples=args.samples)
+    else:
+        result = bench(args.tasks, args.samples, compile=not args.no_compile)
     print(json.dumps(result))
 
 
