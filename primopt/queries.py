@@ -12,9 +12,15 @@ May use: numpy, :mod:`primopt.reach`, :mod:`primopt.geometry`, :mod:`primopt.mov
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import gc
 import hashlib
+import pickle
 from collections.abc import Iterator
 from pathlib import Path
+
+import numpy as np
 
 from primopt.errors import InputError, PrimoptError
 from primopt.movement import check_duration
@@ -59,6 +65,24 @@ def _as_json(i: int, result: object, duration: float, model: dict) -> dict[str, 
     return {"index": i, **result.to_dict(), "duration": duration, "model": model}
 
 
+@contextlib.contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Python's cyclic garbage collector paused (if it runs) for the block.
+
+    An answer's JSON is ~200 new lists (the rows of its paths) and no reference cycles; the
+    collections they set off took ~90 % of the time of making it (measured: 0.36 s per 1,000
+    answers, 0.04 s paused), on the client, where batch answers of all workers are made.
+    """
+    if not gc.isenabled():
+        yield
+        return
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
+
+
 def answer_all(
     reacher: object,
     items: list[object],
@@ -90,7 +114,7 @@ def answer_all(
             spec,
             settings,
             start,
-            items[start : start + chunk],
+            pickle.dumps(items[start : start + chunk]),
             pure=False,
         )
         for start in range(0, len(items), chunk)
@@ -99,19 +123,61 @@ def answer_all(
     for start, future in zip(range(0, len(items), chunk), futures, strict=True):
         # in order: a later chunk that is done waits for the earlier ones; the results come
         # back as arrays (compact to send), their JSON is made here
-        for j, (result, duration) in enumerate(future.result()):
-            yield _as_json(start + j, result, duration, model)
+        results = _unpack(*future.result())
+        with _collector_paused():
+            answers = [_as_json(start + j, *pair, model) for j, pair in enumerate(results)]
+        yield from answers
 
 
 def _answer_chunk(
-    digest: str, data: bytes, spec: object, settings: object, start: int, items: list[object]
-) -> list[tuple[object, float]]:
-    """A worker's (result, duration) of ``items`` (tasks ``start``, ``start + 1``, ...)."""
+    digest: str, data: bytes, spec: object, settings: object, start: int, items: bytes
+) -> _Packed:
+    """A worker's (result, duration) of the pickled ``items`` (tasks ``start``, ...).
+
+    The tasks travel pickled, as one bytes object: Dask would walk each of their lists and
+    dicts for futures on the client (~0.1 ms per task).
+    """
     key = (digest, spec, settings)
     if key not in _REACHERS:
         _REACHERS[key] = _build(data, spec, settings)
     reacher = _REACHERS[key]
-    return [_solve(reacher, start + j, item) for j, item in enumerate(items)]
+    tasks = pickle.loads(items)
+    return _pack([_solve(reacher, start + j, item) for j, item in enumerate(tasks)])
+
+
+#: A chunk's answers on the wire: the (result, duration) pairs with their arrays left out, and
+#: those arrays stacked, one per ReachResult field.
+_Packed = tuple[list[tuple[object, float]], dict[str, np.ndarray]]
+
+
+def _pack(pairs: list[tuple[object, float]]) -> _Packed:
+    """A chunk's pairs with the array fields of its results stacked, field by field.
+
+    Dask sends every array as its own frame: 4 per answer unstacked, whose handling on the
+    client took ~0.1 ms each (the client answers for all workers). Error strings pass as they
+    are; a field whose shapes differ between results stays in them.
+    """
+    results = [r for r, _ in pairs if not isinstance(r, str)]
+    stacked = {}
+    for field in dataclasses.fields(results[0]) if results else ():
+        values = [getattr(r, field.name) for r in results]
+        shape = getattr(values[0], "shape", None)
+        if shape is not None and all(getattr(v, "shape", None) == shape for v in values):
+            stacked[field.name] = np.stack(values)
+    light = {name: None for name in stacked}
+    bare = [(r if isinstance(r, str) else dataclasses.replace(r, **light), d) for r, d in pairs]
+    return bare, stacked
+
+
+def _unpack(pairs: list[tuple[object, float]], stacked: dict[str, np.ndarray]) -> list:
+    """Inverse of :func:`_pack`: each result gets its rows of the stacked arrays back."""
+    out, j = [], 0
+    for result, duration in pairs:
+        if not isinstance(result, str):
+            result = dataclasses.replace(result, **{k: a[j] for k, a in stacked.items()})
+            j += 1
+        out.append((result, duration))
+    return out
 
 
 def _build(data: bytes, spec: object, settings: object) -> object:

@@ -2,8 +2,10 @@
 
 Tasks: the paper protocol's queries (``primopt.table1.paper_queries``) on a database and its
 primitives. Each cluster answers every task once after a warm-up chunk (the workers' reachers
-built); the throughput ratio is measured in the same process, clusters alternated. Prints a
-table and one JSON line.
+built); the throughput ratio is measured in the same process, clusters alternated (median
+and best of the rounds: on a shared machine other jobs only add time), with the client
+process's CPU time (its share of the cores: it makes every answer's JSON). Every answer must
+equal the in-process one but for its solve time. Prints a table and one JSON line.
 
     OPENBLAS_NUM_THREADS=1 python scripts/bench_reach_batch.py \
         --database out/paper.h5 --primitives out/primitives.h5 --tasks 1000 --k 20
@@ -38,17 +40,18 @@ def bench(
     here = list(answer_all(reacher, items))
     in_process_s = time.perf_counter() - start
     walls: dict[int, list[float]] = {1: [], 2: []}
-    statuses = {}
+    client_cpu: dict[int, list[float]] = {1: [], 2: []}
     for _ in range(rounds):
         for workers in (1, 2):
             with dask_client(workers) as client:
                 list(answer_all(reacher, items[:100], client=client, primitives=primitives))
-                start = time.perf_counter()
+                start, cpu = time.perf_counter(), time.process_time()
                 out = list(answer_all(reacher, items, client=client, primitives=primitives))
                 walls[workers].append(time.perf_counter() - start)
-                statuses[workers] = [a["status"] for a in out]
-    assert statuses[1] == statuses[2] == [a["status"] for a in here]
+                client_cpu[workers].append(time.process_time() - cpu)
+                assert [_timeless(a) for a in out] == [_timeless(a) for a in here]
     one, two = (float(np.median(walls[w])) for w in (1, 2))
+    best_one, best_two = (min(walls[w]) for w in (1, 2))
     return {
         "tasks": tasks,
         "k": k,
@@ -56,8 +59,17 @@ def bench(
         "one_worker_s": one,
         "two_workers_s": two,
         "speedup": one / two,
-        "ok": statuses[1].count("ok"),
+        "one_worker_best_s": best_one,
+        "two_workers_best_s": best_two,
+        "speedup_best": best_one / best_two,
+        "client_cpu_s": {w: float(np.median(c)) for w, c in client_cpu.items()},
+        "ok": [a["status"] for a in here].count("ok"),
     }
+
+
+def _timeless(answer: dict[str, object]) -> dict[str, object]:
+    """An answer without its solve time (the one field that differs from run to run)."""
+    return {key: value for key, value in answer.items() if key != "solve_ms"}
 
 
 def main() -> None:
@@ -77,11 +89,17 @@ def main() -> None:
         seed=args.seed,
         rounds=args.rounds,
     )
-    print("| tasks | K | in process s | 1 worker s | 2 workers s | speed-up | ok |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "| tasks | K | in process s | 1 worker s | 2 workers s | speed-up | best of rounds "
+        "| client CPU s (1 / 2 workers) | ok |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    cpu = r["client_cpu_s"]
     print(
         f"| {r['tasks']} | {r['k']} | {r['in_process_s']:.2f} | {r['one_worker_s']:.2f} | "
-        f"{r['two_workers_s']:.2f} | {r['speedup']:.2f}x | {r['ok']} |"
+        f"{r['two_workers_s']:.2f} | {r['speedup']:.2f}x | {r['one_worker_best_s']:.2f} / "
+        f"{r['two_workers_best_s']:.2f} = {r['speedup_best']:.2f}x | {cpu[1]:.2f} / {cpu[2]:.2f} "
+        f"| {r['ok']} |"
     )
     print(json.dumps({"benchmark": "reach_batch", **r}))
 

@@ -54,10 +54,10 @@ def test_dask_workers_give_the_same_answers_in_order(source):
     assert here[3]["status"] == "error" and "6 finite numbers" in here[3]["error"]
     assert here[7]["status"] == "error" and "reaches inside its joint limits" in here[7]["error"]
     assert sum(a["status"] == "ok" for a in here) == len(items) - 2
-    for a, b in zip(here, there, strict=True):
-        if a["status"] != "error":
-            np.testing.assert_allclose(a["alpha"], b["alpha"], atol=1e-9)
-            assert a["model"] == b["model"]
+    for a, b in zip(here, there, strict=True):  # the same numbers, but for the timing
+        assert {k: v for k, v in a.items() if k != "solve_ms"} == {
+            k: v for k, v in b.items() if k != "solve_ms"
+        }
 
 
 def test_reach_tasks_on_workers_through_the_cli(source, tmp_path):
@@ -77,3 +77,27 @@ def test_reach_tasks_on_workers_through_the_cli(source, tmp_path):
     assert [line["index"] for line in lines] == list(range(len(items)))
     assert [line["status"] for line in lines].count("error") == 2
     assert run.stderr.strip().endswith("2 of 18 tasks failed (status error)")
+
+
+def test_packed_chunks_give_back_every_result_and_error():
+    from primopt.queries import _pack, _unpack
+    from primopt.reach import ReachResult
+
+    def result(seed: int, joints: int) -> ReachResult:
+        rng = np.random.default_rng(seed)
+        return ReachResult(
+            status="ok", k=3, final_error_m=1e-9, max_path_error_m=0.01, solve_ms=2.0,
+            iterations=4, alpha=rng.normal(size=3), q=rng.normal(size=(5, joints)),
+            hand=rng.normal(size=(5, 3)), reference=rng.normal(size=(5, 3)),
+            joint_limit_margin_rad=0.1, solver_status="converged", cost=0.5, prior_cost=0.1,
+        )  # fmt: skip
+
+    pairs = [(result(0, 6), 1.0), ("a bad task", float("nan")), (result(1, 7), 2.0)]
+    bare, stacked = _pack(pairs)
+    assert set(stacked) == {"alpha", "hand", "reference"}  # q: 6 and 7 joints, left in place
+    assert all(r == "a bad task" or r.alpha is None for r, _ in bare)
+    back = _unpack(bare, stacked)
+    assert back[1][0] == "a bad task"
+    for (a, da), (b, db) in zip(back[::2], pairs[::2], strict=True):
+        assert da == db
+        assert a.to_dict() == b.to_dict()
