@@ -33,6 +33,17 @@ _ADDRESS = re.compile(r"^(tcp|tls)://[^\s:/]+:\d{1,5}$")
 _DASHBOARD = re.compile(r"^(?:([^\s:/]+):)?(\d{1,5})$")
 #: The interface of a LocalCluster's scheduler, workers and (unless told) dashboard.
 LOCALHOST = "127.0.0.1"
+#: Dask settings of a LocalCluster without a dashboard: no statistical profiler (it samples
+#: every thread's stack every 10 ms, for the dashboard's profile page), and the event-loop
+#: tick, system monitor and memory monitor every 1-2 s instead of 20 ms, 500 ms and 100 ms.
+#: Measured idle, their CPU time in 5 s went from 0.12 to 0.03 s in the client process (the
+#: scheduler and the nannies live there) and from 0.13 to 0.02 s in a worker.
+QUIET = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 
 
 def dashboard_address(text: str | None) -> str | None:
@@ -82,10 +93,12 @@ def dask_client(
     """A Dask client: on ``scheduler`` (``tcp://host:port``) or on a new LocalCluster.
 
     The LocalCluster has ``workers`` single-threaded worker processes (CasADi/Ipopt release
-    no GIL worth sharing, so processes, not threads), all listening on 127.0.0.1 only, and no
-    dashboard unless ``dashboard`` (``PORT``, on 127.0.0.1, or ``HOST:PORT``) asks for one:
-    nothing of a local build is reachable from another machine.
+    no GIL worth sharing, so processes, not threads; their BLAS and OpenMP use one thread, as
+    Dask's nanny sets), all listening on 127.0.0.1 only, and no dashboard unless
+    ``dashboard`` (``PORT``, on 127.0.0.1, or ``HOST:PORT``) asks for one: nothing of a local
+    build is reachable from another machine. Without a dashboard it runs with :data:`QUIET`.
     """
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
@@ -102,6 +115,7 @@ def dask_client(
         raise InputError("workers", workers, "an integer in [1, 256]")
     address = dashboard_address(dashboard)
     with (
+        dask.config.set({} if address else QUIET),
         LocalCluster(
             n_workers=workers,
             threads_per_worker=1,

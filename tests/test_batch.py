@@ -73,6 +73,26 @@ def test_resume_refuses_other_parameters(built):
     assert out.read_bytes() == before
 
 
+def _worker_setup() -> tuple[object, ...]:
+    import dask
+
+    return (
+        dask.config.get("distributed.worker.profile.enabled"),
+        dask.config.get("distributed.worker.memory.monitor-interval"),
+        os.environ.get("OPENBLAS_NUM_THREADS"),
+        os.environ.get("OMP_NUM_THREADS"),
+    )
+
+
+def test_local_cluster_workers_run_quiet_with_one_blas_thread():
+    with dask_client(workers=1) as client:
+        [quiet] = client.run(_worker_setup).values()
+    with dask_client(workers=1, dashboard="0") as client:  # a dashboard keeps the profiler
+        [profiled] = client.run(_worker_setup).values()
+    assert quiet == (False, "1s", "1", "1")
+    assert profiled[:2] == (True, "100ms")
+
+
 def test_worker_killed_mid_build(tmp_path, serial):
     out = tmp_path / "db.h5"
     with dask_client(workers=2) as client:
