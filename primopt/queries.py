@@ -122,11 +122,16 @@ def answer_all(
     model = reacher.arm.identity()
     for start, future in zip(range(0, len(items), chunk), futures, strict=True):
         # in order: a later chunk that is done waits for the earlier ones; the results come
-        # back as arrays (compact to send), their JSON is made here
+        # back as stacked arrays (compact to send), their JSON is made here
         results = _unpack(*future.result())
         with _collector_paused():
             answers = [_as_json(start + j, *pair, model) for j, pair in enumerate(results)]
         yield from answers
+
+
+#: A chunk's answers on the wire: the (result, duration) pairs with their arrays left out, and
+#: those arrays stacked, one per ReachResult field.
+_Packed = tuple[list[tuple[object, float]], dict[str, np.ndarray]]
 
 
 def _answer_chunk(
@@ -145,17 +150,12 @@ def _answer_chunk(
     return _pack([_solve(reacher, start + j, item) for j, item in enumerate(tasks)])
 
 
-#: A chunk's answers on the wire: the (result, duration) pairs with their arrays left out, and
-#: those arrays stacked, one per ReachResult field.
-_Packed = tuple[list[tuple[object, float]], dict[str, np.ndarray]]
-
-
 def _pack(pairs: list[tuple[object, float]]) -> _Packed:
     """A chunk's pairs with the array fields of its results stacked, field by field.
 
-    Dask sends every array as its own frame: 4 per answer unstacked, whose handling on the
-    client took ~0.1 ms each (the client answers for all workers). Error strings pass as they
-    are; a field whose shapes differ between results stays in them.
+    Dask sends every array as a frame of its own: four per answer unstacked, four per chunk
+    stacked (less work for the client, which receives the answers of all workers). Error
+    strings pass as they are; a field whose shapes differ between results stays in them.
     """
     results = [r for r, _ in pairs if not isinstance(r, str)]
     stacked = {}

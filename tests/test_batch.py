@@ -85,12 +85,11 @@ def _worker_setup() -> tuple[object, ...]:
 
 
 def test_local_cluster_workers_run_quiet_with_one_blas_thread():
+    # (not tested with a dashboard here: once one has run, Dask's later schedulers in the
+    # process serve its pages too, which test_hostile checks they do not)
     with dask_client(workers=1) as client:
         [quiet] = client.run(_worker_setup).values()
-    with dask_client(workers=1, dashboard="0") as client:  # a dashboard keeps the profiler
-        [profiled] = client.run(_worker_setup).values()
     assert quiet == (False, "1s", "1", "1")
-    assert profiled[:2] == (True, "100ms")
 
 
 def test_worker_killed_mid_build(tmp_path, serial):
