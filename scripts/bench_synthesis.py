@@ -161,14 +161,11 @@ def bench(tasks: int, samples: int = 100, compile: bool = False) -> dict[str, ob
 
 def option_set(text: str) -> tuple[str, tuple[tuple[str, object], ...]]:
     """``NAME:OPT=VALUE,...`` as (name, Ipopt options); numbers become int or float."""
-    name, _, body = text.partition(":")
-    options = []
-    for item in filter(None, body.split(",")):
-        key, sep, value = item.partition("=")
-        if not (name and sep and key):
-            raise SystemExit(f"--compare {text!r}: expected NAME:OPT=VALUE,...")
-        options.append((key, _number(value)))
-    return name, tuple(options)
+    name, colon, body = text.partition(":")
+    pairs = [item.partition("=") for item in body.split(",")]
+    if not (name and colon and all(key and sep for key, sep, _ in pairs)):
+        raise ValueError(f"--compare {text!r}: expected NAME:OPT=VALUE,...")
+    return name, tuple((key, _number(value)) for key, _, value in pairs)
 
 
 def _number(value: str) -> object:
@@ -301,8 +298,14 @@ def main() -> None:
     )
     args = parser.parse_args()
     if args.compare or args.warm:
-        variants = dict(option_set(text) for text in args.compare)
-        starts = [int(p) for p in args.starts.split(",")]
+        try:
+            variants = dict(option_set(text) for text in args.compare)
+            starts = [int(p) for p in args.starts.split(",")]
+        except ValueError as error:
+            parser.error(str(error))
+        points = len(grid("paper").points)
+        if not all(0 <= p < points for p in starts):
+            parser.error(f"--starts {args.starts!r}: grid points in [0, {points})")
         result = compare(variants, starts, warm=args.warm, samples=args.samples)
     else:
         result = bench(args.tasks, args.samples, compile=not args.no_compile)
