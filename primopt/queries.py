@@ -25,8 +25,12 @@ import numpy as np
 from primopt.errors import InputError, PrimoptError
 from primopt.movement import check_duration
 
-#: Tasks per Dask task: a query takes a few ms, a Dask task ~1 ms of overhead.
-CHUNK = 50
+#: Most tasks per Dask task: a query takes a few ms, a Dask task costs ~15 ms of a worker's
+#: CPU and ~5 ms of the client's (measured, 1,000 queries: chunks of 25 / 50 / 100 tasks took
+#: 2.51 / 2.31 / 2.10 s of the worker's compute thread).
+CHUNK = 250
+#: Fewest tasks per Dask task (the last chunks of a batch).
+SMALLEST_CHUNK = 10
 
 #: Each worker's reachers, by (primitives digest, arm spec, settings).
 _REACHERS: dict[tuple[object, ...], object] = {}
@@ -94,7 +98,8 @@ def answer_all(
     """Answers of ``items`` in order: here, or on the Dask ``client``'s workers.
 
     On workers, each rebuilds ``reacher``'s problem (its arm spec and settings) from the
-    ``primitives`` file's content, sent once to every worker.
+    ``primitives`` file's content, sent once to every worker. The tasks go in chunks of at
+    most ``chunk`` tasks, sized by :func:`chunk_sizes` for the cluster's worker threads.
     """
     if client is None:
         for i, item in enumerate(items):
@@ -106,6 +111,8 @@ def answer_all(
     digest = hashlib.sha256(data).hexdigest()
     [shared] = client.scatter([data], broadcast=True, hash=False)
     spec, settings = reacher.arm.spec, reacher.settings
+    slots = sum(client.nthreads().values())
+    starts = np.cumsum([0, *chunk_sizes(len(items), slots, chunk)]).tolist()
     futures = [
         client.submit(
             _answer_chunk,
@@ -114,19 +121,37 @@ def answer_all(
             spec,
             settings,
             start,
-            pickle.dumps(items[start : start + chunk]),
+            pickle.dumps(items[start:stop]),
             pure=False,
         )
-        for start in range(0, len(items), chunk)
+        for start, stop in zip(starts[:-1], starts[1:], strict=True)
     ]
     model = reacher.arm.identity()
-    for start, future in zip(range(0, len(items), chunk), futures, strict=True):
+    for start, future in zip(starts[:-1], futures, strict=True):
         # in order: a later chunk that is done waits for the earlier ones; the results come
         # back as stacked arrays (compact to send), their JSON is made here
         results = _unpack(*future.result())
         with _collector_paused():
             answers = [_as_json(start + j, *pair, model) for j, pair in enumerate(results)]
         yield from answers
+
+
+def chunk_sizes(tasks: int, slots: int, largest: int = CHUNK) -> list[int]:
+    """Chunk sizes for ``tasks`` tasks on ``slots`` worker threads: big first, small last.
+
+    Each chunk takes 1 / (2 ``slots``) of the tasks left, within [:data:`SMALLEST_CHUNK`,
+    ``largest``] (guided self-scheduling): few Dask tasks, and the workers finish together
+    (the last chunks are small).
+    """
+    if not (isinstance(largest, int) and largest >= 1):
+        raise InputError("chunk", largest, "a positive number of tasks")
+    smallest = min(SMALLEST_CHUNK, largest)
+    sizes, left = [], tasks
+    while left > 0:
+        size = min(left, largest, max(smallest, -(-left // (2 * max(slots, 1)))))
+        sizes.append(size)
+        left -= size
+    return sizes
 
 
 #: A chunk's answers on the wire: the (result, duration) pairs with their arrays left out, and

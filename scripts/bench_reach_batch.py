@@ -23,13 +23,13 @@ from primopt.arm import arm_from_params
 from primopt.batch import dask_client
 from primopt.database import read_database
 from primopt.primitives import load_primitives
-from primopt.queries import answer_all
+from primopt.queries import CHUNK, answer_all
 from primopt.reach import Reacher, ReachSettings
 from primopt.table1 import paper_queries
 
 
 def bench(
-    database: str, primitives: str, *, tasks: int, k: int, seed: int, rounds: int
+    database: str, primitives: str, *, tasks: int, k: int, seed: int, rounds: int, chunk: int
 ) -> dict[str, object]:
     db = read_database(database)
     arm = arm_from_params(db.params, database)
@@ -46,7 +46,9 @@ def bench(
             with dask_client(workers) as client:
                 list(answer_all(reacher, items[:100], client=client, primitives=primitives))
                 start, cpu = time.perf_counter(), time.process_time()
-                out = list(answer_all(reacher, items, client=client, primitives=primitives))
+                out = list(
+                    answer_all(reacher, items, client=client, primitives=primitives, chunk=chunk)
+                )
                 walls[workers].append(time.perf_counter() - start)
                 client_cpu[workers].append(time.process_time() - cpu)
                 assert [_timeless(a) for a in out] == [_timeless(a) for a in here]
@@ -55,6 +57,7 @@ def bench(
     return {
         "tasks": tasks,
         "k": k,
+        "chunk": chunk,
         "in_process_s": in_process_s,
         "one_worker_s": one,
         "two_workers_s": two,
@@ -80,6 +83,9 @@ def main() -> None:
     parser.add_argument("--k", type=int, default=20)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument(
+        "--chunk", type=int, default=CHUNK, help=f"most tasks per Dask task [{CHUNK}]"
+    )
     args = parser.parse_args()
     r = bench(
         args.database,
@@ -88,6 +94,7 @@ def main() -> None:
         k=args.k,
         seed=args.seed,
         rounds=args.rounds,
+        chunk=args.chunk,
     )
     print(
         "| tasks | K | in process s | 1 worker s | 2 workers s | speed-up | best of rounds "

@@ -101,3 +101,18 @@ def test_packed_chunks_give_back_every_result_and_error():
     for (a, da), (b, db) in zip(back[::2], pairs[::2], strict=True):
         assert da == db
         assert a.to_dict() == b.to_dict()
+
+
+def test_chunks_shrink_towards_the_end_and_cover_every_task():
+    from primopt.errors import InputError
+    from primopt.queries import SMALLEST_CHUNK, chunk_sizes
+
+    sizes = chunk_sizes(1000, slots=2, largest=250)
+    assert sum(sizes) == 1000 and sizes[0] == 250
+    assert sizes == sorted(sizes, reverse=True)  # big first, small last
+    assert min(sizes[:-1]) == SMALLEST_CHUNK
+    assert chunk_sizes(18, slots=2, largest=4) == [4, 4, 4, 4, 2]
+    assert chunk_sizes(0, slots=2) == []
+    assert sum(chunk_sizes(7, slots=0)) == 7  # no worker connected yet
+    with pytest.raises(InputError, match="chunk"):
+        chunk_sizes(10, slots=2, largest=0)
