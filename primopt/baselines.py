@@ -16,6 +16,10 @@ Each baseline returns a joint trajectory sampled at the J instants of a reach pr
     A probabilistic movement primitive (``movement_primitives.promp.ProMP``) learnt from the
     database's joint trajectories and conditioned on the start posture and on an IK goal
     posture of the target.
+
+May use: numpy, pinocchio, SciPy, pin-pink, movement-primitives (the ``baselines`` extra,
+imported where used), :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.errors`,
+:mod:`primopt.ik`, :mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.reach`.
 """
 
 from __future__ import annotations
