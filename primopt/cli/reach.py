@@ -9,6 +9,7 @@ May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.st
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -118,21 +119,22 @@ def _reach_batch(
     from primopt.queries import answer_all
 
     worst, logged, errors = 0, [], 0
-    if args.workers > 1 or args.scheduler is not None:
-        from primopt.batch import dask_client
+    with contextlib.ExitStack() as stack:
+        if args.workers > 1 or args.scheduler is not None:
+            from primopt.batch import dask_client
 
-        with dask_client(args.workers, args.scheduler) as client:
-            lines = list(answer_all(reacher, items, client=client, primitives=args.primitives))
-    else:
-        lines = answer_all(reacher, items)
-    for line in lines:
-        if line["status"] == "error":
-            errors += 1
-            worst = 1
+            client = stack.enter_context(dask_client(args.workers, args.scheduler))
+            lines = answer_all(reacher, items, client=client, primitives=args.primitives)
         else:
-            worst = max(worst, 0 if line["status"] == "ok" else 1)
-            logged.append(line)
-        print_json(line)
+            lines = answer_all(reacher, items)
+        for line in lines:  # printed as they come: the workers solve the next chunks meanwhile
+            if line["status"] == "error":
+                errors += 1
+                worst = 1
+            else:
+                worst = max(worst, 0 if line["status"] == "ok" else 1)
+                logged.append(line)
+            print_json(line)
     if errors:
         print(
             f"primopt: error: {args.tasks}: {errors} of {len(items)} tasks failed (status error)",
