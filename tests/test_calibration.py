@@ -26,7 +26,7 @@ from primopt.human.calibration import (
     held_back_errors,
 )
 from primopt.human.model import ArmGeometry, BasePlacement, human_arm, new_person, write_human_urdf
-from primopt.human.static import cluster_motion
+from primopt.human.signals import cluster_motion
 from primopt.human.trials import HALF_TURN_SIGNS, RecordedTrial, facing_signs
 
 PERSON = new_person(1.75, 70.0, "M", code="synthetic")

@@ -121,7 +121,10 @@ def chain_points(geometry: ArmGeometry, q: np.ndarray) -> tuple[np.ndarray, ...]
     tuple
         (elbow joint, wrist joint, fingertip), each shape (N, 3), m.
     """
-    return _points(_parts(geometry_vector(geometry)), _joint_rotations(q))
+    g = geometry
+    parts = (g.placement.rotation, g.placement.offset, g.upper_arm, g.elbow_rotation)
+    parts += (g.forearm, g.wrist_rotation, g.hand)
+    return _points(parts, _joint_rotations(q))
 
 
 def _stack(trials: Sequence[RecordedTrial], name: str) -> np.ndarray | None:

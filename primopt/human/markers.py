@@ -22,7 +22,7 @@ import numpy as np
 
 from primopt.errors import InputError, TrialRejected
 from primopt.human.readers import MarkerTrial
-from primopt.human.signals import arm_frame, lowpass
+from primopt.human.signals import arm_frame, lowpass, resample
 from primopt.human.trials import SAMPLES, RecordedTrial, marker_mean
 from primopt.recorded import JOINTS
 
@@ -268,18 +268,14 @@ def map_marker_trial(
         missing = np.flatnonzero(~np.all(np.isfinite(q), axis=1))
         if missing.size:
             raise TrialRejected(f"joint angles missing at frame {start + int(missing[0])}")
-    n = stop - start + 1
-    frames, at = np.arange(n), np.linspace(0.0, n - 1.0, samples)
-    q = np.column_stack([np.interp(at, frames, col) for col in q.T])
-    hand = np.column_stack([np.interp(at, frames, col) for col in cut["hand"].T])
     return RecordedTrial(
         participant,
         name,
         marker_map.task,
         marker_map.side,
-        q,
-        hand,
-        (n - 1) / rate,
+        resample(q, samples),
+        resample(cut["hand"], samples),
+        (stop - start) / rate,
         start,
         float("nan"),
     )

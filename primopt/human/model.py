@@ -29,7 +29,8 @@ Segment lengths: upper arm and forearm as measured (``subjects.csv``); hand (wri
 centre to the tip of the middle finger) and every mass, centre of mass and radius of
 gyration from de Leva P. (1996) "Adjustments to Zatsiorsky-Seluyanov's segment inertia
 parameters", J Biomech 29(9):1223-1230, Table 4 (:data:`DE_LEVA`).
-May use: numpy, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.recorded`.
+May use: numpy, :mod:`primopt.arm`, :mod:`primopt.human.signals` (the Kabsch fit),
+:mod:`primopt.errors`, :mod:`primopt.recorded`.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ import numpy as np
 
 from primopt.arm import ArmModel
 from primopt.errors import DatabaseError, InputError
+from primopt.human.signals import cluster_motion
 from primopt.recorded import JOINTS  # the six joints, in chain order: (name, axis)
 
 #: Arm sides and their subjects.csv column prefixes.
@@ -355,11 +357,8 @@ def fit_base_placement(model_points: np.ndarray, measured: np.ndarray) -> BasePl
     a, b = np.asarray(model_points, dtype=float), np.asarray(measured, dtype=float)
     if a.ndim != 2 or a.shape[1] != 3 or a.shape != b.shape or a.shape[0] < 3:
         raise InputError("model_points/measured", (a.shape, b.shape), "equal shapes (N>=3, 3)")
-    ca, cb = a.mean(axis=0), b.mean(axis=0)
-    u, _, vt = np.linalg.svd((a - ca).T @ (b - cb))
-    d = np.diag([1.0, 1.0, np.sign(np.linalg.det(vt.T @ u.T))])
-    rotation = vt.T @ d @ u.T
-    return BasePlacement(rotation, cb - rotation @ ca)
+    rotation, centre = (m[0] for m in cluster_motion(a, b[None]))
+    return BasePlacement(rotation, centre - rotation @ a.mean(axis=0))
 
 
 def model_name(participant: str, side: str) -> str:

@@ -1,4 +1,4 @@
-"""Signal processing of recorded motion: gap filling, zero-lag low-pass, arm frame, alignment.
+"""Signal processing of recorded motion: gap filling, zero-lag low-pass, frames, resampling.
 
 Plain numpy functions on sampled paths; a recording that cannot be cleaned raises
 :class:`primopt.errors.TrialRejected` with the reason.
@@ -96,6 +96,46 @@ def _biquad(b: np.ndarray, a: np.ndarray, x: np.ndarray) -> np.ndarray:
         z1 = b[1] * x[n] - a[1] * y[n] + z2
         z2 = b[2] * x[n] - a[2] * y[n]
     return y
+
+
+def resample(path: np.ndarray, samples: int) -> np.ndarray:
+    """A path (n, d) interpolated linearly to ``samples`` instants, shape (samples, d).
+
+    The instants are evenly spaced from the path's first frame to its last.
+    """
+    n = path.shape[0]
+    frames, at = np.arange(n), np.linspace(0.0, n - 1.0, samples)
+    return np.column_stack([np.interp(at, frames, col) for col in path.T])
+
+
+def cluster_motion(reference: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares rigid motion (Kabsch, per frame) of a marker cluster from its reference.
+
+    Parameters
+    ----------
+    reference
+        The cluster's markers in the reference (static) pose, shape (M, 3), m, M >= 3.
+    points
+        The same markers over a trial, shape (F, M, 3), m.
+
+    Returns
+    -------
+    tuple
+        (rotation (F, 3, 3), centre (F, 3)): ``points[f] ~ rotation[f] @ (reference -
+        reference.mean(0)) + centre[f]``.
+    """
+    if reference.ndim != 2 or reference.shape[0] < 3 or points.shape[1:] != reference.shape:
+        raise InputError(
+            "reference/points", (reference.shape, points.shape), "(M>=3, 3), (F, M, 3)"
+        )
+    a = reference - reference.mean(axis=0)
+    centre = points.mean(axis=1)
+    h = a.T @ (points - centre[:, None, :])  # (F, 3, 3)
+    u, _, vt = np.linalg.svd(h)
+    v, ut = np.swapaxes(vt, 1, 2), np.swapaxes(u, 1, 2)
+    d = np.ones((points.shape[0], 3))
+    d[:, 2] = np.sign(np.linalg.det(v @ ut))
+    return (v * d[:, None, :]) @ ut, centre
 
 
 def arm_frame(right_shoulder: np.ndarray, left_shoulder: np.ndarray) -> np.ndarray:

@@ -4,10 +4,11 @@ UE-ADL records one static pose per participant (``ADL0NN_static.csv``: arms stra
 forward) with anatomical markers that the movement trials lack: the epicondyles
 (``LEP``/``MEP``) and styloids (``SPR``/``SPU``). Their midpoints, the elbow and wrist joint
 centres, are fixed in the upper-arm and forearm marker clusters (``UAR1-4``, ``LAR1-4``) and
-are carried into every movement frame by the clusters' rigid motion (:func:`cluster_motion`,
-least squares). The same motion of the shoulder cluster (``SHO1-4``, on the acromion) gives
-the shoulder frame of a movement: axes fixed to the acromion cluster that coincide with the
-static pose's arm frame (x forward, y left, z up). Method and numbers: ``docs/mocap.md``.
+are carried into every movement frame by the clusters' rigid motion
+(:func:`primopt.human.signals.cluster_motion`, least squares). The same motion of the
+shoulder cluster (``SHO1-4``, on the acromion) gives the shoulder frame of a movement: axes
+fixed to the acromion cluster that coincide with the static pose's arm frame (x forward,
+y left, z up). Method and numbers: ``docs/mocap.md``.
 May use: numpy, :mod:`primopt.human.readers`, :mod:`primopt.human.signals`,
 :mod:`primopt.errors`.
 """
@@ -20,7 +21,7 @@ import numpy as np
 
 from primopt.errors import InputError, TrialRejected
 from primopt.human.readers import MarkerTrial
-from primopt.human.signals import arm_frame, fill_gaps
+from primopt.human.signals import arm_frame, cluster_motion, fill_gaps
 
 #: Marker clusters of one arm (names without the side letter), 4 markers each.
 CLUSTERS = {
@@ -30,36 +31,6 @@ CLUSTERS = {
 }
 #: Anatomical markers of the static trial whose midpoints are the elbow and wrist centres.
 LANDMARKS = {"elbow": ("LEP", "MEP"), "wrist": ("SPR", "SPU")}
-
-
-def cluster_motion(reference: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares rigid motion (Kabsch, per frame) of a marker cluster from its reference.
-
-    Parameters
-    ----------
-    reference
-        The cluster's markers in the reference (static) pose, shape (M, 3), m, M >= 3.
-    points
-        The same markers over a trial, shape (F, M, 3), m.
-
-    Returns
-    -------
-    tuple
-        (rotation (F, 3, 3), centre (F, 3)): ``points[f] ~ rotation[f] @ (reference -
-        reference.mean(0)) + centre[f]``.
-    """
-    if reference.ndim != 2 or reference.shape[0] < 3 or points.shape[1:] != reference.shape:
-        raise InputError(
-            "reference/points", (reference.shape, points.shape), "(M>=3, 3), (F, M, 3)"
-        )
-    a = reference - reference.mean(axis=0)
-    centre = points.mean(axis=1)
-    h = np.einsum("mi,fmj->fij", a, points - centre[:, None, :])
-    u, _, vt = np.linalg.svd(h)
-    v, ut = np.swapaxes(vt, 1, 2), np.swapaxes(u, 1, 2)
-    d = np.ones((points.shape[0], 3))
-    d[:, 2] = np.sign(np.linalg.det(v @ ut))
-    return (v * d[:, None, :]) @ ut, centre
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,8 +109,8 @@ def shoulder_frame_points(
 
     The shoulder frame moves with the acromion cluster: its origin is the cluster's centre,
     its axes those of the static pose's arm frame carried by the cluster's rotation
-    (:func:`cluster_motion`). The joint centres are carried from the static pose by the
-    upper-arm and forearm clusters.
+    (:func:`primopt.human.signals.cluster_motion`). The joint centres are carried from the
+    static pose by the upper-arm and forearm clusters.
 
     Parameters
     ----------

@@ -15,7 +15,14 @@ import numpy as np
 
 from primopt.errors import InputError, TrialRejected
 from primopt.human.readers import AngleTrial, MarkerTrial
-from primopt.human.signals import ALIGN_CUTOFF_HZ, align_speed, arm_frame, fill_gaps, lowpass
+from primopt.human.signals import (
+    ALIGN_CUTOFF_HZ,
+    align_speed,
+    arm_frame,
+    fill_gaps,
+    lowpass,
+    resample,
+)
 from primopt.human.static import StaticPose, marker_paths, shoulder_frame_points
 
 #: Samples per normalised movement (the paper: 1 s sampled every 0.01 s).
@@ -189,14 +196,13 @@ def map_trial(
         paths = {
             k: lowpass(p, rate) for k, p in shoulder_frame_points(markers, static, tip).items()
         }
-    frames, at = np.arange(n), np.linspace(0.0, n - 1.0, samples)
     for key, path in paths.items():
         cut = path[onset : onset + n]
         if side == "left":
             cut = cut * np.array([1.0, -1.0, 1.0])
-        paths[key] = np.column_stack([np.interp(at, frames, col) for col in cut.T])
+        paths[key] = resample(cut, samples)
     signs = facing * (np.ones(6) if side == "right" else np.array(LEFT_SIGNS))
-    q = np.column_stack([np.interp(at, frames, col) for col in np.radians(q_deg * signs).T])
+    q = resample(np.radians(q_deg * signs), samples)
     return RecordedTrial(
         participant,
         name,
