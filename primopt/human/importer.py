@@ -37,7 +37,7 @@ from primopt.human.model import (
     read_subjects_csv,
     write_human_urdf,
 )
-from primopt.human.readers import read_angle_csv, read_c3d, read_c3d_angles, read_marker_csv
+from primopt.human.readers import read_angle_csv, read_c3d_trial, read_marker_csv
 from primopt.human.signals import CUTOFF_HZ, MAX_GAP_FRAMES
 from primopt.human.static import StaticPose, read_static_pose
 from primopt.human.trials import LEFT_SIGNS, SAMPLES, RecordedTrial, map_trial
@@ -494,15 +494,10 @@ def import_c3d(
         raise DatabaseError(f"{c3d_dir}: no *.c3d file")
     if not out_path.parent.is_dir():
         raise DatabaseError(f"{out_path.parent}: output folder does not exist")
-    recordings = [(f, read_c3d(f)) for f in files]  # every file read and checked before writing
-    for path, recording in recordings:
+    # every file read and checked before writing: its markers and the map's angle channels
+    recordings = [(f, *read_c3d_trial(f, marker_map.angles, marker_map.angle_unit)) for f in files]
+    for path, recording, _ in recordings:
         check_markers(marker_map, recording, path.name)
-    angles = {
-        path: read_c3d_angles(path, marker_map.angles, marker_map.angle_unit)
-        if marker_map.angles
-        else None
-        for path, _ in recordings
-    }
     models_dir = out_path.with_name(f"{out_path.stem}_models")
     with one_writer(out_path):
         _clear_staging(out_path, models_dir)
@@ -513,7 +508,7 @@ def import_c3d(
 
         trials, rejected = [], {}
         with Progress(len(files), unit="trial", desc="import-mocap", enabled=progress) as shown:
-            for path, recording in recordings:
+            for path, recording, angles in recordings:
                 codes = [c for c in table if path.stem.startswith(c)]
                 if not codes:
                     rejected[path.stem] = "no participant of the subjects table starts its name"
@@ -525,7 +520,7 @@ def import_c3d(
                                 marker_map,
                                 participant=max(codes, key=len),
                                 name=path.stem,
-                                angles=angles[path],
+                                angles=angles,
                             )
                         )
                     except TrialRejected as error:

@@ -228,7 +228,7 @@ def map_marker_trial(
     """One marker trial onto the right-arm convention, cut and resampled.
 
     ``angles`` (F, 6) rad, the file's joint angles at the marker frames
-    (:func:`primopt.human.readers.read_c3d_angles`), are used where given; otherwise the
+    (:func:`primopt.human.readers.read_c3d_trial`), are used where given; otherwise the
     angles are computed from the map's points.
 
     Gaps up to :data:`primopt.human.signals.MAX_GAP_FRAMES` are filled, the points low-passed

@@ -145,6 +145,27 @@ def read_angle_csv(path: str | Path) -> AngleTrial:
 
 def read_c3d(path: str | Path) -> MarkerTrial:
     """Read the marker points of a C3D file through ezc3d (units from ``POINT:UNITS``)."""
+    return read_c3d_trial(path)[0]
+
+
+def read_c3d_trial(
+    path: str | Path, angles: tuple[tuple[str, int | None], ...] = (), unit: str = "deg"
+) -> tuple[MarkerTrial, np.ndarray | None]:
+    """The marker points of a C3D file and, if ``angles`` names them, its joint angles.
+
+    ``angles``: ``(label, None)`` for an analog channel (sampled at each point frame: every
+    ``ANALOG:RATE / POINT:RATE``-th sample), ``(label, i)`` for component i of a point
+    (Vicon writes its model's angles as points); labels match without a ``Subject:``
+    prefix. The angles come back at the point frames, shape (F, len(angles)), rad (None
+    without ``angles``); ``unit`` is the channels' (``deg`` or ``rad``).
+
+    Raises
+    ------
+    DatabaseError
+        A missing or unreadable file, unsupported point units.
+    InputError
+        An angle channel the file lacks (naming the labels it has).
+    """
     import ezc3d
 
     path = Path(path)
@@ -160,46 +181,26 @@ def read_c3d(path: str | Path) -> MarkerTrial:
     if scale is None:
         raise DatabaseError(f"{path}: unsupported POINT:UNITS {units!r} (mm or m)")
     points = np.asarray(c3d["data"]["points"], dtype=float)[:3]  # (3, M, F)
-    markers = tuple(label.split(":")[-1] for label in point["LABELS"]["value"])
-    return MarkerTrial(float(point["RATE"]["value"][0]), markers, points.transpose(2, 1, 0) * scale)
-
-
-def read_c3d_angles(
-    path: str | Path, channels: tuple[tuple[str, int | None], ...], unit: str = "deg"
-) -> np.ndarray:
-    """Joint angles stored in a C3D file, at its point frames, shape (F, len(channels)), rad.
-
-    ``channels``: ``(label, None)`` for an analog channel (sampled at each point frame:
-    every ``ANALOG:RATE / POINT:RATE``-th sample), ``(label, i)`` for component i of a point
-    (Vicon writes its model's angles as points). Labels match without a ``Subject:`` prefix.
-
-    Raises
-    ------
-    InputError
-        A label the file lacks (naming the labels it has).
-    """
-    import ezc3d
-
-    c3d = ezc3d.c3d(str(path))
-    params = c3d["parameters"]
-    points = np.asarray(c3d["data"]["points"], dtype=float)  # (4, P, F)
-    frames = points.shape[2]
-    point_labels = [v.split(":")[-1] for v in params["POINT"]["LABELS"]["value"]]
-    analog = params.get("ANALOG", {})
+    labels = [label.split(":")[-1] for label in point["LABELS"]["value"]]
+    trial = MarkerTrial(float(point["RATE"]["value"][0]), labels, points.transpose(2, 1, 0) * scale)
+    if not angles:
+        return trial, None
+    analog = c3d["parameters"].get("ANALOG", {})
     analog_labels = [v.split(":")[-1].strip() for v in analog.get("LABELS", {}).get("value", [])]
     analogs = np.asarray(c3d["data"]["analogs"], dtype=float)  # (1, A, F * per_frame)
+    frames = points.shape[2]
     per_frame = max(1, round(analogs.shape[-1] / frames)) if frames else 1
-    out = np.empty((frames, len(channels)))
-    for j, (label, component) in enumerate(channels):
+    out = np.empty((frames, len(angles)))
+    for j, (label, component) in enumerate(angles):
         if component is None and label in analog_labels:
             out[:, j] = analogs[0, analog_labels.index(label), ::per_frame][:frames]
-        elif component is not None and label in point_labels:
-            out[:, j] = points[component, point_labels.index(label)]
+        elif component is not None and label in labels:
+            out[:, j] = points[component, labels.index(label)]  # as stored: angles, not mm
         else:
             kind = "analog channel" if component is None else "point"
-            have = analog_labels if component is None else point_labels
-            raise InputError(f"{Path(path).name}: {kind} {label!r}", "absent", f"one of {have}")
-    return np.deg2rad(out) if unit == "deg" else out
+            have = analog_labels if component is None else labels
+            raise InputError(f"{path.name}: {kind} {label!r}", "absent", f"one of {have}")
+    return trial, np.deg2rad(out) if unit == "deg" else out
 
 
 def write_c3d(trial: MarkerTrial, path: str | Path) -> None:
