@@ -34,6 +34,28 @@ def test_bench_synthesis_tiny(capsys):
     assert "primopt s" in capsys.readouterr().out  # the table
 
 
+def test_bench_synthesis_stage_form_is_the_same_nlp():
+    """fatrop on the stage form lands on Ipopt's optimum (J = 100; coarser grids it solves
+    along other iterates, J = 15 not within 1000 iterations)."""
+    from primopt.movement import Task
+    from primopt.synthesis import SynthesisConfig, Synthesizer
+    from primopt.tasks import REST_POSTURE, grid
+
+    bench = load("bench_synthesis")
+    config = SynthesisConfig()
+    arm = config.arm()
+    syn = Synthesizer(arm, config.resolved_muscles(arm), config.settings)
+    form = bench.StageForm(syn, compile=False)
+    task = Task(REST_POSTURE, grid("paper").points[3], 1.0)
+    x0 = syn.initial_guess(task)
+    # the change of variables and back: x from (s, w) inverts s = x - h/2 f(x, w)
+    assert abs(form.from_stages(form.to_stages(x0, 1.0), 1.0) - x0).max() < 1e-12
+    fatrop, ipopt = form.solve(task, x0), bench._ipopt(syn, task, x0, None)
+    assert fatrop["ok"] and ipopt["ok"]
+    assert abs(fatrop["cost"] - ipopt["cost"]) < 1e-8 * ipopt["cost"]  # measured 9e-14
+    assert bench._gap(syn, fatrop, ipopt) < 1e-6  # rad, measured 1e-9
+
+
 def test_multistart_check_tiny(tmp_path):
     out = tmp_path / "db.h5"
     build_small(out, samples=20, sequence="chain")
