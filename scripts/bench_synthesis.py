@@ -17,9 +17,10 @@ task, CPU time, and once with ``tol = 1e-12`` as the reference of the optimum. `
 adds a variant that starts each task from the previous task's solution and multipliers
 (Ipopt's ``warm_start_init_point``), the neighbour's in a build. ``--fatrop`` adds fatrop, a
 stage-structured interior-point solver (Riccati recursion instead of a sparse LDL^T of the
-whole KKT matrix), on the same NLP written stage by stage (:class:`StageForm`), compiled, from
-the same initial guesses. Costs are compared with the default's (relative) and with the
-reference's, joint paths by their largest difference (rad).
+whole KKT matrix), on the same NLP written stage by stage (:class:`StageForm`), and Ipopt on
+that stage form ("ipopt st"), compiled, from the same initial guesses. Costs are compared
+with the default's (relative) and with the reference's, joint paths by their largest
+difference (rad).
 
 Usage: ``python scripts/bench_synthesis.py [--tasks N] [--samples J] [--no-compile]
 [--compare NAME:OPT=VALUE,... ...] [--warm] [--fatrop] [--starts P,...]``.
@@ -60,10 +61,11 @@ class StageForm:
     controls w_k: x_k is linear in (s_k, w_k), and the trapezoid x_{k+1} - h/2 f_{k+1} = x_k +
     h/2 f_k reads s_{k+1} = x_k + h/2 f_k. The same NLP after a linear change of variables (36
     states, 18 controls per stage); the start at rest and the joint limits become stage
-    constraints. Without gravity and soft limits (the defaults) only.
+    constraints. Without gravity and soft limits (the defaults) only. ``solver``: ``fatrop``
+    (structure detection on) or ``ipopt`` (with the synthesizer's options).
     """
 
-    def __init__(self, syn: Synthesizer, *, compile: bool = True) -> None:
+    def __init__(self, syn: Synthesizer, *, solver: str = "fatrop", compile: bool = True) -> None:
         arm, st = syn.arm, syn.settings
         if st.scheme != "trapezoidal" or arm.gravity or st.soft_limits or syn.track_weight:
             raise ValueError("the stage form covers trapezoidal reaching without gravity only")
@@ -107,20 +109,24 @@ class StageForm:
         self.lbx = np.tile(np.r_[np.full(self.ns + n, -np.inf), np.zeros(2 * n)], nodes)
         self.ubx = np.full_like(self.lbx, np.inf)
         nlp = {"x": z, "p": p, "f": cost, "g": g}
-        fatrop = {"tol": st.tol, "max_iter": st.max_iter, "print_level": 0}
-        opts = {"structure_detection": "auto", "equality": equality, "fatrop": fatrop}
+        if solver == "fatrop":
+            fatrop = {"tol": st.tol, "max_iter": st.max_iter, "print_level": 0}
+            opts = {"structure_detection": "auto", "equality": equality, "fatrop": fatrop}
+        else:
+            opts = {"ipopt.tol": st.tol, "ipopt.max_iter": st.max_iter, "ipopt.print_level": 0}
+            opts |= {"ipopt.sb": "yes", **{f"ipopt.{k}": v for k, v in st.ipopt}}
         opts["print_time"] = False
-        self.solver = ca.nlpsol("reach_stages", "fatrop", nlp, opts)
+        self.solver = ca.nlpsol("reach_stages", solver, nlp, opts)
         self.node = node.map(nodes)
         if compile:
             functions = [self.solver.oracle()]
             functions += [self.solver.get_function(f) for f in self.solver.get_function()]
             oracle = ca.Function("nlp", [z, p], [cost, g])
-            key = hashlib.sha256(f"{ca.__version__} {CFLAGS} {oracle.serialize()}".encode())
-            name = f"reach_stages_{key.hexdigest()[:24]}"
+            text = f"{ca.__version__} {CFLAGS} {solver} {oracle.serialize()}"
+            name = f"reach_stages_{hashlib.sha256(text.encode()).hexdigest()[:24]}"
             library = codegen.library(name, functions, what="the stage form", cflags=CFLAGS)
             if library is not None:
-                self.solver = ca.nlpsol("reach_stages", "fatrop", library, opts)
+                self.solver = ca.nlpsol("reach_stages", solver, library, opts)
 
     def _node(self, s: ca.SX, w: ca.SX, a: ca.SX) -> tuple[ca.SX, ...]:
         """Dynamics residual, q, q', T, T', T'' and s of the next stage, at half-interval a."""
@@ -160,7 +166,7 @@ class StageForm:
         return self.syn.layout.join(parts)
 
     def solve(self, task: Task, x0: np.ndarray) -> dict:
-        """One fatrop solve from ``x0`` (the synthesizer's layout): as :func:`_ipopt`."""
+        """One solve from ``x0`` (the synthesizer's layout): as :func:`_ipopt`."""
         p = np.concatenate([task.q0, task.target, [task.duration]])
         args = {"x0": self.to_stages(x0, task.duration), "p": p, "lbx": self.lbx}
         args |= {"ubx": self.ubx, "lbg": self.lbg, "ubg": self.ubg}
@@ -363,6 +369,7 @@ def compare(
         solvers["warm"] = synth(WARM_OPTIONS)
     if fatrop:
         solvers["fatrop"] = StageForm(default)
+        solvers["ipopt st"] = StageForm(default, solver="ipopt")
     points = grid("paper").points
     rows: dict[str, list[dict]] = {name: [] for name in ["default", *solvers]}
     for s in starts:
@@ -443,7 +450,7 @@ def main() -> None:
         "--warm", action="store_true", help="compare warm starts from the previous task"
     )
     parser.add_argument(
-        "--fatrop", action="store_true", help="compare fatrop on the stage form of the NLP"
+        "--fatrop", action="store_true", help="compare fatrop (and Ipopt) on the NLP's stage form"
     )
     parser.add_argument(
         "--starts", default="5", help="grid points P,... whose movements --compare solves [5]"
