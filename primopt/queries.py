@@ -3,18 +3,16 @@
 A task is ``{"q0": [...], "target": [x, y, z], "duration": s}``; its answer is the result's
 JSON (:meth:`primopt.reach.ReachResult.to_dict` plus ``duration``, ``model`` and ``index``)
 or ``{"index", "status": "error", "error"}`` for a bad task (wrong shape or value, a target
-out of the arm's reach): one bad task never stops the batch. On a Dask cluster the tasks go
-out in chunks; each worker builds its :class:`~primopt.reach.Reacher` once per primitives
-file, arm and settings, and the answers come back in task order.
+out of the arm's reach): one bad task never stops the batch. Answers come as finished JSON
+lines with their status. On a Dask cluster the tasks go out in chunks; each worker builds its
+:class:`~primopt.reach.Reacher` once per primitives file, arm and settings, and writes its
+answers' lines itself, so that the client only passes them on, in task order.
 May use: numpy, :mod:`primopt.reach`, :mod:`primopt.geometry`, :mod:`primopt.movement`,
-:mod:`primopt.errors`, distributed (on a client given by the caller).
+:mod:`primopt.errors`, :mod:`primopt.jsonsafe`, distributed (on a client given by the caller).
 """
 
 from __future__ import annotations
 
-import contextlib
-import dataclasses
-import gc
 import hashlib
 import pickle
 from collections.abc import Iterator
@@ -23,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from primopt.errors import InputError, PrimoptError
+from primopt.jsonsafe import json_line
 from primopt.movement import check_duration
 
 #: Most tasks per Dask task: a query takes a few ms, a Dask task costs ~15 ms of a worker's
@@ -31,6 +30,9 @@ from primopt.movement import check_duration
 CHUNK = 250
 #: Fewest tasks per Dask task (the last chunks of a batch).
 SMALLEST_CHUNK = 10
+
+#: An answer as the batch gives it: (its status, its JSON line without the newline).
+Line = tuple[str, str]
 
 #: Each worker's reachers, by (primitives digest, arm spec, settings).
 _REACHERS: dict[tuple[object, ...], object] = {}
@@ -44,13 +46,11 @@ def parse_task(i: int, item: object) -> tuple[object, object, float]:
     return item["q0"], item["target"], duration
 
 
-def answer(reacher: object, i: int, item: object) -> dict[str, object]:
-    """The JSON answer of task ``i`` (an error line for a bad task, never an exception)."""
-    return _as_json(i, *_solve(reacher, i, item), reacher.arm.identity())
+def answer(reacher: object, i: int, item: object, model: dict) -> dict[str, object]:
+    """The JSON answer of task ``i`` on the arm ``model`` (its identity).
 
-
-def _solve(reacher: object, i: int, item: object) -> tuple[object, float]:
-    """(ReachResult, duration s) of task ``i``, or (the error's message, nan)."""
+    A bad task gets an error answer, never an exception.
+    """
     from primopt.geometry import require_reachable
 
     try:
@@ -59,51 +59,35 @@ def _solve(reacher: object, i: int, item: object) -> tuple[object, float]:
         if result.status == "infeasible":  # out of the arm's own reach: a bad task
             require_reachable(reacher.arm, target, f"--tasks[{i}].target")
     except PrimoptError as error:
-        return str(error), float("nan")
-    return result, duration
-
-
-def _as_json(i: int, result: object, duration: float, model: dict) -> dict[str, object]:
-    if isinstance(result, str):
-        return {"index": i, "status": "error", "error": result}
+        return {"index": i, "status": "error", "error": str(error)}
     return {"index": i, **result.to_dict(), "duration": duration, "model": model}
 
 
-@contextlib.contextmanager
-def _collector_paused() -> Iterator[None]:
-    """Python's cyclic garbage collector paused (if it runs) for the block.
-
-    An answer's JSON is ~200 new lists (the rows of its paths) and no reference cycles; the
-    collections they set off took ~90 % of the time of making it (measured: 0.36 s per 1,000
-    answers, 0.04 s paused), on the client, where batch answers of all workers are made.
-    """
-    if not gc.isenabled():
-        yield
-        return
-    gc.disable()
-    try:
-        yield
-    finally:
-        gc.enable()
+def answer_line(reacher: object, i: int, item: object, model: dict) -> Line:
+    """(status, JSON line) of task ``i``: :func:`answer` as one compact line."""
+    reply = answer(reacher, i, item, model)
+    return str(reply["status"]), json_line(reply)
 
 
-def answer_all(
+def answer_lines(
     reacher: object,
     items: list[object],
     *,
     client: object | None = None,
     primitives: str | Path | None = None,
     chunk: int = CHUNK,
-) -> Iterator[dict[str, object]]:
-    """Answers of ``items`` in order: here, or on the Dask ``client``'s workers.
+) -> Iterator[Line]:
+    """(status, JSON line) of each of ``items``, in order: here, or on the ``client``'s workers.
 
     On workers, each rebuilds ``reacher``'s problem (its arm spec and settings) from the
-    ``primitives`` file's content, sent once to every worker. The tasks go in chunks of at
-    most ``chunk`` tasks, sized by :func:`chunk_sizes` for the cluster's worker threads.
+    ``primitives`` file's content, sent once to every worker, and makes the lines; the tasks go
+    in chunks of at most ``chunk`` tasks, sized by :func:`chunk_sizes` for the cluster's worker
+    threads. Either way the lines are the same but for each answer's ``solve_ms``.
     """
+    model = reacher.arm.identity()
     if client is None:
         for i, item in enumerate(items):
-            yield answer(reacher, i, item)
+            yield answer_line(reacher, i, item, model)
         return
     if primitives is None:
         raise InputError("primitives", None, "the primitives file of the reacher")
@@ -120,20 +104,15 @@ def answer_all(
             shared,
             spec,
             settings,
-            start,
-            pickle.dumps(items[start:stop]),
+            pickle.dumps((model, start, items[start:stop])),
             pure=False,
         )
         for start, stop in zip(starts[:-1], starts[1:], strict=True)
     ]
-    model = reacher.arm.identity()
-    for start, future in zip(starts[:-1], futures, strict=True):
-        # in order: a later chunk that is done waits for the earlier ones; the results come
-        # back as stacked arrays (compact to send), their JSON is made here
-        results = _unpack(*future.result())
-        with _collector_paused():
-            answers = [_as_json(start + j, *pair, model) for j, pair in enumerate(results)]
-        yield from answers
+    for future in futures:  # in order: a later chunk that is done waits for the earlier ones
+        lines = future.result()
+        future.release()
+        yield from lines
 
 
 def chunk_sizes(tasks: int, slots: int, largest: int = CHUNK) -> list[int]:
@@ -154,15 +133,10 @@ def chunk_sizes(tasks: int, slots: int, largest: int = CHUNK) -> list[int]:
     return sizes
 
 
-#: A chunk's answers on the wire: the (result, duration) pairs with their arrays left out, and
-#: those arrays stacked, one per ReachResult field.
-_Packed = tuple[list[tuple[object, float]], dict[str, np.ndarray]]
-
-
 def _answer_chunk(
-    digest: str, data: bytes, spec: object, settings: object, start: int, items: bytes
-) -> _Packed:
-    """A worker's (result, duration) of the pickled ``items`` (tasks ``start``, ...).
+    digest: str, data: bytes, spec: object, settings: object, work: bytes
+) -> list[Line]:
+    """A worker's lines of the pickled ``(model, start, items)``: tasks ``start``, ....
 
     The tasks travel pickled, as one bytes object: Dask would walk each of their lists and
     dicts for futures on the client (~0.1 ms per task).
@@ -171,38 +145,8 @@ def _answer_chunk(
     if key not in _REACHERS:
         _REACHERS[key] = _build(data, spec, settings)
     reacher = _REACHERS[key]
-    tasks = pickle.loads(items)
-    return _pack([_solve(reacher, start + j, item) for j, item in enumerate(tasks)])
-
-
-def _pack(pairs: list[tuple[object, float]]) -> _Packed:
-    """A chunk's pairs with the array fields of its results stacked, field by field.
-
-    Dask sends every array as a frame of its own: four per answer unstacked, four per chunk
-    stacked (less work for the client, which receives the answers of all workers). Error
-    strings pass as they are; a field whose shapes differ between results stays in them.
-    """
-    results = [r for r, _ in pairs if not isinstance(r, str)]
-    stacked = {}
-    for field in dataclasses.fields(results[0]) if results else ():
-        values = [getattr(r, field.name) for r in results]
-        shape = getattr(values[0], "shape", None)
-        if shape is not None and all(getattr(v, "shape", None) == shape for v in values):
-            stacked[field.name] = np.stack(values)
-    light = {name: None for name in stacked}
-    bare = [(r if isinstance(r, str) else dataclasses.replace(r, **light), d) for r, d in pairs]
-    return bare, stacked
-
-
-def _unpack(pairs: list[tuple[object, float]], stacked: dict[str, np.ndarray]) -> list:
-    """Inverse of :func:`_pack`: each result gets its rows of the stacked arrays back."""
-    out, j = [], 0
-    for result, duration in pairs:
-        if not isinstance(result, str):
-            result = dataclasses.replace(result, **{k: a[j] for k, a in stacked.items()})
-            j += 1
-        out.append((result, duration))
-    return out
+    model, start, items = pickle.loads(work)
+    return [answer_line(reacher, start + j, item, model) for j, item in enumerate(items)]
 
 
 def _build(data: bytes, spec: object, settings: object) -> object:

@@ -4,8 +4,9 @@ Tasks: the paper protocol's queries (``primopt.table1.paper_queries``) on a data
 primitives. Each cluster answers every task once after a warm-up chunk (the workers' reachers
 built); the throughput ratio is measured in the same process, clusters alternated (median
 and best of the rounds: on a shared machine other jobs only add time), with the client
-process's CPU time (its share of the cores: it makes every answer's JSON). Every answer must
-equal the in-process one but for its solve time. Prints a table and one JSON line.
+process's CPU time (its share of the cores: it passes on the lines the workers write). Every
+answer line must equal the in-process one but for its solve time. Prints a table and one JSON
+line.
 
     OPENBLAS_NUM_THREADS=1 python scripts/bench_reach_batch.py \
         --database out/paper.h5 --primitives out/primitives.h5 --tasks 1000 --k 20
@@ -23,7 +24,7 @@ from primopt.arm import arm_from_params
 from primopt.batch import dask_client
 from primopt.database import read_database
 from primopt.primitives import load_primitives
-from primopt.queries import CHUNK, answer_all
+from primopt.queries import CHUNK, answer_lines
 from primopt.reach import Reacher, ReachSettings
 from primopt.table1 import paper_queries
 
@@ -37,17 +38,17 @@ def bench(
     queries = paper_queries(db, arm, tasks, np.random.default_rng(seed))
     items = [{"q0": q0.tolist(), "target": t.tolist()} for q0, t in queries]
     start = time.perf_counter()
-    here = list(answer_all(reacher, items))
+    here = list(answer_lines(reacher, items))
     in_process_s = time.perf_counter() - start
     walls: dict[int, list[float]] = {1: [], 2: []}
     client_cpu: dict[int, list[float]] = {1: [], 2: []}
     for _ in range(rounds):
         for workers in (1, 2):
             with dask_client(workers) as client:
-                list(answer_all(reacher, items[:100], client=client, primitives=primitives))
+                list(answer_lines(reacher, items[:100], client=client, primitives=primitives))
                 start, cpu = time.perf_counter(), time.process_time()
                 out = list(
-                    answer_all(reacher, items, client=client, primitives=primitives, chunk=chunk)
+                    answer_lines(reacher, items, client=client, primitives=primitives, chunk=chunk)
                 )
                 walls[workers].append(time.perf_counter() - start)
                 client_cpu[workers].append(time.process_time() - cpu)
@@ -66,13 +67,14 @@ def bench(
         "two_workers_best_s": best_two,
         "speedup_best": best_one / best_two,
         "client_cpu_s": {w: float(np.median(c)) for w, c in client_cpu.items()},
-        "ok": [a["status"] for a in here].count("ok"),
+        "ok": [status for status, _ in here].count("ok"),
     }
 
 
-def _timeless(answer: dict[str, object]) -> dict[str, object]:
-    """An answer without its solve time (the one field that differs from run to run)."""
-    return {key: value for key, value in answer.items() if key != "solve_ms"}
+def _timeless(line: tuple[str, str]) -> tuple[str, dict[str, object]]:
+    """An answer's status and JSON without its solve time (the one field that differs)."""
+    status, text = line
+    return status, {key: value for key, value in json.loads(text).items() if key != "solve_ms"}
 
 
 def main() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -11,8 +12,9 @@ from clirun import primopt
 from primopt.arm import ArmModel
 from primopt.batch import dask_client
 from primopt.database import read_database
+from primopt.jsonsafe import finite
 from primopt.primitives import extract, save_primitives
-from primopt.queries import answer_all
+from primopt.queries import answer_lines
 from primopt.reach import Reacher, ReachSettings
 
 
@@ -42,18 +44,42 @@ def test_dask_workers_give_the_same_answers_in_order(source):
     from primopt.primitives import load_primitives
 
     reacher = Reacher(ArmModel.bundled(), load_primitives(prims), ReachSettings(k=10))
-    here = list(answer_all(reacher, items))
+    here = list(answer_lines(reacher, items))
     with dask_client(workers=2) as client:
-        there = list(answer_all(reacher, items, client=client, primitives=prims, chunk=4))
-    assert [a["index"] for a in there] == list(range(len(items)))
-    assert [a["status"] for a in there] == [a["status"] for a in here]
-    assert here[3]["status"] == "error" and "6 finite numbers" in here[3]["error"]
-    assert here[7]["status"] == "error" and "reaches inside its joint limits" in here[7]["error"]
-    assert sum(a["status"] == "ok" for a in here) == len(items) - 2
-    for a, b in zip(here, there, strict=True):  # the same numbers, but for the timing
-        assert {k: v for k, v in a.items() if k != "solve_ms"} == {
-            k: v for k, v in b.items() if k != "solve_ms"
-        }
+        there = list(answer_lines(reacher, items, client=client, primitives=prims, chunk=4))
+    answers = [json.loads(line) for _, line in here]
+    assert [json.loads(line)["index"] for _, line in there] == list(range(len(items)))
+    assert [s for s, _ in there] == [s for s, _ in here] == [a["status"] for a in answers]
+    assert answers[3]["status"] == "error" and "6 finite numbers" in answers[3]["error"]
+    assert (
+        answers[7]["status"] == "error" and "reaches inside its joint limits" in answers[7]["error"]
+    )
+    assert sum(a["status"] == "ok" for a in answers) == len(items) - 2
+    for (_, a), (_, b) in zip(here, there, strict=True):  # the same text, but for the timing
+        assert _timeless(a) == _timeless(b)
+
+
+def test_an_answer_line_is_its_answer_as_one_compact_json_line(source):
+    from primopt.primitives import load_primitives
+    from primopt.queries import answer
+
+    db_path, prims = source
+    items = tasks(read_database(db_path))
+    reacher = Reacher(ArmModel.bundled(), load_primitives(prims), ReachSettings(k=10))
+    model = reacher.arm.identity()
+    lines = list(answer_lines(reacher, items[:4]))
+    for i, (status, line) in enumerate(lines):
+        reply = answer(reacher, i, items[i], model)
+        assert status == reply["status"]
+        assert _timeless(line) == _timeless(
+            json.dumps(finite(reply), separators=(",", ":"), allow_nan=False)
+        )
+    assert "\n" not in "".join(line for _, line in lines)
+
+
+def _timeless(line: str) -> str:
+    """A JSON line without its solve time (the one field that differs from run to run)."""
+    return re.sub(r'"solve_ms":[^,]*,', "", line)
 
 
 def test_reach_tasks_on_workers_through_the_cli(source, tmp_path):
@@ -67,30 +93,6 @@ def test_reach_tasks_on_workers_through_the_cli(source, tmp_path):
     assert [line["index"] for line in lines] == list(range(len(items)))
     assert [line["status"] for line in lines].count("error") == 2
     assert run.stderr.strip().endswith("2 of 18 tasks failed (status error)")
-
-
-def test_packed_chunks_give_back_every_result_and_error():
-    from primopt.queries import _pack, _unpack
-    from primopt.reach import ReachResult
-
-    def result(seed: int, joints: int) -> ReachResult:
-        rng = np.random.default_rng(seed)
-        return ReachResult(
-            status="ok", k=3, final_error_m=1e-9, max_path_error_m=0.01, solve_ms=2.0,
-            iterations=4, alpha=rng.normal(size=3), q=rng.normal(size=(5, joints)),
-            hand=rng.normal(size=(5, 3)), reference=rng.normal(size=(5, 3)),
-            joint_limit_margin_rad=0.1, solver_status="converged", cost=0.5, prior_cost=0.1,
-        )  # fmt: skip
-
-    pairs = [(result(0, 6), 1.0), ("a bad task", float("nan")), (result(1, 7), 2.0)]
-    bare, stacked = _pack(pairs)
-    assert set(stacked) == {"alpha", "hand", "reference"}  # q: 6 and 7 joints, left in place
-    assert all(r == "a bad task" or r.alpha is None for r, _ in bare)
-    back = _unpack(bare, stacked)
-    assert back[1][0] == "a bad task"
-    for (a, da), (b, db) in zip(back[::2], pairs[::2], strict=True):
-        assert da == db
-        assert a.to_dict() == b.to_dict()
 
 
 def test_chunks_shrink_towards_the_end_and_cover_every_task():

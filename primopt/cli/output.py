@@ -9,18 +9,16 @@ May use: the standard library, :mod:`primopt.errors`, :mod:`primopt.jsonsafe`.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Callable
 
 from primopt.errors import PrimoptError
-from primopt.jsonsafe import finite
+from primopt.jsonsafe import json_line
 
 
 def print_json(obj: object) -> None:
     """Print ``obj`` as one compact JSON line (non-finite numbers as null)."""
-    json.dump(finite(obj), sys.stdout, separators=(",", ":"), allow_nan=False)
-    sys.stdout.write("\n")
+    sys.stdout.write(json_line(obj) + "\n")
 
 
 class UsageParser(argparse.ArgumentParser):

@@ -113,10 +113,11 @@ def _reach_batch(
     """Answer each task of a tasks file on its own, one JSON line each, in file order.
 
     A bad task is one line ``{"index", "status": "error", "error"}`` and the batch goes on.
-    With ``--workers`` > 1 or ``--scheduler`` the tasks are answered on Dask workers.
-    Returns the exit code (0 all ok, 1 any task not ok or in error) and the good results.
+    With ``--workers`` > 1 or ``--scheduler`` the tasks are answered on Dask workers, which
+    write the lines; this process passes them on. Returns the exit code (0 all ok, 1 any task
+    not ok or in error) and, with ``--rerun``, the good results (read back from their lines).
     """
-    from primopt.queries import answer_all
+    from primopt.queries import answer_lines
 
     worst, logged, errors = 0, [], 0
     with contextlib.ExitStack() as stack:
@@ -124,17 +125,18 @@ def _reach_batch(
             from primopt.batch import dask_client
 
             client = stack.enter_context(dask_client(args.workers, args.scheduler))
-            lines = answer_all(reacher, items, client=client, primitives=args.primitives)
+            lines = answer_lines(reacher, items, client=client, primitives=args.primitives)
         else:
-            lines = answer_all(reacher, items)
-        for line in lines:  # printed as they come: the workers solve the next chunks meanwhile
-            if line["status"] == "error":
+            lines = answer_lines(reacher, items)
+        for status, line in lines:  # printed as they come: the workers solve the next chunks
+            if status == "error":
                 errors += 1
                 worst = 1
             else:
-                worst = max(worst, 0 if line["status"] == "ok" else 1)
-                logged.append(line)
-            print_json(line)
+                worst = max(worst, 0 if status == "ok" else 1)
+                if args.rerun is not None:
+                    logged.append(json.loads(line))
+            sys.stdout.write(line + "\n")
     if errors:
         print(
             f"primopt: error: {args.tasks}: {errors} of {len(items)} tasks failed (status error)",
