@@ -44,6 +44,13 @@ QUIET = {
     "distributed.admin.system-monitor.interval": "2s",
     "distributed.worker.memory.monitor-interval": "1s",
 }
+#: How a LocalCluster starts its worker processes: forked from one server process that has
+#: imported Dask and NumPy once (multiprocessing's ``forkserver``), not each a fresh
+#: interpreter (``spawn``, Dask's default). Measured, 2 workers, three clusters each: up in
+#: 1.08-1.36 s instead of 1.58-2.00 s, closed in 0.03-0.05 s instead of 0.30-0.43 s. The
+#: server starts after the nanny has set the one-thread BLAS/OpenMP environment, so the
+#: workers keep it (tested on the BLAS library itself).
+START = {"distributed.worker.multiprocessing-method": "forkserver"}
 
 
 def dashboard_address(text: str | None) -> str | None:
@@ -97,6 +104,7 @@ def dask_client(
     Dask's nanny sets), all listening on 127.0.0.1 only, and no dashboard unless
     ``dashboard`` (``PORT``, on 127.0.0.1, or ``HOST:PORT``) asks for one: nothing of a local
     build is reachable from another machine. Without a dashboard it runs with :data:`QUIET`.
+    Its workers start as :data:`START` says.
     """
     import dask
     from distributed import Client, LocalCluster
@@ -115,7 +123,7 @@ def dask_client(
         raise InputError("workers", workers, "an integer in [1, 256]")
     address = dashboard_address(dashboard)
     with (
-        dask.config.set({} if address else QUIET),
+        dask.config.set({**START, **({} if address else QUIET)}),
         LocalCluster(
             n_workers=workers,
             threads_per_worker=1,

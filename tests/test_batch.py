@@ -92,6 +92,33 @@ def test_local_cluster_workers_run_quiet_with_one_blas_thread():
     assert quiet == (False, "1s", "1", "1")
 
 
+def _blas_threads() -> int | None:
+    """The threads of the OpenBLAS library NumPy loaded in this process (None: not found)."""
+    import ctypes
+    import re
+
+    import numpy as np
+
+    np.ones((2, 2)) @ np.ones((2, 2))
+    maps = Path("/proc/self/maps").read_text() if Path("/proc/self/maps").exists() else ""
+    for lib in sorted(set(re.findall(r"(/\S*openblas\S*\.so\S*)", maps))):
+        blas = ctypes.CDLL(lib)
+        for name in ("scipy_openblas_get_num_threads64_", "openblas_get_num_threads"):
+            if hasattr(blas, name):
+                return int(getattr(blas, name)())
+    return None
+
+
+def test_local_cluster_workers_use_one_blas_thread(monkeypatch):
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)  # the nanny's setting, not ours
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    with dask_client(workers=2) as client:
+        threads = set(client.run(_blas_threads).values())
+    if threads == {None}:
+        pytest.skip("NumPy's BLAS is not an OpenBLAS this test can ask")
+    assert threads == {1}
+
+
 def test_worker_killed_mid_build(tmp_path, serial):
     out = tmp_path / "db.h5"
     with dask_client(workers=2) as client:
