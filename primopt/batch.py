@@ -12,6 +12,7 @@ May use: numpy, Dask distributed, :mod:`primopt.database`, :mod:`primopt.errors`
 from __future__ import annotations
 
 import contextlib
+import multiprocessing
 import re
 import time
 from collections.abc import Iterator
@@ -49,8 +50,13 @@ QUIET = {
 #: interpreter (``spawn``, Dask's default). Measured, 2 workers, three clusters each: up in
 #: 1.08-1.36 s instead of 1.58-2.00 s, closed in 0.03-0.05 s instead of 0.30-0.43 s. The
 #: server starts after the nanny has set the one-thread BLAS/OpenMP environment, so the
-#: workers keep it (tested on the BLAS library itself).
-START = {"distributed.worker.multiprocessing-method": "forkserver"}
+#: workers keep it (tested on the BLAS library itself). Where there is no forkserver
+#: (Windows), Dask's default.
+START = (
+    {"distributed.worker.multiprocessing-method": "forkserver"}
+    if "forkserver" in multiprocessing.get_all_start_methods()
+    else {}
+)
 
 
 def dashboard_address(text: str | None) -> str | None:
