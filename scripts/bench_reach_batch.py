@@ -9,7 +9,8 @@ the workers' (their own processes, all threads). On a machine other jobs load, t
 little; the CPU times give the speed-up two otherwise free cores would allow:
 ``cpu_bound_speedup`` = one worker's CPU / max(the busiest of two workers' CPU, (both
 workers' CPU + the client's) / 2). Every answer line must equal the in-process one but for its
-solve time. Prints a table and one JSON line.
+solve time. Prints a table and one JSON line. ``--save-tasks FILE`` also writes the tasks as a
+``reach --tasks`` file, to time the command itself on them.
 
     OPENBLAS_NUM_THREADS=1 python scripts/bench_reach_batch.py \
         --database out/paper.h5 --primitives out/primitives.h5 --tasks 1000 --k 20
@@ -20,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -33,13 +35,23 @@ from primopt.table1 import paper_queries
 
 
 def bench(
-    database: str, primitives: str, *, tasks: int, k: int, seed: int, rounds: int, chunk: int
+    database: str,
+    primitives: str,
+    *,
+    tasks: int,
+    k: int,
+    seed: int,
+    rounds: int,
+    chunk: int,
+    save_tasks: str | None = None,
 ) -> dict[str, object]:
     db = read_database(database)
     arm = arm_from_params(db.params, database)
     reacher = Reacher(arm, load_primitives(primitives), ReachSettings(k=k))
     queries = paper_queries(db, arm, tasks, np.random.default_rng(seed))
     items = [{"q0": q0.tolist(), "target": t.tolist()} for q0, t in queries]
+    if save_tasks is not None:
+        Path(save_tasks).write_text(json.dumps(items))
     start = time.perf_counter()
     here = list(answer_lines(reacher, items))
     in_process_s = time.perf_counter() - start
@@ -103,6 +115,7 @@ def main() -> None:
     parser.add_argument(
         "--chunk", type=int, default=CHUNK, help=f"most tasks per Dask task [{CHUNK}]"
     )
+    parser.add_argument("--save-tasks", metavar="FILE", help="also write the tasks (JSON)")
     args = parser.parse_args()
     r = bench(
         args.database,
@@ -112,6 +125,7 @@ def main() -> None:
         seed=args.seed,
         rounds=args.rounds,
         chunk=args.chunk,
+        save_tasks=args.save_tasks,
     )
     print(
         "| tasks | K | in process s | 1 worker s | 2 workers s | speed-up | best of rounds "
