@@ -239,10 +239,17 @@ class Reacher:
         Whole-trajectory primitives (not ``per_joint``).
     settings
         K, objective, terminal constraint, solver.
+    prior
+        A weight prior of K weights already fitted to ``primitives`` (e.g. with their groups,
+        :meth:`WeightPrior.fit`), used instead of fitting one with the settings' scales.
     """
 
     def __init__(
-        self, arm: ArmModel, primitives: Primitives, settings: ReachSettings | None = None
+        self,
+        arm: ArmModel,
+        primitives: Primitives,
+        settings: ReachSettings | None = None,
+        prior: WeightPrior | None = None,
     ) -> None:
         settings = settings or ReachSettings()
         if primitives.per_joint:
@@ -256,7 +263,7 @@ class Reacher:
         self.prior = None
         if settings.prior == "task":
             scales = settings.prior_scales or DEFAULT_SCALES
-            self.prior = WeightPrior.fit(primitives, settings.k, scales)
+            self.prior = prior or WeightPrior.fit(primitives, settings.k, scales)
         #: w / v_k (K,) of the prior's term ``sum_k w (alpha_k - m_k)^2 / v_k``; None without
         self.prior_scale = (
             None if self.prior is None else settings.prior_weight / self.prior.variance

@@ -82,3 +82,65 @@ def test_bad_prior_inputs():
     p.task_q0 = np.full_like(p.task_q0, np.nan)
     with pytest.raises(InputError, match="source tasks"):
         WeightPrior.fit(p, 3)
+
+
+def _people(people=8, each=10, slopes=(0.5, 0.5, 0.5, 0.0, 0.0, 0.8), seed=1):
+    """Primitives of people whose start offset is kept at the end by ``slopes`` per joint."""
+    rng = np.random.default_rng(seed)
+    m = people * each
+    groups = np.repeat(np.arange(people), each)
+    offset = rng.normal(0.0, 0.3, (people, 6))[groups]
+    target = rng.uniform(-0.3, 0.3, (m, 3))
+    base = np.hstack([np.sin(2 * target), np.cos(2 * target)])  # (m, 6), smooth in the target
+    q0 = 0.5 * base + offset + 0.01 * rng.standard_normal((m, 6))
+    end = base[:, ::-1] + np.array(slopes) * offset + 0.02 * rng.standard_normal((m, 6))
+    tau = np.linspace(0, 1, 20)
+    shape = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    p = fit((end - q0)[:, :, None] * shape, k_max=6)
+    p.task_q0, p.task_target = q0, target
+    return p, groups
+
+
+def test_the_start_offset_is_carried_where_people_keep_it():
+    slopes = np.array([0.5, 0.5, 0.5, 0.0, 0.0, 0.8])
+    p, groups = _people(slopes=tuple(slopes))
+    prior = WeightPrior.fit(p, 6, scales=(1.0, 0.5, 0.01), groups=groups)
+    offset = prior.start_offset
+    np.testing.assert_allclose(offset.slope, slopes, atol=0.1)
+    assert offset.joints[slopes > 0].all()  # where no offset is kept, the slope is ~0 (above)
+    # its regressions are the GP of the start and end postures on the target, and the slope
+    # is that of the residuals of each person refitted without them
+    end = p.task_q0 + p.coefficients @ p.phi[:, :, -1]
+    postures = np.hstack([p.task_q0, end])
+    z = p.task_target / 0.5
+    mu = postures.mean(axis=0)
+    residual = np.empty_like(postures)
+    for g in set(groups.tolist()):
+        out = groups == g
+        k = np.exp(-0.5 * np.sum((z[~out][:, None] - z[~out][None]) ** 2, axis=-1))
+        ks = np.exp(-0.5 * np.sum((z[out][:, None] - z[~out][None]) ** 2, axis=-1))
+        fitted = mu + ks @ np.linalg.solve(k + 0.01 * np.eye(len(k)), postures[~out] - mu)
+        residual[out] = postures[out] - fitted
+    start, finish = residual[:, :6], residual[:, 6:]
+    np.testing.assert_allclose(
+        offset.slope, np.sum(start * finish, 0) / np.sum(start**2, 0), rtol=1e-6
+    )
+    q0, target = p.task_q0[0] + 0.2, np.array([0.1, -0.2, 0.05])
+    expected_mu = _gp_mean(z, postures, target / 0.5, 0.01)
+    predicted = expected_mu[6:] + offset.slope * (q0 - expected_mu[:6])
+    np.testing.assert_allclose(offset.end_posture(q0, target), predicted, atol=1e-10)
+    # the prior mean ends there on the chosen joints (the primitives span the ramp) and
+    # where the plain GP ends on the others
+    plain = WeightPrior.fit(p, 6, scales=(1.0, 0.5, 0.01))
+    moved = q0 + prior.mean(q0, target) @ p.phi[:, :, -1]
+    kept = q0 + plain.mean(q0, target) @ p.phi[:, :, -1]
+    np.testing.assert_allclose(moved[offset.joints], predicted[offset.joints], atol=1e-8)
+    np.testing.assert_allclose(moved[~offset.joints], kept[~offset.joints], atol=1e-8)
+
+
+def test_the_start_offset_needs_two_groups():
+    p, groups = _people()
+    with pytest.raises(InputError, match="groups"):
+        WeightPrior.fit(p, 6, groups=np.zeros_like(groups))
+    with pytest.raises(InputError, match="groups"):
+        WeightPrior.fit(p, 6, groups=groups[:-1])
