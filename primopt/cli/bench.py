@@ -71,9 +71,15 @@ def cmd_bench_human(args: argparse.Namespace) -> int:
             models_dir=args.models,
             centered=args.centered,
             prior_weight=args.prior_weight,
+            start_offset=not args.no_start_offset,
             progress=not args.quiet and not args.json,
         )
-        line = {"k": k, "summary": bench.summary(), "scales": bench.scales}
+        line = {
+            "k": k,
+            "summary": bench.summary(),
+            "scales": bench.scales,
+            "offset_joints": bench.offset_joints,
+        }
         if not args.json:
             print(f"K = {k}, leave-one-participant-out over {args.database}")
             print(markdown(bench), end="")
@@ -121,6 +127,11 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         default=HUMAN_PRIOR_WEIGHT,
         metavar="W",
         help=f"prior weight of the human method, m [{HUMAN_PRIOR_WEIGHT}]",
+    )
+    q.add_argument(
+        "--no-start-offset",
+        action="store_true",
+        help="the human method's prior without the start-posture offset",
     )
     q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.add_argument("--json", action="store_true", help="only the JSON line per K")

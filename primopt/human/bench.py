@@ -17,7 +17,10 @@ is compared with the recorded one. The same tasks go to the baselines:
 ``human``
     The human-like choice of ``docs/reach.md``: the weight prior with the hand path of the
     prior movement as reference, its scales chosen per fold by leave-one-participant-out
-    over the training participants (:meth:`primopt.prior.WeightPrior.select`).
+    over the training participants (:meth:`primopt.prior.WeightPrior.select`), fitted with
+    the training participants as groups, so that its mean carries the left-out person's
+    start-posture offset into the end posture where that predicts people better
+    (:class:`primopt.prior.StartOffset`; ``start_offset=False`` leaves it out).
 ``ik-min-jerk``
     Minimum-jerk joint interpolation from the start to an IK posture of the target.
 ``pink``
@@ -98,7 +101,11 @@ class Row:
 
 @dataclass
 class HumanBench:
-    """The rows of every method, the recorded movements' measures and the fold scales."""
+    """The rows of every method, the recorded movements' measures and each fold's choices.
+
+    ``scales`` the human prior's scales, ``offset_joints`` the joints whose end posture it
+    takes from the start offset (:class:`primopt.prior.StartOffset`), per left-out person.
+    """
 
     rows: list[Row]
     recorded_straightness: list[float]
@@ -107,6 +114,7 @@ class HumanBench:
     measured_peak_speed_time: list[float]
     k: int
     scales: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    offset_joints: dict[str, list[bool]] = field(default_factory=dict)
 
     def summary(self) -> dict[str, dict[str, float]]:
         """Per method: medians (p90 of the joint RMSE) over its movements, and counts."""
@@ -199,6 +207,7 @@ def run(
     models_dir: str | Path | None = None,
     centered: bool = False,
     prior_weight: float = HUMAN_PRIOR_WEIGHT,
+    start_offset: bool = True,
     progress: bool = False,
 ) -> HumanBench:
     """Leave-one-participant-out over the recorded database at ``database``.
@@ -220,6 +229,8 @@ def run(
         Centred PCA (the mean displacement as a fixed term) instead of the paper's.
     prior_weight
         w of the ``human`` method, m.
+    start_offset
+        Whether the ``human`` method's prior carries the start-posture offset.
     """
     import numpy as np
     from tqdm import tqdm
@@ -272,6 +283,10 @@ def run(
         prims.task_q0, prims.task_target = q[train][:, :, 0], fk_target[train]
         scales, _ = WeightPrior.select(prims, k, who[train])
         bench.scales[left_out] = scales
+        human_prior = None
+        if start_offset:
+            human_prior = WeightPrior.fit(prims, k, scales, groups=who[train])
+            bench.offset_joints[left_out] = human_prior.start_offset.joints.tolist()
         settings = {
             "human": ReachSettings(
                 k=k, reference="prior", prior_weight=prior_weight, prior_scales=scales
@@ -299,7 +314,8 @@ def run(
                     if method in settings:
                         key = (method, name)
                         if key not in reachers:
-                            reachers[key] = Reacher(arm, prims, settings[method])
+                            prior = human_prior if method == "human" else None
+                            reachers[key] = Reacher(arm, prims, settings[method], prior)
                         result = reachers[key].solve(q0, target)
                         gen, ms = result.q, result.solve_ms
                         if result.status != "ok":
