@@ -48,6 +48,7 @@ if TYPE_CHECKING:
     import numpy as np
 
     from primopt.database import Database
+    from primopt.primitives import Primitives
 
 #: The methods, in table order.
 METHODS = ("human", "prior", "paper", "ik-min-jerk", "pink", "promp", "oracle")
@@ -198,6 +199,23 @@ def _min_jerk_joints(q0: np.ndarray, q_end: np.ndarray, samples: int) -> np.ndar
     return q0 + np.outer(s, q_end - q0)
 
 
+def fold_primitives(
+    q: np.ndarray, fk_target: np.ndarray, k: int, centered: bool = False
+) -> Primitives:
+    """The primitives of a fold's training movements ``q`` (M, n, J) rad.
+
+    Their source tasks are the recorded start postures and ``fk_target`` (M, 3) m, the FK of
+    the final postures on each person's model (the task of a benchmark query).
+    """
+    from primopt.primitives import fit
+    from primopt.recorded import RECORDED_HUMAN_MODEL
+
+    d = q - q[:, :, :1]
+    prims = fit(d, k_max=k, centered=centered, sources=[{"model_name": RECORDED_HUMAN_MODEL}])
+    prims.task_q0, prims.task_target = q[:, :, 0], fk_target
+    return prims
+
+
 def run(
     database: str | Path,
     *,
@@ -240,10 +258,8 @@ def run(
     from primopt.human.model import human_arm
     from primopt.ik import solve_ik
     from primopt.metrics import peak_speed_time, straightness
-    from primopt.primitives import fit
     from primopt.prior import WeightPrior
     from primopt.reach import Reacher, ReachSettings
-    from primopt.recorded import RECORDED_HUMAN_MODEL
 
     path = Path(database)
     db = read_database(path)
@@ -278,9 +294,7 @@ def run(
     folds = [(p, np.flatnonzero(keep & (who == p))) for p in chosen]
     for left_out, tests in tqdm(folds, disable=not progress, unit="participant"):
         train = np.flatnonzero(keep & (who != left_out))
-        d = q[train] - q[train][:, :, :1]
-        prims = fit(d, k_max=k, centered=centered, sources=[{"model_name": RECORDED_HUMAN_MODEL}])
-        prims.task_q0, prims.task_target = q[train][:, :, 0], fk_target[train]
+        prims = fold_primitives(q[train], fk_target[train], k, centered)
         scales, _ = WeightPrior.select(prims, k, who[train])
         bench.scales[left_out] = scales
         human_prior = None
