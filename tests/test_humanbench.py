@@ -102,6 +102,8 @@ def test_leave_one_participant_out_bench(small):
         "oracle": 15,
     }
     assert set(bench.scales) == set(PEOPLE)
+    assert set(bench.offset_joints) == set(PEOPLE)
+    assert all(len(joints) == len(JOINTS) for joints in bench.offset_joints.values())
     oracle = [r for r in bench.rows if r.method == "oracle"]
     assert all(r.end_rmse_rad <= 1e-12 for r in oracle)  # the true final posture
     human = [r for r in bench.rows if r.method == "human" and r.status == "ok"]
@@ -176,3 +178,30 @@ def test_end_bias_share_splits_each_group_mean_from_the_scatter():
         [row("a", (1e-17, 0.0)), row("a", (0.0, 2e-17))], [0.1], [0.4], [0.1], [0.4], 2
     )
     assert np.isnan(exact.summary()["m"]["end_bias_share"])  # the oracle's rounding: no share
+
+
+def test_a_fold_prior_with_people_moves_the_reach_start(small):
+    from primopt.database import read_database
+    from primopt.human.bench import fold_primitives
+    from primopt.reach import Reacher, ReachSettings
+
+    out, _ = small
+    db = read_database(out)
+    who, names = db.labels["participant"], db.labels["model_name"]
+    arms = {n: human_arm(out.with_name("people_models") / f"{n}.urdf") for n in set(names)}
+    fk = np.array([arms[n].hand(q[:, -1]) for n, q in zip(names, db.q, strict=True)])
+    train = who != who[0]
+    prims = fold_primitives(db.q[train], fk[train], 6)
+    scales = (1.6, 0.8, 0.1)
+    grouped = WeightPrior.fit(prims, 6, scales, groups=who[train])
+    plain = WeightPrior.fit(prims, 6, scales)
+    settings = ReachSettings(k=6, reference="prior", prior_weight=0.1, prior_scales=scales)
+    q0, target = db.q[0, :, 0], fk[0]
+    reacher = Reacher(arms[names[0]], prims, settings, grouped)
+    assert reacher.prior is grouped
+    np.testing.assert_array_equal(reacher.warm_start(q0, target), grouped.mean(q0, target))
+    moved = not np.allclose(grouped.mean(q0, target), plain.mean(q0, target))
+    assert moved == bool(grouped.start_offset.joints.any())
+    np.testing.assert_allclose(grouped.variance, plain.variance)  # only the mean changes
+    without = run(out, k=6, methods=("human",), participants=[str(who[0])], start_offset=False)
+    assert without.offset_joints == {}
