@@ -61,6 +61,10 @@ class Primitives:
     task_q0, task_target
         Start posture (M, n) rad and hand target (M, 3) m of every source movement (what a
         reach query looks up to warm start from the nearest known task).
+    task_group
+        (M,) str, the group of every source movement: its participant for a recorded human
+        database, the model name for any other source mixed with recorded ones; None when no
+        source records participants (robot databases, files written before groups were).
     centered, per_joint
         The PCA variant.
     samples, duration_s
@@ -85,6 +89,18 @@ class Primitives:
     #: The arm the sources were made for (:meth:`primopt.arm.ArmModel.record`), when they all
     #: carry the same one; None otherwise (older files, recorded databases of several people).
     arm: dict[str, object] | None = None
+    task_group: np.ndarray | None = None
+
+    @property
+    def groups(self) -> np.ndarray | None:
+        """The source movements' groups (M,) when they are two or more, else None.
+
+        What the weight prior needs to carry a person's start offset
+        (:meth:`primopt.prior.WeightPrior.fit`): one person or one robot has none to learn.
+        """
+        if self.task_group is None or len(set(self.task_group.tolist())) < 2:
+            return None
+        return self.task_group
 
     @property
     def joints(self) -> list[str] | None:
@@ -158,6 +174,24 @@ def database_joints(db: Database) -> list[str] | None:
     if isinstance(joints, list) and joints:
         return [str(j) for j in joints]
     return _source_joints({"model_name": db.attrs.get("model_name")})
+
+
+def _task_groups(dbs: list[Database]) -> np.ndarray | None:
+    """The group (str) of each converged movement of ``dbs``, stacked, or None.
+
+    A recorded database's movements carry their participant; with one such database or more,
+    the movements of any other database get its model name (one group per robot model). None
+    when no database records participants.
+    """
+    if not any("participant" in db.labels for db in dbs):
+        return None
+    groups = [
+        db.labels["participant"][db.converged]
+        if "participant" in db.labels
+        else np.full(int(np.count_nonzero(db.converged)), str(db.attrs["model_name"]))
+        for db in dbs
+    ]
+    return np.concatenate(groups).astype(np.str_)
 
 
 def _gather(
@@ -241,7 +275,7 @@ def extract(
     p = fit(
         d, k_max=k_max, centered=centered, per_joint=per_joint, duration_s=duration, sources=sources
     )
-    p.task_q0, p.task_target = q0, target
+    p.task_q0, p.task_target, p.task_group = q0, target, _task_groups(dbs)
     arms = [db.params.get("arm") for db in dbs]
     if arms[0] is not None and all(a == arms[0] for a in arms):
         p.arm = arms[0]
@@ -330,6 +364,9 @@ def save_primitives(p: Primitives, path: str | Path) -> None:
             f.attrs["arm"] = json.dumps(p.arm)
         for name in _ARRAYS:
             f.create_dataset(name, data=getattr(p, name))
+        if p.task_group is not None:
+            groups = np.asarray(p.task_group, dtype=object)
+            f.create_dataset("task_group", data=groups, dtype=h5py.string_dtype("utf-8"))
 
     write_atomically(path, fill, replace=False)
 
@@ -345,6 +382,7 @@ def load_primitives(path: str | Path) -> Primitives:
         try:
             arrays = {name: np.array(f[name], dtype=float) for name in _ARRAYS}
             _check_finite(path, arrays)
+            groups = _read_groups(path, f, len(arrays["task_q0"]))
             return Primitives(
                 **arrays,
                 centered=bool(f.attrs["centered"]),
@@ -353,9 +391,27 @@ def load_primitives(path: str | Path) -> Primitives:
                 duration_s=float(f.attrs["duration_s"]),
                 sources=json.loads(f.attrs["sources"]),
                 arm=json.loads(f.attrs["arm"]) if "arm" in f.attrs else None,
+                task_group=groups,
             )
         except (KeyError, ValueError, TypeError) as error:
             raise DatabaseError(f"{path}: corrupt primitives file ({error})") from None
+
+
+def _read_groups(path: Path, f: h5py.File, m: int) -> np.ndarray | None:
+    """The optional ``task_group`` dataset: (m,) str, or None in files without it."""
+    if "task_group" not in f:
+        return None
+    dataset = f["task_group"]
+    if not isinstance(dataset, h5py.Dataset):
+        kind = "a group"
+    elif h5py.check_string_dtype(dataset.dtype) is None or dataset.shape != (m,):
+        kind = f"{dataset.dtype} of shape {dataset.shape}"
+    else:
+        return np.asarray(dataset.asstr()[()], dtype=np.str_)
+    raise DatabaseError(
+        f"{path}: corrupt primitives file (task_group is {kind}, expected ({m},) strings, "
+        "one per source movement)"
+    )
 
 
 def _check_finite(path: Path, arrays: dict[str, np.ndarray]) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from dataclasses import fields
 
+import h5py
 import numpy as np
 import pytest
 from clirun import primopt
@@ -133,3 +134,53 @@ def test_cli_extract_info_eval(db, tmp_path):
     assert too_many.returncode == 2 and "[1, 6]" in too_many.stderr
     nothing = primopt("extract", str(out))
     assert nothing.returncode == 2
+
+
+def test_recorded_sources_record_each_movements_person_and_mixed_sources_keep_theirs(tmp_path):
+    people, robot = tmp_path / "people.h5", tmp_path / "robot.h5"
+    write_db(people, m=12, rank=4, failed=2, participants=3, seed=1)  # P0 P1 P2 P0 ...
+    write_db(robot, m=5, rank=3, seed=2)
+    p = extract([people, robot], k_max=5)
+    stored = read_database(people)
+    expected = [*stored.labels["participant"][stored.converged].tolist(), *["toy"] * 5]
+    assert p.task_group.tolist() == expected  # the failed two (P1, P2) left out, in order
+    out = tmp_path / "p.h5"
+    save_primitives(p, out)
+    back = load_primitives(out)
+    np.testing.assert_array_equal(back.task_group, p.task_group)
+    assert back.task_group.dtype.kind == "U" and back.groups is not None
+    info = json.loads(primopt("primitives", "info", str(out), "--json").stdout)
+    assert info["groups"] == {"P0": 4, "P1": 3, "P2": 3, "toy": 5}
+
+
+def test_robot_sources_record_no_groups_and_files_without_groups_still_read(db, tmp_path):
+    path, _ = db
+    robot = extract([path], k_max=5)
+    assert robot.task_group is None and robot.groups is None
+    save_primitives(robot, tmp_path / "robot.h5")
+    with h5py.File(tmp_path / "robot.h5") as f:
+        assert "task_group" not in f
+    assert load_primitives(tmp_path / "robot.h5").task_group is None
+    people = tmp_path / "people.h5"
+    write_db(people, m=10, rank=4, participants=2)
+    grouped = extract([people], k_max=4)
+    old = tmp_path / "old.h5"
+    save_primitives(grouped, old)
+    with h5py.File(old, "a") as f:
+        del f["task_group"]  # the layout of the files written before groups were
+    before = load_primitives(old)
+    assert before.task_group is None and before.groups is None
+    np.testing.assert_array_equal(before.coefficients, grouped.coefficients)
+    with h5py.File(old, "a") as f:
+        f.create_dataset("task_group", data=["P0"] * 9, dtype=h5py.string_dtype("utf-8"))
+    with pytest.raises(DatabaseError, match=r"task_group .* expected \(10,\) strings"):
+        load_primitives(old)
+    with h5py.File(old, "a") as f:
+        del f["task_group"]
+        f.create_group("task_group")
+    with pytest.raises(DatabaseError, match=r"task_group is a group, expected \(10,\)"):
+        load_primitives(old)
+    one = tmp_path / "one.h5"
+    write_db(one, m=6, rank=3, participants=1)
+    alone = extract([one], k_max=3)
+    assert alone.task_group.tolist() == ["P0"] * 6 and alone.groups is None  # nothing across

@@ -49,6 +49,11 @@ def cmd_extract(args: argparse.Namespace) -> int:
 
 
 def _primitives_info(p: object) -> dict[str, object]:
+    """The JSON of a primitives file; ``groups``: source movements per group (or None)."""
+    groups = None
+    if p.task_group is not None:
+        labels = p.task_group.tolist()
+        groups = {g: labels.count(g) for g in sorted(set(labels))}
     return {
         "k_max": p.k_max,
         "samples": p.samples,
@@ -59,6 +64,7 @@ def _primitives_info(p: object) -> dict[str, object]:
         "vaf": {str(k + 1): float(v) for k, v in enumerate(p.vaf)},
         "rmse_rad": {str(k + 1): float(v) for k, v in enumerate(p.rmse_rad)},
         "sources": p.sources,
+        "groups": groups,
     }
 
 
@@ -80,6 +86,8 @@ def cmd_primitives_info(args: argparse.Namespace) -> int:
             print(f"{key:<13} {info[key]}")
         for source in info["sources"]:
             print(f"source        {source['path']} ({source['movements']} movements)")
+        if info["groups"] is not None:
+            print(f"groups        {', '.join(f'{g} {n}' for g, n in info['groups'].items())}")
         _print_vaf_table(info)
     return 0
 
