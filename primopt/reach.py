@@ -122,6 +122,11 @@ class ReachSettings:
         mean's movement, its end error spread along the minimum-jerk profile,
         ``g_j = f(q_j(m)) + s(tau_j) (H_f - f(q_J(m)))``: the bowed path and timing of the
         energy-optimal source movements; needs ``prior="task"``).
+    start_offset
+        Fit the prior with the primitives' groups when they carry two or more
+        (:attr:`primopt.primitives.Primitives.groups`, the people of recorded sources), so that
+        its mean carries a person's start-posture offset (:class:`primopt.prior.StartOffset`);
+        without groups (robot primitives) it changes nothing.
     prior_scales
         The prior's kernel length scales and noise ratio (l_q rad, l_x m, s); ``None`` for
         :data:`primopt.prior.DEFAULT_SCALES` (chosen on the paper database). Recorded human
@@ -145,6 +150,7 @@ class ReachSettings:
     prior_weight: float | None = None
     reference: str = "min-jerk"
     prior_scales: tuple[float, float, float] | None = None
+    start_offset: bool = True
 
     def __post_init__(self) -> None:
         if not (isinstance(self.k, int) and self.k >= 1):
@@ -263,7 +269,8 @@ class Reacher:
         self.prior = None
         if settings.prior == "task":
             scales = settings.prior_scales or DEFAULT_SCALES
-            self.prior = prior or WeightPrior.fit(primitives, settings.k, scales)
+            groups = primitives.groups if settings.start_offset else None
+            self.prior = prior or WeightPrior.fit(primitives, settings.k, scales, groups)
         #: w / v_k (K,) of the prior's term ``sum_k w (alpha_k - m_k)^2 / v_k``; None without
         self.prior_scale = (
             None if self.prior is None else settings.prior_weight / self.prior.variance

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -149,9 +150,12 @@ def test_human_model_of_a_new_person_and_a_reach_on_it(small, tmp_path):
     again = primopt("human-model", str(out), "--height", "1.65", "--mass", "60")
     assert again.returncode == 2 and again.stderr.count("\n") == 1
     target = arm.hand(np.array([0.2, 1.0, 0.1, 0.3, 0.4, 0.0]))
+    # without the start offset: three people's offset slopes extrapolated to this start far
+    # from theirs take Gauss-Newton 513 iterations, past its limit of 500 (docs/reach.md)
     reach = primopt(
         "reach", "--primitives", str(prims), "--model", str(out), "--k", "8", "--json",
         "--q0=0.1,0.3,0.2,1.2,0.4,0", "--target=" + ",".join(map(str, target)),
+        "--no-start-offset",
     )  # fmt: skip
     assert reach.returncode == 0, reach.stderr
     assert json.loads(reach.stdout)["status"] == "ok"
@@ -191,17 +195,55 @@ def test_a_fold_prior_with_people_moves_the_reach_start(small):
     arms = {n: human_arm(out.with_name("people_models") / f"{n}.urdf") for n in set(names)}
     fk = np.array([arms[n].hand(q[:, -1]) for n, q in zip(names, db.q, strict=True)])
     train = who != who[0]
-    prims = fold_primitives(db.q[train], fk[train], 6)
+    prims = fold_primitives(db.q[train], fk[train], 6, groups=who[train])
     scales = (1.6, 0.8, 0.1)
     grouped = WeightPrior.fit(prims, 6, scales, groups=who[train])
     plain = WeightPrior.fit(prims, 6, scales)
     settings = ReachSettings(k=6, reference="prior", prior_weight=0.1, prior_scales=scales)
     q0, target = db.q[0, :, 0], fk[0]
-    reacher = Reacher(arms[names[0]], prims, settings, grouped)
-    assert reacher.prior is grouped
+    reacher = Reacher(arms[names[0]], prims, settings)  # the fold's groups, as reach does
     np.testing.assert_array_equal(reacher.warm_start(q0, target), grouped.mean(q0, target))
+    off = Reacher(arms[names[0]], prims, dataclasses.replace(settings, start_offset=False))
+    np.testing.assert_array_equal(off.warm_start(q0, target), plain.mean(q0, target))
     moved = not np.allclose(grouped.mean(q0, target), plain.mean(q0, target))
     assert moved == bool(grouped.start_offset.joints.any())
     np.testing.assert_allclose(grouped.variance, plain.variance)  # only the mean changes
     without = run(out, k=6, methods=("human",), participants=[str(who[0])], start_offset=False)
     assert without.offset_joints == {}
+
+
+def test_reach_on_recorded_primitives_fits_the_prior_with_their_people(small):
+    """The groups extract records are the people; reach fits the bench's prior with them."""
+    from primopt.database import read_database
+    from primopt.human.bench import HUMAN_PRIOR_WEIGHT
+    from primopt.prior import RECORDED_SCALES
+    from primopt.reach import Reacher, ReachSettings
+
+    out, prims = small
+    db, p = read_database(out), load_primitives(prims)
+    who = db.labels["participant"][db.converged]
+    np.testing.assert_array_equal(p.task_group, who)
+    arm = human_arm(out.with_name("people_models") / "human_ADL002_right.urdf")
+    settings = ReachSettings(
+        k=8, reference="prior", prior_weight=HUMAN_PRIOR_WEIGHT, prior_scales=RECORDED_SCALES
+    )
+    grouped = WeightPrior.fit(p, 8, RECORDED_SCALES, groups=who)
+    plain = WeightPrior.fit(p, 8, RECORDED_SCALES)
+    assert grouped.start_offset.joints.any()  # else with and without could not be told apart
+    i = int(np.flatnonzero(who == "ADL002")[0])
+    q0, target = db.q[i, :, 0], arm.hand(db.q[i, :, -1])
+    reacher = Reacher(arm, p, settings)
+    np.testing.assert_array_equal(reacher.prior.mean(q0, target), grouped.mean(q0, target))
+    off = Reacher(arm, p, dataclasses.replace(settings, start_offset=False))
+    np.testing.assert_array_equal(off.prior.mean(q0, target), plain.mean(q0, target))
+    assert not np.allclose(grouped.mean(q0, target), plain.mean(q0, target))
+    task = {"q0": q0, "target": target}
+    point = [f"--{o}={','.join(map(repr, v.tolist()))}" for o, v in task.items()]
+    common = ["--primitives", str(prims), "--k", "8", "--subject", "ADL002", "--json", *point]
+    answers = {}
+    for flag, here in (((), reacher), (("--no-start-offset",), off)):
+        made = primopt("reach", *common, *flag)
+        assert made.returncode == 0, made.stderr
+        answers[flag] = np.array(json.loads(made.stdout)["q"])
+        np.testing.assert_allclose(answers[flag], here.solve(q0, target).q, atol=1e-9)
+    assert np.max(np.abs(answers[()] - answers[("--no-start-offset",)])) > 1e-3

@@ -144,3 +144,32 @@ def test_the_start_offset_needs_two_groups():
         WeightPrior.fit(p, 6, groups=np.zeros_like(groups))
     with pytest.raises(InputError, match="groups"):
         WeightPrior.fit(p, 6, groups=groups[:-1])
+
+
+def test_robot_primitives_keep_the_plain_prior_in_a_reach():
+    """No groups (a robot database), or the start offset switched off: the prior as before."""
+    import dataclasses
+
+    from primopt.arm import ArmModel
+    from primopt.prior import DEFAULT_SCALES
+    from primopt.reach import Reacher, ReachSettings
+
+    p, groups = _people()
+    arm = ArmModel.bundled("hrp2")
+    p.sources = [{"model_name": arm.name, "model_sha256": arm.urdf_sha256, "joints": None}]
+    settings = ReachSettings(k=6)
+    plain = WeightPrior.fit(p, 6, DEFAULT_SCALES)
+    q0, target = p.task_q0[3] + 0.1, np.array([0.1, -0.2, 0.05])
+    robot = Reacher(arm, p, settings)
+    assert robot.prior.start_offset is None
+    np.testing.assert_array_equal(robot.prior.mean(q0, target), plain.mean(q0, target))
+    p.task_group = groups.astype(str)
+    people = Reacher(arm, p, settings)
+    grouped = WeightPrior.fit(p, 6, DEFAULT_SCALES, groups=p.task_group)
+    np.testing.assert_array_equal(people.prior.mean(q0, target), grouped.mean(q0, target))
+    assert not np.allclose(grouped.mean(q0, target), plain.mean(q0, target))
+    off = Reacher(arm, p, dataclasses.replace(settings, start_offset=False))
+    np.testing.assert_array_equal(off.prior.mean(q0, target), plain.mean(q0, target))
+    p.task_group = np.full(len(groups), "hrp2")  # one group: nothing to learn across groups
+    alone = Reacher(arm, p, settings)
+    np.testing.assert_array_equal(alone.prior.mean(q0, target), plain.mean(q0, target))

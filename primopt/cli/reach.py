@@ -53,6 +53,7 @@ def cmd_reach(args: argparse.Namespace) -> int:
         exact_target=args.exact_target,
         prior=args.prior,
         solver=args.solver,
+        start_offset=not args.no_start_offset,
         **_reach_defaults(args, primitives),
     )
     reacher = Reacher(arm, primitives, settings)
@@ -271,6 +272,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         metavar="W",
         help="prior weight (m for paper, m^2 for squared) [1e-2 paper, 1e-4 squared; 0.1 "
         "for primitives of recorded people with the prior reference]",
+    )
+    p.add_argument(
+        "--no-start-offset",
+        action="store_true",
+        help="the prior without the start-posture offset of primitives that record their "
+        "people (recorded human sources) [with it]",
     )
     p.add_argument(
         "--exact-target",

@@ -17,10 +17,12 @@ is compared with the recorded one. The same tasks go to the baselines:
 ``human``
     The human-like choice of ``docs/reach.md``: the weight prior with the hand path of the
     prior movement as reference, its scales chosen per fold by leave-one-participant-out
-    over the training participants (:meth:`primopt.prior.WeightPrior.select`), fitted with
-    the training participants as groups, so that its mean carries the left-out person's
-    start-posture offset into the end posture where that predicts people better
-    (:class:`primopt.prior.StartOffset`; ``start_offset=False`` leaves it out).
+    over the training participants (:meth:`primopt.prior.WeightPrior.select`), fitted by the
+    reacher with the training participants as groups (the primitives' ``task_group``, as
+    ``primopt extract`` records them and ``primopt reach`` uses them), so that its mean
+    carries the left-out person's start-posture offset into the end posture where that
+    predicts people better (:class:`primopt.prior.StartOffset`; ``start_offset=False``
+    leaves it out).
 ``ik-min-jerk``
     Minimum-jerk joint interpolation from the start to an IK posture of the target.
 ``pink``
@@ -200,19 +202,24 @@ def _min_jerk_joints(q0: np.ndarray, q_end: np.ndarray, samples: int) -> np.ndar
 
 
 def fold_primitives(
-    q: np.ndarray, fk_target: np.ndarray, k: int, centered: bool = False
+    q: np.ndarray,
+    fk_target: np.ndarray,
+    k: int,
+    centered: bool = False,
+    groups: np.ndarray | None = None,
 ) -> Primitives:
     """The primitives of a fold's training movements ``q`` (M, n, J) rad.
 
     Their source tasks are the recorded start postures and ``fk_target`` (M, 3) m, the FK of
-    the final postures on each person's model (the task of a benchmark query).
+    the final postures on each person's model (the task of a benchmark query), and their
+    groups ``groups`` (M,) the people (as ``primopt extract`` records them).
     """
     from primopt.primitives import fit
     from primopt.recorded import RECORDED_HUMAN_MODEL
 
     d = q - q[:, :, :1]
     prims = fit(d, k_max=k, centered=centered, sources=[{"model_name": RECORDED_HUMAN_MODEL}])
-    prims.task_q0, prims.task_target = q[:, :, 0], fk_target
+    prims.task_q0, prims.task_target, prims.task_group = q[:, :, 0], fk_target, groups
     return prims
 
 
@@ -294,18 +301,18 @@ def run(
     folds = [(p, np.flatnonzero(keep & (who == p))) for p in chosen]
     for left_out, tests in tqdm(folds, disable=not progress, unit="participant"):
         train = np.flatnonzero(keep & (who != left_out))
-        prims = fold_primitives(q[train], fk_target[train], k, centered)
-        scales, _ = WeightPrior.select(prims, k, who[train])
+        prims = fold_primitives(q[train], fk_target[train], k, centered, who[train])
+        scales, _ = WeightPrior.select(prims, k, prims.task_group)
         bench.scales[left_out] = scales
-        human_prior = None
-        if start_offset:
-            human_prior = WeightPrior.fit(prims, k, scales, groups=who[train])
-            bench.offset_joints[left_out] = human_prior.start_offset.joints.tolist()
         settings = {
             "human": ReachSettings(
-                k=k, reference="prior", prior_weight=prior_weight, prior_scales=scales
+                k=k,
+                reference="prior",
+                prior_weight=prior_weight,
+                prior_scales=scales,
+                start_offset=start_offset,
             ),
-            "prior": ReachSettings(k=k),
+            "prior": ReachSettings(k=k, start_offset=False),
             "paper": ReachSettings(k=k, prior="none"),
         }
         reachers: dict[tuple[str, str], Reacher] = {}
@@ -328,8 +335,11 @@ def run(
                     if method in settings:
                         key = (method, name)
                         if key not in reachers:
-                            prior = human_prior if method == "human" else None
-                            reachers[key] = Reacher(arm, prims, settings[method], prior)
+                            reachers[key] = Reacher(arm, prims, settings[method])
+                            prior = reachers[key].prior if method == "human" else None
+                            if prior is not None and prior.start_offset is not None:
+                                offset = prior.start_offset
+                                bench.offset_joints[left_out] = offset.joints.tolist()
                         result = reachers[key].solve(q0, target)
                         gen, ms = result.q, result.solve_ms
                         if result.status != "ok":
