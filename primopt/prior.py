@@ -187,7 +187,9 @@ class StartOffset:
     offset helps, that is where mu_f and the slope of the other groups predict a left-out
     group's end postures better than mu_f alone (``joints``), the weight prior's mean is moved
     so that its end posture is the prediction, along a minimum-jerk ramp projected on the
-    primitives (exactly where the first k primitives span the ramp).
+    primitives (exactly where the first k primitives span the ramp). The offset q0 - mu_0(x)
+    is clipped per joint to the largest the source movements showed (``start_range_rad``):
+    a start far from every person's is not extrapolated (a new person's model, say).
 
     Attributes
     ----------
@@ -197,11 +199,14 @@ class StartOffset:
         b (n,), the share of the start offset kept at the end.
     length_target_m
         Length scale of the regressions over targets, m.
+    start_range_rad
+        (n,) the largest |start offset| of the source movements per joint, rad.
     """
 
     joints: np.ndarray
     slope: np.ndarray
     length_target_m: float
+    start_range_rad: np.ndarray
     _features: np.ndarray
     _offset: np.ndarray
     _coef: np.ndarray
@@ -242,6 +247,7 @@ class StartOffset:
             joints=error < np.sum(finish**2, axis=0),
             slope=slope,
             length_target_m=length_x,
+            start_range_rad=np.max(np.abs(start), axis=0),
             _features=z,
             _offset=offset,
             _coef=coef,
@@ -255,7 +261,8 @@ class StartOffset:
         z = target / self.length_target_m
         mu = self._offset + _kernel(z[None], self._features)[0] @ self._coef
         n = len(q0)
-        return mu[n:] + self.slope * (q0 - mu[:n])
+        offset = np.clip(q0 - mu[:n], -self.start_range_rad, self.start_range_rad)
+        return mu[n:] + self.slope * offset
 
     def correction(self, q0: np.ndarray, target: np.ndarray, weights: np.ndarray) -> np.ndarray:
         """The change (k,) of prior-mean ``weights`` that moves their end onto the prediction."""

@@ -150,12 +150,10 @@ def test_human_model_of_a_new_person_and_a_reach_on_it(small, tmp_path):
     again = primopt("human-model", str(out), "--height", "1.65", "--mass", "60")
     assert again.returncode == 2 and again.stderr.count("\n") == 1
     target = arm.hand(np.array([0.2, 1.0, 0.1, 0.3, 0.4, 0.0]))
-    # without the start offset: three people's offset slopes extrapolated to this start far
-    # from theirs take Gauss-Newton 513 iterations, past its limit of 500 (docs/reach.md)
+    # a start far from the three people's: their start offset is not extrapolated
     reach = primopt(
         "reach", "--primitives", str(prims), "--model", str(out), "--k", "8", "--json",
         "--q0=0.1,0.3,0.2,1.2,0.4,0", "--target=" + ",".join(map(str, target)),
-        "--no-start-offset",
     )  # fmt: skip
     assert reach.returncode == 0, reach.stderr
     assert json.loads(reach.stdout)["status"] == "ok"

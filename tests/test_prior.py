@@ -127,8 +127,15 @@ def test_the_start_offset_is_carried_where_people_keep_it():
     )
     q0, target = p.task_q0[0] + 0.2, np.array([0.1, -0.2, 0.05])
     expected_mu = _gp_mean(z, postures, target / 0.5, 0.01)
-    predicted = expected_mu[6:] + offset.slope * (q0 - expected_mu[:6])
-    np.testing.assert_allclose(offset.end_posture(q0, target), predicted, atol=1e-10)
+    # the offset clipped to the largest of the source movements' (no extrapolation)
+    bound = np.max(np.abs(start), axis=0)
+    np.testing.assert_allclose(offset.start_range_rad, bound, rtol=1e-6)
+    shift = np.clip(q0 - expected_mu[:6], -bound, bound)
+    predicted = expected_mu[6:] + offset.slope * shift
+    np.testing.assert_allclose(offset.end_posture(q0, target), predicted, atol=1e-8)
+    far = expected_mu[:6] + 10 * bound  # 10x past every person's start offset
+    at_bound = expected_mu[6:] + offset.slope * bound
+    np.testing.assert_allclose(offset.end_posture(far, target), at_bound, atol=1e-8)
     # the prior mean ends there on the chosen joints (the primitives span the ramp) and
     # where the plain GP ends on the others
     plain = WeightPrior.fit(p, 6, scales=(1.0, 0.5, 0.01))
