@@ -17,7 +17,12 @@ is compared with the recorded one. The same tasks go to the baselines:
 ``human``
     The human-like choice of ``docs/reach.md``: the weight prior with the hand path of the
     prior movement as reference, its scales chosen per fold by leave-one-participant-out
-    over the training participants (:meth:`primopt.prior.WeightPrior.select`).
+    over the training participants (:meth:`primopt.prior.WeightPrior.select`), fitted by the
+    reacher with the training participants as groups (the primitives' ``task_group``, as
+    ``primopt extract`` records them and ``primopt reach`` uses them), so that its mean
+    carries the left-out person's start-posture offset into the end posture where that
+    predicts people better (:class:`primopt.prior.StartOffset`; ``start_offset=False``
+    leaves it out).
 ``ik-min-jerk``
     Minimum-jerk joint interpolation from the start to an IK posture of the target.
 ``pink``
@@ -45,6 +50,7 @@ if TYPE_CHECKING:
     import numpy as np
 
     from primopt.database import Database
+    from primopt.primitives import Primitives
 
 #: The methods, in table order.
 METHODS = ("human", "prior", "paper", "ik-min-jerk", "pink", "promp", "oracle")
@@ -98,7 +104,11 @@ class Row:
 
 @dataclass
 class HumanBench:
-    """The rows of every method, the recorded movements' measures and the fold scales."""
+    """The rows of every method, the recorded movements' measures and each fold's choices.
+
+    ``scales`` the human prior's scales, ``offset_joints`` the joints whose end posture it
+    takes from the start offset (:class:`primopt.prior.StartOffset`), per left-out person.
+    """
 
     rows: list[Row]
     recorded_straightness: list[float]
@@ -107,6 +117,7 @@ class HumanBench:
     measured_peak_speed_time: list[float]
     k: int
     scales: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    offset_joints: dict[str, list[bool]] = field(default_factory=dict)
 
     def summary(self) -> dict[str, dict[str, float]]:
         """Per method: medians (p90 of the joint RMSE) over its movements, and counts."""
@@ -190,6 +201,28 @@ def _min_jerk_joints(q0: np.ndarray, q_end: np.ndarray, samples: int) -> np.ndar
     return q0 + np.outer(s, q_end - q0)
 
 
+def fold_primitives(
+    q: np.ndarray,
+    fk_target: np.ndarray,
+    k: int,
+    centered: bool = False,
+    groups: np.ndarray | None = None,
+) -> Primitives:
+    """The primitives of a fold's training movements ``q`` (M, n, J) rad.
+
+    Their source tasks are the recorded start postures and ``fk_target`` (M, 3) m, the FK of
+    the final postures on each person's model (the task of a benchmark query), and their
+    groups ``groups`` (M,) the people (as ``primopt extract`` records them).
+    """
+    from primopt.primitives import fit
+    from primopt.recorded import RECORDED_HUMAN_MODEL
+
+    d = q - q[:, :, :1]
+    prims = fit(d, k_max=k, centered=centered, sources=[{"model_name": RECORDED_HUMAN_MODEL}])
+    prims.task_q0, prims.task_target, prims.task_group = q[:, :, 0], fk_target, groups
+    return prims
+
+
 def run(
     database: str | Path,
     *,
@@ -199,6 +232,7 @@ def run(
     models_dir: str | Path | None = None,
     centered: bool = False,
     prior_weight: float = HUMAN_PRIOR_WEIGHT,
+    start_offset: bool = True,
     progress: bool = False,
 ) -> HumanBench:
     """Leave-one-participant-out over the recorded database at ``database``.
@@ -220,6 +254,8 @@ def run(
         Centred PCA (the mean displacement as a fixed term) instead of the paper's.
     prior_weight
         w of the ``human`` method, m.
+    start_offset
+        Whether the ``human`` method's prior carries the start-posture offset.
     """
     import numpy as np
     from tqdm import tqdm
@@ -229,10 +265,8 @@ def run(
     from primopt.human.model import human_arm
     from primopt.ik import solve_ik
     from primopt.metrics import peak_speed_time, straightness
-    from primopt.primitives import fit
     from primopt.prior import WeightPrior
     from primopt.reach import Reacher, ReachSettings
-    from primopt.recorded import RECORDED_HUMAN_MODEL
 
     path = Path(database)
     db = read_database(path)
@@ -267,16 +301,18 @@ def run(
     folds = [(p, np.flatnonzero(keep & (who == p))) for p in chosen]
     for left_out, tests in tqdm(folds, disable=not progress, unit="participant"):
         train = np.flatnonzero(keep & (who != left_out))
-        d = q[train] - q[train][:, :, :1]
-        prims = fit(d, k_max=k, centered=centered, sources=[{"model_name": RECORDED_HUMAN_MODEL}])
-        prims.task_q0, prims.task_target = q[train][:, :, 0], fk_target[train]
-        scales, _ = WeightPrior.select(prims, k, who[train])
+        prims = fold_primitives(q[train], fk_target[train], k, centered, who[train])
+        scales, _ = WeightPrior.select(prims, k, prims.task_group)
         bench.scales[left_out] = scales
         settings = {
             "human": ReachSettings(
-                k=k, reference="prior", prior_weight=prior_weight, prior_scales=scales
+                k=k,
+                reference="prior",
+                prior_weight=prior_weight,
+                prior_scales=scales,
+                start_offset=start_offset,
             ),
-            "prior": ReachSettings(k=k),
+            "prior": ReachSettings(k=k, start_offset=False),
             "paper": ReachSettings(k=k, prior="none"),
         }
         reachers: dict[tuple[str, str], Reacher] = {}
@@ -300,6 +336,10 @@ def run(
                         key = (method, name)
                         if key not in reachers:
                             reachers[key] = Reacher(arm, prims, settings[method])
+                            prior = reachers[key].prior if method == "human" else None
+                            if prior is not None and prior.start_offset is not None:
+                                offset = prior.start_offset
+                                bench.offset_joints[left_out] = offset.joints.tolist()
                         result = reachers[key].solve(q0, target)
                         gen, ms = result.q, result.solve_ms
                         if result.status != "ok":
