@@ -13,6 +13,7 @@ from primopt.solvers import (
     CONVERGED,
     GaussNewton,
     GaussNewtonOptions,
+    Model,
     QuadraticPrior,
     ResidualProblem,
     SolverLog,
@@ -125,6 +126,36 @@ def test_the_model_is_the_gauss_newton_of_the_residuals():
     expected = 2 * a.T @ (a @ x - b) + 2 * prior.scale * (x - prior.mean)
     np.testing.assert_allclose(m.grad, expected, rtol=1e-12, atol=1e-12)
     assert m.cost == pytest.approx(np.sum((a @ x - b) ** 2) + prior.value(x), rel=1e-12)
+
+
+def test_a_problem_that_gives_its_model_is_solved_from_it():
+    """A problem's own model (here the closed form) replaces the Jacobians' assembly."""
+    rng = np.random.default_rng(7)
+    a, b = random_problem(rng)
+    k = a.shape[1]
+    c, d = rng.normal(size=(1, k)), np.array([0.2])
+    prior = QuadraticPrior(mean=rng.normal(size=k), scale=np.full(k, 0.05))
+    args = (a, b, np.eye(k), -np.ones(k), np.ones(k), c, d, prior)
+
+    class OwnModel(Linear):
+        calls = 0
+
+        def model(self, x):
+            OwnModel.calls += 1
+            r = a @ x - b
+            hess = 2 * a.T @ a + np.diag(2 * prior.scale)
+            grad = 2 * a.T @ r + prior.gradient(x)
+            return Model(r @ r + prior.value(x), c @ x - d, hess, grad, c)
+
+        def jacobians(self, x):
+            raise AssertionError("the solver asked for the Jacobians")
+
+    solver = GaussNewton(GaussNewtonOptions(tol=1e-12))
+    out = solver.solve(OwnModel(*args), np.zeros(k))
+    ref = solver.solve(Linear(*args), np.zeros(k))
+    assert OwnModel.calls >= out.iterations >= 1
+    assert out.status == ref.status == "converged"
+    np.testing.assert_allclose(out.x, ref.x, rtol=0, atol=1e-12)
 
 
 def test_rows_that_admit_no_point_are_reported():

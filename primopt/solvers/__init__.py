@@ -16,12 +16,16 @@ from primopt.solvers.gauss_newton import (
     GaussNewton,
     GaussNewtonOptions,
     Iteration,
-    Model,
     SolverLog,
     SolverResult,
+)
+from primopt.solvers.problem import (
+    LOSSES,
+    Model,
+    QuadraticPrior,
+    ResidualProblem,
     gauss_newton_model,
 )
-from primopt.solvers.problem import LOSSES, QuadraticPrior, ResidualProblem
 
 __all__ = [
     "CONVERGED",

@@ -31,11 +31,17 @@ import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import NamedTuple, TextIO
+from typing import TextIO
 
 import numpy as np
 
-from primopt.solvers.problem import ResidualProblem, block_terms, prior_value
+from primopt.solvers.problem import (
+    Model,
+    ResidualProblem,
+    block_terms,
+    gauss_newton_model,
+    prior_value,
+)
 from primopt.solvers.qp import BoundedQP, daqp_solver, solve
 
 #: Statuses of a solution that stopped stationary (the equations met, or as nearly as the
@@ -105,41 +111,6 @@ class SolverResult:
     status: str
     iterations: int
     trace: list[Iteration] = field(default_factory=list)
-
-
-class Model(NamedTuple):
-    """The Gauss-Newton model at x: f, c (E,), J'WJ + P (K, K), gradient (K,), C (E, K)."""
-
-    cost: float
-    c: np.ndarray
-    hess: np.ndarray
-    grad: np.ndarray
-    cjac: np.ndarray
-
-
-def gauss_newton_model(
-    problem: ResidualProblem,
-    x: np.ndarray,
-    prior_hess: np.ndarray | None = None,
-    terms: tuple[float, np.ndarray] | None = None,
-) -> Model:
-    """The objective, equality residual, Gauss-Newton Hessian, gradient and C at x.
-
-    ``prior_hess`` the prior's curvature ``diag(2 s)`` if already computed; ``terms``
-    :func:`~primopt.solvers.problem.block_terms` of the residuals at x if already computed.
-    """
-    res, jr, c, cjac = problem.jacobians(x)
-    k = problem.size
-    cost, w = block_terms(problem, res) if terms is None else terms
-    weighted = (jr * w[:, None, None]).reshape(-1, k)
-    hess = jr.reshape(-1, k).T @ weighted
-    grad = weighted.T @ res.reshape(-1)
-    prior = problem.prior
-    if prior is not None:
-        if prior_hess is None:
-            prior_hess = np.diag(2.0 * prior.scale)
-        cost, grad, hess = cost + prior.value(x), grad + prior.gradient(x), hess + prior_hess
-    return Model(cost, c, hess, grad, cjac)
 
 
 class SolverLog:
@@ -246,7 +217,11 @@ class _Run:
         daqp = solver.prepare(self.k, len(self.rows), problem.equalities)
         self.qp = BoundedQP(self.rows, problem.equalities, self.o.row_tol, daqp)
         self.eye = np.eye(self.k)
-        self.prior_hess = None if problem.prior is None else np.diag(2.0 * problem.prior.scale)
+        # the problem keeps ResidualProblem's model: it is assembled here from its Jacobians
+        self._own_model = type(problem).model is ResidualProblem.model
+        self.prior_hess = None
+        if self._own_model and problem.prior is not None:
+            self.prior_hess = np.diag(2.0 * problem.prior.scale)
         self._slack_at, self._slack = None, None  # the rows' slack at the iterate x
         # the problem keeps ResidualProblem's objective: merit keeps its block terms
         self._own_objective = type(problem).objective is ResidualProblem.objective
@@ -264,6 +239,8 @@ class _Run:
             self.report = report
 
     def model(self, x: np.ndarray) -> Model:
+        if not self._own_model:
+            return self.p.model(x)
         terms = None
         if self._terms is not None and self._terms[0] == x.tobytes():
             terms = self._terms[1]  # the residuals' terms at the accepted trial point
@@ -353,7 +330,8 @@ class _Run:
                 self.log(it, "sqp", cost, c, d, mu, False)
                 status = "converged" if cnorm <= o.c_tol else "stalled"
                 break
-            ct, cc = self.merit(x + d)
+            trial = x + d
+            ct, cc = self.merit(trial)
             actual = phi - ct - rho * _norm(cc)
             if actual < 1e-4 * pred and self.exact:
                 corrected = self._second_order(qp_hess, cjac, cc, x, d)
@@ -361,7 +339,7 @@ class _Run:
                     ct, cc = self.merit(x + corrected)
                     soc = phi - ct - rho * _norm(cc)
                     if soc >= 1e-4 * pred:
-                        d, actual = corrected, soc
+                        d, actual, trial = corrected, soc, x + corrected
             ratio = actual / pred
             if ratio < 1e-4:  # rejected: damp more
                 self.log(it, "sqp", cost, c, d, mu, False)
@@ -369,7 +347,7 @@ class _Run:
                 continue
             self.log(it, "sqp", cost, c, d, mu, True)
             damping.accept(ratio)
-            x = x + d
+            x = trial
             cost, c, hess, grad, cjac = self.model(x)
         return self.result(x, status, it)
 
@@ -478,10 +456,12 @@ class _Run:
 
         The rows are met to ``row_tol``; a QP solution (DAQP's tolerance is ~1e-8) may
         overshoot them by more: it is shortened to reach at most ``overshoot`` past them.
-        ``ad`` A d when the QP already has it.
+        ``ad`` A d of the QP's working-set solution (``row_values``) when it has one.
         """
         if ad is None:
             ad = self.rows @ d
+        elif not len(self.qp.active) and self.o.row_tol <= self.o.overshoot:
+            return d  # a working-set solution with no active row meets every row to row_tol
         lo, hi = slack[0] - self.o.overshoot, slack[1] + self.o.overshoot
         over = (ad > hi) | (ad < lo)
         if not over.any():

@@ -10,7 +10,9 @@ over x (K,), with residual blocks r_j (N blocks of D numbers each), block weight
 ``loss`` ``squared`` (loss(s) = s) or ``norm`` (loss(s) = sqrt(s + eps^2), a smoothed
 distance) and an optional :class:`QuadraticPrior` (m, s). A concrete problem gives the
 residuals, the equality residual and their Jacobians at x; the solver
-(:mod:`primopt.solvers.gauss_newton`) builds its model from them.
+(:mod:`primopt.solvers.gauss_newton`) builds its model from them
+(:func:`gauss_newton_model`), or a problem that computes the model at once (compiled, say)
+gives it itself (:meth:`ResidualProblem.model`).
 
 May use: numpy, the standard library.
 """
@@ -19,6 +21,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -41,6 +44,16 @@ class QuadraticPrior:
     def gradient(self, x: np.ndarray) -> np.ndarray:
         """Its gradient (K,) at x."""
         return 2.0 * self.scale * (x - self.mean)
+
+
+class Model(NamedTuple):
+    """The Gauss-Newton model at x: f, c (E,), J'WJ + P (K, K), gradient (K,), C (E, K)."""
+
+    cost: float
+    c: np.ndarray
+    hess: np.ndarray
+    grad: np.ndarray
+    cjac: np.ndarray
 
 
 class ResidualProblem(ABC):
@@ -86,6 +99,14 @@ class ResidualProblem(ABC):
         res, c = self.residuals(x)
         return block_terms(self, res)[0] + prior_value(self, x), c
 
+    def model(self, x: np.ndarray) -> Model:
+        """The Gauss-Newton model at x (:func:`gauss_newton_model` of the Jacobians).
+
+        A problem that computes it at once (all of it compiled, say) overrides this; the
+        solver then asks it for the model at each iterate instead of for the Jacobians.
+        """
+        return gauss_newton_model(self, x)
+
 
 def block_terms(problem: ResidualProblem, res: np.ndarray) -> tuple[float, np.ndarray]:
     """The residuals' part of the objective and the Gauss-Newton weight of each block.
@@ -105,3 +126,29 @@ def block_terms(problem: ResidualProblem, res: np.ndarray) -> tuple[float, np.nd
 def prior_value(problem: ResidualProblem, x: np.ndarray) -> float:
     """The prior's term at x (0 without a prior)."""
     return 0.0 if problem.prior is None else problem.prior.value(x)
+
+
+def gauss_newton_model(
+    problem: ResidualProblem,
+    x: np.ndarray,
+    prior_hess: np.ndarray | None = None,
+    terms: tuple[float, np.ndarray] | None = None,
+) -> Model:
+    """The objective, equality residual, Gauss-Newton Hessian, gradient and C at x.
+
+    Assembled from the problem's Jacobians. ``prior_hess`` the prior's curvature
+    ``diag(2 s)`` if already computed; ``terms`` :func:`block_terms` of the residuals at x if
+    already computed.
+    """
+    res, jr, c, cjac = problem.jacobians(x)
+    k = problem.size
+    cost, w = block_terms(problem, res) if terms is None else terms
+    weighted = (jr * w[:, None, None]).reshape(-1, k)
+    hess = jr.reshape(-1, k).T @ weighted
+    grad = weighted.T @ res.reshape(-1)
+    prior = problem.prior
+    if prior is not None:
+        if prior_hess is None:
+            prior_hess = np.diag(2.0 * prior.scale)
+        cost, grad, hess = cost + prior.value(x), grad + prior.gradient(x), hess + prior_hess
+    return Model(cost, c, hess, grad, cjac)

@@ -96,7 +96,7 @@ class BoundedQP:
         for _ in range(tries):
             kkt, rhs = self._system(active, neq)
             kkt[:k, :k] = hess
-            rhs[:k] = -grad
+            np.negative(grad, out=rhs[:k])
             if neq:
                 kkt[k : k + neq, :k] = ceq
                 kkt[:k, k : k + neq] = ceq.T
