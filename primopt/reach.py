@@ -27,8 +27,10 @@ Two solvers, from the weights of the nearest database task:
     remaining terminal error is removed by Newton steps on c alone. When the terminal
     linearisation cannot be met inside the limits, a restoration phase minimises |c|^2 inside
     the limits: if it cannot reach the target the result (the closest found) is
-    ``infeasible``. The hand and its Jacobian at the J samples come from CasADi-generated C
-    compiled once and called through ctypes (:mod:`primopt.reach_kinematics`). The solver is
+    ``infeasible``. Each iterate's Gauss-Newton model (the hand and its Jacobian at the J
+    samples, the weights W, objective, gradient, terminal residual and the rows whose A'A is
+    J'WJ + the prior's curvature) is one call of CasADi-generated C compiled once and called
+    through ctypes (:class:`primopt.reach_kinematics.ReachModel`). The solver is
     generic (:mod:`primopt.solvers`): this module states the problem (:class:`ReachProblem`)
     and reads the solver's result.
 
@@ -62,12 +64,13 @@ from primopt.movement import CONVERGED_STATUSES, as_vector
 from primopt.primitives import Primitives
 from primopt.prior import DEFAULT_SCALES, WeightPrior
 from primopt.reach_ipopt import ReachNLP
-from primopt.reach_kinematics import ReachKinematics
+from primopt.reach_kinematics import ReachKinematics, ReachModel
 from primopt.solvers import (
     CONVERGED,
     UNREACHABLE,
     GaussNewton,
     GaussNewtonOptions,
+    Model,
     QuadraticPrior,
     ResidualProblem,
     SolverResult,
@@ -336,6 +339,8 @@ class Reacher:
         self._mask = np.ones(j)
         if s.exact_target:
             self._mask[-1] = 0.0  # the last residual is the constraint, not part of the model
+        loss = "norm" if s.objective == "paper" else "squared"
+        self._model = ReachModel(arm, self._phi, self._mask, loss, s.eps, self.prior_scale)
         # a step may overshoot a limit row by half of the _INSIDE margin (then it is shortened)
         options = GaussNewtonOptions(max_iter=s.max_iter, tol=s.gn_tol, overshoot=0.5 * _INSIDE)
         self._gn = GaussNewton(options)
@@ -401,8 +406,9 @@ class Reacher:
         ``lower <= A alpha <= upper`` (A (n(J-1), K), bounds in rad) for start ``q0`` (n,)
         rad; row ``(j - 1) n + h`` is joint h at sample j; imposed 1e-7 rad inside the limits.
         """
-        shift = np.tile(q0, len(self._rows) // self.arm.n)
-        return self._rows, self._row_lower - shift, self._row_upper - shift
+        n = self.arm.n
+        lower = (self._row_lower.reshape(-1, n) - q0).reshape(-1)
+        return self._rows, lower, (self._row_upper.reshape(-1, n) - q0).reshape(-1)
 
     def problem(
         self, q0: np.ndarray, target: np.ndarray, prior_mean: np.ndarray | None = None
@@ -571,7 +577,8 @@ class ReachProblem(ResidualProblem):
         )
         self._points, self._basis, self._phi = reacher._points, reacher._basis, reacher._phi
         self._n = reacher.arm.n
-        self._last: tuple[bytes, np.ndarray] | None = None  # x and the kinematics there
+        self._compiled, self._mean = reacher._model, prior_mean
+        self._at: tuple[bytes, np.ndarray] | None = None  # x and the compiled outputs there
         self.start = reacher._mean + q0  # (J, n)
         if s.reference == "prior":
             h_m = self._points.tip(self.postures(prior_mean))
@@ -585,26 +592,35 @@ class ReachProblem(ResidualProblem):
         return self.start + (x @ self._basis).reshape(self._n, -1).T
 
     def residuals(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Hand minus reference (J, 3) m and, with the terminal equation, its last row (E,).
-
-        Evaluates the hand and its Jacobian together (the compiled call costs about the
-        same) and keeps them: the solver asks for the Jacobians at an accepted trial point.
-        """
-        out = self._points.full(self.postures(x))
-        self._last = (x.tobytes(), out)
-        res = out[:, :3] - self.ref
-        return res, res[-1, : self.equalities]
+        """Hand minus reference (J, 3) m and, with the terminal equation, its last row (E,)."""
+        res = self._points.tip(self.postures(x)) - self.ref
+        return res, res[-1, : self.equalities].copy()
 
     def jacobians(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Residuals (J, 3) m, their Jacobian (J, 3, K), c (E,) and its Jacobian (E, K)."""
         n, phi, e = self._n, self._phi, self.equalities
-        jn = len(phi)
-        key = x.tobytes()
-        if self._last is not None and self._last[0] == key:
-            out = self._last[1]
-        else:
-            out = self._points.full(self.postures(x))
+        out = self._points.full(self.postures(x))
         res = out[:, :3] - self.ref
-        jac = out[:, 3 : 3 + 3 * n].reshape(jn, n, 3).transpose(0, 2, 1)  # (J, 3, n)
+        jac = out[:, 3 : 3 + 3 * n].reshape(len(phi), n, 3).transpose(0, 2, 1)  # (J, 3, n)
         jr = jac @ phi  # (J, 3, K): d r_j / d alpha
         return res, jr, res[-1, :e].copy(), jr[-1, :e].copy()
+
+    def _compiled_at(self, x: np.ndarray) -> np.ndarray:
+        """The compiled model's outputs at x (:meth:`ReachModel.outputs`), kept for the next ask."""
+        key = x.tobytes()
+        if self._at is None or self._at[0] != key:
+            if self._compiled.owner is not self:
+                self._compiled.load(self, self.start, self.ref, self._mean)
+            self._at = (key, self._compiled.outputs(x))
+        return self._at[1]
+
+    def objective(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        """The objective and c (E,) at x, from the compiled model (kept for :meth:`model`)."""
+        out = self._compiled_at(x)
+        return float(out[0]), out[1 : 1 + self.equalities]
+
+    def model(self, x: np.ndarray) -> Model:
+        """The Gauss-Newton model at x from the compiled call (J'WJ + P = A'A)."""
+        f, c, cjac, grad, a = self._compiled.parts(self._compiled_at(x))
+        e = self.equalities
+        return Model(f, c[:e], a.T @ a, grad, cjac[:e])

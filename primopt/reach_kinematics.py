@@ -1,13 +1,17 @@
-"""Compiled kinematics of reach queries: the hand and its Jacobian at the J samples of a movement.
+"""Compiled kinematics of reach queries: the hand at a movement's samples, the GN model.
 
-The reach solver evaluates the hand position and its Jacobian at every sample of a movement
-once per iteration; CasADi's Python call costs ~40 ns per number, so the mapped CasADi
-function's generated C is compiled once (:mod:`primopt.codegen`) and called through ctypes
-on numpy buffers. May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.codegen`.
+The reach solver evaluates the hand and its Jacobian at every sample of a movement once per
+iteration; CasADi's Python call costs ~40 ns per number, so the mapped CasADi functions'
+generated C is compiled once (:mod:`primopt.codegen`) and called through ctypes on numpy
+buffers. :class:`ReachKinematics` gives the hand (and its Jacobian wrt q) at the samples;
+:class:`ReachModel` the whole Gauss-Newton model of a query (objective, J'WJ + prior, gradient,
+terminal residual and its Jacobian) in one call. May use: casadi, numpy, :mod:`primopt.arm`,
+:mod:`primopt.codegen`.
 """
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 
 import casadi as ca
@@ -18,6 +22,107 @@ from primopt.arm import ArmModel
 
 #: gcc flags of the compiled reach kinematics.
 _CFLAGS = ("-O2",)
+#: gcc flags of the compiled Gauss-Newton model (its J'WJ over the samples is loop-heavy
+#: scalar code that -O3 speeds up by ~1.3x).
+_MODEL_CFLAGS = ("-O3",)
+
+
+class _Compiled:
+    """CasADi functions called through ctypes on fixed numpy buffers.
+
+    Function i reads ``inputs[i]`` (numpy buffers holding each argument column-major, i.e. a
+    C-order array of the transposed shape) and writes its single output into ``outputs[i]``.
+    Without a compiler (or when the compiled code disagrees with CasADi on a probe) the CasADi
+    functions are called instead, with a warning once.
+    """
+
+    def __init__(self, name, functions, inputs, outputs, cflags, what: str) -> None:
+        self.functions, self.inputs, self.outputs = functions, inputs, outputs
+        self._calls = None
+        self._keep: list = []  # the buffers the compiled calls point into
+        try:
+            self._calls = self._compile(name, cflags, what)
+            if self._calls is not None and not self._agrees():
+                raise RuntimeError("they disagree with CasADi")
+        except (OSError, AttributeError, RuntimeError) as exc:
+            self._calls = None
+            codegen.warn_once(f"cannot use the compiled {what} ({exc}); uncompiled")
+
+    def _agrees(self) -> bool:
+        """Whether the compiled functions agree with CasADi's on a probe (buffers restored)."""
+        saved = [[b.copy() for b in bufs] for bufs in self.inputs]
+        rng = np.random.default_rng(0)
+        try:
+            for bufs in self.inputs:  # positive: the weights and eps^2 are
+                for b in bufs:
+                    b[...] = rng.uniform(0.1, 0.6, b.shape)
+            return all(
+                np.allclose(self.call(i), self._casadi(i), rtol=1e-9, atol=1e-12)
+                for i in range(len(self.functions))
+            )
+        finally:
+            for bufs, old in zip(self.inputs, saved, strict=True):
+                for b, o in zip(bufs, old, strict=True):
+                    b[...] = o
+
+    def _compile(self, name: str, cflags, what: str) -> list | None:
+        """The ctypes calls of the compiled functions (None when they cannot be compiled)."""
+        options = {"casadi_int": "long long int"}
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False, **options})
+        for f in self.functions:
+            gen.add(f)
+        key = hashlib.sha256((gen.dump() + " ".join(cflags)).encode()).hexdigest()[:24]
+        lib = codegen.library(
+            f"{name}_{key}",
+            self.functions,
+            what=what,
+            cflags=cflags,
+            options=options,
+            one_file=True,
+        )
+        if lib is None:
+            return None
+        dll = ctypes.CDLL(lib)
+        calls = []
+        for f, bufs, out in zip(self.functions, self.inputs, self.outputs, strict=True):
+            fn = getattr(dll, f.name())
+            fn.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int]
+            fn.restype = ctypes.c_int
+            arg = (ctypes.c_void_p * max(int(f.sz_arg()), 1))()
+            res = (ctypes.c_void_p * max(int(f.sz_res()), 1))()
+            iw = np.zeros(max(int(f.sz_iw()), 1), dtype=np.int64)
+            w = np.zeros(max(int(f.sz_w()), 1))
+            for i, b in enumerate(bufs):
+                arg[i] = b.ctypes.data
+            res[0] = out.ctypes.data
+            # the pointers as plain ints, once: ``array.ctypes`` costs ~2 us per call
+            self._keep.append((arg, res, iw, w))
+            calls.append(
+                (
+                    fn,
+                    ctypes.cast(arg, ctypes.c_void_p),
+                    ctypes.cast(res, ctypes.c_void_p),
+                    iw.ctypes.data,
+                    w.ctypes.data,
+                )
+            )
+        return calls
+
+    def _casadi(self, i: int) -> np.ndarray:
+        """Function i evaluated by CasADi on its buffers (the output's C-order layout)."""
+        f = self.functions[i]
+        args = [b.reshape(f.size2_in(a), f.size1_in(a)).T for a, b in enumerate(self.inputs[i])]
+        return np.asarray(f(*args).full()).T.reshape(self.outputs[i].shape)
+
+    def call(self, i: int) -> np.ndarray:
+        """Function i on its buffers: its output buffer (overwritten by the next call)."""
+        if self._calls is None:
+            self.outputs[i][...] = self._casadi(i)
+            return self.outputs[i]
+        fn, arg, res, iw, w = self._calls[i]
+        if fn(arg, res, iw, w, 0) != 0:
+            raise RuntimeError("compiled kinematics failed")
+        return self.outputs[i]
 
 
 class ReachKinematics:
@@ -37,76 +142,25 @@ class ReachKinematics:
         tip = arm.fk(q)
         full = ca.densify(ca.vertcat(tip, ca.vec(ca.jacobian(tip, q))))
         self.samples, self.n = samples, n
-        self.functions = [
+        functions = [
             ca.Function(name, [q], [out]).map(f"primopt_reach_{name}", "serial", samples, [], [])
             for name, out in (("full", full), ("tip", ca.densify(tip)))
         ]
-        self.width = [int(f.size1_out(0)) for f in self.functions]
         self._input = np.zeros((samples, n))
-        self._outputs = [np.zeros((samples, w)) for w in self.width]
-        self._calls = None
-        self._keep: list = []  # the buffers the compiled calls point into
-        try:
-            self._calls = self._compile()
-            probe = np.linspace(-0.5, 0.5, samples * n).reshape(samples, n)
-            for i, f in enumerate(self.functions):  # the compiled code must agree with CasADi
-                if not np.allclose(self._call(i, probe), f(probe.T).full().T):
-                    raise RuntimeError("they disagree with CasADi")
-        except (OSError, AttributeError, RuntimeError) as exc:
-            self._calls = None
-            codegen.warn_once(f"cannot use the compiled reach kinematics ({exc}); uncompiled")
-
-    def _compile(self) -> list | None:
-        """The ctypes calls of the compiled functions (None when they cannot be compiled)."""
-        import ctypes
-
-        options = {"casadi_int": "long long int"}
-        gen = ca.CodeGenerator("primopt_reach.c", {"with_header": False, **options})
-        for f in self.functions:
-            gen.add(f)
-        key = hashlib.sha256((gen.dump() + " ".join(_CFLAGS)).encode()).hexdigest()[:24]
-        lib = codegen.library(
-            f"reach_points_{key}",
-            self.functions,
-            what="the reach kinematics",
-            cflags=_CFLAGS,
-            options=options,
-            one_file=True,
+        outputs = [np.zeros((samples, int(f.size1_out(0)))) for f in functions]
+        self._code = _Compiled(
+            "reach_points",
+            functions,
+            [[self._input]] * 2,
+            outputs,
+            _CFLAGS,
+            "reach kinematics",
         )
-        if lib is None:
-            return None
-        dll = ctypes.CDLL(lib)
-        calls = []
-        for f, out in zip(self.functions, self._outputs, strict=True):
-            fn = getattr(dll, f.name())
-            fn.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int]
-            fn.restype = ctypes.c_int
-            arg = (ctypes.c_void_p * max(int(f.sz_arg()), 1))()
-            res = (ctypes.c_void_p * max(int(f.sz_res()), 1))()
-            iw = np.zeros(max(int(f.sz_iw()), 1), dtype=np.int64)
-            w = np.zeros(max(int(f.sz_w()), 1))
-            arg[0], res[0] = self._input.ctypes.data, out.ctypes.data
-            # the pointers as plain ints, once: ``array.ctypes`` costs ~2 us per call
-            self._keep.append((arg, res, iw, w))
-            calls.append(
-                (
-                    fn,
-                    ctypes.cast(arg, ctypes.c_void_p),
-                    ctypes.cast(res, ctypes.c_void_p),
-                    iw.ctypes.data,
-                    w.ctypes.data,
-                )
-            )
-        return calls
+        self._calls = self._code._calls
 
     def _call(self, i: int, q: np.ndarray) -> np.ndarray:
-        if self._calls is None:
-            return self.functions[i](q.T).full().T
-        fn, arg, res, iw, w = self._calls[i]
         self._input[...] = q
-        if fn(arg, res, iw, w, 0) != 0:
-            raise RuntimeError("compiled kinematics failed")
-        return self._outputs[i].copy()
+        return self._code.call(i).copy()
 
     def full(self, q: np.ndarray) -> np.ndarray:
         """(J, 3 + 3n): hand, vec(d hand/dq) (column-major)."""
@@ -115,3 +169,129 @@ class ReachKinematics:
     def tip(self, q: np.ndarray) -> np.ndarray:
         """(J, 3): hand positions."""
         return self._call(1, q)
+
+
+def _sample_terms(arm: ArmModel, k: int, loss: str) -> tuple[ca.Function, ca.Function]:
+    """The per-sample SX functions of the Gauss-Newton model.
+
+    Inputs: weights x (K,), start s (n,) rad, basis P (n, K), reference g (3,) m, block
+    weight w and eps^2 (m^2); r = fk(s + P x) - g (m), Jr = d r / d x (3, K).
+    ``terms``: the sample's objective term f, gradient W Jr' r (K,) and sqrt(W) Jr' (K, 3), W
+    the block's Gauss-Newton weight (2 w for ``squared``, w / sqrt(|r|^2 + eps^2) for
+    ``norm``); ``residual``: r and Jr.
+    """
+    n = arm.n
+    x, s, basis = ca.SX.sym("x", k), ca.SX.sym("s", n), ca.SX.sym("P", n, k)
+    g, w, e2 = ca.SX.sym("g", 3), ca.SX.sym("w"), ca.SX.sym("e2")
+    qs = ca.SX.sym("q", n)
+    tip = arm.fk(qs)
+    hand, jq = ca.Function("fkj", [qs], [tip, ca.jacobian(tip, qs)])(s + basis @ x)
+    r = hand - g
+    jr = jq @ basis
+    sq = ca.dot(r, r)
+    if loss == "norm":
+        e = ca.sqrt(sq + e2)
+        f, weight = w * e, w / e
+    else:
+        f, weight = w * sq, 2.0 * w
+    root = ca.sqrt(weight)
+    terms = ca.Function("terms", [x, s, basis, g, w, e2], [f, weight * (jr.T @ r), root * jr.T])
+    residual = ca.Function("residual", [x, s, basis, g], [r, jr])
+    return terms, residual
+
+
+class ReachModel:
+    """The Gauss-Newton model of a reach query, compiled: one call per iterate.
+
+    For weights x (K,) of a movement q_j = s_j + P_j x over J samples (s_j = q1 + mean_j),
+    the objective ``sum_j w_j loss(|r_j|^2) + sum_k p_k (x_k - m_k)^2`` with
+    r_j = fk(q_j) - g_j (m), the terminal residual c = r_J (3,) and its Jacobian (3, K), the
+    gradient J'Wr + 2 p (x - m) and the rows A (3J + K, K) whose A'A is the Gauss-Newton
+    Hessian J'WJ + diag(2 p): the samples' sqrt(W_j) Jr_j, then sqrt(2 p) I (BLAS forms A'A
+    faster than the scalar C code would).
+    :meth:`load` sets a query's s, g and m; the basis P, w, eps and p are the reacher's.
+
+    Parameters
+    ----------
+    arm
+        The arm.
+    basis
+        P, (J, n, K): d q_j / d x.
+    block_weights
+        w (J,).
+    loss, eps
+        ``norm`` (sqrt(|r|^2 + eps^2), eps in m) or ``squared``.
+    prior_scale
+        p (K,) or None (no prior term).
+    """
+
+    def __init__(
+        self,
+        arm: ArmModel,
+        basis: np.ndarray,
+        block_weights: np.ndarray,
+        loss: str,
+        eps: float,
+        prior_scale: np.ndarray | None,
+    ) -> None:
+        j, n, k = basis.shape
+        terms, residual = _sample_terms(arm, k, loss)
+        x, s = ca.MX.sym("x", k), ca.MX.sym("s", n, j)
+        p, g = ca.MX.sym("P", n, k * j), ca.MX.sym("g", 3, j)
+        w, e2 = ca.MX.sym("w", 1, j), ca.MX.sym("e2")
+        m, scale = ca.MX.sym("m", k), ca.MX.sym("scale", k)
+        f, grad, rows = terms.map("samples", "serial", j, [0, 5], [0, 1])(x, s, p, g, w, e2)
+        gap, root = x - m, ca.sqrt(2.0 * scale)
+        c, cjac = residual(x, s[:, j - 1], p[:, k * (j - 1) :], g[:, j - 1])
+        out = ca.vertcat(
+            f + ca.dot(scale, gap**2),
+            c,
+            ca.vec(cjac.T),
+            grad + 2.0 * scale * gap,
+            ca.vec(ca.horzcat(rows, ca.diag(root))),
+        )
+        inputs = [x, s, p, g, w, e2, m, scale]
+        model = ca.Function(f"primopt_gn_{loss}_model", inputs, [ca.densify(out)])
+        self._x, self._start = np.zeros(k), np.zeros((j, n))
+        self._ref, self._mean = np.zeros((j, 3)), np.zeros(k)
+        bufs = [
+            self._x,
+            self._start,
+            np.ascontiguousarray(basis.transpose(0, 2, 1)),  # column-major (n, K J)
+            self._ref,
+            np.array(block_weights, dtype=float),
+            np.array([eps**2]),
+            self._mean,
+            np.zeros(k) if prior_scale is None else np.array(prior_scale, dtype=float),
+        ]
+        size = 4 + 4 * k + (3 * j + k) * k
+        self._code = _Compiled(
+            f"reach_gn_{loss}", [model], [bufs], [np.zeros(size)], _MODEL_CFLAGS, "reach GN model"
+        )
+        #: where the parts lie in :meth:`outputs`: c, d c / d x, the gradient, A
+        self.layout = (
+            slice(1, 4),
+            slice(4, 4 + 3 * k),
+            slice(4 + 3 * k, 4 + 4 * k),
+            slice(4 + 4 * k, size),
+        )
+        self.shapes = ((3, k), (3 * j + k, k))
+        self.owner: object | None = None  # the query whose data the buffers hold
+
+    def load(self, owner: object, start: np.ndarray, ref: np.ndarray, mean: np.ndarray | None):
+        """Hold the query ``owner``'s start s (J, n) rad, reference g (J, 3) m, prior mean m."""
+        self._start[...], self._ref[...] = start, ref
+        self._mean[...] = 0.0 if mean is None else mean
+        self.owner = owner
+
+    def outputs(self, x: np.ndarray) -> np.ndarray:
+        """All of it at x, flat: f, then the parts of :attr:`layout` (a fresh array)."""
+        self._x[...] = x
+        return self._code.call(0).copy()
+
+    def parts(
+        self, out: np.ndarray
+    ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """f, c (3,), d c / d x (3, K), the gradient (K,) and A (3J + K, K) of :meth:`outputs`."""
+        c, cjac, grad, a = (out[s] for s in self.layout)
+        return float(out[0]), c, cjac.reshape(self.shapes[0]), grad, a.reshape(self.shapes[1])

@@ -444,7 +444,11 @@ def test_ipopt_rounds_add_the_limit_rows_the_first_working_set_left_out(source, 
 @pytest.mark.parametrize("objective", ["paper", "squared"])
 @pytest.mark.parametrize("prior", ["task", "none"])
 def test_gn_derivatives_match_finite_differences(source, objective, prior):
-    """The GN model: gradient, terminal Jacobian and J'WJ against central differences."""
+    """The GN model against central differences of pinocchio's hand.
+
+    Both the compiled one (the solver's) and the one assembled from the Jacobians: objective,
+    gradient, terminal Jacobian and J'WJ.
+    """
     from primopt.solvers import gauss_newton_model
 
     _, db, p = source
@@ -452,12 +456,21 @@ def test_gn_derivatives_match_finite_differences(source, objective, prior):
     q0, target = db.q0[5], db.target[5] + np.array([0.03, 0.0, -0.02])
     gn = reacher.problem(q0, target)
     x = np.array(p.coefficients[5, :8]) + 0.05
-    cost, c, hess, grad, cjac = gauss_newton_model(gn, x)
+    assembled = gauss_newton_model(gn, x)
+    compiled = gn.model(x)
+    for a, b in zip(compiled, assembled, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
+    assert gn.objective(x)[0] == pytest.approx(compiled.cost, rel=1e-15)
+    cost, c, hess, grad, cjac = compiled
 
     def residuals(y):
         return ARM.hand(gn.postures(y)) - gn.ref  # pinocchio, independent of the C code
 
     np.testing.assert_allclose(residuals(x)[-1], c, atol=1e-12)
+    sq = np.sum(residuals(x)[:-1] ** 2, axis=1)  # the constrained sample is not in it
+    path = np.sum(np.sqrt(sq + reacher.settings.eps**2)) if objective == "paper" else np.sum(sq)
+    mean = None if gn.prior is None else gn.prior.mean
+    assert cost == pytest.approx(path + reacher.prior_term(x, mean), rel=1e-12)
     h = 1e-6
     fd_grad, fd_c, fd_r = [], [], []
     for i in range(8):
@@ -568,3 +581,24 @@ def test_a_result_not_ok_from_the_prior_mean_is_solved_again_from_the_nearest_ta
     given = reacher._nearest(q0, target)
     reacher.solve(q0, target, warm=given)  # a given warm start is the only one
     assert len(starts) == 1 and np.array_equal(starts[0], given)
+
+
+@pytest.mark.parametrize("objective", ["paper", "squared"])
+def test_the_uncompiled_gn_model_is_the_compiled_one(source, objective, monkeypatch):
+    """Without a compiler the GN model is CasADi's own evaluation of the same functions."""
+    from primopt import codegen
+    from primopt.reach_kinematics import ReachModel
+
+    _, db, p = source
+    reacher = Reacher(ARM, p, ReachSettings(k=8, objective=objective))
+    gn = reacher.problem(db.q0[2], db.target[2] + 0.02)
+    x = np.array(p.coefficients[2, :8]) - 0.03
+    compiled = reacher._model
+    assert compiled._code._calls is not None
+    monkeypatch.setattr(codegen, "library", lambda *args, **kwargs: None)
+    loss = "norm" if objective == "paper" else "squared"
+    plain = ReachModel(ARM, reacher._phi, reacher._mask, loss, 1e-4, reacher.prior_scale)
+    assert plain._code._calls is None
+    for model in (compiled, plain):
+        model.load(gn, gn.start, gn.ref, gn.prior.mean)
+    np.testing.assert_allclose(plain.outputs(x), compiled.outputs(x), rtol=1e-12, atol=1e-15)
