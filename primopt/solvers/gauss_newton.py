@@ -42,7 +42,7 @@ from primopt.solvers.problem import (
     gauss_newton_model,
     prior_value,
 )
-from primopt.solvers.qp import BoundedQP, daqp_solver, solve
+from primopt.solvers.qp import BoundedQP, DenseDAQP, solve
 
 #: Statuses of a solution that stopped stationary (the equations met, or as nearly as the
 #: rows allow: ``converged_elastic``).
@@ -181,13 +181,13 @@ class GaussNewton:
 
     def __init__(self, options: GaussNewtonOptions | None = None) -> None:
         self.options = options or GaussNewtonOptions()
-        self._daqp: dict[tuple[int, int], object] = {}
+        self._daqp: dict[tuple[int, int], DenseDAQP] = {}
 
-    def prepare(self, size: int, rows: int, equalities: int):
+    def prepare(self, size: int, rows: int, equalities: int) -> DenseDAQP:
         """The DAQP solver of problems of ``size`` variables, ``rows`` rows, ``equalities``."""
         key = (size, rows + equalities)
         if key not in self._daqp:
-            self._daqp[key] = daqp_solver(*key)
+            self._daqp[key] = DenseDAQP(*key)
         return self._daqp[key]
 
     def solve(

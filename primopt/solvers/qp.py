@@ -51,8 +51,8 @@ class BoundedQP:
     row_tol
         Feasibility tolerance of a working-set solution on the rows (A's unit).
     daqp
-        A CasADi ``conic`` (DAQP) for H (K, K) and constraints (E + M, K) dense, built by
-        :func:`daqp_solver` (built once, shared by the solves of one problem shape).
+        A :class:`DenseDAQP` for H (K, K) and constraints (E + M, K) (built once, shared
+        by the solves of one problem shape).
     """
 
     def __init__(self, rows: np.ndarray, equalities: int, row_tol: float, daqp) -> None:
@@ -151,14 +151,13 @@ class BoundedQP:
 
         Its active rows become the working set of the next solve.
         """
-        e = self.equalities
+        e, daqp = self.equalities, self.daqp_solver
         inf = np.full(e, np.inf)
         lba = np.concatenate([-inf if ceq is None else beq, slack[0]])
         uba = np.concatenate([inf if ceq is None else beq, slack[1]])
-        a = np.vstack([np.zeros((e, self.k)) if ceq is None else ceq, self.rows])
         self.row_values = None
-        sol = self.daqp_solver(h=hess, g=grad, a=a, lba=lba, uba=uba)
-        if not self.daqp_solver.stats()["success"]:
+        sol = daqp.conic(h=hess, g=grad, a=daqp.constraints(self.rows, ceq, e), lba=lba, uba=uba)
+        if not daqp.conic.stats()["success"]:
             return None
         d, lam = np.array(sol["x"]).ravel(), np.array(sol["lam_a"]).ravel()
         on = np.flatnonzero(lam[e:] != 0.0)
@@ -166,11 +165,28 @@ class BoundedQP:
         return d, lam[:e]
 
 
-def daqp_solver(k: int, constraints: int):
-    """A CasADi DAQP ``conic`` for dense H (k, k) and A (constraints, k)."""
-    return ca.conic(
-        "reach_qp",
-        "daqp",
-        {"h": ca.Sparsity.dense(k, k), "a": ca.Sparsity.dense(constraints, k)},
-        {"error_on_fail": False},
-    )
+class DenseDAQP:
+    """CasADi's DAQP ``conic`` for dense H (k, k) and constraints (E + M, k).
+
+    Without equations the constraints are the rows A (M, k) alone (under E zero rows): they
+    are kept as a CasADi matrix while they stay the same, since converting ~600 x 20 numbers
+    from numpy costs ~0.7 ms a call, more than DAQP's own solve.
+    """
+
+    def __init__(self, k: int, constraints: int) -> None:
+        self.conic = ca.conic(
+            "reach_qp",
+            "daqp",
+            {"h": ca.Sparsity.dense(k, k), "a": ca.Sparsity.dense(constraints, k)},
+            {"error_on_fail": False},
+        )
+        self._rows: tuple[bytes, ca.DM] | None = None
+
+    def constraints(self, rows: np.ndarray, ceq: np.ndarray | None, e: int):
+        """The constraint matrix: the equations C (E, k) (zeros when None) over the rows."""
+        if ceq is not None:
+            return np.vstack([ceq, rows])
+        key = rows.tobytes()
+        if self._rows is None or self._rows[0] != key:
+            self._rows = (key, ca.DM(np.vstack([np.zeros((e, rows.shape[1])), rows])))
+        return self._rows[1]
