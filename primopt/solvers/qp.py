@@ -168,9 +168,9 @@ class BoundedQP:
 class DenseDAQP:
     """CasADi's DAQP ``conic`` for dense H (k, k) and constraints (E + M, k).
 
-    Without equations the constraints are the rows A (M, k) alone (under E zero rows): they
-    are kept as a CasADi matrix while they stay the same, since converting ~600 x 20 numbers
-    from numpy costs ~0.7 ms a call, more than DAQP's own solve.
+    The constraints are the equations' E rows over the rows A (M, k): A is kept as a CasADi
+    matrix while it stays the same and only the E rows are written into a copy, since
+    converting ~600 x 20 numbers from numpy costs ~0.7 ms a call, more than DAQP's own solve.
     """
 
     def __init__(self, k: int, constraints: int) -> None:
@@ -184,9 +184,11 @@ class DenseDAQP:
 
     def constraints(self, rows: np.ndarray, ceq: np.ndarray | None, e: int):
         """The constraint matrix: the equations C (E, k) (zeros when None) over the rows."""
-        if ceq is not None:
-            return np.vstack([ceq, rows])
         key = rows.tobytes()
         if self._rows is None or self._rows[0] != key:
             self._rows = (key, ca.DM(np.vstack([np.zeros((e, rows.shape[1])), rows])))
-        return self._rows[1]
+        if ceq is None:
+            return self._rows[1]
+        out = ca.DM(self._rows[1])
+        out[:e, :] = ceq
+        return out
