@@ -158,6 +158,49 @@ def test_a_problem_that_gives_its_model_is_solved_from_it():
     np.testing.assert_allclose(out.x, ref.x, rtol=0, atol=1e-12)
 
 
+def test_steps_out_of_reach_of_every_row_skip_the_row_checks_with_the_same_answers(monkeypatch):
+    """Far from the rows a step is the equations' KKT step alone (no row can be reached):
+    the same iterates, bit for bit, as with every step checked against every row."""
+    from primopt.solvers.qp import BoundedQP
+
+    rng = np.random.default_rng(8)
+    # a geometric median: IRLS from next to the lone point creeps towards the cluster, across
+    # rows it meets only after a few steps (one of them binding: x_0 <= 1.5)
+    pts = np.vstack([[0.0, 0.0], rng.normal(size=(8, 2)) * 0.3 + [3.0, 0.0]])
+    a, b = np.tile(np.eye(2), (9, 1)), pts.ravel()
+    rows = np.vstack([[1.0, 0.0], rng.normal(size=(30, 2))])
+    upper = np.r_[1.5, np.full(30, 50.0)]
+    c, d = np.array([[1.0, -1.0]]), np.array([0.0])
+    problems = [
+        Linear(a, b, rows, -upper, upper, *eq, loss=loss)
+        for eq in ((), (c, d))
+        for loss in ("norm", "squared")
+    ]
+    solver = GaussNewton(GaussNewtonOptions(tol=1e-10))
+    quick = BoundedQP.equality_step
+    used = []
+
+    def counted(self, *args):
+        used.append(1)
+        return quick(self, *args)
+
+    monkeypatch.setattr(BoundedQP, "equality_step", counted)
+    fast = [solver.solve(p, np.array([0.01, 0.0]), trace=True) for p in problems]
+    assert used  # the fast path was taken
+    monkeypatch.setattr(BoundedQP, "equality_step", lambda self, *args: None)
+    checked = [solver.solve(p, np.array([0.01, 0.0]), trace=True) for p in problems]
+    for p, f, r in zip(problems, fast, checked, strict=True):
+        assert f.status == r.status and f.status in CONVERGED
+        assert np.array_equal(f.x, r.x) and len(f.trace) == len(r.trace)
+        np.testing.assert_array_equal(  # NaN |d| where no step was computed: equal too
+            [(i.cost, i.constraint, i.step, i.mu, i.accepted) for i in f.trace],
+            [(i.cost, i.constraint, i.step, i.mu, i.accepted) for i in r.trace],
+        )
+        ax = p.rows @ f.x
+        assert np.all(ax >= p.lower - 1e-9) and np.all(ax <= p.upper + 1e-9)
+    assert fast[0].x[0] == pytest.approx(1.5, abs=1e-8)  # the binding row was pressed
+
+
 def test_rows_that_admit_no_point_are_reported():
     rng = np.random.default_rng(4)
     a, b = random_problem(rng, k=3)

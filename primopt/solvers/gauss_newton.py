@@ -223,6 +223,12 @@ class _Run:
         if self._own_model and problem.prior is not None:
             self.prior_hess = np.diag(2.0 * problem.prior.scale)
         self._slack_at, self._slack = None, None  # the rows' slack at the iterate x
+        # the distance from x to the nearest row bound (a lower bound of it), and 1 / |A_i|
+        self._room_at, self._room = None, 0.0
+        norms = np.sqrt(np.einsum("ij,ij->i", self.rows, self.rows))
+        keep = norms > 0.0  # a zero row is never within reach of a step
+        self._keep = None if keep.all() else keep
+        self._inv_norm = 1.0 / norms[keep]
         # the problem keeps ResidualProblem's objective: merit keeps its block terms
         self._own_objective = type(problem).objective is ResidualProblem.objective
         self._terms: tuple[bytes, tuple[float, np.ndarray]] | None = None
@@ -347,6 +353,9 @@ class _Run:
                 continue
             self.log(it, "sqp", cost, c, d, mu, True)
             damping.accept(ratio)
+            if self._room_at is x:  # every row bound is at most |d| nearer
+                margin = (1.0 + 1e-9) * _norm(d) + 1e-14 * (1.0 + _norm(trial))
+                self._room_at, self._room = trial, self._room - margin
             x = trial
             cost, c, hess, grad, cjac = self.model(x)
         return self.result(x, status, it)
@@ -437,18 +446,31 @@ class _Run:
         Without equations the QP has only the rows and is always feasible (d = 0 is, the
         iterates being inside the rows).
         """
-        slack = self._slack_of(x)
         ceq, beq = (cjac, -c) if self.exact else (None, None)
+        if self._room_at is x and not len(self.qp.active):
+            step = self.qp.equality_step(hess, grad, ceq, beq)
+            if step is not None and _norm(step[0]) < self._room:
+                return step  # no row within reach: the QP's solution, every row met
+        slack = self._slack_of(x)
         d = self.qp.solve(hess, grad, ceq, beq, slack)
         if d is None:
             return None
         return self._inside(d[0], slack, self.qp.row_values), d[1]
 
     def _slack_of(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The rows' slack (lower - A x, upper - A x) at x, kept while x stays (rejected steps)."""
+        """The rows' slack (lower - A x, upper - A x) at x, kept while x stays (rejected steps).
+
+        Also the distance from x to the nearest row bound, ``min_i gap_i / |A_i|``: a step
+        shorter than that reaches no row (the iterates are inside them, to ``row_tol``).
+        """
         if self._slack_at is not x:
             ax = self.rows @ x
-            self._slack_at, self._slack = x, (self.lower - ax, self.upper - ax)
+            lo, hi = self.lower - ax, self.upper - ax
+            self._slack_at, self._slack = x, (lo, hi)
+            gap = np.minimum(hi, -lo)
+            gap = gap if self._keep is None else gap[self._keep]
+            room = float((gap * self._inv_norm).min()) if len(gap) else math.inf
+            self._room_at, self._room = x, (1.0 - 1e-9) * room
         return self._slack
 
     def _inside(self, d: np.ndarray, slack, ad: np.ndarray | None = None) -> np.ndarray:

@@ -89,25 +89,15 @@ class BoundedQP:
         drops the active row of wrong-signed multiplier; the first solution that satisfies
         every row and every sign is the QP's (it is convex). None after ``tries``.
         """
-        k, rows = self.k, self.rows
+        rows = self.rows
         slack_lo, slack_hi = slack
         active, side = self.active, self.side
         neq = 0 if ceq is None else ceq.shape[0]
         for _ in range(tries):
-            kkt, rhs = self._system(active, neq)
-            kkt[:k, :k] = hess
-            np.negative(grad, out=rhs[:k])
-            if neq:
-                kkt[k : k + neq, :k] = ceq
-                kkt[:k, k : k + neq] = ceq.T
-                rhs[k : k + neq] = beq
-            if len(active):
-                rhs[k + neq :] = np.where(side > 0, slack_hi[active], slack_lo[active])
-            try:
-                sol = solve(kkt, rhs)
-            except np.linalg.LinAlgError:
+            sol = self._kkt_solve(hess, grad, ceq, beq, slack, active, side)
+            if sol is None:
                 return None
-            d, lam = sol[:k], sol[k:]
+            d, lam = sol
             ad = rows @ d
             viol = np.maximum(ad - slack_hi, slack_lo - ad)
             if len(active):
@@ -128,6 +118,33 @@ class BoundedQP:
             self.active, self.side, self.row_values = active, side, ad
             return d, lam[:neq]
         return None
+
+    def equality_step(self, hess, grad, ceq, beq):
+        """(d, equality multipliers) of the QP without its rows; None when singular.
+
+        The working set's first try when no row is active, for a caller that knows no row
+        is within reach of the step.
+        """
+        return self._kkt_solve(hess, grad, ceq, beq, None, self.active[:0], self.side[:0])
+
+    def _kkt_solve(self, hess, grad, ceq, beq, slack, active, side):
+        """(d, multipliers) of the KKT system of working set ``active``; None when singular."""
+        k = self.k
+        neq = 0 if ceq is None else ceq.shape[0]
+        kkt, rhs = self._system(active, neq)
+        kkt[:k, :k] = hess
+        np.negative(grad, out=rhs[:k])
+        if neq:
+            kkt[k : k + neq, :k] = ceq
+            kkt[:k, k : k + neq] = ceq.T
+            rhs[k : k + neq] = beq
+        if len(active):
+            rhs[k + neq :] = np.where(side > 0, slack[1][active], slack[0][active])
+        try:
+            sol = solve(kkt, rhs)
+        except np.linalg.LinAlgError:
+            return None
+        return sol[:k], sol[k:]
 
     def _system(self, active: np.ndarray, neq: int) -> tuple[np.ndarray, np.ndarray]:
         """The KKT matrix and right-hand side buffers of working set ``active``.
