@@ -225,6 +225,8 @@ class _Run:
         self._slack_at, self._slack = None, None  # the rows' slack at the iterate x
         # the distance from x to the nearest row bound (a lower bound of it), and 1 / |A_i|
         self._room_at, self._room = None, 0.0
+        self._room_slack = 0.0  # the round-off of x + d the distance also gives up per step
+        self._fast: tuple[np.ndarray, float] | None = None  # a fast step and its length
         norms = np.sqrt(np.einsum("ij,ij->i", self.rows, self.rows))
         keep = norms > 0.0  # a zero row is never within reach of a step
         self._keep = None if keep.all() else keep
@@ -354,8 +356,9 @@ class _Run:
             self.log(it, "sqp", cost, c, d, mu, True)
             damping.accept(ratio)
             if self._room_at is x:  # every row bound is at most |d| nearer
-                margin = (1.0 + 1e-9) * _norm(d) + 1e-14 * (1.0 + _norm(trial))
-                self._room_at, self._room = trial, self._room - margin
+                length = self._fast[1] if self._fast and self._fast[0] is d else _norm(d)
+                self._room -= (1.0 + 1e-9) * length + self._room_slack
+                self._room_at = trial
             x = trial
             cost, c, hess, grad, cjac = self.model(x)
         return self.result(x, status, it)
@@ -449,8 +452,10 @@ class _Run:
         ceq, beq = (cjac, -c) if self.exact else (None, None)
         if self._room_at is x and not len(self.qp.active):
             step = self.qp.equality_step(hess, grad, ceq, beq)
-            if step is not None and _norm(step[0]) < self._room:
-                return step  # no row within reach: the QP's solution, every row met
+            if step is not None:
+                self._fast = (step[0], _norm(step[0]))
+                if self._fast[1] < self._room:
+                    return step  # no row within reach: the QP's solution, every row met
         slack = self._slack_of(x)
         d = self.qp.solve(hess, grad, ceq, beq, slack)
         if d is None:
@@ -471,6 +476,8 @@ class _Run:
             gap = gap if self._keep is None else gap[self._keep]
             room = float((gap * self._inv_norm).min()) if len(gap) else math.inf
             self._room_at, self._room = x, (1.0 - 1e-9) * room
+            # while the distance lasts, |x + d| <= |x| + room: the round-off of each x + d
+            self._room_slack = 1e-14 * (1.0 + _norm(x) + min(room, 1e300))
         return self._slack
 
     def _inside(self, d: np.ndarray, slack, ad: np.ndarray | None = None) -> np.ndarray:
