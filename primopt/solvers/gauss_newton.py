@@ -8,7 +8,9 @@ Each iteration linearises the residuals and the equations at x and solves the co
 :class:`~primopt.solvers.qp.BoundedQP`. The step is accepted on the ratio of actual to
 predicted decrease of the merit ``f + rho |c|`` (with a second-order correction of c against
 the Maratos effect) and ``mu`` (Levenberg damping, Nielsen's update) adapts to it. The rows
-are linear, so every iterate stays inside them (a start outside is first projected). Once
+are linear, so every iterate stays inside them (a start outside is first projected); a step
+shorter than the distance from the iterate to the nearest row bound is the equations' KKT
+step alone, with no row to check (that distance is carried across accepted steps). Once
 the objective is stationary the remaining equation error is removed by Newton steps on c
 alone (the polish). When the linearised equations cannot be met inside the rows, a
 restoration phase minimises |c|^2 inside them: if it cannot meet them the result (the closest
@@ -344,10 +346,11 @@ class _Run:
             if actual < 1e-4 * pred and self.exact:
                 corrected = self._second_order(qp_hess, cjac, cc, x, d)
                 if corrected is not None:
-                    ct, cc = self.merit(x + corrected)
+                    other = x + corrected
+                    ct, cc = self.merit(other)
                     soc = phi - ct - rho * _norm(cc)
                     if soc >= 1e-4 * pred:
-                        d, actual, trial = corrected, soc, x + corrected
+                        d, actual, trial = corrected, soc, other
             ratio = actual / pred
             if ratio < 1e-4:  # rejected: damp more
                 self.log(it, "sqp", cost, c, d, mu, False)
