@@ -4,9 +4,9 @@ The reach solver evaluates the hand and its Jacobian at every sample of a moveme
 iteration; CasADi's Python call costs ~40 ns per number, so the mapped CasADi functions'
 generated C is compiled once (:mod:`primopt.codegen`) and called through ctypes on numpy
 buffers. :class:`ReachKinematics` gives the hand (and its Jacobian wrt q) at the samples;
-:class:`ReachModel` the whole Gauss-Newton model of a query (objective, J'WJ + prior, gradient,
-terminal residual and its Jacobian) in one call. May use: casadi, numpy, :mod:`primopt.arm`,
-:mod:`primopt.codegen`.
+:class:`ReachModel` the whole Gauss-Newton model of a query in one call (objective, gradient,
+terminal residual and its Jacobian, and the rows whose A'A is J'WJ + the prior's curvature).
+May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.codegen`.
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ from primopt.arm import ArmModel
 
 #: gcc flags of the compiled reach kinematics.
 _CFLAGS = ("-O2",)
-#: gcc flags of the compiled Gauss-Newton model (its J'WJ over the samples is loop-heavy
-#: scalar code that -O3 speeds up by ~1.3x).
+#: gcc flags of the compiled Gauss-Newton model (-O3: ~3% faster than -O2 on it, the same
+#: numbers).
 _MODEL_CFLAGS = ("-O3",)
 
 
