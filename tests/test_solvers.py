@@ -13,6 +13,7 @@ from primopt.solvers import (
     CONVERGED,
     GaussNewton,
     GaussNewtonOptions,
+    Model,
     QuadraticPrior,
     ResidualProblem,
     SolverLog,
@@ -125,6 +126,79 @@ def test_the_model_is_the_gauss_newton_of_the_residuals():
     expected = 2 * a.T @ (a @ x - b) + 2 * prior.scale * (x - prior.mean)
     np.testing.assert_allclose(m.grad, expected, rtol=1e-12, atol=1e-12)
     assert m.cost == pytest.approx(np.sum((a @ x - b) ** 2) + prior.value(x), rel=1e-12)
+
+
+def test_a_problem_that_gives_its_model_is_solved_from_it():
+    """A problem's own model (here the closed form) replaces the Jacobians' assembly."""
+    rng = np.random.default_rng(7)
+    a, b = random_problem(rng)
+    k = a.shape[1]
+    c, d = rng.normal(size=(1, k)), np.array([0.2])
+    prior = QuadraticPrior(mean=rng.normal(size=k), scale=np.full(k, 0.05))
+    args = (a, b, np.eye(k), -np.ones(k), np.ones(k), c, d, prior)
+
+    class OwnModel(Linear):
+        calls = 0
+
+        def model(self, x):
+            OwnModel.calls += 1
+            r = a @ x - b
+            hess = 2 * a.T @ a + np.diag(2 * prior.scale)
+            grad = 2 * a.T @ r + prior.gradient(x)
+            return Model(r @ r + prior.value(x), c @ x - d, hess, grad, c)
+
+        def jacobians(self, x):
+            raise AssertionError("the solver asked for the Jacobians")
+
+    solver = GaussNewton(GaussNewtonOptions(tol=1e-12))
+    out = solver.solve(OwnModel(*args), np.zeros(k))
+    ref = solver.solve(Linear(*args), np.zeros(k))
+    assert OwnModel.calls >= out.iterations >= 1
+    assert out.status == ref.status == "converged"
+    np.testing.assert_allclose(out.x, ref.x, rtol=0, atol=1e-12)
+
+
+def test_steps_out_of_reach_of_every_row_skip_the_row_checks_with_the_same_answers(monkeypatch):
+    """Far from the rows a step is the equations' KKT step alone (no row can be reached):
+    the same iterates, bit for bit, as with every step checked against every row."""
+    from primopt.solvers.qp import BoundedQP
+
+    rng = np.random.default_rng(8)
+    # a geometric median: IRLS from next to the lone point creeps towards the cluster, across
+    # rows it meets only after a few steps (one of them binding: x_0 <= 1.5)
+    pts = np.vstack([[0.0, 0.0], rng.normal(size=(8, 2)) * 0.3 + [3.0, 0.0]])
+    a, b = np.tile(np.eye(2), (9, 1)), pts.ravel()
+    rows = np.vstack([[1.0, 0.0], rng.normal(size=(30, 2))])
+    upper = np.r_[1.5, np.full(30, 50.0)]
+    c, d = np.array([[1.0, -1.0]]), np.array([0.0])
+    problems = [
+        Linear(a, b, rows, -upper, upper, *eq, loss=loss)
+        for eq in ((), (c, d))
+        for loss in ("norm", "squared")
+    ]
+    solver = GaussNewton(GaussNewtonOptions(tol=1e-10))
+    quick = BoundedQP.equality_step
+    used = []
+
+    def counted(self, *args):
+        used.append(1)
+        return quick(self, *args)
+
+    monkeypatch.setattr(BoundedQP, "equality_step", counted)
+    fast = [solver.solve(p, np.array([0.01, 0.0]), trace=True) for p in problems]
+    assert used  # the fast path was taken
+    monkeypatch.setattr(BoundedQP, "equality_step", lambda self, *args: None)
+    checked = [solver.solve(p, np.array([0.01, 0.0]), trace=True) for p in problems]
+    for p, f, r in zip(problems, fast, checked, strict=True):
+        assert f.status == r.status and f.status in CONVERGED
+        assert np.array_equal(f.x, r.x) and len(f.trace) == len(r.trace)
+        np.testing.assert_array_equal(  # NaN |d| where no step was computed: equal too
+            [(i.cost, i.constraint, i.step, i.mu, i.accepted) for i in f.trace],
+            [(i.cost, i.constraint, i.step, i.mu, i.accepted) for i in r.trace],
+        )
+        ax = p.rows @ f.x
+        assert np.all(ax >= p.lower - 1e-9) and np.all(ax <= p.upper + 1e-9)
+    assert fast[0].x[0] == pytest.approx(1.5, abs=1e-8)  # the binding row was pressed
 
 
 def test_rows_that_admit_no_point_are_reported():

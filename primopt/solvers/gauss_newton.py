@@ -8,7 +8,9 @@ Each iteration linearises the residuals and the equations at x and solves the co
 :class:`~primopt.solvers.qp.BoundedQP`. The step is accepted on the ratio of actual to
 predicted decrease of the merit ``f + rho |c|`` (with a second-order correction of c against
 the Maratos effect) and ``mu`` (Levenberg damping, Nielsen's update) adapts to it. The rows
-are linear, so every iterate stays inside them (a start outside is first projected). Once
+are linear, so every iterate stays inside them (a start outside is first projected); a step
+shorter than the distance from the iterate to the nearest row bound is the equations' KKT
+step alone, with no row to check (that distance is carried across accepted steps). Once
 the objective is stationary the remaining equation error is removed by Newton steps on c
 alone (the polish). When the linearised equations cannot be met inside the rows, a
 restoration phase minimises |c|^2 inside them: if it cannot meet them the result (the closest
@@ -31,12 +33,18 @@ import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import NamedTuple, TextIO
+from typing import TextIO
 
 import numpy as np
 
-from primopt.solvers.problem import ResidualProblem, block_terms, prior_value
-from primopt.solvers.qp import BoundedQP, daqp_solver, solve
+from primopt.solvers.problem import (
+    Model,
+    ResidualProblem,
+    block_terms,
+    gauss_newton_model,
+    prior_value,
+)
+from primopt.solvers.qp import BoundedQP, DenseDAQP, solve
 
 #: Statuses of a solution that stopped stationary (the equations met, or as nearly as the
 #: rows allow: ``converged_elastic``).
@@ -107,41 +115,6 @@ class SolverResult:
     trace: list[Iteration] = field(default_factory=list)
 
 
-class Model(NamedTuple):
-    """The Gauss-Newton model at x: f, c (E,), J'WJ + P (K, K), gradient (K,), C (E, K)."""
-
-    cost: float
-    c: np.ndarray
-    hess: np.ndarray
-    grad: np.ndarray
-    cjac: np.ndarray
-
-
-def gauss_newton_model(
-    problem: ResidualProblem,
-    x: np.ndarray,
-    prior_hess: np.ndarray | None = None,
-    terms: tuple[float, np.ndarray] | None = None,
-) -> Model:
-    """The objective, equality residual, Gauss-Newton Hessian, gradient and C at x.
-
-    ``prior_hess`` the prior's curvature ``diag(2 s)`` if already computed; ``terms``
-    :func:`~primopt.solvers.problem.block_terms` of the residuals at x if already computed.
-    """
-    res, jr, c, cjac = problem.jacobians(x)
-    k = problem.size
-    cost, w = block_terms(problem, res) if terms is None else terms
-    weighted = (jr * w[:, None, None]).reshape(-1, k)
-    hess = jr.reshape(-1, k).T @ weighted
-    grad = weighted.T @ res.reshape(-1)
-    prior = problem.prior
-    if prior is not None:
-        if prior_hess is None:
-            prior_hess = np.diag(2.0 * prior.scale)
-        cost, grad, hess = cost + prior.value(x), grad + prior.gradient(x), hess + prior_hess
-    return Model(cost, c, hess, grad, cjac)
-
-
 class SolverLog:
     """A callback that prints one line per iteration (as crocoddyl's ``CallbackVerbose``).
 
@@ -210,13 +183,13 @@ class GaussNewton:
 
     def __init__(self, options: GaussNewtonOptions | None = None) -> None:
         self.options = options or GaussNewtonOptions()
-        self._daqp: dict[tuple[int, int], object] = {}
+        self._daqp: dict[tuple[int, int], DenseDAQP] = {}
 
-    def prepare(self, size: int, rows: int, equalities: int):
+    def prepare(self, size: int, rows: int, equalities: int) -> DenseDAQP:
         """The DAQP solver of problems of ``size`` variables, ``rows`` rows, ``equalities``."""
         key = (size, rows + equalities)
         if key not in self._daqp:
-            self._daqp[key] = daqp_solver(*key)
+            self._daqp[key] = DenseDAQP(*key)
         return self._daqp[key]
 
     def solve(
@@ -246,8 +219,20 @@ class _Run:
         daqp = solver.prepare(self.k, len(self.rows), problem.equalities)
         self.qp = BoundedQP(self.rows, problem.equalities, self.o.row_tol, daqp)
         self.eye = np.eye(self.k)
-        self.prior_hess = None if problem.prior is None else np.diag(2.0 * problem.prior.scale)
+        # the problem keeps ResidualProblem's model: it is assembled here from its Jacobians
+        self._own_model = type(problem).model is ResidualProblem.model
+        self.prior_hess = None
+        if self._own_model and problem.prior is not None:
+            self.prior_hess = np.diag(2.0 * problem.prior.scale)
         self._slack_at, self._slack = None, None  # the rows' slack at the iterate x
+        # the distance from x to the nearest row bound (a lower bound of it), and 1 / |A_i|
+        self._room_at, self._room = None, 0.0
+        self._room_slack = 0.0  # the round-off of x + d the distance also gives up per step
+        self._fast: tuple[np.ndarray, float] | None = None  # a fast step and its length
+        norms = np.sqrt(np.einsum("ij,ij->i", self.rows, self.rows))
+        keep = norms > 0.0  # a zero row is never within reach of a step
+        self._keep = None if keep.all() else keep
+        self._inv_norm = 1.0 / norms[keep]
         # the problem keeps ResidualProblem's objective: merit keeps its block terms
         self._own_objective = type(problem).objective is ResidualProblem.objective
         self._terms: tuple[bytes, tuple[float, np.ndarray]] | None = None
@@ -264,6 +249,8 @@ class _Run:
             self.report = report
 
     def model(self, x: np.ndarray) -> Model:
+        if not self._own_model:
+            return self.p.model(x)
         terms = None
         if self._terms is not None and self._terms[0] == x.tobytes():
             terms = self._terms[1]  # the residuals' terms at the accepted trial point
@@ -353,15 +340,17 @@ class _Run:
                 self.log(it, "sqp", cost, c, d, mu, False)
                 status = "converged" if cnorm <= o.c_tol else "stalled"
                 break
-            ct, cc = self.merit(x + d)
+            trial = x + d
+            ct, cc = self.merit(trial)
             actual = phi - ct - rho * _norm(cc)
             if actual < 1e-4 * pred and self.exact:
                 corrected = self._second_order(qp_hess, cjac, cc, x, d)
                 if corrected is not None:
-                    ct, cc = self.merit(x + corrected)
+                    other = x + corrected
+                    ct, cc = self.merit(other)
                     soc = phi - ct - rho * _norm(cc)
                     if soc >= 1e-4 * pred:
-                        d, actual = corrected, soc
+                        d, actual, trial = corrected, soc, other
             ratio = actual / pred
             if ratio < 1e-4:  # rejected: damp more
                 self.log(it, "sqp", cost, c, d, mu, False)
@@ -369,7 +358,11 @@ class _Run:
                 continue
             self.log(it, "sqp", cost, c, d, mu, True)
             damping.accept(ratio)
-            x = x + d
+            if self._room_at is x:  # every row bound is at most |d| nearer
+                length = self._fast[1] if self._fast and self._fast[0] is d else _norm(d)
+                self._room -= (1.0 + 1e-9) * length + self._room_slack
+                self._room_at = trial
+            x = trial
             cost, c, hess, grad, cjac = self.model(x)
         return self.result(x, status, it)
 
@@ -459,18 +452,35 @@ class _Run:
         Without equations the QP has only the rows and is always feasible (d = 0 is, the
         iterates being inside the rows).
         """
-        slack = self._slack_of(x)
         ceq, beq = (cjac, -c) if self.exact else (None, None)
+        if self._room_at is x and not len(self.qp.active):
+            step = self.qp.equality_step(hess, grad, ceq, beq)
+            if step is not None:
+                self._fast = (step[0], _norm(step[0]))
+                if self._fast[1] < self._room:
+                    return step  # no row within reach: the QP's solution, every row met
+        slack = self._slack_of(x)
         d = self.qp.solve(hess, grad, ceq, beq, slack)
         if d is None:
             return None
         return self._inside(d[0], slack, self.qp.row_values), d[1]
 
     def _slack_of(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The rows' slack (lower - A x, upper - A x) at x, kept while x stays (rejected steps)."""
+        """The rows' slack (lower - A x, upper - A x) at x, kept while x stays (rejected steps).
+
+        Also the distance from x to the nearest row bound, ``min_i gap_i / |A_i|``: a step
+        shorter than that reaches no row (the iterates are inside them, to ``row_tol``).
+        """
         if self._slack_at is not x:
             ax = self.rows @ x
-            self._slack_at, self._slack = x, (self.lower - ax, self.upper - ax)
+            lo, hi = self.lower - ax, self.upper - ax
+            self._slack_at, self._slack = x, (lo, hi)
+            gap = np.minimum(hi, -lo)
+            gap = gap if self._keep is None else gap[self._keep]
+            room = float((gap * self._inv_norm).min()) if len(gap) else math.inf
+            self._room_at, self._room = x, (1.0 - 1e-9) * room
+            # while the distance lasts, |x + d| <= |x| + room: the round-off of each x + d
+            self._room_slack = 1e-14 * (1.0 + _norm(x) + min(room, 1e300))
         return self._slack
 
     def _inside(self, d: np.ndarray, slack, ad: np.ndarray | None = None) -> np.ndarray:
@@ -478,10 +488,12 @@ class _Run:
 
         The rows are met to ``row_tol``; a QP solution (DAQP's tolerance is ~1e-8) may
         overshoot them by more: it is shortened to reach at most ``overshoot`` past them.
-        ``ad`` A d when the QP already has it.
+        ``ad`` A d of the QP's working-set solution (``row_values``) when it has one.
         """
         if ad is None:
             ad = self.rows @ d
+        elif not len(self.qp.active) and self.o.row_tol <= self.o.overshoot:
+            return d  # a working-set solution with no active row meets every row to row_tol
         lo, hi = slack[0] - self.o.overshoot, slack[1] + self.o.overshoot
         over = (ad > hi) | (ad < lo)
         if not over.any():

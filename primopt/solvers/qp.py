@@ -51,8 +51,8 @@ class BoundedQP:
     row_tol
         Feasibility tolerance of a working-set solution on the rows (A's unit).
     daqp
-        A CasADi ``conic`` (DAQP) for H (K, K) and constraints (E + M, K) dense, built by
-        :func:`daqp_solver` (built once, shared by the solves of one problem shape).
+        A :class:`DenseDAQP` for H (K, K) and constraints (E + M, K) (built once, shared
+        by the solves of one problem shape).
     """
 
     def __init__(self, rows: np.ndarray, equalities: int, row_tol: float, daqp) -> None:
@@ -89,25 +89,15 @@ class BoundedQP:
         drops the active row of wrong-signed multiplier; the first solution that satisfies
         every row and every sign is the QP's (it is convex). None after ``tries``.
         """
-        k, rows = self.k, self.rows
+        rows = self.rows
         slack_lo, slack_hi = slack
         active, side = self.active, self.side
         neq = 0 if ceq is None else ceq.shape[0]
         for _ in range(tries):
-            kkt, rhs = self._system(active, neq)
-            kkt[:k, :k] = hess
-            rhs[:k] = -grad
-            if neq:
-                kkt[k : k + neq, :k] = ceq
-                kkt[:k, k : k + neq] = ceq.T
-                rhs[k : k + neq] = beq
-            if len(active):
-                rhs[k + neq :] = np.where(side > 0, slack_hi[active], slack_lo[active])
-            try:
-                sol = solve(kkt, rhs)
-            except np.linalg.LinAlgError:
+            sol = self._kkt_solve(hess, grad, ceq, beq, slack, active, side)
+            if sol is None:
                 return None
-            d, lam = sol[:k], sol[k:]
+            d, lam = sol
             ad = rows @ d
             viol = np.maximum(ad - slack_hi, slack_lo - ad)
             if len(active):
@@ -128,6 +118,33 @@ class BoundedQP:
             self.active, self.side, self.row_values = active, side, ad
             return d, lam[:neq]
         return None
+
+    def equality_step(self, hess, grad, ceq, beq):
+        """(d, equality multipliers) of the QP without its rows; None when singular.
+
+        The working set's first try when no row is active, for a caller that knows no row
+        is within reach of the step.
+        """
+        return self._kkt_solve(hess, grad, ceq, beq, None, self.active[:0], self.side[:0])
+
+    def _kkt_solve(self, hess, grad, ceq, beq, slack, active, side):
+        """(d, multipliers) of the KKT system of working set ``active``; None when singular."""
+        k = self.k
+        neq = 0 if ceq is None else ceq.shape[0]
+        kkt, rhs = self._system(active, neq)
+        kkt[:k, :k] = hess
+        np.negative(grad, out=rhs[:k])
+        if neq:
+            kkt[k : k + neq, :k] = ceq
+            kkt[:k, k : k + neq] = ceq.T
+            rhs[k : k + neq] = beq
+        if len(active):
+            rhs[k + neq :] = np.where(side > 0, slack[1][active], slack[0][active])
+        try:
+            sol = solve(kkt, rhs)
+        except np.linalg.LinAlgError:
+            return None
+        return sol[:k], sol[k:]
 
     def _system(self, active: np.ndarray, neq: int) -> tuple[np.ndarray, np.ndarray]:
         """The KKT matrix and right-hand side buffers of working set ``active``.
@@ -151,14 +168,13 @@ class BoundedQP:
 
         Its active rows become the working set of the next solve.
         """
-        e = self.equalities
+        e, daqp = self.equalities, self.daqp_solver
         inf = np.full(e, np.inf)
         lba = np.concatenate([-inf if ceq is None else beq, slack[0]])
         uba = np.concatenate([inf if ceq is None else beq, slack[1]])
-        a = np.vstack([np.zeros((e, self.k)) if ceq is None else ceq, self.rows])
         self.row_values = None
-        sol = self.daqp_solver(h=hess, g=grad, a=a, lba=lba, uba=uba)
-        if not self.daqp_solver.stats()["success"]:
+        sol = daqp.conic(h=hess, g=grad, a=daqp.constraints(self.rows, ceq, e), lba=lba, uba=uba)
+        if not daqp.conic.stats()["success"]:
             return None
         d, lam = np.array(sol["x"]).ravel(), np.array(sol["lam_a"]).ravel()
         on = np.flatnonzero(lam[e:] != 0.0)
@@ -166,11 +182,30 @@ class BoundedQP:
         return d, lam[:e]
 
 
-def daqp_solver(k: int, constraints: int):
-    """A CasADi DAQP ``conic`` for dense H (k, k) and A (constraints, k)."""
-    return ca.conic(
-        "reach_qp",
-        "daqp",
-        {"h": ca.Sparsity.dense(k, k), "a": ca.Sparsity.dense(constraints, k)},
-        {"error_on_fail": False},
-    )
+class DenseDAQP:
+    """CasADi's DAQP ``conic`` for dense H (k, k) and constraints (E + M, k).
+
+    The constraints are the equations' E rows over the rows A (M, k): A is kept as a CasADi
+    matrix while it stays the same and only the E rows are written into a copy, since
+    converting ~600 x 20 numbers from numpy costs ~0.7 ms a call, more than DAQP's own solve.
+    """
+
+    def __init__(self, k: int, constraints: int) -> None:
+        self.conic = ca.conic(
+            "reach_qp",
+            "daqp",
+            {"h": ca.Sparsity.dense(k, k), "a": ca.Sparsity.dense(constraints, k)},
+            {"error_on_fail": False},
+        )
+        self._rows: tuple[bytes, ca.DM] | None = None
+
+    def constraints(self, rows: np.ndarray, ceq: np.ndarray | None, e: int):
+        """The constraint matrix: the equations C (E, k) (zeros when None) over the rows."""
+        key = rows.tobytes()
+        if self._rows is None or self._rows[0] != key:
+            self._rows = (key, ca.DM(np.vstack([np.zeros((e, rows.shape[1])), rows])))
+        if ceq is None:
+            return self._rows[1]
+        out = ca.DM(self._rows[1])
+        out[:e, :] = ceq
+        return out
