@@ -48,6 +48,11 @@ class _Compiled:
             self._calls = None
             codegen.warn_once(f"cannot use the compiled {what} ({exc}); uncompiled")
 
+    @property
+    def compiled(self) -> bool:
+        """Whether the functions run as compiled code (else through CasADi)."""
+        return self._calls is not None
+
     def _agrees(self) -> bool:
         """Whether the compiled functions agree with CasADi's on a probe (buffers restored)."""
         saved = [[b.copy() for b in bufs] for bufs in self.inputs]
@@ -156,7 +161,11 @@ class ReachKinematics:
             _CFLAGS,
             "reach kinematics",
         )
-        self._calls = self._code._calls
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the hand runs as compiled code (else through CasADi)."""
+        return self._code.compiled
 
     def _call(self, i: int, q: np.ndarray) -> np.ndarray:
         self._input[...] = q

@@ -231,7 +231,7 @@ def test_the_compiled_reach_kinematics_match_pinocchio(cache):
 
     arm = ArmModel.bundled()
     points = ReachKinematics(arm, 7)
-    assert points._calls is not None  # compiled, in the private cache
+    assert points.compiled  # compiled, in the private cache
     q = np.random.default_rng(0).uniform(arm.lower, arm.upper, (7, arm.n))
     out = points.full(q)
     np.testing.assert_allclose(out[:, :3], arm.hand(q), atol=1e-12)

@@ -594,11 +594,11 @@ def test_the_uncompiled_gn_model_is_the_compiled_one(source, objective, monkeypa
     gn = reacher.problem(db.q0[2], db.target[2] + 0.02)
     x = np.array(p.coefficients[2, :8]) - 0.03
     compiled = reacher._model
-    assert compiled._code._calls is not None
+    assert compiled._code.compiled
     monkeypatch.setattr(codegen, "library", lambda *args, **kwargs: None)
     loss = "norm" if objective == "paper" else "squared"
     plain = ReachModel(ARM, reacher._phi, reacher._mask, loss, 1e-4, reacher.prior_scale)
-    assert plain._code._calls is None
+    assert not plain._code.compiled
     for model in (compiled, plain):
         model.load(gn, gn.start, gn.ref, gn.prior.mean)
     np.testing.assert_allclose(plain.outputs(x), compiled.outputs(x), rtol=1e-12, atol=1e-15)
