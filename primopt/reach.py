@@ -16,7 +16,10 @@ Two solvers, from the weights of the nearest database task:
     r_j = f(q_j) - g_j and the terminal constraint and solves the convex QP
     ``min 1/2 d'(J'WJ + mu I)d + (J'Wr)'d  s.t.  C d = -c,  A(alpha + d) in [lower, upper]``,
     W = 2 I for the squared objective and the iteratively reweighted least-squares weights
-    ``1/sqrt(|r_j|^2 + eps^2)`` (the Gauss-Newton of the sum of norms) for the paper's. The
+    ``1/sqrt(|r_j|^2 + eps^2)`` (the Gauss-Newton of the sum of norms) for the paper's; near
+    a solution (an accepted step's decrease below 1 % of E) the distances' own curvature
+    replaces that majoriser (J'(I - r r'/e^2)J / e: smaller along each residual), which ends
+    the reweighting's linear tail (7 iterations instead of 12, median at K = 20). The
     step is accepted on the ratio of actual to predicted decrease of the merit
     ``E + rho |c|`` (with a second-order correction of c against the Maratos effect), and
     ``mu`` (Levenberg damping, Nielsen's update) adapts to it. The limits are linear in alpha,
@@ -29,7 +32,7 @@ Two solvers, from the weights of the nearest database task:
     the limits: if it cannot reach the target the result (the closest found) is
     ``infeasible``. Each iterate's Gauss-Newton model (the hand and its Jacobian at the J
     samples, the weights W, objective, gradient, terminal residual and the rows whose A'A is
-    J'WJ + the prior's curvature) is one call of CasADi-generated C compiled once and called
+    J'WJ) is one call of CasADi-generated C compiled once and called
     through ctypes (:class:`primopt.reach_kinematics.ReachModel`). The solver is
     generic (:mod:`primopt.solvers`): this module states the problem (:class:`ReachProblem`)
     and reads the solver's result.
@@ -592,7 +595,6 @@ class ReachProblem(ResidualProblem):
         self._points, self._basis, self._phi = reacher._points, reacher._basis, reacher._phi
         self._n = reacher.arm.n
         self._compiled, self._mean = reacher._model, prior_mean
-        self._at: tuple[bytes, np.ndarray] | None = None  # x and the compiled outputs there
         self.start = reacher._mean + q0  # (J, n)
         if s.reference == "prior":
             h_m = self._points.tip(self.postures(prior_mean))
@@ -619,22 +621,19 @@ class ReachProblem(ResidualProblem):
         jr = jac @ phi  # (J, 3, K): d r_j / d alpha
         return res, jr, res[-1, :e].copy(), jr[-1, :e].copy()
 
-    def _compiled_at(self, x: np.ndarray) -> np.ndarray:
-        """The compiled model's outputs at x (:meth:`ReachModel.outputs`), kept for the next ask."""
-        key = x.tobytes()
-        if self._at is None or self._at[0] != key:
-            if self._compiled.owner is not self:
-                self._compiled.load(self, self.start, self.ref, self._mean)
-            self._at = (key, self._compiled.outputs(x))
-        return self._at[1]
+    def _loaded(self) -> ReachModel:
+        """The compiled model, holding this query's data."""
+        if self._compiled.owner is not self:
+            self._compiled.load(self, self.start, self.ref, self._mean)
+        return self._compiled
 
     def objective(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         """The objective and c (E,) at x, from the compiled model (kept for :meth:`model`)."""
-        out = self._compiled_at(x)
-        return float(out[0]), out[1 : 1 + self.equalities]
+        f, c = self._loaded().objective(x)
+        return f, c[: self.equalities]
 
     def model(self, x: np.ndarray) -> Model:
-        """The Gauss-Newton model at x from the compiled call (J'WJ + P = A'A)."""
-        f, c, cjac, grad, a = self._compiled.parts(self._compiled_at(x))
+        """The Gauss-Newton model at x from the compiled call (J'WJ + P = A'A + P)."""
+        f, c, cjac, grad, hess, full = self._loaded().model(x)
         e = self.equalities
-        return Model(f, c[:e], a.T @ a, grad, cjac[:e])
+        return Model(f, c[:e], hess, grad, cjac[:e], full)

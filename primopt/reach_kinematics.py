@@ -5,7 +5,7 @@ iteration; CasADi's Python call costs ~40 ns per number, so the mapped CasADi fu
 generated C is compiled once (:mod:`primopt.codegen`) and called through ctypes on numpy
 buffers. :class:`ReachKinematics` gives the hand (and its Jacobian wrt q) at the samples;
 :class:`ReachModel` the whole Gauss-Newton model of a query in one call (objective, gradient,
-terminal residual and its Jacobian, and the rows whose A'A is J'WJ + the prior's curvature).
+terminal residual and its Jacobian, J'WJ + the prior's curvature and the full Hessian).
 May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.codegen`.
 """
 
@@ -31,7 +31,8 @@ class _Compiled:
     """CasADi functions called through ctypes on fixed numpy buffers.
 
     Function i reads ``inputs[i]`` (numpy buffers holding each argument column-major, i.e. a
-    C-order array of the transposed shape) and writes its single output into ``outputs[i]``.
+    C-order array of the transposed shape) and writes its outputs into the buffers
+    ``outputs[i]`` (one per output, the same layout).
     Without a compiler (or when the compiled code disagrees with CasADi on a probe) the CasADi
     functions are called instead, with a warning once.
     """
@@ -62,8 +63,9 @@ class _Compiled:
                 for b in bufs:
                     b[...] = rng.uniform(0.1, 0.6, b.shape)
             return all(
-                np.allclose(self.call(i), self._casadi(i), rtol=1e-9, atol=1e-12)
+                np.allclose(a, b, rtol=1e-9, atol=1e-12)
                 for i in range(len(self.functions))
+                for a, b in zip([o.copy() for o in self.call(i)], self._casadi(i), strict=True)
             )
         finally:
             for bufs, old in zip(self.inputs, saved, strict=True):
@@ -99,7 +101,8 @@ class _Compiled:
             w = np.zeros(max(int(f.sz_w()), 1))
             for i, b in enumerate(bufs):
                 arg[i] = b.ctypes.data
-            res[0] = out.ctypes.data
+            for i, b in enumerate(out):
+                res[i] = b.ctypes.data
             # the pointers as plain ints, once: ``array.ctypes`` costs ~2 us per call
             self._keep.append((arg, res, iw, w))
             calls.append(
@@ -113,16 +116,21 @@ class _Compiled:
             )
         return calls
 
-    def _casadi(self, i: int) -> np.ndarray:
-        """Function i evaluated by CasADi on its buffers (the output's C-order layout)."""
+    def _casadi(self, i: int) -> list[np.ndarray]:
+        """Function i evaluated by CasADi on its buffers (the outputs' C-order layouts)."""
         f = self.functions[i]
         args = [b.reshape(f.size2_in(a), f.size1_in(a)).T for a, b in enumerate(self.inputs[i])]
-        return np.asarray(f(*args).full()).T.reshape(self.outputs[i].shape)
+        out = f.call(args)
+        return [
+            np.asarray(o.full()).T.reshape(b.shape)
+            for o, b in zip(out, self.outputs[i], strict=True)
+        ]
 
-    def call(self, i: int) -> np.ndarray:
-        """Function i on its buffers: its output buffer (overwritten by the next call)."""
+    def call(self, i: int) -> list[np.ndarray]:
+        """Function i on its buffers: its output buffers (overwritten by the next call)."""
         if self._calls is None:
-            self.outputs[i][...] = self._casadi(i)
+            for b, o in zip(self.outputs[i], self._casadi(i), strict=True):
+                b[...] = o
             return self.outputs[i]
         fn, arg, res, iw, w = self._calls[i]
         if fn(arg, res, iw, w, 0) != 0:
@@ -152,7 +160,7 @@ class ReachKinematics:
             for name, out in (("full", full), ("tip", ca.densify(tip)))
         ]
         self._input = np.zeros((samples, n))
-        outputs = [np.zeros((samples, int(f.size1_out(0)))) for f in functions]
+        outputs = [[np.zeros((samples, int(f.size1_out(0))))] for f in functions]
         self._code = _Compiled(
             "reach_points",
             functions,
@@ -169,7 +177,7 @@ class ReachKinematics:
 
     def _call(self, i: int, q: np.ndarray) -> np.ndarray:
         self._input[...] = q
-        return self._code.call(i).copy()
+        return self._code.call(i)[0].copy()
 
     def full(self, q: np.ndarray) -> np.ndarray:
         """(J, 3 + 3n): hand, vec(d hand/dq) (column-major)."""
@@ -186,8 +194,9 @@ def _sample_terms(arm: ArmModel, k: int, loss: str) -> tuple[ca.Function, ca.Fun
     Inputs: weights x (K,), start s (n,) rad, basis P (n, K), reference g (3,) m, block
     weight w and eps^2 (m^2); r = fk(s + P x) - g (m), Jr = d r / d x (3, K).
     ``terms``: the sample's objective term f, gradient W Jr' r (K,) and sqrt(W) Jr' (K, 3), W
-    the block's Gauss-Newton weight (2 w for ``squared``, w / sqrt(|r|^2 + eps^2) for
-    ``norm``); ``residual``: r and Jr.
+    the block's Gauss-Newton weight (2 w for ``squared``, w / e for ``norm``,
+    e = sqrt(|r|^2 + eps^2)), and for ``norm`` the radial row sqrt(w / e^3) Jr' r (K,)
+    (:attr:`primopt.solvers.Model.radial`); ``residual``: r and Jr.
     """
     n = arm.n
     x, s, basis = ca.SX.sym("x", k), ca.SX.sym("s", n), ca.SX.sym("P", n, k)
@@ -197,14 +206,16 @@ def _sample_terms(arm: ArmModel, k: int, loss: str) -> tuple[ca.Function, ca.Fun
     hand, jq = ca.Function("fkj", [qs], [tip, ca.jacobian(tip, qs)])(s + basis @ x)
     r = hand - g
     jr = jq @ basis
-    sq = ca.dot(r, r)
+    sq, gr = ca.dot(r, r), jr.T @ r
+    outputs = []
     if loss == "norm":
         e = ca.sqrt(sq + e2)
         f, weight = w * e, w / e
+        outputs = [ca.sqrt(weight) / e * gr]
     else:
         f, weight = w * sq, 2.0 * w
     root = ca.sqrt(weight)
-    terms = ca.Function("terms", [x, s, basis, g, w, e2], [f, weight * (jr.T @ r), root * jr.T])
+    terms = ca.Function("terms", [x, s, basis, g, w, e2], [f, weight * gr, root * jr.T, *outputs])
     residual = ca.Function("residual", [x, s, basis, g], [r, jr])
     return terms, residual
 
@@ -215,9 +226,10 @@ class ReachModel:
     For weights x (K,) of a movement q_j = s_j + P_j x over J samples (s_j = q1 + mean_j),
     the objective ``sum_j w_j loss(|r_j|^2) + sum_k p_k (x_k - m_k)^2`` with
     r_j = fk(q_j) - g_j (m), the terminal residual c = r_J (3,) and its Jacobian (3, K), the
-    gradient J'Wr + 2 p (x - m) and the rows A (3J + K, K) whose A'A is the Gauss-Newton
-    Hessian J'WJ + diag(2 p): the samples' sqrt(W_j) Jr_j, then sqrt(2 p) I (BLAS forms A'A
-    faster than the scalar C code would).
+    gradient J'Wr + 2 p (x - m), the Gauss-Newton Hessian J'WJ + diag(2 p) and for ``norm``
+    the full Hessian in the linearised residuals (:attr:`primopt.solvers.Model.full_hess`).
+    The compiled call gives the rows A (3J, K) = (sqrt(W_j) Jr_j) and R (J, K) =
+    (sqrt(w_j / e_j^3) Jr_j' r_j); BLAS forms A'A and R'R (faster than the scalar C code).
     :meth:`load` sets a query's s, g and m; the basis P, w, eps and p are the reacher's.
 
     Parameters
@@ -249,20 +261,18 @@ class ReachModel:
         p, g = ca.MX.sym("P", n, k * j), ca.MX.sym("g", 3, j)
         w, e2 = ca.MX.sym("w", 1, j), ca.MX.sym("e2")
         m, scale = ca.MX.sym("m", k), ca.MX.sym("scale", k)
-        f, grad, rows = terms.map("samples", "serial", j, [0, 5], [0, 1])(x, s, p, g, w, e2)
-        gap, root = x - m, ca.sqrt(2.0 * scale)
-        c, cjac = residual(x, s[:, j - 1], p[:, k * (j - 1) :], g[:, j - 1])
-        out = ca.vertcat(
-            f + ca.dot(scale, gap**2),
-            c,
-            ca.vec(cjac.T),
-            grad + 2.0 * scale * gap,
-            ca.vec(ca.horzcat(rows, ca.diag(root))),
+        f, grad, rows, *radial = terms.map("samples", "serial", j, [0, 5], [0, 1])(
+            x, s, p, g, w, e2
         )
+        gap = x - m
+        c, cjac = residual(x, s[:, j - 1], p[:, k * (j - 1) :], g[:, j - 1])
+        small = ca.vertcat(f + ca.dot(scale, gap**2), c, ca.vec(cjac.T), grad + 2.0 * scale * gap)
+        outputs = [ca.densify(o) for o in (small, rows, *radial)]
         inputs = [x, s, p, g, w, e2, m, scale]
-        model = ca.Function(f"primopt_gn_{loss}_model", inputs, [ca.densify(out)])
+        model = ca.Function(f"primopt_gn_{loss}_model", inputs, outputs)
         self._x, self._start = np.zeros(k), np.zeros((j, n))
         self._ref, self._mean = np.zeros((j, 3)), np.zeros(k)
+        scale = np.zeros(k) if prior_scale is None else np.array(prior_scale, dtype=float)
         bufs = [
             self._x,
             self._start,
@@ -271,36 +281,53 @@ class ReachModel:
             np.array(block_weights, dtype=float),
             np.array([eps**2]),
             self._mean,
-            np.zeros(k) if prior_scale is None else np.array(prior_scale, dtype=float),
+            scale,
         ]
-        size = 4 + 4 * k + (3 * j + k) * k
+        shapes = [(4 + 4 * k,), (3 * j, k), *([(j, k)] if radial else [])]
         self._code = _Compiled(
-            f"reach_gn_{loss}", [model], [bufs], [np.zeros(size)], _MODEL_CFLAGS, "reach GN model"
+            f"reach_gn_{loss}",
+            [model],
+            [bufs],
+            [[np.zeros(shape) for shape in shapes]],
+            _MODEL_CFLAGS,
+            "reach GN model",
         )
-        #: where the parts lie in :meth:`outputs`: c, d c / d x, the gradient, A
-        self.layout = (
-            slice(1, 4),
-            slice(4, 4 + 3 * k),
-            slice(4 + 3 * k, 4 + 4 * k),
-            slice(4 + 4 * k, size),
-        )
-        self.shapes = ((3, k), (3 * j + k, k))
+        self._prior_hess = np.diag(2.0 * scale)
+        self._k = k
         self.owner: object | None = None  # the query whose data the buffers hold
+        self._at: bytes | None = None  # the x the output buffers hold the model at
 
     def load(self, owner: object, start: np.ndarray, ref: np.ndarray, mean: np.ndarray | None):
         """Hold the query ``owner``'s start s (J, n) rad, reference g (J, 3) m, prior mean m."""
         self._start[...], self._ref[...] = start, ref
         self._mean[...] = 0.0 if mean is None else mean
-        self.owner = owner
+        self.owner, self._at = owner, None
 
-    def outputs(self, x: np.ndarray) -> np.ndarray:
-        """All of it at x, flat: f, then the parts of :attr:`layout` (a fresh array)."""
-        self._x[...] = x
-        return self._code.call(0).copy()
+    def _outputs(self, x: np.ndarray) -> list[np.ndarray]:
+        """The output buffers at x (computed unless they hold x already)."""
+        key = x.tobytes()
+        if self._at != key:
+            self._x[...] = x
+            self._code.call(0)
+            self._at = key
+        return self._code.outputs[0]
 
-    def parts(
-        self, out: np.ndarray
-    ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """f, c (3,), d c / d x (3, K), the gradient (K,) and A (3J + K, K) of :meth:`outputs`."""
-        c, cjac, grad, a = (out[s] for s in self.layout)
-        return float(out[0]), c, cjac.reshape(self.shapes[0]), grad, a.reshape(self.shapes[1])
+    def objective(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        """The objective f and the terminal residual c (3,) at x (a fresh array)."""
+        small = self._outputs(x)[0]
+        return float(small[0]), small[1:4].copy()
+
+    def model(
+        self, x: np.ndarray
+    ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+        """The objective, c (3,), d c / d x (3, K), gradient (K,), J'WJ + P, full Hessian at x.
+
+        The full Hessian (K, K) for ``norm``, None for ``squared``; fresh arrays.
+        """
+        small, a, *radial = self._outputs(x)
+        k = self._k
+        hess = a.T @ a
+        hess += self._prior_hess
+        full = hess - radial[0].T @ radial[0] if radial else None
+        c, cjac, grad = small[1:4].copy(), small[4 : 4 + 3 * k].reshape(3, k), small[4 + 3 * k :]
+        return float(small[0]), c, cjac.copy(), grad.copy(), hess, full

@@ -447,7 +447,8 @@ def test_gn_derivatives_match_finite_differences(source, objective, prior):
     """The GN model against central differences of pinocchio's hand.
 
     Both the compiled one (the solver's) and the one assembled from the Jacobians: objective,
-    gradient, terminal Jacobian and J'WJ.
+    gradient, terminal Jacobian, J'WJ and, for the paper's distances, the full Hessian
+    against the distance's own Hessian in r (central differences of sqrt(|r|^2 + eps^2)).
     """
     from primopt.solvers import gauss_newton_model
 
@@ -458,10 +459,12 @@ def test_gn_derivatives_match_finite_differences(source, objective, prior):
     x = np.array(p.coefficients[5, :8]) + 0.05
     assembled = gauss_newton_model(gn, x)
     compiled = gn.model(x)
+    assert (compiled.full_hess is None) == (assembled.full_hess is None) == (objective == "squared")
     for a, b in zip(compiled, assembled, strict=True):
-        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
+        if a is not None:
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
     assert gn.objective(x)[0] == pytest.approx(compiled.cost, rel=1e-15)
-    cost, c, hess, grad, cjac = compiled
+    cost, c, hess, grad, cjac, full_hess = compiled
 
     def residuals(y):
         return ARM.hand(gn.postures(y)) - gn.ref  # pinocchio, independent of the C code
@@ -486,9 +489,30 @@ def test_gn_derivatives_match_finite_differences(source, objective, prior):
     w = 1 / np.sqrt(sq + reacher.settings.eps**2) if objective == "paper" else 2 * np.ones(len(sq))
     w[-1] = 0.0  # the constrained sample is not in the model
     expected = np.einsum("j,jak,jal->kl", w, jr, jr)
+    curvature = np.zeros((8, 8))
     if prior == "task":  # plus the prior's curvature, 2 w / v_k
-        expected += np.diag(2 * reacher.settings.prior_weight / reacher.prior.variance)
+        curvature = np.diag(2 * reacher.settings.prior_weight / reacher.prior.variance)
+    expected += curvature
     np.testing.assert_allclose(hess, expected, rtol=1e-5, atol=1e-7 * np.abs(expected).max())
+    if objective == "paper":  # the distance's Hessian in r, by differences of the distance
+
+        def distance(r):
+            return np.sqrt(r @ r + reacher.settings.eps**2)
+
+        full = curvature.copy()
+        step = 1e-4 * (np.sqrt(sq) + reacher.settings.eps)
+        for r, jj, hr in zip(residuals(x)[:-1], jr[:-1], step[:-1], strict=True):
+            d2 = np.empty((3, 3))
+            for a_, b_ in np.ndindex(3, 3):
+                ea, eb = hr * np.eye(3)[a_], hr * np.eye(3)[b_]
+                d2[a_, b_] = (
+                    distance(r + ea + eb)
+                    - distance(r + ea - eb)
+                    - distance(r - ea + eb)
+                    + distance(r - ea - eb)
+                ) / (4 * hr * hr)
+            full += jj.T @ d2 @ jj
+        np.testing.assert_allclose(full_hess, full, rtol=1e-4, atol=1e-6 * np.abs(full).max())
 
 
 def pressing_queries(db, count: int):
@@ -601,4 +625,11 @@ def test_the_uncompiled_gn_model_is_the_compiled_one(source, objective, monkeypa
     assert not plain._code.compiled
     for model in (compiled, plain):
         model.load(gn, gn.start, gn.ref, gn.prior.mean)
-    np.testing.assert_allclose(plain.outputs(x), compiled.outputs(x), rtol=1e-12, atol=1e-15)
+    assert len(plain.model(x)) == len(compiled.model(x)) == 6
+    for a, b in zip(plain.model(x), compiled.model(x), strict=True):
+        if a is None:
+            assert b is None and objective == "squared"
+        else:
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+    for a, b in zip(plain.objective(x), compiled.objective(x), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)

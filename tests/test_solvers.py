@@ -114,6 +114,30 @@ def test_norm_loss_matches_scipy_on_a_geometric_median():
     np.testing.assert_allclose(out.x, ref, atol=1e-4)
 
 
+def test_the_distances_own_curvature_ends_the_reweightings_slow_tail():
+    """Near the geometric median the reweighting converges linearly; with the distances'
+    own curvature (``full_from``) the solver stops at the same point in fewer iterations,
+    and a tighter one: its predicted decrease is the true one."""
+    rng = np.random.default_rng(4)
+    pts = rng.normal(size=(30, 2))
+    a, b = np.tile(np.eye(2), (30, 1)), pts.ravel()
+    problem = Linear(a, b, np.eye(2), np.full(2, -5.0), np.full(2, 5.0), loss="norm")
+
+    def f(x):
+        return np.sum(np.sqrt(np.sum((x - pts) ** 2, axis=1) + problem.eps**2))
+
+    ref = minimize(f, pts.mean(axis=0), method="BFGS", options={"gtol": 1e-12}).x
+    runs = {
+        v: GaussNewton(GaussNewtonOptions(tol=1e-10, full_from=v)).solve(problem, np.zeros(2))
+        for v in (0.0, 1e-2)
+    }
+    assert all(out.status == "converged" for out in runs.values())
+    assert runs[1e-2].iterations < runs[0.0].iterations
+    gaps = {v: f(out.x) - f(ref) for v, out in runs.items()}
+    assert gaps[1e-2] <= gaps[0.0] + 1e-12 * f(ref)
+    np.testing.assert_allclose(runs[1e-2].x, ref, atol=1e-5)
+
+
 def test_the_model_is_the_gauss_newton_of_the_residuals():
     rng = np.random.default_rng(3)
     a, b = random_problem(rng)

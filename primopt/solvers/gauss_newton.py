@@ -5,7 +5,11 @@ Each iteration linearises the residuals and the equations at x and solves the co
     min 1/2 d'(J'WJ + P + mu I)d + (J'Wr + p)'d   s.t.  C d = -c,  A(x + d) in [lower, upper]
 
 (W the blocks' Gauss-Newton weights, P and p the prior's curvature and gradient) by
-:class:`~primopt.solvers.qp.BoundedQP`. The step is accepted on the ratio of actual to
+:class:`~primopt.solvers.qp.BoundedQP`. For the ``norm`` loss W is the reweighting's, a
+majoriser of the distances (robust far from a solution, linear convergence near one); once an
+accepted step decreases the merit by less than ``full_from`` of the objective, the steps use
+the distances' own curvature (:attr:`~primopt.solvers.problem.Model.full_hess`) until one is
+rejected. The step is accepted on the ratio of actual to
 predicted decrease of the merit ``f + rho |c|`` (with a second-order correction of c against
 the Maratos effect) and ``mu`` (Levenberg damping, Nielsen's update) adapts to it. The rows
 are linear, so every iterate stays inside them (a start outside is first projected); a step
@@ -76,6 +80,11 @@ class GaussNewtonOptions:
     overshoot
         How far past a row's bound a QP step may reach before it is shortened (ratio test);
         a problem whose bounds sit a margin inside hard limits sets it below that margin.
+    full_from
+        Objective decrease of an accepted step, relative to the objective, below which the
+        steps use the loss's full curvature (:attr:`Model.full_hess`) instead of
+        the reweighting's (a majoriser: linear convergence near a solution); a rejected full
+        step goes back to the reweighting's. 0 never.
     """
 
     max_iter: int = 500
@@ -85,6 +94,7 @@ class GaussNewtonOptions:
     acceptable_iter: int = 15
     row_tol: float = 1e-10
     overshoot: float = 5e-8
+    full_from: float = 1e-2
 
 
 @dataclass(frozen=True)
@@ -184,6 +194,19 @@ class GaussNewton:
     def __init__(self, options: GaussNewtonOptions | None = None) -> None:
         self.options = options or GaussNewtonOptions()
         self._daqp: dict[tuple[int, int], DenseDAQP] = {}
+        self._scales: tuple[np.ndarray, np.ndarray | None, np.ndarray] | None = None
+
+    def row_scales(self, rows: np.ndarray) -> tuple[np.ndarray | None, np.ndarray]:
+        """The rows' non-zero mask (None when all are) and 1 / |A_i| of those rows.
+
+        Kept for the last rows array seen (problems of one family share theirs); a copy of its
+        numbers, so that the array changing in place is seen.
+        """
+        if self._scales is None or not np.array_equal(self._scales[0], rows):
+            norms = np.sqrt(np.einsum("ij,ij->i", rows, rows))
+            keep = norms > 0.0  # a zero row is never within reach of a step
+            self._scales = (rows.copy(), None if keep.all() else keep, 1.0 / norms[keep])
+        return self._scales[1], self._scales[2]
 
     def prepare(self, size: int, rows: int, equalities: int) -> DenseDAQP:
         """The DAQP solver of problems of ``size`` variables, ``rows`` rows, ``equalities``."""
@@ -229,10 +252,7 @@ class _Run:
         self._room_at, self._room = None, 0.0
         self._room_slack = 0.0  # the round-off of x + d the distance also gives up per step
         self._fast: tuple[np.ndarray, float] | None = None  # a fast step and its length
-        norms = np.sqrt(np.einsum("ij,ij->i", self.rows, self.rows))
-        keep = norms > 0.0  # a zero row is never within reach of a step
-        self._keep = None if keep.all() else keep
-        self._inv_norm = 1.0 / norms[keep]
+        self._keep, self._inv_norm = solver.row_scales(self.rows)
         # the problem keeps ResidualProblem's objective: merit keeps its block terms
         self._own_objective = type(problem).objective is ResidualProblem.objective
         self._terms: tuple[bytes, tuple[float, np.ndarray]] | None = None
@@ -285,14 +305,15 @@ class _Run:
             if d is None:
                 return self.result(x, "limits_infeasible", 0)
             x = x + d[0]
-        cost, c, hess, grad, cjac = self.model(x)
+        cost, c, hess, grad, cjac, full_hess = self.model(x)
         rho, status, it, restorations, calm = 0.0, "max_iter", 0, 0, 0
         damping = _Damping(1e-8, floor=1e-12)
         max_iter, tol = o.max_iter, o.tol
+        full = False  # the steps use the loss's full curvature (Model.full_hess)
         while it < max_iter:
             it += 1
             mu = damping.mu
-            qp_hess = damping.damped(hess, self.eye)
+            qp_hess = damping.damped(full_hess if full else hess, self.eye)
             step = self._step(qp_hess, grad, cjac, c, x) if mu <= 1e6 else None
             if step is None:
                 # the linearised equations cannot be met inside the rows, or only by steps
@@ -307,8 +328,8 @@ class _Run:
                 if not reached:
                     status = "converged_elastic" if it < max_iter else "max_iter"
                     break
-                cost, c, hess, grad, cjac = self.model(x)
-                damping = _Damping(1e-8, floor=1e-12)
+                cost, c, hess, grad, cjac, full_hess = self.model(x)
+                damping, full = _Damping(1e-8, floor=1e-12), False
                 continue
             d, lam = step
             if not self.exact:
@@ -352,18 +373,23 @@ class _Run:
                     if soc >= 1e-4 * pred:
                         d, actual, trial = corrected, soc, other
             ratio = actual / pred
-            if ratio < 1e-4:  # rejected: damp more
+            if ratio < 1e-4:  # rejected: damp more (a full step: the reweighting's again)
                 self.log(it, "sqp", cost, c, d, mu, False)
-                damping.reject()
+                if full:
+                    full = False
+                else:
+                    damping.reject()
                 continue
             self.log(it, "sqp", cost, c, d, mu, True)
             damping.accept(ratio)
+            full = actual <= o.full_from * max(cost, 1e-12)
             if self._room_at is x:  # every row bound is at most |d| nearer
                 length = self._fast[1] if self._fast and self._fast[0] is d else _norm(d)
                 self._room -= (1.0 + 1e-9) * length + self._room_slack
                 self._room_at = trial
             x = trial
-            cost, c, hess, grad, cjac = self.model(x)
+            cost, c, hess, grad, cjac, full_hess = self.model(x)
+            full = full and full_hess is not None
         return self.result(x, status, it)
 
     def _restore(self, x, budget: int, it: int) -> tuple[np.ndarray, bool, int]:
@@ -372,7 +398,7 @@ class _Run:
         Returns the point, whether it meets the equations to ``polish_from`` (then the main
         loop goes on from it), and the iterations used.
         """
-        cost, c, _, _, cjac = self.model(x)
+        cost, c, _, _, cjac, _ = self.model(x)
         damping, used = _Damping(1e-6), 0
         while used < budget:
             used += 1
@@ -406,7 +432,7 @@ class _Run:
             self.log(it + used, "restoration", cost, c, d, mu, True)
             damping.accept(ratio)
             x = x + d
-            cost, c, _, _, cjac = self.model(x)
+            cost, c, _, _, cjac, _ = self.model(x)
         return x, False, used
 
     def _polish(self, x, hess, cjac, c, steps: int = 6):
@@ -422,7 +448,7 @@ class _Run:
             if out is None:
                 return None
             x = x + out
-            _, c, _, _, cjac = self.model(x)
+            _, c, _, _, cjac, _ = self.model(x)
             if _norm(c) <= self.o.c_tol:
                 return x
         return None

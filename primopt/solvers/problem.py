@@ -47,13 +47,21 @@ class QuadraticPrior:
 
 
 class Model(NamedTuple):
-    """The Gauss-Newton model at x: f, c (E,), J'WJ + P (K, K), gradient (K,), C (E, K)."""
+    """The Gauss-Newton model at x: f, c (E,), J'WJ + P (K, K), gradient (K,), C (E, K).
+
+    ``full_hess`` (K, K) or None: for the ``norm`` loss, the Hessian of the objective in the
+    linearised residuals, ``sum_j w_j Jr_j' (I - r_j r_j' / e_j^2) Jr_j / e_j + P`` (the
+    distances' own curvature, which the reweighting's W = w / e majorises: it is smaller
+    along each residual), which the solver uses near a solution
+    (:mod:`primopt.solvers.gauss_newton`).
+    """
 
     cost: float
     c: np.ndarray
     hess: np.ndarray
     grad: np.ndarray
     cjac: np.ndarray
+    full_hess: np.ndarray | None = None
 
 
 class ResidualProblem(ABC):
@@ -113,7 +121,8 @@ def block_terms(problem: ResidualProblem, res: np.ndarray) -> tuple[float, np.nd
 
     For ``squared`` the weight is 2 (the Hessian of s); for ``norm`` it is the iteratively
     reweighted least-squares weight ``1 / sqrt(|r_j|^2 + eps^2)``, the Gauss-Newton
-    curvature of a sum of distances.
+    curvature of a sum of distances (it majorises the distance: its exact Hessian in r is
+    ``(I - r r' / e^2) / e``, e = sqrt(|r|^2 + eps^2), :attr:`Model.full_hess`).
     """
     sq = np.einsum("ja,ja->j", res, res)
     w = problem.block_weights
@@ -134,11 +143,11 @@ def gauss_newton_model(
     prior_hess: np.ndarray | None = None,
     terms: tuple[float, np.ndarray] | None = None,
 ) -> Model:
-    """The objective, equality residual, Gauss-Newton Hessian, gradient and C at x.
+    """The objective, equality residual, Gauss-Newton Hessian, gradient, C (and full Hessian).
 
-    Assembled from the problem's Jacobians. ``prior_hess`` the prior's curvature
-    ``diag(2 s)`` if already computed; ``terms`` :func:`block_terms` of the residuals at x if
-    already computed.
+    Assembled from the problem's Jacobians; the full Hessian for ``norm`` only.
+    ``prior_hess`` the prior's curvature ``diag(2 s)`` if already computed; ``terms``
+    :func:`block_terms` of the residuals at x if already computed.
     """
     res, jr, c, cjac = problem.jacobians(x)
     k = problem.size
@@ -151,4 +160,9 @@ def gauss_newton_model(
         if prior_hess is None:
             prior_hess = np.diag(2.0 * prior.scale)
         cost, grad, hess = cost + prior.value(x), grad + prior.gradient(x), hess + prior_hess
-    return Model(cost, c, hess, grad, cjac)
+    full = None
+    if problem.loss == "norm":  # minus R'R, R_j = sqrt(w_j / e_j^3) Jr_j' r_j
+        e = np.sqrt(np.einsum("ja,ja->j", res, res) + problem.eps**2)
+        radial = np.einsum("jak,ja->jk", jr, res) * np.sqrt(problem.block_weights / e**3)[:, None]
+        full = hess - radial.T @ radial
+    return Model(cost, c, hess, grad, cjac, full)
