@@ -196,7 +196,7 @@ def _sample_terms(arm: ArmModel, k: int, loss: str) -> tuple[ca.Function, ca.Fun
     ``terms``: the sample's objective term f, gradient W Jr' r (K,) and sqrt(W) Jr' (K, 3), W
     the block's Gauss-Newton weight (2 w for ``squared``, w / e for ``norm``,
     e = sqrt(|r|^2 + eps^2)), and for ``norm`` the radial row sqrt(w / e^3) Jr' r (K,)
-    (:attr:`primopt.solvers.Model.radial`); ``residual``: r and Jr.
+    (:attr:`primopt.solvers.Model.full_hess`); ``residual``: r and Jr.
     """
     n = arm.n
     x, s, basis = ca.SX.sym("x", k), ca.SX.sym("s", n), ca.SX.sym("P", n, k)
