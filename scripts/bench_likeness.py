@@ -30,7 +30,6 @@ import json
 import time
 
 import numpy as np
-from tqdm import tqdm
 
 from primopt.arm import ArmModel
 from primopt.baselines import ProMPBaseline, ik_track, slsqp_reach
@@ -40,6 +39,7 @@ from primopt.likeness import optimum, score
 from primopt.metrics import peak_speed_time, straightness
 from primopt.movement import Task
 from primopt.primitives import load_primitives
+from primopt.progress import Progress
 from primopt.reach import Reacher, ReachSettings
 from primopt.synthesis import OCPSettings, SynthesisConfig, Synthesizer, synthesizer
 from primopt.table1 import paper_queries
@@ -129,19 +129,21 @@ def main() -> None:
     ms = {m: [] for m in gens}
     failed = {m: 0 for m in gens}
     optima = []
-    for q0, target in tqdm(queries, disable=args.quiet, desc="tasks"):
-        best = optimum(syn, Task(q0, target, db.duration[0]), rng, args.starts)
-        if not best.converged:
-            continue
-        optima.append(best)
-        for m, gen in gens.items():
-            try:
-                q, elapsed = gen(q0, target)
-            except PrimoptError:  # e.g. no IK goal posture for the ProMP
-                failed[m] += 1
+    with Progress(len(queries), unit="task", desc="tasks", enabled=not args.quiet) as bar:
+        for q0, target in queries:
+            best = optimum(syn, Task(q0, target, db.duration[0]), rng, args.starts)
+            bar.update()
+            if not best.converged:
                 continue
-            scores[m].append(score(q, best, arm, tracker))
-            ms[m].append(elapsed)
+            optima.append(best)
+            for m, gen in gens.items():
+                try:
+                    q, elapsed = gen(q0, target)
+                except PrimoptError:  # e.g. no IK goal posture for the ProMP
+                    failed[m] += 1
+                    continue
+                scores[m].append(score(q, best, arm, tracker))
+                ms[m].append(elapsed)
     rows = [{"method": m, "failed": failed[m], **summarise(scores[m], ms[m])} for m in gens]
     opt = {
         "tasks": len(optima),

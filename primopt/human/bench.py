@@ -32,9 +32,9 @@ is compared with the recorded one. The same tasks go to the baselines:
 ``oracle``
     Minimum-jerk joint interpolation to the TRUE final posture (not a method: the floor of
     joint interpolation).
-May use: numpy, tqdm, :mod:`primopt.baselines`, :mod:`primopt.database`, :mod:`primopt.errors`,
+May use: numpy, :mod:`primopt.baselines`, :mod:`primopt.database`, :mod:`primopt.errors`,
 :mod:`primopt.human.model`, :mod:`primopt.ik`, :mod:`primopt.metrics`, :mod:`primopt.primitives`,
-:mod:`primopt.prior`, :mod:`primopt.reach`, :mod:`primopt.recorded`.
+:mod:`primopt.prior`, :mod:`primopt.progress`, :mod:`primopt.reach`, :mod:`primopt.recorded`.
 """
 
 from __future__ import annotations
@@ -258,7 +258,6 @@ def run(
         Whether the ``human`` method's prior carries the start-posture offset.
     """
     import numpy as np
-    from tqdm import tqdm
 
     from primopt.baselines import ProMPBaseline, ik_track
     from primopt.database import read_database
@@ -266,6 +265,7 @@ def run(
     from primopt.ik import solve_ik
     from primopt.metrics import peak_speed_time, straightness
     from primopt.prior import WeightPrior
+    from primopt.progress import Progress
     from primopt.reach import Reacher, ReachSettings
 
     path = Path(database)
@@ -299,7 +299,8 @@ def run(
     rows: list[Row] = []
     bench = HumanBench(rows, [], [], [], [], k)
     folds = [(p, np.flatnonzero(keep & (who == p))) for p in chosen]
-    for left_out, tests in tqdm(folds, disable=not progress, unit="participant"):
+    bar = Progress(len(folds), unit="participant", desc="bench human", enabled=progress)
+    for left_out, tests in folds:
         train = np.flatnonzero(keep & (who != left_out))
         prims = fold_primitives(q[train], fk_target[train], k, centered, who[train])
         scales, _ = WeightPrior.select(prims, k, prims.task_group)
@@ -382,6 +383,8 @@ def run(
                         end_error_rad=tuple(float(v) for v in gen[-1] - rec[-1]),
                     )
                 )
+        bar.update()
+    bar.close()
     return bench
 
 
