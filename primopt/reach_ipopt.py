@@ -116,8 +116,12 @@ class ReachNLP:
             hess += lam_f * ca.diag(ca.DM(2.0 * prior_scale))
         terminal = []
         if exact_target:
-            terminal = [arm.fk(q[:, -1]) - target]
-            hess += _terminal_hessian(arm, q[:, -1], phi[:, :, -1].T, lam_c)
+            # q_J is linear in alpha: its constant part (of p alone) plus Phi_J alpha, so that
+            # the derivatives of the terminal equation do not go through the whole path
+            phi_end = phi[:, :, -1].T  # (n, K)
+            q_end = path(ca.DM.zeros(k), par)[0][:, -1] + ca.DM(phi_end) @ x
+            terminal = [arm.fk(q_end) - target]
+            hess += _terminal_hessian(arm, q_end, phi_end, lam_c)
         self._sizes = sorted({min(size, n_rows) for size in SLOTS} | {n_rows})
         opts = {
             "ipopt.print_level": 0,
