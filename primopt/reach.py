@@ -26,7 +26,7 @@ Two solvers, from the weights of the nearest database task:
     so every iterate stays inside them. The QP is solved by a working-set KKT solve warm-
     started from the previous iteration's active limit rows, accepted only when its KKT
     conditions hold (every row feasible, every multiplier of the right sign); otherwise by
-    DAQP (CasADi's bundled dual active-set solver). Once the objective is stationary the
+    DAQP (the dual active-set solver, its own package). Once the objective is stationary the
     remaining terminal error is removed by Newton steps on c alone. When the terminal
     linearisation cannot be met inside the limits, a restoration phase minimises |c|^2 inside
     the limits: if it cannot reach the target the result (the closest found) is

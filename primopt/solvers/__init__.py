@@ -6,7 +6,7 @@ Jacobians, equality constraints, linear bounds, a quadratic prior);
 problems and :mod:`primopt.solvers.qp` the bounded QP of its steps. The reach queries
 (:mod:`primopt.reach`) state their problem in these terms.
 
-May use: its own modules, numpy, casadi (DAQP), the standard library. Nothing here imports
+May use: its own modules, numpy, daqp, the standard library. Nothing here imports
 the rest of primopt: the domain modules use the solvers, never the reverse.
 """
 

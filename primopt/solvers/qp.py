@@ -7,14 +7,14 @@
 H (K, K) positive definite. :meth:`BoundedQP.solve` first tries the working set of the
 previous solve (a few KKT solves, adding the most violated row or dropping a row of
 wrong-signed multiplier) and accepts its solution only when every KKT condition holds;
-otherwise DAQP (CasADi's bundled dual active-set solver) solves it over all rows.
+otherwise DAQP (the dual active-set solver, through its own package) solves it over all rows.
 
-May use: numpy, casadi, the standard library.
+May use: numpy, daqp, the standard library.
 """
 
 from __future__ import annotations
 
-import casadi as ca
+import daqp as daqp_qp
 import numpy as np
 
 try:  # the LAPACK gesv gufunc behind np.linalg.solve, without its ~7 us of checks
@@ -168,44 +168,49 @@ class BoundedQP:
 
         Its active rows become the working set of the next solve.
         """
-        e, daqp = self.equalities, self.daqp_solver
-        inf = np.full(e, np.inf)
-        lba = np.concatenate([-inf if ceq is None else beq, slack[0]])
-        uba = np.concatenate([inf if ceq is None else beq, slack[1]])
+        e = self.equalities
         self.row_values = None
-        sol = daqp.conic(h=hess, g=grad, a=daqp.constraints(self.rows, ceq, e), lba=lba, uba=uba)
-        if not daqp.conic.stats()["success"]:
+        out = self.daqp_solver.solve(hess, grad, self.rows, ceq, beq, slack)
+        if out is None:
             return None
-        d, lam = np.array(sol["x"]).ravel(), np.array(sol["lam_a"]).ravel()
+        d, lam = out
         on = np.flatnonzero(lam[e:] != 0.0)
         self.active, self.side = on, np.sign(lam[e:][on])
         return d, lam[:e]
 
 
 class DenseDAQP:
-    """CasADi's DAQP ``conic`` for dense H (k, k) and constraints (E + M, k).
+    """DAQP for dense H (k, k) and constraints (E + M, k): the E equations over the rows A.
 
-    The constraints are the equations' E rows over the rows A (M, k): A is kept as a CasADi
-    matrix while it stays the same and only the E rows are written into a copy, since
-    converting ~600 x 20 numbers from numpy costs ~0.7 ms a call, more than DAQP's own solve.
+    Called through the daqp package on numpy arrays (CasADi's ``conic`` of the same solver
+    spent 3-5x DAQP's own time converting the ~600 bounds and multipliers). The stacked
+    constraint matrix is kept while A stays the same; only the E rows are written per call.
     """
 
     def __init__(self, k: int, constraints: int) -> None:
-        self.conic = ca.conic(
-            "reach_qp",
-            "daqp",
-            {"h": ca.Sparsity.dense(k, k), "a": ca.Sparsity.dense(constraints, k)},
-            {"error_on_fail": False},
-        )
-        self._rows: tuple[bytes, ca.DM] | None = None
+        self.k, self.constraints = k, constraints
+        self._rows: np.ndarray | None = None  # the A the stacked matrix holds (a copy)
+        self._stacked = np.zeros((constraints, k))
 
-    def constraints(self, rows: np.ndarray, ceq: np.ndarray | None, e: int):
-        """The constraint matrix: the equations C (E, k) (zeros when None) over the rows."""
-        key = rows.tobytes()
-        if self._rows is None or self._rows[0] != key:
-            self._rows = (key, ca.DM(np.vstack([np.zeros((e, rows.shape[1])), rows])))
-        if ceq is None:
-            return self._rows[1]
-        out = ca.DM(self._rows[1])
-        out[:e, :] = ceq
-        return out
+    def solve(self, hess, grad, rows, ceq, beq, slack):
+        """(x, multipliers (E + M,)) of the QP, or None when DAQP finds no solution.
+
+        min 1/2 x'Hx + g'x s.t. C x = b (``ceq``/``beq``; None: the E rows left free) and
+        ``slack[0] <= A x <= slack[1]``. A multiplier is positive on an active upper bound,
+        negative on a lower one.
+        """
+        e = self.constraints - rows.shape[0]
+        if self._rows is None or not np.array_equal(self._rows, rows):
+            self._stacked[e:] = rows
+            self._rows = rows.copy()
+        self._stacked[:e] = 0.0 if ceq is None else ceq
+        free = np.full(e, np.inf)
+        lower = np.concatenate([-free if ceq is None else beq, slack[0]])
+        upper = np.concatenate([free if ceq is None else beq, slack[1]])
+        sense = np.zeros(self.constraints, dtype=np.int32)
+        if ceq is not None:
+            sense[:e] = 5  # DAQP's equality constraint
+        x, _, flag, info = daqp_qp.solve(hess, grad, self._stacked, upper, lower, sense)
+        if flag < 1:
+            return None
+        return np.asarray(x, dtype=float), np.asarray(info["lam"], dtype=float)
