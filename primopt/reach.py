@@ -43,7 +43,8 @@ Two solvers, from the weights of the nearest database task:
     at the same optimum but sometimes at different ones (either may be the better).
 ``ipopt``
     The same NLP solved by Ipopt with its exact Hessian (the reference the tests check GN
-    against; 4-9x GN's time, 10-60 iterations): :mod:`primopt.reach_ipopt` builds it (the
+    against; 6-20x GN's time at K = 20, 8-180 iterations, docs/benchmarks.md):
+    :mod:`primopt.reach_ipopt` builds it (the
     Hessian from the linear structure q(alpha), compiled functions, the limit rows in rounds
     of a working set). ``iterations`` counts Ipopt's over all rounds.
 
@@ -112,8 +113,8 @@ class ReachSettings:
     max_iter
         Iteration limit of the solver (``ipopt``: of each round, :mod:`primopt.reach_ipopt`).
     solver
-        ``gn`` (constrained Gauss-Newton, the default: 4-9x faster) or ``ipopt`` (the
-        exact-Hessian reference).
+        ``gn`` (constrained Gauss-Newton, the default: 6-20x faster at K = 20) or
+        ``ipopt`` (the exact-Hessian reference).
     prior
         ``task`` (the default): add the learned prior of the weights given the task
         (:mod:`primopt.prior`), ``prior_weight * sum_k (alpha_k - m_k)^2 / v_k``, which pins
