@@ -81,10 +81,10 @@ class GaussNewtonOptions:
         How far past a row's bound a QP step may reach before it is shortened (ratio test);
         a problem whose bounds sit a margin inside hard limits sets it below that margin.
     full_from
-        Objective decrease of an accepted step, relative to the objective, below which the
-        steps use the loss's full curvature (:attr:`Model.full_hess`) instead of
-        the reweighting's (a majoriser: linear convergence near a solution); a rejected full
-        step goes back to the reweighting's. 0 never.
+        Merit decrease of an accepted step, relative to the objective, below which the steps
+        use the loss's full curvature (:attr:`Model.full_hess`) instead of the reweighting's
+        (a majoriser: linear convergence near a solution); a rejected full step goes back to
+        the reweighting's. 0: never.
     """
 
     max_iter: int = 500
