@@ -218,7 +218,10 @@ def _path_terms(
     term = ca.sqrt(d2 + eps**2) if objective == "paper" else d2
     sample = ca.Function("reach_sample", [qs, rs], [term])
     hess_q = ca.hessian(ws * term, qs)[0]
-    projected = ca.Function("reach_sample_hess", [qs, rs, ws, phis], [phis.T @ hess_q @ phis])
+    # the upper triangle only (Ipopt reads no other): the projection is most of the work
+    projected = ca.Function(
+        "reach_sample_hess", [qs, rs, ws, phis], [ca.triu(phis.T @ hess_q @ phis)]
+    )
     phi_all = ca.DM(np.concatenate([phi[:, :, i].T for i in range(j)], axis=1))  # (n, K*J)
     hess = projected.map("reach_hess", "serial", j, [2], [0])(q, ref, lam_f, phi_all)
     return ca.sum2(sample.map(j)(q, ref)), hess
