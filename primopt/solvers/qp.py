@@ -183,14 +183,13 @@ class DenseDAQP:
     """DAQP for dense H (k, k) and constraints (E + M, k): the E equations over the rows A.
 
     Called through the daqp package on numpy arrays (CasADi's ``conic`` of the same solver
-    spent 3-5x DAQP's own time converting the ~600 bounds and multipliers). The stacked
-    constraint matrix is kept while A stays the same; only the E rows are written per call.
+    spent 3-5x DAQP's own time converting the ~600 bounds and multipliers), the constraints
+    stacked into one buffer kept across calls.
     """
 
     def __init__(self, k: int, constraints: int) -> None:
         self.k, self.constraints = k, constraints
-        self._rows: np.ndarray | None = None  # the A the stacked matrix holds (a copy)
-        self._stacked = np.zeros((constraints, k))
+        self._stacked = np.zeros((constraints, k))  # C over A, written per call
 
     def solve(self, hess, grad, rows, ceq, beq, slack):
         """(x, multipliers (E + M,)) of the QP, or None when DAQP finds no solution.
@@ -200,10 +199,7 @@ class DenseDAQP:
         negative on a lower one.
         """
         e = self.constraints - rows.shape[0]
-        if self._rows is None or not np.array_equal(self._rows, rows):
-            self._stacked[e:] = rows
-            self._rows = rows.copy()
-        self._stacked[:e] = 0.0 if ceq is None else ceq
+        self._stacked[:e], self._stacked[e:] = (0.0 if ceq is None else ceq), rows
         free = np.full(e, np.inf)
         lower = np.concatenate([-free if ceq is None else beq, slack[0]])
         upper = np.concatenate([free if ceq is None else beq, slack[1]])
