@@ -12,11 +12,12 @@ so ``import primopt`` stays fast and pulls in neither CasADi nor Rerun.
 - reach queries: :class:`Reacher`, :class:`ReachSettings`;
 - inspection: :func:`view` (Rerun);
 - errors: :class:`PrimoptError` and its family.
-May use: the standard library only (each public name is imported from its module on first use).
+May use: :mod:`primopt.lazy` (each public name is imported from its module on first use).
 """
 
-from importlib import import_module
 from importlib.metadata import PackageNotFoundError, version
+
+from primopt.lazy import lazy_names
 
 try:
     __version__ = version("primopt")
@@ -27,21 +28,21 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 _PUBLIC = {
     "ArmModel": "primopt.arm",
     "ArmSpec": "primopt.arm",
-    "task_grid": "primopt.geometry",
-    "SynthesisConfig": "primopt.synthesis",
-    "OCPSettings": "primopt.synthesis",
-    "Synthesizer": "primopt.synthesis",
-    "MuscleParams": "primopt.muscle",
+    "task_grid": "primopt.tasks.placement",
+    "SynthesisConfig": "primopt.synthesis.ocp",
+    "OCPSettings": "primopt.synthesis.ocp",
+    "Synthesizer": "primopt.synthesis.ocp",
+    "MuscleParams": "primopt.synthesis.muscle",
     "Task": "primopt.movement",
-    "make_plan": "primopt.tasks",
-    "dask_client": "primopt.batch",
-    "build_database": "primopt.batch",
+    "make_plan": "primopt.tasks.sequence",
+    "dask_client": "primopt.synthesis.build",
+    "build_database": "primopt.synthesis.build",
     "read_database": "primopt.database",
     "extract": "primopt.primitives",
     "save_primitives": "primopt.primitives",
     "load_primitives": "primopt.primitives",
-    "Reacher": "primopt.reach",
-    "ReachSettings": "primopt.reach",
+    "Reacher": "primopt.reach.reacher",
+    "ReachSettings": "primopt.reach.reacher",
     "view": "primopt.viz",
     "PrimoptError": "primopt.errors",
     "InputError": "primopt.errors",
@@ -52,15 +53,4 @@ _PUBLIC = {
 
 __all__ = ["__version__", *_PUBLIC]
 
-
-def __getattr__(name: str) -> object:
-    """Load a public name on first use (PEP 562)."""
-    if name not in _PUBLIC:
-        raise AttributeError(f"module 'primopt' has no attribute {name!r}")
-    value = getattr(import_module(_PUBLIC[name]), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(__all__)
+__getattr__, __dir__ = lazy_names(__name__, _PUBLIC)

@@ -78,7 +78,7 @@ class LimitError(PrimoptError):
     message
         What is broken and what to do; ``str(error)`` is it.
     reports
-        The margin reports of the trajectories (:attr:`primopt.export.Trajectory.report`).
+        The margin reports of the trajectories (:attr:`primopt.robot.export.Trajectory.report`).
     """
 
     exit_code = 1

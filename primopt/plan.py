@@ -1,7 +1,7 @@
 """The plan of a database: which movements, between which points, in which order.
 
-A :class:`Plan` is one set of facts in two places: :func:`primopt.tasks.make_plan` builds it
-from a grid, :mod:`primopt.batch` solves it, :mod:`primopt.database` stores it (group ``plan``
+A :class:`Plan` is one set of facts in two places: :func:`primopt.tasks.grids.make_plan` builds it
+from a grid, :mod:`primopt.synthesis.build` solves it, :mod:`primopt.database` stores it (group ``plan``
 of ``docs/hdf5_layout.md``, one dataset per array field, ``sequence`` as an attribute) and
 reads it back, and the motion-capture import records one (``sequence="recorded"``).
 May use: numpy, :mod:`primopt.movement`, :mod:`primopt.errors` (no model, no HDF5).
@@ -46,7 +46,7 @@ class Plan:
     ----------
     sequence
         How the movements follow each other: ``"chain"``, ``"pairs"`` (see
-        :func:`primopt.tasks.make_plan`) or ``"recorded"`` (measured movements).
+        :func:`primopt.tasks.grids.make_plan`) or ``"recorded"`` (measured movements).
     start_index, target_index
         Grid indices of each movement's start and target points, shape (M,), int
         (-1: the rest posture / no grid point).
@@ -102,7 +102,7 @@ class Plan:
 
         Solvable: every movement has a grid target other than its start, depends on an
         earlier movement (or on rest) and starts at the target of the movement it depends on
-        (-1, the rest posture, when it depends on none). :func:`primopt.tasks.make_plan`
+        (-1, the rest posture, when it depends on none). :func:`primopt.tasks.grids.make_plan`
         builds such plans; a recorded plan need not be one.
         """
         start, target, depends = self.start_index, self.target_index, self.depends_on

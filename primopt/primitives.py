@@ -96,7 +96,7 @@ class Primitives:
         """The source movements' groups (M,) when they are two or more, else None.
 
         What the weight prior needs to carry a person's start offset
-        (:meth:`primopt.prior.WeightPrior.fit`): one person or one robot has none to learn.
+        (:meth:`primopt.reach.prior.WeightPrior.fit`): one person or one robot has none to learn.
         """
         if self.task_group is None or len(set(self.task_group.tolist())) < 2:
             return None

@@ -1,6 +1,6 @@
 """The workspace of an arm: where its shoulder is, how far it reaches, its axes, its rest.
 
-:func:`arm_geometry` measures an arm in its base frame: the shoulder (the origin of the first
+:func:`measure_workspace` measures an arm in its base frame: the shoulder (the origin of the first
 actuated joint), the reach radius R (the largest shoulder-to-hand distance over postures drawn
 inside the limits), up (the URDF world's +z, against gravity, in the base frame, or given),
 forward (the base frame's x made orthogonal to up, or given), left, the arm's side and whether
@@ -36,7 +36,7 @@ REACH_SAMPLES = 4000
 
 
 @dataclass(frozen=True)
-class ArmGeometry:
+class Workspace:
     """Where an arm is and how far it reaches, in its base frame.
 
     Parameters
@@ -82,9 +82,9 @@ def _unit(name: str, v: object) -> np.ndarray:
     return v / norm
 
 
-def arm_geometry(
+def measure_workspace(
     arm: Arm, *, forward: object | None = None, up: object | None = None
-) -> ArmGeometry:
+) -> Workspace:
     """Measure ``arm`` (see the module docstring); ``forward``/``up`` override the axes."""
     model = arm.model
     shoulder = np.array(model.jointPlacements[1].translation)
@@ -108,12 +108,12 @@ def arm_geometry(
     side = 0.0 if abs(lateral) <= 0.05 * reach else float(np.sign(lateral))
     axis = np.array(model.jointPlacements[1].rotation) @ arm.symbolic.axes[1]
     mounted = arm.fixed_base and abs(float(axis @ up_v)) > 0.9
-    return ArmGeometry(shoulder, reach, fwd, up_v, left, side, mounted)
+    return Workspace(shoulder, reach, fwd, up_v, left, side, mounted)
 
 
 def automatic_rest_posture(arm: Arm) -> np.ndarray:
     """The automatic rest posture of ``arm`` (rule in the module docstring), rad."""
-    geo = arm_geometry(arm)
+    geo = measure_workspace(arm)
     target = geo.lift(geo.point(0.60, -0.67, 0.08 * geo.side)[None, :])[0]
     lo = np.where(np.isfinite(arm.lower), arm.lower, 0.0)
     hi = np.where(np.isfinite(arm.upper), arm.upper, 0.0)

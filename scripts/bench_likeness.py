@@ -1,6 +1,6 @@
 """Human-likeness benchmark: generated movements against the energy-optimal ones, with baselines.
 
-Held-out queries of the paper's protocol (``primopt.table1.paper_queries``: grid targets
+Held-out queries of the paper's protocol (``primopt.paper.table1.paper_queries``: grid targets
 shifted +-10 cm, database starts +-5 deg). For each query the reference is the lowest-cost
 solution of a multi-start solve of the reaching OCP (``primopt synthesize``), and every method
 generates a movement in the same process:
@@ -15,7 +15,7 @@ generates a movement in the same process:
 - ``ik``: differential IK (pin-pink) tracking the minimum-jerk straight path;
 - ``promp``: a ProMP learnt from the database, conditioned on q0 and an IK goal posture.
 
-Scores (``primopt.likeness.score``): joint RMSE to the optimum, effort of the tracked movement
+Scores (``primopt.synthesis.likeness.score``): joint RMSE to the optimum, effort of the tracked movement
 over the optimum's, final error, straightness, time of peak hand speed, generation time.
 Prints a table and one JSON line.
 
@@ -32,17 +32,17 @@ import time
 import numpy as np
 
 from primopt.arm import ArmModel
-from primopt.baselines import ProMPBaseline, ik_track, slsqp_reach
+from primopt.reach.baselines import ProMPBaseline, ik_track, slsqp_reach
 from primopt.database import read_database
 from primopt.errors import PrimoptError
-from primopt.likeness import optimum, score
+from primopt.synthesis.likeness import optimum, score
 from primopt.metrics import peak_speed_time, straightness
 from primopt.movement import Task
 from primopt.primitives import load_primitives
 from primopt.progress import Progress
-from primopt.reach import Reacher, ReachSettings
-from primopt.synthesis import OCPSettings, SynthesisConfig, Synthesizer, synthesizer
-from primopt.table1 import paper_queries
+from primopt.reach.reacher import Reacher, ReachSettings
+from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, Synthesizer, synthesizer
+from primopt.paper.table1 import paper_queries
 
 METHODS = ("reach", "reach-prior-path", "reach-paper", "prior-mean", "slsqp", "ik", "promp")
 

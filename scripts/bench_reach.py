@@ -4,7 +4,7 @@ Queries: a target = a ``paper`` grid point shifted uniformly in +-10 cm per axis
 a database start posture plus uniform +-5 deg per joint, clipped into the limits. Every query
 is solved by every solver in the same process (interleaved), per objective and with/without
 the terminal constraint. Prints a table and one JSON line. With ``--promp``, the ProMP
-baseline (``primopt.baselines.ProMPBaseline``, conditioned on q0 and an IK goal posture, its
+baseline (``primopt.reach.baselines.ProMPBaseline``, conditioned on q0 and an IK goal posture, its
 time including the IK) generates each query too, interleaved, and each row reports the
 solver's median and p95 time over ProMP's median on the same tasks.
 
@@ -22,12 +22,12 @@ from itertools import product
 import numpy as np
 
 from primopt.arm import ArmModel
-from primopt.baselines import ProMPBaseline
+from primopt.reach.baselines import ProMPBaseline
 from primopt.database import read_database
 from primopt.errors import PrimoptError
 from primopt.primitives import load_primitives
-from primopt.reach import Reacher, ReachSettings
-from primopt.table1 import paper_queries
+from primopt.reach.reacher import Reacher, ReachSettings
+from primopt.paper.table1 import paper_queries
 
 
 def summary(results: list) -> dict[str, float]:

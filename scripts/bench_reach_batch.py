@@ -1,6 +1,6 @@
 """Batch reach throughput: the same tasks on Dask LocalClusters of 1 and 2 worker processes.
 
-Tasks: the paper protocol's queries (``primopt.table1.paper_queries``) on a database and its
+Tasks: the paper protocol's queries (``primopt.paper.table1.paper_queries``) on a database and its
 primitives. Each cluster answers every task once after a warm-up chunk (the workers' reachers
 built); the throughput ratio is measured in the same process, clusters alternated (median
 and best of the rounds: on a shared machine other jobs only add time), with the client
@@ -26,12 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from primopt.arm import arm_from_params
-from primopt.batch import dask_client
+from primopt.synthesis.build import dask_client
 from primopt.database import read_database
 from primopt.primitives import load_primitives
-from primopt.queries import CHUNK, answer_lines
-from primopt.reach import Reacher, ReachSettings
-from primopt.table1 import paper_queries
+from primopt.reach.queries import CHUNK, answer_lines
+from primopt.reach.reacher import Reacher, ReachSettings
+from primopt.paper.table1 import paper_queries
 
 
 def bench(

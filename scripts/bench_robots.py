@@ -20,14 +20,14 @@ from pathlib import Path
 import numpy as np
 
 from primopt.arm import ArmSpec
-from primopt.batch import build_database, dask_client
+from primopt.synthesis.build import build_database, dask_client
 from primopt.database import read_database
-from primopt.geometry import task_grid
+from primopt.tasks.placement import task_grid
 from primopt.primitives import extract, rank
-from primopt.reach import Reacher, ReachSettings
-from primopt.summary import summarize
-from primopt.synthesis import OCPSettings, SynthesisConfig
-from primopt.tasks import make_plan
+from primopt.reach.reacher import Reacher, ReachSettings
+from primopt.paper.summary import summarize
+from primopt.synthesis.ocp import OCPSettings, SynthesisConfig
+from primopt.tasks.sequence import make_plan
 
 #: name: (URDF under example-robot-data's robots folder, or a bundled name; tip frame)
 ROBOTS = {

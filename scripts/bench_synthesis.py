@@ -39,8 +39,9 @@ import numpy as np
 
 from primopt import codegen
 from primopt.movement import Task
-from primopt.synthesis import CFLAGS, OCPSettings, SynthesisConfig, Synthesizer
-from primopt.tasks import REST_POSTURE, grid, make_plan
+from primopt.synthesis.ocp import CFLAGS, OCPSettings, SynthesisConfig, Synthesizer
+from primopt.tasks.grids import REST_POSTURE, grid
+from primopt.tasks.sequence import make_plan
 
 #: Ipopt warm start of ``--warm``: from the neighbour's primal-dual point, at a small barrier.
 WARM_OPTIONS = (

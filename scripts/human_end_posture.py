@@ -8,7 +8,7 @@ On a recorded database (``primopt import-mocap``), leave-one-participant-out as 
 2. each joint's end posture predicted from the other people (nested: a person's offsets are
    always taken from people other than them): the target alone (the GP of the end postures on
    the target) against the target and the person's start-posture offset (the slope of the
-   other people, :class:`primopt.prior.StartOffset`), RMS rad;
+   other people, :class:`primopt.reach.prior.StartOffset`), RMS rad;
 3. the person's arm model: how well any single parameter of its joint placements (each
    translation and rotation-vector component, m and rad) predicts a model's mean end error
    of the human method, leave-one-participant-out (ratio of RMS to the error's own RMS);
@@ -32,8 +32,8 @@ import pinocchio as pin
 from primopt.database import read_database
 from primopt.human.bench import fold_primitives, run
 from primopt.human.model import human_arm
-from primopt.prior import StartOffset, WeightPrior
-from primopt.reach import Reacher, ReachSettings
+from primopt.reach.prior import StartOffset, WeightPrior
+from primopt.reach.reacher import Reacher, ReachSettings
 
 #: Joint subsets of the bounds (indices in the recorded joint order).
 BOUNDS = {"wrist": [5], "the other five": [0, 1, 2, 3, 4], "all six": [0, 1, 2, 3, 4, 5]}

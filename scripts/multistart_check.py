@@ -1,7 +1,7 @@
 """How often does a database movement have a lower-cost optimum? A multi-start check.
 
 Re-solves a random sample of a database's converged movements from several initial guesses
-(``primopt.multistart``) and reports how often, and by how much, a lower cost exists.
+(``primopt.synthesis.multistart``) and reports how often, and by how much, a lower cost exists.
 Prints a table and one JSON line.
 
 Usage: ``python scripts/multistart_check.py DB.h5 [--sample N] [--starts K] [--seed S]``.
@@ -16,8 +16,8 @@ import numpy as np
 
 from primopt.database import read_database
 from primopt.errors import DatabaseError
-from primopt.multistart import multistart_solve
-from primopt.synthesis import OCPSettings, SynthesisConfig, synthesizer
+from primopt.synthesis.multistart import multistart_solve
+from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, synthesizer
 
 
 def multistart_check(path: str, sample: int, starts: int, seed: int) -> dict[str, object]:

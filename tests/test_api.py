@@ -14,7 +14,7 @@ def test_import_primopt_is_light_and_names_load_on_use():
     code = (
         "import sys, primopt; heavy = [m for m in ('casadi', 'rerun', 'pinocchio') "
         "if m in sys.modules]; assert not heavy, heavy; "
-        "assert primopt.Reacher.__module__ == 'primopt.reach'; "
+        "assert primopt.Reacher.__module__ == 'primopt.reach.reacher'; "
         "assert set(primopt.__all__) <= set(dir(primopt)); print('ok')"
     )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

@@ -14,7 +14,7 @@ from conftest import HRP2_URDF, SKEW_URDF
 
 from primopt.arm import ArmModel
 from primopt.errors import InputError, ModelError
-from primopt.tasks import REST_POSTURE
+from primopt.tasks.grids import REST_POSTURE
 
 HRP2_JOINTS = [
     "R_SHOULDER_P",

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from primopt.arm import ArmModel
-from primopt.baselines import (
+from primopt.reach.baselines import (
     ProMPBaseline,
     ik_track,
     limit_violation,
@@ -18,7 +18,7 @@ from primopt.errors import InputError, SolverError
 from primopt.ik import solve_ik
 from primopt.metrics import min_jerk
 from primopt.primitives import extract
-from primopt.reach import Reacher, ReachSettings
+from primopt.reach.reacher import Reacher, ReachSettings
 
 ARM = ArmModel.bundled()
 J = 30

@@ -13,11 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from primopt.batch import build_database, dask_client
+from primopt.synthesis.build import build_database, dask_client
 from primopt.database import read_database
 from primopt.errors import DatabaseError
-from primopt.synthesis import OCPSettings, SynthesisConfig, solve_task
-from primopt.tasks import REST_POSTURE, grid, make_plan
+from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, solve_task
+from primopt.tasks.grids import REST_POSTURE, grid
+from primopt.tasks.sequence import make_plan
 
 SAMPLES = 30
 CONFIG = SynthesisConfig(settings=OCPSettings(samples=SAMPLES))

@@ -9,7 +9,7 @@ import pytest
 from clirun import primopt
 from conftest import UE_ADL
 
-from primopt.tasks import REST_POSTURE
+from primopt.tasks.grids import REST_POSTURE
 
 REST = ",".join(str(v) for v in REST_POSTURE)
 

@@ -32,8 +32,8 @@ def test_no_error_class_outside_the_family_module():
 
 
 def test_moved_errors_keep_their_exit_codes_and_old_import_paths():
-    from primopt.export import LimitError
-    from primopt.replay import SimulatorError
+    from primopt.robot.export import LimitError
+    from primopt.robot.replay import SimulatorError
 
     assert LimitError is errors.LimitError and LimitError.exit_code == 1
     assert SimulatorError is errors.SimulatorError and SimulatorError.exit_code == 2

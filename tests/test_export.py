@@ -12,7 +12,7 @@ from clirun import primopt
 from primopt.arm import ArmModel
 from primopt.database import read_database
 from primopt.errors import DatabaseError, InputError
-from primopt.export import (
+from primopt.robot.export import (
     Timing,
     arm_limits,
     export,
@@ -20,7 +20,7 @@ from primopt.export import (
     torques,
     write_trajectories,
 )
-from primopt.replay import mujoco_model
+from primopt.robot.replay import mujoco_model
 
 
 def test_hrp2_limits_come_from_the_urdf():

@@ -19,7 +19,7 @@ import pytest
 from clirun import primopt
 
 from primopt import codegen
-from primopt.batch import dashboard_address, dask_client
+from primopt.synthesis.build import dashboard_address, dask_client
 from primopt.database import read_database
 from primopt.errors import InputError
 
@@ -227,7 +227,7 @@ def test_the_compiled_reach_kinematics_match_pinocchio(cache):
     import pinocchio as pin
 
     from primopt.arm import ArmModel
-    from primopt.reach_kinematics import ReachKinematics
+    from primopt.reach.kinematics import ReachKinematics
 
     arm = ArmModel.bundled()
     points = ReachKinematics(arm, 7)

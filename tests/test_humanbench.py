@@ -13,7 +13,7 @@ from conftest import UE_ADL
 from primopt.human.bench import run
 from primopt.human.model import JOINTS, human_arm
 from primopt.primitives import fit, load_primitives
-from primopt.prior import WeightPrior, _kernel
+from primopt.reach.prior import WeightPrior, _kernel
 
 pytestmark = pytest.mark.skipif(not UE_ADL.is_dir(), reason="UE-ADL recordings not present")
 
@@ -185,7 +185,7 @@ def test_end_bias_share_splits_each_group_mean_from_the_scatter():
 def test_a_fold_prior_with_people_moves_the_reach_start(small):
     from primopt.database import read_database
     from primopt.human.bench import fold_primitives
-    from primopt.reach import Reacher, ReachSettings
+    from primopt.reach.reacher import Reacher, ReachSettings
 
     out, _ = small
     db = read_database(out)
@@ -214,8 +214,8 @@ def test_reach_on_recorded_primitives_fits_the_prior_with_their_people(small):
     """The groups extract records are the people; reach fits the bench's prior with them."""
     from primopt.database import read_database
     from primopt.human.bench import HUMAN_PRIOR_WEIGHT
-    from primopt.prior import RECORDED_SCALES
-    from primopt.reach import Reacher, ReachSettings
+    from primopt.reach.prior import RECORDED_SCALES
+    from primopt.reach.reacher import Reacher, ReachSettings
 
     out, prims = small
     db, p = read_database(out), load_primitives(prims)

@@ -17,7 +17,7 @@ SUBPACKAGES = {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").is_file(
 
 
 def _room(module: str) -> str:
-    """``primopt.human.model`` -> ``primopt.human``; ``primopt.reach`` -> itself."""
+    """``primopt.human.model`` -> ``primopt.human``; ``primopt.reach.reacher`` -> itself."""
     parts = module.split(".")
     return ".".join(parts[:2]) if len(parts) > 1 and parts[1] in SUBPACKAGES else module
 

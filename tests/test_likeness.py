@@ -5,10 +5,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from primopt.likeness import optimum, score
+from primopt.synthesis.likeness import optimum, score
 from primopt.movement import Movement, Task
-from primopt.synthesis import OCPSettings, SynthesisConfig, Synthesizer
-from primopt.tasks import REST_POSTURE
+from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, Synthesizer
+from primopt.tasks.grids import REST_POSTURE
 
 SETTINGS = OCPSettings(samples=30)
 

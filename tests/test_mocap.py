@@ -335,7 +335,6 @@ def test_no_partial_output_on_error(dataset, tmp_path, monkeypatch):
 
 
 def test_a_rejected_trial_is_a_primopt_error_with_its_reason():
-    from primopt import mocap
     from primopt.errors import PrimoptError
 
     path = np.zeros((20, 3))
@@ -343,32 +342,25 @@ def test_a_rejected_trial_is_a_primopt_error_with_its_reason():
     np.testing.assert_array_equal(signals.fill_gaps(path, max_gap=4), np.zeros((20, 3)))
     with pytest.raises(TrialRejected) as caught:
         signals.fill_gaps(path, max_gap=3)
-    assert mocap.TrialRejected is TrialRejected
     assert isinstance(caught.value, PrimoptError) and caught.value.exit_code == 2
     assert caught.value.reason == "gap of 4 frames from frame 5 (at most 3 are interpolated)"
     assert str(caught.value) == caught.value.reason
 
 
-def test_the_former_module_paths_serve_the_same_objects():
+def test_the_human_package_serves_its_models_names_lazily():
     import subprocess
     import sys
 
-    from primopt import errors, human, humanbench, mocap
-    from primopt.human import bench, model, trials
+    from primopt import human
+    from primopt.human import model
 
-    homes = (importer, readers, signals, trials, errors)
-    for name in mocap.__all__:
-        assert any(getattr(home, name, None) is getattr(mocap, name) for home in homes), name
-    assert mocap.import_mocap is importer.import_mocap and mocap.map_trial is trials.map_trial
     for name in human.__all__:
         assert getattr(human, name) is getattr(model, name)
-    for name in humanbench.__all__:
-        assert getattr(humanbench, name) is getattr(bench, name)
     with pytest.raises(AttributeError, match="nope"):
         human.nope  # noqa: B018
     # the CLI parser reads the benchmark's methods: that import stays light
     code = (
-        "import sys, primopt.humanbench, primopt.human.bench; "
+        "import sys, primopt.human.bench; "
         "print([m for m in ('casadi', 'pinocchio', 'numpy') if m in sys.modules])"
     )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

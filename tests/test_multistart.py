@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from primopt.multistart import multistart_solve
-from primopt.synthesis import OCPSettings, SynthesisConfig, synthesizer
-from primopt.tasks import REST_POSTURE, grid, make_plan
+from primopt.synthesis.multistart import multistart_solve
+from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, synthesizer
+from primopt.tasks.grids import REST_POSTURE, grid
+from primopt.tasks.sequence import make_plan
 
 
 @pytest.fixture(scope="module")

@@ -10,9 +10,9 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from primopt.errors import InputError
-from primopt.muscle import MuscleParams
-from primopt.synthesis import SynthesisConfig
-from primopt.tasks import REST_POSTURE
+from primopt.synthesis.muscle import MuscleParams
+from primopt.synthesis.ocp import SynthesisConfig
+from primopt.tasks.grids import REST_POSTURE
 
 # ------------------------------------------------------------------------------ validation
 

@@ -19,8 +19,9 @@ from conftest import SKEW_URDF
 
 from primopt.arm import ArmModel, ArmSpec
 from primopt.errors import InputError, ModelError
-from primopt.geometry import arm_geometry, task_grid, unreachable
-from primopt.tasks import grid
+from primopt.tasks.placement import task_grid, unreachable
+from primopt.workspace import measure_workspace
+from primopt.tasks.grids import grid
 
 ROBOTS_DIR = Path(
     importlib.metadata.distribution("example-robot-data").locate_file(
@@ -211,7 +212,7 @@ def test_the_spec_travels_as_plain_data(name):
 @pytest.mark.parametrize("name", sorted(ROBOTS_AND_MORE))
 def test_rest_posture_and_small_grid_are_placed_for_each_arm(name):
     arm = robot(name)
-    geo = arm_geometry(arm)
+    geo = measure_workspace(arm)
     rest = arm.rest_posture
     finite = np.isfinite(arm.lower)
     margin = np.minimum(rest - arm.lower, arm.upper - rest)[finite]
@@ -234,11 +235,11 @@ def test_hrp2_keeps_its_own_rest_posture_and_grids():
     np.testing.assert_array_equal(arm.rest_posture, [-0.2, -0.1, 0.0, -0.9, 0.0, 0.0])
     for name in ("paper", "small"):
         np.testing.assert_array_equal(task_grid(arm, name).points, grid(name).points)
-    assert arm_geometry(arm).reach == pytest.approx(0.60, abs=1e-3)
+    assert measure_workspace(arm).reach == pytest.approx(0.60, abs=1e-3)
 
 
 def test_ur5_gains_come_from_its_own_mass_matrix():
-    from primopt.synthesis import SynthesisConfig
+    from primopt.synthesis.ocp import SynthesisConfig
 
     urdf, tip, _, _ = ROBOTS["ur5"]
     config = SynthesisConfig(model=str(ROBOTS_DIR / urdf), tip_frame=tip)
@@ -252,7 +253,7 @@ def test_ur5_gains_come_from_its_own_mass_matrix():
 
 def test_with_gravity_the_arm_starts_held_in_equilibrium():
     from primopt.movement import Task
-    from primopt.synthesis import OCPSettings, SynthesisConfig, Synthesizer
+    from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, Synthesizer
 
     urdf, tip, _, _ = ROBOTS["ur5"]
     config = SynthesisConfig(
@@ -389,7 +390,7 @@ def test_build_db_refuses_unreachable_targets_at_once(tmp_path):
     assert time.perf_counter() - start < 10.0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.json"]
     with pytest.raises(InputError, match="targets"):
-        from primopt.tasks import read_targets
+        from primopt.tasks.grids import read_targets
 
         bad = tmp_path / "bad.csv"
         bad.write_text("x,y,z\n1,2\n")

@@ -5,7 +5,7 @@ import pytest
 
 from primopt.errors import InputError
 from primopt.primitives import fit
-from primopt.prior import WeightPrior
+from primopt.reach.prior import WeightPrior
 
 
 def _primitives(m=24, seed=0):
@@ -26,7 +26,7 @@ def _primitives(m=24, seed=0):
 
 
 def _gp_mean(z_train, y, z, noise):
-    """The GP posterior mean, written out independently of primopt.prior."""
+    """The GP posterior mean, written out independently of primopt.reach.prior."""
     k = np.exp(-0.5 * np.sum((z_train[:, None] - z_train[None]) ** 2, axis=-1))
     ks = np.exp(-0.5 * np.sum((z[None] - z_train) ** 2, axis=-1))
     mu = y.mean(axis=0)
@@ -158,8 +158,8 @@ def test_robot_primitives_keep_the_plain_prior_in_a_reach():
     import dataclasses
 
     from primopt.arm import ArmModel
-    from primopt.prior import DEFAULT_SCALES
-    from primopt.reach import Reacher, ReachSettings
+    from primopt.reach.prior import DEFAULT_SCALES
+    from primopt.reach.reacher import Reacher, ReachSettings
 
     p, groups = _people()
     arm = ArmModel.bundled("hrp2")

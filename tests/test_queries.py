@@ -10,12 +10,12 @@ import pytest
 from clirun import primopt
 
 from primopt.arm import ArmModel
-from primopt.batch import dask_client
+from primopt.synthesis.build import dask_client
 from primopt.database import read_database
 from primopt.jsonsafe import finite
 from primopt.primitives import extract, save_primitives
-from primopt.queries import answer_lines
-from primopt.reach import Reacher, ReachSettings
+from primopt.reach.queries import answer_lines
+from primopt.reach.reacher import Reacher, ReachSettings
 
 
 @pytest.fixture(scope="module")
@@ -61,7 +61,7 @@ def test_dask_workers_give_the_same_answers_in_order(source):
 
 def test_an_answer_line_is_its_answer_as_one_compact_json_line(source):
     from primopt.primitives import load_primitives
-    from primopt.queries import answer
+    from primopt.reach.queries import answer
 
     db_path, prims = source
     items = tasks(read_database(db_path))
@@ -97,7 +97,7 @@ def test_reach_tasks_on_workers_through_the_cli(source, tmp_path):
 
 def test_chunks_shrink_towards_the_end_and_cover_every_task():
     from primopt.errors import InputError
-    from primopt.queries import SMALLEST_CHUNK, chunk_sizes
+    from primopt.reach.queries import SMALLEST_CHUNK, chunk_sizes
 
     sizes = chunk_sizes(1000, slots=2, largest=250)
     assert sum(sizes) == 1000 and sizes[0] == 250

@@ -17,7 +17,7 @@ from primopt.database import read_database
 from primopt.errors import DatabaseError, InputError
 from primopt.metrics import min_jerk
 from primopt.primitives import extract
-from primopt.reach import Reacher, ReachSettings
+from primopt.reach.reacher import Reacher, ReachSettings
 from primopt.solvers.gauss_newton import CONVERGED, UNREACHABLE
 
 ARM = ArmModel.bundled()
@@ -412,7 +412,7 @@ def test_ipopt_hessian_is_the_lagrangian_hessian(source, objective, exact, prior
 
 def test_ipopt_rounds_add_the_limit_rows_the_first_working_set_left_out(source, monkeypatch):
     """Started without any limit row, Ipopt's answer still meets them all, as with every row."""
-    import primopt.reach_ipopt as reach_ipopt
+    import primopt.reach.ipopt as reach_ipopt
 
     _, db, p = source
     reacher = Reacher(ARM, p, ReachSettings(k=15, objective="squared", solver="ipopt"))
@@ -611,7 +611,7 @@ def test_a_result_not_ok_from_the_prior_mean_is_solved_again_from_the_nearest_ta
 def test_the_uncompiled_gn_model_is_the_compiled_one(source, objective, monkeypatch):
     """Without a compiler the GN model is CasADi's own evaluation of the same functions."""
     from primopt import codegen
-    from primopt.reach_kinematics import ReachModel
+    from primopt.reach.kinematics import ReachModel
 
     _, db, p = source
     reacher = Reacher(ARM, p, ReachSettings(k=8, objective=objective))

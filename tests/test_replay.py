@@ -17,8 +17,8 @@ from test_own_arm import ROBOTS, robot
 
 from primopt.arm import ArmModel
 from primopt.errors import InputError
-from primopt.export import Timing, Trajectory, export, gravity_arm, torques
-from primopt.replay import hand_position, mass_matrix, mujoco_model, replay
+from primopt.robot.export import Timing, Trajectory, export, gravity_arm, torques
+from primopt.robot.replay import hand_position, mass_matrix, mujoco_model, replay
 
 
 def arms() -> dict[str, ArmModel]:

@@ -11,7 +11,7 @@ from clirun import primopt
 from toydb import write_db
 
 from primopt.primitives import extract, fit
-from primopt.report import analyse, draw_figures, table
+from primopt.paper.report import analyse, draw_figures, table
 
 
 def test_robot_report(tmp_path):

@@ -38,8 +38,8 @@ def test_bench_synthesis_stage_form_is_the_same_nlp():
     """fatrop on the stage form lands on Ipopt's optimum (J = 100; coarser grids it solves
     along other iterates, J = 15 not within 1000 iterations)."""
     from primopt.movement import Task
-    from primopt.synthesis import SynthesisConfig, Synthesizer
-    from primopt.tasks import REST_POSTURE, grid
+    from primopt.synthesis.ocp import SynthesisConfig, Synthesizer
+    from primopt.tasks.grids import REST_POSTURE, grid
 
     bench = load("bench_synthesis")
     config = SynthesisConfig()

@@ -25,9 +25,10 @@ from primopt import codegen
 from primopt.arm import ArmModel
 from primopt.errors import InputError
 from primopt.movement import CONVERGED_STATUSES, Movement, Task
-from primopt.muscle import MuscleParams
-from primopt.synthesis import OCPSettings, SynthesisConfig, Synthesizer
-from primopt.tasks import REST_POSTURE, grid, make_plan
+from primopt.synthesis.muscle import MuscleParams
+from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, Synthesizer
+from primopt.tasks.grids import REST_POSTURE, grid
+from primopt.tasks.sequence import make_plan
 
 SAMPLES = 100
 MOVEMENTS = (1, 2)  # of the "pairs" plan of the small grid: rest -> point 1, rest -> point 2
@@ -482,7 +483,8 @@ def test_soft_limit_depth_is_the_closed_form_ramp():
 
 def test_soft_limits_keep_a_movement_off_the_limit_it_touched():
     from primopt.metrics import joint_limit_contact
-    from primopt.tasks import grid, make_plan
+    from primopt.tasks.grids import grid
+    from primopt.tasks.sequence import make_plan
 
     arm = ArmModel.bundled()
     muscles = SynthesisConfig().resolved_muscles(arm)

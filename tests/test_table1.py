@@ -12,8 +12,8 @@ from primopt.arm import ArmModel
 from primopt.database import read_database
 from primopt.errors import InputError
 from primopt.primitives import extract
-from primopt.reach import Reacher, ReachSettings
-from primopt.table1 import markdown, paper_queries, table1
+from primopt.reach.reacher import Reacher, ReachSettings
+from primopt.paper.table1 import markdown, paper_queries, table1
 
 
 @pytest.fixture(scope="module")

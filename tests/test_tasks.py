@@ -11,7 +11,8 @@ from primopt.errors import InputError
 from primopt.ik import reachable
 from primopt.movement import Task
 from primopt.plan import PLAN_ARRAYS, Plan
-from primopt.tasks import GRID_NAMES, REST_POSTURE, Grid, TaskPlan, grid, make_plan
+from primopt.tasks.grids import GRID_NAMES, REST_POSTURE, Grid, grid
+from primopt.tasks.sequence import make_plan
 
 URDF = Path(__file__).resolve().parents[1] / "models" / "hrp2_right_arm.urdf"
 MARGIN = 0.1
@@ -233,7 +234,7 @@ def test_make_plan_refuses_durations_outside_the_range(duration):
 def test_one_plan_type_is_what_a_database_stores(tmp_path):
     from primopt import database
 
-    assert TaskPlan is Plan and database.Plan is Plan
+    assert database.Plan is Plan
     plan = make_plan(grid("small"), "chain", REST_POSTURE, duration=0.7)
     np.testing.assert_array_equal(plan.duration, np.full(13, 0.7))
     attrs = {"source": "synthesized", "model_name": "hrp2", "model_sha256": "ab" * 32}

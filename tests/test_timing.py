@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from primopt.errors import InputError
-from primopt.timing import JointPath, Limits, margins, periods, round_up, shortest_duration
+from primopt.robot.timing import JointPath, Limits, margins, periods, round_up, shortest_duration
 
 
 def random_path(rng: np.random.Generator, samples: int, joints: int, duration: float):

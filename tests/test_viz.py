@@ -22,7 +22,7 @@ from primopt.errors import DatabaseError, InputError, PrimoptError
 from primopt.metrics import min_jerk
 from primopt.movement import Movement, Task
 from primopt.primitives import Primitives, extract, load_primitives, save_primitives
-from primopt.tasks import REST_POSTURE
+from primopt.tasks.grids import REST_POSTURE
 
 rr = pytest.importorskip("rerun")
 pa = pytest.importorskip("pyarrow")
@@ -40,7 +40,7 @@ def arm() -> ArmModel:
 @pytest.fixture(scope="module")
 def real_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Two real HRP-2 movements (20 samples) solved by the OCP, in a database."""
-    from primopt.synthesis import OCPSettings, SynthesisConfig, solve_task
+    from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, solve_task
 
     config = SynthesisConfig(settings=OCPSettings(samples=20))
     arm = config.arm()

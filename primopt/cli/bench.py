@@ -1,7 +1,7 @@
 """The benchmark commands: bench table1 (the paper's Table I), bench human (recorded people).
 
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.errors`,
-numpy; :mod:`primopt.table1` inside the command, :mod:`primopt.human.bench` (its defaults
+numpy; :mod:`primopt.paper.table1` inside the command, :mod:`primopt.human.bench` (its defaults
 for the help texts).
 """
 
@@ -30,7 +30,7 @@ def cmd_bench_table1(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from primopt.table1 import markdown, table1
+    from primopt.paper.table1 import markdown, table1
 
     if not Path(args.database).exists():
         raise InputError(

@@ -1,9 +1,9 @@
 """Commands that solve movements and build and inspect databases: synthesize, build-db, db.
 
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
-:mod:`primopt.errors`; inside the commands :mod:`primopt.movement`, :mod:`primopt.synthesis`,
-:mod:`primopt.batch`, :mod:`primopt.geometry`, :mod:`primopt.tasks`, :mod:`primopt.database`,
-:mod:`primopt.summary`.
+:mod:`primopt.errors`; inside the commands :mod:`primopt.movement`, :mod:`primopt.synthesis.ocp`,
+:mod:`primopt.synthesis.build`, :mod:`primopt.tasks.placement`, :mod:`primopt.tasks.grids`, :mod:`primopt.database`,
+:mod:`primopt.paper.summary`.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ MAX_SAMPLES = 10_000
 def cmd_synthesize(args: argparse.Namespace) -> int:
     """Solve one energy-optimal movement."""
     from primopt.movement import Task, as_vector
-    from primopt.synthesis import synthesizer
+    from primopt.synthesis.ocp import synthesizer
 
     config = synthesis_config(args, args.samples)
     arm = config.arm()
@@ -63,9 +63,10 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
 
 def cmd_build_db(args: argparse.Namespace) -> int:
     """Build a database of optimal movements on Dask."""
-    from primopt.batch import build_database, dashboard_address, dask_client
-    from primopt.geometry import task_grid
-    from primopt.tasks import make_plan, read_targets
+    from primopt.synthesis.build import build_database, dashboard_address, dask_client
+    from primopt.tasks.placement import task_grid
+    from primopt.tasks.grids import read_targets
+    from primopt.tasks.sequence import make_plan
 
     dashboard_address(args.dashboard)  # a bad address fails before any work
     out = Path(args.out)
@@ -111,7 +112,7 @@ def cmd_build_db(args: argparse.Namespace) -> int:
 def cmd_db_info(args: argparse.Namespace) -> int:
     """Summarize a database."""
     from primopt.database import read_database
-    from primopt.summary import summarize
+    from primopt.paper.summary import summarize
 
     info = summarize(read_database(args.file))
     if args.json:

@@ -2,8 +2,8 @@
 
 Every type checks its value before any work and raises :class:`argparse.ArgumentTypeError`
 naming the bad value and the valid range (a usage error, exit code 2).
-May use: the standard library, :mod:`primopt.arm`, :mod:`primopt.synthesis`,
-:mod:`primopt.geometry`, :mod:`primopt.movement` (imported inside the functions).
+May use: the standard library, :mod:`primopt.arm`, :mod:`primopt.synthesis.ocp`,
+:mod:`primopt.tasks.placement`, :mod:`primopt.movement` (imported inside the functions).
 """
 
 from __future__ import annotations
@@ -170,7 +170,7 @@ def override_arm(args: argparse.Namespace) -> object | None:
 
 def synthesis_config(args: argparse.Namespace, samples: int = 100, compile: bool = False) -> object:
     """The synthesis configuration of the model options; ``compile`` for batch builds."""
-    from primopt.synthesis import OCPSettings, SynthesisConfig
+    from primopt.synthesis.ocp import OCPSettings, SynthesisConfig
 
     settings = OCPSettings(samples=samples, compile=compile, soft_limits=args.soft_limits)
     return SynthesisConfig(model=arm_spec(args), settings=settings)
@@ -178,7 +178,7 @@ def synthesis_config(args: argparse.Namespace, samples: int = 100, compile: bool
 
 def check_reachable(arm: object, points: object, what: str) -> None:
     """Refuse targets that no posture inside the joint limits reaches (IK, < 1 s)."""
-    from primopt.geometry import require_reachable
+    from primopt.tasks.placement import require_reachable
 
     require_reachable(arm, points, what)
 

@@ -1,8 +1,8 @@
 """The command that answers reach queries (reach): one query, or a tasks file on Dask.
 
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
-:mod:`primopt.errors`, :mod:`primopt.jsonsafe`; inside the functions :mod:`primopt.reach`,
-:mod:`primopt.primitives`, :mod:`primopt.prior`, :mod:`primopt.queries`, :mod:`primopt.batch`,
+:mod:`primopt.errors`, :mod:`primopt.jsonsafe`; inside the functions :mod:`primopt.reach.reacher`,
+:mod:`primopt.primitives`, :mod:`primopt.reach.prior`, :mod:`primopt.reach.queries`, :mod:`primopt.synthesis.build`,
 :mod:`primopt.arm`, :mod:`primopt.recorded`, :mod:`primopt.human`, :mod:`primopt.viz`.
 """
 
@@ -39,7 +39,7 @@ MAX_TASKS_BYTES = 64 * 2**20
 def cmd_reach(args: argparse.Namespace) -> int:
     """Reach queries from primitives."""
     from primopt.primitives import load_primitives
-    from primopt.reach import Reacher, ReachSettings
+    from primopt.reach.reacher import Reacher, ReachSettings
 
     if (args.tasks is None) == (args.q0 is None or args.target is None):
         raise InputError("--q0/--target/--tasks", None, "--q0 and --target, or --tasks FILE")
@@ -89,10 +89,10 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
 
     Primitives of recorded people (every source a recorded database) get the human-like
     choice of docs/reach.md when the prior is on: the prior movement's hand path, w = 0.1 m
-    (paper objective) and :data:`primopt.prior.RECORDED_SCALES`; others the paper's line.
+    (paper objective) and :data:`primopt.reach.prior.RECORDED_SCALES`; others the paper's line.
     """
     from primopt.human.bench import HUMAN_PRIOR_WEIGHT
-    from primopt.prior import RECORDED_SCALES
+    from primopt.reach.prior import RECORDED_SCALES
     from primopt.recorded import RECORDED_HUMAN_MODEL
 
     human = (
@@ -118,12 +118,12 @@ def _reach_batch(
     write the lines; this process passes them on. Returns the exit code (0 all ok, 1 any task
     not ok or in error) and, with ``--rerun``, the good results (read back from their lines).
     """
-    from primopt.queries import answer_lines
+    from primopt.reach.queries import answer_lines
 
     worst, logged, errors = 0, [], 0
     with contextlib.ExitStack() as stack:
         if args.workers > 1 or args.scheduler is not None:
-            from primopt.batch import dask_client
+            from primopt.synthesis.build import dask_client
 
             client = stack.enter_context(dask_client(args.workers, args.scheduler))
             lines = answer_lines(reacher, items, client=client, primitives=args.primitives)

@@ -1,8 +1,8 @@
 """Commands that run every stage (demo) and draw the paper's figures and tables (report).
 
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
-:mod:`primopt.errors`, numpy; inside the commands :mod:`primopt.demo`, :mod:`primopt.report`,
-:mod:`primopt.database`, :mod:`primopt.primitives`, :mod:`primopt.table1`.
+:mod:`primopt.errors`, numpy; inside the commands :mod:`primopt.paper.demo`, :mod:`primopt.paper.report`,
+:mod:`primopt.database`, :mod:`primopt.primitives`, :mod:`primopt.paper.table1`.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from primopt.store import check_output, one_writer
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """Run the end-to-end demonstration."""
-    from primopt.demo import run_demo, summary_text
+    from primopt.paper.demo import run_demo, summary_text
     from primopt.store import write_text
 
     check_output("--out", args.out, folder=True)
@@ -61,7 +61,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 def _report(args: argparse.Namespace, out: Path) -> int:
     """The body of ``report``, run while holding the output folder's lock."""
-    from primopt.report import analyse, draw_fig5, draw_figures, table
+    from primopt.paper.report import analyse, draw_fig5, draw_figures, table
     from primopt.store import write_text
 
     partial = args.allow_partial
@@ -82,8 +82,8 @@ def _report(args: argparse.Namespace, out: Path) -> int:
 
         from primopt.database import read_database
         from primopt.primitives import displacements, rank
-        from primopt.table1 import PAPER_K, table1
-        from primopt.table1 import markdown as table1_markdown
+        from primopt.paper.table1 import PAPER_K, table1
+        from primopt.paper.table1 import markdown as table1_markdown
 
         top = rank(displacements(read_database(args.robot, allow_partial=partial)))
         ks = tuple(k for k in PAPER_K if k <= top)  # the paper's Ks this database supports

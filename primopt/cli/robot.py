@@ -1,7 +1,7 @@
 """Commands that run movements on a robot: export (controller files), replay (MuJoCo).
 
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
-:mod:`primopt.errors`; :mod:`primopt.export` and :mod:`primopt.replay` inside the commands,
+:mod:`primopt.errors`; :mod:`primopt.robot.export` and :mod:`primopt.robot.replay` inside the commands,
 scipy (a check of the robot extra).
 """
 
@@ -48,7 +48,7 @@ def _add_timing_options(p: argparse.ArgumentParser) -> None:
 
 
 def _timing(args: argparse.Namespace) -> object:
-    from primopt.export import Timing
+    from primopt.robot.export import Timing
 
     return Timing(
         rate=args.rate,
@@ -99,7 +99,7 @@ def _print_export_report(reports: list[dict], as_json: bool, path: str | None) -
 def cmd_export(args: argparse.Namespace) -> int:
     """Export movements as joint trajectories for a robot controller."""
     _needs_robot_extra()
-    from primopt.export import export, format_of, write_trajectories
+    from primopt.robot.export import export, format_of, write_trajectories
 
     fmt = format_of(args.out, args.format)
     check_output("OUT", args.out)
@@ -127,8 +127,8 @@ def cmd_export(args: argparse.Namespace) -> int:
 def cmd_replay(args: argparse.Namespace) -> int:
     """Track exported trajectories in MuJoCo."""
     _needs_robot_extra()
-    from primopt.export import export
-    from primopt.replay import (
+    from primopt.robot.export import export
+    from primopt.robot.replay import (
         mujoco_model,
         plot_replay,
         replay,

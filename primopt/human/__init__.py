@@ -14,15 +14,14 @@ One concept per module:
 
 The names of :mod:`primopt.human.model` are importable from here (as before the package),
 loaded on first use so that ``primopt.human.bench`` stays light for the CLI parser;
-:mod:`primopt.mocap` and :mod:`primopt.humanbench` re-export the others under their old paths.
-May use: the standard library only (the submodules say what they use).
+May use: :mod:`primopt.lazy` (the submodules say what they use).
 """
 
-from importlib import import_module
+from primopt.lazy import lazy_names
 
 #: Names of :mod:`primopt.human.model` served from the package.
-_MODEL_NAMES = frozenset(
-    {
+__all__ = sorted(
+    [
         "SIDES",
         "DE_LEVA",
         "DE_LEVA_LENGTHS_MM",
@@ -42,20 +41,7 @@ _MODEL_NAMES = frozenset(
         "new_person",
         "is_human_urdf",
         "human_arm",
-    }
+    ]
 )
 
-__all__ = sorted(_MODEL_NAMES)
-
-
-def __getattr__(name: str) -> object:
-    """Load a name of :mod:`primopt.human.model` on first use (PEP 562)."""
-    if name not in _MODEL_NAMES:
-        raise AttributeError(f"module 'primopt.human' has no attribute {name!r}")
-    value = getattr(import_module("primopt.human.model"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *_MODEL_NAMES})
+__getattr__, __dir__ = lazy_names(__name__, dict.fromkeys(__all__, "primopt.human.model"))

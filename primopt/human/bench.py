@@ -17,11 +17,11 @@ is compared with the recorded one. The same tasks go to the baselines:
 ``human``
     The human-like choice of ``docs/reach.md``: the weight prior with the hand path of the
     prior movement as reference, its scales chosen per fold by leave-one-participant-out
-    over the training participants (:meth:`primopt.prior.WeightPrior.select`), fitted by the
+    over the training participants (:meth:`primopt.reach.prior.WeightPrior.select`), fitted by the
     reacher with the training participants as groups (the primitives' ``task_group``, as
     ``primopt extract`` records them and ``primopt reach`` uses them), so that its mean
     carries the left-out person's start-posture offset into the end posture where that
-    predicts people better (:class:`primopt.prior.StartOffset`; ``start_offset=False``
+    predicts people better (:class:`primopt.reach.prior.StartOffset`; ``start_offset=False``
     leaves it out).
 ``ik-min-jerk``
     Minimum-jerk joint interpolation from the start to an IK posture of the target.
@@ -32,9 +32,9 @@ is compared with the recorded one. The same tasks go to the baselines:
 ``oracle``
     Minimum-jerk joint interpolation to the TRUE final posture (not a method: the floor of
     joint interpolation).
-May use: numpy, :mod:`primopt.baselines`, :mod:`primopt.database`, :mod:`primopt.errors`,
+May use: numpy, :mod:`primopt.reach.baselines`, :mod:`primopt.database`, :mod:`primopt.errors`,
 :mod:`primopt.human.model`, :mod:`primopt.ik`, :mod:`primopt.metrics`, :mod:`primopt.primitives`,
-:mod:`primopt.prior`, :mod:`primopt.progress`, :mod:`primopt.reach`, :mod:`primopt.recorded`.
+:mod:`primopt.reach.prior`, :mod:`primopt.progress`, :mod:`primopt.reach.reacher`, :mod:`primopt.recorded`.
 """
 
 from __future__ import annotations
@@ -107,7 +107,7 @@ class HumanBench:
     """The rows of every method, the recorded movements' measures and each fold's choices.
 
     ``scales`` the human prior's scales, ``offset_joints`` the joints whose end posture it
-    takes from the start offset (:class:`primopt.prior.StartOffset`), per left-out person.
+    takes from the start offset (:class:`primopt.reach.prior.StartOffset`), per left-out person.
     """
 
     rows: list[Row]
@@ -259,14 +259,14 @@ def run(
     """
     import numpy as np
 
-    from primopt.baselines import ProMPBaseline, ik_track
+    from primopt.reach.baselines import ProMPBaseline, ik_track
     from primopt.database import read_database
     from primopt.human.model import human_arm
     from primopt.ik import solve_ik
     from primopt.metrics import peak_speed_time, straightness
-    from primopt.prior import WeightPrior
+    from primopt.reach.prior import WeightPrior
     from primopt.progress import Progress
-    from primopt.reach import Reacher, ReachSettings
+    from primopt.reach.reacher import Reacher, ReachSettings
 
     path = Path(database)
     db = read_database(path)

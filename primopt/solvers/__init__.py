@@ -4,7 +4,7 @@
 Jacobians, equality constraints, linear bounds, a quadratic prior);
 :mod:`primopt.solvers.gauss_newton` is the constrained Gauss-Newton/SQP solver of such
 problems and :mod:`primopt.solvers.qp` the bounded QP of its steps. The reach queries
-(:mod:`primopt.reach`) state their problem in these terms.
+(:mod:`primopt.reach.reacher`) state their problem in these terms.
 
 May use: its own modules, numpy, daqp, the standard library. Nothing here imports
 the rest of primopt: the domain modules use the solvers, never the reverse.

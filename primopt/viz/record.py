@@ -460,7 +460,7 @@ def read_reach_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     """The reach results of a JSON file: one object, a list of objects or JSON lines.
 
     Raises DatabaseError if the file is missing or holds no reach result (the keys q, hand
-    and reference of :meth:`primopt.reach.ReachResult.to_dict`).
+    and reference of :meth:`primopt.reach.reacher.ReachResult.to_dict`).
     """
     path = Path(path)
     try:

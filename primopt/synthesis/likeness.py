@@ -3,10 +3,10 @@
 A generated joint path q (J, n) of a task (q0, target) is compared with the optimum of the
 same task from the reaching OCP (the lowest-cost solution of a multi-start solve, the optimum
 not being unique): joint RMSE to it, and the effort of q itself when the muscle model tracks
-it (:meth:`primopt.synthesis.Synthesizer.track`) relative to the optimum's; next to the
+it (:meth:`primopt.synthesis.ocp.Synthesizer.track`) relative to the optimum's; next to the
 hand-space measures of the paper (final error, straightness, time of peak speed).
 May use: numpy, :mod:`primopt.arm`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
-:mod:`primopt.multistart`, :mod:`primopt.synthesis`.
+:mod:`primopt.synthesis.multistart`, :mod:`primopt.synthesis.ocp`.
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ import numpy as np
 from primopt.arm import ArmModel
 from primopt.metrics import min_jerk, peak_speed_time, straightness
 from primopt.movement import Movement, Task
-from primopt.multistart import multistart_solve
-from primopt.synthesis import Synthesizer
+from primopt.synthesis.multistart import multistart_solve
+from primopt.synthesis.ocp import Synthesizer
 
 
 @dataclass

@@ -6,7 +6,7 @@ pairs run in parallel). Workers never touch the HDF5 file: results come back to 
 which writes each one durably as it completes. A worker that dies mid-task has its task
 rescheduled by the Dask scheduler; a movement index is written at most once.
 May use: numpy, Dask distributed, :mod:`primopt.database`, :mod:`primopt.errors`,
-:mod:`primopt.movement`, :mod:`primopt.plan`, :mod:`primopt.progress`, :mod:`primopt.synthesis`.
+:mod:`primopt.movement`, :mod:`primopt.plan`, :mod:`primopt.progress`, :mod:`primopt.synthesis.ocp`.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from primopt.errors import ClusterError, DatabaseError, InputError
 from primopt.movement import Movement
 from primopt.plan import Plan
 from primopt.progress import Progress
-from primopt.synthesis import SynthesisConfig, solve_task, synthesizer
+from primopt.synthesis.ocp import SynthesisConfig, solve_task, synthesizer
 
 #: A Dask scheduler address as ``--scheduler`` takes it.
 _ADDRESS = re.compile(r"^(tcp|tls)://[^\s:/]+:\d{1,5}$")

@@ -6,7 +6,7 @@ Each baseline returns a joint trajectory sampled at the J instants of a reach pr
 :func:`slsqp_reach`
     The paper's method as a Python user would redo it (the analogue of Matlab's ``fmincon``):
     ``scipy.optimize.minimize(method="SLSQP")`` over the K primitive weights, on the
-    objective and constraints of the :class:`~primopt.reach.Reacher`'s Ipopt path, with
+    objective and constraints of the :class:`~primopt.reach.reacher.Reacher`'s Ipopt path, with
     finite-difference gradients.
 :func:`ik_track`
     A differential inverse-kinematics tracker (``pin-pink`` with the DAQP QP solver) of the
@@ -19,7 +19,7 @@ Each baseline returns a joint trajectory sampled at the J instants of a reach pr
 
 May use: numpy, pinocchio, SciPy, pin-pink, movement-primitives (the ``baselines`` extra,
 imported where used), :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.errors`,
-:mod:`primopt.ik`, :mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.reach`.
+:mod:`primopt.ik`, :mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.reach.reacher`.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from primopt.errors import InputError, SolverError
 from primopt.ik import solve_ik
 from primopt.metrics import min_jerk
 from primopt.movement import as_vector
-from primopt.reach import Reacher, ReachResult
+from primopt.reach.reacher import Reacher, ReachResult
 
 #: SLSQP's exit mode for a linearised problem whose constraints are incompatible.
 _SLSQP_INCOMPATIBLE = 4

@@ -16,7 +16,7 @@ path at its own rate, slow enough for the robot. This module
 
 Nothing here clips a trajectory: a trajectory that breaks a limit is reported as such.
 May use: numpy, scipy (``scipy.interpolate``), :mod:`primopt.errors`; it knows no arm model
-(:mod:`primopt.export` computes the torques).
+(:mod:`primopt.robot.export` computes the torques).
 """
 
 from __future__ import annotations

@@ -33,7 +33,7 @@ Two solvers, from the weights of the nearest database task:
     ``infeasible``. Each iterate's Gauss-Newton model (the hand and its Jacobian at the J
     samples, the weights W, objective, gradient, terminal residual and the rows whose A'A is
     J'WJ) is one call of CasADi-generated C compiled once and called
-    through ctypes (:class:`primopt.reach_kinematics.ReachModel`). The solver is
+    through ctypes (:class:`primopt.reach.kinematics.ReachModel`). The solver is
     generic (:mod:`primopt.solvers`): this module states the problem (:class:`ReachProblem`)
     and reads the solver's result.
 
@@ -44,12 +44,12 @@ Two solvers, from the weights of the nearest database task:
 ``ipopt``
     The same NLP solved by Ipopt with its exact Hessian (the reference the tests check GN
     against; 6-20x GN's time at K = 20, 8-180 iterations, docs/benchmarks.md):
-    :mod:`primopt.reach_ipopt` builds it (the
+    :mod:`primopt.reach.ipopt` builds it (the
     Hessian from the linear structure q(alpha), compiled functions, the limit rows in rounds
     of a working set). ``iterations`` counts Ipopt's over all rounds.
 
-May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.reach_kinematics`,
-:mod:`primopt.reach_ipopt` and the arm, primitives, prior, metrics, movement and errors
+May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.reach.kinematics`,
+:mod:`primopt.reach.ipopt` and the arm, primitives, prior, metrics, movement and errors
 modules.
 """
 
@@ -66,9 +66,9 @@ from primopt.errors import DatabaseError, InputError
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, as_vector
 from primopt.primitives import Primitives
-from primopt.prior import DEFAULT_SCALES, WeightPrior
-from primopt.reach_ipopt import ReachNLP
-from primopt.reach_kinematics import ReachKinematics, ReachModel
+from primopt.reach.prior import DEFAULT_SCALES, WeightPrior
+from primopt.reach.ipopt import ReachNLP
+from primopt.reach.kinematics import ReachKinematics, ReachModel
 from primopt.solvers import (
     CONVERGED,
     UNREACHABLE,
@@ -111,13 +111,13 @@ class ReachSettings:
     final_tol_m
         Largest final hand error (m) of a result with status ``ok`` when ``exact_target``.
     max_iter
-        Iteration limit of the solver (``ipopt``: of each round, :mod:`primopt.reach_ipopt`).
+        Iteration limit of the solver (``ipopt``: of each round, :mod:`primopt.reach.ipopt`).
     solver
         ``gn`` (constrained Gauss-Newton, the default: 6-20x faster at K = 20) or
         ``ipopt`` (the exact-Hessian reference).
     prior
         ``task`` (the default): add the learned prior of the weights given the task
-        (:mod:`primopt.prior`), ``prior_weight * sum_k (alpha_k - m_k)^2 / v_k``, which pins
+        (:mod:`primopt.reach.prior`), ``prior_weight * sum_k (alpha_k - m_k)^2 / v_k``, which pins
         the arm's self-motions near the energy-optimal source movements; the warm start is
         then the prior mean m. ``none``: the paper's objective alone, unchanged.
     prior_weight
@@ -132,12 +132,12 @@ class ReachSettings:
     start_offset
         Fit the prior with the primitives' groups when they carry two or more
         (:attr:`primopt.primitives.Primitives.groups`, the people of recorded sources), so that
-        its mean carries a person's start-posture offset (:class:`primopt.prior.StartOffset`);
+        its mean carries a person's start-posture offset (:class:`primopt.reach.prior.StartOffset`);
         without groups (robot primitives) it changes nothing.
     prior_scales
         The prior's kernel length scales and noise ratio (l_q rad, l_x m, s); ``None`` for
-        :data:`primopt.prior.DEFAULT_SCALES` (chosen on the paper database). Recorded human
-        data are noisier: :data:`primopt.prior.RECORDED_SCALES` (docs/reach.md).
+        :data:`primopt.reach.prior.DEFAULT_SCALES` (chosen on the paper database). Recorded human
+        data are noisier: :data:`primopt.reach.prior.RECORDED_SCALES` (docs/reach.md).
     gn_tol
         ``gn``: stationarity tolerance, the objective decrease predicted by the next step
         relative to the objective. The problem has flat valleys (the arm is redundant for the

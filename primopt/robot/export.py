@@ -1,7 +1,7 @@
 """Joint trajectories for a robot's controller: timed, with torques, in files controllers read.
 
 :func:`export` takes the movements of a database or of reach results, fits each one's samples
-with a quintic spline, times it (:mod:`primopt.timing`: the source duration, a duration, a
+with a quintic spline, times it (:mod:`primopt.robot.timing`: the source duration, a duration, a
 time scale, or the shortest duration within the limits), samples it at the control rate and
 computes the inverse-dynamics torques with gravity (pinocchio's RNEA on the arm built with
 gravity, plus the joint damping). Every trajectory carries a report of its margins to the
@@ -11,7 +11,7 @@ URDF's position, velocity and effort limits and to an acceleration limit (``max_
 a ``movement`` and a ``time`` column), JSON (ROS ``trajectory_msgs/JointTrajectory``
 messages) or npz; :func:`read_trajectories` reads any of them back.
 
-May use: numpy, pinocchio, :mod:`primopt.timing`, :mod:`primopt.arm`, the primopt readers
+May use: numpy, pinocchio, :mod:`primopt.robot.timing`, :mod:`primopt.arm`, the primopt readers
 (:mod:`primopt.database`, :mod:`primopt.viz` for reach results, imported inside functions),
 :mod:`primopt.store`, :mod:`primopt.jsonsafe`, :mod:`primopt.errors`.
 """
@@ -33,7 +33,7 @@ import numpy as np
 from primopt.errors import DatabaseError, InputError
 from primopt.errors import LimitError as LimitError  # importable here too, its former home
 from primopt.jsonsafe import finite
-from primopt.timing import JointPath, Limits, margins, round_up, shortest_duration
+from primopt.robot.timing import JointPath, Limits, margins, round_up, shortest_duration
 
 if TYPE_CHECKING:
     from primopt.arm import ArmModel
@@ -133,7 +133,7 @@ class Trajectory:
     joint_names
         The n joint names.
     report
-        Durations and margins to the limits (:func:`primopt.timing.margins` plus
+        Durations and margins to the limits (:func:`primopt.robot.timing.margins` plus
         ``duration_s``, ``source_duration_s``, ``time_scale``, ``fit_duration_s``,
         ``rate_hz``, ``samples``); empty for a trajectory read from a CSV file.
     """
@@ -314,7 +314,7 @@ def fit_duration(
     """The shortest duration (s, whole periods) within every limit; None if none up to 60 s.
 
     Velocity and acceleration give the exact shortest duration
-    (:func:`primopt.timing.shortest_duration`), rounded up to a whole period; if the peak
+    (:func:`primopt.robot.timing.shortest_duration`), rounded up to a whole period; if the peak
     torques ``effort(T)`` (n,) N*m break the effort limits there, the duration grows by 2 %
     steps (at least one period) until they fit: gravity alone can break them at any speed.
     Position limits do not depend on time (they are reported, not fitted).

@@ -1,13 +1,13 @@
 """Batches of reach queries: each task checked and answered on its own, here or on Dask workers.
 
 A task is ``{"q0": [...], "target": [x, y, z], "duration": s}``; its answer is the result's
-JSON (:meth:`primopt.reach.ReachResult.to_dict` plus ``duration``, ``model`` and ``index``)
+JSON (:meth:`primopt.reach.reacher.ReachResult.to_dict` plus ``duration``, ``model`` and ``index``)
 or ``{"index", "status": "error", "error"}`` for a bad task (wrong shape or value, a target
 out of the arm's reach): one bad task never stops the batch. Answers come as finished JSON
 lines with their status. On a Dask cluster the tasks go out in chunks; each worker builds its
-:class:`~primopt.reach.Reacher` once per primitives file, arm and settings, and writes its
+:class:`~primopt.reach.reacher.Reacher` once per primitives file, arm and settings, and writes its
 answers' lines itself, so that the client only passes them on, in task order.
-May use: numpy, :mod:`primopt.reach`, :mod:`primopt.geometry`, :mod:`primopt.movement`,
+May use: numpy, :mod:`primopt.reach.reacher`, :mod:`primopt.tasks.placement`, :mod:`primopt.movement`,
 :mod:`primopt.errors`, :mod:`primopt.jsonsafe`, distributed (on a client given by the caller).
 """
 
@@ -51,7 +51,7 @@ def answer(reacher: object, i: int, item: object, model: dict) -> dict[str, obje
 
     A bad task gets an error answer, never an exception.
     """
-    from primopt.geometry import require_reachable
+    from primopt.tasks.placement import require_reachable
 
     try:
         q0, target, duration = parse_task(i, item)
@@ -154,7 +154,7 @@ def _build(data: bytes, spec: object, settings: object) -> object:
     import tempfile
 
     from primopt.primitives import load_primitives
-    from primopt.reach import Reacher
+    from primopt.reach.reacher import Reacher
 
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "primitives.h5"

@@ -2,9 +2,9 @@
 
 The paper scaled its human set-up (two vertical 4 x 4 target grids in front of the shoulder) to
 HRP-2's arm. :func:`task_grid` does the same for any arm: it measures the arm
-(:func:`primopt.workspace.arm_geometry`: shoulder point, reach radius, forward, up and lateral
+(:func:`primopt.workspace.measure_workspace`: shoulder point, reach radius, forward, up and lateral
 axes) and places
-the grids of :mod:`primopt.tasks` scaled by the reach, then shrinks them (and moves them
+the grids of :mod:`primopt.tasks.grids` scaled by the reach, then shrinks them (and moves them
 nearer, farther or lower: :data:`SHRINK`, :data:`PLACEMENTS`) until every target is reachable
 inside the joint limits with a margin (by inverse kinematics, before any optimal-control
 solve). The bundled HRP-2 keeps the paper's grids unchanged.
@@ -25,7 +25,7 @@ The rules, in units of the reach radius R (HRP-2: R = 0.60 m, the numbers of its
   -0.333 R, columns 0.25 R toward the side and 0.083 R across;
 - the automatic rest posture: :func:`primopt.workspace.automatic_rest_posture`.
 May use: numpy, :mod:`primopt.arm`, :mod:`primopt.workspace`, :mod:`primopt.ik`,
-:mod:`primopt.tasks`, :mod:`primopt.errors`.
+:mod:`primopt.tasks.grids`, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations
@@ -35,8 +35,8 @@ import numpy as np
 from primopt.arm import BUNDLED, ArmModel
 from primopt.errors import InputError, ModelError
 from primopt.ik import reachable
-from primopt.tasks import GRID_NAMES, Grid, grid
-from primopt.workspace import arm_geometry
+from primopt.tasks.grids import GRID_NAMES, Grid, grid
+from primopt.workspace import measure_workspace
 
 #: Margin kept from every joint limit by the targets' inverse kinematics, rad.
 TARGET_MARGIN = 0.1
@@ -102,7 +102,7 @@ def task_grid(
         raise InputError("grid", name, f"one of {', '.join(GRID_NAMES)}")
     if arm.spec.name in BUNDLED and forward is None and up is None and arm.spec.joints is None:
         return grid(name)  # the bundled model's own (the paper's, for HRP-2)
-    geo = arm_geometry(arm, forward=forward, up=up)
+    geo = measure_workspace(arm, forward=forward, up=up)
     planes, rows, columns = _LAYOUTS[name]
     toward = np.array(columns) * _COLUMN_UNIT  # toward the arm's own side
     lefts = np.sort(toward - toward.mean() if geo.side == 0 else geo.side * toward)

@@ -3,10 +3,10 @@
 A small energy-optimal HRP-2 database (Dask LocalCluster), its primitives, a few reach
 queries, the recorded human database when the UE-ADL recordings are at hand, Rerun files,
 the paper's figures and a short text summary. Re-running it reuses what is already built.
-May use: numpy, :mod:`primopt.arm`, :mod:`primopt.batch`, :mod:`primopt.database`,
-:mod:`primopt.human.importer`, :mod:`primopt.primitives`, :mod:`primopt.reach`,
-:mod:`primopt.report`, :mod:`primopt.store`, :mod:`primopt.summary`, :mod:`primopt.synthesis`,
-:mod:`primopt.tasks`, :mod:`primopt.viz`.
+May use: numpy, :mod:`primopt.arm`, :mod:`primopt.synthesis.build`, :mod:`primopt.database`,
+:mod:`primopt.human.importer`, :mod:`primopt.primitives`, :mod:`primopt.reach.reacher`,
+:mod:`primopt.paper.report`, :mod:`primopt.store`, :mod:`primopt.paper.summary`, :mod:`primopt.synthesis.ocp`,
+:mod:`primopt.tasks.grids`, :mod:`primopt.viz`.
 """
 
 from __future__ import annotations
@@ -17,14 +17,15 @@ from pathlib import Path
 import numpy as np
 
 from primopt.arm import ArmModel
-from primopt.batch import build_database, dask_client
+from primopt.synthesis.build import build_database, dask_client
 from primopt.database import read_database
 from primopt.primitives import extract, load_primitives, save_primitives
-from primopt.reach import Reacher, ReachSettings
+from primopt.reach.reacher import Reacher, ReachSettings
 from primopt.store import write_text
-from primopt.summary import summarize
-from primopt.synthesis import OCPSettings, SynthesisConfig
-from primopt.tasks import REST_POSTURE, grid, make_plan
+from primopt.paper.summary import summarize
+from primopt.synthesis.ocp import OCPSettings, SynthesisConfig
+from primopt.tasks.grids import REST_POSTURE, grid
+from primopt.tasks.sequence import make_plan
 
 #: Where the UE-ADL recordings are looked for, relative to the working directory and to the
 #: project root: the shared folder beside the checkout.
@@ -60,7 +61,7 @@ def run_demo(
     (an interrupted import) is refused unless ``allow_partial``.
     """
     from primopt.human.importer import import_mocap
-    from primopt.report import analyse, draw_fig5, draw_figures, table
+    from primopt.paper.report import analyse, draw_fig5, draw_figures, table
     from primopt.viz import view
 
     rng = rng if rng is not None else np.random.default_rng(0)

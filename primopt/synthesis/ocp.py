@@ -13,7 +13,7 @@ one point, mapped over the points, so that its derivative functions stay small. 
 cached in the private folder of :mod:`primopt.codegen`; without a working compiler
 the same NLP is solved uncompiled.
 May use: numpy, casadi, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.ik`,
-:mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.muscle`, :mod:`primopt` (the
+:mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.synthesis.muscle`, :mod:`primopt` (the
 version).
 """
 
@@ -33,7 +33,7 @@ from primopt.errors import InputError
 from primopt.ik import solve_ik
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, Movement, Task
-from primopt.muscle import MuscleParams
+from primopt.synthesis.muscle import MuscleParams
 
 SCHEMES = ("trapezoidal", "hermite-simpson")
 #: Smoothing of the holding forces under gravity (see ``Synthesizer._holding``), force units.

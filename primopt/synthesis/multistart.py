@@ -4,7 +4,7 @@ The arm is redundant (6 joints for a 3-D target), and the energy-optimal problem
 optima whose joint paths can differ by tenths of a radian. A multi-start solve re-solves a
 task from initial guesses that end at other inverse-kinematics postures of the same target
 and keeps the lowest-cost converged solution.
-May use: numpy, :mod:`primopt.ik`, :mod:`primopt.movement`, :mod:`primopt.synthesis`.
+May use: numpy, :mod:`primopt.ik`, :mod:`primopt.movement`, :mod:`primopt.synthesis.ocp`.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 
 from primopt.ik import solve_ik
 from primopt.movement import Movement, Task
-from primopt.synthesis import Synthesizer
+from primopt.synthesis.ocp import Synthesizer
 
 
 @dataclass

@@ -3,7 +3,7 @@
 Figures are PNG files drawn with matplotlib on its headless Agg backend; the numbers behind
 them are returned (and written as markdown) so that they can be checked and quoted.
 May use: numpy, matplotlib, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.errors`,
-:mod:`primopt.primitives`, :mod:`primopt.reach`, :mod:`primopt.store`.
+:mod:`primopt.primitives`, :mod:`primopt.reach.reacher`, :mod:`primopt.store`.
 """
 
 from __future__ import annotations
@@ -203,7 +203,7 @@ def draw_fig5(
 
     from primopt.arm import arm_from_params, check_layout
     from primopt.primitives import extract
-    from primopt.reach import Reacher, ReachSettings
+    from primopt.reach.reacher import Reacher, ReachSettings
 
     db = read_database(robot, allow_partial=allow_partial)
     if not ({"arm", "model"} & set(db.params)):

@@ -6,7 +6,7 @@ inertias are what matter), every locked joint turned into a fixed joint at its l
 (a humanoid's legs, a gripper's fingers), the joint damping the arm uses, and one torque
 motor per actuated joint limited to the URDF's effort (a limit of 0 means none).
 
-:func:`replay` tracks a :class:`primopt.export.Trajectory` with a controller running at the
+:func:`replay` tracks a :class:`primopt.robot.export.Trajectory` with a controller running at the
 trajectory's rate (zero-order hold; the physics steps at 1 kHz or faster):
 
 - ``computed-torque``: tau = M(q) (qdd_ref + Kp e + Kd de) + h(q, qd) + D qd, from the
@@ -24,7 +24,7 @@ time spent so is reported (``saturation_s``). The simulated hand is MuJoCo's tip
 base body's frame; the planned hand is pinocchio's forward kinematics of the plan.
 
 May use: numpy, pinocchio, mujoco (imported inside the functions), :mod:`primopt.arm`,
-:mod:`primopt.export`, :mod:`primopt.store`, :mod:`primopt.errors`; rerun, matplotlib and
+:mod:`primopt.robot.export`, :mod:`primopt.store`, :mod:`primopt.errors`; rerun, matplotlib and
 :mod:`primopt.viz` (the entity names and the recording file) for :func:`log_replay`,
 :func:`save_rerun` and :func:`plot_replay`, imported inside them.
 """
@@ -47,7 +47,7 @@ if TYPE_CHECKING:
     import rerun as rr
 
     from primopt.arm import ArmModel
-    from primopt.export import Trajectory
+    from primopt.robot.export import Trajectory
 
 #: Controllers of :func:`replay`.
 CONTROLLERS = ("computed-torque", "pd")
@@ -308,7 +308,7 @@ def replay(
     """
     import pinocchio as pin
 
-    from primopt.export import gravity_arm
+    from primopt.robot.export import gravity_arm
 
     mujoco = _mujoco()
     if controller not in CONTROLLERS:

@@ -1,6 +1,6 @@
 """The Ipopt path of reach queries: the reach NLP for Ipopt, its limit rows in rounds.
 
-The NLP is the one of :mod:`primopt.reach` (its docstring states it): K weights alpha, the
+The NLP is the one of :mod:`primopt.reach.reacher` (its docstring states it): K weights alpha, the
 objective summed over the J samples (plus the prior's term), the terminal equation
 f(q_J) = H_f and the joint limits at samples 2..J, ``lower <= A alpha <= upper`` (n(J-1)
 rows, linear in alpha). Ipopt solves it with its exact Hessian; what makes it fast (measured
@@ -77,7 +77,7 @@ class ReachNLP:
     phi
         The primitives (K, n, J) of the path: d q_j / d alpha = phi[:, :, j].T.
     objective, eps, exact_target
-        As :class:`primopt.reach.ReachSettings`.
+        As :class:`primopt.reach.reacher.ReachSettings`.
     prior_scale
         w / v_k (K,) of the prior's term, or None without a prior.
     n_rows

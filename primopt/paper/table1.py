@@ -5,7 +5,7 @@ The protocol of the paper's section IV-B: targets are the database's grid points
 start postures plus uniform +-5 deg per joint (clipped into the limits). Each query is
 answered for every K, objective and terminal-constraint setting with the same primitives.
 May use: numpy, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.errors`,
-:mod:`primopt.primitives`, :mod:`primopt.reach`.
+:mod:`primopt.primitives`, :mod:`primopt.reach.reacher`.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from primopt.arm import ArmModel, arm_from_params, check_layout
 from primopt.database import Database, read_database
 from primopt.errors import DatabaseError, InputError
 from primopt.primitives import Primitives, displacements, extract, load_primitives, rank
-from primopt.reach import OBJECTIVES, PRIORS, Reacher, ReachSettings
+from primopt.reach.reacher import OBJECTIVES, PRIORS, Reacher, ReachSettings
 
 #: The paper's numbers of primitives.
 PAPER_K = (6, 8, 10, 12, 14, 16, 18, 20)
