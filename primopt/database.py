@@ -489,6 +489,7 @@ class DatabaseWriter:
         self._seconds = checkpoint_s
         self._lock: int | None = lock_folder(self._journal)
         self._final: dict[int, np.ndarray] = {}
+        self._failed: dict[int, str] = {}  # stored movements that did not converge
         self._merged: set[int] = set()
         self._unmerged = 0
         self._last = time.monotonic()
@@ -630,12 +631,20 @@ class DatabaseWriter:
             with _open(path) as f, _corrupt_as_error(path):
                 index = f["movements/index"][()]
                 last = f["movements/q"][:, :, -1]
+                status = f["movements/status"].asstr()[()]
+                converged = f["movements/converged"][()]
             writer._final = {int(i): posture for i, posture in zip(index, last, strict=True)}
+            writer._failed = {
+                int(i): str(s) for i, s, ok in zip(index, status, converged, strict=True) if not ok
+            }
             writer._merged = set(writer._final)
             entries = _journal_entries(writer._journal)
             for i, entry in entries.items():
                 if i not in writer._merged:
-                    writer._final[i] = _read_entry(entry, writer._columns)["q"][:, -1]
+                    row = _read_entry(entry, writer._columns)
+                    writer._final[i] = row["q"][:, -1]
+                    if not row["converged"]:
+                        writer._failed[i] = str(row["status"])
             if entries:
                 writer.checkpoint()
         except BaseException:
@@ -646,6 +655,10 @@ class DatabaseWriter:
     def done(self) -> set[int]:
         """Plan indices of the movements already stored (converged or failed)."""
         return set(self._final)
+
+    def failures(self) -> dict[int, str]:
+        """Plan index -> solver status of each stored movement that did not converge."""
+        return dict(sorted(self._failed.items()))
 
     def final_posture(self, i: int) -> np.ndarray:
         """Return the stored joint angles at the last sample of movement ``i``, (n,), rad.
@@ -679,6 +692,8 @@ class DatabaseWriter:
         i = int(i)
         write_atomically(self._journal / f"{i:08d}.h5", partial(_write_row, row, self._columns))
         self._final[i] = row["q"][:, -1].copy()
+        if not row["converged"]:
+            self._failed[i] = str(row["status"])
         self._unmerged += 1
         if self._unmerged >= self._every or time.monotonic() - self._last >= self._seconds:
             self.checkpoint()

@@ -1,7 +1,9 @@
 """Progress of long jobs: a bar on a terminal, plain periodic lines otherwise, nothing if quiet.
 
 A log file or a CI console gets one line every ``every_s`` seconds (and at the end) instead of
-the carriage-return redraws of a progress bar. May use: tqdm, the standard library.
+the carriage-return redraws of a progress bar. A failure is one line of its own
+(:meth:`Progress.fail`), shown also when quiet: ``--quiet`` never hides a failure.
+May use: tqdm, the standard library.
 """
 
 from __future__ import annotations
@@ -77,6 +79,13 @@ class Progress:
             self._bar.update(n)
         elif self.enabled and time.monotonic() - self._last >= self.every_s:
             self._line()
+
+    def fail(self, message: str) -> None:
+        """Show one line about a failed unit, also when quiet (above the bar on a terminal)."""
+        if self._bar is not None:
+            self._bar.write(message, file=self.stream)
+        else:
+            print(message, file=self.stream, flush=True)
 
     def close(self) -> None:
         """End the display (a last plain line when not on a terminal)."""

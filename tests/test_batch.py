@@ -236,3 +236,30 @@ def test_resume_after_sigkill(tmp_path, serial):
     resumed = subprocess.run([*cmd, "--resume", "--json"], capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr
     assert_same_as_serial(out, serial)
+
+
+@pytest.mark.e2e
+def test_failed_movements_are_never_quiet_and_a_resume_reports_them(tmp_path):
+    import json
+    import re
+
+    from clirun import primopt
+
+    out = tmp_path / "failing.h5"
+    args = (out, "--grid", "small", "--samples", 20, "--max-iter", 3, "--workers", 1)
+    first = primopt("build-db", *args, "--quiet")
+    assert first.returncode == 1 and first.stdout == ""
+    db = read_database(out)
+    assert not db.converged.any()  # 3 Ipopt iterations solve none of them
+    lines = re.findall(r"^primopt: movement (\d+) failed: (\S+) \(target", first.stderr, re.M)
+    assert sorted(int(i) for i, _ in lines) == sorted(db.index.tolist())
+    assert {status for _, status in lines} == set(db.status.tolist())
+    assert f"{out}: {len(PLAN.start_index)} failed movements" in first.stderr
+    again = primopt("build-db", *args, "--resume", "--json")
+    assert again.returncode == 1
+    summary = json.loads(again.stdout)
+    assert summary["solved"] == 0 and summary["already_done"] == len(PLAN.start_index)
+    assert summary["failed_in_file"] == len(PLAN.start_index)
+    assert [f["index"] for f in summary["failures"]] == sorted(db.index.tolist())
+    earlier = re.findall(r"^primopt: movement (\d+) failed in an earlier run", again.stderr, re.M)
+    assert sorted(map(int, earlier)) == sorted(db.index.tolist())

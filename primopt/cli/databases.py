@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from primopt.cli.options import (
+    add_max_iter,
     add_model_options,
     check_reachable,
     duration_s,
@@ -93,6 +94,8 @@ def cmd_build_db(args: argparse.Namespace) -> int:
         "already_done": report.already_done,
         "solved": report.solved,
         "failed": report.failed,
+        "failed_in_file": len(report.failures),
+        "failures": [{"index": i, "status": s} for i, s in report.failures.items()],
         "errors": report.errors,
         "complete": report.complete,
         "wall_s": report.wall_s,
@@ -102,11 +105,16 @@ def cmd_build_db(args: argparse.Namespace) -> int:
     elif not args.quiet:
         print(
             f"{out}: {report.already_done + report.solved}/{report.planned} movements "
-            f"({report.failed} failed, {len(report.errors)} errors) in {report.wall_s:.1f} s"
+            f"({len(report.failures)} failed, {len(report.errors)} errors) in "
+            f"{report.wall_s:.1f} s"
         )
-    for error in report.errors:
-        print(f"primopt: {error}", file=sys.stderr)
-    return 0 if report.complete and report.failed == 0 else 1
+    if not report.ok:  # one line whatever the flags: a failure is never quiet
+        print(
+            f"primopt: {out}: {len(report.failures)} failed movements, {len(report.errors)} "
+            f"errors, {report.planned - report.already_done - report.solved} missing",
+            file=sys.stderr,
+        )
+    return 0 if report.ok else 1
 
 
 def cmd_db_info(args: argparse.Namespace) -> int:
@@ -165,6 +173,7 @@ def _add_solve_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--target", type=number_list, required=True, help="hand target X,Y,Z (m)")
     p.add_argument("--duration", type=duration_s, default=1.0, help="movement duration (s) [1]")
     p.add_argument("--samples", type=int_in(MAX_SAMPLES, 2), default=100, help="samples J [100]")
+    add_max_iter(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
     add_model_options(p)
     p.set_defaults(func=cmd_synthesize)
@@ -177,6 +186,7 @@ def _add_solve_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--duration", type=duration_s, default=1.0, help="movement duration (s) [1]")
     p.add_argument("--samples", type=int_in(MAX_SAMPLES, 2), default=100, help="samples J [100]")
+    add_max_iter(p)
     p.add_argument("--workers", type=positive_int, default=2, help="LocalCluster workers [2]")
     p.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT)")
     p.add_argument(

@@ -146,6 +146,17 @@ def add_model_options(p: argparse.ArgumentParser, *, override: bool = False) -> 
         )
 
 
+def add_max_iter(p: argparse.ArgumentParser) -> None:
+    """Add ``--max-iter`` (Ipopt's iteration limit for each movement)."""
+    p.add_argument(
+        "--max-iter",
+        type=positive_int,
+        default=1000,
+        metavar="N",
+        help="Ipopt iterations per movement before it is reported failed [1000]",
+    )
+
+
 def arm_spec(args: argparse.Namespace) -> object:
     """The :class:`~primopt.arm.ArmSpec` of the model options."""
     from primopt.arm import ArmSpec
@@ -172,7 +183,12 @@ def synthesis_config(args: argparse.Namespace, samples: int = 100, compile: bool
     """The synthesis configuration of the model options; ``compile`` for batch builds."""
     from primopt.synthesis.ocp import OCPSettings, SynthesisConfig
 
-    settings = OCPSettings(samples=samples, compile=compile, soft_limits=args.soft_limits)
+    settings = OCPSettings(
+        samples=samples,
+        compile=compile,
+        soft_limits=args.soft_limits,
+        max_iter=getattr(args, "max_iter", OCPSettings.max_iter),
+    )
     return SynthesisConfig(model=arm_spec(args), settings=settings)
 
 

@@ -16,7 +16,7 @@ import multiprocessing
 import re
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -80,11 +80,17 @@ class BuildReport:
     failed: int
     errors: list[str]
     wall_s: float
+    failures: dict[int, str] = field(default_factory=dict)
 
     @property
     def complete(self) -> bool:
         """Whether every planned movement is now in the file."""
         return self.already_done + self.solved == self.planned
+
+    @property
+    def ok(self) -> bool:
+        """Whether every planned movement is in the file and converged (this run or before)."""
+        return self.complete and not self.failures
 
 
 def database_plan(plan: Plan) -> Plan:
@@ -206,6 +212,7 @@ def build_database(
             writer = DatabaseWriter.resume(out, attrs=attrs, params=params, plan=stored_plan)
     with writer:
         done = writer.done()
+        found = writer.failures()  # failed movements of an earlier run (a resume)
         futures: dict[int, object] = {}
         for i in range(len(plan.start_index)):
             if i in done:
@@ -230,16 +237,22 @@ def build_database(
             enabled=progress,
         )
         with bar:
+            for i, status in found.items():
+                bar.fail(f"primopt: movement {i} failed in an earlier run: {status}")
             for future in as_completed(list(futures.values())):
                 i = index_of[future.key]
                 if future.status == "error":
                     errors.append(f"movement {i}: {future.exception()!r}")
+                    bar.fail(f"primopt: {errors[-1]}")
                     continue
                 movement = future.result()
                 writer.write(i, movement)
-                failed += 0 if movement.converged else 1
-                bar.update(1, failed=failed, errors=len(errors))
+                if not movement.converged:
+                    failed += 1
+                    bar.fail(_failure_line(i, movement))
+                bar.update(1, failed=failed + len(found), errors=len(errors))
                 future.release()
+        failures = writer.failures()
     solved = len(futures) - len(errors)
     return BuildReport(
         path=out,
@@ -249,4 +262,14 @@ def build_database(
         failed=failed,
         errors=errors,
         wall_s=time.perf_counter() - start_time,
+        failures=failures,
+    )
+
+
+def _failure_line(i: int, movement: Movement) -> str:
+    """One line naming a movement that did not converge: its index, status and task."""
+    task = movement.task
+    return (
+        f"primopt: movement {i} failed: {movement.status} (target "
+        f"{np.round(task.target, 4).tolist()} m from q0 {np.round(task.q0, 3).tolist()} rad)"
     )
