@@ -16,7 +16,8 @@ stays fast:
   :mod:`primopt.cli.output` (JSON lines, one-line errors, exit codes) serve them all.
 
 Exit codes: 0 success, 1 runtime failure (a solve that did not converge, a build with
-failures), 2 usage errors (bad values, bad files). User errors print one line, no traceback.
+failures), 2 usage errors (bad values, bad files). User errors print one line, no traceback;
+``PRIMOPT_DEBUG=1`` or ``primopt --debug COMMAND`` prints the traceback and causes before it.
 May use: its own modules, :mod:`primopt` (the version) and, through them, every primopt
 module.
 """
@@ -30,16 +31,26 @@ from collections.abc import Sequence
 from primopt import __version__
 from primopt.cli import bench, databases, human, primitives, reach, reports, robot, views
 from primopt.cli.options import join_vector_values
-from primopt.cli.output import UsageParser, run
+from primopt.cli.output import DEBUG_FLAG, UsageParser, debug_requested, run
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``primopt`` command."""
+def build_parser(*, debug: bool = False) -> argparse.ArgumentParser:
+    """The argument parser of the ``primopt`` command.
+
+    With ``debug``, a usage error prints the exception behind it (and its cause) first.
+    """
     parser = UsageParser(
         prog="primopt",
         description="Human-like reaching from energy-optimal movement primitives.",
+        debug=debug,
     )
     parser.add_argument("--version", action="version", version=f"primopt {__version__}")
+    parser.add_argument(
+        DEBUG_FLAG,
+        action="store_true",
+        help="on an error, print its traceback and chained causes before the one-line message "
+        "(as PRIMOPT_DEBUG=1 does)",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     # in the order of ``primopt --help``: the pipeline, then the tools around it
     databases.add_commands(sub)
@@ -56,6 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``primopt`` command; return its exit code."""
-    parser = build_parser()
-    args = parser.parse_args(join_vector_values(list(sys.argv[1:] if argv is None else argv)))
-    return run(args.func, args)
+    words = join_vector_values(list(sys.argv[1:] if argv is None else argv))
+    debug = debug_requested(words)
+    args = build_parser(debug=debug).parse_args(words)
+    return run(args.func, args, debug=debug or args.debug)

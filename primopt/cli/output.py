@@ -2,15 +2,20 @@
 
 Exit codes: 0 success, 1 runtime failure (a solve that did not converge, a build with
 failures), 2 usage errors (bad values, bad files; each :class:`~primopt.errors.PrimoptError`
-says its own). User errors print one line, no traceback.
+says its own). User errors print one line, no traceback; with the debug switch
+(``PRIMOPT_DEBUG=1`` in the environment, or ``primopt --debug COMMAND``) the same line is
+preceded by the error's traceback and its chain of causes (``raise ... from err``).
 May use: the standard library, :mod:`primopt.errors`, :mod:`primopt.jsonsafe`.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
+import os
 import sys
-from collections.abc import Callable
+import traceback
+from collections.abc import Callable, Sequence
 
 from primopt.errors import PrimoptError
 from primopt.jsonsafe import json_line
@@ -21,32 +26,85 @@ def print_json(obj: object) -> None:
     sys.stdout.write(json_line(obj) + "\n")
 
 
+DEBUG_VARIABLE = "PRIMOPT_DEBUG"
+DEBUG_FLAG = "--debug"
+
+
+def debug_requested(argv: Sequence[str] = ()) -> bool:
+    """Whether the user asked for causes and tracebacks.
+
+    ``PRIMOPT_DEBUG`` set to anything but empty or ``0``, or ``--debug`` among the options
+    before the command word of ``argv`` (the arguments after ``primopt``).
+    """
+    if os.environ.get(DEBUG_VARIABLE, "") not in ("", "0"):
+        return True
+    for word in argv:
+        if word == DEBUG_FLAG:
+            return True
+        if not word.startswith("-"):  # the command word: its own options follow
+            return False
+    return False
+
+
+def _print_chain(error: BaseException) -> None:
+    """Print ``error``'s traceback and its chained causes on stderr (the debug switch)."""
+    traceback.print_exception(error, file=sys.stderr)
+
+
 class UsageParser(argparse.ArgumentParser):
-    """An argument parser whose usage errors are one line (``primopt CMD: error: ...``)."""
+    """An argument parser whose usage errors are one line (``primopt CMD: error: ...``).
+
+    With ``debug``, the exception behind the usage error (a value type's, with its cause) is
+    printed first; the subcommands' parsers inherit ``debug``.
+    """
+
+    def __init__(self, *args: object, debug: bool = False, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+        self.debug = debug
+
+    def add_subparsers(self, **kwargs: object) -> argparse._SubParsersAction:
+        """Subcommands parsed by :class:`UsageParser` with the same ``debug``."""
+        kwargs.setdefault("parser_class", functools.partial(UsageParser, debug=self.debug))
+        return super().add_subparsers(**kwargs)  # type: ignore[arg-type]
 
     def error(self, message: str) -> None:  # type: ignore[override]
         """Print one line naming the command and the bad argument; exit 2."""
+        caught = sys.exc_info()[1]
+        if self.debug and caught is not None:
+            _print_chain(caught)
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
-def run(command: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
+def run(
+    command: Callable[[argparse.Namespace], int],
+    args: argparse.Namespace,
+    *,
+    debug: bool = False,
+) -> int:
     """Run ``command(args)``; return its exit code, or the one of the error that stopped it.
 
     A :class:`~primopt.errors.PrimoptError` or an unforeseen file error (disk full, I/O
-    error) is printed on one line, ``primopt: error: ...``, without a traceback.
+    error) is printed on one line, ``primopt: error: ...``, without a traceback; with
+    ``debug``, its traceback and chained causes come first, the same line last.
     """
     try:
         return int(command(args))
     except PrimoptError as error:
+        if debug:
+            _print_chain(error)
         print(f"primopt: error: {error}", file=sys.stderr)
         return error.exit_code
     except BrokenPipeError:  # output piped into a reader that stopped (head, less)
         sys.stderr.close()
         return 1
     except OSError as error:  # a file the checks could not foresee (disk full, I/O error)
+        if debug:
+            _print_chain(error)
         where = f"{error.filename}: " if error.filename else ""
         print(f"primopt: error: {where}{error.strerror or error}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as interrupt:
+        if debug:
+            _print_chain(interrupt)
         print("primopt: interrupted", file=sys.stderr)
         return 130
