@@ -146,7 +146,7 @@ class ArmSpec:
                 source=str(d.get("source", where)),
             )
         except (KeyError, TypeError, ValueError) as exc:
-            raise ModelError(f"{where}: the recorded arm model is incomplete ({exc})") from None
+            raise ModelError(f"{where}: the recorded arm model is incomplete ({exc})") from exc
         if d.get("urdf_sha256") not in (None, spec.sha256):
             raise ModelError(f"{where}: the recorded URDF does not match its recorded sha256")
         return spec
@@ -183,9 +183,10 @@ class ArmSpec:
         try:
             text = path.read_bytes().decode()
         except FileNotFoundError:
+            # no cause to keep: the message names the missing file
             raise ModelError(f"URDF file not found: {path}") from None
         except (OSError, UnicodeDecodeError) as exc:
-            raise ModelError(f"cannot read URDF {path}: {exc}") from None
+            raise ModelError(f"cannot read URDF {path}: {exc}") from exc
         return cls(
             urdf=text,
             tip_frame=tip,
@@ -270,7 +271,7 @@ class ArmModel:
         try:
             full = pin.buildModelFromXML(text)
         except (RuntimeError, ValueError) as exc:
-            raise ModelError(f"cannot load URDF {label}: {exc}") from None
+            raise ModelError(f"cannot load URDF {label}: {exc}") from exc
         if not full.existFrame(spec.tip_frame):
             frames = sorted({f.name for f in full.frames if f.type == pin.FrameType.BODY})
             raise ModelError(f"tip frame {spec.tip_frame!r} not in {label}; links: {frames}")
@@ -445,7 +446,7 @@ def _unbound_continuous(text: str, label: str) -> tuple[str, set[str]]:
     try:
         root = ET.fromstring(text)
     except ET.ParseError as exc:
-        raise ModelError(f"cannot load URDF {label}: {exc}") from None
+        raise ModelError(f"cannot load URDF {label}: {exc}") from exc
     names = set()
     for joint in root.iter("joint"):
         if joint.get("type") == "continuous":

@@ -256,7 +256,7 @@ def _params_tree(params: Mapping[str, Any]) -> dict[str, Any]:
     try:
         text = json.dumps(dict(params), sort_keys=True, default=_json_default)
     except (TypeError, ValueError) as error:
-        raise InputError("params", params, f"JSON-serializable values ({error})") from None
+        raise InputError("params", params, f"JSON-serializable values ({error})") from error
     return json.loads(text)
 
 
@@ -336,11 +336,12 @@ def open_hdf5(path: Path, what: str) -> h5py.File:
     try:
         return h5py.File(path, "r")
     except FileNotFoundError:
+        # no cause to keep: the message names the missing file
         raise DatabaseError(f"{path}: no such {what} file") from None
     except OSError as error:
         # HDF5's own message may span lines and dump its internals: keep the first line
         reason = str(error).splitlines()[0][:200] if str(error) else "unreadable"
-        raise DatabaseError(f"{path}: not an HDF5 file or unreadable ({reason})") from None
+        raise DatabaseError(f"{path}: not an HDF5 file or unreadable ({reason})") from error
 
 
 def _open(path: Path) -> h5py.File:

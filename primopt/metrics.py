@@ -21,8 +21,8 @@ def _path(name: str, value: object, min_samples: int = 2) -> np.ndarray:
     """Return ``value`` as a finite (J, 3) float array with J >= ``min_samples``."""
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(name, value, "finite positions of shape (J, 3), m") from None
+    except (TypeError, ValueError) as error:
+        raise InputError(name, value, "finite positions of shape (J, 3), m") from error
     if arr.ndim != 2 or arr.shape[1] != 3 or arr.shape[0] < min_samples:
         raise InputError(name, value, f"an array of shape (J, 3) with J >= {min_samples}")
     if not np.all(np.isfinite(arr)):
@@ -134,8 +134,8 @@ def joint_limit_contact(
     """
     try:
         q = np.asarray(q, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError("q", q, "finite joint angles of shape (J, n), rad") from None
+    except (TypeError, ValueError) as error:
+        raise InputError("q", q, "finite joint angles of shape (J, n), rad") from error
     if q.ndim != 2 or q.shape[0] < 1:
         raise InputError("q", q, "an array of shape (J, n) with J >= 1")
     if not np.all(np.isfinite(q)):

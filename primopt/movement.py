@@ -33,8 +33,8 @@ def as_vector(name: str, value: object, size: int, *, finite: bool = True) -> np
     """
     try:
         arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise InputError(name, value, f"{size} finite numbers") from None
+    except (TypeError, ValueError) as error:
+        raise InputError(name, value, f"{size} finite numbers") from error
     if arr.size != size:
         raise InputError(name, value, f"{size} finite numbers, got {arr.size}")
     if finite and not np.all(np.isfinite(arr)):

@@ -24,8 +24,8 @@ def _float_array(name: str, value: object, shape: tuple[int | None, ...]) -> np.
     """Return ``value`` as a read-only finite float64 array of ``shape`` (None: any size)."""
     try:
         arr = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(name, value, f"finite numbers of shape {shape}") from None
+    except (TypeError, ValueError) as error:
+        raise InputError(name, value, f"finite numbers of shape {shape}") from error
     if arr.ndim != len(shape) or any(
         s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)
     ):

@@ -394,7 +394,7 @@ def load_primitives(path: str | Path) -> Primitives:
                 task_group=groups,
             )
         except (KeyError, ValueError, TypeError) as error:
-            raise DatabaseError(f"{path}: corrupt primitives file ({error})") from None
+            raise DatabaseError(f"{path}: corrupt primitives file ({error})") from error
 
 
 def _read_groups(path: Path, f: h5py.File, m: int) -> np.ndarray | None:

@@ -66,6 +66,7 @@ def commit_file(tmp: Path, path: Path, *, replace: bool = True) -> None:
             os.link(tmp, path)
         except FileExistsError:
             tmp.unlink(missing_ok=True)
+            # no cause to keep: the race lost is the whole story
             raise DatabaseError(
                 f"{path}: already exists (written meanwhile); not overwritten"
             ) from None
@@ -153,6 +154,7 @@ def lock_folder(folder: Path, what: str = "this database") -> int:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         os.close(fd)
+        # no cause to keep: a held lock is the whole story
         raise DatabaseError(f"{folder}: another writer has {what} open") from None
     return fd
 
@@ -173,6 +175,7 @@ def one_writer(path: str | os.PathLike[str]) -> Iterator[Path]:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
+            # no cause to keep: a held lock is the whole story
             raise DatabaseError(
                 f"{path}: another primopt process is writing it (lock {name.name}); "
                 "wait for it or pick another name"

@@ -17,18 +17,18 @@ def _parse(text: str, convert: type, what: str) -> int | float:
     """``convert(text)``, or the argparse error that ``text`` is not ``what``."""
     try:
         return convert(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from error
 
 
 def number_list(text: str) -> list[float]:
     """Parse ``'a,b,c'`` into finite floats (argparse type)."""
     try:
         values = [float(x) for x in text.split(",")]
-    except ValueError:
+    except ValueError as error:
         raise argparse.ArgumentTypeError(
             f"{text!r} is not a comma-separated list of numbers"
-        ) from None
+        ) from error
     if not all(math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"{text!r} has a non-finite number")
     return values

@@ -230,7 +230,7 @@ def _reach_tasks(path: str) -> list[object]:
     except (OSError, ValueError) as error:
         if isinstance(error, InputError):
             raise
-        raise InputError("--tasks", path, f"a readable JSON file ({error})") from None
+        raise InputError("--tasks", path, f"a readable JSON file ({error})") from error
     if not isinstance(items, list) or not items:
         raise InputError("--tasks", path, "a non-empty JSON list of {q0, target, duration}")
     if len(items) > MAX_TASKS:

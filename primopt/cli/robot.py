@@ -63,8 +63,8 @@ def _needs_robot_extra() -> None:
     """Refuse at once when the ``robot`` extra (SciPy) is missing."""
     try:
         import scipy.interpolate  # noqa: F401
-    except ImportError:
-        raise PrimoptError("export and replay need SciPy: pip install primopt[robot]") from None
+    except ImportError as error:
+        raise PrimoptError("export and replay need SciPy: pip install primopt[robot]") from error
 
 
 def _limits_line(report: dict) -> str:

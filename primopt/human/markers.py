@@ -115,7 +115,7 @@ def read_marker_map(path: str | Path) -> MarkerMap:
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise InputError("--markers", str(path), f"a readable JSON marker map ({error})") from None
+        raise InputError("--markers", str(path), f"a readable JSON marker map ({error})") from error
     if not isinstance(data, dict):
         raise InputError("--markers", str(path), "a JSON object")
     known = {"side", "task", "opposite_shoulder", "angles", "angle_unit", *POINTS}

@@ -161,7 +161,7 @@ def read_subjects_csv(path: str | Path) -> dict[str, Subject]:
                     forearm_m={s: float(row[f"{s}_forearm_mm"]) / 1000.0 for s in SIDES},
                 )
             except (KeyError, TypeError, ValueError) as error:
-                raise DatabaseError(f"{path}: malformed row {row} ({error})") from None
+                raise DatabaseError(f"{path}: malformed row {row} ({error})") from error
             subjects[subject.participant] = subject
     return subjects
 

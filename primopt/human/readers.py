@@ -117,7 +117,7 @@ def read_marker_csv(path: str | Path) -> MarkerTrial:
         markers = tuple(name.split(":")[-1] for name in rows[2][2::3] if name)
         frames = [_cells(row[2:], 3 * len(markers)) for row in rows[5:] if row and row[0]]
     except (OSError, IndexError, ValueError) as error:
-        raise DatabaseError(f"{path}: not a Vicon marker CSV export ({error})") from None
+        raise DatabaseError(f"{path}: not a Vicon marker CSV export ({error})") from error
     positions = np.array(frames, dtype=float).reshape(len(frames), len(markers), 3) / 1000.0
     return MarkerTrial(rate, markers, positions)
 
@@ -139,7 +139,7 @@ def read_angle_csv(path: str | Path) -> AngleTrial:
         if not values:
             raise ValueError("no data rows")
     except (OSError, IndexError, ValueError) as error:
-        raise DatabaseError(f"{path}: not a joint-angle CSV ({error})") from None
+        raise DatabaseError(f"{path}: not a joint-angle CSV ({error})") from error
     return AngleTrial(columns, np.array(values, dtype=float))
 
 
@@ -174,7 +174,7 @@ def read_c3d_trial(
     try:
         c3d = ezc3d.c3d(str(path))
     except RuntimeError as error:
-        raise DatabaseError(f"{path}: not a C3D file ({error})") from None
+        raise DatabaseError(f"{path}: not a C3D file ({error})") from error
     point = c3d["parameters"]["POINT"]
     units = point["UNITS"]["value"][0] if "UNITS" in point else "mm"
     scale = {"mm": 1e-3, "m": 1.0}.get(units.strip())

@@ -98,7 +98,7 @@ def marker_paths(trial: MarkerTrial, names: list[str] | tuple[str, ...]) -> np.n
         try:
             paths.append(fill_gaps(trial.marker(name)))
         except TrialRejected as error:
-            raise TrialRejected(f"{name}: {error}") from None
+            raise TrialRejected(f"{name}: {error}") from error
     return np.stack(paths, axis=1)
 
 

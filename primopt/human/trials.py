@@ -173,7 +173,7 @@ def map_trial(
     try:
         tip = fill_gaps(markers.marker(f"{letter}FTP"))
     except TrialRejected as error:
-        raise TrialRejected(f"{letter}FTP: {error}") from None
+        raise TrialRejected(f"{letter}FTP: {error}") from error
     right, left = _centre(markers, "R"), _centre(markers, "L")
     frame = arm_frame(right, left)
     facing = facing_signs(frame)

@@ -321,7 +321,7 @@ def ik_track(
                 primal_tol=primal_tol,
             )
         except NoSolutionFound as error:
-            raise SolverError(f"IK step {i} of {steps}: {error}", "no_solution") from None
+            raise SolverError(f"IK step {i} of {steps}: {error}", "no_solution") from error
         q = np.clip(configuration.integrate(v, dt), arm.lower, arm.upper)
         configuration.update(q)
         if i % substeps == 0:

@@ -255,8 +255,8 @@ def read_movements(
 def _reach_q(result: dict[str, Any], where: str) -> np.ndarray:
     try:
         q = np.array(result["q"], dtype=float)
-    except (KeyError, TypeError, ValueError):
-        raise DatabaseError(f"{where}: q is not an array of numbers") from None
+    except (KeyError, TypeError, ValueError) as error:
+        raise DatabaseError(f"{where}: q is not an array of numbers") from error
     if q.ndim != 2 or len(q) < 2 or not np.all(np.isfinite(q)):
         raise DatabaseError(f"{where}: q is not finite joint angles of shape (J, n), J >= 2")
     return q
@@ -539,7 +539,7 @@ def read_trajectories(path: str | os.PathLike[str], fmt: str | None = None) -> l
             return _read_json(path)
         return _read_npz(path)
     except (KeyError, IndexError, TypeError, ValueError, OSError) as error:
-        raise DatabaseError(f"{path}: not a primopt trajectory {fmt} file ({error})") from None
+        raise DatabaseError(f"{path}: not a primopt trajectory {fmt} file ({error})") from error
 
 
 def _split(

@@ -62,10 +62,10 @@ ROOT = "/replay"
 def _mujoco() -> Any:
     try:
         import mujoco
-    except ImportError:
+    except ImportError as error:
         raise SimulatorError(
             "replay needs MuJoCo: pip install mujoco (or primopt[robot])"
-        ) from None
+        ) from error
     return mujoco
 
 
@@ -102,7 +102,7 @@ def mujoco_urdf(arm: ArmModel) -> str:
     try:
         root = ET.fromstring(arm.spec.urdf)
     except ET.ParseError as error:
-        raise ModelError(f"cannot parse the URDF of {arm.name}: {error}") from None
+        raise ModelError(f"cannot parse the URDF of {arm.name}: {error}") from error
     for link in root.findall("link"):
         for tag in ("visual", "collision"):
             for element in link.findall(tag):
@@ -154,7 +154,7 @@ def mujoco_model(arm: ArmModel, timestep: float = 1e-3) -> mujoco.MjModel:
     try:
         spec = mujoco.MjSpec.from_string(mujoco_urdf(arm))
     except ValueError as error:
-        raise SimulatorError(f"MuJoCo cannot load the URDF of {arm.name}: {error}") from None
+        raise SimulatorError(f"MuJoCo cannot load the URDF of {arm.name}: {error}") from error
     joints = {j.name: j for j in spec.joints}
     if sorted(joints) != sorted(arm.joint_names):
         raise SimulatorError(
@@ -181,7 +181,7 @@ def mujoco_model(arm: ArmModel, timestep: float = 1e-3) -> mujoco.MjModel:
     try:
         model = spec.compile()
     except ValueError as error:
-        raise SimulatorError(f"MuJoCo cannot compile the model of {arm.name}: {error}") from None
+        raise SimulatorError(f"MuJoCo cannot compile the model of {arm.name}: {error}") from error
     order = [model.joint(i).name for i in range(model.njnt)]
     if order != list(arm.joint_names):
         raise SimulatorError(f"MuJoCo orders the joints {order}, the arm {arm.joint_names}")

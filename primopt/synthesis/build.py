@@ -121,7 +121,7 @@ def dask_client(
         try:
             client = Client(scheduler, timeout="20s")
         except OSError as exc:
-            raise ClusterError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+            raise ClusterError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
         with client:
             yield client
         return

@@ -121,12 +121,12 @@ def read_targets(path: str | Path) -> Grid:
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as exc:
-        raise InputError("--targets", str(path), f"a readable JSON or CSV file ({exc})") from None
+        raise InputError("--targets", str(path), f"a readable JSON or CSV file ({exc})") from exc
     if path.suffix.lower() == ".json":
         try:
             data = json.loads(text)
         except ValueError as exc:
-            raise InputError("--targets", str(path), f"valid JSON ({exc})") from None
+            raise InputError("--targets", str(path), f"valid JSON ({exc})") from exc
         rows = data.get("targets") if isinstance(data, dict) else data
     elif path.suffix.lower() == ".csv":
         lines = [line for line in text.splitlines() if line.strip()]
@@ -139,9 +139,9 @@ def read_targets(path: str | Path) -> Grid:
         raise InputError("--targets", str(path), f"a list of 2 to {MAX_TARGETS} targets")
     try:
         points = np.array(rows, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError("--targets", str(path), "rows of 3 numbers x, y, z (m)") from None
+    except (TypeError, ValueError) as error:
+        raise InputError("--targets", str(path), "rows of 3 numbers x, y, z (m)") from error
     try:
         return Grid(name=path.stem, points=points)
     except InputError as exc:
-        raise InputError("--targets", str(path), exc.expected) from None
+        raise InputError("--targets", str(path), exc.expected) from exc

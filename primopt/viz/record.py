@@ -466,9 +466,10 @@ def read_reach_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
+        # no cause to keep: the message names the missing file
         raise DatabaseError(f"{path}: no such file") from None
     except (OSError, UnicodeDecodeError) as error:
-        raise DatabaseError(f"{path}: not a reach-result JSON file ({error})") from None
+        raise DatabaseError(f"{path}: not a reach-result JSON file ({error})") from error
     try:
         data: object = json.loads(text)
     except ValueError:
@@ -491,8 +492,8 @@ def _reach_arrays(result: Mapping[str, Any], where: str) -> tuple[np.ndarray, ..
     for key in _REACH_KEYS:
         try:
             arr = np.array(result[key], dtype=float)
-        except (KeyError, TypeError, ValueError):
-            raise InputError(f"{where}.{key}", result.get(key), "an array of numbers") from None
+        except (KeyError, TypeError, ValueError) as error:
+            raise InputError(f"{where}.{key}", result.get(key), "an array of numbers") from error
         arrays.append(arr)
     q, hand, reference = arrays
     if q.ndim != 2 or len(q) < 2:

@@ -58,7 +58,7 @@ def detect_kind(path: str | os.PathLike[str]) -> str:
             with h5py.File(path, "r") as f:
                 schema = f.attrs.get("schema")
         except OSError as error:
-            raise DatabaseError(f"{path}: unreadable HDF5 file ({error})") from None
+            raise DatabaseError(f"{path}: unreadable HDF5 file ({error})") from error
         schema = schema.decode() if isinstance(schema, bytes) else schema
         kinds = {DB_SCHEMA: "database", P_SCHEMA: "primitives"}
         if schema not in kinds:
@@ -106,7 +106,7 @@ def _reach_arm(source: Path, model: object, tip_frame: str | None) -> Any:
     except (PrimoptError, TypeError, ValueError) as error:
         raise DatabaseError(
             f"{source}: its arm model {name!r} cannot be loaded ({error}); pass --model"
-        ) from None
+        ) from error
     if spec.sha256 != stored.get("urdf_sha256"):
         raise DatabaseError(
             f"{source}: {name} is not the URDF the results were made with (sha256 "
@@ -219,7 +219,7 @@ def view(
         except Exception as error:
             raise ViewerError(
                 f"the Rerun viewer could not be started ({error}): use --save OUT.rrd instead"
-            ) from None
+            ) from error
         fill()
         rec.flush()
         return None
