@@ -12,7 +12,7 @@ frame to the tip; every other joint is locked. Positions (hand, targets, grids) 
 expressed in the base frame. The spec is plain data that databases and primitives files carry
 (:meth:`ArmSpec.to_dict`), so the arm a file was made for is rebuilt from the file itself.
 May use: pinocchio, casadi, numpy, :mod:`primopt.dynamics`, :mod:`primopt.errors`,
-:mod:`primopt.movement`.
+:mod:`primopt.movement`; :mod:`primopt.workspace` (the automatic rest posture, inside a method).
 """
 
 from __future__ import annotations

@@ -8,6 +8,7 @@ compares them with what exists, both ways, so a renamed option or module fails h
 from __future__ import annotations
 
 import argparse
+import ast
 import re
 from pathlib import Path
 
@@ -139,3 +140,115 @@ def test_the_global_options_are_in_the_readme():
     text = README.read_text()
     missing = sorted(o for o in _options(parser) - EVERYWHERE - {"--version"} if o not in text)
     assert not missing, f"global options of primopt missing from README: {missing}"
+
+
+# ------------------------------------------------------- docs/layout.md against the package
+
+MODULE_PATH = re.compile(r"`([\w/]+\.py)`")
+
+
+def _package_modules() -> set[str]:
+    """Every module file of primopt, as a path relative to ``primopt/``."""
+    return {p.relative_to(PACKAGE).as_posix() for p in PACKAGE.rglob("*.py")}
+
+
+def _layout_modules() -> set[str]:
+    """Every module path layout.md names, relative to ``primopt/`` (tests and scripts apart)."""
+    paths = MODULE_PATH.findall(LAYOUT.read_text())
+    return {p.removeprefix("primopt/") for p in paths if not p.startswith(("tests/", "scripts/"))}
+
+
+def test_layout_names_every_module_of_the_package():
+    missing = sorted(_package_modules() - _layout_modules())
+    assert not missing, f"modules docs/layout.md does not describe: {missing}"
+
+
+def test_layout_names_no_module_that_does_not_exist():
+    stale = sorted(_layout_modules() - _package_modules())
+    assert not stale, f"docs/layout.md names modules that do not exist: {stale}"
+
+
+def test_layout_names_every_room():
+    text = LAYOUT.read_text()
+    rooms = {p.parent.name for p in PACKAGE.glob("*/__init__.py")}
+    assert {"reach", "robot", "synthesis", "tasks", "paper", "human", "viz", "cli"} <= rooms
+    missing = sorted(r for r in rooms if f"`{r}/`" not in text)
+    assert not missing, f"rooms docs/layout.md does not present: {missing}"
+
+
+# ------------------------------------------------ each module's May use line against its imports
+
+MAY_USE = re.compile(r"May use:(.*)", re.S)
+NAMED = re.compile(r":mod:`~?(primopt[\w.]*)`")
+
+
+def _dotted(path: Path) -> str:
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _is_module(dotted: str) -> bool:
+    base = PACKAGE.parent.joinpath(*dotted.split("."))
+    return base.with_suffix(".py").is_file() or (base / "__init__.py").is_file()
+
+
+def _primopt_imports(tree: ast.AST) -> set[str]:
+    """The primopt modules a module imports (deferred imports too); ``from primopt.x import
+    y`` counts as ``primopt.x.y`` where ``y`` is a module, else as ``primopt.x``."""
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name.split(".")[0] == "primopt"}
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            if node.module.split(".")[0] != "primopt":
+                continue
+            for alias in node.names:
+                sub = f"{node.module}.{alias.name}"
+                found.add(sub if _is_module(sub) else node.module)
+    return found
+
+
+def _allowed(imported: str, named: set[str], may_use: str, module: str) -> bool:
+    """Whether ``imported`` is named: itself, its room, or "its own modules" of a room."""
+    if imported in named:
+        return True
+    if any(imported.startswith(n + ".") for n in named if n != "primopt"):
+        return True
+    room = ".".join(module.split(".")[:2])
+    return "its own modules" in may_use and imported.startswith(room + ".")
+
+
+def _may_use_mismatches(path: Path) -> list[str]:
+    tree = ast.parse(path.read_text())
+    doc = ast.get_docstring(tree) or ""
+    match = MAY_USE.search(doc)
+    if match is None:
+        return ["no May use line"]
+    may_use = " ".join(match.group(1).split())
+    named = set(NAMED.findall(may_use))
+    module = _dotted(path)
+    return [
+        imported
+        for imported in sorted(_primopt_imports(tree) - {module})
+        if not _allowed(imported, named, may_use, module)
+    ]
+
+
+def test_every_may_use_line_names_what_its_module_imports():
+    mismatches = {
+        path.relative_to(PACKAGE).as_posix(): bad
+        for path in sorted(PACKAGE.rglob("*.py"))
+        if (bad := _may_use_mismatches(path))
+    }
+    assert not mismatches, f"imports that the May use line does not name: {mismatches}"
+
+
+def test_the_may_use_check_sees_an_unnamed_import(tmp_path):
+    module = PACKAGE / "movement.py"
+    fake = tmp_path / "fake.py"
+    fake.write_text('"""A module.\n\nMay use: :mod:`primopt.errors`.\n"""\nimport primopt.arm\n')
+    tree = ast.parse(fake.read_text())
+    assert _primopt_imports(tree) == {"primopt.arm"}
+    named = set(NAMED.findall(MAY_USE.search(ast.get_docstring(tree)).group(1)))
+    assert not _allowed("primopt.arm", named, "", _dotted(module))
+    assert _allowed("primopt.errors", named, "", _dotted(module))

@@ -3,7 +3,7 @@
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
 :mod:`primopt.errors`; inside the commands :mod:`primopt.movement`, :mod:`primopt.synthesis.ocp`,
 :mod:`primopt.synthesis.build`, :mod:`primopt.tasks.placement`, :mod:`primopt.tasks.grids`, :mod:`primopt.database`,
-:mod:`primopt.paper.summary`.
+:mod:`primopt.paper.summary`, :mod:`primopt.tasks.sequence`.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ the layout of ``docs/hdf5_layout.md``, atomically. Formats, conventions and the 
 numbers: ``docs/mocap.md``.
 May use: numpy, the other :mod:`primopt.human` modules except ``bench``, :mod:`primopt.database`,
 :mod:`primopt.plan`, :mod:`primopt.movement`, :mod:`primopt.recorded` (the model name),
-:mod:`primopt.store`, :mod:`primopt.progress`, :mod:`primopt.errors`.
+:mod:`primopt.store`, :mod:`primopt.progress`, :mod:`primopt.errors`, :mod:`primopt.arm`.
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ the paper's figures and a short text summary. Re-running it reuses what is alrea
 May use: numpy, :mod:`primopt.arm`, :mod:`primopt.synthesis.build`, :mod:`primopt.database`,
 :mod:`primopt.human.importer`, :mod:`primopt.primitives`, :mod:`primopt.reach.reacher`,
 :mod:`primopt.paper.report`, :mod:`primopt.store`, :mod:`primopt.paper.summary`, :mod:`primopt.synthesis.ocp`,
-:mod:`primopt.tasks.grids`, :mod:`primopt.viz`.
+:mod:`primopt.tasks.grids`, :mod:`primopt.tasks.sequence`, :mod:`primopt.viz`.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ lines with their status. On a Dask cluster the tasks go out in chunks; each work
 :class:`~primopt.reach.reacher.Reacher` once per primitives file, arm and settings, and writes its
 answers' lines itself, so that the client only passes them on, in task order.
 May use: numpy, :mod:`primopt.reach.reacher`, :mod:`primopt.tasks.placement`, :mod:`primopt.movement`,
-:mod:`primopt.errors`, :mod:`primopt.jsonsafe`, distributed (on a client given by the caller).
+:mod:`primopt.errors`, :mod:`primopt.jsonsafe`, :mod:`primopt.primitives`, distributed (on a client given by the caller).
 """
 
 from __future__ import annotations

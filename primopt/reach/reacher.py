@@ -49,8 +49,8 @@ Two solvers, from the weights of the nearest database task:
     of a working set). ``iterations`` counts Ipopt's over all rounds.
 
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.reach.kinematics`,
-:mod:`primopt.reach.ipopt` and the arm, primitives, prior, metrics, movement and errors
-modules.
+:mod:`primopt.reach.ipopt`, :mod:`primopt.reach.prior`, :mod:`primopt.arm`,
+:mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ cached in the private folder of :mod:`primopt.codegen`; without a working compil
 the same NLP is solved uncompiled.
 May use: numpy, casadi, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.ik`,
 :mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.synthesis.muscle`, :mod:`primopt` (the
-version).
+version), :mod:`primopt.codegen` (the cache of compiled NLPs).
 """
 
 from __future__ import annotations
