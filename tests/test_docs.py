@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import ast
+import io
 import re
+import tokenize
 from pathlib import Path
 
 import pytest
@@ -252,3 +254,52 @@ def test_the_may_use_check_sees_an_unnamed_import(tmp_path):
     named = set(NAMED.findall(MAY_USE.search(ast.get_docstring(tree)).group(1)))
     assert not _allowed("primopt.arm", named, "", _dotted(module))
     assert _allowed("primopt.errors", named, "", _dotted(module))
+
+
+# ------------------------------------------------------------- no measurements in docstrings
+
+#: Phrases of a measurement (numbers that go stale): "measured on 3 of 8", "measured, 1,000",
+#: "0.8x the time", "6-20x faster", "7 iterations instead of 12".
+MEASUREMENT = re.compile(
+    r"\bmeasured,? (on |at |in |down |up )?~?\d"
+    r"|\b\d+(\.\d+)?(-\d+(\.\d+)?)?x (the|faster|slower|fewer|more|GN)"
+    r"|\b\d+ iterations instead of \d+",
+    re.IGNORECASE,
+)
+#: Rooms whose docstrings another change of issue 21 cleans (empty it once it has landed).
+NOT_YET = ("reach/",)
+
+
+def _doc_texts(path: Path) -> list[tuple[int, str]]:
+    """(line, text) of every docstring and comment of a module, whitespace collapsed."""
+    source = path.read_text()
+    texts = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef):
+            if doc := ast.get_docstring(node, clean=False):
+                texts.append((getattr(node, "lineno", 1), " ".join(doc.split())))
+    for token in tokenize.generate_tokens(io.StringIO(source).readline):
+        if token.type == tokenize.COMMENT:
+            texts.append((token.start[0], token.string))
+    return texts
+
+
+def test_no_measurements_in_docstrings_or_comments():
+    """Numbers measured once live in docs/benchmarks.md with their command, not in the code."""
+    found = [
+        f"{path.relative_to(PACKAGE)}:{line}: ...{text[max(0, m.start() - 30) : m.end() + 20]}..."
+        for path in sorted(PACKAGE.rglob("*.py"))
+        if not path.relative_to(PACKAGE).as_posix().startswith(NOT_YET)
+        for line, text in _doc_texts(path)
+        for m in MEASUREMENT.finditer(text)
+    ]
+    assert not found, "measurements in the code (move them to docs/benchmarks.md):\n" + "\n".join(
+        found
+    )
+
+
+def test_the_measurement_check_sees_one():
+    assert MEASUREMENT.search("(7 iterations instead of 12, median at K = 20)")
+    assert MEASUREMENT.search("measured on 3 of 8 queries")
+    assert MEASUREMENT.search("solves measured 0.65x the CPU time")
+    assert not MEASUREMENT.search("the measured fingertip, shape (N, 3), m")

@@ -177,7 +177,7 @@ def synthesis_config(args: argparse.Namespace, samples: int = 100, compile: bool
 
 
 def check_reachable(arm: object, points: object, what: str) -> None:
-    """Refuse targets that no posture inside the joint limits reaches (IK, < 1 s)."""
+    """Refuse targets that no posture inside the joint limits reaches (by IK)."""
     from primopt.tasks.placement import require_reachable
 
     require_reachable(arm, points, what)

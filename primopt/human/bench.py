@@ -54,8 +54,8 @@ if TYPE_CHECKING:
 
 #: The methods, in table order.
 METHODS = ("human", "prior", "paper", "ik-min-jerk", "pink", "promp", "oracle")
-#: Prior weight of the ``human`` method (m, the paper objective's unit), measured
-#: (docs/benchmarks.md): 0.01 0.095 rad, 0.1 0.087 rad, 1.0 0.088 rad at fixed scales.
+#: Prior weight of the ``human`` method (m, the paper objective's unit), the best of those
+#: tried on the leave-one-participant-out benchmark (the joint errors: docs/benchmarks.md).
 HUMAN_PRIOR_WEIGHT = 0.1
 
 

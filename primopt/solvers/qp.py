@@ -183,8 +183,8 @@ class DenseDAQP:
     """DAQP for dense H (k, k) and constraints (E + M, k): the E equations over the rows A.
 
     Called through the daqp package on numpy arrays (CasADi's ``conic`` of the same solver
-    spent 3-5x DAQP's own time converting the ~600 bounds and multipliers), the constraints
-    stacked into one buffer kept across calls.
+    spent longer converting the bounds and multipliers than DAQP solving: the p95 tail of
+    ``docs/benchmarks.md``), the constraints stacked into one buffer kept across calls.
     """
 
     def __init__(self, k: int, constraints: int) -> None:

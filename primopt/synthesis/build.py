@@ -36,9 +36,9 @@ _DASHBOARD = re.compile(r"^(?:([^\s:/]+):)?(\d{1,5})$")
 LOCALHOST = "127.0.0.1"
 #: Dask settings of a LocalCluster without a dashboard: no statistical profiler (it samples
 #: every thread's stack every 10 ms, for the dashboard's profile page), and the event-loop
-#: tick, system monitor and memory monitor every 1-2 s instead of 20 ms, 500 ms and 100 ms.
-#: Measured idle, their CPU time in 5 s went from 0.12 to 0.03 s in the client process (the
-#: scheduler and the nannies live there) and from 0.13 to 0.02 s in a worker.
+#: tick, system monitor and memory monitor every 1-2 s instead of 20 ms, 500 ms and 100 ms:
+#: less CPU time spent idle in the client process (the scheduler and the nannies live there)
+#: and in the workers (``docs/benchmarks.md``).
 QUIET = {
     "distributed.worker.profile.enabled": False,
     "distributed.admin.tick.interval": "1s",
@@ -47,11 +47,10 @@ QUIET = {
 }
 #: How a LocalCluster starts its worker processes: forked from one server process that has
 #: imported Dask and NumPy once (multiprocessing's ``forkserver``), not each a fresh
-#: interpreter (``spawn``, Dask's default). Measured, 2 workers, three clusters each: up in
-#: 1.08-1.36 s instead of 1.58-2.00 s, closed in 0.03-0.05 s instead of 0.30-0.43 s. The
-#: server starts after the nanny has set the one-thread BLAS/OpenMP environment, so the
-#: workers keep it (tested on the BLAS library itself). Where there is no forkserver
-#: (Windows), Dask's default.
+#: interpreter (``spawn``, Dask's default): the cluster starts and closes faster
+#: (``docs/benchmarks.md``, batch reach on Dask workers). The server starts after the nanny
+#: has set the one-thread BLAS/OpenMP environment, so the workers keep it (tested on the BLAS
+#: library itself). Where there is no forkserver (Windows), Dask's default.
 START = (
     {"distributed.worker.multiprocessing-method": "forkserver"}
     if "forkserver" in multiprocessing.get_all_start_methods()

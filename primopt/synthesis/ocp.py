@@ -61,24 +61,19 @@ class OCPSettings:
         Margin kept from the joint limits at every collocation point, rad.
     ipopt
         Extra Ipopt options (name, value) pairs. The default turns MUMPS's own scaling and its
-        permuting scaling off (``mumps_scaling=0``: measured 1.5-2x faster per iteration on
-        these KKT systems; ``mumps_permuting_scaling=0``: a further few %), orders the KKT
-        matrix with METIS (``mumps_pivot_order=5``: 0.86-0.89x the time of MUMPS's automatic
-        choice), pivots less (``mumps_pivtol=1e-8``, from 1e-6) and lets MUMPS allocate 100 %
-        more working memory than its estimate, not 1000 % (``mumps_mem_percent=100``: fewer
-        pages to zero): together 0.74-0.77x the time per solve, with the same iterates
-        (costs equal to 1e-13; ``scripts/bench_synthesis.py --compare``).
+        permuting scaling off (``mumps_scaling=0``, ``mumps_permuting_scaling=0``), orders the
+        KKT matrix with METIS (``mumps_pivot_order=5``), pivots less (``mumps_pivtol=1e-8``,
+        from 1e-6) and lets MUMPS allocate 100 % more working memory than its estimate, not
+        1000 % (``mumps_mem_percent=100``: fewer pages to zero): faster solves with the same
+        iterates (the times: ``docs/benchmarks.md``, ``scripts/bench_synthesis.py --compare``).
     scheme
         The transcription: ``trapezoidal`` (the collocation points are the N + 1 nodes, the
         samples are nodes) or ``hermite-simpson`` (separated form: the points are the nodes and
         the N interval midpoints, each with its own variables; the states are sampled on the
         scheme's cubic Hermite polynomials, the commands on the quadratics through their
-        node, midpoint and node values). Hermite-Simpson on 33 intervals measured 0.8x the
-        CPU time of trapezoidal on 99 (25 intervals: 0.55x), and replaying its own commands
-        misses the target by <= 0.02 mm (trapezoidal: 0.015 mm); the J stored command
-        samples, linearly interpolated, by 0.006-0.011 mm (tests; up to 5 mm while u(0) = 0
-        was imposed: the optimum then rose from 0 within the first half-interval, faster than
-        the samples could follow). Timings measured before u(0) was freed.
+        node, midpoint and node values). Hermite-Simpson needs fewer intervals than
+        trapezoidal for the same samples; the CPU times and replay errors of both are in
+        ``docs/benchmarks.md``.
     n_intervals
         N; ``None`` for the scheme's default: ``refine * (J - 1)`` for ``trapezoidal``,
         ``ceil((J - 1) / 3)`` (33 for J = 100) for ``hermite-simpson``. The trapezoidal N must
@@ -87,8 +82,7 @@ class OCPSettings:
         Generate C for the NLP functions Ipopt calls and compile them with gcc, once per
         distinct NLP, cached in the private folder of :mod:`primopt.codegen`; else CasADi
         evaluates them in its virtual machine. Same NLP, same iterates either way; compiled
-        solves measured 0.65x the CPU time of uncompiled ones at J = 100 (0.85x that of the
-        SX NLP of earlier versions), after a one-off compile of ~8 s wall (~11 s CPU, any J).
+        solves take less CPU time, after a one-off compile (both in ``docs/benchmarks.md``).
         Off by default so that short runs (tests, single solves) do not pay the compile;
         worth it for a database. Without gcc, or if compiling fails, a warning and the
         uncompiled solve.
@@ -602,7 +596,7 @@ class Synthesizer:
         it, the states follow their cubic Hermite polynomials (end values and rates: the
         polynomial the collocation constraints impose, exact at the nodes and midpoints) and u
         the quadratic through its node, midpoint and node values, clipped at 0 (it dips below
-        between points next to an active bound u = 0: measured down to -0.16).
+        between points next to an active bound u = 0).
         """
         v, st = self.layout.split(w), self.settings
         if st.scheme == "trapezoidal":

@@ -131,7 +131,8 @@ def require_reachable(arm: ArmModel, points: object, what: str) -> None:
     Raises
     ------
     InputError
-        Naming ``what``, the unreachable targets and the arm (inverse kinematics: < 1 s).
+        Naming ``what``, the unreachable targets and the arm (by inverse kinematics; its
+        time: ``docs/benchmarks.md``).
     """
     points = np.atleast_2d(np.asarray(points, dtype=float))
     bad = unreachable(arm, points, margin=0.0)
