@@ -19,9 +19,22 @@ trajectory's rate (zero-order hold; the physics steps at 1 kHz or faster):
   linearly between control samples: at the control rate (100 Hz) these decoupled gains make
   the coupled arm unstable (HRP-2: M^-1 diag(M) has eigenvalues up to 7.6).
 
+The physics step follows a rule (:func:`physics_step`): h w lambda_max <= 1/2, lambda_max
+the largest eigenvalue of M^-1 diag(M(q_ref(0))) along the plan, at most 1 ms, a whole
+number of steps per control period; or at most the ``timestep`` asked for.
+
 A command beyond an effort limit is clipped by the motor (MuJoCo's ``ctrlrange``) and the
-time spent so is reported (``saturation_s``). The simulated hand is MuJoCo's tip body in the
-base body's frame; the planned hand is pinocchio's forward kinematics of the plan.
+time spent so is reported (``saturation_s``). The errors are measured on the state at each
+control time, after the period's last physics step, MuJoCo's kinematics updated to it
+(``mj_kinematics``: ``mj_step`` leaves the body poses of the state before the step). The
+simulated hand is MuJoCo's tip body in the base body's frame; the planned hand is
+pinocchio's forward kinematics of the plan. A replay fails (``ok`` False, ``failure`` the
+reason) if it diverges (a state not finite, a joint farther than ``DIVERGENCE_BOUND_RAD``
+from its plan) or saturates longer than ``SATURATION_BOUND`` of its duration.
+
+Inertias MuJoCo refuses (not positive definite, or A + B < C) on links the arm does not
+move are set to zero for the replay with a warning (those links are welded to the world:
+no effect on the simulated arm); on a link the arm moves they are a :class:`ModelError`.
 
 May use: numpy, pinocchio, mujoco (imported inside the functions), :mod:`primopt.arm`,
 :mod:`primopt.robot.export`, :mod:`primopt.store`, :mod:`primopt.errors`; rerun, matplotlib and
@@ -33,6 +46,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,6 +69,14 @@ CONTROLLERS = ("computed-torque", "pd")
 BANDWIDTH_HZ = 5.0
 #: Lowest physics rate, Hz (the control period is split into this many steps or more).
 PHYSICS_RATE_HZ = 1000.0
+#: Largest physics step, s.
+MAX_TIMESTEP_S = 1.0 / PHYSICS_RATE_HZ
+#: The time step rule: h * w * lambda_max <= STEP_MARGIN (see :func:`physics_step`).
+STEP_MARGIN = 0.5
+#: A replay fails if the motors clip the command longer than this fraction of its duration,
+SATURATION_BOUND = 0.01
+#: or if a joint strays farther than this from its plan, rad (the controller lost the arm).
+DIVERGENCE_BOUND_RAD = 0.5
 #: Entity root of the replays in a Rerun recording.
 ROOT = "/replay"
 
@@ -134,6 +156,7 @@ def mujoco_urdf(arm: ArmModel) -> str:
         for tag in ("axis", "limit", "dynamics", "mimic", "calibration", "safety_controller"):
             for element in joint.findall(tag):
                 joint.remove(element)
+    _repair_inertias(root, arm)
     for element in root.findall("mujoco"):
         root.remove(element)
     extension = ET.SubElement(root, "mujoco")
@@ -143,7 +166,83 @@ def mujoco_urdf(arm: ArmModel) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
-def mujoco_model(arm: ArmModel, timestep: float = 1e-3) -> mujoco.MjModel:
+def moving_links(root: ET.Element, actuated: set[str]) -> set[str]:
+    """The links of URDF tree ``root`` that an ``actuated`` joint moves (the arm's links)."""
+    children: dict[str, list[str]] = {}
+    for joint in root.findall("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is not None and child is not None:
+            children.setdefault(parent.get("link", ""), []).append(child.get("link", ""))
+    stack = [
+        child.get("link", "")
+        for joint in root.findall("joint")
+        if joint.get("name") in actuated and (child := joint.find("child")) is not None
+    ]
+    moving: set[str] = set()
+    while stack:
+        link = stack.pop()
+        if link not in moving:
+            moving.add(link)
+            stack.extend(children.get(link, []))
+    return moving
+
+
+def refused_inertia(inertia: ET.Element) -> str | None:
+    """Why MuJoCo refuses a URDF ``<inertia>`` element, or None if it accepts it.
+
+    MuJoCo accepts an all-zero tensor (no rotational inertia) and a tensor whose eigenvalues
+    (principal moments A <= B <= C, kg*m^2) are all positive and satisfy A + B >= C; it
+    refuses any other (``inertia must have positive eigenvalues``, ``A + B >= C``).
+    """
+    names = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    xx, xy, xz, yy, yz, zz = (float(inertia.get(k, "0")) for k in names)
+    tensor = np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    if not np.all(np.isfinite(tensor)):
+        return "not finite"
+    if not np.any(tensor):
+        return None
+    a, b, c = np.linalg.eigvalsh(tensor)
+    moments = f"principal moments {a:.3g}, {b:.3g}, {c:.3g} kg*m^2"
+    if a <= 0:
+        return f"not positive definite ({moments})"
+    if a + b < c - 1e-12 * c:
+        return f"breaks A + B >= C ({moments})"
+    return None
+
+
+def _repair_inertias(root: ET.Element, arm: ArmModel) -> None:
+    """Zero the inertia tensors MuJoCo refuses on links off the arm, with a warning.
+
+    A link that no actuated joint moves is welded to the world in the replay (the base is
+    fixed): its inertia plays no part in the simulated dynamics, so its tensor is set to zero
+    (its mass kept), which MuJoCo accepts. A refused tensor on a link the arm moves is an
+    error naming it: the arm's own dynamics are never changed.
+    """
+    moving = moving_links(root, set(arm.joint_names))
+    repaired = []
+    for link in root.findall("link"):
+        inertia = link.find("inertial/inertia")
+        if inertia is None or (why := refused_inertia(inertia)) is None:
+            continue
+        name = link.get("name")
+        if name in moving:
+            raise ModelError(
+                f"{arm.name}: MuJoCo refuses the inertia of link {name!r}, which the arm "
+                f"moves: {why}; fix it in the URDF"
+            )
+        for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+            inertia.set(key, "0")
+        repaired.append(f"{name} ({why})")
+    if repaired:
+        warnings.warn(
+            f"{arm.name}: inertias MuJoCo refuses on links off the arm set to zero for the "
+            f"replay (masses kept; these links do not move): {'; '.join(repaired)}",
+            RuntimeWarning,
+            stacklevel=4,
+        )
+
+
+def mujoco_model(arm: ArmModel, timestep: float = MAX_TIMESTEP_S) -> mujoco.MjModel:
     """The MuJoCo model of ``arm``: its URDF, locked joints fixed, effort-limited motors.
 
     One ``motor`` actuator per actuated joint (named like it), ``ctrlrange`` +-effort
@@ -207,6 +306,43 @@ def hand_position(model: mujoco.MjModel, data: mujoco.MjData, arm: ArmModel) -> 
     return rotation.T @ (data.xpos[tip] - data.xpos[base])
 
 
+def stiffest_mode(arm: ArmModel, q: np.ndarray, samples: int = 101) -> float:
+    """lambda_max: the largest eigenvalue of M(q)^-1 diag(M(q_0)) over the postures ``q``.
+
+    ``q``: planned joint angles (N + 1, n), rad, ``q_0`` its first row; at most ``samples``
+    rows, evenly spaced, are used. ``arm``'s mass matrix M (pinocchio's CRBA) does not
+    depend on gravity. lambda_max >= 1 (the trace of M^-1 diag(M) is at least n).
+    """
+    import pinocchio as pin
+
+    rows = np.unique(np.linspace(0, len(q) - 1, min(samples, len(q))).round().astype(int))
+    model, data = arm.model, arm.data
+    root = np.sqrt(np.diag(pin.crba(model, data, q[0])).copy())
+    largest = 1.0
+    for k in rows:
+        m = pin.crba(model, data, q[k])
+        m = np.triu(m) + np.triu(m, 1).T
+        scaled = root[:, None] * np.linalg.inv(m) * root[None, :]  # similar to M^-1 diag(M0)
+        largest = max(largest, float(np.linalg.eigvalsh(scaled)[-1]))
+    return largest
+
+
+def physics_step(period: float, bandwidth: float, stiffness: float) -> float:
+    """The physics step the time step rule gives, s: h = min(1 ms, STEP_MARGIN / (w lambda_max)).
+
+    PD's gains Kp = w^2 D, Kd = 2 w D (D = diag M(q_0), w = 2 pi ``bandwidth``) give the
+    error dynamics e'' = -M^-1 D (w^2 e + 2 w e'): one mode s^2 + 2 w l s + w^2 l = 0 per
+    eigenvalue l of M^-1 D. MuJoCo's semi-implicit Euler step h keeps it stable if and only
+    if l ((h w)^2 + 4 h w) < 4, i.e. about h w l < 1 for l >> 1; the rule keeps
+    h w lambda_max <= 1/2, half that limit (``stiffness`` = lambda_max from
+    :func:`stiffest_mode`). The step is then shortened so that the control ``period`` (s)
+    is a whole number of steps.
+    """
+    w = 2 * math.pi * bandwidth
+    bound = min(MAX_TIMESTEP_S, STEP_MARGIN / (w * stiffness))
+    return period / max(1, math.ceil(period / bound - 1e-9))
+
+
 @dataclass(frozen=True, eq=False)
 class Replay:
     """A trajectory tracked in MuJoCo.
@@ -232,6 +368,8 @@ class Replay:
         The n joint names.
     metrics
         :meth:`summary`'s numbers.
+    timestep
+        The physics step, s (a whole number of them per control period).
     """
 
     movement: int
@@ -247,6 +385,7 @@ class Replay:
     hand: np.ndarray
     joint_names: tuple[str, ...]
     metrics: dict[str, Any] = field(default_factory=dict)
+    timestep: float = MAX_TIMESTEP_S
 
 
 def _metrics(
@@ -258,8 +397,10 @@ def _metrics(
     saturated: np.ndarray,
     names: tuple[str, ...],
 ) -> dict[str, Any]:
-    error = q - q_ref
-    hand_error = np.linalg.norm(hand - hand_ref, axis=1)
+    """The errors over the simulated samples (the first ``len(q)`` control times)."""
+    done = len(q)
+    error = q - q_ref[:done]
+    hand_error = np.linalg.norm(hand - hand_ref[:done], axis=1)
     period = float(t[1] - t[0])
     return {
         "joint_rms_error_rad": float(np.sqrt(np.mean(error**2))),
@@ -271,8 +412,21 @@ def _metrics(
         "hand_rms_error_m": float(np.sqrt(np.mean(hand_error**2))),
         "hand_max_error_m": float(np.max(hand_error)),
         "final_hand_error_m": float(hand_error[-1]),
-        "saturation_s": float(np.count_nonzero(saturated[:-1]) * period),
+        "saturation_s": float(np.count_nonzero(saturated[: done - 1]) * period),
+        "simulated_s": float(t[done - 1] - t[0]),
     }
+
+
+def _failure(metrics: dict[str, Any], duration: float, diverged: str | None) -> str | None:
+    """Why a replay failed (one line), or None: diverged, or saturated beyond the bound."""
+    if diverged is not None:
+        return diverged
+    if metrics["saturation_s"] > SATURATION_BOUND * duration + 1e-12:
+        return (
+            f"the motors clipped the command during {metrics['saturation_s']:.3g} s "
+            f"(more than {100 * SATURATION_BOUND:g} % of {duration:.4g} s)"
+        )
+    return None
 
 
 def replay(
@@ -282,6 +436,7 @@ def replay(
     controller: str = "computed-torque",
     bandwidth: float = BANDWIDTH_HZ,
     model: mujoco.MjModel | None = None,
+    timestep: float | None = None,
 ) -> Replay:
     """Track ``trajectory`` with ``controller`` in MuJoCo (see the module docstring).
 
@@ -298,13 +453,28 @@ def replay(
         Closed-loop bandwidth f, Hz, in (0, rate / 4].
     model
         A model from :func:`mujoco_model` (built here if None; its timestep is replaced).
+    timestep
+        The largest physics step, s (the control period is split into whole steps of at
+        most this); None: the time step rule (:func:`physics_step`).
+
+    Returns
+    -------
+    Replay
+        Errors measured on the state after each control period's last physics step, with
+        MuJoCo's kinematics updated to it. ``metrics["ok"]`` is False, with the reason in
+        ``metrics["failure"]``, if the simulation diverged (a state that is not finite, or
+        a joint farther than ``DIVERGENCE_BOUND_RAD`` from its plan) or the motors clipped
+        the command longer than ``SATURATION_BOUND`` of the duration. A simulation that is
+        not finite stops there: the later rows of ``q`` and ``hand`` are NaN and the metrics
+        cover the simulated samples (``simulated_s``).
 
     Raises
     ------
     InputError
-        An unknown controller, a bandwidth out of range, a trajectory of another arm.
+        An unknown controller, a bandwidth or time step out of range, a trajectory of
+        another arm.
     SimulatorError
-        MuJoCo missing or unable to load the arm, a simulation that diverged.
+        MuJoCo missing or unable to load the arm.
     """
     import pinocchio as pin
 
@@ -324,15 +494,23 @@ def replay(
     rate = 1.0 / period
     if not (math.isfinite(bandwidth) and 0 < bandwidth <= rate / 4):
         raise InputError("--bandwidth", bandwidth, f"a bandwidth in (0, {rate / 4:g}] Hz")
+    if timestep is not None and not (math.isfinite(timestep) and timestep > 0):
+        raise InputError("--timestep", timestep, "a physics step > 0 s")
     gravity = gravity_arm(arm)
     pm, pd_ = gravity.model, gravity.data
-    substeps = max(1, math.ceil(PHYSICS_RATE_HZ / rate - 1e-9))
-    if model is None:
-        model = mujoco_model(arm, timestep=period / substeps)
-    else:
-        model.opt.timestep = period / substeps
-    data = mujoco.MjData(model)
     q_ref, qd_ref, qdd_ref = trajectory.q, trajectory.qd, trajectory.qdd
+    stiffness = stiffest_mode(gravity, np.asarray(q_ref))
+    rule = physics_step(period, bandwidth, stiffness)
+    if timestep is None:
+        h = rule
+    else:
+        h = period / max(1, math.ceil(period / timestep - 1e-9))
+    substeps = round(period / h)
+    if model is None:
+        model = mujoco_model(arm, timestep=h)
+    else:
+        model.opt.timestep = h
+    data = mujoco.MjData(model)
     data.qpos[:] = q_ref[0]
     data.qvel[:] = qd_ref[0]
     mujoco.mj_forward(model, data)
@@ -347,38 +525,60 @@ def replay(
     applied = np.zeros((count, n))
     hand = np.empty((count, 3))
     saturated = np.zeros(count, dtype=bool)
+    diverged: str | None = None
+    done = count
     for k in range(count):
-        q[k] = data.qpos
+        q[k] = data.qpos  # the state at t[k], its kinematics up to date (mj_kinematics)
         hand[k] = hand_position(model, data, arm)
         if k == count - 1:
             break
+        if controller == "pd":  # set points interpolated linearly over the period
+            x = np.arange(substeps)[:, None] / substeps
+            targets = (1 - x) * q_ref[k] + x * q_ref[k + 1]
+            speeds = (1 - x) * qd_ref[k] + x * qd_ref[k + 1]
         for i in range(substeps):
-            qk, vk = data.qpos.copy(), data.qvel.copy()
+            qk, vk = data.qpos, data.qvel
             if controller == "computed-torque":
                 if i == 0:  # once per control period, held (zero-order hold)
                     e, de = q_ref[k] - qk, qd_ref[k] - vk
                     acc = qdd_ref[k] + w**2 * e + 2 * w * de
                     tau = pin.rnea(pm, pd_, qk, vk, acc) + gravity.damping * vk
             else:  # the drive's servo loop: every physics step, on the interpolated set point
-                x = i / substeps
-                target = (1 - x) * q_ref[k] + x * q_ref[k + 1]
-                speed = (1 - x) * qd_ref[k] + x * qd_ref[k + 1]
-                tau = kp * (target - qk) + kd * (speed - vk)
-                tau = tau + pin.computeGeneralizedGravity(pm, pd_, qk)
+                tau = kp * (targets[i] - qk) + kd * (speeds[i] - vk)
+                tau += pin.computeGeneralizedGravity(pm, pd_, qk)
             if i == 0:
                 command[k] = tau
                 applied[k] = np.clip(tau, -effort, effort)
-            saturated[k] |= bool(np.any(np.abs(tau) > effort))
+            if not saturated[k]:
+                saturated[k] = (np.abs(tau) > effort).any()
             data.ctrl[:] = tau
             mujoco.mj_step(model, data)
         if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
-            raise SimulatorError(
-                f"movement {trajectory.movement}: the simulation diverged at t = {t[k]:.3f} s"
+            diverged = f"the simulation diverged at t = {t[k + 1]:.4g} s (state not finite)"
+            done = k + 1
+            break
+        # mj_step leaves the body poses of the state before the step: update them
+        mujoco.mj_kinematics(model, data)
+        stray = float(np.max(np.abs(data.qpos - q_ref[k + 1])))
+        if diverged is None and stray > DIVERGENCE_BOUND_RAD:
+            diverged = (
+                f"the simulation diverged at t = {t[k + 1]:.4g} s (joint error {stray:.3g} rad "
+                f"> {DIVERGENCE_BOUND_RAD:g} rad)"
             )
     command[-1], applied[-1] = command[-2], applied[-2]
     hand_ref = arm.hand(q_ref)
     names = tuple(arm.joint_names)
-    metrics = _metrics(t, q_ref, q, hand_ref, hand, saturated, names)
+    metrics = _metrics(t, q_ref, q[:done], hand_ref, hand[:done], saturated, names)
+    q[done:], hand[done:] = np.nan, np.nan
+    failure = _failure(metrics, float(t[-1] - t[0]), diverged)
+    if failure is not None and h > rule * (1 + 1e-9):
+        failure += f" at a physics step of {h:.3g} s (the time step rule gives {rule:.3g} s)"
+    metrics.update(
+        ok=failure is None,
+        failure=failure,
+        timestep_s=h,
+        stiffest_mode=stiffness,
+    )
     return Replay(
         trajectory.movement,
         controller,
@@ -393,6 +593,7 @@ def replay(
         hand,
         names,
         metrics,
+        h,
     )
 
 
