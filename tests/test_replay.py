@@ -7,6 +7,8 @@ independent reference for pinocchio's (the arm's) at random postures.
 from __future__ import annotations
 
 import json
+import warnings
+import xml.etree.ElementTree as ET
 
 import mujoco
 import numpy as np
@@ -16,9 +18,17 @@ from clirun import primopt
 from test_own_arm import ROBOTS, robot
 
 from primopt.arm import ArmModel
-from primopt.errors import InputError
+from primopt.errors import InputError, ModelError
 from primopt.robot.export import Timing, Trajectory, export, gravity_arm, torques
-from primopt.robot.replay import hand_position, mass_matrix, mujoco_model, replay
+from primopt.robot.replay import (
+    DIVERGENCE_BOUND_RAD,
+    hand_position,
+    mass_matrix,
+    mujoco_model,
+    physics_step,
+    replay,
+    stiffest_mode,
+)
 
 
 def arms() -> dict[str, ArmModel]:
@@ -137,6 +147,8 @@ def test_bad_controller_and_bandwidth_are_refused():
         replay(arm, tr, controller="lqr")
     with pytest.raises(InputError, match="bandwidth"):
         replay(arm, tr, bandwidth=30.0)
+    with pytest.raises(InputError, match="timestep"):
+        replay(arm, tr, timestep=0.0)
 
 
 def test_replay_command_line(hrp2_db, tmp_path):
@@ -167,6 +179,7 @@ def test_replay_command_line(hrp2_db, tmp_path):
     ):
         assert isinstance(info[key], float)
     assert info["final_hand_error_m"] <= 5e-3 and info["controller"] == "computed-torque"
+    assert info["ok"] is True and info["failure"] is None and 0 < info["timestep_s"] <= 1e-3
     assert rrd.stat().st_size > 0 and png.read_bytes()[:4] == b"\x89PNG"
     bad = primopt("replay", str(hrp2_db), "--rate", "100", "--rerun", str(tmp_path / "x.txt"))
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
@@ -181,3 +194,167 @@ def test_a_replay_of_a_plan_that_breaks_the_limits_is_a_failure(hrp2_db):
     assert run.returncode == 1 and run.stderr.count("\n") == 1 and "[0]" in run.stderr
     info = json.loads(run.stdout)
     assert info["within_limits"] is False and info["violations"]
+
+
+# ------------------------------------------------------------- what the replay measures
+def resimulate(arm: ArmModel, tr: Trajectory, command: np.ndarray, timestep: float, late=False):
+    """An independent loop: ``command[k]`` held over period k, mj_step, then mj_forward.
+
+    Returns the joint angles (N + 1, n) and the hand in the base frame (N + 1, 3) at the
+    control times; ``late``: the hand read right after mj_step (the old, one-step-late way).
+    """
+    model = mujoco_model(arm, timestep=timestep)
+    data = mujoco.MjData(model)
+    data.qpos[:], data.qvel[:] = tr.q[0], tr.qd[0]
+    mujoco.mj_forward(model, data)
+    substeps = round(float(tr.t[1] - tr.t[0]) / timestep)
+    tip, base = model.body(arm.tip_frame).id, model.body(arm.base_frame).id
+    q, hand = [], []
+    for k in range(len(tr.t)):
+        q.append(data.qpos.copy())
+        rotation = data.xmat[base].reshape(3, 3)
+        hand.append(rotation.T @ (data.xpos[tip] - data.xpos[base]))
+        if k == len(tr.t) - 1:
+            break
+        data.ctrl[:] = command[k]
+        for _ in range(substeps):
+            mujoco.mj_step(model, data)
+        if not late:
+            mujoco.mj_forward(model, data)
+    return np.array(q), np.array(hand)
+
+
+@pytest.mark.parametrize("name", ["ur5", "panda"])
+def test_replay_errors_equal_an_independent_resimulation(name):
+    arm = ARMS[name]
+    tr = min_jerk_trajectory(arm, 2.0, 100.0)
+    result = replay(arm, tr, controller="computed-torque")
+    q, hand = resimulate(arm, tr, result.command, result.timestep)
+    np.testing.assert_allclose(result.q, q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(result.hand, hand, rtol=0, atol=1e-12)
+    error = np.linalg.norm(hand - arm.hand(tr.q), axis=1)
+    m = result.metrics
+    assert m["hand_rms_error_m"] == pytest.approx(np.sqrt(np.mean(error**2)), rel=1e-9)
+    assert m["final_hand_error_m"] == pytest.approx(error[-1], rel=1e-9, abs=1e-15)
+    assert m["joint_max_error_rad"] == pytest.approx(np.abs(q - tr.q).max(), rel=1e-9)
+    # the hand one physics step late (read right after mj_step) is measurably different
+    _, late = resimulate(arm, tr, result.command, result.timestep, late=True)
+    assert np.abs(late - hand).max() > 1e-5
+
+
+def suite_arms() -> dict[str, ArmModel]:
+    """Every example-robot-data arm the suite uses, and TIAGo's (the stiffest, 7-DOF)."""
+    out = dict(ARMS)
+    out.update({name: robot(name) for name in ("romeo_right_arm", "g1_right_arm")})
+    out["tiago"] = tiago()
+    return out
+
+
+def tiago(**kw) -> ArmModel:
+    """TIAGo's arm (7-DOF): its base antennas' inertias are not positive definite."""
+    from test_own_arm import ROBOTS_DIR
+
+    return ArmModel(ROBOTS_DIR / "tiago_description/robots/tiago.urdf", "arm_7_link", **kw)
+
+
+SUITE = suite_arms()
+
+
+@pytest.mark.parametrize("name", sorted(SUITE))
+def test_pd_at_the_defaults_is_stable_on_every_arm(name):
+    """Saturation 0 s on a rest-to-rest move at 2 s, and the step converged: a 4x finer one
+    gives the same errors; the hand is the forward kinematics of the simulated angles."""
+    arm = SUITE[name]
+    tr = min_jerk_trajectory(arm, 2.0, 100.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # TIAGo's antennas (tested below)
+        model = mujoco_model(arm)
+    result = replay(arm, tr, controller="pd", model=model)
+    m = result.metrics
+    assert m["ok"] and m["failure"] is None, m
+    assert m["saturation_s"] == 0.0 and m["joint_max_error_rad"] < 0.1, m
+    assert result.timestep == m["timestep_s"] <= 1e-3
+    rule = physics_step(0.01, 5.0, stiffest_mode(gravity_arm(arm), tr.q))
+    assert result.timestep == pytest.approx(rule, rel=1e-12)
+    fine = replay(arm, tr, controller="pd", model=model, timestep=result.timestep / 4).metrics
+    for key in ("joint_rms_error_rad", "joint_max_error_rad", "hand_rms_error_m"):
+        assert m[key] == pytest.approx(fine[key], rel=0.05), (key, m[key], fine[key])
+    np.testing.assert_allclose(arm.hand(result.q), result.hand, atol=1e-9)
+
+
+def test_pd_at_a_1ms_step_on_tiago_is_reported_as_a_failure():
+    """The issue's case: TIAGo's lambda_max ~ 160 makes PD at 1 ms unstable."""
+    arm = SUITE["tiago"]
+    tr = min_jerk_trajectory(arm, 2.0, 100.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        m = replay(arm, tr, controller="pd", timestep=1e-3).metrics
+    assert m["stiffest_mode"] > 100 and m["timestep_s"] == 1e-3
+    assert not m["ok"] and m["saturation_s"] > 0.1
+    assert "clipped" in m["failure"] and "time step rule" in m["failure"]
+
+
+def test_a_divergence_without_effort_limits_is_reported():
+    arm = ARMS["ur5"]  # unlimited motors: an unstable PD grows until the bound stops it
+    text = arm.spec.urdf
+    import re
+    from dataclasses import replace as dc_replace
+
+    free = dc_replace(arm.spec, urdf=re.sub(r'effort="[^"]*"', 'effort="0"', text)).load()
+    tr = min_jerk_trajectory(free, 1.0, 100.0)
+    m = replay(free, tr, controller="pd", bandwidth=20.0, timestep=0.01).metrics
+    assert not m["ok"] and "diverged" in m["failure"], m
+    assert m["joint_max_error_rad"] > DIVERGENCE_BOUND_RAD or "not finite" in m["failure"]
+    assert all(np.isfinite(v) for v in m.values() if isinstance(v, float))
+
+
+def test_a_locked_link_with_a_bad_inertia_replays_and_one_on_the_arm_is_an_error():
+    from dataclasses import replace as dc_replace
+
+    arm = ARMS["talos_right_arm"]
+    root = ET.fromstring(arm.spec.urdf)
+
+    def with_inertia(link: str, **values: str) -> ArmModel:
+        tree = ET.fromstring(arm.spec.urdf)
+        inertia = tree.find(f"link[@name='{link}']/inertial/inertia")
+        for key, value in values.items():
+            inertia.set(key, value)
+        return dc_replace(arm.spec, urdf=ET.tostring(tree, encoding="unicode")).load()
+
+    mass = float(root.find("link[@name='leg_left_6_link']/inertial/mass").get("value"))
+    bad = {"ixx": "0.01", "iyy": "0.01", "izz": "0.01", "ixy": "0.02"}  # eigenvalue -0.01
+    legged = with_inertia("leg_left_6_link", **bad)  # a locked leg, far from the arm
+    with pytest.warns(RuntimeWarning, match="leg_left_6_link.*not positive definite"):
+        model = mujoco_model(legged)
+    assert model.body("leg_left_6_link").mass[0] == pytest.approx(mass)
+    tr = min_jerk_trajectory(legged, 2.0, 100.0)
+    for controller in ("computed-torque", "pd"):
+        m = replay(legged, tr, controller=controller, model=model).metrics
+        same = replay(arm, tr, controller=controller).metrics  # the leg plays no part
+        assert m["ok"] and m["hand_rms_error_m"] == pytest.approx(same["hand_rms_error_m"])
+    armed = with_inertia("arm_right_4_link", **bad)
+    with pytest.raises(ModelError, match=r"arm_right_4_link.*the arm moves"):
+        mujoco_model(armed)
+    triangle = with_inertia("leg_left_6_link", ixx="0.01", iyy="0.01", izz="0.05", ixy="0")
+    with pytest.warns(RuntimeWarning, match=r"leg_left_6_link.*A \+ B >= C"):
+        mujoco_model(triangle)
+
+
+def test_tiago_replays_with_its_antennas_named_in_a_warning():
+    with pytest.warns(RuntimeWarning, match="base_antenna_left_link.*base_antenna_right_link"):
+        model = mujoco_model(SUITE["tiago"])
+    assert model.nu == 7
+
+
+def test_an_unstable_replay_exits_1_with_one_line(hrp2_db):
+    args = ["--movements", 3, "--rate", 100, "--duration", 2, "--controller", "pd"]
+    run = primopt("replay", hrp2_db, *args, "--timestep", 0.01, "--json", timeout=300)
+    assert run.returncode == 1 and run.stderr.count("\n") == 1, run.stderr
+    assert "pd replay failed on movements [3]" in run.stderr
+    info = json.loads(run.stdout)
+    assert (
+        info["ok"] is False and info["timestep_s"] == 0.01 and "time step rule" in info["failure"]
+    )
+    good = primopt("replay", hrp2_db, *args, "--json", timeout=300)
+    assert good.returncode == 0, good.stderr
+    assert json.loads(good.stdout)["ok"] is True

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import warnings
 
 from primopt.cli.options import number_list, positive_float
 from primopt.cli.output import print_json
@@ -143,10 +144,21 @@ def cmd_replay(args: argparse.Namespace) -> int:
             check_output(option, path)
     timing = _timing(args)
     arm, trajectories = export(args.file, timing, movements=args.movements)
-    model = mujoco_model(arm)
+    with warnings.catch_warnings(record=True) as caught:  # one line each, no source line
+        warnings.simplefilter("always", RuntimeWarning)
+        model = mujoco_model(arm)
+    for warning in caught:
+        print(f"primopt: warning: {warning.message}", file=sys.stderr)
     results = []
     for tr in trajectories:
-        result = replay(arm, tr, controller=args.controller, bandwidth=args.bandwidth, model=model)
+        result = replay(
+            arm,
+            tr,
+            controller=args.controller,
+            bandwidth=args.bandwidth,
+            model=model,
+            timestep=args.timestep,
+        )
         results.append(result)
         info = summary(result, tr)
         if args.json:
@@ -160,19 +172,28 @@ def cmd_replay(args: argparse.Namespace) -> int:
                 f"{1e3 * info['final_hand_error_m']:.3g} mm; saturated "
                 f"{info['saturation_s']:.3g} s"
                 + ("" if tr.within_limits else "; the plan breaks a limit (see export)")
+                + ("" if info["ok"] else f"; FAILED: {info['failure']}")
             )
     if args.rerun is not None:
         save_rerun(results, args.rerun)
     if args.plot is not None:
         plot_replay(results[0], args.plot)
     broken = [tr.movement for tr in trajectories if not tr.within_limits]
+    failed = [r for r in results if not r.metrics["ok"]]
+    problems = []
     if broken:  # replayed as planned, but the robot's limits do not allow it: a failure
-        print(
-            f"primopt: error: movements {broken} break the robot's limits at this timing "
-            "(see primopt export; --fit-limits gives the shortest timing that fits)",
-            file=sys.stderr,
+        problems.append(
+            f"movements {broken} break the robot's limits at this timing "
+            "(see primopt export; --fit-limits gives the shortest timing that fits)"
         )
-    return 1 if broken else 0
+    if failed:  # the controller could not follow: saturated or diverged
+        problems.append(
+            f"the {args.controller} replay failed on movements {[r.movement for r in failed]} "
+            f"(movement {failed[0].movement}: {failed[0].metrics['failure']})"
+        )
+    if problems:
+        print(f"primopt: error: {'; '.join(problems)}", file=sys.stderr)
+    return 1 if problems else 0
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
@@ -200,6 +221,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--bandwidth", type=positive_float, default=5.0, metavar="HZ", help="gains (Hz) [5]"
+    )
+    p.add_argument(
+        "--timestep",
+        type=positive_float,
+        metavar="S",
+        help="largest physics step (s) [from the arm's stiffest mode, at most 0.001]",
     )
     p.add_argument("--json", action="store_true", help="one JSON line per movement")
     p.add_argument("--rerun", metavar="OUT.rrd", help="log planned vs simulated to a Rerun file")
