@@ -135,9 +135,12 @@ def test_saturation_is_measured_when_the_plan_needs_more_than_the_effort_limits(
     tr = min_jerk_trajectory(weak, 2.0, 100.0)
     assert np.abs(tr.tau[:, :4]).max() > 2.0
     result = replay(weak, tr, controller="computed-torque")
-    assert result.metrics["saturation_s"] > 0.5
+    m = result.metrics
+    # the arm falls: saturated all the while, until it strays 0.5 rad and the replay stops
+    assert m["saturation_s"] >= m["simulated_s"] - 0.01 and m["saturation_s"] > 0.05
+    assert not m["ok"] and "joint error" in m["failure"] and m["simulated_s"] < 2.0
     assert np.all(np.abs(result.applied[:, :4]) <= 2.0 + 1e-12)
-    assert result.metrics["final_hand_error_m"] > 5e-3
+    assert m["final_hand_error_m"] > 5e-3
 
 
 def test_bad_controller_and_bandwidth_are_refused():

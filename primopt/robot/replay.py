@@ -464,8 +464,8 @@ def replay(
         MuJoCo's kinematics updated to it. ``metrics["ok"]`` is False, with the reason in
         ``metrics["failure"]``, if the simulation diverged (a state that is not finite, or
         a joint farther than ``DIVERGENCE_BOUND_RAD`` from its plan) or the motors clipped
-        the command longer than ``SATURATION_BOUND`` of the duration. A simulation that is
-        not finite stops there: the later rows of ``q`` and ``hand`` are NaN and the metrics
+        the command longer than ``SATURATION_BOUND`` of the duration. A simulation that
+        diverged stops there: the later rows of ``q`` and ``hand`` are NaN and the metrics
         cover the simulated samples (``simulated_s``).
 
     Raises
@@ -526,7 +526,7 @@ def replay(
     hand = np.empty((count, 3))
     saturated = np.zeros(count, dtype=bool)
     diverged: str | None = None
-    done = count
+    done = count  # the samples simulated
     for k in range(count):
         q[k] = data.qpos  # the state at t[k], its kinematics up to date (mj_kinematics)
         hand[k] = hand_position(model, data, arm)
@@ -553,18 +553,22 @@ def replay(
                 saturated[k] = (np.abs(tau) > effort).any()
             data.ctrl[:] = tau
             mujoco.mj_step(model, data)
-        if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+        blown = data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0  # MuJoCo reset it
+        if blown or not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
             diverged = f"the simulation diverged at t = {t[k + 1]:.4g} s (state not finite)"
             done = k + 1
             break
         # mj_step leaves the body poses of the state before the step: update them
         mujoco.mj_kinematics(model, data)
         stray = float(np.max(np.abs(data.qpos - q_ref[k + 1])))
-        if diverged is None and stray > DIVERGENCE_BOUND_RAD:
+        if stray > DIVERGENCE_BOUND_RAD:  # lost: stop before MuJoCo blows up
+            q[k + 1], hand[k + 1] = data.qpos, hand_position(model, data, arm)
             diverged = (
                 f"the simulation diverged at t = {t[k + 1]:.4g} s (joint error {stray:.3g} rad "
                 f"> {DIVERGENCE_BOUND_RAD:g} rad)"
             )
+            done = k + 2
+            break
     command[-1], applied[-1] = command[-2], applied[-2]
     hand_ref = arm.hand(q_ref)
     names = tuple(arm.joint_names)
