@@ -361,3 +361,15 @@ def test_an_unstable_replay_exits_1_with_one_line(hrp2_db):
     good = primopt("replay", hrp2_db, *args, "--json", timeout=300)
     assert good.returncode == 0, good.stderr
     assert json.loads(good.stdout)["ok"] is True
+
+
+def test_bench_replay_tiny(capsys):
+    from test_scripts import load
+
+    script = load("bench_replay")
+    script.main(["--arms", "ur10", "--duration", "0.5"])
+    lines = capsys.readouterr().out.splitlines()
+    rows = json.loads(lines[-1])["rows"]
+    assert [r["controller"] for r in rows] == ["computed-torque", "pd", "pd"]
+    assert all(r["ok"] and r["arm"] == "ur10" for r in rows)
+    assert lines[0].startswith("| arm") and len(lines) == 2 + 3 + 1
