@@ -164,3 +164,78 @@ def test_periods_and_round_up():
     assert round_up(0.0, 100) == 0.01
     with pytest.raises(InputError, match="whole number of periods"):
         periods(0.835, 100)
+
+
+def test_a_path_on_a_position_limit_is_kept_within_it_and_stays_c2():
+    """A plateau on the upper limit (as a reach answer held by its bound): no overshoot."""
+    s = np.linspace(0, 1, 40)
+    bump = 1.3 * np.sin(np.pi * s) ** 2
+    q = np.stack([np.minimum(bump, 1.0), 0.5 * s**2 * (3 - 2 * s)], axis=1)  # j0 sits on 1.0
+    lower, upper = np.array([-1.0, -1.0]), np.array([1.0, 1.0])
+    assert JointPath(s, q).peaks()["max"][0] > 1.0 + 1e-6  # the plain spline overshoots
+    path = JointPath(s, q, lower, upper)
+    peaks = path.peaks()
+    assert peaks["max"][0] <= 1.0 + 1e-6 and list(path.repaired) == ["0"]
+    np.testing.assert_allclose(path.spline(s), q, atol=1e-12)  # through every sample
+    fine = np.linspace(0, 1, 200_001)
+    assert path.spline(fine)[:, 0].max() <= 1.0 + 1e-6
+    # the untouched joint keeps the quintic spline; accelerations continuous at the samples
+    np.testing.assert_allclose(path.spline(fine)[:, 1], JointPath(s, q).spline(fine)[:, 1])
+    eps = 1e-9
+    inner = s[1:-1]
+    left, right = path.spline(inner - eps, nu=2), path.spline(inner + eps, nu=2)
+    assert np.abs(left - right).max() < 1e-4
+    # exact peaks still bound a dense sampling
+    assert np.all(peaks["acceleration"] >= np.abs(path.spline(fine, nu=2)).max(axis=0) - 1e-9)
+
+
+def test_the_effort_bound_covers_the_torque_between_grid_points():
+    """EffortCurve.peak bounds a 50x denser evaluation of the same torque model, at any T.
+
+    It is conservative by at most its own between-points allowance (h^2/8 |tau''|: ~1e-3 of
+    the peak on this rough random path, ~2e-6 on an HRP-2 movement).
+    """
+    from primopt.robot.timing import EffortCurve
+
+    rng = np.random.default_rng(7)
+    t, q = random_path(rng, 12, 2, 1.0)
+    path = JointPath(t, q)
+
+    def terms(per):
+        _, qs, dq, ddq = path.dense(per)
+        inertia = 1.0 + 0.5 * np.cos(qs)  # a configuration-dependent inertia
+        return inertia * ddq - 0.25 * np.sin(qs) * dq**2, 0.1 * dq, 3.0 * np.sin(qs)
+
+    curve, fine = EffortCurve(*terms(32)), EffortCurve(*terms(1600))
+    for duration in (0.05, 0.3, 1.0, 10.0):
+        truth = np.abs(fine._at(fine.terms, duration)).max(axis=0)
+        assert np.all(curve.peak(duration) >= truth)
+        allowance = curve._at(curve.between, duration).max(axis=0)
+        assert np.all(curve.peak(duration) - truth <= allowance)
+        assert np.all(allowance <= 1e-2 * truth)
+    limit = np.array([5.0, 5.0])
+    shortest = curve.shortest(limit)
+    assert np.all(curve.peak(shortest) <= limit * (1 + 1e-9))
+    assert np.any(curve.peak(shortest * 0.99) > limit)
+    for longer in (1.01, 1.5, 4.0, 100.0):
+        assert np.all(curve.peak(shortest * longer) <= limit * (1 + 1e-9))
+    # gravity alone (the path run infinitely slowly) above a limit: no duration at all
+    assert curve.shortest(0.99 * curve.still()) is None
+    assert curve.shortest(1.01 * curve.still()) > 0
+
+
+def test_the_fit_is_the_same_at_any_rate_within_one_period():
+    from primopt.robot.timing import EffortCurve, fit
+
+    rng = np.random.default_rng(8)
+    t, q = random_path(rng, 30, 3, 1.0)
+    path = JointPath(t, q)
+    _, qs, dq, ddq = path.dense()
+    curve = EffortCurve(2.0 * ddq, 0.2 * dq, np.cos(qs))
+    limits = Limits(*(np.full(3, v) for v in (-5.0, 5.0, 100.0, np.inf, 4.0)))
+    fits = {rate: fit(path.peaks(), limits, curve, rate, ["a", "b", "c"], 60.0)
+            for rate in (100.0, 500.0, 2000.0, 10_000.0)}
+    exact = curve.shortest(limits.effort)
+    for rate, f in fits.items():
+        assert f.limited_by == "effort"
+        assert exact <= f.duration < exact + 1.0 / rate + 1e-12

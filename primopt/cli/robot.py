@@ -80,6 +80,37 @@ def _limits_line(report: dict) -> str:
     return "margins: " + ", ".join(parts)
 
 
+def _advice(reports: list[dict], fit_limits: bool) -> str:
+    """What can and cannot fix the broken limits of ``reports``, in one clause."""
+    broken = {kind for r in reports for kind in r.get("broken", [])}
+    failed = [r["fit_failure"] for r in reports if r.get("fit_failure")]
+    parts = []
+    if "position" in broken:
+        parts.append(
+            "a position limit is broken by the path itself: no timing changes the path "
+            "(another target or start posture can)"
+        )
+    if broken - {"position"}:
+        if fit_limits and any("gravity alone" in f for f in failed):
+            parts.append("gravity alone needs more torque than the limit: no timing helps")
+        elif fit_limits:
+            parts.append(f"{', '.join(sorted(broken - {'position'}))}: no duration up to 60 s fits")
+        else:
+            parts.append("slow down (--fit-limits, --duration, --time-scale)")
+    return "; ".join(parts)
+
+
+def _warn_placeholders(reports: list[dict]) -> None:
+    """One line naming the joints whose URDF velocity limit looks like a placeholder."""
+    names = sorted({name for r in reports for name in r.get("placeholder_limits", [])})
+    if names:
+        print(
+            f"primopt: warning: velocity limits of {', '.join(names)} are >= 50 rad/s, "
+            "placeholders rather than the robot's: put its own in the URDF",
+            file=sys.stderr,
+        )
+
+
 def _print_export_report(reports: list[dict], as_json: bool, path: str | None) -> None:
     for r in reports:
         if as_json:
@@ -108,13 +139,15 @@ def cmd_export(args: argparse.Namespace) -> int:
         arm, trajectories = export(args.file, timing, movements=args.movements)
         reports = [tr.report for tr in trajectories]
         bad = [tr for tr in trajectories if not tr.within_limits]
+        _warn_placeholders(reports)
         if bad and not args.allow_violations:
             _print_export_report(reports, args.json, None)
             first = bad[0].report["violations"][0]
             raise LimitError(
                 f"{len(bad)} of {len(trajectories)} movements break a joint limit (movement "
-                f"{bad[0].movement}: {first}); nothing written: slow down (--fit-limits, "
-                "--duration, --time-scale) or pass --allow-violations",
+                f"{bad[0].movement}: {first}); nothing written: "
+                f"{_advice([tr.report for tr in bad], args.fit_limits)}; or pass "
+                "--allow-violations",
                 reports,
             )
         write_trajectories(trajectories, args.out, fmt, arm, timing)
@@ -143,6 +176,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
             check_output(option, path)
     timing = _timing(args)
     arm, trajectories = export(args.file, timing, movements=args.movements)
+    _warn_placeholders([tr.report for tr in trajectories])
     model = mujoco_model(arm)
     results = []
     for tr in trajectories:
@@ -167,9 +201,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
         plot_replay(results[0], args.plot)
     broken = [tr.movement for tr in trajectories if not tr.within_limits]
     if broken:  # replayed as planned, but the robot's limits do not allow it: a failure
+        advice = _advice([tr.report for tr in trajectories if not tr.within_limits], args.fit_limits)
+        if not args.fit_limits and advice.endswith("--time-scale)"):
+            advice += "; --fit-limits gives the shortest timing that fits"
         print(
             f"primopt: error: movements {broken} break the robot's limits at this timing "
-            "(see primopt export; --fit-limits gives the shortest timing that fits)",
+            f"(see primopt export: {advice})",
             file=sys.stderr,
         )
     return 1 if broken else 0

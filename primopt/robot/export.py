@@ -23,7 +23,7 @@ import io
 import json
 import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -33,7 +33,16 @@ import numpy as np
 from primopt.errors import DatabaseError, InputError
 from primopt.errors import LimitError as LimitError  # importable here too, its former home
 from primopt.jsonsafe import finite
-from primopt.robot.timing import JointPath, Limits, margins, round_up, shortest_duration
+from primopt.robot.timing import (
+    EffortCurve,
+    Fit,
+    JointPath,
+    Limits,
+    fit,
+    margins,
+    placeholders,
+    round_up,
+)
 
 if TYPE_CHECKING:
     from primopt.arm import ArmModel
@@ -304,28 +313,41 @@ def torques(arm: ArmModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np
     return tau + arm.damping * qd
 
 
+def effort_curve(arm: ArmModel, path: JointPath) -> EffortCurve:
+    """The torques of ``path`` on ``arm`` (with gravity) at any duration, between samples too.
+
+    The three terms of :class:`primopt.robot.timing.EffortCurve` on the path's dense phase
+    grid (:meth:`JointPath.dense`): pinocchio's RNEA with the phase derivatives less the
+    gravity torque, the damping ``D q'`` and the gravity torque.
+    """
+    import pinocchio as pin
+
+    _, q, dq, ddq = path.dense()
+    gravity = np.empty_like(q)
+    dynamic = np.empty_like(q)
+    for k in range(len(q)):
+        gravity[k] = pin.computeGeneralizedGravity(arm.model, arm.data, q[k])
+        dynamic[k] = pin.rnea(arm.model, arm.data, q[k], dq[k], ddq[k]) - gravity[k]
+    return EffortCurve(dynamic, arm.damping * dq, gravity)
+
+
 def fit_duration(
     path: JointPath,
     peaks: dict[str, np.ndarray],
     limits: Limits,
     rate: float,
-    effort: Callable[[float], np.ndarray],
-) -> float | None:
-    """The shortest duration (s, whole periods) within every limit; None if none up to 60 s.
+    effort: EffortCurve,
+    joint_names: list[str] | None = None,
+) -> Fit:
+    """The shortest duration within every limit, up to :data:`MAX_DURATION_S`.
 
-    Velocity and acceleration give the exact shortest duration
-    (:func:`primopt.robot.timing.shortest_duration`), rounded up to a whole period; if the peak
-    torques ``effort(T)`` (n,) N*m break the effort limits there, the duration grows by 2 %
-    steps (at least one period) until they fit: gravity alone can break them at any speed.
-    Position limits do not depend on time (they are reported, not fitted).
+    :func:`primopt.robot.timing.fit` with the torque bound between samples (``effort``:
+    :func:`effort_curve`), so the fit is the same at any control rate (whole periods aside)
+    and no limit breaks between samples. Position limits do not depend on time (they are
+    reported, not fitted).
     """
-    duration = round_up(max(shortest_duration(peaks, limits), 1.0 / rate), rate)
-    while duration <= MAX_DURATION_S + 1e-9:
-        tolerance = 1e-9 * np.maximum(1.0, limits.effort)
-        if np.all(effort(duration) <= limits.effort + tolerance):
-            return duration
-        duration = round_up(max(duration * 1.02, duration + 1.0 / rate), rate)
-    return None
+    names = joint_names or [f"joint {h}" for h in range(path.n)]
+    return fit(peaks, limits, effort, rate, names, MAX_DURATION_S)
 
 
 def export(
@@ -344,20 +366,22 @@ def export(
     arm, items = read_movements(path, movements)
     limits = arm_limits(arm, timing.max_acc)
     arm = gravity_arm(arm)
+    names = list(arm.joint_names)
+    fake = placeholders(limits, names)
     total = 0
     out = []
     for m in items:
-        spline = JointPath(m.t, m.q)
+        spline = JointPath(m.t, m.q, limits.lower, limits.upper)
         peaks = spline.peaks()
-
-        def peak_effort(duration: float, spline: JointPath = spline) -> np.ndarray:
-            _, q, qd, qdd = spline.sample(duration, timing.rate)
-            return np.abs(torques(arm, q, qd, qdd)).max(axis=0)
-
-        fitted = fit_duration(spline, peaks, limits, timing.rate, peak_effort)
+        curve = effort_curve(arm, spline)
+        fitted = fit_duration(spline, peaks, limits, timing.rate, curve, names)
         source = spline.source_duration
         if timing.fit_limits:
-            duration = fitted if fitted is not None else round_up(MAX_DURATION_S, timing.rate)
+            duration = (
+                fitted.duration
+                if fitted.duration is not None
+                else round_up(MAX_DURATION_S, timing.rate)
+            )
         elif timing.duration is not None:
             duration = round_up(timing.duration, timing.rate)
         elif timing.time_scale is not None:
@@ -378,24 +402,34 @@ def export(
             )
         t, q, qd, qdd = spline.sample(duration, timing.rate)
         tau = torques(arm, q, qd, qdd)
-        report = margins(peaks, duration, np.abs(tau).max(axis=0), limits, arm.joint_names)
-        if timing.fit_limits and fitted is None:
+        sampled = np.abs(tau).max(axis=0)
+        effort = np.maximum(curve.peak(duration), sampled)
+        report = margins(peaks, duration, effort, limits, names)
+        report["effort"]["sampled_peak"] = [float(v) for v in sampled]
+        if timing.fit_limits and fitted.duration is None:
             report["within_limits"] = False
-            report["violations"].insert(
-                0, f"no duration up to {MAX_DURATION_S:g} s keeps the effort limits"
-            )
+            report["violations"].insert(0, fitted.reason)
+            if fitted.limited_by not in report["broken"]:
+                report["broken"].append(fitted.limited_by)
         report = {
             "movement": m.index,
             "status": m.status,
             "duration_s": duration,
             "source_duration_s": source,
             "time_scale": duration / source,
-            "fit_duration_s": fitted,
+            "fit_duration_s": fitted.duration,
+            "fit_limited_by": fitted.limited_by,
+            "fit_failure": fitted.reason,
             "rate_hz": timing.rate,
             "samples": len(t),
+            "effort_grid_points": int(curve.terms.shape[1]),
+            "placeholder_limits": fake,
+            "repaired_joints": {
+                names[int(h)]: rests for h, rests in spline.repaired.items()
+            },
             **report,
         }
-        out.append(Trajectory(m.index, t, q, qd, qdd, tau, tuple(arm.joint_names), report))
+        out.append(Trajectory(m.index, t, q, qd, qdd, tau, tuple(names), report))
     return arm, out
 
 

@@ -8,9 +8,13 @@ path at its own rate, slow enough for the robot. This module
   constraint and end at rest, and reach results are weighted sums of such movements);
 - scales time uniformly (a duration T for the whole path: velocities scale by T0/T,
   accelerations by (T0/T)^2) and samples the path at the control rate (:meth:`JointPath.sample`);
-- finds the shortest duration within the velocity and acceleration limits, exactly: the peaks
-  of |qd| and |qdd| of a piecewise polynomial are at its breakpoints or at roots of its next
-  derivative (:meth:`JointPath.peaks`, :func:`shortest_duration`);
+- keeps a path that touches a position limit within it (:class:`JointPath`, ``lower``/``upper``);
+- finds the peaks of |qd| and |qdd| exactly: the extrema of a piecewise polynomial are at its
+  breakpoints or at roots of its next derivative (:meth:`JointPath.peaks`);
+- bounds the torques over the continuous path at any duration (:class:`EffortCurve`, from the
+  dynamics on a phase grid that depends on the samples only);
+- finds the shortest duration within the velocity, acceleration and effort limits
+  (:func:`fit`), the same at any control rate (up to the rounding to whole periods);
 - measures the margin to every limit (:func:`margins`): position and velocity limits of the
   URDF, an acceleration limit given by the user, the URDF's effort limits for torques.
 
@@ -35,6 +39,14 @@ LIMIT_RTOL = 1e-9
 #: Tolerance of a position limit, rad: the optimiser meets its bounds to ~1e-8 rad (Ipopt's
 #: bound relaxation), the round-off :meth:`primopt.arm.ArmModel.check_posture` accepts.
 POSITION_ATOL = 1e-6
+#: Points of the dense effort check between two consecutive samples of a movement
+#: (:meth:`JointPath.dense`, :class:`EffortCurve`): a grid of the phase, the same at any
+#: duration and control rate.
+DENSE_PER_INTERVAL = 32
+#: A URDF velocity limit from this value up (rad/s, revolute joints) is taken for a
+#: placeholder and named in a warning: no arm joint of example-robot-data's real robots is
+#: that fast, and such a limit leaves the effort limits alone to set a fitted duration.
+PLACEHOLDER_VELOCITY = 50.0
 #: The kinds of limits, in report order, and their units.
 LIMIT_UNITS = {"position": "rad", "velocity": "rad/s", "acceleration": "rad/s^2", "effort": "N*m"}
 
@@ -92,13 +104,34 @@ class JointPath:
         Sample times (J,), s, strictly increasing, J >= 2.
     q
         Joint angles (J, n), rad, finite.
+    lower, upper
+        Position limits (n,), rad, or None. A joint whose spline crosses a limit (by more than
+        :data:`POSITION_ATOL`) between samples that keep it is repaired (:meth:`repaired`).
 
     The path is parametrized by the phase s = (t - t[0]) / T0 in [0, 1] (T0 = t[-1] - t[0]);
-    velocity and acceleration are zero at both ends.
+    velocity and acceleration are zero at both ends. Each piece between two samples is the
+    quintic of its end values, slopes and curvatures (Hermite data), so the path is C2:
+    accelerations, hence torques, are continuous.
+
+    **Position limits.** An interpolating spline overshoots its samples where the path turns
+    (a reach answer sitting on a joint limit: the spline leaves it by ~1e-5 rad between
+    samples). On a joint whose spline crosses a limit, the slope and curvature at the sample
+    nearest the crossed limit are set to zero (the sample becomes a point of rest of that
+    joint), piece by piece until no piece crosses: a piece with zero slope and curvature at
+    both ends is the monotone quintic 10u^3 - 15u^4 + 6u^5 between its samples, so the repair
+    ends, the path still passes through every sample and stays C2. The other pieces and the
+    other joints keep the spline (SciPy's PCHIP or Akima would not overshoot either, but they
+    are only C1: accelerations, hence torques, would jump at every sample).
     """
 
-    def __init__(self, t: object, q: object) -> None:
-        from scipy.interpolate import make_interp_spline
+    def __init__(
+        self,
+        t: object,
+        q: object,
+        lower: np.ndarray | None = None,
+        upper: np.ndarray | None = None,
+    ) -> None:
+        from scipy.interpolate import BPoly, PPoly, make_interp_spline
 
         t = np.asarray(t, dtype=float)
         q = np.asarray(q, dtype=float)
@@ -115,14 +148,58 @@ class JointPath:
         s[-1] = 1.0
         zero = np.zeros(q.shape[1])
         rest = [(1, zero), (2, zero)]
-        #: The spline q(s), a scipy ``BSpline`` of degree 5 with values (n,).
-        self.spline = make_interp_spline(s, q, k=5, bc_type=(rest, rest))
+        quintic = make_interp_spline(s, q, k=5, bc_type=(rest, rest))
+        #: Hermite data at the samples (J, 3, n): value, slope and curvature in phase.
+        self.knot_data = np.stack([q, quintic(s, nu=1), quintic(s, nu=2)], axis=1)
+        self.knots = s
         self.samples = q
+        self._repaired: dict[int, list[int]] = {}
+        self._hermite = lambda data: PPoly.from_bernstein_basis(BPoly.from_derivatives(s, data))
+        #: The path q(s), a SciPy ``PPoly`` with values (n,): ``spline(s, nu)``.
+        self.spline = self._hermite(self.knot_data)
+        if lower is not None and upper is not None:
+            for h in range(self.n):
+                self._keep_within(h, float(lower[h]), float(upper[h]))
 
     @property
     def n(self) -> int:
         """Number of joints."""
         return int(self.samples.shape[1])
+
+    @property
+    def repaired(self) -> dict[str, list[int]]:
+        """The joints repaired to keep a position limit: joint index -> samples made rests."""
+        return {str(h): sorted(k) for h, k in self._repaired.items()}
+
+    def _joint(self, h: int, order: int = 0) -> Any:
+        from scipy.interpolate import PPoly
+
+        curve = PPoly(self.spline.c[:, :, h], self.spline.x)
+        return curve.derivative(order) if order else curve
+
+    def _keep_within(self, h: int, lower: float, upper: float) -> None:
+        """Repair joint ``h`` (see the class docstring) if its spline crosses a limit."""
+        y = self.samples[:, h]
+        if y.min() < lower - POSITION_ATOL or y.max() > upper + POSITION_ATOL:
+            return  # the samples themselves break it: reported, no interpolant can help
+        data = self.knot_data[:, :, h].copy()
+        rests: set[int] = set()
+        while True:
+            piece_min, piece_max = _piece_extrema(self._hermite(data))
+            high = np.flatnonzero(piece_max > upper + POSITION_ATOL)
+            low = np.flatnonzero(piece_min < lower - POSITION_ATOL)
+            if high.size == 0 and low.size == 0:
+                break
+            for i, nearest in [(i, np.argmax) for i in high] + [(i, np.argmin) for i in low]:
+                ends = [i, i + 1]
+                first = ends[int(nearest(y[ends]))]
+                k = first if first not in rests else ends[0] + ends[1] - first
+                rests.add(k)
+                data[k, 1:] = 0.0
+        if rests:
+            self._repaired[h] = sorted(rests)
+            self.knot_data[:, :, h] = data
+            self.spline = self._hermite(self.knot_data)
 
     def sample(self, duration: float, rate: float) -> tuple[np.ndarray, ...]:
         """The path run in ``duration`` s, sampled at ``rate`` Hz.
@@ -145,6 +222,16 @@ class JointPath:
         qdd = self.spline(s, nu=2) / duration**2
         return t, q, qd, qdd
 
+    def dense(self, per_interval: int = DENSE_PER_INTERVAL) -> tuple[np.ndarray, ...]:
+        """The path on a fine phase grid: ``per_interval`` points between consecutive samples.
+
+        The grid depends on the samples only (not on a duration or a control rate), and holds
+        every sample. Returns the phases s (P,) and q (rad), dq/ds, d2q/ds2 (P, n) there.
+        """
+        u = np.arange(per_interval) / per_interval
+        s = np.r_[(self.knots[:-1, None] + np.diff(self.knots)[:, None] * u).ravel(), 1.0]
+        return s, self.spline(s), self.spline(s, nu=1), self.spline(s, nu=2)
+
     def peaks(self) -> dict[str, np.ndarray]:
         """Exact extrema of the path over s in [0, 1], per joint (n,) each.
 
@@ -152,16 +239,11 @@ class JointPath:
         ``acceleration``: of |d2q/ds2|. A velocity in time is ``velocity / T`` for a duration
         T, an acceleration ``acceleration / T**2``.
         """
-        from scipy.interpolate import BSpline, PPoly
-
         out = {key: np.zeros(self.n) for key in ("min", "max", "velocity", "acceleration")}
-        knots, coefs, k = self.spline.t, self.spline.c, self.spline.k
         for h in range(self.n):
-            joint = BSpline(knots, coefs[:, h], k)
             for order, keys in ((0, ("min", "max")), (1, ("velocity",)), (2, ("acceleration",))):
-                curve = PPoly.from_spline(joint.derivative(order) if order else joint)
-                slope = PPoly.from_spline(joint.derivative(order + 1))
-                roots = slope.roots(extrapolate=False)
+                curve = self._joint(h, order)
+                roots = curve.derivative().roots(extrapolate=False)
                 s = np.r_[curve.x, roots[np.isfinite(roots)]]
                 s = s[(s >= 0.0) & (s <= 1.0)]
                 values = curve(s)
@@ -170,6 +252,173 @@ class JointPath:
                 else:
                     out[keys[0]][h] = np.abs(values).max()
         return out
+
+
+def _piece_extrema(curve: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The lowest and highest value of each piece of a scalar ``PPoly`` (m,), exactly."""
+    x = curve.x
+    roots = curve.derivative().roots(extrapolate=False)
+    roots = roots[np.isfinite(roots)]
+    points = np.r_[x, roots]
+    piece = np.clip(np.searchsorted(x, points, side="right") - 1, 0, len(x) - 2)
+    values = curve(points)
+    lowest = np.full(len(x) - 1, np.inf)
+    highest = np.full(len(x) - 1, -np.inf)
+    np.minimum.at(lowest, piece, values)
+    np.maximum.at(highest, piece, values)
+    # a breakpoint belongs to both pieces it joins
+    np.minimum.at(lowest, np.arange(1, len(x) - 1) - 1, values[1 : len(x) - 1])
+    np.maximum.at(highest, np.arange(1, len(x) - 1) - 1, values[1 : len(x) - 1])
+    return lowest, highest
+
+
+class EffortCurve:
+    """Torques of a path at any duration, bounded between the points of a fine phase grid.
+
+    Run in T s, a path's inverse-dynamics torque at phase s is
+    ``tau(s, T) = dynamic(s) / T**2 + damping(s) / T + gravity(s)``, with
+    ``dynamic = M(q) q'' + C(q, q') q'`` and ``damping = D q'`` (q', q'' per unit phase): the
+    velocity terms of the equations of motion are quadratic in the velocities. From the three
+    terms on :meth:`JointPath.dense`'s grid, the peak torque at any duration costs no new
+    dynamics, and the shortest duration within the effort limits is the first root of a
+    quadratic in 1/T (:meth:`shortest`).
+
+    **Between the grid points**: a smooth curve exceeds the larger of two neighbouring grid
+    values by at most ``h**2 / 8 * max|tau''|`` over the cell; ``|tau''| h**2`` is estimated by
+    the second differences of the grid values (each term's, so the bound is quadratic in 1/T
+    too), the largest of the point's and its neighbours'. :meth:`peak` is the grid's largest
+    |tau| plus that term: a bound of the peak over the continuous path, whatever samples a
+    controller takes.
+
+    Parameters
+    ----------
+    dynamic, damping, gravity
+        The three terms on the grid (P, n): N*m per unit phase^2, N*m per unit phase, N*m.
+    """
+
+    def __init__(self, dynamic: np.ndarray, damping: np.ndarray, gravity: np.ndarray) -> None:
+        self.terms = np.stack([dynamic, damping, gravity])  # (3, P, n): u^2, u, 1 with u = 1/T
+        second = np.zeros_like(self.terms)
+        second[:, 1:-1] = np.abs(self.terms[:, :-2] - 2 * self.terms[:, 1:-1] + self.terms[:, 2:])
+        spread = second.copy()
+        spread[:, 1:] = np.maximum(spread[:, 1:], second[:, :-1])
+        spread[:, :-1] = np.maximum(spread[:, :-1], second[:, 1:])
+        #: The between-points terms (3, P, n), >= 0, same powers of 1/T as :attr:`terms`.
+        self.between = spread / 8.0
+
+    @staticmethod
+    def _at(terms: np.ndarray, duration: float) -> np.ndarray:
+        u = 1.0 / duration
+        return terms[0] * u**2 + terms[1] * u + terms[2]
+
+    def peak(self, duration: float) -> np.ndarray:
+        """A bound of the peak |torque| (n,), N*m, over the path run in ``duration`` s."""
+        values = np.abs(self._at(self.terms, duration)) + self._at(self.between, duration)
+        return values.max(axis=0)
+
+    def still(self) -> np.ndarray:
+        """The peak |torque| (n,), N*m, of the path run infinitely slowly: gravity alone."""
+        return (np.abs(self.terms[2]) + self.between[2]).max(axis=0)
+
+    def shortest(self, limit: np.ndarray) -> float | None:
+        """The shortest T (s) such that every duration from T up keeps ``limit`` (n,), N*m.
+
+        None when no duration does (gravity alone breaks a limit: :meth:`still`); 0 when the
+        limits hold at any speed. Within the tolerance of :func:`margins`.
+        """
+        limit = np.asarray(limit, dtype=float)
+        if np.any(self.still() > limit + LIMIT_RTOL * np.maximum(1.0, np.abs(limit))):
+            return None
+        bound = limit  # the roots at the limit itself: round-off stays within the tolerance
+        (a, b, g), (da, db, dg) = self.terms, self.between
+        u_first = np.inf
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            # tau + between <= limit and -(tau - between) <= limit, as A u^2 + B u + C <= 0
+            for sign in (1.0, -1.0):
+                A, B, C = sign * a + da, sign * b + db, sign * g + dg - bound
+                C = np.minimum(C, 0.0)  # <= 0 by the check above (round-off aside)
+                root = np.sqrt(B**2 - 4 * A * C)
+                u = np.where((B + root) > 0, -2 * C / (B + root), np.inf)
+                u = np.where(np.isnan(u) | np.isinf(limit), np.inf, u)
+                u_first = min(u_first, float(np.min(u, initial=np.inf)))
+        return 0.0 if not np.isfinite(u_first) else 1.0 / u_first if u_first > 0 else None
+
+
+@dataclass(frozen=True)
+class Fit:
+    """The shortest duration within every limit (:func:`fit`).
+
+    Attributes
+    ----------
+    duration
+        The duration, s, a whole number of control periods; None when none up to the longest.
+    limited_by
+        The kind of limit that sets it (``velocity``, ``acceleration``, ``effort``, or
+        ``rate``: one control period) or, without a duration, the one that rules them out.
+    reason
+        Without a duration, one line saying why (it starts with the kind); else None.
+    """
+
+    duration: float | None
+    limited_by: str
+    reason: str | None = None
+
+
+def fit(
+    peaks: dict[str, np.ndarray],
+    limits: Limits,
+    effort: EffortCurve,
+    rate: float,
+    joint_names: list[str],
+    longest: float,
+) -> Fit:
+    """The shortest duration (whole periods of 1/``rate`` s) within every limit.
+
+    Velocity and acceleration give it exactly (``peaks``: :meth:`JointPath.peaks`), effort
+    from the bound between the grid points (:meth:`EffortCurve.shortest`); every longer
+    duration keeps the limits too, so rounding up to a whole period keeps them. The continuous
+    duration does not depend on ``rate``: fits at two rates differ by less than the longer
+    period. Position limits do not depend on time (they are reported, not fitted).
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        by_v = np.where(np.isinf(limits.velocity), 0.0, peaks["velocity"] / limits.velocity)
+        by_a = np.where(
+            np.isinf(limits.acceleration), 0.0, np.sqrt(peaks["acceleration"] / limits.acceleration)
+        )
+    by_effort = effort.shortest(limits.effort)
+    if by_effort is None:
+        still = effort.still()
+        h = int(np.argmax(still - limits.effort))
+        return Fit(
+            None,
+            "effort",
+            f"effort of {joint_names[h]}: gravity alone needs {still[h]:.6g} > limit "
+            f"{limits.effort[h]:.6g} N*m on this path: no duration keeps it",
+        )
+    needs = {
+        "velocity": float(np.max(by_v, initial=0.0)),
+        "acceleration": float(np.max(by_a, initial=0.0)),
+        "effort": by_effort,
+        "rate": 1.0 / rate,
+    }
+    kind = max(needs, key=lambda k: needs[k])
+    duration = round_up(needs[kind], rate)
+    if duration > longest + 1e-9:
+        return Fit(
+            None,
+            kind,
+            f"{kind}: the limits need {needs[kind]:.6g} s, more than the longest {longest:g} s",
+        )
+    return Fit(duration, kind)
+
+
+def placeholders(limits: Limits, joint_names: list[str]) -> list[str]:
+    """The joints whose velocity limit looks like a placeholder (>= PLACEHOLDER_VELOCITY)."""
+    return [
+        name
+        for name, v in zip(joint_names, limits.velocity, strict=True)
+        if np.isfinite(v) and v >= PLACEHOLDER_VELOCITY
+    ]
 
 
 def periods(duration: float, rate: float) -> int:
@@ -233,7 +482,8 @@ def margins(
     duration
         The duration it is run in, s.
     effort
-        Peak |torque| per joint (n,), N*m, over the exported samples.
+        Peak |torque| per joint (n,), N*m: :meth:`EffortCurve.peak` (a bound over the
+        continuous path), or the largest of it and the exported samples'.
     limits
         The joint limits.
     joint_names
@@ -242,7 +492,8 @@ def margins(
     Returns
     -------
     dict
-        ``within_limits`` (bool), ``violations`` (one line each), and for each kind of
+        ``within_limits`` (bool), ``violations`` (one line each, starting with its kind),
+        ``broken`` (the kinds broken, in :data:`LIMIT_UNITS` order), and for each kind of
         :data:`LIMIT_UNITS` a dict with ``unit``, ``peak`` and ``limit`` (n,) (position: the
         lowest and highest angle and the limits), ``margin`` (n,), ``min_margin``,
         ``worst_joint`` and ``ok``. A margin is ``limit - peak`` (inf: no limit); negative
@@ -288,6 +539,7 @@ def margins(
         report[kind] = _plain(entry)
     report["within_limits"] = not violations
     report["violations"] = violations
+    report["broken"] = [kind for kind in LIMIT_UNITS if not report[kind]["ok"]]
     return report
 
 
