@@ -205,3 +205,130 @@ def test_write_refuses_joint_names_that_break_a_csv(tmp_path, hrp2_db):
     with pytest.raises(InputError, match="joint name"):
         write_trajectories([bad], tmp_path / "x.csv", "csv", arm)
     assert list(tmp_path.iterdir()) == []
+
+
+def placeholder_ur5(folder):
+    """A UR5 whose URDF velocity limits are placeholders (100 rad/s), and a 1 s movement on it.
+
+    The movement is a rest-to-rest minimum-jerk path of 100 samples (a reach result file).
+    """
+    import importlib.metadata
+    import re
+    from pathlib import Path
+
+    robots = Path(
+        importlib.metadata.distribution("example-robot-data").locate_file(
+            "cmeel.prefix/share/example-robot-data/robots"
+        )
+    )
+    urdf = folder / "ur5_placeholders.urdf"
+    text = (robots / "ur_description/urdf/ur5_robot.urdf").read_text()
+    urdf.write_text(re.sub(r'velocity="[0-9.]+"', 'velocity="100"', text))
+    arm = ArmModel(urdf, "tool0")
+    s = np.linspace(0.0, 1.0, 100)
+    start = np.array([0.0, -1.2, 1.0, -0.5, 0.3, 0.0])
+    goal = np.array([0.24, -1.02, 0.82, -0.71, 0.51, 0.15])
+    q = start + np.outer(10 * s**3 - 15 * s**4 + 6 * s**5, goal - start)
+    hand = [np.asarray(arm.hand(x)).ravel()[:3].tolist() for x in q]
+    result = {"status": "ok", "q": q.tolist(), "hand": hand, "reference": hand, "duration": 1.0}
+    source = folder / "reach.json"
+    source.write_text(json.dumps({**result, "model": arm.identity()}))
+    return arm, source
+
+
+def test_fit_limits_on_placeholder_velocity_limits_keeps_effort_at_10_khz(tmp_path):
+    """The issue's case: a fit at the samples gave one period, two samples at rest."""
+    arm, source = placeholder_ur5(tmp_path)
+    effort = np.asarray(arm.model.effortLimit)
+    durations = {}
+    for rate in (100, 500, 2000):
+        _, (tr,) = export(source, Timing(rate=rate, fit_limits=True))
+        r = tr.report
+        assert r["within_limits"] and r["fit_limited_by"] == "effort", r["violations"]
+        assert r["placeholder_limits"] == list(arm.joint_names)
+        durations[rate] = r["duration_s"]
+        # the same timed path at 10 kHz: every sample within the effort limits
+        _, (dense,) = export(source, Timing(rate=10_000, duration=r["duration_s"]))
+        assert np.all(np.abs(dense.tau) <= effort * (1 + 1e-9))
+        # one period shorter breaks them, at the dense samples themselves
+        _, (faster,) = export(source, Timing(rate=10_000, duration=r["duration_s"] - 1 / rate))
+        assert np.any(np.abs(faster.tau) > effort)
+    assert durations[100] > 0.05  # not one period: the effort limits set it
+    assert max(durations.values()) - min(durations.values()) <= 1 / 100 + 1e-12
+    assert durations[2000] <= durations[500] + 1 / 2000 + 1e-12
+
+
+def test_placeholder_limits_are_named_in_one_warning_line(tmp_path):
+    _, source = placeholder_ur5(tmp_path)
+    run = primopt("export", source, "--rate", 500, "--fit-limits", tmp_path / "out.csv")
+    assert run.returncode == 0, run.stderr
+    assert run.stderr.count("\n") == 1 and "warning" in run.stderr
+    assert "shoulder_pan_joint" in run.stderr and "placeholders" in run.stderr
+
+
+def test_a_reach_answer_on_a_position_limit_exports(hrp2_db, tmp_path):
+    """A real reach answer held by R_SHOULDER_R's upper limit: its quintic spline overshoots."""
+    from primopt.arm import ArmModel as Arm
+    from primopt.robot.timing import POSITION_ATOL, JointPath
+
+    primitives = tmp_path / "p.h5"
+    assert primopt("extract", hrp2_db, primitives, "--k-max", 8).returncode == 0
+    answer = tmp_path / "reach.json"
+    q0, target = "-0.1882,0.1645,-0.3558,-0.4514,-0.1882,-0.0767", "0.2582,-0.0303,-0.3244"
+    run = primopt("reach", "--primitives", primitives, "--q0", q0, "--target", target, "--json")
+    assert run.returncode == 0, run.stderr
+    answer.write_text(run.stdout)
+    q = np.array(json.loads(run.stdout)["q"])
+    arm = Arm.bundled()
+    plain = JointPath(np.linspace(0, 1, len(q)), q).peaks()
+    assert plain["max"][1] > arm.upper[1] + POSITION_ATOL  # the case: it touches the limit
+    out = tmp_path / "out.csv"
+    run = primopt("export", answer, "--rate", 100, out, "--json")
+    assert run.returncode == 0, run.stderr
+    report = json.loads(run.stdout)
+    assert report["within_limits"] and "R_SHOULDER_R" in report["repaired_joints"]
+    (tr,) = read_trajectories(out)
+    assert tr.q[:, 1].max() <= arm.upper[1] + POSITION_ATOL
+    # the path still passes through the answer's samples (1 s, 100 samples: every 1/99 s)
+    _, (again,) = export(answer, Timing(rate=99, duration=1.0))
+    np.testing.assert_allclose(again.q, q, atol=1e-12)
+
+
+def test_position_advice_says_timing_cannot_help(hrp2_db, tmp_path):
+    """A path whose samples leave a limit: the advice does not say 'slow down'."""
+    db = read_database(hrp2_db)
+    arm = ArmModel.bundled()
+    q = db.q[0].T.copy()
+    q[:, 3] += arm.upper[3] + 0.01 - q[:, 3].max()  # R_ELBOW_P 0.01 rad beyond its upper limit
+    hand = [np.asarray(arm.hand(x)).ravel()[:3].tolist() for x in q]
+    source = tmp_path / "reach.json"
+    body = {"status": "ok", "q": q.tolist(), "hand": hand, "reference": hand, "duration": 1.0}
+    source.write_text(json.dumps({**body, "model": arm.identity()}))
+    for extra in ([], ["--fit-limits"]):
+        run = primopt("export", source, "--rate", 100, *extra, tmp_path / "o.csv")
+        assert run.returncode == 1
+        assert "VIOLATED position of R_ELBOW_P" in run.stdout
+        assert "no timing changes the path" in run.stderr and "slow down" not in run.stderr
+        run = primopt("replay", source, "--rate", 100, *extra)
+        assert run.returncode == 1 and "no timing changes the path" in run.stderr
+        assert "--fit-limits gives" not in run.stderr
+
+
+def test_an_acceleration_fit_beyond_60_s_names_acceleration(hrp2_db, tmp_path):
+    run = primopt(
+        "export",
+        hrp2_db,
+        "--movements",
+        0,
+        "--rate",
+        100,
+        "--fit-limits",
+        "--max-acc",
+        1e-5,
+        tmp_path / "o.csv",
+        "--json",
+    )
+    assert run.returncode == 1
+    report = json.loads(run.stdout.splitlines()[0])
+    assert report["violations"][0].startswith("acceleration: ")
+    assert report["fit_limited_by"] == "acceleration" and "effort" not in run.stderr

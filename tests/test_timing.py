@@ -233,8 +233,10 @@ def test_the_fit_is_the_same_at_any_rate_within_one_period():
     _, qs, dq, ddq = path.dense()
     curve = EffortCurve(2.0 * ddq, 0.2 * dq, np.cos(qs))
     limits = Limits(*(np.full(3, v) for v in (-5.0, 5.0, 100.0, np.inf, 4.0)))
-    fits = {rate: fit(path.peaks(), limits, curve, rate, ["a", "b", "c"], 60.0)
-            for rate in (100.0, 500.0, 2000.0, 10_000.0)}
+    fits = {
+        rate: fit(path.peaks(), limits, curve, rate, ["a", "b", "c"], 60.0)
+        for rate in (100.0, 500.0, 2000.0, 10_000.0)
+    }
     exact = curve.shortest(limits.effort)
     for rate, f in fits.items():
         assert f.limited_by == "effort"

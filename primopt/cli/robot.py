@@ -201,7 +201,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
         plot_replay(results[0], args.plot)
     broken = [tr.movement for tr in trajectories if not tr.within_limits]
     if broken:  # replayed as planned, but the robot's limits do not allow it: a failure
-        advice = _advice([tr.report for tr in trajectories if not tr.within_limits], args.fit_limits)
+        advice = _advice(
+            [tr.report for tr in trajectories if not tr.within_limits], args.fit_limits
+        )
         if not args.fit_limits and advice.endswith("--time-scale)"):
             advice += "; --fit-limits gives the shortest timing that fits"
         print(

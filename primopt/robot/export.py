@@ -424,9 +424,7 @@ def export(
             "samples": len(t),
             "effort_grid_points": int(curve.terms.shape[1]),
             "placeholder_limits": fake,
-            "repaired_joints": {
-                names[int(h)]: rests for h, rests in spline.repaired.items()
-            },
+            "repaired_joints": {names[int(h)]: rests for h, rests in spline.repaired.items()},
             **report,
         }
         out.append(Trajectory(m.index, t, q, qd, qdd, tau, tuple(names), report))

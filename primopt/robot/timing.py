@@ -197,7 +197,7 @@ class JointPath:
                 rests.add(k)
                 data[k, 1:] = 0.0
         if rests:
-            self._repaired[h] = sorted(rests)
+            self._repaired[h] = [int(k) for k in sorted(rests)]
             self.knot_data[:, :, h] = data
             self.spline = self._hermite(self.knot_data)
 
