@@ -429,7 +429,7 @@ def test_ipopt_rounds_add_the_limit_rows_the_first_working_set_left_out(source, 
         late = reacher.solve(q0, target)
         monkeypatch.setattr(reach_ipopt, "SCREEN_RAD", np.inf)  # every row from the start
         full = reacher.solve(q0, target)
-        assert outcomes[-1].rounds == 1 and outcomes[-1].rows == len(reacher._rows)
+        assert outcomes[-1].rounds == 1 and outcomes[-1].rows == len(reacher.data.rows)
         assert_status_explained(late)
         assert late.status == full.status
         assert late.joint_limit_margin_rad >= 0.0, (i, late.solver_status)
@@ -617,11 +617,10 @@ def test_the_uncompiled_gn_model_is_the_compiled_one(source, objective, monkeypa
     reacher = Reacher(ARM, p, ReachSettings(k=8, objective=objective))
     gn = reacher.problem(db.q0[2], db.target[2] + 0.02)
     x = np.array(p.coefficients[2, :8]) - 0.03
-    compiled = reacher._model
+    compiled = reacher.data.model
     assert compiled._code.compiled
     monkeypatch.setattr(codegen, "library", lambda *args, **kwargs: None)
-    loss = "norm" if objective == "paper" else "squared"
-    plain = ReachModel(ARM, reacher._phi, reacher._mask, loss, 1e-4, reacher.prior_scale)
+    plain = ReachModel(ARM, reacher.data.phi, reacher.data.block_weights, reacher.objective)
     assert not plain._code.compiled
     for model in (compiled, plain):
         model.load(gn, gn.start, gn.ref, gn.prior.mean)

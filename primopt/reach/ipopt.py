@@ -40,6 +40,7 @@ import numpy as np
 
 from primopt import codegen
 from primopt.arm import ArmModel
+from primopt.reach.objective import ReachObjective
 
 #: Rows within this much (rad) of a bound at the warm start are in the first working set.
 SCREEN_RAD = 0.05
@@ -76,10 +77,11 @@ class ReachNLP:
         p = [q0 (n) rad, target (3) m, the prior mean (K) when there is a prior].
     phi
         The primitives (K, n, J) of the path: d q_j / d alpha = phi[:, :, j].T.
-    objective, eps, exact_target
+    objective
+        The objective's terms (:class:`primopt.reach.objective.ReachObjective`, its NLP
+        form): its kind, eps and the prior's w / v_k (K,) (None without a prior).
+    exact_target
         As :class:`primopt.reach.reacher.ReachSettings`.
-    prior_scale
-        w / v_k (K,) of the prior's term, or None without a prior.
     n_rows
         Number of limit rows of a query (their data come with each solve).
     max_iter
@@ -95,10 +97,8 @@ class ReachNLP:
         path: Callable[[ca.MX, ca.MX], tuple[ca.MX, ca.MX]],
         phi: np.ndarray,
         *,
-        objective: str,
-        eps: float,
+        objective: ReachObjective,
         exact_target: bool,
-        prior_scale: np.ndarray | None,
         n_rows: int,
         max_iter: int,
         compile: bool = True,
@@ -106,14 +106,13 @@ class ReachNLP:
         k, n, j = phi.shape
         self.k, self.exact_target = k, exact_target
         x = ca.MX.sym("alpha", k)
-        par = ca.MX.sym("p", n + 3 + (0 if prior_scale is None else k))
+        prior = objective.prior_scale is not None
+        par = ca.MX.sym("p", n + 3 + (k if prior else 0))
         target = par[n : n + 3]
         q, ref = path(x, par)  # (n, J) rad, (3, J) m
         lam_f, lam_c = ca.MX.sym("lam_f"), ca.MX.sym("lam_c", 3 if exact_target else 0)
-        cost, hess = _path_terms(arm, q, ref, phi, objective, eps, lam_f)
-        if prior_scale is not None:
-            cost += ca.dot(ca.DM(prior_scale), (x - par[n + 3 :]) ** 2)  # par ends with the mean
-            hess += lam_f * ca.diag(ca.DM(2.0 * prior_scale))
+        gap = x - par[n + 3 :] if prior else None  # par ends with the prior mean
+        cost, hess = objective.nlp_terms(arm, q, ref, phi, lam_f, gap)
         terminal = []
         if exact_target:
             # q_J is linear in alpha: its constant part (of p alone) plus Phi_J alpha, so that
@@ -202,29 +201,6 @@ class ReachNLP:
         """Indices of the rows within ``margin`` (rad) of a bound at x (or past it)."""
         value = rows @ x
         return np.flatnonzero((value - lower < margin) | (upper - value < margin))
-
-
-def _path_terms(
-    arm: ArmModel, q: ca.MX, ref: ca.MX, phi: np.ndarray, objective: str, eps: float, lam_f: ca.MX
-) -> tuple[ca.MX, ca.MX]:
-    """The path objective (sum over the J samples) and lam_f times its Hessian (K, K) wrt alpha.
-
-    ``q`` (n, J) rad, ``ref`` (3, J) m; sample j's term is ``|f(q_j) - g_j|^2`` (squared) or
-    its smoothed norm (paper), its Hessian ``Phi_j' H_j Phi_j`` with H_j wrt q_j (n, n).
-    """
-    k, n, j = phi.shape
-    qs, rs, ws, phis = ca.SX.sym("q", n), ca.SX.sym("r", 3), ca.SX.sym("w"), ca.SX.sym("phi", n, k)
-    d2 = ca.sumsqr(arm.fk(qs) - rs)
-    term = ca.sqrt(d2 + eps**2) if objective == "paper" else d2
-    sample = ca.Function("reach_sample", [qs, rs], [term])
-    hess_q = ca.hessian(ws * term, qs)[0]
-    # the upper triangle only (Ipopt reads no other): the projection is most of the work
-    projected = ca.Function(
-        "reach_sample_hess", [qs, rs, ws, phis], [ca.triu(phis.T @ hess_q @ phis)]
-    )
-    phi_all = ca.DM(np.concatenate([phi[:, :, i].T for i in range(j)], axis=1))  # (n, K*J)
-    hess = projected.map("reach_hess", "serial", j, [2], [0])(q, ref, lam_f, phi_all)
-    return ca.sum2(sample.map(j)(q, ref)), hess
 
 
 def _terminal_hessian(arm: ArmModel, q_end: ca.MX, phi_end: np.ndarray, lam_c: ca.MX) -> ca.MX:

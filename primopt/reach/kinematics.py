@@ -19,6 +19,7 @@ import numpy as np
 
 from primopt import codegen
 from primopt.arm import ArmModel
+from primopt.reach.objective import ReachObjective
 
 #: gcc flags of the compiled reach kinematics.
 _CFLAGS = ("-O2",)
@@ -188,49 +189,19 @@ class ReachKinematics:
         return self._call(1, q)
 
 
-def _sample_terms(arm: ArmModel, k: int, loss: str) -> tuple[ca.Function, ca.Function]:
-    """The per-sample SX functions of the Gauss-Newton model.
-
-    Inputs: weights x (K,), start s (n,) rad, basis P (n, K), reference g (3,) m, block
-    weight w and eps^2 (m^2); r = fk(s + P x) - g (m), Jr = d r / d x (3, K).
-    ``terms``: the sample's objective term f, gradient W Jr' r (K,) and sqrt(W) Jr' (K, 3), W
-    the block's Gauss-Newton weight (2 w for ``squared``, w / e for ``norm``,
-    e = sqrt(|r|^2 + eps^2)), and for ``norm`` the radial row sqrt(w / e^3) Jr' r (K,)
-    (:attr:`primopt.solvers.Model.full_hess`); ``residual``: r and Jr.
-    """
-    n = arm.n
-    x, s, basis = ca.SX.sym("x", k), ca.SX.sym("s", n), ca.SX.sym("P", n, k)
-    g, w, e2 = ca.SX.sym("g", 3), ca.SX.sym("w"), ca.SX.sym("e2")
-    qs = ca.SX.sym("q", n)
-    tip = arm.fk(qs)
-    hand, jq = ca.Function("fkj", [qs], [tip, ca.jacobian(tip, qs)])(s + basis @ x)
-    r = hand - g
-    jr = jq @ basis
-    sq, gr = ca.dot(r, r), jr.T @ r
-    outputs = []
-    if loss == "norm":
-        e = ca.sqrt(sq + e2)
-        f, weight = w * e, w / e
-        outputs = [ca.sqrt(weight) / e * gr]
-    else:
-        f, weight = w * sq, 2.0 * w
-    root = ca.sqrt(weight)
-    terms = ca.Function("terms", [x, s, basis, g, w, e2], [f, weight * gr, root * jr.T, *outputs])
-    residual = ca.Function("residual", [x, s, basis, g], [r, jr])
-    return terms, residual
-
-
 class ReachModel:
     """The Gauss-Newton model of a reach query, compiled: one call per iterate.
 
     For weights x (K,) of a movement q_j = s_j + P_j x over J samples (s_j = q1 + mean_j),
-    the objective ``sum_j w_j loss(|r_j|^2) + sum_k p_k (x_k - m_k)^2`` with
+    the objective ``sum_j w_j d(|r_j|^2) + sum_k p_k (x_k - m_k)^2`` of
+    :class:`primopt.reach.objective.ReachObjective` (its Gauss-Newton form) with
     r_j = fk(q_j) - g_j (m), the terminal residual c = r_J (3,) and its Jacobian (3, K), the
-    gradient J'Wr + 2 p (x - m), the Gauss-Newton Hessian J'WJ + diag(2 p) and for ``norm``
+    gradient J'Wr + 2 p (x - m), the Gauss-Newton Hessian J'WJ + diag(2 p) and for ``paper``
     the full Hessian in the linearised residuals (:attr:`primopt.solvers.Model.full_hess`).
     The compiled call gives the rows A (3J, K) = (sqrt(W_j) Jr_j) and R (J, K) =
-    (sqrt(w_j / e_j^3) Jr_j' r_j); BLAS forms A'A and R'R (faster than the scalar C code).
-    :meth:`load` sets a query's s, g and m; the basis P, w, eps and p are the reacher's.
+    (sqrt(w_j / e_j^3) Jr_j' r_j); BLAS forms A'A and R'R (faster than the scalar C code,
+    docs/benchmarks.md). :meth:`load` sets a query's s, g and m; the basis P, w and the
+    objective (eps, p) are the reacher's.
 
     Parameters
     ----------
@@ -240,10 +211,8 @@ class ReachModel:
         P, (J, n, K): d q_j / d x.
     block_weights
         w (J,).
-    loss, eps
-        ``norm`` (sqrt(|r|^2 + eps^2), eps in m) or ``squared``.
-    prior_scale
-        p (K,) or None (no prior term).
+    objective
+        The objective's terms (its kind, eps in m, p (K,) or None for no prior term).
     """
 
     def __init__(
@@ -251,12 +220,11 @@ class ReachModel:
         arm: ArmModel,
         basis: np.ndarray,
         block_weights: np.ndarray,
-        loss: str,
-        eps: float,
-        prior_scale: np.ndarray | None,
+        objective: ReachObjective,
     ) -> None:
         j, n, k = basis.shape
-        terms, residual = _sample_terms(arm, k, loss)
+        loss, eps, prior_scale = objective.loss, objective.eps, objective.prior_scale
+        terms, residual = objective.gn_sample_terms(arm, k)
         x, s = ca.MX.sym("x", k), ca.MX.sym("s", n, j)
         p, g = ca.MX.sym("P", n, k * j), ca.MX.sym("g", 3, j)
         w, e2 = ca.MX.sym("w", 1, j), ca.MX.sym("e2")
@@ -264,9 +232,9 @@ class ReachModel:
         f, grad, rows, *radial = terms.map("samples", "serial", j, [0, 5], [0, 1])(
             x, s, p, g, w, e2
         )
-        gap = x - m
+        prior, prior_grad = objective.gn_prior(scale, x - m)
         c, cjac = residual(x, s[:, j - 1], p[:, k * (j - 1) :], g[:, j - 1])
-        small = ca.vertcat(f + ca.dot(scale, gap**2), c, ca.vec(cjac.T), grad + 2.0 * scale * gap)
+        small = ca.vertcat(f + prior, c, ca.vec(cjac.T), grad + prior_grad)
         outputs = [ca.densify(o) for o in (small, rows, *radial)]
         inputs = [x, s, p, g, w, e2, m, scale]
         model = ca.Function(f"primopt_gn_{loss}_model", inputs, outputs)
@@ -292,7 +260,7 @@ class ReachModel:
             _MODEL_CFLAGS,
             "reach GN model",
         )
-        self._prior_hess = np.diag(2.0 * scale)
+        self._prior_hess = objective.prior_hessian(scale)
         self._k = k
         self.owner: object | None = None  # the query whose data the buffers hold
         self._at: bytes | None = None  # the x the output buffers hold the model at

@@ -56,7 +56,7 @@ modules.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -66,24 +66,28 @@ from primopt.errors import DatabaseError, InputError
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, as_vector
 from primopt.primitives import Primitives
-from primopt.reach.prior import DEFAULT_SCALES, WeightPrior
 from primopt.reach.ipopt import ReachNLP
 from primopt.reach.kinematics import ReachKinematics, ReachModel
-from primopt.solvers import (
-    CONVERGED,
-    UNREACHABLE,
-    GaussNewton,
-    GaussNewtonOptions,
-    Model,
-    QuadraticPrior,
-    ResidualProblem,
-    SolverResult,
-)
+from primopt.reach.objective import OBJECTIVES, REFERENCES, ReachObjective
+from primopt.reach.prior import DEFAULT_SCALES, WeightPrior
+from primopt.reach.problem import ReachData, ReachProblem
+from primopt.solvers import CONVERGED, UNREACHABLE, GaussNewton, GaussNewtonOptions
 
-OBJECTIVES = ("paper", "squared")
+__all__ = [
+    "OBJECTIVES",
+    "PRIORS",
+    "PRIOR_WEIGHTS",
+    "REFERENCES",
+    "SOLVERS",
+    "ReachData",
+    "ReachProblem",
+    "ReachResult",
+    "ReachSettings",
+    "Reacher",
+]
+
 SOLVERS = ("gn", "ipopt")
 PRIORS = ("none", "task")
-REFERENCES = ("min-jerk", "prior")
 #: Default prior weights per objective (m for ``paper``, m^2 for ``squared``), measured on
 #: 30 held-out paper-protocol tasks against their energy-optimal movements (docs/benchmarks.md):
 #: joint RMSE median 0.038 / 0.037 rad (0.27 / 0.23 without the prior).
@@ -295,7 +299,14 @@ class Reacher:
         if np.max(np.abs(phi[:, :, 0]), initial=0.0) < 1e-9 and np.max(np.abs(mean[:, 0])) < 1e-9:
             phi[:, :, 0], mean[:, 0] = 0.0, 0.0
         self._phi_k, self._mean_k = phi, mean
-        self._shape = min_jerk_profile(np.linspace(0.0, 1.0, j))
+        #: The objective's terms, from which the GN model and the Ipopt NLP are derived.
+        self.objective = ReachObjective(
+            s.objective,
+            s.eps,
+            min_jerk_profile(np.linspace(0.0, 1.0, j)),
+            s.reference,
+            self.prior_scale,
+        )
         alpha = ca.SX.sym("alpha", k)
         par = ca.SX.sym("p", n + 3 + (0 if self.prior is None else k))
         q, ref = self._path(alpha, par)
@@ -303,24 +314,39 @@ class Reacher:
         self._trajectory = ca.Function("trajectory", [alpha, par], [q.T, hand.T, ref.T])
         # joint limits at samples 2..J: row (j - 1) * n + h is joint h at sample j, linear in
         # alpha; the bounds of a query subtract q1 (the first sample is q1 itself)
-        self._rows = np.ascontiguousarray(phi[:, :, 1:].transpose(2, 1, 0).reshape(-1, k))
+        rows = np.ascontiguousarray(phi[:, :, 1:].transpose(2, 1, 0).reshape(-1, k))
         mean_rows = mean[:, 1:].T.reshape(-1)
-        self._row_lower = np.tile(arm.lower + _INSIDE, j - 1) - mean_rows
-        self._row_upper = np.tile(arm.upper - _INSIDE, j - 1) - mean_rows
+        mask = np.ones(j)
+        if s.exact_target:
+            mask[-1] = 0.0  # the last residual is the constraint, not part of the GN model
+        data = ReachData(
+            arm=arm,
+            objective=self.objective,
+            exact_target=s.exact_target,
+            phi=np.ascontiguousarray(phi.transpose(2, 1, 0)),  # (J, n, K)
+            basis=np.ascontiguousarray(phi.reshape(k, n * j)),  # alpha @ -> (n*J)
+            mean=np.ascontiguousarray(mean.T),  # (J, n)
+            block_weights=mask,
+            rows=rows,
+            row_lower=np.tile(arm.lower + _INSIDE, j - 1) - mean_rows,
+            row_upper=np.tile(arm.upper - _INSIDE, j - 1) - mean_rows,
+        )
+        #: The generic GN solver of :meth:`problem` (None for ``solver="ipopt"``).
+        self.gauss_newton: GaussNewton | None = None
         if s.solver == "ipopt":
             self._nlp = ReachNLP(
                 arm,
                 self._path,
                 phi,
-                objective=s.objective,
-                eps=s.eps,
+                objective=self.objective,
                 exact_target=s.exact_target,
-                prior_scale=self.prior_scale,
-                n_rows=len(self._rows),
+                n_rows=len(rows),
                 max_iter=s.max_iter,
             )
+            #: The reach problem's public data (:class:`ReachData`).
+            self.data = data
         else:
-            self._build_gn()
+            self.data = self._build_gn(data)
 
     def _path(self, alpha, par):
         """Postures q (n, J) rad and reference path g (3, J) m as CasADi expressions (SX or MX).
@@ -336,33 +362,24 @@ class Reacher:
         def postures(weights):
             return ca.repmat(q1, 1, j) + ca.reshape(offset + basis @ weights, j, n).T
 
-        shape = ca.DM(self._shape).T  # (1, J)
         if self.settings.reference == "prior":
             h_m = self.arm.fk.map(j)(postures(par[n + 3 :]))
-            ref = h_m + (target - h_m[:, -1]) @ shape
+            ref = self.objective.reference_expr(h_m, h_m[:, -1], target)
         else:
             h1 = self.arm.fk(q1)
-            ref = ca.repmat(h1, 1, j) + (target - h1) @ shape
+            ref = self.objective.reference_expr(ca.repmat(h1, 1, j), h1, target)
         return postures(alpha), ref
 
-    def _build_gn(self) -> None:
-        """The Gauss-Newton data: per-sample kinematics, the basis, the solver."""
-        arm, p, s = self.arm, self.primitives, self.settings
-        k, n, j = s.k, arm.n, p.samples
-        self._points = ReachKinematics(arm, j)
-        phi, mean = self._phi_k, self._mean_k
-        self._basis = np.ascontiguousarray(phi.reshape(k, n * j))  # alpha @ -> (n*J)
-        self._phi = np.ascontiguousarray(phi.transpose(2, 1, 0))  # (J, n, K)
-        self._mean = np.ascontiguousarray(mean.T)  # (J, n)
-        self._mask = np.ones(j)
-        if s.exact_target:
-            self._mask[-1] = 0.0  # the last residual is the constraint, not part of the model
-        loss = "norm" if s.objective == "paper" else "squared"
-        self._model = ReachModel(arm, self._phi, self._mask, loss, s.eps, self.prior_scale)
+    def _build_gn(self, data: ReachData) -> ReachData:
+        """The Gauss-Newton parts: the compiled kinematics and model, the solver."""
+        s = self.settings
+        points = ReachKinematics(self.arm, self.primitives.samples)
+        model = ReachModel(self.arm, data.phi, data.block_weights, self.objective)
         # a step may overshoot a limit row by half of the _INSIDE margin (then it is shortened)
         options = GaussNewtonOptions(max_iter=s.max_iter, tol=s.gn_tol, overshoot=0.5 * _INSIDE)
-        self._gn = GaussNewton(options)
-        self._gn.prepare(k, self._rows.shape[0], 3 if s.exact_target else 0)
+        self.gauss_newton = GaussNewton(options)
+        self.gauss_newton.prepare(s.k, data.rows.shape[0], data.equalities)
+        return replace(data, points=points, model=model)
 
     # ------------------------------------------------------------------------------ queries
     def warm_start(self, q0: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -424,9 +441,7 @@ class Reacher:
         ``lower <= A alpha <= upper`` (A (n(J-1), K), bounds in rad) for start ``q0`` (n,)
         rad; row ``(j - 1) n + h`` is joint h at sample j; imposed 1e-7 rad inside the limits.
         """
-        n = self.arm.n
-        lower = (self._row_lower.reshape(-1, n) - q0).reshape(-1)
-        return self._rows, lower, (self._row_upper.reshape(-1, n) - q0).reshape(-1)
+        return self.data.limit_rows(q0)
 
     def problem(
         self, q0: np.ndarray, target: np.ndarray, prior_mean: np.ndarray | None = None
@@ -440,17 +455,7 @@ class Reacher:
             raise InputError("solver", self.settings.solver, "gn (the GN problem's data)")
         if self.prior is not None and prior_mean is None:
             prior_mean = self.prior.mean(q0, target)
-        return ReachProblem(self, q0, target, prior_mean)
-
-    def solve_problem(
-        self, problem: ReachProblem, x0: np.ndarray, *, callback=None, trace: bool = False
-    ) -> SolverResult:
-        """Run the reacher's GN solver on ``problem`` from weights ``x0`` (K,).
-
-        ``callback`` receives each :class:`primopt.solvers.Iteration` (e.g. a
-        :class:`primopt.solvers.SolverLog`); ``trace`` keeps them in the result.
-        """
-        return self._gn.solve(problem, x0, callback=callback, trace=trace)
+        return ReachProblem(self.data, q0, target, prior_mean)
 
     def solve(self, q0: object, target: object, warm: np.ndarray | None = None) -> ReachResult:
         """Answer one query: start posture ``q0`` (n,) rad, hand target ``target`` (3,) m.
@@ -492,12 +497,12 @@ class Reacher:
             q, hand, ref = (np.array(a) for a in self._trajectory(alpha, par))
         else:
             problem = self.problem(q0, target, m)
-            out = self._gn.solve(problem, x0)
+            out = self.gauss_newton.solve(problem, x0)
             alpha, solver_status, iterations = out.x, out.status, out.iterations
             converged = solver_status in CONVERGED
             unreachable = solver_status in UNREACHABLE
             q = problem.postures(alpha)  # the same numbers without the SX virtual machine
-            hand, ref = self._points.tip(q), problem.ref
+            hand, ref = self.data.points.tip(q), problem.ref
         final = float(np.linalg.norm(hand[-1] - target))
         margin = float(np.min(np.minimum(q - self.arm.lower, self.arm.upper - q)))
         return ReachResult(
@@ -519,14 +524,11 @@ class Reacher:
 
     def path_cost(self, hand: np.ndarray, ref: np.ndarray) -> float:
         """The objective E over all J samples of a hand path (J, 3) m: m or m^2."""
-        dist2 = np.sum((hand - ref) ** 2, axis=1)
-        if self.settings.objective == "paper":
-            return float(np.sum(np.sqrt(dist2 + self.settings.eps**2)))
-        return float(np.sum(dist2))
+        return self.objective.path_cost(hand, ref)
 
     def prior_term(self, alpha: np.ndarray, m: np.ndarray | None) -> float:
         """The prior's term ``sum_k w (alpha_k - m_k)^2 / v_k`` at weights ``alpha`` (0 if none)."""
-        return 0.0 if m is None else float(self.prior_scale @ (alpha - m) ** 2)
+        return self.objective.prior_cost(alpha, m)
 
     def status(self, converged: bool, unreachable: bool, final: float, margin: float) -> str:
         """A result's status by the reach rules: ``ok``, ``infeasible`` or ``failed``.
@@ -564,77 +566,3 @@ def _check_layout(arm: ArmModel, primitives: Primitives) -> None:
             f"the primitives are for joints {layout}; the arm model {arm.name} has "
             f"{arm.joint_names} (the layouts must agree in names or roles, order and count)"
         )
-
-
-class ReachProblem(ResidualProblem):
-    """One reach query as a :class:`~primopt.solvers.ResidualProblem` (see the module docstring).
-
-    Residual blocks r_j = f(q_j(alpha)) - g_j, j = 1..J (m), weighted 1 except the last when
-    ``exact_target`` (it is the equation f(q_J) = H_f instead); loss ``norm`` (the paper's)
-    or ``squared``; rows: the joint limits at samples 2..J, shifted by q0; prior: the learned
-    weight prior ``w (alpha_k - m_k)^2 / v_k``.
-    """
-
-    def __init__(
-        self,
-        reacher: Reacher,
-        q0: np.ndarray,
-        target: np.ndarray,
-        prior_mean: np.ndarray | None,
-    ) -> None:
-        s = reacher.settings
-        self.size, self.eps = s.k, s.eps
-        self.loss = "norm" if s.objective == "paper" else "squared"
-        self.equalities = 3 if s.exact_target else 0
-        self.rows, self.lower, self.upper = reacher.limit_rows(q0)
-        self.block_weights = reacher._mask
-        self.prior = (
-            None
-            if prior_mean is None
-            else QuadraticPrior(mean=prior_mean, scale=reacher.prior_scale)
-        )
-        self._points, self._basis, self._phi = reacher._points, reacher._basis, reacher._phi
-        self._n = reacher.arm.n
-        self._compiled, self._mean = reacher._model, prior_mean
-        self.start = reacher._mean + q0  # (J, n)
-        if s.reference == "prior":
-            h_m = self._points.tip(self.postures(prior_mean))
-            self.ref = h_m + np.outer(reacher._shape, target - h_m[-1])  # (J, 3)
-        else:
-            h1 = reacher.arm.hand(q0)
-            self.ref = h1 + np.outer(reacher._shape, target - h1)
-
-    def postures(self, x: np.ndarray) -> np.ndarray:
-        """The joint path (J, n) rad of weights x (K,)."""
-        return self.start + (x @ self._basis).reshape(self._n, -1).T
-
-    def residuals(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Hand minus reference (J, 3) m and, with the terminal equation, its last row (E,)."""
-        res = self._points.tip(self.postures(x)) - self.ref
-        return res, res[-1, : self.equalities].copy()
-
-    def jacobians(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Residuals (J, 3) m, their Jacobian (J, 3, K), c (E,) and its Jacobian (E, K)."""
-        n, phi, e = self._n, self._phi, self.equalities
-        out = self._points.full(self.postures(x))
-        res = out[:, :3] - self.ref
-        jac = out[:, 3 : 3 + 3 * n].reshape(len(phi), n, 3).transpose(0, 2, 1)  # (J, 3, n)
-        jr = jac @ phi  # (J, 3, K): d r_j / d alpha
-        return res, jr, res[-1, :e].copy(), jr[-1, :e].copy()
-
-    def _loaded(self) -> ReachModel:
-        """The compiled model, holding this query's data."""
-        if self._compiled.owner is not self:
-            self._compiled.load(self, self.start, self.ref, self._mean)
-        return self._compiled
-
-    def objective(self, x: np.ndarray) -> tuple[float, np.ndarray]:
-        """The objective and c (E,) at x, from the compiled model (kept for :meth:`model`)."""
-        f, c = self._loaded().objective(x)
-        return f, c[: self.equalities]
-
-    def model(self, x: np.ndarray) -> Model:
-        """The Gauss-Newton model at x from the compiled call (J'WJ + P = A'A + P)."""
-        f, c, cjac, grad, hess, full = self._loaded().model(x)
-        e = self.equalities
-        return Model(f, c[:e], hess, grad, cjac[:e], full)

@@ -1,0 +1,173 @@
+"""One reach query as the generic solver's problem, from the reacher's public data.
+
+:class:`ReachData` is what a :class:`primopt.reach.reacher.Reacher` builds once for an arm,
+primitives and settings and hands on (a frozen record, read by anyone: no private attribute
+of the reacher is read elsewhere); :class:`ReachProblem` states one query (q0, target, prior
+mean) in the terms of :class:`primopt.solvers.ResidualProblem`, its objective that of
+:class:`primopt.reach.objective.ReachObjective`.
+
+May use: numpy, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.solvers`,
+:mod:`primopt.reach.kinematics`, :mod:`primopt.reach.objective`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from primopt.arm import ArmModel
+from primopt.errors import InputError
+from primopt.reach.kinematics import ReachKinematics, ReachModel
+from primopt.reach.objective import ReachObjective
+from primopt.solvers import Model, ResidualProblem
+
+
+@dataclass(frozen=True, eq=False)
+class ReachData:
+    """The data of a reacher's queries: the arm, the primitives block, the objective, limits.
+
+    Attributes
+    ----------
+    arm
+        The arm model (n joints).
+    objective
+        The objective's terms (kind, eps, reference, minimum-jerk profile, prior scale).
+    exact_target
+        Whether f(q_J) = H_f is an equation (then the last sample is not in the GN model).
+    phi
+        The first K primitives per sample, shape (J, n, K), rad: d q_j / d alpha.
+    basis
+        The same, shape (K, n J), joint-major: ``alpha @ basis`` is the displacement.
+    mean
+        The primitives' mean displacement from q1, shape (J, n), rad.
+    block_weights
+        Each sample's weight in the GN model, shape (J,) (the last 0 with ``exact_target``).
+    rows
+        The joint limits at samples 2..J as rows on the weights, shape (n(J-1), K); row
+        ``(j - 1) n + h`` is joint h at sample j.
+    row_lower, row_upper
+        Their bounds before the start posture is subtracted, shape (n(J-1),), rad (imposed
+        inside the arm's limits by the reacher's margin).
+    points
+        The compiled hand (and its Jacobian) at the J samples; None for an Ipopt reacher.
+    model
+        The compiled Gauss-Newton model (its buffers hold one query at a time); None for an
+        Ipopt reacher.
+    """
+
+    arm: ArmModel
+    objective: ReachObjective
+    exact_target: bool
+    phi: np.ndarray
+    basis: np.ndarray
+    mean: np.ndarray
+    block_weights: np.ndarray
+    rows: np.ndarray
+    row_lower: np.ndarray
+    row_upper: np.ndarray
+    points: ReachKinematics | None = None
+    model: ReachModel | None = None
+
+    @property
+    def size(self) -> int:
+        """K, the number of weights."""
+        return self.phi.shape[2]
+
+    @property
+    def equalities(self) -> int:
+        """E, the number of terminal equations (3 with ``exact_target``, else 0)."""
+        return 3 if self.exact_target else 0
+
+    def limit_rows(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The joint limits at samples 2..J for start ``q0`` (n,) rad: (A, lower, upper).
+
+        ``lower <= A alpha <= upper`` (A (n(J-1), K), bounds in rad).
+        """
+        n = self.arm.n
+        lower = (self.row_lower.reshape(-1, n) - q0).reshape(-1)
+        return self.rows, lower, (self.row_upper.reshape(-1, n) - q0).reshape(-1)
+
+
+class ReachProblem(ResidualProblem):
+    """One reach query as a :class:`~primopt.solvers.ResidualProblem`.
+
+    Residual blocks r_j = f(q_j(alpha)) - g_j, j = 1..J (m), weighted 1 except the last when
+    ``exact_target`` (it is the equation f(q_J) = H_f instead); loss ``norm`` (the paper's)
+    or ``squared``; rows: the joint limits at samples 2..J, shifted by q0; prior: the learned
+    weight prior ``w (alpha_k - m_k)^2 / v_k``.
+
+    Parameters
+    ----------
+    data
+        The reacher's data (:attr:`primopt.reach.reacher.Reacher.data`, with its compiled
+        parts: a Gauss-Newton reacher's).
+    q0
+        Start posture, shape (n,), rad.
+    target
+        Hand target, shape (3,), m.
+    prior_mean
+        The prior mean m of the query, shape (K,); None without a prior.
+    """
+
+    def __init__(
+        self,
+        data: ReachData,
+        q0: np.ndarray,
+        target: np.ndarray,
+        prior_mean: np.ndarray | None,
+    ) -> None:
+        if data.points is None or data.model is None:
+            raise InputError("data", "without its compiled parts", "a Gauss-Newton reacher's")
+        objective = data.objective
+        self.size, self.eps = data.size, objective.eps
+        self.loss = objective.loss
+        self.equalities = data.equalities
+        self.rows, self.lower, self.upper = data.limit_rows(q0)
+        self.block_weights = data.block_weights
+        self.prior = objective.quadratic_prior(prior_mean)
+        self._points, self._basis, self._phi = data.points, data.basis, data.phi
+        self._n = data.arm.n
+        self._compiled, self._mean = data.model, prior_mean
+        self.start = data.mean + q0  # (J, n)
+        if objective.reference == "prior":
+            h_m = self._points.tip(self.postures(prior_mean))
+            self.ref = objective.reference_path(h_m, h_m[-1], target)  # (J, 3)
+        else:
+            h1 = data.arm.hand(q0)
+            self.ref = objective.reference_path(h1, h1, target)
+
+    def postures(self, x: np.ndarray) -> np.ndarray:
+        """The joint path (J, n) rad of weights x (K,)."""
+        return self.start + (x @ self._basis).reshape(self._n, -1).T
+
+    def residuals(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Hand minus reference (J, 3) m and, with the terminal equation, its last row (E,)."""
+        res = self._points.tip(self.postures(x)) - self.ref
+        return res, res[-1, : self.equalities].copy()
+
+    def jacobians(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Residuals (J, 3) m, their Jacobian (J, 3, K), c (E,) and its Jacobian (E, K)."""
+        n, phi, e = self._n, self._phi, self.equalities
+        out = self._points.full(self.postures(x))
+        res = out[:, :3] - self.ref
+        jac = out[:, 3 : 3 + 3 * n].reshape(len(phi), n, 3).transpose(0, 2, 1)  # (J, 3, n)
+        jr = jac @ phi  # (J, 3, K): d r_j / d alpha
+        return res, jr, res[-1, :e].copy(), jr[-1, :e].copy()
+
+    def _loaded(self) -> ReachModel:
+        """The compiled model, holding this query's data."""
+        if self._compiled.owner is not self:
+            self._compiled.load(self, self.start, self.ref, self._mean)
+        return self._compiled
+
+    def objective(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        """The objective and c (E,) at x, from the compiled model (kept for :meth:`model`)."""
+        f, c = self._loaded().objective(x)
+        return f, c[: self.equalities]
+
+    def model(self, x: np.ndarray) -> Model:
+        """The Gauss-Newton model at x from the compiled call (J'WJ + P = A'A + P)."""
+        f, c, cjac, grad, hess, full = self._loaded().model(x)
+        e = self.equalities
+        return Model(f, c[:e], hess, grad, cjac[:e], full)
