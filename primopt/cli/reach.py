@@ -91,7 +91,7 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
     choice of docs/reach.md when the prior is on: the prior movement's hand path, w = 0.1 m
     (paper objective) and :data:`primopt.reach.prior.RECORDED_SCALES`; others the paper's line.
     """
-    from primopt.human.bench import HUMAN_PRIOR_WEIGHT
+    from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT
     from primopt.reach.prior import RECORDED_SCALES
     from primopt.recorded import RECORDED_HUMAN_MODEL
 

@@ -45,6 +45,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from primopt.errors import DatabaseError, InputError, PrimoptError
+from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT
 
 if TYPE_CHECKING:
     import numpy as np
@@ -54,9 +55,6 @@ if TYPE_CHECKING:
 
 #: The methods, in table order.
 METHODS = ("human", "prior", "paper", "ik-min-jerk", "pink", "promp", "oracle")
-#: Prior weight of the ``human`` method (m, the paper objective's unit), measured
-#: (docs/benchmarks.md): 0.01 0.095 rad, 0.1 0.087 rad, 1.0 0.088 rad at fixed scales.
-HUMAN_PRIOR_WEIGHT = 0.1
 
 
 @dataclass

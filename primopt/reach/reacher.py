@@ -66,6 +66,7 @@ from primopt.errors import DatabaseError, InputError
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, as_vector
 from primopt.primitives import Primitives
+from primopt.reach.defaults import PRIOR_WEIGHTS
 from primopt.reach.ipopt import ReachNLP
 from primopt.reach.kinematics import ReachKinematics, ReachModel
 from primopt.reach.objective import OBJECTIVES, REFERENCES, ReachObjective
@@ -88,10 +89,6 @@ __all__ = [
 
 SOLVERS = ("gn", "ipopt")
 PRIORS = ("none", "task")
-#: Default prior weights per objective (m for ``paper``, m^2 for ``squared``), measured on
-#: 30 held-out paper-protocol tasks against their energy-optimal movements (docs/benchmarks.md):
-#: joint RMSE median 0.038 / 0.037 rad (0.27 / 0.23 without the prior).
-PRIOR_WEIGHTS = {"paper": 1e-2, "squared": 1e-4}
 
 #: Joint limits are imposed this far inside (rad), so that a converged result never has a
 #: negative margin after a solver's constraint tolerance.
