@@ -1,7 +1,8 @@
 """The Ipopt path of reach queries: the reach NLP for Ipopt, its limit rows in rounds.
 
-The NLP is the one of :mod:`primopt.reach.reacher` (its docstring states it): K weights alpha, the
-objective summed over the J samples (plus the prior's term), the terminal equation
+The NLP is the one of :mod:`primopt.reach.reacher` (its docstring states it): K weights
+alpha, the objective summed over the J samples (plus the prior's term; its NLP form, with
+the per-sample Hessian below, from :mod:`primopt.reach.objective`), the terminal equation
 f(q_J) = H_f and the joint limits at samples 2..J, ``lower <= A alpha <= upper`` (n(J-1)
 rows, linear in alpha). Ipopt solves it with its exact Hessian; what makes it fast (measured
 in docs/reach.md) leaves the problem as it is:
@@ -22,11 +23,11 @@ in docs/reach.md) leaves the problem as it is:
   inactive, so a KKT point of the whole NLP (the other multipliers zero).
 - **No second-order corrections** (``max_soc`` 0): with them Ipopt wandered for tens of
   iterations along corrections that traded path error for terminal error (measured in
-  docs/reach.md: about a third of the iterations with the paper's objective).
+  docs/reach.md).
 - **Compiled functions**: the C that CasADi generates for the NLP's functions, built once
-  in the private cache of :mod:`primopt.codegen` (about 3x faster iterations).
+  in the private cache of :mod:`primopt.codegen` (faster iterations, docs/benchmarks.md).
 
-May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.codegen`.
+May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.codegen`, :mod:`primopt.reach.objective`.
 """
 
 from __future__ import annotations
@@ -87,7 +88,7 @@ class ReachNLP:
     max_iter
         Ipopt's iteration limit of one round.
     compile
-        Compile the NLP's functions (CasADi-generated C, :mod:`primopt.codegen`), about 3x
+        Compile the NLP's functions (CasADi-generated C, :mod:`primopt.codegen`), for
         faster iterations; without a C compiler (with a warning, once) they run uncompiled.
     """
 

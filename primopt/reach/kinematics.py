@@ -1,12 +1,14 @@
 """Compiled kinematics of reach queries: the hand at a movement's samples, the GN model.
 
 The reach solver evaluates the hand and its Jacobian at every sample of a movement once per
-iteration; CasADi's Python call costs ~40 ns per number, so the mapped CasADi functions'
-generated C is compiled once (:mod:`primopt.codegen`) and called through ctypes on numpy
-buffers. :class:`ReachKinematics` gives the hand (and its Jacobian wrt q) at the samples;
-:class:`ReachModel` the whole Gauss-Newton model of a query in one call (objective, gradient,
-terminal residual and its Jacobian, J'WJ + the prior's curvature and the full Hessian).
-May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.codegen`.
+iteration; CasADi's Python call costs a conversion per number (docs/benchmarks.md), so the
+mapped CasADi functions' generated C is compiled once (:mod:`primopt.codegen`) and called
+through ctypes on numpy buffers. :class:`ReachKinematics` gives the hand (and its Jacobian
+wrt q) at the samples; :class:`ReachModel` the whole Gauss-Newton model of a query in one
+call (objective, gradient, terminal residual and its Jacobian, J'WJ + the prior's curvature
+and the full Hessian), its terms those of :mod:`primopt.reach.objective`.
+May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.codegen`,
+:mod:`primopt.reach.objective`.
 """
 
 from __future__ import annotations
@@ -23,8 +25,8 @@ from primopt.reach.objective import ReachObjective
 
 #: gcc flags of the compiled reach kinematics.
 _CFLAGS = ("-O2",)
-#: gcc flags of the compiled Gauss-Newton model (-O3: ~3% faster than -O2 on it, the same
-#: numbers).
+#: gcc flags of the compiled Gauss-Newton model (-O3: faster than -O2 on it, the same
+#: numbers; docs/benchmarks.md).
 _MODEL_CFLAGS = ("-O3",)
 
 
@@ -145,8 +147,8 @@ class ReachKinematics:
     A CasADi SX function of one posture (fk and d fk/dq: 3 + 3n numbers),
     mapped over the J samples. When a C compiler is there, its CasADi-generated C code is
     compiled once (in the private cache of :mod:`primopt.codegen`, keyed by the source's hash)
-    and called through ctypes on numpy buffers, which avoids the ~40 ns per number of CasADi's
-    Python conversion (about 15 us for all J samples instead of ~0.5 ms); otherwise (with a
+    and called through ctypes on numpy buffers, which avoids CasADi's Python conversion of
+    every number (docs/benchmarks.md); otherwise (with a
     warning, once) the CasADi function is called.
     """
 

@@ -19,7 +19,7 @@ Two solvers, from the weights of the nearest database task:
     ``1/sqrt(|r_j|^2 + eps^2)`` (the Gauss-Newton of the sum of norms) for the paper's; near
     a solution (an accepted step's decrease below 1 % of E) the distances' own curvature
     replaces that majoriser (J'(I - r r'/e^2)J / e: smaller along each residual), which ends
-    the reweighting's linear tail (7 iterations instead of 12, median at K = 20). The
+    the reweighting's linear tail (the iterations saved: docs/benchmarks.md). The
     step is accepted on the ratio of actual to predicted decrease of the merit
     ``E + rho |c|`` (with a second-order correction of c against the Maratos effect), and
     ``mu`` (Levenberg damping, Nielsen's update) adapts to it. The limits are linear in alpha,
@@ -34,22 +34,29 @@ Two solvers, from the weights of the nearest database task:
     samples, the weights W, objective, gradient, terminal residual and the rows whose A'A is
     J'WJ) is one call of CasADi-generated C compiled once and called
     through ctypes (:class:`primopt.reach.kinematics.ReachModel`). The solver is
-    generic (:mod:`primopt.solvers`): this module states the problem (:class:`ReachProblem`)
-    and reads the solver's result.
+    generic (:mod:`primopt.solvers`): the reacher states the problem
+    (:class:`primopt.reach.problem.ReachProblem`, from its public :class:`ReachData`) and
+    reads the solver's result.
 
-    The objective is flat along the arm's self-motions (J'WJ has eigenvalues from ~1e-8 to
-    ~0.5), so both solvers need many iterations to converge tightly; ``gn_tol`` sets where
-    GN stops. The objective is not convex: from the same warm start GN and Ipopt usually end
-    at the same optimum but sometimes at different ones (either may be the better).
+    The objective is flat along the arm's self-motions (J'WJ is badly conditioned,
+    docs/benchmarks.md), so both solvers need many iterations to converge tightly;
+    ``gn_tol`` sets where GN stops. The objective is not convex: from the same warm start GN
+    and Ipopt usually end at the same optimum but sometimes at different ones (either may be
+    the better).
 ``ipopt``
     The same NLP solved by Ipopt with its exact Hessian (the reference the tests check GN
-    against; 6-20x GN's time at K = 20, 8-180 iterations, docs/benchmarks.md):
+    against; slower than GN, docs/benchmarks.md):
     :mod:`primopt.reach.ipopt` builds it (the
     Hessian from the linear structure q(alpha), compiled functions, the limit rows in rounds
     of a working set). ``iterations`` counts Ipopt's over all rounds.
 
+The objective's terms are written once in :mod:`primopt.reach.objective`; the GN model
+(:mod:`primopt.reach.kinematics`) and the Ipopt NLP (:mod:`primopt.reach.ipopt`) are derived
+from them.
+
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.reach.kinematics`,
-:mod:`primopt.reach.ipopt` and the arm, primitives, prior, metrics, movement and errors
+:mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
+:mod:`primopt.reach.defaults` and the arm, primitives, prior, metrics, movement and errors
 modules.
 """
 
@@ -114,7 +121,7 @@ class ReachSettings:
     max_iter
         Iteration limit of the solver (``ipopt``: of each round, :mod:`primopt.reach.ipopt`).
     solver
-        ``gn`` (constrained Gauss-Newton, the default: 6-20x faster at K = 20) or
+        ``gn`` (constrained Gauss-Newton, the default: the faster, docs/benchmarks.md) or
         ``ipopt`` (the exact-Hessian reference).
     prior
         ``task`` (the default): add the learned prior of the weights given the task
@@ -142,8 +149,8 @@ class ReachSettings:
     gn_tol
         ``gn``: stationarity tolerance, the objective decrease predicted by the next step
         relative to the objective. The problem has flat valleys (the arm is redundant for the
-        hand path): 1e-6 matches Ipopt's cost to ~1e-6 relative (median), 1e-4 to ~1e-4 in
-        about 2/3 of the iterations.
+        hand path): how closely each tolerance matches Ipopt's cost, and in how many
+        iterations, is measured in docs/benchmarks.md.
     """
 
     k: int = 20
@@ -461,8 +468,8 @@ class Reacher:
         not ``ok`` from the prior mean is solved again from the nearest source task's
         weights, and the better of the two kept (``ok``, else the smaller final error): the
         restoration of a target far from the prior's movement can end in a local minimum of
-        the terminal error (measured on 1 of 100 Table I queries at K = 10, then declared out
-        of reach at 12 cm while it is reachable). ``solve_ms`` and ``iterations`` count both.
+        the terminal error (a reachable target then declared out of reach: seen on Table I
+        queries, docs/benchmarks.md). ``solve_ms`` and ``iterations`` count both.
         """
         q0 = self.arm.check_posture("q0", q0)
         target = as_vector("target", target, 3)
