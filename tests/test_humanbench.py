@@ -213,7 +213,7 @@ def test_a_fold_prior_with_people_moves_the_reach_start(small):
 def test_reach_on_recorded_primitives_fits_the_prior_with_their_people(small):
     """The groups extract records are the people; reach fits the bench's prior with them."""
     from primopt.database import read_database
-    from primopt.human.bench import HUMAN_PRIOR_WEIGHT
+    from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT
     from primopt.reach.prior import RECORDED_SCALES
     from primopt.reach.reacher import Reacher, ReachSettings
 

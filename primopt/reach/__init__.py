@@ -1,6 +1,7 @@
 """Reach queries: a new movement from primitives (the paper's generalization).
 
-Modules: ``reacher``, ``prior``, ``queries``, ``baselines``. Its public names,
+Modules: ``reacher``, ``objective`` (the objective written once), ``problem``, ``prior``,
+``defaults``, ``queries``, ``baselines``. Its public names,
 below, are loaded from their modules on first use.
 May use: :mod:`primopt.lazy`.
 """
@@ -13,6 +14,9 @@ __getattr__, __dir__ = lazy_names(
         "ReachSettings": "primopt.reach.reacher",
         "ReachResult": "primopt.reach.reacher",
         "Reacher": "primopt.reach.reacher",
+        "ReachObjective": "primopt.reach.objective",
+        "ReachData": "primopt.reach.problem",
+        "ReachProblem": "primopt.reach.problem",
         "WeightPrior": "primopt.reach.prior",
         "StartOffset": "primopt.reach.prior",
     },

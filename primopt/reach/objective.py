@@ -48,6 +48,20 @@ REFERENCES = ("min-jerk", "prior")
 LOSS = {"paper": "norm", "squared": "squared"}
 
 
+def check_terms(objective: str, eps: float, reference: str) -> None:
+    """Refuse bad terms of an objective with an :class:`~primopt.errors.InputError`.
+
+    ``objective`` one of :data:`OBJECTIVES`, ``eps`` > 0 (m), ``reference`` one of
+    :data:`REFERENCES`.
+    """
+    if objective not in OBJECTIVES:
+        raise InputError("objective", objective, f"one of {', '.join(OBJECTIVES)}")
+    if not (np.isfinite(eps) and eps > 0):
+        raise InputError("eps", eps, "a positive smoothing distance in m")
+    if reference not in REFERENCES:
+        raise InputError("reference", reference, f"one of {', '.join(REFERENCES)}")
+
+
 @dataclass(frozen=True, eq=False)
 class ReachObjective:
     """The terms of a reach objective (see the module docstring).
@@ -75,12 +89,7 @@ class ReachObjective:
     prior_scale: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        if self.kind not in OBJECTIVES:
-            raise InputError("objective", self.kind, f"one of {', '.join(OBJECTIVES)}")
-        if not (np.isfinite(self.eps) and self.eps > 0):
-            raise InputError("eps", self.eps, "a positive smoothing distance in m")
-        if self.reference not in REFERENCES:
-            raise InputError("reference", self.reference, f"one of {', '.join(REFERENCES)}")
+        check_terms(self.kind, self.eps, self.reference)
         shape = np.array(self.shape, dtype=float)
         if shape.ndim != 1 or len(shape) < 2 or not np.all(np.isfinite(shape)):
             raise InputError("shape", np.shape(self.shape), "a finite profile of J >= 2 samples")

@@ -76,7 +76,7 @@ from primopt.primitives import Primitives
 from primopt.reach.defaults import PRIOR_WEIGHTS
 from primopt.reach.ipopt import ReachNLP
 from primopt.reach.kinematics import ReachKinematics, ReachModel
-from primopt.reach.objective import OBJECTIVES, REFERENCES, ReachObjective
+from primopt.reach.objective import OBJECTIVES, REFERENCES, ReachObjective, check_terms
 from primopt.reach.prior import DEFAULT_SCALES, WeightPrior
 from primopt.reach.problem import ReachData, ReachProblem
 from primopt.solvers import CONVERGED, UNREACHABLE, GaussNewton, GaussNewtonOptions
@@ -170,18 +170,13 @@ class ReachSettings:
     def __post_init__(self) -> None:
         if not (isinstance(self.k, int) and self.k >= 1):
             raise InputError("k", self.k, "a positive number of primitives")
-        if self.objective not in OBJECTIVES:
-            raise InputError("objective", self.objective, f"one of {', '.join(OBJECTIVES)}")
-        if not (np.isfinite(self.eps) and self.eps > 0):
-            raise InputError("eps", self.eps, "a positive smoothing distance in m")
+        check_terms(self.objective, self.eps, self.reference)
         if self.solver not in SOLVERS:
             raise InputError("solver", self.solver, f"one of {', '.join(SOLVERS)}")
         if not (np.isfinite(self.gn_tol) and 0 < self.gn_tol < 1):
             raise InputError("gn_tol", self.gn_tol, "a relative tolerance in (0, 1)")
         if self.prior not in PRIORS:
             raise InputError("prior", self.prior, f"one of {', '.join(PRIORS)}")
-        if self.reference not in REFERENCES:
-            raise InputError("reference", self.reference, f"one of {', '.join(REFERENCES)}")
         if self.reference == "prior" and self.prior != "task":
             raise InputError("reference", self.reference, "min-jerk without a prior")
         if self.prior_weight is None:
