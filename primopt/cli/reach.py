@@ -1,9 +1,9 @@
 """The command that answers reach queries (reach): one query, or a tasks file on Dask.
 
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
-:mod:`primopt.errors`, :mod:`primopt.jsonsafe`; inside the functions :mod:`primopt.reach.reacher`,
-:mod:`primopt.primitives`, :mod:`primopt.reach.prior`, :mod:`primopt.reach.queries`, :mod:`primopt.synthesis.build`,
-:mod:`primopt.arm`, :mod:`primopt.recorded`, :mod:`primopt.human`, :mod:`primopt.viz`.
+:mod:`primopt.errors`, :mod:`primopt.jsonsafe`; inside the functions :mod:`primopt.reach`,
+:mod:`primopt.primitives`, :mod:`primopt.synthesis.build`, :mod:`primopt.arm`,
+:mod:`primopt.recorded`, :mod:`primopt.human`, :mod:`primopt.viz`.
 """
 
 from __future__ import annotations
@@ -91,7 +91,7 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
     choice of docs/reach.md when the prior is on: the prior movement's hand path, w = 0.1 m
     (paper objective) and :data:`primopt.reach.prior.RECORDED_SCALES`; others the paper's line.
     """
-    from primopt.human.bench import HUMAN_PRIOR_WEIGHT
+    from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT
     from primopt.reach.prior import RECORDED_SCALES
     from primopt.recorded import RECORDED_HUMAN_MODEL
 

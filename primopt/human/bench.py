@@ -32,9 +32,10 @@ is compared with the recorded one. The same tasks go to the baselines:
 ``oracle``
     Minimum-jerk joint interpolation to the TRUE final posture (not a method: the floor of
     joint interpolation).
-May use: numpy, :mod:`primopt.reach.baselines`, :mod:`primopt.database`, :mod:`primopt.errors`,
-:mod:`primopt.human.model`, :mod:`primopt.ik`, :mod:`primopt.metrics`, :mod:`primopt.primitives`,
-:mod:`primopt.reach.prior`, :mod:`primopt.progress`, :mod:`primopt.reach.reacher`, :mod:`primopt.recorded`.
+May use: numpy, :mod:`primopt.reach` (the reacher, prior, baselines, defaults),
+:mod:`primopt.database`, :mod:`primopt.errors`, :mod:`primopt.human.model`, :mod:`primopt.ik`,
+:mod:`primopt.metrics`, :mod:`primopt.primitives`, :mod:`primopt.progress`,
+:mod:`primopt.recorded`.
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from primopt.errors import DatabaseError, InputError, PrimoptError
+from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT
 
 if TYPE_CHECKING:
     import numpy as np
@@ -54,9 +56,6 @@ if TYPE_CHECKING:
 
 #: The methods, in table order.
 METHODS = ("human", "prior", "paper", "ik-min-jerk", "pink", "promp", "oracle")
-#: Prior weight of the ``human`` method (m, the paper objective's unit), the best of those
-#: tried on the leave-one-participant-out benchmark (the joint errors: docs/benchmarks.md).
-HUMAN_PRIOR_WEIGHT = 0.1
 
 
 @dataclass

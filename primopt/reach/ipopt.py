@@ -1,7 +1,8 @@
 """The Ipopt path of reach queries: the reach NLP for Ipopt, its limit rows in rounds.
 
-The NLP is the one of :mod:`primopt.reach.reacher` (its docstring states it): K weights alpha, the
-objective summed over the J samples (plus the prior's term), the terminal equation
+The NLP is the one of :mod:`primopt.reach.reacher` (its docstring states it): K weights
+alpha, the objective summed over the J samples (plus the prior's term; its NLP form, with
+the per-sample Hessian below, from :mod:`primopt.reach.objective`), the terminal equation
 f(q_J) = H_f and the joint limits at samples 2..J, ``lower <= A alpha <= upper`` (n(J-1)
 rows, linear in alpha). Ipopt solves it with its exact Hessian; what makes it fast (measured
 in docs/reach.md) leaves the problem as it is:
@@ -22,11 +23,11 @@ in docs/reach.md) leaves the problem as it is:
   inactive, so a KKT point of the whole NLP (the other multipliers zero).
 - **No second-order corrections** (``max_soc`` 0): with them Ipopt wandered for tens of
   iterations along corrections that traded path error for terminal error (measured in
-  docs/reach.md: about a third of the iterations with the paper's objective).
+  docs/reach.md).
 - **Compiled functions**: the C that CasADi generates for the NLP's functions, built once
-  in the private cache of :mod:`primopt.codegen` (about 3x faster iterations).
+  in the private cache of :mod:`primopt.codegen` (faster iterations, docs/benchmarks.md).
 
-May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.codegen`.
+May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.codegen`, :mod:`primopt.reach.objective`.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ import numpy as np
 
 from primopt import codegen
 from primopt.arm import ArmModel
+from primopt.reach.objective import ReachObjective
 
 #: Rows within this much (rad) of a bound at the warm start are in the first working set.
 SCREEN_RAD = 0.05
@@ -76,16 +78,17 @@ class ReachNLP:
         p = [q0 (n) rad, target (3) m, the prior mean (K) when there is a prior].
     phi
         The primitives (K, n, J) of the path: d q_j / d alpha = phi[:, :, j].T.
-    objective, eps, exact_target
+    objective
+        The objective's terms (:class:`primopt.reach.objective.ReachObjective`, its NLP
+        form): its kind, eps and the prior's w / v_k (K,) (None without a prior).
+    exact_target
         As :class:`primopt.reach.reacher.ReachSettings`.
-    prior_scale
-        w / v_k (K,) of the prior's term, or None without a prior.
     n_rows
         Number of limit rows of a query (their data come with each solve).
     max_iter
         Ipopt's iteration limit of one round.
     compile
-        Compile the NLP's functions (CasADi-generated C, :mod:`primopt.codegen`), about 3x
+        Compile the NLP's functions (CasADi-generated C, :mod:`primopt.codegen`), for
         faster iterations; without a C compiler (with a warning, once) they run uncompiled.
     """
 
@@ -95,10 +98,8 @@ class ReachNLP:
         path: Callable[[ca.MX, ca.MX], tuple[ca.MX, ca.MX]],
         phi: np.ndarray,
         *,
-        objective: str,
-        eps: float,
+        objective: ReachObjective,
         exact_target: bool,
-        prior_scale: np.ndarray | None,
         n_rows: int,
         max_iter: int,
         compile: bool = True,
@@ -106,14 +107,13 @@ class ReachNLP:
         k, n, j = phi.shape
         self.k, self.exact_target = k, exact_target
         x = ca.MX.sym("alpha", k)
-        par = ca.MX.sym("p", n + 3 + (0 if prior_scale is None else k))
+        prior = objective.prior_scale is not None
+        par = ca.MX.sym("p", n + 3 + (k if prior else 0))
         target = par[n : n + 3]
         q, ref = path(x, par)  # (n, J) rad, (3, J) m
         lam_f, lam_c = ca.MX.sym("lam_f"), ca.MX.sym("lam_c", 3 if exact_target else 0)
-        cost, hess = _path_terms(arm, q, ref, phi, objective, eps, lam_f)
-        if prior_scale is not None:
-            cost += ca.dot(ca.DM(prior_scale), (x - par[n + 3 :]) ** 2)  # par ends with the mean
-            hess += lam_f * ca.diag(ca.DM(2.0 * prior_scale))
+        gap = x - par[n + 3 :] if prior else None  # par ends with the prior mean
+        cost, hess = objective.nlp_terms(arm, q, ref, phi, lam_f, gap)
         terminal = []
         if exact_target:
             # q_J is linear in alpha: its constant part (of p alone) plus Phi_J alpha, so that
@@ -202,29 +202,6 @@ class ReachNLP:
         """Indices of the rows within ``margin`` (rad) of a bound at x (or past it)."""
         value = rows @ x
         return np.flatnonzero((value - lower < margin) | (upper - value < margin))
-
-
-def _path_terms(
-    arm: ArmModel, q: ca.MX, ref: ca.MX, phi: np.ndarray, objective: str, eps: float, lam_f: ca.MX
-) -> tuple[ca.MX, ca.MX]:
-    """The path objective (sum over the J samples) and lam_f times its Hessian (K, K) wrt alpha.
-
-    ``q`` (n, J) rad, ``ref`` (3, J) m; sample j's term is ``|f(q_j) - g_j|^2`` (squared) or
-    its smoothed norm (paper), its Hessian ``Phi_j' H_j Phi_j`` with H_j wrt q_j (n, n).
-    """
-    k, n, j = phi.shape
-    qs, rs, ws, phis = ca.SX.sym("q", n), ca.SX.sym("r", 3), ca.SX.sym("w"), ca.SX.sym("phi", n, k)
-    d2 = ca.sumsqr(arm.fk(qs) - rs)
-    term = ca.sqrt(d2 + eps**2) if objective == "paper" else d2
-    sample = ca.Function("reach_sample", [qs, rs], [term])
-    hess_q = ca.hessian(ws * term, qs)[0]
-    # the upper triangle only (Ipopt reads no other): the projection is most of the work
-    projected = ca.Function(
-        "reach_sample_hess", [qs, rs, ws, phis], [ca.triu(phis.T @ hess_q @ phis)]
-    )
-    phi_all = ca.DM(np.concatenate([phi[:, :, i].T for i in range(j)], axis=1))  # (n, K*J)
-    hess = projected.map("reach_hess", "serial", j, [2], [0])(q, ref, lam_f, phi_all)
-    return ca.sum2(sample.map(j)(q, ref)), hess
 
 
 def _terminal_hessian(arm: ArmModel, q_end: ca.MX, phi_end: np.ndarray, lam_c: ca.MX) -> ca.MX:
