@@ -601,22 +601,6 @@ def _reroot(model: pin.Model, base: str, label: str) -> np.ndarray:
     return np.array(inv.rotation)
 
 
-def arm_from_params(params: dict[str, object], where: str) -> ArmModel:
-    """The arm a file was made for, rebuilt from its parameters (``params["arm"]``).
-
-    Files written before the arm travelled with the data name a bundled model or a URDF path
-    (``params["model"]``, ``params["tip_frame"]``); those are loaded instead.
-    """
-    if isinstance(params.get("arm"), dict):
-        return ArmSpec.from_dict(params["arm"], where=where).load()
-    model = params.get("model")
-    if not isinstance(model, str):
-        raise ModelError(f"{where}: records no arm model; pass --model")
-    return ArmModel.from_spec(
-        model, tip_frame=params.get("tip_frame"), gravity=bool(params.get("gravity", False))
-    )
-
-
 def check_layout(arm: ArmModel, joints: list[str], where: str) -> None:
     """Refuse ``arm`` for a file whose movements have the joint layout ``joints``.
 

@@ -3,7 +3,8 @@
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
 :mod:`primopt.errors`, :mod:`primopt.jsonsafe`; inside the functions :mod:`primopt.reach.reacher`,
 :mod:`primopt.primitives`, :mod:`primopt.reach.prior`, :mod:`primopt.reach.queries`, :mod:`primopt.synthesis.build`,
-:mod:`primopt.arm`, :mod:`primopt.recorded`, :mod:`primopt.human`, :mod:`primopt.viz`.
+:mod:`primopt.arm`, :mod:`primopt.files`, :mod:`primopt.recorded`, :mod:`primopt.human`,
+:mod:`primopt.viz`.
 """
 
 from __future__ import annotations
@@ -152,7 +153,7 @@ def _primitives_arm(args: argparse.Namespace, primitives: object) -> object:
     The Reacher then checks that its joint layout is the primitives' (not its URDF hash), so
     one person's or several people's primitives drive another person's arm model.
     """
-    from primopt.arm import BUNDLED, ArmModel, arm_from_params
+    from primopt.files import primitives_arm
 
     where = args.primitives
     given = [f"--{o.replace('_', '-')}" for o in ARM_OPTIONS if getattr(args, o, None) is not None]
@@ -169,14 +170,7 @@ def _primitives_arm(args: argparse.Namespace, primitives: object) -> object:
             if args.tip_frame is None and args.base_frame is None and args.joints is None:
                 return human_arm(args.model)  # a participant's model: fingertip in arm_frame
         return arm_spec(args).load()
-    if primitives.arm is not None:
-        return arm_from_params({"arm": primitives.arm}, where)
-    names = {str(s.get("model_name")) for s in primitives.sources}
-    if len(names) == 1 and (name := names.pop()) in BUNDLED:
-        return ArmModel.bundled(name)  # files from before the arm travelled with the data
-    raise InputError(
-        "--model", None, f"the arm of {where} (the file records none): --model or --subject"
-    )
+    return primitives_arm(primitives, where)
 
 
 def _subject_arm(args: argparse.Namespace, primitives: object) -> object:
@@ -209,15 +203,13 @@ def _subject_arm(args: argparse.Namespace, primitives: object) -> object:
 
 
 def _save_reach_rerun(results: list[dict[str, object]], out: str, arm: object) -> None:
-    """Log reach results (with their reference paths) into the Rerun file ``out``."""
-    import tempfile
+    """Log reach results (with their reference paths) into the Rerun file ``out``.
 
+    The results go to the viewer in memory; the recording is named after ``out``.
+    """
     from primopt.viz import view
 
-    with tempfile.TemporaryDirectory() as tmp:
-        source = Path(tmp) / "reach.json"
-        source.write_text(json.dumps(finite(results)))
-        view(source, save=out, model=arm)
+    view(finite(results), save=out, model=arm, title=Path(out).stem)
 
 
 def _reach_tasks(path: str) -> list[object]:

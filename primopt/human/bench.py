@@ -33,7 +33,8 @@ is compared with the recorded one. The same tasks go to the baselines:
     Minimum-jerk joint interpolation to the TRUE final posture (not a method: the floor of
     joint interpolation).
 May use: numpy, :mod:`primopt.reach.baselines`, :mod:`primopt.database`, :mod:`primopt.errors`,
-:mod:`primopt.human.model`, :mod:`primopt.ik`, :mod:`primopt.metrics`, :mod:`primopt.primitives`,
+:mod:`primopt.files`, :mod:`primopt.human.model`, :mod:`primopt.ik`, :mod:`primopt.metrics`,
+:mod:`primopt.primitives`,
 :mod:`primopt.reach.prior`, :mod:`primopt.progress`, :mod:`primopt.reach.reacher`, :mod:`primopt.recorded`.
 """
 
@@ -180,11 +181,9 @@ def _bias_share(rows: list[Row]) -> float:
 
 
 def _models_dir(db: Database, path: Path, models_dir: str | Path | None) -> Path:
-    folder = (
-        Path(models_dir)
-        if models_dir is not None
-        else path.with_name(str(db.attrs.get("models_dir", f"{path.stem}_models")))
-    )
+    from primopt.files import models_folder
+
+    folder = models_folder(db, path, models_dir)
     if not folder.is_dir():
         raise DatabaseError(f"{folder}: models folder of {path} not found (models_dir)")
     return folder

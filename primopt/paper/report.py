@@ -3,7 +3,7 @@
 Figures are PNG files drawn with matplotlib on its headless Agg backend; the numbers behind
 them are returned (and written as markdown) so that they can be checked and quoted.
 May use: numpy, matplotlib, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.errors`,
-:mod:`primopt.primitives`, :mod:`primopt.reach.reacher`, :mod:`primopt.store`.
+:mod:`primopt.files`, :mod:`primopt.primitives`, :mod:`primopt.reach.reacher`, :mod:`primopt.store`.
 """
 
 from __future__ import annotations
@@ -201,7 +201,7 @@ def draw_fig5(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from primopt.arm import arm_from_params, check_layout
+    from primopt.files import database_arm
     from primopt.primitives import extract
     from primopt.reach.reacher import Reacher, ReachSettings
 
@@ -214,9 +214,7 @@ def draw_fig5(
     q0, target = db.q0[k0], db.target[k0] + np.asarray(shift)
     k_max = _rank_limited(displacements(db), max(FIG5_K))
     p = extract([robot], k_max=k_max, allow_partial=allow_partial)
-    if arm is None:
-        arm = arm_from_params(db.params, str(robot))
-    check_layout(arm, list(db.params.get("joints") or arm.joint_names), str(robot))
+    arm = database_arm(db, str(robot), arm)
     ks = [k for k in FIG5_K if k <= p.k_max]
     fig, axes = plt.subplots(len(ks), 4, figsize=(14, 2.6 * len(ks)), squeeze=False)
     errors = {}

@@ -5,7 +5,7 @@ The protocol of the paper's section IV-B: targets are the database's grid points
 start postures plus uniform +-5 deg per joint (clipped into the limits). Each query is
 answered for every K, objective and terminal-constraint setting with the same primitives.
 May use: numpy, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.errors`,
-:mod:`primopt.primitives`, :mod:`primopt.reach.reacher`.
+:mod:`primopt.files`, :mod:`primopt.primitives`, :mod:`primopt.reach.reacher`.
 """
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from primopt.arm import ArmModel, arm_from_params, check_layout
+from primopt.arm import ArmModel
+from primopt.files import database_arm
 from primopt.database import Database, read_database
 from primopt.errors import DatabaseError, InputError
 from primopt.primitives import Primitives, displacements, extract, load_primitives, rank
@@ -93,9 +94,7 @@ def table1(
             f"{database}: a {db.attrs.get('source')} database without an arm model; "
             "Table I needs a synthesized database (build-db)"
         )
-    if arm is None:
-        arm = arm_from_params(db.params, str(database))
-    check_layout(arm, list(db.params.get("joints") or arm.joint_names), str(database))
+    arm = database_arm(db, str(database), arm)
     if primitives:
         p: Primitives = load_primitives(primitives)
     else:

@@ -12,8 +12,8 @@ a ``movement`` and a ``time`` column), JSON (ROS ``trajectory_msgs/JointTrajecto
 messages) or npz; :func:`read_trajectories` reads any of them back.
 
 May use: numpy, pinocchio, :mod:`primopt.robot.timing`, :mod:`primopt.arm`, the primopt readers
-(:mod:`primopt.database`, :mod:`primopt.viz` for reach results, imported inside functions),
-:mod:`primopt.store`, :mod:`primopt.jsonsafe`, :mod:`primopt.errors`.
+(:mod:`primopt.files` for a file's kind, arm and reach results, :mod:`primopt.database`,
+imported inside functions), :mod:`primopt.store`, :mod:`primopt.jsonsafe`, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations
@@ -190,21 +190,26 @@ def read_movements(
     InputError
         A bad selection, or one naming a movement that is not stored or did not converge.
     """
-    from primopt.viz.selection import check_indices, parse_selection
-    from primopt.viz.show import detect_kind
+    from primopt.files import (
+        check_indices,
+        database_arm,
+        file_kind,
+        parse_selection,
+        reach_arm,
+        read_reach_results,
+    )
 
     path = Path(path)
-    kind = detect_kind(path)
+    kind = file_kind(path)
     if kind == "primitives":
         raise InputError(
             "RESULT.json|DB.h5", str(path), "a database or reach results (not primitives)"
         )
     if kind == "database":
-        from primopt.arm import arm_from_params
         from primopt.database import read_database
 
         db = read_database(path)
-        arm = arm_from_params(db.params, str(path))
+        arm = database_arm(db, str(path))
         stored = db.index.tolist()
         usable = [int(i) for i, ok in zip(stored, db.converged, strict=True) if ok]
         if not usable:
@@ -225,11 +230,8 @@ def read_movements(
             for i in chosen
         ]
     else:
-        from primopt.viz.record import read_reach_results
-        from primopt.viz.show import _reach_arm
-
         results = read_reach_results(path)
-        arm = _reach_arm(path, None, None)
+        arm = reach_arm(results, str(path))
         chosen = (
             list(range(len(results)))
             if movements is None

@@ -8,6 +8,7 @@ number j). The entity tree is documented in ``docs/rerun.md``.
 
 Uses h5py/numpy, the primopt readers, and rerun imported inside the functions.
 May use: numpy, rerun, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.errors`,
+:mod:`primopt.files`,
 :mod:`primopt.human.model`, :mod:`primopt.metrics`, :mod:`primopt.primitives`,
 :mod:`primopt.recorded`, :mod:`primopt.viz.style`, :mod:`primopt.viz.entities`,
 :mod:`primopt.viz.robot`, :mod:`primopt.viz.selection`.
@@ -15,7 +16,6 @@ May use: numpy, rerun, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primop
 
 from __future__ import annotations
 
-import json
 import os
 import warnings
 from collections.abc import Mapping, Sequence
@@ -26,6 +26,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from primopt.errors import DatabaseError, InputError, PrimoptError
+from primopt.files import REACH_KEYS as _REACH_KEYS
+from primopt.files import is_in_memory, models_folder, reach_results
+from primopt.files import read_reach_results as read_reach_results
 from primopt.viz import style
 from primopt.viz.entities import part as _part
 from primopt.viz.entities import time_columns
@@ -224,7 +227,7 @@ def _arm_finder(db: Database, db_path: Path) -> Any:
     if db.attrs.get("source") == "recorded":
         from primopt.human.model import human_arm
 
-        folder = db_path.parent / str(db.attrs.get("models_dir", f"{db_path.stem}_models"))
+        folder = models_folder(db, db_path)
         names = db.labels.get("model_name")
         shas = db.labels.get("model_sha256")
 
@@ -240,10 +243,10 @@ def _arm_finder(db: Database, db_path: Path) -> Any:
 
         return recorded
 
-    from primopt.arm import arm_from_params
+    from primopt.files import params_arm
 
     def synthesized(k: int) -> tuple[ArmModel | None, list[str]]:
-        return load(str(db_path), lambda: arm_from_params(db.params, str(db_path)))
+        return load(str(db_path), lambda: params_arm(db.params, str(db_path)))
 
     return synthesized
 
@@ -261,6 +264,7 @@ def database_movements(
     """
     from primopt.database import read_database
     from primopt.metrics import min_jerk
+    from primopt.primitives import database_joints
 
     path = Path(db_path)
     db = read_database(path)
@@ -270,7 +274,7 @@ def database_movements(
     chosen = stored if movements is None else check_indices("movements", movements, stored)
     record = {int(i): k for k, i in enumerate(stored)}
     arm_of = _arm_finder(db, path)
-    fallback = db.params.get("joints")
+    fallback = database_joints(db)
     out = []
     for i in chosen:
         k = record[i]
@@ -449,42 +453,6 @@ def log_primitives(
 
 
 # ------------------------------------------------------------------------------- reach results
-_REACH_KEYS = ("q", "hand", "reference")
-
-
-def _is_reach(item: object) -> bool:
-    return isinstance(item, Mapping) and all(key in item for key in _REACH_KEYS)
-
-
-def read_reach_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    """The reach results of a JSON file: one object, a list of objects or JSON lines.
-
-    Raises DatabaseError if the file is missing or holds no reach result (the keys q, hand
-    and reference of :meth:`primopt.reach.reacher.ReachResult.to_dict`).
-    """
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DatabaseError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise DatabaseError(f"{path}: not a reach-result JSON file ({error})") from None
-    try:
-        data: object = json.loads(text)
-    except ValueError:
-        try:
-            data = [json.loads(line) for line in text.splitlines() if line.strip()]
-        except ValueError:
-            data = None
-    items = [data] if isinstance(data, Mapping) else data
-    if not (isinstance(items, list) and items and all(_is_reach(item) for item in items)):
-        raise DatabaseError(
-            f"{path}: not a primopt database, primitives file or reach-result JSON "
-            f"(a JSON object, list or lines with the keys {', '.join(_REACH_KEYS)})"
-        )
-    return [dict(item) for item in items]
-
-
 def _reach_arrays(result: Mapping[str, Any], where: str) -> tuple[np.ndarray, ...]:
     """Return q (J, n), hand (J, 3) and reference (J, 3) of a reach result, checked."""
     arrays = []
@@ -504,34 +472,33 @@ def _reach_arrays(result: Mapping[str, Any], where: str) -> tuple[np.ndarray, ..
 
 
 def reach_movements(
-    result: Mapping[str, Any] | str | os.PathLike[str],
+    result: Mapping[str, Any] | Sequence[Mapping[str, Any]] | str | os.PathLike[str],
     arm: ArmModel | None,
     *,
     index: int = 0,
     results: list[int] | None = None,
+    source: str | None = None,
 ) -> list[MovementData]:
-    """Reach results (a ``ReachResult.to_dict()`` dict or a JSON file of them) to log.
+    """Reach results (a ``ReachResult.to_dict()`` dict, a list of them or a JSON file) to log.
 
-    A dict becomes movement ``index``; the results of a file keep their position in the file
+    A dict becomes movement ``index``; the results of a list or a file keep their position
     (``results`` selects some). The time is ``linspace(0, duration, J)`` s with the result's
     ``duration`` (1 s if absent); the target is the last point of the minimum-jerk
-    ``reference``. ``arm`` draws the arm (None: not drawn).
+    ``reference``. ``arm`` draws the arm (None: not drawn). ``source`` names the results in
+    their info document (default: the file, or ``(in memory)``).
     """
-    if isinstance(result, str | os.PathLike):
-        items = read_reach_results(result)
+    if isinstance(result, Mapping) or hasattr(result, "to_dict"):
+        pairs = [(int(index), reach_results(result)[0])]
+    else:
+        items = reach_results(result)
         chosen = (
             list(range(len(items)))
             if results is None
             else check_indices("results", results, range(len(items)))
         )
         pairs = [(i, items[i]) for i in chosen]
-        source = str(result)
-    else:
-        if hasattr(result, "to_dict"):
-            result = result.to_dict()
-        if not _is_reach(result):
-            raise InputError("result", sorted(result), f"a reach result with {_REACH_KEYS}")
-        pairs, source = [(int(index), result)], "(in memory)"
+    if source is None:
+        source = "(in memory)" if is_in_memory(result) else str(result)
     out = []
     for i, item in pairs:
         q, hand, reference = _reach_arrays(item, f"result[{i}]")

@@ -1,10 +1,11 @@
 """The entry point: :func:`view` shows a primopt file in Rerun (an ``.rrd`` file or a viewer).
 
-:func:`view` detects the kind of a file (primopt database, primitives HDF5 file, reach-result
-JSON), logs it (:mod:`primopt.viz.record`) into a ``rerun.RecordingStream("primopt")`` and
-saves it as an ``.rrd`` file (atomically: ``OUT.rrd.tmp`` then a rename, removed on any
-error) or spawns the Rerun viewer. Imports rerun inside the functions.
-May use: numpy, h5py, rerun, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.errors`,
+:func:`view` takes a file, whose kind and arm :mod:`primopt.files` tells (primopt database,
+primitives HDF5 file, reach-result JSON), or reach results in memory, logs it
+(:mod:`primopt.viz.record`) into a ``rerun.RecordingStream("primopt")`` and saves it as an
+``.rrd`` file (atomically: ``OUT.rrd.tmp`` then a rename, removed on any error) or spawns
+the Rerun viewer. Imports rerun inside the functions.
+May use: numpy, rerun, :mod:`primopt.files`, :mod:`primopt.database`, :mod:`primopt.errors`,
 :mod:`primopt.primitives`, :mod:`primopt.store`, the other :mod:`primopt.viz` modules.
 """
 
@@ -15,14 +16,16 @@ import sys
 import uuid
 import warnings
 from collections.abc import Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import h5py
 import numpy as np
 
-from primopt.errors import DatabaseError, InputError, PrimoptError, ViewerError
+from primopt.errors import InputError, PrimoptError, ViewerError
+from primopt.files import KINDS as KINDS
+from primopt.files import file_kind as detect_kind
+from primopt.files import is_in_memory, item_count, read_reach_results, reach_arm, reach_results
 from primopt.viz import record, style
 from primopt.viz.entities import part
 from primopt.viz.layout import Shown, blueprint, check_layout
@@ -37,38 +40,28 @@ if TYPE_CHECKING:
 
 #: Application id of every primopt recording.
 APPLICATION_ID = "primopt"
-#: Kinds of files :func:`view` shows.
-KINDS = ("database", "primitives", "reach")
 #: Movements a database or reach file shows when no selection is given (evenly spread).
 MAX_SHOWN = 16
 
 
-def detect_kind(path: str | os.PathLike[str]) -> str:
-    """Kind of a file: ``database``, ``primitives`` or ``reach`` (else DatabaseError)."""
-    from primopt.database import SCHEMA as DB_SCHEMA
-    from primopt.primitives import SCHEMA as P_SCHEMA
+@dataclass(frozen=True)
+class _Source:
+    """A file (or reach results in memory) to show: its kind, its name and its results."""
 
-    path = Path(path)
-    if not path.exists():
-        raise DatabaseError(f"{path}: no such file")
-    if not path.is_file():
-        raise DatabaseError(f"{path}: not a file")
-    if h5py.is_hdf5(path):
-        try:
-            with h5py.File(path, "r") as f:
-                schema = f.attrs.get("schema")
-        except OSError as error:
-            raise DatabaseError(f"{path}: unreadable HDF5 file ({error})") from None
-        schema = schema.decode() if isinstance(schema, bytes) else schema
-        kinds = {DB_SCHEMA: "database", P_SCHEMA: "primitives"}
-        if schema not in kinds:
-            raise DatabaseError(
-                f"{path}: an HDF5 file but not a primopt database or primitives file "
-                f"(schema attribute {schema!r})"
-            )
-        return kinds[schema]
-    record.read_reach_results(path)
-    return "reach"
+    kind: str
+    name: str
+    path: Path | None = None
+    results: list[dict[str, Any]] | None = None  # reach results, read once
+
+
+def _source(what: str | os.PathLike[str] | Any, title: str | None = None) -> _Source:
+    """What :func:`view` shows: a file of any kind (:func:`detect_kind`) or results in memory."""
+    if is_in_memory(what):
+        return _Source("reach", title or "reach", None, reach_results(what))
+    path = Path(what)
+    kind = detect_kind(path)
+    results = read_reach_results(path) if kind == "reach" else None
+    return _Source(kind, title or path.name, path, results)
 
 
 def _check_display() -> None:
@@ -82,42 +75,8 @@ def _check_display() -> None:
         )
 
 
-def _reach_arm(source: Path, model: object, tip_frame: str | None) -> Any:
-    """The arm of reach results: ``model`` if given, else the one the results record."""
-    from primopt.arm import ArmModel, ArmSpec
-
-    if isinstance(model, ArmModel):
-        return model
-    if model is not None:
-        return ArmModel.from_spec(str(model), tip_frame=tip_frame)
-    results = record.read_reach_results(source)
-    stored = results[0].get("model") if results else None
-    if not isinstance(stored, dict):
-        return ArmModel.bundled()  # results from before they recorded their arm: HRP-2's
-    name = str(stored.get("source", ""))
-    try:
-        spec = ArmSpec.resolve(
-            name,
-            tip_frame=stored.get("tip_frame"),
-            joints=None if stored.get("joints") is None else tuple(stored["joints"]),
-            base_frame=stored.get("base_frame"),
-            locked=tuple((k, float(v)) for k, v in dict(stored.get("locked") or {}).items()),
-        )
-    except (PrimoptError, TypeError, ValueError) as error:
-        raise DatabaseError(
-            f"{source}: its arm model {name!r} cannot be loaded ({error}); pass --model"
-        ) from None
-    if spec.sha256 != stored.get("urdf_sha256"):
-        raise DatabaseError(
-            f"{source}: {name} is not the URDF the results were made with (sha256 "
-            f"{spec.sha256[:12]}..., recorded {str(stored.get('urdf_sha256'))[:12]}...); "
-            f"pass --model"
-        )
-    return spec.load()
-
-
 def view(
-    path: str | os.PathLike[str],
+    path: str | os.PathLike[str] | Any,
     *,
     movements: str | list[int] | None = None,
     save: str | os.PathLike[str] | None = None,
@@ -128,13 +87,16 @@ def view(
     layout: str | None = None,
     against: str | os.PathLike[str] | None = None,
     axes: bool = False,
+    title: str | None = None,
 ) -> Path | None:
     """Show a primopt file in Rerun with its layout: save an ``.rrd`` file or spawn the viewer.
 
     Parameters
     ----------
     path
-        A primopt database, a primitives HDF5 file or a reach-result JSON file (detected).
+        A primopt database, a primitives HDF5 file or a reach-result JSON file (detected by
+        content, :func:`primopt.files.file_kind`), or reach results in memory: a
+        ``ReachResult``, a dict of ``ReachResult.to_dict()`` or a list of them.
     movements
         A selection (``"0-9,15"`` or a list of ints): plan indices of a database, primitive
         indices (0-based) of a primitives file, result positions of a reach file. Default:
@@ -158,6 +120,9 @@ def view(
         ``/against/{i}``.
     axes
         Draw the axes of the URDF link frames (hidden by default).
+    title
+        Name of the recording and of its info document (default: the file's name, or
+        ``reach`` for results in memory).
 
     Returns
     -------
@@ -176,7 +141,6 @@ def view(
     """
     import rerun as rr
 
-    source = Path(path)
     if (save is None) == (not spawn):
         raise InputError("save/spawn", (save, spawn), "exactly one of save=OUT.rrd or spawn")
     out = None if save is None else Path(save)
@@ -186,31 +150,33 @@ def view(
         if not out.parent.is_dir():
             raise InputError("save", str(out), "a file in an existing folder")
     check_layout(layout)
-    kind = detect_kind(source)
-    against_kind = None if against is None else detect_kind(against)
-    if against_kind == "primitives" or (against is not None and kind == "primitives"):
+    source = _source(path, title)
+    other = None if against is None else _source(against)
+    if (other is not None and other.kind == "primitives") or (
+        against is not None and source.kind == "primitives"
+    ):
         raise InputError("against", str(against), "a database or reach file, shown with one")
-    chosen = _selection(source, kind, movements)
+    chosen = _selection(source, movements)
     arm = None
-    if "reach" in (kind, against_kind):
-        arm = _reach_arm(Path(source if kind == "reach" else against), model, tip_frame)
+    shown_reach = source if source.kind == "reach" else other
+    if shown_reach is not None and shown_reach.kind == "reach":
+        where = str(shown_reach.path) if shown_reach.path is not None else shown_reach.name
+        arm = reach_arm(shown_reach.results, where, model, tip_frame)
     if spawn:
         _check_display()
     rec = rr.RecordingStream(APPLICATION_ID, recording_id=str(uuid.uuid4()))
 
     def fill() -> None:
         rec.send_recording_name(source.name)
-        if kind == "primitives":
-            logged = record.log_primitives(source, rec, primitives=chosen)
+        if source.kind == "primitives":
+            logged = record.log_primitives(source.path, rec, primitives=chosen)
             from primopt.primitives import load_primitives
 
-            centered = bool(load_primitives(source).centered)
-            shown = Shown(kind=kind, primitives=tuple(logged), centered=centered)
-            _log_overview(rec, source, kind, [], [], shown, None, [])
+            centered = bool(load_primitives(source.path).centered)
+            shown = Shown(kind=source.kind, primitives=tuple(logged), centered=centered)
+            _log_overview(rec, source, [], [], shown, None, [])
         else:
-            shown = _log_movements(
-                rec, source, kind, chosen, arm, against, against_kind, urdf=urdf, axes=axes
-            )
+            shown = _log_movements(rec, source, chosen, arm, other, urdf=urdf, axes=axes)
         rec.send_blueprint(blueprint(shown, layout), make_active=True, make_default=True)
 
     if out is None:
@@ -253,11 +219,12 @@ def save_recording(rec: rr.RecordingStream, out: Path, fill: Any) -> Path:
 
 
 def _movements_of(
-    path: Path, kind: str, chosen: list[int] | None, arm: ArmModel | None
+    source: _Source, chosen: list[int] | None, arm: ArmModel | None
 ) -> list[MovementData]:
-    if kind == "database":
-        return record.database_movements(path, chosen)
-    return record.reach_movements(path, arm, results=chosen)
+    if source.kind == "database":
+        return record.database_movements(source.path, chosen)
+    label = str(source.path) if source.path is not None else "(in memory)"
+    return record.reach_movements(source.results, arm, results=chosen, source=label)
 
 
 def spread(stored: Sequence[int], count: int) -> list[int]:
@@ -268,12 +235,12 @@ def spread(stored: Sequence[int], count: int) -> list[int]:
     return [int(stored[p]) for p in picks]
 
 
-def _stored(path: Path, kind: str) -> list[int]:
-    if kind == "database":
+def _stored(source: _Source) -> list[int]:
+    if source.kind == "database":
         from primopt.database import read_database
 
-        return read_database(path).index.tolist()
-    return list(range(len(record.read_reach_results(path))))
+        return read_database(source.path).index.tolist()
+    return list(range(len(source.results)))
 
 
 def match(m: MovementData, candidates: Sequence[MovementData]) -> tuple[int, float, float]:
@@ -308,22 +275,21 @@ def camera(points: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...]]:
     return tuple(float(v) for v in position), tuple(float(v) for v in centre)
 
 
-def _against_label(path: Path, kind: str) -> str:
-    if kind == "reach":
+def _against_label(source: _Source) -> str:
+    if source.kind == "reach":
         return "result"
     from primopt.database import read_database
 
-    return "recorded" if read_database(path).attrs.get("source") == "recorded" else "optimal"
+    recorded = read_database(source.path).attrs.get("source") == "recorded"
+    return "recorded" if recorded else "optimal"
 
 
 def _log_movements(
     rec: rr.RecordingStream,
-    source: Path,
-    kind: str,
+    source: _Source,
     chosen: list[int] | None,
     arm: ArmModel | None,
-    against: str | os.PathLike[str] | None,
-    against_kind: str | None,
+    against: _Source | None,
     *,
     urdf: bool,
     axes: bool,
@@ -331,7 +297,7 @@ def _log_movements(
     """Log the movements (and their compared movements) of a database or reach file."""
     notes = []
     if chosen is None:
-        stored = _stored(source, kind)
+        stored = _stored(source)
         if len(stored) > MAX_SHOWN:
             chosen = spread(stored, MAX_SHOWN)
             notes.append(
@@ -339,7 +305,7 @@ def _log_movements(
                 f"({ranges(chosen)}); pick others with `primopt view {source.name} "
                 f"--movements 0-9,15` (or `view(..., movements=...)`)"
             )
-    items = _movements_of(source, kind, chosen, arm)
+    items = _movements_of(source, chosen, arm)
     for note in notes:
         warnings.warn(note, RuntimeWarning, stacklevel=3)
     lowest = min(float(np.min(np.r_[m.hand[:, 2], m.reference[:, 2]])) for m in items)
@@ -347,17 +313,16 @@ def _log_movements(
     for position, m in enumerate(items):
         record.log_movement(rec, m, rgb=style.colour(position), urdf=urdf, axes=axes)
     pairs = []
-    if against is not None and against_kind is not None:
-        other = Path(against)
-        candidates = _movements_of(other, against_kind, None, arm)
-        label = _against_label(other, against_kind)
+    if against is not None:
+        candidates = _movements_of(against, None, arm)
+        label = _against_label(against)
         for position, m in enumerate(items):
             best, dt, dq = match(m, candidates)
             c = candidates[best]
-            what = "plan index" if against_kind == "database" else "result"
+            what = "plan index" if against.kind == "database" else "result"
             info = {
                 f"compared with movement {m.index} of": source.name,
-                "matched": f"{what} {c.index} of {other.name}",
+                "matched": f"{what} {c.index} of {against.name}",
                 "target distance (m)": dt,
                 "start posture distance (rad)": dq,
                 **c.info,
@@ -375,32 +340,31 @@ def _log_movements(
     joints = tuple(part(name) for name in items[0].joint_names)
     points = np.vstack([np.zeros((1, 3)), *(np.r_[m.hand, m.target[None]] for m in items)])
     shown = Shown(
-        kind=kind,
+        kind=source.kind,
         movements=tuple(m.index for m in items),
         joints=joints,
         against=tuple(i for i, *_ in pairs),
         ground_z=ground_height(items[0].arm.name if items[0].arm else None, lowest),
         eye=camera(points),
     )
-    _log_overview(rec, source, kind, items, notes, shown, against, pairs)
+    _log_overview(rec, source, items, notes, shown, against, pairs)
     return shown
 
 
 def _log_overview(
     rec: rr.RecordingStream,
-    source: Path,
-    kind: str,
+    source: _Source,
     items: Sequence[MovementData],
     notes: Sequence[str],
     shown: Shown,
-    against: str | os.PathLike[str] | None,
+    against: _Source | None,
     pairs: Sequence[tuple[int, int, float, float]],
 ) -> None:
     """The ``/info`` document: the file, what is shown and how to show other things."""
     import rerun as rr
 
-    lines = [f"# {source.name} ({kind})", ""]
-    if kind == "primitives":
+    lines = [f"# {source.name} ({source.kind})", ""]
+    if source.kind == "primitives":
         lines.append(f"- **shown**: primitives {ranges(shown.primitives)}")
     else:
         lines += [
@@ -408,7 +372,7 @@ def _log_overview(
             "- **layout**: `--layout single|compare|overview` (`view(..., layout=)`)",
         ]
     if against is not None:
-        lines.append(f"- **compared with**: {Path(against).name} (light colours, `/against/`)")
+        lines.append(f"- **compared with**: {against.name} (light colours, `/against/`)")
     lines += ["", *(f"> {note}" for note in notes), ""]
     if items:
         lines += [
@@ -431,21 +395,15 @@ def _log_overview(
     rec.log("/info", rr.TextDocument(text, media_type="text/markdown"), static=True)
 
 
-def _selection(path: Path, kind: str, movements: str | list[int] | None) -> list[int] | None:
+def _selection(source: _Source, movements: str | list[int] | None) -> list[int] | None:
     """The items selected by ``movements`` (None: all), checked against the file."""
     if movements is None:
         return None
     if isinstance(movements, str):
-        if kind == "database":
-            from primopt.database import read_database
-
-            n = len(read_database(path).plan)
-        elif kind == "primitives":
-            from primopt.primitives import load_primitives
-
-            n = load_primitives(path).k_max
+        if source.results is not None:
+            n = len(source.results)
         else:
-            n = len(record.read_reach_results(path))
+            n = item_count(source.path, source.kind)
         return parse_selection(movements, n)
     if not movements:
         raise InputError("movements", movements, "a non-empty selection")

@@ -1,0 +1,375 @@
+"""What a primopt file is: its kind, its arm, its reach results and its movement selection.
+
+One answer for every command and room (``view``, ``export``, ``replay``, ``reach``, the
+benchmarks and the paper's tables):
+
+- :func:`file_kind`: a movement database, a primitives file or reach results, by content (the
+  HDF5 ``schema`` attribute, the keys of the JSON), not by extension;
+- :func:`reach_results`: the results a RESULT.json holds (one object, a list or JSON lines),
+  or results already in memory (``ReachResult.to_dict()`` dicts or the objects);
+- the arm a file was made for: :func:`database_arm`, :func:`primitives_arm`,
+  :func:`reach_arm` (or :func:`file_arm` for any kind), each with an override (``--model``)
+  that is checked against the file's joint layout where the file records one;
+- :func:`models_folder`: where the arm models of a recorded (human) database are;
+- :func:`parse_selection`, :func:`check_indices`, :func:`item_count`: movement selections
+  such as ``0-9,15`` checked against a file.
+
+It sits low in the house (below :mod:`primopt.viz`, :mod:`primopt.robot`, :mod:`primopt.human`,
+:mod:`primopt.paper` and :mod:`primopt.cli`), so it reads files with the domain readers only.
+May use: h5py, numpy, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.primitives`,
+:mod:`primopt.recorded`, :mod:`primopt.errors`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import h5py
+import numpy as np
+
+from primopt.errors import DatabaseError, InputError, ModelError, PrimoptError
+
+if TYPE_CHECKING:
+    from primopt.arm import ArmModel
+    from primopt.database import Database
+    from primopt.primitives import Primitives
+
+#: Kinds of primopt files.
+KINDS = ("database", "primitives", "reach")
+#: The keys every reach result has (:meth:`primopt.reach.reacher.ReachResult.to_dict`).
+REACH_KEYS = ("q", "hand", "reference")
+
+#: Reach results in memory: one result (a dict or an object with ``to_dict``) or a list.
+Results = Mapping[str, Any] | Sequence[Mapping[str, Any]] | Any
+
+
+# ------------------------------------------------------------------------------ kinds
+def file_kind(path: str | os.PathLike[str]) -> str:
+    """Kind of a file by its content: ``database``, ``primitives`` or ``reach``.
+
+    An HDF5 file is a database or a primitives file by its ``schema`` attribute; any other
+    file must hold reach results (:func:`read_reach_results`).
+
+    Raises
+    ------
+    DatabaseError
+        A missing file, a folder, an unreadable or foreign HDF5 file, or a file that holds
+        no reach result.
+    """
+    from primopt.database import SCHEMA as DB_SCHEMA
+    from primopt.primitives import SCHEMA as P_SCHEMA
+
+    path = Path(path)
+    if not path.exists():
+        raise DatabaseError(f"{path}: no such file")
+    if not path.is_file():
+        raise DatabaseError(f"{path}: not a file")
+    if h5py.is_hdf5(path):
+        try:
+            with h5py.File(path, "r") as f:
+                schema = f.attrs.get("schema")
+        except OSError as error:
+            raise DatabaseError(f"{path}: unreadable HDF5 file ({error})") from None
+        schema = schema.decode() if isinstance(schema, bytes) else schema
+        kinds = {DB_SCHEMA: "database", P_SCHEMA: "primitives"}
+        if schema not in kinds:
+            raise DatabaseError(
+                f"{path}: an HDF5 file but not a primopt database or primitives file "
+                f"(schema attribute {schema!r})"
+            )
+        return kinds[schema]
+    read_reach_results(path)
+    return "reach"
+
+
+# ------------------------------------------------------------------------------ reach results
+def is_reach_result(item: object) -> bool:
+    """Whether ``item`` is a reach result's plain data (a mapping with q, hand, reference)."""
+    return isinstance(item, Mapping) and all(key in item for key in REACH_KEYS)
+
+
+def read_reach_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    """The reach results of a JSON file: one object, a list of objects or JSON lines.
+
+    Raises DatabaseError if the file is missing or holds no reach result (the keys q, hand
+    and reference of :meth:`primopt.reach.reacher.ReachResult.to_dict`).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise DatabaseError(f"{path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise DatabaseError(f"{path}: not a reach-result JSON file ({error})") from None
+    try:
+        data: object = json.loads(text)
+    except ValueError:
+        try:
+            data = [json.loads(line) for line in text.splitlines() if line.strip()]
+        except ValueError:
+            data = None
+    items = [data] if isinstance(data, Mapping) else data
+    if not (isinstance(items, list) and items and all(is_reach_result(item) for item in items)):
+        raise DatabaseError(
+            f"{path}: not a primopt database, primitives file or reach-result JSON "
+            f"(a JSON object, list or lines with the keys {', '.join(REACH_KEYS)})"
+        )
+    return [dict(item) for item in items]
+
+
+def is_in_memory(source: object) -> bool:
+    """Whether ``source`` is reach results in memory rather than a file name."""
+    return not isinstance(source, str | os.PathLike)
+
+
+def reach_results(source: str | os.PathLike[str] | Results) -> list[dict[str, Any]]:
+    """The reach results of a file (:func:`read_reach_results`) or of results in memory.
+
+    In memory: one ``ReachResult`` (or any object with ``to_dict``), one dict of
+    ``ReachResult.to_dict()``, or a non-empty list of them. Raises InputError for results in
+    memory without the keys q, hand and reference.
+    """
+    if not is_in_memory(source):
+        return read_reach_results(source)
+    items = [source] if isinstance(source, Mapping) or hasattr(source, "to_dict") else source
+    if not isinstance(items, Sequence) or isinstance(items, str | bytes) or not items:
+        raise InputError("results", type(source).__name__, "reach results (dicts or ReachResult)")
+    out = []
+    for i, item in enumerate(items):
+        data = item.to_dict() if hasattr(item, "to_dict") else item
+        if not is_reach_result(data):
+            shown = sorted(data) if isinstance(data, Mapping) else type(data).__name__
+            raise InputError(f"results[{i}]", shown, f"a reach result with {REACH_KEYS}")
+        out.append(dict(data))
+    return out
+
+
+# ------------------------------------------------------------------------------ selections
+_TOKEN = re.compile(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?")
+
+
+def parse_selection(text: str, n: int) -> list[int]:
+    """Parse a selection such as ``"0-9,15"`` of items in [0, n) into sorted unique indices.
+
+    Parameters
+    ----------
+    text
+        Comma-separated indices ``i`` and inclusive ranges ``a-b`` (``a <= b``).
+    n
+        Number of items: every index must be in [0, n).
+
+    Raises
+    ------
+    InputError
+        If ``text`` is empty, malformed, has a reversed range or an index outside [0, n).
+    """
+    expected = f"indices or ranges such as '0-9,15' in [0, {n})"
+    if not isinstance(text, str) or not text.strip():
+        raise InputError("selection", text, f"a non-empty selection: {expected}")
+    chosen: set[int] = set()
+    for token in text.split(","):
+        match = _TOKEN.fullmatch(token)
+        if match is None:
+            raise InputError("selection", text, f"{expected} (bad item {token!r})")
+        low = int(match.group(1))
+        high = int(match.group(2)) if match.group(2) is not None else low
+        if high < low:
+            raise InputError("selection", text, f"{expected} (range {token.strip()!r} reversed)")
+        if high >= n:
+            raise InputError("selection", text, f"{expected} ({high} is out of range)")
+        chosen.update(range(low, high + 1))
+    return sorted(chosen)
+
+
+def check_indices(name: str, values: Iterable[int], valid: Sequence[int]) -> list[int]:
+    """Return ``values`` as sorted unique ints, all in ``valid``, or raise InputError."""
+    values = list(values)
+    if not values:
+        raise InputError(name, values, "a non-empty selection")
+    allowed = {int(v) for v in valid}
+    if not all(isinstance(v, int | np.integer) and not isinstance(v, bool) for v in values):
+        raise InputError(name, values, "integer indices")
+    missing = sorted({int(v) for v in values} - allowed)
+    if missing:
+        raise InputError(name, missing, f"indices among the stored ones ({ranges(valid)})")
+    return sorted({int(v) for v in values})
+
+
+def ranges(values: Sequence[int]) -> str:
+    """Compact text of integers: ``0-3,7`` (``none`` if empty)."""
+    items = sorted({int(v) for v in values})
+    if not items:
+        return "none"
+    parts, start, prev = [], items[0], items[0]
+    for v in items[1:] + [None]:
+        if v is not None and v == prev + 1:
+            prev = v
+            continue
+        parts.append(str(start) if start == prev else f"{start}-{prev}")
+        if v is not None:
+            start = prev = v
+    return ",".join(parts)
+
+
+def item_count(path: str | os.PathLike[str], kind: str | None = None) -> int:
+    """How many items a selection of ``path`` picks from: the plan's movements of a database,
+    the primitives of a primitives file, the results of a reach file."""
+    kind = kind or file_kind(path)
+    if kind == "database":
+        from primopt.database import read_database
+
+        return len(read_database(path).plan)
+    if kind == "primitives":
+        from primopt.primitives import load_primitives
+
+        return load_primitives(path).k_max
+    return len(read_reach_results(path))
+
+
+# ------------------------------------------------------------------------------ arms
+def params_arm(params: Mapping[str, Any], where: str) -> ArmModel:
+    """The arm a file was made for, rebuilt from its parameters (``params["arm"]``).
+
+    Files written before the arm travelled with the data name a bundled model or a URDF path
+    (``params["model"]``, ``params["tip_frame"]``, ``params["gravity"]``); those are loaded.
+    """
+    from primopt.arm import ArmModel, ArmSpec
+
+    if isinstance(params.get("arm"), dict):
+        return ArmSpec.from_dict(params["arm"], where=where).load()
+    model = params.get("model")
+    if not isinstance(model, str):
+        raise ModelError(f"{where}: records no arm model; pass --model")
+    return ArmModel.from_spec(
+        model, tip_frame=params.get("tip_frame"), gravity=bool(params.get("gravity", False))
+    )
+
+
+def override_arm(model: object, tip_frame: str | None = None) -> ArmModel | None:
+    """The arm given instead of a file's own: an ``ArmModel``, a bundled name or a URDF path."""
+    from primopt.arm import ArmModel
+
+    if model is None or isinstance(model, ArmModel):
+        return model
+    return ArmModel.from_spec(str(model), tip_frame=tip_frame)
+
+
+def database_arm(
+    db: Database, where: str, model: object = None, tip_frame: str | None = None
+) -> ArmModel:
+    """The arm of a synthesized database: ``model`` if given, else the one the file records.
+
+    Either way the arm must have the database's joint layout
+    (:func:`primopt.primitives.database_joints`, the rule of :func:`primopt.arm.check_layout`).
+    """
+    from primopt.arm import check_layout
+    from primopt.primitives import database_joints
+
+    arm = override_arm(model, tip_frame)
+    if arm is None:
+        arm = params_arm(db.params, where)
+    check_layout(arm, database_joints(db) or arm.joint_names, where)
+    return arm
+
+
+def primitives_arm(p: Primitives, where: str) -> ArmModel:
+    """The arm a primitives file records (its sources'), or their bundled model's.
+
+    A reach then checks the joint layout of any other arm against the primitives' own
+    (:class:`primopt.reach.reacher.Reacher`).
+    """
+    from primopt.arm import BUNDLED, ArmModel
+
+    if p.arm is not None:
+        return params_arm({"arm": p.arm}, where)
+    names = {str(s.get("model_name")) for s in p.sources}
+    if len(names) == 1 and (name := names.pop()) in BUNDLED:
+        return ArmModel.bundled(name)  # files from before the arm travelled with the data
+    raise InputError(
+        "--model", None, f"the arm of {where} (the file records none): --model or --subject"
+    )
+
+
+def reach_arm(
+    results: Sequence[Mapping[str, Any]],
+    where: str,
+    model: object = None,
+    tip_frame: str | None = None,
+) -> ArmModel:
+    """The arm of reach results: ``model`` if given, else the one the results record.
+
+    The results record the arm's identity (``model``: its source, URDF hash and selection),
+    not its URDF text: the source is loaded again and must have the recorded hash. Results
+    from before they recorded their arm are HRP-2's.
+    """
+    from primopt.arm import ArmModel, ArmSpec
+
+    arm = override_arm(model, tip_frame)
+    if arm is not None:
+        return arm
+    stored = results[0].get("model") if results else None
+    if not isinstance(stored, dict):
+        return ArmModel.bundled()
+    name = str(stored.get("source", ""))
+    try:
+        spec = ArmSpec.resolve(
+            name,
+            tip_frame=stored.get("tip_frame"),
+            joints=None if stored.get("joints") is None else tuple(stored["joints"]),
+            base_frame=stored.get("base_frame"),
+            locked=tuple((k, float(v)) for k, v in dict(stored.get("locked") or {}).items()),
+        )
+    except (PrimoptError, TypeError, ValueError) as error:
+        raise DatabaseError(
+            f"{where}: its arm model {name!r} cannot be loaded ({error}); pass --model"
+        ) from None
+    if spec.sha256 != stored.get("urdf_sha256"):
+        raise DatabaseError(
+            f"{where}: {name} is not the URDF the results were made with (sha256 "
+            f"{spec.sha256[:12]}..., recorded {str(stored.get('urdf_sha256'))[:12]}...); "
+            f"pass --model"
+        )
+    return spec.load()
+
+
+def file_arm(
+    path: str | os.PathLike[str], model: object = None, tip_frame: str | None = None
+) -> ArmModel:
+    """The arm of any primopt file (:func:`file_kind`), or ``model`` checked against it."""
+    kind = file_kind(path)
+    where = str(path)
+    if kind == "reach":
+        return reach_arm(read_reach_results(path), where, model, tip_frame)
+    if kind == "database":
+        from primopt.database import read_database
+
+        return database_arm(read_database(path), where, model, tip_frame)
+    from primopt.arm import check_layout
+    from primopt.primitives import load_primitives
+
+    p = load_primitives(path)
+    arm = override_arm(model, tip_frame)
+    if arm is None:
+        return primitives_arm(p, where)
+    if p.joints:
+        check_layout(arm, p.joints, where)
+    return arm
+
+
+def models_folder(
+    db: Database, path: str | os.PathLike[str], models_dir: str | os.PathLike[str] | None = None
+) -> Path:
+    """The folder of the arm models (one URDF per person and arm) of a recorded database.
+
+    ``models_dir`` if given, else the folder the database names (root attribute
+    ``models_dir``, default ``<stem>_models``) beside it. The folder may be missing.
+    """
+    if models_dir is not None:
+        return Path(models_dir)
+    path = Path(path)
+    return path.parent / str(db.attrs.get("models_dir", f"{path.stem}_models"))
