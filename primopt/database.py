@@ -55,7 +55,11 @@ from primopt.store import atomic, commit_file, journal_dir, lock_folder, tmp_nam
 from primopt.store import fsync as _fsync
 
 SCHEMA = "primopt-database"
-SCHEMA_VERSION = 1
+#: Version 2 records the arm once, under ``params.arm``; version 1 files still read
+#: (:func:`upgrade_params`).
+SCHEMA_VERSION = 2
+#: The arm's fields that schema-1 databases also wrote at the top of ``params``.
+ARM_FIELDS = ("tip_frame", "joints", "gravity", "rest_posture")
 SOURCES = ("synthesized", "recorded")
 #: Caller attributes that identify a database: required by create, compared by resume.
 IDENTITY_ATTRS = ("source", "model_name", "model_sha256")
@@ -144,7 +148,8 @@ class Database:
         Root attributes (schema, schema_version, primopt_version, source, model_name,
         model_sha256, samples, n_joints, created_utc and any extra caller attribute).
     params
-        Every model/OCP parameter, as given at creation (JSON-normalized: tuples -> lists).
+        Every model/OCP parameter, as given at creation (JSON-normalized: tuples -> lists),
+        in the current schema's form (:func:`upgrade_params`: the arm once, in ``arm``).
     plan
         The build's plan.
     index
@@ -373,7 +378,27 @@ def _header(f: h5py.File) -> tuple[dict[str, Any], dict[str, Any], Plan]:
         raise ValueError(
             f"n_joints attribute is {n_joints!r}, expected {plan.rest_posture.size} (the plan's)"
         )
-    return attrs, json.loads(f.attrs["params"]), plan
+    params = upgrade_params(json.loads(f.attrs["params"]), attrs.get("schema_version"))
+    return attrs, params, plan
+
+
+def upgrade_params(params: dict[str, Any], version: object) -> dict[str, Any]:
+    """The ``params`` of a database of schema ``version`` in the form the current one writes.
+
+    Schema 1 wrote the arm's ``tip_frame``, ``joints``, ``gravity`` and ``rest_posture`` both
+    at the top of ``params`` and under ``params.arm``; schema 2 writes them once, under
+    ``params.arm``, and a top-level ``rest_posture`` only when the muscle gains were scaled
+    at another posture than the arm's rest posture. A schema-1 file without ``params.arm``
+    (written before the arm travelled with the data) keeps them: they are its arm's only
+    record. The result is a new dict; ``params`` is left as it is.
+    """
+    arm = params.get("arm")
+    if version != 1 or not isinstance(arm, dict):
+        return dict(params)
+    out = {k: v for k, v in params.items() if k not in ARM_FIELDS}
+    if params.get("rest_posture") not in (None, arm.get("rest_posture")):
+        out["rest_posture"] = params["rest_posture"]
+    return out
 
 
 def _load(dataset: h5py.Dataset) -> np.ndarray:

@@ -217,8 +217,11 @@ def ranges(values: Sequence[int]) -> str:
 
 
 def item_count(path: str | os.PathLike[str], kind: str | None = None) -> int:
-    """How many items a selection of ``path`` picks from: the plan's movements of a database,
-    the primitives of a primitives file, the results of a reach file."""
+    """How many items a selection of ``path`` picks from.
+
+    The plan's movements of a database, the primitives of a primitives file, the results of
+    a reach file.
+    """
     kind = kind or file_kind(path)
     if kind == "database":
         from primopt.database import read_database

@@ -113,7 +113,7 @@ def test_create_commits_file_with_plan_and_no_movement(tmp_path: Path) -> None:
         assert db.q.shape == (0, 3, SAMPLES) and db.u.shape == (0, 6, SAMPLES)
         assert_same_plan(db.plan, plan)
         assert db.params == PARAMS
-        assert db.attrs["schema"] == "primopt-database" and db.attrs["schema_version"] == 1
+        assert db.attrs["schema"] == "primopt-database" and db.attrs["schema_version"] == 2
         assert {k: db.attrs[k] for k in ATTRS} == ATTRS
         assert (db.attrs["samples"], db.attrs["n_joints"]) == (SAMPLES, 3)
         for key in ("primopt_version", "created_utc"):
@@ -338,10 +338,10 @@ def test_newer_schema_version_is_refused(tmp_path: Path) -> None:
     path, plan = tmp_path / "db.h5", make_plan()
     create(path, plan).close()
     with h5py.File(path, "r+") as f:
-        f.attrs["schema_version"] = 2
-    with pytest.raises(DatabaseError, match="schema_version 2"):
+        f.attrs["schema_version"] = 3
+    with pytest.raises(DatabaseError, match="schema_version 3"):
         read_database(path)
-    with pytest.raises(DatabaseError, match="schema_version 2"):
+    with pytest.raises(DatabaseError, match="schema_version 3"):
         DatabaseWriter.resume(path, attrs=ATTRS, params=PARAMS, plan=plan)
 
 

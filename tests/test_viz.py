@@ -432,6 +432,31 @@ def test_reach_json_lines_and_dict(tmp_path: Path, arm: ArmModel) -> None:
     assert not any("/urdf/" in e for e in entities)
 
 
+def recording_name(entities: dict[str, list]) -> list[str]:
+    return [n for (n,) in static(entities["/__properties"], "RecordingInfo:name")]
+
+
+def test_reach_results_in_memory_are_shown_like_a_file(tmp_path: Path, arm: ArmModel) -> None:
+    result = _reach_result(arm)
+    second = {**result, "duration": 2.0}
+    path = tmp_path / "reach.jsonl"
+    path.write_text(json.dumps(result) + "\n" + json.dumps(second) + "\n")
+    from_file = read_rrd(viz.view(path, save=tmp_path / "file.rrd"))
+    in_memory = read_rrd(viz.view([result, second], save=tmp_path / "mem.rrd", title="mine"))
+    for entity in ("/movement/1/hand/speed", "/movement/0/joints/R_ELBOW_P"):
+        np.testing.assert_array_equal(scalars(in_memory[entity]), scalars(from_file[entity]))
+    assert recording_name(in_memory) == ["mine"] and recording_name(from_file) == [path.name]
+    ((text,),) = static(in_memory["/info"], "TextDocument:text")
+    assert text.startswith("# mine (reach)")
+    ((text,),) = static(in_memory["/movement/0/info"], "TextDocument:text")
+    assert "- **file**: (in memory)" in text
+    untitled = read_rrd(viz.view(result, movements="0", save=tmp_path / "one.rrd"))
+    assert recording_name(untitled) == ["reach"]
+    with pytest.raises(InputError, match="results"):
+        viz.view([{"q": []}], save=tmp_path / "bad.rrd")
+    _nothing_left(tmp_path / "bad.rrd")
+
+
 # ------------------------------------------------------------------------------- bad inputs
 def _nothing_left(out: Path) -> None:
     assert not out.exists()
@@ -843,7 +868,7 @@ def test_cli_view_and_reach_rerun_carry_their_blueprint(small_db: Path, tmp_path
     db = read_database(small_db)
     q0 = ",".join(f"{v:.6f}" for v in db.q0[3])
     target = ",".join(f"{v:.6f}" for v in db.target[3] + 0.01)
-    reach_rrd = tmp_path / "reach.rrd"
+    reach_rrd = tmp_path / "near3.rrd"
     run = primopt(
         "reach",
         "--primitives",
@@ -856,6 +881,10 @@ def test_cli_view_and_reach_rerun_carry_their_blueprint(small_db: Path, tmp_path
         str(reach_rrd),
     )
     assert run.returncode == 0, run.stderr
+    entities = read_rrd(reach_rrd)  # the results went to the viewer in memory, named by OUT
+    assert recording_name(entities) == ["near3"]
+    ((text,),) = static(entities["/movement/0/info"], "TextDocument:text")
+    assert "- **file**: (in memory)" in text
     parts = read_blueprint(reach_rrd)
     path3d, _ = one_3d_view(parts)
     assert share(parts, path3d) >= 0.5

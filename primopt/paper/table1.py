@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from primopt.arm import ArmModel
-from primopt.files import database_arm
 from primopt.database import Database, read_database
 from primopt.errors import DatabaseError, InputError
+from primopt.files import database_arm
 from primopt.primitives import Primitives, displacements, extract, load_primitives, rank
 from primopt.reach.reacher import OBJECTIVES, PRIORS, Reacher, ReachSettings
 

@@ -228,21 +228,20 @@ class SynthesisConfig:
         """Every parameter of the movements, as plain data for file attributes.
 
         ``arm`` is the arm's record (URDF text, selection, rest posture): files rebuild the
-        arm from it (:func:`primopt.arm.ArmSpec.from_dict`).
+        arm from it (:func:`primopt.arm.ArmSpec.from_dict`); its tip frame, joints, gravity and
+        rest posture are only there (a top-level ``rest_posture``: the gains', if not the arm's).
         """
         muscles = self.resolved_muscles(arm)
         model = self.model.source if isinstance(self.model, ArmSpec) else self.model
+        record, gains_posture = arm.record(), self.reference_posture(arm).tolist()
         return {
             "model": model,
-            "tip_frame": arm.tip_frame,
-            "joints": arm.joint_names,
             "lower_rad": _json_limits(arm.lower),
             "upper_rad": _json_limits(arm.upper),
-            "gravity": arm.gravity,
             "muscles": {"te": muscles.te, "ta": muscles.ta, "gains": list(muscles.gains)},
             "ocp": self.settings.to_dict(),
-            "rest_posture": self.reference_posture(arm).tolist(),
-            "arm": arm.record(),
+            **({} if gains_posture == record["rest_posture"] else {"rest_posture": gains_posture}),
+            "arm": record,
         }
 
 

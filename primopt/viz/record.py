@@ -264,7 +264,6 @@ def database_movements(
     """
     from primopt.database import read_database
     from primopt.metrics import min_jerk
-    from primopt.primitives import database_joints
 
     path = Path(db_path)
     db = read_database(path)
@@ -274,7 +273,8 @@ def database_movements(
     chosen = stored if movements is None else check_indices("movements", movements, stored)
     record = {int(i): k for k, i in enumerate(stored)}
     arm_of = _arm_finder(db, path)
-    fallback = database_joints(db)
+    recorded_arm = db.params.get("arm") if isinstance(db.params.get("arm"), dict) else {}
+    fallback = recorded_arm.get("joints_resolved") or db.params.get("joints")
     out = []
     for i in chosen:
         k = record[i]
