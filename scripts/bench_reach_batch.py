@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from primopt.arm import arm_from_params
+from primopt.files import params_arm
 from primopt.synthesis.build import dask_client
 from primopt.database import read_database
 from primopt.primitives import load_primitives
@@ -46,7 +46,7 @@ def bench(
     save_tasks: str | None = None,
 ) -> dict[str, object]:
     db = read_database(database)
-    arm = arm_from_params(db.params, database)
+    arm = params_arm(db.params, database)
     reacher = Reacher(arm, load_primitives(primitives), ReachSettings(k=k))
     queries = paper_queries(db, arm, tasks, np.random.default_rng(seed))
     items = [{"q0": q0.tolist(), "target": t.tolist()} for q0, t in queries]
