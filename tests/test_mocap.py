@@ -18,7 +18,6 @@ from primopt.human import importer, readers, signals
 from primopt.human.importer import import_mocap
 from primopt.human.model import fit_base_placement, human_arm
 from primopt.human.readers import read_angle_csv, read_c3d, read_marker_csv, write_c3d
-from primopt.human.signals import lowpass
 from primopt.human.static import read_static_pose
 from primopt.human.trials import ANGLE_COLUMNS, map_trial
 
@@ -291,14 +290,6 @@ def test_c3d_round_trip(dataset, tmp_path):
     assert back.markers == trial.markers and back.rate == trial.rate
     assert np.array_equal(np.isnan(back.positions), np.isnan(trial.positions))
     np.testing.assert_allclose(back.positions, trial.positions, atol=1e-6, equal_nan=True)
-
-
-def test_lowpass_is_scipy_filtfilt_of_a_2nd_order_butterworth():
-    from scipy.signal import butter, filtfilt
-
-    x = np.cumsum(np.random.default_rng(0).normal(size=(250, 3)), axis=0)
-    b, a = butter(2, 10.0 / 50.0)
-    np.testing.assert_allclose(lowpass(x, 100.0), filtfilt(b, a, x, axis=0), atol=1e-9)
 
 
 def test_bad_input(dataset, tmp_path):

@@ -2,12 +2,10 @@
 
 Plain numpy functions on sampled paths; a recording that cannot be cleaned raises
 :class:`primopt.errors.TrialRejected` with the reason.
-May use: numpy, :mod:`primopt.errors`.
+May use: numpy, scipy.signal, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -60,6 +58,8 @@ def fill_gaps(path: np.ndarray, max_gap: int = MAX_GAP_FRAMES) -> np.ndarray:
 def lowpass(x: np.ndarray, rate: float, cutoff: float = CUTOFF_HZ) -> np.ndarray:
     """Zero-lag 4th-order Butterworth low-pass: a 2nd-order one run forward and backward.
 
+    ``scipy.signal.filtfilt`` of ``scipy.signal.butter(2, cutoff, fs=rate)``.
+
     Parameters
     ----------
     x
@@ -71,31 +71,14 @@ def lowpass(x: np.ndarray, rate: float, cutoff: float = CUTOFF_HZ) -> np.ndarray
     -------
     numpy.ndarray
         Filtered signal, shape of ``x``; the ends are padded by odd reflection of 9 frames
-        (as ``scipy.signal.filtfilt``'s default for a 2nd-order filter).
+        (``filtfilt``'s default for a 2nd-order filter; F - 1 frames for a shorter signal).
     """
+    from scipy.signal import butter, filtfilt
+
     if not 0.0 < cutoff < rate / 2.0:
         raise InputError("cutoff", cutoff, f"a frequency in (0, {rate / 2}) Hz")
-    w = math.tan(math.pi * cutoff / rate)
-    k = 1.0 + math.sqrt(2.0) * w + w * w
-    b = np.array([w * w, 2.0 * w * w, w * w]) / k
-    a = np.array([1.0, 2.0 * (w * w - 1.0) / k, (1.0 - math.sqrt(2.0) * w + w * w) / k])
-    pad = min(9, x.shape[0] - 1)
-    y = np.concatenate([2 * x[:1] - x[pad:0:-1], x, 2 * x[-1:] - x[-2 : -pad - 2 : -1]])
-    for _ in range(2):
-        y = _biquad(b, a, y)[::-1]
-    return y[pad : pad + x.shape[0]]
-
-
-def _biquad(b: np.ndarray, a: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Direct-form II transposed biquad along axis 0, state started at the first sample."""
-    y = np.empty_like(x)
-    gain = b.sum() / a.sum()  # steady state of a constant input: y = gain x
-    z1, z2 = (gain - b[0]) * x[0], (b[2] - a[2] * gain) * x[0]
-    for n in range(x.shape[0]):
-        y[n] = b[0] * x[n] + z1
-        z1 = b[1] * x[n] - a[1] * y[n] + z2
-        z2 = b[2] * x[n] - a[2] * y[n]
-    return y
+    b, a = butter(2, cutoff, fs=rate)
+    return filtfilt(b, a, x, axis=0, padlen=min(9, x.shape[0] - 1))
 
 
 def resample(path: np.ndarray, samples: int) -> np.ndarray:
