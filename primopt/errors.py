@@ -118,3 +118,25 @@ class ViewerError(PrimoptError):
     """The Rerun viewer cannot be started here (no display, or the spawn failed)."""
 
     exit_code = 2
+
+
+class MissingExtraError(PrimoptError, ImportError):
+    """A package of an optional extra is not installed (a usage error: install the extra).
+
+    Parameters
+    ----------
+    module
+        The missing top-level module, e.g. ``"mujoco"``.
+    extra
+        The primopt extra that installs it, e.g. ``"robot"``.
+    what
+        Who needs it, in words, e.g. ``"replay needs MuJoCo"``; ``str(error)`` is
+        ``'replay needs MuJoCo: pip install "primopt[robot]"'``.
+    """
+
+    exit_code = 2
+
+    def __init__(self, module: str, extra: str, what: str) -> None:
+        self.module = module
+        self.extra = extra
+        super().__init__(f'{what}: pip install "primopt[{extra}]"', name=module)

@@ -18,8 +18,9 @@ Each baseline returns a joint trajectory sampled at the J instants of a reach pr
     posture of the target.
 
 May use: numpy, pinocchio, SciPy, pin-pink, movement-primitives (the ``baselines`` extra,
-imported where used), :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.errors`,
-:mod:`primopt.ik`, :mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.reach.reacher`.
+imported where used, checked by :mod:`primopt.extras`), :mod:`primopt.arm`,
+:mod:`primopt.database`, :mod:`primopt.errors`, :mod:`primopt.ik`, :mod:`primopt.metrics`,
+:mod:`primopt.movement`, :mod:`primopt.reach.reacher`.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ import pinocchio as pin
 from primopt.arm import ArmModel
 from primopt.database import Database
 from primopt.errors import InputError, SolverError
+from primopt.extras import require
 from primopt.ik import solve_ik
 from primopt.metrics import min_jerk
 from primopt.movement import as_vector
@@ -281,6 +283,8 @@ def ik_track(
     SolverError
         If an IK QP has no solution.
     """
+    for module in ("pink", "qpsolvers"):
+        require(module, "baselines", "ik_track needs pin-pink and qpsolvers")
     import pink
     from pink.exceptions import NoSolutionFound
     from pink.limits import ConfigurationLimit
@@ -390,6 +394,7 @@ class ProMPBaseline:
 
     def fit(self, q_trajectories: np.ndarray, duration: float) -> ProMPBaseline:
         """Learn the ProMP from joint trajectories (M, J, n) rad sampled over ``duration`` s."""
+        require("movement_primitives", "baselines", "ProMPBaseline needs movement-primitives")
         from movement_primitives.promp import ProMP
 
         y = np.asarray(q_trajectories, dtype=float)
