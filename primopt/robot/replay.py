@@ -23,10 +23,10 @@ A command beyond an effort limit is clipped by the motor (MuJoCo's ``ctrlrange``
 time spent so is reported (``saturation_s``). The simulated hand is MuJoCo's tip body in the
 base body's frame; the planned hand is pinocchio's forward kinematics of the plan.
 
-May use: numpy, pinocchio, mujoco (imported inside the functions), :mod:`primopt.arm`,
-:mod:`primopt.robot.export`, :mod:`primopt.store`, :mod:`primopt.errors`; rerun, matplotlib and
-:mod:`primopt.viz` (the entity names and the recording file) for :func:`log_replay`,
-:func:`save_rerun` and :func:`plot_replay`, imported inside them.
+May use: numpy, pinocchio, mujoco (inside the functions, through :mod:`primopt.extras`),
+:mod:`primopt.arm`, :mod:`primopt.robot.export`, :mod:`primopt.store`, :mod:`primopt.errors`;
+rerun, matplotlib and :mod:`primopt.viz` (the entity names and the recording file) for
+:func:`log_replay`, :func:`save_rerun` and :func:`plot_replay`, imported inside them.
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from primopt.errors import InputError, ModelError, SimulatorError
+from primopt.extras import require
 
 if TYPE_CHECKING:
     import mujoco
@@ -60,13 +61,7 @@ ROOT = "/replay"
 
 
 def _mujoco() -> Any:
-    try:
-        import mujoco
-    except ImportError:
-        raise SimulatorError(
-            "replay needs MuJoCo: pip install mujoco (or primopt[robot])"
-        ) from None
-    return mujoco
+    return require("mujoco", "robot", "replay needs MuJoCo")
 
 
 def _floats(text: str | None, count: int, default: str) -> np.ndarray:
@@ -74,13 +69,6 @@ def _floats(text: str | None, count: int, default: str) -> np.ndarray:
     if values.shape != (count,):
         raise ModelError(f"URDF attribute {text!r}: expected {count} numbers")
     return values
-
-
-def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rotation matrix of ``angle`` rad about unit ``axis`` (Rodrigues)."""
-    x, y, z = axis
-    k = np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]])
-    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * k @ k
 
 
 def _rpy(r: np.ndarray) -> np.ndarray:
@@ -127,7 +115,7 @@ def mujoco_urdf(arm: ArmModel) -> str:
         if kind == "prismatic":
             xyz = xyz + rot @ (axis * value)
         else:
-            rot = rot @ _rotation(axis, value)
+            rot = rot @ pin.exp3(axis * value)  # Rodrigues: value rad about axis
         origin.set("xyz", " ".join(f"{v:.17g}" for v in xyz))
         origin.set("rpy", " ".join(f"{v:.17g}" for v in _rpy(rot)))
         joint.set("type", "fixed")

@@ -205,20 +205,10 @@ def resolve_uri(uri: str, urdf: Path) -> Path | None:
     return path if path.is_file() else None
 
 
-def _rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """URDF ``rpy``: R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    cr, sr, cp, sp, cy, sy = (f(a) for a in (roll, pitch, yaw) for f in (np.cos, np.sin))
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
-
-
 def _mesh_of(element: ET.Element, urdf: Path) -> tuple[Path, Any, Any, Any] | None:
     """(file, translation, rotation, scale) of a ``<visual>``/``<collision>`` mesh Rerun reads."""
+    import pinocchio as pin
+
     mesh = element.find("geometry/mesh")
     if mesh is None:
         return None
@@ -229,7 +219,7 @@ def _mesh_of(element: ET.Element, urdf: Path) -> tuple[Path, Any, Any, Any] | No
     xyz = np.array((origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split(), float)
     rpy = np.array((origin.get("rpy", "0 0 0") if origin is not None else "0 0 0").split(), float)
     scale = np.array(mesh.get("scale", "1 1 1").split(), float)
-    return path, xyz, _rpy_matrix(*rpy), scale
+    return path, xyz, pin.rpy.rpyToMatrix(*rpy), scale  # URDF: Rz(yaw) Ry(pitch) Rx(roll)
 
 
 def link_visuals(arm: ArmModel) -> list[Visual]:
