@@ -1,8 +1,8 @@
 """Commands that run movements on a robot: export (controller files), replay (MuJoCo).
 
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
-:mod:`primopt.errors`; :mod:`primopt.robot.export` and :mod:`primopt.robot.replay` inside the commands,
-scipy (a check of the robot extra).
+:mod:`primopt.errors`; inside the commands :mod:`primopt.robot` (export, replay) and
+:mod:`primopt.extras` (the check of the robot extra).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import warnings
 
 from primopt.cli.options import number_list, positive_float
 from primopt.cli.output import print_json
-from primopt.errors import InputError, LimitError, PrimoptError
+from primopt.errors import InputError, LimitError
 from primopt.store import check_output, one_writer
 
 
@@ -58,14 +58,6 @@ def _timing(args: argparse.Namespace) -> object:
         fit_limits=args.fit_limits,
         max_acc=None if args.max_acc is None else tuple(args.max_acc),
     )
-
-
-def _needs_robot_extra() -> None:
-    """Refuse at once when the ``robot`` extra (SciPy) is missing."""
-    try:
-        import scipy.interpolate  # noqa: F401
-    except ImportError as error:
-        raise PrimoptError("export and replay need SciPy: pip install primopt[robot]") from error
 
 
 def _limits_line(report: dict) -> str:
@@ -130,7 +122,6 @@ def _print_export_report(reports: list[dict], as_json: bool, path: str | None) -
 
 def cmd_export(args: argparse.Namespace) -> int:
     """Export movements as joint trajectories for a robot controller."""
-    _needs_robot_extra()
     from primopt.robot.export import export, format_of, write_trajectories
 
     fmt = format_of(args.out, args.format)
@@ -160,7 +151,9 @@ def cmd_export(args: argparse.Namespace) -> int:
 
 def cmd_replay(args: argparse.Namespace) -> int:
     """Track exported trajectories in MuJoCo."""
-    _needs_robot_extra()
+    from primopt.extras import require
+
+    require("mujoco", "robot", "replay needs MuJoCo")  # at once, before any work
     from primopt.robot.export import export
     from primopt.robot.replay import (
         mujoco_model,
