@@ -42,4 +42,4 @@ def require(module: str, extra: str, what: str) -> ModuleType:
     try:
         return import_module(module)
     except ModuleNotFoundError as error:
-        raise MissingExtraError(error.name or module, extra, what) from None
+        raise MissingExtraError(error.name or module, extra, what) from error

@@ -23,13 +23,13 @@ from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, synthesizer
 def multistart_check(path: str, sample: int, starts: int, seed: int) -> dict[str, object]:
     """Run the check on ``sample`` movements of the database at ``path``."""
     db = read_database(path)
-    p = db.params
+    p, arm = db.params, db.params["arm"]
     config = SynthesisConfig(
         model=p["model"],
-        tip_frame=p["tip_frame"],
-        gravity=p["gravity"],
+        tip_frame=arm["tip_frame"],
+        gravity=arm["gravity"],
         settings=OCPSettings(samples=int(db.attrs["samples"])),
-        rest_posture=tuple(p["rest_posture"]),
+        rest_posture=tuple(p.get("rest_posture", arm["rest_posture"])),
     )
     syn = synthesizer(config)
     if syn.arm.urdf_sha256 != db.attrs["model_sha256"]:

@@ -13,7 +13,8 @@ messages) or npz; :func:`read_trajectories` reads any of them back.
 
 May use: numpy, pinocchio, :mod:`primopt.robot.timing`, :mod:`primopt.arm`, the primopt readers
 (:mod:`primopt.files` for a file's kind, arm and reach results, :mod:`primopt.database`,
-imported inside functions), :mod:`primopt.store`, :mod:`primopt.jsonsafe`, :mod:`primopt.errors`.
+imported inside functions), :mod:`primopt.store`, :mod:`primopt.jsonsafe`,
+:mod:`primopt.errors`, :mod:`primopt` (the version).
 """
 
 from __future__ import annotations

@@ -5,8 +5,9 @@ primitives HDF5 file, reach-result JSON), or reach results in memory, logs it
 (:mod:`primopt.viz.record`) into a ``rerun.RecordingStream("primopt")`` and saves it as an
 ``.rrd`` file (atomically: ``OUT.rrd.tmp`` then a rename, removed on any error) or spawns
 the Rerun viewer. Imports rerun inside the functions.
-May use: numpy, rerun, :mod:`primopt.files`, :mod:`primopt.database`, :mod:`primopt.errors`,
-:mod:`primopt.primitives`, :mod:`primopt.store`, the other :mod:`primopt.viz` modules.
+May use: numpy, rerun, :mod:`primopt.files`, :mod:`primopt.arm`, :mod:`primopt.database`,
+:mod:`primopt.errors`, :mod:`primopt.primitives`, :mod:`primopt.store`, the other
+:mod:`primopt.viz` modules.
 """
 
 from __future__ import annotations
