@@ -53,6 +53,10 @@ BUNDLED = {
     "hrp2": BundledModel("hrp2_right_arm.urdf", "palm", (-0.2, -0.1, 0.0, -0.9, 0.0, 0.0)),
 }
 
+#: Time constant tau_D of the default damping of joints whose URDF damping is zero, s:
+#: D_h = sqrt(M_hh M_max) / tau_D (:func:`default_damping`; measured in ``docs/model.md``).
+DAMPING_TIME = 1.0
+
 #: Limits written into the URDF for continuous joints before pinocchio reads it (rad); the
 #: arm's limits of such joints are then -inf and +inf (no limit rows anywhere).
 _UNBOUNDED = 1e6
@@ -81,12 +85,17 @@ class ArmSpec:
         Values (rad or m) of locked joints as (name, value) pairs; other locked joints are at
         0 clipped into their limits.
     damping
-        Viscous joint damping, N*m*s/rad, one per actuated joint (default: the URDF's).
+        Viscous joint damping, N*m*s/rad, one per actuated joint (default: the URDF's, and
+        :func:`default_damping` for the joints whose URDF damping is zero).
     rest_posture
         Rest posture, rad (default: the bundled model's, else :mod:`primopt.workspace`'s
         automatic rule).
     gravity
         Whether the dynamics include gravity (default False, the separation principle).
+    default_damping
+        Whether joints whose URDF damping is zero get :func:`default_damping` when
+        ``damping`` is None (default True; False for files written before that default,
+        so that their arm keeps the dynamics they were made with).
     source
         Where the URDF came from (a path or a bundled name), for messages only.
     """
@@ -100,6 +109,7 @@ class ArmSpec:
     damping: tuple[float, ...] | None = None
     rest_posture: tuple[float, ...] | None = None
     gravity: bool = False
+    default_damping: bool = True
     source: str = field(default="<urdf>", compare=False)
 
     @property
@@ -124,6 +134,7 @@ class ArmSpec:
             "damping": None if self.damping is None else list(self.damping),
             "rest_posture": None if self.rest_posture is None else list(self.rest_posture),
             "gravity": self.gravity,
+            "default_damping": self.default_damping,
             "source": self.source,
         }
 
@@ -143,6 +154,7 @@ class ArmSpec:
                 if d.get("rest_posture") is None
                 else tuple(map(float, d["rest_posture"])),
                 gravity=bool(d.get("gravity", False)),
+                default_damping=bool(d.get("default_damping", False)),  # absent: made before it
                 source=str(d.get("source", where)),
             )
         except (KeyError, TypeError, ValueError) as exc:
@@ -274,10 +286,11 @@ class ArmModel:
         if not full.existFrame(spec.tip_frame):
             frames = sorted({f.name for f in full.frames if f.type == pin.FrameType.BODY})
             raise ModelError(f"tip frame {spec.tip_frame!r} not in {label}; links: {frames}")
+        frame_id(full, spec.tip_frame, label)  # a name no link carries and several frames do
         chain, base = _chain(full, spec, label)
         locked = _locked_posture(full, chain, dict(spec.locked), label)
         others = [j for j in range(1, full.njoints) if j not in chain]
-        model = pin.buildReducedModel(full, others, locked) if others else pin.Model(full)
+        model = _reduced(full, others, locked) if others else pin.Model(full)
         #: Rotation from the URDF world's coordinates to the base frame's (3, 3).
         self.base_rotation = _reroot(model, base, label)
         self.spec = spec
@@ -285,10 +298,10 @@ class ArmModel:
         self.urdf_sha256 = spec.sha256
         self.name = spec.name or full.name
         self.tip_frame = spec.tip_frame
-        self.tip_id = model.getFrameId(spec.tip_frame)
+        self.tip_id = frame_id(model, spec.tip_frame, label)
         self.base_frame = base
         #: Whether no movable joint lies above the base frame (a fixed-base arm).
-        self.fixed_base = full.frames[full.getFrameId(base)].parentJoint == 0
+        self.fixed_base = full.frames[frame_id(full, base, label)].parentJoint == 0
         self.gravity = bool(spec.gravity)
         if not self.gravity:
             model.gravity = pin.Motion.Zero()
@@ -314,8 +327,8 @@ class ArmModel:
             if np.any(damping < 0):
                 raise InputError("damping", spec.damping, f"{self.n} values >= 0 N*m*s/rad")
             model.damping[:] = damping
-        #: Viscous joint damping D (URDF ``<dynamics damping>`` or the override), (n,), N*m*s/rad.
-        self.damping = np.array(model.damping, dtype=float)
+        #: The URDF's ``<dynamics damping>`` of the actuated joints (or the override), (n,).
+        self.urdf_damping = np.array(model.damping, dtype=float)
         #: The CasADi SX Newton-Euler chain.
         self.symbolic = SymbolicChain(self.model, self.tip_id)
         self._rest = spec.rest_posture
@@ -324,6 +337,24 @@ class ArmModel:
     def n(self) -> int:
         """Number of actuated joints."""
         return int(self.model.nq)
+
+    @cached_property
+    def damping(self) -> np.ndarray:
+        """Viscous joint damping D (n,), N*m*s/rad: the URDF's, zeros replaced by the default.
+
+        ``--damping`` (``ArmSpec.damping``) is taken as given, zeros included. Without it, a
+        joint whose URDF ``<dynamics damping>`` is zero gets :func:`default_damping` at the
+        rest posture (a light joint that barely moves the hand would otherwise swing freely);
+        the others keep the URDF's. Read-only; the pinocchio model carries the same values.
+        """
+        damping = self.urdf_damping.copy()
+        zero = damping == 0
+        if self.spec.damping is None and self.spec.default_damping and np.any(zero):
+            mass = pin.crba(self.model, self.model.createData(), self.rest_posture)
+            damping[zero] = default_damping(np.diag(mass))[zero]
+            self.model.damping[:] = damping
+        damping.setflags(write=False)
+        return damping
 
     @cached_property
     def rest_posture(self) -> np.ndarray:
@@ -346,6 +377,7 @@ class ArmModel:
         d = self.spec.to_dict()
         d["rest_posture"] = self.rest_posture.tolist()
         d["joints_resolved"] = self.joint_names
+        d["damping_resolved"] = self.damping.tolist()
         d["base_frame_resolved"] = self.base_frame
         return d
 
@@ -436,6 +468,52 @@ class ArmModel:
         return np.asarray(pin.computeGeneralizedGravity(self.model, self.data, q)).copy()
 
 
+def default_damping(inertia: np.ndarray, time: float = DAMPING_TIME) -> np.ndarray:
+    """The damping of joints without URDF damping: D_h = sqrt(M_hh * max_k M_kk) / tau_D.
+
+    Parameters
+    ----------
+    inertia
+        Diagonal of the mass matrix at the rest posture, M_hh, shape (n,), kg*m^2.
+    time
+        The time constant tau_D, s (:data:`DAMPING_TIME`).
+
+    Returns
+    -------
+    numpy.ndarray
+        Viscous damping per joint, shape (n,), N*m*s/rad.
+
+    Notes
+    -----
+    The numerator is the default muscle gain G_h (:meth:`MuscleParams.with_inertia_gains`),
+    so a joint turning at qd costs the muscle command qd / tau_D (1/s), the same for every
+    joint: the heaviest joint's damping is M_max / tau_D, small beside its inertia in a 1 s
+    movement; a light joint that barely moves the hand is no longer free to swing.
+    """
+    inertia = np.asarray(inertia, dtype=float)
+    if not (np.isfinite(time) and time > 0):
+        raise InputError("time", time, "a positive time constant, s")
+    return np.sqrt(np.clip(inertia, 0.0, None) * max(float(inertia.max(initial=0.0)), 0.0)) / time
+
+
+def frame_id(model: pin.Model, name: str, label: str = "<urdf>") -> int:
+    """The index of frame ``name`` in ``model``: the link of that name if there is one.
+
+    A URDF's joint and its child link often share a name, and a fixed joint names a frame
+    too; pinocchio's ``getFrameId`` then refuses ("Several frames match the filter"). The
+    link (a ``BODY`` frame) is what a tip or base frame means; a name that no link carries
+    but several other frames do is a :class:`ModelError` listing them.
+    """
+    matches = [i for i, f in enumerate(model.frames) if f.name == name]
+    links = [i for i in matches if model.frames[i].type == pin.FrameType.BODY]
+    if len(links) == 1 or (not links and len(matches) == 1):
+        return links[0] if links else matches[0]
+    if not matches:
+        raise ModelError(f"frame {name!r} not in {label}")
+    kinds = ", ".join(f"{model.frames[i].type.name.lower()} (frame {i})" for i in matches)
+    raise ModelError(f"{label}: several frames are named {name!r}: {kinds}; name a link")
+
+
 def _unbound_continuous(text: str, label: str) -> tuple[str, set[str]]:
     """The URDF with continuous joints turned revolute (wide limits), and their names.
 
@@ -478,12 +556,12 @@ def _is_revolute(model: pin.Model, j: int) -> bool:
 
 def _chain(full: pin.Model, spec: ArmSpec, label: str) -> tuple[list[int], str]:
     """The actuated joints (chain order) and the base frame's name."""
-    tip_joint = int(full.frames[full.getFrameId(spec.tip_frame)].parentJoint)
+    tip_joint = int(full.frames[frame_id(full, spec.tip_frame, label)].parentJoint)
     up = _ancestors(full, tip_joint)  # tip first
     if spec.base_frame is not None:
         if not full.existFrame(spec.base_frame):
             raise ModelError(f"base frame {spec.base_frame!r} not in {label}")
-        base_joint = int(full.frames[full.getFrameId(spec.base_frame)].parentJoint)
+        base_joint = int(full.frames[frame_id(full, spec.base_frame, label)].parentJoint)
         above = set(_ancestors(full, base_joint)) | {0}
         if base_joint != 0 and base_joint not in up:
             raise ModelError(
@@ -573,6 +651,27 @@ def _locked_posture(
     return q
 
 
+def _reduced(full: pin.Model, locked: list[int], q: np.ndarray) -> pin.Model:
+    """``pin.buildReducedModel(full, locked, q)``, also when a link shares a joint's name.
+
+    pinocchio looks the joints' frames up by name alone, which fails ("Several frames match
+    the filter") when a link carries a joint's name; those links are renamed for the call and
+    get their names back after it.
+    """
+    names = {str(n) for n in full.names}
+    model, renamed = pin.Model(full), {}
+    for i, f in enumerate(model.frames):
+        if f.name in names and f.type != pin.FrameType.JOINT:
+            renamed[f"{f.name}#{i}"], f.name = f.name, f"{f.name}#{i}"
+            model.frames[i] = f
+    reduced = pin.buildReducedModel(model, locked, q)
+    for i, f in enumerate(reduced.frames):
+        if f.name in renamed:
+            f.name = renamed[f.name]
+            reduced.frames[i] = f
+    return reduced
+
+
 def _reroot(model: pin.Model, base: str, label: str) -> np.ndarray:
     """Express ``model`` in frame ``base``: every placement on the universe, and gravity.
 
@@ -582,7 +681,7 @@ def _reroot(model: pin.Model, base: str, label: str) -> np.ndarray:
     """
     if not model.existFrame(base):
         raise ModelError(f"{label}: base frame {base!r} not in the model")
-    frame = model.frames[model.getFrameId(base)]
+    frame = model.frames[frame_id(model, base, label)]
     if frame.parentJoint != 0:
         raise ModelError(f"{label}: base frame {base!r} moves with the arm's joints")
     inv = frame.placement.inverse()

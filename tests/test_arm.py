@@ -12,7 +12,7 @@ import pinocchio as pin
 import pytest
 from conftest import HRP2_URDF, SKEW_URDF
 
-from primopt.arm import ArmModel
+from primopt.arm import DAMPING_TIME, ArmModel, ArmSpec, frame_id
 from primopt.errors import InputError, ModelError
 from primopt.tasks.grids import REST_POSTURE
 
@@ -145,8 +145,8 @@ def test_reduced_model_equals_full_model_with_locked_joints_at_zero(which, kept,
             np.array(arm.fk(q[idx])).ravel(), pin_hand(full, tip, q), atol=1e-12
         )
         tau = np.array(arm.inverse_dynamics(q[idx], qd[idx], qdd[idx])).ravel()
-        expected = pin.rnea(full, data, q, qd, qdd) + full.damping * qd
-        np.testing.assert_allclose(tau, expected[idx], atol=1e-10)
+        expected = pin.rnea(full, data, q, qd, qdd)[idx] + arm.damping * qd[idx]  # see below
+        np.testing.assert_allclose(tau, expected, atol=1e-10)
         mass = pin.crba(full, data, q)
         mass = np.triu(mass) + np.triu(mass, 1).T
         np.testing.assert_allclose(
@@ -320,3 +320,130 @@ def test_urdf_inertias_are_the_geometric_estimates_of_the_readme():
         assert [float(inertia.get(k)) for k in ("ixy", "ixz", "iyz")] == [0, 0, 0]
         total += mass
     assert total == pytest.approx(4.9)
+
+
+# ------------------------------------------------------------------------------ frames by name
+
+#: A 2-joint arm whose joints carry their child links' names (``l1``, ``l2``), with a fixed
+#: joint ``tip`` to a link ``tip``: every name of the chain is carried by two frames.
+CLASH_URDF = """<?xml version="1.0"?>
+<robot name="clash">
+  <link name="base"/>
+  <link name="l1"><inertial><origin xyz="0 0 0.1"/><mass value="1.0"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.002" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="l2"><inertial><origin xyz="0.1 0 0"/><mass value="0.5"/>
+    <inertia ixx="0.001" iyy="0.004" izz="0.004" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="tip"/>
+  <joint name="l1" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.05"/><axis xyz="0 0 1"/>
+    <limit lower="-2" upper="2" effort="10" velocity="3"/></joint>
+  <joint name="l2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0 0 0.3"/><axis xyz="0 1 0"/>
+    <limit lower="-2" upper="2" effort="10" velocity="3"/>
+    <dynamics damping="0.25"/></joint>
+  <joint name="tip" type="fixed"><parent link="l2"/><child link="tip"/>
+    <origin xyz="0.25 0 0.02"/></joint>
+</robot>
+"""
+
+
+@pytest.fixture()
+def clash_urdf(tmp_path):
+    path = tmp_path / "clash.urdf"
+    path.write_text(CLASH_URDF)
+    return path
+
+
+def test_pinocchio_alone_refuses_the_shared_names():
+    """The premise: pinocchio's own lookup fails on these names."""
+    full = pin.buildModelFromXML(CLASH_URDF)
+    for name in ("l1", "l2", "tip"):
+        with pytest.raises(ValueError, match="Several frames"):
+            full.getFrameId(name)
+
+
+@pytest.mark.parametrize("tip", ["tip", "l2"])
+def test_a_name_shared_by_a_joint_and_a_link_is_the_link(clash_urdf, tip):
+    arm = ArmModel(clash_urdf, tip, base_frame="base")
+    assert arm.joint_names == ["l1", "l2"] and arm.tip_frame == tip
+    full = pin.buildModelFromXML(CLASH_URDF)
+    data = full.createData()
+    link = full.getFrameId(tip, pin.FrameType.BODY)
+    for q in np.random.default_rng(2).uniform(-2, 2, (5, 2)):
+        pin.framesForwardKinematics(full, data, q)
+        np.testing.assert_allclose(arm.hand(q), data.oMf[link].translation, atol=1e-12)
+    # the link l1 as base frame: the arm is the joint below it
+    short = ArmModel(clash_urdf, "tip", base_frame="l1")
+    assert short.joint_names == ["l2"] and short.base_frame == "l1"
+
+
+def test_a_name_that_no_link_carries_and_several_frames_do_is_one_clear_error():
+    model = pin.buildModelFromXML(CLASH_URDF)
+    for kind in (pin.FrameType.OP_FRAME, pin.FrameType.SENSOR):
+        model.addFrame(pin.Frame("marker", 2, 0, pin.SE3.Identity(), kind))
+    with pytest.raises(ModelError) as info:
+        frame_id(model, "marker", "clash.urdf")
+    message = str(info.value)
+    assert "\n" not in message and "several frames are named 'marker'" in message
+    assert "op_frame" in message and "sensor" in message
+    with pytest.raises(ModelError, match="frame 'nope' not in clash.urdf"):
+        frame_id(model, "nope", "clash.urdf")
+    assert frame_id(model, "l1") == model.getFrameId("l1", pin.FrameType.BODY)
+
+
+# ------------------------------------------------------------------------------ damping default
+
+
+def independent_default(path, tip, q, joints=None):
+    """sqrt(M_hh M_max) / DAMPING_TIME from the full URDF model's CRBA at posture ``q``."""
+    full = pin.buildModelFromUrdf(str(path))
+    names = list(full.names)[1:]
+    idx = [names.index(j) for j in (joints or names)]
+    qf = pin.neutral(full)
+    qf[idx] = q
+    diag = np.diag(pin.crba(full, full.createData(), qf))[idx]
+    return np.sqrt(diag * diag.max()) / DAMPING_TIME
+
+
+def test_joints_without_urdf_damping_get_the_inertia_scaled_default(skew_urdf):
+    arm = ArmModel(skew_urdf, "tool")
+    assert np.all(arm.urdf_damping == 0)
+    expected = independent_default(skew_urdf, "tool", arm.rest_posture)
+    np.testing.assert_allclose(arm.damping, expected, rtol=1e-12)
+    assert np.all(arm.damping > 0)
+    # the dynamics carry it: tau = rnea + D qd (pinocchio's RNEA has no damping)
+    full = pin.buildModelFromUrdf(str(skew_urdf))
+    full.gravity = pin.Motion.Zero()
+    q, qd, qdd = np.array([0.3, -0.2, 0.5]), np.array([1.0, -2.0, 0.5]), np.array([0.4, 1.0, -3.0])
+    tau = np.array(arm.inverse_dynamics(q, qd, qdd)).ravel()
+    ref = pin.rnea(full, full.createData(), q, qd, qdd) + expected * qd
+    np.testing.assert_allclose(tau, ref, atol=1e-12)
+    np.testing.assert_allclose(arm.model.damping, expected, rtol=1e-12)
+    assert arm.record()["damping_resolved"] == arm.damping.tolist()
+
+
+def test_the_urdf_damping_and_an_explicit_damping_are_kept(hrp2, clash_urdf, skew_urdf):
+    # HRP-2 has damping on every joint: exactly the URDF's, as before
+    root = ET.fromstring(HRP2_URDF.read_text())
+    urdf = [float(j.find("dynamics").get("damping")) for j in root.iter("joint")
+            if j.get("type") == "revolute"]
+    np.testing.assert_array_equal(hrp2.damping, urdf)
+    # a mixed URDF: the damped joint keeps its 0.25, the other gets the default
+    arm = ArmModel(clash_urdf, "tip", base_frame="base")
+    assert arm.damping[1] == 0.25
+    default = independent_default(clash_urdf, "tip", arm.rest_posture)[0]
+    assert arm.damping[0] == pytest.approx(default, rel=1e-12) and default > 0
+    # --damping is taken as given, zeros included (the damping-free model of before)
+    bare = ArmModel(skew_urdf, "tool", damping=(0.0, 0.0, 0.0))
+    np.testing.assert_array_equal(bare.damping, 0.0)
+
+
+def test_files_made_before_the_default_keep_their_dynamics(skew_urdf):
+    spec = ArmSpec.resolve(str(skew_urdf), tip_frame="tool")
+    new = ArmModel.from_spec(spec)
+    # what the file records round-trips, with the default
+    again = ArmSpec.from_dict(new.record())
+    np.testing.assert_array_equal(again.load().damping, new.damping)
+    # an arm record without the key was written before the default: no damping, as then
+    old = {k: v for k, v in spec.to_dict().items() if k != "default_damping"}
+    np.testing.assert_array_equal(ArmSpec.from_dict(old).load().damping, 0.0)

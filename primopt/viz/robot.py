@@ -268,7 +268,7 @@ def visual_poses(arm: ArmModel, q: np.ndarray, visual: Visual) -> tuple[np.ndarr
 
     model = arm.model
     data = model.createData()
-    frame = model.getFrameId(visual.link)
+    frame = model.getFrameId(visual.link, pin.FrameType.BODY)  # a joint may share its name
     translations, rotations = np.empty((len(q), 3)), np.empty((len(q), 3, 3))
     for j, qj in enumerate(np.asarray(q, dtype=float)):
         pin.forwardKinematics(model, data, qj)
