@@ -433,3 +433,65 @@ def test_arm_options_without_a_model_are_refused_not_ignored(hrp2_primitives):
         "R_WRIST_P=0",
     )
     assert run.returncode == 2 and "--locked" in run.stderr and "--model too" in run.stderr
+
+
+# ------------------------------------------------------------------------------ arm info
+
+
+@pytest.mark.parametrize("name", ["talos_right_arm", "ur5"])
+def test_arm_info_lists_what_a_new_user_needs(name):
+    """``arm info`` against pinocchio's model of the URDF and the arms this file expects."""
+    urdf, tip, joints, base = ROBOTS[name]
+    run = primopt("arm", "info", ROBOTS_DIR / urdf, "--json")
+    assert run.returncode == 0, run.stderr
+    info = json.loads(run.stdout)
+    full = pin.buildModelFromUrdf(str(ROBOTS_DIR / urdf))
+    assert [j["name"] for j in info["joints"]] == list(full.names)[1:]
+    for j in info["joints"]:
+        joint = full.joints[full.getJointId(j["name"])]
+        assert j["damping"] == full.damping[joint.idx_v]
+        assert j["effort"] == full.effortLimit[joint.idx_v]
+        assert j["velocity"] == full.velocityLimit[joint.idx_v]
+        if j["type"] == "revolute":
+            assert (j["lower"], j["upper"]) == (
+                full.lowerPositionLimit[joint.idx_q],
+                full.upperPositionLimit[joint.idx_q],
+            )
+        else:  # continuous: no limits; nothing else on these arms
+            assert j["type"] == "continuous" and j["lower"] is None and joint.nq == 2
+    links = {str(f.name) for f in full.frames if f.type == pin.FrameType.BODY}
+    assert links == {f["name"] for f in info["frames"] if f["type"] == "body"}
+    # every link that moves is offered as a tip frame exactly once
+    offered = [t for row in info["tips"] for t in row["tip_frames"]]
+    moving = {str(f.name) for f in full.frames if f.type == pin.FrameType.BODY and f.parentJoint}
+    assert sorted(offered) == sorted(moving)
+    (row,) = [r for r in info["tips"] if tip in r["tip_frames"]]
+    assert row["joints"] == joints and row["base_frame"] == base
+    assert len(row["locked"]) == full.njoints - 1 - len(joints)
+    # the text says the same in lines a user can grep
+    text = primopt("arm", "info", ROBOTS_DIR / urdf)
+    assert text.returncode == 0 and tip in text.stdout and base in text.stdout
+    line = next(s for s in text.stdout.splitlines() if f" {tip}" in s or s.lstrip().startswith(tip))
+    assert f"{len(joints)} joints" in line and f"base frame {base}" in line
+
+
+def test_arm_info_shows_shared_names_and_refusals(tmp_path):
+    from test_arm import CLASH_URDF
+
+    path = tmp_path / "clash.urdf"
+    path.write_text(CLASH_URDF)
+    info = json.loads(primopt("arm", "info", path, "--json").stdout)
+    assert info["shared_names"] == ["l1", "l2", "tip"]
+    (row,) = [r for r in info["tips"] if "tip" in r["tip_frames"]]
+    assert row["joints"] == ["l1", "l2"] and row["base_frame"] == "base"
+    panda = json.loads(primopt("arm", "info", ROBOTS_DIR / ROBOTS["panda"][0], "--json").stdout)
+    finger = [r for r in panda["tips"] if "panda_leftfinger" in r["tip_frames"]]
+    assert "prismatic" in finger[0]["error"]
+    for bad, needle in (
+        (tmp_path / "nope.urdf", "not found"),
+        (tmp_path / "x.urdf", "cannot load"),
+    ):
+        if bad.name == "x.urdf":
+            bad.write_text("<robot")
+        run = primopt("arm", "info", bad)
+        assert run.returncode == 2 and run.stderr.count("\n") == 1 and needle in run.stderr

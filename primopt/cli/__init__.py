@@ -6,6 +6,7 @@ stays fast:
 
 - :mod:`primopt.cli.databases`: synthesize, build-db, db info, db tasks;
 - :mod:`primopt.cli.human`: import-mocap, human-model;
+- :mod:`primopt.cli.arm`: arm info;
 - :mod:`primopt.cli.primitives`: extract, primitives info, primitives eval;
 - :mod:`primopt.cli.reach`: reach;
 - :mod:`primopt.cli.views`: view;
@@ -28,7 +29,7 @@ import sys
 from collections.abc import Sequence
 
 from primopt import __version__
-from primopt.cli import bench, databases, human, primitives, reach, reports, robot, views
+from primopt.cli import arm, bench, databases, human, primitives, reach, reports, robot, views
 from primopt.cli.options import join_vector_values
 from primopt.cli.output import UsageParser, run
 
@@ -49,6 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     views.add_commands(sub)
     bench.add_commands(sub)
     human.add_model_command(sub)
+    arm.add_commands(sub)
     reports.add_commands(sub)
     robot.add_commands(sub)
     return parser
