@@ -659,11 +659,16 @@ def _reduced(full: pin.Model, locked: list[int], q: np.ndarray) -> pin.Model:
     get their names back after it.
     """
     names = {str(n) for n in full.names}
+    shared = [
+        i for i, f in enumerate(full.frames) if f.name in names and f.type != pin.FrameType.JOINT
+    ]
+    if not shared:
+        return pin.buildReducedModel(full, locked, q)
     model, renamed = pin.Model(full), {}
-    for i, f in enumerate(model.frames):
-        if f.name in names and f.type != pin.FrameType.JOINT:
-            renamed[f"{f.name}#{i}"], f.name = f.name, f"{f.name}#{i}"
-            model.frames[i] = f
+    for i in shared:
+        f = model.frames[i]
+        renamed[f"{f.name}#{i}"], f.name = f.name, f"{f.name}#{i}"
+        model.frames[i] = f
     reduced = pin.buildReducedModel(model, locked, q)
     for i, f in enumerate(reduced.frames):
         if f.name in renamed:

@@ -425,8 +425,11 @@ def test_joints_without_urdf_damping_get_the_inertia_scaled_default(skew_urdf):
 def test_the_urdf_damping_and_an_explicit_damping_are_kept(hrp2, clash_urdf, skew_urdf):
     # HRP-2 has damping on every joint: exactly the URDF's, as before
     root = ET.fromstring(HRP2_URDF.read_text())
-    urdf = [float(j.find("dynamics").get("damping")) for j in root.iter("joint")
-            if j.get("type") == "revolute"]
+    urdf = [
+        float(j.find("dynamics").get("damping"))
+        for j in root.iter("joint")
+        if j.get("type") == "revolute"
+    ]
     np.testing.assert_array_equal(hrp2.damping, urdf)
     # a mixed URDF: the damped joint keeps its 0.25, the other gets the default
     arm = ArmModel(clash_urdf, "tip", base_frame="base")
