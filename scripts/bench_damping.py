@@ -18,7 +18,7 @@ import json
 
 import numpy as np
 
-from primopt.arm import arm_from_params
+from primopt.arm import ArmModel, arm_from_params
 from primopt.database import read_database
 from primopt.metrics import joint_limit_contact
 from primopt.paper.summary import summarize
@@ -27,10 +27,13 @@ from primopt.paper.summary import summarize
 CONTACT_TOL = 0.01
 
 
-def measure(path: str) -> dict[str, object]:
-    """Travel, limit contact and human-likeness of the converged movements of ``path``."""
+def measure(path: str, arm: ArmModel | None = None) -> dict[str, object]:
+    """Travel, limit contact and human-likeness of the converged movements of ``path``.
+
+    ``arm``: the arm of the movements (default: the one the file records).
+    """
     db = read_database(path)
-    arm = arm_from_params(db.params, path)
+    arm = arm or arm_from_params(db.params, path)
     ok = np.flatnonzero(db.converged)
     q = [db.q[k].T for k in ok]  # each (S, n), rad
     travel = np.array([np.abs(np.diff(qk, axis=0)).sum(axis=0) for qk in q])  # (M, n), rad
@@ -45,7 +48,7 @@ def measure(path: str) -> dict[str, object]:
     return {
         "path": path,
         "model": arm.name,
-        "damping": db.params["arm"].get("damping"),
+        "damping": (db.params.get("arm") or {}).get("damping"),
         "damping_used": arm.damping.tolist(),
         "joints": arm.joint_names,
         "movements": int(db.movements),

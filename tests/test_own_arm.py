@@ -495,3 +495,26 @@ def test_arm_info_shows_shared_names_and_refusals(tmp_path):
             bad.write_text("<robot")
         run = primopt("arm", "info", bad)
         assert run.returncode == 2 and run.stderr.count("\n") == 1 and needle in run.stderr
+
+
+def test_bench_damping_script_measures_travel_and_contact(small_grid):
+    """scripts/bench_damping.py on a real small database, against numpy on its trajectories."""
+    import importlib.util
+
+    from primopt.database import read_database
+
+    path = small_grid(12)
+    script = Path(__file__).resolve().parents[1] / "scripts" / "bench_damping.py"
+    spec = importlib.util.spec_from_file_location("bench_damping", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    row = module.measure(str(path))
+    db, arm = read_database(path), ArmModel.bundled()
+    ok = np.flatnonzero(db.converged)
+    travel = np.array([[np.sum(np.abs(np.diff(db.q[k][h]))) for h in range(6)] for k in ok])
+    assert row["converged"] == len(ok) == 16 and row["damping_used"] == [0.05] * 4 + [0.02] * 2
+    np.testing.assert_allclose(row["travel_median_rad"], np.median(travel, axis=0), rtol=1e-12)
+    np.testing.assert_allclose(row["travel_max_rad"], travel.max(axis=0), rtol=1e-12)
+    near = [np.any((db.q[k].T < arm.lower + 0.01) | (db.q[k].T > arm.upper - 0.01)) for k in ok]
+    assert row["limit_contact_fraction"] == np.mean(near)
+    assert row["path"] in module.table([row])
