@@ -55,7 +55,7 @@ BUNDLED = {
 
 #: Time constant tau_D of the default damping of joints whose URDF damping is zero, s:
 #: D_h = sqrt(M_hh M_max) / tau_D (:func:`default_damping`; measured in ``docs/model.md``).
-DAMPING_TIME = 1.0
+DAMPING_TIME = 0.3
 
 #: Limits written into the URDF for continuous joints before pinocchio reads it (rad); the
 #: arm's limits of such joints are then -inf and +inf (no limit rows anywhere).
@@ -486,9 +486,11 @@ def default_damping(inertia: np.ndarray, time: float = DAMPING_TIME) -> np.ndarr
     Notes
     -----
     The numerator is the default muscle gain G_h (:meth:`MuscleParams.with_inertia_gains`),
-    so a joint turning at qd costs the muscle command qd / tau_D (1/s), the same for every
-    joint: the heaviest joint's damping is M_max / tau_D, small beside its inertia in a 1 s
-    movement; a light joint that barely moves the hand is no longer free to swing.
+    so a joint turning at qd costs the muscle command qd / tau_D, the same for every joint
+    whatever its inertia: a light joint that barely moves the hand (a wrist on the hand's
+    axis) is no longer free to swing. The heaviest joint's velocity decays in
+    M_max / D = tau_D. tau_D was chosen by measuring joint travel and limit contact on
+    damping-free arms (``docs/model.md``).
     """
     inertia = np.asarray(inertia, dtype=float)
     if not (np.isfinite(time) and time > 0):
