@@ -5,8 +5,8 @@ for each moving body of the robot the arm primopt would pick with one of its lin
 ``--tip-frame`` (actuated joints, base frame, locked joints): a new user finds the tip frame
 without pinocchio. Each arm is built by :class:`primopt.arm.ArmModel` itself, so what is shown
 is what ``build-db --tip-frame`` does.
-May use: :mod:`primopt.cli.output`, :mod:`primopt.errors`; :mod:`primopt.arm`, pinocchio and
-numpy inside the command.
+May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.errors`;
+:mod:`primopt.arm` and pinocchio inside the command.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+from primopt.cli.options import file_command
 from primopt.cli.output import print_json
 from primopt.errors import ModelError
 
@@ -170,7 +171,7 @@ def cmd_arm_info(args: argparse.Namespace) -> int:
     """Describe the joints, frames and candidate arms of a URDF."""
     from primopt.arm import BUNDLED, MODELS_DIR
 
-    path = MODELS_DIR / BUNDLED[args.urdf].urdf if args.urdf in BUNDLED else Path(args.urdf)
+    path = MODELS_DIR / BUNDLED[args.file].urdf if args.file in BUNDLED else Path(args.file)
     if not path.is_file():
         raise ModelError(f"URDF file not found: {path}")
     try:
@@ -179,7 +180,7 @@ def cmd_arm_info(args: argparse.Namespace) -> int:
         raise ModelError(f"cannot read URDF {path}: {exc}") from None
     info = arm_catalog(text, path.name)
     if args.json:
-        print_json({"path": str(args.urdf), **info})
+        print_json({"path": str(args.file), **info})
     else:
         _print_catalog(info, path.name)
     return 0
@@ -189,7 +190,5 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     """Add the command that inspects a URDF (arm info)."""
     p = sub.add_parser("arm", help="inspect a URDF: joints, frames, the arm of each tip frame")
     psub = p.add_subparsers(dest="arm_command", required=True, metavar="COMMAND")
-    q = psub.add_parser("info", help="joints (type, limits, damping), frames, tip frames and arms")
-    q.add_argument("urdf", metavar="URDF", help="a URDF path or a bundled model name (hrp2)")
-    q.add_argument("--json", action="store_true", help="machine-readable output")
-    q.set_defaults(func=cmd_arm_info)
+    what = "joints (type, limits, damping), frames, tip frames and their arms"
+    file_command(psub, "info", what, "URDF", cmd_arm_info)
