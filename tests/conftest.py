@@ -1,11 +1,12 @@
 """Shared fixtures: the bundled HRP-2 URDF and a small skewed arm written for the tests."""
 
 import json
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from clirun import primopt
+from clirun import NOT_E2E, primopt
 from toydb import build_small
 
 HRP2_URDF = Path(__file__).resolve().parents[1] / "models" / "hrp2_right_arm.urdf"
@@ -65,6 +66,48 @@ SKEW_URDF = """<?xml version="1.0"?>
   </joint>
 </robot>
 """
+
+
+#: Session fixtures that run ``primopt`` in a subprocess (a Dask build, an import): a test
+#: that uses one, even through another fixture, is end-to-end; the last needs the recordings.
+E2E_FIXTURES = {"hrp2_db", "small_grid", "adl001_forward"}
+DATASET_FIXTURES = {"adl001_forward"}
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark ``e2e`` (and ``dataset``) the tests whose fixtures build with the command."""
+    for item in items:
+        used = set(getattr(item, "fixturenames", ()))
+        if used & E2E_FIXTURES:
+            item.add_marker(pytest.mark.e2e)
+        if used & DATASET_FIXTURES:
+            item.add_marker(pytest.mark.dataset)
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    """A tier (``-m``) that selects no test passes: "no tests collected" is not a failure."""
+    if exitstatus == pytest.ExitCode.NO_TESTS_COLLECTED and session.config.option.markexpr:
+        session.exitstatus = pytest.ExitCode.OK
+
+
+@pytest.fixture(autouse=True)
+def tier_guard(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Keep the fast tier honest: a test not marked ``e2e`` may not start the command.
+
+    ``clirun.primopt`` refuses to run while ``PRIMOPT_TEST_NOT_E2E`` names the test, and a
+    Dask ``LocalCluster`` refuses to start, so a missing marker fails instead of slowing
+    the fast tier down.
+    """
+    if request.node.get_closest_marker("e2e") is not None:
+        return
+    monkeypatch.setenv(NOT_E2E, request.node.nodeid)
+    if {"distributed", "primopt.synthesis.build"} & set(sys.modules):  # dask_client's home
+        import distributed
+
+        def refuse(*args: object, **kwargs: object) -> None:
+            pytest.fail(f"{request.node.nodeid} starts a Dask LocalCluster: mark it e2e")
+
+        monkeypatch.setattr(distributed.LocalCluster, "__init__", refuse)
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 DOC = Path(__file__).resolve().parents[1] / "docs" / "api.md"
 
 
@@ -32,6 +34,7 @@ def test_unknown_names_are_attribute_errors():
         raise AssertionError("primopt.nope did not raise")
 
 
+@pytest.mark.slow
 def test_the_api_doc_script_runs(tmp_path):
     (script,) = re.findall(r"```python\n(.*?)```", DOC.read_text(), re.S)
     run = subprocess.run(

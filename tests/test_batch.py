@@ -20,6 +20,8 @@ from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, solve_task
 from primopt.tasks.grids import REST_POSTURE, grid
 from primopt.tasks.sequence import make_plan
 
+pytestmark = pytest.mark.e2e  # Dask clusters and build-db processes, every test
+
 SAMPLES = 30
 CONFIG = SynthesisConfig(settings=OCPSettings(samples=SAMPLES))
 PLAN = make_plan(grid("small"), "pairs", REST_POSTURE)

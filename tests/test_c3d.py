@@ -33,6 +33,7 @@ def c3d_dir(tmp_path_factory) -> Path:
     return folder
 
 
+@pytest.mark.dataset
 def test_written_c3d_reads_back_the_csv_values(tmp_path):
     if not (UE_ADL / "subjects.csv").is_file():
         pytest.skip(f"UE-ADL dataset not found at {UE_ADL}")
@@ -81,6 +82,8 @@ def test_angles_from_points_invert_the_arm_convention():
     np.testing.assert_allclose(angles_from_points(*pts), q, atol=1e-9)
 
 
+@pytest.mark.dataset
+@pytest.mark.e2e
 def test_import_c3d_folder_through_the_cli(c3d_dir, tmp_path):
     out = tmp_path / "c3d.h5"
     run = primopt(
@@ -149,6 +152,8 @@ def test_import_c3d_folder_through_the_cli(c3d_dir, tmp_path):
         (None, "JSON"),
     ],
 )
+@pytest.mark.dataset
+@pytest.mark.e2e
 def test_bad_marker_map_is_one_line_exit_2_nothing_written(c3d_dir, tmp_path, edit, needle):
     bad = tmp_path / "bad.json"
     bad.write_text("{not json" if edit is None else json.dumps(edit(RIGHT_MAP)))
@@ -159,6 +164,8 @@ def test_bad_marker_map_is_one_line_exit_2_nothing_written(c3d_dir, tmp_path, ed
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.json"]
 
 
+@pytest.mark.dataset
+@pytest.mark.e2e
 @pytest.mark.parametrize("flag", [["--arm", "left"], ["--tasks", "across"]])
 def test_arm_or_tasks_with_a_marker_map_is_a_usage_error(c3d_dir, tmp_path, flag):
     """The map sets the side and the task: a second, ignored choice is refused, not dropped."""
@@ -171,6 +178,8 @@ def test_arm_or_tasks_with_a_marker_map_is_a_usage_error(c3d_dir, tmp_path, flag
     assert not out.exists()
 
 
+@pytest.mark.dataset
+@pytest.mark.e2e
 def test_c3d_angles_of_the_file_are_imported_as_recorded(adl001_forward, tmp_path):
     """C3D files with the CSV angles at their marker frames (analog channels at twice the
     point rate, and Vicon-style angle points): the database holds the CSV's angles over the

@@ -90,6 +90,7 @@ def test_geometry_vector_round_trip():
     np.testing.assert_allclose(back.elbow_rotation, geometry.elbow_rotation, atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [2, 3])
 def test_full_calibration_recovers_a_known_arm(tmp_path, seed):
     """Markers made by pinocchio from a known chain: the fit finds the chain again."""
@@ -196,6 +197,7 @@ def recorded():
     return subjects, trials
 
 
+@pytest.mark.dataset
 def test_held_back_trials_are_within_2_cm(recorded):
     """Calibrated on repetitions 1-3 of each task, tested on 4-5 (80 movements)."""
     subjects, trials = recorded

@@ -11,6 +11,8 @@ from conftest import UE_ADL
 
 from primopt.tasks.grids import REST_POSTURE
 
+pytestmark = pytest.mark.e2e  # the command in a subprocess, every test
+
 REST = ",".join(str(v) for v in REST_POSTURE)
 
 
@@ -142,6 +144,7 @@ def test_db_info_foreign_files(tmp_path, content):
     assert missing.returncode == 2 and "missing.h5" in missing.stderr
 
 
+@pytest.mark.dataset
 def test_import_mocap(adl001_forward, tmp_path):
     out, summary = adl001_forward
     assert summary["imported"] == 5 and summary["rejected"] == 0

@@ -155,6 +155,7 @@ def scenarios(draw: st.DrawFn) -> tuple[Plan, int, list[int], list[str], int, bo
     )
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None)
 @given(scenario=scenarios())
 def test_round_trip_identity(scenario: tuple[Plan, int, list[int], list[str], int, bool]) -> None:
@@ -481,6 +482,7 @@ def run_child(script: Path, path: Path, kill_after_s: float | None) -> tuple[lis
     return [int(line) for line in lines if line != "closed"], "closed" in lines
 
 
+@pytest.mark.slow
 def test_sigkill_at_random_moments_loses_nothing_written(tmp_path: Path) -> None:
     script, path = tmp_path / "child.py", tmp_path / "db.h5"
     script.write_text(child_script())

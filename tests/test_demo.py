@@ -5,7 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from clirun import primopt
+
+pytestmark = pytest.mark.e2e
 
 
 def test_demo_end_to_end(tmp_path):

@@ -80,6 +80,7 @@ def test_fit_limits_gives_the_shortest_duration_within_them(hrp2_db):
         assert not faster.within_limits
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("fmt", ["csv", "json", "npz"])
 def test_the_exported_files_read_back_equal(hrp2_db, tmp_path, fmt):
     out = tmp_path / f"traj.{fmt}"
@@ -124,6 +125,7 @@ def test_the_exported_files_read_back_equal(hrp2_db, tmp_path, fmt):
         assert body["trajectories"][0]["report"]["within_limits"] is True
 
 
+@pytest.mark.e2e
 def test_a_velocity_violation_is_reported_and_nothing_written(hrp2_db, tmp_path):
     out = tmp_path / "fast.csv"
     fast = ["export", hrp2_db, "--movements", 0, "--rate", 100, "--time-scale", 0.3, out]
@@ -156,6 +158,7 @@ def test_a_velocity_violation_is_reported_and_nothing_written(hrp2_db, tmp_path)
         (["--rate", "100", "--format", "xml"], "--format"),
     ],
 )
+@pytest.mark.e2e
 def test_bad_input_is_one_line_exit_2_and_no_file(hrp2_db, tmp_path, args, message):
     out = tmp_path / "out.csv"
     run = primopt("export", str(hrp2_db), *args, str(out))
@@ -164,6 +167,7 @@ def test_bad_input_is_one_line_exit_2_and_no_file(hrp2_db, tmp_path, args, messa
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.e2e
 def test_bad_files_are_one_line_exit_2(hrp2_db, tmp_path):
     for source, out in [
         (tmp_path / "missing.h5", tmp_path / "a.csv"),

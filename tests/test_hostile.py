@@ -153,6 +153,7 @@ def reach(prims: Path, db, env: dict[str, str]) -> subprocess.CompletedProcess:
     return primopt("reach", *args, env={**os.environ, **env}, timeout=300)
 
 
+@pytest.mark.e2e
 def test_reach_never_loads_or_writes_code_in_shared_folders(primitives, tmp_path):
     prims, db = primitives
     private, shared, tmpdir = tmp_path / "private", tmp_path / "shared", tmp_path / "tmpdir"
@@ -188,6 +189,7 @@ def listening(process: psutil.Process) -> list[tuple[str, int]]:
     return out
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("dashboard", [None, "0"])
 def test_a_local_cluster_listens_on_loopback_only(dashboard):
     me = psutil.Process()
@@ -214,6 +216,7 @@ def test_dashboard_addresses_are_checked():
             dashboard_address(bad)
 
 
+@pytest.mark.e2e
 def test_build_db_refuses_a_bad_dashboard_before_any_work(tmp_path):
     out = tmp_path / "db.h5"
     run = primopt("build-db", str(out), "--dashboard", "x:y")
@@ -271,6 +274,7 @@ def task(db, k: int) -> dict[str, object]:
     return {"q0": db.q0[k].tolist(), "target": db.target[k].tolist(), "duration": 1.0}
 
 
+@pytest.mark.e2e
 def test_a_bad_task_in_a_batch_is_one_error_line_and_the_batch_goes_on(primitives, tmp_path):
     prims, db = primitives
     tasks = [task(db, 1), task(db, 2), {**task(db, 3), "q0": [0.1, 0.2, 0.3]}]
@@ -296,6 +300,7 @@ def test_a_bad_task_in_a_batch_is_one_error_line_and_the_batch_goes_on(primitive
     assert rrd.is_file() and leftovers(tmp_path) == []
 
 
+@pytest.mark.e2e
 def test_an_output_that_cannot_be_written_is_refused_before_any_work(primitives, tmp_path):
     prims, db = primitives
     plain = tmp_path / "plain"
@@ -313,6 +318,7 @@ def test_an_output_that_cannot_be_written_is_refused_before_any_work(primitives,
     assert sorted(p.name for p in tmp_path.iterdir()) == ["plain"]
 
 
+@pytest.mark.e2e
 def test_a_read_only_output_folder_is_refused(primitives, tmp_path):
     prims, _ = primitives
     locked = tmp_path / "locked"
@@ -340,6 +346,7 @@ def partial_copy(db: Path, out: Path, keep: int) -> Path:
     return out
 
 
+@pytest.mark.e2e
 def test_a_partial_database_is_refused_unless_allowed(small, tmp_path):
     db, prims = small
     part = partial_copy(db, tmp_path / "part.h5", 5)
@@ -358,6 +365,7 @@ def test_a_partial_database_is_refused_unless_allowed(small, tmp_path):
     assert json.loads(run.stdout)["sources"][0]["movements"] == 5
 
 
+@pytest.mark.e2e
 def test_concurrent_extracts_to_one_output_one_wins_and_the_file_is_its_own(small, tmp_path):
     db, _ = small
     out = tmp_path / "p.h5"
@@ -381,6 +389,7 @@ def test_concurrent_extracts_to_one_output_one_wins_and_the_file_is_its_own(smal
     assert sorted(p.name for p in tmp_path.iterdir()) == ["p.h5"]
 
 
+@pytest.mark.e2e
 def test_nan_in_input_files_is_refused_at_read_time(small, tmp_path):
     db, prims = small
     good = read_database(db)
@@ -400,6 +409,7 @@ def test_nan_in_input_files_is_refused_at_read_time(small, tmp_path):
     assert not (tmp_path / "out.h5").exists()
 
 
+@pytest.mark.e2e
 def test_corrupt_database_attributes_and_indices_are_one_line(small, tmp_path):
     db, _ = small
     samples = copy(db, tmp_path / "samples.h5")
@@ -420,6 +430,7 @@ def test_corrupt_database_attributes_and_indices_are_one_line(small, tmp_path):
     refused(primopt("db", "tasks", empty), str(empty), "not an HDF5 file")
 
 
+@pytest.mark.e2e
 def test_a_journal_that_is_a_plain_file_is_one_line(small, tmp_path):
     db, _ = small
     target = copy(db, tmp_path / "db.h5")
@@ -429,6 +440,7 @@ def test_a_journal_that_is_a_plain_file_is_one_line(small, tmp_path):
     assert target.read_bytes() == db.read_bytes()
 
 
+@pytest.mark.e2e
 def test_bench_and_count_bounds_are_checked_before_work(small, tmp_path):
     db, _ = small
     refused(primopt("bench", "table1", "--tasks", "99999999999999999999"), "--tasks", "100000")
@@ -442,6 +454,7 @@ def test_bench_and_count_bounds_are_checked_before_work(small, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 
+@pytest.mark.e2e
 def test_bench_table1_on_a_recorded_database_is_one_line(tmp_path):
     from toydb import write_db
 
@@ -450,6 +463,7 @@ def test_bench_table1_on_a_recorded_database_is_one_line(tmp_path):
     refused(primopt("bench", "table1", "--database", recorded, "--tasks", 1), "synthesized")
 
 
+@pytest.mark.e2e
 def test_model_errors_name_the_real_fault(primitives, tmp_path):
     prims, db = primitives
     q0, target = ",".join(map(str, db.q0[1])), ",".join(map(str, db.target[1]))
@@ -482,6 +496,8 @@ def dataset():
     return UE_ADL
 
 
+@pytest.mark.dataset
+@pytest.mark.e2e
 def test_a_killed_import_leaves_no_database_and_a_rerun_completes(dataset, tmp_path):
     import signal
     import time
@@ -508,6 +524,8 @@ def test_a_killed_import_leaves_no_database_and_a_rerun_completes(dataset, tmp_p
     assert sorted(p.name for p in tmp_path.iterdir()) == ["human.h5", "human_models"]
 
 
+@pytest.mark.dataset
+@pytest.mark.e2e
 def test_one_corrupt_trial_is_rejected_not_the_import(dataset, tmp_path):
     data = tmp_path / "ue-adl"
     (data / "ADL001").mkdir(parents=True)
@@ -533,6 +551,8 @@ def test_one_corrupt_trial_is_rejected_not_the_import(dataset, tmp_path):
     assert summary["imported"] == good["imported"] - 1 > 0
 
 
+@pytest.mark.dataset
+@pytest.mark.e2e
 def test_readers_of_a_partial_import_refuse_it(dataset, small, tmp_path):
     """A database left by an import killed in an older version: extract and demo refuse it."""
     out = tmp_path / "human.h5"

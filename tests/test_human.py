@@ -18,6 +18,8 @@ from primopt.human import (
     write_human_urdf,
 )
 
+pytestmark = pytest.mark.dataset  # subjects.csv of the recordings, every test
+
 
 @pytest.fixture(scope="module")
 def subjects():

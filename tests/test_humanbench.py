@@ -15,7 +15,10 @@ from primopt.human.model import JOINTS, human_arm
 from primopt.primitives import fit, load_primitives
 from primopt.reach.prior import WeightPrior, _kernel
 
-pytestmark = pytest.mark.skipif(not UE_ADL.is_dir(), reason="UE-ADL recordings not present")
+pytestmark = [
+    pytest.mark.dataset,
+    pytest.mark.skipif(not UE_ADL.is_dir(), reason="UE-ADL recordings not present"),
+]
 
 PEOPLE = ["ADL001", "ADL002", "ADL003"]
 
@@ -33,6 +36,7 @@ def small(tmp_path_factory):
     return out, prims
 
 
+@pytest.mark.e2e
 def test_primitives_of_several_people_record_their_layout(small):
     out, prims = small
     p = load_primitives(prims)
@@ -42,6 +46,7 @@ def test_primitives_of_several_people_record_their_layout(small):
     assert p.sources[0]["joints"] == p.joints
 
 
+@pytest.mark.e2e
 def test_reach_on_a_persons_model_by_subject_or_by_urdf(small):
     out, prims = small
     models = out.with_name("people_models")
@@ -67,6 +72,7 @@ def test_reach_on_a_persons_model_by_subject_or_by_urdf(small):
     assert "shoulder_flexion" in robot.stderr
 
 
+@pytest.mark.e2e
 def test_group_leave_out_of_the_prior_is_the_refit_without_the_group(small):
     """The closed form of WeightPrior.select against refitting the GP without each group."""
     out, _ = small
@@ -93,6 +99,7 @@ def test_group_leave_out_of_the_prior_is_the_refit_without_the_group(small):
     assert rmse == pytest.approx(np.sqrt(sq / (len(d) * 6 * d.shape[2])), rel=1e-8)
 
 
+@pytest.mark.e2e
 def test_leave_one_participant_out_bench(small):
     out, _ = small
     bench = run(out, k=8, methods=("human", "paper", "oracle"))
@@ -113,6 +120,7 @@ def test_leave_one_participant_out_bench(small):
     assert summary["human"]["joint_rmse_rad"] < summary["paper"]["joint_rmse_rad"]
 
 
+@pytest.mark.e2e
 def test_bench_human_cli_prints_a_table_and_a_json_line(small):
     out, _ = small
     res = primopt(
@@ -127,6 +135,7 @@ def test_bench_human_cli_prints_a_table_and_a_json_line(small):
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
 
 
+@pytest.mark.e2e
 def test_human_model_of_a_new_person_and_a_reach_on_it(small, tmp_path):
     from primopt.human.model import DE_LEVA, DE_LEVA_LENGTHS_MM
 
@@ -182,6 +191,7 @@ def test_end_bias_share_splits_each_group_mean_from_the_scatter():
     assert np.isnan(exact.summary()["m"]["end_bias_share"])  # the oracle's rounding: no share
 
 
+@pytest.mark.e2e
 def test_a_fold_prior_with_people_moves_the_reach_start(small):
     from primopt.database import read_database
     from primopt.human.bench import fold_primitives
@@ -210,6 +220,7 @@ def test_a_fold_prior_with_people_moves_the_reach_start(small):
     assert without.offset_joints == {}
 
 
+@pytest.mark.e2e
 def test_reach_on_recorded_primitives_fits_the_prior_with_their_people(small):
     """The groups extract records are the people; reach fits the bench's prior with them."""
     from primopt.database import read_database

@@ -46,6 +46,7 @@ def test_hits_random_reachable_targets_from_nearby_postures(model, palm):
         assert np.all(result.q >= lower) and np.all(result.q <= upper)
 
 
+@pytest.mark.slow
 def test_reachable_hits_random_targets_from_far_seeds(model, palm):
     rng = np.random.default_rng(1)
     lower, upper = limits(model)

@@ -46,6 +46,7 @@ def _record(db, trial: str) -> int:
     return int(np.flatnonzero(db.labels["trial"] == trial)[0])
 
 
+@pytest.mark.dataset
 def test_marker_reader_matches_the_csv_cells(dataset):
     path = dataset / "ADL001" / "ADL001FR1.csv"
     rows = _rows(path)
@@ -58,6 +59,7 @@ def test_marker_reader_matches_the_csv_cells(dataset):
     assert np.isnan(trial.marker("RLEP")).all()  # an empty column stays missing
 
 
+@pytest.mark.dataset
 def test_imported_angles_and_target_match_the_csv(full, dataset):
     report, db = full
     for name in ("ADL001FR1", "ADL005AR3", "ADL010FL2"):
@@ -84,6 +86,7 @@ def _arm_axes(right: np.ndarray, left: np.ndarray) -> np.ndarray:
     return np.stack([np.cross(y, [0, 0, 1.0]), y, [0, 0, 1.0]])
 
 
+@pytest.mark.dataset
 def test_target_is_the_fingertip_at_the_aligned_end(full, dataset):
     """Full calibration: the fingertip in the shoulder frame (moving with the acromion
     cluster, axes of the static pose's arm frame), rebuilt with scipy's Kabsch."""
@@ -111,6 +114,7 @@ def test_target_is_the_fingertip_at_the_aligned_end(full, dataset):
         assert np.linalg.norm(db.target[k] - raw) < 0.005
 
 
+@pytest.mark.dataset
 def test_rigid_hand_path_is_the_fingertip_in_the_trial_arm_frame(dataset):
     for name in ("ADL001FR1", "ADL003FL2"):
         folder, side = dataset / name[:6], {"R": "right", "L": "left"}[name[7]]
@@ -135,6 +139,7 @@ def test_rigid_hand_path_is_the_fingertip_in_the_trial_arm_frame(dataset):
         assert np.linalg.norm(mapped.hand[-1] - raw) < 0.005
 
 
+@pytest.mark.dataset
 def test_alignment_matches_the_finger_velocity_column(full):
     _, db = full
     # measured: residual median 0.031, max 0.061 over the 180 trials
@@ -142,6 +147,7 @@ def test_alignment_matches_the_finger_velocity_column(full):
     assert db.labels["speed_fit_residual"].max() < 0.08
 
 
+@pytest.mark.dataset
 def test_whole_dataset_counts_and_fk_error_per_participant(full):
     report, db = full
     assert len(report.imported) == 200 and db.movements == 200 and report.rejected == {}
@@ -162,6 +168,7 @@ def test_whole_dataset_counts_and_fk_error_per_participant(full):
     assert np.sqrt(np.mean(err**2)) == pytest.approx(db.labels["fk_rms_error_m"][k])
 
 
+@pytest.mark.dataset
 def test_calibrated_lengths_are_near_the_measured_ones(full, dataset):
     """Fitted segments vs the tape (subjects.csv) and de Leva's hand (docs/mocap.md table)."""
     from primopt.human.model import arm_segments, read_subjects
@@ -191,6 +198,7 @@ def _registered_rms(arm: ArmModel, q: np.ndarray, hand: np.ndarray) -> float:
     )
 
 
+@pytest.mark.dataset
 def test_left_angles_need_no_sign_flip(full):
     """Flipping the joints whose axis lies in the sagittal plane makes left-arm FK worse."""
     report, db = full
@@ -212,6 +220,7 @@ def _mirror(trial: readers.MarkerTrial) -> readers.MarkerTrial:
     return readers.MarkerTrial(trial.rate, names, trial.positions * np.array([-1.0, 1.0, 1.0]))
 
 
+@pytest.mark.dataset
 def test_mirrored_right_trial_maps_onto_the_right_arm(dataset):
     folder = dataset / "ADL001"
     markers, angles = (
@@ -250,6 +259,7 @@ def _blank(src: Path, dst: Path, marker: str, first: int, count: int) -> None:
         csv.writer(f).writerows(rows)
 
 
+@pytest.mark.dataset
 def test_short_gaps_are_interpolated_long_ones_reject(dataset, tmp_path):
     src = dataset / "ADL001" / "ADL001FR1.csv"
     angles = read_angle_csv(dataset / "ADL001" / "ADL001FR1angles.csv")
@@ -263,6 +273,7 @@ def test_short_gaps_are_interpolated_long_ones_reject(dataset, tmp_path):
         map_trial(read_marker_csv(tmp_path / "long.csv"), angles, **kwargs)
 
 
+@pytest.mark.dataset
 def test_import_reports_every_rejected_trial(dataset, tmp_path):
     data = tmp_path / "ue-adl"
     (data / "ADL001").mkdir(parents=True)
@@ -284,6 +295,7 @@ def test_import_reports_every_rejected_trial(dataset, tmp_path):
     assert list(db.labels["trial"]) == ["ADL001FR2"] and db.labels["arm"][0] == "right"
 
 
+@pytest.mark.dataset
 def test_c3d_round_trip(dataset, tmp_path):
     trial = read_marker_csv(dataset / "ADL002" / "ADL002AL1.csv")
     write_c3d(trial, tmp_path / "t.c3d")
@@ -293,6 +305,7 @@ def test_c3d_round_trip(dataset, tmp_path):
     np.testing.assert_allclose(back.positions, trial.positions, atol=1e-6, equal_nan=True)
 
 
+@pytest.mark.slow
 def test_lowpass_is_scipy_filtfilt_of_a_2nd_order_butterworth():
     from scipy.signal import butter, filtfilt
 
@@ -301,6 +314,7 @@ def test_lowpass_is_scipy_filtfilt_of_a_2nd_order_butterworth():
     np.testing.assert_allclose(lowpass(x, 100.0), filtfilt(b, a, x, axis=0), atol=1e-9)
 
 
+@pytest.mark.dataset
 def test_bad_input(dataset, tmp_path):
     with pytest.raises(DatabaseError, match="no subjects.csv"):
         import_mocap(tmp_path, tmp_path / "x.h5")
@@ -324,6 +338,7 @@ def test_bad_input(dataset, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.dataset
 def test_no_partial_output_on_error(dataset, tmp_path, monkeypatch):
     def boom(*args, **kwargs):
         raise RuntimeError("disk full")

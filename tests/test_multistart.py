@@ -16,6 +16,7 @@ def syn():
     return synthesizer(SynthesisConfig(settings=OCPSettings(samples=30)))
 
 
+@pytest.mark.slow
 def test_multistart_keeps_the_lowest_cost(syn):
     task = make_plan(grid("small"), "pairs", REST_POSTURE).task(1, REST_POSTURE)
     default = syn.solve(task)[0]
@@ -30,6 +31,7 @@ def test_multistart_keeps_the_lowest_cost(syn):
     np.testing.assert_allclose(result.best.hand[-1], task.target, atol=1e-4)
 
 
+@pytest.mark.slow
 def test_multistart_is_reproducible(syn):
     task = make_plan(grid("small"), "pairs", REST_POSTURE).task(2, REST_POSTURE)
     a = multistart_solve(syn, task, np.random.default_rng(7), starts=3)

@@ -209,6 +209,7 @@ def test_the_spec_travels_as_plain_data(name):
         ArmSpec.from_dict(record)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(ROBOTS_AND_MORE))
 def test_rest_posture_and_small_grid_are_placed_for_each_arm(name):
     arm = robot(name)
@@ -251,6 +252,7 @@ def test_ur5_gains_come_from_its_own_mass_matrix():
     assert not np.allclose(gains, hrp2)
 
 
+@pytest.mark.slow
 def test_with_gravity_the_arm_starts_held_in_equilibrium():
     from primopt.movement import Task
     from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, Synthesizer
@@ -285,6 +287,7 @@ def model_args(name: str) -> list[str]:
     return ["--model", str(ROBOTS_DIR / urdf), "--tip-frame", tip]
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("name", sorted(ROBOTS))
 def test_end_to_end_from_the_command_line(name, tmp_path):
     from primopt.database import read_database
@@ -364,6 +367,7 @@ def hrp2_primitives(hrp2_db, tmp_path_factory):
     return prims
 
 
+@pytest.mark.e2e
 def test_a_model_that_does_not_fit_the_primitives_is_refused(hrp2_primitives):
     prims = hrp2_primitives
     run = primopt(
@@ -378,6 +382,7 @@ def test_a_model_that_does_not_fit_the_primitives_is_refused(hrp2_primitives):
     assert "R_SHOULDER_P" in run.stderr and "shoulder_pan_joint" in run.stderr
 
 
+@pytest.mark.e2e
 def test_build_db_refuses_unreachable_targets_at_once(tmp_path):
     targets = tmp_path / "t.json"
     targets.write_text(json.dumps([[0.5, 0.1, 0.3], [3.0, 0.0, 0.0], [0.45, -0.1, 0.35]]))
@@ -412,6 +417,7 @@ def test_build_db_refuses_unreachable_targets_at_once(tmp_path):
         (["--tip-frame", "nope"], "tip frame 'nope'"),
     ],
 )
+@pytest.mark.e2e
 def test_bad_arm_options_are_one_line_and_write_nothing(extra, needle, tmp_path):
     urdf, tip, _, _ = ROBOTS["ur5"]
     args = ["--model", str(ROBOTS_DIR / urdf), "--tip-frame", tip, *extra]
@@ -421,6 +427,7 @@ def test_bad_arm_options_are_one_line_and_write_nothing(extra, needle, tmp_path)
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.e2e
 def test_arm_options_without_a_model_are_refused_not_ignored(hrp2_primitives):
     prims = hrp2_primitives
     run = primopt(

@@ -16,9 +16,10 @@ from primopt.errors import DatabaseError, InputError
 from primopt.primitives import extract, load_primitives, save_primitives
 
 
-@pytest.fixture
-def db(tmp_path):
-    path = tmp_path / "db.h5"
+@pytest.fixture(scope="module")
+def db(tmp_path_factory):
+    """40 toy movements (3 failed), written once: the tests only read the file."""
+    path = tmp_path_factory.mktemp("primitives") / "db.h5"
     return path, write_db(path, m=40, rank=8, failed=3)
 
 
@@ -114,6 +115,7 @@ def test_bad_databases(tmp_path):
         load_primitives(a)
 
 
+@pytest.mark.e2e
 def test_cli_extract_info_eval(db, tmp_path):
     path, _ = db
     out = tmp_path / "p.h5"
@@ -136,6 +138,7 @@ def test_cli_extract_info_eval(db, tmp_path):
     assert nothing.returncode == 2
 
 
+@pytest.mark.e2e
 def test_recorded_sources_record_each_movements_person_and_mixed_sources_keep_theirs(tmp_path):
     people, robot = tmp_path / "people.h5", tmp_path / "robot.h5"
     write_db(people, m=12, rank=4, failed=2, participants=3, seed=1)  # P0 P1 P2 P0 ...

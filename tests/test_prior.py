@@ -153,6 +153,7 @@ def test_the_start_offset_needs_two_groups():
         WeightPrior.fit(p, 6, groups=groups[:-1])
 
 
+@pytest.mark.slow
 def test_robot_primitives_keep_the_plain_prior_in_a_reach():
     """No groups (a robot database), or the start offset switched off: the prior as before."""
     import dataclasses

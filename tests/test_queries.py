@@ -37,6 +37,7 @@ def tasks(db) -> list[object]:
     return items
 
 
+@pytest.mark.e2e
 def test_dask_workers_give_the_same_answers_in_order(source):
     db_path, prims = source
     db = read_database(db_path)
@@ -82,6 +83,7 @@ def _timeless(line: str) -> str:
     return re.sub(r'"solve_ms":[^,]*,', "", line)
 
 
+@pytest.mark.e2e
 def test_reach_tasks_on_workers_through_the_cli(source, tmp_path):
     db_path, prims = source
     items = tasks(read_database(db_path))

@@ -283,6 +283,7 @@ def test_random_settings_and_queries_give_a_result_or_an_input_error(source, cas
     assert_status_explained(result, exact=kw.get("exact_target", True))
 
 
+@pytest.mark.e2e
 def test_cli_single_and_batch(source, tmp_path):
     out, db, p = source
     prims = tmp_path / "p.h5"

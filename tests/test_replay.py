@@ -139,6 +139,7 @@ def test_bad_controller_and_bandwidth_are_refused():
         replay(arm, tr, bandwidth=30.0)
 
 
+@pytest.mark.e2e
 def test_replay_command_line(hrp2_db, tmp_path):
     rrd, png = tmp_path / "r.rrd", tmp_path / "r.png"
     run = primopt(
@@ -173,6 +174,7 @@ def test_replay_command_line(hrp2_db, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.png", "r.rrd"]
 
 
+@pytest.mark.e2e
 def test_a_replay_of_a_plan_that_breaks_the_limits_is_a_failure(hrp2_db):
     import json
 

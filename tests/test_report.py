@@ -14,6 +14,7 @@ from primopt.primitives import extract, fit
 from primopt.paper.report import analyse, draw_figures, table
 
 
+@pytest.mark.slow
 def test_robot_report(tmp_path):
     db = tmp_path / "robot.h5"
     write_db(db, m=30, rank=24)
@@ -36,6 +37,7 @@ def test_robot_report(tmp_path):
         assert np.ptp(image[..., :3]) > 0.5  # lines on a white page
 
 
+@pytest.mark.slow
 def test_participants_and_leave_one_out(tmp_path):
     robot, human = tmp_path / "robot.h5", tmp_path / "human.h5"
     write_db(robot, m=30, rank=20)
@@ -52,6 +54,7 @@ def test_participants_and_leave_one_out(tmp_path):
     assert len(draw_figures(analysis, tmp_path / "fig")) == 3
 
 
+@pytest.mark.e2e
 def test_report_cli(tmp_path):
     db = tmp_path / "robot.h5"
     disp = write_db(db, m=20, rank=10)

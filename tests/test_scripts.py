@@ -22,6 +22,7 @@ def load(name: str):
     return module
 
 
+@pytest.mark.slow
 def test_bench_synthesis_tiny(capsys):
     result = load("bench_synthesis").bench(tasks=1, samples=15)
     assert result["tasks"] == 1 and result["samples"] == 15
@@ -34,6 +35,7 @@ def test_bench_synthesis_tiny(capsys):
     assert "primopt s" in capsys.readouterr().out  # the table
 
 
+@pytest.mark.slow
 def test_bench_synthesis_stage_form_is_the_same_nlp():
     """fatrop on the stage form lands on Ipopt's optimum (J = 100; coarser grids it solves
     along other iterates, J = 15 not within 1000 iterations)."""
@@ -56,6 +58,7 @@ def test_bench_synthesis_stage_form_is_the_same_nlp():
     assert bench._gap(syn, fatrop, ipopt) < 1e-6  # rad, measured 1e-9
 
 
+@pytest.mark.e2e
 def test_multistart_check_tiny(tmp_path):
     out = tmp_path / "db.h5"
     build_small(out, samples=20, sequence="chain")

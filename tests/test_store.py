@@ -126,6 +126,7 @@ WRITER = """
 """
 
 
+@pytest.mark.slow
 def test_a_reader_never_sees_a_partial_file(tmp_path: Path) -> None:
     """A reader polling while another process rewrites 1.6 MB files sees whole files only."""
     path = tmp_path / "big.txt"

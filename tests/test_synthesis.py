@@ -230,6 +230,7 @@ def test_inverse_dynamics_hold_at_the_samples(solved, ref, muscles):
     assert np.abs(tau - muscle_tau).max() <= 0.04 * scale
 
 
+@pytest.mark.slow
 def test_open_loop_replay_by_an_independent_integrator(solved, synth, ref, muscles):
     task, m, w = solved
     x = resimulate(ref, muscles, m, scheme_commands(synth, task, w))
@@ -269,6 +270,7 @@ class _NoCoriolisArm(ArmModel):
         return ca.Function("inverse_dynamics", [q, qd, qdd], [self.mass_matrix(q) @ qdd])
 
 
+@pytest.mark.slow
 def test_replay_detects_a_transcription_without_coriolis_terms(muscles, ref):
     wrong = _NoCoriolisArm(HRP2_URDF, "palm")
     m, _ = Synthesizer(wrong, muscles, OCPSettings(samples=30)).solve(plan_task(2))
@@ -281,6 +283,7 @@ def test_replay_detects_a_transcription_without_coriolis_terms(muscles, ref):
 # ------------------------------------------------------------------------------ optimality
 
 
+@pytest.mark.slow
 def test_perturbed_warm_start_converges_to_the_same_cost(solved, synth, arm):
     task, m, w = solved
     parts = {k: v.copy() for k, v in synth.layout.split(w).items()}
@@ -305,6 +308,7 @@ def test_optimal_cost_is_below_the_initial_guess(solved, synth):
     assert m.cost < guess_cost
 
 
+@pytest.mark.slow
 def test_solving_again_gives_identical_results(synth):
     task = plan_task(2)
     first, w1 = synth.solve(task)
@@ -369,6 +373,7 @@ def test_muscles_must_match_the_arm(arm):
         Synthesizer(arm, MuscleParams(gains=(1.0, 1.0)))
 
 
+@pytest.mark.slow
 def test_unreachable_target_returns_a_failed_movement(arm, muscles):
     synth = Synthesizer(arm, muscles, OCPSettings(samples=30, max_iter=200))
     task = Task(q0=REST_POSTURE, target=[2.0, 0.0, 0.0])  # 1.4 m beyond a 0.6 m arm
@@ -389,6 +394,7 @@ SMALL = {  # J = 15: the compile takes the same ~8 s wall at any size, the solve
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scheme", SMALL)
 def test_compiled_nlp_gives_identical_iterates(scheme, arm, muscles, tmp_path, monkeypatch):
     monkeypatch.setenv("PRIMOPT_CACHE", str(tmp_path))  # cold, private cache
@@ -440,6 +446,7 @@ def tracker(arm, muscles) -> Synthesizer:
     return Synthesizer(arm, muscles, SCHEMES["trapezoidal"], track_weight=1e6)
 
 
+@pytest.mark.slow
 def test_tracking_an_optimal_movement_gives_back_its_effort(arm, muscles, tracker):
     """The least effort that follows the optimum is the optimum's cost, and no other path's."""
     syn = Synthesizer(arm, muscles, SCHEMES["trapezoidal"])
@@ -481,6 +488,7 @@ def test_soft_limit_depth_is_the_closed_form_ramp():
     assert np.all(depth[(q > lo) & (q < hi)] == 0)
 
 
+@pytest.mark.slow
 def test_soft_limits_keep_a_movement_off_the_limit_it_touched():
     from primopt.metrics import joint_limit_contact
     from primopt.tasks.grids import grid

@@ -65,6 +65,7 @@ def test_table_rows(db_path):
     assert markdown(rows).count("\n") == len(rows) + 2
 
 
+@pytest.mark.e2e
 def test_cli(db_path, tmp_path):
     run = primopt(
         "bench", "table1", "--database", str(db_path), "--k", "4", "--tasks", "2", "--json"
@@ -77,6 +78,7 @@ def test_cli(db_path, tmp_path):
     assert missing.returncode == 2 and "build_paper_db" in missing.stderr
 
 
+@pytest.mark.e2e
 def test_report_writes_table1_and_fig5(db_path, tmp_path):
     out = tmp_path / "report"
     run = primopt(

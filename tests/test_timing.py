@@ -62,6 +62,7 @@ def test_sample_scales_velocity_and_acceleration_with_the_duration():
     np.testing.assert_allclose(q1[[0, -1]], q[[0, -1]], atol=1e-12)
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(
     seed=st.integers(0, 2**32 - 1),

@@ -618,6 +618,7 @@ def test_single_layout(real_db: Path, tmp_path: Path) -> None:
     assert eye["position"][0][0] > middle[0] + 0.3  # x forward: the camera is in front
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("layout", viz.LAYOUTS)
 def test_every_layout_gives_the_3d_view_half_the_window(
     small_db: Path, tmp_path: Path, layout: str
@@ -714,6 +715,7 @@ def test_capsules_between_the_joints(real_db: Path, real_rrd: dict, arm: ArmMode
     assert coords  # z up
 
 
+@pytest.mark.slow
 def test_big_database_gets_a_default_selection(tmp_path: Path) -> None:
     write_db(tmp_path / "big.h5", 40, 3)
     with pytest.warns(RuntimeWarning, match="showing 16 of 40"):
@@ -727,6 +729,7 @@ def test_big_database_gets_a_default_selection(tmp_path: Path) -> None:
     assert {int(e.split("/")[2]) for e in explicit if e.startswith("/movement/")} == set(range(20))
 
 
+@pytest.mark.slow
 def test_primitives_layout(tmp_path: Path) -> None:
     p_path, p = toy_primitives(tmp_path, 20, 8)
     out = viz.view(p_path, save=tmp_path / "p.rrd")
@@ -837,6 +840,7 @@ def test_urdf_meshes_follow_pinocchio_geometry(tmp_path: Path) -> None:
     assert checked == 7
 
 
+@pytest.mark.e2e
 def test_cli_view_and_reach_rerun_carry_their_blueprint(small_db: Path, tmp_path: Path) -> None:
     p_path = tmp_path / "p.h5"
     assert primopt("extract", str(small_db), str(p_path), "--k-max", "8").returncode == 0
