@@ -12,6 +12,7 @@ from clirun import primopt
 from conftest import UE_ADL
 
 from primopt.database import read_database
+from primopt.errors import DatabaseError, InputError
 from primopt.human.markers import angles_from_points
 from primopt.human.readers import read_angle_csv, read_c3d, read_marker_csv
 
@@ -226,3 +227,30 @@ def test_c3d_angles_of_the_file_are_imported_as_recorded(adl001_forward, tmp_pat
     missing = primopt("import-mocap", folder, tmp_path / "no.h5", "--markers", folder / "bad.json")
     assert missing.returncode == 2 and "NOPE" in missing.stderr
     assert len(missing.stderr.strip().splitlines()) == 1 and not (tmp_path / "no.h5").exists()
+
+
+def test_a_vicon_marker_csv_reads_in_metres_with_gaps_as_nan(tmp_path):
+    """A two-marker 'Trajectories' export written by hand, as Nexus writes it (mm)."""
+    text = "\n".join(
+        [
+            "Trajectories",
+            "100",
+            ",,ADL001:RSHO1,,,ADL001:RFTP,,",
+            "Frame,Sub Frame,X,Y,Z,X,Y,Z",
+            ",,mm,mm,mm,mm,mm,mm",
+            "1,0,100,200,300,400,500,600",
+            "2,0,110,210,310,,,",
+            "",
+        ]
+    )
+    (tmp_path / "trial.csv").write_text(text)
+    trial = read_marker_csv(tmp_path / "trial.csv")
+    assert trial.rate == 100.0 and trial.markers == ("RSHO1", "RFTP")
+    np.testing.assert_allclose(trial.marker("RSHO1"), [[0.1, 0.2, 0.3], [0.11, 0.21, 0.31]])
+    np.testing.assert_allclose(trial.marker("RFTP")[0], [0.4, 0.5, 0.6])
+    assert np.all(np.isnan(trial.marker("RFTP")[1]))
+    (tmp_path / "angles.csv").write_text("Trajectories\n")
+    with pytest.raises(DatabaseError, match="not a Vicon marker CSV"):
+        read_marker_csv(tmp_path / "angles.csv")
+    with pytest.raises(InputError, match="marker"):
+        trial.marker("LSHO1")

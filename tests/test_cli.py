@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import re
 import time
+from importlib.metadata import version
+from pathlib import Path
 
 import pytest
 from clirun import primopt
@@ -16,11 +19,29 @@ pytestmark = pytest.mark.e2e  # the command in a subprocess, every test
 REST = ",".join(str(v) for v in REST_POSTURE)
 
 
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
 def test_version_and_help():
-    assert primopt("--version").stdout.startswith("primopt ")
-    for cmd in ([], ["synthesize"], ["build-db"], ["db", "info"]):
-        result = primopt(*cmd, "--help")
-        assert result.returncode == 0 and "usage:" in result.stdout
+    assert primopt("--version").stdout.strip() == f"primopt {version('primopt')}"
+    # every command of the README's table is in the top-level help, and each command's help
+    # offers every option the table documents for it
+    table = [line for line in README.read_text().splitlines() if line.startswith("| `primopt ")]
+    commands: dict[tuple[str, ...], set[str]] = {}
+    for line in table:
+        usage = line.split("`")[1]  # the command's usage, as the table writes it
+        words = [w for w in usage.split()[1:] if re.fullmatch(r"[a-z][a-z0-9-]*", w)]
+        command = tuple(words[:2] if words[0] in ("db", "primitives", "bench") else words[:1])
+        commands.setdefault(command, set()).update(re.findall(r"--[a-z][a-z0-9-]*", usage))
+    assert ("synthesize",) in commands and ("db", "info") in commands and len(commands) >= 15
+    top = primopt("--help")
+    assert top.returncode == 0 and top.stdout.startswith("usage: primopt")
+    for command, options in commands.items():
+        assert command[0] in top.stdout, command
+        result = primopt(*command, "--help")
+        assert result.returncode == 0 and result.stdout.startswith("usage: primopt"), command
+        missing = {o for o in options if o not in result.stdout}
+        assert not missing, (command, missing)
 
 
 def test_synthesize_json():

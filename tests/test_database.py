@@ -9,6 +9,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from datetime import UTC, datetime, timedelta
+from importlib.metadata import version
 from pathlib import Path
 
 import h5py
@@ -116,8 +118,10 @@ def test_create_commits_file_with_plan_and_no_movement(tmp_path: Path) -> None:
         assert db.attrs["schema"] == "primopt-database" and db.attrs["schema_version"] == 1
         assert {k: db.attrs[k] for k in ATTRS} == ATTRS
         assert (db.attrs["samples"], db.attrs["n_joints"]) == (SAMPLES, 3)
-        for key in ("primopt_version", "created_utc"):
-            assert isinstance(db.attrs[key], str)
+        assert db.attrs["primopt_version"] == version("primopt")  # the installed release
+        created = datetime.strptime(db.attrs["created_utc"], "%Y-%m-%dT%H:%M:%SZ")
+        age = datetime.now(UTC).replace(tzinfo=None) - created
+        assert timedelta(0) <= age < timedelta(minutes=5)  # UTC, when the file was created
     with h5py.File(path, "r") as f:
         assert dict(f["params"].attrs) == {"solver": "ipopt", "samples": 11}
         assert f["plan"].attrs["sequence"] == "chain"

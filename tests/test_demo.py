@@ -8,9 +8,7 @@ from pathlib import Path
 import pytest
 from clirun import primopt
 
-pytestmark = pytest.mark.e2e
-
-
+@pytest.mark.e2e
 def test_demo_end_to_end(tmp_path):
     out = tmp_path / "demo"
     run = primopt("demo", "--out", str(out), "--quiet")
@@ -36,3 +34,39 @@ def test_demo_end_to_end(tmp_path):
     for figure in summary["figures"]:
         assert open(figure, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
     assert (out / "summary.txt").read_text().startswith("robot database")
+
+
+def test_find_dataset_and_the_summary_a_person_reads(tmp_path, monkeypatch):
+    from primopt.paper.demo import find_dataset, summary_text
+
+    assert find_dataset("some/where") == Path("some/where")  # given: taken as it is
+    monkeypatch.chdir(tmp_path)
+    data = tmp_path / "shared" / "datasets" / "ue-adl"
+    data.mkdir(parents=True)
+    found = find_dataset()
+    assert found is None or found != data  # a folder without subjects.csv is not it
+    (data / "subjects.csv").write_text("subject\n")
+    assert find_dataset() == data.resolve()
+    summary = {
+        "robot_database": {
+            "path": "out/robot.h5",
+            "converged": 15,
+            "movements": 16,
+            "wall_s": 42.4,
+            "final_error_max_m": 2.5e-4,
+            "straightness_median": 0.0123,
+            "peak_speed_time_median": 0.48,
+        },
+        "primitives": {"path": "out/p.h5", "k_max": 3, "vaf": [0.9, 0.95, 0.987654]},
+        "reach": [{"status": "ok", "k": 3, "final_error_m": 1e-5, "solve_ms": 2.25}],
+        "human_database": None,
+        "rerun_files": {"robot": "out/robot.rrd"},
+        "figures": ["out/fig2.png"],
+    }
+    lines = summary_text(summary).splitlines()
+    assert lines[0].startswith("robot database  out/robot.h5: 15/16 energy-optimal movements")
+    assert "in 42 s, final hand error <= 0.25 mm, straightness 0.012, peak speed at 0.48 T" in lines[0]
+    assert lines[1] == "primitives      out/p.h5: K_max = 3, VAF(K=4) = 98.77 %"  # K_max < 4
+    assert lines[2] == "reach query     ok: K = 3, final error 0.010 mm, 2.2 ms"
+    assert lines[3].startswith("human database  skipped")
+    assert lines[4:] == ["rerun files     out/robot.rrd", "figures         out/fig2.png"]

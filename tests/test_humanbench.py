@@ -10,15 +10,12 @@ import pytest
 from clirun import primopt
 from conftest import UE_ADL
 
+from primopt.database import read_database
 from primopt.human.bench import run
 from primopt.human.model import JOINTS, human_arm
 from primopt.primitives import fit, load_primitives
 from primopt.reach.prior import WeightPrior, _kernel
 
-pytestmark = [
-    pytest.mark.dataset,
-    pytest.mark.skipif(not UE_ADL.is_dir(), reason="UE-ADL recordings not present"),
-]
 
 PEOPLE = ["ADL001", "ADL002", "ADL003"]
 
@@ -28,6 +25,8 @@ def small(tmp_path_factory):
     """15 forward right-arm reaches of three participants, and their primitives file."""
     from primopt.human.importer import import_mocap
 
+    if not UE_ADL.is_dir():
+        pytest.skip("UE-ADL recordings not present")
     folder = tmp_path_factory.mktemp("people")
     out = folder / "people.h5"
     import_mocap(UE_ADL, out, subjects=PEOPLE, tasks=("forward",), arm="right")
@@ -36,6 +35,7 @@ def small(tmp_path_factory):
     return out, prims
 
 
+@pytest.mark.dataset
 @pytest.mark.e2e
 def test_primitives_of_several_people_record_their_layout(small):
     out, prims = small
@@ -46,6 +46,7 @@ def test_primitives_of_several_people_record_their_layout(small):
     assert p.sources[0]["joints"] == p.joints
 
 
+@pytest.mark.dataset
 @pytest.mark.e2e
 def test_reach_on_a_persons_model_by_subject_or_by_urdf(small):
     out, prims = small
@@ -72,6 +73,7 @@ def test_reach_on_a_persons_model_by_subject_or_by_urdf(small):
     assert "shoulder_flexion" in robot.stderr
 
 
+@pytest.mark.dataset
 @pytest.mark.e2e
 def test_group_leave_out_of_the_prior_is_the_refit_without_the_group(small):
     """The closed form of WeightPrior.select against refitting the GP without each group."""
@@ -99,6 +101,7 @@ def test_group_leave_out_of_the_prior_is_the_refit_without_the_group(small):
     assert rmse == pytest.approx(np.sqrt(sq / (len(d) * 6 * d.shape[2])), rel=1e-8)
 
 
+@pytest.mark.dataset
 @pytest.mark.e2e
 def test_leave_one_participant_out_bench(small):
     out, _ = small
@@ -120,6 +123,7 @@ def test_leave_one_participant_out_bench(small):
     assert summary["human"]["joint_rmse_rad"] < summary["paper"]["joint_rmse_rad"]
 
 
+@pytest.mark.dataset
 @pytest.mark.e2e
 def test_bench_human_cli_prints_a_table_and_a_json_line(small):
     out, _ = small
@@ -128,13 +132,47 @@ def test_bench_human_cli_prints_a_table_and_a_json_line(small):
     )
     assert res.returncode == 0, res.stderr
     lines = res.stdout.splitlines()
-    assert any(line.startswith("| oracle |") for line in lines)
     last = json.loads(lines[-1])
     assert last["k"] == 6 and set(last["summary"]) == {"oracle", "ik-min-jerk", "recorded"}
+    summary = last["summary"]
+    # the printed table is the JSON line's summary, cell by cell, one row per method
+    table = [[c.strip() for c in line.strip().strip("|").split("|")] for line in lines[1:-1]]
+    rows = {row[0]: dict(zip(table[0], row, strict=True)) for row in table[2:]}
+    assert list(rows) == [
+        "oracle",
+        "ik-min-jerk",
+        "recorded (FK of the model)",
+        "recorded (measured fingertip)",
+    ]
+    for method in ("oracle", "ik-min-jerk"):
+        s, row = summary[method], rows[method]
+        assert s["movements"] == 15 and row["ok"] == f"{s['ok']}/15"
+        for column, key, scale, digits in (
+            ("joint RMSE median (rad)", "joint_rmse_rad", 1.0, 3),
+            ("end posture RMSE (rad)", "end_rmse_rad", 1.0, 3),
+            ("hand path RMSE (cm)", "hand_rmse_m", 100.0, 1),
+            ("straightness", "straightness", 1.0, 3),
+        ):
+            assert float(row[column]) == pytest.approx(scale * s[key], abs=0.51 * 10**-digits)
+    assert summary["oracle"]["end_rmse_rad"] <= 1e-12  # the oracle ends on the recorded posture
+    assert summary["recorded"]["movements"] == read_database(out).movements == 15
+    assert float(rows["recorded (FK of the model)"]["straightness"]) == pytest.approx(
+        summary["recorded"]["straightness"], abs=5.1e-4
+    )
+    # and the summary is the library's bench of the same database (timings aside)
+    library = run(out, k=6, methods=("oracle", "ik-min-jerk")).summary()
+    assert set(library) == set(summary)
+    for method, values in library.items():
+        for key, value in values.items():
+            if not np.isfinite(value):
+                assert summary[method][key] is None, key  # JSON's null
+            elif not key.endswith("_ms"):
+                assert summary[method][key] == pytest.approx(value, rel=1e-9), key
     bad = primopt("bench", "human", str(out), "--participants", "ADL099", "--quiet")
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
 
 
+@pytest.mark.dataset
 @pytest.mark.e2e
 def test_human_model_of_a_new_person_and_a_reach_on_it(small, tmp_path):
     from primopt.human.model import DE_LEVA, DE_LEVA_LENGTHS_MM
@@ -191,6 +229,7 @@ def test_end_bias_share_splits_each_group_mean_from_the_scatter():
     assert np.isnan(exact.summary()["m"]["end_bias_share"])  # the oracle's rounding: no share
 
 
+@pytest.mark.dataset
 @pytest.mark.e2e
 def test_a_fold_prior_with_people_moves_the_reach_start(small):
     from primopt.database import read_database
@@ -220,6 +259,7 @@ def test_a_fold_prior_with_people_moves_the_reach_start(small):
     assert without.offset_joints == {}
 
 
+@pytest.mark.dataset
 @pytest.mark.e2e
 def test_reach_on_recorded_primitives_fits_the_prior_with_their_people(small):
     """The groups extract records are the people; reach fits the bench's prior with them."""

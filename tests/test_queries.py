@@ -12,7 +12,6 @@ from clirun import primopt
 from primopt.arm import ArmModel
 from primopt.synthesis.build import dask_client
 from primopt.database import read_database
-from primopt.jsonsafe import finite
 from primopt.primitives import extract, save_primitives
 from primopt.reach.queries import answer_lines
 from primopt.reach.reacher import Reacher, ReachSettings
@@ -62,20 +61,41 @@ def test_dask_workers_give_the_same_answers_in_order(source):
 
 def test_an_answer_line_is_its_answer_as_one_compact_json_line(source):
     from primopt.primitives import load_primitives
-    from primopt.reach.queries import answer
 
     db_path, prims = source
-    items = tasks(read_database(db_path))
+    items = tasks(read_database(db_path))[:8]  # three answers, the bad task, the out of reach
     reacher = Reacher(ArmModel.bundled(), load_primitives(prims), ReachSettings(k=10))
-    model = reacher.arm.identity()
-    lines = list(answer_lines(reacher, items[:4]))
+    arm = reacher.arm
+    lines = list(answer_lines(reacher, items))
+    assert [status for status, _ in lines] == ["ok"] * 3 + ["error"] + ["ok"] * 3 + ["error"]
+
+    def no_constant(name: str) -> None:
+        raise AssertionError(f"{name} is not JSON")
+
     for i, (status, line) in enumerate(lines):
-        reply = answer(reacher, i, items[i], model)
-        assert status == reply["status"]
-        assert _timeless(line) == _timeless(
-            json.dumps(finite(reply), separators=(",", ":"), allow_nan=False)
-        )
-    assert "\n" not in "".join(line for _, line in lines)
+        assert "\n" not in line and ", " not in line and '": ' not in line  # one compact line
+        got = json.loads(line, parse_constant=no_constant)
+        assert got["index"] == i and got["status"] == status
+        if status == "error":
+            assert set(got) == {"index", "status", "error"}
+            assert ("6 finite numbers" if i == 3 else f"--tasks[{i}].target") in got["error"]
+            continue
+        # the line holds what the reacher answers to the same task, solved again here
+        item = items[i]
+        result = reacher.solve(item["q0"], item["target"]).to_dict()
+        assert set(got) == {"index", *result, "duration", "model"}
+        assert got["duration"] == 1.0 and got["model"] == arm.identity()
+        for key, value in result.items():
+            if key == "solve_ms":
+                assert got[key] > 0
+            elif isinstance(value, float) and not np.isfinite(value):
+                assert got[key] is None, key  # JSON has no nan: null
+            else:
+                np.testing.assert_array_equal(np.asarray(got[key], dtype=object), value, key)
+        q = np.array(got["q"])
+        error = np.linalg.norm(arm.hand(q[-1]) - item["target"])
+        assert got["final_error_m"] == pytest.approx(error, abs=1e-12)
+        np.testing.assert_array_equal(q[0], item["q0"])
 
 
 def _timeless(line: str) -> str:

@@ -105,24 +105,37 @@ def test_squared_optimum_is_stationary_by_finite_differences(source):
         assert energy(p, q0, target, result.alpha + 100 * step, 6) >= f0
 
 
-def assert_status_explained(result, exact: bool = True) -> None:
-    """A result's status is what its numbers and its solver's status say it is."""
+#: Ipopt's statuses of a stationary point and of a target it proved out of reach.
+IPOPT_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+IPOPT_UNREACHABLE = ("Infeasible_Problem_Detected", "Restoration_Failed")
+
+
+def assert_status_explained(result, target, settings: ReachSettings | None = None) -> None:
+    """A result's status is what its postures and its solver's status say it is.
+
+    The evidence is recomputed here: the final hand error from the returned postures by the
+    arm's forward kinematics, the joint limit margin from the postures and the limits.
+    ``ok``: the solver converged, inside the limits and (with ``exact_target``) on target.
+    ``infeasible``: the solver proved the target out of reach, or it converged inside the
+    limits off the target that an exact target needs. ``failed``: neither.
+    """
+    settings = settings or ReachSettings()
+    q = np.asarray(result.q)
+    final = float(np.linalg.norm(ARM.hand(q[-1]) - np.asarray(target, dtype=float)))
+    margin = float(np.min(np.minimum(q - ARM.lower, ARM.upper - q)))
+    assert result.final_error_m == pytest.approx(final, abs=1e-12)
+    assert result.joint_limit_margin_rad == pytest.approx(margin, abs=1e-12)
+    converged = result.solver_status in {*CONVERGED, *IPOPT_CONVERGED}
+    unreachable = result.solver_status in {*UNREACHABLE, *IPOPT_UNREACHABLE}
+    on_target = not settings.exact_target or final <= settings.final_tol_m
+    why = (result.status, result.solver_status, final, margin)
     if result.status == "ok":
-        assert result.joint_limit_margin_rad >= 0.0
-        assert not exact or result.final_error_m <= 1e-4
-        assert result.solver_status in {*CONVERGED, "Solve_Succeeded", "Solved_To_Acceptable_Level"}
+        assert converged and margin >= 0.0 and on_target, why
     elif result.status == "infeasible":
-        assert result.solver_status in {
-            *UNREACHABLE,
-            *CONVERGED,
-            "Infeasible_Problem_Detected",
-            "Restoration_Failed",
-            "Solve_Succeeded",
-            "Solved_To_Acceptable_Level",
-        }
+        assert unreachable or (converged and margin >= 0.0 and not on_target), why
     else:
-        assert result.status == "failed", result.status
-        assert result.solver_status not in CONVERGED
+        assert result.status == "failed", why
+        assert not unreachable and not (converged and margin >= 0.0), why
 
 
 def test_an_unreachable_target_is_infeasible_not_a_crash(source, reacher):
@@ -199,7 +212,7 @@ def test_layouts_agree_by_name_or_role_in_order():
 def test_random_queries_give_a_result_never_a_crash(reacher, frac, target):
     q0 = ARM.lower + np.array(frac) * (ARM.upper - ARM.lower)
     result = reacher.solve(q0, target)
-    assert_status_explained(result)
+    assert_status_explained(result, target)
     assert result.q.shape == (30, 6) and result.hand.shape == (30, 3)
     np.testing.assert_allclose(result.hand, ARM.hand(result.q), atol=1e-12)
 
@@ -280,7 +293,7 @@ def test_random_settings_and_queries_give_a_result_or_an_input_error(source, cas
     assert result.q.shape == (30, 6) and np.all(np.isfinite(result.q))
     # (with few primitives the limits may admit no weights at all: "infeasible", solver
     # status limits_infeasible, a negative margin)
-    assert_status_explained(result, exact=kw.get("exact_target", True))
+    assert_status_explained(result, target, ReachSettings(**kw))
 
 
 @pytest.mark.e2e
@@ -431,7 +444,7 @@ def test_ipopt_rounds_add_the_limit_rows_the_first_working_set_left_out(source, 
         monkeypatch.setattr(reach_ipopt, "SCREEN_RAD", np.inf)  # every row from the start
         full = reacher.solve(q0, target)
         assert outcomes[-1].rounds == 1 and outcomes[-1].rows == len(reacher._rows)
-        assert_status_explained(late)
+        assert_status_explained(late, target, reacher.settings)
         assert late.status == full.status
         assert late.joint_limit_margin_rad >= 0.0, (i, late.solver_status)
         if full.joint_limit_margin_rad < 1e-6:  # a limit is active: a second round added it
@@ -533,7 +546,7 @@ def test_gn_respects_the_limits_on_queries_that_press_against_them(source):
     pressed = 0
     for i, (q0, target) in enumerate(pressing_queries(db, 8)):
         result = reacher.solve(q0, target)
-        assert_status_explained(result)
+        assert_status_explained(result, target, reacher.settings)
         assert result.joint_limit_margin_rad >= 0.0, (i, result.solver_status)
         pressed += result.joint_limit_margin_rad < 1e-6
     assert pressed >= 4  # the queries did press against the limits

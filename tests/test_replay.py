@@ -12,6 +12,7 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
+import rerun as rr
 from clirun import primopt
 from test_own_arm import ROBOTS, robot
 
@@ -19,6 +20,7 @@ from primopt.arm import ArmModel
 from primopt.errors import InputError
 from primopt.robot.export import Timing, Trajectory, export, gravity_arm, torques
 from primopt.robot.replay import hand_position, mass_matrix, mujoco_model, replay
+from primopt.viz.entities import part
 
 
 def arms() -> dict[str, ArmModel]:
@@ -139,6 +141,21 @@ def test_bad_controller_and_bandwidth_are_refused():
         replay(arm, tr, bandwidth=30.0)
 
 
+def rrd_scalars(path) -> dict[str, np.ndarray]:
+    """Each entity's ``Scalars`` of the .rrd file's recording, in time order."""
+    reader = rr.chunk.RrdReader(path)
+    (store,) = reader.recordings()
+    assert store.application_id == "primopt"
+    found: dict[str, list] = {}
+    for chunk in reader.stream(store=store):
+        batch = chunk.to_record_batch()
+        if "Scalars:scalars" in batch.schema.names and "time" in batch.schema.names:
+            times = batch.column("time").cast("int64").to_pylist()
+            values = [v[0] for v in batch.column("Scalars:scalars").to_pylist()]
+            found.setdefault(chunk.entity_path, []).extend(zip(times, values, strict=True))
+    return {e: np.array([v for _, v in sorted(rows)]) for e, rows in found.items()}
+
+
 @pytest.mark.e2e
 def test_replay_command_line(hrp2_db, tmp_path):
     rrd, png = tmp_path / "r.rrd", tmp_path / "r.png"
@@ -159,16 +176,36 @@ def test_replay_command_line(hrp2_db, tmp_path):
     )
     assert run.returncode == 0, run.stderr
     info = json.loads(run.stdout)
-    for key in (
-        "joint_rms_error_rad",
-        "joint_max_error_rad",
-        "hand_rms_error_m",
-        "final_hand_error_m",
-        "saturation_s",
-    ):
-        assert isinstance(info[key], float)
     assert info["final_hand_error_m"] <= 5e-3 and info["controller"] == "computed-torque"
-    assert rrd.stat().st_size > 0 and png.read_bytes()[:4] == b"\x89PNG"
+    # the numbers are those of movement 3 timed at 100 Hz over 2 s and tracked in MuJoCo ...
+    arm, (tr,) = export(hrp2_db, Timing(rate=100.0, duration=2.0), movements="3")
+    result = replay(arm, tr, model=mujoco_model(arm))
+    assert tr.movement == 3 and tr.t[-1] == pytest.approx(2.0) and len(tr.t) == 201
+    # ... recomputed here from the simulated and planned paths, the hands by pinocchio
+    error = result.q - result.q_planned
+    hand_planned = np.array([arm.hand(q) for q in result.q_planned])
+    hand = np.array([arm.hand(q) for q in result.q])
+    np.testing.assert_allclose(result.hand_planned, hand_planned, atol=1e-9)
+    np.testing.assert_allclose(result.hand, hand, atol=1e-6)  # MuJoCo's tip = pinocchio's
+    hand_error = np.linalg.norm(hand - hand_planned, axis=1)
+    saturated = np.any(np.abs(result.command) > result.effort, axis=1)
+    expected = {
+        "joint_rms_error_rad": np.sqrt(np.mean(error**2)),
+        "joint_max_error_rad": np.abs(error).max(),
+        "hand_rms_error_m": np.sqrt(np.mean(hand_error**2)),
+        "final_hand_error_m": hand_error[-1],
+        "saturation_s": np.count_nonzero(saturated[:-1]) * 0.01,
+    }
+    for key, value in expected.items():
+        assert info[key] == pytest.approx(value, rel=1e-6, abs=1e-6), key
+    np.testing.assert_allclose(result.q_planned, tr.q)
+    assert 0 < info["joint_rms_error_rad"] <= info["joint_max_error_rad"]
+    # the .rrd holds the same replay: each joint's simulated angle and the hand error over time
+    logged = rrd_scalars(rrd)
+    for h, name in enumerate(arm.joint_names):
+        np.testing.assert_allclose(logged[f"/replay/3/joints/{part(name)}/simulated"], result.q[:, h])
+    np.testing.assert_allclose(logged["/replay/3/hand_error_mm"], 1e3 * hand_error, atol=1e-3)
+    assert png.read_bytes()[:4] == b"\x89PNG"
     bad = primopt("replay", str(hrp2_db), "--rate", "100", "--rerun", str(tmp_path / "x.txt"))
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.png", "r.rrd"]

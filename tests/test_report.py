@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import h5py
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
@@ -73,3 +74,25 @@ def test_report_cli(tmp_path):
     assert mpimg.imread(out / "fig2_rmse_vs_k.png").shape[:2] == (440, 660)
     none = primopt("report")
     assert none.returncode == 2 and "at least one database" in none.stderr
+
+
+def test_summarize_counts_the_movements_and_quotes_the_file(tmp_path):
+    from primopt.database import read_database
+    from primopt.paper.summary import summarize
+
+    path = tmp_path / "db.h5"
+    write_db(path, m=5, rank=2, failed=2)
+    tau = np.linspace(0.0, 1.0, 25)
+    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5  # minimum jerk: peak speed at mid-time
+    with h5py.File(path, "r+") as f:  # straight hand paths of 0.2 m in 1 s
+        f["movements/hand"][...] = np.outer([0.2, 0.0, 0.0], s)[None] + np.arange(5)[:, None, None]
+    info = summarize(read_database(path))
+    assert info["straightness_median"] == pytest.approx(0.0, abs=1e-9)  # no deviation
+    assert info["peak_speed_time_median"] == pytest.approx(0.5, abs=1 / 24)
+    assert (info["movements"], info["planned"], info["complete"]) == (5, 5, True)
+    assert (info["converged"], info["failed"], info["samples"]) == (3, 2, 25)
+    assert (info["model"], info["source"], info["sequence"]) == ("toy", "synthesized", "pairs")
+    assert info["model_sha256"] == "ab" * 32 and info["duration_s"] == 1.0
+    assert info["iterations_median"] == 1 and info["final_error_max_m"] == 0.0
+    assert info["solve_seconds_median"] == pytest.approx(0.1)
+    assert json.loads(json.dumps(info)) == info  # the db info JSON as it is

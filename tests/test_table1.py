@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import fields
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from primopt.database import read_database
 from primopt.errors import InputError
 from primopt.primitives import extract
 from primopt.reach.reacher import Reacher, ReachSettings
-from primopt.paper.table1 import markdown, paper_queries, table1
+from primopt.paper.table1 import Row, markdown, paper_queries, table1
 
 
 @pytest.fixture(scope="module")
@@ -65,6 +66,9 @@ def test_table_rows(db_path):
     assert markdown(rows).count("\n") == len(rows) + 2
 
 
+PRIORS = ("task", "none")  # the command's default order
+
+
 @pytest.mark.e2e
 def test_cli(db_path, tmp_path):
     run = primopt(
@@ -73,6 +77,23 @@ def test_cli(db_path, tmp_path):
     assert run.returncode == 0, run.stderr
     rows = [json.loads(line) for line in run.stdout.splitlines()]
     assert len(rows) == 8 and all(r["k"] == 4 for r in rows)
+    # each line is the row the library computes for the same queries (the default seed 0);
+    # only the timings differ from one run to the next
+    expected = table1(db_path, ks=(4,), tasks=2, rng=np.random.default_rng(0), priors=PRIORS)
+    key = ("k", "objective", "exact_target", "prior")
+    by_key = {tuple(getattr(r, f) for f in key): r for r in expected}
+    assert {tuple(r[f] for f in key) for r in rows} == set(by_key)
+    for line in rows:
+        row = by_key[tuple(line[f] for f in key)]
+        assert set(line) == {f.name for f in fields(row)}
+        assert (line["ok"], line["infeasible"], line["failed"]) == (
+            row.ok,
+            row.infeasible,
+            row.failed,
+        )
+        assert line["ok"] + line["infeasible"] + line["failed"] == 2
+        assert line["mean_error_cm"] == pytest.approx(row.mean_error_cm, abs=1e-6)
+        assert 0 < line["median_ms"] <= line["p95_ms"] and line["mean_ms"] > 0
     assert {r["prior"] for r in rows} == {"task", "none"}
     missing = primopt("bench", "table1", "--database", str(tmp_path / "none.h5"))
     assert missing.returncode == 2 and "build_paper_db" in missing.stderr
@@ -99,3 +120,14 @@ def test_report_writes_table1_and_fig5(db_path, tmp_path):
     assert (out / "table1.md").read_text().startswith("| K | objective")
     assert any(f.endswith("fig5_generalisation.png") for f in result["figures"])
     assert set(result["fig5_final_error_m"]) == {"6", "8", "10", "12"}
+
+
+def test_markdown_is_one_line_per_row_with_its_numbers():
+    rows = [
+        Row(6, "paper", True, "task", 0.012345, 3.25, 2.95, 8.05, 97, 2, 1),
+        Row(20, "squared", False, "none", 1.5, 10.0, 9.0, 12.0, 100, 0, 0),
+    ]
+    lines = markdown(rows).splitlines()
+    assert len(lines) == 4 and lines[1].count("|") == lines[0].count("|") == 8
+    assert lines[2] == "| 6 | paper | yes | task | 0.0123 | 3.2 / 3.0 / 8.1 | 97 / 2 / 1 |"
+    assert lines[3] == "| 20 | squared | no | none | 1.5000 | 10.0 / 9.0 / 12.0 | 100 / 0 / 0 |"

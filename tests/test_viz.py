@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -320,6 +321,33 @@ def test_rerun_verifies_the_file(real_db: Path, tmp_path: Path) -> None:
         ["rerun", "rrd", "verify", str(out)], capture_output=True, text=True, timeout=120
     )
     assert done.returncode == 0, done.stderr
+    # Rerun's own reader (the viewer's, in Rust) sees what the SDK reader sees: the same chunks
+    # of the same entities with the same rows and columns, and the samples of every joint
+    printed = subprocess.run(
+        ["rerun", "rrd", "print", str(out)], capture_output=True, text=True, timeout=120
+    )
+    assert printed.returncode == 0, printed.stderr
+    line = re.compile(r"^Chunk\(\w+\) with (\d+) rows \(.*?\) - (\S+) - data columns: \[(.*)\]$")
+    chunks, store = [], None
+    for text in printed.stdout.splitlines():
+        if text.strip() in ("Recording,", "Blueprint,"):  # a StoreInfo's kind
+            store = text.strip()
+        elif (m := line.match(text)) and store == "Recording,":
+            chunks.append(m.groups())
+    entities = read_rrd(out)
+    ours = [
+        (str(b.num_rows), entity, " ".join(sorted(n for n in b.schema.names if ":" in n)))
+        for entity, batches in entities.items()
+        for b in batches
+    ]
+    assert sorted((n, e, " ".join(sorted(c.split()))) for n, e, c in chunks) == sorted(ours)
+    db = read_database(real_db)
+    for k, i in enumerate(db.index.tolist()):
+        for h, name in enumerate(ArmModel.bundled().joint_names):
+            entity = f"/movement/{i}/joints/{name}"
+            rows = [int(n) for n, e, c in chunks if e == entity and c == "Scalars:scalars"]
+            assert sum(rows) == db.t.shape[1]  # every sample, once
+            np.testing.assert_array_equal(scalars(entities[entity])[1], db.q[k, h])
 
 
 def test_selection_logs_only_the_chosen_movement(real_db: Path, tmp_path: Path) -> None:
