@@ -85,6 +85,20 @@ def test_joint_axes_follow_the_documented_signs(subjects, tmp_path):
     elbow = np.zeros(6)
     elbow[3] = 0.5  # elbow flexion: forearm up
     assert arm.hand(elbow)[2] > 0.0
+    # each joint turns the hand about its own axis, the recorded joint table's (name, axis in
+    # its joint frame), through the joint's centre, by the angle, right-handed
+    from primopt.recorded import JOINTS as RECORDED
+
+    pin.forwardKinematics(arm.model, arm.data, np.zeros(6))
+    frames = [arm.data.oMi[j].copy() for j in range(1, 7)]
+    rest = arm.hand(np.zeros(6))
+    for h, (name, axis) in enumerate(RECORDED):
+        assert arm.model.names[h + 1].endswith(name) or name in arm.model.names[h + 1], name
+        q = np.zeros(6)
+        q[h] = 0.5
+        centre, rotation = frames[h].translation, frames[h].rotation
+        turn = pin.exp3(0.5 * rotation @ np.array(axis))
+        np.testing.assert_allclose(arm.hand(q), centre + turn @ (rest - centre), atol=1e-12)
 
 
 def test_placement_in_the_urdf_is_the_fitted_rigid_transform(subjects, tmp_path):

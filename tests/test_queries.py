@@ -73,8 +73,8 @@ def test_an_answer_line_is_its_answer_as_one_compact_json_line(source):
         raise AssertionError(f"{name} is not JSON")
 
     for i, (status, line) in enumerate(lines):
-        assert "\n" not in line and ", " not in line and '": ' not in line  # one compact line
         got = json.loads(line, parse_constant=no_constant)
+        assert line == json.dumps(got, separators=(",", ":"))  # one compact line, no newline
         assert got["index"] == i and got["status"] == status
         if status == "error":
             assert set(got) == {"index", "status", "error"}

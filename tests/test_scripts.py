@@ -99,3 +99,23 @@ def test_cli_reference_is_up_to_date():
     assert committed == load("cli_reference").cli_reference(), (
         "docs/cli.md is stale: run python scripts/cli_reference.py"
     )
+
+
+@pytest.mark.e2e
+def test_cli_reference_is_what_each_command_prints():
+    """Each section of docs/cli.md is the --help a user gets from the command, and no command
+    is left out (the parser's commands, counted from the top-level help's list)."""
+    import os
+    import re
+
+    from clirun import primopt
+
+    text = (SCRIPTS.parent / "docs" / "cli.md").read_text()
+    sections = re.findall(r"^## `([^`]+)`\n\n```\n(.*?)\n```$", text, re.M | re.S)
+    env = {**os.environ, "COLUMNS": "100"}
+    top = primopt("--help", env=env).stdout
+    listed = re.findall(r"^    ([a-z][a-z0-9-]*)", top, re.M)
+    assert {words.split()[1] for words, _ in sections[1:]} == set(listed)
+    for words, block in sections:
+        run = primopt(*words.split()[1:], "--help", env=env)
+        assert run.returncode == 0 and run.stdout.rstrip() == block, words
