@@ -46,3 +46,14 @@ def test_the_api_doc_script_runs(tmp_path):
     status, error_mm, _ = lines[1].split(" ", 2)
     assert status == "ok" and float(error_mm) < 0.1
     assert (tmp_path / "small.rrd").stat().st_size > 0
+
+
+def test_python_dash_m_primopt_cli_is_the_command(monkeypatch, capsys):
+    import runpy
+    from importlib.metadata import version
+
+    monkeypatch.setattr(sys, "argv", ["primopt", "--version"])
+    with pytest.raises(SystemExit) as done:
+        runpy.run_module("primopt.cli", run_name="__main__", alter_sys=True)
+    assert done.value.code == 0
+    assert capsys.readouterr().out.strip() == f"primopt {version('primopt')}"

@@ -96,3 +96,19 @@ def test_summarize_counts_the_movements_and_quotes_the_file(tmp_path):
     assert info["iterations_median"] == 1 and info["final_error_max_m"] == 0.0
     assert info["solve_seconds_median"] == pytest.approx(0.1)
     assert json.loads(json.dumps(info)) == info  # the db info JSON as it is
+
+
+def test_table_quotes_each_databases_primitives(tmp_path):
+    """Robot primitives fitted to the rank of the data; '-' where K is above it."""
+    db = tmp_path / "robot.h5"
+    write_db(db, m=20, rank=10)
+    analysis = analyse(db, None, k_max=30)
+    p = analysis.primitives["robot"]
+    assert p.k_max == 10 and analysis.participants == []
+    reference = extract([db], k_max=10)
+    np.testing.assert_allclose(p.vaf, reference.vaf, rtol=1e-12)
+    lines = table(analysis).splitlines()
+    assert len(lines) == 3
+    # K = 16 and 20 are above the rank, and there is no other participant to leave out
+    vaf8, rmse8 = 100 * reference.vaf[7], reference.rmse_rad[7]
+    assert lines[2] == f"| robot | 20 | {vaf8:.2f} | - | {rmse8:.4f} | - | - | - |"
