@@ -328,19 +328,21 @@ def test_rerun_verifies_the_file(real_db: Path, tmp_path: Path) -> None:
     )
     assert printed.returncode == 0, printed.stderr
     line = re.compile(r"^Chunk\(\w+\) with (\d+) rows \(.*?\) - (\S+) - data columns: \[(.*)\]$")
-    chunks, store = [], None
-    for text in printed.stdout.splitlines():
-        if text.strip() in ("Recording,", "Blueprint,"):  # a StoreInfo's kind
-            store = text.strip()
-        elif (m := line.match(text)) and store == "Recording,":
-            chunks.append(m.groups())
-    entities = read_rrd(out)
-    ours = [
-        (str(b.num_rows), entity, " ".join(sorted(n for n in b.schema.names if ":" in n)))
-        for entity, batches in entities.items()
-        for b in batches
+    chunks = [
+        (n, e, " ".join(sorted(c.split())))
+        for n, e, c in (m.groups() for m in map(line.match, printed.stdout.splitlines()) if m)
     ]
-    assert sorted((n, e, " ".join(sorted(c.split()))) for n, e, c in chunks) == sorted(ours)
+
+    def sdk(stores: str) -> list[tuple[str, str, str]]:
+        batches = [(c.entity_path, c.to_record_batch()) for c in rrd_chunks(out, stores)]
+        return [
+            (str(b.num_rows), e, " ".join(sorted(n for n in b.schema.names if ":" in n)))
+            for e, b in batches
+        ]
+
+    # the file's two stores (the recording and its blueprint), chunk for chunk
+    assert sorted(chunks) == sorted(sdk("recordings") + sdk("blueprints"))
+    entities = read_rrd(out)
     db = read_database(real_db)
     for k, i in enumerate(db.index.tolist()):
         for h, name in enumerate(ArmModel.bundled().joint_names):
