@@ -22,6 +22,7 @@ def load(name: str):
     return module
 
 
+@pytest.mark.slow
 def test_bench_synthesis_tiny(capsys):
     result = load("bench_synthesis").bench(tasks=1, samples=15)
     assert result["tasks"] == 1 and result["samples"] == 15
@@ -34,6 +35,7 @@ def test_bench_synthesis_tiny(capsys):
     assert "primopt s" in capsys.readouterr().out  # the table
 
 
+@pytest.mark.slow
 def test_bench_synthesis_stage_form_is_the_same_nlp():
     """fatrop on the stage form lands on Ipopt's optimum (J = 100; coarser grids it solves
     along other iterates, J = 15 not within 1000 iterations)."""
@@ -56,6 +58,7 @@ def test_bench_synthesis_stage_form_is_the_same_nlp():
     assert bench._gap(syn, fatrop, ipopt) < 1e-6  # rad, measured 1e-9
 
 
+@pytest.mark.e2e
 def test_multistart_check_tiny(tmp_path):
     out = tmp_path / "db.h5"
     build_small(out, samples=20, sequence="chain")
@@ -96,3 +99,23 @@ def test_cli_reference_is_up_to_date():
     assert committed == load("cli_reference").cli_reference(), (
         "docs/cli.md is stale: run python scripts/cli_reference.py"
     )
+
+
+@pytest.mark.e2e
+def test_cli_reference_is_what_each_command_prints():
+    """Each section of docs/cli.md is the --help a user gets from the command, and no command
+    is left out (the parser's commands, counted from the top-level help's list)."""
+    import os
+    import re
+
+    from clirun import primopt
+
+    text = (SCRIPTS.parent / "docs" / "cli.md").read_text()
+    sections = re.findall(r"^## `([^`]+)`\n\n```\n(.*?)\n```$", text, re.M | re.S)
+    env = {**os.environ, "COLUMNS": "100"}
+    top = primopt("--help", env=env).stdout
+    listed = re.findall(r"^    ([a-z][a-z0-9-]*)", top, re.M)
+    assert {words.split()[1] for words, _ in sections[1:]} == set(listed)
+    for words, block in sections:
+        run = primopt(*words.split()[1:], "--help", env=env)
+        assert run.returncode == 0 and run.stdout.rstrip() == block, words

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -320,6 +321,35 @@ def test_rerun_verifies_the_file(real_db: Path, tmp_path: Path) -> None:
         ["rerun", "rrd", "verify", str(out)], capture_output=True, text=True, timeout=120
     )
     assert done.returncode == 0, done.stderr
+    # Rerun's own reader (the viewer's, in Rust) sees what the SDK reader sees: the same chunks
+    # of the same entities with the same rows and columns, and the samples of every joint
+    printed = subprocess.run(
+        ["rerun", "rrd", "print", str(out)], capture_output=True, text=True, timeout=120
+    )
+    assert printed.returncode == 0, printed.stderr
+    line = re.compile(r"^Chunk\(\w+\) with (\d+) rows \(.*?\) - (\S+) - data columns: \[(.*)\]$")
+    chunks = [
+        (n, e, " ".join(sorted(c.split())))
+        for n, e, c in (m.groups() for m in map(line.match, printed.stdout.splitlines()) if m)
+    ]
+
+    def sdk(stores: str) -> list[tuple[str, str, str]]:
+        batches = [(c.entity_path, c.to_record_batch()) for c in rrd_chunks(out, stores)]
+        return [
+            (str(b.num_rows), e, " ".join(sorted(n for n in b.schema.names if ":" in n)))
+            for e, b in batches
+        ]
+
+    # the file's two stores (the recording and its blueprint), chunk for chunk
+    assert sorted(chunks) == sorted(sdk("recordings") + sdk("blueprints"))
+    entities = read_rrd(out)
+    db = read_database(real_db)
+    for k, i in enumerate(db.index.tolist()):
+        for h, name in enumerate(ArmModel.bundled().joint_names):
+            entity = f"/movement/{i}/joints/{name}"
+            rows = [int(n) for n, e, c in chunks if e == entity and c == "Scalars:scalars"]
+            assert sum(rows) == db.t.shape[1]  # every sample, once
+            np.testing.assert_array_equal(scalars(entities[entity])[1], db.q[k, h])
 
 
 def test_selection_logs_only_the_chosen_movement(real_db: Path, tmp_path: Path) -> None:
@@ -643,6 +673,7 @@ def test_single_layout(real_db: Path, tmp_path: Path) -> None:
     assert eye["position"][0][0] > middle[0] + 0.3  # x forward: the camera is in front
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("layout", viz.LAYOUTS)
 def test_every_layout_gives_the_3d_view_half_the_window(
     small_db: Path, tmp_path: Path, layout: str
@@ -739,6 +770,7 @@ def test_capsules_between_the_joints(real_db: Path, real_rrd: dict, arm: ArmMode
     assert coords  # z up
 
 
+@pytest.mark.slow
 def test_big_database_gets_a_default_selection(tmp_path: Path) -> None:
     write_db(tmp_path / "big.h5", 40, 3)
     with pytest.warns(RuntimeWarning, match="showing 16 of 40"):
@@ -752,6 +784,7 @@ def test_big_database_gets_a_default_selection(tmp_path: Path) -> None:
     assert {int(e.split("/")[2]) for e in explicit if e.startswith("/movement/")} == set(range(20))
 
 
+@pytest.mark.slow
 def test_primitives_layout(tmp_path: Path) -> None:
     p_path, p = toy_primitives(tmp_path, 20, 8)
     out = viz.view(p_path, save=tmp_path / "p.rrd")
@@ -862,6 +895,7 @@ def test_urdf_meshes_follow_pinocchio_geometry(tmp_path: Path) -> None:
     assert checked == 7
 
 
+@pytest.mark.e2e
 def test_cli_view_and_reach_rerun_carry_their_blueprint(small_db: Path, tmp_path: Path) -> None:
     p_path = tmp_path / "p.h5"
     assert primopt("extract", str(small_db), str(p_path), "--k-max", "8").returncode == 0
