@@ -307,16 +307,22 @@ def reach_arm(
 ) -> ArmModel:
     """The arm of reach results: ``model`` if given, else the one the results record.
 
-    The results record the arm's identity (``model``: its source, URDF hash and selection),
+    A ``model`` must have the joint layout the results record (results from before they
+    recorded their arm: HRP-2's). The results record the arm's identity (``model``: its source, URDF hash and selection),
     not its URDF text: the source is loaded again and must have the recorded hash. Results
     from before they recorded their arm are HRP-2's.
     """
-    from primopt.arm import ArmModel, ArmSpec
+    from primopt.arm import ArmModel, ArmSpec, check_layout
 
-    arm = override_arm(model, tip_frame)
-    if arm is not None:
-        return arm
     stored = results[0].get("model") if results else None
+    arm = override_arm(model, tip_frame)
+    if arm is not None:  # checked against the recorded joints, else the angles' width
+        joints = stored.get("joints") if isinstance(stored, dict) else None
+        if isinstance(joints, list) and joints:
+            check_layout(arm, [str(j) for j in joints], where)
+        else:
+            check_layout(arm, list(ArmModel.bundled().joint_names), where)
+        return arm
     if not isinstance(stored, dict):
         return ArmModel.bundled()
     name = str(stored.get("source", ""))

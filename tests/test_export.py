@@ -332,3 +332,43 @@ def test_an_acceleration_fit_beyond_60_s_names_acceleration(hrp2_db, tmp_path):
     report = json.loads(run.stdout.splitlines()[0])
     assert report["violations"][0].startswith("acceleration: ")
     assert report["fit_limited_by"] == "acceleration" and "effort" not in run.stderr
+
+
+def test_a_reach_result_whose_urdf_moved_exports_and_replays_with_model(hrp2_db, tmp_path):
+    """``--model`` on export and replay: the file's arm elsewhere, checked against its joints."""
+    db = read_database(hrp2_db)
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(ArmModel.bundled().urdf_path.read_text())
+    arm = ArmModel.from_spec(str(urdf), tip_frame="palm")
+    result = {
+        "status": "ok",
+        "q": db.q[4].T.tolist(),
+        "hand": db.hand[4].T.tolist(),
+        "reference": db.hand[4].T.tolist(),
+        "duration": 1.0,
+        "model": arm.identity(),
+    }
+    source = tmp_path / "reach.json"
+    source.write_text(json.dumps(result))
+    moved = tmp_path / "moved.urdf"
+    urdf.rename(moved)
+    lost = primopt("export", source, "--rate", 100, tmp_path / "lost.csv")
+    assert lost.returncode == 2 and "pass --model" in lost.stderr
+    assert len(lost.stderr.strip().splitlines()) == 1
+    out = tmp_path / "found.csv"
+    found = primopt("export", source, "--rate", 100, "--model", moved, "--tip-frame", "palm", out)
+    assert found.returncode == 0, found.stderr
+    (written,) = read_trajectories(out)
+    _, (reference,) = export(hrp2_db, Timing(rate=100, duration=1.0), str(int(db.index[4])))
+    np.testing.assert_allclose(written.q, reference.q, atol=1e-12)
+    replayed = primopt(
+        "replay", source, "--rate", 100, "--model", moved, "--tip-frame", "palm", "--json"
+    )
+    assert replayed.returncode == 0, replayed.stderr
+    assert json.loads(replayed.stdout)["ok"] is True
+    short = primopt(  # a five-joint chain of the same URDF: not the results' layout
+        "export", source, "--rate", 100, "--model", moved, "--tip-frame", "wrist_yaw_link",
+        tmp_path / "short.csv",
+    )
+    assert short.returncode == 2 and "was made for joints" in short.stderr
+    assert not (tmp_path / "short.csv").exists()

@@ -12,7 +12,7 @@ import math
 import sys
 import warnings
 
-from primopt.cli.options import number_list, positive_float
+from primopt.cli.options import add_model_options, number_list, override_arm, positive_float
 from primopt.cli.output import print_json
 from primopt.errors import InputError, LimitError
 from primopt.store import check_output, one_writer
@@ -21,6 +21,7 @@ from primopt.store import check_output, one_writer
 def _add_timing_options(p: argparse.ArgumentParser) -> None:
     """The source and timing options of ``export`` and ``replay``."""
     p.add_argument("file", metavar="RESULT.json|DB.h5", help="reach results or a database")
+    add_model_options(p, override=True)
     p.add_argument(
         "--movements",
         metavar="SEL",
@@ -128,7 +129,9 @@ def cmd_export(args: argparse.Namespace) -> int:
     check_output("OUT", args.out)
     timing = _timing(args)
     with one_writer(args.out):
-        arm, trajectories = export(args.file, timing, movements=args.movements)
+        arm, trajectories = export(
+            args.file, timing, movements=args.movements, model=override_arm(args)
+        )
         reports = [tr.report for tr in trajectories]
         bad = [tr for tr in trajectories if not tr.within_limits]
         _warn_placeholders(reports)
@@ -169,7 +172,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
                 raise InputError(option, path, f"a file name ending in {suffix}")
             check_output(option, path)
     timing = _timing(args)
-    arm, trajectories = export(args.file, timing, movements=args.movements)
+    arm, trajectories = export(
+        args.file, timing, movements=args.movements, model=override_arm(args)
+    )
     _warn_placeholders([tr.report for tr in trajectories])
     with warnings.catch_warnings(record=True) as caught:  # one line each, no source line
         warnings.simplefilter("always", RuntimeWarning)

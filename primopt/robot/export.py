@@ -180,7 +180,7 @@ class SourceMovement:
 
 # ------------------------------------------------------------------------------ sources
 def read_movements(
-    path: str | os.PathLike[str], movements: str | None = None
+    path: str | os.PathLike[str], movements: str | None = None, model: ArmModel | None = None
 ) -> tuple[ArmModel, list[SourceMovement]]:
     """The arm and the movements of a database or reach-result file.
 
@@ -192,6 +192,9 @@ def read_movements(
         A selection such as ``"0-9,15"``: plan indices of a database (stored and converged
         movements), positions of the results of a reach file. Default: all of them (the
         converged ones of a database).
+    model
+        The arm to use instead of the one the file records (``--model``: e.g. the URDF moved,
+        or one whose links MuJoCo refuses was mended); it must have the file's joint layout.
 
     Raises
     ------
@@ -219,7 +222,7 @@ def read_movements(
         from primopt.database import read_database
 
         db = read_database(path)
-        arm = database_arm(db, str(path))
+        arm = database_arm(db, str(path), model)
         stored = db.index.tolist()
         usable = [int(i) for i, ok in zip(stored, db.converged, strict=True) if ok]
         if not usable:
@@ -241,7 +244,7 @@ def read_movements(
         ]
     else:
         results = read_reach_results(path)
-        arm = reach_arm(results, str(path))
+        arm = reach_arm(results, str(path), model)
         chosen = (
             list(range(len(results)))
             if movements is None
@@ -354,9 +357,14 @@ def fit_duration(
 
 
 def export(
-    path: str | os.PathLike[str], timing: Timing, movements: str | None = None
+    path: str | os.PathLike[str],
+    timing: Timing,
+    movements: str | None = None,
+    model: ArmModel | None = None,
 ) -> tuple[ArmModel, list[Trajectory]]:
     """Time the movements of a database or reach file for a robot (see the module docstring).
+
+    ``model``: an arm instead of the file's own, with its joint layout (:func:`read_movements`).
 
     Returns the arm (with gravity) and one :class:`Trajectory` per movement, each with its
     limits report; nothing is clipped (``report["within_limits"]`` says whether it fits).
@@ -366,7 +374,7 @@ def export(
     InputError, DatabaseError
         Bad options or files (:func:`read_movements`, :class:`Timing`).
     """
-    arm, items = read_movements(path, movements)
+    arm, items = read_movements(path, movements, model)
     limits = arm_limits(arm, timing.max_acc)
     arm = gravity_arm(arm)
     names = list(arm.joint_names)
