@@ -307,8 +307,8 @@ def reach_arm(
 ) -> ArmModel:
     """The arm of reach results: ``model`` if given, else the one the results record.
 
-    A ``model`` must have the joint layout the results record (results from before they
-    recorded their arm: HRP-2's). The results record the arm's identity (``model``: its source, URDF hash and selection),
+    A ``model`` must have the joint layout the results record (or, for results from before
+    they recorded their arm, as many joints as their angles). The results record the arm's identity (``model``: its source, URDF hash and selection),
     not its URDF text: the source is loaded again and must have the recorded hash. Results
     from before they recorded their arm are HRP-2's.
     """
@@ -321,7 +321,12 @@ def reach_arm(
         if isinstance(joints, list) and joints:
             check_layout(arm, [str(j) for j in joints], where)
         else:
-            check_layout(arm, list(ArmModel.bundled().joint_names), where)
+            widths = {len(q[0]) for r in results if isinstance(q := r.get("q"), list) and q}
+            if widths - {arm.n}:
+                raise ModelError(
+                    f"{where} holds joint angles of {sorted(widths)} joints; the arm model "
+                    f"{arm.name} has {arm.n}"
+                )
         return arm
     if not isinstance(stored, dict):
         return ArmModel.bundled()

@@ -240,7 +240,6 @@ def test_resume_after_sigkill(tmp_path, serial):
     assert_same_as_serial(out, serial)
 
 
-@pytest.mark.e2e
 def test_failed_movements_are_never_quiet_and_a_resume_reports_them(tmp_path):
     import json
     import re

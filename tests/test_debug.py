@@ -42,6 +42,7 @@ def _build_db(tmp_path: Path, targets: Path, *words: str, debug: str | None = No
     return result
 
 
+@pytest.mark.e2e
 def test_a_usage_error_is_one_line_without_the_switch(tmp_path, broken_targets):
     for debug in (None, "0", ""):
         result = _build_db(tmp_path, broken_targets, debug=debug)
@@ -52,6 +53,7 @@ def test_a_usage_error_is_one_line_without_the_switch(tmp_path, broken_targets):
         assert "Traceback" not in result.stderr
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("switch", ["env", "flag"])
 def test_the_switch_shows_the_cause_and_a_traceback(tmp_path, broken_targets, switch):
     plain = _build_db(tmp_path, broken_targets).stderr.strip()
@@ -70,6 +72,7 @@ def test_the_switch_shows_the_cause_and_a_traceback(tmp_path, broken_targets, sw
     assert err.splitlines()[-1] == plain
 
 
+@pytest.mark.e2e
 def test_the_switch_shows_the_cause_of_a_malformed_option():
     words = ["synthesize", "--q0", "0,abc", "--target", "0.3,0.1,0.2"]
     plain = primopt(*words, env=_env(None), timeout=60)
@@ -83,6 +86,7 @@ def test_the_switch_shows_the_cause_of_a_malformed_option():
     assert result.stderr.splitlines()[-1] == plain.stderr.strip()
 
 
+@pytest.mark.e2e
 def test_the_flag_after_the_command_word_is_not_the_switch(tmp_path, broken_targets):
     out = tmp_path / "out.h5"
     result = primopt("build-db", out, "--targets", broken_targets, "--debug", env=_env(None))

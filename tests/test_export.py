@@ -262,6 +262,7 @@ def test_fit_limits_on_placeholder_velocity_limits_keeps_effort_at_10_khz(tmp_pa
     assert durations[2000] <= durations[500] + 1 / 2000 + 1e-12
 
 
+@pytest.mark.e2e
 def test_placeholder_limits_are_named_in_one_warning_line(tmp_path):
     _, source = placeholder_ur5(tmp_path)
     run = primopt("export", source, "--rate", 500, "--fit-limits", tmp_path / "out.csv")

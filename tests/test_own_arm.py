@@ -445,6 +445,7 @@ def test_arm_options_without_a_model_are_refused_not_ignored(hrp2_primitives):
 # ------------------------------------------------------------------------------ arm info
 
 
+@pytest.mark.e2e
 @pytest.mark.parametrize("name", ["talos_right_arm", "ur5"])
 def test_arm_info_lists_what_a_new_user_needs(name):
     """``arm info`` against pinocchio's model of the URDF and the arms this file expects."""
@@ -482,6 +483,7 @@ def test_arm_info_lists_what_a_new_user_needs(name):
     assert f"{len(joints)} joints" in line and f"base frame {base}" in line
 
 
+@pytest.mark.e2e
 def test_arm_info_shows_shared_names_and_refusals(tmp_path):
     from test_arm import CLASH_URDF
 

@@ -30,7 +30,7 @@ def _urdf_joints(text: str, label: str) -> dict[str, dict[str, str]]:
     try:
         root = ET.fromstring(text)
     except ET.ParseError as exc:
-        raise ModelError(f"cannot load URDF {label}: {exc}") from None
+        raise ModelError(f"cannot load URDF {label}: {exc}") from exc
     out = {}
     for joint in root.findall("joint"):  # not a <transmission>'s <joint>
         parent, child = joint.find("parent"), joint.find("child")
@@ -71,7 +71,7 @@ def arm_catalog(text: str, label: str) -> dict[str, object]:
     try:
         full = pin.buildModelFromXML(text)
     except (RuntimeError, ValueError) as exc:
-        raise ModelError(f"cannot load URDF {label}: {exc}") from None
+        raise ModelError(f"cannot load URDF {label}: {exc}") from exc
     joints = []
     for j in range(1, full.njoints):
         name, joint = str(full.names[j]), full.joints[j]
@@ -177,7 +177,7 @@ def cmd_arm_info(args: argparse.Namespace) -> int:
     try:
         text = path.read_bytes().decode()
     except (OSError, UnicodeDecodeError) as exc:
-        raise ModelError(f"cannot read URDF {path}: {exc}") from None
+        raise ModelError(f"cannot read URDF {path}: {exc}") from exc
     info = arm_catalog(text, path.name)
     if args.json:
         print_json({"path": str(args.file), **info})
