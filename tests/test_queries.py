@@ -114,7 +114,7 @@ def test_reach_tasks_on_workers_through_the_cli(source, tmp_path):
     lines = [json.loads(line) for line in run.stdout.splitlines()]
     assert [line["index"] for line in lines] == list(range(len(items)))
     assert [line["status"] for line in lines].count("error") == 2
-    assert run.stderr.strip().endswith("2 of 18 tasks failed (status error)")
+    assert run.stderr.strip().endswith("2 of 18 tasks failed (status error: 2)")
 
 
 def test_chunks_shrink_towards_the_end_and_cover_every_task():

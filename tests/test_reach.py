@@ -313,6 +313,10 @@ def test_cli_single_and_batch(source, tmp_path):
         "joint_limit_margin_rad"
     ).split()
     assert set(keys) <= set(result) and result["status"] == "ok" and len(result["alpha"]) == 15
+    # the answer records its query: the start posture and target given, and the duration
+    np.testing.assert_array_equal(result["q0"], [float(v) for v in q0.split(",")])
+    np.testing.assert_array_equal(result["target"], [float(v) for v in target.split(",")])
+    assert result["duration"] == 1.0
     tasks = tmp_path / "tasks.json"
     tasks.write_text(
         json.dumps(
@@ -326,6 +330,9 @@ def test_cli_single_and_batch(source, tmp_path):
     assert batch.returncode == 0, batch.stderr
     lines = [json.loads(line) for line in batch.stdout.splitlines()]
     assert len(lines) == 2 and all(r["k"] == 10 for r in lines)
+    for line, k in zip(lines, (2, 6), strict=True):
+        np.testing.assert_array_equal(line["q0"], db.q0[k])
+        np.testing.assert_array_equal(line["target"], db.target[k])
     bad = primopt("reach", "--primitives", str(prims), "--q0", q0)
     assert bad.returncode == 2 and "--tasks" in bad.stderr
 

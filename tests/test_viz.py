@@ -443,6 +443,19 @@ def test_reach_result_json(tmp_path: Path, arm: ArmModel) -> None:
     np.testing.assert_allclose(np.array(strips[-1][0])[-1], result["hand"][-1], atol=1e-5)
 
 
+def test_the_target_shown_is_the_one_the_result_records(tmp_path: Path, arm: ArmModel) -> None:
+    """A reference that does not end at the target (``--reference prior``): the query's own."""
+    result = _reach_result(arm)
+    target = (np.array(result["reference"][-1]) + [0.0, 0.02, 0.0]).tolist()
+    path = tmp_path / "reach.json"
+    path.write_text(json.dumps({**result, "q0": result["q"][0], "target": target}))
+    entities = read_rrd(viz.view(path, save=tmp_path / "reach.rrd"))
+    (shown,) = static(entities["/movement/0/target"], "Points3D:positions")
+    np.testing.assert_allclose(shown[0], target, atol=1e-6)
+    (info,) = static(entities["/movement/0/info"], "TextDocument:text")
+    assert np.array2string(np.array(target), precision=4, separator=", ") in str(info)
+
+
 def test_reach_json_lines_and_dict(tmp_path: Path, arm: ArmModel) -> None:
     result = _reach_result(arm)
     path = tmp_path / "reach.jsonl"

@@ -12,6 +12,7 @@ import argparse
 import contextlib
 import json
 import sys
+from collections import Counter
 from pathlib import Path
 
 from primopt.cli.options import (
@@ -120,7 +121,7 @@ def _reach_batch(
     """
     from primopt.reach.queries import answer_lines
 
-    worst, logged, errors = 0, [], 0
+    worst, logged, counts = 0, [], Counter()
     with contextlib.ExitStack() as stack:
         if args.workers > 1 or args.scheduler is not None:
             from primopt.synthesis.build import dask_client
@@ -130,17 +131,17 @@ def _reach_batch(
         else:
             lines = answer_lines(reacher, items)
         for status, line in lines:  # printed as they come: the workers solve the next chunks
-            if status == "error":
-                errors += 1
-                worst = 1
-            else:
-                worst = max(worst, 0 if status == "ok" else 1)
-                if args.rerun is not None:
-                    logged.append(json.loads(line))
+            counts[status] += 1
+            worst = max(worst, 0 if status == "ok" else 1)
+            if status != "error" and args.rerun is not None:
+                logged.append(json.loads(line))
             sys.stdout.write(line + "\n")
-    if errors:
+    bad = {status: n for status, n in sorted(counts.items()) if status != "ok"}
+    if bad:  # one line whatever the output: a batch's failures are never quiet
+        shown = ", ".join(f"status {status}: {n}" for status, n in bad.items())
         print(
-            f"primopt: error: {args.tasks}: {errors} of {len(items)} tasks failed (status error)",
+            f"primopt: error: {args.tasks}: {sum(bad.values())} of {len(items)} tasks failed "
+            f"({shown})",
             file=sys.stderr,
         )
     return worst, logged

@@ -209,6 +209,8 @@ def slsqp_reach(
         joint_limit_margin_rad=margin,
         solver_status=str(res.message),
         cost=reacher.path_cost(hand, ref),
+        q0=np.array(q0, dtype=float),
+        target=np.array(target, dtype=float),
     )
 
 

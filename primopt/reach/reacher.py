@@ -202,7 +202,8 @@ class ReachResult:
 
     ``status`` is ``ok``, ``infeasible`` (target outside the reachable set under the limits:
     the closest result found is returned) or ``failed`` (the solver stopped otherwise).
-    ``q`` (J, n) rad, ``hand`` (J, 3) m, ``reference`` (J, 3) m the minimum-jerk path; ``cost``
+    ``q0`` (n,) rad and ``target`` (3,) m the query; ``q`` (J, n) rad, ``hand`` (J, 3) m,
+    ``reference`` (J, 3) m the reference path (minimum-jerk or the prior's); ``cost``
     the objective E of the result (m for ``paper``, m^2 for ``squared``), ``prior_cost``
     the prior's term (0 without a prior): the solver minimises their sum.
     """
@@ -221,10 +222,19 @@ class ReachResult:
     solver_status: str
     cost: float = float("nan")
     prior_cost: float = 0.0
+    q0: np.ndarray | None = None
+    target: np.ndarray | None = None
 
     def to_dict(self) -> dict[str, object]:
-        """Plain-data form (the CLI's JSON keys)."""
-        return {
+        """Plain-data form (the CLI's JSON keys): the query's ``q0`` (n,) rad and ``target``
+        (3,) m too, when known.
+        """
+        task = {
+            name: value.tolist()
+            for name, value in (("q0", self.q0), ("target", self.target))
+            if value is not None
+        }
+        return task | {
             "status": self.status,
             "k": self.k,
             "final_error_m": self.final_error_m,
@@ -519,6 +529,8 @@ class Reacher:
             solver_status=solver_status,
             cost=self.path_cost(hand, ref),
             prior_cost=self.prior_term(alpha, m),
+            q0=np.array(q0, dtype=float),
+            target=np.array(target, dtype=float),
         )
 
     def path_cost(self, hand: np.ndarray, ref: np.ndarray) -> float:

@@ -471,6 +471,15 @@ def _reach_arrays(result: Mapping[str, Any], where: str) -> tuple[np.ndarray, ..
     return q, hand, reference
 
 
+def _recorded(result: Mapping[str, Any], key: str, fallback: np.ndarray) -> np.ndarray:
+    """The query's ``q0`` or ``target`` a result records, else ``fallback`` (older results)."""
+    try:
+        value = np.array(result[key], dtype=float)
+    except (KeyError, TypeError, ValueError):
+        return fallback
+    return value if value.shape == fallback.shape and np.all(np.isfinite(value)) else fallback
+
+
 def reach_movements(
     result: Mapping[str, Any] | Sequence[Mapping[str, Any]] | str | os.PathLike[str],
     arm: ArmModel | None,
@@ -511,8 +520,8 @@ def reach_movements(
             "solver status": item.get("solver_status"),
             "K": item.get("k"),
             "duration (s)": duration,
-            "q0 (rad)": q[0],
-            "target (m)": reference[-1],
+            "q0 (rad)": _recorded(item, "q0", q[0]),
+            "target (m)": _recorded(item, "target", reference[-1]),
             "final error (m)": item.get("final_error_m"),
             "max path error (m)": item.get("max_path_error_m"),
             "joint limit margin (rad)": item.get("joint_limit_margin_rad"),
@@ -527,7 +536,7 @@ def reach_movements(
                 q=q,
                 hand=hand,
                 reference=reference,
-                target=reference[-1],
+                target=_recorded(item, "target", reference[-1]),
                 arm=arm,
                 joint_names=list(names),
                 info=info,
