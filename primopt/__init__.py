@@ -24,33 +24,24 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0.0.0+unknown"
 
-#: Public name -> module that defines it.
-_PUBLIC = {
-    "ArmModel": "primopt.arm",
-    "ArmSpec": "primopt.arm",
-    "task_grid": "primopt.tasks.placement",
-    "SynthesisConfig": "primopt.synthesis.ocp",
-    "OCPSettings": "primopt.synthesis.ocp",
-    "Synthesizer": "primopt.synthesis.ocp",
-    "MuscleParams": "primopt.synthesis.muscle",
-    "Task": "primopt.movement",
-    "make_plan": "primopt.tasks.sequence",
-    "dask_client": "primopt.synthesis.build",
-    "build_database": "primopt.synthesis.build",
-    "read_database": "primopt.database",
-    "extract": "primopt.primitives",
-    "save_primitives": "primopt.primitives",
-    "load_primitives": "primopt.primitives",
-    "Reacher": "primopt.reach.reacher",
-    "ReachSettings": "primopt.reach.reacher",
-    "view": "primopt.viz",
-    "PrimoptError": "primopt.errors",
-    "InputError": "primopt.errors",
-    "ModelError": "primopt.errors",
-    "DatabaseError": "primopt.errors",
-    "SolverError": "primopt.errors",
-}
+__getattr__, __dir__, _PUBLIC = lazy_names(
+    __name__,
+    # the arm, the tasks
+    arm="ArmModel ArmSpec",
+    movement="Task",
+    tasks__placement="task_grid",
+    tasks__sequence="make_plan",
+    # synthesis and databases
+    synthesis__ocp="SynthesisConfig OCPSettings Synthesizer",
+    synthesis__muscle="MuscleParams",
+    synthesis__build="dask_client build_database",
+    database="read_database",
+    # primitives, reach queries, inspection
+    primitives="extract save_primitives load_primitives",
+    reach__reacher="Reacher ReachSettings",
+    viz="view",
+    # errors
+    errors="PrimoptError InputError ModelError DatabaseError SolverError",
+)
 
 __all__ = ["__version__", *_PUBLIC]
-
-__getattr__, __dir__ = lazy_names(__name__, _PUBLIC)

@@ -308,9 +308,10 @@ def reach_arm(
     """The arm of reach results: ``model`` if given, else the one the results record.
 
     A ``model`` must have the joint layout the results record (or, for results from before
-    they recorded their arm, as many joints as their angles). The results record the arm's identity (``model``: its source, URDF hash and selection),
-    not its URDF text: the source is loaded again and must have the recorded hash. Results
-    from before they recorded their arm are HRP-2's.
+    they recorded their arm, as many joints as their angles). The results record the arm's
+    identity (``model``: its source, URDF hash and selection), not its URDF text: the source
+    is loaded again and must have the recorded hash. Results from before they recorded their
+    arm are HRP-2's.
     """
     from primopt.arm import ArmModel, ArmSpec, check_layout
 

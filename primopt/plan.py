@@ -1,9 +1,10 @@
 """The plan of a database: which movements, between which points, in which order.
 
-A :class:`Plan` is one set of facts in two places: :func:`primopt.tasks.grids.make_plan` builds it
-from a grid, :mod:`primopt.synthesis.build` solves it, :mod:`primopt.database` stores it (group ``plan``
-of ``docs/hdf5_layout.md``, one dataset per array field, ``sequence`` as an attribute) and
-reads it back, and the motion-capture import records one (``sequence="recorded"``).
+A :class:`Plan` is one set of facts in two places: :func:`primopt.tasks.sequence.make_plan`
+builds it from a grid, :mod:`primopt.synthesis.build` solves it, :mod:`primopt.database` stores
+it (group ``plan`` of ``docs/hdf5_layout.md``, one dataset per array field, ``sequence`` as an
+attribute) and reads it back, and the motion-capture import records one
+(``sequence="recorded"``).
 May use: numpy, :mod:`primopt.movement`, :mod:`primopt.errors` (no model, no HDF5).
 """
 

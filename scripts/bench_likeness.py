@@ -15,8 +15,8 @@ generates a movement in the same process:
 - ``ik``: differential IK (pin-pink) tracking the minimum-jerk straight path;
 - ``promp``: a ProMP learnt from the database, conditioned on q0 and an IK goal posture.
 
-Scores (``primopt.synthesis.likeness.score``): joint RMSE to the optimum, effort of the tracked movement
-over the optimum's, final error, straightness, time of peak hand speed, generation time.
+Scores (``primopt.synthesis.likeness.score``): joint RMSE to the optimum, effort of the tracked
+movement over the optimum's, final error, straightness, time of peak hand speed, generation time.
 Prints a table and one JSON line.
 
     python scripts/bench_likeness.py --database out/paper.h5 --primitives out/primitives.h5 \
@@ -32,17 +32,17 @@ import time
 import numpy as np
 
 from primopt.arm import ArmModel
-from primopt.reach.baselines import ProMPBaseline, ik_track, slsqp_reach
 from primopt.database import read_database
 from primopt.errors import PrimoptError
-from primopt.synthesis.likeness import optimum, score
 from primopt.metrics import peak_speed_time, straightness
 from primopt.movement import Task
+from primopt.paper.table1 import paper_queries
 from primopt.primitives import load_primitives
 from primopt.progress import Progress
+from primopt.reach.baselines import ProMPBaseline, ik_track, slsqp_reach
 from primopt.reach.reacher import Reacher, ReachSettings
+from primopt.synthesis.likeness import optimum, score
 from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, Synthesizer, synthesizer
-from primopt.paper.table1 import paper_queries
 
 METHODS = ("reach", "reach-prior-path", "reach-paper", "prior-mean", "slsqp", "ik", "promp")
 

@@ -22,12 +22,12 @@ from itertools import product
 import numpy as np
 
 from primopt.arm import ArmModel
-from primopt.reach.baselines import ProMPBaseline
 from primopt.database import read_database
 from primopt.errors import PrimoptError
-from primopt.primitives import load_primitives
-from primopt.reach.reacher import Reacher, ReachSettings
 from primopt.paper.table1 import paper_queries
+from primopt.primitives import load_primitives
+from primopt.reach.baselines import ProMPBaseline
+from primopt.reach.reacher import Reacher, ReachSettings
 
 
 def summary(results: list) -> dict[str, float]:

@@ -25,13 +25,13 @@ from pathlib import Path
 
 import numpy as np
 
-from primopt.files import params_arm
-from primopt.synthesis.build import dask_client
 from primopt.database import read_database
+from primopt.files import params_arm
+from primopt.paper.table1 import paper_queries
 from primopt.primitives import load_primitives
 from primopt.reach.queries import CHUNK, answer_lines
 from primopt.reach.reacher import Reacher, ReachSettings
-from primopt.paper.table1 import paper_queries
+from primopt.synthesis.build import dask_client
 
 
 def bench(

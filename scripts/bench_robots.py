@@ -20,13 +20,13 @@ from pathlib import Path
 import numpy as np
 
 from primopt.arm import ArmSpec
-from primopt.synthesis.build import build_database, dask_client
 from primopt.database import read_database
-from primopt.tasks.placement import task_grid
+from primopt.paper.summary import summarize
 from primopt.primitives import extract, rank
 from primopt.reach.reacher import Reacher, ReachSettings
-from primopt.paper.summary import summarize
+from primopt.synthesis.build import build_database, dask_client
 from primopt.synthesis.ocp import OCPSettings, SynthesisConfig
+from primopt.tasks.placement import task_grid
 from primopt.tasks.sequence import make_plan
 
 #: name: (URDF under example-robot-data's robots folder, or a bundled name; tip frame)

@@ -18,9 +18,9 @@ import numpy as np
 from bench_robots import ROBOTS, robots_dir  # noqa: E402  (a script beside this one)
 
 from primopt.arm import ArmSpec
-from primopt.tasks.placement import task_grid
 from primopt.metrics import joint_limit_contact, peak_speed_time, straightness
 from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, Synthesizer
+from primopt.tasks.placement import task_grid
 from primopt.tasks.sequence import make_plan
 
 

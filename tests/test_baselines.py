@@ -6,6 +6,11 @@ import numpy as np
 import pytest
 
 from primopt.arm import ArmModel
+from primopt.database import read_database
+from primopt.errors import InputError, SolverError
+from primopt.ik import solve_ik
+from primopt.metrics import min_jerk
+from primopt.primitives import extract
 from primopt.reach.baselines import (
     ProMPBaseline,
     ik_track,
@@ -13,11 +18,6 @@ from primopt.reach.baselines import (
     reach_objective,
     slsqp_reach,
 )
-from primopt.database import read_database
-from primopt.errors import InputError, SolverError
-from primopt.ik import solve_ik
-from primopt.metrics import min_jerk
-from primopt.primitives import extract
 from primopt.reach.reacher import Reacher, ReachSettings
 
 ARM = ArmModel.bundled()

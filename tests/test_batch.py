@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from primopt.synthesis.build import build_database, dask_client
 from primopt.database import read_database
 from primopt.errors import DatabaseError
+from primopt.synthesis.build import build_database, dask_client
 from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, solve_task
 from primopt.tasks.grids import REST_POSTURE, grid
 from primopt.tasks.sequence import make_plan

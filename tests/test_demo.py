@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 from clirun import primopt
 
+
 @pytest.mark.e2e
 def test_demo_end_to_end(tmp_path):
     out = tmp_path / "demo"
@@ -65,8 +66,9 @@ def test_find_dataset_and_the_summary_a_person_reads(tmp_path, monkeypatch):
     }
     lines = summary_text(summary).splitlines()
     assert lines[0].startswith("robot database  out/robot.h5: 15/16 energy-optimal movements")
-    assert "in 42 s, final hand error <= 0.25 mm, straightness 0.012, peak speed at 0.48 T" in (
-        lines[0]
+    assert (
+        "in 42 s, final hand error <= 0.25 mm, straightness 0.012, peak speed at 0.48 T"
+        in (lines[0])
     )
     assert lines[1] == "primitives      out/p.h5: K_max = 3, VAF(K=4) = 98.77 %"  # K_max < 4
     assert lines[2] == "reach query     ok: K = 3, final error 0.010 mm, 2.2 ms"

@@ -182,10 +182,8 @@ def test_bad_files_are_one_line_exit_2(hrp2_db, tmp_path):
         read_trajectories(tmp_path / "missing.json")
 
 
-def test_reach_results_export_with_their_arm(hrp2_db, tmp_path):
-    """A reach-result JSON (its ``model`` key names the arm) exports like a database movement."""
-    db = read_database(hrp2_db)
-    arm = ArmModel.bundled()
+def reach_file(db, arm: ArmModel, path):
+    """A reach-result JSON holding movement 4 of ``db`` as made on ``arm`` (its identity)."""
     result = {
         "status": "ok",
         "q": db.q[4].T.tolist(),
@@ -194,8 +192,14 @@ def test_reach_results_export_with_their_arm(hrp2_db, tmp_path):
         "duration": 1.0,
         "model": arm.identity(),
     }
-    source = tmp_path / "reach.json"
-    source.write_text(json.dumps(result))
+    path.write_text(json.dumps(result))
+    return path
+
+
+def test_reach_results_export_with_their_arm(hrp2_db, tmp_path):
+    """A reach-result JSON (its ``model`` key names the arm) exports like a database movement."""
+    db = read_database(hrp2_db)
+    source = reach_file(db, ArmModel.bundled(), tmp_path / "reach.json")
     _, (from_reach,) = export(source, Timing(rate=200, time_scale=2.0))
     _, (from_db,) = export(hrp2_db, Timing(rate=200, time_scale=2.0), str(int(db.index[4])))
     assert from_reach.movement == 0
@@ -344,17 +348,7 @@ def test_a_reach_result_whose_urdf_moved_exports_and_replays_with_model(hrp2_db,
     db = read_database(hrp2_db)
     urdf = tmp_path / "arm.urdf"
     urdf.write_text(ArmModel.bundled().urdf_path.read_text())
-    arm = ArmModel.from_spec(str(urdf), tip_frame="palm")
-    result = {
-        "status": "ok",
-        "q": db.q[4].T.tolist(),
-        "hand": db.hand[4].T.tolist(),
-        "reference": db.hand[4].T.tolist(),
-        "duration": 1.0,
-        "model": arm.identity(),
-    }
-    source = tmp_path / "reach.json"
-    source.write_text(json.dumps(result))
+    source = reach_file(db, ArmModel.from_spec(str(urdf), tip_frame="palm"), tmp_path / "r.json")
     moved = tmp_path / "moved.urdf"
     urdf.rename(moved)
     lost = primopt("export", source, "--rate", 100, tmp_path / "lost.csv")
@@ -372,7 +366,14 @@ def test_a_reach_result_whose_urdf_moved_exports_and_replays_with_model(hrp2_db,
     assert replayed.returncode == 0, replayed.stderr
     assert json.loads(replayed.stdout)["ok"] is True
     short = primopt(  # a five-joint chain of the same URDF: not the results' layout
-        "export", source, "--rate", 100, "--model", moved, "--tip-frame", "wrist_yaw_link",
+        "export",
+        source,
+        "--rate",
+        100,
+        "--model",
+        moved,
+        "--tip-frame",
+        "wrist_yaw_link",
         tmp_path / "short.csv",
     )
     assert short.returncode == 2 and "was made for joints" in short.stderr

@@ -19,9 +19,9 @@ import pytest
 from clirun import primopt
 
 from primopt import codegen
-from primopt.synthesis.build import dashboard_address, dask_client
 from primopt.database import read_database
 from primopt.errors import InputError
+from primopt.synthesis.build import dashboard_address, dask_client
 
 #: C of a library that leaves a mark when it is loaded (its constructor runs at dlopen).
 PLANTED_C = r"""

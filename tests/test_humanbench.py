@@ -16,7 +16,6 @@ from primopt.human.model import JOINTS, human_arm
 from primopt.primitives import fit, load_primitives
 from primopt.reach.prior import WeightPrior, _kernel
 
-
 PEOPLE = ["ADL001", "ADL002", "ADL003"]
 
 

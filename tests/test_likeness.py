@@ -5,8 +5,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from primopt.synthesis.likeness import optimum, score
 from primopt.movement import Movement, Task
+from primopt.synthesis.likeness import optimum, score
 from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, Synthesizer
 from primopt.tasks.grids import REST_POSTURE
 

@@ -19,9 +19,9 @@ from conftest import SKEW_URDF
 
 from primopt.arm import ArmModel, ArmSpec
 from primopt.errors import InputError, ModelError
+from primopt.tasks.grids import grid
 from primopt.tasks.placement import task_grid, unreachable
 from primopt.workspace import measure_workspace
-from primopt.tasks.grids import grid
 
 ROBOTS_DIR = Path(
     importlib.metadata.distribution("example-robot-data").locate_file(

@@ -10,11 +10,11 @@ import pytest
 from clirun import primopt
 
 from primopt.arm import ArmModel
-from primopt.synthesis.build import dask_client
 from primopt.database import read_database
 from primopt.primitives import extract, save_primitives
 from primopt.reach.queries import answer_lines
 from primopt.reach.reacher import Reacher, ReachSettings
+from primopt.synthesis.build import dask_client
 
 
 @pytest.fixture(scope="module")

@@ -11,8 +11,8 @@ import pytest
 from clirun import primopt
 from toydb import write_db
 
-from primopt.primitives import extract, fit
 from primopt.paper.report import analyse, draw_figures, table
+from primopt.primitives import extract, fit
 
 
 @pytest.mark.slow

@@ -12,9 +12,9 @@ from clirun import primopt
 from primopt.arm import ArmModel
 from primopt.database import read_database
 from primopt.errors import InputError
+from primopt.paper.table1 import Row, markdown, paper_queries, table1
 from primopt.primitives import extract
 from primopt.reach.reacher import Reacher, ReachSettings
-from primopt.paper.table1 import Row, markdown, paper_queries, table1
 
 
 @pytest.fixture(scope="module")

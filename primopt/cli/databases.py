@@ -1,9 +1,9 @@
 """Commands that solve movements and build and inspect databases: synthesize, build-db, db.
 
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
-:mod:`primopt.errors`; inside the commands :mod:`primopt.movement`, :mod:`primopt.synthesis.ocp`,
-:mod:`primopt.synthesis.build`, :mod:`primopt.tasks.placement`, :mod:`primopt.tasks.grids`, :mod:`primopt.database`,
-:mod:`primopt.paper.summary`, :mod:`primopt.tasks.sequence`.
+:mod:`primopt.errors`; inside the commands :mod:`primopt.movement`, :mod:`primopt.synthesis`
+(the OCP, the build), :mod:`primopt.tasks` (grids, sequence, placement), :mod:`primopt.database`,
+:mod:`primopt.paper.summary`.
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import sys
 from pathlib import Path
 
 from primopt.cli.options import (
-    add_max_iter,
     add_model_options,
     check_reachable,
     duration_s,
@@ -65,8 +64,8 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
 def cmd_build_db(args: argparse.Namespace) -> int:
     """Build a database of optimal movements on Dask."""
     from primopt.synthesis.build import build_database, dashboard_address, dask_client
-    from primopt.tasks.placement import task_grid
     from primopt.tasks.grids import read_targets
+    from primopt.tasks.placement import task_grid
     from primopt.tasks.sequence import make_plan
 
     dashboard_address(args.dashboard)  # a bad address fails before any work
@@ -173,7 +172,6 @@ def _add_solve_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--target", type=number_list, required=True, help="hand target X,Y,Z (m)")
     p.add_argument("--duration", type=duration_s, default=1.0, help="movement duration (s) [1]")
     p.add_argument("--samples", type=int_in(MAX_SAMPLES, 2), default=100, help="samples J [100]")
-    add_max_iter(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
     add_model_options(p)
     p.set_defaults(func=cmd_synthesize)
@@ -186,7 +184,6 @@ def _add_solve_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--duration", type=duration_s, default=1.0, help="movement duration (s) [1]")
     p.add_argument("--samples", type=int_in(MAX_SAMPLES, 2), default=100, help="samples J [100]")
-    add_max_iter(p)
     p.add_argument("--workers", type=positive_int, default=2, help="LocalCluster workers [2]")
     p.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT)")
     p.add_argument(

@@ -115,6 +115,10 @@ MAX_QUERIES = 100_000
 ARM_OPTIONS = ("tip_frame", "joints", "base_frame", "locked", "damping")
 
 
+#: What ``--max-iter`` (synthesize, build-db) is.
+_MAX_ITER_HELP = "Ipopt iterations per movement before it is reported failed [1000]"
+
+
 def add_model_options(p: argparse.ArgumentParser, *, override: bool = False) -> None:
     """The arm selection options; ``override``: the file's own arm unless given."""
     default = "the file's" if override else "hrp2"
@@ -144,17 +148,9 @@ def add_model_options(p: argparse.ArgumentParser, *, override: bool = False) -> 
             metavar="W",
             help="weight of the soft joint limits that keep movements off them [0: off]",
         )
-
-
-def add_max_iter(p: argparse.ArgumentParser) -> None:
-    """Add ``--max-iter`` (Ipopt's iteration limit for each movement)."""
-    p.add_argument(
-        "--max-iter",
-        type=positive_int,
-        default=1000,
-        metavar="N",
-        help="Ipopt iterations per movement before it is reported failed [1000]",
-    )
+        p.add_argument(  # synthesis: the OCP's options beside the model's
+            "--max-iter", type=positive_int, default=1000, metavar="N", help=_MAX_ITER_HELP
+        )
 
 
 def arm_spec(args: argparse.Namespace) -> object:

@@ -1,8 +1,8 @@
 """Commands that run every stage (demo) and draw the paper's figures and tables (report).
 
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
-:mod:`primopt.errors`, numpy; inside the commands :mod:`primopt.paper.demo`, :mod:`primopt.paper.report`,
-:mod:`primopt.database`, :mod:`primopt.primitives`, :mod:`primopt.paper.table1`.
+:mod:`primopt.errors`, numpy; inside the commands :mod:`primopt.paper` (demo, report,
+table1), :mod:`primopt.database`, :mod:`primopt.primitives`.
 """
 
 from __future__ import annotations
@@ -81,9 +81,9 @@ def _report(args: argparse.Namespace, out: Path) -> int:
         import numpy as np
 
         from primopt.database import read_database
-        from primopt.primitives import displacements, rank
         from primopt.paper.table1 import PAPER_K, table1
         from primopt.paper.table1 import markdown as table1_markdown
+        from primopt.primitives import displacements, rank
 
         top = rank(displacements(read_database(args.robot, allow_partial=partial)))
         ks = tuple(k for k in PAPER_K if k <= top)  # the paper's Ks this database supports

@@ -256,13 +256,13 @@ def run(
     """
     import numpy as np
 
-    from primopt.reach.baselines import ProMPBaseline, ik_track
     from primopt.database import read_database
     from primopt.human.model import human_arm
     from primopt.ik import solve_ik
     from primopt.metrics import peak_speed_time, straightness
-    from primopt.reach.prior import WeightPrior
     from primopt.progress import Progress
+    from primopt.reach.baselines import ProMPBaseline, ik_track
+    from primopt.reach.prior import WeightPrior
     from primopt.reach.reacher import Reacher, ReachSettings
 
     path = Path(database)

@@ -1,18 +1,5 @@
-"""The paper's outputs: Figs. 2-5, Table I, database summaries, the end-to-end demo.
+"""The paper's outputs: figures, tables, summaries and the demo.
 
-Modules: ``report``, ``table1``, ``summary``, ``demo``. Its public names,
-below, are loaded from their modules on first use.
-May use: :mod:`primopt.lazy`.
+Figs. 2-5 (``report``), Table I (``table1``), database summaries (``summary``) and the
+end-to-end demo (``demo``). Import from the modules. May use: nothing (no code).
 """
-
-from primopt.lazy import lazy_names
-
-__getattr__, __dir__ = lazy_names(
-    __name__,
-    {
-        "analyse": "primopt.paper.report",
-        "draw_figures": "primopt.paper.report",
-        "summarize": "primopt.paper.summary",
-        "run_demo": "primopt.paper.demo",
-    },
-)

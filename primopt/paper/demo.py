@@ -3,10 +3,10 @@
 A small energy-optimal HRP-2 database (Dask LocalCluster), its primitives, a few reach
 queries, the recorded human database when the UE-ADL recordings are at hand, Rerun files,
 the paper's figures and a short text summary. Re-running it reuses what is already built.
-May use: numpy, :mod:`primopt.arm`, :mod:`primopt.synthesis.build`, :mod:`primopt.database`,
-:mod:`primopt.human.importer`, :mod:`primopt.primitives`, :mod:`primopt.reach.reacher`,
-:mod:`primopt.paper.report`, :mod:`primopt.store`, :mod:`primopt.paper.summary`, :mod:`primopt.synthesis.ocp`,
-:mod:`primopt.tasks.grids`, :mod:`primopt.tasks.sequence`, :mod:`primopt.viz`.
+May use: numpy, :mod:`primopt.arm`, :mod:`primopt.synthesis` (the OCP, the build),
+:mod:`primopt.database`, :mod:`primopt.human.importer`, :mod:`primopt.primitives`,
+:mod:`primopt.reach.reacher`, :mod:`primopt.paper.report`, :mod:`primopt.paper.summary`,
+:mod:`primopt.store`, :mod:`primopt.tasks` (grids, sequence), :mod:`primopt.viz`.
 """
 
 from __future__ import annotations
@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 
 from primopt.arm import ArmModel
-from primopt.synthesis.build import build_database, dask_client
 from primopt.database import read_database
+from primopt.paper.summary import summarize
 from primopt.primitives import extract, load_primitives, save_primitives
 from primopt.reach.reacher import Reacher, ReachSettings
 from primopt.store import write_text
-from primopt.paper.summary import summarize
+from primopt.synthesis.build import build_database, dask_client
 from primopt.synthesis.ocp import OCPSettings, SynthesisConfig
 from primopt.tasks.grids import REST_POSTURE, grid
 from primopt.tasks.sequence import make_plan

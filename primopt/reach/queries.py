@@ -7,8 +7,9 @@ out of the arm's reach): one bad task never stops the batch. Answers come as fin
 lines with their status. On a Dask cluster the tasks go out in chunks; each worker builds its
 :class:`~primopt.reach.reacher.Reacher` once per primitives file, arm and settings, and writes its
 answers' lines itself, so that the client only passes them on, in task order.
-May use: numpy, :mod:`primopt.reach.reacher`, :mod:`primopt.tasks.placement`, :mod:`primopt.movement`,
-:mod:`primopt.errors`, :mod:`primopt.jsonsafe`, :mod:`primopt.primitives`, distributed (on a client given by the caller).
+May use: numpy, :mod:`primopt.reach.reacher`, :mod:`primopt.tasks.placement`,
+:mod:`primopt.movement`, :mod:`primopt.errors`, :mod:`primopt.jsonsafe`, :mod:`primopt.primitives`,
+distributed (on a client given by the caller).
 """
 
 from __future__ import annotations

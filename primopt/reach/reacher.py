@@ -226,8 +226,9 @@ class ReachResult:
     target: np.ndarray | None = None
 
     def to_dict(self) -> dict[str, object]:
-        """Plain-data form (the CLI's JSON keys): the query's ``q0`` (n,) rad and ``target``
-        (3,) m too, when known.
+        """Plain-data form (the CLI's JSON keys).
+
+        The query's ``q0`` (n,) rad and ``target`` (3,) m come first, when known.
         """
         task = {
             name: value.tolist()

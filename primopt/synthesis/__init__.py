@@ -1,24 +1,15 @@
 """Energy-optimal movements: the muscle model, the optimal-control problem, database builds.
 
-Modules: ``ocp``, ``muscle``, ``build``, ``multistart``, ``likeness``. Its public names,
-below, are loaded from their modules on first use.
+Kept importable from the room, loaded on first use, the names of the former
+``primopt.synthesis`` module and the build's: ``SynthesisConfig``, ``build_database``...
 May use: :mod:`primopt.lazy`.
 """
 
 from primopt.lazy import lazy_names
 
-__getattr__, __dir__ = lazy_names(
+__getattr__, __dir__, __all__ = lazy_names(
     __name__,
-    {
-        "OCPSettings": "primopt.synthesis.ocp",
-        "SynthesisConfig": "primopt.synthesis.ocp",
-        "solve_task": "primopt.synthesis.ocp",
-        "Synthesizer": "primopt.synthesis.ocp",
-        "MuscleParams": "primopt.synthesis.muscle",
-        "BuildReport": "primopt.synthesis.build",
-        "dask_client": "primopt.synthesis.build",
-        "build_database": "primopt.synthesis.build",
-        "MultiStart": "primopt.synthesis.multistart",
-        "multistart_solve": "primopt.synthesis.multistart",
-    },
+    ocp="OCPSettings SynthesisConfig Synthesizer solve_task synthesizer",
+    muscle="MuscleParams",
+    build="BuildReport build_database dask_client",
 )

@@ -13,8 +13,8 @@ one point, mapped over the points, so that its derivative functions stay small. 
 cached in the private folder of :mod:`primopt.codegen`; without a working compiler
 the same NLP is solved uncompiled.
 May use: numpy, casadi, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.ik`,
-:mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.synthesis.muscle`, :mod:`primopt` (the
-version), :mod:`primopt.codegen` (the cache of compiled NLPs).
+:mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.synthesis.muscle`,
+:mod:`primopt` (the version), :mod:`primopt.codegen` (the cache of compiled NLPs).
 """
 
 from __future__ import annotations
