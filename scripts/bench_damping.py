@@ -18,7 +18,8 @@ import json
 
 import numpy as np
 
-from primopt.arm import ArmModel, arm_from_params
+from primopt.arm import ArmModel
+from primopt.files import params_arm
 from primopt.database import read_database
 from primopt.metrics import joint_limit_contact
 from primopt.paper.summary import summarize
@@ -33,7 +34,7 @@ def measure(path: str, arm: ArmModel | None = None) -> dict[str, object]:
     ``arm``: the arm of the movements (default: the one the file records).
     """
     db = read_database(path)
-    arm = arm or arm_from_params(db.params, path)
+    arm = arm or params_arm(db.params, path)
     ok = np.flatnonzero(db.converged)
     q = [db.q[k].T for k in ok]  # each (S, n), rad
     travel = np.array([np.abs(np.diff(qk, axis=0)).sum(axis=0) for qk in q])  # (M, n), rad

@@ -40,6 +40,7 @@ SMOKED = {
     "view": (),
     "bench": ("table1", "human"),
     "human-model": (),
+    "arm": ("info",),
     "demo": (),
     "report": (),
     "export": (),
@@ -152,6 +153,9 @@ def test_every_command_runs_from_a_core_install(venv, tmp_path, request):
     urdf = tmp_path / "anna.urdf"
     model = ok_json("human-model", urdf, "--height", "1.65", "--mass", "60", "--name", "anna")
     assert model["name"] == "human_anna_right" and urdf.read_text().startswith("<")
+
+    arm = ok_json("arm", "info", urdf)  # the made-up person's URDF: her right arm's chain
+    assert {"joints", "frames"} <= set(arm) and len(arm["joints"]) == 6
 
     rrd = tmp_path / "db.rrd"
     ok("view", db, "--movements", "0-2", "--save", rrd, "--quiet")
