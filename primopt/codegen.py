@@ -6,7 +6,9 @@ The libraries are code that runs as the user, so they live only in a private per
 
 - the cache folder is ``$PRIMOPT_CACHE``, else ``$XDG_CACHE_HOME/primopt``, else
   ``~/.cache/primopt``; it is created with mode 0700 and used only while it is a real folder
-  (not a link) owned by this user and closed to group and others;
+  (not a link) owned by this user and closed to group and others, inside parents that no
+  other user can swap (each owned by this user or root and not writable by others, unless
+  root's and sticky like ``/tmp``);
 - a library is built in a fresh private folder inside it (``tempfile.mkdtemp``) and installed
   by rename, beside a ``.sha256`` file of its digest; it is loaded only while it is a regular
   file owned by this user, not writable by others, whose digest matches that file;
@@ -66,15 +68,44 @@ def private_folder(path: Path) -> str | None:
     return None
 
 
+def safe_parents(path: Path) -> str | None:
+    """Why a parent of ``path`` lets another user swap it (None when none does).
+
+    Each parent folder (after resolving links, up to ``/``) must be owned by this user or
+    root and not writable by others, unless it is root's and sticky (like ``/tmp``: others
+    may add names there but not rename or remove ours).
+    """
+    real = Path(os.path.realpath(path.parent))
+    for parent in [*reversed(real.parents), real]:
+        try:
+            st = os.stat(parent)
+        except FileNotFoundError:  # created below by this user
+            break
+        except OSError as exc:
+            return f"cannot inspect {parent}: {exc.strerror}"
+        if st.st_uid not in (os.geteuid(), 0):
+            return f"{parent} (a parent of {path}) is owned by uid {st.st_uid}, not this user"
+        sticky_root = st.st_uid == 0 and st.st_mode & stat.S_ISVTX
+        if st.st_mode & 0o022 and not sticky_root:
+            return (
+                f"{parent} (a parent of {path}) has mode {stat.S_IMODE(st.st_mode):04o}, "
+                "writable by others"
+            )
+    return None
+
+
 def _ready_folder() -> tuple[Path | None, str | None]:
     """The cache folder, created private if missing; or None and why it cannot be used."""
     folder = cache_dir()
+    problem = safe_parents(folder)
+    if problem:
+        return None, problem
     try:
         folder.parent.mkdir(parents=True, exist_ok=True)
         folder.mkdir(mode=0o700, exist_ok=True)
     except OSError as exc:
         return None, f"cannot create the cache folder {folder}: {exc.strerror}"
-    problem = private_folder(folder)
+    problem = private_folder(folder) or safe_parents(folder)
     return (None, problem) if problem else (folder, None)
 
 
@@ -88,7 +119,7 @@ def verified(path: Path) -> str | None:
     It must be a regular file (not a link) owned by this user, writable by no one else, in a
     private folder, with the digest its ``.sha256`` file records.
     """
-    problem = private_folder(path.parent)
+    problem = private_folder(path.parent) or safe_parents(path.parent)
     if problem:
         return problem
     try:

@@ -51,7 +51,14 @@ from primopt.movement import Movement, Task
 from primopt.plan import PLAN_ARRAYS as _PLAN_ARRAYS
 from primopt.plan import SEQUENCES as SEQUENCES
 from primopt.plan import Plan
-from primopt.store import atomic, commit_file, journal_dir, lock_folder, tmp_name
+from primopt.store import (
+    atomic,
+    commit_file,
+    journal_dir,
+    lock_folder,
+    remove_leftover,
+    temporary,
+)
 from primopt.store import fsync as _fsync
 
 SCHEMA = "primopt-database"
@@ -410,7 +417,12 @@ def _load(dataset: h5py.Dataset) -> np.ndarray:
 
 
 def _journal_entries(journal: Path) -> dict[int, Path]:
-    """Return the committed journal entries by plan index (temporary files excluded)."""
+    """Return the committed journal entries by plan index (temporary files excluded).
+
+    A journal that is a symbolic link is refused: its entries would be read from elsewhere.
+    """
+    if journal.is_symlink():
+        raise DatabaseError(f"{journal}: is a symbolic link, not a journal folder; not followed")
     if not journal.is_dir():
         return {}
     entries = (_ENTRY.fullmatch(p.name) for p in journal.iterdir())
@@ -730,7 +742,7 @@ class DatabaseWriter:
         new = sorted(i for i in entries if i not in self._merged)
         if new:
             rows = [_read_entry(entries[i], self._columns) for i in new]
-            tmp = tmp_name(self.path)
+            tmp = temporary(self.path)
             shutil.copyfile(self.path, tmp)
             with h5py.File(tmp, "r+") as f:
                 group = f["movements"]
@@ -774,7 +786,7 @@ class DatabaseWriter:
 
     def _remove_tmp_files(self) -> None:
         """Delete the ``.tmp`` leftovers of a crashed writer."""
-        tmp_name(self.path).unlink(missing_ok=True)
+        remove_leftover(self.path)
         for leftover in self._journal.glob("*.tmp"):
             leftover.unlink()
 

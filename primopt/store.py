@@ -11,6 +11,13 @@ while a command writes ``PATH`` (a file or a folder); a second writer is refused
 a one-line error instead of mixing its output with the first one's. The lock file is removed
 on release. :func:`lock_folder` locks a folder itself (the journal of a database).
 
+Shared folders (like ``/tmp``): another user may plant names beside an output. The temporary
+file is created exclusively (``O_CREAT | O_EXCL | O_NOFOLLOW``, :func:`temporary`): a link
+or another user's file at ``PATH.tmp`` is refused, never followed nor replaced (only this
+user's own leftover of a crash is). The lock file is opened with ``O_NOFOLLOW`` and must be
+a regular file; a journal folder must be a real folder (not a link) of this user or root.
+:func:`check_not_input` refuses an output that is one of the command's inputs.
+
 This module is infrastructure: it knows nothing of HDF5 or of primopt's file schemas.
 May use: the standard library (POSIX ``fcntl``) and :mod:`primopt.errors` only.
 """
@@ -19,6 +26,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import stat
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -51,6 +59,55 @@ def lock_name(path: Path) -> Path:
     return path.with_name(path.name + ".lock")
 
 
+#: Flags of an exclusive creation that never follows a link at the name.
+_EXCLUSIVE = os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC
+
+
+def _foreign(path: Path) -> str | None:
+    """What ``path`` is when it is not this user's own regular file (None when it is)."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return None
+    if stat.S_ISLNK(st.st_mode):
+        return "a symbolic link"
+    if not stat.S_ISREG(st.st_mode):
+        return "not a regular file"
+    if st.st_uid != os.geteuid():
+        return f"another user's file (uid {st.st_uid})"
+    return None
+
+
+def temporary(path: str | os.PathLike[str]) -> Path:
+    """Create ``path``'s temporary sibling exclusively (empty, this user's) and return it.
+
+    A leftover of this user's own crash is removed first; anything else at the name (a link,
+    another user's file, a folder) is refused with a :class:`DatabaseError`, never followed.
+    """
+    tmp = tmp_name(Path(path))
+    for _ in range(2):
+        try:
+            os.close(os.open(tmp, _EXCLUSIVE, 0o666))
+            return tmp
+        except FileExistsError:
+            what = _foreign(tmp)
+            if what is not None:
+                # no cause to keep: what is at the name is the whole story
+                raise DatabaseError(
+                    f"{tmp}: is {what}; not followed, nothing written (remove it or pick "
+                    "another name)"
+                ) from None
+            tmp.unlink(missing_ok=True)  # this user's leftover of a crash
+    raise DatabaseError(f"{tmp}: created again by another process meanwhile; nothing written")
+
+
+def remove_leftover(path: str | os.PathLike[str]) -> None:
+    """Remove ``path``'s temporary sibling if it is this user's leftover (else leave it)."""
+    tmp = tmp_name(Path(path))
+    if _foreign(tmp) is None:
+        tmp.unlink(missing_ok=True)
+
+
 def commit_file(tmp: Path, path: Path, *, replace: bool = True) -> None:
     """Make ``tmp`` durable, rename it atomically onto ``path`` and make the rename durable.
 
@@ -78,14 +135,16 @@ def commit_file(tmp: Path, path: Path, *, replace: bool = True) -> None:
 def atomic(path: str | os.PathLike[str], *, replace: bool = True) -> Iterator[Path]:
     """Yield the temporary name to write ``path`` under; commit it when the block ends.
 
-    On any error (or interruption) inside the block the temporary file is removed and
-    ``path`` is left as it was.
+    The temporary file exists (empty, created exclusively by :func:`temporary`) when the
+    block starts; the block writes it by name. A block that leaves it empty wrote nothing:
+    no empty file is ever committed (:class:`DatabaseError`). On any error (or interruption)
+    inside the block the temporary file is removed and ``path`` is left as it was.
     """
     path = Path(path)
-    tmp = tmp_name(path)
+    tmp = temporary(path)
     try:
         yield tmp
-        if not tmp.is_file():
+        if not tmp.is_file() or tmp.stat().st_size == 0:
             raise DatabaseError(f"{path}: nothing was written")
         commit_file(tmp, path, replace=replace)
     except BaseException:
@@ -125,6 +184,37 @@ def check_output(name: str, path: str | os.PathLike[str], *, folder: bool = Fals
     return path
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` name one file (same inode, or a link to it)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one is missing: a dangling link may still point at the other's name
+        return os.path.realpath(a) == os.path.realpath(b)
+
+
+def check_not_input(
+    name: str, path: str | os.PathLike[str], *inputs: str | os.PathLike[str] | None
+) -> Path:
+    """Refuse, before any work, an output ``path`` that is one of the command's ``inputs``.
+
+    The same file, a hard link to it (same inode) or a symbolic link to it are refused, and
+    so is an input at the output's temporary or lock name (the write would remove it).
+    ``None`` inputs (options not given) are skipped. Raises :class:`InputError` naming the
+    option ``name``.
+    """
+    path = Path(path)
+    for source in inputs:
+        if source is None:
+            continue
+        source = Path(source)
+        for own in (path, tmp_name(path), lock_name(path)):
+            if _same_file(own, source):
+                raise InputError(
+                    name, str(path), f"a file that is not an input of this command ({source})"
+                )
+    return path
+
+
 def _writable(folder: Path) -> bool:
     """Whether a file can be created in ``folder``: tried, not guessed from its mode bits.
 
@@ -139,17 +229,44 @@ def _writable(folder: Path) -> bool:
     return True
 
 
+def check_folder(folder: Path, what: str = "this database") -> os.stat_result:
+    """Check that ``folder`` is a real folder (not a link) of this user or root; return its stat.
+
+    Raises :class:`DatabaseError` otherwise (another user's folder could hold planted
+    entries, a link would send the entries elsewhere).
+    """
+    st = os.lstat(folder)
+    if stat.S_ISLNK(st.st_mode):
+        raise DatabaseError(
+            f"{folder}: is a symbolic link, expected the journal/lock folder of {what}; "
+            "not followed"
+        )
+    if not stat.S_ISDIR(st.st_mode):
+        raise DatabaseError(
+            f"{folder}: is not a folder, expected the journal/lock folder of {what}"
+        )
+    if st.st_uid not in (os.geteuid(), 0):
+        raise DatabaseError(
+            f"{folder}: is owned by uid {st.st_uid}, not by this user ({os.geteuid()}) or "
+            f"root; not used as the journal/lock folder of {what}"
+        )
+    return st
+
+
 def lock_folder(folder: Path, what: str = "this database") -> int:
     """Create ``folder`` if needed and lock it for this writer; return the lock descriptor.
 
     Release with ``os.close``. Raises :class:`DatabaseError` if another writer holds it.
     """
-    if folder.exists() and not folder.is_dir():
-        raise DatabaseError(
-            f"{folder}: is not a folder, expected the journal/lock folder of {what}"
-        )
-    folder.mkdir(exist_ok=True)
-    fd = os.open(folder, os.O_RDONLY)
+    try:
+        folder.mkdir()
+    except FileExistsError:
+        pass
+    st = check_folder(folder, what)
+    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    if (os.fstat(fd).st_dev, os.fstat(fd).st_ino) != (st.st_dev, st.st_ino):
+        os.close(fd)
+        raise DatabaseError(f"{folder}: was replaced while being opened; not used")
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -169,8 +286,16 @@ def one_writer(path: str | os.PathLike[str]) -> Iterator[Path]:
     """
     path = Path(path)
     name = lock_name(path)
+    flags = os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC
     while True:
-        fd = os.open(name, os.O_RDWR | os.O_CREAT, 0o600)
+        try:
+            fd = os.open(name, flags, 0o600)
+        except OSError as err:
+            what = _foreign(name) or err.strerror
+            raise DatabaseError(f"{name}: is {what}; not followed, {path} not written") from err
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise DatabaseError(f"{name}: is not a regular file; {path} not written")
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

@@ -565,3 +565,217 @@ def test_readers_of_a_partial_import_refuse_it(dataset, small, tmp_path):
         primopt("report", "--human", tmp_path / "part.h5", "--out", tmp_path / "f"), f"2 of {m}"
     )
     assert not (tmp_path / "p.h5").exists()
+
+
+# ------------------------------------------- another user's links, outputs that are inputs
+NOBODY = 65534  # "another owner": the tests run as root, so a file is chown-ed to nobody
+
+
+@pytest.fixture
+def shared(tmp_path):
+    """A folder like /tmp (mode 1777), where another user can plant names beside ours."""
+    folder = tmp_path / "shared"
+    folder.mkdir()
+    os.chmod(folder, 0o1777)
+    return folder
+
+
+def planted_link(link: Path, target: Path) -> Path:
+    """A symbolic link ``link`` -> ``target`` made by another user (owner: nobody)."""
+    link.symlink_to(target)
+    os.lchown(link, NOBODY, NOBODY)
+    return link
+
+
+@pytest.fixture
+def victim(tmp_path):
+    """A file of this user that another user would like overwritten."""
+    path = tmp_path / "victim"
+    path.write_text("the user's own file")
+    return path
+
+
+def untouched(victim: Path) -> None:
+    assert victim.read_text() == "the user's own file" and not victim.is_symlink()
+
+
+def test_a_planted_link_at_a_temporary_or_lock_name_is_never_followed(shared, victim):
+    from primopt import store
+    from primopt.errors import DatabaseError
+
+    out = shared / "out.txt"
+    for planted in (store.tmp_name(out), store.lock_name(out)):
+        planted_link(planted, victim)
+        with pytest.raises(DatabaseError, match="link"):
+            with store.one_writer(out):
+                store.write_text(out, "written")
+        untouched(victim)
+        assert planted.is_symlink() and not out.exists()
+        planted.unlink()
+    # a dangling link at the lock name: no empty file appears at its target
+    ghost = shared.parent / "ghost"
+    planted_link(store.lock_name(out), ghost)
+    with pytest.raises(DatabaseError, match="link"):
+        with store.one_writer(out):
+            pass
+    assert not ghost.exists()
+
+
+def test_another_users_file_at_a_temporary_name_is_not_taken_over(shared, victim):
+    from primopt import store
+    from primopt.errors import DatabaseError
+
+    out = shared / "out.txt"
+    theirs = store.tmp_name(out)
+    theirs.write_text("another user's file")
+    os.chown(theirs, NOBODY, NOBODY)
+    with pytest.raises(DatabaseError, match="another user"):
+        store.write_text(out, "written")
+    assert theirs.read_text() == "another user's file" and not out.exists()
+    theirs.unlink()
+    # this user's own leftover (a crash) is replaced as before
+    theirs.write_text("a leftover of a crash")
+    store.write_text(out, "written")
+    assert out.read_text() == "written" and not theirs.exists()
+
+
+def test_a_journal_folder_that_is_a_link_or_another_users_is_refused(shared, tmp_path):
+    from primopt import store
+    from primopt.errors import DatabaseError
+
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    journal = store.journal_dir(shared / "db.h5")
+    planted_link(journal, elsewhere)
+    with pytest.raises(DatabaseError, match="link"):
+        store.lock_folder(journal)
+    journal.unlink()
+    journal.mkdir()
+    os.chown(journal, NOBODY, NOBODY)
+    with pytest.raises(DatabaseError, match="owned by uid 65534"):
+        store.lock_folder(journal)
+    assert list(elsewhere.iterdir()) == [] and list(journal.iterdir()) == []
+
+
+def test_a_cache_folder_inside_a_world_writable_or_foreign_folder_is_refused(cache, tmp_path):
+    for mode, owner, why in ((0o777, 0, "writable by others"), (0o1777, NOBODY, "owned by uid")):
+        parent = tmp_path / f"parent{mode:o}{owner}"
+        parent.mkdir()
+        os.chmod(parent, mode)
+        os.chown(parent, owner, owner)
+        folder = parent / "cache"
+        os.environ["PRIMOPT_CACHE"] = str(folder)
+        codegen._warned.clear()
+        with pytest.warns(RuntimeWarning, match=why):
+            assert build() is None
+        assert not folder.exists() or list(folder.iterdir()) == []
+    # a sticky folder of root (like /tmp) cannot be swapped by others: accepted
+    sticky = tmp_path / "sticky"
+    sticky.mkdir()
+    os.chmod(sticky, 0o1777)
+    os.environ["PRIMOPT_CACHE"] = str(sticky / "cache")
+    codegen._warned.clear()
+    assert build() is not None
+
+
+@pytest.mark.e2e
+def test_view_extract_and_export_never_follow_a_planted_temporary_link(small, shared, victim):
+    db, prims = small
+    commands = {  # the output goes in place of OUT
+        "out.rrd": ("view", db, "--movements", "0", "--save", "OUT"),
+        "p.h5": ("extract", db, "OUT", "--k-max", "3"),
+        "e.csv": ("export", db, "--rate", 100, "--movements", "0", "OUT"),
+    }
+    for name, command in commands.items():
+        out = shared / name
+        planted_link(out.with_name(name + ".tmp"), victim)
+        run = primopt(*(out if word == "OUT" else word for word in command))
+        refused(run, f"{name}.tmp", "link")
+        untouched(victim)
+        assert not out.exists()
+
+
+@pytest.mark.e2e
+def test_build_db_and_extract_never_follow_a_planted_journal_or_lock(small, shared, tmp_path):
+    db, _ = small
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    out = shared / "db.h5"
+    planted_link(shared / "db.h5.journal", elsewhere)
+    run = primopt("build-db", out, "--grid", "small", "--samples", 20, "--quiet")
+    refused(run, "db.h5.journal", "link")
+    assert list(elsewhere.iterdir()) == [] and not out.exists()
+    ghost = tmp_path / "ghost"
+    planted_link(shared / "p.h5.lock", ghost)
+    refused(primopt("extract", db, shared / "p.h5"), "p.h5.lock", "link")
+    assert not ghost.exists() and not (shared / "p.h5").exists()
+
+
+@pytest.mark.e2e
+def test_an_output_that_is_an_input_is_refused_before_any_work(small, tmp_path):
+    db, prims = small
+    own = copy(db, tmp_path / "db.h5")
+    before = own.read_bytes()
+    result = tmp_path / "r.json"
+    run = primopt("view", own, "--movements", "0", "--save", tmp_path / "first.rrd")
+    assert run.returncode == 0, run.stderr
+    solved = reach(prims, read_database(db), {})
+    assert solved.returncode == 0, solved.stderr
+    result.write_text(solved.stdout)
+    kept = result.read_bytes()
+    hard = tmp_path / "hard.h5"
+    os.link(own, hard)
+    soft, rrd = tmp_path / "soft.csv", tmp_path / "soft.rrd"
+    soft.symlink_to(own)
+    rrd.symlink_to(own)
+    linked = tmp_path / "result.rrd"
+    linked.symlink_to(result)
+    cases = [
+        ("export", result, "--rate", 100, result),
+        ("export", own, "--rate", 100, "--format", "csv", own),
+        ("export", own, "--rate", 100, "--format", "csv", soft),
+        ("export", hard, "--rate", 100, "--format", "csv", own),
+        ("view", own, "--save", rrd),
+        ("view", own, "--against", result, "--save", linked),
+    ]
+    for command in cases:
+        refused(primopt(*command), "an input of this command")
+        assert own.read_bytes() == before and result.read_bytes() == kept
+    assert soft.is_symlink() and rrd.is_symlink() and hard.stat().st_ino == own.stat().st_ino
+
+
+@pytest.mark.e2e
+def test_concurrent_view_saves_to_one_file_one_writes_and_the_file_verifies(small, tmp_path):
+    db, _ = small
+    out = tmp_path / "same.rrd"
+    command = [sys.executable, "-m", "primopt.cli", "view", str(db), "--save", str(out)]
+    runs = [
+        subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for _ in range(3)
+    ]
+    results = [(p, *p.communicate(timeout=300)) for p in runs]
+    codes = sorted(p.returncode for p, _, _ in results)
+    for p, _, stderr in results:
+        if p.returncode != 0:
+            assert p.returncode == 2 and stderr.count("\n") == 1 and "Traceback" not in stderr
+            assert str(out) in stderr and "another primopt process" in stderr
+    assert codes[0] == 0, [(p.returncode, err) for p, _, err in results]
+    verify = subprocess.run(["rerun", "rrd", "verify", str(out)], capture_output=True, text=True)
+    assert verify.returncode == 0, verify.stderr[-2000:]
+    assert leftovers(tmp_path) == []
+
+
+@pytest.mark.e2e
+def test_a_human_model_name_never_makes_a_malformed_urdf(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    for i, name in enumerate(['x"<y>', "a&b", "</robot>"]):
+        out = tmp_path / f"m{i}.urdf"
+        run = primopt("human-model", out, "--height", 1.75, "--mass", 70, "--name", name)
+        if run.returncode == 0:
+            root = ET.parse(out).getroot()  # well formed
+            assert root.tag == "robot" and name in root.get("name")
+        else:
+            refused(run, "--name")
+            assert not out.exists()
+    assert leftovers(tmp_path) == []

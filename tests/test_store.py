@@ -273,3 +273,56 @@ def test_check_output_names_the_option_and_the_problem(tmp_path: Path) -> None:
             store.check_output("OUT", path, folder=folder)
         assert expected in error.value.expected and error.value.value == str(path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]  # checks create nothing
+
+
+# ---------------------------------------------------------- outputs that are inputs, planted names
+def test_an_output_that_is_an_input_by_name_inode_or_link_is_refused(tmp_path: Path) -> None:
+    source = tmp_path / "r.json"
+    source.write_text("[]")
+    hard, soft, dangling = tmp_path / "hard.json", tmp_path / "soft.json", tmp_path / "d.json"
+    os.link(source, hard)
+    soft.symlink_to(source)
+    dangling.symlink_to(tmp_path / "new.json")
+    for out in (source, hard, soft, Path(os.path.relpath(source))):
+        with pytest.raises(InputError, match="not an input of this command"):
+            store.check_not_input("OUT", out, None, source)
+    with pytest.raises(InputError, match="OUT"):  # the write would remove an input at OUT.tmp
+        store.check_not_input("OUT", tmp_path / "x", store.tmp_name(tmp_path / "x"))
+    (tmp_path / "x.tmp").write_text("an input")
+    with pytest.raises(InputError):
+        store.check_not_input("OUT", tmp_path / "x", tmp_path / "x.tmp")
+    # new names, other files, options not given: accepted
+    other = tmp_path / "other.json"
+    other.write_text("[]")
+    assert store.check_not_input("OUT", tmp_path / "new.csv", source, None) == tmp_path / "new.csv"
+    store.check_not_input("OUT", other, source)
+    with pytest.raises(InputError):  # a dangling link at the input's future name
+        store.check_not_input("OUT", dangling, tmp_path / "new.json")
+    assert source.read_text() == "[]"
+
+
+def test_a_lock_name_that_is_not_a_regular_file_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "out.csv"
+    os.mkfifo(store.lock_name(path))  # opening it must neither block nor be taken as a lock
+    with pytest.raises(DatabaseError, match="not a regular file"):
+        with store.one_writer(path):
+            pass
+    os.unlink(store.lock_name(path))
+    os.mkdir(store.lock_name(path))
+    with pytest.raises(DatabaseError, match="lock"):
+        with store.one_writer(path):
+            pass
+
+
+def test_an_empty_temporary_is_never_committed_and_a_folder_at_its_name_is_refused(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "out.csv"
+    with pytest.raises(DatabaseError, match="nothing was written"):
+        with store.atomic(path) as tmp:
+            assert tmp.is_file() and tmp.stat().st_size == 0  # created, exclusively, empty
+    assert list(tmp_path.iterdir()) == []
+    store.tmp_name(path).mkdir()
+    with pytest.raises(DatabaseError, match="not a regular file"):
+        store.write_text(path, "x")
+    assert not path.exists()

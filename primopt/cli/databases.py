@@ -25,6 +25,7 @@ from primopt.cli.options import (
 )
 from primopt.cli.output import print_json
 from primopt.errors import InputError
+from primopt.store import check_not_input
 
 #: Largest sample count J of a synthesized movement (``--samples``).
 MAX_SAMPLES = 10_000
@@ -73,6 +74,7 @@ def cmd_build_db(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not args.resume:
         raise InputError("OUT", str(out), "a new file name (or --resume to continue this one)")
+    check_not_input("OUT", out, args.targets, args.model)
     resume = args.resume
     # a batch amortises the one-off ~8 s compile of the NLP functions (cached on disk)
     config = synthesis_config(args, args.samples, compile=args.compile)

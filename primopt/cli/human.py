@@ -12,7 +12,7 @@ from pathlib import Path
 from primopt.cli.options import name_list, positive_float
 from primopt.cli.output import print_json
 from primopt.errors import InputError
-from primopt.store import check_output
+from primopt.store import check_not_input, check_output
 
 
 def cmd_import_mocap(args: argparse.Namespace) -> int:
@@ -20,6 +20,7 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
     from primopt.human.importer import import_mocap
 
     check_output("OUT.h5", args.out)
+    check_not_input("OUT.h5", args.out, args.markers, args.subjects_csv)
     if Path(args.out).exists():
         raise InputError("OUT.h5", args.out, "a new file name (databases are not overwritten)")
     if args.markers is not None:
@@ -96,9 +97,7 @@ def cmd_human_model(args: argparse.Namespace) -> int:
         lengths[f"{name}_m"] = None if value is None else value / 1000.0
     person = new_person(args.height, args.mass, args.sex, code=args.name, **lengths)
     text = human_urdf(person, args.arm, BasePlacement.identity())
-    with open(args.out, "x", encoding="utf-8") as f:
-        f.write(text)
-    arm = human_arm(args.out)
+    arm = _write_urdf(text, Path(args.out), human_arm)
     upper, fore, hand = arm_segments(person, args.arm)
     info = {
         "out": args.out,
@@ -122,6 +121,20 @@ def cmd_human_model(args: argparse.Namespace) -> int:
             f"{fore.length_m:.3f} m, hand {hand.length_m:.3f} m"
         )
     return 0
+
+
+def _write_urdf(text: str, out: Path, load: object) -> object:
+    """Write the URDF ``text`` to the new file ``out`` only if it loads; return its arm.
+
+    The text is loaded from the temporary file first (a model that does not load never
+    reaches ``out``), then committed without replacing a file that appeared meanwhile.
+    """
+    from primopt.store import atomic
+
+    with atomic(out, replace=False) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+        load(tmp)
+    return load(out)
 
 
 def add_import_command(sub: argparse._SubParsersAction) -> None:

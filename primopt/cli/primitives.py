@@ -13,7 +13,7 @@ from pathlib import Path
 from primopt.cli.options import add_allow_partial, file_command, positive_int
 from primopt.cli.output import print_json
 from primopt.errors import InputError
-from primopt.store import check_output, one_writer
+from primopt.store import check_not_input, check_output, one_writer
 
 
 def cmd_extract(args: argparse.Namespace) -> int:
@@ -24,6 +24,7 @@ def cmd_extract(args: argparse.Namespace) -> int:
     if not sources:
         raise InputError("DB.h5", args.files, "at least one database, then OUT.h5")
     check_output("OUT.h5", out)
+    check_not_input("OUT.h5", out, *sources)
     with one_writer(out):
         if Path(out).exists():
             raise InputError(

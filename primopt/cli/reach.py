@@ -27,7 +27,7 @@ from primopt.cli.options import (
 from primopt.cli.output import print_json
 from primopt.errors import InputError
 from primopt.jsonsafe import finite
-from primopt.store import check_output
+from primopt.store import check_not_input, check_output
 
 #: Most tasks in one ``reach --tasks`` file, and the largest such file (bytes).
 MAX_TASKS = 100_000
@@ -61,6 +61,7 @@ def cmd_reach(args: argparse.Namespace) -> int:
         if not args.rerun.endswith(".rrd"):
             raise InputError("--rerun", args.rerun, "a file name ending in .rrd")
         check_output("--rerun", args.rerun)
+        check_not_input("--rerun", args.rerun, args.primitives, args.tasks, args.model)
     if args.tasks is None:
         result = reacher.solve(args.q0, args.target)
         if result.status == "infeasible":

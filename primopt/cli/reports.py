@@ -22,7 +22,7 @@ from primopt.cli.options import (
 )
 from primopt.cli.output import print_json
 from primopt.errors import DatabaseError, InputError
-from primopt.store import check_output, one_writer
+from primopt.store import check_not_input, check_output, one_writer
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -54,6 +54,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     if args.robot is None and args.human is None:
         raise InputError("--robot/--human", None, "at least one database")
     out = check_output("--out", args.out, folder=True)
+    check_not_input("--out", out, args.robot, args.human)
     out.mkdir(parents=True, exist_ok=True)
     with one_writer(out):
         return _report(args, out)

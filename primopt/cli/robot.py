@@ -15,7 +15,7 @@ import warnings
 from primopt.cli.options import add_model_options, number_list, override_arm, positive_float
 from primopt.cli.output import print_json
 from primopt.errors import InputError, LimitError
-from primopt.store import check_output, one_writer
+from primopt.store import check_not_input, check_output, one_writer
 
 
 def _add_timing_options(p: argparse.ArgumentParser) -> None:
@@ -127,6 +127,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
     fmt = format_of(args.out, args.format)
     check_output("OUT", args.out)
+    check_not_input("OUT", args.out, args.file, args.model)
     timing = _timing(args)
     with one_writer(args.out):
         arm, trajectories = export(
@@ -171,6 +172,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
             if not path.endswith(suffix):
                 raise InputError(option, path, f"a file name ending in {suffix}")
             check_output(option, path)
+            check_not_input(option, path, args.file, args.model)
     timing = _timing(args)
     arm, trajectories = export(
         args.file, timing, movements=args.movements, model=override_arm(args)

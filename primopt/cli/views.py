@@ -1,6 +1,6 @@
 """The command that logs files to Rerun (view).
 
-May use: :mod:`primopt.errors`; :mod:`primopt.viz` inside the command.
+May use: :mod:`primopt.errors`, :mod:`primopt.store`; :mod:`primopt.viz` inside the command.
 """
 
 from __future__ import annotations
@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 
 from primopt.errors import InputError
+from primopt.store import check_not_input
 
 
 def cmd_view(args: argparse.Namespace) -> int:
@@ -16,6 +17,8 @@ def cmd_view(args: argparse.Namespace) -> int:
 
     if args.save is None and not args.spawn:
         raise InputError("--save/--spawn", None, "one of --save OUT.rrd or --spawn")
+    if args.save is not None:
+        check_not_input("--save", args.save, args.file, args.against, args.model)
     saved = view(
         args.file,
         movements=args.movements,

@@ -44,7 +44,7 @@ from primopt.human.trials import LEFT_SIGNS, SAMPLES, RecordedTrial, map_trial
 from primopt.movement import Movement, Task
 from primopt.plan import Plan
 from primopt.recorded import RECORDED_HUMAN_MODEL
-from primopt.store import commit_file, fsync, one_writer
+from primopt.store import check_folder, commit_file, fsync, one_writer
 
 #: Task names and their letter in the trial names.
 TASKS = {"forward": "F", "across": "A"}
@@ -227,8 +227,9 @@ def _clear_staging(out_path: Path, models_dir: Path) -> None:
     killed before the database appeared (its staging folder then holds ``COMMITTING``).
     """
     staging = _staging(out_path)
-    if not staging.exists():
+    if not staging.is_symlink() and not staging.exists():
         return
+    check_folder(staging, f"the import of {out_path}")  # not a link nor another user's
     if (staging / "COMMITTING").exists() and not out_path.exists() and models_dir.is_dir():
         shutil.rmtree(models_dir)
     shutil.rmtree(staging)

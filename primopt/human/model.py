@@ -39,6 +39,7 @@ import csv
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
+from xml.sax.saxutils import escape
 
 import numpy as np
 
@@ -366,6 +367,11 @@ def model_name(participant: str, side: str) -> str:
     return f"human_{participant}_{side}"
 
 
+def _attribute(text: str) -> str:
+    """``text`` escaped for a double-quoted XML attribute (a code may hold ``"<&``)."""
+    return escape(text, {'"': "&quot;"})
+
+
 def _numbers(values: object) -> str:
     """URDF text of a vector (``repr`` of each float, space-separated)."""
     return " ".join(repr(float(v)) for v in np.ravel(values))
@@ -425,7 +431,7 @@ def human_urdf(subject: Subject, side: str, geometry: BasePlacement | ArmGeometr
     placement = geometry.placement
     lines = [
         '<?xml version="1.0"?>',
-        f'<robot name="{model_name(subject.participant, side)}">',
+        f'<robot name="{_attribute(model_name(subject.participant, side))}">',
         '  <link name="arm_frame"/>',
         *(f'  <link name="{link}">{inertials.get(link, "")}</link>' for link in links),
         f'  <link name="{TIP_FRAME}"/>',

@@ -199,23 +199,24 @@ def save_recording(rec: rr.RecordingStream, out: Path, fill: Any) -> Path:
     The recording goes to a temporary sibling first and is renamed onto ``out`` only when
     complete; on any failure the temporary file is removed and ``out`` is untouched.
     """
-    from primopt.store import commit_file, tmp_name
+    from primopt.store import commit_file, one_writer, temporary
 
-    tmp = tmp_name(out)
-    try:
-        rec.save(tmp)
-        fill()
-        rec.flush()
-        rec.disconnect()
-        if not tmp.is_file():
-            raise PrimoptError(f"{out}: Rerun wrote no recording")
-        commit_file(tmp, out)
-    except BaseException:
+    with one_writer(out):  # a second writer of ``out`` is refused, not mixed with this one
+        tmp = temporary(out)  # created exclusively: a link planted at the name is refused
         try:
+            rec.save(tmp)
+            fill()
+            rec.flush()
             rec.disconnect()
-        finally:
-            tmp.unlink(missing_ok=True)
-        raise
+            if not tmp.is_file() or tmp.stat().st_size == 0:
+                raise PrimoptError(f"{out}: Rerun wrote no recording")
+            commit_file(tmp, out)
+        except BaseException:
+            try:
+                rec.disconnect()
+            finally:
+                tmp.unlink(missing_ok=True)
+            raise
     return out
 
 
