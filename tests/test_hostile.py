@@ -779,3 +779,19 @@ def test_a_human_model_name_never_makes_a_malformed_urdf(tmp_path):
             refused(run, "--name")
             assert not out.exists()
     assert leftovers(tmp_path) == []
+
+
+def test_a_reader_refuses_a_journal_that_is_a_link(shared, tmp_path):
+    from toydb import write_db
+
+    from primopt.errors import DatabaseError
+
+    db = shared / "db.h5"
+    write_db(db, 4, 2)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "00000001.h5").write_bytes(b"planted entry")
+    (shared / "db.h5.journal").rmdir()  # the writer's own, empty once it closed
+    planted_link(shared / "db.h5.journal", elsewhere)
+    with pytest.raises(DatabaseError, match="symbolic link"):
+        read_database(db)
