@@ -3,7 +3,7 @@
 Human reaching movements have quasi-straight hand paths and bell-shaped, nearly symmetric hand
 speed profiles; the minimum-jerk path of :func:`min_jerk` is the classical model of both. These
 functions measure how close a synthesised movement comes to them.
-May use: numpy, :mod:`primopt.errors`, :mod:`primopt.movement`.
+May use: numpy, scipy, :mod:`primopt.errors`, :mod:`primopt.movement`.
 """
 
 from __future__ import annotations
@@ -15,6 +15,8 @@ from primopt.movement import as_vector
 
 #: Chords shorter than this are treated as zero-length, m.
 MIN_CHORD_M = 1e-9
+#: A speed peak counts when its prominence is at least this fraction of the peak speed.
+PEAK_PROMINENCE = 0.1
 
 
 def _path(name: str, value: object, min_samples: int = 2) -> np.ndarray:
@@ -90,13 +92,10 @@ def peak_speed_time(hand: np.ndarray, t: np.ndarray, threshold: float = 0.03) ->
         If the shapes do not match, ``t`` is not strictly increasing, ``threshold`` is out of
         range, or the hand does not move over at least two samples above the threshold.
     """
-    hand = _path("hand", hand, min_samples=3)
-    t = as_vector("t", t, hand.shape[0])
-    if np.any(np.diff(t) <= 0.0):
-        raise InputError("t", t, "strictly increasing sample times in s")
     if not (np.isfinite(threshold) and 0.0 < threshold < 1.0):
         raise InputError("threshold", threshold, "a fraction in (0, 1)")
-    speed = np.linalg.norm(np.gradient(hand, t, axis=0), axis=1)
+    speed = hand_speed(hand, t)
+    t = np.asarray(t, dtype=float)
     peak = int(np.argmax(speed))
     moving = np.flatnonzero(speed >= threshold * speed[peak])
     if speed[peak] <= 0.0 or moving.size < 2:
@@ -105,6 +104,161 @@ def peak_speed_time(hand: np.ndarray, t: np.ndarray, threshold: float = 0.03) ->
         )
     onset, offset = t[moving[0]], t[moving[-1]]
     return float((t[peak] - onset) / (offset - onset))
+
+
+def hand_speed(hand: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Return the hand speed at each sample.
+
+    Parameters
+    ----------
+    hand
+        Hand positions, shape (J, 3), m, J >= 3.
+    t
+        Sample times, shape (J,), s, strictly increasing.
+
+    Returns
+    -------
+    numpy.ndarray
+        Speeds, shape (J,), m/s, by :func:`numpy.gradient` (central differences inside, the
+        one-sided difference over the first and last intervals at the ends).
+
+    Raises
+    ------
+    InputError
+        If the shapes do not match or ``t`` is not strictly increasing.
+    """
+    hand = _path("hand", hand, min_samples=3)
+    t = as_vector("t", t, hand.shape[0])
+    if np.any(np.diff(t) <= 0.0):
+        raise InputError("t", t, "strictly increasing sample times in s")
+    return np.linalg.norm(np.gradient(hand, t, axis=0), axis=1)
+
+
+def end_speed_ratios(hand: np.ndarray, t: np.ndarray) -> tuple[float, float]:
+    """Return the hand speed at the first and at the last sample over the peak speed.
+
+    Parameters
+    ----------
+    hand
+        Hand positions, shape (J, 3), m, J >= 3.
+    t
+        Sample times, shape (J,), s, strictly increasing.
+
+    Returns
+    -------
+    tuple of float
+        ``(v_1 / v_max, v_J / v_max)`` of :func:`hand_speed` (dimensionless, in [0, 1]; 0 for
+        a movement from rest to rest, up to the one-sided difference: 10 / (J - 1)^2 / 1.875 for
+        the minimum-jerk profile).
+
+    Raises
+    ------
+    InputError
+        As :func:`hand_speed`, or if the hand does not move.
+    """
+    speed = hand_speed(hand, t)
+    peak = float(np.max(speed))
+    if peak <= 0.0:
+        raise InputError("hand", hand, "a moving hand (a positive peak speed)")
+    return float(speed[0] / peak), float(speed[-1] / peak)
+
+
+def speed_peaks(hand: np.ndarray, t: np.ndarray, prominence: float = PEAK_PROMINENCE) -> int:
+    """Return the number of peaks of the hand speed profile.
+
+    Parameters
+    ----------
+    hand
+        Hand positions, shape (J, 3), m, J >= 3.
+    t
+        Sample times, shape (J,), s, strictly increasing.
+    prominence
+        A local maximum of :func:`hand_speed` counts when its prominence (how far it rises
+        above the higher of the lowest speeds between it and a higher sample, or the end, on
+        either side: :func:`scipy.signal.peak_prominences`) is at least ``prominence`` times
+        the peak speed, in (0, 1). The profile is padded with a zero speed at each end, so a
+        maximum at the first or last sample counts too.
+
+    Returns
+    -------
+    int
+        Number of peaks (1 for a bell-shaped profile; 0 for a hand that does not move).
+
+    Raises
+    ------
+    InputError
+        As :func:`hand_speed`, or if ``prominence`` is out of range.
+    """
+    from scipy.signal import find_peaks
+
+    if not (np.isfinite(prominence) and 0.0 < prominence < 1.0):
+        raise InputError("prominence", prominence, "a fraction in (0, 1)")
+    speed = hand_speed(hand, t)
+    peak = float(np.max(speed))
+    if peak <= 0.0:
+        return 0
+    found, _ = find_peaks(np.concatenate([[0.0], speed, [0.0]]), prominence=prominence * peak)
+    return int(found.size)
+
+
+def path_ratio(hand: np.ndarray) -> float:
+    """Return the length of a hand path over the straight line between its ends.
+
+    Parameters
+    ----------
+    hand
+        Hand positions, shape (J, 3), m, J >= 2.
+
+    Returns
+    -------
+    float
+        ``sum_j |h_{j+1} - h_j| / |h_J - h_1|`` (dimensionless, >= 1; 1 for a straight path
+        without reversals, pi / 2 for a half circle).
+
+    Raises
+    ------
+    InputError
+        If ``hand`` is not a finite (J, 3) array, or its first and last samples coincide.
+    """
+    hand = _path("hand", hand)
+    chord = float(np.linalg.norm(hand[-1] - hand[0]))
+    if chord < MIN_CHORD_M:
+        raise InputError(
+            "hand", hand, f"a path whose end is at least {MIN_CHORD_M} m from its start"
+        )
+    return float(np.sum(np.linalg.norm(np.diff(hand, axis=0), axis=1)) / chord)
+
+
+def joint_limit_margin(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
+    """Return the smallest distance of a joint trajectory to its limits.
+
+    Parameters
+    ----------
+    q
+        Joint angles, shape (J, n), rad.
+    lower, upper
+        Joint limits, shape (n,) each, rad (infinite for a continuous joint).
+
+    Returns
+    -------
+    float
+        ``min_{j,h} min(q_jh - lower_h, upper_h - q_jh)``, rad (negative beyond a limit,
+        infinite when no joint has a limit).
+
+    Raises
+    ------
+    InputError
+        If the shapes do not match or a value of ``q`` is not finite.
+    """
+    try:
+        q = np.asarray(q, dtype=float)
+    except (TypeError, ValueError) as error:
+        raise InputError("q", q, "finite joint angles of shape (J, n), rad") from error
+    if q.ndim != 2 or q.shape[0] < 1 or not np.all(np.isfinite(q)):
+        raise InputError("q", q, "finite joint angles of shape (J, n) with J >= 1, rad")
+    lower = as_vector("lower", lower, q.shape[1], finite=False)
+    upper = as_vector("upper", upper, q.shape[1], finite=False)
+    return float(np.min(np.minimum(q - lower, upper - q)))
 
 
 def joint_limit_contact(

@@ -55,6 +55,7 @@ def cmd_reach(args: argparse.Namespace) -> int:
         prior=args.prior,
         solver=args.solver,
         start_offset=not args.no_start_offset,
+        likeness=_recorded_human(primitives),
         **_reach_defaults(args, primitives),
     )
     reacher = Reacher(arm, primitives, settings)
@@ -78,6 +79,7 @@ def cmd_reach(args: argparse.Namespace) -> int:
                 f"limit margin {result.joint_limit_margin_rad:.3f} rad"
             )
         worst = 0 if result.status == "ok" else 1
+        worst = max(worst, _warn_unlike(logged[0], "", args.strict))
     else:
         worst, logged = _reach_batch(reacher, items, args)
     if args.rerun is not None and logged:
@@ -94,19 +96,38 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
     """
     from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT
     from primopt.reach.prior import RECORDED_SCALES
-    from primopt.recorded import RECORDED_HUMAN_MODEL
 
-    human = (
-        args.prior == "task"
-        and bool(primitives.sources)
-        and all(s.get("model_name") == RECORDED_HUMAN_MODEL for s in primitives.sources)
-    )
+    human = args.prior == "task" and _recorded_human(primitives)
     reference = args.reference or ("prior" if human else "min-jerk")
     weight = args.prior_weight
     if weight is None and human and reference == "prior" and args.objective == "paper":
         weight = HUMAN_PRIOR_WEIGHT
     scales = args.prior_scales or (RECORDED_SCALES if human else None)
     return {"reference": reference, "prior_weight": weight, "prior_scales": scales}
+
+
+def _recorded_human(primitives: object) -> bool:
+    """Whether every source of the primitives is a recorded human database."""
+    from primopt.recorded import RECORDED_HUMAN_MODEL
+
+    return bool(primitives.sources) and all(
+        s.get("model_name") == RECORDED_HUMAN_MODEL for s in primitives.sources
+    )
+
+
+def _warn_unlike(answer: dict[str, object], where: str, strict: bool) -> int:
+    """Warn (one line on stderr) when an answer's likeness report is outside its ranges.
+
+    Returns the exit code it calls for: 1 with ``strict`` when outside, else 0.
+    """
+    from primopt.reach.likeness import warning_line
+
+    likeness = answer.get("likeness")
+    line = warning_line(likeness) if isinstance(likeness, dict) else None
+    if line is None:
+        return 0
+    print(f"primopt: warning: {where}{line}", file=sys.stderr)
+    return 1 if strict else 0
 
 
 def _reach_batch(
@@ -133,9 +154,12 @@ def _reach_batch(
         for status, line in lines:  # printed as they come: the workers solve the next chunks
             counts[status] += 1
             worst = max(worst, 0 if status == "ok" else 1)
+            answer = json.loads(line) if status != "error" else {}
             if status != "error" and args.rerun is not None:
-                logged.append(json.loads(line))
+                logged.append(answer)
             sys.stdout.write(line + "\n")
+            where = f"{args.tasks}[{answer.get('index')}]: "
+            worst = max(worst, _warn_unlike(answer, where, args.strict))
     bad = {status: n for status, n in sorted(counts.items()) if status != "ok"}
     if bad:  # one line whatever the output: a batch's failures are never quiet
         shown = ", ".join(f"status {status}: {n}" for status, n in bad.items())
@@ -280,6 +304,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="hard terminal constraint f(q_J) = target [on]",
     )
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit 1 when an answer's likeness report (primitives of recorded people) is "
+        "outside the recorded people's range (a warning line on stderr either way)",
+    )
     p.add_argument("--rerun", metavar="OUT.rrd", help="also log the result(s) to a Rerun file")
     p.add_argument(
         "--solver",

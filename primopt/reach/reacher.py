@@ -56,8 +56,8 @@ from them.
 
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.reach.kinematics`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
-:mod:`primopt.reach.defaults`, :mod:`primopt.reach.prior`, :mod:`primopt.arm`,
-:mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.errors`.
+:mod:`primopt.reach.defaults`, :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`,
+:mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations
@@ -76,6 +76,7 @@ from primopt.primitives import Primitives
 from primopt.reach.defaults import PRIOR_WEIGHTS
 from primopt.reach.ipopt import ReachNLP
 from primopt.reach.kinematics import ReachKinematics, ReachModel
+from primopt.reach.likeness import LikenessRanges, report
 from primopt.reach.objective import OBJECTIVES, REFERENCES, ReachObjective, check_terms
 from primopt.reach.prior import DEFAULT_SCALES, WeightPrior
 from primopt.reach.problem import ReachData, ReachProblem
@@ -146,6 +147,18 @@ class ReachSettings:
         The prior's kernel length scales and noise ratio (l_q rad, l_x m, s); ``None`` for
         :data:`primopt.reach.prior.DEFAULT_SCALES` (chosen on the paper database). Recorded human
         data are noisier: :data:`primopt.reach.prior.RECORDED_SCALES` (docs/reach.md).
+    fallback
+        ``gn``: a query whose Gauss-Newton answer is ``failed`` (the solver stopped
+        otherwise than converged or out of reach: ``max_iter``, ``stalled``,
+        ``step_rejected``) is solved again by the Ipopt path before giving up, from the same
+        starts; the answer says which solver gave it (:attr:`ReachResult.solver`). Built once
+        per reacher, on the first fallback. An ``infeasible`` answer does not fall back.
+    fallback_max_iter
+        Ipopt's iteration limit of each round of the fallback (``max_iter`` is GN's).
+    likeness
+        Attach the human-likeness report (:mod:`primopt.reach.likeness`) to every answer,
+        against the ranges of the primitives' recorded source movements (the CLI sets it for
+        primitives of recorded people).
     gn_tol
         ``gn``: stationarity tolerance, the objective decrease predicted by the next step
         relative to the objective. The problem has flat valleys (the arm is redundant for the
@@ -166,6 +179,9 @@ class ReachSettings:
     reference: str = "min-jerk"
     prior_scales: tuple[float, float, float] | None = None
     start_offset: bool = True
+    fallback: bool = True
+    fallback_max_iter: int = 500
+    likeness: bool = False
 
     def __post_init__(self) -> None:
         if not (isinstance(self.k, int) and self.k >= 1):
@@ -185,6 +201,10 @@ class ReachSettings:
             raise InputError("prior_weight", self.prior_weight, "a positive weight")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
             raise InputError("max_iter", self.max_iter, "a positive iteration limit")
+        if not (isinstance(self.fallback_max_iter, int) and self.fallback_max_iter >= 1):
+            raise InputError(
+                "fallback_max_iter", self.fallback_max_iter, "a positive iteration limit"
+            )
         if self.prior_scales is not None:
             scales = tuple(self.prior_scales)
             if len(scales) != 3 or not all(
@@ -205,7 +225,10 @@ class ReachResult:
     ``q0`` (n,) rad and ``target`` (3,) m the query; ``q`` (J, n) rad, ``hand`` (J, 3) m,
     ``reference`` (J, 3) m the reference path (minimum-jerk or the prior's); ``cost``
     the objective E of the result (m for ``paper``, m^2 for ``squared``), ``prior_cost``
-    the prior's term (0 without a prior): the solver minimises their sum.
+    the prior's term (0 without a prior): the solver minimises their sum. ``solver`` the
+    path that gave the answer: ``gn``, ``ipopt`` or ``ipopt (fallback)`` (GN failed,
+    :attr:`ReachSettings.fallback`). ``likeness`` the human-likeness report
+    (:func:`primopt.reach.likeness.report`) when the settings ask for it, else None.
     """
 
     status: str
@@ -224,18 +247,21 @@ class ReachResult:
     prior_cost: float = 0.0
     q0: np.ndarray | None = None
     target: np.ndarray | None = None
+    solver: str = "gn"
+    likeness: dict[str, object] | None = None
 
     def to_dict(self) -> dict[str, object]:
         """Plain-data form (the CLI's JSON keys).
 
-        The query's ``q0`` (n,) rad and ``target`` (3,) m come first, when known.
+        The query's ``q0`` (n,) rad and ``target`` (3,) m come first, when known;
+        ``likeness`` last, when there is one.
         """
         task = {
             name: value.tolist()
             for name, value in (("q0", self.q0), ("target", self.target))
             if value is not None
         }
-        return task | {
+        out = task | {
             "status": self.status,
             "k": self.k,
             "final_error_m": self.final_error_m,
@@ -250,7 +276,11 @@ class ReachResult:
             "solver_status": self.solver_status,
             "cost": self.cost,
             "prior_cost": self.prior_cost,
+            "solver": self.solver,
         }
+        if self.likeness is not None:
+            out["likeness"] = self.likeness
+        return out
 
 
 class Reacher:
@@ -343,20 +373,16 @@ class Reacher:
         )
         #: The generic GN solver of :meth:`problem` (None for ``solver="ipopt"``).
         self.gauss_newton: GaussNewton | None = None
+        #: The Ipopt NLP: built here for ``solver="ipopt"``, on the first fallback for ``gn``.
+        self._nlp: ReachNLP | None = None
         if s.solver == "ipopt":
-            self._nlp = ReachNLP(
-                arm,
-                self._path,
-                phi,
-                objective=self.objective,
-                exact_target=s.exact_target,
-                n_rows=len(rows),
-                max_iter=s.max_iter,
-            )
+            self._nlp = self._build_ipopt(s.max_iter)
             #: The reach problem's public data (:class:`ReachData`).
             self.data = data
         else:
             self.data = self._build_gn(data)
+        #: The likeness report's recorded ranges (:class:`LikenessRanges`), on first use.
+        self._ranges: LikenessRanges | None = None
 
     def _path(self, alpha, par):
         """Postures q (n, J) rad and reference path g (3, J) m as CasADi expressions (SX or MX).
@@ -379,6 +405,18 @@ class Reacher:
             h1 = self.arm.fk(q1)
             ref = self.objective.reference_expr(ca.repmat(h1, 1, j), h1, target)
         return postures(alpha), ref
+
+    def _build_ipopt(self, max_iter: int) -> ReachNLP:
+        """The reach NLP for Ipopt (:mod:`primopt.reach.ipopt`), ``max_iter`` per round."""
+        return ReachNLP(
+            self.arm,
+            self._path,
+            self._phi_k,
+            objective=self.objective,
+            exact_target=self.settings.exact_target,
+            n_rows=self.arm.n * (self.primitives.samples - 1),
+            max_iter=max_iter,
+        )
 
     def _build_gn(self, data: ReachData) -> ReachData:
         """The Gauss-Newton parts: the compiled kinematics and model, the solver."""
@@ -475,7 +513,10 @@ class Reacher:
         weights, and the better of the two kept (``ok``, else the smaller final error): the
         restoration of a target far from the prior's movement can end in a local minimum of
         the terminal error (a reachable target then declared out of reach: seen on Table I
-        queries, docs/benchmarks.md). ``solve_ms`` and ``iterations`` count both.
+        queries, docs/benchmarks.md). A GN answer still ``failed`` then falls back on the
+        Ipopt path from the same starts (:attr:`ReachSettings.fallback`), whose answer is kept
+        when it is better by the same rule (``ok``, else not ``failed``, else the smaller final
+        error). ``solve_ms`` and ``iterations`` count every attempt.
         """
         q0 = self.arm.check_posture("q0", q0)
         target = as_vector("target", target, 3)
@@ -485,34 +526,105 @@ class Reacher:
         m = None if self.prior is None else self.prior.mean(q0, target)
         par = np.concatenate([q0, target] if m is None else [q0, target, m])
         x0 = warm if warm is not None else (self._nearest(q0, target) if m is None else m)
-        result = self._attempt(q0, target, par, m, x0)
-        if warm is None and m is not None and result.status != "ok":
-            again = self._attempt(q0, target, par, m, self._nearest(q0, target))
+        retry = warm is None and m is not None
+        result = self._starts(self._attempt, q0, target, par, m, x0, retry)
+        if result.status == "failed" and self.settings.solver == "gn" and self.settings.fallback:
+            other = self._starts(self._ipopt_attempt, q0, target, par, m, x0, retry)
+            iterations = result.iterations + other.iterations
+            if _RANK[other.status] < _RANK[result.status] or (
+                other.status == result.status and other.final_error_m < result.final_error_m
+            ):
+                result = replace(other, solver="ipopt (fallback)")
+            result.iterations = iterations
+        if self.settings.likeness:
+            result.likeness = self.likeness(result)
+        result.solve_ms = 1e3 * (time.perf_counter() - start)
+        return result
+
+    def _starts(self, attempt, q0, target, par, m, x0, retry: bool) -> ReachResult:
+        """``attempt`` from ``x0`` and, if ``retry`` and not ``ok``, from the nearest task."""
+        result = attempt(q0, target, par, m, x0)
+        if retry and result.status != "ok":
+            again = attempt(q0, target, par, m, self._nearest(q0, target))
             iterations = result.iterations + again.iterations
             if again.status == "ok" or again.final_error_m < result.final_error_m:
                 result = again
             result.iterations = iterations
-        result.solve_ms = 1e3 * (time.perf_counter() - start)
         return result
 
     def _attempt(
         self, q0: np.ndarray, target: np.ndarray, par: np.ndarray, m: np.ndarray | None, x0
     ) -> ReachResult:
-        """One solve from weights ``x0`` (``solve_ms`` left for the caller)."""
+        """One solve from weights ``x0`` by the settings' solver (``solve_ms`` left unset)."""
         if self.settings.solver == "ipopt":
-            out = self._nlp.solve(par, x0, *self.limit_rows(q0))
-            alpha, solver_status, iterations = out.x, out.status, out.iterations
-            converged = solver_status in CONVERGED_STATUSES
-            unreachable = solver_status in ("Infeasible_Problem_Detected", "Restoration_Failed")
-            q, hand, ref = (np.array(a) for a in self._trajectory(alpha, par))
-        else:
-            problem = self.problem(q0, target, m)
-            out = self.gauss_newton.solve(problem, x0)
-            alpha, solver_status, iterations = out.x, out.status, out.iterations
-            converged = solver_status in CONVERGED
-            unreachable = solver_status in UNREACHABLE
-            q = problem.postures(alpha)  # the same numbers without the SX virtual machine
-            hand, ref = self.data.points.tip(q), problem.ref
+            return self._ipopt_attempt(q0, target, par, m, x0, solver="ipopt")
+        problem = self.problem(q0, target, m)
+        out = self.gauss_newton.solve(problem, x0)
+        q = problem.postures(out.x)  # the same numbers without the SX virtual machine
+        hand, ref = self.data.points.tip(q), problem.ref
+        converged, unreachable = out.status in CONVERGED, out.status in UNREACHABLE
+        return self._result(
+            q0,
+            target,
+            m,
+            out.x,
+            out.status,
+            out.iterations,
+            converged,
+            unreachable,
+            q,
+            hand,
+            ref,
+            "gn",
+        )
+
+    def _ipopt_attempt(
+        self,
+        q0: np.ndarray,
+        target: np.ndarray,
+        par: np.ndarray,
+        m: np.ndarray | None,
+        x0,
+        solver: str = "ipopt",
+    ) -> ReachResult:
+        """One Ipopt solve from weights ``x0``; its NLP built on the first call if needed."""
+        if self._nlp is None:
+            self._nlp = self._build_ipopt(self.settings.fallback_max_iter)
+        out = self._nlp.solve(par, x0, *self.limit_rows(q0))
+        converged = out.status in CONVERGED_STATUSES
+        unreachable = out.status in ("Infeasible_Problem_Detected", "Restoration_Failed")
+        q, hand, ref = (np.array(a) for a in self._trajectory(out.x, par))
+        return self._result(
+            q0,
+            target,
+            m,
+            out.x,
+            out.status,
+            out.iterations,
+            converged,
+            unreachable,
+            q,
+            hand,
+            ref,
+            solver,
+        )
+
+    def _result(
+        self,
+        q0,
+        target,
+        m,
+        alpha,
+        solver_status,
+        iterations,
+        converged,
+        unreachable,
+        q,
+        hand,
+        ref,
+        solver,
+    ) -> ReachResult:
+        """The result of one attempt: its status by the reach rules, errors, margin, costs."""
         final = float(np.linalg.norm(hand[-1] - target))
         margin = float(np.min(np.minimum(q - self.arm.lower, self.arm.upper - q)))
         return ReachResult(
@@ -532,7 +644,18 @@ class Reacher:
             prior_cost=self.prior_term(alpha, m),
             q0=np.array(q0, dtype=float),
             target=np.array(target, dtype=float),
+            solver=solver,
         )
+
+    def likeness(self, result: ReachResult) -> dict[str, object]:
+        """The human-likeness report of ``result`` (:func:`primopt.reach.likeness.report`).
+
+        Against the 10-90 % ranges of the primitives' recorded source movements, read from
+        their databases on the first call (:meth:`LikenessRanges.from_sources`).
+        """
+        if self._ranges is None:
+            self._ranges = LikenessRanges.from_sources(self.primitives.sources, self.arm)
+        return report(result.q, result.hand, self.arm.lower, self.arm.upper, self._ranges)
 
     def path_cost(self, hand: np.ndarray, ref: np.ndarray) -> float:
         """The objective E over all J samples of a hand path (J, 3) m: m or m^2."""
@@ -556,6 +679,10 @@ class Reacher:
         if unreachable or (converged and margin >= 0):
             return "infeasible"
         return "failed"
+
+
+#: Order of the statuses, best first (which of two answers to keep).
+_RANK = {"ok": 0, "infeasible": 1, "failed": 2}
 
 
 def _check_layout(arm: ArmModel, primitives: Primitives) -> None:

@@ -525,6 +525,8 @@ def reach_movements(
             "final error (m)": item.get("final_error_m"),
             "max path error (m)": item.get("max_path_error_m"),
             "joint limit margin (rad)": item.get("joint_limit_margin_rad"),
+            "solver": item.get("solver"),
+            **_likeness_info(item.get("likeness")),
         }
         names = arm.joint_names if arm is not None else [f"joint_{h}" for h in range(q.shape[1])]
         if len(names) != q.shape[1]:
@@ -542,6 +544,21 @@ def reach_movements(
                 info=info,
             )
         )
+    return out
+
+
+def _likeness_info(likeness: object) -> dict[str, str]:
+    """A reach answer's likeness report as info lines: each measure, its range, the verdict."""
+    if not isinstance(likeness, Mapping):
+        return {}
+    out = {"likeness ranges": str(likeness.get("ranges"))}
+    for name, entry in likeness.items():
+        if isinstance(entry, Mapping):
+            verdict = {True: "inside", False: "OUTSIDE", None: "unchecked"}[entry.get("inside")]
+            out[f"likeness {name}"] = (
+                f"{entry.get('value')} (recorded 10-90 %: {entry.get('p10')} to "
+                f"{entry.get('p90')}) {verdict}"
+            )
     return out
 
 
