@@ -57,7 +57,8 @@ from them.
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.reach.kinematics`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
 :mod:`primopt.reach.defaults`, :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`,
-:mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.errors`.
+:mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
+:mod:`primopt.errors`.
 """
 
 from __future__ import annotations
