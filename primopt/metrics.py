@@ -32,6 +32,17 @@ def _path(name: str, value: object, min_samples: int = 2) -> np.ndarray:
     return arr
 
 
+def _chord(hand: np.ndarray) -> tuple[np.ndarray, float]:
+    """The chord (3,) m of a checked hand path and its length m (InputError if too short)."""
+    chord = hand[-1] - hand[0]
+    length = float(np.linalg.norm(chord))
+    if length < MIN_CHORD_M:
+        raise InputError(
+            "hand", hand, f"a path whose end is at least {MIN_CHORD_M} m from its start"
+        )
+    return chord, length
+
+
 def straightness(hand: np.ndarray) -> float:
     """Return the largest deviation of a hand path from its chord, relative to the chord.
 
@@ -54,12 +65,7 @@ def straightness(hand: np.ndarray) -> float:
         ratio is then undefined).
     """
     hand = _path("hand", hand)
-    chord = hand[-1] - hand[0]
-    length = float(np.linalg.norm(chord))
-    if length < MIN_CHORD_M:
-        raise InputError(
-            "hand", hand, f"a path whose end is at least {MIN_CHORD_M} m from its start"
-        )
+    chord, length = _chord(hand)
     axis = chord / length
     offsets = hand - hand[0]
     lateral = offsets - np.outer(offsets @ axis, axis)
@@ -139,10 +145,8 @@ def end_speed_ratios(hand: np.ndarray, t: np.ndarray) -> tuple[float, float]:
 
     Parameters
     ----------
-    hand
-        Hand positions, shape (J, 3), m, J >= 3.
-    t
-        Sample times, shape (J,), s, strictly increasing.
+    hand, t
+        Hand positions (J, 3) m and sample times (J,) s, as :func:`hand_speed`.
 
     Returns
     -------
@@ -168,10 +172,8 @@ def speed_peaks(hand: np.ndarray, t: np.ndarray, prominence: float = PEAK_PROMIN
 
     Parameters
     ----------
-    hand
-        Hand positions, shape (J, 3), m, J >= 3.
-    t
-        Sample times, shape (J,), s, strictly increasing.
+    hand, t
+        Hand positions (J, 3) m and sample times (J,) s, as :func:`hand_speed`.
     prominence
         A local maximum of :func:`hand_speed` counts when its prominence (how far it rises
         above the higher of the lowest speeds between it and a higher sample, or the end, on
@@ -204,29 +206,13 @@ def speed_peaks(hand: np.ndarray, t: np.ndarray, prominence: float = PEAK_PROMIN
 def path_ratio(hand: np.ndarray) -> float:
     """Return the length of a hand path over the straight line between its ends.
 
-    Parameters
-    ----------
-    hand
-        Hand positions, shape (J, 3), m, J >= 2.
-
-    Returns
-    -------
-    float
-        ``sum_j |h_{j+1} - h_j| / |h_J - h_1|`` (dimensionless, >= 1; 1 for a straight path
-        without reversals, pi / 2 for a half circle).
-
-    Raises
-    ------
-    InputError
-        If ``hand`` is not a finite (J, 3) array, or its first and last samples coincide.
+    ``hand`` positions (J, 3) m, J >= 2. Returns ``sum_j |h_{j+1} - h_j| / |h_J - h_1|``
+    (dimensionless, >= 1; 1 for a straight path without reversals, pi / 2 for a half
+    circle); InputError as :func:`straightness`.
     """
     hand = _path("hand", hand)
-    chord = float(np.linalg.norm(hand[-1] - hand[0]))
-    if chord < MIN_CHORD_M:
-        raise InputError(
-            "hand", hand, f"a path whose end is at least {MIN_CHORD_M} m from its start"
-        )
-    return float(np.sum(np.linalg.norm(np.diff(hand, axis=0), axis=1)) / chord)
+    _, length = _chord(hand)
+    return float(np.sum(np.linalg.norm(np.diff(hand, axis=0), axis=1)) / length)
 
 
 def joint_limit_margin(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:

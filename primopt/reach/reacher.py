@@ -564,20 +564,7 @@ class Reacher:
         q = problem.postures(out.x)  # the same numbers without the SX virtual machine
         hand, ref = self.data.points.tip(q), problem.ref
         converged, unreachable = out.status in CONVERGED, out.status in UNREACHABLE
-        return self._result(
-            q0,
-            target,
-            m,
-            out.x,
-            out.status,
-            out.iterations,
-            converged,
-            unreachable,
-            q,
-            hand,
-            ref,
-            "gn",
-        )
+        return self._result(q0, target, m, out, (converged, unreachable), (q, hand, ref), "gn")
 
     def _ipopt_attempt(
         self,
@@ -595,37 +582,16 @@ class Reacher:
         converged = out.status in CONVERGED_STATUSES
         unreachable = out.status in ("Infeasible_Problem_Detected", "Restoration_Failed")
         q, hand, ref = (np.array(a) for a in self._trajectory(out.x, par))
-        return self._result(
-            q0,
-            target,
-            m,
-            out.x,
-            out.status,
-            out.iterations,
-            converged,
-            unreachable,
-            q,
-            hand,
-            ref,
-            solver,
-        )
+        return self._result(q0, target, m, out, (converged, unreachable), (q, hand, ref), solver)
 
-    def _result(
-        self,
-        q0,
-        target,
-        m,
-        alpha,
-        solver_status,
-        iterations,
-        converged,
-        unreachable,
-        q,
-        hand,
-        ref,
-        solver,
-    ) -> ReachResult:
-        """The result of one attempt: its status by the reach rules, errors, margin, costs."""
+    def _result(self, q0, target, m, out, verdict, paths, solver: str) -> ReachResult:
+        """The result of one attempt: its status by the reach rules, errors, margin, costs.
+
+        ``out`` the solver's end (``x``, ``status``, ``iterations``); ``verdict`` (converged,
+        unreachable); ``paths`` the postures (J, n) rad, hand and reference (J, 3) m.
+        """
+        alpha, solver_status, iterations = out.x, out.status, out.iterations
+        (converged, unreachable), (q, hand, ref) = verdict, paths
         final = float(np.linalg.norm(hand[-1] - target))
         margin = float(np.min(np.minimum(q - self.arm.lower, self.arm.upper - q)))
         return ReachResult(
