@@ -19,8 +19,8 @@ import json
 import numpy as np
 
 from primopt.arm import ArmModel
-from primopt.files import params_arm
 from primopt.database import read_database
+from primopt.files import params_arm
 from primopt.metrics import joint_limit_contact
 from primopt.paper.summary import summarize
 

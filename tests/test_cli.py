@@ -31,7 +31,8 @@ def test_version_and_help():
     for line in table:
         usage = line.split("`")[1]  # the command's usage, as the table writes it
         words = [w for w in usage.split()[1:] if re.fullmatch(r"[a-z][a-z0-9-]*", w)]
-        command = tuple(words[:2] if words[0] in ("db", "primitives", "bench", "arm") else words[:1])
+        grouped = words[0] in ("db", "primitives", "bench", "arm")
+        command = tuple(words[:2] if grouped else words[:1])
         commands.setdefault(command, set()).update(re.findall(r"--[a-z][a-z0-9-]*", usage))
     assert ("synthesize",) in commands and ("db", "info") in commands and len(commands) >= 15
     top = primopt("--help")
