@@ -265,9 +265,9 @@ class ArmModel:
         arm = cls.__new__(cls)
         arm._build(spec)
         source = Path(spec.source)
-        arm.urdf_path = source if source.suffix == ".urdf" and source.is_file() else None
         if spec.name in BUNDLED and spec.source == spec.name:
-            arm.urdf_path = MODELS_DIR / BUNDLED[spec.name].urdf
+            source = MODELS_DIR / BUNDLED[spec.name].urdf
+        arm.urdf_path = source if _holds(source, spec.sha256) else None
         return arm
 
     @classmethod
@@ -323,6 +323,8 @@ class ArmModel:
                 f"limit {upper[h]} rad"
             )
         self.lower, self.upper = lower, upper
+        _check_inertials(text, set(self.joint_names), label)
+        _check_joint_inertia(model, np.clip(0.0, lower, upper), self.joint_names, label)
         if spec.damping is not None:
             damping = as_vector("damping", spec.damping, self.n)
             if np.any(damping < 0):
@@ -538,6 +540,83 @@ def _unbound_continuous(text: str, label: str) -> tuple[str, set[str]]:
             limit.set("upper", str(_UNBOUNDED))
             names.add(joint.get("name"))
     return (ET.tostring(root, encoding="unicode") if names else text), names
+
+
+def _holds(path: Path, sha256: str) -> bool:
+    """Whether ``path`` is a URDF file whose text has this SHA-256 (the spec's own file)."""
+    try:
+        return path.suffix == ".urdf" and hashlib.sha256(path.read_bytes()).hexdigest() == sha256
+    except OSError:
+        return False
+
+
+def _moving_links(root: ET.Element, joints: set[str]) -> dict[str, str]:
+    """Links the actuated ``joints`` move (their descendants in the URDF tree), by the joint."""
+    children: dict[str, list[tuple[str, str]]] = {}
+    for joint in root.iter("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is not None and child is not None:
+            item = (str(joint.get("name")), str(child.get("link")))
+            children.setdefault(str(parent.get("link")), []).append(item)
+    moving: dict[str, str] = {}
+    stack = [(child, name) for kids in children.values() for name, child in kids if name in joints]
+    while stack:
+        link, joint = stack.pop()
+        if link not in moving:
+            moving[link] = joint
+            stack += [(child, joint) for _, child in children.get(link, [])]
+    return moving
+
+
+def _check_inertials(text: str, joints: set[str], label: str) -> None:
+    """Refuse a link the arm moves whose ``<inertial>`` is not a rigid body's (ModelError).
+
+    A moved link's mass must be a finite number >= 0 and its six inertia values finite; a
+    massless link has zero inertia, a massive one a positive definite inertia, kg*m^2 (urdfdom
+    drops an inertial it cannot parse, e.g. ``nan``, and pinocchio would take it as massless).
+    Links no actuated joint moves are not checked (replay repairs those, with a warning).
+    """
+    root = ET.fromstring(text)
+    moving = _moving_links(root, joints)
+    for link in root.iter("link"):
+        name = str(link.get("name"))
+        inertial = link.find("inertial")
+        if name not in moving or inertial is None:
+            continue
+        where = f"{label}: link {name!r} (moved by joint {moving[name]!r})"
+        mass_el, inertia_el = inertial.find("mass"), inertial.find("inertia")
+        keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+        try:
+            mass = float(mass_el.get("value", "")) if mass_el is not None else float("nan")
+            values = [float(inertia_el.get(k, "0")) if inertia_el is not None else 0.0 for k in keys]
+        except ValueError as exc:
+            raise ModelError(f"{where}: the inertial cannot be read ({exc})") from exc
+        if not np.isfinite(mass) or mass < 0:
+            raise ModelError(f"{where}: mass {mass} kg, expected a finite number >= 0")
+        if not np.all(np.isfinite(values)):
+            raise ModelError(f"{where}: inertia {values} kg*m^2 is not finite")
+        ixx, ixy, ixz, iyy, iyz, izz = values
+        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        lowest = float(np.linalg.eigvalsh(inertia)[0])
+        if mass == 0 and np.any(inertia != 0):
+            raise ModelError(f"{where}: mass 0 kg with a non-zero inertia {values} kg*m^2")
+        if mass > 0 and not lowest > 0:
+            raise ModelError(
+                f"{where}: inertia {values} kg*m^2 is not positive definite "
+                f"(smallest eigenvalue {lowest:.3g})"
+            )
+
+
+def _check_joint_inertia(model: pin.Model, q: np.ndarray, names: list[str], label: str) -> None:
+    """Refuse an actuated joint that moves no mass (M_hh <= 0 at ``q``: singular dynamics)."""
+    diagonal = np.diag(pin.crba(model, model.createData(), q))
+    bad = ~(diagonal > 0)
+    if np.any(bad):
+        h = int(np.argmax(bad))
+        raise ModelError(
+            f"{label}: joint {names[h]!r} moves no mass or inertia (M_hh = {diagonal[h]:.3g} "
+            "kg*m^2): give the links it moves an <inertial>"
+        )
 
 
 def _ancestors(model: pin.Model, joint: int) -> list[int]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import urllib.error
@@ -565,3 +566,143 @@ def test_readers_of_a_partial_import_refuse_it(dataset, small, tmp_path):
         primopt("report", "--human", tmp_path / "part.h5", "--out", tmp_path / "f"), f"2 of {m}"
     )
     assert not (tmp_path / "p.h5").exists()
+
+
+# ------------------------------------------------------------------- meshes and model loads
+#: The bundled HRP-2 arm's URDF text (its links carry no mesh).
+HRP2_URDF = (Path(__file__).resolve().parents[1] / "primopt/models/hrp2_right_arm.urdf").read_text()
+
+
+def stl(path: Path, mark: str) -> Path:
+    """An ASCII STL file of one triangle named ``mark`` (the name is a searchable mark)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(
+        f"solid {mark}\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0.1 0 0\n"
+        f"vertex 0 0.1 0\nendloop\nendfacet\nendsolid {mark}\n"
+    )
+    return path
+
+
+def with_meshes(text: str, link: str, *names: str) -> str:
+    """``text`` with one ``<visual>`` mesh per name on ``link``."""
+    visuals = "".join(
+        f'<visual><geometry><mesh filename="{name}"/></geometry></visual>' for name in names
+    )
+    old = f'<link name="{link}">'
+    assert old in text
+    return text.replace(old, old + visuals)
+
+
+def reach_file(arm, path: Path) -> Path:
+    from primopt.metrics import min_jerk
+
+    tau = np.linspace(0.0, 1.0, 5)
+    q = np.outer(1 - tau, arm.rest_posture) + np.outer(tau, arm.rest_posture + 0.2)
+    hand = arm.hand(q)
+    body = {"q": q.tolist(), "hand": hand.tolist(), "reference": min_jerk(hand[0], hand[-1], tau).tolist()}
+    path.write_text(json.dumps(body))
+    return path
+
+
+def test_meshes_outside_the_urdf_package_are_never_read(tmp_path):
+    from primopt import viz
+    from primopt.arm import ArmModel
+
+    secret = stl(tmp_path / "home" / "secret.stl", "SECRETMESHMARK")
+    package = tmp_path / "pkg"
+    (package / "urdf").mkdir(parents=True)
+    (package / "package.xml").write_text("<package><name>pkg</name></package>")
+    stl(package / "meshes" / "arm.stl", "OWNMESHMARK")
+    (package / "urdf" / "link.stl").symlink_to(secret)
+    urdf = package / "urdf" / "arm.urdf"
+    text = with_meshes(HRP2_URDF, "forearm_link", "../meshes/arm.stl", "package://pkg/meshes/arm.stl")
+    hostile = [f"file://{secret}", "../../home/secret.stl", str(secret), "link.stl",
+               "package://pkg/../home/secret.stl", "package://home/secret.stl"]
+    urdf.write_text(with_meshes(text, "upper_arm_link", *hostile))
+    arm = ArmModel(urdf, "palm")
+    with pytest.warns(RuntimeWarning) as warned:
+        out = viz.view(reach_file(arm, tmp_path / "r.json"), model=str(urdf), tip_frame="palm",
+                       save=tmp_path / "r.rrd")
+    recording = Path(out).read_bytes()
+    assert b"OWNMESHMARK" in recording  # the package's own mesh is drawn (the mark is findable)
+    assert b"SECRETMESHMARK" not in recording
+    said = " ".join(str(w.message) for w in warned)
+    for name in hostile[:5]:
+        assert f"{name!r}" in said and "not read" in said, said  # each refusal says so
+
+
+def test_a_database_arm_draws_meshes_only_from_the_file_holding_its_embedded_text(tmp_path):
+    from primopt.arm import ArmModel, ArmSpec
+    from primopt.viz.robot import link_visuals
+
+    stl(tmp_path / "meshes" / "arm.stl", "OWNMESHMARK")
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(with_meshes(HRP2_URDF, "forearm_link", "meshes/arm.stl"))
+    spec = ArmSpec.from_dict(ArmSpec.resolve(str(urdf), tip_frame="palm").to_dict())
+    assert [v.link for v in link_visuals(ArmModel.from_spec(spec))] == ["forearm_link"]
+    # the file the database names is swapped for one drawing a secret: its meshes are not read
+    stl(tmp_path / "secret.stl", "SECRETMESHMARK")
+    urdf.write_text(with_meshes(HRP2_URDF, "forearm_link", "secret.stl"))
+    arm = ArmModel.from_spec(spec)
+    assert arm.urdf_path is None and link_visuals(arm) == []
+    assert "secret" not in arm.spec.urdf
+
+
+def broken_inertial(link: str, mass: str, inertia: str) -> str:
+    """HRP-2's URDF with ``link``'s mass value and inertia element replaced."""
+    start = HRP2_URDF.index(f'<link name="{link}">')
+    end = HRP2_URDF.index("</link>", start)
+    body = re.sub(r'<mass value="[^"]*"/>', f'<mass value="{mass}"/>', HRP2_URDF[start:end])
+    body = re.sub(r"<inertia [^>]*/>", inertia, body)
+    return HRP2_URDF[:start] + body + HRP2_URDF[end:]
+
+
+POSITIVE = '<inertia ixx="0.01" iyy="0.01" izz="0.002" ixy="0" ixz="0" iyz="0"/>'
+
+
+@pytest.mark.parametrize(
+    ("mass", "inertia", "words"),
+    [
+        ("nan", POSITIVE, "mass nan"),
+        ("-1.8", POSITIVE, "mass -1.8"),
+        ("abc", POSITIVE, "cannot be read"),
+        ("1.8", '<inertia ixx="nan" iyy="0.01" izz="0.002" ixy="0" ixz="0" iyz="0"/>', "not finite"),
+        ("1.8", '<inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/>', "positive definite"),
+        ("1.8", '<inertia ixx="0.01" iyy="0.01" izz="-0.002" ixy="0" ixz="0" iyz="0"/>', "positive definite"),
+        ("0", POSITIVE, "mass 0 kg with a non-zero inertia"),
+    ],
+)
+def test_bad_masses_and_inertias_on_a_moving_link_name_the_urdf_and_the_link(
+    tmp_path, mass, inertia, words
+):
+    from primopt.arm import ArmModel
+    from primopt.errors import ModelError
+
+    urdf = tmp_path / "broken.urdf"
+    urdf.write_text(broken_inertial("upper_arm_link", mass, inertia))
+    with pytest.raises(ModelError, match=re.escape(words)) as error:
+        ArmModel(urdf, "palm")
+    assert "broken.urdf" in str(error.value) and "'upper_arm_link'" in str(error.value)
+
+
+def test_a_joint_moving_no_mass_is_refused_but_off_arm_links_are_not_checked(tmp_path):
+    from primopt.arm import ArmModel
+    from primopt.errors import ModelError
+
+    zero = '<inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/>'
+    text = HRP2_URDF
+    for link in ("shoulder_pitch_link", "shoulder_roll_link", "upper_arm_link", "forearm_link",
+                 "wrist_yaw_link", "hand_link"):
+        start = text.index(f'<link name="{link}">')
+        end = text.index("</link>", start)
+        body = re.sub(r'<mass value="[^"]*"/>', '<mass value="0"/>', text[start:end])
+        text = text[:start] + re.sub(r"<inertia [^>]*/>", zero, body) + text[end:]
+    urdf = tmp_path / "massless.urdf"
+    urdf.write_text(text)
+    with pytest.raises(ModelError, match="massless.urdf: joint 'R_SHOULDER_P' moves no mass"):
+        ArmModel(urdf, "palm")
+    # a broken link the arm does not move (above its base) is left to the replay's repair
+    off = tmp_path / "off.urdf"
+    off.write_text(broken_inertial("shoulder_pitch_link", "nan", POSITIVE))
+    arm = ArmModel(off, "palm", joints=["R_SHOULDER_R", "R_SHOULDER_Y", "R_ELBOW_P", "R_WRIST_Y", "R_WRIST_P"])
+    assert arm.n == 5

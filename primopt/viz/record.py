@@ -145,7 +145,7 @@ def log_movement(
             rr.Points3D.from_fields(colors=[(230, 230, 230)], radii=style.LINK_RADIUS_M * 1.1),
             static=True,
         )
-        visuals = link_visuals(arm)
+        visuals = link_visuals(arm, notes)
         if visuals:
             log_meshes(rec, f"{base}/arm/links", arm, visuals, m.q, times, rgb)
         else:

@@ -99,10 +99,15 @@ def log_urdf_frames(
     axes of :data:`AXIS_LENGTH_M` only if ``axes``), and the root link is attached to the
     movement's entity frame ``tf#{base}``.
     """
+    import tempfile
+
     import rerun as rr
 
     try:
-        tree = rr.urdf.UrdfTree.from_file_path(arm.urdf_path, frame_prefix=frame_prefix)
+        with tempfile.TemporaryDirectory() as private:  # mkdtemp: 0700, this user's only
+            text = Path(private) / "arm.urdf"  # the arm's own (hashed) text, never a named file
+            text.write_text(arm.spec.urdf, encoding="utf-8")
+            tree = rr.urdf.UrdfTree.from_file_path(text, frame_prefix=frame_prefix)
         prefix = tree.frame_prefix or ""
         root = tree.root_link().name
         column = {name: h for h, name in enumerate(arm.joint_names)}
@@ -185,34 +190,85 @@ class Visual:
     scale: np.ndarray
 
 
-def resolve_uri(uri: str, urdf: Path) -> Path | None:
-    """The file of a URDF mesh ``uri`` (``package://``, ``file://`` or relative), or None.
+class MeshRefused(Exception):
+    """A mesh ``filename`` that points outside the URDF's own package folders."""
 
-    ``package://NAME/rest`` is looked up in every folder above the URDF: a folder called
-    ``NAME`` that holds ``rest``, or a folder holding ``NAME/rest``.
+
+def _inside(path: Path, folder: Path) -> bool:
+    """Whether ``path`` (links resolved) lies in ``folder`` (links resolved)."""
+    return path.resolve().is_relative_to(folder.resolve())
+
+
+def package_root(urdf: Path) -> Path:
+    """The URDF's own package folder: its nearest folder holding ``package.xml``, else its own."""
+    for folder in urdf.resolve().parents:
+        if (folder / "package.xml").is_file():
+            return folder
+    return urdf.resolve().parent
+
+
+def package_folders(name: str, urdf: Path) -> list[Path]:
+    """The folders ``package://name`` may mean for ``urdf``, nearest first.
+
+    A folder above the URDF called ``name``; a folder ``name`` beside the URDF; a ROS package
+    ``name`` (it holds ``package.xml``) in a folder above the URDF. Never any other folder.
     """
-    if uri.startswith("file://"):
-        path = Path(uri[len("file://") :])
-        return path if path.is_file() else None
+    if name in ("", ".", "..") or "/" in name:
+        return []
+    out = []
+    for folder in urdf.resolve().parents:
+        if folder.name == name:
+            out.append(folder)
+        beside = folder / name
+        if beside.is_dir() and (folder == urdf.resolve().parent or (beside / "package.xml").is_file()):
+            out.append(beside)
+    return out
+
+
+def resolve_uri(uri: str, urdf: Path) -> Path | None:
+    """The file of a URDF mesh ``uri`` (``package://`` or relative to the URDF), or None.
+
+    ``package://NAME/rest`` is looked up in the folders :func:`package_folders` gives; a
+    relative name from the URDF's folder. The file must lie inside that package folder (a
+    relative name: inside :func:`package_root`), links resolved: an absolute name, a
+    ``file://`` URI, or ``..`` and links that leave the package raise :class:`MeshRefused`.
+    None: no such file.
+    """
     if uri.startswith("package://"):
         name, _, rest = uri[len("package://") :].partition("/")
-        for folder in urdf.resolve().parents:
-            for candidate in (folder / rest if folder.name == name else None, folder / name / rest):
-                if candidate is not None and candidate.is_file():
-                    return candidate
+        folders = package_folders(name, urdf)
+        refused = False
+        for folder in folders:
+            candidate = folder / rest
+            if candidate.is_file():
+                if _inside(candidate, folder):
+                    return candidate.resolve()
+                refused = True
+        if refused:
+            raise MeshRefused(f"mesh {uri!r} leaves its package folder")
         return None
-    path = (urdf.parent / uri).resolve()
-    return path if path.is_file() else None
+    if "://" in uri or Path(uri).is_absolute():
+        raise MeshRefused(f"mesh {uri!r} is not in the URDF's package (absolute or file://)")
+    path = urdf.resolve().parent / uri
+    if not _inside(path, package_root(urdf)):
+        raise MeshRefused(f"mesh {uri!r} leaves the URDF's package folder")
+    return path.resolve() if path.is_file() else None
 
 
-def _mesh_of(element: ET.Element, urdf: Path) -> tuple[Path, Any, Any, Any] | None:
+def _mesh_of(
+    element: ET.Element, urdf: Path, notes: list[str]
+) -> tuple[Path, Any, Any, Any] | None:
     """(file, translation, rotation, scale) of a ``<visual>``/``<collision>`` mesh Rerun reads."""
     import pinocchio as pin
 
     mesh = element.find("geometry/mesh")
     if mesh is None:
         return None
-    path = resolve_uri(mesh.get("filename", ""), urdf)
+    try:
+        path = resolve_uri(mesh.get("filename", ""), urdf)
+    except MeshRefused as refused:
+        notes.append(f"{refused} (not read)")
+        return None
     if path is None or path.suffix.lower() not in MESH_SUFFIXES:
         return None
     origin = element.find("origin")
@@ -222,15 +278,22 @@ def _mesh_of(element: ET.Element, urdf: Path) -> tuple[Path, Any, Any, Any] | No
     return path, xyz, pin.rpy.rpyToMatrix(*rpy), scale  # URDF: Rz(yaw) Ry(pitch) Rx(roll)
 
 
-def link_visuals(arm: ArmModel) -> list[Visual]:
+def link_visuals(arm: ArmModel, notes: list[str] | None = None) -> list[Visual]:
     """The link meshes of ``arm``'s URDF that Rerun can draw (empty if it has none).
 
-    Per link: its ``<visual>`` meshes in a format Rerun reads; if none is, its ``<collision>``
-    meshes that are. Links the reduced model does not know are skipped.
+    The URDF read is the arm's own text (the one its hash names, e.g. embedded in a
+    database); its mesh names are resolved beside ``arm.urdf_path``, the file holding that
+    very text (None: no meshes). Per link: its ``<visual>`` meshes in a format Rerun reads;
+    if none is, its ``<collision>`` meshes that are. Links the reduced model does not know are
+    skipped; a mesh outside the URDF's package folders is not read and a line saying so is
+    appended to ``notes``.
     """
+    notes = [] if notes is None else notes
+    if arm.urdf_path is None:
+        return []
     try:
-        root = ET.parse(arm.urdf_path).getroot()
-    except (OSError, ET.ParseError):
+        root = ET.fromstring(arm.spec.urdf)
+    except ET.ParseError:
         return []
     out = []
     for link in root.iter("link"):
@@ -238,7 +301,8 @@ def link_visuals(arm: ArmModel) -> list[Visual]:
         if not arm.model.existFrame(name):
             continue
         for kind in ("visual", "collision"):
-            meshes = [m for m in (_mesh_of(e, arm.urdf_path) for e in link.findall(kind)) if m]
+            found = (_mesh_of(e, arm.urdf_path, notes) for e in link.findall(kind))
+            meshes = [m for m in found if m]
             if meshes:
                 out += [Visual(name, *mesh) for mesh in meshes]
                 break
