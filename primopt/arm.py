@@ -572,8 +572,9 @@ def _check_inertials(text: str, joints: set[str], label: str) -> None:
     """Refuse a link the arm moves whose ``<inertial>`` is not a rigid body's (ModelError).
 
     A moved link's mass must be a finite number >= 0 and its six inertia values finite; a
-    massless link has zero inertia, a massive one a positive definite inertia, kg*m^2 (urdfdom
-    drops an inertial it cannot parse, e.g. ``nan``, and pinocchio would take it as massless).
+    massless link has zero inertia, any link a positive semi-definite one, kg*m^2 (zero: a
+    point mass). urdfdom drops an inertial it cannot parse (``nan``) and pinocchio would take
+    the link as massless; a joint that moves no inertia at all is :func:`_check_joint_inertia`'s.
     Links no actuated joint moves are not checked (replay repairs those, with a warning).
     """
     root = ET.fromstring(text)
@@ -583,12 +584,13 @@ def _check_inertials(text: str, joints: set[str], label: str) -> None:
         inertial = link.find("inertial")
         if name not in moving or inertial is None:
             continue
-        where = f"{label}: link {name!r} (moved by joint {moving[name]!r})"
+        where = f"{label}: link {name!r}, which the arm moves (joint {moving[name]!r})"
         mass_el, inertia_el = inertial.find("mass"), inertial.find("inertia")
         keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
         try:
             mass = float(mass_el.get("value", "")) if mass_el is not None else float("nan")
-            values = [float(inertia_el.get(k, "0")) if inertia_el is not None else 0.0 for k in keys]
+            given = inertia_el.attrib if inertia_el is not None else {}
+            values = [float(given.get(k, "0")) for k in keys]
         except ValueError as exc:
             raise ModelError(f"{where}: the inertial cannot be read ({exc})") from exc
         if not np.isfinite(mass) or mass < 0:
@@ -600,9 +602,9 @@ def _check_inertials(text: str, joints: set[str], label: str) -> None:
         lowest = float(np.linalg.eigvalsh(inertia)[0])
         if mass == 0 and np.any(inertia != 0):
             raise ModelError(f"{where}: mass 0 kg with a non-zero inertia {values} kg*m^2")
-        if mass > 0 and not lowest > 0:
+        if lowest < -1e-12 * max(1.0, float(np.abs(inertia).max())):  # a point mass: 0 is fine
             raise ModelError(
-                f"{where}: inertia {values} kg*m^2 is not positive definite "
+                f"{where}: inertia {values} kg*m^2 is not positive semi-definite "
                 f"(smallest eigenvalue {lowest:.3g})"
             )
 
@@ -614,8 +616,9 @@ def _check_joint_inertia(model: pin.Model, q: np.ndarray, names: list[str], labe
     if np.any(bad):
         h = int(np.argmax(bad))
         raise ModelError(
-            f"{label}: joint {names[h]!r} moves no mass or inertia (M_hh = {diagonal[h]:.3g} "
-            "kg*m^2): give the links it moves an <inertial>"
+            f"{label}: joint {names[h]!r} moves no inertia about its axis (M_hh = "
+            f"{diagonal[h]:.3g} kg*m^2 at q = 0 clipped into the limits): the masses and "
+            "inertias of the links it moves are zero or on its axis"
         )
 
 

@@ -17,12 +17,11 @@ benchmarks and the paper's tables):
 It sits low in the house (below :mod:`primopt.viz`, :mod:`primopt.robot`, :mod:`primopt.human`,
 :mod:`primopt.paper` and :mod:`primopt.cli`), so it reads files with the domain readers only.
 May use: h5py, numpy, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.primitives`,
-:mod:`primopt.recorded`, :mod:`primopt.errors`.
+:mod:`primopt.recorded`, :mod:`primopt.errors`, :mod:`primopt.jsonsafe`.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import re
 from collections.abc import Iterable, Mapping, Sequence
@@ -33,6 +32,7 @@ import h5py
 import numpy as np
 
 from primopt.errors import DatabaseError, InputError, ModelError, PrimoptError
+from primopt.jsonsafe import BoundError, loads, read_bounded
 
 if TYPE_CHECKING:
     from primopt.arm import ArmModel
@@ -101,17 +101,21 @@ def read_reach_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_bounded(path).decode("utf-8")  # a device or a pipe too: bounded
     except FileNotFoundError:
         # no cause to keep: the message names the missing file
         raise DatabaseError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as error:
+    except (OSError, ValueError) as error:
         raise DatabaseError(f"{path}: not a reach-result JSON file ({error})") from error
     try:
-        data: object = json.loads(text)
+        data: object = loads(text)
+    except BoundError as error:
+        raise DatabaseError(f"{path}: not a reach-result JSON file ({error})") from error
     except ValueError:
         try:
-            data = [json.loads(line) for line in text.splitlines() if line.strip()]
+            data = [loads(line) for line in text.splitlines() if line.strip()]
+        except BoundError as error:
+            raise DatabaseError(f"{path}: not a reach-result JSON file ({error})") from error
         except ValueError:
             data = None
     items = [data] if isinstance(data, Mapping) else data

@@ -599,7 +599,8 @@ def reach_file(arm, path: Path) -> Path:
     tau = np.linspace(0.0, 1.0, 5)
     q = np.outer(1 - tau, arm.rest_posture) + np.outer(tau, arm.rest_posture + 0.2)
     hand = arm.hand(q)
-    body = {"q": q.tolist(), "hand": hand.tolist(), "reference": min_jerk(hand[0], hand[-1], tau).tolist()}
+    reference = min_jerk(hand[0], hand[-1], tau)
+    body = {"q": q.tolist(), "hand": hand.tolist(), "reference": reference.tolist()}
     path.write_text(json.dumps(body))
     return path
 
@@ -615,14 +616,26 @@ def test_meshes_outside_the_urdf_package_are_never_read(tmp_path):
     stl(package / "meshes" / "arm.stl", "OWNMESHMARK")
     (package / "urdf" / "link.stl").symlink_to(secret)
     urdf = package / "urdf" / "arm.urdf"
-    text = with_meshes(HRP2_URDF, "forearm_link", "../meshes/arm.stl", "package://pkg/meshes/arm.stl")
-    hostile = [f"file://{secret}", "../../home/secret.stl", str(secret), "link.stl",
-               "package://pkg/../home/secret.stl", "package://home/secret.stl"]
+    text = with_meshes(
+        HRP2_URDF, "forearm_link", "../meshes/arm.stl", "package://pkg/meshes/arm.stl"
+    )
+    hostile = [
+        f"file://{secret}",
+        "../../home/secret.stl",
+        str(secret),
+        "link.stl",
+        "package://pkg/../home/secret.stl",
+        "package://home/secret.stl",
+    ]
     urdf.write_text(with_meshes(text, "upper_arm_link", *hostile))
     arm = ArmModel(urdf, "palm")
     with pytest.warns(RuntimeWarning) as warned:
-        out = viz.view(reach_file(arm, tmp_path / "r.json"), model=str(urdf), tip_frame="palm",
-                       save=tmp_path / "r.rrd")
+        out = viz.view(
+            reach_file(arm, tmp_path / "r.json"),
+            model=str(urdf),
+            tip_frame="palm",
+            save=tmp_path / "r.rrd",
+        )
     recording = Path(out).read_bytes()
     assert b"OWNMESHMARK" in recording  # the package's own mesh is drawn (the mark is findable)
     assert b"SECRETMESHMARK" not in recording
@@ -657,7 +670,11 @@ def broken_inertial(link: str, mass: str, inertia: str) -> str:
     return HRP2_URDF[:start] + body + HRP2_URDF[end:]
 
 
-POSITIVE = '<inertia ixx="0.01" iyy="0.01" izz="0.002" ixy="0" ixz="0" iyz="0"/>'
+def inertia(ixx: str = "0.01", ixy: str = "0", izz: str = "0.002") -> str:
+    return f'<inertia ixx="{ixx}" iyy="0.01" izz="{izz}" ixy="{ixy}" ixz="0" iyz="0"/>'
+
+
+POSITIVE = inertia()
 
 
 @pytest.mark.parametrize(
@@ -666,9 +683,9 @@ POSITIVE = '<inertia ixx="0.01" iyy="0.01" izz="0.002" ixy="0" ixz="0" iyz="0"/>
         ("nan", POSITIVE, "mass nan"),
         ("-1.8", POSITIVE, "mass -1.8"),
         ("abc", POSITIVE, "cannot be read"),
-        ("1.8", '<inertia ixx="nan" iyy="0.01" izz="0.002" ixy="0" ixz="0" iyz="0"/>', "not finite"),
-        ("1.8", '<inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/>', "positive definite"),
-        ("1.8", '<inertia ixx="0.01" iyy="0.01" izz="-0.002" ixy="0" ixz="0" iyz="0"/>', "positive definite"),
+        ("1.8", inertia(ixx="nan"), "not finite"),
+        ("1.8", inertia(ixy="0.05"), "positive semi-definite"),
+        ("1.8", inertia(izz="-0.002"), "positive semi-definite"),
         ("0", POSITIVE, "mass 0 kg with a non-zero inertia"),
     ],
 )
@@ -691,18 +708,30 @@ def test_a_joint_moving_no_mass_is_refused_but_off_arm_links_are_not_checked(tmp
 
     zero = '<inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/>'
     text = HRP2_URDF
-    for link in ("shoulder_pitch_link", "shoulder_roll_link", "upper_arm_link", "forearm_link",
-                 "wrist_yaw_link", "hand_link"):
+    for link in (
+        "shoulder_pitch_link",
+        "shoulder_roll_link",
+        "upper_arm_link",
+        "forearm_link",
+        "wrist_yaw_link",
+        "hand_link",
+    ):
         start = text.index(f'<link name="{link}">')
         end = text.index("</link>", start)
         body = re.sub(r'<mass value="[^"]*"/>', '<mass value="0"/>', text[start:end])
         text = text[:start] + re.sub(r"<inertia [^>]*/>", zero, body) + text[end:]
     urdf = tmp_path / "massless.urdf"
     urdf.write_text(text)
-    with pytest.raises(ModelError, match="massless.urdf: joint 'R_SHOULDER_P' moves no mass"):
+    with pytest.raises(ModelError, match="massless.urdf: joint 'R_SHOULDER_P' moves no inertia"):
         ArmModel(urdf, "palm")
+    # masses kept, every inertia zero: the point masses lie on the shoulder yaw's axis
+    points = tmp_path / "points.urdf"
+    points.write_text(re.sub(r"<inertia [^>]*/>", zero, HRP2_URDF))
+    with pytest.raises(ModelError, match="points.urdf: joint 'R_SHOULDER_Y' moves no inertia"):
+        ArmModel(points, "palm")
     # a broken link the arm does not move (above its base) is left to the replay's repair
     off = tmp_path / "off.urdf"
     off.write_text(broken_inertial("shoulder_pitch_link", "nan", POSITIVE))
-    arm = ArmModel(off, "palm", joints=["R_SHOULDER_R", "R_SHOULDER_Y", "R_ELBOW_P", "R_WRIST_Y", "R_WRIST_P"])
+    joints = ["R_SHOULDER_R", "R_SHOULDER_Y", "R_ELBOW_P", "R_WRIST_Y", "R_WRIST_P"]
+    arm = ArmModel(off, "palm", joints=joints)
     assert arm.n == 5

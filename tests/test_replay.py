@@ -381,9 +381,8 @@ def test_a_locked_link_with_a_bad_inertia_replays_and_one_on_the_arm_is_an_error
         m = replay(legged, tr, controller=controller, model=model).metrics
         same = replay(arm, tr, controller=controller).metrics  # the leg plays no part
         assert m["ok"] and m["hand_rms_error_m"] == pytest.approx(same["hand_rms_error_m"])
-    armed = with_inertia("arm_right_4_link", **bad)
     with pytest.raises(ModelError, match=r"arm_right_4_link.*the arm moves"):
-        mujoco_model(armed)
+        mujoco_model(with_inertia("arm_right_4_link", **bad))  # refused at model load
     triangle = with_inertia("leg_left_6_link", ixx="0.01", iyy="0.01", izz="0.05", ixy="0")
     with pytest.warns(RuntimeWarning, match=r"leg_left_6_link.*A \+ B >= C"):
         mujoco_model(triangle)

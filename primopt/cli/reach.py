@@ -26,7 +26,7 @@ from primopt.cli.options import (
 )
 from primopt.cli.output import print_json
 from primopt.errors import InputError
-from primopt.jsonsafe import finite
+from primopt.jsonsafe import MAX_DEPTH, BoundError, finite, loads, read_bounded
 from primopt.store import check_output
 
 #: Most tasks in one ``reach --tasks`` file, and the largest such file (bytes).
@@ -214,13 +214,11 @@ def _save_reach_rerun(results: list[dict[str, object]], out: str, arm: object) -
 def _reach_tasks(path: str) -> list[object]:
     """The items of a tasks file: a JSON list of ``{q0, target, duration}`` (unchecked)."""
     try:
-        size = Path(path).stat().st_size
-        if size > MAX_TASKS_BYTES:
-            raise InputError("--tasks", path, f"a file of at most {MAX_TASKS_BYTES} bytes")
-        items = json.loads(Path(path).read_text())
+        items = loads(read_bounded(path, MAX_TASKS_BYTES))  # a device or a pipe too
+    except BoundError as error:
+        bound = f"a file of at most {MAX_TASKS_BYTES} bytes, {MAX_DEPTH} levels deep"
+        raise InputError("--tasks", path, f"{bound} ({error})") from error
     except (OSError, ValueError) as error:
-        if isinstance(error, InputError):
-            raise
         raise InputError("--tasks", path, f"a readable JSON file ({error})") from error
     if not isinstance(items, list) or not items:
         raise InputError("--tasks", path, "a non-empty JSON list of {q0, target, duration}")

@@ -4,12 +4,11 @@ The paper's subjects reached 32 targets laid out on two parallel vertical 4 x 4 
 the shoulder, every target being reached from every other. A :class:`Grid` holds such a set of
 points (:mod:`primopt.tasks.sequence` orders their movements; :mod:`primopt.tasks.placement`
 places a grid for any arm).
-May use: numpy, :mod:`primopt.arm`, :mod:`primopt.errors`.
+May use: numpy, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.jsonsafe`.
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import numpy as np
 
 from primopt.arm import BUNDLED
 from primopt.errors import InputError
+from primopt.jsonsafe import loads, read_bounded
 
 #: Names accepted by :func:`grid`.
 GRID_NAMES = ("paper", "small")
@@ -119,12 +119,12 @@ def read_targets(path: str | Path) -> Grid:
     """
     path = Path(path)
     try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
+        text = read_bounded(path).decode()  # a device or a pipe too: bounded
+    except (OSError, ValueError) as exc:
         raise InputError("--targets", str(path), f"a readable JSON or CSV file ({exc})") from exc
     if path.suffix.lower() == ".json":
         try:
-            data = json.loads(text)
+            data = loads(text)
         except ValueError as exc:
             raise InputError("--targets", str(path), f"valid JSON ({exc})") from exc
         rows = data.get("targets") if isinstance(data, dict) else data

@@ -215,12 +215,12 @@ def package_folders(name: str, urdf: Path) -> list[Path]:
     """
     if name in ("", ".", "..") or "/" in name:
         return []
-    out = []
+    out, own = [], urdf.resolve().parent
     for folder in urdf.resolve().parents:
         if folder.name == name:
             out.append(folder)
         beside = folder / name
-        if beside.is_dir() and (folder == urdf.resolve().parent or (beside / "package.xml").is_file()):
+        if beside.is_dir() and (folder == own or (beside / "package.xml").is_file()):
             out.append(beside)
     return out
 
