@@ -735,3 +735,32 @@ def test_a_joint_moving_no_mass_is_refused_but_off_arm_links_are_not_checked(tmp
     joints = ["R_SHOULDER_R", "R_SHOULDER_Y", "R_ELBOW_P", "R_WRIST_Y", "R_WRIST_P"]
     arm = ArmModel(off, "palm", joints=joints)
     assert arm.n == 5
+
+
+# ------------------------------------------------------------------- bounded reading
+def test_devices_and_deep_json_are_refused_with_one_bounded_read(tmp_path):
+    from primopt.cli.reach import _reach_tasks
+    from primopt.errors import DatabaseError
+    from primopt.files import read_reach_results
+    from primopt.tasks.grids import read_targets
+
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    nested = tmp_path / "nested.json"
+    nested.write_text("[" * 65 + "]" * 65)  # parses, but deeper than the bound
+    for path in ("/dev/zero", deep, nested):
+        with pytest.raises(InputError, match=r"--tasks.*(bytes|levels)"):
+            _reach_tasks(str(path))
+        with pytest.raises(DatabaseError, match=rf"{re.escape(str(path))}: .*(bytes|levels)"):
+            read_reach_results(path)
+    with pytest.raises(InputError, match=r"--targets.*more than \d+ bytes"):
+        read_targets("/dev/zero")
+    with pytest.raises(InputError, match=r"--targets.*levels"):
+        read_targets(deep)
+
+
+@pytest.mark.e2e
+def test_reach_tasks_from_a_device_is_one_line_not_a_hang(primitives, tmp_path):
+    prims, _ = primitives
+    run = primopt("reach", "--primitives", prims, "--tasks", "/dev/zero", timeout=120)
+    refused(run, "--tasks", "/dev/zero", "bytes")
