@@ -23,7 +23,7 @@ in ``.tmp`` are leftovers of a crash: they are never read and are overwritten or
 One writer at a time holds an exclusive ``flock`` on the journal directory (POSIX only).
 The generic machinery (fsync, atomic commit, locks) lives in :mod:`primopt.store`.
 May use: numpy, h5py, :mod:`primopt.errors`, :mod:`primopt.movement`, :mod:`primopt.plan`,
-:mod:`primopt.store`, :mod:`primopt` (the version).
+:mod:`primopt.store`, :mod:`primopt.jsonsafe`, :mod:`primopt` (the version).
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ import numpy as np
 
 from primopt import __version__
 from primopt.errors import DatabaseError, InputError
+from primopt.jsonsafe import loads
 from primopt.movement import Movement, Task
 from primopt.plan import PLAN_ARRAYS as _PLAN_ARRAYS
 from primopt.plan import SEQUENCES as SEQUENCES
@@ -379,7 +380,13 @@ def _header(f: h5py.File) -> tuple[dict[str, Any], dict[str, Any], Plan]:
         raise ValueError(
             f"n_joints attribute is {n_joints!r}, expected {plan.rest_posture.size} (the plan's)"
         )
-    params = upgrade_params(json.loads(f.attrs["params"]), attrs.get("schema_version"))
+    try:
+        params = loads(f.attrs["params"])  # depth-bounded: a file's JSON never overflows the stack
+    except ValueError as error:
+        raise ValueError(f"params attribute is not readable JSON ({error})") from error
+    if not isinstance(params, dict):
+        raise ValueError(f"params attribute is a JSON {type(params).__name__}, expected an object")
+    params = upgrade_params(params, attrs.get("schema_version"))
     return attrs, params, plan
 
 

@@ -124,7 +124,35 @@ def read_reach_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
             f"{path}: not a primopt database, primitives file or reach-result JSON "
             f"(a JSON object, list or lines with the keys {', '.join(REACH_KEYS)})"
         )
+    for i, item in enumerate(items):
+        check_reach_arrays(item, f"{path}: result {i}")
     return [dict(item) for item in items]
+
+
+def check_reach_arrays(item: Mapping[str, Any], where: str) -> None:
+    """Refuse a reach result whose q (J, n) rad, hand and reference (J, 3) m are not that.
+
+    Every value finite, J >= 2 samples in all three (a q cut short is not a shorter
+    movement: its duration is the reference's). Raises DatabaseError naming ``where`` and
+    the key.
+    """
+    arrays = {}
+    for key in REACH_KEYS:
+        try:
+            arrays[key] = np.asarray(item[key], dtype=float)
+        except (TypeError, ValueError) as error:
+            raise DatabaseError(f"{where}: {key} is not an array of numbers ({error})") from error
+        if not np.all(np.isfinite(arrays[key])):
+            raise DatabaseError(f"{where}: {key} holds nan or inf")
+    q = arrays["q"]
+    if q.ndim != 2 or len(q) < 2 or q.shape[1] < 1:
+        raise DatabaseError(f"{where}: q has shape {q.shape}, expected (J, n) with J >= 2")
+    for key in ("hand", "reference"):
+        if arrays[key].shape != (len(q), 3):
+            raise DatabaseError(
+                f"{where}: {key} has shape {arrays[key].shape}, expected ({len(q)}, 3) "
+                f"like q's {len(q)} samples"
+            )
 
 
 def is_in_memory(source: object) -> bool:

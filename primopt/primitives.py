@@ -12,13 +12,14 @@ Two variants besides the paper's uncentred one: ``centered`` (the mean displacem
 a fixed extra term and PCA runs on the deviations from it) and ``per_joint`` (PCA of each
 joint's J-sample trajectories separately, K primitives per joint, 6K coefficients).
 May use: numpy, h5py, :mod:`primopt.database`, :mod:`primopt.errors`, :mod:`primopt.recorded`,
-:mod:`primopt` (the version).
+:mod:`primopt.jsonsafe`, :mod:`primopt` (the version).
 """
 
 from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from typing import Any
 from pathlib import Path
 
 import h5py
@@ -27,6 +28,7 @@ import numpy as np
 from primopt import __version__
 from primopt.database import Database, open_hdf5, read_database, write_atomically
 from primopt.errors import DatabaseError, InputError
+from primopt.jsonsafe import loads
 from primopt.recorded import JOINTS, RECORDED_HUMAN_MODEL
 
 SCHEMA = "primopt-primitives"
@@ -389,12 +391,42 @@ def load_primitives(path: str | Path) -> Primitives:
                 per_joint=bool(f.attrs["per_joint"]),
                 samples=int(f.attrs["samples"]),
                 duration_s=float(f.attrs["duration_s"]),
-                sources=json.loads(f.attrs["sources"]),
-                arm=json.loads(f.attrs["arm"]) if "arm" in f.attrs else None,
+                sources=_json_attr(f, "sources", list),
+                arm=_json_attr(f, "arm", dict) if "arm" in f.attrs else None,
                 task_group=groups,
             )
         except (KeyError, ValueError, TypeError) as error:
             raise DatabaseError(f"{path}: corrupt primitives file ({error})") from error
+
+
+def _json_attr(f: h5py.File, name: str, kind: type) -> Any:
+    """The JSON attribute ``name`` of ``f``, checked of ``kind`` (a list: of objects).
+
+    Raises ValueError naming the attribute (the caller names the file).
+    """
+    try:
+        value = loads(str(f.attrs[name]))  # depth-bounded
+    except ValueError as error:
+        raise ValueError(f"{name} attribute is not JSON ({error})") from error
+    if not isinstance(value, kind) or (
+        kind is list and not all(isinstance(item, dict) for item in value)
+    ):
+        expected = "a list of objects" if kind is list else "an object"
+        got = "a list holding non-objects" if isinstance(value, list) else type(value).__name__
+        raise ValueError(f"{name} attribute is JSON {got}, expected JSON {expected}")
+    for i, item in enumerate(value if kind is list else ()):
+        movements = item.get("movements")
+        if not isinstance(item.get("path"), str) or not _is_count(movements):
+            raise ValueError(
+                f"{name}[{i}] has path {item.get('path')!r} and movements {movements!r}, "
+                "expected a path string and a count >= 0"
+            )
+    return value
+
+
+def _is_count(value: object) -> bool:
+    """Whether ``value`` is an integer >= 0 (not a bool)."""
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
 
 
 def _read_groups(path: Path, f: h5py.File, m: int) -> np.ndarray | None:

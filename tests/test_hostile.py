@@ -764,3 +764,51 @@ def test_reach_tasks_from_a_device_is_one_line_not_a_hang(primitives, tmp_path):
     prims, _ = primitives
     run = primopt("reach", "--primitives", prims, "--tasks", "/dev/zero", timeout=120)
     refused(run, "--tasks", "/dev/zero", "bytes")
+
+
+# ------------------------------------------------------------------- malformed fields, one line
+@pytest.mark.e2e
+def test_malformed_database_and_primitives_fields_are_one_line_naming_file_and_field(
+    small, tmp_path
+):
+    from toydb import write_db
+
+    db, prims = small
+    listed = copy(db, tmp_path / "listed.h5")
+    with h5py.File(listed, "r+") as f:
+        f.attrs["params"] = json.dumps([1, 2, 3])
+    refused(primopt("db", "info", listed), str(listed), "params", "list")
+    refused(primopt("extract", listed, tmp_path / "out.h5"), str(listed), "params", "list")
+    deep = copy(db, tmp_path / "deep.h5")
+    with h5py.File(deep, "r+") as f:
+        f.attrs["params"] = "[" * 100_000 + "]" * 100_000
+    refused(primopt("db", "info", deep), str(deep), "params", "levels")
+    for i, sources in enumerate(['{"path": "x"}', "[1, 2]", '[{"path": 3}]', "[[[["]):
+        bad = copy(prims, tmp_path / f"sources{i}.h5")
+        with h5py.File(bad, "r+") as f:
+            f.attrs["sources"] = sources
+        refused(primopt("primitives", "info", bad), str(bad), "sources")
+    other = tmp_path / "other.h5"
+    write_db(other, 12, 3, samples=15)
+    refused(primopt("primitives", "eval", prims, other), str(other), str(prims), "samples")
+    assert not (tmp_path / "out.h5").exists()
+
+
+@pytest.mark.e2e
+def test_reach_results_cut_short_or_nan_are_refused_by_view_and_export(primitives, tmp_path):
+    prims, db = primitives
+    q0, target = ",".join(map(str, db.q0[1])), ",".join(map(str, db.target[1]))
+    args = ("--primitives", prims, "--q0", q0, "--target", target, "--k", 5, "--json")
+    run = primopt("reach", *args)
+    assert run.returncode == 0, run.stderr
+    good = json.loads(run.stdout)
+    cut = tmp_path / "cut.json"
+    cut.write_text(json.dumps({**good, "q": good["q"][:3]}))
+    nan = tmp_path / "nan.json"
+    q = np.array(good["q"])
+    q[4, 2] = np.nan
+    nan.write_text(json.dumps({**good, "q": q.tolist()}))  # Python's JSON writes NaN
+    for bad, words in ((cut, ("q", "(3,")), (nan, ("q", "nan"))):
+        refused(primopt("export", bad, "--rate", 100, tmp_path / "e.json"), str(bad), *words)
+        refused(primopt("view", bad, "--save", tmp_path / "v.rrd"), str(bad), *words)
+    assert not (tmp_path / "e.json").exists() and not (tmp_path / "v.rrd").exists()

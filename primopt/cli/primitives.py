@@ -101,6 +101,13 @@ def cmd_primitives_eval(args: argparse.Namespace) -> int:
     d = displacements(read_database(args.database, allow_partial=args.allow_partial))
     if len(d) == 0:
         raise InputError("DB.h5", args.database, "a database with converged movements")
+    if d.shape[1:] != p.phi.shape[1:]:
+        n, samples = p.phi.shape[1:]
+        raise InputError(
+            "DB.h5",
+            f"{args.database} (movements of {d.shape[1]} joints x {d.shape[2]} samples)",
+            f"{n} joints x {samples} samples like the primitives of {args.primitives}",
+        )
     ks = args.k or list(range(1, p.k_max + 1))
     result = {"movements": int(len(d)), "rmse_rad": {str(k): p.rmse(d, k) for k in ks}}
     if args.json:
