@@ -288,6 +288,9 @@ class ArmModel:
             frames = sorted({f.name for f in full.frames if f.type == pin.FrameType.BODY})
             raise ModelError(f"tip frame {spec.tip_frame!r} not in {label}; links: {frames}")
         frame_id(full, spec.tip_frame, label)  # a name no link carries and several frames do
+        if spec.joints is not None and len(set(spec.joints)) != len(spec.joints):
+            twice = sorted({j for j in spec.joints if spec.joints.count(j) > 1})
+            raise InputError("joints", list(spec.joints), f"distinct joint names ({twice} twice)")
         chain, base = _chain(full, spec, label)
         locked = _locked_posture(full, chain, dict(spec.locked), label)
         others = [j for j in range(1, full.njoints) if j not in chain]

@@ -812,3 +812,24 @@ def test_reach_results_cut_short_or_nan_are_refused_by_view_and_export(primitive
         refused(primopt("export", bad, "--rate", 100, tmp_path / "e.json"), str(bad), *words)
         refused(primopt("view", bad, "--save", tmp_path / "v.rrd"), str(bad), *words)
     assert not (tmp_path / "e.json").exists() and not (tmp_path / "v.rrd").exists()
+
+
+def test_duplicate_joints_are_named(tmp_path):
+    from primopt.arm import ArmModel
+
+    joints = ["R_SHOULDER_P", "R_SHOULDER_R", "R_SHOULDER_R", "R_ELBOW_P"]
+    with pytest.raises(InputError, match=r"distinct joint names \(\['R_SHOULDER_R'\] twice\)"):
+        ArmModel.from_spec("hrp2", joints=tuple(joints))
+
+
+@pytest.mark.e2e
+def test_report_refuses_a_recorded_database_as_the_robot_one(tmp_path):
+    from toydb import write_db
+
+    human = tmp_path / "human.h5"
+    write_db(human, 12, 3, participants=3)
+    with h5py.File(human, "r+") as f:
+        f.attrs["source"] = "recorded"
+    run = primopt("report", "--robot", human, "--out", tmp_path / "out")
+    refused(run, "--robot", str(human), "synthesized")
+    assert not (tmp_path / "out").exists()
