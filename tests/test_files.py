@@ -164,7 +164,8 @@ def test_kinds_by_content_not_by_extension(tmp_path: Path) -> None:
     p = tmp_path / "prims.dat"
     save_primitives(extract([db], k_max=3), p)
     reach = tmp_path / "reach.h5"
-    reach.write_text(json.dumps({"q": [[0.0], [1.0]], "hand": [[0, 0, 0]] * 2, "reference": []}))
+    two = [[0, 0, 0]] * 2
+    reach.write_text(json.dumps({"q": [[0.0], [1.0]], "hand": two, "reference": two}))
     assert [files.file_kind(x) for x in (db, p, reach)] == ["database", "primitives", "reach"]
     foreign = tmp_path / "foreign.h5"
     with h5py.File(foreign, "w") as f:
