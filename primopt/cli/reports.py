@@ -53,12 +53,12 @@ def cmd_report(args: argparse.Namespace) -> int:
     """Figures and table of the primitive analysis."""
     if args.robot is None and args.human is None:
         raise InputError("--robot/--human", None, "at least one database")
+    out = check_output("--out", args.out, folder=True)
     if args.robot is not None:
         from primopt.database import read_database
 
         if read_database(args.robot).attrs.get("source") == "recorded":
             raise InputError("--robot", args.robot, "a synthesized database, not recorded ones")
-    out = check_output("--out", args.out, folder=True)
     out.mkdir(parents=True, exist_ok=True)
     with one_writer(out):
         return _report(args, out)
