@@ -548,7 +548,9 @@ def _unbound_continuous(text: str, label: str) -> tuple[str, set[str]]:
 def _holds(path: Path, sha256: str) -> bool:
     """Whether ``path`` is a URDF file whose text has this SHA-256 (the spec's own file)."""
     try:
-        return path.suffix == ".urdf" and hashlib.sha256(path.read_bytes()).hexdigest() == sha256
+        if path.suffix != ".urdf" or not path.is_file():  # a regular file: never a device
+            return False
+        return hashlib.sha256(path.read_bytes()).hexdigest() == sha256
     except OSError:
         return False
 
