@@ -833,3 +833,14 @@ def test_report_refuses_a_recorded_database_as_the_robot_one(tmp_path):
     run = primopt("report", "--robot", human, "--out", tmp_path / "out")
     refused(run, "--robot", str(human), "synthesized")
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.e2e
+def test_report_says_when_k_max_is_reduced_to_the_rank(tmp_path):
+    from toydb import write_db
+
+    db = tmp_path / "db.h5"
+    write_db(db, 12, 3)
+    run = primopt("report", "--robot", db, "--out", tmp_path / "out", "--k-max", 50)
+    assert run.returncode == 0, run.stderr
+    assert "--k-max 50 reduced to the rank of: robot 3" in run.stderr, run.stderr

@@ -71,6 +71,12 @@ def _report(args: argparse.Namespace, out: Path) -> int:
 
     partial = args.allow_partial
     analysis = analyse(args.robot, args.human, k_max=args.k_max, allow_partial=partial)
+    reduced = {n: p.k_max for n, p in analysis.primitives.items() if p.k_max < args.k_max}
+    if reduced:  # said, not silent: a database has fewer independent movements than asked
+        ranks = ", ".join(f"{name} {k}" for name, k in reduced.items())
+        print(
+            f"primopt: note: --k-max {args.k_max} reduced to the rank of: {ranks}", file=sys.stderr
+        )
     figures = draw_figures(analysis, out)
     fig5_errors = {}
     if args.robot is not None:
