@@ -265,9 +265,9 @@ class ArmModel:
         arm = cls.__new__(cls)
         arm._build(spec)
         source = Path(spec.source)
-        arm.urdf_path = source if source.suffix == ".urdf" and source.is_file() else None
         if spec.name in BUNDLED and spec.source == spec.name:
-            arm.urdf_path = MODELS_DIR / BUNDLED[spec.name].urdf
+            source = MODELS_DIR / BUNDLED[spec.name].urdf
+        arm.urdf_path = source if _holds(source, spec.sha256) else None
         return arm
 
     @classmethod
@@ -288,6 +288,9 @@ class ArmModel:
             frames = sorted({f.name for f in full.frames if f.type == pin.FrameType.BODY})
             raise ModelError(f"tip frame {spec.tip_frame!r} not in {label}; links: {frames}")
         frame_id(full, spec.tip_frame, label)  # a name no link carries and several frames do
+        if spec.joints is not None and len(set(spec.joints)) != len(spec.joints):
+            twice = sorted({j for j in spec.joints if spec.joints.count(j) > 1})
+            raise InputError("joints", list(spec.joints), f"distinct joint names ({twice} twice)")
         chain, base = _chain(full, spec, label)
         locked = _locked_posture(full, chain, dict(spec.locked), label)
         others = [j for j in range(1, full.njoints) if j not in chain]
@@ -323,6 +326,8 @@ class ArmModel:
                 f"limit {upper[h]} rad"
             )
         self.lower, self.upper = lower, upper
+        _check_inertials(text, set(self.joint_names), label)
+        _check_joint_inertia(model, np.clip(0.0, lower, upper), self.joint_names, label)
         if spec.damping is not None:
             damping = as_vector("damping", spec.damping, self.n)
             if np.any(damping < 0):
@@ -538,6 +543,88 @@ def _unbound_continuous(text: str, label: str) -> tuple[str, set[str]]:
             limit.set("upper", str(_UNBOUNDED))
             names.add(joint.get("name"))
     return (ET.tostring(root, encoding="unicode") if names else text), names
+
+
+def _holds(path: Path, sha256: str) -> bool:
+    """Whether ``path`` is a URDF file whose text has this SHA-256 (the spec's own file)."""
+    try:
+        if path.suffix != ".urdf" or not path.is_file():  # a regular file: never a device
+            return False
+        return hashlib.sha256(path.read_bytes()).hexdigest() == sha256
+    except OSError:
+        return False
+
+
+def _moving_links(root: ET.Element, joints: set[str]) -> dict[str, str]:
+    """Links the actuated ``joints`` move (their descendants in the URDF tree), by the joint."""
+    children: dict[str, list[tuple[str, str]]] = {}
+    for joint in root.iter("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is not None and child is not None:
+            item = (str(joint.get("name")), str(child.get("link")))
+            children.setdefault(str(parent.get("link")), []).append(item)
+    moving: dict[str, str] = {}
+    stack = [(child, name) for kids in children.values() for name, child in kids if name in joints]
+    while stack:
+        link, joint = stack.pop()
+        if link not in moving:
+            moving[link] = joint
+            stack += [(child, joint) for _, child in children.get(link, [])]
+    return moving
+
+
+def _check_inertials(text: str, joints: set[str], label: str) -> None:
+    """Refuse a link the arm moves whose ``<inertial>`` is not a rigid body's (ModelError).
+
+    A moved link's mass must be a finite number >= 0 and its six inertia values finite; a
+    massless link has zero inertia, any link a positive semi-definite one, kg*m^2 (zero: a
+    point mass). urdfdom drops an inertial it cannot parse (``nan``) and pinocchio would take
+    the link as massless; a joint that moves no inertia at all is :func:`_check_joint_inertia`'s.
+    Links no actuated joint moves are not checked (replay repairs those, with a warning).
+    """
+    root = ET.fromstring(text)
+    moving = _moving_links(root, joints)
+    for link in root.iter("link"):
+        name = str(link.get("name"))
+        inertial = link.find("inertial")
+        if name not in moving or inertial is None:
+            continue
+        where = f"{label}: link {name!r}, which the arm moves (joint {moving[name]!r})"
+        mass_el, inertia_el = inertial.find("mass"), inertial.find("inertia")
+        keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+        try:
+            mass = float(mass_el.get("value", "")) if mass_el is not None else float("nan")
+            given = inertia_el.attrib if inertia_el is not None else {}
+            values = [float(given.get(k, "0")) for k in keys]
+        except ValueError as exc:
+            raise ModelError(f"{where}: the inertial cannot be read ({exc})") from exc
+        if not np.isfinite(mass) or mass < 0:
+            raise ModelError(f"{where}: mass {mass} kg, expected a finite number >= 0")
+        if not np.all(np.isfinite(values)):
+            raise ModelError(f"{where}: inertia {values} kg*m^2 is not finite")
+        ixx, ixy, ixz, iyy, iyz, izz = values
+        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        lowest = float(np.linalg.eigvalsh(inertia)[0])
+        if mass == 0 and np.any(inertia != 0):
+            raise ModelError(f"{where}: mass 0 kg with a non-zero inertia {values} kg*m^2")
+        if lowest < -1e-12 * max(1.0, float(np.abs(inertia).max())):  # a point mass: 0 is fine
+            raise ModelError(
+                f"{where}: inertia {values} kg*m^2 is not positive semi-definite "
+                f"(smallest eigenvalue {lowest:.3g})"
+            )
+
+
+def _check_joint_inertia(model: pin.Model, q: np.ndarray, names: list[str], label: str) -> None:
+    """Refuse an actuated joint that moves no mass (M_hh <= 0 at ``q``: singular dynamics)."""
+    diagonal = np.diag(pin.crba(model, model.createData(), q))
+    bad = ~(diagonal > 0)
+    if np.any(bad):
+        h = int(np.argmax(bad))
+        raise ModelError(
+            f"{label}: joint {names[h]!r} moves no inertia about its axis (M_hh = "
+            f"{diagonal[h]:.3g} kg*m^2 at q = 0 clipped into the limits): the masses and "
+            "inertias of the links it moves are zero or on its axis"
+        )
 
 
 def _ancestors(model: pin.Model, joint: int) -> list[int]:

@@ -17,12 +17,11 @@ benchmarks and the paper's tables):
 It sits low in the house (below :mod:`primopt.viz`, :mod:`primopt.robot`, :mod:`primopt.human`,
 :mod:`primopt.paper` and :mod:`primopt.cli`), so it reads files with the domain readers only.
 May use: h5py, numpy, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.primitives`,
-:mod:`primopt.recorded`, :mod:`primopt.errors`.
+:mod:`primopt.recorded`, :mod:`primopt.errors`, :mod:`primopt.jsonsafe`.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import re
 from collections.abc import Iterable, Mapping, Sequence
@@ -33,6 +32,7 @@ import h5py
 import numpy as np
 
 from primopt.errors import DatabaseError, InputError, ModelError, PrimoptError
+from primopt.jsonsafe import BoundError, loads, read_bounded
 
 if TYPE_CHECKING:
     from primopt.arm import ArmModel
@@ -101,17 +101,21 @@ def read_reach_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_bounded(path).decode("utf-8")  # a device or a pipe too: bounded
     except FileNotFoundError:
         # no cause to keep: the message names the missing file
         raise DatabaseError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as error:
+    except (OSError, ValueError) as error:
         raise DatabaseError(f"{path}: not a reach-result JSON file ({error})") from error
     try:
-        data: object = json.loads(text)
+        data: object = loads(text)
+    except BoundError as error:
+        raise DatabaseError(f"{path}: not a reach-result JSON file ({error})") from error
     except ValueError:
         try:
-            data = [json.loads(line) for line in text.splitlines() if line.strip()]
+            data = [loads(line) for line in text.splitlines() if line.strip()]
+        except BoundError as error:
+            raise DatabaseError(f"{path}: not a reach-result JSON file ({error})") from error
         except ValueError:
             data = None
     items = [data] if isinstance(data, Mapping) else data
@@ -120,7 +124,35 @@ def read_reach_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
             f"{path}: not a primopt database, primitives file or reach-result JSON "
             f"(a JSON object, list or lines with the keys {', '.join(REACH_KEYS)})"
         )
+    for i, item in enumerate(items):
+        check_reach_arrays(item, f"{path}: result {i}")
     return [dict(item) for item in items]
+
+
+def check_reach_arrays(item: Mapping[str, Any], where: str) -> None:
+    """Refuse a reach result whose q (J, n) rad, hand and reference (J, 3) m are not that.
+
+    Every value finite, J >= 2 samples in all three (a q cut short is not a shorter
+    movement: its duration is the reference's). Raises DatabaseError naming ``where`` and
+    the key.
+    """
+    arrays = {}
+    for key in REACH_KEYS:
+        try:
+            arrays[key] = np.asarray(item[key], dtype=float)
+        except (TypeError, ValueError) as error:
+            raise DatabaseError(f"{where}: {key} is not an array of numbers ({error})") from error
+        if not np.all(np.isfinite(arrays[key])):
+            raise DatabaseError(f"{where}: {key} holds nan or inf")
+    q = arrays["q"]
+    if q.ndim != 2 or len(q) < 2 or q.shape[1] < 1:
+        raise DatabaseError(f"{where}: q has shape {q.shape}, expected (J, n) with J >= 2")
+    for key in ("hand", "reference"):
+        if arrays[key].shape != (len(q), 3):
+            raise DatabaseError(
+                f"{where}: {key} has shape {arrays[key].shape}, expected ({len(q)}, 3) "
+                f"like q's {len(q)} samples"
+            )
 
 
 def is_in_memory(source: object) -> bool:

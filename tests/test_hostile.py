@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import urllib.error
@@ -795,3 +796,279 @@ def test_a_reader_refuses_a_journal_that_is_a_link(shared, tmp_path):
     planted_link(shared / "db.h5.journal", elsewhere)
     with pytest.raises(DatabaseError, match="symbolic link"):
         read_database(db)
+# ------------------------------------------------------------------- meshes and model loads
+#: The bundled HRP-2 arm's URDF text (its links carry no mesh).
+HRP2_URDF = (Path(__file__).resolve().parents[1] / "primopt/models/hrp2_right_arm.urdf").read_text()
+
+
+def stl(path: Path, mark: str) -> Path:
+    """An ASCII STL file of one triangle named ``mark`` (the name is a searchable mark)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(
+        f"solid {mark}\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 0.1 0 0\n"
+        f"vertex 0 0.1 0\nendloop\nendfacet\nendsolid {mark}\n"
+    )
+    return path
+
+
+def with_meshes(text: str, link: str, *names: str) -> str:
+    """``text`` with one ``<visual>`` mesh per name on ``link``."""
+    visuals = "".join(
+        f'<visual><geometry><mesh filename="{name}"/></geometry></visual>' for name in names
+    )
+    old = f'<link name="{link}">'
+    assert old in text
+    return text.replace(old, old + visuals)
+
+
+def reach_file(arm, path: Path) -> Path:
+    from primopt.metrics import min_jerk
+
+    tau = np.linspace(0.0, 1.0, 5)
+    q = np.outer(1 - tau, arm.rest_posture) + np.outer(tau, arm.rest_posture + 0.2)
+    hand = arm.hand(q)
+    reference = min_jerk(hand[0], hand[-1], tau)
+    body = {"q": q.tolist(), "hand": hand.tolist(), "reference": reference.tolist()}
+    path.write_text(json.dumps(body))
+    return path
+
+
+def test_meshes_outside_the_urdf_package_are_never_read(tmp_path):
+    from primopt import viz
+    from primopt.arm import ArmModel
+
+    secret = stl(tmp_path / "home" / "secret.stl", "SECRETMESHMARK")
+    package = tmp_path / "pkg"
+    (package / "urdf").mkdir(parents=True)
+    (package / "package.xml").write_text("<package><name>pkg</name></package>")
+    stl(package / "meshes" / "arm.stl", "OWNMESHMARK")
+    (package / "urdf" / "link.stl").symlink_to(secret)
+    urdf = package / "urdf" / "arm.urdf"
+    text = with_meshes(
+        HRP2_URDF, "forearm_link", "../meshes/arm.stl", "package://pkg/meshes/arm.stl"
+    )
+    hostile = [
+        f"file://{secret}",
+        "../../home/secret.stl",
+        str(secret),
+        "link.stl",
+        "package://pkg/../home/secret.stl",
+        "package://home/secret.stl",
+    ]
+    urdf.write_text(with_meshes(text, "upper_arm_link", *hostile))
+    arm = ArmModel(urdf, "palm")
+    with pytest.warns(RuntimeWarning) as warned:
+        out = viz.view(
+            reach_file(arm, tmp_path / "r.json"),
+            model=str(urdf),
+            tip_frame="palm",
+            save=tmp_path / "r.rrd",
+        )
+    recording = Path(out).read_bytes()
+    assert b"OWNMESHMARK" in recording  # the package's own mesh is drawn (the mark is findable)
+    assert b"SECRETMESHMARK" not in recording
+    said = " ".join(str(w.message) for w in warned)
+    for name in hostile[:5]:
+        assert f"{name!r}" in said and "not read" in said, said  # each refusal says so
+
+
+def test_a_database_arm_draws_meshes_only_from_the_file_holding_its_embedded_text(tmp_path):
+    from primopt.arm import ArmModel, ArmSpec
+    from primopt.viz.robot import link_visuals
+
+    stl(tmp_path / "meshes" / "arm.stl", "OWNMESHMARK")
+    urdf = tmp_path / "arm.urdf"
+    urdf.write_text(with_meshes(HRP2_URDF, "forearm_link", "meshes/arm.stl"))
+    spec = ArmSpec.from_dict(ArmSpec.resolve(str(urdf), tip_frame="palm").to_dict())
+    assert [v.link for v in link_visuals(ArmModel.from_spec(spec))] == ["forearm_link"]
+    # the file the database names is swapped for one drawing a secret: its meshes are not read
+    stl(tmp_path / "secret.stl", "SECRETMESHMARK")
+    urdf.write_text(with_meshes(HRP2_URDF, "forearm_link", "secret.stl"))
+    arm = ArmModel.from_spec(spec)
+    assert arm.urdf_path is None and link_visuals(arm) == []
+    assert "secret" not in arm.spec.urdf
+
+
+def broken_inertial(link: str, mass: str, inertia: str) -> str:
+    """HRP-2's URDF with ``link``'s mass value and inertia element replaced."""
+    start = HRP2_URDF.index(f'<link name="{link}">')
+    end = HRP2_URDF.index("</link>", start)
+    body = re.sub(r'<mass value="[^"]*"/>', f'<mass value="{mass}"/>', HRP2_URDF[start:end])
+    body = re.sub(r"<inertia [^>]*/>", inertia, body)
+    return HRP2_URDF[:start] + body + HRP2_URDF[end:]
+
+
+def inertia(ixx: str = "0.01", ixy: str = "0", izz: str = "0.002") -> str:
+    return f'<inertia ixx="{ixx}" iyy="0.01" izz="{izz}" ixy="{ixy}" ixz="0" iyz="0"/>'
+
+
+POSITIVE = inertia()
+
+
+@pytest.mark.parametrize(
+    ("mass", "inertia", "words"),
+    [
+        ("nan", POSITIVE, "mass nan"),
+        ("-1.8", POSITIVE, "mass -1.8"),
+        ("abc", POSITIVE, "cannot be read"),
+        ("1.8", inertia(ixx="nan"), "not finite"),
+        ("1.8", inertia(ixy="0.05"), "positive semi-definite"),
+        ("1.8", inertia(izz="-0.002"), "positive semi-definite"),
+        ("0", POSITIVE, "mass 0 kg with a non-zero inertia"),
+    ],
+)
+def test_bad_masses_and_inertias_on_a_moving_link_name_the_urdf_and_the_link(
+    tmp_path, mass, inertia, words
+):
+    from primopt.arm import ArmModel
+    from primopt.errors import ModelError
+
+    urdf = tmp_path / "broken.urdf"
+    urdf.write_text(broken_inertial("upper_arm_link", mass, inertia))
+    with pytest.raises(ModelError, match=re.escape(words)) as error:
+        ArmModel(urdf, "palm")
+    assert "broken.urdf" in str(error.value) and "'upper_arm_link'" in str(error.value)
+
+
+def test_a_joint_moving_no_mass_is_refused_but_off_arm_links_are_not_checked(tmp_path):
+    from primopt.arm import ArmModel
+    from primopt.errors import ModelError
+
+    zero = '<inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/>'
+    text = HRP2_URDF
+    for link in (
+        "shoulder_pitch_link",
+        "shoulder_roll_link",
+        "upper_arm_link",
+        "forearm_link",
+        "wrist_yaw_link",
+        "hand_link",
+    ):
+        start = text.index(f'<link name="{link}">')
+        end = text.index("</link>", start)
+        body = re.sub(r'<mass value="[^"]*"/>', '<mass value="0"/>', text[start:end])
+        text = text[:start] + re.sub(r"<inertia [^>]*/>", zero, body) + text[end:]
+    urdf = tmp_path / "massless.urdf"
+    urdf.write_text(text)
+    with pytest.raises(ModelError, match="massless.urdf: joint 'R_SHOULDER_P' moves no inertia"):
+        ArmModel(urdf, "palm")
+    # masses kept, every inertia zero: the point masses lie on the shoulder yaw's axis
+    points = tmp_path / "points.urdf"
+    points.write_text(re.sub(r"<inertia [^>]*/>", zero, HRP2_URDF))
+    with pytest.raises(ModelError, match="points.urdf: joint 'R_SHOULDER_Y' moves no inertia"):
+        ArmModel(points, "palm")
+    # a broken link the arm does not move (above its base) is left to the replay's repair
+    off = tmp_path / "off.urdf"
+    off.write_text(broken_inertial("shoulder_pitch_link", "nan", POSITIVE))
+    joints = ["R_SHOULDER_R", "R_SHOULDER_Y", "R_ELBOW_P", "R_WRIST_Y", "R_WRIST_P"]
+    arm = ArmModel(off, "palm", joints=joints)
+    assert arm.n == 5
+
+
+# ------------------------------------------------------------------- bounded reading
+def test_devices_and_deep_json_are_refused_with_one_bounded_read(tmp_path):
+    from primopt.cli.reach import _reach_tasks
+    from primopt.errors import DatabaseError
+    from primopt.files import read_reach_results
+    from primopt.tasks.grids import read_targets
+
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    nested = tmp_path / "nested.json"
+    nested.write_text("[" * 65 + "]" * 65)  # parses, but deeper than the bound
+    for path in ("/dev/zero", deep, nested):
+        with pytest.raises(InputError, match=r"--tasks.*(bytes|levels)"):
+            _reach_tasks(str(path))
+        with pytest.raises(DatabaseError, match=rf"{re.escape(str(path))}: .*(bytes|levels)"):
+            read_reach_results(path)
+    with pytest.raises(InputError, match=r"--targets.*more than \d+ bytes"):
+        read_targets("/dev/zero")
+    with pytest.raises(InputError, match=r"--targets.*levels"):
+        read_targets(deep)
+
+
+@pytest.mark.e2e
+def test_reach_tasks_from_a_device_is_one_line_not_a_hang(primitives, tmp_path):
+    prims, _ = primitives
+    run = primopt("reach", "--primitives", prims, "--tasks", "/dev/zero", timeout=120)
+    refused(run, "--tasks", "/dev/zero", "bytes")
+
+
+# ------------------------------------------------------------------- malformed fields, one line
+@pytest.mark.e2e
+def test_malformed_database_and_primitives_fields_are_one_line_naming_file_and_field(
+    small, tmp_path
+):
+    from toydb import write_db
+
+    db, prims = small
+    listed = copy(db, tmp_path / "listed.h5")
+    with h5py.File(listed, "r+") as f:
+        f.attrs["params"] = json.dumps([1, 2, 3])
+    refused(primopt("db", "info", listed), str(listed), "params", "list")
+    refused(primopt("extract", listed, tmp_path / "out.h5"), str(listed), "params", "list")
+    deep = copy(db, tmp_path / "deep.h5")
+    with h5py.File(deep, "r+") as f:
+        f.attrs["params"] = "[" * 100_000 + "]" * 100_000
+    refused(primopt("db", "info", deep), str(deep), "params", "levels")
+    for i, sources in enumerate(['{"path": "x"}', "[1, 2]", '[{"path": 3}]', "[[[["]):
+        bad = copy(prims, tmp_path / f"sources{i}.h5")
+        with h5py.File(bad, "r+") as f:
+            f.attrs["sources"] = sources
+        refused(primopt("primitives", "info", bad), str(bad), "sources")
+    other = tmp_path / "other.h5"
+    write_db(other, 12, 3, samples=15)
+    refused(primopt("primitives", "eval", prims, other), str(other), str(prims), "samples")
+    assert not (tmp_path / "out.h5").exists()
+
+
+@pytest.mark.e2e
+def test_reach_results_cut_short_or_nan_are_refused_by_view_and_export(primitives, tmp_path):
+    prims, db = primitives
+    q0, target = ",".join(map(str, db.q0[1])), ",".join(map(str, db.target[1]))
+    args = ("--primitives", prims, "--q0", q0, "--target", target, "--k", 5, "--json")
+    run = primopt("reach", *args)
+    assert run.returncode == 0, run.stderr
+    good = json.loads(run.stdout)
+    cut = tmp_path / "cut.json"
+    cut.write_text(json.dumps({**good, "q": good["q"][:3]}))
+    nan = tmp_path / "nan.json"
+    q = np.array(good["q"])
+    q[4, 2] = np.nan
+    nan.write_text(json.dumps({**good, "q": q.tolist()}))  # Python's JSON writes NaN
+    for bad, words in ((cut, ("q", "(3,")), (nan, ("q", "nan"))):
+        refused(primopt("export", bad, "--rate", 100, tmp_path / "e.json"), str(bad), *words)
+        refused(primopt("view", bad, "--save", tmp_path / "v.rrd"), str(bad), *words)
+    assert not (tmp_path / "e.json").exists() and not (tmp_path / "v.rrd").exists()
+
+
+def test_duplicate_joints_are_named(tmp_path):
+    from primopt.arm import ArmModel
+
+    joints = ["R_SHOULDER_P", "R_SHOULDER_R", "R_SHOULDER_R", "R_ELBOW_P"]
+    with pytest.raises(InputError, match=r"distinct joint names \(\['R_SHOULDER_R'\] twice\)"):
+        ArmModel.from_spec("hrp2", joints=tuple(joints))
+
+
+@pytest.mark.e2e
+def test_report_refuses_a_recorded_database_as_the_robot_one(tmp_path):
+    from toydb import write_db
+
+    human = tmp_path / "human.h5"
+    write_db(human, 12, 3, participants=3)
+    with h5py.File(human, "r+") as f:
+        f.attrs["source"] = "recorded"
+    run = primopt("report", "--robot", human, "--out", tmp_path / "out")
+    refused(run, "--robot", str(human), "synthesized")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.e2e
+def test_report_says_when_k_max_is_reduced_to_the_rank(tmp_path):
+    from toydb import write_db
+
+    db = tmp_path / "db.h5"
+    write_db(db, 12, 3)
+    run = primopt("report", "--robot", db, "--out", tmp_path / "out", "--k-max", 50)
+    assert run.returncode == 0, run.stderr
+    assert "--k-max 50 reduced to the rank of: robot 3" in run.stderr, run.stderr

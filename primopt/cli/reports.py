@@ -55,6 +55,11 @@ def cmd_report(args: argparse.Namespace) -> int:
         raise InputError("--robot/--human", None, "at least one database")
     out = check_output("--out", args.out, folder=True)
     check_not_input("--out", out, args.robot, args.human)
+    if args.robot is not None:
+        from primopt.database import read_database
+
+        if read_database(args.robot).attrs.get("source") == "recorded":
+            raise InputError("--robot", args.robot, "a synthesized database, not recorded ones")
     out.mkdir(parents=True, exist_ok=True)
     with one_writer(out):
         return _report(args, out)
@@ -67,6 +72,12 @@ def _report(args: argparse.Namespace, out: Path) -> int:
 
     partial = args.allow_partial
     analysis = analyse(args.robot, args.human, k_max=args.k_max, allow_partial=partial)
+    reduced = {n: p.k_max for n, p in analysis.primitives.items() if p.k_max < args.k_max}
+    if reduced:  # said, not silent: a database has fewer independent movements than asked
+        ranks = ", ".join(f"{name} {k}" for name, k in reduced.items())
+        print(
+            f"primopt: note: --k-max {args.k_max} reduced to the rank of: {ranks}", file=sys.stderr
+        )
     figures = draw_figures(analysis, out)
     fig5_errors = {}
     if args.robot is not None:
