@@ -140,3 +140,11 @@ class MissingExtraError(PrimoptError, ImportError):
         self.module = module
         self.extra = extra
         super().__init__(f'{what}: pip install "primopt[{extra}]"', name=module)
+
+
+class BoundError(ValueError):
+    """An input over a reading bound (bytes or depth); ``str(error)`` says which, in words.
+
+    Raised by :mod:`primopt.jsonsafe`'s bounded readers; each reader turns it into the error of
+    its file (naming the file and the field).
+    """

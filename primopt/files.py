@@ -31,8 +31,8 @@ from typing import TYPE_CHECKING, Any
 import h5py
 import numpy as np
 
-from primopt.errors import DatabaseError, InputError, ModelError, PrimoptError
-from primopt.jsonsafe import BoundError, loads, read_bounded
+from primopt.errors import BoundError, DatabaseError, InputError, ModelError, PrimoptError
+from primopt.jsonsafe import loads, read_bounded
 
 if TYPE_CHECKING:
     from primopt.arm import ArmModel

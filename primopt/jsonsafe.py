@@ -5,7 +5,7 @@ and tuples; :func:`json_line` writes a value as one compact line by that rule. R
 bounded: :func:`read_bounded` reads a file, device or pipe up to a byte limit and
 :func:`loads` parses JSON up to a nesting depth, so that no input makes a reader hang, grow
 without bound or overflow the stack.
-May use: the standard library only.
+May use: the standard library, :mod:`primopt.errors` (the bound's error).
 """
 
 from __future__ import annotations
@@ -15,14 +15,12 @@ import math
 import os
 from typing import Any
 
+from primopt.errors import BoundError
+
 #: Largest JSON (or CSV) input a reader takes, bytes.
 MAX_INPUT_BYTES = 64 * 2**20
 #: Deepest nesting of lists and objects in JSON input.
 MAX_DEPTH = 64
-
-
-class BoundError(ValueError):
-    """An input over a reading bound (bytes or depth); ``str(error)`` says which, in words."""
 
 
 def finite(obj: Any) -> Any:

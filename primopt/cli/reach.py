@@ -26,8 +26,8 @@ from primopt.cli.options import (
     positive_int,
 )
 from primopt.cli.output import print_json
-from primopt.errors import InputError
-from primopt.jsonsafe import MAX_DEPTH, BoundError, finite, loads, read_bounded
+from primopt.errors import BoundError, InputError
+from primopt.jsonsafe import MAX_DEPTH, finite, loads, read_bounded
 from primopt.store import check_not_input, check_output
 
 #: Most tasks in one ``reach --tasks`` file, and the largest such file (bytes).
