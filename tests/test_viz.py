@@ -668,7 +668,7 @@ def test_single_layout(real_db: Path, tmp_path: Path) -> None:
     assert grid["plane"][0][3] == pytest.approx(-0.45)
     plots = views(parts, "TimeSeries")
     for i in (0, 1):
-        (joints,) = [v for v in plots.values() if query(v) == [f"+ /movement/{i}/joints/**"]]
+        (joints,) = [v for v in plots.values() if query(v) == [f"+ /movement/{i}/joint_angles"]]
         assert joints["display_name"] == [f"movement {i}: joint angles (rad)"]
         (speed,) = [v for v in plots.values() if f"+ /movement/{i}/hand/speed" in query(v)]
         assert f"+ /movement/{i}/hand/reference_speed" in query(speed)
@@ -677,10 +677,13 @@ def test_single_layout(real_db: Path, tmp_path: Path) -> None:
     assert texts == {"/info", "/movement/0/info", "/movement/1/info"}
     panel = parts["time_panel"]
     assert panel["timeline"] == ["time"] and panel["play_state"] == [1]  # paused
-    # the 3D camera looks at the middle of the base and the hand paths, from in front
+    # the 3D camera looks at the middle of the arm's workspace (the base, the hand paths and
+    # the arm at the start and the end of each movement), from in front
     eye = space["EyeControls3D"]
     db = read_database(real_db)
-    points = np.vstack([np.zeros((1, 3)), *db.hand.transpose(0, 2, 1)])
+    arm = ArmModel.bundled("hrp2")
+    ends = [viz.skeleton(arm, q.T[[0, -1]]).reshape(-1, 3) for q in db.q]
+    points = np.vstack([np.zeros((1, 3)), *db.hand.transpose(0, 2, 1), *ends])
     middle = (points.min(axis=0) + points.max(axis=0)) / 2
     np.testing.assert_allclose(eye["look_target"][0], middle, atol=1e-6)
     assert eye["position"][0][0] > middle[0] + 0.3  # x forward: the camera is in front
@@ -850,7 +853,7 @@ def test_against_overlays_the_optimal_movement(
     assert share(parts, path3d) >= 0.5
     plots = views(parts, "TimeSeries")
     assert any(
-        set(query(v)) == {"+ /movement/0/joints/**", "+ /against/0/joints/**"}
+        set(query(v)) == {"+ /movement/0/joint_angles", "+ /against/0/joint_angles"}
         for v in plots.values()
     )
     assert any("+ /against/0/hand/speed" in query(v) for v in plots.values())

@@ -207,7 +207,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
                 + ("" if info["ok"] else f"; FAILED: {info['failure']}")
             )
     if args.rerun is not None:
-        save_rerun(results, args.rerun)
+        save_rerun(results, args.rerun, arm)
     if args.plot is not None:
         plot_replay(results[0], args.plot)
     broken = [tr.movement for tr in trajectories if not tr.within_limits]

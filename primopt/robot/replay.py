@@ -606,43 +606,76 @@ def summary(result: Replay, trajectory: Trajectory | None = None) -> dict[str, A
 
 
 # ------------------------------------------------------------------------------ output
-def log_replay(rec: rr.RecordingStream, results: list[Replay]) -> None:
+def log_replay(rec: rr.RecordingStream, results: list[Replay], arm: ArmModel | None = None) -> None:
     """Log planned vs simulated replays into ``rec`` under ``/replay/{movement}``.
 
     Per joint: ``joints/{name}/planned`` and ``/simulated`` (rad), ``effort/{name}/command``,
-    ``/applied`` and ``/limit`` (N*m); ``hand_error_mm``; the hand paths
-    ``hand/planned`` and ``hand/simulated`` (3D line strips) and ``hand/now`` (points over
-    time). Timeline ``time`` (a duration, s).
+    ``/applied`` and ``/limit`` (N*m); ``effort_use_pct/joints`` (|applied| / limit per joint,
+    %, one series per joint in chain order; none for a joint without a limit) and
+    ``effort_use_pct/limit`` (100 %); ``hand_error_mm``; the hand paths ``hand/planned``
+    and ``hand/simulated`` (3D line strips), ``hand/now`` (points over time) and
+    ``hand/target`` (the planned end). With ``arm``, the arm drawn at the planned angles
+    (``arm/planned``, a faded ghost) and at the simulated ones (``arm/simulated``, solid; the
+    samples before a divergence). Timeline ``time`` (a duration, s).
     """
     import rerun as rr
 
+    from primopt.viz import style
     from primopt.viz.entities import part
+    from primopt.viz.robot import log_arm
 
+    simulated_rgb = (230, 85, 13)
     for r in results:
         root = f"{ROOT}/{r.movement}"
         times = [rr.TimeColumn("time", duration=r.t)]
 
-        def series(entity: str, values: np.ndarray, times: list[Any] = times) -> None:
+        def series(entity: str, values: np.ndarray, line: Any, times: list[Any] = times) -> None:
+            rec.log(entity, line, static=True)
             rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=values))
 
+        def line(name: str, rgb: style.Rgb, width: float = style.LINE_WIDTH) -> Any:
+            return rr.SeriesLines(names=name, colors=[rgb], widths=width)
+
+        limited = np.isfinite(r.effort) & (r.effort > 0)
         for h, name in enumerate(r.joint_names):
-            joint = part(name)
-            series(f"{root}/joints/{joint}/planned", r.q_planned[:, h])
-            series(f"{root}/joints/{joint}/simulated", r.q[:, h])
-            series(f"{root}/effort/{joint}/command", r.command[:, h])
-            series(f"{root}/effort/{joint}/applied", r.applied[:, h])
-            if np.isfinite(r.effort[h]):
-                series(f"{root}/effort/{joint}/limit", np.full(len(r.t), r.effort[h]))
+            joint, hue = part(name), style.joint_colour(h)
+            light = style.tint(hue)
+            series(f"{root}/joints/{joint}/planned", r.q_planned[:, h], line("planned", light, 4))
+            series(f"{root}/joints/{joint}/simulated", r.q[:, h], line("simulated", hue))
+            effort = f"{root}/effort/{joint}"
+            series(f"{effort}/command", r.command[:, h], line(f"{name} command", light))
+            series(f"{effort}/applied", r.applied[:, h], line(f"{name} applied", hue))
+            if limited[h]:
+                limit = np.full(len(r.t), r.effort[h])
+                series(f"{effort}/limit", limit, line(f"{name} limit", style.LIMIT))
+        use = np.full(r.applied.shape, np.nan)
+        use[:, limited] = 100 * np.abs(r.applied[:, limited]) / r.effort[limited]
+        names = [f"{h + 1} {name}" for h, name in enumerate(r.joint_names)]
+        colours = [style.joint_colour(h) for h in range(len(names))]
+        rec.log(
+            f"{root}/effort_use_pct/joints",
+            rr.SeriesLines(names=names, colors=colours, widths=[style.LINE_WIDTH] * len(names)),
+            static=True,
+        )
+        rec.send_columns(
+            f"{root}/effort_use_pct/joints",
+            indexes=times,
+            columns=rr.Scalars.columns(scalars=use.reshape(-1)).partition(
+                np.full(len(r.t), len(names))
+            ),
+        )
+        hundred = np.full(len(r.t), 100.0)
+        series(f"{root}/effort_use_pct/limit", hundred, line("limit (100 %)", style.LIMIT))
         error = 1e3 * np.linalg.norm(r.hand - r.hand_planned, axis=1)
-        series(f"{root}/hand_error_mm", error)
+        series(f"{root}/hand_error_mm", error, line("hand error (mm)", simulated_rgb))
         rec.log(
             f"{root}/hand/planned",
-            rr.LineStrips3D([r.hand_planned], colors=[[120, 120, 120]], radii=0.002),
+            rr.LineStrips3D([r.hand_planned], colors=[style.REFERENCE], radii=0.003),
             static=True,
         )
         rec.log(
             f"{root}/hand/simulated",
-            rr.LineStrips3D([r.hand], colors=[[230, 85, 13]], radii=0.002),
+            rr.LineStrips3D([r.hand], colors=[simulated_rgb], radii=style.PATH_RADIUS_M),
             static=True,
         )
         rec.send_columns(
@@ -650,8 +683,29 @@ def log_replay(rec: rr.RecordingStream, results: list[Replay]) -> None:
             indexes=times,
             columns=rr.Points3D.columns(positions=r.hand).partition([1] * len(r.t)),
         )
+        rec.log(
+            f"{root}/hand/now",
+            rr.Points3D.from_fields(colors=[simulated_rgb], radii=style.HAND_MARKER_RADIUS_M),
+            static=True,
+        )
+        rec.log(
+            f"{root}/hand/target",
+            rr.Points3D(
+                [r.hand_planned[-1]], colors=[(240, 240, 240)], radii=style.TARGET_RADIUS_M
+            ),
+            static=True,
+        )
+        if arm is not None and arm.n == r.q.shape[1]:
+            ghost = style.REFERENCE
+            log_arm(rec, f"{root}/arm/planned", arm, r.q_planned, times, ghost, faded=True)
+            done = np.all(np.isfinite(r.q), axis=1)
+            simulated_times = [rr.TimeColumn("time", duration=r.t[done])]
+            log_arm(rec, f"{root}/arm/simulated", arm, r.q[done], simulated_times, simulated_rgb)
         lines = [f"# replay of movement {r.movement} ({r.controller}, {r.bandwidth_hz:g} Hz)", ""]
         lines += [f"- **{k}**: {v:.6g}" for k, v in r.metrics.items() if isinstance(v, float)]
+        free = [name for name, ok in zip(r.joint_names, limited, strict=True) if not ok]
+        if free:
+            lines += ["", f"> no effort limit (not in the effort plot): {', '.join(free)}"]
         rec.log(
             f"{root}/info",
             rr.TextDocument("\n".join(lines), media_type="text/markdown"),
@@ -659,12 +713,42 @@ def log_replay(rec: rr.RecordingStream, results: list[Replay]) -> None:
         )
 
 
-def save_rerun(results: list[Replay], out: str | os.PathLike[str]) -> Path:
-    """Write the replays to the Rerun file ``out`` (``.rrd``) atomically."""
+def replay_shown(results: list[Replay], arm: ArmModel | None = None) -> Any:
+    """The :class:`primopt.viz.layout.Shown` of replays: their movements, joints and camera."""
+    from primopt.viz.entities import part
+    from primopt.viz.layout import Shown
+    from primopt.viz.robot import ground_height, skeleton
+    from primopt.viz.show import camera
+
+    points = [np.zeros((1, 3))]
+    for r in results:
+        points += [r.hand_planned, r.hand[np.all(np.isfinite(r.hand), axis=1)]]
+        if arm is not None and arm.n == r.q.shape[1]:
+            points.append(skeleton(arm, r.q_planned[[0, len(r.t) // 2, -1]]).reshape(-1, 3))
+    cloud = np.vstack(points)
+    return Shown(
+        kind="replay",
+        movements=tuple(r.movement for r in results),
+        joints=tuple(part(name) for name in results[0].joint_names),
+        ground_z=ground_height(arm.name if arm is not None else None, float(cloud[:, 2].min())),
+        eye=camera(cloud),
+    )
+
+
+def save_rerun(
+    results: list[Replay], out: str | os.PathLike[str], arm: ArmModel | None = None
+) -> Path:
+    """Write the replays to the Rerun file ``out`` (``.rrd``) atomically, with their layout.
+
+    ``arm`` (the replayed arm) draws the arm moving; without it the 3D view shows the hand
+    paths only.
+    """
     import uuid
 
     import rerun as rr
 
+    from primopt.viz.layout import blueprint
+    from primopt.viz.robot import log_scenery
     from primopt.viz.show import APPLICATION_ID, save_recording
 
     out = Path(out)
@@ -672,7 +756,10 @@ def save_rerun(results: list[Replay], out: str | os.PathLike[str]) -> Path:
 
     def fill() -> None:
         rec.send_recording_name(f"replay {out.stem}")
-        log_replay(rec, results)
+        log_scenery(rec, arm.name if arm is not None else None)
+        log_replay(rec, results, arm)
+        shown = replay_shown(results, arm)
+        rec.send_blueprint(blueprint(shown), make_active=True, make_default=True)
 
     return save_recording(rec, out, fill)
 

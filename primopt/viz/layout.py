@@ -12,8 +12,14 @@ targets, the ground grid) beside its plots; :data:`LAYOUTS`:
   one plot per joint with every movement in its colour (tabs).
 
 A primitives file opens on VAF and RMSE versus K (bar charts), the info panel, and the
-primitives grouped six per tab, one plot each with all joints. The time panel shows the
-``time`` timeline, paused (at its start).
+primitives grouped six per tab, one plot each with all joints. A replay (``primopt replay
+--rerun``, kind ``replay``) opens on the arm moving (planned ghost, simulated solid) above the
+hand error over time, beside one plot per joint (planned vs simulated) and the effort used
+against its limit; one tab per movement replayed. The time panel shows the ``time``
+timeline, paused (at its start); the other panels are collapsed.
+
+Legends stay off the curves: none where the colours are explained by the title (speeds,
+every movement of a joint, planned vs simulated), else in a corner with short names.
 
 Uses rerun (its ``blueprint`` module) inside the functions, and :mod:`primopt.viz.style`.
 May use: rerun, :mod:`primopt.errors`, :mod:`primopt.viz.style`.
@@ -37,6 +43,10 @@ LAYOUTS = ("single", "compare", "overview")
 PRIMITIVES_PER_TAB = 6
 #: Columns of movements side by side in the ``compare`` layout.
 COMPARE_COLUMNS = 4
+#: Corner of the legend of a joint-angle plot (names ``1 R_SHOULDER_P``, in chain order).
+JOINT_LEGEND = "RightTop"
+#: Room left above the joint curves for that legend, as a fraction of their range.
+LEGEND_ROOM = 1.0
 
 
 @dataclass(frozen=True)
@@ -46,7 +56,7 @@ class Shown:
     Parameters
     ----------
     kind
-        ``database``, ``reach`` or ``primitives``.
+        ``database``, ``reach``, ``primitives`` or ``replay``.
     movements
         Indices of the movements logged under ``/movement/{i}``, in colour order.
     joints
@@ -59,6 +69,9 @@ class Shown:
         Height of the ground grid, m.
     eye
         Camera of the 3D view: (position, look target), m (None: Rerun's default).
+    angles
+        ``(movement, lowest, highest)`` joint angle of each movement (and its compared
+        movement), rad: the joint plots leave room above the curves for their legend.
     """
 
     kind: str
@@ -69,6 +82,7 @@ class Shown:
     centered: bool = False
     ground_z: float = 0.0
     eye: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    angles: tuple[tuple[int, float, float], ...] = ()
 
 
 def default_layout(shown: Shown) -> str:
@@ -91,6 +105,8 @@ def blueprint(shown: Shown, layout: str | None = None) -> rrb.Blueprint:
     check_layout(layout)
     if shown.kind == "primitives":
         root = _primitives(shown)
+    elif shown.kind == "replay":
+        root = _replay(shown)
     else:
         layout = layout or default_layout(shown)
         root = {"single": _single, "compare": _compare, "overview": _overview}[layout](shown)
@@ -105,10 +121,34 @@ def blueprint(shown: Shown, layout: str | None = None) -> rrb.Blueprint:
 
 
 # ------------------------------------------------------------------------------- views
-def _space(shown: Shown) -> Any:
+def hidden(shown: Shown) -> list[str]:
+    """The 3D view's exclusions: links and joint markers of every arm but the first shown.
+
+    The other movements' arms (and every compared movement's) show as their see-through
+    skeleton lines, so that one arm can be followed; a replay shows its planned arm so.
+    """
+    out = []
+    roots = [f"/movement/{i}" for i in shown.movements[1:]]
+    roots += [f"/against/{i}" for i in shown.against]
+    if shown.kind == "replay":
+        roots = [f"/replay/{i}" for i in shown.movements]
+        parts = ["arm/planned/links/**", "arm/planned/joints"]
+    else:
+        parts = ["arm/links/**", "arm/joints"]
+    for root in roots:
+        out += [f"- {root}/{part}" for part in parts]
+    return out
+
+
+def _space(
+    shown: Shown,
+    contents: Sequence[str] = ("+ /", "+ /movement/**", "+ /against/**", "+ /scene/**"),
+    name: str = "3D: arm, hand paths, min-jerk references (grey), targets",
+) -> Any:
     import rerun as rr
     import rerun.blueprint as rrb
 
+    contents = [*contents, *hidden(shown)]
     eye = None
     if shown.eye is not None:
         eye = rrb.archetypes.EyeControls3D(
@@ -117,8 +157,8 @@ def _space(shown: Shown) -> Any:
     return rrb.Spatial3DView(
         origin="/",
         eye_controls=eye,
-        contents=["+ /", "+ /movement/**", "+ /against/**", "+ /scene/**"],
-        name="3D: arm, hand paths, min-jerk references (grey), targets",
+        contents=list(contents),
+        name=name,
         line_grid=rrb.archetypes.LineGrid3D(
             visible=True,
             spacing=0.1,
@@ -131,15 +171,25 @@ def _space(shown: Shown) -> Any:
 def _joints(shown: Shown, i: int) -> Any:
     import rerun.blueprint as rrb
 
-    contents = [f"+ /movement/{i}/joints/**"]
+    contents = [f"+ /movement/{i}/joint_angles"]
     if i in shown.against:
-        contents.append(f"+ /against/{i}/joints/**")
+        contents.append(f"+ /against/{i}/joint_angles")
+    axis = None
+    for movement, low, high in shown.angles:
+        if movement == i:
+            span = max(high - low, 1e-3)
+            axis = rrb.ScalarAxis(range=(low - 0.05 * span, high + LEGEND_ROOM * span))
+    light = ", light: compared" if i in shown.against else ""
     return rrb.TimeSeriesView(
-        origin="/", contents=contents, name=f"movement {i}: joint angles (rad)"
+        origin="/",
+        contents=contents,
+        name=f"movement {i}: joint angles (rad){light}",
+        axis_y=axis,
+        plot_legend=rrb.PlotLegend(JOINT_LEGEND, visible=True),
     )
 
 
-def _speed(shown: Shown, movements: Sequence[int], name: str, *, legend: bool = True) -> Any:
+def _speed(shown: Shown, movements: Sequence[int], name: str, *, legend: bool = False) -> Any:
     import rerun.blueprint as rrb
 
     contents = []
@@ -156,7 +206,8 @@ def _speed(shown: Shown, movements: Sequence[int], name: str, *, legend: bool = 
 
 
 def _movement_speed(shown: Shown, i: int) -> Any:
-    return _speed(shown, [i], f"movement {i}: hand speed vs min-jerk (m/s)")
+    light = ", light: compared" if i in shown.against else ""
+    return _speed(shown, [i], f"movement {i}: hand speed vs min-jerk (grey){light} (m/s)")
 
 
 def _info(shown: Shown) -> Any:
@@ -217,6 +268,7 @@ def _overview(shown: Shown) -> Any:
                 contents=[f"+ /movement/{i}/joints/{name}" for i in shown.movements],
                 name=f"{name} (rad), every movement",
                 overrides=overrides,
+                plot_legend=_no_legend(),
             )
         )
     speed = _speed(
@@ -252,3 +304,54 @@ def _primitives(shown: Shown) -> Any:
     if shown.centered:
         tabs.append(rrb.TimeSeriesView(origin="/primitives/mean", name="mean displacement (rad)"))
     return rrb.Horizontal(summary, rrb.Tabs(*tabs, name="primitives"), column_shares=[1, 2])
+
+
+def _no_legend() -> Any:
+    import rerun.blueprint as rrb
+
+    return rrb.PlotLegend(visible=False)
+
+
+def _replay_movement(shown: Shown, i: int) -> Any:
+    import rerun.blueprint as rrb
+
+    root = f"/replay/{i}"
+    space = _space(
+        shown,
+        ("+ /", f"+ {root}/arm/**", f"+ {root}/hand/**", "+ /scene/**"),
+        f"movement {i}: simulated arm (solid), planned arm (ghost), hand paths",
+    )
+    error = rrb.TimeSeriesView(
+        origin=f"{root}/hand_error_mm",
+        name="hand error, simulated vs planned (mm)",
+        plot_legend=_no_legend(),
+    )
+    joints = [
+        rrb.TimeSeriesView(
+            origin=f"{root}/joints/{name}",
+            name=f"{name} (rad): planned vs simulated",
+            plot_legend=_no_legend(),
+        )
+        for name in shown.joints
+    ]
+    grid = rrb.Grid(*joints, grid_columns=2, name="joint angles")
+    effort = rrb.TimeSeriesView(
+        origin=f"{root}/effort_use_pct",
+        name="effort |applied| / limit (%), joint colours as above; red: limit",
+        plot_legend=_no_legend(),
+    )
+    torques = rrb.TimeSeriesView(
+        origin=f"{root}/effort", name="torques: command, applied, limit (N*m)"
+    )
+    info = rrb.TextDocumentView(origin=f"{root}/info", name="replay")
+    below = rrb.Tabs(effort, torques, info, name="effort", active_tab=0)
+    left = rrb.Vertical(space, error, row_shares=[3, 1])
+    right = rrb.Vertical(grid, below, row_shares=[3, 2])
+    return rrb.Horizontal(left, right, column_shares=[1, 1], name=f"movement {i}")
+
+
+def _replay(shown: Shown) -> Any:
+    import rerun.blueprint as rrb
+
+    tabs = [_replay_movement(shown, i) for i in shown.movements]
+    return tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs, name="replays")

@@ -32,7 +32,7 @@ from primopt.files import read_reach_results as read_reach_results
 from primopt.viz import style
 from primopt.viz.entities import part as _part
 from primopt.viz.entities import time_columns
-from primopt.viz.robot import link_visuals, log_capsules, log_meshes, log_urdf_frames, skeleton
+from primopt.viz.robot import log_arm, log_urdf_frames
 from primopt.viz.selection import check_indices
 
 if TYPE_CHECKING:
@@ -105,11 +105,15 @@ def log_movement(
     label: str = "movement",
     urdf: bool = True,
     axes: bool = False,
+    faded: bool = False,
+    compared: bool = False,
 ) -> None:
     """Log movement ``m`` under ``{root}/{m.index}`` in colour ``rgb``.
 
     ``label`` starts the series names (``movement 3 hand speed (m/s)``); ``urdf`` also
-    animates the URDF frame tree, ``axes`` draws its link axes.
+    animates the URDF frame tree, ``axes`` draws its link axes; ``faded`` draws the arm
+    see-through (not the one to follow); ``compared``: the joint curves are light tints of
+    the joint hues, drawn thinner (a movement compared with another).
     """
     import rerun as rr
 
@@ -122,34 +126,7 @@ def log_movement(
         notes.append(f"the arm model {arm.name} has {arm.n} joints, the movement {m.q.shape[1]}")
         arm = None
     if arm is not None:
-        points = skeleton(arm, m.q)
-        rec.send_columns(
-            f"{base}/arm/segments",
-            indexes=times,
-            columns=rr.LineStrips3D.columns(strips=points).partition(np.ones(samples, int)),
-        )
-        rec.log(
-            f"{base}/arm/segments",
-            rr.LineStrips3D.from_fields(colors=[style.mix(rgb, (0, 0, 0), 0.5)], radii=0.004),
-            static=True,
-        )
-        rec.send_columns(
-            f"{base}/arm/joints",
-            indexes=times,
-            columns=rr.Points3D.columns(positions=points.reshape(-1, 3)).partition(
-                np.full(samples, points.shape[1])
-            ),
-        )
-        rec.log(
-            f"{base}/arm/joints",
-            rr.Points3D.from_fields(colors=[(230, 230, 230)], radii=style.LINK_RADIUS_M * 1.1),
-            static=True,
-        )
-        visuals = link_visuals(arm)
-        if visuals:
-            log_meshes(rec, f"{base}/arm/links", arm, visuals, m.q, times, rgb)
-        else:
-            log_capsules(rec, f"{base}/arm/links", points, times, rgb)
+        log_arm(rec, f"{base}/arm", arm, m.q, times, rgb, faded=faded)
         if urdf:
             prefix = f"{root.strip('/').replace('/', '_')}{m.index}/"
             note = log_urdf_frames(rec, base, prefix, arm, m.q, times, axes=axes)
@@ -184,16 +161,32 @@ def log_movement(
         rr.Points3D([m.target], colors=[rgb], radii=style.TARGET_RADIUS_M),
         static=True,
     )
-    for h, (name, shade) in enumerate(
-        zip(m.joint_names, style.joint_shades(rgb, len(m.joint_names)), strict=True)
-    ):
+    width = style.LINE_WIDTH / 2 if compared else style.LINE_WIDTH
+    hues = [style.joint_colour(h) for h in range(len(m.joint_names))]
+    hues = [style.tint(hue) for hue in hues] if compared else hues
+    for h, name in enumerate(m.joint_names):
         entity = f"{base}/joints/{_part(name)}"
-        rec.log(
-            entity,
-            rr.SeriesLines(names=f"{label} {m.index} {name} (rad)", colors=[shade]),
-            static=True,
-        )
+        line = rr.SeriesLines(names=f"{label} {m.index} {name} (rad)", colors=[hues[h]])
+        rec.log(entity, line, static=True)
         rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=m.q[:, h]))
+    # the same angles as one entity of n series: a plot's legend lists them in chain order
+    suffix = f" ({label} {m.index})" if compared else ""
+    rec.log(
+        f"{base}/joint_angles",
+        rr.SeriesLines(
+            names=[f"{h + 1} {name}{suffix}" for h, name in enumerate(m.joint_names)],
+            colors=hues,
+            widths=[width] * len(hues),
+        ),
+        static=True,
+    )
+    rec.send_columns(
+        f"{base}/joint_angles",
+        indexes=times,
+        columns=rr.Scalars.columns(scalars=m.q.reshape(-1)).partition(
+            np.full(samples, m.q.shape[1])
+        ),
+    )
     for entity, values, what, line in (
         (f"{base}/hand/speed", _speed(m.hand, m.t), "hand speed", rgb),
         (f"{base}/hand/reference_speed", _speed(m.reference, m.t), "min-jerk speed", None),
@@ -201,7 +194,7 @@ def log_movement(
         colour = line if line is not None else style.REFERENCE
         rec.log(
             entity,
-            rr.SeriesLines(names=f"{label} {m.index} {what} (m/s)", colors=[colour]),
+            rr.SeriesLines(names=f"{label} {m.index} {what} (m/s)", colors=[colour], widths=width),
             static=True,
         )
         rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=values))
@@ -359,7 +352,8 @@ def log_database(
     """
     items = database_movements(db_path, movements)
     for position, m in enumerate(items):
-        log_movement(rec, m, rgb=style.colour(position), urdf=urdf, axes=axes)
+        rgb = style.colour(position)
+        log_movement(rec, m, rgb=rgb, urdf=urdf, axes=axes, faded=position > 0)
     return [m.index for m in items]
 
 
@@ -564,5 +558,6 @@ def log_reach(
     """
     items = reach_movements(result, arm, index=index, results=results)
     for position, m in enumerate(items):
-        log_movement(rec, m, rgb=style.colour(position), urdf=urdf, axes=axes)
+        rgb = style.colour(position)
+        log_movement(rec, m, rgb=rgb, urdf=urdf, axes=axes, faded=position > 0)
     return [m.index for m in items]

@@ -158,7 +158,7 @@ def capsules(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def log_capsules(
     rec: rr.RecordingStream, entity: str, points: np.ndarray, times: list[Any], rgb: style.Rgb
 ) -> None:
-    """Log capsules of radius :data:`style.LINK_RADIUS_M` between the skeleton ``points``."""
+    """Log solid capsules of radius :data:`style.LINK_RADIUS_M` between the skeleton ``points``."""
     import rerun as rr
 
     lengths, starts, quats = capsules(points)
@@ -170,7 +170,7 @@ def log_capsules(
         quaternions=quats.reshape(-1, 4),
     ).partition(np.full(samples, count))
     rec.send_columns(entity, indexes=times, columns=columns)
-    rec.log(entity, rr.Capsules3D.from_fields(colors=[rgb]), static=True)
+    rec.log(entity, rr.Capsules3D.from_fields(colors=[rgb], fill_mode="solid"), static=True)
 
 
 # ------------------------------------------------------------------------------- meshes
@@ -325,3 +325,56 @@ def ground_height(arm_name: str | None, lowest_z: float) -> float:
     if scenery is not None and scenery.ground_z is not None:
         return scenery.ground_z
     return min(0.0, float(lowest_z) - 0.05)
+
+
+# ------------------------------------------------------------------------------- the arm
+def log_arm(
+    rec: rr.RecordingStream,
+    base: str,
+    arm: ArmModel,
+    q: np.ndarray,
+    times: list[Any],
+    rgb: style.Rgb,
+    *,
+    faded: bool = False,
+) -> np.ndarray:
+    """Draw ``arm`` at the postures ``q`` (J, n) rad on ``times`` under ``{base}``.
+
+    ``{base}/segments`` (the skeleton as a thin line), ``{base}/joints`` (small joint
+    markers, :data:`style.JOINT_MARKER_RADIUS_M`) and ``{base}/links`` (the URDF's meshes,
+    else solid capsules) in colour ``rgb``. ``faded`` (an arm behind the one to follow):
+    the skeleton line in a see-through ``rgb``; the layouts leave its links and joint markers
+    out of the 3D view (:func:`primopt.viz.layout.hidden`). Returns the skeleton points
+    (J, P, 3), m.
+    """
+    import rerun as rr
+
+    points = skeleton(arm, q)
+    samples = len(q)
+    line = style.faded(rgb) if faded else style.JOINT_MARKER
+    rec.send_columns(
+        f"{base}/segments",
+        indexes=times,
+        columns=rr.LineStrips3D.columns(strips=points).partition(np.ones(samples, int)),
+    )
+    rec.log(
+        f"{base}/segments", rr.LineStrips3D.from_fields(colors=[line], radii=0.003), static=True
+    )
+    rec.send_columns(
+        f"{base}/joints",
+        indexes=times,
+        columns=rr.Points3D.columns(positions=points.reshape(-1, 3)).partition(
+            np.full(samples, points.shape[1])
+        ),
+    )
+    rec.log(
+        f"{base}/joints",
+        rr.Points3D.from_fields(colors=[style.JOINT_MARKER], radii=style.JOINT_MARKER_RADIUS_M),
+        static=True,
+    )
+    visuals = link_visuals(arm)
+    if visuals:
+        log_meshes(rec, f"{base}/links", arm, visuals, q, times, rgb)
+    else:
+        log_capsules(rec, f"{base}/links", points, times, rgb)
+    return points

@@ -261,16 +261,30 @@ def match(m: MovementData, candidates: Sequence[MovementData]) -> tuple[int, flo
     return best, float(np.linalg.norm(np.asarray(c.target) - m.target)), dq
 
 
+def workspace(m: MovementData) -> np.ndarray:
+    """Points (P, 3), m, the camera must see of movement ``m``.
+
+    Its hand path, its target and its arm's joints at the start and the end (the hand path
+    and target alone when no arm is drawn).
+    """
+    points = [m.hand, m.target[None]]
+    if m.arm is not None and m.arm.n == m.q.shape[1]:
+        from primopt.viz.robot import skeleton
+
+        points.append(skeleton(m.arm, m.q[[0, -1]]).reshape(-1, 3))
+    return np.vstack(points)
+
+
 def camera(points: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """A 3D camera (position, look target), m, that sees ``points`` (P, 3) from front right.
 
     Looks at the centre of the points' bounding box from the direction (1, -1, 0.6) (x
     forward, y left, z up: in front of the arm, on its right side, a little above), from
-    1.6 times the box's diagonal (at least 1 m).
+    1.3 times the box's diagonal (at least 0.4 m): the arm's workspace fills the view.
     """
     low, high = points.min(axis=0), points.max(axis=0)
     centre = (low + high) / 2
-    distance = max(1.0, 1.6 * float(np.linalg.norm(high - low)))
+    distance = max(0.4, 1.3 * float(np.linalg.norm(high - low)))
     direction = np.array([1.0, -1.0, 0.6]) / np.linalg.norm([1.0, -1.0, 0.6])
     position = centre + distance * direction
     return tuple(float(v) for v in position), tuple(float(v) for v in centre)
@@ -312,8 +326,10 @@ def _log_movements(
     lowest = min(float(np.min(np.r_[m.hand[:, 2], m.reference[:, 2]])) for m in items)
     log_scenery(rec, items[0].arm.name if items[0].arm is not None else None)
     for position, m in enumerate(items):
-        record.log_movement(rec, m, rgb=style.colour(position), urdf=urdf, axes=axes)
+        rgb = style.colour(position)
+        record.log_movement(rec, m, rgb=rgb, urdf=urdf, axes=axes, faded=position > 0)
     pairs = []
+    compared: dict[int, MovementData] = {}
     if against is not None:
         candidates = _movements_of(against, None, arm)
         label = _against_label(against)
@@ -336,10 +352,13 @@ def _log_movements(
                 root="/against",
                 label=label,
                 urdf=False,
+                faded=True,
+                compared=True,
             )
             pairs.append((m.index, c.index, dt, dq))
+            compared[m.index] = c
     joints = tuple(part(name) for name in items[0].joint_names)
-    points = np.vstack([np.zeros((1, 3)), *(np.r_[m.hand, m.target[None]] for m in items)])
+    points = np.vstack([np.zeros((1, 3)), *(workspace(m) for m in items)])
     shown = Shown(
         kind=source.kind,
         movements=tuple(m.index for m in items),
@@ -347,9 +366,16 @@ def _log_movements(
         against=tuple(i for i, *_ in pairs),
         ground_z=ground_height(items[0].arm.name if items[0].arm else None, lowest),
         eye=camera(points),
+        angles=tuple(_angles(m, compared.get(m.index)) for m in items),
     )
     _log_overview(rec, source, items, notes, shown, against, pairs)
     return shown
+
+
+def _angles(m: MovementData, c: MovementData | None) -> tuple[int, float, float]:
+    """(index, lowest, highest) joint angle of ``m`` and its compared movement ``c``, rad."""
+    q = m.q if c is None else np.r_[m.q.ravel(), c.q.ravel()]
+    return m.index, float(np.nanmin(q)), float(np.nanmax(q))
 
 
 def _log_overview(

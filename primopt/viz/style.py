@@ -1,10 +1,12 @@
 """How primopt recordings look: the movement palette, its tints and shades, sizes of markers.
 
 One colour per shown movement (by its position in the selection), used for everything of
-that movement in the 3D view and in the plots: the arm, the hand path, the hand marker, the
-target, the hand speed; its joint curves are shades of that colour. The minimum-jerk
-reference is grey; the movement it is compared with (``--against``) is a light tint of the
-same colour. Pure Python: no rerun, no numpy.
+that movement in the 3D view: the arm, the hand path, the hand marker, the target, and its
+hand speed. The first movement shown is drawn solid, the others faded (see-through
+skeleton lines, :data:`FADED_ALPHA`) so that one arm can be followed. Joint curves have one
+hue per joint, in chain order (:func:`joint_colour`), the same in every movement's plot;
+the minimum-jerk reference is grey; the movement a movement is compared with
+(``--against``) is a light tint of the same colours, drawn thinner. Pure Python: no rerun, no numpy.
 May use: the standard library only.
 """
 
@@ -33,16 +35,29 @@ REFERENCE: Rgb = (150, 150, 150)
 #: The HRP-2 torso and other static scenery.
 SCENERY: Rgb = (110, 110, 120)
 
-#: Radius of the hand marker (the hand at the current time), m.
-HAND_MARKER_RADIUS_M = 0.018
+#: Radius of the hand marker (the hand at the current time), m: wider than a link, so it
+#: shows around the hand's capsule.
+HAND_MARKER_RADIUS_M = 0.03
 #: Radius of the target marker, m.
-TARGET_RADIUS_M = 0.014
+TARGET_RADIUS_M = 0.024
 #: Radius of the hand path line, m.
 PATH_RADIUS_M = 0.004
 #: Radius of the minimum-jerk reference line, m.
 REFERENCE_RADIUS_M = 0.002
 #: Radius of the capsules drawn between joints of an arm without link meshes, m.
-LINK_RADIUS_M = 0.025
+LINK_RADIUS_M = 0.022
+#: Radius of the joint markers (small: they must not hide the targets and hands), m.
+JOINT_MARKER_RADIUS_M = 0.012
+#: Colour of the joint markers and skeleton lines (dark grey).
+JOINT_MARKER: Rgb = (60, 60, 60)
+#: Opacity (0-255) of the skeleton lines the arms other than the first shown are drawn as.
+FADED_ALPHA = 140
+#: Width of a series line in the plots, points (the compared movement's: half of it).
+LINE_WIDTH = 2.0
+#: The effort limit line of the replay plots (red).
+LIMIT: Rgb = (200, 30, 30)
+#: An RGBA colour, 0-255 per channel.
+Rgba = tuple[int, int, int, int]
 
 
 def colour(position: int) -> Rgb:
@@ -65,12 +80,11 @@ def tint(rgb: Rgb, weight: float = 0.55) -> Rgb:
     return mix(rgb, (255, 255, 255), weight)
 
 
-def joint_shades(rgb: Rgb, n: int) -> list[Rgb]:
-    """``n`` shades of ``rgb``, from darker to lighter: the joint curves of one movement."""
-    if n <= 1:
-        return [rgb] * n
-    out = []
-    for h in range(n):
-        f = -0.45 + 1.0 * h / (n - 1)  # -0.45 (darker) ... +0.55 (lighter)
-        out.append(mix(rgb, (0, 0, 0), -f) if f < 0 else tint(rgb, f))
-    return out
+def joint_colour(h: int) -> Rgb:
+    """Hue of joint ``h`` (0 = the first joint of the chain) in every plot of joint angles."""
+    return PALETTE[h % len(PALETTE)]
+
+
+def faded(rgb: Rgb, alpha: int = FADED_ALPHA) -> Rgba:
+    """``rgb`` with opacity ``alpha`` (0-255): an arm drawn behind the one to follow."""
+    return (*rgb, int(alpha))
