@@ -5,7 +5,7 @@ targets, the ground grid) beside its plots; :data:`LAYOUTS`:
 
 - ``single``: the 3D view (3/5 of the width) and, in one tab per movement, its joint angles
   (all joints, rad) above its hand speed with the minimum-jerk speed; the info panels below;
-- ``compare``: the 3D view on top (3/5 of the height) and the movements side by side below
+- ``compare``: the 3D view on top (1/2 of the height) and the movements side by side below
   (joint angles over speed, up to 4 columns) beside the info panels: the layout of
   ``--against`` comparisons;
 - ``overview``: the 3D view (1/2 of the width), one speed plot with every shown movement, and
@@ -228,7 +228,9 @@ def _info(shown: Shown) -> Any:
 def _pair(shown: Shown, i: int) -> Any:
     import rerun.blueprint as rrb
 
-    return rrb.Vertical(_joints(shown, i), _movement_speed(shown, i), name=f"movement {i}")
+    return rrb.Vertical(
+        _joints(shown, i), _movement_speed(shown, i), row_shares=[3, 2], name=f"movement {i}"
+    )
 
 
 # ------------------------------------------------------------------------------- layouts
@@ -246,8 +248,8 @@ def _compare(shown: Shown) -> Any:
     pairs = [_pair(shown, i) for i in shown.movements]
     columns = min(COMPARE_COLUMNS, max(1, len(pairs)))
     grid = rrb.Grid(*pairs, grid_columns=columns, name="movements side by side")
-    below = rrb.Horizontal(grid, _info(shown), column_shares=[4, 1])
-    return rrb.Vertical(_space(shown), below, row_shares=[3, 2])
+    below = rrb.Horizontal(grid, _info(shown), column_shares=[3, 1])
+    return rrb.Vertical(_space(shown), below, row_shares=[1, 1])
 
 
 def _overview(shown: Shown) -> Any:
@@ -282,27 +284,50 @@ def _overview(shown: Shown) -> Any:
     return rrb.Horizontal(_space(shown), side, column_shares=[1, 1])
 
 
+def _chart(origin: str, name: str) -> Any:
+    """The 2D view of a line chart of :func:`primopt.viz.record.log_line_chart`."""
+    import rerun.blueprint as rrb
+
+    bounds = rrb.VisualBounds2D(
+        x_range=(0.0, style.CHART_WIDTH + 1.5 * style.CHART_MARGIN),
+        y_range=(0.0, style.CHART_HEIGHT + 2 * style.CHART_MARGIN),
+    )
+    return rrb.Spatial2DView(origin=origin, name=name, visual_bounds=bounds)
+
+
 def _primitives(shown: Shown) -> Any:
     import rerun.blueprint as rrb
 
     summary = rrb.Vertical(
-        rrb.BarChartView(origin="/primitives/by_k/vaf", name="VAF vs K (fraction)"),
-        rrb.BarChartView(origin="/primitives/by_k/rmse_rad", name="RMSE vs K (rad)"),
+        _chart("/primitives/by_k/vaf_chart", "VAF vs K (%, zoomed)"),
+        _chart("/primitives/by_k/rmse_chart", "RMSE vs K (rad)"),
+        rrb.Spatial2DView(
+            origin="/primitives/joint_key",
+            name="joint colours (every primitive)",
+            visual_bounds=rrb.VisualBounds2D(x_range=(-60.0, 320.0), y_range=(0.0, 120.0)),
+        ),
         rrb.TextDocumentView(origin="/primitives/info", name="primitives"),
-        row_shares=[2, 2, 1],
+        row_shares=[2, 2, 1, 1],
     )
     ks = list(shown.primitives)
     tabs = []
     for start in range(0, len(ks), PRIMITIVES_PER_TAB):
         group = ks[start : start + PRIMITIVES_PER_TAB]
         views = [
-            rrb.TimeSeriesView(origin=f"/primitives/{k}", name=f"primitive {k} (rad per unit)")
+            rrb.TimeSeriesView(
+                origin=f"/primitives/{k}",
+                name=f"primitive {k} (rad per unit)",
+                plot_legend=_no_legend(),
+            )
             for k in group
         ]
         name = f"primitives {group[0]}-{group[-1]}" if len(group) > 1 else f"primitive {group[0]}"
         tabs.append(rrb.Grid(*views, grid_columns=2, name=name))
     if shown.centered:
-        tabs.append(rrb.TimeSeriesView(origin="/primitives/mean", name="mean displacement (rad)"))
+        mean = rrb.TimeSeriesView(
+            origin="/primitives/mean", name="mean displacement (rad)", plot_legend=_no_legend()
+        )
+        tabs.append(mean)
     return rrb.Horizontal(summary, rrb.Tabs(*tabs, name="primitives"), column_shares=[1, 2])
 
 

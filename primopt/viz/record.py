@@ -417,14 +417,50 @@ def log_primitives(
     for root, label, values in curves:
         for h, name in enumerate(names):
             entity = f"{root}/{_part(name)}"
-            line = rr.SeriesLines(names=f"{label} {name}", colors=[style.colour(h)])
+            line = rr.SeriesLines(names=f"{label} {name}", colors=[style.joint_colour(h)])
             rec.log(entity, line, static=True)
             rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=values[h]))
+    rows = int(np.ceil(n / 2))
+    h = np.arange(n)
+    key = np.column_stack([20.0 + 160.0 * (h // rows), 20.0 + 30.0 * (h % rows)])
+    rec.log(
+        "/primitives/joint_key",
+        rr.Points2D(
+            key,
+            radii=7.0,
+            colors=[style.joint_colour(h) for h in range(n)],
+            labels=[f"{h + 1} {name}" for h, name in enumerate(names)],
+            show_labels=True,
+        ),
+        static=True,
+    )
     ks = [rr.TimeColumn("K", sequence=np.arange(1, k_max + 1))]
     for entity, values in (("/primitives/vaf", p.vaf), ("/primitives/rmse_rad", p.rmse_rad)):
         rec.log(entity, rr.SeriesLines(names=entity.rsplit("/", 1)[1]), static=True)
         rec.send_columns(entity, indexes=ks, columns=rr.Scalars.columns(scalars=values))
     k_axis = np.arange(1, k_max + 1, dtype=float)
+    vaf_pct = 100 * np.asarray(p.vaf, dtype=float)
+    # zoomed to where VAF changes: from K = 2 on (K = 1, far below, is clipped and labelled)
+    low = min(float(np.floor(np.nanmin(vaf_pct[1:] if k_max > 2 else vaf_pct))) - 1.0, 99.0)
+    log_line_chart(
+        rec,
+        "/primitives/by_k/vaf_chart",
+        k_axis,
+        vaf_pct,
+        (low, 100.0),
+        "VAF (%)",
+        style.PALETTE[2],
+    )
+    rmse = np.asarray(p.rmse_rad, dtype=float)
+    log_line_chart(
+        rec,
+        "/primitives/by_k/rmse_chart",
+        k_axis,
+        rmse,
+        (0.0, float(np.nanmax(rmse)) * 1.05 or 1.0),
+        "RMSE (rad)",
+        style.PALETTE[1],
+    )
     for entity, values, rgb in (
         ("/primitives/by_k/vaf", p.vaf, style.PALETTE[2]),
         ("/primitives/by_k/rmse_rad", p.rmse_rad, style.PALETTE[1]),
@@ -444,6 +480,93 @@ def log_primitives(
     text = info_text("primitives", info, [])
     rec.log("/primitives/info", rr.TextDocument(text, media_type="text/markdown"), static=True)
     return chosen
+
+
+def _ticks(low: float, high: float, count: int = 5) -> np.ndarray:
+    """About ``count`` round tick values from ``low`` to ``high``."""
+    raw = (high - low) / max(count, 1)
+    step = 10 ** np.floor(np.log10(raw)) if raw > 0 else 1.0
+    for factor in (1, 2, 2.5, 5, 10):
+        if raw <= factor * step:
+            step *= factor
+            break
+    return np.arange(np.ceil(low / step) * step, high + 1e-9 * step, step)
+
+
+def log_line_chart(
+    rec: rr.RecordingStream,
+    entity: str,
+    x: np.ndarray,
+    y: np.ndarray,
+    y_range: tuple[float, float],
+    y_label: str,
+    rgb: style.Rgb,
+) -> None:
+    """A static line chart of ``y`` against integer ``x`` (K) in a 2D view, under ``entity``.
+
+    Rerun's time-series views plot against the time panel's timeline only, so a function of
+    K beside curves over time is drawn as 2D lines: ``{entity}/line`` (the curve and a marker
+    per x), ``{entity}/axes`` (the frame and grid), ``{entity}/ticks`` (tick labels: every
+    integer x, round y values), in view units (:data:`style.CHART_WIDTH` by
+    :data:`style.CHART_HEIGHT`, y up on the screen). Values below ``y_range`` are drawn at
+    its bottom, their values given in the y axis title.
+    """
+    import rerun as rr
+
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    low, high = y_range
+    x0, x1 = float(x.min()), float(max(x.max(), x.min() + 1))
+
+    def at(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        u = style.CHART_MARGIN + (xs - x0) / (x1 - x0) * style.CHART_WIDTH
+        v = style.CHART_MARGIN + (high - np.clip(ys, low, high)) / (high - low) * style.CHART_HEIGHT
+        return np.column_stack([u, v])
+
+    inside = y >= low
+    path_x, path_y = [], []  # the curve cut where it leaves the plot below
+    for j in range(len(x)):
+        if j > 0 and inside[j] != inside[j - 1]:
+            f = (low - y[j - 1]) / (y[j] - y[j - 1])
+            path_x.append(x[j - 1] + f * (x[j] - x[j - 1]))
+            path_y.append(low)
+        if inside[j]:
+            path_x.append(x[j])
+            path_y.append(y[j])
+    curve = at(np.array(path_x), np.array(path_y))
+    rec.log(f"{entity}/line", rr.LineStrips2D([curve], colors=[rgb], radii=2.0), static=True)
+    markers = rr.Points2D(at(x[inside], y[inside]), colors=[rgb], radii=4.0)
+    rec.log(f"{entity}/line/markers", markers, static=True)
+    below_range = [f"{v:.4g} at K = {k:g}" for k, v in zip(x, y, strict=True) if v < low]
+    if below_range:
+        y_label += f" (below the plot: {', '.join(below_range)})"
+    y_ticks = _ticks(low, high)
+    left, right = style.CHART_MARGIN, style.CHART_MARGIN + style.CHART_WIDTH
+    grid = [at(np.array([x0, x1]), np.array([v, v])) for v in y_ticks]
+    frame = at(np.array([x0, x0, x1]), np.array([high, low, low]))
+    rec.log(
+        f"{entity}/axes",
+        rr.LineStrips2D([frame, *grid], colors=[(150, 150, 150)] + [(70, 70, 70)] * len(grid)),
+        static=True,
+    )
+    step = max(1, int(np.ceil(len(x) / 15)))
+    x_ticks = x[::step]
+    below = at(x_ticks, np.full(len(x_ticks), low)) + [0.0, 16.0]
+    beside = at(np.full(len(y_ticks), x0), y_ticks) - [34.0, 10.0]
+    labels = [f"{v:g}" for v in x_ticks] + [f"{v:.4g}" for v in y_ticks]
+    titles = np.array(
+        [[right + 30.0, style.CHART_MARGIN + style.CHART_HEIGHT + 16.0], [left + 200.0, 20.0]]
+    )
+    rec.log(
+        f"{entity}/ticks",
+        rr.Points2D(
+            np.vstack([below, beside, titles]),
+            radii=0.1,
+            colors=[(200, 200, 200)],
+            labels=[*labels, "K", y_label],
+            show_labels=True,
+        ),
+        static=True,
+    )
 
 
 # ------------------------------------------------------------------------------- reach results

@@ -403,7 +403,7 @@ def _log_overview(
     lines += ["", *(f"> {note}" for note in notes), ""]
     if items:
         lines += [
-            "| movement | colour | status | duration (s) | target (m) | final error (mm) |",
+            "| movement | colour | status | T (s) | target (m) | error (mm) |",
             "|---|---|---|---|---|---|",
         ]
         for position, m in enumerate(items):

@@ -56,6 +56,8 @@ FADED_ALPHA = 140
 LINE_WIDTH = 2.0
 #: The effort limit line of the replay plots (red).
 LIMIT: Rgb = (200, 30, 30)
+#: A line chart drawn in a 2D view (VAF and RMSE against K): plot area and margin, view units.
+CHART_WIDTH, CHART_HEIGHT, CHART_MARGIN = 600.0, 300.0, 60.0
 #: An RGBA colour, 0-255 per channel.
 Rgba = tuple[int, int, int, int]
 
