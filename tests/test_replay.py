@@ -419,3 +419,66 @@ def test_bench_replay_tiny(capsys):
     assert [r["controller"] for r in rows] == ["computed-torque", "pd", "pd"]
     assert all(r["ok"] and r["arm"] == "ur10" for r in rows)
     assert lines[0].startswith("| arm") and len(lines) == 2 + 3 + 1
+
+
+def rrd_rows(path, entity: str, name: str) -> tuple[np.ndarray, list]:
+    """Times (s) and values of component ``name`` of one entity of the .rrd file, in time order."""
+    reader = rr.chunk.RrdReader(path)
+    (store,) = reader.recordings()
+    rows = []
+    for chunk in reader.stream(store=store):
+        batch = chunk.to_record_batch()
+        if chunk.entity_path == entity and {name, "time"} <= set(batch.schema.names):
+            times = batch.column("time").cast("int64").to_pylist()
+            rows += zip(times, batch.column(name).to_pylist(), strict=True)
+    rows.sort(key=lambda row: row[0])
+    return np.array([t for t, _ in rows]) * 1e-9, [v for _, v in rows]
+
+
+def test_replay_recording_has_its_layout_and_the_arm_moving(tmp_path):
+    """replay --rerun: the arm, planned vs simulated per joint, hand error, effort vs its limit."""
+    from dataclasses import replace as dc_replace
+
+    from test_viz import read_blueprint, share, views
+
+    from primopt.robot.replay import save_rerun
+    from primopt.viz.robot import skeleton
+
+    # an HRP-2 whose shoulder and elbow motors give 2 N*m: it saturates, then diverges
+    weak = dc_replace(
+        ARMS["hrp2"].spec, urdf=ARMS["hrp2"].spec.urdf.replace('effort="100"', 'effort="2"')
+    ).load()
+    result = replay(weak, min_jerk_trajectory(weak, 2.0, 100.0))
+    assert not result.metrics["ok"]
+    out = save_rerun([result], tmp_path / "replay.rrd", weak)
+    parts = read_blueprint(out)
+    for panel in ("blueprint_panel", "selection_panel", "time_panel"):
+        assert parts[panel]["state"] == [2], panel  # collapsed
+    ((space_path, space),) = views(parts, "3D").items()
+    query = space["ViewContents"]["query"]
+    assert {"+ /replay/0/arm/**", "+ /replay/0/hand/**"} <= set(query)
+    assert "- /replay/0/arm/planned/links/**" in query  # the planned arm is a ghost skeleton
+    assert share(parts, space_path) >= 1 / 3
+    plots = {v["space_origin"][0]: v for v in views(parts, "TimeSeries").values()}
+    for name in weak.joint_names:  # one plot per joint: planned and simulated together
+        plot = plots[f"/replay/0/joints/{part(name)}"]
+        assert "planned vs simulated" in plot["display_name"][0]
+        assert plot["PlotLegend"]["visible"] == [False]  # the title says which line is which
+    assert "hand error" in plots["/replay/0/hand_error_mm"]["display_name"][0]
+    assert "limit" in plots["/replay/0/effort_use_pct"]["display_name"][0]
+    # the effort used, per joint in chain order, is |applied| / limit: the weak joints reach
+    # their limit (100 %) while the motors clip the command
+    t, use = rrd_rows(out, "/replay/0/effort_use_pct/joints", "Scalars:scalars")
+    np.testing.assert_allclose(t, result.t)
+    expected = 100 * np.abs(result.applied) / result.effort
+    np.testing.assert_allclose(np.array(use, dtype=float), expected, rtol=1e-6)
+    assert np.nanmax(np.array(use, dtype=float)[:, :4]) == pytest.approx(100.0)
+    # the simulated arm stops where the simulation stopped; the planned arm goes on
+    done = np.all(np.isfinite(result.q), axis=1)
+    t_sim, joints_sim = rrd_rows(out, "/replay/0/arm/simulated/joints", "Points3D:positions")
+    np.testing.assert_allclose(t_sim, result.t[done])
+    last = np.flatnonzero(done)[-1]
+    np.testing.assert_allclose(joints_sim[-1], skeleton(weak, result.q[[last]])[0], atol=1e-6)
+    t_plan, _ = rrd_rows(out, "/replay/0/arm/planned/segments", "LineStrips3D:strips")
+    np.testing.assert_allclose(t_plan, result.t)
+    assert t_sim[-1] < t_plan[-1]

@@ -814,8 +814,8 @@ def test_primitives_layout(tmp_path: Path) -> None:
         np.testing.assert_allclose(np.array(values[0]["buffer"]), expected)  # type: ignore[index]
         np.testing.assert_array_equal(np.array(abscissa[0]["buffer"]), np.arange(1, 9))  # type: ignore[index]
     parts = read_blueprint(out)
-    bars = {v["space_origin"][0] for v in views(parts, "BarChart").values()}
-    assert bars == {"/primitives/by_k/vaf", "/primitives/by_k/rmse_rad"}
+    charts = {v["space_origin"][0] for v in views(parts, "2D").values()}
+    assert {"/primitives/by_k/vaf_chart", "/primitives/by_k/rmse_chart"} <= charts
     origins = {v["space_origin"][0] for v in views(parts, "TimeSeries").values()}
     assert {f"/primitives/{k}" for k in range(8)} <= origins  # every primitive, not 8 of 30
     tabs = [
@@ -952,3 +952,81 @@ def test_cli_view_and_reach_rerun_carry_their_blueprint(small_db: Path, tmp_path
     assert len(grids) == 1 and len(grids[0]["contents"]) == 6
     run = primopt("view", str(small_db), "--layout", "nope", "--save", str(out))
     assert run.returncode == 2 and "--layout" in run.stderr
+
+
+# ------------------------------------------------------------------------------- issue 27
+def _static_points(batches: list, name: str) -> np.ndarray:
+    ((values,),) = [static(batches, name)]
+    return np.array(values, dtype=float)
+
+
+def test_vaf_and_rmse_are_lines_against_k_with_a_tick_per_k(tmp_path: Path) -> None:
+    p_path, p = toy_primitives(tmp_path, 20, 8)
+    entities = read_rrd(viz.view(p_path, save=tmp_path / "p.rrd"))
+    k = np.arange(1, 9)
+    for chart, values in (("vaf_chart", 100 * p.vaf), ("rmse_chart", p.rmse_rad)):
+        base = f"/primitives/by_k/{chart}"
+        markers = _static_points(entities[f"{base}/line/markers"], "Points2D:positions")
+        ((labels,),) = [static(entities[f"{base}/ticks"], "Points2D:labels")]
+        where = _static_points(entities[f"{base}/ticks"], "Points2D:positions")
+        assert labels[:8] == [str(v) for v in k]  # one tick per K, then the value ticks
+        y_ticks = np.array([float(v) for v in labels[8:-2]])
+        ((frame, *grid),) = static(entities[f"{base}/axes"], "LineStrips2D:strips")
+        # read the markers as a user would: K by the K tick under each, the value by the
+        # grid lines of the value ticks (one per tick, in order)
+        kx = np.polyfit(where[:8, 0], k, 1)
+        vy = np.polyfit([line[0][1] for line in grid], y_ticks, 1)
+        bottom = np.polyval(vy, frame[1][1])  # the frame's lower left corner
+        shown = values >= bottom - 1e-9  # a value below the plot has no marker
+        np.testing.assert_allclose(np.polyval(kx, markers[:, 0]), k[shown], atol=1e-6)
+        read = np.polyval(vy, markers[:, 1])
+        np.testing.assert_allclose(read, values[shown], rtol=1e-5, atol=1e-9 * values.max())
+        if chart == "vaf_chart":  # zoomed to where VAF changes: from K = 2 on, not from 0
+            assert values[1] - 2 <= bottom <= values[1] and bottom > 0
+            if values[0] < bottom:  # K = 1 below the plot: its value named in the title
+                assert f"{values[0]:.4g} at K = 1" in labels[-1]
+
+
+def test_joint_legends_are_in_a_corner_above_the_curves_in_chain_order(
+    real_db: Path, real_rrd: dict, arm: ArmModel, tmp_path: Path
+) -> None:
+    from primopt.viz import layout, style
+
+    db = read_database(real_db)
+    for k, i in enumerate(db.index.tolist()):
+        (names,) = static(real_rrd[f"/movement/{i}/joint_angles"], "SeriesLines:names")
+        assert names == [f"{h + 1} {n}" for h, n in enumerate(arm.joint_names)]  # chain order
+        (colours,) = static(real_rrd[f"/movement/{i}/joint_angles"], "SeriesLines:colors")
+        assert len(set(colours)) == arm.n  # a distinct hue per joint
+        _, q = column(real_rrd[f"/movement/{i}/joint_angles"], "Scalars:scalars")
+        np.testing.assert_array_equal(np.array(q), db.q[k].T)
+    for name in layout.LAYOUTS:
+        parts = read_blueprint(viz.view(real_db, layout=name, save=tmp_path / f"{name}.rrd"))
+        for view in views(parts, "TimeSeries").values():
+            legend = view.get("PlotLegend", {})
+            if any(q.endswith("/joint_angles") for q in query(view)):
+                assert legend["visible"] == [True] and legend["corner"] == [2]  # RightTop
+                # the y axis leaves the top of the plot to the legend: the curves stay below
+                i = int(query(view)[0].split("/")[2])
+                low, high = view["ScalarAxis"]["range"][0]
+                top = float(np.max(db.q[db.index.tolist().index(i)]))
+                assert (high - top) / (high - low) >= 0.45
+            else:  # speeds and every-movement plots: their titles say what colours mean
+                assert legend["visible"] == [False], view["display_name"]
+    assert style.HAND_MARKER_RADIUS_M > style.LINK_RADIUS_M  # the hand shows around its link
+
+
+def test_one_arm_to_follow_the_others_as_skeletons(real_db: Path, tmp_path: Path) -> None:
+    from primopt.viz import style
+
+    out = viz.view(real_db, layout="single", save=tmp_path / "s.rrd")
+    _, space = one_3d_view(read_blueprint(out))
+    excluded = {q for q in query(space) if q.startswith("- ")}
+    assert excluded == {"- /movement/1/arm/links/**", "- /movement/1/arm/joints"}
+    entities = read_rrd(out)
+    (fill,) = static(entities["/movement/0/arm/links"], "Capsules3D:fill_mode")
+    assert fill == [3]  # FillMode.Solid, not a wire frame
+    (first,) = static(entities["/movement/0/arm/segments"], "LineStrips3D:colors")
+    (other,) = static(entities["/movement/1/arm/segments"], "LineStrips3D:colors")
+    assert first[0] & 255 == 255 and other[0] & 255 == style.FADED_ALPHA  # see-through
+    assert other[0] >> 8 == int("".join(f"{c:02x}" for c in style.colour(1)), 16)
