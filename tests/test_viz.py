@@ -939,7 +939,10 @@ def test_cli_view_and_reach_rerun_carry_their_blueprint(small_db: Path, tmp_path
     path3d, _ = one_3d_view(parts)
     assert share(parts, path3d) >= 0.5
     names = {v["display_name"][0] for v in views(parts, "TimeSeries").values()}
-    assert names == {"movement 0: joint angles (rad)", "movement 0: hand speed vs min-jerk (m/s)"}
+    assert names == {
+        "movement 0: joint angles (rad)",
+        "movement 0: hand speed vs min-jerk (grey) (m/s)",
+    }
     out = tmp_path / "view.rrd"
     run = primopt(
         "view", str(small_db), "--movements", "0-5", "--layout", "compare", "--save", str(out)
@@ -1004,7 +1007,11 @@ def test_joint_legends_are_in_a_corner_above_the_curves_in_chain_order(
         parts = read_blueprint(viz.view(real_db, layout=name, save=tmp_path / f"{name}.rrd"))
         for view in views(parts, "TimeSeries").values():
             legend = view.get("PlotLegend", {})
-            if any(q.endswith("/joint_angles") for q in query(view)):
+            if name == "compare":  # small plots: the joint key beside them, no legends
+                assert legend["visible"] == [False], view["display_name"]
+                keys = {v["space_origin"][0] for v in views(parts, "2D").values()}
+                assert keys == {"/joint_key"}
+            elif any(q.endswith("/joint_angles") for q in query(view)):
                 assert legend["visible"] == [True] and legend["corner"] == [2]  # RightTop
                 # the y axis leaves the top of the plot to the legend: the curves stay below
                 i = int(query(view)[0].split("/")[2])
@@ -1014,6 +1021,13 @@ def test_joint_legends_are_in_a_corner_above_the_curves_in_chain_order(
             else:  # speeds and every-movement plots: their titles say what colours mean
                 assert legend["visible"] == [False], view["display_name"]
     assert style.HAND_MARKER_RADIUS_M > style.LINK_RADIUS_M  # the hand shows around its link
+    # the key outside the plots names the joints in chain order, in their plot colours
+    entities = read_rrd(tmp_path / "compare.rrd")
+    ((labels,),) = [static(entities["/joint_key"], "Points2D:labels")]
+    assert labels == [f"{h + 1} {n}" for h, n in enumerate(arm.joint_names)]
+    ((key,),) = [static(entities["/joint_key"], "Points2D:colors")]
+    (plot,) = static(real_rrd["/movement/0/joint_angles"], "SeriesLines:colors")
+    assert key == plot
 
 
 def test_one_arm_to_follow_the_others_as_skeletons(real_db: Path, tmp_path: Path) -> None:

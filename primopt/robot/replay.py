@@ -38,7 +38,8 @@ no effect on the simulated arm); on a link the arm moves they are a :class:`Mode
 
 May use: numpy, pinocchio, mujoco (inside the functions, through :mod:`primopt.extras`),
 :mod:`primopt.arm`, :mod:`primopt.robot.export`, :mod:`primopt.store`, :mod:`primopt.errors`;
-rerun, matplotlib and :mod:`primopt.viz` (the entity names and the recording file) for
+rerun, matplotlib and :mod:`primopt.viz` (the entity names, the arm drawing, the layout and
+the recording file) for
 :func:`log_replay`, :func:`save_rerun` and :func:`plot_replay`, imported inside them.
 """
 

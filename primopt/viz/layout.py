@@ -5,14 +5,15 @@ targets, the ground grid) beside its plots; :data:`LAYOUTS`:
 
 - ``single``: the 3D view (3/5 of the width) and, in one tab per movement, its joint angles
   (all joints, rad) above its hand speed with the minimum-jerk speed; the info panels below;
-- ``compare``: the 3D view on top (1/2 of the height) and the movements side by side below
-  (joint angles over speed, up to 4 columns) beside the info panels: the layout of
-  ``--against`` comparisons;
+- ``compare``: the 3D view on top (1/2 of the height, the camera closer) and the movements
+  side by side below (joint angles over speed, up to 4 columns) beside the joint colour key
+  and the info panels: the layout of ``--against`` comparisons;
 - ``overview``: the 3D view (1/2 of the width), one speed plot with every shown movement, and
   one plot per joint with every movement in its colour (tabs).
 
-A primitives file opens on VAF and RMSE versus K (bar charts), the info panel, and the
-primitives grouped six per tab, one plot each with all joints. A replay (``primopt replay
+A primitives file opens on VAF (%) and RMSE versus K (line charts in 2D views), the joint
+colour key, the info panel, and the primitives grouped six per tab, one plot each with all
+joints. A replay (``primopt replay
 --rerun``, kind ``replay``) opens on the arm moving (planned ghost, simulated solid) above the
 hand error over time, beside one plot per joint (planned vs simulated) and the effort used
 against its limit; one tab per movement replayed. The time panel shows the ``time``
@@ -28,7 +29,7 @@ May use: rerun, :mod:`primopt.errors`, :mod:`primopt.viz.style`.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 from primopt.errors import InputError
@@ -43,6 +44,8 @@ LAYOUTS = ("single", "compare", "overview")
 PRIMITIVES_PER_TAB = 6
 #: Columns of movements side by side in the ``compare`` layout.
 COMPARE_COLUMNS = 4
+#: The ``compare`` layout's camera, closer by this factor (its 3D view is wide and low).
+COMPARE_ZOOM = 0.7
 #: Corner of the legend of a joint-angle plot (names ``1 R_SHOULDER_P``, in chain order).
 JOINT_LEGEND = "RightTop"
 #: Room left above the joint curves for that legend, as a fraction of their range.
@@ -168,7 +171,18 @@ def _space(
     )
 
 
-def _joints(shown: Shown, i: int) -> Any:
+def _joint_key(origin: str = "/joint_key") -> Any:
+    """The joint colour key (:func:`primopt.viz.record.log_joint_key`) in a 2D view."""
+    import rerun.blueprint as rrb
+
+    return rrb.Spatial2DView(
+        origin=origin,
+        name="joint colours (every plot)",
+        visual_bounds=rrb.VisualBounds2D(x_range=(-60.0, 320.0), y_range=(0.0, 120.0)),
+    )
+
+
+def _joints(shown: Shown, i: int, *, legend: bool = True) -> Any:
     import rerun.blueprint as rrb
 
     contents = [f"+ /movement/{i}/joint_angles"]
@@ -184,8 +198,8 @@ def _joints(shown: Shown, i: int) -> Any:
         origin="/",
         contents=contents,
         name=f"movement {i}: joint angles (rad){light}",
-        axis_y=axis,
-        plot_legend=rrb.PlotLegend(JOINT_LEGEND, visible=True),
+        axis_y=axis if legend else None,
+        plot_legend=rrb.PlotLegend(JOINT_LEGEND, visible=True) if legend else _no_legend(),
     )
 
 
@@ -225,12 +239,11 @@ def _info(shown: Shown) -> Any:
     return rrb.Tabs(*docs, name="info")
 
 
-def _pair(shown: Shown, i: int) -> Any:
+def _pair(shown: Shown, i: int, *, legend: bool = True) -> Any:
     import rerun.blueprint as rrb
 
-    return rrb.Vertical(
-        _joints(shown, i), _movement_speed(shown, i), row_shares=[3, 2], name=f"movement {i}"
-    )
+    joints = _joints(shown, i, legend=legend)
+    return rrb.Vertical(joints, _movement_speed(shown, i), row_shares=[3, 2], name=f"movement {i}")
 
 
 # ------------------------------------------------------------------------------- layouts
@@ -245,11 +258,25 @@ def _single(shown: Shown) -> Any:
 def _compare(shown: Shown) -> Any:
     import rerun.blueprint as rrb
 
-    pairs = [_pair(shown, i) for i in shown.movements]
+    # small plots, compared movements doubling the series: the joint key beside, no legends
+    pairs = [_pair(shown, i, legend=False) for i in shown.movements]
     columns = min(COMPARE_COLUMNS, max(1, len(pairs)))
     grid = rrb.Grid(*pairs, grid_columns=columns, name="movements side by side")
-    below = rrb.Horizontal(grid, _info(shown), column_shares=[3, 1])
-    return rrb.Vertical(_space(shown), below, row_shares=[1, 1])
+    side = rrb.Vertical(_joint_key(), _info(shown), row_shares=[1, 3])
+    below = rrb.Horizontal(grid, side, column_shares=[3, 1])
+    return rrb.Vertical(_space(replace(shown, eye=closer(shown.eye))), below, row_shares=[1, 1])
+
+
+def closer(
+    eye: tuple[tuple[float, float, float], tuple[float, float, float]] | None,
+    factor: float = COMPARE_ZOOM,
+) -> tuple[tuple[float, float, float], tuple[float, float, float]] | None:
+    """The camera ``eye`` moved towards its look target by ``factor`` (a wide, low 3D view)."""
+    if eye is None:
+        return None
+    (position, target) = eye
+    moved = tuple(t + factor * (p - t) for p, t in zip(position, target, strict=True))
+    return moved, target  # type: ignore[return-value]
 
 
 def _overview(shown: Shown) -> Any:
@@ -301,11 +328,7 @@ def _primitives(shown: Shown) -> Any:
     summary = rrb.Vertical(
         _chart("/primitives/by_k/vaf_chart", "VAF vs K (%, zoomed)"),
         _chart("/primitives/by_k/rmse_chart", "RMSE vs K (rad)"),
-        rrb.Spatial2DView(
-            origin="/primitives/joint_key",
-            name="joint colours (every primitive)",
-            visual_bounds=rrb.VisualBounds2D(x_range=(-60.0, 320.0), y_range=(0.0, 120.0)),
-        ),
+        _joint_key("/primitives/joint_key"),
         rrb.TextDocumentView(origin="/primitives/info", name="primitives"),
         row_shares=[2, 2, 1, 1],
     )

@@ -377,6 +377,31 @@ def _primitive_joint_names(sources: list[dict[str, object]], n: int) -> list[str
     return names if len(names) == n else [f"joint_{h}" for h in range(n)]
 
 
+def log_joint_key(rec: rr.RecordingStream, entity: str, names: Sequence[str]) -> None:
+    """The joint colours as a key beside the plots: one labelled dot per joint, chain order.
+
+    A static ``Points2D`` on ``entity`` (two columns, the joint hues of
+    :func:`style.joint_colour`, labels ``1 R_SHOULDER_P`` ...): a legend kept off the data.
+    """
+    import rerun as rr
+
+    n = len(names)
+    rows = int(np.ceil(n / 2))
+    h = np.arange(n)
+    key = np.column_stack([20.0 + 160.0 * (h // rows), 20.0 + 30.0 * (h % rows)])
+    rec.log(
+        entity,
+        rr.Points2D(
+            key,
+            radii=7.0,
+            colors=[style.joint_colour(j) for j in range(n)],
+            labels=[f"{j + 1} {name}" for j, name in enumerate(names)],
+            show_labels=True,
+        ),
+        static=True,
+    )
+
+
 def log_primitives(
     p_path: str | os.PathLike[str],
     rec: rr.RecordingStream,
@@ -420,20 +445,7 @@ def log_primitives(
             line = rr.SeriesLines(names=f"{label} {name}", colors=[style.joint_colour(h)])
             rec.log(entity, line, static=True)
             rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=values[h]))
-    rows = int(np.ceil(n / 2))
-    h = np.arange(n)
-    key = np.column_stack([20.0 + 160.0 * (h // rows), 20.0 + 30.0 * (h % rows)])
-    rec.log(
-        "/primitives/joint_key",
-        rr.Points2D(
-            key,
-            radii=7.0,
-            colors=[style.joint_colour(h) for h in range(n)],
-            labels=[f"{h + 1} {name}" for h, name in enumerate(names)],
-            show_labels=True,
-        ),
-        static=True,
-    )
+    log_joint_key(rec, "/primitives/joint_key", names)
     ks = [rr.TimeColumn("K", sequence=np.arange(1, k_max + 1))]
     for entity, values in (("/primitives/vaf", p.vaf), ("/primitives/rmse_rad", p.rmse_rad)):
         rec.log(entity, rr.SeriesLines(names=entity.rsplit("/", 1)[1]), static=True)

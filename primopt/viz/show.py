@@ -369,6 +369,7 @@ def _log_movements(
         angles=tuple(_angles(m, compared.get(m.index)) for m in items),
     )
     _log_overview(rec, source, items, notes, shown, against, pairs)
+    record.log_joint_key(rec, "/joint_key", items[0].joint_names)
     return shown
 
 
