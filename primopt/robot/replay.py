@@ -623,7 +623,7 @@ def log_replay(rec: rr.RecordingStream, results: list[Replay], arm: ArmModel | N
 
     from primopt.viz import style
     from primopt.viz.entities import part
-    from primopt.viz.robot import log_arm
+    from primopt.viz.robot import log_arm, log_hand
 
     simulated_rgb = (230, 85, 13)
     for r in results:
@@ -679,16 +679,7 @@ def log_replay(rec: rr.RecordingStream, results: list[Replay], arm: ArmModel | N
             rr.LineStrips3D([r.hand], colors=[simulated_rgb], radii=style.PATH_RADIUS_M),
             static=True,
         )
-        rec.send_columns(
-            f"{root}/hand/now",
-            indexes=times,
-            columns=rr.Points3D.columns(positions=r.hand).partition([1] * len(r.t)),
-        )
-        rec.log(
-            f"{root}/hand/now",
-            rr.Points3D.from_fields(colors=[simulated_rgb], radii=style.HAND_MARKER_RADIUS_M),
-            static=True,
-        )
+        log_hand(rec, f"{root}/hand/now", r.hand, times, simulated_rgb)
         rec.log(
             f"{root}/hand/target",
             rr.Points3D(

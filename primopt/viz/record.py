@@ -32,7 +32,7 @@ from primopt.files import read_reach_results as read_reach_results
 from primopt.viz import style
 from primopt.viz.entities import part as _part
 from primopt.viz.entities import time_columns
-from primopt.viz.robot import log_arm, log_urdf_frames
+from primopt.viz.robot import log_arm, log_hand, log_urdf_frames
 from primopt.viz.selection import check_indices
 
 if TYPE_CHECKING:
@@ -136,16 +136,7 @@ def log_movement(
         notes[-1] += "; the arm is not drawn"
     else:
         notes.append("no arm model: the arm is not drawn")
-    rec.send_columns(
-        f"{base}/hand/position",
-        indexes=times,
-        columns=rr.Points3D.columns(positions=m.hand).partition(np.ones(samples, int)),
-    )
-    rec.log(
-        f"{base}/hand/position",
-        rr.Points3D.from_fields(colors=[rgb], radii=style.HAND_MARKER_RADIUS_M),
-        static=True,
-    )
+    log_hand(rec, f"{base}/hand/position", m.hand, times, rgb)
     rec.log(
         f"{base}/hand/path",
         rr.LineStrips3D([m.hand], colors=[rgb], radii=style.PATH_RADIUS_M),

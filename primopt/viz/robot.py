@@ -378,3 +378,24 @@ def log_arm(
     else:
         log_capsules(rec, f"{base}/links", points, times, rgb)
     return points
+
+
+def log_hand(
+    rec: rr.RecordingStream, entity: str, hand: np.ndarray, times: list[Any], rgb: style.Rgb
+) -> None:
+    """Log the hand marker on ``entity``: the hand (J, 3) m at each of ``times``.
+
+    Radius :data:`style.HAND_MARKER_RADIUS_M`, wider than a link: it shows around the last one.
+    """
+    import rerun as rr
+
+    rec.send_columns(
+        entity,
+        indexes=times,
+        columns=rr.Points3D.columns(positions=hand).partition(np.ones(len(hand), int)),
+    )
+    rec.log(
+        entity,
+        rr.Points3D.from_fields(colors=[rgb], radii=style.HAND_MARKER_RADIUS_M),
+        static=True,
+    )
