@@ -668,7 +668,7 @@ def test_single_layout(real_db: Path, tmp_path: Path) -> None:
     assert grid["plane"][0][3] == pytest.approx(-0.45)
     plots = views(parts, "TimeSeries")
     for i in (0, 1):
-        (joints,) = [v for v in plots.values() if query(v) == [f"+ /movement/{i}/joints/**"]]
+        (joints,) = [v for v in plots.values() if query(v) == [f"+ /movement/{i}/joint_angles"]]
         assert joints["display_name"] == [f"movement {i}: joint angles (rad)"]
         (speed,) = [v for v in plots.values() if f"+ /movement/{i}/hand/speed" in query(v)]
         assert f"+ /movement/{i}/hand/reference_speed" in query(speed)
@@ -677,10 +677,13 @@ def test_single_layout(real_db: Path, tmp_path: Path) -> None:
     assert texts == {"/info", "/movement/0/info", "/movement/1/info"}
     panel = parts["time_panel"]
     assert panel["timeline"] == ["time"] and panel["play_state"] == [1]  # paused
-    # the 3D camera looks at the middle of the base and the hand paths, from in front
+    # the 3D camera looks at the middle of the arm's workspace (the base, the hand paths and
+    # the arm at the start and the end of each movement), from in front
     eye = space["EyeControls3D"]
     db = read_database(real_db)
-    points = np.vstack([np.zeros((1, 3)), *db.hand.transpose(0, 2, 1)])
+    arm = ArmModel.bundled("hrp2")
+    ends = [viz.skeleton(arm, q.T[[0, -1]]).reshape(-1, 3) for q in db.q]
+    points = np.vstack([np.zeros((1, 3)), *db.hand.transpose(0, 2, 1), *ends])
     middle = (points.min(axis=0) + points.max(axis=0)) / 2
     np.testing.assert_allclose(eye["look_target"][0], middle, atol=1e-6)
     assert eye["position"][0][0] > middle[0] + 0.3  # x forward: the camera is in front
@@ -811,8 +814,8 @@ def test_primitives_layout(tmp_path: Path) -> None:
         np.testing.assert_allclose(np.array(values[0]["buffer"]), expected)  # type: ignore[index]
         np.testing.assert_array_equal(np.array(abscissa[0]["buffer"]), np.arange(1, 9))  # type: ignore[index]
     parts = read_blueprint(out)
-    bars = {v["space_origin"][0] for v in views(parts, "BarChart").values()}
-    assert bars == {"/primitives/by_k/vaf", "/primitives/by_k/rmse_rad"}
+    charts = {v["space_origin"][0] for v in views(parts, "2D").values()}
+    assert {"/primitives/by_k/vaf_chart", "/primitives/by_k/rmse_chart"} <= charts
     origins = {v["space_origin"][0] for v in views(parts, "TimeSeries").values()}
     assert {f"/primitives/{k}" for k in range(8)} <= origins  # every primitive, not 8 of 30
     tabs = [
@@ -850,7 +853,7 @@ def test_against_overlays_the_optimal_movement(
     assert share(parts, path3d) >= 0.5
     plots = views(parts, "TimeSeries")
     assert any(
-        set(query(v)) == {"+ /movement/0/joints/**", "+ /against/0/joints/**"}
+        set(query(v)) == {"+ /movement/0/joint_angles", "+ /against/0/joint_angles"}
         for v in plots.values()
     )
     assert any("+ /against/0/hand/speed" in query(v) for v in plots.values())
@@ -936,7 +939,10 @@ def test_cli_view_and_reach_rerun_carry_their_blueprint(small_db: Path, tmp_path
     path3d, _ = one_3d_view(parts)
     assert share(parts, path3d) >= 0.5
     names = {v["display_name"][0] for v in views(parts, "TimeSeries").values()}
-    assert names == {"movement 0: joint angles (rad)", "movement 0: hand speed vs min-jerk (m/s)"}
+    assert names == {
+        "movement 0: joint angles (rad)",
+        "movement 0: hand speed vs min-jerk (grey) (m/s)",
+    }
     out = tmp_path / "view.rrd"
     run = primopt(
         "view", str(small_db), "--movements", "0-5", "--layout", "compare", "--save", str(out)
@@ -949,3 +955,92 @@ def test_cli_view_and_reach_rerun_carry_their_blueprint(small_db: Path, tmp_path
     assert len(grids) == 1 and len(grids[0]["contents"]) == 6
     run = primopt("view", str(small_db), "--layout", "nope", "--save", str(out))
     assert run.returncode == 2 and "--layout" in run.stderr
+
+
+# ------------------------------------------------------------------------------- issue 27
+def _static_points(batches: list, name: str) -> np.ndarray:
+    ((values,),) = [static(batches, name)]
+    return np.array(values, dtype=float)
+
+
+def test_vaf_and_rmse_are_lines_against_k_with_a_tick_per_k(tmp_path: Path) -> None:
+    p_path, p = toy_primitives(tmp_path, 20, 8)
+    entities = read_rrd(viz.view(p_path, save=tmp_path / "p.rrd"))
+    k = np.arange(1, 9)
+    for chart, values in (("vaf_chart", 100 * p.vaf), ("rmse_chart", p.rmse_rad)):
+        base = f"/primitives/by_k/{chart}"
+        markers = _static_points(entities[f"{base}/line/markers"], "Points2D:positions")
+        ((labels,),) = [static(entities[f"{base}/ticks"], "Points2D:labels")]
+        where = _static_points(entities[f"{base}/ticks"], "Points2D:positions")
+        assert labels[:8] == [str(v) for v in k]  # one tick per K, then the value ticks
+        y_ticks = np.array([float(v) for v in labels[8:-2]])
+        ((frame, *grid),) = static(entities[f"{base}/axes"], "LineStrips2D:strips")
+        # read the markers as a user would: K by the K tick under each, the value by the
+        # grid lines of the value ticks (one per tick, in order)
+        kx = np.polyfit(where[:8, 0], k, 1)
+        vy = np.polyfit([line[0][1] for line in grid], y_ticks, 1)
+        bottom = np.polyval(vy, frame[1][1])  # the frame's lower left corner
+        shown = values >= bottom - 1e-9  # a value below the plot has no marker
+        np.testing.assert_allclose(np.polyval(kx, markers[:, 0]), k[shown], atol=1e-6)
+        read = np.polyval(vy, markers[:, 1])
+        np.testing.assert_allclose(read, values[shown], rtol=1e-5, atol=1e-9 * values.max())
+        if chart == "vaf_chart":  # zoomed to where VAF changes: from K = 2 on, not from 0
+            assert values[1] - 2 <= bottom <= values[1] and bottom > 0
+            if values[0] < bottom:  # K = 1 below the plot: its value named in the title
+                assert f"{values[0]:.4g} at K = 1" in labels[-1]
+
+
+def test_joint_legends_are_in_a_corner_above_the_curves_in_chain_order(
+    real_db: Path, real_rrd: dict, arm: ArmModel, tmp_path: Path
+) -> None:
+    from primopt.viz import layout, style
+
+    db = read_database(real_db)
+    for k, i in enumerate(db.index.tolist()):
+        (names,) = static(real_rrd[f"/movement/{i}/joint_angles"], "SeriesLines:names")
+        assert names == [f"{h + 1} {n}" for h, n in enumerate(arm.joint_names)]  # chain order
+        (colours,) = static(real_rrd[f"/movement/{i}/joint_angles"], "SeriesLines:colors")
+        assert len(set(colours)) == arm.n  # a distinct hue per joint
+        _, q = column(real_rrd[f"/movement/{i}/joint_angles"], "Scalars:scalars")
+        np.testing.assert_array_equal(np.array(q), db.q[k].T)
+    for name in layout.LAYOUTS:
+        parts = read_blueprint(viz.view(real_db, layout=name, save=tmp_path / f"{name}.rrd"))
+        for view in views(parts, "TimeSeries").values():
+            legend = view.get("PlotLegend", {})
+            if name == "compare":  # small plots: the joint key beside them, no legends
+                assert legend["visible"] == [False], view["display_name"]
+                keys = {v["space_origin"][0] for v in views(parts, "2D").values()}
+                assert keys == {"/joint_key"}
+            elif any(q.endswith("/joint_angles") for q in query(view)):
+                assert legend["visible"] == [True] and legend["corner"] == [2]  # RightTop
+                # the y axis leaves the top of the plot to the legend: the curves stay below
+                i = int(query(view)[0].split("/")[2])
+                low, high = view["ScalarAxis"]["range"][0]
+                top = float(np.max(db.q[db.index.tolist().index(i)]))
+                assert (high - top) / (high - low) >= 0.45
+            else:  # speeds and every-movement plots: their titles say what colours mean
+                assert legend["visible"] == [False], view["display_name"]
+    assert style.HAND_MARKER_RADIUS_M > style.LINK_RADIUS_M  # the hand shows around its link
+    # the key outside the plots names the joints in chain order, in their plot colours
+    entities = read_rrd(tmp_path / "compare.rrd")
+    ((labels,),) = [static(entities["/joint_key"], "Points2D:labels")]
+    assert labels == [f"{h + 1} {n}" for h, n in enumerate(arm.joint_names)]
+    ((key,),) = [static(entities["/joint_key"], "Points2D:colors")]
+    (plot,) = static(real_rrd["/movement/0/joint_angles"], "SeriesLines:colors")
+    assert key == plot
+
+
+def test_one_arm_to_follow_the_others_as_skeletons(real_db: Path, tmp_path: Path) -> None:
+    from primopt.viz import style
+
+    out = viz.view(real_db, layout="single", save=tmp_path / "s.rrd")
+    _, space = one_3d_view(read_blueprint(out))
+    excluded = {q for q in query(space) if q.startswith("- ")}
+    assert excluded == {"- /movement/1/arm/links/**", "- /movement/1/arm/joints"}
+    entities = read_rrd(out)
+    (fill,) = static(entities["/movement/0/arm/links"], "Capsules3D:fill_mode")
+    assert fill == [3]  # FillMode.Solid, not a wire frame
+    (first,) = static(entities["/movement/0/arm/segments"], "LineStrips3D:colors")
+    (other,) = static(entities["/movement/1/arm/segments"], "LineStrips3D:colors")
+    assert first[0] & 255 == 255 and other[0] & 255 == style.FADED_ALPHA  # see-through
+    assert other[0] >> 8 == int("".join(f"{c:02x}" for c in style.colour(1)), 16)

@@ -5,15 +5,22 @@ targets, the ground grid) beside its plots; :data:`LAYOUTS`:
 
 - ``single``: the 3D view (3/5 of the width) and, in one tab per movement, its joint angles
   (all joints, rad) above its hand speed with the minimum-jerk speed; the info panels below;
-- ``compare``: the 3D view on top (3/5 of the height) and the movements side by side below
-  (joint angles over speed, up to 4 columns) beside the info panels: the layout of
-  ``--against`` comparisons;
+- ``compare``: the 3D view on top (1/2 of the height, the camera closer) and the movements
+  side by side below (joint angles over speed, up to 4 columns) beside the joint colour key
+  and the info panels: the layout of ``--against`` comparisons;
 - ``overview``: the 3D view (1/2 of the width), one speed plot with every shown movement, and
   one plot per joint with every movement in its colour (tabs).
 
-A primitives file opens on VAF and RMSE versus K (bar charts), the info panel, and the
-primitives grouped six per tab, one plot each with all joints. The time panel shows the
-``time`` timeline, paused (at its start).
+A primitives file opens on VAF (%) and RMSE versus K (line charts in 2D views), the joint
+colour key, the info panel, and the primitives grouped six per tab, one plot each with all
+joints. A replay (``primopt replay
+--rerun``, kind ``replay``) opens on the arm moving (planned ghost, simulated solid) above the
+hand error over time, beside one plot per joint (planned vs simulated) and the effort used
+against its limit; one tab per movement replayed. The time panel shows the ``time``
+timeline, paused (at its start); the other panels are collapsed.
+
+Legends stay off the curves: none where the colours are explained by the title (speeds,
+every movement of a joint, planned vs simulated), else in a corner with short names.
 
 Uses rerun (its ``blueprint`` module) inside the functions, and :mod:`primopt.viz.style`.
 May use: rerun, :mod:`primopt.errors`, :mod:`primopt.viz.style`.
@@ -22,7 +29,7 @@ May use: rerun, :mod:`primopt.errors`, :mod:`primopt.viz.style`.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 from primopt.errors import InputError
@@ -37,6 +44,12 @@ LAYOUTS = ("single", "compare", "overview")
 PRIMITIVES_PER_TAB = 6
 #: Columns of movements side by side in the ``compare`` layout.
 COMPARE_COLUMNS = 4
+#: The ``compare`` layout's camera, closer by this factor (its 3D view is wide and low).
+COMPARE_ZOOM = 0.7
+#: Corner of the legend of a joint-angle plot (names ``1 R_SHOULDER_P``, in chain order).
+JOINT_LEGEND = "RightTop"
+#: Room left above the joint curves for that legend, as a fraction of their range.
+LEGEND_ROOM = 1.0
 
 
 @dataclass(frozen=True)
@@ -46,7 +59,7 @@ class Shown:
     Parameters
     ----------
     kind
-        ``database``, ``reach`` or ``primitives``.
+        ``database``, ``reach``, ``primitives`` or ``replay``.
     movements
         Indices of the movements logged under ``/movement/{i}``, in colour order.
     joints
@@ -59,6 +72,9 @@ class Shown:
         Height of the ground grid, m.
     eye
         Camera of the 3D view: (position, look target), m (None: Rerun's default).
+    angles
+        ``(movement, lowest, highest)`` joint angle of each movement (and its compared
+        movement), rad: the joint plots leave room above the curves for their legend.
     """
 
     kind: str
@@ -69,6 +85,7 @@ class Shown:
     centered: bool = False
     ground_z: float = 0.0
     eye: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
+    angles: tuple[tuple[int, float, float], ...] = ()
 
 
 def default_layout(shown: Shown) -> str:
@@ -91,6 +108,8 @@ def blueprint(shown: Shown, layout: str | None = None) -> rrb.Blueprint:
     check_layout(layout)
     if shown.kind == "primitives":
         root = _primitives(shown)
+    elif shown.kind == "replay":
+        root = _replay(shown)
     else:
         layout = layout or default_layout(shown)
         root = {"single": _single, "compare": _compare, "overview": _overview}[layout](shown)
@@ -105,10 +124,34 @@ def blueprint(shown: Shown, layout: str | None = None) -> rrb.Blueprint:
 
 
 # ------------------------------------------------------------------------------- views
-def _space(shown: Shown) -> Any:
+def hidden(shown: Shown) -> list[str]:
+    """The 3D view's exclusions: links and joint markers of every arm but the first shown.
+
+    The other movements' arms (and every compared movement's) show as their see-through
+    skeleton lines, so that one arm can be followed; a replay shows its planned arm so.
+    """
+    out = []
+    roots = [f"/movement/{i}" for i in shown.movements[1:]]
+    roots += [f"/against/{i}" for i in shown.against]
+    if shown.kind == "replay":
+        roots = [f"/replay/{i}" for i in shown.movements]
+        parts = ["arm/planned/links/**", "arm/planned/joints"]
+    else:
+        parts = ["arm/links/**", "arm/joints"]
+    for root in roots:
+        out += [f"- {root}/{part}" for part in parts]
+    return out
+
+
+def _space(
+    shown: Shown,
+    contents: Sequence[str] = ("+ /", "+ /movement/**", "+ /against/**", "+ /scene/**"),
+    name: str = "3D: arm, hand paths, min-jerk references (grey), targets",
+) -> Any:
     import rerun as rr
     import rerun.blueprint as rrb
 
+    contents = [*contents, *hidden(shown)]
     eye = None
     if shown.eye is not None:
         eye = rrb.archetypes.EyeControls3D(
@@ -117,8 +160,8 @@ def _space(shown: Shown) -> Any:
     return rrb.Spatial3DView(
         origin="/",
         eye_controls=eye,
-        contents=["+ /", "+ /movement/**", "+ /against/**", "+ /scene/**"],
-        name="3D: arm, hand paths, min-jerk references (grey), targets",
+        contents=list(contents),
+        name=name,
         line_grid=rrb.archetypes.LineGrid3D(
             visible=True,
             spacing=0.1,
@@ -128,18 +171,39 @@ def _space(shown: Shown) -> Any:
     )
 
 
-def _joints(shown: Shown, i: int) -> Any:
+def _joint_key(origin: str = "/joint_key") -> Any:
+    """The joint colour key (:func:`primopt.viz.record.log_joint_key`) in a 2D view."""
     import rerun.blueprint as rrb
 
-    contents = [f"+ /movement/{i}/joints/**"]
-    if i in shown.against:
-        contents.append(f"+ /against/{i}/joints/**")
-    return rrb.TimeSeriesView(
-        origin="/", contents=contents, name=f"movement {i}: joint angles (rad)"
+    return rrb.Spatial2DView(
+        origin=origin,
+        name="joint colours (every plot)",
+        visual_bounds=rrb.VisualBounds2D(x_range=(-60.0, 320.0), y_range=(0.0, 120.0)),
     )
 
 
-def _speed(shown: Shown, movements: Sequence[int], name: str, *, legend: bool = True) -> Any:
+def _joints(shown: Shown, i: int, *, legend: bool = True) -> Any:
+    import rerun.blueprint as rrb
+
+    contents = [f"+ /movement/{i}/joint_angles"]
+    if i in shown.against:
+        contents.append(f"+ /against/{i}/joint_angles")
+    axis = None
+    for movement, low, high in shown.angles:
+        if movement == i:
+            span = max(high - low, 1e-3)
+            axis = rrb.ScalarAxis(range=(low - 0.05 * span, high + LEGEND_ROOM * span))
+    light = ", light: compared" if i in shown.against else ""
+    return rrb.TimeSeriesView(
+        origin="/",
+        contents=contents,
+        name=f"movement {i}: joint angles (rad){light}",
+        axis_y=axis if legend else None,
+        plot_legend=rrb.PlotLegend(JOINT_LEGEND, visible=True) if legend else _no_legend(),
+    )
+
+
+def _speed(shown: Shown, movements: Sequence[int], name: str, *, legend: bool = False) -> Any:
     import rerun.blueprint as rrb
 
     contents = []
@@ -156,7 +220,8 @@ def _speed(shown: Shown, movements: Sequence[int], name: str, *, legend: bool = 
 
 
 def _movement_speed(shown: Shown, i: int) -> Any:
-    return _speed(shown, [i], f"movement {i}: hand speed vs min-jerk (m/s)")
+    light = ", light: compared" if i in shown.against else ""
+    return _speed(shown, [i], f"movement {i}: hand speed vs min-jerk (grey){light} (m/s)")
 
 
 def _info(shown: Shown) -> Any:
@@ -174,10 +239,11 @@ def _info(shown: Shown) -> Any:
     return rrb.Tabs(*docs, name="info")
 
 
-def _pair(shown: Shown, i: int) -> Any:
+def _pair(shown: Shown, i: int, *, legend: bool = True) -> Any:
     import rerun.blueprint as rrb
 
-    return rrb.Vertical(_joints(shown, i), _movement_speed(shown, i), name=f"movement {i}")
+    joints = _joints(shown, i, legend=legend)
+    return rrb.Vertical(joints, _movement_speed(shown, i), row_shares=[3, 2], name=f"movement {i}")
 
 
 # ------------------------------------------------------------------------------- layouts
@@ -192,11 +258,25 @@ def _single(shown: Shown) -> Any:
 def _compare(shown: Shown) -> Any:
     import rerun.blueprint as rrb
 
-    pairs = [_pair(shown, i) for i in shown.movements]
+    # small plots, compared movements doubling the series: the joint key beside, no legends
+    pairs = [_pair(shown, i, legend=False) for i in shown.movements]
     columns = min(COMPARE_COLUMNS, max(1, len(pairs)))
     grid = rrb.Grid(*pairs, grid_columns=columns, name="movements side by side")
-    below = rrb.Horizontal(grid, _info(shown), column_shares=[4, 1])
-    return rrb.Vertical(_space(shown), below, row_shares=[3, 2])
+    side = rrb.Vertical(_joint_key(), _info(shown), row_shares=[1, 3])
+    below = rrb.Horizontal(grid, side, column_shares=[3, 1])
+    return rrb.Vertical(_space(replace(shown, eye=closer(shown.eye))), below, row_shares=[1, 1])
+
+
+def closer(
+    eye: tuple[tuple[float, float, float], tuple[float, float, float]] | None,
+    factor: float = COMPARE_ZOOM,
+) -> tuple[tuple[float, float, float], tuple[float, float, float]] | None:
+    """The camera ``eye`` moved towards its look target by ``factor`` (a wide, low 3D view)."""
+    if eye is None:
+        return None
+    (position, target) = eye
+    moved = tuple(t + factor * (p - t) for p, t in zip(position, target, strict=True))
+    return moved, target  # type: ignore[return-value]
 
 
 def _overview(shown: Shown) -> Any:
@@ -217,6 +297,7 @@ def _overview(shown: Shown) -> Any:
                 contents=[f"+ /movement/{i}/joints/{name}" for i in shown.movements],
                 name=f"{name} (rad), every movement",
                 overrides=overrides,
+                plot_legend=_no_legend(),
             )
         )
     speed = _speed(
@@ -230,25 +311,95 @@ def _overview(shown: Shown) -> Any:
     return rrb.Horizontal(_space(shown), side, column_shares=[1, 1])
 
 
+def _chart(origin: str, name: str) -> Any:
+    """The 2D view of a line chart of :func:`primopt.viz.record.log_line_chart`."""
+    import rerun.blueprint as rrb
+
+    bounds = rrb.VisualBounds2D(
+        x_range=(0.0, style.CHART_WIDTH + 1.5 * style.CHART_MARGIN),
+        y_range=(0.0, style.CHART_HEIGHT + 2 * style.CHART_MARGIN),
+    )
+    return rrb.Spatial2DView(origin=origin, name=name, visual_bounds=bounds)
+
+
 def _primitives(shown: Shown) -> Any:
     import rerun.blueprint as rrb
 
     summary = rrb.Vertical(
-        rrb.BarChartView(origin="/primitives/by_k/vaf", name="VAF vs K (fraction)"),
-        rrb.BarChartView(origin="/primitives/by_k/rmse_rad", name="RMSE vs K (rad)"),
+        _chart("/primitives/by_k/vaf_chart", "VAF vs K (%, zoomed)"),
+        _chart("/primitives/by_k/rmse_chart", "RMSE vs K (rad)"),
+        _joint_key("/primitives/joint_key"),
         rrb.TextDocumentView(origin="/primitives/info", name="primitives"),
-        row_shares=[2, 2, 1],
+        row_shares=[2, 2, 1, 1],
     )
     ks = list(shown.primitives)
     tabs = []
     for start in range(0, len(ks), PRIMITIVES_PER_TAB):
         group = ks[start : start + PRIMITIVES_PER_TAB]
         views = [
-            rrb.TimeSeriesView(origin=f"/primitives/{k}", name=f"primitive {k} (rad per unit)")
+            rrb.TimeSeriesView(
+                origin=f"/primitives/{k}",
+                name=f"primitive {k} (rad per unit)",
+                plot_legend=_no_legend(),
+            )
             for k in group
         ]
         name = f"primitives {group[0]}-{group[-1]}" if len(group) > 1 else f"primitive {group[0]}"
         tabs.append(rrb.Grid(*views, grid_columns=2, name=name))
     if shown.centered:
-        tabs.append(rrb.TimeSeriesView(origin="/primitives/mean", name="mean displacement (rad)"))
+        mean = rrb.TimeSeriesView(
+            origin="/primitives/mean", name="mean displacement (rad)", plot_legend=_no_legend()
+        )
+        tabs.append(mean)
     return rrb.Horizontal(summary, rrb.Tabs(*tabs, name="primitives"), column_shares=[1, 2])
+
+
+def _no_legend() -> Any:
+    import rerun.blueprint as rrb
+
+    return rrb.PlotLegend(visible=False)
+
+
+def _replay_movement(shown: Shown, i: int) -> Any:
+    import rerun.blueprint as rrb
+
+    root = f"/replay/{i}"
+    space = _space(
+        shown,
+        ("+ /", f"+ {root}/arm/**", f"+ {root}/hand/**", "+ /scene/**"),
+        f"movement {i}: simulated arm (solid), planned arm (ghost), hand paths",
+    )
+    error = rrb.TimeSeriesView(
+        origin=f"{root}/hand_error_mm",
+        name="hand error, simulated vs planned (mm)",
+        plot_legend=_no_legend(),
+    )
+    joints = [
+        rrb.TimeSeriesView(
+            origin=f"{root}/joints/{name}",
+            name=f"{name} (rad): planned vs simulated",
+            plot_legend=_no_legend(),
+        )
+        for name in shown.joints
+    ]
+    grid = rrb.Grid(*joints, grid_columns=2, name="joint angles")
+    effort = rrb.TimeSeriesView(
+        origin=f"{root}/effort_use_pct",
+        name="effort |applied| / limit (%), joint colours as above; red: limit",
+        plot_legend=_no_legend(),
+    )
+    torques = rrb.TimeSeriesView(
+        origin=f"{root}/effort", name="torques: command, applied, limit (N*m)"
+    )
+    info = rrb.TextDocumentView(origin=f"{root}/info", name="replay")
+    below = rrb.Tabs(effort, torques, info, name="effort", active_tab=0)
+    left = rrb.Vertical(space, error, row_shares=[3, 1])
+    right = rrb.Vertical(grid, below, row_shares=[3, 2])
+    return rrb.Horizontal(left, right, column_shares=[1, 1], name=f"movement {i}")
+
+
+def _replay(shown: Shown) -> Any:
+    import rerun.blueprint as rrb
+
+    tabs = [_replay_movement(shown, i) for i in shown.movements]
+    return tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs, name="replays")

@@ -32,7 +32,7 @@ from primopt.files import read_reach_results as read_reach_results
 from primopt.viz import style
 from primopt.viz.entities import part as _part
 from primopt.viz.entities import time_columns
-from primopt.viz.robot import link_visuals, log_capsules, log_meshes, log_urdf_frames, skeleton
+from primopt.viz.robot import log_arm, log_hand, log_urdf_frames
 from primopt.viz.selection import check_indices
 
 if TYPE_CHECKING:
@@ -105,11 +105,15 @@ def log_movement(
     label: str = "movement",
     urdf: bool = True,
     axes: bool = False,
+    faded: bool = False,
+    compared: bool = False,
 ) -> None:
     """Log movement ``m`` under ``{root}/{m.index}`` in colour ``rgb``.
 
     ``label`` starts the series names (``movement 3 hand speed (m/s)``); ``urdf`` also
-    animates the URDF frame tree, ``axes`` draws its link axes.
+    animates the URDF frame tree, ``axes`` draws its link axes; ``faded`` draws the arm
+    see-through (not the one to follow); ``compared``: the joint curves are light tints of
+    the joint hues, drawn thinner (a movement compared with another).
     """
     import rerun as rr
 
@@ -122,34 +126,7 @@ def log_movement(
         notes.append(f"the arm model {arm.name} has {arm.n} joints, the movement {m.q.shape[1]}")
         arm = None
     if arm is not None:
-        points = skeleton(arm, m.q)
-        rec.send_columns(
-            f"{base}/arm/segments",
-            indexes=times,
-            columns=rr.LineStrips3D.columns(strips=points).partition(np.ones(samples, int)),
-        )
-        rec.log(
-            f"{base}/arm/segments",
-            rr.LineStrips3D.from_fields(colors=[style.mix(rgb, (0, 0, 0), 0.5)], radii=0.004),
-            static=True,
-        )
-        rec.send_columns(
-            f"{base}/arm/joints",
-            indexes=times,
-            columns=rr.Points3D.columns(positions=points.reshape(-1, 3)).partition(
-                np.full(samples, points.shape[1])
-            ),
-        )
-        rec.log(
-            f"{base}/arm/joints",
-            rr.Points3D.from_fields(colors=[(230, 230, 230)], radii=style.LINK_RADIUS_M * 1.1),
-            static=True,
-        )
-        visuals = link_visuals(arm, notes)
-        if visuals:
-            log_meshes(rec, f"{base}/arm/links", arm, visuals, m.q, times, rgb)
-        else:
-            log_capsules(rec, f"{base}/arm/links", points, times, rgb)
+        log_arm(rec, f"{base}/arm", arm, m.q, times, rgb, faded=faded, notes=notes)
         if urdf:
             prefix = f"{root.strip('/').replace('/', '_')}{m.index}/"
             note = log_urdf_frames(rec, base, prefix, arm, m.q, times, axes=axes)
@@ -159,16 +136,7 @@ def log_movement(
         notes[-1] += "; the arm is not drawn"
     else:
         notes.append("no arm model: the arm is not drawn")
-    rec.send_columns(
-        f"{base}/hand/position",
-        indexes=times,
-        columns=rr.Points3D.columns(positions=m.hand).partition(np.ones(samples, int)),
-    )
-    rec.log(
-        f"{base}/hand/position",
-        rr.Points3D.from_fields(colors=[rgb], radii=style.HAND_MARKER_RADIUS_M),
-        static=True,
-    )
+    log_hand(rec, f"{base}/hand/position", m.hand, times, rgb)
     rec.log(
         f"{base}/hand/path",
         rr.LineStrips3D([m.hand], colors=[rgb], radii=style.PATH_RADIUS_M),
@@ -184,16 +152,32 @@ def log_movement(
         rr.Points3D([m.target], colors=[rgb], radii=style.TARGET_RADIUS_M),
         static=True,
     )
-    for h, (name, shade) in enumerate(
-        zip(m.joint_names, style.joint_shades(rgb, len(m.joint_names)), strict=True)
-    ):
+    width = style.LINE_WIDTH / 2 if compared else style.LINE_WIDTH
+    hues = [style.joint_colour(h) for h in range(len(m.joint_names))]
+    hues = [style.tint(hue) for hue in hues] if compared else hues
+    for h, name in enumerate(m.joint_names):
         entity = f"{base}/joints/{_part(name)}"
-        rec.log(
-            entity,
-            rr.SeriesLines(names=f"{label} {m.index} {name} (rad)", colors=[shade]),
-            static=True,
-        )
+        line = rr.SeriesLines(names=f"{label} {m.index} {name} (rad)", colors=[hues[h]])
+        rec.log(entity, line, static=True)
         rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=m.q[:, h]))
+    # the same angles as one entity of n series: a plot's legend lists them in chain order
+    suffix = f" ({label} {m.index})" if compared else ""
+    rec.log(
+        f"{base}/joint_angles",
+        rr.SeriesLines(
+            names=[f"{h + 1} {name}{suffix}" for h, name in enumerate(m.joint_names)],
+            colors=hues,
+            widths=[width] * len(hues),
+        ),
+        static=True,
+    )
+    rec.send_columns(
+        f"{base}/joint_angles",
+        indexes=times,
+        columns=rr.Scalars.columns(scalars=m.q.reshape(-1)).partition(
+            np.full(samples, m.q.shape[1])
+        ),
+    )
     for entity, values, what, line in (
         (f"{base}/hand/speed", _speed(m.hand, m.t), "hand speed", rgb),
         (f"{base}/hand/reference_speed", _speed(m.reference, m.t), "min-jerk speed", None),
@@ -201,7 +185,7 @@ def log_movement(
         colour = line if line is not None else style.REFERENCE
         rec.log(
             entity,
-            rr.SeriesLines(names=f"{label} {m.index} {what} (m/s)", colors=[colour]),
+            rr.SeriesLines(names=f"{label} {m.index} {what} (m/s)", colors=[colour], widths=width),
             static=True,
         )
         rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=values))
@@ -359,7 +343,8 @@ def log_database(
     """
     items = database_movements(db_path, movements)
     for position, m in enumerate(items):
-        log_movement(rec, m, rgb=style.colour(position), urdf=urdf, axes=axes)
+        rgb = style.colour(position)
+        log_movement(rec, m, rgb=rgb, urdf=urdf, axes=axes, faded=position > 0)
     return [m.index for m in items]
 
 
@@ -381,6 +366,31 @@ def _primitive_joint_names(sources: list[dict[str, object]], n: int) -> list[str
         elif model.startswith("human"):
             names = [name for name, _ in JOINTS]
     return names if len(names) == n else [f"joint_{h}" for h in range(n)]
+
+
+def log_joint_key(rec: rr.RecordingStream, entity: str, names: Sequence[str]) -> None:
+    """The joint colours as a key beside the plots: one labelled dot per joint, chain order.
+
+    A static ``Points2D`` on ``entity`` (two columns, the joint hues of
+    :func:`style.joint_colour`, labels ``1 R_SHOULDER_P`` ...): a legend kept off the data.
+    """
+    import rerun as rr
+
+    n = len(names)
+    rows = int(np.ceil(n / 2))
+    h = np.arange(n)
+    key = np.column_stack([20.0 + 160.0 * (h // rows), 20.0 + 30.0 * (h % rows)])
+    rec.log(
+        entity,
+        rr.Points2D(
+            key,
+            radii=7.0,
+            colors=[style.joint_colour(j) for j in range(n)],
+            labels=[f"{j + 1} {name}" for j, name in enumerate(names)],
+            show_labels=True,
+        ),
+        static=True,
+    )
 
 
 def log_primitives(
@@ -423,14 +433,37 @@ def log_primitives(
     for root, label, values in curves:
         for h, name in enumerate(names):
             entity = f"{root}/{_part(name)}"
-            line = rr.SeriesLines(names=f"{label} {name}", colors=[style.colour(h)])
+            line = rr.SeriesLines(names=f"{label} {name}", colors=[style.joint_colour(h)])
             rec.log(entity, line, static=True)
             rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=values[h]))
+    log_joint_key(rec, "/primitives/joint_key", names)
     ks = [rr.TimeColumn("K", sequence=np.arange(1, k_max + 1))]
     for entity, values in (("/primitives/vaf", p.vaf), ("/primitives/rmse_rad", p.rmse_rad)):
         rec.log(entity, rr.SeriesLines(names=entity.rsplit("/", 1)[1]), static=True)
         rec.send_columns(entity, indexes=ks, columns=rr.Scalars.columns(scalars=values))
     k_axis = np.arange(1, k_max + 1, dtype=float)
+    vaf_pct = 100 * np.asarray(p.vaf, dtype=float)
+    # zoomed to where VAF changes: from K = 2 on (K = 1, far below, is clipped and labelled)
+    low = min(float(np.floor(np.nanmin(vaf_pct[1:] if k_max > 2 else vaf_pct))) - 1.0, 99.0)
+    log_line_chart(
+        rec,
+        "/primitives/by_k/vaf_chart",
+        k_axis,
+        vaf_pct,
+        (low, 100.0),
+        "VAF (%)",
+        style.PALETTE[2],
+    )
+    rmse = np.asarray(p.rmse_rad, dtype=float)
+    log_line_chart(
+        rec,
+        "/primitives/by_k/rmse_chart",
+        k_axis,
+        rmse,
+        (0.0, float(np.nanmax(rmse)) * 1.05 or 1.0),
+        "RMSE (rad)",
+        style.PALETTE[1],
+    )
     for entity, values, rgb in (
         ("/primitives/by_k/vaf", p.vaf, style.PALETTE[2]),
         ("/primitives/by_k/rmse_rad", p.rmse_rad, style.PALETTE[1]),
@@ -450,6 +483,93 @@ def log_primitives(
     text = info_text("primitives", info, [])
     rec.log("/primitives/info", rr.TextDocument(text, media_type="text/markdown"), static=True)
     return chosen
+
+
+def _ticks(low: float, high: float, count: int = 5) -> np.ndarray:
+    """About ``count`` round tick values from ``low`` to ``high``."""
+    raw = (high - low) / max(count, 1)
+    step = 10 ** np.floor(np.log10(raw)) if raw > 0 else 1.0
+    for factor in (1, 2, 2.5, 5, 10):
+        if raw <= factor * step:
+            step *= factor
+            break
+    return np.arange(np.ceil(low / step) * step, high + 1e-9 * step, step)
+
+
+def log_line_chart(
+    rec: rr.RecordingStream,
+    entity: str,
+    x: np.ndarray,
+    y: np.ndarray,
+    y_range: tuple[float, float],
+    y_label: str,
+    rgb: style.Rgb,
+) -> None:
+    """A static line chart of ``y`` against integer ``x`` (K) in a 2D view, under ``entity``.
+
+    Rerun's time-series views plot against the time panel's timeline only, so a function of
+    K beside curves over time is drawn as 2D lines: ``{entity}/line`` (the curve and a marker
+    per x), ``{entity}/axes`` (the frame and grid), ``{entity}/ticks`` (tick labels: every
+    integer x, round y values), in view units (:data:`style.CHART_WIDTH` by
+    :data:`style.CHART_HEIGHT`, y up on the screen). Values below ``y_range`` are drawn at
+    its bottom, their values given in the y axis title.
+    """
+    import rerun as rr
+
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    low, high = y_range
+    x0, x1 = float(x.min()), float(max(x.max(), x.min() + 1))
+
+    def at(xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+        u = style.CHART_MARGIN + (xs - x0) / (x1 - x0) * style.CHART_WIDTH
+        v = style.CHART_MARGIN + (high - np.clip(ys, low, high)) / (high - low) * style.CHART_HEIGHT
+        return np.column_stack([u, v])
+
+    inside = y >= low
+    path_x, path_y = [], []  # the curve cut where it leaves the plot below
+    for j in range(len(x)):
+        if j > 0 and inside[j] != inside[j - 1]:
+            f = (low - y[j - 1]) / (y[j] - y[j - 1])
+            path_x.append(x[j - 1] + f * (x[j] - x[j - 1]))
+            path_y.append(low)
+        if inside[j]:
+            path_x.append(x[j])
+            path_y.append(y[j])
+    curve = at(np.array(path_x), np.array(path_y))
+    rec.log(f"{entity}/line", rr.LineStrips2D([curve], colors=[rgb], radii=2.0), static=True)
+    markers = rr.Points2D(at(x[inside], y[inside]), colors=[rgb], radii=4.0)
+    rec.log(f"{entity}/line/markers", markers, static=True)
+    below_range = [f"{v:.4g} at K = {k:g}" for k, v in zip(x, y, strict=True) if v < low]
+    if below_range:
+        y_label += f" (below the plot: {', '.join(below_range)})"
+    y_ticks = _ticks(low, high)
+    left, right = style.CHART_MARGIN, style.CHART_MARGIN + style.CHART_WIDTH
+    grid = [at(np.array([x0, x1]), np.array([v, v])) for v in y_ticks]
+    frame = at(np.array([x0, x0, x1]), np.array([high, low, low]))
+    rec.log(
+        f"{entity}/axes",
+        rr.LineStrips2D([frame, *grid], colors=[(150, 150, 150)] + [(70, 70, 70)] * len(grid)),
+        static=True,
+    )
+    step = max(1, int(np.ceil(len(x) / 15)))
+    x_ticks = x[::step]
+    below = at(x_ticks, np.full(len(x_ticks), low)) + [0.0, 16.0]
+    beside = at(np.full(len(y_ticks), x0), y_ticks) - [34.0, 10.0]
+    labels = [f"{v:g}" for v in x_ticks] + [f"{v:.4g}" for v in y_ticks]
+    titles = np.array(
+        [[right + 30.0, style.CHART_MARGIN + style.CHART_HEIGHT + 16.0], [left + 200.0, 20.0]]
+    )
+    rec.log(
+        f"{entity}/ticks",
+        rr.Points2D(
+            np.vstack([below, beside, titles]),
+            radii=0.1,
+            colors=[(200, 200, 200)],
+            labels=[*labels, "K", y_label],
+            show_labels=True,
+        ),
+        static=True,
+    )
 
 
 # ------------------------------------------------------------------------------- reach results
@@ -581,5 +701,6 @@ def log_reach(
     """
     items = reach_movements(result, arm, index=index, results=results)
     for position, m in enumerate(items):
-        log_movement(rec, m, rgb=style.colour(position), urdf=urdf, axes=axes)
+        rgb = style.colour(position)
+        log_movement(rec, m, rgb=rgb, urdf=urdf, axes=axes, faded=position > 0)
     return [m.index for m in items]
