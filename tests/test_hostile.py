@@ -3,12 +3,17 @@ nothing of a build listens beyond this machine."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import socket
 import subprocess
 import sys
+import threading
+import time
 import urllib.error
 import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
 
 import casadi as ca
@@ -21,7 +26,7 @@ from clirun import primopt
 from primopt import codegen
 from primopt.synthesis.build import dashboard_address, dask_client
 from primopt.database import read_database
-from primopt.errors import InputError
+from primopt.errors import ClusterError, InputError
 
 #: C of a library that leaves a mark when it is loaded (its constructor runs at dlopen).
 PLANTED_C = r"""
@@ -565,3 +570,150 @@ def test_readers_of_a_partial_import_refuse_it(dataset, small, tmp_path):
         primopt("report", "--human", tmp_path / "part.h5", "--out", tmp_path / "f"), f"2 of {m}"
     )
     assert not (tmp_path / "p.h5").exists()
+
+
+# ------------------------------------------------------------------- Dask's scratch folder
+#: Modules a build or a batch reach may import after its LocalCluster started: in the client
+#: (the scheduler and the nannies live there) or in a worker process.
+PLANTED_MODULES = ("pandas", "casadi", "pinocchio", "scipy", "primopt", "bokeh", "lz4")
+
+
+#: A planted package: it leaves a mark, then steps aside for the real module (so that the
+#: command runs on and the test sees the mark rather than a hang).
+PLANTED_INIT = """import importlib, os, sys
+with open({mark!r}, "a") as f:
+    f.write({name!r} + "\\n")
+_scratch = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path[:] = [p for p in sys.path if not os.path.abspath(p or ".").startswith(_scratch)]
+del sys.modules[{name!r}]
+sys.modules[{name!r}] = importlib.import_module({name!r})
+"""
+
+
+def shared_scratch(tmp_path: Path, mark: Path) -> Path:
+    """A private ``TMPDIR`` (mode 1777, like /tmp) holding ``dask-scratch-space`` as another user
+    would make it: mode 0777, owned by nobody (when the tests run as root), and in it packages
+    that append their name to ``mark`` when imported (:data:`PLANTED_INIT`)."""
+    tmpdir = tmp_path / "tmpdir"
+    tmpdir.mkdir()
+    os.chmod(tmpdir, 0o1777)
+    scratch = tmpdir / "dask-scratch-space"
+    scratch.mkdir()
+    for name in PLANTED_MODULES:
+        (scratch / name).mkdir()
+        (scratch / name / "__init__.py").write_text(PLANTED_INIT.format(mark=str(mark), name=name))
+    if os.geteuid() == 0:
+        for path in [scratch, *scratch.rglob("*")]:
+            os.chown(path, 65534, 65534)
+    for path in [scratch, *scratch.iterdir()]:
+        os.chmod(path, 0o777)
+    return tmpdir
+
+
+@pytest.mark.e2e
+def test_build_db_never_imports_from_a_shared_dask_scratch_folder(tmp_path):
+    mark = tmp_path / "mark"
+    tmpdir = shared_scratch(tmp_path, mark)
+    out = tmp_path / "db.h5"
+    env = {**os.environ, "TMPDIR": str(tmpdir)}
+    args = ["--grid", "small", "--samples", 20, "--workers", 2, "--quiet"]
+    run = primopt("build-db", out, *args, env=env, timeout=300)
+    assert not mark.exists(), mark.read_text()
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert len(read_database(out).index) == 16
+    # nothing of the build was left in, or made beside, the planted folder
+    assert sorted(p.name for p in tmpdir.iterdir()) == ["dask-scratch-space"]
+    assert sorted(p.name for p in (tmpdir / "dask-scratch-space").iterdir()) == sorted(
+        PLANTED_MODULES
+    )
+
+
+@pytest.mark.e2e
+def test_batch_reach_never_imports_from_a_shared_dask_scratch_folder(primitives, tmp_path):
+    prims, db = primitives
+    mark = tmp_path / "mark"
+    tmpdir = shared_scratch(tmp_path, mark)
+    path = tmp_path / "tasks.json"
+    path.write_text(json.dumps([task(db, k) for k in range(4)]))
+    env = {**os.environ, "TMPDIR": str(tmpdir)}
+    args = ["--primitives", prims, "--tasks", path, "--k", 10, "--workers", 2]
+    run = primopt("reach", *args, env=env, timeout=300)
+    assert not mark.exists(), mark.read_text()
+    assert run.returncode == 0, run.stderr[-3000:]
+    lines = [json.loads(line) for line in run.stdout.splitlines()]
+    assert [line["status"] for line in lines] == ["ok"] * 4
+    assert sorted(p.name for p in tmpdir.iterdir()) == ["dask-scratch-space"]
+
+
+# ------------------------------------------------------------------- a scheduler you name
+@contextlib.contextmanager
+def fake_scheduler(send: bytes | None) -> Iterator[str]:
+    """A server on 127.0.0.1 that accepts and then stays silent (``send`` None) or sends
+    ``send`` and keeps the connection open; yields its ``tcp://`` address."""
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(16)
+    server.settimeout(0.2)
+    stop, conns = threading.Event(), []
+
+    def serve() -> None:
+        while not stop.is_set():
+            try:
+                conn, _ = server.accept()
+            except OSError:
+                continue
+            conns.append(conn)
+            if send is not None:
+                with contextlib.suppress(OSError):
+                    conn.sendall(send)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    try:
+        yield f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    finally:
+        stop.set()
+        thread.join()
+        for conn in conns:
+            conn.close()
+        server.close()
+
+
+def build_on(scheduler: str, out: Path, *extra: object) -> subprocess.CompletedProcess:
+    args = ["--grid", "small", "--samples", 20, "--quiet", "--scheduler", scheduler, *extra]
+    return primopt("build-db", out, *args, timeout=120)
+
+
+@pytest.mark.e2e
+@pytest.mark.parametrize(
+    "send, words",
+    [
+        (None, ("did not answer within 30 s",)),
+        (np.random.default_rng(23).bytes(1 << 16), ("does not speak Dask's protocol",)),
+        # a frame count of 2^60: the length Dask would allocate for (1.43 EiB in the issue)
+        ((1 << 60).to_bytes(8, "little") * 64, ("does not speak Dask's protocol",)),
+    ],
+    ids=["silent", "random-bytes", "huge-frame"],
+)
+def test_a_silent_or_garbled_scheduler_is_one_line_within_the_timeout(send, words, tmp_path):
+    out = tmp_path / "db.h5"
+    with fake_scheduler(send) as address:
+        start = time.monotonic()
+        run = build_on(address, out)
+        wall = time.monotonic() - start
+    refused(run, address, *words, code=ClusterError.exit_code)
+    assert wall < 60, wall
+    assert not out.exists()
+
+
+@pytest.mark.e2e
+def test_scheduler_certificates_are_checked_before_any_work(tmp_path):
+    out, pem = tmp_path / "db.h5", tmp_path / "ca.pem"
+    pem.write_text("not a certificate\n")
+    refused(build_on("tls://127.0.0.1:9", out), "tls-ca")  # no CA: neither option nor config
+    refused(build_on("tcp://127.0.0.1:9", out, "--tls-ca", pem), "tls://")
+    refused(build_on("tls://127.0.0.1:9", out, "--tls-ca", tmp_path / "missing.pem"), "tls-ca")
+    refused(build_on("tls://127.0.0.1:9", out, "--tls-ca", pem), "tls-cert")  # none given
+    refused(build_on("tls://127.0.0.1:9", out, "--tls-ca", pem, "--tls-cert", pem), "PEM")
+    refused(build_on("tls://127.0.0.1:9", out, "--tls-key", pem), "tls-cert")
+    assert not out.exists()

@@ -15,6 +15,7 @@ from pathlib import Path
 from primopt.cli.options import (
     add_max_iter,
     add_model_options,
+    add_scheduler_tls,
     check_reachable,
     duration_s,
     file_command,
@@ -64,12 +65,21 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
 
 def cmd_build_db(args: argparse.Namespace) -> int:
     """Build a database of optimal movements on Dask."""
-    from primopt.synthesis.build import build_database, dashboard_address, dask_client
+    from primopt.synthesis.build import (
+        SchedulerTls,
+        build_database,
+        dashboard_address,
+        dask_client,
+        scheduler_security,
+    )
     from primopt.tasks.placement import task_grid
     from primopt.tasks.grids import read_targets
     from primopt.tasks.sequence import make_plan
 
     dashboard_address(args.dashboard)  # a bad address fails before any work
+    tls = SchedulerTls(args.tls_ca, args.tls_cert, args.tls_key)
+    if args.scheduler is not None or tls.given:  # so do bad certificates
+        scheduler_security(args.scheduler or "(no --scheduler)", tls)
     out = Path(args.out)
     if out.exists() and not args.resume:
         raise InputError("OUT", str(out), "a new file name (or --resume to continue this one)")
@@ -84,7 +94,7 @@ def cmd_build_db(args: argparse.Namespace) -> int:
         targets = task_grid(arm, args.grid, forward=args.forward, up=args.up)
     plan = make_plan(targets, args.sequence, arm.rest_posture, duration=args.duration)
     out.parent.mkdir(parents=True, exist_ok=True)
-    with dask_client(args.workers, args.scheduler, args.dashboard) as client:
+    with dask_client(args.workers, args.scheduler, args.dashboard, tls) as client:
         report = build_database(
             out, plan, config, client=client, resume=resume, progress=not args.quiet
         )
@@ -188,7 +198,10 @@ def _add_solve_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--samples", type=int_in(MAX_SAMPLES, 2), default=100, help="samples J [100]")
     add_max_iter(p)
     p.add_argument("--workers", type=positive_int, default=2, help="LocalCluster workers [2]")
-    p.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://HOST:PORT)")
+    p.add_argument(
+        "--scheduler", help="address of a running Dask scheduler (tcp:// or tls://HOST:PORT)"
+    )
+    add_scheduler_tls(p)
     p.add_argument(
         "--dashboard",
         metavar="[HOST:]PORT",

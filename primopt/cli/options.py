@@ -208,6 +208,13 @@ def add_allow_partial(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_scheduler_tls(p: argparse.ArgumentParser) -> None:
+    """Add ``--tls-ca``, ``--tls-cert`` and ``--tls-key`` (PEM files for a tls:// scheduler)."""
+    for name, what in (("ca", "CA that signed the scheduler's"), ("cert", "this client's")):
+        p.add_argument(f"--tls-{name}", metavar="PEM", help=f"{what} certificate (tls://)")
+    p.add_argument("--tls-key", metavar="PEM", help="this client's private key (tls://)")
+
+
 def file_command(
     sub: argparse._SubParsersAction, name: str, help: str, metavar: str, func: object
 ) -> None:

@@ -17,6 +17,7 @@ from pathlib import Path
 from primopt.cli.options import (
     ARM_OPTIONS,
     add_model_options,
+    add_scheduler_tls,
     arm_spec,
     check_reachable,
     duration_s,
@@ -123,9 +124,10 @@ def _reach_batch(
     worst, logged, errors = 0, [], 0
     with contextlib.ExitStack() as stack:
         if args.workers > 1 or args.scheduler is not None:
-            from primopt.synthesis.build import dask_client
+            from primopt.synthesis.build import SchedulerTls, dask_client
 
-            client = stack.enter_context(dask_client(args.workers, args.scheduler))
+            tls = SchedulerTls(args.tls_ca, args.tls_cert, args.tls_key)
+            client = stack.enter_context(dask_client(args.workers, args.scheduler, tls=tls))
             lines = answer_lines(reacher, items, client=client, primitives=args.primitives)
         else:
             lines = answer_lines(reacher, items)
@@ -290,6 +292,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "--workers", type=positive_int, default=1, help="Dask workers for --tasks [1: here]"
     )
     p.add_argument("--scheduler", help="answer --tasks on a running Dask scheduler")
+    add_scheduler_tls(p)
     add_model_options(p, override=True)
     p.add_argument(
         "--subject",

@@ -11,9 +11,14 @@ May use: numpy, Dask distributed, :mod:`primopt.database`, :mod:`primopt.errors`
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import multiprocessing
+import os
 import re
+import shutil
+import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -56,6 +61,133 @@ START = (
     if "forkserver" in multiprocessing.get_all_start_methods()
     else {}
 )
+
+
+#: How long ``--scheduler`` waits for the TCP (or TLS) connection, then for the scheduler's
+#: first answer (its handshake and the client's registration), s: a scheduler that accepts
+#: and stays silent is one line after at most their sum, not a hang.
+CONNECT_TIMEOUT_S = 10.0
+ANSWER_TIMEOUT_S = 20.0
+
+
+@dataclass(frozen=True)
+class SchedulerTls:
+    """Certificates for a ``tls://`` scheduler (PEM files); None: from Dask's security config.
+
+    ``ca`` verifies the scheduler; ``cert`` (with ``key``, unless the cert file holds it) is
+    this client's certificate, which a Dask TLS scheduler requires.
+    """
+
+    ca: str | None = None
+    cert: str | None = None
+    key: str | None = None
+
+    def __post_init__(self) -> None:
+        for name, path in (("tls-ca", self.ca), ("tls-cert", self.cert), ("tls-key", self.key)):
+            if path is not None and not os.path.isfile(path):
+                raise InputError(name, path, "a readable PEM file")
+        if self.key is not None and self.cert is None:
+            raise InputError("tls-key", self.key, "given with --tls-cert")
+
+    @property
+    def given(self) -> bool:
+        """Whether any certificate was named."""
+        return any(v is not None for v in (self.ca, self.cert, self.key))
+
+
+def scheduler_security(scheduler: str, tls: SchedulerTls | None) -> object:
+    """The ``distributed.Security`` to reach ``scheduler`` with (checked before any work).
+
+    A ``tcp://`` address takes no certificates; a ``tls://`` one needs a CA, from ``tls`` or
+    from Dask's configuration (``distributed.comm.tls.ca-file``), and encrypts everything.
+    """
+    from distributed.security import Security
+
+    tls = tls or SchedulerTls()
+    if not scheduler.startswith("tls://"):
+        if tls.given:
+            raise InputError("scheduler", scheduler, "a tls://HOST:PORT address with --tls-*")
+        return Security()
+    if not tls.given:
+        security = Security(require_encryption=True)  # Dask's own TLS configuration
+    else:
+        security = Security(
+            tls_ca_file=tls.ca,
+            tls_client_cert=tls.cert,
+            tls_client_key=tls.key,
+            require_encryption=True,
+        )
+    if not security.tls_ca_file:
+        raise InputError("tls-ca", None, "a CA file for a tls:// scheduler (or Dask's tls config)")
+    if not security.tls_client_cert:  # Dask makes no TLS context without one
+        raise InputError("tls-cert", None, "this client's certificate for a tls:// scheduler")
+    try:
+        security.get_connection_args("client")
+    except (OSError, ValueError) as err:  # ssl.SSLError is an OSError
+        files = ", ".join(f for f in (tls.ca, tls.cert, tls.key) if f) or "Dask's tls config"
+        raise InputError("tls-*", files, f"PEM files that load ({err})") from err
+    return security
+
+
+@contextlib.contextmanager
+def private_scratch() -> Iterator[str]:
+    """A fresh private folder (``tempfile.mkdtemp``, mode 0700) for a LocalCluster's files.
+
+    Dask's default local directory is ``$TMPDIR/dask-scratch-space``, shared by every user and
+    accepted when someone else made it; every Dask server (the scheduler and the nannies in
+    this process, each worker in its own) puts its folder first on ``sys.path``, so a package
+    planted there would be imported as this user. Here Dask's folders live inside a folder
+    only this user can enter; afterwards they are taken off ``sys.path`` and removed.
+    """
+    folder = tempfile.mkdtemp(prefix="primopt-dask-")
+    try:
+        yield folder
+    finally:
+        sys.path[:] = [p for p in sys.path if not (p == folder or p.startswith(folder + os.sep))]
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def connect(scheduler: str, tls: SchedulerTls | None = None) -> object:
+    """A ``distributed.Client`` on the running ``scheduler``, or one line why not.
+
+    Waits at most :data:`CONNECT_TIMEOUT_S` for the connection and :data:`ANSWER_TIMEOUT_S`
+    for the scheduler's answer. Connecting means trusting the scheduler: it sends code that
+    this process runs (``docs/dask.md``).
+    """
+    import dask
+    from distributed import Client
+
+    if not _ADDRESS.match(scheduler):
+        raise InputError("scheduler", scheduler, "an address tcp://HOST:PORT or tls://HOST:PORT")
+    security = scheduler_security(scheduler, tls)
+    timeouts = {"distributed.comm.timeouts.connect": f"{CONNECT_TIMEOUT_S}s"}
+    where = f"the Dask scheduler at {scheduler}"
+    try:
+        with dask.config.set(timeouts):
+            # Dask's connect waits for the handshake without a time limit: a first exchange
+            # of our own, under a deadline, finds a silent or garbled peer
+            asyncio.run(_handshake(scheduler, security))
+            return Client(scheduler, timeout=f"{ANSWER_TIMEOUT_S}s", security=security)
+    except TimeoutError as err:
+        wait = CONNECT_TIMEOUT_S + ANSWER_TIMEOUT_S
+        raise ClusterError(f"{where} did not answer within {wait:g} s") from err
+    except OSError as err:  # refused, unreachable, closed, a failed TLS handshake
+        raise ClusterError(f"cannot reach {where}: {err}") from err
+    except Exception as err:  # garbage on the wire: a MemoryError, a msgpack error, ...
+        name = type(err).__name__
+        raise ClusterError(f"{where} does not speak Dask's protocol ({name})") from err
+
+
+async def _handshake(scheduler: str, security: object) -> None:
+    """Connect to ``scheduler`` and exchange Dask's handshake, within the two timeouts."""
+    from distributed.comm import connect as comm_connect
+
+    args = security.get_connection_args("client")
+    comm = await asyncio.wait_for(
+        comm_connect(scheduler, timeout=CONNECT_TIMEOUT_S, **args),
+        CONNECT_TIMEOUT_S + ANSWER_TIMEOUT_S,
+    )
+    await comm.close()
 
 
 def dashboard_address(text: str | None) -> str | None:
@@ -106,35 +238,34 @@ def _solve_after(config: SynthesisConfig, plan: Plan, i: int, start: object) -> 
 
 @contextlib.contextmanager
 def dask_client(
-    workers: int = 2, scheduler: str | None = None, dashboard: str | None = None
+    workers: int = 2,
+    scheduler: str | None = None,
+    dashboard: str | None = None,
+    tls: SchedulerTls | None = None,
 ) -> Iterator[object]:
-    """A Dask client: on ``scheduler`` (``tcp://host:port``) or on a new LocalCluster.
+    """A Dask client: on ``scheduler`` (:func:`connect`, ``tls``) or on a new LocalCluster.
 
     The LocalCluster has ``workers`` single-threaded worker processes (CasADi/Ipopt release
     no GIL worth sharing, so processes, not threads; their BLAS and OpenMP use one thread, as
     Dask's nanny sets), all listening on 127.0.0.1 only, and no dashboard unless
     ``dashboard`` (``PORT``, on 127.0.0.1, or ``HOST:PORT``) asks for one: nothing of a local
     build is reachable from another machine. Without a dashboard it runs with :data:`QUIET`.
-    Its workers start as :data:`START` says.
+    Its workers start as :data:`START` says. Its scheduler, nannies and workers keep their
+    files in a :func:`private_scratch` folder, never in a shared temporary folder.
     """
     import dask
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
-        if not _ADDRESS.match(scheduler):
-            raise InputError("scheduler", scheduler, "an address tcp://HOST:PORT")
-        try:
-            client = Client(scheduler, timeout="20s")
-        except OSError as exc:
-            raise ClusterError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
-        with client:
+        with connect(scheduler, tls) as client:
             yield client
         return
     if not (isinstance(workers, int) and 1 <= workers <= 256):
         raise InputError("workers", workers, "an integer in [1, 256]")
     address = dashboard_address(dashboard)
     with (
-        dask.config.set({**START, **({} if address else QUIET)}),
+        private_scratch() as scratch,
+        dask.config.set({**START, **({} if address else QUIET), "temporary-directory": scratch}),
         LocalCluster(
             n_workers=workers,
             threads_per_worker=1,
@@ -145,6 +276,7 @@ def dask_client(
             dashboard_address=address or f"{LOCALHOST}:0",
             scheduler_kwargs={"dashboard": address is not None},
             silence_logs=40,
+            local_directory=scratch,  # the nannies' and workers' (the scheduler's: the config)
         ) as cluster,
         Client(cluster) as client,
     ):
