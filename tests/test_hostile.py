@@ -679,9 +679,11 @@ def fake_scheduler(send: bytes | None) -> Iterator[str]:
         server.close()
 
 
-def build_on(scheduler: str, out: Path, *extra: object) -> subprocess.CompletedProcess:
+def build_on(
+    scheduler: str, out: Path, *extra: object, timeout: float = 120
+) -> subprocess.CompletedProcess:
     args = ["--grid", "small", "--samples", 20, "--quiet", "--scheduler", scheduler, *extra]
-    return primopt("build-db", out, *args, timeout=120)
+    return primopt("build-db", out, *args, timeout=timeout)
 
 
 @pytest.mark.e2e
@@ -717,3 +719,96 @@ def test_scheduler_certificates_are_checked_before_any_work(tmp_path):
     refused(build_on("tls://127.0.0.1:9", out, "--tls-ca", pem, "--tls-cert", pem), "PEM")
     refused(build_on("tls://127.0.0.1:9", out, "--tls-key", pem), "tls-cert")
     assert not out.exists()
+
+
+def self_signed(folder: Path) -> dict[str, Path]:
+    """A CA and a certificate it signs for 127.0.0.1 (PEM files; scheduler, worker, client)."""
+    import datetime
+    import ipaddress
+
+    from cryptography import x509
+    from cryptography.hazmat.primitives import hashes, serialization
+    from cryptography.hazmat.primitives.asymmetric import ec
+    from cryptography.x509.oid import NameOID
+
+    def name(text: str) -> x509.Name:
+        return x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, text)])
+
+    now = datetime.datetime.now(datetime.timezone.utc)
+    ca_key, key = ec.generate_private_key(ec.SECP256R1()), ec.generate_private_key(ec.SECP256R1())
+    ca = (
+        x509.CertificateBuilder(
+            subject_name=name("primopt test CA"), issuer_name=name("primopt test CA")
+        )
+        .public_key(ca_key.public_key())
+        .serial_number(x509.random_serial_number())
+        .not_valid_before(now - datetime.timedelta(minutes=5))
+        .not_valid_after(now + datetime.timedelta(days=1))
+        .add_extension(x509.BasicConstraints(ca=True, path_length=None), critical=True)
+        .sign(ca_key, hashes.SHA256())
+    )
+    leaf = (
+        x509.CertificateBuilder(subject_name=name("127.0.0.1"), issuer_name=ca.subject)
+        .public_key(key.public_key())
+        .serial_number(x509.random_serial_number())
+        .not_valid_before(now - datetime.timedelta(minutes=5))
+        .not_valid_after(now + datetime.timedelta(days=1))
+        .add_extension(
+            x509.SubjectAlternativeName([x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]),
+            critical=False,
+        )
+        .sign(ca_key, hashes.SHA256())
+    )
+    files = {"ca": folder / "ca.pem", "cert": folder / "cert.pem", "key": folder / "key.pem"}
+    files["ca"].write_bytes(ca.public_bytes(serialization.Encoding.PEM))
+    files["cert"].write_bytes(leaf.public_bytes(serialization.Encoding.PEM))
+    files["key"].write_bytes(
+        key.private_bytes(
+            serialization.Encoding.PEM,
+            serialization.PrivateFormat.PKCS8,
+            serialization.NoEncryption(),
+        )
+    )
+    os.chmod(files["key"], 0o600)
+    return files
+
+
+@pytest.mark.e2e
+def test_build_db_on_a_tls_scheduler(tmp_path):
+    pytest.importorskip("cryptography")
+    pem = self_signed(tmp_path)
+    dask_tls = ["--tls-ca-file", pem["ca"], "--tls-cert", pem["cert"], "--tls-key", pem["key"]]
+    ours = ["--tls-ca", pem["ca"], "--tls-cert", pem["cert"], "--tls-key", pem["key"]]
+    file = tmp_path / "scheduler.json"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    scheduler = subprocess.Popen(
+        [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1"]
+        + ["--port", "0", "--protocol", "tls", "--no-dashboard", "--scheduler-file", file]
+        + dask_tls,
+        **quiet,
+    )
+    worker = None
+    try:
+        deadline = time.monotonic() + 60
+        while not file.exists():
+            assert time.monotonic() < deadline and scheduler.poll() is None, "no scheduler"
+            time.sleep(0.2)
+        address = json.loads(file.read_text())["address"]
+        assert address.startswith("tls://127.0.0.1:")
+        worker = subprocess.Popen(
+            [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1"]
+            + ["--no-dashboard", "--host", "127.0.0.1", "--local-directory", tmp_path / "w"]
+            + dask_tls,
+            **quiet,
+        )
+        out = tmp_path / "db.h5"
+        plain = build_on(address.replace("tls://", "tcp://"), out)  # no TLS: refused, one line
+        refused(plain, "tcp://", code=ClusterError.exit_code)
+        run = build_on(address, out, *ours, timeout=600)
+        assert run.returncode == 0, run.stderr[-3000:]
+        assert len(read_database(out).index) == 16
+    finally:
+        for proc in (worker, scheduler):
+            if proc is not None:
+                proc.terminate()
+                proc.wait(timeout=30)
