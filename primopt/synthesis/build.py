@@ -12,6 +12,7 @@ May use: numpy, Dask distributed, :mod:`primopt.database`, :mod:`primopt.errors`
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import contextlib
 import multiprocessing
 import os
@@ -165,14 +166,18 @@ def connect(scheduler: str, tls: SchedulerTls | None = None) -> object:
     try:
         with dask.config.set(timeouts):
             # Dask's connect waits for the handshake without a time limit: a first exchange
-            # of our own, under a deadline, finds a silent or garbled peer
-            asyncio.run(_handshake(scheduler, security))
+            # of our own, under a deadline, finds a silent or garbled peer (in a thread of its
+            # own: the caller may be running an event loop, e.g. in a notebook)
+            with concurrent.futures.ThreadPoolExecutor(1) as pool:
+                pool.submit(asyncio.run, _handshake(scheduler, security)).result()
             return Client(scheduler, timeout=f"{ANSWER_TIMEOUT_S}s", security=security)
     except TimeoutError as err:
         wait = CONNECT_TIMEOUT_S + ANSWER_TIMEOUT_S
         raise ClusterError(f"{where} did not answer within {wait:g} s") from err
     except OSError as err:  # refused, unreachable, closed, a failed TLS handshake
         raise ClusterError(f"cannot reach {where}: {err}") from err
+    except ImportError as err:  # the scheduler's own refusal (e.g. mismatched versions)
+        raise ClusterError(f"{where} refused this client: {err}") from err
     except Exception as err:  # garbage on the wire: a MemoryError, a msgpack error, ...
         name = type(err).__name__
         raise ClusterError(f"{where} does not speak Dask's protocol ({name})") from err
