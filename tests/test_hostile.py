@@ -718,6 +718,8 @@ def test_scheduler_certificates_are_checked_before_any_work(tmp_path):
     refused(build_on("tls://127.0.0.1:9", out, "--tls-ca", pem), "tls-cert")  # none given
     refused(build_on("tls://127.0.0.1:9", out, "--tls-ca", pem, "--tls-cert", pem), "PEM")
     refused(build_on("tls://127.0.0.1:9", out, "--tls-key", pem), "tls-cert")
+    no_scheduler = primopt("build-db", out, "--grid", "small", "--tls-ca", pem)
+    refused(no_scheduler, "scheduler", "tls://")
     assert not out.exists()
 
 

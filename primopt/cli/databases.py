@@ -78,8 +78,7 @@ def cmd_build_db(args: argparse.Namespace) -> int:
 
     dashboard_address(args.dashboard)  # a bad address fails before any work
     tls = SchedulerTls(args.tls_ca, args.tls_cert, args.tls_key)
-    if args.scheduler is not None or tls.given:  # so do bad certificates
-        scheduler_security(args.scheduler or "(no --scheduler)", tls)
+    scheduler_security(args.scheduler, tls)  # so do a bad scheduler address and certificates
     out = Path(args.out)
     if out.exists() and not args.resume:
         raise InputError("OUT", str(out), "a new file name (or --resume to continue this one)")

@@ -96,15 +96,22 @@ class SchedulerTls:
         return any(v is not None for v in (self.ca, self.cert, self.key))
 
 
-def scheduler_security(scheduler: str, tls: SchedulerTls | None) -> object:
+def scheduler_security(scheduler: str | None, tls: SchedulerTls | None) -> object | None:
     """The ``distributed.Security`` to reach ``scheduler`` with (checked before any work).
 
     A ``tcp://`` address takes no certificates; a ``tls://`` one needs a CA, from ``tls`` or
     from Dask's configuration (``distributed.comm.tls.ca-file``), and encrypts everything.
+    No scheduler (a LocalCluster): None, and no certificates either.
     """
     from distributed.security import Security
 
     tls = tls or SchedulerTls()
+    if scheduler is None:
+        if tls.given:
+            raise InputError("scheduler", None, "a tls://HOST:PORT address for --tls-*")
+        return None
+    if not _ADDRESS.match(scheduler):
+        raise InputError("scheduler", scheduler, "an address tcp://HOST:PORT or tls://HOST:PORT")
     if not scheduler.startswith("tls://"):
         if tls.given:
             raise InputError("scheduler", scheduler, "a tls://HOST:PORT address with --tls-*")
@@ -158,8 +165,6 @@ def connect(scheduler: str, tls: SchedulerTls | None = None) -> object:
     import dask
     from distributed import Client
 
-    if not _ADDRESS.match(scheduler):
-        raise InputError("scheduler", scheduler, "an address tcp://HOST:PORT or tls://HOST:PORT")
     security = scheduler_security(scheduler, tls)
     timeouts = {"distributed.comm.timeouts.connect": f"{CONNECT_TIMEOUT_S}s"}
     where = f"the Dask scheduler at {scheduler}"
@@ -265,6 +270,7 @@ def dask_client(
         with connect(scheduler, tls) as client:
             yield client
         return
+    scheduler_security(None, tls)  # certificates are for a scheduler only
     if not (isinstance(workers, int) and 1 <= workers <= 256):
         raise InputError("workers", workers, "an integer in [1, 256]")
     address = dashboard_address(dashboard)
