@@ -610,6 +610,35 @@ def shared_scratch(tmp_path: Path, mark: Path) -> Path:
     return tmpdir
 
 
+def open_to_others(path: str) -> str | None:
+    """The first of ``path`` and its parents that others may write to (no sticky bit), if any."""
+    folder = os.path.abspath(path or ".")
+    while os.path.exists(folder):
+        mode = os.stat(folder).st_mode
+        if mode & 0o002 and not mode & 0o1000:
+            return folder
+        if folder == "/":
+            return None
+        folder = os.path.dirname(folder)
+    return None
+
+
+@pytest.mark.e2e
+def test_nothing_on_sys_path_of_a_local_cluster_is_writable_by_others():
+    before = list(sys.path)
+    with dask_client(workers=2) as client:
+        paths = {"client": list(sys.path)}
+        paths.update(client.run(lambda: __import__("sys").path[:]))
+        added = sorted({p for ps in paths.values() for p in ps} - set(before))
+        assert added and all("dask-scratch-space" in p for p in added), added
+        scratch = Path(added[0].split(os.sep + "dask-scratch-space")[0])
+        assert scratch.stat().st_mode & 0o777 == 0o700 and scratch.stat().st_uid == os.geteuid()
+        assert all(Path(p).is_relative_to(scratch) for p in added), (scratch, added)
+        for who, ps in paths.items():
+            assert [p for p in ps if open_to_others(p)] == [], who
+    assert sys.path == before and not scratch.exists()  # taken off sys.path, removed
+
+
 @pytest.mark.e2e
 def test_build_db_never_imports_from_a_shared_dask_scratch_folder(tmp_path):
     mark = tmp_path / "mark"
@@ -736,7 +765,7 @@ def self_signed(folder: Path) -> dict[str, Path]:
     def name(text: str) -> x509.Name:
         return x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, text)])
 
-    now = datetime.datetime.now(datetime.timezone.utc)
+    now = datetime.datetime.now(datetime.UTC)
     ca_key, key = ec.generate_private_key(ec.SECP256R1()), ec.generate_private_key(ec.SECP256R1())
     ca = (
         x509.CertificateBuilder(
