@@ -801,6 +801,8 @@ def test_a_reader_refuses_a_journal_that_is_a_link(shared, tmp_path):
     planted_link(shared / "db.h5.journal", elsewhere)
     with pytest.raises(DatabaseError, match="symbolic link"):
         read_database(db)
+
+
 # ------------------------------------------------------------------- meshes and model loads
 #: The bundled HRP-2 arm's URDF text (its links carry no mesh).
 HRP2_URDF = (Path(__file__).resolve().parents[1] / "primopt/models/hrp2_right_arm.urdf").read_text()
@@ -1077,6 +1079,8 @@ def test_report_says_when_k_max_is_reduced_to_the_rank(tmp_path):
     run = primopt("report", "--robot", db, "--out", tmp_path / "out", "--k-max", 50)
     assert run.returncode == 0, run.stderr
     assert "--k-max 50 reduced to the rank of: robot 3" in run.stderr, run.stderr
+
+
 # ------------------------------------------------------------------- Dask's scratch folder
 #: Modules a build or a batch reach may import after its LocalCluster started: in the client
 #: (the scheduler and the nannies live there) or in a worker process.
