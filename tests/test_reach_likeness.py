@@ -182,7 +182,9 @@ def test_reach_on_recorded_primitives_reports_likeness_and_strict_exits_1(adl001
     q0 = ",".join(str(v) for v in db.q0[0])
     target = ",".join(str(v) for v in db.target[1])
     args = ["reach", "--primitives", prims, "--q0", q0, "--target", target, "--json"]
+    args += ["--subject", "ADL001", "--arm", "right"]  # recorded people's primitives: whose arm
     run = primopt(*args)
+    assert run.returncode in (0, 1), run.stderr
     answer = json.loads(run.stdout)
     likeness = answer["likeness"]
     assert set(MEASURES) <= set(likeness) and "source movements" in likeness["ranges"]
