@@ -26,22 +26,20 @@ except PackageNotFoundError:  # running from a source tree that is not installed
 
 __getattr__, __dir__, _PUBLIC = lazy_names(
     __name__,
-    # the arm, the tasks
-    arm="ArmModel ArmSpec",
-    movement="Task",
-    tasks__placement="task_grid",
-    tasks__sequence="make_plan",
-    # synthesis and databases
-    synthesis__ocp="SynthesisConfig OCPSettings Synthesizer",
-    synthesis__muscle="MuscleParams",
-    synthesis__build="dask_client build_database",
-    database="read_database",
-    # primitives, reach queries, inspection
-    primitives="extract save_primitives load_primitives",
-    reach__reacher="Reacher ReachSettings",
-    viz="view",
-    # errors
-    errors="PrimoptError InputError ModelError DatabaseError SolverError",
+    """
+    arm: ArmModel ArmSpec
+    movement: Task
+    tasks.placement: task_grid
+    tasks.sequence: make_plan
+    synthesis.ocp: SynthesisConfig OCPSettings Synthesizer
+    synthesis.muscle: MuscleParams
+    synthesis.build: dask_client build_database
+    database: read_database
+    primitives: extract save_primitives load_primitives
+    reach.reacher: Reacher ReachSettings
+    viz: view
+    errors: PrimoptError InputError ModelError DatabaseError SolverError
+    """,
 )
 
 __all__ = ["__version__", *_PUBLIC]

@@ -12,18 +12,18 @@ from importlib import import_module
 
 
 def lazy_names(
-    package: str, **modules: str
+    package: str, table: str
 ) -> tuple[Callable[[str], object], Callable[[], list[str]], list[str]]:
     """The ``__getattr__`` and ``__dir__`` of ``package``, and its lazy names (sorted).
 
-    ``modules`` maps a module's path inside the package (``reacher``, ``synthesis.ocp``: dots
-    written as ``__``) to the space-separated names it defines.
+    ``table`` has a line per module: its path inside the package, a colon and the names it
+    defines (``reach.reacher: Reacher ReachSettings``); ``#`` starts a comment.
     """
-    home = {
-        name: f"{package}.{module.replace('__', '.')}"
-        for module, names in modules.items()
-        for name in names.split()
-    }
+    home = {}
+    for line in table.splitlines():
+        module, _, names = line.split("#")[0].partition(":")
+        for name in names.split():
+            home[name] = f"{package}.{module.strip()}"
 
     def __getattr__(name: str) -> object:
         if name not in home:

@@ -77,10 +77,8 @@ def peak_speed_time(hand: np.ndarray, t: np.ndarray, threshold: float = 0.03) ->
 
     Parameters
     ----------
-    hand
-        Hand positions, shape (J, 3), m, J >= 3.
-    t
-        Sample times, shape (J,), s, strictly increasing.
+    hand, t
+        Hand positions (J, 3) m and their sample times (J,) s, as :func:`hand_speed` takes them.
     threshold
         Fraction of the peak speed that marks the movement: onset and offset are the first and
         last samples whose speed is at least ``threshold`` times the peak, in (0, 1).

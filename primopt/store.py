@@ -267,13 +267,18 @@ def lock_folder(folder: Path, what: str = "this database") -> int:
     if (os.fstat(fd).st_dev, os.fstat(fd).st_ino) != (st.st_dev, st.st_ino):
         os.close(fd)
         raise DatabaseError(f"{folder}: was replaced while being opened; not used")
+    _lock_or_refuse(fd, f"{folder}: another writer has {what} open")
+    return fd
+
+
+def _lock_or_refuse(fd: int, message: str) -> None:
+    """Take the exclusive lock on ``fd`` at once, else close it and refuse with ``message``."""
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         os.close(fd)
         # no cause to keep: a held lock is the whole story
-        raise DatabaseError(f"{folder}: another writer has {what} open") from None
-    return fd
+        raise DatabaseError(message) from None
 
 
 @contextmanager
@@ -296,15 +301,11 @@ def one_writer(path: str | os.PathLike[str]) -> Iterator[Path]:
         if not stat.S_ISREG(os.fstat(fd).st_mode):
             os.close(fd)
             raise DatabaseError(f"{name}: is not a regular file; {path} not written")
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            # no cause to keep: a held lock is the whole story
-            raise DatabaseError(
-                f"{path}: another primopt process is writing it (lock {name.name}); "
-                "wait for it or pick another name"
-            ) from None
+        _lock_or_refuse(
+            fd,
+            f"{path}: another primopt process is writing it (lock {name.name}); "
+            "wait for it or pick another name",
+        )
         try:
             same = os.stat(name).st_ino == os.fstat(fd).st_ino
         except FileNotFoundError:

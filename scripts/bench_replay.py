@@ -89,21 +89,26 @@ def bench(names: list[str], duration: float = 2.0, rate: float = 100.0) -> list[
     return rows
 
 
+#: The columns of :func:`table`.
+COLUMNS = (
+    "arm (n, lambda_max)", "controller", "step (ms)", "hand RMS (mm)", "final hand (mm)",
+    "joint max (rad)", "saturated (s)", "ok", "CPU (s)",
+)  # fmt: skip
+
+
 def table(rows: list[dict]) -> str:
-    """A Markdown table of :func:`bench`'s rows."""
-    lines = [
-        "| arm (n, lambda_max) | controller | step (ms) | hand RMS (mm) | final hand (mm) "
-        "| joint max (rad) | saturated (s) | ok | CPU (s) |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['arm']} ({r['n']}, {r['stiffest_mode']:.3g}) | {r['controller']} "
-            f"| {1e3 * r['timestep_s']:.3g} | {r['hand_rms_error_mm']:.3g} "
-            f"| {r['final_hand_error_mm']:.3g} | {r['joint_max_error_rad']:.2g} "
-            f"| {r['saturation_s']:.3g} | {'yes' if r['ok'] else 'NO'} | {r['cpu_s']:.2f} |"
-        )
-    return "\n".join(lines)
+    """A Markdown table of :func:`bench`'s rows (:data:`COLUMNS`)."""
+
+    def cells(r: dict) -> list[str]:
+        return [
+            f"{r['arm']} ({r['n']}, {r['stiffest_mode']:.3g})", r["controller"],
+            f"{1e3 * r['timestep_s']:.3g}", f"{r['hand_rms_error_mm']:.3g}",
+            f"{r['final_hand_error_mm']:.3g}", f"{r['joint_max_error_rad']:.2g}",
+            f"{r['saturation_s']:.3g}", "yes" if r["ok"] else "NO", f"{r['cpu_s']:.2f}",
+        ]  # fmt: skip
+
+    lines = [COLUMNS, ["---"] * len(COLUMNS), *(cells(r) for r in rows)]
+    return "\n".join("| " + " | ".join(line) + " |" for line in lines)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -22,7 +22,9 @@ from primopt.lazy import lazy_names
 #: The names of :mod:`primopt.human.model` served from the package.
 __getattr__, __dir__, __all__ = lazy_names(
     __name__,
-    model="SIDES DE_LEVA DE_LEVA_LENGTHS_MM JOINTS TIP_FRAME BASE_FRAME Subject read_subjects "
-    "Segment arm_segments BasePlacement ArmGeometry fit_base_placement model_name human_urdf "
-    "write_human_urdf new_person is_human_urdf human_arm",
+    """
+    model: SIDES DE_LEVA DE_LEVA_LENGTHS_MM JOINTS TIP_FRAME BASE_FRAME Subject read_subjects
+    model: Segment arm_segments BasePlacement ArmGeometry fit_base_placement model_name
+    model: human_urdf write_human_urdf new_person is_human_urdf human_arm
+    """,
 )

@@ -9,5 +9,9 @@ May use: :mod:`primopt.lazy`.
 from primopt.lazy import lazy_names
 
 __getattr__, __dir__, __all__ = lazy_names(
-    __name__, reacher="Reacher ReachSettings ReachResult", prior="WeightPrior StartOffset"
+    __name__,
+    """
+    reacher: Reacher ReachSettings ReachResult
+    prior: WeightPrior StartOffset
+    """,
 )

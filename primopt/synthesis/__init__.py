@@ -9,7 +9,9 @@ from primopt.lazy import lazy_names
 
 __getattr__, __dir__, __all__ = lazy_names(
     __name__,
-    ocp="OCPSettings SynthesisConfig Synthesizer solve_task synthesizer",
-    muscle="MuscleParams",
-    build="BuildReport build_database dask_client",
+    """
+    ocp: OCPSettings SynthesisConfig Synthesizer solve_task synthesizer
+    muscle: MuscleParams
+    build: BuildReport build_database dask_client
+    """,
 )

@@ -8,5 +8,9 @@ names stay importable here. May use: :mod:`primopt.lazy`.
 from primopt.lazy import lazy_names
 
 __getattr__, __dir__, __all__ = lazy_names(
-    __name__, grids="Grid grid read_targets REST_POSTURE GRID_NAMES", sequence="make_plan"
+    __name__,
+    """
+    grids: Grid grid read_targets REST_POSTURE GRID_NAMES
+    sequence: make_plan
+    """,
 )
