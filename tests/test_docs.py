@@ -266,8 +266,6 @@ MEASUREMENT = re.compile(
     r"|\b\d+ iterations instead of \d+",
     re.IGNORECASE,
 )
-#: Rooms whose docstrings another change of issue 21 cleans (empty it once it has landed).
-NOT_YET = ("reach/",)
 
 
 def _doc_texts(path: Path) -> list[tuple[int, str]]:
@@ -289,7 +287,6 @@ def test_no_measurements_in_docstrings_or_comments():
     found = [
         f"{path.relative_to(PACKAGE)}:{line}: ...{text[max(0, m.start() - 30) : m.end() + 20]}..."
         for path in sorted(PACKAGE.rglob("*.py"))
-        if not path.relative_to(PACKAGE).as_posix().startswith(NOT_YET)
         for line, text in _doc_texts(path)
         for m in MEASUREMENT.finditer(text)
     ]

@@ -128,8 +128,8 @@ def slsqp_reach(
 
     SLSQP has no restoration phase: from a warm start far from meeting the terminal
     constraint inside the limits it can stall (``failed``, "Positive directional derivative
-    for linesearch") where the GN solver restores feasibility; measured on 3 of 8 queries
-    that start with joint 0 (R_SHOULDER_P) on its lower limit, ending 0.5 m from the target.
+    for linesearch") where the GN solver restores feasibility (docs/benchmarks.md, "Figures
+    moved out of the reach modules' docstrings").
 
     Parameters
     ----------

@@ -25,9 +25,8 @@ from primopt.errors import InputError, PrimoptError
 from primopt.jsonsafe import json_line
 from primopt.movement import check_duration
 
-#: Most tasks per Dask task: a query takes a few ms, a Dask task costs ~15 ms of a worker's
-#: CPU and ~5 ms of the client's (measured, 1,000 queries: chunks of 25 / 50 / 100 tasks took
-#: 2.51 / 2.31 / 2.10 s of the worker's compute thread).
+#: Most tasks per Dask task: a query takes a few ms, a Dask task costs a worker and the client
+#: far more than that (docs/benchmarks.md, "Figures moved out of the reach modules' docstrings").
 CHUNK = 250
 #: Fewest tasks per Dask task (the last chunks of a batch).
 SMALLEST_CHUNK = 10
