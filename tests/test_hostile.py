@@ -222,6 +222,17 @@ def test_dashboard_addresses_are_checked():
             dashboard_address(bad)
 
 
+def test_a_dashboard_port_in_use_is_refused_not_moved():
+    """Dask would warn over several lines and serve elsewhere: one line naming the port."""
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        with pytest.raises(InputError, match=f"a port free on 127.0.0.1 \\({port}: "):
+            dashboard_address(str(port))
+    assert dashboard_address(str(port)) == f"127.0.0.1:{port}"  # free again once closed
+
+
 @pytest.mark.e2e
 def test_build_db_refuses_a_bad_dashboard_before_any_work(tmp_path):
     out = tmp_path / "db.h5"

@@ -18,6 +18,7 @@ import multiprocessing
 import os
 import re
 import shutil
+import socket
 import sys
 import tempfile
 import time
@@ -201,13 +202,26 @@ async def _handshake(scheduler: str, security: object) -> None:
 
 
 def dashboard_address(text: str | None) -> str | None:
-    """``--dashboard``'s value as Dask takes it: ``PORT`` binds 127.0.0.1; None: no dashboard."""
+    """``--dashboard``'s value as Dask takes it: ``PORT`` binds 127.0.0.1; None: no dashboard.
+
+    A port that is already taken is refused here (Dask would warn over several lines and
+    serve on another port, not the one asked for); port 0 lets the system choose.
+    """
     if text is None:
         return None
     match = _DASHBOARD.match(text)
     if not match or int(match.group(2)) > 65535:
         raise InputError("dashboard", text, "PORT or HOST:PORT (e.g. 8787, 127.0.0.1:8787)")
-    return f"{match.group(1) or LOCALHOST}:{match.group(2)}"
+    host, port = match.group(1) or LOCALHOST, int(match.group(2))
+    if port:
+        with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:
+            try:
+                probe.bind((host, port))
+            except OSError as error:
+                raise InputError(
+                    "dashboard", text, f"a port free on {host} ({port}: {error.strerror})"
+                ) from error
+    return f"{host}:{port}"
 
 
 @dataclass
