@@ -33,6 +33,7 @@ import os
 import re
 import shutil
 import time
+import warnings
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field, fields
@@ -436,15 +437,24 @@ def _journal_entries(journal: Path) -> dict[int, Path]:
     return {int(m.group(1)): journal / m.group(0) for m in entries if m}
 
 
-def _read_entry(path: Path, columns: _Columns) -> dict[str, Any]:
-    """Row of journal entry ``path`` (0-d columns as scalars), checked against ``columns``."""
+def _read_entry(path: Path, columns: _Columns) -> dict[str, Any] | None:
+    """Row of journal entry ``path`` (0-d columns as scalars), checked against ``columns``.
+
+    None, with a warning, for an entry that holds another movement than its name says: it is
+    never used (the movement it is named after counts as not stored; a resume solves it).
+    """
     with _corrupt_as_error(path), h5py.File(path, "r") as f:
         row = {name: _load(f[name])[()] for name in columns}
     for name, (shape, _) in columns.items():
         if np.shape(row[name]) != shape:
             raise DatabaseError(f"{path}: {name} has shape {np.shape(row[name])}, not {shape}")
     if f"{int(row['index']):08d}.h5" != path.name:
-        raise DatabaseError(f"{path}: holds movement {int(row['index'])}, not the one named")
+        warnings.warn(
+            f"{path}: holds movement {int(row['index'])}, not the one its name says; not read",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        return None
     return row
 
 
@@ -685,8 +695,7 @@ class DatabaseWriter:
             writer._merged = set(writer._final)
             entries = _journal_entries(writer._journal)
             for i, entry in entries.items():
-                if i not in writer._merged:
-                    row = _read_entry(entry, writer._columns)
+                if i not in writer._merged and (row := _read_entry(entry, writer._columns)):
                     writer._final[i] = row["q"][:, -1]
                     if not row["converged"]:
                         writer._failed[i] = str(row["status"])
@@ -746,9 +755,10 @@ class DatabaseWriter:
     def checkpoint(self) -> None:
         """Merge the journal into the file (atomic replace), then delete the merged entries."""
         entries = _journal_entries(self._journal)
-        new = sorted(i for i in entries if i not in self._merged)
+        read = {i: _read_entry(entries[i], self._columns) for i in entries if i not in self._merged}
+        new = sorted(i for i, row in read.items() if row is not None)
         if new:
-            rows = [_read_entry(entries[i], self._columns) for i in new]
+            rows = [read[i] for i in new]
             tmp = temporary(self.path)
             shutil.copyfile(self.path, tmp)
             with h5py.File(tmp, "r+") as f:
@@ -872,10 +882,13 @@ def read_database(path: str | os.PathLike[str], *, allow_partial: bool = True) -
     journal = []
     for entry in sorted(_journal_entries(journal_dir(path)).values()):
         try:
-            journal.append(_read_entry(entry, columns))
+            row = _read_entry(entry, columns)
         except DatabaseError:
             if entry.exists():
                 raise
+            continue
+        if row is not None:
+            journal.append(row)
     with _open(path) as f, _corrupt_as_error(path):
         stored = {name: _load(f["movements"][name]) for name in columns}
         m = stored["index"].shape[:1]

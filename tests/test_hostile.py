@@ -1363,3 +1363,47 @@ def test_build_db_on_a_tls_scheduler(tmp_path):
             if proc is not None:
                 proc.terminate()
                 proc.wait(timeout=30)
+
+
+@pytest.mark.e2e
+def test_a_journal_entry_whose_name_lies_is_never_read_and_blocks_nothing(tmp_path):
+    """Named movement 2, holding movement 1: one warning line, movement 2 counts as not stored."""
+    import shutil
+
+    from primopt.database import DatabaseWriter
+    from primopt.store import journal_dir
+    from primopt.synthesis.build import database_plan
+    from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, solve_task
+    from primopt.tasks.grids import REST_POSTURE, grid
+    from primopt.tasks.sequence import make_plan
+
+    config = SynthesisConfig(settings=OCPSettings(samples=20))
+    plan, arm = make_plan(grid("small"), "pairs", REST_POSTURE), config.arm()
+    out = tmp_path / "d.h5"
+    attrs = {"source": "synthesized", "model_name": arm.name, "model_sha256": arm.urdf_sha256}
+    writer = DatabaseWriter.create(
+        out, plan=database_plan(plan), attrs=attrs, params=config.params(arm), samples=20,
+        n_joints=arm.n, checkpoint_every=100, checkpoint_s=1e9,
+    )  # fmt: skip
+    for i in (0, 1):
+        writer.write(i, solve_task(config, plan.task(i, REST_POSTURE)))
+    writer._unlock()  # killed before its checkpoint: the movements are journal entries
+    journal = journal_dir(out)
+    shutil.copy(journal / "00000001.h5", journal / "00000002.h5")
+    with pytest.warns(RuntimeWarning, match="00000002.h5: holds movement 1, not the one its"):
+        db = read_database(out, allow_partial=True)
+    assert sorted(db.index.tolist()) == [0, 1]
+    info = primopt("db", "info", out, "--json")
+    assert info.returncode == 0 and json.loads(info.stdout)["movements"] == 2
+    assert info.stderr.splitlines() == [
+        f"primopt: warning: {journal / '00000002.h5'}: holds movement 1, not the one its name "
+        "says; not read"
+    ]
+    args = ("--grid", "small", "--samples", 20, "--workers", 1, "--no-compile", "--quiet")
+    resumed = primopt("build-db", out, *args, "--resume", "--json")
+    assert resumed.returncode == 0, resumed.stderr
+    assert json.loads(resumed.stdout)["solved"] == len(plan.start_index) - 2
+    rebuilt = read_database(out)
+    assert sorted(rebuilt.index.tolist()) == list(range(len(plan.start_index)))
+    k = rebuilt.index.tolist().index(2)
+    np.testing.assert_allclose(rebuilt.target[k], plan.grid_points[plan.target_index[2]])

@@ -15,6 +15,7 @@ import functools
 import os
 import sys
 import traceback
+import warnings
 from collections.abc import Callable, Sequence
 
 from primopt.errors import PrimoptError
@@ -75,6 +76,11 @@ class UsageParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def _warning_line(message: Warning | str, *_: object, **__: object) -> None:
+    """Show a warning as one line on stderr (the CLI's form of :func:`warnings.showwarning`)."""
+    print(f"primopt: warning: {message}", file=sys.stderr)
+
+
 def run(
     command: Callable[[argparse.Namespace], int],
     args: argparse.Namespace,
@@ -86,7 +92,11 @@ def run(
     A :class:`~primopt.errors.PrimoptError` or an unforeseen file error (disk full, I/O
     error) is printed on one line, ``primopt: error: ...``, without a traceback; with
     ``debug``, its traceback and chained causes come first, the same line last.
+    A warning is one line too, ``primopt: warning: ...`` (with ``debug``: Python's own form,
+    naming the line that warned).
     """
+    if not debug:
+        warnings.showwarning = _warning_line
     try:
         return int(command(args))
     except PrimoptError as error:
