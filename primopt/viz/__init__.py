@@ -8,7 +8,6 @@ tree, the timelines and the layouts are documented in ``docs/rerun.md``.
 Modules, one concern each (none imports rerun at import time, so ``import primopt.viz``
 does not need it):
 
-- :mod:`primopt.viz.selection`: selection strings (``0-9,15``) and their checks;
 - :mod:`primopt.viz.entities`: entity-path parts and timelines;
 - :mod:`primopt.viz.style`: the palette (one colour per movement) and marker sizes;
 - :mod:`primopt.viz.robot`: the arm drawn from its model (meshes or capsules, skeleton,
@@ -16,13 +15,14 @@ does not need it):
 - :mod:`primopt.viz.record`: logging databases, primitives and reach results;
 - :mod:`primopt.viz.layout`: the blueprints (layouts ``single``, ``compare``, ``overview``);
 - :mod:`primopt.viz.show`: the entry point :func:`view` (selection, ``--against``, layout).
-May use: the :mod:`primopt.viz` modules (re-exports).
+May use: the :mod:`primopt.viz` modules and :mod:`primopt.files` (the selection strings,
+``0-9,15``), re-exported.
 """
 
+from primopt.files import parse_selection
 from primopt.viz.layout import LAYOUTS, Shown, blueprint
 from primopt.viz.record import log_database, log_primitives, log_reach, read_reach_results
 from primopt.viz.robot import AXIS_LENGTH_M, skeleton
-from primopt.viz.selection import parse_selection
 from primopt.viz.show import APPLICATION_ID, KINDS, MAX_SHOWN, ViewerError, detect_kind, view
 
 __all__ = [

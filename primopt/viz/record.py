@@ -11,7 +11,7 @@ May use: numpy, rerun, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primop
 :mod:`primopt.files`,
 :mod:`primopt.human.model`, :mod:`primopt.metrics`, :mod:`primopt.primitives`,
 :mod:`primopt.recorded`, :mod:`primopt.viz.style`, :mod:`primopt.viz.entities`,
-:mod:`primopt.viz.robot`, :mod:`primopt.viz.selection`.
+:mod:`primopt.viz.robot`.
 """
 
 from __future__ import annotations
@@ -27,13 +27,12 @@ import numpy as np
 
 from primopt.errors import DatabaseError, InputError, PrimoptError
 from primopt.files import REACH_KEYS as _REACH_KEYS
-from primopt.files import is_in_memory, models_folder, reach_results
+from primopt.files import check_indices, is_in_memory, models_folder, reach_results
 from primopt.files import read_reach_results as read_reach_results
 from primopt.viz import style
 from primopt.viz.entities import part as _part
 from primopt.viz.entities import time_columns
 from primopt.viz.robot import log_arm, log_hand, log_urdf_frames
-from primopt.viz.selection import check_indices
 
 if TYPE_CHECKING:
     import rerun as rr

@@ -26,13 +26,20 @@ import numpy as np
 from primopt.errors import InputError, PrimoptError, ViewerError
 from primopt.files import KINDS as KINDS
 from primopt.files import file_kind as detect_kind
-from primopt.files import is_in_memory, item_count, reach_arm, reach_results, read_reach_results
+from primopt.files import (
+    is_in_memory,
+    item_count,
+    parse_selection,
+    ranges,
+    reach_arm,
+    reach_results,
+    read_reach_results,
+)
 from primopt.viz import record, style
 from primopt.viz.entities import part
 from primopt.viz.layout import Shown, blueprint, check_layout
 from primopt.viz.record import MovementData
 from primopt.viz.robot import ground_height, log_scenery
-from primopt.viz.selection import parse_selection, ranges
 
 if TYPE_CHECKING:
     import rerun as rr
