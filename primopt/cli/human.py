@@ -42,9 +42,16 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
             subjects_csv=args.subjects_csv,
             subjects=args.subjects,
             progress=not args.quiet,
+            up=args.up,
+            forward=args.forward,
+            subject=args.subject,
+            static=args.static,
         )
     elif args.subjects_csv is not None:
         raise InputError("--subjects-csv", args.subjects_csv, "used with --markers (C3D folders)")
+    elif any(getattr(args, k) is not None for k in ("up", "forward", "subject", "static")):
+        flag = next(k for k in ("up", "forward", "subject", "static") if getattr(args, k))
+        raise InputError(f"--{flag}", getattr(args, flag), "used with --markers (C3D folders)")
     else:
         report = import_mocap(
             args.dir,
@@ -63,6 +70,8 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
         "rejected_trials": report.rejected,
         "fk_error_cm": report.fk_error_cm,
         "calibration": report.calibration,
+        "trials": report.trials,
+        "static_segments_m": report.static_segments_m,
     }
     if args.json:
         print_json(summary)
@@ -73,6 +82,15 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
         )
         for trial, reason in report.rejected.items():
             print(f"  rejected {trial}: {reason}")
+        for trial, facts in report.trials.items():
+            print(
+                f"  {trial}: {facts['participant']} ({facts['participant_from']}), up "
+                f"{facts['up']} ({facts['up_from']}), forward {facts['forward']} "
+                f"({facts['forward_from']}), FK error {facts['fk_rms_error_cm']:.1f} cm RMS"
+            )
+        for person, lengths in report.static_segments_m.items():
+            sizes = ", ".join(f"{k} {v:.3f} m" for k, v in lengths.items())
+            print(f"  static trial of {person}: {sizes}")
         for model, cm in report.fk_error_cm.items():
             print(f"  model {model}: FK error {cm:.1f} cm RMS")
     return 0
@@ -158,6 +176,30 @@ def add_import_command(sub: argparse._SubParsersAction) -> None:
         "--subjects-csv",
         metavar="FILE",
         help="subjects table for --markers (layout of UE-ADL subjects.csv) [DIR/subjects.csv]",
+    )
+    p.add_argument(
+        "--up",
+        metavar="X,Y,Z",
+        help="with --markers: the lab's vertical (e.g. 0,0,1 or +Z) [POINT:Y_SCREEN, else "
+        "the map's trunk markers]",
+    )
+    p.add_argument(
+        "--forward",
+        metavar="X,Y,Z",
+        help="with --markers: the person's forward direction in the lab [the map's trunk "
+        "front/back markers, else both shoulders]",
+    )
+    p.add_argument(
+        "--subject",
+        metavar="NAME",
+        help="with --markers: the participant of every file [the C3D's subject, else the "
+        "file name]",
+    )
+    p.add_argument(
+        "--static",
+        metavar="PATTERN",
+        help="with --markers: file name pattern of the static trials (e.g. '*statique*.c3d'), "
+        "which set each person's segment lengths [the map's static]",
     )
     p.add_argument(
         "--calibration",

@@ -26,6 +26,7 @@ import numpy as np
 from primopt.arm import ArmModel
 from primopt.database import RECORDED_STATUS, DatabaseWriter
 from primopt.errors import DatabaseError, InputError, TrialRejected
+from primopt.human.bodyframe import BodyFrame
 from primopt.human.calibration import CALIBRATIONS, PARAMETERS, fit_arm
 from primopt.human.markers import MarkerMap, check_markers, map_marker_trial, read_marker_map
 from primopt.human.model import (
@@ -37,7 +38,7 @@ from primopt.human.model import (
     read_subjects_csv,
     write_human_urdf,
 )
-from primopt.human.readers import read_angle_csv, read_c3d_trial, read_marker_csv
+from primopt.human.readers import MarkerTrial, read_angle_csv, read_marker_csv
 from primopt.human.signals import CUTOFF_HZ, MAX_GAP_FRAMES
 from primopt.human.static import StaticPose, read_static_pose
 from primopt.human.trials import LEFT_SIGNS, SAMPLES, RecordedTrial, map_trial
@@ -84,6 +85,13 @@ class ImportReport:
         over its imported trials (the trials it was calibrated on), by model name, cm.
     calibration
         The calibration of the models (:data:`primopt.human.calibration.CALIBRATIONS`).
+    trial_fk_error_cm
+        RMS fingertip error of each imported trial, by trial name, cm.
+    trials
+        C3D imports: each imported trial's participant and how it was found, its body
+        frame and its FK error (:meth:`primopt.human.bodyframe.BodyFrame.describe`).
+    static_segments_m
+        C3D imports: the segment lengths measured on each participant's static trial, m.
     """
 
     out_path: Path
@@ -92,6 +100,9 @@ class ImportReport:
     rejected: dict[str, str] = field(default_factory=dict)
     fk_error_cm: dict[str, float] = field(default_factory=dict)
     calibration: str = CALIBRATIONS[0]
+    trial_fk_error_cm: dict[str, float] = field(default_factory=dict)
+    trials: dict[str, dict] = field(default_factory=dict)
+    static_segments_m: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if set(self.imported) & set(self.rejected):
@@ -411,6 +422,7 @@ def _write(
         **extra_params,
     }
     errors: dict[str, list[np.ndarray]] = {}
+    per_trial: dict[str, float] = {}
     with DatabaseWriter.create(
         out_path,
         plan=plan,
@@ -426,6 +438,7 @@ def _write(
             model, sha = models[(trial.participant, trial.side)]
             err = np.linalg.norm(model.hand(trial.q) - trial.hand, axis=1)
             errors.setdefault(model.name, []).append(err)
+            per_trial[trial.name] = float(100 * np.sqrt(np.mean(err**2)))
             labels = {
                 "participant": trial.participant,
                 "trial": trial.name,
@@ -441,7 +454,7 @@ def _write(
             writer.write(i, _movement(trial, i, model, SAMPLES), labels=labels)
     fk_cm = {k: float(100 * np.sqrt(np.mean(np.concatenate(v) ** 2))) for k, v in errors.items()}
     return ImportReport(
-        out_path, models_dir, tuple(t.name for t in trials), rejected, fk_cm, calibration
+        out_path, models_dir, tuple(t.name for t in trials), rejected, fk_cm, calibration, per_trial
     )
 
 
@@ -453,6 +466,10 @@ def import_c3d(
     subjects_csv: str | Path | None = None,
     subjects: Iterable[str] | str | None = None,
     progress: bool = False,
+    up: str | None = None,
+    forward: str | None = None,
+    subject: str | None = None,
+    static: str | None = None,
 ) -> ImportReport:
     """Import a folder of C3D trials of one arm, joint angles from the file or the markers.
 
@@ -460,9 +477,9 @@ def import_c3d(
     ----------
     c3d_dir
         Folder of ``*.c3d`` files: marker points, and the joint angles of the map's
-        ``angles`` channels if it names them (else computed from the markers). The
-        participant of a file is the longest participant code of the subjects table that
-        starts its name.
+        ``angles`` channels if it names them (else computed from the markers). The person
+        of a file: :func:`primopt.human.persons.file_person` (its C3D subject, else its
+        name); its body frame: :func:`primopt.human.bodyframe.body_frame`.
     out_path
         Database file to create; the URDFs go to the sibling folder ``<stem>_models``.
     marker_map
@@ -473,32 +490,75 @@ def import_c3d(
         Participant codes to import [every row of the table].
     progress
         Show a progress bar over the trials.
+    up, forward
+        The lab's vertical and the person's forward direction, ``X,Y,Z`` or ``+Z``
+        (``--up``, ``--forward``), overriding the file and the markers.
+    subject
+        The participant of every file (``--subject``), overriding the file.
+    static
+        Name pattern of the static trials (``--static``) [the map's ``static``].
 
     Raises
     ------
     InputError
-        A bad marker map, a file lacking one of its markers, unknown subjects.
+        A bad marker map, a file lacking one of its markers (naming the file's labels), a
+        body frame that cannot be found, unknown subjects.
     DatabaseError
         No C3D file or usable trial, a missing subjects table, an unreadable C3D file, an
         existing output. Nothing is written then (the import is atomic as
         :func:`import_mocap`'s).
     """
+    from fnmatch import fnmatch
+
+    from primopt.human.bodyframe import body_frame, parse_axis
+    from primopt.human.persons import file_person
+    from primopt.human.readers import read_c3d_recording
+
     c3d_dir, out_path = Path(c3d_dir), Path(out_path)
     if not isinstance(marker_map, MarkerMap):
         marker_map = read_marker_map(marker_map)
+    forced = {
+        "up": None if up is None else parse_axis(up, "--up"),
+        "forward": None if forward is None else parse_axis(forward, "--forward"),
+    }
     table = read_subjects_csv(
         subjects_csv if subjects_csv is not None else c3d_dir / "subjects.csv"
     )
     chosen = _choices("subjects", subjects, table)
+    pattern = static if static is not None else marker_map.static
     files = sorted(c3d_dir.glob("*.c3d")) if c3d_dir.is_dir() else []
+    statics = [f for f in files if pattern is not None and fnmatch(f.name, pattern)]
+    files = [f for f in files if f not in statics]
     if not files:
-        raise DatabaseError(f"{c3d_dir}: no *.c3d file")
+        raise DatabaseError(f"{c3d_dir}: no *.c3d movement file")
+    if pattern is not None and static is not None and not statics:
+        raise InputError("--static", static, f"a pattern matching a *.c3d file of {c3d_dir}")
     if not out_path.parent.is_dir():
         raise DatabaseError(f"{out_path.parent}: output folder does not exist")
-    # every file read and checked before writing: its markers and the map's angle channels
-    recordings = [(f, *read_c3d_trial(f, marker_map.angles, marker_map.angle_unit)) for f in files]
-    for path, recording, _ in recordings:
-        check_markers(marker_map, recording, path.name)
+    # every file read and checked before writing: its markers, the map's angle channels,
+    # its body frame
+    recordings = {
+        f: read_c3d_recording(f, marker_map.angles, marker_map.angle_unit) for f in files + statics
+    }
+    frames = {}
+    for path, recording in recordings.items():
+        check_markers(marker_map, recording.trial, path.name)
+        if path in statics:
+            continue
+        frames[path] = body_frame(
+            recording.trial,
+            side=marker_map.side,
+            shoulder=marker_map.points["shoulder"],
+            opposite_shoulder=marker_map.opposite_shoulder,
+            trunk=marker_map.trunk,
+            up=forced["up"],
+            forward=forced["forward"],
+            y_screen=recording.y_screen,
+            where=path.name,
+        )
+    table, static_lengths = _c3d_segments(
+        table, marker_map, {f: recordings[f] for f in statics}, subject
+    )
     models_dir = out_path.with_name(f"{out_path.stem}_models")
     with one_writer(out_path):
         _clear_staging(out_path, models_dir)
@@ -507,25 +567,32 @@ def import_c3d(
                 raise DatabaseError(f"{taken}: already exists; pick another output name")
         from primopt.progress import Progress
 
-        trials, rejected = [], {}
+        trials, rejected, info = [], {}, {}
         with Progress(len(files), unit="trial", desc="import-mocap", enabled=progress) as shown:
-            for path, recording, angles in recordings:
-                codes = [c for c in table if path.stem.startswith(c)]
-                if not codes:
-                    rejected[path.stem] = "no participant of the subjects table starts its name"
-                elif max(codes, key=len) in chosen:
-                    try:
-                        trials.append(
-                            map_marker_trial(
-                                recording,
-                                marker_map,
-                                participant=max(codes, key=len),
-                                name=path.stem,
-                                angles=angles,
-                            )
+            for path in files:
+                recording = recordings[path]
+                try:
+                    participant, source = file_person(
+                        path.stem, recording, marker_map.names(), table, subject
+                    )
+                    if participant in chosen:
+                        trial = map_marker_trial(
+                            recording.trial,
+                            marker_map,
+                            participant=participant,
+                            name=path.stem,
+                            angles=recording.angles,
+                            frame=frames[path].axes,
                         )
-                    except TrialRejected as error:
-                        rejected[path.stem] = str(error)
+                        _check_start(recording.trial, marker_map, frames[path], trial, forced)
+                        trials.append(trial)
+                        info[path.stem] = {
+                            "participant": participant,
+                            "participant_from": source,
+                            **frames[path].describe(),
+                        }
+                except TrialRejected as error:
+                    rejected[path.stem] = str(error)
                 shown.update(1, rejected=len(rejected))
         params = {
             "dataset": "c3d",
@@ -534,19 +601,107 @@ def import_c3d(
             "angles": "from the file's channels (marker_map.angles)"
             if marker_map.angles
             else "from markers (primopt.human.markers.angles_from_points)",
-            "marker_map": {
-                "side": marker_map.side,
-                "task": marker_map.task,
-                "opposite_shoulder": list(marker_map.opposite_shoulder),
-                **{k: list(v) for k, v in marker_map.points.items()},
-                **(
-                    {
-                        "angles": [[label, i] for label, i in marker_map.angles],
-                        "angle_unit": marker_map.angle_unit,
-                    }
-                    if marker_map.angles
-                    else {}
-                ),
-            },
+            "marker_map": _map_params(marker_map),
+            "body_frames": info,
+            "static_segments_m": static_lengths,
         }
-        return _commit(c3d_dir, out_path, models_dir, trials, rejected, table, params)
+        report = _commit(c3d_dir, out_path, models_dir, trials, rejected, table, params)
+        for name, fk in report.trial_fk_error_cm.items():
+            info[name]["fk_rms_error_cm"] = fk
+        return replace(report, trials=info, static_segments_m=static_lengths)
+
+
+def _map_params(marker_map: MarkerMap) -> dict:
+    """The marker map as the database's ``params.marker_map``."""
+    return {
+        "side": marker_map.side,
+        "task": marker_map.task,
+        "opposite_shoulder": list(marker_map.opposite_shoulder),
+        **{k: list(v) for k, v in marker_map.points.items()},
+        **(
+            {
+                "angles": [[label, i] for label, i in marker_map.angles],
+                "angle_unit": marker_map.angle_unit,
+            }
+            if marker_map.angles
+            else {}
+        ),
+        **(
+            {"trunk": {k: list(v) for k, v in marker_map.trunk.items()}} if marker_map.trunk else {}
+        ),
+        **(
+            {"hand_offset_m": marker_map.hand_offset_m}
+            if marker_map.hand_offset_m is not None
+            else {}
+        ),
+        **({"static": marker_map.static} if marker_map.static else {}),
+    }
+
+
+def _c3d_segments(
+    table: dict[str, Subject],
+    marker_map: MarkerMap,
+    statics: dict[Path, object],
+    forced: str | None,
+) -> tuple[dict[str, Subject], dict[str, dict[str, float]]]:
+    """The subjects table with the map's hand offset and each static trial's lengths.
+
+    The map's ``hand_offset_m`` sets every person's hand on the map's side; a person's
+    static trial then sets their upper arm, forearm and hand on that side (measured on
+    them). Returns the table and the static lengths by participant, m.
+    """
+    from primopt.human.persons import file_person, static_segments
+
+    side = marker_map.side
+    if marker_map.hand_offset_m is not None:
+        table = {
+            code: replace(s, hand_m={**(s.hand_m or {}), side: marker_map.hand_offset_m})
+            for code, s in table.items()
+        }
+    measured = {}
+    for path, recording in statics.items():
+        try:
+            code, _ = file_person(path.stem, recording, marker_map.names(), table, forced)
+        except TrialRejected as error:
+            raise InputError(f"static trial {path.name}", "no person", str(error)) from error
+        lengths = static_segments(recording, marker_map.points, path.name)
+        measured[code] = lengths
+        s = table[code]
+        table[code] = replace(
+            s,
+            upper_arm_m={**s.upper_arm_m, side: lengths["upper_arm"]},
+            forearm_m={**s.forearm_m, side: lengths["forearm"]},
+            hand_m={**(s.hand_m or {}), side: lengths["hand"]},
+        )
+    return table, measured
+
+
+def _check_start(
+    markers: MarkerTrial,
+    marker_map: MarkerMap,
+    frame: BodyFrame,
+    trial: RecordedTrial,
+    forced: dict[str, np.ndarray | None],
+) -> None:
+    """The start-posture checks of a mapped trial (in its body frame).
+
+    A problem rejects the trial, or only warns if the user set the frame (``--up`` or
+    ``--forward``: their word stands).
+    """
+    import warnings
+
+    from primopt.human.bodyframe import start_posture_problems
+    from primopt.human.trials import marker_mean
+
+    at = trial.onset_frame
+    points = [
+        frame.axes @ marker_mean(markers, marker_map.points[k])[at]
+        for k in ("shoulder", "elbow", "wrist", "hand")
+    ]
+    problems = start_posture_problems(*points)
+    if not problems:
+        return
+    if forced["up"] is None and forced["forward"] is None:
+        raise TrialRejected(problems[0])
+    for problem in problems:
+        warnings.warn(f"{trial.name}: {problem}", stacklevel=3)

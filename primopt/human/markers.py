@@ -9,13 +9,14 @@ four points (:func:`angles_from_points`) and resamples it like
 :func:`primopt.human.trials.map_trial`. Method and accuracy against the recorded UE-ADL
 angles: ``docs/mocap.md``.
 May use: json, numpy, :mod:`primopt.human.readers`, :mod:`primopt.human.signals`,
-:mod:`primopt.human.trials`, :mod:`primopt.recorded`, :mod:`primopt.errors`.
+:mod:`primopt.human.trials`, :mod:`primopt.human.bodyframe` (the trunk roles),
+:mod:`primopt.recorded`, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -55,6 +56,18 @@ class MarkerMap:
         (Vicon's model outputs, e.g. ``RShoulderAngles``); empty: angles from the markers.
     angle_unit
         ``"deg"`` or ``"rad"``, the unit of those channels.
+    trunk
+        Trunk markers by role (:data:`primopt.human.bodyframe.TRUNK_ROLES`: ``top``,
+        ``bottom``, ``front``, ``back``), for the body's vertical and forward axes
+        (:func:`primopt.human.bodyframe.body_frame`); empty: from the file's metadata and
+        the shoulders.
+    hand_offset_m
+        Distance from the wrist joint centre to the map's hand point, m (80 mm for a
+        metacarpal marker): the hand segment of the person's model; None: the table's
+        hand length or de Leva's fingertip.
+    static
+        File name pattern (``*statique*.c3d``) of the folder's static trials: not imported
+        as movements; each calibrates its person's segment lengths (``docs/mocap.md``).
     """
 
     side: str
@@ -63,10 +76,15 @@ class MarkerMap:
     task: str = "reach"
     angles: tuple[tuple[str, int | None], ...] = ()
     angle_unit: str = "deg"
+    trunk: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    hand_offset_m: float | None = None
+    static: str | None = None
 
     def names(self) -> set[str]:
         """Every marker the map uses."""
-        return {n for names in self.points.values() for n in names} | set(self.opposite_shoulder)
+        trunk = {n for names in self.trunk.values() for n in names}
+        points = {n for names in self.points.values() for n in names}
+        return points | set(self.opposite_shoulder) | trunk
 
 
 def _marker_list(path: Path, key: str, value: object) -> tuple[str, ...]:
@@ -119,13 +137,15 @@ def read_marker_map(path: str | Path) -> MarkerMap:
     if not isinstance(data, dict):
         raise InputError("--markers", str(path), "a JSON object")
     known = {"side", "task", "opposite_shoulder", "angles", "angle_unit", *POINTS}
+    known |= {"trunk", "hand_offset_m", "static"}
     unknown = sorted(set(data) - known)
     missing = [k for k in ("side", *POINTS) if k not in data]
     if unknown or missing:
         raise InputError(
             f"{path}: keys",
             unknown or missing,
-            f"keys side, {', '.join(POINTS)} [task, opposite_shoulder, angles, angle_unit]",
+            f"keys side, {', '.join(POINTS)} [task, opposite_shoulder, angles, angle_unit, "
+            "trunk, hand_offset_m, static]",
         )
     if data["side"] not in ("right", "left"):
         raise InputError(f"{path}: side", data["side"], "right or left")
@@ -145,14 +165,39 @@ def read_marker_map(path: str | Path) -> MarkerMap:
         task=task,
         angles=_angle_channels(path, data["angles"]) if "angles" in data else (),
         angle_unit=unit,
+        **_body_keys(path, data),
     )
+
+
+def _body_keys(path: Path, data: dict) -> dict[str, object]:
+    """The map's optional ``trunk``, ``hand_offset_m`` and ``static`` entries, checked."""
+    from primopt.human.bodyframe import TRUNK_ROLES
+
+    trunk = data.get("trunk", {})
+    if not isinstance(trunk, dict) or not set(trunk) <= set(TRUNK_ROLES):
+        raise InputError(f"{path}: trunk", trunk, f"an object with keys among {TRUNK_ROLES}")
+    offset = data.get("hand_offset_m")
+    if offset is not None and not (
+        isinstance(offset, int | float) and not isinstance(offset, bool) and 0.0 < offset < 0.3
+    ):
+        raise InputError(f"{path}: hand_offset_m", offset, "a distance in (0, 0.3) m")
+    static = data.get("static")
+    if static is not None and not (isinstance(static, str) and static.endswith(".c3d")):
+        raise InputError(f"{path}: static", static, "a file name pattern ending in .c3d")
+    return {
+        "trunk": {k: _marker_list(path, f"trunk.{k}", v) for k, v in trunk.items()},
+        "hand_offset_m": None if offset is None else float(offset),
+        "static": static,
+    }
 
 
 def check_markers(marker_map: MarkerMap, trial: MarkerTrial, where: str) -> None:
     """Raise InputError naming the first marker of the map that ``trial`` lacks."""
     absent = sorted(marker_map.names() - set(trial.markers))
     if absent:
-        raise InputError(f"{where}: markers {absent}", "absent", "the names of the marker map")
+        raise InputError(
+            f"{where}: markers {absent}", "absent", f"the file's labels {list(trial.markers)}"
+        )
 
 
 def _rz(a: float) -> np.ndarray:
@@ -224,12 +269,16 @@ def map_marker_trial(
     name: str,
     samples: int = SAMPLES,
     angles: np.ndarray | None = None,
+    frame: np.ndarray | None = None,
 ) -> RecordedTrial:
     """One marker trial onto the right-arm convention, cut and resampled.
 
     ``angles`` (F, 6) rad, the file's joint angles at the marker frames
     (:func:`primopt.human.readers.read_c3d_trial`), are used where given; otherwise the
-    angles are computed from the map's points.
+    angles are computed from the map's points. ``frame`` (rows x forward, y left, z up in
+    lab coordinates, :func:`primopt.human.bodyframe.body_frame`) is the body frame of the
+    points; None: the shoulders' arm frame (lab z up), or the lab's axes without
+    ``opposite_shoulder``.
 
     Gaps up to :data:`primopt.human.signals.MAX_GAP_FRAMES` are filled, the points low-passed
     (10 Hz), the movement cut at :data:`ONSET_FRACTION` of the peak hand speed, the angles
@@ -246,11 +295,11 @@ def map_marker_trial(
     rate = markers.rate
     raw = {k: marker_mean(markers, v) for k, v in marker_map.points.items()}
     shoulder = raw["shoulder"]
-    if marker_map.opposite_shoulder:
+    if frame is None and marker_map.opposite_shoulder:
         other = marker_mean(markers, marker_map.opposite_shoulder)
         right, left = (shoulder, other) if marker_map.side == "right" else (other, shoulder)
         frame = arm_frame(right, left)
-    else:
+    elif frame is None:
         frame = np.eye(3)
     local = {k: (lowpass(p, rate) - lowpass(shoulder, rate)) @ frame.T for k, p in raw.items()}
     if marker_map.side == "left":
@@ -278,4 +327,6 @@ def map_marker_trial(
         (stop - start) / rate,
         start,
         float("nan"),
+        resample(cut["elbow"], samples),
+        resample(cut["wrist"], samples),
     )

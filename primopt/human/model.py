@@ -99,6 +99,9 @@ class Subject:
         Stature (m) and body mass (kg).
     upper_arm_m, forearm_m
         Measured segment lengths by side (``{"right": ..., "left": ...}``), m.
+    hand_m
+        Wrist joint centre to the hand point the model ends at, by side, m (a marker
+        set's hand point, e.g. a metacarpal marker); a side it lacks: de Leva's fingertip.
     """
 
     participant: str
@@ -107,6 +110,7 @@ class Subject:
     mass_kg: float
     upper_arm_m: dict[str, float]
     forearm_m: dict[str, float]
+    hand_m: dict[str, float] | None = None
 
     def __post_init__(self) -> None:
         if self.sex not in DE_LEVA:
@@ -119,6 +123,9 @@ class Subject:
             lengths = getattr(self, name)
             if set(lengths) != set(SIDES) or not all(0.1 < v < 0.6 for v in lengths.values()):
                 raise InputError(name, lengths, "lengths in (0.1, 0.6) m for right and left")
+        hand = self.hand_m or {}
+        if not (set(hand) <= set(SIDES) and all(0.0 < v < 0.3 for v in hand.values())):
+            raise InputError("hand_m", hand, "hand lengths in (0, 0.3) m by side")
 
 
 def read_subjects(dataset_dir: str | Path) -> dict[str, Subject]:
@@ -139,7 +146,8 @@ def read_subjects_csv(path: str | Path) -> dict[str, Subject]:
     """Read a subjects table in the layout of UE-ADL's ``subjects.csv``: code -> :class:`Subject`.
 
     Columns used: ``participant``, ``sex``, ``height_m``, ``mass_kg``,
-    ``{left,right}_upper_arm_mm``, ``{left,right}_forearm_mm``.
+    ``{left,right}_upper_arm_mm``, ``{left,right}_forearm_mm`` and, optional,
+    ``{left,right}_hand_mm`` (wrist joint centre to the hand point; empty or absent: de Leva).
 
     Raises
     ------
@@ -160,6 +168,12 @@ def read_subjects_csv(path: str | Path) -> dict[str, Subject]:
                     mass_kg=float(row["mass_kg"]),
                     upper_arm_m={s: float(row[f"{s}_upper_arm_mm"]) / 1000.0 for s in SIDES},
                     forearm_m={s: float(row[f"{s}_forearm_mm"]) / 1000.0 for s in SIDES},
+                    hand_m={
+                        s: float(row[f"{s}_hand_mm"]) / 1000.0
+                        for s in SIDES
+                        if (row.get(f"{s}_hand_mm") or "").strip()
+                    }
+                    or None,
                 )
             except (KeyError, TypeError, ValueError) as error:
                 raise DatabaseError(f"{path}: malformed row {row} ({error})") from error
@@ -207,13 +221,16 @@ def arm_segments(subject: Subject, side: str) -> tuple[Segment, Segment, Segment
 
     Upper arm and forearm lengths are the measured ones; the hand length is de Leva's
     wrist-joint-centre-to-middle-fingertip length scaled by stature (187.9 mm of 1741 mm,
-    male; 170.1 mm of 1735 mm, female). Masses, centres of mass and radii of gyration are
+    male; 170.1 mm of 1735 mm, female), or the subject's ``hand_m`` of that side (the
+    marker set's hand point) where given. Masses, centres of mass and radii of gyration are
     de Leva's proportions (:data:`DE_LEVA`) of body mass and segment length.
     """
     if side not in SIDES:
         raise InputError("side", side, f"one of {', '.join(SIDES)}")
     table = DE_LEVA[subject.sex]
-    hand_m = subject.height_m * table["hand_mm"] / table["stature_mm"]
+    hand_m = (subject.hand_m or {}).get(
+        side, subject.height_m * table["hand_mm"] / table["stature_mm"]
+    )
     return (
         _segment(subject, "upper_arm", subject.upper_arm_m[side]),
         _segment(subject, "forearm", subject.forearm_m[side]),

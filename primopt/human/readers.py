@@ -148,6 +148,61 @@ def read_c3d(path: str | Path) -> MarkerTrial:
     return read_c3d_trial(path)[0]
 
 
+@dataclass(frozen=True, eq=False)
+class C3DRecording:
+    """What a C3D file says besides its points: its subjects and its screen axes.
+
+    Parameters
+    ----------
+    trial
+        The marker points (:func:`read_c3d_trial`).
+    angles
+        The joint angles of the channels asked for, (F, 6) rad, or None.
+    subjects
+        ``SUBJECTS:NAMES`` (empty where the file has none).
+    prefixes
+        Marker name (without prefix) -> the subject prefix of its label (``"Daphnee"`` for
+        ``Daphnee:STER``), ``""`` for an unprefixed label.
+    x_screen, y_screen
+        ``POINT:X_SCREEN`` and ``POINT:Y_SCREEN`` (``"+Z"``), None where absent.
+    """
+
+    trial: MarkerTrial
+    angles: np.ndarray | None
+    subjects: tuple[str, ...] = ()
+    prefixes: dict[str, str] | None = None
+    x_screen: str | None = None
+    y_screen: str | None = None
+
+
+def _text(group: dict, name: str) -> str | None:
+    """The first string of parameter ``name`` of a C3D group, None where absent or empty."""
+    values = group.get(name, {}).get("value", [])
+    return values[0].strip() if len(values) and isinstance(values[0], str) else None
+
+
+def read_c3d_recording(
+    path: str | Path, angles: tuple[tuple[str, int | None], ...] = (), unit: str = "deg"
+) -> C3DRecording:
+    """A C3D file's points, angles (as :func:`read_c3d_trial`), subjects and screen axes."""
+    trial, values, c3d = _read_c3d(path, angles, unit)
+    parameters = c3d["parameters"]
+    subjects = parameters.get("SUBJECTS", {}).get("NAMES", {}).get("value", [])
+    prefixes = {}
+    for label in parameters["POINT"]["LABELS"]["value"]:
+        head, _, name = label.rpartition(":")
+        prefixes.setdefault(name, head.strip())
+    point = parameters["POINT"]
+    return C3DRecording(
+        trial,
+        values,
+        tuple(s.strip() for s in subjects if s.strip()),
+        prefixes,
+        _text(point, "X_SCREEN"),
+        _text(point, "Y_SCREEN"),
+    )
+
+
 def read_c3d_trial(
     path: str | Path, angles: tuple[tuple[str, int | None], ...] = (), unit: str = "deg"
 ) -> tuple[MarkerTrial, np.ndarray | None]:
@@ -166,6 +221,14 @@ def read_c3d_trial(
     InputError
         An angle channel the file lacks (naming the labels it has).
     """
+    trial, values, _ = _read_c3d(path, angles, unit)
+    return trial, values
+
+
+def _read_c3d(
+    path: str | Path, angles: tuple[tuple[str, int | None], ...], unit: str
+) -> tuple[MarkerTrial, np.ndarray | None, object]:
+    """:func:`read_c3d_trial`'s points and angles, and the ezc3d object they came from."""
     import ezc3d
 
     path = Path(path)
@@ -184,7 +247,7 @@ def read_c3d_trial(
     labels = [label.split(":")[-1] for label in point["LABELS"]["value"]]
     trial = MarkerTrial(float(point["RATE"]["value"][0]), labels, points.transpose(2, 1, 0) * scale)
     if not angles:
-        return trial, None
+        return trial, None, c3d
     analog = c3d["parameters"].get("ANALOG", {})
     analog_labels = [v.split(":")[-1].strip() for v in analog.get("LABELS", {}).get("value", [])]
     analogs = np.asarray(c3d["data"]["analogs"], dtype=float)  # (1, A, F * per_frame)
@@ -200,14 +263,25 @@ def read_c3d_trial(
             kind = "analog channel" if component is None else "point"
             have = analog_labels if component is None else labels
             raise InputError(f"{path.name}: {kind} {label!r}", "absent", f"one of {have}")
-    return trial, np.deg2rad(out) if unit == "deg" else out
+    return trial, np.deg2rad(out) if unit == "deg" else out, c3d
 
 
-def write_c3d(trial: MarkerTrial, path: str | Path) -> None:
-    """Write ``trial`` as a C3D file (points in mm, missing samples as nan) through ezc3d."""
+def write_c3d(trial: MarkerTrial, path: str | Path, *, up: str | None = None) -> None:
+    """Write ``trial`` as a C3D file (points in mm, missing samples as nan) through ezc3d.
+
+    ``up``: the lab axis that is vertical (``"+Z"``), written as ``POINT:Y_SCREEN`` (with
+    ``X_SCREEN`` the next axis); None writes no screen axes.
+    """
     import ezc3d
 
     c3d = ezc3d.c3d()
+    if up is not None:
+        axis = up.strip().upper()
+        if len(axis) != 2 or axis[0] not in "+-" or axis[1] not in "XYZ":
+            raise InputError("up", up, "a signed lab axis such as +Z or +Y")
+        across = "XYZ"["XYZ".index(axis[1]) - 2]  # +Z -> +X, +Y -> +Z (a right-handed view)
+        c3d.add_parameter("POINT", "X_SCREEN", [f"+{across}"])
+        c3d.add_parameter("POINT", "Y_SCREEN", [axis])
     c3d["parameters"]["POINT"]["RATE"]["value"] = [trial.rate]
     c3d["parameters"]["POINT"]["LABELS"]["value"] = list(trial.markers)
     c3d["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
