@@ -32,6 +32,8 @@ def write_trial_c3d(markers: MarkerTrial, angles: AngleTrial | None, path: Path)
     c3d["parameters"]["POINT"]["RATE"]["value"] = [markers.rate]
     c3d["parameters"]["POINT"]["LABELS"]["value"] = list(markers.markers)
     c3d["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
+    c3d.add_parameter("POINT", "X_SCREEN", ["+X"])  # the Vicon lab's axes: z up
+    c3d.add_parameter("POINT", "Y_SCREEN", ["+Z"])
     frames = markers.positions.shape[0]
     points = np.ones((4, len(markers.markers), frames))
     points[:3] = markers.positions.transpose(2, 1, 0) * 1000.0
@@ -83,6 +85,8 @@ def write_aligned_angles_c3d(
     c3d["parameters"]["POINT"]["RATE"]["value"] = [markers.rate]
     c3d["parameters"]["POINT"]["LABELS"]["value"] = [*markers.markers, *point_columns]
     c3d["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
+    c3d.add_parameter("POINT", "X_SCREEN", ["+X"])  # the Vicon lab's axes: z up
+    c3d.add_parameter("POINT", "Y_SCREEN", ["+Z"])
     points = np.zeros((4, len(markers.markers) + len(point_columns), frames))
     points[3] = 1.0
     points[:3, : len(markers.markers)] = markers.positions.transpose(2, 1, 0) * 1000.0
