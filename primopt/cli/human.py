@@ -7,6 +7,7 @@ May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.st
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from primopt.cli.options import name_list, positive_float
@@ -42,10 +43,21 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
             subjects_csv=args.subjects_csv,
             subjects=args.subjects,
             progress=not args.quiet,
+            **{
+                key: value
+                for key, value in (("phases", args.phases), ("max_gap_s", args.max_gap))
+                if value is not None
+            },
         )
-    elif args.subjects_csv is not None:
-        raise InputError("--subjects-csv", args.subjects_csv, "used with --markers (C3D folders)")
     else:
+        for flag, value in (
+            ("--subjects-csv", args.subjects_csv),
+            ("--phases", args.phases),
+            ("--max-gap", args.max_gap),
+        ):
+            if value is not None:  # the UE-ADL import aligns on its angle files
+                shown = ",".join(value) if flag == "--phases" else value
+                raise InputError(flag, shown, "used with --markers (C3D folders)")
         report = import_mocap(
             args.dir,
             args.out,
@@ -55,10 +67,12 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
             calibration=args.calibration or "full",
             progress=not args.quiet,
         )
+    trials = len(set(report.imported))
     summary = {
         "path": str(report.out_path),
         "models_dir": str(report.models_dir),
-        "imported": len(report.imported),
+        "imported": trials,
+        "movements": len(report.imported),
         "rejected": len(report.rejected),
         "rejected_trials": report.rejected,
         "fk_error_cm": report.fk_error_cm,
@@ -67,8 +81,9 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
     if args.json:
         print_json(summary)
     else:
+        movements = "" if trials == len(report.imported) else f" ({len(report.imported)} reaches)"
         print(
-            f"{report.out_path}: {len(report.imported)} trials imported, "
+            f"{report.out_path}: {trials} trials imported{movements}, "
             f"{len(report.rejected)} rejected"
         )
         for trial, reason in report.rejected.items():
@@ -165,9 +180,33 @@ def add_import_command(sub: argparse._SubParsersAction) -> None:
         help="arm models: full = every chain parameter fitted to the markers, rigid = the "
         "measured chain placed by a rigid fit (docs/mocap.md) [full; rigid with --markers]",
     )
+    p.add_argument(
+        "--phases",
+        type=name_list,
+        help="reaches kept from each C3D trial (--markers): outbound, return (docs/mocap.md, "
+        "Segments) [outbound]",
+    )
+    p.add_argument(
+        "--max-gap",
+        type=_gap_s,
+        metavar="S",
+        help="longest marker gap filled by a cubic spline with --markers, s; a longer one "
+        "rejects the trial [0.15]",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="machine-readable summary")
     p.set_defaults(func=cmd_import_mocap)
+
+
+def _gap_s(text: str) -> float:
+    """Argparse type of ``--max-gap``: a finite number of seconds >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and 0.0 <= value <= 60.0):
+        raise argparse.ArgumentTypeError(f"{text} is not a gap length in [0, 60] s")
+    return value
 
 
 def add_model_command(sub: argparse._SubParsersAction) -> None:

@@ -27,7 +27,14 @@ from primopt.arm import ArmModel
 from primopt.database import RECORDED_STATUS, DatabaseWriter
 from primopt.errors import DatabaseError, InputError, TrialRejected
 from primopt.human.calibration import CALIBRATIONS, PARAMETERS, fit_arm
-from primopt.human.markers import MarkerMap, check_markers, map_marker_trial, read_marker_map
+from primopt.human.markers import (
+    MAX_GAP_S,
+    REACH_LABELS,
+    MarkerMap,
+    check_markers,
+    map_marker_trial,
+    read_marker_map,
+)
 from primopt.human.model import (
     JOINTS,
     Subject,
@@ -38,6 +45,16 @@ from primopt.human.model import (
     write_human_urdf,
 )
 from primopt.human.readers import read_angle_csv, read_c3d_trial, read_marker_csv
+from primopt.human.segments import (
+    MIN_PEAK_FRACTION,
+    MIN_PEAK_SPEED,
+    MIN_REST_S,
+    MIN_TRAVEL_M,
+    PHASE_CUTOFF_HZ,
+    PHASE_FRACTION,
+    PHASES,
+    REST_FRACTION,
+)
 from primopt.human.signals import CUTOFF_HZ, MAX_GAP_FRAMES
 from primopt.human.static import StaticPose, read_static_pose
 from primopt.human.trials import LEFT_SIGNS, SAMPLES, RecordedTrial, map_trial
@@ -76,7 +93,8 @@ class ImportReport:
     models_dir
         The folder of the per-participant URDFs.
     imported
-        Names of the imported trials, in database (plan) order.
+        Names of the imported trials, in database (plan) order: one per movement (a C3D
+        trial with several reaches is named once per reach).
     rejected
         Rejected trial name -> reason.
     fk_error_cm
@@ -288,8 +306,12 @@ def _commit(
     rejected: dict[str, str],
     table: dict[str, Subject],
     params: dict,
+    labels: dict[str, str] = LABELS,
 ) -> ImportReport:
-    """Write ``trials`` under the staging folder, then move the models and database into place."""
+    """Write ``trials`` under the staging folder, then move the models and database into place.
+
+    ``labels``: the label columns (:data:`LABELS` and those the trials carry).
+    """
     if not trials:
         raise DatabaseError(f"{dataset_dir}: no usable trial in the selection ({rejected})")
     staging = _staging(out_path)
@@ -297,7 +319,13 @@ def _commit(
     try:
         (staging / models_dir.name).mkdir()
         report = _write(
-            trials, rejected, table, staging / out_path.name, staging / models_dir.name, params
+            trials,
+            rejected,
+            table,
+            staging / out_path.name,
+            staging / models_dir.name,
+            params,
+            labels,
         )
         # the commit: the models folder, then the database (the database appears last)
         (staging / "COMMITTING").touch()
@@ -374,11 +402,13 @@ def _write(
     out_path: Path,
     models_dir: Path,
     extra_params: dict,
+    label_columns: dict[str, str] = LABELS,
 ) -> ImportReport:
     """Calibrate the models, then write the database of ``trials``; return the report.
 
     ``extra_params`` are added to (and may override) the UE-ADL import parameters; their
-    ``calibration`` is the models' (:data:`CALIBRATIONS`).
+    ``calibration`` is the models' (:data:`CALIBRATIONS`). ``label_columns``: :data:`LABELS`
+    and the columns of the trials' own ``labels``.
     """
     calibration = extra_params["calibration"]
     models = _fit_models(trials, table, models_dir, calibration)
@@ -418,7 +448,7 @@ def _write(
         params=params,
         samples=SAMPLES,
         n_joints=6,
-        labels=LABELS,
+        labels=label_columns,
         checkpoint_every=10_000,
         checkpoint_s=3600.0,
     ) as writer:
@@ -437,6 +467,7 @@ def _write(
                 "onset_frame": float(trial.onset_frame),
                 "speed_fit_residual": trial.speed_fit_residual,
                 "fk_rms_error_m": float(np.sqrt(np.mean(err**2))),
+                **trial.labels,
             }
             writer.write(i, _movement(trial, i, model, SAMPLES), labels=labels)
     fk_cm = {k: float(100 * np.sqrt(np.mean(np.concatenate(v) ** 2))) for k, v in errors.items()}
@@ -453,6 +484,8 @@ def import_c3d(
     subjects_csv: str | Path | None = None,
     subjects: Iterable[str] | str | None = None,
     progress: bool = False,
+    phases: Iterable[str] | str = PHASES[:1],
+    max_gap_s: float = MAX_GAP_S,
 ) -> ImportReport:
     """Import a folder of C3D trials of one arm, joint angles from the file or the markers.
 
@@ -473,11 +506,19 @@ def import_c3d(
         Participant codes to import [every row of the table].
     progress
         Show a progress bar over the trials.
+    phases
+        The reaches kept (:data:`primopt.human.segments.PHASES`): ``outbound`` (default)
+        and/or ``return``; each trial is cut into its reaches
+        (:func:`primopt.human.markers.map_marker_trial`), a trial without one of ``phases``
+        is rejected with what it holds.
+    max_gap_s
+        Longest marker gap filled (cubic spline), s; a longer one rejects the trial.
 
     Raises
     ------
     InputError
-        A bad marker map, a file lacking one of its markers, unknown subjects.
+        A bad marker map, a file lacking one of its markers, unknown subjects or phases, a
+        ``max_gap_s`` not finite and >= 0.
     DatabaseError
         No C3D file or usable trial, a missing subjects table, an unreadable C3D file, an
         existing output. Nothing is written then (the import is atomic as
@@ -490,6 +531,9 @@ def import_c3d(
         subjects_csv if subjects_csv is not None else c3d_dir / "subjects.csv"
     )
     chosen = _choices("subjects", subjects, table)
+    kept = tuple(_choices("phases", phases, PHASES))
+    if not (math.isfinite(max_gap_s) and max_gap_s >= 0.0):
+        raise InputError("max_gap_s", max_gap_s, "a gap length >= 0 s")
     files = sorted(c3d_dir.glob("*.c3d")) if c3d_dir.is_dir() else []
     if not files:
         raise DatabaseError(f"{c3d_dir}: no *.c3d file")
@@ -515,13 +559,15 @@ def import_c3d(
                     rejected[path.stem] = "no participant of the subjects table starts its name"
                 elif max(codes, key=len) in chosen:
                     try:
-                        trials.append(
+                        trials.extend(
                             map_marker_trial(
                                 recording,
                                 marker_map,
                                 participant=max(codes, key=len),
                                 name=path.stem,
                                 angles=angles,
+                                phases=kept,
+                                max_gap_s=max_gap_s,
                             )
                         )
                     except TrialRejected as error:
@@ -534,10 +580,24 @@ def import_c3d(
             "angles": "from the file's channels (marker_map.angles)"
             if marker_map.angles
             else "from markers (primopt.human.markers.angles_from_points)",
+            "phases": list(kept),
+            "max_gap_s": max_gap_s,
+            "max_gap_frames": "max_gap_s x the file's rate",
+            "gap_fill": "cubic spline of each coordinate (scipy CubicSpline); ends held",
+            "segmentation": {
+                "rest_fraction": REST_FRACTION,
+                "min_rest_s": MIN_REST_S,
+                "min_peak_speed": MIN_PEAK_SPEED,
+                "min_peak_fraction": MIN_PEAK_FRACTION,
+                "phase_fraction": PHASE_FRACTION,
+                "phase_cutoff_hz": PHASE_CUTOFF_HZ,
+                "min_travel_m": MIN_TRAVEL_M,
+            },
             "marker_map": {
                 "side": marker_map.side,
                 "task": marker_map.task,
                 "opposite_shoulder": list(marker_map.opposite_shoulder),
+                "target": list(marker_map.target),
                 **{k: list(v) for k, v in marker_map.points.items()},
                 **(
                     {
@@ -549,4 +609,5 @@ def import_c3d(
                 ),
             },
         }
-        return _commit(c3d_dir, out_path, models_dir, trials, rejected, table, params)
+        labels = {**LABELS, **REACH_LABELS}
+        return _commit(c3d_dir, out_path, models_dir, trials, rejected, table, params, labels)

@@ -1,15 +1,17 @@
 """C3D trials: a marker map, joint angles from the file or from markers, segmentation.
 
 A marker map (JSON, ``import-mocap --markers``) names which markers of a file are the
-shoulder, elbow, wrist and hand of one arm (each a marker or a list of markers, averaged)
-and, optionally, which of the file's channels hold the 6 joint angles (``angles``);
-:func:`map_marker_trial` cuts one marker trial to its movement (3 % of the peak hand speed),
-takes the 6 joint angles of the arm convention from those channels or computes them from the
-four points (:func:`angles_from_points`) and resamples it like
+shoulder, elbow, wrist and hand of one arm (each a marker or a list of markers, averaged),
+optionally a target (``target``) and which of the file's channels hold the 6 joint angles
+(``angles``); :func:`map_marker_trial` fills the markers' gaps (cubic spline), cuts one
+marker trial into its reaches (:func:`primopt.human.segments.find_reaches`), takes the 6
+joint angles of the arm convention from those channels or computes them from the four points
+(:func:`angles_from_points`) and resamples each reach like
 :func:`primopt.human.trials.map_trial`. Method and accuracy against the recorded UE-ADL
 angles: ``docs/mocap.md``.
 May use: json, numpy, :mod:`primopt.human.readers`, :mod:`primopt.human.signals`,
-:mod:`primopt.human.trials`, :mod:`primopt.recorded`, :mod:`primopt.errors`.
+:mod:`primopt.human.segments`, :mod:`primopt.human.trials`, :mod:`primopt.recorded`,
+:mod:`primopt.errors`.
 """
 
 from __future__ import annotations
@@ -22,16 +24,22 @@ import numpy as np
 
 from primopt.errors import InputError, TrialRejected
 from primopt.human.readers import MarkerTrial
-from primopt.human.signals import arm_frame, lowpass, resample
-from primopt.human.trials import SAMPLES, RecordedTrial, marker_mean
+from primopt.human.segments import PHASES, find_reaches
+from primopt.human.signals import arm_frame, fill_gaps_spline, lowpass, resample
+from primopt.human.trials import SAMPLES, RecordedTrial
 from primopt.recorded import JOINTS
 
 #: The points a marker map names, proximal to distal.
 POINTS = ("shoulder", "elbow", "wrist", "hand")
-#: Fraction of the peak hand speed that starts and ends a movement (the UE-ADL README's rule).
-ONSET_FRACTION = 0.03
-#: Slowest peak hand speed of a movement, m/s (below it the trial is rejected as still).
-MIN_PEAK_SPEED = 0.05
+#: Longest marker gap filled by default (``import-mocap --max-gap``), s.
+MAX_GAP_S = 0.15
+#: Label columns a C3D import adds to each movement (``docs/hdf5_layout.md``).
+REACH_LABELS = {
+    "phase": "str",
+    "segment": "float",
+    "filled_frames": "float",
+    "trial_filled_frames": "float",
+}
 
 
 @dataclass(frozen=True)
@@ -55,6 +63,9 @@ class MarkerMap:
         (Vicon's model outputs, e.g. ``RShoulderAngles``); empty: angles from the markers.
     angle_unit
         ``"deg"`` or ``"rad"``, the unit of those channels.
+    target
+        Markers of a reach target (averaged): an outbound reach brings the hand closer to
+        it; empty: an outbound reach takes the hand away from the shoulder.
     """
 
     side: str
@@ -63,10 +74,12 @@ class MarkerMap:
     task: str = "reach"
     angles: tuple[tuple[str, int | None], ...] = ()
     angle_unit: str = "deg"
+    target: tuple[str, ...] = ()
 
     def names(self) -> set[str]:
         """Every marker the map uses."""
-        return {n for names in self.points.values() for n in names} | set(self.opposite_shoulder)
+        points = {n for names in self.points.values() for n in names}
+        return points | set(self.opposite_shoulder) | set(self.target)
 
 
 def _marker_list(path: Path, key: str, value: object) -> tuple[str, ...]:
@@ -118,14 +131,14 @@ def read_marker_map(path: str | Path) -> MarkerMap:
         raise InputError("--markers", str(path), f"a readable JSON marker map ({error})") from error
     if not isinstance(data, dict):
         raise InputError("--markers", str(path), "a JSON object")
-    known = {"side", "task", "opposite_shoulder", "angles", "angle_unit", *POINTS}
+    known = {"side", "task", "opposite_shoulder", "angles", "angle_unit", "target", *POINTS}
     unknown = sorted(set(data) - known)
     missing = [k for k in ("side", *POINTS) if k not in data]
     if unknown or missing:
         raise InputError(
             f"{path}: keys",
             unknown or missing,
-            f"keys side, {', '.join(POINTS)} [task, opposite_shoulder, angles, angle_unit]",
+            f"keys side, {', '.join(POINTS)} [task, opposite_shoulder, angles, angle_unit, target]",
         )
     if data["side"] not in ("right", "left"):
         raise InputError(f"{path}: side", data["side"], "right or left")
@@ -145,6 +158,7 @@ def read_marker_map(path: str | Path) -> MarkerMap:
         task=task,
         angles=_angle_channels(path, data["angles"]) if "angles" in data else (),
         angle_unit=unit,
+        target=() if "target" not in data else _marker_list(path, "target", data["target"]),
     )
 
 
@@ -200,20 +214,27 @@ def angles_from_points(
     return q
 
 
-def movement_window(speed: np.ndarray, fraction: float = ONSET_FRACTION) -> tuple[int, int]:
-    """First and last frame of the movement around the peak of ``speed`` (m/s).
+class _Filled:
+    """The map's marker means of one trial, gaps filled, and the union of the filled frames."""
 
-    The movement runs from the last frame before the peak below ``fraction`` x peak to the
-    first such frame after it (the ends of the trial if the speed never drops so low).
-    """
-    peak = int(np.argmax(speed))
-    if not speed[peak] >= MIN_PEAK_SPEED:
-        raise TrialRejected(f"no movement: peak hand speed {speed[peak]:.3f} m/s")
-    slow = speed < fraction * speed[peak]
-    before, after = np.flatnonzero(slow[:peak]), np.flatnonzero(slow[peak:])
-    return (int(before[-1]) if before.size else 0), (
-        peak + int(after[0]) if after.size else speed.size - 1
-    )
+    def __init__(self, trial: MarkerTrial, max_gap: int) -> None:
+        self.trial, self.max_gap = trial, max_gap
+        self.mask = np.zeros(trial.positions.shape[0], dtype=bool)
+
+    def mean(self, names: tuple[str, ...]) -> np.ndarray:
+        """Mean path of the markers ``names``, each filled (:func:`fill_gaps_spline`), (F, 3) m.
+
+        Raises TrialRejected naming the marker whose gap is too long.
+        """
+        paths = []
+        for name in names:
+            try:
+                path, filled = fill_gaps_spline(self.trial.marker(name), self.max_gap)
+            except TrialRejected as error:
+                raise TrialRejected(f"{name}: {error}") from error
+            self.mask |= filled
+            paths.append(path)
+        return np.mean(paths, axis=0)
 
 
 def map_marker_trial(
@@ -224,30 +245,46 @@ def map_marker_trial(
     name: str,
     samples: int = SAMPLES,
     angles: np.ndarray | None = None,
-) -> RecordedTrial:
-    """One marker trial onto the right-arm convention, cut and resampled.
+    phases: tuple[str, ...] = PHASES[:1],
+    max_gap_s: float = MAX_GAP_S,
+) -> list[RecordedTrial]:
+    """One marker trial onto the right-arm convention, cut into its reaches and resampled.
 
     ``angles`` (F, 6) rad, the file's joint angles at the marker frames
     (:func:`primopt.human.readers.read_c3d_trial`), are used where given; otherwise the
     angles are computed from the map's points.
 
-    Gaps up to :data:`primopt.human.signals.MAX_GAP_FRAMES` are filled, the points low-passed
-    (10 Hz), the movement cut at :data:`ONSET_FRACTION` of the peak hand speed, the angles
-    computed by :func:`angles_from_points` and everything resampled to ``samples``. The hand
-    path is the map's hand point relative to its shoulder point. ``onset_frame`` is the first
-    frame of the cut; ``speed_fit_residual`` is nan (no angle file to align with).
+    Gaps up to ``max_gap_s`` (s) are filled by a cubic spline
+    (:func:`primopt.human.signals.fill_gaps_spline`), the points low-passed (10 Hz), the
+    trial cut into its reaches (:func:`primopt.human.segments.find_reaches`: the hand's
+    speed, and its distance to the shoulder point or to the map's ``target``), the angles
+    computed by :func:`angles_from_points` and each reach of one of ``phases`` resampled to
+    ``samples``. The hand path is the map's hand point relative to its shoulder point.
+    ``onset_frame`` is the first frame of the reach; ``speed_fit_residual`` is nan (no angle
+    file to align with); the labels of :data:`REACH_LABELS` are in ``labels``: the phase, the
+    reach's index among the trial's reaches, and the filled frames of the map's markers
+    (within the reach, within the trial).
+
+    Returns
+    -------
+    list
+        One :class:`primopt.human.trials.RecordedTrial` per kept reach, in time order.
 
     Raises
     ------
     TrialRejected
-        A long gap, no movement, a movement shorter than 3 frames, or a file angle missing
-        inside the movement.
+        A long gap, no reach of ``phases`` (the reason says what the trial holds), or a file
+        angle missing inside a reach.
     """
+    unknown = [p for p in phases if p not in PHASES]
+    if unknown or not phases:
+        raise InputError("phases", list(phases), f"a non-empty selection of {list(PHASES)}")
     rate = markers.rate
-    raw = {k: marker_mean(markers, v) for k, v in marker_map.points.items()}
+    filled = _Filled(markers, int(round(max_gap_s * rate)))
+    raw = {k: filled.mean(v) for k, v in marker_map.points.items()}
     shoulder = raw["shoulder"]
     if marker_map.opposite_shoulder:
-        other = marker_mean(markers, marker_map.opposite_shoulder)
+        other = filled.mean(marker_map.opposite_shoulder)
         right, left = (shoulder, other) if marker_map.side == "right" else (other, shoulder)
         frame = arm_frame(right, left)
     else:
@@ -256,26 +293,47 @@ def map_marker_trial(
     if marker_map.side == "left":
         for p in local.values():
             p[:, 1] *= -1.0
-    speed = np.linalg.norm(np.gradient(lowpass(raw["hand"], rate), axis=0), axis=1) * rate
-    start, stop = movement_window(speed)
-    if stop - start < 2:
-        raise TrialRejected(f"movement of {stop - start + 1} frames (at least 3)")
-    cut = {k: p[start : stop + 1] for k, p in local.items()}
-    if angles is None:
-        q = angles_from_points(*(cut[k] for k in POINTS))
+    hand = lowpass(raw["hand"], rate)
+    speed = np.linalg.norm(np.gradient(hand, axis=0), axis=1) * rate
+    if marker_map.target:
+        away = -np.linalg.norm(hand - lowpass(filled.mean(marker_map.target), rate), axis=1)
     else:
-        q = angles[start : stop + 1]
-        missing = np.flatnonzero(~np.all(np.isfinite(q), axis=1))
-        if missing.size:
-            raise TrialRejected(f"joint angles missing at frame {start + int(missing[0])}")
-    return RecordedTrial(
-        participant,
-        name,
-        marker_map.task,
-        marker_map.side,
-        resample(q, samples),
-        resample(cut["hand"], samples),
-        (stop - start) / rate,
-        start,
-        float("nan"),
-    )
+        away = np.linalg.norm(local["hand"], axis=1)
+    found = find_reaches(speed, away, rate)
+    kept = [r for r in found.reaches if r.phase in phases]
+    if not kept:
+        others = sorted({r.phase for r in found.reaches} - set(phases))
+        hint = f" (--phases {','.join([*phases, *others])} keeps them)" if others else ""
+        raise TrialRejected(f"no {'/'.join(phases)} reach: {found.summary()}{hint}")
+    out = []
+    for reach in kept:
+        start, stop = reach.start, reach.stop
+        cut = {k: p[start : stop + 1] for k, p in local.items()}
+        if angles is None:
+            q = angles_from_points(*(cut[k] for k in POINTS))
+        else:
+            q = angles[start : stop + 1]
+            missing = np.flatnonzero(~np.all(np.isfinite(q), axis=1))
+            if missing.size:
+                raise TrialRejected(f"joint angles missing at frame {start + int(missing[0])}")
+        labels = {
+            "phase": reach.phase,
+            "segment": float(reach.segment),
+            "filled_frames": float(filled.mask[start : stop + 1].sum()),
+            "trial_filled_frames": float(filled.mask.sum()),
+        }
+        out.append(
+            RecordedTrial(
+                participant,
+                name,
+                marker_map.task,
+                marker_map.side,
+                resample(q, samples),
+                resample(cut["hand"], samples),
+                (stop - start) / rate,
+                start,
+                float("nan"),
+                labels=labels,
+            )
+        )
+    return out

@@ -2,7 +2,7 @@
 
 Plain numpy functions on sampled paths; a recording that cannot be cleaned raises
 :class:`primopt.errors.TrialRejected` with the reason.
-May use: numpy, scipy.signal, :mod:`primopt.errors`.
+May use: numpy, scipy.signal, scipy.interpolate, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations
@@ -53,6 +53,60 @@ def fill_gaps(path: np.ndarray, max_gap: int = MAX_GAP_FRAMES) -> np.ndarray:
         )
     frames, present = np.arange(path.shape[0]), ~missing
     return np.column_stack([np.interp(frames, frames[present], path[present, d]) for d in range(3)])
+
+
+def _gaps(missing: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First frame and end (exclusive) of each run of missing frames."""
+    edges = np.diff(np.concatenate([[0], missing.astype(int), [0]]))
+    return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+
+
+def fill_gaps_spline(path: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fill the gaps (nan runs) of a marker path by a cubic spline, up to ``max_gap`` frames.
+
+    Each coordinate is interpolated by ``scipy.interpolate.CubicSpline`` (not-a-knot ends)
+    through every present frame; a gap at the start or the end of the recording takes the
+    nearest present sample (a spline does not extrapolate safely).
+
+    Parameters
+    ----------
+    path
+        Positions, shape (F, 3), nan where missing.
+    max_gap
+        Longest gap that is filled, frames.
+
+    Returns
+    -------
+    tuple
+        (the filled path (F, 3), the mask of the filled frames (F,) bool).
+
+    Raises
+    ------
+    TrialRejected
+        If a gap is longer than ``max_gap``, or fewer than 4 samples are present.
+    """
+    from scipy.interpolate import CubicSpline
+
+    missing = np.isnan(path).any(axis=1)
+    if (~missing).sum() < 4:
+        raise TrialRejected(f"marker present in {(~missing).sum()} frames (at least 4)")
+    starts, stops = _gaps(missing)
+    if starts.size and (stops - starts).max() > max_gap:
+        k = int(np.argmax(stops - starts))
+        raise TrialRejected(
+            f"gap of {stops[k] - starts[k]} frames from frame {starts[k]} "
+            f"(at most {max_gap} are filled: --max-gap)"
+        )
+    if not missing.any():
+        return path.copy(), missing
+    frames, present = np.arange(path.shape[0]), ~missing
+    filled = path.copy()
+    inside = missing & (frames > frames[present][0]) & (frames < frames[present][-1])
+    filled[inside] = CubicSpline(frames[present], path[present], axis=0)(frames[inside])
+    for d in range(3):  # the ends: the nearest sample
+        outside = missing & ~inside
+        filled[outside, d] = np.interp(frames[outside], frames[present], path[present, d])
+    return filled, missing
 
 
 def lowpass(x: np.ndarray, rate: float, cutoff: float = CUTOFF_HZ) -> np.ndarray:

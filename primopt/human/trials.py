@@ -9,7 +9,7 @@ May use: numpy, :mod:`primopt.human.readers`, :mod:`primopt.human.signals`,
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -76,6 +76,10 @@ class RecordedTrial:
     elbow, wrist
         Elbow and wrist joint centres in the frame of ``hand`` (from the static trial), shape
         (J, 3), m; None when the trial was mapped without a static pose.
+    labels
+        Label columns of this movement besides the importer's own (a C3D reach's phase,
+        segment and filled frames, :data:`primopt.human.markers.REACH_LABELS`); empty for
+        UE-ADL trials.
     """
 
     participant: str
@@ -89,6 +93,7 @@ class RecordedTrial:
     speed_fit_residual: float
     elbow: np.ndarray | None = None
     wrist: np.ndarray | None = None
+    labels: dict[str, str | float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.q.shape != (self.hand.shape[0], 6) or self.hand.shape[1:] != (3,):
