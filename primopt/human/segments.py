@@ -94,12 +94,18 @@ class Segmentation:
     peak_speed: float
 
     def summary(self) -> str:
-        """What the trial holds, in words: ``2 movements: outbound 0.39 m, return 0.34 m``."""
+        """What the trial holds, in words.
+
+        E.g. ``2 movements (peak hand speed 0.91 m/s): return 0.34 m, outbound 0.39 m``.
+        """
         if self.peak_speed < MIN_PEAK_SPEED:
             return f"no movement: peak hand speed {self.peak_speed:.3f} m/s"
         found = ", ".join(f"{r.phase} {abs(r.travel_m):.2f} m" for r in self.reaches)
         plural = "" if self.movements == 1 else "s"
-        return f"{self.movements} movement{plural}: {found or 'no reach'}"
+        return (
+            f"{self.movements} movement{plural} (peak hand speed {self.peak_speed:.2f} m/s): "
+            f"{found or f'no reach (none changes the distance by {MIN_TRAVEL_M:.2f} m)'}"
+        )
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
