@@ -8,6 +8,8 @@ One concept per module:
 - :mod:`primopt.human.signals`: gap filling, zero-lag low-pass, the arm frame, alignment;
 - :mod:`primopt.human.static`: the static trial: joint centres, the shoulder frame;
 - :mod:`primopt.human.trials`: one trial mapped onto the arm convention, time-normalised;
+- :mod:`primopt.human.markers`: C3D trials: the marker map, angles from markers;
+- :mod:`primopt.human.segments`: a marker trial cut into its reaches (outbound, return);
 - :mod:`primopt.human.calibration`: a person's arm model fitted to their markers;
 - :mod:`primopt.human.importer`: the UE-ADL folder into one recorded database;
 - :mod:`primopt.human.bench`: the leave-one-participant-out benchmark of reach queries.
