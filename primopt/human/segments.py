@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from primopt.errors import InputError
-from primopt.human.signals import lowpass
+from primopt.human.signals import lowpass, runs
 
 #: Phases of a reach: the hand moving away from the reference (or toward the target), back.
 PHASES = ("outbound", "return")
@@ -110,8 +110,7 @@ class Segmentation:
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """(first, end) of each run of True in ``mask`` (end exclusive)."""
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
+    return list(zip(*runs(mask), strict=True))
 
 
 def movements(speed: np.ndarray, rate: float) -> list[tuple[int, int]]:

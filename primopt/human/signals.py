@@ -55,9 +55,9 @@ def fill_gaps(path: np.ndarray, max_gap: int = MAX_GAP_FRAMES) -> np.ndarray:
     return np.column_stack([np.interp(frames, frames[present], path[present, d]) for d in range(3)])
 
 
-def _gaps(missing: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """First frame and end (exclusive) of each run of missing frames."""
-    edges = np.diff(np.concatenate([[0], missing.astype(int), [0]]))
+def runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First frame and end (exclusive) of each run of True in ``mask`` (F,) bool."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
     return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
 
 
@@ -90,7 +90,7 @@ def fill_gaps_spline(path: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.nda
     missing = np.isnan(path).any(axis=1)
     if (~missing).sum() < 4:
         raise TrialRejected(f"marker present in {(~missing).sum()} frames (at least 4)")
-    starts, stops = _gaps(missing)
+    starts, stops = runs(missing)
     if starts.size and (stops - starts).max() > max_gap:
         k = int(np.argmax(stops - starts))
         raise TrialRejected(
