@@ -7,6 +7,7 @@ May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.st
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from primopt.cli.options import name_list, positive_float
@@ -46,13 +47,19 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
             forward=args.forward,
             subject=args.subject,
             static=args.static,
+            **{
+                key: value
+                for key, value in (("phases", args.phases), ("max_gap_s", args.max_gap))
+                if value is not None
+            },
         )
-    elif args.subjects_csv is not None:
-        raise InputError("--subjects-csv", args.subjects_csv, "used with --markers (C3D folders)")
-    elif any(getattr(args, k) is not None for k in ("up", "forward", "subject", "static")):
-        flag = next(k for k in ("up", "forward", "subject", "static") if getattr(args, k))
-        raise InputError(f"--{flag}", getattr(args, flag), "used with --markers (C3D folders)")
     else:
+        for flag in ("subjects_csv", "up", "forward", "subject", "static", "phases", "max_gap"):
+            value = getattr(args, flag)
+            if value is not None:  # the UE-ADL import has its own frame, people and cut
+                shown = ",".join(map(str, value)) if isinstance(value, (list, tuple)) else value
+                name = "--" + flag.replace("_", "-")
+                raise InputError(name, shown, "used with --markers (C3D folders)")
         report = import_mocap(
             args.dir,
             args.out,
@@ -62,10 +69,12 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
             calibration=args.calibration or "full",
             progress=not args.quiet,
         )
+    trials = len(set(report.imported))
     summary = {
         "path": str(report.out_path),
         "models_dir": str(report.models_dir),
-        "imported": len(report.imported),
+        "imported": trials,
+        "movements": len(report.imported),
         "rejected": len(report.rejected),
         "rejected_trials": report.rejected,
         "fk_error_cm": report.fk_error_cm,
@@ -76,8 +85,9 @@ def cmd_import_mocap(args: argparse.Namespace) -> int:
     if args.json:
         print_json(summary)
     else:
+        movements = "" if trials == len(report.imported) else f" ({len(report.imported)} reaches)"
         print(
-            f"{report.out_path}: {len(report.imported)} trials imported, "
+            f"{report.out_path}: {trials} trials imported{movements}, "
             f"{len(report.rejected)} rejected"
         )
         for trial, reason in report.rejected.items():
@@ -207,9 +217,33 @@ def add_import_command(sub: argparse._SubParsersAction) -> None:
         help="arm models: full = every chain parameter fitted to the markers, rigid = the "
         "measured chain placed by a rigid fit (docs/mocap.md) [full; rigid with --markers]",
     )
+    p.add_argument(
+        "--phases",
+        type=name_list,
+        help="reaches kept from each C3D trial (--markers): outbound, return (docs/mocap.md, "
+        "Segments) [outbound]",
+    )
+    p.add_argument(
+        "--max-gap",
+        type=_gap_s,
+        metavar="S",
+        help="longest marker gap filled by a cubic spline with --markers, s; a longer one "
+        "rejects the trial [0.15]",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="machine-readable summary")
     p.set_defaults(func=cmd_import_mocap)
+
+
+def _gap_s(text: str) -> float:
+    """Argparse type of ``--max-gap``: a finite number of seconds >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and 0.0 <= value <= 60.0):
+        raise argparse.ArgumentTypeError(f"{text} is not a gap length in [0, 60] s")
+    return value
 
 
 def add_model_command(sub: argparse._SubParsersAction) -> None:

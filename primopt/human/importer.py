@@ -28,7 +28,14 @@ from primopt.database import RECORDED_STATUS, DatabaseWriter
 from primopt.errors import DatabaseError, InputError, TrialRejected
 from primopt.human.bodyframe import BodyFrame
 from primopt.human.calibration import CALIBRATIONS, PARAMETERS, fit_arm
-from primopt.human.markers import MarkerMap, check_markers, map_marker_trial, read_marker_map
+from primopt.human.markers import (
+    MAX_GAP_S,
+    REACH_LABELS,
+    MarkerMap,
+    check_markers,
+    map_marker_trial,
+    read_marker_map,
+)
 from primopt.human.model import (
     JOINTS,
     Subject,
@@ -39,6 +46,16 @@ from primopt.human.model import (
     write_human_urdf,
 )
 from primopt.human.readers import MarkerTrial, read_angle_csv, read_marker_csv
+from primopt.human.segments import (
+    MIN_PEAK_FRACTION,
+    MIN_PEAK_SPEED,
+    MIN_REST_S,
+    MIN_TRAVEL_M,
+    PHASE_CUTOFF_HZ,
+    PHASE_FRACTION,
+    PHASES,
+    REST_FRACTION,
+)
 from primopt.human.signals import CUTOFF_HZ, MAX_GAP_FRAMES
 from primopt.human.static import StaticPose, read_static_pose
 from primopt.human.trials import LEFT_SIGNS, SAMPLES, RecordedTrial, map_trial
@@ -77,7 +94,8 @@ class ImportReport:
     models_dir
         The folder of the per-participant URDFs.
     imported
-        Names of the imported trials, in database (plan) order.
+        Names of the imported trials, in database (plan) order: one per movement (a C3D
+        trial with several reaches is named once per reach).
     rejected
         Rejected trial name -> reason.
     fk_error_cm
@@ -299,8 +317,12 @@ def _commit(
     rejected: dict[str, str],
     table: dict[str, Subject],
     params: dict,
+    labels: dict[str, str] = LABELS,
 ) -> ImportReport:
-    """Write ``trials`` under the staging folder, then move the models and database into place."""
+    """Write ``trials`` under the staging folder, then move the models and database into place.
+
+    ``labels``: the label columns (:data:`LABELS` and those the trials carry).
+    """
     if not trials:
         raise DatabaseError(f"{dataset_dir}: no usable trial in the selection ({rejected})")
     staging = _staging(out_path)
@@ -308,7 +330,13 @@ def _commit(
     try:
         (staging / models_dir.name).mkdir()
         report = _write(
-            trials, rejected, table, staging / out_path.name, staging / models_dir.name, params
+            trials,
+            rejected,
+            table,
+            staging / out_path.name,
+            staging / models_dir.name,
+            params,
+            labels,
         )
         # the commit: the models folder, then the database (the database appears last)
         (staging / "COMMITTING").touch()
@@ -385,11 +413,13 @@ def _write(
     out_path: Path,
     models_dir: Path,
     extra_params: dict,
+    label_columns: dict[str, str] = LABELS,
 ) -> ImportReport:
     """Calibrate the models, then write the database of ``trials``; return the report.
 
     ``extra_params`` are added to (and may override) the UE-ADL import parameters; their
-    ``calibration`` is the models' (:data:`CALIBRATIONS`).
+    ``calibration`` is the models' (:data:`CALIBRATIONS`). ``label_columns``: :data:`LABELS`
+    and the columns of the trials' own ``labels``.
     """
     calibration = extra_params["calibration"]
     models = _fit_models(trials, table, models_dir, calibration)
@@ -422,7 +452,7 @@ def _write(
         **extra_params,
     }
     errors: dict[str, list[np.ndarray]] = {}
-    per_trial: dict[str, float] = {}
+    per_trial: dict[str, list[np.ndarray]] = {}
     with DatabaseWriter.create(
         out_path,
         plan=plan,
@@ -430,7 +460,7 @@ def _write(
         params=params,
         samples=SAMPLES,
         n_joints=6,
-        labels=LABELS,
+        labels=label_columns,
         checkpoint_every=10_000,
         checkpoint_s=3600.0,
     ) as writer:
@@ -438,7 +468,7 @@ def _write(
             model, sha = models[(trial.participant, trial.side)]
             err = np.linalg.norm(model.hand(trial.q) - trial.hand, axis=1)
             errors.setdefault(model.name, []).append(err)
-            per_trial[trial.name] = float(100 * np.sqrt(np.mean(err**2)))
+            per_trial.setdefault(trial.name, []).append(err)
             labels = {
                 "participant": trial.participant,
                 "trial": trial.name,
@@ -450,12 +480,24 @@ def _write(
                 "onset_frame": float(trial.onset_frame),
                 "speed_fit_residual": trial.speed_fit_residual,
                 "fk_rms_error_m": float(np.sqrt(np.mean(err**2))),
+                **trial.labels,
             }
             writer.write(i, _movement(trial, i, model, SAMPLES), labels=labels)
-    fk_cm = {k: float(100 * np.sqrt(np.mean(np.concatenate(v) ** 2))) for k, v in errors.items()}
+    fk_cm = _rms_cm(errors)
     return ImportReport(
-        out_path, models_dir, tuple(t.name for t in trials), rejected, fk_cm, calibration, per_trial
+        out_path,
+        models_dir,
+        tuple(t.name for t in trials),
+        rejected,
+        fk_cm,
+        calibration,
+        _rms_cm(per_trial),
     )
+
+
+def _rms_cm(errors: dict[str, list[np.ndarray]]) -> dict[str, float]:
+    """RMS of each key's distances (m), cm."""
+    return {k: float(100 * np.sqrt(np.mean(np.concatenate(v) ** 2))) for k, v in errors.items()}
 
 
 def import_c3d(
@@ -470,6 +512,8 @@ def import_c3d(
     forward: str | None = None,
     subject: str | None = None,
     static: str | None = None,
+    phases: Iterable[str] | str = PHASES[:1],
+    max_gap_s: float = MAX_GAP_S,
 ) -> ImportReport:
     """Import a folder of C3D trials of one arm, joint angles from the file or the markers.
 
@@ -497,12 +541,20 @@ def import_c3d(
         The participant of every file (``--subject``), overriding the file.
     static
         Name pattern of the static trials (``--static``) [the map's ``static``].
+    phases
+        The reaches kept (:data:`primopt.human.segments.PHASES`): ``outbound`` (default)
+        and/or ``return``; each trial is cut into its reaches
+        (:func:`primopt.human.markers.map_marker_trial`), a trial without one of ``phases``
+        is rejected with what it holds.
+    max_gap_s
+        Longest marker gap filled (cubic spline), s; a longer one rejects the trial.
 
     Raises
     ------
     InputError
         A bad marker map, a file lacking one of its markers (naming the file's labels), a
-        body frame that cannot be found, unknown subjects.
+        body frame that cannot be found, unknown subjects or phases, a ``max_gap_s`` not
+        finite and >= 0.
     DatabaseError
         No C3D file or usable trial, a missing subjects table, an unreadable C3D file, an
         existing output. Nothing is written then (the import is atomic as
@@ -526,6 +578,9 @@ def import_c3d(
     )
     chosen = _choices("subjects", subjects, table)
     pattern = static if static is not None else marker_map.static
+    kept = tuple(_choices("phases", phases, PHASES))
+    if not (math.isfinite(max_gap_s) and max_gap_s >= 0.0):
+        raise InputError("max_gap_s", max_gap_s, "a gap length >= 0 s")
     files = sorted(c3d_dir.glob("*.c3d")) if c3d_dir.is_dir() else []
     statics = [f for f in files if pattern is not None and fnmatch(f.name, pattern)]
     files = [f for f in files if f not in statics]
@@ -576,16 +631,19 @@ def import_c3d(
                         path.stem, recording, marker_map.names(), table, subject
                     )
                     if participant in chosen:
-                        trial = map_marker_trial(
+                        reaches = map_marker_trial(
                             recording.trial,
                             marker_map,
                             participant=participant,
                             name=path.stem,
                             angles=recording.angles,
                             frame=frames[path].axes,
+                            phases=kept,
+                            max_gap_s=max_gap_s,
                         )
-                        _check_start(recording.trial, marker_map, frames[path], trial, forced)
-                        trials.append(trial)
+                        for reach in reaches:
+                            _check_start(recording.trial, marker_map, frames[path], reach, forced)
+                        trials.extend(reaches)
                         info[path.stem] = {
                             "participant": participant,
                             "participant_from": source,
@@ -601,11 +659,25 @@ def import_c3d(
             "angles": "from the file's channels (marker_map.angles)"
             if marker_map.angles
             else "from markers (primopt.human.markers.angles_from_points)",
+            "phases": list(kept),
+            "max_gap_s": max_gap_s,
+            "max_gap_frames": "max_gap_s x the file's rate",
+            "gap_fill": "cubic spline of each coordinate (scipy CubicSpline); ends held",
+            "segmentation": {
+                "rest_fraction": REST_FRACTION,
+                "min_rest_s": MIN_REST_S,
+                "min_peak_speed": MIN_PEAK_SPEED,
+                "min_peak_fraction": MIN_PEAK_FRACTION,
+                "phase_fraction": PHASE_FRACTION,
+                "phase_cutoff_hz": PHASE_CUTOFF_HZ,
+                "min_travel_m": MIN_TRAVEL_M,
+            },
             "marker_map": _map_params(marker_map),
             "body_frames": info,
             "static_segments_m": static_lengths,
         }
-        report = _commit(c3d_dir, out_path, models_dir, trials, rejected, table, params)
+        labels = {**LABELS, **REACH_LABELS}
+        report = _commit(c3d_dir, out_path, models_dir, trials, rejected, table, params, labels)
         for name, fk in report.trial_fk_error_cm.items():
             info[name]["fk_rms_error_cm"] = fk
         return replace(report, trials=info, static_segments_m=static_lengths)
@@ -617,6 +689,7 @@ def _map_params(marker_map: MarkerMap) -> dict:
         "side": marker_map.side,
         "task": marker_map.task,
         "opposite_shoulder": list(marker_map.opposite_shoulder),
+        "target": list(marker_map.target),
         **{k: list(v) for k, v in marker_map.points.items()},
         **(
             {
