@@ -146,10 +146,10 @@ def test_the_same_points_in_another_lab_orientation_give_the_same_movement(
     turned_copy(DATA / source, turned / source, rotation, y_screen)
     _, ref = run_import(lab, tmp_path / "ref.h5")
     report, db = run_import(turned, tmp_path / "turned.h5")
-    assert db.movements == ref.movements == 1
-    target_gap = np.linalg.norm(db.hand[0, :, -1] - ref.hand[0, :, -1])
-    assert target_gap <= 0.02, f"targets {100 * target_gap:.1f} cm apart"
-    assert np.max(np.abs(db.q[0, :, 0] - ref.q[0, :, 0])) <= 0.1  # start posture, rad
+    assert db.movements == ref.movements >= 1  # the same reaches found
+    target_gap = np.linalg.norm(db.hand[:, :, -1] - ref.hand[:, :, -1], axis=1)
+    assert np.all(target_gap <= 0.02), f"targets {100 * target_gap.max():.1f} cm apart"
+    assert np.max(np.abs(db.q[:, :, 0] - ref.q[:, :, 0])) <= 0.1  # start postures, rad
     facts = next(iter(report.trials.values()))
     assert np.allclose(facts["up"], rotation @ [0.0, 0.0, 1.0], atol=1e-3)
 
@@ -213,7 +213,11 @@ def test_start_posture_checks_name_a_reversed_frame():
 
 
 def test_a_start_hand_behind_the_person_rejects_or_warns_if_the_frame_was_forced(tmp_path):
-    """F0_boire starts with the hand on the table, 0.33 m in front of the shoulder."""
+    """F0_boire starts with the hand on the table, 0.33 m in front of the shoulder.
+
+    The reach from the table to the mouth is a return by the segmentation's distance rule
+    (docs/mocap.md, Segments): it is the reach that starts there.
+    """
     source = "F0_boire_05.c3d"
     # a map that says left with the right shoulder as the other one: forward comes out
     # reversed (no trunk markers to check the side), and the start hand is behind
@@ -221,14 +225,16 @@ def test_a_start_hand_behind_the_person_rejects_or_warns_if_the_frame_was_forced
     wrong = {**wrong, "side": "left", "opposite_shoulder": ["MAN"]}
     lab = folder(tmp_path, {source: DATA / source}, wrong)
     with pytest.raises(Exception, match="no usable trial") as error:
-        import_c3d(lab, tmp_path / "db.h5", lab / "map.json")
+        import_c3d(lab, tmp_path / "db.h5", lab / "map.json", phases=["return"])
     assert "m behind the shoulder plane, more than the forearm" in str(error.value)
     assert not (tmp_path / "db.h5").exists()
     # --forward against the person: their word stands, the problem is a warning
     no_trunk = {k: v for k, v in BIOPTIM_MAP.items() if k != "trunk"}
     lab2 = folder(tmp_path, {source: DATA / source}, no_trunk, "lab2")
     with pytest.warns(UserWarning, match=r"F0_boire_05: the start hand is 0\.\d\d m behind"):
-        report = import_c3d(lab2, tmp_path / "db2.h5", lab2 / "map.json", forward="-1,0,0")
+        report = import_c3d(
+            lab2, tmp_path / "db2.h5", lab2 / "map.json", forward="-1,0,0", phases=["return"]
+        )
     assert report.trials["F0_boire_05"]["forward_from"] == "--forward"
     assert report.imported == ("F0_boire_05",)
 
@@ -295,7 +301,8 @@ def test_a_static_trial_sets_the_persons_segments(tmp_path):
     }
     with_static = {**BIOPTIM_MAP, "static": "*statique*.c3d"}
     tape, _ = run_import(folder(tmp_path, files, BIOPTIM_MAP, "tape"), tmp_path / "tape.h5")
-    assert "martin_statique" in tape.imported  # without the pattern it is one more trial
+    # without the pattern it is one more trial, and it holds no reach
+    assert "no reach" in tape.rejected["martin_statique"]
     report, db = run_import(folder(tmp_path, files, with_static, "static"), tmp_path / "s.h5")
     assert report.imported == ("kinova_martin_boire_f3_1",)
     static = DATA / "martin_statique.c3d"

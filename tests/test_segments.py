@@ -236,11 +236,16 @@ def _exo_folder(folder: Path, holed: MarkerTrial | None = None) -> Path:
     for name in (*EXO_TRIALS, "martin_statique"):
         (folder / f"{name}.c3d").write_bytes((DATA / f"{name}.c3d").read_bytes())
     if holed is not None:
-        write_c3d(holed, folder / "F0_boire_05.c3d")
+        write_c3d(holed, folder / "F0_boire_05.c3d", up="+Z")
     (folder / "subjects.csv").write_text(SUBJECTS)
     (folder / "map.json").write_text(
         json.dumps(
-            {"side": "right", "task": "drink", **{k: list(v) for k, v in EXO_POINTS.items()}}
+            {
+                "side": "right",
+                "task": "drink",
+                **{k: list(v) for k, v in EXO_POINTS.items()},
+                "trunk": {"front": ["MAN", "XYP"], "back": ["C7", "T10"]},
+            }
         )
     )
     return folder

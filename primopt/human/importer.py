@@ -26,7 +26,6 @@ import numpy as np
 from primopt.arm import ArmModel
 from primopt.database import RECORDED_STATUS, DatabaseWriter
 from primopt.errors import DatabaseError, InputError, TrialRejected
-from primopt.human.bodyframe import BodyFrame
 from primopt.human.calibration import CALIBRATIONS, PARAMETERS, fit_arm
 from primopt.human.markers import (
     MAX_GAP_S,
@@ -45,7 +44,7 @@ from primopt.human.model import (
     read_subjects_csv,
     write_human_urdf,
 )
-from primopt.human.readers import MarkerTrial, read_angle_csv, read_marker_csv
+from primopt.human.readers import read_angle_csv, read_marker_csv
 from primopt.human.segments import (
     MIN_PEAK_FRACTION,
     MIN_PEAK_SPEED,
@@ -642,7 +641,7 @@ def import_c3d(
                             max_gap_s=max_gap_s,
                         )
                         for reach in reaches:
-                            _check_start(recording.trial, marker_map, frames[path], reach, forced)
+                            _check_start(reach, forced)
                         trials.extend(reaches)
                         info[path.stem] = {
                             "participant": participant,
@@ -749,14 +748,8 @@ def _c3d_segments(
     return table, measured
 
 
-def _check_start(
-    markers: MarkerTrial,
-    marker_map: MarkerMap,
-    frame: BodyFrame,
-    trial: RecordedTrial,
-    forced: dict[str, np.ndarray | None],
-) -> None:
-    """The start-posture checks of a mapped trial (in its body frame).
+def _check_start(trial: RecordedTrial, forced: dict[str, np.ndarray | None]) -> None:
+    """The start-posture checks of a mapped reach (its points in the body frame).
 
     A problem rejects the trial, or only warns if the user set the frame (``--up`` or
     ``--forward``: their word stands).
@@ -764,14 +757,8 @@ def _check_start(
     import warnings
 
     from primopt.human.bodyframe import start_posture_problems
-    from primopt.human.trials import marker_mean
 
-    at = trial.onset_frame
-    points = [
-        frame.axes @ marker_mean(markers, marker_map.points[k])[at]
-        for k in ("shoulder", "elbow", "wrist", "hand")
-    ]
-    problems = start_posture_problems(*points)
+    problems = start_posture_problems(np.zeros(3), trial.elbow[0], trial.wrist[0], trial.hand[0])
     if not problems:
         return
     if forced["up"] is None and forced["forward"] is None:
