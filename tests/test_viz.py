@@ -862,7 +862,9 @@ def test_against_overlays_the_optimal_movement(
     assert not (tmp_path / "x.rrd").exists()
 
 
-def test_urdf_meshes_follow_pinocchio_geometry(tmp_path: Path) -> None:
+def test_urdf_meshes_follow_pinocchio_geometry(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """UR5 (example-robot-data): its link meshes, posed like pinocchio's GeometryModel."""
     import sysconfig
 
@@ -885,6 +887,8 @@ def test_urdf_meshes_follow_pinocchio_geometry(tmp_path: Path) -> None:
     }
     path = tmp_path / "ur5.json"
     path.write_text(json.dumps(result))
+    # without the meshes extra (COLLADA visuals not converted): the STL collision meshes
+    monkeypatch.setattr("primopt.viz.meshes.convertible", lambda path: False)
     out = viz.view(path, model=str(urdf), tip_frame="tool0", save=tmp_path / "ur5.rrd")
     entities = read_rrd(out)
     assert "/movement/0/arm/links" not in entities  # meshes, not capsules
@@ -899,12 +903,11 @@ def test_urdf_meshes_follow_pinocchio_geometry(tmp_path: Path) -> None:
     for g, obj in enumerate(geometry.geometryObjects):
         if not obj.meshPath.endswith(".stl"):
             continue
-        link = obj.name.rsplit("_", 1)[0]
-        entity = f"/movement/0/arm/links/{link}/0"
-        (media,) = static(entities[f"{entity}/mesh"], "Asset3D:media_type")
+        entity = f"/movement/0/arm/links/{Path(obj.meshPath).stem}"  # one per mesh file
+        (media,) = static(entities[entity], "Asset3D:media_type")
         assert media == ["model/stl"]
-        _, translation = column(entities[entity], "Transform3D:translation")
-        _, quat = column(entities[entity], "Transform3D:quaternion")
+        _, translation = column(entities[entity], "InstancePoses3D:translations")
+        _, quat = column(entities[entity], "InstancePoses3D:quaternions")
         np.testing.assert_allclose(translation[-1][0], gdata.oMg[g].translation, atol=1e-5)
         np.testing.assert_allclose(_quat_matrix(*quat[-1][0]), gdata.oMg[g].rotation, atol=1e-5)
         checked += 1
@@ -932,7 +935,8 @@ def test_cli_view_and_reach_rerun_carry_their_blueprint(small_db: Path, tmp_path
     )
     assert run.returncode == 0, run.stderr
     entities = read_rrd(reach_rrd)  # the results went to the viewer in memory, named by OUT
-    assert recording_name(entities) == ["near3"]
+    where = ", ".join(f"{v:.3f}" for v in db.target[3] + 0.01)
+    assert recording_name(entities) == [f"near3.rrd: reach to {where} m"]
     ((text,),) = static(entities["/movement/0/info"], "TextDocument:text")
     assert "- **file**: (in memory)" in text
     parts = read_blueprint(reach_rrd)
@@ -940,8 +944,9 @@ def test_cli_view_and_reach_rerun_carry_their_blueprint(small_db: Path, tmp_path
     assert share(parts, path3d) >= 0.5
     names = {v["display_name"][0] for v in views(parts, "TimeSeries").values()}
     assert names == {
-        "movement 0: joint angles (rad)",
-        "movement 0: hand speed vs min-jerk (grey) (m/s)",
+        "result 0 (K = 8): joint angles (rad)",
+        "result 0 (K = 8): hand speed vs min-jerk (grey) (m/s)",
+        "path error (mm)",
     }
     out = tmp_path / "view.rrd"
     run = primopt(

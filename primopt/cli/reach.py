@@ -85,7 +85,7 @@ def cmd_reach(args: argparse.Namespace) -> int:
     else:
         worst, logged = _reach_batch(reacher, items, args)
     if args.rerun is not None and logged:
-        _save_reach_rerun(logged, args.rerun, arm)
+        _save_reach_rerun(logged, args.rerun, arm, _rerun_title(args, len(logged)))
     return worst
 
 
@@ -229,14 +229,26 @@ def _subject_arm(args: argparse.Namespace, primitives: object) -> object:
     )
 
 
-def _save_reach_rerun(results: list[dict[str, object]], out: str, arm: object) -> None:
+def _save_reach_rerun(results: list[dict[str, object]], out: str, arm: object, title: str) -> None:
     """Log reach results (with their reference paths) into the Rerun file ``out``.
 
-    The results go to the viewer in memory; the recording is named after ``out``.
+    The results go to the viewer in memory; the recording is named ``title``.
     """
     from primopt.viz import view
 
-    view(finite(results), save=out, model=arm, title=Path(out).stem)
+    view(finite(results), save=out, model=arm, title=title)
+
+
+def _rerun_title(args: argparse.Namespace, count: int) -> str:
+    """The user's names for a ``reach --rerun`` recording: the output and the query.
+
+    ``near.rrd: reach to 0.300, -0.100, -0.200 m`` (one query, its ``--target``), or
+    ``out.rrd: tasks.json, 12 results`` (a ``--tasks`` file).
+    """
+    name = Path(args.rerun).name
+    if args.tasks is None:
+        return f"{name}: reach to {', '.join(f'{v:.3f}' for v in args.target)} m"
+    return f"{name}: {Path(args.tasks).name}, {count} result{'s' if count != 1 else ''}"
 
 
 def _reach_tasks(path: str) -> list[object]:

@@ -1,12 +1,14 @@
 """The command that logs files to Rerun (view).
 
-May use: :mod:`primopt.errors`, :mod:`primopt.store`; :mod:`primopt.viz` inside the command.
+May use: :mod:`primopt.cli.options`, :mod:`primopt.errors`, :mod:`primopt.store`;
+:mod:`primopt.viz` inside the command.
 """
 
 from __future__ import annotations
 
 import argparse
 
+from primopt.cli.options import positive_float
 from primopt.errors import InputError
 from primopt.store import check_not_input
 
@@ -29,6 +31,7 @@ def cmd_view(args: argparse.Namespace) -> int:
         layout=args.layout,
         against=args.against,
         axes=args.axes,
+        **({} if args.max_distance is None else {"max_distance": args.max_distance / 1e3}),
     )
     if saved is not None and not args.quiet:
         print(f"wrote {saved}")
@@ -55,6 +58,13 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "--against",
         metavar="DB.h5|RESULT.json",
         help="overlay each movement with the one of the nearest task in this file",
+    )
+    p.add_argument(
+        "--max-distance",
+        type=positive_float,
+        metavar="MM",
+        help="with --against: refuse a nearest task whose target is farther than this (mm) "
+        "[50: primopt.viz.MAX_DISTANCE_M]",
     )
     p.add_argument("--axes", action="store_true", help="draw the URDF link frame axes")
     p.set_defaults(func=cmd_view)

@@ -12,6 +12,8 @@ does not need it):
 - :mod:`primopt.viz.style`: the palette (one colour per movement) and marker sizes;
 - :mod:`primopt.viz.robot`: the arm drawn from its model (meshes or capsules, skeleton,
   URDF frames) and the scenery (view coordinates, torso, ground height);
+- :mod:`primopt.viz.meshes`: link meshes as Rerun assets (``.dae`` and other formats
+  converted to glTF, the ``meshes`` extra);
 - :mod:`primopt.viz.record`: logging databases, primitives and reach results;
 - :mod:`primopt.viz.layout`: the blueprints (layouts ``single``, ``compare``, ``overview``);
 - :mod:`primopt.viz.show`: the entry point :func:`view` (selection, ``--against``, layout).
@@ -23,13 +25,22 @@ from primopt.files import parse_selection
 from primopt.viz.layout import LAYOUTS, Shown, blueprint
 from primopt.viz.record import log_database, log_primitives, log_reach, read_reach_results
 from primopt.viz.robot import AXIS_LENGTH_M, skeleton
-from primopt.viz.show import APPLICATION_ID, KINDS, MAX_SHOWN, ViewerError, detect_kind, view
+from primopt.viz.show import (
+    APPLICATION_ID,
+    KINDS,
+    MAX_DISTANCE_M,
+    MAX_SHOWN,
+    ViewerError,
+    detect_kind,
+    view,
+)
 
 __all__ = [
     "APPLICATION_ID",
     "AXIS_LENGTH_M",
     "KINDS",
     "LAYOUTS",
+    "MAX_DISTANCE_M",
     "MAX_SHOWN",
     "Shown",
     "ViewerError",

@@ -75,6 +75,15 @@ class Shown:
     angles
         ``(movement, lowest, highest)`` joint angle of each movement (and its compared
         movement), rad: the joint plots leave room above the curves for their legend.
+    titles
+        ``(movement, title)``: how the views call a movement (default ``movement {i}``; a
+        reach result: ``result 0: K = 8, to x, y, z m``).
+    reach
+        Movements with coefficients (reach results): their path error and coefficients
+        are shown (``/movement/{i}/hand/path_error_mm``, ``/movement/{i}/coefficients``).
+    distances
+        ``(movement, distance)``: how far the task of the compared movement is from the
+        movement's (target distance, m); named in the titles of ``compare``.
     """
 
     kind: str
@@ -86,6 +95,25 @@ class Shown:
     ground_z: float = 0.0
     eye: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None
     angles: tuple[tuple[int, float, float], ...] = ()
+    titles: tuple[tuple[int, str], ...] = ()
+    reach: tuple[int, ...] = ()
+    distances: tuple[tuple[int, float], ...] = ()
+
+    def title(self, i: int) -> str:
+        """The title of movement ``i`` (its tab): ``movement 3``, ``result 0 (K = 8): to ...``."""
+        return dict(self.titles).get(i, f"movement {i}")
+
+    def short(self, i: int) -> str:
+        """The title of movement ``i`` in its plots: the title up to its colon."""
+        return self.title(i).partition(": ")[0]
+
+    def compared(self, i: int) -> str:
+        """``, light: compared (stored task 34.6 mm away)`` for a compared movement, else ``""``."""
+        if i not in self.against:
+            return ""
+        distance = dict(self.distances).get(i)
+        away = "" if distance is None else f" (task {1e3 * distance:.1f} mm away)"
+        return f", light: compared{away}"
 
 
 def default_layout(shown: Shown) -> str:
@@ -193,11 +221,10 @@ def _joints(shown: Shown, i: int, *, legend: bool = True) -> Any:
         if movement == i:
             span = max(high - low, 1e-3)
             axis = rrb.ScalarAxis(range=(low - 0.05 * span, high + LEGEND_ROOM * span))
-    light = ", light: compared" if i in shown.against else ""
     return rrb.TimeSeriesView(
         origin="/",
         contents=contents,
-        name=f"movement {i}: joint angles (rad){light}",
+        name=f"{shown.short(i)}: joint angles (rad){shown.compared(i)}",
         axis_y=axis if legend else None,
         plot_legend=rrb.PlotLegend(JOINT_LEGEND, visible=True) if legend else _no_legend(),
     )
@@ -221,7 +248,28 @@ def _speed(shown: Shown, movements: Sequence[int], name: str, *, legend: bool = 
 
 def _movement_speed(shown: Shown, i: int) -> Any:
     light = ", light: compared" if i in shown.against else ""
-    return _speed(shown, [i], f"movement {i}: hand speed vs min-jerk (grey){light} (m/s)")
+    return _speed(shown, [i], f"{shown.short(i)}: hand speed vs min-jerk (grey){light} (m/s)")
+
+
+def _reach_views(shown: Shown, i: int) -> Any:
+    """A reach result's path error over time and its K coefficients, side by side."""
+    import rerun.blueprint as rrb
+
+    contents = [f"+ /movement/{i}/hand/path_error_mm"]
+    if i in shown.against:
+        contents.append(f"+ /against/{i}/hand/path_error_mm")
+    error = rrb.TimeSeriesView(
+        origin="/",
+        contents=contents,
+        name=f"path error (mm){', light: compared' if len(contents) > 1 else ''}",
+        plot_legend=_no_legend(),
+    )
+    coefficients = rrb.BarChartView(
+        origin=f"/movement/{i}/coefficients",
+        name="coefficients alpha_k, k = 1..K",
+        plot_legend=_no_legend(),
+    )
+    return rrb.Horizontal(error, coefficients, column_shares=[1, 1])
 
 
 def _info(shown: Shown) -> Any:
@@ -243,7 +291,11 @@ def _pair(shown: Shown, i: int, *, legend: bool = True) -> Any:
     import rerun.blueprint as rrb
 
     joints = _joints(shown, i, legend=legend)
-    return rrb.Vertical(joints, _movement_speed(shown, i), row_shares=[3, 2], name=f"movement {i}")
+    name = f"{shown.title(i)}{shown.compared(i)}"
+    if i in shown.reach:
+        rows = (joints, _movement_speed(shown, i), _reach_views(shown, i))
+        return rrb.Vertical(*rows, row_shares=[3, 2, 2], name=name)
+    return rrb.Vertical(joints, _movement_speed(shown, i), row_shares=[3, 2], name=name)
 
 
 # ------------------------------------------------------------------------------- layouts
@@ -264,7 +316,19 @@ def _compare(shown: Shown) -> Any:
     grid = rrb.Grid(*pairs, grid_columns=columns, name="movements side by side")
     side = rrb.Vertical(_joint_key(), _info(shown), row_shares=[1, 3])
     below = rrb.Horizontal(grid, side, column_shares=[3, 1])
-    return rrb.Vertical(_space(replace(shown, eye=closer(shown.eye))), below, row_shares=[1, 1])
+    space = _space(replace(shown, eye=closer(shown.eye)), name=_compare_space_name(shown))
+    return rrb.Vertical(space, below, row_shares=[1, 1])
+
+
+def _compare_space_name(shown: Shown) -> str:
+    """The 3D view's title of ``compare``: what is light, and how far its tasks are."""
+    name = "3D: arm, hand paths, min-jerk references (grey), targets"
+    distances = [d for i, d in shown.distances if i in shown.against]
+    if not distances:
+        return name
+    if len(distances) == 1:
+        return f"{name}; light: the nearest stored task, {1e3 * distances[0]:.1f} mm away"
+    return f"{name}; light: the nearest stored tasks, up to {1e3 * max(distances):.1f} mm away"
 
 
 def closer(

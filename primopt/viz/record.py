@@ -59,6 +59,15 @@ class MovementData:
     joint_names: list[str]
     info: dict[str, object]
     notes: list[str] = field(default_factory=list)
+    #: A reach result's primitive coefficients alpha (K,), rad per unit (None: not a reach).
+    coefficients: np.ndarray | None = None
+    #: Its title in the views: ``movement 3``, or a reach result's ``result 0 (K = 8): ...``.
+    title: str = ""
+
+    @property
+    def name(self) -> str:
+        """How the views call the movement (its title, else ``movement {index}``)."""
+        return self.title or f"movement {self.index}"
 
     @property
     def q0(self) -> np.ndarray:
@@ -188,10 +197,35 @@ def log_movement(
             static=True,
         )
         rec.send_columns(entity, indexes=times, columns=rr.Scalars.columns(scalars=values))
+    error_mm = 1e3 * np.linalg.norm(m.hand - m.reference, axis=1)
+    rec.log(
+        f"{base}/hand/path_error_mm",
+        rr.SeriesLines(names=f"{label} {m.index} path error (mm)", colors=[rgb], widths=width),
+        static=True,
+    )
+    rec.send_columns(
+        f"{base}/hand/path_error_mm", indexes=times, columns=rr.Scalars.columns(scalars=error_mm)
+    )
+    if m.coefficients is not None:
+        log_coefficients(rec, f"{base}/coefficients", m.coefficients, rgb)
     for note in notes:
         _warn(f"{label} {m.index}: {note}")
-    text = info_text(f"{label} {m.index}", m.info, notes)
+    text = info_text(m.title or f"{label} {m.index}", m.info, notes)
     rec.log(f"{base}/info", rr.TextDocument(text, media_type="text/markdown"), static=True)
+
+
+def log_coefficients(
+    rec: rr.RecordingStream, entity: str, alpha: np.ndarray, rgb: style.Rgb
+) -> None:
+    """The K coefficients ``alpha`` (K,) of a reach result as a static bar chart over k = 1..K.
+
+    Bar k is centred on k (Rerun draws a bar from its abscissa on: ``k - 0.5``).
+    """
+    import rerun as rr
+
+    alpha = np.asarray(alpha, dtype=float).reshape(-1)
+    k = np.arange(1, len(alpha) + 1, dtype=float)
+    rec.log(entity, rr.BarChart(alpha, abscissa=k - 0.5, color=rgb), static=True)
 
 
 # ------------------------------------------------------------------------------- databases
@@ -650,6 +684,8 @@ def reach_movements(
         names = arm.joint_names if arm is not None else [f"joint_{h}" for h in range(q.shape[1])]
         if len(names) != q.shape[1]:
             names = [f"joint_{h}" for h in range(q.shape[1])]
+        target = _recorded(item, "target", reference[-1])
+        alpha = _coefficients(item.get("alpha"))
         out.append(
             MovementData(
                 index=i,
@@ -657,13 +693,33 @@ def reach_movements(
                 q=q,
                 hand=hand,
                 reference=reference,
-                target=_recorded(item, "target", reference[-1]),
+                target=target,
                 arm=arm,
                 joint_names=list(names),
                 info=info,
+                coefficients=alpha,
+                title=reach_title(i, item.get("k"), target),
             )
         )
     return out
+
+
+def reach_title(i: int, k: object, target: np.ndarray) -> str:
+    """A reach result's title: ``result 0 (K = 8): to 0.300, -0.100, -0.200 m`` (its task)."""
+    where = ", ".join(f"{v:.3f}" for v in np.asarray(target, dtype=float))
+    k_part = f" (K = {k})" if isinstance(k, int) and not isinstance(k, bool) else ""
+    return f"result {i}{k_part}: to {where} m"
+
+
+def _coefficients(alpha: object) -> np.ndarray | None:
+    """A result's ``alpha`` as a finite (K,) array, or None (absent or not numbers)."""
+    try:
+        values = np.asarray(alpha, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    if values.ndim != 1 or len(values) == 0 or not np.all(np.isfinite(values)):
+        return None
+    return values
 
 
 def _likeness_info(likeness: object) -> dict[str, str]:

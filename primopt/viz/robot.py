@@ -1,16 +1,19 @@
 """The arm drawn as a robot: link meshes or capsules, skeleton, URDF frames, scenery.
 
 Every pose comes from pinocchio forward kinematics of the stored joint angles (through
-:class:`primopt.arm.ArmModel`): the link visuals of the URDF where it has meshes Rerun reads
-(STL, OBJ, glTF; a link whose visual is another format, e.g. COLLADA ``.dae``, uses its
-collision mesh if that one is readable), capsules between the joints otherwise (the bundled
-HRP-2 and the human models have no meshes). The URDF frame tree (Rerun's URDF support) is
+:class:`primopt.arm.ArmModel`): the link visuals of the URDF where it has meshes (STL, OBJ,
+glTF as they are; COLLADA ``.dae`` and other formats converted to glTF by
+:mod:`primopt.viz.meshes`; a link whose visual cannot be drawn uses its collision mesh),
+capsules between the joints otherwise (the bundled HRP-2 and the human models have no
+meshes). Each mesh file is stored once per drawn arm, drawn at every link that uses it
+(instance poses); only the arm to follow is drawn with meshes, the faded ones with capsules
+(which the layouts hide). The URDF frame tree (Rerun's URDF support) is
 animated alongside, its link axes hidden unless asked for. :data:`SCENERY` holds the static
 scenery of a bundled model (HRP-2's torso, the height of the ground grid).
 
 Uses numpy, pinocchio and the standard library's XML parser; rerun inside the functions.
 May use: numpy, pinocchio, rerun, :mod:`primopt.arm`, :mod:`primopt.viz.style`,
-:mod:`primopt.viz.entities`.
+:mod:`primopt.viz.entities`, :mod:`primopt.viz.meshes`.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from primopt.viz import style
+from primopt.viz import meshes, style
 from primopt.viz.entities import part as _part
 
 if TYPE_CHECKING:
@@ -33,7 +36,7 @@ if TYPE_CHECKING:
 #: Length of the axes drawn at each URDF link frame, m.
 AXIS_LENGTH_M = 0.05
 #: Mesh formats Rerun's ``Asset3D`` reads.
-MESH_SUFFIXES = (".stl", ".obj", ".glb", ".gltf")
+MESH_SUFFIXES = tuple(meshes.READABLE)
 
 
 @dataclass(frozen=True)
@@ -256,9 +259,13 @@ def resolve_uri(uri: str, urdf: Path) -> Path | None:
 
 
 def _mesh_of(
-    element: ET.Element, urdf: Path, notes: list[str]
+    element: ET.Element, urdf: Path, notes: list[str], missing: set[str]
 ) -> tuple[Path, Any, Any, Any] | None:
-    """(file, translation, rotation, scale) of a ``<visual>``/``<collision>`` mesh Rerun reads."""
+    """(file, translation, rotation, scale) of a ``<visual>``/``<collision>`` mesh to draw.
+
+    A mesh Rerun reads, or one :mod:`primopt.viz.meshes` converts; the suffix of a mesh that
+    needs the missing ``meshes`` extra is added to ``missing``.
+    """
     import pinocchio as pin
 
     mesh = element.find("geometry/mesh")
@@ -269,7 +276,11 @@ def _mesh_of(
     except MeshRefused as refused:
         notes.append(f"{refused} (not read)")
         return None
-    if path is None or path.suffix.lower() not in MESH_SUFFIXES:
+    if path is None:
+        return None
+    if not (meshes.readable(path) or meshes.convertible(path)):
+        if path.suffix.lower() in meshes.CONVERTED:
+            missing.add(path.suffix.lower())
         return None
     origin = element.find("origin")
     xyz = np.array((origin.get("xyz", "0 0 0") if origin is not None else "0 0 0").split(), float)
@@ -283,10 +294,11 @@ def link_visuals(arm: ArmModel, notes: list[str] | None = None) -> list[Visual]:
 
     The URDF read is the arm's own text (the one its hash names, e.g. embedded in a
     database); its mesh names are resolved beside ``arm.urdf_path``, the file holding that
-    very text (None: no meshes). Per link: its ``<visual>`` meshes in a format Rerun reads;
-    if none is, its ``<collision>`` meshes that are. Links the reduced model does not know are
-    skipped; a mesh outside the URDF's package folders is not read and a line saying so is
-    appended to ``notes``.
+    very text (None: no meshes). Per link: its ``<visual>`` meshes in a format Rerun reads or
+    :mod:`primopt.viz.meshes` converts; if none is, its ``<collision>`` meshes that are.
+    Links the reduced model does not know are skipped; a mesh outside the URDF's package
+    folders is not read, and meshes that need the missing ``meshes`` extra are left out, a
+    line saying so appended to ``notes``.
     """
     notes = [] if notes is None else notes
     if arm.urdf_path is None:
@@ -295,17 +307,20 @@ def link_visuals(arm: ArmModel, notes: list[str] | None = None) -> list[Visual]:
         root = ET.fromstring(arm.spec.urdf)
     except ET.ParseError:
         return []
-    out = []
+    out: list[Visual] = []
+    missing: set[str] = set()
     for link in root.iter("link"):
         name = link.get("name", "")
         if not arm.model.existFrame(name):
             continue
         for kind in ("visual", "collision"):
-            found = (_mesh_of(e, arm.urdf_path, notes) for e in link.findall(kind))
-            meshes = [m for m in found if m]
-            if meshes:
-                out += [Visual(name, *mesh) for mesh in meshes]
+            found = (_mesh_of(e, arm.urdf_path, notes, missing) for e in link.findall(kind))
+            kept = [m for m in found if m]
+            if kept:
+                out += [Visual(name, *mesh) for mesh in kept]
                 break
+    if missing:
+        notes.append(meshes.MISSING_NOTE.format(formats=", ".join(sorted(missing))))
     return out
 
 
@@ -332,6 +347,26 @@ def visual_poses(arm: ArmModel, q: np.ndarray, visual: Visual) -> tuple[np.ndarr
     return translations, _quaternions(rotations)
 
 
+def mesh_entities(visuals: list[Visual]) -> dict[Path, tuple[str, list[Visual]]]:
+    """The visuals grouped by mesh file: file -> (entity part, the visuals using it).
+
+    The part is the file's stem (``finger``), numbered when two files share one
+    (``link0``, ``link0_1``).
+    """
+    out: dict[Path, tuple[str, list[Visual]]] = {}
+    taken: set[str] = set()
+    for visual in visuals:
+        if visual.mesh not in out:
+            name, k = visual.mesh.stem, 0
+            while name in taken:
+                k += 1
+                name = f"{visual.mesh.stem}_{k}"
+            taken.add(name)
+            out[visual.mesh] = (name, [])
+        out[visual.mesh][1].append(visual)
+    return out
+
+
 def log_meshes(
     rec: rr.RecordingStream,
     base: str,
@@ -340,26 +375,45 @@ def log_meshes(
     q: np.ndarray,
     times: list[Any],
     rgb: style.Rgb,
+    notes: list[str] | None = None,
 ) -> None:
-    """Log each mesh on ``{base}/{link}/{k}``: its pose over time, the mesh (static) below."""
+    """Log each mesh file once on ``{base}/{file stem}``, drawn at every link that uses it.
+
+    The ``Asset3D`` (static; converted to GLB if Rerun cannot read the file,
+    :func:`primopt.viz.meshes.asset`) and its ``InstancePoses3D`` over ``times``: one pose
+    per visual using the file (pinocchio frame placement times the URDF ``<origin>``, and its
+    ``scale``), in the order of the URDF. A file that cannot be converted is left out, a
+    line saying so appended to ``notes``.
+    """
     import rerun as rr
 
-    count: dict[str, int] = {}
-    for visual in visuals:
-        k = count[visual.link] = count.get(visual.link, -1) + 1
-        entity = f"{base}/{_part(visual.link)}/{k}"
-        translation, quaternion = visual_poses(arm, q, visual)
-        rec.send_columns(
-            entity,
-            indexes=times,
-            columns=rr.Transform3D.columns(translation=translation, quaternion=quaternion),
+    samples = len(q)
+    for path, (name, users) in mesh_entities(visuals).items():
+        try:
+            mesh = meshes.asset(path)
+        except (ValueError, OSError) as error:
+            if notes is not None:
+                notes.append(f"mesh {path.name} not drawn ({error})")
+            continue
+        entity = f"{base}/{_part(name)}"
+        poses = [visual_poses(arm, q, visual) for visual in users]
+        translations = np.stack([t for t, _ in poses], axis=1)  # (J, I, 3)
+        quaternions = np.stack([r for _, r in poses], axis=1)  # (J, I, 4)
+        scales = np.broadcast_to(np.array([v.scale for v in users]), translations.shape)
+        columns = rr.InstancePoses3D.columns(
+            translations=translations.reshape(-1, 3),
+            quaternions=quaternions.reshape(-1, 4),
+            scales=scales.reshape(-1, 3),
+        ).partition(np.full(samples, len(users)))
+        rec.send_columns(entity, indexes=times, columns=columns)
+        shape = (
+            rr.Asset3D(path=mesh.path, albedo_factor=[*rgb, 255])
+            if mesh.path is not None
+            else rr.Asset3D(
+                contents=mesh.contents, media_type=mesh.media_type, albedo_factor=[*rgb, 255]
+            )
         )
-        rec.log(
-            f"{entity}/mesh",
-            rr.Asset3D(path=visual.mesh, albedo_factor=[*rgb, 255]),
-            rr.Transform3D(scale=visual.scale),
-            static=True,
-        )
+        rec.log(entity, shape, static=True)
 
 
 # ------------------------------------------------------------------------------- scenery
@@ -409,10 +463,10 @@ def log_arm(
 
     ``{base}/segments`` (the skeleton as a thin line), ``{base}/joints`` (small joint
     markers, :data:`style.JOINT_MARKER_RADIUS_M`) and ``{base}/links`` (the URDF's meshes,
-    else solid capsules) in colour ``rgb``. ``faded`` (an arm behind the one to follow):
-    the skeleton line in a see-through ``rgb``; the layouts leave its links and joint markers
-    out of the 3D view (:func:`primopt.viz.layout.hidden`). Returns the skeleton points
-    (J, P, 3), m.
+    :func:`log_meshes`, else solid capsules) in colour ``rgb``. ``faded`` (an arm behind the
+    one to follow): the skeleton line in a see-through ``rgb``, capsules for links (no mesh
+    stored again); the layouts leave its links and joint markers out of the 3D view
+    (:func:`primopt.viz.layout.hidden`). Returns the skeleton points (J, P, 3), m.
     """
     import rerun as rr
 
@@ -439,9 +493,9 @@ def log_arm(
         rr.Points3D.from_fields(colors=[style.JOINT_MARKER], radii=style.JOINT_MARKER_RADIUS_M),
         static=True,
     )
-    visuals = link_visuals(arm, notes)
+    visuals = [] if faded else link_visuals(arm, notes)
     if visuals:
-        log_meshes(rec, f"{base}/links", arm, visuals, q, times, rgb)
+        log_meshes(rec, f"{base}/links", arm, visuals, q, times, rgb, notes)
     else:
         log_capsules(rec, f"{base}/links", points, times, rgb)
     return points

@@ -50,6 +50,9 @@ if TYPE_CHECKING:
 APPLICATION_ID = "primopt"
 #: Movements a database or reach file shows when no selection is given (evenly spread).
 MAX_SHOWN = 16
+#: Farthest task ``--against`` compares with by default (target distance), m: a stored task
+#: farther than this from the shown movement's is not the same task, and is refused.
+MAX_DISTANCE_M = 0.05
 
 
 @dataclass(frozen=True)
@@ -96,6 +99,7 @@ def view(
     against: str | os.PathLike[str] | None = None,
     axes: bool = False,
     title: str | None = None,
+    max_distance: float = MAX_DISTANCE_M,
 ) -> Path | None:
     """Show a primopt file in Rerun with its layout: save an ``.rrd`` file or spawn the viewer.
 
@@ -131,6 +135,11 @@ def view(
     title
         Name of the recording and of its info document (default: the file's name, or
         ``reach`` for results in memory).
+    max_distance
+        Farthest target distance, m, of a task ``against`` compares with (default
+        :data:`MAX_DISTANCE_M`): a farther nearest task is refused (``InputError``). The
+        distance of each match is in the titles of ``compare`` and beside the compared
+        target in the 3D view.
 
     Returns
     -------
@@ -141,7 +150,8 @@ def view(
     ------
     InputError
         Neither or both of ``save``/``spawn``, a ``save`` path not ending in ``.rrd`` or in
-        a missing folder, a bad selection or layout, ``against`` with a primitives file.
+        a missing folder, a bad selection or layout, ``against`` with a primitives file, a
+        shown movement whose nearest task in ``against`` is farther than ``max_distance``.
     DatabaseError
         A missing or foreign file.
     ViewerError
@@ -158,6 +168,8 @@ def view(
         if not out.parent.is_dir():
             raise InputError("save", str(out), "a file in an existing folder")
     check_layout(layout)
+    if not (isinstance(max_distance, int | float) and max_distance > 0):
+        raise InputError("max_distance", max_distance, "a distance > 0, m")
     source = _source(path, title)
     other = None if against is None else _source(against)
     if (other is not None and other.kind == "primitives") or (
@@ -184,7 +196,9 @@ def view(
             shown = Shown(kind=source.kind, primitives=tuple(logged), centered=centered)
             _log_overview(rec, source, [], [], shown, None, [])
         else:
-            shown = _log_movements(rec, source, chosen, arm, other, urdf=urdf, axes=axes)
+            shown = _log_movements(
+                rec, source, chosen, arm, other, urdf=urdf, axes=axes, max_distance=max_distance
+            )
         rec.send_blueprint(blueprint(shown, layout), make_active=True, make_default=True)
 
     if out is None:
@@ -316,8 +330,13 @@ def _log_movements(
     *,
     urdf: bool,
     axes: bool,
+    max_distance: float = MAX_DISTANCE_M,
 ) -> Shown:
-    """Log the movements (and their compared movements) of a database or reach file."""
+    """Log the movements (and their compared movements) of a database or reach file.
+
+    Raises InputError when the nearest task of ``against`` to a shown movement's is farther
+    than ``max_distance`` (target distance, m).
+    """
     notes = []
     if chosen is None:
         stored = _stored(source)
@@ -344,6 +363,15 @@ def _log_movements(
         for position, m in enumerate(items):
             best, dt, dq = match(m, candidates)
             c = candidates[best]
+            if dt > max_distance:
+                # not the same task: a comparison the user would misread
+                raise InputError(
+                    "--against",
+                    f"{against.name}: its nearest task to {m.name.partition(':')[0]} is "
+                    f"{1e3 * dt:.1f} mm away",
+                    f"a task within --max-distance {1e3 * max_distance:g} mm (raise it to "
+                    "compare anyway)",
+                )
             what = "plan index" if against.kind == "database" else "result"
             info = {
                 f"compared with movement {m.index} of": source.name,
@@ -363,6 +391,7 @@ def _log_movements(
                 faded=True,
                 compared=True,
             )
+            log_distance(rec, f"/against/{m.index}/task_distance", c.target, dt, label)
             pairs.append((m.index, c.index, dt, dq))
             compared[m.index] = c
     joints = tuple(part(name) for name in items[0].joint_names)
@@ -375,10 +404,29 @@ def _log_movements(
         ground_z=ground_height(items[0].arm.name if items[0].arm else None, lowest),
         eye=camera(points),
         angles=tuple(_angles(m, compared.get(m.index)) for m in items),
+        titles=tuple((m.index, m.name) for m in items),
+        reach=tuple(m.index for m in items if m.coefficients is not None),
+        distances=tuple((i, dt) for i, _, dt, _ in pairs),
     )
     _log_overview(rec, source, items, notes, shown, against, pairs)
     record.log_joint_key(rec, "/joint_key", items[0].joint_names)
     return shown
+
+
+def log_distance(
+    rec: rr.RecordingStream, entity: str, target: np.ndarray, distance: float, label: str
+) -> None:
+    """Label the compared target (3,) m in the 3D view with its task's ``distance``, m."""
+    import rerun as rr
+
+    text = f"{label} task {1e3 * distance:.1f} mm away"
+    rec.log(
+        entity,
+        rr.Points3D(
+            [target], radii=0.001, colors=[style.REFERENCE], labels=[text], show_labels=True
+        ),
+        static=True,
+    )
 
 
 def _angles(m: MovementData, c: MovementData | None) -> tuple[int, float, float]:
@@ -426,7 +474,7 @@ def _log_overview(
     if pairs:
         lines += ["", "| movement | compared with | target distance (mm) | q0 distance (rad) |"]
         lines.append("|---|---|---|---|")
-        lines += [f"| {i} | {j} | {1e3 * dt:.3g} | {dq:.3g} |" for i, j, dt, dq in pairs]
+        lines += [f"| {i} | {j} | {1e3 * dt:.3g} | {dq:.3f} |" for i, j, dt, dq in pairs]
     text = "\n".join(lines) + "\n"
     rec.log("/info", rr.TextDocument(text, media_type="text/markdown"), static=True)
 
