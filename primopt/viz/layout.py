@@ -77,7 +77,7 @@ class Shown:
         movement), rad: the joint plots leave room above the curves for their legend.
     titles
         ``(movement, title)``: how the views call a movement (default ``movement {i}``; a
-        reach result: ``result 0: K = 8, to x, y, z m``).
+        reach result: ``result 0 (K = 8): to x, y, z m``).
     reach
         Movements with coefficients (reach results): their path error and coefficients
         are shown (``/movement/{i}/hand/path_error_mm``, ``/movement/{i}/coefficients``).
