@@ -238,3 +238,52 @@ def test_dae_without_the_extra_says_so_in_one_line(
     assert {v.mesh.suffix for v in visuals} == {".stl"}  # the collision meshes instead
     assert notes == [meshes.MISSING_NOTE.format(formats=".dae")]
     assert 'pip install "primopt[meshes]"' in notes[0] and "\n" not in notes[0]
+
+
+# ------------------------------------------------------------------------------- the human body
+@pytest.mark.dataset
+@pytest.mark.e2e
+def test_human_database_has_a_body_and_the_arms_at_their_shoulders(tmp_path: Path) -> None:
+    """ADL001's forward reaches of both arms: the trunk, and each arm at its own shoulder."""
+    from conftest import UE_ADL
+
+    from primopt.human.model import human_arm
+    from primopt.human.readers import read_marker_csv
+    from primopt.human.trials import marker_mean
+    from primopt.viz import robot
+
+    if not (UE_ADL / "subjects.csv").is_file():
+        pytest.skip(f"UE-ADL dataset not found at {UE_ADL}")
+    db_path = tmp_path / "human.h5"
+    args = ["--subjects", "ADL001", "--tasks", "forward", "--arm", "both", "--quiet"]
+    assert primopt("import-mocap", UE_ADL, db_path, *args).returncode == 0
+    db = read_database(db_path)
+    sides = [str(s) for s in db.labels["arm"]]
+    assert {"left", "right"} <= set(sides)
+    out = viz.view(db_path, save=tmp_path / "human.rrd")
+    entities = read_rrd(out)
+    assert "/scene/body/trunk" in entities and "/scene/body/shoulders" in entities
+    ((shoulders,),) = [static(entities["/scene/body/shoulders"], "LineStrips3D:strips")]
+    width = float(np.linalg.norm(np.subtract(shoulders[0][1], shoulders[0][0])))
+    # the model's estimate of the shoulder-marker distance against ADL001's own markers
+    trial = read_marker_csv(next((UE_ADL / "ADL001").glob("ADL001*1.csv")))
+    left, right = (
+        marker_mean(trial, [f"{s}SHO{i}" for i in range(1, 5)]).mean(axis=0) for s in "LR"
+    )
+    assert width == pytest.approx(float(np.linalg.norm((left - right)[:2])), rel=0.1)
+    for k, i in enumerate(db.index.tolist()):
+        placed = f"/movement/{i}"
+        if sides[k] == "right":  # at the origin, the right shoulder
+            assert placed not in entities
+            continue
+        name = str(db.labels["model_name"][k])
+        arm = human_arm(db_path.parent / db.attrs["models_dir"] / f"{name}.urdf", name)
+        (translation,) = static(entities[placed], "Transform3D:translation")
+        width_k = robot.human_body(arm).shoulder_width
+        np.testing.assert_allclose(np.ravel(translation), [0.0, width_k, 0.0])
+        (matrix,) = static(entities[placed], "Transform3D:mat3x3")
+        np.testing.assert_allclose(np.reshape(matrix, (3, 3)), np.diag([1.0, -1.0, 1.0]))
+        # a left arm reaching forward, mirrored back: its hand ends on the left (+y) side
+        # of its shoulder, in front of it
+        end = robot.place(db.hand[k].T[-1:], robot.side_placement("left", robot.human_body(arm)))
+        assert end[0, 0] > 0.1 and end[0, 1] > width / 2

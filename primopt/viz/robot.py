@@ -9,7 +9,9 @@ meshes). Each mesh file is stored once per drawn arm, drawn at every link that u
 (instance poses); only the arm to follow is drawn with meshes, the faded ones with capsules
 (which the layouts hide). The URDF frame tree (Rerun's URDF support) is
 animated alongside, its link axes hidden unless asked for. :data:`SCENERY` holds the static
-scenery of a bundled model (HRP-2's torso, the height of the ground grid).
+scenery of a bundled model (HRP-2's torso, the height of the ground grid); :func:`human_body`
+the trunk and shoulders around a human arm model, and :func:`side_placement` where a left
+arm goes beside the right one.
 
 Uses numpy, pinocchio and the standard library's XML parser; rerun inside the functions.
 May use: numpy, pinocchio, rerun, :mod:`primopt.arm`, :mod:`primopt.viz.style`,
@@ -435,6 +437,109 @@ def log_scenery(rec: rr.RecordingStream, arm_name: str | None) -> None:
             ),
             static=True,
         )
+
+
+#: Body proportions of the stature H (Winter D.A. 2009, "Biomechanics and Motor Control of
+#: Human Movement", 4th ed., Fig. 4.1): shoulder to fingertip (upper arm 0.186 + forearm 0.146
+#: + hand 0.108), hip width, and the trunk from the shoulder (0.818) to the hip (0.530) height.
+ARM_PER_STATURE = 0.186 + 0.146 + 0.108
+HIP_WIDTH_PER_STATURE = 0.191
+#: Distance of the two shoulder-marker centres (the arm frames' origins) per arm length
+#: (shoulder to fingertip): the mean of the UE-ADL participants (``docs/rerun.md``).
+SHOULDER_WIDTH_PER_ARM = 0.42
+TRUNK_PER_STATURE = 0.818 - 0.530
+#: Depth of the trunk drawn, per stature (an outline: not in Winter's figure).
+TRUNK_DEPTH_PER_STATURE = 0.12
+#: Opacity (0-255) of the trunk drawn: the arms and targets behind it stay visible.
+TRUNK_ALPHA = 150
+#: Mirror of the arm frame's y axis: a left arm's data are mirrored onto the right arm.
+MIRROR_Y = ((1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, 1.0))
+
+
+@dataclass(frozen=True)
+class Body:
+    """The trunk of a person, drawn around their arms: sizes from their arm model, m.
+
+    ``shoulder_width``: from the right to the left shoulder (the shoulder-marker centres, the
+    arm frames' origins, along their y axis); ``trunk_length``: shoulders to hips;
+    ``hip_width``, ``depth``: of the trunk drawn.
+    """
+
+    shoulder_width: float
+    trunk_length: float
+    hip_width: float
+    depth: float
+
+
+def human_body(arm: ArmModel) -> Body:
+    """The body around the human arm ``arm``, its sizes from the arm's length L.
+
+    L is the chain from its first joint to the fingertip, straight (q = 0: the calibration
+    pose of the human models). The shoulders are :data:`SHOULDER_WIDTH_PER_ARM` L apart; the
+    stature H is L / :data:`ARM_PER_STATURE`, and the trunk's sizes are Winter's
+    proportions of H.
+    """
+    points = skeleton(arm, np.zeros((1, arm.n)))[0, 1:]
+    length = float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)))
+    stature = length / ARM_PER_STATURE
+    return Body(
+        shoulder_width=SHOULDER_WIDTH_PER_ARM * length,
+        trunk_length=TRUNK_PER_STATURE * stature,
+        hip_width=HIP_WIDTH_PER_STATURE * stature,
+        depth=TRUNK_DEPTH_PER_STATURE * stature,
+    )
+
+
+def side_placement(side: str, body: Body) -> tuple[tuple[float, float, float], Any]:
+    """Where an arm of ``side`` goes in the right arm's frame: (translation m, 3x3 matrix).
+
+    A right arm stays (its shoulder at the origin); a left arm, mirrored onto the right arm's
+    convention, is mirrored back (:data:`MIRROR_Y`) and placed at the left shoulder,
+    ``shoulder_width`` along +y.
+    """
+    if side == "left":
+        return (0.0, body.shoulder_width, 0.0), MIRROR_Y
+    return (0.0, 0.0, 0.0), ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
+def place(
+    points: np.ndarray, placement: tuple[tuple[float, float, float], Any] | None
+) -> np.ndarray:
+    """Points (P, 3), m, of an arm frame moved by ``placement`` (:func:`side_placement`)."""
+    if placement is None:
+        return np.asarray(points)
+    translation, matrix = placement
+    return np.asarray(points) @ np.asarray(matrix).T + np.asarray(translation)
+
+
+def log_body(rec: rr.RecordingStream, body: Body) -> None:
+    """Draw the trunk (a box below the shoulder line) and the shoulder line of ``body``.
+
+    In the right arm's frame: the shoulders at (0, 0, 0) and (0, shoulder_width, 0)
+    (``/scene/body/shoulders``, a line with a point at each), the trunk hanging below them,
+    as wide as the shoulders at the top (``/scene/body/trunk``, a box to the hips).
+    """
+    import rerun as rr
+
+    w = body.shoulder_width
+    shoulders = np.array([[0.0, 0.0, 0.0], [0.0, w, 0.0]])
+    rec.log(
+        "/scene/body/shoulders",
+        rr.LineStrips3D([shoulders], colors=[style.SCENERY], radii=0.01),
+        rr.Points3D(shoulders, colors=[style.SCENERY], radii=0.025),
+        static=True,
+    )
+    inset = (w - body.hip_width) / 2  # the box between the hips, below the arms' shoulders
+    rec.log(
+        "/scene/body/trunk",
+        rr.Boxes3D(
+            centers=[(0.0, w / 2, -body.trunk_length / 2 - 0.03)],
+            half_sizes=[(body.depth / 2, w / 2 - max(inset, 0.04), body.trunk_length / 2)],
+            colors=[style.faded(style.SCENERY, TRUNK_ALPHA)],
+            fill_mode="solid",
+        ),
+        static=True,
+    )
 
 
 def ground_height(arm_name: str | None, lowest_z: float) -> float:

@@ -39,7 +39,14 @@ from primopt.viz import record, style
 from primopt.viz.entities import part
 from primopt.viz.layout import Shown, blueprint, check_layout
 from primopt.viz.record import MovementData
-from primopt.viz.robot import ground_height, log_scenery
+from primopt.viz.robot import (
+    ground_height,
+    human_body,
+    log_body,
+    log_scenery,
+    place,
+    side_placement,
+)
 
 if TYPE_CHECKING:
     import rerun as rr
@@ -355,6 +362,7 @@ def _log_movements(
     for position, m in enumerate(items):
         rgb = style.colour(position)
         record.log_movement(rec, m, rgb=rgb, urdf=urdf, axes=axes, faded=position > 0)
+    placements = _place_people(rec, items)
     pairs = []
     compared: dict[int, MovementData] = {}
     if against is not None:
@@ -395,7 +403,9 @@ def _log_movements(
             pairs.append((m.index, c.index, dt, dq))
             compared[m.index] = c
     joints = tuple(part(name) for name in items[0].joint_names)
-    points = np.vstack([np.zeros((1, 3)), *(workspace(m) for m in items)])
+    points = np.vstack(
+        [np.zeros((1, 3)), *(place(workspace(m), placements.get(m.index)) for m in items)]
+    )
     shown = Shown(
         kind=source.kind,
         movements=tuple(m.index for m in items),
@@ -411,6 +421,33 @@ def _log_movements(
     _log_overview(rec, source, items, notes, shown, against, pairs)
     record.log_joint_key(rec, "/joint_key", items[0].joint_names)
     return shown
+
+
+def _place_people(rec: rr.RecordingStream, items: Sequence[MovementData]) -> dict[int, Any]:
+    """A recorded (human) database: the body drawn, each arm placed at its own shoulder.
+
+    The body (:func:`primopt.viz.robot.human_body`) of the first shown movement's model is
+    drawn; a left arm's movement is mirrored back and moved to the left shoulder by a
+    ``Transform3D`` on ``/movement/{i}`` (:func:`primopt.viz.robot.side_placement`).
+    Returns the placement of each movement moved (none for other databases).
+    """
+    import rerun as rr
+
+    people = [m for m in items if m.info.get("source") == "recorded" and m.arm is not None]
+    if not people:
+        return {}
+    body = human_body(people[0].arm)
+    log_body(rec, body)
+    out = {}
+    for m in people:
+        if str(m.info.get("label arm")) == "left":
+            translation, matrix = out[m.index] = side_placement("left", human_body(m.arm))
+            rec.log(
+                f"/movement/{m.index}",
+                rr.Transform3D(translation=translation, mat3x3=matrix),
+                static=True,
+            )
+    return out
 
 
 def log_distance(
