@@ -287,3 +287,16 @@ def test_human_database_has_a_body_and_the_arms_at_their_shoulders(tmp_path: Pat
         # of its shoulder, in front of it
         end = robot.place(db.hand[k].T[-1:], robot.side_placement("left", robot.human_body(arm)))
         assert end[0, 0] > 0.1 and end[0, 1] > width / 2
+
+
+def test_overview_of_reach_results_has_their_path_errors(
+    db_and_result: tuple, tmp_path: Path
+) -> None:
+    _, path, result, _ = db_and_result
+    many = tmp_path / "many.json"
+    many.write_text(json.dumps([result] * 5))
+    parts = read_blueprint(viz.view(many, layout="overview", save=tmp_path / "o.rrd"))
+    (errors,) = [
+        v for v in views(parts, "TimeSeries").values() if "path error" in v["display_name"][0]
+    ]
+    assert query(errors) == [f"+ /movement/{i}/hand/path_error_mm" for i in range(5)]

@@ -4,12 +4,14 @@ A recording of movements opens on a large 3D view (arm, hand paths, minimum-jerk
 targets, the ground grid) beside its plots; :data:`LAYOUTS`:
 
 - ``single``: the 3D view (3/5 of the width) and, in one tab per movement, its joint angles
-  (all joints, rad) above its hand speed with the minimum-jerk speed; the info panels below;
+  (all joints, rad) above its hand speed with the minimum-jerk speed (a reach result: above
+  its path error and its K coefficients); the info panels below;
 - ``compare``: the 3D view on top (1/2 of the height, the camera closer) and the movements
   side by side below (joint angles over speed, up to 4 columns) beside the joint colour key
   and the info panels: the layout of ``--against`` comparisons;
 - ``overview``: the 3D view (1/2 of the width), one speed plot with every shown movement, and
-  one plot per joint with every movement in its colour (tabs).
+  one plot per joint with every movement in its colour (tabs; reach results: one tab more,
+  their path errors).
 
 A primitives file opens on VAF (%) and RMSE versus K (line charts in 2D views), the joint
 colour key, the info panel, and the primitives grouped six per tab, one plot each with all
@@ -370,6 +372,15 @@ def _overview(shown: Shown) -> Any:
         "hand speed (colours) vs min-jerk (grey) (m/s), every movement",
         legend=False,
     )
+    if shown.reach:  # reach results: their path errors, one tab more
+        per_joint.append(
+            rrb.TimeSeriesView(
+                origin="/",
+                contents=[f"+ /movement/{i}/hand/path_error_mm" for i in shown.reach],
+                name="path error (mm), every result",
+                plot_legend=_no_legend(),
+            )
+        )
     joints = rrb.Tabs(*per_joint, name="joint angles")
     side = rrb.Vertical(speed, joints, _info(shown), row_shares=[2, 2, 1])
     return rrb.Horizontal(_space(shown), side, column_shares=[1, 1])
