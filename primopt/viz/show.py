@@ -39,7 +39,14 @@ from primopt.viz import record, style
 from primopt.viz.entities import part
 from primopt.viz.layout import Shown, blueprint, check_layout
 from primopt.viz.record import MovementData
-from primopt.viz.robot import ground_height, log_scenery
+from primopt.viz.robot import (
+    ground_height,
+    human_body,
+    log_body,
+    log_scenery,
+    place,
+    side_placement,
+)
 
 if TYPE_CHECKING:
     import rerun as rr
@@ -50,6 +57,9 @@ if TYPE_CHECKING:
 APPLICATION_ID = "primopt"
 #: Movements a database or reach file shows when no selection is given (evenly spread).
 MAX_SHOWN = 16
+#: Farthest task ``--against`` compares with by default (target distance), m: a stored task
+#: farther than this from the shown movement's is not the same task, and is refused.
+MAX_DISTANCE_M = 0.05
 
 
 @dataclass(frozen=True)
@@ -96,6 +106,7 @@ def view(
     against: str | os.PathLike[str] | None = None,
     axes: bool = False,
     title: str | None = None,
+    max_distance: float = MAX_DISTANCE_M,
 ) -> Path | None:
     """Show a primopt file in Rerun with its layout: save an ``.rrd`` file or spawn the viewer.
 
@@ -131,6 +142,11 @@ def view(
     title
         Name of the recording and of its info document (default: the file's name, or
         ``reach`` for results in memory).
+    max_distance
+        Farthest target distance, m, of a task ``against`` compares with (default
+        :data:`MAX_DISTANCE_M`): a farther nearest task is refused (``InputError``). The
+        distance of each match is in the titles of ``compare`` and beside the compared
+        target in the 3D view.
 
     Returns
     -------
@@ -141,7 +157,8 @@ def view(
     ------
     InputError
         Neither or both of ``save``/``spawn``, a ``save`` path not ending in ``.rrd`` or in
-        a missing folder, a bad selection or layout, ``against`` with a primitives file.
+        a missing folder, a bad selection or layout, ``against`` with a primitives file, a
+        shown movement whose nearest task in ``against`` is farther than ``max_distance``.
     DatabaseError
         A missing or foreign file.
     ViewerError
@@ -158,6 +175,8 @@ def view(
         if not out.parent.is_dir():
             raise InputError("save", str(out), "a file in an existing folder")
     check_layout(layout)
+    if not (isinstance(max_distance, int | float) and max_distance > 0):
+        raise InputError("max_distance", max_distance, "a distance > 0, m")
     source = _source(path, title)
     other = None if against is None else _source(against)
     if (other is not None and other.kind == "primitives") or (
@@ -184,7 +203,9 @@ def view(
             shown = Shown(kind=source.kind, primitives=tuple(logged), centered=centered)
             _log_overview(rec, source, [], [], shown, None, [])
         else:
-            shown = _log_movements(rec, source, chosen, arm, other, urdf=urdf, axes=axes)
+            shown = _log_movements(
+                rec, source, chosen, arm, other, urdf=urdf, axes=axes, max_distance=max_distance
+            )
         rec.send_blueprint(blueprint(shown, layout), make_active=True, make_default=True)
 
     if out is None:
@@ -316,8 +337,13 @@ def _log_movements(
     *,
     urdf: bool,
     axes: bool,
+    max_distance: float = MAX_DISTANCE_M,
 ) -> Shown:
-    """Log the movements (and their compared movements) of a database or reach file."""
+    """Log the movements (and their compared movements) of a database or reach file.
+
+    Raises InputError when the nearest task of ``against`` to a shown movement's is farther
+    than ``max_distance`` (target distance, m).
+    """
     notes = []
     if chosen is None:
         stored = _stored(source)
@@ -336,6 +362,7 @@ def _log_movements(
     for position, m in enumerate(items):
         rgb = style.colour(position)
         record.log_movement(rec, m, rgb=rgb, urdf=urdf, axes=axes, faded=position > 0)
+    placements = _place_people(rec, items)
     pairs = []
     compared: dict[int, MovementData] = {}
     if against is not None:
@@ -344,6 +371,15 @@ def _log_movements(
         for position, m in enumerate(items):
             best, dt, dq = match(m, candidates)
             c = candidates[best]
+            if dt > max_distance:
+                # not the same task: a comparison the user would misread
+                raise InputError(
+                    "--against",
+                    f"{against.name}: its nearest task to {m.name.partition(':')[0]} is "
+                    f"{1e3 * dt:.1f} mm away",
+                    f"a task within --max-distance {1e3 * max_distance:g} mm (raise it to "
+                    "compare anyway)",
+                )
             what = "plan index" if against.kind == "database" else "result"
             info = {
                 f"compared with movement {m.index} of": source.name,
@@ -363,10 +399,13 @@ def _log_movements(
                 faded=True,
                 compared=True,
             )
+            log_distance(rec, f"/against/{m.index}/task_distance", c.target, dt, label)
             pairs.append((m.index, c.index, dt, dq))
             compared[m.index] = c
     joints = tuple(part(name) for name in items[0].joint_names)
-    points = np.vstack([np.zeros((1, 3)), *(workspace(m) for m in items)])
+    points = np.vstack(
+        [np.zeros((1, 3)), *(place(workspace(m), placements.get(m.index)) for m in items)]
+    )
     shown = Shown(
         kind=source.kind,
         movements=tuple(m.index for m in items),
@@ -375,10 +414,56 @@ def _log_movements(
         ground_z=ground_height(items[0].arm.name if items[0].arm else None, lowest),
         eye=camera(points),
         angles=tuple(_angles(m, compared.get(m.index)) for m in items),
+        titles=tuple((m.index, m.name) for m in items),
+        reach=tuple(m.index for m in items if m.coefficients is not None),
+        distances=tuple((i, dt) for i, _, dt, _ in pairs),
     )
     _log_overview(rec, source, items, notes, shown, against, pairs)
     record.log_joint_key(rec, "/joint_key", items[0].joint_names)
     return shown
+
+
+def _place_people(rec: rr.RecordingStream, items: Sequence[MovementData]) -> dict[int, Any]:
+    """A recorded (human) database: the body drawn, each arm placed at its own shoulder.
+
+    The body (:func:`primopt.viz.robot.human_body`) of the first shown movement's model is
+    drawn; a left arm's movement is mirrored back and moved to the left shoulder by a
+    ``Transform3D`` on ``/movement/{i}`` (:func:`primopt.viz.robot.side_placement`).
+    Returns the placement of each movement moved (none for other databases).
+    """
+    import rerun as rr
+
+    people = [m for m in items if m.info.get("source") == "recorded" and m.arm is not None]
+    if not people:
+        return {}
+    body = human_body(people[0].arm)
+    log_body(rec, body)
+    out = {}
+    for m in people:
+        if str(m.info.get("label arm")) == "left":
+            translation, matrix = out[m.index] = side_placement("left", human_body(m.arm))
+            rec.log(
+                f"/movement/{m.index}",
+                rr.Transform3D(translation=translation, mat3x3=matrix),
+                static=True,
+            )
+    return out
+
+
+def log_distance(
+    rec: rr.RecordingStream, entity: str, target: np.ndarray, distance: float, label: str
+) -> None:
+    """Label the compared target (3,) m in the 3D view with its task's ``distance``, m."""
+    import rerun as rr
+
+    text = f"{label} task {1e3 * distance:.1f} mm away"
+    rec.log(
+        entity,
+        rr.Points3D(
+            [target], radii=0.001, colors=[style.REFERENCE], labels=[text], show_labels=True
+        ),
+        static=True,
+    )
 
 
 def _angles(m: MovementData, c: MovementData | None) -> tuple[int, float, float]:
@@ -426,7 +511,7 @@ def _log_overview(
     if pairs:
         lines += ["", "| movement | compared with | target distance (mm) | q0 distance (rad) |"]
         lines.append("|---|---|---|---|")
-        lines += [f"| {i} | {j} | {1e3 * dt:.3g} | {dq:.3g} |" for i, j, dt, dq in pairs]
+        lines += [f"| {i} | {j} | {1e3 * dt:.3g} | {dq:.3f} |" for i, j, dt, dq in pairs]
     text = "\n".join(lines) + "\n"
     rec.log("/info", rr.TextDocument(text, media_type="text/markdown"), static=True)
 
