@@ -26,5 +26,6 @@ __getattr__, __dir__, __all__ = lazy_names(
     model: SIDES DE_LEVA DE_LEVA_LENGTHS_MM JOINTS TIP_FRAME BASE_FRAME Subject read_subjects
     model: Segment arm_segments BasePlacement ArmGeometry fit_base_placement model_name
     model: human_urdf write_human_urdf new_person is_human_urdf human_arm
+    model: ANATOMICAL_RANGES_DEG anatomical_limits widened_limits
     """,
 )

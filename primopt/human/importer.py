@@ -31,10 +31,12 @@ from primopt.human.markers import MarkerMap, check_markers, map_marker_trial, re
 from primopt.human.model import (
     JOINTS,
     Subject,
+    anatomical_limits,
     human_arm,
     model_name,
     read_subjects,
     read_subjects_csv,
+    widened_limits,
     write_human_urdf,
 )
 from primopt.human.readers import read_angle_csv, read_c3d_trial, read_marker_csv
@@ -133,13 +135,18 @@ def _movement(trial: RecordedTrial, i: int, model: ArmModel, samples: int) -> Mo
 def _fit_models(
     trials: list[RecordedTrial], subjects: dict[str, Subject], folder: Path, calibration: str
 ) -> dict[tuple[str, str], tuple[ArmModel, str]]:
-    """Calibrate and write one URDF per (participant, side); return the models and sha256."""
+    """Calibrate and write one URDF per (participant, side); return the models and sha256.
+
+    Joint limits: the anatomical ranges, widened to the angles the person recorded with that
+    arm where they went beyond them (:func:`primopt.human.model.widened_limits`).
+    """
     models = {}
     for key in sorted({(t.participant, t.side) for t in trials}):
         subject, side = subjects[key[0]], key[1]
         group = [t for t in trials if (t.participant, t.side) == key]
+        limits = widened_limits(anatomical_limits(side), np.concatenate([t.q for t in group]))
         path, sha = write_human_urdf(
-            subject, side, fit_arm(group, subject, side, calibration), folder
+            subject, side, fit_arm(group, subject, side, calibration), folder, limits
         )
         models[key] = (human_arm(path, model_name(*key)), sha)
     return models

@@ -29,7 +29,7 @@ Segment lengths: upper arm and forearm as measured (``subjects.csv``); hand (wri
 centre to the tip of the middle finger) and every mass, centre of mass and radius of
 gyration from de Leva P. (1996) "Adjustments to Zatsiorsky-Seluyanov's segment inertia
 parameters", J Biomech 29(9):1223-1230, Table 4 (:data:`DE_LEVA`).
-May use: numpy, :mod:`primopt.arm`, :mod:`primopt.human.signals` (the Kabsch fit),
+May use: numpy, pinocchio, :mod:`primopt.arm`, :mod:`primopt.human.signals` (the Kabsch fit),
 :mod:`primopt.errors`, :mod:`primopt.recorded`.
 """
 
@@ -42,6 +42,7 @@ from pathlib import Path
 from xml.sax.saxutils import escape
 
 import numpy as np
+import pinocchio as pin
 
 from primopt.arm import ArmModel
 from primopt.errors import DatabaseError, InputError
@@ -77,6 +78,24 @@ DE_LEVA = {
 DE_LEVA_LENGTHS_MM = {
     "M": {"upper_arm": 281.7, "forearm": 268.9},
     "F": {"upper_arm": 275.1, "forearm": 264.3},
+}
+
+#: Anatomical ranges of motion, degrees, in this module's joint convention (q = 0: the straight
+#: arm pointing forward at shoulder height; the positive directions of the joint table
+#: above), by joint: (lower, upper). From the AAOS normal values (as tabulated by Norkin &
+#: White, "Measurement of Joint Motion", Table A.1): shoulder flexion 180 / extension 60
+#: (q1 = flexion - 90: [-150, 90]), horizontal flexion 130 / extension 45 from the abducted
+#: arm (q0 = horizontal flexion - 90: [-135, 40]), internal 70 / external rotation 90, elbow
+#: flexion 150 / extension 0 (no hyperextension), pronation 80 / supination 80, wrist
+#: flexion 80 / extension 70. Both sides alike: left arms are mirrored onto the right-arm
+#: convention with side-symmetric signs (``docs/mocap.md``).
+ANATOMICAL_RANGES_DEG = {
+    "shoulder_horizontal_adduction": (-135.0, 40.0),
+    "shoulder_flexion": (-150.0, 90.0),
+    "shoulder_internal_rotation": (-90.0, 70.0),
+    "elbow_flexion": (0.0, 150.0),
+    "forearm_pronation": (-80.0, 80.0),
+    "wrist_flexion": (-70.0, 80.0),
 }
 
 #: Name of the tip frame (the fingertip).
@@ -362,6 +381,33 @@ def fit_base_placement(model_points: np.ndarray, measured: np.ndarray) -> BasePl
     return BasePlacement(rotation, centre - rotation @ a.mean(axis=0))
 
 
+def anatomical_limits(side: str) -> np.ndarray:
+    """The anatomical joint limits of one arm (:data:`ANATOMICAL_RANGES_DEG`), shape (6, 2), rad.
+
+    Rows in chain order (:data:`JOINTS`), columns (lower, upper). The same for both sides:
+    the convention is side-symmetric.
+    """
+    if side not in SIDES:
+        raise InputError("side", side, f"one of {', '.join(SIDES)}")
+    return np.radians([ANATOMICAL_RANGES_DEG[name] for name, _ in JOINTS])
+
+
+def widened_limits(limits: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``limits`` (6, 2) rad widened to hold every recorded posture ``q`` (..., 6) rad.
+
+    A person's own recordings are what their arm can do: a joint they moved beyond the
+    literature range gets that range extended to the extreme they reached (and no further).
+    """
+    limits = np.array(limits, dtype=float)
+    q = np.asarray(q, dtype=float).reshape(-1, len(JOINTS))
+    if limits.shape != (len(JOINTS), 2) or not np.all(np.isfinite(q)):
+        raise InputError("limits/q", (limits.shape, q.shape), "(6, 2) limits, finite (N, 6) q")
+    if len(q):
+        limits[:, 0] = np.minimum(limits[:, 0], q.min(axis=0))
+        limits[:, 1] = np.maximum(limits[:, 1], q.max(axis=0))
+    return limits
+
+
 def model_name(participant: str, side: str) -> str:
     """Name of a participant's arm model, e.g. ``human_ADL001_right``."""
     return f"human_{participant}_{side}"
@@ -399,19 +445,32 @@ def _inertial(segment: Segment, vector: np.ndarray) -> str:
     )
 
 
-def human_urdf(subject: Subject, side: str, geometry: BasePlacement | ArmGeometry) -> str:
+def human_urdf(
+    subject: Subject,
+    side: str,
+    geometry: BasePlacement | ArmGeometry,
+    limits: np.ndarray | None = None,
+) -> str:
     """URDF text of one arm of ``subject`` with ``geometry`` (a placement: the nominal chain).
 
     Links: ``arm_frame`` (base) -> fixed ``shoulder_calibration`` -> ``shoulder`` -> the six
     revolute joints of :data:`JOINTS` -> fixed ``fingertip`` (tip frame). Segment inertia:
     de Leva's proportions of the geometry's segment lengths (:func:`arm_segments`), the
-    long axis along the segment. Joint limits are placeholders of +-pi rad (primopt only
-    reads them when synthesizing).
+    long axis along the segment. Joint limits: ``limits`` (6, 2) rad (lower, upper), by
+    default the anatomical ranges (:func:`anatomical_limits`); reach queries keep every
+    sample inside them, as for a robot.
     """
     if isinstance(geometry, BasePlacement):
         geometry = ArmGeometry.nominal(subject, side, geometry)
     if side not in SIDES:
         raise InputError("side", side, f"one of {', '.join(SIDES)}")
+    limits = anatomical_limits(side) if limits is None else np.asarray(limits, dtype=float)
+    if (
+        limits.shape != (len(JOINTS), 2)
+        or not np.all(np.isfinite(limits))
+        or not np.all(limits[:, 0] < limits[:, 1])
+    ):
+        raise InputError("limits", limits, "(6, 2) finite joint limits (lower < upper), rad")
     names = ("upper_arm", "forearm", "hand")
     vectors = (geometry.upper_arm, geometry.forearm, geometry.hand)
     inertials = {
@@ -440,15 +499,15 @@ def human_urdf(subject: Subject, side: str, geometry: BasePlacement | ArmGeometr
         f'<origin xyz="{_numbers(placement.offset)}" rpy="{_numbers(placement.rpy())}"/>',
         "  </joint>",
     ]
-    for (name, axis), parent, child, (xyz, rot) in zip(
-        JOINTS, links[:-1], links[1:], origins, strict=True
+    for (name, axis), parent, child, (xyz, rot), (lower, upper) in zip(
+        JOINTS, links[:-1], links[1:], origins, limits, strict=True
     ):
         lines += [
             f'  <joint name="{name}" type="revolute">',
             f'    <parent link="{parent}"/><child link="{child}"/>',
             f'    <origin xyz="{_numbers(xyz)}" rpy="{_numbers(rpy(rot))}"/>'
             f'<axis xyz="{" ".join(map(str, axis))}"/>',
-            '    <limit lower="-3.141592653589793" upper="3.141592653589793" effort="100"'
+            f'    <limit lower="{float(lower)!r}" upper="{float(upper)!r}" effort="100"'
             ' velocity="10"/>',
             "  </joint>",
         ]
@@ -464,10 +523,14 @@ def human_urdf(subject: Subject, side: str, geometry: BasePlacement | ArmGeometr
 
 
 def write_human_urdf(
-    subject: Subject, side: str, geometry: BasePlacement | ArmGeometry, folder: str | Path
+    subject: Subject,
+    side: str,
+    geometry: BasePlacement | ArmGeometry,
+    folder: str | Path,
+    limits: np.ndarray | None = None,
 ) -> tuple[Path, str]:
     """Write :func:`human_urdf` to ``folder/<model name>.urdf``; return (path, sha256 hex)."""
-    text = human_urdf(subject, side, geometry).encode()
+    text = human_urdf(subject, side, geometry, limits).encode()
     path = Path(folder) / f"{model_name(subject.participant, side)}.urdf"
     path.write_bytes(text)
     return path, hashlib.sha256(text).hexdigest()
@@ -516,6 +579,31 @@ def is_human_urdf(path: Path) -> bool:
     except (OSError, UnicodeDecodeError):
         return False
     return f'<link name="{BASE_FRAME}"/>' in text and f'<link name="{TIP_FRAME}"/>' in text
+
+
+def elbow_flexion_angle(arm: ArmModel, q: np.ndarray) -> np.ndarray:
+    """The geometric elbow flexion of postures ``q`` (J, 6) or (6,) rad on a human arm, rad.
+
+    The signed angle from the upper arm (shoulder joint centre -> elbow joint) to the forearm
+    (elbow joint -> wrist joint) about the elbow joint's flexion axis, by pinocchio's forward
+    kinematics of the model: 0 with the arm straight, positive flexed, negative
+    hyperextended. On the nominal chain it is the elbow angle q3 itself; on a calibrated
+    chain (fixed elbow and wrist rotations) it is what the posture looks like.
+    """
+    names = [name for name, _ in JOINTS]
+    ids = [arm.model.getJointId(names[i]) for i in (0, 3, 5)]
+    axis = np.array(dict(JOINTS)["elbow_flexion"])
+    postures = np.atleast_2d(np.asarray(q, dtype=float))
+    angles = []
+    for posture in postures:
+        pin.forwardKinematics(arm.model, arm.data, posture)
+        shoulder, elbow, wrist = (arm.data.oMi[i] for i in ids)
+        upper = elbow.translation - shoulder.translation
+        fore = wrist.translation - elbow.translation
+        flexion_axis = elbow.rotation @ axis
+        angles.append(np.arctan2(np.cross(upper, fore) @ flexion_axis, upper @ fore))
+    angles = np.array(angles)
+    return angles if np.ndim(q) > 1 else angles[0]
 
 
 def human_arm(urdf: str | Path, name: str | None = None) -> ArmModel:
