@@ -11,8 +11,10 @@ the paper's Eq. (3).
 Two variants besides the paper's uncentred one: ``centered`` (the mean displacement is kept as
 a fixed extra term and PCA runs on the deviations from it) and ``per_joint`` (PCA of each
 joint's J-sample trajectories separately, K primitives per joint, 6K coefficients).
+Primitives of recorded human databases also carry the duration model fitted to the
+recorded reaches (:mod:`primopt.durations`).
 May use: numpy, h5py, :mod:`primopt.database`, :mod:`primopt.errors`, :mod:`primopt.recorded`,
-:mod:`primopt.jsonsafe`, :mod:`primopt` (the version).
+:mod:`primopt.jsonsafe`, :mod:`primopt.durations`, :mod:`primopt` (the version).
 """
 
 from __future__ import annotations
@@ -73,6 +75,10 @@ class Primitives:
         J and the movement duration T the primitives are sampled on.
     sources
         One dict per source database: path, model_name, model_sha256, movements, excluded.
+    duration_model
+        The duration model of the recorded source reaches
+        (:meth:`primopt.durations.DurationModel.to_dict`) when every source is a recorded
+        database with true durations; None otherwise.
     """
 
     phi: np.ndarray
@@ -92,6 +98,7 @@ class Primitives:
     #: carry the same one; None otherwise (older files, recorded databases of several people).
     arm: dict[str, object] | None = None
     task_group: np.ndarray | None = None
+    duration_model: dict[str, object] | None = None
 
     @property
     def groups(self) -> np.ndarray | None:
@@ -281,7 +288,31 @@ def extract(
     arms = [db.params.get("arm") for db in dbs]
     if arms[0] is not None and all(a == arms[0] for a in arms):
         p.arm = arms[0]
+    p.duration_model = _duration_model(dbs)
     return p
+
+
+def _duration_model(dbs: list[Database]) -> dict[str, object] | None:
+    """The duration model (plain data) of the recorded reaches of ``dbs``, or None.
+
+    Fitted when every database records each movement's true duration and participant (a
+    recorded human database): hand distance = the converged movements' start-to-end hand
+    displacement (m).
+    """
+    from primopt.durations import fit_durations
+
+    if not dbs or not all({"true_duration_s", "participant"} <= set(db.labels) for db in dbs):
+        return None
+    rows = [(db, db.converged) for db in dbs]
+    distance = np.concatenate(
+        [np.linalg.norm(db.hand[c, :, -1] - db.hand[c, :, 0], axis=1) for db, c in rows]
+    )
+    duration = np.concatenate([db.labels["true_duration_s"][c] for db, c in rows])
+    people = np.concatenate([db.labels["participant"][c] for db, c in rows])
+    try:
+        return fit_durations(distance, duration.astype(float), people).to_dict()
+    except InputError:  # too few reaches or none of another length: no model to carry
+        return None
 
 
 def fit(
@@ -364,6 +395,8 @@ def save_primitives(p: Primitives, path: str | Path) -> None:
         )
         if p.arm is not None:
             f.attrs["arm"] = json.dumps(p.arm)
+        if p.duration_model is not None:
+            f.attrs["duration_model"] = json.dumps(p.duration_model)
         for name in _ARRAYS:
             f.create_dataset(name, data=getattr(p, name))
         if p.task_group is not None:
@@ -394,9 +427,20 @@ def load_primitives(path: str | Path) -> Primitives:
                 sources=_json_attr(f, "sources", list),
                 arm=_json_attr(f, "arm", dict) if "arm" in f.attrs else None,
                 task_group=groups,
+                duration_model=_duration_attr(f),
             )
         except (KeyError, ValueError, TypeError) as error:
             raise DatabaseError(f"{path}: corrupt primitives file ({error})") from error
+
+
+def _duration_attr(f: h5py.File) -> dict[str, object] | None:
+    """The ``duration_model`` attribute of ``f`` checked as one, or None if absent."""
+    from primopt.durations import DurationModel
+
+    if "duration_model" not in f.attrs:
+        return None
+    value = _json_attr(f, "duration_model", dict)
+    return DurationModel.from_dict(value).to_dict()  # ValueError if it is not one
 
 
 def _json_attr(f: h5py.File, name: str, kind: type) -> Any:

@@ -41,6 +41,7 @@ MAX_TASKS_BYTES = 64 * 2**20
 def cmd_reach(args: argparse.Namespace) -> int:
     """Reach queries from primitives."""
     from primopt.primitives import load_primitives
+    from primopt.reach.queries import duration_fields
     from primopt.reach.reacher import Reacher, ReachSettings
 
     if (args.tasks is None) == (args.q0 is None or args.target is None):
@@ -70,7 +71,8 @@ def cmd_reach(args: argparse.Namespace) -> int:
         if result.status == "infeasible":
             # out of reach of the arm itself (not only of its primitives): a usage error
             check_reachable(arm, args.target, "--target")
-        logged = [{**result.to_dict(), "duration": args.duration, "model": arm.identity()}]
+        timing = duration_fields(reacher, result, args.duration, args.subject)
+        logged = [{**result.to_dict(), **timing, "model": arm.identity()}]
         if args.json:
             print_json(logged[0])
         else:
@@ -151,9 +153,11 @@ def _reach_batch(
 
             tls = SchedulerTls(args.tls_ca, args.tls_cert, args.tls_key)
             client = stack.enter_context(dask_client(args.workers, args.scheduler, tls=tls))
-            lines = answer_lines(reacher, items, client=client, primitives=args.primitives)
+            lines = answer_lines(
+                reacher, items, client=client, primitives=args.primitives, person=args.subject
+            )
         else:
-            lines = answer_lines(reacher, items)
+            lines = answer_lines(reacher, items, person=args.subject)
         for status, line in lines:  # printed as they come: the workers solve the next chunks
             counts[status] += 1
             worst = max(worst, 0 if status == "ok" else 1)
@@ -263,7 +267,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--target", type=number_list, help="hand target X,Y,Z (m)")
     p.add_argument("--tasks", metavar="TASKS.json", help="JSON list of {q0, target, duration}")
     p.add_argument("--k", type=positive_int, help="number of primitives [min(20, k_max)]")
-    p.add_argument("--duration", type=duration_s, default=1.0, help="movement duration (s) [1]")
+    p.add_argument(
+        "--duration",
+        type=duration_s,
+        help="movement duration (s) [primitives of recorded people: their duration model at "
+        "the reach's distance (--subject's own fit); else 1]",
+    )
     p.add_argument("--objective", choices=("paper", "squared"), default="paper")
     p.add_argument(
         "--prior",

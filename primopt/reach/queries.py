@@ -1,7 +1,9 @@
 """Batches of reach queries: each task checked and answered on its own, here or on Dask workers.
 
 A task is ``{"q0": [...], "target": [x, y, z], "duration": s}``; its answer is the result's
-JSON (:meth:`primopt.reach.reacher.ReachResult.to_dict` plus ``duration``, ``model`` and ``index``)
+JSON (:meth:`primopt.reach.reacher.ReachResult.to_dict` plus ``duration`` and ``duration_s``
+(the same seconds), ``duration_source``, ``model`` and ``index``; a task without a duration
+gets the primitives' duration model's, :func:`primopt.durations.reach_duration`)
 or ``{"index", "status": "error", "error"}`` for a bad task (wrong shape or value, a target
 out of the arm's reach): one bad task never stops the batch. Answers come as finished JSON
 lines with their status. On a Dask cluster the tasks go out in chunks; each worker builds its
@@ -9,6 +11,7 @@ lines with their status. On a Dask cluster the tasks go out in chunks; each work
 answers' lines itself, so that the client only passes them on, in task order.
 May use: numpy, :mod:`primopt.reach.reacher`, :mod:`primopt.tasks.placement`,
 :mod:`primopt.movement`, :mod:`primopt.errors`, :mod:`primopt.jsonsafe`, :mod:`primopt.primitives`,
+:mod:`primopt.durations`,
 distributed (on a client given by the caller).
 """
 
@@ -38,18 +41,44 @@ Line = tuple[str, str]
 _REACHERS: dict[tuple[object, ...], object] = {}
 
 
-def parse_task(i: int, item: object) -> tuple[object, object, float]:
-    """Task ``i`` as (q0, target, duration s); the duration is checked like ``--duration``."""
+def parse_task(i: int, item: object) -> tuple[object, object, float | None]:
+    """Task ``i`` as (q0, target, duration s or None when it has none).
+
+    The duration is checked like ``--duration``.
+    """
     if not isinstance(item, dict) or not {"q0", "target"} <= set(item):
         raise InputError(f"--tasks[{i}]", item, "an object with q0, target (and duration)")
-    duration = check_duration(f"--tasks[{i}].duration", item.get("duration", 1.0))
+    duration = item.get("duration")
+    if duration is not None:
+        duration = check_duration(f"--tasks[{i}].duration", duration)
     return item["q0"], item["target"], duration
 
 
-def answer(reacher: object, i: int, item: object, model: dict) -> dict[str, object]:
+def duration_fields(
+    reacher: object, result: object, given: float | None, person: str | None
+) -> dict[str, object]:
+    """The duration keys of an answer: ``duration`` and ``duration_s`` (s), ``duration_source``.
+
+    ``given`` the query's duration (s) if it has one, else the primitives' duration model's
+    for the answer's hand distance (start to target, m) and ``person`` (a recorded person's
+    own fit when the model knows them).
+    """
+    from primopt.durations import DurationModel, reach_duration
+
+    stored = getattr(reacher.primitives, "duration_model", None)
+    model = None if stored is None else DurationModel.from_dict(stored)
+    distance = float(np.linalg.norm(np.asarray(result.target) - np.asarray(result.hand)[0]))
+    seconds, source = reach_duration(model, distance, given, person)
+    return {"duration": seconds, "duration_s": seconds, "duration_source": source}
+
+
+def answer(
+    reacher: object, i: int, item: object, model: dict, person: str | None = None
+) -> dict[str, object]:
     """The JSON answer of task ``i`` on the arm ``model`` (its identity).
 
-    A bad task gets an error answer, never an exception.
+    A bad task gets an error answer, never an exception. ``person``: the recorded person
+    whose arm answers (``--subject``), for the duration model.
     """
     from primopt.tasks.placement import require_reachable
 
@@ -60,12 +89,15 @@ def answer(reacher: object, i: int, item: object, model: dict) -> dict[str, obje
             require_reachable(reacher.arm, target, f"--tasks[{i}].target")
     except PrimoptError as error:
         return {"index": i, "status": "error", "error": str(error)}
-    return {"index": i, **result.to_dict(), "duration": duration, "model": model}
+    timing = duration_fields(reacher, result, duration, person)
+    return {"index": i, **result.to_dict(), **timing, "model": model}
 
 
-def answer_line(reacher: object, i: int, item: object, model: dict) -> Line:
+def answer_line(
+    reacher: object, i: int, item: object, model: dict, person: str | None = None
+) -> Line:
     """(status, JSON line) of task ``i``: :func:`answer` as one compact line."""
-    reply = answer(reacher, i, item, model)
+    reply = answer(reacher, i, item, model, person)
     return str(reply["status"]), json_line(reply)
 
 
@@ -76,6 +108,7 @@ def answer_lines(
     client: object | None = None,
     primitives: str | Path | None = None,
     chunk: int = CHUNK,
+    person: str | None = None,
 ) -> Iterator[Line]:
     """(status, JSON line) of each of ``items``, in order: here, or on the ``client``'s workers.
 
@@ -83,11 +116,12 @@ def answer_lines(
     ``primitives`` file's content, sent once to every worker, and makes the lines; the tasks go
     in chunks of at most ``chunk`` tasks, sized by :func:`chunk_sizes` for the cluster's worker
     threads. Either way the lines are the same but for each answer's ``solve_ms``.
+    ``person``: the recorded person whose arm answers, for the duration model (:func:`answer`).
     """
     model = reacher.arm.identity()
     if client is None:
         for i, item in enumerate(items):
-            yield answer_line(reacher, i, item, model)
+            yield answer_line(reacher, i, item, model, person)
         return
     if primitives is None:
         raise InputError("primitives", None, "the primitives file of the reacher")
@@ -104,7 +138,7 @@ def answer_lines(
             shared,
             spec,
             settings,
-            pickle.dumps((model, start, items[start:stop])),
+            pickle.dumps((model, start, items[start:stop], person)),
             pure=False,
         )
         for start, stop in zip(starts[:-1], starts[1:], strict=True)
@@ -136,7 +170,7 @@ def chunk_sizes(tasks: int, slots: int, largest: int = CHUNK) -> list[int]:
 def _answer_chunk(
     digest: str, data: bytes, spec: object, settings: object, work: bytes
 ) -> list[Line]:
-    """A worker's lines of the pickled ``(model, start, items)``: tasks ``start``, ....
+    """A worker's lines of the pickled ``(model, start, items, person)``: tasks ``start``, ....
 
     The tasks travel pickled, as one bytes object: Dask would walk each of their lists and
     dicts for futures on the client (~0.1 ms per task).
@@ -145,8 +179,8 @@ def _answer_chunk(
     if key not in _REACHERS:
         _REACHERS[key] = _build(data, spec, settings)
     reacher = _REACHERS[key]
-    model, start, items = pickle.loads(work)
-    return [answer_line(reacher, start + j, item, model) for j, item in enumerate(items)]
+    model, start, items, person = pickle.loads(work)
+    return [answer_line(reacher, start + j, item, model, person) for j, item in enumerate(items)]
 
 
 def _build(data: bytes, spec: object, settings: object) -> object:
