@@ -83,8 +83,10 @@ def test_an_answer_line_is_its_answer_as_one_compact_json_line(source):
         # the line holds what the reacher answers to the same task, solved again here
         item = items[i]
         result = reacher.solve(item["q0"], item["target"]).to_dict()
-        assert set(got) == {"index", *result, "duration", "model"}
+        assert set(got) == {"index", *result, "duration", "duration_s", "duration_source", "model"}
         assert got["duration"] == 1.0 and got["model"] == arm.identity()
+        # robot primitives carry no duration model: a task without a duration gets 1 s
+        assert (got["duration_s"], got["duration_source"]) == (1.0, "default")
         for key, value in result.items():
             if key == "solve_ms":
                 assert got[key] > 0

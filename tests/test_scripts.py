@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import h5py
+import numpy as np
 import pytest
 from toydb import build_small
 
@@ -119,3 +120,36 @@ def test_cli_reference_is_what_each_command_prints():
     for words, block in sections:
         run = primopt(*words.split()[1:], "--help", env=env)
         assert run.returncode == 0 and run.stdout.rstrip() == block, words
+
+
+def test_recorded_ranges_counts_the_samples_outside(adl001_forward):
+    from primopt.database import read_database
+    from primopt.human.model import ANATOMICAL_RANGES_DEG
+
+    script = load("recorded_ranges")
+    db = read_database(adl001_forward[0])
+    report = script.against_ranges(db.q, np.asarray(db.labels["arm"]).astype(str))
+    elbow = np.degrees(db.q[:, 3, :])  # ADL001 right: the files' elbow zero is the static pose
+    lo, hi = ANATOMICAL_RANGES_DEG["elbow_flexion"]
+    row = report["right"]["joints"]["elbow_flexion"]
+    assert (row["samples_below"], row["samples_above"]) == ((elbow < lo).sum(), (elbow > hi).sum())
+    assert row["recorded_deg"] == [elbow.min(), elbow.max()] and report["right"]["samples"] == 500
+    models = script.models(db, adl001_forward[0].with_name(f"{adl001_forward[0].stem}_models"))
+    [(name, model)] = models.items()
+    assert name == "human_ADL001_right"
+    assert ("elbow_flexion" in model["widened"]) == (row["samples_below"] > 0)
+
+
+def test_bench_newpeople_tiny(adl001_forward, tmp_path):
+    from primopt.primitives import extract, save_primitives
+
+    primitives = tmp_path / "p.h5"
+    save_primitives(extract([adl001_forward[0]], k_max=5), primitives)
+    rows = load("bench_newpeople").bench(primitives, tmp_path / "out", fractions=(0.7,))
+    assert len(rows) == 8 and all(r["answers"] == 9 for r in rows)
+    for r in rows:
+        if r["limits"] == "anatomical":  # whatever their status: inside the anatomical ranges
+            assert r["outside_anatomical"] == 0 and r["hyperextended"] == 0
+            assert r["elbow_min_deg"] > -1e-4
+        assert r["duration_source"] == ["fit:pooled"]
+    assert sum(r["outside_anatomical"] for r in rows if r["limits"] == "pi") > 0
