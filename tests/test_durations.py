@@ -98,6 +98,10 @@ def test_recorded_primitives_carry_the_fit_and_reach_reports_it(adl001_forward, 
     own, source = expected.predict(float(np.linalg.norm(target - hand0)), "ADL001")
     assert answer["duration_source"] == source == "fit:ADL001"
     assert answer["duration_s"] == pytest.approx(own) and answer["duration"] == answer["duration_s"]
+    own_model = db_path.with_name(f"{db_path.stem}_models") / "human_ADL001_right.urdf"
+    by_model = [a if a != "--subject" else "--model" for a in args]
+    by_model[-1] = own_model  # the person's model given as a file: their fit too
+    assert json.loads(primopt(*by_model).stdout)["duration_source"] == "fit:ADL001"
     given = json.loads(primopt(*args, "--duration", "1.3").stdout)
     assert (given["duration_s"], given["duration_source"]) == (1.3, "given")
     # a new person's model (de Leva, anatomical limits): the fit does not know them

@@ -71,7 +71,7 @@ def cmd_reach(args: argparse.Namespace) -> int:
         if result.status == "infeasible":
             # out of reach of the arm itself (not only of its primitives): a usage error
             check_reachable(arm, args.target, "--target")
-        timing = duration_fields(reacher, result, args.duration, args.subject)
+        timing = duration_fields(reacher, result, args.duration, _person(args, arm))
         logged = [{**result.to_dict(), **timing, "model": arm.identity()}]
         if args.json:
             print_json(logged[0])
@@ -119,6 +119,21 @@ def _recorded_human(primitives: object) -> bool:
     )
 
 
+def _person(args: argparse.Namespace, arm: object) -> str | None:
+    """The recorded person whose arm answers, for the duration model (or None).
+
+    ``--subject``, else the participant of a human model's name (``human_<CODE>_<side>``, a
+    ``--model`` of the importer's models folder); the duration model ignores unknown people.
+    """
+    if args.subject is not None:
+        return args.subject
+    name = str(getattr(arm, "name", ""))
+    for side in ("right", "left"):
+        if name.startswith("human_") and name.endswith(f"_{side}"):
+            return name[len("human_") : -len(side) - 1] or None
+    return None
+
+
 def _warn_unlike(answer: dict[str, object], where: str, strict: bool) -> int:
     """Warn (one line on stderr) when an answer's likeness report is outside its ranges.
 
@@ -147,6 +162,7 @@ def _reach_batch(
     from primopt.reach.queries import answer_lines
 
     worst, logged, counts = 0, [], Counter()
+    person = _person(args, reacher.arm)
     with contextlib.ExitStack() as stack:
         if args.workers > 1 or args.scheduler is not None:
             from primopt.synthesis.build import SchedulerTls, dask_client
@@ -154,10 +170,10 @@ def _reach_batch(
             tls = SchedulerTls(args.tls_ca, args.tls_cert, args.tls_key)
             client = stack.enter_context(dask_client(args.workers, args.scheduler, tls=tls))
             lines = answer_lines(
-                reacher, items, client=client, primitives=args.primitives, person=args.subject
+                reacher, items, client=client, primitives=args.primitives, person=person
             )
         else:
-            lines = answer_lines(reacher, items, person=args.subject)
+            lines = answer_lines(reacher, items, person=person)
         for status, line in lines:  # printed as they come: the workers solve the next chunks
             counts[status] += 1
             worst = max(worst, 0 if status == "ok" else 1)
