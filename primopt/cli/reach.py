@@ -41,6 +41,7 @@ MAX_TASKS_BYTES = 64 * 2**20
 def cmd_reach(args: argparse.Namespace) -> int:
     """Reach queries from primitives."""
     from primopt.primitives import load_primitives
+    from primopt.reach.queries import duration_fields
     from primopt.reach.reacher import Reacher, ReachSettings
 
     if (args.tasks is None) == (args.q0 is None or args.target is None):
@@ -70,7 +71,8 @@ def cmd_reach(args: argparse.Namespace) -> int:
         if result.status == "infeasible":
             # out of reach of the arm itself (not only of its primitives): a usage error
             check_reachable(arm, args.target, "--target")
-        logged = [{**result.to_dict(), "duration": args.duration, "model": arm.identity()}]
+        timing = duration_fields(reacher, result, args.duration, _person(args, arm))
+        logged = [{**result.to_dict(), **timing, "model": arm.identity()}]
         if args.json:
             print_json(logged[0])
         else:
@@ -117,6 +119,21 @@ def _recorded_human(primitives: object) -> bool:
     )
 
 
+def _person(args: argparse.Namespace, arm: object) -> str | None:
+    """The recorded person whose arm answers, for the duration model (or None).
+
+    ``--subject``, else the participant of a human model's name (``human_<CODE>_<side>``, a
+    ``--model`` of the importer's models folder); the duration model ignores unknown people.
+    """
+    if args.subject is not None:
+        return args.subject
+    name = str(getattr(arm, "name", ""))
+    for side in ("right", "left"):
+        if name.startswith("human_") and name.endswith(f"_{side}"):
+            return name[len("human_") : -len(side) - 1] or None
+    return None
+
+
 def _warn_unlike(answer: dict[str, object], where: str, strict: bool) -> int:
     """Warn (one line on stderr) when an answer's likeness report is outside its ranges.
 
@@ -145,15 +162,18 @@ def _reach_batch(
     from primopt.reach.queries import answer_lines
 
     worst, logged, counts = 0, [], Counter()
+    person = _person(args, reacher.arm)
     with contextlib.ExitStack() as stack:
         if args.workers > 1 or args.scheduler is not None:
             from primopt.synthesis.build import SchedulerTls, dask_client
 
             tls = SchedulerTls(args.tls_ca, args.tls_cert, args.tls_key)
             client = stack.enter_context(dask_client(args.workers, args.scheduler, tls=tls))
-            lines = answer_lines(reacher, items, client=client, primitives=args.primitives)
+            lines = answer_lines(
+                reacher, items, client=client, primitives=args.primitives, person=person
+            )
         else:
-            lines = answer_lines(reacher, items)
+            lines = answer_lines(reacher, items, person=person)
         for status, line in lines:  # printed as they come: the workers solve the next chunks
             counts[status] += 1
             worst = max(worst, 0 if status == "ok" else 1)
@@ -275,7 +295,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--target", type=number_list, help="hand target X,Y,Z (m)")
     p.add_argument("--tasks", metavar="TASKS.json", help="JSON list of {q0, target, duration}")
     p.add_argument("--k", type=positive_int, help="number of primitives [min(20, k_max)]")
-    p.add_argument("--duration", type=duration_s, default=1.0, help="movement duration (s) [1]")
+    p.add_argument(
+        "--duration",
+        type=duration_s,
+        help="movement duration (s) [primitives of recorded people: their duration model at "
+        "the reach's distance (--subject's own fit); else 1]",
+    )
     p.add_argument("--objective", choices=("paper", "squared"), default="paper")
     p.add_argument(
         "--prior",
