@@ -434,6 +434,17 @@ class ArmModel:
         return ca.Function("fk", [q], [self.symbolic.tip_position(q)], ["q"], ["hand"])
 
     @cached_property
+    def fk_rotation(self) -> ca.Function:
+        """CasADi function ``fk_rotation(q) -> R``: the tip frame's rotation (3, 3) in the base."""
+        q = ca.SX.sym("q", self.n)
+        return ca.Function("fk_rotation", [q], [self.symbolic.tip_pose(q)[0]], ["q"], ["R"])
+
+    def tip_rotation(self, q: np.ndarray) -> np.ndarray:
+        """The tip frame's rotation (3, 3) in the base frame at posture ``q`` (n,) rad (pinocchio)."""
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        return np.array(self.data.oMf[self.tip_id].rotation)
+
+    @cached_property
     def jacobian(self) -> ca.Function:
         """CasADi function ``jacobian(q) -> J``: d hand / d q, shape (3, n), m/rad."""
         q = ca.SX.sym("q", self.n)

@@ -75,8 +75,8 @@ class SymbolicChain:
             out.append((ca.SX(rot) @ _rotation(self.axes[j], q[j - 1]), ca.SX(trans)))
         return out
 
-    def tip_position(self, q: ca.SX) -> ca.SX:
-        """Tip frame position in the world (base) frame, shape (3,), m."""
+    def tip_pose(self, q: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """Tip frame rotation (3, 3) and position (3,) m in the world (base) frame."""
         local = self._joint_transforms(q)
         world: list[tuple[ca.SX, ca.SX]] = [local[0]]
         for j in range(1, len(self.parents)):
@@ -84,7 +84,11 @@ class SymbolicChain:
             rj, pj = local[j]
             world.append((rp @ rj, pp + rp @ pj))
         rj, pj = world[self.tip_joint]
-        return pj + rj @ ca.SX(self.tip_placement[1])
+        return rj @ ca.SX(self.tip_placement[0]), pj + rj @ ca.SX(self.tip_placement[1])
+
+    def tip_position(self, q: ca.SX) -> ca.SX:
+        """Tip frame position in the world (base) frame, shape (3,), m."""
+        return self.tip_pose(q)[1]
 
     def rnea(self, q: ca.SX, qd: ca.SX, qdd: ca.SX, *, gravity: bool = True) -> ca.SX:
         """Joint torques ``M(q) qdd + C(q, qd) qd + g(q)``, shape (n,), N*m.

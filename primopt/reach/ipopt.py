@@ -4,7 +4,9 @@ The NLP is the one of :mod:`primopt.reach.reacher` (its docstring states it): K 
 alpha, the objective summed over the J samples (plus the prior's term; its NLP form, with
 the per-sample Hessian below, from :mod:`primopt.reach.objective`), the terminal equation
 f(q_J) = H_f and the joint limits at samples 2..J, ``lower <= A alpha <= upper`` (n(J-1)
-rows, linear in alpha). Ipopt solves it with its exact Hessian; what makes it fast (measured
+rows, linear in alpha) and, when the NLP is built for an asked end orientation of the hand,
+its terminal rows c_o(q_J) = 0 (:mod:`primopt.reach.orientation`; the asked orientation a
+parameter of each query). Ipopt solves it with its exact Hessian; what makes it fast (measured
 in docs/reach.md) leaves the problem as it is:
 
 - **The exact Hessian built from its structure.** q_j is linear in alpha, q_j = c_j + Phi_j
@@ -27,7 +29,8 @@ in docs/reach.md) leaves the problem as it is:
 - **Compiled functions**: the C that CasADi generates for the NLP's functions, built once
   in the private cache of :mod:`primopt.codegen` (faster iterations, docs/benchmarks.md).
 
-May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.codegen`, :mod:`primopt.reach.objective`.
+May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.codegen`, :mod:`primopt.errors`,
+:mod:`primopt.reach.objective`, :mod:`primopt.reach.orientation`.
 """
 
 from __future__ import annotations
@@ -41,7 +44,9 @@ import numpy as np
 
 from primopt import codegen
 from primopt.arm import ArmModel
+from primopt.errors import InputError
 from primopt.reach.objective import ReachObjective
+from primopt.reach.orientation import OrientationRows
 
 #: Rows within this much (rad) of a bound at the warm start are in the first working set.
 SCREEN_RAD = 0.05
@@ -90,6 +95,9 @@ class ReachNLP:
     compile
         Compile the NLP's functions (CasADi-generated C, :mod:`primopt.codegen`), for
         faster iterations; without a C compiler (with a warning, once) they run uncompiled.
+    orientation
+        The terminal rows of an asked end orientation (their kind's), or None: the NLP then
+        takes the asked orientation's 9 parameters with each solve.
     """
 
     def __init__(
@@ -103,25 +111,34 @@ class ReachNLP:
         n_rows: int,
         max_iter: int,
         compile: bool = True,
+        orientation: OrientationRows | None = None,
     ) -> None:
         k, n, j = phi.shape
         self.k, self.exact_target = k, exact_target
+        self.orientation_rows = 0 if orientation is None else orientation.rows
+        pose = ca.MX.sym("pose", 0 if orientation is None else 9)
         x = ca.MX.sym("alpha", k)
         prior = objective.prior_scale is not None
         par = ca.MX.sym("p", n + 3 + (k if prior else 0))
         target = par[n : n + 3]
         q, ref = path(x, par)  # (n, J) rad, (3, J) m
-        lam_f, lam_c = ca.MX.sym("lam_f"), ca.MX.sym("lam_c", 3 if exact_target else 0)
+        position = 3 if exact_target else 0
+        lam_f, lam_c = ca.MX.sym("lam_f"), ca.MX.sym("lam_c", position + self.orientation_rows)
         gap = x - par[n + 3 :] if prior else None  # par ends with the prior mean
         cost, hess = objective.nlp_terms(arm, q, ref, phi, lam_f, gap)
         terminal = []
+        # q_J is linear in alpha: its constant part (of p alone) plus Phi_J alpha, so that
+        # the derivatives of the terminal equations do not go through the whole path
+        phi_end = phi[:, :, -1].T  # (n, K)
+        q_end = path(ca.DM.zeros(k), par)[0][:, -1] + ca.DM(phi_end) @ x
         if exact_target:
-            # q_J is linear in alpha: its constant part (of p alone) plus Phi_J alpha, so that
-            # the derivatives of the terminal equation do not go through the whole path
-            phi_end = phi[:, :, -1].T  # (n, K)
-            q_end = path(ca.DM.zeros(k), par)[0][:, -1] + ca.DM(phi_end) @ x
             terminal = [arm.fk(q_end) - target]
-            hess += _terminal_hessian(arm, q_end, phi_end, lam_c)
+            hess += _terminal_hessian(arm, q_end, phi_end, lam_c[:3])
+        if orientation is not None:
+            terminal.append(orientation.function(q_end, pose)[0])
+            hess_q = orientation.hessian(q_end, lam_c[position:], pose)
+            hess += ca.DM(phi_end).T @ hess_q @ ca.DM(phi_end)
+            par = ca.vertcat(par, pose)  # the asked orientation's parameters after the others
         self._sizes = sorted({min(size, n_rows) for size in SLOTS} | {n_rows})
         opts = {
             "ipopt.print_level": 0,
@@ -158,15 +175,23 @@ class ReachNLP:
         rows: np.ndarray,
         lower: np.ndarray,
         upper: np.ndarray,
+        pose: np.ndarray | None = None,
     ) -> IpoptOutcome:
         """Solve one query from weights ``x0`` (K,).
 
         ``par`` the NLP's parameters (q0 rad, target m, the prior mean); ``rows`` (R, K),
-        ``lower``, ``upper`` (R,) rad the query's limit rows ``lower <= rows @ x <= upper``.
+        ``lower``, ``upper`` (R,) rad the query's limit rows ``lower <= rows @ x <= upper``;
+        ``pose`` (9,) the asked orientation's parameters when the NLP has its rows
+        (:attr:`primopt.reach.orientation.HandOrientation.parameters`).
         """
         x0 = np.asarray(x0, dtype=float)
+        if (pose is None) != (self.orientation_rows == 0):
+            rows_built = f"{self.orientation_rows} orientation rows"
+            raise InputError("pose", pose, f"the parameters of an NLP built with {rows_built}")
+        if pose is not None:
+            par = np.concatenate([par, pose])
         working = self._near(rows, lower, upper, x0, SCREEN_RAD)
-        end = np.zeros(3 if self.exact_target else 0)
+        end = np.zeros((3 if self.exact_target else 0) + self.orientation_rows)
         iterations = 0
         for rounds in range(1, ROUNDS + 1):
             if rounds == ROUNDS:

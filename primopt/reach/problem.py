@@ -3,11 +3,14 @@
 :class:`ReachData` is what a :class:`primopt.reach.reacher.Reacher` builds once for an arm,
 primitives and settings and hands on (a frozen record, read by anyone: no private attribute
 of the reacher is read elsewhere); :class:`ReachProblem` states one query (q0, target, prior
-mean) in the terms of :class:`primopt.solvers.ResidualProblem`, its objective that of
-:class:`primopt.reach.objective.ReachObjective`.
+mean and optionally an asked end orientation of the hand) in the terms of
+:class:`primopt.solvers.ResidualProblem`, its objective that of
+:class:`primopt.reach.objective.ReachObjective`; an asked orientation adds its terminal rows
+(:class:`primopt.reach.orientation.OrientationRows`) after the hand's position rows.
 
 May use: numpy, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.solvers`,
-:mod:`primopt.reach.kinematics`, :mod:`primopt.reach.objective`.
+:mod:`primopt.reach.kinematics`, :mod:`primopt.reach.objective`,
+:mod:`primopt.reach.orientation`.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from primopt.arm import ArmModel
 from primopt.errors import InputError
 from primopt.reach.kinematics import ReachKinematics, ReachModel
 from primopt.reach.objective import ReachObjective
+from primopt.reach.orientation import HandOrientation, OrientationRows
 from primopt.solvers import Model, ResidualProblem
 
 
@@ -95,7 +99,8 @@ class ReachProblem(ResidualProblem):
     Residual blocks r_j = f(q_j(alpha)) - g_j, j = 1..J (m), weighted 1 except the last when
     ``exact_target`` (it is the equation f(q_J) = H_f instead); loss ``norm`` (the paper's)
     or ``squared``; rows: the joint limits at samples 2..J, shifted by q0; prior: the learned
-    weight prior ``w (alpha_k - m_k)^2 / v_k``.
+    weight prior ``w (alpha_k - m_k)^2 / v_k``. With an asked ``orientation``, its terminal
+    rows c_o(q_J) = 0 (3 or 2, :mod:`primopt.reach.orientation`) follow the position's in c.
 
     Parameters
     ----------
@@ -108,6 +113,11 @@ class ReachProblem(ResidualProblem):
         Hand target, shape (3,), m.
     prior_mean
         The prior mean m of the query, shape (K,); None without a prior.
+    orientation
+        The asked end orientation of the hand, or None.
+    rows
+        Its terminal rows for this arm (of its kind), built once by the reacher; needed with
+        ``orientation``.
     """
 
     def __init__(
@@ -116,13 +126,21 @@ class ReachProblem(ResidualProblem):
         q0: np.ndarray,
         target: np.ndarray,
         prior_mean: np.ndarray | None,
+        orientation: HandOrientation | None = None,
+        rows: OrientationRows | None = None,
     ) -> None:
         if data.points is None or data.model is None:
             raise InputError("data", "without its compiled parts", "a Gauss-Newton reacher's")
         objective = data.objective
         self.size, self.eps = data.size, objective.eps
         self.loss = objective.loss
-        self.equalities = data.equalities
+        self.equalities = self._position_rows = data.equalities
+        self._pose: tuple[OrientationRows, np.ndarray] | None = None
+        if orientation is not None:
+            if rows is None or rows.kind != orientation.kind:
+                raise InputError("rows", rows, f"the {orientation.kind} rows of the arm")
+            self._pose = (rows, orientation.parameters)
+            self.equalities += orientation.rows
         self.rows, self.lower, self.upper = data.limit_rows(q0)
         self.block_weights = data.block_weights
         self.prior = objective.quadratic_prior(prior_mean)
@@ -142,18 +160,33 @@ class ReachProblem(ResidualProblem):
         return self.start + (x @ self._basis).reshape(self._n, -1).T
 
     def residuals(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Hand minus reference (J, 3) m and, with the terminal equation, its last row (E,)."""
+        """Hand minus reference (J, 3) m and c (E,): its last row with the terminal equation,
+        then the orientation rows."""
         res = self._points.tip(self.postures(x)) - self.ref
-        return res, res[-1, : self.equalities].copy()
+        return res, self._with_pose(x, res[-1, : self._position_rows].copy())
 
     def jacobians(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Residuals (J, 3) m, their Jacobian (J, 3, K), c (E,) and its Jacobian (E, K)."""
-        n, phi, e = self._n, self._phi, self.equalities
+        n, phi, e = self._n, self._phi, self._position_rows
         out = self._points.full(self.postures(x))
         res = out[:, :3] - self.ref
         jac = out[:, 3 : 3 + 3 * n].reshape(len(phi), n, 3).transpose(0, 2, 1)  # (J, 3, n)
         jr = jac @ phi  # (J, 3, K): d r_j / d alpha
-        return res, jr, res[-1, :e].copy(), jr[-1, :e].copy()
+        c, cjac = self._with_pose(x, res[-1, :e].copy(), jr[-1, :e].copy())
+        return res, jr, c, cjac
+
+    def end_posture(self, x: np.ndarray) -> np.ndarray:
+        """The last posture q_J (n,) rad of weights x (K,)."""
+        return self.start[-1] + self._phi[-1] @ x
+
+    def _with_pose(self, x: np.ndarray, c: np.ndarray, cjac: np.ndarray | None = None):
+        """c (and its Jacobian cjac) with the orientation rows after the position's."""
+        if self._pose is None:
+            return c if cjac is None else (c, cjac)
+        rows, parameters = self._pose
+        c_o, jac_o = rows.values(self.end_posture(x), parameters)
+        c = np.concatenate([c, c_o])
+        return c if cjac is None else (c, np.vstack([cjac, jac_o @ self._phi[-1]]))
 
     def _loaded(self) -> ReachModel:
         """The compiled model, holding this query's data."""
@@ -164,10 +197,11 @@ class ReachProblem(ResidualProblem):
     def objective(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         """The objective and c (E,) at x, from the compiled model (kept for :meth:`model`)."""
         f, c = self._loaded().objective(x)
-        return f, c[: self.equalities]
+        return f, self._with_pose(x, c[: self._position_rows])
 
     def model(self, x: np.ndarray) -> Model:
         """The Gauss-Newton model at x from the compiled call (J'WJ + P = A'A + P)."""
         f, c, cjac, grad, hess, full = self._loaded().model(x)
-        e = self.equalities
-        return Model(f, c[:e], hess, grad, cjac[:e], full)
+        e = self._position_rows
+        c, cjac = self._with_pose(x, c[:e], cjac[:e])
+        return Model(f, c, hess, grad, cjac, full)

@@ -54,9 +54,18 @@ The objective's terms are written once in :mod:`primopt.reach.objective`; the GN
 (:mod:`primopt.reach.kinematics`) and the Ipopt NLP (:mod:`primopt.reach.ipopt`) are derived
 from them.
 
+A query may also ask for the hand's end orientation (:class:`HandOrientation`: a whole
+rotation, or an approach direction of the tip's z axis): its rows c_o(q_J) = 0
+(:mod:`primopt.reach.orientation`) join the terminal equations of both solvers, after a
+pre-check by inverse kinematics that refuses at once (an :class:`~primopt.errors.InputError`)
+a pose the arm cannot take inside its limits; an answer is ``ok`` only when pinocchio's forward
+kinematics of its end posture is within the asked tolerance of the orientation. The path
+objective stays the hand position's: the orientation is constrained at the end only
+(docs/reach.md).
+
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.reach.kinematics`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
-:mod:`primopt.reach.defaults`, :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`,
+:mod:`primopt.reach.orientation`, :mod:`primopt.reach.defaults`, :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`,
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
 """
@@ -79,6 +88,12 @@ from primopt.reach.ipopt import ReachNLP
 from primopt.reach.kinematics import ReachKinematics, ReachModel
 from primopt.reach.likeness import LikenessRanges, report
 from primopt.reach.objective import OBJECTIVES, REFERENCES, ReachObjective, check_terms
+from primopt.reach.orientation import (
+    HandOrientation,
+    OrientationRows,
+    orientation_error,
+    require_pose,
+)
 from primopt.reach.prior import DEFAULT_SCALES, WeightPrior
 from primopt.reach.problem import ReachData, ReachProblem
 from primopt.solvers import CONVERGED, UNREACHABLE, GaussNewton, GaussNewtonOptions
@@ -86,6 +101,7 @@ from primopt.solvers import CONVERGED, UNREACHABLE, GaussNewton, GaussNewtonOpti
 __all__ = [
     "OBJECTIVES",
     "PRIORS",
+    "HandOrientation",
     "PRIOR_WEIGHTS",
     "REFERENCES",
     "SOLVERS",
@@ -230,6 +246,10 @@ class ReachResult:
     path that gave the answer: ``gn``, ``ipopt`` or ``ipopt (fallback)`` (GN failed,
     :attr:`ReachSettings.fallback`). ``likeness`` the human-likeness report
     (:func:`primopt.reach.likeness.report`) when the settings ask for it, else None.
+    ``orientation`` the asked end orientation (:class:`HandOrientation`) or None, and
+    ``final_orientation_error_rad`` the angle (rad) of the end orientation from it, by
+    pinocchio's forward kinematics of the last posture (for an approach: of the tip's z axis
+    from the direction); None without.
     """
 
     status: str
@@ -250,18 +270,27 @@ class ReachResult:
     target: np.ndarray | None = None
     solver: str = "gn"
     likeness: dict[str, object] | None = None
+    orientation: HandOrientation | None = None
+    final_orientation_error_rad: float | None = None
 
     def to_dict(self) -> dict[str, object]:
         """Plain-data form (the CLI's JSON keys).
 
         The query's ``q0`` (n,) rad and ``target`` (3,) m come first, when known;
-        ``likeness`` last, when there is one.
+        with an asked orientation, ``orientation`` (w, x, y, z) or ``approach`` (x, y, z), its
+        ``orientation_tolerance_rad`` and ``final_orientation_error_rad`` (with an approach also
+        as ``final_approach_error_rad``) after ``target``; ``likeness`` last, when there is one.
         """
         task = {
             name: value.tolist()
             for name, value in (("q0", self.q0), ("target", self.target))
             if value is not None
         }
+        if self.orientation is not None:
+            task |= self.orientation.to_dict()
+            task["final_orientation_error_rad"] = self.final_orientation_error_rad
+            if self.orientation.kind == "approach":
+                task["final_approach_error_rad"] = self.final_orientation_error_rad
         out = task | {
             "status": self.status,
             "k": self.k,
@@ -376,6 +405,10 @@ class Reacher:
         self.gauss_newton: GaussNewton | None = None
         #: The Ipopt NLP: built here for ``solver="ipopt"``, on the first fallback for ``gn``.
         self._nlp: ReachNLP | None = None
+        #: The Ipopt NLPs with an asked orientation's rows, by kind, built on first use.
+        self._pose_nlps: dict[str, ReachNLP] = {}
+        #: The terminal rows of an asked orientation, by kind, built on first use.
+        self._orientation_rows: dict[str, OrientationRows] = {}
         if s.solver == "ipopt":
             self._nlp = self._build_ipopt(s.max_iter)
             #: The reach problem's public data (:class:`ReachData`).
@@ -407,8 +440,11 @@ class Reacher:
             ref = self.objective.reference_expr(ca.repmat(h1, 1, j), h1, target)
         return postures(alpha), ref
 
-    def _build_ipopt(self, max_iter: int) -> ReachNLP:
-        """The reach NLP for Ipopt (:mod:`primopt.reach.ipopt`), ``max_iter`` per round."""
+    def _build_ipopt(self, max_iter: int, orientation: OrientationRows | None = None) -> ReachNLP:
+        """The reach NLP for Ipopt (:mod:`primopt.reach.ipopt`), ``max_iter`` per round.
+
+        With ``orientation``, the NLP with an asked orientation's rows of its kind.
+        """
         return ReachNLP(
             self.arm,
             self._path,
@@ -417,7 +453,25 @@ class Reacher:
             exact_target=self.settings.exact_target,
             n_rows=self.arm.n * (self.primitives.samples - 1),
             max_iter=max_iter,
+            orientation=orientation,
         )
+
+    def orientation_rows(self, kind: str) -> OrientationRows:
+        """The terminal rows of an asked orientation of ``kind`` for the arm (built once)."""
+        if kind not in self._orientation_rows:
+            self._orientation_rows[kind] = OrientationRows(self.arm, kind)
+        return self._orientation_rows[kind]
+
+    def _nlp_for(self, orientation: HandOrientation | None, max_iter: int) -> ReachNLP:
+        """The Ipopt NLP of a query (with the asked orientation's rows), built on first use."""
+        if orientation is None:
+            if self._nlp is None:
+                self._nlp = self._build_ipopt(max_iter)
+            return self._nlp
+        kind = orientation.kind
+        if kind not in self._pose_nlps:
+            self._pose_nlps[kind] = self._build_ipopt(max_iter, self.orientation_rows(kind))
+        return self._pose_nlps[kind]
 
     def _build_gn(self, data: ReachData) -> ReachData:
         """The Gauss-Newton parts: the compiled kinematics and model, the solver."""
@@ -493,21 +547,37 @@ class Reacher:
         return self.data.limit_rows(q0)
 
     def problem(
-        self, q0: np.ndarray, target: np.ndarray, prior_mean: np.ndarray | None = None
+        self,
+        q0: np.ndarray,
+        target: np.ndarray,
+        prior_mean: np.ndarray | None = None,
+        orientation: HandOrientation | None = None,
     ) -> ReachProblem:
         """The GN problem of one query (:class:`ReachProblem`; needs ``solver="gn"``).
 
         ``prior_mean`` (K,) the prior mean of the query when the reacher has a prior (computed
-        when not given).
+        when not given); ``orientation`` an asked end orientation of the hand, or None.
         """
         if self.settings.solver != "gn":
             raise InputError("solver", self.settings.solver, "gn (the GN problem's data)")
         if self.prior is not None and prior_mean is None:
             prior_mean = self.prior.mean(q0, target)
-        return ReachProblem(self.data, q0, target, prior_mean)
+        rows = None if orientation is None else self.orientation_rows(orientation.kind)
+        return ReachProblem(self.data, q0, target, prior_mean, orientation, rows)
 
-    def solve(self, q0: object, target: object, warm: np.ndarray | None = None) -> ReachResult:
+    def solve(
+        self,
+        q0: object,
+        target: object,
+        warm: np.ndarray | None = None,
+        orientation: HandOrientation | None = None,
+    ) -> ReachResult:
         """Answer one query: start posture ``q0`` (n,) rad, hand target ``target`` (3,) m.
+
+        ``orientation`` an asked end orientation of the hand (:class:`HandOrientation`), or
+        None. It is pre-checked first (:func:`primopt.reach.orientation.require_pose`): a pose
+        the arm cannot take inside its joint limits raises an :class:`InputError` at once; the
+        answer is ``ok`` only within its tolerance (pinocchio's forward kinematics).
 
         From ``warm`` if given, else from :meth:`warm_start`. With a prior, a result that is
         not ``ok`` from the prior mean is solved again from the nearest source task's
@@ -523,14 +593,19 @@ class Reacher:
         target = as_vector("target", target, 3)
         if warm is not None:
             warm = as_vector("warm", warm, self.settings.k)
-        start = time.perf_counter()  # from the prior mean or the nearest task on
+        if orientation is not None and not isinstance(orientation, HandOrientation):
+            raise InputError("orientation", orientation, "a HandOrientation or None")
+        start = time.perf_counter()  # from the pre-check, the prior mean or the nearest task on
+        asked = {} if orientation is None else {"orientation": orientation}
+        if orientation is not None:
+            require_pose(self.arm, target, orientation, "target")
         m = None if self.prior is None else self.prior.mean(q0, target)
         par = np.concatenate([q0, target] if m is None else [q0, target, m])
         x0 = warm if warm is not None else (self._nearest(q0, target) if m is None else m)
         retry = warm is None and m is not None
-        result = self._starts(self._attempt, q0, target, par, m, x0, retry)
+        result = self._starts(self._attempt, q0, target, par, m, x0, retry, asked)
         if result.status == "failed" and self.settings.solver == "gn" and self.settings.fallback:
-            other = self._starts(self._ipopt_attempt, q0, target, par, m, x0, retry)
+            other = self._starts(self._ipopt_attempt, q0, target, par, m, x0, retry, asked)
             iterations = result.iterations + other.iterations
             if _RANK[other.status] < _RANK[result.status] or (
                 other.status == result.status and other.final_error_m < result.final_error_m
@@ -542,11 +617,14 @@ class Reacher:
         result.solve_ms = 1e3 * (time.perf_counter() - start)
         return result
 
-    def _starts(self, attempt, q0, target, par, m, x0, retry: bool) -> ReachResult:
-        """``attempt`` from ``x0`` and, if ``retry`` and not ``ok``, from the nearest task."""
-        result = attempt(q0, target, par, m, x0)
+    def _starts(self, attempt, q0, target, par, m, x0, retry: bool, asked: dict) -> ReachResult:
+        """``attempt`` from ``x0`` and, if ``retry`` and not ``ok``, from the nearest task.
+
+        ``asked`` the attempt's ``orientation`` keyword (empty without one).
+        """
+        result = attempt(q0, target, par, m, x0, **asked)
         if retry and result.status != "ok":
-            again = attempt(q0, target, par, m, self._nearest(q0, target))
+            again = attempt(q0, target, par, m, self._nearest(q0, target), **asked)
             iterations = result.iterations + again.iterations
             if again.status == "ok" or again.final_error_m < result.final_error_m:
                 result = again
@@ -554,17 +632,23 @@ class Reacher:
         return result
 
     def _attempt(
-        self, q0: np.ndarray, target: np.ndarray, par: np.ndarray, m: np.ndarray | None, x0
+        self,
+        q0: np.ndarray,
+        target: np.ndarray,
+        par: np.ndarray,
+        m: np.ndarray | None,
+        x0,
+        orientation: HandOrientation | None = None,
     ) -> ReachResult:
         """One solve from weights ``x0`` by the settings' solver (``solve_ms`` left unset)."""
         if self.settings.solver == "ipopt":
-            return self._ipopt_attempt(q0, target, par, m, x0, solver="ipopt")
-        problem = self.problem(q0, target, m)
+            return self._ipopt_attempt(q0, target, par, m, x0, orientation, solver="ipopt")
+        problem = self.problem(q0, target, m, orientation)
         out = self.gauss_newton.solve(problem, x0)
         q = problem.postures(out.x)  # the same numbers without the SX virtual machine
         hand, ref = self.data.points.tip(q), problem.ref
-        converged, unreachable = out.status in CONVERGED, out.status in UNREACHABLE
-        return self._result(q0, target, m, out, (converged, unreachable), (q, hand, ref), "gn")
+        verdict = (out.status in CONVERGED, out.status in UNREACHABLE)
+        return self._result(q0, target, m, out, verdict, (q, hand, ref), "gn", orientation)
 
     def _ipopt_attempt(
         self,
@@ -573,29 +657,36 @@ class Reacher:
         par: np.ndarray,
         m: np.ndarray | None,
         x0,
+        orientation: HandOrientation | None = None,
         solver: str = "ipopt",
     ) -> ReachResult:
         """One Ipopt solve from weights ``x0``; its NLP built on the first call if needed."""
-        if self._nlp is None:
-            self._nlp = self._build_ipopt(self.settings.fallback_max_iter)
-        out = self._nlp.solve(par, x0, *self.limit_rows(q0))
+        nlp = self._nlp_for(orientation, self.settings.fallback_max_iter)
+        pose = None if orientation is None else orientation.parameters
+        out = nlp.solve(par, x0, *self.limit_rows(q0), pose=pose)
         converged = out.status in CONVERGED_STATUSES
         unreachable = out.status in ("Infeasible_Problem_Detected", "Restoration_Failed")
         q, hand, ref = (np.array(a) for a in self._trajectory(out.x, par))
-        return self._result(q0, target, m, out, (converged, unreachable), (q, hand, ref), solver)
+        paths = (q, hand, ref)
+        return self._result(q0, target, m, out, (converged, unreachable), paths, solver, orientation)
 
-    def _result(self, q0, target, m, out, verdict, paths, solver: str) -> ReachResult:
+    def _result(
+        self, q0, target, m, out, verdict, paths, solver: str, orientation=None
+    ) -> ReachResult:
         """The result of one attempt: its status by the reach rules, errors, margin, costs.
 
         ``out`` the solver's end (``x``, ``status``, ``iterations``); ``verdict`` (converged,
-        unreachable); ``paths`` the postures (J, n) rad, hand and reference (J, 3) m.
+        unreachable); ``paths`` the postures (J, n) rad, hand and reference (J, 3) m;
+        ``orientation`` the asked end orientation (its error by pinocchio's forward kinematics).
         """
         alpha, solver_status, iterations = out.x, out.status, out.iterations
         (converged, unreachable), (q, hand, ref) = verdict, paths
         final = float(np.linalg.norm(hand[-1] - target))
         margin = float(np.min(np.minimum(q - self.arm.lower, self.arm.upper - q)))
+        angle = None if orientation is None else orientation_error(self.arm, q[-1], orientation)
+        oriented = angle is None or angle <= orientation.tolerance_rad
         return ReachResult(
-            status=self.status(converged, unreachable, final, margin),
+            status=self.status(converged, unreachable, final, margin, oriented),
             k=self.settings.k,
             final_error_m=final,
             max_path_error_m=float(np.max(np.linalg.norm(hand - ref, axis=1))),
@@ -612,6 +703,8 @@ class Reacher:
             q0=np.array(q0, dtype=float),
             target=np.array(target, dtype=float),
             solver=solver,
+            orientation=orientation,
+            final_orientation_error_rad=angle,
         )
 
     def likeness(self, result: ReachResult) -> dict[str, object]:
@@ -632,16 +725,25 @@ class Reacher:
         """The prior's term ``sum_k w (alpha_k - m_k)^2 / v_k`` at weights ``alpha`` (0 if none)."""
         return self.objective.prior_cost(alpha, m)
 
-    def status(self, converged: bool, unreachable: bool, final: float, margin: float) -> str:
+    def status(
+        self,
+        converged: bool,
+        unreachable: bool,
+        final: float,
+        margin: float,
+        oriented: bool = True,
+    ) -> str:
         """A result's status by the reach rules: ``ok``, ``infeasible`` or ``failed``.
 
-        ``ok`` when the solver ``converged``, the joint limit ``margin`` (rad) is >= 0 and,
-        with ``exact_target``, the ``final`` hand error (m) is at most ``final_tol_m``;
+        ``ok`` when the solver ``converged``, the joint limit ``margin`` (rad) is >= 0, the
+        end orientation is within an asked one's tolerance (``oriented``) and, with
+        ``exact_target``, the ``final`` hand error (m) is at most ``final_tol_m``;
         ``infeasible`` when the solver found the target ``unreachable`` or converged
         otherwise inside the limits; ``failed`` else.
         """
         exact = self.settings.exact_target
-        if converged and margin >= 0 and (not exact or final <= self.settings.final_tol_m):
+        close = not exact or final <= self.settings.final_tol_m
+        if converged and margin >= 0 and oriented and close:
             return "ok"
         if unreachable or (converged and margin >= 0):
             return "infeasible"
