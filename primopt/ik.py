@@ -40,6 +40,9 @@ RANK_RTOL = 1e-8
 MAX_ANGLE_STEP_RAD = 0.3
 #: Length that weighs an orientation error against a position error in the pose steps, m/rad.
 ANGLE_LENGTH_M = 0.1
+#: A pose solve stops when its weighted error has not decreased by a tenth of a percent over
+#: this many iterations (stuck on a limit or in a local minimum: the next seed is tried).
+STALL_ITER = 20
 
 
 @dataclass(frozen=True)
@@ -297,7 +300,8 @@ def solve_pose_ik(
     As :func:`solve_ik`, with the frame's orientation too: the whole ``rotation`` (3, 3) in the
     base frame, or only the direction ``axis`` (3,) (unit) of the frame's z axis (exactly one
     of them). The orientation rows are weighed by :data:`ANGLE_LENGTH_M` against the
-    position's; the null-space pull works on what the pose leaves free.
+    position's; the null-space pull works on what the pose leaves free. A solve whose error
+    stops falling (:data:`STALL_ITER`) ends before ``max_iter``.
 
     Returns
     -------
@@ -326,6 +330,7 @@ def solve_pose_ik(
     data = model.createData()
     q = q_home.copy()
     iterations = 0
+    best, since = np.inf, 0  # the least weighted error so far, iterations since it fell
     while True:
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacement(model, data, frame_id)
@@ -335,6 +340,10 @@ def solve_pose_ik(
         jac = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)
         rows, turn, angle = _orientation_rows(placement.rotation, jac[3:], goal, axis)
         if (error_m <= tol and angle <= angle_tol) or iterations == max_iter:
+            break
+        weighted = error_m + ANGLE_LENGTH_M * angle
+        best, since = (weighted, 0) if weighted < (1.0 - 1e-3) * best else (best, since + 1)
+        if since >= STALL_ITER:
             break
         if error_m > MAX_TASK_STEP_M:
             error = error * (MAX_TASK_STEP_M / error_m)

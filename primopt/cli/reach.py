@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import sys
 from collections import Counter
 from pathlib import Path
@@ -45,7 +46,8 @@ def cmd_reach(args: argparse.Namespace) -> int:
 
     if (args.tasks is None) == (args.q0 is None or args.target is None):
         raise InputError("--q0/--target/--tasks", None, "--q0 and --target, or --tasks FILE")
-    items = None if args.tasks is None else _reach_tasks(args.tasks)  # before any loading
+    asked = _asked_orientation(args)  # before any loading
+    items = None if args.tasks is None else _reach_tasks(args.tasks, args.orientation_tolerance)
     primitives = load_primitives(args.primitives)
     arm = _primitives_arm(args, primitives)
     k = args.k if args.k is not None else min(20, primitives.k_max)
@@ -66,7 +68,8 @@ def cmd_reach(args: argparse.Namespace) -> int:
         check_output("--rerun", args.rerun)
         check_not_input("--rerun", args.rerun, args.primitives, args.tasks, args.model)
     if args.tasks is None:
-        result = reacher.solve(args.q0, args.target)
+        # with an asked orientation, a pose the arm cannot take is refused first (pre-check)
+        result = reacher.solve(args.q0, args.target, orientation=asked)
         if result.status == "infeasible":
             # out of reach of the arm itself (not only of its primitives): a usage error
             check_reachable(arm, args.target, "--target")
@@ -74,9 +77,11 @@ def cmd_reach(args: argparse.Namespace) -> int:
         if args.json:
             print_json(logged[0])
         else:
+            angle = result.final_orientation_error_rad
+            turned = "" if angle is None else f", orientation error {math.degrees(angle):.3g} deg"
             print(
-                f"{result.status}: K = {k}, final error {result.final_error_m * 1e3:.3f} mm, "
-                f"max path error {result.max_path_error_m * 1e3:.2f} mm, "
+                f"{result.status}: K = {k}, final error {result.final_error_m * 1e3:.3f} mm"
+                f"{turned}, max path error {result.max_path_error_m * 1e3:.2f} mm, "
                 f"{result.solve_ms:.1f} ms, {result.iterations} iterations, "
                 f"limit margin {result.joint_limit_margin_rad:.3f} rad"
             )
@@ -87,6 +92,30 @@ def cmd_reach(args: argparse.Namespace) -> int:
     if args.rerun is not None and logged:
         _save_reach_rerun(logged, args.rerun, arm)
     return worst
+
+
+def _asked_orientation(args: argparse.Namespace) -> object:
+    """The single query's asked orientation (``--orientation`` or ``--approach``), or None.
+
+    With ``--tasks`` they are per-task keys, refused here; ``--orientation-tolerance`` alone
+    is refused too (it goes with an orientation).
+    """
+    from primopt.reach.orientation import ORIENTATION_TOLERANCE_DEG, asked_orientation
+
+    given = [f for f in ("orientation", "approach") if getattr(args, f) is not None]
+    if args.tasks is not None and given:
+        raise InputError(f"--{given[0]}", getattr(args, given[0]), "a key of each task (--tasks)")
+    if args.tasks is None and not given and args.orientation_tolerance is not None:
+        raise InputError("--orientation-tolerance", args.orientation_tolerance, "--orientation too")
+    if args.tasks is not None:
+        return None
+    tolerance = args.orientation_tolerance
+    return asked_orientation(
+        args.orientation,
+        args.approach,
+        ORIENTATION_TOLERANCE_DEG if tolerance is None else tolerance,
+        "--approach" if args.orientation is None else "--orientation",
+    )
 
 
 def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, object]:
@@ -239,8 +268,12 @@ def _save_reach_rerun(results: list[dict[str, object]], out: str, arm: object) -
     view(finite(results), save=out, model=arm, title=Path(out).stem)
 
 
-def _reach_tasks(path: str) -> list[object]:
-    """The items of a tasks file: a JSON list of ``{q0, target, duration}`` (unchecked)."""
+def _reach_tasks(path: str, tolerance_deg: float | None = None) -> list[object]:
+    """The items of a tasks file: a JSON list of ``{q0, target, duration}`` (unchecked).
+
+    ``tolerance_deg`` (``--orientation-tolerance``) becomes the ``orientation_tolerance_deg``
+    of the tasks that ask for an orientation or an approach without their own.
+    """
     try:
         items = loads(read_bounded(path, MAX_TASKS_BYTES))  # a device or a pipe too
     except BoundError as error:
@@ -252,6 +285,10 @@ def _reach_tasks(path: str) -> list[object]:
         raise InputError("--tasks", path, "a non-empty JSON list of {q0, target, duration}")
     if len(items) > MAX_TASKS:
         raise InputError("--tasks", f"{path} ({len(items)} tasks)", f"at most {MAX_TASKS} tasks")
+    if tolerance_deg is not None:
+        for item in items:
+            if isinstance(item, dict) and {"orientation", "approach"} & set(item):
+                item.setdefault("orientation_tolerance_deg", tolerance_deg)
     return items
 
 
@@ -261,7 +298,33 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--primitives", required=True, metavar="P.h5", help="primitives file")
     p.add_argument("--q0", type=number_list, help="start posture Q1,...,Qn (rad)")
     p.add_argument("--target", type=number_list, help="hand target X,Y,Z (m)")
-    p.add_argument("--tasks", metavar="TASKS.json", help="JSON list of {q0, target, duration}")
+    p.add_argument(
+        "--tasks",
+        metavar="TASKS.json",
+        help="JSON list of {q0, target, duration} (each may ask for orientation [w,x,y,z] or "
+        "approach [x,y,z], and orientation_tolerance_deg)",
+    )
+    p.add_argument(
+        "--orientation",
+        type=number_list,
+        metavar="QW,QX,QY,QZ",
+        help="end orientation of the tip frame in the base frame (unit quaternion): a "
+        "terminal constraint, pre-checked by IK",
+    )
+    p.add_argument(
+        "--approach",
+        type=number_list,
+        metavar="X,Y,Z",
+        help="end direction of the tip frame's z axis in the base frame (the rotation about "
+        "it free), e.g. 0,0,-1 for a top grasp",
+    )
+    p.add_argument(
+        "--orientation-tolerance",
+        type=positive_float,
+        metavar="DEG",
+        help="largest end orientation (or approach) error of an ok answer and of the "
+        "pre-check, deg [0.5]",
+    )
     p.add_argument("--k", type=positive_int, help="number of primitives [min(20, k_max)]")
     p.add_argument("--duration", type=duration_s, default=1.0, help="movement duration (s) [1]")
     p.add_argument("--objective", choices=("paper", "squared"), default="paper")

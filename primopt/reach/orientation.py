@@ -9,9 +9,10 @@ on the end posture (3 rows for a rotation, 2 for an approach), written once in C
 derived for both solvers (their values and Jacobian for Gauss-Newton, the Hessian of their
 multiplier-weighted sum for Ipopt):
 
-- a rotation R_t: with E = R_t' R(q_J), ``c_o = vee(E - E') / (1 + tr E)``, twice
-  ``tan(theta / 2) u`` (theta, u the angle and axis of E): theta u to first order, zero only at
-  theta = 0 (no antipodal root, unlike sin(theta) u) and smooth up to theta = pi;
+- a rotation R_t: with E = R_t' R(q_J), ``c_o = 2 vee(E - E') / (1 + tr E)``, twice the
+  Rodrigues (Gibbs) vector ``tan(theta / 2) u`` (theta, u the angle and axis of E): theta u to
+  first order, zero only at theta = 0 (no antipodal root, unlike sin(theta) u) and smooth up
+  to theta = pi;
 - an approach d (unit): with e1, e2 across d and z the tip's z axis,
   ``c_o = 2 (e1'z, e2'z) / (1 + d'z)``, the stereographic projection of z from -d, again
   ``2 tan(theta / 2)`` long (theta the angle from z to d), zero only at z = d.
@@ -153,6 +154,33 @@ class HandOrientation:
         return {self.kind: asked.tolist(), "orientation_tolerance_rad": self.tolerance_rad}
 
 
+def asked_orientation(
+    quaternion: object = None,
+    approach: object = None,
+    tolerance_deg: object = ORIENTATION_TOLERANCE_DEG,
+    name: str = "--orientation",
+    tolerance_name: str = "--orientation-tolerance",
+) -> HandOrientation | None:
+    """The asked orientation of a query's values (None when neither is given).
+
+    ``quaternion`` (w, x, y, z) or ``approach`` (x, y, z) as the user gave them (a list, say),
+    ``tolerance_deg`` in (0, 90] deg; ``name`` and ``tolerance_name`` the options or keys that
+    gave them, for messages.
+    """
+    if quaternion is None and approach is None:
+        return None
+    if quaternion is not None and approach is not None:
+        raise InputError(name, "both an orientation and an approach", "one of them")
+    if not (
+        isinstance(tolerance_deg, int | float)
+        and not isinstance(tolerance_deg, bool)
+        and np.isfinite(tolerance_deg)
+        and 0 < tolerance_deg <= 90
+    ):
+        raise InputError(tolerance_name, tolerance_deg, "an angle in (0, 90] deg")
+    return HandOrientation(quaternion, approach, math.radians(tolerance_deg), name)
+
+
 def _frozen(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=float)
     a.setflags(write=False)
@@ -176,7 +204,7 @@ def residual_expr(kind: str, rotation, frame):
     if kind == "orientation":
         e = frame.T @ rotation
         skew = ca.vertcat(e[2, 1] - e[1, 2], e[0, 2] - e[2, 0], e[1, 0] - e[0, 1])
-        return skew / (1.0 + ca.trace(e))
+        return 2.0 * skew / (1.0 + ca.trace(e))
     z = rotation[:, 2]
     e1, e2, d = frame[:, 0], frame[:, 1], frame[:, 2]
     return 2.0 * ca.vertcat(ca.dot(e1, z), ca.dot(e2, z)) / (1.0 + ca.dot(d, z))

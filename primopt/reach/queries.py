@@ -1,13 +1,16 @@
 """Batches of reach queries: each task checked and answered on its own, here or on Dask workers.
 
-A task is ``{"q0": [...], "target": [x, y, z], "duration": s}``; its answer is the result's
+A task is ``{"q0": [...], "target": [x, y, z], "duration": s}``, optionally with an asked end
+orientation of the hand, ``"orientation": [w, x, y, z]`` or ``"approach": [x, y, z]``, and its
+``"orientation_tolerance_deg"`` (:mod:`primopt.reach.orientation`); its answer is the result's
 JSON (:meth:`primopt.reach.reacher.ReachResult.to_dict` plus ``duration``, ``model`` and ``index``)
 or ``{"index", "status": "error", "error"}`` for a bad task (wrong shape or value, a target
 out of the arm's reach): one bad task never stops the batch. Answers come as finished JSON
 lines with their status. On a Dask cluster the tasks go out in chunks; each worker builds its
 :class:`~primopt.reach.reacher.Reacher` once per primitives file, arm and settings, and writes its
 answers' lines itself, so that the client only passes them on, in task order.
-May use: numpy, :mod:`primopt.reach.reacher`, :mod:`primopt.tasks.placement`,
+May use: numpy, :mod:`primopt.reach.reacher`, :mod:`primopt.reach.orientation`,
+:mod:`primopt.tasks.placement`,
 :mod:`primopt.movement`, :mod:`primopt.errors`, :mod:`primopt.jsonsafe`, :mod:`primopt.primitives`,
 distributed (on a client given by the caller).
 """
@@ -46,16 +49,42 @@ def parse_task(i: int, item: object) -> tuple[object, object, float]:
     return item["q0"], item["target"], duration
 
 
+def task_orientation(i: int, item: dict) -> object:
+    """The asked orientation of task ``i`` (:class:`HandOrientation`), or None.
+
+    Its keys ``orientation`` (w, x, y, z) or ``approach`` (x, y, z) and
+    ``orientation_tolerance_deg`` (default 0.5 deg).
+    """
+    from primopt.reach.orientation import ORIENTATION_TOLERANCE_DEG, asked_orientation
+
+    key = "approach" if "orientation" not in item and "approach" in item else "orientation"
+    tolerance = item.get("orientation_tolerance_deg", ORIENTATION_TOLERANCE_DEG)
+    if "orientation_tolerance_deg" in item and not {"orientation", "approach"} & set(item):
+        raise InputError(
+            f"--tasks[{i}].orientation_tolerance_deg", tolerance, "an orientation or approach too"
+        )
+    where = f"--tasks[{i}]"
+    return asked_orientation(
+        item.get("orientation"),
+        item.get("approach"),
+        tolerance,
+        f"{where}.{key}",
+        f"{where}.orientation_tolerance_deg",
+    )
+
+
 def answer(reacher: object, i: int, item: object, model: dict) -> dict[str, object]:
     """The JSON answer of task ``i`` on the arm ``model`` (its identity).
 
-    A bad task gets an error answer, never an exception.
+    A bad task gets an error answer, never an exception; so does a hand pose (with an asked
+    orientation) that the pre-check refuses.
     """
     from primopt.tasks.placement import require_reachable
 
     try:
         q0, target, duration = parse_task(i, item)
-        result = reacher.solve(q0, target)
+        asked = task_orientation(i, item)
+        result = reacher.solve(q0, target, orientation=asked)
         if result.status == "infeasible":  # out of the arm's own reach: a bad task
             require_reachable(reacher.arm, target, f"--tasks[{i}].target")
     except PrimoptError as error:
