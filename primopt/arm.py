@@ -440,7 +440,7 @@ class ArmModel:
         return ca.Function("fk_rotation", [q], [self.symbolic.tip_pose(q)[0]], ["q"], ["R"])
 
     def tip_rotation(self, q: np.ndarray) -> np.ndarray:
-        """The tip frame's rotation (3, 3) in the base frame at posture ``q`` (n,) rad (pinocchio)."""
+        """The tip frame's rotation (3, 3) in the base frame at ``q`` (n,) rad, by pinocchio."""
         pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
         return np.array(self.data.oMf[self.tip_id].rotation)
 

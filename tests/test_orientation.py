@@ -338,7 +338,9 @@ def test_gn_problem_rows_match_finite_differences(hrp2_source):
 
     def c_numeric(y):  # pinocchio and numpy
         q_end = gn.postures(y)[-1]
-        return np.concatenate([arm.hand(q_end) - target, gibbs(asked.rotation, arm.tip_rotation(q_end))])
+        return np.concatenate(
+            [arm.hand(q_end) - target, gibbs(asked.rotation, arm.tip_rotation(q_end))]
+        )
 
     np.testing.assert_allclose(compiled.c, c_numeric(x), atol=1e-12)
     h = 1e-6
@@ -414,7 +416,9 @@ def test_cli_single_query_refusal_and_tasks(hrp2_source, small_grid, tmp_path):
     assert answer["status"] == "ok" and answer["orientation"] == pytest.approx(quat)
     reached = full_model_rotation(arm, np.array(answer["q"][-1]))
     assert angle_from(quat, reached) <= math.radians(0.5)
-    assert answer["final_orientation_error_rad"] == pytest.approx(angle_from(quat, reached), abs=1e-9)
+    assert answer["final_orientation_error_rad"] == pytest.approx(
+        angle_from(quat, reached), abs=1e-9
+    )
     # a pose the wrist cannot take: one line, exit 2, before any solve
     far_target, far_quat, _ = hrp2_unreachable_orientation()
     run = primopt(
@@ -451,3 +455,23 @@ def test_cli_single_query_refusal_and_tasks(hrp2_source, small_grid, tmp_path):
     assert "--tasks[3].orientation" in lines[3]["error"]
     run = primopt(*base, "--orientation-tolerance", "2")
     assert run.returncode == 2 and "--orientation too" in run.stderr
+
+
+def test_bench_orientation_tiny(hrp2_source):
+    """The benchmark script on 3 tasks: every mode answered, ok within the tolerance."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "bench_orientation.py"
+    spec = importlib.util.spec_from_file_location("bench_orientation", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    arm, db, p = hrp2_source
+    reacher = Reacher(arm, p, ReachSettings(k=15))
+    tasks = bench.grasp_tasks(arm, db, 1, 0.3, np.random.default_rng(0))[:3]
+    rows = bench.bench_orientation(arm, reacher, tasks)
+    assert set(rows) == {"position", "orientation", "approach"}
+    for mode, row in rows.items():
+        assert row["tasks"] == 3 and row["ok"] == 3, (mode, row)
+        assert row["ratio_median"] > 0
+    assert rows["orientation"]["max_angle_ok_deg"] <= 0.5
+    assert rows["orientation"]["slerp_gap_deg_median"] >= 0

@@ -2,7 +2,8 @@
 
 The reacher and its problem, the objective written once, the compiled model, the Ipopt path,
 the weight prior, batches of queries and the baselines, one module each; ``Reacher``,
-``ReachSettings`` and ``ReachResult`` are served from here as before the room (loaded on use).
+``ReachSettings`` and ``ReachResult`` are served from here as before the room (loaded on use),
+with ``HandOrientation`` (an asked end orientation of the hand).
 May use: :mod:`primopt.lazy`.
 """
 
@@ -12,6 +13,7 @@ __getattr__, __dir__, __all__ = lazy_names(
     __name__,
     """
     reacher: Reacher ReachSettings ReachResult
+    orientation: HandOrientation
     prior: WeightPrior StartOffset
     """,
 )

@@ -123,6 +123,13 @@ class HandOrientation:
         return "orientation" if self.quaternion is not None else "approach"
 
     @property
+    def target_name(self) -> str:
+        """The name of the target that goes with it, for messages (``--tasks[3].target``)."""
+        if "." in self.name:
+            return self.name.rsplit(".", 1)[0] + ".target"
+        return "--target" if self.name.startswith("--") else "target"
+
+    @property
     def rows(self) -> int:
         """The number of terminal equations: 3 for a rotation, 2 for an approach."""
         return ROWS[self.kind]

@@ -160,8 +160,7 @@ class ReachProblem(ResidualProblem):
         return self.start + (x @ self._basis).reshape(self._n, -1).T
 
     def residuals(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Hand minus reference (J, 3) m and c (E,): its last row with the terminal equation,
-        then the orientation rows."""
+        """Hand minus reference (J, 3) m, and c (E,) (its last row, then the orientation rows)."""
         res = self._points.tip(self.postures(x)) - self.ref
         return res, self._with_pose(x, res[-1, : self._position_rows].copy())
 
@@ -180,7 +179,7 @@ class ReachProblem(ResidualProblem):
         return self.start[-1] + self._phi[-1] @ x
 
     def _with_pose(self, x: np.ndarray, c: np.ndarray, cjac: np.ndarray | None = None):
-        """c (and its Jacobian cjac) with the orientation rows after the position's."""
+        """The equations c (and their Jacobian) with the orientation rows after the position's."""
         if self._pose is None:
             return c if cjac is None else (c, cjac)
         rows, parameters = self._pose

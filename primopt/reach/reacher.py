@@ -65,7 +65,8 @@ objective stays the hand position's: the orientation is constrained at the end o
 
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.reach.kinematics`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
-:mod:`primopt.reach.orientation`, :mod:`primopt.reach.defaults`, :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`,
+:mod:`primopt.reach.orientation`, :mod:`primopt.reach.defaults`, :mod:`primopt.reach.prior`,
+:mod:`primopt.reach.likeness`,
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
 """
@@ -598,7 +599,7 @@ class Reacher:
         start = time.perf_counter()  # from the pre-check, the prior mean or the nearest task on
         asked = {} if orientation is None else {"orientation": orientation}
         if orientation is not None:
-            require_pose(self.arm, target, orientation, "target")
+            require_pose(self.arm, target, orientation, orientation.target_name)
         m = None if self.prior is None else self.prior.mean(q0, target)
         par = np.concatenate([q0, target] if m is None else [q0, target, m])
         x0 = warm if warm is not None else (self._nearest(q0, target) if m is None else m)
@@ -668,7 +669,9 @@ class Reacher:
         unreachable = out.status in ("Infeasible_Problem_Detected", "Restoration_Failed")
         q, hand, ref = (np.array(a) for a in self._trajectory(out.x, par))
         paths = (q, hand, ref)
-        return self._result(q0, target, m, out, (converged, unreachable), paths, solver, orientation)
+        return self._result(
+            q0, target, m, out, (converged, unreachable), paths, solver, orientation
+        )
 
     def _result(
         self, q0, target, m, out, verdict, paths, solver: str, orientation=None
