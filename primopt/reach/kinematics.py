@@ -30,7 +30,7 @@ _CFLAGS = ("-O2",)
 _MODEL_CFLAGS = ("-O3",)
 
 
-class _Compiled:
+class Compiled:
     """CasADi functions called through ctypes on fixed numpy buffers.
 
     Function i reads ``inputs[i]`` (numpy buffers holding each argument column-major, i.e. a
@@ -164,7 +164,7 @@ class ReachKinematics:
         ]
         self._input = np.zeros((samples, n))
         outputs = [[np.zeros((samples, int(f.size1_out(0))))] for f in functions]
-        self._code = _Compiled(
+        self._code = Compiled(
             "reach_points",
             functions,
             [[self._input]] * 2,
@@ -254,7 +254,7 @@ class ReachModel:
             scale,
         ]
         shapes = [(4 + 4 * k,), (3 * j, k), *([(j, k)] if radial else [])]
-        self._code = _Compiled(
+        self._code = Compiled(
             f"reach_gn_{loss}",
             [model],
             [bufs],

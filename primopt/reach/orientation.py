@@ -24,7 +24,8 @@ the solvers' own expressions) and what the inverse-kinematics pre-check allows
 arm cannot take inside its joint limits.
 
 May use: casadi, numpy, pinocchio, :mod:`primopt.arm`, :mod:`primopt.ik`,
-:mod:`primopt.movement`, :mod:`primopt.errors`.
+:mod:`primopt.movement`, :mod:`primopt.errors`, :mod:`primopt.reach.kinematics` (its compiled
+calls).
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from primopt.arm import ArmModel
 from primopt.errors import InputError
 from primopt.ik import across, reachable_pose
 from primopt.movement import as_vector
+from primopt.reach.kinematics import Compiled
 
 #: The tolerance of an asked orientation when none is given, deg.
 ORIENTATION_TOLERANCE_DEG = 0.5
@@ -243,11 +245,28 @@ class OrientationRows:
         self.hessian = ca.Function(
             f"orientation_hess_{kind}", [q, lam, par], [ca.hessian(ca.dot(lam, res), q)[0]]
         )
+        # the solver's calls: the generated C, compiled once (the CasADi function without one)
+        self._q, self._par = np.zeros(arm.n), np.zeros(9)
+        flat = ca.Function(
+            f"primopt_orientation_{kind}",
+            [q, par],
+            [ca.densify(res), ca.densify(ca.vec(ca.jacobian(res, q)))],
+        )
+        outputs = [np.zeros(self.rows), np.zeros(self.rows * arm.n)]
+        self._code = Compiled(
+            f"reach_orientation_{kind}",
+            [flat],
+            [[self._q, self._par]],
+            [outputs],
+            ("-O2",),
+            "reach orientation rows",
+        )
 
     def values(self, q_end: np.ndarray, parameters: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """c_o (m,) and its Jacobian wrt q (m, n) at the end posture ``q_end`` (n,) rad."""
-        res, jac = self.function(q_end, parameters)
-        return np.asarray(res).reshape(-1), np.asarray(jac)
+        self._q[...], self._par[...] = q_end, parameters
+        res, jac = self._code.call(0)
+        return res.copy(), jac.reshape(self.n, self.rows).T.copy()  # column-major (m, n)
 
 
 def precheck_seeds(arm: ArmModel, count: int = PRECHECK_SEEDS) -> np.ndarray:
@@ -260,13 +279,18 @@ def precheck_seeds(arm: ArmModel, count: int = PRECHECK_SEEDS) -> np.ndarray:
 
 
 def require_pose(
-    arm: ArmModel, target: np.ndarray, asked: HandOrientation, what: str = "--target"
+    arm: ArmModel,
+    target: np.ndarray,
+    asked: HandOrientation,
+    what: str = "--target",
+    first: np.ndarray | None = None,
 ) -> np.ndarray:
     """The pre-check of a hand pose: a posture (n,) rad that takes it, or an InputError.
 
     Inverse kinematics of the position (to :data:`PRECHECK_TOL_M`) and the orientation (to
-    its tolerance) inside the joint limits, from the :func:`precheck_seeds`
-    (:func:`primopt.ik.reachable_pose`).
+    its tolerance) inside the joint limits, from ``first`` (n,) rad when given (a posture
+    likely near one that takes it: the reach's guess of its end posture), then from the
+    :func:`precheck_seeds` (:func:`primopt.ik.reachable_pose`).
 
     Raises
     ------
@@ -274,11 +298,12 @@ def require_pose(
         Naming ``what``, the pose and how near the closest posture found came.
     """
     kw = {"rotation": asked.rotation} if asked.kind == "orientation" else {"axis": asked.approach}
+    seeds = precheck_seeds(arm)  # the solves clip a first posture into the limits
     best = reachable_pose(
         arm.model,
         arm.tip_id,
         target,
-        precheck_seeds(arm),
+        seeds if first is None else np.vstack([first, seeds]),
         tol=PRECHECK_TOL_M,
         angle_tol=asked.tolerance_rad,
         **kw,

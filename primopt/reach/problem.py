@@ -136,6 +136,7 @@ class ReachProblem(ResidualProblem):
         self.loss = objective.loss
         self.equalities = self._position_rows = data.equalities
         self._pose: tuple[OrientationRows, np.ndarray] | None = None
+        self._pose_at: tuple[bytes, tuple[np.ndarray, np.ndarray]] | None = None
         if orientation is not None:
             if rows is None or rows.kind != orientation.kind:
                 raise InputError("rows", rows, f"the {orientation.kind} rows of the arm")
@@ -183,7 +184,10 @@ class ReachProblem(ResidualProblem):
         if self._pose is None:
             return c if cjac is None else (c, cjac)
         rows, parameters = self._pose
-        c_o, jac_o = rows.values(self.end_posture(x), parameters)
+        key = x.tobytes()
+        if self._pose_at is None or self._pose_at[0] != key:  # the merit's x, then the model's
+            self._pose_at = (key, rows.values(self.end_posture(x), parameters))
+        c_o, jac_o = self._pose_at[1]
         c = np.concatenate([c, c_o])
         return c if cjac is None else (c, np.vstack([cjac, jac_o @ self._phi[-1]]))
 

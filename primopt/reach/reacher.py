@@ -571,6 +571,7 @@ class Reacher:
         q0: object,
         target: object,
         warm: np.ndarray | None = None,
+        *,
         orientation: HandOrientation | None = None,
     ) -> ReachResult:
         """Answer one query: start posture ``q0`` (n,) rad, hand target ``target`` (3,) m.
@@ -598,11 +599,12 @@ class Reacher:
             raise InputError("orientation", orientation, "a HandOrientation or None")
         start = time.perf_counter()  # from the pre-check, the prior mean or the nearest task on
         asked = {} if orientation is None else {"orientation": orientation}
-        if orientation is not None:
-            require_pose(self.arm, target, orientation, orientation.target_name)
         m = None if self.prior is None else self.prior.mean(q0, target)
         par = np.concatenate([q0, target] if m is None else [q0, target, m])
         x0 = warm if warm is not None else (self._nearest(q0, target) if m is None else m)
+        if orientation is not None:  # first from the end posture of the first start
+            guess = self.postures(q0, x0)[-1]
+            require_pose(self.arm, target, orientation, orientation.target_name, guess)
         retry = warm is None and m is not None
         result = self._starts(self._attempt, q0, target, par, m, x0, retry, asked)
         if result.status == "failed" and self.settings.solver == "gn" and self.settings.fallback:
