@@ -42,7 +42,7 @@ MAX_ANGLE_STEP_RAD = 0.3
 ANGLE_LENGTH_M = 0.1
 #: A pose solve stops when its weighted error has not decreased by a tenth of a percent over
 #: this many iterations (stuck on a limit or in a local minimum: the next seed is tried).
-STALL_ITER = 20
+STALL_ITER = 10
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from primopt.reach.orientation import (
     OrientationRows,
     asked_orientation,
     precheck_seeds,
+    reach_bound,
     require_pose,
 )
 from primopt.reach.reacher import Reacher, ReachSettings
@@ -240,9 +241,19 @@ def test_a_pose_the_wrist_cannot_take_is_refused_by_the_precheck():
 
 
 def test_a_position_beyond_reach_is_refused_with_an_orientation():
+    """Beyond the chain's length at once; within it but out of the limits' reach by IK."""
     asked = HandOrientation(approach=[0, 0, -1])
-    with pytest.raises(InputError, match="closest found"):
+    start = time.perf_counter()
+    with pytest.raises(InputError, match="beyond the 0.600 m of its chain"):
         require_pose(HRP2, np.array([2.0, 0.0, 0.0]), asked)
+    assert time.perf_counter() - start < 0.05
+    rng = np.random.default_rng(11)
+    centre, radius = reach_bound(HRP2)  # an upper bound: no drawn posture's palm is beyond it
+    hands = [HRP2.hand(q) for q in rng.uniform(HRP2.lower, HRP2.upper, (2000, HRP2.n))]
+    assert max(np.linalg.norm(np.array(hands) - centre, axis=1)) <= radius
+    behind = np.array([-0.55, 0.0, 0.0])  # behind the shoulder: the limits keep the palm off
+    with pytest.raises(InputError, match="closest found"):
+        require_pose(HRP2, behind, asked)
 
 
 # ------------------------------------------------------------------------ the reach

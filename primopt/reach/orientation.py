@@ -55,7 +55,7 @@ QUATERNION_NORM_TOL = 1e-3
 #: Position tolerance of the pre-check's inverse kinematics, m (that of the position check).
 PRECHECK_TOL_M = 1e-3
 #: Random initial postures of the pre-check (after the rest and mid-range postures).
-PRECHECK_SEEDS = 14
+PRECHECK_SEEDS = 30
 
 
 def quaternion_matrix(quaternion: np.ndarray) -> np.ndarray:
@@ -278,6 +278,22 @@ def precheck_seeds(arm: ArmModel, count: int = PRECHECK_SEEDS) -> np.ndarray:
     return np.clip(seeds, lo, hi)
 
 
+def reach_bound(arm: ArmModel) -> tuple[np.ndarray, float]:
+    """A ball (centre (3,) m, radius m) that holds the tip at every posture of the arm.
+
+    The first joint's origin (fixed in the base frame) and the sum of the chain's segment
+    lengths from it to the tip frame: the triangle inequality along the chain.
+    """
+    model = arm.model
+    centre = np.array(model.jointPlacements[1].translation)
+    joint = model.frames[arm.tip_id].parentJoint
+    length = float(np.linalg.norm(model.frames[arm.tip_id].placement.translation))
+    while joint > 1:
+        length += float(np.linalg.norm(model.jointPlacements[joint].translation))
+        joint = model.parents[joint]
+    return centre, length
+
+
 def require_pose(
     arm: ArmModel,
     target: np.ndarray,
@@ -287,7 +303,8 @@ def require_pose(
 ) -> np.ndarray:
     """The pre-check of a hand pose: a posture (n,) rad that takes it, or an InputError.
 
-    Inverse kinematics of the position (to :data:`PRECHECK_TOL_M`) and the orientation (to
+    A target beyond the chain's length (:func:`reach_bound`) is refused at once; else inverse
+    kinematics of the position (to :data:`PRECHECK_TOL_M`) and the orientation (to
     its tolerance) inside the joint limits, from ``first`` (n,) rad when given (a posture
     likely near one that takes it: the reach's guess of its end posture), then from the
     :func:`precheck_seeds` (:func:`primopt.ik.reachable_pose`).
@@ -298,6 +315,15 @@ def require_pose(
         Naming ``what``, the pose and how near the closest posture found came.
     """
     kw = {"rotation": asked.rotation} if asked.kind == "orientation" else {"axis": asked.approach}
+    centre, radius = reach_bound(arm)
+    beyond = float(np.linalg.norm(np.asarray(target, dtype=float) - centre)) - radius
+    if beyond > PRECHECK_TOL_M:  # no posture at all comes nearer: no inverse kinematics
+        raise InputError(
+            f"{what} with {asked.name}",
+            np.round(target, 4).tolist(),
+            f"a hand position the arm {arm.name} can reach (base frame {arm.base_frame}: "
+            f"{beyond * 1e3:.0f} mm beyond the {radius:.3f} m of its chain)",
+        )
     seeds = precheck_seeds(arm)  # the solves clip a first posture into the limits
     best = reachable_pose(
         arm.model,
