@@ -665,8 +665,8 @@ class Reacher:
     ) -> ReachResult:
         """One Ipopt solve from weights ``x0``; its NLP built on the first call if needed."""
         nlp = self._nlp_for(orientation, self.settings.fallback_max_iter)
-        pose = None if orientation is None else orientation.parameters
-        out = nlp.solve(par, x0, *self.limit_rows(q0), pose=pose)
+        pose = {} if orientation is None else {"pose": orientation.parameters}
+        out = nlp.solve(par, x0, *self.limit_rows(q0), **pose)
         converged = out.status in CONVERGED_STATUSES
         unreachable = out.status in ("Infeasible_Problem_Detected", "Restoration_Failed")
         q, hand, ref = (np.array(a) for a in self._trajectory(out.x, par))
