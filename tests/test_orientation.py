@@ -486,3 +486,23 @@ def test_bench_orientation_tiny(hrp2_source):
         assert row["ratio_median"] > 0
     assert rows["orientation"]["max_angle_ok_deg"] <= 0.5
     assert rows["orientation"]["slerp_gap_deg_median"] >= 0
+
+
+def test_a_tasks_orientation_keys():
+    from primopt.reach.queries import task_orientation
+
+    base = {"q0": [0.0] * 6, "target": [0.3, 0.0, -0.3]}
+    assert task_orientation(0, base) is None
+    asked = task_orientation(1, {**base, "approach": [0, 0, -2], "orientation_tolerance_deg": 3})
+    assert asked.kind == "approach" and asked.name == "--tasks[1].approach"
+    np.testing.assert_allclose(asked.approach, [0, 0, -1])
+    assert asked.tolerance_rad == pytest.approx(math.radians(3))
+    assert asked.target_name == "--tasks[1].target"
+    whole = task_orientation(2, {**base, "orientation": [0, 1, 0, 0]})
+    assert whole.tolerance_rad == pytest.approx(math.radians(0.5))
+    with pytest.raises(InputError, match=r"--tasks\[3\].orientation_tolerance_deg: .*too"):
+        task_orientation(3, {**base, "orientation_tolerance_deg": 1})
+    with pytest.raises(InputError, match=r"--tasks\[4\].orientation_tolerance_deg"):
+        task_orientation(4, {**base, "orientation": [1, 0, 0, 0], "orientation_tolerance_deg": "x"})
+    with pytest.raises(InputError, match=r"--tasks\[5\].orientation: .*one of them"):
+        task_orientation(5, {**base, "orientation": [1, 0, 0, 0], "approach": [0, 0, 1]})
