@@ -506,3 +506,48 @@ def test_a_tasks_orientation_keys():
         task_orientation(4, {**base, "orientation": [1, 0, 0, 0], "orientation_tolerance_deg": "x"})
     with pytest.raises(InputError, match=r"--tasks\[5\].orientation: .*one of them"):
         task_orientation(5, {**base, "orientation": [1, 0, 0, 0], "approach": [0, 0, 1]})
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["orientation", "approach"])
+def test_ipopt_hessian_with_orientation_rows_is_the_lagrangian_hessian(hrp2_source, kind):
+    """The Hessian Ipopt is given, against CasADi's of the whole Lagrangian with the rows."""
+    import casadi as ca
+
+    from primopt.reach.orientation import residual_expr
+
+    arm, db, p = hrp2_source
+    settings = ReachSettings(k=15, solver="ipopt")
+    reacher = Reacher(arm, p, settings)
+    end = inside(arm, db.q[4][:, -1] + 0.1)
+    rotation = arm.tip_rotation(end)
+    asked = HandOrientation(quaternion=quaternion_of(rotation))
+    if kind == "approach":
+        asked = HandOrientation(approach=rotation[:, 2])
+    nlp = reacher._nlp_for(asked, settings.fallback_max_iter)
+    m = asked.rows
+    x = ca.MX.sym("x", 15)
+    par = ca.MX.sym("p", len(reacher.parameters(db.q0[0], db.target[0])))
+    pose = ca.MX.sym("pose", 9)
+    q, ref = reacher._path(x, par)
+    f = ca.sum2(ca.sqrt(ca.sum1((arm.fk.map(q.shape[1])(q) - ref) ** 2) + settings.eps**2))
+    f += ca.dot(ca.DM(reacher.prior_scale), (x - par[-15:]) ** 2)
+    lam_f, lam_c = ca.MX.sym("lam_f"), ca.MX.sym("lam_c", 3 + m)
+    rows = residual_expr(kind, arm.fk_rotation(q[:, -1]), ca.reshape(pose, 3, 3))
+    terminal = ca.vertcat(arm.fk(q[:, -1]) - par[arm.n : arm.n + 3], rows)
+    lagrangian = lam_f * f + ca.dot(lam_c, terminal)
+    whole = ca.Function("whole", [x, par, pose, lam_f, lam_c], [ca.hessian(lagrangian, x)[0]])
+    rng = np.random.default_rng(12)
+    size = min(nlp._solvers)
+    given = nlp._solvers[size].get_function("nlp_hess_l")
+    alpha = np.array(p.coefficients[4, :15]) + rng.normal(0, 0.3, 15)
+    values = [alpha, reacher.parameters(db.q0[4], arm.hand(end)), asked.parameters]
+    lam = [rng.uniform(0.5, 2.0), rng.normal(0, 1, 3 + m)]
+    rows_data = rng.normal(0, 1, size * 15)
+    lam_g = np.concatenate([rng.normal(0, 1, size), lam[1]])
+    p_all = np.concatenate([values[1], values[2], rows_data])
+    h = np.array(ca.densify(given(alpha, p_all, lam[0], lam_g)))
+    expected = np.array(whole(*values, *lam))
+    np.testing.assert_allclose(
+        np.triu(h), np.triu(expected), rtol=1e-9, atol=1e-9 * np.abs(expected).max()
+    )
