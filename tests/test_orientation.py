@@ -44,6 +44,7 @@ ROBOTS_DIR = Path(
 ROBOTS = {
     "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"),
     "panda": ("panda_description/urdf/panda.urdf", "panda_hand"),
+    "talos_left_arm": ("talos_data/robots/talos_left_arm.urdf", "gripper_left_base_link"),
 }
 
 
@@ -186,7 +187,7 @@ def test_bad_orientations_are_refused_with_their_name():
 
 
 # ------------------------------------------------------------------------ the pre-check
-@pytest.mark.parametrize("name", ["hrp2", "ur5", "panda"])
+@pytest.mark.parametrize("name", ["hrp2", *sorted(ROBOTS)])
 def test_the_pose_ik_finds_reachable_poses(name):
     """Poses of postures drawn inside the limits: found, and right by the full model."""
     arm = robot(name)
