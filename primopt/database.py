@@ -8,8 +8,11 @@ documented in ``docs/hdf5_layout.md``. No pickle and no Python class names are s
 Crash safety
 ------------
 Plain HDF5 is not safe against being killed mid-write, so ``PATH`` is never modified in
-place. It is only replaced atomically: a checkpoint copies it to ``PATH.tmp``, appends to
-the copy, fsyncs it, ``os.replace``-s it onto ``PATH`` and fsyncs the directory. Between
+place. It is only replaced atomically: a checkpoint appends to a copy of it, writes the
+copy to ``PATH.tmp``, fsyncs it, ``os.replace``-s it onto ``PATH`` and fsyncs the directory.
+HDF5 builds every file in memory and :func:`primopt.store.write_bytes` writes the bytes: a
+full disk or a file-size limit is one error naming the file, never HDF5 failing half-way
+(a cascade of errors, then a crash). Between
 checkpoints every finished movement goes into the journal directory ``PATH.journal/`` as
 one small HDF5 file ``<index>.h5``, written the same way (``<index>.h5.tmp``, fsync, rename,
 fsync), and :meth:`DatabaseWriter.write` returns after that rename: a movement is durable
@@ -28,10 +31,10 @@ May use: numpy, h5py, :mod:`primopt.errors`, :mod:`primopt.movement`, :mod:`prim
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import re
-import shutil
 import time
 import warnings
 from collections.abc import Callable, Iterator, Mapping
@@ -53,15 +56,13 @@ from primopt.movement import Movement, Task
 from primopt.plan import PLAN_ARRAYS as _PLAN_ARRAYS
 from primopt.plan import SEQUENCES as SEQUENCES
 from primopt.plan import Plan
+from primopt.store import fsync as _fsync
 from primopt.store import (
-    atomic,
-    commit_file,
     journal_dir,
     lock_folder,
     remove_leftover,
-    temporary,
+    write_bytes,
 )
-from primopt.store import fsync as _fsync
 
 SCHEMA = "primopt-database"
 #: Version 2 records the arm once, under ``params.arm``; version 1 files still read
@@ -326,9 +327,10 @@ def write_atomically(
 
     ``replace=False``: never overwrite an existing ``path`` (see :func:`store.commit_file`).
     """
-    with atomic(path, replace=replace) as tmp:
-        with h5py.File(tmp, "w") as f:
-            fill(f)
+    buffer = io.BytesIO()
+    with h5py.File(buffer, "w") as f:  # in memory: only write_bytes meets the disk
+        fill(f)
+    write_bytes(path, buffer.getbuffer(), replace=replace)
 
 
 @contextmanager
@@ -759,15 +761,14 @@ class DatabaseWriter:
         new = sorted(i for i, row in read.items() if row is not None)
         if new:
             rows = [read[i] for i in new]
-            tmp = temporary(self.path)
-            shutil.copyfile(self.path, tmp)
-            with h5py.File(tmp, "r+") as f:
+            buffer = io.BytesIO(self.path.read_bytes())
+            with h5py.File(buffer, "r+") as f:  # in memory: only write_bytes meets the disk
                 group = f["movements"]
                 for name, (shape, dtype) in self._columns.items():
                     dataset = group[name]
                     dataset.resize(dataset.shape[0] + len(rows), axis=0)
                     dataset[-len(rows) :] = _stack(rows, name, shape, dtype)
-            commit_file(tmp, self.path)
+            write_bytes(self.path, buffer.getbuffer())
             self._merged.update(new)
         for entry in entries.values():
             entry.unlink()

@@ -110,6 +110,31 @@ class TrialRejected(PrimoptError):
         super().__init__(reason)
 
 
+class WriteError(PrimoptError):
+    """The system refused to write an output (a full disk or device, a file-size limit).
+
+    The disk is full, a file-size limit (``ulimit -f``) was reached, a quota was exceeded or
+    the device failed.
+
+    Parameters
+    ----------
+    path
+        The output that was being written; it is left as it was before the write.
+    reason
+        The system's words (``strerror``), e.g. ``"File too large"``.
+    """
+
+    exit_code = 1
+
+    def __init__(self, path: object, reason: str) -> None:
+        self.path = path
+        self.reason = reason
+        super().__init__(
+            f"{path}: not written ({reason}: the disk is full or a file-size limit was "
+            "reached); nothing half-written left, the file (if any) is as it was before"
+        )
+
+
 class ClusterError(PrimoptError):
     """The Dask cluster cannot be reached or started."""
 

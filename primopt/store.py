@@ -18,12 +18,18 @@ user's own leftover of a crash is). The lock file is opened with ``O_NOFOLLOW`` 
 a regular file; a journal folder must be a real folder (not a link) of this user or root.
 :func:`check_not_input` refuses an output that is one of the command's inputs.
 
+The disk refusing a write (full, a file-size limit under ``ulimit -f``, a quota, an I/O
+error) is a :class:`~primopt.errors.WriteError` naming the output, its temporary file
+removed (:func:`atomic`, :func:`disk_errors`). Python ignores ``SIGXFSZ``, so a write over
+the file-size limit fails with ``EFBIG`` instead of killing the process.
+
 This module is infrastructure: it knows nothing of HDF5 or of primopt's file schemas.
 May use: the standard library (POSIX ``fcntl``) and :mod:`primopt.errors` only.
 """
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import os
 import stat
@@ -32,7 +38,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from primopt.errors import DatabaseError, InputError
+from primopt.errors import DatabaseError, InputError, WriteError
 
 
 def fsync(path: Path) -> None:
@@ -131,6 +137,29 @@ def commit_file(tmp: Path, path: Path, *, replace: bool = True) -> None:
     fsync(path.parent)
 
 
+#: ``errno`` values of a disk that refuses a write (not a bad name or a missing folder).
+DISK_ERRNOS = frozenset({errno.ENOSPC, errno.EFBIG, errno.EDQUOT, errno.EIO, errno.EROFS})
+
+
+def is_disk_error(error: BaseException) -> bool:
+    """Whether ``error`` is the disk refusing a write (full, file-size limit, quota, I/O)."""
+    return isinstance(error, OSError) and error.errno in DISK_ERRNOS
+
+
+@contextmanager
+def disk_errors(path: str | os.PathLike[str]) -> Iterator[None]:
+    """Turn the disk refusing a write inside the block into a :class:`WriteError`.
+
+    The error names ``path`` (the output, not its temporary name).
+    """
+    try:
+        yield
+    except OSError as error:
+        if not is_disk_error(error):
+            raise
+        raise WriteError(path, error.strerror or str(error)) from error
+
+
 @contextmanager
 def atomic(path: str | os.PathLike[str], *, replace: bool = True) -> Iterator[Path]:
     """Yield the temporary name to write ``path`` under; commit it when the block ends.
@@ -138,15 +167,18 @@ def atomic(path: str | os.PathLike[str], *, replace: bool = True) -> Iterator[Pa
     The temporary file exists (empty, created exclusively by :func:`temporary`) when the
     block starts; the block writes it by name. A block that leaves it empty wrote nothing:
     no empty file is ever committed (:class:`DatabaseError`). On any error (or interruption)
-    inside the block the temporary file is removed and ``path`` is left as it was.
+    inside the block the temporary file is removed and ``path`` is left as it was; the disk
+    refusing a write (inside the block or at the commit) is a :class:`WriteError` naming
+    ``path``.
     """
     path = Path(path)
     tmp = temporary(path)
     try:
-        yield tmp
-        if not tmp.is_file() or tmp.stat().st_size == 0:
-            raise DatabaseError(f"{path}: nothing was written")
-        commit_file(tmp, path, replace=replace)
+        with disk_errors(path):
+            yield tmp
+            if not tmp.is_file() or tmp.stat().st_size == 0:
+                raise DatabaseError(f"{path}: nothing was written")
+            commit_file(tmp, path, replace=replace)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -154,9 +186,26 @@ def atomic(path: str | os.PathLike[str], *, replace: bool = True) -> Iterator[Pa
 
 def write_text(path: str | os.PathLike[str], text: str, *, replace: bool = True) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically; return ``path``."""
+    return write_bytes(path, text.encode("utf-8"), replace=replace)
+
+
+def write_bytes(
+    path: str | os.PathLike[str], data: bytes | memoryview, *, replace: bool = True
+) -> Path:
+    """Write ``data`` to ``path`` atomically; return ``path``.
+
+    The bytes are written by plain ``os.write`` calls: a disk that refuses them is one
+    :class:`WriteError` (no library between primopt and the file to fail half-way).
+    """
     path = Path(path)
     with atomic(path, replace=replace) as tmp:
-        tmp.write_text(text, encoding="utf-8")
+        fd = os.open(tmp, os.O_WRONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+        try:
+            view = memoryview(data).cast("B")
+            while view:
+                view = view[os.write(fd, view) :]
+        finally:
+            os.close(fd)
     return path
 
 

@@ -5,7 +5,8 @@ failures), 2 usage errors (bad values, bad files; each :class:`~primopt.errors.P
 says its own). User errors print one line, no traceback; with the debug switch
 (``PRIMOPT_DEBUG=1`` in the environment, or ``primopt --debug COMMAND``) the same line is
 preceded by the error's traceback and its chain of causes (``raise ... from err``).
-May use: the standard library, :mod:`primopt.errors`, :mod:`primopt.jsonsafe`.
+May use: the standard library, :mod:`primopt.errors`, :mod:`primopt.jsonsafe`,
+:mod:`primopt.store` (which errors are a refusing disk).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from collections.abc import Callable, Sequence
 
 from primopt.errors import PrimoptError
 from primopt.jsonsafe import json_line
+from primopt.store import is_disk_error
 
 
 def print_json(obj: object) -> None:
@@ -81,6 +83,43 @@ def _warning_line(message: Warning | str, *_: object, **__: object) -> None:
     print(f"primopt: warning: {message}", file=sys.stderr)
 
 
+class _NamedOutput:
+    """Standard output whose write errors name it.
+
+    A full disk behind it (``> /dev/full``) is one line, ``standard output: No space left
+    on device``, not a nameless error.
+    """
+
+    def __init__(self, stream: object) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)  # type: ignore[attr-defined]
+        except OSError as error:
+            raise _named(error) from error
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()  # type: ignore[attr-defined]
+        except OSError as error:
+            raise _named(error) from error
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self._stream, name)
+
+
+def _named(error: OSError) -> OSError:
+    """``error`` as the error of standard output, which goes to ``os.devnull`` from now on.
+
+    The unwritten rest is lost, and the exit's own flush cannot fail again.
+    """
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.__stdout__.fileno())
+    os.close(devnull)
+    return OSError(error.errno, error.strerror, "standard output")
+
+
 def run(
     command: Callable[[argparse.Namespace], int],
     args: argparse.Namespace,
@@ -97,8 +136,12 @@ def run(
     """
     if not debug:
         warnings.showwarning = _warning_line
+    if not isinstance(sys.stdout, _NamedOutput):
+        sys.stdout = _NamedOutput(sys.stdout)  # type: ignore[assignment]
     try:
-        return int(command(args))
+        code = int(command(args))
+        sys.stdout.flush()  # a full disk behind it is one line here, not at exit
+        return code
     except PrimoptError as error:
         if debug:
             _print_chain(error)
@@ -112,7 +155,7 @@ def run(
             _print_chain(error)
         where = f"{error.filename}: " if error.filename else ""
         print(f"primopt: error: {where}{error.strerror or error}", file=sys.stderr)
-        return 2
+        return 1 if is_disk_error(error) else 2
     except KeyboardInterrupt as interrupt:
         if debug:
             _print_chain(interrupt)

@@ -203,27 +203,25 @@ def view(
 def save_recording(rec: rr.RecordingStream, out: Path, fill: Any) -> Path:
     """Save what ``fill()`` logs into ``rec`` as the ``.rrd`` file ``out``, atomically.
 
-    The recording goes to a temporary sibling first and is renamed onto ``out`` only when
-    complete; on any failure the temporary file is removed and ``out`` is untouched.
+    The recording is kept in memory, then written to a temporary sibling (created
+    exclusively: a link planted at the name is refused) and renamed onto ``out`` only when
+    complete (:func:`primopt.store.write_bytes`); on any failure nothing is left and ``out``
+    is untouched. A full disk or a file-size limit is one error naming ``out``, never Rerun's
+    file-writer thread dying half-way.
     """
-    from primopt.store import commit_file, one_writer, temporary
+    from primopt.store import one_writer, write_bytes
 
     with one_writer(out):  # a second writer of ``out`` is refused, not mixed with this one
-        tmp = temporary(out)  # created exclusively: a link planted at the name is refused
+        memory = rec.memory_recording()
         try:
-            rec.save(tmp)
             fill()
             rec.flush()
+            data = memory.drain_as_bytes()
+        finally:
             rec.disconnect()
-            if not tmp.is_file() or tmp.stat().st_size == 0:
-                raise PrimoptError(f"{out}: Rerun wrote no recording")
-            commit_file(tmp, out)
-        except BaseException:
-            try:
-                rec.disconnect()
-            finally:
-                tmp.unlink(missing_ok=True)
-            raise
+        if not data:
+            raise PrimoptError(f"{out}: Rerun wrote no recording")
+        write_bytes(out, data)
     return out
 
 
