@@ -94,9 +94,16 @@ def cmd_build_db(args: argparse.Namespace) -> int:
         targets = task_grid(arm, args.grid, forward=args.forward, up=args.up)
     plan = make_plan(targets, args.sequence, arm.rest_posture, duration=args.duration)
     out.parent.mkdir(parents=True, exist_ok=True)
-    with dask_client(args.workers, args.scheduler, args.dashboard, tls) as client:
+    stall_s = args.scheduler_timeout
+    with dask_client(args.workers, args.scheduler, args.dashboard, tls, stall_s) as client:
         report = build_database(
-            out, plan, config, client=client, resume=resume, progress=not args.quiet
+            out,
+            plan,
+            config,
+            client=client,
+            resume=resume,
+            progress=not args.quiet,
+            stall_s=stall_s,
         )
     summary = {
         "path": str(report.path),

@@ -205,10 +205,22 @@ def add_allow_partial(p: argparse.ArgumentParser) -> None:
 
 
 def add_scheduler_tls(p: argparse.ArgumentParser) -> None:
-    """Add ``--tls-ca``, ``--tls-cert`` and ``--tls-key`` (PEM files for a tls:// scheduler)."""
+    """Add ``--tls-ca``, ``--tls-cert``, ``--tls-key`` and ``--scheduler-timeout``.
+
+    The PEM files of a tls:// scheduler, and how long a scheduler may go without a worker
+    or an answer.
+    """
     for name, what in (("ca", "CA that signed the scheduler's"), ("cert", "this client's")):
         p.add_argument(f"--tls-{name}", metavar="PEM", help=f"{what} certificate (tls://)")
     p.add_argument("--tls-key", metavar="PEM", help="this client's private key (tls://)")
+    p.add_argument(
+        "--scheduler-timeout",
+        type=positive_float,
+        default=60.0,
+        metavar="S",
+        help="with --scheduler: how long to wait for a worker to join, and for an answer "
+        "while no result comes, before stopping with one line [60]",
+    )
 
 
 def file_command(

@@ -150,7 +150,9 @@ def _reach_batch(
             from primopt.synthesis.build import SchedulerTls, dask_client
 
             tls = SchedulerTls(args.tls_ca, args.tls_cert, args.tls_key)
-            client = stack.enter_context(dask_client(args.workers, args.scheduler, tls=tls))
+            client = stack.enter_context(
+                dask_client(args.workers, args.scheduler, tls=tls, stall_s=args.scheduler_timeout)
+            )
             lines = answer_lines(reacher, items, client=client, primitives=args.primitives)
         else:
             lines = answer_lines(reacher, items)

@@ -70,6 +70,13 @@ START = (
 #: and stays silent is one line after at most their sum, not a hang.
 CONNECT_TIMEOUT_S = 10.0
 ANSWER_TIMEOUT_S = 20.0
+#: How long a build on ``--scheduler`` waits for a worker to join (at the start, and whenever
+#: the scheduler has none left) and for the scheduler to answer while the build runs, s
+#: (``--scheduler-timeout``): a cluster without workers or a scheduler that stops answering
+#: is one line, not a wait without end.
+STALL_TIMEOUT_S = 60.0
+#: How often a running build checks on the cluster while no movement completes, s.
+CHECK_EVERY_S = 5.0
 
 
 @dataclass(frozen=True)
@@ -156,13 +163,53 @@ def private_scratch() -> Iterator[str]:
         shutil.rmtree(folder, ignore_errors=True)
 
 
-def connect(scheduler: str, tls: SchedulerTls | None = None) -> object:
+def connect(
+    scheduler: str, tls: SchedulerTls | None = None, stall_s: float = STALL_TIMEOUT_S
+) -> object:
     """A ``distributed.Client`` on the running ``scheduler``, or one line why not.
 
-    Waits at most :data:`CONNECT_TIMEOUT_S` for the connection and :data:`ANSWER_TIMEOUT_S`
-    for the scheduler's answer. Connecting means trusting the scheduler: it sends code that
-    this process runs (``docs/dask.md``).
+    Waits at most :data:`CONNECT_TIMEOUT_S` for the connection, :data:`ANSWER_TIMEOUT_S`
+    for the scheduler's answer and ``stall_s`` for a worker to join it. Connecting means
+    trusting the scheduler: it sends code that this process runs (``docs/dask.md``).
     """
+    client = _connect(scheduler, tls)
+    try:
+        check_cluster(client, f"the Dask scheduler at {scheduler}", stall_s)
+    except BaseException:
+        client.close()
+        raise
+    return client
+
+
+def check_cluster(client: object, where: str, stall_s: float) -> None:
+    """Check that the cluster of ``client`` answers and has a worker, else one line why not.
+
+    The scheduler must answer within ``stall_s`` (s) and have a worker, or get one within
+    ``stall_s``; raises :class:`ClusterError` naming ``where`` otherwise.
+    """
+
+    async def identity() -> dict:
+        return await asyncio.wait_for(client.scheduler.identity(), stall_s)  # type: ignore[attr-defined]
+
+    try:
+        workers = client.sync(identity).get("workers") or {}  # type: ignore[attr-defined]
+    except TimeoutError as err:
+        raise ClusterError(f"{where} stopped answering (nothing within {stall_s:g} s)") from err
+    except OSError as err:  # the connection closed or broke
+        raise ClusterError(f"{where} is gone: {err}") from err
+    if workers:
+        return
+    try:
+        client.wait_for_workers(1, timeout=stall_s)  # type: ignore[attr-defined]
+    except TimeoutError as err:
+        raise ClusterError(
+            f"{where} has no worker: none joined within {stall_s:g} s (start workers for it, "
+            "or raise --scheduler-timeout)"
+        ) from err
+
+
+def _connect(scheduler: str, tls: SchedulerTls | None) -> object:
+    """The client of :func:`connect`, before its cluster is checked."""
     import dask
     from distributed import Client
 
@@ -266,8 +313,9 @@ def dask_client(
     scheduler: str | None = None,
     dashboard: str | None = None,
     tls: SchedulerTls | None = None,
+    stall_s: float = STALL_TIMEOUT_S,
 ) -> Iterator[object]:
-    """A Dask client: on ``scheduler`` (:func:`connect`, ``tls``) or on a new LocalCluster.
+    """A Dask client: on ``scheduler`` (:func:`connect`, ``tls``, ``stall_s``) or a LocalCluster.
 
     The LocalCluster has ``workers`` single-threaded worker processes (CasADi/Ipopt release
     no GIL worth sharing, so processes, not threads; their BLAS and OpenMP use one thread, as
@@ -281,7 +329,7 @@ def dask_client(
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
-        with connect(scheduler, tls) as client:
+        with connect(scheduler, tls, stall_s) as client:
             yield client
         return
     scheduler_security(None, tls)  # certificates are for a scheduler only
@@ -316,6 +364,7 @@ def build_database(
     client: object,
     resume: bool = False,
     progress: bool = True,
+    stall_s: float = STALL_TIMEOUT_S,
 ) -> BuildReport:
     """Solve every movement of ``plan`` on the Dask ``client`` and store them in ``out``.
 
@@ -334,6 +383,10 @@ def build_database(
         start it when it does not exist (also when another build creates it meanwhile).
     progress
         Show progress on stderr: a bar on a terminal, a plain line every 10 s otherwise.
+    stall_s
+        While no movement completes, the cluster is checked every :data:`CHECK_EVERY_S`: a
+        scheduler silent for ``stall_s`` s, or without a worker for ``stall_s`` s, stops the
+        build with a :class:`ClusterError` (the movements stored so far stay; ``--resume``).
 
     Returns
     -------
@@ -341,8 +394,6 @@ def build_database(
         Counts of movements solved, failed (stored, marked failed) and errored (not stored;
         a resume retries them).
     """
-    from distributed import as_completed
-
     start_time = time.perf_counter()
     arm = config.arm()
     out = Path(out)
@@ -395,7 +446,7 @@ def build_database(
         with bar:
             for i, status in found.items():
                 bar.fail(f"primopt: movement {i} failed in an earlier run: {status}")
-            for future in as_completed(list(futures.values())):
+            for future in _completed(client, list(futures.values()), stall_s):
                 i = index_of[future.key]
                 if future.status == "error":
                     errors.append(f"movement {i}: {future.exception()!r}")
@@ -420,6 +471,21 @@ def build_database(
         wall_s=time.perf_counter() - start_time,
         failures=failures,
     )
+
+
+def _completed(client: object, futures: list[object], stall_s: float) -> Iterator[object]:
+    """Each of ``futures`` as it completes; the cluster is checked while none does."""
+    from distributed import wait
+
+    pending = set(futures)
+    while pending:
+        try:
+            done = wait(pending, timeout=CHECK_EVERY_S, return_when="FIRST_COMPLETED").done
+        except TimeoutError:
+            check_cluster(client, "the Dask cluster", stall_s)
+            continue
+        pending -= done
+        yield from done
 
 
 def _failure_line(i: int, movement: Movement) -> str:
