@@ -286,6 +286,84 @@ def params_arm(params: Mapping[str, Any], where: str) -> ArmModel:
     )
 
 
+def recorded_arm(db: Database, where: str) -> ArmModel:
+    """The arm a synthesized database embeds (``params["arm"]``), checked at every level.
+
+    The embedded URDF text must have its own recorded hash (``params.arm.urdf_sha256``) and
+    the file's model hash (root attribute ``model_sha256``), and load as a valid arm (masses
+    and inertias, :class:`primopt.arm.ArmModel`); otherwise a :class:`DatabaseError` (or a
+    :class:`ModelError`) names the file and the field. Files from before the arm travelled
+    with the data load the model they name (:func:`params_arm`).
+    """
+    from primopt.arm import ArmSpec
+
+    arm = db.params.get("arm")
+    if not isinstance(arm, dict):
+        return params_arm(db.params, where)
+    label = f"{where} (params.arm)"
+    text = arm.get("urdf")
+    if not isinstance(text, str) or arm.get("urdf_sha256") != _sha256(text):
+        raise DatabaseError(
+            f"{where}: params.arm.urdf is not the text of params.arm.urdf_sha256 (changed, or "
+            "missing); the embedded arm is not used"
+        )
+    spec = ArmSpec.from_dict(arm, where=label)
+    recorded = str(db.attrs.get("model_sha256", ""))
+    if spec.sha256 != recorded:
+        raise DatabaseError(
+            f"{where}: params.arm.urdf has sha256 {spec.sha256[:12]}..., the file's "
+            f"model_sha256 is {recorded[:12]}...: the embedded arm is not the one the "
+            "movements were made with; not used"
+        )
+    try:
+        return spec.load()
+    except ModelError as error:
+        raise ModelError(f"{label}: the embedded arm does not load: {error}") from error
+
+
+def _sha256(text: str) -> str:
+    """SHA-256 (hex) of ``text`` in UTF-8, as :attr:`primopt.arm.ArmSpec.sha256`."""
+    import hashlib
+
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def check_models_folder(db: Database, path: str | os.PathLike[str]) -> dict[str, Path]:
+    """Check the models folder of a recorded database against the hashes it records.
+
+    Each model a movement names (label ``model_name``) must be ``<folder>/<name>.urdf``, a
+    regular file whose SHA-256 is the movement's ``model_sha256`` label (the text the import
+    wrote, which loaded then: a changed mass changes the hash). A missing folder is not
+    checked (the commands that need it say so); a tampered one is a :class:`DatabaseError`
+    naming the URDF and the field. Returns the checked URDFs by model name.
+    """
+    import hashlib
+
+    folder = models_folder(db, path)
+    names, shas = db.labels.get("model_name"), db.labels.get("model_sha256")
+    if db.attrs.get("source") != "recorded" or names is None or not folder.is_dir():
+        return {}
+    wanted: dict[str, set[str]] = {}
+    for name, sha in zip(names, shas if shas is not None else [""] * len(names), strict=True):
+        wanted.setdefault(str(name), set()).add(str(sha))
+    checked: dict[str, Path] = {}
+    for name, recorded in sorted(wanted.items()):
+        urdf = folder / f"{name}.urdf"
+        if not urdf.is_file() or urdf.is_symlink():
+            raise DatabaseError(
+                f"{urdf}: missing or not a regular file (model_name {name!r} of {path})"
+            )
+        digest = hashlib.sha256(urdf.read_bytes()).hexdigest()
+        if recorded - {digest}:
+            shown = ", ".join(sorted(sha[:12] + "..." for sha in recorded))
+            raise DatabaseError(
+                f"{urdf}: sha256 {digest[:12]}... differs from the model_sha256 {shown} that "
+                f"{path} records for it: the models folder was changed; not used"
+            )
+        checked[name] = urdf
+    return checked
+
+
 def override_arm(model: object, tip_frame: str | None = None) -> ArmModel | None:
     """The arm given instead of a file's own: an ``ArmModel``, a bundled name or a URDF path."""
     from primopt.arm import ArmModel
@@ -308,7 +386,7 @@ def database_arm(
 
     arm = override_arm(model, tip_frame)
     if arm is None:
-        arm = params_arm(db.params, where)
+        arm = recorded_arm(db, where)
     check_layout(arm, database_joints(db) or arm.joint_names, where)
     return arm
 

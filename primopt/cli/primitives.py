@@ -16,6 +16,22 @@ from primopt.errors import InputError
 from primopt.store import check_not_input, check_output, one_writer
 
 
+def _check_arm(path: str) -> None:
+    """Refuse a database whose arm is tampered or broken, before any work.
+
+    Its embedded arm (synthesized) or models folder (recorded) not the hashes it records, or
+    an embedded arm that does not load.
+    """
+    from primopt.database import read_database
+    from primopt.files import check_models_folder, recorded_arm
+
+    db = read_database(path, allow_partial=True)
+    if db.attrs.get("source") == "recorded":
+        check_models_folder(db, path)
+    elif isinstance(db.params.get("arm"), dict):
+        recorded_arm(db, path)
+
+
 def cmd_extract(args: argparse.Namespace) -> int:
     """Extract primitives from databases."""
     from primopt.primitives import extract, save_primitives
@@ -30,6 +46,8 @@ def cmd_extract(args: argparse.Namespace) -> int:
             raise InputError(
                 "OUT.h5", out, "a new file name (primitives files are not overwritten)"
             )
+        for source in sources:  # primitives of a tampered arm would be refused later by reach
+            _check_arm(source)
         p = extract(
             sources,
             k_max=args.k_max,

@@ -221,6 +221,7 @@ def _subject_arm(args: argparse.Namespace, primitives: object) -> object:
     for folder in folders:
         urdf = folder / f"{name}.urdf"
         if urdf.is_file():
+            _check_subject_model(primitives, folder)
             return human_arm(urdf, name)
     known = sorted({u.stem for f in folders if f.is_dir() for u in f.glob("*.urdf")})
     raise InputError(
@@ -228,6 +229,32 @@ def _subject_arm(args: argparse.Namespace, primitives: object) -> object:
         f"{args.subject} {args.arm}",
         f"a model in {', '.join(map(str, folders)) or 'a models folder (--models)'}"
         + (f": one of {', '.join(known)}" if known else " (none found)"),
+    )
+
+
+def _check_subject_model(primitives: object, folder: Path) -> None:
+    """Refuse a tampered models folder of the primitives' sources.
+
+    Its URDFs must have the hashes a source database of the primitives records, when that
+    database is at hand beside it (else a warning says they are not checked).
+    """
+    import warnings
+
+    from primopt.database import read_database
+    from primopt.files import check_models_folder, models_folder
+
+    for source in primitives.sources:
+        path = Path(str(source.get("path", "")))
+        if not path.is_file():
+            continue
+        db = read_database(path, allow_partial=True)
+        if models_folder(db, path).resolve() == folder.resolve():
+            check_models_folder(db, path)
+            return
+    warnings.warn(
+        f"{folder}: no source database of the primitives beside it; its models' hashes are "
+        "not checked",
+        stacklevel=2,
     )
 
 

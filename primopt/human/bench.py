@@ -179,11 +179,13 @@ def _bias_share(rows: list[Row]) -> float:
 
 
 def _models_dir(db: Database, path: Path, models_dir: str | Path | None) -> Path:
-    from primopt.files import models_folder
+    from primopt.files import check_models_folder, models_folder
 
     folder = models_folder(db, path, models_dir)
     if not folder.is_dir():
         raise DatabaseError(f"{folder}: models folder of {path} not found (models_dir)")
+    if models_dir is None:
+        check_models_folder(db, path)  # the database's own: its URDFs have the recorded hashes
     return folder
 
 

@@ -196,8 +196,27 @@ def log_movement(
 
 # ------------------------------------------------------------------------------- databases
 def _arm_finder(db: Database, db_path: Path) -> Any:
-    """Return ``arm(k) -> (ArmModel | None, notes)`` for record ``k`` of ``db``."""
+    """Return ``arm(k) -> (ArmModel | None, notes)`` for record ``k`` of ``db``.
+
+    A tampered arm is refused before anything is logged (:class:`DatabaseError` naming the
+    file and the field): a models folder whose URDFs are not the hashes the database records
+    (:func:`primopt.files.check_models_folder`), an embedded arm whose text is not its hash
+    or the file's ``model_sha256`` (:func:`primopt.files.recorded_arm`). A missing models
+    folder is a note: the movements are drawn without an arm.
+    """
+    from primopt.files import check_models_folder, recorded_arm
+
     cache: dict[str, tuple[ArmModel | None, list[str]]] = {}
+    if db.attrs.get("source") == "recorded":
+        check_models_folder(db, db_path)
+    else:
+        try:
+            cache[str(db_path)] = (recorded_arm(db, str(db_path)), [])
+        except (PrimoptError, OSError, RuntimeError, ValueError) as error:
+            if isinstance(error, DatabaseError) or isinstance(db.params.get("arm"), dict):
+                raise  # tampered or broken: an embedded arm is refused, not drawn without
+            # a file from before the arm travelled with the data, naming a model not found
+            cache[str(db_path)] = (None, [f"arm model {db_path} could not be loaded ({error})"])
 
     def load(key: str, make: Any) -> tuple[ArmModel | None, list[str]]:
         if key not in cache:
@@ -212,7 +231,6 @@ def _arm_finder(db: Database, db_path: Path) -> Any:
 
         folder = models_folder(db, db_path)
         names = db.labels.get("model_name")
-        shas = db.labels.get("model_sha256")
 
         def recorded(k: int) -> tuple[ArmModel | None, list[str]]:
             if names is None:
@@ -220,16 +238,12 @@ def _arm_finder(db: Database, db_path: Path) -> Any:
             name = str(names[k])
             urdf = folder / f"{name}.urdf"
             arm, notes = load(str(urdf), lambda: human_arm(urdf, name))
-            if arm is not None and shas is not None and arm.urdf_sha256 != str(shas[k]):
-                notes = [*notes, f"{urdf.name} differs from the model the movement was fit with"]
             return arm, notes
 
         return recorded
 
-    from primopt.files import params_arm
-
     def synthesized(k: int) -> tuple[ArmModel | None, list[str]]:
-        return load(str(db_path), lambda: params_arm(db.params, str(db_path)))
+        return cache[str(db_path)]
 
     return synthesized
 
