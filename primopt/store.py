@@ -50,18 +50,32 @@ def fsync(path: Path) -> None:
         os.close(fd)
 
 
+def _named(path: Path) -> Path:
+    """``path`` with a last name to put a suffix on (``.`` or ``..``: the folder's own)."""
+    path = Path(path)
+    if path.name and path.name != "..":
+        return path
+    named = Path(os.path.abspath(path))
+    if not named.name:
+        raise InputError("path", str(path), "a file or folder with a name (not /)")
+    return named
+
+
 def tmp_name(path: Path) -> Path:
     """Return the temporary name ``path`` is written under before its atomic rename."""
+    path = _named(path)
     return path.with_name(path.name + ".tmp")
 
 
 def journal_dir(path: Path) -> Path:
     """Return the journal folder of ``path`` (a database's not yet merged movements)."""
+    path = _named(path)
     return path.with_name(path.name + ".journal")
 
 
 def lock_name(path: Path) -> Path:
     """Return the lock file held while ``path`` is being written."""
+    path = _named(path)
     return path.with_name(path.name + ".lock")
 
 
@@ -262,6 +276,32 @@ def check_not_input(
                     name, str(path), f"a file that is not an input of this command ({source})"
                 )
     return path
+
+
+def check_folder_not_input(
+    name: str, folder: str | os.PathLike[str], *inputs: str | os.PathLike[str] | None
+) -> Path:
+    """Refuse, before any work, an output ``folder`` that is, holds or lies in an input.
+
+    Links are resolved: an output folder that is one of the ``inputs`` (a file or a folder),
+    that contains one (its files could be replaced by the outputs) or that lies inside an
+    input folder (a dataset is never written into) is an :class:`InputError` naming the option
+    ``name``. ``None`` inputs are skipped.
+    """
+    folder = Path(folder)
+    out = Path(os.path.realpath(folder))
+    for source in inputs:
+        if source is None:
+            continue
+        real = Path(os.path.realpath(source))
+        if real == out or out in real.parents or (real.is_dir() and real in out.parents):
+            raise InputError(
+                name,
+                str(folder),
+                f"a folder apart from the inputs of this command ({source} is, or is in, or "
+                "holds it)",
+            )
+    return folder
 
 
 def _writable(folder: Path) -> bool:

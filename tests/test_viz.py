@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import re
 import shutil
@@ -65,8 +66,13 @@ def real_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return path
 
 
-def _recorded_db(path: Path, models_dir: str = "nowhere_models") -> Path:
-    """A recorded-style database whose per-movement model folder does not exist."""
+def _recorded_db(
+    path: Path, models_dir: str = "nowhere_models", model_sha256: str = "0" * 64
+) -> Path:
+    """A recorded-style database whose per-movement model folder does not exist.
+
+    ``model_sha256``: the hash its movement records for its model ``human_X_right``.
+    """
     arm = ArmModel.bundled("hrp2")
     samples = 15
     t = np.linspace(0.0, 1.0, samples)
@@ -112,7 +118,7 @@ def _recorded_db(path: Path, models_dir: str = "nowhere_models") -> Path:
             solve_s=float("nan"),
             final_error_m=0.0,
         )
-        labels = {"model_name": "human_X_right", "model_sha256": "0" * 64, "participant": "X"}
+        labels = {"model_name": "human_X_right", "model_sha256": model_sha256, "participant": "X"}
         writer.write(0, movement, labels=labels)
     return path
 
@@ -376,7 +382,6 @@ def test_recorded_database_without_its_models(tmp_path: Path) -> None:
 
 
 def test_recorded_database_with_its_models(tmp_path: Path) -> None:
-    db_path = _recorded_db(tmp_path / "human.h5", models_dir="human_models")
     (tmp_path / "human_models").mkdir()
     # stand-in for the participant's URDF: the HRP-2 arm with a 'fingertip' frame, on an
     # 'arm_frame' base like the importer's models
@@ -387,8 +392,14 @@ def test_recorded_database_with_its_models(tmp_path: Path) -> None:
         'type="fixed"><parent link="arm_frame"/><child link="shoulder_base"/></joint>',
     )
     (tmp_path / "human_models" / "human_X_right.urdf").write_text(text)
-    with pytest.warns(RuntimeWarning, match="differs from the model"):
-        out = viz.view(db_path, save=tmp_path / "human.rrd")
+    # a models folder whose URDF is not the one the movement records is refused, not drawn
+    stale = _recorded_db(tmp_path / "stale.h5", models_dir="human_models")
+    with pytest.raises(DatabaseError, match="model_sha256"):
+        viz.view(stale, save=tmp_path / "stale.rrd")
+    assert not (tmp_path / "stale.rrd").exists()
+    sha = hashlib.sha256(text.encode()).hexdigest()
+    db_path = _recorded_db(tmp_path / "human.h5", models_dir="human_models", model_sha256=sha)
+    out = viz.view(db_path, save=tmp_path / "human.rrd")
     entities = read_rrd(out)
     assert "/movement/0/arm/segments" in entities
     assert "/movement/0/joints/R_ELBOW_P" in entities

@@ -22,7 +22,7 @@ from primopt.cli.options import (
 )
 from primopt.cli.output import print_json
 from primopt.errors import DatabaseError, InputError
-from primopt.store import check_not_input, check_output, one_writer
+from primopt.store import check_folder_not_input, check_not_input, check_output, one_writer
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -31,6 +31,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from primopt.store import write_text
 
     check_output("--out", args.out, folder=True)
+    check_folder_not_input("--out", args.out, args.dataset)
+    if args.dataset is not None:  # a bad dataset is one line now, not after the build
+        from primopt.human.model import read_subjects
+
+        read_subjects(args.dataset)
     Path(args.out).mkdir(parents=True, exist_ok=True)
     with one_writer(args.out):
         summary = run_demo(
@@ -55,6 +60,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         raise InputError("--robot/--human", None, "at least one database")
     out = check_output("--out", args.out, folder=True)
     check_not_input("--out", out, args.robot, args.human)
+    check_folder_not_input("--out", out, args.robot, args.human)
     if args.robot is not None:
         from primopt.database import read_database
 

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from xml.sax.saxutils import escape
@@ -135,6 +136,10 @@ def read_subjects(dataset_dir: str | Path) -> dict[str, Subject]:
     return read_subjects_csv(path)
 
 
+#: A participant code as it may name files: ``ADL001``.
+_CODE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+
+
 def read_subjects_csv(path: str | Path) -> dict[str, Subject]:
     """Read a subjects table in the layout of UE-ADL's ``subjects.csv``: code -> :class:`Subject`.
 
@@ -149,9 +154,26 @@ def read_subjects_csv(path: str | Path) -> dict[str, Subject]:
     path = Path(path)
     if not path.is_file():
         raise DatabaseError(f"{path}: no such subjects CSV")
+    try:
+        return _read_subjects(path)
+    except (UnicodeDecodeError, csv.Error) as error:
+        raise DatabaseError(f"{path}: not a UTF-8 CSV table ({error})") from error
+
+
+def _read_subjects(path: Path) -> dict[str, Subject]:
+    """The rows of :func:`read_subjects_csv`'s ``path``."""
     subjects = {}
     with path.open(newline="", encoding="utf-8-sig") as f:
-        for row in csv.DictReader(f):
+        for line, row in enumerate(csv.DictReader(f), start=2):
+            code = row.get("participant")
+            if not (isinstance(code, str) and _CODE.fullmatch(code) and ".." not in code):
+                # the code names files and folders (models, trials): never a path of its own
+                raise InputError(
+                    f"{path}: line {line}, participant",
+                    code,
+                    "a participant code of letters, digits, '_', '-' or '.' (at most 64, no "
+                    "'/', '..', NUL or control characters)",
+                )
             try:
                 subject = Subject(
                     participant=row["participant"],
