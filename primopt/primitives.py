@@ -249,7 +249,9 @@ def _pca(x: np.ndarray, k_max: int) -> tuple[np.ndarray, np.ndarray, np.ndarray,
     _, s, vt = np.linalg.svd(x, full_matrices=False)
     rank = int(np.sum(s > s[0] * 1e-12)) if s.size and s[0] > 0 else 0
     if k_max > rank:
-        raise InputError("k_max", k_max, f"at most the rank of the data, {rank}")
+        raise InputError(
+            "k_max", k_max, f"a number of primitives in [1, {rank}] (the rank of the data, {rank})"
+        )
     energy = s**2
     total = float(np.sum(x**2))
     error = total - np.cumsum(energy[:k_max])

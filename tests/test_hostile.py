@@ -7,6 +7,7 @@ import contextlib
 import json
 import os
 import re
+import shutil
 import socket
 import subprocess
 import sys
@@ -14,7 +15,7 @@ import threading
 import time
 import urllib.error
 import urllib.request
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import casadi as ca
@@ -1407,3 +1408,260 @@ def test_a_journal_entry_whose_name_lies_is_never_read_and_blocks_nothing(tmp_pa
     assert sorted(rebuilt.index.tolist()) == list(range(len(plan.start_index)))
     k = rebuilt.index.tolist().index(2)
     np.testing.assert_allclose(rebuilt.target[k], plan.grid_points[plan.target_index[2]])
+
+
+# ------------------------------------------------- round two: a refusing disk, tampered arms
+def under_file_limit(limit: int) -> Callable[[], None]:
+    """A ``preexec_fn`` that limits the files the command writes to ``limit`` bytes."""
+    import resource
+
+    def limits() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    return limits
+
+
+@pytest.mark.e2e
+@pytest.mark.parametrize(
+    "command, out",
+    [
+        (("extract", "{db}", "{out}", "--k-max", 5), "p.h5"),
+        (("view", "{db}", "--save", "{out}", "--quiet"), "v.rrd"),
+        (("export", "{db}", "{out}", "--rate", 100, "--fit-limits", "--quiet"), "e.npz"),
+        (("human-model", "{out}", "--height", 1.7, "--mass", 60), "h.urdf"),
+    ],
+    ids=["extract", "view-save", "export", "human-model"],
+)
+def test_a_file_size_limit_is_one_line_naming_the_file_and_leaves_nothing(
+    small, tmp_path, command, out
+):
+    """Under ``ulimit -f`` (HDF5 used to print dozens of tracebacks, then segfault)."""
+    db, _ = small
+    out = tmp_path / out
+    args = [str(a).format(db=db, out=out) for a in command]
+    run = primopt(*args, preexec_fn=under_file_limit(4096), timeout=300)
+    refused(run, f"{out}: not written (File too large", code=1)
+    assert not out.exists() and leftovers(tmp_path) == []
+    assert primopt(*args, timeout=300).returncode == 0  # the same command, no limit: written
+    assert out.stat().st_size > 4096
+
+
+@pytest.mark.e2e
+def test_a_build_under_a_file_size_limit_stops_with_one_line_and_resumes(tmp_path):
+    out = tmp_path / "db.h5"
+    args = ("--grid", "small", "--samples", 20, "--workers", 1, "--quiet")
+    run = primopt("build-db", out, *args, preexec_fn=under_file_limit(48 * 1024), timeout=300)
+    refused(run, f"{out}: not written (File too large", code=1)
+    assert leftovers(tmp_path) == []
+    done = read_database(out, allow_partial=True).movements  # what fitted: a partial build
+    resumed = primopt("build-db", out, *args, "--resume", timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert read_database(out).movements == 16 > done
+
+
+@pytest.mark.e2e
+def test_standard_output_on_a_full_device_is_one_line(small):
+    db, prims = small
+    for args in (("db", "info", db), ("primitives", "info", prims, "--json")):
+        with open("/dev/full", "w") as full:
+            run = subprocess.run(
+                [sys.executable, "-m", "primopt.cli", *map(str, args)],
+                stdout=full,
+                stderr=subprocess.PIPE,
+                text=True,
+                timeout=120,
+            )
+        assert run.stderr == "primopt: error: standard output: No space left on device\n"
+        assert run.returncode == 1
+
+
+def tamper(src: Path, dst: Path, change: Callable[[dict, h5py.File], None]) -> Path:
+    """A copy of database ``src`` whose embedded arm ``change(params, file)`` edits."""
+    copy(src, dst)
+    with h5py.File(dst, "r+") as f:
+        params = json.loads(f.attrs["params"])
+        change(params, f)
+        f.attrs["params"] = json.dumps(params)
+    return dst
+
+
+def sha(text: str) -> str:
+    import hashlib
+
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def heavier(params: dict, f: h5py.File) -> str:
+    """The embedded URDF's first mass changed; returns the new text."""
+    urdf = params["arm"]["urdf"].replace('<mass value="', '<mass value="1', 1)
+    params["arm"]["urdf"] = urdf
+    return urdf
+
+
+def stale_file_hash(params: dict, f: h5py.File) -> None:
+    params["arm"]["urdf_sha256"] = sha(heavier(params, f))  # the file's model_sha256 is stale
+
+
+def negative_masses(params: dict, f: h5py.File) -> None:
+    urdf = re.sub(r'<mass value="([0-9.]+)"', r'<mass value="-\1"', params["arm"]["urdf"])
+    params["arm"]["urdf"] = urdf
+    params["arm"]["urdf_sha256"] = f.attrs["model_sha256"] = sha(urdf)  # every hash agrees
+
+
+@pytest.mark.e2e
+@pytest.mark.parametrize(
+    "change, words",
+    [
+        (heavier, ("params.arm.urdf is not the text of params.arm.urdf_sha256",)),
+        (stale_file_hash, ("params.arm.urdf has sha256", "model_sha256")),
+        (negative_masses, ("params.arm", "the embedded arm does not load", "mass -")),
+    ],
+    ids=["own-hash-stale", "file-hash-stale", "negative-masses"],
+)
+def test_a_tampered_embedded_arm_is_refused_by_every_command_that_uses_it(
+    small, tmp_path, change, words
+):
+    """extract used to write primitives of it (that reach refused later); export used it."""
+    db = tamper(small[0], tmp_path / "t.h5", change)
+    outs = {"extract": tmp_path / "p.h5", "export": tmp_path / "e.csv", "view": tmp_path / "v.rrd"}
+    runs = {
+        "extract": primopt("extract", db, outs["extract"], "--k-max", 5),
+        "export": primopt("export", db, outs["export"], "--rate", 100, "--fit-limits"),
+        "view": primopt("view", db, "--save", outs["view"], "--quiet"),
+    }
+    for name, run in runs.items():
+        refused(run, str(db), *words)
+        assert not outs[name].exists(), name
+    assert leftovers(tmp_path) == []
+
+
+@pytest.mark.dataset
+@pytest.mark.e2e
+def test_a_tampered_models_folder_is_refused_naming_the_urdf(adl001_forward, tmp_path):
+    recorded, _ = adl001_forward
+    db = copy(recorded, tmp_path / "human.h5")
+    models = tmp_path / "human_models"
+    shutil.copytree(recorded.with_name("human_models"), models)
+    urdf = next(models.glob("*.urdf"))
+    urdf.write_text(urdf.read_text().replace('<mass value="', '<mass value="-', 1))
+    for args, out in (
+        (("extract", db, tmp_path / "p.h5", "--k-max", 3), tmp_path / "p.h5"),
+        (("view", db, "--save", tmp_path / "v.rrd", "--quiet"), tmp_path / "v.rrd"),
+    ):
+        refused(primopt(*args), str(urdf), "differs from the model_sha256")
+        assert not out.exists()
+
+
+@contextlib.contextmanager
+def dask_process(*args: str) -> Iterator[subprocess.Popen]:
+    """A ``dask`` scheduler or worker process (``python -m distributed.cli.dask_<args>``)."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", f"distributed.cli.dask_{args[0]}", *args[1:]],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        yield process
+    finally:
+        process.kill()
+        process.wait(30)
+
+
+def wait_listening(port: int, timeout: float = 30) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.1)
+    raise AssertionError(f"nothing listens on port {port}")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.e2e
+def test_a_scheduler_no_worker_joins_or_that_stalls_mid_build_is_one_line(tmp_path):
+    """A real scheduler: with no worker, then stopped (SIGSTOP) once the build has begun."""
+    import signal
+
+    port = free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    options = ("--host", "127.0.0.1", "--port", str(port), "--no-dashboard")
+    with dask_process("scheduler", *options) as scheduler:
+        wait_listening(port)
+        start = time.monotonic()
+        run = build_on(address, tmp_path / "a.h5", "--scheduler-timeout", 2, timeout=60)
+        refused(run, address, "has no worker: none joined within 2 s", code=1)
+        assert time.monotonic() - start < 30
+        worker = ("worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard")
+        with dask_process(*worker):
+            out = tmp_path / "b.h5"
+            args = ["build-db", out, "--grid", "small", "--samples", 20, "--no-compile"]
+            args += ["--quiet", "--scheduler", address, "--scheduler-timeout", 3]
+            with subprocess.Popen(
+                [sys.executable, "-m", "primopt.cli", *map(str, args)],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                text=True,
+            ) as build:
+                journal = tmp_path / "b.h5.journal"
+                deadline = time.monotonic() + 120
+                while not (journal.is_dir() and any(journal.iterdir())):
+                    assert build.poll() is None and time.monotonic() < deadline, build.stderr
+                    time.sleep(0.05)
+                scheduler.send_signal(signal.SIGSTOP)  # the handshake done, then silence
+                try:
+                    _, stderr = build.communicate(timeout=60)
+                finally:
+                    scheduler.send_signal(signal.SIGCONT)
+    assert build.returncode == 1, stderr
+    assert stderr.strip().splitlines()[-1] == (
+        "primopt: error: the Dask cluster stopped answering (nothing within 3 s)"
+    )
+    assert "Traceback" not in stderr
+    done = read_database(out, allow_partial=True).movements
+    assert 0 < done < 16  # what was stored stays (build-db --resume continues it)
+
+
+@pytest.mark.e2e
+def test_report_and_demo_outputs_apart_from_their_inputs(small, tmp_path):
+    db = copy(small[0], tmp_path / "db.h5")
+    before = db.read_bytes()
+    for out in (tmp_path, tmp_path / "db.h5", ".."):
+        run = primopt("report", "--robot", db, "--out", out, cwd=tmp_path / "..")
+        refused(run, "--out", "a folder apart from the inputs")
+    dataset = tmp_path / "ds"
+    dataset.mkdir()
+    (dataset / "subjects.csv").write_text("participant,sex\n")
+    refused(primopt("demo", "--dataset", dataset, "--out", dataset / "out"), "apart from")
+    refused(primopt("demo", "--dataset", tmp_path / "none", "--out", tmp_path / "d"), "none")
+    assert db.read_bytes() == before and not (dataset / "out").exists()
+    assert not (tmp_path / "d").exists()
+
+
+@pytest.mark.e2e
+@pytest.mark.parametrize("code", ["../evil", "a/b", "A\x00B", "A\x1bB", "A\nB"])
+def test_a_participant_code_that_is_not_a_plain_name_is_refused(tmp_path, code):
+    """The code names the models and their folders: never a path, NUL or control character."""
+    dataset = tmp_path / "ds"
+    dataset.mkdir()
+    head = "participant,sex,height_m,mass_kg,left_upper_arm_mm,left_forearm_mm"
+    head += ",right_upper_arm_mm,right_forearm_mm\n"
+    quoted = '"' + code.replace('"', '""') + '"'
+    (dataset / "subjects.csv").write_text(head + f"{quoted},F,1.7,60,300,250,300,250\n")
+    run = primopt("import-mocap", dataset, tmp_path / "o.h5")
+    refused(run, "subjects.csv: line 2, participant")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds"]
+    (dataset / "subjects.csv").write_bytes(b"\xff\xfe\x00")
+    refused(primopt("import-mocap", dataset, tmp_path / "o.h5"), "not a UTF-8 CSV table")
+
+
+@pytest.mark.e2e
+def test_extract_k_max_above_the_rank_names_the_valid_range(small, tmp_path):
+    run = primopt("extract", small[0], tmp_path / "p.h5", "--k-max", 50)
+    refused(run, "k_max: got 50", "in [1, 16]")
+    assert not (tmp_path / "p.h5").exists()
