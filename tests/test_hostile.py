@@ -1423,27 +1423,27 @@ def under_file_limit(limit: int) -> Callable[[], None]:
 
 @pytest.mark.e2e
 @pytest.mark.parametrize(
-    "command, out",
+    "command, out, limit",
     [
-        (("extract", "{db}", "{out}", "--k-max", 5), "p.h5"),
-        (("view", "{db}", "--save", "{out}", "--quiet"), "v.rrd"),
-        (("export", "{db}", "{out}", "--rate", 100, "--fit-limits", "--quiet"), "e.npz"),
-        (("human-model", "{out}", "--height", 1.7, "--mass", 60), "h.urdf"),
+        (("extract", "{db}", "{out}", "--k-max", 5), "p.h5", 4096),
+        (("view", "{db}", "--save", "{out}", "--quiet"), "v.rrd", 4096),
+        (("export", "{db}", "{out}", "--rate", 100, "--fit-limits", "--quiet"), "e.npz", 4096),
+        (("human-model", "{out}", "--height", 1.7, "--mass", 60), "h.urdf", 512),
     ],
     ids=["extract", "view-save", "export", "human-model"],
 )
 def test_a_file_size_limit_is_one_line_naming_the_file_and_leaves_nothing(
-    small, tmp_path, command, out
+    small, tmp_path, command, out, limit
 ):
     """Under ``ulimit -f`` (HDF5 used to print dozens of tracebacks, then segfault)."""
     db, _ = small
     out = tmp_path / out
     args = [str(a).format(db=db, out=out) for a in command]
-    run = primopt(*args, preexec_fn=under_file_limit(4096), timeout=300)
+    run = primopt(*args, preexec_fn=under_file_limit(limit), timeout=300)
     refused(run, f"{out}: not written (File too large", code=1)
     assert not out.exists() and leftovers(tmp_path) == []
     assert primopt(*args, timeout=300).returncode == 0  # the same command, no limit: written
-    assert out.stat().st_size > 4096
+    assert out.stat().st_size > limit
 
 
 @pytest.mark.e2e
@@ -1631,9 +1631,10 @@ def test_a_scheduler_no_worker_joins_or_that_stalls_mid_build_is_one_line(tmp_pa
 def test_report_and_demo_outputs_apart_from_their_inputs(small, tmp_path):
     db = copy(small[0], tmp_path / "db.h5")
     before = db.read_bytes()
-    for out in (tmp_path, tmp_path / "db.h5", ".."):
-        run = primopt("report", "--robot", db, "--out", out, cwd=tmp_path / "..")
+    for out in (tmp_path, ".", ".."):  # the folder holding the input, or one above it
+        run = primopt("report", "--robot", db, "--out", out, cwd=tmp_path)
         refused(run, "--out", "a folder apart from the inputs")
+    refused(primopt("report", "--robot", db, "--out", db), "--out", "a folder (this is a file)")
     dataset = tmp_path / "ds"
     dataset.mkdir()
     (dataset / "subjects.csv").write_text("participant,sex\n")

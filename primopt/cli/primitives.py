@@ -1,8 +1,8 @@
 """Commands that extract primitives and inspect them: extract, primitives info, primitives eval.
 
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
-:mod:`primopt.errors`; :mod:`primopt.primitives` and :mod:`primopt.database` inside the
-commands.
+:mod:`primopt.errors`; :mod:`primopt.primitives`, :mod:`primopt.database` and
+:mod:`primopt.files` (the arm checks) inside the commands.
 """
 
 from __future__ import annotations

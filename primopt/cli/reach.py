@@ -3,7 +3,8 @@
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
 :mod:`primopt.errors`, :mod:`primopt.jsonsafe`; inside the functions :mod:`primopt.reach`,
 :mod:`primopt.primitives`, :mod:`primopt.synthesis.build`, :mod:`primopt.arm`,
-:mod:`primopt.files`, :mod:`primopt.recorded`, :mod:`primopt.human`, :mod:`primopt.viz`.
+:mod:`primopt.files`, :mod:`primopt.recorded`, :mod:`primopt.human`, :mod:`primopt.viz`,
+:mod:`primopt.database` (a models folder checked against its database).
 """
 
 from __future__ import annotations

@@ -2,7 +2,8 @@
 
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
 :mod:`primopt.errors`, numpy; inside the commands :mod:`primopt.paper` (demo, report,
-table1), :mod:`primopt.database`, :mod:`primopt.primitives`.
+table1), :mod:`primopt.database`, :mod:`primopt.primitives`, :mod:`primopt.human.model`
+(demo's ``--dataset`` read first).
 """
 
 from __future__ import annotations

@@ -8,13 +8,13 @@ takes the 6 joint angles of the arm convention from those channels or computes t
 four points (:func:`angles_from_points`) and resamples it like
 :func:`primopt.human.trials.map_trial`. Method and accuracy against the recorded UE-ADL
 angles: ``docs/mocap.md``.
-May use: json, numpy, :mod:`primopt.human.readers`, :mod:`primopt.human.signals`,
-:mod:`primopt.human.trials`, :mod:`primopt.recorded`, :mod:`primopt.errors`.
+May use: numpy, :mod:`primopt.human.readers`, :mod:`primopt.human.signals`,
+:mod:`primopt.human.trials`, :mod:`primopt.recorded`, :mod:`primopt.errors`,
+:mod:`primopt.jsonsafe`.
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,6 +24,7 @@ from primopt.errors import InputError, TrialRejected
 from primopt.human.readers import MarkerTrial
 from primopt.human.signals import arm_frame, lowpass, resample
 from primopt.human.trials import SAMPLES, RecordedTrial, marker_mean
+from primopt.jsonsafe import loads, read_bounded
 from primopt.recorded import JOINTS
 
 #: The points a marker map names, proximal to distal.
@@ -103,6 +104,10 @@ def _angle_channels(path: Path, value: object) -> tuple[tuple[str, int | None], 
     return tuple(out)
 
 
+#: The largest marker map read, bytes (a map is a few hundred).
+MAP_BYTES = 1 << 20
+
+
 def read_marker_map(path: str | Path) -> MarkerMap:
     """Read a marker map JSON file (``docs/mocap.md``).
 
@@ -112,9 +117,9 @@ def read_marker_map(path: str | Path) -> MarkerMap:
         If the file is missing, not JSON, or lacks or mistypes a key.
     """
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+    try:  # bounded: a device or a pipe is cut, never read to its end
+        data = loads(read_bounded(path, MAP_BYTES))
+    except (OSError, ValueError) as error:  # BoundError and a bad JSON or UTF-8 are ValueErrors
         raise InputError("--markers", str(path), f"a readable JSON marker map ({error})") from error
     if not isinstance(data, dict):
         raise InputError("--markers", str(path), "a JSON object")

@@ -33,7 +33,7 @@ import numpy as np
 
 from primopt.errors import DatabaseError, InputError
 from primopt.errors import LimitError as LimitError  # importable here too, its former home
-from primopt.jsonsafe import finite
+from primopt.jsonsafe import finite, loads, read_bounded
 from primopt.robot.timing import (
     EffortCurve,
     Fit,
@@ -604,7 +604,7 @@ def _split(
 
 
 def _read_csv(path: Path) -> list[Trajectory]:
-    text = path.read_text(encoding="utf-8")
+    text = read_bounded(path).decode("utf-8")  # a device or a pipe is cut, never read to its end
     rows = list(csv.reader(io.StringIO(text)))
     header, body = rows[0], rows[1:]
     if header[:2] != ["movement", "time"] or (len(header) - 2) % len(FIELDS):
@@ -620,8 +620,8 @@ def _read_csv(path: Path) -> list[Trajectory]:
 
 
 def _read_json(path: Path) -> list[Trajectory]:
-    body = json.loads(path.read_text(encoding="utf-8"))
-    if body.get("schema") != SCHEMA:
+    body = loads(read_bounded(path))
+    if not isinstance(body, dict) or body.get("schema") != SCHEMA:
         raise ValueError(f"schema {body.get('schema')!r}, expected {SCHEMA!r}")
     out = []
     for item in body["trajectories"]:
