@@ -279,6 +279,25 @@ def victim_link(name: str) -> Callable[[Path], None]:
     return stage
 
 
+def fifo(name: str, data: bytes, forever: bool = False) -> Callable[[Path], None]:
+    """A named pipe ``name`` whose writer (a thread) sends ``data`` (again and again while
+    the reader reads, with ``forever``), then closes it."""
+
+    def stage(folder: Path) -> None:
+        path = folder / name
+        os.mkfifo(path)
+
+        def writer() -> None:
+            with contextlib.suppress(OSError), open(path, "wb") as pipe:
+                pipe.write(data)
+                while forever:
+                    pipe.write(data)
+
+        threading.Thread(target=writer, daemon=True).start()
+
+    return stage
+
+
 def dangling_link(name: str) -> Callable[[Path], None]:
     def stage(folder: Path) -> None:
         (folder / name).symlink_to(folder / "planted-target")
@@ -671,9 +690,12 @@ def cases(servers: dict[str, str], disk: Path | None, tvec: list[float]) -> list
              timeout=60))  # fmt: skip
     add(Case("synthesize --model /dev/zero", "hang",
              ["synthesize", *q0, "--target", target, "--model", "/dev/zero"]))
-    add(Case("reach --tasks: a FIFO with no writer", "hang",
-             [*reach, "--tasks", "fifo.json"], copies=dbp,
-             setup=lambda f: os.mkfifo(f / "fifo.json"), timeout=60, expect="any"))
+    tasks = json.dumps([{"q0": [-0.2, -0.1, 0, -0.9, 0, 0], "target": tvec}])
+    add(Case("reach --tasks from a pipe", "hang", [*reach, "--tasks", "fifo.json", "--k", "5"],
+             copies=dbp, setup=fifo("fifo.json", tasks.encode()), expect="ok", timeout=120))
+    add(Case("reach --tasks from an endless pipe", "hang", [*reach, "--tasks", "fifo.json"],
+             copies=dbp, setup=fifo("fifo.json", b"[" + b" " * (1 << 20), forever=True),
+             timeout=120))  # fmt: skip
     for depth in (100, 100_000):
         add(Case(f"reach --tasks nested {depth} deep", "traceback",
                  [*reach, "--tasks", "t.json"], copies=dbp,

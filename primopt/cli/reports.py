@@ -3,7 +3,7 @@
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
 :mod:`primopt.errors`, numpy; inside the commands :mod:`primopt.paper` (demo, report,
 table1), :mod:`primopt.database`, :mod:`primopt.primitives`, :mod:`primopt.human.model`
-(demo's ``--dataset`` read first).
+(demo's ``--dataset`` read first), :mod:`primopt.files` (the arm checks).
 """
 
 from __future__ import annotations
@@ -64,9 +64,18 @@ def cmd_report(args: argparse.Namespace) -> int:
     check_folder_not_input("--out", out, args.robot, args.human)
     if args.robot is not None:
         from primopt.database import read_database
+        from primopt.files import recorded_arm
 
-        if read_database(args.robot).attrs.get("source") == "recorded":
+        robot = read_database(args.robot, allow_partial=True)
+        if robot.attrs.get("source") == "recorded":
             raise InputError("--robot", args.robot, "a synthesized database, not recorded ones")
+        if isinstance(robot.params.get("arm"), dict):
+            recorded_arm(robot, args.robot)  # a tampered or broken arm: refused before work
+    if args.human is not None:
+        from primopt.database import read_database
+        from primopt.files import check_models_folder
+
+        check_models_folder(read_database(args.human, allow_partial=True), args.human)
     out.mkdir(parents=True, exist_ok=True)
     with one_writer(out):
         return _report(args, out)
