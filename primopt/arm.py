@@ -18,8 +18,14 @@ May use: pinocchio, casadi, numpy, :mod:`primopt.dynamics`, :mod:`primopt.errors
 from __future__ import annotations
 
 import hashlib
+import os
 import re
+import sys
+import tempfile
+import warnings
 import xml.etree.ElementTree as ET
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -281,7 +287,8 @@ class ArmModel:
         label = Path(spec.source).name
         text, unbounded = _unbound_continuous(spec.urdf, label)
         try:
-            full = pin.buildModelFromXML(text)
+            with _parser_output() as said:  # urdfdom's multi-line complaints, kept apart
+                full = pin.buildModelFromXML(text)
         except (RuntimeError, ValueError) as exc:
             raise ModelError(f"cannot load URDF {label}: {exc}") from exc
         if not full.existFrame(spec.tip_frame):
@@ -328,6 +335,9 @@ class ArmModel:
         self.lower, self.upper = lower, upper
         _check_inertials(text, set(self.joint_names), label)
         _check_joint_inertia(model, np.clip(0.0, lower, upper), self.joint_names, label)
+        if said:  # about links the arm does not move (the checks above passed): one line
+            message = f"{label}: the URDF parser says: {' '.join(said)}"
+            warnings.warn(message, RuntimeWarning, stacklevel=3)
         if spec.damping is not None:
             damping = as_vector("damping", spec.damping, self.n)
             if np.any(damping < 0):
@@ -502,6 +512,29 @@ def default_damping(inertia: np.ndarray, time: float = DAMPING_TIME) -> np.ndarr
     if not (np.isfinite(time) and time > 0):
         raise InputError("time", time, "a positive time constant, s")
     return np.sqrt(np.clip(inertia, 0.0, None) * max(float(inertia.max(initial=0.0)), 0.0)) / time
+
+
+@contextmanager
+def _parser_output() -> Iterator[list[str]]:
+    """Catch what C++ code writes to the process's stderr (file descriptor 2) in the block.
+
+    Yields a list that holds the lines written, stripped, once the block ends: urdfdom prints
+    several lines per inertial it cannot parse, which the checks of :class:`ArmModel` turn
+    into one error naming the link (or a one-line warning for a link the arm does not move).
+    """
+    said: list[str] = []
+    with tempfile.TemporaryFile() as sink:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield said
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            text = sink.read(1 << 16).decode("utf-8", "replace")
+            said += [" ".join(line.split()) for line in text.splitlines() if line.strip()]
 
 
 def frame_id(model: pin.Model, name: str, label: str = "<urdf>") -> int:

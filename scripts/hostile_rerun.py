@@ -377,9 +377,8 @@ def result_edit(change: Callable[[dict], None]) -> Callable[[Path], None]:
 
 
 def _cut(result: dict) -> None:
+    """The joint angles cut to 3 samples, the hand and reference paths left whole."""
     result["q"] = result["q"][:3]
-    result["hand"] = result["hand"][:3]
-    result["reference"] = result["reference"][:3]
 
 
 def _nan_angle(result: dict) -> None:
@@ -755,10 +754,11 @@ def cases(servers: dict[str, str], disk: Path | None, tvec: list[float]) -> list
     add(Case("extract: a journal that is a plain file", "traceback",
              ["extract", "db.h5", "o.h5"], copies=db,
              setup=write("db.h5.journal", "x")))  # fmt: skip
-    add(Case("arm info: tip name both a joint and a link", "traceback",
+    add(Case("synthesize: a tip name both a joint and a link (the link)", "traceback",
              ["synthesize", *q0, "--target", target, "--model", "t.urdf",
               "--tip-frame", "R_SHOULDER_P"], copies=("hrp2.urdf",),
-             setup=urdf_variant("hrp2.urdf", "t.urdf", _tip_both), timeout=120))  # fmt: skip
+             setup=urdf_variant("hrp2.urdf", "t.urdf", _tip_both), expect="ok",
+             timeout=120))  # fmt: skip
     add(Case("arm info: XML entity bomb", "hang", ["arm", "info", "bomb.urdf"],
              setup=write("bomb.urdf", '<?xml version="1.0"?><!DOCTYPE r [<!ENTITY a "aaaaaaaa'
                          'aa">' + "".join(f'<!ENTITY {chr(98 + i)} "&{chr(97 + i)};' * 10 +
