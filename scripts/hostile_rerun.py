@@ -956,7 +956,7 @@ def cases(servers: dict[str, str], disk: Path | None, tvec: list[float]) -> list
                  stdout="/dev/full", check=stderr_has("standard output")))  # fmt: skip
     if disk is not None:
         for name, argv, copies in (
-            ("extract", ["extract", "db.h5", "DISK/o.h5"], db),
+            ("extract", ["extract", "db.h5", "DISK/o.h5", "--k-max", "16"], db),
             ("view --save", ["view", "db.h5", "--save", "DISK/o.rrd", "--quiet"], db),
             ("export", [*export[:2], "DISK/o.csv", *export[3:]], db),
             ("build-db", ["build-db", "DISK/o.h5", "--grid", "small", "--samples", "20",
@@ -964,9 +964,18 @@ def cases(servers: dict[str, str], disk: Path | None, tvec: list[float]) -> list
         ):
             add(Case(f"{name} onto a full file system", "disk",
                      [str(disk) + a[4:] if a.startswith("DISK") else a for a in argv],
-                     copies=copies, check=all_of(exit_code(1), _disk_clean(disk)),
-                     timeout=300))  # fmt: skip
+                     copies=copies, setup=lambda f, d=disk: _fill(d),
+                     check=all_of(exit_code(1), _disk_clean(disk)), timeout=300))  # fmt: skip
     return c
+
+
+def _fill(disk: Path, free: int = 4096) -> None:
+    """Fill the file system at ``disk`` but for about ``free`` bytes."""
+    with open(disk / "filler", "wb") as f:
+        with contextlib.suppress(OSError):
+            while os.statvfs(disk).f_bavail * os.statvfs(disk).f_frsize > free:
+                f.write(bytes(4096))
+                f.flush()
 
 
 def _disk_clean(disk: Path) -> Check:
@@ -974,7 +983,7 @@ def _disk_clean(disk: Path) -> Check:
         left = [p.name for p in disk.iterdir()]
         for p in disk.iterdir():
             shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
-        journal = [n for n in left if not n.endswith((".journal", ".h5"))]
+        journal = [n for n in left if not n.endswith((".journal", ".h5")) and n != "filler"]
         return ("output-left", f"left {journal} on the full disk") if journal else None
 
     return check

@@ -9,8 +9,11 @@ table1), :mod:`primopt.database`, :mod:`primopt.primitives`, :mod:`primopt.human
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import shutil
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 from primopt.cli.options import (
@@ -26,6 +29,24 @@ from primopt.errors import DatabaseError, InputError
 from primopt.store import check_folder_not_input, check_not_input, check_output, one_writer
 
 
+@contextlib.contextmanager
+def new_folder(out: Path) -> Iterator[Path]:
+    """Create the output folder ``out`` (with its parents) for the block.
+
+    A folder this command created is removed again when the block fails: a failed report or
+    demo (a full disk, a bad input found late) leaves no half-filled folder behind. A folder
+    that existed is left, its files each replaced whole or not at all.
+    """
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        yield out
+    except BaseException:
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
+
+
 def cmd_demo(args: argparse.Namespace) -> int:
     """Run the end-to-end demonstration."""
     from primopt.paper.demo import run_demo, summary_text
@@ -37,8 +58,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         from primopt.human.model import read_subjects
 
         read_subjects(args.dataset)
-    Path(args.out).mkdir(parents=True, exist_ok=True)
-    with one_writer(args.out):
+    with new_folder(Path(args.out)), one_writer(args.out):
         summary = run_demo(
             args.out,
             workers=args.workers,
@@ -76,8 +96,7 @@ def cmd_report(args: argparse.Namespace) -> int:
         from primopt.files import check_models_folder
 
         check_models_folder(read_database(args.human, allow_partial=True), args.human)
-    out.mkdir(parents=True, exist_ok=True)
-    with one_writer(out):
+    with new_folder(out), one_writer(out):
         return _report(args, out)
 
 

@@ -271,6 +271,7 @@ def run(
     db = read_database(path)
     if db.attrs.get("source") != "recorded" or "participant" not in db.labels:
         raise DatabaseError(f"{path}: not a recorded database (primopt import-mocap)")
+    folder = _models_dir(db, path, models_dir)  # a tampered models folder: refused first
     unknown = sorted(set(methods) - set(METHODS))
     if unknown or not methods:
         raise InputError("methods", list(methods), f"some of {', '.join(METHODS)}")
@@ -282,7 +283,6 @@ def run(
     chosen = everyone if participants is None else list(participants)
     if not chosen or set(chosen) - set(everyone):
         raise InputError("participants", chosen, f"some of {', '.join(everyone)}")
-    folder = _models_dir(db, path, models_dir)
     names = db.labels["model_name"]
     arms: dict[str, object] = {}
 
