@@ -180,7 +180,8 @@ def library(
     try:
         _build(folder, lib, functions, cflags, dict(options or {}), one_file)
     except (OSError, subprocess.SubprocessError) as exc:
-        detail = (getattr(exc, "stderr", None) or b"").decode(errors="replace")[:500]
+        detail = (getattr(exc, "stderr", None) or b"").decode(errors="replace")
+        detail = " ".join(detail.split())[:300]  # gcc's lines as one: a warning is one line
         warn_once(f"cannot compile {what} ({exc} {detail}); evaluating it uncompiled")
         return None
     problem = verified(lib)

@@ -1449,14 +1449,16 @@ def test_a_file_size_limit_is_one_line_naming_the_file_and_leaves_nothing(
 @pytest.mark.e2e
 def test_a_build_under_a_file_size_limit_stops_with_one_line_and_resumes(tmp_path):
     out = tmp_path / "db.h5"
-    args = ("--grid", "small", "--samples", 20, "--workers", 1, "--quiet")
+    args = ("--grid", "small", "--samples", 20, "--workers", 1, "--no-compile", "--quiet")
     run = primopt("build-db", out, *args, preexec_fn=under_file_limit(48 * 1024), timeout=300)
     refused(run, f"{out}: not written (File too large", code=1)
     assert leftovers(tmp_path) == []
-    done = read_database(out, allow_partial=True).movements  # what fitted: a partial build
+    # what fitted is stored: journal entries (small files) whose merge into db.h5 failed
+    assert 0 < read_database(out, allow_partial=True).movements <= 16
+    assert out.stat().st_size <= 48 * 1024
     resumed = primopt("build-db", out, *args, "--resume", timeout=300)
     assert resumed.returncode == 0, resumed.stderr
-    assert read_database(out).movements == 16 > done
+    assert read_database(out).movements == 16 and out.stat().st_size > 48 * 1024
 
 
 @pytest.mark.e2e

@@ -22,6 +22,7 @@ import socket
 import sys
 import tempfile
 import time
+import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -300,8 +301,14 @@ def database_plan(plan: Plan) -> Plan:
     return plan.check_order()
 
 
+def _warning_line(message: Warning | str, *_: object, **__: object) -> None:
+    """Show a worker's warning as one line on its stderr, ``primopt: warning: ...``."""
+    print(f"primopt: warning: {message}", file=sys.stderr)
+
+
 def _solve_after(config: SynthesisConfig, plan: Plan, i: int, start: object) -> Movement:
     """Solve movement ``i`` of ``plan`` from ``start``: a posture (n,) rad or a Movement."""
+    warnings.showwarning = _warning_line  # a worker's warnings one line, as the command's
     q0 = start.q[-1] if isinstance(start, Movement) else np.asarray(start, dtype=float)
     arm = synthesizer(config).arm  # the worker's cached model, not a fresh URDF load per task
     return solve_task(config, plan.task(i, arm.check_posture("q0", q0)))
@@ -348,7 +355,10 @@ def dask_client(
             # port, and without the dashboard's pages unless asked for
             dashboard_address=address or f"{LOCALHOST}:0",
             scheduler_kwargs={"dashboard": address is not None},
-            silence_logs=40,
+            # CRITICAL only: a build's failures are primopt's own lines (each movement's
+            # error, a ClusterError); a cluster closed after an error (a full disk) must not
+            # print its workers' heartbeat tracebacks
+            silence_logs=50,
             local_directory=scratch,  # the nannies' and workers' (the scheduler's: the config)
         ) as cluster,
         Client(cluster) as client,
