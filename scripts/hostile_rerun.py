@@ -280,8 +280,10 @@ def victim_link(name: str) -> Callable[[Path], None]:
 
 
 def fifo(name: str, data: bytes, forever: bool = False) -> Callable[[Path], None]:
-    """A named pipe ``name`` whose writer (a thread) sends ``data`` (again and again while
-    the reader reads, with ``forever``), then closes it."""
+    """A named pipe ``name`` whose writer (a thread) sends ``data``, then closes it.
+
+    With ``forever`` it sends ``data`` again and again while the reader reads.
+    """
 
     def stage(folder: Path) -> None:
         path = folder / name
@@ -535,26 +537,58 @@ def make_fixtures(fixtures: Path, dataset: Path | None) -> None:
         with h5py.File(fixtures / "db.h5") as f:
             target = np.asarray(f["movements/target"][3])
         cli(
-            "reach", "--primitives", "p.h5", "--q0", HRP2_Q0,
-            "--target", ",".join(map(str, target)), "--k", "10", "--json",
+            "reach",
+            "--primitives",
+            "p.h5",
+            "--q0",
+            HRP2_Q0,
+            "--target",
+            ",".join(map(str, target)),
+            "--k",
+            "10",
+            "--json",
             stdout=fixtures / "r.json",
-        )  # fmt: skip
+        )
     if not (fixtures / "e.csv").exists():
-        cli("export", "db.h5", "e.csv", "--rate", "100", "--fit-limits", "--movements", "0-1",
-            "--quiet")  # fmt: skip
+        cli(
+            "export",
+            "db.h5",
+            "e.csv",
+            "--rate",
+            "100",
+            "--fit-limits",
+            "--movements",
+            "0-1",
+            "--quiet",
+        )
     if not (fixtures / "arm.urdf").exists():
         cli("human-model", "arm.urdf", "--height", "1.75", "--mass", "70")
-    shutil.copy2(Path(__file__).resolve().parents[1] / "models" / "hrp2_right_arm.urdf",
-                 fixtures / "hrp2.urdf")  # fmt: skip
+    shutil.copy2(
+        Path(__file__).resolve().parents[1] / "models" / "hrp2_right_arm.urdf",
+        fixtures / "hrp2.urdf",
+    )
     if dataset is not None and not (fixtures / "human.h5").exists():
-        cli("import-mocap", str(dataset), "human.h5", "--subjects", "ADL001", "--tasks",
-            "forward", "--arm", "right", "--quiet")  # fmt: skip
+        cli(
+            "import-mocap",
+            str(dataset),
+            "human.h5",
+            "--subjects",
+            "ADL001",
+            "--tasks",
+            "forward",
+            "--arm",
+            "right",
+            "--quiet",
+        )
 
 
 # ------------------------------------------------------------------------------ the cases
-def cases(servers: dict[str, str], disk: Path | None, tvec: list[float]) -> list[Case]:  # noqa: PLR0915
-    """Every case of the battery (``servers``: fake and workerless scheduler addresses;
-    ``tvec``: a target the arm reaches, m)."""
+def cases(servers: dict[str, str], disk: Path | None, tvec: list[float]) -> list[Case]:
+    """Every case of the battery.
+
+    ``servers``: fake and workerless scheduler addresses; ``disk``: a small file system to
+    fill (or None); ``tvec``: a target the arm reaches, m.
+    """
     target = ",".join(map(str, tvec))
     db, p, r = ("db.h5",), ("p.h5",), ("r.json",)
     dbp = ("db.h5", "p.h5")
@@ -570,140 +604,482 @@ def cases(servers: dict[str, str], disk: Path | None, tvec: list[float]) -> list
         (["extract", "db.h5", "out.h5", "--k-max", "5"], "out.h5", "extract"),
         ([*export[:2], "out.csv", *export[3:]], "out.csv", "export"),
         (["human-model", "out.urdf", "--height", "1.7", "--mass", "60"], "out.urdf", "human"),
-        (["build-db", "out.h5", "--grid", "small", "--samples", "20", "--workers", "1",
-          "--quiet"], "out.h5", "build-db"),  # fmt: skip
+        (
+            [
+                "build-db",
+                "out.h5",
+                "--grid",
+                "small",
+                "--samples",
+                "20",
+                "--workers",
+                "1",
+                "--quiet",
+            ],
+            "out.h5",
+            "build-db",
+        ),
     ):
         for suffix in (".tmp", ".lock"):
-            add(Case(f"{name}: another user's link at OUT{suffix}", "security", cmd,
-                     expect="any", copies=db, setup=victim_link(out + suffix),
-                     check=untouched("victim"), timeout=240))  # fmt: skip
-    add(Case("build-db: OUT.journal a link", "security",
-             ["build-db", "out.h5", "--grid", "small", "--samples", "20", "--quiet"],
-             setup=victim_link("out.h5.journal"), check=untouched("victim")))  # fmt: skip
-    add(Case("build-db: packages planted in a 0777 TMPDIR/dask-scratch-space", "security",
-             ["build-db", "out.h5", "--grid", "small", "--samples", "20", "--workers", "2",
-              "--quiet"], expect="ok", setup=planted_scratch, check=absent("MARK"),
-             env={"TMPDIR": "tmp"}, timeout=300))  # fmt: skip
-    add(Case("reach --tasks --workers 2: planted dask-scratch-space", "security",
-             [*reach, "--tasks", "t.json", "--k", "5", "--workers", "2"], expect="ok",
-             copies=dbp, setup=steps(planted_scratch, write("t.json", json.dumps(
-                 [{"q0": [-0.2, -0.1, 0, -0.9, 0, 0], "target": tvec}] * 2))),
-             check=absent("MARK"), env={"TMPDIR": "tmp"}, timeout=300))  # fmt: skip
-    add(Case("reach: PRIMOPT_CACHE inside a 0777 folder", "security",
-             [*reach_ok, "--json"], expect="ok", copies=dbp,
-             setup=lambda f: (f / "w777").mkdir(mode=0o777) or os.chmod(f / "w777", 0o777),
-             env={"PRIMOPT_CACHE": "w777/cache"},
-             check=lambda f, run: ("security", "a library in w777")
-             if list((f / "w777").rglob("*.so")) else None))  # fmt: skip
-    add(Case("view --save: mesh file:// and ../ outside the package", "security",
-             ["view", "r.json", "--model", "pkg/m.urdf", "--tip-frame", "palm", "--save",
-              "o.rrd", "--quiet"], expect="any", copies=("r.json", "hrp2.urdf"),
-             setup=steps(write("secret.stl", "SECRET-MESH-CONTENT"), write("pkg/x", ""),
-                         urdf_variant("hrp2.urdf", "pkg/m.urdf", _planted_meshes)),
-             check=lambda f, run: ("security", "a mesh outside the package was read")
-             if (f / "o.rrd").exists() and b"SECRET-MESH" in (f / "o.rrd").read_bytes()
-             else None))  # fmt: skip
-    for sched, send in (("silent", None), ("garbage", "garbage"), ("frames", "frames")):
-        add(Case(f"build-db --scheduler: {sched} server", "hang",
-                 ["build-db", "out.h5", "--grid", "small", "--samples", "20", "--scheduler",
-                  servers[sched], "--quiet"], timeout=60))  # fmt: skip
-    add(Case("build-db --scheduler: no worker ever joins", "hang",
-             ["build-db", "out.h5", "--grid", "small", "--samples", "20", "--scheduler",
-              servers["workerless"], "--scheduler-timeout", "3", "--quiet"],
-             check=exit_code(1), timeout=60))  # fmt: skip
-    add(Case("reach --tasks --scheduler: no worker ever joins", "hang",
-             [*reach, "--tasks", "t.json", "--scheduler", servers["workerless"],
-              "--scheduler-timeout", "3"], copies=dbp,
-             setup=write("t.json", json.dumps([{"q0": [0] * 6, "target": tvec}])),
-             timeout=60))  # fmt: skip
-    add(Case("build-db --scheduler tls:// without certificates", "unclear",
-             ["build-db", "out.h5", "--scheduler", "tls://127.0.0.1:1", "--tls-ca", "nope.pem"]))
-    add(Case("build-db --scheduler http://", "unclear",
-             ["build-db", "out.h5", "--scheduler", "http://127.0.0.1:1"]))
-    add(Case("build-db --scheduler: refused port", "unclear",
-             ["build-db", "out.h5", "--scheduler", f"tcp://127.0.0.1:{_free_port()}"]))
-    add(Case("build-db --dashboard on a busy port", "unclear",
-             ["build-db", "out.h5", "--dashboard", servers["busy_port"], "--quiet"]))
+            add(
+                Case(
+                    f"{name}: another user's link at OUT{suffix}",
+                    "security",
+                    cmd,
+                    expect="any",
+                    copies=db,
+                    setup=victim_link(out + suffix),
+                    check=untouched("victim"),
+                    timeout=240,
+                )
+            )
+    add(
+        Case(
+            "build-db: OUT.journal a link",
+            "security",
+            ["build-db", "out.h5", "--grid", "small", "--samples", "20", "--quiet"],
+            setup=victim_link("out.h5.journal"),
+            check=untouched("victim"),
+        )
+    )
+    add(
+        Case(
+            "build-db: packages planted in a 0777 TMPDIR/dask-scratch-space",
+            "security",
+            [
+                "build-db",
+                "out.h5",
+                "--grid",
+                "small",
+                "--samples",
+                "20",
+                "--workers",
+                "2",
+                "--quiet",
+            ],
+            expect="ok",
+            setup=planted_scratch,
+            check=absent("MARK"),
+            env={"TMPDIR": "tmp"},
+            timeout=300,
+        )
+    )
+    add(
+        Case(
+            "reach --tasks --workers 2: planted dask-scratch-space",
+            "security",
+            [*reach, "--tasks", "t.json", "--k", "5", "--workers", "2"],
+            expect="ok",
+            copies=dbp,
+            setup=steps(
+                planted_scratch,
+                write(
+                    "t.json", json.dumps([{"q0": [-0.2, -0.1, 0, -0.9, 0, 0], "target": tvec}] * 2)
+                ),
+            ),
+            check=absent("MARK"),
+            env={"TMPDIR": "tmp"},
+            timeout=300,
+        )
+    )
+    add(
+        Case(
+            "reach: PRIMOPT_CACHE inside a 0777 folder",
+            "security",
+            [*reach_ok, "--json"],
+            expect="ok",
+            copies=dbp,
+            setup=lambda f: (f / "w777").mkdir(mode=0o777) or os.chmod(f / "w777", 0o777),
+            env={"PRIMOPT_CACHE": "w777/cache"},
+            check=lambda f, run: (
+                ("security", "a library in w777") if list((f / "w777").rglob("*.so")) else None
+            ),
+        )
+    )
+    add(
+        Case(
+            "view --save: mesh file:// and ../ outside the package",
+            "security",
+            [
+                "view",
+                "r.json",
+                "--model",
+                "pkg/m.urdf",
+                "--tip-frame",
+                "palm",
+                "--save",
+                "o.rrd",
+                "--quiet",
+            ],
+            expect="any",
+            copies=("r.json", "hrp2.urdf"),
+            setup=steps(
+                write("secret.stl", "SECRET-MESH-CONTENT"),
+                write("pkg/x", ""),
+                urdf_variant("hrp2.urdf", "pkg/m.urdf", _planted_meshes),
+            ),
+            check=lambda f, run: (
+                ("security", "a mesh outside the package was read")
+                if (f / "o.rrd").exists() and b"SECRET-MESH" in (f / "o.rrd").read_bytes()
+                else None
+            ),
+        )
+    )
+    for sched in ("silent", "garbage", "frames"):
+        add(
+            Case(
+                f"build-db --scheduler: {sched} server",
+                "hang",
+                [
+                    "build-db",
+                    "out.h5",
+                    "--grid",
+                    "small",
+                    "--samples",
+                    "20",
+                    "--scheduler",
+                    servers[sched],
+                    "--quiet",
+                ],
+                timeout=60,
+            )
+        )
+    add(
+        Case(
+            "build-db --scheduler: no worker ever joins",
+            "hang",
+            [
+                "build-db",
+                "out.h5",
+                "--grid",
+                "small",
+                "--samples",
+                "20",
+                "--scheduler",
+                servers["workerless"],
+                "--scheduler-timeout",
+                "3",
+                "--quiet",
+            ],
+            check=exit_code(1),
+            timeout=60,
+        )
+    )
+    add(
+        Case(
+            "reach --tasks --scheduler: no worker ever joins",
+            "hang",
+            [
+                *reach,
+                "--tasks",
+                "t.json",
+                "--scheduler",
+                servers["workerless"],
+                "--scheduler-timeout",
+                "3",
+            ],
+            copies=dbp,
+            setup=write("t.json", json.dumps([{"q0": [0] * 6, "target": tvec}])),
+            timeout=60,
+        )
+    )
+    add(
+        Case(
+            "build-db --scheduler tls:// without certificates",
+            "unclear",
+            ["build-db", "out.h5", "--scheduler", "tls://127.0.0.1:1", "--tls-ca", "nope.pem"],
+        )
+    )
+    add(
+        Case(
+            "build-db --scheduler http://",
+            "unclear",
+            ["build-db", "out.h5", "--scheduler", "http://127.0.0.1:1"],
+        )
+    )
+    add(
+        Case(
+            "build-db --scheduler: refused port",
+            "unclear",
+            ["build-db", "out.h5", "--scheduler", f"tcp://127.0.0.1:{_free_port()}"],
+        )
+    )
+    add(
+        Case(
+            "build-db --dashboard on a busy port",
+            "unclear",
+            ["build-db", "out.h5", "--dashboard", servers["busy_port"], "--quiet"],
+        )
+    )
 
     # ---- data loss: outputs that are inputs, existing outputs
-    add(Case("export r.json ... r.json", "data-loss",
-             ["export", "r.json", "--rate", "100", "r.json"], copies=r, inputs=r))
-    add(Case("export db.h5 --format csv db.h5", "data-loss",
-             ["export", "db.h5", "--rate", "100", "--format", "csv", "db.h5"], copies=db,
-             inputs=db))  # fmt: skip
-    add(Case("export to a hard link of the input", "data-loss",
-             ["export", "r.json", "--rate", "100", "hard.json"], copies=r, inputs=r,
-             setup=lambda f: os.link(f / "r.json", f / "hard.json")))  # fmt: skip
-    add(Case("export to a symbolic link to the input", "data-loss",
-             ["export", "r.json", "--rate", "100", "soft.json"], copies=r, inputs=r,
-             setup=lambda f: (f / "soft.json").symlink_to("r.json")))  # fmt: skip
-    add(Case("extract db.h5 db.h5", "data-loss", ["extract", "db.h5", "db.h5"], copies=db,
-             inputs=db))  # fmt: skip
-    add(Case("extract onto an existing primitives file", "data-loss",
-             ["extract", "db.h5", "p.h5"], copies=dbp, inputs=dbp))
-    add(Case("view db.h5 --save db.h5", "data-loss", ["view", "db.h5", "--save", "db.h5"],
-             copies=db, inputs=db))  # fmt: skip
-    add(Case("view --save to a link to the input", "data-loss",
-             ["view", "db.h5", "--save", "l.rrd"], copies=db, inputs=db,
-             setup=lambda f: (f / "l.rrd").symlink_to("db.h5")))  # fmt: skip
-    add(Case("build-db onto an existing database", "data-loss",
-             ["build-db", "db.h5", "--grid", "small"], copies=db, inputs=db))
-    add(Case("build-db --targets is OUT", "data-loss",
-             ["build-db", "t.json", "--targets", "t.json"],
-             setup=write("t.json", "[[0.3,-0.3,0.9]]"), inputs=("t.json",)))  # fmt: skip
-    add(Case("human-model onto an existing file", "data-loss",
-             ["human-model", "arm.urdf", "--height", "1.7", "--mass", "60"],
-             copies=("arm.urdf",), inputs=("arm.urdf",)))  # fmt: skip
-    add(Case("human-model --name with quotes and <", "data-loss",
-             ["human-model", "o.urdf", "--height", "1.7", "--mass", "60", "--name",
-              'x"/><evil a="<&'], expect="any",
-             check=lambda f, run: None if not (f / "o.urdf").exists() or run.returncode
-             else _xml_ok(f / "o.urdf")))  # fmt: skip
-    add(Case("report --out is the folder holding --robot", "data-loss",
-             ["report", "--robot", "db.h5", "--out", "."], copies=db, inputs=db))
-    add(Case("report --out is the database", "data-loss",
-             ["report", "--robot", "db.h5", "--out", "db.h5"], copies=db, inputs=db))
-    add(Case("demo --out inside --dataset", "data-loss",
-             ["demo", "--dataset", "ds", "--out", "ds/out"], setup=subjects("ADL001"),
-             inputs=("ds/subjects.csv",)))  # fmt: skip
-    add(Case("reach --rerun onto the primitives", "data-loss",
-             [*reach_ok, "--rerun", "p.h5"], copies=dbp, inputs=dbp))
-    add(Case("replay --rerun onto its input", "data-loss",
-             ["replay", "db.h5", "--rate", "100", "--movements", "0", "--rerun", "db.h5"],
-             copies=db, inputs=db))  # fmt: skip
-    add(Case("import-mocap onto an existing database", "data-loss",
-             ["import-mocap", "ds", "db.h5"], copies=db, inputs=db, setup=subjects("ADL001")))
+    add(
+        Case(
+            "export r.json ... r.json",
+            "data-loss",
+            ["export", "r.json", "--rate", "100", "r.json"],
+            copies=r,
+            inputs=r,
+        )
+    )
+    add(
+        Case(
+            "export db.h5 --format csv db.h5",
+            "data-loss",
+            ["export", "db.h5", "--rate", "100", "--format", "csv", "db.h5"],
+            copies=db,
+            inputs=db,
+        )
+    )
+    add(
+        Case(
+            "export to a hard link of the input",
+            "data-loss",
+            ["export", "r.json", "--rate", "100", "hard.json"],
+            copies=r,
+            inputs=r,
+            setup=lambda f: os.link(f / "r.json", f / "hard.json"),
+        )
+    )
+    add(
+        Case(
+            "export to a symbolic link to the input",
+            "data-loss",
+            ["export", "r.json", "--rate", "100", "soft.json"],
+            copies=r,
+            inputs=r,
+            setup=lambda f: (f / "soft.json").symlink_to("r.json"),
+        )
+    )
+    add(
+        Case(
+            "extract db.h5 db.h5", "data-loss", ["extract", "db.h5", "db.h5"], copies=db, inputs=db
+        )
+    )
+    add(
+        Case(
+            "extract onto an existing primitives file",
+            "data-loss",
+            ["extract", "db.h5", "p.h5"],
+            copies=dbp,
+            inputs=dbp,
+        )
+    )
+    add(
+        Case(
+            "view db.h5 --save db.h5",
+            "data-loss",
+            ["view", "db.h5", "--save", "db.h5"],
+            copies=db,
+            inputs=db,
+        )
+    )
+    add(
+        Case(
+            "view --save to a link to the input",
+            "data-loss",
+            ["view", "db.h5", "--save", "l.rrd"],
+            copies=db,
+            inputs=db,
+            setup=lambda f: (f / "l.rrd").symlink_to("db.h5"),
+        )
+    )
+    add(
+        Case(
+            "build-db onto an existing database",
+            "data-loss",
+            ["build-db", "db.h5", "--grid", "small"],
+            copies=db,
+            inputs=db,
+        )
+    )
+    add(
+        Case(
+            "build-db --targets is OUT",
+            "data-loss",
+            ["build-db", "t.json", "--targets", "t.json"],
+            setup=write("t.json", "[[0.3,-0.3,0.9]]"),
+            inputs=("t.json",),
+        )
+    )
+    add(
+        Case(
+            "human-model onto an existing file",
+            "data-loss",
+            ["human-model", "arm.urdf", "--height", "1.7", "--mass", "60"],
+            copies=("arm.urdf",),
+            inputs=("arm.urdf",),
+        )
+    )
+    add(
+        Case(
+            "human-model --name with quotes and <",
+            "data-loss",
+            [
+                "human-model",
+                "o.urdf",
+                "--height",
+                "1.7",
+                "--mass",
+                "60",
+                "--name",
+                'x"/><evil a="<&',
+            ],
+            expect="any",
+            check=lambda f, run: (
+                None if not (f / "o.urdf").exists() or run.returncode else _xml_ok(f / "o.urdf")
+            ),
+        )
+    )
+    add(
+        Case(
+            "report --out is the folder holding --robot",
+            "data-loss",
+            ["report", "--robot", "db.h5", "--out", "."],
+            copies=db,
+            inputs=db,
+        )
+    )
+    add(
+        Case(
+            "report --out is the database",
+            "data-loss",
+            ["report", "--robot", "db.h5", "--out", "db.h5"],
+            copies=db,
+            inputs=db,
+        )
+    )
+    add(
+        Case(
+            "demo --out inside --dataset",
+            "data-loss",
+            ["demo", "--dataset", "ds", "--out", "ds/out"],
+            setup=subjects("ADL001"),
+            inputs=("ds/subjects.csv",),
+        )
+    )
+    add(
+        Case(
+            "reach --rerun onto the primitives",
+            "data-loss",
+            [*reach_ok, "--rerun", "p.h5"],
+            copies=dbp,
+            inputs=dbp,
+        )
+    )
+    add(
+        Case(
+            "replay --rerun onto its input",
+            "data-loss",
+            ["replay", "db.h5", "--rate", "100", "--movements", "0", "--rerun", "db.h5"],
+            copies=db,
+            inputs=db,
+        )
+    )
+    add(
+        Case(
+            "import-mocap onto an existing database",
+            "data-loss",
+            ["import-mocap", "ds", "db.h5"],
+            copies=db,
+            inputs=db,
+            setup=subjects("ADL001"),
+        )
+    )
 
     # ---- hangs: devices, pipes, deep input
-    add(Case("reach --tasks /dev/zero", "hang", [*reach, "--tasks", "/dev/zero"], copies=dbp,
-             timeout=60))  # fmt: skip
-    add(Case("build-db --targets /dev/zero", "hang",
-             ["build-db", "out.h5", "--targets", "/dev/zero"], timeout=60))
+    add(
+        Case(
+            "reach --tasks /dev/zero",
+            "hang",
+            [*reach, "--tasks", "/dev/zero"],
+            copies=dbp,
+            timeout=60,
+        )
+    )
+    add(
+        Case(
+            "build-db --targets /dev/zero",
+            "hang",
+            ["build-db", "out.h5", "--targets", "/dev/zero"],
+            timeout=60,
+        )
+    )
     add(Case("view /dev/zero", "hang", ["view", "/dev/zero", "--save", "o.rrd"], timeout=60))
-    add(Case("export /dev/zero", "hang", ["export", "/dev/zero", "--rate", "100", "o.csv"],
-             timeout=60))  # fmt: skip
+    add(
+        Case(
+            "export /dev/zero",
+            "hang",
+            ["export", "/dev/zero", "--rate", "100", "o.csv"],
+            timeout=60,
+        )
+    )
     add(Case("arm info /dev/zero", "hang", ["arm", "info", "/dev/zero"], timeout=60))
     add(Case("db info /dev/zero", "hang", ["db", "info", "/dev/zero"], timeout=60))
-    add(Case("import-mocap --markers /dev/zero", "hang",
-             ["import-mocap", "ds", "o.h5", "--markers", "/dev/zero"], setup=subjects("A1"),
-             timeout=60))  # fmt: skip
-    add(Case("synthesize --model /dev/zero", "hang",
-             ["synthesize", *q0, "--target", target, "--model", "/dev/zero"]))
+    add(
+        Case(
+            "import-mocap --markers /dev/zero",
+            "hang",
+            ["import-mocap", "ds", "o.h5", "--markers", "/dev/zero"],
+            setup=subjects("A1"),
+            timeout=60,
+        )
+    )
+    add(
+        Case(
+            "synthesize --model /dev/zero",
+            "hang",
+            ["synthesize", *q0, "--target", target, "--model", "/dev/zero"],
+        )
+    )
     tasks = json.dumps([{"q0": [-0.2, -0.1, 0, -0.9, 0, 0], "target": tvec}])
-    add(Case("reach --tasks from a pipe", "hang", [*reach, "--tasks", "fifo.json", "--k", "5"],
-             copies=dbp, setup=fifo("fifo.json", tasks.encode()), expect="ok", timeout=120))
-    add(Case("reach --tasks from an endless pipe", "hang", [*reach, "--tasks", "fifo.json"],
-             copies=dbp, setup=fifo("fifo.json", b"[" + b" " * (1 << 20), forever=True),
-             timeout=120))  # fmt: skip
+    add(
+        Case(
+            "reach --tasks from a pipe",
+            "hang",
+            [*reach, "--tasks", "fifo.json", "--k", "5"],
+            copies=dbp,
+            setup=fifo("fifo.json", tasks.encode()),
+            expect="ok",
+            timeout=120,
+        )
+    )
+    add(
+        Case(
+            "reach --tasks from an endless pipe",
+            "hang",
+            [*reach, "--tasks", "fifo.json"],
+            copies=dbp,
+            setup=fifo("fifo.json", b"[" + b" " * (1 << 20), forever=True),
+            timeout=120,
+        )
+    )
     for depth in (100, 100_000):
-        add(Case(f"reach --tasks nested {depth} deep", "traceback",
-                 [*reach, "--tasks", "t.json"], copies=dbp,
-                 setup=write("t.json", deep_json(depth))))  # fmt: skip
-    add(Case("view: reach results nested 100000 deep", "traceback",
-             ["view", "r.json", "--save", "o.rrd"], setup=write("r.json", deep_json(100000))))
-    add(Case("build-db --targets nested 100000 deep", "traceback",
-             ["build-db", "o.h5", "--targets", "t.json"],
-             setup=write("t.json", deep_json(100000))))  # fmt: skip
+        add(
+            Case(
+                f"reach --tasks nested {depth} deep",
+                "traceback",
+                [*reach, "--tasks", "t.json"],
+                copies=dbp,
+                setup=write("t.json", deep_json(depth)),
+            )
+        )
+    add(
+        Case(
+            "view: reach results nested 100000 deep",
+            "traceback",
+            ["view", "r.json", "--save", "o.rrd"],
+            setup=write("r.json", deep_json(100000)),
+        )
+    )
+    add(
+        Case(
+            "build-db --targets nested 100000 deep",
+            "traceback",
+            ["build-db", "o.h5", "--targets", "t.json"],
+            setup=write("t.json", deep_json(100000)),
+        )
+    )
 
     # ---- tracebacks: malformed files
     junk = {
@@ -728,58 +1104,185 @@ def cases(servers: dict[str, str], disk: Path | None, tvec: list[float]) -> list
     }
     for kind, data in junk.items():
         for command, argv in readers.items():
-            add(Case(f"{command}: {kind} file", "traceback", argv("bad.h5"),
-                     setup=write("bad.h5", data)))  # fmt: skip
+            add(
+                Case(
+                    f"{command}: {kind} file",
+                    "traceback",
+                    argv("bad.h5"),
+                    setup=write("bad.h5", data),
+                )
+            )
     for command in ("db info", "extract", "view", "export", "report"):
-        add(Case(f"{command}: a folder as the file", "traceback", readers[command]("dir.h5"),
-                 setup=lambda f: (f / "dir.h5").mkdir()))  # fmt: skip
-        add(Case(f"{command}: a missing file", "unclear", readers[command]("missing.h5"),
-                 check=stderr_has("missing.h5")))  # fmt: skip
-    add(Case("db info: params a list", "traceback", ["db", "info", "db.h5"], copies=db,
-             setup=h5_edit("db.h5", lambda f: f.attrs.__setitem__("params", "[1, 2]"))))
-    add(Case("extract: params a list", "traceback", ["extract", "db.h5", "o.h5"], copies=db,
-             setup=h5_edit("db.h5", lambda f: f.attrs.__setitem__("params", "[1, 2]"))))
-    add(Case("primitives info: sources malformed", "traceback", ["primitives", "info", "p.h5"],
-             copies=p, setup=h5_edit("p.h5", lambda f: f.attrs.__setitem__("sources", "{}"))))
-    add(Case("reach: primitives sources malformed", "traceback", [*reach_ok], copies=p,
-             setup=h5_edit("p.h5", lambda f: f.attrs.__setitem__("sources", '[{"x": 1}]'))))
-    add(Case("db info: a database cut in half", "traceback", ["db", "info", "db.h5"],
-             copies=db, setup=lambda f: os.truncate(f / "db.h5", os.path.getsize(f / "db.h5")
-                                                    // 2)))  # fmt: skip
-    add(Case("extract: a database cut in half", "traceback", ["extract", "db.h5", "o.h5"],
-             copies=db, setup=lambda f: os.truncate(f / "db.h5", os.path.getsize(f / "db.h5")
-                                                    // 2)))  # fmt: skip
-    add(Case("db info: wrong samples attribute", "traceback", ["db", "info", "db.h5"],
-             copies=db, setup=h5_edit("db.h5", lambda f: f.attrs.__setitem__("samples", 7))))
-    add(Case("extract: a journal that is a plain file", "traceback",
-             ["extract", "db.h5", "o.h5"], copies=db,
-             setup=write("db.h5.journal", "x")))  # fmt: skip
-    add(Case("synthesize: a tip name both a joint and a link (the link)", "traceback",
-             ["synthesize", *q0, "--target", target, "--model", "t.urdf",
-              "--tip-frame", "R_SHOULDER_P"], copies=("hrp2.urdf",),
-             setup=urdf_variant("hrp2.urdf", "t.urdf", _tip_both), expect="ok",
-             timeout=120))  # fmt: skip
-    add(Case("arm info: XML entity bomb", "hang", ["arm", "info", "bomb.urdf"],
-             setup=write("bomb.urdf", '<?xml version="1.0"?><!DOCTYPE r [<!ENTITY a "aaaaaaaa'
-                         'aa">' + "".join(f'<!ENTITY {chr(98 + i)} "&{chr(97 + i)};' * 10 +
-                                          '">' for i in range(8)) + ']><robot name="&i;"/>'),
-             timeout=60))  # fmt: skip
-    add(Case("arm info: not XML", "traceback", ["arm", "info", "x.urdf"],
-             setup=write("x.urdf", "<robot")))  # fmt: skip
-    add(Case("import-mocap: subjects.csv not UTF-8", "traceback",
-             ["import-mocap", "ds", "o.h5"], setup=write("ds/subjects.csv", b"\xff\xfe\x00")))
-    for code, label in (("../evil", "'..'"), ("a/b", "'/'"), ("A\x00B", "NUL"),
-                        ("A\x1bB", "a control character")):  # fmt: skip
-        add(Case(f"import-mocap: a participant code with {label}", "security",
-                 ["import-mocap", "ds", "o.h5"], setup=subjects(code),
-                 check=stderr_has("participant")))  # fmt: skip
-    add(Case("report --out .", "traceback", ["report", "--robot", "../db.h5", "--out", "."],
-             expect="any"))  # fmt: skip
+        add(
+            Case(
+                f"{command}: a folder as the file",
+                "traceback",
+                readers[command]("dir.h5"),
+                setup=lambda f: (f / "dir.h5").mkdir(),
+            )
+        )
+        add(
+            Case(
+                f"{command}: a missing file",
+                "unclear",
+                readers[command]("missing.h5"),
+                check=stderr_has("missing.h5"),
+            )
+        )
+    add(
+        Case(
+            "db info: params a list",
+            "traceback",
+            ["db", "info", "db.h5"],
+            copies=db,
+            setup=h5_edit("db.h5", lambda f: f.attrs.__setitem__("params", "[1, 2]")),
+        )
+    )
+    add(
+        Case(
+            "extract: params a list",
+            "traceback",
+            ["extract", "db.h5", "o.h5"],
+            copies=db,
+            setup=h5_edit("db.h5", lambda f: f.attrs.__setitem__("params", "[1, 2]")),
+        )
+    )
+    add(
+        Case(
+            "primitives info: sources malformed",
+            "traceback",
+            ["primitives", "info", "p.h5"],
+            copies=p,
+            setup=h5_edit("p.h5", lambda f: f.attrs.__setitem__("sources", "{}")),
+        )
+    )
+    add(
+        Case(
+            "reach: primitives sources malformed",
+            "traceback",
+            [*reach_ok],
+            copies=p,
+            setup=h5_edit("p.h5", lambda f: f.attrs.__setitem__("sources", '[{"x": 1}]')),
+        )
+    )
+    add(
+        Case(
+            "db info: a database cut in half",
+            "traceback",
+            ["db", "info", "db.h5"],
+            copies=db,
+            setup=lambda f: os.truncate(f / "db.h5", os.path.getsize(f / "db.h5") // 2),
+        )
+    )
+    add(
+        Case(
+            "extract: a database cut in half",
+            "traceback",
+            ["extract", "db.h5", "o.h5"],
+            copies=db,
+            setup=lambda f: os.truncate(f / "db.h5", os.path.getsize(f / "db.h5") // 2),
+        )
+    )
+    add(
+        Case(
+            "db info: wrong samples attribute",
+            "traceback",
+            ["db", "info", "db.h5"],
+            copies=db,
+            setup=h5_edit("db.h5", lambda f: f.attrs.__setitem__("samples", 7)),
+        )
+    )
+    add(
+        Case(
+            "extract: a journal that is a plain file",
+            "traceback",
+            ["extract", "db.h5", "o.h5"],
+            copies=db,
+            setup=write("db.h5.journal", "x"),
+        )
+    )
+    add(
+        Case(
+            "synthesize: a tip name both a joint and a link (the link)",
+            "traceback",
+            [
+                "synthesize",
+                *q0,
+                "--target",
+                target,
+                "--model",
+                "t.urdf",
+                "--tip-frame",
+                "R_SHOULDER_P",
+            ],
+            copies=("hrp2.urdf",),
+            setup=urdf_variant("hrp2.urdf", "t.urdf", _tip_both),
+            expect="ok",
+            timeout=120,
+        )
+    )
+    add(
+        Case(
+            "arm info: XML entity bomb",
+            "hang",
+            ["arm", "info", "bomb.urdf"],
+            setup=write(
+                "bomb.urdf",
+                '<?xml version="1.0"?><!DOCTYPE r [<!ENTITY a "aaaaaaaa'
+                'aa">'
+                + "".join(f'<!ENTITY {chr(98 + i)} "&{chr(97 + i)};' * 10 + '">' for i in range(8))
+                + ']><robot name="&i;"/>',
+            ),
+            timeout=60,
+        )
+    )
+    add(
+        Case(
+            "arm info: not XML",
+            "traceback",
+            ["arm", "info", "x.urdf"],
+            setup=write("x.urdf", "<robot"),
+        )
+    )
+    add(
+        Case(
+            "import-mocap: subjects.csv not UTF-8",
+            "traceback",
+            ["import-mocap", "ds", "o.h5"],
+            setup=write("ds/subjects.csv", b"\xff\xfe\x00"),
+        )
+    )
+    for code, label in (
+        ("../evil", "'..'"),
+        ("a/b", "'/'"),
+        ("A\x00B", "NUL"),
+        ("A\x1bB", "a control character"),
+    ):
+        add(
+            Case(
+                f"import-mocap: a participant code with {label}",
+                "security",
+                ["import-mocap", "ds", "o.h5"],
+                setup=subjects(code),
+                check=stderr_has("participant"),
+            )
+        )
+    add(
+        Case(
+            "report --out .",
+            "traceback",
+            ["report", "--robot", "../db.h5", "--out", "."],
+            expect="any",
+        )
+    )
     add(Case("view --save to /", "traceback", ["view", "db.h5", "--save", "/"], copies=db))
 
     # ---- silent acceptance: broken or tampered files, out-of-range requests
-    for label, change in (("negative masses", _masses("-")), ("stale file model hash",
-                          _stale_file_hash), ("URDF changed, own hash stale", _stale_own_hash)):  # fmt: skip
+    for label, change in (
+        ("negative masses", _masses("-")),
+        ("stale file model hash", _stale_file_hash),
+        ("URDF changed, own hash stale", _stale_own_hash),
+    ):
         for command, argv in (
             ("extract", ["extract", "db.h5", "o.h5"]),
             ("export", ["export", "db.h5", "o.csv", "--rate", "100", "--fit-limits"]),
@@ -787,43 +1290,129 @@ def cases(servers: dict[str, str], disk: Path | None, tvec: list[float]) -> list
             ("replay", ["replay", "db.h5", "--rate", "100", "--movements", "0"]),
             ("report", ["report", "--robot", "db.h5", "--out", "rep"]),
         ):
-            add(Case(f"{command}: embedded arm with {label}", "silent", argv, copies=db,
-                     setup=params_edit("db.h5", change), check=stderr_has("db.h5"),
-                     timeout=180))  # fmt: skip
-    for label, change in (("nan mass", _first_mass("nan")), ("negative mass",
-                          _first_mass("-1")), ("zero inertias", _inertias_zero)):  # fmt: skip
-        add(Case(f"synthesize --model with a {label}", "silent",
-                 ["synthesize", *q0, "--target", target, "--model", "b.urdf",
-                  "--tip-frame", "palm"], copies=("hrp2.urdf",),
-                 setup=urdf_variant("hrp2.urdf", "b.urdf", change),
-                 check=stderr_has("b.urdf"), timeout=120))  # fmt: skip
-        add(Case(f"arm info: {label}", "silent", ["arm", "info", "b.urdf"], expect="any",
-                 copies=("hrp2.urdf",), setup=urdf_variant("hrp2.urdf", "b.urdf", change)))
-    add(Case("export: a reach result cut to 3 samples", "silent",
-             ["export", "r.json", "--rate", "100", "o.csv"], copies=r, setup=result_edit(_cut)))
-    add(Case("view: a reach result with a nan angle", "silent",
-             ["view", "r.json", "--save", "o.rrd"], copies=r, setup=result_edit(_nan_angle)))
-    add(Case("export: a reach result with a nan angle", "silent",
-             ["export", "r.json", "--rate", "100", "o.csv"], copies=r,
-             setup=result_edit(_nan_angle)))  # fmt: skip
-    add(Case("extract --k-max 50 (rank 16)", "silent",
-             ["extract", "db.h5", "o.h5", "--k-max", "50"], copies=db,
-             check=stderr_has("16")))  # fmt: skip
-    add(Case("reach --k 50 (10 primitives)", "silent",
-             [*reach, *q0, "--target", target, "--k", "50"], copies=dbp))
-    add(Case("primitives eval --k 50", "silent", ["primitives", "eval", "p.h5", "db.h5",
-             "--k", "50"], copies=dbp))  # fmt: skip
-    add(Case("report --k-max 50: reduced, said", "silent",
-             ["report", "--robot", "db.h5", "--out", "rep", "--k-max", "50"], copies=db,
-             expect="ok", timeout=300,
-             check=lambda f, run: None if "reduced" in run.stderr or run.returncode
-             else ("silent", "--k-max 50 reduced without a note")))  # fmt: skip
-    add(Case("report --robot a human database", "silent",
-             ["report", "--robot", "human.h5", "--out", "rep"], copies=("human.h5",),
-             needs="dataset"))  # fmt: skip
-    add(Case("primitives eval: another sample count", "unclear",
-             ["primitives", "eval", "p.h5", "other.h5"], copies=p,
-             setup=lambda f: _toy_db(f / "other.h5"), check=stderr_has("p.h5", "other.h5")))
+            add(
+                Case(
+                    f"{command}: embedded arm with {label}",
+                    "silent",
+                    argv,
+                    copies=db,
+                    setup=params_edit("db.h5", change),
+                    check=stderr_has("db.h5"),
+                    timeout=180,
+                )
+            )
+    for label, change in (
+        ("nan mass", _first_mass("nan")),
+        ("negative mass", _first_mass("-1")),
+        ("zero inertias", _inertias_zero),
+    ):
+        add(
+            Case(
+                f"synthesize --model with a {label}",
+                "silent",
+                ["synthesize", *q0, "--target", target, "--model", "b.urdf", "--tip-frame", "palm"],
+                copies=("hrp2.urdf",),
+                setup=urdf_variant("hrp2.urdf", "b.urdf", change),
+                check=stderr_has("b.urdf"),
+                timeout=120,
+            )
+        )
+        add(
+            Case(
+                f"arm info: {label}",
+                "silent",
+                ["arm", "info", "b.urdf"],
+                expect="any",
+                copies=("hrp2.urdf",),
+                setup=urdf_variant("hrp2.urdf", "b.urdf", change),
+            )
+        )
+    add(
+        Case(
+            "export: a reach result cut to 3 samples",
+            "silent",
+            ["export", "r.json", "--rate", "100", "o.csv"],
+            copies=r,
+            setup=result_edit(_cut),
+        )
+    )
+    add(
+        Case(
+            "view: a reach result with a nan angle",
+            "silent",
+            ["view", "r.json", "--save", "o.rrd"],
+            copies=r,
+            setup=result_edit(_nan_angle),
+        )
+    )
+    add(
+        Case(
+            "export: a reach result with a nan angle",
+            "silent",
+            ["export", "r.json", "--rate", "100", "o.csv"],
+            copies=r,
+            setup=result_edit(_nan_angle),
+        )
+    )
+    add(
+        Case(
+            "extract --k-max 50 (rank 16)",
+            "silent",
+            ["extract", "db.h5", "o.h5", "--k-max", "50"],
+            copies=db,
+            check=stderr_has("16"),
+        )
+    )
+    add(
+        Case(
+            "reach --k 50 (10 primitives)",
+            "silent",
+            [*reach, *q0, "--target", target, "--k", "50"],
+            copies=dbp,
+        )
+    )
+    add(
+        Case(
+            "primitives eval --k 50",
+            "silent",
+            ["primitives", "eval", "p.h5", "db.h5", "--k", "50"],
+            copies=dbp,
+        )
+    )
+    add(
+        Case(
+            "report --k-max 50: reduced, said",
+            "silent",
+            ["report", "--robot", "db.h5", "--out", "rep", "--k-max", "50"],
+            copies=db,
+            expect="ok",
+            timeout=300,
+            check=lambda f, run: (
+                None
+                if "reduced" in run.stderr or run.returncode
+                else ("silent", "--k-max 50 reduced without a note")
+            ),
+        )
+    )
+    add(
+        Case(
+            "report --robot a human database",
+            "silent",
+            ["report", "--robot", "human.h5", "--out", "rep"],
+            copies=("human.h5",),
+            needs="dataset",
+        )
+    )
+    add(
+        Case(
+            "primitives eval: another sample count",
+            "unclear",
+            ["primitives", "eval", "p.h5", "other.h5"],
+            copies=p,
+            setup=lambda f: _toy_db(f / "other.h5"),
+            check=stderr_has("p.h5", "other.h5"),
+        )
+    )
     for label, options in (
         ("--duration nan", ["--duration", "nan"]),
         ("--duration -1", ["--duration", "-1"]),
@@ -839,8 +1428,11 @@ def cases(servers: dict[str, str], disk: Path | None, tvec: list[float]) -> list
     ):
         base = ["synthesize", *q0, "--target", target]
         if options[0] in ("--target", "--q0"):
-            base = ["synthesize", *(q0 if options[0] != "--q0" else []),
-                    *(["--target", target] if options[0] != "--target" else [])]  # fmt: skip
+            base = [
+                "synthesize",
+                *(q0 if options[0] != "--q0" else []),
+                *(["--target", target] if options[0] != "--target" else []),
+            ]
         add(Case(f"synthesize {label}", "silent", [*base, *options]))
     for label, options in (
         ("--workers 0", ["--workers", "0"]),
@@ -859,12 +1451,18 @@ def cases(servers: dict[str, str], disk: Path | None, tvec: list[float]) -> list
         ("--target far away", ["--target", "100,100,100"]),
         ("--workers 0", ["--workers", "0", "--tasks", "t.json"]),
     ):
-        argv = [*reach, *q0, "--target", target] if "--target" not in options else [
-            *reach, *q0]  # fmt: skip
+        argv = [*reach, *q0, "--target", target] if "--target" not in options else [*reach, *q0]
         if "--q0" in options:
             argv = [*reach, "--target", target]
-        add(Case(f"reach {label}", "silent", [*argv, *options], copies=dbp,
-                 expect="any" if "far" in label else "refuse"))  # fmt: skip
+        add(
+            Case(
+                f"reach {label}",
+                "silent",
+                [*argv, *options],
+                copies=dbp,
+                expect="any" if "far" in label else "refuse",
+            )
+        )
     for label, options in (
         ("--rate 0", ["--rate", "0"]),
         ("--rate nan", ["--rate", "nan"]),
@@ -874,8 +1472,7 @@ def cases(servers: dict[str, str], disk: Path | None, tvec: list[float]) -> list
         ("--max-acc nan", ["--rate", "100", "--max-acc", "nan"]),
         ("--format xml", ["--rate", "100", "--format", "xml"]),
     ):
-        add(Case(f"export {label}", "silent", ["export", "db.h5", "o.csv", *options],
-                 copies=db))  # fmt: skip
+        add(Case(f"export {label}", "silent", ["export", "db.h5", "o.csv", *options], copies=db))
     for label, options in (
         ("--height -1", ["--height", "-1", "--mass", "60"]),
         ("--height nan", ["--height", "nan", "--mass", "60"]),
@@ -886,31 +1483,82 @@ def cases(servers: dict[str, str], disk: Path | None, tvec: list[float]) -> list
     ):
         out = "o.txt" if "OUT" in label else "o.urdf"
         add(Case(f"human-model {label}", "silent", ["human-model", out, *options]))
-    add(Case("bench table1 --tasks -1", "silent", ["bench", "table1", "--database", "db.h5",
-             "--tasks", "-1"], copies=db))  # fmt: skip
-    add(Case("bench table1 --tasks 1e9", "silent", ["bench", "table1", "--database", "db.h5",
-             "--tasks", "1000000000"], copies=db))  # fmt: skip
-    add(Case("bench table1 --seed -1", "silent", ["bench", "table1", "--database", "db.h5",
-             "--seed", "-1"], copies=db))  # fmt: skip
-    add(Case("report --k-max 0", "silent", ["report", "--robot", "db.h5", "--k-max", "0"],
-             copies=db))  # fmt: skip
+    add(
+        Case(
+            "bench table1 --tasks -1",
+            "silent",
+            ["bench", "table1", "--database", "db.h5", "--tasks", "-1"],
+            copies=db,
+        )
+    )
+    add(
+        Case(
+            "bench table1 --tasks 1e9",
+            "silent",
+            ["bench", "table1", "--database", "db.h5", "--tasks", "1000000000"],
+            copies=db,
+        )
+    )
+    add(
+        Case(
+            "bench table1 --seed -1",
+            "silent",
+            ["bench", "table1", "--database", "db.h5", "--seed", "-1"],
+            copies=db,
+        )
+    )
+    add(
+        Case(
+            "report --k-max 0", "silent", ["report", "--robot", "db.h5", "--k-max", "0"], copies=db
+        )
+    )
     add(Case("report without databases", "silent", ["report", "--out", "rep"]))
-    add(Case("demo --dataset missing", "unclear", ["demo", "--dataset", "nope", "--out", "d"],
-             timeout=30))  # fmt: skip
+    add(
+        Case(
+            "demo --dataset missing",
+            "unclear",
+            ["demo", "--dataset", "nope", "--out", "d"],
+            timeout=30,
+        )
+    )
     add(Case("replay --rate 0", "silent", ["replay", "db.h5", "--rate", "0"], copies=db))
-    add(Case("replay --bandwidth -1", "silent",
-             ["replay", "db.h5", "--rate", "100", "--bandwidth", "-1"], copies=db))
-    add(Case("view --movements 999", "silent", ["view", "db.h5", "--movements", "999",
-             "--save", "o.rrd"], copies=db))  # fmt: skip
+    add(
+        Case(
+            "replay --bandwidth -1",
+            "silent",
+            ["replay", "db.h5", "--rate", "100", "--bandwidth", "-1"],
+            copies=db,
+        )
+    )
+    add(
+        Case(
+            "view --movements 999",
+            "silent",
+            ["view", "db.h5", "--movements", "999", "--save", "o.rrd"],
+            copies=db,
+        )
+    )
     add(Case("db info on a primitives file", "silent", ["db", "info", "p.h5"], copies=p))
-    add(Case("primitives info on a database", "silent", ["primitives", "info", "db.h5"],
-             copies=db))  # fmt: skip
+    add(Case("primitives info on a database", "silent", ["primitives", "info", "db.h5"], copies=db))
     add(Case("extract with no database", "silent", ["extract", "o.h5"]))
-    add(Case("export OUT in a missing folder", "unclear",
-             ["export", "db.h5", "no/such/o.csv", "--rate", "100"], copies=db,
-             check=stderr_has("no/such")))  # fmt: skip
-    add(Case("extract OUT under a file", "unclear", ["extract", "db.h5", "db.h5/o.h5"],
-             copies=db, inputs=db))  # fmt: skip
+    add(
+        Case(
+            "export OUT in a missing folder",
+            "unclear",
+            ["export", "db.h5", "no/such/o.csv", "--rate", "100"],
+            copies=db,
+            check=stderr_has("no/such"),
+        )
+    )
+    add(
+        Case(
+            "extract OUT under a file",
+            "unclear",
+            ["extract", "db.h5", "db.h5/o.h5"],
+            copies=db,
+            inputs=db,
+        )
+    )
 
     # ---- models folder of a recorded database
     for command, argv in (
@@ -918,16 +1566,28 @@ def cases(servers: dict[str, str], disk: Path | None, tvec: list[float]) -> list
         ("view", ["view", "human.h5", "--save", "o.rrd", "--quiet"]),
         ("bench human", ["bench", "human", "human.h5", "--k", "2", "--quiet"]),
     ):
-        add(Case(f"{command}: a tampered models folder", "silent", argv,
-                 copies=("human.h5", "human_models"), setup=models_tamper,
-                 check=stderr_has("human_models"), needs="dataset", timeout=300))  # fmt: skip
+        add(
+            Case(
+                f"{command}: a tampered models folder",
+                "silent",
+                argv,
+                copies=("human.h5", "human_models"),
+                setup=models_tamper,
+                check=stderr_has("human_models"),
+                needs="dataset",
+                timeout=300,
+            )
+        )
 
     # ---- a refusing disk: file-size limit, full devices, a full file system
     small = 16 * 1024
     writers = {
         "extract": (["extract", "db.h5", "o.h5", "--k-max", "5"], db, 4096),
-        "build-db": (["build-db", "o.h5", "--grid", "small", "--samples", "20", "--workers",
-                      "1", "--quiet"], (), small),  # fmt: skip
+        "build-db": (
+            ["build-db", "o.h5", "--grid", "small", "--samples", "20", "--workers", "1", "--quiet"],
+            (),
+            small,
+        ),
         "view --save": (["view", "db.h5", "--save", "o.rrd", "--quiet"], db, small),
         "export csv": ([*export[:2], "o.csv", *export[3:]], db, small),
         "export json": ([*export[:2], "o.json", *export[3:]], db, small),
@@ -935,15 +1595,41 @@ def cases(servers: dict[str, str], disk: Path | None, tvec: list[float]) -> list
         "human-model": (["human-model", "o.urdf", "--height", "1.7", "--mass", "60"], (), 512),
         "reach --rerun": ([*reach_ok, "--rerun", "o.rrd"], dbp, small),
         "report": (["report", "--robot", "db.h5", "--out", "rep"], db, small),
-        "replay --plot": (["replay", "db.h5", "--rate", "100", "--movements", "0", "--plot",
-                           "o.png"], db, small),  # fmt: skip
-        "import-mocap": (["import-mocap", "DATASET", "o.h5", "--subjects", "ADL001", "--tasks",
-                          "forward", "--arm", "right", "--quiet"], (), small),  # fmt: skip
+        "replay --plot": (
+            ["replay", "db.h5", "--rate", "100", "--movements", "0", "--plot", "o.png"],
+            db,
+            small,
+        ),
+        "import-mocap": (
+            [
+                "import-mocap",
+                "DATASET",
+                "o.h5",
+                "--subjects",
+                "ADL001",
+                "--tasks",
+                "forward",
+                "--arm",
+                "right",
+                "--quiet",
+            ],
+            (),
+            small,
+        ),
     }
     for name, (argv, copies, limit) in writers.items():
-        add(Case(f"{name} under ulimit -f", "disk", argv, copies=copies, fsize=limit,
-                 check=exit_code(1), timeout=300,
-                 needs="dataset" if "DATASET" in argv else None))  # fmt: skip
+        add(
+            Case(
+                f"{name} under ulimit -f",
+                "disk",
+                argv,
+                copies=copies,
+                fsize=limit,
+                check=exit_code(1),
+                timeout=300,
+                needs="dataset" if "DATASET" in argv else None,
+            )
+        )
     for argv, copies in (
         (["db", "info", "db.h5"], db),
         (["db", "tasks", "db.h5", "--json"], db),
@@ -952,20 +1638,48 @@ def cases(servers: dict[str, str], disk: Path | None, tvec: list[float]) -> list
         ([*reach_ok, "--json"], dbp),
         (["synthesize", *q0, "--target", target, "--json"], ()),
     ):
-        add(Case(f"{' '.join(argv[:2])} > /dev/full", "disk", argv, copies=copies,
-                 stdout="/dev/full", check=stderr_has("standard output")))  # fmt: skip
+        add(
+            Case(
+                f"{' '.join(argv[:2])} > /dev/full",
+                "disk",
+                argv,
+                copies=copies,
+                stdout="/dev/full",
+                check=stderr_has("standard output"),
+            )
+        )
     if disk is not None:
         for name, argv, copies in (
             ("extract", ["extract", "db.h5", "DISK/o.h5", "--k-max", "16"], db),
             ("view --save", ["view", "db.h5", "--save", "DISK/o.rrd", "--quiet"], db),
             ("export", [*export[:2], "DISK/o.csv", *export[3:]], db),
-            ("build-db", ["build-db", "DISK/o.h5", "--grid", "small", "--samples", "20",
-                          "--workers", "1", "--quiet"], ()),  # fmt: skip
+            (
+                "build-db",
+                [
+                    "build-db",
+                    "DISK/o.h5",
+                    "--grid",
+                    "small",
+                    "--samples",
+                    "20",
+                    "--workers",
+                    "1",
+                    "--quiet",
+                ],
+                (),
+            ),
         ):
-            add(Case(f"{name} onto a full file system", "disk",
-                     [str(disk) + a[4:] if a.startswith("DISK") else a for a in argv],
-                     copies=copies, setup=lambda f, d=disk: _fill(d),
-                     check=all_of(exit_code(1), _disk_clean(disk)), timeout=300))  # fmt: skip
+            add(
+                Case(
+                    f"{name} onto a full file system",
+                    "disk",
+                    [str(disk) + a[4:] if a.startswith("DISK") else a for a in argv],
+                    copies=copies,
+                    setup=lambda f, d=disk: _fill(d),
+                    check=all_of(exit_code(1), _disk_clean(disk)),
+                    timeout=300,
+                )
+            )
     return c
 
 
@@ -1058,19 +1772,27 @@ def rerun(
             outcome = run_case(case, work / "cases" / f"{n:03d}", fixtures)
             results.append(outcome)
             if progress:
-                print(f"[{n + 1}/{len(battery)}] {outcome.outcome:<14} {case.name}",
-                      file=sys.stderr, flush=True)  # fmt: skip
+                print(
+                    f"[{n + 1}/{len(battery)}] {outcome.outcome:<14} {case.name}",
+                    file=sys.stderr,
+                    flush=True,
+                )
     counts = Counter(o.outcome for o in results)
     return results, {"cases": len(results), **dict(sorted(counts.items()))}
 
 
 def table(results: list[Outcome]) -> str:
     """One row per case: category, outcome, exit code, seconds, name and why."""
-    rows = ["| category | outcome | exit | s | case | what came of it |", "|---|---|---|---|---|---|"]
+    rows = [
+        "| category | outcome | exit | s | case | what came of it |",
+        "|---|---|---|---|---|---|",
+    ]
     for o in results:
         why = o.why.replace("|", "/").replace("\n", " ")
-        rows.append(f"| {o.case.category} | {o.outcome} | {o.code} | {o.seconds:.1f} | "
-                    f"{o.case.name} | {why} |")  # fmt: skip
+        rows.append(
+            f"| {o.case.category} | {o.outcome} | {o.code} | {o.seconds:.1f} | "
+            f"{o.case.name} | {why} |"
+        )
     return "\n".join(rows)
 
 
