@@ -18,6 +18,7 @@ SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 def load(name: str):
     spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses look their module up while it executes
     spec.loader.exec_module(module)
     return module
 
@@ -119,3 +120,21 @@ def test_cli_reference_is_what_each_command_prints():
     for words, block in sections:
         run = primopt(*words.split()[1:], "--help", env=env)
         assert run.returncode == 0 and run.stdout.rstrip() == block, words
+
+
+@pytest.mark.slow
+@pytest.mark.e2e
+def test_hostile_rerun_tiny(tmp_path, capsys):
+    """Three cases of the battery: each classified from what the command did."""
+    rerun = load("hostile_rerun")
+    names = r"^(db info: empty file|export r\.json \.\.\. r\.json|extract under ulimit -f)$"
+    results, counts = rerun.rerun(tmp_path, names=names, progress=False)
+    assert {o.case.name for o in results} == {
+        "db info: empty file",
+        "export r.json ... r.json",
+        "extract under ulimit -f",
+    }
+    assert counts == {"cases": 3, "ok": 3}, rerun.table(results)
+    by_name = {o.case.name: o for o in results}
+    assert by_name["extract under ulimit -f"].code == 1  # the disk refused: exit 1
+    assert by_name["db info: empty file"].code == 2

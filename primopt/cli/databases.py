@@ -3,7 +3,7 @@
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
 :mod:`primopt.errors`; inside the commands :mod:`primopt.movement`, :mod:`primopt.synthesis`
 (the OCP, the build), :mod:`primopt.tasks` (grids, sequence, placement), :mod:`primopt.database`,
-:mod:`primopt.paper.summary`.
+:mod:`primopt.paper.summary`, :mod:`primopt.files` (the arm checks).
 """
 
 from __future__ import annotations
@@ -139,7 +139,8 @@ def cmd_db_info(args: argparse.Namespace) -> int:
     from primopt.database import read_database
     from primopt.paper.summary import summarize
 
-    info = summarize(read_database(args.file))
+    db = read_database(args.file)
+    info = {**summarize(db), "arm_check": _arm_check(db, args.file)}
     if args.json:
         print_json(info)
     else:
@@ -148,6 +149,31 @@ def cmd_db_info(args: argparse.Namespace) -> int:
             shown = f"{value:.6g}" if isinstance(value, float) else value
             print(f"{key:<{width}}  {shown}")
     return 0
+
+
+def _arm_check(db: object, path: str) -> str:
+    """``ok`` when the database's arm (embedded, or its models folder) is the one it records.
+
+    Else why not (also a warning line): ``db info`` describes a tampered arm, it does not
+    refuse the database.
+    """
+    import warnings
+
+    from primopt.errors import PrimoptError
+    from primopt.files import check_models_folder, models_folder, recorded_arm
+
+    try:
+        if db.attrs.get("source") == "recorded":
+            if not models_folder(db, path).is_dir():
+                return "models folder not found"
+            return f"ok ({len(check_models_folder(db, path))} models)"
+        if not isinstance(db.params.get("arm"), dict):
+            return "no embedded arm"
+        recorded_arm(db, path)
+    except PrimoptError as error:
+        warnings.warn(str(error), RuntimeWarning, stacklevel=2)
+        return str(error)
+    return "ok"
 
 
 def cmd_db_tasks(args: argparse.Namespace) -> int:
