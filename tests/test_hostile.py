@@ -374,7 +374,7 @@ def test_a_partial_database_is_refused_unless_allowed(small, tmp_path):
     refused(primopt("primitives", "eval", prims, part), "partial database")
     refused(primopt("report", "--robot", part, "--out", tmp_path / "fig"), "partial database")
     refused(primopt("bench", "table1", "--database", part, "--tasks", 1), "partial database")
-    assert not out.exists() and list((tmp_path / "fig").iterdir()) == []
+    assert not out.exists() and not (tmp_path / "fig").exists()  # the folder it made: removed
     info = primopt("db", "info", part, "--json")  # describing it is fine, and says so
     assert info.returncode == 0 and json.loads(info.stdout)["complete"] is False
     assert json.loads(primopt("db", "info", db, "--json").stdout)["complete"] is True
@@ -1593,6 +1593,7 @@ def test_a_scheduler_no_worker_joins_or_that_stalls_mid_build_is_one_line(tmp_pa
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     options = ("--host", "127.0.0.1", "--port", str(port), "--no-dashboard")
+    options += ("--dashboard-address", "127.0.0.1:0")  # its HTTP routes: not on 0.0.0.0:8787
     with dask_process("scheduler", *options) as scheduler:
         wait_listening(port)
         start = time.monotonic()
