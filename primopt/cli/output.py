@@ -97,26 +97,31 @@ class _NamedOutput:
         try:
             return self._stream.write(text)  # type: ignore[attr-defined]
         except OSError as error:
-            raise _named(error) from error
+            raise _named(self._stream, error) from error
 
     def flush(self) -> None:
         try:
             self._stream.flush()  # type: ignore[attr-defined]
         except OSError as error:
-            raise _named(error) from error
+            raise _named(self._stream, error) from error
 
     def __getattr__(self, name: str) -> object:
         return getattr(self._stream, name)
 
 
-def _named(error: OSError) -> OSError:
+def _named(stream: object, error: OSError) -> OSError:
     """``error`` as the error of standard output, which goes to ``os.devnull`` from now on.
 
     The unwritten rest is lost, and the exit's own flush cannot fail again.
     """
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, sys.__stdout__.fileno())
-    os.close(devnull)
+    try:
+        fd = stream.fileno()  # type: ignore[attr-defined]
+    except (AttributeError, OSError, ValueError):  # an in-memory stream: nothing to redirect
+        fd = None
+    if fd is not None:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, fd)
+        os.close(devnull)
     return OSError(error.errno, error.strerror, "standard output")
 
 
@@ -136,8 +141,18 @@ def run(
     """
     if not debug:
         warnings.showwarning = _warning_line
-    if not isinstance(sys.stdout, _NamedOutput):
-        sys.stdout = _NamedOutput(sys.stdout)  # type: ignore[assignment]
+    stdout = sys.stdout
+    sys.stdout = _NamedOutput(stdout)  # type: ignore[assignment]
+    try:
+        return _run(command, args, debug=debug)
+    finally:
+        sys.stdout = stdout
+
+
+def _run(
+    command: Callable[[argparse.Namespace], int], args: argparse.Namespace, *, debug: bool
+) -> int:
+    """The body of :func:`run`, standard output named."""
     try:
         code = int(command(args))
         sys.stdout.flush()  # a full disk behind it is one line here, not at exit
