@@ -19,6 +19,7 @@ SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 def load(name: str):
     spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses look their module up while it executes
     spec.loader.exec_module(module)
     return module
 
@@ -153,3 +154,21 @@ def test_bench_newpeople_tiny(adl001_forward, tmp_path):
             assert r["elbow_min_deg"] > -1e-4
         assert r["duration_source"] == ["fit:pooled"]
     assert sum(r["outside_anatomical"] for r in rows if r["limits"] == "pi") > 0
+
+
+@pytest.mark.slow
+@pytest.mark.e2e
+def test_hostile_rerun_tiny(tmp_path, capsys):
+    """Three cases of the battery: each classified from what the command did."""
+    rerun = load("hostile_rerun")
+    names = r"^(db info: empty file|export r\.json \.\.\. r\.json|extract under ulimit -f)$"
+    results, counts = rerun.rerun(tmp_path, names=names, progress=False)
+    assert {o.case.name for o in results} == {
+        "db info: empty file",
+        "export r.json ... r.json",
+        "extract under ulimit -f",
+    }
+    assert counts == {"cases": 3, "ok": 3}, rerun.table(results)
+    by_name = {o.case.name: o for o in results}
+    assert by_name["extract under ulimit -f"].code == 1  # the disk refused: exit 1
+    assert by_name["db info: empty file"].code == 2

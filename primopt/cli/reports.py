@@ -2,14 +2,18 @@
 
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
 :mod:`primopt.errors`, numpy; inside the commands :mod:`primopt.paper` (demo, report,
-table1), :mod:`primopt.database`, :mod:`primopt.primitives`.
+table1), :mod:`primopt.database`, :mod:`primopt.primitives`, :mod:`primopt.human.model`
+(demo's ``--dataset`` read first), :mod:`primopt.files` (the arm checks).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import shutil
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 from primopt.cli.options import (
@@ -22,7 +26,25 @@ from primopt.cli.options import (
 )
 from primopt.cli.output import print_json
 from primopt.errors import DatabaseError, InputError
-from primopt.store import check_not_input, check_output, one_writer
+from primopt.store import check_folder_not_input, check_not_input, check_output, one_writer
+
+
+@contextlib.contextmanager
+def new_folder(out: Path) -> Iterator[Path]:
+    """Create the output folder ``out`` (with its parents) for the block.
+
+    A folder this command created is removed again when the block fails: a failed report or
+    demo (a full disk, a bad input found late) leaves no half-filled folder behind. A folder
+    that existed is left, its files each replaced whole or not at all.
+    """
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        yield out
+    except BaseException:
+        if created:
+            shutil.rmtree(out, ignore_errors=True)
+        raise
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -31,8 +53,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from primopt.store import write_text
 
     check_output("--out", args.out, folder=True)
-    Path(args.out).mkdir(parents=True, exist_ok=True)
-    with one_writer(args.out):
+    check_folder_not_input("--out", args.out, args.dataset)
+    if args.dataset is not None:  # a bad dataset is one line now, not after the build
+        from primopt.human.model import read_subjects
+
+        read_subjects(args.dataset)
+    with new_folder(Path(args.out)), one_writer(args.out):
         summary = run_demo(
             args.out,
             workers=args.workers,
@@ -55,13 +81,22 @@ def cmd_report(args: argparse.Namespace) -> int:
         raise InputError("--robot/--human", None, "at least one database")
     out = check_output("--out", args.out, folder=True)
     check_not_input("--out", out, args.robot, args.human)
+    check_folder_not_input("--out", out, args.robot, args.human)
     if args.robot is not None:
         from primopt.database import read_database
+        from primopt.files import recorded_arm
 
-        if read_database(args.robot).attrs.get("source") == "recorded":
+        robot = read_database(args.robot, allow_partial=True)
+        if robot.attrs.get("source") == "recorded":
             raise InputError("--robot", args.robot, "a synthesized database, not recorded ones")
-    out.mkdir(parents=True, exist_ok=True)
-    with one_writer(out):
+        if isinstance(robot.params.get("arm"), dict):
+            recorded_arm(robot, args.robot)  # a tampered or broken arm: refused before work
+    if args.human is not None:
+        from primopt.database import read_database
+        from primopt.files import check_models_folder
+
+        check_models_folder(read_database(args.human, allow_partial=True), args.human)
+    with new_folder(out), one_writer(out):
         return _report(args, out)
 
 

@@ -9,14 +9,13 @@ joint angles of the arm convention from those channels or computes them from the
 (:func:`angles_from_points`) and resamples each reach like
 :func:`primopt.human.trials.map_trial`. Method and accuracy against the recorded UE-ADL
 angles: ``docs/mocap.md``.
-May use: json, numpy, :mod:`primopt.human.readers`, :mod:`primopt.human.signals`,
+May use: numpy, :mod:`primopt.human.readers`, :mod:`primopt.human.signals`,
 :mod:`primopt.human.segments`, :mod:`primopt.human.trials`, :mod:`primopt.human.bodyframe`
-(the trunk roles), :mod:`primopt.recorded`, :mod:`primopt.errors`.
+(the trunk roles), :mod:`primopt.recorded`, :mod:`primopt.errors`, :mod:`primopt.jsonsafe`.
 """
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,6 +26,7 @@ from primopt.human.readers import MarkerTrial
 from primopt.human.segments import PHASES, find_reaches
 from primopt.human.signals import arm_frame, fill_gaps_spline, lowpass, resample
 from primopt.human.trials import SAMPLES, RecordedTrial
+from primopt.jsonsafe import loads, read_bounded
 from primopt.recorded import JOINTS
 
 #: The points a marker map names, proximal to distal.
@@ -132,6 +132,10 @@ def _angle_channels(path: Path, value: object) -> tuple[tuple[str, int | None], 
     return tuple(out)
 
 
+#: The largest marker map read, bytes (a map is a few hundred).
+MAP_BYTES = 1 << 20
+
+
 def read_marker_map(path: str | Path) -> MarkerMap:
     """Read a marker map JSON file (``docs/mocap.md``).
 
@@ -141,9 +145,9 @@ def read_marker_map(path: str | Path) -> MarkerMap:
         If the file is missing, not JSON, or lacks or mistypes a key.
     """
     path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+    try:  # bounded: a device or a pipe is cut, never read to its end
+        data = loads(read_bounded(path, MAP_BYTES))
+    except (OSError, ValueError) as error:  # BoundError and a bad JSON or UTF-8 are ValueErrors
         raise InputError("--markers", str(path), f"a readable JSON marker map ({error})") from error
     if not isinstance(data, dict):
         raise InputError("--markers", str(path), "a JSON object")
