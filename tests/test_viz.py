@@ -620,32 +620,36 @@ def views(parts: dict[str, dict], cls: str | None = None) -> dict[str, dict]:
     return out
 
 
-def share(parts: dict[str, dict], target: str) -> float:
-    """Fraction of the window a view or container gets (tabs give all of theirs)."""
+def extent(parts: dict[str, dict], target: str) -> tuple[float, float]:
+    """(width, height) fraction of the window a view gets (tabs and grids: all of theirs)."""
     (root,) = parts["viewport"]["root_container"]
-    # the root container id is a UUID of 16 bytes
     import uuid as _uuid
 
-    path = f"container/{_uuid.UUID(bytes=bytes(root))}"
-
-    def walk(node: str, fraction: float) -> float | None:
+    def walk(node: str, width: float, height: float) -> tuple[float, float] | None:
         if node == target:
-            return fraction
+            return width, height
         entry = parts.get(node, {})
         kids = entry.get("contents") or []
         kind = KIND.get(entry.get("container_kind", [0])[0])
         shares = entry.get("col_shares" if kind == "horizontal" else "row_shares")
         weights = shares or [1.0] * len(kids)
         for kid, weight in zip(kids, weights, strict=True):
-            f = fraction if kind in ("tabs", "grid") else fraction * weight / sum(weights)
-            found = walk(kid, f)
+            w = width * weight / sum(weights) if kind == "horizontal" else width
+            h = height * weight / sum(weights) if kind == "vertical" else height
+            found = walk(kid, w, h)
             if found is not None:
                 return found
         return None
 
-    found = walk(path, 1.0)
+    found = walk(f"container/{_uuid.UUID(bytes=bytes(root))}", 1.0, 1.0)
     assert found is not None, target
     return found
+
+
+def share(parts: dict[str, dict], target: str) -> float:
+    """Fraction of the window a view or container gets (tabs give all of theirs)."""
+    width, height = extent(parts, target)
+    return width * height
 
 
 def query(view: dict) -> list[str]:
@@ -698,6 +702,88 @@ def test_single_layout(real_db: Path, tmp_path: Path) -> None:
     middle = (points.min(axis=0) + points.max(axis=0)) / 2
     np.testing.assert_allclose(eye["look_target"][0], middle, atol=1e-6)
     assert eye["position"][0][0] > middle[0] + 0.3  # x forward: the camera is in front
+
+
+#: Rerun 0.41's vertical field of view of a 3D view (re_view_spatial ``Eye::DEFAULT_FOV_Y``).
+FOV_Y_DEG = 55.0
+#: The screenshots' window, px, less the top bar and the collapsed time panel (70 px), and a
+#: view's title bar (28 px): measured on docs/figures/rerun_compare.png (1600 x 1000).
+WINDOW = (1600.0, 1000.0 - 70.0)
+TITLE = 28.0
+
+
+def arm_points(entities: dict[str, list]) -> np.ndarray:
+    """Every point of the recording's arms (every sample), hand paths, references, targets."""
+    points = []
+    for entity, batches in entities.items():
+        if not entity.startswith(("/movement/", "/against/")):
+            continue
+        if entity.endswith("/arm/segments"):
+            _, strips = column(batches, "LineStrips3D:strips")
+            points += [p for row in strips for strip in row for p in strip]
+        elif entity.endswith(("/hand/path", "/hand/reference")):
+            points += [p for row in static(batches, "LineStrips3D:strips") for s in row for p in s]
+        elif entity.endswith("/target"):
+            points += [p for row in static(batches, "Points3D:positions") for p in row]
+    return np.asarray(points, dtype=float)
+
+
+def on_screen(eye: dict, points: np.ndarray, aspect: float) -> np.ndarray:
+    """Points (P, 3) m in normalised view coordinates (P, 2) of the blueprint's 3D eye.
+
+    Rerun's orbit eye: ``look_at_rh(position, look_target, eye_up)`` and a perspective of
+    :data:`FOV_Y_DEG` vertically, ``aspect`` (width / height) times wider; inside the view
+    is |x|, |y| <= 1.
+    """
+    position = np.asarray(eye["position"][0], dtype=float)
+    forward = np.asarray(eye["look_target"][0], dtype=float) - position
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, eye["eye_up"][0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    rel = points - position
+    depth = rel @ forward
+    assert np.all(depth > 0.0), "a point behind the eye"
+    half = np.tan(np.radians(FOV_Y_DEG) / 2)
+    return np.c_[rel @ right / (depth * half * aspect), rel @ up / (depth * half)]
+
+
+def eye_reach(out: Path) -> float:
+    """How far out the arm points of ``out`` are seen in its 3D view (1: at its edge).
+
+    The largest normalised coordinate of :func:`arm_points` seen by the blueprint's eye, in
+    the view's aspect in the :data:`WINDOW`.
+    """
+    parts = read_blueprint(out)
+    path, space = one_3d_view(parts)
+    width, height = extent(parts, path)
+    aspect = WINDOW[0] * width / (WINDOW[1] * height - TITLE)
+    xy = on_screen(space["EyeControls3D"], arm_points(read_rrd(out)), aspect)
+    return float(np.max(np.abs(xy)))
+
+
+def assert_the_eye_sees_every_arm_point(out: Path) -> float:
+    """The 3D view's eye sees every arm point of ``out``, and they fill the view."""
+    reach = eye_reach(out)
+    assert reach <= 0.95, f"an arm point at {reach:.2f} of the half-view (cut off beyond 1)"
+    assert reach >= 0.5, f"the arm fills {reach:.2f} of the half-view: a small blob"
+    return reach
+
+
+def test_compare_camera_sees_the_whole_arm_at_every_sample(real_db: Path, tmp_path: Path) -> None:
+    # `view DB.h5 --layout compare`: a wide 3D view on top, the arm moving at every sample
+    out = viz.view(real_db, layout="compare", save=tmp_path / "compare.rrd")
+    parts = read_blueprint(out)
+    path, _ = one_3d_view(parts)
+    width, height = extent(parts, path)
+    assert width == 1.0 and height >= 0.5
+    assert_the_eye_sees_every_arm_point(out)
+
+
+@pytest.mark.parametrize("layout", ["single", "overview"])
+def test_other_layouts_see_the_whole_arm_too(real_db: Path, tmp_path: Path, layout: str) -> None:
+    out = viz.view(real_db, layout=layout, save=tmp_path / f"{layout}.rrd")
+    assert eye_reach(out) <= 0.95  # their cameras (1.3 times the extent away) unchanged
 
 
 @pytest.mark.e2e

@@ -13,6 +13,7 @@ import pytest
 from clirun import primopt
 from test_viz import (
     _quat_matrix,
+    assert_the_eye_sees_every_arm_point,
     column,
     query,
     read_blueprint,
@@ -121,6 +122,27 @@ def test_against_is_labelled_with_the_task_distance(db_and_result: tuple, tmp_pa
     with pytest.raises(InputError, match=f"{1e3 * distance:.1f} mm away"):
         viz.view(path, against=db_path, max_distance=0.01, save=tmp_path / "no.rrd")
     assert not list(tmp_path.glob("no.rrd*"))
+
+
+def test_against_camera_sees_both_arms_at_every_sample(tmp_path: Path) -> None:
+    # `view RESULT.json --against OTHER` (the layout of `--against DB.h5`): the result's arm
+    # and the compared arm, at every sample, inside the compare layout's wide 3D view given
+    # Rerun's 55 deg field of view (the camera before issue 27's fix: a hand at 1.02, cut off)
+    arm = ArmModel.bundled("hrp2")
+    # a reach of the small grid's shape, from the rest posture forward and up (1 s): the arm
+    # hangs low at the start, the hand ends high and in front
+    start = np.array([-0.2, -0.1, 0.0, -0.9, 0.0, 0.0])
+    end = np.array([-0.13, -0.21, 0.25, -1.59, 0.03, -0.31])
+    s = min_jerk(np.zeros(3), np.ones(3), np.linspace(0.0, 1.0, 30))[:, :1]
+    q = start + s * (end - start)
+    path, other = tmp_path / "reach.json", tmp_path / "other.json"
+    path.write_text(json.dumps([_result(arm, q, arm.hand(q)[-1], [1.1, -2.9, 0.1])]))
+    q = start + s * (end + [0.05, -0.1, 0.13, 0.01, 0.0, -0.19] - start)  # a task 42 mm away
+    other.write_text(json.dumps([_result(arm, q, arm.hand(q)[-1], [1.0, -2.7, 0.2])]))
+    out = viz.view(path, against=other, save=tmp_path / "c.rrd")
+    entities = read_rrd(out)
+    assert {"/movement/0/arm/segments", "/against/0/arm/segments"} <= set(entities)
+    assert_the_eye_sees_every_arm_point(out)
 
 
 @pytest.mark.e2e

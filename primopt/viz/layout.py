@@ -6,9 +6,10 @@ targets, the ground grid) beside its plots; :data:`LAYOUTS`:
 - ``single``: the 3D view (3/5 of the width) and, in one tab per movement, its joint angles
   (all joints, rad) above its hand speed with the minimum-jerk speed (a reach result: above
   its path error and its K coefficients); the info panels below;
-- ``compare``: the 3D view on top (1/2 of the height, the camera closer) and the movements
-  side by side below (joint angles over speed, up to 4 columns) beside the joint colour key
-  and the info panels: the layout of ``--against`` comparisons;
+- ``compare``: the 3D view on top (3/5 of the height, its camera framing every arm point
+  in the view's wide aspect: :func:`framed`) and the movements side by side below (joint
+  angles over speed, up to 4 columns) beside the joint colour key and the info panels: the
+  layout of ``--against`` comparisons;
 - ``overview``: the 3D view (1/2 of the width), one speed plot with every shown movement, and
   one plot per joint with every movement in its colour (tabs; reach results: one tab more,
   their path errors).
@@ -25,14 +26,17 @@ Legends stay off the curves: none where the colours are explained by the title (
 every movement of a joint, planned vs simulated), else in a corner with short names.
 
 Uses rerun (its ``blueprint`` module) inside the functions, and :mod:`primopt.viz.style`.
-May use: rerun, :mod:`primopt.errors`, :mod:`primopt.viz.style`.
+May use: numpy, rerun, :mod:`primopt.errors`, :mod:`primopt.viz.style`.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from primopt.errors import InputError
 from primopt.viz import style
@@ -46,8 +50,25 @@ LAYOUTS = ("single", "compare", "overview")
 PRIMITIVES_PER_TAB = 6
 #: Columns of movements side by side in the ``compare`` layout.
 COMPARE_COLUMNS = 4
-#: The ``compare`` layout's camera, closer by this factor (its 3D view is wide and low).
+#: The ``compare`` layout's camera without the points to frame (:attr:`Shown.sight`):
+#: closer by this factor (its 3D view is wide and low).
 COMPARE_ZOOM = 0.7
+#: Rows of the ``compare`` layout: the 3D view, the movements below.
+COMPARE_ROWS = (3, 2)
+#: Where the 3D cameras look from, relative to what they look at (x forward, y left, z up):
+#: in front of the arm, on its right side, a little above.
+EYE_DIRECTION = (1.0, -1.0, 0.6)
+#: Vertical field of view of a Rerun 3D view, rad (re_view_spatial's ``Eye::DEFAULT_FOV_Y``,
+#: 55 deg; the horizontal one follows from the view's aspect).
+FOV_Y = math.radians(55.0)
+#: The window a layout's camera is framed for, px (width, height): the screenshots'.
+WINDOW_PX = (1600.0, 1000.0)
+#: Height the viewer's top bar and collapsed time panel take, and a view's title bar, px.
+CHROME_PX = 70.0
+TITLE_PX = 28.0
+#: Fraction of a 3D view's half-width and half-height the framed points may fill (room for
+#: the markers' and capsules' radii and the labels).
+FILL = 0.85
 #: Corner of the legend of a joint-angle plot (names ``1 R_SHOULDER_P``, in chain order).
 JOINT_LEGEND = "RightTop"
 #: Room left above the joint curves for that legend, as a fraction of their range.
@@ -86,6 +107,10 @@ class Shown:
     distances
         ``(movement, distance)``: how far the task of the compared movement is from the
         movement's (target distance, m); named in the titles of ``compare``.
+    sight
+        Points the 3D view must show, m: every arm (shoulder to hand) at every sample, the
+        hand paths, references and targets, of the movements and the compared ones; the
+        ``compare`` camera is framed on them (:func:`framed`; empty: :func:`closer`).
     """
 
     kind: str
@@ -100,6 +125,7 @@ class Shown:
     titles: tuple[tuple[int, str], ...] = ()
     reach: tuple[int, ...] = ()
     distances: tuple[tuple[int, float], ...] = ()
+    sight: tuple[tuple[float, float, float], ...] = ()
 
     def title(self, i: int) -> str:
         """The title of movement ``i`` (its tab): ``movement 3``, ``result 0 (K = 8): to ...``."""
@@ -316,10 +342,13 @@ def _compare(shown: Shown) -> Any:
     pairs = [_pair(shown, i, legend=False) for i in shown.movements]
     columns = min(COMPARE_COLUMNS, max(1, len(pairs)))
     grid = rrb.Grid(*pairs, grid_columns=columns, name="movements side by side")
-    side = rrb.Vertical(_joint_key(), _info(shown), row_shares=[1, 3])
+    side = rrb.Vertical(_joint_key(), _info(shown), row_shares=[1, 2])
     below = rrb.Horizontal(grid, side, column_shares=[3, 1])
-    space = _space(replace(shown, eye=closer(shown.eye)), name=_compare_space_name(shown))
-    return rrb.Vertical(space, below, row_shares=[1, 1])
+    eye = closer(shown.eye)
+    if shown.sight:  # the whole arm at every sample, in the view's wide aspect
+        eye = framed(shown.sight, view_aspect(1.0, COMPARE_ROWS[0] / sum(COMPARE_ROWS)))
+    space = _space(replace(shown, eye=eye), name=_compare_space_name(shown))
+    return rrb.Vertical(space, below, row_shares=list(COMPARE_ROWS))
 
 
 def _compare_space_name(shown: Shown) -> str:
@@ -343,6 +372,76 @@ def closer(
     (position, target) = eye
     moved = tuple(t + factor * (p - t) for p, t in zip(position, target, strict=True))
     return moved, target  # type: ignore[return-value]
+
+
+def view_aspect(width_share: float, height_share: float) -> float:
+    """Width / height of a view given ``width_share`` and ``height_share`` of the window.
+
+    The window is :data:`WINDOW_PX`, less :data:`CHROME_PX` of height; the view's own
+    title bar (:data:`TITLE_PX`) is not drawn on.
+    """
+    width = WINDOW_PX[0] * width_share
+    height = (WINDOW_PX[1] - CHROME_PX) * height_share - TITLE_PX
+    return width / max(height, 1.0)
+
+
+def framed(
+    points: Sequence[Sequence[float]] | np.ndarray,
+    aspect: float,
+    *,
+    direction: Sequence[float] = EYE_DIRECTION,
+    fov_y: float = FOV_Y,
+    fill: float = FILL,
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """A camera (position, look target), m, from ``direction`` that sees every point.
+
+    Parameters
+    ----------
+    points
+        Points to show, shape (P, 3), m.
+    aspect
+        Width / height of the 3D view (:func:`view_aspect`).
+    direction
+        Where the camera is, seen from its look target (z up stays up on the screen).
+    fov_y
+        Vertical field of view of the view, rad (Rerun's default :data:`FOV_Y`); the
+        horizontal one is ``2 atan(aspect tan(fov_y / 2))``.
+    fill
+        Fraction of the half-width and half-height the farthest points may reach.
+
+    Returns
+    -------
+    tuple
+        The eye position and its look target, m: the look target is the middle of the
+        points' extent across and along the line of sight, and the eye is as near as it can
+        be with every point inside ``fill`` of the view (perspective, each point at its own
+        depth).
+    """
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    back = np.asarray(direction, dtype=float) / np.linalg.norm(direction)
+    forward = -back
+    right = np.cross(forward, (0.0, 0.0, 1.0))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    basis = np.stack([right, up, forward])  # rows: across, up, along the line of sight
+    local = p @ basis.T
+    middle = (local.min(axis=0) + local.max(axis=0)) / 2
+    x, y, depth = (local - middle).T
+    half_y = fill * math.tan(fov_y / 2)
+    half_x = aspect * half_y
+    # a point at `depth` beyond the look target is seen at D + depth from an eye D away
+    distance = max(
+        float(np.max(np.abs(x) / half_x - depth)),
+        float(np.max(np.abs(y) / half_y - depth)),
+        float(np.max(-depth)) + 0.05,  # everything in front of the eye
+    )
+    target = middle @ basis
+    position = target + distance * back
+    return (
+        tuple(float(v) for v in position),  # type: ignore[return-value]
+        tuple(float(v) for v in target),  # type: ignore[return-value]
+    )
 
 
 def _overview(shown: Shown) -> Any:

@@ -37,7 +37,7 @@ from primopt.files import (
 )
 from primopt.viz import record, style
 from primopt.viz.entities import part
-from primopt.viz.layout import Shown, blueprint, check_layout
+from primopt.viz.layout import EYE_DIRECTION, Shown, blueprint, check_layout
 from primopt.viz.record import MovementData
 from primopt.viz.robot import (
     ground_height,
@@ -288,17 +288,21 @@ def match(m: MovementData, candidates: Sequence[MovementData]) -> tuple[int, flo
     return best, float(np.linalg.norm(np.asarray(c.target) - m.target)), dq
 
 
-def workspace(m: MovementData) -> np.ndarray:
+def workspace(m: MovementData, *, every_sample: bool = False) -> np.ndarray:
     """Points (P, 3), m, the camera must see of movement ``m``.
 
     Its hand path, its target and its arm's joints at the start and the end (the hand path
-    and target alone when no arm is drawn).
+    and target alone when no arm is drawn); ``every_sample``: the arm (shoulder to hand) at
+    every sample, as the timeline shows it, and the minimum-jerk reference too.
     """
     points = [m.hand, m.target[None]]
+    if every_sample:
+        points.append(m.reference)
     if m.arm is not None and m.arm.n == m.q.shape[1]:
         from primopt.viz.robot import skeleton
 
-        points.append(skeleton(m.arm, m.q[[0, -1]]).reshape(-1, 3))
+        q = m.q if every_sample else m.q[[0, -1]]
+        points.append(skeleton(m.arm, q[np.all(np.isfinite(q), axis=1)]).reshape(-1, 3))
     return np.vstack(points)
 
 
@@ -312,7 +316,7 @@ def camera(points: np.ndarray) -> tuple[tuple[float, ...], tuple[float, ...]]:
     low, high = points.min(axis=0), points.max(axis=0)
     centre = (low + high) / 2
     distance = max(0.4, 1.3 * float(np.linalg.norm(high - low)))
-    direction = np.array([1.0, -1.0, 0.6]) / np.linalg.norm([1.0, -1.0, 0.6])
+    direction = np.array(EYE_DIRECTION) / np.linalg.norm(EYE_DIRECTION)
     position = centre + distance * direction
     return tuple(float(v) for v in position), tuple(float(v) for v in centre)
 
@@ -404,6 +408,11 @@ def _log_movements(
     points = np.vstack(
         [np.zeros((1, 3)), *(place(workspace(m), placements.get(m.index)) for m in items)]
     )
+    sight = [
+        np.zeros((1, 3)),
+        *(place(workspace(m, every_sample=True), placements.get(m.index)) for m in items),
+        *(workspace(c, every_sample=True) for c in compared.values()),
+    ]
     shown = Shown(
         kind=source.kind,
         movements=tuple(m.index for m in items),
@@ -415,6 +424,7 @@ def _log_movements(
         titles=tuple((m.index, m.name) for m in items),
         reach=tuple(m.index for m in items if m.coefficients is not None),
         distances=tuple((i, dt) for i, _, dt, _ in pairs),
+        sight=tuple(map(tuple, np.vstack(sight).round(4).tolist())),
     )
     _log_overview(rec, source, items, notes, shown, against, pairs)
     record.log_joint_key(rec, "/joint_key", items[0].joint_names)
