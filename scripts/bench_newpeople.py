@@ -33,12 +33,14 @@ from primopt.database import read_database
 from primopt.human.model import (
     ANATOMICAL_RANGES_DEG,
     JOINTS,
+    LIMIT_SLACK_RAD,
     BasePlacement,
     arm_segments,
     elbow_flexion_angle,
     human_arm,
     human_urdf,
     new_person,
+    outside_limits,
 )
 from primopt.primitives import load_primitives
 
@@ -51,7 +53,7 @@ AZIMUTHS, ELEVATIONS = (-20.0, 0.0, 20.0), (-20.0, 0.0, 20.0)
 #: The likeness measures summarised (medians over the answers).
 MEASURES = ("start_speed_ratio", "end_speed_ratio", "speed_peaks", "path_ratio", "peak_speed_time")
 #: Slack of the limit checks (rad): a solver meets its bounds to this.
-SLACK = 1e-6
+SLACK = LIMIT_SLACK_RAD
 
 
 def targets(arm_length_m: float) -> np.ndarray:
@@ -97,10 +99,8 @@ def check(answers: list[dict], urdf: Path, recorded: np.ndarray) -> dict[str, ob
         q = np.array(a["q"])
         pin.framesForwardKinematics(model, data, q[-1])
         final.append(float(np.linalg.norm(data.oMf[tip].translation - np.array(a["target"]))))
-        beyond = (q < anatomy[:, 0] - SLACK) | (q > anatomy[:, 1] + SLACK)
-        outside_anatomy += bool(beyond.any())
-        wide = recorded + np.radians([-10.0, 10.0])
-        outside_recorded += bool(((q < wide[:, 0] - SLACK) | (q > wide[:, 1] + SLACK)).any())
+        outside_anatomy += outside_limits(q, anatomy, SLACK)
+        outside_recorded += outside_limits(q, recorded + np.radians([-10.0, 10.0]), SLACK)
         elbow.append(float(np.min(elbow_flexion_angle(arm, q))))
         wrist.append(float(np.max(np.abs(q[:, 5]))))
     likeness = {

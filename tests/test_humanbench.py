@@ -295,3 +295,63 @@ def test_reach_on_recorded_primitives_fits_the_prior_with_their_people(small):
         answers[flag] = np.array(json.loads(made.stdout)["q"])
         np.testing.assert_allclose(answers[flag], here.solve(q0, target).q, atol=1e-9)
     assert np.max(np.abs(answers[()] - answers[("--no-start-offset",)])) > 1e-3
+
+
+@pytest.mark.dataset
+@pytest.mark.e2e
+def test_new_person_track_on_de_leva_models_of_the_left_out(small):
+    """The new-person track: de Leva models from the subjects table, likeness and limits."""
+    from primopt.human.model import anatomical_limits, outside_limits, read_subjects
+
+    out, _ = small
+    subjects = read_subjects(UE_ADL)
+    methods = ("human", "oracle")
+    both = run(out, k=6, methods=methods, participants=["ADL002"], track="both", subjects=subjects)
+    alone = run(out, k=6, methods=methods, participants=["ADL002"])
+    # the calibrated track's rows are today's, field by field but the solve times
+    calibrated = [r for r in both.rows if r.track == "calibrated"]
+    strip = [dataclasses.replace(r, solve_ms=0.0) for r in calibrated]
+    assert strip == [dataclasses.replace(r, solve_ms=0.0) for r in alone.rows]
+    assert both.summary()["human"]["joint_rmse_rad"] == alone.summary()["human"]["joint_rmse_rad"]
+    new = [r for r in both.rows if r.track == "new-person"]
+    assert [r.trial for r in new] == [r.trial for r in calibrated]
+    db = read_database(out)
+    recorded = {str(t): db.q[i].T for i, t in enumerate(db.labels["trial"])}
+    limits = anatomical_limits("right")
+    for r in new:
+        assert r.status == "ok", r.status
+        assert r.final_error_m <= 1e-4  # the target: the new model's hand in the final posture
+        if r.method == "oracle":
+            # min-jerk joints from the (clipped) start to the recorded end: at rest at both
+            # ends, and outside the limits exactly when the recorded end posture is
+            assert r.likeness["start_speed_ratio"] < 0.01
+            assert r.likeness["end_speed_ratio"] < 0.01
+            assert r.outside_limits == outside_limits(recorded[r.trial][-1], limits)
+    summary = both.summary("new-person")
+    human = summary["human"]
+    assert human["movements"] == 5 and human["failed"] == 5 - human["ok"]
+    assert human["joint_rmse_person_min_rad"] == human["joint_rmse_person_max_rad"]
+    assert human["joint_rmse_person_median_rad"] == pytest.approx(human["joint_rmse_rad"])
+    assert 0.0 <= human["likeness_inside_share"] <= 1.0
+    assert summary["recorded"]["movements"] == 5
+    assert 1.0 <= summary["recorded"]["path_ratio_median"] < 3.0
+    # the de Leva arm is not the calibrated one: the same task differs in target
+    hands = {(r.trial, r.track): r.hand_rmse_m for r in both.rows if r.method == "oracle"}
+    assert any(hands[t, "new-person"] != hands[t, "calibrated"] for t, _ in hands)
+
+
+@pytest.mark.dataset
+@pytest.mark.e2e
+def test_bench_human_new_person_track_by_the_command(small):
+    out, _ = small
+    res = primopt("bench", "human", str(out), "--track", "new-person", "--quiet")
+    assert res.returncode == 2 and res.stderr.count("\n") == 1 and "--subjects" in res.stderr
+    subjects = str(UE_ADL / "subjects.csv")
+    args = ["--track", "both", "--subjects", subjects, "--participants", "ADL002", "--k", "6"]
+    res = primopt("bench", "human", str(out), *args, "--methods", "prior-none", "--json")
+    assert res.returncode == 0, res.stderr
+    line = json.loads(res.stdout)
+    # the alias is the method of its flags; today's keys kept, the new track's added
+    assert set(line["summary"]) == set(line["new_person"]) == {"paper", "recorded"}
+    assert line["reach_flags"] == {"prior-none": "--prior none"}
+    assert line["new_person"]["paper"]["movements"] == 5

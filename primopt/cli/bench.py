@@ -58,10 +58,19 @@ def cmd_bench_table1(args: argparse.Namespace) -> int:
 
 def cmd_bench_human(args: argparse.Namespace) -> int:
     """Leave-one-participant-out reaches on a recorded database."""
-    from primopt.human.bench import markdown, run
+    from primopt.human.bench import ALIASES, REACH_FLAGS, markdown, markdown_new_person, run
 
     if not Path(args.database).exists():
         raise InputError("DB.h5", args.database, "an existing recorded database")
+    subjects = None
+    if args.track != "calibrated":
+        if args.subjects is None:
+            raise InputError(
+                "--subjects", None, f"the subjects table (CSV) for --track {args.track}"
+            )
+        from primopt.human.model import read_subjects_csv
+
+        subjects = read_subjects_csv(args.subjects)
     for k in args.k:
         bench = run(
             args.database,
@@ -73,16 +82,23 @@ def cmd_bench_human(args: argparse.Namespace) -> int:
             prior_weight=args.prior_weight,
             start_offset=not args.no_start_offset,
             progress=not args.quiet and not args.json,
+            track=args.track,
+            subjects=subjects,
         )
-        line = {
-            "k": k,
-            "summary": bench.summary(),
-            "scales": bench.scales,
-            "offset_joints": bench.offset_joints,
-        }
+        line: dict[str, object] = {"k": k}
+        if args.track != "new-person":
+            line["summary"] = bench.summary()
+        line |= {"scales": bench.scales, "offset_joints": bench.offset_joints}
+        line["reach_flags"] = {m: REACH_FLAGS[ALIASES.get(m, m)] for m in args.methods}
+        if args.track != "calibrated":
+            line |= {"track": args.track, "new_person": bench.summary("new-person")}
         if not args.json:
             print(f"K = {k}, leave-one-participant-out over {args.database}")
-            print(markdown(bench), end="")
+            if args.track != "new-person":
+                print(markdown(bench), end="")
+            if args.track != "calibrated":
+                print("new people (de Leva models from the subjects table):")
+                print(markdown_new_person(bench), end="")
         print_json(line)
     return 0
 
@@ -110,14 +126,29 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     add_allow_partial(q)
     add_model_options(q, override=True)
     q.set_defaults(func=cmd_bench_table1)
-    from primopt.human.bench import HUMAN_PRIOR_WEIGHT, METHODS
+    from primopt.human.bench import ALIASES, HUMAN_PRIOR_WEIGHT, METHODS, TRACKS
 
     q = bsub.add_parser(
         "human", help="leave-one-participant-out reaches on a recorded (human) database"
     )
     q.add_argument("database", metavar="DB.h5", help="recorded database (primopt import-mocap)")
     q.add_argument("--k", type=positive_int, nargs="+", default=[20], help="primitives K [20]")
-    q.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS), help="[all]")
+    q.add_argument(
+        "--methods",
+        nargs="+",
+        choices=(*METHODS, *ALIASES),
+        default=list(METHODS),
+        help="[all]; reach-default, reference-min-jerk, prior-none: human, prior, paper",
+    )
+    q.add_argument(
+        "--track",
+        choices=TRACKS,
+        default="calibrated",
+        help="the people's calibrated models, de Leva models from --subjects, or both [calibrated]",
+    )
+    q.add_argument(
+        "--subjects", metavar="CSV", help="subjects table (UE-ADL layout), for the new-person track"
+    )
     q.add_argument("--participants", type=name_list, help="participants left out in turn [all]")
     q.add_argument("--models", metavar="DIR", help="arm models folder [the database's]")
     q.add_argument("--centered", action="store_true", help="centred PCA (mean as fixed term)")

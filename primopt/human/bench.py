@@ -32,7 +32,22 @@ is compared with the recorded one. The same tasks go to the baselines:
 ``oracle``
     Minimum-jerk joint interpolation to the TRUE final posture (not a method: the floor of
     joint interpolation).
-May use: numpy, :mod:`primopt.reach` (the reacher, prior, baselines, defaults),
+
+The ``reach`` flags each method is (:data:`REACH_FLAGS`; :data:`ALIASES` name them so).
+
+Two tracks (:data:`TRACKS`). ``calibrated`` is the above. ``new-person`` gives each left-out
+person only what a new user has: the de Leva model ``primopt human-model`` writes from their
+subjects-table row (stature, mass, sex, that arm's upper-arm and forearm lengths,
+:func:`primopt.human.model.subject_model`; anatomical joint limits), their recorded start
+angles, and as target the fingertip of that model in their recorded final angles (the place
+the new model's hand is at in the posture the person ended in: the recorded reach expressed
+for that model, unscaled). A start beyond the model's anatomical limits (the recorded angles'
+convention is not the literature's everywhere, ``docs/mocap.md``) is clipped into them, and
+counted. The same fold primitives answer. Each answer is also scored for
+likeness (:mod:`primopt.reach.likeness`, against the 10-90 % ranges of the training people's
+recorded movements, the joint margins to the anatomical limits) and checked against the
+limits that pinocchio reads from the model's URDF (:func:`primopt.human.model.urdf_limits`).
+May use: numpy, :mod:`primopt.reach` (the reacher, prior, baselines, defaults, likeness),
 :mod:`primopt.database`, :mod:`primopt.errors`, :mod:`primopt.files`, :mod:`primopt.human.model`,
 :mod:`primopt.ik`, :mod:`primopt.metrics`, :mod:`primopt.primitives`, :mod:`primopt.progress`,
 :mod:`primopt.recorded`.
@@ -52,10 +67,28 @@ if TYPE_CHECKING:
     import numpy as np
 
     from primopt.database import Database
+    from primopt.human.model import Subject
     from primopt.primitives import Primitives
 
 #: The methods, in table order.
 METHODS = ("human", "prior", "paper", "ik-min-jerk", "pink", "promp", "oracle")
+#: The ``primopt reach`` flags each method is, on recorded primitives ("" for a baseline).
+REACH_FLAGS = {
+    "human": "(none: reach's default on recorded primitives; the fold's --prior-scales)",
+    "prior": "--reference min-jerk --prior-weight 0.01 --prior-scales 0.8,0.2,0.01 "
+    "--no-start-offset",
+    "paper": "--prior none",
+    "ik-min-jerk": "",
+    "pink": "",
+    "promp": "",
+    "oracle": "",
+}
+#: Other names of the reach methods, after their flags: alias -> method.
+ALIASES = {"reach-default": "human", "reference-min-jerk": "prior", "prior-none": "paper"}
+#: The tracks: the people's own calibrated models, de Leva models of new people, or both.
+TRACKS = ("calibrated", "new-person", "both")
+#: The likeness measures a new-person summary gives (medians), of :mod:`primopt.reach.likeness`.
+LIKENESS = ("start_speed_ratio", "end_speed_ratio", "path_ratio", "peak_speed_time")
 
 
 @dataclass
@@ -99,6 +132,10 @@ class Row:
     status: str = "ok"
     group: str = ""
     end_error_rad: tuple[float, ...] = ()
+    track: str = "calibrated"
+    likeness: dict[str, float | None] = field(default_factory=dict)
+    likeness_inside: bool | None = None
+    outside_limits: bool | None = None
 
 
 @dataclass
@@ -107,6 +144,9 @@ class HumanBench:
 
     ``scales`` the human prior's scales, ``offset_joints`` the joints whose end posture it
     takes from the start offset (:class:`primopt.reach.prior.StartOffset`), per left-out person.
+    ``new_person_recorded`` the new-person track's recorded movements: their likeness
+    measures (measured fingertip) and whether their angles leave the new model's limits;
+    ``starts_clipped`` how many of their starts were beyond those limits (clipped into them).
     """
 
     rows: list[Row]
@@ -117,14 +157,25 @@ class HumanBench:
     k: int
     scales: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     offset_joints: dict[str, list[bool]] = field(default_factory=dict)
+    new_person_recorded: list[tuple[dict[str, float | None], bool]] = field(default_factory=list)
+    starts_clipped: int = 0
 
-    def summary(self) -> dict[str, dict[str, float]]:
-        """Per method: medians (p90 of the joint RMSE) over its movements, and counts."""
+    def summary(self, track: str = "calibrated") -> dict[str, dict[str, float]]:
+        """Per method of ``track``: medians (p90 of the joint RMSE) over its movements, counts.
+
+        Every track: the per-person spread (min, median, max over the people of their median
+        joint RMSE) and the ``failed`` count; ``new-person`` also the likeness medians
+        (:data:`LIKENESS`), the share of answers inside every recorded range and the answers
+        outside the model's joint limits.
+        """
         import numpy as np
 
+        if track not in TRACKS[:2]:
+            raise InputError("track", track, f"one of {', '.join(TRACKS[:2])}")
         out = {}
-        for method in dict.fromkeys(r.method for r in self.rows):
-            rows = [r for r in self.rows if r.method == method]
+        of_track = [r for r in self.rows if r.track == track]
+        for method in dict.fromkeys(r.method for r in of_track):
+            rows = [r for r in of_track if r.method == method]
             good = [r for r in rows if r.status == "ok"]
 
             def med(name: str, rows: list[Row] = good) -> float:
@@ -145,6 +196,12 @@ class HumanBench:
                 "solve_ms": med("solve_ms"),
                 "end_bias_share": _bias_share(good),
             }
+            out[method] |= _spread(rows, good)
+            if track == "new-person":
+                out[method] |= _likeness_summary(good)
+        if track == "new-person":
+            out["recorded"] = self._recorded_new_person()
+            return out
         out["recorded"] = {
             "movements": len(self.recorded_straightness),
             "straightness": float(np.median(self.recorded_straightness)),
@@ -155,6 +212,50 @@ class HumanBench:
             "measured_peak_speed_time": float(np.median(self.measured_peak_speed_time)),
         }
         return out
+
+    def _recorded_new_person(self) -> dict[str, float]:
+        """The new-person track's recorded movements: likeness medians, angles outside limits."""
+        import numpy as np
+
+        values = [m for m, _ in self.new_person_recorded]
+        out: dict[str, float] = {"movements": len(values)}
+        for name in LIKENESS:
+            got = [v[name] for v in values if v[name] is not None]
+            out[f"{name}_median"] = float(np.median(got)) if got else float("nan")
+        out["outside_limits"] = sum(outside for _, outside in self.new_person_recorded)
+        out["starts_clipped"] = self.starts_clipped
+        return out
+
+
+def _spread(rows: list[Row], good: list[Row]) -> dict[str, float]:
+    """``failed`` (movements without a result) and the per-person spread of the joint RMSE."""
+    import numpy as np
+
+    people: dict[str, list[float]] = {}
+    for r in good:
+        people.setdefault(r.participant, []).append(r.joint_rmse_rad)
+    medians = [float(np.median(v)) for v in people.values()]
+    nan = float("nan")
+    return {
+        "failed": len(rows) - len(good),
+        "joint_rmse_person_min_rad": min(medians, default=nan),
+        "joint_rmse_person_median_rad": float(np.median(medians)) if medians else nan,
+        "joint_rmse_person_max_rad": max(medians, default=nan),
+    }
+
+
+def _likeness_summary(good: list[Row]) -> dict[str, float]:
+    """Likeness medians, the share inside every recorded range, answers outside the limits."""
+    import numpy as np
+
+    out: dict[str, float] = {}
+    for name in LIKENESS:
+        got = [v for r in good if (v := r.likeness.get(name)) is not None]
+        out[f"{name}_median"] = float(np.median(got)) if got else float("nan")
+    judged = [r.likeness_inside for r in good if r.likeness_inside is not None]
+    out["likeness_inside_share"] = float(np.mean(judged)) if judged else float("nan")
+    out["outside_limits"] = sum(bool(r.outside_limits) for r in good)
+    return out
 
 
 def _bias_share(rows: list[Row]) -> float:
@@ -233,6 +334,8 @@ def run(
     prior_weight: float = HUMAN_PRIOR_WEIGHT,
     start_offset: bool = True,
     progress: bool = False,
+    track: str = "calibrated",
+    subjects: dict[str, Subject] | None = None,
 ) -> HumanBench:
     """Leave-one-participant-out over the recorded database at ``database``.
 
@@ -243,7 +346,7 @@ def run(
     k
         Number of primitives K of the reach methods.
     methods
-        Any of :data:`METHODS`.
+        Any of :data:`METHODS` (or their :data:`ALIASES`).
     participants
         The participants left out in turn (default: all); the primitives of each fold are
         always those of every other participant.
@@ -255,26 +358,31 @@ def run(
         w of the ``human`` method, m.
     start_offset
         Whether the ``human`` method's prior carries the start-posture offset.
+    track
+        One of :data:`TRACKS`: the rows of ``calibrated``, ``new-person`` or both
+        (:attr:`Row.track`).
+    subjects
+        The subjects table (:func:`primopt.human.model.read_subjects_csv`): the new-person
+        track's only knowledge of a left-out person (needed for it).
     """
+    import tempfile
+
     import numpy as np
 
     from primopt.database import read_database
     from primopt.human.model import human_arm
-    from primopt.ik import solve_ik
-    from primopt.metrics import peak_speed_time, straightness
-    from primopt.progress import Progress
-    from primopt.reach.baselines import ProMPBaseline, ik_track
-    from primopt.reach.prior import WeightPrior
-    from primopt.reach.reacher import Reacher, ReachSettings
 
     path = Path(database)
     db = read_database(path)
     if db.attrs.get("source") != "recorded" or "participant" not in db.labels:
         raise DatabaseError(f"{path}: not a recorded database (primopt import-mocap)")
     folder = _models_dir(db, path, models_dir)  # a tampered models folder: refused first
+    methods = tuple(ALIASES.get(m, m) for m in methods)
     unknown = sorted(set(methods) - set(METHODS))
     if unknown or not methods:
         raise InputError("methods", list(methods), f"some of {', '.join(METHODS)}")
+    if track not in TRACKS:
+        raise InputError("track", track, f"one of {', '.join(TRACKS)}")
     keep = db.converged
     who = db.labels["participant"]
     everyone = sorted(set(who[keep].tolist()))
@@ -283,6 +391,10 @@ def run(
     chosen = everyone if participants is None else list(participants)
     if not chosen or set(chosen) - set(everyone):
         raise InputError("participants", chosen, f"some of {', '.join(everyone)}")
+    tracks = TRACKS[:2] if track == "both" else (track,)
+    if "new-person" in tracks and (subjects is None or set(chosen) - set(subjects)):
+        missing = sorted(set(chosen) - set(subjects or {}))
+        raise InputError("subjects", missing, "a subjects-table row for every left-out person")
     names = db.labels["model_name"]
     arms: dict[str, object] = {}
 
@@ -292,11 +404,80 @@ def run(
         return arms[name]
 
     q = db.q  # (M, n, J)
+    fk_target = np.array([arm_of(str(names[i])).hand(q[i, :, -1]) for i in range(len(q))])
+    bench = HumanBench([], [], [], [], [], k)
+    with tempfile.TemporaryDirectory(prefix="primopt-bench-") as scratch:
+        new_models = _NewModels(Path(scratch), subjects or {})
+        _folds(
+            bench,
+            db,
+            chosen,
+            methods,
+            tracks,
+            arm_of,
+            new_models,
+            fk_target,
+            progress,
+            centered=centered,
+            prior_weight=prior_weight,
+            start_offset=start_offset,
+        )
+    return bench
+
+
+class _NewModels:
+    """The new-person track's de Leva models (arm, URDF limits), one per person and side."""
+
+    def __init__(self, folder: Path, subjects: dict[str, Subject]) -> None:
+        self.folder, self.subjects, self.models = folder, subjects, {}
+
+    def of(self, participant: str, side: str) -> tuple[object, np.ndarray]:
+        """The arm model and its URDF's joint limits (6, 2) rad of one person's arm."""
+        from primopt.human.model import human_arm, subject_model, urdf_limits
+
+        key = (participant, side)
+        if key not in self.models:
+            urdf = self.folder / f"new_{len(self.models)}.urdf"
+            urdf.write_text(subject_model(self.subjects[participant], side))
+            self.models[key] = (human_arm(urdf, f"new {participant} {side}"), urdf_limits(urdf))
+        return self.models[key]
+
+
+def _folds(
+    bench: HumanBench,
+    db: Database,
+    chosen: list[str],
+    methods: tuple[str, ...],
+    tracks: tuple[str, ...],
+    arm_of,
+    new_models: _NewModels,
+    fk_target: np.ndarray,
+    progress: bool,
+    *,
+    centered: bool,
+    prior_weight: float,
+    start_offset: bool,
+) -> None:
+    """Every fold of :func:`run`: its primitives, then each left-out movement on each track."""
+    import numpy as np
+
+    from primopt.human.model import outside_limits
+    from primopt.metrics import peak_speed_time, straightness
+    from primopt.progress import Progress
+    from primopt.reach.baselines import ProMPBaseline
+    from primopt.reach.likeness import LikenessRanges, measures, report
+    from primopt.reach.prior import WeightPrior
+    from primopt.reach.reacher import ReachSettings
+
+    q, k, keep, who, names = (
+        db.q,
+        bench.k,
+        db.converged,
+        db.labels["participant"],
+        db.labels["model_name"],
+    )
     samples = q.shape[2]
     t = np.linspace(0.0, 1.0, samples)
-    fk_target = np.array([arm_of(str(names[i])).hand(q[i, :, -1]) for i in range(len(q))])
-    rows: list[Row] = []
-    bench = HumanBench(rows, [], [], [], [], k)
     folds = [(p, np.flatnonzero(keep & (who == p))) for p in chosen]
     bar = Progress(len(folds), unit="participant", desc="bench human", enabled=progress)
     for left_out, tests in folds:
@@ -315,76 +496,130 @@ def run(
             "prior": ReachSettings(k=k, start_offset=False),
             "paper": ReachSettings(k=k, prior="none"),
         }
-        reachers: dict[tuple[str, str], Reacher] = {}
-        promp = None
+        answer = _Answers(prims, settings, bench, left_out, samples)
         if "promp" in methods:
-            promp = ProMPBaseline().fit(q[train].transpose(0, 2, 1), 1.0)
+            answer.promp = ProMPBaseline().fit(q[train].transpose(0, 2, 1), 1.0)
+        ranges = None
         for i in tests:
-            name = str(names[i])
-            arm = arm_of(name)
             rec = q[i].T
-            q0, target = rec[0], fk_target[i]
-            rec_hand = arm.hand(rec)
-            bench.recorded_straightness.append(straightness(rec_hand))
-            bench.recorded_peak_speed_time.append(peak_speed_time(rec_hand, t))
-            bench.measured_straightness.append(straightness(db.hand[i].T))
-            bench.measured_peak_speed_time.append(peak_speed_time(db.hand[i].T, t))
-            for method in methods:
-                start = time.perf_counter()
-                try:
-                    if method in settings:
-                        key = (method, name)
-                        if key not in reachers:
-                            reachers[key] = Reacher(arm, prims, settings[method])
-                            prior = reachers[key].prior if method == "human" else None
-                            if prior is not None and prior.start_offset is not None:
-                                offset = prior.start_offset
-                                bench.offset_joints[left_out] = offset.joints.tolist()
-                        result = reachers[key].solve(q0, target)
-                        gen, ms = result.q, result.solve_ms
-                        if result.status != "ok":
-                            raise PrimoptError(f"reach {result.status}")
-                    elif method == "oracle":
-                        gen, ms = _min_jerk_joints(q0, rec[-1], samples), float("nan")
-                    elif method == "ik-min-jerk":
-                        ik = solve_ik(arm.model, arm.tip_id, target, q0)
-                        if not ik.converged:
-                            raise PrimoptError("IK did not converge")
-                        gen = _min_jerk_joints(q0, np.array(ik.q), samples)
-                        ms = 1e3 * (time.perf_counter() - start)
-                    elif method == "pink":
-                        gen = ik_track(arm, q0, target, samples=samples)
-                        ms = 1e3 * (time.perf_counter() - start)
-                    else:
-                        gen, _, _ = promp.generate(arm, q0, target)
-                        ms = 1e3 * (time.perf_counter() - start)
-                except PrimoptError as error:
-                    nan = float("nan")
-                    rows.append(
-                        Row(method, left_out, str(db.labels["trial"][i]), *[nan] * 7, str(error))
-                    )
-                    continue
-                hand = arm.hand(gen)
-                group = f"{left_out} {db.labels['task'][i]} {db.labels['arm'][i]}"
-                rows.append(
-                    Row(
-                        method=method,
-                        participant=left_out,
-                        trial=str(db.labels["trial"][i]),
-                        joint_rmse_rad=float(np.sqrt(np.mean((gen - rec) ** 2))),
-                        end_rmse_rad=float(np.sqrt(np.mean((gen[-1] - rec[-1]) ** 2))),
-                        hand_rmse_m=float(np.sqrt(np.mean(np.sum((hand - rec_hand) ** 2, 1)))),
-                        final_error_m=float(np.linalg.norm(hand[-1] - target)),
-                        straightness=straightness(hand),
-                        peak_speed_time=peak_speed_time(hand, t),
-                        solve_ms=float(ms),
-                        group=group,
-                        end_error_rad=tuple(float(v) for v in gen[-1] - rec[-1]),
-                    )
-                )
+            trial = str(db.labels["trial"][i])
+            group = f"{left_out} {db.labels['task'][i]} {db.labels['arm'][i]}"
+            for track in tracks:
+                if track == "calibrated":
+                    name = str(names[i])
+                    arm, target, limits, q0 = arm_of(name), fk_target[i], None, rec[0]
+                    rec_hand = arm.hand(rec)
+                    bench.recorded_straightness.append(straightness(rec_hand))
+                    bench.recorded_peak_speed_time.append(peak_speed_time(rec_hand, t))
+                    bench.measured_straightness.append(straightness(db.hand[i].T))
+                    bench.measured_peak_speed_time.append(peak_speed_time(db.hand[i].T, t))
+                else:
+                    side = str(db.labels["arm"][i])
+                    arm, limits = new_models.of(left_out, side)
+                    name, target, rec_hand = f"new {side}", arm.hand(rec[-1]), arm.hand(rec)
+                    if ranges is None:  # the training people's movements, these limits
+                        rows = [
+                            measures(db.hand[j].T, q[j].T, limits[:, 0], limits[:, 1], db.t[j])
+                            for j in train
+                        ]
+                        ranges = LikenessRanges.of_measures(
+                            rows, f"10-90 % of {len(rows)} training movements"
+                        )
+                    own = measures(db.hand[i].T, rec, limits[:, 0], limits[:, 1], db.t[i])
+                    bench.new_person_recorded.append((own, outside_limits(rec, limits)))
+                    # a start beyond the model's limits (a convention mismatch): clipped in
+                    q0 = np.clip(rec[0], limits[:, 0], limits[:, 1])
+                    bench.starts_clipped += bool(np.any(q0 != rec[0]))
+                for method in methods:
+                    row = answer.row(method, track, arm, name, q0, rec, target, rec_hand, t)
+                    row.trial, row.group = trial, group
+                    if row.status == "ok" and limits is not None:
+                        gen = answer.last
+                        like = report(gen, arm.hand(gen), limits[:, 0], limits[:, 1], ranges)
+                        row.likeness = {m: like[m]["value"] for m in LIKENESS}
+                        row.likeness_inside = not like["outside"]
+                        row.outside_limits = outside_limits(gen, limits)
+                    bench.rows.append(row)
         bar.update()
     bar.close()
-    return bench
+
+
+class _Answers:
+    """One fold's methods: each answers a task on an arm with a :class:`Row` (reachers cached)."""
+
+    def __init__(
+        self, prims: Primitives, settings: dict, bench: HumanBench, left_out: str, samples: int
+    ) -> None:
+        self.prims, self.settings, self.bench = prims, settings, bench
+        self.left_out, self.samples = left_out, samples
+        self.reachers: dict[tuple[str, str], object] = {}
+        self.promp = None
+        self.last: np.ndarray | None = None
+
+    def generate(self, method: str, arm, name: str, q0, target, q_end) -> tuple[np.ndarray, float]:
+        """The joint path (J, n) rad of ``method`` and its time, ms; PrimoptError if none."""
+        import numpy as np
+
+        from primopt.ik import solve_ik
+        from primopt.reach.baselines import ik_track
+        from primopt.reach.reacher import Reacher
+
+        start = time.perf_counter()
+        if method in self.settings:
+            key = (method, name)
+            if key not in self.reachers:
+                self.reachers[key] = Reacher(arm, self.prims, self.settings[method])
+                prior = self.reachers[key].prior if method == "human" else None
+                if prior is not None and prior.start_offset is not None:
+                    self.bench.offset_joints[self.left_out] = prior.start_offset.joints.tolist()
+            result = self.reachers[key].solve(q0, target)
+            if result.status != "ok":
+                raise PrimoptError(f"reach {result.status}")
+            return result.q, result.solve_ms
+        if method == "oracle":
+            return _min_jerk_joints(q0, q_end, self.samples), float("nan")
+        if method == "ik-min-jerk":
+            ik = solve_ik(arm.model, arm.tip_id, target, q0)
+            if not ik.converged:
+                raise PrimoptError("IK did not converge")
+            gen = _min_jerk_joints(q0, np.array(ik.q), self.samples)
+        elif method == "pink":
+            gen = ik_track(arm, q0, target, samples=self.samples)
+        else:
+            gen, _, _ = self.promp.generate(arm, q0, target)
+        return gen, 1e3 * (time.perf_counter() - start)
+
+    def row(self, method, track, arm, name, q0, rec, target, rec_hand, t) -> Row:
+        """The :class:`Row` of ``method`` from ``q0`` to ``target`` (its path in :attr:`last`).
+
+        Compared with the recorded path ``rec`` (J, n) rad and its hand ``rec_hand`` (J, 3) m.
+        """
+        import numpy as np
+
+        from primopt.metrics import peak_speed_time, straightness
+
+        self.last = None
+        try:
+            gen, ms = self.generate(method, arm, f"{track} {name}", q0, target, rec[-1])
+        except PrimoptError as error:
+            nan = float("nan")
+            return Row(method, self.left_out, "", *[nan] * 7, str(error), track=track)
+        self.last = gen
+        hand = arm.hand(gen)
+        return Row(
+            method=method,
+            participant=self.left_out,
+            trial="",
+            joint_rmse_rad=float(np.sqrt(np.mean((gen - rec) ** 2))),
+            end_rmse_rad=float(np.sqrt(np.mean((gen[-1] - rec[-1]) ** 2))),
+            hand_rmse_m=float(np.sqrt(np.mean(np.sum((hand - rec_hand) ** 2, 1)))),
+            final_error_m=float(np.linalg.norm(hand[-1] - target)),
+            straightness=straightness(hand),
+            peak_speed_time=peak_speed_time(hand, t),
+            solve_ms=float(ms),
+            end_error_rad=tuple(float(v) for v in gen[-1] - rec[-1]),
+            track=track,
+        )
 
 
 #: Table columns: (summary key, header, format).
@@ -425,4 +660,39 @@ def markdown(bench: HumanBench) -> str:
         f"| recorded (measured fingertip) | | | | | {r['measured_straightness']:.3f} | "
         f"{r['measured_peak_speed_time']:.2f} | | | {r['movements']} |"
     )
+    return "\n".join(lines) + "\n"
+
+
+#: The new-person table's columns: (summary key, header, format).
+_NEW_PERSON_COLUMNS = (
+    ("joint_rmse_rad", "joint RMSE median (rad)", "{:.3f}"),
+    ("joint_rmse_p90_rad", "p90 (rad)", "{:.3f}"),
+    ("joint_rmse_person_min_rad", "per person min", "{:.3f}"),
+    ("joint_rmse_person_median_rad", "per person median", "{:.3f}"),
+    ("joint_rmse_person_max_rad", "per person max", "{:.3f}"),
+    ("failed", "failed", "{}"),
+    ("start_speed_ratio_median", "start speed / peak", "{:.3f}"),
+    ("end_speed_ratio_median", "end speed / peak", "{:.3f}"),
+    ("path_ratio_median", "path / straight", "{:.3f}"),
+    ("peak_speed_time_median", "peak speed (T)", "{:.2f}"),
+    ("likeness_inside_share", "inside recorded 10-90 %", "{:.2f}"),
+    ("outside_limits", "outside limits", "{}"),
+)
+
+
+def markdown_new_person(bench: HumanBench) -> str:
+    """The new-person track's summary as a markdown table (methods, then the recorded)."""
+    summary = bench.summary("new-person")
+    lines = [
+        "| method | " + " | ".join(h for _, h, _ in _NEW_PERSON_COLUMNS) + " |",
+        "|---" * (len(_NEW_PERSON_COLUMNS) + 1) + "|",
+    ]
+    for method, s in summary.items():
+        if method == "recorded":
+            continue
+        cells = [form.format(s[key]) for key, _, form in _NEW_PERSON_COLUMNS]
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    r = summary["recorded"]
+    cells = [form.format(r[key]) if key in r else "" for key, _, form in _NEW_PERSON_COLUMNS]
+    lines.append("| recorded (measured fingertip) | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

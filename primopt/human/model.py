@@ -447,6 +447,46 @@ def widened_limits(limits: np.ndarray, q: np.ndarray) -> np.ndarray:
     return limits
 
 
+#: Slack of an independent limit check, rad: a solver meets its bounds to this.
+LIMIT_SLACK_RAD = 1e-6
+
+
+def urdf_limits(urdf: str | Path) -> np.ndarray:
+    """The joint limits (n, 2) rad (lower, upper) of a URDF, read by pinocchio's own parser.
+
+    Independent of :class:`primopt.arm.ArmModel`: what a check of an answer against the
+    model's file uses.
+    """
+    model = pin.buildModelFromUrdf(str(urdf))
+    return np.stack([model.lowerPositionLimit, model.upperPositionLimit], axis=1)
+
+
+def outside_limits(q: np.ndarray, limits: np.ndarray, slack: float = LIMIT_SLACK_RAD) -> bool:
+    """Whether a posture of ``q`` (J, n) rad leaves ``limits`` (n, 2) rad by over ``slack``."""
+    q, limits = np.atleast_2d(np.asarray(q, dtype=float)), np.asarray(limits, dtype=float)
+    return bool(((q < limits[:, 0] - slack) | (q > limits[:, 1] + slack)).any())
+
+
+def subject_model(subject: Subject, side: str) -> str:
+    """The URDF a new user gets for ``subject``'s arm (``primopt human-model``).
+
+    From the subjects-table row only: stature, mass, sex and that side's upper-arm and
+    forearm lengths (:func:`new_person`, the hand de Leva's), the identity placement and the
+    anatomical limits; nothing of the person's recordings.
+    """
+    if side not in SIDES:
+        raise InputError("side", side, f"one of {', '.join(SIDES)}")
+    person = new_person(
+        subject.height_m,
+        subject.mass_kg,
+        subject.sex,
+        upper_arm_m=subject.upper_arm_m[side],
+        forearm_m=subject.forearm_m[side],
+        code=subject.participant,
+    )
+    return human_urdf(person, side, BasePlacement.identity())
+
+
 def model_name(participant: str, side: str) -> str:
     """Name of a participant's arm model, e.g. ``human_ADL001_right``."""
     return f"human_{participant}_{side}"

@@ -135,12 +135,6 @@ class LikenessRanges:
             read.append(Path(path).name)
             for k in np.flatnonzero(db.converged):
                 rows.append(measures(db.hand[k].T, db.q[k].T, arm.lower, arm.upper, db.t[k]))
-        low, high = {}, {}
-        for name in MEASURES:
-            values = [r[name] for r in rows if r[name] is not None]
-            p10, p90 = np.percentile(values, PERCENTILES) if values else (None, None)
-            low[name] = None if p10 is None else float(p10)
-            high[name] = None if p90 is None else float(p90)
         origin = (
             f"10-90 % of {len(rows)} source movements of {', '.join(read)}"
             if rows
@@ -148,6 +142,17 @@ class LikenessRanges:
         )
         if missing:
             origin += f" (not readable: {', '.join(missing)})"
+        return cls.of_measures(rows, origin)
+
+    @classmethod
+    def of_measures(cls, rows: list[dict[str, float | None]], origin: str) -> LikenessRanges:
+        """The ranges of movements' :func:`measures` ``rows``; ``origin`` says whose they are."""
+        low, high = {}, {}
+        for name in MEASURES:
+            values = [r[name] for r in rows if r[name] is not None]
+            p10, p90 = np.percentile(values, PERCENTILES) if values else (None, None)
+            low[name] = None if p10 is None else float(p10)
+            high[name] = None if p90 is None else float(p90)
         return cls(low, high, origin, len(rows))
 
 
