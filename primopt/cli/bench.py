@@ -2,7 +2,7 @@
 
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.errors`,
 numpy; :mod:`primopt.paper.table1` inside the command, :mod:`primopt.human.bench` (its defaults
-for the help texts).
+for the help texts), :mod:`primopt.human.model` (the subjects table).
 """
 
 from __future__ import annotations

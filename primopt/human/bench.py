@@ -469,13 +469,8 @@ def _folds(
     from primopt.reach.prior import WeightPrior
     from primopt.reach.reacher import ReachSettings
 
-    q, k, keep, who, names = (
-        db.q,
-        bench.k,
-        db.converged,
-        db.labels["participant"],
-        db.labels["model_name"],
-    )
+    q, k, keep = db.q, bench.k, db.converged
+    who, names = db.labels["participant"], db.labels["model_name"]
     samples = q.shape[2]
     t = np.linspace(0.0, 1.0, samples)
     folds = [(p, np.flatnonzero(keep & (who == p))) for p in chosen]
@@ -636,13 +631,18 @@ _COLUMNS = (
 )
 
 
+def _head(columns: tuple[tuple[str, str, str], ...]) -> list[str]:
+    """The header and rule lines of a markdown table of ``columns`` after the method."""
+    return [
+        "| method | " + " | ".join(h for _, h, _ in columns) + " |",
+        "|---" * (len(columns) + 1) + "|",
+    ]
+
+
 def markdown(bench: HumanBench) -> str:
     """The summary as a markdown table (one row per method, then the recorded movements)."""
     summary = bench.summary()
-    lines = [
-        "| method | " + " | ".join(h for _, h, _ in _COLUMNS) + " |",
-        "|---" * (len(_COLUMNS) + 1) + "|",
-    ]
+    lines = _head(_COLUMNS)
     for method, s in summary.items():
         if method == "recorded":
             continue
@@ -683,10 +683,7 @@ _NEW_PERSON_COLUMNS = (
 def markdown_new_person(bench: HumanBench) -> str:
     """The new-person track's summary as a markdown table (methods, then the recorded)."""
     summary = bench.summary("new-person")
-    lines = [
-        "| method | " + " | ".join(h for _, h, _ in _NEW_PERSON_COLUMNS) + " |",
-        "|---" * (len(_NEW_PERSON_COLUMNS) + 1) + "|",
-    ]
+    lines = _head(_NEW_PERSON_COLUMNS)
     for method, s in summary.items():
         if method == "recorded":
             continue
