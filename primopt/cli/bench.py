@@ -63,6 +63,10 @@ def cmd_bench_human(args: argparse.Namespace) -> int:
     if not Path(args.database).exists():
         raise InputError("DB.h5", args.database, "an existing recorded database")
     subjects = None
+    if args.track == "calibrated" and args.subjects is not None:
+        import warnings
+
+        warnings.warn("--subjects is read by --track new-person or both only", stacklevel=2)
     if args.track != "calibrated":
         if args.subjects is None:
             raise InputError(
