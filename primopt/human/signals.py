@@ -20,6 +20,12 @@ CUTOFF_HZ = 10.0
 ALIGN_CUTOFF_HZ = 2.0
 
 
+def runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First frame and end (exclusive) of each run of True in ``mask`` (F,) bool."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+
+
 def fill_gaps(path: np.ndarray, max_gap: int = MAX_GAP_FRAMES) -> np.ndarray:
     """Linearly interpolate the gaps (nan runs) of a marker path up to ``max_gap`` frames.
 
@@ -43,8 +49,7 @@ def fill_gaps(path: np.ndarray, max_gap: int = MAX_GAP_FRAMES) -> np.ndarray:
     missing = np.isnan(path).any(axis=1)
     if missing.all():
         raise TrialRejected("marker missing in every frame")
-    edges = np.diff(np.concatenate([[0], missing.astype(int), [0]]))
-    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    starts, stops = runs(missing)
     longest = int(np.argmax(stops - starts)) if starts.size else -1
     if starts.size and stops[longest] - starts[longest] > max_gap:
         raise TrialRejected(
@@ -53,12 +58,6 @@ def fill_gaps(path: np.ndarray, max_gap: int = MAX_GAP_FRAMES) -> np.ndarray:
         )
     frames, present = np.arange(path.shape[0]), ~missing
     return np.column_stack([np.interp(frames, frames[present], path[present, d]) for d in range(3)])
-
-
-def runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """First frame and end (exclusive) of each run of True in ``mask`` (F,) bool."""
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
 
 
 def fill_gaps_spline(path: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.ndarray]:
