@@ -17,6 +17,7 @@ May use: numpy, pinocchio, :mod:`primopt.errors`, :mod:`primopt.movement`.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -198,14 +199,11 @@ def solve_ik(
         If the model has no frame ``frame_id``, joints without a single coordinate, or
         infinite joint limits.
     """
-    frame_id = _check_frame(model, frame_id)
-    lower, upper = _bounds(model, margin)
-    target = as_vector("target", target, 3)
-    q_home = np.clip(as_vector("q_init", q_init, model.nq), lower, upper)
+    frame_id, lower, upper, target, q_home = _problem(
+        model, frame_id, target, q_init, margin, max_iter
+    )
     if not (np.isfinite(tol) and tol > 0.0):
         raise InputError("tol", tol, "a finite distance > 0 m")
-    if isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer) or max_iter < 1:
-        raise InputError("max_iter", max_iter, "an integer >= 1")
 
     data = model.createData()
     q = q_home.copy()
@@ -224,6 +222,28 @@ def solve_ik(
         q = _clamped_step(jac, error, NULL_SPACE_GAIN * (q_home - q), q, lower, upper, damping)
         iterations += 1
     return IKResult(q=q, error_m=error_m, converged=error_m <= tol, iterations=iterations)
+
+
+def _problem(
+    model: pin.Model,
+    frame_id: int,
+    target: np.ndarray,
+    q_init: np.ndarray,
+    margin: float,
+    max_iter: int,
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The checked inputs of one solve.
+
+    Returns the frame id, the lower and upper bounds (n,) rad, the target (3,) m and the
+    initial posture (n,) rad clipped into the bounds.
+    """
+    frame_id = _check_frame(model, frame_id)
+    lower, upper = _bounds(model, margin)
+    target = as_vector("target", target, 3)
+    q_home = np.clip(as_vector("q_init", q_init, model.nq), lower, upper)
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer) or max_iter < 1:
+        raise InputError("max_iter", max_iter, "an integer >= 1")
+    return frame_id, lower, upper, target, q_home
 
 
 def _clamped_step(
@@ -317,16 +337,13 @@ def solve_pose_ik(
     ModelError
         As :func:`solve_ik`.
     """
-    frame_id = _check_frame(model, frame_id)
-    lower, upper = _bounds(model, margin)
-    target = as_vector("target", target, 3)
-    q_home = np.clip(as_vector("q_init", q_init, model.nq), lower, upper)
+    frame_id, lower, upper, target, q_home = _problem(
+        model, frame_id, target, q_init, margin, max_iter
+    )
     goal, axis = _check_orientation(rotation, axis)
     for name, value, unit in (("tol", tol, "m"), ("angle_tol", angle_tol, "rad")):
         if not (np.isfinite(value) and value > 0.0):
             raise InputError(name, value, f"a finite tolerance > 0 {unit}")
-    if isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer) or max_iter < 1:
-        raise InputError("max_iter", max_iter, "an integer >= 1")
     data = model.createData()
     q = q_home.copy()
     iterations = 0
@@ -409,6 +426,23 @@ def reachable(
     ModelError
         As :func:`solve_ik`.
     """
+    return _first_converged(
+        model,
+        q_seeds,
+        lambda seed: solve_ik(
+            model, frame_id, target, seed, margin=margin, tol=tol, max_iter=max_iter
+        ),
+    )
+
+
+def _first_converged(
+    model: pin.Model, q_seeds: np.ndarray, solve: Callable[[np.ndarray], IKResult]
+) -> IKResult:
+    """``solve`` from each of the initial postures (S, n) rad in turn: the first that converges.
+
+    If none does, the one with the smallest position error plus :data:`ANGLE_LENGTH_M` times its
+    angle error (0 for a position solve), the earliest seed on ties.
+    """
     seeds = np.asarray(q_seeds, dtype=float)
     if seeds.ndim != 2 or seeds.shape[0] < 1 or seeds.shape[1] != model.nq:
         raise InputError("q_seeds", q_seeds, f"an array of shape (S, {model.nq}) with S >= 1")
@@ -416,11 +450,11 @@ def reachable(
         raise InputError("q_seeds", q_seeds, "finite joint angles (no nan/inf)")
     results = []
     for seed in seeds:
-        result = solve_ik(model, frame_id, target, seed, margin=margin, tol=tol, max_iter=max_iter)
+        result = solve(seed)
         if result.converged:
             return result
         results.append(result)
-    return min(results, key=lambda result: result.error_m)
+    return min(results, key=lambda r: r.error_m + ANGLE_LENGTH_M * r.angle_error_rad)
 
 
 def reachable_pose(
@@ -441,18 +475,11 @@ def reachable_pose(
     If none does, the one with the smallest position error plus :data:`ANGLE_LENGTH_M` times its
     angle error (the earliest seed on ties).
     """
-    seeds = np.asarray(q_seeds, dtype=float)
-    if seeds.ndim != 2 or seeds.shape[0] < 1 or seeds.shape[1] != model.nq:
-        raise InputError("q_seeds", q_seeds, f"an array of shape (S, {model.nq}) with S >= 1")
-    if not np.all(np.isfinite(seeds)):
-        raise InputError("q_seeds", q_seeds, "finite joint angles (no nan/inf)")
     options = {"rotation": rotation, "axis": axis, "margin": margin, "tol": tol}
-    results = []
-    for seed in seeds:
-        result = solve_pose_ik(
+    return _first_converged(
+        model,
+        q_seeds,
+        lambda seed: solve_pose_ik(
             model, frame_id, target, seed, **options, angle_tol=angle_tol, max_iter=max_iter
-        )
-        if result.converged:
-            return result
-        results.append(result)
-    return min(results, key=lambda r: r.error_m + ANGLE_LENGTH_M * r.angle_error_rad)
+        ),
+    )
