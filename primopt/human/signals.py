@@ -26,6 +26,18 @@ def runs(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
 
 
+def _refuse_long_gaps(missing: np.ndarray, max_gap: int, limit: str) -> None:
+    """Raise TrialRejected naming the longest run of ``missing`` (F,) if over ``max_gap`` frames.
+
+    ``limit`` says in the reason what the filler allows.
+    """
+    starts, stops = runs(missing)
+    if starts.size and (stops - starts).max() > max_gap:
+        k = int(np.argmax(stops - starts))
+        length = stops[k] - starts[k]
+        raise TrialRejected(f"gap of {length} frames from frame {starts[k]} ({limit})")
+
+
 def fill_gaps(path: np.ndarray, max_gap: int = MAX_GAP_FRAMES) -> np.ndarray:
     """Linearly interpolate the gaps (nan runs) of a marker path up to ``max_gap`` frames.
 
@@ -49,13 +61,7 @@ def fill_gaps(path: np.ndarray, max_gap: int = MAX_GAP_FRAMES) -> np.ndarray:
     missing = np.isnan(path).any(axis=1)
     if missing.all():
         raise TrialRejected("marker missing in every frame")
-    starts, stops = runs(missing)
-    longest = int(np.argmax(stops - starts)) if starts.size else -1
-    if starts.size and stops[longest] - starts[longest] > max_gap:
-        raise TrialRejected(
-            f"gap of {stops[longest] - starts[longest]} frames from frame {starts[longest]} "
-            f"(at most {max_gap} are interpolated)"
-        )
+    _refuse_long_gaps(missing, max_gap, f"at most {max_gap} are interpolated")
     frames, present = np.arange(path.shape[0]), ~missing
     return np.column_stack([np.interp(frames, frames[present], path[present, d]) for d in range(3)])
 
@@ -89,13 +95,7 @@ def fill_gaps_spline(path: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.nda
     missing = np.isnan(path).any(axis=1)
     if (~missing).sum() < 4:
         raise TrialRejected(f"marker present in {(~missing).sum()} frames (at least 4)")
-    starts, stops = runs(missing)
-    if starts.size and (stops - starts).max() > max_gap:
-        k = int(np.argmax(stops - starts))
-        raise TrialRejected(
-            f"gap of {stops[k] - starts[k]} frames from frame {starts[k]} "
-            f"(at most {max_gap} are filled: --max-gap)"
-        )
+    _refuse_long_gaps(missing, max_gap, f"at most {max_gap} are filled: --max-gap")
     if not missing.any():
         return path.copy(), missing
     frames, present = np.arange(path.shape[0]), ~missing
