@@ -11,7 +11,6 @@ import shutil
 import socket
 import subprocess
 import sys
-import threading
 import time
 import urllib.error
 import urllib.request
@@ -24,6 +23,7 @@ import numpy as np
 import psutil
 import pytest
 from clirun import primopt
+from scriptfiles import load_script
 
 from primopt import codegen
 from primopt.database import read_database
@@ -1196,37 +1196,9 @@ def test_batch_reach_never_imports_from_a_shared_dask_scratch_folder(primitives,
 
 
 # ------------------------------------------------------------------- a scheduler you name
-@contextlib.contextmanager
-def fake_scheduler(send: bytes | None) -> Iterator[str]:
-    """A server on 127.0.0.1 that accepts and then stays silent (``send`` None) or sends
-    ``send`` and keeps the connection open; yields its ``tcp://`` address."""
-    server = socket.socket()
-    server.bind(("127.0.0.1", 0))
-    server.listen(16)
-    server.settimeout(0.2)
-    stop, conns = threading.Event(), []
-
-    def serve() -> None:
-        while not stop.is_set():
-            try:
-                conn, _ = server.accept()
-            except OSError:
-                continue
-            conns.append(conn)
-            if send is not None:
-                with contextlib.suppress(OSError):
-                    conn.sendall(send)
-
-    thread = threading.Thread(target=serve, daemon=True)
-    thread.start()
-    try:
-        yield f"tcp://127.0.0.1:{server.getsockname()[1]}"
-    finally:
-        stop.set()
-        thread.join()
-        for conn in conns:
-            conn.close()
-        server.close()
+#: A server on 127.0.0.1 that accepts and then stays silent (``send`` None) or sends ``send``
+#: and keeps the connection open; yields its ``tcp://`` address (the re-run script's own).
+fake_scheduler = load_script("hostile_rerun").fake_scheduler
 
 
 def build_on(

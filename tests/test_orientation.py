@@ -471,12 +471,9 @@ def test_cli_single_query_refusal_and_tasks(hrp2_source, small_grid, tmp_path):
 
 def test_bench_orientation_tiny(hrp2_source):
     """The benchmark script on 3 tasks: every mode answered, ok within the tolerance."""
-    import importlib.util
+    from scriptfiles import load_script
 
-    path = Path(__file__).resolve().parents[1] / "scripts" / "bench_orientation.py"
-    spec = importlib.util.spec_from_file_location("bench_orientation", path)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_script("bench_orientation")
     arm, db, p = hrp2_source
     reacher = Reacher(arm, p, ReachSettings(k=15))
     tasks = bench.grasp_tasks(arm, db, 1, 0.3, np.random.default_rng(0))[:3]

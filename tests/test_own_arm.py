@@ -508,15 +508,12 @@ def test_arm_info_shows_shared_names_and_refusals(tmp_path):
 
 def test_bench_damping_script_measures_travel_and_contact(small_grid):
     """scripts/bench_damping.py on a real small database, against numpy on its trajectories."""
-    import importlib.util
+    from scriptfiles import load_script
 
     from primopt.database import read_database
 
     path = small_grid(12)
-    script = Path(__file__).resolve().parents[1] / "scripts" / "bench_damping.py"
-    spec = importlib.util.spec_from_file_location("bench_damping", script)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script("bench_damping")
     row = module.measure(str(path))
     db, arm = read_database(path), ArmModel.bundled()
     ok = np.flatnonzero(db.converged)

@@ -306,13 +306,9 @@ def test_phases_and_max_gap_through_the_cli(tmp_path):
 
 def test_the_gap_fill_benchmark_runs_and_the_spline_beats_linear():
     """``scripts/bench_gap_fill.py`` at a tiny size (the numbers of docs/benchmarks.md)."""
-    import importlib.util
+    from scriptfiles import load_script
 
-    spec = importlib.util.spec_from_file_location(
-        "bench_gap_fill", Path(__file__).resolve().parents[1] / "scripts" / "bench_gap_fill.py"
-    )
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script("bench_gap_fill")
     (row,) = module.bench(frames=(14,), names=("F0_boire_05",), step=40)
     assert row["gaps"] == len(range(14, 621 - 28, 40))
     assert 0.0 < row["spline_median_mm"] <= row["spline_max_mm"] < row["linear_max_mm"]
