@@ -11,7 +11,7 @@ deterministic: the same inputs always give the same answer.
 (3 more rows of the frame Jacobian, the error ``log3(R_target R')`` in the base frame), or
 only the direction of the frame's z axis (the 2 angular rows across that axis: the rotation
 about it stays free). :func:`reachable_pose` tries several initial postures: the reach's
-pre-check of an asked hand pose (:mod:`primopt.reach.orientation`).
+pre-check of an asked hand pose (:mod:`primopt.handpose`).
 May use: numpy, pinocchio, :mod:`primopt.errors`, :mod:`primopt.movement`.
 """
 

@@ -25,9 +25,9 @@ from primopt.arm import ArmModel
 from primopt.database import read_database
 from primopt.errors import PrimoptError
 from primopt.files import primitives_arm
+from primopt.handpose import HandOrientation, matrix_quaternion
 from primopt.metrics import min_jerk_profile
 from primopt.primitives import load_primitives
-from primopt.reach.orientation import HandOrientation
 from primopt.reach.reacher import Reacher, ReachSettings
 
 #: The ways each task is asked: the position alone, the whole rotation, the z axis only.
@@ -81,10 +81,9 @@ def bench_orientation(
     out = {m: {"ms": [], "status": [], "angle": [], "final_m": []} for m in MODES}
     for q0, target, end in tasks:
         rotation = full_rotation(arm, full, end)
-        w, x, y, z = pin.Quaternion(rotation).coeffs()[[3, 0, 1, 2]]
         asked = {
             "position": None,
-            "orientation": HandOrientation(quaternion=[w, x, y, z], tolerance_rad=tol),
+            "orientation": HandOrientation(matrix_quaternion(rotation), tolerance_rad=tol),
             "approach": HandOrientation(approach=rotation[:, 2], tolerance_rad=tol),
         }
         for mode in MODES:

@@ -22,16 +22,16 @@ from scipy.spatial.transform import Rotation
 from primopt.arm import ArmModel
 from primopt.database import read_database
 from primopt.errors import InputError
-from primopt.ik import reachable_pose
-from primopt.primitives import extract
-from primopt.reach.orientation import (
+from primopt.handpose import (
     HandOrientation,
-    OrientationRows,
     asked_orientation,
     precheck_seeds,
     reach_bound,
     require_pose,
 )
+from primopt.ik import reachable_pose
+from primopt.primitives import extract
+from primopt.reach.orientation import OrientationRows
 from primopt.reach.reacher import Reacher, ReachSettings
 
 HRP2 = ArmModel.bundled()
@@ -512,7 +512,7 @@ def test_ipopt_hessian_with_orientation_rows_is_the_lagrangian_hessian(hrp2_sour
     """The Hessian Ipopt is given, against CasADi's of the whole Lagrangian with the rows."""
     import casadi as ca
 
-    from primopt.reach.orientation import residual_expr
+    from primopt.handpose import residual_expr
 
     arm, db, p = hrp2_source
     settings = ReachSettings(k=15, solver="ipopt")

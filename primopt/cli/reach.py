@@ -2,6 +2,7 @@
 
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
 :mod:`primopt.errors`, :mod:`primopt.jsonsafe`; inside the functions :mod:`primopt.reach`,
+:mod:`primopt.handpose`,
 :mod:`primopt.primitives`, :mod:`primopt.synthesis.build`, :mod:`primopt.arm`,
 :mod:`primopt.files`, :mod:`primopt.recorded`, :mod:`primopt.human`, :mod:`primopt.viz`,
 :mod:`primopt.database` (a models folder checked against its database).
@@ -103,7 +104,7 @@ def _asked_orientation(args: argparse.Namespace) -> object:
     With ``--tasks`` they are per-task keys, refused here; ``--orientation-tolerance`` alone
     is refused too (it goes with an orientation).
     """
-    from primopt.reach.orientation import ORIENTATION_TOLERANCE_DEG, asked_orientation
+    from primopt.handpose import ORIENTATION_TOLERANCE_DEG, asked_orientation
 
     given = [f for f in ("orientation", "approach") if getattr(args, f) is not None]
     if args.tasks is not None and given:

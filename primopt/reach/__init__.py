@@ -12,8 +12,7 @@ from primopt.lazy import lazy_names
 __getattr__, __dir__, __all__ = lazy_names(
     __name__,
     """
-    reacher: Reacher ReachSettings ReachResult
-    orientation: HandOrientation
+    reacher: Reacher ReachSettings ReachResult HandOrientation
     prior: WeightPrior StartOffset
     """,
 )

@@ -182,7 +182,7 @@ class ReachNLP:
         ``par`` the NLP's parameters (q0 rad, target m, the prior mean); ``rows`` (R, K),
         ``lower``, ``upper`` (R,) rad the query's limit rows ``lower <= rows @ x <= upper``;
         ``pose`` (9,) the asked orientation's parameters when the NLP has its rows
-        (:attr:`primopt.reach.orientation.HandOrientation.parameters`).
+        (:attr:`primopt.handpose.HandOrientation.parameters`).
         """
         x0 = np.asarray(x0, dtype=float)
         if (pose is None) != (self.orientation_rows == 0):

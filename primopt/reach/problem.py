@@ -10,7 +10,7 @@ mean and optionally an asked end orientation of the hand) in the terms of
 
 May use: numpy, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.solvers`,
 :mod:`primopt.reach.kinematics`, :mod:`primopt.reach.objective`,
-:mod:`primopt.reach.orientation`.
+:mod:`primopt.reach.orientation`, :mod:`primopt.handpose`.
 """
 
 from __future__ import annotations
@@ -21,9 +21,10 @@ import numpy as np
 
 from primopt.arm import ArmModel
 from primopt.errors import InputError
+from primopt.handpose import HandOrientation
 from primopt.reach.kinematics import ReachKinematics, ReachModel
 from primopt.reach.objective import ReachObjective
-from primopt.reach.orientation import HandOrientation, OrientationRows
+from primopt.reach.orientation import OrientationRows
 from primopt.solvers import Model, ResidualProblem
 
 

@@ -2,7 +2,7 @@
 
 A task is ``{"q0": [...], "target": [x, y, z], "duration": s}``, optionally with an asked end
 orientation of the hand, ``"orientation": [w, x, y, z]`` or ``"approach": [x, y, z]``, and its
-``"orientation_tolerance_deg"`` (:mod:`primopt.reach.orientation`); its answer is the result's
+``"orientation_tolerance_deg"`` (:mod:`primopt.handpose`); its answer is the result's
 JSON (:meth:`primopt.reach.reacher.ReachResult.to_dict` plus ``duration`` and ``duration_s``
 (the same seconds), ``duration_source``, ``model`` and ``index``; a task without a duration
 gets the primitives' duration model's, :func:`primopt.durations.reach_duration`)
@@ -11,7 +11,7 @@ out of the arm's reach): one bad task never stops the batch. Answers come as fin
 lines with their status. On a Dask cluster the tasks go out in chunks; each worker builds its
 :class:`~primopt.reach.reacher.Reacher` once per primitives file, arm and settings, and writes its
 answers' lines itself, so that the client only passes them on, in task order.
-May use: numpy, :mod:`primopt.reach.reacher`, :mod:`primopt.reach.orientation`,
+May use: numpy, :mod:`primopt.reach.reacher`, :mod:`primopt.handpose`,
 :mod:`primopt.tasks.placement`,
 :mod:`primopt.movement`, :mod:`primopt.errors`, :mod:`primopt.jsonsafe`, :mod:`primopt.primitives`,
 :mod:`primopt.durations`,
@@ -81,7 +81,7 @@ def task_orientation(i: int, item: dict) -> object:
     Its keys ``orientation`` (w, x, y, z) or ``approach`` (x, y, z) and
     ``orientation_tolerance_deg`` (default 0.5 deg).
     """
-    from primopt.reach.orientation import ORIENTATION_TOLERANCE_DEG, asked_orientation
+    from primopt.handpose import ORIENTATION_TOLERANCE_DEG, asked_orientation
 
     key = "approach" if "orientation" not in item and "approach" in item else "orientation"
     tolerance = item.get("orientation_tolerance_deg", ORIENTATION_TOLERANCE_DEG)

@@ -56,7 +56,7 @@ from them.
 
 A query may also ask for the hand's end orientation (:class:`HandOrientation`: a whole
 rotation, or an approach direction of the tip's z axis): its rows c_o(q_J) = 0
-(:mod:`primopt.reach.orientation`) join the terminal equations of both solvers, after a
+(:mod:`primopt.handpose`) join the terminal equations of both solvers, after a
 pre-check by inverse kinematics that refuses at once (an :class:`~primopt.errors.InputError`)
 a pose the arm cannot take inside its limits; an answer is ``ok`` only when pinocchio's forward
 kinematics of its end posture is within the asked tolerance of the orientation. The path
@@ -65,8 +65,8 @@ objective stays the hand position's: the orientation is constrained at the end o
 
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.reach.kinematics`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
-:mod:`primopt.reach.orientation`, :mod:`primopt.reach.defaults`, :mod:`primopt.reach.prior`,
-:mod:`primopt.reach.likeness`,
+:mod:`primopt.reach.orientation`, :mod:`primopt.handpose`, :mod:`primopt.reach.defaults`,
+:mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`,
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
 """
@@ -81,6 +81,7 @@ import numpy as np
 
 from primopt.arm import ArmModel, layouts_agree
 from primopt.errors import DatabaseError, InputError
+from primopt.handpose import HandOrientation, orientation_error, require_pose
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, as_vector
 from primopt.primitives import Primitives
@@ -89,12 +90,7 @@ from primopt.reach.ipopt import ReachNLP
 from primopt.reach.kinematics import ReachKinematics, ReachModel
 from primopt.reach.likeness import LikenessRanges, report
 from primopt.reach.objective import OBJECTIVES, REFERENCES, ReachObjective, check_terms
-from primopt.reach.orientation import (
-    HandOrientation,
-    OrientationRows,
-    orientation_error,
-    require_pose,
-)
+from primopt.reach.orientation import OrientationRows
 from primopt.reach.prior import DEFAULT_SCALES, WeightPrior
 from primopt.reach.problem import ReachData, ReachProblem
 from primopt.solvers import CONVERGED, UNREACHABLE, GaussNewton, GaussNewtonOptions
@@ -577,7 +573,7 @@ class Reacher:
         """Answer one query: start posture ``q0`` (n,) rad, hand target ``target`` (3,) m.
 
         ``orientation`` an asked end orientation of the hand (:class:`HandOrientation`), or
-        None. It is pre-checked first (:func:`primopt.reach.orientation.require_pose`): a pose
+        None. It is pre-checked first (:func:`primopt.handpose.require_pose`): a pose
         the arm cannot take inside its joint limits raises an :class:`InputError` at once; the
         answer is ``ok`` only within its tolerance (pinocchio's forward kinematics).
 
