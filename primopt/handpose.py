@@ -260,9 +260,9 @@ def require_pose(
 
     A target beyond the chain's length (:func:`reach_bound`) is refused at once; else inverse
     kinematics of the position (to :data:`PRECHECK_TOL_M`) and the orientation (to
-    its tolerance) inside the joint limits, from ``first`` (n,) rad when given (a posture
-    likely near one that takes it: the reach's guess of its end posture), then from the
-    :func:`precheck_seeds` (:func:`primopt.ik.reachable_pose`).
+    its tolerance) inside the joint limits, from ``first`` (n,) or (S, n) rad when given
+    (postures likely near one that takes it: the reach's guess of its end posture, its start
+    posture), then from the :func:`precheck_seeds` (:func:`primopt.ik.reachable_pose`).
 
     Raises
     ------

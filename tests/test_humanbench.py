@@ -124,6 +124,49 @@ def test_leave_one_participant_out_bench(small):
 
 @pytest.mark.dataset
 @pytest.mark.e2e
+def test_bench_grasp_rows_reach_the_recorded_end_orientation(small):
+    """``grasp``: rows METHOD+grasp end in the recorded end orientation (pinocchio here)."""
+    import pinocchio as pin
+
+    from primopt.human.model import TIP_FRAME
+
+    out, _ = small
+    methods = ("human", "ik-min-jerk", "oracle")
+    bench = run(out, k=8, methods=methods, participants=["ADL002"], grasp=True)
+    summary = bench.summary()
+    assert set(summary) == {*methods, "human+grasp", "ik-min-jerk+grasp", "recorded"}
+    assert all(summary[m]["movements"] == 5 for m in summary if m != "recorded")
+    assert "final_orientation_error_rad" not in summary["human"]
+    db = read_database(out)
+    at = {str(t): i for i, t in enumerate(db.labels["trial"])}
+    models = out.with_name("people_models")
+    checked = 0
+    for row in bench.rows:
+        if not row.method.endswith("+grasp") or row.status != "ok":
+            continue
+        i = at[row.trial]
+        model = pin.buildModelFromUrdf(str(models / f"{db.labels['model_name'][i]}.urdf"))
+        data, frame = model.createData(), model.getFrameId(TIP_FRAME)
+
+        def rotation(q, model=model, data=data, frame=frame):
+            pin.framesForwardKinematics(model, data, np.asarray(q, dtype=float))
+            return data.oMf[frame].rotation.copy()
+
+        recorded = db.q[i][:, -1]
+        angle = np.linalg.norm(
+            pin.log3(rotation(recorded).T @ rotation(recorded + row.end_error_rad))
+        )
+        assert angle <= np.radians(0.5) + 1e-9
+        assert row.final_orientation_error_rad == pytest.approx(angle, abs=1e-7)
+        checked += 1
+    assert checked >= 8  # of the 10 grasp rows
+    # told the end orientation, the end posture comes nearer the recorded one
+    assert summary["human+grasp"]["end_rmse_rad"] < summary["human"]["end_rmse_rad"]
+    assert summary["human+grasp"]["final_orientation_error_rad"] <= np.radians(0.5)
+
+
+@pytest.mark.dataset
+@pytest.mark.e2e
 def test_bench_human_cli_prints_a_table_and_a_json_line(small):
     out, _ = small
     res = primopt(

@@ -58,7 +58,15 @@ def cmd_bench_table1(args: argparse.Namespace) -> int:
 
 def cmd_bench_human(args: argparse.Namespace) -> int:
     """Leave-one-participant-out reaches on a recorded database."""
-    from primopt.human.bench import ALIASES, REACH_FLAGS, markdown, markdown_new_person, run
+    from primopt.human.bench import (
+        ALIASES,
+        GRASP,
+        GRASP_METHODS,
+        REACH_FLAGS,
+        markdown,
+        markdown_new_person,
+        run,
+    )
 
     if not Path(args.database).exists():
         raise InputError("DB.h5", args.database, "an existing recorded database")
@@ -88,12 +96,18 @@ def cmd_bench_human(args: argparse.Namespace) -> int:
             progress=not args.quiet and not args.json,
             track=args.track,
             subjects=subjects,
+            grasp=args.grasp,
         )
         line: dict[str, object] = {"k": k}
         if args.track != "new-person":
             line["summary"] = bench.summary()
         line |= {"scales": bench.scales, "offset_joints": bench.offset_joints}
-        line["reach_flags"] = {m: REACH_FLAGS[ALIASES.get(m, m)] for m in args.methods}
+        flags = {m: REACH_FLAGS[ALIASES.get(m, m)] for m in args.methods}
+        if args.grasp:  # the recorded end posture's FK orientation, per task
+            told = " --orientation QW,QX,QY,QZ (the FK of the recorded end posture)"
+            grasped = [m for m in args.methods if ALIASES.get(m, m) in GRASP_METHODS]
+            flags |= {ALIASES.get(m, m) + GRASP: (flags[m] + told).strip() for m in grasped}
+        line["reach_flags"] = flags
         if args.track != "calibrated":
             line |= {"track": args.track, "new_person": bench.summary("new-person")}
         if not args.json:
@@ -130,7 +144,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     add_allow_partial(q)
     add_model_options(q, override=True)
     q.set_defaults(func=cmd_bench_table1)
-    from primopt.human.bench import ALIASES, HUMAN_PRIOR_WEIGHT, METHODS, TRACKS
+    from primopt.human.bench import ALIASES, GRASP_METHODS, HUMAN_PRIOR_WEIGHT, METHODS, TRACKS
 
     q = bsub.add_parser(
         "human", help="leave-one-participant-out reaches on a recorded (human) database"
@@ -167,6 +181,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "--no-start-offset",
         action="store_true",
         help="the human method's prior without the start-posture offset",
+    )
+    q.add_argument(
+        "--grasp",
+        action="store_true",
+        help="also answer told the recorded end orientation (reach to grasp): rows METHOD+grasp "
+        f"of {', '.join(GRASP_METHODS)}",
     )
     q.add_argument("--quiet", action="store_true", help="no progress bar")
     q.add_argument("--json", action="store_true", help="only the JSON line per K")

@@ -3,18 +3,21 @@
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
 :mod:`primopt.errors`; inside the commands :mod:`primopt.movement`, :mod:`primopt.synthesis`
 (the OCP, the build), :mod:`primopt.tasks` (grids, sequence, placement), :mod:`primopt.database`,
-:mod:`primopt.paper.summary`, :mod:`primopt.files` (the arm checks).
+:mod:`primopt.paper.summary`, :mod:`primopt.files` (the arm checks), :mod:`primopt.handpose`.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
 from primopt.cli.options import (
     add_model_options,
+    add_orientation_options,
     add_scheduler_tls,
+    asked_orientation_of,
     check_reachable,
     duration_s,
     file_command,
@@ -33,14 +36,22 @@ MAX_SAMPLES = 10_000
 
 def cmd_synthesize(args: argparse.Namespace) -> int:
     """Solve one energy-optimal movement."""
+    from primopt.handpose import orientation_error
     from primopt.movement import Task, as_vector
-    from primopt.synthesis.ocp import synthesizer
+    from primopt.synthesis.ocp import Synthesizer, synthesizer
 
+    asked = asked_orientation_of(args)  # before any loading
     config = synthesis_config(args, args.samples)
     arm = config.arm()
     q0 = arm.check_posture("--q0", args.q0)
     check_reachable(arm, as_vector("--target", args.target, 3), "--target")
-    movement, _ = synthesizer(config).solve(Task(q0, args.target, args.duration))
+    task = Task(q0, args.target, args.duration)
+    if asked is None:
+        movement, _ = synthesizer(config).solve(task)
+    else:  # the NLP with the asked kind's terminal rows; the pose pre-checked by IK first
+        muscles = config.resolved_muscles(arm)
+        solver = Synthesizer(arm, muscles, config.settings, orientation=asked.kind)
+        movement, _ = solver.solve(task, orientation=asked)
     result = {
         "status": movement.status,
         "converged": movement.converged,
@@ -53,12 +64,18 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
         "hand": movement.hand.tolist(),
         "u": movement.u.tolist(),
     }
+    turned = ""
+    if asked is not None:  # by pinocchio's forward kinematics of the end posture
+        angle = orientation_error(arm, movement.q[-1], asked)
+        result |= asked.to_dict() | {"final_orientation_error_rad": angle}
+        turned = f", orientation error {math.degrees(angle):.3g} deg"
     if args.json:
         print_json(result)
     else:
         print(
             f"{movement.status}: cost {movement.cost:.4g}, {movement.iterations} iterations, "
             f"{movement.solve_s:.2f} s, final hand error {movement.final_error_m * 1e3:.4f} mm"
+            f"{turned}"
         )
     return 0 if movement.converged else 1
 
@@ -216,6 +233,7 @@ def _add_solve_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--target", type=number_list, required=True, help="hand target X,Y,Z (m)")
     p.add_argument("--duration", type=duration_s, default=1.0, help="movement duration (s) [1]")
     p.add_argument("--samples", type=int_in(MAX_SAMPLES, 2), default=100, help="samples J [100]")
+    add_orientation_options(p, "the IK pre-check")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     add_model_options(p)
     p.set_defaults(func=cmd_synthesize)

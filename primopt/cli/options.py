@@ -3,7 +3,8 @@
 Every type checks its value before any work and raises :class:`argparse.ArgumentTypeError`
 naming the bad value and the valid range (a usage error, exit code 2).
 May use: the standard library, :mod:`primopt.arm`, :mod:`primopt.synthesis.ocp`,
-:mod:`primopt.tasks.placement`, :mod:`primopt.movement` (imported inside the functions).
+:mod:`primopt.tasks.placement`, :mod:`primopt.movement`, :mod:`primopt.handpose`,
+:mod:`primopt.errors` (imported inside the functions).
 """
 
 from __future__ import annotations
@@ -193,6 +194,53 @@ def check_reachable(arm: object, points: object, what: str) -> None:
     from primopt.tasks.placement import require_reachable
 
     require_reachable(arm, points, what)
+
+
+def add_orientation_options(p: argparse.ArgumentParser, checked: str) -> None:
+    """Add ``--orientation``, ``--approach`` and ``--orientation-tolerance`` (a hand pose).
+
+    ``checked`` says what the tolerance bounds besides an ok answer (for the help text).
+    """
+    p.add_argument(
+        "--orientation",
+        type=number_list,
+        metavar="QW,QX,QY,QZ",
+        help="end orientation of the tip frame in the base frame (unit quaternion): a "
+        "terminal constraint, pre-checked by IK",
+    )
+    p.add_argument(
+        "--approach",
+        type=number_list,
+        metavar="X,Y,Z",
+        help="end direction of the tip frame's z axis in the base frame (the rotation about "
+        "it free), e.g. 0,0,-1 for a top grasp",
+    )
+    p.add_argument(
+        "--orientation-tolerance",
+        type=positive_float,
+        metavar="DEG",
+        help=f"largest end orientation (or approach) error of an ok answer and of {checked}, "
+        "deg [0.5]",
+    )
+
+
+def asked_orientation_of(args: argparse.Namespace) -> object:
+    """The :class:`primopt.handpose.HandOrientation` of ``--orientation`` or ``--approach``.
+
+    None without either; ``--orientation-tolerance`` alone is refused (it goes with one).
+    """
+    from primopt.errors import InputError
+    from primopt.handpose import ORIENTATION_TOLERANCE_DEG, asked_orientation
+
+    tolerance = args.orientation_tolerance
+    if args.orientation is None and args.approach is None and tolerance is not None:
+        raise InputError("--orientation-tolerance", tolerance, "--orientation too")
+    return asked_orientation(
+        args.orientation,
+        args.approach,
+        ORIENTATION_TOLERANCE_DEG if tolerance is None else tolerance,
+        "--approach" if args.orientation is None else "--orientation",
+    )
 
 
 def add_allow_partial(p: argparse.ArgumentParser) -> None:

@@ -2,7 +2,6 @@
 
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
 :mod:`primopt.errors`, :mod:`primopt.jsonsafe`; inside the functions :mod:`primopt.reach`,
-:mod:`primopt.handpose`,
 :mod:`primopt.primitives`, :mod:`primopt.synthesis.build`, :mod:`primopt.arm`,
 :mod:`primopt.files`, :mod:`primopt.recorded`, :mod:`primopt.human`, :mod:`primopt.viz`,
 :mod:`primopt.database` (a models folder checked against its database).
@@ -21,8 +20,10 @@ from pathlib import Path
 from primopt.cli.options import (
     ARM_OPTIONS,
     add_model_options,
+    add_orientation_options,
     add_scheduler_tls,
     arm_spec,
+    asked_orientation_of,
     check_reachable,
     duration_s,
     number_list,
@@ -104,22 +105,10 @@ def _asked_orientation(args: argparse.Namespace) -> object:
     With ``--tasks`` they are per-task keys, refused here; ``--orientation-tolerance`` alone
     is refused too (it goes with an orientation).
     """
-    from primopt.handpose import ORIENTATION_TOLERANCE_DEG, asked_orientation
-
     given = [f for f in ("orientation", "approach") if getattr(args, f) is not None]
     if args.tasks is not None and given:
         raise InputError(f"--{given[0]}", getattr(args, given[0]), "a key of each task (--tasks)")
-    if args.tasks is None and not given and args.orientation_tolerance is not None:
-        raise InputError("--orientation-tolerance", args.orientation_tolerance, "--orientation too")
-    if args.tasks is not None:
-        return None
-    tolerance = args.orientation_tolerance
-    return asked_orientation(
-        args.orientation,
-        args.approach,
-        ORIENTATION_TOLERANCE_DEG if tolerance is None else tolerance,
-        "--approach" if args.orientation is None else "--orientation",
-    )
+    return None if args.tasks is not None else asked_orientation_of(args)
 
 
 def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, object]:
@@ -367,27 +356,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         help="JSON list of {q0, target, duration} (each may ask for orientation [w,x,y,z] or "
         "approach [x,y,z], and orientation_tolerance_deg)",
     )
-    p.add_argument(
-        "--orientation",
-        type=number_list,
-        metavar="QW,QX,QY,QZ",
-        help="end orientation of the tip frame in the base frame (unit quaternion): a "
-        "terminal constraint, pre-checked by IK",
-    )
-    p.add_argument(
-        "--approach",
-        type=number_list,
-        metavar="X,Y,Z",
-        help="end direction of the tip frame's z axis in the base frame (the rotation about "
-        "it free), e.g. 0,0,-1 for a top grasp",
-    )
-    p.add_argument(
-        "--orientation-tolerance",
-        type=positive_float,
-        metavar="DEG",
-        help="largest end orientation (or approach) error of an ok answer and of the "
-        "pre-check, deg [0.5]",
-    )
+    add_orientation_options(p, "the pre-check")
     p.add_argument("--k", type=positive_int, help="number of primitives [min(20, k_max)]")
     p.add_argument(
         "--duration",

@@ -35,6 +35,16 @@ is compared with the recorded one. The same tasks go to the baselines:
 
 The ``reach`` flags each method is (:data:`REACH_FLAGS`; :data:`ALIASES` name them so).
 
+Reach to grasp (``grasp=True``, ``primopt bench human --grasp``): each method of
+:data:`GRASP_METHODS` answers every task a second time told the hand's end orientation too,
+as a reach-to-grasp task knows the object's: the orientation (``reach --orientation``, exact
+to the default tolerance) of the model's tip frame in the recorded final posture, the
+forward kinematics of the same posture that gives the target. The reach methods take it as
+their terminal rows (:mod:`primopt.handpose`), ``ik-min-jerk`` and ``promp`` reach a pose IK
+posture (:func:`primopt.ik.solve_pose_ik`) instead of a position IK one. These rows are the
+method's name with :data:`GRASP` (``human+grasp``), beside the position-only rows, with
+the median ``final_orientation_error_rad`` (pinocchio's forward kinematics of the answer).
+
 Two tracks (:data:`TRACKS`). ``calibrated`` is the above. ``new-person`` gives each left-out
 person only what a new user has: the de Leva model ``primopt human-model`` writes from their
 subjects-table row (stature, mass, sex, that arm's upper-arm and forearm lengths,
@@ -49,8 +59,8 @@ recorded movements, the joint margins to the anatomical limits) and checked agai
 limits that pinocchio reads from the model's URDF (:func:`primopt.human.model.urdf_limits`).
 May use: numpy, :mod:`primopt.reach` (the reacher, prior, baselines, defaults, likeness),
 :mod:`primopt.database`, :mod:`primopt.errors`, :mod:`primopt.files`, :mod:`primopt.human.model`,
-:mod:`primopt.ik`, :mod:`primopt.metrics`, :mod:`primopt.primitives`, :mod:`primopt.progress`,
-:mod:`primopt.recorded`.
+:mod:`primopt.ik`, :mod:`primopt.handpose`, :mod:`primopt.metrics`, :mod:`primopt.primitives`,
+:mod:`primopt.progress`, :mod:`primopt.recorded`.
 """
 
 from __future__ import annotations
@@ -83,6 +93,10 @@ REACH_FLAGS = {
     "promp": "",
     "oracle": "",
 }
+#: The methods that also answer told the recorded end orientation (``grasp``).
+GRASP_METHODS = ("human", "prior", "paper", "ik-min-jerk", "promp")
+#: The suffix of a method's rows told the recorded end orientation.
+GRASP = "+grasp"
 #: Other names of the reach methods, after their flags: alias -> method.
 ALIASES = {"reach-default": "human", "reference-min-jerk": "prior", "prior-none": "paper"}
 #: The tracks: the people's own calibrated models, de Leva models of new people, or both.
@@ -136,6 +150,7 @@ class Row:
     likeness: dict[str, float | None] = field(default_factory=dict)
     likeness_inside: bool | None = None
     outside_limits: bool | None = None
+    final_orientation_error_rad: float | None = None
 
 
 @dataclass
@@ -166,7 +181,8 @@ class HumanBench:
         Every track: the per-person spread (min, median, max over the people of their median
         joint RMSE) and the ``failed`` count; ``new-person`` also the likeness medians
         (:data:`LIKENESS`), the share of answers inside every recorded range and the answers
-        outside the model's joint limits.
+        outside the model's joint limits; a method told the end orientation (:data:`GRASP`)
+        also the median ``final_orientation_error_rad``.
         """
         import numpy as np
 
@@ -197,6 +213,8 @@ class HumanBench:
                 "end_bias_share": _bias_share(good),
             }
             out[method] |= _spread(rows, good)
+            if method.endswith(GRASP):
+                out[method]["final_orientation_error_rad"] = med("final_orientation_error_rad")
             if track == "new-person":
                 out[method] |= _likeness_summary(good)
         if track == "new-person":
@@ -336,6 +354,7 @@ def run(
     progress: bool = False,
     track: str = "calibrated",
     subjects: dict[str, Subject] | None = None,
+    grasp: bool = False,
 ) -> HumanBench:
     """Leave-one-participant-out over the recorded database at ``database``.
 
@@ -364,6 +383,9 @@ def run(
     subjects
         The subjects table (:func:`primopt.human.model.read_subjects_csv`): the new-person
         track's only knowledge of a left-out person (needed for it).
+    grasp
+        Also answer with the recorded end orientation given, each method of
+        :data:`GRASP_METHODS` among ``methods`` (rows ``method`` + :data:`GRASP`).
     """
     import tempfile
 
@@ -421,6 +443,7 @@ def run(
             centered=centered,
             prior_weight=prior_weight,
             start_offset=start_offset,
+            grasp=grasp,
         )
     return bench
 
@@ -457,10 +480,12 @@ def _folds(
     centered: bool,
     prior_weight: float,
     start_offset: bool,
+    grasp: bool,
 ) -> None:
     """Every fold of :func:`run`: its primitives, then each left-out movement on each track."""
     import numpy as np
 
+    from primopt.handpose import HandOrientation, matrix_quaternion
     from primopt.human.model import outside_limits
     from primopt.metrics import peak_speed_time, straightness
     from primopt.progress import Progress
@@ -525,8 +550,11 @@ def _folds(
                     # a start beyond the model's limits (a convention mismatch): clipped in
                     q0 = np.clip(rec[0], limits[:, 0], limits[:, 1])
                     bench.starts_clipped += bool(np.any(q0 != rec[0]))
-                for method in methods:
-                    row = answer.row(method, track, arm, name, q0, rec, target, rec_hand, t)
+                end = HandOrientation(matrix_quaternion(arm.tip_rotation(rec[-1])))
+                asks = [(m, None) for m in methods]
+                asks += [(m, end) for m in methods if grasp and m in GRASP_METHODS]
+                for method, asked in asks:
+                    row = answer.row(method, track, arm, name, q0, rec, target, rec_hand, t, asked)
                     row.trial, row.group = trial, group
                     if row.status == "ok" and limits is not None:
                         gen = answer.last
@@ -551,11 +579,16 @@ class _Answers:
         self.promp = None
         self.last: np.ndarray | None = None
 
-    def generate(self, method: str, arm, name: str, q0, target, q_end) -> tuple[np.ndarray, float]:
-        """The joint path (J, n) rad of ``method`` and its time, ms; PrimoptError if none."""
+    def generate(
+        self, method: str, arm, name: str, q0, target, q_end, asked=None
+    ) -> tuple[np.ndarray, float]:
+        """The joint path (J, n) rad of ``method`` and its time, ms; PrimoptError if none.
+
+        ``asked`` the end orientation (:class:`primopt.handpose.HandOrientation`), or None.
+        """
         import numpy as np
 
-        from primopt.ik import solve_ik
+        from primopt.ik import solve_ik, solve_pose_ik
         from primopt.reach.baselines import ik_track
         from primopt.reach.reacher import Reacher
 
@@ -567,42 +600,51 @@ class _Answers:
                 prior = self.reachers[key].prior if method == "human" else None
                 if prior is not None and prior.start_offset is not None:
                     self.bench.offset_joints[self.left_out] = prior.start_offset.joints.tolist()
-            result = self.reachers[key].solve(q0, target)
+            result = self.reachers[key].solve(q0, target, orientation=asked)
             if result.status != "ok":
                 raise PrimoptError(f"reach {result.status}")
             return result.q, result.solve_ms
         if method == "oracle":
             return _min_jerk_joints(q0, q_end, self.samples), float("nan")
         if method == "ik-min-jerk":
-            ik = solve_ik(arm.model, arm.tip_id, target, q0)
+            if asked is None:
+                ik = solve_ik(arm.model, arm.tip_id, target, q0)
+            else:
+                ik = solve_pose_ik(arm.model, arm.tip_id, target, q0, rotation=asked.rotation)
             if not ik.converged:
                 raise PrimoptError("IK did not converge")
             gen = _min_jerk_joints(q0, np.array(ik.q), self.samples)
         elif method == "pink":
             gen = ik_track(arm, q0, target, samples=self.samples)
         else:
-            gen, _, _ = self.promp.generate(arm, q0, target)
+            rotation = None if asked is None else asked.rotation
+            gen, _, _ = self.promp.generate(arm, q0, target, rotation=rotation)
         return gen, 1e3 * (time.perf_counter() - start)
 
-    def row(self, method, track, arm, name, q0, rec, target, rec_hand, t) -> Row:
+    def row(self, method, track, arm, name, q0, rec, target, rec_hand, t, asked=None) -> Row:
         """The :class:`Row` of ``method`` from ``q0`` to ``target`` (its path in :attr:`last`).
 
         Compared with the recorded path ``rec`` (J, n) rad and its hand ``rec_hand`` (J, 3) m.
+        With ``asked`` (the end orientation) the row is ``method`` + :data:`GRASP` and has the
+        end orientation's error, by pinocchio's forward kinematics of the answer.
         """
         import numpy as np
 
+        from primopt.handpose import orientation_error
         from primopt.metrics import peak_speed_time, straightness
 
         self.last = None
+        label = method if asked is None else method + GRASP
         try:
-            gen, ms = self.generate(method, arm, f"{track} {name}", q0, target, rec[-1])
+            gen, ms = self.generate(method, arm, f"{track} {name}", q0, target, rec[-1], asked)
         except PrimoptError as error:
             nan = float("nan")
-            return Row(method, self.left_out, "", *[nan] * 7, str(error), track=track)
+            return Row(label, self.left_out, "", *[nan] * 7, str(error), track=track)
         self.last = gen
         hand = arm.hand(gen)
+        turned = None if asked is None else orientation_error(arm, gen[-1], asked)
         return Row(
-            method=method,
+            method=label,
             participant=self.left_out,
             trial="",
             joint_rmse_rad=float(np.sqrt(np.mean((gen - rec) ** 2))),
@@ -614,6 +656,7 @@ class _Answers:
             solve_ms=float(ms),
             end_error_rad=tuple(float(v) for v in gen[-1] - rec[-1]),
             track=track,
+            final_orientation_error_rad=turned,
         )
 
 

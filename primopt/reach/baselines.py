@@ -34,7 +34,7 @@ from primopt.arm import ArmModel
 from primopt.database import Database
 from primopt.errors import InputError, SolverError
 from primopt.extras import require
-from primopt.ik import solve_ik
+from primopt.ik import solve_ik, solve_pose_ik
 from primopt.metrics import min_jerk
 from primopt.movement import as_vector
 from primopt.reach.reacher import Reacher, ReachResult
@@ -439,14 +439,22 @@ class ProMPBaseline:
         return np.array(promp.mean_trajectory(self.times()))
 
     def generate(
-        self, arm: ArmModel, q0: object, target: object, *, ik_margin: float = 0.02
+        self,
+        arm: ArmModel,
+        q0: object,
+        target: object,
+        *,
+        ik_margin: float = 0.02,
+        rotation: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, float]:
         """A movement from ``q0`` to a posture that puts the hand on ``target``.
 
         The goal posture is ``solve_ik(arm.model, arm.tip_id, target, q0, margin=ik_margin)``
-        (seeded at q0, ``ik_margin`` rad inside the limits). The ProMP is conditioned on q0
-        at t = 0 and on the goal posture at t = T (the goal first: the start, where the arm
-        is, is then met to round-off of the last conditioning).
+        (seeded at q0, ``ik_margin`` rad inside the limits); with ``rotation`` (3, 3), the
+        tip's asked end orientation in the base frame, :func:`primopt.ik.solve_pose_ik`'s.
+        The ProMP is conditioned on q0 at t = 0 and on the goal posture at t = T (the goal
+        first: the start, where the arm is, is then met to round-off of the last
+        conditioning).
 
         Returns
         -------
@@ -467,7 +475,12 @@ class ProMPBaseline:
             raise InputError("arm", arm.n, f"an arm of the ProMP's {self.n} joints")
         q0 = arm.check_posture("q0", q0)
         target = as_vector("target", target, 3)
-        ik = solve_ik(arm.model, arm.tip_id, target, q0, margin=ik_margin)
+        if rotation is None:
+            ik = solve_ik(arm.model, arm.tip_id, target, q0, margin=ik_margin)
+        else:
+            ik = solve_pose_ik(
+                arm.model, arm.tip_id, target, q0, rotation=rotation, margin=ik_margin
+            )
         if not ik.converged:
             raise SolverError(
                 f"IK of target {target.tolist()} stopped {ik.error_m:.3g} m away",

@@ -598,9 +598,9 @@ class Reacher:
         m = None if self.prior is None else self.prior.mean(q0, target)
         par = np.concatenate([q0, target] if m is None else [q0, target, m])
         x0 = warm if warm is not None else (self._nearest(q0, target) if m is None else m)
-        if orientation is not None:  # first from the end posture of the first start
-            guess = self.postures(q0, x0)[-1]
-            require_pose(self.arm, target, orientation, orientation.target_name, guess)
+        if orientation is not None:  # first from the end posture of the first start, then q0
+            firsts = np.vstack([self.postures(q0, x0)[-1], q0])
+            require_pose(self.arm, target, orientation, orientation.target_name, firsts)
         retry = warm is None and m is not None
         result = self._starts(self._attempt, q0, target, par, m, x0, retry, asked)
         if result.status == "failed" and self.settings.solver == "gn" and self.settings.fallback:

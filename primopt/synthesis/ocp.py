@@ -12,7 +12,16 @@ one point, mapped over the points, so that its derivative functions stay small. 
 ``OCPSettings.compile`` the functions Ipopt calls are generated to C, compiled once with gcc and
 cached in the private folder of :mod:`primopt.codegen`; without a working compiler
 the same NLP is solved uncompiled.
+
+A synthesizer built for an asked end orientation of the hand (``orientation``: its kind, a
+whole rotation or an approach direction, :class:`primopt.handpose.HandOrientation`) adds
+the reach's terminal rows c_o(q_N) = 0 (:func:`primopt.handpose.residual_expr`, written
+once for both) with the asked orientation as 9 more parameters; a solve is pre-checked by
+the reach's pose IK (:func:`primopt.handpose.require_pose`, which also gives the initial
+guess's end posture), and a converged movement whose end orientation (pinocchio's forward
+kinematics) is beyond the asked tolerance is ``Orientation_Missed``.
 May use: numpy, casadi, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.ik`,
+:mod:`primopt.handpose`,
 :mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.synthesis.muscle`,
 :mod:`primopt` (the version), :mod:`primopt.codegen` (the cache of compiled NLPs).
 """
@@ -30,6 +39,7 @@ import numpy as np
 from primopt import codegen
 from primopt.arm import ArmModel, ArmSpec
 from primopt.errors import InputError
+from primopt.handpose import KINDS, HandOrientation, orientation_error, require_pose, residual_expr
 from primopt.ik import solve_ik
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, Movement, Task
@@ -316,6 +326,9 @@ class Synthesizer:
     track_weight
         Build the tracking form instead (see :meth:`track`): the cost adds
         ``track_weight * integral of |q - q_ref|^2 dt`` (per rad^2 s), q_ref a parameter.
+    orientation
+        The kind of asked end orientation the NLP imposes (``orientation`` or ``approach``,
+        :data:`primopt.handpose.KINDS`), or None; each :meth:`solve` then asks for one of it.
     """
 
     def __init__(
@@ -324,7 +337,12 @@ class Synthesizer:
         muscles: MuscleParams,
         settings: OCPSettings | None = None,
         track_weight: float | None = None,
+        orientation: str | None = None,
     ) -> None:
+        if orientation is not None and (orientation not in KINDS or track_weight is not None):
+            raise InputError(
+                "orientation", orientation, f"None or one of {', '.join(KINDS)} (not tracking)"
+            )
         if muscles.gains is None:
             raise InputError(
                 "muscles.gains", None, "resolved gains (MuscleParams.with_inertia_gains)"
@@ -334,6 +352,7 @@ class Synthesizer:
         if track_weight is not None and not (np.isfinite(track_weight) and track_weight > 0):
             raise InputError("track_weight", track_weight, "a positive weight per rad^2 s")
         self.arm, self.muscles, self.track_weight = arm, muscles, track_weight
+        self.orientation = orientation
         self.settings = settings or OCPSettings()
         self.layout = _Layout(arm.n, self.settings.points)
         self._build()
@@ -343,7 +362,8 @@ class Synthesizer:
         n, nodes, s = self.arm.n, self.layout.nodes, self.settings
         w = ca.MX.sym("w", self.layout.size)
         tracking = self.track_weight is not None
-        p = ca.MX.sym("p", n + 3 + 1 + (n * nodes if tracking else 0))  # q0, target, T, q_ref
+        extra = n * nodes if tracking else (0 if self.orientation is None else 9)
+        p = ca.MX.sym("p", n + 3 + 1 + extra)  # q0, target, T, then q_ref or the pose (9)
         q0, target, duration = p[:n], p[n : n + 3], p[n + 3]
         h = duration / s.intervals
         v = self.layout.split(w)  # one column per point
@@ -380,6 +400,9 @@ class Synthesizer:
             fdd[:, last],
             v["q"][:, 0] - q0,
         )
+        if self.orientation is not None:  # the reach's terminal rows of the asked orientation
+            end = self.arm.fk_rotation(v["q"][:, last])
+            g = ca.vertcat(g, residual_expr(self.orientation, end, ca.reshape(p[n + 4 :], 3, 3)))
         weights = ca.DM(self._quadrature())
         effort = v["u"]
         if self.arm.gravity:  # the separation principle: the static effort is not minimised
@@ -497,20 +520,44 @@ class Synthesizer:
         parts = {"q": q, "qd": qd, "qdd": qdd, "F": force, "Fd": fd, "u": np.maximum(u, 0)}
         return self.layout.join(parts)
 
-    def solve(self, task: Task, warm: np.ndarray | None = None) -> tuple[Movement, np.ndarray]:
+    def solve(
+        self,
+        task: Task,
+        warm: np.ndarray | None = None,
+        *,
+        orientation: HandOrientation | None = None,
+    ) -> tuple[Movement, np.ndarray]:
         """Solve one task; return the movement and the raw decision vector (for warm starts).
 
+        ``orientation`` the asked end orientation, of the kind the synthesizer was built for
+        (None without one): pre-checked by pose IK (an InputError at once for a pose the arm
+        cannot take), a converged movement beyond its tolerance ``Orientation_Missed``.
         Never raises on solver failure: the returned movement's ``status`` says what happened.
         """
         if self.track_weight is not None:
             raise InputError("solve", "a tracking synthesizer", "track() for tracking")
+        kind = None if orientation is None else orientation.kind
+        if kind != self.orientation:
+            raise InputError("orientation", kind, f"{self.orientation} (the synthesizer's)")
         q0 = self.arm.check_posture("q0", task.q0, self.settings.limit_margin)
         p = np.concatenate([q0, task.target, [task.duration]])
-        x0 = self.initial_guess(task) if warm is None else warm
-        w, stats, cost, elapsed = self._run(x0, p)
+        q_final = None
+        if orientation is not None:
+            p = np.concatenate([p, orientation.parameters])
+            q_final = require_pose(self.arm, task.target, orientation, "target", q0)
+        if warm is None:
+            warm = self.initial_guess(task, q_final)
+        w, stats, cost, elapsed = self._run(warm, p)
         if self.settings.soft_limits > 0:  # the movement's cost is its effort alone
             cost = float(self._effort(w, p))
-        return self._movement(task, w, stats, cost, elapsed), w
+        movement = self._movement(task, w, stats, cost, elapsed)
+        if (
+            orientation is not None
+            and movement.converged
+            and orientation_error(self.arm, movement.q[-1], orientation) > orientation.tolerance_rad
+        ):
+            movement.status = "Orientation_Missed"
+        return movement, w
 
     def track(self, q_ref: object, duration: float = 1.0) -> tuple[Movement, float]:
         """The least-effort commands that make the arm follow the joint path ``q_ref``.
