@@ -486,6 +486,32 @@ def test_bench_orientation_tiny(hrp2_source):
     assert rows["orientation"]["slerp_gap_deg_median"] >= 0
 
 
+@pytest.mark.slow
+def test_bench_orientation_optimum_tiny(hrp2_source):
+    """The reach-against-optimum script on 2 tasks: both ok, the effort of an answer no less."""
+    from scriptfiles import load_script
+
+    from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, Synthesizer
+
+    load_script("bench_orientation")  # the script it imports its tasks from
+    bench = load_script("bench_orientation_optimum")
+    arm, db, p = hrp2_source
+    settings = OCPSettings(samples=db.q.shape[2])
+    muscles = SynthesisConfig(settings=settings).resolved_muscles(arm)
+    solvers = {
+        "position": Synthesizer(arm, muscles, settings),
+        "orientation": Synthesizer(arm, muscles, settings, orientation="orientation"),
+    }
+    tracker = Synthesizer(arm, muscles, settings, track_weight=1e6)
+    tasks = bench.grasp_tasks(arm, db, 1, 0.3, np.random.default_rng(0))[:2]
+    rows = bench.compare(Reacher(arm, p, ReachSettings(k=15)), solvers, tracker, tasks, 1.0)
+    for mode, row in rows.items():
+        assert row["tasks"] == 2 and row["both_ok"] == 2, (mode, row)
+        assert row["joint_rmse_rad_median"] >= 0
+        assert row["effort_ratio_median"] >= 0.99  # the optimum's effort is the least
+    assert rows["orientation"]["max_orientation_error_deg"] <= 0.5
+
+
 def test_a_tasks_orientation_keys():
     from primopt.reach.queries import task_orientation
 

@@ -44,6 +44,8 @@ their terminal rows (:mod:`primopt.handpose`), ``ik-min-jerk`` and ``promp`` rea
 posture (:func:`primopt.ik.solve_pose_ik`) instead of a position IK one. These rows are the
 method's name with :data:`GRASP` (``human+grasp``), beside the position-only rows, with
 the median ``final_orientation_error_rad`` (pinocchio's forward kinematics of the answer).
+With ``grasp`` the reachers' Ipopt fallback runs uncompiled (``ipopt_compile=False``: the same
+iterates, without a gcc run for each fold's and arm's new NLPs).
 
 Two tracks (:data:`TRACKS`). ``calibrated`` is the above. ``new-person`` gives each left-out
 person only what a new user has: the de Leva model ``primopt human-model`` writes from their
@@ -505,16 +507,18 @@ def _folds(
         prims = fold_primitives(q[train], fk_target[train], k, centered, who[train])
         scales, _ = WeightPrior.select(prims, k, prims.task_group)
         bench.scales[left_out] = scales
+        # grasp: the orientation NLPs of the fallback are new per fold and arm: not compiled
+        common = {"k": k, "ipopt_compile": not grasp}
         settings = {
             "human": ReachSettings(
-                k=k,
+                **common,
                 reference="prior",
                 prior_weight=prior_weight,
                 prior_scales=scales,
                 start_offset=start_offset,
             ),
-            "prior": ReachSettings(k=k, start_offset=False),
-            "paper": ReachSettings(k=k, prior="none"),
+            "prior": ReachSettings(**common, start_offset=False),
+            "paper": ReachSettings(**common, prior="none"),
         }
         answer = _Answers(prims, settings, bench, left_out, samples)
         if "promp" in methods:

@@ -169,6 +169,10 @@ class ReachSettings:
         per reacher, on the first fallback. An ``infeasible`` answer does not fall back.
     fallback_max_iter
         Ipopt's iteration limit of each round of the fallback (``max_iter`` is GN's).
+    ipopt_compile
+        Compile the Ipopt path's NLP functions (:class:`primopt.reach.ipopt.ReachNLP`'s
+        ``compile``: the same iterates, faster ones, after a one-off gcc run per distinct
+        NLP); off, CasADi evaluates them (no compile: for a reacher that rarely falls back).
     likeness
         Attach the human-likeness report (:mod:`primopt.reach.likeness`) to every answer,
         against the ranges of the primitives' recorded source movements (the CLI sets it for
@@ -195,6 +199,7 @@ class ReachSettings:
     start_offset: bool = True
     fallback: bool = True
     fallback_max_iter: int = 500
+    ipopt_compile: bool = True
     likeness: bool = False
 
     def __post_init__(self) -> None:
@@ -450,6 +455,7 @@ class Reacher:
             exact_target=self.settings.exact_target,
             n_rows=self.arm.n * (self.primitives.samples - 1),
             max_iter=max_iter,
+            compile=self.settings.ipopt_compile,
             orientation=orientation,
         )
 
