@@ -163,6 +163,18 @@ def test_bench_grasp_rows_reach_the_recorded_end_orientation(small):
     # told the end orientation, the end posture comes nearer the recorded one
     assert summary["human+grasp"]["end_rmse_rad"] < summary["human"]["end_rmse_rad"]
     assert summary["human+grasp"]["final_orientation_error_rad"] <= np.radians(0.5)
+    # the command: the grasp rows in the table and the JSON line, their reach flags named
+    res = primopt(
+        "bench", "human", str(out), "--k", "8", "--methods", "oracle", "ik-min-jerk",
+        "--participants", "ADL002", "--grasp", "--quiet",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    last = json.loads(res.stdout.splitlines()[-1])
+    assert set(last["summary"]) == {"oracle", "ik-min-jerk", "ik-min-jerk+grasp", "recorded"}
+    assert "--orientation" in last["reach_flags"]["ik-min-jerk+grasp"]
+    assert any(line.startswith("| ik-min-jerk+grasp |") for line in res.stdout.splitlines())
+    told = summary["ik-min-jerk+grasp"]["joint_rmse_rad"]
+    assert last["summary"]["ik-min-jerk+grasp"]["joint_rmse_rad"] == pytest.approx(told, rel=1e-9)
 
 
 @pytest.mark.dataset
