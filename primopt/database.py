@@ -26,7 +26,8 @@ in ``.tmp`` are leftovers of a crash: they are never read and are overwritten or
 One writer at a time holds an exclusive ``flock`` on the journal directory (POSIX only).
 The generic machinery (fsync, atomic commit, locks) lives in :mod:`primopt.store`.
 May use: numpy, h5py, :mod:`primopt.errors`, :mod:`primopt.movement`, :mod:`primopt.plan`,
-:mod:`primopt.store`, :mod:`primopt.jsonsafe`, :mod:`primopt` (the version).
+:mod:`primopt.store`, :mod:`primopt.jsonsafe`, :mod:`primopt.recorded` (the joint convention),
+:mod:`primopt` (the version).
 """
 
 from __future__ import annotations
@@ -56,6 +57,7 @@ from primopt.movement import Movement, Task
 from primopt.plan import PLAN_ARRAYS as _PLAN_ARRAYS
 from primopt.plan import SEQUENCES as SEQUENCES
 from primopt.plan import Plan
+from primopt.recorded import convention_refusal
 from primopt.store import fsync as _fsync
 from primopt.store import (
     journal_dir,
@@ -873,12 +875,18 @@ def read_database(path: str | os.PathLike[str], *, allow_partial: bool = True) -
     ------
     DatabaseError
         If ``path`` is missing, not HDF5, not a primopt database, of a newer schema_version,
-        corrupt (non-finite values, indices outside the plan), or partial and not allowed.
+        corrupt (non-finite values, indices outside the plan), partial and not allowed, or
+        recorded in an older joint convention (:func:`primopt.recorded.convention_refusal`).
     """
     path = Path(path)
     with _open(path) as f, _corrupt_as_error(path):
         attrs, params, plan = _header(f)
         labels = _stored_labels(f)
+    refusal = attrs.get("source") == "recorded" and convention_refusal(
+        str(path), params.get("joint_convention"), params.get("calibration")
+    )
+    if refusal:
+        raise DatabaseError(refusal)
     columns = _columns(int(attrs["n_joints"]), int(attrs["samples"]), labels)
     journal = []
     for entry in sorted(_journal_entries(journal_dir(path)).values()):

@@ -31,7 +31,7 @@ from primopt import __version__
 from primopt.database import Database, open_hdf5, read_database, write_atomically
 from primopt.errors import DatabaseError, InputError
 from primopt.jsonsafe import loads
-from primopt.recorded import JOINTS, RECORDED_HUMAN_MODEL
+from primopt.recorded import JOINTS, RECORDED_HUMAN_MODEL, convention_refusal
 
 SCHEMA = "primopt-primitives"
 SCHEMA_VERSION = 1
@@ -229,6 +229,8 @@ def _gather(
                 "movements": int(len(d)),
                 "excluded": int(db.movements - len(d)),
                 "joints": database_joints(db),
+                "joint_convention": db.params.get("joint_convention"),
+                "calibration": db.params.get("calibration"),
             }
         )
         blocks.append(d)
@@ -420,19 +422,37 @@ def load_primitives(path: str | Path) -> Primitives:
             arrays = {name: np.array(f[name], dtype=float) for name in _ARRAYS}
             _check_finite(path, arrays)
             groups = _read_groups(path, f, len(arrays["task_q0"]))
+            sources = _json_attr(f, "sources", list)
+            _refuse_older_convention(path, sources)
             return Primitives(
                 **arrays,
                 centered=bool(f.attrs["centered"]),
                 per_joint=bool(f.attrs["per_joint"]),
                 samples=int(f.attrs["samples"]),
                 duration_s=float(f.attrs["duration_s"]),
-                sources=_json_attr(f, "sources", list),
+                sources=sources,
                 arm=_json_attr(f, "arm", dict) if "arm" in f.attrs else None,
                 task_group=groups,
                 duration_model=_duration_attr(f),
             )
         except (KeyError, ValueError, TypeError) as error:
             raise DatabaseError(f"{path}: corrupt primitives file ({error})") from error
+
+
+def _refuse_older_convention(path: Path, sources: list[dict[str, Any]]) -> None:
+    """Refuse primitives of recorded sources in an older joint convention (one line).
+
+    A recorded source without the ``joint_convention`` key was extracted before the
+    convention: which calibration it had is not known, so it is refused.
+    """
+    for source in sources:
+        if source.get("model_name") != RECORDED_HUMAN_MODEL:
+            continue
+        convention = source.get("joint_convention")
+        calibration = source.get("calibration") if "joint_convention" in source else "full"
+        refusal = convention_refusal(str(path), convention, calibration)
+        if refusal:
+            raise DatabaseError(refusal)
 
 
 def _duration_attr(f: h5py.File) -> dict[str, object] | None:

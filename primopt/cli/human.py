@@ -248,14 +248,31 @@ def _gap_s(text: str) -> float:
 
 def add_model_command(sub: argparse._SubParsersAction) -> None:
     """Add the command that makes a new person's arm model (human-model)."""
-    p = sub.add_parser("human-model", help="a human arm URDF from a person's measurements")
+    p = sub.add_parser(
+        "human-model",
+        help="a human arm URDF from a person's measurements",
+        description=(
+            "A human arm URDF from a person's measurements (de Leva's segments), in the one "
+            "joint convention of every human model (docs/mocap.md): the same six angles are "
+            "the same posture on this model, on a recorded person's calibrated one and on "
+            "either arm; q = 0 is the straight arm pointing forward at shoulder height. A "
+            "left arm is mirrored onto the right arm: its model is the right arm's chain, and "
+            "its positions (targets, hand paths) are given in the mirrored arm frame, "
+            "y -> -y (+y points toward the body's midline on both sides)."
+        ),
+    )
     p.add_argument("out", metavar="OUT.urdf", help="URDF file to create")
     p.add_argument("--height", type=positive_float, required=True, metavar="M", help="stature (m)")
     p.add_argument("--mass", type=positive_float, required=True, metavar="KG", help="mass (kg)")
     p.add_argument("--sex", choices=("M", "F"), default="M", help="de Leva's table [M]")
     p.add_argument("--upper-arm", type=positive_float, metavar="MM", help="[de Leva, by stature]")
     p.add_argument("--forearm", type=positive_float, metavar="MM", help="[de Leva, by stature]")
-    p.add_argument("--arm", choices=("right", "left"), default="right", help="side [right]")
+    p.add_argument(
+        "--arm",
+        choices=("right", "left"),
+        default="right",
+        help="side [right]; left: mirrored onto the right arm (positions y -> -y)",
+    )
     p.add_argument("--name", default="new", help="code in the model name human_<NAME>_<arm>")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=cmd_human_model)

@@ -1,13 +1,14 @@
 """Calibration of a person's arm model from their recordings: the chain fitted to the markers.
 
-Two calibrations of one participant's arm (:data:`CALIBRATIONS`):
+Two calibrations of one participant's arm (:data:`CALIBRATIONS`), both in the one joint
+convention of :mod:`primopt.human.convention` (the nominal chain, segments along x):
 
 - ``rigid``: the measured chain (:meth:`primopt.human.model.ArmGeometry.nominal`: tape
   lengths, de Leva's hand) placed by the least-squares rigid transform (Kabsch) of its
-  fingertip onto the measured one; 6 parameters.
-- ``full``: every kinematic parameter of the chain, :data:`FULL_PARAMETERS` = 21: the
-  placement (3 rotation, 3 offset), the upper-arm, forearm and hand vectors (3 each) and
-  the fixed rotations of the elbow and wrist joint frames (3 each), fitted by
+  fingertip onto the measured one; 6 parameters, the file angles as they are.
+- ``full``: :data:`FULL_PARAMETERS` = 12: the placement (3 rotation, 3 offset), the three
+  segment lengths and the person's :class:`~primopt.human.convention.AngleConversion` (the
+  zeros of internal rotation, elbow and wrist flexion), fitted by
   ``scipy.optimize.least_squares`` to the measured fingertip and, weighted by
   :data:`LANDMARK_WEIGHT`, to the elbow and wrist joint centres of the static trial
   carried by the marker clusters (which keep the segment lengths anatomical), starting
@@ -17,32 +18,57 @@ The forward kinematics here (:func:`chain_points`) is the chain that
 :func:`primopt.human.model.human_urdf` writes (a test checks it against pinocchio's FK of
 the URDF). Method and measured numbers: ``docs/mocap.md``.
 May use: numpy, scipy, :mod:`primopt.human.model`, :mod:`primopt.human.trials`,
-:mod:`primopt.errors`.
+:mod:`primopt.human.convention`, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from primopt.errors import InputError
-from primopt.human.model import JOINTS, ArmGeometry, BasePlacement, Subject, fit_base_placement
+from primopt.human.convention import OFFSET_JOINTS, AngleConversion
+from primopt.human.model import (
+    JOINTS,
+    SEGMENT_RANGE_M,
+    ArmGeometry,
+    BasePlacement,
+    Subject,
+    fit_base_placement,
+)
 from primopt.human.trials import RecordedTrial
 
 #: The calibrations of :func:`fit_arm`; the first is the default of the import.
 CALIBRATIONS = ("full", "rigid")
 #: Parameters fitted by each calibration.
-PARAMETERS = {"full": 21, "rigid": 6}
+PARAMETERS = {"full": 9 + len(OFFSET_JOINTS), "rigid": 6}
 FULL_PARAMETERS = PARAMETERS["full"]
 #: Weight of the elbow and wrist joint-centre residuals relative to the fingertip's: small
 #: enough that the fingertip dominates, large enough that the segment lengths stay those
 #: of the landmarks (docs/mocap.md: 0 lets the forearm grow to 0.47 m).
 LANDMARK_WEIGHT = 0.3
-#: Typical size of each parameter (scale of the least-squares steps): rad, m, m, rad, m, rad, m.
-_SCALE = np.repeat([1.0, 0.05, 0.05, 0.3, 0.05, 0.3, 0.05], 3)
+#: Typical size of each parameter (scale of the least-squares steps): rad, m, m, rad.
+_SCALE = np.repeat([1.0, 0.05, 0.05, 0.3], [3, 3, 3, len(OFFSET_JOINTS)])
+
+
+@dataclass(frozen=True)
+class ArmCalibration:
+    """One calibrated arm: its chain and the conversion of its recorded angles.
+
+    Parameters
+    ----------
+    geometry
+        The chain (placement and segment lengths).
+    conversion
+        The file angles into the convention (identity for ``rigid``).
+    """
+
+    geometry: ArmGeometry
+    conversion: AngleConversion
 
 
 def _axis_rotations(axis: Sequence[float], angles: np.ndarray) -> np.ndarray:
@@ -53,38 +79,30 @@ def _axis_rotations(axis: Sequence[float], angles: np.ndarray) -> np.ndarray:
     return np.eye(3) + s * cross + (1.0 - c) * (cross @ cross)
 
 
-def geometry_vector(geometry: ArmGeometry) -> np.ndarray:
-    """The 21 parameters of ``geometry``, shape (21,): rotation vectors (rad) and vectors (m).
+def calibration_vector(calibration: ArmCalibration) -> np.ndarray:
+    """The 12 parameters of ``calibration``, shape (12,).
 
-    Order: placement rotation, offset, upper arm, elbow rotation, forearm, wrist rotation,
-    hand.
+    Order: placement rotation vector (rad), offset (m), the three lengths (m), the angle
+    offsets at :data:`~primopt.human.convention.OFFSET_JOINTS` (rad).
     """
+    g = calibration.geometry
     return np.concatenate(
         [
-            Rotation.from_matrix(geometry.placement.rotation).as_rotvec(),
-            geometry.placement.offset,
-            geometry.upper_arm,
-            Rotation.from_matrix(geometry.elbow_rotation).as_rotvec(),
-            geometry.forearm,
-            Rotation.from_matrix(geometry.wrist_rotation).as_rotvec(),
-            geometry.hand,
+            Rotation.from_matrix(g.placement.rotation).as_rotvec(),
+            g.placement.offset,
+            g.lengths(),
+            calibration.conversion.offsets_rad[list(OFFSET_JOINTS)],
         ]
     )
 
 
-def _parts(x: np.ndarray) -> tuple[np.ndarray, ...]:
-    """The 21 parameters as matrices and vectors.
-
-    (placement rotation, offset, upper arm, elbow rotation, forearm, wrist rotation, hand).
-    """
-    rotation = Rotation.from_rotvec(np.stack([x[0:3], x[9:12], x[15:18]])).as_matrix()
-    return rotation[0], x[3:6], x[6:9], rotation[1], x[12:15], rotation[2], x[18:21]
-
-
-def geometry_from_vector(x: np.ndarray) -> ArmGeometry:
-    """The :class:`ArmGeometry` of the 21 parameters of :func:`geometry_vector`."""
-    rotation, offset, upper, elbow, fore, wrist, hand = _parts(np.asarray(x, dtype=float))
-    return ArmGeometry(BasePlacement(rotation, offset), upper, elbow, fore, wrist, hand)
+def calibration_from_vector(x: np.ndarray) -> ArmCalibration:
+    """The :class:`ArmCalibration` of the 12 parameters of :func:`calibration_vector`."""
+    x = np.asarray(x, dtype=float)
+    placement = BasePlacement(Rotation.from_rotvec(x[0:3]).as_matrix(), x[3:6])
+    offsets = np.zeros(len(JOINTS))
+    offsets[list(OFFSET_JOINTS)] = x[9:]
+    return ArmCalibration(ArmGeometry(placement, *x[6:9]), AngleConversion(offsets))
 
 
 def _joint_rotations(q: np.ndarray) -> list[np.ndarray]:
@@ -95,17 +113,6 @@ def _joint_rotations(q: np.ndarray) -> list[np.ndarray]:
     return [_axis_rotations(axis, q[:, j]) for j, (_, axis) in enumerate(JOINTS)]
 
 
-def _points(parts: tuple[np.ndarray, ...], r: list[np.ndarray]) -> tuple[np.ndarray, ...]:
-    """Elbow, wrist and fingertip (N, 3) m of the chain ``parts`` at joint rotations ``r``."""
-    rotation, offset, upper, elbow_rotation, fore, wrist_rotation, hand = parts
-    shoulder = r[0] @ r[1] @ r[2]
-    forearm = shoulder @ elbow_rotation @ r[3] @ r[4]
-    elbow = shoulder @ upper
-    wrist = elbow + forearm @ fore
-    tip = wrist + forearm @ wrist_rotation @ r[5] @ hand
-    return tuple(p @ rotation.T + offset for p in (elbow, wrist, tip))
-
-
 def chain_points(geometry: ArmGeometry, q: np.ndarray) -> tuple[np.ndarray, ...]:
     """Elbow, wrist and fingertip of the chain at joint angles ``q`` in the base frame.
 
@@ -114,17 +121,22 @@ def chain_points(geometry: ArmGeometry, q: np.ndarray) -> tuple[np.ndarray, ...]
     geometry
         The chain's parameters.
     q
-        Joint angles, shape (N, 6), rad.
+        Joint angles in the convention, shape (N, 6), rad.
 
     Returns
     -------
     tuple
         (elbow joint, wrist joint, fingertip), each shape (N, 3), m.
     """
-    g = geometry
-    parts = (g.placement.rotation, g.placement.offset, g.upper_arm, g.elbow_rotation)
-    parts += (g.forearm, g.wrist_rotation, g.hand)
-    return _points(parts, _joint_rotations(q))
+    r = _joint_rotations(q)
+    upper, fore, hand = (np.array([length, 0.0, 0.0]) for length in geometry.lengths())
+    shoulder = r[0] @ r[1] @ r[2]
+    forearm = shoulder @ r[3] @ r[4]
+    elbow = shoulder @ upper
+    wrist = elbow + forearm @ fore
+    tip = wrist + forearm @ r[5] @ hand
+    rotation, offset = geometry.placement.rotation, geometry.placement.offset
+    return tuple(p @ rotation.T + offset for p in (elbow, wrist, tip))
 
 
 def _stack(trials: Sequence[RecordedTrial], name: str) -> np.ndarray | None:
@@ -135,7 +147,7 @@ def _stack(trials: Sequence[RecordedTrial], name: str) -> np.ndarray | None:
 
 def fit_arm(
     trials: Sequence[RecordedTrial], subject: Subject, side: str, calibration: str = "full"
-) -> ArmGeometry:
+) -> ArmCalibration:
     """Calibrate one arm of ``subject`` on ``trials`` (that arm's recorded movements).
 
     Parameters
@@ -150,8 +162,8 @@ def fit_arm(
 
     Returns
     -------
-    ArmGeometry
-        The fitted chain (its placement is the rigid fit's for ``rigid``).
+    ArmCalibration
+        The fitted chain and conversion (for ``rigid``: the rigid placement, the identity).
     """
     if calibration not in CALIBRATIONS:
         raise InputError("calibration", calibration, f"one of {', '.join(CALIBRATIONS)}")
@@ -160,7 +172,9 @@ def fit_arm(
     q, tip = _stack(trials, "q"), _stack(trials, "hand")
     nominal = ArmGeometry.nominal(subject, side)
     placement = fit_base_placement(chain_points(nominal, q)[2], tip)
-    start = ArmGeometry.nominal(subject, side, placement)
+    start = ArmCalibration(
+        ArmGeometry.nominal(subject, side, placement), AngleConversion.identity()
+    )
     if calibration == "rigid":
         return start
     landmarks = [_stack(trials, "elbow"), _stack(trials, "wrist")]
@@ -171,21 +185,26 @@ def fit_arm(
             "trials with elbow and wrist joint centres (a static trial) for the full "
             "calibration (without them the fingertip alone lets the segments grow or vanish)",
         )
-    r = _joint_rotations(q)
 
     def residual(x: np.ndarray) -> np.ndarray:
-        points = _points(_parts(x), r)
+        fitted = calibration_from_vector(x)
+        points = chain_points(fitted.geometry, fitted.conversion.apply(q))
         parts = [(points[2] - tip).ravel()]
         parts += [LANDMARK_WEIGHT * (points[k] - p).ravel() for k, p in enumerate(landmarks)]
         return np.concatenate(parts)
 
-    solution = least_squares(residual, geometry_vector(start), x_scale=_SCALE)
-    return geometry_from_vector(solution.x)
+    n = len(OFFSET_JOINTS)
+    lower = np.r_[np.full(6, -np.inf), np.full(3, SEGMENT_RANGE_M[0]), np.full(n, -np.pi)]
+    upper = np.r_[np.full(6, np.inf), np.full(3, SEGMENT_RANGE_M[1]), np.full(n, np.pi)]
+    solution = least_squares(
+        residual, calibration_vector(start), x_scale=_SCALE, bounds=(lower + 1e-9, upper - 1e-9)
+    )
+    return calibration_from_vector(solution.x)
 
 
-def fk_rms(geometry: ArmGeometry, trial: RecordedTrial) -> float:
-    """RMS distance of the chain's fingertip at the trial's angles to its hand path, m."""
-    tip = chain_points(geometry, trial.q)[2]
+def fk_rms(calibration: ArmCalibration, trial: RecordedTrial) -> float:
+    """RMS distance of the chain's fingertip at the trial's converted angles to its hand path, m."""
+    tip = chain_points(calibration.geometry, calibration.conversion.apply(trial.q))[2]
     return float(np.sqrt(np.mean(np.sum((tip - trial.hand) ** 2, axis=1))))
 
 
@@ -212,6 +231,6 @@ def held_back_errors(
         fit = [t for t in group if not held_back(t)]
         test = [t for t in group if held_back(t)]
         if fit and test:
-            geometry = fit_arm(fit, subjects[key[0]], key[1], calibration)
-            errors[key] = [fk_rms(geometry, t) for t in test]
+            fitted = fit_arm(fit, subjects[key[0]], key[1], calibration)
+            errors[key] = [fk_rms(fitted, t) for t in test]
     return errors

@@ -62,7 +62,7 @@ from primopt.human.static import StaticPose, read_static_pose
 from primopt.human.trials import LEFT_SIGNS, SAMPLES, RecordedTrial, map_trial
 from primopt.movement import Movement, Task
 from primopt.plan import Plan
-from primopt.recorded import RECORDED_HUMAN_MODEL
+from primopt.recorded import JOINT_CONVENTION, RECORDED_HUMAN_MODEL
 from primopt.store import check_folder, commit_file, fsync, one_writer
 
 #: Task names and their letter in the trial names.
@@ -162,22 +162,30 @@ def _movement(trial: RecordedTrial, i: int, model: ArmModel, samples: int) -> Mo
 
 def _fit_models(
     trials: list[RecordedTrial], subjects: dict[str, Subject], folder: Path, calibration: str
-) -> dict[tuple[str, str], tuple[ArmModel, str]]:
-    """Calibrate and write one URDF per (participant, side); return the models and sha256.
+) -> tuple[
+    dict[tuple[str, str], tuple[ArmModel, str]], dict[str, list[float]], list[RecordedTrial]
+]:
+    """Calibrate and write one URDF per (participant, side).
 
-    Joint limits: the anatomical ranges, widened to the angles the person recorded with that
-    arm where they went beyond them (:func:`primopt.human.model.widened_limits`).
+    Returns the models and their sha256, each model's angle offsets (rad, by model name) and
+    the trials with their angles converted into the joint convention
+    (:class:`primopt.human.convention.AngleConversion`). Joint limits: the anatomical ranges,
+    widened to the converted angles the person recorded with that arm where they went beyond
+    them (:func:`primopt.human.model.widened_limits`).
     """
-    models = {}
+    models, offsets, converted = {}, {}, list(trials)
     for key in sorted({(t.participant, t.side) for t in trials}):
         subject, side = subjects[key[0]], key[1]
-        group = [t for t in trials if (t.participant, t.side) == key]
-        limits = widened_limits(anatomical_limits(side), np.concatenate([t.q for t in group]))
-        path, sha = write_human_urdf(
-            subject, side, fit_arm(group, subject, side, calibration), folder, limits
-        )
+        members = [i for i, t in enumerate(trials) if (t.participant, t.side) == key]
+        fitted = fit_arm([trials[i] for i in members], subject, side, calibration)
+        for i in members:
+            converted[i] = replace(trials[i], q=fitted.conversion.apply(trials[i].q))
+        q = np.concatenate([converted[i].q for i in members])
+        limits = widened_limits(anatomical_limits(side), q)
+        path, sha = write_human_urdf(subject, side, fitted.geometry, folder, limits)
         models[key] = (human_arm(path, model_name(*key)), sha)
-    return models
+        offsets[model_name(*key)] = fitted.conversion.offsets_rad.tolist()
+    return models, offsets, converted
 
 
 def import_mocap(
@@ -428,7 +436,7 @@ def _write(
     and the columns of the trials' own ``labels``.
     """
     calibration = extra_params["calibration"]
-    models = _fit_models(trials, table, models_dir, calibration)
+    models, offsets, trials = _fit_models(trials, table, models_dir, calibration)
     manifest = "".join(f"{model_name(*k)} {sha}\n" for k, (_, sha) in sorted(models.items()))
     targets = np.array([t.hand[-1] for t in trials])
     m = len(trials)
@@ -455,6 +463,8 @@ def _write(
         "max_gap_frames": MAX_GAP_FRAMES,
         "left_signs": list(LEFT_SIGNS),
         "joints": [name for name, _ in JOINTS],
+        "joint_convention": JOINT_CONVENTION,
+        "angle_offsets_rad": offsets,
         **extra_params,
     }
     errors: dict[str, list[np.ndarray]] = {}

@@ -30,7 +30,7 @@ centre to the tip of the middle finger) and every mass, centre of mass and radiu
 gyration from de Leva P. (1996) "Adjustments to Zatsiorsky-Seluyanov's segment inertia
 parameters", J Biomech 29(9):1223-1230, Table 4 (:data:`DE_LEVA`).
 May use: numpy, pinocchio, :mod:`primopt.arm`, :mod:`primopt.human.signals` (the Kabsch fit),
-:mod:`primopt.errors`, :mod:`primopt.recorded`.
+:mod:`primopt.errors`, :mod:`primopt.recorded`, :mod:`primopt.human.convention`.
 """
 
 from __future__ import annotations
@@ -47,8 +47,9 @@ import pinocchio as pin
 
 from primopt.arm import ArmModel
 from primopt.errors import DatabaseError, InputError
+from primopt.human.convention import convention_errors
 from primopt.human.signals import cluster_motion
-from primopt.recorded import JOINTS  # the six joints, in chain order: (name, axis)
+from primopt.recorded import JOINT_CONVENTION, JOINTS  # the six joints: (name, axis)
 
 #: Arm sides and their subjects.csv column prefixes.
 SIDES = ("right", "left")
@@ -343,64 +344,53 @@ SEGMENT_RANGE_M = (0.05, 0.8)
 
 @dataclass(frozen=True, eq=False)
 class ArmGeometry:
-    """The kinematic parameters of one arm model (the chain of :data:`JOINTS`).
+    """The kinematic parameters of one arm model: a placement and three segment lengths.
 
-    A joint's fixed origin is applied before its rotation (as in URDF):
-    shoulder_calibration = ``placement``; the three shoulder joints at the shoulder joint
-    centre; the elbow joint at ``upper_arm`` rotated by ``elbow_rotation``; pronation at the
-    elbow; the wrist joint at ``forearm`` rotated by ``wrist_rotation``; the fingertip at
-    ``hand``. :meth:`nominal` is the measured chain: every segment along x, no rotation.
+    Every human model has the one joint convention of :mod:`primopt.human.convention`: the
+    segments lie along their links' x axes and no joint frame carries a fixed rotation, so
+    the same angles are the same posture on every model, scaled by its lengths. A joint's
+    fixed origin is applied before its rotation (as in URDF): shoulder_calibration =
+    ``placement``; the three shoulder joints at the shoulder joint centre; the elbow joint
+    at ``upper_arm_m`` along x; pronation at the elbow; the wrist joint at ``forearm_m``
+    along x; the fingertip at ``hand_m`` along x.
 
     Parameters
     ----------
     placement
         The shoulder joint centre and reference orientation in the base frame.
-    upper_arm
-        Shoulder joint centre to elbow joint, in the upper-arm frame, shape (3,), m.
-    elbow_rotation
-        Elbow joint frame in the upper-arm frame, shape (3, 3).
-    forearm
-        Elbow joint to wrist joint, in the forearm frame (after pronation), shape (3,), m.
-    wrist_rotation
-        Wrist joint frame in the forearm frame, shape (3, 3).
-    hand
-        Wrist joint to fingertip, in the hand frame, shape (3,), m.
+    upper_arm_m, forearm_m, hand_m
+        Shoulder joint centre to elbow joint, elbow to wrist joint, wrist joint to
+        fingertip, m (each within :data:`SEGMENT_RANGE_M`).
     """
 
     placement: BasePlacement
-    upper_arm: np.ndarray
-    elbow_rotation: np.ndarray
-    forearm: np.ndarray
-    wrist_rotation: np.ndarray
-    hand: np.ndarray
+    upper_arm_m: float
+    forearm_m: float
+    hand_m: float
 
     def __post_init__(self) -> None:
-        for name in ("upper_arm", "forearm", "hand"):
-            vector = _vector(name, getattr(self, name))
-            if not SEGMENT_RANGE_M[0] < np.linalg.norm(vector) < SEGMENT_RANGE_M[1]:
-                raise InputError(name, vector, f"a segment of length in {SEGMENT_RANGE_M} m")
-            object.__setattr__(self, name, vector)
-        for name in ("elbow_rotation", "wrist_rotation"):
-            object.__setattr__(self, name, _rotation_matrix(name, getattr(self, name)))
+        for name in ("upper_arm_m", "forearm_m", "hand_m"):
+            length = getattr(self, name)
+            if not (
+                isinstance(length, int | float | np.floating)
+                and SEGMENT_RANGE_M[0] < length < SEGMENT_RANGE_M[1]
+            ):
+                raise InputError(name, length, f"a segment length in {SEGMENT_RANGE_M} m")
+            object.__setattr__(self, name, float(length))
 
     @classmethod
     def nominal(
         cls, subject: Subject, side: str, placement: BasePlacement | None = None
     ) -> ArmGeometry:
-        """The measured chain of :func:`arm_segments`: segments along x, no fixed rotation."""
+        """The measured chain of :func:`arm_segments` (tape lengths, de Leva's hand)."""
         upper, fore, hand = arm_segments(subject, side)
         return cls(
-            placement or BasePlacement.identity(),
-            np.array([upper.length_m, 0.0, 0.0]),
-            np.eye(3),
-            np.array([fore.length_m, 0.0, 0.0]),
-            np.eye(3),
-            np.array([hand.length_m, 0.0, 0.0]),
+            placement or BasePlacement.identity(), upper.length_m, fore.length_m, hand.length_m
         )
 
     def lengths(self) -> tuple[float, float, float]:
         """Upper arm, forearm and hand (to the fingertip) lengths, m."""
-        return tuple(float(np.linalg.norm(v)) for v in (self.upper_arm, self.forearm, self.hand))  # type: ignore[return-value]
+        return self.upper_arm_m, self.forearm_m, self.hand_m
 
 
 def fit_base_placement(model_points: np.ndarray, measured: np.ndarray) -> BasePlacement:
@@ -502,23 +492,11 @@ def _numbers(values: object) -> str:
     return " ".join(repr(float(v)) for v in np.ravel(values))
 
 
-def _along(direction: np.ndarray) -> np.ndarray:
-    """The smallest rotation taking the x axis onto the unit vector ``direction``."""
-    x = np.array([1.0, 0.0, 0.0])
-    axis, cos = np.cross(x, direction), float(direction @ x)
-    if np.linalg.norm(axis) < 1e-12:
-        return np.eye(3) if cos > 0.0 else np.diag([-1.0, -1.0, 1.0])
-    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    return np.eye(3) + k + k @ k / (1.0 + cos)
-
-
-def _inertial(segment: Segment, vector: np.ndarray) -> str:
-    """URDF ``<inertial>`` of ``segment`` lying along ``vector`` (its principal axes turned so)."""
-    direction = vector / np.linalg.norm(vector)
+def _inertial(segment: Segment) -> str:
+    """URDF ``<inertial>`` of ``segment`` lying along its link's x axis (principal axes)."""
     ixx, iyy, izz = (repr(float(v)) for v in segment.inertia)
     return (
-        f'<inertial><origin xyz="{_numbers(segment.com_m * direction)}" '
-        f'rpy="{_numbers(rpy(_along(direction)))}"/>'
+        f'<inertial><origin xyz="{segment.com_m!r} 0 0" rpy="0 0 0"/>'
         f'<mass value="{segment.mass_kg!r}"/>'
         f'<inertia ixx="{ixx}" iyy="{iyy}" izz="{izz}" ixy="0" ixz="0" iyz="0"/></inertial>'
     )
@@ -551,20 +529,19 @@ def human_urdf(
     ):
         raise InputError("limits", limits, "(6, 2) finite joint limits (lower < upper), rad")
     names = ("upper_arm", "forearm", "hand")
-    vectors = (geometry.upper_arm, geometry.forearm, geometry.hand)
     inertials = {
-        name: _inertial(_segment(subject, name, float(np.linalg.norm(v))), v)
-        for name, v in zip(names, vectors, strict=True)
+        name: _inertial(_segment(subject, name, length))
+        for name, length in zip(names, geometry.lengths(), strict=True)
     }
     links = ["shoulder", "shoulder_h", "shoulder_f", "upper_arm", "elbow", "forearm", "hand"]
-    zero, none = np.zeros(3), np.eye(3)
+    zero = (0.0, 0.0, 0.0)
     origins = [
-        (zero, none),
-        (zero, none),
-        (zero, none),
-        (geometry.upper_arm, geometry.elbow_rotation),
-        (zero, none),
-        (geometry.forearm, geometry.wrist_rotation),
+        zero,
+        zero,
+        zero,
+        (geometry.upper_arm_m, 0.0, 0.0),
+        zero,
+        (geometry.forearm_m, 0.0, 0.0),
     ]
     placement = geometry.placement
     lines = [
@@ -578,13 +555,13 @@ def human_urdf(
         f'<origin xyz="{_numbers(placement.offset)}" rpy="{_numbers(placement.rpy())}"/>',
         "  </joint>",
     ]
-    for (name, axis), parent, child, (xyz, rot), (lower, upper) in zip(
+    for (name, axis), parent, child, xyz, (lower, upper) in zip(
         JOINTS, links[:-1], links[1:], origins, limits, strict=True
     ):
         lines += [
             f'  <joint name="{name}" type="revolute">',
             f'    <parent link="{parent}"/><child link="{child}"/>',
-            f'    <origin xyz="{_numbers(xyz)}" rpy="{_numbers(rpy(rot))}"/>'
+            f'    <origin xyz="{_numbers(xyz)}" rpy="0 0 0"/>'
             f'<axis xyz="{" ".join(map(str, axis))}"/>',
             f'    <limit lower="{float(lower)!r}" upper="{float(upper)!r}" effort="100"'
             ' velocity="10"/>',
@@ -593,7 +570,7 @@ def human_urdf(
     lines += [
         f'  <joint name="{TIP_FRAME}_fixed" type="fixed">',
         f'    <parent link="hand"/><child link="{TIP_FRAME}"/>',
-        f'    <origin xyz="{_numbers(geometry.hand)}" rpy="0 0 0"/>',
+        f'    <origin xyz="{geometry.hand_m!r} 0 0" rpy="0 0 0"/>',
         "  </joint>",
         "</robot>",
         "",
@@ -686,5 +663,19 @@ def elbow_flexion_angle(arm: ArmModel, q: np.ndarray) -> np.ndarray:
 
 
 def human_arm(urdf: str | Path, name: str | None = None) -> ArmModel:
-    """The arm model of a participant's URDF (:func:`human_urdf`), positions in the arm frame."""
-    return ArmModel(urdf, TIP_FRAME, base_frame=BASE_FRAME, name=name)
+    """The arm model of a participant's URDF (:func:`human_urdf`), positions in the arm frame.
+
+    Raises
+    ------
+    DatabaseError
+        If the chain is not in the one joint convention (:mod:`primopt.human.convention`):
+        a model written before it, with fitted elbow and wrist frame rotations.
+    """
+    arm = ArmModel(urdf, TIP_FRAME, base_frame=BASE_FRAME, name=name)
+    errors = convention_errors(arm.model, TIP_FRAME)
+    if errors:
+        raise DatabaseError(
+            f"{urdf}: not in the joint convention {JOINT_CONVENTION!r} of human models "
+            f"({errors[0]}): make it again (primopt import-mocap, primopt human-model)"
+        )
+    return arm
