@@ -162,3 +162,13 @@ def test_hostile_rerun_tiny(tmp_path, capsys):
     by_name = {o.case.name: o for o in results}
     assert by_name["extract under ulimit -f"].code == 1  # the disk refused: exit 1
     assert by_name["db info: empty file"].code == 2
+
+
+def test_joint_convention_figure_is_drawn(tmp_path):
+    script = load("joint_convention_figure")
+    out = script.draw(tmp_path / "jcs.png")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
+    # the legend's signs are the chain's: a positive q2 turns the forearm laterally (-y)
+    frames, _ = script._frames(np.radians([0.0, -90.0, 45.0, 90.0, 0.0, 0.0]))
+    wrist = frames[5].translation
+    assert wrist[1] < -0.1 and "laterally" in script.POSITIVE[2]
