@@ -15,11 +15,13 @@ from primopt.arm import ArmModel
 from primopt.database import read_database
 from primopt.errors import DatabaseError, InputError, TrialRejected
 from primopt.human import importer, readers, signals
+from primopt.human.convention import OFFSET_JOINTS
 from primopt.human.importer import import_mocap
 from primopt.human.model import fit_base_placement, human_arm
 from primopt.human.readers import read_angle_csv, read_c3d, read_marker_csv, write_c3d
 from primopt.human.static import read_static_pose
 from primopt.human.trials import ANGLE_COLUMNS, map_trial
+from primopt.recorded import JOINT_CONVENTION
 
 
 @pytest.fixture(scope="module")
@@ -66,12 +68,17 @@ def test_imported_angles_and_target_match_the_csv(full, dataset):
         rows = _rows(dataset / name[:6] / f"{name}angles.csv")
         header, values = rows[0], np.array(rows[1:], dtype=float)
         n = values.shape[0]
+        # stored: the file's angles converted into the joint convention by the model's offsets
+        offsets = db.params["angle_offsets_rad"][db.labels["model_name"][k]]
+        assert [h for h in range(6) if offsets[h] != 0.0] == list(OFFSET_JOINTS)
         for h, column in enumerate(ANGLE_COLUMNS):
             deg = values[:, header.index(column)]
-            assert db.q[k, h, 0] == pytest.approx(np.radians(deg[0]))
-            assert db.q[k, h, -1] == pytest.approx(np.radians(deg[-1]))
+            c = offsets[h]
+            assert db.q[k, h, 0] == pytest.approx(np.radians(deg[0]) + c)
+            assert db.q[k, h, -1] == pytest.approx(np.radians(deg[-1]) + c)
             at = 37 * (n - 1) / 99  # normalised sample 37 of 100
-            assert db.q[k, h, 37] == pytest.approx(np.radians(np.interp(at, np.arange(n), deg)))
+            expected = np.radians(np.interp(at, np.arange(n), deg)) + c
+            assert db.q[k, h, 37] == pytest.approx(expected)
         assert db.labels["true_duration_s"][k] == pytest.approx((n - 1) / 100.0)
         np.testing.assert_allclose(db.target[k], db.hand[k, :, -1])
         np.testing.assert_allclose(db.t[k], np.linspace(0.0, 1.0, 100))
@@ -151,11 +158,13 @@ def test_whole_dataset_counts_and_fk_error_per_participant(full):
     report, db = full
     assert len(report.imported) == 200 and db.movements == 200 and report.rejected == {}
     assert report.calibration == "full" and db.params["calibration"] == "full"
-    # measured RMS FK error (cm) per model, calibrated on all its trials (in-sample):
-    # 0.9-2.4, median 1.6 (held-back trials: tests/test_calibration.py)
+    # measured RMS FK error (cm) per model, calibrated on all its trials (in-sample), in the
+    # one joint convention: 1.5-4.0, median 2.9 (the former 21-parameter chain: 0.9-2.4,
+    # median 1.6; held-back trials: tests/test_calibration.py)
     assert len(report.fk_error_cm) == 20
-    assert max(report.fk_error_cm.values()) < 2.6
-    assert np.median(list(report.fk_error_cm.values())) < 1.8
+    assert max(report.fk_error_cm.values()) < 4.1
+    assert np.median(list(report.fk_error_cm.values())) < 3.0
+    assert db.params["joint_convention"] == JOINT_CONVENTION
     # each movement records its model; the model file's sha256 matches
     k = _record(db, "ADL004FL3")
     name = db.labels["model_name"][k]
@@ -173,7 +182,8 @@ def test_calibrated_lengths_are_near_the_measured_ones(full, dataset):
     from primopt.human.model import arm_segments, read_subjects
 
     report, _ = full
-    # measured: upper arm -35..+63 mm, forearm -20..+35 mm, hand -27..+10 mm
+    # measured in the joint convention: upper arm -34..+45 mm, forearm -6..+42 mm, hand
+    # -42..+2 mm (the former 21-parameter chain: -35..+63, -20..+35, -27..+10 mm)
     for participant, subject in read_subjects(dataset).items():
         for side in ("right", "left"):
             arm = human_arm(report.models_dir / f"human_{participant}_{side}.urdf")
@@ -184,7 +194,7 @@ def test_calibrated_lengths_are_near_the_measured_ones(full, dataset):
                 np.linalg.norm(arm.model.frames[arm.tip_id].placement.translation),
             )
             nominal = [segment.length_m for segment in arm_segments(subject, side)]
-            for length, reference, bound in zip(fitted, nominal, (0.07, 0.04, 0.035), strict=True):
+            for length, reference, bound in zip(fitted, nominal, (0.07, 0.045, 0.045), strict=True):
                 assert abs(length - reference) < bound, (participant, side, length, reference)
 
 

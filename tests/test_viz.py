@@ -383,14 +383,11 @@ def test_recorded_database_without_its_models(tmp_path: Path) -> None:
 
 def test_recorded_database_with_its_models(tmp_path: Path) -> None:
     (tmp_path / "human_models").mkdir()
-    # stand-in for the participant's URDF: the HRP-2 arm with a 'fingertip' frame, on an
-    # 'arm_frame' base like the importer's models
-    text = (Path(ArmModel.bundled().urdf_path)).read_text().replace('"palm"', '"fingertip"')
-    text = text.replace(
-        '<link name="shoulder_base"/>',
-        '<link name="arm_frame"/><link name="shoulder_base"/><joint name="calibration" '
-        'type="fixed"><parent link="arm_frame"/><child link="shoulder_base"/></joint>',
-    )
+    # the participant's URDF: a human arm model in the one joint convention (the importer's)
+    from primopt.human.model import BasePlacement, human_urdf, new_person
+
+    person = new_person(1.75, 70.0, "M", code="X")
+    text = human_urdf(person, "right", BasePlacement.identity())
     (tmp_path / "human_models" / "human_X_right.urdf").write_text(text)
     # a models folder whose URDF is not the one the movement records is refused, not drawn
     stale = _recorded_db(tmp_path / "stale.h5", models_dir="human_models")
@@ -402,7 +399,7 @@ def test_recorded_database_with_its_models(tmp_path: Path) -> None:
     out = viz.view(db_path, save=tmp_path / "human.rrd")
     entities = read_rrd(out)
     assert "/movement/0/arm/segments" in entities
-    assert "/movement/0/joints/R_ELBOW_P" in entities
+    assert "/movement/0/joints/elbow_flexion" in entities  # named by the human model
 
 
 # ------------------------------------------------------------------------------- primitives

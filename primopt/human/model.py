@@ -17,7 +17,9 @@ angle of the files is about zero), and the joints are, in order,
 
 These axes and signs were selected by forward kinematics against the measured fingertip
 (the smallest error among the 3 shoulder orders x 2^6 sign/axis choices tried, see
-``docs/mocap.md``); they are a right arm's, and left arms are mirrored onto it.
+``docs/mocap.md``); they are a right arm's, and left arms are mirrored onto it. Every human
+model is this chain, segments along x and no fixed joint-frame rotation: the one joint
+convention of :mod:`primopt.human.convention`, which :func:`human_arm` checks.
 
 The base frame is the measurement's arm frame (origin at the shoulder-marker centre, x
 forward, y left, z up, :func:`primopt.human.signals.arm_frame`). The true shoulder joint centre and
@@ -643,8 +645,8 @@ def elbow_flexion_angle(arm: ArmModel, q: np.ndarray) -> np.ndarray:
     The signed angle from the upper arm (shoulder joint centre -> elbow joint) to the forearm
     (elbow joint -> wrist joint) about the elbow joint's flexion axis, by pinocchio's forward
     kinematics of the model: 0 with the arm straight, positive flexed, negative
-    hyperextended. On the nominal chain it is the elbow angle q3 itself; on a calibrated
-    chain (fixed elbow and wrist rotations) it is what the posture looks like.
+    hyperextended. In the one joint convention (every human model,
+    :mod:`primopt.human.convention`) it is the elbow angle q3 itself: an independent check.
     """
     names = [name for name, _ in JOINTS]
     ids = [arm.model.getJointId(names[i]) for i in (0, 3, 5)]
