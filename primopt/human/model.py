@@ -549,6 +549,7 @@ def human_urdf(
     lines = [
         '<?xml version="1.0"?>',
         f'<robot name="{_attribute(model_name(subject.participant, side))}">',
+        f"  <!-- primopt joint convention {JOINT_CONVENTION} (docs/mocap.md) -->",
         '  <link name="arm_frame"/>',
         *(f'  <link name="{link}">{inertials.get(link, "")}</link>' for link in links),
         f'  <link name="{TIP_FRAME}"/>',
