@@ -12,9 +12,12 @@ Two variants besides the paper's uncentred one: ``centered`` (the mean displacem
 a fixed extra term and PCA runs on the deviations from it) and ``per_joint`` (PCA of each
 joint's J-sample trajectories separately, K primitives per joint, 6K coefficients).
 Primitives of recorded human databases also carry the duration model fitted to the
-recorded reaches (:mod:`primopt.durations`).
+recorded reaches (:mod:`primopt.durations`), and are fitted to the recorded paths made to
+start and end at rest (``rest_to_rest``, :func:`primopt.rest.rest_to_rest`): every movement
+a reach builds from them then starts and ends at rest by construction.
 May use: numpy, h5py, :mod:`primopt.database`, :mod:`primopt.errors`, :mod:`primopt.recorded`,
-:mod:`primopt.jsonsafe`, :mod:`primopt.durations`, :mod:`primopt` (the version).
+:mod:`primopt.jsonsafe`, :mod:`primopt.durations`, :mod:`primopt.rest`, :mod:`primopt` (the
+version).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from primopt.database import Database, open_hdf5, read_database, write_atomicall
 from primopt.errors import DatabaseError, InputError
 from primopt.jsonsafe import loads
 from primopt.recorded import JOINTS, RECORDED_HUMAN_MODEL
+from primopt.rest import rest_to_rest as at_rest
 
 SCHEMA = "primopt-primitives"
 SCHEMA_VERSION = 1
@@ -79,6 +83,10 @@ class Primitives:
         The duration model of the recorded source reaches
         (:meth:`primopt.durations.DurationModel.to_dict`) when every source is a recorded
         database with true durations; None otherwise.
+    rest_to_rest
+        Whether the source paths were made to start and end at rest before the PCA
+        (:func:`primopt.rest.rest_to_rest`; then every primitive, the mean and any weighted
+        sum have zero first and last steps); False in files written before it was recorded.
     """
 
     phi: np.ndarray
@@ -99,6 +107,7 @@ class Primitives:
     arm: dict[str, object] | None = None
     task_group: np.ndarray | None = None
     duration_model: dict[str, object] | None = None
+    rest_to_rest: bool = False
 
     @property
     def groups(self) -> np.ndarray | None:
@@ -276,7 +285,9 @@ def extract(
     """Extract primitives from the converged movements of the databases at ``paths``.
 
     Failed movements are excluded and counted (``sources[i]["excluded"]``). With
-    ``allow_partial=False`` a database whose plan is not finished is refused.
+    ``allow_partial=False`` a database whose plan is not finished is refused. Recorded
+    sources (every database ``source = "recorded"``) are fitted ``rest_to_rest``; synthesized
+    ones (energy-optimal, already from rest to rest) as they are.
     """
     if not paths:
         raise InputError("databases", paths, "at least one database file")
@@ -284,7 +295,13 @@ def extract(
     d, q0, target, sources = _gather(dbs, [str(p) for p in paths])
     duration = float(np.median(np.concatenate([db.duration[db.converged] for db in dbs])))
     p = fit(
-        d, k_max=k_max, centered=centered, per_joint=per_joint, duration_s=duration, sources=sources
+        d,
+        k_max=k_max,
+        centered=centered,
+        per_joint=per_joint,
+        duration_s=duration,
+        sources=sources,
+        rest_to_rest=all(db.attrs.get("source") == "recorded" for db in dbs),
     )
     p.task_q0, p.task_target, p.task_group = q0, target, _task_groups(dbs)
     arms = [db.params.get("arm") for db in dbs]
@@ -325,14 +342,22 @@ def fit(
     per_joint: bool = False,
     duration_s: float = 1.0,
     sources: list[dict[str, object]] | None = None,
+    rest_to_rest: bool = False,
 ) -> Primitives:
-    """Primitives of displacement trajectories ``d``, shape (M, n, J), rad."""
+    """Primitives of displacement trajectories ``d``, shape (M, n, J), rad.
+
+    With ``rest_to_rest`` the paths are first made to start and end at rest
+    (:func:`primopt.rest.rest_to_rest`); the coefficients and errors are then those of the
+    changed paths.
+    """
     if not (isinstance(k_max, int) and k_max >= 1):
         raise InputError("k_max", k_max, "a positive number of primitives")
     d = np.asarray(d, dtype=float)
     if d.ndim != 3 or len(d) == 0:
         raise InputError("displacements", d.shape, "a non-empty array of shape (M, n, J)")
     m, n, j = d.shape
+    if rest_to_rest:
+        d = at_rest(d)
     mean = d.mean(axis=0) if centered else np.zeros((n, j))
     x = d - mean
     if per_joint:
@@ -360,6 +385,7 @@ def fit(
         samples=j,
         duration_s=duration_s,
         sources=sources or [],
+        rest_to_rest=rest_to_rest,
     )
 
 
@@ -392,6 +418,7 @@ def save_primitives(p: Primitives, path: str | Path) -> None:
             duration_s=p.duration_s,
             centered=p.centered,
             per_joint=p.per_joint,
+            rest_to_rest=p.rest_to_rest,
             model_sha256=p.model_sha256,
             sources=json.dumps(p.sources),
         )
@@ -430,6 +457,7 @@ def load_primitives(path: str | Path) -> Primitives:
                 arm=_json_attr(f, "arm", dict) if "arm" in f.attrs else None,
                 task_group=groups,
                 duration_model=_duration_attr(f),
+                rest_to_rest=bool(f.attrs.get("rest_to_rest", False)),
             )
         except (KeyError, ValueError, TypeError) as error:
             raise DatabaseError(f"{path}: corrupt primitives file ({error})") from error

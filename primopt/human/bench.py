@@ -312,13 +312,20 @@ def fold_primitives(
 
     Their source tasks are the recorded start postures and ``fk_target`` (M, 3) m, the FK of
     the final postures on each person's model (the task of a benchmark query), and their
-    groups ``groups`` (M,) the people (as ``primopt extract`` records them).
+    groups ``groups`` (M,) the people (as ``primopt extract`` records them); fitted to the
+    paths made to start and end at rest, as ``primopt extract`` fits recorded sources.
     """
     from primopt.primitives import fit
     from primopt.recorded import RECORDED_HUMAN_MODEL
 
     d = q - q[:, :, :1]
-    prims = fit(d, k_max=k, centered=centered, sources=[{"model_name": RECORDED_HUMAN_MODEL}])
+    prims = fit(
+        d,
+        k_max=k,
+        centered=centered,
+        sources=[{"model_name": RECORDED_HUMAN_MODEL}],
+        rest_to_rest=True,
+    )
     prims.task_q0, prims.task_target, prims.task_group = q[:, :, 0], fk_target, groups
     return prims
 

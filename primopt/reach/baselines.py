@@ -97,7 +97,7 @@ def reach_objective(reacher: Reacher, q0: object, target: object, alpha: object)
 
 
 def _limit_rows(reacher: Reacher, q0: np.ndarray):
-    """The joint limits at samples 2..J as a linear constraint on the weights (rad)."""
+    """The joint limits at the reacher's row samples as a linear constraint on the weights (rad)."""
     from scipy.optimize import LinearConstraint
 
     return LinearConstraint(*reacher.limit_rows(q0))
@@ -120,7 +120,7 @@ def slsqp_reach(
     terminal constraint the two differ by the constant ``eps`` for ``paper``, by 0 for
     ``squared``) plus the reacher's weight prior term when it has one
     (:func:`reach_objective`), the joint limits (imposed ``1e-7`` rad inside, as the
-    reacher's) at samples 2..J as linear inequalities in the weights, and f(q_J) = target
+    reacher's) at its row samples as linear inequalities in the weights, and f(q_J) = target
     when ``exact_target``. The gradients of the objective and of the terminal constraint are
     SciPy's default forward differences (absolute step 1.5e-8); the limit rows are linear
     and given with their exact matrix, as ``fmincon`` takes its ``A, b``. The trajectory is

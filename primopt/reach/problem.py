@@ -48,10 +48,12 @@ class ReachData:
     block_weights
         Each sample's weight in the GN model, shape (J,) (the last 0 with ``exact_target``).
     rows
-        The joint limits at samples 2..J as rows on the weights, shape (n(J-1), K); row
-        ``(j - 1) n + h`` is joint h at sample j.
+        The joint limits at the samples that move with the weights as rows on them, shape
+        (n S, K); row ``i n + h`` is joint h at the reacher's ``row_samples[i]`` (samples
+        2..J; 3..J-2 and J for primitives from rest to rest, whose sample 2 is the start and
+        J - 1 the end).
     row_lower, row_upper
-        Their bounds before the start posture is subtracted, shape (n(J-1),), rad (imposed
+        Their bounds before the start posture is subtracted, shape (n S,), rad (imposed
         inside the arm's limits by the reacher's margin).
     points
         The compiled hand (and its Jacobian) at the J samples; None for an Ipopt reacher.
@@ -84,9 +86,9 @@ class ReachData:
         return 3 if self.exact_target else 0
 
     def limit_rows(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The joint limits at samples 2..J for start ``q0`` (n,) rad: (A, lower, upper).
+        """The joint limits at the row samples for start ``q0`` (n,) rad: (A, lower, upper).
 
-        ``lower <= A alpha <= upper`` (A (n(J-1), K), bounds in rad).
+        ``lower <= A alpha <= upper`` (A (n S, K), bounds in rad).
         """
         n = self.arm.n
         lower = (self.row_lower.reshape(-1, n) - q0).reshape(-1)
@@ -98,7 +100,7 @@ class ReachProblem(ResidualProblem):
 
     Residual blocks r_j = f(q_j(alpha)) - g_j, j = 1..J (m), weighted 1 except the last when
     ``exact_target`` (it is the equation f(q_J) = H_f instead); loss ``norm`` (the paper's)
-    or ``squared``; rows: the joint limits at samples 2..J, shifted by q0; prior: the learned
+    or ``squared``; rows: the joint limits at the samples that move, shifted by q0; prior: the learned
     weight prior ``w (alpha_k - m_k)^2 / v_k``. With an asked ``orientation``, its terminal
     rows c_o(q_J) = 0 (3 or 2, :mod:`primopt.reach.orientation`) follow the position's in c.
 

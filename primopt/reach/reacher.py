@@ -6,7 +6,7 @@ straight path g(tau_j) from H_1 = f(q_1) to H_f, under the joint limits at every
 
     minimize  E = sum_j sqrt(|f(q_j) - g(tau_j)|^2 + eps^2)   (the paper's Eq. 5, smoothed)
           or  E = sum_j |f(q_j) - g(tau_j)|^2                  (the squared form)
-    s.t.      lower <= q_j <= upper (6(J-1) rows, linear in alpha)
+    s.t.      lower <= q_j <= upper (6(J-1) rows, linear in alpha; 6(J-3) from rest to rest)
               f(q_J) = H_f                                     (optional, ``exact_target``)
 
 Two solvers, from the weights of the nearest database task:
@@ -365,11 +365,21 @@ class Reacher:
         k, n, j = s.k, arm.n, p.samples
         # the first sample of every primitive (and of the mean) is a displacement from q1,
         # zero up to the PCA's round-off (~1e-14 rad): made exactly zero, so that a start on
-        # a joint limit is not a violation of it
+        # a joint limit is not a violation of it; primitives from rest to rest also have a
+        # zero first and last step (primopt.rest), made exact the same way
         phi, mean = p.phi[:k].copy(), p.mean.copy()
         if np.max(np.abs(phi[:, :, 0]), initial=0.0) < 1e-9 and np.max(np.abs(mean[:, 0])) < 1e-9:
             phi[:, :, 0], mean[:, 0] = 0.0, 0.0
+        if p.rest_to_rest:
+            phi[:, :, 1], mean[:, 1] = phi[:, :, 0], mean[:, 0]
+            phi[:, :, -2], mean[:, -2] = phi[:, :, -1], mean[:, -1]
         self._phi_k, self._mean_k = phi, mean
+        #: The samples (0-based) whose joint limits are rows on the weights: every one but
+        #: the start (q1 itself) and, for primitives from rest to rest, its copy at sample 2
+        #: and the copy of the last posture at sample J - 1.
+        self.row_samples = (
+            np.r_[2 : j - 2, j - 1] if p.rest_to_rest else np.arange(1, j)
+        )
         #: The objective's terms, from which the GN model and the Ipopt NLP are derived.
         self.objective = ReachObjective(
             s.objective,
@@ -383,10 +393,11 @@ class Reacher:
         q, ref = self._path(alpha, par)
         hand = arm.fk.map(j)(q)  # (3, J)
         self._trajectory = ca.Function("trajectory", [alpha, par], [q.T, hand.T, ref.T])
-        # joint limits at samples 2..J: row (j - 1) * n + h is joint h at sample j, linear in
-        # alpha; the bounds of a query subtract q1 (the first sample is q1 itself)
-        rows = np.ascontiguousarray(phi[:, :, 1:].transpose(2, 1, 0).reshape(-1, k))
-        mean_rows = mean[:, 1:].T.reshape(-1)
+        # joint limits at the row samples: row i n + h is joint h at row_samples[i], linear
+        # in alpha; the bounds of a query subtract q1
+        moving = self.row_samples
+        rows = np.ascontiguousarray(phi[:, :, moving].transpose(2, 1, 0).reshape(-1, k))
+        mean_rows = mean[:, moving].T.reshape(-1)
         mask = np.ones(j)
         if s.exact_target:
             mask[-1] = 0.0  # the last residual is the constraint, not part of the GN model
@@ -399,8 +410,8 @@ class Reacher:
             mean=np.ascontiguousarray(mean.T),  # (J, n)
             block_weights=mask,
             rows=rows,
-            row_lower=np.tile(arm.lower + _INSIDE, j - 1) - mean_rows,
-            row_upper=np.tile(arm.upper - _INSIDE, j - 1) - mean_rows,
+            row_lower=np.tile(arm.lower + _INSIDE, len(moving)) - mean_rows,
+            row_upper=np.tile(arm.upper - _INSIDE, len(moving)) - mean_rows,
         )
         #: The generic GN solver of :meth:`problem` (None for ``solver="ipopt"``).
         self.gauss_newton: GaussNewton | None = None
@@ -452,7 +463,7 @@ class Reacher:
             self._phi_k,
             objective=self.objective,
             exact_target=self.settings.exact_target,
-            n_rows=self.arm.n * (self.primitives.samples - 1),
+            n_rows=self.arm.n * len(self.row_samples),
             max_iter=max_iter,
             orientation=orientation,
         )
@@ -540,10 +551,11 @@ class Reacher:
         return q, hand, ref
 
     def limit_rows(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The joint limits at samples 2..J as rows on the weights: (A, lower, upper).
+        """The joint limits at :attr:`row_samples` as rows on the weights: (A, lower, upper).
 
-        ``lower <= A alpha <= upper`` (A (n(J-1), K), bounds in rad) for start ``q0`` (n,)
-        rad; row ``(j - 1) n + h`` is joint h at sample j; imposed 1e-7 rad inside the limits.
+        ``lower <= A alpha <= upper`` (A (n S, K) for S row samples, bounds in rad) for start
+        ``q0`` (n,) rad; row ``i n + h`` is joint h at sample ``row_samples[i]``; imposed
+        1e-7 rad inside the limits.
         """
         return self.data.limit_rows(q0)
 
