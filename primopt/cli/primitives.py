@@ -79,6 +79,7 @@ def _primitives_info(p: object) -> dict[str, object]:
         "duration_s": p.duration_s,
         "centered": p.centered,
         "per_joint": p.per_joint,
+        "rest_to_rest": p.rest_to_rest,
         "model_sha256": p.model_sha256,
         "vaf": {str(k + 1): float(v) for k, v in enumerate(p.vaf)},
         "rmse_rad": {str(k + 1): float(v) for k, v in enumerate(p.rmse_rad)},
@@ -101,7 +102,8 @@ def cmd_primitives_info(args: argparse.Namespace) -> int:
     if args.json:
         print_json(info)
     else:
-        for key in ("k_max", "samples", "duration_s", "centered", "per_joint", "model_sha256"):
+        keys = ("k_max", "samples", "duration_s", "centered", "per_joint", "rest_to_rest")
+        for key in (*keys, "model_sha256"):
             print(f"{key:<13} {info[key]}")
         for source in info["sources"]:
             print(f"source        {source['path']} ({source['movements']} movements)")
