@@ -118,6 +118,12 @@ def test_a_reach_from_rest_to_rest_primitives_starts_and_ends_at_rest(solver, tm
     q0 = q0s[0] + 0.05
     target = ARM.hand((q0 + d[7][:, -1] * 0.9)[None])[0]
     reacher = Reacher(ARM, p, ReachSettings(k=8, solver=solver))
+    # the limit rows: every sample but the start and the copies of the start and the end
+    np.testing.assert_array_equal(reacher.row_samples, [*range(2, J - 2), J - 1])
+    rows, lower, _ = reacher.limit_rows(q0)
+    x = np.linspace(-0.1, 0.1, 8)
+    moved = reacher.postures(q0, x)[reacher.row_samples] - ARM.lower - 1e-7
+    np.testing.assert_allclose(rows @ x - lower, moved.reshape(-1), atol=1e-12)
     for start in (q0, np.where(np.arange(6) == 2, ARM.lower, q0)):  # also from a joint limit
         result = reacher.solve(start, target)
         assert result.status == "ok", result.solver_status
