@@ -327,6 +327,9 @@ def test_new_person_track_on_de_leva_models_of_the_left_out(small):
             assert r.likeness["start_speed_ratio"] < 0.01
             assert r.likeness["end_speed_ratio"] < 0.01
             assert r.outside_limits == outside_limits(recorded[r.trial][-1], limits)
+        else:  # primitives from rest to rest: the hand's first and last steps are zero
+            assert r.likeness["start_speed_ratio"] == 0.0
+            assert r.likeness["end_speed_ratio"] == 0.0
     summary = both.summary("new-person")
     human = summary["human"]
     assert human["movements"] == 5 and human["failed"] == 5 - human["ok"]
