@@ -21,9 +21,12 @@ from primopt.human.importer import import_c3d
 from primopt.human.markers import MarkerMap, map_marker_trial
 from primopt.human.readers import MarkerTrial, read_c3d, write_c3d
 from primopt.human.segments import (
+    MIN_PEAK_FRACTION,
+    MIN_REST_S,
     MIN_TRAVEL_M,
     REST_FRACTION,
     find_reaches,
+    movements,
 )
 from primopt.human.signals import fill_gaps_spline, lowpass
 
@@ -177,6 +180,35 @@ def test_noise_and_stillness_are_no_movement():
     still = np.abs(rng.normal(0.0, 0.01, 500))  # a hand at rest, 1 cm/s noise
     assert find_reaches(still, np.full(500, 0.3), 100.0).reaches == ()
     assert "no movement" in find_reaches(still, np.full(500, 0.3), 100.0).summary()
+
+
+def _bell(frames: int) -> np.ndarray:
+    """A minimum-jerk speed profile over ``frames`` frames, peak 1 m/s."""
+    tau = np.linspace(0.0, 1.0, frames)
+    return 16.0 * tau**2 * (1.0 - tau) ** 2
+
+
+def test_movements_run_from_rest_to_rest_at_the_documented_thresholds():
+    """A bell between rests: cut where the speed crosses 5 % of the peak, in closed form."""
+    rest = np.zeros(50)
+    speed = np.concatenate([rest, _bell(101), rest])  # 0.5 s, a 1 s reach, 0.5 s at 100 Hz
+    ((first, last),) = movements(speed, 100.0)
+    # 16 tau^2 (1 - tau)^2 = 0.05 at tau = (1 - sqrt(1 - sqrt(0.05))) / 2 (and 1 - that)
+    cross = (1.0 - np.sqrt(1.0 - np.sqrt(REST_FRACTION))) / 2.0
+    assert first == 50 + int(np.floor(cross * 100))  # the last frame at rest before
+    assert last == 50 + int(np.ceil((1.0 - cross) * 100))  # the first frame at rest after
+    assert speed[first] < REST_FRACTION <= speed[first + 1]
+    assert speed[last] < REST_FRACTION <= speed[last - 1]
+    # a slow stretch (just below the threshold) shorter than MIN_REST_S is inside one
+    # movement, a longer one is a rest between two
+    up, down = _bell(101)[:51], _bell(101)[50:]
+    for pause, count in ((int(MIN_REST_S * 100) - 2, 1), (int(MIN_REST_S * 100) + 2, 2)):
+        slow = np.full(pause, 0.8 * REST_FRACTION)
+        twice = np.concatenate([rest, up, slow, down, rest])
+        assert len(movements(twice, 100.0)) == count, pause
+    # a bump below MIN_PEAK_FRACTION of the trial's peak is noise, not a movement
+    small = np.concatenate([rest, _bell(101), rest, 0.9 * MIN_PEAK_FRACTION * _bell(51), rest])
+    assert len(movements(small, 100.0)) == 1
 
 
 def _punched(name: str, marker: str, frames: int) -> tuple[MarkerTrial, MarkerTrial, int]:
