@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from primopt.arm import ArmModel
-from primopt.errors import InputError
+from primopt.errors import DatabaseError, InputError
 from primopt.metrics import end_speed_ratios, min_jerk_profile, speed_peaks
 from primopt.primitives import fit, load_primitives, save_primitives
 from primopt.reach.reacher import Reacher, ReachSettings
@@ -96,7 +96,8 @@ def _primitives(rest: bool, tmp_path):
     q0 = 0.5 * (ARM.lower + ARM.upper) + rng.uniform(-0.2, 0.2, size=(30, 6))
     p = fit(d, k_max=18, rest_to_rest=rest)  # 18: the rank of the paths (6 joints x 3 shapes)
     p.task_q0, p.arm = q0, ARM.record()
-    p.task_target = np.array([ARM.hand((q + dd[:, -1])[None])[0] for q, dd in zip(q0, d)])
+    ends = q0 + d[:, :, -1]
+    p.task_target = np.array([ARM.hand(q[None])[0] for q in ends])
     path = tmp_path / f"p{int(rest)}.h5"
     save_primitives(p, path)
     return load_primitives(path), q0, d
@@ -135,3 +136,10 @@ def test_a_reach_from_rest_to_rest_primitives_starts_and_ends_at_rest(solver, tm
     moving, _, _ = _primitives(False, tmp_path)
     before = Reacher(ARM, moving, ReachSettings(k=8, solver=solver)).solve(q0, target)
     assert before.status == "ok" and min(end_speed_ratios(ARM.hand(before.q), TAU)) > 0.05
+
+
+def test_primitives_marked_at_rest_that_move_at_their_ends_are_refused():
+    p = fit(_moving(30, 5), k_max=18)
+    p.arm, p.rest_to_rest = ARM.record(), True  # a file that says what it is not
+    with pytest.raises(DatabaseError, match="rest_to_rest"):
+        Reacher(ARM, p, ReachSettings(k=8, prior="none"))

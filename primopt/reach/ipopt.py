@@ -4,9 +4,10 @@ The NLP is the one of :mod:`primopt.reach.reacher` (its docstring states it): K 
 alpha, the objective summed over the J samples (plus the prior's term; its NLP form, with
 the per-sample Hessian below, from :mod:`primopt.reach.objective`), the terminal equation
 f(q_J) = H_f and the joint limits at the samples that move (2..J; for primitives from rest
-to rest 3..J-2 and J), ``lower <= A alpha <= upper`` (n rows a sample, linear in alpha) and, when the NLP is built for an asked end orientation of the hand,
-its terminal rows c_o(q_J) = 0 (:mod:`primopt.reach.orientation`; the asked orientation a
-parameter of each query). Ipopt solves it with its exact Hessian; what makes it fast (measured
+to rest 3..J-2 and J), ``lower <= A alpha <= upper`` (n rows a sample, linear in alpha)
+and, when the NLP is built for an asked end orientation of the hand, its terminal rows
+c_o(q_J) = 0 (:mod:`primopt.reach.orientation`; the asked orientation a parameter of each
+query). Ipopt solves it with its exact Hessian; what makes it fast (measured
 in docs/reach.md) leaves the problem as it is:
 
 - **The exact Hessian built from its structure.** q_j is linear in alpha, q_j = c_j + Phi_j

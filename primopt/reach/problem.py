@@ -100,9 +100,10 @@ class ReachProblem(ResidualProblem):
 
     Residual blocks r_j = f(q_j(alpha)) - g_j, j = 1..J (m), weighted 1 except the last when
     ``exact_target`` (it is the equation f(q_J) = H_f instead); loss ``norm`` (the paper's)
-    or ``squared``; rows: the joint limits at the samples that move, shifted by q0; prior: the learned
-    weight prior ``w (alpha_k - m_k)^2 / v_k``. With an asked ``orientation``, its terminal
-    rows c_o(q_J) = 0 (3 or 2, :mod:`primopt.reach.orientation`) follow the position's in c.
+    or ``squared``; rows: the joint limits at the samples that move, shifted by q0; prior:
+    the learned weight prior ``w (alpha_k - m_k)^2 / v_k``. With an asked ``orientation``, its
+    terminal rows c_o(q_J) = 0 (3 or 2, :mod:`primopt.reach.orientation`) follow the
+    position's in c.
 
     Parameters
     ----------

@@ -371,15 +371,20 @@ class Reacher:
         if np.max(np.abs(phi[:, :, 0]), initial=0.0) < 1e-9 and np.max(np.abs(mean[:, 0])) < 1e-9:
             phi[:, :, 0], mean[:, 0] = 0.0, 0.0
         if p.rest_to_rest:
+            ends = np.concatenate([phi, mean[None]])[:, :, [1, -1]]
+            step = float(np.max(np.abs(ends - np.concatenate([phi, mean[None]])[:, :, [0, -2]])))
+            if step > 1e-9:
+                raise DatabaseError(
+                    f"primitives marked rest_to_rest have a first or last step of {step:.3g} "
+                    "rad (at most 1e-9 when they start and end at rest): a corrupt file"
+                )
             phi[:, :, 1], mean[:, 1] = phi[:, :, 0], mean[:, 0]
             phi[:, :, -2], mean[:, -2] = phi[:, :, -1], mean[:, -1]
         self._phi_k, self._mean_k = phi, mean
         #: The samples (0-based) whose joint limits are rows on the weights: every one but
         #: the start (q1 itself) and, for primitives from rest to rest, its copy at sample 2
         #: and the copy of the last posture at sample J - 1.
-        self.row_samples = (
-            np.r_[2 : j - 2, j - 1] if p.rest_to_rest else np.arange(1, j)
-        )
+        self.row_samples = np.r_[2 : j - 2, j - 1] if p.rest_to_rest else np.arange(1, j)
         #: The objective's terms, from which the GN model and the Ipopt NLP are derived.
         self.objective = ReachObjective(
             s.objective,
