@@ -1,8 +1,8 @@
 """Movements from rest to rest: the smallest smooth change that stops a joint path at its ends.
 
 A recorded joint path does not start or end at rest: the angle files are cut where the
-*fingertip* slows to a few % of its peak speed, and the angles still move there (their hand
-speed by forward kinematics is a tenth of the peak or more at the cut, ``docs/mocap.md``).
+*fingertip* slows down, and the angles still move there (their hand by forward kinematics
+is faster at the cut than the measured fingertip, ``docs/mocap.md``, "Rest to rest").
 Primitives fitted to such paths, and every weighted sum of them, inherit that motion.
 
 :func:`rest_to_rest` removes it from displacement paths d (M, n, J) rad sampled on uniform
