@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from clirun import primopt
 from primopt.arm import ArmModel
 from primopt.cli.reach import _warn_unlike
 from primopt.database import read_database
+from primopt.ik import reachable
 from primopt.metrics import (
     end_speed_ratios,
     min_jerk,
@@ -153,6 +155,37 @@ def test_a_failed_gn_answer_falls_back_on_ipopt_and_names_it(source):
     built = reacher._nlp
     reacher.solve(db.q0[2], db.target[2] + 0.01)
     assert reacher._nlp is built  # built once per reacher
+
+
+def test_an_infeasible_gn_answer_on_a_reachable_target_falls_back_on_ipopt(source):
+    _, db, p = source
+    # the paper's problem (no prior) from a start with the elbow on its lower limit: GN's
+    # restoration stops 8 cm short with joints on their limits; the target is reachable
+    q0 = db.q0[12].copy()
+    q0[3] = ARM.lower[3]
+    target = db.target[12] + np.array([-0.004, -0.071, 0.040])
+    settings = ReachSettings(k=15, prior="none")
+    alone = Reacher(ARM, p, replace(settings, fallback=False)).solve(q0, target)
+    assert alone.status == "infeasible" and alone.solver == "gn", alone.solver_status
+    assert alone.final_error_m > 0.05
+    on_limit = np.minimum(alone.q[-1] - ARM.lower, ARM.upper - alone.q[-1]) < 1e-6
+    assert on_limit.any()
+    # independently of the reach: inverse kinematics puts the hand on the target in the limits
+    reach = reachable(ARM.model, ARM.tip_id, target, np.vstack([alone.q[-1], q0]), tol=1e-6)
+    assert reach.converged and np.all(reach.q >= ARM.lower) and np.all(reach.q <= ARM.upper)
+    result = Reacher(ARM, p, settings).solve(q0, target)
+    assert result.status == "ok" and result.solver == "ipopt (fallback)"
+    assert result.to_dict()["solver"] == "ipopt (fallback)"
+    assert np.linalg.norm(ARM.hand(result.q[-1]) - target) <= settings.final_tol_m
+    assert result.joint_limit_margin_rad >= 0.0
+
+
+def test_an_unreachable_target_does_not_fall_back(source):
+    _, db, p = source
+    reacher = Reacher(ARM, p, ReachSettings(k=15, prior="none"))
+    result = reacher.solve(db.q0[0], [2.0, 0.0, 0.0])  # 2 m from a 0.6 m arm's shoulder
+    assert result.status == "infeasible" and result.solver == "gn"
+    assert reacher._nlp is None  # Ipopt never built, so never tried
 
 
 def test_answers_that_gn_solves_are_unchanged_by_the_fallback(source):

@@ -66,7 +66,7 @@ objective stays the hand position's: the orientation is constrained at the end o
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.reach.kinematics`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
 :mod:`primopt.reach.orientation`, :mod:`primopt.reach.defaults`, :mod:`primopt.reach.prior`,
-:mod:`primopt.reach.likeness`,
+:mod:`primopt.reach.likeness`, :mod:`primopt.tasks.placement`,
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
 """
@@ -98,6 +98,7 @@ from primopt.reach.orientation import (
 from primopt.reach.prior import DEFAULT_SCALES, WeightPrior
 from primopt.reach.problem import ReachData, ReachProblem
 from primopt.solvers import CONVERGED, UNREACHABLE, GaussNewton, GaussNewtonOptions
+from primopt.tasks.placement import unreachable
 
 __all__ = [
     "OBJECTIVES",
@@ -168,9 +169,13 @@ class ReachSettings:
     fallback
         ``gn``: a query whose Gauss-Newton answer is ``failed`` (the solver stopped
         otherwise than converged or out of reach: ``max_iter``, ``stalled``,
-        ``step_rejected``) is solved again by the Ipopt path before giving up, from the same
-        starts; the answer says which solver gave it (:attr:`ReachResult.solver`). Built once
-        per reacher, on the first fallback. An ``infeasible`` answer does not fall back.
+        ``step_rejected``), or ``infeasible`` for a target the arm reaches inside its joint
+        limits (:func:`primopt.tasks.placement.unreachable`, the inverse-kinematics check by
+        which the CLI refuses targets out of reach: GN's restoration stopped in a local
+        minimum of the terminal error, often on a limit), is solved again by the Ipopt path
+        before giving up, from the same starts; the answer says which solver gave it
+        (:attr:`ReachResult.solver`). Built once per reacher, on the first fallback. An
+        ``infeasible`` answer for a target out of the arm's reach does not fall back.
     fallback_max_iter
         Ipopt's iteration limit of each round of the fallback (``max_iter`` is GN's).
     likeness
@@ -244,9 +249,10 @@ class ReachResult:
     ``reference`` (J, 3) m the reference path (minimum-jerk or the prior's); ``cost``
     the objective E of the result (m for ``paper``, m^2 for ``squared``), ``prior_cost``
     the prior's term (0 without a prior): the solver minimises their sum. ``solver`` the
-    path that gave the answer: ``gn``, ``ipopt`` or ``ipopt (fallback)`` (GN failed,
-    :attr:`ReachSettings.fallback`). ``likeness`` the human-likeness report
-    (:func:`primopt.reach.likeness.report`) when the settings ask for it, else None.
+    path that gave the answer: ``gn``, ``ipopt`` or ``ipopt (fallback)`` (GN failed, or was
+    infeasible on a target the arm reaches: :attr:`ReachSettings.fallback`). ``likeness``
+    the human-likeness report (:func:`primopt.reach.likeness.report`) when the settings ask
+    for it, else None.
     ``orientation`` the asked end orientation (:class:`HandOrientation`) or None, and
     ``final_orientation_error_rad`` the angle (rad) of the end orientation from it, by
     pinocchio's forward kinematics of the last posture (for an approach: of the tip's z axis
@@ -603,10 +609,11 @@ class Reacher:
         weights, and the better of the two kept (``ok``, else the smaller final error): the
         restoration of a target far from the prior's movement can end in a local minimum of
         the terminal error (a reachable target then declared out of reach: seen on Table I
-        queries, docs/benchmarks.md). A GN answer still ``failed`` then falls back on the
-        Ipopt path from the same starts (:attr:`ReachSettings.fallback`), whose answer is kept
-        when it is better by the same rule (``ok``, else not ``failed``, else the smaller final
-        error). ``solve_ms`` and ``iterations`` count every attempt.
+        queries, docs/benchmarks.md). A GN answer still ``failed``, or ``infeasible`` on a
+        target the arm reaches (:meth:`falls_back`), then falls back on the Ipopt path from
+        the same starts (:attr:`ReachSettings.fallback`), whose answer is kept when it is
+        better by the same rule (``ok``, else not ``failed``, else the smaller final error).
+        ``solve_ms`` and ``iterations`` count every attempt.
         """
         q0 = self.arm.check_posture("q0", q0)
         target = as_vector("target", target, 3)
@@ -624,7 +631,7 @@ class Reacher:
             require_pose(self.arm, target, orientation, orientation.target_name, guess)
         retry = warm is None and m is not None
         result = self._starts(self._attempt, q0, target, par, m, x0, retry, asked)
-        if result.status == "failed" and self.settings.solver == "gn" and self.settings.fallback:
+        if self.falls_back(result):
             other = self._starts(self._ipopt_attempt, q0, target, par, m, x0, retry, asked)
             iterations = result.iterations + other.iterations
             if _RANK[other.status] < _RANK[result.status] or (
@@ -636,6 +643,19 @@ class Reacher:
             result.likeness = self.likeness(result)
         result.solve_ms = 1e3 * (time.perf_counter() - start)
         return result
+
+    def falls_back(self, result: ReachResult) -> bool:
+        """Whether a GN ``result`` is solved again by Ipopt (:attr:`ReachSettings.fallback`).
+
+        ``failed``, or ``infeasible`` while inverse kinematics finds a posture inside the joint
+        limits with the hand on the query's target (:func:`unreachable`, the CLI's pre-check:
+        a target it finds out of reach is not tried again).
+        """
+        if self.settings.solver != "gn" or not self.settings.fallback:
+            return False
+        if result.status == "infeasible":
+            return not unreachable(self.arm, result.target[None, :], margin=0.0)
+        return result.status == "failed"
 
     def _starts(self, attempt, q0, target, par, m, x0, retry: bool, asked: dict) -> ReachResult:
         """``attempt`` from ``x0`` and, if ``retry`` and not ``ok``, from the nearest task.
