@@ -6,7 +6,7 @@ straight path g(tau_j) from H_1 = f(q_1) to H_f, under the joint limits at every
 
     minimize  E = sum_j sqrt(|f(q_j) - g(tau_j)|^2 + eps^2)   (the paper's Eq. 5, smoothed)
           or  E = sum_j |f(q_j) - g(tau_j)|^2                  (the squared form)
-    s.t.      lower <= q_j <= upper (6(J-1) rows, linear in alpha)
+    s.t.      lower <= q_j <= upper (6(J-1) rows, linear in alpha; 6(J-3) from rest to rest)
               f(q_J) = H_f                                     (optional, ``exact_target``)
 
 Two solvers, from the weights of the nearest database task:
@@ -66,7 +66,7 @@ objective stays the hand position's: the orientation is constrained at the end o
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.reach.kinematics`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
 :mod:`primopt.reach.orientation`, :mod:`primopt.handpose`, :mod:`primopt.reach.defaults`,
-:mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`,
+:mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`, :mod:`primopt.tasks.placement`,
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
 """
@@ -94,6 +94,7 @@ from primopt.reach.orientation import OrientationRows
 from primopt.reach.prior import DEFAULT_SCALES, WeightPrior
 from primopt.reach.problem import ReachData, ReachProblem
 from primopt.solvers import CONVERGED, UNREACHABLE, GaussNewton, GaussNewtonOptions
+from primopt.tasks.placement import unreachable
 
 __all__ = [
     "OBJECTIVES",
@@ -164,9 +165,13 @@ class ReachSettings:
     fallback
         ``gn``: a query whose Gauss-Newton answer is ``failed`` (the solver stopped
         otherwise than converged or out of reach: ``max_iter``, ``stalled``,
-        ``step_rejected``) is solved again by the Ipopt path before giving up, from the same
-        starts; the answer says which solver gave it (:attr:`ReachResult.solver`). Built once
-        per reacher, on the first fallback. An ``infeasible`` answer does not fall back.
+        ``step_rejected``), or ``infeasible`` for a target the arm reaches inside its joint
+        limits (:func:`primopt.tasks.placement.unreachable`, the inverse-kinematics check by
+        which the CLI refuses targets out of reach: GN's restoration stopped in a local
+        minimum of the terminal error, often on a limit), is solved again by the Ipopt path
+        before giving up, from the same starts; the answer says which solver gave it
+        (:attr:`ReachResult.solver`). Built once per reacher, on the first fallback. An
+        ``infeasible`` answer for a target out of the arm's reach does not fall back.
     fallback_max_iter
         Ipopt's iteration limit of each round of the fallback (``max_iter`` is GN's).
     ipopt_compile
@@ -245,9 +250,10 @@ class ReachResult:
     ``reference`` (J, 3) m the reference path (minimum-jerk or the prior's); ``cost``
     the objective E of the result (m for ``paper``, m^2 for ``squared``), ``prior_cost``
     the prior's term (0 without a prior): the solver minimises their sum. ``solver`` the
-    path that gave the answer: ``gn``, ``ipopt`` or ``ipopt (fallback)`` (GN failed,
-    :attr:`ReachSettings.fallback`). ``likeness`` the human-likeness report
-    (:func:`primopt.reach.likeness.report`) when the settings ask for it, else None.
+    path that gave the answer: ``gn``, ``ipopt`` or ``ipopt (fallback)`` (GN failed, or was
+    infeasible on a target the arm reaches: :attr:`ReachSettings.fallback`). ``likeness``
+    the human-likeness report (:func:`primopt.reach.likeness.report`) when the settings ask
+    for it, else None.
     ``orientation`` the asked end orientation (:class:`HandOrientation`) or None, and
     ``final_orientation_error_rad`` the angle (rad) of the end orientation from it, by
     pinocchio's forward kinematics of the last posture (for an approach: of the tip's z axis
@@ -366,11 +372,26 @@ class Reacher:
         k, n, j = s.k, arm.n, p.samples
         # the first sample of every primitive (and of the mean) is a displacement from q1,
         # zero up to the PCA's round-off (~1e-14 rad): made exactly zero, so that a start on
-        # a joint limit is not a violation of it
+        # a joint limit is not a violation of it; primitives from rest to rest also have a
+        # zero first and last step (primopt.rest), made exact the same way
         phi, mean = p.phi[:k].copy(), p.mean.copy()
         if np.max(np.abs(phi[:, :, 0]), initial=0.0) < 1e-9 and np.max(np.abs(mean[:, 0])) < 1e-9:
             phi[:, :, 0], mean[:, 0] = 0.0, 0.0
+        if p.rest_to_rest:
+            ends = np.concatenate([phi, mean[None]])[:, :, [1, -1]]
+            step = float(np.max(np.abs(ends - np.concatenate([phi, mean[None]])[:, :, [0, -2]])))
+            if step > 1e-9:
+                raise DatabaseError(
+                    f"primitives marked rest_to_rest have a first or last step of {step:.3g} "
+                    "rad (at most 1e-9 when they start and end at rest): a corrupt file"
+                )
+            phi[:, :, 1], mean[:, 1] = phi[:, :, 0], mean[:, 0]
+            phi[:, :, -2], mean[:, -2] = phi[:, :, -1], mean[:, -1]
         self._phi_k, self._mean_k = phi, mean
+        #: The samples (0-based) whose joint limits are rows on the weights: every one but
+        #: the start (q1 itself) and, for primitives from rest to rest, its copy at sample 2
+        #: and the copy of the last posture at sample J - 1.
+        self.row_samples = np.r_[2 : j - 2, j - 1] if p.rest_to_rest else np.arange(1, j)
         #: The objective's terms, from which the GN model and the Ipopt NLP are derived.
         self.objective = ReachObjective(
             s.objective,
@@ -384,10 +405,11 @@ class Reacher:
         q, ref = self._path(alpha, par)
         hand = arm.fk.map(j)(q)  # (3, J)
         self._trajectory = ca.Function("trajectory", [alpha, par], [q.T, hand.T, ref.T])
-        # joint limits at samples 2..J: row (j - 1) * n + h is joint h at sample j, linear in
-        # alpha; the bounds of a query subtract q1 (the first sample is q1 itself)
-        rows = np.ascontiguousarray(phi[:, :, 1:].transpose(2, 1, 0).reshape(-1, k))
-        mean_rows = mean[:, 1:].T.reshape(-1)
+        # joint limits at the row samples: row i n + h is joint h at row_samples[i], linear
+        # in alpha; the bounds of a query subtract q1
+        moving = self.row_samples
+        rows = np.ascontiguousarray(phi[:, :, moving].transpose(2, 1, 0).reshape(-1, k))
+        mean_rows = mean[:, moving].T.reshape(-1)
         mask = np.ones(j)
         if s.exact_target:
             mask[-1] = 0.0  # the last residual is the constraint, not part of the GN model
@@ -400,8 +422,8 @@ class Reacher:
             mean=np.ascontiguousarray(mean.T),  # (J, n)
             block_weights=mask,
             rows=rows,
-            row_lower=np.tile(arm.lower + _INSIDE, j - 1) - mean_rows,
-            row_upper=np.tile(arm.upper - _INSIDE, j - 1) - mean_rows,
+            row_lower=np.tile(arm.lower + _INSIDE, len(moving)) - mean_rows,
+            row_upper=np.tile(arm.upper - _INSIDE, len(moving)) - mean_rows,
         )
         #: The generic GN solver of :meth:`problem` (None for ``solver="ipopt"``).
         self.gauss_newton: GaussNewton | None = None
@@ -453,7 +475,7 @@ class Reacher:
             self._phi_k,
             objective=self.objective,
             exact_target=self.settings.exact_target,
-            n_rows=self.arm.n * (self.primitives.samples - 1),
+            n_rows=self.arm.n * len(self.row_samples),
             max_iter=max_iter,
             compile=self.settings.ipopt_compile,
             orientation=orientation,
@@ -542,10 +564,11 @@ class Reacher:
         return q, hand, ref
 
     def limit_rows(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The joint limits at samples 2..J as rows on the weights: (A, lower, upper).
+        """The joint limits at :attr:`row_samples` as rows on the weights: (A, lower, upper).
 
-        ``lower <= A alpha <= upper`` (A (n(J-1), K), bounds in rad) for start ``q0`` (n,)
-        rad; row ``(j - 1) n + h`` is joint h at sample j; imposed 1e-7 rad inside the limits.
+        ``lower <= A alpha <= upper`` (A (n S, K) for S row samples, bounds in rad) for start
+        ``q0`` (n,) rad; row ``i n + h`` is joint h at sample ``row_samples[i]``; imposed
+        1e-7 rad inside the limits.
         """
         return self.data.limit_rows(q0)
 
@@ -588,10 +611,11 @@ class Reacher:
         weights, and the better of the two kept (``ok``, else the smaller final error): the
         restoration of a target far from the prior's movement can end in a local minimum of
         the terminal error (a reachable target then declared out of reach: seen on Table I
-        queries, docs/benchmarks.md). A GN answer still ``failed`` then falls back on the
-        Ipopt path from the same starts (:attr:`ReachSettings.fallback`), whose answer is kept
-        when it is better by the same rule (``ok``, else not ``failed``, else the smaller final
-        error). ``solve_ms`` and ``iterations`` count every attempt.
+        queries, docs/benchmarks.md). A GN answer still ``failed``, or ``infeasible`` on a
+        target the arm reaches (:meth:`falls_back`), then falls back on the Ipopt path from
+        the same starts (:attr:`ReachSettings.fallback`), whose answer is kept when it is
+        better by the same rule (``ok``, else not ``failed``, else the smaller final error).
+        ``solve_ms`` and ``iterations`` count every attempt.
         """
         q0 = self.arm.check_posture("q0", q0)
         target = as_vector("target", target, 3)
@@ -609,7 +633,7 @@ class Reacher:
             require_pose(self.arm, target, orientation, orientation.target_name, firsts)
         retry = warm is None and m is not None
         result = self._starts(self._attempt, q0, target, par, m, x0, retry, asked)
-        if result.status == "failed" and self.settings.solver == "gn" and self.settings.fallback:
+        if self.falls_back(result):
             other = self._starts(self._ipopt_attempt, q0, target, par, m, x0, retry, asked)
             iterations = result.iterations + other.iterations
             if _RANK[other.status] < _RANK[result.status] or (
@@ -621,6 +645,19 @@ class Reacher:
             result.likeness = self.likeness(result)
         result.solve_ms = 1e3 * (time.perf_counter() - start)
         return result
+
+    def falls_back(self, result: ReachResult) -> bool:
+        """Whether a GN ``result`` is solved again by Ipopt (:attr:`ReachSettings.fallback`).
+
+        ``failed``, or ``infeasible`` while inverse kinematics finds a posture inside the joint
+        limits with the hand on the query's target (:func:`unreachable`, the CLI's pre-check:
+        a target it finds out of reach is not tried again).
+        """
+        if self.settings.solver != "gn" or not self.settings.fallback:
+            return False
+        if result.status == "infeasible":
+            return not unreachable(self.arm, result.target[None, :], margin=0.0)
+        return result.status == "failed"
 
     def _starts(self, attempt, q0, target, par, m, x0, retry: bool, asked: dict) -> ReachResult:
         """``attempt`` from ``x0`` and, if ``retry`` and not ``ok``, from the nearest task.
