@@ -1,5 +1,7 @@
-"""Shared fixtures: the bundled HRP-2 URDF and a small skewed arm written for the tests."""
+"""Shared fixtures: the bundled HRP-2 URDF, a small skewed arm written for the tests, and the
+session's databases (HRP-2, example-robot-data arms, UE-ADL) built once and only read."""
 
+import importlib.metadata
 import json
 import sys
 from collections.abc import Callable
@@ -12,6 +14,12 @@ from toydb import build_small
 HRP2_URDF = Path(__file__).resolve().parents[1] / "models" / "hrp2_right_arm.urdf"
 #: The UE-ADL recordings, beside the project (tests that need them skip without them).
 UE_ADL = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "ue-adl"
+#: The robots of example-robot-data (pinocchio's models), installed with the test extra.
+ROBOTS_DIR = Path(
+    importlib.metadata.distribution("example-robot-data").locate_file(
+        "cmeel.prefix/share/example-robot-data/robots"
+    )
+)
 
 #: A 3-link arm unlike HRP-2 in every convention that an aligned model cannot exercise: two
 #: non-aligned revolute axes (pinocchio builds JointModelRevoluteUnaligned for them), non-zero
@@ -70,7 +78,7 @@ SKEW_URDF = """<?xml version="1.0"?>
 
 #: Session fixtures that run ``primopt`` in a subprocess (a Dask build, an import): a test
 #: that uses one, even through another fixture, is end-to-end; the last needs the recordings.
-E2E_FIXTURES = {"hrp2_db", "small_grid", "adl001_forward"}
+E2E_FIXTURES = {"hrp2_db", "small_grid", "arm_grid", "adl001_forward"}
 DATASET_FIXTURES = {"adl001_forward"}
 
 
@@ -170,3 +178,26 @@ def hrp2_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
     run = primopt(*args)
     assert run.returncode == 0, run.stderr
     return path
+
+
+@pytest.fixture(scope="session")
+def arm_grid(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str, str], tuple[Path, dict]]:
+    """Databases of the ``small`` grid (16 movements, J = 12) of example-robot-data arms.
+
+    ``arm_grid(urdf, tip)`` (``urdf`` under :data:`ROBOTS_DIR`) runs ``primopt build-db
+    --model`` once per arm and session; returns the database and the command's JSON summary.
+    Tests only read them.
+    """
+    built: dict[tuple[str, str], tuple[Path, dict]] = {}
+
+    def database(urdf: str, tip: str) -> tuple[Path, dict]:
+        if (urdf, tip) not in built:
+            path = tmp_path_factory.mktemp(f"arm_grid_{Path(urdf).stem}") / "db.h5"
+            model = ["--model", ROBOTS_DIR / urdf, "--tip-frame", tip, "--grid", "small"]
+            args = ["--samples", 12, "--no-compile", "--workers", 2, "--quiet", "--json"]
+            run = primopt("build-db", path, *model, *args)
+            assert run.returncode == 0, run.stderr
+            built[urdf, tip] = path, json.loads(run.stdout)
+        return built[urdf, tip]
+
+    return database

@@ -7,16 +7,15 @@ the asked quaternion turned into a rotation by scipy, and the angle between them
 
 from __future__ import annotations
 
-import importlib.metadata
 import json
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
 from clirun import primopt
+from conftest import ROBOTS_DIR
 from scipy.spatial.transform import Rotation
 
 from primopt.arm import ArmModel
@@ -35,11 +34,6 @@ from primopt.reach.orientation import (
 from primopt.reach.reacher import Reacher, ReachSettings
 
 HRP2 = ArmModel.bundled()
-ROBOTS_DIR = Path(
-    importlib.metadata.distribution("example-robot-data").locate_file(
-        "cmeel.prefix/share/example-robot-data/robots"
-    )
-)
 #: The example-robot-data arms of the suite: (URDF under ROBOTS_DIR, tip frame).
 ROBOTS = {
     "ur5": ("ur_description/urdf/ur5_robot.urdf", "tool0"),
@@ -391,14 +385,10 @@ def test_a_refused_pose_never_reaches_the_solver(hrp2_source, monkeypatch):
 
 # ------------------------------------------------------------------------ other arms
 @pytest.fixture(scope="module", params=sorted(ROBOTS))
-def robot_source(request, tmp_path_factory):
-    """A ``small`` database of an example-robot-data arm (J = 30, ``primopt build-db``)."""
+def robot_source(request, arm_grid):
+    """The session's ``small`` database of an example-robot-data arm and its primitives."""
     name = request.param
-    urdf, tip = ROBOTS[name]
-    out = tmp_path_factory.mktemp(f"orient_{name}") / "db.h5"
-    args = ["--model", ROBOTS_DIR / urdf, "--tip-frame", tip, "--grid", "small"]
-    run = primopt("build-db", out, *args, "--samples", 30, "--workers", 1, "--quiet")
-    assert run.returncode == 0, run.stderr
+    out, _ = arm_grid(*ROBOTS[name])
     return robot(name), read_database(out), extract([out], k_max=15)
 
 

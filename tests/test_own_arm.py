@@ -6,7 +6,6 @@ pinocchio, with the locked joints at their values, seen from the base frame.
 
 from __future__ import annotations
 
-import importlib.metadata
 import json
 import time
 from pathlib import Path
@@ -15,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from clirun import primopt
-from conftest import SKEW_URDF
+from conftest import ROBOTS_DIR, SKEW_URDF
 
 from primopt.arm import ArmModel, ArmSpec
 from primopt.errors import InputError, ModelError
@@ -23,11 +22,6 @@ from primopt.tasks.grids import grid
 from primopt.tasks.placement import task_grid, unreachable
 from primopt.workspace import measure_workspace
 
-ROBOTS_DIR = Path(
-    importlib.metadata.distribution("example-robot-data").locate_file(
-        "cmeel.prefix/share/example-robot-data/robots"
-    )
-)
 #: name: (URDF under ROBOTS_DIR, tip frame, expected actuated joints, expected base frame)
 ROBOTS = {
     "panda": (
@@ -289,26 +283,12 @@ def model_args(name: str) -> list[str]:
 
 @pytest.mark.e2e
 @pytest.mark.parametrize("name", sorted(ROBOTS))
-def test_end_to_end_from_the_command_line(name, tmp_path):
+def test_end_to_end_from_the_command_line(name, arm_grid, tmp_path):
     from primopt.database import read_database
 
-    db_path, prims = tmp_path / "db.h5", tmp_path / "p.h5"
-    build = primopt(
-        "build-db",
-        str(db_path),
-        *model_args(name),
-        "--grid",
-        "small",
-        "--samples",
-        "12",
-        "--no-compile",
-        "--workers",
-        "2",
-        "--quiet",
-        "--json",
-    )
-    assert build.returncode == 0, build.stderr
-    summary = json.loads(build.stdout)
+    urdf, tip, _, _ = ROBOTS[name]
+    db_path, summary = arm_grid(urdf, tip)  # primopt build-db --model, shared with others
+    prims = tmp_path / "p.h5"
     assert summary["complete"] and summary["failed"] == 0
     db = read_database(db_path)
     assert bool(np.all(db.converged)) and db.params["arm"]["joints_resolved"] == ROBOTS[name][2]
