@@ -70,7 +70,7 @@ def test_bad_inputs_and_the_round_trip():
 
 
 def test_robot_primitives_carry_no_duration_model(small_grid, tmp_path):
-    primitives = extract([small_grid(15)], k_max=4)
+    primitives = extract([small_grid(30)], k_max=4)  # the suite's shared J = 30 build
     assert primitives.duration_model is None
     save_primitives(primitives, tmp_path / "p.h5")
     with h5py.File(tmp_path / "p.h5") as f:

@@ -492,7 +492,7 @@ def test_bench_damping_script_measures_travel_and_contact(small_grid):
 
     from primopt.database import read_database
 
-    path = small_grid(12)
+    path = small_grid(30)  # the suite's shared J = 30 build
     module = load_script("bench_damping")
     row = module.measure(str(path))
     db, arm = read_database(path), ArmModel.bundled()

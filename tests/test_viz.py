@@ -663,13 +663,9 @@ def one_3d_view(parts: dict) -> tuple[str, dict]:
 
 
 @pytest.fixture(scope="module")
-def small_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The demo's database: 16 real HRP-2 movements of the small grid (primopt build-db)."""
-    from toydb import build_small
-
-    path = tmp_path_factory.mktemp("small") / "robot_small.h5"
-    build_small(path, samples=15)
-    return path
+def small_db(small_grid) -> Path:
+    """The demo's database: 16 real HRP-2 movements of the small grid (the session's build)."""
+    return small_grid(30)
 
 
 def test_single_layout(real_db: Path, tmp_path: Path) -> None:

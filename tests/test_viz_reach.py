@@ -162,11 +162,8 @@ def test_cli_max_distance_refuses_in_one_line(db_and_result: tuple, tmp_path: Pa
 
 
 @pytest.mark.e2e
-def test_reach_rerun_is_titled_with_the_users_names(tmp_path: Path) -> None:
-    from toydb import build_small
-
-    db_path = tmp_path / "s.h5"
-    build_small(db_path, samples=15)
+def test_reach_rerun_is_titled_with_the_users_names(small_grid, tmp_path: Path) -> None:
+    db_path = small_grid(30)  # the session's real small database, only read
     p_path = tmp_path / "p.h5"
     assert primopt("extract", str(db_path), str(p_path), "--k-max", "6").returncode == 0
     db = read_database(db_path)
