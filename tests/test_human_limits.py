@@ -149,3 +149,69 @@ def test_an_elbow_answer_never_goes_beyond_extension(adl001_forward, tmp_path):
     assert result.status == "ok" and result.final_error_m < 1e-4
     assert elbow.min() >= -1e-7  # the limit rows hold between as well as at the samples' ends
     assert result.joint_limit_margin_rad >= 0.0
+
+
+#: The literature's amplitudes (AAOS, Norkin & White Table A.1), deg, by anatomical direction.
+ROTATION_AMPLITUDES_DEG = {
+    "shoulder_internal_rotation": {"internal": 70.0, "external": 90.0},
+    "forearm_pronation": {"pronation": 80.0, "supination": 80.0},
+}
+
+
+def _fingertip(model, data, q: np.ndarray) -> np.ndarray:
+    pin.framesForwardKinematics(model, data, q)
+    return data.oMf[model.getFrameId("fingertip")].translation.copy()
+
+
+def _palm_normal(model, data, q: np.ndarray) -> np.ndarray:
+    """Unit direction the fingertip moves for +q5 (flexion: toward the palm), model frame."""
+    step = np.zeros(model.nq)
+    step[model.idx_qs[model.getJointId("wrist_flexion")]] = 1e-6
+    move = _fingertip(model, data, q + step) - _fingertip(model, data, q)
+    return move / np.linalg.norm(move)
+
+
+def _positive_directions(path) -> dict[str, str]:
+    """The anatomical direction of +q2 and +q4, by pinocchio FK of the URDF.
+
+    Posture: the upper arm hanging at the side (q1 = -90 deg), the elbow at 90 deg (the
+    forearm pointing forward, the thumb up), the model frame's +y toward the midline.
+    """
+    model = pin.buildModelFromUrdf(str(path))
+    data = model.createData()
+    index = {name: model.idx_qs[model.getJointId(name)] for name in NAMES}
+    q = np.zeros(model.nq)
+    q[index["shoulder_flexion"]], q[index["elbow_flexion"]] = -math.pi / 2, math.pi / 2
+    forward = _fingertip(model, data, q)
+    assert forward[0] > 0.3 and abs(forward[1]) < 1e-9  # the hand in front, in line
+    rotated = q.copy()
+    rotated[index["shoulder_internal_rotation"]] += 0.1
+    move = _fingertip(model, data, rotated) - forward
+    assert abs(move[1]) > 10 * abs(move[2])  # a swing about the vertical upper arm
+    palm = _palm_normal(model, data, q)
+    assert np.allclose(palm, [0.0, 1.0, 0.0], atol=1e-6)  # thumb up: the palm medial
+    turned = q.copy()
+    turned[index["forearm_pronation"]] += 0.1
+    up = _palm_normal(model, data, turned)[2]
+    return {
+        "shoulder_internal_rotation": "internal" if move[1] > 0 else "external",
+        "forearm_pronation": "supination" if up > 0 else "pronation",
+    }
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_the_rotation_ranges_apply_to_the_directions_fk_shows(side, tmp_path):
+    path = tmp_path / "arm.urdf"
+    path.write_text(human_urdf(new_person(1.7, 70.0, "F"), side, BasePlacement.identity()))
+    positive = _positive_directions(path)
+    # the documented signs (docs/mocap.md, the joint table): +q2 external, +q4 supination
+    assert positive == {
+        "shoulder_internal_rotation": "external",
+        "forearm_pronation": "supination",
+    }
+    limits = np.degrees(_urdf_limits(path))
+    for name, amplitudes in ROTATION_AMPLITUDES_DEG.items():
+        (negative,) = set(amplitudes) - {positive[name]}
+        lower, upper = limits[NAMES.index(name)]
+        assert upper == pytest.approx(amplitudes[positive[name]], abs=1e-9)
+        assert lower == pytest.approx(-amplitudes[negative], abs=1e-9)

@@ -9,9 +9,9 @@ angle of the files is about zero), and the joints are, in order,
 ====  =============================  ====================  ===============================
  0    shoulder_horizontal_adduction  +z (up)               arm toward the midline (+y)
  1    shoulder_flexion               -y                    arm up
- 2    shoulder_internal_rotation     +x (along the arm)    about the upper arm
+ 2    shoulder_internal_rotation     +x (along the arm)    external rotation (hand lateral)
  3    elbow_flexion                  -y, at the elbow      forearm up
- 4    forearm_pronation              +x (along the arm)    about the forearm
+ 4    forearm_pronation              +x (along the arm)    supination (palm up)
  5    wrist_flexion                  +z, at the wrist      hand toward the midline
 ====  =============================  ====================  ===============================
 
@@ -89,14 +89,15 @@ DE_LEVA_LENGTHS_MM = {
 #: above), by joint: (lower, upper). From the AAOS normal values (as tabulated by Norkin &
 #: White, "Measurement of Joint Motion", Table A.1): shoulder flexion 180 / extension 60
 #: (q1 = flexion - 90: [-150, 90]), horizontal flexion 130 / extension 45 from the abducted
-#: arm (q0 = horizontal flexion - 90: [-135, 40]), internal 70 / external rotation 90, elbow
-#: flexion 150 / extension 0 (no hyperextension), pronation 80 / supination 80, wrist
-#: flexion 80 / extension 70. Both sides alike: left arms are mirrored onto the right-arm
+#: arm (q0 = horizontal flexion - 90: [-135, 40]), internal 70 / external rotation 90 (+q2
+#: is external rotation on the chain: [-70, 90]), elbow flexion 150 / extension 0 (no
+#: hyperextension), pronation 80 / supination 80 (+q4 is supination), wrist flexion 80 /
+#: extension 70. Both sides alike: left arms are mirrored onto the right-arm
 #: convention with side-symmetric signs (``docs/mocap.md``).
 ANATOMICAL_RANGES_DEG = {
     "shoulder_horizontal_adduction": (-135.0, 40.0),
     "shoulder_flexion": (-150.0, 90.0),
-    "shoulder_internal_rotation": (-90.0, 70.0),
+    "shoulder_internal_rotation": (-70.0, 90.0),
     "elbow_flexion": (0.0, 150.0),
     "forearm_pronation": (-80.0, 80.0),
     "wrist_flexion": (-70.0, 80.0),
