@@ -128,11 +128,12 @@ def test_an_elbow_answer_never_goes_beyond_extension(adl001_forward, tmp_path):
     )
     q0 = np.median(primitives.task_q0, axis=0)
     length = sum(s.length_m for s in arm_segments(person, "right"))
-    # 70 % of the arm's length, 20 deg inward and 20 deg up from the shoulder (in the joint
-    # convention's angles the ADL001 primitives reach it only by hyperextending a +-pi elbow)
+    # 80 % of the arm's length, 20 deg inward and 20 deg up from the shoulder (in the joint
+    # convention's angles the rest-to-rest ADL001 primitives reach it only by hyperextending a
+    # +-pi elbow; at 70 % they no longer do)
     az, el = math.radians(20.0), math.radians(20.0)
     target = (
-        0.7
+        0.8
         * length
         * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
     )
