@@ -132,7 +132,9 @@ def test_bench_grasp_rows_reach_the_recorded_end_orientation(small):
 
     out, _ = small
     methods = ("human", "ik-min-jerk", "oracle")
-    bench = run(out, k=8, methods=methods, participants=["ADL002"], grasp=True)
+    # K = 10, every component of the 10 training reaches: a grasp adds 3 end rows to the 3 of
+    # the position, and rest-to-rest K = 8 primitives leave 3 of the 5 poses out of their span
+    bench = run(out, k=10, methods=methods, participants=["ADL002"], grasp=True)
     summary = bench.summary()
     assert set(summary) == {*methods, "human+grasp", "ik-min-jerk+grasp", "recorded"}
     assert all(summary[m]["movements"] == 5 for m in summary if m != "recorded")
