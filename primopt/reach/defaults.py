@@ -13,3 +13,5 @@ PRIOR_WEIGHTS = {"paper": 1e-2, "squared": 1e-4}
 #: movement's hand path as reference, on recorded human primitives (``primopt reach`` and
 #: the ``human`` method of ``primopt bench human``; chosen in docs/benchmarks.md).
 HUMAN_PRIOR_WEIGHT = 0.1
+#: Default clearance of the arm from obstacles and from its own body, m (``--clearance``).
+CLEARANCE_M = 0.02

@@ -6,7 +6,8 @@ of the reacher is read elsewhere); :class:`ReachProblem` states one query (q0, t
 mean and optionally an asked end orientation of the hand) in the terms of
 :class:`primopt.solvers.ResidualProblem`, its objective that of
 :class:`primopt.reach.objective.ReachObjective`; an asked orientation adds its terminal rows
-(:class:`primopt.reach.orientation.OrientationRows`) after the hand's position rows.
+(:class:`primopt.reach.orientation.OrientationRows`) after the hand's position rows; the
+clearance rows of obstacles (linear, re-linearised by the reacher) join the limit rows.
 
 May use: numpy, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.solvers`,
 :mod:`primopt.reach.kinematics`, :mod:`primopt.reach.objective`,
@@ -118,6 +119,9 @@ class ReachProblem(ResidualProblem):
     rows
         Its terminal rows for this arm (of its kind), built once by the reacher; needed with
         ``orientation``.
+    clearance
+        The clearance rows (A (R, K), lower (R,)) m, ``A alpha >= lower``
+        (:class:`primopt.reach.clearance.ClearanceRows`), after the limit rows; or None.
     """
 
     def __init__(
@@ -128,6 +132,7 @@ class ReachProblem(ResidualProblem):
         prior_mean: np.ndarray | None,
         orientation: HandOrientation | None = None,
         rows: OrientationRows | None = None,
+        clearance: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         if data.points is None or data.model is None:
             raise InputError("data", "without its compiled parts", "a Gauss-Newton reacher's")
@@ -143,6 +148,10 @@ class ReachProblem(ResidualProblem):
             self._pose = (rows, orientation.parameters)
             self.equalities += orientation.rows
         self.rows, self.lower, self.upper = data.limit_rows(q0)
+        if clearance is not None:  # the clearance rows: lower bounds only
+            self.rows = np.vstack([self.rows, clearance[0]])
+            self.lower = np.concatenate([self.lower, clearance[1]])
+            self.upper = np.concatenate([self.upper, np.full(len(clearance[1]), np.inf)])
         self.block_weights = data.block_weights
         self.prior = objective.quadratic_prior(prior_mean)
         self._points, self._basis, self._phi = data.points, data.basis, data.phi

@@ -63,7 +63,13 @@ kinematics of its end posture is within the asked tolerance of the orientation. 
 objective stays the hand position's: the orientation is constrained at the end only
 (docs/reach.md).
 
-May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.reach.kinematics`,
+A query may also ask the whole arm to keep a clearance from a scene's obstacles and from the
+robot's own body (:class:`AskedClearance`): linear rows on the weights, re-linearised in
+rounds, join the limit rows of both solvers (:mod:`primopt.reach.clearance`); an answer is
+``ok`` only when coal's distances on a dense resampling of it keep the clearance.
+
+May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
+:mod:`primopt.reach.clearance`, :mod:`primopt.reach.kinematics`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
 :mod:`primopt.reach.orientation`, :mod:`primopt.reach.defaults`, :mod:`primopt.reach.prior`,
 :mod:`primopt.reach.likeness`,
@@ -84,6 +90,9 @@ from primopt.errors import DatabaseError, InputError
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, as_vector
 from primopt.primitives import Primitives
+from primopt.reach.clearance import MAX_ROWS as CLEARANCE_MAX_ROWS
+from primopt.reach.clearance import ROUNDS as CLEARANCE_ROUNDS
+from primopt.reach.clearance import AskedClearance, ClearanceRows, PathCheck, require_clear
 from primopt.reach.defaults import PRIOR_WEIGHTS
 from primopt.reach.ipopt import ReachNLP
 from primopt.reach.kinematics import ReachKinematics, ReachModel
@@ -97,6 +106,7 @@ from primopt.reach.orientation import (
 )
 from primopt.reach.prior import DEFAULT_SCALES, WeightPrior
 from primopt.reach.problem import ReachData, ReachProblem
+from primopt.scene.bodies import ArmBodies
 from primopt.solvers import CONVERGED, UNREACHABLE, GaussNewton, GaussNewtonOptions
 
 __all__ = [
@@ -250,7 +260,10 @@ class ReachResult:
     ``orientation`` the asked end orientation (:class:`HandOrientation`) or None, and
     ``final_orientation_error_rad`` the angle (rad) of the end orientation from it, by
     pinocchio's forward kinematics of the last posture (for an approach: of the tip's z axis
-    from the direction); None without.
+    from the direction); None without. ``clearance`` with an asked clearance: its JSON keys
+    (``clearance_m``, ``self_collision``, ``min_clearance_m`` and ``min_clearance_at``,
+    ``min_self_clearance_m`` and ``min_self_clearance_at``: the checked least distances, m,
+    and where: sample, time in [0, 1], link, obstacle or other link), else None.
     """
 
     status: str
@@ -273,6 +286,7 @@ class ReachResult:
     likeness: dict[str, object] | None = None
     orientation: HandOrientation | None = None
     final_orientation_error_rad: float | None = None
+    clearance: dict[str, object] | None = None
 
     def to_dict(self) -> dict[str, object]:
         """Plain-data form (the CLI's JSON keys).
@@ -280,7 +294,8 @@ class ReachResult:
         The query's ``q0`` (n,) rad and ``target`` (3,) m come first, when known;
         with an asked orientation, ``orientation`` (w, x, y, z) or ``approach`` (x, y, z), its
         ``orientation_tolerance_rad`` and ``final_orientation_error_rad`` (with an approach also
-        as ``final_approach_error_rad``) after ``target``; ``likeness`` last, when there is one.
+        as ``final_approach_error_rad``) after ``target``; the clearance keys after ``solver``;
+        ``likeness`` last, when there is one.
         """
         task = {
             name: value.tolist()
@@ -309,6 +324,8 @@ class ReachResult:
             "prior_cost": self.prior_cost,
             "solver": self.solver,
         }
+        if self.clearance is not None:
+            out |= self.clearance
         if self.likeness is not None:
             out["likeness"] = self.likeness
         return out
@@ -406,8 +423,11 @@ class Reacher:
         self.gauss_newton: GaussNewton | None = None
         #: The Ipopt NLP: built here for ``solver="ipopt"``, on the first fallback for ``gn``.
         self._nlp: ReachNLP | None = None
-        #: The Ipopt NLPs with an asked orientation's rows, by kind, built on first use.
-        self._pose_nlps: dict[str, ReachNLP] = {}
+        #: The Ipopt NLPs with an asked orientation's rows or room for clearance rows, by
+        #: (orientation kind or None, clearance), built on first use.
+        self._pose_nlps: dict[tuple[str | None, bool], ReachNLP] = {}
+        #: The arm's capsules (:class:`primopt.scene.ArmBodies`), on the first clearance.
+        self._bodies: ArmBodies | None = None
         #: The terminal rows of an asked orientation, by kind, built on first use.
         self._orientation_rows: dict[str, OrientationRows] = {}
         if s.solver == "ipopt":
@@ -441,10 +461,13 @@ class Reacher:
             ref = self.objective.reference_expr(ca.repmat(h1, 1, j), h1, target)
         return postures(alpha), ref
 
-    def _build_ipopt(self, max_iter: int, orientation: OrientationRows | None = None) -> ReachNLP:
+    def _build_ipopt(
+        self, max_iter: int, orientation: OrientationRows | None = None, extra_rows: int = 0
+    ) -> ReachNLP:
         """The reach NLP for Ipopt (:mod:`primopt.reach.ipopt`), ``max_iter`` per round.
 
-        With ``orientation``, the NLP with an asked orientation's rows of its kind.
+        With ``orientation``, the NLP with an asked orientation's rows of its kind; with
+        ``extra_rows``, room for that many clearance rows after the limit rows.
         """
         return ReachNLP(
             self.arm,
@@ -452,7 +475,7 @@ class Reacher:
             self._phi_k,
             objective=self.objective,
             exact_target=self.settings.exact_target,
-            n_rows=self.arm.n * (self.primitives.samples - 1),
+            n_rows=self.arm.n * (self.primitives.samples - 1) + extra_rows,
             max_iter=max_iter,
             orientation=orientation,
         )
@@ -463,16 +486,23 @@ class Reacher:
             self._orientation_rows[kind] = OrientationRows(self.arm, kind)
         return self._orientation_rows[kind]
 
-    def _nlp_for(self, orientation: HandOrientation | None, max_iter: int) -> ReachNLP:
-        """The Ipopt NLP of a query (with the asked orientation's rows), built on first use."""
-        if orientation is None:
+    def _nlp_for(
+        self, orientation: HandOrientation | None, max_iter: int, clearance: bool = False
+    ) -> ReachNLP:
+        """The Ipopt NLP of a query, built on first use.
+
+        With the asked orientation's rows, and room for the clearance rows with ``clearance``.
+        """
+        if orientation is None and not clearance:
             if self._nlp is None:
                 self._nlp = self._build_ipopt(max_iter)
             return self._nlp
-        kind = orientation.kind
-        if kind not in self._pose_nlps:
-            self._pose_nlps[kind] = self._build_ipopt(max_iter, self.orientation_rows(kind))
-        return self._pose_nlps[kind]
+        key = (None if orientation is None else orientation.kind, clearance)
+        if key not in self._pose_nlps:
+            rows = None if orientation is None else self.orientation_rows(orientation.kind)
+            extra = CLEARANCE_MAX_ROWS if clearance else 0
+            self._pose_nlps[key] = self._build_ipopt(max_iter, rows, extra)
+        return self._pose_nlps[key]
 
     def _build_gn(self, data: ReachData) -> ReachData:
         """The Gauss-Newton parts: the compiled kinematics and model, the solver."""
@@ -553,18 +583,20 @@ class Reacher:
         target: np.ndarray,
         prior_mean: np.ndarray | None = None,
         orientation: HandOrientation | None = None,
+        clearance: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> ReachProblem:
         """The GN problem of one query (:class:`ReachProblem`; needs ``solver="gn"``).
 
         ``prior_mean`` (K,) the prior mean of the query when the reacher has a prior (computed
-        when not given); ``orientation`` an asked end orientation of the hand, or None.
+        when not given); ``orientation`` an asked end orientation of the hand, or None;
+        ``clearance`` clearance rows (A, lower) m, or None.
         """
         if self.settings.solver != "gn":
             raise InputError("solver", self.settings.solver, "gn (the GN problem's data)")
         if self.prior is not None and prior_mean is None:
             prior_mean = self.prior.mean(q0, target)
         rows = None if orientation is None else self.orientation_rows(orientation.kind)
-        return ReachProblem(self.data, q0, target, prior_mean, orientation, rows)
+        return ReachProblem(self.data, q0, target, prior_mean, orientation, rows, clearance)
 
     def solve(
         self,
@@ -573,8 +605,14 @@ class Reacher:
         warm: np.ndarray | None = None,
         *,
         orientation: HandOrientation | None = None,
+        clearance: AskedClearance | None = None,
     ) -> ReachResult:
         """Answer one query: start posture ``q0`` (n,) rad, hand target ``target`` (3,) m.
+
+        ``clearance`` the asked clearance from a scene's obstacles and the robot's own body
+        (:class:`AskedClearance`), or None: a start or a target nearer than it to an obstacle
+        raises an :class:`InputError` at once; the answer is ``ok`` only when the
+        independent check of its whole movement keeps it (:mod:`primopt.reach.clearance`).
 
         ``orientation`` an asked end orientation of the hand (:class:`HandOrientation`), or
         None. It is pre-checked first (:func:`primopt.reach.orientation.require_pose`): a pose
@@ -597,8 +635,12 @@ class Reacher:
             warm = as_vector("warm", warm, self.settings.k)
         if orientation is not None and not isinstance(orientation, HandOrientation):
             raise InputError("orientation", orientation, "a HandOrientation or None")
+        if clearance is not None and not isinstance(clearance, AskedClearance):
+            raise InputError("clearance", clearance, "an AskedClearance or None")
         start = time.perf_counter()  # from the pre-check, the prior mean or the nearest task on
         asked = {} if orientation is None else {"orientation": orientation}
+        if clearance is not None and clearance.active:
+            asked["clearance"] = self._query_clearance(clearance, q0, target)
         m = None if self.prior is None else self.prior.mean(q0, target)
         par = np.concatenate([q0, target] if m is None else [q0, target, m])
         x0 = warm if warm is not None else (self._nearest(q0, target) if m is None else m)
@@ -608,7 +650,7 @@ class Reacher:
         retry = warm is None and m is not None
         result = self._starts(self._attempt, q0, target, par, m, x0, retry, asked)
         if result.status == "failed" and self.settings.solver == "gn" and self.settings.fallback:
-            other = self._starts(self._ipopt_attempt, q0, target, par, m, x0, retry, asked)
+            other = self._starts(self._fallback_attempt, q0, target, par, m, x0, retry, asked)
             iterations = result.iterations + other.iterations
             if _RANK[other.status] < _RANK[result.status] or (
                 other.status == result.status and other.final_error_m < result.final_error_m
@@ -634,7 +676,55 @@ class Reacher:
             result.iterations = iterations
         return result
 
-    def _attempt(
+    def _attempt(self, q0, target, par, m, x0, orientation=None, clearance=None) -> ReachResult:
+        """One solve from weights ``x0`` by the settings' solver (``solve_ms`` left unset).
+
+        With ``clearance`` (a :class:`_QueryClearance`), in rounds of clearance rows.
+        """
+        once = self._ipopt_attempt if self.settings.solver == "ipopt" else self._gn_attempt
+        return self._cleared(once, q0, target, par, m, x0, orientation, clearance)
+
+    def _fallback_attempt(
+        self, q0, target, par, m, x0, orientation=None, clearance=None
+    ) -> ReachResult:
+        """One solve by the Ipopt path (GN's fallback), in rounds of clearance rows if asked."""
+        return self._cleared(self._ipopt_attempt, q0, target, par, m, x0, orientation, clearance)
+
+    def _cleared(self, once, q0, target, par, m, x0, orientation, clearance) -> ReachResult:
+        """``once`` from ``x0``, then again with clearance rows until they are met, checked.
+
+        Each round linearises the rows at the last answer's weights and solves from them
+        (:class:`primopt.reach.clearance.ClearanceRows`); the answer is checked by
+        :class:`primopt.reach.clearance.PathCheck` (not ``ok`` if it comes nearer).
+        """
+        result = once(q0, target, par, m, x0, orientation)
+        if clearance is None:
+            return result
+        rows = ClearanceRows(
+            self.bodies, clearance.asked, clearance.pairs, self.data.mean + q0, self.data.phi
+        )
+        iterations = result.iterations
+        for _ in range(CLEARANCE_ROUNDS):
+            if result.status == "infeasible" or rows.met(result.alpha):
+                break
+            # GN first with the whole missing distances (it says at once if no step meets
+            # them); Ipopt, and GN then, with the fraction a step can give
+            scaled = once is not self._gn_attempt
+            extra = rows.rows(result.alpha, self.limit_rows(q0) if scaled else None)
+            if extra is None:
+                break
+            trial = once(q0, target, par, m, result.alpha, orientation, extra=extra)
+            if trial.solver_status == "limits_infeasible":
+                extra = rows.rows(result.alpha, self.limit_rows(q0))
+                if extra is None:
+                    break
+                trial = once(q0, target, par, m, result.alpha, orientation, extra=extra)
+            result = trial
+            iterations += result.iterations
+        result.iterations = iterations
+        return clearance.checked(result)
+
+    def _gn_attempt(
         self,
         q0: np.ndarray,
         target: np.ndarray,
@@ -642,11 +732,10 @@ class Reacher:
         m: np.ndarray | None,
         x0,
         orientation: HandOrientation | None = None,
+        extra: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> ReachResult:
-        """One solve from weights ``x0`` by the settings' solver (``solve_ms`` left unset)."""
-        if self.settings.solver == "ipopt":
-            return self._ipopt_attempt(q0, target, par, m, x0, orientation, solver="ipopt")
-        problem = self.problem(q0, target, m, orientation)
+        """One GN solve from weights ``x0``; ``extra`` clearance rows (A, lower) or None."""
+        problem = self.problem(q0, target, m, orientation, extra)
         out = self.gauss_newton.solve(problem, x0)
         q = problem.postures(out.x)  # the same numbers without the SX virtual machine
         hand, ref = self.data.points.tip(q), problem.ref
@@ -661,18 +750,25 @@ class Reacher:
         m: np.ndarray | None,
         x0,
         orientation: HandOrientation | None = None,
-        solver: str = "ipopt",
+        extra: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> ReachResult:
-        """One Ipopt solve from weights ``x0``; its NLP built on the first call if needed."""
-        nlp = self._nlp_for(orientation, self.settings.fallback_max_iter)
+        """One Ipopt solve from weights ``x0``; its NLP built on the first call if needed.
+
+        ``extra`` clearance rows (A, lower) or None.
+        """
+        nlp = self._nlp_for(orientation, self.settings.fallback_max_iter, extra is not None)
         pose = {} if orientation is None else {"pose": orientation.parameters}
-        out = nlp.solve(par, x0, *self.limit_rows(q0), **pose)
+        rows, lower, upper = self.limit_rows(q0)
+        if extra is not None:
+            rows, lower = np.vstack([rows, extra[0]]), np.concatenate([lower, extra[1]])
+            upper = np.concatenate([upper, np.full(len(extra[1]), np.inf)])
+        out = nlp.solve(par, x0, rows, lower, upper, **pose)
         converged = out.status in CONVERGED_STATUSES
         unreachable = out.status in ("Infeasible_Problem_Detected", "Restoration_Failed")
         q, hand, ref = (np.array(a) for a in self._trajectory(out.x, par))
         paths = (q, hand, ref)
         return self._result(
-            q0, target, m, out, (converged, unreachable), paths, solver, orientation
+            q0, target, m, out, (converged, unreachable), paths, "ipopt", orientation
         )
 
     def _result(
@@ -711,6 +807,22 @@ class Reacher:
             orientation=orientation,
             final_orientation_error_rad=angle,
         )
+
+    @property
+    def bodies(self) -> ArmBodies:
+        """The arm's capsules (:meth:`primopt.scene.ArmBodies.of`), built on first use."""
+        if self._bodies is None:
+            self._bodies = ArmBodies.of(self.arm)
+        return self._bodies
+
+    def _query_clearance(self, asked: AskedClearance, q0, target) -> _QueryClearance:
+        """The clearance of one query: its pre-check, self pairs and the answer's check."""
+        bodies = self.bodies
+        pairs = []
+        if asked.self_collision:
+            pairs = bodies.self_pairs(self.arm.rest_posture, asked.clearance_m, asked.disabled)
+        require_clear(bodies, asked, pairs, q0, target)
+        return _QueryClearance(asked, pairs, PathCheck(self.arm, bodies, asked, pairs))
 
     def likeness(self, result: ReachResult) -> dict[str, object]:
         """The human-likeness report of ``result`` (:func:`primopt.reach.likeness.report`).
@@ -753,6 +865,30 @@ class Reacher:
         if unreachable or (converged and margin >= 0):
             return "infeasible"
         return "failed"
+
+
+@dataclass(frozen=True, eq=False)
+class _QueryClearance:
+    """One query's asked clearance, its self-collision pairs and the check of its answers."""
+
+    asked: AskedClearance
+    pairs: list[tuple[int, int]]
+    check: PathCheck
+
+    def checked(self, result: ReachResult) -> ReachResult:
+        """``result`` with its checked clearances; an ``ok`` that comes nearer is ``failed``."""
+        near, near_self = self.check.nearest(result.q)
+        c = self.asked.clearance_m
+        keys: dict[str, object] = self.asked.to_dict()
+        clear = True
+        for name, found in (("min_clearance", near), ("min_self_clearance", near_self)):
+            keys[f"{name}_m"] = None if found is None else found.distance_m
+            keys[f"{name}_at"] = None if found is None else found.to_dict()
+            clear = clear and (found is None or found.distance_m >= c)
+        result.clearance = keys
+        if result.status == "ok" and not clear:
+            result.status = "failed"
+        return result
 
 
 #: Order of the statuses, best first (which of two answers to keep).

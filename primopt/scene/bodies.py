@@ -168,6 +168,9 @@ class ArmBodies:
         self._joint = np.array([c.joint for c in capsules], dtype=int)
         self._ends = np.stack([np.stack([c.a, c.b]) for c in capsules])  # (C, 2, 3)
         self.radius = np.array([c.radius for c in capsules])
+        #: Indices of the capsules that move with the arm, and of the locked links' ones.
+        self.moving = np.flatnonzero(self._joint > 0)
+        self.fixed = np.flatnonzero(self._joint == 0)
         #: (C, n) m: the chain's length from joint h's origin to capsule c's farthest end
         #: (0 where joint h does not move the capsule).
         self.reach = self._reach()
@@ -193,16 +196,6 @@ class ArmBodies:
         covered = {c.joint for c in capsules}
         return cls(arm, capsules + _joint_capsules(arm, covered))
 
-    @property
-    def moving(self) -> np.ndarray:
-        """Indices of the capsules that move with the arm."""
-        return np.flatnonzero(self._joint > 0)
-
-    @property
-    def fixed(self) -> np.ndarray:
-        """Indices of the capsules of locked links (fixed in the base frame)."""
-        return np.flatnonzero(self._joint == 0)
-
     def _reach(self) -> np.ndarray:
         model = self.arm.model
         out = np.zeros((len(self.capsules), self.arm.n))
@@ -217,15 +210,17 @@ class ArmBodies:
 
     def ends(self, q: np.ndarray) -> np.ndarray:
         """The capsules' ends (C, 2, 3) m in the base frame at posture q (n,) rad."""
-        model, data = self.arm.model, self._data
-        pin.forwardKinematics(model, data, q)
-        rot = np.stack([np.asarray(data.oMi[int(j)].rotation) for j in self._joint])
-        pos = np.stack([np.asarray(data.oMi[int(j)].translation) for j in self._joint])
-        return np.einsum("cij,cej->cei", rot, self._ends) + pos[:, None, :]
+        return self.path_ends(np.asarray(q, dtype=float)[None, :])[0]
 
     def path_ends(self, path: np.ndarray) -> np.ndarray:
         """The capsules' ends (P, C, 2, 3) m along postures ``path`` (P, n) rad."""
-        return np.stack([self.ends(q) for q in path])
+        model, data = self.arm.model, self._data
+        placements = np.empty((len(path), model.njoints, 4, 4))
+        for p, q in enumerate(path):
+            pin.forwardKinematics(model, data, q)
+            placements[p] = [m.homogeneous for m in data.oMi]
+        at = placements[:, self._joint]  # (P, C, 4, 4)
+        return np.einsum("pcij,cej->pcei", at[:, :, :3, :3], self._ends) + at[:, :, None, :3, 3]
 
     def point_jacobians(self, q: np.ndarray, capsule: np.ndarray, points: np.ndarray) -> np.ndarray:
         """The Jacobians d p / d q (N, 3, n) of points (N, 3) m on capsules (N,) at q (n,) rad.

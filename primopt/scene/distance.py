@@ -96,13 +96,17 @@ def closest_segments(
 def capsule_capsule(
     a1: np.ndarray, b1: np.ndarray, r1: float, a2: np.ndarray, b2: np.ndarray, r2: float
 ) -> Contact:
-    """Distances of capsules (a1, b1, r1) to capsules (a2, b2, r2), N pairs, m."""
+    """Distances of capsules (a1, b1, r1) to capsules (a2, b2, r2), N pairs, m.
+
+    The radii one each or (N,) each.
+    """
+    r1, r2 = np.asarray(r1, dtype=float), np.asarray(r2, dtype=float)
     s, t = closest_segments(a1, b1, a2, b2)
     p1 = a1 + s[:, None] * (b1 - a1)
     p2 = a2 + t[:, None] * (b2 - a2)
     gap = p1 - p2
     normal = _unit(gap)
-    return Contact(np.linalg.norm(gap, axis=1) - r1 - r2, p1, p2 + r2 * normal, normal)
+    return Contact(np.linalg.norm(gap, axis=1) - r1 - r2, p1, p2 + r2[..., None] * normal, normal)
 
 
 def box_signed_distance(
