@@ -50,6 +50,8 @@ def cmd_reach(args: argparse.Namespace) -> int:
         raise InputError("--q0/--target/--tasks", None, "--q0 and --target, or --tasks FILE")
     asked = _asked_orientation(args)  # before any loading
     items = None if args.tasks is None else _reach_tasks(args.tasks, args.orientation_tolerance)
+    if items is not None:
+        _scene_defaults(items, args)
     primitives = load_primitives(args.primitives)
     arm = _primitives_arm(args, primitives)
     k = args.k if args.k is not None else min(20, primitives.k_max)
@@ -70,8 +72,12 @@ def cmd_reach(args: argparse.Namespace) -> int:
         check_output("--rerun", args.rerun)
         check_not_input("--rerun", args.rerun, args.primitives, args.tasks, args.model)
     if args.tasks is None:
-        # with an asked orientation, a pose the arm cannot take is refused first (pre-check)
-        result = reacher.solve(args.q0, args.target, orientation=asked)
+        from primopt.reach.clearance import asked_clearance
+
+        clear = asked_clearance(arm, args.obstacles, args.clearance, args.self_collision, args.srdf)
+        # with an asked orientation, a pose the arm cannot take is refused first (pre-check);
+        # with a clearance, a start or target nearer than it to an obstacle
+        result = reacher.solve(args.q0, args.target, orientation=asked, clearance=clear)
         if result.status == "infeasible":
             # out of reach of the arm itself (not only of its primitives): a usage error
             check_reachable(arm, args.target, "--target")
@@ -82,6 +88,7 @@ def cmd_reach(args: argparse.Namespace) -> int:
         else:
             angle = result.final_orientation_error_rad
             turned = "" if angle is None else f", orientation error {math.degrees(angle):.3g} deg"
+            turned += _clearance_words(result.clearance)
             print(
                 f"{result.status}: K = {k}, final error {result.final_error_m * 1e3:.3f} mm"
                 f"{turned}, max path error {result.max_path_error_m * 1e3:.2f} mm, "
@@ -119,6 +126,42 @@ def _asked_orientation(args: argparse.Namespace) -> object:
         ORIENTATION_TOLERANCE_DEG if tolerance is None else tolerance,
         "--approach" if args.orientation is None else "--orientation",
     )
+
+
+def _clearance_words(clearance: dict | None) -> str:
+    """``, clearance 31.2 mm, self 40.0 mm (asked 20 mm)`` of an answer's clearance keys."""
+    if clearance is None:
+        return ""
+    parts = [
+        f"{name} {clearance[key] * 1e3:.1f} mm"
+        for key, name in (("min_clearance_m", "clearance"), ("min_self_clearance_m", "self"))
+        if clearance.get(key) is not None
+    ]
+    return f", {', '.join(parts)} (asked {clearance['clearance_m'] * 1e3:.3g} mm)"
+
+
+def _scene_defaults(items: list[object], args: argparse.Namespace) -> None:
+    """The scene options as the tasks' defaults: ``obstacles``, ``clearance``, ...
+
+    A task's own keys win; a scene file named by a task is relative to the tasks file's
+    folder, ``--obstacles`` and ``--srdf`` to the working directory.
+    """
+    folder = Path(args.tasks).parent
+    given = {
+        "obstacles": None if args.obstacles is None else str(Path(args.obstacles).absolute()),
+        "clearance": args.clearance,
+        "self_collision": args.self_collision,
+        "srdf": None if args.srdf is None else str(Path(args.srdf).absolute()),
+    }
+    for item in items:
+        if not isinstance(item, dict):
+            continue
+        for key in ("obstacles", "srdf"):
+            if isinstance(item.get(key), str):
+                item[key] = str(folder / item[key])
+        for key, value in given.items():
+            if value is not None:
+                item.setdefault(key, value)
 
 
 def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, object]:
@@ -364,7 +407,32 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "--tasks",
         metavar="TASKS.json",
         help="JSON list of {q0, target, duration} (each may ask for orientation [w,x,y,z] or "
-        "approach [x,y,z], and orientation_tolerance_deg)",
+        "approach [x,y,z], and orientation_tolerance_deg; obstacles (a scene file or its "
+        "object), clearance, self_collision, srdf)",
+    )
+    p.add_argument(
+        "--obstacles",
+        metavar="SCENE.json",
+        help="obstacles in the base frame (m): {spheres, boxes, capsules, planes}; the whole "
+        "arm keeps --clearance from them over the movement",
+    )
+    p.add_argument(
+        "--clearance",
+        type=float,
+        metavar="M",
+        help="least distance (m) of the arm from the obstacles and its own body [0.02]",
+    )
+    p.add_argument(
+        "--self-collision",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="keep the arm off the robot's own body (the URDF's collision geometry) [on for "
+        "an arm of a bigger robot (locked joints), else off]",
+    )
+    p.add_argument(
+        "--srdf",
+        metavar="FILE",
+        help="SRDF whose disable_collisions pairs the self-collision check leaves out",
     )
     p.add_argument(
         "--orientation",

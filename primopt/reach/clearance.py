@@ -45,9 +45,9 @@ import pinocchio as pin
 from primopt.arm import ArmModel
 from primopt.errors import InputError
 from primopt.reach.defaults import CLEARANCE_M
-from primopt.scene.bodies import ArmBodies
+from primopt.scene.bodies import ArmBodies, disabled_pairs
 from primopt.scene.distance import capsule_capsule, capsule_obstacle
-from primopt.scene.scene import Obstacle, Scene
+from primopt.scene.scene import Obstacle, Scene, load_scene
 from primopt.solvers.qp import DenseDAQP
 
 #: Points per sample interval where the rows hold (the samples and SUBSTEPS - 1 between).
@@ -482,3 +482,41 @@ def require_clear(
             f"a start posture at least the clearance {c} m from the obstacles and the body "
             f"({bodies.capsules[first].link} is {dist[0].min():.4f} m from {other})",
         )
+
+
+def default_self_collision(arm: ArmModel) -> bool:
+    """Whether the self-collision pairs count by default: for an arm of a bigger robot.
+
+    A humanoid's or a mobile manipulator's arm is a sub-chain with locked joints (its other
+    links: torso, other arm, base); a bare arm's URDF has none.
+    """
+    return bool(arm.locked)
+
+
+def asked_clearance(
+    arm: ArmModel,
+    obstacles: object = None,
+    clearance: object = None,
+    self_collision: bool | None = None,
+    srdf: object = None,
+    where: str = "",
+) -> AskedClearance | None:
+    """The asked clearance of a query's values, or None when nothing is asked.
+
+    ``obstacles`` a scene file's path or its dict (:func:`primopt.scene.load_scene`) or None;
+    ``clearance`` m (default :data:`CLEARANCE_M`); ``self_collision`` None for
+    :func:`default_self_collision`; ``srdf`` an SRDF file whose disabled pairs are left out.
+    ``where`` prefixes the names in messages (``--tasks[3].``; empty: the options).
+    """
+    option = (lambda name: f"--{name.replace('_', '-')}") if not where else (lambda n: where + n)
+    scene = None if obstacles is None else load_scene(obstacles, option("obstacles"))
+    if self_collision is not None and not isinstance(self_collision, bool):
+        raise InputError(option("self_collision"), self_collision, "true or false")
+    on = default_self_collision(arm) if self_collision is None else self_collision
+    if scene is None and not on:
+        if clearance is not None:
+            raise InputError(option("clearance"), clearance, "obstacles or the self-collision too")
+        return None
+    disabled = frozenset() if srdf is None else frozenset(disabled_pairs(srdf, option("srdf")))
+    value = CLEARANCE_M if clearance is None else clearance
+    return AskedClearance(scene, value, on, disabled, option("clearance"))

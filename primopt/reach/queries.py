@@ -2,7 +2,9 @@
 
 A task is ``{"q0": [...], "target": [x, y, z], "duration": s}``, optionally with an asked end
 orientation of the hand, ``"orientation": [w, x, y, z]`` or ``"approach": [x, y, z]``, and its
-``"orientation_tolerance_deg"`` (:mod:`primopt.reach.orientation`); its answer is the result's
+``"orientation_tolerance_deg"`` (:mod:`primopt.reach.orientation`), and obstacles with a
+clearance, ``"obstacles"`` (a scene file or its object), ``"clearance"``, ``"self_collision"``,
+``"srdf"`` (:mod:`primopt.reach.clearance`); its answer is the result's
 JSON (:meth:`primopt.reach.reacher.ReachResult.to_dict` plus ``duration`` and ``duration_s``
 (the same seconds), ``duration_source``, ``model`` and ``index``; a task without a duration
 gets the primitives' duration model's, :func:`primopt.durations.reach_duration`)
@@ -12,6 +14,7 @@ lines with their status. On a Dask cluster the tasks go out in chunks; each work
 :class:`~primopt.reach.reacher.Reacher` once per primitives file, arm and settings, and writes its
 answers' lines itself, so that the client only passes them on, in task order.
 May use: numpy, :mod:`primopt.reach.reacher`, :mod:`primopt.reach.orientation`,
+:mod:`primopt.reach.clearance`,
 :mod:`primopt.tasks.placement`,
 :mod:`primopt.movement`, :mod:`primopt.errors`, :mod:`primopt.jsonsafe`, :mod:`primopt.primitives`,
 :mod:`primopt.durations`,
@@ -99,6 +102,25 @@ def task_orientation(i: int, item: dict) -> object:
     )
 
 
+def task_clearance(reacher: object, i: int, item: dict) -> object:
+    """The asked clearance of task ``i`` (:class:`AskedClearance`), or None.
+
+    Its keys ``obstacles`` (a scene file or its object), ``clearance`` (m),
+    ``self_collision`` (true or false; default: on for an arm of a bigger robot) and
+    ``srdf`` (:func:`primopt.reach.clearance.asked_clearance`).
+    """
+    from primopt.reach.clearance import asked_clearance
+
+    return asked_clearance(
+        reacher.arm,
+        item.get("obstacles"),
+        item.get("clearance"),
+        item.get("self_collision"),
+        item.get("srdf"),
+        f"--tasks[{i}].",
+    )
+
+
 def answer(
     reacher: object, i: int, item: object, model: dict, person: str | None = None
 ) -> dict[str, object]:
@@ -113,7 +135,8 @@ def answer(
     try:
         q0, target, duration = parse_task(i, item)
         asked = task_orientation(i, item)
-        result = reacher.solve(q0, target, orientation=asked)
+        clear = task_clearance(reacher, i, item)
+        result = reacher.solve(q0, target, orientation=asked, clearance=clear)
         if result.status == "infeasible":  # out of the arm's own reach: a bad task
             require_reachable(reacher.arm, target, f"--tasks[{i}].target")
     except PrimoptError as error:

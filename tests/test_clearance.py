@@ -1,0 +1,229 @@
+"""Obstacles and the arm's own body in the reach: the rows, the check, the answers.
+
+Every answer is checked independently of the reacher: the arm's capsules placed by
+pinocchio's forward kinematics of the joint path resampled 10 times denser, and their
+distances to the obstacles by coal (not the closed forms of the rows, nor the reacher's
+own check).
+"""
+
+from __future__ import annotations
+
+import json
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+from clirun import primopt
+
+from primopt.arm import ArmModel
+from primopt.database import read_database
+from primopt.errors import InputError
+from primopt.primitives import extract
+from primopt.reach.clearance import (
+    AskedClearance,
+    ClearanceRows,
+    asked_clearance,
+    default_self_collision,
+    resampling,
+)
+from primopt.reach.reacher import Reacher, ReachSettings
+from primopt.scene import ArmBodies, load_scene
+
+HRP2 = ArmModel.bundled()
+
+
+def _capsule(a, b, r):
+    axis = b - a
+    length = max(np.linalg.norm(axis), 1e-12)
+    z = axis / length if np.linalg.norm(axis) > 1e-12 else np.array([0.0, 0.0, 1.0])
+    x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    return coal.Capsule(r, length), coal.Transform3s(np.column_stack([x, np.cross(z, x), z]), 0.5 * (a + b))
+
+
+def _shape(ob):
+    d = ob.data
+    if ob.kind == "sphere":
+        return coal.Sphere(d["radius"]), coal.Transform3s(np.eye(3), d["center"])
+    if ob.kind == "box":
+        return coal.Box(*(2 * d["half"])), coal.Transform3s(d["rotation"], d["center"])
+    if ob.kind == "capsule":
+        return _capsule(d["a"], d["b"], d["radius"])
+    return coal.Halfspace(d["normal"], d["offset"]), coal.Transform3s.Identity()
+
+
+def least_distance(arm: ArmModel, bodies: ArmBodies, scene, q: np.ndarray, dense: int = 10) -> float:
+    """The least coal distance (m) of the arm's moving capsules to the scene along q (J, n)."""
+    model, data = arm.model, arm.model.createData()
+    w = np.linspace(0.0, 1.0, (len(q) - 1) * dense + 1) * (len(q) - 1)
+    path = np.array([np.interp(w, np.arange(len(q)), q[:, h]) for h in range(arm.n)]).T
+    shapes = [_shape(ob) for ob in scene.obstacles]
+    least = np.inf
+    for posture in path:
+        pin.forwardKinematics(model, data, posture)
+        for cap in bodies.capsules:
+            if cap.joint == 0:
+                continue
+            place = data.oMi[cap.joint]
+            a = place.rotation @ cap.a + place.translation
+            b = place.rotation @ cap.b + place.translation
+            shape, where = _capsule(a, b, cap.radius)
+            for other, at in shapes:
+                res = coal.DistanceResult()
+                d = coal.distance(shape, where, other, at, coal.DistanceRequest(), res)
+                least = min(least, d)
+    return least
+
+
+@pytest.fixture(scope="module")
+def hrp2_source(small_grid):
+    """The HRP-2 ``small`` database (J = 30) and its primitives."""
+    out = small_grid(30)
+    return read_database(out), extract([out], k_max=15)
+
+
+def side_sphere(result, radius: float = 0.04, offset: float = 0.07) -> dict:
+    """A sphere beside the middle of an answer's hand path (the path passes within reach)."""
+    hand = result.hand
+    mid = hand[len(hand) // 2]
+    side = np.cross(hand[-1] - hand[0], [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    return {"spheres": [{"center": (mid + offset * side).tolist(), "radius": radius}]}
+
+
+def test_the_rows_are_the_distances_linearised():
+    """A alpha - lower is d - bound at alpha, and A its derivative (finite differences)."""
+    rng = np.random.default_rng(5)
+    bodies = ArmBodies.of(HRP2)
+    scene = load_scene(
+        {
+            "spheres": [{"center": [0.35, -0.1, -0.25], "radius": 0.05}],
+            "boxes": [{"center": [0.3, -0.25, -0.35], "size": [0.1, 0.2, 0.1]}],
+            "planes": [{"normal": [0, 0, 1], "offset": -0.55}],
+        }
+    )
+    pairs = bodies.self_pairs(HRP2.rest_posture, 0.0)
+    asked = AskedClearance(scene, 0.02, True)
+    j, k = 6, 4
+    start = HRP2.rest_posture + rng.normal(0, 0.05, (j, HRP2.n))
+    phi = rng.normal(0, 0.2, (j, HRP2.n, k))
+    phi[0] = 0.0
+    rows = ClearanceRows(bodies, asked, pairs, start, phi)
+    rows_at = ClearanceRows.rows.__get__(rows)
+    alpha = rng.normal(0, 0.3, k)
+    import primopt.reach.clearance as clearance
+
+    saved = clearance.ACTIVE_M
+    clearance.ACTIVE_M = np.inf  # every point and pair a row
+    try:
+        a_rows, lower = rows_at(alpha)
+    finally:
+        clearance.ACTIVE_M = saved
+    _, dist, bound, _ = rows.at(alpha)
+    keys = sorted(rows._set, key=lambda key: (dist - bound)[key])[: len(lower)]
+    assert np.allclose(a_rows @ alpha - lower, [dist[key] - bound[key] for key in keys], atol=1e-12)
+    h = 1e-6
+    for m in range(k):
+        step = np.zeros(k)
+        step[m] = h
+        plus = rows.distances(rows.postures(alpha + step))[0]
+        minus = rows.distances(rows.postures(alpha - step))[0]
+        numeric = np.array([(plus[key] - minus[key]) / (2 * h) for key in keys])
+        smooth = np.array([min(plus[key], minus[key]) > 1e-3 for key in keys])
+        assert np.allclose(a_rows[smooth, m], numeric[smooth], atol=1e-5)
+
+
+def test_resampling_keeps_the_samples():
+    w = resampling(4, 3)
+    assert w.shape == (10, 4) and np.allclose(w.sum(axis=1), 1.0)
+    assert np.allclose(w[::3], np.eye(4))
+
+
+@pytest.mark.parametrize("solver", ["gn", "ipopt"])
+def test_a_reach_keeps_the_clearance_around_an_obstacle(hrp2_source, solver):
+    db, p = hrp2_source
+    reacher = Reacher(HRP2, p, ReachSettings(k=15, solver=solver))
+    bodies = ArmBodies.of(HRP2)
+    answered = 0
+    for i in (0, 1, 3, 4):
+        q0, target = db.q0[i], HRP2.hand(db.q[i][:, -1])
+        free = reacher.solve(q0, target)
+        scene = load_scene(side_sphere(free))
+        before = least_distance(HRP2, bodies, scene, free.q)
+        assert before < 0.02  # the unconstrained answer comes nearer: the scene matters
+        result = reacher.solve(q0, target, clearance=AskedClearance(scene, 0.02))
+        checked = least_distance(HRP2, bodies, scene, result.q)
+        assert result.status == "ok", (i, result.status, result.solver_status)
+        assert checked >= 0.02 - 1e-9, (i, checked)
+        assert result.clearance["min_clearance_m"] == pytest.approx(checked, abs=2e-3)
+        assert result.final_error_m <= 1e-4
+        answered += 1
+    assert answered == 4
+
+
+def test_an_answer_that_comes_too_near_is_never_ok(hrp2_source, monkeypatch):
+    """Without the rows (as if they were missing), the reacher's check still says no."""
+    db, p = hrp2_source
+    reacher = Reacher(HRP2, p, ReachSettings(k=15))
+    q0, target = db.q0[0], HRP2.hand(db.q[0][:, -1])
+    scene = load_scene(side_sphere(reacher.solve(q0, target)))
+    monkeypatch.setattr(ClearanceRows, "rows", lambda self, alpha, limits=None: None)
+    result = reacher.solve(q0, target, clearance=AskedClearance(scene, 0.02))
+    assert least_distance(HRP2, ArmBodies.of(HRP2), scene, result.q) < 0.02
+    assert result.status != "ok" and result.clearance["min_clearance_m"] < 0.02
+
+
+def test_a_target_or_start_inside_an_obstacle_is_refused(hrp2_source):
+    db, p = hrp2_source
+    reacher = Reacher(HRP2, p, ReachSettings(k=15))
+    q0, target = db.q0[0], HRP2.hand(db.q[0][:, -1])
+    scene = load_scene({"spheres": [{"center": target.tolist(), "radius": 0.03}]})
+    with pytest.raises(InputError, match="inside"):
+        reacher.solve(q0, target, clearance=AskedClearance(scene, 0.02))
+    start = load_scene({"spheres": [{"center": HRP2.hand(q0).tolist(), "radius": 0.03}]})
+    with pytest.raises(InputError, match="q0"):
+        reacher.solve(q0, target, clearance=AskedClearance(start, 0.02))
+
+
+def test_what_a_query_asks():
+    assert asked_clearance(HRP2) is None  # a bare arm: no self-collision by default
+    assert not default_self_collision(HRP2)
+    with pytest.raises(InputError, match="--clearance"):
+        asked_clearance(HRP2, clearance=0.05)
+    asked = asked_clearance(HRP2, {"planes": [{"normal": [0, 0, 1], "offset": -1}]}, 0.01)
+    assert asked.clearance_m == 0.01 and not asked.self_collision
+    with pytest.raises(InputError, match=r"--tasks\[2\].clearance"):
+        asked_clearance(HRP2, {"planes": []}, -0.1, where="--tasks[2].")
+    with pytest.raises(InputError, match="self_collision"):
+        asked_clearance(HRP2, None, None, "yes", where="--tasks[2].")
+
+
+@pytest.mark.e2e
+def test_reach_command_obstacles_and_tasks(hrp2_source, small_grid, tmp_path):
+    db, p = hrp2_source
+    prims = tmp_path / "p.h5"
+    assert primopt("extract", small_grid(30), prims, "--k-max", 15).returncode == 0
+    reacher = Reacher(HRP2, p, ReachSettings(k=15))
+    q0, target = db.q0[0], HRP2.hand(db.q[0][:, -1])
+    scene = side_sphere(reacher.solve(q0, target))
+    (tmp_path / "scene.json").write_text(json.dumps(scene))
+    args = ["reach", "--primitives", prims, "--k", 15, "--json"]
+    where = ["--q0=" + ",".join(map(str, q0)), "--target", ",".join(map(str, target))]
+    run = primopt(*args, *where, "--obstacles", tmp_path / "scene.json")
+    assert run.returncode == 0, run.stderr
+    answer = json.loads(run.stdout)
+    assert answer["status"] == "ok" and answer["min_clearance_m"] >= 0.02
+    assert set(answer["min_clearance_at"]) == {"sample", "time", "link", "obstacle"}
+    tasks = [
+        {"q0": q0.tolist(), "target": target.tolist(), "obstacles": "scene.json"},
+        {"q0": q0.tolist(), "target": target.tolist(), "obstacles": scene, "clearance": 0.01},
+        {"q0": q0.tolist(), "target": target.tolist(), "obstacles": {"cones": []}},
+    ]
+    (tmp_path / "tasks.json").write_text(json.dumps(tasks))
+    run = primopt(*args, "--tasks", tmp_path / "tasks.json")
+    lines = [json.loads(line) for line in run.stdout.splitlines()]
+    assert [line["status"] for line in lines] == ["ok", "ok", "error"]
+    assert lines[1]["clearance_m"] == 0.01 and "cones" in lines[2]["error"]
+    bad = primopt(*args, *where, "--obstacles", tmp_path / "tasks.json")
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
