@@ -406,14 +406,15 @@ class PathCheck:
         dense = w @ path
         best: list[tuple[float, int, int]] = [(np.inf, 0, -1), (np.inf, 0, -1)]
         kinds = (self._obstacle_pairs, self._self_pairs)
+        index = [np.array(pairs, dtype=int) for pairs in kinds]
         for p, q in enumerate(dense):
             pin.computeDistances(self.arm.model, self._data, self.geom, self._geom_data, q)
             results = self._geom_data.distanceResults
-            for k, pairs in enumerate(kinds):
-                for i in pairs:
-                    d = results[i].min_distance
-                    if d < best[k][0]:
-                        best[k] = (d, p, i)
+            found = np.fromiter((r.min_distance for r in results), float, len(results))
+            for k, pairs in enumerate(index):
+                if len(pairs) and found[pairs].min() < best[k][0]:
+                    at = int(pairs[np.argmin(found[pairs])])
+                    best[k] = (float(found[at]), p, at)
         out = []
         for k, pairs in enumerate(kinds):
             d, p, i = best[k]

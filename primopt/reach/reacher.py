@@ -691,11 +691,13 @@ class Reacher:
         return self._cleared(self._ipopt_attempt, q0, target, par, m, x0, orientation, clearance)
 
     def _cleared(self, once, q0, target, par, m, x0, orientation, clearance) -> ReachResult:
-        """``once`` from ``x0``, then again with clearance rows until they are met, checked.
+        """``once`` from ``x0``, then again with clearance rows until an answer is ``ok``.
 
-        Each round linearises the rows at the last answer's weights and solves from them
-        (:class:`primopt.reach.clearance.ClearanceRows`); the answer is checked by
-        :class:`primopt.reach.clearance.PathCheck` (not ``ok`` if it comes nearer).
+        Each answer is checked by :class:`primopt.reach.clearance.PathCheck` (not ``ok`` if
+        it comes nearer than the clearance); while it is not ``ok`` (nor ``infeasible``), a
+        round linearises the rows at its weights and solves from them
+        (:class:`primopt.reach.clearance.ClearanceRows`). The best answer of the rounds is
+        kept (``ok``, else the least infringing).
         """
         result = once(q0, target, par, m, x0, orientation)
         if clearance is None:
@@ -704,8 +706,9 @@ class Reacher:
             self.bodies, clearance.asked, clearance.pairs, self.data.mean + q0, self.data.phi
         )
         iterations = result.iterations
+        best = result = clearance.checked(result)
         for _ in range(CLEARANCE_ROUNDS):
-            if result.status == "infeasible" or rows.met(result.alpha):
+            if result.status in ("ok", "infeasible") or rows.met(result.alpha):
                 break
             # GN first with the whole missing distances (it says at once if no step meets
             # them); Ipopt, and GN then, with the fraction a step can give
@@ -719,10 +722,14 @@ class Reacher:
                 if extra is None:
                     break
                 trial = once(q0, target, par, m, result.alpha, orientation, extra=extra)
-            result = trial
+            result = clearance.checked(trial)
             iterations += result.iterations
-        result.iterations = iterations
-        return clearance.checked(result)
+            if _RANK[result.status] < _RANK[best.status] or (
+                result.status == best.status and clearance.nearest(result) > clearance.nearest(best)
+            ):
+                best = result
+        best.iterations = iterations
+        return best
 
     def _gn_attempt(
         self,
@@ -874,6 +881,11 @@ class _QueryClearance:
     asked: AskedClearance
     pairs: list[tuple[int, int]]
     check: PathCheck
+
+    def nearest(self, result: ReachResult) -> float:
+        """The least checked distance (m) of a checked result, obstacles and body alike."""
+        found = [result.clearance[k] for k in ("min_clearance_m", "min_self_clearance_m")]
+        return min((d for d in found if d is not None), default=np.inf)
 
     def checked(self, result: ReachResult) -> ReachResult:
         """``result`` with its checked clearances; an ``ok`` that comes nearer is ``failed``."""

@@ -252,10 +252,14 @@ class ArmBodies:
         on one joint or on a joint and its parent (adjacent links: the joint between them
         keeps them touching); pairs an SRDF disables (``disabled``, sets of two link names);
         pairs already nearer than ``clearance`` m at the ``rest`` posture (n,) rad (touching
-        in the robot's own rest, as the fitted capsules of neighbours do).
+        in the robot's own rest, as the fitted capsules of neighbours do); and pairs of a
+        moving and a locked capsule that no posture brings within ``clearance``: the moving
+        capsule stays inside the ball about the first joint's origin of radius its
+        :attr:`reach` from it (a foot, for a humanoid's arm).
         """
         parents = self.arm.model.parents
         ends = self.ends(rest)
+        shoulder = np.asarray(self.arm.model.jointPlacements[1].translation)[None, :]
         pairs = []
         for i in self.moving:
             for j in range(len(self.capsules)):
@@ -266,6 +270,12 @@ class ArmBodies:
                     continue
                 if frozenset((self.capsules[i].link, self.capsules[j].link)) in disabled:
                     continue
+                if jj == 0:
+                    far = capsule_capsule(
+                        shoulder, shoulder, 0.0, ends[j, :1], ends[j, 1:], self.radius[j]
+                    ).distance[0]
+                    if far - self.reach[i, 0] - self.radius[i] > clearance:
+                        continue
                 gap = capsule_capsule(
                     ends[i, :1],
                     ends[i, 1:],
@@ -290,6 +300,7 @@ def disabled_pairs(srdf: str | Path, name: str = "--srdf") -> set[frozenset[str]
     try:
         root = ET.fromstring(path.read_text())
     except FileNotFoundError:
+        # no cause to keep: the message names the missing file
         raise InputError(name, str(path), "an existing SRDF file") from None
     except (OSError, UnicodeDecodeError, ET.ParseError) as exc:
         raise InputError(name, str(path), f"a readable SRDF (XML) file ({exc})") from exc

@@ -109,6 +109,7 @@ def load_scene(source: object, name: str = "--obstacles") -> Scene:
         try:
             source = json.loads(path.read_text())
         except FileNotFoundError:
+            # no cause to keep: the message names the missing file
             raise InputError(name, str(path), "an existing scene file (JSON)") from None
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise InputError(name, str(path), f"a readable JSON scene file ({exc})") from exc
