@@ -1,0 +1,150 @@
+"""Reach among obstacles: answers, clearance and time on generated scenes, against the free reach.
+
+Tasks: a database's tasks (its start postures, its end postures' hands as targets). For each
+task the free reach (no obstacles) is solved first; three scenes are then made around its
+answer, in the base frame:
+
+- ``table``: a half-space (``normal`` +z) the clearance and ``drop`` m below the lowest
+  point of the arm's capsules at the start and at the free answer's end (the free path may
+  dip into it);
+- ``box``: a cube of edge ``box`` m at the middle of the straight line from the start's hand
+  to the target (in the way of a straight reach);
+- ``pole``: a vertical capsule 0.2 m long of radius ``pole`` m, ``side`` m beside the
+  middle of the free answer's hand path (across it, horizontally).
+
+Each scene is asked with the clearance ``clearance`` m by the same reacher, interleaved with the
+free reach in one process. A task whose start or target the scene refuses (nearer than the
+clearance to an obstacle) is counted apart, not as an answer. For each scene: tasks answered,
+``ok`` share of them, the ``ok`` answers whose independent check (coal, 8x denser than the
+samples) comes nearer than the clearance (must be 0), the least checked clearance of the ``ok``
+answers, and the median solve time against the free reach's on the same tasks (a ratio).
+Prints a table and one JSON line.
+
+    OPENBLAS_NUM_THREADS=1 python scripts/bench_scenes.py \
+        --database out/robots/hrp2.h5 --primitives out/robots/hrp2_p.h5 --k 15
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from primopt.database import read_database
+from primopt.errors import InputError
+from primopt.files import primitives_arm
+from primopt.primitives import load_primitives
+from primopt.reach.clearance import AskedClearance
+from primopt.reach.reacher import Reacher, ReachSettings
+from primopt.scene import ArmBodies, load_scene
+
+#: The scenes of each task, in the table's order.
+SCENES = ("table", "box", "pole")
+
+
+def scenes_of(bodies: ArmBodies, free, q0: np.ndarray, target: np.ndarray, args) -> dict:
+    """The three scenes (name -> scene dict) made around a task's free answer."""
+    low = min(
+        bodies.ends(q0)[:, :, 2].min() - bodies.radius.max(),
+        bodies.ends(free.q[-1])[:, :, 2].min() - bodies.radius.max(),
+    )
+    start = free.hand[0]
+    middle = 0.5 * (start + target)
+    hand = free.hand
+    mid = hand[len(hand) // 2]
+    across = np.cross(hand[-1] - hand[0], [0.0, 0.0, 1.0])
+    across /= max(np.linalg.norm(across), 1e-9)
+    pole = mid + args.side * across
+    return {
+        "table": {
+            "planes": [
+                {"normal": [0.0, 0.0, 1.0], "offset": float(low - args.clearance - args.drop)}
+            ]
+        },
+        "box": {"boxes": [{"center": middle.tolist(), "size": [args.box] * 3}]},
+        "pole": {
+            "capsules": [
+                {
+                    "a": (pole - [0.0, 0.0, 0.1]).tolist(),
+                    "b": (pole + [0.0, 0.0, 0.1]).tolist(),
+                    "radius": args.pole,
+                }
+            ]
+        },
+    }
+
+
+def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, float]]:
+    """Per scene: answered, ok share, colliding ok answers, least clearance, time ratio."""
+    bodies = reacher.bodies
+    rows = {name: {"answered": 0, "refused": 0, "ok": 0, "colliding_ok": 0} for name in SCENES}
+    least = {name: [] for name in SCENES}
+    times = {name: ([], []) for name in SCENES}
+    for q0, target in tasks:
+        free = reacher.solve(q0, target)
+        if free.status != "ok":
+            continue
+        for name, scene in scenes_of(bodies, free, q0, target, args).items():
+            asked = AskedClearance(load_scene(scene), args.clearance)
+            again = reacher.solve(q0, target)  # the free reach, timed beside the scene's
+            try:
+                result = reacher.solve(q0, target, clearance=asked)
+            except InputError:
+                rows[name]["refused"] += 1
+                continue
+            rows[name]["answered"] += 1
+            times[name][0].append(again.solve_ms)
+            times[name][1].append(result.solve_ms)
+            row_status = rows[name].setdefault("statuses", {})
+            row_status[result.status] = row_status.get(result.status, 0) + 1
+            if result.status == "ok":
+                rows[name]["ok"] += 1
+                near = result.clearance["min_clearance_m"]
+                least[name].append(near)
+                rows[name]["colliding_ok"] += int(near < args.clearance)
+    for name in SCENES:
+        row = rows[name]
+        row["ok_share"] = row["ok"] / row["answered"] if row["answered"] else float("nan")
+        row["least_clearance_m"] = min(least[name]) if least[name] else float("nan")
+        free, scene = times[name]
+        row["median_free_ms"] = float(np.median(free)) if free else float("nan")
+        row["median_scene_ms"] = float(np.median(scene)) if scene else float("nan")
+        row["time_ratio"] = row["median_scene_ms"] / row["median_free_ms"] if free else float("nan")
+    return rows
+
+
+def main() -> None:
+    """Run the benchmark; print a table and a JSON line."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--database", required=True)
+    parser.add_argument("--primitives", required=True)
+    parser.add_argument("--k", type=int, default=15)
+    parser.add_argument("--solver", choices=("gn", "ipopt"), default="gn")
+    parser.add_argument("--clearance", type=float, default=0.02, help="m")
+    parser.add_argument(
+        "--drop", type=float, default=0.005, help="table below the arm's clearance, m"
+    )
+    parser.add_argument("--box", type=float, default=0.05, help="box edge, m")
+    parser.add_argument("--pole", type=float, default=0.02, help="pole radius, m")
+    parser.add_argument("--side", type=float, default=0.08, help="pole beside the path, m")
+    args = parser.parse_args()
+    db = read_database(args.database)
+    primitives = load_primitives(args.primitives)
+    arm = primitives_arm(primitives, args.primitives)
+    reacher = Reacher(arm, primitives, ReachSettings(k=args.k, solver=args.solver))
+    tasks = [(db.q0[i], arm.hand(db.q[i][:, -1])) for i in range(db.movements)]
+    rows = bench_scenes(reacher, tasks, args)
+    print(f"{arm.name}, {args.solver}, clearance {args.clearance} m, {len(tasks)} tasks")
+    print("scene  answered refused   ok %  colliding ok  least clearance mm  time x free")
+    for name, row in rows.items():
+        print(
+            f"{name:6s} {row['answered']:8d} {row['refused']:7d} {100 * row['ok_share']:6.1f}"
+            f" {row['colliding_ok']:13d} {1e3 * row['least_clearance_m']:19.1f}"
+            f" {row['time_ratio']:12.1f}"
+        )
+    print(json.dumps({"arm": arm.name, "solver": args.solver, "scenes": rows}))
+
+
+if __name__ == "__main__":
+    main()
