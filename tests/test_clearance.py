@@ -8,18 +8,22 @@ own check).
 
 from __future__ import annotations
 
+import argparse
+import importlib.metadata
 import json
+from pathlib import Path
 
 import coal
 import numpy as np
 import pinocchio as pin
 import pytest
 from clirun import primopt
+from scriptfiles import load_script
 
 from primopt.arm import ArmModel
 from primopt.database import read_database
 from primopt.errors import InputError
-from primopt.primitives import extract
+from primopt.primitives import extract, load_primitives
 from primopt.reach.clearance import (
     AskedClearance,
     ClearanceRows,
@@ -39,7 +43,9 @@ def _capsule(a, b, r):
     z = axis / length if np.linalg.norm(axis) > 1e-12 else np.array([0.0, 0.0, 1.0])
     x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
     x /= np.linalg.norm(x)
-    return coal.Capsule(r, length), coal.Transform3s(np.column_stack([x, np.cross(z, x), z]), 0.5 * (a + b))
+    return coal.Capsule(r, length), coal.Transform3s(
+        np.column_stack([x, np.cross(z, x), z]), 0.5 * (a + b)
+    )
 
 
 def _shape(ob):
@@ -53,7 +59,9 @@ def _shape(ob):
     return coal.Halfspace(d["normal"], d["offset"]), coal.Transform3s.Identity()
 
 
-def least_distance(arm: ArmModel, bodies: ArmBodies, scene, q: np.ndarray, dense: int = 10) -> float:
+def least_distance(
+    arm: ArmModel, bodies: ArmBodies, scene, q: np.ndarray, dense: int = 10
+) -> float:
     """The least coal distance (m) of the arm's moving capsules to the scene along q (J, n)."""
     model, data = arm.model, arm.model.createData()
     w = np.linspace(0.0, 1.0, (len(q) - 1) * dense + 1) * (len(q) - 1)
@@ -227,3 +235,96 @@ def test_reach_command_obstacles_and_tasks(hrp2_source, small_grid, tmp_path):
     assert lines[1]["clearance_m"] == 0.01 and "cones" in lines[2]["error"]
     bad = primopt(*args, *where, "--obstacles", tmp_path / "tasks.json")
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+
+
+# ------------------------------------------------------------------------ humanoid arms
+ROBOTS_DIR = Path(
+    importlib.metadata.distribution("example-robot-data").locate_file(
+        "cmeel.prefix/share/example-robot-data/robots"
+    )
+)
+#: Humanoid arms (URDF, tip frame) and targets across the torso in their base frames, m.
+HUMANOIDS = {
+    "talos": (
+        "talos_data/robots/talos_full_v2.urdf",
+        "gripper_left_base_link",
+        [[0.45, -0.15, 0.0], [0.3, -0.1, 0.0], [0.25, -0.05, -0.05], [0.35, -0.15, 0.1]],
+    ),
+    "g1": (
+        "g1_description/urdf/g1_29dof_rev_1_0.urdf",
+        "left_rubber_hand",
+        [[0.3, -0.1, 0.0], [0.25, -0.05, -0.1], [0.3, 0.0, 0.05], [0.35, -0.1, -0.05]],
+    ),
+}
+
+
+def mesh_distance(arm: ArmModel, urdf: Path, q: np.ndarray, dense: int = 10) -> float:
+    """The least distance (m) of the arm's links from the rest of the robot along q (J, n).
+
+    The full URDF's collision meshes (pinocchio + coal), the locked joints at the arm's
+    values: the links moved by the arm's third joint on against every link it does not move.
+    """
+    full = pin.buildModelFromUrdf(str(urdf))
+    geom = pin.buildGeomFromUrdf(full, str(urdf), pin.COLLISION, str(ROBOTS_DIR.parent.parent))
+    moved = {f.name for f in arm.model.frames if f.parentJoint >= 3}
+    still = {f.name for f in arm.model.frames if f.parentJoint == 0}
+    objects = geom.geometryObjects
+    arm_side = [i for i, g in enumerate(objects) if full.frames[g.parentFrame].name in moved]
+    body = [i for i, g in enumerate(objects) if full.frames[g.parentFrame].name in still]
+    for i in arm_side:
+        for j in body:
+            geom.addCollisionPair(pin.CollisionPair(i, j))
+    data, gdata = full.createData(), geom.createData()
+    w = np.linspace(0.0, len(q) - 1.0, (len(q) - 1) * dense + 1)
+    path = np.array([np.interp(w, np.arange(len(q)), q[:, h]) for h in range(arm.n)]).T
+    qf = pin.neutral(full)
+    for name, value in arm.locked.items():
+        qf[full.joints[full.getJointId(name)].idx_q] = value
+    least = np.inf
+    for posture in path:
+        for name, value in zip(arm.joint_names, posture, strict=True):
+            qf[full.joints[full.getJointId(name)].idx_q] = value
+        pin.computeDistances(full, data, geom, gdata, qf)
+        least = min(least, min(r.min_distance for r in gdata.distanceResults))
+    return least
+
+
+@pytest.mark.slow
+@pytest.mark.e2e
+@pytest.mark.parametrize("name", sorted(HUMANOIDS))
+def test_a_humanoid_arm_goes_around_its_body_or_not_at_all(name, tmp_path):
+    """Targets across the torso: ``ok`` only around the body (its meshes), else not ``ok``."""
+    urdf, tip, targets = HUMANOIDS[name]
+    db_path, prims = tmp_path / "db.h5", tmp_path / "p.h5"
+    args = ["--model", ROBOTS_DIR / urdf, "--tip-frame", tip, "--grid", "small"]
+    run = primopt("build-db", db_path, *args, "--samples", 30, "--workers", 1, "--quiet")
+    assert run.returncode == 0, run.stderr
+    assert primopt("extract", db_path, prims, "--k-max", 15).returncode == 0
+    arm = ArmModel(ROBOTS_DIR / urdf, tip)
+    asked = asked_clearance(arm)
+    assert asked is not None and asked.self_collision  # on by default for a humanoid's arm
+    reacher = Reacher(arm, load_primitives(prims), ReachSettings(k=15))
+    q0 = read_database(db_path).q0[0]
+    for target in targets:
+        try:
+            result = reacher.solve(q0, target, clearance=asked)
+        except InputError:
+            continue  # refused: fine
+        if result.status == "ok":
+            assert result.clearance["min_self_clearance_m"] >= asked.clearance_m
+            assert mesh_distance(arm, ROBOTS_DIR / urdf, result.q) > 0.0, target
+
+
+def test_bench_scenes_tiny(hrp2_source):
+    """The benchmark's rows on two tasks: counts that add up, no colliding ok answer."""
+    db, p = hrp2_source
+    bench = load_script("bench_scenes")
+    reacher = Reacher(HRP2, p, ReachSettings(k=15))
+    tasks = [(db.q0[i], HRP2.hand(db.q[i][:, -1])) for i in (0, 4)]
+    args = argparse.Namespace(clearance=0.02, drop=0.005, box=0.05, pole=0.02, side=0.08)
+    rows = bench.bench_scenes(reacher, tasks, args)
+    assert set(rows) == set(bench.SCENES)
+    for row in rows.values():
+        assert row["answered"] + row["refused"] == 2
+        assert row["colliding_ok"] == 0
+        assert sum(row.get("statuses", {}).values()) == row["answered"]
