@@ -20,6 +20,7 @@ import pytest
 from clirun import primopt
 from scriptfiles import load_script
 
+import primopt.reach.clearance as clearance
 from primopt.arm import ArmModel
 from primopt.database import read_database
 from primopt.errors import InputError
@@ -29,6 +30,7 @@ from primopt.reach.clearance import (
     ClearanceRows,
     asked_clearance,
     default_self_collision,
+    feasible_fraction,
     resampling,
 )
 from primopt.reach.reacher import Reacher, ReachSettings
@@ -100,7 +102,7 @@ def side_sphere(result, radius: float = 0.04, offset: float = 0.07) -> dict:
     return {"spheres": [{"center": (mid + offset * side).tolist(), "radius": radius}]}
 
 
-def test_the_rows_are_the_distances_linearised():
+def test_the_rows_are_the_distances_linearised(monkeypatch):
     """A alpha - lower is d - bound at alpha, and A its derivative (finite differences)."""
     rng = np.random.default_rng(5)
     bodies = ArmBodies.of(HRP2)
@@ -118,16 +120,10 @@ def test_the_rows_are_the_distances_linearised():
     phi = rng.normal(0, 0.2, (j, HRP2.n, k))
     phi[0] = 0.0
     rows = ClearanceRows(bodies, asked, pairs, start, phi)
-    rows_at = ClearanceRows.rows.__get__(rows)
     alpha = rng.normal(0, 0.3, k)
-    import primopt.reach.clearance as clearance
-
-    saved = clearance.ACTIVE_M
-    clearance.ACTIVE_M = np.inf  # every point and pair a row
-    try:
-        a_rows, lower = rows_at(alpha)
-    finally:
-        clearance.ACTIVE_M = saved
+    monkeypatch.setattr(clearance, "ACTIVE_M", np.inf)  # every point and pair a row
+    monkeypatch.setattr(clearance, "feasible_fraction", lambda *a: 1.0)  # the whole distances
+    a_rows, lower = rows.rows(alpha, (np.zeros((0, k)), np.zeros(0), np.zeros(0)))
     _, dist, bound, _ = rows.at(alpha)
     keys = sorted(rows._set, key=lambda key: (dist - bound)[key])[: len(lower)]
     assert np.allclose(a_rows @ alpha - lower, [dist[key] - bound[key] for key in keys], atol=1e-12)
@@ -140,6 +136,15 @@ def test_the_rows_are_the_distances_linearised():
         numeric = np.array([(plus[key] - minus[key]) / (2 * h) for key in keys])
         smooth = np.array([min(plus[key], minus[key]) > 1e-3 for key in keys])
         assert np.allclose(a_rows[smooth, m], numeric[smooth], atol=1e-5)
+
+
+def test_the_rows_ask_the_share_a_step_can_give():
+    limits = (np.eye(2), -np.ones(2), np.ones(2))  # |alpha_k| <= 1
+    rows = np.array([[1.0, 0.0], [0.0, 1.0]])
+    assert feasible_fraction(rows, np.array([0.5, 0.5]), limits, np.zeros(2)) == 1.0
+    assert feasible_fraction(rows, np.array([4.0, 0.5]), limits, np.zeros(2)) == 0.25
+    against = np.array([[1.0, 0.0], [-1.0, 0.0]])  # normals that disagree: no step helps
+    assert feasible_fraction(against, np.array([0.5, 0.5]), limits, np.zeros(2)) is None
 
 
 def test_resampling_keeps_the_samples():
@@ -176,7 +181,7 @@ def test_an_answer_that_comes_too_near_is_never_ok(hrp2_source, monkeypatch):
     reacher = Reacher(HRP2, p, ReachSettings(k=15))
     q0, target = db.q0[0], HRP2.hand(db.q[0][:, -1])
     scene = load_scene(side_sphere(reacher.solve(q0, target)))
-    monkeypatch.setattr(ClearanceRows, "rows", lambda self, alpha, limits=None: None)
+    monkeypatch.setattr(ClearanceRows, "rows", lambda self, alpha, limits: None)
     result = reacher.solve(q0, target, clearance=AskedClearance(scene, 0.02))
     assert least_distance(HRP2, ArmBodies.of(HRP2), scene, result.q) < 0.02
     assert result.status != "ok" and result.clearance["min_clearance_m"] < 0.02

@@ -232,19 +232,16 @@ class ClearanceRows:
         return bool(np.all(dist[1:] >= bound[1:] - INSIDE_M))
 
     def rows(
-        self,
-        alpha: np.ndarray,
-        limits: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+        self, alpha: np.ndarray, limits: tuple[np.ndarray, np.ndarray, np.ndarray]
     ) -> tuple[np.ndarray, np.ndarray] | None:
         """The working rows (A (R, K), lower (R,)) m at weights alpha (K,), or None if none.
 
         New points and pairs within :data:`ACTIVE_M` of their bound join the working set
         (the start's point never: it does not move); every row of the set is linearised at
         alpha, the :data:`MAX_ROWS` nearest kept. ``limits`` the joint limit rows (A, lower,
-        upper) rad, if given: the linearised rows of a path deep in an obstacle may admit no
-        step inside them (their normals disagree), so the rows then ask only the largest
-        common fraction of their missing distance that a step can give
-        (:func:`feasible_fraction`).
+        upper) rad: the linearised rows of a path deep in an obstacle may admit no step inside
+        them (their normals disagree), so the rows ask only the largest common fraction of
+        their missing distance that a step can give (:func:`feasible_fraction`).
         """
         path, dist, bound, info = self.at(alpha)
         if dist.size == 0:
@@ -302,7 +299,7 @@ class ClearanceRows:
                 key = keys[r]
                 a_rows[r] = g
                 lower[r] = bound[key] - dist[key]
-        share = 1.0 if limits is None else feasible_fraction(a_rows, lower, limits, alpha)
+        share = feasible_fraction(a_rows, lower, limits, alpha)
         if share is None:
             return None
         return a_rows, np.where(lower > 0, share * lower, lower) + a_rows @ alpha

@@ -710,18 +710,10 @@ class Reacher:
         for _ in range(CLEARANCE_ROUNDS):
             if result.status in ("ok", "infeasible") or rows.met(result.alpha):
                 break
-            # GN first with the whole missing distances (it says at once if no step meets
-            # them); Ipopt, and GN then, with the fraction a step can give
-            scaled = once is not self._gn_attempt
-            extra = rows.rows(result.alpha, self.limit_rows(q0) if scaled else None)
+            extra = rows.rows(result.alpha, self.limit_rows(q0))
             if extra is None:
                 break
             trial = once(q0, target, par, m, result.alpha, orientation, extra=extra)
-            if trial.solver_status == "limits_infeasible":
-                extra = rows.rows(result.alpha, self.limit_rows(q0))
-                if extra is None:
-                    break
-                trial = once(q0, target, par, m, result.alpha, orientation, extra=extra)
             result = clearance.checked(trial)
             iterations += result.iterations
             if _RANK[result.status] < _RANK[best.status] or (
