@@ -3,7 +3,8 @@
 The reacher and its problem, the objective written once, the compiled model, the Ipopt path,
 the weight prior, batches of queries and the baselines, one module each; ``Reacher``,
 ``ReachSettings`` and ``ReachResult`` are served from here as before the room (loaded on use),
-with ``HandOrientation`` (an asked end orientation of the hand).
+with ``HandOrientation`` (an asked end orientation of the hand) and ``AskedClearance`` (a
+clearance from obstacles and the robot's own body).
 May use: :mod:`primopt.lazy`.
 """
 
@@ -14,6 +15,7 @@ __getattr__, __dir__, __all__ = lazy_names(
     """
     reacher: Reacher ReachSettings ReachResult
     orientation: HandOrientation
+    clearance: AskedClearance
     prior: WeightPrior StartOffset
     """,
 )
