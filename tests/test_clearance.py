@@ -333,3 +333,26 @@ def test_bench_scenes_tiny(hrp2_source):
         assert row["answered"] + row["refused"] == 2
         assert row["colliding_ok"] == 0
         assert sum(row.get("statuses", {}).values()) == row["answered"]
+
+
+def test_a_scene_is_drawn_in_rerun():
+    """Every kind of obstacle logs under /scene/obstacles (a recording in memory)."""
+    import rerun as rr
+
+    from primopt.viz.robot import log_obstacles
+
+    rec = rr.RecordingStream("primopt-test")
+    memory = rec.memory_recording()
+    scene = load_scene(
+        {
+            "spheres": [{"center": [0.3, 0, 0], "radius": 0.05}],
+            "boxes": [{"center": [0.2, 0, 0], "size": [0.1, 0.1, 0.1]}],
+            "capsules": [{"a": [0, 0, 0], "b": [0, 0, 0.3], "radius": 0.02}],
+            "planes": [{"normal": [0, 0, -1], "offset": 0.5}],
+        }
+    ).to_dict()
+    log_obstacles(rec, scene)
+    rec.flush()
+    data = memory.drain_as_bytes()
+    for kind in ("spheres", "boxes", "capsules", "planes"):
+        assert f"scene/obstacles/{kind}".encode() in data

@@ -100,8 +100,12 @@ class AskedClearance:
         return bool(self.scene) or self.self_collision
 
     def to_dict(self) -> dict[str, object]:
-        """What was asked, for the answer's JSON."""
-        return {"clearance_m": self.clearance_m, "self_collision": self.self_collision}
+        """What was asked, for the answer's JSON (``obstacles`` the scene's dict, or None)."""
+        return {
+            "clearance_m": self.clearance_m,
+            "self_collision": self.self_collision,
+            "obstacles": None if not self.scene else self.scene.to_dict(),
+        }
 
 
 @dataclass(frozen=True)

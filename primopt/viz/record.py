@@ -32,7 +32,7 @@ from primopt.files import read_reach_results as read_reach_results
 from primopt.viz import style
 from primopt.viz.entities import part as _part
 from primopt.viz.entities import time_columns
-from primopt.viz.robot import log_arm, log_hand, log_urdf_frames
+from primopt.viz.robot import log_arm, log_hand, log_obstacles, log_urdf_frames
 
 if TYPE_CHECKING:
     import rerun as rr
@@ -751,6 +751,17 @@ def _likeness_info(likeness: object) -> dict[str, str]:
     return out
 
 
+def log_reach_obstacles(rec: rr.RecordingStream, answers: Sequence[Mapping[str, Any]]) -> None:
+    """Log the obstacles of the first answer that has a scene (``obstacles``), if one has.
+
+    A batch's tasks may each have their own scene: the first one is shown.
+    """
+    scenes = (a.get("obstacles") for a in answers if isinstance(a, Mapping))
+    scene = next((s for s in scenes if isinstance(s, Mapping)), None)
+    if scene is not None:
+        log_obstacles(rec, scene)
+
+
 def log_reach(
     result: Mapping[str, Any] | str | os.PathLike[str],
     rec: rr.RecordingStream,
@@ -769,6 +780,7 @@ def log_reach(
     logged.
     """
     items = reach_movements(result, arm, index=index, results=results)
+    log_reach_obstacles(rec, reach_results(result))
     for position, m in enumerate(items):
         rgb = style.colour(position)
         log_movement(rec, m, rgb=rgb, urdf=urdf, axes=axes, faded=position > 0)

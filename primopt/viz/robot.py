@@ -21,6 +21,7 @@ May use: numpy, pinocchio, rerun, :mod:`primopt.arm`, :mod:`primopt.viz.style`,
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -433,6 +434,76 @@ def log_scenery(rec: rr.RecordingStream, arm_name: str | None) -> None:
                 centers=centres,
                 half_sizes=halves,
                 colors=[style.SCENERY],
+                fill_mode="solid",
+            ),
+            static=True,
+        )
+
+
+def log_obstacles(rec: rr.RecordingStream, obstacles: Mapping[str, Any]) -> None:
+    """Log a reach's scene of obstacles (the scene file's dict, base frame, m), static.
+
+    Spheres as ellipsoids, boxes as boxes, capsules as capsules and each half-space as a
+    2 m square slab 5 mm thick on its plane (the kept side up), under ``/scene/obstacles``.
+    """
+    import rerun as rr
+
+    colour = [style.SCENERY]
+    root = "/scene/obstacles"
+    spheres = obstacles.get("spheres") or []
+    if spheres:
+        rec.log(
+            f"{root}/spheres",
+            rr.Ellipsoids3D(
+                centers=[s["center"] for s in spheres],
+                half_sizes=[[s["radius"]] * 3 for s in spheres],
+                colors=colour,
+                fill_mode="solid",
+            ),
+            static=True,
+        )
+    boxes = obstacles.get("boxes") or []
+    if boxes:
+        quats = [b.get("quat", [1.0, 0.0, 0.0, 0.0]) for b in boxes]
+        rec.log(
+            f"{root}/boxes",
+            rr.Boxes3D(
+                centers=[b["center"] for b in boxes],
+                half_sizes=[0.5 * np.asarray(b["size"], dtype=float) for b in boxes],
+                quaternions=[[x, y, z, w] for w, x, y, z in quats],  # rerun's are xyzw
+                colors=colour,
+                fill_mode="solid",
+            ),
+            static=True,
+        )
+    capsules = obstacles.get("capsules") or []
+    if capsules:
+        starts = [np.asarray(c["a"], dtype=float) for c in capsules]
+        axes = [np.asarray(c["b"], dtype=float) - a for a, c in zip(starts, capsules, strict=True)]
+        rec.log(
+            f"{root}/capsules",
+            rr.Capsules3D(
+                lengths=[float(np.linalg.norm(v)) for v in axes],
+                radii=[c["radius"] for c in capsules],
+                translations=starts,
+                quaternions=_z_to(np.array(axes)),
+                colors=colour,
+                fill_mode="solid",
+            ),
+            static=True,
+        )
+    planes = obstacles.get("planes") or []
+    if planes:
+        normals = [np.asarray(p["normal"], dtype=float) for p in planes]
+        normals = [n / np.linalg.norm(n) for n in normals]
+        offsets = [p["offset"] / np.linalg.norm(p["normal"]) for p in planes]
+        rec.log(
+            f"{root}/planes",
+            rr.Boxes3D(
+                centers=[(d - 0.0025) * n for n, d in zip(normals, offsets, strict=True)],
+                half_sizes=[[1.0, 1.0, 0.0025]] * len(planes),
+                quaternions=_z_to(np.array(normals)),
+                colors=colour,
                 fill_mode="solid",
             ),
             static=True,

@@ -361,6 +361,8 @@ def _log_movements(
         warnings.warn(note, RuntimeWarning, stacklevel=3)
     lowest = min(float(np.min(np.r_[m.hand[:, 2], m.reference[:, 2]])) for m in items)
     log_scenery(rec, items[0].arm.name if items[0].arm is not None else None)
+    if source.kind == "reach":
+        record.log_reach_obstacles(rec, source.results)
     for position, m in enumerate(items):
         rgb = style.colour(position)
         record.log_movement(rec, m, rgb=rgb, urdf=urdf, axes=axes, faded=position > 0)
