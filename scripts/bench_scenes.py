@@ -5,8 +5,8 @@ task the free reach (no obstacles) is solved first; three scenes are then made a
 answer, in the base frame:
 
 - ``table``: a half-space (``normal`` +z) the clearance and ``drop`` m below the lowest
-  point of the arm's capsules at the start and at the free answer's end (the free path may
-  dip into it);
+  point of the arm's moving capsules at the start and at the free answer's end (the free
+  path may dip into it);
 - ``box``: a cube of edge ``box`` m at the middle of the straight line from the start's hand
   to the target (in the way of a straight reach);
 - ``pole``: a vertical capsule 0.2 m long of radius ``pole`` m, ``side`` m beside the
@@ -45,9 +45,10 @@ SCENES = ("table", "box", "pole")
 
 def scenes_of(bodies: ArmBodies, free, q0: np.ndarray, target: np.ndarray, args) -> dict:
     """The three scenes (name -> scene dict) made around a task's free answer."""
+    moving = bodies.moving
     low = min(
-        bodies.ends(q0)[:, :, 2].min() - bodies.radius.max(),
-        bodies.ends(free.q[-1])[:, :, 2].min() - bodies.radius.max(),
+        float((bodies.ends(q)[moving, :, 2] - bodies.radius[moving, None]).min())
+        for q in (q0, free.q[-1])
     )
     start = free.hand[0]
     middle = 0.5 * (start + target)
