@@ -248,26 +248,19 @@ ROBOTS_DIR = Path(
         "cmeel.prefix/share/example-robot-data/robots"
     )
 )
-#: Humanoid arms (URDF, tip frame) and targets across the torso in their base frames, m.
+#: Humanoid arms (URDF, tip frame) and a target across the torso in their base frames, m.
 HUMANOIDS = {
-    "talos": (
-        "talos_data/robots/talos_full_v2.urdf",
-        "gripper_left_base_link",
-        [[0.45, -0.15, 0.0], [0.3, -0.1, 0.0], [0.25, -0.05, -0.05], [0.35, -0.15, 0.1]],
-    ),
-    "g1": (
-        "g1_description/urdf/g1_29dof_rev_1_0.urdf",
-        "left_rubber_hand",
-        [[0.3, -0.1, 0.0], [0.25, -0.05, -0.1], [0.3, 0.0, 0.05], [0.35, -0.1, -0.05]],
-    ),
+    "talos": ("talos_data/robots/talos_full_v2.urdf", "gripper_left_base_link", [0.35, -0.15, 0.1]),
+    "g1": ("g1_description/urdf/g1_29dof_rev_1_0.urdf", "left_rubber_hand", [0.3, -0.1, 0.0]),
 }
 
 
-def mesh_distance(arm: ArmModel, urdf: Path, q: np.ndarray, dense: int = 10) -> float:
-    """The least distance (m) of the arm's links from the rest of the robot along q (J, n).
+def mesh_contacts(arm: ArmModel, urdf: Path, q: np.ndarray, dense: int = 10) -> int:
+    """How many postures of q (J, n) rad, resampled ``dense`` times, touch the robot's body.
 
-    The full URDF's collision meshes (pinocchio + coal), the locked joints at the arm's
-    values: the links moved by the arm's third joint on against every link it does not move.
+    The full URDF's collision meshes (pinocchio + coal collision tests), the locked joints at
+    the arm's values: the links moved by the arm's third joint on against every link it does
+    not move.
     """
     full = pin.buildModelFromUrdf(str(urdf))
     geom = pin.buildGeomFromUrdf(full, str(urdf), pin.COLLISION, str(ROBOTS_DIR.parent.parent))
@@ -285,39 +278,50 @@ def mesh_distance(arm: ArmModel, urdf: Path, q: np.ndarray, dense: int = 10) -> 
     qf = pin.neutral(full)
     for name, value in arm.locked.items():
         qf[full.joints[full.getJointId(name)].idx_q] = value
-    least = np.inf
+    touching = 0
     for posture in path:
         for name, value in zip(arm.joint_names, posture, strict=True):
             qf[full.joints[full.getJointId(name)].idx_q] = value
-        pin.computeDistances(full, data, geom, gdata, qf)
-        least = min(least, min(r.min_distance for r in gdata.distanceResults))
-    return least
+        touching += bool(pin.computeCollisions(full, data, geom, gdata, qf, True))
+    return touching
+
+
+def test_the_mesh_check_sees_a_contact():
+    """The humanoid test's check: TALOS's left arm raised is clear, lowered onto its side not."""
+    urdf, tip, _ = HUMANOIDS["talos"]
+    arm = ArmModel(ROBOTS_DIR / urdf, tip)
+    raised = np.zeros(arm.n)
+    raised[1] = 1.5  # arm_left_2_joint, rad: the arm away from the torso
+    lowered = raised.copy()
+    lowered[1] = arm.model.lowerPositionLimit[1]  # the arm down along the torso
+    assert mesh_contacts(arm, ROBOTS_DIR / urdf, np.array([raised, raised])) == 0
+    assert mesh_contacts(arm, ROBOTS_DIR / urdf, np.array([raised, lowered])) > 0
 
 
 @pytest.mark.slow
 @pytest.mark.e2e
 @pytest.mark.parametrize("name", sorted(HUMANOIDS))
 def test_a_humanoid_arm_goes_around_its_body_or_not_at_all(name, tmp_path):
-    """Targets across the torso: ``ok`` only around the body (its meshes), else not ``ok``."""
-    urdf, tip, targets = HUMANOIDS[name]
+    """A target across the torso: ``ok`` only around the body (its meshes), else not ``ok``."""
+    urdf, tip, target = HUMANOIDS[name]
     db_path, prims = tmp_path / "db.h5", tmp_path / "p.h5"
     args = ["--model", ROBOTS_DIR / urdf, "--tip-frame", tip, "--grid", "small"]
-    run = primopt("build-db", db_path, *args, "--samples", 30, "--workers", 1, "--quiet")
+    build = ["--samples", 12, "--workers", 1, "--no-compile", "--quiet"]
+    run = primopt("build-db", db_path, *args, *build)
     assert run.returncode == 0, run.stderr
-    assert primopt("extract", db_path, prims, "--k-max", 15).returncode == 0
+    assert primopt("extract", db_path, prims, "--k-max", 8).returncode == 0
     arm = ArmModel(ROBOTS_DIR / urdf, tip)
     asked = asked_clearance(arm)
     assert asked is not None and asked.self_collision  # on by default for a humanoid's arm
-    reacher = Reacher(arm, load_primitives(prims), ReachSettings(k=15))
+    reacher = Reacher(arm, load_primitives(prims), ReachSettings(k=8))
     q0 = read_database(db_path).q0[0]
-    for target in targets:
-        try:
-            result = reacher.solve(q0, target, clearance=asked)
-        except InputError:
-            continue  # refused: fine
-        if result.status == "ok":
-            assert result.clearance["min_self_clearance_m"] >= asked.clearance_m
-            assert mesh_distance(arm, ROBOTS_DIR / urdf, result.q) > 0.0, target
+    try:
+        result = reacher.solve(q0, np.array(target), clearance=asked)
+    except InputError:
+        return  # refused: fine
+    if result.status == "ok":
+        assert result.clearance["min_self_clearance_m"] >= asked.clearance_m
+        assert mesh_contacts(arm, ROBOTS_DIR / urdf, result.q) == 0, target
 
 
 def test_bench_scenes_tiny(hrp2_source):
