@@ -319,6 +319,10 @@ class ArmModel:
         self.data = model.createData()
         self.joint_names = [str(n) for n in model.names[1:]]
         self.locked = {str(full.names[j]): float(locked[full.joints[j].idx_q]) for j in others}
+        hand = set(full.subtrees[full.frames[frame_id(full, spec.tip_frame, label)].parentJoint])
+        #: The locked joints not downstream of the tip (a torso, other limbs, a mobile base:
+        #: links the arm can hit that are not its own hand), by name.
+        self.locked_body = tuple(str(full.names[j]) for j in others if j not in hand)
         lower = np.array(model.lowerPositionLimit, dtype=float)
         upper = np.array(model.upperPositionLimit, dtype=float)
         self.unbounded = [n in unbounded for n in self.joint_names]

@@ -324,6 +324,19 @@ def test_a_humanoid_arm_goes_around_its_body_or_not_at_all(name, tmp_path):
         assert mesh_contacts(arm, ROBOTS_DIR / urdf, result.q) == 0, target
 
 
+def test_self_collision_is_on_by_default_for_a_body_not_for_a_hand():
+    """On when locked links lie off the tip's subtree (TALOS's torso), not for a gripper's."""
+    panda = ArmModel(ROBOTS_DIR / "panda_description/urdf/panda.urdf", "panda_hand")
+    assert panda.locked and not panda.locked_body  # its fingers, below the hand
+    assert not default_self_collision(panda) and asked_clearance(panda) is None
+    urdf, tip, _ = HUMANOIDS["talos"]
+    talos = ArmModel(ROBOTS_DIR / urdf, tip)
+    assert "torso_1_joint" in talos.locked_body
+    assert not any(name.startswith("gripper_left") for name in talos.locked_body)
+    assert default_self_collision(talos) and asked_clearance(talos).self_collision
+    assert asked_clearance(talos, self_collision=False) is None
+
+
 def test_bench_scenes_tiny(hrp2_source):
     """The benchmark's rows on two tasks: counts that add up, no colliding ok answer."""
     db, p = hrp2_source

@@ -426,8 +426,9 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "--self-collision",
         action=argparse.BooleanOptionalAction,
         default=None,
-        help="keep the arm off the robot's own body (the URDF's collision geometry) [on for "
-        "an arm of a bigger robot (locked joints), else off]",
+        help="keep the arm off the robot's own body (the URDF's collision geometry) [on when "
+        "locked links exist that are not downstream of the tip (a torso, other limbs, a "
+        "mobile base), else off (a bare arm; a gripper's locked fingers do not count)]",
     )
     p.add_argument(
         "--srdf",

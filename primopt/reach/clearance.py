@@ -489,10 +489,12 @@ def require_clear(
 def default_self_collision(arm: ArmModel) -> bool:
     """Whether the self-collision pairs count by default: for an arm of a bigger robot.
 
-    A humanoid's or a mobile manipulator's arm is a sub-chain with locked joints (its other
-    links: torso, other arm, base); a bare arm's URDF has none.
+    On when locked links exist that are not downstream of the tip
+    (:attr:`primopt.arm.ArmModel.locked_body`: a humanoid's torso and other limbs, a mobile
+    manipulator's base), off otherwise (a bare arm, or one whose only locked joints are its
+    gripper's fingers below the tip).
     """
-    return bool(arm.locked)
+    return bool(arm.locked_body)
 
 
 def asked_clearance(
