@@ -11,6 +11,7 @@ from primopt.arm import ArmModel
 from primopt.errors import InputError
 from primopt.scene import ArmBodies, capsule_capsule, capsule_obstacle, load_scene
 from primopt.scene.bodies import disabled_pairs, fit_capsule
+from primopt.scene.distance import box_signed_distance
 
 SCENE = {
     "spheres": [{"center": [0.3, 0.1, 0.2], "radius": 0.05}],
@@ -117,6 +118,27 @@ def test_capsule_distances_match_coal():
                 )
             else:
                 assert contact.distance[i] < 1e-6, ob.name
+
+
+def test_a_segments_least_box_distance_is_the_least_of_a_dense_sampling():
+    """The closed-form candidates find the least signed distance, inside the box too."""
+    rng = np.random.default_rng(11)
+    box = load_scene(
+        {"boxes": [{"center": [0.1, 0, 0], "size": [0.3, 0.1, 0.2], "quat": [0.9, 0.3, 0.3, 0.1]}]}
+    ).obstacles[0]
+    a = rng.uniform(-0.4, 0.4, (300, 3))
+    b = a + rng.uniform(-0.5, 0.5, (300, 3))
+    b[:20] = a[:20]  # points
+    b[20:40, 1:] = a[20:40, 1:]  # along a base axis (the box is turned: not along its own)
+    d = box.data
+    found = capsule_obstacle(a, b, 0.0, box).distance
+    t = np.linspace(0.0, 1.0, 4001)
+    dense = (a[:, None] + t[None, :, None] * (b - a)[:, None]).reshape(-1, 3)
+    sdf = box_signed_distance(dense, d["center"], d["half"], d["rotation"])[0]
+    least = sdf.reshape(len(a), -1).min(axis=1)
+    assert np.all(found <= least + 1e-12)
+    assert np.all(found >= least - np.linalg.norm(b - a, axis=1) / 8000 - 1e-12)  # 1-Lipschitz
+    assert (found < 0).sum() > 10  # some segments go through the box
 
 
 def test_distance_derivatives_match_finite_differences():

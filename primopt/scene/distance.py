@@ -9,8 +9,9 @@ minimiser), which is how :mod:`primopt.scene.bodies` gives its Jacobian.
 
 - sphere and capsule obstacles: the closest points of a segment to a point and to a segment
   (Ericson, *Real-Time Collision Detection*, 5.1.9), minus the radii;
-- a box: the box's signed distance function is convex, so along the segment it has one
-  minimum, found by ternary search (:data:`SEARCH_STEPS`);
+- a box: the box's signed distance function is convex and piecewise smooth along the
+  segment, so its minimum is one of a few closed-form candidates (ends, kinks, the outside
+  pieces' stationary points), all evaluated;
 - a half-space ``normal . p >= offset``: the lower endpoint's height above the plane.
 
 Segment pairs that cross have distance -(r1 + r2) there at most: a capsule's distance is
@@ -27,9 +28,6 @@ import numpy as np
 
 from primopt.scene.scene import Obstacle
 
-#: Steps of the ternary search of a segment against a box: the bracket ends (2/3)^50, about
-#: 2e-9 of the segment's length.
-SEARCH_STEPS = 50
 _EPS = 1e-12
 
 
@@ -129,23 +127,47 @@ def box_signed_distance(
 def _segment_box(a: np.ndarray, b: np.ndarray, ob: Obstacle) -> np.ndarray:
     """The parameter t (N,) of the segments' point of least signed distance to box ``ob``.
 
-    Ternary search of the convex signed distance along each segment, kept to the better of
-    the result and the two endpoints.
+    Along a segment x(t) = a + t (b - a) (box axes, centred) the signed distance is convex and
+    piecewise smooth, so its least value is at an end, a kink or a stationary point of a
+    piece: the ends; where a coordinate crosses a face (x_i = +-h_i) or the centre plane
+    (x_i = 0); where two coordinates' face distances cross (|x_i| - h_i = |x_j| - h_j, inside);
+    and, between the face crossings, the least of the outside piece's quadratic. All these
+    candidates are evaluated and the least kept.
     """
     d = ob.data
-
-    def f(t: np.ndarray) -> np.ndarray:
-        p = a + t[:, None] * (b - a)
-        return box_signed_distance(p, d["center"], d["half"], d["rotation"])[0]
-
-    lo, hi = np.zeros(len(a)), np.ones(len(a))
-    for _ in range(SEARCH_STEPS):
-        m1, m2 = lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0
-        left = f(m1) <= f(m2)  # a minimum lies in [lo, m2]
-        lo, hi = np.where(left, lo, m1), np.where(left, m2, hi)
-    ends = np.stack([np.zeros(len(a)), np.ones(len(a)), 0.5 * (lo + hi)], axis=1)
-    values = np.stack([f(ends[:, k]) for k in range(3)], axis=1)
-    return ends[np.arange(len(a)), np.argmin(values, axis=1)]
+    lo_a = (a - d["center"]) @ d["rotation"]  # (N, 3)
+    step = (b - a) @ d["rotation"]
+    half = d["half"]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        planes = [(sign * half - lo_a) / step for sign in (-1.0, 1.0)] + [-lo_a / step]
+        crossings = []
+        for i, j in ((0, 1), (0, 2), (1, 2)):
+            for si in (-1.0, 1.0):
+                for sj in (-1.0, 1.0):
+                    crossings.append(
+                        (half[i] - half[j] - si * lo_a[:, i] + sj * lo_a[:, j])
+                        / (si * step[:, i] - sj * step[:, j])
+                    )
+    n = len(a)
+    kinks = np.hstack([np.zeros((n, 1)), np.ones((n, 1)), *planes[:2]])
+    kinks = np.sort(np.clip(np.nan_to_num(kinks, nan=0.0, posinf=0.0, neginf=0.0), 0, 1), axis=1)
+    # the outside piece between two face crossings: sum over the outside coordinates of
+    # (s_i x_i(t) - h_i)^2, least at t = -sum d_i (a_i - s_i h_i) / sum d_i^2
+    mid = 0.5 * (kinks[:, 1:] + kinks[:, :-1])  # (N, 7)
+    x = lo_a[:, None, :] + mid[:, :, None] * step[:, None, :]  # (N, 7, 3)
+    out = np.abs(x) > half
+    target = lo_a[:, None, :] - np.sign(x) * half
+    num = -(out * step[:, None, :] * target).sum(axis=2)
+    den = (out * step[:, None, :] ** 2).sum(axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        least = np.where(den > _EPS, num / den, mid)
+    least = np.clip(least, kinks[:, :-1], kinks[:, 1:])
+    extra = np.nan_to_num(np.column_stack([planes[2], *crossings]), nan=0.0, posinf=0.0, neginf=0.0)
+    candidates = np.hstack([kinks, least, np.clip(extra, 0.0, 1.0)])  # (N, M)
+    points = lo_a[:, None, :] + candidates[:, :, None] * step[:, None, :]
+    q = np.abs(points) - half
+    sdf = np.linalg.norm(np.maximum(q, 0.0), axis=2) + np.minimum(q.max(axis=2), 0.0)
+    return candidates[np.arange(n), np.argmin(sdf, axis=1)]
 
 
 def capsule_obstacle(a: np.ndarray, b: np.ndarray, radius: np.ndarray, ob: Obstacle) -> Contact:
