@@ -132,7 +132,7 @@ def _segment_box(a: np.ndarray, b: np.ndarray, ob: Obstacle) -> np.ndarray:
     piece: the ends; where a coordinate crosses a face (x_i = +-h_i) or the centre plane
     (x_i = 0); where two coordinates' face distances cross (|x_i| - h_i = |x_j| - h_j, inside);
     and, between the face crossings, the least of the outside piece's quadratic. All these
-    candidates are evaluated and the least kept.
+    candidates are evaluated and the least kept (the middle of the least ones' stretch).
     """
     d = ob.data
     lo_a = (a - d["center"]) @ d["rotation"]  # (N, 3)
@@ -167,7 +167,10 @@ def _segment_box(a: np.ndarray, b: np.ndarray, ob: Obstacle) -> np.ndarray:
     points = lo_a[:, None, :] + candidates[:, :, None] * step[:, None, :]
     q = np.abs(points) - half
     sdf = np.linalg.norm(np.maximum(q, 0.0), axis=2) + np.minimum(q.max(axis=2), 0.0)
-    return candidates[np.arange(n), np.argmin(sdf, axis=1)]
+    # the minimisers of a convex function are an interval: its middle (a flat inside stretch's,
+    # away from the kinks where a face's normal would point along the segment)
+    tie = sdf <= sdf.min(axis=1, keepdims=True) + 1e-12
+    return 0.5 * (np.where(tie, candidates, 2.0).min(axis=1) + np.where(tie, candidates, -1.0).max(axis=1))
 
 
 def capsule_obstacle(a: np.ndarray, b: np.ndarray, radius: np.ndarray, ob: Obstacle) -> Contact:
