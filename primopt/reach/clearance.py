@@ -405,17 +405,21 @@ class PathCheck:
         """
         w = resampling(len(path), CHECK_SUBSTEPS)
         dense = w @ path
-        best: list[tuple[float, int, int]] = [(np.inf, 0, -1), (np.inf, 0, -1)]
         kinds = (self._obstacle_pairs, self._self_pairs)
-        index = [np.array(pairs, dtype=int) for pairs in kinds]
+        model, data, geom, geom_data = self.arm.model, self._data, self.geom, self._geom_data
+        results = geom_data.distanceResults
+        found = np.empty((len(dense), len(geom.collisionPairs)))
         for p, q in enumerate(dense):
-            pin.computeDistances(self.arm.model, self._data, self.geom, self._geom_data, q)
-            results = self._geom_data.distanceResults
-            found = np.fromiter((r.min_distance for r in results), float, len(results))
-            for k, pairs in enumerate(index):
-                if len(pairs) and found[pairs].min() < best[k][0]:
-                    at = int(pairs[np.argmin(found[pairs])])
-                    best[k] = (float(found[at]), p, at)
+            pin.computeDistances(model, data, geom, geom_data, q)
+            found[p] = [r.min_distance for r in results]
+        best: list[tuple[float, int, int]] = []
+        for pairs in kinds:
+            if not pairs:
+                best.append((np.inf, 0, -1))
+                continue
+            of_kind = found[:, pairs]
+            p, at = np.unravel_index(int(np.argmin(of_kind)), of_kind.shape)
+            best.append((float(of_kind[p, at]), int(p), int(pairs[at])))
         out = []
         for k, pairs in enumerate(kinds):
             d, p, i = best[k]
