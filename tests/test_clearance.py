@@ -187,6 +187,19 @@ def test_an_answer_that_comes_too_near_is_never_ok(hrp2_source, monkeypatch):
     assert result.status != "ok" and result.clearance["min_clearance_m"] < 0.02
 
 
+def test_an_ok_answer_needs_the_independent_check(hrp2_source, monkeypatch):
+    """Rows met by the closed forms are not enough: a check that says near makes it not ok."""
+    db, p = hrp2_source
+    reacher = Reacher(HRP2, p, ReachSettings(k=15))
+    q0, target = db.q0[0], HRP2.hand(db.q[0][:, -1])
+    asked = AskedClearance(load_scene(side_sphere(reacher.solve(q0, target))), 0.02)
+    assert reacher.solve(q0, target, clearance=asked).status == "ok"
+    near = clearance.Nearest(0.01, 1.0, 0.1, "link", "sphere0")
+    monkeypatch.setattr(clearance.PathCheck, "nearest", lambda self, path: (near, None))
+    result = reacher.solve(q0, target, clearance=asked)
+    assert result.status != "ok" and result.clearance["min_clearance_m"] == 0.01
+
+
 def test_a_target_or_start_inside_an_obstacle_is_refused(hrp2_source):
     db, p = hrp2_source
     reacher = Reacher(HRP2, p, ReachSettings(k=15))

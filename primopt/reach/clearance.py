@@ -64,6 +64,8 @@ ROUNDS = 8
 CHECK_SUBSTEPS = 8
 #: The least fraction of their missing distances the rows of a round ask.
 LEAST_FRACTION = 1e-3
+#: The closed-form distances and coal's agree to this, m (a margin before trusting either).
+AGREE_M = 1e-5
 #: Largest clearance asked, m.
 MAX_CLEARANCE_M = 1.0
 

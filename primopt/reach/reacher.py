@@ -90,9 +90,9 @@ from primopt.errors import DatabaseError, InputError
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, as_vector
 from primopt.primitives import Primitives
+from primopt.reach.clearance import AGREE_M, AskedClearance, ClearanceRows, PathCheck, require_clear
 from primopt.reach.clearance import MAX_ROWS as CLEARANCE_MAX_ROWS
 from primopt.reach.clearance import ROUNDS as CLEARANCE_ROUNDS
-from primopt.reach.clearance import AskedClearance, ClearanceRows, PathCheck, require_clear
 from primopt.reach.defaults import PRIOR_WEIGHTS
 from primopt.reach.ipopt import ReachNLP
 from primopt.reach.kinematics import ReachKinematics, ReachModel
@@ -706,7 +706,7 @@ class Reacher:
             self.bodies, clearance.asked, clearance.pairs, self.data.mean + q0, self.data.phi
         )
         iterations = result.iterations
-        best = result = clearance.checked(result)
+        best = result = clearance.judged(result, rows)
         for _ in range(CLEARANCE_ROUNDS):
             if result.status in ("ok", "infeasible") or rows.met(result.alpha):
                 break
@@ -714,14 +714,15 @@ class Reacher:
             if extra is None:
                 break
             trial = once(q0, target, par, m, result.alpha, orientation, extra=extra)
-            result = clearance.checked(trial)
+            result = clearance.judged(trial, rows)
             iterations += result.iterations
             if _RANK[result.status] < _RANK[best.status] or (
-                result.status == best.status and clearance.nearest(result) > clearance.nearest(best)
+                result.status == best.status
+                and clearance.nearest(result, rows) > clearance.nearest(best, rows)
             ):
                 best = result
         best.iterations = iterations
-        return best
+        return best if best.clearance is not None else clearance.checked(best)
 
     def _gn_attempt(
         self,
@@ -874,10 +875,32 @@ class _QueryClearance:
     pairs: list[tuple[int, int]]
     check: PathCheck
 
-    def nearest(self, result: ReachResult) -> float:
-        """The least checked distance (m) of a checked result, obstacles and body alike."""
+    def nearest(self, result: ReachResult, rows: ClearanceRows) -> float:
+        """The least distance (m) of a judged result, obstacles and body alike.
+
+        Coal's of a checked result, else the rows' closed forms at their points.
+        """
+        if result.clearance is None:
+            _, dist, _, _ = rows.at(result.alpha)
+            return float(dist[1:].min())
         found = [result.clearance[k] for k in ("min_clearance_m", "min_self_clearance_m")]
         return min((d for d in found if d is not None), default=np.inf)
+
+    def judged(self, result: ReachResult, rows: ClearanceRows) -> ReachResult:
+        """``result`` :meth:`checked`, unless the rows' points already come too near.
+
+        The rows' closed-form distances at their points (a subset of the check's
+        resampling) nearer than the clearance (by more than :data:`AGREE_M`) mean the check
+        could not find it clear: an ``ok`` is ``failed``, its ``clearance`` None, and the
+        check is left to the end (:meth:`checked` on the answer kept).
+        """
+        _, dist, _, _ = rows.at(result.alpha)
+        if dist.size == 0 or dist[1:].min() >= self.asked.clearance_m - AGREE_M:
+            return self.checked(result)
+        if result.status == "ok":
+            result.status = "failed"
+        result.clearance = None  # not checked yet
+        return result
 
     def checked(self, result: ReachResult) -> ReachResult:
         """``result`` with its checked clearances; an ``ok`` that comes nearer is ``failed``."""

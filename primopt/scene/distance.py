@@ -170,7 +170,9 @@ def _segment_box(a: np.ndarray, b: np.ndarray, ob: Obstacle) -> np.ndarray:
     # the minimisers of a convex function are an interval: its middle (a flat inside stretch's,
     # away from the kinks where a face's normal would point along the segment)
     tie = sdf <= sdf.min(axis=1, keepdims=True) + 1e-12
-    return 0.5 * (np.where(tie, candidates, 2.0).min(axis=1) + np.where(tie, candidates, -1.0).max(axis=1))
+    return 0.5 * (
+        np.where(tie, candidates, 2.0).min(axis=1) + np.where(tie, candidates, -1.0).max(axis=1)
+    )
 
 
 def capsule_obstacle(a: np.ndarray, b: np.ndarray, radius: np.ndarray, ob: Obstacle) -> Contact:
