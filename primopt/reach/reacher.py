@@ -693,8 +693,10 @@ class Reacher:
     def _cleared(self, once, q0, target, par, m, x0, orientation, clearance) -> ReachResult:
         """``once`` from ``x0``, then again with clearance rows until an answer is ``ok``.
 
-        Each answer is checked by :class:`primopt.reach.clearance.PathCheck` (not ``ok`` if
-        it comes nearer than the clearance); while it is not ``ok`` (nor ``infeasible``), a
+        Each answer is judged (:meth:`_QueryClearance.judged`: checked by
+        :class:`primopt.reach.clearance.PathCheck`, not ``ok`` if it comes nearer than the
+        clearance, unless the rows' closed forms already say so; the answer kept is always
+        checked); while it is not ``ok`` (nor ``infeasible``), a
         round linearises the rows at its weights and solves from them
         (:class:`primopt.reach.clearance.ClearanceRows`). The best answer of the rounds is
         kept (``ok``, else the least infringing).
