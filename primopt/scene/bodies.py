@@ -166,6 +166,9 @@ class ArmBodies:
         self.capsules = tuple(capsules)
         self._data = arm.model.createData()
         self._joint = np.array([c.joint for c in capsules], dtype=int)
+        #: The joints carrying capsules, and each capsule's index among them.
+        placed, self._placed_of = np.unique(self._joint, return_inverse=True)
+        self._placed = [int(j) for j in placed]
         self._ends = np.stack([np.stack([c.a, c.b]) for c in capsules])  # (C, 2, 3)
         self.radius = np.array([c.radius for c in capsules])
         #: Indices of the capsules that move with the arm, and of the locked links' ones.
@@ -215,11 +218,12 @@ class ArmBodies:
     def path_ends(self, path: np.ndarray) -> np.ndarray:
         """The capsules' ends (P, C, 2, 3) m along postures ``path`` (P, n) rad."""
         model, data = self.arm.model, self._data
-        placements = np.empty((len(path), model.njoints, 4, 4))
+        joints = self._placed
+        placements = np.empty((len(path), len(joints), 4, 4))
         for p, q in enumerate(path):
             pin.forwardKinematics(model, data, q)
-            placements[p] = [m.homogeneous for m in data.oMi]
-        at = placements[:, self._joint]  # (P, C, 4, 4)
+            placements[p] = [data.oMi[j].homogeneous for j in joints]
+        at = placements[:, self._placed_of]  # (P, C, 4, 4)
         return np.einsum("pcij,cej->pcei", at[:, :, :3, :3], self._ends) + at[:, :, None, :3, 3]
 
     def point_jacobians(self, q: np.ndarray, capsule: np.ndarray, points: np.ndarray) -> np.ndarray:
