@@ -1,0 +1,388 @@
+"""Obstacles and the arm's own body in the reach: the rows, the check, the answers.
+
+Every answer is checked independently of the reacher: the arm's capsules placed by
+pinocchio's forward kinematics of the joint path resampled 10 times denser, and their
+distances to the obstacles by coal (not the closed forms of the rows, nor the reacher's
+own check).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.metadata
+import json
+from pathlib import Path
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+from clirun import primopt
+from scriptfiles import load_script
+
+import primopt.reach.clearance as clearance
+from primopt.arm import ArmModel
+from primopt.database import read_database
+from primopt.errors import InputError
+from primopt.primitives import extract, load_primitives
+from primopt.reach.clearance import (
+    AskedClearance,
+    ClearanceRows,
+    asked_clearance,
+    default_self_collision,
+    feasible_fraction,
+    resampling,
+)
+from primopt.reach.reacher import Reacher, ReachSettings
+from primopt.scene import ArmBodies, load_scene
+
+HRP2 = ArmModel.bundled()
+
+
+def _capsule(a, b, r):
+    axis = b - a
+    length = max(np.linalg.norm(axis), 1e-12)
+    z = axis / length if np.linalg.norm(axis) > 1e-12 else np.array([0.0, 0.0, 1.0])
+    x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    return coal.Capsule(r, length), coal.Transform3s(
+        np.column_stack([x, np.cross(z, x), z]), 0.5 * (a + b)
+    )
+
+
+def _shape(ob):
+    d = ob.data
+    if ob.kind == "sphere":
+        return coal.Sphere(d["radius"]), coal.Transform3s(np.eye(3), d["center"])
+    if ob.kind == "box":
+        return coal.Box(*(2 * d["half"])), coal.Transform3s(d["rotation"], d["center"])
+    if ob.kind == "capsule":
+        return _capsule(d["a"], d["b"], d["radius"])
+    return coal.Halfspace(d["normal"], d["offset"]), coal.Transform3s.Identity()
+
+
+def least_distance(
+    arm: ArmModel, bodies: ArmBodies, scene, q: np.ndarray, dense: int = 10
+) -> float:
+    """The least coal distance (m) of the arm's moving capsules to the scene along q (J, n)."""
+    model, data = arm.model, arm.model.createData()
+    w = np.linspace(0.0, 1.0, (len(q) - 1) * dense + 1) * (len(q) - 1)
+    path = np.array([np.interp(w, np.arange(len(q)), q[:, h]) for h in range(arm.n)]).T
+    shapes = [_shape(ob) for ob in scene.obstacles]
+    least = np.inf
+    for posture in path:
+        pin.forwardKinematics(model, data, posture)
+        for cap in bodies.capsules:
+            if cap.joint == 0:
+                continue
+            place = data.oMi[cap.joint]
+            a = place.rotation @ cap.a + place.translation
+            b = place.rotation @ cap.b + place.translation
+            shape, where = _capsule(a, b, cap.radius)
+            for other, at in shapes:
+                res = coal.DistanceResult()
+                d = coal.distance(shape, where, other, at, coal.DistanceRequest(), res)
+                least = min(least, d)
+    return least
+
+
+@pytest.fixture(scope="module")
+def hrp2_source(small_grid):
+    """The HRP-2 ``small`` database (J = 30) and its primitives."""
+    out = small_grid(30)
+    return read_database(out), extract([out], k_max=15)
+
+
+def side_sphere(result, radius: float = 0.04, offset: float = 0.07) -> dict:
+    """A sphere beside the middle of an answer's hand path (the path passes within reach)."""
+    hand = result.hand
+    mid = hand[len(hand) // 2]
+    side = np.cross(hand[-1] - hand[0], [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    return {"spheres": [{"center": (mid + offset * side).tolist(), "radius": radius}]}
+
+
+def test_the_rows_are_the_distances_linearised(monkeypatch):
+    """A alpha - lower is d - bound at alpha, and A its derivative (finite differences)."""
+    rng = np.random.default_rng(5)
+    bodies = ArmBodies.of(HRP2)
+    scene = load_scene(
+        {
+            "spheres": [{"center": [0.35, -0.1, -0.25], "radius": 0.05}],
+            "boxes": [{"center": [0.3, -0.25, -0.35], "size": [0.1, 0.2, 0.1]}],
+            "planes": [{"normal": [0, 0, 1], "offset": -0.55}],
+        }
+    )
+    pairs = bodies.self_pairs(HRP2.rest_posture, 0.0)
+    asked = AskedClearance(scene, 0.02, True)
+    j, k = 6, 4
+    start = HRP2.rest_posture + rng.normal(0, 0.05, (j, HRP2.n))
+    phi = rng.normal(0, 0.2, (j, HRP2.n, k))
+    phi[0] = 0.0
+    rows = ClearanceRows(bodies, asked, pairs, start, phi)
+    alpha = rng.normal(0, 0.3, k)
+    monkeypatch.setattr(clearance, "ACTIVE_M", np.inf)  # every point and pair a row
+    monkeypatch.setattr(clearance, "feasible_fraction", lambda *a: 1.0)  # the whole distances
+    a_rows, lower = rows.rows(alpha, (np.zeros((0, k)), np.zeros(0), np.zeros(0)))
+    _, dist, bound, _ = rows.at(alpha)
+    keys = sorted(rows._set, key=lambda key: (dist - bound)[key])[: len(lower)]
+    assert np.allclose(a_rows @ alpha - lower, [dist[key] - bound[key] for key in keys], atol=1e-12)
+    h = 1e-6
+    for m in range(k):
+        step = np.zeros(k)
+        step[m] = h
+        plus = rows.distances(rows.postures(alpha + step))[0]
+        minus = rows.distances(rows.postures(alpha - step))[0]
+        numeric = np.array([(plus[key] - minus[key]) / (2 * h) for key in keys])
+        smooth = np.array([min(plus[key], minus[key]) > 1e-3 for key in keys])
+        assert np.allclose(a_rows[smooth, m], numeric[smooth], atol=1e-5)
+
+
+def test_the_rows_ask_the_share_a_step_can_give():
+    limits = (np.eye(2), -np.ones(2), np.ones(2))  # |alpha_k| <= 1
+    rows = np.array([[1.0, 0.0], [0.0, 1.0]])
+    assert feasible_fraction(rows, np.array([0.5, 0.5]), limits, np.zeros(2)) == 1.0
+    assert feasible_fraction(rows, np.array([4.0, 0.5]), limits, np.zeros(2)) == 0.25
+    against = np.array([[1.0, 0.0], [-1.0, 0.0]])  # normals that disagree: no step helps
+    assert feasible_fraction(against, np.array([0.5, 0.5]), limits, np.zeros(2)) is None
+
+
+def test_resampling_keeps_the_samples():
+    w = resampling(4, 3)
+    assert w.shape == (10, 4) and np.allclose(w.sum(axis=1), 1.0)
+    assert np.allclose(w[::3], np.eye(4))
+
+
+@pytest.mark.parametrize("solver", ["gn", "ipopt"])
+def test_a_reach_keeps_the_clearance_around_an_obstacle(hrp2_source, solver):
+    db, p = hrp2_source
+    reacher = Reacher(HRP2, p, ReachSettings(k=15, solver=solver))
+    bodies = ArmBodies.of(HRP2)
+    answered = 0
+    for i in (0, 1, 3, 4):
+        q0, target = db.q0[i], HRP2.hand(db.q[i][:, -1])
+        free = reacher.solve(q0, target)
+        scene = load_scene(side_sphere(free))
+        before = least_distance(HRP2, bodies, scene, free.q)
+        assert before < 0.02  # the unconstrained answer comes nearer: the scene matters
+        result = reacher.solve(q0, target, clearance=AskedClearance(scene, 0.02))
+        checked = least_distance(HRP2, bodies, scene, result.q)
+        assert result.status == "ok", (i, result.status, result.solver_status)
+        assert checked >= 0.02 - 1e-9, (i, checked)
+        assert result.clearance["min_clearance_m"] == pytest.approx(checked, abs=2e-3)
+        assert result.final_error_m <= 1e-4
+        answered += 1
+    assert answered == 4
+
+
+def test_an_answer_that_comes_too_near_is_never_ok(hrp2_source, monkeypatch):
+    """Without the rows (as if they were missing), the reacher's check still says no."""
+    db, p = hrp2_source
+    reacher = Reacher(HRP2, p, ReachSettings(k=15))
+    q0, target = db.q0[0], HRP2.hand(db.q[0][:, -1])
+    scene = load_scene(side_sphere(reacher.solve(q0, target)))
+    monkeypatch.setattr(ClearanceRows, "rows", lambda self, alpha, limits: None)
+    result = reacher.solve(q0, target, clearance=AskedClearance(scene, 0.02))
+    assert least_distance(HRP2, ArmBodies.of(HRP2), scene, result.q) < 0.02
+    assert result.status != "ok" and result.clearance["min_clearance_m"] < 0.02
+
+
+def test_an_ok_answer_needs_the_independent_check(hrp2_source, monkeypatch):
+    """Rows met by the closed forms are not enough: a check that says near makes it not ok."""
+    db, p = hrp2_source
+    reacher = Reacher(HRP2, p, ReachSettings(k=15))
+    q0, target = db.q0[0], HRP2.hand(db.q[0][:, -1])
+    asked = AskedClearance(load_scene(side_sphere(reacher.solve(q0, target))), 0.02)
+    assert reacher.solve(q0, target, clearance=asked).status == "ok"
+    near = clearance.Nearest(0.01, 1.0, 0.1, "link", "sphere0")
+    monkeypatch.setattr(clearance.PathCheck, "nearest", lambda self, path: (near, None))
+    result = reacher.solve(q0, target, clearance=asked)
+    assert result.status != "ok" and result.clearance["min_clearance_m"] == 0.01
+
+
+def test_a_target_or_start_inside_an_obstacle_is_refused(hrp2_source):
+    db, p = hrp2_source
+    reacher = Reacher(HRP2, p, ReachSettings(k=15))
+    q0, target = db.q0[0], HRP2.hand(db.q[0][:, -1])
+    scene = load_scene({"spheres": [{"center": target.tolist(), "radius": 0.03}]})
+    with pytest.raises(InputError, match="inside"):
+        reacher.solve(q0, target, clearance=AskedClearance(scene, 0.02))
+    start = load_scene({"spheres": [{"center": HRP2.hand(q0).tolist(), "radius": 0.03}]})
+    with pytest.raises(InputError, match="q0"):
+        reacher.solve(q0, target, clearance=AskedClearance(start, 0.02))
+
+
+def test_what_a_query_asks():
+    assert asked_clearance(HRP2) is None  # a bare arm: no self-collision by default
+    assert not default_self_collision(HRP2)
+    with pytest.raises(InputError, match="--clearance"):
+        asked_clearance(HRP2, clearance=0.05)
+    asked = asked_clearance(HRP2, {"planes": [{"normal": [0, 0, 1], "offset": -1}]}, 0.01)
+    assert asked.clearance_m == 0.01 and not asked.self_collision
+    with pytest.raises(InputError, match=r"--tasks\[2\].clearance"):
+        asked_clearance(HRP2, {"planes": []}, -0.1, where="--tasks[2].")
+    with pytest.raises(InputError, match="self_collision"):
+        asked_clearance(HRP2, None, None, "yes", where="--tasks[2].")
+
+
+@pytest.mark.e2e
+def test_reach_command_obstacles_and_tasks(hrp2_source, small_grid, tmp_path):
+    db, p = hrp2_source
+    prims = tmp_path / "p.h5"
+    assert primopt("extract", small_grid(30), prims, "--k-max", 15).returncode == 0
+    reacher = Reacher(HRP2, p, ReachSettings(k=15))
+    q0, target = db.q0[0], HRP2.hand(db.q[0][:, -1])
+    scene = side_sphere(reacher.solve(q0, target))
+    (tmp_path / "scene.json").write_text(json.dumps(scene))
+    args = ["reach", "--primitives", prims, "--k", 15, "--json"]
+    where = ["--q0=" + ",".join(map(str, q0)), "--target", ",".join(map(str, target))]
+    run = primopt(*args, *where, "--obstacles", tmp_path / "scene.json")
+    assert run.returncode == 0, run.stderr
+    answer = json.loads(run.stdout)
+    assert answer["status"] == "ok" and answer["min_clearance_m"] >= 0.02
+    assert set(answer["min_clearance_at"]) == {"sample", "time", "link", "obstacle"}
+    tasks = [
+        {"q0": q0.tolist(), "target": target.tolist(), "obstacles": "scene.json"},
+        {"q0": q0.tolist(), "target": target.tolist(), "obstacles": scene, "clearance": 0.01},
+        {"q0": q0.tolist(), "target": target.tolist(), "obstacles": {"cones": []}},
+    ]
+    (tmp_path / "tasks.json").write_text(json.dumps(tasks))
+    run = primopt(*args, "--tasks", tmp_path / "tasks.json")
+    lines = [json.loads(line) for line in run.stdout.splitlines()]
+    assert [line["status"] for line in lines] == ["ok", "ok", "error"]
+    assert lines[1]["clearance_m"] == 0.01 and "cones" in lines[2]["error"]
+    bad = primopt(*args, *where, "--obstacles", tmp_path / "tasks.json")
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+
+
+# ------------------------------------------------------------------------ humanoid arms
+ROBOTS_DIR = Path(
+    importlib.metadata.distribution("example-robot-data").locate_file(
+        "cmeel.prefix/share/example-robot-data/robots"
+    )
+)
+#: Humanoid arms (URDF, tip frame) and a target across the torso in their base frames, m.
+HUMANOIDS = {
+    "talos": ("talos_data/robots/talos_full_v2.urdf", "gripper_left_base_link", [0.35, -0.15, 0.1]),
+    "g1": ("g1_description/urdf/g1_29dof_rev_1_0.urdf", "left_rubber_hand", [0.3, -0.1, 0.0]),
+}
+
+
+def mesh_contacts(arm: ArmModel, urdf: Path, q: np.ndarray, dense: int = 10) -> int:
+    """How many postures of q (J, n) rad, resampled ``dense`` times, touch the robot's body.
+
+    The full URDF's collision meshes (pinocchio + coal collision tests), the locked joints at
+    the arm's values: the links moved by the arm's third joint on against every link it does
+    not move.
+    """
+    full = pin.buildModelFromUrdf(str(urdf))
+    geom = pin.buildGeomFromUrdf(full, str(urdf), pin.COLLISION, str(ROBOTS_DIR.parent.parent))
+    moved = {f.name for f in arm.model.frames if f.parentJoint >= 3}
+    still = {f.name for f in arm.model.frames if f.parentJoint == 0}
+    objects = geom.geometryObjects
+    arm_side = [i for i, g in enumerate(objects) if full.frames[g.parentFrame].name in moved]
+    body = [i for i, g in enumerate(objects) if full.frames[g.parentFrame].name in still]
+    for i in arm_side:
+        for j in body:
+            geom.addCollisionPair(pin.CollisionPair(i, j))
+    data, gdata = full.createData(), geom.createData()
+    w = np.linspace(0.0, len(q) - 1.0, (len(q) - 1) * dense + 1)
+    path = np.array([np.interp(w, np.arange(len(q)), q[:, h]) for h in range(arm.n)]).T
+    qf = pin.neutral(full)
+    for name, value in arm.locked.items():
+        qf[full.joints[full.getJointId(name)].idx_q] = value
+    touching = 0
+    for posture in path:
+        for name, value in zip(arm.joint_names, posture, strict=True):
+            qf[full.joints[full.getJointId(name)].idx_q] = value
+        touching += bool(pin.computeCollisions(full, data, geom, gdata, qf, True))
+    return touching
+
+
+def test_the_mesh_check_sees_a_contact():
+    """The humanoid test's check: TALOS's left arm raised is clear, lowered onto its side not."""
+    urdf, tip, _ = HUMANOIDS["talos"]
+    arm = ArmModel(ROBOTS_DIR / urdf, tip)
+    raised = np.zeros(arm.n)
+    raised[1] = 1.5  # arm_left_2_joint, rad: the arm away from the torso
+    lowered = raised.copy()
+    lowered[1] = arm.model.lowerPositionLimit[1]  # the arm down along the torso
+    assert mesh_contacts(arm, ROBOTS_DIR / urdf, np.array([raised, raised])) == 0
+    assert mesh_contacts(arm, ROBOTS_DIR / urdf, np.array([raised, lowered])) > 0
+
+
+@pytest.mark.slow
+@pytest.mark.e2e
+@pytest.mark.parametrize("name", sorted(HUMANOIDS))
+def test_a_humanoid_arm_goes_around_its_body_or_not_at_all(name, tmp_path):
+    """A target across the torso: ``ok`` only around the body (its meshes), else not ``ok``."""
+    urdf, tip, target = HUMANOIDS[name]
+    db_path, prims = tmp_path / "db.h5", tmp_path / "p.h5"
+    args = ["--model", ROBOTS_DIR / urdf, "--tip-frame", tip, "--grid", "small"]
+    build = ["--samples", 12, "--workers", 1, "--no-compile", "--quiet"]
+    run = primopt("build-db", db_path, *args, *build)
+    assert run.returncode == 0, run.stderr
+    assert primopt("extract", db_path, prims, "--k-max", 8).returncode == 0
+    arm = ArmModel(ROBOTS_DIR / urdf, tip)
+    asked = asked_clearance(arm)
+    assert asked is not None and asked.self_collision  # on by default for a humanoid's arm
+    reacher = Reacher(arm, load_primitives(prims), ReachSettings(k=8))
+    q0 = read_database(db_path).q0[0]
+    try:
+        result = reacher.solve(q0, np.array(target), clearance=asked)
+    except InputError:
+        return  # refused: fine
+    if result.status == "ok":
+        assert result.clearance["min_self_clearance_m"] >= asked.clearance_m
+        assert mesh_contacts(arm, ROBOTS_DIR / urdf, result.q) == 0, target
+
+
+def test_self_collision_is_on_by_default_for_a_body_not_for_a_hand():
+    """On when locked links lie off the tip's subtree (TALOS's torso), not for a gripper's."""
+    panda = ArmModel(ROBOTS_DIR / "panda_description/urdf/panda.urdf", "panda_hand")
+    assert panda.locked and not panda.locked_body  # its fingers, below the hand
+    assert not default_self_collision(panda) and asked_clearance(panda) is None
+    urdf, tip, _ = HUMANOIDS["talos"]
+    talos = ArmModel(ROBOTS_DIR / urdf, tip)
+    assert "torso_1_joint" in talos.locked_body
+    assert not any(name.startswith("gripper_left") for name in talos.locked_body)
+    assert default_self_collision(talos) and asked_clearance(talos).self_collision
+    assert asked_clearance(talos, self_collision=False) is None
+
+
+def test_bench_scenes_tiny(hrp2_source):
+    """The benchmark's rows on two tasks: counts that add up, no colliding ok answer."""
+    db, p = hrp2_source
+    bench = load_script("bench_scenes")
+    reacher = Reacher(HRP2, p, ReachSettings(k=15))
+    tasks = [(db.q0[i], HRP2.hand(db.q[i][:, -1])) for i in (0, 4)]
+    args = argparse.Namespace(clearance=0.02, drop=0.005, box=0.05, pole=0.02, side=0.08)
+    rows = bench.bench_scenes(reacher, tasks, args)
+    assert set(rows) == set(bench.SCENES)
+    for row in rows.values():
+        assert row["answered"] + row["refused"] == 2
+        assert row["colliding_ok"] == 0
+        assert sum(row.get("statuses", {}).values()) == row["answered"]
+
+
+def test_a_scene_is_drawn_in_rerun():
+    """Every kind of obstacle logs under /scene/obstacles (a recording in memory)."""
+    import rerun as rr
+
+    from primopt.viz.robot import log_obstacles
+
+    rec = rr.RecordingStream("primopt-test")
+    memory = rec.memory_recording()
+    scene = load_scene(
+        {
+            "spheres": [{"center": [0.3, 0, 0], "radius": 0.05}],
+            "boxes": [{"center": [0.2, 0, 0], "size": [0.1, 0.1, 0.1]}],
+            "capsules": [{"a": [0, 0, 0], "b": [0, 0, 0.3], "radius": 0.02}],
+            "planes": [{"normal": [0, 0, -1], "offset": 0.5}],
+        }
+    ).to_dict()
+    log_obstacles(rec, scene)
+    rec.flush()
+    data = memory.drain_as_bytes()
+    for kind in ("spheres", "boxes", "capsules", "planes"):
+        assert f"scene/obstacles/{kind}".encode() in data
