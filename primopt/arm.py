@@ -59,6 +59,10 @@ BUNDLED = {
     "hrp2": BundledModel("hrp2_right_arm.urdf", "palm", (-0.2, -0.1, 0.0, -0.9, 0.0, 0.0)),
 }
 
+#: The chains ``--chain`` names: the arm alone (the default rule of :func:`_chain`), or the
+#: torso and the arm from the URDF's root link (a humanoid's pelvis, fixed to its feet).
+CHAINS = ("arm", "torso+arm")
+
 #: Time constant tau_D of the default damping of joints whose URDF damping is zero, s:
 #: D_h = sqrt(M_hh M_max) / tau_D (:func:`default_damping`; measured in ``docs/model.md``).
 DAMPING_TIME = 0.3
@@ -181,8 +185,18 @@ class ArmSpec:
         damping: tuple[float, ...] | None = None,
         rest_posture: tuple[float, ...] | None = None,
         gravity: bool = False,
+        chain: str = "arm",
     ) -> ArmSpec:
-        """The spec of ``model``: a bundled name (``hrp2``) or a URDF path (then ``tip_frame``)."""
+        """The spec of ``model``: a bundled name (``hrp2``) or a URDF path (then ``tip_frame``).
+
+        ``chain`` one of :data:`CHAINS`: ``torso+arm`` makes the URDF's root link (a
+        humanoid's pelvis) the base frame, so that every movable joint from it to the tip (the
+        torso's and the arm's) is actuated; the legs, off that chain, stay locked.
+        """
+        if chain not in CHAINS:
+            raise InputError("--chain", chain, f"one of {', '.join(CHAINS)}")
+        if chain != "arm" and base_frame is not None:
+            raise InputError("--base-frame", base_frame, f"none with --chain {chain}")
         if model in BUNDLED:
             entry = BUNDLED[model]
             path = MODELS_DIR / entry.urdf
@@ -205,6 +219,8 @@ class ArmSpec:
             raise ModelError(f"URDF file not found: {path}") from None
         except (OSError, UnicodeDecodeError) as exc:
             raise ModelError(f"cannot read URDF {path}: {exc}") from exc
+        if chain == "torso+arm":
+            base_frame = root_link(text, path.name)
         return cls(
             urdf=text,
             tip_frame=tip,
@@ -752,6 +768,21 @@ def _branches(model: pin.Model, joint: int, child: int) -> bool:
     return any(int(model.parents[j]) == joint and j != child for j in range(1, model.njoints))
 
 
+def root_link(text: str, label: str = "<urdf>") -> str:
+    """The root link of a URDF (the one link that is no joint's child): a humanoid's pelvis."""
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise ModelError(f"cannot load URDF {label}: {exc}") from exc
+    children = {str(c.get("link")) for c in root.iter("child")}
+    roots = [
+        str(link.get("name")) for link in root.iter("link") if link.get("name") not in children
+    ]
+    if len(roots) != 1:
+        raise ModelError(f"{label}: {len(roots)} root links {roots}, expected one")
+    return roots[0]
+
+
 def _parent_link(text: str, joint: str, label: str) -> str:
     """The parent link of URDF joint ``joint``."""
     for element in ET.fromstring(text).iter("joint"):
@@ -833,6 +864,7 @@ def _reroot(model: pin.Model, base: str, label: str) -> np.ndarray:
         if f.parentJoint == 0:
             f.placement = inv * f.placement
             model.frames[i] = f
+    model.inertias[0] = inv.act(model.inertias[0])  # what is fixed to the base, in its frame
     gravity = model.gravity
     gravity.linear = inv.rotation @ np.array(gravity.linear)
     model.gravity = gravity

@@ -75,15 +75,31 @@ class SymbolicChain:
             out.append((ca.SX(rot) @ _rotation(self.axes[j], q[j - 1]), ca.SX(trans)))
         return out
 
-    def tip_pose(self, q: ca.SX) -> tuple[ca.SX, ca.SX]:
-        """Tip frame rotation (3, 3) and position (3,) m in the world (base) frame."""
+    def world_poses(self, q: ca.SX) -> list[tuple[ca.SX, ca.SX]]:
+        """Per joint j (0: the universe): rotation (3, 3) and position (3,) m in the world."""
         local = self._joint_transforms(q)
         world: list[tuple[ca.SX, ca.SX]] = [local[0]]
         for j in range(1, len(self.parents)):
             rp, pp = world[self.parents[j]]
             rj, pj = local[j]
             world.append((rp @ rj, pp + rp @ pj))
-        rj, pj = world[self.tip_joint]
+        return world
+
+    def centre_of_mass(self, q: ca.SX) -> ca.SX:
+        """The centre of mass (3,) m in the world of every body, the universe's included.
+
+        The universe's body holds what is fixed to the world (in a reduced model, the links
+        of the locked joints next to it), which pinocchio's ``centerOfMass`` leaves out.
+        """
+        moments, total = ca.SX.zeros(3), 0.0
+        for (rot, pos), (mass, lever, _) in zip(self.world_poses(q), self.inertias, strict=True):
+            moments += mass * (pos + rot @ ca.SX(lever))
+            total += mass
+        return moments / total
+
+    def tip_pose(self, q: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """Tip frame rotation (3, 3) and position (3,) m in the world (base) frame."""
+        rj, pj = self.world_poses(q)[self.tip_joint]
         return rj @ ca.SX(self.tip_placement[0]), pj + rj @ ca.SX(self.tip_placement[1])
 
     def tip_position(self, q: ca.SX) -> ca.SX:

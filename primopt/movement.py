@@ -112,6 +112,10 @@ class Movement:
         Wall-clock seconds spent in the solver.
     final_error_m
         Distance from the hand at T to the target, m.
+    balance
+        For a standing robot's movement, its balance check
+        (:meth:`primopt.balance.check.BalanceReport.to_dict`: ``com_margin_m``,
+        ``zmp_margin_m``, ``balance_margin_m``); None otherwise.
     """
 
     task: Task
@@ -126,6 +130,7 @@ class Movement:
     cost: float
     solve_s: float
     final_error_m: float
+    balance: dict[str, float] | None = None
 
     @property
     def converged(self) -> bool:

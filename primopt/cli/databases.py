@@ -3,7 +3,8 @@
 May use: :mod:`primopt.cli.options`, :mod:`primopt.cli.output`, :mod:`primopt.store`,
 :mod:`primopt.errors`; inside the commands :mod:`primopt.movement`, :mod:`primopt.synthesis`
 (the OCP, the build), :mod:`primopt.tasks` (grids, sequence, placement), :mod:`primopt.database`,
-:mod:`primopt.paper.summary`, :mod:`primopt.files` (the arm checks).
+:mod:`primopt.paper.summary`, :mod:`primopt.files` (the arm checks), :mod:`primopt.balance`
+(the support polygon's margin range).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import sys
 from pathlib import Path
 
 from primopt.cli.options import (
+    add_balance_option,
     add_model_options,
     add_scheduler_tls,
     check_reachable,
@@ -38,6 +40,7 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
 
     config = synthesis_config(args, args.samples)
     arm = config.arm()
+    _check_balance(config, arm)
     q0 = arm.check_posture("--q0", args.q0)
     check_reachable(arm, as_vector("--target", args.target, 3), "--target")
     movement, _ = synthesizer(config).solve(Task(q0, args.target, args.duration))
@@ -52,6 +55,7 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
         "q": movement.q.tolist(),
         "hand": movement.hand.tolist(),
         "u": movement.u.tolist(),
+        **(movement.balance or {}),
     }
     if args.json:
         print_json(result)
@@ -59,8 +63,27 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
         print(
             f"{movement.status}: cost {movement.cost:.4g}, {movement.iterations} iterations, "
             f"{movement.solve_s:.2f} s, final hand error {movement.final_error_m * 1e3:.4f} mm"
+            + _balance_line(movement.balance)
         )
     return 0 if movement.converged else 1
+
+
+def _check_balance(config: object, arm: object) -> None:
+    """Refuse a ``--balance-margin`` outside the range of the arm's feet (before any solve)."""
+    if config.balance_margin is not None:
+        from primopt.balance.support import support_polygon
+
+        support_polygon(arm).check_margin(config.balance_margin)
+
+
+def _balance_line(balance: dict[str, float] | None) -> str:
+    """The balance of a movement for the text output ("" without one)."""
+    if balance is None:
+        return ""
+    com, asked, zmp = (
+        balance[k] * 1e3 for k in ("com_margin_m", "balance_margin_m", "zmp_margin_m")
+    )
+    return f", CoM margin {com:.1f} mm (asked {asked:.1f}), ZMP margin {zmp:.1f} mm"
 
 
 def cmd_build_db(args: argparse.Namespace) -> int:
@@ -87,6 +110,7 @@ def cmd_build_db(args: argparse.Namespace) -> int:
     # a batch amortises the one-off ~8 s compile of the NLP functions (cached on disk)
     config = synthesis_config(args, args.samples, compile=args.compile)
     arm = config.arm()  # a bad model fails here, before a cluster is started
+    _check_balance(config, arm)
     if args.targets is not None:
         targets = read_targets(args.targets)
         check_reachable(arm, targets.points, "--targets")
@@ -218,6 +242,7 @@ def _add_solve_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--samples", type=int_in(MAX_SAMPLES, 2), default=100, help="samples J [100]")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     add_model_options(p)
+    add_balance_option(p)
     p.set_defaults(func=cmd_synthesize)
 
     p = sub.add_parser("build-db", help="build a database of optimal movements (Dask)")
@@ -253,6 +278,7 @@ def _add_solve_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--forward", type=number_list, help="forward axis X,Y,Z of the grid [base x]")
     p.add_argument("--up", type=number_list, help="up axis X,Y,Z of the grid [against gravity]")
     add_model_options(p)
+    add_balance_option(p)
     p.set_defaults(func=cmd_build_db)
 
 

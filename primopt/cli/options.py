@@ -112,7 +112,7 @@ MAX_QUERIES = 100_000
 
 
 #: The arm options besides ``--model`` (they select inside the URDF ``--model`` names).
-ARM_OPTIONS = ("tip_frame", "joints", "base_frame", "locked", "damping")
+ARM_OPTIONS = ("tip_frame", "joints", "base_frame", "chain", "locked", "damping")
 
 
 #: What ``--max-iter`` (synthesize, build-db) is.
@@ -129,6 +129,11 @@ def add_model_options(p: argparse.ArgumentParser, *, override: bool = False) -> 
     )
     p.add_argument(
         "--base-frame", help="frame of targets and hand positions [parent link of the chain]"
+    )
+    p.add_argument(
+        "--chain",
+        choices=("arm", "torso+arm"),
+        help="arm: the arm alone; torso+arm: torso and arm from the root link (pelvis) [arm]",
     )
     p.add_argument(
         "--locked", type=_locked, help="values of locked joints NAME=VALUE,... [0, in limits]"
@@ -153,6 +158,39 @@ def add_model_options(p: argparse.ArgumentParser, *, override: bool = False) -> 
         )
 
 
+#: The default ``--balance-margin`` of a ``--chain torso+arm`` arm, m (the value of
+#: :data:`primopt.balance.support.DEFAULT_MARGIN_M`, stated here so that ``--help`` loads no
+#: NumPy; tests check that they agree).
+DEFAULT_BALANCE_MARGIN_M = 0.02
+
+
+def add_balance_option(p: argparse.ArgumentParser) -> None:
+    """Add ``--balance-margin M`` (the CoM kept M m inside the feet's support polygon)."""
+    p.add_argument(
+        "--balance-margin",
+        type=_finite_float,
+        metavar="M",
+        help="keep the whole robot's centre of mass M m inside its feet's support polygon "
+        f"at every sample [{DEFAULT_BALANCE_MARGIN_M} with --chain torso+arm, else off]",
+    )
+
+
+def _finite_float(text: str) -> float:
+    """Argparse type: a finite number (its range is checked where it is known)."""
+    value = _parse(text, float, "a number")
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
+def balance_margin(args: argparse.Namespace) -> float | None:
+    """The asked ``--balance-margin`` (m), its default for a whole-body chain, or None."""
+    margin = getattr(args, "balance_margin", None)
+    if margin is None and getattr(args, "chain", None) == "torso+arm":
+        return DEFAULT_BALANCE_MARGIN_M
+    return margin
+
+
 def arm_spec(args: argparse.Namespace) -> object:
     """The :class:`~primopt.arm.ArmSpec` of the model options."""
     from primopt.arm import ArmSpec
@@ -167,6 +205,7 @@ def arm_spec(args: argparse.Namespace) -> object:
         damping=None if args.damping is None else tuple(args.damping),
         rest_posture=None if rest is None else tuple(rest),
         gravity=bool(getattr(args, "gravity", False)),
+        chain=getattr(args, "chain", None) or "arm",
     )
 
 
@@ -185,7 +224,9 @@ def synthesis_config(args: argparse.Namespace, samples: int = 100, compile: bool
         soft_limits=args.soft_limits,
         max_iter=getattr(args, "max_iter", OCPSettings.max_iter),
     )
-    return SynthesisConfig(model=arm_spec(args), settings=settings)
+    return SynthesisConfig(
+        model=arm_spec(args), settings=settings, balance_margin=balance_margin(args)
+    )
 
 
 def check_reachable(arm: object, points: object, what: str) -> None:

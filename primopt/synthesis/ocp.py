@@ -14,7 +14,8 @@ cached in the private folder of :mod:`primopt.codegen`; without a working compil
 the same NLP is solved uncompiled.
 May use: numpy, casadi, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.ik`,
 :mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.synthesis.muscle`,
-:mod:`primopt` (the version), :mod:`primopt.codegen` (the cache of compiled NLPs).
+:mod:`primopt` (the version), :mod:`primopt.codegen` (the cache of compiled NLPs),
+:mod:`primopt.balance.standing` (the CoM rows of a standing robot).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import numpy as np
 
 from primopt import codegen
 from primopt.arm import ArmModel, ArmSpec
+from primopt.balance.standing import StandingBalance
 from primopt.errors import InputError
 from primopt.ik import solve_ik
 from primopt.metrics import min_jerk_profile
@@ -192,6 +194,10 @@ class SynthesisConfig:
     rest_posture
         Reference posture of the gains, shape (n,), rad; None: the arm's own
         (:attr:`primopt.arm.ArmModel.rest_posture`).
+    balance_margin
+        The robot's balance, m: the whole robot's centre of mass kept this far inside the
+        support polygon of its feet at every collocation point
+        (:class:`primopt.balance.standing.StandingBalance`); None: no balance rows.
     """
 
     model: str | ArmSpec = "hrp2"
@@ -200,6 +206,7 @@ class SynthesisConfig:
     muscles: MuscleParams = MuscleParams()
     settings: OCPSettings = OCPSettings()
     rest_posture: tuple[float, ...] | None = None
+    balance_margin: float | None = None
 
     def arm(self) -> ArmModel:
         """Load the arm model."""
@@ -235,6 +242,7 @@ class SynthesisConfig:
             "muscles": {"te": muscles.te, "ta": muscles.ta, "gains": list(muscles.gains)},
             "ocp": self.settings.to_dict(),
             **({} if gains_posture == record["rest_posture"] else {"rest_posture": gains_posture}),
+            **({} if self.balance_margin is None else {"balance_margin_m": self.balance_margin}),
             "arm": record,
         }
 
@@ -248,7 +256,9 @@ def _json_limits(values: np.ndarray) -> list[float | None]:
 def synthesizer(config: SynthesisConfig) -> Synthesizer:
     """The solver of ``config``, built once per process (a Dask worker keeps it across tasks)."""
     arm = config.arm()
-    return Synthesizer(arm, config.resolved_muscles(arm), config.settings)
+    margin = config.balance_margin
+    balance = None if margin is None else StandingBalance(arm, margin)
+    return Synthesizer(arm, config.resolved_muscles(arm), config.settings, balance=balance)
 
 
 def solve_task(config: SynthesisConfig, task: Task) -> Movement:
@@ -316,6 +326,10 @@ class Synthesizer:
     track_weight
         Build the tracking form instead (see :meth:`track`): the cost adds
         ``track_weight * integral of |q - q_ref|^2 dt`` (per rad^2 s), q_ref a parameter.
+    balance
+        The balance of a standing robot: its CoM margins >= its margin at every collocation
+        point (rows after the equations), each movement checked by pinocchio on the full
+        model (``Unbalanced`` if it fails); None: none.
     """
 
     def __init__(
@@ -324,6 +338,7 @@ class Synthesizer:
         muscles: MuscleParams,
         settings: OCPSettings | None = None,
         track_weight: float | None = None,
+        balance: StandingBalance | None = None,
     ) -> None:
         if muscles.gains is None:
             raise InputError(
@@ -334,6 +349,7 @@ class Synthesizer:
         if track_weight is not None and not (np.isfinite(track_weight) and track_weight > 0):
             raise InputError("track_weight", track_weight, "a positive weight per rad^2 s")
         self.arm, self.muscles, self.track_weight = arm, muscles, track_weight
+        self.balance = balance
         self.settings = settings or OCPSettings()
         self.layout = _Layout(arm.n, self.settings.points)
         self._build()
@@ -380,6 +396,9 @@ class Synthesizer:
             fdd[:, last],
             v["q"][:, 0] - q0,
         )
+        self.equations = int(g.shape[0])
+        if self.balance is not None:  # the CoM margins of every point, >= the margin
+            g = ca.vertcat(g, ca.vec(self.balance.rows.margins.map(nodes)(v["q"])))
         weights = ca.DM(self._quadrature())
         effort = v["u"]
         if self.arm.gravity:  # the separation principle: the static effort is not minimised
@@ -505,12 +524,26 @@ class Synthesizer:
         if self.track_weight is not None:
             raise InputError("solve", "a tracking synthesizer", "track() for tracking")
         q0 = self.arm.check_posture("q0", task.q0, self.settings.limit_margin)
+        self._check_balanced(q0)
         p = np.concatenate([q0, task.target, [task.duration]])
         x0 = self.initial_guess(task) if warm is None else warm
         w, stats, cost, elapsed = self._run(x0, p)
         if self.settings.soft_limits > 0:  # the movement's cost is its effort alone
             cost = float(self._effort(w, p))
         return self._movement(task, w, stats, cost, elapsed), w
+
+    def _check_balanced(self, q0: np.ndarray) -> None:
+        """Refuse a start posture whose CoM is not the asked margin inside the feet."""
+        if self.balance is None:
+            return
+        margin = float(np.min(self.balance.rows.values(q0)[0]))
+        if margin < self.balance.margin:
+            raise InputError(
+                "q0",
+                np.round(q0, 4).tolist(),
+                f"a posture whose centre of mass is {self.balance.margin} m inside the feet "
+                f"(its CoM margin: {margin:.4f} m)",
+            )
 
     def track(self, q_ref: object, duration: float = 1.0) -> tuple[Movement, float]:
         """The least-effort commands that make the arm follow the joint path ``q_ref``.
@@ -577,14 +610,16 @@ class Synthesizer:
         The movement starts at rest in static equilibrium: with gravity, the muscle forces at
         t = 0 are :meth:`holding_forces` of the start posture (no fall at t = 0).
         """
-        lbg = np.zeros(self.ng)
+        lbg, ubg = np.zeros(self.ng), np.zeros(self.ng)
+        if self.balance is not None:
+            lbg[self.equations :], ubg[self.equations :] = self.balance.margin, np.inf
         lbw, ubw = self.lbw, self.ubw
         if self.arm.gravity:
             lbw, ubw = lbw.copy(), ubw.copy()
             at_start = self.layout.offsets["F"]  # node 0 comes first
             lbw[at_start] = ubw[at_start] = self.holding_forces(p[: self.arm.n])
         start = time.perf_counter()
-        sol = self.solver(x0=x0, p=p, lbx=lbw, ubx=ubw, lbg=lbg, ubg=lbg)
+        sol = self.solver(x0=x0, p=p, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
         elapsed = time.perf_counter() - start
         return np.array(sol["x"]).ravel(), self.solver.stats(), float(sol["f"]), elapsed
 
@@ -628,6 +663,12 @@ class Synthesizer:
         status = str(stats["return_status"])
         if status in CONVERGED_STATUSES and error > self.settings.final_tol_m:
             status = "Target_Missed"
+        balance = None
+        if self.balance is not None:
+            report = self.balance.report(np.linspace(0.0, task.duration, len(q)), q)
+            balance = report.to_dict()
+            if status in CONVERGED_STATUSES and not report.ok:
+                status = "Unbalanced"
         return Movement(
             task=task,
             t=np.linspace(0.0, task.duration, self.settings.samples),
@@ -641,4 +682,5 @@ class Synthesizer:
             cost=cost,
             solve_s=elapsed,
             final_error_m=error,
+            balance=balance,
         )

@@ -1,0 +1,63 @@
+"""The balance rows: the whole robot's centre of mass inside the shrunk support polygon.
+
+The centre of mass c(q) of every link of the robot, the locked ones included, is written
+once in CasADi (:meth:`primopt.dynamics.SymbolicChain.centre_of_mass` of the arm's reduced
+model: its universe body carries the links the arm leaves, at their locked values), projected
+on the ground (:class:`primopt.balance.support.SupportPolygon`'s frame) and turned into the
+margins to the polygon's edges, one row per edge:
+
+    m(q) = b - N E' (c(q) - o) >= M        (E = (e1, e2) the ground axes, o its origin)
+
+for a margin M. The optimal-control problem imposes them at every collocation point, the
+reach at every sample (the Ipopt NLP's rows, and their values and Jacobians for the
+Gauss-Newton path).
+
+May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.balance.support`.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from primopt.arm import ArmModel
+from primopt.balance.support import SupportPolygon
+
+
+class BalanceRows:
+    """The margins of the CoM projection to the support polygon's edges, in CasADi.
+
+    Parameters
+    ----------
+    arm
+        The arm (its reduced model, the locked links' masses on its universe body).
+    support
+        The support polygon of its feet.
+    """
+
+    def __init__(self, arm: ArmModel, support: SupportPolygon) -> None:
+        self.arm, self.support, self.rows = arm, support, len(support.offsets)
+        q = ca.SX.sym("q", arm.n)
+        com = arm.symbolic.centre_of_mass(q)
+        #: ``centre_of_mass(q) -> c`` (3,) m in the base frame.
+        self.centre_of_mass = ca.Function("centre_of_mass", [q], [com], ["q"], ["com"])
+        ground = ca.DM(support.axes[:, :2]).T @ (com - ca.DM(support.origin))
+        margins = ca.DM(support.offsets) - ca.DM(support.normals) @ ground
+        #: ``margins(q) -> m`` (E,) m: each edge's distance from the CoM projection inside.
+        self.margins = ca.Function("com_margins", [q], [margins], ["q"], ["m"])
+        #: ``margins_jacobian(q) -> d m / d q`` (E, n) m/rad.
+        self.margins_jacobian = ca.Function(
+            "com_margins_jacobian", [q], [ca.jacobian(margins, q)], ["q"], ["J"]
+        )
+        self._maps: dict[int, tuple[ca.Function, ca.Function]] = {}
+
+    def values(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Margins (J, E) m and their Jacobians (J, E, n) m/rad at postures ``q`` (J, n) rad."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        count = len(q)
+        if count not in self._maps:
+            self._maps[count] = (self.margins.map(count), self.margins_jacobian.map(count))
+        margins, jacobian = self._maps[count]
+        values = np.array(margins(q.T)).T
+        jac = np.array(jacobian(q.T)).reshape(self.rows, count, self.arm.n)
+        return values, jac.transpose(1, 0, 2)

@@ -1,0 +1,44 @@
+"""A standing robot's balance as a movement's solvers and checks need it, built once per arm.
+
+What an asked ``--balance-margin`` M brings together for an arm whose robot stands on its
+feet: the support polygon (:mod:`primopt.balance.support`), the CoM rows the solvers impose
+(:mod:`primopt.balance.rows`) and the independent check of a movement by pinocchio on the
+full model (:mod:`primopt.balance.check`).
+
+May use: numpy, :mod:`primopt.arm`, :mod:`primopt.balance.support`,
+:mod:`primopt.balance.rows`, :mod:`primopt.balance.check`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from primopt.arm import ArmModel
+from primopt.balance.check import BalanceReport, FullRobot, balance_report
+from primopt.balance.rows import BalanceRows
+from primopt.balance.support import support_polygon
+
+
+class StandingBalance:
+    """The balance asked of an arm's movements: the CoM ``margin`` m inside the feet.
+
+    Parameters
+    ----------
+    arm
+        The arm (its robot stands on the feet its URDF gives, legs locked).
+    margin
+        The asked margin M, m, in [0, the polygon's largest margin) (an InputError naming
+        that range otherwise).
+    name
+        What the user called the margin, for messages.
+    """
+
+    def __init__(self, arm: ArmModel, margin: float, name: str = "--balance-margin") -> None:
+        self.support = support_polygon(arm)
+        self.margin = self.support.check_margin(margin, name)
+        self.rows = BalanceRows(arm, self.support)
+        self.robot = FullRobot(arm)
+
+    def report(self, t: np.ndarray, q: np.ndarray) -> BalanceReport:
+        """The balance of the movement ``q`` (J, n) rad at times ``t`` (J,) s (pinocchio)."""
+        return balance_report(self.robot, self.support, t, q, self.margin)

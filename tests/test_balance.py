@@ -1,0 +1,213 @@
+"""Balance of a standing humanoid: the whole-body chain, the CoM rows, the support polygon.
+
+Every number is checked against an independent reference: pinocchio's ``centerOfMass`` and
+``rnea`` on the full URDF (free-flyer root), finite differences, the sole boxes of the URDF.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import json
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from clirun import primopt
+
+from primopt.arm import ArmSpec
+from primopt.balance.check import FullRobot, balance_report
+from primopt.balance.rows import BalanceRows
+from primopt.balance.standing import StandingBalance
+from primopt.balance.support import DEFAULT_MARGIN_M, support_polygon
+from primopt.cli.options import DEFAULT_BALANCE_MARGIN_M
+from primopt.errors import InputError
+
+ROBOTS = Path(
+    importlib.metadata.distribution("example-robot-data").locate_file(
+        "cmeel.prefix/share/example-robot-data/robots"
+    )
+)
+TALOS = ROBOTS / "talos_data/robots/talos_full_v2.urdf"
+TALOS_BOX = ROBOTS / "talos_data/robots/talos_full_v2_box.urdf"
+G1 = ROBOTS / "g1_description/urdf/g1_29dof_rev_1_0.urdf"
+TORSO_AND_ARM = ["torso_1_joint", "torso_2_joint"] + [f"arm_right_{i}_joint" for i in range(1, 8)]
+
+
+def whole_body(urdf: Path = TALOS, tip: str = "gripper_right_base_link", **kw):
+    return ArmSpec.resolve(str(urdf), tip_frame=tip, chain="torso+arm", **kw).load()
+
+
+@pytest.fixture(scope="module")
+def talos():
+    return whole_body()
+
+
+def reference_com(urdf: Path, arm, q: np.ndarray) -> np.ndarray:
+    """The CoM (3,) m of the full URDF (free-flyer root at the origin) in the base frame."""
+    full = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    data = full.createData()
+    qf = pin.neutral(full)
+    for name, value in [*arm.locked.items(), *zip(arm.joint_names, q, strict=True)]:
+        qf[full.joints[full.getJointId(name)].idx_q] = value
+    com = pin.centerOfMass(full, data, qf)
+    pin.framesForwardKinematics(full, data, qf)
+    return data.oMf[full.getFrameId(arm.base_frame)].actInv(com)
+
+
+def test_the_torso_and_arm_chain_starts_at_the_pelvis(talos):
+    assert talos.joint_names == TORSO_AND_ARM and talos.base_frame == "base_link"
+    assert any(name.startswith("leg_") for name in talos.locked)
+    with pytest.raises(InputError, match="--base-frame"):
+        ArmSpec.resolve(
+            str(TALOS),
+            tip_frame="gripper_right_base_link",
+            chain="torso+arm",
+            base_frame="torso_2_link",
+        )
+    with pytest.raises(InputError, match="--chain"):
+        ArmSpec.resolve(str(TALOS), tip_frame="gripper_right_base_link", chain="legs")
+
+
+@pytest.mark.parametrize(
+    "urdf, tip, bent",
+    [
+        (TALOS, "gripper_right_base_link", {}),
+        (TALOS, "gripper_right_base_link", {"leg_left_4_joint": 0.6, "head_1_joint": 0.5}),
+        (G1, "right_wrist_yaw_link", {}),
+    ],
+    ids=["talos", "talos-bent-knee", "g1"],
+)
+def test_the_com_expression_is_the_full_models(urdf, tip, bent):
+    arm = whole_body(urdf, tip, locked=tuple(bent.items()))
+    rows = BalanceRows(arm, support_polygon(arm))
+    robot = FullRobot(arm)
+    rng = np.random.default_rng(7)
+    for q in rng.uniform(arm.lower, arm.upper, (5, arm.n)):
+        reference = reference_com(urdf, arm, q)
+        np.testing.assert_allclose(np.array(rows.centre_of_mass(q)).ravel(), reference, atol=1e-12)
+        np.testing.assert_allclose(robot.centre_of_mass(q), reference, atol=1e-12)
+
+
+def test_the_com_of_an_arm_only_chain_is_the_whole_robots_too():
+    arm = ArmSpec.resolve(str(TALOS), tip_frame="gripper_right_base_link").load()
+    assert arm.base_frame == "torso_2_link"  # the base moved away from the URDF's root
+    rows = BalanceRows(arm, support_polygon(arm))
+    q = np.random.default_rng(2).uniform(arm.lower, arm.upper)
+    reference = reference_com(TALOS, arm, q)
+    np.testing.assert_allclose(np.array(rows.centre_of_mass(q)).ravel(), reference, atol=1e-12)
+
+
+def test_the_margins_jacobian_is_the_finite_differences(talos):
+    rows = BalanceRows(talos, support_polygon(talos))
+    q = np.random.default_rng(4).uniform(talos.lower, talos.upper, (3, talos.n))
+    values, jac = rows.values(q)
+    assert values.shape == (3, rows.rows) and jac.shape == (3, rows.rows, talos.n)
+    step = 1e-6
+    for j, qj in enumerate(q):
+        numeric = np.column_stack(
+            [
+                (rows.values(qj + step * e)[0][0] - rows.values(qj - step * e)[0][0]) / (2 * step)
+                for e in np.eye(talos.n)
+            ]
+        )
+        np.testing.assert_allclose(jac[j], numeric, atol=1e-8)
+
+
+def test_talos_support_polygon_is_its_two_sole_boxes(talos):
+    """The hull of both feet's sole rectangles (0.21 m x 0.13 m, the box URDF's) on the ground."""
+    support = support_polygon(talos)
+    assert support.feet == ("leg_left_6_link", "leg_right_6_link")
+    boxed = support_polygon(whole_body(TALOS_BOX))  # the same robot, boxes in its URDF
+    np.testing.assert_allclose(boxed.vertices, support.vertices, atol=1e-12)
+    full = pin.buildModelFromUrdf(str(TALOS))
+    data = full.createData()
+    pin.framesForwardKinematics(full, data, pin.neutral(full))
+    corners = []
+    for foot in support.feet:
+        ankle = data.oMf[full.getFrameId(foot)]
+        for dx in (-0.105, 0.105):
+            for dy in (-0.065, 0.065):
+                corners.append(ankle.act(np.array([dx, dy, -0.11])))
+    corners = np.array(corners)
+    # the ground: the soles' plane, z up; x, y the pelvis's
+    np.testing.assert_allclose(support.axes, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(support.origin[2], corners[:, 2].min(), atol=1e-12)
+    xs, ys = corners[:, 0], corners[:, 1]
+    expected = {(x, y) for x in (xs.min(), xs.max()) for y in (ys.min(), ys.max())}
+    assert len(support.vertices) == 4
+    for vertex in support.vertices:
+        assert min(np.hypot(vertex[0] - x, vertex[1] - y) for x, y in expected) < 1e-12
+    # the largest margin: half the narrower side of the rectangle the two feet span
+    half = 0.5 * min(xs.max() - xs.min(), ys.max() - ys.min())
+    assert support.largest_margin == pytest.approx(half, abs=1e-9)
+    inside = np.array([xs.mean(), ys.mean()])
+    assert support.margin(inside) == pytest.approx(half, abs=1e-12)
+    assert support.margin(np.array([xs.max() + 0.01, ys.mean()])) == pytest.approx(-0.01)
+
+
+def test_the_zmp_of_a_still_robot_is_its_com(talos):
+    """At rest the ZMP is the CoM's projection: the two margins agree."""
+    balance = StandingBalance(talos, 0.02)
+    q = np.tile(talos.rest_posture, (5, 1))
+    report = balance_report(balance.robot, balance.support, np.linspace(0, 1, 5), q, 0.02)
+    assert report.zmp_margin_m == pytest.approx(report.com_margin_m, abs=1e-9)
+    assert report.ok
+
+
+def test_a_bad_balance_margin_is_refused_with_its_range(talos):
+    top = support_polygon(talos).largest_margin
+    for bad in (-0.01, top, 1.0, float("nan")):
+        with pytest.raises(InputError, match=r"a margin in \[0, 0\.1050\) m"):
+            StandingBalance(talos, bad)
+    assert DEFAULT_BALANCE_MARGIN_M == DEFAULT_MARGIN_M
+
+
+@pytest.mark.slow
+def test_a_synthesized_movement_keeps_the_asked_margin(talos):
+    """The rows bind: without them the same reach leans the CoM nearer the edge."""
+    from primopt.movement import Task
+    from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, synthesizer
+
+    spec = talos.spec
+    settings = OCPSettings(samples=11)
+    task = Task(talos.rest_posture, np.array([0.7, -0.3, -0.2]), 1.0)
+    free = synthesizer(SynthesisConfig(model=spec, settings=settings)).solve(task)[0]
+    margin = 0.05
+    kept = synthesizer(SynthesisConfig(model=spec, settings=settings, balance_margin=margin)).solve(
+        task
+    )[0]
+    assert free.converged and kept.converged, (free.status, kept.status)
+    balance = StandingBalance(talos, margin)
+    t = np.linspace(0, 1, 11)
+    assert balance.report(t, free.q).com_margin_m < margin - 0.005  # the rows have work to do
+    report = balance.report(t, kept.q)
+    assert report.com_margin_m >= margin - 1e-6 and report.ok
+    assert kept.balance == report.to_dict()
+    assert kept.final_error_m < 1e-4
+
+
+@pytest.mark.e2e
+def test_the_command_refuses_a_bad_margin_and_reports_the_margins():
+    arm = ["--model", TALOS, "--tip-frame", "gripper_right_base_link", "--chain", "torso+arm"]
+    q0 = ",".join(map(str, np.round(whole_body().rest_posture, 4)))
+    bad = primopt(
+        "synthesize",
+        *arm,
+        "--q0",
+        q0,
+        "--target",
+        "0.6,-0.3,-0.2",
+        "--balance-margin",
+        "0.2",
+        "--json",
+    )
+    assert bad.returncode == 2 and "[0, 0.1050) m" in bad.stderr and not bad.stdout
+    assert "Traceback" not in bad.stderr
+    run = primopt(
+        "synthesize", *arm, "--q0", q0, "--target", "0.6,-0.3,-0.2", "--samples", "11", "--json"
+    )
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout)
+    assert out["balance_margin_m"] == DEFAULT_BALANCE_MARGIN_M  # the default of the chain
+    assert out["com_margin_m"] >= DEFAULT_BALANCE_MARGIN_M - 1e-6 and out["zmp_margin_m"] > 0
