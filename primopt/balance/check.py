@@ -128,6 +128,12 @@ def zmp(support: SupportPolygon, force: np.ndarray, moment: np.ndarray) -> np.nd
     return np.array([-n[1], n[0]]) / f[2]
 
 
+def com_margin(robot: FullRobot, support: SupportPolygon, q: np.ndarray) -> float:
+    """The smallest margin (m) of the CoM projection over the postures ``q`` (J, n) rad."""
+    com = np.array([robot.centre_of_mass(qj) for qj in np.atleast_2d(q)])
+    return float(support.margin(support.ground(com)[:, :2]).min())
+
+
 def balance_report(
     robot: FullRobot,
     support: SupportPolygon,
@@ -142,7 +148,6 @@ def balance_report(
     t, q = np.asarray(t, dtype=float), np.asarray(q, dtype=float)
     qd = np.gradient(q, t, axis=0, edge_order=2)
     qdd = np.gradient(qd, t, axis=0, edge_order=2)
-    com = np.array([robot.centre_of_mass(qj) for qj in q])
-    com_margin = support.margin(support.ground(com)[:, :2])
     zmps = np.array([zmp(support, *robot.ground_wrench(*s)) for s in zip(q, qd, qdd, strict=True)])
-    return BalanceReport(float(com_margin.min()), float(support.margin(zmps).min()), float(margin))
+    lowest = float(support.margin(zmps).min())
+    return BalanceReport(com_margin(robot, support, q), lowest, float(margin))

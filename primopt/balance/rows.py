@@ -61,3 +61,17 @@ class BalanceRows:
         values = np.array(margins(q.T)).T
         jac = np.array(jacobian(q.T)).reshape(self.rows, count, self.arm.n)
         return values, jac.transpose(1, 0, 2)
+
+    def linear_rows(
+        self, q: np.ndarray, phi: np.ndarray, x: np.ndarray, margin: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The margins >= ``margin`` (m) linearised at weights ``x`` (K,): (A, lower, upper).
+
+        ``q`` (S, n) rad the postures at x, ``phi`` (S, n, K) their derivatives wrt the
+        weights (q_j linear in them); rows ``lower <= A x' <= upper`` (A (E S, K), sample
+        after sample, upper infinite) on the weights x'.
+        """
+        values, jac = self.values(q)
+        rows = np.einsum("sen,snk->sek", jac, phi).reshape(-1, phi.shape[2])
+        lower = margin - values.reshape(-1) + rows @ x
+        return rows, lower, np.full(len(lower), np.inf)

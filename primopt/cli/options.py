@@ -164,14 +164,19 @@ def add_model_options(p: argparse.ArgumentParser, *, override: bool = False) -> 
 DEFAULT_BALANCE_MARGIN_M = 0.02
 
 
-def add_balance_option(p: argparse.ArgumentParser) -> None:
-    """Add ``--balance-margin M`` (the CoM kept M m inside the feet's support polygon)."""
+def add_balance_option(p: argparse.ArgumentParser, *, synthesis: bool = True) -> None:
+    """Add ``--balance-margin M`` (the CoM kept M m inside the feet's support polygon).
+
+    ``synthesis``: its default is :data:`DEFAULT_BALANCE_MARGIN_M` for a ``--chain
+    torso+arm`` arm (:func:`balance_margin`); else (reach) it is off unless given.
+    """
+    default = f"{DEFAULT_BALANCE_MARGIN_M} with --chain torso+arm, else off" if synthesis else "off"
     p.add_argument(
         "--balance-margin",
         type=_finite_float,
         metavar="M",
         help="keep the whole robot's centre of mass M m inside its feet's support polygon "
-        f"at every sample [{DEFAULT_BALANCE_MARGIN_M} with --chain torso+arm, else off]",
+        f"at every sample [{default}]",
     )
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from primopt.cli.options import (
     ARM_OPTIONS,
+    add_balance_option,
     add_model_options,
     add_scheduler_tls,
     arm_spec,
@@ -61,6 +62,7 @@ def cmd_reach(args: argparse.Namespace) -> int:
         solver=args.solver,
         start_offset=not args.no_start_offset,
         likeness=_recorded_human(primitives),
+        balance_margin=args.balance_margin,
         **_reach_defaults(args, primitives),
     )
     reacher = Reacher(arm, primitives, settings)
@@ -76,6 +78,7 @@ def cmd_reach(args: argparse.Namespace) -> int:
             # out of reach of the arm itself (not only of its primitives): a usage error
             check_reachable(arm, args.target, "--target")
         timing = duration_fields(reacher, result, args.duration, _person(args, arm))
+        reacher.check_balance(result, timing["duration_s"])
         logged = [{**result.to_dict(), **timing, "model": arm.identity()}]
         if args.json:
             print_json(logged[0])
@@ -86,7 +89,7 @@ def cmd_reach(args: argparse.Namespace) -> int:
                 f"{result.status}: K = {k}, final error {result.final_error_m * 1e3:.3f} mm"
                 f"{turned}, max path error {result.max_path_error_m * 1e3:.2f} mm, "
                 f"{result.solve_ms:.1f} ms, {result.iterations} iterations, "
-                f"limit margin {result.joint_limit_margin_rad:.3f} rad"
+                f"limit margin {result.joint_limit_margin_rad:.3f} rad{_balance_text(result)}"
             )
         worst = 0 if result.status == "ok" else 1
         worst = max(worst, _warn_unlike(logged[0], "", args.strict))
@@ -95,6 +98,14 @@ def cmd_reach(args: argparse.Namespace) -> int:
     if args.rerun is not None and logged:
         _save_reach_rerun(logged, args.rerun, arm, _rerun_title(args, len(logged)))
     return worst
+
+
+def _balance_text(result: object) -> str:
+    """The balance of a reach answer for the text output ("" without one)."""
+    if result.balance is None:
+        return ""
+    com, zmp = (result.balance.get(k, math.nan) * 1e3 for k in ("com_margin_m", "zmp_margin_m"))
+    return f", CoM margin {com:.1f} mm, ZMP margin {zmp:.1f} mm"
 
 
 def _asked_orientation(args: argparse.Namespace) -> object:
@@ -454,6 +465,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--scheduler", help="answer --tasks on a running Dask scheduler")
     add_scheduler_tls(p)
     add_model_options(p, override=True)
+    add_balance_option(p, synthesis=False)
     p.add_argument(
         "--subject",
         metavar="CODE",

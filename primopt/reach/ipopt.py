@@ -6,7 +6,9 @@ the per-sample Hessian below, from :mod:`primopt.reach.objective`), the terminal
 f(q_J) = H_f and the joint limits at samples 2..J, ``lower <= A alpha <= upper`` (n(J-1)
 rows, linear in alpha) and, when the NLP is built for an asked end orientation of the hand,
 its terminal rows c_o(q_J) = 0 (:mod:`primopt.reach.orientation`; the asked orientation a
-parameter of each query). Ipopt solves it with its exact Hessian; what makes it fast (measured
+parameter of each query) and, when it is built for a standing robot's balance, the CoM
+margins at samples 2..J, ``m(q_j) >= M`` (:mod:`primopt.balance.rows`, nonlinear rows with
+their exact Hessian). Ipopt solves it with its exact Hessian; what makes it fast (measured
 in docs/reach.md) leaves the problem as it is:
 
 - **The exact Hessian built from its structure.** q_j is linear in alpha, q_j = c_j + Phi_j
@@ -30,7 +32,7 @@ in docs/reach.md) leaves the problem as it is:
   in the private cache of :mod:`primopt.codegen` (faster iterations, docs/benchmarks.md).
 
 May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.codegen`, :mod:`primopt.errors`,
-:mod:`primopt.reach.objective`, :mod:`primopt.reach.orientation`.
+:mod:`primopt.reach.objective`, :mod:`primopt.reach.orientation`, :mod:`primopt.balance.rows`.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ import numpy as np
 
 from primopt import codegen
 from primopt.arm import ArmModel
+from primopt.balance.rows import BalanceRows
 from primopt.errors import InputError
 from primopt.reach.objective import ReachObjective
 from primopt.reach.orientation import OrientationRows
@@ -98,6 +101,9 @@ class ReachNLP:
     orientation
         The terminal rows of an asked end orientation (their kind's), or None: the NLP then
         takes the asked orientation's 9 parameters with each solve.
+    balance
+        The CoM rows of a standing robot and the margin M (m) they keep at samples 2..J, or
+        None.
     """
 
     def __init__(
@@ -112,6 +118,7 @@ class ReachNLP:
         max_iter: int,
         compile: bool = True,
         orientation: OrientationRows | None = None,
+        balance: tuple[BalanceRows, float] | None = None,
     ) -> None:
         k, n, j = phi.shape
         self.k, self.exact_target = k, exact_target
@@ -139,6 +146,14 @@ class ReachNLP:
             hess_q = orientation.hessian(q_end, lam_c[position:], pose)
             hess += ca.DM(phi_end).T @ hess_q @ ca.DM(phi_end)
             par = ca.vertcat(par, pose)  # the asked orientation's parameters after the others
+        self._balance = (0, 0.0)
+        lam_b = ca.MX.sym("lam_b", 0)
+        if balance is not None:  # after the terminal rows: the CoM margins of samples 2..J
+            rows_b, margin = balance
+            self._balance = (rows_b.rows * (j - 1), float(margin))
+            lam_b = ca.MX.sym("lam_b", self._balance[0])
+            terminal.append(ca.vec(rows_b.margins.map(j - 1)(q[:, 1:])))
+            hess += _balance_hessian(rows_b, q[:, 1:], phi[:, :, 1:], lam_b)
         self._sizes = sorted({min(size, n_rows) for size in SLOTS} | {n_rows})
         opts = {
             "ipopt.print_level": 0,
@@ -158,7 +173,7 @@ class ReachNLP:
             lam_rows = ca.MX.sym("lam_rows", size)
             hess_lag = ca.Function(
                 "nlp_hess_l",
-                [x, p_all, lam_f, ca.vertcat(lam_rows, lam_c)],
+                [x, p_all, lam_f, ca.vertcat(lam_rows, lam_c, lam_b)],
                 [ca.triu(hess)],
                 ["x", "p", "lam_f", "lam_g"],
                 ["triu_hess_gamma_x_x"],
@@ -192,6 +207,9 @@ class ReachNLP:
             par = np.concatenate([par, pose])
         working = self._near(rows, lower, upper, x0, SCREEN_RAD)
         end = np.zeros((3 if self.exact_target else 0) + self.orientation_rows)
+        count, margin = self._balance
+        end_lower = np.concatenate([end, np.full(count, margin)])
+        end_upper = np.concatenate([end, np.full(count, np.inf)])
         iterations = 0
         for rounds in range(1, ROUNDS + 1):
             if rounds == ROUNDS:
@@ -205,8 +223,8 @@ class ReachNLP:
             sol = solver(
                 x0=x0,
                 p=np.concatenate([par, slots.reshape(-1, order="F")]),
-                lbg=np.concatenate([lbg, end]),
-                ubg=np.concatenate([ubg, end]),
+                lbg=np.concatenate([lbg, end_lower]),
+                ubg=np.concatenate([ubg, end_upper]),
             )
             stats = solver.stats()
             x = np.array(sol["x"]).ravel()
@@ -234,6 +252,25 @@ def _terminal_hessian(arm: ArmModel, q_end: ca.MX, phi_end: np.ndarray, lam_c: c
     qs, lc = ca.SX.sym("q", arm.n), ca.SX.sym("lc", 3)
     hess_q = ca.Function("reach_end_hess", [qs, lc], [ca.hessian(ca.dot(lc, arm.fk(qs)), qs)[0]])
     return ca.DM(phi_end).T @ hess_q(q_end, lam_c) @ ca.DM(phi_end)
+
+
+def _balance_hessian(rows: BalanceRows, q: ca.MX, phi: np.ndarray, lam: ca.MX) -> ca.MX:
+    """Hessian (K, K) wrt alpha of ``lam' m(q_j)`` summed over samples; q (n, S), phi (K, n, S).
+
+    ``lam`` (E S,) the multipliers, sample after sample; q_j = c_j + Phi_j alpha, so each
+    sample's Hessian wrt q (n, n) is carried by its Phi_j (n, K) = phi[:, :, j].T.
+    """
+    n, samples = rows.arm.n, q.shape[1]
+    qs, ls = ca.SX.sym("q", n), ca.SX.sym("lam", rows.rows)
+    per_sample = ca.Function(
+        "com_margins_hess", [qs, ls], [ca.hessian(ca.dot(ls, rows.margins(qs)), qs)[0]]
+    )
+    blocks = per_sample.map(samples)(q, ca.reshape(lam, rows.rows, samples))  # (n, n S)
+    total = 0
+    for i in range(samples):
+        basis = ca.DM(phi[:, :, i].T)  # (n, K)
+        total += basis.T @ blocks[:, i * n : (i + 1) * n] @ basis
+    return total
 
 
 #: gcc flags of the compiled NLP functions.

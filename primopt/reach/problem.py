@@ -118,6 +118,10 @@ class ReachProblem(ResidualProblem):
     rows
         Its terminal rows for this arm (of its kind), built once by the reacher; needed with
         ``orientation``.
+    extra_rows
+        More linear rows on the weights after the joint limits' (A, lower, upper): a
+        standing robot's CoM margins linearised
+        (:meth:`primopt.balance.rows.BalanceRows.linear_rows`), or None.
     """
 
     def __init__(
@@ -128,6 +132,7 @@ class ReachProblem(ResidualProblem):
         prior_mean: np.ndarray | None,
         orientation: HandOrientation | None = None,
         rows: OrientationRows | None = None,
+        extra_rows: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> None:
         if data.points is None or data.model is None:
             raise InputError("data", "without its compiled parts", "a Gauss-Newton reacher's")
@@ -143,6 +148,10 @@ class ReachProblem(ResidualProblem):
             self._pose = (rows, orientation.parameters)
             self.equalities += orientation.rows
         self.rows, self.lower, self.upper = data.limit_rows(q0)
+        if extra_rows is not None:
+            limits = (self.rows, self.lower, self.upper)
+            joined = (np.concatenate([a, b]) for a, b in zip(limits, extra_rows, strict=True))
+            self.rows, self.lower, self.upper = joined
         self.block_weights = data.block_weights
         self.prior = objective.quadratic_prior(prior_mean)
         self._points, self._basis, self._phi = data.points, data.basis, data.phi

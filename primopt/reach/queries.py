@@ -119,6 +119,7 @@ def answer(
     except PrimoptError as error:
         return {"index": i, "status": "error", "error": str(error)}
     timing = duration_fields(reacher, result, duration, person)
+    reacher.check_balance(result, timing["duration_s"])
     return {"index": i, **result.to_dict(), **timing, "model": model}
 
 

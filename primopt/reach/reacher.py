@@ -63,10 +63,20 @@ kinematics of its end posture is within the asked tolerance of the orientation. 
 objective stays the hand position's: the orientation is constrained at the end only
 (docs/reach.md).
 
+A standing robot's balance (:attr:`ReachSettings.balance_margin`, :mod:`primopt.balance`):
+the whole robot's CoM margins to its feet's support polygon ``m(q_j) >= M`` at samples
+2..J (a start posture below M is refused). The Ipopt path imposes them as nonlinear rows;
+the Gauss-Newton path as linear rows on the weights, the margins linearised at the warm
+start, then again at the answer while an answer's margins fall short (at most
+:data:`BALANCE_ROUNDS` solves, each from the last answer). An answer is ``ok`` only if
+pinocchio's ``centerOfMass`` of the full model keeps the margin at every sample
+(``com_margin_m``), and, once its duration is known (:meth:`Reacher.check_balance`), if its
+zero-moment point stays inside the polygon (``zmp_margin_m``; docs/balance.md).
+
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.reach.kinematics`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
 :mod:`primopt.reach.orientation`, :mod:`primopt.reach.defaults`, :mod:`primopt.reach.prior`,
-:mod:`primopt.reach.likeness`,
+:mod:`primopt.reach.likeness`, :mod:`primopt.balance` (the CoM rows and their check),
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
 """
@@ -80,6 +90,8 @@ import casadi as ca
 import numpy as np
 
 from primopt.arm import ArmModel, layouts_agree
+from primopt.balance.check import MARGIN_TOL_M, com_margin
+from primopt.balance.standing import StandingBalance
 from primopt.errors import DatabaseError, InputError
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, as_vector
@@ -115,6 +127,9 @@ __all__ = [
 
 SOLVERS = ("gn", "ipopt")
 PRIORS = ("none", "task")
+
+#: Gauss-Newton solves of a balanced query at most (the CoM margins linearised anew each).
+BALANCE_ROUNDS = 4
 
 #: Joint limits are imposed this far inside (rad), so that a converged result never has a
 #: negative margin after a solver's constraint tolerance.
@@ -173,6 +188,10 @@ class ReachSettings:
         per reacher, on the first fallback. An ``infeasible`` answer does not fall back.
     fallback_max_iter
         Ipopt's iteration limit of each round of the fallback (``max_iter`` is GN's).
+    balance_margin
+        A standing robot's balance: the whole robot's CoM kept this far (m) inside its feet's
+        support polygon at every sample (:mod:`primopt.balance`; its range, from the
+        polygon, checked when the reacher is built); None: no balance rows.
     likeness
         Attach the human-likeness report (:mod:`primopt.reach.likeness`) to every answer,
         against the ranges of the primitives' recorded source movements (the CLI sets it for
@@ -200,6 +219,7 @@ class ReachSettings:
     fallback: bool = True
     fallback_max_iter: int = 500
     likeness: bool = False
+    balance_margin: float | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.k, int) and self.k >= 1):
@@ -250,7 +270,9 @@ class ReachResult:
     ``orientation`` the asked end orientation (:class:`HandOrientation`) or None, and
     ``final_orientation_error_rad`` the angle (rad) of the end orientation from it, by
     pinocchio's forward kinematics of the last posture (for an approach: of the tip's z axis
-    from the direction); None without.
+    from the direction); None without. ``balance`` with a standing robot's balance: the asked
+    ``balance_margin_m``, the answer's ``com_margin_m`` and, once its duration is known
+    (:meth:`Reacher.check_balance`), its ``zmp_margin_m`` (m; docs/balance.md); else None.
     """
 
     status: str
@@ -273,6 +295,7 @@ class ReachResult:
     likeness: dict[str, object] | None = None
     orientation: HandOrientation | None = None
     final_orientation_error_rad: float | None = None
+    balance: dict[str, float] | None = None
 
     def to_dict(self) -> dict[str, object]:
         """Plain-data form (the CLI's JSON keys).
@@ -308,6 +331,7 @@ class ReachResult:
             "cost": self.cost,
             "prior_cost": self.prior_cost,
             "solver": self.solver,
+            **(self.balance or {}),
         }
         if self.likeness is not None:
             out["likeness"] = self.likeness
@@ -357,6 +381,9 @@ class Reacher:
         self.prior_scale = (
             None if self.prior is None else settings.prior_weight / self.prior.variance
         )
+        margin = settings.balance_margin
+        #: The standing robot's balance asked of every answer, or None.
+        self.balance = None if margin is None else StandingBalance(arm, margin)
         self._build()
 
     # ------------------------------------------------------------------------------ building
@@ -455,6 +482,7 @@ class Reacher:
             n_rows=self.arm.n * (self.primitives.samples - 1),
             max_iter=max_iter,
             orientation=orientation,
+            balance=None if self.balance is None else (self.balance.rows, self.balance.margin),
         )
 
     def orientation_rows(self, kind: str) -> OrientationRows:
@@ -553,18 +581,27 @@ class Reacher:
         target: np.ndarray,
         prior_mean: np.ndarray | None = None,
         orientation: HandOrientation | None = None,
+        balanced_at: np.ndarray | None = None,
     ) -> ReachProblem:
         """The GN problem of one query (:class:`ReachProblem`; needs ``solver="gn"``).
 
         ``prior_mean`` (K,) the prior mean of the query when the reacher has a prior (computed
-        when not given); ``orientation`` an asked end orientation of the hand, or None.
+        when not given); ``orientation`` an asked end orientation of the hand, or None;
+        ``balanced_at`` (K,) the weights at which the balance rows are linearised (with a
+        balance; None: without its rows).
         """
         if self.settings.solver != "gn":
             raise InputError("solver", self.settings.solver, "gn (the GN problem's data)")
         if self.prior is not None and prior_mean is None:
             prior_mean = self.prior.mean(q0, target)
         rows = None if orientation is None else self.orientation_rows(orientation.kind)
-        return ReachProblem(self.data, q0, target, prior_mean, orientation, rows)
+        extra = None
+        if self.balance is not None and balanced_at is not None:
+            postures = self.postures(q0, balanced_at)[1:]
+            extra = self.balance.rows.linear_rows(
+                postures, self.data.phi[1:], balanced_at, self.balance.margin
+            )
+        return ReachProblem(self.data, q0, target, prior_mean, orientation, rows, extra)
 
     def solve(
         self,
@@ -597,6 +634,7 @@ class Reacher:
             warm = as_vector("warm", warm, self.settings.k)
         if orientation is not None and not isinstance(orientation, HandOrientation):
             raise InputError("orientation", orientation, "a HandOrientation or None")
+        self._check_balanced(q0)
         start = time.perf_counter()  # from the pre-check, the prior mean or the nearest task on
         asked = {} if orientation is None else {"orientation": orientation}
         m = None if self.prior is None else self.prior.mean(q0, target)
@@ -646,8 +684,16 @@ class Reacher:
         """One solve from weights ``x0`` by the settings' solver (``solve_ms`` left unset)."""
         if self.settings.solver == "ipopt":
             return self._ipopt_attempt(q0, target, par, m, x0, orientation, solver="ipopt")
-        problem = self.problem(q0, target, m, orientation)
+        problem = self.problem(q0, target, m, orientation, None if self.balance is None else x0)
         out = self.gauss_newton.solve(problem, x0)
+        iterations = out.iterations
+        for _ in range(BALANCE_ROUNDS - 1):  # the CoM margins linearised again at the answer
+            if self.balance is None or self._rows_margin(problem.postures(out.x)) >= 0:
+                break
+            problem = self.problem(q0, target, m, orientation, out.x)
+            out = self.gauss_newton.solve(problem, out.x)
+            iterations += out.iterations
+        out = replace(out, iterations=iterations)
         q = problem.postures(out.x)  # the same numbers without the SX virtual machine
         hand, ref = self.data.points.tip(q), problem.ref
         verdict = (out.status in CONVERGED, out.status in UNREACHABLE)
@@ -690,6 +736,11 @@ class Reacher:
         margin = float(np.min(np.minimum(q - self.arm.lower, self.arm.upper - q)))
         angle = None if orientation is None else orientation_error(self.arm, q[-1], orientation)
         oriented = angle is None or angle <= orientation.tolerance_rad
+        balance = None
+        if self.balance is not None:  # by pinocchio on the full model, not the solvers' rows
+            lowest = com_margin(self.balance.robot, self.balance.support, q)
+            balance = {"com_margin_m": lowest, "balance_margin_m": self.balance.margin}
+            oriented = oriented and lowest >= self.balance.margin - MARGIN_TOL_M
         return ReachResult(
             status=self.status(converged, unreachable, final, margin, oriented),
             k=self.settings.k,
@@ -710,7 +761,41 @@ class Reacher:
             solver=solver,
             orientation=orientation,
             final_orientation_error_rad=angle,
+            balance=balance,
         )
+
+    def _check_balanced(self, q0: np.ndarray) -> None:
+        """Refuse a start posture whose CoM is not the asked margin inside the feet."""
+        if self.balance is None:
+            return
+        margin = com_margin(self.balance.robot, self.balance.support, q0)
+        if margin < self.balance.margin:
+            raise InputError(
+                "q0",
+                np.round(q0, 4).tolist(),
+                f"a posture whose centre of mass is {self.balance.margin} m inside the feet "
+                f"(its CoM margin: {margin:.4f} m)",
+            )
+
+    def _rows_margin(self, q: np.ndarray) -> float:
+        """How far (m) the CoM rows' margins at samples 2..J of ``q`` (J, n) exceed the asked."""
+        values = self.balance.rows.values(q[1:])[0]
+        return float(values.min()) - self.balance.margin + MARGIN_TOL_M
+
+    def check_balance(self, result: ReachResult, duration: float) -> None:
+        """Add the zero-moment point of ``result`` over ``duration`` s to its balance.
+
+        ``zmp_margin_m`` (pinocchio on the full model, :mod:`primopt.balance.check`); an
+        ``ok`` answer whose ZMP leaves the support polygon becomes ``failed``. Nothing
+        without a balance.
+        """
+        if self.balance is None or result.balance is None:
+            return
+        t = np.linspace(0.0, duration, len(result.q))
+        report = self.balance.report(t, result.q)
+        result.balance = report.to_dict()
+        if result.status == "ok" and not report.ok:
+            result.status = "failed"
 
     def likeness(self, result: ReachResult) -> dict[str, object]:
         """The human-likeness report of ``result`` (:func:`primopt.reach.likeness.report`).
