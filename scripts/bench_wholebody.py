@@ -1,0 +1,192 @@
+"""Whole-body benchmark: TALOS's torso+arm chain with balance against its arm alone.
+
+For each chain of TALOS's right hand (``--chain torso+arm``: 9 joints from the pelvis, and
+``--chain arm``: the 7 arm joints on the locked torso), all in one process:
+
+1. the task targets: the hand positions of random balanced postures (the whole robot's CoM
+   at least ``--target-margin`` inside the feet, pinocchio on the full model), ``--targets``
+   of them spread by farthest-point sampling: the whole chain's own reach, low and far
+   targets included, in front of the pelvis on the hand's side (:data:`FRONT`);
+2. a database of every movement between them and from the rest posture (``build-db``'s
+   ``pairs``, with ``--balance-margin``), its primitives and their VAF(K);
+3. the reachable workspace: reach queries (Gauss-Newton, with the same balance margin) from
+   the chain's rest posture to every point of one grid in the pelvis's frame, ``--step`` m
+   apart, over the box that holds both chains' balanced hand positions; a point counts when
+   the answer is ``ok`` (its CoM margin checked by pinocchio on the full model).
+
+Prints tables and one JSON line.
+
+    python scripts/bench_wholebody.py --samples 21 --targets 8 --step 0.1 --out out/wholebody
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.metadata
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from primopt.arm import ArmModel, ArmSpec
+from primopt.balance.check import FullRobot, com_margin
+from primopt.balance.support import support_polygon
+from primopt.database import read_database
+from primopt.primitives import extract, rank
+from primopt.reach.reacher import Reacher, ReachSettings
+from primopt.synthesis.build import build_database, dask_client
+from primopt.synthesis.ocp import OCPSettings, SynthesisConfig
+from primopt.tasks.grids import Grid
+from primopt.tasks.placement import unreachable
+from primopt.tasks.sequence import make_plan
+
+URDF = "talos_data/robots/talos_full_v2.urdf"
+TIP = "gripper_right_base_link"
+CHAINS = ("torso+arm", "arm")
+#: The region of the targets and the grid in the pelvis frame: x >= 0.25 m (in front),
+#: y <= 0.05 m (the right hand's side).
+FRONT = (0.25, 0.05)
+
+
+def talos(chain: str) -> ArmModel:
+    robots = importlib.metadata.distribution("example-robot-data").locate_file(
+        "cmeel.prefix/share/example-robot-data/robots"
+    )
+    return ArmSpec.resolve(str(Path(robots) / URDF), tip_frame=TIP, chain=chain).load()
+
+
+def to_pelvis(arm: ArmModel) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation (3, 3) and translation (3,) of the arm's base frame in the pelvis's."""
+    robot = FullRobot(arm)
+    placement = robot._base_placement(robot.configuration(arm.rest_posture))
+    return np.array(placement.rotation), np.array(placement.translation)
+
+
+def balanced_hands(arm: ArmModel, margin: float, draws: int, seed: int) -> np.ndarray:
+    """Hand positions (P, 3) m in the pelvis frame of random postures keeping ``margin``.
+
+    Only those in :data:`FRONT` (in front of the pelvis, on the hand's side).
+    """
+    robot, support = FullRobot(arm), support_polygon(arm)
+    rng = np.random.default_rng(seed)
+    postures = rng.uniform(arm.lower, arm.upper, (draws, arm.n))
+    kept = [q for q in postures if com_margin(robot, support, q) >= margin]
+    rotation, origin = to_pelvis(arm)
+    hands = arm.hand(np.array(kept)) @ rotation.T + origin
+    return hands[(hands[:, 0] >= FRONT[0]) & (hands[:, 1] <= FRONT[1])]
+
+
+def spread(points: np.ndarray, count: int) -> np.ndarray:
+    """``count`` of ``points`` (P, 3) by farthest-point sampling (from the first)."""
+    chosen = [0]
+    distance = np.linalg.norm(points - points[0], axis=1)
+    while len(chosen) < count:
+        chosen.append(int(np.argmax(distance)))
+        distance = np.minimum(distance, np.linalg.norm(points - points[chosen[-1]], axis=1))
+    return points[chosen]
+
+
+def bench_chain(
+    chain: str, out: Path, grid: np.ndarray, args: argparse.Namespace
+) -> dict[str, object]:
+    """Build, extract and query one chain; ``grid`` (G, 3) m in the pelvis frame."""
+    arm = talos(chain)
+    rotation, origin = to_pelvis(arm)
+    hands = balanced_hands(arm, args.target_margin, args.draws, args.seed)
+    targets = (spread(hands, args.targets) - origin) @ rotation  # in the arm's base frame
+    settings = OCPSettings(samples=args.samples, compile=True)
+    spec = arm.spec
+    config = SynthesisConfig(model=spec, settings=settings, balance_margin=args.balance_margin)
+    plan = make_plan(Grid("balanced", targets), "pairs", arm.rest_posture)
+    path = out / f"talos_{chain.replace('+', '_')}.h5"
+    path.unlink(missing_ok=True)
+    start = time.perf_counter()
+    with dask_client(args.workers) as client:
+        report = build_database(path, plan, config, client=client, progress=False)
+    build_s = time.perf_counter() - start
+    db = read_database(path)
+    done = np.flatnonzero(db.converged)
+    k = min(12, rank(np.stack([db.q[i] - db.q0[i][:, None] for i in done])))
+    primitives = extract([path], k_max=k)
+    balance = ReachSettings(k=k, balance_margin=args.balance_margin)
+    reacher = Reacher(arm, primitives, balance)
+    local = (grid - origin) @ rotation  # the grid in the arm's base frame
+    results = [reacher.solve(arm.rest_posture, p) for p in local]
+    ok = [r for r in results if r.status == "ok"]
+    return {
+        "chain": chain,
+        "joints": arm.n,
+        "base_frame": arm.base_frame,
+        "targets": targets.tolist(),
+        "targets_pelvis": (targets @ rotation.T + origin).tolist(),
+        "movements": db.movements,
+        "converged": int(np.count_nonzero(db.converged)),
+        "failures": {int(i): s for i, s in report.failures.items()},
+        "build_s": build_s,
+        "k": k,
+        "vaf": [float(v) for v in primitives.vaf[:k]],
+        "grid_points": len(grid),
+        "grid_ok": len(ok),
+        "ok_points": [grid[i].tolist() for i, r in enumerate(results) if r.status == "ok"],
+        "reach_ms_median_ok": float(np.median([r.solve_ms for r in ok])) if ok else None,
+        "com_margin_min_ok": min((r.balance["com_margin_m"] for r in ok), default=None),
+        "statuses": {
+            s: sum(r.status == s for r in results) for s in ("ok", "infeasible", "failed")
+        },
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=21)
+    parser.add_argument("--targets", type=int, default=8)
+    parser.add_argument("--draws", type=int, default=3000)
+    parser.add_argument("--target-margin", type=float, default=0.04)
+    parser.add_argument("--balance-margin", type=float, default=0.02)
+    parser.add_argument("--step", type=float, default=0.1)
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default="out/wholebody")
+    args = parser.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    # one grid in the pelvis frame over both chains' balanced hand positions
+    boxes = []
+    for chain in CHAINS:
+        boxes.append(balanced_hands(talos(chain), args.balance_margin, args.draws, args.seed))
+    every = np.vstack(boxes)
+    lo, hi = np.floor(every.min(0) / args.step), np.ceil(every.max(0) / args.step)
+    axes = [np.arange(a, b + 1) * args.step for a, b in zip(lo, hi, strict=True)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    rows = [bench_chain(chain, out, grid, args) for chain in CHAINS]
+    whole, alone = rows
+    arm_only = talos("arm")
+    rotation, origin = to_pelvis(arm_only)
+    beyond = unreachable(arm_only, (np.array(whole["targets_pelvis"]) - origin) @ rotation)
+    print("| chain | n | movements converged | K | VAF(K) % | grid ok | reach ms (median) |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        vaf = ", ".join(f"{100 * v:.2f}" for v in r["vaf"])
+        print(
+            f"| {r['chain']} | {r['joints']} | {r['converged']}/{r['movements']} | {r['k']} | "
+            f"{vaf} | {r['grid_ok']}/{r['grid_points']} | {r['reach_ms_median_ok']:.1f} |"
+        )
+    ratio = whole["grid_ok"] / max(alone["grid_ok"], 1)
+    print(f"workspace ratio (torso+arm / arm): {ratio:.2f}")
+    print(f"whole-body targets the arm alone cannot reach (IK): {len(beyond)}/{args.targets}")
+    summary = {
+        "benchmark": "wholebody",
+        "samples": args.samples,
+        "balance_margin_m": args.balance_margin,
+        "step_m": args.step,
+        "workspace_ratio": ratio,
+        "reach_ms_ratio": whole["reach_ms_median_ok"] / alone["reach_ms_median_ok"],
+        "targets_beyond_arm": len(beyond),
+        "rows": rows,
+    }
+    print(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()
