@@ -59,7 +59,7 @@ def talos(chain: str) -> ArmModel:
 def to_pelvis(arm: ArmModel) -> tuple[np.ndarray, np.ndarray]:
     """Rotation (3, 3) and translation (3,) of the arm's base frame in the pelvis's."""
     robot = FullRobot(arm)
-    placement = robot._base_placement(robot.configuration(arm.rest_posture))
+    placement = robot.base_placement(robot.configuration(arm.rest_posture))
     return np.array(placement.rotation), np.array(placement.translation)
 
 

@@ -93,7 +93,7 @@ class FullRobot:
             out[self.model.joints[self.model.getJointId(name)].idx_v] = value
         return out
 
-    def _base_placement(self, q_full: np.ndarray) -> pin.SE3:
+    def base_placement(self, q_full: np.ndarray) -> pin.SE3:
         pin.framesForwardKinematics(self.model, self.data, q_full)
         return self.data.oMf[self._base]
 
@@ -101,7 +101,7 @@ class FullRobot:
         """The robot's centre of mass (3,) m in the base frame at the arm's posture ``q``."""
         q_full = self.configuration(q)
         com = pin.centerOfMass(self.model, self.data, q_full)
-        return self._base_placement(q_full).actInv(np.asarray(com))
+        return self.base_placement(q_full).actInv(np.asarray(com))
 
     def ground_wrench(
         self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
@@ -112,7 +112,7 @@ class FullRobot:
         """
         q_full = self.configuration(q)
         tau = pin.rnea(self.model, self.data, q_full, self._tangent(qd), self._tangent(qdd))
-        base = self._base_placement(q_full)
+        base = self.base_placement(q_full)
         wrench = base.actInv(pin.Force(np.asarray(tau[:6])))  # free-flyer's frame = the world
         return np.array(wrench.linear), np.array(wrench.angular)
 
