@@ -100,10 +100,11 @@ def bench_chain(
     config = SynthesisConfig(model=spec, settings=settings, balance_margin=args.balance_margin)
     plan = make_plan(Grid("balanced", targets), "pairs", arm.rest_posture)
     path = out / f"talos_{chain.replace('+', '_')}.h5"
-    path.unlink(missing_ok=True)
     start = time.perf_counter()
-    with dask_client(args.workers) as client:
-        report = build_database(path, plan, config, client=client, progress=False)
+    if not args.reuse:
+        path.unlink(missing_ok=True)
+    with dask_client(args.workers) as client:  # --reuse: resumes the finished file (no solve)
+        build_database(path, plan, config, client=client, resume=args.reuse, progress=False)
     build_s = time.perf_counter() - start
     db = read_database(path)
     done = np.flatnonzero(db.converged)
@@ -112,7 +113,11 @@ def bench_chain(
     balance = ReachSettings(k=k, balance_margin=args.balance_margin)
     reacher = Reacher(arm, primitives, balance)
     local = (grid - origin) @ rotation  # the grid in the arm's base frame
-    results = [reacher.solve(arm.rest_posture, p) for p in local]
+    results = []
+    for point in local:
+        result = reacher.solve(arm.rest_posture, point)
+        reacher.check_balance(result, float(np.median(db.duration)))  # the ZMP too
+        results.append(result)
     ok = [r for r in results if r.status == "ok"]
     return {
         "chain": chain,
@@ -122,13 +127,13 @@ def bench_chain(
         "targets_pelvis": (targets @ rotation.T + origin).tolist(),
         "movements": db.movements,
         "converged": int(np.count_nonzero(db.converged)),
-        "failures": {int(i): s for i, s in report.failures.items()},
+        "failures": {int(i): str(db.status[i]) for i in np.flatnonzero(~db.converged)},
         "build_s": build_s,
         "k": k,
         "vaf": [float(v) for v in primitives.vaf[:k]],
         "grid_points": len(grid),
         "grid_ok": len(ok),
-        "ok_points": [grid[i].tolist() for i, r in enumerate(results) if r.status == "ok"],
+        "zmp_margin_min_ok": min((r.balance["zmp_margin_m"] for r in ok), default=None),
         "reach_ms_median_ok": float(np.median([r.solve_ms for r in ok])) if ok else None,
         "com_margin_min_ok": min((r.balance["com_margin_m"] for r in ok), default=None),
         "statuses": {
@@ -148,6 +153,9 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="out/wholebody")
+    parser.add_argument(
+        "--reuse", action="store_true", help="keep the databases already in --out (same settings)"
+    )
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
