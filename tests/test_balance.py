@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib.metadata
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -185,6 +186,13 @@ def test_a_synthesized_movement_keeps_the_asked_margin(talos):
     assert report.com_margin_m >= margin - 1e-6 and report.ok
     assert kept.balance == report.to_dict()
     assert kept.final_error_m < 1e-4
+    # in 0.3 s the CoM rows still hold but the ZMP leaves the feet: not ok
+    rushed = synthesizer(
+        SynthesisConfig(model=spec, settings=settings, balance_margin=margin)
+    ).solve(Task(task.q0, task.target, 0.3))[0]
+    check = balance.report(np.linspace(0, 0.3, 11), rushed.q)
+    assert check.com_margin_m >= margin - 1e-6 and check.zmp_margin_m < 0
+    assert rushed.status == "Unbalanced" and not rushed.converged
 
 
 @pytest.mark.e2e
@@ -258,8 +266,11 @@ def test_a_reach_keeps_the_asked_margin(whole_body_primitives, talos, solver):
     assert lowest(kept.q) >= margin - 1e-6
     assert kept.balance["com_margin_m"] == pytest.approx(lowest(kept.q), abs=1e-12)
     assert kept.final_error_m <= 1e-4
+    rushed = replace(kept, balance=dict(kept.balance))
     reacher.check_balance(kept, 1.0)
     assert kept.balance["zmp_margin_m"] > 0 and kept.status == "ok"
+    reacher.check_balance(rushed, 0.1)  # the same path in 0.1 s: the ZMP leaves the feet
+    assert rushed.balance["zmp_margin_m"] < 0 and rushed.status == "failed"
     with pytest.raises(InputError, match="CoM margin"):
         Reacher(talos, primitives, ReachSettings(k=6, solver=solver, balance_margin=0.08)).solve(
             q0, target
