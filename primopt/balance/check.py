@@ -94,6 +94,7 @@ class FullRobot:
         return out
 
     def base_placement(self, q_full: np.ndarray) -> pin.SE3:
+        """The arm's base frame in the world at the full model's configuration ``q_full``."""
         pin.framesForwardKinematics(self.model, self.data, q_full)
         return self.data.oMf[self._base]
 

@@ -6,7 +6,7 @@ feet: the support polygon (:mod:`primopt.balance.support`), the CoM rows the sol
 full model (:mod:`primopt.balance.check`).
 
 May use: numpy, :mod:`primopt.arm`, :mod:`primopt.balance.support`,
-:mod:`primopt.balance.rows`, :mod:`primopt.balance.check`.
+:mod:`primopt.balance.rows`, :mod:`primopt.balance.check`, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations
@@ -14,9 +14,10 @@ from __future__ import annotations
 import numpy as np
 
 from primopt.arm import ArmModel
-from primopt.balance.check import BalanceReport, FullRobot, balance_report
+from primopt.balance.check import BalanceReport, FullRobot, balance_report, com_margin
 from primopt.balance.rows import BalanceRows
 from primopt.balance.support import support_polygon
+from primopt.errors import InputError
 
 
 class StandingBalance:
@@ -42,3 +43,14 @@ class StandingBalance:
     def report(self, t: np.ndarray, q: np.ndarray) -> BalanceReport:
         """The balance of the movement ``q`` (J, n) rad at times ``t`` (J,) s (pinocchio)."""
         return balance_report(self.robot, self.support, t, q, self.margin)
+
+    def check_start(self, q0: np.ndarray, name: str = "q0") -> None:
+        """Refuse (InputError) a start posture ``q0`` (n,) rad whose CoM is below the margin."""
+        margin = com_margin(self.robot, self.support, q0)
+        if margin < self.margin:
+            raise InputError(
+                name,
+                np.round(q0, 4).tolist(),
+                f"a posture whose centre of mass is {self.margin} m inside the feet "
+                f"(its CoM margin: {margin:.4f} m)",
+            )

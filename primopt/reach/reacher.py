@@ -634,7 +634,8 @@ class Reacher:
             warm = as_vector("warm", warm, self.settings.k)
         if orientation is not None and not isinstance(orientation, HandOrientation):
             raise InputError("orientation", orientation, "a HandOrientation or None")
-        self._check_balanced(q0)
+        if self.balance is not None:
+            self.balance.check_start(q0)
         start = time.perf_counter()  # from the pre-check, the prior mean or the nearest task on
         asked = {} if orientation is None else {"orientation": orientation}
         m = None if self.prior is None else self.prior.mean(q0, target)
@@ -736,13 +737,13 @@ class Reacher:
         margin = float(np.min(np.minimum(q - self.arm.lower, self.arm.upper - q)))
         angle = None if orientation is None else orientation_error(self.arm, q[-1], orientation)
         oriented = angle is None or angle <= orientation.tolerance_rad
-        balance = None
+        balance, balanced = None, True
         if self.balance is not None:  # by pinocchio on the full model, not the solvers' rows
             lowest = com_margin(self.balance.robot, self.balance.support, q)
             balance = {"com_margin_m": lowest, "balance_margin_m": self.balance.margin}
-            oriented = oriented and lowest >= self.balance.margin - MARGIN_TOL_M
+            balanced = lowest >= self.balance.margin - MARGIN_TOL_M
         return ReachResult(
-            status=self.status(converged, unreachable, final, margin, oriented),
+            status=self.status(converged, unreachable, final, margin, oriented and balanced),
             k=self.settings.k,
             final_error_m=final,
             max_path_error_m=float(np.max(np.linalg.norm(hand - ref, axis=1))),
@@ -763,19 +764,6 @@ class Reacher:
             final_orientation_error_rad=angle,
             balance=balance,
         )
-
-    def _check_balanced(self, q0: np.ndarray) -> None:
-        """Refuse a start posture whose CoM is not the asked margin inside the feet."""
-        if self.balance is None:
-            return
-        margin = com_margin(self.balance.robot, self.balance.support, q0)
-        if margin < self.balance.margin:
-            raise InputError(
-                "q0",
-                np.round(q0, 4).tolist(),
-                f"a posture whose centre of mass is {self.balance.margin} m inside the feet "
-                f"(its CoM margin: {margin:.4f} m)",
-            )
 
     def _rows_margin(self, q: np.ndarray) -> float:
         """How far (m) the CoM rows' margins at samples 2..J of ``q`` (J, n) exceed the asked."""
@@ -826,7 +814,8 @@ class Reacher:
         """A result's status by the reach rules: ``ok``, ``infeasible`` or ``failed``.
 
         ``ok`` when the solver ``converged``, the joint limit ``margin`` (rad) is >= 0, the
-        end orientation is within an asked one's tolerance (``oriented``) and, with
+        end orientation is within an asked one's tolerance and an asked balance kept
+        (``oriented``) and, with
         ``exact_target``, the ``final`` hand error (m) is at most ``final_tol_m``;
         ``infeasible`` when the solver found the target ``unreachable`` or converged
         otherwise inside the limits; ``failed`` else.

@@ -524,26 +524,14 @@ class Synthesizer:
         if self.track_weight is not None:
             raise InputError("solve", "a tracking synthesizer", "track() for tracking")
         q0 = self.arm.check_posture("q0", task.q0, self.settings.limit_margin)
-        self._check_balanced(q0)
+        if self.balance is not None:
+            self.balance.check_start(q0)
         p = np.concatenate([q0, task.target, [task.duration]])
         x0 = self.initial_guess(task) if warm is None else warm
         w, stats, cost, elapsed = self._run(x0, p)
         if self.settings.soft_limits > 0:  # the movement's cost is its effort alone
             cost = float(self._effort(w, p))
         return self._movement(task, w, stats, cost, elapsed), w
-
-    def _check_balanced(self, q0: np.ndarray) -> None:
-        """Refuse a start posture whose CoM is not the asked margin inside the feet."""
-        if self.balance is None:
-            return
-        margin = float(np.min(self.balance.rows.values(q0)[0]))
-        if margin < self.balance.margin:
-            raise InputError(
-                "q0",
-                np.round(q0, 4).tolist(),
-                f"a posture whose centre of mass is {self.balance.margin} m inside the feet "
-                f"(its CoM margin: {margin:.4f} m)",
-            )
 
     def track(self, q_ref: object, duration: float = 1.0) -> tuple[Movement, float]:
         """The least-effort commands that make the arm follow the joint path ``q_ref``.
