@@ -106,16 +106,17 @@ class SymbolicChain:
         """Tip frame position in the world (base) frame, shape (3,), m."""
         return self.tip_pose(q)[1]
 
-    def rnea(self, q: ca.SX, qd: ca.SX, qdd: ca.SX, *, gravity: bool = True) -> ca.SX:
-        """Joint torques ``M(q) qdd + C(q, qd) qd + g(q)``, shape (n,), N*m.
-
-        ``gravity=False`` drops the gravity term whatever the model says.
-        """
+    def _body_forces(
+        self, q: ca.SX, qd: ca.SX, qdd: ca.SX, gravity: np.ndarray
+    ) -> tuple[list[tuple[ca.SX, ca.SX]], list[tuple[ca.SX, ca.SX]]]:
+        """RNEA's forward pass: per joint j (0: the universe) its transform in its parent's
+        frame, and the spatial force (linear N, angular N*m, in body j's frame) that moves
+        body j alone, ``I a + v x* I v`` with the base accelerating by ``-gravity`` (m/s^2)
+        (the universe's own body left at zero)."""
         nb = len(self.parents)
         local = self._joint_transforms(q)
-        g = self.gravity if gravity else np.zeros(3)
         vel: list[tuple[ca.SX, ca.SX]] = [(ca.SX.zeros(3), ca.SX.zeros(3))]
-        acc: list[tuple[ca.SX, ca.SX]] = [(ca.SX(-g), ca.SX.zeros(3))]
+        acc: list[tuple[ca.SX, ca.SX]] = [(ca.SX(-gravity), ca.SX.zeros(3))]
         force: list[tuple[ca.SX, ca.SX]] = [(ca.SX.zeros(3), ca.SX.zeros(3))]
         for j in range(1, nb):
             rot, trans = local[j]
@@ -141,6 +142,16 @@ class SymbolicChain:
             f_lin = f_lin + _cross(w, p_lin)
             f_ang = f_ang + _cross(w, p_ang) + _cross(v, p_lin)
             force.append((f_lin, f_ang))
+        return local, force
+
+    def rnea(self, q: ca.SX, qd: ca.SX, qdd: ca.SX, *, gravity: bool = True) -> ca.SX:
+        """Joint torques ``M(q) qdd + C(q, qd) qd + g(q)``, shape (n,), N*m.
+
+        ``gravity=False`` drops the gravity term whatever the model says.
+        """
+        nb = len(self.parents)
+        g = self.gravity if gravity else np.zeros(3)
+        local, force = self._body_forces(q, qd, qdd, g)
         tau = [ca.SX(0)] * (nb - 1)
         for j in range(nb - 1, 0, -1):
             f_lin, f_ang = force[j]
@@ -152,3 +163,23 @@ class SymbolicChain:
                 fa = rot @ f_ang + _cross(trans, fl)
                 force[p] = (force[p][0] + fl, force[p][1] + fa)
         return ca.vertcat(*tau)
+
+    def base_wrench(
+        self, q: ca.SX, qd: ca.SX, qdd: ca.SX, gravity: np.ndarray
+    ) -> tuple[ca.SX, ca.SX]:
+        """The wrench the fixed base exerts on the whole chain: force (3,) N, moment (3,) N*m
+        about the world origin, in the world frame, under ``gravity`` (3,) m/s^2.
+
+        The total rate of change of every body's momentum minus its weight, the universe's
+        body (what is fixed to the world) included: for a robot whose base is held by its
+        feet, the ground's wrench on the feet.
+        """
+        mass0, lever0, _ = self.inertias[0]
+        total_f = -mass0 * ca.SX(gravity)
+        total_n = _cross(ca.SX(lever0), total_f)
+        _, force = self._body_forces(q, qd, qdd, np.asarray(gravity, dtype=float))
+        for (rot, pos), (f_lin, f_ang) in zip(self.world_poses(q)[1:], force[1:], strict=True):
+            fl = rot @ f_lin
+            total_f += fl
+            total_n += rot @ f_ang + _cross(pos, fl)
+        return total_f, total_n

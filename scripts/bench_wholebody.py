@@ -154,6 +154,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="out/wholebody")
     parser.add_argument(
+        "--chains", default=",".join(CHAINS), help="the chains to bench, of " + ", ".join(CHAINS)
+    )
+    parser.add_argument(
         "--reuse", action="store_true", help="keep the databases already in --out (same settings)"
     )
     args = parser.parse_args()
@@ -167,32 +170,36 @@ def main() -> None:
     lo, hi = np.floor(every.min(0) / args.step), np.ceil(every.max(0) / args.step)
     axes = [np.arange(a, b + 1) * args.step for a, b in zip(lo, hi, strict=True)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    rows = [bench_chain(chain, out, grid, args) for chain in CHAINS]
-    whole, alone = rows
-    arm_only = talos("arm")
-    rotation, origin = to_pelvis(arm_only)
-    beyond = unreachable(arm_only, (np.array(whole["targets_pelvis"]) - origin) @ rotation)
+    chains = args.chains.split(",")
+    if not set(chains) <= set(CHAINS):
+        parser.error(f"--chains {args.chains}: a comma-separated list of {', '.join(CHAINS)}")
+    rows = [bench_chain(chain, out, grid, args) for chain in chains]
     print("| chain | n | movements converged | K | VAF(K) % | grid ok | reach ms (median) |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:
         vaf = ", ".join(f"{100 * v:.2f}" for v in r["vaf"])
         print(
             f"| {r['chain']} | {r['joints']} | {r['converged']}/{r['movements']} | {r['k']} | "
-            f"{vaf} | {r['grid_ok']}/{r['grid_points']} | {r['reach_ms_median_ok']:.1f} |"
+            f"{vaf} | {r['grid_ok']}/{r['grid_points']} | {r['reach_ms_median_ok'] or 0:.1f} |"
         )
-    ratio = whole["grid_ok"] / max(alone["grid_ok"], 1)
-    print(f"workspace ratio (torso+arm / arm): {ratio:.2f}")
-    print(f"whole-body targets the arm alone cannot reach (IK): {len(beyond)}/{args.targets}")
     summary = {
         "benchmark": "wholebody",
         "samples": args.samples,
         "balance_margin_m": args.balance_margin,
         "step_m": args.step,
-        "workspace_ratio": ratio,
-        "reach_ms_ratio": whole["reach_ms_median_ok"] / alone["reach_ms_median_ok"],
-        "targets_beyond_arm": len(beyond),
         "rows": rows,
     }
+    if len(rows) == 2:  # both chains: the whole chain against the arm alone
+        whole, alone = rows
+        arm_only = talos("arm")
+        rotation, origin = to_pelvis(arm_only)
+        beyond = unreachable(arm_only, (np.array(whole["targets_pelvis"]) - origin) @ rotation)
+        ratio = whole["grid_ok"] / max(alone["grid_ok"], 1)
+        print(f"workspace ratio (torso+arm / arm): {ratio:.2f}")
+        print(f"whole-body targets the arm alone cannot reach (IK): {len(beyond)}/{args.targets}")
+        summary["workspace_ratio"] = ratio
+        summary["reach_ms_ratio"] = whole["reach_ms_median_ok"] / alone["reach_ms_median_ok"]
+        summary["targets_beyond_arm"] = len(beyond)
     print(json.dumps(summary))
 
 

@@ -17,7 +17,7 @@ import pytest
 from clirun import primopt
 
 from primopt.arm import ArmSpec
-from primopt.balance.check import FullRobot, balance_report
+from primopt.balance.check import FullRobot, balance_report, zmp
 from primopt.balance.rows import BalanceRows
 from primopt.balance.standing import StandingBalance
 from primopt.balance.support import DEFAULT_MARGIN_M, support_polygon
@@ -97,6 +97,32 @@ def test_the_com_of_an_arm_only_chain_is_the_whole_robots_too():
     q = np.random.default_rng(2).uniform(arm.lower, arm.upper)
     reference = reference_com(TALOS, arm, q)
     np.testing.assert_allclose(np.array(rows.centre_of_mass(q)).ravel(), reference, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "urdf, tip, chain, bent",
+    [
+        (TALOS, "gripper_right_base_link", "torso+arm", {}),
+        (TALOS, "gripper_right_base_link", "torso+arm", {"leg_left_4_joint": 0.6}),
+        (TALOS, "gripper_right_base_link", "arm", {"torso_2_joint": 0.3}),
+        (G1, "right_wrist_yaw_link", "torso+arm", {}),
+    ],
+    ids=["talos", "talos-bent-knee", "talos-arm-leaning-torso", "g1"],
+)
+def test_the_zmp_expression_is_the_full_models(urdf, tip, chain, bent):
+    """The CasADi multibody ZMP against pinocchio's rnea on the full model (check.py)."""
+    arm = ArmSpec.resolve(str(urdf), tip_frame=tip, chain=chain, locked=tuple(bent.items())).load()
+    support = support_polygon(arm)
+    rows, robot = BalanceRows(arm, support), FullRobot(arm)
+    rng = np.random.default_rng(11)
+    for _ in range(4):
+        q = rng.uniform(arm.lower, arm.upper)
+        qd, qdd = rng.uniform(-2, 2, arm.n), rng.uniform(-10, 10, arm.n)
+        reference = zmp(support, *robot.ground_wrench(q, qd, qdd))
+        assert np.linalg.norm(reference - zmp(support, *robot.ground_wrench(q, 0 * q, 0 * q))) > 1e-3
+        np.testing.assert_allclose(np.array(rows.zmp(q, qd, qdd)).ravel(), reference, atol=1e-10)
+        margins = np.array(rows.zmp_margins(q, qd, qdd)).ravel()
+        assert margins.min() == pytest.approx(float(support.margin(reference)), abs=1e-10)
 
 
 def test_the_margins_jacobian_is_the_finite_differences(talos):
@@ -186,13 +212,14 @@ def test_a_synthesized_movement_keeps_the_asked_margin(talos):
     assert report.com_margin_m >= margin - 1e-6 and report.ok
     assert kept.balance == report.to_dict()
     assert kept.final_error_m < 1e-4
-    # in 0.3 s the CoM rows still hold but the ZMP leaves the feet: not ok
+    # in 0.3 s the ZMP rows keep the ZMP (the check's, by pinocchio) inside the feet too
     rushed = synthesizer(
         SynthesisConfig(model=spec, settings=settings, balance_margin=margin)
     ).solve(Task(task.q0, task.target, 0.3))[0]
     check = balance.report(np.linspace(0, 0.3, 11), rushed.q)
-    assert check.com_margin_m >= margin - 1e-6 and check.zmp_margin_m < 0
-    assert rushed.status == "Unbalanced" and not rushed.converged
+    assert rushed.converged, rushed.status
+    assert check.com_margin_m >= margin - 1e-6 and check.zmp_margin_m >= margin - 1e-6
+    assert rushed.balance == check.to_dict()
 
 
 @pytest.mark.e2e

@@ -135,6 +135,15 @@ def com_margin(robot: FullRobot, support: SupportPolygon, q: np.ndarray) -> floa
     return float(support.margin(support.ground(com)[:, :2]).min())
 
 
+def rate_matrix(count: int) -> np.ndarray:
+    """The check's finite differences (count, count) at unit spacing: ``D q / h`` is q's rate.
+
+    Second order, one-sided at the ends (numpy's ``gradient``, ``edge_order=2``), for
+    ``count`` >= 3 samples ``h`` s apart.
+    """
+    return np.gradient(np.eye(count), axis=0, edge_order=2)
+
+
 def balance_report(
     robot: FullRobot,
     support: SupportPolygon,
@@ -144,7 +153,8 @@ def balance_report(
 ) -> BalanceReport:
     """The balance of the movement ``q`` (J, n) rad at times ``t`` (J,) s, asked ``margin`` m.
 
-    Velocities and accelerations by second-order finite differences of the samples.
+    Velocities and accelerations by second-order finite differences of the samples
+    (:func:`rate_matrix` when they are equally spaced).
     """
     t, q = np.asarray(t, dtype=float), np.asarray(q, dtype=float)
     qd = np.gradient(q, t, axis=0, edge_order=2)

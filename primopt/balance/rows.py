@@ -12,6 +12,13 @@ for a margin M. The optimal-control problem imposes them at every collocation po
 reach at every sample (the Ipopt NLP's rows, and their values and Jacobians for the
 Gauss-Newton path).
 
+The zero-moment point z(q, qd, qdd) of the whole robot is written once too, from the ground's
+wrench on the feet: the total rate of change of every body's momentum minus its weight
+(:meth:`primopt.dynamics.SymbolicChain.base_wrench`, gravity 9.81 m/s^2 down the ground's
+normal), angular momentum included (the multibody ZMP, not the cart-table approximation):
+``z = (-n_2, n_1) / f_3`` in the ground frame, n the moment about the ground's origin; its
+margins ``b - N z >= M`` are the ZMP rows of the optimal-control problem.
+
 May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.balance.support`.
 """
 
@@ -22,6 +29,9 @@ import numpy as np
 
 from primopt.arm import ArmModel
 from primopt.balance.support import SupportPolygon
+
+#: Gravity's acceleration, m/s^2 (pinocchio's, that of the check).
+GRAVITY = 9.81
 
 
 class BalanceRows:
@@ -48,6 +58,19 @@ class BalanceRows:
         #: ``margins_jacobian(q) -> d m / d q`` (E, n) m/rad.
         self.margins_jacobian = ca.Function(
             "com_margins_jacobian", [q], [ca.jacobian(margins, q)], ["q"], ["J"]
+        )
+        qd, qdd = ca.SX.sym("qd", arm.n), ca.SX.sym("qdd", arm.n)
+        up = support.axes[:, 2]
+        force, moment = arm.symbolic.base_wrench(q, qd, qdd, -GRAVITY * up)
+        axes, origin = ca.DM(support.axes), ca.DM(support.origin)
+        f, n = axes.T @ force, axes.T @ (moment - ca.cross(origin, force))
+        point = ca.vertcat(-n[1], n[0]) / f[2]
+        #: ``zmp(q, qd, qdd) -> z`` (2,) m: the zero-moment point in the ground frame.
+        self.zmp = ca.Function("zmp", [q, qd, qdd], [point], ["q", "qd", "qdd"], ["zmp"])
+        zmp_margins = ca.DM(support.offsets) - ca.DM(support.normals) @ point
+        #: ``zmp_margins(q, qd, qdd) -> m`` (E,) m: each edge's distance from the ZMP inside.
+        self.zmp_margins = ca.Function(
+            "zmp_margins", [q, qd, qdd], [zmp_margins], ["q", "qd", "qdd"], ["m"]
         )
         self._maps: dict[int, tuple[ca.Function, ca.Function]] = {}
 

@@ -5,16 +5,23 @@ feet: the support polygon (:mod:`primopt.balance.support`), the CoM rows the sol
 (:mod:`primopt.balance.rows`) and the independent check of a movement by pinocchio on the
 full model (:mod:`primopt.balance.check`).
 
-May use: numpy, :mod:`primopt.arm`, :mod:`primopt.balance.support`,
+May use: numpy, casadi, :mod:`primopt.arm`, :mod:`primopt.balance.support`,
 :mod:`primopt.balance.rows`, :mod:`primopt.balance.check`, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 
 from primopt.arm import ArmModel
-from primopt.balance.check import BalanceReport, FullRobot, balance_report, com_margin
+from primopt.balance.check import (
+    BalanceReport,
+    FullRobot,
+    balance_report,
+    com_margin,
+    rate_matrix,
+)
 from primopt.balance.rows import BalanceRows
 from primopt.balance.support import support_polygon
 from primopt.errors import InputError
@@ -43,6 +50,18 @@ class StandingBalance:
     def report(self, t: np.ndarray, q: np.ndarray) -> BalanceReport:
         """The balance of the movement ``q`` (J, n) rad at times ``t`` (J,) s (pinocchio)."""
         return balance_report(self.robot, self.support, t, q, self.margin)
+
+    def zmp_margins(self, q: ca.MX, duration: ca.MX) -> ca.MX:
+        """The ZMP margins (E, P) m of the postures ``q`` (n, P) rad equally spaced on
+        [0, ``duration``] s, their velocities and accelerations the check's finite
+        differences of them (:func:`primopt.balance.check.rate_matrix`): where the postures
+        are the movement's samples, the ZMP the check computes."""
+        count = int(q.shape[1])
+        step = duration / (count - 1)
+        rates = ca.DM(rate_matrix(count).T)
+        qd = q @ rates / step
+        qdd = qd @ rates / step
+        return self.rows.zmp_margins.map(count)(q, qd, qdd)
 
     def check_start(self, q0: np.ndarray, name: str = "q0") -> None:
         """Refuse (InputError) a start posture ``q0`` (n,) rad whose CoM is below the margin."""

@@ -15,7 +15,7 @@ the same NLP is solved uncompiled.
 May use: numpy, casadi, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.ik`,
 :mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.synthesis.muscle`,
 :mod:`primopt` (the version), :mod:`primopt.codegen` (the cache of compiled NLPs),
-:mod:`primopt.balance.standing` (the CoM rows of a standing robot).
+:mod:`primopt.balance.standing` (the CoM and ZMP rows of a standing robot).
 """
 
 from __future__ import annotations
@@ -195,8 +195,8 @@ class SynthesisConfig:
         Reference posture of the gains, shape (n,), rad; None: the arm's own
         (:attr:`primopt.arm.ArmModel.rest_posture`).
     balance_margin
-        The robot's balance, m: the whole robot's centre of mass kept this far inside the
-        support polygon of its feet at every collocation point
+        The robot's balance, m: the whole robot's centre of mass and zero-moment point kept
+        this far inside the support polygon of its feet at every collocation point
         (:class:`primopt.balance.standing.StandingBalance`); None: no balance rows.
     """
 
@@ -327,9 +327,11 @@ class Synthesizer:
         Build the tracking form instead (see :meth:`track`): the cost adds
         ``track_weight * integral of |q - q_ref|^2 dt`` (per rad^2 s), q_ref a parameter.
     balance
-        The balance of a standing robot: its CoM margins >= its margin at every collocation
-        point (rows after the equations), each movement checked by pinocchio on the full
-        model (``Unbalanced`` if it fails); None: none.
+        The balance of a standing robot: its CoM and ZMP margins >= its margin at every
+        collocation point (rows after the equations; the ZMP from the points' finite
+        differences, :meth:`~primopt.balance.standing.StandingBalance.zmp_margins`), each
+        movement checked by pinocchio on the full model (``Unbalanced`` if it fails); None:
+        none.
     """
 
     def __init__(
@@ -397,8 +399,13 @@ class Synthesizer:
             v["q"][:, 0] - q0,
         )
         self.equations = int(g.shape[0])
-        if self.balance is not None:  # the CoM margins of every point, >= the margin
-            g = ca.vertcat(g, ca.vec(self.balance.rows.margins.map(nodes)(v["q"])))
+        if self.balance is not None:  # the CoM and ZMP margins of every point, >= the margin
+            rows = self.balance.rows
+            g = ca.vertcat(
+                g,
+                ca.vec(rows.margins.map(nodes)(v["q"])),
+                ca.vec(self.balance.zmp_margins(v["q"], duration)),
+            )
         weights = ca.DM(self._quadrature())
         effort = v["u"]
         if self.arm.gravity:  # the separation principle: the static effort is not minimised
