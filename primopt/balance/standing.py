@@ -58,7 +58,7 @@ class StandingBalance:
         are the movement's samples, the ZMP the check computes."""
         count = int(q.shape[1])
         step = duration / (count - 1)
-        rates = ca.DM(rate_matrix(count).T)
+        rates = ca.sparsify(ca.DM(rate_matrix(count).T))  # banded: sparse rows
         qd = q @ rates / step
         qdd = qd @ rates / step
         return self.rows.zmp_margins.map(count)(q, qd, qdd)
