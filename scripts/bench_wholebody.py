@@ -95,7 +95,7 @@ def bench_chain(
     rotation, origin = to_pelvis(arm)
     hands = balanced_hands(arm, args.target_margin, args.draws, args.seed)
     targets = (spread(hands, args.targets) - origin) @ rotation  # in the arm's base frame
-    settings = OCPSettings(samples=args.samples, compile=True)
+    settings = OCPSettings(samples=args.samples, compile=not args.uncompiled)
     spec = arm.spec
     config = SynthesisConfig(model=spec, settings=settings, balance_margin=args.balance_margin)
     plan = make_plan(Grid("balanced", targets), "pairs", arm.rest_posture)
@@ -155,6 +155,9 @@ def main() -> None:
     parser.add_argument("--out", default="out/wholebody")
     parser.add_argument(
         "--chains", default=",".join(CHAINS), help="the chains to bench, of " + ", ".join(CHAINS)
+    )
+    parser.add_argument(
+        "--uncompiled", action="store_true", help="solve the NLPs uncompiled (no gcc wait)"
     )
     parser.add_argument(
         "--reuse", action="store_true", help="keep the databases already in --out (same settings)"
