@@ -126,6 +126,10 @@ class ReachProblem(ResidualProblem):
     clearance
         The clearance rows (A (R, K), lower (R,)) m, ``A alpha >= lower``
         (:class:`primopt.reach.clearance.ClearanceRows`), after the limit rows; or None.
+    extra_rows
+        More linear rows on the weights after the joint limits' (A, lower, upper): a
+        standing robot's CoM margins linearised
+        (:meth:`primopt.balance.rows.BalanceRows.linear_rows`), or None.
     """
 
     def __init__(
@@ -137,6 +141,7 @@ class ReachProblem(ResidualProblem):
         orientation: HandOrientation | None = None,
         rows: OrientationRows | None = None,
         clearance: tuple[np.ndarray, np.ndarray] | None = None,
+        extra_rows: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> None:
         if data.points is None or data.model is None:
             raise InputError("data", "without its compiled parts", "a Gauss-Newton reacher's")
@@ -156,6 +161,10 @@ class ReachProblem(ResidualProblem):
             self.rows = np.vstack([self.rows, clearance[0]])
             self.lower = np.concatenate([self.lower, clearance[1]])
             self.upper = np.concatenate([self.upper, np.full(len(clearance[1]), np.inf)])
+        if extra_rows is not None:  # the balance rows: both bounds
+            limits = (self.rows, self.lower, self.upper)
+            joined = (np.concatenate([a, b]) for a, b in zip(limits, extra_rows, strict=True))
+            self.rows, self.lower, self.upper = joined
         self.block_weights = data.block_weights
         self.prior = objective.quadratic_prior(prior_mean)
         self._points, self._basis, self._phi = data.points, data.basis, data.phi

@@ -68,11 +68,22 @@ robot's own body (:class:`AskedClearance`): linear rows on the weights, re-linea
 rounds, join the limit rows of both solvers (:mod:`primopt.reach.clearance`); an answer is
 ``ok`` only when coal's distances on a dense resampling of it keep the clearance.
 
+A standing robot's balance (:attr:`ReachSettings.balance_margin`, :mod:`primopt.balance`):
+the whole robot's CoM margins to its feet's support polygon ``m(q_j) >= M`` at samples
+2..J (a start posture below M is refused). The Ipopt path imposes them as nonlinear rows;
+the Gauss-Newton path as linear rows on the weights, the margins linearised at the warm
+start, then again at the answer while an answer's margins fall short (at most
+:data:`BALANCE_ROUNDS` solves, each from the last answer). An answer is ``ok`` only if
+pinocchio's ``centerOfMass`` of the full model keeps the margin at every sample
+(``com_margin_m``), and, once its duration is known (:meth:`Reacher.check_balance`), if its
+zero-moment point stays inside the polygon (``zmp_margin_m``; docs/balance.md).
+
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
 :mod:`primopt.reach.clearance`, :mod:`primopt.reach.kinematics`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
 :mod:`primopt.reach.orientation`, :mod:`primopt.handpose`, :mod:`primopt.reach.defaults`,
 :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`, :mod:`primopt.tasks.placement`,
+:mod:`primopt.balance` (the CoM rows and their check),
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
 """
@@ -86,6 +97,8 @@ import casadi as ca
 import numpy as np
 
 from primopt.arm import ArmModel, layouts_agree
+from primopt.balance.check import MARGIN_TOL_M, com_margin
+from primopt.balance.standing import StandingBalance
 from primopt.errors import DatabaseError, InputError
 from primopt.handpose import HandOrientation, orientation_error, require_pose
 from primopt.metrics import min_jerk_profile
@@ -122,6 +135,9 @@ __all__ = [
 
 SOLVERS = ("gn", "ipopt")
 PRIORS = ("none", "task")
+
+#: Gauss-Newton solves of a balanced query at most (the CoM margins linearised anew each).
+BALANCE_ROUNDS = 4
 
 #: Joint limits are imposed this far inside (rad), so that a converged result never has a
 #: negative margin after a solver's constraint tolerance.
@@ -188,6 +204,10 @@ class ReachSettings:
         Compile the Ipopt path's NLP functions (:class:`primopt.reach.ipopt.ReachNLP`'s
         ``compile``: the same iterates, faster ones, after a one-off gcc run per distinct
         NLP); off, CasADi evaluates them (no compile: for a reacher that rarely falls back).
+    balance_margin
+        A standing robot's balance: the whole robot's CoM kept this far (m) inside its feet's
+        support polygon at every sample (:mod:`primopt.balance`; its range, from the
+        polygon, checked when the reacher is built); None: no balance rows.
     likeness
         Attach the human-likeness report (:mod:`primopt.reach.likeness`) to every answer,
         against the ranges of the primitives' recorded source movements (the CLI sets it for
@@ -216,6 +236,7 @@ class ReachSettings:
     fallback_max_iter: int = 500
     ipopt_compile: bool = True
     likeness: bool = False
+    balance_margin: float | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.k, int) and self.k >= 1):
@@ -270,7 +291,9 @@ class ReachResult:
     from the direction); None without. ``clearance`` with an asked clearance: its JSON keys
     (``clearance_m``, ``self_collision``, ``min_clearance_m`` and ``min_clearance_at``,
     ``min_self_clearance_m`` and ``min_self_clearance_at``: the checked least distances, m,
-    and where: sample, time in [0, 1], link, obstacle or other link), else None.
+    and where: sample, time in [0, 1], link, obstacle or other link), else None. ``balance`` with a standing robot's balance: the asked
+    ``balance_margin_m``, the answer's ``com_margin_m`` and, once its duration is known
+    (:meth:`Reacher.check_balance`), its ``zmp_margin_m`` (m; docs/balance.md); else None.
     """
 
     status: str
@@ -294,6 +317,7 @@ class ReachResult:
     orientation: HandOrientation | None = None
     final_orientation_error_rad: float | None = None
     clearance: dict[str, object] | None = None
+    balance: dict[str, float] | None = None
 
     def to_dict(self) -> dict[str, object]:
         """Plain-data form (the CLI's JSON keys).
@@ -330,6 +354,7 @@ class ReachResult:
             "cost": self.cost,
             "prior_cost": self.prior_cost,
             "solver": self.solver,
+            **(self.balance or {}),
         }
         if self.clearance is not None:
             out |= self.clearance
@@ -381,6 +406,9 @@ class Reacher:
         self.prior_scale = (
             None if self.prior is None else settings.prior_weight / self.prior.variance
         )
+        margin = settings.balance_margin
+        #: The standing robot's balance asked of every answer, or None.
+        self.balance = None if margin is None else StandingBalance(arm, margin)
         self._build()
 
     # ------------------------------------------------------------------------------ building
@@ -502,6 +530,7 @@ class Reacher:
             max_iter=max_iter,
             compile=self.settings.ipopt_compile,
             orientation=orientation,
+            balance=None if self.balance is None else (self.balance.rows, self.balance.margin),
         )
 
     def orientation_rows(self, kind: str) -> OrientationRows:
@@ -609,19 +638,30 @@ class Reacher:
         prior_mean: np.ndarray | None = None,
         orientation: HandOrientation | None = None,
         clearance: tuple[np.ndarray, np.ndarray] | None = None,
+        balanced_at: np.ndarray | None = None,
     ) -> ReachProblem:
         """The GN problem of one query (:class:`ReachProblem`; needs ``solver="gn"``).
 
         ``prior_mean`` (K,) the prior mean of the query when the reacher has a prior (computed
         when not given); ``orientation`` an asked end orientation of the hand, or None;
-        ``clearance`` clearance rows (A, lower) m, or None.
+        ``clearance`` clearance rows (A, lower) m, or None;
+        ``balanced_at`` (K,) the weights at which the balance rows are linearised (with a
+        balance; None: without its rows).
         """
         if self.settings.solver != "gn":
             raise InputError("solver", self.settings.solver, "gn (the GN problem's data)")
         if self.prior is not None and prior_mean is None:
             prior_mean = self.prior.mean(q0, target)
         rows = None if orientation is None else self.orientation_rows(orientation.kind)
-        return ReachProblem(self.data, q0, target, prior_mean, orientation, rows, clearance)
+        extra = None
+        if self.balance is not None and balanced_at is not None:
+            postures = self.postures(q0, balanced_at)[1:]
+            extra = self.balance.rows.linear_rows(
+                postures, self.data.phi[1:], balanced_at, self.balance.margin
+            )
+        return ReachProblem(
+            self.data, q0, target, prior_mean, orientation, rows, clearance, extra_rows=extra
+        )
 
     def solve(
         self,
@@ -663,6 +703,8 @@ class Reacher:
             raise InputError("orientation", orientation, "a HandOrientation or None")
         if clearance is not None and not isinstance(clearance, AskedClearance):
             raise InputError("clearance", clearance, "an AskedClearance or None")
+        if self.balance is not None:
+            self.balance.check_start(q0)
         start = time.perf_counter()  # from the pre-check, the prior mean or the nearest task on
         asked = {} if orientation is None else {"orientation": orientation}
         if clearance is not None and clearance.active:
@@ -776,8 +818,17 @@ class Reacher:
         extra: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> ReachResult:
         """One GN solve from weights ``x0``; ``extra`` clearance rows (A, lower) or None."""
-        problem = self.problem(q0, target, m, orientation, extra)
+        balanced_at = None if self.balance is None else x0
+        problem = self.problem(q0, target, m, orientation, extra, balanced_at)
         out = self.gauss_newton.solve(problem, x0)
+        iterations = out.iterations
+        for _ in range(BALANCE_ROUNDS - 1):  # the CoM margins linearised again at the answer
+            if self.balance is None or self._rows_margin(problem.postures(out.x)) >= 0:
+                break
+            problem = self.problem(q0, target, m, orientation, extra, out.x)
+            out = self.gauss_newton.solve(problem, out.x)
+            iterations += out.iterations
+        out = replace(out, iterations=iterations)
         q = problem.postures(out.x)  # the same numbers without the SX virtual machine
         hand, ref = self.data.points.tip(q), problem.ref
         verdict = (out.status in CONVERGED, out.status in UNREACHABLE)
@@ -827,8 +878,13 @@ class Reacher:
         margin = float(np.min(np.minimum(q - self.arm.lower, self.arm.upper - q)))
         angle = None if orientation is None else orientation_error(self.arm, q[-1], orientation)
         oriented = angle is None or angle <= orientation.tolerance_rad
+        balance, balanced = None, True
+        if self.balance is not None:  # by pinocchio on the full model, not the solvers' rows
+            lowest = com_margin(self.balance.robot, self.balance.support, q)
+            balance = {"com_margin_m": lowest, "balance_margin_m": self.balance.margin}
+            balanced = lowest >= self.balance.margin - MARGIN_TOL_M
         return ReachResult(
-            status=self.status(converged, unreachable, final, margin, oriented),
+            status=self.status(converged, unreachable, final, margin, oriented and balanced),
             k=self.settings.k,
             final_error_m=final,
             max_path_error_m=float(np.max(np.linalg.norm(hand - ref, axis=1))),
@@ -847,6 +903,7 @@ class Reacher:
             solver=solver,
             orientation=orientation,
             final_orientation_error_rad=angle,
+            balance=balance,
         )
 
     @property
@@ -864,6 +921,26 @@ class Reacher:
             pairs = bodies.self_pairs(self.arm.rest_posture, asked.clearance_m, asked.disabled)
         require_clear(bodies, asked, pairs, q0, target)
         return _QueryClearance(asked, pairs, PathCheck(self.arm, bodies, asked, pairs))
+
+    def _rows_margin(self, q: np.ndarray) -> float:
+        """How far (m) the CoM rows' margins at samples 2..J of ``q`` (J, n) exceed the asked."""
+        values = self.balance.rows.values(q[1:])[0]
+        return float(values.min()) - self.balance.margin + MARGIN_TOL_M
+
+    def check_balance(self, result: ReachResult, duration: float) -> None:
+        """Add the zero-moment point of ``result`` over ``duration`` s to its balance.
+
+        ``zmp_margin_m`` (pinocchio on the full model, :mod:`primopt.balance.check`); an
+        ``ok`` answer whose ZMP leaves the support polygon becomes ``failed``. Nothing
+        without a balance.
+        """
+        if self.balance is None or result.balance is None:
+            return
+        t = np.linspace(0.0, duration, len(result.q))
+        report = self.balance.report(t, result.q)
+        result.balance = report.to_dict()
+        if result.status == "ok" and not report.ok:
+            result.status = "failed"
 
     def likeness(self, result: ReachResult) -> dict[str, object]:
         """The human-likeness report of ``result`` (:func:`primopt.reach.likeness.report`).
@@ -894,7 +971,8 @@ class Reacher:
         """A result's status by the reach rules: ``ok``, ``infeasible`` or ``failed``.
 
         ``ok`` when the solver ``converged``, the joint limit ``margin`` (rad) is >= 0, the
-        end orientation is within an asked one's tolerance (``oriented``) and, with
+        end orientation is within an asked one's tolerance and an asked balance kept
+        (``oriented``) and, with
         ``exact_target``, the ``final`` hand error (m) is at most ``final_tol_m``;
         ``infeasible`` when the solver found the target ``unreachable`` or converged
         otherwise inside the limits; ``failed`` else.

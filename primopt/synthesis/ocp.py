@@ -23,7 +23,8 @@ kinematics) is beyond the asked tolerance is ``Orientation_Missed``.
 May use: numpy, casadi, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.ik`,
 :mod:`primopt.handpose`,
 :mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.synthesis.muscle`,
-:mod:`primopt` (the version), :mod:`primopt.codegen` (the cache of compiled NLPs).
+:mod:`primopt` (the version), :mod:`primopt.codegen` (the cache of compiled NLPs),
+:mod:`primopt.balance.standing` (the CoM and ZMP rows of a standing robot).
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ import numpy as np
 
 from primopt import codegen
 from primopt.arm import ArmModel, ArmSpec
+from primopt.balance.standing import StandingBalance
 from primopt.errors import InputError
 from primopt.handpose import KINDS, HandOrientation, orientation_error, require_pose, residual_expr
 from primopt.ik import solve_ik
@@ -202,6 +204,10 @@ class SynthesisConfig:
     rest_posture
         Reference posture of the gains, shape (n,), rad; None: the arm's own
         (:attr:`primopt.arm.ArmModel.rest_posture`).
+    balance_margin
+        The robot's balance, m: the whole robot's centre of mass and zero-moment point kept
+        this far inside the support polygon of its feet at every collocation point
+        (:class:`primopt.balance.standing.StandingBalance`); None: no balance rows.
     """
 
     model: str | ArmSpec = "hrp2"
@@ -210,6 +216,7 @@ class SynthesisConfig:
     muscles: MuscleParams = MuscleParams()
     settings: OCPSettings = OCPSettings()
     rest_posture: tuple[float, ...] | None = None
+    balance_margin: float | None = None
 
     def arm(self) -> ArmModel:
         """Load the arm model."""
@@ -245,6 +252,7 @@ class SynthesisConfig:
             "muscles": {"te": muscles.te, "ta": muscles.ta, "gains": list(muscles.gains)},
             "ocp": self.settings.to_dict(),
             **({} if gains_posture == record["rest_posture"] else {"rest_posture": gains_posture}),
+            **({} if self.balance_margin is None else {"balance_margin_m": self.balance_margin}),
             "arm": record,
         }
 
@@ -258,7 +266,9 @@ def _json_limits(values: np.ndarray) -> list[float | None]:
 def synthesizer(config: SynthesisConfig) -> Synthesizer:
     """The solver of ``config``, built once per process (a Dask worker keeps it across tasks)."""
     arm = config.arm()
-    return Synthesizer(arm, config.resolved_muscles(arm), config.settings)
+    margin = config.balance_margin
+    balance = None if margin is None else StandingBalance(arm, margin)
+    return Synthesizer(arm, config.resolved_muscles(arm), config.settings, balance=balance)
 
 
 def solve_task(config: SynthesisConfig, task: Task) -> Movement:
@@ -329,6 +339,12 @@ class Synthesizer:
     orientation
         The kind of asked end orientation the NLP imposes (``orientation`` or ``approach``,
         :data:`primopt.handpose.KINDS`), or None; each :meth:`solve` then asks for one of it.
+    balance
+        The balance of a standing robot: its CoM and ZMP margins >= its margin at every
+        collocation point (rows after the equations; the ZMP from the points' finite
+        differences, :meth:`~primopt.balance.standing.StandingBalance.zmp_margins`), each
+        movement checked by pinocchio on the full model (``Unbalanced`` if it fails); None:
+        none.
     """
 
     def __init__(
@@ -338,6 +354,7 @@ class Synthesizer:
         settings: OCPSettings | None = None,
         track_weight: float | None = None,
         orientation: str | None = None,
+        balance: StandingBalance | None = None,
     ) -> None:
         if orientation is not None and (orientation not in KINDS or track_weight is not None):
             raise InputError(
@@ -353,6 +370,7 @@ class Synthesizer:
             raise InputError("track_weight", track_weight, "a positive weight per rad^2 s")
         self.arm, self.muscles, self.track_weight = arm, muscles, track_weight
         self.orientation = orientation
+        self.balance = balance
         self.settings = settings or OCPSettings()
         self.layout = _Layout(arm.n, self.settings.points)
         self._build()
@@ -403,6 +421,14 @@ class Synthesizer:
         if self.orientation is not None:  # the reach's terminal rows of the asked orientation
             end = self.arm.fk_rotation(v["q"][:, last])
             g = ca.vertcat(g, residual_expr(self.orientation, end, ca.reshape(p[n + 4 :], 3, 3)))
+        self.equations = int(g.shape[0])
+        if self.balance is not None:  # the CoM and ZMP margins of every point, >= the margin
+            rows = self.balance.rows
+            g = ca.vertcat(
+                g,
+                ca.vec(rows.margins.map(nodes)(v["q"])),
+                ca.vec(self.balance.zmp_margins(v["q"], duration)),
+            )
         weights = ca.DM(self._quadrature())
         effort = v["u"]
         if self.arm.gravity:  # the separation principle: the static effort is not minimised
@@ -540,6 +566,8 @@ class Synthesizer:
         if kind != self.orientation:
             raise InputError("orientation", kind, f"{self.orientation} (the synthesizer's)")
         q0 = self.arm.check_posture("q0", task.q0, self.settings.limit_margin)
+        if self.balance is not None:
+            self.balance.check_start(q0)
         p = np.concatenate([q0, task.target, [task.duration]])
         q_final = None
         if orientation is not None:
@@ -624,14 +652,16 @@ class Synthesizer:
         The movement starts at rest in static equilibrium: with gravity, the muscle forces at
         t = 0 are :meth:`holding_forces` of the start posture (no fall at t = 0).
         """
-        lbg = np.zeros(self.ng)
+        lbg, ubg = np.zeros(self.ng), np.zeros(self.ng)
+        if self.balance is not None:
+            lbg[self.equations :], ubg[self.equations :] = self.balance.margin, np.inf
         lbw, ubw = self.lbw, self.ubw
         if self.arm.gravity:
             lbw, ubw = lbw.copy(), ubw.copy()
             at_start = self.layout.offsets["F"]  # node 0 comes first
             lbw[at_start] = ubw[at_start] = self.holding_forces(p[: self.arm.n])
         start = time.perf_counter()
-        sol = self.solver(x0=x0, p=p, lbx=lbw, ubx=ubw, lbg=lbg, ubg=lbg)
+        sol = self.solver(x0=x0, p=p, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
         elapsed = time.perf_counter() - start
         return np.array(sol["x"]).ravel(), self.solver.stats(), float(sol["f"]), elapsed
 
@@ -675,6 +705,12 @@ class Synthesizer:
         status = str(stats["return_status"])
         if status in CONVERGED_STATUSES and error > self.settings.final_tol_m:
             status = "Target_Missed"
+        balance = None
+        if self.balance is not None:
+            report = self.balance.report(np.linspace(0.0, task.duration, len(q)), q)
+            balance = report.to_dict()
+            if status in CONVERGED_STATUSES and not report.ok:
+                status = "Unbalanced"
         return Movement(
             task=task,
             t=np.linspace(0.0, task.duration, self.settings.samples),
@@ -688,4 +724,5 @@ class Synthesizer:
             cost=cost,
             solve_s=elapsed,
             final_error_m=error,
+            balance=balance,
         )

@@ -1,0 +1,75 @@
+"""A standing robot's balance as a movement's solvers and checks need it, built once per arm.
+
+What an asked ``--balance-margin`` M brings together for an arm whose robot stands on its
+feet: the support polygon (:mod:`primopt.balance.support`), the CoM rows the solvers impose
+(:mod:`primopt.balance.rows`) and the independent check of a movement by pinocchio on the
+full model (:mod:`primopt.balance.check`).
+
+May use: numpy, casadi, :mod:`primopt.arm`, :mod:`primopt.balance.support`,
+:mod:`primopt.balance.rows`, :mod:`primopt.balance.check`, :mod:`primopt.errors`.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from primopt.arm import ArmModel
+from primopt.balance.check import (
+    BalanceReport,
+    FullRobot,
+    balance_report,
+    com_margin,
+    rate_matrix,
+)
+from primopt.balance.rows import BalanceRows
+from primopt.balance.support import support_polygon
+from primopt.errors import InputError
+
+
+class StandingBalance:
+    """The balance asked of an arm's movements: the CoM ``margin`` m inside the feet.
+
+    Parameters
+    ----------
+    arm
+        The arm (its robot stands on the feet its URDF gives, legs locked).
+    margin
+        The asked margin M, m, in [0, the polygon's largest margin) (an InputError naming
+        that range otherwise).
+    name
+        What the user called the margin, for messages.
+    """
+
+    def __init__(self, arm: ArmModel, margin: float, name: str = "--balance-margin") -> None:
+        self.support = support_polygon(arm)
+        self.margin = self.support.check_margin(margin, name)
+        self.rows = BalanceRows(arm, self.support)
+        self.robot = FullRobot(arm)
+
+    def report(self, t: np.ndarray, q: np.ndarray) -> BalanceReport:
+        """The balance of the movement ``q`` (J, n) rad at times ``t`` (J,) s (pinocchio)."""
+        return balance_report(self.robot, self.support, t, q, self.margin)
+
+    def zmp_margins(self, q: ca.MX, duration: ca.MX) -> ca.MX:
+        """The ZMP margins (E, P) m of the postures ``q`` (n, P) rad equally spaced on
+        [0, ``duration``] s, their velocities and accelerations the check's finite
+        differences of them (:func:`primopt.balance.check.rate_matrix`): where the postures
+        are the movement's samples, the ZMP the check computes."""
+        count = int(q.shape[1])
+        step = duration / (count - 1)
+        rates = ca.sparsify(ca.DM(rate_matrix(count).T))  # banded: sparse rows
+        qd = q @ rates / step
+        qdd = qd @ rates / step
+        return self.rows.zmp_margins.map(count)(q, qd, qdd)
+
+    def check_start(self, q0: np.ndarray, name: str = "q0") -> None:
+        """Refuse (InputError) a start posture ``q0`` (n,) rad whose CoM is below the margin."""
+        margin = com_margin(self.robot, self.support, q0)
+        if margin < self.margin:
+            raise InputError(
+                name,
+                np.round(q0, 4).tolist(),
+                f"a posture whose centre of mass is {self.margin} m inside the feet "
+                f"(its CoM margin: {margin:.4f} m)",
+            )
