@@ -29,6 +29,25 @@ from primopt.reach.orientation import OrientationRows
 from primopt.solvers import Model, ResidualProblem
 
 
+def joined_rows(
+    rows: tuple[np.ndarray, np.ndarray, np.ndarray], more: tuple[np.ndarray, ...] | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Linear rows on the weights (A, lower, upper) with ``more`` rows after them.
+
+    ``more`` is (A, lower, upper), or (A, lower) for rows bounded below only (the clearance
+    rows), or None (``rows`` as they are).
+    """
+    if more is None:
+        return rows
+    a, lower = more[:2]
+    upper = more[2] if len(more) == 3 else np.full(len(lower), np.inf)
+    return (
+        np.vstack([rows[0], a]),
+        np.concatenate([rows[1], lower]),
+        np.concatenate([rows[2], upper]),
+    )
+
+
 @dataclass(frozen=True, eq=False)
 class ReachData:
     """The data of a reacher's queries: the arm, the primitives block, the objective, limits.
@@ -156,15 +175,8 @@ class ReachProblem(ResidualProblem):
                 raise InputError("rows", rows, f"the {orientation.kind} rows of the arm")
             self._pose = (rows, orientation.parameters)
             self.equalities += orientation.rows
-        self.rows, self.lower, self.upper = data.limit_rows(q0)
-        if clearance is not None:  # the clearance rows: lower bounds only
-            self.rows = np.vstack([self.rows, clearance[0]])
-            self.lower = np.concatenate([self.lower, clearance[1]])
-            self.upper = np.concatenate([self.upper, np.full(len(clearance[1]), np.inf)])
-        if extra_rows is not None:  # the balance rows: both bounds
-            limits = (self.rows, self.lower, self.upper)
-            joined = (np.concatenate([a, b]) for a, b in zip(limits, extra_rows, strict=True))
-            self.rows, self.lower, self.upper = joined
+        limits = joined_rows(data.limit_rows(q0), clearance)
+        self.rows, self.lower, self.upper = joined_rows(limits, extra_rows)
         self.block_weights = data.block_weights
         self.prior = objective.quadratic_prior(prior_mean)
         self._points, self._basis, self._phi = data.points, data.basis, data.phi

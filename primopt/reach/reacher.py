@@ -114,7 +114,7 @@ from primopt.reach.likeness import LikenessRanges, report
 from primopt.reach.objective import OBJECTIVES, REFERENCES, ReachObjective, check_terms
 from primopt.reach.orientation import OrientationRows
 from primopt.reach.prior import DEFAULT_SCALES, WeightPrior
-from primopt.reach.problem import ReachData, ReachProblem
+from primopt.reach.problem import ReachData, ReachProblem, joined_rows
 from primopt.scene.bodies import ArmBodies
 from primopt.solvers import CONVERGED, UNREACHABLE, GaussNewton, GaussNewtonOptions
 from primopt.tasks.placement import unreachable
@@ -291,8 +291,9 @@ class ReachResult:
     from the direction); None without. ``clearance`` with an asked clearance: its JSON keys
     (``clearance_m``, ``self_collision``, ``min_clearance_m`` and ``min_clearance_at``,
     ``min_self_clearance_m`` and ``min_self_clearance_at``: the checked least distances, m,
-    and where: sample, time in [0, 1], link, obstacle or other link), else None. ``balance`` with a standing robot's balance: the asked
-    ``balance_margin_m``, the answer's ``com_margin_m`` and, once its duration is known
+    and where: sample, time in [0, 1], link, obstacle or other link), else None.
+    ``balance`` with a standing robot's balance: the asked ``balance_margin_m``, the
+    answer's ``com_margin_m`` and, once its duration is known
     (:meth:`Reacher.check_balance`), its ``zmp_margin_m`` (m; docs/balance.md); else None.
     """
 
@@ -850,11 +851,7 @@ class Reacher:
         """
         nlp = self._nlp_for(orientation, self.settings.fallback_max_iter, extra is not None)
         pose = {} if orientation is None else {"pose": orientation.parameters}
-        rows, lower, upper = self.limit_rows(q0)
-        if extra is not None:
-            rows, lower = np.vstack([rows, extra[0]]), np.concatenate([lower, extra[1]])
-            upper = np.concatenate([upper, np.full(len(extra[1]), np.inf)])
-        out = nlp.solve(par, x0, rows, lower, upper, **pose)
+        out = nlp.solve(par, x0, *joined_rows(self.limit_rows(q0), extra), **pose)
         converged = out.status in CONVERGED_STATUSES
         unreachable = out.status in ("Infeasible_Problem_Detected", "Restoration_Failed")
         q, hand, ref = (np.array(a) for a in self._trajectory(out.x, par))
