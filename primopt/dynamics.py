@@ -109,10 +109,13 @@ class SymbolicChain:
     def _body_forces(
         self, q: ca.SX, qd: ca.SX, qdd: ca.SX, gravity: np.ndarray
     ) -> tuple[list[tuple[ca.SX, ca.SX]], list[tuple[ca.SX, ca.SX]]]:
-        """RNEA's forward pass: per joint j (0: the universe) its transform in its parent's
-        frame, and the spatial force (linear N, angular N*m, in body j's frame) that moves
-        body j alone, ``I a + v x* I v`` with the base accelerating by ``-gravity`` (m/s^2)
-        (the universe's own body left at zero)."""
+        """RNEA's forward pass: per joint, its transform and the force that moves its body.
+
+        Per joint j (0: the universe) its transform in its parent's frame, and the spatial
+        force (linear N, angular N*m, in body j's frame) that moves body j alone,
+        ``I a + v x* I v`` with the base accelerating by ``-gravity`` (m/s^2) (the universe's
+        own body left at zero).
+        """
         nb = len(self.parents)
         local = self._joint_transforms(q)
         vel: list[tuple[ca.SX, ca.SX]] = [(ca.SX.zeros(3), ca.SX.zeros(3))]
@@ -167,8 +170,9 @@ class SymbolicChain:
     def base_wrench(
         self, q: ca.SX, qd: ca.SX, qdd: ca.SX, gravity: np.ndarray
     ) -> tuple[ca.SX, ca.SX]:
-        """The wrench the fixed base exerts on the whole chain: force (3,) N, moment (3,) N*m
-        about the world origin, in the world frame, under ``gravity`` (3,) m/s^2.
+        """The wrench the fixed base exerts on the whole chain, under ``gravity`` (3,) m/s^2.
+
+        Force (3,) N and moment (3,) N*m about the world origin, in the world frame.
 
         The total rate of change of every body's momentum minus its weight, the universe's
         body (what is fixed to the world) included: for a robot whose base is held by its

@@ -119,7 +119,9 @@ def test_the_zmp_expression_is_the_full_models(urdf, tip, chain, bent):
         q = rng.uniform(arm.lower, arm.upper)
         qd, qdd = rng.uniform(-2, 2, arm.n), rng.uniform(-10, 10, arm.n)
         reference = zmp(support, *robot.ground_wrench(q, qd, qdd))
-        assert np.linalg.norm(reference - zmp(support, *robot.ground_wrench(q, 0 * q, 0 * q))) > 1e-3
+        assert (
+            np.linalg.norm(reference - zmp(support, *robot.ground_wrench(q, 0 * q, 0 * q))) > 1e-3
+        )
         np.testing.assert_allclose(np.array(rows.zmp(q, qd, qdd)).ravel(), reference, atol=1e-10)
         margins = np.array(rows.zmp_margins(q, qd, qdd)).ravel()
         assert margins.min() == pytest.approx(float(support.margin(reference)), abs=1e-10)

@@ -52,10 +52,12 @@ class StandingBalance:
         return balance_report(self.robot, self.support, t, q, self.margin)
 
     def zmp_margins(self, q: ca.MX, duration: ca.MX) -> ca.MX:
-        """The ZMP margins (E, P) m of the postures ``q`` (n, P) rad equally spaced on
-        [0, ``duration``] s, their velocities and accelerations the check's finite
-        differences of them (:func:`primopt.balance.check.rate_matrix`): where the postures
-        are the movement's samples, the ZMP the check computes."""
+        """The ZMP margins (E, P) m of the postures ``q`` (n, P) rad, equally spaced in time.
+
+        The postures span [0, ``duration``] s; their velocities and accelerations are the
+        check's finite differences of them (:func:`primopt.balance.check.rate_matrix`): where
+        the postures are the movement's samples, the ZMP the check computes.
+        """
         count = int(q.shape[1])
         step = duration / (count - 1)
         rates = ca.sparsify(ca.DM(rate_matrix(count).T))  # banded: sparse rows

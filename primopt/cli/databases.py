@@ -79,8 +79,7 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
         print(
             f"{movement.status}: cost {movement.cost:.4g}, {movement.iterations} iterations, "
             f"{movement.solve_s:.2f} s, final hand error {movement.final_error_m * 1e3:.4f} mm"
-            f"{turned}"
-            + _balance_line(movement.balance)
+            f"{turned}" + _balance_line(movement.balance)
         )
     return 0 if movement.converged else 1
 
