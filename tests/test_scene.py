@@ -99,6 +99,16 @@ def coal_distance(shape1, place1, shape2, place2):
     )
 
 
+def test_an_endless_scene_or_srdf_file_is_refused_not_read_to_its_end(tmp_path):
+    """A device (``/dev/zero``) is read only up to the input bound, then refused."""
+    with pytest.raises(InputError, match="readable JSON scene file .*more than"):
+        load_scene("/dev/zero")
+    with pytest.raises(InputError, match="readable SRDF .*more than"):
+        disabled_pairs("/dev/zero")
+    with pytest.raises(InputError, match="an existing scene file"):
+        load_scene(tmp_path / "missing.json")
+
+
 def test_capsule_distances_match_coal():
     rng = np.random.default_rng(4)
     scene = load_scene(SCENE)

@@ -18,7 +18,8 @@ origin to the capsule's farthest end, which bounds how far a point of the capsul
 radian of that joint at any posture.
 
 May use: numpy, pinocchio, coal (pinocchio's geometry), the standard library,
-:mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.scene.distance`.
+:mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.jsonsafe` (bounded reads),
+:mod:`primopt.scene.distance`.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import pinocchio as pin
 
 from primopt.arm import ArmModel
 from primopt.errors import InputError
+from primopt.jsonsafe import read_bounded
 from primopt.scene.distance import capsule_capsule
 
 #: Radius of the capsule of a moving link without collision geometry, m.
@@ -302,11 +304,11 @@ def disabled_pairs(srdf: str | Path, name: str = "--srdf") -> set[frozenset[str]
     """The link pairs an SRDF file's ``<disable_collisions link1 link2>`` elements disable."""
     path = Path(srdf)
     try:
-        root = ET.fromstring(path.read_text())
+        root = ET.fromstring(read_bounded(path))  # a device or a pipe too: bounded
     except FileNotFoundError:
         # no cause to keep: the message names the missing file
         raise InputError(name, str(path), "an existing SRDF file") from None
-    except (OSError, UnicodeDecodeError, ET.ParseError) as exc:
+    except (OSError, ValueError, ET.ParseError) as exc:  # ValueError: too big
         raise InputError(name, str(path), f"a readable SRDF (XML) file ({exc})") from exc
     pairs = set()
     for el in root.iter("disable_collisions"):

@@ -14,12 +14,11 @@ identity) its orientation; a plane keeps the arm on the side where ``normal . p 
 of :data:`SIZE_RANGE_M` are refused with one line (:class:`primopt.errors.InputError`).
 
 May use: numpy, pinocchio (its quaternions), the standard library, :mod:`primopt.errors`,
-:mod:`primopt.movement`.
+:mod:`primopt.jsonsafe` (bounded reads), :mod:`primopt.movement`.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from primopt.errors import InputError
+from primopt.jsonsafe import loads, read_bounded
 from primopt.movement import as_vector
 
 #: The kinds of obstacle of a scene file, in the order they are numbered.
@@ -107,11 +107,11 @@ def load_scene(source: object, name: str = "--obstacles") -> Scene:
     if isinstance(source, str | Path):
         path = Path(source)
         try:
-            source = json.loads(path.read_text())
+            source = loads(read_bounded(path))  # a device or a pipe too: bounded
         except FileNotFoundError:
             # no cause to keep: the message names the missing file
             raise InputError(name, str(path), "an existing scene file (JSON)") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        except (OSError, ValueError) as exc:  # undecodable, not JSON, or too big or deep
             raise InputError(name, str(path), f"a readable JSON scene file ({exc})") from exc
         name = f"{name} {path.name}"
     if not isinstance(source, dict):
