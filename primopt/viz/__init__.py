@@ -12,6 +12,7 @@ does not need it):
 - :mod:`primopt.viz.style`: the palette (one colour per movement) and marker sizes;
 - :mod:`primopt.viz.robot`: the arm drawn from its model (meshes or capsules, skeleton,
   URDF frames) and the scenery (view coordinates, torso, ground height);
+- :mod:`primopt.viz.balance`: a standing robot's balance (CoM, ZMP, support polygon);
 - :mod:`primopt.viz.meshes`: link meshes as Rerun assets (``.dae`` and other formats
   converted to glTF, the ``meshes`` extra);
 - :mod:`primopt.viz.record`: logging databases, primitives and reach results;

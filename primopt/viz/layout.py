@@ -73,6 +73,8 @@ FILL = 0.85
 JOINT_LEGEND = "RightTop"
 #: Room left above the joint curves for that legend, as a fraction of their range.
 LEGEND_ROOM = 1.0
+#: What the 3D view's title adds when a robot's balance is drawn.
+BALANCE_KEY = "; CoM (pink), ZMP (yellow), support polygon (white; green: shrunk by the margin)"
 
 
 @dataclass(frozen=True)
@@ -111,6 +113,11 @@ class Shown:
         Points the 3D view must show, m: every arm (shoulder to hand) at every sample, the
         hand paths, references and targets, of the movements and the compared ones; the
         ``compare`` camera is framed on them (:func:`framed`; empty: :func:`closer`).
+    balance
+        ``(movement, camera)`` of each movement whose balance is logged
+        (``/movement/{i}/balance``, :mod:`primopt.viz.balance`): its tab adds the support
+        polygon seen from above through ``camera`` (position, look target, m) beside its
+        CoM and ZMP margins.
     """
 
     kind: str
@@ -126,6 +133,9 @@ class Shown:
     reach: tuple[int, ...] = ()
     distances: tuple[tuple[int, float], ...] = ()
     sight: tuple[tuple[float, float, float], ...] = ()
+    balance: tuple[
+        tuple[int, tuple[tuple[float, float, float], tuple[float, float, float]]], ...
+    ] = ()
 
     def title(self, i: int) -> str:
         """The title of movement ``i`` (its tab): ``movement 3``, ``result 0 (K = 8): to ...``."""
@@ -208,6 +218,8 @@ def _space(
     import rerun.blueprint as rrb
 
     contents = [*contents, *hidden(shown)]
+    if shown.balance:
+        name += BALANCE_KEY
     eye = None
     if shown.eye is not None:
         eye = rrb.archetypes.EyeControls3D(
@@ -315,15 +327,54 @@ def _info(shown: Shown) -> Any:
     return rrb.Tabs(*docs, name="info")
 
 
+def _margins(movements: Sequence[int], name: str) -> Any:
+    """The CoM and ZMP margins (mm) of ``movements`` over time, and their asked margins."""
+    import rerun.blueprint as rrb
+
+    contents = [
+        f"+ /movement/{i}/balance/{series}"
+        for i in movements
+        for series in ("com_margin_mm", "zmp_margin_mm", "asked_margin_mm")
+    ]
+    return rrb.TimeSeriesView(origin="/", contents=contents, name=name, plot_legend=_no_legend())
+
+
+def _balance_views(shown: Shown, i: int) -> Any:
+    """Movement ``i``'s support polygon seen from above, beside its margins over time."""
+    import rerun.blueprint as rrb
+
+    position, target = dict(shown.balance)[i]
+    above = rrb.Spatial3DView(
+        origin="/",
+        # on the ground only: the CoM itself and its drop line, high above, would hide it
+        contents=[
+            "+ /",
+            f"+ /movement/{i}/balance/**",
+            f"- /movement/{i}/balance/com",
+            f"- /movement/{i}/balance/com_drop",
+        ],
+        name="support polygon from above",
+        eye_controls=rrb.archetypes.EyeControls3D(
+            position=position, look_target=target, eye_up=(1.0, 0.0, 0.0)
+        ),
+    )
+    margins = _margins([i], "margins (mm): CoM pink, ZMP yellow, asked green")
+    return rrb.Horizontal(above, margins, column_shares=[1, 1])
+
+
 def _pair(shown: Shown, i: int, *, legend: bool = True) -> Any:
     import rerun.blueprint as rrb
 
     joints = _joints(shown, i, legend=legend)
     name = f"{shown.title(i)}{shown.compared(i)}"
+    rows, shares = [joints, _movement_speed(shown, i)], [3, 2]
     if i in shown.reach:
-        rows = (joints, _movement_speed(shown, i), _reach_views(shown, i))
-        return rrb.Vertical(*rows, row_shares=[3, 2, 2], name=name)
-    return rrb.Vertical(joints, _movement_speed(shown, i), row_shares=[3, 2], name=name)
+        rows.append(_reach_views(shown, i))
+        shares.append(2)
+    if i in dict(shown.balance):
+        rows.append(_balance_views(shown, i))
+        shares.append(3)
+    return rrb.Vertical(*rows, row_shares=shares, name=name)
 
 
 # ------------------------------------------------------------------------------- layouts
@@ -480,6 +531,9 @@ def _overview(shown: Shown) -> Any:
                 plot_legend=_no_legend(),
             )
         )
+    if shown.balance:  # standing robots: their CoM and ZMP margins, one tab more
+        balanced = [i for i, _ in shown.balance]
+        per_joint.append(_margins(balanced, "CoM and ZMP margins (mm), every movement"))
     joints = rrb.Tabs(*per_joint, name="joint angles")
     side = rrb.Vertical(speed, joints, _info(shown), row_shares=[2, 2, 1])
     return rrb.Horizontal(_space(shown), side, column_shares=[1, 1])

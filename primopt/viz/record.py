@@ -4,14 +4,15 @@ Every movement is logged under ``/movement/{index}`` (the plan index of a databa
 movement, the position of a reach result in its file): the arm (:mod:`primopt.viz.robot`),
 the hand path, the minimum-jerk reference, the target, one scalar series per joint and the
 hand speed, on the timelines ``time`` (a duration, s) and ``sample`` (a sequence, the sample
-number j). The entity tree is documented in ``docs/rerun.md``.
+number j); a standing robot's balance too (:mod:`primopt.viz.balance`). The entity tree is
+documented in ``docs/rerun.md``.
 
 Uses h5py/numpy, the primopt readers, and rerun imported inside the functions.
 May use: numpy, rerun, :mod:`primopt.arm`, :mod:`primopt.database`, :mod:`primopt.errors`,
 :mod:`primopt.files`,
 :mod:`primopt.human.model`, :mod:`primopt.metrics`, :mod:`primopt.primitives`,
-:mod:`primopt.recorded`, :mod:`primopt.viz.style`, :mod:`primopt.viz.entities`,
-:mod:`primopt.viz.robot`.
+:mod:`primopt.recorded`, :mod:`primopt.balance.check`, :mod:`primopt.viz.style`,
+:mod:`primopt.viz.entities`, :mod:`primopt.viz.robot`, :mod:`primopt.viz.balance`.
 """
 
 from __future__ import annotations
@@ -39,6 +40,10 @@ if TYPE_CHECKING:
 
     from primopt.arm import ArmModel
     from primopt.database import Database
+    from primopt.viz.balance import BalancePaths
+
+#: A balanced movement's JSON keys (m, :meth:`primopt.balance.check.BalanceReport.to_dict`).
+BALANCE_KEYS = ("balance_margin_m", "com_margin_m", "zmp_margin_m")
 
 
 @dataclass
@@ -63,6 +68,8 @@ class MovementData:
     coefficients: np.ndarray | None = None
     #: Its title in the views: ``movement 3``, or a reach result's ``result 0 (K = 8): ...``.
     title: str = ""
+    #: The balance margin its robot was asked to keep, m (None: none recorded).
+    balance_margin: float | None = None
 
     @property
     def name(self) -> str:
@@ -115,13 +122,15 @@ def log_movement(
     axes: bool = False,
     faded: bool = False,
     compared: bool = False,
-) -> None:
+) -> BalancePaths | None:
     """Log movement ``m`` under ``{root}/{m.index}`` in colour ``rgb``.
 
     ``label`` starts the series names (``movement 3 hand speed (m/s)``); ``urdf`` also
     animates the URDF frame tree, ``axes`` draws its link axes; ``faded`` draws the arm
     see-through (not the one to follow); ``compared``: the joint curves are light tints of
-    the joint hues, drawn thinner (a movement compared with another).
+    the joint hues, drawn thinner (a movement compared with another). A movement whose
+    robot stands (:func:`stands`) also gets its balance (:mod:`primopt.viz.balance`), a
+    compared one not. Returns the balance logged (None: none).
     """
     import rerun as rr
 
@@ -130,6 +139,8 @@ def log_movement(
     samples = len(m.t)
     notes = list(m.notes)
     arm = m.arm
+    balance_info: dict[str, object] = {}
+    paths = None
     if arm is not None and arm.n != m.q.shape[1]:
         notes.append(f"the arm model {arm.name} has {arm.n} joints, the movement {m.q.shape[1]}")
         arm = None
@@ -140,6 +151,9 @@ def log_movement(
             note = log_urdf_frames(rec, base, prefix, arm, m.q, times, axes=axes)
             if note:
                 notes.append(note)
+        if not compared:  # the compared movement's balance is its own file's to show
+            standing_notes, balance_info, paths = _log_standing(rec, base, m, arm, times, label)
+            notes += standing_notes
     elif notes:
         notes[-1] += "; the arm is not drawn"
     else:
@@ -210,8 +224,61 @@ def log_movement(
         log_coefficients(rec, f"{base}/coefficients", m.coefficients, rgb)
     for note in notes:
         _warn(f"{label} {m.index}: {note}")
-    text = info_text(m.title or f"{label} {m.index}", m.info, notes)
+    text = info_text(m.title or f"{label} {m.index}", m.info | balance_info, notes)
     rec.log(f"{base}/info", rr.TextDocument(text, media_type="text/markdown"), static=True)
+    return paths
+
+
+def stands(m: MovementData, arm: ArmModel) -> bool:
+    """Whether movement ``m``'s balance is drawn: it records a margin, or it stands.
+
+    It stands when its arm is a whole body's chain (``--chain torso+arm``,
+    :func:`primopt.viz.balance.whole_body`).
+    """
+    from primopt.viz.balance import whole_body
+
+    return m.balance_margin is not None or whole_body(arm)
+
+
+def _log_standing(
+    rec: rr.RecordingStream,
+    base: str,
+    m: MovementData,
+    arm: ArmModel,
+    times: list[Any],
+    label: str,
+) -> tuple[list[str], dict[str, object], BalancePaths | None]:
+    """Log the balance of ``m`` (:func:`primopt.viz.balance.log_balance`) if it stands.
+
+    Returns notes, info lines and the paths logged (None: not drawn). The info lines: the
+    smallest CoM and ZMP margins drawn (m), beside the ones it records; the notes say why
+    the balance is not drawn, or that a recorded margin is not the one drawn (more than
+    :data:`primopt.balance.check.MARGIN_TOL_M` apart).
+    """
+    from primopt.balance.check import MARGIN_TOL_M
+    from primopt.errors import ModelError
+    from primopt.viz.balance import log_balance, standing
+
+    if not stands(m, arm):
+        return [], {}, None
+    try:
+        stand = standing(arm)
+    except ModelError as error:  # no feet: a note only where a balance was asked
+        notes = [] if m.balance_margin is None else [f"balance not drawn ({error})"]
+        return notes, {}, None
+    paths = log_balance(rec, base, stand, m.t, m.q, times, m.balance_margin, f"{label} {m.index}")
+    notes, info = [], {}
+    drawn = {"com_margin_m": paths.com_margin, "zmp_margin_m": paths.zmp_margin}
+    for key, values in drawn.items():
+        if values is None:
+            notes.append(f"{key}: not drawn below 3 samples")
+            continue
+        lowest = float(np.min(values))
+        info[f"drawn {key}"] = lowest
+        recorded = m.info.get(key)
+        if isinstance(recorded, int | float) and abs(recorded - lowest) > MARGIN_TOL_M:
+            notes.append(f"the drawn {key} {lowest:.6g} is not the recorded {recorded:.6g}")
+    return notes, info, paths
 
 
 def log_coefficients(
@@ -306,6 +373,7 @@ def database_movements(
     arm_of = _arm_finder(db, path)
     recorded_arm = db.params.get("arm") if isinstance(db.params.get("arm"), dict) else {}
     fallback = recorded_arm.get("joints_resolved") or db.params.get("joints")
+    margin = _margin(db.params.get("balance_margin_m"))
     out = []
     for i in chosen:
         k = record[i]
@@ -334,6 +402,7 @@ def database_movements(
             "target (m)": db.target[k],
             "final error (m)": float(db.final_error_m[k]),
             "cost": float(db.cost[k]),
+            **({} if margin is None else {"balance_margin_m": margin}),
         }
         info |= {f"label {key}": values[k] for key, values in db.labels.items()}
         out.append(
@@ -348,9 +417,17 @@ def database_movements(
                 joint_names=names,
                 info=info,
                 notes=notes,
+                balance_margin=margin,
             )
         )
     return out
+
+
+def _margin(value: object) -> float | None:
+    """A recorded balance margin (m) as a float, None if absent or not a finite number."""
+    if isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value):
+        return float(value)
+    return None
 
 
 def log_database(
@@ -693,6 +770,7 @@ def reach_movements(
             "max path error (m)": item.get("max_path_error_m"),
             "joint limit margin (rad)": item.get("joint_limit_margin_rad"),
             "solver": item.get("solver"),
+            **{k: item[k] for k in BALANCE_KEYS if k in item},
             **_likeness_info(item.get("likeness")),
         }
         names = arm.joint_names if arm is not None else [f"joint_{h}" for h in range(q.shape[1])]
@@ -713,6 +791,7 @@ def reach_movements(
                 info=info,
                 coefficients=alpha,
                 title=reach_title(i, item.get("k"), target),
+                balance_margin=_margin(item.get("balance_margin_m")),
             )
         )
     return out

@@ -234,14 +234,15 @@ def package_folders(name: str, urdf: Path) -> list[Path]:
 def resolve_uri(uri: str, urdf: Path) -> Path | None:
     """The file of a URDF mesh ``uri`` (``package://`` or relative to the URDF), or None.
 
-    ``package://NAME/rest`` is looked up in the folders :func:`package_folders` gives; a
+    ``package://NAME/rest`` is looked up in the folders :func:`package_folders` gives
+    (``package:///NAME/rest``, as example-robot-data's TALOS writes it, is the same name); a
     relative name from the URDF's folder. The file must lie inside that package folder (a
     relative name: inside :func:`package_root`), links resolved: an absolute name, a
     ``file://`` URI, or ``..`` and links that leave the package raise :class:`MeshRefused`.
     None: no such file.
     """
     if uri.startswith("package://"):
-        name, _, rest = uri[len("package://") :].partition("/")
+        name, _, rest = uri[len("package://") :].lstrip("/").partition("/")
         folders = package_folders(name, urdf)
         refused = False
         for folder in folders:

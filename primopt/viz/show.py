@@ -36,8 +36,10 @@ from primopt.files import (
     read_reach_results,
 )
 from primopt.viz import record, style
+from primopt.viz.balance import sight as sight_of
+from primopt.viz.balance import standing, top_camera
 from primopt.viz.entities import part
-from primopt.viz.layout import EYE_DIRECTION, Shown, blueprint, check_layout
+from primopt.viz.layout import EYE_DIRECTION, Shown, blueprint, check_layout, framed, view_aspect
 from primopt.viz.record import MovementData
 from primopt.viz.robot import (
     ground_height,
@@ -363,9 +365,12 @@ def _log_movements(
     log_scenery(rec, items[0].arm.name if items[0].arm is not None else None)
     if source.kind == "reach":
         record.log_reach_obstacles(rec, source.results)
+    balance = {}  # movement -> (its robot standing, the balance logged)
     for position, m in enumerate(items):
         rgb = style.colour(position)
-        record.log_movement(rec, m, rgb=rgb, urdf=urdf, axes=axes, faded=position > 0)
+        paths = record.log_movement(rec, m, rgb=rgb, urdf=urdf, axes=axes, faded=position > 0)
+        if paths is not None:
+            balance[m.index] = (standing(m.arm), paths)
     placements = _place_people(rec, items)
     pairs = []
     compared: dict[int, MovementData] = {}
@@ -407,26 +412,40 @@ def _log_movements(
             pairs.append((m.index, c.index, dt, dq))
             compared[m.index] = c
     joints = tuple(part(name) for name in items[0].joint_names)
+    bodies = [sight_of(balance[m.index][0], m.q[[0, -1]]) for m in items if m.index in balance]
     points = np.vstack(
-        [np.zeros((1, 3)), *(place(workspace(m), placements.get(m.index)) for m in items)]
+        [
+            np.zeros((1, 3)),
+            *(place(workspace(m), placements.get(m.index)) for m in items),
+            *bodies,
+        ]
     )
     sight = [
         np.zeros((1, 3)),
         *(place(workspace(m, every_sample=True), placements.get(m.index)) for m in items),
         *(workspace(c, every_sample=True) for c in compared.values()),
+        *bodies,
     ]
+    ground_z = ground_height(items[0].arm.name if items[0].arm else None, lowest)
+    if balance:  # a standing robot: the grid on the soles' plane
+        first = next(iter(balance.values()))[0].support
+        ground_z = float(first.origin[2])
+    eye = camera(points)
+    if balance:  # a whole robot: framed for the narrower 3D view (overview: half the width)
+        eye = framed(points, view_aspect(0.5, 1.0))
     shown = Shown(
         kind=source.kind,
         movements=tuple(m.index for m in items),
         joints=joints,
         against=tuple(i for i, *_ in pairs),
-        ground_z=ground_height(items[0].arm.name if items[0].arm else None, lowest),
-        eye=camera(points),
+        ground_z=ground_z,
+        eye=eye,
         angles=tuple(_angles(m, compared.get(m.index)) for m in items),
         titles=tuple((m.index, m.name) for m in items),
         reach=tuple(m.index for m in items if m.coefficients is not None),
         distances=tuple((i, dt) for i, _, dt, _ in pairs),
         sight=tuple(map(tuple, np.vstack(sight).round(4).tolist())),
+        balance=tuple((i, top_camera(*pair)) for i, pair in balance.items()),
     )
     _log_overview(rec, source, items, notes, shown, against, pairs)
     record.log_joint_key(rec, "/joint_key", items[0].joint_names)

@@ -1,0 +1,226 @@
+"""A standing robot's balance in Rerun: the whole robot, its CoM, ZMP and support polygon.
+
+The .rrd files are read back with Rerun's own chunk reader (``test_viz``'s helpers); every
+value is checked against an independent reference: pinocchio's ``centerOfMass`` and its
+visual ``GeometryModel`` of the full URDF (free-flyer root), the balance check's margins,
+closed forms of a shrunk rectangle and triangle.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import re
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from test_viz import column, read_blueprint, read_rrd, static, views
+
+from primopt import viz
+from primopt.arm import ArmSpec
+from primopt.balance.check import FullRobot, balance_report, com_margin
+from primopt.balance.support import SupportPolygon, support_polygon
+from primopt.viz.balance import on_ground, shrunk, standing, whole_body
+from primopt.viz.entities import time_columns
+from primopt.viz.robot import resolve_uri
+from primopt.viz.show import save_recording
+
+rr = pytest.importorskip("rerun")
+
+SHARE = Path(
+    importlib.metadata.distribution("example-robot-data").locate_file("cmeel.prefix/share")
+)
+TALOS = SHARE / "example-robot-data/robots/talos_data/robots/talos_full_v2.urdf"
+#: A standing start posture of TALOS's torso and right arm (docs/balance.md's command).
+Q0 = np.array([0.315, 0.135, 0.79, -1.302, 0.093, -1.488, -0.001, 0.024, -0.097])
+MARGIN_M = 0.02
+G1_TIP = "right_wrist_yaw_link"
+
+
+@pytest.fixture(scope="module")
+def talos():
+    return whole(TALOS, "gripper_right_base_link")
+
+
+def whole(urdf: Path, tip: str):
+    """The torso+arm chain of ``urdf`` (the pelvis its base, the legs locked)."""
+    return ArmSpec.resolve(str(urdf), tip_frame=tip, chain="torso+arm").load()
+
+
+def movement(arm, samples: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Times (J,) s and postures (J, n) rad: a 1 s min-jerk turn of every joint by 0.4 rad."""
+    s = np.linspace(0.0, 1.0, samples)[:, None]
+    q1 = np.clip(Q0 + 0.4, arm.lower, arm.upper)
+    return s[:, 0], Q0 + (q1 - Q0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+
+
+def reference_com(arm, q: np.ndarray) -> np.ndarray:
+    """The CoM (3,) m of the whole URDF on a free-flyer root, in the arm's base frame."""
+    full = pin.buildModelFromUrdf(str(TALOS), pin.JointModelFreeFlyer())
+    data = full.createData()
+    qf = pin.neutral(full)
+    for name, value in [*arm.locked.items(), *zip(arm.joint_names, q, strict=True)]:
+        qf[full.joints[full.getJointId(name)].idx_q] = value
+    com = pin.centerOfMass(full, data, qf)
+    pin.framesForwardKinematics(full, data, qf)
+    return data.oMf[full.getFrameId(arm.base_frame)].actInv(com)
+
+
+def logged(tmp_path: Path, arm, t: np.ndarray, q: np.ndarray) -> dict[str, list]:
+    """The balance of ``q`` logged alone (no meshes) into an .rrd file, read back."""
+    from primopt.viz.balance import log_balance
+
+    rec = rr.RecordingStream("primopt", recording_id=str(uuid.uuid4()))
+    out = tmp_path / "balance.rrd"
+    stand = standing(arm)
+    save_recording(
+        rec,
+        out,
+        lambda: log_balance(rec, "/movement/0", stand, t, q, time_columns(t), MARGIN_M, "m 0"),
+    )
+    return read_rrd(out)
+
+
+def test_the_com_zmp_and_polygon_logged_are_pinocchios(talos, tmp_path: Path) -> None:
+    t, q = movement(talos)
+    entities = logged(tmp_path, talos, t, q)
+    support = support_polygon(talos)
+    times, com = column(entities["/movement/0/balance/com"], "Points3D:positions")
+    np.testing.assert_allclose(times, t, atol=1e-9)
+    for j in (0, 2, 4):  # pinocchio's centerOfMass of the whole URDF, rebuilt here
+        np.testing.assert_allclose(com[j][0], reference_com(talos, q[j]), atol=1e-5)
+    _, ground = column(entities["/movement/0/balance/com_ground"], "Points3D:positions")
+    ground = np.array([g[0] for g in ground])
+    np.testing.assert_allclose(ground[:, 2], support.origin[2], atol=1e-5)  # on the soles
+    np.testing.assert_allclose(ground[:, :2], np.array([c[0] for c in com])[:, :2], atol=1e-5)
+    ((polygon,),) = static(entities["/movement/0/balance/support/polygon"], "LineStrips3D:strips")
+    corners = on_ground(support, support.vertices)
+    np.testing.assert_allclose(polygon, np.vstack([corners, corners[:1]]), atol=1e-6)
+    # TALOS's polygon is a rectangle: shrunk by M, each side moves in by M
+    low, high = support.vertices.min(axis=0), support.vertices.max(axis=0)
+    ((inner,),) = static(entities["/movement/0/balance/support/shrunk"], "LineStrips3D:strips")
+    inner = np.array(inner)[:-1]
+    np.testing.assert_allclose(inner[:, :2].min(axis=0), low + MARGIN_M, atol=1e-6)
+    np.testing.assert_allclose(inner[:, :2].max(axis=0), high - MARGIN_M, atol=1e-6)
+    assert len(inner) == 4
+    # the margins over time: their minima are the balance check's
+    robot = FullRobot(talos)
+    _, com_mm = column(entities["/movement/0/balance/com_margin_mm"], "Scalars:scalars")
+    assert min(v[0] for v in com_mm) == pytest.approx(1e3 * com_margin(robot, support, q), abs=1e-6)
+    _, zmp_mm = column(entities["/movement/0/balance/zmp_margin_mm"], "Scalars:scalars")
+    report = balance_report(robot, support, t, q, MARGIN_M)
+    assert min(v[0] for v in zmp_mm) == pytest.approx(1e3 * report.zmp_margin_m, abs=1e-6)
+    _, zmp = column(entities["/movement/0/balance/zmp"], "Points3D:positions")
+    flat = support.ground(np.array([z[0] for z in zmp]))
+    np.testing.assert_allclose(flat[:, 2], 0.0, atol=1e-5)  # on the ground
+    np.testing.assert_allclose(1e3 * support.margin(flat[:, :2]), [v[0] for v in zmp_mm], atol=1e-3)
+    _, asked = column(entities["/movement/0/balance/asked_margin_mm"], "Scalars:scalars")
+    np.testing.assert_allclose([v[0] for v in asked], 1e3 * MARGIN_M)
+
+
+def polygon(vertices: list[list[float]]) -> SupportPolygon:
+    """A support polygon of counter-clockwise ``vertices`` (V, 2) m on the plane z = 0."""
+    v = np.array(vertices, dtype=float)
+    edges = np.roll(v, -1, axis=0) - v
+    normals = np.column_stack([edges[:, 1], -edges[:, 0]])
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    offsets = np.einsum("ij,ij->i", normals, v)
+    return SupportPolygon(np.zeros(3), np.eye(3), v, normals, offsets, ("foot",))
+
+
+def test_a_shrunk_triangle_is_scaled_about_its_incentre() -> None:
+    a, b, c = np.array([0.0, 0.0]), np.array([0.4, 0.0]), np.array([0.0, 0.3])
+    triangle = polygon([a, b, c])
+    sides = np.array([np.linalg.norm(b - c), np.linalg.norm(c - a), np.linalg.norm(a - b)])
+    incentre = (sides[0] * a + sides[1] * b + sides[2] * c) / sides.sum()
+    radius = 2 * 0.5 * 0.4 * 0.3 / sides.sum()  # area / semi-perimeter
+    inner = shrunk(triangle, 0.05)
+    expected = incentre + (1 - 0.05 / radius) * (np.array([a, b, c]) - incentre)
+    assert len(inner) == 3
+    for corner in expected:  # the same corners, in some rotation of the order
+        assert np.min(np.linalg.norm(inner - corner, axis=1)) < 1e-9
+    np.testing.assert_allclose(triangle.margin(inner), 0.05, atol=1e-12)
+    assert len(shrunk(triangle, radius + 1e-6)) == 0  # nothing left past the inscribed circle
+
+
+def test_package_uris_with_an_empty_authority_name_the_package(tmp_path: Path) -> None:
+    """``package:///NAME/...`` (TALOS's) is ``package://NAME/...``, with the same confinement."""
+    urdf = tmp_path / "share/robot-data/robots/r.urdf"
+    mesh = tmp_path / "share/robot-data/meshes/link.stl"
+    for path in (urdf, mesh):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text("x")
+    assert resolve_uri("package:///robot-data/meshes/link.stl", urdf) == mesh.resolve()
+    assert resolve_uri("package://robot-data/meshes/link.stl", urdf) == mesh.resolve()
+    assert resolve_uri("package:///elsewhere/meshes/link.stl", urdf) is None
+    (tmp_path / "secret.stl").write_text("x")
+    with pytest.raises(Exception, match="leaves"):
+        resolve_uri("package:///robot-data/../../secret.stl", urdf)
+
+
+def test_only_a_whole_body_chain_stands(talos) -> None:
+    """TALOS's torso+arm and G1's stand; TALOS's arm alone, HRP-2's and the UR5 do not."""
+    from primopt.arm import ArmModel
+
+    robots = SHARE / "example-robot-data/robots"
+    assert whole_body(talos)
+    assert whole_body(whole(robots / "g1_description/urdf/g1_29dof_rev_1_0.urdf", G1_TIP))
+    assert not whole_body(ArmSpec.resolve(str(TALOS), tip_frame="gripper_right_base_link").load())
+    assert not whole_body(ArmModel.bundled("hrp2"))
+    assert not whole_body(ArmModel(robots / "ur_description/urdf/ur5_robot.urdf", "tool0"))
+
+
+@pytest.mark.slow
+def test_the_whole_robot_is_drawn_standing_with_its_balance(talos, tmp_path: Path) -> None:
+    """A balanced reach answer of TALOS: every link's mesh posed as pinocchio's full model."""
+    t, q = movement(talos, samples=4)
+    hand = talos.hand(q)
+    answer = {
+        "q": q.tolist(),
+        "hand": hand.tolist(),
+        "reference": hand.tolist(),
+        "duration": 1.0,
+        "balance_margin_m": MARGIN_M,
+        "com_margin_m": com_margin(FullRobot(talos), support_polygon(talos), q),
+        "status": "ok",
+    }
+    out = viz.view(answer, model=talos, save=tmp_path / "talos.rrd")
+    entities = read_rrd(out)
+    # the full URDF's visuals, placed by pinocchio (locked legs, head, left arm included)
+    full = pin.buildModelFromUrdf(str(TALOS), pin.JointModelFreeFlyer())
+    geometry = pin.buildGeomFromUrdf(
+        full, str(TALOS), pin.GeometryType.VISUAL, package_dirs=[str(SHARE)]
+    )
+    robot = FullRobot(talos)
+    qf = robot.configuration(q[-1])
+    data, gdata = full.createData(), pin.GeometryData(geometry)
+    pin.framesForwardKinematics(full, data, qf)
+    pin.updateGeometryPlacements(full, data, geometry, gdata)
+    base = data.oMf[full.getFrameId(talos.base_frame)]
+    poses: dict[str, list] = {}
+    for entity, batches in entities.items():
+        if entity.startswith("/movement/0/arm/links/"):
+            _, translations = column(batches, "InstancePoses3D:translations")
+            poses[entity] = translations[-1]
+    checked, links = 0, set()
+    for g, obj in enumerate(geometry.geometryObjects):
+        if Path(obj.meshPath).suffix.lower() != ".stl":  # a cylinder: primopt draws meshes
+            continue
+        stem = Path(obj.meshPath).stem
+        # one entity per mesh file: its stem, numbered when two files share it (base_link_1)
+        drawn = [p for e, p in poses.items() if re.fullmatch(rf"{stem}(_\d+)?", e.rsplit("/")[-1])]
+        where = base.actInv(gdata.oMg[g]).translation  # in the arm's base frame (the pelvis)
+        gaps = [np.min(np.linalg.norm(np.array(p) - where, axis=1)) for p in drawn]
+        assert gaps and min(gaps) < 1e-5, (obj.name, stem, gaps)
+        links.add(full.frames[obj.parentFrame].name)
+        checked += 1
+    assert checked >= 40 and {"leg_left_6_link", "head_2_link", "arm_left_4_link"} <= links
+    assert {"/movement/0/balance/com", "/movement/0/balance/support/shrunk"} <= set(entities)
+    ((text,),) = static(entities["/movement/0/info"], "TextDocument:text")
+    assert "drawn com_margin_m" in text and "is not the recorded" not in text
+    parts = read_blueprint(out)
+    names = {v["display_name"][0] for v in views(parts).values()}
+    assert "support polygon from above" in names
+    assert any(n.startswith("margins (mm)") for n in names)
