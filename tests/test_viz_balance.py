@@ -224,3 +224,30 @@ def test_the_whole_robot_is_drawn_standing_with_its_balance(talos, tmp_path: Pat
     names = {v["display_name"][0] for v in views(parts).values()}
     assert "support polygon from above" in names
     assert any(n.startswith("margins (mm)") for n in names)
+
+
+@pytest.mark.e2e
+@pytest.mark.slow
+def test_cli_view_draws_a_chain_given_on_the_command_line(talos, tmp_path: Path) -> None:
+    """``view RESULT.json --model URDF --tip-frame F --chain torso+arm``: the robot standing."""
+    import json
+
+    from clirun import primopt
+
+    t, q = movement(talos, samples=3)
+    hand = talos.hand(q)
+    answer = {"q": q.tolist(), "hand": hand.tolist(), "reference": hand.tolist(), "duration": 1.0}
+    path, out = tmp_path / "talos.json", tmp_path / "talos.rrd"
+    path.write_text(json.dumps(answer))
+    arm_options = ("--model", TALOS, "--tip-frame", "gripper_right_base_link")
+    run = primopt("view", path, *arm_options, "--chain", "torso+arm", "--save", out)
+    assert run.returncode == 0, run.stderr
+    entities = read_rrd(out)
+    assert "/movement/0/balance/support/polygon" in entities
+    assert "/movement/0/balance/support/shrunk" not in entities  # no margin asked
+    # the arm alone has TALOS's 7 arm joints, the file 9: refused in one line, nothing written
+    out.unlink()
+    run = primopt("view", path, *arm_options, "--save", out)
+    assert run.returncode == 2 and not out.exists() and len(run.stderr.splitlines()) == 1
+    run = primopt("view", path, "--chain", "torso+arm", "--save", out)
+    assert run.returncode == 2 and "--chain" in run.stderr and not out.exists()

@@ -1,7 +1,7 @@
 """The command that logs files to Rerun (view).
 
 May use: :mod:`primopt.cli.options`, :mod:`primopt.errors`, :mod:`primopt.store`;
-:mod:`primopt.viz` inside the command.
+:mod:`primopt.arm` and :mod:`primopt.viz` inside the command.
 """
 
 from __future__ import annotations
@@ -19,14 +19,21 @@ def cmd_view(args: argparse.Namespace) -> int:
 
     if args.save is None and not args.spawn:
         raise InputError("--save/--spawn", None, "one of --save OUT.rrd or --spawn")
+    if args.chain is not None and args.model is None:
+        raise InputError("--chain", args.chain, "a --chain of a --model URDF (with --tip-frame)")
     if args.save is not None:
         check_not_input("--save", args.save, args.file, args.against, args.model)
+    model = args.model
+    if args.chain is not None:  # the chain's arm, built here: the file is checked against it
+        from primopt.arm import ArmSpec
+
+        model = ArmSpec.resolve(args.model, tip_frame=args.tip_frame, chain=args.chain).load()
     saved = view(
         args.file,
         movements=args.movements,
         save=args.save,
         spawn=args.spawn,
-        model=args.model,
+        model=model,
         tip_frame=args.tip_frame,
         layout=args.layout,
         against=args.against,
@@ -48,6 +55,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.add_argument("--model", help="arm of reach results [the one they record]")
     p.add_argument("--tip-frame", help="hand frame of a URDF model")
+    p.add_argument(
+        "--chain",
+        choices=("arm", "torso+arm"),
+        help="with --model: the arm alone, or torso and arm from the root link (a standing "
+        "robot, drawn with its balance) [arm]",
+    )
     p.add_argument(
         "--layout",
         choices=("single", "compare", "overview"),
