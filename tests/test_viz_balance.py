@@ -223,7 +223,7 @@ def test_the_whole_robot_is_drawn_standing_with_its_balance(talos, tmp_path: Pat
     parts = read_blueprint(out)
     names = {v["display_name"][0] for v in views(parts).values()}
     assert "support polygon from above" in names
-    assert any(n.startswith("margins (mm)") for n in names)
+    assert "CoM, ZMP margins (mm)" in names
 
 
 @pytest.mark.e2e

@@ -230,7 +230,8 @@ def log_balance(
     ``com_ground`` (its ground projection), ``com_drop`` (the vertical line between them),
     ``zmp`` (the ZMP point) over time; ``com_path``, ``zmp_path`` (static, on the ground);
     ``com_margin_mm``, ``zmp_margin_mm`` (and ``asked_margin_mm``, the margin ``margin`` m
-    asked) time series named after ``label`` (``movement 3``). Returns the paths logged.
+    asked) time series named ``{label} CoM``, ``ZMP``, ``asked`` (``movement 3 CoM``).
+    Returns the paths logged.
     """
     import rerun as rr
 
@@ -260,7 +261,7 @@ def log_balance(
         rr.LineStrips3D([paths.com_ground], colors=[COM], radii=style.REFERENCE_RADIUS_M),
         static=True,
     )
-    series = [("com_margin_mm", paths.com_margin, COM, "CoM margin")]
+    series = [("com_margin_mm", paths.com_margin, COM, "CoM")]
     if paths.zmp is not None:
         moving("zmp", paths.zmp, ZMP, GROUND_MARKER_RADIUS_M)
         rec.log(
@@ -268,14 +269,14 @@ def log_balance(
             rr.LineStrips3D([paths.zmp], colors=[ZMP], radii=style.REFERENCE_RADIUS_M),
             static=True,
         )
-        series.append(("zmp_margin_mm", paths.zmp_margin, ZMP, "ZMP margin"))
+        series.append(("zmp_margin_mm", paths.zmp_margin, ZMP, "ZMP"))
     if margin is not None:
         asked = np.full(len(t), float(margin))
-        series.append(("asked_margin_mm", asked, SHRUNK, "asked margin"))
+        series.append(("asked_margin_mm", asked, SHRUNK, "asked"))
     for entity, values, colour, what in series:
         rec.log(
             f"{root}/{entity}",
-            rr.SeriesLines(names=f"{label} {what} (mm)", colors=[colour], widths=style.LINE_WIDTH),
+            rr.SeriesLines(names=f"{label} {what}", colors=[colour], widths=style.LINE_WIDTH),
             static=True,
         )
         rec.send_columns(

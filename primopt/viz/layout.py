@@ -328,7 +328,10 @@ def _info(shown: Shown) -> Any:
 
 
 def _margins(movements: Sequence[int], name: str) -> Any:
-    """The CoM and ZMP margins (mm) of ``movements`` over time, and their asked margins."""
+    """The CoM and ZMP margins (mm) of ``movements`` over time, and their asked margins.
+
+    No legend (it would hide the curves' lows): the colours are the 3D view's (its title).
+    """
     import rerun.blueprint as rrb
 
     contents = [
@@ -358,7 +361,7 @@ def _balance_views(shown: Shown, i: int) -> Any:
             position=position, look_target=target, eye_up=(1.0, 0.0, 0.0)
         ),
     )
-    margins = _margins([i], "margins (mm): CoM pink, ZMP yellow, asked green")
+    margins = _margins([i], "CoM, ZMP margins (mm)")
     return rrb.Horizontal(above, margins, column_shares=[1, 1])
 
 
