@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib.metadata
 import re
 import uuid
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -251,3 +252,77 @@ def test_cli_view_draws_a_chain_given_on_the_command_line(talos, tmp_path: Path)
     assert run.returncode == 2 and not out.exists() and len(run.stderr.splitlines()) == 1
     run = primopt("view", path, "--chain", "torso+arm", "--save", out)
     assert run.returncode == 2 and "--chain" in run.stderr and not out.exists()
+
+
+@pytest.mark.slow
+def test_a_balanced_database_is_drawn_standing_in_every_layout(talos, tmp_path: Path) -> None:
+    """A database of the torso+arm chain (``params.balance_margin_m``): balance in overview too."""
+    from primopt.database import DatabaseWriter, Plan
+    from primopt.movement import Movement, Task
+
+    t, q = movement(talos, samples=3)
+    plan = Plan(
+        sequence="pairs",
+        start_index=np.full(1, -1),
+        target_index=np.zeros(1, int),
+        depends_on=np.full(1, -1),
+        duration=np.ones(1),
+        grid_points=talos.hand(q)[-1:],
+        rest_posture=Q0,
+    )
+    attrs = {"source": "synthesized", "model_name": "talos", "model_sha256": talos.spec.sha256}
+    params = {"arm": talos.record(), "balance_margin_m": 0.03}
+    path = tmp_path / "talos.h5"
+    with DatabaseWriter.create(
+        path, plan=plan, attrs=attrs, params=params, samples=len(t), n_joints=talos.n
+    ) as w:
+        w.write(
+            0,
+            Movement(
+                task=Task(Q0, talos.hand(q)[-1], 1.0, -1, 0),
+                t=t,
+                q=q,
+                qd=np.gradient(q, t, axis=0),
+                u=np.zeros((len(t), 2 * talos.n)),
+                force=np.zeros((len(t), 2 * talos.n)),
+                hand=talos.hand(q),
+                status="Solve_Succeeded",
+                iterations=1,
+                cost=1.0,
+                solve_s=0.1,
+                final_error_m=0.0,
+            ),
+        )
+    out = viz.view(path, layout="overview", save=tmp_path / "talos.rrd")
+    entities = read_rrd(out)
+    _, com = column(entities["/movement/0/balance/com"], "Points3D:positions")
+    np.testing.assert_allclose(com[1][0], reference_com(talos, q[1]), atol=1e-5)
+    ((inner,),) = static(entities["/movement/0/balance/support/shrunk"], "LineStrips3D:strips")
+    support = support_polygon(talos)
+    flat = support.ground(np.array(inner))[:, :2]
+    np.testing.assert_allclose(support.margin(flat), 0.03, atol=1e-6)  # the recorded margin
+    names = {v["display_name"][0] for v in views(read_blueprint(out)).values()}
+    assert "CoM and ZMP margins (mm), every movement" in names
+
+
+def test_a_recorded_margin_that_is_not_the_drawn_one_is_noted(talos, tmp_path: Path) -> None:
+    """A reach answer whose ``com_margin_m`` is not its postures' is drawn with a note."""
+    from primopt.viz.record import log_movement, reach_movements
+
+    t, q = movement(talos, samples=3)
+    true = com_margin(FullRobot(talos), support_polygon(talos), q)
+    hand = talos.hand(q)
+    answer = {"q": q.tolist(), "hand": hand.tolist(), "reference": hand.tolist()}
+    for recorded, noted in ((true, False), (true + 0.01, True)):
+        (m,) = reach_movements(answer | {"com_margin_m": recorded}, talos)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            save_recording(  # faded: capsules, no meshes (fast)
+                rec := rr.RecordingStream("primopt", recording_id=str(uuid.uuid4())),
+                tmp_path / "m.rrd",
+                lambda m=m, rec=rec: log_movement(rec, m, urdf=False, faded=True),
+            )
+        said = [str(w.message) for w in caught if "is not the recorded" in str(w.message)]
+        assert bool(said) == noted, said
+    ((text,),) = static(read_rrd(tmp_path / "m.rrd")["/movement/0/info"], "TextDocument:text")
+    assert f"drawn com_margin_m**: {true:.6g}" in text and "is not the recorded" in text
