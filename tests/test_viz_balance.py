@@ -326,3 +326,15 @@ def test_a_recorded_margin_that_is_not_the_drawn_one_is_noted(talos, tmp_path: P
         assert bool(said) == noted, said
     ((text,),) = static(read_rrd(tmp_path / "m.rrd")["/movement/0/info"], "TextDocument:text")
     assert f"drawn com_margin_m**: {true:.6g}" in text and "is not the recorded" in text
+
+
+def test_the_other_movements_show_only_their_balance_paths() -> None:
+    """The 3D view follows one standing robot: the others' CoM and ZMP paths, no markers."""
+    from primopt.viz.layout import Shown, hidden
+
+    eye = ((0.0, 0.0, 1.0), (0.0, 0.0, 0.0))
+    shown = Shown(kind="database", movements=(4, 7, 9), balance=((4, eye), (7, eye)))
+    left_out = {x for x in hidden(shown) if "/balance/" in x}
+    assert left_out == {
+        f"- /movement/7/balance/{part}" for part in ("com", "com_drop", "zmp", "support/**")
+    }

@@ -73,6 +73,9 @@ FILL = 0.85
 JOINT_LEGEND = "RightTop"
 #: Room left above the joint curves for that legend, as a fraction of their range.
 LEGEND_ROOM = 1.0
+#: The balance entities of a standing robot's movements after the first left out of the 3D
+#: view (:func:`hidden`).
+FADED_BALANCE = ("com", "com_drop", "zmp", "support/**")
 #: What the 3D view's title adds when a robot's balance is drawn.
 BALANCE_KEY = "; CoM (pink), ZMP (yellow), support polygon (white; green: shrunk by the margin)"
 
@@ -194,7 +197,9 @@ def hidden(shown: Shown) -> list[str]:
     """The 3D view's exclusions: links and joint markers of every arm but the first shown.
 
     The other movements' arms (and every compared movement's) show as their see-through
-    skeleton lines, so that one arm can be followed; a replay shows its planned arm so.
+    skeleton lines, so that one arm can be followed; a replay shows its planned arm so. Of a
+    standing robot's other movements only the CoM's and the ZMP's ground paths show (their
+    moving points, the CoM's drop line and the same support polygon again are left out).
     """
     out = []
     roots = [f"/movement/{i}" for i in shown.movements[1:]]
@@ -206,6 +211,10 @@ def hidden(shown: Shown) -> list[str]:
         parts = ["arm/links/**", "arm/joints"]
     for root in roots:
         out += [f"- {root}/{part}" for part in parts]
+    balanced = {i for i, _ in shown.balance}
+    for i in shown.movements[1:]:
+        if i in balanced and shown.kind != "replay":
+            out += [f"- /movement/{i}/balance/{part}" for part in FADED_BALANCE]
     return out
 
 
