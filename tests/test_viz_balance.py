@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from test_viz import column, read_blueprint, read_rrd, static, views
+from test_viz import _quat_matrix, column, read_blueprint, read_rrd, static, views
 
 from primopt import viz
 from primopt.arm import ArmSpec
@@ -200,24 +200,36 @@ def test_the_whole_robot_is_drawn_standing_with_its_balance(talos, tmp_path: Pat
     pin.framesForwardKinematics(full, data, qf)
     pin.updateGeometryPlacements(full, data, geometry, gdata)
     base = data.oMf[full.getFrameId(talos.base_frame)]
-    poses: dict[str, list] = {}
+    poses: dict[str, list] = {}  # mesh entity -> its instances' (translation, rotation)
     for entity, batches in entities.items():
         if entity.startswith("/movement/0/arm/links/"):
             _, translations = column(batches, "InstancePoses3D:translations")
-            poses[entity] = translations[-1]
+            _, quaternions = column(batches, "InstancePoses3D:quaternions")
+            poses[entity] = [
+                (np.array(t), _quat_matrix(*x))
+                for t, x in zip(translations[-1], quaternions[-1], strict=True)
+            ]
     checked, links = 0, set()
     for g, obj in enumerate(geometry.geometryObjects):
-        if Path(obj.meshPath).suffix.lower() != ".stl":  # a cylinder: primopt draws meshes
+        if Path(obj.meshPath).suffix.lower() != ".stl":  # cylinders, a box: primopt draws meshes
             continue
         stem = Path(obj.meshPath).stem
         # one entity per mesh file: its stem, numbered when two files share it (base_link_1)
-        drawn = [p for e, p in poses.items() if re.fullmatch(rf"{stem}(_\d+)?", e.rsplit("/")[-1])]
-        where = base.actInv(gdata.oMg[g]).translation  # in the arm's base frame (the pelvis)
-        gaps = [np.min(np.linalg.norm(np.array(p) - where, axis=1)) for p in drawn]
+        drawn = [
+            pose
+            for e, instances in poses.items()
+            if re.fullmatch(rf"{stem}(_\d+)?", e.rsplit("/")[-1])
+            for pose in instances
+        ]
+        where = base.actInv(gdata.oMg[g])  # in the arm's base frame (the pelvis)
+        gaps = [
+            np.linalg.norm(t - where.translation) + np.linalg.norm(r - where.rotation)
+            for t, r in drawn
+        ]
         assert gaps and min(gaps) < 1e-5, (obj.name, stem, gaps)
         links.add(full.frames[obj.parentFrame].name)
         checked += 1
-    assert checked >= 40 and {"leg_left_6_link", "head_2_link", "arm_left_4_link"} <= links
+    assert checked == 48 and {"leg_left_6_link", "head_2_link", "arm_left_4_link"} <= links
     assert {"/movement/0/balance/com", "/movement/0/balance/support/shrunk"} <= set(entities)
     ((text,),) = static(entities["/movement/0/info"], "TextDocument:text")
     assert "drawn com_margin_m" in text and "is not the recorded" not in text
