@@ -1,8 +1,10 @@
 """Shared fixtures: the bundled HRP-2 URDF, a small skewed arm written for the tests, and the
 session's databases (HRP-2, example-robot-data arms, UE-ADL) built once and only read."""
 
+import fcntl
 import importlib.metadata
 import json
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -118,12 +120,34 @@ def tier_guard(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) 
         monkeypatch.setattr(distributed.LocalCluster, "__init__", refuse)
 
 
+def built_once(
+    tmp_path_factory: pytest.TempPathFactory, name: str, build: Callable[[Path], None]
+) -> Path:
+    """The folder ``name`` of this run, filled by ``build(folder)`` once for all its processes.
+
+    Under pytest-xdist every worker has its own session, so a session fixture would build its
+    database once per worker: the folder lives in the run's base temporary folder, which the
+    workers share (``getbasetemp().parent`` for a worker), and the first worker to ask builds
+    it under an exclusive lock while the others wait and then only read it. A build that fails
+    leaves no ``.built`` mark, and the next asker builds again.
+    """
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent
+    folder = root / f"shared_{name}"
+    with open(root / f"shared_{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (folder / ".built").is_file():
+            folder.mkdir(exist_ok=True)
+            build(folder)
+            (folder / ".built").touch()
+    return folder
+
+
 @pytest.fixture(scope="session", autouse=True)
 def compile_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A fresh cache of compiled NLP libraries for the session (and its subprocesses)."""
-    import os
-
-    folder = tmp_path_factory.mktemp("primopt_cache")
+    """A fresh cache of compiled NLP libraries for the run (its workers and subprocesses)."""
+    folder = built_once(tmp_path_factory, "primopt_cache", lambda folder: None)
     os.environ["PRIMOPT_CACHE"] = str(folder)
     return folder
 
@@ -144,11 +168,15 @@ def adl001_forward(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict
     """
     if not (UE_ADL / "subjects.csv").is_file():
         pytest.skip(f"UE-ADL dataset not found at {UE_ADL}")
-    out = tmp_path_factory.mktemp("adl001") / "human.h5"
-    args = ["--subjects", "ADL001", "--tasks", "forward", "--arm", "right", "--quiet", "--json"]
-    run = primopt("import-mocap", UE_ADL, out, *args)
-    assert run.returncode == 0, run.stderr
-    return out, json.loads(run.stdout)
+
+    def build(folder: Path) -> None:
+        args = ["--subjects", "ADL001", "--tasks", "forward", "--arm", "right"]
+        run = primopt("import-mocap", UE_ADL, folder / "human.h5", *args, "--quiet", "--json")
+        assert run.returncode == 0, run.stderr
+        (folder / "summary.json").write_text(run.stdout)
+
+    folder = built_once(tmp_path_factory, "adl001", build)
+    return folder / "human.h5", json.loads((folder / "summary.json").read_text())
 
 
 @pytest.fixture(scope="session")
@@ -158,14 +186,12 @@ def small_grid(tmp_path_factory: pytest.TempPathFactory) -> Callable[[int], Path
     ``small_grid(samples)`` builds the one of ``samples`` samples J once per session; tests
     only read it (they change copies).
     """
-    built: dict[int, Path] = {}
 
     def database(samples: int) -> Path:
-        if samples not in built:
-            path = tmp_path_factory.mktemp(f"small_grid_{samples}") / "db.h5"
-            build_small(path, samples=samples)
-            built[samples] = path
-        return built[samples]
+        def build(folder: Path) -> None:
+            build_small(folder / "db.h5", samples=samples)
+
+        return built_once(tmp_path_factory, f"small_grid_{samples}", build) / "db.h5"
 
     return database
 
@@ -173,11 +199,13 @@ def small_grid(tmp_path_factory: pytest.TempPathFactory) -> Callable[[int], Path
 @pytest.fixture(scope="session")
 def hrp2_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A small HRP-2 database (grid ``small``, 16 movements of 1 s, 100 samples), built once."""
-    path = tmp_path_factory.mktemp("hrp2_db") / "hrp2.h5"
-    args = ["build-db", str(path), "--grid", "small", "--no-compile", "--workers", "2", "--quiet"]
-    run = primopt(*args)
-    assert run.returncode == 0, run.stderr
-    return path
+
+    def build(folder: Path) -> None:
+        args = ["--grid", "small", "--no-compile", "--workers", "2", "--quiet"]
+        run = primopt("build-db", folder / "hrp2.h5", *args)
+        assert run.returncode == 0, run.stderr
+
+    return built_once(tmp_path_factory, "hrp2_db", build) / "hrp2.h5"
 
 
 @pytest.fixture(scope="session")
@@ -188,16 +216,16 @@ def arm_grid(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str, str], t
     --model`` once per arm and session; returns the database and the command's JSON summary.
     Tests only read them.
     """
-    built: dict[tuple[str, str], tuple[Path, dict]] = {}
 
     def database(urdf: str, tip: str) -> tuple[Path, dict]:
-        if (urdf, tip) not in built:
-            path = tmp_path_factory.mktemp(f"arm_grid_{Path(urdf).stem}") / "db.h5"
+        def build(folder: Path) -> None:
             model = ["--model", ROBOTS_DIR / urdf, "--tip-frame", tip, "--grid", "small"]
             args = ["--samples", 12, "--no-compile", "--workers", 2, "--quiet", "--json"]
-            run = primopt("build-db", path, *model, *args)
+            run = primopt("build-db", folder / "db.h5", *model, *args)
             assert run.returncode == 0, run.stderr
-            built[urdf, tip] = path, json.loads(run.stdout)
-        return built[urdf, tip]
+            (folder / "summary.json").write_text(run.stdout)
+
+        folder = built_once(tmp_path_factory, f"arm_grid_{Path(urdf).stem}_{tip}", build)
+        return folder / "db.h5", json.loads((folder / "summary.json").read_text())
 
     return database
