@@ -120,7 +120,7 @@ def support_polygon(arm: ArmModel) -> SupportPolygon:
         :data:`DOCUMENTED_SOLES`), or the lowest points span no area.
     """
     up = np.asarray(arm.base_rotation, dtype=float) @ np.array([0.0, 0.0, 1.0])
-    points = _contact_points(arm)
+    points = contact_points(arm)
     if not points:
         raise ModelError(
             f"{arm.name}: no link the arm leaves still has a collision box or sphere (or "
@@ -153,7 +153,7 @@ def ground_axes(up: np.ndarray) -> np.ndarray:
     raise ModelError(f"the ground's normal {up.tolist()} is neither across x nor y")
 
 
-def _contact_points(arm: ArmModel) -> dict[str, np.ndarray]:
+def contact_points(arm: ArmModel) -> dict[str, np.ndarray]:
     """Link -> its contact points (P, 3) m in the base frame, for the links the arm leaves."""
     root = ET.fromstring(arm.spec.urdf)
     model, data = arm.model, arm.model.createData()

@@ -153,6 +153,16 @@ def cmd_export(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
+def _standing_line(info: dict) -> str:
+    """The floating-base part of a replay's line: the ZMP, the feet and the pelvis."""
+    return (
+        f"; ZMP measured - planned max {1e3 * info['zmp_max_error_m']:.3g} mm, margin "
+        f"{1e3 * info['measured_zmp_margin_m']:.3g} mm; foot slip "
+        f"{1e3 * info['max_foot_slip_m']:.3g} mm, tilt {info['max_foot_tilt_rad']:.2g} rad; "
+        f"pelvis tilt {info['max_base_tilt_rad']:.2g} rad"
+    )
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     """Track exported trajectories in MuJoCo."""
     from primopt.extras import require
@@ -166,6 +176,13 @@ def cmd_replay(args: argparse.Namespace) -> int:
         save_rerun,
         summary,
     )
+    from primopt.robot.standing import (
+        FLOATING_CONTROLLER,
+        floating_model,
+        plot_standing,
+        replay_standing,
+        standing_support,
+    )
 
     for option, path, suffix in (("--rerun", args.rerun, ".rrd"), ("--plot", args.plot, ".png")):
         if path is not None:
@@ -178,40 +195,70 @@ def cmd_replay(args: argparse.Namespace) -> int:
         args.file, timing, movements=args.movements, model=override_arm(args)
     )
     _warn_placeholders([tr.report for tr in trajectories])
+    support = None if args.base == "fixed" else standing_support(arm)
+    if args.base == "floating" and support is None:
+        raise InputError(
+            "--base",
+            "floating",
+            "fixed or auto for this arm (no chain from the root link of "
+            "a robot standing on legs: use --chain torso+arm)",
+        )
+    floating = support is not None
+    if floating and args.controller is not None:
+        raise InputError(
+            "--controller", args.controller, f"none on a floating base ({FLOATING_CONTROLLER})"
+        )
+    controller = FLOATING_CONTROLLER if floating else args.controller or "computed-torque"
     with warnings.catch_warnings(record=True) as caught:  # one line each, no source line
         warnings.simplefilter("always", RuntimeWarning)
-        model = mujoco_model(arm)
+        model = floating_model(arm, support) if floating else mujoco_model(arm)
     for warning in caught:
         print(f"primopt: warning: {warning.message}", file=sys.stderr)
-    results = []
+    results, standing = [], []
     for tr in trajectories:
-        result = replay(
-            arm,
-            tr,
-            controller=args.controller,
-            bandwidth=args.bandwidth,
-            model=model,
-            timestep=args.timestep,
-        )
+        if floating:
+            stood = replay_standing(
+                arm,
+                tr,
+                bandwidth=args.bandwidth,
+                timestep=args.timestep,
+                standing=model,
+                support=support,
+            )
+            standing.append(stood)
+            result = stood.replay
+        else:
+            result = replay(
+                arm,
+                tr,
+                controller=controller,
+                bandwidth=args.bandwidth,
+                model=model,
+                timestep=args.timestep,
+            )
         results.append(result)
-        info = summary(result, tr)
+        info = {"floating_base": False, **summary(result, tr)}
         if args.json:
             print_json(info)
         else:
             print(
-                f"movement {tr.movement} ({info['duration_s']:.4g} s, {args.controller}): "
+                f"movement {tr.movement} ({info['duration_s']:.4g} s, {controller}): "
                 f"joint error RMS {info['joint_rms_error_rad']:.3g} rad, max "
                 f"{info['joint_max_error_rad']:.3g} rad; hand error RMS "
                 f"{1e3 * info['hand_rms_error_m']:.3g} mm, final "
                 f"{1e3 * info['final_hand_error_m']:.3g} mm; saturated "
                 f"{info['saturation_s']:.3g} s"
+                + (_standing_line(info) if floating else "")
                 + ("" if tr.within_limits else "; the plan breaks a limit (see export)")
                 + ("" if info["ok"] else f"; FAILED: {info['failure']}")
             )
     if args.rerun is not None:
         save_rerun(results, args.rerun, arm)
     if args.plot is not None:
-        plot_replay(results[0], args.plot)
+        if floating:
+            plot_standing(standing[0], args.plot)
+        else:
+            plot_replay(results[0], args.plot)
     broken = [tr.movement for tr in trajectories if not tr.within_limits]
     failed = [r for r in results if not r.metrics["ok"]]
     problems = []
@@ -227,7 +274,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         )
     if failed:  # the controller could not follow: saturated or diverged
         problems.append(
-            f"the {args.controller} replay failed on movements {[r.movement for r in failed]} "
+            f"the {controller} replay failed on movements {[r.movement for r in failed]} "
             f"(movement {failed[0].movement}: {failed[0].metrics['failure']})"
         )
     if problems:
@@ -255,8 +302,15 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--controller",
         choices=("pd", "computed-torque"),
-        default="computed-torque",
-        help="joint PD with gravity compensation, or computed torque [computed-torque]",
+        help="joint PD with gravity compensation, or computed torque, on a fixed base "
+        "[computed-torque; on a floating base: PD + the plan's inverse dynamics, no choice]",
+    )
+    p.add_argument(
+        "--base",
+        choices=("auto", "fixed", "floating"),
+        default="auto",
+        help="the robot's root fixed to the world, or free with the feet on the ground "
+        "[auto: floating for a chain from the root of a robot standing on legs]",
     )
     p.add_argument(
         "--bandwidth", type=positive_float, default=5.0, metavar="HZ", help="gains (Hz) [5]"

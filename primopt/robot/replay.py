@@ -101,12 +101,15 @@ def _rpy(r: np.ndarray) -> np.ndarray:
     return np.asarray(pin.rpy.matrixToRpy(r), dtype=float)
 
 
-def mujoco_urdf(arm: ArmModel) -> str:
+def mujoco_urdf(arm: ArmModel, kept: frozenset[str] = frozenset(), floating: bool = False) -> str:
     """The arm's URDF text as MuJoCo loads it for a replay (see the module docstring).
 
     Locked joints become fixed joints whose origin includes the locked rotation (revolute)
-    or translation (prismatic); the actuated joints are kept; the static bodies are not
-    fused (``<mujoco><compiler fusestatic="false"/>``) so the tip and base links exist.
+    or translation (prismatic), except those named in ``kept`` (a standing robot's legs,
+    held by servos); the actuated joints are kept; the static bodies are not fused
+    (``<mujoco><compiler fusestatic="false"/>``) so the tip and base links exist.
+    ``floating``: the root link will be on a free joint, so every link moves (no inertia is
+    repaired, :func:`_repair_inertias`).
     """
     import pinocchio as pin
 
@@ -121,7 +124,7 @@ def mujoco_urdf(arm: ArmModel) -> str:
     actuated = set(arm.joint_names)
     for joint in root.findall("joint"):
         name, kind = joint.get("name"), joint.get("type")
-        if name in actuated or kind == "fixed":
+        if name in actuated or name in kept or kind == "fixed":
             continue
         if kind not in ("revolute", "continuous", "prismatic"):
             raise ModelError(f"{arm.name}: joint {name!r} of type {kind!r} cannot be locked")
@@ -145,7 +148,7 @@ def mujoco_urdf(arm: ArmModel) -> str:
         for tag in ("axis", "limit", "dynamics", "mimic", "calibration", "safety_controller"):
             for element in joint.findall(tag):
                 joint.remove(element)
-    _repair_inertias(root, arm)
+    _repair_inertias(root, arm, floating)
     for element in root.findall("mujoco"):
         root.remove(element)
     extension = ET.SubElement(root, "mujoco")
@@ -199,15 +202,17 @@ def refused_inertia(inertia: ET.Element) -> str | None:
     return None
 
 
-def _repair_inertias(root: ET.Element, arm: ArmModel) -> None:
+def _repair_inertias(root: ET.Element, arm: ArmModel, floating: bool = False) -> None:
     """Zero the inertia tensors MuJoCo refuses on links off the arm, with a warning.
 
     A link that no actuated joint moves is welded to the world in the replay (the base is
     fixed): its inertia plays no part in the simulated dynamics, so its tensor is set to zero
-    (its mass kept), which MuJoCo accepts. A refused tensor on a link the arm moves is an
-    error naming it: the arm's own dynamics are never changed.
+    (its mass kept), which MuJoCo accepts. A refused tensor on a link the arm moves (on a
+    ``floating`` base: any link) is an error naming it: the arm's own dynamics are never
+    changed.
     """
-    moving = moving_links(root, set(arm.joint_names))
+    links = {str(link.get("name")) for link in root.findall("link")}
+    moving = links if floating else moving_links(root, set(arm.joint_names))
     repaired = []
     for link in root.findall("link"):
         inertia = link.find("inertial/inertia")
@@ -238,16 +243,33 @@ def mujoco_model(arm: ArmModel, timestep: float = MAX_TIMESTEP_S) -> mujoco.MjMo
     (unlimited for an effort of 0); joint damping ``arm.damping``; no armature; gravity
     -9.81 m/s^2 along the URDF world's z (pinocchio's default).
     """
-    mujoco = _mujoco()
-    try:
-        spec = mujoco.MjSpec.from_string(mujoco_urdf(arm))
-    except ValueError as error:
-        raise SimulatorError(f"MuJoCo cannot load the URDF of {arm.name}: {error}") from error
+    spec = mujoco_spec(arm)
     joints = {j.name: j for j in spec.joints}
     if sorted(joints) != sorted(arm.joint_names):
         raise SimulatorError(
             f"MuJoCo's joints of {arm.name} are {sorted(joints)}, expected {arm.joint_names}"
         )
+    add_motors(spec, arm)
+    model = compile_spec(spec, arm, timestep)
+    order = [model.joint(i).name for i in range(model.njnt)]
+    if order != list(arm.joint_names):
+        raise SimulatorError(f"MuJoCo orders the joints {order}, the arm {arm.joint_names}")
+    return model
+
+
+def mujoco_spec(arm: ArmModel, kept: frozenset[str] = frozenset(), floating: bool = False) -> Any:
+    """MuJoCo's ``MjSpec`` of :func:`mujoco_urdf`'s text (a SimulatorError if it refuses it)."""
+    mujoco = _mujoco()
+    try:
+        return mujoco.MjSpec.from_string(mujoco_urdf(arm, kept, floating))
+    except ValueError as error:
+        raise SimulatorError(f"MuJoCo cannot load the URDF of {arm.name}: {error}") from error
+
+
+def add_motors(spec: Any, arm: ArmModel) -> None:
+    """One torque motor per actuated joint of ``arm`` in ``spec`` (see :func:`mujoco_model`)."""
+    mujoco = _mujoco()
+    joints = {j.name: j for j in spec.joints}
     effort = np.asarray(arm.model.effortLimit, dtype=float)
     for h, name in enumerate(arm.joint_names):
         damping = float(arm.damping[h])
@@ -264,16 +286,16 @@ def mujoco_model(arm: ArmModel, timestep: float = MAX_TIMESTEP_S) -> mujoco.MjMo
             motor.ctrlrange = [-effort[h], effort[h]]
         else:
             motor.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+
+
+def compile_spec(spec: Any, arm: ArmModel, timestep: float) -> mujoco.MjModel:
+    """``spec`` compiled with physics step ``timestep`` s and gravity -9.81 m/s^2 along z."""
     spec.option.timestep = timestep
     spec.option.gravity = [0.0, 0.0, -9.81]
     try:
-        model = spec.compile()
+        return spec.compile()
     except ValueError as error:
         raise SimulatorError(f"MuJoCo cannot compile the model of {arm.name}: {error}") from error
-    order = [model.joint(i).name for i in range(model.njnt)]
-    if order != list(arm.joint_names):
-        raise SimulatorError(f"MuJoCo orders the joints {order}, the arm {arm.joint_names}")
-    return model
 
 
 def mass_matrix(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
@@ -377,7 +399,7 @@ class Replay:
     timestep: float = MAX_TIMESTEP_S
 
 
-def _metrics(
+def tracking_metrics(
     t: np.ndarray,
     q_ref: np.ndarray,
     q: np.ndarray,
@@ -406,7 +428,7 @@ def _metrics(
     }
 
 
-def _failure(metrics: dict[str, Any], duration: float, diverged: str | None) -> str | None:
+def tracking_failure(metrics: dict[str, Any], duration: float, diverged: str | None) -> str | None:
     """Why a replay failed (one line), or None: diverged, or saturated beyond the bound."""
     if diverged is not None:
         return diverged
@@ -416,6 +438,38 @@ def _failure(metrics: dict[str, Any], duration: float, diverged: str | None) -> 
             f"(more than {100 * SATURATION_BOUND:g} % of {duration:.4g} s)"
         )
     return None
+
+
+def replay_step(
+    arm: ArmModel, trajectory: Trajectory, bandwidth: float, timestep: float | None
+) -> tuple[float, float, float, float]:
+    """The checked control period, physics step, the rule's step (s) and lambda_max of a replay.
+
+    Raises InputError for a trajectory of another arm or not at a constant rate, a bandwidth
+    outside (0, rate / 4] Hz, a time step not > 0 s (see :func:`replay`).
+    """
+    from primopt.robot.export import gravity_arm
+
+    if tuple(trajectory.joint_names) != tuple(arm.joint_names):
+        raise InputError("trajectory", list(trajectory.joint_names), f"joints {arm.joint_names}")
+    t = np.asarray(trajectory.t, dtype=float)
+    if len(t) < 2:
+        raise InputError("trajectory", len(t), "at least 2 samples")
+    period = float(t[1] - t[0])
+    if not np.allclose(np.diff(t), period, rtol=1e-6, atol=1e-9):
+        raise InputError("trajectory.t", t[:4].tolist(), "times at a constant rate")
+    rate = 1.0 / period
+    if not (math.isfinite(bandwidth) and 0 < bandwidth <= rate / 4):
+        raise InputError("--bandwidth", bandwidth, f"a bandwidth in (0, {rate / 4:g}] Hz")
+    if timestep is not None and not (math.isfinite(timestep) and timestep > 0):
+        raise InputError("--timestep", timestep, "a physics step > 0 s")
+    stiffness = stiffest_mode(gravity_arm(arm), np.asarray(trajectory.q))
+    rule = physics_step(period, bandwidth, stiffness)
+    if timestep is None:
+        h = rule
+    else:
+        h = period / max(1, math.ceil(period / timestep - 1e-9))
+    return period, h, rule, stiffness
 
 
 def replay(
@@ -472,28 +526,11 @@ def replay(
     mujoco = _mujoco()
     if controller not in CONTROLLERS:
         raise InputError("--controller", controller, f"one of {', '.join(CONTROLLERS)}")
-    if tuple(trajectory.joint_names) != tuple(arm.joint_names):
-        raise InputError("trajectory", list(trajectory.joint_names), f"joints {arm.joint_names}")
-    t = np.asarray(trajectory.t, dtype=float)
-    if len(t) < 2:
-        raise InputError("trajectory", len(t), "at least 2 samples")
-    period = float(t[1] - t[0])
-    if not np.allclose(np.diff(t), period, rtol=1e-6, atol=1e-9):
-        raise InputError("trajectory.t", t[:4].tolist(), "times at a constant rate")
-    rate = 1.0 / period
-    if not (math.isfinite(bandwidth) and 0 < bandwidth <= rate / 4):
-        raise InputError("--bandwidth", bandwidth, f"a bandwidth in (0, {rate / 4:g}] Hz")
-    if timestep is not None and not (math.isfinite(timestep) and timestep > 0):
-        raise InputError("--timestep", timestep, "a physics step > 0 s")
+    period, h, rule, stiffness = replay_step(arm, trajectory, bandwidth, timestep)
     gravity = gravity_arm(arm)
     pm, pd_ = gravity.model, gravity.data
+    t = np.asarray(trajectory.t, dtype=float)
     q_ref, qd_ref, qdd_ref = trajectory.q, trajectory.qd, trajectory.qdd
-    stiffness = stiffest_mode(gravity, np.asarray(q_ref))
-    rule = physics_step(period, bandwidth, stiffness)
-    if timestep is None:
-        h = rule
-    else:
-        h = period / max(1, math.ceil(period / timestep - 1e-9))
     substeps = round(period / h)
     if model is None:
         model = mujoco_model(arm, timestep=h)
@@ -561,9 +598,9 @@ def replay(
     command[-1], applied[-1] = command[-2], applied[-2]
     hand_ref = arm.hand(q_ref)
     names = tuple(arm.joint_names)
-    metrics = _metrics(t, q_ref, q[:done], hand_ref, hand[:done], saturated, names)
+    metrics = tracking_metrics(t, q_ref, q[:done], hand_ref, hand[:done], saturated, names)
     q[done:], hand[done:] = np.nan, np.nan
-    failure = _failure(metrics, float(t[-1] - t[0]), diverged)
+    failure = tracking_failure(metrics, float(t[-1] - t[0]), diverged)
     if failure is not None and h > rule * (1 + 1e-9):
         failure += f" at a physics step of {h:.3g} s (the time step rule gives {rule:.3g} s)"
     metrics.update(

@@ -1,0 +1,89 @@
+"""The floating-base replay of a standing robot: TALOS on its feet in MuJoCo.
+
+The independent reference is static equilibrium: a robot standing still is pushed by the
+ground at its centre of mass's projection, so the centre of pressure MuJoCo's contact forces
+give must be the CoM MuJoCo's bodies give, and their sum the robot's weight.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from test_balance import whole_body
+
+from primopt.balance.check import FullRobot
+from primopt.robot.export import Trajectory, gravity_arm, torques
+from primopt.robot.standing import (
+    SLIP_BOUND_M,
+    UPRIGHT_BOUND_RAD,
+    replay_standing,
+    standing_failure,
+    standing_support,
+)
+
+
+@pytest.fixture(scope="module")
+def talos():
+    return whole_body()
+
+
+def tiny_reach(arm, amplitude: float, duration: float, hold: float, rate: float = 100.0):
+    """A rest-to-rest minimum-jerk move of every joint by ``amplitude`` rad, then ``hold`` s."""
+    t = np.arange(round((duration + hold) * rate) + 1) / rate
+    s = np.clip(t / duration, 0.0, 1.0)
+    shape = 10 * s**3 - 15 * s**4 + 6 * s**5
+    d1 = (30 * s**2 - 60 * s**3 + 30 * s**4) / duration
+    d2 = (60 * s - 180 * s**2 + 120 * s**3) / duration**2
+    step = np.full(arm.n, amplitude)
+    q = arm.rest_posture + shape[:, None] * step
+    qd, qdd = d1[:, None] * step, d2[:, None] * step
+    tau = torques(gravity_arm(arm), q, qd, qdd)
+    return Trajectory(0, t, q, qd, qdd, tau, tuple(arm.joint_names))
+
+
+@pytest.mark.slow
+def test_a_standing_robot_stays_up_and_presses_at_its_com(talos):
+    support = standing_support(talos)
+    assert support is not None and support.feet == ("leg_left_6_link", "leg_right_6_link")
+    result = replay_standing(talos, tiny_reach(talos, 0.02, 1.0, 0.5), support=support)
+    m = result.replay.metrics
+    assert m["ok"] is True and m["failure"] is None, m
+    assert m["upright"] and m["max_base_tilt_rad"] <= UPRIGHT_BOUND_RAD
+    assert m["feet_in_place"] and m["max_foot_slip_m"] <= SLIP_BOUND_M
+    assert m["zmp_inside"] and m["measured_zmp_margin_m"] > 0.03
+    # the last samples stand still: the centre of pressure is the CoM's projection
+    np.testing.assert_allclose(result.zmp[-5:], result.com[-5:], atol=3e-4)
+    weight = pin.computeTotalMass(FullRobot(talos).model) * 9.81  # pinocchio's masses
+    np.testing.assert_allclose(result.foot_force[-1].sum(), weight, rtol=1e-3)
+    # against the plan (rigid legs): the servos' deflection only
+    assert m["zmp_max_error_m"] < 0.01, m
+
+
+def test_a_replay_fails_naming_what_broke():
+    base = {
+        "upright": True,
+        "feet_in_place": True,
+        "zmp_inside": True,
+        "max_base_tilt_rad": 0.001,
+        "max_foot_slip_m": 0.0001,
+        "max_foot_tilt_rad": 0.001,
+        "measured_zmp_margin_m": 0.05,
+    }
+    assert standing_failure(base) is None
+    fallen = standing_failure({**base, "upright": False, "max_base_tilt_rad": 0.3})
+    assert fallen is not None and "pelvis tilted 0.3 rad" in fallen
+    slid = standing_failure({**base, "feet_in_place": False, "max_foot_slip_m": 0.004})
+    assert slid is not None and "slip 4 mm" in slid
+    out = standing_failure({**base, "zmp_inside": False, "measured_zmp_margin_m": -0.002})
+    assert out is not None and "left the support polygon" in out
+
+
+def test_only_a_chain_from_the_root_of_a_robot_on_legs_is_standing():
+    from test_balance import TALOS
+
+    from primopt.arm import ArmModel, ArmSpec
+
+    assert standing_support(ArmModel.bundled()) is None  # HRP-2's arm: no feet in the model
+    arm_only = ArmSpec.resolve(str(TALOS), tip_frame="gripper_right_base_link").load()
+    assert standing_support(arm_only) is None  # its base is the torso, not the pelvis
