@@ -69,6 +69,7 @@ from primopt.robot.replay import (
     hand_position,
     mass_matrix,
     mujoco_spec,
+    replay_step,
     tracking_failure,
     tracking_metrics,
 )
