@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from clirun import primopt
 from test_balance import whole_body
 
 from primopt.balance.check import FullRobot
@@ -87,3 +88,10 @@ def test_only_a_chain_from_the_root_of_a_robot_on_legs_is_standing():
     assert standing_support(ArmModel.bundled()) is None  # HRP-2's arm: no feet in the model
     arm_only = ArmSpec.resolve(str(TALOS), tip_frame="gripper_right_base_link").load()
     assert standing_support(arm_only) is None  # its base is the torso, not the pelvis
+
+
+@pytest.mark.e2e
+def test_a_floating_base_needs_a_robot_on_legs(hrp2_db):
+    run = primopt("replay", hrp2_db, "--movements", "0", "--rate", "100", "--base", "floating")
+    assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr
+    assert "--base" in run.stderr and "--chain torso+arm" in run.stderr

@@ -11,7 +11,8 @@ replay lets the robot stand for itself. The URDF in MuJoCo (:func:`floating_mode
   implicitly (``implicitfast``); every other locked joint fixed;
 - the soles as spheres of radius ``SOLE_RADIUS_M`` on the support polygon's contact points of
   each foot (:func:`primopt.balance.support.contact_points`: the corners of TALOS's sole
-  boxes, G1's contact spheres), touching a ground plane with friction ``FRICTION``;
+  boxes, G1's contact spheres), touching a ground plane with friction ``FRICTION``, MuJoCo's
+  no-slip pass removing the soft contacts' creep (``NOSLIP_ITERATIONS``);
 - the chain's joints driven by torque motors: joint-space PD on the plan plus the plan's
   inverse dynamics as feed-forward, ``tau = tau_ff + Kp e + Kd de``. ``tau_ff`` is
   pinocchio's ``rnea`` on the whole URDF with the pelvis still (the plan's own assumption,
@@ -89,6 +90,9 @@ LEG_STEP_MARGIN = 0.35
 #: The soles' contact spheres, m, and their friction coefficient with the ground.
 SOLE_RADIUS_M = 0.005
 FRICTION = 1.0
+#: MuJoCo's no-slip iterations: without them the soft contacts creep under a sideways load
+#: inside the friction cone (docs/balance.md, "Replayed on a floating base").
+NOSLIP_ITERATIONS = 10
 #: The contacts' time constant, s (MuJoCo's ``solref``, critically damped).
 CONTACT_TIME_S = 0.005
 #: Time the robot stands still before the movement, s.
@@ -270,6 +274,7 @@ def floating_model(
     ground.size = [0, 0, 1]
     ground.friction = [FRICTION, 0.005, 0.0001]
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.option.noslip_iterations = NOSLIP_ITERATIONS
     model = compile_spec(spec, arm, timestep)
     ids = {foot: [model.geom(g).id for g in names] for foot, names in soles.items()}
     placement = (np.array(pose.rotation), np.array(pose.translation))
