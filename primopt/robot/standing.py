@@ -203,8 +203,8 @@ def standing_step(
     I (kg*m^2): the smallest diagonal entry of MuJoCo's mass matrix at the dofs ``legs`` at
     ``data``'s state (the lightest leg joint: a foot's roll), k = ``LEG_STIFFNESS``. The leg
     servos' stiffness is integrated explicitly (their damping implicitly): a mode of
-    frequency sqrt(k / I) needs h sqrt(k / I) < 2 to be stable, and in contact the replay
-    showed a sway that does not die out at 0.7 (TALOS, 0.5 ms), none at 0.35.
+    frequency sqrt(k / I) needs h sqrt(k / I) < 2 to be stable, and the margin is the one
+    under which a still robot's centre of pressure stays still (docs/balance.md).
     """
     lightest = float(np.min(np.diag(mass_matrix(model, data))[legs]))
     return min(step, LEG_STEP_MARGIN / math.sqrt(LEG_STIFFNESS / lightest))
