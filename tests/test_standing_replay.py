@@ -77,7 +77,9 @@ def test_a_replay_fails_naming_what_broke():
     slid = standing_failure({**base, "feet_in_place": False, "max_foot_slip_m": 0.004})
     assert slid is not None and "slip 4 mm" in slid
     out = standing_failure({**base, "zmp_inside": False, "measured_zmp_margin_m": -0.002})
-    assert out is not None and "left the support polygon" in out
+    assert out is not None and "reached the support polygon's edge" in out
+    edge = standing_failure({**base, "zmp_inside": False, "measured_zmp_margin_m": 0.0})
+    assert edge is not None and "pivots" in edge
 
 
 def test_only_a_chain_from_the_root_of_a_robot_on_legs_is_standing():

@@ -11,8 +11,9 @@ replay lets the robot stand for itself. The URDF in MuJoCo (:func:`floating_mode
   implicitly (``implicitfast``); every other locked joint fixed;
 - the soles as spheres of radius ``SOLE_RADIUS_M`` on the support polygon's contact points of
   each foot (:func:`primopt.balance.support.contact_points`: the corners of TALOS's sole
-  boxes, G1's contact spheres), touching a ground plane with friction ``FRICTION``, MuJoCo's
-  no-slip pass removing the soft contacts' creep (``NOSLIP_ITERATIONS``);
+  boxes, G1's contact spheres), touching a ground plane with friction ``FRICTION`` and
+  stiffness ``CONTACT_STIFFNESS``, MuJoCo's no-slip pass removing the soft contacts' creep
+  (``NOSLIP_ITERATIONS``);
 - the chain's joints driven by torque motors: joint-space PD on the plan plus the plan's
   inverse dynamics as feed-forward, ``tau = tau_ff + Kp e + Kd de``. ``tau_ff`` is
   pinocchio's ``rnea`` on the whole URDF with the pelvis still (the plan's own assumption,
@@ -36,8 +37,9 @@ against the planned ZMP (:func:`primopt.balance.check.zmp` of the plan's wrench)
 
 The replay is ``ok`` only if it is by the fixed-base rules (no divergence, no saturation
 beyond the bound) and the robot stayed upright (pelvis tilt <= ``UPRIGHT_BOUND_RAD``), its
-feet in place (slip <= ``SLIP_BOUND_M``, tilt <= ``FOOT_TILT_BOUND_RAD``) and the measured ZMP
-inside the support polygon (margin >= 0); otherwise ``failure`` names the first broken one.
+feet in place (slip <= ``SLIP_BOUND_M``, tilt <= ``FOOT_TILT_BOUND_RAD``) and the measured
+ZMP inside the support polygon (margin >= ``ZMP_INSIDE_M``); otherwise ``failure`` names
+the first broken one.
 
 May use: numpy, pinocchio, mujoco (inside the functions, through :mod:`primopt.extras`),
 :mod:`primopt.arm`, :mod:`primopt.balance` (support, check), :mod:`primopt.robot.replay`,
@@ -93,13 +95,18 @@ FRICTION = 1.0
 #: MuJoCo's no-slip iterations: without them the soft contacts creep under a sideways load
 #: inside the friction cone (docs/balance.md, "Replayed on a floating base").
 NOSLIP_ITERATIONS = 10
-#: The contacts' time constant, s (MuJoCo's ``solref``, critically damped).
-CONTACT_TIME_S = 0.005
+#: The contacts' stiffness: MuJoCo's direct ``solref`` (-k, -2 sqrt(k)), k in 1/s^2 (the
+#: reference acceleration per metre of penetration), critically damped.
+CONTACT_STIFFNESS = 3.0e5
 #: Time the robot stands still before the movement, s.
 SETTLE_S = 0.5
 #: Feet in place: slip at most this, m, tilt at most this, rad.
 SLIP_BOUND_M = 1e-3
 FOOT_TILT_BOUND_RAD = 0.01
+#: Inside: the measured ZMP at least this far inside the support polygon, m. The centre of
+#: pressure of contact forces cannot leave the hull of the contact points (the polygon's
+#: corners): on its edge it is the robot pivoting about that edge, the far soles unloaded.
+ZMP_INSIDE_M = 1e-3
 #: Upright: the pelvis's tilt from its planned orientation at most this, rad.
 UPRIGHT_BOUND_RAD = 0.02
 #: The controller's name in a floating-base replay's summary.
@@ -267,7 +274,7 @@ def floating_model(
             geom.size = [SOLE_RADIUS_M, 0, 0]
             geom.pos = p + SOLE_RADIUS_M * up_local
             geom.friction = [FRICTION, 0.005, 0.0001]
-            geom.solref = [CONTACT_TIME_S, 1.0]
+            geom.solref = [-CONTACT_STIFFNESS, -2.0 * math.sqrt(CONTACT_STIFFNESS)]
             soles.setdefault(foot, []).append(geom.name)
     ground = spec.worldbody.add_geom(name=GROUND)
     ground.type = mujoco.mjtGeom.mjGEOM_PLANE
@@ -605,7 +612,7 @@ def standing_metrics(
         "min_foot_force_n": dict(zip(feet, np.min(normal, axis=0).tolist(), strict=True)),
         "upright": bool(np.max(lean) <= UPRIGHT_BOUND_RAD),
         "feet_in_place": bool(np.max(slip) <= SLIP_BOUND_M and np.max(tilt) <= FOOT_TILT_BOUND_RAD),
-        "zmp_inside": bool(finite.all() and margin.min() >= 0.0),
+        "zmp_inside": bool(finite.all() and margin.min() >= ZMP_INSIDE_M),
     }
 
 
@@ -624,8 +631,9 @@ def standing_failure(metrics: dict[str, Any]) -> str | None:
         )
     if not metrics["zmp_inside"]:
         return (
-            f"the measured ZMP left the support polygon (margin "
-            f"{1e3 * metrics['measured_zmp_margin_m']:.3g} mm)"
+            f"the measured ZMP reached the support polygon's edge (margin "
+            f"{1e3 * metrics['measured_zmp_margin_m']:.3g} mm < {1e3 * ZMP_INSIDE_M:g} mm: "
+            "the robot pivots on it)"
         )
     return None
 
