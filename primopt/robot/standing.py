@@ -673,12 +673,6 @@ def plot_standing(result: StandingReplay, out: str | os.PathLike[str]) -> Path:
     top.set_xlabel("x (m, ground frame)")
     top.set_ylabel("y (m)")
     top.legend(fontsize=8, loc="upper right")
-    inset = top.inset_axes((0.05, 0.05, 0.4, 0.4))
-    inset.plot(r.zmp_planned[:, 0], r.zmp_planned[:, 1], "--", color="tab:blue", lw=1.2)
-    inset.plot(r.zmp[:, 0], r.zmp[:, 1], "-", color="tab:orange", lw=0.8)
-    inset.set_aspect("equal", adjustable="datalim")
-    inset.tick_params(labelsize=6)
-    inset.set_title("zoom", fontsize=7)
     axes = [fig.add_subplot(grid[i, 1]) for i in range(3)]
     for j, foot in enumerate(r.feet):
         axes[0].plot(t, 1e3 * r.foot_slip[:, j], lw=1.0, label=foot)
