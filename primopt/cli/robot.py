@@ -206,7 +206,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
     floating = support is not None
     if floating and args.controller is not None:
         raise InputError(
-            "--controller", args.controller, f"none on a floating base ({FLOATING_CONTROLLER})"
+            "--controller",
+            args.controller,
+            f"none on a floating base (its controller is {FLOATING_CONTROLLER}; --base fixed "
+            "for the fixed-base controllers)",
         )
     controller = FLOATING_CONTROLLER if floating else args.controller or "computed-torque"
     with warnings.catch_warnings(record=True) as caught:  # one line each, no source line
