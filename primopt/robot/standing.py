@@ -59,6 +59,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from primopt.arm import root_link
 from primopt.balance.check import FullRobot, zmp
 from primopt.balance.support import FLAT_TOL_M, SupportPolygon, contact_points, support_polygon
 from primopt.errors import ModelError
@@ -121,8 +122,6 @@ def standing_support(arm: ArmModel) -> SupportPolygon | None:
     Standing: the chain starts at the URDF's root link (``--chain torso+arm``) and the
     support polygon's feet hang from it through joints (legs), none of them the root itself.
     """
-    from primopt.arm import root_link
-
     if arm.base_frame != root_link(arm.spec.urdf, arm.name):
         return None
     try:
@@ -179,16 +178,12 @@ class StandingModel:
         The legs' joints held by servos, their locked values (rad).
     soles
         Foot link -> the ids of its contact spheres.
-    placement
-        The root's rotation (3, 3) and position (3,) m in the world when standing: the
-        support polygon's ground frame is the world's.
     """
 
     model: mujoco.MjModel
     root: str
     legs: dict[str, float]
     soles: dict[str, list[int]]
-    placement: tuple[np.ndarray, np.ndarray]
 
 
 def leg_damping(robot: FullRobot, support: SupportPolygon, q: np.ndarray) -> float:
@@ -240,14 +235,15 @@ def floating_model(
     if on_chain:
         raise ModelError(f"{arm.name}: the joints {sorted(on_chain)} move the arm and a foot")
     spec = mujoco_spec(arm, kept=frozenset(leg_names), floating=True)
-    root_link = _root_link(spec)
-    spec.body(root_link).add_freejoint(name="root")
+    root = root_link(arm.spec.urdf, arm.name)
+    spec.body(root).add_freejoint(name="root")
     add_motors(spec, arm)
     joints = {j.name: j for j in spec.joints}
     locked = {name: float(arm.locked.get(name, 0.0)) for name in leg_names}
+    leg_d = leg_damping(robot, support, arm.rest_posture)
     for name in leg_names:
         joints[name].armature = 0.0
-        damping = leg_damping(robot, support, arm.rest_posture)
+        damping: float | list[float] = leg_d
         if np.ndim(joints[name].damping):  # mujoco >= 4: polynomial coefficients
             damping = [damping] + [0.0] * (np.size(joints[name].damping) - 1)
         joints[name].damping = damping
@@ -284,19 +280,11 @@ def floating_model(
     spec.option.noslip_iterations = NOSLIP_ITERATIONS
     model = compile_spec(spec, arm, timestep)
     ids = {foot: [model.geom(g).id for g in names] for foot, names in soles.items()}
-    placement = (np.array(pose.rotation), np.array(pose.translation))
-    return StandingModel(model, root_link, locked, ids, placement)
+    return StandingModel(model, root, locked, ids)
 
 
 def _mujoco() -> Any:
     return require("mujoco", "robot", "replay needs MuJoCo")
-
-
-def _root_link(spec: Any) -> str:
-    bodies = [b for b in spec.bodies if b.parent is not None and b.parent.name == "world"]
-    if len(bodies) != 1:
-        raise ModelError(f"the URDF has {len(bodies)} root links, expected one")
-    return str(bodies[0].name)
 
 
 @dataclass(frozen=True, eq=False)
