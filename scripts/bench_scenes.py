@@ -20,27 +20,47 @@ samples) comes nearer than the clearance (must be 0), the least checked clearanc
 answers, and the median solve time against the free reach's on the same tasks (a ratio).
 Prints a table and one JSON line.
 
+With ``--baselines promp pink``, the same tasks and scenes (those the reach does not refuse)
+are answered by the baselines of :mod:`primopt.reach.baselines` too, and checked by the same
+independent check: ``promp``, the ProMP fitted to the database and conditioned on the start and
+an IK goal posture (no obstacle awareness; its time includes the IK); ``pink``, pink's
+differential IK of the straight minimum-jerk hand path with its collision barrier on the arm's
+capsules and the scene's obstacles (``ik_track`` with the asked clearance). A baseline's answer
+is ``ok`` when its final hand error is at most the reach's ``final_tol_m`` and its path inside
+the joint limits (what it would report itself); ``colliding ok`` the ``ok`` answers the check
+finds nearer than the clearance (for ProMP, its collision rate); ``success`` the ``ok`` answers
+that are not.
+
     OPENBLAS_NUM_THREADS=1 python scripts/bench_scenes.py \
-        --database out/robots/hrp2.h5 --primitives out/robots/hrp2_p.h5 --k 15
+        --database out/robots/hrp2.h5 --primitives out/robots/hrp2_p.h5 --k 15 \
+        [--baselines promp pink]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import time
 
 import numpy as np
 
 from primopt.database import read_database
-from primopt.errors import InputError
+from primopt.errors import InputError, SolverError
 from primopt.files import primitives_arm
 from primopt.primitives import load_primitives
-from primopt.reach.clearance import AskedClearance
+from primopt.reach.baselines import ProMPBaseline, ik_track, limit_violation
+from primopt.reach.clearance import INSIDE_M, AskedClearance, PathCheck, require_clear
 from primopt.reach.reacher import Reacher, ReachSettings
 from primopt.scene import ArmBodies, load_scene
 
 #: The scenes of each task, in the table's order.
 SCENES = ("table", "box", "pole")
+#: The baselines, in the table's order.
+BASELINES = ("promp", "pink", "pink-free")
+#: pink's IK steps per sample interval of the reach (``ik_track``'s default).
+PINK_SUBSTEPS = 10
+#: Free reaches timed per task and scene for the baselines' ratios (the least kept).
+FREE_REPEATS = 3
 
 
 def scenes_of(bodies: ArmBodies, free, q0: np.ndarray, target: np.ndarray, args) -> dict:
@@ -115,6 +135,92 @@ def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, flo
     return rows
 
 
+def baseline_path(
+    method: str, reacher: Reacher, promp: ProMPBaseline, asked: AskedClearance, q0, target
+) -> tuple[np.ndarray | None, float]:
+    """A baseline's joint path rad (None if it gave none: an IK or QP failure), its ms.
+
+    ProMP's J samples; pink's every step (its J - 1 intervals of :data:`PINK_SUBSTEPS`
+    steps: what it moves through, not the straight joint lines between its samples). pink
+    asks its barrier the clearance plus :data:`primopt.reach.clearance.INSIDE_M`, the
+    extra the reach's rows ask, and keeps the URDF's velocity limits; ``pink-free`` the
+    same without the barrier.
+    """
+    start = time.perf_counter()
+    try:
+        if method == "promp":
+            q = promp.generate(reacher.arm, q0, target)[0]
+        else:
+            barrier = AskedClearance(asked.scene, asked.clearance_m + INSIDE_M)
+            q = ik_track(
+                reacher.arm,
+                q0,
+                target,
+                promp.duration,
+                (reacher.primitives.samples - 1) * PINK_SUBSTEPS + 1,
+                substeps=1,
+                clearance=barrier if method == "pink" else None,
+                bodies=reacher.bodies,
+                velocity_limits=True,
+            )
+    except SolverError:
+        q = None
+    return q, 1e3 * (time.perf_counter() - start)
+
+
+def bench_baselines(
+    reacher: Reacher, promp: ProMPBaseline, methods: list[str], tasks: list, args
+) -> dict[str, dict[str, dict[str, float]]]:
+    """Per method and scene: answered, ok, colliding ok, success, least clearance, time ratio.
+
+    The tasks and scenes of :func:`bench_scenes` that the reach does not refuse; each answer
+    checked by :class:`primopt.reach.clearance.PathCheck` (coal, dense), its time against the
+    free reach's on the same task (the least of :data:`FREE_REPEATS` solves beside it, the
+    same for every method).
+    """
+    arm, bodies, tol = reacher.arm, reacher.bodies, reacher.settings.final_tol_m
+    keys = ("answered", "ok", "colliding_ok", "success")
+    rows = {m: {name: dict.fromkeys(keys, 0) for name in SCENES} for m in methods}
+    least = {m: {name: [] for name in SCENES} for m in methods}
+    times = {m: {name: ([], []) for name in SCENES} for m in methods}
+    for q0, target in tasks:
+        free = reacher.solve(q0, target)
+        if free.status != "ok":
+            continue
+        for name, scene in scenes_of(bodies, free, q0, target, args).items():
+            asked = AskedClearance(load_scene(scene), args.clearance)
+            try:
+                require_clear(bodies, asked, [], q0, target)
+            except InputError:
+                continue  # refused by the reach: not a reachable task
+            check = PathCheck(arm, bodies, asked, [])
+            free_ms = min(reacher.solve(q0, target).solve_ms for _ in range(FREE_REPEATS))
+            for method in methods:
+                q, ms = baseline_path(method, reacher, promp, asked, q0, target)
+                row = rows[method][name]
+                row["answered"] += 1
+                times[method][name][0].append(free_ms)
+                times[method][name][1].append(ms)
+                if q is None:
+                    continue
+                final = float(np.linalg.norm(arm.hand(q[-1]) - target))
+                if final > tol or limit_violation(arm, q) > 0:
+                    continue
+                near = check.nearest(q)[0].distance_m
+                row["ok"] += 1
+                least[method][name].append(near)
+                row["colliding_ok"] += int(near < args.clearance)
+                row["success"] += int(near >= args.clearance)
+    for method, by_scene in rows.items():
+        for name, row in by_scene.items():
+            free_ms, ms = times[method][name]
+            row["least_clearance_m"] = min(least[method][name], default=float("nan"))
+            row["median_ms"] = float(np.median(ms)) if ms else float("nan")
+            row["median_free_ms"] = float(np.median(free_ms)) if free_ms else float("nan")
+            row["time_ratio"] = row["median_ms"] / row["median_free_ms"] if ms else float("nan")
+    return rows
+
+
 def main() -> None:
     """Run the benchmark; print a table and a JSON line."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -129,6 +235,9 @@ def main() -> None:
     parser.add_argument("--box", type=float, default=0.05, help="box edge, m")
     parser.add_argument("--pole", type=float, default=0.02, help="pole radius, m")
     parser.add_argument("--side", type=float, default=0.08, help="pole beside the path, m")
+    parser.add_argument(
+        "--baselines", nargs="*", choices=BASELINES, default=[], help="baselines to run too"
+    )
     args = parser.parse_args()
     db = read_database(args.database)
     primitives = load_primitives(args.primitives)
@@ -144,7 +253,22 @@ def main() -> None:
             f" {row['colliding_ok']:13d} {1e3 * row['least_clearance_m']:19.1f}"
             f" {row['time_ratio']:12.1f}"
         )
-    print(json.dumps({"arm": arm.name, "solver": args.solver, "scenes": rows}))
+    out = {"arm": arm.name, "solver": args.solver, "scenes": rows}
+    if args.baselines:
+        promp = ProMPBaseline.from_database(db)
+        found = bench_baselines(reacher, promp, args.baselines, tasks, args)
+        print(
+            "method scene  answered     ok  colliding ok  success  least clearance mm  time x free"
+        )
+        for method, by_scene in found.items():
+            for name, row in by_scene.items():
+                print(
+                    f"{method:9s} {name:6s} {row['answered']:8d} {row['ok']:4d}"
+                    f" {row['colliding_ok']:13d} {row['success']:8d}"
+                    f" {1e3 * row['least_clearance_m']:19.1f} {row['time_ratio']:12.1f}"
+                )
+        out["baselines"] = found
+    print(json.dumps(out))
 
 
 if __name__ == "__main__":

@@ -18,7 +18,9 @@ from primopt.reach.baselines import (
     reach_objective,
     slsqp_reach,
 )
+from primopt.reach.clearance import AskedClearance, PathCheck
 from primopt.reach.reacher import Reacher, ReachSettings
+from primopt.scene import ArmBodies, load_scene
 
 ARM = ArmModel.bundled()
 J = 30
@@ -114,6 +116,41 @@ def test_ik_track_follows_the_minimum_jerk_path_inside_the_limits(source):
     assert inside(q) >= 0.0
     # joint 1 runs into its upper limit on the way (without the limit it passes it)
     assert ARM.upper[1] - q[:, 1].max() <= 1e-6
+
+
+def test_ik_track_with_a_barrier_keeps_the_clearance_that_the_free_track_breaks(source):
+    """pink's collision barrier on a sphere beside the path: coal's check at every step."""
+    db, _ = source
+    q0, target = db.q0[11], db.target[11]
+    steps = 60  # one IK step per returned sample: the check sees every posture pink took
+    free = ik_track(ARM, q0, target, 1.0, steps + 1, substeps=1, velocity_limits=True)
+    hand = ARM.hand(free)
+    across = np.cross(hand[-1] - hand[0], [0.0, 0.0, 1.0])
+    centre = hand[steps // 2] + 0.03 * across / np.linalg.norm(across)
+    scene = load_scene({"spheres": [{"center": centre.tolist(), "radius": 0.02}]})
+    asked = AskedClearance(scene, 0.02)
+    bodies = ArmBodies.of(ARM)
+    check = PathCheck(ARM, bodies, asked, [])
+    assert check.nearest(free)[0].distance_m < 0.0  # the free track goes through it
+    q = ik_track(
+        ARM,
+        q0,
+        target,
+        1.0,
+        steps + 1,
+        substeps=1,
+        clearance=asked,
+        bodies=bodies,
+        velocity_limits=True,
+    )
+    # the barrier holds to first order at each step (measured 20.6 mm)
+    assert check.nearest(q)[0].distance_m >= 0.02 - 1e-4
+    assert np.linalg.norm(ARM.hand(q[-1]) - target) <= 1e-4  # around it, to the target
+    assert inside(q) >= 0.0
+    with pytest.raises(InputError, match="barrier_rate"):
+        ik_track(ARM, q0, target, clearance=asked, barrier_rate=0.0)
+    with pytest.raises(InputError, match="velocity_limits"):
+        ik_track(ARM, q0, target, velocity_limits="yes")
 
 
 def test_ik_track_refuses_bad_arguments(source):

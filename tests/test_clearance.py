@@ -365,6 +365,26 @@ def test_bench_scenes_tiny(hrp2_source):
         assert sum(row.get("statuses", {}).values()) == row["answered"]
 
 
+@pytest.mark.slow
+def test_bench_scenes_baselines_tiny(hrp2_source):
+    """The baselines' rows on one task: ok split into colliding and success, a time each."""
+    db, p = hrp2_source
+    bench = load_script("bench_scenes")
+    reacher = Reacher(HRP2, p, ReachSettings(k=15))
+    promp = bench.ProMPBaseline.from_database(db)
+    tasks = [(db.q0[0], HRP2.hand(db.q[0][:, -1]))]
+    args = argparse.Namespace(clearance=0.02, drop=0.005, box=0.05, pole=0.02, side=0.08)
+    rows = bench.bench_baselines(reacher, promp, ["promp", "pink"], tasks, args)
+    assert set(rows) == {"promp", "pink"}
+    assert rows["promp"]["table"]["answered"] == 1  # the table never refuses a task
+    for by_scene in rows.values():
+        for row in by_scene.values():
+            assert row["ok"] <= row["answered"] <= 1
+            assert row["colliding_ok"] + row["success"] == row["ok"]
+            if row["answered"]:
+                assert row["median_ms"] > 0 and row["median_free_ms"] > 0
+
+
 def test_a_scene_is_drawn_in_rerun():
     """Every kind of obstacle logs under /scene/obstacles (a recording in memory)."""
     import rerun as rr

@@ -11,7 +11,8 @@ Each baseline returns a joint trajectory sampled at the J instants of a reach pr
 :func:`ik_track`
     A differential inverse-kinematics tracker (``pin-pink`` with the DAQP QP solver) of the
     same minimum-jerk straight hand path, inside the joint limits. No primitives: the
-    redundancy is resolved by minimum-norm joint steps.
+    redundancy is resolved by minimum-norm joint steps. With an asked clearance, pink's
+    collision barrier keeps the arm's capsules away from the scene's obstacles.
 :class:`ProMPBaseline`
     A probabilistic movement primitive (``movement_primitives.promp.ProMP``) learnt from the
     database's joint trajectories and conditioned on the start posture and on an IK goal
@@ -20,7 +21,8 @@ Each baseline returns a joint trajectory sampled at the J instants of a reach pr
 May use: numpy, pinocchio, SciPy, pin-pink, movement-primitives (the ``baselines`` extra,
 imported where used, checked by :mod:`primopt.extras`), :mod:`primopt.arm`,
 :mod:`primopt.database`, :mod:`primopt.errors`, :mod:`primopt.ik`, :mod:`primopt.metrics`,
-:mod:`primopt.movement`, :mod:`primopt.reach.reacher`.
+:mod:`primopt.movement`, :mod:`primopt.scene`, :mod:`primopt.reach.clearance`,
+:mod:`primopt.reach.reacher`.
 """
 
 from __future__ import annotations
@@ -37,7 +39,9 @@ from primopt.extras import require
 from primopt.ik import solve_ik, solve_pose_ik
 from primopt.metrics import min_jerk
 from primopt.movement import as_vector
+from primopt.reach.clearance import AskedClearance, PathCheck
 from primopt.reach.reacher import Reacher, ReachResult
+from primopt.scene import ArmBodies
 
 #: SLSQP's exit mode for a linearised problem whose constraints are incompatible.
 _SLSQP_INCOMPATIBLE = 4
@@ -232,6 +236,10 @@ def ik_track(
     *,
     damping: float = 1e-12,
     primal_tol: float = 1e-10,
+    clearance: AskedClearance | None = None,
+    bodies: ArmBodies | None = None,
+    barrier_rate: float = 0.5,
+    velocity_limits: bool = False,
 ) -> np.ndarray:
     """Track the minimum-jerk straight hand path by differential IK inside the joint limits.
 
@@ -248,9 +256,9 @@ def ik_track(
     feed-forward ``(g(t + dt) - g(t)) / dt`` plus the dead-beat feedback
     ``(g(t) - f(q)) / dt``. The redundancy (n joints for 3 coordinates) is resolved by the
     minimum-norm step (the ``damping`` term); no velocity limits are imposed (the reach
-    problem has none). Each integrated posture is clipped into the limits, a correction of
-    at most ``primal_tol`` (DAQP's feasibility tolerance on the limit rows), so that every
-    sample is inside them exactly.
+    problem has none) unless ``velocity_limits``. Each integrated posture is clipped into
+    the limits, a correction of at most ``primal_tol`` (DAQP's feasibility tolerance on the
+    limit rows), so that every sample is inside them exactly.
 
     Parameters
     ----------
@@ -271,6 +279,27 @@ def ik_track(
     primal_tol
         DAQP's primal feasibility tolerance, rad (its default, 1e-6, lets a joint pass its
         limit by more than pink's own limit check accepts).
+    clearance
+        With obstacles (or the self-collision pairs), pink's collision barrier
+        (``pink.barriers.SelfCollisionBarrier``, whose pairs may be any of the collision
+        model's) on the pairs of :class:`primopt.reach.clearance.PathCheck`: the arm's
+        capsules and the scene's obstacles as coal shapes in a pinocchio GeometryModel, its
+        ``d_min`` the asked clearance, m. The barrier asks each step to keep
+        ``d - d_min >= (1 - barrier_rate) (d_k - d_min)`` to first order; it knows nothing of
+        the target, so the hand stops where the obstacle blocks the straight path. Not
+        checked here: measure the answer with ``PathCheck.nearest``.
+    bodies
+        The arm's capsules (default :meth:`primopt.scene.ArmBodies.of`); with ``clearance``.
+    barrier_rate
+        The share in (0, 1] of its distance beyond the clearance that one step may close
+        (pink's barrier gain times the step's dt). Its safe-displacement term is off: its
+        safe displacement is zero for this barrier, so the term would only damp the steps.
+    velocity_limits
+        Whether the URDF's joint velocity limits bound the steps too
+        (``pink.limits.VelocityLimit``, rad/s). With the barrier they are needed: where the
+        barrier and the joint limits leave the hand few directions, the minimum-norm step
+        of the dead-beat task becomes a large swing of the wrist, and the next step's
+        barrier rows are linearised far from the path (docs/benchmarks.md).
 
     Returns
     -------
@@ -289,7 +318,7 @@ def ik_track(
         require(module, "baselines", "ik_track needs pin-pink and qpsolvers")
     import pink
     from pink.exceptions import NoSolutionFound
-    from pink.limits import ConfigurationLimit
+    from pink.limits import ConfigurationLimit, VelocityLimit
     from pink.tasks import FrameTask
 
     q0 = arm.check_posture("q0", q0)
@@ -304,12 +333,17 @@ def ik_track(
         raise InputError("primal_tol", primal_tol, "a tolerance in (0, 1e-6] rad")
     if arm.model.nq != arm.n or arm.model.nv != arm.n:
         raise InputError("arm", arm.name, "a fixed-base arm of 1-DOF joints (nq = nv = n)")
+    if not (np.isfinite(barrier_rate) and 0 < barrier_rate <= 1):
+        raise InputError("barrier_rate", barrier_rate, "a share in (0, 1]")
+    if not isinstance(velocity_limits, bool):
+        raise InputError("velocity_limits", velocity_limits, "true or false")
     model = pin.Model(arm.model)  # pink adds attributes to the model: keep the arm's clean
-    configuration = pink.Configuration(model, model.createData(), q0)
-    task = FrameTask(arm.tip_frame, position_cost=1.0, orientation_cost=0.0)
-    limits = [ConfigurationLimit(model)]
     steps = (samples - 1) * substeps
     dt = float(duration) / steps
+    collision, barriers = _collision_barrier(arm, clearance, bodies, barrier_rate / dt)
+    configuration = pink.Configuration(model, model.createData(), q0, collision_model=collision)
+    task = FrameTask(arm.tip_frame, position_cost=1.0, orientation_cost=0.0)
+    limits = [ConfigurationLimit(model)] + ([VelocityLimit(model)] if velocity_limits else [])
     reference = min_jerk(arm.hand(q0), target, np.linspace(0.0, 1.0, steps + 1))
     out = np.empty((samples, arm.n))
     out[0] = q0
@@ -324,6 +358,7 @@ def ik_track(
                 solver="daqp",
                 damping=damping,
                 limits=limits,
+                barriers=barriers,
                 primal_tol=primal_tol,
             )
         except NoSolutionFound as error:
@@ -333,6 +368,30 @@ def ik_track(
         if i % substeps == 0:
             out[i // substeps] = q
     return out
+
+
+def _collision_barrier(
+    arm: ArmModel, clearance: AskedClearance | None, bodies: ArmBodies | None, gain: float
+) -> tuple[pin.GeometryModel | None, list[object]]:
+    """The collision model and pink's barrier on its pairs (gain 1/s), or (None, []) if none."""
+    if clearance is None or not clearance.active:
+        return None, []
+    from pink.barriers import SelfCollisionBarrier
+
+    bodies = ArmBodies.of(arm) if bodies is None else bodies
+    pairs = []
+    if clearance.self_collision:
+        pairs = bodies.self_pairs(arm.rest_posture, clearance.clearance_m, clearance.disabled)
+    geometry = PathCheck(arm, bodies, clearance, pairs).geom
+    if not geometry.collisionPairs:
+        return None, []
+    barrier = SelfCollisionBarrier(
+        len(geometry.collisionPairs),
+        gain=gain,
+        safe_displacement_gain=0.0,
+        d_min=clearance.clearance_m,
+    )
+    return geometry, [barrier]
 
 
 # --------------------------------------------------------------------------------- ProMP
