@@ -20,20 +20,22 @@ samples) comes nearer than the clearance (must be 0), the least checked clearanc
 answers, and the median solve time against the free reach's on the same tasks (a ratio).
 Prints a table and one JSON line.
 
-With ``--baselines promp pink``, the same tasks and scenes (those the reach does not refuse)
-are answered by the baselines of :mod:`primopt.reach.baselines` too, and checked by the same
-independent check: ``promp``, the ProMP fitted to the database and conditioned on the start and
-an IK goal posture (no obstacle awareness; its time includes the IK); ``pink``, pink's
+With ``--baselines promp pink pink-free``, the same tasks and scenes (those the reach does not
+refuse) are answered by the baselines of :mod:`primopt.reach.baselines` too, and checked by the
+same independent check: ``promp``, the ProMP fitted to the database and conditioned on the start
+and an IK goal posture (no obstacle awareness; its time includes the IK); ``pink``, pink's
 differential IK of the straight minimum-jerk hand path with its collision barrier on the arm's
-capsules and the scene's obstacles (``ik_track`` with the asked clearance). A baseline's answer
-is ``ok`` when its final hand error is at most the reach's ``final_tol_m`` and its path inside
-the joint limits (what it would report itself); ``colliding ok`` the ``ok`` answers the check
-finds nearer than the clearance (for ProMP, its collision rate); ``success`` the ``ok`` answers
-that are not.
+capsules and the scene's obstacles (``ik_track`` with the asked clearance and the URDF's
+velocity limits), checked at every IK step; ``pink-free``, the same without the barrier. A
+baseline's answer is ``ok`` when its final hand error is at most the reach's ``final_tol_m``
+and its path inside the joint limits (what it would report itself); ``colliding ok`` the
+``ok`` answers the check finds nearer than the clearance (for ProMP, its collision rate);
+``success`` the ``ok`` answers that are not. Their time is against the least of three free
+reaches of the same task.
 
     OPENBLAS_NUM_THREADS=1 python scripts/bench_scenes.py \
         --database out/robots/hrp2.h5 --primitives out/robots/hrp2_p.h5 --k 15 \
-        [--baselines promp pink]
+        [--baselines promp pink pink-free]
 """
 
 from __future__ import annotations
