@@ -175,15 +175,19 @@ def bench_baselines(
 ) -> dict[str, dict[str, dict[str, float]]]:
     """Per method and scene: answered, ok, colliding ok, success, least clearance, time ratio.
 
+    ``no_path`` the answers without a path (the IK of ProMP's goal or a pink QP failed),
+    ``median_miss_m`` the median final hand error of the answers not ``ok`` that have one.
+
     The tasks and scenes of :func:`bench_scenes` that the reach does not refuse; each answer
     checked by :class:`primopt.reach.clearance.PathCheck` (coal, dense), its time against the
     free reach's on the same task (the least of :data:`FREE_REPEATS` solves beside it, the
     same for every method).
     """
     arm, bodies, tol = reacher.arm, reacher.bodies, reacher.settings.final_tol_m
-    keys = ("answered", "ok", "colliding_ok", "success")
+    keys = ("answered", "no_path", "ok", "colliding_ok", "success")
     rows = {m: {name: dict.fromkeys(keys, 0) for name in SCENES} for m in methods}
     least = {m: {name: [] for name in SCENES} for m in methods}
+    misses = {m: {name: [] for name in SCENES} for m in methods}
     times = {m: {name: ([], []) for name in SCENES} for m in methods}
     for q0, target in tasks:
         free = reacher.solve(q0, target)
@@ -204,9 +208,11 @@ def bench_baselines(
                 times[method][name][0].append(free_ms)
                 times[method][name][1].append(ms)
                 if q is None:
+                    row["no_path"] += 1
                     continue
                 final = float(np.linalg.norm(arm.hand(q[-1]) - target))
                 if final > tol or limit_violation(arm, q) > 0:
+                    misses[method][name].append(final)
                     continue
                 near = check.nearest(q)[0].distance_m
                 row["ok"] += 1
@@ -217,6 +223,8 @@ def bench_baselines(
         for name, row in by_scene.items():
             free_ms, ms = times[method][name]
             row["least_clearance_m"] = min(least[method][name], default=float("nan"))
+            missed = misses[method][name]
+            row["median_miss_m"] = float(np.median(missed)) if missed else float("nan")
             row["median_ms"] = float(np.median(ms)) if ms else float("nan")
             row["median_free_ms"] = float(np.median(free_ms)) if free_ms else float("nan")
             row["time_ratio"] = row["median_ms"] / row["median_free_ms"] if ms else float("nan")
