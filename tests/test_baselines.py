@@ -151,6 +151,8 @@ def test_ik_track_with_a_barrier_keeps_the_clearance_that_the_free_track_breaks(
         ik_track(ARM, q0, target, clearance=asked, barrier_rate=0.0)
     with pytest.raises(InputError, match="velocity_limits"):
         ik_track(ARM, q0, target, velocity_limits="yes")
+    with pytest.raises(InputError, match="clearance"):
+        ik_track(ARM, q0, target, clearance=0.02)
 
 
 def test_ik_track_refuses_bad_arguments(source):

@@ -337,6 +337,10 @@ def ik_track(
         raise InputError("barrier_rate", barrier_rate, "a share in (0, 1]")
     if not isinstance(velocity_limits, bool):
         raise InputError("velocity_limits", velocity_limits, "true or false")
+    if clearance is not None and not isinstance(clearance, AskedClearance):
+        raise InputError("clearance", clearance, "an AskedClearance or None")
+    if bodies is not None and not isinstance(bodies, ArmBodies):
+        raise InputError("bodies", bodies, "the arm's ArmBodies or None")
     model = pin.Model(arm.model)  # pink adds attributes to the model: keep the arm's clean
     steps = (samples - 1) * substeps
     dt = float(duration) / steps
