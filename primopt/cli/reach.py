@@ -170,7 +170,9 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
 
     Primitives of recorded people (every source a recorded database) get the human-like
     choice of docs/reach.md when the prior is on: the prior movement's hand path, w = 0.1 m
-    (paper objective) and :data:`primopt.reach.prior.RECORDED_SCALES`; others the paper's line.
+    (paper objective), :data:`primopt.reach.prior.RECORDED_SCALES` and the joint range the
+    recorded people used (:class:`primopt.reach.joint_range.JointRange`, when their databases
+    are readable); others the paper's line.
     """
     from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT
     from primopt.reach.prior import RECORDED_SCALES
@@ -181,7 +183,18 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
     if weight is None and human and reference == "prior" and args.objective == "paper":
         weight = HUMAN_PRIOR_WEIGHT
     scales = args.prior_scales or (RECORDED_SCALES if human else None)
-    return {"reference": reference, "prior_weight": weight, "prior_scales": scales}
+    joint_range = None
+    if human:
+        from primopt.reach.joint_range import JointRange
+
+        recorded = JointRange.from_sources(primitives.sources)
+        joint_range = None if recorded is None else recorded.bounds
+    return {
+        "reference": reference,
+        "prior_weight": weight,
+        "prior_scales": scales,
+        "joint_range": joint_range,
+    }
 
 
 def _recorded_human(primitives: object) -> bool:

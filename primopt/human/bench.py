@@ -499,6 +499,7 @@ def _folds(
     from primopt.metrics import peak_speed_time, straightness
     from primopt.progress import Progress
     from primopt.reach.baselines import ProMPBaseline
+    from primopt.reach.joint_range import JointRange
     from primopt.reach.likeness import LikenessRanges, measures, report
     from primopt.reach.prior import WeightPrior
     from primopt.reach.reacher import ReachSettings
@@ -516,6 +517,8 @@ def _folds(
         bench.scales[left_out] = scales
         # grasp: the orientation NLPs of the fallback are new per fold and arm: not compiled
         common = {"k": k, "ipopt_compile": not grasp}
+        # the training people's joint range, as reach takes it from recorded primitives' sources
+        used = JointRange.of_paths(q[train], f"{len(train)} training movements").bounds
         settings = {
             "human": ReachSettings(
                 **common,
@@ -523,8 +526,9 @@ def _folds(
                 prior_weight=prior_weight,
                 prior_scales=scales,
                 start_offset=start_offset,
+                joint_range=used,
             ),
-            "prior": ReachSettings(**common, start_offset=False),
+            "prior": ReachSettings(**common, start_offset=False, joint_range=used),
             "paper": ReachSettings(**common, prior="none"),
         }
         answer = _Answers(prims, settings, bench, left_out, samples)

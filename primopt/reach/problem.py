@@ -76,6 +76,12 @@ class ReachData:
     row_lower, row_upper
         Their bounds before the start posture is subtracted, shape (n S,), rad (imposed
         inside the arm's limits by the reacher's margin).
+    joint_range
+        A narrower range of the joints the rows also keep, (n, 2) rad
+        (:class:`primopt.reach.joint_range.JointRange`), widened per query to include the
+        start posture; None: the arm's limits alone.
+    range_row_lower, range_row_upper
+        The range's bounds as rows (as ``row_lower``, ``row_upper``); None without a range.
     points
         The compiled hand (and its Jacobian) at the J samples; None for an Ipopt reacher.
     model
@@ -95,6 +101,9 @@ class ReachData:
     row_upper: np.ndarray
     points: ReachKinematics | None = None
     model: ReachModel | None = None
+    joint_range: np.ndarray | None = None
+    range_row_lower: np.ndarray | None = None
+    range_row_upper: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -109,11 +118,17 @@ class ReachData:
     def limit_rows(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The joint limits at the row samples for start ``q0`` (n,) rad: (A, lower, upper).
 
-        ``lower <= A alpha <= upper`` (A (n S, K), bounds in rad).
+        ``lower <= A alpha <= upper`` (A (n S, K), bounds in rad); with a
+        :attr:`joint_range`, the tighter of the arm's limits and the range widened to ``q0``.
         """
         n = self.arm.n
-        lower = (self.row_lower.reshape(-1, n) - q0).reshape(-1)
-        return self.rows, lower, (self.row_upper.reshape(-1, n) - q0).reshape(-1)
+        lower, upper = self.row_lower.reshape(-1, n), self.row_upper.reshape(-1, n)
+        if self.joint_range is not None:
+            below = np.minimum(q0 - self.joint_range[:, 0], 0.0)  # a start outside: widened
+            above = np.maximum(q0 - self.joint_range[:, 1], 0.0)
+            lower = np.maximum(lower, self.range_row_lower.reshape(-1, n) + below)
+            upper = np.minimum(upper, self.range_row_upper.reshape(-1, n) + above)
+        return self.rows, (lower - q0).reshape(-1), (upper - q0).reshape(-1)
 
 
 class ReachProblem(ResidualProblem):

@@ -78,11 +78,16 @@ pinocchio's ``centerOfMass`` of the full model keeps the margin at every sample
 (``com_margin_m``), and, once its duration is known (:meth:`Reacher.check_balance`), if its
 zero-moment point stays inside the polygon (``zmp_margin_m``; docs/balance.md).
 
+A narrower joint range (:attr:`ReachSettings.joint_range`, :mod:`primopt.reach.joint_range`:
+for a human model the range the recorded people used) joins the limit rows of both solvers;
+a query not ``ok`` inside it is answered again within the arm's limits alone.
+
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
 :mod:`primopt.reach.clearance`, :mod:`primopt.reach.kinematics`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
 :mod:`primopt.reach.orientation`, :mod:`primopt.handpose`, :mod:`primopt.reach.defaults`,
 :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`, :mod:`primopt.tasks.placement`,
+:mod:`primopt.reach.joint_range`,
 :mod:`primopt.balance` (the CoM rows and their check),
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
@@ -90,6 +95,7 @@ May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
 
 from __future__ import annotations
 
+import copy
 import time
 from dataclasses import dataclass, replace
 
@@ -109,6 +115,7 @@ from primopt.reach.clearance import MAX_ROWS as CLEARANCE_MAX_ROWS
 from primopt.reach.clearance import ROUNDS as CLEARANCE_ROUNDS
 from primopt.reach.defaults import PRIOR_WEIGHTS
 from primopt.reach.ipopt import ReachNLP
+from primopt.reach.joint_range import JointRange
 from primopt.reach.kinematics import ReachKinematics, ReachModel
 from primopt.reach.likeness import LikenessRanges, report
 from primopt.reach.objective import OBJECTIVES, REFERENCES, ReachObjective, check_terms
@@ -212,6 +219,12 @@ class ReachSettings:
         Attach the human-likeness report (:mod:`primopt.reach.likeness`) to every answer,
         against the ranges of the primitives' recorded source movements (the CLI sets it for
         primitives of recorded people).
+    joint_range
+        A range of the joints narrower than the arm's limits, per joint (lower, upper) rad
+        (:class:`primopt.reach.joint_range.JointRange`'s ``bounds``: the range the recorded
+        people used, for a human model), or None. Every sample is kept inside it (widened to
+        include the start posture) where the target allows; a query not ``ok`` inside it is
+        answered again within the arm's limits alone (:attr:`ReachResult.limits`).
     gn_tol
         ``gn``: stationarity tolerance, the objective decrease predicted by the next step
         relative to the objective. The problem has flat valleys (the arm is redundant for the
@@ -237,6 +250,7 @@ class ReachSettings:
     ipopt_compile: bool = True
     likeness: bool = False
     balance_margin: float | None = None
+    joint_range: tuple[tuple[float, float], ...] | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.k, int) and self.k >= 1):
@@ -269,6 +283,8 @@ class ReachSettings:
                     "prior_scales", self.prior_scales, "three positive numbers (l_q rad, l_x m, s)"
                 )
             object.__setattr__(self, "prior_scales", tuple(float(v) for v in scales))
+        if self.joint_range is not None:
+            object.__setattr__(self, "joint_range", JointRange(self.joint_range).bounds)
 
 
 @dataclass
@@ -295,6 +311,9 @@ class ReachResult:
     ``balance`` with a standing robot's balance: the asked ``balance_margin_m``, the
     answer's ``com_margin_m`` and, once its duration is known
     (:meth:`Reacher.check_balance`), its ``zmp_margin_m`` (m; docs/balance.md); else None.
+    ``limits`` with a :attr:`ReachSettings.joint_range`: ``joint range`` (the answer was
+    solved inside it) or ``arm`` (not ``ok`` inside it: solved within the arm's limits
+    alone); else None.
     """
 
     status: str
@@ -319,6 +338,7 @@ class ReachResult:
     final_orientation_error_rad: float | None = None
     clearance: dict[str, object] | None = None
     balance: dict[str, float] | None = None
+    limits: str | None = None
 
     def to_dict(self) -> dict[str, object]:
         """Plain-data form (the CLI's JSON keys).
@@ -356,6 +376,7 @@ class ReachResult:
             "prior_cost": self.prior_cost,
             "solver": self.solver,
             **(self.balance or {}),
+            **({} if self.limits is None else {"limits": self.limits}),
         }
         if self.clearance is not None:
             out |= self.clearance
@@ -397,6 +418,8 @@ class Reacher:
             raise InputError("k", settings.k, f"a number of primitives in [1, {primitives.k_max}]")
         if primitives.phi.shape[1] != arm.n:
             raise InputError("primitives", primitives.phi.shape[1], f"{arm.n} joints")
+        if settings.joint_range is not None and len(settings.joint_range) != arm.n:
+            raise InputError("joint_range", len(settings.joint_range), f"{arm.n} joints")
         self.arm, self.primitives, self.settings = arm, primitives, settings
         self.prior = None
         if settings.prior == "task":
@@ -471,6 +494,14 @@ class Reacher:
             row_lower=np.tile(arm.lower + _INSIDE, len(moving)) - mean_rows,
             row_upper=np.tile(arm.upper - _INSIDE, len(moving)) - mean_rows,
         )
+        if s.joint_range is not None:
+            bounds = np.array(s.joint_range)
+            data = replace(
+                data,
+                joint_range=bounds,
+                range_row_lower=np.tile(bounds[:, 0] + _INSIDE, len(moving)) - mean_rows,
+                range_row_upper=np.tile(bounds[:, 1] - _INSIDE, len(moving)) - mean_rows,
+            )
         #: The generic GN solver of :meth:`problem` (None for ``solver="ipopt"``).
         self.gauss_newton: GaussNewton | None = None
         #: The Ipopt NLP: built here for ``solver="ipopt"``, on the first fallback for ``gn``.
@@ -490,6 +521,8 @@ class Reacher:
             self.data = self._build_gn(data)
         #: The likeness report's recorded ranges (:class:`LikenessRanges`), on first use.
         self._ranges: LikenessRanges | None = None
+        #: The copy of this reacher without the joint range, on the first query it needs.
+        self._wide: Reacher | None = None
 
     def _path(self, alpha, par):
         """Postures q (n, J) rad and reference path g (3, J) m as CasADi expressions (SX or MX).
@@ -726,9 +759,37 @@ class Reacher:
             ):
                 result = replace(other, solver="ipopt (fallback)")
             result.iterations = iterations
+        if self.data.joint_range is not None:
+            result = self._within_arm_limits(result, q0, target, warm, orientation, clearance)
         if self.settings.likeness:
             result.likeness = self.likeness(result)
         result.solve_ms = 1e3 * (time.perf_counter() - start)
+        return result
+
+    def _within_arm_limits(
+        self, result: ReachResult, q0, target, warm, orientation, clearance
+    ) -> ReachResult:
+        """``result`` (solved inside the joint range) or, if not ``ok``, the arm limits' answer.
+
+        The query is solved again by a copy of this reacher without the range (its compiled
+        parts shared); its answer is kept when better (``ok``, else the smaller final error).
+        """
+        if result.status == "ok":
+            return replace(result, limits="joint range")
+        if self._wide is None:
+            self._wide = copy.copy(self)
+            self._wide.data = replace(
+                self.data, joint_range=None, range_row_lower=None, range_row_upper=None
+            )
+        other = self._wide.solve(q0, target, warm, orientation=orientation, clearance=clearance)
+        iterations = result.iterations + other.iterations
+        if _RANK[other.status] < _RANK[result.status] or (
+            other.status == result.status and other.final_error_m < result.final_error_m
+        ):
+            result = replace(other, limits="arm")
+        else:
+            result = replace(result, limits="joint range")
+        result.iterations = iterations
         return result
 
     def falls_back(self, result: ReachResult) -> bool:

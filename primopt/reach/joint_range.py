@@ -1,0 +1,82 @@
+"""The joint range the recorded people used: where a human model's reach answers stay.
+
+The reach objective and the weight prior do not see how far a joint goes: on a person who
+was never recorded, the prior's cheapest correction of a hand far from the prior movement's
+can bend a joint beyond anything people did (the wrist extended to its anatomical limit,
+``docs/benchmarks.md``). A :class:`JointRange` is the range of each joint over the source
+movements, widened by :data:`RANGE_MARGIN_RAD`: the reacher keeps every sample inside it (as
+rows on the weights, beside the arm's limits) where the target allows, and answers within the
+arm's limits alone a query it cannot answer ``ok`` inside it
+(:attr:`primopt.reach.reacher.ReachSettings.joint_range`).
+
+May use: numpy, :mod:`primopt.errors`, :mod:`primopt.database`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from primopt.errors import InputError, PrimoptError
+
+#: How far beyond the recorded range a joint may go, rad (5 deg).
+RANGE_MARGIN_RAD = float(np.radians(5.0))
+
+
+@dataclass(frozen=True)
+class JointRange:
+    """Per joint (lower, upper) rad: ``bounds`` n pairs; ``origin`` whose movements."""
+
+    bounds: tuple[tuple[float, float], ...]
+    origin: str = ""
+
+    def __post_init__(self) -> None:
+        b = np.array(self.bounds, dtype=float)
+        shaped = b.ndim == 2 and b.shape[1] == 2
+        if not shaped or not np.all(np.isfinite(b)) or np.any(b[:, 0] > b[:, 1]):
+            raise InputError("joint_range", self.bounds, "n finite (lower, upper) pairs, rad")
+        object.__setattr__(self, "bounds", tuple((float(lo), float(hi)) for lo, hi in b))
+
+    @classmethod
+    def of_paths(cls, q: np.ndarray, origin: str, margin: float = RANGE_MARGIN_RAD) -> JointRange:
+        """The range of joint paths ``q`` (M, n, J) rad, widened by ``margin`` rad."""
+        q = np.asarray(q, dtype=float)
+        if q.ndim != 3 or q.shape[0] < 1 or not np.all(np.isfinite(q)):
+            raise InputError("q", q.shape, "finite joint paths (M >= 1, n, J), rad")
+        if not (np.isfinite(margin) and margin >= 0):
+            raise InputError("margin", margin, "a margin >= 0 rad")
+        low, high = q.min(axis=(0, 2)) - margin, q.max(axis=(0, 2)) + margin
+        return cls(tuple(zip(low.tolist(), high.tolist(), strict=True)), origin)
+
+    @classmethod
+    def from_sources(cls, sources: list[dict[str, object]]) -> JointRange | None:
+        """The range of the converged movements of the source databases a primitives file lists.
+
+        None when none of them can be read (no range is then imposed).
+        """
+        from primopt.database import read_database
+
+        paths, names = [], []
+        for source in sources:
+            try:
+                db = read_database(str(source.get("path", "")))
+            except (PrimoptError, OSError):
+                continue
+            paths.append(db.q[db.converged])
+            names.append(str(source.get("path", "")).rsplit("/", 1)[-1])
+        paths = [p for p in paths if len(p)]
+        if not paths:
+            return None
+        q = np.concatenate(paths)
+        return cls.of_paths(q, f"{len(q)} source movements of {', '.join(names)}")
+
+    @property
+    def lower(self) -> np.ndarray:
+        """The lower bounds (n,) rad."""
+        return np.array([lo for lo, _ in self.bounds])
+
+    @property
+    def upper(self) -> np.ndarray:
+        """The upper bounds (n,) rad."""
+        return np.array([hi for _, hi in self.bounds])
