@@ -113,6 +113,8 @@ def test_the_terms_differ_where_the_objective_does(source):
         ("shape", np.zeros(1)),
         ("shape", np.array([0.0, np.inf])),
         ("prior_scale", np.array([1.0, -1.0])),
+        ("bow", 1.5),
+        ("bow", float("nan")),
     ],
 )
 def test_objective_arguments_are_checked(field, value):
@@ -120,6 +122,36 @@ def test_objective_arguments_are_checked(field, value):
     args[field] = value
     with pytest.raises(InputError, match=field if field != "kind" else "objective"):
         ReachObjective(**args)
+
+
+def test_the_bow_scales_the_prior_paths_departure_from_its_chord_in_both_forms():
+    rng = np.random.default_rng(5)
+    j = 12
+    tau = np.linspace(0.0, 1.0, j)
+    shape = min_jerk(np.zeros(3), np.ones(3), tau)[:, 0]
+    prior_path = rng.normal(size=(j, 3))
+    end, target = prior_path[-1], np.array([0.3, -0.2, 0.1])
+    refs = {}
+    for bow in (0.0, 0.75, 1.0):
+        objective = ReachObjective("paper", 1e-4, shape, "prior", None, bow)
+        refs[bow] = objective.reference_path(prior_path, end, target)
+        expr = objective.reference_expr(ca.DM(prior_path.T), ca.DM(end), ca.DM(target))
+        np.testing.assert_allclose(np.array(ca.evalf(expr)).T, refs[bow], atol=1e-14)
+    # 1: the prior path with its end error spread along s (the reference as it was)
+    np.testing.assert_allclose(refs[1.0], prior_path + np.outer(shape, target - end), atol=1e-15)
+    # 0: the minimum-jerk straight path from the path's first point to the target
+    np.testing.assert_allclose(refs[0.0], min_jerk(prior_path[0], target, tau), atol=1e-14)
+    # between: the same share of the departure from that straight path at every sample
+    np.testing.assert_allclose(refs[0.75] - refs[0.0], 0.75 * (refs[1.0] - refs[0.0]), atol=1e-14)
+    # the paper's reference (a start point, not a path) is not changed by it
+    flat = ReachObjective("paper", 1e-4, shape, "min-jerk", None, 0.5)
+    np.testing.assert_allclose(
+        flat.reference_path(prior_path[0], prior_path[0], target),
+        min_jerk(prior_path[0], target, tau),
+        atol=1e-14,
+    )
+    with pytest.raises(InputError, match="reference_bow"):
+        ReachSettings(reference_bow=-0.1)
 
 
 def test_the_problem_reads_the_reachers_public_frozen_data(source):

@@ -169,12 +169,13 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
     """Reference, prior weight and scales: the options', else the primitives' defaults.
 
     Primitives of recorded people (every source a recorded database) get the human-like
-    choice of docs/reach.md when the prior is on: the prior movement's hand path, w = 0.1 m
-    (paper objective), :data:`primopt.reach.prior.RECORDED_SCALES` and the joint range the
+    choice of docs/reach.md when the prior is on: the prior movement's hand path (its bow
+    scaled by :data:`primopt.reach.defaults.HUMAN_REFERENCE_BOW`), w = 0.1 m (paper
+    objective), :data:`primopt.reach.prior.RECORDED_SCALES` and the joint range the
     recorded people used (:class:`primopt.reach.joint_range.JointRange`, when their databases
     are readable); others the paper's line.
     """
-    from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT
+    from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT, HUMAN_REFERENCE_BOW
     from primopt.reach.prior import RECORDED_SCALES
 
     human = args.prior == "task" and _recorded_human(primitives)
@@ -191,6 +192,7 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
         joint_range = None if recorded is None else recorded.bounds
     return {
         "reference": reference,
+        "reference_bow": HUMAN_REFERENCE_BOW if human and reference == "prior" else 1.0,
         "prior_weight": weight,
         "prior_scales": scales,
         "joint_range": joint_range,

@@ -73,7 +73,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from primopt.errors import DatabaseError, InputError, PrimoptError
-from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT
+from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT, HUMAN_REFERENCE_BOW
 
 if TYPE_CHECKING:
     import numpy as np
@@ -523,6 +523,7 @@ def _folds(
             "human": ReachSettings(
                 **common,
                 reference="prior",
+                reference_bow=HUMAN_REFERENCE_BOW,
                 prior_weight=prior_weight,
                 prior_scales=scales,
                 start_offset=start_offset,

@@ -80,6 +80,10 @@ class ReachObjective:
     prior_scale
         p = w / v_k of the prior's term, shape (K,), in the objective's unit; None without
         a prior.
+    bow
+        How much of the start hand path's departure from its own minimum-jerk chord the
+        reference keeps, in [0, 1] (1: the path as it is; the ``min-jerk`` reference's start
+        is its chord, which this leaves unchanged).
     """
 
     kind: str
@@ -87,9 +91,12 @@ class ReachObjective:
     shape: np.ndarray
     reference: str = "min-jerk"
     prior_scale: np.ndarray | None = None
+    bow: float = 1.0
 
     def __post_init__(self) -> None:
         check_terms(self.kind, self.eps, self.reference)
+        if not (isinstance(self.bow, int | float) and 0.0 <= self.bow <= 1.0):
+            raise InputError("bow", self.bow, "a share in [0, 1]")
         shape = np.array(self.shape, dtype=float)
         if shape.ndim != 1 or len(shape) < 2 or not np.all(np.isfinite(shape)):
             raise InputError("shape", np.shape(self.shape), "a finite profile of J >= 2 samples")
@@ -129,12 +136,21 @@ class ReachObjective:
 
         The paper's reference is the minimum-jerk straight path from the start hand H_1
         (``start`` = ``end`` = H_1); the prior's, the prior mean's hand path with its end
-        error spread along the same profile (``start`` that path, ``end`` its last point).
+        error spread along the same profile (``start`` that path, ``end`` its last point),
+        its departure from its chord c_j = h_1 + s(tau_j) (h_J - h_1) scaled by :attr:`bow`:
+        c + bow (h - c).
         """
+        start = np.asarray(start, dtype=float)
+        if start.ndim == 2 and self.bow != 1.0:
+            chord = start[0] + np.outer(self.shape, start[-1] - start[0])
+            start = chord + self.bow * (start - chord)
         return start + np.outer(self.shape, target - end)
 
     def reference_expr(self, start: ca.MX, end: ca.MX, target: ca.MX) -> ca.MX:
         """:meth:`reference_path` as a CasADi expression, (3, J): ``start`` (3, J), ``end`` (3,)."""
+        if self.bow != 1.0:
+            chord = start[:, 0] + (start[:, -1] - start[:, 0]) @ ca.DM(self.shape).T
+            start = chord + self.bow * (start - chord)
         return start + (target - end) @ ca.DM(self.shape).T
 
     # -------------------------------------------------------------------- plain evaluation

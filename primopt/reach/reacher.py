@@ -186,6 +186,13 @@ class ReachSettings:
         mean's movement, its end error spread along the minimum-jerk profile,
         ``g_j = f(q_j(m)) + s(tau_j) (H_f - f(q_J(m)))``: the bowed path and timing of the
         energy-optimal source movements; needs ``prior="task"``).
+    reference_bow
+        The share of the ``prior`` reference's departure from its own minimum-jerk chord
+        that it keeps, in [0, 1] (:attr:`primopt.reach.objective.ReachObjective.bow`): 1 the
+        prior movement's hand path as it is; for recorded people
+        :data:`primopt.reach.defaults.HUMAN_REFERENCE_BOW` (the CLI's default on their
+        primitives), how much people's measured fingertip departs from its chord over what
+        the model's hand does at their recorded angles (docs/reach.md).
     start_offset
         Fit the prior with the primitives' groups when they carry two or more
         (:attr:`primopt.primitives.Primitives.groups`, the people of recorded sources), so that
@@ -243,6 +250,7 @@ class ReachSettings:
     prior: str = "task"
     prior_weight: float | None = None
     reference: str = "min-jerk"
+    reference_bow: float = 1.0
     prior_scales: tuple[float, float, float] | None = None
     start_offset: bool = True
     fallback: bool = True
@@ -262,6 +270,8 @@ class ReachSettings:
             raise InputError("gn_tol", self.gn_tol, "a relative tolerance in (0, 1)")
         if self.prior not in PRIORS:
             raise InputError("prior", self.prior, f"one of {', '.join(PRIORS)}")
+        if not (isinstance(self.reference_bow, int | float) and 0 <= self.reference_bow <= 1):
+            raise InputError("reference_bow", self.reference_bow, "a share in [0, 1]")
         if self.reference == "prior" and self.prior != "task":
             raise InputError("reference", self.reference, "min-jerk without a prior")
         if self.prior_weight is None:
@@ -468,6 +478,7 @@ class Reacher:
             min_jerk_profile(np.linspace(0.0, 1.0, j)),
             s.reference,
             self.prior_scale,
+            s.reference_bow,
         )
         alpha = ca.SX.sym("alpha", k)
         par = ca.SX.sym("p", n + 3 + (0 if self.prior is None else k))
