@@ -225,3 +225,10 @@ def test_reach_on_recorded_primitives_reports_likeness_and_strict_exits_1(adl001
     assert ("not like the recorded people" in run.stderr) == outside
     strict = primopt(*args, "--strict")
     assert strict.returncode == (1 if outside or answer["status"] != "ok" else 0)
+    # the joint range people used (the source database's angles +-5 deg, widened to q0)
+    q = np.array(answer["q"])
+    low = np.minimum(db.q.min(axis=(0, 2)) - np.radians(5.0), db.q0[0]) - 1e-9
+    high = np.maximum(db.q.max(axis=(0, 2)) + np.radians(5.0), db.q0[0]) + 1e-9
+    inside = bool(np.all(q >= low) and np.all(q <= high))
+    assert answer["limits"] in ("joint range", "arm")
+    assert inside or answer["limits"] == "arm"
