@@ -73,7 +73,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from primopt.errors import DatabaseError, InputError, PrimoptError
-from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT
+from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT, HUMAN_REFERENCE_BOW
 
 if TYPE_CHECKING:
     import numpy as np
@@ -499,6 +499,7 @@ def _folds(
     from primopt.metrics import peak_speed_time, straightness
     from primopt.progress import Progress
     from primopt.reach.baselines import ProMPBaseline
+    from primopt.reach.joint_range import JointRange
     from primopt.reach.likeness import LikenessRanges, measures, report
     from primopt.reach.prior import WeightPrior
     from primopt.reach.reacher import ReachSettings
@@ -516,15 +517,19 @@ def _folds(
         bench.scales[left_out] = scales
         # grasp: the orientation NLPs of the fallback are new per fold and arm: not compiled
         common = {"k": k, "ipopt_compile": not grasp}
+        # the training people's joint range, as reach takes it from recorded primitives' sources
+        used = JointRange.of_paths(q[train], f"{len(train)} training movements").bounds
         settings = {
             "human": ReachSettings(
                 **common,
                 reference="prior",
+                reference_bow=HUMAN_REFERENCE_BOW,
                 prior_weight=prior_weight,
                 prior_scales=scales,
                 start_offset=start_offset,
+                joint_range=used,
             ),
-            "prior": ReachSettings(**common, start_offset=False),
+            "prior": ReachSettings(**common, start_offset=False, joint_range=used),
             "paper": ReachSettings(**common, prior="none"),
         }
         answer = _Answers(prims, settings, bench, left_out, samples)
