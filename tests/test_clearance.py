@@ -25,6 +25,7 @@ from primopt.arm import ArmModel
 from primopt.database import read_database
 from primopt.errors import InputError
 from primopt.primitives import extract, load_primitives
+from primopt.reach.capsules import CapsuleKinematics
 from primopt.reach.clearance import (
     AskedClearance,
     ClearanceRows,
@@ -119,7 +120,7 @@ def test_the_rows_are_the_distances_linearised(monkeypatch):
     start = HRP2.rest_posture + rng.normal(0, 0.05, (j, HRP2.n))
     phi = rng.normal(0, 0.2, (j, HRP2.n, k))
     phi[0] = 0.0
-    rows = ClearanceRows(bodies, asked, pairs, start, phi)
+    rows = ClearanceRows(CapsuleKinematics(bodies), asked, pairs, start, phi)
     alpha = rng.normal(0, 0.3, k)
     monkeypatch.setattr(clearance, "ACTIVE_M", np.inf)  # every point and pair a row
     monkeypatch.setattr(clearance, "feasible_fraction", lambda *a: 1.0)  # the whole distances

@@ -29,7 +29,7 @@ denser than its samples; an answer is ``ok`` only when that clearance is at leas
 one (``min_clearance_m``, ``min_self_clearance_m``).
 
 May use: numpy, pinocchio, coal, :mod:`primopt.solvers` (DAQP), :mod:`primopt.arm`,
-:mod:`primopt.errors`,
+:mod:`primopt.errors`, :mod:`primopt.reach.capsules`,
 :mod:`primopt.scene`, :mod:`primopt.reach.defaults`.
 """
 
@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import coal
 import numpy as np
@@ -44,8 +45,9 @@ import pinocchio as pin
 
 from primopt.arm import ArmModel
 from primopt.errors import InputError
+from primopt.reach.capsules import CapsuleKinematics
 from primopt.reach.defaults import CLEARANCE_M
-from primopt.scene.bodies import ArmBodies, disabled_pairs
+from primopt.scene.bodies import disabled_pairs
 from primopt.scene.distance import capsule_capsule, capsule_obstacle
 from primopt.scene.scene import Obstacle, Scene, load_scene
 from primopt.solvers.qp import DenseDAQP
@@ -66,6 +68,9 @@ CHECK_SUBSTEPS = 8
 LEAST_FRACTION = 1e-3
 #: The closed-form distances and coal's agree to this, m (a margin before trusting either).
 AGREE_M = 1e-5
+#: The check asks coal of the points and pairs the closed forms put this near (m) the
+#: clearance or their kind's least distance; the others are farther by this.
+CHECK_BAND_M = 0.02
 #: Largest clearance asked, m.
 MAX_CLEARANCE_M = 1.0
 
@@ -138,13 +143,96 @@ def resampling(samples: int, substeps: int) -> np.ndarray:
     return w
 
 
+class Contacts(NamedTuple):
+    """The closed-form distances of a path's points to every pair, and where they touch.
+
+    ``distance`` (P, Q) m (Q pairs, :class:`PairColumns`); ``point`` (P, Q, 3) m the witness
+    point on the first capsule's axis; ``axis_other`` (P, Q, 3) m the witness on the other
+    capsule's axis for a self pair (the obstacle's surface point otherwise); ``normal``
+    (P, Q, 3) unit, from the other to the first.
+    """
+
+    distance: np.ndarray
+    point: np.ndarray
+    axis_other: np.ndarray
+    normal: np.ndarray
+
+
+class PairColumns:
+    """The pairs of a clearance: each moving capsule with each obstacle, then the self pairs.
+
+    ``first`` (Q,) the capsule of each pair column, ``second`` (Q,) the other capsule of a
+    self pair (-1 for an obstacle); :meth:`contacts` the closed-form distances of all of them
+    at every posture of a path in one go (the capsules placed by ``kinematics``).
+    """
+
+    def __init__(self, kinematics: CapsuleKinematics, asked: AskedClearance, self_pairs) -> None:
+        self.kinematics, self.bodies = kinematics, kinematics.bodies
+        self.obstacles = () if asked.scene is None else asked.scene.obstacles
+        self.pairs = np.array(self_pairs, dtype=int).reshape(-1, 2)
+        moving = self.bodies.moving
+        self.first = np.concatenate([np.tile(moving, len(self.obstacles)), self.pairs[:, 0]])
+        self.second = np.concatenate(
+            [np.full(len(moving) * len(self.obstacles), -1), self.pairs[:, 1]]
+        )
+
+    def names(self, q: int) -> tuple[str, str]:
+        """The link and the obstacle (or other link) of pair column q."""
+        link = self.bodies.capsules[self.first[q]].link
+        if self.second[q] >= 0:
+            return link, self.bodies.capsules[self.second[q]].link
+        return link, self.obstacles[q // len(self.bodies.moving)].name
+
+    def motion(self, path: np.ndarray) -> np.ndarray:
+        """How far (P-1, Q) m each pair's points move at most along each interval of ``path``.
+
+        ``L = sum_h |dq_h| rho_Ch`` of the first capsule, plus the second's for a self pair
+        (:attr:`primopt.scene.ArmBodies.reach`; the joint path linear in between).
+        """
+        steps = np.abs(np.diff(path, axis=0)) @ self.bodies.reach.T  # (P-1, C)
+        second = np.where(self.second >= 0, steps[:, np.maximum(self.second, 0)], 0.0)
+        return steps[:, self.first] + second
+
+    def contacts(self, path: np.ndarray) -> Contacts:
+        """The :class:`Contacts` of every pair at postures ``path`` (P, n) rad."""
+        bodies = self.bodies
+        ends = self.kinematics.path_ends(path)  # (P, C, 2, 3)
+        p, moving = len(path), bodies.moving
+        found: list[tuple[np.ndarray, ...]] = []  # (distance, point, axis_other, normal)
+        a, b = ends[:, moving, 0].reshape(-1, 3), ends[:, moving, 1].reshape(-1, 3)
+        radius = np.tile(bodies.radius[moving], p)
+        for ob in self.obstacles:
+            contact = capsule_obstacle(a, b, radius, ob)
+            found.append((contact.distance, contact.point, contact.other, contact.normal))
+        if len(self.pairs):
+            i, j = self.pairs[:, 0], self.pairs[:, 1]
+            r2 = np.tile(bodies.radius[j], p)
+            contact = capsule_capsule(
+                ends[:, i, 0].reshape(-1, 3),
+                ends[:, i, 1].reshape(-1, 3),
+                np.tile(bodies.radius[i], p),
+                ends[:, j, 0].reshape(-1, 3),
+                ends[:, j, 1].reshape(-1, 3),
+                r2,
+            )
+            axis = contact.other - r2[:, None] * contact.normal
+            found.append((contact.distance, contact.point, axis, contact.normal))
+        if not found or not p:
+            empty = np.zeros((p, len(self.first), 3))
+            return Contacts(np.zeros((p, len(self.first))), empty, empty, empty)
+        distance = np.hstack([f[0].reshape(p, -1) for f in found])
+        return Contacts(
+            distance, *(np.hstack([f[k].reshape(p, -1, 3) for f in found]) for k in (1, 2, 3))
+        )
+
+
 class ClearanceRows:
     """The clearance rows of one query's path, linearised at the current weights.
 
     Parameters
     ----------
-    bodies
-        The arm's capsules.
+    kinematics
+        The arm's capsules and their batched kinematics.
     asked
         The asked clearance (its scene and whether the self pairs count).
     self_pairs
@@ -157,15 +245,14 @@ class ClearanceRows:
 
     def __init__(
         self,
-        bodies: ArmBodies,
+        kinematics: CapsuleKinematics,
         asked: AskedClearance,
         self_pairs: list[tuple[int, int]],
         start: np.ndarray,
         phi: np.ndarray,
     ) -> None:
-        self.bodies, self.asked = bodies, asked
-        self.obstacles = () if asked.scene is None else asked.scene.obstacles
-        self.pairs = np.array(self_pairs, dtype=int).reshape(-1, 2)
+        self.bodies, self.asked = kinematics.bodies, asked
+        self.columns = PairColumns(kinematics, asked, self_pairs)
         w = resampling(len(start), SUBSTEPS)
         self._start = w @ start  # (P, n)
         self._dphi = np.einsum("pj,jnk->pnk", w, phi)  # (P, n, K)
@@ -176,7 +263,7 @@ class ClearanceRows:
         """The postures (P, n) rad at the rows' points for weights alpha (K,)."""
         return self._start + self._dphi @ alpha
 
-    def at(self, alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
+    def at(self, alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, Contacts]:
         """The postures (P, n) and :meth:`distances` at weights alpha (K,), the last kept."""
         key = alpha.tobytes()
         if self._last is None or self._last[0] != key:
@@ -184,53 +271,17 @@ class ClearanceRows:
             self._last = (key, (path, *self.distances(path)))
         return self._last[1]
 
-    def distances(self, path: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
+    def distances(self, path: np.ndarray) -> tuple[np.ndarray, np.ndarray, Contacts]:
         """Distances (P, Q) m and bounds (P, Q) m of every point and pair, and the contacts.
 
-        Pairs: each moving capsule with each obstacle, then the self pairs. The bound is
-        the clearance plus the margin between points (the module docstring) plus
-        :data:`INSIDE_M`.
+        Pairs: each moving capsule with each obstacle, then the self pairs
+        (:class:`PairColumns`). The bound is the clearance plus the margin between points
+        (the module docstring) plus :data:`INSIDE_M`.
         """
-        bodies, c = self.bodies, self.asked.clearance_m
-        ends = bodies.path_ends(path)  # (P, C, 2, 3)
-        moving = bodies.moving
-        p = len(path)
-        steps = np.abs(np.diff(path, axis=0)) @ bodies.reach.T  # (P-1, C): L of each interval
-        half = 0.5 * np.maximum(np.vstack([steps[:1], steps]), np.vstack([steps, steps[-1:]]))
-        dist, bound, contacts = [], [], []
-        a, b = ends[:, moving, 0].reshape(-1, 3), ends[:, moving, 1].reshape(-1, 3)
-        radius = np.tile(bodies.radius[moving], p)
-        for ob in self.obstacles:
-            contact = capsule_obstacle(a, b, radius, ob)
-            dist.append(contact.distance.reshape(p, -1))
-            bound.append(c + half[:, moving])
-            contacts.append(("obstacle", ob, contact))
-        if len(self.pairs):
-            i, j = self.pairs[:, 0], self.pairs[:, 1]
-            r1, r2 = np.tile(bodies.radius[i], p), np.tile(bodies.radius[j], p)
-            contact = capsule_capsule(
-                ends[:, i, 0].reshape(-1, 3),
-                ends[:, i, 1].reshape(-1, 3),
-                r1,
-                ends[:, j, 0].reshape(-1, 3),
-                ends[:, j, 1].reshape(-1, 3),
-                r2,
-            )
-            dist.append(contact.distance.reshape(p, -1))
-            bound.append(c + half[:, i] + half[:, j])
-            contacts.append(("self", None, contact))
-        if not dist:
-            return np.zeros((p, 0)), np.zeros((p, 0)), {"contacts": contacts}
-        return np.hstack(dist), np.hstack(bound) + INSIDE_M, {"contacts": contacts}
-
-    def _capsules(self, q: int) -> tuple[np.ndarray, np.ndarray]:
-        """The capsules (first, second; -1 for an obstacle) of pair column q."""
-        moving = self.bodies.moving
-        per_obstacle = len(moving)
-        if q < per_obstacle * len(self.obstacles):
-            return moving[q % per_obstacle], -1
-        i, j = self.pairs[q - per_obstacle * len(self.obstacles)]
-        return i, j
+        contacts = self.columns.contacts(path)
+        moves = self.columns.motion(path)  # (P-1, Q)
+        half = 0.5 * np.maximum(np.vstack([moves[:1], moves]), np.vstack([moves, moves[-1:]]))
+        return contacts.distance, self.asked.clearance_m + half + INSIDE_M, contacts
 
     def met(self, alpha: np.ndarray) -> bool:
         """Whether every point and pair meets its bound at weights alpha (K,)."""
@@ -249,7 +300,7 @@ class ClearanceRows:
         them (their normals disagree), so the rows ask only the largest common fraction of
         their missing distance that a step can give (:func:`feasible_fraction`).
         """
-        path, dist, bound, info = self.at(alpha)
+        path, dist, bound, contacts = self.at(alpha)
         if dist.size == 0:
             return None
         slack = dist - bound
@@ -258,53 +309,20 @@ class ClearanceRows:
             self._set.add((int(point), int(pair)))
         if not self._set:
             return None
-        keys = sorted(self._set, key=lambda key: slack[key])[:MAX_ROWS]
-        # the contacts of each kind, flattened (P x pairs of that kind)
-        columns, flat = [], []
-        for kind, _, contact in info["contacts"]:
-            width = contact.distance.size // len(path)
-            columns.append(width)
-            flat.append((kind, contact, width))
-        offsets = np.concatenate([[0], np.cumsum(columns)])
-        a_rows, lower = np.zeros((len(keys), self._dphi.shape[2])), np.zeros(len(keys))
-        by_point: dict[int, list[int]] = {}
-        for r, (point, _) in enumerate(keys):
-            by_point.setdefault(point, []).append(r)
-        for point, rows in by_point.items():
-            q = path[point]
-            caps, witness, normals, seconds, others = [], [], [], [], []
-            for r in rows:
-                pair = keys[r][1]
-                block = int(np.searchsorted(offsets, pair, side="right") - 1)
-                kind, contact, width = flat[block]
-                at = point * width + (pair - offsets[block])
-                first, second = self._capsules(pair)
-                caps.append(first)
-                witness.append(contact.point[at])
-                normals.append(contact.normal[at])
-                if kind == "self":
-                    seconds.append(second)
-                    others.append(
-                        contact.other[at] - self.bodies.radius[second] * contact.normal[at]
-                    )
-                else:
-                    seconds.append(-1)
-                    others.append(contact.other[at])
-            jac = self.bodies.point_jacobians(q, np.array(caps), np.array(witness))
-            self_rows = [i for i, s in enumerate(seconds) if s >= 0]
-            if self_rows:
-                jac2 = self.bodies.point_jacobians(
-                    q,
-                    np.array([seconds[i] for i in self_rows]),
-                    np.array([others[i] for i in self_rows]),
-                )
-                jac[self_rows] -= jac2
-            grad_q = np.einsum("ri,rin->rn", np.array(normals), jac)  # (R_p, n)
-            grad = grad_q @ self._dphi[point]  # (R_p, K)
-            for g, r in zip(grad, rows, strict=True):
-                key = keys[r]
-                a_rows[r] = g
-                lower[r] = bound[key] - dist[key]
+        keys = np.array(sorted(self._set, key=lambda key: slack[key])[:MAX_ROWS])
+        points, pairs = keys[:, 0], keys[:, 1]
+        kin, columns = self.columns.kinematics, self.columns
+        normal = contacts.normal[points, pairs]  # (R, 3)
+        jac = kin.point_jacobians(path[points], columns.first[pairs], contacts.point[points, pairs])
+        second = columns.second[pairs]
+        own = second >= 0
+        if np.any(own):
+            jac[own] -= kin.point_jacobians(
+                path[points[own]], second[own], contacts.axis_other[points[own], pairs[own]]
+            )
+        grad_q = np.einsum("ri,rin->rn", normal, jac)  # (R, n)
+        a_rows = np.einsum("rn,rnk->rk", grad_q, self._dphi[points])  # (R, K)
+        lower = bound[points, pairs] - dist[points, pairs]
         share = feasible_fraction(a_rows, lower, limits, alpha)
         if share is None:
             return None
@@ -370,34 +388,49 @@ class PathCheck:
     """The independent check of a movement's clearance: coal through pinocchio's geometry.
 
     The arm's capsules and the obstacles as a pinocchio GeometryModel of coal shapes, the
-    pairs those of :class:`ClearanceRows`; :meth:`nearest` the least distance of the
-    obstacle pairs and of the self pairs over a dense resampling of a joint path.
+    pairs those of :class:`PairColumns` in its order; :meth:`nearest` the least distance of
+    the obstacle pairs and of the self pairs over a dense resampling of a joint path.
+
+    Coal is asked only where it can matter: the closed forms (the batched kinematics, not
+    pinocchio's) pick the points and pairs within :data:`CHECK_BAND_M` of the asked clearance
+    or of their kind's least distance; every other pair is farther than that by the closed
+    forms. Where coal and the closed forms then disagree by more than :data:`AGREE_M` on a
+    pair both find clear, every point and pair is asked of coal instead.
     """
 
-    def __init__(self, arm: ArmModel, bodies: ArmBodies, asked: AskedClearance, self_pairs) -> None:
+    def __init__(self, kinematics: CapsuleKinematics, asked: AskedClearance, self_pairs) -> None:
+        bodies = kinematics.bodies
         geom = pin.GeometryModel()
         self._names = []
         for c, cap in enumerate(bodies.capsules):
             shape, place = _capsule_shape(cap.a, cap.b, cap.radius)
             geom.addGeometryObject(pin.GeometryObject(f"capsule{c}", cap.joint, place, shape))
             self._names.append(cap.link)
-        obstacles = () if asked.scene is None else asked.scene.obstacles
+        self.columns = PairColumns(kinematics, asked, self_pairs)
         first = len(bodies.capsules)
-        for ob in obstacles:
+        for ob in self.columns.obstacles:
             shape, place = _coal_shape(ob)
             geom.addGeometryObject(pin.GeometryObject(ob.name, 0, place, shape))
             self._names.append(ob.name)
-        self._obstacle_pairs = []
-        for c in bodies.moving:
-            for o in range(len(obstacles)):
-                geom.addCollisionPair(pin.CollisionPair(int(c), first + o))
-                self._obstacle_pairs.append(len(geom.collisionPairs) - 1)
-        self._self_pairs = []
-        for i, j in self_pairs:
-            geom.addCollisionPair(pin.CollisionPair(int(i), int(j)))
-            self._self_pairs.append(len(geom.collisionPairs) - 1)
-        self.arm, self.geom = arm, geom
-        self._data, self._geom_data = arm.model.createData(), geom.createData()
+        per_obstacle = len(bodies.moving)
+        for q, (i, j) in enumerate(zip(self.columns.first, self.columns.second, strict=True)):
+            other = first + q // per_obstacle if j < 0 else j
+            geom.addCollisionPair(pin.CollisionPair(int(i), int(other)))
+        self._kinds = (self.columns.second < 0, self.columns.second >= 0)
+        self._clearance = asked.clearance_m
+        self.arm, self.geom = bodies.arm, geom
+        self._data, self._geom_data = bodies.arm.model.createData(), geom.createData()
+
+    def _coal(self, dense: np.ndarray, asked: np.ndarray) -> np.ndarray:
+        """Coal's distances (D, Q) m of the asked points and pairs (D, Q) bool, inf elsewhere."""
+        model, data, geom, geom_data = self.arm.model, self._data, self.geom, self._geom_data
+        found = np.full(asked.shape, np.inf)
+        for p in np.flatnonzero(asked.any(axis=1)):
+            pin.forwardKinematics(model, data, dense[p])
+            pin.updateGeometryPlacements(model, data, geom, geom_data)
+            for q in np.flatnonzero(asked[p]):
+                found[p, q] = pin.computeDistance(geom, geom_data, int(q)).min_distance
+        return found
 
     def nearest(self, path: np.ndarray) -> tuple[Nearest | None, Nearest | None]:
         """The least obstacle and self distances over ``path`` (J, n) rad, resampled densely.
@@ -405,34 +438,35 @@ class PathCheck:
         None for a kind without pairs. A pair in contact counts as its (negative) depth
         when coal gives one, else 0.
         """
-        w = resampling(len(path), CHECK_SUBSTEPS)
-        dense = w @ path
-        kinds = (self._obstacle_pairs, self._self_pairs)
-        model, data, geom, geom_data = self.arm.model, self._data, self.geom, self._geom_data
-        results = geom_data.distanceResults
-        found = np.empty((len(dense), len(geom.collisionPairs)))
-        for p, q in enumerate(dense):
-            pin.computeDistances(model, data, geom, geom_data, q)
-            found[p] = [r.min_distance for r in results]
-        best: list[tuple[float, int, int]] = []
-        for pairs in kinds:
-            if not pairs:
-                best.append((np.inf, 0, -1))
-                continue
-            of_kind = found[:, pairs]
-            p, at = np.unravel_index(int(np.argmin(of_kind)), of_kind.shape)
-            best.append((float(of_kind[p, at]), int(p), int(pairs[at])))
-        out = []
-        for k, pairs in enumerate(kinds):
-            d, p, i = best[k]
-            if not pairs:
+        dense = resampling(len(path), CHECK_SUBSTEPS) @ path
+        every = CHECK_SUBSTEPS // SUBSTEPS  # dense points per interval of the coarse points
+        coarse = dense[::every]
+        closed = self.columns.contacts(coarse).distance  # (Pc, Q)
+        lowest = np.minimum(closed[1:], closed[:-1]) - 0.5 * self.columns.motion(coarse)
+        asked = np.zeros((len(dense), closed.shape[1]), dtype=bool)
+        for kind in self._kinds:
+            if kind.any():
+                near = max(self._clearance, float(closed[:, kind].min())) + CHECK_BAND_M
+                for i, q in zip(*np.nonzero((lowest <= near) & kind), strict=True):
+                    asked[i * every : (i + 1) * every + 1, q] = True
+        found = self._coal(dense, asked)
+        points = np.flatnonzero(asked.any(axis=1))
+        at = self.columns.contacts(dense[points]).distance
+        sure = asked[points] & (found[points] > 0) & (at > 0)
+        if np.any(np.abs(found[points][sure] - at[sure]) > AGREE_M):
+            found = self._coal(dense, np.ones(asked.shape, dtype=bool))
+        out: list[Nearest | None] = []
+        for kind in self._kinds:
+            if not kind.any():
                 out.append(None)
                 continue
-            pair = self.geom.collisionPairs[i]
+            of_kind = np.where(kind, found, np.inf)
+            p, q = np.unravel_index(int(np.argmin(of_kind)), of_kind.shape)
             sample = p / CHECK_SUBSTEPS
+            pair = self.geom.collisionPairs[int(q)]
             out.append(
                 Nearest(
-                    float(d),
+                    float(of_kind[p, q]),
                     float(sample),
                     float(sample / (len(path) - 1)),
                     self._names[pair.first],
@@ -443,7 +477,7 @@ class PathCheck:
 
 
 def require_clear(
-    bodies: ArmBodies,
+    kinematics: CapsuleKinematics,
     asked: AskedClearance,
     self_pairs: list[tuple[int, int]],
     q0: np.ndarray,
@@ -472,23 +506,15 @@ def require_clear(
                 f"a target at least the clearance {c} m from every obstacle ({ob.name} is "
                 f"{d:.4f} m away{', it is inside' if d < 0 else ''})",
             )
-    rows = ClearanceRows(
-        bodies, asked, self_pairs, np.asarray(q0)[None, :], np.zeros((1, len(q0), 1))
-    )
-    dist, _, _ = rows.distances(np.asarray(q0, dtype=float)[None, :].repeat(2, axis=0))
-    if dist.size and dist[0].min() < c:
-        column = int(np.argmin(dist[0]))
-        first, second = rows._capsules(column)
-        other = (
-            bodies.capsules[second].link
-            if second >= 0
-            else rows.obstacles[column // len(bodies.moving)].name
-        )
+    columns = PairColumns(kinematics, asked, self_pairs)
+    dist = columns.contacts(np.asarray(q0, dtype=float)[None, :]).distance[0]
+    if dist.size and dist.min() < c:
+        link, other = columns.names(int(np.argmin(dist)))
         raise InputError(
             "q0",
             np.round(q0, 4).tolist(),
             f"a start posture at least the clearance {c} m from the obstacles and the body "
-            f"({bodies.capsules[first].link} is {dist[0].min():.4f} m from {other})",
+            f"({link} is {dist.min():.4f} m from {other})",
         )
 
 

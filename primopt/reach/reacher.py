@@ -79,7 +79,7 @@ pinocchio's ``centerOfMass`` of the full model keeps the margin at every sample
 zero-moment point stays inside the polygon (``zmp_margin_m``; docs/balance.md).
 
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
-:mod:`primopt.reach.clearance`, :mod:`primopt.reach.kinematics`,
+:mod:`primopt.reach.clearance`, :mod:`primopt.reach.capsules`, :mod:`primopt.reach.kinematics`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
 :mod:`primopt.reach.orientation`, :mod:`primopt.handpose`, :mod:`primopt.reach.defaults`,
 :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`, :mod:`primopt.tasks.placement`,
@@ -104,6 +104,7 @@ from primopt.handpose import HandOrientation, orientation_error, require_pose
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, as_vector
 from primopt.primitives import Primitives
+from primopt.reach.capsules import CapsuleKinematics
 from primopt.reach.clearance import AGREE_M, AskedClearance, ClearanceRows, PathCheck, require_clear
 from primopt.reach.clearance import MAX_ROWS as CLEARANCE_MAX_ROWS
 from primopt.reach.clearance import ROUNDS as CLEARANCE_ROUNDS
@@ -480,6 +481,8 @@ class Reacher:
         self._pose_nlps: dict[tuple[str | None, bool], ReachNLP] = {}
         #: The arm's capsules (:class:`primopt.scene.ArmBodies`), on the first clearance.
         self._bodies: ArmBodies | None = None
+        #: Their batched kinematics (:class:`primopt.reach.capsules.CapsuleKinematics`), too.
+        self._capsules: CapsuleKinematics | None = None
         #: The terminal rows of an asked orientation, by kind, built on first use.
         self._orientation_rows: dict[str, OrientationRows] = {}
         if s.solver == "ipopt":
@@ -787,7 +790,7 @@ class Reacher:
         if clearance is None:
             return result
         rows = ClearanceRows(
-            self.bodies, clearance.asked, clearance.pairs, self.data.mean + q0, self.data.phi
+            self.capsules, clearance.asked, clearance.pairs, self.data.mean + q0, self.data.phi
         )
         iterations = result.iterations
         best = result = clearance.judged(result, rows)
@@ -910,14 +913,20 @@ class Reacher:
             self._bodies = ArmBodies.of(self.arm)
         return self._bodies
 
+    @property
+    def capsules(self) -> CapsuleKinematics:
+        """The capsules' batched kinematics (compiled once), built on first use."""
+        if self._capsules is None:
+            self._capsules = CapsuleKinematics(self.bodies)
+        return self._capsules
+
     def _query_clearance(self, asked: AskedClearance, q0, target) -> _QueryClearance:
         """The clearance of one query: its pre-check, self pairs and the answer's check."""
-        bodies = self.bodies
         pairs = []
         if asked.self_collision:
-            pairs = bodies.self_pairs(self.arm.rest_posture, asked.clearance_m, asked.disabled)
-        require_clear(bodies, asked, pairs, q0, target)
-        return _QueryClearance(asked, pairs, PathCheck(self.arm, bodies, asked, pairs))
+            pairs = self.bodies.self_pairs(self.arm.rest_posture, asked.clearance_m, asked.disabled)
+        require_clear(self.capsules, asked, pairs, q0, target)
+        return _QueryClearance(asked, pairs, PathCheck(self.capsules, asked, pairs))
 
     def _rows_margin(self, q: np.ndarray) -> float:
         """How far (m) the CoM rows' margins at samples 2..J of ``q`` (J, n) exceed the asked."""
