@@ -17,8 +17,9 @@ free reach in one process. A task whose start or target the scene refuses (neare
 clearance to an obstacle) is counted apart, not as an answer. For each scene: tasks answered,
 ``ok`` share of them, the ``ok`` answers whose independent check (coal, 8x denser than the
 samples) comes nearer than the clearance (must be 0), the least checked clearance of the ``ok``
-answers, and the median solve time against the free reach's on the same tasks (a ratio).
-Prints a table and one JSON line.
+answers, and the median solve time against the free reach's on the same tasks (a ratio;
+with ``--repeat N`` each task's least time of N solves, both ways, which the other jobs of a
+shared machine disturb less). Prints a table and one JSON line.
 
     OPENBLAS_NUM_THREADS=1 python scripts/bench_scenes.py \
         --database out/robots/hrp2.h5 --primitives out/robots/hrp2_p.h5 --k 15
@@ -88,15 +89,18 @@ def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, flo
             continue
         for name, scene in scenes_of(bodies, free, q0, target, args).items():
             asked = AskedClearance(load_scene(scene), args.clearance)
-            again = reacher.solve(q0, target)  # the free reach, timed beside the scene's
+            free_ms, scene_ms = [], []
             try:
-                result = reacher.solve(q0, target, clearance=asked)
+                for _ in range(args.repeat):  # the free reach, timed beside the scene's
+                    free_ms.append(reacher.solve(q0, target).solve_ms)
+                    result = reacher.solve(q0, target, clearance=asked)
+                    scene_ms.append(result.solve_ms)
             except InputError:
                 rows[name]["refused"] += 1
                 continue
             rows[name]["answered"] += 1
-            times[name][0].append(again.solve_ms)
-            times[name][1].append(result.solve_ms)
+            times[name][0].append(min(free_ms))
+            times[name][1].append(min(scene_ms))
             row_status = rows[name].setdefault("statuses", {})
             row_status[result.status] = row_status.get(result.status, 0) + 1
             if result.status == "ok":
@@ -129,6 +133,9 @@ def main() -> None:
     parser.add_argument("--box", type=float, default=0.05, help="box edge, m")
     parser.add_argument("--pole", type=float, default=0.02, help="pole radius, m")
     parser.add_argument("--side", type=float, default=0.08, help="pole beside the path, m")
+    parser.add_argument(
+        "--repeat", type=int, default=1, help="solves of each task, the least time kept"
+    )
     args = parser.parse_args()
     db = read_database(args.database)
     primitives = load_primitives(args.primitives)

@@ -151,6 +151,23 @@ def test_a_segments_least_box_distance_is_the_least_of_a_dense_sampling():
     assert (found < 0).sum() > 10  # some segments go through the box
 
 
+def test_a_box_distance_beyond_far_is_a_lower_bound_and_exact_within():
+    """Beyond ``far`` a box's distance may be a bound from below; within it, the exact one."""
+    rng = np.random.default_rng(12)
+    box = load_scene({"boxes": [{"center": [0.1, 0, 0], "size": [0.3, 0.1, 0.2]}]}).obstacles[0]
+    a = rng.uniform(-0.6, 0.6, (300, 3))
+    b = a + rng.uniform(-0.3, 0.3, (300, 3))
+    radius = rng.uniform(0.0, 0.05, 300)
+    exact = capsule_obstacle(a, b, radius, box).distance
+    far = np.full(300, 0.25)
+    bounded = capsule_obstacle(a, b, radius, box, far).distance
+    assert np.all(bounded <= exact + 1e-12)
+    near = exact <= far
+    assert near.sum() > 30 and (~near).sum() > 30
+    assert np.allclose(bounded[near], exact[near], atol=1e-12)
+    assert np.all(bounded[~near & (bounded != exact)] > far[~near & (bounded != exact)])
+
+
 def test_distance_derivatives_match_finite_differences():
     """n . dp is the derivative of the distance along a rigid motion of the segment."""
     rng = np.random.default_rng(7)

@@ -35,6 +35,7 @@ May use: numpy, pinocchio, coal, :mod:`primopt.solvers` (DAQP), :mod:`primopt.ar
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -47,7 +48,7 @@ from primopt.arm import ArmModel
 from primopt.errors import InputError
 from primopt.reach.capsules import CapsuleKinematics
 from primopt.reach.defaults import CLEARANCE_M
-from primopt.scene.bodies import disabled_pairs
+from primopt.scene.bodies import ArmBodies, disabled_pairs
 from primopt.scene.distance import capsule_capsule, capsule_obstacle
 from primopt.scene.scene import Obstacle, Scene, load_scene
 from primopt.solvers.qp import DenseDAQP
@@ -70,7 +71,7 @@ LEAST_FRACTION = 1e-3
 AGREE_M = 1e-5
 #: The check asks coal of the points and pairs the closed forms put this near (m) the
 #: clearance or their kind's least distance; the others are farther by this.
-CHECK_BAND_M = 0.02
+CHECK_BAND_M = 1e-3
 #: Largest clearance asked, m.
 MAX_CLEARANCE_M = 1.0
 
@@ -132,14 +133,13 @@ class Nearest:
 
 def resampling(samples: int, substeps: int) -> np.ndarray:
     """The weights W (P, J) of the points ``j + s / substeps`` of a J-sample linear path."""
-    points = (samples - 1) * substeps + 1
-    w = np.zeros((points, samples))
-    for p in range(points):
-        j, s = divmod(p, substeps)
-        if j == samples - 1:
-            w[p, j] = 1.0
-        else:
-            w[p, j], w[p, j + 1] = 1.0 - s / substeps, s / substeps
+    if samples == 1:
+        return np.ones((1, 1))
+    t = np.arange((samples - 1) * substeps + 1) / substeps  # fractional samples
+    j = np.minimum(t.astype(int), samples - 2)
+    rows = np.arange(len(t))
+    w = np.zeros((len(t), samples))
+    w[rows, j], w[rows, j + 1] = 1.0 - (t - j), t - j
     return w
 
 
@@ -193,16 +193,22 @@ class PairColumns:
         second = np.where(self.second >= 0, steps[:, np.maximum(self.second, 0)], 0.0)
         return steps[:, self.first] + second
 
-    def contacts(self, path: np.ndarray) -> Contacts:
-        """The :class:`Contacts` of every pair at postures ``path`` (P, n) rad."""
+    def contacts(self, path: np.ndarray, far: np.ndarray | None = None) -> Contacts:
+        """The :class:`Contacts` of every pair at postures ``path`` (P, n) rad.
+
+        ``far`` (P, Q) m or None: beyond it, a distance may be a lower bound only
+        (:func:`primopt.scene.capsule_obstacle`; a box's exact search left out there).
+        """
         bodies = self.bodies
         ends = self.kinematics.path_ends(path)  # (P, C, 2, 3)
         p, moving = len(path), bodies.moving
         found: list[tuple[np.ndarray, ...]] = []  # (distance, point, axis_other, normal)
         a, b = ends[:, moving, 0].reshape(-1, 3), ends[:, moving, 1].reshape(-1, 3)
         radius = np.tile(bodies.radius[moving], p)
-        for ob in self.obstacles:
-            contact = capsule_obstacle(a, b, radius, ob)
+        width = len(moving)
+        for o, ob in enumerate(self.obstacles):
+            beyond = None if far is None else far[:, o * width : (o + 1) * width].reshape(-1)
+            contact = capsule_obstacle(a, b, radius, ob, beyond)
             found.append((contact.distance, contact.point, contact.other, contact.normal))
         if len(self.pairs):
             i, j = self.pairs[:, 0], self.pairs[:, 1]
@@ -278,10 +284,14 @@ class ClearanceRows:
         (:class:`PairColumns`). The bound is the clearance plus the margin between points
         (the module docstring) plus :data:`INSIDE_M`.
         """
-        contacts = self.columns.contacts(path)
         moves = self.columns.motion(path)  # (P-1, Q)
         half = 0.5 * np.maximum(np.vstack([moves[:1], moves]), np.vstack([moves, moves[-1:]]))
-        return contacts.distance, self.asked.clearance_m + half + INSIDE_M, contacts
+        bound = self.asked.clearance_m + half + INSIDE_M
+        far = bound + ACTIVE_M  # beyond, no row: a lower bound does (but the set's are exact)
+        if self._set:
+            far[tuple(np.array(sorted(self._set)).T)] = np.inf
+        contacts = self.columns.contacts(path, far)
+        return contacts.distance, bound, contacts
 
     def met(self, alpha: np.ndarray) -> bool:
         """Whether every point and pair meets its bound at weights alpha (K,)."""
@@ -384,6 +394,12 @@ def _capsule_shape(a: np.ndarray, b: np.ndarray, radius: float) -> tuple[coal.Sh
     )
 
 
+@functools.lru_cache(maxsize=8)
+def _arm_shapes(bodies: ArmBodies) -> tuple[tuple[coal.ShapeBase, pin.SE3], ...]:
+    """The arm's capsules as coal shapes and their placements on their joints (made once)."""
+    return tuple(_capsule_shape(cap.a, cap.b, cap.radius) for cap in bodies.capsules)
+
+
 class PathCheck:
     """The independent check of a movement's clearance: coal through pinocchio's geometry.
 
@@ -392,18 +408,22 @@ class PathCheck:
     the obstacle pairs and of the self pairs over a dense resampling of a joint path.
 
     Coal is asked only where it can matter: the closed forms (the batched kinematics, not
-    pinocchio's) pick the points and pairs within :data:`CHECK_BAND_M` of the asked clearance
-    or of their kind's least distance; every other pair is farther than that by the closed
-    forms. Where coal and the closed forms then disagree by more than :data:`AGREE_M` on a
-    pair both find clear, every point and pair is asked of coal instead.
+    pinocchio's) at the rows' points (a subset of the resampling) and the motion bound
+    between them (:meth:`PairColumns.motion`: a pair's distance along an interval is at
+    least the lesser of its ends' less half the motion) pick the intervals and pairs that
+    may come within :data:`CHECK_BAND_M` of the asked clearance or of their kind's least
+    distance; the closed forms at every point of those, and coal at the points and pairs
+    they put that near; the others are farther than that by the closed forms. Where coal
+    and the closed forms then disagree by more than :data:`AGREE_M` on a pair both find
+    clear, every point and pair is asked of coal.
     """
 
     def __init__(self, kinematics: CapsuleKinematics, asked: AskedClearance, self_pairs) -> None:
         bodies = kinematics.bodies
         geom = pin.GeometryModel()
         self._names = []
-        for c, cap in enumerate(bodies.capsules):
-            shape, place = _capsule_shape(cap.a, cap.b, cap.radius)
+        for c, (shape, place) in enumerate(_arm_shapes(bodies)):
+            cap = bodies.capsules[c]
             geom.addGeometryObject(pin.GeometryObject(f"capsule{c}", cap.joint, place, shape))
             self._names.append(cap.link)
         self.columns = PairColumns(kinematics, asked, self_pairs)
@@ -441,17 +461,24 @@ class PathCheck:
         dense = resampling(len(path), CHECK_SUBSTEPS) @ path
         every = CHECK_SUBSTEPS // SUBSTEPS  # dense points per interval of the coarse points
         coarse = dense[::every]
-        closed = self.columns.contacts(coarse).distance  # (Pc, Q)
+        c = self._clearance
+        closed = self.columns.contacts(
+            coarse, np.full((len(coarse), len(self.columns.first)), c + CHECK_BAND_M)
+        ).distance
+        if any(kind.any() and closed[:, kind].min() > c + CHECK_BAND_M for kind in self._kinds):
+            closed = self.columns.contacts(coarse).distance  # all far: the least one exact
         lowest = np.minimum(closed[1:], closed[:-1]) - 0.5 * self.columns.motion(coarse)
-        asked = np.zeros((len(dense), closed.shape[1]), dtype=bool)
+        near = np.full(closed.shape[1], -np.inf)  # (Q,) the distance up to which coal is asked
         for kind in self._kinds:
             if kind.any():
-                near = max(self._clearance, float(closed[:, kind].min())) + CHECK_BAND_M
-                for i, q in zip(*np.nonzero((lowest <= near) & kind), strict=True):
-                    asked[i * every : (i + 1) * every + 1, q] = True
-        found = self._coal(dense, asked)
+                near[kind] = max(c, float(closed[:, kind].min())) + CHECK_BAND_M
+        asked = np.zeros((len(dense), closed.shape[1]), dtype=bool)
+        for i, q in zip(*np.nonzero(lowest <= near), strict=True):
+            asked[i * every : (i + 1) * every + 1, q] = True
         points = np.flatnonzero(asked.any(axis=1))
-        at = self.columns.contacts(dense[points]).distance
+        at = self.columns.contacts(dense[points], np.where(asked[points], near, -np.inf)).distance
+        asked[points] &= at <= near
+        found = self._coal(dense, asked)
         sure = asked[points] & (found[points] > 0) & (at > 0)
         if np.any(np.abs(found[points][sure] - at[sure]) > AGREE_M):
             found = self._coal(dense, np.ones(asked.shape, dtype=bool))

@@ -175,8 +175,40 @@ def _segment_box(a: np.ndarray, b: np.ndarray, ob: Obstacle) -> np.ndarray:
     )
 
 
-def capsule_obstacle(a: np.ndarray, b: np.ndarray, radius: np.ndarray, ob: Obstacle) -> Contact:
-    """Distances (N,) m of capsules (a, b (N, 3), ``radius`` (N,) or one) to one obstacle."""
+def _box_contact(
+    a: np.ndarray, b: np.ndarray, radius: np.ndarray, ob: Obstacle, far: np.ndarray | None
+) -> Contact:
+    """Capsules (N) to a box: exact, or a lower bound where that is beyond ``far`` (N,) m.
+
+    The box's signed distance is 1-Lipschitz, so along a segment it is at least its value at
+    the middle less half the segment's length: where that bound (less the radius) is beyond
+    ``far``, it is the distance, at the middle (the witness) with the gradient there (the
+    normal); elsewhere the least distance of :func:`_segment_box`.
+    """
+    d = ob.data
+    t = np.full(len(a), 0.5)
+    exact = np.ones(len(a), dtype=bool)
+    slack = np.zeros(len(a))
+    if far is not None:
+        middle, half = 0.5 * (a + b), 0.5 * np.linalg.norm(b - a, axis=1)
+        sdf, _ = box_signed_distance(middle, d["center"], d["half"], d["rotation"])
+        exact = sdf - half - radius <= far
+        slack = np.where(exact, 0.0, half)
+    if exact.any():
+        t[exact] = _segment_box(a[exact], b[exact], ob)
+    p = a + t[:, None] * (b - a)
+    sdf, normal = box_signed_distance(p, d["center"], d["half"], d["rotation"])
+    return Contact(sdf - slack - radius, p, p - sdf[:, None] * normal, normal)
+
+
+def capsule_obstacle(
+    a: np.ndarray, b: np.ndarray, radius: np.ndarray, ob: Obstacle, far: np.ndarray | None = None
+) -> Contact:
+    """Distances (N,) m of capsules (a, b (N, 3), ``radius`` (N,) or one) to one obstacle.
+
+    ``far`` (N,) m or None: a box's distance beyond it may be a lower bound only (its
+    least-distance search is left out there, :func:`_box_contact`).
+    """
     d = ob.data
     if ob.kind == "sphere":
         t = closest_to_point(a, b, d["center"][None, :])
@@ -191,10 +223,7 @@ def capsule_obstacle(a: np.ndarray, b: np.ndarray, radius: np.ndarray, ob: Obsta
             a, b, radius, np.tile(d["a"], (n, 1)), np.tile(d["b"], (n, 1)), d["radius"]
         )
     if ob.kind == "box":
-        t = _segment_box(a, b, ob)
-        p = a + t[:, None] * (b - a)
-        sdf, normal = box_signed_distance(p, d["center"], d["half"], d["rotation"])
-        return Contact(sdf - radius, p, p - sdf[:, None] * normal, normal)
+        return _box_contact(a, b, np.broadcast_to(np.asarray(radius, dtype=float), len(a)), ob, far)
     height_a = a @ d["normal"] - d["offset"]
     height_b = b @ d["normal"] - d["offset"]
     p = np.where((height_a <= height_b)[:, None], a, b)
