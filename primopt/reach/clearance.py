@@ -60,7 +60,7 @@ INSIDE_M = 5e-4
 #: A point and pair this near its bound (m), or nearer, joins the working rows.
 ACTIVE_M = 0.03
 #: The largest number of clearance rows of one solve (the nearest kept).
-MAX_ROWS = 96
+MAX_ROWS = 256
 #: Rounds of re-linearised rows at most.
 ROUNDS = 8
 #: The check's resampling: points per sample interval.
