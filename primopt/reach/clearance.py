@@ -22,11 +22,16 @@ weights, re-linearised in rounds (sequential convex programming, as TrajOpt):
   nearest), and the solver solves again from the current weights; the rounds end when every
   distance meets its bound (at most :data:`ROUNDS`).
 
-The answer is then checked independently (:func:`check_path`): coal's distances (through
+The capsules are placed by :class:`primopt.reach.capsules.CapsuleKinematics` (one compiled
+call for every point of a path) and every point and pair's distance is one vectorised closed
+form (:class:`PairColumns`).
+
+The answer is then checked independently (:class:`PathCheck`): coal's distances (through
 pinocchio's geometry placements, not the closed forms of the rows) between the same
 capsules and the obstacles, on a resampling of the movement :data:`CHECK_SUBSTEPS` times
-denser than its samples; an answer is ``ok`` only when that clearance is at least the asked
-one (``min_clearance_m``, ``min_self_clearance_m``).
+denser than its samples, asked of the points and pairs the closed forms cannot put beyond
+:data:`CHECK_BAND_M` of the clearance and of the least distance; an answer is ``ok`` only
+when that clearance is at least the asked one (``min_clearance_m``, ``min_self_clearance_m``).
 
 May use: numpy, pinocchio, coal, :mod:`primopt.solvers` (DAQP), :mod:`primopt.arm`,
 :mod:`primopt.errors`, :mod:`primopt.reach.capsules`,
