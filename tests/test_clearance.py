@@ -176,6 +176,27 @@ def test_a_reach_keeps_the_clearance_around_an_obstacle(hrp2_source, solver):
     assert answered == 4
 
 
+def test_a_path_through_a_box_is_pushed_around_it(hrp2_source):
+    """A 5 cm box in the middle of a straight reach: GN alone goes around it from the free path.
+
+    One start (the free answer's weights: no second start, no Ipopt fallback) through the
+    box's middle, where rows of the distances' own normals disagree with the target (GN's
+    elastic mode, ``infeasible``); checked by coal, 10x dense.
+    """
+    db, p = hrp2_source
+    reacher = Reacher(HRP2, p, ReachSettings(k=15, fallback=False))
+    q0, target = db.q0[0], HRP2.hand(db.q[0][:, -1])
+    middle = 0.5 * (HRP2.hand(q0) + target)
+    scene = load_scene({"boxes": [{"center": middle.tolist(), "size": [0.05] * 3}]})
+    bodies = ArmBodies.of(HRP2)
+    free = reacher.solve(q0, target)
+    assert least_distance(HRP2, bodies, scene, free.q) < 0  # through it
+    result = reacher.solve(q0, target, free.alpha, clearance=AskedClearance(scene, 0.02))
+    assert result.status == "ok" and result.solver == "gn", (result.status, result.solver)
+    assert least_distance(HRP2, bodies, scene, result.q) >= 0.02 - 1e-9
+    assert result.final_error_m <= 1e-4
+
+
 def test_an_answer_that_comes_too_near_is_never_ok(hrp2_source, monkeypatch):
     """Without the rows (as if they were missing), the reacher's check still says no."""
     db, p = hrp2_source

@@ -20,7 +20,9 @@ weights, re-linearised in rounds (sequential convex programming, as TrajOpt):
   ``d + g (alpha - alpha_k) >= c + margin`` with ``g = n' J_p(q) d q / d alpha`` (the
   witness point's Jacobian, :mod:`primopt.scene.distance`), at most :data:`MAX_ROWS` (the
   nearest), and the solver solves again from the current weights; the rounds end when every
-  distance meets its bound (at most :data:`ROUNDS`).
+  distance meets its bound (at most :data:`ROUNDS`). Inside an obstacle the points' normals
+  disagree along the path; there a pair's rows take one sideways direction instead
+  (:meth:`ClearanceRows._detour`), which pushes the path around the obstacle.
 
 The capsules are placed by :class:`primopt.reach.capsules.CapsuleKinematics` (one compiled
 call for every point of a path) and every point and pair's distance is one vectorised closed
@@ -180,6 +182,13 @@ class PairColumns:
         self.second = np.concatenate(
             [np.full(len(moving) * len(self.obstacles), -1), self.pairs[:, 1]]
         )
+        #: (Q,) whether a pair's obstacle can be gone around (not a half-space nor a self pair)
+        self.around = np.concatenate(
+            [
+                np.repeat([ob.kind != "plane" for ob in self.obstacles], len(moving)),
+                np.zeros(len(self.pairs), dtype=bool),
+            ]
+        ).astype(bool)
 
     def names(self, q: int) -> tuple[str, str]:
         """The link and the obstacle (or other link) of pair column q."""
@@ -303,6 +312,32 @@ class ClearanceRows:
         _, dist, bound, _ = self.at(alpha)
         return bool(np.all(dist[1:] >= bound[1:] - INSIDE_M))
 
+    def _detour(self, path: np.ndarray, dist: np.ndarray, contacts: Contacts) -> np.ndarray:
+        """The rows' normals (P, Q, 3): the distances', but one sideways push inside an obstacle.
+
+        The points of a path through an obstacle have normals toward its nearest faces, which
+        disagree along the path (back on the entry side, forward on the exit side) and with
+        the target. Inside a bounded obstacle (distance < 0; a half-space's normals agree)
+        a pair's points all take one direction:
+        the sum of their normals less its component along the capsule's travel (its middle
+        from the path's first point to its last), unit; the path is pushed out around the
+        obstacle, and its rows linearise the distances again once out.
+        """
+        normal = contacts.normal
+        inside = (dist < 0) & self.columns.around
+        if not inside.any():
+            return normal
+        normal = normal.copy()
+        middles = self.columns.kinematics.path_ends(path[[0, -1]]).mean(axis=2)  # (2, C, 3)
+        for q in np.flatnonzero(inside.any(axis=0)):
+            travel = middles[1, self.columns.first[q]] - middles[0, self.columns.first[q]]
+            travel /= max(float(np.linalg.norm(travel)), 1e-12)
+            side = normal[inside[:, q], q].sum(axis=0)
+            side -= (side @ travel) * travel
+            if np.linalg.norm(side) > 1e-9:
+                normal[inside[:, q], q] = side / np.linalg.norm(side)
+        return normal
+
     def rows(
         self, alpha: np.ndarray, limits: tuple[np.ndarray, np.ndarray, np.ndarray]
     ) -> tuple[np.ndarray, np.ndarray] | None:
@@ -327,7 +362,7 @@ class ClearanceRows:
         keys = np.array(sorted(self._set, key=lambda key: slack[key])[:MAX_ROWS])
         points, pairs = keys[:, 0], keys[:, 1]
         kin, columns = self.columns.kinematics, self.columns
-        normal = contacts.normal[points, pairs]  # (R, 3)
+        normal = self._detour(path, dist, contacts)[points, pairs]  # (R, 3)
         jac = kin.point_jacobians(path[points], columns.first[pairs], contacts.point[points, pairs])
         second = columns.second[pairs]
         own = second >= 0
