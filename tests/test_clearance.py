@@ -176,6 +176,7 @@ def test_a_reach_keeps_the_clearance_around_an_obstacle(hrp2_source, solver):
     assert answered == 4
 
 
+@pytest.mark.slow  # about 4.5 s on the shared machine: the reacher's set-up and its rounds
 def test_a_path_through_a_box_is_pushed_around_it(hrp2_source):
     """A 5 cm box in the middle of a straight reach: GN alone goes around it from the free path.
 
