@@ -17,8 +17,9 @@ free reach in one process. A task whose start or target the scene refuses (neare
 clearance to an obstacle) is counted apart, not as an answer. For each scene: tasks answered,
 ``ok`` share of them, the ``ok`` answers whose independent check (coal, 8x denser than the
 samples) comes nearer than the clearance (must be 0), the least checked clearance of the ``ok``
-answers, and the median solve time against the free reach's on the same tasks (a ratio).
-Prints a table and one JSON line.
+answers, and the median solve time against the free reach's on the same tasks (a ratio;
+with ``--repeat N`` each task's least time of N solves, both ways, which the other jobs of a
+shared machine disturb less). Prints a table and one JSON line.
 
 With ``--baselines promp pink pink-free``, the same tasks and scenes (those the reach does not
 refuse) are answered by the baselines of :mod:`primopt.reach.baselines` too, and checked by the
@@ -110,15 +111,18 @@ def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, flo
             continue
         for name, scene in scenes_of(bodies, free, q0, target, args).items():
             asked = AskedClearance(load_scene(scene), args.clearance)
-            again = reacher.solve(q0, target)  # the free reach, timed beside the scene's
+            free_ms, scene_ms = [], []
             try:
-                result = reacher.solve(q0, target, clearance=asked)
+                for _ in range(args.repeat):  # the free reach, timed beside the scene's
+                    free_ms.append(reacher.solve(q0, target).solve_ms)
+                    result = reacher.solve(q0, target, clearance=asked)
+                    scene_ms.append(result.solve_ms)
             except InputError:
                 rows[name]["refused"] += 1
                 continue
             rows[name]["answered"] += 1
-            times[name][0].append(again.solve_ms)
-            times[name][1].append(result.solve_ms)
+            times[name][0].append(min(free_ms))
+            times[name][1].append(min(scene_ms))
             row_status = rows[name].setdefault("statuses", {})
             row_status[result.status] = row_status.get(result.status, 0) + 1
             if result.status == "ok":
@@ -162,7 +166,7 @@ def baseline_path(
                 (reacher.primitives.samples - 1) * PINK_SUBSTEPS + 1,
                 substeps=1,
                 clearance=barrier if method == "pink" else None,
-                bodies=reacher.bodies,
+                capsules=reacher.capsules,
                 velocity_limits=True,
             )
     except SolverError:
@@ -196,10 +200,10 @@ def bench_baselines(
         for name, scene in scenes_of(bodies, free, q0, target, args).items():
             asked = AskedClearance(load_scene(scene), args.clearance)
             try:
-                require_clear(bodies, asked, [], q0, target)
+                require_clear(reacher.capsules, asked, [], q0, target)
             except InputError:
                 continue  # refused by the reach: not a reachable task
-            check = PathCheck(arm, bodies, asked, [])
+            check = PathCheck(reacher.capsules, asked, [])
             free_ms = min(reacher.solve(q0, target).solve_ms for _ in range(FREE_REPEATS))
             for method in methods:
                 q, ms = baseline_path(method, reacher, promp, asked, q0, target)
@@ -247,6 +251,9 @@ def main() -> None:
     parser.add_argument("--side", type=float, default=0.08, help="pole beside the path, m")
     parser.add_argument(
         "--baselines", nargs="*", choices=BASELINES, default=[], help="baselines to run too"
+    )
+    parser.add_argument(
+        "--repeat", type=int, default=1, help="solves of each task, the least time kept"
     )
     args = parser.parse_args()
     db = read_database(args.database)

@@ -18,6 +18,7 @@ from primopt.reach.baselines import (
     reach_objective,
     slsqp_reach,
 )
+from primopt.reach.capsules import CapsuleKinematics
 from primopt.reach.clearance import AskedClearance, PathCheck
 from primopt.reach.reacher import Reacher, ReachSettings
 from primopt.scene import ArmBodies, load_scene
@@ -129,8 +130,8 @@ def test_ik_track_with_a_barrier_keeps_the_clearance_that_the_free_track_breaks(
     centre = hand[steps // 2] + 0.03 * across / np.linalg.norm(across)
     scene = load_scene({"spheres": [{"center": centre.tolist(), "radius": 0.02}]})
     asked = AskedClearance(scene, 0.02)
-    bodies = ArmBodies.of(ARM)
-    check = PathCheck(ARM, bodies, asked, [])
+    capsules = CapsuleKinematics(ArmBodies.of(ARM))
+    check = PathCheck(capsules, asked, [])
     assert check.nearest(free)[0].distance_m < 0.0  # the free track goes through it
     q = ik_track(
         ARM,
@@ -140,7 +141,7 @@ def test_ik_track_with_a_barrier_keeps_the_clearance_that_the_free_track_breaks(
         steps + 1,
         substeps=1,
         clearance=asked,
-        bodies=bodies,
+        capsules=capsules,
         velocity_limits=True,
     )
     # the barrier holds to first order at each step (measured 20.6 mm)

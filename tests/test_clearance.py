@@ -25,6 +25,7 @@ from primopt.arm import ArmModel
 from primopt.database import read_database
 from primopt.errors import InputError
 from primopt.primitives import extract, load_primitives
+from primopt.reach.capsules import CapsuleKinematics
 from primopt.reach.clearance import (
     AskedClearance,
     ClearanceRows,
@@ -119,7 +120,7 @@ def test_the_rows_are_the_distances_linearised(monkeypatch):
     start = HRP2.rest_posture + rng.normal(0, 0.05, (j, HRP2.n))
     phi = rng.normal(0, 0.2, (j, HRP2.n, k))
     phi[0] = 0.0
-    rows = ClearanceRows(bodies, asked, pairs, start, phi)
+    rows = ClearanceRows(CapsuleKinematics(bodies), asked, pairs, start, phi)
     alpha = rng.normal(0, 0.3, k)
     monkeypatch.setattr(clearance, "ACTIVE_M", np.inf)  # every point and pair a row
     monkeypatch.setattr(clearance, "feasible_fraction", lambda *a: 1.0)  # the whole distances
@@ -173,6 +174,28 @@ def test_a_reach_keeps_the_clearance_around_an_obstacle(hrp2_source, solver):
         assert result.final_error_m <= 1e-4
         answered += 1
     assert answered == 4
+
+
+@pytest.mark.slow  # about 4.5 s on the shared machine: the reacher's set-up and its rounds
+def test_a_path_through_a_box_is_pushed_around_it(hrp2_source):
+    """A 5 cm box in the middle of a straight reach: GN alone goes around it from the free path.
+
+    One start (the free answer's weights: no second start, no Ipopt fallback) through the
+    box's middle, where rows of the distances' own normals disagree with the target (GN's
+    elastic mode, ``infeasible``); checked by coal, 10x dense.
+    """
+    db, p = hrp2_source
+    reacher = Reacher(HRP2, p, ReachSettings(k=15, fallback=False))
+    q0, target = db.q0[0], HRP2.hand(db.q[0][:, -1])
+    middle = 0.5 * (HRP2.hand(q0) + target)
+    scene = load_scene({"boxes": [{"center": middle.tolist(), "size": [0.05] * 3}]})
+    bodies = ArmBodies.of(HRP2)
+    free = reacher.solve(q0, target)
+    assert least_distance(HRP2, bodies, scene, free.q) < 0  # through it
+    result = reacher.solve(q0, target, free.alpha, clearance=AskedClearance(scene, 0.02))
+    assert result.status == "ok" and result.solver == "gn", (result.status, result.solver)
+    assert least_distance(HRP2, bodies, scene, result.q) >= 0.02 - 1e-9
+    assert result.final_error_m <= 1e-4
 
 
 def test_an_answer_that_comes_too_near_is_never_ok(hrp2_source, monkeypatch):
@@ -356,7 +379,7 @@ def test_bench_scenes_tiny(hrp2_source):
     bench = load_script("bench_scenes")
     reacher = Reacher(HRP2, p, ReachSettings(k=15))
     tasks = [(db.q0[i], HRP2.hand(db.q[i][:, -1])) for i in (0, 4)]
-    args = argparse.Namespace(clearance=0.02, drop=0.005, box=0.05, pole=0.02, side=0.08)
+    args = argparse.Namespace(clearance=0.02, drop=0.005, box=0.05, pole=0.02, side=0.08, repeat=1)
     rows = bench.bench_scenes(reacher, tasks, args)
     assert set(rows) == set(bench.SCENES)
     for row in rows.values():

@@ -21,7 +21,8 @@ Each baseline returns a joint trajectory sampled at the J instants of a reach pr
 May use: numpy, pinocchio, SciPy, pin-pink, movement-primitives (the ``baselines`` extra,
 imported where used, checked by :mod:`primopt.extras`), :mod:`primopt.arm`,
 :mod:`primopt.database`, :mod:`primopt.errors`, :mod:`primopt.ik`, :mod:`primopt.metrics`,
-:mod:`primopt.movement`, :mod:`primopt.scene`, :mod:`primopt.reach.clearance`,
+:mod:`primopt.movement`, :mod:`primopt.scene`, :mod:`primopt.reach.capsules`,
+:mod:`primopt.reach.clearance`,
 :mod:`primopt.reach.reacher`.
 """
 
@@ -39,6 +40,7 @@ from primopt.extras import require
 from primopt.ik import solve_ik, solve_pose_ik
 from primopt.metrics import min_jerk
 from primopt.movement import as_vector
+from primopt.reach.capsules import CapsuleKinematics
 from primopt.reach.clearance import AskedClearance, PathCheck
 from primopt.reach.reacher import Reacher, ReachResult
 from primopt.scene import ArmBodies
@@ -237,7 +239,7 @@ def ik_track(
     damping: float = 1e-12,
     primal_tol: float = 1e-10,
     clearance: AskedClearance | None = None,
-    bodies: ArmBodies | None = None,
+    capsules: CapsuleKinematics | None = None,
     barrier_rate: float = 0.5,
     velocity_limits: bool = False,
 ) -> np.ndarray:
@@ -288,8 +290,10 @@ def ik_track(
         ``d - d_min >= (1 - barrier_rate) (d_k - d_min)`` to first order; it knows nothing of
         the target, so the hand stops where the obstacle blocks the straight path. Not
         checked here: measure the answer with ``PathCheck.nearest``.
-    bodies
-        The arm's capsules (default :meth:`primopt.scene.ArmBodies.of`); with ``clearance``.
+    capsules
+        The arm's capsules and their kinematics (default
+        :class:`primopt.reach.capsules.CapsuleKinematics` of :meth:`primopt.scene.ArmBodies.of`,
+        a reacher's ``capsules`` saves building them); with ``clearance``.
     barrier_rate
         The share in (0, 1] of its distance beyond the clearance that one step may close
         (pink's barrier gain times the step's dt). Its safe-displacement term is off: its
@@ -339,12 +343,12 @@ def ik_track(
         raise InputError("velocity_limits", velocity_limits, "true or false")
     if clearance is not None and not isinstance(clearance, AskedClearance):
         raise InputError("clearance", clearance, "an AskedClearance or None")
-    if bodies is not None and not isinstance(bodies, ArmBodies):
-        raise InputError("bodies", bodies, "the arm's ArmBodies or None")
+    if capsules is not None and not isinstance(capsules, CapsuleKinematics):
+        raise InputError("capsules", capsules, "the arm's CapsuleKinematics or None")
     model = pin.Model(arm.model)  # pink adds attributes to the model: keep the arm's clean
     steps = (samples - 1) * substeps
     dt = float(duration) / steps
-    collision, barriers = _collision_barrier(arm, clearance, bodies, barrier_rate / dt)
+    collision, barriers = _collision_barrier(arm, clearance, capsules, barrier_rate / dt)
     configuration = pink.Configuration(model, model.createData(), q0, collision_model=collision)
     task = FrameTask(arm.tip_frame, position_cost=1.0, orientation_cost=0.0)
     limits = [ConfigurationLimit(model)] + ([VelocityLimit(model)] if velocity_limits else [])
@@ -375,18 +379,19 @@ def ik_track(
 
 
 def _collision_barrier(
-    arm: ArmModel, clearance: AskedClearance | None, bodies: ArmBodies | None, gain: float
+    arm: ArmModel, clearance: AskedClearance | None, capsules: CapsuleKinematics | None, gain: float
 ) -> tuple[pin.GeometryModel | None, list[object]]:
     """The collision model and pink's barrier on its pairs (gain 1/s), or (None, []) if none."""
     if clearance is None or not clearance.active:
         return None, []
     from pink.barriers import SelfCollisionBarrier
 
-    bodies = ArmBodies.of(arm) if bodies is None else bodies
+    capsules = CapsuleKinematics(ArmBodies.of(arm)) if capsules is None else capsules
+    bodies = capsules.bodies
     pairs = []
     if clearance.self_collision:
         pairs = bodies.self_pairs(arm.rest_posture, clearance.clearance_m, clearance.disabled)
-    geometry = PathCheck(arm, bodies, clearance, pairs).geom
+    geometry = PathCheck(capsules, clearance, pairs).geom
     if not geometry.collisionPairs:
         return None, []
     barrier = SelfCollisionBarrier(
