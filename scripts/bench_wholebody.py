@@ -1,7 +1,8 @@
-"""Whole-body benchmark: TALOS's torso+arm chain with balance against its arm alone.
+"""Whole-body benchmark: a humanoid's torso+arm chain with balance against its arm alone.
 
-For each chain of TALOS's right hand (``--chain torso+arm``: 9 joints from the pelvis, and
-``--chain arm``: the 7 arm joints on the locked torso), all in one process:
+For each chain of the robot's hand (``--model``, ``--tip-frame``; default TALOS's right
+hand; ``--chain torso+arm``: TALOS's 9 joints from the pelvis, and ``--chain arm``: its 7
+arm joints on the locked torso), all in one process:
 
 1. the task targets: the hand positions of random balanced postures (the whole robot's CoM
    at least ``--target-margin`` inside the feet, pinocchio on the full model), ``--targets``
@@ -17,6 +18,8 @@ For each chain of TALOS's right hand (``--chain torso+arm``: 9 joints from the p
 Prints tables and one JSON line.
 
     python scripts/bench_wholebody.py --samples 21 --targets 8 --step 0.1 --out out/wholebody
+    python scripts/bench_wholebody.py --model g1_description/urdf/g1_29dof_rev_1_0.urdf \
+        --tip-frame right_wrist_yaw_link --targets 4 --out out/wholebody_g1
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ from primopt.tasks.grids import Grid
 from primopt.tasks.placement import unreachable
 from primopt.tasks.sequence import make_plan
 
+#: The default robot: TALOS's URDF under example-robot-data's robots folder, and its hand.
 URDF = "talos_data/robots/talos_full_v2.urdf"
 TIP = "gripper_right_base_link"
 CHAINS = ("torso+arm", "arm")
@@ -49,11 +53,15 @@ CHAINS = ("torso+arm", "arm")
 FRONT = (0.25, 0.05)
 
 
-def talos(chain: str) -> ArmModel:
-    robots = importlib.metadata.distribution("example-robot-data").locate_file(
-        "cmeel.prefix/share/example-robot-data/robots"
-    )
-    return ArmSpec.resolve(str(Path(robots) / URDF), tip_frame=TIP, chain=chain).load()
+def humanoid(model: str, tip_frame: str, chain: str) -> ArmModel:
+    """The ``chain`` to ``tip_frame`` of ``model`` (a URDF path, or one under the robots folder)."""
+    path = Path(model)
+    if not path.is_file():
+        robots = importlib.metadata.distribution("example-robot-data").locate_file(
+            "cmeel.prefix/share/example-robot-data/robots"
+        )
+        path = Path(robots) / model
+    return ArmSpec.resolve(str(path), tip_frame=tip_frame, chain=chain).load()
 
 
 def to_pelvis(arm: ArmModel) -> tuple[np.ndarray, np.ndarray]:
@@ -91,7 +99,7 @@ def bench_chain(
     chain: str, out: Path, grid: np.ndarray, args: argparse.Namespace
 ) -> dict[str, object]:
     """Build, extract and query one chain; ``grid`` (G, 3) m in the pelvis frame."""
-    arm = talos(chain)
+    arm = humanoid(args.model, args.tip_frame, chain)
     rotation, origin = to_pelvis(arm)
     hands = balanced_hands(arm, args.target_margin, args.draws, args.seed)
     targets = (spread(hands, args.targets) - origin) @ rotation  # in the arm's base frame
@@ -99,7 +107,7 @@ def bench_chain(
     spec = arm.spec
     config = SynthesisConfig(model=spec, settings=settings, balance_margin=args.balance_margin)
     plan = make_plan(Grid("balanced", targets), "pairs", arm.rest_posture)
-    path = out / f"talos_{chain.replace('+', '_')}.h5"
+    path = out / f"{Path(args.model).stem}_{chain.replace('+', '_')}.h5"
     start = time.perf_counter()
     if not args.reuse:
         path.unlink(missing_ok=True)
@@ -144,6 +152,8 @@ def bench_chain(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", default=URDF, help="URDF (path, or under example-robot-data)")
+    parser.add_argument("--tip-frame", default=TIP, help="the hand frame of --model")
     parser.add_argument("--samples", type=int, default=21)
     parser.add_argument("--targets", type=int, default=8)
     parser.add_argument("--draws", type=int, default=3000)
@@ -168,7 +178,8 @@ def main() -> None:
     # one grid in the pelvis frame over both chains' balanced hand positions
     boxes = []
     for chain in CHAINS:
-        boxes.append(balanced_hands(talos(chain), args.balance_margin, args.draws, args.seed))
+        arm = humanoid(args.model, args.tip_frame, chain)
+        boxes.append(balanced_hands(arm, args.balance_margin, args.draws, args.seed))
     every = np.vstack(boxes)
     lo, hi = np.floor(every.min(0) / args.step), np.ceil(every.max(0) / args.step)
     axes = [np.arange(a, b + 1) * args.step for a, b in zip(lo, hi, strict=True)]
@@ -187,6 +198,8 @@ def main() -> None:
         )
     summary = {
         "benchmark": "wholebody",
+        "model": args.model,
+        "tip_frame": args.tip_frame,
         "samples": args.samples,
         "balance_margin_m": args.balance_margin,
         "step_m": args.step,
@@ -194,7 +207,7 @@ def main() -> None:
     }
     if len(rows) == 2:  # both chains: the whole chain against the arm alone
         whole, alone = rows
-        arm_only = talos("arm")
+        arm_only = humanoid(args.model, args.tip_frame, "arm")
         rotation, origin = to_pelvis(arm_only)
         beyond = unreachable(arm_only, (np.array(whole["targets_pelvis"]) - origin) @ rotation)
         ratio = whole["grid_ok"] / max(alone["grid_ok"], 1)
