@@ -23,6 +23,9 @@ from primopt.balance.standing import StandingBalance
 from primopt.balance.support import DEFAULT_MARGIN_M, support_polygon
 from primopt.cli.options import DEFAULT_BALANCE_MARGIN_M
 from primopt.errors import InputError
+from primopt.ik import solve_ik
+from primopt.movement import Task
+from primopt.synthesis.ocp import end_posture
 
 ROBOTS = Path(
     importlib.metadata.distribution("example-robot-data").locate_file(
@@ -318,3 +321,25 @@ def test_the_reach_command_reports_the_margins(whole_body_primitives, talos):
     assert out["com_margin_m"] >= 0.06 - 1e-6 and out["zmp_margin_m"] > 0
     bad = primopt(*query, "--target", "0.7,-0.15,0.2", "--balance-margin", "-1")
     assert bad.returncode == 2 and "[0, 0.1050) m" in bad.stderr and not bad.stdout
+
+
+#: A start of TALOS's whole-body database that ended ``Infeasible_Problem_Detected`` before
+#: the guess's end posture had other IK seeds: the torso turned, the arm far across
+#: (``arm_right_4`` at -1.81 rad), rad; and its low far-side target, m in the pelvis frame.
+ARM_ACROSS = [0.9746, -0.0515, -0.7062, -1.8109, -1.6591, -0.5657, 0.0143, -0.0413, 0.0453]
+LOW_FAR_SIDE = [0.2582, -0.5995, -0.2466]
+
+
+def test_the_guess_ends_balanced_at_the_target_where_the_ik_from_the_start_stalls(talos):
+    balance = StandingBalance(talos, 0.02)
+    task = Task(q0=np.array(ARM_ACROSS), target=np.array(LOW_FAR_SIDE), duration=1.0)
+    stalled = solve_ik(talos.model, talos.tip_id, task.target, task.q0, margin=0.05)
+    assert not stalled.converged and stalled.error_m > 0.05  # the former guess's end
+    q = end_posture(talos, task, balance)
+    data = talos.model.createData()
+    pin.framesForwardKinematics(talos.model, data, q)
+    assert np.linalg.norm(data.oMf[talos.tip_id].translation - task.target) < 1e-5
+    assert np.all(q >= talos.lower + 0.05 - 1e-9) and np.all(q <= talos.upper - 0.05 + 1e-9)
+    com = reference_com(TALOS, talos, q)  # pinocchio's centerOfMass on the full URDF
+    margin = balance.support.margin(balance.support.ground(com)[:2])
+    assert margin >= 0.02

@@ -276,6 +276,27 @@ def solve_task(config: SynthesisConfig, task: Task) -> Movement:
     return synthesizer(config).solve(task)[0]
 
 
+def end_posture(arm: ArmModel, task: Task, balance: StandingBalance | None = None) -> np.ndarray:
+    """The initial guess's end posture (n,) rad: an IK posture of the hand at the target.
+
+    IK from the start posture (the redundancy resolved toward it), else from the arm's rest
+    posture, else from the middle of its limits: the first that converges and, with
+    ``balance``, keeps its CoM margin (the OCP's CoM rows); the start posture's IK posture if
+    none does. From a start far from the target (TALOS's arm across the body, the torso
+    turned away) the damped IK can stall short of it, and a guess whose path misses the
+    target leads Ipopt into its restoration phase (``Infeasible_Problem_Detected``).
+    """
+    middle = np.where(np.isfinite(arm.lower + arm.upper), (arm.lower + arm.upper) / 2, 0.0)
+    first = None
+    for seed in (task.q0, np.asarray(arm.rest_posture), middle):
+        ik = solve_ik(arm.model, arm.tip_id, task.target, seed, margin=0.05)
+        first = ik if first is None else first
+        kept = balance is None or np.array(balance.rows.margins(ik.q)).min() >= balance.margin
+        if ik.converged and kept:
+            return ik.q
+    return first.q
+
+
 #: gcc flags of the compiled NLP functions (-O1: ~11 s CPU in all; -O2/-O3 gain little here).
 CFLAGS = ("-O1",)
 
@@ -520,37 +541,13 @@ class Synthesizer:
         """
         lay = self.layout
         if q_final is None:
-            q_final = self.end_posture(task)
+            q_final = end_posture(self.arm, task, self.balance)
         tau_n = np.linspace(0.0, 1.0, lay.nodes)
         T = task.duration
         s, sd, sdd = (min_jerk_profile(tau_n, d) / T**d for d in range(3))
         dq = q_final - task.q0
         q = task.q0 + s[:, None] * dq
         return self._guess(q, sd[:, None] * dq, sdd[:, None] * dq, tau_n * T)
-
-    def end_posture(self, task: Task) -> np.ndarray:
-        """The initial guess's end posture (n,) rad: an IK posture of the hand at the target.
-
-        IK from the start posture (the redundancy resolved toward it), else from the arm's
-        rest posture, else from the middle of its limits: the first that converges and, with
-        balance, keeps the asked CoM margin; the start posture's IK posture if none does.
-        From a start far from the target (TALOS's arm across the body, the torso turned away)
-        the damped IK can stall short of it, and a guess whose path misses the target leads
-        Ipopt into its restoration phase (``Infeasible_Problem_Detected``).
-        """
-        arm = self.arm
-        middle = np.where(np.isfinite(arm.lower + arm.upper), (arm.lower + arm.upper) / 2, 0.0)
-        first = None
-        for seed in (task.q0, np.asarray(arm.rest_posture), middle):
-            ik = solve_ik(arm.model, arm.tip_id, task.target, seed, margin=0.05)
-            first = ik if first is None else first
-            if ik.converged and (self.balance is None or self._balanced(ik.q)):
-                return ik.q
-        return first.q
-
-    def _balanced(self, q: np.ndarray) -> bool:
-        """Whether the posture ``q`` (n,) rad keeps the asked CoM margin (the OCP's rows)."""
-        return float(np.array(self.balance.rows.margins(q)).min()) >= self.balance.margin
 
     def _guess(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Decision vector of a joint path at the nodes (rad, rad/s, rad/s^2 at times t, s).
