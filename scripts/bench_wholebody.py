@@ -9,7 +9,8 @@ arm joints on the locked torso), all in one process:
    of them spread by farthest-point sampling: the whole chain's own reach, low and far
    targets included, in front of the pelvis on the hand's side (:data:`FRONT`);
 2. a database of every movement between them and from the rest posture (``build-db``'s
-   ``pairs``, with ``--balance-margin``), its primitives and their VAF(K);
+   ``pairs``, with ``--balance-margin``), every movement's status, its smallest CoM and ZMP
+   margins over the samples (pinocchio on the full model), its primitives and their VAF(K);
 3. the reachable workspace: reach queries (Gauss-Newton, with the same balance margin) from
    the chain's rest posture to every point of one grid in the pelvis's frame, ``--step`` m
    apart, over the box that holds both chains' balanced hand positions; a point counts when
@@ -34,6 +35,7 @@ import numpy as np
 
 from primopt.arm import ArmModel, ArmSpec
 from primopt.balance.check import FullRobot, com_margin
+from primopt.balance.standing import StandingBalance
 from primopt.balance.support import support_polygon
 from primopt.database import read_database
 from primopt.primitives import extract, rank
@@ -116,6 +118,8 @@ def bench_chain(
     build_s = time.perf_counter() - start
     db = read_database(path)
     done = np.flatnonzero(db.converged)
+    standing = StandingBalance(arm, args.balance_margin)  # pinocchio on the full URDF
+    checks = [standing.report(db.t[i], db.q[i].T) for i in range(db.movements)]
     k = min(12, rank(np.stack([db.q[i] - db.q0[i][:, None] for i in done])))
     primitives = extract([path], k_max=k)
     balance = ReachSettings(k=k, balance_margin=args.balance_margin)
@@ -129,6 +133,7 @@ def bench_chain(
     ok = [r for r in results if r.status == "ok"]
     return {
         "chain": chain,
+        "robot": Path(args.model).stem,
         "joints": arm.n,
         "base_frame": arm.base_frame,
         "targets": targets.tolist(),
@@ -137,6 +142,9 @@ def bench_chain(
         "converged": int(np.count_nonzero(db.converged)),
         "failures": {int(i): str(db.status[i]) for i in np.flatnonzero(~db.converged)},
         "build_s": build_s,
+        "db_com_margin_min_m": min(c.com_margin_m for c in checks),
+        "db_zmp_margin_min_m": min(c.zmp_margin_m for c in checks),
+        "db_final_error_max_m": float(db.final_error_m.max()),
         "k": k,
         "vaf": [float(v) for v in primitives.vaf[:k]],
         "grid_points": len(grid),
@@ -188,12 +196,16 @@ def main() -> None:
     if not set(chains) <= set(CHAINS):
         parser.error(f"--chains {args.chains}: a comma-separated list of {', '.join(CHAINS)}")
     rows = [bench_chain(chain, out, grid, args) for chain in chains]
-    print("| chain | n | movements converged | K | VAF(K) % | grid ok | reach ms (median) |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "| chain | n | movements converged | CoM / ZMP margin min (m) | K | VAF(K) % | grid ok "
+        "| reach ms (median) |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         vaf = ", ".join(f"{100 * v:.2f}" for v in r["vaf"])
         print(
-            f"| {r['chain']} | {r['joints']} | {r['converged']}/{r['movements']} | {r['k']} | "
+            f"| {r['chain']} | {r['joints']} | {r['converged']}/{r['movements']} | "
+            f"{r['db_com_margin_min_m']:.4f} / {r['db_zmp_margin_min_m']:.4f} | {r['k']} | "
             f"{vaf} | {r['grid_ok']}/{r['grid_points']} | {r['reach_ms_median_ok'] or 0:.1f} |"
         )
     summary = {
