@@ -149,6 +149,7 @@ def bench_chain(
         "vaf": [float(v) for v in primitives.vaf[:k]],
         "grid_points": len(grid),
         "grid_ok": len(ok),
+        "grid_ok_index": [i for i, r in enumerate(results) if r.status == "ok"],
         "zmp_margin_min_ok": min((r.balance["zmp_margin_m"] for r in ok), default=None),
         "reach_ms_median_ok": float(np.median([r.solve_ms for r in ok])) if ok else None,
         "com_margin_min_ok": min((r.balance["com_margin_m"] for r in ok), default=None),
@@ -228,6 +229,10 @@ def main() -> None:
         summary["workspace_ratio"] = ratio
         summary["reach_ms_ratio"] = whole["reach_ms_median_ok"] / alone["reach_ms_median_ok"]
         summary["targets_beyond_arm"] = len(beyond)
+        # grid points the whole chain answers ok and the arm alone does not
+        gained = set(whole["grid_ok_index"]) - set(alone["grid_ok_index"])
+        print(f"grid points ok with torso+arm, not with the arm alone: {len(gained)}")
+        summary["grid_ok_beyond_arm"] = len(gained)
     print(json.dumps(summary))
 
 
