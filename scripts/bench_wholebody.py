@@ -1,14 +1,16 @@
-"""Whole-body benchmark: TALOS's torso+arm chain with balance against its arm alone.
+"""Whole-body benchmark: a humanoid's torso+arm chain with balance against its arm alone.
 
-For each chain of TALOS's right hand (``--chain torso+arm``: 9 joints from the pelvis, and
-``--chain arm``: the 7 arm joints on the locked torso), all in one process:
+For each chain of the robot's hand (``--model``, ``--tip-frame``; default TALOS's right
+hand; ``--chain torso+arm``: TALOS's 9 joints from the pelvis, and ``--chain arm``: its 7
+arm joints on the locked torso), all in one process:
 
 1. the task targets: the hand positions of random balanced postures (the whole robot's CoM
    at least ``--target-margin`` inside the feet, pinocchio on the full model), ``--targets``
    of them spread by farthest-point sampling: the whole chain's own reach, low and far
    targets included, in front of the pelvis on the hand's side (:data:`FRONT`);
 2. a database of every movement between them and from the rest posture (``build-db``'s
-   ``pairs``, with ``--balance-margin``), its primitives and their VAF(K);
+   ``pairs``, with ``--balance-margin``), every movement's status, its smallest CoM and ZMP
+   margins over the samples (pinocchio on the full model), its primitives and their VAF(K);
 3. the reachable workspace: reach queries (Gauss-Newton, with the same balance margin) from
    the chain's rest posture to every point of one grid in the pelvis's frame, ``--step`` m
    apart, over the box that holds both chains' balanced hand positions; a point counts when
@@ -17,6 +19,8 @@ For each chain of TALOS's right hand (``--chain torso+arm``: 9 joints from the p
 Prints tables and one JSON line.
 
     python scripts/bench_wholebody.py --samples 21 --targets 8 --step 0.1 --out out/wholebody
+    python scripts/bench_wholebody.py --model g1_description/urdf/g1_29dof_rev_1_0.urdf \
+        --tip-frame right_wrist_yaw_link --targets 4 --out out/wholebody_g1
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ import numpy as np
 
 from primopt.arm import ArmModel, ArmSpec
 from primopt.balance.check import FullRobot, com_margin
+from primopt.balance.standing import StandingBalance
 from primopt.balance.support import support_polygon
 from primopt.database import read_database
 from primopt.primitives import extract, rank
@@ -41,6 +46,7 @@ from primopt.tasks.grids import Grid
 from primopt.tasks.placement import unreachable
 from primopt.tasks.sequence import make_plan
 
+#: The default robot: TALOS's URDF under example-robot-data's robots folder, and its hand.
 URDF = "talos_data/robots/talos_full_v2.urdf"
 TIP = "gripper_right_base_link"
 CHAINS = ("torso+arm", "arm")
@@ -49,11 +55,15 @@ CHAINS = ("torso+arm", "arm")
 FRONT = (0.25, 0.05)
 
 
-def talos(chain: str) -> ArmModel:
-    robots = importlib.metadata.distribution("example-robot-data").locate_file(
-        "cmeel.prefix/share/example-robot-data/robots"
-    )
-    return ArmSpec.resolve(str(Path(robots) / URDF), tip_frame=TIP, chain=chain).load()
+def humanoid(model: str, tip_frame: str, chain: str) -> ArmModel:
+    """The ``chain`` to ``tip_frame`` of ``model`` (a URDF path, or one under the robots folder)."""
+    path = Path(model)
+    if not path.is_file():
+        robots = importlib.metadata.distribution("example-robot-data").locate_file(
+            "cmeel.prefix/share/example-robot-data/robots"
+        )
+        path = Path(robots) / model
+    return ArmSpec.resolve(str(path), tip_frame=tip_frame, chain=chain).load()
 
 
 def to_pelvis(arm: ArmModel) -> tuple[np.ndarray, np.ndarray]:
@@ -91,7 +101,7 @@ def bench_chain(
     chain: str, out: Path, grid: np.ndarray, args: argparse.Namespace
 ) -> dict[str, object]:
     """Build, extract and query one chain; ``grid`` (G, 3) m in the pelvis frame."""
-    arm = talos(chain)
+    arm = humanoid(args.model, args.tip_frame, chain)
     rotation, origin = to_pelvis(arm)
     hands = balanced_hands(arm, args.target_margin, args.draws, args.seed)
     targets = (spread(hands, args.targets) - origin) @ rotation  # in the arm's base frame
@@ -99,7 +109,7 @@ def bench_chain(
     spec = arm.spec
     config = SynthesisConfig(model=spec, settings=settings, balance_margin=args.balance_margin)
     plan = make_plan(Grid("balanced", targets), "pairs", arm.rest_posture)
-    path = out / f"talos_{chain.replace('+', '_')}.h5"
+    path = out / f"{Path(args.model).stem}_{chain.replace('+', '_')}.h5"
     start = time.perf_counter()
     if not args.reuse:
         path.unlink(missing_ok=True)
@@ -108,6 +118,8 @@ def bench_chain(
     build_s = time.perf_counter() - start
     db = read_database(path)
     done = np.flatnonzero(db.converged)
+    standing = StandingBalance(arm, args.balance_margin)  # pinocchio on the full URDF
+    checks = [standing.report(db.t[i], db.q[i].T) for i in range(db.movements)]
     k = min(12, rank(np.stack([db.q[i] - db.q0[i][:, None] for i in done])))
     primitives = extract([path], k_max=k)
     balance = ReachSettings(k=k, balance_margin=args.balance_margin)
@@ -121,6 +133,7 @@ def bench_chain(
     ok = [r for r in results if r.status == "ok"]
     return {
         "chain": chain,
+        "robot": Path(args.model).stem,
         "joints": arm.n,
         "base_frame": arm.base_frame,
         "targets": targets.tolist(),
@@ -129,10 +142,14 @@ def bench_chain(
         "converged": int(np.count_nonzero(db.converged)),
         "failures": {int(i): str(db.status[i]) for i in np.flatnonzero(~db.converged)},
         "build_s": build_s,
+        "db_com_margin_min_m": min(c.com_margin_m for c in checks),
+        "db_zmp_margin_min_m": min(c.zmp_margin_m for c in checks),
+        "db_final_error_max_m": float(db.final_error_m.max()),
         "k": k,
         "vaf": [float(v) for v in primitives.vaf[:k]],
         "grid_points": len(grid),
         "grid_ok": len(ok),
+        "grid_ok_index": [i for i, r in enumerate(results) if r.status == "ok"],
         "zmp_margin_min_ok": min((r.balance["zmp_margin_m"] for r in ok), default=None),
         "reach_ms_median_ok": float(np.median([r.solve_ms for r in ok])) if ok else None,
         "com_margin_min_ok": min((r.balance["com_margin_m"] for r in ok), default=None),
@@ -144,6 +161,8 @@ def bench_chain(
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--model", default=URDF, help="URDF (path, or under example-robot-data)")
+    parser.add_argument("--tip-frame", default=TIP, help="the hand frame of --model")
     parser.add_argument("--samples", type=int, default=21)
     parser.add_argument("--targets", type=int, default=8)
     parser.add_argument("--draws", type=int, default=3000)
@@ -168,7 +187,8 @@ def main() -> None:
     # one grid in the pelvis frame over both chains' balanced hand positions
     boxes = []
     for chain in CHAINS:
-        boxes.append(balanced_hands(talos(chain), args.balance_margin, args.draws, args.seed))
+        arm = humanoid(args.model, args.tip_frame, chain)
+        boxes.append(balanced_hands(arm, args.balance_margin, args.draws, args.seed))
     every = np.vstack(boxes)
     lo, hi = np.floor(every.min(0) / args.step), np.ceil(every.max(0) / args.step)
     axes = [np.arange(a, b + 1) * args.step for a, b in zip(lo, hi, strict=True)]
@@ -177,16 +197,22 @@ def main() -> None:
     if not set(chains) <= set(CHAINS):
         parser.error(f"--chains {args.chains}: a comma-separated list of {', '.join(CHAINS)}")
     rows = [bench_chain(chain, out, grid, args) for chain in chains]
-    print("| chain | n | movements converged | K | VAF(K) % | grid ok | reach ms (median) |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "| chain | n | movements converged | CoM / ZMP margin min (m) | K | VAF(K) % | grid ok "
+        "| reach ms (median) |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         vaf = ", ".join(f"{100 * v:.2f}" for v in r["vaf"])
         print(
-            f"| {r['chain']} | {r['joints']} | {r['converged']}/{r['movements']} | {r['k']} | "
+            f"| {r['chain']} | {r['joints']} | {r['converged']}/{r['movements']} | "
+            f"{r['db_com_margin_min_m']:.4f} / {r['db_zmp_margin_min_m']:.4f} | {r['k']} | "
             f"{vaf} | {r['grid_ok']}/{r['grid_points']} | {r['reach_ms_median_ok'] or 0:.1f} |"
         )
     summary = {
         "benchmark": "wholebody",
+        "model": args.model,
+        "tip_frame": args.tip_frame,
         "samples": args.samples,
         "balance_margin_m": args.balance_margin,
         "step_m": args.step,
@@ -194,7 +220,7 @@ def main() -> None:
     }
     if len(rows) == 2:  # both chains: the whole chain against the arm alone
         whole, alone = rows
-        arm_only = talos("arm")
+        arm_only = humanoid(args.model, args.tip_frame, "arm")
         rotation, origin = to_pelvis(arm_only)
         beyond = unreachable(arm_only, (np.array(whole["targets_pelvis"]) - origin) @ rotation)
         ratio = whole["grid_ok"] / max(alone["grid_ok"], 1)
@@ -203,6 +229,10 @@ def main() -> None:
         summary["workspace_ratio"] = ratio
         summary["reach_ms_ratio"] = whole["reach_ms_median_ok"] / alone["reach_ms_median_ok"]
         summary["targets_beyond_arm"] = len(beyond)
+        # grid points the whole chain answers ok and the arm alone does not
+        gained = set(whole["grid_ok_index"]) - set(alone["grid_ok_index"])
+        print(f"grid points ok with torso+arm, not with the arm alone: {len(gained)}")
+        summary["grid_ok_beyond_arm"] = len(gained)
     print(json.dumps(summary))
 
 
