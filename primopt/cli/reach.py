@@ -171,9 +171,10 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
     Primitives of recorded people (every source a recorded database) get the human-like
     choice of docs/reach.md when the prior is on: the prior movement's hand path (its bow
     scaled by :data:`primopt.reach.defaults.HUMAN_REFERENCE_BOW`), w = 0.1 m (paper
-    objective), :data:`primopt.reach.prior.RECORDED_SCALES` and the joint range the
-    recorded people used (:class:`primopt.reach.joint_range.JointRange`, when their databases
-    are readable); others the paper's line.
+    objective), :data:`primopt.reach.prior.RECORDED_SCALES`, the joint range the recorded
+    people used (:class:`primopt.reach.joint_range.JointRange`) and, for that reference, their
+    pace (:class:`primopt.reach.pace.Pace`; both when their databases are readable); others
+    the paper's line.
     """
     from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT, HUMAN_REFERENCE_BOW
     from primopt.reach.prior import RECORDED_SCALES
@@ -184,15 +185,19 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
     if weight is None and human and reference == "prior" and args.objective == "paper":
         weight = HUMAN_PRIOR_WEIGHT
     scales = args.prior_scales or (RECORDED_SCALES if human else None)
-    joint_range = None
+    joint_range = timing = None
     if human:
         from primopt.reach.joint_range import JointRange
+        from primopt.reach.pace import Pace
 
         recorded = JointRange.from_sources(primitives.sources)
         joint_range = None if recorded is None else recorded.bounds
+        pace = Pace.from_sources(primitives.sources) if reference == "prior" else None
+        timing = None if pace is None else pace.profile
     return {
         "reference": reference,
         "reference_bow": HUMAN_REFERENCE_BOW if human and reference == "prior" else 1.0,
+        "reference_timing": timing,
         "prior_weight": weight,
         "prior_scales": scales,
         "joint_range": joint_range,

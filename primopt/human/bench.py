@@ -501,6 +501,7 @@ def _folds(
     from primopt.reach.baselines import ProMPBaseline
     from primopt.reach.joint_range import JointRange
     from primopt.reach.likeness import LikenessRanges, measures, report
+    from primopt.reach.pace import Pace
     from primopt.reach.prior import WeightPrior
     from primopt.reach.reacher import ReachSettings
 
@@ -519,11 +520,14 @@ def _folds(
         common = {"k": k, "ipopt_compile": not grasp}
         # the training people's joint range, as reach takes it from recorded primitives' sources
         used = JointRange.of_paths(q[train], f"{len(train)} training movements").bounds
+        # and their pace, so the left-out person's movements are never in it
+        pace = Pace.of_paths(db.hand[train], f"{len(train)} training movements").profile
         settings = {
             "human": ReachSettings(
                 **common,
                 reference="prior",
                 reference_bow=HUMAN_REFERENCE_BOW,
+                reference_timing=pace,
                 prior_weight=prior_weight,
                 prior_scales=scales,
                 start_offset=start_offset,

@@ -15,10 +15,14 @@ May use: numpy, :mod:`primopt.errors`, :mod:`primopt.database`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from primopt.errors import InputError, PrimoptError
+
+if TYPE_CHECKING:
+    from primopt.database import Database
 
 #: How far beyond the recorded range a joint may go, rad (5 deg).
 RANGE_MARGIN_RAD = float(np.radians(5.0))
@@ -55,21 +59,11 @@ class JointRange:
 
         None when none of them can be read (no range is then imposed).
         """
-        from primopt.database import read_database
-
-        paths, names = [], []
-        for source in sources:
-            try:
-                db = read_database(str(source.get("path", "")))
-            except (PrimoptError, OSError):
-                continue
-            paths.append(db.q[db.converged])
-            names.append(str(source.get("path", "")).rsplit("/", 1)[-1])
-        paths = [p for p in paths if len(p)]
-        if not paths:
+        found = source_databases(sources)
+        if not found:
             return None
-        q = np.concatenate(paths)
-        return cls.of_paths(q, f"{len(q)} source movements of {', '.join(names)}")
+        q = np.concatenate([db.q[db.converged] for db, _ in found])
+        return cls.of_paths(q, f"{len(q)} source movements of {', '.join(n for _, n in found)}")
 
     @property
     def lower(self) -> np.ndarray:
@@ -80,3 +74,22 @@ class JointRange:
     def upper(self) -> np.ndarray:
         """The upper bounds (n,) rad."""
         return np.array([hi for _, hi in self.bounds])
+
+
+def source_databases(sources: list[dict[str, object]]) -> list[tuple[Database, str]]:
+    """The readable source databases a primitives file lists, with converged movements.
+
+    Each with its file name; the unreadable are skipped.
+    """
+    from primopt.database import read_database
+
+    found = []
+    for source in sources:
+        path = str(source.get("path", ""))
+        try:
+            db = read_database(path)
+        except (PrimoptError, OSError):
+            continue
+        if np.any(db.converged):
+            found.append((db, path.rsplit("/", 1)[-1]))
+    return found

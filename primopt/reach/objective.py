@@ -25,7 +25,8 @@ form is derived from them:
 
 A new term of the objective is written here, in each form, and nowhere else.
 
-May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.solvers`.
+May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.solvers`,
+:mod:`primopt.reach.pace`.
 """
 
 from __future__ import annotations
@@ -38,12 +39,15 @@ import numpy as np
 
 from primopt.arm import ArmModel
 from primopt.errors import InputError
+from primopt.reach.pace import check_profile
 from primopt.solvers import QuadraticPrior
 
 #: The objectives: the paper's smoothed sum of distances, or the sum of squared distances.
 OBJECTIVES = ("paper", "squared")
 #: The reference paths: the minimum-jerk straight line, or the prior mean's hand path.
 REFERENCES = ("min-jerk", "prior")
+#: The smallest length share of a re-timed path's step (a zero step stays zero), 1.
+_TINY = 1e-12
 #: The loss of the generic solver (:data:`primopt.solvers.LOSSES`) of each objective.
 LOSS = {"paper": "norm", "squared": "squared"}
 
@@ -84,6 +88,10 @@ class ReachObjective:
         How much of the start hand path's departure from its own minimum-jerk chord the
         reference keeps, in [0, 1] (1: the path as it is; the ``min-jerk`` reference's start
         is its chord, which this leaves unchanged).
+    timing
+        The covered fraction of its own length (J,) at which the reference is at each sample
+        (:class:`primopt.reach.pace.Pace`): the reference re-timed along its arc length; None
+        keeps its own timing.
     """
 
     kind: str
@@ -92,6 +100,7 @@ class ReachObjective:
     reference: str = "min-jerk"
     prior_scale: np.ndarray | None = None
     bow: float = 1.0
+    timing: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         check_terms(self.kind, self.eps, self.reference)
@@ -108,6 +117,12 @@ class ReachObjective:
                 raise InputError("prior_scale", scale.shape, "K finite weights >= 0")
             scale.flags.writeable = False
             object.__setattr__(self, "prior_scale", scale)
+        if self.timing is not None:
+            timing = check_profile(self.timing).copy()
+            if len(timing) != len(shape):
+                raise InputError("timing", len(timing), f"{len(shape)} samples, as the profile")
+            timing.flags.writeable = False
+            object.__setattr__(self, "timing", timing)
 
     @property
     def loss(self) -> str:
@@ -138,20 +153,43 @@ class ReachObjective:
         (``start`` = ``end`` = H_1); the prior's, the prior mean's hand path with its end
         error spread along the same profile (``start`` that path, ``end`` its last point),
         its departure from its chord c_j = h_1 + s(tau_j) (h_J - h_1) scaled by :attr:`bow`:
-        c + bow (h - c).
+        c + bow (h - c). With a :attr:`timing`, that path is re-timed along its arc length:
+        sample j is where the path has covered timing_j of its length (:meth:`retimed`).
         """
         start = np.asarray(start, dtype=float)
         if start.ndim == 2 and self.bow != 1.0:
             chord = start[0] + np.outer(self.shape, start[-1] - start[0])
             start = chord + self.bow * (start - chord)
-        return start + np.outer(self.shape, target - end)
+        ref = start + np.outer(self.shape, target - end)
+        return ref if self.timing is None else self.retimed(ref.T).T
 
     def reference_expr(self, start: ca.MX, end: ca.MX, target: ca.MX) -> ca.MX:
         """:meth:`reference_path` as a CasADi expression, (3, J): ``start`` (3, J), ``end`` (3,)."""
         if self.bow != 1.0:
             chord = start[:, 0] + (start[:, -1] - start[:, 0]) @ ca.DM(self.shape).T
             start = chord + self.bow * (start - chord)
-        return start + (target - end) @ ca.DM(self.shape).T
+        ref = start + (target - end) @ ca.DM(self.shape).T
+        return ref if self.timing is None else self.retimed(ref)
+
+    def retimed(self, path):
+        """A path (3, J) m re-timed to :attr:`timing` along its arc length, (3, J) m.
+
+        Piecewise-linear in the arc length: with c_i the covered fraction at sample i, the
+        point at fraction p is g_1 + sum_i clip((p - c_i) / (c_{i+1} - c_i), 0, 1)
+        (g_{i+1} - g_i). ``path`` numbers or a CasADi expression (then the result is one).
+        """
+        steps = path[:, 1:] - path[:, :-1]  # (3, J - 1)
+        p = self.timing[:, None]  # (J, 1)
+        if isinstance(path, np.ndarray):
+            length = np.linalg.norm(steps, axis=0)
+            share = length / max(float(np.sum(length)), _TINY)
+            ramp = np.clip((p - (np.cumsum(share) - share)) / (share + _TINY), 0.0, 1.0)
+            return path[:, :1] + steps @ ramp.T
+        length = ca.sqrt(ca.sum1(steps**2))  # (1, J - 1)
+        share = length / ca.fmax(ca.sum2(length), _TINY)
+        low = ca.repmat(ca.cumsum(share.T).T - share, len(p), 1)
+        ramp = (ca.repmat(ca.DM(p), 1, share.shape[1]) - low) / (ca.repmat(share, len(p), 1) + _TINY)
+        return ca.repmat(path[:, 0], 1, len(p)) + steps @ ca.fmin(ca.fmax(ramp, 0.0), 1.0).T
 
     # -------------------------------------------------------------------- plain evaluation
     def path_cost(self, hand: np.ndarray, ref: np.ndarray) -> float:

@@ -87,7 +87,7 @@ May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
 :mod:`primopt.reach.orientation`, :mod:`primopt.handpose`, :mod:`primopt.reach.defaults`,
 :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`, :mod:`primopt.tasks.placement`,
-:mod:`primopt.reach.joint_range`,
+:mod:`primopt.reach.joint_range`, :mod:`primopt.reach.pace`,
 :mod:`primopt.balance` (the CoM rows and their check),
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
@@ -116,6 +116,7 @@ from primopt.reach.clearance import ROUNDS as CLEARANCE_ROUNDS
 from primopt.reach.defaults import PRIOR_WEIGHTS
 from primopt.reach.ipopt import ReachNLP
 from primopt.reach.joint_range import JointRange
+from primopt.reach.pace import Pace, check_profile
 from primopt.reach.kinematics import ReachKinematics, ReachModel
 from primopt.reach.likeness import LikenessRanges, report
 from primopt.reach.objective import OBJECTIVES, REFERENCES, ReachObjective, check_terms
@@ -193,6 +194,12 @@ class ReachSettings:
         :data:`primopt.reach.defaults.HUMAN_REFERENCE_BOW` (the CLI's default on their
         primitives), how much people's measured fingertip departs from its chord over what
         the model's hand does at their recorded angles (docs/reach.md).
+    reference_timing
+        The covered fraction of its own length at which the reference is at each normalised
+        sample, nondecreasing from 0 to 1 (:class:`primopt.reach.pace.Pace`'s ``profile``,
+        resampled to the primitives' samples), or None: the reference keeps its own timing.
+        For recorded people (the CLI's default on their primitives) the median pace of their
+        measured hand paths (docs/reach.md).
     start_offset
         Fit the prior with the primitives' groups when they carry two or more
         (:attr:`primopt.primitives.Primitives.groups`, the people of recorded sources), so that
@@ -251,6 +258,7 @@ class ReachSettings:
     prior_weight: float | None = None
     reference: str = "min-jerk"
     reference_bow: float = 1.0
+    reference_timing: tuple[float, ...] | None = None
     prior_scales: tuple[float, float, float] | None = None
     start_offset: bool = True
     fallback: bool = True
@@ -295,6 +303,9 @@ class ReachSettings:
             object.__setattr__(self, "prior_scales", tuple(float(v) for v in scales))
         if self.joint_range is not None:
             object.__setattr__(self, "joint_range", JointRange(self.joint_range).bounds)
+        if self.reference_timing is not None:
+            timing = check_profile(self.reference_timing, "reference_timing")
+            object.__setattr__(self, "reference_timing", tuple(timing.tolist()))
 
 
 @dataclass
@@ -479,6 +490,7 @@ class Reacher:
             s.reference,
             self.prior_scale,
             s.reference_bow,
+            None if s.reference_timing is None else Pace(s.reference_timing).at(j),
         )
         alpha = ca.SX.sym("alpha", k)
         par = ca.SX.sym("p", n + 3 + (0 if self.prior is None else k))
