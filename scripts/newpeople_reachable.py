@@ -19,9 +19,9 @@ import json
 
 import numpy as np
 import pinocchio as pin
+from bench_newpeople import recorded_ranges
 from scipy.optimize import least_squares
 
-from bench_newpeople import recorded_ranges
 from primopt.primitives import load_primitives
 
 #: The check's widening of the recorded range, deg.
@@ -30,8 +30,15 @@ MARGIN_DEG = 10.0
 REACHED_M = 1e-4
 
 
-def nearest(urdf: str, box: np.ndarray, q0: np.ndarray, target: np.ndarray, starts: int,
-            samples: int, rng: np.random.Generator) -> tuple[float, float, np.ndarray]:
+def nearest(
+    urdf: str,
+    box: np.ndarray,
+    q0: np.ndarray,
+    target: np.ndarray,
+    starts: int,
+    samples: int,
+    rng: np.random.Generator,
+) -> tuple[float, float, np.ndarray]:
     """(least-squares nearest distance m, sampled nearest distance m, its posture (6,) rad)."""
     model = pin.buildModelFromUrdf(urdf)
     data = model.createData()
@@ -45,12 +52,15 @@ def nearest(urdf: str, box: np.ndarray, q0: np.ndarray, target: np.ndarray, star
     guesses = [np.clip(q0, lo, hi)] + list(rng.uniform(lo, hi, (starts, len(lo))))
     best, best_q = np.inf, q0
     for g in guesses:
-        fit = least_squares(lambda q: hand(q) - target, g, bounds=(lo, hi), xtol=1e-12,
-                            ftol=1e-12, gtol=1e-12)
+        fit = least_squares(
+            lambda q: hand(q) - target, g, bounds=(lo, hi), xtol=1e-12, ftol=1e-12, gtol=1e-12
+        )
         d = float(np.linalg.norm(hand(fit.x) - target))
         if d < best:
             best, best_q = d, fit.x
-    sampled = min(float(np.linalg.norm(hand(q) - target)) for q in rng.uniform(lo, hi, (samples, len(lo))))
+    sampled = min(
+        float(np.linalg.norm(hand(q) - target)) for q in rng.uniform(lo, hi, (samples, len(lo)))
+    )
     return best, sampled, best_q
 
 
@@ -65,9 +75,16 @@ def main() -> None:
     args = parser.parse_args()
     rng = np.random.default_rng(args.seed)
     model = pin.buildModelFromUrdf(args.urdf)
-    recorded = recorded_ranges(load_primitives(args.primitives)) + np.radians([-MARGIN_DEG, MARGIN_DEG])
-    box = np.stack([np.maximum(recorded[:, 0], model.lowerPositionLimit),
-                    np.minimum(recorded[:, 1], model.upperPositionLimit)], axis=1)
+    recorded = recorded_ranges(load_primitives(args.primitives)) + np.radians(
+        [-MARGIN_DEG, MARGIN_DEG]
+    )
+    box = np.stack(
+        [
+            np.maximum(recorded[:, 0], model.lowerPositionLimit),
+            np.minimum(recorded[:, 1], model.upperPositionLimit),
+        ],
+        axis=1,
+    )
     print("box (deg):", np.degrees(box).round(1).tolist())
     unreached = 0
     for i, task in enumerate(json.load(open(args.tasks))):
@@ -77,8 +94,10 @@ def main() -> None:
             unreached += 1
             at = [f"{v:.1f}" for v in np.degrees(q)]
             print(f"#{i}: nearest {1e3 * d:.1f} mm (sampled {1e3 * sampled:.1f} mm), at {at} deg")
-    print(f"{unreached} of {i + 1} targets not reachable inside the box (least squares from "
-          f"{args.starts + 1} starts; nearest > {1e3 * REACHED_M:.1f} mm)")
+    print(
+        f"{unreached} of {i + 1} targets not reachable inside the box (least squares from "
+        f"{args.starts + 1} starts; nearest > {1e3 * REACHED_M:.1f} mm)"
+    )
 
 
 if __name__ == "__main__":

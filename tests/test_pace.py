@@ -50,7 +50,9 @@ def test_bad_paths_are_refused():
     with pytest.raises(InputError, match="hand"):
         Pace.of_paths(np.zeros((2, 3, 5)), "still")
     with pytest.raises(InputError, match="timing"):
-        ReachObjective("paper", 1e-4, np.linspace(0, 1, 5), "prior", None, 1.0, np.linspace(0, 1, 4))
+        ReachObjective(
+            "paper", 1e-4, np.linspace(0, 1, 5), "prior", None, 1.0, np.linspace(0, 1, 4)
+        )
 
 
 def test_the_reference_is_retimed_along_its_arc_length_in_both_forms():

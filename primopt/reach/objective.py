@@ -188,7 +188,9 @@ class ReachObjective:
         length = ca.sqrt(ca.sum1(steps**2))  # (1, J - 1)
         share = length / ca.fmax(ca.sum2(length), _TINY)
         low = ca.repmat(ca.cumsum(share.T).T - share, len(p), 1)
-        ramp = (ca.repmat(ca.DM(p), 1, share.shape[1]) - low) / (ca.repmat(share, len(p), 1) + _TINY)
+        ramp = (ca.repmat(ca.DM(p), 1, share.shape[1]) - low) / (
+            ca.repmat(share, len(p), 1) + _TINY
+        )
         return ca.repmat(path[:, 0], 1, len(p)) + steps @ ca.fmin(ca.fmax(ramp, 0.0), 1.0).T
 
     # -------------------------------------------------------------------- plain evaluation

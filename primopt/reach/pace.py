@@ -67,7 +67,9 @@ class Pace:
         if not found:
             return None
         hand = np.concatenate([db.hand[db.converged] for db, _ in found])
-        return cls.of_paths(hand, f"{len(hand)} source movements of {', '.join(n for _, n in found)}")
+        return cls.of_paths(
+            hand, f"{len(hand)} source movements of {', '.join(n for _, n in found)}"
+        )
 
     def at(self, samples: int) -> np.ndarray:
         """The profile at ``samples`` evenly spaced normalised times (linear interpolation)."""

@@ -116,11 +116,11 @@ from primopt.reach.clearance import ROUNDS as CLEARANCE_ROUNDS
 from primopt.reach.defaults import PRIOR_WEIGHTS
 from primopt.reach.ipopt import ReachNLP
 from primopt.reach.joint_range import JointRange
-from primopt.reach.pace import Pace, check_profile
 from primopt.reach.kinematics import ReachKinematics, ReachModel
 from primopt.reach.likeness import LikenessRanges, report
 from primopt.reach.objective import OBJECTIVES, REFERENCES, ReachObjective, check_terms
 from primopt.reach.orientation import OrientationRows
+from primopt.reach.pace import Pace, check_profile
 from primopt.reach.prior import DEFAULT_SCALES, WeightPrior
 from primopt.reach.problem import ReachData, ReachProblem, joined_rows
 from primopt.scene.bodies import ArmBodies
