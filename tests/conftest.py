@@ -128,8 +128,9 @@ def built_once(
     Under pytest-xdist every worker has its own session, so a session fixture would build its
     database once per worker: the folder lives in the run's base temporary folder, which the
     workers share (``getbasetemp().parent`` for a worker), and the first worker to ask builds
-    it under an exclusive lock while the others wait and then only read it. A build that fails
-    leaves no ``.built`` mark, and the next asker builds again.
+    it under an exclusive lock (a private folder, mode 0700, as the compile cache must be) while
+    the others wait and then only read it. A build that fails leaves no ``.built`` mark, and
+    the next asker builds again.
     """
     root = tmp_path_factory.getbasetemp()
     if os.environ.get("PYTEST_XDIST_WORKER"):
@@ -138,7 +139,7 @@ def built_once(
     with open(root / f"shared_{name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not (folder / ".built").is_file():
-            folder.mkdir(exist_ok=True)
+            folder.mkdir(mode=0o700, exist_ok=True)
             build(folder)
             (folder / ".built").touch()
     return folder
