@@ -116,6 +116,10 @@ class Movement:
         For a standing robot's movement, its balance check
         (:meth:`primopt.balance.check.BalanceReport.to_dict`: ``com_margin_m``,
         ``zmp_margin_m``, ``balance_margin_m``); None otherwise.
+    clearance
+        For a movement among obstacles, its clearance check
+        (:meth:`primopt.reach.clearance.PathCheck.report`: ``clearance_m``,
+        ``min_clearance_m``, ``min_self_clearance_m`` and where); None otherwise.
     """
 
     task: Task
@@ -131,6 +135,7 @@ class Movement:
     solve_s: float
     final_error_m: float
     balance: dict[str, float] | None = None
+    clearance: dict[str, object] | None = None
 
     @property
     def converged(self) -> bool:

@@ -441,6 +441,21 @@ class PathCheck:
             )
         return out[0], out[1]
 
+    def report(self, asked: AskedClearance, path: np.ndarray) -> tuple[dict[str, object], bool]:
+        """The clearance keys of a movement ``path`` (J, n) rad and whether it keeps ``asked``.
+
+        The keys: what was asked (:meth:`AskedClearance.to_dict`), ``min_clearance_m`` and
+        ``min_clearance_at``, ``min_self_clearance_m`` and ``min_self_clearance_at`` (None for a
+        kind without pairs), by :meth:`nearest`.
+        """
+        keys: dict[str, object] = asked.to_dict()
+        clear = True
+        for name, found in zip(("min_clearance", "min_self_clearance"), self.nearest(path)):
+            keys[f"{name}_m"] = None if found is None else found.distance_m
+            keys[f"{name}_at"] = None if found is None else found.to_dict()
+            clear = clear and (found is None or found.distance_m >= asked.clearance_m)
+        return keys, clear
+
 
 def require_clear(
     bodies: ArmBodies,

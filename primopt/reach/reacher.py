@@ -1020,15 +1020,7 @@ class _QueryClearance:
 
     def checked(self, result: ReachResult) -> ReachResult:
         """``result`` with its checked clearances; an ``ok`` that comes nearer is ``failed``."""
-        near, near_self = self.check.nearest(result.q)
-        c = self.asked.clearance_m
-        keys: dict[str, object] = self.asked.to_dict()
-        clear = True
-        for name, found in (("min_clearance", near), ("min_self_clearance", near_self)):
-            keys[f"{name}_m"] = None if found is None else found.distance_m
-            keys[f"{name}_at"] = None if found is None else found.to_dict()
-            clear = clear and (found is None or found.distance_m >= c)
-        result.clearance = keys
+        result.clearance, clear = self.check.report(self.asked, result.q)
         if result.status == "ok" and not clear:
             result.status = "failed"
         return result

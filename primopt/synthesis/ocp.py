@@ -20,11 +20,18 @@ once for both) with the asked orientation as 9 more parameters; a solve is pre-c
 the reach's pose IK (:func:`primopt.handpose.require_pose`, which also gives the initial
 guess's end posture), and a converged movement whose end orientation (pinocchio's forward
 kinematics) is beyond the asked tolerance is ``Orientation_Missed``.
+
+A synthesizer built with obstacles (``clearance``, an
+:class:`primopt.synthesis.clearance.OptimumClearance`) keeps the whole arm the asked clearance
+from them at every collocation point (rows after the balance rows), pre-checks each task's
+start and target, and checks each converged movement by coal (``Clearance_Missed`` if it comes
+nearer).
 May use: numpy, casadi, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.ik`,
 :mod:`primopt.handpose`,
 :mod:`primopt.metrics`, :mod:`primopt.movement`, :mod:`primopt.synthesis.muscle`,
 :mod:`primopt` (the version), :mod:`primopt.codegen` (the cache of compiled NLPs),
-:mod:`primopt.balance.standing` (the CoM and ZMP rows of a standing robot).
+:mod:`primopt.balance.standing` (the CoM and ZMP rows of a standing robot),
+:mod:`primopt.synthesis.clearance` (the rows and check of an asked clearance).
 """
 
 from __future__ import annotations
@@ -45,6 +52,7 @@ from primopt.handpose import KINDS, HandOrientation, orientation_error, require_
 from primopt.ik import solve_ik
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, Movement, Task
+from primopt.synthesis.clearance import MISSED, OptimumClearance
 from primopt.synthesis.muscle import MuscleParams
 
 SCHEMES = ("trapezoidal", "hermite-simpson")
@@ -345,6 +353,10 @@ class Synthesizer:
         differences, :meth:`~primopt.balance.standing.StandingBalance.zmp_margins`), each
         movement checked by pinocchio on the full model (``Unbalanced`` if it fails); None:
         none.
+    clearance
+        Obstacles and the clearance kept from them at every collocation point (and from the
+        robot's own body if asked), each movement checked by coal (``Clearance_Missed`` if
+        it comes nearer); None: none.
     """
 
     def __init__(
@@ -355,6 +367,7 @@ class Synthesizer:
         track_weight: float | None = None,
         orientation: str | None = None,
         balance: StandingBalance | None = None,
+        clearance: OptimumClearance | None = None,
     ) -> None:
         if orientation is not None and (orientation not in KINDS or track_weight is not None):
             raise InputError(
@@ -371,6 +384,7 @@ class Synthesizer:
         self.arm, self.muscles, self.track_weight = arm, muscles, track_weight
         self.orientation = orientation
         self.balance = balance
+        self.clearance = clearance
         self.settings = settings or OCPSettings()
         self.layout = _Layout(arm.n, self.settings.points)
         self._build()
@@ -429,6 +443,9 @@ class Synthesizer:
                 ca.vec(rows.margins.map(nodes)(v["q"])),
                 ca.vec(self.balance.zmp_margins(v["q"], duration)),
             )
+        self.before_clearance = int(g.shape[0])
+        if self.clearance is not None:  # each pair's distance at the points, >= c + margins
+            g = ca.vertcat(g, self.clearance.rows(v["q"]))
         weights = ca.DM(self._quadrature())
         effort = v["u"]
         if self.arm.gravity:  # the separation principle: the static effort is not minimised
@@ -568,6 +585,8 @@ class Synthesizer:
         q0 = self.arm.check_posture("q0", task.q0, self.settings.limit_margin)
         if self.balance is not None:
             self.balance.check_start(q0)
+        if self.clearance is not None:
+            self.clearance.check_start(q0, task.target)
         p = np.concatenate([q0, task.target, [task.duration]])
         q_final = None
         if orientation is not None:
@@ -654,7 +673,11 @@ class Synthesizer:
         """
         lbg, ubg = np.zeros(self.ng), np.zeros(self.ng)
         if self.balance is not None:
-            lbg[self.equations :], ubg[self.equations :] = self.balance.margin, np.inf
+            rows = slice(self.equations, self.before_clearance)
+            lbg[rows], ubg[rows] = self.balance.margin, np.inf
+        if self.clearance is not None:
+            lbg[self.before_clearance :] = self.clearance.lower
+            ubg[self.before_clearance :] = np.inf
         lbw, ubw = self.lbw, self.ubw
         if self.arm.gravity:
             lbw, ubw = lbw.copy(), ubw.copy()
@@ -711,6 +734,11 @@ class Synthesizer:
             balance = report.to_dict()
             if status in CONVERGED_STATUSES and not report.ok:
                 status = "Unbalanced"
+        clearance = None
+        if self.clearance is not None:
+            clearance, clear = self.clearance.report(q)
+            if status in CONVERGED_STATUSES and not clear:
+                status = MISSED
         return Movement(
             task=task,
             t=np.linspace(0.0, task.duration, self.settings.samples),
@@ -725,4 +753,5 @@ class Synthesizer:
             solve_s=elapsed,
             final_error_m=error,
             balance=balance,
+            clearance=clearance,
         )
