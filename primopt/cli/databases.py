@@ -18,6 +18,7 @@ from primopt.cli.options import (
     add_balance_option,
     add_model_options,
     add_orientation_options,
+    add_scene_options,
     add_scheduler_tls,
     asked_orientation_of,
     check_reachable,
@@ -26,9 +27,10 @@ from primopt.cli.options import (
     int_in,
     number_list,
     positive_int,
+    scene_clearance,
     synthesis_config,
 )
-from primopt.cli.output import print_json
+from primopt.cli.output import clearance_words, print_json
 from primopt.errors import InputError
 from primopt.store import check_not_input
 
@@ -40,21 +42,20 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
     """Solve one energy-optimal movement."""
     from primopt.handpose import orientation_error
     from primopt.movement import Task, as_vector
-    from primopt.synthesis.ocp import Synthesizer, synthesizer
+    from primopt.synthesis.ocp import synthesizer
 
     asked = asked_orientation_of(args)  # before any loading
     config = synthesis_config(args, args.samples)
     arm = config.arm()
     _check_balance(config, arm)
+    config = scene_clearance(args, config, arm)
     q0 = arm.check_posture("--q0", args.q0)
     check_reachable(arm, as_vector("--target", args.target, 3), "--target")
     task = Task(q0, args.target, args.duration)
-    if asked is None:
-        movement, _ = synthesizer(config).solve(task)
-    else:  # the NLP with the asked kind's terminal rows; the pose pre-checked by IK first
-        muscles = config.resolved_muscles(arm)
-        solver = Synthesizer(arm, muscles, config.settings, orientation=asked.kind)
-        movement, _ = solver.solve(task, orientation=asked)
+    # with an asked orientation, the NLP with its kind's terminal rows, the pose pre-checked
+    # by IK first; with obstacles, the clearance rows, the start and target pre-checked
+    kind = None if asked is None else asked.kind
+    movement, _ = synthesizer(config, kind).solve(task, orientation=asked)
     result = {
         "status": movement.status,
         "converged": movement.converged,
@@ -67,6 +68,7 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
         "hand": movement.hand.tolist(),
         "u": movement.u.tolist(),
         **(movement.balance or {}),
+        **(movement.clearance or {}),
     }
     turned = ""
     if asked is not None:  # by pinocchio's forward kinematics of the end posture
@@ -79,7 +81,7 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
         print(
             f"{movement.status}: cost {movement.cost:.4g}, {movement.iterations} iterations, "
             f"{movement.solve_s:.2f} s, final hand error {movement.final_error_m * 1e3:.4f} mm"
-            f"{turned}" + _balance_line(movement.balance)
+            f"{turned}" + _balance_line(movement.balance) + clearance_words(movement.clearance)
         )
     return 0 if movement.converged else 1
 
@@ -90,6 +92,15 @@ def _check_balance(config: object, arm: object) -> None:
         from primopt.balance.support import support_polygon
 
         support_polygon(arm).check_margin(config.balance_margin)
+
+
+def _check_clear(config: object, arm: object, points: object) -> None:
+    """Refuse targets (and the rest posture) nearer than the clearance to the scene."""
+    from primopt.synthesis.clearance import OptimumClearance
+
+    clearance = OptimumClearance(arm, config.clearance.asked())
+    for point in points:
+        clearance.check_start(arm.rest_posture, point, "--targets")
 
 
 def _balance_line(balance: dict[str, float] | None) -> str:
@@ -127,11 +138,14 @@ def cmd_build_db(args: argparse.Namespace) -> int:
     config = synthesis_config(args, args.samples, compile=args.compile)
     arm = config.arm()  # a bad model fails here, before a cluster is started
     _check_balance(config, arm)
+    config = scene_clearance(args, config, arm)
     if args.targets is not None:
         targets = read_targets(args.targets)
         check_reachable(arm, targets.points, "--targets")
     else:
         targets = task_grid(arm, args.grid, forward=args.forward, up=args.up)
+    if config.clearance is not None:  # every target and the rest clear of the scene, first
+        _check_clear(config, arm, targets.points)
     plan = make_plan(targets, args.sequence, arm.rest_posture, duration=args.duration)
     out.parent.mkdir(parents=True, exist_ok=True)
     stall_s = args.scheduler_timeout
@@ -257,6 +271,7 @@ def _add_solve_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=duration_s, default=1.0, help="movement duration (s) [1]")
     p.add_argument("--samples", type=int_in(MAX_SAMPLES, 2), default=100, help="samples J [100]")
     add_orientation_options(p, "the IK pre-check")
+    add_scene_options(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
     add_model_options(p)
     add_balance_option(p)
@@ -294,6 +309,7 @@ def _add_solve_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--forward", type=number_list, help="forward axis X,Y,Z of the grid [base x]")
     p.add_argument("--up", type=number_list, help="up axis X,Y,Z of the grid [against gravity]")
+    add_scene_options(p)
     add_model_options(p)
     add_balance_option(p)
     p.set_defaults(func=cmd_build_db)

@@ -3,6 +3,7 @@
 Every type checks its value before any work and raises :class:`argparse.ArgumentTypeError`
 naming the bad value and the valid range (a usage error, exit code 2).
 May use: the standard library, :mod:`primopt.arm`, :mod:`primopt.synthesis.ocp`,
+:mod:`primopt.synthesis.clearance`, :mod:`primopt.reach.clearance` (the scene options),
 :mod:`primopt.tasks.placement`, :mod:`primopt.movement`, :mod:`primopt.handpose`,
 :mod:`primopt.errors` (imported inside the functions).
 """
@@ -287,6 +288,56 @@ def asked_orientation_of(args: argparse.Namespace) -> object:
         ORIENTATION_TOLERANCE_DEG if tolerance is None else tolerance,
         "--approach" if args.orientation is None else "--orientation",
     )
+
+
+def add_scene_options(p: argparse.ArgumentParser) -> None:
+    """Add ``--obstacles``, ``--clearance``, ``--self-collision`` and ``--srdf`` (a scene)."""
+    p.add_argument(
+        "--obstacles",
+        metavar="SCENE.json",
+        help="obstacles in the base frame (m): {spheres, boxes, capsules, planes}; the whole "
+        "arm keeps --clearance from them over the movement",
+    )
+    p.add_argument(
+        "--clearance",
+        type=float,
+        metavar="M",
+        help="least distance (m) of the arm from the obstacles and its own body [0.02]",
+    )
+    p.add_argument(
+        "--self-collision",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="keep the arm off the robot's own body (the URDF's collision geometry) [on when "
+        "locked links exist that are not downstream of the tip (a torso, other limbs, a "
+        "mobile base), else off (a bare arm; a gripper's locked fingers do not count)]",
+    )
+    p.add_argument(
+        "--srdf",
+        metavar="FILE",
+        help="SRDF whose disable_collisions pairs the self-collision check leaves out",
+    )
+
+
+def scene_clearance(args: argparse.Namespace, config: object, arm: object) -> object:
+    """``config`` with the asked clearance of the scene options (unchanged without one).
+
+    ``--self-collision``'s default is the reach's when ``--obstacles`` is given; without a
+    scene the self pairs count only when asked (the optimum without obstacles stays the one
+    without rows). Each target is then checked against the scene by the caller's solve.
+    """
+    import dataclasses
+
+    from primopt.reach.clearance import asked_clearance
+    from primopt.synthesis.clearance import SceneClearance
+
+    own = args.self_collision
+    if args.obstacles is None and own is None:
+        own = False
+    asked = asked_clearance(arm, args.obstacles, args.clearance, own, args.srdf)
+    if asked is None:
+        return config
+    return dataclasses.replace(config, clearance=SceneClearance.of(asked))
 
 
 def add_allow_partial(p: argparse.ArgumentParser) -> None:

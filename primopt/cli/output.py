@@ -176,3 +176,15 @@ def _run(
             _print_chain(interrupt)
         print("primopt: interrupted", file=sys.stderr)
         return 130
+
+
+def clearance_words(clearance: dict | None) -> str:
+    """``, clearance 31.2 mm, self 40.0 mm (asked 20 mm)`` of an answer's clearance keys."""
+    if clearance is None:
+        return ""
+    parts = [
+        f"{name} {clearance[key] * 1e3:.1f} mm"
+        for key, name in (("min_clearance_m", "clearance"), ("min_self_clearance_m", "self"))
+        if clearance.get(key) is not None
+    ]
+    return f", {', '.join(parts)} (asked {clearance['clearance_m'] * 1e3:.3g} mm)"

@@ -22,6 +22,7 @@ from primopt.cli.options import (
     add_balance_option,
     add_model_options,
     add_orientation_options,
+    add_scene_options,
     add_scheduler_tls,
     arm_spec,
     asked_orientation_of,
@@ -31,7 +32,7 @@ from primopt.cli.options import (
     positive_float,
     positive_int,
 )
-from primopt.cli.output import print_json
+from primopt.cli.output import clearance_words, print_json
 from primopt.errors import BoundError, InputError
 from primopt.jsonsafe import MAX_DEPTH, finite, loads, read_bounded
 from primopt.store import check_not_input, check_output
@@ -93,7 +94,7 @@ def cmd_reach(args: argparse.Namespace) -> int:
         else:
             angle = result.final_orientation_error_rad
             turned = "" if angle is None else f", orientation error {math.degrees(angle):.3g} deg"
-            turned += _clearance_words(result.clearance)
+            turned += clearance_words(result.clearance)
             print(
                 f"{result.status}: K = {k}, final error {result.final_error_m * 1e3:.3f} mm"
                 f"{turned}, max path error {result.max_path_error_m * 1e3:.2f} mm, "
@@ -127,18 +128,6 @@ def _asked_orientation(args: argparse.Namespace) -> object:
     if args.tasks is not None and given:
         raise InputError(f"--{given[0]}", getattr(args, given[0]), "a key of each task (--tasks)")
     return None if args.tasks is not None else asked_orientation_of(args)
-
-
-def _clearance_words(clearance: dict | None) -> str:
-    """``, clearance 31.2 mm, self 40.0 mm (asked 20 mm)`` of an answer's clearance keys."""
-    if clearance is None:
-        return ""
-    parts = [
-        f"{name} {clearance[key] * 1e3:.1f} mm"
-        for key, name in (("min_clearance_m", "clearance"), ("min_self_clearance_m", "self"))
-        if clearance.get(key) is not None
-    ]
-    return f", {', '.join(parts)} (asked {clearance['clearance_m'] * 1e3:.3g} mm)"
 
 
 def _scene_defaults(items: list[object], args: argparse.Namespace) -> None:
@@ -411,31 +400,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         "approach [x,y,z], and orientation_tolerance_deg; obstacles (a scene file or its "
         "object), clearance, self_collision, srdf)",
     )
-    p.add_argument(
-        "--obstacles",
-        metavar="SCENE.json",
-        help="obstacles in the base frame (m): {spheres, boxes, capsules, planes}; the whole "
-        "arm keeps --clearance from them over the movement",
-    )
-    p.add_argument(
-        "--clearance",
-        type=float,
-        metavar="M",
-        help="least distance (m) of the arm from the obstacles and its own body [0.02]",
-    )
-    p.add_argument(
-        "--self-collision",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="keep the arm off the robot's own body (the URDF's collision geometry) [on when "
-        "locked links exist that are not downstream of the tip (a torso, other limbs, a "
-        "mobile base), else off (a bare arm; a gripper's locked fingers do not count)]",
-    )
-    p.add_argument(
-        "--srdf",
-        metavar="FILE",
-        help="SRDF whose disable_collisions pairs the self-collision check leaves out",
-    )
+    add_scene_options(p)
     add_orientation_options(p, "the pre-check")
     p.add_argument("--k", type=positive_int, help="number of primitives [min(20, k_max)]")
     p.add_argument(

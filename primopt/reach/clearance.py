@@ -450,7 +450,8 @@ class PathCheck:
         """
         keys: dict[str, object] = asked.to_dict()
         clear = True
-        for name, found in zip(("min_clearance", "min_self_clearance"), self.nearest(path)):
+        kinds = ("min_clearance", "min_self_clearance")
+        for name, found in zip(kinds, self.nearest(path), strict=True):
             keys[f"{name}_m"] = None if found is None else found.distance_m
             keys[f"{name}_at"] = None if found is None else found.to_dict()
             clear = clear and (found is None or found.distance_m >= asked.clearance_m)

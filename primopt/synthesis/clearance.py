@@ -29,6 +29,9 @@ May use: numpy, casadi, :mod:`primopt.arm`, :mod:`primopt.scene`,
 
 from __future__ import annotations
 
+import json
+from dataclasses import dataclass
+
 import casadi as ca
 import numpy as np
 
@@ -42,12 +45,51 @@ from primopt.reach.clearance import (
     resampling,
 )
 from primopt.scene.bodies import ArmBodies
+from primopt.scene.scene import load_scene
 from primopt.scene.symbolic import capsule_ends, capsule_obstacle, segment_segment
 
 #: Smoothing of |dq| in the margin between points, rad.
 ABS_SMOOTHING = 1e-3
 #: The status of a converged movement whose check comes nearer than the clearance.
 MISSED = "Clearance_Missed"
+
+
+@dataclass(frozen=True)
+class SceneClearance:
+    """An asked clearance as plain, hashable data: a synthesis configuration's.
+
+    ``scene`` the scene's JSON text (:meth:`primopt.scene.Scene.to_dict`), ``clearance_m``
+    m, ``self_collision`` whether the self pairs count, ``disabled`` the SRDF's disabled link
+    pairs (sorted names).
+    """
+
+    scene: str
+    clearance_m: float
+    self_collision: bool
+    disabled: tuple[tuple[str, str], ...] = ()
+
+    @classmethod
+    def of(cls, asked: AskedClearance) -> SceneClearance:
+        """The plain form of ``asked``."""
+        scene = {} if asked.scene is None else asked.scene.to_dict()
+        pairs = tuple(sorted(tuple(sorted(pair)) for pair in asked.disabled))
+        text = json.dumps(scene, sort_keys=True)
+        return cls(text, asked.clearance_m, asked.self_collision, pairs)
+
+    def asked(self) -> AskedClearance:
+        """The :class:`primopt.reach.clearance.AskedClearance` it holds."""
+        scene = load_scene(json.loads(self.scene), "obstacles")
+        disabled = frozenset(frozenset(pair) for pair in self.disabled)
+        return AskedClearance(scene, self.clearance_m, self.self_collision, disabled)
+
+    def to_dict(self) -> dict[str, object]:
+        """For file attributes: ``obstacles`` (the scene), ``clearance_m``, ...."""
+        return {
+            "obstacles": json.loads(self.scene),
+            "clearance_m": self.clearance_m,
+            "self_collision": self.self_collision,
+            "disabled_pairs": [list(pair) for pair in self.disabled],
+        }
 
 
 class OptimumClearance:
@@ -121,9 +163,12 @@ class OptimumClearance:
         """The number of :meth:`rows` of P = ``points`` points."""
         return self.count * (2 * ((points - 1) * SUBSTEPS + 1) - 3)
 
-    def check_start(self, q0: np.ndarray, target: np.ndarray) -> None:
-        """Refuse a start posture or a target nearer than the clearance (an InputError)."""
-        require_clear(self.bodies, self.asked, self.pairs, q0, target)
+    def check_start(self, q0: np.ndarray, target: np.ndarray, what: str = "target") -> None:
+        """Refuse a start posture or a target nearer than the clearance (an InputError).
+
+        ``what`` names the target in the message (``--target``, ``--targets``).
+        """
+        require_clear(self.bodies, self.asked, self.pairs, q0, target, what)
 
     def report(self, q: np.ndarray) -> tuple[dict[str, object], bool]:
         """The clearance keys of the movement's samples ``q`` (J, n) rad and whether it is clear.

@@ -52,7 +52,7 @@ from primopt.handpose import KINDS, HandOrientation, orientation_error, require_
 from primopt.ik import solve_ik
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, Movement, Task
-from primopt.synthesis.clearance import MISSED, OptimumClearance
+from primopt.synthesis.clearance import MISSED, OptimumClearance, SceneClearance
 from primopt.synthesis.muscle import MuscleParams
 
 SCHEMES = ("trapezoidal", "hermite-simpson")
@@ -216,6 +216,9 @@ class SynthesisConfig:
         The robot's balance, m: the whole robot's centre of mass and zero-moment point kept
         this far inside the support polygon of its feet at every collocation point
         (:class:`primopt.balance.standing.StandingBalance`); None: no balance rows.
+    clearance
+        Obstacles (one scene for every movement) and the clearance the whole arm keeps from
+        them (:class:`primopt.synthesis.clearance.OptimumClearance`); None: none.
     """
 
     model: str | ArmSpec = "hrp2"
@@ -225,6 +228,7 @@ class SynthesisConfig:
     settings: OCPSettings = OCPSettings()
     rest_posture: tuple[float, ...] | None = None
     balance_margin: float | None = None
+    clearance: SceneClearance | None = None
 
     def arm(self) -> ArmModel:
         """Load the arm model."""
@@ -261,6 +265,7 @@ class SynthesisConfig:
             "ocp": self.settings.to_dict(),
             **({} if gains_posture == record["rest_posture"] else {"rest_posture": gains_posture}),
             **({} if self.balance_margin is None else {"balance_margin_m": self.balance_margin}),
+            **({} if self.clearance is None else {"clearance": self.clearance.to_dict()}),
             "arm": record,
         }
 
@@ -271,12 +276,24 @@ def _json_limits(values: np.ndarray) -> list[float | None]:
 
 
 @lru_cache(maxsize=4)
-def synthesizer(config: SynthesisConfig) -> Synthesizer:
-    """The solver of ``config``, built once per process (a Dask worker keeps it across tasks)."""
+def synthesizer(config: SynthesisConfig, orientation: str | None = None) -> Synthesizer:
+    """The solver of ``config``, built once per process (a Dask worker keeps it across tasks).
+
+    ``orientation`` the kind of asked end orientation (:data:`primopt.handpose.KINDS`) or None.
+    """
     arm = config.arm()
     margin = config.balance_margin
     balance = None if margin is None else StandingBalance(arm, margin)
-    return Synthesizer(arm, config.resolved_muscles(arm), config.settings, balance=balance)
+    asked = config.clearance
+    clearance = None if asked is None else OptimumClearance(arm, asked.asked())
+    return Synthesizer(
+        arm,
+        config.resolved_muscles(arm),
+        config.settings,
+        orientation=orientation,
+        balance=balance,
+        clearance=clearance,
+    )
 
 
 def solve_task(config: SynthesisConfig, task: Task) -> Movement:
