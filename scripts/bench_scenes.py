@@ -20,24 +20,40 @@ samples) comes nearer than the clearance (must be 0), the least checked clearanc
 answers, and the median solve time against the free reach's on the same tasks (a ratio).
 Prints a table and one JSON line.
 
+With ``--optimum`` (:func:`bench_optimum`, a table of its own), the constrained optimum of
+each task in each scene (``synthesize --obstacles``: :class:`primopt.synthesis.ocp.Synthesizer`
+with the scene's :class:`primopt.synthesis.clearance.OptimumClearance`, the default HRP-2
+muscles, the database's samples and duration) as a baseline: its success (converged and kept
+the clearance by coal's check), least checked clearance and median solve time against the free
+optimum's on the same tasks (a ratio); and, on the tasks where the reach answer is ``ok`` and
+the optimum succeeds, the distance of the answer to the optimum
+(:func:`primopt.synthesis.likeness.score`): the joint RMSE, rad, and the effort ratio, the
+least effort that follows the answer (the tracking synthesizer, weight 1e6 per rad^2 s, the
+obstacles not imposed) over the constrained optimum's.
+
     OPENBLAS_NUM_THREADS=1 python scripts/bench_scenes.py \
-        --database out/robots/hrp2.h5 --primitives out/robots/hrp2_p.h5 --k 15
+        --database out/robots/hrp2.h5 --primitives out/robots/hrp2_p.h5 --k 15 [--optimum]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 
 import numpy as np
 
 from primopt.database import read_database
 from primopt.errors import InputError
 from primopt.files import primitives_arm
+from primopt.movement import Task
 from primopt.primitives import load_primitives
 from primopt.reach.clearance import AskedClearance
 from primopt.reach.reacher import Reacher, ReachSettings
 from primopt.scene import ArmBodies, load_scene
+from primopt.synthesis.clearance import OptimumClearance
+from primopt.synthesis.likeness import score
+from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, Synthesizer
 
 #: The scenes of each task, in the table's order.
 SCENES = ("table", "box", "pole")
@@ -115,6 +131,78 @@ def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, flo
     return rows
 
 
+def bench_optimum(
+    reacher: Reacher, tasks: list, args, samples: int, duration: float
+) -> dict[str, dict[str, float]]:
+    """Per scene: the constrained optimum's success, clearance and time; the answers' distance.
+
+    ``samples`` J and ``duration`` s of the optimum (the database's). Each scene's optimum is
+    a synthesizer of its own (the scene is in its NLP); the free optimum of each task, solved
+    once, is the time baseline.
+    """
+    arm, bodies = reacher.arm, reacher.bodies
+    config = SynthesisConfig(settings=OCPSettings(samples=samples))
+    muscles = config.resolved_muscles(arm)
+    free_solver = Synthesizer(arm, muscles, config.settings)
+    tracker = Synthesizer(arm, muscles, config.settings, track_weight=1e6)
+    rows = {name: {"solved": 0, "optimum_ok": 0, "both_ok": 0, "statuses": {}} for name in SCENES}
+    found = {
+        name: {"clearance": [], "free_s": [], "scene_s": [], "rmse": [], "effort": []}
+        for name in SCENES
+    }
+    for q0, target in tasks:
+        free = reacher.solve(q0, target)
+        if free.status != "ok":
+            continue
+        task = Task(q0, target, duration)
+        free_optimum = None
+        for name, scene in scenes_of(bodies, free, q0, target, args).items():
+            asked = AskedClearance(load_scene(scene), args.clearance)
+            try:
+                answer = reacher.solve(q0, target, clearance=asked)
+            except InputError:  # refused: not a reachable task (bench_scenes counts them)
+                continue
+            if free_optimum is None:
+                free_optimum = free_solver.solve(task)[0]
+            solver = Synthesizer(
+                arm, muscles, config.settings, clearance=OptimumClearance(arm, asked)
+            )
+            best = solver.solve(task)[0]
+            row, got = rows[name], found[name]
+            row["solved"] += 1
+            row["statuses"][best.status] = row["statuses"].get(best.status, 0) + 1
+            got["free_s"].append(free_optimum.solve_s)
+            got["scene_s"].append(best.solve_s)
+            if not best.converged:
+                continue
+            row["optimum_ok"] += 1
+            got["clearance"].append(best.clearance["min_clearance_m"])
+            if answer.status == "ok":
+                row["both_ok"] += 1
+                s = score(answer.q, best, arm, tracker)
+                got["rmse"].append(s.joint_rmse_rad)
+                got["effort"].append(s.effort_ratio)
+    for name in SCENES:
+        row, got = rows[name], found[name]
+        row["optimum_ok_share"] = row["optimum_ok"] / row["solved"] if row["solved"] else math.nan
+        row["optimum_least_clearance_m"] = min(got["clearance"], default=math.nan)
+        row["colliding_optimum_ok"] = sum(c < args.clearance for c in got["clearance"])
+        row["median_free_optimum_s"] = _median(got["free_s"])
+        row["median_scene_optimum_s"] = _median(got["scene_s"])
+        row["optimum_time_ratio"] = row["median_scene_optimum_s"] / row["median_free_optimum_s"]
+        row["joint_rmse_rad_median"] = _median(got["rmse"])
+        row["joint_rmse_rad_max"] = max(got["rmse"], default=math.nan)
+        row["effort_ratio_median"] = (
+            float(np.nanmedian(got["effort"])) if got["effort"] else math.nan
+        )
+        row["effort_ratio_max"] = float(np.nanmax(got["effort"])) if got["effort"] else math.nan
+    return rows
+
+
+def _median(values: list[float]) -> float:
+    return float(np.median(values)) if values else math.nan
+
+
 def main() -> None:
     """Run the benchmark; print a table and a JSON line."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -129,6 +217,9 @@ def main() -> None:
     parser.add_argument("--box", type=float, default=0.05, help="box edge, m")
     parser.add_argument("--pole", type=float, default=0.02, help="pole radius, m")
     parser.add_argument("--side", type=float, default=0.08, help="pole beside the path, m")
+    parser.add_argument(
+        "--optimum", action="store_true", help="also the constrained optimum (bench_optimum)"
+    )
     args = parser.parse_args()
     db = read_database(args.database)
     primitives = load_primitives(args.primitives)
@@ -145,6 +236,21 @@ def main() -> None:
             f" {row['time_ratio']:12.1f}"
         )
     print(json.dumps({"arm": arm.name, "solver": args.solver, "scenes": rows}))
+    if args.optimum:
+        optimum = bench_optimum(reacher, tasks, args, db.q.shape[2], float(db.t[0][-1]))
+        print(
+            "scene  solved  optimum ok %  least clearance mm  time x free  both ok"
+            "  RMSE rad med (max)  effort x optimum med (max)"
+        )
+        for name, row in optimum.items():
+            print(
+                f"{name:6s} {row['solved']:6d} {100 * row['optimum_ok_share']:13.1f}"
+                f" {1e3 * row['optimum_least_clearance_m']:19.1f}"
+                f" {row['optimum_time_ratio']:12.1f} {row['both_ok']:8d}"
+                f" {row['joint_rmse_rad_median']:9.3f} ({row['joint_rmse_rad_max']:.3f})"
+                f" {row['effort_ratio_median']:16.2f} ({row['effort_ratio_max']:.2f})"
+            )
+        print(json.dumps({"arm": arm.name, "optimum": optimum}))
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ clearance is checked here on the joint path resampled 20 times denser with those
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 
@@ -15,11 +16,15 @@ import casadi as ca
 import numpy as np
 import pytest
 from clirun import primopt
+from scriptfiles import load_script
 
 from primopt.arm import ArmModel
+from primopt.database import read_database
 from primopt.errors import InputError
 from primopt.movement import Task
+from primopt.primitives import extract
 from primopt.reach.clearance import SUBSTEPS, AskedClearance, PathCheck, resampling
+from primopt.reach.reacher import Reacher, ReachSettings
 from primopt.scene import ArmBodies, load_scene
 from primopt.scene.distance import capsule_capsule, capsule_obstacle
 from primopt.scene.symbolic import BOX_STEP_M, NORM_FLOOR_M, capsule_ends, segment_segment
@@ -228,3 +233,23 @@ def test_synthesize_command_obstacles(reach_task, tmp_path):
         run = primopt("synthesize", *where, "--samples", 11, *bad)
         assert run.returncode == 2 and len(run.stderr.strip().splitlines()) == 1, run.stderr
         assert "Traceback" not in run.stderr
+
+
+@pytest.mark.slow
+def test_bench_optimum_tiny(small_grid, monkeypatch):
+    """The optimum's rows on one task and one scene: counts that add up, an effort >= 1."""
+    out = small_grid(30)  # the suite's shared J = 30 build
+    db = read_database(out)
+    bench = load_script("bench_scenes")
+    far = {"planes": [{"normal": [0.0, 0.0, 1.0], "offset": -5.0}]}
+    monkeypatch.setattr(bench, "SCENES", ("table",))
+    monkeypatch.setattr(bench, "scenes_of", lambda *_: {"table": far})
+    reacher = Reacher(HRP2, extract([out], k_max=15), ReachSettings(k=15))
+    tasks = [(db.q0[0], HRP2.hand(db.q[0][:, -1]))]
+    args = argparse.Namespace(clearance=0.02)
+    row = bench.bench_optimum(reacher, tasks, args, db.q.shape[2], float(db.t[0][-1]))["table"]
+    assert row["solved"] == row["optimum_ok"] == row["both_ok"] == 1, row
+    assert row["optimum_least_clearance_m"] > 4.0 and row["colliding_optimum_ok"] == 0
+    # the optimum is the least effort to the target: the reach answer's is no less
+    assert row["effort_ratio_median"] >= 1.0 - 1e-3
+    assert 0.0 < row["joint_rmse_rad_median"] < 0.5

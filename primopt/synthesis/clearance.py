@@ -149,7 +149,7 @@ class OptimumClearance:
         them. Each >= :attr:`lower`: the distance at each end of every interval less half the
         interval's margin (the module docstring), the start's own rows left out.
         """
-        q = q @ ca.DM(resampling(q.shape[1], SUBSTEPS).T)  # (n, R)
+        q = q @ ca.sparsify(ca.DM(resampling(q.shape[1], SUBSTEPS).T))  # (n, R)
         points = q.shape[1]
         dist = self.distances.map(points)(q)  # (Q, R)
         dq = q[:, 1:] - q[:, :-1]
