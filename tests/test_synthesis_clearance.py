@@ -27,7 +27,13 @@ from primopt.reach.clearance import SUBSTEPS, AskedClearance, PathCheck, resampl
 from primopt.reach.reacher import Reacher, ReachSettings
 from primopt.scene import ArmBodies, load_scene
 from primopt.scene.distance import capsule_capsule, capsule_obstacle
-from primopt.scene.symbolic import BOX_STEP_M, NORM_FLOOR_M, capsule_ends, segment_segment
+from primopt.scene.symbolic import (
+    BOX_STEP_M,
+    NORM_FLOOR_M,
+    box_steps,
+    capsule_ends,
+    segment_segment,
+)
 from primopt.scene.symbolic import capsule_obstacle as capsule_obstacle_expr
 from primopt.synthesis.clearance import MISSED, OptimumClearance, SceneClearance
 from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, Synthesizer
@@ -88,7 +94,7 @@ def test_the_casadi_capsules_are_placed_as_pinocchio_places_them():
 def test_the_rows_are_the_margin_rule_of_the_closed_forms():
     """Each row: a pair's distance at a point less half its interval's reach margin."""
     rng = np.random.default_rng(6)
-    scene = load_scene(SCENE)
+    scene = load_scene({k: v for k, v in SCENE.items() if k != "boxes"})
     keep = OptimumClearance(HRP2, AskedClearance(scene, 0.02))
     q = np.array(REST_POSTURE) + rng.normal(0.0, 0.3, (4, HRP2.n))
     rows = ca.Function("rows", [x := ca.MX.sym("q", HRP2.n, 4)], [keep.rows(x)])
@@ -109,12 +115,30 @@ def test_the_rows_are_the_margin_rule_of_the_closed_forms():
     expected = np.concatenate(
         [(dist[:, 1:] - half).T.ravel(), (dist[:, 1:-1] - half[:, 1:]).T.ravel()]
     )
-    box = np.repeat([ob.kind == "box" for ob in scene.obstacles], len(moving))
-    box_rows = np.concatenate([np.tile(box, len(path) - 1), np.tile(box, len(path) - 2)])
     smoothing = 0.5 * reach.sum(axis=1).max() * 1e-3  # |dq| smoothed from above, per joint
-    assert np.allclose(got[~box_rows], expected[~box_rows], atol=smoothing)
+    assert np.allclose(got, expected, atol=smoothing)
     assert np.all(got <= expected + NORM_FLOOR_M)  # the rows are never looser
-    assert np.all(expected[box_rows] - got[box_rows] <= BOX_STEP_M / 2 + smoothing)
+
+
+def test_a_box_has_a_row_per_point_whose_least_is_the_closed_form():
+    """Per capsule, the least of its points' rows: never above, at most half a step short."""
+    scene = load_scene({"boxes": SCENE["boxes"]})
+    keep = OptimumClearance(HRP2, AskedClearance(scene, 0.02))
+    bodies = keep.bodies
+    sizes = [
+        box_steps(float(np.linalg.norm(bodies.capsules[c].b - bodies.capsules[c].a))) + 1
+        for c in bodies.moving
+    ]
+    assert keep.count == sum(sizes)
+    for posture in np.random.default_rng(7).uniform(-1.0, 1.0, (5, HRP2.n)):
+        rows = np.array(keep.distances(posture)).ravel()
+        least = [part.min() for part in np.split(rows, np.cumsum(sizes)[:-1])]
+        ends = bodies.ends(posture)[bodies.moving]
+        expected = capsule_obstacle(
+            ends[:, 0], ends[:, 1], bodies.radius[bodies.moving], scene.obstacles[0]
+        ).distance
+        assert np.all(least <= expected + NORM_FLOOR_M)
+        assert np.all(expected - least <= BOX_STEP_M / 2 + 2 * NORM_FLOOR_M)
 
 
 def test_the_scene_survives_the_plain_form():

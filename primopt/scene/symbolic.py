@@ -16,7 +16,8 @@ not touch, so the pieces meet with matching values and gradients):
   (``|max(|x| - h, 0)| + min(max_i(|x_i| - h_i), 0)``) at points spaced at most
   :data:`BOX_STEP_M` along the segment, the least of them minus half the spacing: the signed
   distance is 1-Lipschitz, so this never exceeds the segment's true distance (it is short of
-  it by at most half the spacing).
+  it by at most half the spacing). :func:`box_points` gives each point's bound apart, so that
+  rows can ask each of them (their least kinks where the nearest point changes).
 
 Norms have a tiny floor (:data:`NORM_FLOOR_M`) so that their derivatives stay finite at 0.
 
@@ -93,6 +94,18 @@ def box_steps(length_m: float) -> int:
     return max(1, math.ceil(length_m / BOX_STEP_M))
 
 
+def box_points(a: ca.SX, b: ca.SX, ob: Obstacle, length_m: float) -> list[ca.SX]:
+    """Lower bounds (m) of the segment a-b's distance to box ``ob`` near each of its points.
+
+    The signed distance at points at most :data:`BOX_STEP_M` apart (``length_m`` the
+    segment's length), each less half the spacing: each bounds the segment's distance from
+    below on its stretch, and their least bounds it everywhere.
+    """
+    steps = box_steps(length_m)
+    half = 0.5 * length_m / steps
+    return [box_point(a + (i / steps) * (b - a), ob) - half for i in range(steps + 1)]
+
+
 def capsule_obstacle(a: ca.SX, b: ca.SX, radius: float, ob: Obstacle, length_m: float) -> ca.SX:
     """The signed distance (m) of the capsule a-b (3,) of ``radius`` m to obstacle ``ob``.
 
@@ -104,11 +117,10 @@ def capsule_obstacle(a: ca.SX, b: ca.SX, radius: float, ob: Obstacle, length_m: 
     if ob.kind == "capsule":
         return segment_segment(a, b, ca.DM(d["a"]), ca.DM(d["b"])) - radius - d["radius"]
     if ob.kind == "box":
-        steps = box_steps(length_m)
-        least = box_point(a, ob)
-        for i in range(1, steps + 1):
-            least = ca.fmin(least, box_point(a + (i / steps) * (b - a), ob))
-        return least - 0.5 * length_m / steps - radius
+        least = None
+        for d_i in box_points(a, b, ob, length_m):
+            least = d_i if least is None else ca.fmin(least, d_i)
+        return least - radius
     normal = ca.DM(d["normal"])
     return ca.fmin(ca.dot(normal, a), ca.dot(normal, b)) - d["offset"] - radius
 

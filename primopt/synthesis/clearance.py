@@ -7,7 +7,8 @@ self-collision pairs); :class:`OptimumClearance` states it as NLP rows of the co
 points' joint angles, written in CasADi from the closed forms
 (:mod:`primopt.scene.symbolic`), and checks the solved movement as the reach does.
 
-- **Rows**: for every pair (each moving capsule and each obstacle, then the self pairs) and
+- **Rows**: for every pair (each moving capsule and each obstacle, then the self pairs; a
+  box a pair per point of the capsule, :func:`primopt.scene.symbolic.box_points`) and
   every interval between consecutive collocation points k, k + 1, the distance at both ends
   ``d(q_k) >= c + L_k / 2 + INSIDE_M`` and ``d(q_k+1) >= c + L_k / 2 + INSIDE_M``, with
   ``L_k = sum_h |q_k+1,h - q_k,h| rho_Ch`` (rho the capsule's reach from joint h,
@@ -46,7 +47,7 @@ from primopt.reach.clearance import (
 )
 from primopt.scene.bodies import ArmBodies
 from primopt.scene.scene import load_scene
-from primopt.scene.symbolic import capsule_ends, capsule_obstacle, segment_segment
+from primopt.scene.symbolic import box_points, capsule_ends, capsule_obstacle, segment_segment
 
 #: Smoothing of |dq| in the margin between points, rad.
 ABS_SMOOTHING = 1e-3
@@ -128,8 +129,13 @@ class OptimumClearance:
         for ob in obstacles:
             for c in bodies.moving:
                 a, b = ends[c]
-                out.append(capsule_obstacle(a, b, float(bodies.radius[c]), ob, length[c]))
-                reach.append(bodies.reach[c])
+                radius = float(bodies.radius[c])
+                if ob.kind == "box":  # one row per point: smooth where the least would kink
+                    parts = [d - radius for d in box_points(a, b, ob, length[c])]
+                else:
+                    parts = [capsule_obstacle(a, b, radius, ob, length[c])]
+                out += parts
+                reach += [bodies.reach[c]] * len(parts)
         for i, j in self.pairs:
             gap = segment_segment(*ends[i], *ends[j])
             out.append(gap - bodies.radius[i] - bodies.radius[j])
