@@ -34,27 +34,44 @@ and its path inside the joint limits (what it would report itself); ``colliding 
 ``success`` the ``ok`` answers that are not. Their time is against the least of three free
 reaches of the same task.
 
+With ``--optimum`` (:func:`bench_optimum`, a table of its own), the constrained optimum of
+each task in each scene (``synthesize --obstacles``: :class:`primopt.synthesis.ocp.Synthesizer`
+with the scene's :class:`primopt.synthesis.clearance.OptimumClearance`, the default HRP-2
+muscles, the database's samples and duration) as a baseline: its success (converged and kept
+the clearance by coal's check), least checked clearance and median solve time against the free
+optimum's on the same tasks (a ratio); and, on the tasks where the reach answer is ``ok`` and
+the optimum succeeds, the distance of the answer to the optimum
+(:func:`primopt.synthesis.likeness.score`): the joint RMSE, rad, and the effort ratio, the
+least effort that follows the answer (the tracking synthesizer, weight 1e6 per rad^2 s, the
+obstacles not imposed) over the constrained optimum's.
+
     OPENBLAS_NUM_THREADS=1 python scripts/bench_scenes.py \
         --database out/robots/hrp2.h5 --primitives out/robots/hrp2_p.h5 --k 15 \
-        [--baselines promp pink pink-free]
+        [--baselines promp pink pink-free] [--optimum]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
+from collections.abc import Iterator
 
 import numpy as np
 
 from primopt.database import read_database
 from primopt.errors import InputError, SolverError
 from primopt.files import primitives_arm
+from primopt.movement import Task
 from primopt.primitives import load_primitives
 from primopt.reach.baselines import ProMPBaseline, ik_track, limit_violation
 from primopt.reach.clearance import INSIDE_M, AskedClearance, PathCheck, require_clear
 from primopt.reach.reacher import Reacher, ReachSettings
 from primopt.scene import ArmBodies, load_scene
+from primopt.synthesis.clearance import OptimumClearance
+from primopt.synthesis.likeness import score
+from primopt.synthesis.ocp import OCPSettings, SynthesisConfig, Synthesizer
 
 #: The scenes of each task, in the table's order.
 SCENES = ("table", "box", "pole")
@@ -99,37 +116,44 @@ def scenes_of(bodies: ArmBodies, free, q0: np.ndarray, target: np.ndarray, args)
     }
 
 
-def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, float]]:
-    """Per scene: answered, ok share, colliding ok answers, least clearance, time ratio."""
-    bodies = reacher.bodies
-    rows = {name: {"answered": 0, "refused": 0, "ok": 0, "colliding_ok": 0} for name in SCENES}
-    least = {name: [] for name in SCENES}
-    times = {name: ([], []) for name in SCENES}
-    for q0, target in tasks:
+def scene_tasks(reacher: Reacher, tasks: list, args) -> Iterator[tuple]:
+    """(task index, q0, target, scene name, asked clearance) of every scene of every task.
+
+    The tasks whose free reach is ``ok``, each with its three scenes (:func:`scenes_of`).
+    """
+    for i, (q0, target) in enumerate(tasks):
         free = reacher.solve(q0, target)
         if free.status != "ok":
             continue
-        for name, scene in scenes_of(bodies, free, q0, target, args).items():
-            asked = AskedClearance(load_scene(scene), args.clearance)
-            free_ms, scene_ms = [], []
-            try:
-                for _ in range(args.repeat):  # the free reach, timed beside the scene's
-                    free_ms.append(reacher.solve(q0, target).solve_ms)
-                    result = reacher.solve(q0, target, clearance=asked)
-                    scene_ms.append(result.solve_ms)
-            except InputError:
-                rows[name]["refused"] += 1
-                continue
-            rows[name]["answered"] += 1
-            times[name][0].append(min(free_ms))
-            times[name][1].append(min(scene_ms))
-            row_status = rows[name].setdefault("statuses", {})
-            row_status[result.status] = row_status.get(result.status, 0) + 1
-            if result.status == "ok":
-                rows[name]["ok"] += 1
-                near = result.clearance["min_clearance_m"]
-                least[name].append(near)
-                rows[name]["colliding_ok"] += int(near < args.clearance)
+        for name, scene in scenes_of(reacher.bodies, free, q0, target, args).items():
+            yield i, q0, target, name, AskedClearance(load_scene(scene), args.clearance)
+
+
+def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, float]]:
+    """Per scene: answered, ok share, colliding ok answers, least clearance, time ratio."""
+    rows = {name: {"answered": 0, "refused": 0, "ok": 0, "colliding_ok": 0} for name in SCENES}
+    least = {name: [] for name in SCENES}
+    times = {name: ([], []) for name in SCENES}
+    for _, q0, target, name, asked in scene_tasks(reacher, tasks, args):
+        free_ms, scene_ms = [], []
+        try:
+            for _ in range(args.repeat):  # the free reach, timed beside the scene's
+                free_ms.append(reacher.solve(q0, target).solve_ms)
+                result = reacher.solve(q0, target, clearance=asked)
+                scene_ms.append(result.solve_ms)
+        except InputError:
+            rows[name]["refused"] += 1
+            continue
+        rows[name]["answered"] += 1
+        times[name][0].append(min(free_ms))
+        times[name][1].append(min(scene_ms))
+        row_status = rows[name].setdefault("statuses", {})
+        row_status[result.status] = row_status.get(result.status, 0) + 1
+        if result.status == "ok":
+            rows[name]["ok"] += 1
+            near = result.clearance["min_clearance_m"]
+            least[name].append(near)
+            rows[name]["colliding_ok"] += int(near < args.clearance)
     for name in SCENES:
         row = rows[name]
         row["ok_share"] = row["ok"] / row["answered"] if row["answered"] else float("nan")
@@ -187,42 +211,37 @@ def bench_baselines(
     free reach's on the same task (the least of :data:`FREE_REPEATS` solves beside it, the
     same for every method).
     """
-    arm, bodies, tol = reacher.arm, reacher.bodies, reacher.settings.final_tol_m
+    arm, tol = reacher.arm, reacher.settings.final_tol_m
     keys = ("answered", "no_path", "ok", "colliding_ok", "success")
     rows = {m: {name: dict.fromkeys(keys, 0) for name in SCENES} for m in methods}
     least = {m: {name: [] for name in SCENES} for m in methods}
     misses = {m: {name: [] for name in SCENES} for m in methods}
     times = {m: {name: ([], []) for name in SCENES} for m in methods}
-    for q0, target in tasks:
-        free = reacher.solve(q0, target)
-        if free.status != "ok":
-            continue
-        for name, scene in scenes_of(bodies, free, q0, target, args).items():
-            asked = AskedClearance(load_scene(scene), args.clearance)
-            try:
-                require_clear(reacher.capsules, asked, [], q0, target)
-            except InputError:
-                continue  # refused by the reach: not a reachable task
-            check = PathCheck(reacher.capsules, asked, [])
-            free_ms = min(reacher.solve(q0, target).solve_ms for _ in range(FREE_REPEATS))
-            for method in methods:
-                q, ms = baseline_path(method, reacher, promp, asked, q0, target)
-                row = rows[method][name]
-                row["answered"] += 1
-                times[method][name][0].append(free_ms)
-                times[method][name][1].append(ms)
-                if q is None:
-                    row["no_path"] += 1
-                    continue
-                final = float(np.linalg.norm(arm.hand(q[-1]) - target))
-                if final > tol or limit_violation(arm, q) > 0:
-                    misses[method][name].append(final)
-                    continue
-                near = check.nearest(q)[0].distance_m
-                row["ok"] += 1
-                least[method][name].append(near)
-                row["colliding_ok"] += int(near < args.clearance)
-                row["success"] += int(near >= args.clearance)
+    for _, q0, target, name, asked in scene_tasks(reacher, tasks, args):
+        try:
+            require_clear(reacher.capsules, asked, [], q0, target)
+        except InputError:
+            continue  # refused by the reach: not a reachable task
+        check = PathCheck(reacher.capsules, asked, [])
+        free_ms = min(reacher.solve(q0, target).solve_ms for _ in range(FREE_REPEATS))
+        for method in methods:
+            q, ms = baseline_path(method, reacher, promp, asked, q0, target)
+            row = rows[method][name]
+            row["answered"] += 1
+            times[method][name][0].append(free_ms)
+            times[method][name][1].append(ms)
+            if q is None:
+                row["no_path"] += 1
+                continue
+            final = float(np.linalg.norm(arm.hand(q[-1]) - target))
+            if final > tol or limit_violation(arm, q) > 0:
+                misses[method][name].append(final)
+                continue
+            near = check.nearest(q)[0].distance_m
+            row["ok"] += 1
+            least[method][name].append(near)
+            row["colliding_ok"] += int(near < args.clearance)
+            row["success"] += int(near >= args.clearance)
     for method, by_scene in rows.items():
         for name, row in by_scene.items():
             free_ms, ms = times[method][name]
@@ -233,6 +252,71 @@ def bench_baselines(
             row["median_free_ms"] = float(np.median(free_ms)) if free_ms else float("nan")
             row["time_ratio"] = row["median_ms"] / row["median_free_ms"] if ms else float("nan")
     return rows
+
+
+def bench_optimum(
+    reacher: Reacher, tasks: list, args, samples: int, duration: float
+) -> dict[str, dict[str, float]]:
+    """Per scene: the constrained optimum's success, clearance and time; the answers' distance.
+
+    ``samples`` J and ``duration`` s of the optimum (the database's). Each scene's optimum is
+    a synthesizer of its own (the scene is in its NLP); the free optimum of each task, solved
+    once, is the time baseline.
+    """
+    arm = reacher.arm
+    config = SynthesisConfig(settings=OCPSettings(samples=samples))
+    muscles = config.resolved_muscles(arm)
+    free_solver = Synthesizer(arm, muscles, config.settings)
+    tracker = Synthesizer(arm, muscles, config.settings, track_weight=1e6)
+    rows = {name: {"solved": 0, "optimum_ok": 0, "both_ok": 0, "statuses": {}} for name in SCENES}
+    found = {
+        name: {"clearance": [], "free_s": [], "scene_s": [], "rmse": [], "effort": []}
+        for name in SCENES
+    }
+    free_optimum = {}  # each task's, solved once
+    for i, q0, target, name, asked in scene_tasks(reacher, tasks, args):
+        task = Task(q0, target, duration)
+        try:
+            answer = reacher.solve(q0, target, clearance=asked)
+        except InputError:  # refused: not a reachable task (bench_scenes counts them)
+            continue
+        if i not in free_optimum:
+            free_optimum[i] = free_solver.solve(task)[0]
+        solver = Synthesizer(arm, muscles, config.settings, clearance=OptimumClearance(arm, asked))
+        best = solver.solve(task)[0]
+        row, got = rows[name], found[name]
+        row["solved"] += 1
+        row["statuses"][best.status] = row["statuses"].get(best.status, 0) + 1
+        got["free_s"].append(free_optimum[i].solve_s)
+        got["scene_s"].append(best.solve_s)
+        if not best.converged:
+            continue
+        row["optimum_ok"] += 1
+        got["clearance"].append(best.clearance["min_clearance_m"])
+        if answer.status == "ok":
+            row["both_ok"] += 1
+            s = score(answer.q, best, arm, tracker)
+            got["rmse"].append(s.joint_rmse_rad)
+            got["effort"].append(s.effort_ratio)
+    for name in SCENES:
+        row, got = rows[name], found[name]
+        row["optimum_ok_share"] = row["optimum_ok"] / row["solved"] if row["solved"] else math.nan
+        row["optimum_least_clearance_m"] = min(got["clearance"], default=math.nan)
+        row["colliding_optimum_ok"] = sum(c < args.clearance for c in got["clearance"])
+        row["median_free_optimum_s"] = _median(got["free_s"])
+        row["median_scene_optimum_s"] = _median(got["scene_s"])
+        row["optimum_time_ratio"] = row["median_scene_optimum_s"] / row["median_free_optimum_s"]
+        row["joint_rmse_rad_median"] = _median(got["rmse"])
+        row["joint_rmse_rad_max"] = max(got["rmse"], default=math.nan)
+        row["effort_ratio_median"] = (
+            float(np.nanmedian(got["effort"])) if got["effort"] else math.nan
+        )
+        row["effort_ratio_max"] = float(np.nanmax(got["effort"])) if got["effort"] else math.nan
+    return rows
+
+
+def _median(values: list[float]) -> float:
+    return float(np.median(values)) if values else math.nan
 
 
 def main() -> None:
@@ -254,6 +338,9 @@ def main() -> None:
     )
     parser.add_argument(
         "--repeat", type=int, default=1, help="solves of each task, the least time kept"
+    )
+    parser.add_argument(
+        "--optimum", action="store_true", help="also the constrained optimum (bench_optimum)"
     )
     args = parser.parse_args()
     db = read_database(args.database)
@@ -285,6 +372,21 @@ def main() -> None:
                     f" {1e3 * row['least_clearance_m']:19.1f} {row['time_ratio']:12.1f}"
                 )
         out["baselines"] = found
+    if args.optimum:
+        optimum = bench_optimum(reacher, tasks, args, db.q.shape[2], float(db.t[0][-1]))
+        print(
+            "scene  solved  optimum ok %  least clearance mm  time x free  both ok"
+            "  RMSE rad med (max)  effort x optimum med (max)"
+        )
+        for name, row in optimum.items():
+            print(
+                f"{name:6s} {row['solved']:6d} {100 * row['optimum_ok_share']:13.1f}"
+                f" {1e3 * row['optimum_least_clearance_m']:19.1f}"
+                f" {row['optimum_time_ratio']:12.1f} {row['both_ok']:8d}"
+                f" {row['joint_rmse_rad_median']:9.3f} ({row['joint_rmse_rad_max']:.3f})"
+                f" {row['effort_ratio_median']:16.2f} ({row['effort_ratio_max']:.2f})"
+            )
+        out["optimum"] = optimum
     print(json.dumps(out))
 
 

@@ -22,6 +22,7 @@ import numpy as np
 
 from primopt.reach.kinematics import Compiled
 from primopt.scene.bodies import ArmBodies
+from primopt.scene.symbolic import capsule_ends
 
 #: Postures per compiled call.
 BATCH = 64
@@ -45,13 +46,8 @@ class CapsuleKinematics:
         n, self.batch, self.bodies = arm.n, batch, bodies
         self.moving = bodies.moving
         q = ca.SX.sym("q", n)
-        poses = arm.symbolic.world_poses(q)
-        ends = []
-        for c in self.moving:
-            cap = bodies.capsules[c]
-            rot, pos = poses[cap.joint]
-            ends += [pos + rot @ ca.DM(cap.a), pos + rot @ ca.DM(cap.b)]
-        ends = ca.densify(ca.vertcat(*ends))  # (6 C_m,): per capsule a, then b
+        placed = capsule_ends(bodies, q)
+        ends = ca.densify(ca.vertcat(*(e for c in self.moving for e in placed[c])))  # (6 C_m,)
         jac = ca.densify(ca.vec(ca.jacobian(ends, q)))  # column-major (6 C_m, n)
         functions = [
             ca.Function(name, [q], [out]).map(f"primopt_capsule_{name}", "serial", batch, [], [])
