@@ -318,3 +318,42 @@ def test_the_reach_command_reports_the_margins(whole_body_primitives, talos):
     assert out["com_margin_m"] >= 0.06 - 1e-6 and out["zmp_margin_m"] > 0
     bad = primopt(*query, "--target", "0.7,-0.15,0.2", "--balance-margin", "-1")
     assert bad.returncode == 2 and "[0, 0.1050) m" in bad.stderr and not bad.stdout
+
+
+@pytest.fixture(scope="module")
+def talos_balance(talos):
+    return StandingBalance(talos, 0.02)
+
+
+def test_the_zmp_rows_jacobian_is_the_finite_differences(talos, talos_balance):
+    """The ZMP rows linear in the weights: their A against central differences of the margins."""
+    rng = np.random.default_rng(5)
+    samples, k, duration = 7, 3, 0.8
+    start = talos.rest_posture + rng.uniform(-0.1, 0.1, (samples, talos.n))
+    phi = rng.uniform(-0.2, 0.2, (samples, talos.n, k))
+    x = rng.uniform(-1, 1, k)
+
+    def margins(w):
+        return talos_balance.zmp_values(start + phi @ w, duration).reshape(-1)
+
+    a, lower, upper = talos_balance.zmp_linear_rows(start + phi @ x, phi, x, duration)
+    step = 1e-6
+    numeric = np.column_stack(
+        [(margins(x + step * e) - margins(x - step * e)) / (2 * step) for e in np.eye(k)]
+    )
+    assert a.shape == (samples * talos_balance.rows.rows, k) and np.abs(numeric).max() > 1e-2
+    np.testing.assert_allclose(a, numeric, atol=1e-6 * np.abs(numeric).max())
+    # rows met exactly at x where the margins are the asked one: lower = A x - (m(x) - M)
+    np.testing.assert_allclose(a @ x - lower, margins(x) - 0.02, atol=1e-12)
+    assert np.all(np.isinf(upper))
+
+
+def test_the_zmp_rows_values_are_the_checks(talos, talos_balance):
+    """The rows' ZMP of a sampled movement is that of check.py (pinocchio's rnea)."""
+    rng = np.random.default_rng(6)
+    t = np.linspace(0.0, 0.6, 9)
+    q = talos.rest_posture + 0.4 * np.sin(3 * t)[:, None] * rng.uniform(-1, 1, talos.n)
+    report = talos_balance.report(t, q)
+    lowest = float(talos_balance.zmp_values(q, 0.6).min())
+    assert lowest == pytest.approx(report.zmp_margin_m, abs=1e-9)
+    assert report.zmp_margin_m != pytest.approx(report.com_margin_m, abs=1e-3)  # it moves

@@ -72,7 +72,17 @@ class BalanceRows:
         self.zmp_margins = ca.Function(
             "zmp_margins", [q, qd, qdd], [zmp_margins], ["q", "qd", "qdd"], ["m"]
         )
+        state = ca.vertcat(q, qd, qdd)
+        #: ``zmp_margins_jacobian(q, qd, qdd) -> d m / d (q, qd, qdd)`` (E, 3n).
+        self.zmp_margins_jacobian = ca.Function(
+            "zmp_margins_jacobian",
+            [q, qd, qdd],
+            [ca.jacobian(zmp_margins, state)],
+            ["q", "qd", "qdd"],
+            ["J"],
+        )
         self._maps: dict[int, tuple[ca.Function, ca.Function]] = {}
+        self._zmp_maps: dict[int, tuple[ca.Function, ca.Function]] = {}
 
     def values(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Margins (J, E) m and their Jacobians (J, E, n) m/rad at postures ``q`` (J, n) rad."""
@@ -85,6 +95,24 @@ class BalanceRows:
         jac = np.array(jacobian(q.T)).reshape(self.rows, count, self.arm.n)
         return values, jac.transpose(1, 0, 2)
 
+    def zmp_values(
+        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """ZMP margins (J, E) m and their Jacobians (J, E, 3n) wrt (q, qd, qdd) at J states.
+
+        ``q``, ``qd``, ``qdd`` (J, n) rad, rad/s, rad/s^2.
+        """
+        count = len(q)
+        if count not in self._zmp_maps:
+            self._zmp_maps[count] = (
+                self.zmp_margins.map(count),
+                self.zmp_margins_jacobian.map(count),
+            )
+        margins, jacobian = self._zmp_maps[count]
+        values = np.array(margins(q.T, qd.T, qdd.T)).T
+        jac = np.array(jacobian(q.T, qd.T, qdd.T)).reshape(self.rows, count, 3 * self.arm.n)
+        return values, jac.transpose(1, 0, 2)
+
     def linear_rows(
         self, q: np.ndarray, phi: np.ndarray, x: np.ndarray, margin: float
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -94,7 +122,19 @@ class BalanceRows:
         weights (q_j linear in them); rows ``lower <= A x' <= upper`` (A (E S, K), sample
         after sample, upper infinite) on the weights x'.
         """
-        values, jac = self.values(q)
-        rows = np.einsum("sen,snk->sek", jac, phi).reshape(-1, phi.shape[2])
-        lower = margin - values.reshape(-1) + rows @ x
-        return rows, lower, np.full(len(lower), np.inf)
+        return linearised(*self.values(q), phi, x, margin)
+
+
+def linearised(
+    values: np.ndarray, jac: np.ndarray, phi: np.ndarray, x: np.ndarray, margin: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Margins >= ``margin`` (m) linearised at weights ``x`` (K,): rows (A, lower, upper).
+
+    ``values`` (S, E) m the margins at S samples, ``jac`` (S, E, d) their Jacobians wrt the
+    samples' d state variables, ``phi`` (S, d, K) the states' derivatives wrt the weights
+    (linear in them); rows ``lower <= A x' <= upper`` (A (E S, K), sample after sample,
+    upper infinite).
+    """
+    rows = np.einsum("sed,sdk->sek", jac, phi).reshape(-1, phi.shape[2])
+    lower = margin - values.reshape(-1) + rows @ x
+    return rows, lower, np.full(len(lower), np.inf)

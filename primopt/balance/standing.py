@@ -22,7 +22,7 @@ from primopt.balance.check import (
     com_margin,
     rate_matrix,
 )
-from primopt.balance.rows import BalanceRows
+from primopt.balance.rows import BalanceRows, linearised
 from primopt.balance.support import support_polygon
 from primopt.errors import InputError
 
@@ -65,6 +65,35 @@ class StandingBalance:
         qdd = qd @ rates / step
         return self.rows.zmp_margins.map(count)(q, qd, qdd)
 
+    def rates(self, q: np.ndarray, duration: float) -> tuple[np.ndarray, np.ndarray]:
+        """Velocities (J, n) rad/s and accelerations (J, n) rad/s^2 of postures ``q`` (J, n).
+
+        The postures equally spaced over ``duration`` s; the check's finite differences
+        (:func:`primopt.balance.check.rate_matrix`).
+        """
+        rates = _rates(len(q), duration)
+        qd = rates @ q
+        return qd, rates @ qd
+
+    def zmp_values(self, q: np.ndarray, duration: float) -> np.ndarray:
+        """The ZMP margins (J, E) m of the movement ``q`` (J, n) rad over ``duration`` s."""
+        return self.rows.zmp_values(q, *self.rates(q, duration))[0]
+
+    def zmp_linear_rows(
+        self, q: np.ndarray, phi: np.ndarray, x: np.ndarray, duration: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The ZMP margins >= the margin linearised at weights ``x`` (K,): (A, lower, upper).
+
+        ``q`` (J, n) rad the movement's samples at x over ``duration`` s, ``phi`` (J, n, K)
+        their derivatives wrt the weights (q linear in them, so its finite-difference
+        velocities and accelerations too); rows at every sample (A (E J, K)), upper infinite.
+        """
+        qd, qdd = self.rates(q, duration)
+        rates = _rates(len(q), duration)
+        phi_d = np.einsum("ij,jnk->ink", rates, phi)
+        state = np.concatenate([phi, phi_d, np.einsum("ij,jnk->ink", rates, phi_d)], axis=1)
+        return linearised(*self.rows.zmp_values(q, qd, qdd), state, x, self.margin)
+
     def check_start(self, q0: np.ndarray, name: str = "q0") -> None:
         """Refuse (InputError) a start posture ``q0`` (n,) rad whose CoM is below the margin."""
         margin = com_margin(self.robot, self.support, q0)
@@ -75,3 +104,8 @@ class StandingBalance:
                 f"a posture whose centre of mass is {self.margin} m inside the feet "
                 f"(its CoM margin: {margin:.4f} m)",
             )
+
+
+def _rates(count: int, duration: float) -> np.ndarray:
+    """The finite differences (count, count) of ``count`` samples over ``duration`` s, /s."""
+    return rate_matrix(count) * ((count - 1) / duration)
