@@ -357,3 +357,51 @@ def test_the_zmp_rows_values_are_the_checks(talos, talos_balance):
     lowest = float(talos_balance.zmp_values(q, 0.6).min())
     assert lowest == pytest.approx(report.zmp_margin_m, abs=1e-9)
     assert report.zmp_margin_m != pytest.approx(report.com_margin_m, abs=1e-3)  # it moves
+
+
+def test_the_ipopt_zmp_rows_hessian_is_casadis(talos, talos_balance):
+    """The reach NLP's structured Hessian of the ZMP rows against CasADi's own of the rows."""
+    import casadi as ca
+
+    from primopt.reach.ipopt import _zmp_hessian
+
+    rng = np.random.default_rng(7)
+    samples, k = 5, 3
+    phi = rng.uniform(-0.2, 0.2, (k, talos.n, samples))  # the NLP's layout (K, n, J)
+    start = ca.DM(talos.rest_posture[:, None] + rng.uniform(-0.1, 0.1, (talos.n, samples)))
+    x, duration = ca.MX.sym("x", k), ca.MX.sym("T")
+    lam = ca.MX.sym("lam", talos_balance.rows.rows * samples)
+    q = start + ca.horzcat(*[ca.DM(phi[:, :, j].T) @ x for j in range(samples)])
+    rows = ca.vec(talos_balance.zmp_margins(q, duration))
+    structured = _zmp_hessian(talos_balance, q, duration, phi, lam)
+    ours = ca.Function("ours", [x, duration, lam], [structured])
+    theirs = ca.Function("theirs", [x, duration, lam], [ca.hessian(ca.dot(lam, rows), x)[0]])
+    for _ in range(2):
+        args = rng.uniform(-1, 1, k), rng.uniform(0.4, 1.5), rng.uniform(0, 1, lam.shape[0])
+        expected = np.array(theirs(*args))
+        assert np.abs(expected).max() > 1e-3
+        tol = 1e-9 * np.abs(expected).max()
+        np.testing.assert_allclose(np.array(ours(*args)), expected, atol=tol)
+
+
+@pytest.mark.e2e
+@pytest.mark.slow
+@pytest.mark.parametrize("solver", ["gn", "ipopt"])
+def test_a_reach_with_its_duration_keeps_the_zmp_margin(whole_body_primitives, talos, solver):
+    """With the duration, the ZMP rows keep the margin the CoM rows alone do not (check.py)."""
+    from primopt.primitives import load_primitives
+    from primopt.reach.reacher import Reacher, ReachSettings
+
+    primitives = load_primitives(whole_body_primitives)
+    q0, target, margin = talos.rest_posture, np.array([0.7, -0.15, 0.2]), 0.06
+    settings = ReachSettings(k=6, solver=solver, balance_margin=margin, ipopt_compile=False)
+    reacher = Reacher(talos, primitives, settings)
+    com_only = reacher.solve(q0, target)
+    reacher.check_balance(com_only, 1.0)
+    kept = reacher.solve(q0, target, duration=1.0)
+    assert com_only.status == "ok" and kept.status == "ok", (com_only.status, kept.status)
+    assert com_only.balance["zmp_margin_m"] < margin - 1e-3  # the ZMP rows have work to do
+    assert kept.balance["zmp_margin_m"] >= margin - 1e-5
+    assert kept.balance["com_margin_m"] >= margin - 1e-6 and kept.final_error_m <= 1e-4
+    t = np.linspace(0.0, 1.0, len(kept.q))
+    assert kept.balance == reacher.balance.report(t, kept.q).to_dict()  # pinocchio's check

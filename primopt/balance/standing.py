@@ -58,12 +58,20 @@ class StandingBalance:
         check's finite differences of them (:func:`primopt.balance.check.rate_matrix`): where
         the postures are the movement's samples, the ZMP the check computes.
         """
+        qd, qdd = self.symbolic_rates(q, duration)
+        return self.rows.zmp_margins.map(int(q.shape[1]))(q, qd, qdd)
+
+    @staticmethod
+    def symbolic_rates(q: ca.MX, duration: ca.MX) -> tuple[ca.MX, ca.MX]:
+        """The check's finite-difference velocities and accelerations (n, P) of ``q`` (n, P).
+
+        The postures equally spaced over [0, ``duration``] s (rad/s, rad/s^2).
+        """
         count = int(q.shape[1])
         step = duration / (count - 1)
         rates = ca.sparsify(ca.DM(rate_matrix(count).T))  # banded: sparse rows
         qd = q @ rates / step
-        qdd = qd @ rates / step
-        return self.rows.zmp_margins.map(count)(q, qd, qdd)
+        return qd, qd @ rates / step
 
     def rates(self, q: np.ndarray, duration: float) -> tuple[np.ndarray, np.ndarray]:
         """Velocities (J, n) rad/s and accelerations (J, n) rad/s^2 of postures ``q`` (J, n).

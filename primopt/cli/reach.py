@@ -81,12 +81,13 @@ def cmd_reach(args: argparse.Namespace) -> int:
         clear = asked_clearance(arm, args.obstacles, args.clearance, args.self_collision, args.srdf)
         # with an asked orientation, a pose the arm cannot take is refused first (pre-check);
         # with a clearance, a start or target nearer than it to an obstacle
-        result = reacher.solve(args.q0, args.target, orientation=asked, clearance=clear)
+        timing = duration_fields(reacher, args.q0, args.target, args.duration, _person(args, arm))
+        result = reacher.solve(
+            args.q0, args.target, orientation=asked, clearance=clear, duration=timing["duration_s"]
+        )
         if result.status == "infeasible":
             # out of reach of the arm itself (not only of its primitives): a usage error
             check_reachable(arm, args.target, "--target")
-        timing = duration_fields(reacher, result, args.duration, _person(args, arm))
-        reacher.check_balance(result, timing["duration_s"])
         logged = [{**result.to_dict(), **timing, "model": arm.identity()}]
         if args.json:
             print_json(logged[0])

@@ -8,9 +8,12 @@ to rest 3..J-2 and J), ``lower <= A alpha <= upper`` (n rows a sample, linear in
 and, when the NLP is built for an asked end orientation of the hand, its terminal rows
 c_o(q_J) = 0 (:mod:`primopt.reach.orientation`; the asked orientation a parameter of each
 query) and, when it is built for a standing robot's balance, the CoM margins at the samples
-2..J, ``m(q_j) >= M`` (:mod:`primopt.balance.rows`, nonlinear rows with their exact
-Hessian). Ipopt solves it with its exact Hessian; what makes it fast (measured
-in docs/reach.md) leaves the problem as it is:
+2..J, ``m(q_j) >= M``, and the ZMP margins at every sample over the query's duration (a
+parameter), ``m_z(q_j, qd_j, qdd_j) >= M`` with the check's finite-difference rates
+(:mod:`primopt.balance.rows`, :mod:`primopt.balance.standing`; nonlinear rows with their
+exact Hessian; a query without a duration leaves the ZMP rows unbounded). Ipopt solves it
+with its exact Hessian; what makes it fast (measured in docs/reach.md) leaves the problem as
+it is:
 
 - **The exact Hessian built from its structure.** q_j is linear in alpha, q_j = c_j + Phi_j
   alpha, so the Hessian of the Lagrangian is ``sum_j Phi_j' H_j Phi_j``, H_j the (n, n)
@@ -33,7 +36,8 @@ in docs/reach.md) leaves the problem as it is:
   in the private cache of :mod:`primopt.codegen` (faster iterations, docs/benchmarks.md).
 
 May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.codegen`, :mod:`primopt.errors`,
-:mod:`primopt.reach.objective`, :mod:`primopt.reach.orientation`, :mod:`primopt.balance.rows`.
+:mod:`primopt.reach.objective`, :mod:`primopt.reach.orientation`, :mod:`primopt.balance.rows`,
+:mod:`primopt.balance.standing`, :mod:`primopt.balance.check`.
 """
 
 from __future__ import annotations
@@ -47,7 +51,9 @@ import numpy as np
 
 from primopt import codegen
 from primopt.arm import ArmModel
+from primopt.balance.check import rate_matrix
 from primopt.balance.rows import BalanceRows
+from primopt.balance.standing import StandingBalance
 from primopt.errors import InputError
 from primopt.reach.objective import ReachObjective
 from primopt.reach.orientation import OrientationRows
@@ -103,8 +109,8 @@ class ReachNLP:
         The terminal rows of an asked end orientation (their kind's), or None: the NLP then
         takes the asked orientation's 9 parameters with each solve.
     balance
-        The CoM rows of a standing robot and the margin M (m) they keep at samples 2..J, or
-        None.
+        A standing robot's balance: its CoM rows at samples 2..J and its ZMP rows at every
+        sample keep its margin M (m); or None.
     """
 
     def __init__(
@@ -119,7 +125,7 @@ class ReachNLP:
         max_iter: int,
         compile: bool = True,
         orientation: OrientationRows | None = None,
-        balance: tuple[BalanceRows, float] | None = None,
+        balance: StandingBalance | None = None,
     ) -> None:
         k, n, j = phi.shape
         self.k, self.exact_target = k, exact_target
@@ -147,14 +153,18 @@ class ReachNLP:
             hess_q = orientation.hessian(q_end, lam_c[position:], pose)
             hess += ca.DM(phi_end).T @ hess_q @ ca.DM(phi_end)
             par = ca.vertcat(par, pose)  # the asked orientation's parameters after the others
-        self._balance = (0, 0.0)
+        self._balance = (0, 0, 0.0)
         lam_b = ca.MX.sym("lam_b", 0)
         if balance is not None:  # after the terminal rows: the CoM margins of samples 2..J
-            rows_b, margin = balance
-            self._balance = (rows_b.rows * (j - 1), float(margin))
-            lam_b = ca.MX.sym("lam_b", self._balance[0])
+            rows_b, com = balance.rows, balance.rows.rows * (j - 1)
+            self._balance = (com, rows_b.rows * j, balance.margin)  # then the ZMP's of 1..J
+            lam_b = ca.MX.sym("lam_b", com + rows_b.rows * j)
+            duration = ca.MX.sym("duration")
             terminal.append(ca.vec(rows_b.margins.map(j - 1)(q[:, 1:])))
-            hess += _balance_hessian(rows_b, q[:, 1:], phi[:, :, 1:], lam_b)
+            terminal.append(ca.vec(balance.zmp_margins(q, duration)))
+            hess += _balance_hessian(rows_b, q[:, 1:], phi[:, :, 1:], lam_b[:com])
+            hess += _zmp_hessian(balance, q, duration, phi, lam_b[com:])
+            par = ca.vertcat(par, duration)  # the query's duration (s) last
         self._sizes = sorted({min(size, n_rows) for size in SLOTS} | {n_rows})
         opts = {
             "ipopt.print_level": 0,
@@ -192,13 +202,16 @@ class ReachNLP:
         lower: np.ndarray,
         upper: np.ndarray,
         pose: np.ndarray | None = None,
+        duration: float | None = None,
     ) -> IpoptOutcome:
         """Solve one query from weights ``x0`` (K,).
 
         ``par`` the NLP's parameters (q0 rad, target m, the prior mean); ``rows`` (R, K),
         ``lower``, ``upper`` (R,) rad the query's limit rows ``lower <= rows @ x <= upper``;
         ``pose`` (9,) the asked orientation's parameters when the NLP has its rows
-        (:attr:`primopt.handpose.HandOrientation.parameters`).
+        (:attr:`primopt.handpose.HandOrientation.parameters`); ``duration`` (s) the
+        movement's, for the ZMP rows of an NLP built with a balance (None: those rows
+        unbounded, the CoM rows alone).
         """
         x0 = np.asarray(x0, dtype=float)
         if (pose is None) != (self.orientation_rows == 0):
@@ -206,11 +219,14 @@ class ReachNLP:
             raise InputError("pose", pose, f"the parameters of an NLP built with {rows_built}")
         if pose is not None:
             par = np.concatenate([par, pose])
+        com, zmp, margin = self._balance
+        if com:
+            par = np.concatenate([par, [1.0 if duration is None else duration]])
         working = self._near(rows, lower, upper, x0, SCREEN_RAD)
         end = np.zeros((3 if self.exact_target else 0) + self.orientation_rows)
-        count, margin = self._balance
-        end_lower = np.concatenate([end, np.full(count, margin)])
-        end_upper = np.concatenate([end, np.full(count, np.inf)])
+        zmp_lower = -np.inf if duration is None else margin
+        end_lower = np.concatenate([end, np.full(com, margin), np.full(zmp, zmp_lower)])
+        end_upper = np.concatenate([end, np.full(com + zmp, np.inf)])
         iterations = 0
         for rounds in range(1, ROUNDS + 1):
             if rounds == ROUNDS:
@@ -271,6 +287,42 @@ def _balance_hessian(rows: BalanceRows, q: ca.MX, phi: np.ndarray, lam: ca.MX) -
     for i in range(samples):
         basis = ca.DM(phi[:, :, i].T)  # (n, K)
         total += basis.T @ blocks[:, i * n : (i + 1) * n] @ basis
+    return total
+
+
+def _zmp_hessian(
+    balance: StandingBalance, q: ca.MX, duration: ca.MX, phi: np.ndarray, lam: ca.MX
+) -> ca.MX:
+    """Hessian (K, K) wrt alpha of ``lam' m_z`` summed over the J samples of q (n, J).
+
+    ``lam`` (E J,) the multipliers, sample after sample; ``duration`` (s) the movement's.
+    Sample j's state s_j = (q_j, qd_j, qdd_j) is linear in alpha: with the unit-spacing
+    finite differences R (:func:`primopt.balance.check.rate_matrix`) and step h,
+    ``d s_j / d alpha = diag(I, I/h, I/h^2) Psi_j``, Psi_j = (Phi_j, sum_i R_ji Phi_i,
+    sum_i (R^2)_ji Phi_i) constant; the step's scaling goes into each sample's (3n, 3n)
+    Hessian wrt s_j.
+    """
+    rows = balance.rows
+    n, samples = rows.arm.n, q.shape[1]
+    rates = rate_matrix(samples)
+    phi_j = phi.transpose(2, 1, 0)  # (J, n, K)
+    phi_d = np.einsum("ij,jnk->ink", rates, phi_j)
+    psi = np.concatenate([phi_j, phi_d, np.einsum("ij,jnk->ink", rates, phi_d)], axis=1)
+    qs, qds, qdds = (ca.SX.sym(name, n) for name in ("q", "qd", "qdd"))
+    ls, step = ca.SX.sym("lam", rows.rows), ca.SX.sym("h")
+    state = ca.vertcat(qs, qds, qdds)
+    hess = ca.hessian(ca.dot(ls, rows.zmp_margins(qs, qds, qdds)), state)[0]
+    scale = ca.vertcat(ca.SX.ones(n), ca.SX.ones(n) / step, ca.SX.ones(n) / step**2)
+    per_sample = ca.Function(
+        "zmp_margins_hess", [qs, qds, qdds, ls, step], [hess * (scale @ scale.T)]
+    )
+    qd, qdd = balance.symbolic_rates(q, duration)
+    h = duration / (samples - 1)
+    blocks = per_sample.map(samples)(q, qd, qdd, ca.reshape(lam, rows.rows, samples), h)
+    total = 0
+    for i in range(samples):
+        basis = ca.DM(psi[i])  # (3n, K)
+        total += basis.T @ blocks[:, i * 3 * n : (i + 1) * 3 * n] @ basis
     return total
 
 

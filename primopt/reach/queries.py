@@ -32,7 +32,7 @@ import numpy as np
 
 from primopt.errors import InputError, PrimoptError
 from primopt.jsonsafe import json_line
-from primopt.movement import check_duration
+from primopt.movement import as_vector, check_duration
 
 #: Most tasks per Dask task: a query takes a few ms, a Dask task costs a worker and the client
 #: far more than that (docs/benchmarks.md, "Figures moved out of the reach modules' docstrings").
@@ -61,19 +61,22 @@ def parse_task(i: int, item: object) -> tuple[object, object, float | None]:
 
 
 def duration_fields(
-    reacher: object, result: object, given: float | None, person: str | None
+    reacher: object, q0: object, target: object, given: float | None, person: str | None
 ) -> dict[str, object]:
-    """The duration keys of an answer: ``duration`` and ``duration_s`` (s), ``duration_source``.
+    """The duration keys of a query: ``duration`` and ``duration_s`` (s), ``duration_source``.
 
     ``given`` the query's duration (s) if it has one, else the primitives' duration model's
-    for the answer's hand distance (start to target, m) and ``person`` (a recorded person's
-    own fit when the model knows them).
+    for the hand distance (start ``q0`` (n,) rad's hand to ``target`` (3,) m) and ``person``
+    (a recorded person's own fit when the model knows them). Known before the solve: a
+    standing robot's reach keeps its ZMP over that duration (:mod:`primopt.reach.reacher`).
     """
     from primopt.durations import DurationModel, reach_duration
 
+    q0 = reacher.arm.check_posture("q0", q0)
+    target = as_vector("target", target, 3)
     stored = getattr(reacher.primitives, "duration_model", None)
     model = None if stored is None else DurationModel.from_dict(stored)
-    distance = float(np.linalg.norm(np.asarray(result.target) - np.asarray(result.hand)[0]))
+    distance = float(np.linalg.norm(target - reacher.arm.hand(q0)))
     seconds, source = reach_duration(model, distance, given, person)
     return {"duration": seconds, "duration_s": seconds, "duration_source": source}
 
@@ -136,13 +139,14 @@ def answer(
         q0, target, duration = parse_task(i, item)
         asked = task_orientation(i, item)
         clear = task_clearance(reacher, i, item)
-        result = reacher.solve(q0, target, orientation=asked, clearance=clear)
+        timing = duration_fields(reacher, q0, target, duration, person)
+        result = reacher.solve(
+            q0, target, orientation=asked, clearance=clear, duration=timing["duration_s"]
+        )
         if result.status == "infeasible":  # out of the arm's own reach: a bad task
             require_reachable(reacher.arm, target, f"--tasks[{i}].target")
     except PrimoptError as error:
         return {"index": i, "status": "error", "error": str(error)}
-    timing = duration_fields(reacher, result, duration, person)
-    reacher.check_balance(result, timing["duration_s"])
     return {"index": i, **result.to_dict(), **timing, "model": model}
 
 

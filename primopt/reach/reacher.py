@@ -102,7 +102,7 @@ from primopt.balance.standing import StandingBalance
 from primopt.errors import DatabaseError, InputError
 from primopt.handpose import HandOrientation, orientation_error, require_pose
 from primopt.metrics import min_jerk_profile
-from primopt.movement import CONVERGED_STATUSES, as_vector
+from primopt.movement import CONVERGED_STATUSES, as_vector, check_duration
 from primopt.primitives import Primitives
 from primopt.reach.clearance import AGREE_M, AskedClearance, ClearanceRows, PathCheck, require_clear
 from primopt.reach.clearance import MAX_ROWS as CLEARANCE_MAX_ROWS
@@ -531,7 +531,7 @@ class Reacher:
             max_iter=max_iter,
             compile=self.settings.ipopt_compile,
             orientation=orientation,
-            balance=None if self.balance is None else (self.balance.rows, self.balance.margin),
+            balance=self.balance,
         )
 
     def orientation_rows(self, kind: str) -> OrientationRows:
@@ -640,6 +640,7 @@ class Reacher:
         orientation: HandOrientation | None = None,
         clearance: tuple[np.ndarray, np.ndarray] | None = None,
         balanced_at: np.ndarray | None = None,
+        duration: float | None = None,
     ) -> ReachProblem:
         """The GN problem of one query (:class:`ReachProblem`; needs ``solver="gn"``).
 
@@ -647,7 +648,8 @@ class Reacher:
         when not given); ``orientation`` an asked end orientation of the hand, or None;
         ``clearance`` clearance rows (A, lower) m, or None;
         ``balanced_at`` (K,) the weights at which the balance rows are linearised (with a
-        balance; None: without its rows).
+        balance; None: without its rows): the CoM rows at samples 2..J and, with a
+        ``duration`` (s), the ZMP rows at every sample.
         """
         if self.settings.solver != "gn":
             raise InputError("solver", self.settings.solver, "gn (the GN problem's data)")
@@ -656,10 +658,13 @@ class Reacher:
         rows = None if orientation is None else self.orientation_rows(orientation.kind)
         extra = None
         if self.balance is not None and balanced_at is not None:
-            postures = self.postures(q0, balanced_at)[1:]
+            postures = self.postures(q0, balanced_at)
             extra = self.balance.rows.linear_rows(
-                postures, self.data.phi[1:], balanced_at, self.balance.margin
+                postures[1:], self.data.phi[1:], balanced_at, self.balance.margin
             )
+            if duration is not None:
+                zmp = self.balance.zmp_linear_rows(postures, self.data.phi, balanced_at, duration)
+                extra = joined_rows(extra, zmp)
         return ReachProblem(
             self.data, q0, target, prior_mean, orientation, rows, clearance, extra_rows=extra
         )
@@ -672,8 +677,13 @@ class Reacher:
         *,
         orientation: HandOrientation | None = None,
         clearance: AskedClearance | None = None,
+        duration: float | None = None,
     ) -> ReachResult:
         """Answer one query: start posture ``q0`` (n,) rad, hand target ``target`` (3,) m.
+
+        ``duration`` the movement's duration (s), or None. With a balance, its ZMP rows join
+        the CoM rows of both solvers and every answer's ZMP is checked over it
+        (``zmp_margin_m``, :meth:`check_balance`); without a duration, the CoM rows alone.
 
         ``clearance`` the asked clearance from a scene's obstacles and the robot's own body
         (:class:`AskedClearance`), or None: a start or a target nearer than it to an obstacle
@@ -704,10 +714,14 @@ class Reacher:
             raise InputError("orientation", orientation, "a HandOrientation or None")
         if clearance is not None and not isinstance(clearance, AskedClearance):
             raise InputError("clearance", clearance, "an AskedClearance or None")
+        if duration is not None:
+            duration = check_duration("duration", duration)
         if self.balance is not None:
             self.balance.check_start(q0)
         start = time.perf_counter()  # from the pre-check, the prior mean or the nearest task on
-        asked = {} if orientation is None else {"orientation": orientation}
+        asked: dict[str, object] = {} if orientation is None else {"orientation": orientation}
+        if duration is not None and self.balance is not None:
+            asked["duration"] = duration
         if clearance is not None and clearance.active:
             asked["clearance"] = self._query_clearance(clearance, q0, target)
         m = None if self.prior is None else self.prior.mean(q0, target)
@@ -747,7 +761,7 @@ class Reacher:
     def _starts(self, attempt, q0, target, par, m, x0, retry: bool, asked: dict) -> ReachResult:
         """``attempt`` from ``x0`` and, if ``retry`` and not ``ok``, from the nearest task.
 
-        ``asked`` the attempt's ``orientation`` keyword (empty without one).
+        ``asked`` the attempt's ``orientation``, ``clearance`` and ``duration`` keywords.
         """
         result = attempt(q0, target, par, m, x0, **asked)
         if retry and result.status != "ok":
@@ -758,21 +772,27 @@ class Reacher:
             result.iterations = iterations
         return result
 
-    def _attempt(self, q0, target, par, m, x0, orientation=None, clearance=None) -> ReachResult:
+    def _attempt(
+        self, q0, target, par, m, x0, orientation=None, clearance=None, duration=None
+    ) -> ReachResult:
         """One solve from weights ``x0`` by the settings' solver (``solve_ms`` left unset).
 
-        With ``clearance`` (a :class:`_QueryClearance`), in rounds of clearance rows.
+        With ``clearance`` (a :class:`_QueryClearance`), in rounds of clearance rows; with
+        ``duration`` (s, a balance's), the ZMP rows over it.
         """
         once = self._ipopt_attempt if self.settings.solver == "ipopt" else self._gn_attempt
-        return self._cleared(once, q0, target, par, m, x0, orientation, clearance)
+        return self._cleared(once, q0, target, par, m, x0, orientation, clearance, duration)
 
     def _fallback_attempt(
-        self, q0, target, par, m, x0, orientation=None, clearance=None
+        self, q0, target, par, m, x0, orientation=None, clearance=None, duration=None
     ) -> ReachResult:
         """One solve by the Ipopt path (GN's fallback), in rounds of clearance rows if asked."""
-        return self._cleared(self._ipopt_attempt, q0, target, par, m, x0, orientation, clearance)
+        once = self._ipopt_attempt
+        return self._cleared(once, q0, target, par, m, x0, orientation, clearance, duration)
 
-    def _cleared(self, once, q0, target, par, m, x0, orientation, clearance) -> ReachResult:
+    def _cleared(
+        self, once, q0, target, par, m, x0, orientation, clearance, duration=None
+    ) -> ReachResult:
         """``once`` from ``x0``, then again with clearance rows until an answer is ``ok``.
 
         Each answer is judged (:meth:`_QueryClearance.judged`: checked by
@@ -783,7 +803,7 @@ class Reacher:
         (:class:`primopt.reach.clearance.ClearanceRows`). The best answer of the rounds is
         kept (``ok``, else the least infringing).
         """
-        result = once(q0, target, par, m, x0, orientation)
+        result = once(q0, target, par, m, x0, orientation, duration=duration)
         if clearance is None:
             return result
         rows = ClearanceRows(
@@ -797,7 +817,7 @@ class Reacher:
             extra = rows.rows(result.alpha, self.limit_rows(q0))
             if extra is None:
                 break
-            trial = once(q0, target, par, m, result.alpha, orientation, extra=extra)
+            trial = once(q0, target, par, m, result.alpha, orientation, extra, duration)
             result = clearance.judged(trial, rows)
             iterations += result.iterations
             if _RANK[result.status] < _RANK[best.status] or (
@@ -817,23 +837,29 @@ class Reacher:
         x0,
         orientation: HandOrientation | None = None,
         extra: tuple[np.ndarray, np.ndarray] | None = None,
+        duration: float | None = None,
     ) -> ReachResult:
-        """One GN solve from weights ``x0``; ``extra`` clearance rows (A, lower) or None."""
+        """One GN solve from weights ``x0``; ``extra`` clearance rows (A, lower) or None.
+
+        ``duration`` (s) that of the ZMP rows with a balance, or None (the CoM rows alone).
+        """
         balanced_at = None if self.balance is None else x0
-        problem = self.problem(q0, target, m, orientation, extra, balanced_at)
+        problem = self.problem(q0, target, m, orientation, extra, balanced_at, duration)
         out = self.gauss_newton.solve(problem, x0)
         iterations = out.iterations
-        for _ in range(BALANCE_ROUNDS - 1):  # the CoM margins linearised again at the answer
-            if self.balance is None or self._rows_margin(problem.postures(out.x)) >= 0:
+        for _ in range(BALANCE_ROUNDS - 1):  # the balance margins linearised again at the answer
+            q = problem.postures(out.x)
+            if self.balance is None or self._rows_margin(q, duration) >= 0:
                 break
-            problem = self.problem(q0, target, m, orientation, extra, out.x)
+            problem = self.problem(q0, target, m, orientation, extra, out.x, duration)
             out = self.gauss_newton.solve(problem, out.x)
             iterations += out.iterations
         out = replace(out, iterations=iterations)
         q = problem.postures(out.x)  # the same numbers without the SX virtual machine
         hand, ref = self.data.points.tip(q), problem.ref
         verdict = (out.status in CONVERGED, out.status in UNREACHABLE)
-        return self._result(q0, target, m, out, verdict, (q, hand, ref), "gn", orientation)
+        paths = (q, hand, ref)
+        return self._result(q0, target, m, out, verdict, paths, "gn", orientation, duration)
 
     def _ipopt_attempt(
         self,
@@ -844,30 +870,34 @@ class Reacher:
         x0,
         orientation: HandOrientation | None = None,
         extra: tuple[np.ndarray, np.ndarray] | None = None,
+        duration: float | None = None,
     ) -> ReachResult:
         """One Ipopt solve from weights ``x0``; its NLP built on the first call if needed.
 
-        ``extra`` clearance rows (A, lower) or None.
+        ``extra`` clearance rows (A, lower) or None; ``duration`` (s) that of the ZMP rows
+        with a balance, or None (the CoM rows alone).
         """
         nlp = self._nlp_for(orientation, self.settings.fallback_max_iter, extra is not None)
         pose = {} if orientation is None else {"pose": orientation.parameters}
-        out = nlp.solve(par, x0, *joined_rows(self.limit_rows(q0), extra), **pose)
+        rows = joined_rows(self.limit_rows(q0), extra)
+        out = nlp.solve(par, x0, *rows, **pose, duration=duration)
         converged = out.status in CONVERGED_STATUSES
         unreachable = out.status in ("Infeasible_Problem_Detected", "Restoration_Failed")
         q, hand, ref = (np.array(a) for a in self._trajectory(out.x, par))
         paths = (q, hand, ref)
         return self._result(
-            q0, target, m, out, (converged, unreachable), paths, "ipopt", orientation
+            q0, target, m, out, (converged, unreachable), paths, "ipopt", orientation, duration
         )
 
     def _result(
-        self, q0, target, m, out, verdict, paths, solver: str, orientation=None
+        self, q0, target, m, out, verdict, paths, solver: str, orientation=None, duration=None
     ) -> ReachResult:
         """The result of one attempt: its status by the reach rules, errors, margin, costs.
 
         ``out`` the solver's end (``x``, ``status``, ``iterations``); ``verdict`` (converged,
         unreachable); ``paths`` the postures (J, n) rad, hand and reference (J, 3) m;
-        ``orientation`` the asked end orientation (its error by pinocchio's forward kinematics).
+        ``orientation`` the asked end orientation (its error by pinocchio's forward kinematics);
+        ``duration`` (s) the movement's, for its ZMP check with a balance (None: the CoM's).
         """
         alpha, solver_status, iterations = out.x, out.status, out.iterations
         (converged, unreachable), (q, hand, ref) = verdict, paths
@@ -876,7 +906,10 @@ class Reacher:
         angle = None if orientation is None else orientation_error(self.arm, q[-1], orientation)
         oriented = angle is None or angle <= orientation.tolerance_rad
         balance, balanced = None, True
-        if self.balance is not None:  # by pinocchio on the full model, not the solvers' rows
+        if self.balance is not None and duration is not None:  # pinocchio, not the rows
+            checked = self.balance.report(np.linspace(0.0, duration, len(q)), q)
+            balance, balanced = checked.to_dict(), checked.ok
+        elif self.balance is not None:
             lowest = com_margin(self.balance.robot, self.balance.support, q)
             balance = {"com_margin_m": lowest, "balance_margin_m": self.balance.margin}
             balanced = lowest >= self.balance.margin - MARGIN_TOL_M
@@ -919,10 +952,15 @@ class Reacher:
         require_clear(bodies, asked, pairs, q0, target)
         return _QueryClearance(asked, pairs, PathCheck(self.arm, bodies, asked, pairs))
 
-    def _rows_margin(self, q: np.ndarray) -> float:
-        """How far (m) the CoM rows' margins at samples 2..J of ``q`` (J, n) exceed the asked."""
-        values = self.balance.rows.values(q[1:])[0]
-        return float(values.min()) - self.balance.margin + MARGIN_TOL_M
+    def _rows_margin(self, q: np.ndarray, duration: float | None = None) -> float:
+        """How far (m) the balance rows' margins of ``q`` (J, n) rad exceed the asked.
+
+        The CoM's at samples 2..J and, with a ``duration`` (s), the ZMP's at every sample.
+        """
+        lowest = float(self.balance.rows.values(q[1:])[0].min())
+        if duration is not None:
+            lowest = min(lowest, float(self.balance.zmp_values(q, duration).min()))
+        return lowest - self.balance.margin + MARGIN_TOL_M
 
     def check_balance(self, result: ReachResult, duration: float) -> None:
         """Add the zero-moment point of ``result`` over ``duration`` s to its balance.
