@@ -405,3 +405,26 @@ def test_a_reach_with_its_duration_keeps_the_zmp_margin(whole_body_primitives, t
     assert kept.balance["com_margin_m"] >= margin - 1e-6 and kept.final_error_m <= 1e-4
     t = np.linspace(0.0, 1.0, len(kept.q))
     assert kept.balance == reacher.balance.report(t, kept.q).to_dict()  # pinocchio's check
+    with pytest.raises(InputError, match="inverse kinematics with balance"):
+        reacher.solve(q0, np.array([0.9, -0.2, 0.0]), duration=1.0)  # the pre-check's
+
+
+def test_the_balanced_pre_check_refuses_a_target_reached_only_off_balance(talos, talos_balance):
+    """The plain IK reaches the target, not with the CoM 0.06 m inside; a near one passes."""
+    from primopt.balance.reachable import BalancedReach
+    from primopt.ik import reachable
+
+    margin = 0.06
+    check = BalancedReach(talos, talos_balance.rows, talos_balance.robot, margin)
+    seeds = talos.rest_posture[None]
+    far, near = np.array([0.9, -0.2, 0.0]), np.array([0.7, -0.15, 0.2])
+    plain = reachable(talos.model, talos.tip_id, far, seeds, tol=1e-4)
+    assert plain.converged  # out of balance only
+    with pytest.raises(InputError, match=r"\[0.9, -0.2, 0.0\].*0.06 m inside the feet"):
+        check.require(far, seeds)
+    q = check.posture(near, seeds)
+    com = reference_com(TALOS, talos, q)
+    support = talos_balance.support
+    assert float(support.margin(support.ground(com[None])[:, :2]).min()) >= margin - 1e-6
+    assert np.linalg.norm(talos.hand(q) - near) <= 1e-4
+    assert np.all(q >= talos.lower) and np.all(q <= talos.upper)

@@ -2,11 +2,13 @@
 
 What an asked ``--balance-margin`` M brings together for an arm whose robot stands on its
 feet: the support polygon (:mod:`primopt.balance.support`), the CoM rows the solvers impose
-(:mod:`primopt.balance.rows`) and the independent check of a movement by pinocchio on the
-full model (:mod:`primopt.balance.check`).
+(:mod:`primopt.balance.rows`), the independent check of a movement by pinocchio on the
+full model (:mod:`primopt.balance.check`) and the reach's pre-check of a target
+(:mod:`primopt.balance.reachable`).
 
 May use: numpy, casadi, :mod:`primopt.arm`, :mod:`primopt.balance.support`,
-:mod:`primopt.balance.rows`, :mod:`primopt.balance.check`, :mod:`primopt.errors`.
+:mod:`primopt.balance.rows`, :mod:`primopt.balance.check`, :mod:`primopt.balance.reachable`,
+:mod:`primopt.errors`.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from primopt.balance.check import (
     com_margin,
     rate_matrix,
 )
+from primopt.balance.reachable import BalancedReach
 from primopt.balance.rows import BalanceRows, linearised
 from primopt.balance.support import support_polygon
 from primopt.errors import InputError
@@ -46,6 +49,17 @@ class StandingBalance:
         self.margin = self.support.check_margin(margin, name)
         self.rows = BalanceRows(arm, self.support)
         self.robot = FullRobot(arm)
+        self._reach: BalancedReach | None = None
+
+    def require_reachable(self, target: np.ndarray, seeds: np.ndarray) -> None:
+        """Refuse (InputError) a ``target`` (3,) m that no balanced posture reaches.
+
+        Inverse kinematics with the CoM rows (:class:`BalancedReach`, built on first use)
+        from ``seeds`` (S, n) rad.
+        """
+        if self._reach is None:
+            self._reach = BalancedReach(self.rows.arm, self.rows, self.robot, self.margin)
+        self._reach.require(target, seeds)
 
     def report(self, t: np.ndarray, q: np.ndarray) -> BalanceReport:
         """The balance of the movement ``q`` (J, n) rad at times ``t`` (J,) s (pinocchio)."""

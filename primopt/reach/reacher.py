@@ -684,6 +684,10 @@ class Reacher:
         ``duration`` the movement's duration (s), or None. With a balance, its ZMP rows join
         the CoM rows of both solvers and every answer's ZMP is checked over it
         (``zmp_margin_m``, :meth:`check_balance`); without a duration, the CoM rows alone.
+        With a balance the target is pre-checked first
+        (:meth:`primopt.balance.standing.StandingBalance.require_reachable`: inverse
+        kinematics with the CoM rows): a target no posture inside the joint limits reaches
+        with the CoM margin kept raises an :class:`InputError` at once.
 
         ``clearance`` the asked clearance from a scene's obstacles and the robot's own body
         (:class:`AskedClearance`), or None: a start or a target nearer than it to an obstacle
@@ -727,6 +731,9 @@ class Reacher:
         m = None if self.prior is None else self.prior.mean(q0, target)
         par = np.concatenate([q0, target] if m is None else [q0, target, m])
         x0 = warm if warm is not None else (self._nearest(q0, target) if m is None else m)
+        if self.balance is not None:  # a target no balanced posture reaches: refused at once
+            seeds = np.vstack([self.postures(q0, x0)[-1], q0, self.arm.rest_posture])
+            self.balance.require_reachable(target, seeds)
         if orientation is not None:  # first from the end posture of the first start, then q0
             firsts = np.vstack([self.postures(q0, x0)[-1], q0])
             require_pose(self.arm, target, orientation, orientation.target_name, firsts)
