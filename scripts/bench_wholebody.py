@@ -12,7 +12,11 @@ For each chain of TALOS's right hand (``--chain torso+arm``: 9 joints from the p
 3. the reachable workspace: reach queries (Gauss-Newton, with the same balance margin) from
    the chain's rest posture to every point of one grid in the pelvis's frame, ``--step`` m
    apart, over the box that holds both chains' balanced hand positions; a point counts when
-   the answer is ``ok`` (its CoM margin checked by pinocchio on the full model).
+   the answer is ``ok`` (its CoM margin checked by pinocchio on the full model, its ZMP
+   over the databases' median duration inside the feet). Each point is answered twice in
+   the same process: with the CoM rows alone (the ZMP checked afterwards) and with the ZMP
+   rows too (the query's duration given: ``zmp_rows``); a target the pre-check with balance
+   refuses (an InputError before any solve) counts as ``refused``, its time measured.
 
 Prints tables and one JSON line.
 
@@ -33,6 +37,7 @@ from primopt.arm import ArmModel, ArmSpec
 from primopt.balance.check import FullRobot, com_margin
 from primopt.balance.support import support_polygon
 from primopt.database import read_database
+from primopt.errors import InputError
 from primopt.primitives import extract, rank
 from primopt.reach.reacher import Reacher, ReachSettings
 from primopt.synthesis.build import build_database, dask_client
@@ -113,12 +118,72 @@ def bench_chain(
     balance = ReachSettings(k=k, balance_margin=args.balance_margin)
     reacher = Reacher(arm, primitives, balance)
     local = (grid - origin) @ rotation  # the grid in the arm's base frame
-    results = []
+    duration = float(np.median(db.duration))
+    com_only, with_zmp, precheck = [], [], []
     for point in local:
-        result = reacher.solve(arm.rest_posture, point)
-        reacher.check_balance(result, float(np.median(db.duration)))  # the ZMP too
-        results.append(result)
-    ok = [r for r in results if r.status == "ok"]
+        com_only.append(_answer(reacher, arm.rest_posture, point, None, duration))
+        with_zmp.append(_answer(reacher, arm.rest_posture, point, duration, duration))
+        if with_zmp[-1][0] == "ok":  # the pre-check alone, as the solve makes it
+            start = time.perf_counter()
+            x0 = reacher.warm_start(arm.rest_posture, point)
+            reacher.require_balanced(arm.rest_posture, point, x0)
+            precheck.append(1e3 * (time.perf_counter() - start))
+    return {
+        **_movements(chain, arm, targets, rotation, origin, db, build_s, k, primitives),
+        "grid_points": len(grid),
+        "duration_s": duration,
+        **_grid_row(com_only),
+        "zmp_rows": _grid_row(with_zmp),
+        "reach_ms_ratio_zmp_rows": _ratio(with_zmp, com_only),
+        "precheck_ms_median_ok": float(np.median(precheck)) if precheck else None,
+    }
+
+
+def _answer(reacher: Reacher, q0: np.ndarray, point: np.ndarray, duration, checked: float):
+    """(status, solve ms, CoM margin m, ZMP margin m) of one reach; ``refused`` if pre-checked.
+
+    ``duration`` (s) given to the solve (its ZMP rows) or None (the CoM rows alone); the ZMP
+    is checked over ``checked`` s either way.
+    """
+    start = time.perf_counter()
+    try:
+        result = reacher.solve(q0, point, duration=duration)
+    except InputError:
+        return ("refused", 1e3 * (time.perf_counter() - start), None, None)
+    reacher.check_balance(result, checked)
+    return (result.status, result.solve_ms, *(result.balance[k] for k in BALANCE_KEYS))
+
+
+#: The balance keys of an answer kept by the benchmark.
+BALANCE_KEYS = ("com_margin_m", "zmp_margin_m")
+
+
+def _grid_row(answers: list[tuple]) -> dict[str, object]:
+    """The grid's counts, the ``ok`` answers' smallest margins and median time (ms)."""
+    ok = [a for a in answers if a[0] == "ok"]
+    failed_zmp = [a for a in answers if a[0] == "failed" and a[3] < 0]
+    refused = [a[1] for a in answers if a[0] == "refused"]
+    return {
+        "grid_ok": len(ok),
+        "zmp_margin_min_ok": min((a[3] for a in ok), default=None),
+        "com_margin_min_ok": min((a[2] for a in ok), default=None),
+        "reach_ms_median_ok": float(np.median([a[1] for a in ok])) if ok else None,
+        "failed_zmp": len(failed_zmp),
+        "refused_ms_median": float(np.median(refused)) if refused else None,
+        "statuses": {
+            s: sum(a[0] == s for a in answers) for s in ("ok", "infeasible", "failed", "refused")
+        },
+    }
+
+
+def _ratio(answers: list[tuple], baseline: list[tuple]) -> float | None:
+    """Total solve time of the points ``ok`` in both, ``answers`` over ``baseline``."""
+    both = [(a[1], b[1]) for a, b in zip(answers, baseline, strict=True) if a[0] == b[0] == "ok"]
+    return sum(a for a, _ in both) / sum(b for _, b in both) if both else None
+
+
+def _movements(chain, arm, targets, rotation, origin, db, build_s, k, primitives) -> dict:
+    """The database's part of a chain's row."""
     return {
         "chain": chain,
         "joints": arm.n,
@@ -131,14 +196,6 @@ def bench_chain(
         "build_s": build_s,
         "k": k,
         "vaf": [float(v) for v in primitives.vaf[:k]],
-        "grid_points": len(grid),
-        "grid_ok": len(ok),
-        "zmp_margin_min_ok": min((r.balance["zmp_margin_m"] for r in ok), default=None),
-        "reach_ms_median_ok": float(np.median([r.solve_ms for r in ok])) if ok else None,
-        "com_margin_min_ok": min((r.balance["com_margin_m"] for r in ok), default=None),
-        "statuses": {
-            s: sum(r.status == s for r in results) for s in ("ok", "infeasible", "failed")
-        },
     }
 
 
@@ -184,6 +241,14 @@ def main() -> None:
         print(
             f"| {r['chain']} | {r['joints']} | {r['converged']}/{r['movements']} | {r['k']} | "
             f"{vaf} | {r['grid_ok']}/{r['grid_points']} | {r['reach_ms_median_ok'] or 0:.1f} |"
+        )
+        z = r["zmp_rows"]
+        print(
+            f"  {r['chain']}: CoM rows {r['statuses']} ({r['failed_zmp']} failed on the ZMP); "
+            f"with the ZMP rows {z['statuses']} ({z['failed_zmp']} failed on the ZMP), "
+            f"{z['reach_ms_median_ok'] or 0:.1f} ms median, time ratio "
+            f"{r['reach_ms_ratio_zmp_rows'] or 0:.2f} on the points ok both ways, pre-check "
+            f"{r['precheck_ms_median_ok'] or 0:.1f} ms median (of the solve's)"
         )
     summary = {
         "benchmark": "wholebody",

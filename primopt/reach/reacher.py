@@ -732,8 +732,7 @@ class Reacher:
         par = np.concatenate([q0, target] if m is None else [q0, target, m])
         x0 = warm if warm is not None else (self._nearest(q0, target) if m is None else m)
         if self.balance is not None:  # a target no balanced posture reaches: refused at once
-            seeds = np.vstack([self.postures(q0, x0)[-1], q0, self.arm.rest_posture])
-            self.balance.require_reachable(target, seeds)
+            self.require_balanced(q0, target, x0)
         if orientation is not None:  # first from the end posture of the first start, then q0
             firsts = np.vstack([self.postures(q0, x0)[-1], q0])
             require_pose(self.arm, target, orientation, orientation.target_name, firsts)
@@ -751,6 +750,17 @@ class Reacher:
             result.likeness = self.likeness(result)
         result.solve_ms = 1e3 * (time.perf_counter() - start)
         return result
+
+    def require_balanced(self, q0: np.ndarray, target: np.ndarray, x0: np.ndarray) -> None:
+        """The pre-check with balance of a query from ``q0`` (n,) rad to ``target`` (3,) m.
+
+        Inverse kinematics with the CoM rows
+        (:meth:`primopt.balance.standing.StandingBalance.require_reachable`) from the end
+        posture of the warm start ``x0`` (K,), then ``q0`` and the rest posture; an
+        InputError if no posture is found.
+        """
+        seeds = np.vstack([self.postures(q0, x0)[-1], q0, self.arm.rest_posture])
+        self.balance.require_reachable(target, seeds)
 
     def falls_back(self, result: ReachResult) -> bool:
         """Whether a GN ``result`` is solved again by Ipopt (:attr:`ReachSettings.fallback`).
