@@ -17,7 +17,8 @@ wrench on the feet: the total rate of change of every body's momentum minus its 
 (:meth:`primopt.dynamics.SymbolicChain.base_wrench`, gravity 9.81 m/s^2 down the ground's
 normal), angular momentum included (the multibody ZMP, not the cart-table approximation):
 ``z = (-n_2, n_1) / f_3`` in the ground frame, n the moment about the ground's origin; its
-margins ``b - N z >= M`` are the ZMP rows of the optimal-control problem.
+margins ``b - N z >= M`` are the ZMP rows of the optimal-control problem and of the reach
+(:mod:`primopt.balance.standing` gives them the movement's finite-difference rates).
 
 May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.balance.support`.
 """

@@ -166,7 +166,7 @@ DEFAULT_BALANCE_MARGIN_M = 0.02
 
 
 def add_balance_option(p: argparse.ArgumentParser, *, synthesis: bool = True) -> None:
-    """Add ``--balance-margin M`` (the CoM kept M m inside the feet's support polygon).
+    """Add ``--balance-margin M`` (the CoM and ZMP kept M m inside the feet's support polygon).
 
     ``synthesis``: its default is :data:`DEFAULT_BALANCE_MARGIN_M` for a ``--chain
     torso+arm`` arm (:func:`balance_margin`); else (reach) it is off unless given.
@@ -176,8 +176,8 @@ def add_balance_option(p: argparse.ArgumentParser, *, synthesis: bool = True) ->
         "--balance-margin",
         type=_finite_float,
         metavar="M",
-        help="keep the whole robot's centre of mass M m inside its feet's support polygon "
-        f"at every sample [{default}]",
+        help="keep the whole robot's centre of mass and zero-moment point M m inside its "
+        f"feet's support polygon at every sample [{default}]",
     )
 
 

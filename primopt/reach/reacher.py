@@ -70,20 +70,25 @@ rounds, join the limit rows of both solvers (:mod:`primopt.reach.clearance`); an
 
 A standing robot's balance (:attr:`ReachSettings.balance_margin`, :mod:`primopt.balance`):
 the whole robot's CoM margins to its feet's support polygon ``m(q_j) >= M`` at samples
-2..J (a start posture below M is refused). The Ipopt path imposes them as nonlinear rows;
-the Gauss-Newton path as linear rows on the weights, the margins linearised at the warm
-start, then again at the answer while an answer's margins fall short (at most
-:data:`BALANCE_ROUNDS` solves, each from the last answer). An answer is ``ok`` only if
-pinocchio's ``centerOfMass`` of the full model keeps the margin at every sample
-(``com_margin_m``), and, once its duration is known (:meth:`Reacher.check_balance`), if its
-zero-moment point stays inside the polygon (``zmp_margin_m``; docs/balance.md).
+2..J (a start posture below M is refused) and, for a query with its duration, the
+zero-moment point's ``m_z(q_j, qd_j, qdd_j) >= M`` at every sample (the velocities and
+accelerations the check's finite differences of the samples, linear in the weights). The
+Ipopt path imposes them as nonlinear rows; the Gauss-Newton path as linear rows on the
+weights, the margins linearised at the warm start, then again at the answer while an
+answer's margins fall short (at most :data:`BALANCE_ROUNDS` solves, each from the last
+answer). Before any solve, inverse kinematics with the CoM rows refuses a target that no
+posture inside the limits reaches with the margin (:meth:`Reacher.require_balanced`). An
+answer is ``ok`` only if pinocchio's ``centerOfMass`` of the full model keeps the margin at
+every sample (``com_margin_m``), and, over its duration (given, or
+:meth:`Reacher.check_balance` once known), if its zero-moment point stays inside the
+polygon (``zmp_margin_m``; docs/balance.md).
 
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
 :mod:`primopt.reach.clearance`, :mod:`primopt.reach.kinematics`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
 :mod:`primopt.reach.orientation`, :mod:`primopt.handpose`, :mod:`primopt.reach.defaults`,
 :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`, :mod:`primopt.tasks.placement`,
-:mod:`primopt.balance` (the CoM rows and their check),
+:mod:`primopt.balance` (the CoM and ZMP rows, their check, the pre-check),
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
 """
