@@ -120,9 +120,14 @@ def bench_chain(
     local = (grid - origin) @ rotation  # the grid in the arm's base frame
     duration = float(np.median(db.duration))
     com_only, with_zmp, precheck = [], [], []
-    for point in local:
+    log = (out / f"grid_{chain.replace('+', '_')}.jsonl").open("w")  # each point as it ends
+    for i, point in enumerate(local[:: args.every]):
         com_only.append(_answer(reacher, arm.rest_posture, point, None, duration))
         with_zmp.append(_answer(reacher, arm.rest_posture, point, duration, duration))
+        print(
+            json.dumps({"point": i, "com_rows": com_only[-1], "zmp_rows": with_zmp[-1]}), file=log
+        )
+        log.flush()
         if with_zmp[-1][0] == "ok":  # the pre-check alone, as the solve makes it
             start = time.perf_counter()
             x0 = reacher.warm_start(arm.rest_posture, point)
@@ -130,7 +135,7 @@ def bench_chain(
             precheck.append(1e3 * (time.perf_counter() - start))
     return {
         **_movements(chain, arm, targets, rotation, origin, db, build_s, k, primitives),
-        "grid_points": len(grid),
+        "grid_points": len(com_only),
         "duration_s": duration,
         **_grid_row(com_only),
         "zmp_rows": _grid_row(with_zmp),
@@ -207,6 +212,7 @@ def main() -> None:
     parser.add_argument("--target-margin", type=float, default=0.04)
     parser.add_argument("--balance-margin", type=float, default=0.02)
     parser.add_argument("--step", type=float, default=0.1)
+    parser.add_argument("--every", type=int, default=1, help="query every Nth grid point")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="out/wholebody")

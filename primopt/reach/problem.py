@@ -148,7 +148,8 @@ class ReachProblem(ResidualProblem):
     extra_rows
         More linear rows on the weights after the joint limits' (A, lower, upper): a
         standing robot's CoM margins linearised
-        (:meth:`primopt.balance.rows.BalanceRows.linear_rows`), or None.
+        (:meth:`primopt.balance.rows.BalanceRows.linear_rows`) and its ZMP margins
+        (:meth:`primopt.balance.standing.StandingBalance.zmp_linear_rows`), or None.
     """
 
     def __init__(
