@@ -133,8 +133,16 @@ def bench_chain(
             x0 = reacher.warm_start(arm.rest_posture, point)
             reacher.require_balanced(arm.rest_posture, point, x0)
             precheck.append(1e3 * (time.perf_counter() - start))
+    # the refused targets solved with the pre-check off on this reacher: none should be ok
+    refused = [p for p, a in zip(local[:: args.every], with_zmp, strict=True) if a[0] == "refused"]
+    reacher.require_balanced = lambda *_: None
+    unchecked = [_answer(reacher, arm.rest_posture, p, duration, duration) for p in refused]
     return {
         **_movements(chain, arm, targets, rotation, origin, db, build_s, k, primitives),
+        "refused_unchecked": _grid_row(unchecked)["statuses"],
+        "refused_unchecked_ms_median": float(np.median([a[1] for a in unchecked]))
+        if unchecked
+        else None,
         "grid_points": len(com_only),
         "duration_s": duration,
         **_grid_row(com_only),
@@ -254,7 +262,9 @@ def main() -> None:
             f"with the ZMP rows {z['statuses']} ({z['failed_zmp']} failed on the ZMP), "
             f"{z['reach_ms_median_ok'] or 0:.1f} ms median, time ratio "
             f"{r['reach_ms_ratio_zmp_rows'] or 0:.2f} on the points ok both ways, pre-check "
-            f"{r['precheck_ms_median_ok'] or 0:.1f} ms median (of the solve's)"
+            f"{r['precheck_ms_median_ok'] or 0:.1f} ms median (of the solve's); the refused "
+            f"solved without the pre-check: {r['refused_unchecked']}, "
+            f"{r['refused_unchecked_ms_median'] or 0:.1f} ms median"
         )
     summary = {
         "benchmark": "wholebody",
