@@ -153,18 +153,21 @@ def bench_chain(
 
 
 def _answer(reacher: Reacher, q0: np.ndarray, point: np.ndarray, duration, checked: float):
-    """(status, solve ms, CoM margin m, ZMP margin m) of one reach; ``refused`` if pre-checked.
+    """(status, ms, CoM margin m, ZMP margin m) of one reach; ``refused`` if pre-checked.
 
-    ``duration`` (s) given to the solve (its ZMP rows) or None (the CoM rows alone); the ZMP
-    is checked over ``checked`` s either way.
+    ``duration`` (s) given to the solve (its ZMP rows, the answer's ZMP checked by it) or
+    None (the CoM rows alone, the ZMP checked afterwards over ``checked`` s); ms the time of
+    the answer with its ZMP check, either way.
     """
     start = time.perf_counter()
     try:
         result = reacher.solve(q0, point, duration=duration)
     except InputError:
         return ("refused", 1e3 * (time.perf_counter() - start), None, None)
-    reacher.check_balance(result, checked)
-    return (result.status, result.solve_ms, *(result.balance[k] for k in BALANCE_KEYS))
+    if duration is None:
+        reacher.check_balance(result, checked)
+    elapsed = 1e3 * (time.perf_counter() - start)
+    return (result.status, elapsed, *(result.balance[k] for k in BALANCE_KEYS))
 
 
 #: The balance keys of an answer kept by the benchmark.

@@ -70,10 +70,16 @@ class FullRobot:
         self._base = frame_id(self.model, arm.base_frame)
         self._q = pin.neutral(self.model)
         for name, value in arm.locked.items():
-            self._set(self._q, name, value)
+            self._set(self._q, self._joint(name), value)
+        self._arm_joints = [self._joint(name) for name in arm.joint_names]
+        self._arm_v = np.array([joint.idx_v for joint in self._arm_joints], dtype=int)
 
-    def _set(self, q: np.ndarray, name: str, value: float) -> None:
-        joint = self.model.joints[self.model.getJointId(name)]
+    def _joint(self, name: str) -> pin.JointModel:
+        """The full model's joint ``name``."""
+        return self.model.joints[self.model.getJointId(name)]
+
+    @staticmethod
+    def _set(q: np.ndarray, joint: pin.JointModel, value: float) -> None:
         if joint.nq == 2:  # a continuous joint: (cos, sin)
             q[joint.idx_q : joint.idx_q + 2] = np.cos(value), np.sin(value)
         else:
@@ -82,15 +88,14 @@ class FullRobot:
     def configuration(self, q: np.ndarray) -> np.ndarray:
         """The full model's configuration at the arm's posture ``q`` (n,) rad."""
         full = self._q.copy()
-        for name, value in zip(self.arm.joint_names, q, strict=True):
-            self._set(full, name, float(value))
+        for joint, value in zip(self._arm_joints, q, strict=True):
+            self._set(full, joint, float(value))
         return full
 
     def _tangent(self, qd: np.ndarray) -> np.ndarray:
         """The full model's velocity (or acceleration) of the arm's joints' ``qd`` (n,)."""
         out = np.zeros(self.model.nv)
-        for name, value in zip(self.arm.joint_names, qd, strict=True):
-            out[self.model.joints[self.model.getJointId(name)].idx_v] = value
+        out[self._arm_v] = qd
         return out
 
     def base_placement(self, q_full: np.ndarray) -> pin.SE3:

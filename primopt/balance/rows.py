@@ -97,11 +97,11 @@ class BalanceRows:
         return values, jac.transpose(1, 0, 2)
 
     def zmp_values(
-        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
+        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, jacobian: bool = True
+    ) -> tuple[np.ndarray, np.ndarray | None]:
         """ZMP margins (J, E) m and their Jacobians (J, E, 3n) wrt (q, qd, qdd) at J states.
 
-        ``q``, ``qd``, ``qdd`` (J, n) rad, rad/s, rad/s^2.
+        ``q``, ``qd``, ``qdd`` (J, n) rad, rad/s, rad/s^2; without ``jacobian``, None for it.
         """
         count = len(q)
         if count not in self._zmp_maps:
@@ -109,9 +109,11 @@ class BalanceRows:
                 self.zmp_margins.map(count),
                 self.zmp_margins_jacobian.map(count),
             )
-        margins, jacobian = self._zmp_maps[count]
+        margins, derivative = self._zmp_maps[count]
         values = np.array(margins(q.T, qd.T, qdd.T)).T
-        jac = np.array(jacobian(q.T, qd.T, qdd.T)).reshape(self.rows, count, 3 * self.arm.n)
+        if not jacobian:
+            return values, None
+        jac = np.array(derivative(q.T, qd.T, qdd.T)).reshape(self.rows, count, 3 * self.arm.n)
         return values, jac.transpose(1, 0, 2)
 
     def linear_rows(

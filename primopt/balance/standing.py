@@ -99,7 +99,7 @@ class StandingBalance:
 
     def zmp_values(self, q: np.ndarray, duration: float) -> np.ndarray:
         """The ZMP margins (J, E) m of the movement ``q`` (J, n) rad over ``duration`` s."""
-        return self.rows.zmp_values(q, *self.rates(q, duration))[0]
+        return self.rows.zmp_values(q, *self.rates(q, duration), jacobian=False)[0]
 
     def zmp_linear_rows(
         self, q: np.ndarray, phi: np.ndarray, x: np.ndarray, duration: float

@@ -979,7 +979,7 @@ class Reacher:
 
         The CoM's at samples 2..J and, with a ``duration`` (s), the ZMP's at every sample.
         """
-        lowest = float(self.balance.rows.values(q[1:])[0].min())
+        lowest = float(np.array(self.balance.rows.margins.map(len(q) - 1)(q[1:].T)).min())
         if duration is not None:
             lowest = min(lowest, float(self.balance.zmp_values(q, duration).min()))
         return lowest - self.balance.margin + MARGIN_TOL_M
