@@ -14,7 +14,11 @@ arm joints on the locked torso), all in one process:
 3. the reachable workspace: reach queries (Gauss-Newton, with the same balance margin) from
    the chain's rest posture to every point of one grid in the pelvis's frame, ``--step`` m
    apart, over the box that holds both chains' balanced hand positions; a point counts when
-   the answer is ``ok`` (its CoM margin checked by pinocchio on the full model).
+   the answer is ``ok`` (its CoM margin checked by pinocchio on the full model, its ZMP
+   over the databases' median duration inside the feet). Each point is answered twice in
+   the same process: with the CoM rows alone (the ZMP checked afterwards) and with the ZMP
+   rows too (the query's duration given: ``zmp_rows``); a target the pre-check with balance
+   refuses (an InputError before any solve) counts as ``refused``, its time measured.
 
 Prints tables and one JSON line.
 
@@ -38,6 +42,7 @@ from primopt.balance.check import FullRobot, com_margin
 from primopt.balance.standing import StandingBalance
 from primopt.balance.support import support_polygon
 from primopt.database import read_database
+from primopt.errors import InputError
 from primopt.primitives import extract, rank
 from primopt.reach.reacher import Reacher, ReachSettings
 from primopt.synthesis.build import build_database, dask_client
@@ -125,15 +130,92 @@ def bench_chain(
     balance = ReachSettings(k=k, balance_margin=args.balance_margin)
     reacher = Reacher(arm, primitives, balance)
     local = (grid - origin) @ rotation  # the grid in the arm's base frame
-    results = []
-    for point in local:
-        result = reacher.solve(arm.rest_posture, point)
-        reacher.check_balance(result, float(np.median(db.duration)))  # the ZMP too
-        results.append(result)
-    ok = [r for r in results if r.status == "ok"]
+    duration = float(np.median(db.duration))
+    com_only, with_zmp, precheck = [], [], []
+    log = (out / f"grid_{chain.replace('+', '_')}.jsonl").open("w")  # each point as it ends
+    for i, point in enumerate(local[:: args.every]):
+        com_only.append(_answer(reacher, arm.rest_posture, point, None, duration))
+        with_zmp.append(_answer(reacher, arm.rest_posture, point, duration, duration))
+        print(
+            json.dumps({"point": i, "com_rows": com_only[-1], "zmp_rows": with_zmp[-1]}), file=log
+        )
+        log.flush()
+        if with_zmp[-1][0] == "ok":  # the pre-check alone, as the solve makes it
+            start = time.perf_counter()
+            x0 = reacher.warm_start(arm.rest_posture, point)
+            reacher.require_balanced(arm.rest_posture, point, x0)
+            precheck.append(1e3 * (time.perf_counter() - start))
+    # the refused targets solved with the pre-check off on this reacher: none should be ok
+    refused = [p for p, a in zip(local[:: args.every], with_zmp, strict=True) if a[0] == "refused"]
+    reacher.require_balanced = lambda *_: None
+    unchecked = [_answer(reacher, arm.rest_posture, p, duration, duration) for p in refused]
+    return {
+        **_movements(chain, arm, targets, rotation, origin, db, build_s, k, primitives, checks),
+        "robot": Path(args.model).stem,
+        "refused_unchecked": _grid_row(unchecked)["statuses"],
+        "refused_unchecked_ms_median": float(np.median([a[1] for a in unchecked]))
+        if unchecked
+        else None,
+        "grid_points": len(com_only),
+        "duration_s": duration,
+        **_grid_row(com_only),
+        "zmp_rows": _grid_row(with_zmp),
+        "reach_ms_ratio_zmp_rows": _ratio(with_zmp, com_only),
+        "precheck_ms_median_ok": float(np.median(precheck)) if precheck else None,
+    }
+
+
+def _answer(reacher: Reacher, q0: np.ndarray, point: np.ndarray, duration, checked: float):
+    """(status, ms, CoM margin m, ZMP margin m) of one reach; ``refused`` if pre-checked.
+
+    ``duration`` (s) given to the solve (its ZMP rows, the answer's ZMP checked by it) or
+    None (the CoM rows alone, the ZMP checked afterwards over ``checked`` s); ms the time of
+    the answer with its ZMP check, either way.
+    """
+    start = time.perf_counter()
+    try:
+        result = reacher.solve(q0, point, duration=duration)
+    except InputError:
+        return ("refused", 1e3 * (time.perf_counter() - start), None, None)
+    if duration is None:
+        reacher.check_balance(result, checked)
+    elapsed = 1e3 * (time.perf_counter() - start)
+    return (result.status, elapsed, *(result.balance[k] for k in BALANCE_KEYS))
+
+
+#: The balance keys of an answer kept by the benchmark.
+BALANCE_KEYS = ("com_margin_m", "zmp_margin_m")
+
+
+def _grid_row(answers: list[tuple]) -> dict[str, object]:
+    """The grid's counts, the ``ok`` answers' smallest margins and median time (ms)."""
+    ok = [a for a in answers if a[0] == "ok"]
+    failed_zmp = [a for a in answers if a[0] == "failed" and a[3] < 0]
+    refused = [a[1] for a in answers if a[0] == "refused"]
+    return {
+        "grid_ok": len(ok),
+        "grid_ok_index": [i for i, a in enumerate(answers) if a[0] == "ok"],
+        "zmp_margin_min_ok": min((a[3] for a in ok), default=None),
+        "com_margin_min_ok": min((a[2] for a in ok), default=None),
+        "reach_ms_median_ok": float(np.median([a[1] for a in ok])) if ok else None,
+        "failed_zmp": len(failed_zmp),
+        "refused_ms_median": float(np.median(refused)) if refused else None,
+        "statuses": {
+            s: sum(a[0] == s for a in answers) for s in ("ok", "infeasible", "failed", "refused")
+        },
+    }
+
+
+def _ratio(answers: list[tuple], baseline: list[tuple]) -> float | None:
+    """Total solve time of the points ``ok`` in both, ``answers`` over ``baseline``."""
+    both = [(a[1], b[1]) for a, b in zip(answers, baseline, strict=True) if a[0] == b[0] == "ok"]
+    return sum(a for a, _ in both) / sum(b for _, b in both) if both else None
+
+
+def _movements(chain, arm, targets, rotation, origin, db, build_s, k, primitives, checks) -> dict:
+    """The database's part of a chain's row; ``checks`` its movements' balance reports."""
     return {
         "chain": chain,
-        "robot": Path(args.model).stem,
         "joints": arm.n,
         "base_frame": arm.base_frame,
         "targets": targets.tolist(),
@@ -147,15 +229,6 @@ def bench_chain(
         "db_final_error_max_m": float(db.final_error_m.max()),
         "k": k,
         "vaf": [float(v) for v in primitives.vaf[:k]],
-        "grid_points": len(grid),
-        "grid_ok": len(ok),
-        "grid_ok_index": [i for i, r in enumerate(results) if r.status == "ok"],
-        "zmp_margin_min_ok": min((r.balance["zmp_margin_m"] for r in ok), default=None),
-        "reach_ms_median_ok": float(np.median([r.solve_ms for r in ok])) if ok else None,
-        "com_margin_min_ok": min((r.balance["com_margin_m"] for r in ok), default=None),
-        "statuses": {
-            s: sum(r.status == s for r in results) for s in ("ok", "infeasible", "failed")
-        },
     }
 
 
@@ -169,6 +242,7 @@ def main() -> None:
     parser.add_argument("--target-margin", type=float, default=0.04)
     parser.add_argument("--balance-margin", type=float, default=0.02)
     parser.add_argument("--step", type=float, default=0.1)
+    parser.add_argument("--every", type=int, default=1, help="query every Nth grid point")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="out/wholebody")
@@ -208,6 +282,16 @@ def main() -> None:
             f"| {r['chain']} | {r['joints']} | {r['converged']}/{r['movements']} | "
             f"{r['db_com_margin_min_m']:.4f} / {r['db_zmp_margin_min_m']:.4f} | {r['k']} | "
             f"{vaf} | {r['grid_ok']}/{r['grid_points']} | {r['reach_ms_median_ok'] or 0:.1f} |"
+        )
+        z = r["zmp_rows"]
+        print(
+            f"  {r['chain']}: CoM rows {r['statuses']} ({r['failed_zmp']} failed on the ZMP); "
+            f"with the ZMP rows {z['statuses']} ({z['failed_zmp']} failed on the ZMP), "
+            f"{z['reach_ms_median_ok'] or 0:.1f} ms median, time ratio "
+            f"{r['reach_ms_ratio_zmp_rows'] or 0:.2f} on the points ok both ways, pre-check "
+            f"{r['precheck_ms_median_ok'] or 0:.1f} ms median (of the solve's); the refused "
+            f"solved without the pre-check: {r['refused_unchecked']}, "
+            f"{r['refused_unchecked_ms_median'] or 0:.1f} ms median"
         )
     summary = {
         "benchmark": "wholebody",

@@ -343,3 +343,113 @@ def test_the_guess_ends_balanced_at_the_target_where_the_ik_from_the_start_stall
     com = reference_com(TALOS, talos, q)  # pinocchio's centerOfMass on the full URDF
     margin = balance.support.margin(balance.support.ground(com)[:2])
     assert margin >= 0.02
+
+
+@pytest.fixture(scope="module")
+def talos_balance(talos):
+    return StandingBalance(talos, 0.02)
+
+
+def test_the_zmp_rows_jacobian_is_the_finite_differences(talos, talos_balance):
+    """The ZMP rows linear in the weights: their A against central differences of the margins."""
+    rng = np.random.default_rng(5)
+    samples, k, duration = 7, 3, 0.8
+    start = talos.rest_posture + rng.uniform(-0.1, 0.1, (samples, talos.n))
+    phi = rng.uniform(-0.2, 0.2, (samples, talos.n, k))
+    x = rng.uniform(-1, 1, k)
+
+    def margins(w):
+        return talos_balance.zmp_values(start + phi @ w, duration).reshape(-1)
+
+    a, lower, upper = talos_balance.zmp_linear_rows(start + phi @ x, phi, x, duration)
+    step = 1e-6
+    numeric = np.column_stack(
+        [(margins(x + step * e) - margins(x - step * e)) / (2 * step) for e in np.eye(k)]
+    )
+    assert a.shape == (samples * talos_balance.rows.rows, k) and np.abs(numeric).max() > 1e-2
+    np.testing.assert_allclose(a, numeric, atol=1e-6 * np.abs(numeric).max())
+    # rows met exactly at x where the margins are the asked one: lower = A x - (m(x) - M)
+    np.testing.assert_allclose(a @ x - lower, margins(x) - 0.02, atol=1e-12)
+    assert np.all(np.isinf(upper))
+
+
+def test_the_zmp_rows_values_are_the_checks(talos, talos_balance):
+    """The rows' ZMP of a sampled movement is that of check.py (pinocchio's rnea)."""
+    rng = np.random.default_rng(6)
+    t = np.linspace(0.0, 0.6, 9)
+    q = talos.rest_posture + 0.4 * np.sin(3 * t)[:, None] * rng.uniform(-1, 1, talos.n)
+    report = talos_balance.report(t, q)
+    lowest = float(talos_balance.zmp_values(q, 0.6).min())
+    assert lowest == pytest.approx(report.zmp_margin_m, abs=1e-9)
+    assert report.zmp_margin_m != pytest.approx(report.com_margin_m, abs=1e-3)  # it moves
+
+
+def test_the_ipopt_zmp_rows_hessian_is_casadis(talos, talos_balance):
+    """The reach NLP's structured Hessian of the ZMP rows against CasADi's own of the rows."""
+    import casadi as ca
+
+    from primopt.reach.ipopt import _zmp_hessian
+
+    rng = np.random.default_rng(7)
+    samples, k = 5, 3
+    phi = rng.uniform(-0.2, 0.2, (k, talos.n, samples))  # the NLP's layout (K, n, J)
+    start = ca.DM(talos.rest_posture[:, None] + rng.uniform(-0.1, 0.1, (talos.n, samples)))
+    x, duration = ca.MX.sym("x", k), ca.MX.sym("T")
+    lam = ca.MX.sym("lam", talos_balance.rows.rows * samples)
+    q = start + ca.horzcat(*[ca.DM(phi[:, :, j].T) @ x for j in range(samples)])
+    rows = ca.vec(talos_balance.zmp_margins(q, duration))
+    structured = _zmp_hessian(talos_balance, q, duration, phi, lam)
+    ours = ca.Function("ours", [x, duration, lam], [structured])
+    theirs = ca.Function("theirs", [x, duration, lam], [ca.hessian(ca.dot(lam, rows), x)[0]])
+    for _ in range(2):
+        args = rng.uniform(-1, 1, k), rng.uniform(0.4, 1.5), rng.uniform(0, 1, lam.shape[0])
+        expected = np.array(theirs(*args))
+        assert np.abs(expected).max() > 1e-3
+        tol = 1e-9 * np.abs(expected).max()
+        np.testing.assert_allclose(np.array(ours(*args)), expected, atol=tol)
+
+
+@pytest.mark.e2e
+@pytest.mark.slow
+@pytest.mark.parametrize("solver", ["gn", "ipopt"])
+def test_a_reach_with_its_duration_keeps_the_zmp_margin(whole_body_primitives, talos, solver):
+    """With the duration, the ZMP rows keep the margin the CoM rows alone do not (check.py)."""
+    from primopt.primitives import load_primitives
+    from primopt.reach.reacher import Reacher, ReachSettings
+
+    primitives = load_primitives(whole_body_primitives)
+    q0, target, margin = talos.rest_posture, np.array([0.7, -0.15, 0.2]), 0.06
+    settings = ReachSettings(k=6, solver=solver, balance_margin=margin, ipopt_compile=False)
+    reacher = Reacher(talos, primitives, settings)
+    com_only = reacher.solve(q0, target)
+    reacher.check_balance(com_only, 1.0)
+    kept = reacher.solve(q0, target, duration=1.0)
+    assert com_only.status == "ok" and kept.status == "ok", (com_only.status, kept.status)
+    assert com_only.balance["zmp_margin_m"] < margin - 1e-3  # the ZMP rows have work to do
+    assert kept.balance["zmp_margin_m"] >= margin - 1e-5
+    assert kept.balance["com_margin_m"] >= margin - 1e-6 and kept.final_error_m <= 1e-4
+    t = np.linspace(0.0, 1.0, len(kept.q))
+    assert kept.balance == reacher.balance.report(t, kept.q).to_dict()  # pinocchio's check
+    with pytest.raises(InputError, match="inverse kinematics with balance"):
+        reacher.solve(q0, np.array([0.9, -0.2, 0.0]), duration=1.0)  # the pre-check's
+
+
+def test_the_balanced_pre_check_refuses_a_target_reached_only_off_balance(talos, talos_balance):
+    """The plain IK reaches the target, not with the CoM 0.06 m inside; a near one passes."""
+    from primopt.balance.reachable import BalancedReach
+    from primopt.ik import reachable
+
+    margin = 0.06
+    check = BalancedReach(talos, talos_balance.rows, talos_balance.robot, margin)
+    seeds = talos.rest_posture[None]
+    far, near = np.array([0.9, -0.2, 0.0]), np.array([0.7, -0.15, 0.2])
+    plain = reachable(talos.model, talos.tip_id, far, seeds, tol=1e-4)
+    assert plain.converged  # out of balance only
+    with pytest.raises(InputError, match=r"\[0.9, -0.2, 0.0\].*0.06 m inside the feet"):
+        check.require(far, seeds)
+    q = check.posture(near, seeds)
+    com = reference_com(TALOS, talos, q)
+    support = talos_balance.support
+    assert float(support.margin(support.ground(com[None])[:, :2]).min()) >= margin - 1e-6
+    assert np.linalg.norm(talos.hand(q) - near) <= 1e-4
+    assert np.all(q >= talos.lower) and np.all(q <= talos.upper)

@@ -2,11 +2,13 @@
 
 What an asked ``--balance-margin`` M brings together for an arm whose robot stands on its
 feet: the support polygon (:mod:`primopt.balance.support`), the CoM rows the solvers impose
-(:mod:`primopt.balance.rows`) and the independent check of a movement by pinocchio on the
-full model (:mod:`primopt.balance.check`).
+(:mod:`primopt.balance.rows`), the independent check of a movement by pinocchio on the
+full model (:mod:`primopt.balance.check`) and the reach's pre-check of a target
+(:mod:`primopt.balance.reachable`).
 
 May use: numpy, casadi, :mod:`primopt.arm`, :mod:`primopt.balance.support`,
-:mod:`primopt.balance.rows`, :mod:`primopt.balance.check`, :mod:`primopt.errors`.
+:mod:`primopt.balance.rows`, :mod:`primopt.balance.check`, :mod:`primopt.balance.reachable`,
+:mod:`primopt.errors`.
 """
 
 from __future__ import annotations
@@ -22,7 +24,8 @@ from primopt.balance.check import (
     com_margin,
     rate_matrix,
 )
-from primopt.balance.rows import BalanceRows
+from primopt.balance.reachable import BalancedReach
+from primopt.balance.rows import BalanceRows, linearised
 from primopt.balance.support import support_polygon
 from primopt.errors import InputError
 
@@ -46,6 +49,17 @@ class StandingBalance:
         self.margin = self.support.check_margin(margin, name)
         self.rows = BalanceRows(arm, self.support)
         self.robot = FullRobot(arm)
+        self._reach: BalancedReach | None = None
+
+    def require_reachable(self, target: np.ndarray, seeds: np.ndarray) -> None:
+        """Refuse (InputError) a ``target`` (3,) m that no balanced posture reaches.
+
+        Inverse kinematics with the CoM rows (:class:`BalancedReach`, built on first use)
+        from ``seeds`` (S, n) rad.
+        """
+        if self._reach is None:
+            self._reach = BalancedReach(self.rows.arm, self.rows, self.robot, self.margin)
+        self._reach.require(target, seeds)
 
     def report(self, t: np.ndarray, q: np.ndarray) -> BalanceReport:
         """The balance of the movement ``q`` (J, n) rad at times ``t`` (J,) s (pinocchio)."""
@@ -58,12 +72,49 @@ class StandingBalance:
         check's finite differences of them (:func:`primopt.balance.check.rate_matrix`): where
         the postures are the movement's samples, the ZMP the check computes.
         """
+        qd, qdd = self.symbolic_rates(q, duration)
+        return self.rows.zmp_margins.map(int(q.shape[1]))(q, qd, qdd)
+
+    @staticmethod
+    def symbolic_rates(q: ca.MX, duration: ca.MX) -> tuple[ca.MX, ca.MX]:
+        """The check's finite-difference velocities and accelerations (n, P) of ``q`` (n, P).
+
+        The postures equally spaced over [0, ``duration``] s (rad/s, rad/s^2).
+        """
         count = int(q.shape[1])
         step = duration / (count - 1)
         rates = ca.sparsify(ca.DM(rate_matrix(count).T))  # banded: sparse rows
         qd = q @ rates / step
-        qdd = qd @ rates / step
-        return self.rows.zmp_margins.map(count)(q, qd, qdd)
+        return qd, qd @ rates / step
+
+    def rates(self, q: np.ndarray, duration: float) -> tuple[np.ndarray, np.ndarray]:
+        """Velocities (J, n) rad/s and accelerations (J, n) rad/s^2 of postures ``q`` (J, n).
+
+        The postures equally spaced over ``duration`` s; the check's finite differences
+        (:func:`primopt.balance.check.rate_matrix`).
+        """
+        rates = _rates(len(q), duration)
+        qd = rates @ q
+        return qd, rates @ qd
+
+    def zmp_values(self, q: np.ndarray, duration: float) -> np.ndarray:
+        """The ZMP margins (J, E) m of the movement ``q`` (J, n) rad over ``duration`` s."""
+        return self.rows.zmp_values(q, *self.rates(q, duration), jacobian=False)[0]
+
+    def zmp_linear_rows(
+        self, q: np.ndarray, phi: np.ndarray, x: np.ndarray, duration: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The ZMP margins >= the margin linearised at weights ``x`` (K,): (A, lower, upper).
+
+        ``q`` (J, n) rad the movement's samples at x over ``duration`` s, ``phi`` (J, n, K)
+        their derivatives wrt the weights (q linear in them, so its finite-difference
+        velocities and accelerations too); rows at every sample (A (E J, K)), upper infinite.
+        """
+        qd, qdd = self.rates(q, duration)
+        rates = _rates(len(q), duration)
+        phi_d = np.einsum("ij,jnk->ink", rates, phi)
+        state = np.concatenate([phi, phi_d, np.einsum("ij,jnk->ink", rates, phi_d)], axis=1)
+        return linearised(*self.rows.zmp_values(q, qd, qdd), state, x, self.margin)
 
     def check_start(self, q0: np.ndarray, name: str = "q0") -> None:
         """Refuse (InputError) a start posture ``q0`` (n,) rad whose CoM is below the margin."""
@@ -75,3 +126,8 @@ class StandingBalance:
                 f"a posture whose centre of mass is {self.margin} m inside the feet "
                 f"(its CoM margin: {margin:.4f} m)",
             )
+
+
+def _rates(count: int, duration: float) -> np.ndarray:
+    """The finite differences (count, count) of ``count`` samples over ``duration`` s, /s."""
+    return rate_matrix(count) * ((count - 1) / duration)

@@ -70,13 +70,18 @@ rounds, join the limit rows of both solvers (:mod:`primopt.reach.clearance`); an
 
 A standing robot's balance (:attr:`ReachSettings.balance_margin`, :mod:`primopt.balance`):
 the whole robot's CoM margins to its feet's support polygon ``m(q_j) >= M`` at samples
-2..J (a start posture below M is refused). The Ipopt path imposes them as nonlinear rows;
-the Gauss-Newton path as linear rows on the weights, the margins linearised at the warm
-start, then again at the answer while an answer's margins fall short (at most
-:data:`BALANCE_ROUNDS` solves, each from the last answer). An answer is ``ok`` only if
-pinocchio's ``centerOfMass`` of the full model keeps the margin at every sample
-(``com_margin_m``), and, once its duration is known (:meth:`Reacher.check_balance`), if its
-zero-moment point stays inside the polygon (``zmp_margin_m``; docs/balance.md).
+2..J (a start posture below M is refused) and, for a query with its duration, the
+zero-moment point's ``m_z(q_j, qd_j, qdd_j) >= M`` at every sample (the velocities and
+accelerations the check's finite differences of the samples, linear in the weights). The
+Ipopt path imposes them as nonlinear rows; the Gauss-Newton path as linear rows on the
+weights, the margins linearised at the warm start, then again at the answer while an
+answer's margins fall short (at most :data:`BALANCE_ROUNDS` solves, each from the last
+answer). Before any solve, inverse kinematics with the CoM rows refuses a target that no
+posture inside the limits reaches with the margin (:meth:`Reacher.require_balanced`). An
+answer is ``ok`` only if pinocchio's ``centerOfMass`` of the full model keeps the margin at
+every sample (``com_margin_m``), and, over its duration (given, or
+:meth:`Reacher.check_balance` once known), if its zero-moment point stays inside the
+polygon (``zmp_margin_m``; docs/balance.md).
 
 A narrower joint range (:attr:`ReachSettings.joint_range`, :mod:`primopt.reach.joint_range`:
 for a human model the range the recorded people used) joins the limit rows of both solvers;
@@ -88,7 +93,7 @@ May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
 :mod:`primopt.reach.orientation`, :mod:`primopt.handpose`, :mod:`primopt.reach.defaults`,
 :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`, :mod:`primopt.tasks.placement`,
 :mod:`primopt.reach.joint_range`, :mod:`primopt.reach.pace`,
-:mod:`primopt.balance` (the CoM rows and their check),
+:mod:`primopt.balance` (the CoM and ZMP rows, their check, the pre-check),
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
 """
@@ -108,7 +113,7 @@ from primopt.balance.standing import StandingBalance
 from primopt.errors import DatabaseError, InputError
 from primopt.handpose import HandOrientation, orientation_error, require_pose
 from primopt.metrics import min_jerk_profile
-from primopt.movement import CONVERGED_STATUSES, as_vector
+from primopt.movement import CONVERGED_STATUSES, as_vector, check_duration
 from primopt.primitives import Primitives
 from primopt.reach.capsules import CapsuleKinematics
 from primopt.reach.clearance import AGREE_M, AskedClearance, ClearanceRows, PathCheck, require_clear
@@ -590,7 +595,7 @@ class Reacher:
             max_iter=max_iter,
             compile=self.settings.ipopt_compile,
             orientation=orientation,
-            balance=None if self.balance is None else (self.balance.rows, self.balance.margin),
+            balance=self.balance,
         )
 
     def orientation_rows(self, kind: str) -> OrientationRows:
@@ -699,6 +704,7 @@ class Reacher:
         orientation: HandOrientation | None = None,
         clearance: tuple[np.ndarray, np.ndarray] | None = None,
         balanced_at: np.ndarray | None = None,
+        duration: float | None = None,
     ) -> ReachProblem:
         """The GN problem of one query (:class:`ReachProblem`; needs ``solver="gn"``).
 
@@ -706,7 +712,8 @@ class Reacher:
         when not given); ``orientation`` an asked end orientation of the hand, or None;
         ``clearance`` clearance rows (A, lower) m, or None;
         ``balanced_at`` (K,) the weights at which the balance rows are linearised (with a
-        balance; None: without its rows).
+        balance; None: without its rows): the CoM rows at samples 2..J and, with a
+        ``duration`` (s), the ZMP rows at every sample.
         """
         if self.settings.solver != "gn":
             raise InputError("solver", self.settings.solver, "gn (the GN problem's data)")
@@ -715,10 +722,13 @@ class Reacher:
         rows = None if orientation is None else self.orientation_rows(orientation.kind)
         extra = None
         if self.balance is not None and balanced_at is not None:
-            postures = self.postures(q0, balanced_at)[1:]
+            postures = self.postures(q0, balanced_at)
             extra = self.balance.rows.linear_rows(
-                postures, self.data.phi[1:], balanced_at, self.balance.margin
+                postures[1:], self.data.phi[1:], balanced_at, self.balance.margin
             )
+            if duration is not None:
+                zmp = self.balance.zmp_linear_rows(postures, self.data.phi, balanced_at, duration)
+                extra = joined_rows(extra, zmp)
         return ReachProblem(
             self.data, q0, target, prior_mean, orientation, rows, clearance, extra_rows=extra
         )
@@ -731,8 +741,17 @@ class Reacher:
         *,
         orientation: HandOrientation | None = None,
         clearance: AskedClearance | None = None,
+        duration: float | None = None,
     ) -> ReachResult:
         """Answer one query: start posture ``q0`` (n,) rad, hand target ``target`` (3,) m.
+
+        ``duration`` the movement's duration (s), or None. With a balance, its ZMP rows join
+        the CoM rows of both solvers and every answer's ZMP is checked over it
+        (``zmp_margin_m``, :meth:`check_balance`); without a duration, the CoM rows alone.
+        With a balance the target is pre-checked first
+        (:meth:`primopt.balance.standing.StandingBalance.require_reachable`: inverse
+        kinematics with the CoM rows): a target no posture inside the joint limits reaches
+        with the CoM margin kept raises an :class:`InputError` at once.
 
         ``clearance`` the asked clearance from a scene's obstacles and the robot's own body
         (:class:`AskedClearance`), or None: a start or a target nearer than it to an obstacle
@@ -763,15 +782,21 @@ class Reacher:
             raise InputError("orientation", orientation, "a HandOrientation or None")
         if clearance is not None and not isinstance(clearance, AskedClearance):
             raise InputError("clearance", clearance, "an AskedClearance or None")
+        if duration is not None:
+            duration = check_duration("duration", duration)
         if self.balance is not None:
             self.balance.check_start(q0)
         start = time.perf_counter()  # from the pre-check, the prior mean or the nearest task on
-        asked = {} if orientation is None else {"orientation": orientation}
+        asked: dict[str, object] = {} if orientation is None else {"orientation": orientation}
+        if duration is not None and self.balance is not None:
+            asked["duration"] = duration
         if clearance is not None and clearance.active:
             asked["clearance"] = self._query_clearance(clearance, q0, target)
         m = None if self.prior is None else self.prior.mean(q0, target)
         par = np.concatenate([q0, target] if m is None else [q0, target, m])
         x0 = warm if warm is not None else (self._nearest(q0, target) if m is None else m)
+        if self.balance is not None:  # a target no balanced posture reaches: refused at once
+            self.require_balanced(q0, target, x0)
         if orientation is not None:  # first from the end posture of the first start, then q0
             firsts = np.vstack([self.postures(q0, x0)[-1], q0])
             require_pose(self.arm, target, orientation, orientation.target_name, firsts)
@@ -780,25 +805,30 @@ class Reacher:
         if self.falls_back(result):
             other = self._starts(self._fallback_attempt, q0, target, par, m, x0, retry, asked)
             iterations = result.iterations + other.iterations
-            if _RANK[other.status] < _RANK[result.status] or (
-                other.status == result.status and other.final_error_m < result.final_error_m
-            ):
+            if _better(other, result):
                 result = replace(other, solver="ipopt (fallback)")
             result.iterations = iterations
         if self.data.joint_range is not None:
-            result = self._within_arm_limits(result, q0, target, warm, orientation, clearance)
+            result = self._within_arm_limits(
+                result,
+                q0,
+                target,
+                warm,
+                orientation=orientation,
+                clearance=clearance,
+                duration=duration,
+            )
         if self.settings.likeness:
             result.likeness = self.likeness(result)
         result.solve_ms = 1e3 * (time.perf_counter() - start)
         return result
 
-    def _within_arm_limits(
-        self, result: ReachResult, q0, target, warm, orientation, clearance
-    ) -> ReachResult:
+    def _within_arm_limits(self, result: ReachResult, q0, target, warm, **asked) -> ReachResult:
         """``result`` (solved inside the joint range) or, if not ``ok``, the arm limits' answer.
 
-        The query is solved again by a copy of this reacher without the range (its compiled
-        parts shared); its answer is kept when better (``ok``, else the smaller final error).
+        The query (``asked``: its keywords of :meth:`solve`) is solved again by a copy of this
+        reacher without the range (its compiled parts shared); its answer is kept when better
+        (``ok``, else the smaller final error).
         """
         if result.status == "ok":
             return replace(result, limits="joint range")
@@ -807,16 +837,25 @@ class Reacher:
             self._wide.data = replace(
                 self.data, joint_range=None, range_row_lower=None, range_row_upper=None
             )
-        other = self._wide.solve(q0, target, warm, orientation=orientation, clearance=clearance)
+        other = self._wide.solve(q0, target, warm, **asked)
         iterations = result.iterations + other.iterations
-        if _RANK[other.status] < _RANK[result.status] or (
-            other.status == result.status and other.final_error_m < result.final_error_m
-        ):
+        if _better(other, result):
             result = replace(other, limits="arm")
         else:
             result = replace(result, limits="joint range")
         result.iterations = iterations
         return result
+
+    def require_balanced(self, q0: np.ndarray, target: np.ndarray, x0: np.ndarray) -> None:
+        """The pre-check with balance of a query from ``q0`` (n,) rad to ``target`` (3,) m.
+
+        Inverse kinematics with the CoM rows
+        (:meth:`primopt.balance.standing.StandingBalance.require_reachable`) from the end
+        posture of the warm start ``x0`` (K,), then ``q0`` and the rest posture; an
+        InputError if no posture is found.
+        """
+        seeds = np.vstack([self.postures(q0, x0)[-1], q0, self.arm.rest_posture])
+        self.balance.require_reachable(target, seeds)
 
     def falls_back(self, result: ReachResult) -> bool:
         """Whether a GN ``result`` is solved again by Ipopt (:attr:`ReachSettings.fallback`).
@@ -834,7 +873,7 @@ class Reacher:
     def _starts(self, attempt, q0, target, par, m, x0, retry: bool, asked: dict) -> ReachResult:
         """``attempt`` from ``x0`` and, if ``retry`` and not ``ok``, from the nearest task.
 
-        ``asked`` the attempt's ``orientation`` keyword (empty without one).
+        ``asked`` the attempt's ``orientation``, ``clearance`` and ``duration`` keywords.
         """
         result = attempt(q0, target, par, m, x0, **asked)
         if retry and result.status != "ok":
@@ -845,21 +884,27 @@ class Reacher:
             result.iterations = iterations
         return result
 
-    def _attempt(self, q0, target, par, m, x0, orientation=None, clearance=None) -> ReachResult:
+    def _attempt(
+        self, q0, target, par, m, x0, orientation=None, clearance=None, duration=None
+    ) -> ReachResult:
         """One solve from weights ``x0`` by the settings' solver (``solve_ms`` left unset).
 
-        With ``clearance`` (a :class:`_QueryClearance`), in rounds of clearance rows.
+        With ``clearance`` (a :class:`_QueryClearance`), in rounds of clearance rows; with
+        ``duration`` (s, a balance's), the ZMP rows over it.
         """
         once = self._ipopt_attempt if self.settings.solver == "ipopt" else self._gn_attempt
-        return self._cleared(once, q0, target, par, m, x0, orientation, clearance)
+        return self._cleared(once, q0, target, par, m, x0, orientation, clearance, duration)
 
     def _fallback_attempt(
-        self, q0, target, par, m, x0, orientation=None, clearance=None
+        self, q0, target, par, m, x0, orientation=None, clearance=None, duration=None
     ) -> ReachResult:
         """One solve by the Ipopt path (GN's fallback), in rounds of clearance rows if asked."""
-        return self._cleared(self._ipopt_attempt, q0, target, par, m, x0, orientation, clearance)
+        once = self._ipopt_attempt
+        return self._cleared(once, q0, target, par, m, x0, orientation, clearance, duration)
 
-    def _cleared(self, once, q0, target, par, m, x0, orientation, clearance) -> ReachResult:
+    def _cleared(
+        self, once, q0, target, par, m, x0, orientation, clearance, duration=None
+    ) -> ReachResult:
         """``once`` from ``x0``, then again with clearance rows until an answer is ``ok``.
 
         Each answer is judged (:meth:`_QueryClearance.judged`: checked by
@@ -870,7 +915,7 @@ class Reacher:
         (:class:`primopt.reach.clearance.ClearanceRows`). The best answer of the rounds is
         kept (``ok``, else the least infringing).
         """
-        result = once(q0, target, par, m, x0, orientation)
+        result = once(q0, target, par, m, x0, orientation, duration=duration)
         if clearance is None:
             return result
         rows = ClearanceRows(
@@ -884,7 +929,7 @@ class Reacher:
             extra = rows.rows(result.alpha, self.limit_rows(q0))
             if extra is None:
                 break
-            trial = once(q0, target, par, m, result.alpha, orientation, extra=extra)
+            trial = once(q0, target, par, m, result.alpha, orientation, extra, duration)
             result = clearance.judged(trial, rows)
             iterations += result.iterations
             if _RANK[result.status] < _RANK[best.status] or (
@@ -904,23 +949,29 @@ class Reacher:
         x0,
         orientation: HandOrientation | None = None,
         extra: tuple[np.ndarray, np.ndarray] | None = None,
+        duration: float | None = None,
     ) -> ReachResult:
-        """One GN solve from weights ``x0``; ``extra`` clearance rows (A, lower) or None."""
+        """One GN solve from weights ``x0``; ``extra`` clearance rows (A, lower) or None.
+
+        ``duration`` (s) that of the ZMP rows with a balance, or None (the CoM rows alone).
+        """
         balanced_at = None if self.balance is None else x0
-        problem = self.problem(q0, target, m, orientation, extra, balanced_at)
+        problem = self.problem(q0, target, m, orientation, extra, balanced_at, duration)
         out = self.gauss_newton.solve(problem, x0)
         iterations = out.iterations
-        for _ in range(BALANCE_ROUNDS - 1):  # the CoM margins linearised again at the answer
-            if self.balance is None or self._rows_margin(problem.postures(out.x)) >= 0:
+        for _ in range(BALANCE_ROUNDS - 1):  # the balance margins linearised again at the answer
+            q = problem.postures(out.x)
+            if self.balance is None or self._rows_margin(q, duration) >= 0:
                 break
-            problem = self.problem(q0, target, m, orientation, extra, out.x)
+            problem = self.problem(q0, target, m, orientation, extra, out.x, duration)
             out = self.gauss_newton.solve(problem, out.x)
             iterations += out.iterations
         out = replace(out, iterations=iterations)
         q = problem.postures(out.x)  # the same numbers without the SX virtual machine
         hand, ref = self.data.points.tip(q), problem.ref
         verdict = (out.status in CONVERGED, out.status in UNREACHABLE)
-        return self._result(q0, target, m, out, verdict, (q, hand, ref), "gn", orientation)
+        paths = (q, hand, ref)
+        return self._result(q0, target, m, out, verdict, paths, "gn", orientation, duration)
 
     def _ipopt_attempt(
         self,
@@ -931,30 +982,34 @@ class Reacher:
         x0,
         orientation: HandOrientation | None = None,
         extra: tuple[np.ndarray, np.ndarray] | None = None,
+        duration: float | None = None,
     ) -> ReachResult:
         """One Ipopt solve from weights ``x0``; its NLP built on the first call if needed.
 
-        ``extra`` clearance rows (A, lower) or None.
+        ``extra`` clearance rows (A, lower) or None; ``duration`` (s) that of the ZMP rows
+        with a balance, or None (the CoM rows alone).
         """
         nlp = self._nlp_for(orientation, self.settings.fallback_max_iter, extra is not None)
         pose = {} if orientation is None else {"pose": orientation.parameters}
-        out = nlp.solve(par, x0, *joined_rows(self.limit_rows(q0), extra), **pose)
+        rows = joined_rows(self.limit_rows(q0), extra)
+        out = nlp.solve(par, x0, *rows, **pose, duration=duration)
         converged = out.status in CONVERGED_STATUSES
         unreachable = out.status in ("Infeasible_Problem_Detected", "Restoration_Failed")
         q, hand, ref = (np.array(a) for a in self._trajectory(out.x, par))
         paths = (q, hand, ref)
         return self._result(
-            q0, target, m, out, (converged, unreachable), paths, "ipopt", orientation
+            q0, target, m, out, (converged, unreachable), paths, "ipopt", orientation, duration
         )
 
     def _result(
-        self, q0, target, m, out, verdict, paths, solver: str, orientation=None
+        self, q0, target, m, out, verdict, paths, solver: str, orientation=None, duration=None
     ) -> ReachResult:
         """The result of one attempt: its status by the reach rules, errors, margin, costs.
 
         ``out`` the solver's end (``x``, ``status``, ``iterations``); ``verdict`` (converged,
         unreachable); ``paths`` the postures (J, n) rad, hand and reference (J, 3) m;
-        ``orientation`` the asked end orientation (its error by pinocchio's forward kinematics).
+        ``orientation`` the asked end orientation (its error by pinocchio's forward kinematics);
+        ``duration`` (s) the movement's, for its ZMP check with a balance (None: the CoM's).
         """
         alpha, solver_status, iterations = out.x, out.status, out.iterations
         (converged, unreachable), (q, hand, ref) = verdict, paths
@@ -963,7 +1018,10 @@ class Reacher:
         angle = None if orientation is None else orientation_error(self.arm, q[-1], orientation)
         oriented = angle is None or angle <= orientation.tolerance_rad
         balance, balanced = None, True
-        if self.balance is not None:  # by pinocchio on the full model, not the solvers' rows
+        if self.balance is not None and duration is not None:  # pinocchio, not the rows
+            checked = self.balance.report(np.linspace(0.0, duration, len(q)), q)
+            balance, balanced = checked.to_dict(), checked.ok
+        elif self.balance is not None:
             lowest = com_margin(self.balance.robot, self.balance.support, q)
             balance = {"com_margin_m": lowest, "balance_margin_m": self.balance.margin}
             balanced = lowest >= self.balance.margin - MARGIN_TOL_M
@@ -1012,10 +1070,15 @@ class Reacher:
         require_clear(self.capsules, asked, pairs, q0, target)
         return _QueryClearance(asked, pairs, PathCheck(self.capsules, asked, pairs))
 
-    def _rows_margin(self, q: np.ndarray) -> float:
-        """How far (m) the CoM rows' margins at samples 2..J of ``q`` (J, n) exceed the asked."""
-        values = self.balance.rows.values(q[1:])[0]
-        return float(values.min()) - self.balance.margin + MARGIN_TOL_M
+    def _rows_margin(self, q: np.ndarray, duration: float | None = None) -> float:
+        """How far (m) the balance rows' margins of ``q`` (J, n) rad exceed the asked.
+
+        The CoM's at samples 2..J and, with a ``duration`` (s), the ZMP's at every sample.
+        """
+        lowest = float(np.array(self.balance.rows.margins.map(len(q) - 1)(q[1:].T)).min())
+        if duration is not None:
+            lowest = min(lowest, float(self.balance.zmp_values(q, duration).min()))
+        return lowest - self.balance.margin + MARGIN_TOL_M
 
     def check_balance(self, result: ReachResult, duration: float) -> None:
         """Add the zero-moment point of ``result`` over ``duration`` s to its balance.
@@ -1121,6 +1184,16 @@ class _QueryClearance:
 
 #: Order of the statuses, best first (which of two answers to keep).
 _RANK = {"ok": 0, "infeasible": 1, "failed": 2}
+
+
+def _better(other: ReachResult, result: ReachResult) -> bool:
+    """Whether ``other`` is a better answer than ``result``.
+
+    ``ok``, else ``infeasible``, else ``failed``; at the same status, the smaller final error.
+    """
+    return _RANK[other.status] < _RANK[result.status] or (
+        other.status == result.status and other.final_error_m < result.final_error_m
+    )
 
 
 def _check_layout(arm: ArmModel, primitives: Primitives) -> None:
