@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 from clirun import primopt
+from fullbody import reference_com
 
 from primopt.arm import ArmSpec
 from primopt.balance.check import FullRobot, balance_report, zmp
@@ -45,18 +46,6 @@ def whole_body(urdf: Path = TALOS, tip: str = "gripper_right_base_link", **kw):
 @pytest.fixture(scope="module")
 def talos():
     return whole_body()
-
-
-def reference_com(urdf: Path, arm, q: np.ndarray) -> np.ndarray:
-    """The CoM (3,) m of the full URDF (free-flyer root at the origin) in the base frame."""
-    full = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
-    data = full.createData()
-    qf = pin.neutral(full)
-    for name, value in [*arm.locked.items(), *zip(arm.joint_names, q, strict=True)]:
-        qf[full.joints[full.getJointId(name)].idx_q] = value
-    com = pin.centerOfMass(full, data, qf)
-    pin.framesForwardKinematics(full, data, qf)
-    return data.oMf[full.getFrameId(arm.base_frame)].actInv(com)
 
 
 def test_the_torso_and_arm_chain_starts_at_the_pelvis(talos):

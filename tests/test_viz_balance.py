@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from fullbody import reference_com
 from test_viz import _quat_matrix, column, read_blueprint, read_rrd, static, views
 
 from primopt import viz
@@ -57,18 +58,6 @@ def movement(arm, samples: int = 5) -> tuple[np.ndarray, np.ndarray]:
     return s[:, 0], Q0 + (q1 - Q0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
 
 
-def reference_com(arm, q: np.ndarray) -> np.ndarray:
-    """The CoM (3,) m of the whole URDF on a free-flyer root, in the arm's base frame."""
-    full = pin.buildModelFromUrdf(str(TALOS), pin.JointModelFreeFlyer())
-    data = full.createData()
-    qf = pin.neutral(full)
-    for name, value in [*arm.locked.items(), *zip(arm.joint_names, q, strict=True)]:
-        qf[full.joints[full.getJointId(name)].idx_q] = value
-    com = pin.centerOfMass(full, data, qf)
-    pin.framesForwardKinematics(full, data, qf)
-    return data.oMf[full.getFrameId(arm.base_frame)].actInv(com)
-
-
 def logged(tmp_path: Path, arm, t: np.ndarray, q: np.ndarray) -> dict[str, list]:
     """The balance of ``q`` logged alone (no meshes) into an .rrd file, read back."""
     from primopt.viz.balance import log_balance
@@ -91,7 +80,7 @@ def test_the_com_zmp_and_polygon_logged_are_pinocchios(talos, tmp_path: Path) ->
     times, com = column(entities["/movement/0/balance/com"], "Points3D:positions")
     np.testing.assert_allclose(times, t, atol=1e-9)
     for j in (0, 2, 4):  # pinocchio's centerOfMass of the whole URDF, rebuilt here
-        np.testing.assert_allclose(com[j][0], reference_com(talos, q[j]), atol=1e-5)
+        np.testing.assert_allclose(com[j][0], reference_com(TALOS, talos, q[j]), atol=1e-5)
     _, ground = column(entities["/movement/0/balance/com_ground"], "Points3D:positions")
     ground = np.array([g[0] for g in ground])
     np.testing.assert_allclose(ground[:, 2], support.origin[2], atol=1e-5)  # on the soles
@@ -308,7 +297,7 @@ def test_a_balanced_database_is_drawn_standing_in_every_layout(talos, tmp_path: 
     out = viz.view(path, layout="overview", save=tmp_path / "talos.rrd")
     entities = read_rrd(out)
     _, com = column(entities["/movement/0/balance/com"], "Points3D:positions")
-    np.testing.assert_allclose(com[1][0], reference_com(talos, q[1]), atol=1e-5)
+    np.testing.assert_allclose(com[1][0], reference_com(TALOS, talos, q[1]), atol=1e-5)
     ((inner,),) = static(entities["/movement/0/balance/support/shrunk"], "LineStrips3D:strips")
     support = support_polygon(talos)
     flat = support.ground(np.array(inner))[:, :2]
