@@ -318,3 +318,29 @@ def test_the_reach_command_reports_the_margins(whole_body_primitives, talos):
     assert out["com_margin_m"] >= 0.06 - 1e-6 and out["zmp_margin_m"] > 0
     bad = primopt(*query, "--target", "0.7,-0.15,0.2", "--balance-margin", "-1")
     assert bad.returncode == 2 and "[0, 0.1050) m" in bad.stderr and not bad.stdout
+
+
+def test_the_zmp_is_judged_on_the_executed_spline_between_samples(talos):
+    """A ramp of the torso's pitch: the samples' finite differences see no acceleration (ZMP
+    inside), the spline export executes starts and stops it between samples (ZMP outside)."""
+    from primopt.balance.check import executed_path, zmp_path
+    from primopt.jointpath import JointPath
+
+    robot, support = FullRobot(talos), support_polygon(talos)
+    t = np.linspace(0.0, 0.5, 5)
+    q = np.tile(talos.rest_posture, (5, 1))
+    q[:, 1] += np.linspace(0.0, 0.3, 5)  # torso_2_joint, rad
+    qd = np.gradient(q, t, axis=0, edge_order=2)
+    at_samples = support.margin(zmp_path(robot, support, q, qd, np.gradient(qd, t, axis=0)))
+    report = balance_report(robot, support, t, q, 0.02)
+    assert at_samples.min() > 0.02 and report.com_margin_m > 0.02
+    assert report.zmp_margin_m < -0.02 and not report.ok
+    # the spline's rates by central differences in time, at the check's own points
+    times, q_dense, _, _ = executed_path(talos, t, q)
+    spline, h = JointPath(t, q, talos.lower, talos.upper).spline, 1e-4
+    phase = np.clip(times / 0.5, h, 1.0 - h)
+    rate = (spline(phase + h) - spline(phase - h)) / (2 * h * 0.5)
+    accel = (spline(phase + h) - 2 * spline(phase) + spline(phase - h)) / (h * 0.5) ** 2
+    reference = support.margin(zmp_path(robot, support, spline(phase), rate, accel)).min()
+    assert np.allclose(q_dense, spline(times / 0.5))
+    assert report.zmp_margin_m == pytest.approx(reference, abs=1e-5)

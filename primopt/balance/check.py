@@ -7,15 +7,22 @@ joint held at the origin, every joint at the arm's locked values or the movement
 - The centre of mass: pinocchio's ``centerOfMass`` of that model, every link counted.
 - The zero-moment point: the pelvis does not move (the feet are fixed, the legs locked), so
   the ground's wrench on the feet is the free-flyer's generalised force of pinocchio's
-  ``rnea`` (gravity along the world's -z, the joint accelerations of the samples by finite
-  differences of the velocities); the ZMP is the point of the ground about which its
-  moment has no component along the ground, ``p = (-n_2, n_1) / f_3`` in the ground frame
-  (n the moment about the ground origin): the multibody ZMP, angular momentum included.
+  ``rnea`` (gravity along the world's -z); the ZMP is the point of the ground about which
+  its moment has no component along the ground, ``p = (-n_2, n_1) / f_3`` in the ground
+  frame (n the moment about the ground origin): the multibody ZMP, angular momentum included.
 
-Each margin is the smallest over the samples of the distance inside the support polygon's
-nearest edge (:meth:`primopt.balance.support.SupportPolygon.margin`).
+The ZMP is judged on the movement as the robot executes it: the quintic spline export times
+(:class:`primopt.jointpath.JointPath`, the arm's position limits kept as export keeps them),
+its velocities and accelerations analytic, on its dense phase grid (every sample and
+:data:`primopt.jointpath.DENSE_PER_INTERVAL` points between consecutive ones), so that an
+``ok`` here is the ZMP the export's trajectory has. The CoM is judged at the samples (the
+margin the solvers' rows impose there).
 
-May use: numpy, pinocchio, :mod:`primopt.arm`, :mod:`primopt.balance.support`.
+Each margin is the smallest of the distances inside the support polygon's nearest edge
+(:meth:`primopt.balance.support.SupportPolygon.margin`).
+
+May use: numpy, pinocchio, :mod:`primopt.arm`, :mod:`primopt.balance.support`,
+:mod:`primopt.jointpath`.
 """
 
 from __future__ import annotations
@@ -27,6 +34,7 @@ import pinocchio as pin
 
 from primopt.arm import ArmModel, frame_id
 from primopt.balance.support import SupportPolygon
+from primopt.jointpath import JointPath
 
 #: Round-off allowed on the asked CoM margin of an ``ok`` movement, m.
 MARGIN_TOL_M = 1e-6
@@ -144,6 +152,30 @@ def rate_matrix(count: int) -> np.ndarray:
     return np.gradient(np.eye(count), axis=0, edge_order=2)
 
 
+def zmp_path(
+    robot: FullRobot, support: SupportPolygon, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+) -> np.ndarray:
+    """The ZMP (P, 2) m in the ground frame of the joints at ``q``, ``qd``, ``qdd`` (P, n).
+
+    Angles, velocities and accelerations in rad, rad/s, rad/s^2 (the pelvis still).
+    """
+    samples = zip(np.atleast_2d(q), np.atleast_2d(qd), np.atleast_2d(qdd), strict=True)
+    return np.array([zmp(support, *robot.ground_wrench(*s)) for s in samples])
+
+
+def executed_path(arm: ArmModel, t: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The movement ``q`` (J, n) rad at times ``t`` (J,) s as export executes it.
+
+    Its quintic spline (:class:`primopt.jointpath.JointPath` with the arm's position limits)
+    on the dense phase grid, at the samples' duration. Returns the times (P,) s and q, qd,
+    qdd (P, n) rad, rad/s, rad/s^2 there.
+    """
+    path = JointPath(t, q, arm.lower, arm.upper)
+    duration = path.source_duration
+    s, q_s, dq_ds, d2q_ds2 = path.dense()
+    return t[0] + s * duration, q_s, dq_ds / duration, d2q_ds2 / duration**2
+
+
 def balance_report(
     robot: FullRobot,
     support: SupportPolygon,
@@ -153,12 +185,9 @@ def balance_report(
 ) -> BalanceReport:
     """The balance of the movement ``q`` (J, n) rad at times ``t`` (J,) s, asked ``margin`` m.
 
-    Velocities and accelerations by second-order finite differences of the samples
-    (:func:`rate_matrix` when they are equally spaced).
+    The CoM at the samples; the ZMP along the executed spline (:func:`executed_path`).
     """
     t, q = np.asarray(t, dtype=float), np.asarray(q, dtype=float)
-    qd = np.gradient(q, t, axis=0, edge_order=2)
-    qdd = np.gradient(qd, t, axis=0, edge_order=2)
-    zmps = np.array([zmp(support, *robot.ground_wrench(*s)) for s in zip(q, qd, qdd, strict=True)])
-    lowest = float(support.margin(zmps).min())
+    _, *executed = executed_path(robot.arm, t, q)
+    lowest = float(support.margin(zmp_path(robot, support, *executed)).min())
     return BalanceReport(com_margin(robot, support, q), lowest, float(margin))

@@ -33,7 +33,8 @@ its planned up axis to the world's), each foot's slip (the horizontal displaceme
 soles' centre from the settled one) and tilt (the angle of its up axis to the settled one),
 the feet's contact forces (``mj_contactForce``) and the measured ZMP (the centre of
 pressure of those forces on the ground, the formula of :func:`primopt.balance.check.zmp`),
-against the planned ZMP (:func:`primopt.balance.check.zmp` of the plan's wrench).
+against the planned ZMP (:func:`primopt.balance.check.zmp_path` of the exported time law:
+the spline the balance check judges, at the replay's duration).
 
 The replay is ``ok`` only if it is by the fixed-base rules (no divergence, no saturation
 beyond the bound) and the robot stayed upright (pelvis tilt <= ``UPRIGHT_BOUND_RAD``), its
@@ -60,7 +61,7 @@ import numpy as np
 import pinocchio as pin
 
 from primopt.arm import root_link
-from primopt.balance.check import FullRobot, zmp
+from primopt.balance.check import FullRobot, zmp, zmp_path
 from primopt.balance.support import FLAT_TOL_M, SupportPolygon, contact_points, support_polygon
 from primopt.errors import ModelError
 from primopt.extras import require
@@ -325,12 +326,6 @@ class StandingReplay:
     com: np.ndarray
 
 
-def planned_zmp(robot: FullRobot, support: SupportPolygon, trajectory: Trajectory) -> np.ndarray:
-    """The plan's ZMP (N + 1, 2) m in the ground frame, from its own qd, qdd (the pelvis still)."""
-    samples = zip(trajectory.q, trajectory.qd, trajectory.qdd, strict=True)
-    return np.array([zmp(support, *robot.ground_wrench(*s)) for s in samples])
-
-
 def feedforward(robot: FullRobot, arm: ArmModel, trajectory: Trajectory) -> np.ndarray:
     """The plan's inverse dynamics (N + 1, n) N*m: the whole robot's, the pelvis still.
 
@@ -527,7 +522,7 @@ def replay_standing(
     hand_ref = arm.hand(q_ref)
     names = tuple(arm.joint_names)
     metrics = tracking_metrics(t, q_ref, q[:done], hand_ref, hand[:done], saturated, names)
-    planned = planned_zmp(robot, support, trajectory)
+    planned = zmp_path(robot, support, trajectory.q, trajectory.qd, trajectory.qdd)
     metrics.update(
         standing_metrics(
             world,
