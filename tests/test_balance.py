@@ -17,7 +17,7 @@ import pytest
 from clirun import primopt
 
 from primopt.arm import ArmSpec
-from primopt.balance.check import FullRobot, balance_report, zmp
+from primopt.balance.check import FullRobot, balance_report, executed_path, zmp, zmp_path
 from primopt.balance.rows import BalanceRows
 from primopt.balance.standing import StandingBalance
 from primopt.balance.support import DEFAULT_MARGIN_M, support_polygon
@@ -214,14 +214,19 @@ def test_a_synthesized_movement_keeps_the_asked_margin(talos):
     assert report.com_margin_m >= margin - 1e-6 and report.ok
     assert kept.balance == report.to_dict()
     assert kept.final_error_m < 1e-4
-    # in 0.3 s the ZMP rows keep the ZMP (the check's, by pinocchio) inside the feet too
+    # in 0.3 s the ZMP rows keep the samples' finite-difference ZMP (pinocchio's) at the
+    # margin, but the spline export executes between them leaves the feet: Unbalanced
     rushed = synthesizer(
         SynthesisConfig(model=spec, settings=settings, balance_margin=margin)
     ).solve(Task(task.q0, task.target, 0.3))[0]
-    check = balance.report(np.linspace(0, 0.3, 11), rushed.q)
-    assert rushed.converged, rushed.status
-    assert check.com_margin_m >= margin - 1e-6 and check.zmp_margin_m >= margin - 1e-6
-    assert rushed.balance == check.to_dict()
+    t = np.linspace(0, 0.3, 11)
+    qd = np.gradient(rushed.q, t, axis=0, edge_order=2)
+    qdd = np.gradient(qd, t, axis=0, edge_order=2)
+    sampled = zmp_path(balance.robot, balance.support, rushed.q, qd, qdd)
+    assert balance.support.margin(sampled).min() >= margin - 1e-6
+    check = balance.report(t, rushed.q)
+    assert check.com_margin_m >= margin - 1e-6 and check.zmp_margin_m < 0.0
+    assert rushed.status == "Unbalanced" and rushed.balance == check.to_dict()
 
 
 @pytest.mark.e2e
@@ -323,7 +328,6 @@ def test_the_reach_command_reports_the_margins(whole_body_primitives, talos):
 def test_the_zmp_is_judged_on_the_executed_spline_between_samples(talos):
     """A ramp of the torso's pitch: the samples' finite differences see no acceleration (ZMP
     inside), the spline export executes starts and stops it between samples (ZMP outside)."""
-    from primopt.balance.check import executed_path, zmp_path
     from primopt.jointpath import JointPath
 
     robot, support = FullRobot(talos), support_polygon(talos)
