@@ -144,10 +144,11 @@ def com_margin(robot: FullRobot, support: SupportPolygon, q: np.ndarray) -> floa
 
 
 def rate_matrix(count: int) -> np.ndarray:
-    """The check's finite differences (count, count) at unit spacing: ``D q / h`` is q's rate.
+    """The ZMP rows' finite differences (count, count) at unit spacing: ``D q / h`` is q's rate.
 
     Second order, one-sided at the ends (numpy's ``gradient``, ``edge_order=2``), for
-    ``count`` >= 3 samples ``h`` s apart.
+    ``count`` >= 3 samples ``h`` s apart. Not what the check judges (the executed spline,
+    :func:`executed_path`): applied twice they cannot see a mode alternating between samples.
     """
     return np.gradient(np.eye(count), axis=0, edge_order=2)
 
