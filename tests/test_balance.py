@@ -18,7 +18,14 @@ from clirun import primopt
 from fullbody import reference_com
 
 from primopt.arm import ArmSpec
-from primopt.balance.check import FullRobot, balance_report, zmp
+from primopt.balance.check import (
+    FullRobot,
+    balance_report,
+    executed_path,
+    rate_matrix,
+    zmp,
+    zmp_path,
+)
 from primopt.balance.rows import BalanceRows
 from primopt.balance.standing import StandingBalance
 from primopt.balance.support import DEFAULT_MARGIN_M, support_polygon
@@ -206,14 +213,19 @@ def test_a_synthesized_movement_keeps_the_asked_margin(talos):
     assert report.com_margin_m >= margin - 1e-6 and report.ok
     assert kept.balance == report.to_dict()
     assert kept.final_error_m < 1e-4
-    # in 0.3 s the ZMP rows keep the ZMP (the check's, by pinocchio) inside the feet too
+    # in 0.3 s the ZMP rows keep the samples' finite-difference ZMP (pinocchio's) at the
+    # margin, but the spline export executes between them leaves the feet: Unbalanced
     rushed = synthesizer(
         SynthesisConfig(model=spec, settings=settings, balance_margin=margin)
     ).solve(Task(task.q0, task.target, 0.3))[0]
-    check = balance.report(np.linspace(0, 0.3, 11), rushed.q)
-    assert rushed.converged, rushed.status
-    assert check.com_margin_m >= margin - 1e-6 and check.zmp_margin_m >= margin - 1e-6
-    assert rushed.balance == check.to_dict()
+    t = np.linspace(0, 0.3, 11)
+    qd = np.gradient(rushed.q, t, axis=0, edge_order=2)
+    qdd = np.gradient(qd, t, axis=0, edge_order=2)
+    sampled = zmp_path(balance.robot, balance.support, rushed.q, qd, qdd)
+    assert balance.support.margin(sampled).min() >= margin - 1e-6
+    check = balance.report(t, rushed.q)
+    assert check.com_margin_m >= margin - 1e-6 and check.zmp_margin_m < 0.0
+    assert rushed.status == "Unbalanced" and rushed.balance == check.to_dict()
 
 
 @pytest.mark.e2e
@@ -363,13 +375,21 @@ def test_the_zmp_rows_jacobian_is_the_finite_differences(talos, talos_balance):
 
 
 def test_the_zmp_rows_values_are_the_checks(talos, talos_balance):
-    """The rows' ZMP of a sampled movement is that of check.py (pinocchio's rnea)."""
+    """The rows' ZMP of a sampled movement is check.py's (pinocchio's rnea) at the same rates.
+
+    The samples' second-order finite differences (``rate_matrix``); the check itself judges
+    the executed spline between them (the test below).
+    """
     rng = np.random.default_rng(6)
     t = np.linspace(0.0, 0.6, 9)
     q = talos.rest_posture + 0.4 * np.sin(3 * t)[:, None] * rng.uniform(-1, 1, talos.n)
+    robot, support = talos_balance.robot, talos_balance.support
+    qd = rate_matrix(len(t)) @ q / (t[1] - t[0])
+    qdd = rate_matrix(len(t)) @ qd / (t[1] - t[0])
+    margins = support.margin(zmp_path(robot, support, q, qd, qdd))
+    rows = talos_balance.zmp_values(q, 0.6)
+    np.testing.assert_allclose(rows.min(axis=1), margins, atol=1e-9)
     report = talos_balance.report(t, q)
-    lowest = float(talos_balance.zmp_values(q, 0.6).min())
-    assert lowest == pytest.approx(report.zmp_margin_m, abs=1e-9)
     assert report.zmp_margin_m != pytest.approx(report.com_margin_m, abs=1e-3)  # it moves
 
 
@@ -442,3 +462,28 @@ def test_the_balanced_pre_check_refuses_a_target_reached_only_off_balance(talos,
     assert float(support.margin(support.ground(com[None])[:, :2]).min()) >= margin - 1e-6
     assert np.linalg.norm(talos.hand(q) - near) <= 1e-4
     assert np.all(q >= talos.lower) and np.all(q <= talos.upper)
+
+
+def test_the_zmp_is_judged_on_the_executed_spline_between_samples(talos):
+    """A ramp of the torso's pitch: the samples' finite differences see no acceleration (ZMP
+    inside), the spline export executes starts and stops it between samples (ZMP outside)."""
+    from primopt.jointpath import JointPath
+
+    robot, support = FullRobot(talos), support_polygon(talos)
+    t = np.linspace(0.0, 0.5, 5)
+    q = np.tile(talos.rest_posture, (5, 1))
+    q[:, 1] += np.linspace(0.0, 0.3, 5)  # torso_2_joint, rad
+    qd = np.gradient(q, t, axis=0, edge_order=2)
+    at_samples = support.margin(zmp_path(robot, support, q, qd, np.gradient(qd, t, axis=0)))
+    report = balance_report(robot, support, t, q, 0.02)
+    assert at_samples.min() > 0.02 and report.com_margin_m > 0.02
+    assert report.zmp_margin_m < -0.02 and not report.ok
+    # the spline's rates by central differences in time, at the check's own points
+    times, q_dense, _, _ = executed_path(talos, t, q)
+    spline, h = JointPath(t, q, talos.lower, talos.upper).spline, 1e-4
+    phase = np.clip(times / 0.5, h, 1.0 - h)
+    rate = (spline(phase + h) - spline(phase - h)) / (2 * h * 0.5)
+    accel = (spline(phase + h) - 2 * spline(phase) + spline(phase - h)) / (h * 0.5) ** 2
+    reference = support.margin(zmp_path(robot, support, spline(phase), rate, accel)).min()
+    assert np.allclose(q_dense, spline(times / 0.5))
+    assert report.zmp_margin_m == pytest.approx(reference, abs=1e-5)
