@@ -56,12 +56,13 @@ class Standing:
 
 @dataclass(frozen=True)
 class BalancePaths:
-    """A movement's balance at each of its J samples, in the arm's base frame.
+    """A movement's balance in the arm's base frame: the CoM at J samples, the ZMP along a path.
 
     ``com`` (J, 3) m: pinocchio's ``centerOfMass`` of the full model; ``com_ground`` (J, 3)
-    m: its projection on the ground; ``zmp`` (J, 3) m: the zero-moment point on the ground
-    (None below 3 samples: no second-order finite differences); ``com_margin`` and
-    ``zmp_margin`` (J,) m: distances inside the polygon's nearest edge (negative outside).
+    m: its projection on the ground; ``zmp`` (P, 3) m: the zero-moment point on the ground at
+    the times ``zmp_t`` (P,) s of the balance check's executed path
+    (:func:`primopt.balance.check.executed_path`; None below 2 samples); ``com_margin`` (J,)
+    and ``zmp_margin`` (P,) m: distances inside the polygon's nearest edge (negative outside).
     """
 
     com: np.ndarray
@@ -69,6 +70,7 @@ class BalancePaths:
     zmp: np.ndarray | None
     com_margin: np.ndarray
     zmp_margin: np.ndarray | None
+    zmp_t: np.ndarray | None = None
 
 
 def whole_body(arm: ArmModel) -> bool:
@@ -128,24 +130,23 @@ def shrunk(support: SupportPolygon, margin: float) -> np.ndarray:
 def balance_paths(stand: Standing, t: np.ndarray, q: np.ndarray) -> BalancePaths:
     """The CoM and ZMP of the movement ``q`` (J, n) rad at times ``t`` (J,) s (pinocchio).
 
-    The ZMP's velocities and accelerations are second-order finite differences of the
-    samples, as :func:`primopt.balance.check.balance_report` takes them.
+    The ZMP along the path the balance check judges (the executed spline:
+    :func:`primopt.balance.check.executed_path`, :func:`~primopt.balance.check.zmp_path`),
+    so the drawn margins are the reported ones.
     """
-    from primopt.balance.check import zmp
+    from primopt.balance.check import executed_path, zmp_path
 
     support, robot = stand.support, stand.robot
     t, q = np.asarray(t, dtype=float), np.asarray(q, dtype=float)
     com = np.array([robot.centre_of_mass(qj) for qj in q])
     flat = support.ground(com)[:, :2]
-    zmp_3d = zmp_margin = None
-    if len(t) >= 3:
-        qd = np.gradient(q, t, axis=0, edge_order=2)
-        qdd = np.gradient(qd, t, axis=0, edge_order=2)
-        points = np.array(
-            [zmp(support, *robot.ground_wrench(*s)) for s in zip(q, qd, qdd, strict=True)]
-        )
+    zmp_3d = zmp_margin = zmp_t = None
+    if len(t) >= 2:
+        zmp_t, *executed = executed_path(robot.arm, t, q)
+        points = zmp_path(robot, support, *executed)
         zmp_3d, zmp_margin = on_ground(support, points), support.margin(points)
-    return BalancePaths(com, on_ground(support, flat), zmp_3d, support.margin(flat), zmp_margin)
+    com_margin = support.margin(flat)
+    return BalancePaths(com, on_ground(support, flat), zmp_3d, com_margin, zmp_margin, zmp_t)
 
 
 def sight(stand: Standing, q: np.ndarray) -> np.ndarray:
@@ -240,9 +241,11 @@ def log_balance(
     log_support(rec, f"{root}/support", stand.support, margin)
     ones = np.ones(len(t), dtype=int)
 
-    def moving(entity: str, points: np.ndarray, colour: style.Rgb, radius: float) -> None:
-        columns = rr.Points3D.columns(positions=points).partition(ones)
-        rec.send_columns(f"{root}/{entity}", indexes=times, columns=columns)
+    def moving(
+        entity: str, points: np.ndarray, colour: style.Rgb, radius: float, index=times
+    ) -> None:
+        columns = rr.Points3D.columns(positions=points).partition(np.ones(len(points), int))
+        rec.send_columns(f"{root}/{entity}", indexes=index, columns=columns)
         rec.log(
             f"{root}/{entity}", rr.Points3D.from_fields(colors=[colour], radii=radius), static=True
         )
@@ -261,25 +264,26 @@ def log_balance(
         rr.LineStrips3D([paths.com_ground], colors=[COM], radii=style.REFERENCE_RADIUS_M),
         static=True,
     )
-    series = [("com_margin_mm", paths.com_margin, COM, "CoM")]
+    series = [("com_margin_mm", paths.com_margin, COM, "CoM", times)]
     if paths.zmp is not None:
-        moving("zmp", paths.zmp, ZMP, GROUND_MARKER_RADIUS_M)
+        dense = [rr.TimeColumn("time", duration=paths.zmp_t)]  # the executed path's times
+        moving("zmp", paths.zmp, ZMP, GROUND_MARKER_RADIUS_M, dense)
         rec.log(
             f"{root}/zmp_path",
             rr.LineStrips3D([paths.zmp], colors=[ZMP], radii=style.REFERENCE_RADIUS_M),
             static=True,
         )
-        series.append(("zmp_margin_mm", paths.zmp_margin, ZMP, "ZMP"))
+        series.append(("zmp_margin_mm", paths.zmp_margin, ZMP, "ZMP", dense))
     if margin is not None:
         asked = np.full(len(t), float(margin))
-        series.append(("asked_margin_mm", asked, SHRUNK, "asked"))
-    for entity, values, colour, what in series:
+        series.append(("asked_margin_mm", asked, SHRUNK, "asked", times))
+    for entity, values, colour, what, index in series:
         rec.log(
             f"{root}/{entity}",
             rr.SeriesLines(names=f"{label} {what}", colors=[colour], widths=style.LINE_WIDTH),
             static=True,
         )
         rec.send_columns(
-            f"{root}/{entity}", indexes=times, columns=rr.Scalars.columns(scalars=1e3 * values)
+            f"{root}/{entity}", indexes=index, columns=rr.Scalars.columns(scalars=1e3 * values)
         )
     return paths
