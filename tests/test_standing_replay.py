@@ -7,6 +7,8 @@ give must be the CoM MuJoCo's bodies give, and their sum the robot's weight.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -97,3 +99,28 @@ def test_a_floating_base_needs_a_robot_on_legs(hrp2_db):
     run = primopt("replay", hrp2_db, "--movements", "0", "--rate", "100", "--base", "floating")
     assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr
     assert "--base" in run.stderr and "--chain torso+arm" in run.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.e2e
+def test_a_reach_answer_of_a_whole_body_chain_is_replayed_standing(talos, tmp_path):
+    """A reach answer (its JSON keys) of TALOS's torso+arm: on the floating base, its duration."""
+    move = tiny_reach(talos, 0.02, 1.2, 0.0, rate=20 / 1.2)  # 21 samples over 1.2 s
+    hand = talos.hand(move.q)
+    answer = {
+        "status": "ok",
+        "q": move.q.tolist(),
+        "hand": hand.tolist(),
+        "reference": hand.tolist(),
+        "duration": 1.2,
+        "model": talos.identity(),
+    }
+    path = tmp_path / "answer.json"
+    path.write_text(json.dumps(answer))
+    run = primopt("replay", path, "--rate", "100", "--json")
+    assert run.returncode == 0, run.stderr
+    line = json.loads(run.stdout)
+    assert line["floating_base"] is True and line["controller"] == "pd+feedforward"
+    assert line["duration_s"] == pytest.approx(1.2)  # the answer's, not the 1 s default
+    assert line["ok"] is True and line["zmp_inside"] and line["feet_in_place"], line
+    assert line["measured_zmp_margin_m"] > 0.03 and line["zmp_max_error_m"] < 0.01, line
