@@ -16,6 +16,7 @@ from primopt.robot.export import (
     Timing,
     arm_limits,
     export,
+    read_movements,
     read_trajectories,
     torques,
     write_trajectories,
@@ -242,6 +243,21 @@ def placeholder_ur5(folder):
     source = folder / "reach.json"
     source.write_text(json.dumps({**result, "model": arm.identity()}))
     return arm, source
+
+
+def test_only_the_ok_answers_of_reach_results_are_movements_to_run(tmp_path):
+    """An ``infeasible`` or ``failed`` answer is left out, refused when named, never run."""
+    arm, source = placeholder_ur5(tmp_path)
+    good = json.loads(source.read_text())
+    answers = [{**good, "status": status} for status in ("infeasible", "ok", "failed")]
+    source.write_text("\n".join(json.dumps(a) for a in answers))
+    _, chosen = read_movements(source)
+    assert [m.index for m in chosen] == [1] and chosen[0].status == "ok"
+    with pytest.raises(InputError, match="--movements"):
+        read_movements(source, "0")
+    source.write_text(json.dumps(answers[2]))
+    with pytest.raises(DatabaseError, match="no reach answer `ok`"):
+        read_movements(source)
 
 
 def test_fit_limits_on_placeholder_velocity_limits_keeps_effort_at_10_khz(tmp_path):

@@ -25,8 +25,8 @@ def _add_timing_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--movements",
         metavar="SEL",
-        help="plan indices of a database or positions of reach results, e.g. 0-9,15 [all "
-        "converged]",
+        help="plan indices of a database or positions of reach results, e.g. 0-9,15 [the "
+        "converged movements, the ok answers]",
     )
     p.add_argument("--rate", type=positive_float, required=True, metavar="HZ", help="control rate")
     when = p.add_mutually_exclusive_group()

@@ -190,8 +190,9 @@ def read_movements(
         A primopt database (HDF5) or a reach-result JSON file (detected).
     movements
         A selection such as ``"0-9,15"``: plan indices of a database (stored and converged
-        movements), positions of the results of a reach file. Default: all of them (the
-        converged ones of a database).
+        movements), positions of the results of a reach file (answers ``ok``). Default: all
+        the converged movements of a database, the ``ok`` answers of a reach file (an answer
+        ``infeasible`` or ``failed`` is not a movement to run on a robot).
     model
         The arm to use instead of the one the file records (``--model``: e.g. the URDF moved,
         or one whose links MuJoCo refuses was mended); it must have the file's joint layout.
@@ -199,9 +200,11 @@ def read_movements(
     Raises
     ------
     DatabaseError
-        A missing or foreign file, a primitives file, a database with no converged movement.
+        A missing or foreign file, a primitives file, a database with no converged movement,
+        reach results with no ``ok`` answer.
     InputError
-        A bad selection, or one naming a movement that is not stored or did not converge.
+        A bad selection, or one naming a movement that is not stored or did not converge, or
+        an answer that is not ``ok``.
     """
     from primopt.files import (
         check_indices,
@@ -245,11 +248,14 @@ def read_movements(
     else:
         results = read_reach_results(path)
         arm = reach_arm(results, str(path), model)
-        chosen = (
-            list(range(len(results)))
-            if movements is None
-            else parse_selection(movements, len(results))
-        )
+        usable = [i for i, r in enumerate(results) if r.get("status") == "ok"]
+        if not usable:
+            raise DatabaseError(f"{path}: holds no reach answer `ok` to export")
+        if movements is None:
+            chosen = usable
+        else:
+            chosen = parse_selection(movements, len(results))
+            check_indices("--movements", chosen, usable)
         out = []
         for i in chosen:
             q = _reach_q(results[i], f"{path}: result {i}")
