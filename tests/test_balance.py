@@ -453,3 +453,27 @@ def test_the_balanced_pre_check_refuses_a_target_reached_only_off_balance(talos,
     assert float(support.margin(support.ground(com[None])[:, :2]).min()) >= margin - 1e-6
     assert np.linalg.norm(talos.hand(q) - near) <= 1e-4
     assert np.all(q >= talos.lower) and np.all(q <= talos.upper)
+
+
+def test_the_fast_pre_check_gives_the_thorough_verdict(talos, talos_balance):
+    """Accepted and refused targets (off balance, beyond the reach sphere): same verdicts."""
+    from primopt.balance.reachable import BalancedReach
+
+    margin = 0.06
+    check = BalancedReach(talos, talos_balance.rows, talos_balance.robot, margin)
+    seeds = talos.rest_posture[None]
+    beyond = check.centre + np.array([0.0, -1.0, 0.0]) * (check.radius + 0.01)
+    targets = [np.array([0.7, -0.15, 0.2]), np.array([0.9, -0.2, 0.0]), beyond]
+    verdicts = [check.posture(t, seeds) is not None for t in targets]
+    assert verdicts == [check.posture(t, seeds, thorough=True) is not None for t in targets]
+    assert verdicts == [True, False, False]
+
+
+def test_the_reach_sphere_bounds_the_hand(talos):
+    """Pinocchio's hand of random postures inside the joint limits stays in the sphere."""
+    from primopt.balance.reachable import reach_sphere
+
+    centre, radius = reach_sphere(talos)
+    q = np.random.default_rng(2).uniform(talos.lower, talos.upper, (300, talos.n))
+    distance = np.linalg.norm(talos.hand(q) - centre, axis=1)
+    assert distance.max() <= radius and distance.max() >= 0.7 * radius

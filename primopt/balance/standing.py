@@ -54,8 +54,9 @@ class StandingBalance:
     def require_reachable(self, target: np.ndarray, seeds: np.ndarray) -> None:
         """Refuse (InputError) a ``target`` (3,) m that no balanced posture reaches.
 
-        Inverse kinematics with the CoM rows (:class:`BalancedReach`, built on first use)
-        from ``seeds`` (S, n) rad.
+        Inverse kinematics with the CoM rows (:class:`BalancedReach`, built on first use:
+        the reach sphere, the plain solve, the closest balanced posture) from ``seeds``
+        (S, n) rad.
         """
         if self._reach is None:
             self._reach = BalancedReach(self.rows.arm, self.rows, self.robot, self.margin)
