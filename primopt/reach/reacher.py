@@ -75,8 +75,9 @@ zero-moment point's ``m_z(q_j, qd_j, qdd_j) >= M`` at every sample (the velociti
 accelerations the check's finite differences of the samples, linear in the weights). The
 Ipopt path imposes them as nonlinear rows; the Gauss-Newton path as linear rows on the
 weights, the margins linearised at the warm start, then again at the answer while an
-answer's margins fall short (at most :data:`BALANCE_ROUNDS` solves, each from the last
-answer). Before any solve, inverse kinematics with the CoM rows refuses a target that no
+answer's margins fall short or its solve stopped at :data:`ROUND_MAX_ITER` iterations (at
+most :data:`BALANCE_ROUNDS` solves, each from the last answer, the last one without that
+limit). Before any solve, inverse kinematics with the CoM rows refuses a target that no
 posture inside the limits reaches with the margin (:meth:`Reacher.require_balanced`). An
 answer is ``ok`` only if pinocchio's ``centerOfMass`` of the full model keeps the margin at
 every sample (``com_margin_m``), and, over its duration (given, or
@@ -152,6 +153,9 @@ PRIORS = ("none", "task")
 
 #: Gauss-Newton solves of a balanced query at most (the CoM margins linearised anew each).
 BALANCE_ROUNDS = 4
+#: Iteration limit of a balanced query's Gauss-Newton solves but the last: rows linearised
+#: far from the answer are linearised again sooner (docs/benchmarks.md).
+ROUND_MAX_ITER = 100
 
 #: Joint limits are imposed this far inside (rad), so that a converged result never has a
 #: negative margin after a solver's constraint tolerance.
@@ -957,14 +961,17 @@ class Reacher:
         """
         balanced_at = None if self.balance is None else x0
         problem = self.problem(q0, target, m, orientation, extra, balanced_at, duration)
-        out = self.gauss_newton.solve(problem, x0)
+        cap = None if self.balance is None else ROUND_MAX_ITER
+        out = self.gauss_newton.solve(problem, x0, max_iter=cap)
         iterations = out.iterations
-        for _ in range(BALANCE_ROUNDS - 1):  # the balance margins linearised again at the answer
+        for last in range(BALANCE_ROUNDS - 2, -1, -1):  # the margins linearised at the answer
             q = problem.postures(out.x)
-            if self.balance is None or self._rows_margin(q, duration) >= 0:
+            if self.balance is None or (
+                self._rows_margin(q, duration) >= 0 and out.status != "max_iter"
+            ):
                 break
             problem = self.problem(q0, target, m, orientation, extra, out.x, duration)
-            out = self.gauss_newton.solve(problem, out.x)
+            out = self.gauss_newton.solve(problem, out.x, max_iter=cap if last else None)
             iterations += out.iterations
         out = replace(out, iterations=iterations)
         q = problem.postures(out.x)  # the same numbers without the SX virtual machine

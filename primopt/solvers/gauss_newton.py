@@ -222,13 +222,15 @@ class GaussNewton:
         *,
         callback: Callable[[Iteration], None] | None = None,
         trace: bool = False,
+        max_iter: int | None = None,
     ) -> SolverResult:
         """Solve ``problem`` from x0 (K,): its :class:`SolverResult`.
 
         ``callback`` receives each :class:`Iteration`; with ``trace`` they are also kept in
-        the result's ``trace``.
+        the result's ``trace``; ``max_iter`` this solve's iteration limit (None: the
+        options').
         """
-        return _Run(self, problem, callback, trace).run(x0)
+        return _Run(self, problem, callback, trace).run(x0, max_iter)
 
 
 class _Run:
@@ -295,7 +297,7 @@ class _Run:
         return SolverResult(x, status, it, self.trace)
 
     # ------------------------------------------------------------------------ the loop
-    def run(self, x: np.ndarray) -> SolverResult:
+    def run(self, x: np.ndarray, max_iter: int | None = None) -> SolverResult:
         o = self.o
         x = np.array(x, dtype=float)
         ax = self.rows @ x
@@ -308,7 +310,7 @@ class _Run:
         cost, c, hess, grad, cjac, full_hess = self.model(x)
         rho, status, it, restorations, calm = 0.0, "max_iter", 0, 0, 0
         damping = _Damping(1e-8, floor=1e-12)
-        max_iter, tol = o.max_iter, o.tol
+        max_iter, tol = max_iter or o.max_iter, o.tol
         full = False  # the steps use the loss's full curvature (Model.full_hess)
         while it < max_iter:
             it += 1
