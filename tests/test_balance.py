@@ -468,12 +468,3 @@ def test_the_fast_pre_check_gives_the_thorough_verdict(talos, talos_balance):
     assert verdicts == [check.posture(t, seeds, thorough=True) is not None for t in targets]
     assert verdicts == [True, False, False]
 
-
-def test_the_reach_sphere_bounds_the_hand(talos):
-    """Pinocchio's hand of random postures inside the joint limits stays in the sphere."""
-    from primopt.balance.reachable import reach_sphere
-
-    centre, radius = reach_sphere(talos)
-    q = np.random.default_rng(2).uniform(talos.lower, talos.upper, (300, talos.n))
-    distance = np.linalg.norm(talos.hand(q) - centre, axis=1)
-    assert distance.max() <= radius and distance.max() >= 0.7 * radius

@@ -4,9 +4,9 @@ A standing robot reaches a target only if some posture inside its joint limits p
 hand on it with the whole robot's CoM the asked margin M (m) inside the feet (at rest the
 ZMP is the CoM). :class:`BalancedReach` looks for one, cheapest test first:
 
-1. the reach sphere: with revolute joints the hand stays within the sum R of the chain's
-   link lengths (m, joint origin to joint origin, then to the hand) of its first joint's
-   origin; a target farther is refused at once (a bound, no search);
+1. the reach sphere (:func:`primopt.handpose.reach_bound`): the hand stays within the sum
+   of the chain's segment lengths (m) of its first joint's origin; a target farther is
+   refused at once (a bound, no search);
 2. the plain inverse kinematics (:func:`primopt.ik.reachable`, damped least squares, from
    the first seed, at most :data:`PLAIN_MAX_ITER` iterations) whose posture is kept if its
    CoM margin is;
@@ -25,7 +25,7 @@ forward kinematics within :data:`HAND_TOL_M`, its CoM margin by pinocchio on the
 (:func:`primopt.balance.check.com_margin`).
 
 May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.ik`, :mod:`primopt.errors`,
-:mod:`primopt.balance.rows`, :mod:`primopt.balance.check`.
+:mod:`primopt.balance.rows`, :mod:`primopt.balance.check`, :mod:`primopt.handpose`.
 """
 
 from __future__ import annotations
@@ -33,10 +33,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from primopt.arm import ArmModel, _ancestors, _is_revolute
+from primopt.arm import ArmModel
 from primopt.balance.check import MARGIN_TOL_M, FullRobot, com_margin
 from primopt.balance.rows import BalanceRows
 from primopt.errors import InputError
+from primopt.handpose import reach_bound
 from primopt.ik import reachable
 
 #: Largest distance (m) of the hand from the target of a posture that reaches it.
@@ -85,7 +86,7 @@ class BalancedReach:
         self._closest = ca.nlpsol("closest_balanced", "ipopt", closest, {**opts, "ipopt.tol": 1e-12})
         self._lbg = np.concatenate([np.zeros(3), np.full(rows.rows, self.margin)])
         self._ubg = np.concatenate([np.zeros(3), np.full(rows.rows, np.inf)])
-        self.centre, self.radius = reach_sphere(arm)
+        self.centre, self.radius = reach_bound(arm)
 
     def kept(self, q: np.ndarray, target: np.ndarray) -> bool:
         """Whether posture ``q`` (n,) rad has the hand on ``target`` (3,) m and keeps the margin.
@@ -163,18 +164,3 @@ class BalancedReach:
                 f"such posture)",
             )
 
-
-def reach_sphere(arm: ArmModel) -> tuple[np.ndarray, float]:
-    """Centre (3,) m and radius R m of a sphere the hand never leaves, in the base frame.
-
-    The first joint's origin (fixed: no joint before it), R the sum of the distances joint
-    origin to joint origin to the hand along the chain (each fixed for revolute joints); R
-    infinite if a joint is not revolute.
-    """
-    model, frame = arm.model, arm.model.frames[arm.tip_id]
-    chain = _ancestors(model, int(frame.parentJoint))  # tip first
-    if not all(_is_revolute(model, j) for j in chain):
-        return np.zeros(3), np.inf
-    links = [model.jointPlacements[j].translation for j in chain[:-1]]
-    radius = sum(float(np.linalg.norm(v)) for v in [frame.placement.translation, *links])
-    return np.array(model.jointPlacements[chain[-1]].translation), radius
