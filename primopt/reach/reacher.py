@@ -855,8 +855,8 @@ class Reacher:
 
         Inverse kinematics with the CoM rows
         (:meth:`primopt.balance.standing.StandingBalance.require_reachable`) from the end
-        posture of the warm start ``x0`` (K,), then ``q0`` and the rest posture; an
-        InputError if no posture is found.
+        posture of the warm start ``x0`` (K,) (the thorough search: then ``q0`` and the
+        rest posture too); an InputError if no posture is found.
         """
         seeds = np.vstack([self.postures(q0, x0)[-1], q0, self.arm.rest_posture])
         self.balance.require_reachable(target, seeds)
