@@ -487,3 +487,17 @@ def test_the_zmp_is_judged_on_the_executed_spline_between_samples(talos):
     reference = support.margin(zmp_path(robot, support, spline(phase), rate, accel)).min()
     assert np.allclose(q_dense, spline(times / 0.5))
     assert report.zmp_margin_m == pytest.approx(reference, abs=1e-5)
+
+
+def test_the_fast_pre_check_gives_the_thorough_verdict(talos, talos_balance):
+    """Accepted and refused targets (off balance, beyond the reach sphere): same verdicts."""
+    from primopt.balance.reachable import BalancedReach
+
+    margin = 0.06
+    check = BalancedReach(talos, talos_balance.rows, talos_balance.robot, margin)
+    seeds = talos.rest_posture[None]
+    beyond = check.centre + np.array([0.0, -1.0, 0.0]) * (check.radius + 0.01)
+    targets = [np.array([0.7, -0.15, 0.2]), np.array([0.9, -0.2, 0.0]), beyond]
+    verdicts = [check.posture(t, seeds) is not None for t in targets]
+    assert verdicts == [check.posture(t, seeds, thorough=True) is not None for t in targets]
+    assert verdicts == [True, False, False]
