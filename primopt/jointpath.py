@@ -185,6 +185,23 @@ class JointPath:
         return out
 
 
+def dense_maps(count: int, per_interval: int) -> tuple[np.ndarray, np.ndarray]:
+    """The unrepaired path of ``count`` equally spaced samples on its dense grid, as matrices.
+
+    The spline through samples q (J, n) without position limits is linear in q: the
+    interpolating quintic and the Hermite pieces are. Returns the phases s (P,) of
+    :meth:`JointPath.dense` ``(per_interval)`` and ``maps`` (3, P, J): ``maps[d] @ q`` is
+    the d-th phase derivative of the path there (rad, rad per unit phase, ... ).
+    """
+    if not (isinstance(count, int) and count >= 2):
+        raise InputError("count", count, "an integer >= 2 (samples)")
+    if not (isinstance(per_interval, int) and per_interval >= 1):
+        raise InputError("per_interval", per_interval, "a positive integer")
+    path = JointPath(np.linspace(0.0, 1.0, count), np.eye(count))
+    s, *maps = path.dense(per_interval)
+    return s, np.stack(maps)
+
+
 def _piece_extrema(curve: Any) -> tuple[np.ndarray, np.ndarray]:
     """The lowest and highest value of each piece of a scalar ``PPoly`` (m,), exactly."""
     x = curve.x

@@ -8,7 +8,7 @@ full model (:mod:`primopt.balance.check`) and the reach's pre-check of a target
 
 May use: numpy, casadi, :mod:`primopt.arm`, :mod:`primopt.balance.support`,
 :mod:`primopt.balance.rows`, :mod:`primopt.balance.check`, :mod:`primopt.balance.reachable`,
-:mod:`primopt.errors`.
+:mod:`primopt.errors`, :mod:`primopt.jointpath` (the executed spline as linear maps).
 """
 
 from __future__ import annotations
@@ -28,6 +28,12 @@ from primopt.balance.reachable import BalancedReach
 from primopt.balance.rows import BalanceRows, linearised
 from primopt.balance.support import support_polygon
 from primopt.errors import InputError
+from primopt.jointpath import dense_maps
+
+#: Points of the OCP's ZMP and joint-limit rows between two consecutive samples, on the
+#: spline export executes (:meth:`StandingBalance.spline_path`); the check judges
+#: :data:`primopt.jointpath.DENSE_PER_INTERVAL` of them.
+SPLINE_ROWS_PER_INTERVAL = 4
 
 
 class StandingBalance:
@@ -74,6 +80,31 @@ class StandingBalance:
         """
         qd, qdd = self.symbolic_rates(q, duration)
         return self.rows.zmp_margins.map(int(q.shape[1]))(q, qd, qdd)
+
+    @staticmethod
+    def spline_path(
+        samples: ca.MX, duration: ca.MX, per_interval: int = SPLINE_ROWS_PER_INTERVAL
+    ) -> tuple[ca.MX, ca.MX, ca.MX]:
+        """The spline export executes through ``samples`` (n, J) rad over ``duration`` s.
+
+        Its angles, velocities and accelerations (n, P) rad, rad/s, rad/s^2 at the points of
+        :func:`primopt.jointpath.dense_maps` (``per_interval`` between consecutive samples,
+        the samples included), linear in the samples: the unrepaired
+        :class:`~primopt.jointpath.JointPath`, which is what export executes while its
+        spline keeps the position limits.
+        """
+        _, maps = dense_maps(int(samples.shape[1]), per_interval)
+        q, dq, d2q = (samples @ ca.DM(m.T) for m in maps)
+        return q, dq / duration, d2q / duration**2
+
+    def spline_zmp_margins(self, samples: ca.MX, duration: ca.MX) -> tuple[ca.MX, ca.MX]:
+        """The ZMP margins (E, P) m along the spline of ``samples`` (n, J) rad, and its q (n, P).
+
+        The spline of :meth:`spline_path` over ``duration`` s, the ZMP with its analytic
+        rates (as the check computes it, :func:`primopt.balance.check.executed_path`).
+        """
+        q, qd, qdd = self.spline_path(samples, duration)
+        return self.rows.zmp_margins.map(int(q.shape[1]))(q, qd, qdd), q
 
     @staticmethod
     def symbolic_rates(q: ca.MX, duration: ca.MX) -> tuple[ca.MX, ca.MX]:

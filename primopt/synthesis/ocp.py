@@ -56,6 +56,11 @@ from primopt.synthesis.clearance import MISSED, OptimumClearance, SceneClearance
 from primopt.synthesis.muscle import MuscleParams
 
 SCHEMES = ("trapezoidal", "hermite-simpson")
+#: Margin of the spline's joint-limit rows beyond ``limit_margin``, rad: with a balance margin
+#: the spline export executes is kept this far inside the position limits at its row points,
+#: so that between them (where no row looks) it does not cross a limit and export's repair
+#: (:class:`primopt.jointpath.JointPath`) leaves it as the ZMP rows saw it.
+SPLINE_LIMIT_MARGIN = 2e-3
 #: Smoothing of the holding forces under gravity (see ``Synthesizer._holding``), force units.
 HOLD_SMOOTHING = 1e-3
 
@@ -386,9 +391,11 @@ class Synthesizer:
         The kind of asked end orientation the NLP imposes (``orientation`` or ``approach``,
         :data:`primopt.handpose.KINDS`), or None; each :meth:`solve` then asks for one of it.
     balance
-        The balance of a standing robot: its CoM and ZMP margins >= its margin at every
-        collocation point (rows after the equations; the ZMP from the points' finite
-        differences, :meth:`~primopt.balance.standing.StandingBalance.zmp_margins`), each
+        The balance of a standing robot: its CoM margins >= its margin at every collocation
+        point and its ZMP margins >= its margin along the spline export executes through
+        the samples (:meth:`~primopt.balance.standing.StandingBalance.spline_zmp_margins`),
+        that spline kept within the position limits at the same points (rows after the
+        equations; export's repair then never changes the path the rows saw), each
         movement checked by pinocchio on the full model (``Unbalanced`` if it fails); None:
         none.
     clearance
@@ -474,13 +481,15 @@ class Synthesizer:
             end = self.arm.fk_rotation(v["q"][:, last])
             g = ca.vertcat(g, residual_expr(self.orientation, end, ca.reshape(p[n + 4 :], 3, 3)))
         self.equations = int(g.shape[0])
-        if self.balance is not None:  # the CoM and ZMP margins of every point, >= the margin
-            rows = self.balance.rows
-            g = ca.vertcat(
-                g,
-                ca.vec(rows.margins.map(nodes)(v["q"])),
-                ca.vec(self.balance.zmp_margins(v["q"], duration)),
-            )
+        self.before_limits = self.equations
+        if self.balance is not None:
+            # the CoM margins of every point and the ZMP margins along the spline export
+            # executes through the samples, >= the margin; then that spline's angles within
+            # the position limits, so that export never repairs it (the path the rows saw)
+            zmp, path = self.balance.spline_zmp_margins(self._sample_angles(v, h), duration)
+            g = ca.vertcat(g, ca.vec(self.balance.rows.margins.map(nodes)(v["q"])), ca.vec(zmp))
+            self.before_limits = int(g.shape[0])
+            g = ca.vertcat(g, ca.vec(path))
         self.before_clearance = int(g.shape[0])
         if self.clearance is not None:  # each pair's distance at the points, >= c + margins
             g = ca.vertcat(g, self.clearance.rows(v["q"]))
@@ -711,8 +720,13 @@ class Synthesizer:
         """
         lbg, ubg = np.zeros(self.ng), np.zeros(self.ng)
         if self.balance is not None:
-            rows = slice(self.equations, self.before_clearance)
+            rows = slice(self.equations, self.before_limits)
             lbg[rows], ubg[rows] = self.balance.margin, np.inf
+            limits = slice(self.before_limits, self.before_clearance)
+            points = (self.before_clearance - self.before_limits) // self.arm.n
+            m = self.settings.limit_margin + SPLINE_LIMIT_MARGIN
+            lbg[limits] = np.tile(self.arm.lower + m, points)
+            ubg[limits] = np.tile(self.arm.upper - m, points)
         if self.clearance is not None:
             lbg[self.before_clearance :] = self.clearance.lower
             ubg[self.before_clearance :] = np.inf
@@ -739,23 +753,49 @@ class Synthesizer:
         if st.scheme == "trapezoidal":
             every = st.intervals // (st.samples - 1)
             return tuple(v[key][::every] for key in ("q", "qd", "F", "u"))
-        k, rem = np.divmod(np.arange(st.samples) * st.intervals, st.samples - 1)
-        k[-1], rem[-1] = st.intervals - 1, st.samples - 1  # the end of the last interval
-        s, h = (rem / (st.samples - 1))[:, None], duration / st.intervals
-        a, m, c = 2 * k, 2 * k + 1, 2 * k + 2
+        values, rates = self._sample_weights()
+        h = duration / st.intervals
 
         def cubic(x: np.ndarray, rate: np.ndarray) -> np.ndarray:
-            return (
-                (2 * s**3 - 3 * s**2 + 1) * x[a]
-                + (s**3 - 2 * s**2 + s) * h * rate[a]
-                + (3 * s**2 - 2 * s**3) * x[c]
-                + (s**3 - s**2) * h * rate[c]
-            )
+            return values @ x + h * (rates @ rate)
 
+        k, rem = np.divmod(np.arange(st.samples) * st.intervals, st.samples - 1)
+        k[-1], rem[-1] = st.intervals - 1, st.samples - 1  # the end of the last interval
+        s = (rem / (st.samples - 1))[:, None]
+        a, m, c = 2 * k, 2 * k + 1, 2 * k + 2
         u = (2 * s - 1) * (s - 1) * v["u"][a] + 4 * s * (1 - s) * v["u"][m]
         u += s * (2 * s - 1) * v["u"][c]
         states = cubic(v["q"], v["qd"]), cubic(v["qd"], v["qdd"]), cubic(v["F"], v["Fd"])
         return *states, np.maximum(u, 0.0)
+
+    def _sample_weights(self) -> tuple[np.ndarray, np.ndarray]:
+        """The samples as linear maps (J, points) of the points' states and rates.
+
+        A sample is ``values @ x + h * (rates @ x')`` (h the interval, s): trapezoidal, the
+        node it is; Hermite-Simpson, the cubic Hermite polynomial of its interval (see
+        :meth:`_samples`).
+        """
+        st, points = self.settings, self.layout.nodes
+        values, rates = np.zeros((st.samples, points)), np.zeros((st.samples, points))
+        if st.scheme == "trapezoidal":
+            every = st.intervals // (st.samples - 1)
+            values[np.arange(st.samples), np.arange(0, points, every)] = 1.0
+            return values, rates
+        k, rem = np.divmod(np.arange(st.samples) * st.intervals, st.samples - 1)
+        k[-1], rem[-1] = st.intervals - 1, st.samples - 1  # the end of the last interval
+        s, j = rem / (st.samples - 1), np.arange(st.samples)
+        a, c = 2 * k, 2 * k + 2
+        values[j, a], rates[j, a] = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+        values[j, c], rates[j, c] = 3 * s**2 - 2 * s**3, s**3 - s**2
+        return values, rates
+
+    def _sample_angles(self, v: dict[str, ca.MX], h: ca.MX) -> ca.MX:
+        """The movement's joint-angle samples (n, J) rad of the NLP's points, h the interval."""
+        values, rates = self._sample_weights()
+        q = v["q"] @ ca.sparsify(ca.DM(values.T))
+        if self.settings.scheme == "trapezoidal":
+            return q
+        return q + h * (v["qd"] @ ca.sparsify(ca.DM(rates.T)))
 
     def _movement(
         self, task: Task, w: np.ndarray, stats: dict, cost: float, elapsed: float
