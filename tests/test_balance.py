@@ -32,6 +32,7 @@ from primopt.balance.support import DEFAULT_MARGIN_M, support_polygon
 from primopt.cli.options import DEFAULT_BALANCE_MARGIN_M
 from primopt.errors import InputError
 from primopt.ik import solve_ik
+from primopt.jointpath import JointPath
 from primopt.movement import Task
 from primopt.synthesis.ocp import end_posture
 
@@ -213,19 +214,31 @@ def test_a_synthesized_movement_keeps_the_asked_margin(talos):
     assert report.com_margin_m >= margin - 1e-6 and report.ok
     assert kept.balance == report.to_dict()
     assert kept.final_error_m < 1e-4
-    # in 0.3 s the ZMP rows keep the samples' finite-difference ZMP (pinocchio's) at the
-    # margin, but the spline export executes between them leaves the feet: Unbalanced
-    rushed = synthesizer(
-        SynthesisConfig(model=spec, settings=settings, balance_margin=margin)
-    ).solve(Task(task.q0, task.target, 0.3))[0]
-    t = np.linspace(0, 0.3, 11)
-    qd = np.gradient(rushed.q, t, axis=0, edge_order=2)
-    qdd = np.gradient(qd, t, axis=0, edge_order=2)
-    sampled = zmp_path(balance.robot, balance.support, rushed.q, qd, qdd)
-    assert balance.support.margin(sampled).min() >= margin - 1e-6
-    check = balance.report(t, rushed.q)
-    assert check.com_margin_m >= margin - 1e-6 and check.zmp_margin_m < 0.0
-    assert rushed.status == "Unbalanced" and rushed.balance == check.to_dict()
+    # the rows saw the spline export executes: not repaired, its ZMP at the margin
+    # (pinocchio's, on the check's denser grid, between the rows' points)
+    assert JointPath(t, kept.q, talos.lower, talos.upper).repaired == {}
+    assert report.zmp_margin_m >= margin - 1e-3
+
+
+def test_the_ocp_spline_is_the_executed_one(talos):
+    """The OCP rows' spline (linear maps of the samples) is JointPath's at its dense points."""
+    import casadi as ca
+
+    from primopt.balance.standing import SPLINE_ROWS_PER_INTERVAL
+
+    rng = np.random.default_rng(11)
+    samples, duration = 7, 0.8
+    t = np.linspace(0.0, duration, samples)
+    q = talos.rest_posture + rng.uniform(-0.3, 0.3, (samples, talos.n))
+    q[[0, -1]] = q[[0, -1]] + 0.1
+    symbols, time_ = ca.MX.sym("q", talos.n, samples), ca.MX.sym("T")
+    path = ca.Function("path", [symbols, time_], list(StandingBalance.spline_path(symbols, time_)))
+    ours = [np.array(x).T for x in path(q.T, duration)]
+    reference = JointPath(t, q)  # no limits: not repaired
+    s, *theirs = reference.dense(SPLINE_ROWS_PER_INTERVAL)
+    for d, (a, b) in enumerate(zip(ours, theirs, strict=True)):
+        assert np.abs(b).max() > 1e-2
+        np.testing.assert_allclose(a, b / duration**d, atol=1e-9 * np.abs(b).max() / duration**d)
 
 
 @pytest.mark.e2e
