@@ -712,6 +712,18 @@ class Synthesizer:
             return np.zeros(2 * self.arm.n)
         return self._holding(self.arm.gravity_torque(q0))
 
+    def _spline_limits(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds (n,) rad of the spline's joint-limit rows for a start posture ``q0``.
+
+        The limits with ``limit_margin`` and :data:`SPLINE_LIMIT_MARGIN` more, less where
+        ``q0`` itself is nearer a limit than that (the start is a row point).
+        """
+        m = self.settings.limit_margin
+        lower, upper = self.arm.lower + m, self.arm.upper - m
+        lower = lower + np.minimum(SPLINE_LIMIT_MARGIN, np.maximum(q0 - lower, 0.0))
+        upper = upper - np.minimum(SPLINE_LIMIT_MARGIN, np.maximum(upper - q0, 0.0))
+        return lower, upper
+
     def _run(self, x0: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, dict, float, float]:
         """One Ipopt solve: the solution, Ipopt's stats, the cost and the wall time, s.
 
@@ -724,9 +736,8 @@ class Synthesizer:
             lbg[rows], ubg[rows] = self.balance.margin, np.inf
             limits = slice(self.before_limits, self.before_clearance)
             points = (self.before_clearance - self.before_limits) // self.arm.n
-            m = self.settings.limit_margin + SPLINE_LIMIT_MARGIN
-            lbg[limits] = np.tile(self.arm.lower + m, points)
-            ubg[limits] = np.tile(self.arm.upper - m, points)
+            lower, upper = self._spline_limits(p[: self.arm.n])
+            lbg[limits], ubg[limits] = np.tile(lower, points), np.tile(upper, points)
         if self.clearance is not None:
             lbg[self.before_clearance :] = self.clearance.lower
             ubg[self.before_clearance :] = np.inf
