@@ -509,3 +509,18 @@ def test_soft_limits_keep_a_movement_off_the_limit_it_touched():
     # b's cost is its effort alone, which the plain optimum minimises: never lower
     assert b.cost >= a.cost * (1 - 1e-6)
     assert b.cost <= 1.5 * a.cost
+
+
+@pytest.mark.parametrize("scheme", ["trapezoidal", "hermite-simpson"])
+def test_the_symbolic_samples_are_the_stored_ones(scheme):
+    """The samples the spline rows see (CasADi) are the movement's stored samples (numpy)."""
+    from primopt.synthesis.ocp import synthesizer
+
+    settings = OCPSettings(samples=8, scheme=scheme, refine=1 if scheme != "trapezoidal" else 2)
+    synth = synthesizer(SynthesisConfig(settings=settings))
+    w, duration = np.random.default_rng(3).normal(size=synth.layout.size), 0.9
+    stored = synth._samples(w, duration)[0]
+    parts = {key: ca.DM(value.T) for key, value in synth.layout.split(w).items()}
+    symbolic = np.array(synth._sample_angles(parts, duration / settings.intervals)).T
+    assert np.abs(stored).max() > 0.1 and stored.shape == (8, synth.arm.n)
+    np.testing.assert_allclose(symbolic, stored, atol=1e-12)
