@@ -524,3 +524,18 @@ def test_the_symbolic_samples_are_the_stored_ones(scheme):
     symbolic = np.array(synth._sample_angles(parts, duration / settings.intervals)).T
     assert np.abs(stored).max() > 0.1 and stored.shape == (8, synth.arm.n)
     np.testing.assert_allclose(symbolic, stored, atol=1e-12)
+
+
+def test_the_spline_limit_rows_keep_their_margin_unless_the_start_is_nearer():
+    from primopt.synthesis.ocp import SPLINE_LIMIT_MARGIN, synthesizer
+
+    synth = synthesizer(SynthesisConfig(settings=OCPSettings(samples=8, scheme="hermite-simpson")))
+    arm = synth.arm
+    q0 = (arm.lower + arm.upper) / 2
+    q0[0], q0[1] = arm.lower[0], arm.upper[1] - SPLINE_LIMIT_MARGIN / 4
+    lower, upper = synth._spline_limits(q0)
+    np.testing.assert_allclose(lower[1:], arm.lower[1:] + SPLINE_LIMIT_MARGIN)
+    np.testing.assert_allclose(
+        upper[[0, *range(2, arm.n)]], arm.upper[[0, *range(2, arm.n)]] - SPLINE_LIMIT_MARGIN
+    )
+    assert lower[0] == arm.lower[0] and upper[1] == pytest.approx(q0[1], abs=1e-12)
