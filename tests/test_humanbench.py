@@ -320,7 +320,9 @@ def test_a_fold_prior_with_people_moves_the_reach_start(small):
 def test_reach_on_recorded_primitives_fits_the_prior_with_their_people(small):
     """The groups extract records are the people; reach fits the bench's prior with them."""
     from primopt.database import read_database
-    from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT
+    from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT, HUMAN_REFERENCE_BOW
+    from primopt.reach.joint_range import JointRange
+    from primopt.reach.pace import Pace
     from primopt.reach.prior import RECORDED_SCALES
     from primopt.reach.reacher import Reacher, ReachSettings
 
@@ -329,8 +331,15 @@ def test_reach_on_recorded_primitives_fits_the_prior_with_their_people(small):
     who = db.labels["participant"][db.converged]
     np.testing.assert_array_equal(p.task_group, who)
     arm = human_arm(out.with_name("people_models") / "human_ADL002_right.urdf")
-    settings = ReachSettings(
-        k=8, reference="prior", prior_weight=HUMAN_PRIOR_WEIGHT, prior_scales=RECORDED_SCALES
+    recorded, pace = JointRange.from_sources(p.sources), Pace.from_sources(p.sources)
+    settings = ReachSettings(  # what reach takes for recorded primitives (docs/reach.md)
+        k=8,
+        reference="prior",
+        prior_weight=HUMAN_PRIOR_WEIGHT,
+        prior_scales=RECORDED_SCALES,
+        reference_bow=HUMAN_REFERENCE_BOW,
+        reference_timing=pace.profile,
+        joint_range=recorded.bounds,
     )
     grouped = WeightPrior.fit(p, 8, RECORDED_SCALES, groups=who)
     plain = WeightPrior.fit(p, 8, RECORDED_SCALES)

@@ -439,8 +439,8 @@ def test_ipopt_rounds_add_the_limit_rows_the_first_working_set_left_out(source, 
     reacher = Reacher(ARM, p, ReachSettings(k=15, objective="squared", solver="ipopt"))
     outcomes, solve = [], reacher._nlp.solve
 
-    def spied(*args):
-        outcomes.append(solve(*args))
+    def spied(*args, **kwargs):
+        outcomes.append(solve(*args, **kwargs))
         return outcomes[-1]
 
     monkeypatch.setattr(reacher._nlp, "solve", spied)

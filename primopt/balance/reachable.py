@@ -83,7 +83,9 @@ class BalancedReach:
         opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False}
         opts = {**opts, "ipopt.max_iter": MAX_ITER}
         self._solver = ca.nlpsol("balanced_ik", "ipopt", nlp, {**opts, "ipopt.tol": 1e-9})
-        self._closest = ca.nlpsol("closest_balanced", "ipopt", closest, {**opts, "ipopt.tol": 1e-12})
+        self._closest = ca.nlpsol(
+            "closest_balanced", "ipopt", closest, {**opts, "ipopt.tol": 1e-12}
+        )
         self._lbg = np.concatenate([np.zeros(3), np.full(rows.rows, self.margin)])
         self._ubg = np.concatenate([np.zeros(3), np.full(rows.rows, np.inf)])
         self.centre, self.radius = reach_bound(arm)
@@ -163,4 +165,3 @@ class BalancedReach:
                 f"{self.margin} m inside the feet (inverse kinematics with balance found no "
                 f"such posture)",
             )
-
