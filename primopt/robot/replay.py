@@ -83,7 +83,8 @@ DIVERGENCE_BOUND_RAD = 0.5
 ROOT = "/replay"
 
 
-def _mujoco() -> Any:
+def mujoco_module() -> Any:
+    """MuJoCo, or one line naming the ``robot`` extra that brings it."""
     return require("mujoco", "robot", "replay needs MuJoCo")
 
 
@@ -259,7 +260,7 @@ def mujoco_model(arm: ArmModel, timestep: float = MAX_TIMESTEP_S) -> mujoco.MjMo
 
 def mujoco_spec(arm: ArmModel, kept: frozenset[str] = frozenset(), floating: bool = False) -> Any:
     """MuJoCo's ``MjSpec`` of :func:`mujoco_urdf`'s text (a SimulatorError if it refuses it)."""
-    mujoco = _mujoco()
+    mujoco = mujoco_module()
     try:
         return mujoco.MjSpec.from_string(mujoco_urdf(arm, kept, floating))
     except ValueError as error:
@@ -268,7 +269,7 @@ def mujoco_spec(arm: ArmModel, kept: frozenset[str] = frozenset(), floating: boo
 
 def add_motors(spec: Any, arm: ArmModel) -> None:
     """One torque motor per actuated joint of ``arm`` in ``spec`` (see :func:`mujoco_model`)."""
-    mujoco = _mujoco()
+    mujoco = mujoco_module()
     joints = {j.name: j for j in spec.joints}
     effort = np.asarray(arm.model.effortLimit, dtype=float)
     for h, name in enumerate(arm.joint_names):
@@ -300,7 +301,7 @@ def compile_spec(spec: Any, arm: ArmModel, timestep: float) -> mujoco.MjModel:
 
 def mass_matrix(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     """MuJoCo's dense joint-space inertia matrix (nv, nv) at ``data``'s state (after forward)."""
-    mujoco = _mujoco()
+    mujoco = mujoco_module()
     out = np.zeros((model.nv, model.nv))
     try:
         mujoco.mj_fullM(model, data, out)  # mujoco >= 4
@@ -440,6 +441,25 @@ def tracking_failure(metrics: dict[str, Any], duration: float, diverged: str | N
     return None
 
 
+def not_finite(data: mujoco.MjData, when: float) -> str | None:
+    """Why the state at ``when`` s diverged (one line), or None: not finite, or flagged by MuJoCo.
+
+    MuJoCo resets a state whose acceleration blew up and flags it (``mjWARN_BADQACC``).
+    """
+    mujoco = mujoco_module()
+    blown = data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
+    if blown or not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+        return f"the simulation diverged at t = {when:.4g} s (state not finite)"
+    return None
+
+
+def step_note(failure: str | None, h: float, rule: float) -> str | None:
+    """A failure with the physics step ``h`` s when it was longer than the rule's ``rule`` s."""
+    if failure is not None and h > rule * (1 + 1e-9):
+        failure += f" at a physics step of {h:.3g} s (the time step rule gives {rule:.3g} s)"
+    return failure
+
+
 def replay_step(
     arm: ArmModel, trajectory: Trajectory, bandwidth: float, timestep: float | None
 ) -> tuple[float, float, float, float]:
@@ -523,7 +543,7 @@ def replay(
 
     from primopt.robot.export import gravity_arm
 
-    mujoco = _mujoco()
+    mujoco = mujoco_module()
     if controller not in CONTROLLERS:
         raise InputError("--controller", controller, f"one of {', '.join(CONTROLLERS)}")
     period, h, rule, stiffness = replay_step(arm, trajectory, bandwidth, timestep)
@@ -579,9 +599,8 @@ def replay(
                 saturated[k] = (np.abs(tau) > effort).any()
             data.ctrl[:] = tau
             mujoco.mj_step(model, data)
-        blown = data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0  # MuJoCo reset it
-        if blown or not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
-            diverged = f"the simulation diverged at t = {t[k + 1]:.4g} s (state not finite)"
+        diverged = not_finite(data, t[k + 1])
+        if diverged is not None:
             done = k + 1
             break
         # mj_step leaves the body poses of the state before the step: update them
@@ -600,9 +619,7 @@ def replay(
     names = tuple(arm.joint_names)
     metrics = tracking_metrics(t, q_ref, q[:done], hand_ref, hand[:done], saturated, names)
     q[done:], hand[done:] = np.nan, np.nan
-    failure = tracking_failure(metrics, float(t[-1] - t[0]), diverged)
-    if failure is not None and h > rule * (1 + 1e-9):
-        failure += f" at a physics step of {h:.3g} s (the time step rule gives {rule:.3g} s)"
+    failure = step_note(tracking_failure(metrics, float(t[-1] - t[0]), diverged), h, rule)
     metrics.update(
         ok=failure is None,
         failure=failure,

@@ -64,7 +64,6 @@ from primopt.arm import root_link
 from primopt.balance.check import FullRobot, zmp, zmp_path
 from primopt.balance.support import FLAT_TOL_M, SupportPolygon, contact_points, support_polygon
 from primopt.errors import ModelError
-from primopt.extras import require
 from primopt.robot.replay import (
     BANDWIDTH_HZ,
     DIVERGENCE_BOUND_RAD,
@@ -73,8 +72,11 @@ from primopt.robot.replay import (
     compile_spec,
     hand_position,
     mass_matrix,
+    mujoco_module,
     mujoco_spec,
+    not_finite,
     replay_step,
+    step_note,
     tracking_failure,
     tracking_metrics,
 )
@@ -228,7 +230,7 @@ def floating_model(
     arm: ArmModel, support: SupportPolygon | None = None, timestep: float = 1e-3
 ) -> StandingModel:
     """The standing robot on a free root, legs on servos, soles on the ground (module doc)."""
-    mujoco = _mujoco()
+    mujoco = mujoco_module()
     support = support_polygon(arm) if support is None else support
     robot = FullRobot(arm)
     leg_names = legs(robot, support.feet)
@@ -282,10 +284,6 @@ def floating_model(
     model = compile_spec(spec, arm, timestep)
     ids = {foot: [model.geom(g).id for g in names] for foot, names in soles.items()}
     return StandingModel(model, root, locked, ids)
-
-
-def _mujoco() -> Any:
-    return require("mujoco", "robot", "replay needs MuJoCo")
 
 
 @dataclass(frozen=True, eq=False)
@@ -349,7 +347,7 @@ def ground_reaction(
     From MuJoCo's contacts between the ground and the sole spheres (``mj_contactForce``, in
     the world frame); and each foot's normal (z) force, N.
     """
-    mujoco = _mujoco()
+    mujoco = mujoco_module()
     ground = model.geom(GROUND).id
     owner = {g: foot for foot, ids in soles.items() for g in ids}
     force, moment = np.zeros(3), np.zeros(3)
@@ -414,7 +412,7 @@ def replay_standing(
     """
     from primopt.robot.export import gravity_arm
 
-    mujoco = _mujoco()
+    mujoco = mujoco_module()
     period, h, rule, stiffness = replay_step(arm, trajectory, bandwidth, timestep)
     support = support_polygon(arm) if support is None else support
     robot = FullRobot(arm)
@@ -505,9 +503,8 @@ def replay_standing(
             if i == 0:
                 command[k], applied[k] = tau, np.clip(tau, -effort, effort)
             saturated[k] |= bool((np.abs(tau) > effort).any())
-        blown = data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
-        if blown or not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
-            diverged = f"the simulation diverged at t = {t[k + 1]:.4g} s (state not finite)"
+        diverged = not_finite(data, t[k + 1])
+        if diverged is not None:
             done = k + 1
             break
         stray = float(np.max(np.abs(data.qpos[qa] - q_ref[k + 1])))
@@ -537,8 +534,7 @@ def replay_standing(
         )
     )
     failure = tracking_failure(metrics, float(t[-1] - t[0]), diverged) or standing_failure(metrics)
-    if failure is not None and h > rule * (1 + 1e-9):
-        failure += f" at a physics step of {h:.3g} s (the time step rule gives {rule:.3g} s)"
+    failure = step_note(failure, h, rule)
     metrics.update(
         ok=failure is None,
         failure=failure,
