@@ -11,6 +11,7 @@ import shutil
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 import urllib.error
 import urllib.request
@@ -1111,11 +1112,24 @@ sys.modules[{name!r}] = importlib.import_module({name!r})
 """
 
 
+@pytest.fixture
+def short_tmp() -> Iterator[Path]:
+    """A fresh folder with a short path, removed after the test.
+
+    A ``TMPDIR`` under pytest's ``tmp_path`` (longer still in a pytest-xdist worker's
+    ``popen-gw0``) puts the forkserver's socket that Dask's workers start from beyond the 107
+    characters a Unix socket's path may have, and the workers fail to start.
+    """
+    folder = Path(tempfile.mkdtemp(prefix="po"))
+    yield folder
+    shutil.rmtree(folder, ignore_errors=True)
+
+
 def shared_scratch(tmp_path: Path, mark: Path) -> Path:
     """A private ``TMPDIR`` (mode 1777, like /tmp) holding ``dask-scratch-space`` as another user
     would make it: mode 0777, owned by nobody (when the tests run as root), and in it packages
     that append their name to ``mark`` when imported (:data:`PLANTED_INIT`)."""
-    tmpdir = tmp_path / "tmpdir"
+    tmpdir = tmp_path / "t"
     tmpdir.mkdir()
     os.chmod(tmpdir, 0o1777)
     scratch = tmpdir / "dask-scratch-space"
@@ -1161,9 +1175,9 @@ def test_nothing_on_sys_path_of_a_local_cluster_is_writable_by_others():
 
 
 @pytest.mark.e2e
-def test_build_db_never_imports_from_a_shared_dask_scratch_folder(tmp_path):
+def test_build_db_never_imports_from_a_shared_dask_scratch_folder(tmp_path, short_tmp):
     mark = tmp_path / "mark"
-    tmpdir = shared_scratch(tmp_path, mark)
+    tmpdir = shared_scratch(short_tmp, mark)
     out = tmp_path / "db.h5"
     env = {**os.environ, "TMPDIR": str(tmpdir)}
     args = ["--grid", "small", "--samples", 20, "--workers", 2, "--quiet"]
@@ -1179,10 +1193,12 @@ def test_build_db_never_imports_from_a_shared_dask_scratch_folder(tmp_path):
 
 
 @pytest.mark.e2e
-def test_batch_reach_never_imports_from_a_shared_dask_scratch_folder(primitives, tmp_path):
+def test_batch_reach_never_imports_from_a_shared_dask_scratch_folder(
+    primitives, tmp_path, short_tmp
+):
     prims, db = primitives
     mark = tmp_path / "mark"
-    tmpdir = shared_scratch(tmp_path, mark)
+    tmpdir = shared_scratch(short_tmp, mark)
     path = tmp_path / "tasks.json"
     path.write_text(json.dumps([task(db, k) for k in range(4)]))
     env = {**os.environ, "TMPDIR": str(tmpdir)}
