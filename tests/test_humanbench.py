@@ -321,7 +321,7 @@ def test_reach_on_recorded_primitives_fits_the_prior_with_their_people(small):
     """The groups extract records are the people; reach fits the bench's prior with them."""
     from primopt.database import read_database
     from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT, HUMAN_REFERENCE_BOW
-    from primopt.reach.joint_range import JointRange
+    from primopt.reach.joint_range import JointRange, source_databases
     from primopt.reach.pace import Pace
     from primopt.reach.prior import RECORDED_SCALES
     from primopt.reach.reacher import Reacher, ReachSettings
@@ -331,7 +331,8 @@ def test_reach_on_recorded_primitives_fits_the_prior_with_their_people(small):
     who = db.labels["participant"][db.converged]
     np.testing.assert_array_equal(p.task_group, who)
     arm = human_arm(out.with_name("people_models") / "human_ADL002_right.urdf")
-    recorded, pace = JointRange.from_sources(p.sources), Pace.from_sources(p.sources)
+    found = source_databases(p.sources)
+    recorded, pace = JointRange.from_databases(found), Pace.from_databases(found)
     settings = ReachSettings(  # what reach takes for recorded primitives (docs/reach.md)
         k=8,
         reference="prior",

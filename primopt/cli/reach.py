@@ -177,12 +177,13 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
     scales = args.prior_scales or (RECORDED_SCALES if human else None)
     joint_range = timing = None
     if human:
-        from primopt.reach.joint_range import JointRange
+        from primopt.reach.joint_range import JointRange, source_databases
         from primopt.reach.pace import Pace
 
-        recorded = JointRange.from_sources(primitives.sources)
+        found = source_databases(primitives.sources)  # read once for the range and the pace
+        recorded = JointRange.from_databases(found)
         joint_range = None if recorded is None else recorded.bounds
-        pace = Pace.from_sources(primitives.sources) if reference == "prior" else None
+        pace = Pace.from_databases(found) if reference == "prior" else None
         timing = None if pace is None else pace.profile
     return {
         "reference": reference,

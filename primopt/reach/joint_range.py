@@ -54,12 +54,12 @@ class JointRange:
         return cls(tuple(zip(low.tolist(), high.tolist(), strict=True)), origin)
 
     @classmethod
-    def from_sources(cls, sources: list[dict[str, object]]) -> JointRange | None:
+    def from_databases(cls, found: list[tuple[Database, str]]) -> JointRange | None:
         """The range of the converged movements of the source databases a primitives file lists.
 
-        None when none of them can be read (no range is then imposed).
+        ``found`` those that could be read (:func:`source_databases`); None when there are none
+        (no range is then imposed).
         """
-        found = source_databases(sources)
         if not found:
             return None
         q = np.concatenate([db.q[db.converged] for db, _ in found])

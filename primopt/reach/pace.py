@@ -8,16 +8,20 @@ sample: the reference is re-timed along its own arc length to it
 (:attr:`primopt.reach.reacher.ReachSettings.reference_timing`,
 :attr:`primopt.reach.objective.ReachObjective.timing`).
 
-May use: numpy, :mod:`primopt.errors`, :mod:`primopt.reach.joint_range`.
+May use: numpy, :mod:`primopt.database` (its type), :mod:`primopt.errors`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from primopt.errors import InputError
+
+if TYPE_CHECKING:
+    from primopt.database import Database
 
 
 def covered_fraction(hand: np.ndarray) -> np.ndarray | None:
@@ -56,14 +60,12 @@ class Pace:
         return cls(tuple(np.median(covered, axis=0).tolist()), origin)
 
     @classmethod
-    def from_sources(cls, sources: list[dict[str, object]]) -> Pace | None:
+    def from_databases(cls, found: list[tuple[Database, str]]) -> Pace | None:
         """The pace of the converged movements of the source databases a primitives file lists.
 
-        None when none of them can be read.
+        ``found`` those that could be read (:func:`primopt.reach.joint_range.source_databases`);
+        None when there are none.
         """
-        from primopt.reach.joint_range import source_databases
-
-        found = source_databases(sources)
         if not found:
             return None
         hand = np.concatenate([db.hand[db.converged] for db, _ in found])
