@@ -320,7 +320,8 @@ def test_a_fold_prior_with_people_moves_the_reach_start(small):
 def test_reach_on_recorded_primitives_fits_the_prior_with_their_people(small):
     """The groups extract records are the people; reach fits the bench's prior with them."""
     from primopt.database import read_database
-    from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT, HUMAN_REFERENCE_BOW
+    from primopt.reach.bow import PathBow
+    from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT
     from primopt.reach.joint_range import JointRange, source_databases
     from primopt.reach.pace import Pace
     from primopt.reach.prior import RECORDED_SCALES
@@ -338,7 +339,7 @@ def test_reach_on_recorded_primitives_fits_the_prior_with_their_people(small):
         reference="prior",
         prior_weight=HUMAN_PRIOR_WEIGHT,
         prior_scales=RECORDED_SCALES,
-        reference_bow=HUMAN_REFERENCE_BOW,
+        reference_ratio=PathBow.from_databases(found).parameters,
         reference_timing=pace.profile,
         joint_range=recorded.bounds,
     )

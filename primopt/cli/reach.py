@@ -159,12 +159,14 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
     """Reference, prior weight and scales: the options', else the primitives' defaults.
 
     Primitives of recorded people (every source a recorded database) get the human-like
-    choice of docs/reach.md when the prior is on: the prior movement's hand path (its bow
-    scaled by :data:`primopt.reach.defaults.HUMAN_REFERENCE_BOW`), w = 0.1 m (paper
-    objective), :data:`primopt.reach.prior.RECORDED_SCALES`, the joint range the recorded
-    people used (:class:`primopt.reach.joint_range.JointRange`) and, for that reference, their
-    pace (:class:`primopt.reach.pace.Pace`; both when their databases are readable); others
-    the paper's line.
+    choice of docs/reach.md when the prior is on: the prior movement's hand path, its bow
+    matched to the recorded people's path ratio at the reach's distance
+    (:class:`primopt.reach.bow.PathBow`; scaled by
+    :data:`primopt.reach.defaults.HUMAN_REFERENCE_BOW` when their databases are not
+    readable), w = 0.1 m (paper objective), :data:`primopt.reach.prior.RECORDED_SCALES`, the
+    joint range the recorded people used (:class:`primopt.reach.joint_range.JointRange`) and,
+    for that reference, their pace (:class:`primopt.reach.pace.Pace`; the fit, the range and
+    the pace when their databases are readable); others the paper's line.
     """
     from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT, HUMAN_REFERENCE_BOW
     from primopt.reach.prior import RECORDED_SCALES
@@ -175,19 +177,25 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
     if weight is None and human and reference == "prior" and args.objective == "paper":
         weight = HUMAN_PRIOR_WEIGHT
     scales = args.prior_scales or (RECORDED_SCALES if human else None)
-    joint_range = timing = None
+    joint_range = timing = ratio = None
+    bow = 1.0
     if human:
+        from primopt.reach.bow import PathBow
         from primopt.reach.joint_range import JointRange, source_databases
         from primopt.reach.pace import Pace
 
-        found = source_databases(primitives.sources)  # read once for the range and the pace
+        found = source_databases(primitives.sources)  # read once for the range, pace and bow
         recorded = JointRange.from_databases(found)
         joint_range = None if recorded is None else recorded.bounds
-        pace = Pace.from_databases(found) if reference == "prior" else None
-        timing = None if pace is None else pace.profile
+        if reference == "prior":
+            pace, fit = Pace.from_databases(found), PathBow.from_databases(found)
+            timing = None if pace is None else pace.profile
+            ratio = None if fit is None else fit.parameters
+            bow = HUMAN_REFERENCE_BOW if fit is None else 1.0
     return {
         "reference": reference,
-        "reference_bow": HUMAN_REFERENCE_BOW if human and reference == "prior" else 1.0,
+        "reference_bow": bow,
+        "reference_ratio": ratio,
         "reference_timing": timing,
         "prior_weight": weight,
         "prior_scales": scales,

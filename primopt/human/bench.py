@@ -59,7 +59,7 @@ counted. The same fold primitives answer. Each answer is also scored for
 likeness (:mod:`primopt.reach.likeness`, against the 10-90 % ranges of the training people's
 recorded movements, the joint margins to the anatomical limits) and checked against the
 limits that pinocchio reads from the model's URDF (:func:`primopt.human.model.urdf_limits`).
-May use: numpy, :mod:`primopt.reach` (the reacher, prior, baselines, defaults, likeness),
+May use: numpy, :mod:`primopt.reach` (the reacher, prior, baselines, defaults, likeness, bow),
 :mod:`primopt.database`, :mod:`primopt.errors`, :mod:`primopt.files`, :mod:`primopt.human.model`,
 :mod:`primopt.ik`, :mod:`primopt.handpose`, :mod:`primopt.metrics`, :mod:`primopt.primitives`,
 :mod:`primopt.progress`, :mod:`primopt.recorded`.
@@ -73,7 +73,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from primopt.errors import DatabaseError, InputError, PrimoptError
-from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT, HUMAN_REFERENCE_BOW
+from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT
 
 if TYPE_CHECKING:
     import numpy as np
@@ -499,6 +499,7 @@ def _folds(
     from primopt.metrics import peak_speed_time, straightness
     from primopt.progress import Progress
     from primopt.reach.baselines import ProMPBaseline
+    from primopt.reach.bow import PathBow
     from primopt.reach.joint_range import JointRange
     from primopt.reach.likeness import LikenessRanges, measures, report
     from primopt.reach.pace import Pace
@@ -522,11 +523,13 @@ def _folds(
         used = JointRange.of_paths(q[train], f"{len(train)} training movements").bounds
         # and their pace, so the left-out person's movements are never in it
         pace = Pace.of_paths(db.hand[train], f"{len(train)} training movements").profile
+        # and how much they bow at a distance (in place of the one share HUMAN_REFERENCE_BOW)
+        bow = PathBow.of_paths(db.hand[train], f"{len(train)} training movements").parameters
         settings = {
             "human": ReachSettings(
                 **common,
                 reference="prior",
-                reference_bow=HUMAN_REFERENCE_BOW,
+                reference_ratio=bow,
                 reference_timing=pace,
                 prior_weight=prior_weight,
                 prior_scales=scales,

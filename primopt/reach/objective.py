@@ -26,7 +26,7 @@ form is derived from them:
 A new term of the objective is written here, in each form, and nowhere else.
 
 May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.solvers`,
-:mod:`primopt.reach.pace`.
+:mod:`primopt.reach.pace`, :mod:`primopt.reach.bow`.
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ import numpy as np
 
 from primopt.arm import ArmModel
 from primopt.errors import InputError
+from primopt.reach.bow import PathBow
 from primopt.reach.pace import check_profile
 from primopt.solvers import QuadraticPrior
 
@@ -48,6 +49,13 @@ OBJECTIVES = ("paper", "squared")
 REFERENCES = ("min-jerk", "prior")
 #: The smallest length share of a re-timed path's step (a zero step stays zero), 1.
 _TINY = 1e-12
+#: The largest share of the prior movement's bow a reference matched to a path ratio takes
+#: (:meth:`ReachObjective.matched_share`): a nearly straight prior path is not blown up.
+SHARE_MAX = 3.0
+#: Newton steps of :meth:`ReachObjective.matched_share` (from ``SHARE_MAX``: monotone).
+_SHARE_STEPS = 30
+#: Added to each squared step length of the share's path length, m^2 (smooth at a zero step).
+_TINY_STEP2 = 1e-18
 #: The loss of the generic solver (:data:`primopt.solvers.LOSSES`) of each objective.
 LOSS = {"paper": "norm", "squared": "squared"}
 
@@ -92,6 +100,11 @@ class ReachObjective:
         The covered fraction of its own length (J,) at which the reference is at each sample
         (:class:`primopt.reach.pace.Pace`): the reference re-timed along its arc length; None
         keeps its own timing.
+    ratio
+        The recorded people's path ratio at a distance (:class:`primopt.reach.bow.PathBow`):
+        the ``prior`` reference keeps the share of its start path's departure that gives it
+        the ratio r(D) of its own straight distance D (:meth:`matched_share`), in place of
+        :attr:`bow` (which must then be 1); None keeps :attr:`bow`.
     """
 
     kind: str
@@ -101,11 +114,14 @@ class ReachObjective:
     prior_scale: np.ndarray | None = None
     bow: float = 1.0
     timing: np.ndarray | None = None
+    ratio: PathBow | None = None
 
     def __post_init__(self) -> None:
         check_terms(self.kind, self.eps, self.reference)
         if not (isinstance(self.bow, int | float) and 0.0 <= self.bow <= 1.0):
             raise InputError("bow", self.bow, "a share in [0, 1]")
+        if self.ratio is not None and self.bow != 1.0:
+            raise InputError("bow", self.bow, "1 with a path ratio (it replaces the share)")
         shape = np.array(self.shape, dtype=float)
         if shape.ndim != 1 or len(shape) < 2 or not np.all(np.isfinite(shape)):
             raise InputError("shape", np.shape(self.shape), "a finite profile of J >= 2 samples")
@@ -153,23 +169,65 @@ class ReachObjective:
         (``start`` = ``end`` = H_1); the prior's, the prior mean's hand path with its end
         error spread along the same profile (``start`` that path, ``end`` its last point),
         its departure from its chord c_j = h_1 + s(tau_j) (h_J - h_1) scaled by :attr:`bow`:
-        c + bow (h - c). With a :attr:`timing`, that path is re-timed along its arc length:
-        sample j is where the path has covered timing_j of its length (:meth:`retimed`).
+        c + bow (h - c), or with a :attr:`ratio` by the share that gives the reference the
+        ratio r(D) (:meth:`matched_share`). With a :attr:`timing`, that path is re-timed
+        along its arc length: sample j is where the path has covered timing_j of its length
+        (:meth:`retimed`).
         """
         start = np.asarray(start, dtype=float)
-        if start.ndim == 2 and self.bow != 1.0:
+        if start.ndim == 2 and (self.bow != 1.0 or self.ratio is not None):
             chord = start[0] + np.outer(self.shape, start[-1] - start[0])
-            start = chord + self.bow * (start - chord)
+            share = self.bow
+            if self.ratio is not None:
+                line = start[0] + np.outer(self.shape, target - start[0])
+                share = self.matched_share(line.T, (start - chord).T)
+            start = chord + share * (start - chord)
         ref = start + np.outer(self.shape, target - end)
         return ref if self.timing is None else self.retimed(ref.T).T
 
     def reference_expr(self, start: ca.MX, end: ca.MX, target: ca.MX) -> ca.MX:
         """:meth:`reference_path` as a CasADi expression, (3, J): ``start`` (3, J), ``end`` (3,)."""
-        if self.bow != 1.0:
-            chord = start[:, 0] + (start[:, -1] - start[:, 0]) @ ca.DM(self.shape).T
-            start = chord + self.bow * (start - chord)
+        if self.bow != 1.0 or self.ratio is not None:
+            profile = ca.DM(self.shape).T
+            chord = start[:, 0] + (start[:, -1] - start[:, 0]) @ profile
+            share = self.bow
+            if self.ratio is not None:
+                line = start[:, 0] + (target - start[:, 0]) @ profile
+                share = self.matched_share(line, start - chord)
+            start = chord + share * (start - chord)
         ref = start + (target - end) @ ca.DM(self.shape).T
         return ref if self.timing is None else self.retimed(ref)
+
+    def matched_share(self, line, departure):
+        """The share s of ``departure`` (3, J) m whose path ``line + s departure`` has the ratio.
+
+        ``line`` (3, J) m the minimum-jerk straight path from the start hand to the target (its
+        straight distance D), ``departure`` the prior path's departure from its chord (zero at
+        both ends): s in [0, :data:`SHARE_MAX`] with path length L(s) = r(D) D (:attr:`ratio`).
+        L is convex in s with L(0) = D and L'(0) = 0, so Newton's steps from SHARE_MAX come
+        down to the root monotonically (SHARE_MAX when L(SHARE_MAX) < r(D) D). Numbers or a
+        CasADi expression (then the share is one).
+        """
+        numeric = isinstance(line, np.ndarray)
+        dl, dd = line[:, 1:] - line[:, :-1], departure[:, 1:] - departure[:, :-1]
+        if numeric:
+            a, b, c = (np.sum(u * v, axis=0) for u, v in ((dl, dl), (dl, dd), (dd, dd)))
+            distance = float(np.linalg.norm(line[:, -1] - line[:, 0]))
+            sqrt, total, clip = np.sqrt, np.sum, lambda v: float(np.clip(v, 0.0, SHARE_MAX))
+            floor = lambda v: max(v, _TINY)  # noqa: E731
+        else:
+            a, b, c = (ca.sum1(u * v) for u, v in ((dl, dl), (dl, dd), (dd, dd)))
+            distance = ca.norm_2(line[:, -1] - line[:, 0])
+            sqrt, total = ca.sqrt, ca.sum2
+            clip = lambda v: ca.fmin(ca.fmax(v, 0.0), SHARE_MAX)  # noqa: E731
+            floor = lambda v: ca.fmax(v, _TINY)  # noqa: E731
+        goal = self.ratio.ratio(distance) * distance
+        share = SHARE_MAX
+        for _ in range(_SHARE_STEPS):
+            root = sqrt(a + 2 * b * share + c * share**2 + _TINY_STEP2)
+            length, slope = total(root), total((b + c * share) / root)
+            share = clip(share - (length - goal) / floor(slope))
+        return share
 
     def retimed(self, path):
         """A path (3, J) m re-timed to :attr:`timing` along its arc length, (3, J) m.

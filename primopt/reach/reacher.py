@@ -93,7 +93,7 @@ May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
 :mod:`primopt.reach.orientation`, :mod:`primopt.handpose`, :mod:`primopt.reach.defaults`,
 :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`, :mod:`primopt.tasks.placement`,
-:mod:`primopt.reach.joint_range`, :mod:`primopt.reach.pace`,
+:mod:`primopt.reach.joint_range`, :mod:`primopt.reach.pace`, :mod:`primopt.reach.bow`,
 :mod:`primopt.balance` (the CoM and ZMP rows, their check, the pre-check),
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
@@ -116,6 +116,7 @@ from primopt.handpose import HandOrientation, orientation_error, require_pose
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, as_vector, check_duration
 from primopt.primitives import Primitives
+from primopt.reach.bow import PathBow
 from primopt.reach.capsules import CapsuleKinematics
 from primopt.reach.clearance import AGREE_M, AskedClearance, ClearanceRows, PathCheck, require_clear
 from primopt.reach.clearance import MAX_ROWS as CLEARANCE_MAX_ROWS
@@ -204,6 +205,13 @@ class ReachSettings:
         :data:`primopt.reach.defaults.HUMAN_REFERENCE_BOW` (the CLI's default on their
         primitives), how much people's measured fingertip departs from its chord over what
         the model's hand does at their recorded angles (docs/reach.md).
+    reference_ratio
+        The recorded people's path ratio at a reach distance, as
+        :attr:`primopt.reach.bow.PathBow.parameters` (c, b, lowest D m, highest D m), or
+        None: the ``prior`` reference then keeps the share of its bow that gives it the ratio
+        r(D) = 1 + c D^b of its own straight distance D, in place of ``reference_bow`` (which
+        must be 1). For recorded people (the CLI's default on their primitives) the fit over
+        their measured hand paths (docs/reach.md).
     reference_timing
         The covered fraction of its own length at which the reference is at each normalised
         sample, nondecreasing from 0 to 1 (:class:`primopt.reach.pace.Pace`'s ``profile``,
@@ -268,6 +276,7 @@ class ReachSettings:
     prior_weight: float | None = None
     reference: str = "min-jerk"
     reference_bow: float = 1.0
+    reference_ratio: tuple[float, float, float, float] | None = None
     reference_timing: tuple[float, ...] | None = None
     prior_scales: tuple[float, float, float] | None = None
     start_offset: bool = True
@@ -290,6 +299,11 @@ class ReachSettings:
             raise InputError("prior", self.prior, f"one of {', '.join(PRIORS)}")
         if not (isinstance(self.reference_bow, int | float) and 0 <= self.reference_bow <= 1):
             raise InputError("reference_bow", self.reference_bow, "a share in [0, 1]")
+        if self.reference_ratio is not None:
+            ratio = PathBow.of_parameters(self.reference_ratio)
+            if self.reference_bow != 1:
+                raise InputError("reference_bow", self.reference_bow, "1 with reference_ratio")
+            object.__setattr__(self, "reference_ratio", ratio.parameters)
         if self.reference == "prior" and self.prior != "task":
             raise InputError("reference", self.reference, "min-jerk without a prior")
         if self.prior_weight is None:
@@ -501,6 +515,7 @@ class Reacher:
             self.prior_scale,
             s.reference_bow,
             None if s.reference_timing is None else Pace(s.reference_timing).at(j),
+            None if s.reference_ratio is None else PathBow.of_parameters(s.reference_ratio),
         )
         alpha = ca.SX.sym("alpha", k)
         par = ca.SX.sym("p", n + 3 + (0 if self.prior is None else k))
