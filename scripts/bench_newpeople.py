@@ -24,6 +24,7 @@ import argparse
 import json
 import subprocess
 import sys
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -122,12 +123,26 @@ def check(answers: list[dict], urdf: Path, recorded: np.ndarray) -> dict[str, ob
         "wrist_abs_max_deg": float(np.degrees(max(wrist))),
         "likeness_median": likeness,
         "likeness_outside": sum(bool(a.get("likeness", {}).get("outside")) for a in answers),
+        "likeness_outside_by_measure": _outside_by_measure(answers),
+        "limits_used": dict(sorted(Counter(str(a.get("limits")) for a in answers).items())),
         "duration_s": [
             min(a["duration_s"] for a in answers),
             max(a["duration_s"] for a in answers),
         ],
         "duration_source": sorted({a["duration_source"] for a in answers}),
     }
+
+
+def _outside_by_measure(answers: list[dict]) -> dict[str, dict[str, int]]:
+    """Per likeness measure, the answers below its recorded p10 and above its p90."""
+    counts: dict[str, dict[str, int]] = {}
+    for a in answers:
+        block = a.get("likeness", {})
+        for name in block.get("outside", []):
+            entry = block[name]
+            side = "below" if entry["p10"] is not None and entry["value"] < entry["p10"] else "above"
+            counts.setdefault(name, {"below": 0, "above": 0})[side] += 1
+    return counts
 
 
 def bench(

@@ -14,9 +14,10 @@ PRIOR_WEIGHTS = {"paper": 1e-2, "squared": 1e-4}
 #: the ``human`` method of ``primopt bench human``; chosen in docs/benchmarks.md).
 HUMAN_PRIOR_WEIGHT = 0.1
 #: Share of the prior movement's bow (its hand path's departure from its minimum-jerk chord)
-#: that the human-like reach's reference keeps, on recorded human primitives: the ratio of
-#: the recorded people's measured fingertip bow to their angles' bow on the calibrated
-#: models (``primopt reach`` and ``bench human``'s human method; measured in
+#: that the human-like reach's reference keeps, on recorded human primitives whose source
+#: databases cannot be read (with them, ``primopt reach`` bows it as people bow at the
+#: reach's distance, :mod:`primopt.reach.bow`): the ratio of the recorded people's measured
+#: fingertip bow to their angles' bow on the calibrated models (measured in
 #: docs/benchmarks.md).
 HUMAN_REFERENCE_BOW = 0.75
 #: Default clearance of the arm from obstacles and from its own body, m (``--clearance``).
