@@ -218,7 +218,9 @@ def test_an_ok_answer_needs_the_independent_check(hrp2_source, monkeypatch):
     asked = AskedClearance(load_scene(side_sphere(reacher.solve(q0, target))), 0.02)
     assert reacher.solve(q0, target, clearance=asked).status == "ok"
     near = clearance.Nearest(0.01, 1.0, 0.1, "link", "sphere0")
-    monkeypatch.setattr(clearance.PathCheck, "nearest", lambda self, path: (near, None))
+    monkeypatch.setattr(
+        clearance.PathCheck, "nearest", lambda self, path, closed=None: (near, None)
+    )
     result = reacher.solve(q0, target, clearance=asked)
     assert result.status != "ok" and result.clearance["min_clearance_m"] == 0.01
 

@@ -43,6 +43,7 @@ May use: numpy, pinocchio, coal, :mod:`primopt.solvers` (DAQP), :mod:`primopt.ar
 from __future__ import annotations
 
 import functools
+import json
 import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -113,6 +114,16 @@ class AskedClearance:
     def active(self) -> bool:
         """Whether anything is asked (obstacles or the self-collision pairs)."""
         return bool(self.scene) or self.self_collision
+
+    @property
+    def key(self) -> str:
+        """What is asked as one string (the scene, clearance, self pairs, disabled pairs).
+
+        Equal for two queries on one scene: what depends only on it is made once
+        (:meth:`primopt.reach.reacher.Reacher.solve`).
+        """
+        disabled = sorted(sorted(pair) for pair in self.disabled)
+        return json.dumps([self.to_dict(), disabled], sort_keys=True)
 
     def to_dict(self) -> dict[str, object]:
         """What was asked, for the answer's JSON (``obstacles`` the scene's dict, or None)."""
@@ -261,6 +272,8 @@ class ClearanceRows:
         The path's constant part (J, n) rad: the postures at weights 0.
     phi
         d q_j / d alpha, (J, n, K).
+    columns
+        The :class:`PairColumns` of these (made once per scene: a check's), or None.
     """
 
     def __init__(
@@ -270,9 +283,10 @@ class ClearanceRows:
         self_pairs: list[tuple[int, int]],
         start: np.ndarray,
         phi: np.ndarray,
+        columns: PairColumns | None = None,
     ) -> None:
         self.bodies, self.asked = kinematics.bodies, asked
-        self.columns = PairColumns(kinematics, asked, self_pairs)
+        self.columns = columns or PairColumns(kinematics, asked, self_pairs)
         w = resampling(len(start), SUBSTEPS)
         self._start = w @ start  # (P, n)
         self._dphi = np.einsum("pj,jnk->pnk", w, phi)  # (P, n, K)
@@ -492,19 +506,24 @@ class PathCheck:
                 found[p, q] = pin.computeDistance(geom, geom_data, int(q)).min_distance
         return found
 
-    def nearest(self, path: np.ndarray) -> tuple[Nearest | None, Nearest | None]:
+    def nearest(
+        self, path: np.ndarray, closed: np.ndarray | None = None
+    ) -> tuple[Nearest | None, Nearest | None]:
         """The least obstacle and self distances over ``path`` (J, n) rad, resampled densely.
 
         None for a kind without pairs. A pair in contact counts as its (negative) depth
-        when coal gives one, else 0.
+        when coal gives one, else 0. ``closed`` (P, Q) m or None: the closed forms at the
+        rows' points of ``path`` already found (:meth:`ClearanceRows.at`: exact up to the
+        clearance and :data:`ACTIVE_M`, lower bounds beyond), which pick where coal is asked.
         """
         dense = resampling(len(path), CHECK_SUBSTEPS) @ path
         every = CHECK_SUBSTEPS // SUBSTEPS  # dense points per interval of the coarse points
         coarse = dense[::every]
         c = self._clearance
-        closed = self.columns.contacts(
-            coarse, np.full((len(coarse), len(self.columns.first)), c + CHECK_BAND_M)
-        ).distance
+        if closed is None:
+            closed = self.columns.contacts(
+                coarse, np.full((len(coarse), len(self.columns.first)), c + CHECK_BAND_M)
+            ).distance
         if any(kind.any() and closed[:, kind].min() > c + CHECK_BAND_M for kind in self._kinds):
             closed = self.columns.contacts(coarse).distance  # all far: the least one exact
         lowest = np.minimum(closed[1:], closed[:-1]) - 0.5 * self.columns.motion(coarse)
@@ -542,17 +561,19 @@ class PathCheck:
             )
         return out[0], out[1]
 
-    def report(self, asked: AskedClearance, path: np.ndarray) -> tuple[dict[str, object], bool]:
+    def report(
+        self, asked: AskedClearance, path: np.ndarray, closed: np.ndarray | None = None
+    ) -> tuple[dict[str, object], bool]:
         """The clearance keys of a movement ``path`` (J, n) rad and whether it keeps ``asked``.
 
         The keys: what was asked (:meth:`AskedClearance.to_dict`), ``min_clearance_m`` and
         ``min_clearance_at``, ``min_self_clearance_m`` and ``min_self_clearance_at`` (None for a
-        kind without pairs), by :meth:`nearest`.
+        kind without pairs), by :meth:`nearest` (``closed`` its rows' closed forms or None).
         """
         keys: dict[str, object] = asked.to_dict()
         clear = True
         kinds = ("min_clearance", "min_self_clearance")
-        for name, found in zip(kinds, self.nearest(path), strict=True):
+        for name, found in zip(kinds, self.nearest(path, closed), strict=True):
             keys[f"{name}_m"] = None if found is None else found.distance_m
             keys[f"{name}_at"] = None if found is None else found.to_dict()
             clear = clear and (found is None or found.distance_m >= asked.clearance_m)
@@ -566,12 +587,14 @@ def require_clear(
     q0: np.ndarray,
     target: np.ndarray,
     what: str = "target",
+    columns: PairColumns | None = None,
 ) -> None:
     """Refuse at once a target or a start nearer than the clearance to an obstacle.
 
     The target point (the tip frame's, which its capsules hold) nearer than the clearance to
     an obstacle, or inside it, cannot be reached with it; neither can a start posture ``q0``
     (n,) rad whose capsules come nearer (to an obstacle or, by a self pair, to the body).
+    ``columns`` the :class:`PairColumns` of these (made once per scene), or None.
 
     Raises
     ------
@@ -589,7 +612,7 @@ def require_clear(
                 f"a target at least the clearance {c} m from every obstacle ({ob.name} is "
                 f"{d:.4f} m away{', it is inside' if d < 0 else ''})",
             )
-    columns = PairColumns(kinematics, asked, self_pairs)
+    columns = columns or PairColumns(kinematics, asked, self_pairs)
     dist = columns.contacts(np.asarray(q0, dtype=float)[None, :]).distance[0]
     if dist.size and dist.min() < c:
         link, other = columns.names(int(np.argmin(dist)))

@@ -156,6 +156,8 @@ BALANCE_ROUNDS = 4
 #: Iteration limit of a balanced query's Gauss-Newton solves but the last: rows linearised
 #: far from the answer are linearised again sooner (docs/benchmarks.md).
 ROUND_MAX_ITER = 100
+#: Asked scenes whose self pairs and check are kept (the most recent ones).
+SCENES_KEPT = 4
 
 #: Joint limits are imposed this far inside (rad), so that a converged result never has a
 #: negative margin after a solver's constraint tolerance.
@@ -546,6 +548,9 @@ class Reacher:
         self._bodies: ArmBodies | None = None
         #: Their batched kinematics (:class:`primopt.reach.capsules.CapsuleKinematics`), too.
         self._capsules: CapsuleKinematics | None = None
+        #: What depends only on an asked scene (its self pairs, the check's geometry), by
+        #: :attr:`AskedClearance.key`: made once for a batch of queries on one scene.
+        self._scenes: dict[str, _QueryClearance] = {}
         #: The terminal rows of an asked orientation, by kind, built on first use.
         self._orientation_rows: dict[str, OrientationRows] = {}
         if s.solver == "ipopt":
@@ -922,8 +927,9 @@ class Reacher:
         result = once(q0, target, par, m, x0, orientation, duration=duration)
         if clearance is None:
             return result
+        start, columns = self.data.mean + q0, clearance.check.columns
         rows = ClearanceRows(
-            self.capsules, clearance.asked, clearance.pairs, self.data.mean + q0, self.data.phi
+            self.capsules, clearance.asked, clearance.pairs, start, self.data.phi, columns
         )
         iterations = result.iterations
         best = result = clearance.judged(result, rows)
@@ -1070,12 +1076,24 @@ class Reacher:
         return self._capsules
 
     def _query_clearance(self, asked: AskedClearance, q0, target) -> _QueryClearance:
-        """The clearance of one query: its pre-check, self pairs and the answer's check."""
-        pairs = []
-        if asked.self_collision:
-            pairs = self.bodies.self_pairs(self.arm.rest_posture, asked.clearance_m, asked.disabled)
-        require_clear(self.capsules, asked, pairs, q0, target)
-        return _QueryClearance(asked, pairs, PathCheck(self.capsules, asked, pairs))
+        """The clearance of one query: its pre-check, self pairs and the answer's check.
+
+        The pairs and the check are the scene's (made on its first query, the last
+        :data:`SCENES_KEPT` scenes kept); the pre-check is the query's.
+        """
+        scene = self._scenes.pop(asked.key, None)
+        if scene is None:
+            pairs = []
+            if asked.self_collision:
+                rest = self.arm.rest_posture
+                pairs = self.bodies.self_pairs(rest, asked.clearance_m, asked.disabled)
+            scene = _QueryClearance(asked, pairs, PathCheck(self.capsules, asked, pairs))
+            while len(self._scenes) >= SCENES_KEPT:
+                self._scenes.pop(next(iter(self._scenes)))
+        self._scenes[asked.key] = scene  # the most recent last
+        columns = scene.check.columns
+        require_clear(self.capsules, asked, scene.pairs, q0, target, columns=columns)
+        return replace(scene, asked=asked)
 
     def _rows_margin(self, q: np.ndarray, duration: float | None = None) -> float:
         """How far (m) the balance rows' margins of ``q`` (J, n) rad exceed the asked.
@@ -1175,15 +1193,18 @@ class _QueryClearance:
         """
         _, dist, _, _ = rows.at(result.alpha)
         if dist.size == 0 or dist[1:].min() >= self.asked.clearance_m - AGREE_M:
-            return self.checked(result)
+            return self.checked(result, dist)
         if result.status == "ok":
             result.status = "failed"
         result.clearance = None  # not checked yet
         return result
 
-    def checked(self, result: ReachResult) -> ReachResult:
-        """``result`` with its checked clearances; an ``ok`` that comes nearer is ``failed``."""
-        result.clearance, clear = self.check.report(self.asked, result.q)
+    def checked(self, result: ReachResult, closed: np.ndarray | None = None) -> ReachResult:
+        """``result`` with its checked clearances; an ``ok`` that comes nearer is ``failed``.
+
+        ``closed`` the rows' closed forms at its weights (:meth:`ClearanceRows.at`) or None.
+        """
+        result.clearance, clear = self.check.report(self.asked, result.q, closed)
         if result.status == "ok" and not clear:
             result.status = "failed"
         return result

@@ -180,10 +180,13 @@ def _box_contact(
 ) -> Contact:
     """Capsules (N) to a box: exact, or a lower bound where that is beyond ``far`` (N,) m.
 
-    The box's signed distance is 1-Lipschitz, so along a segment it is at least its value at
-    the middle less half the segment's length: where that bound (less the radius) is beyond
-    ``far``, it is the distance, at the middle (the witness) with the gradient there (the
-    normal); elsewhere the least distance of :func:`_segment_box`.
+    Two lower bounds of the box's signed distance along a segment: it is 1-Lipschitz, so at
+    least its value at the middle less half the segment's length; and at least the distance
+    to the centre less the half diagonal |h| (the box inside that ball, and inside the box
+    ``max_i (|x_i| - h_i) >= |x| - |h|``), least at the segment's point nearest the centre.
+    Where the greater bound (less the radius) is beyond ``far``, it is the distance, at the
+    middle (the witness) with the gradient there (the normal); elsewhere the least distance
+    of :func:`_segment_box`.
     """
     d = ob.data
     t = np.full(len(a), 0.5)
@@ -192,8 +195,11 @@ def _box_contact(
     if far is not None:
         middle, half = 0.5 * (a + b), 0.5 * np.linalg.norm(b - a, axis=1)
         sdf, _ = box_signed_distance(middle, d["center"], d["half"], d["rotation"])
-        exact = sdf - half - radius <= far
-        slack = np.where(exact, 0.0, half)
+        near = a + closest_to_point(a, b, d["center"][None, :])[:, None] * (b - a)
+        ball = np.linalg.norm(near - d["center"], axis=1) - np.linalg.norm(d["half"])
+        lower = np.maximum(sdf - half, ball)
+        exact = lower - radius <= far
+        slack = np.where(exact, 0.0, sdf - lower)
     if exact.any():
         t[exact] = _segment_box(a[exact], b[exact], ob)
     p = a + t[:, None] * (b - a)
