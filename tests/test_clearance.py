@@ -126,7 +126,8 @@ def test_the_rows_are_the_distances_linearised(monkeypatch):
     monkeypatch.setattr(clearance, "feasible_fraction", lambda *a: 1.0)  # the whole distances
     a_rows, lower = rows.rows(alpha, (np.zeros((0, k)), np.zeros(0), np.zeros(0)))
     _, dist, bound, _ = rows.at(alpha)
-    keys = sorted(rows._set, key=lambda key: (dist - bound)[key])[: len(lower)]
+    keys = [tuple(key) for key in rows.working(dist - bound)]
+    assert len(keys) == len(lower)
     assert np.allclose(a_rows @ alpha - lower, [dist[key] - bound[key] for key in keys], atol=1e-12)
     h = 1e-6
     for m in range(k):

@@ -92,15 +92,23 @@ class CapsuleKinematics:
         return out
 
     def point_jacobians(
-        self, path: np.ndarray, capsule: np.ndarray, points: np.ndarray
+        self,
+        path: np.ndarray,
+        capsule: np.ndarray,
+        points: np.ndarray,
+        at: np.ndarray | None = None,
     ) -> np.ndarray:
         """The Jacobians d p / d q (N, 3, n) of points (N, 3) m on capsules (N,) at (N, n) rad.
 
         Each point on its capsule's axis (a witness point); a locked capsule's do not move.
+        With ``at`` (N,), the points' postures are ``path[at]`` (each of ``path`` once).
         """
         path = np.asarray(path, dtype=float)
-        unique, at = np.unique(path, axis=0, return_inverse=True)
-        at = at.reshape(-1)
+        if at is None:
+            unique, at = np.unique(path, axis=0, return_inverse=True)
+            at = at.reshape(-1)
+        else:
+            unique = path
         ends = self.path_ends(unique)[at, capsule]  # (N, 2, 3)
         jac = self.end_jacobians(unique)[at, capsule]  # (N, 2, 3, n)
         axis = ends[:, 1] - ends[:, 0]

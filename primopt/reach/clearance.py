@@ -290,7 +290,8 @@ class ClearanceRows:
         w = resampling(len(start), SUBSTEPS)
         self._start = w @ start  # (P, n)
         self._dphi = np.einsum("pj,jnk->pnk", w, phi)  # (P, n, K)
-        self._set: set[tuple[int, int]] = set()  # (point, pair) keys of the working rows
+        #: (P, Q) the points and pairs of the working rows
+        self._working = np.zeros((len(self._start), len(self.columns.first)), dtype=bool)
         self._last: tuple[bytes, tuple] | None = None
 
     def postures(self, alpha: np.ndarray) -> np.ndarray:
@@ -316,8 +317,7 @@ class ClearanceRows:
         half = 0.5 * np.maximum(np.vstack([moves[:1], moves]), np.vstack([moves, moves[-1:]]))
         bound = self.asked.clearance_m + half + INSIDE_M
         far = bound + ACTIVE_M  # beyond, no row: a lower bound does (but the set's are exact)
-        if self._set:
-            far[tuple(np.array(sorted(self._set)).T)] = np.inf
+        far[self._working] = np.inf
         contacts = self.columns.contacts(path, far)
         return contacts.distance, bound, contacts
 
@@ -325,6 +325,15 @@ class ClearanceRows:
         """Whether every point and pair meets its bound at weights alpha (K,)."""
         _, dist, bound, _ = self.at(alpha)
         return bool(np.all(dist[1:] >= bound[1:] - INSIDE_M))
+
+    def working(self, slack: np.ndarray) -> np.ndarray:
+        """The (point, pair) keys (R, 2) of the working rows, least ``slack`` (P, Q) m first.
+
+        At most :data:`MAX_ROWS`.
+        """
+        keys = np.argwhere(self._working)
+        order = np.argsort(slack[self._working], kind="stable")[:MAX_ROWS]
+        return keys[order]
 
     def _detour(self, path: np.ndarray, dist: np.ndarray, contacts: Contacts) -> np.ndarray:
         """The rows' normals (P, Q, 3): the distances', but one sideways push inside an obstacle.
@@ -369,20 +378,21 @@ class ClearanceRows:
             return None
         slack = dist - bound
         slack[0] = np.inf
-        for point, pair in zip(*np.nonzero(slack < ACTIVE_M), strict=True):
-            self._set.add((int(point), int(pair)))
-        if not self._set:
+        self._working |= slack < ACTIVE_M
+        if not self._working.any():
             return None
-        keys = np.array(sorted(self._set, key=lambda key: slack[key])[:MAX_ROWS])
-        points, pairs = keys[:, 0], keys[:, 1]
+        points, pairs = self.working(slack).T
         kin, columns = self.columns.kinematics, self.columns
         normal = self._detour(path, dist, contacts)[points, pairs]  # (R, 3)
-        jac = kin.point_jacobians(path[points], columns.first[pairs], contacts.point[points, pairs])
+        unique, at = np.unique(points, return_inverse=True)
+        jac = kin.point_jacobians(
+            path[unique], columns.first[pairs], contacts.point[points, pairs], at
+        )
         second = columns.second[pairs]
         own = second >= 0
         if np.any(own):
             jac[own] -= kin.point_jacobians(
-                path[points[own]], second[own], contacts.axis_other[points[own], pairs[own]]
+                path[unique], second[own], contacts.axis_other[points[own], pairs[own]], at[own]
             )
         grad_q = np.einsum("ri,rin->rn", normal, jac)  # (R, n)
         a_rows = np.einsum("rn,rnk->rk", grad_q, self._dphi[points])  # (R, K)

@@ -132,24 +132,19 @@ def _segment_box(a: np.ndarray, b: np.ndarray, ob: Obstacle) -> np.ndarray:
     piece: the ends; where a coordinate crosses a face (x_i = +-h_i) or the centre plane
     (x_i = 0); where two coordinates' face distances cross (|x_i| - h_i = |x_j| - h_j, inside);
     and, between the face crossings, the least of the outside piece's quadratic. All these
-    candidates are evaluated and the least kept (the middle of the least ones' stretch).
+    candidates are evaluated and the least kept (the middle of the least ones' stretch). A
+    segment whose outside candidates (the ends, face crossings and quadratics' least) are all
+    outside the box does not enter it (it would cross a face there, at distance 0): the
+    inside candidates are evaluated only for the others.
     """
     d = ob.data
     lo_a = (a - d["center"]) @ d["rotation"]  # (N, 3)
     step = (b - a) @ d["rotation"]
     half = d["half"]
     with np.errstate(divide="ignore", invalid="ignore"):
-        planes = [(sign * half - lo_a) / step for sign in (-1.0, 1.0)] + [-lo_a / step]
-        crossings = []
-        for i, j in ((0, 1), (0, 2), (1, 2)):
-            for si in (-1.0, 1.0):
-                for sj in (-1.0, 1.0):
-                    crossings.append(
-                        (half[i] - half[j] - si * lo_a[:, i] + sj * lo_a[:, j])
-                        / (si * step[:, i] - sj * step[:, j])
-                    )
+        faces = [(sign * half - lo_a) / step for sign in (-1.0, 1.0)]
     n = len(a)
-    kinks = np.hstack([np.zeros((n, 1)), np.ones((n, 1)), *planes[:2]])
+    kinks = np.hstack([np.zeros((n, 1)), np.ones((n, 1)), *faces])
     kinks = np.sort(np.clip(np.nan_to_num(kinks, nan=0.0, posinf=0.0, neginf=0.0), 0, 1), axis=1)
     # the outside piece between two face crossings: sum over the outside coordinates of
     # (s_i x_i(t) - h_i)^2, least at t = -sum d_i (a_i - s_i h_i) / sum d_i^2
@@ -162,17 +157,48 @@ def _segment_box(a: np.ndarray, b: np.ndarray, ob: Obstacle) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         least = np.where(den > _EPS, num / den, mid)
     least = np.clip(least, kinks[:, :-1], kinks[:, 1:])
-    extra = np.nan_to_num(np.column_stack([planes[2], *crossings]), nan=0.0, posinf=0.0, neginf=0.0)
-    candidates = np.hstack([kinks, least, np.clip(extra, 0.0, 1.0)])  # (N, M)
-    points = lo_a[:, None, :] + candidates[:, :, None] * step[:, None, :]
-    q = np.abs(points) - half
-    sdf = np.linalg.norm(np.maximum(q, 0.0), axis=2) + np.minimum(q.max(axis=2), 0.0)
+    candidates = np.hstack([kinks, least])  # (N, 15)
+    sdf = _box_sdf(lo_a, step, candidates, half)
+    enters = sdf.min(axis=1) <= _EPS
+    if enters.any():
+        inner = _inside_candidates(lo_a[enters], step[enters], half)
+        candidates = np.hstack([candidates, np.zeros((n, inner.shape[1]))])
+        sdf = np.hstack([sdf, np.full((n, inner.shape[1]), np.inf)])
+        candidates[enters, -inner.shape[1] :] = inner
+        sdf[enters, -inner.shape[1] :] = _box_sdf(lo_a[enters], step[enters], inner, half)
     # the minimisers of a convex function are an interval: its middle (a flat inside stretch's,
     # away from the kinks where a face's normal would point along the segment)
     tie = sdf <= sdf.min(axis=1, keepdims=True) + 1e-12
     return 0.5 * (
         np.where(tie, candidates, 2.0).min(axis=1) + np.where(tie, candidates, -1.0).max(axis=1)
     )
+
+
+def _inside_candidates(lo_a: np.ndarray, step: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """The inside kinks (N, 15) in [0, 1]: centre-plane crossings, face distances crossing.
+
+    ``lo_a`` (N, 3) the segments' starts and ``step`` (N, 3) their directions in box axes.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        crossings = [-lo_a / step]
+        for i, j in ((0, 1), (0, 2), (1, 2)):
+            for si in (-1.0, 1.0):
+                for sj in (-1.0, 1.0):
+                    crossings.append(
+                        (
+                            (half[i] - half[j] - si * lo_a[:, i] + sj * lo_a[:, j])
+                            / (si * step[:, i] - sj * step[:, j])
+                        )[:, None]
+                    )
+    extra = np.nan_to_num(np.hstack(crossings), nan=0.0, posinf=0.0, neginf=0.0)
+    return np.clip(extra, 0.0, 1.0)
+
+
+def _box_sdf(lo_a: np.ndarray, step: np.ndarray, t: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """The box's signed distance (N, M) at the segments' points of parameters t (N, M)."""
+    points = lo_a[:, None, :] + t[:, :, None] * step[:, None, :]
+    q = np.abs(points) - half
+    return np.linalg.norm(np.maximum(q, 0.0), axis=2) + np.minimum(q.max(axis=2), 0.0)
 
 
 def _box_contact(
