@@ -19,7 +19,8 @@ clearance to an obstacle) is counted apart, not as an answer. For each scene: ta
 samples) comes nearer than the clearance (must be 0), the least checked clearance of the ``ok``
 answers, and the median solve time against the free reach's on the same tasks (a ratio;
 with ``--repeat N`` each task's least time of N solves, both ways, which the other jobs of a
-shared machine disturb less). Prints a table and one JSON line.
+shared machine disturb less; with ``--cpu`` the process's CPU time of each solve instead of
+its ``solve_ms``, which they do not add to). Prints a table and one JSON line.
 
 With ``--baselines promp pink pink-free``, the same tasks and scenes (those the reach does not
 refuse) are answered by the baselines of :mod:`primopt.reach.baselines` too, and checked by the
@@ -47,7 +48,7 @@ obstacles not imposed) over the constrained optimum's.
 
     OPENBLAS_NUM_THREADS=1 python scripts/bench_scenes.py \
         --database out/robots/hrp2.h5 --primitives out/robots/hrp2_p.h5 --k 15 \
-        [--baselines promp pink pink-free] [--optimum]
+        [--baselines promp pink pink-free] [--optimum] [--repeat 3] [--cpu]
 """
 
 from __future__ import annotations
@@ -129,6 +130,20 @@ def scene_tasks(reacher: Reacher, tasks: list, args) -> Iterator[tuple]:
             yield i, q0, target, name, AskedClearance(load_scene(scene), args.clearance)
 
 
+def timed(args, solve, *given, **keywords) -> tuple[object, float]:
+    """``solve(*given, **keywords)`` and its time, ms.
+
+    Its ``solve_ms`` or, with ``--cpu``, the process's CPU time over the call
+    (``time.process_time``: what the other jobs of a shared machine do not add to).
+    """
+    if not getattr(args, "cpu", False):  # a caller's namespace without the flag: solve_ms
+        result = solve(*given, **keywords)
+        return result, result.solve_ms
+    start = time.process_time()
+    result = solve(*given, **keywords)
+    return result, 1e3 * (time.process_time() - start)
+
+
 def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, float]]:
     """Per scene: answered, ok share, colliding ok answers, least clearance, time ratio."""
     rows = {name: {"answered": 0, "refused": 0, "ok": 0, "colliding_ok": 0} for name in SCENES}
@@ -138,9 +153,9 @@ def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, flo
         free_ms, scene_ms = [], []
         try:
             for _ in range(args.repeat):  # the free reach, timed beside the scene's
-                free_ms.append(reacher.solve(q0, target).solve_ms)
-                result = reacher.solve(q0, target, clearance=asked)
-                scene_ms.append(result.solve_ms)
+                free_ms.append(timed(args, reacher.solve, q0, target)[1])
+                result, ms = timed(args, reacher.solve, q0, target, clearance=asked)
+                scene_ms.append(ms)
         except InputError:
             rows[name]["refused"] += 1
             continue
@@ -342,6 +357,9 @@ def main() -> None:
     parser.add_argument(
         "--optimum", action="store_true", help="also the constrained optimum (bench_optimum)"
     )
+    parser.add_argument(
+        "--cpu", action="store_true", help="time the reaches by CPU time, not solve_ms"
+    )
     args = parser.parse_args()
     db = read_database(args.database)
     primitives = load_primitives(args.primitives)
@@ -357,7 +375,7 @@ def main() -> None:
             f" {row['colliding_ok']:13d} {1e3 * row['least_clearance_m']:19.1f}"
             f" {row['time_ratio']:12.1f}"
         )
-    out = {"arm": arm.name, "solver": args.solver, "scenes": rows}
+    out = {"arm": arm.name, "solver": args.solver, "cpu": args.cpu, "scenes": rows}
     if args.baselines:
         promp = ProMPBaseline.from_database(db)
         found = bench_baselines(reacher, promp, args.baselines, tasks, args)

@@ -382,7 +382,9 @@ def test_bench_scenes_tiny(hrp2_source):
     bench = load_script("bench_scenes")
     reacher = Reacher(HRP2, p, ReachSettings(k=15))
     tasks = [(db.q0[i], HRP2.hand(db.q[i][:, -1])) for i in (0, 4)]
-    args = argparse.Namespace(clearance=0.02, drop=0.005, box=0.05, pole=0.02, side=0.08, repeat=1)
+    args = argparse.Namespace(
+        clearance=0.02, drop=0.005, box=0.05, pole=0.02, side=0.08, repeat=1, cpu=True
+    )
     rows = bench.bench_scenes(reacher, tasks, args)
     assert set(rows) == set(bench.SCENES)
     for row in rows.values():
