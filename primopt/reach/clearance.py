@@ -193,6 +193,8 @@ class PairColumns:
         self.second = np.concatenate(
             [np.full(len(moving) * len(self.obstacles), -1), self.pairs[:, 1]]
         )
+        #: whether a distance beyond its ``far`` may be a lower bound (a box's, :meth:`contacts`)
+        self.bounded = any(ob.kind == "box" for ob in self.obstacles)
         #: (Q,) whether a pair's obstacle can be gone around (not a half-space nor a self pair)
         self.around = np.concatenate(
             [
@@ -434,6 +436,21 @@ def feasible_fraction(
     return None
 
 
+def _interval_points(intervals: np.ndarray, every: int) -> np.ndarray:
+    """The dense points (D, Q) of the asked intervals (P - 1, Q), both ends of each.
+
+    Interval i of the coarse points holds the dense points ``i every .. (i + 1) every``.
+    """
+    count, width = intervals.shape
+    if count == 0:
+        return np.zeros((1, width), dtype=bool)
+    index = np.arange(count * every + 1)
+    asked = intervals[np.minimum(index // every, count - 1)]
+    shared = index[every:-every:every]  # the ends of two intervals: also the one before
+    asked[shared] |= intervals[shared // every - 1]
+    return asked
+
+
 def _coal_shape(ob: Obstacle) -> tuple[coal.ShapeBase, pin.SE3]:
     """The obstacle as a coal shape and its placement in the base frame."""
     d = ob.data
@@ -509,11 +526,13 @@ class PathCheck:
         """Coal's distances (D, Q) m of the asked points and pairs (D, Q) bool, inf elsewhere."""
         model, data, geom, geom_data = self.arm.model, self._data, self.geom, self._geom_data
         found = np.full(asked.shape, np.inf)
-        for p in np.flatnonzero(asked.any(axis=1)):
-            pin.forwardKinematics(model, data, dense[p])
-            pin.updateGeometryPlacements(model, data, geom, geom_data)
-            for q in np.flatnonzero(asked[p]):
-                found[p, q] = pin.computeDistance(geom, geom_data, int(q)).min_distance
+        placed = -1  # the point the geometry placements are at
+        for p, q in zip(*(index.tolist() for index in np.nonzero(asked)), strict=True):
+            if p != placed:
+                pin.forwardKinematics(model, data, dense[p])
+                pin.updateGeometryPlacements(model, data, geom, geom_data)
+                placed = p
+            found[p, q] = pin.computeDistance(geom, geom_data, q).min_distance
         return found
 
     def nearest(
@@ -534,16 +553,16 @@ class PathCheck:
             closed = self.columns.contacts(
                 coarse, np.full((len(coarse), len(self.columns.first)), c + CHECK_BAND_M)
             ).distance
-        if any(kind.any() and closed[:, kind].min() > c + CHECK_BAND_M for kind in self._kinds):
+        if self.columns.bounded and any(
+            kind.any() and closed[:, kind].min() > c + CHECK_BAND_M for kind in self._kinds
+        ):
             closed = self.columns.contacts(coarse).distance  # all far: the least one exact
         lowest = np.minimum(closed[1:], closed[:-1]) - 0.5 * self.columns.motion(coarse)
         near = np.full(closed.shape[1], -np.inf)  # (Q,) the distance up to which coal is asked
         for kind in self._kinds:
             if kind.any():
                 near[kind] = max(c, float(closed[:, kind].min())) + CHECK_BAND_M
-        asked = np.zeros((len(dense), closed.shape[1]), dtype=bool)
-        for i, q in zip(*np.nonzero(lowest <= near), strict=True):
-            asked[i * every : (i + 1) * every + 1, q] = True
+        asked = _interval_points(lowest <= near, every)
         points = np.flatnonzero(asked.any(axis=1))
         at = self.columns.contacts(dense[points], np.where(asked[points], near, -np.inf)).distance
         asked[points] &= at <= near
