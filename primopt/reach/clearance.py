@@ -328,6 +328,23 @@ class ClearanceRows:
         _, dist, bound, _ = self.at(alpha)
         return bool(np.all(dist[1:] >= bound[1:] - INSIDE_M))
 
+    def first(
+        self, alpha: np.ndarray, limits: tuple[np.ndarray, np.ndarray, np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The rows of a first solve from weights alpha (K,): :meth:`rows`, or None.
+
+        The rows of the start's path where it comes within :data:`ACTIVE_M` of its bounds
+        but enters no obstacle (every distance >= 0): a path the answer stays near (a
+        table under it, a pole beside it) is held off from the first solve on, instead of
+        being solved free and then again in a round. None for a path through an obstacle
+        (its rows' normals disagree with the target: the first solve is free and the
+        rounds push its answer out).
+        """
+        _, dist, _, _ = self.at(alpha)
+        if dist.size == 0 or dist[1:].min() < 0:
+            return None
+        return self.rows(alpha, limits)
+
     def working(self, slack: np.ndarray) -> np.ndarray:
         """The (point, pair) keys (R, 2) of the working rows, least ``slack`` (P, Q) m first.
 

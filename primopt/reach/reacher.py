@@ -916,7 +916,9 @@ class Reacher:
     ) -> ReachResult:
         """``once`` from ``x0``, then again with clearance rows until an answer is ``ok``.
 
-        Each answer is judged (:meth:`_QueryClearance.judged`: checked by
+        The first solve already has the rows of the path at ``x0`` where it comes near its
+        bounds without entering an obstacle (:meth:`ClearanceRows.first`; else none). Each
+        answer is judged (:meth:`_QueryClearance.judged`: checked by
         :class:`primopt.reach.clearance.PathCheck`, not ``ok`` if it comes nearer than the
         clearance, unless the rows' closed forms already say so; the answer kept is always
         checked); while it is not ``ok`` (nor ``infeasible``), a
@@ -924,13 +926,14 @@ class Reacher:
         (:class:`primopt.reach.clearance.ClearanceRows`). The best answer of the rounds is
         kept (``ok``, else the least infringing).
         """
-        result = once(q0, target, par, m, x0, orientation, duration=duration)
         if clearance is None:
-            return result
+            return once(q0, target, par, m, x0, orientation, duration=duration)
         start, columns = self.data.mean + q0, clearance.check.columns
         rows = ClearanceRows(
             self.capsules, clearance.asked, clearance.pairs, start, self.data.phi, columns
         )
+        first = rows.first(x0, self.limit_rows(q0))
+        result = once(q0, target, par, m, x0, orientation, first, duration)
         iterations = result.iterations
         best = result = clearance.judged(result, rows)
         for _ in range(CLEARANCE_ROUNDS):
