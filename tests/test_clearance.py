@@ -140,6 +140,52 @@ def test_the_rows_are_the_distances_linearised(monkeypatch):
         assert np.allclose(a_rows[smooth, m], numeric[smooth], atol=1e-5)
 
 
+def test_the_first_rows_only_for_a_start_path_outside_every_obstacle():
+    """A start path near a table gets rows in the first solve; one through a sphere none."""
+    bodies = ArmBodies.of(HRP2)
+    rng = np.random.default_rng(3)
+    j, k = 6, 4
+    start = HRP2.rest_posture + rng.normal(0, 0.05, (j, HRP2.n))
+    phi = rng.normal(0, 0.2, (j, HRP2.n, k))
+    phi[0] = 0.0
+    alpha = np.zeros(k)
+    low = min(
+        float((bodies.ends(q)[bodies.moving, :, 2] - bodies.radius[bodies.moving, None]).min())
+        for q in start
+    )
+    limits = (np.zeros((0, k)), np.zeros(0), np.zeros(0))
+    kinematics = CapsuleKinematics(bodies)
+    table = load_scene({"planes": [{"normal": [0, 0, 1], "offset": low - 0.025}]})
+    rows = ClearanceRows(kinematics, AskedClearance(table, 0.02), [], start, phi)
+    first = rows.first(alpha, limits)
+    _, dist, bound, _ = rows.at(alpha)
+    assert dist[1:].min() >= 0 and (dist - bound)[1:].min() < 0  # near: within its bound
+    assert first is not None and len(first[1]) > 0
+    inside = bodies.ends(start[-1])[bodies.moving[-1]].mean(axis=0)
+    sphere = load_scene({"spheres": [{"center": inside.tolist(), "radius": 0.05}]})
+    rows = ClearanceRows(kinematics, AskedClearance(sphere, 0.02), [], start, phi)
+    assert rows.at(alpha)[1][1:].min() < 0 and rows.first(alpha, limits) is None
+
+
+def test_a_scene_asked_again_reuses_its_check(hrp2_source, monkeypatch):
+    """Queries on equal scenes (equal keys) make the self pairs and the check once."""
+    scene = {"planes": [{"normal": [0, 0, 1], "offset": -1.0}]}
+    one, other = (AskedClearance(load_scene(scene), 0.02) for _ in range(2))
+    assert one.key == other.key != AskedClearance(load_scene(scene), 0.03).key
+    db, p = hrp2_source
+    reacher = Reacher(HRP2, p, ReachSettings(k=15))
+    made = []
+    real = clearance.PathCheck.__init__
+    monkeypatch.setattr(
+        clearance.PathCheck, "__init__", lambda self, *a: made.append(1) or real(self, *a)
+    )
+    q0, target = db.q0[0], HRP2.hand(db.q[0][:, -1])
+    first, again = (reacher.solve(q0, target, clearance=asked) for asked in (one, other))
+    assert len(made) == 1
+    assert first.status == again.status == "ok"
+    assert first.clearance["min_clearance_m"] == again.clearance["min_clearance_m"]
+
+
 def test_the_rows_ask_the_share_a_step_can_give():
     limits = (np.eye(2), -np.ones(2), np.ones(2))  # |alpha_k| <= 1
     rows = np.array([[1.0, 0.0], [0.0, 1.0]])
