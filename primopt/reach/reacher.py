@@ -916,9 +916,10 @@ class Reacher:
     ) -> ReachResult:
         """``once`` from ``x0``, then again with clearance rows until an answer is ``ok``.
 
-        The first solve already has the rows of the path at ``x0`` where it comes near its
-        bounds without entering an obstacle (:meth:`ClearanceRows.first`; else none). Each
-        answer is judged (:meth:`_QueryClearance.judged`: checked by
+        A first GN solve already has the rows of the path at ``x0`` where it comes near its
+        bounds without entering an obstacle (:meth:`ClearanceRows.first`; else none; Ipopt's
+        first solve is free: its NLP with rows costs several free solves). Each answer is
+        judged (:meth:`_QueryClearance.judged`: checked by
         :class:`primopt.reach.clearance.PathCheck`, not ``ok`` if it comes nearer than the
         clearance, unless the rows' closed forms already say so; the answer kept is always
         checked); while it is not ``ok`` (nor ``infeasible``), a
@@ -932,7 +933,7 @@ class Reacher:
         rows = ClearanceRows(
             self.capsules, clearance.asked, clearance.pairs, start, self.data.phi, columns
         )
-        first = rows.first(x0, self.limit_rows(q0))
+        first = rows.first(x0, self.limit_rows(q0)) if once == self._gn_attempt else None
         result = once(q0, target, par, m, x0, orientation, first, duration)
         iterations = result.iterations
         best = result = clearance.judged(result, rows)
@@ -1084,7 +1085,8 @@ class Reacher:
         The pairs and the check are the scene's (made on its first query, the last
         :data:`SCENES_KEPT` scenes kept); the pre-check is the query's.
         """
-        scene = self._scenes.pop(asked.key, None)
+        key = asked.key
+        scene = self._scenes.pop(key, None)
         if scene is None:
             pairs = []
             if asked.self_collision:
@@ -1093,7 +1095,7 @@ class Reacher:
             scene = _QueryClearance(asked, pairs, PathCheck(self.capsules, asked, pairs))
             while len(self._scenes) >= SCENES_KEPT:
                 self._scenes.pop(next(iter(self._scenes)))
-        self._scenes[asked.key] = scene  # the most recent last
+        self._scenes[key] = scene  # the most recent last
         columns = scene.check.columns
         require_clear(self.capsules, asked, scene.pairs, q0, target, columns=columns)
         return replace(scene, asked=asked)
