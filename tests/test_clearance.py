@@ -126,7 +126,8 @@ def test_the_rows_are_the_distances_linearised(monkeypatch):
     monkeypatch.setattr(clearance, "feasible_fraction", lambda *a: 1.0)  # the whole distances
     a_rows, lower = rows.rows(alpha, (np.zeros((0, k)), np.zeros(0), np.zeros(0)))
     _, dist, bound, _ = rows.at(alpha)
-    keys = sorted(rows._set, key=lambda key: (dist - bound)[key])[: len(lower)]
+    keys = [tuple(key) for key in rows.working(dist - bound)]
+    assert len(keys) == len(lower)
     assert np.allclose(a_rows @ alpha - lower, [dist[key] - bound[key] for key in keys], atol=1e-12)
     h = 1e-6
     for m in range(k):
@@ -137,6 +138,52 @@ def test_the_rows_are_the_distances_linearised(monkeypatch):
         numeric = np.array([(plus[key] - minus[key]) / (2 * h) for key in keys])
         smooth = np.array([min(plus[key], minus[key]) > 1e-3 for key in keys])
         assert np.allclose(a_rows[smooth, m], numeric[smooth], atol=1e-5)
+
+
+def test_the_first_rows_only_for_a_start_path_outside_every_obstacle():
+    """A start path near a table gets rows in the first solve; one through a sphere none."""
+    bodies = ArmBodies.of(HRP2)
+    rng = np.random.default_rng(3)
+    j, k = 6, 4
+    start = HRP2.rest_posture + rng.normal(0, 0.05, (j, HRP2.n))
+    phi = rng.normal(0, 0.2, (j, HRP2.n, k))
+    phi[0] = 0.0
+    alpha = np.zeros(k)
+    low = min(
+        float((bodies.ends(q)[bodies.moving, :, 2] - bodies.radius[bodies.moving, None]).min())
+        for q in start
+    )
+    limits = (np.zeros((0, k)), np.zeros(0), np.zeros(0))
+    kinematics = CapsuleKinematics(bodies)
+    table = load_scene({"planes": [{"normal": [0, 0, 1], "offset": low - 0.025}]})
+    rows = ClearanceRows(kinematics, AskedClearance(table, 0.02), [], start, phi)
+    first = rows.first(alpha, limits)
+    _, dist, bound, _ = rows.at(alpha)
+    assert dist[1:].min() >= 0 and (dist - bound)[1:].min() < 0  # near: within its bound
+    assert first is not None and len(first[1]) > 0
+    inside = bodies.ends(start[-1])[bodies.moving[-1]].mean(axis=0)
+    sphere = load_scene({"spheres": [{"center": inside.tolist(), "radius": 0.05}]})
+    rows = ClearanceRows(kinematics, AskedClearance(sphere, 0.02), [], start, phi)
+    assert rows.at(alpha)[1][1:].min() < 0 and rows.first(alpha, limits) is None
+
+
+def test_a_scene_asked_again_reuses_its_check(hrp2_source, monkeypatch):
+    """Queries on equal scenes (equal keys) make the self pairs and the check once."""
+    scene = {"planes": [{"normal": [0, 0, 1], "offset": -1.0}]}
+    one, other = (AskedClearance(load_scene(scene), 0.02) for _ in range(2))
+    assert one.key == other.key != AskedClearance(load_scene(scene), 0.03).key
+    db, p = hrp2_source
+    reacher = Reacher(HRP2, p, ReachSettings(k=15))
+    made = []
+    real = clearance.PathCheck.__init__
+    monkeypatch.setattr(
+        clearance.PathCheck, "__init__", lambda self, *a: made.append(1) or real(self, *a)
+    )
+    q0, target = db.q0[0], HRP2.hand(db.q[0][:, -1])
+    first, again = (reacher.solve(q0, target, clearance=asked) for asked in (one, other))
+    assert len(made) == 1
+    assert first.status == again.status == "ok"
+    assert first.clearance["min_clearance_m"] == again.clearance["min_clearance_m"]
 
 
 def test_the_rows_ask_the_share_a_step_can_give():
@@ -218,7 +265,9 @@ def test_an_ok_answer_needs_the_independent_check(hrp2_source, monkeypatch):
     asked = AskedClearance(load_scene(side_sphere(reacher.solve(q0, target))), 0.02)
     assert reacher.solve(q0, target, clearance=asked).status == "ok"
     near = clearance.Nearest(0.01, 1.0, 0.1, "link", "sphere0")
-    monkeypatch.setattr(clearance.PathCheck, "nearest", lambda self, path: (near, None))
+    monkeypatch.setattr(
+        clearance.PathCheck, "nearest", lambda self, path, closed=None: (near, None)
+    )
     result = reacher.solve(q0, target, clearance=asked)
     assert result.status != "ok" and result.clearance["min_clearance_m"] == 0.01
 
@@ -379,7 +428,9 @@ def test_bench_scenes_tiny(hrp2_source):
     bench = load_script("bench_scenes")
     reacher = Reacher(HRP2, p, ReachSettings(k=15))
     tasks = [(db.q0[i], HRP2.hand(db.q[i][:, -1])) for i in (0, 4)]
-    args = argparse.Namespace(clearance=0.02, drop=0.005, box=0.05, pole=0.02, side=0.08, repeat=1)
+    args = argparse.Namespace(
+        clearance=0.02, drop=0.005, box=0.05, pole=0.02, side=0.08, repeat=1, cpu=True
+    )
     rows = bench.bench_scenes(reacher, tasks, args)
     assert set(rows) == set(bench.SCENES)
     for row in rows.values():

@@ -43,6 +43,7 @@ May use: numpy, pinocchio, coal, :mod:`primopt.solvers` (DAQP), :mod:`primopt.ar
 from __future__ import annotations
 
 import functools
+import json
 import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -114,6 +115,16 @@ class AskedClearance:
         """Whether anything is asked (obstacles or the self-collision pairs)."""
         return bool(self.scene) or self.self_collision
 
+    @property
+    def key(self) -> str:
+        """What is asked as one string (the scene, clearance, self pairs, disabled pairs).
+
+        Equal for two queries on one scene: what depends only on it is made once
+        (:meth:`primopt.reach.reacher.Reacher.solve`).
+        """
+        disabled = sorted(sorted(pair) for pair in self.disabled)
+        return json.dumps([self.to_dict(), disabled], sort_keys=True)
+
     def to_dict(self) -> dict[str, object]:
         """What was asked, for the answer's JSON (``obstacles`` the scene's dict, or None)."""
         return {
@@ -182,6 +193,8 @@ class PairColumns:
         self.second = np.concatenate(
             [np.full(len(moving) * len(self.obstacles), -1), self.pairs[:, 1]]
         )
+        #: whether a distance beyond its ``far`` may be a lower bound (a box's, :meth:`contacts`)
+        self.bounded = any(ob.kind == "box" for ob in self.obstacles)
         #: (Q,) whether a pair's obstacle can be gone around (not a half-space nor a self pair)
         self.around = np.concatenate(
             [
@@ -261,6 +274,8 @@ class ClearanceRows:
         The path's constant part (J, n) rad: the postures at weights 0.
     phi
         d q_j / d alpha, (J, n, K).
+    columns
+        The :class:`PairColumns` of these (made once per scene: a check's), or None.
     """
 
     def __init__(
@@ -270,13 +285,15 @@ class ClearanceRows:
         self_pairs: list[tuple[int, int]],
         start: np.ndarray,
         phi: np.ndarray,
+        columns: PairColumns | None = None,
     ) -> None:
         self.bodies, self.asked = kinematics.bodies, asked
-        self.columns = PairColumns(kinematics, asked, self_pairs)
+        self.columns = columns or PairColumns(kinematics, asked, self_pairs)
         w = resampling(len(start), SUBSTEPS)
         self._start = w @ start  # (P, n)
         self._dphi = np.einsum("pj,jnk->pnk", w, phi)  # (P, n, K)
-        self._set: set[tuple[int, int]] = set()  # (point, pair) keys of the working rows
+        #: (P, Q) the points and pairs of the working rows
+        self._working = np.zeros((len(self._start), len(self.columns.first)), dtype=bool)
         self._last: tuple[bytes, tuple] | None = None
 
     def postures(self, alpha: np.ndarray) -> np.ndarray:
@@ -302,8 +319,7 @@ class ClearanceRows:
         half = 0.5 * np.maximum(np.vstack([moves[:1], moves]), np.vstack([moves, moves[-1:]]))
         bound = self.asked.clearance_m + half + INSIDE_M
         far = bound + ACTIVE_M  # beyond, no row: a lower bound does (but the set's are exact)
-        if self._set:
-            far[tuple(np.array(sorted(self._set)).T)] = np.inf
+        far[self._working] = np.inf
         contacts = self.columns.contacts(path, far)
         return contacts.distance, bound, contacts
 
@@ -311,6 +327,32 @@ class ClearanceRows:
         """Whether every point and pair meets its bound at weights alpha (K,)."""
         _, dist, bound, _ = self.at(alpha)
         return bool(np.all(dist[1:] >= bound[1:] - INSIDE_M))
+
+    def first(
+        self, alpha: np.ndarray, limits: tuple[np.ndarray, np.ndarray, np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The rows of a first solve from weights alpha (K,): :meth:`rows`, or None.
+
+        The rows of the start's path where it comes within :data:`ACTIVE_M` of its bounds
+        but enters no obstacle (every distance >= 0): a path the answer stays near (a
+        table under it, a pole beside it) is held off from the first solve on, instead of
+        being solved free and then again in a round. None for a path through an obstacle
+        (its rows' normals disagree with the target: the first solve is free and the
+        rounds push its answer out).
+        """
+        _, dist, _, _ = self.at(alpha)
+        if dist.size == 0 or dist[1:].min() < 0:
+            return None
+        return self.rows(alpha, limits)
+
+    def working(self, slack: np.ndarray) -> np.ndarray:
+        """The (point, pair) keys (R, 2) of the working rows, least ``slack`` (P, Q) m first.
+
+        At most :data:`MAX_ROWS`.
+        """
+        keys = np.argwhere(self._working)
+        order = np.argsort(slack[self._working], kind="stable")[:MAX_ROWS]
+        return keys[order]
 
     def _detour(self, path: np.ndarray, dist: np.ndarray, contacts: Contacts) -> np.ndarray:
         """The rows' normals (P, Q, 3): the distances', but one sideways push inside an obstacle.
@@ -355,20 +397,21 @@ class ClearanceRows:
             return None
         slack = dist - bound
         slack[0] = np.inf
-        for point, pair in zip(*np.nonzero(slack < ACTIVE_M), strict=True):
-            self._set.add((int(point), int(pair)))
-        if not self._set:
+        self._working |= slack < ACTIVE_M
+        if not self._working.any():
             return None
-        keys = np.array(sorted(self._set, key=lambda key: slack[key])[:MAX_ROWS])
-        points, pairs = keys[:, 0], keys[:, 1]
+        points, pairs = self.working(slack).T
         kin, columns = self.columns.kinematics, self.columns
         normal = self._detour(path, dist, contacts)[points, pairs]  # (R, 3)
-        jac = kin.point_jacobians(path[points], columns.first[pairs], contacts.point[points, pairs])
+        unique, at = np.unique(points, return_inverse=True)
+        jac = kin.point_jacobians(
+            path[unique], columns.first[pairs], contacts.point[points, pairs], at
+        )
         second = columns.second[pairs]
         own = second >= 0
         if np.any(own):
             jac[own] -= kin.point_jacobians(
-                path[points[own]], second[own], contacts.axis_other[points[own], pairs[own]]
+                path[unique], second[own], contacts.axis_other[points[own], pairs[own]], at[own]
             )
         grad_q = np.einsum("ri,rin->rn", normal, jac)  # (R, n)
         a_rows = np.einsum("rn,rnk->rk", grad_q, self._dphi[points])  # (R, K)
@@ -408,6 +451,21 @@ def feasible_fraction(
             return share
         share /= 2.0
     return None
+
+
+def _interval_points(intervals: np.ndarray, every: int) -> np.ndarray:
+    """The dense points (D, Q) of the asked intervals (P - 1, Q), both ends of each.
+
+    Interval i of the coarse points holds the dense points ``i every .. (i + 1) every``.
+    """
+    count, width = intervals.shape
+    if count == 0:
+        return np.zeros((1, width), dtype=bool)
+    index = np.arange(count * every + 1)
+    asked = intervals[np.minimum(index // every, count - 1)]
+    shared = index[every:-every:every]  # the ends of two intervals: also the one before
+    asked[shared] |= intervals[shared // every - 1]
+    return asked
 
 
 def _coal_shape(ob: Obstacle) -> tuple[coal.ShapeBase, pin.SE3]:
@@ -485,36 +543,43 @@ class PathCheck:
         """Coal's distances (D, Q) m of the asked points and pairs (D, Q) bool, inf elsewhere."""
         model, data, geom, geom_data = self.arm.model, self._data, self.geom, self._geom_data
         found = np.full(asked.shape, np.inf)
-        for p in np.flatnonzero(asked.any(axis=1)):
-            pin.forwardKinematics(model, data, dense[p])
-            pin.updateGeometryPlacements(model, data, geom, geom_data)
-            for q in np.flatnonzero(asked[p]):
-                found[p, q] = pin.computeDistance(geom, geom_data, int(q)).min_distance
+        placed = -1  # the point the geometry placements are at
+        for p, q in zip(*(index.tolist() for index in np.nonzero(asked)), strict=True):
+            if p != placed:
+                pin.forwardKinematics(model, data, dense[p])
+                pin.updateGeometryPlacements(model, data, geom, geom_data)
+                placed = p
+            found[p, q] = pin.computeDistance(geom, geom_data, q).min_distance
         return found
 
-    def nearest(self, path: np.ndarray) -> tuple[Nearest | None, Nearest | None]:
+    def nearest(
+        self, path: np.ndarray, closed: np.ndarray | None = None
+    ) -> tuple[Nearest | None, Nearest | None]:
         """The least obstacle and self distances over ``path`` (J, n) rad, resampled densely.
 
         None for a kind without pairs. A pair in contact counts as its (negative) depth
-        when coal gives one, else 0.
+        when coal gives one, else 0. ``closed`` (P, Q) m or None: the closed forms at the
+        rows' points of ``path`` already found (:meth:`ClearanceRows.at`: exact up to the
+        clearance and :data:`ACTIVE_M`, lower bounds beyond), which pick where coal is asked.
         """
         dense = resampling(len(path), CHECK_SUBSTEPS) @ path
         every = CHECK_SUBSTEPS // SUBSTEPS  # dense points per interval of the coarse points
         coarse = dense[::every]
         c = self._clearance
-        closed = self.columns.contacts(
-            coarse, np.full((len(coarse), len(self.columns.first)), c + CHECK_BAND_M)
-        ).distance
-        if any(kind.any() and closed[:, kind].min() > c + CHECK_BAND_M for kind in self._kinds):
+        if closed is None:
+            closed = self.columns.contacts(
+                coarse, np.full((len(coarse), len(self.columns.first)), c + CHECK_BAND_M)
+            ).distance
+        if self.columns.bounded and any(
+            kind.any() and closed[:, kind].min() > c + CHECK_BAND_M for kind in self._kinds
+        ):
             closed = self.columns.contacts(coarse).distance  # all far: the least one exact
         lowest = np.minimum(closed[1:], closed[:-1]) - 0.5 * self.columns.motion(coarse)
         near = np.full(closed.shape[1], -np.inf)  # (Q,) the distance up to which coal is asked
         for kind in self._kinds:
             if kind.any():
                 near[kind] = max(c, float(closed[:, kind].min())) + CHECK_BAND_M
-        asked = np.zeros((len(dense), closed.shape[1]), dtype=bool)
-        for i, q in zip(*np.nonzero(lowest <= near), strict=True):
-            asked[i * every : (i + 1) * every + 1, q] = True
+        asked = _interval_points(lowest <= near, every)
         points = np.flatnonzero(asked.any(axis=1))
         at = self.columns.contacts(dense[points], np.where(asked[points], near, -np.inf)).distance
         asked[points] &= at <= near
@@ -542,17 +607,19 @@ class PathCheck:
             )
         return out[0], out[1]
 
-    def report(self, asked: AskedClearance, path: np.ndarray) -> tuple[dict[str, object], bool]:
+    def report(
+        self, asked: AskedClearance, path: np.ndarray, closed: np.ndarray | None = None
+    ) -> tuple[dict[str, object], bool]:
         """The clearance keys of a movement ``path`` (J, n) rad and whether it keeps ``asked``.
 
         The keys: what was asked (:meth:`AskedClearance.to_dict`), ``min_clearance_m`` and
         ``min_clearance_at``, ``min_self_clearance_m`` and ``min_self_clearance_at`` (None for a
-        kind without pairs), by :meth:`nearest`.
+        kind without pairs), by :meth:`nearest` (``closed`` its rows' closed forms or None).
         """
         keys: dict[str, object] = asked.to_dict()
         clear = True
         kinds = ("min_clearance", "min_self_clearance")
-        for name, found in zip(kinds, self.nearest(path), strict=True):
+        for name, found in zip(kinds, self.nearest(path, closed), strict=True):
             keys[f"{name}_m"] = None if found is None else found.distance_m
             keys[f"{name}_at"] = None if found is None else found.to_dict()
             clear = clear and (found is None or found.distance_m >= asked.clearance_m)
@@ -566,12 +633,14 @@ def require_clear(
     q0: np.ndarray,
     target: np.ndarray,
     what: str = "target",
+    columns: PairColumns | None = None,
 ) -> None:
     """Refuse at once a target or a start nearer than the clearance to an obstacle.
 
     The target point (the tip frame's, which its capsules hold) nearer than the clearance to
     an obstacle, or inside it, cannot be reached with it; neither can a start posture ``q0``
     (n,) rad whose capsules come nearer (to an obstacle or, by a self pair, to the body).
+    ``columns`` the :class:`PairColumns` of these (made once per scene), or None.
 
     Raises
     ------
@@ -589,7 +658,7 @@ def require_clear(
                 f"a target at least the clearance {c} m from every obstacle ({ob.name} is "
                 f"{d:.4f} m away{', it is inside' if d < 0 else ''})",
             )
-    columns = PairColumns(kinematics, asked, self_pairs)
+    columns = columns or PairColumns(kinematics, asked, self_pairs)
     dist = columns.contacts(np.asarray(q0, dtype=float)[None, :]).distance[0]
     if dist.size and dist.min() < c:
         link, other = columns.names(int(np.argmin(dist)))
