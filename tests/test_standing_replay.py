@@ -59,8 +59,46 @@ def test_a_standing_robot_stays_up_and_presses_at_its_com(talos):
     np.testing.assert_allclose(result.zmp[-5:], result.com[-5:], atol=3e-4)
     weight = pin.computeTotalMass(FullRobot(talos).model) * 9.81  # pinocchio's masses
     np.testing.assert_allclose(result.foot_force[-1].sum(), weight, rtol=1e-3)
-    # against the plan (rigid legs): the servos' deflection only
-    assert m["zmp_max_error_m"] < 0.01, m
+    # against the plan (rigid legs): the legs' servos carry the whole robot's inverse
+    # dynamics (feet fixed), so they hardly deflect (without it: the pelvis tilted 2.9 mrad
+    # under the weight, the ZMP 1.8 mm off)
+    assert m["max_base_tilt_rad"] < 5e-4 and m["zmp_max_error_m"] < 1e-3, m
+
+
+def test_the_legs_feedforward_is_the_whole_bodys_inverse_dynamics(talos):
+    """The legs' torques and the soles' forces make pinocchio's forward dynamics (``aba``,
+    free-flyer root) move the chain as planned with the pelvis still."""
+    from primopt.robot.standing import contact_forces, leg_feedforward, legs, sole_points
+
+    support, robot = standing_support(talos), FullRobot(talos)
+    names, soles = legs(robot, support.feet), sole_points(talos, robot, support)
+    move = tiny_reach(talos, 0.15, 0.4, 0.0, rate=10.0)
+    k = 1  # a quarter in: moving and accelerating, every sole pressed
+    tau_legs = leg_feedforward(robot, talos, soles, names, move)[k]
+    model, data = robot.model, robot.data
+    index = {n: model.joints[model.getJointId(n)].idx_v for n in (*names, *talos.joint_names)}
+    rows, legs_v = [index[n] for n in talos.joint_names], [index[n] for n in names]
+    q_full = robot.configuration(move.q[k])
+    v, a = np.zeros(model.nv), np.zeros(model.nv)
+    v[rows], a[rows] = move.qd[k], move.qdd[k]
+    assert np.abs(move.qdd[k]).max() > 1.0
+    # the chain's own feed-forward and the locked joints' holding torques are rnea's (no
+    # foot hangs from them), the legs' the tested ones, the free flyer unactuated
+    tau = np.array(pin.rnea(model, data, q_full, v, a))
+    base_wrench = tau[:6].copy()
+    tau[:6], tau[legs_v] = 0.0, tau_legs
+    external = [pin.Force.Zero() for _ in range(model.njoints)]
+    forces = contact_forces(robot, soles, q_full, base_wrench)
+    points = [(foot, p) for foot, pts in soles.items() for p in pts]
+    pin.framesForwardKinematics(model, data, q_full)
+    for (foot, p), (_, force) in zip(points, forces, strict=True):
+        frame = model.frames[model.getFrameId(foot)]
+        world = data.oMf[model.getFrameId(foot)].act(p)
+        at_origin = pin.Force(force, np.cross(world, force))  # world frame, about its origin
+        external[frame.parentJoint] += data.oMi[frame.parentJoint].actInv(at_origin)
+    assert min(f[2] for _, f in forces) >= 0 and max(f[2] for _, f in forces) > 0
+    accel = pin.aba(model, data, q_full, v, tau, external)
+    np.testing.assert_allclose(accel, a, atol=1e-8)  # the pelvis still, the legs held
 
 
 def test_a_replay_fails_naming_what_broke():

@@ -14,13 +14,15 @@ replay lets the robot stand for itself. The URDF in MuJoCo (:func:`floating_mode
   boxes, G1's contact spheres), touching a ground plane with friction ``FRICTION`` and
   stiffness ``CONTACT_STIFFNESS``, MuJoCo's no-slip pass removing the soft contacts' creep
   (``NOSLIP_ITERATIONS``);
-- the chain's joints driven by torque motors: joint-space PD on the plan plus the plan's
-  inverse dynamics as feed-forward, ``tau = tau_ff + Kp e + Kd de``. ``tau_ff`` is
-  pinocchio's ``rnea`` on the whole URDF with the pelvis still (the plan's own assumption,
-  :class:`primopt.balance.check.FullRobot`); the gains are the ``pd`` replay's
+- the whole robot's inverse dynamics with the feet fixed as feed-forward, plus PD. The
+  chain's joints are driven by torque motors, ``tau = tau_ff + Kp e + Kd de``: ``tau_ff``
+  is pinocchio's ``rnea`` on the whole URDF with the pelvis still (the plan's own
+  assumption, :class:`primopt.balance.check.FullRobot`); the gains are the ``pd`` replay's
   (:mod:`primopt.robot.replay`: bandwidth w on the diagonal of the chain's inertia),
   evaluated every physics step on set points interpolated between the control samples.
-  Computed torque with the fixed-base model is not used: the base is not fixed.
+  The legs' servos add the legs' torques of the same inverse dynamics
+  (:func:`leg_feedforward`: the ground's wrench on the soles' contact points,
+  :func:`contact_forces`), their set points shifted by it.
 
 The physics step is the ``pd`` replay's rule, shortened so that the stiffest leg servo is
 integrated stably (:func:`standing_step`).
@@ -339,6 +341,74 @@ def feedforward(robot: FullRobot, arm: ArmModel, trajectory: Trajectory) -> np.n
     return np.array(out) + np.asarray(trajectory.qd) * arm.damping
 
 
+def contact_forces(
+    robot: FullRobot, soles: dict[str, np.ndarray], q_full: np.ndarray, base_wrench: np.ndarray
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The ground's forces on the sole points that make ``base_wrench``: (J_p, f_p) per point.
+
+    ``soles`` foot link -> its points on the ground (P, 3) m in the link's frame
+    (:func:`sole_points`); ``base_wrench`` (6,) the free flyer's generalised force of
+    ``rnea`` at ``q_full`` (the pelvis still, its frame the world's). The forces f_p (3,) N,
+    world axes, are the smallest (least squares) with ``sum_p J_p,base' f_p`` that wrench:
+    the distribution of equal stiff springs under a rigid robot (the soles' contacts); a
+    point that would pull (a negative normal force, the ground's normal the world's z)
+    lifts off, and the others carry the wrench without it (one at a time, the most
+    pulling first). J_p (3, nv) is the point's translation Jacobian (world axes).
+    """
+    model, data = robot.model, robot.data
+    pin.computeJointJacobians(model, data, q_full)
+    pin.updateFramePlacements(model, data)
+    jacobians = []
+    for foot, points in soles.items():
+        frame = model.getFrameId(foot)
+        placement = data.oMf[frame]
+        jac = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)
+        for p in points:
+            arm_ = np.asarray(placement.rotation) @ p  # the point from the frame's origin
+            jacobians.append(jac[:3] - pin.skew(arm_) @ jac[3:])
+    on = np.ones(len(jacobians), dtype=bool)
+    forces = np.zeros((len(jacobians), 3))
+    while True:  # a point the least squares would pull on lifts off: solve without it
+        stacked = np.vstack([jacobians[i][:, :6] for i in np.flatnonzero(on)])  # (3 P', 6)
+        forces[on] = np.linalg.lstsq(stacked.T, base_wrench, rcond=None)[0].reshape(-1, 3)
+        pulled = on & (forces[:, 2] < 0)
+        if not pulled.any() or on.sum() <= 3:
+            break
+        lowest = np.flatnonzero(pulled)[np.argmin(forces[pulled, 2])]
+        on[lowest], forces[lowest] = False, 0.0
+    return list(zip(jacobians, forces, strict=True))
+
+
+def leg_feedforward(
+    robot: FullRobot,
+    arm: ArmModel,
+    soles: dict[str, np.ndarray],
+    leg_names: tuple[str, ...],
+    trajectory: Trajectory,
+) -> np.ndarray:
+    """The legs' torques (N + 1, L) N*m of the whole robot's inverse dynamics, feet fixed.
+
+    The floating base's equations with the pelvis still, ``M a + h = S' tau + sum_p J_p' f_p``:
+    ``rnea`` on the whole URDF gives M a + h; its free-flyer rows are met by the ground's
+    forces on the sole points (:func:`contact_forces`), and the legs' joints ``leg_names``
+    carry the rest, ``tau_legs = (M a + h)_legs - sum_p J_p,legs' f_p``. (The chain's rows
+    need no contact term: no foot hangs from them; they are :func:`feedforward`'s.)
+    """
+    model = robot.model
+    rows = [model.joints[model.getJointId(name)].idx_v for name in arm.joint_names]
+    legs_v = [model.joints[model.getJointId(name)].idx_v for name in leg_names]
+    v, a = np.zeros(model.nv), np.zeros(model.nv)
+    out = []
+    for q, qd, qdd in zip(trajectory.q, trajectory.qd, trajectory.qdd, strict=True):
+        v[rows], a[rows] = qd, qdd
+        q_full = robot.configuration(q)
+        tau = np.array(pin.rnea(model, robot.data, q_full, v, a))
+        for jac, force in contact_forces(robot, soles, q_full, tau[:6]):
+            tau -= jac.T @ force
+        out.append(tau[legs_v])
+    return np.array(out)
+
+
 def ground_reaction(
     model: mujoco.MjModel, data: mujoco.MjData, soles: dict[str, list[int]]
 ) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
@@ -422,6 +492,17 @@ def replay_standing(
     t = np.asarray(trajectory.t, dtype=float)
     q_ref, qd_ref = np.asarray(trajectory.q), np.asarray(trajectory.qd)
     tau_ff = feedforward(robot, arm, trajectory)
+    leg_names = tuple(standing.legs)
+    soles = sole_points(arm, robot, support)
+    leg_ff = leg_feedforward(robot, arm, soles, leg_names, trajectory)
+    hold = np.array(list(standing.legs.values()))
+    leg_effort = np.array(
+        [
+            robot.model.effortLimit[robot.model.joints[robot.model.getJointId(j)].idx_v]
+            for j in leg_names
+        ]
+    )
+    leg_effort[~(leg_effort > 0)] = np.inf
     world = dataclasses.replace(support, origin=np.zeros(3), axes=np.eye(3))
     gravity = gravity_arm(arm)
     w = 2 * math.pi * bandwidth
@@ -444,7 +525,7 @@ def replay_standing(
     for name, value in standing.legs.items():
         data.qpos[model.joint(name).qposadr[0]] = value
     data.qpos[qa] = q_ref[0]
-    data.ctrl[servos] = list(standing.legs.values())
+    data.ctrl[servos] = hold + leg_ff[0] / LEG_STIFFNESS
     up_pelvis = rotation.T @ np.array([0.0, 0.0, 1.0])  # the planned up, in the pelvis
     mujoco.mj_forward(model, data)
     legs_v = [int(model.joint(name).dofadr[0]) for name in standing.legs]
@@ -452,15 +533,22 @@ def replay_standing(
     model.opt.timestep = h
     substeps = round(period / h)
 
-    def step(target: np.ndarray, speed: np.ndarray, ff: np.ndarray) -> np.ndarray:
+    legs_q = np.array([model.joint(name).qposadr[0] for name in leg_names])
+
+    def step(target: np.ndarray, speed: np.ndarray, ff: np.ndarray, leg: np.ndarray) -> bool:
+        """One physics step; whether a motor or a leg servo clipped its command."""
         tau = ff + kp * (target - data.qpos[qa]) + kd * (speed - data.qvel[va])
         data.ctrl[motors] = tau
+        # the legs' servos hold their posture plus the inverse dynamics' torque (the set
+        # point shifted by it: k (hold + leg / k - q) = leg + k (hold - q), clipped)
+        data.ctrl[servos] = hold + leg / LEG_STIFFNESS
+        servo = LEG_STIFFNESS * (data.ctrl[servos] - data.qpos[legs_q])
         mujoco.mj_step(model, data)
-        return tau
+        return bool((np.abs(tau) > effort).any() or (np.abs(servo) > leg_effort).any())
 
     settle = max(1, math.ceil(SETTLE_S / h - 1e-9))
     for _ in range(settle):
-        step(q_ref[0], np.zeros(arm.n), tau_ff[0])
+        step(q_ref[0], np.zeros(arm.n), tau_ff[0], leg_ff[0])
     mujoco.mj_forward(model, data)
     sole_centre = {f: data.geom_xpos[standing.soles[f]].mean(axis=0).copy() for f in feet}
     foot_ups = {f: data.xmat[model.body(f).id].reshape(3, 3).T[:, 2].copy() for f in feet}
@@ -498,11 +586,12 @@ def replay_standing(
         targets = (1 - x) * q_ref[k] + x * q_ref[k + 1]
         speeds = (1 - x) * qd_ref[k] + x * qd_ref[k + 1]
         ffs = (1 - x) * tau_ff[k] + x * tau_ff[k + 1]
+        legs_ff = (1 - x) * leg_ff[k] + x * leg_ff[k + 1]
         for i in range(substeps):
-            tau = step(targets[i], speeds[i], ffs[i])
+            saturated[k] |= step(targets[i], speeds[i], ffs[i], legs_ff[i])
             if i == 0:
-                command[k], applied[k] = tau, np.clip(tau, -effort, effort)
-            saturated[k] |= bool((np.abs(tau) > effort).any())
+                command[k] = data.ctrl[motors]
+                applied[k] = np.clip(command[k], -effort, effort)
         diverged = not_finite(data, t[k + 1])
         if diverged is not None:
             done = k + 1
