@@ -22,7 +22,6 @@ from primopt.balance.check import (
     FullRobot,
     balance_report,
     executed_path,
-    rate_matrix,
     zmp,
     zmp_path,
 )
@@ -365,7 +364,10 @@ def talos_balance(talos):
 
 
 def test_the_zmp_rows_jacobian_is_the_finite_differences(talos, talos_balance):
-    """The ZMP rows linear in the weights: their A against central differences of the margins."""
+    """The ZMP rows linear in the weights: their A against central differences of the margins.
+
+    At the check's points of the spline through the samples (its angles and rates linear in
+    the samples, so in the weights)."""
     rng = np.random.default_rng(5)
     samples, k, duration = 7, 3, 0.8
     start = talos.rest_posture + rng.uniform(-0.1, 0.1, (samples, talos.n))
@@ -380,7 +382,8 @@ def test_the_zmp_rows_jacobian_is_the_finite_differences(talos, talos_balance):
     numeric = np.column_stack(
         [(margins(x + step * e) - margins(x - step * e)) / (2 * step) for e in np.eye(k)]
     )
-    assert a.shape == (samples * talos_balance.rows.rows, k) and np.abs(numeric).max() > 1e-2
+    points = 32 * (samples - 1) + 1  # the check's grid on the spline through the samples
+    assert a.shape == (points * talos_balance.rows.rows, k) and np.abs(numeric).max() > 1e-2
     np.testing.assert_allclose(a, numeric, atol=1e-6 * np.abs(numeric).max())
     # rows met exactly at x where the margins are the asked one: lower = A x - (m(x) - M)
     np.testing.assert_allclose(a @ x - lower, margins(x) - 0.02, atol=1e-12)
@@ -388,21 +391,22 @@ def test_the_zmp_rows_jacobian_is_the_finite_differences(talos, talos_balance):
 
 
 def test_the_zmp_rows_values_are_the_checks(talos, talos_balance):
-    """The rows' ZMP of a sampled movement is check.py's (pinocchio's rnea) at the same rates.
+    """The rows' ZMP of a sampled movement is check.py's (pinocchio's rnea) on its spline.
 
-    The samples' second-order finite differences (``rate_matrix``); the check itself judges
-    the executed spline between them (the test below).
+    Rows at the points of the spline export executes (linear maps of the samples): where
+    export does not repair it, the check's own grid, so the rows' least margin is its.
     """
     rng = np.random.default_rng(6)
     t = np.linspace(0.0, 0.6, 9)
     q = talos.rest_posture + 0.4 * np.sin(3 * t)[:, None] * rng.uniform(-1, 1, talos.n)
+    assert JointPath(t, q, talos.lower, talos.upper).repaired == {}
     robot, support = talos_balance.robot, talos_balance.support
-    qd = rate_matrix(len(t)) @ q / (t[1] - t[0])
-    qdd = rate_matrix(len(t)) @ qd / (t[1] - t[0])
-    margins = support.margin(zmp_path(robot, support, q, qd, qdd))
+    _, *executed = executed_path(talos, t, q)
+    margins = support.margin(zmp_path(robot, support, *executed))
     rows = talos_balance.zmp_values(q, 0.6)
     np.testing.assert_allclose(rows.min(axis=1), margins, atol=1e-9)
     report = talos_balance.report(t, q)
+    assert rows.min() == pytest.approx(report.zmp_margin_m, abs=1e-12)
     assert report.zmp_margin_m != pytest.approx(report.com_margin_m, abs=1e-3)  # it moves
 
 
@@ -417,9 +421,10 @@ def test_the_ipopt_zmp_rows_hessian_is_casadis(talos, talos_balance):
     phi = rng.uniform(-0.2, 0.2, (k, talos.n, samples))  # the NLP's layout (K, n, J)
     start = ca.DM(talos.rest_posture[:, None] + rng.uniform(-0.1, 0.1, (talos.n, samples)))
     x, duration = ca.MX.sym("x", k), ca.MX.sym("T")
-    lam = ca.MX.sym("lam", talos_balance.rows.rows * samples)
+    points = talos_balance.reach_maps(samples).shape[1]
+    lam = ca.MX.sym("lam", talos_balance.rows.rows * points)
     q = start + ca.horzcat(*[ca.DM(phi[:, :, j].T) @ x for j in range(samples)])
-    rows = ca.vec(talos_balance.zmp_margins(q, duration))
+    rows = ca.vec(talos_balance.reach_zmp_margins(q, duration))
     structured = _zmp_hessian(talos_balance, q, duration, phi, lam)
     ours = ca.Function("ours", [x, duration, lam], [structured])
     theirs = ca.Function("theirs", [x, duration, lam], [ca.hessian(ca.dot(lam, rows), x)[0]])
@@ -448,11 +453,9 @@ def test_a_reach_with_its_duration_keeps_the_zmp_margin(whole_body_primitives, t
     kept = reacher.solve(q0, target, duration=1.0)
     assert com_only.status == "ok" and kept.status == "ok", (com_only.status, kept.status)
     assert com_only.balance["zmp_margin_m"] < margin - 1e-3  # the ZMP rows have work to do
-    # the rows hold the margin at the samples (their finite-difference rates); the check
-    # judges the executed spline between them, where the ZMP may come a little nearer
-    rows = reacher.balance.zmp_values(kept.q, 1.0)
-    assert rows.min() >= margin - 1e-5
-    assert kept.balance["zmp_margin_m"] >= 0.0 and kept.balance["zmp_margin_m"] > margin - 2e-3
+    # the rows hold the margin on the spline export executes, the check's grid: the check
+    # (pinocchio, on the spline export repairs where it crosses a limit) keeps it
+    assert kept.balance["zmp_margin_m"] >= margin - 1e-5
     assert kept.balance["com_margin_m"] >= margin - 1e-6 and kept.final_error_m <= 1e-4
     t = np.linspace(0.0, 1.0, len(kept.q))
     assert kept.balance == reacher.balance.report(t, kept.q).to_dict()  # pinocchio's check

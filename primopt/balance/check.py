@@ -148,16 +148,6 @@ def com_margin(robot: FullRobot, support: SupportPolygon, q: np.ndarray) -> floa
     return float(support.margin(support.ground(com)[:, :2]).min())
 
 
-def rate_matrix(count: int) -> np.ndarray:
-    """The ZMP rows' finite differences (count, count) at unit spacing: ``D q / h`` is q's rate.
-
-    Second order, one-sided at the ends (numpy's ``gradient``, ``edge_order=2``), for
-    ``count`` >= 3 samples ``h`` s apart. Not what the check judges (the executed spline,
-    :func:`executed_path`): applied twice they cannot see a mode alternating between samples.
-    """
-    return np.gradient(np.eye(count), axis=0, edge_order=2)
-
-
 def zmp_path(
     robot: FullRobot, support: SupportPolygon, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
 ) -> np.ndarray:

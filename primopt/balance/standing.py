@@ -22,18 +22,20 @@ from primopt.balance.check import (
     FullRobot,
     balance_report,
     com_margin,
-    rate_matrix,
 )
 from primopt.balance.reachable import BalancedReach
 from primopt.balance.rows import BalanceRows, linearised
 from primopt.balance.support import support_polygon
 from primopt.errors import InputError
-from primopt.jointpath import dense_maps
+from primopt.jointpath import DENSE_PER_INTERVAL, dense_maps
 
 #: Points of the OCP's ZMP and joint-limit rows between two consecutive samples, on the
 #: spline export executes (:meth:`StandingBalance.spline_path`); the check judges
 #: :data:`primopt.jointpath.DENSE_PER_INTERVAL` of them.
 SPLINE_ROWS_PER_INTERVAL = 4
+#: Points of the reach's ZMP rows between two consecutive samples, on the same spline: the
+#: check's own grid, so that rows that hold are the check's margin.
+REACH_ROWS_PER_INTERVAL = DENSE_PER_INTERVAL
 
 
 class StandingBalance:
@@ -56,6 +58,7 @@ class StandingBalance:
         self.rows = BalanceRows(arm, self.support)
         self.robot = FullRobot(arm)
         self._reach: BalancedReach | None = None
+        self._reach_maps: dict[int, np.ndarray] = {}
 
     def require_reachable(self, target: np.ndarray, seeds: np.ndarray) -> None:
         """Refuse (InputError) a ``target`` (3,) m that no balanced posture reaches.
@@ -72,16 +75,6 @@ class StandingBalance:
         """The balance of the movement ``q`` (J, n) rad at times ``t`` (J,) s (pinocchio)."""
         return balance_report(self.robot, self.support, t, q, self.margin)
 
-    def zmp_margins(self, q: ca.MX, duration: ca.MX) -> ca.MX:
-        """The ZMP margins (E, P) m of the postures ``q`` (n, P) rad, equally spaced in time.
-
-        The postures span [0, ``duration``] s; their velocities and accelerations are the
-        check's finite differences of them (:func:`primopt.balance.check.rate_matrix`): where
-        the postures are the movement's samples, the ZMP the check computes.
-        """
-        qd, qdd = self.symbolic_rates(q, duration)
-        return self.rows.zmp_margins.map(int(q.shape[1]))(q, qd, qdd)
-
     @staticmethod
     def spline_path(
         samples: ca.MX, duration: ca.MX, per_interval: int = SPLINE_ROWS_PER_INTERVAL
@@ -94,9 +87,7 @@ class StandingBalance:
         :class:`~primopt.jointpath.JointPath`, which is what export executes while its
         spline keeps the position limits.
         """
-        _, maps = dense_maps(int(samples.shape[1]), per_interval)
-        q, dq, d2q = (samples @ ca.DM(m.T) for m in maps)
-        return q, dq / duration, d2q / duration**2
+        return linear_path(samples, duration, dense_maps(int(samples.shape[1]), per_interval)[1])
 
     def spline_zmp_margins(self, samples: ca.MX, duration: ca.MX) -> tuple[ca.MX, ca.MX]:
         """The ZMP margins (E, P) m along the spline of ``samples`` (n, J) rad, and its q (n, P).
@@ -107,31 +98,44 @@ class StandingBalance:
         q, qd, qdd = self.spline_path(samples, duration)
         return self.rows.zmp_margins.map(int(q.shape[1]))(q, qd, qdd), q
 
-    @staticmethod
-    def symbolic_rates(q: ca.MX, duration: ca.MX) -> tuple[ca.MX, ca.MX]:
-        """The check's finite-difference velocities and accelerations (n, P) of ``q`` (n, P).
+    def reach_zmp_margins(
+        self, samples: ca.MX, duration: ca.MX, maps: list[ca.MX] | None = None
+    ) -> ca.MX:
+        """The ZMP margins (E, P) m of the reach's rows: samples (n, J) rad over ``duration`` s.
 
-        The postures equally spaced over [0, ``duration``] s (rad/s, rad/s^2).
+        At the points of :meth:`reach_maps` on the spline through the samples; ``maps`` those
+        three (P, J) matrices as CasADi symbols (an NLP's parameters), or None: the constants.
         """
-        count = int(q.shape[1])
-        step = duration / (count - 1)
-        rates = ca.sparsify(ca.DM(rate_matrix(count).T))  # banded: sparse rows
-        qd = q @ rates / step
-        return qd, qd @ rates / step
+        maps = self.reach_maps(int(samples.shape[1])) if maps is None else maps
+        path = linear_path(samples, duration, maps)
+        return self.rows.zmp_margins.map(int(path[0].shape[1]))(*path)
 
-    def rates(self, q: np.ndarray, duration: float) -> tuple[np.ndarray, np.ndarray]:
-        """Velocities (J, n) rad/s and accelerations (J, n) rad/s^2 of postures ``q`` (J, n).
+    def reach_maps(self, count: int) -> np.ndarray:
+        """The reach's ZMP row points as linear maps (3, P, ``count``) of its samples.
 
-        The postures equally spaced over ``duration`` s; the check's finite differences
-        (:func:`primopt.balance.check.rate_matrix`).
+        ``maps[d] @ q`` is the d-th phase derivative, at the P points, of the spline export
+        executes through samples q (``count``, n) (:func:`primopt.jointpath.dense_maps`,
+        :data:`REACH_ROWS_PER_INTERVAL` points between consecutive samples); the same
+        matrices at every duration.
         """
-        rates = _rates(len(q), duration)
-        qd = rates @ q
-        return qd, rates @ qd
+        if count not in self._reach_maps:
+            self._reach_maps[count] = dense_maps(count, REACH_ROWS_PER_INTERVAL)[1]
+        return self._reach_maps[count]
+
+    def spline_states(self, q: np.ndarray, duration: float) -> tuple[np.ndarray, ...]:
+        """The spline of samples ``q`` (J, n) rad over ``duration`` s at the reach's row points.
+
+        Its angles, velocities and accelerations (P, n) rad, rad/s, rad/s^2
+        (:meth:`reach_maps`).
+        """
+        return tuple(m @ q / duration**d for d, m in enumerate(self.reach_maps(len(q))))
 
     def zmp_values(self, q: np.ndarray, duration: float) -> np.ndarray:
-        """The ZMP margins (J, E) m of the movement ``q`` (J, n) rad over ``duration`` s."""
-        return self.rows.zmp_values(q, *self.rates(q, duration), jacobian=False)[0]
+        """The ZMP margins (P, E) m of the movement ``q`` (J, n) rad over ``duration`` s.
+
+        Along the spline export executes, at the reach's row points (:meth:`spline_states`).
+        """
+        return self.rows.zmp_values(*self.spline_states(q, duration), jacobian=False)[0]
 
     def zmp_linear_rows(
         self, q: np.ndarray, phi: np.ndarray, x: np.ndarray, duration: float
@@ -139,14 +143,14 @@ class StandingBalance:
         """The ZMP margins >= the margin linearised at weights ``x`` (K,): (A, lower, upper).
 
         ``q`` (J, n) rad the movement's samples at x over ``duration`` s, ``phi`` (J, n, K)
-        their derivatives wrt the weights (q linear in them, so its finite-difference
-        velocities and accelerations too); rows at every sample (A (E J, K)), upper infinite.
+        their derivatives wrt the weights; rows at the reach's points of the spline through
+        the samples (:meth:`spline_states`: linear in the samples, so in the weights;
+        A (E P, K), point after point), upper infinite.
         """
-        qd, qdd = self.rates(q, duration)
-        rates = _rates(len(q), duration)
-        phi_d = np.einsum("ij,jnk->ink", rates, phi)
-        state = np.concatenate([phi, phi_d, np.einsum("ij,jnk->ink", rates, phi_d)], axis=1)
-        return linearised(*self.rows.zmp_values(q, qd, qdd), state, x, self.margin)
+        maps = self.reach_maps(len(q))
+        state = [np.einsum("pj,jnk->pnk", m, phi) / duration**d for d, m in enumerate(maps)]
+        values = self.rows.zmp_values(*self.spline_states(q, duration))
+        return linearised(*values, np.concatenate(state, axis=1), x, self.margin)
 
     def check_start(self, q0: np.ndarray, name: str = "q0") -> None:
         """Refuse (InputError) a start posture ``q0`` (n,) rad whose CoM is below the margin."""
@@ -160,6 +164,11 @@ class StandingBalance:
             )
 
 
-def _rates(count: int, duration: float) -> np.ndarray:
-    """The finite differences (count, count) of ``count`` samples over ``duration`` s, /s."""
-    return rate_matrix(count) * ((count - 1) / duration)
+def linear_path(samples: ca.MX, duration: ca.MX, maps: object) -> tuple[ca.MX, ...]:
+    """The path of ``samples`` (n, J) rad at points ``maps`` (3 matrices (P, J)) of derivatives.
+
+    ``maps[d] @ q`` the d-th phase derivative at the P points (NumPy or CasADi matrices). Its
+    angles, velocities and accelerations (n, P) rad, rad/s, rad/s^2 over ``duration`` s.
+    """
+    matrices = [ca.DM(m) if isinstance(m, np.ndarray) else m for m in maps]
+    return tuple(samples @ m.T / duration**d for d, m in enumerate(matrices))

@@ -8,9 +8,10 @@ to rest 3..J-2 and J), ``lower <= A alpha <= upper`` (n rows a sample, linear in
 and, when the NLP is built for an asked end orientation of the hand, its terminal rows
 c_o(q_J) = 0 (:mod:`primopt.reach.orientation`; the asked orientation a parameter of each
 query) and, when it is built for a standing robot's balance, the CoM margins at the samples
-2..J, ``m(q_j) >= M``, and the ZMP margins at every sample over the query's duration (a
-parameter), ``m_z(q_j, qd_j, qdd_j) >= M`` with the check's finite-difference rates
-(:mod:`primopt.balance.rows`, :mod:`primopt.balance.standing`; nonlinear rows with their
+2..J, ``m(q_j) >= M``, and the ZMP margins over the query's duration (a parameter),
+``m_z(q_p, qd_p, qdd_p) >= M`` at the points of the spline export executes through the
+samples (the check's grid; its angles and rates linear in the samples,
+:mod:`primopt.balance.rows`, :mod:`primopt.balance.standing`; nonlinear rows with their
 exact Hessian; a query without a duration leaves the ZMP rows unbounded). Ipopt solves it
 with its exact Hessian; what makes it fast (measured in docs/reach.md) leaves the problem as
 it is:
@@ -51,9 +52,8 @@ import numpy as np
 
 from primopt import codegen
 from primopt.arm import ArmModel
-from primopt.balance.check import rate_matrix
 from primopt.balance.rows import BalanceRows
-from primopt.balance.standing import StandingBalance
+from primopt.balance.standing import StandingBalance, linear_path
 from primopt.errors import InputError
 from primopt.reach.objective import ReachObjective
 from primopt.reach.orientation import OrientationRows
@@ -157,14 +157,22 @@ class ReachNLP:
         lam_b = ca.MX.sym("lam_b", 0)
         if balance is not None:  # after the terminal rows: the CoM margins of samples 2..J
             rows_b, com = balance.rows, balance.rows.rows * (j - 1)
-            self._balance = (com, rows_b.rows * j, balance.margin)  # then the ZMP's of 1..J
-            lam_b = ca.MX.sym("lam_b", com + rows_b.rows * j)
+            maps = balance.reach_maps(j)  # then the ZMP's on the spline
+            points = maps.shape[1]
+            self._balance = (com, rows_b.rows * points, balance.margin)
+            lam_b = ca.MX.sym("lam_b", com + rows_b.rows * points)
             duration = ca.MX.sym("duration")
+            # the spline's maps (3, P, J) a parameter: as constants they made the generated
+            # C of the NLP tens of MB (the Hessian's per-point bases)
+            spline = ca.MX.sym("spline", maps.size)
+            self._spline = maps.transpose(0, 2, 1).ravel()  # each (P, J) column-major
+            size = points * j
+            matrices = [ca.reshape(spline[d * size : (d + 1) * size], points, j) for d in range(3)]
             terminal.append(ca.vec(rows_b.margins.map(j - 1)(q[:, 1:])))
-            terminal.append(ca.vec(balance.zmp_margins(q, duration)))
+            terminal.append(ca.vec(balance.reach_zmp_margins(q, duration, matrices)))
             hess += _balance_hessian(rows_b, q[:, 1:], phi[:, :, 1:], lam_b[:com])
-            hess += _zmp_hessian(balance, q, duration, phi, lam_b[com:])
-            par = ca.vertcat(par, duration)  # the query's duration (s) last
+            hess += _zmp_hessian(balance, q, duration, phi, lam_b[com:], matrices)
+            par = ca.vertcat(par, duration, spline)  # the query's duration (s), the maps last
         self._sizes = sorted({min(size, n_rows) for size in SLOTS} | {n_rows})
         opts = {
             "ipopt.print_level": 0,
@@ -221,7 +229,7 @@ class ReachNLP:
             par = np.concatenate([par, pose])
         com, zmp, margin = self._balance
         if com:
-            par = np.concatenate([par, [1.0 if duration is None else duration]])
+            par = np.concatenate([par, [1.0 if duration is None else duration], self._spline])
         working = self._near(rows, lower, upper, x0, SCREEN_RAD)
         end = np.zeros((3 if self.exact_target else 0) + self.orientation_rows)
         zmp_lower = -np.inf if duration is None else margin
@@ -291,39 +299,46 @@ def _balance_hessian(rows: BalanceRows, q: ca.MX, phi: np.ndarray, lam: ca.MX) -
 
 
 def _zmp_hessian(
-    balance: StandingBalance, q: ca.MX, duration: ca.MX, phi: np.ndarray, lam: ca.MX
+    balance: StandingBalance,
+    q: ca.MX,
+    duration: ca.MX,
+    phi: np.ndarray,
+    lam: ca.MX,
+    maps: list[ca.MX] | None = None,
 ) -> ca.MX:
-    """Hessian (K, K) wrt alpha of ``lam' m_z`` summed over the J samples of q (n, J).
+    """Hessian (K, K) wrt alpha of ``lam' m_z`` summed over the reach's ZMP row points.
 
-    ``lam`` (E J,) the multipliers, sample after sample; ``duration`` (s) the movement's.
-    Sample j's state s_j = (q_j, qd_j, qdd_j) is linear in alpha: with the unit-spacing
-    finite differences R (:func:`primopt.balance.check.rate_matrix`) and step h,
-    ``d s_j / d alpha = diag(I, I/h, I/h^2) Psi_j``, Psi_j = (Phi_j, sum_i R_ji Phi_i,
-    sum_i (R^2)_ji Phi_i) constant; the step's scaling goes into each sample's (3n, 3n)
-    Hessian wrt s_j.
+    ``q`` (n, J) the samples, ``lam`` (E P,) the multipliers, point after point;
+    ``duration`` (s) the movement's; ``maps`` the three (P, J) matrices M_d of
+    :meth:`~primopt.balance.standing.StandingBalance.reach_maps` (symbols, or None: the
+    constants). Point p's state s_p = (q_p, qd_p, qdd_p) on the spline through the samples
+    is linear in alpha: ``d s_p / d alpha = diag(I, I/T, I/T^2) Psi_p``, Psi_p's blocks
+    ``sum_j (M_d)_pj Phi_j``; the duration's scaling goes into each point's (3n, 3n)
+    Hessian wrt s_p.
     """
     rows = balance.rows
-    n, samples = rows.arm.n, q.shape[1]
-    rates = rate_matrix(samples)
-    phi_j = phi.transpose(2, 1, 0)  # (J, n, K)
-    phi_d = np.einsum("ij,jnk->ink", rates, phi_j)
-    psi = np.concatenate([phi_j, phi_d, np.einsum("ij,jnk->ink", rates, phi_d)], axis=1)
+    n, k, samples = rows.arm.n, phi.shape[0], int(q.shape[1])
+    if maps is None:
+        maps = [ca.DM(m) for m in balance.reach_maps(samples)]
+    points = int(maps[0].shape[0])
+    # Phi_j column-major as row j: (M_d @ stacked)[p] is Psi_p's block d, column-major
+    stacked = ca.DM(phi.transpose(2, 0, 1).reshape(samples, k * n))
+    bases = [ca.reshape((m @ stacked).T, 1, n * k * points) for m in maps]
     qs, qds, qdds = (ca.SX.sym(name, n) for name in ("q", "qd", "qdd"))
-    ls, step = ca.SX.sym("lam", rows.rows), ca.SX.sym("h")
+    ls, time_ = ca.SX.sym("lam", rows.rows), ca.SX.sym("T")
+    flat = [ca.SX.sym(f"psi{d}", 1, n * k) for d in range(3)]
+    basis = ca.vertcat(*[ca.reshape(f, n, k) for f in flat])  # (3n, K)
     state = ca.vertcat(qs, qds, qdds)
     hess = ca.hessian(ca.dot(ls, rows.zmp_margins(qs, qds, qdds)), state)[0]
-    scale = ca.vertcat(ca.SX.ones(n), ca.SX.ones(n) / step, ca.SX.ones(n) / step**2)
-    per_sample = ca.Function(
-        "zmp_margins_hess", [qs, qds, qdds, ls, step], [hess * (scale @ scale.T)]
+    scale = ca.vertcat(ca.SX.ones(n), ca.SX.ones(n) / time_, ca.SX.ones(n) / time_**2)
+    per_point = ca.Function(
+        "zmp_margins_hess",
+        [qs, qds, qdds, ls, time_, *flat],
+        [basis.T @ (hess * (scale @ scale.T)) @ basis],
     )
-    qd, qdd = balance.symbolic_rates(q, duration)
-    h = duration / (samples - 1)
-    blocks = per_sample.map(samples)(q, qd, qdd, ca.reshape(lam, rows.rows, samples), h)
-    total = 0
-    for i in range(samples):
-        basis = ca.DM(psi[i])  # (3n, K)
-        total += basis.T @ blocks[:, i * 3 * n : (i + 1) * 3 * n] @ basis
-    return total
+    summed = per_point.map("zmp_margins_hess_sum", "serial", points, [4], [0])
+    path = linear_path(q, duration, maps)
+    return summed(*path, ca.reshape(lam, rows.rows, points), duration, *bases)
 
 
 #: gcc flags of the compiled NLP functions.

@@ -71,8 +71,9 @@ rounds, join the limit rows of both solvers (:mod:`primopt.reach.clearance`); an
 A standing robot's balance (:attr:`ReachSettings.balance_margin`, :mod:`primopt.balance`):
 the whole robot's CoM margins to its feet's support polygon ``m(q_j) >= M`` at samples
 2..J (a start posture below M is refused) and, for a query with its duration, the
-zero-moment point's ``m_z(q_j, qd_j, qdd_j) >= M`` at every sample (the velocities and
-accelerations the check's finite differences of the samples, linear in the weights). The
+zero-moment point's ``m_z(q_p, qd_p, qdd_p) >= M`` along the spline export executes through
+the samples, at the check's points (:meth:`StandingBalance.reach_maps`: its angles, velocities
+and accelerations linear in the samples, so in the weights). The
 Ipopt path imposes them as nonlinear rows; the Gauss-Newton path as linear rows on the
 weights, the margins linearised at the warm start, then again at the answer while an
 answer's margins fall short or its solve stopped at :data:`ROUND_MAX_ITER` iterations (at
@@ -717,7 +718,7 @@ class Reacher:
         ``clearance`` clearance rows (A, lower) m, or None;
         ``balanced_at`` (K,) the weights at which the balance rows are linearised (with a
         balance; None: without its rows): the CoM rows at samples 2..J and, with a
-        ``duration`` (s), the ZMP rows at every sample.
+        ``duration`` (s), the ZMP rows along the spline through the samples.
         """
         if self.settings.solver != "gn":
             raise InputError("solver", self.settings.solver, "gn (the GN problem's data)")
@@ -1080,7 +1081,7 @@ class Reacher:
     def _rows_margin(self, q: np.ndarray, duration: float | None = None) -> float:
         """How far (m) the balance rows' margins of ``q`` (J, n) rad exceed the asked.
 
-        The CoM's at samples 2..J and, with a ``duration`` (s), the ZMP's at every sample.
+        The CoM's at samples 2..J and, with a ``duration`` (s), the ZMP's along the spline.
         """
         lowest = float(np.array(self.balance.rows.margins.map(len(q) - 1)(q[1:].T)).min())
         if duration is not None:
