@@ -6,8 +6,10 @@ as ``primopt reach --tasks`` answers them): with the ZMP rows on the spline expo
 (:meth:`primopt.balance.standing.StandingBalance.reach_maps`, the default) and with the
 former rows at the samples only, their velocities and accelerations the samples' second-order
 finite differences (``numpy.gradient``, ``edge_order=2``, applied twice). The two alternate
-task by task, each solve timed. Prints one JSON line per task and a summary line (the ratio
-of the median solve times, spline / samples); ``--answers PREFIX`` writes each reacher's
+task by task, each solve timed. Prints one JSON line per task (each answer's status,
+seconds, solver, its ZMP margin by the check along the spline, its CoM margin and its ZMP
+margin at the samples by their finite differences) and a summary line (the ratio of the
+median solve times, spline / samples); ``--answers PREFIX`` writes each reacher's
 answers as ``reach --tasks`` does (``PREFIX_spline.jsonl``, ``PREFIX_samples.jsonl``), for
 ``primopt replay``.
 
@@ -73,18 +75,20 @@ def main() -> None:
             times[name].append(elapsed)
             if files:
                 print(json_line(reply), file=files[name], flush=True)
-            balance = reply.get("balance") or {}
             line[name] = {
                 "status": reply["status"],
                 "s": round(elapsed, 3),
                 "solver": reply.get("solver"),
-                "zmp_margin_mm": None
-                if balance.get("zmp_margin_m") is None
-                else round(1e3 * balance["zmp_margin_m"], 2),
-                "com_margin_mm": None
-                if balance.get("com_margin_m") is None
-                else round(1e3 * balance["com_margin_m"], 2),
+                **{
+                    f"{key}_mm": None if reply.get(f"{key}_m") is None else 1e3 * reply[f"{key}_m"]
+                    for key in ("zmp_margin", "com_margin")
+                },
             }
+            if "q" in reply:  # the ZMP margin at the samples (the former rows' stencil)
+                sampled = reachers["samples"].balance.zmp_values(
+                    np.array(reply["q"]), reply["duration_s"]
+                )
+                line[name]["samples_zmp_margin_mm"] = 1e3 * float(sampled.min())
         print(json.dumps(line), flush=True)
     medians = {name: float(np.median(t)) for name, t in times.items()}
     print(

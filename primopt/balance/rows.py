@@ -18,7 +18,7 @@ wrench on the feet: the total rate of change of every body's momentum minus its 
 normal), angular momentum included (the multibody ZMP, not the cart-table approximation):
 ``z = (-n_2, n_1) / f_3`` in the ground frame, n the moment about the ground's origin; its
 margins ``b - N z >= M`` are the ZMP rows of the optimal-control problem and of the reach
-(:mod:`primopt.balance.standing` gives them the movement's finite-difference rates).
+(:mod:`primopt.balance.standing` gives them the rates of the spline export executes).
 
 May use: casadi, numpy, :mod:`primopt.arm`, :mod:`primopt.balance.support`.
 """
