@@ -57,8 +57,10 @@ import json
 import math
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
+from scene_reachability import shown_reachable  # (a script beside this one)
 
 from primopt.database import read_database
 from primopt.errors import InputError, SolverError
@@ -119,22 +121,33 @@ def scenes_of(bodies: ArmBodies, free, q0: np.ndarray, target: np.ndarray, args)
 def scene_tasks(reacher: Reacher, tasks: list, args) -> Iterator[tuple]:
     """(task index, q0, target, scene name, asked clearance) of every scene of every task.
 
-    The tasks whose free reach is ``ok``, each with its three scenes (:func:`scenes_of`).
+    The tasks whose free reach is ``ok``, each with its three scenes (:func:`scenes_of`),
+    made around the free answer of ``args.scene_reacher`` when set (``--scene-primitives``:
+    the same scenes for primitives of another database), else of ``reacher``.
     """
+    maker = getattr(args, "scene_reacher", None) or reacher
     for i, (q0, target) in enumerate(tasks):
-        free = reacher.solve(q0, target)
+        free = maker.solve(q0, target)
         if free.status != "ok":
             continue
-        for name, scene in scenes_of(reacher.bodies, free, q0, target, args).items():
+        for name, scene in scenes_of(maker.bodies, free, q0, target, args).items():
             yield i, q0, target, name, AskedClearance(load_scene(scene), args.clearance)
 
 
 def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, float]]:
-    """Per scene: answered, ok share, colliding ok answers, least clearance, time ratio."""
+    """Per scene: answered, ok share, colliding ok answers, least clearance, time ratio.
+
+    ``not_ok`` lists the answers not ``ok``: [task, status, solver, final error m]. With
+    ``args.reachable`` (a dict, filled here: ``--reachable``), each answered task's
+    :func:`scene_reachability.shown_reachable` verdict by "task:scene" (reused from it when
+    there, e.g. read from ``--reachable-cache``), and per scene ``shown_reachable``,
+    ``not_shown_reachable``, ``ok_of_reachable`` and ``ok_reachable_share``.
+    """
     rows = {name: {"answered": 0, "refused": 0, "ok": 0, "colliding_ok": 0} for name in SCENES}
     least = {name: [] for name in SCENES}
     times = {name: ([], []) for name in SCENES}
-    for _, q0, target, name, asked in scene_tasks(reacher, tasks, args):
+    verdicts = getattr(args, "reachable", None)
+    for i, q0, target, name, asked in scene_tasks(reacher, tasks, args):
         free_ms, scene_ms = [], []
         try:
             for _ in range(args.repeat):  # the free reach, timed beside the scene's
@@ -154,8 +167,25 @@ def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, flo
             near = result.clearance["min_clearance_m"]
             least[name].append(near)
             rows[name]["colliding_ok"] += int(near < args.clearance)
+        else:
+            missed = [i, result.status, result.solver, result.final_error_m]
+            rows[name].setdefault("not_ok", []).append(missed)
+        if verdicts is not None:
+            key = f"{i}:{name}"
+            if key not in verdicts:
+                verdicts[key] = reachability(reacher, asked, q0, target, args)
+            shown = verdicts[key]["reachable"] or result.status == "ok"
+            rows[name]["shown_reachable"] = rows[name].get("shown_reachable", 0) + shown
+            rows[name]["not_shown_reachable"] = rows[name].get("not_shown_reachable", 0) + (
+                not shown
+            )
+            rows[name]["ok_of_reachable"] = rows[name].get("ok_of_reachable", 0) + (
+                shown and result.status == "ok"
+            )
     for name in SCENES:
         row = rows[name]
+        if row.get("shown_reachable"):
+            row["ok_reachable_share"] = row["ok_of_reachable"] / row["shown_reachable"]
         row["ok_share"] = row["ok"] / row["answered"] if row["answered"] else float("nan")
         row["least_clearance_m"] = min(least[name]) if least[name] else float("nan")
         free, scene = times[name]
@@ -163,6 +193,27 @@ def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, flo
         row["median_scene_ms"] = float(np.median(scene)) if scene else float("nan")
         row["time_ratio"] = row["median_scene_ms"] / row["median_free_ms"] if free else float("nan")
     return rows
+
+
+def reachability(reacher: Reacher, asked: AskedClearance, q0, target, args) -> dict:
+    """:func:`scene_reachability.shown_reachable` of one task and scene, the optimum's.
+
+    The optimum at the database's samples and duration (``args.samples``,
+    ``args.duration``), its synthesizers kept in ``args.synthesizers``; the free reach's end
+    posture a seed of the end-posture search. The reach's own ``ok`` counts apart (in
+    :func:`bench_scenes`), so that a verdict kept for another database holds.
+    """
+    if not args.synthesizers:
+        config = SynthesisConfig(settings=OCPSettings(samples=args.samples))
+        args.synthesizers |= {
+            "muscles": config.resolved_muscles(reacher.arm),
+            "settings": config.settings,
+        }
+    free_end = reacher.solve(q0, target).q[-1]
+    task = Task(q0, target, args.duration)
+    verdict = shown_reachable(reacher, args.synthesizers, asked, task, free_end, False)
+    print(f"reachable {verdict}", flush=True)
+    return verdict
 
 
 def baseline_path(
@@ -342,20 +393,58 @@ def main() -> None:
     parser.add_argument(
         "--optimum", action="store_true", help="also the constrained optimum (bench_optimum)"
     )
+    parser.add_argument(
+        "--detour-starts",
+        type=int,
+        default=ReachSettings.detour_starts,
+        help="the reach's detour starts (ReachSettings.detour_starts; 0: none)",
+    )
+    parser.add_argument(
+        "--scene-primitives",
+        help="make the scenes around the free answer of these primitives [--primitives]",
+    )
+    parser.add_argument(
+        "--reachable",
+        action="store_true",
+        help="whether each task is shown reachable (scene_reachability.py's rule)",
+    )
+    parser.add_argument(
+        "--reachable-cache", help="JSON file of the reachability verdicts, read and updated"
+    )
     args = parser.parse_args()
     db = read_database(args.database)
     primitives = load_primitives(args.primitives)
     arm = primitives_arm(primitives, args.primitives)
-    reacher = Reacher(arm, primitives, ReachSettings(k=args.k, solver=args.solver))
+    settings = ReachSettings(k=args.k, solver=args.solver, detour_starts=args.detour_starts)
+    reacher = Reacher(arm, primitives, settings)
+    args.scene_reacher = None
+    if args.scene_primitives:
+        scene_primitives = load_primitives(args.scene_primitives)
+        args.scene_reacher = Reacher(
+            arm, scene_primitives, ReachSettings(k=min(args.k, scene_primitives.k_max))
+        )
     tasks = [(db.q0[i], arm.hand(db.q[i][:, -1])) for i in range(db.movements)]
+    args.samples, args.duration, args.synthesizers = db.q.shape[2], float(db.t[0][-1]), {}
+    cache = Path(args.reachable_cache) if args.reachable_cache else None
+    args.reachable = (
+        (json.loads(cache.read_text()) if cache is not None and cache.exists() else {})
+        if args.reachable
+        else None
+    )
     rows = bench_scenes(reacher, tasks, args)
+    if cache is not None and args.reachable is not None:
+        cache.write_text(json.dumps(args.reachable, indent=1))
     print(f"{arm.name}, {args.solver}, clearance {args.clearance} m, {len(tasks)} tasks")
-    print("scene  answered refused   ok %  colliding ok  least clearance mm  time x free")
+    print(
+        "scene  answered refused   ok %  colliding ok  least clearance mm  time x free"
+        "  shown reachable  ok of them"
+    )
     for name, row in rows.items():
         print(
             f"{name:6s} {row['answered']:8d} {row['refused']:7d} {100 * row['ok_share']:6.1f}"
             f" {row['colliding_ok']:13d} {1e3 * row['least_clearance_m']:19.1f}"
-            f" {row['time_ratio']:12.1f}"
+            f" {row['time_ratio']:12.1f} {row.get('shown_reachable', '-'):>16}"
+            f" {row.get('ok_of_reachable', '-'):>11}"
         )
     out = {"arm": arm.name, "solver": args.solver, "scenes": rows}
     if args.baselines:

@@ -198,6 +198,35 @@ def test_a_path_through_a_box_is_pushed_around_it(hrp2_source):
     assert result.final_error_m <= 1e-4
 
 
+@pytest.mark.slow  # two reachers' set-up and four solves: seconds on the shared machine
+def test_a_clear_source_movement_is_a_detour_start(hrp2_source, monkeypatch):
+    """Rounds cut to none: from the free path the answer is not ok; from a clear source, ok.
+
+    The detour starts are source movements whose own path from the start keeps the
+    clearance (checked here by coal, 10x dense); one solve from one, its rows holding every
+    point on its side of the sphere, is ``ok`` and clear by coal.
+    """
+    import primopt.reach.reacher as reacher_module
+
+    monkeypatch.setattr(reacher_module, "CLEARANCE_ROUNDS", 0)
+    db, p = hrp2_source
+    q0, target = db.q0[11], HRP2.hand(db.q[11][:, -1])
+    plain = Reacher(HRP2, p, ReachSettings(k=15, fallback=False, detour_starts=0))
+    scene = load_scene(side_sphere(plain.solve(q0, target)))
+    asked = AskedClearance(scene, 0.02)
+    assert plain.solve(q0, target, clearance=asked).status != "ok"
+    reacher = Reacher(HRP2, p, ReachSettings(k=15, fallback=False))
+    starts = reacher.detour_starts(q0, target, asked)
+    bodies = ArmBodies.of(HRP2)
+    assert 1 <= len(starts) <= 3
+    for alpha in starts:
+        assert least_distance(HRP2, bodies, scene, reacher.postures(q0, alpha)) >= 0.02
+    result = reacher.solve(q0, target, clearance=asked)
+    assert result.status == "ok" and result.solver == "gn (detour)", result.solver
+    assert least_distance(HRP2, bodies, scene, result.q) >= 0.02 - 1e-9
+    assert result.final_error_m <= 1e-4
+
+
 def test_an_answer_that_comes_too_near_is_never_ok(hrp2_source, monkeypatch):
     """Without the rows (as if they were missing), the reacher's check still says no."""
     db, p = hrp2_source

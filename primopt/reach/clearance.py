@@ -307,6 +307,18 @@ class ClearanceRows:
         contacts = self.columns.contacts(path, far)
         return contacts.distance, bound, contacts
 
+    def hold_all(self) -> None:
+        """Put every point (the start's excepted) and pair in the working set.
+
+        The next rows then linearise all of them (the :data:`MAX_ROWS` nearest), not only
+        those within :data:`ACTIVE_M`: a clear path is held on its side of every obstacle
+        (each row a supporting plane of it at the path's witness point), as a start for a
+        detour (:meth:`primopt.reach.reacher.Reacher.solve`).
+        """
+        points, pairs = len(self._start), len(self.columns.first)
+        self._set.update((p, q) for p in range(1, points) for q in range(pairs))
+        self._last = None
+
     def met(self, alpha: np.ndarray) -> bool:
         """Whether every point and pair meets its bound at weights alpha (K,)."""
         _, dist, bound, _ = self.at(alpha)

@@ -157,6 +157,12 @@ BALANCE_ROUNDS = 4
 #: far from the answer are linearised again sooner (docs/benchmarks.md).
 ROUND_MAX_ITER = 100
 
+#: Source movements looked at (nearest task first) for detour starts at most.
+DETOUR_CANDIDATES = 64
+#: A detour's rounds go on from an answer short of the target while each ends nearer it
+#: than this share of the round before's final error.
+DETOUR_PROGRESS = 0.9
+
 #: Joint limits are imposed this far inside (rad), so that a converged result never has a
 #: negative margin after a solver's constraint tolerance.
 _INSIDE = 1e-7
@@ -231,6 +237,12 @@ class ReachSettings:
         ``infeasible`` answer for a target out of the arm's reach does not fall back.
     fallback_max_iter
         Ipopt's iteration limit of each round of the fallback (``max_iter`` is GN's).
+    detour_starts
+        With a clearance: a query whose rounds end not ``ok`` is solved again (before the
+        Ipopt fallback) from the weights of at most this many source movements whose own
+        path from the query's start keeps the clearance, nearest task first, each solve's
+        rows holding every point on its side of the obstacles
+        (:meth:`Reacher.detour_starts`); 0: none.
     ipopt_compile
         Compile the Ipopt path's NLP functions (:class:`primopt.reach.ipopt.ReachNLP`'s
         ``compile``: the same iterates, faster ones, after a one-off gcc run per distinct
@@ -273,6 +285,7 @@ class ReachSettings:
     start_offset: bool = True
     fallback: bool = True
     fallback_max_iter: int = 500
+    detour_starts: int = 3
     ipopt_compile: bool = True
     likeness: bool = False
     balance_margin: float | None = None
@@ -298,6 +311,8 @@ class ReachSettings:
             raise InputError("prior_weight", self.prior_weight, "a positive weight")
         if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
             raise InputError("max_iter", self.max_iter, "a positive iteration limit")
+        if not (isinstance(self.detour_starts, int) and self.detour_starts >= 0):
+            raise InputError("detour_starts", self.detour_starts, "a number of starts >= 0")
         if not (isinstance(self.fallback_max_iter, int) and self.fallback_max_iter >= 1):
             raise InputError(
                 "fallback_max_iter", self.fallback_max_iter, "a positive iteration limit"
@@ -649,12 +664,17 @@ class Reacher:
             return self.prior.mean(q0, target)
         return self._nearest(q0, target)
 
+    def _task_distances(self, q0: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """The distance (M,) of each source movement's task from (q0, target) (see warm_start)."""
+        p = self.primitives
+        return np.linalg.norm(p.task_q0 - q0, axis=1) + 10.0 * np.linalg.norm(
+            p.task_target - target, axis=1
+        )
+
     def _nearest(self, q0: np.ndarray, target: np.ndarray) -> np.ndarray:
         """Weights (K,) of the source movement whose task is nearest (see warm_start)."""
         p = self.primitives
-        d = np.linalg.norm(p.task_q0 - q0, axis=1) + 10.0 * np.linalg.norm(
-            p.task_target - target, axis=1
-        )
+        d = self._task_distances(q0, target)
         if not np.any(np.isfinite(d)):
             return np.zeros(self.settings.k)
         return np.array(p.coefficients[int(np.nanargmin(d)), : self.settings.k])
@@ -806,6 +826,8 @@ class Reacher:
             require_pose(self.arm, target, orientation, orientation.target_name, firsts)
         retry = warm is None and m is not None
         result = self._starts(self._attempt, q0, target, par, m, x0, retry, asked)
+        if "clearance" in asked and result.status != "ok":
+            result = self._detours(result, q0, target, par, m, asked)
         if self.falls_back(result):
             other = self._starts(self._fallback_attempt, q0, target, par, m, x0, retry, asked)
             iterations = result.iterations + other.iterations
@@ -888,8 +910,64 @@ class Reacher:
             result.iterations = iterations
         return result
 
+    def detour_starts(
+        self,
+        q0: np.ndarray,
+        target: np.ndarray,
+        asked: AskedClearance,
+        self_pairs: list[tuple[int, int]] = (),
+    ) -> np.ndarray:
+        """Weights (S, K) of source movements whose own path from ``q0`` keeps the clearance.
+
+        The source movements of the primitives (their weights, from the query's start ``q0``
+        (n,) rad) nearest the query's task (to ``target`` (3,) m) first (the distance of
+        :meth:`warm_start`), at most :data:`DETOUR_CANDIDATES` looked at and
+        :attr:`ReachSettings.detour_starts` kept: those whose every point and pair (the
+        ``asked`` clearance's obstacles and ``self_pairs``) meets its clearance bound by the
+        closed forms (:meth:`primopt.reach.clearance.ClearanceRows.met`). The database's
+        clear movements are real ways around the scene's obstacles, which the rounds from the
+        free answer (pushed out from inside them) may not find.
+        """
+        p, k = self.primitives, self.settings.k
+        if self.settings.detour_starts == 0:
+            return np.zeros((0, k))
+        rows = ClearanceRows(
+            self.capsules, asked, list(self_pairs), self.data.mean + q0, self.data.phi
+        )
+        d = self._task_distances(q0, target)
+        order = np.argsort(np.where(np.isfinite(d), d, np.inf), kind="stable")
+        found = []
+        for i in order[:DETOUR_CANDIDATES]:
+            alpha = np.array(p.coefficients[i, :k], dtype=float)
+            if np.all(np.isfinite(alpha)) and rows.met(alpha):
+                found.append(alpha)
+                if len(found) == self.settings.detour_starts:
+                    break
+        return np.array(found).reshape(-1, k)
+
+    def _detours(self, result: ReachResult, q0, target, par, m, asked: dict) -> ReachResult:
+        """``result`` (not ``ok`` with a clearance), or a better answer from a detour start.
+
+        From each of :meth:`detour_starts`, the settings' solver in rounds whose first solve
+        already holds every point and pair on its side of the obstacles
+        (:meth:`primopt.reach.clearance.ClearanceRows.hold_all`), until one is ``ok``; the
+        better answer kept (``ok``, else the better status, else the smaller final error),
+        its solver marked ``(detour)``.
+        """
+        iterations = result.iterations
+        query = asked["clearance"]
+        for x0 in self.detour_starts(q0, target, query.asked, query.pairs):
+            other = self._attempt(q0, target, par, m, x0, hold=True, **asked)
+            iterations += other.iterations
+            if _better(other, result):
+                result = replace(other, solver=f"{other.solver} (detour)")
+            if result.status == "ok":
+                break
+        result.iterations = iterations
+        return result
+
     def _attempt(
-        self, q0, target, par, m, x0, orientation=None, clearance=None, duration=None
+        self, q0, target, par, m, x0, orientation=None, clearance=None, duration=None, hold=False
     ) -> ReachResult:
         """One solve from weights ``x0`` by the settings' solver (``solve_ms`` left unset).
 
@@ -897,7 +975,7 @@ class Reacher:
         ``duration`` (s, a balance's), the ZMP rows over it.
         """
         once = self._ipopt_attempt if self.settings.solver == "ipopt" else self._gn_attempt
-        return self._cleared(once, q0, target, par, m, x0, orientation, clearance, duration)
+        return self._cleared(once, q0, target, par, m, x0, orientation, clearance, duration, hold)
 
     def _fallback_attempt(
         self, q0, target, par, m, x0, orientation=None, clearance=None, duration=None
@@ -907,32 +985,43 @@ class Reacher:
         return self._cleared(once, q0, target, par, m, x0, orientation, clearance, duration)
 
     def _cleared(
-        self, once, q0, target, par, m, x0, orientation, clearance, duration=None
+        self, once, q0, target, par, m, x0, orientation, clearance, duration=None, hold=False
     ) -> ReachResult:
         """``once`` from ``x0``, then again with clearance rows until an answer is ``ok``.
+
+        With ``hold`` (a detour start), the first solve already has the rows of every point
+        and pair linearised at ``x0`` (:meth:`ClearanceRows.hold_all`), and so every round.
 
         Each answer is judged (:meth:`_QueryClearance.judged`: checked by
         :class:`primopt.reach.clearance.PathCheck`, not ``ok`` if it comes nearer than the
         clearance, unless the rows' closed forms already say so; the answer kept is always
-        checked); while it is not ``ok`` (nor ``infeasible``), a
+        checked); while it is not ``ok`` (nor ``infeasible``, unless its hand is on the
+        target: a solver that found its linearised rows infeasible, Ipopt's restoration, may
+        still end on a point that meets them), a
         round linearises the rows at its weights and solves from them
         (:class:`primopt.reach.clearance.ClearanceRows`). The best answer of the rounds is
         kept (``ok``, else the least infringing).
         """
-        result = once(q0, target, par, m, x0, orientation, duration=duration)
         if clearance is None:
-            return result
+            return once(q0, target, par, m, x0, orientation, duration=duration)
         rows = ClearanceRows(
             self.capsules, clearance.asked, clearance.pairs, self.data.mean + q0, self.data.phi
         )
+        held = None
+        if hold:
+            rows.hold_all()
+            held = rows.rows(x0, self.limit_rows(q0))
+        result = once(q0, target, par, m, x0, orientation, held, duration)
         iterations = result.iterations
         best = result = clearance.judged(result, rows)
+        before = np.inf  # the final error of the round before, m
         for _ in range(CLEARANCE_ROUNDS):
-            if result.status in ("ok", "infeasible") or rows.met(result.alpha):
+            if not self._another_round(result, rows, before, hold):
                 break
             extra = rows.rows(result.alpha, self.limit_rows(q0))
             if extra is None:
                 break
+            before = result.final_error_m
             trial = once(q0, target, par, m, result.alpha, orientation, extra, duration)
             result = clearance.judged(trial, rows)
             iterations += result.iterations
@@ -943,6 +1032,27 @@ class Reacher:
                 best = result
         best.iterations = iterations
         return best if best.clearance is not None else clearance.checked(best)
+
+    def _another_round(
+        self, result: ReachResult, rows: ClearanceRows, before: float, hold: bool
+    ) -> bool:
+        """Whether the rounds of :meth:`_cleared` go on from a judged ``result``.
+
+        Not after an ``ok``. After an ``infeasible`` answer whose hand is on the target (its
+        solver found the linearised rows infeasible, as Ipopt's restoration does, yet ended on
+        a point that meets them), yes. After another ``infeasible`` one, or one whose points
+        all meet their bounds: only on a detour (``hold``) whose answer came nearer the
+        target than the round before (``before``, m), by a factor :data:`DETOUR_PROGRESS`:
+        rows linearised at a path far from the target hold only near it, and each round
+        moves the path on. Else yes.
+        """
+        if result.status == "ok":
+            return False
+        if result.status == "infeasible" and result.final_error_m <= self.settings.final_tol_m:
+            return True
+        if result.status == "infeasible" or rows.met(result.alpha):
+            return hold and result.final_error_m < DETOUR_PROGRESS * before
+        return True
 
     def _gn_attempt(
         self,
