@@ -45,9 +45,19 @@ the optimum succeeds, the distance of the answer to the optimum
 least effort that follows the answer (the tracking synthesizer, weight 1e6 per rad^2 s, the
 obstacles not imposed) over the constrained optimum's.
 
+With ``--reachable``, whether each task the reach does not answer ``ok`` can be done with the
+clearance at all (:mod:`scene_reachability`'s rule: the constrained optimum from its usual
+guess, then from end postures found with the clearance; an ``ok`` answer shows its task
+reachable itself): per scene ``shown_reachable``, ``not_shown_reachable`` (counted, not
+dropped), ``ok_of_reachable`` and ``ok_reachable_share``; ``--reachable-cache FILE.json`` keeps
+the verdicts by "task:scene" (for the same tasks and scenes: with ``--scene-primitives`` the
+scenes are made around the free answers of those primitives, so that primitives of a bigger
+database answer the same scenes). ``--detour-starts N`` the reach's
+:attr:`primopt.reach.reacher.ReachSettings.detour_starts` (0: none).
+
     OPENBLAS_NUM_THREADS=1 python scripts/bench_scenes.py \
         --database out/robots/hrp2.h5 --primitives out/robots/hrp2_p.h5 --k 15 \
-        [--baselines promp pink pink-free] [--optimum]
+        [--baselines promp pink pink-free] [--optimum] [--reachable] [--detour-starts N]
 """
 
 from __future__ import annotations
@@ -138,10 +148,12 @@ def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, flo
     """Per scene: answered, ok share, colliding ok answers, least clearance, time ratio.
 
     ``not_ok`` lists the answers not ``ok``: [task, status, solver, final error m]. With
-    ``args.reachable`` (a dict, filled here: ``--reachable``), each answered task's
-    :func:`scene_reachability.shown_reachable` verdict by "task:scene" (reused from it when
-    there, e.g. read from ``--reachable-cache``), and per scene ``shown_reachable``,
-    ``not_shown_reachable``, ``ok_of_reachable`` and ``ok_reachable_share``.
+    ``args.reachable`` (a dict, filled here: ``--reachable``), the
+    :func:`scene_reachability.shown_reachable` verdict of each task not answered ``ok`` by
+    "task:scene" (reused from it when there, e.g. read from ``--reachable-cache``; an ``ok``
+    answer, checked by coal, shows its task reachable itself), and per scene
+    ``shown_reachable``, ``not_shown_reachable``, ``ok_of_reachable`` and
+    ``ok_reachable_share``.
     """
     rows = {name: {"answered": 0, "refused": 0, "ok": 0, "colliding_ok": 0} for name in SCENES}
     least = {name: [] for name in SCENES}
@@ -172,9 +184,11 @@ def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, flo
             rows[name].setdefault("not_ok", []).append(missed)
         if verdicts is not None:
             key = f"{i}:{name}"
-            if key not in verdicts:
+            if key not in verdicts and result.status != "ok":
                 verdicts[key] = reachability(reacher, asked, q0, target, args)
-            shown = verdicts[key]["reachable"] or result.status == "ok"
+                if args.reachable_cache:  # kept as it grows: the optimum's solves are slow
+                    Path(args.reachable_cache).write_text(json.dumps(verdicts, indent=1))
+            shown = result.status == "ok" or verdicts[key]["reachable"]
             rows[name]["shown_reachable"] = rows[name].get("shown_reachable", 0) + shown
             rows[name]["not_shown_reachable"] = rows[name].get("not_shown_reachable", 0) + (
                 not shown
@@ -201,7 +215,7 @@ def reachability(reacher: Reacher, asked: AskedClearance, q0, target, args) -> d
     The optimum at the database's samples and duration (``args.samples``,
     ``args.duration``), its synthesizers kept in ``args.synthesizers``; the free reach's end
     posture a seed of the end-posture search. The reach's own ``ok`` counts apart (in
-    :func:`bench_scenes`), so that a verdict kept for another database holds.
+    :func:`bench_scenes`), so that a verdict kept for another database's primitives holds.
     """
     if not args.synthesizers:
         config = SynthesisConfig(settings=OCPSettings(samples=args.samples))
@@ -211,7 +225,7 @@ def reachability(reacher: Reacher, asked: AskedClearance, q0, target, args) -> d
         }
     free_end = reacher.solve(q0, target).q[-1]
     task = Task(q0, target, args.duration)
-    verdict = shown_reachable(reacher, args.synthesizers, asked, task, free_end, False)
+    verdict = shown_reachable(reacher, args.synthesizers, asked, task, free_end)
     print(f"reachable {verdict}", flush=True)
     return verdict
 
@@ -432,8 +446,6 @@ def main() -> None:
         else None
     )
     rows = bench_scenes(reacher, tasks, args)
-    if cache is not None and args.reachable is not None:
-        cache.write_text(json.dumps(args.reachable, indent=1))
     print(f"{arm.name}, {args.solver}, clearance {args.clearance} m, {len(tasks)} tasks")
     print(
         "scene  answered refused   ok %  colliding ok  least clearance mm  time x free"

@@ -15,9 +15,10 @@ reachable* when the constrained optimum converges with the clearance kept (coal'
    optimum's IK posture and :data:`END_SEEDS` uniform ones), at most :data:`END_STARTS` of
    them,
 
-or when the reach's own answer is ``ok`` (a movement checked clear by coal is a witness too).
-A task where neither finds one is *not shown reachable*: counted apart, not dropped, and not
-proven unreachable (Ipopt's infeasibility and SLSQP's are local).
+or when the reach's own answer is ``ok`` (a movement checked clear by coal is a witness too:
+the bench asks the optimum only of the tasks the reach does not answer ``ok``). A task where
+neither finds one is *not shown reachable*: counted apart, not dropped, and not proven
+unreachable (Ipopt's infeasibility and SLSQP's are local).
 
     from scene_reachability import shown_reachable  # (a script beside bench_scenes.py)
 """
@@ -46,21 +47,26 @@ END_TOL_M = 1e-6
 
 
 def clear_end_postures(
-    reacher: Reacher, asked: AskedClearance, target: np.ndarray, seeds: list[np.ndarray]
+    reacher: Reacher,
+    asked: AskedClearance,
+    target: np.ndarray,
+    seeds: list[np.ndarray],
+    uniform: int = END_SEEDS,
+    most: int = END_STARTS,
 ) -> list[np.ndarray]:
     """End postures (n,) rad with the hand on ``target`` and the clearance kept, distinct.
 
-    SLSQP from each seed (then :data:`END_SEEDS` uniform postures, seeded): the least
-    squared distance from the seed, the hand on the target (to :data:`END_TOL_M`), every
-    moving capsule at least the clearance plus :data:`END_EXTRA_M` from every obstacle (the
-    closed forms of :class:`primopt.reach.clearance.PairColumns`), inside the joint limits.
-    At most :data:`END_STARTS` found, each 0.1 rad (max norm) from the others.
+    SLSQP from each seed (then ``uniform`` postures drawn uniformly in the limits, seeded):
+    the least squared distance from the seed, the hand on the target (to :data:`END_TOL_M`),
+    every moving capsule at least the clearance plus :data:`END_EXTRA_M` from every
+    obstacle (the closed forms of :class:`primopt.reach.clearance.PairColumns`), inside the
+    joint limits. At most ``most`` found, each 0.1 rad (max norm) from the others.
     """
     arm = reacher.arm
     columns = PairColumns(reacher.capsules, asked, [])
     bound = asked.clearance_m + END_EXTRA_M
     rng = np.random.default_rng(0)
-    uniform = rng.uniform(arm.lower, arm.upper, size=(END_SEEDS, arm.n))
+    uniform = rng.uniform(arm.lower, arm.upper, size=(uniform, arm.n))
     found: list[np.ndarray] = []
     for seed in [*seeds, *uniform]:
         seed = np.clip(seed, arm.lower, arm.upper)
@@ -80,7 +86,7 @@ def clear_end_postures(
         clear = columns.contacts(q[None]).distance[0].min() >= asked.clearance_m
         if on and clear and all(np.abs(q - other).max() > 0.1 for other in found):
             found.append(q)
-            if len(found) == END_STARTS:
+            if len(found) == most:
                 break
     return found
 
@@ -91,15 +97,14 @@ def shown_reachable(
     asked: AskedClearance,
     task: Task,
     free_end: np.ndarray,
-    reach_ok: bool,
 ) -> dict[str, object]:
     """Whether ``task`` is shown reachable with ``asked`` (the module's rule), and how.
 
     ``synthesizers`` a cache of the scene's constrained optimum by scene (filled here: the
     keys its JSON text) with ``"muscles"`` and ``"settings"`` of the free optimum;
-    ``free_end`` (n,) rad the free reach's end posture (a seed of the end-posture search);
-    ``reach_ok`` whether the reach's answer is ``ok``. Returns ``reachable`` (bool),
-    ``by`` (``optimum``, ``optimum from a clear end posture``, ``reach`` or None),
+    ``free_end`` (n,) rad the free reach's end posture (a seed of the end-posture search).
+    Returns ``reachable`` (bool), ``by`` (``optimum``, ``optimum from a clear end posture``
+    or None),
     ``optimum_statuses`` (each start's), ``clear_end_postures`` (how many found; None when
     not searched) and ``optimum_s`` (s, the optimum's solves).
     """
@@ -130,6 +135,4 @@ def shown_reachable(
             if best.converged:
                 verdict |= {"reachable": True, "by": "optimum from a clear end posture"}
                 break
-    if not verdict["reachable"] and reach_ok:
-        verdict |= {"reachable": True, "by": "reach"}
     return verdict | {"optimum_statuses": statuses, "optimum_s": seconds}

@@ -405,22 +405,51 @@ def test_self_collision_is_on_by_default_for_a_body_not_for_a_hand():
 def test_bench_scenes_tiny(hrp2_source):
     """The benchmark's rows on two tasks: counts that add up, no colliding ok answer."""
     db, p = hrp2_source
+    load_script("scene_reachability")  # the script it imports the reachability rule from
     bench = load_script("bench_scenes")
     reacher = Reacher(HRP2, p, ReachSettings(k=15))
     tasks = [(db.q0[i], HRP2.hand(db.q[i][:, -1])) for i in (0, 4)]
-    args = argparse.Namespace(clearance=0.02, drop=0.005, box=0.05, pole=0.02, side=0.08, repeat=1)
+    args = argparse.Namespace(
+        clearance=0.02, drop=0.005, box=0.05, pole=0.02, side=0.08, repeat=1, reachable={}
+    )
     rows = bench.bench_scenes(reacher, tasks, args)
     assert set(rows) == set(bench.SCENES)
     for row in rows.values():
         assert row["answered"] + row["refused"] == 2
         assert row["colliding_ok"] == 0
         assert sum(row.get("statuses", {}).values()) == row["answered"]
+        if row["answered"]:  # every answer here ok: each shows its task reachable itself
+            assert row["shown_reachable"] == row["ok_of_reachable"] == row["ok"]
+            assert row["not_shown_reachable"] == row["answered"] - row["shown_reachable"]
+
+
+@pytest.mark.slow  # a reacher's set-up and one SLSQP
+def test_an_end_posture_with_the_clearance(hrp2_source):
+    """The reachability rule's end postures: the hand on the target, the arm clear (coal)."""
+    db, p = hrp2_source
+    reach = load_script("scene_reachability")
+    reacher = Reacher(HRP2, p, ReachSettings(k=15))
+    q0, target = db.q0[0], HRP2.hand(db.q[0][:, -1])
+    free = reacher.solve(q0, target)
+    bodies = ArmBodies.of(HRP2)
+    forearm = [c.link for c in bodies.capsules].index("forearm_link")
+    centre = bodies.ends(free.q[-1])[forearm].mean(axis=0)  # on the free end's forearm
+    scene = load_scene({"spheres": [{"center": centre.tolist(), "radius": 0.02}]})
+    assert least_distance(HRP2, bodies, scene, free.q[-1:]) < 0
+    asked = AskedClearance(scene, 0.02)
+    ends = reach.clear_end_postures(reacher, asked, target, [free.q[-1]], uniform=0, most=1)
+    assert len(ends) == 1
+    for q in ends:
+        assert np.linalg.norm(HRP2.hand(q) - target) <= 1e-6
+        assert np.all(q >= HRP2.lower) and np.all(q <= HRP2.upper)
+        assert least_distance(HRP2, ArmBodies.of(HRP2), scene, q[None]) >= 0.02
 
 
 @pytest.mark.slow
 def test_bench_scenes_baselines_tiny(hrp2_source):
     """The baselines' rows on one task: ok split into colliding and success, a time each."""
     db, p = hrp2_source
+    load_script("scene_reachability")
     bench = load_script("bench_scenes")
     reacher = Reacher(HRP2, p, ReachSettings(k=15))
     promp = bench.ProMPBaseline.from_database(db)

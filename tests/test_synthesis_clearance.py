@@ -264,6 +264,7 @@ def test_bench_optimum_tiny(small_grid, monkeypatch):
     """The optimum's rows on one task and one scene: counts that add up, an effort >= 1."""
     out = small_grid(30)  # the suite's shared J = 30 build
     db = read_database(out)
+    load_script("scene_reachability")  # the script it imports the reachability rule from
     bench = load_script("bench_scenes")
     far = {"planes": [{"normal": [0.0, 0.0, 1.0], "offset": -5.0}]}
     monkeypatch.setattr(bench, "SCENES", ("table",))

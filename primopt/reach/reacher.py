@@ -65,7 +65,9 @@ objective stays the hand position's: the orientation is constrained at the end o
 
 A query may also ask the whole arm to keep a clearance from a scene's obstacles and from the
 robot's own body (:class:`AskedClearance`): linear rows on the weights, re-linearised in
-rounds, join the limit rows of both solvers (:mod:`primopt.reach.clearance`); an answer is
+rounds, join the limit rows of both solvers (:mod:`primopt.reach.clearance`); rounds that end
+not ``ok`` are tried again from source movements whose own path keeps the clearance
+(:meth:`Reacher.detour_starts`); an answer is
 ``ok`` only when coal's distances on a dense resampling of it keep the clearance.
 
 A standing robot's balance (:attr:`ReachSettings.balance_margin`, :mod:`primopt.balance`):
@@ -792,7 +794,10 @@ class Reacher:
         weights, and the better of the two kept (``ok``, else the smaller final error): the
         restoration of a target far from the prior's movement can end in a local minimum of
         the terminal error (a reachable target then declared out of reach: seen on Table I
-        queries, docs/benchmarks.md). A GN answer still ``failed``, or ``infeasible`` on a
+        queries, docs/benchmarks.md). With a clearance, an answer still not ``ok`` is solved
+        again from the detour starts (:meth:`detour_starts`, :attr:`ReachSettings.detour_starts`:
+        clear source movements, the rows of every point held from the first solve), the better
+        kept. A GN answer still ``failed``, or ``infeasible`` on a
         target the arm reaches (:meth:`falls_back`), then falls back on the Ipopt path from
         the same starts (:attr:`ReachSettings.fallback`), whose answer is kept when it is
         better by the same rule (``ok``, else not ``failed``, else the smaller final error).
