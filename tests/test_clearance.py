@@ -218,7 +218,7 @@ def test_a_clear_source_movement_is_a_detour_start(hrp2_source, monkeypatch):
     reacher = Reacher(HRP2, p, ReachSettings(k=15, fallback=False))
     starts = reacher.detour_starts(q0, target, asked)
     bodies = ArmBodies.of(HRP2)
-    assert 1 <= len(starts) <= 3
+    assert 1 <= len(starts) <= reacher.settings.detour_starts
     for alpha in starts:
         assert least_distance(HRP2, bodies, scene, reacher.postures(q0, alpha)) >= 0.02
     result = reacher.solve(q0, target, clearance=asked)

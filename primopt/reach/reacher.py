@@ -287,7 +287,7 @@ class ReachSettings:
     start_offset: bool = True
     fallback: bool = True
     fallback_max_iter: int = 500
-    detour_starts: int = 3
+    detour_starts: int = 16
     ipopt_compile: bool = True
     likeness: bool = False
     balance_margin: float | None = None
