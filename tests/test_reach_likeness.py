@@ -204,6 +204,9 @@ def test_fallback_settings_are_checked():
 
     with pytest.raises(InputError, match="fallback_max_iter"):
         ReachSettings(fallback_max_iter=0)
+    for bad in (-1, 2.5, "3"):
+        with pytest.raises(InputError, match="detour_starts"):
+            ReachSettings(detour_starts=bad)
 
 
 # ---------------------------------------------------------------- the CLI on recorded people
