@@ -831,7 +831,7 @@ class Reacher:
             require_pose(self.arm, target, orientation, orientation.target_name, firsts)
         retry = warm is None and m is not None
         result = self._starts(self._attempt, q0, target, par, m, x0, retry, asked)
-        if "clearance" in asked and result.status != "ok":
+        if "clearance" in asked and result.status != "ok" and self._within_reach(result):
             result = self._detours(result, q0, target, par, m, asked)
         if self.falls_back(result):
             other = self._starts(self._fallback_attempt, q0, target, par, m, x0, retry, asked)
@@ -888,6 +888,16 @@ class Reacher:
         seeds = np.vstack([self.postures(q0, x0)[-1], q0, self.arm.rest_posture])
         self.balance.require_reachable(target, seeds)
 
+    def _within_reach(self, result: ReachResult) -> bool:
+        """Whether ``result``'s target may be reached: not ``infeasible``, or reached by IK.
+
+        Inverse kinematics inside the joint limits (:func:`unreachable`, the CLI's pre-check);
+        a target out of the arm's reach is not tried again.
+        """
+        if result.status != "infeasible":
+            return True
+        return not unreachable(self.arm, result.target[None, :], margin=0.0)
+
     def falls_back(self, result: ReachResult) -> bool:
         """Whether a GN ``result`` is solved again by Ipopt (:attr:`ReachSettings.fallback`).
 
@@ -897,9 +907,7 @@ class Reacher:
         """
         if self.settings.solver != "gn" or not self.settings.fallback:
             return False
-        if result.status == "infeasible":
-            return not unreachable(self.arm, result.target[None, :], margin=0.0)
-        return result.status == "failed"
+        return result.status in ("infeasible", "failed") and self._within_reach(result)
 
     def _starts(self, attempt, q0, target, par, m, x0, retry: bool, asked: dict) -> ReachResult:
         """``attempt`` from ``x0`` and, if ``retry`` and not ``ok``, from the nearest task.
