@@ -46,9 +46,20 @@ the optimum succeeds, the distance of the answer to the optimum
 least effort that follows the answer (the tracking synthesizer, weight 1e6 per rad^2 s, the
 obstacles not imposed) over the constrained optimum's.
 
+With ``--reachable``, whether each task the reach does not answer ``ok`` can be done with the
+clearance at all (:mod:`scene_reachability`'s rule: the constrained optimum from its usual
+guess, then from end postures found with the clearance; an ``ok`` answer shows its task
+reachable itself): per scene ``shown_reachable``, ``not_shown_reachable`` (counted, not
+dropped), ``ok_of_reachable`` and ``ok_reachable_share``; ``--reachable-cache FILE.json`` keeps
+the verdicts by "task:scene" (for the same tasks and scenes: with ``--scene-primitives`` the
+scenes are made around the free answers of those primitives, so that primitives of a bigger
+database answer the same scenes). ``--detour-starts N`` the reach's
+:attr:`primopt.reach.reacher.ReachSettings.detour_starts` (0: none).
+
     OPENBLAS_NUM_THREADS=1 python scripts/bench_scenes.py \
         --database out/robots/hrp2.h5 --primitives out/robots/hrp2_p.h5 --k 15 \
-        [--baselines promp pink pink-free] [--optimum] [--repeat 3] [--cpu]
+        [--baselines promp pink pink-free] [--optimum] [--repeat 3] [--cpu] [--reachable] \
+        [--detour-starts N]
 """
 
 from __future__ import annotations
@@ -58,8 +69,10 @@ import json
 import math
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
+from scene_reachability import shown_reachable  # (a script beside this one)
 
 from primopt.database import read_database
 from primopt.errors import InputError, SolverError
@@ -120,13 +133,16 @@ def scenes_of(bodies: ArmBodies, free, q0: np.ndarray, target: np.ndarray, args)
 def scene_tasks(reacher: Reacher, tasks: list, args) -> Iterator[tuple]:
     """(task index, q0, target, scene name, asked clearance) of every scene of every task.
 
-    The tasks whose free reach is ``ok``, each with its three scenes (:func:`scenes_of`).
+    The tasks whose free reach is ``ok``, each with its three scenes (:func:`scenes_of`),
+    made around the free answer of ``args.scene_reacher`` when set (``--scene-primitives``:
+    the same scenes for primitives of another database), else of ``reacher``.
     """
+    maker = getattr(args, "scene_reacher", None) or reacher
     for i, (q0, target) in enumerate(tasks):
-        free = reacher.solve(q0, target)
+        free = maker.solve(q0, target)
         if free.status != "ok":
             continue
-        for name, scene in scenes_of(reacher.bodies, free, q0, target, args).items():
+        for name, scene in scenes_of(maker.bodies, free, q0, target, args).items():
             yield i, q0, target, name, AskedClearance(load_scene(scene), args.clearance)
 
 
@@ -145,11 +161,21 @@ def timed(args, solve, *given, **keywords) -> tuple[object, float]:
 
 
 def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, float]]:
-    """Per scene: answered, ok share, colliding ok answers, least clearance, time ratio."""
+    """Per scene: answered, ok share, colliding ok answers, least clearance, time ratio.
+
+    ``not_ok`` lists the answers not ``ok``: [task, status, solver, final error m]. With
+    ``args.reachable`` (a dict, filled here: ``--reachable``), the
+    :func:`scene_reachability.shown_reachable` verdict of each task not answered ``ok`` by
+    "task:scene" (reused from it when there, e.g. read from ``--reachable-cache``; an ``ok``
+    answer, checked by coal, shows its task reachable itself), and per scene
+    ``shown_reachable``, ``not_shown_reachable``, ``ok_of_reachable`` and
+    ``ok_reachable_share``.
+    """
     rows = {name: {"answered": 0, "refused": 0, "ok": 0, "colliding_ok": 0} for name in SCENES}
     least = {name: [] for name in SCENES}
     times = {name: ([], []) for name in SCENES}
-    for _, q0, target, name, asked in scene_tasks(reacher, tasks, args):
+    verdicts = getattr(args, "reachable", None)
+    for i, q0, target, name, asked in scene_tasks(reacher, tasks, args):
         free_ms, scene_ms = [], []
         try:
             for _ in range(args.repeat):  # the free reach, timed beside the scene's
@@ -169,8 +195,27 @@ def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, flo
             near = result.clearance["min_clearance_m"]
             least[name].append(near)
             rows[name]["colliding_ok"] += int(near < args.clearance)
+        else:
+            missed = [i, result.status, result.solver, result.final_error_m]
+            rows[name].setdefault("not_ok", []).append(missed)
+        if verdicts is not None:
+            key = f"{i}:{name}"
+            if key not in verdicts and result.status != "ok":
+                verdicts[key] = reachability(reacher, asked, q0, target, args)
+                if args.reachable_cache:  # kept as it grows: the optimum's solves are slow
+                    Path(args.reachable_cache).write_text(json.dumps(verdicts, indent=1))
+            shown = result.status == "ok" or verdicts[key]["reachable"]
+            rows[name]["shown_reachable"] = rows[name].get("shown_reachable", 0) + shown
+            rows[name]["not_shown_reachable"] = rows[name].get("not_shown_reachable", 0) + (
+                not shown
+            )
+            rows[name]["ok_of_reachable"] = rows[name].get("ok_of_reachable", 0) + (
+                shown and result.status == "ok"
+            )
     for name in SCENES:
         row = rows[name]
+        if row.get("shown_reachable"):
+            row["ok_reachable_share"] = row["ok_of_reachable"] / row["shown_reachable"]
         row["ok_share"] = row["ok"] / row["answered"] if row["answered"] else float("nan")
         row["least_clearance_m"] = min(least[name]) if least[name] else float("nan")
         free, scene = times[name]
@@ -178,6 +223,27 @@ def bench_scenes(reacher: Reacher, tasks: list, args) -> dict[str, dict[str, flo
         row["median_scene_ms"] = float(np.median(scene)) if scene else float("nan")
         row["time_ratio"] = row["median_scene_ms"] / row["median_free_ms"] if free else float("nan")
     return rows
+
+
+def reachability(reacher: Reacher, asked: AskedClearance, q0, target, args) -> dict:
+    """:func:`scene_reachability.shown_reachable` of one task and scene, the optimum's.
+
+    The optimum at the database's samples and duration (``args.samples``,
+    ``args.duration``), its synthesizers kept in ``args.synthesizers``; the free reach's end
+    posture a seed of the end-posture search. The reach's own ``ok`` counts apart (in
+    :func:`bench_scenes`), so that a verdict kept for another database's primitives holds.
+    """
+    if not args.synthesizers:
+        config = SynthesisConfig(settings=OCPSettings(samples=args.samples))
+        args.synthesizers |= {
+            "muscles": config.resolved_muscles(reacher.arm),
+            "settings": config.settings,
+        }
+    free_end = reacher.solve(q0, target).q[-1]
+    task = Task(q0, target, args.duration)
+    verdict = shown_reachable(reacher, args.synthesizers, asked, task, free_end)
+    print(f"reachable {verdict}", flush=True)
+    return verdict
 
 
 def baseline_path(
@@ -360,20 +426,56 @@ def main() -> None:
     parser.add_argument(
         "--cpu", action="store_true", help="time the reaches by CPU time, not solve_ms"
     )
+    parser.add_argument(
+        "--detour-starts",
+        type=int,
+        default=ReachSettings.detour_starts,
+        help="the reach's detour starts (ReachSettings.detour_starts; 0: none)",
+    )
+    parser.add_argument(
+        "--scene-primitives",
+        help="make the scenes around the free answer of these primitives [--primitives]",
+    )
+    parser.add_argument(
+        "--reachable",
+        action="store_true",
+        help="whether each task is shown reachable (scene_reachability.py's rule)",
+    )
+    parser.add_argument(
+        "--reachable-cache", help="JSON file of the reachability verdicts, read and updated"
+    )
     args = parser.parse_args()
     db = read_database(args.database)
     primitives = load_primitives(args.primitives)
     arm = primitives_arm(primitives, args.primitives)
-    reacher = Reacher(arm, primitives, ReachSettings(k=args.k, solver=args.solver))
+    settings = ReachSettings(k=args.k, solver=args.solver, detour_starts=args.detour_starts)
+    reacher = Reacher(arm, primitives, settings)
+    args.scene_reacher = None
+    if args.scene_primitives:
+        scene_primitives = load_primitives(args.scene_primitives)
+        args.scene_reacher = Reacher(
+            arm, scene_primitives, ReachSettings(k=min(args.k, scene_primitives.k_max))
+        )
     tasks = [(db.q0[i], arm.hand(db.q[i][:, -1])) for i in range(db.movements)]
+    args.samples, args.duration, args.synthesizers = db.q.shape[2], float(db.t[0][-1]), {}
+    cache = Path(args.reachable_cache) if args.reachable_cache else None
+    args.reachable = (
+        (json.loads(cache.read_text()) if cache is not None and cache.exists() else {})
+        if args.reachable
+        else None
+    )
     rows = bench_scenes(reacher, tasks, args)
     print(f"{arm.name}, {args.solver}, clearance {args.clearance} m, {len(tasks)} tasks")
-    print("scene  answered refused   ok %  colliding ok  least clearance mm  time x free")
+    print(
+        "scene  answered refused   ok %  colliding ok  least clearance mm  time x free"
+        "  shown reachable  ok of them"
+    )
     for name, row in rows.items():
         print(
             f"{name:6s} {row['answered']:8d} {row['refused']:7d} {100 * row['ok_share']:6.1f}"
             f" {row['colliding_ok']:13d} {1e3 * row['least_clearance_m']:19.1f}"
-            f" {row['time_ratio']:12.1f}"
+            f" {row['time_ratio']:12.1f} {row.get('shown_reachable', '-'):>16}"
+            f" {row.get('ok_of_reachable', '-'):>11}"
         )
     out = {"arm": arm.name, "solver": args.solver, "cpu": args.cpu, "scenes": rows}
     if args.baselines:

@@ -245,6 +245,35 @@ def test_a_path_through_a_box_is_pushed_around_it(hrp2_source):
     assert result.final_error_m <= 1e-4
 
 
+@pytest.mark.slow  # two reachers' set-up and four solves: seconds on the shared machine
+def test_a_clear_source_movement_is_a_detour_start(hrp2_source, monkeypatch):
+    """Rounds cut to none: from the free path the answer is not ok; from a clear source, ok.
+
+    The detour starts are source movements whose own path from the start keeps the
+    clearance (checked here by coal, 10x dense); one solve from one, its rows holding every
+    point on its side of the sphere, is ``ok`` and clear by coal.
+    """
+    import primopt.reach.reacher as reacher_module
+
+    monkeypatch.setattr(reacher_module, "CLEARANCE_ROUNDS", 0)
+    db, p = hrp2_source
+    q0, target = db.q0[11], HRP2.hand(db.q[11][:, -1])
+    plain = Reacher(HRP2, p, ReachSettings(k=15, fallback=False, detour_starts=0))
+    scene = load_scene(side_sphere(plain.solve(q0, target)))
+    asked = AskedClearance(scene, 0.02)
+    assert plain.solve(q0, target, clearance=asked).status != "ok"
+    reacher = Reacher(HRP2, p, ReachSettings(k=15, fallback=False))
+    starts = reacher.detour_starts(q0, target, asked)
+    bodies = ArmBodies.of(HRP2)
+    assert 1 <= len(starts) <= reacher.settings.detour_starts
+    for alpha in starts:
+        assert least_distance(HRP2, bodies, scene, reacher.postures(q0, alpha)) >= 0.02
+    result = reacher.solve(q0, target, clearance=asked)
+    assert result.status == "ok" and result.solver == "gn (detour)", result.solver
+    assert least_distance(HRP2, bodies, scene, result.q) >= 0.02 - 1e-9
+    assert result.final_error_m <= 1e-4
+
+
 def test_an_answer_that_comes_too_near_is_never_ok(hrp2_source, monkeypatch):
     """Without the rows (as if they were missing), the reacher's check still says no."""
     db, p = hrp2_source
@@ -425,11 +454,19 @@ def test_self_collision_is_on_by_default_for_a_body_not_for_a_hand():
 def test_bench_scenes_tiny(hrp2_source):
     """The benchmark's rows on two tasks: counts that add up, no colliding ok answer."""
     db, p = hrp2_source
+    load_script("scene_reachability")  # the script it imports the reachability rule from
     bench = load_script("bench_scenes")
     reacher = Reacher(HRP2, p, ReachSettings(k=15))
     tasks = [(db.q0[i], HRP2.hand(db.q[i][:, -1])) for i in (0, 4)]
     args = argparse.Namespace(
-        clearance=0.02, drop=0.005, box=0.05, pole=0.02, side=0.08, repeat=1, cpu=True
+        clearance=0.02,
+        drop=0.005,
+        box=0.05,
+        pole=0.02,
+        side=0.08,
+        repeat=1,
+        cpu=True,
+        reachable={},
     )
     rows = bench.bench_scenes(reacher, tasks, args)
     assert set(rows) == set(bench.SCENES)
@@ -437,12 +474,38 @@ def test_bench_scenes_tiny(hrp2_source):
         assert row["answered"] + row["refused"] == 2
         assert row["colliding_ok"] == 0
         assert sum(row.get("statuses", {}).values()) == row["answered"]
+        if row["answered"]:  # every answer here ok: each shows its task reachable itself
+            assert row["shown_reachable"] == row["ok_of_reachable"] == row["ok"]
+            assert row["not_shown_reachable"] == row["answered"] - row["shown_reachable"]
+
+
+@pytest.mark.slow  # a reacher's set-up and one SLSQP
+def test_an_end_posture_with_the_clearance(hrp2_source):
+    """The reachability rule's end postures: the hand on the target, the arm clear (coal)."""
+    db, p = hrp2_source
+    reach = load_script("scene_reachability")
+    reacher = Reacher(HRP2, p, ReachSettings(k=15))
+    q0, target = db.q0[0], HRP2.hand(db.q[0][:, -1])
+    free = reacher.solve(q0, target)
+    bodies = ArmBodies.of(HRP2)
+    forearm = [c.link for c in bodies.capsules].index("forearm_link")
+    centre = bodies.ends(free.q[-1])[forearm].mean(axis=0)  # on the free end's forearm
+    scene = load_scene({"spheres": [{"center": centre.tolist(), "radius": 0.02}]})
+    assert least_distance(HRP2, bodies, scene, free.q[-1:]) < 0
+    asked = AskedClearance(scene, 0.02)
+    ends = reach.clear_end_postures(reacher, asked, target, [free.q[-1]], uniform=0, most=1)
+    assert len(ends) == 1
+    for q in ends:
+        assert np.linalg.norm(HRP2.hand(q) - target) <= 1e-6
+        assert np.all(q >= HRP2.lower) and np.all(q <= HRP2.upper)
+        assert least_distance(HRP2, ArmBodies.of(HRP2), scene, q[None]) >= 0.02
 
 
 @pytest.mark.slow
 def test_bench_scenes_baselines_tiny(hrp2_source):
     """The baselines' rows on one task: ok split into colliding and success, a time each."""
     db, p = hrp2_source
+    load_script("scene_reachability")
     bench = load_script("bench_scenes")
     reacher = Reacher(HRP2, p, ReachSettings(k=15))
     promp = bench.ProMPBaseline.from_database(db)
