@@ -140,7 +140,9 @@ def _outside_by_measure(answers: list[dict]) -> dict[str, dict[str, int]]:
         block = a.get("likeness", {})
         for name in block.get("outside", []):
             entry = block[name]
-            side = "below" if entry["p10"] is not None and entry["value"] < entry["p10"] else "above"
+            side = (
+                "below" if entry["p10"] is not None and entry["value"] < entry["p10"] else "above"
+            )
             counts.setdefault(name, {"below": 0, "above": 0})[side] += 1
     return counts
 

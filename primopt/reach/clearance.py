@@ -331,8 +331,7 @@ class ClearanceRows:
         (each row a supporting plane of it at the path's witness point), as a start for a
         detour (:meth:`primopt.reach.reacher.Reacher.solve`).
         """
-        points, pairs = len(self._start), len(self.columns.first)
-        self._set.update((p, q) for p in range(1, points) for q in range(pairs))
+        self._working[1:] = True
         self._last = None
 
     def met(self, alpha: np.ndarray) -> bool:

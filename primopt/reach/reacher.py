@@ -214,15 +214,16 @@ class ReachSettings:
         that it keeps, in [0, 1] (:attr:`primopt.reach.objective.ReachObjective.bow`): 1 the
         prior movement's hand path as it is; for recorded people
         :data:`primopt.reach.defaults.HUMAN_REFERENCE_BOW` (the CLI's default on their
-        primitives when their source databases cannot be read), how much people's measured fingertip departs from its chord over what
-        the model's hand does at their recorded angles (docs/reach.md).
+        primitives when their source databases cannot be read), how much people's measured
+        fingertip departs from its chord over what the model's hand does at their recorded
+        angles (docs/reach.md).
     reference_ratio
         The recorded people's path ratio at a reach distance, as
         :attr:`primopt.reach.bow.PathBow.parameters` (c, b, lowest D m, highest D m): the
         ``prior`` reference keeps the share of its bow that gives it the ratio
         r(D) = 1 + c D^b of its own straight distance D, in place of ``reference_bow`` (which
-        must be 1); None keeps ``reference_bow``. For recorded people (the CLI's default on their primitives) the fit over
-        their measured hand paths (docs/reach.md).
+        must be 1); None keeps ``reference_bow``. For recorded people (the CLI's default on
+        their primitives) the fit over their measured hand paths (docs/reach.md).
     reference_timing
         The covered fraction of its own length at which the reference is at each normalised
         sample, nondecreasing from 0 to 1 (:class:`primopt.reach.pace.Pace`'s ``profile``,
