@@ -94,7 +94,7 @@ def safe_parents(path: Path) -> str | None:
     return None
 
 
-def _ready_folder() -> tuple[Path | None, str | None]:
+def ready_folder() -> tuple[Path | None, str | None]:
     """The cache folder, created private if missing; or None and why it cannot be used."""
     folder = cache_dir()
     problem = safe_parents(folder)
@@ -167,7 +167,7 @@ def library(
     str or None
         The library path, or None (with a warning, once per reason) when it cannot be built.
     """
-    folder, problem = _ready_folder()
+    folder, problem = ready_folder()
     if folder is None:
         warn_once(f"{problem}: evaluating {what} uncompiled")
         return None

@@ -19,7 +19,7 @@ radian of that joint at any posture.
 
 May use: numpy, pinocchio, coal (pinocchio's geometry), the standard library,
 :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.jsonsafe` (bounded reads),
-:mod:`primopt.scene.distance`.
+:mod:`primopt.scene.distance`, :mod:`primopt.scene.apart`.
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ import pinocchio as pin
 from primopt.arm import ArmModel
 from primopt.errors import InputError
 from primopt.jsonsafe import read_bounded
+from primopt.scene.apart import kept_apart
 from primopt.scene.distance import capsule_capsule
 
 #: Radius of the capsule of a moving link without collision geometry, m.
@@ -159,13 +160,22 @@ class ArmBodies:
         The arm model.
     capsules
         The capsules; default :meth:`of` the arm's URDF.
+    geometry
+        The URDF's collision geometry on the arm's model (pinocchio), or None: the shapes on
+        which :meth:`self_pairs` proves pairs apart (:mod:`primopt.scene.apart`).
     """
 
-    def __init__(self, arm: ArmModel, capsules: list[LinkCapsule]) -> None:
+    def __init__(
+        self,
+        arm: ArmModel,
+        capsules: list[LinkCapsule],
+        geometry: pin.GeometryModel | None = None,
+    ) -> None:
         if not capsules:
             raise InputError("capsules", [], "at least one capsule of the arm")
         self.arm = arm
         self.capsules = tuple(capsules)
+        self.geometry = geometry
         self._data = arm.model.createData()
         self._joint = np.array([c.joint for c in capsules], dtype=int)
         #: The joints carrying capsules, and each capsule's index among them.
@@ -199,7 +209,7 @@ class ArmBodies:
             a, b, r = fit_capsule(np.vstack(parts))
             capsules.append(LinkCapsule(link, joint, a, b, r, "collision"))
         covered = {c.joint for c in capsules}
-        return cls(arm, capsules + _joint_capsules(arm, covered))
+        return cls(arm, capsules + _joint_capsules(arm, covered), geometry)
 
     def _reach(self) -> np.ndarray:
         model = self.arm.model
@@ -251,6 +261,7 @@ class ArmBodies:
         rest: np.ndarray,
         clearance: float,
         disabled: set[frozenset[str]] = frozenset(),
+        prove_apart: bool = True,
     ) -> list[tuple[int, int]]:
         """The capsule pairs (i, j) checked for self-collision.
 
@@ -258,10 +269,12 @@ class ArmBodies:
         on one joint or on a joint and its parent (adjacent links: the joint between them
         keeps them touching); pairs an SRDF disables (``disabled``, sets of two link names);
         pairs already nearer than ``clearance`` m at the ``rest`` posture (n,) rad (touching
-        in the robot's own rest, as the fitted capsules of neighbours do); and pairs of a
+        in the robot's own rest, as the fitted capsules of neighbours do); pairs of a
         moving and a locked capsule that no posture brings within ``clearance``: the moving
         capsule stays inside the ball about the first joint's origin of radius its
-        :attr:`reach` from it (a foot, for a humanoid's arm).
+        :attr:`reach` from it (a foot, for a humanoid's arm); and, with ``prove_apart``,
+        the pairs whose collision meshes are proved ``clearance`` apart at every posture
+        within the limits of the joints between them (:func:`primopt.scene.apart.kept_apart`).
         """
         parents = self.arm.model.parents
         ends = self.ends(rest)
@@ -293,6 +306,9 @@ class ArmBodies:
                 if gap < clearance:
                     continue
                 pairs.append((int(i), int(j)))
+        if prove_apart:
+            apart = kept_apart(self, pairs, clearance)
+            pairs = [pair for pair in pairs if pair not in apart]
         return pairs
 
 
