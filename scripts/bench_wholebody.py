@@ -45,6 +45,8 @@ from primopt.database import read_database
 from primopt.errors import InputError
 from primopt.primitives import extract, rank
 from primopt.reach.reacher import Reacher, ReachSettings
+from primopt.scene.bodies import ArmBodies
+from primopt.scene.distance import capsule_capsule
 from primopt.synthesis.build import build_database, dask_client
 from primopt.synthesis.ocp import OCPSettings, SynthesisConfig
 from primopt.tasks.grids import Grid
@@ -78,18 +80,47 @@ def to_pelvis(arm: ArmModel) -> tuple[np.ndarray, np.ndarray]:
     return np.array(placement.rotation), np.array(placement.translation)
 
 
-def balanced_hands(arm: ArmModel, margin: float, draws: int, seed: int) -> np.ndarray:
+def balanced_hands(
+    arm: ArmModel, margin: float, draws: int, seed: int, clearance: float | None = None
+) -> np.ndarray:
     """Hand positions (P, 3) m in the pelvis frame of random postures keeping ``margin``.
 
-    Only those in :data:`FRONT` (in front of the pelvis, on the hand's side).
+    Only those in :data:`FRONT` (in front of the pelvis, on the hand's side); with a
+    ``clearance`` (m), only postures whose self-clearance is at least it (:func:`self_clear`).
     """
     robot, support = FullRobot(arm), support_polygon(arm)
     rng = np.random.default_rng(seed)
     postures = rng.uniform(arm.lower, arm.upper, (draws, arm.n))
+    if clearance is not None:
+        postures = postures[self_clear(arm, postures, clearance)]
     kept = [q for q in postures if com_margin(robot, support, q) >= margin]
     rotation, origin = to_pelvis(arm)
     hands = arm.hand(np.array(kept)) @ rotation.T + origin
     return hands[(hands[:, 0] >= FRONT[0]) & (hands[:, 1] <= FRONT[1])]
+
+
+def self_clear(arm: ArmModel, postures: np.ndarray, clearance: float) -> np.ndarray:
+    """Whether each posture (P, n) rad keeps ``clearance`` m from the robot's own body.
+
+    The reach's self-collision check at that clearance: its pairs
+    (:meth:`primopt.scene.ArmBodies.self_pairs` from the rest posture) and their capsules'
+    distances (the closed forms coal's check agrees with).
+    """
+    bodies = ArmBodies.of(arm)
+    pairs = np.array(bodies.self_pairs(arm.rest_posture, clearance), dtype=int).reshape(-1, 2)
+    if not len(pairs):
+        return np.ones(len(postures), dtype=bool)
+    ends = bodies.path_ends(postures)  # (P, C, 2, 3)
+    i, j, p = pairs[:, 0], pairs[:, 1], len(postures)
+    distance = capsule_capsule(
+        ends[:, i, 0].reshape(-1, 3),
+        ends[:, i, 1].reshape(-1, 3),
+        np.tile(bodies.radius[i], p),
+        ends[:, j, 0].reshape(-1, 3),
+        ends[:, j, 1].reshape(-1, 3),
+        np.tile(bodies.radius[j], p),
+    ).distance.reshape(p, -1)
+    return distance.min(axis=1) >= clearance
 
 
 def spread(points: np.ndarray, count: int) -> np.ndarray:

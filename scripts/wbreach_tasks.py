@@ -2,7 +2,10 @@
 
 The targets are hand positions of random balanced postures of the ``torso+arm`` chain (the
 whole robot's CoM at least ``--target-margin`` inside the feet, pinocchio on the full model,
-in front of the pelvis on the hand's side: ``bench_wholebody.balanced_hands``), at least
+in front of the pelvis on the hand's side: ``bench_wholebody.balanced_hands``) that keep the
+reach's self-clearance (``--clearance``, the reach's default: the self pairs the reach checks
+at least that far apart, ``bench_wholebody.self_clear``; a target whose own posture has the
+hand in the thigh is no fair target), at least
 ``--away`` m from every target of the database (``--db-targets``, pelvis frame), spread by
 farthest-point sampling: ``--beyond`` of them that the arm alone (``--chain arm``, the torso
 locked) does not reach (``primopt.tasks.placement.unreachable``), the rest that it does.
@@ -22,6 +25,7 @@ from pathlib import Path
 import numpy as np
 from bench_wholebody import TIP, URDF, balanced_hands, humanoid, spread, to_pelvis
 
+from primopt.reach.defaults import CLEARANCE_M
 from primopt.tasks.placement import unreachable
 
 
@@ -43,6 +47,9 @@ def main() -> None:
     parser.add_argument("--beyond", type=int, default=5, help="of them beyond the arm alone")
     parser.add_argument("--away", type=float, default=0.1, help="from the database's (m)")
     parser.add_argument("--target-margin", type=float, default=0.04, help="CoM margin (m)")
+    parser.add_argument(
+        "--clearance", type=float, default=CLEARANCE_M, help="self-clearance kept (m)"
+    )
     parser.add_argument("--draws", type=int, default=1500)
     parser.add_argument("--candidates", type=int, default=60, help="checked for the arm alone")
     parser.add_argument("--duration", type=float, default=1.0, help="of each reach (s)")
@@ -51,7 +58,7 @@ def main() -> None:
     args = parser.parse_args()
     whole = humanoid(args.model, args.tip_frame, "torso+arm")
     rotation, origin = to_pelvis(whole)
-    hands = balanced_hands(whole, args.target_margin, args.draws, args.seed)
+    hands = balanced_hands(whole, args.target_margin, args.draws, args.seed, args.clearance)
     known = np.array(json.loads(Path(args.db_targets).read_text()), dtype=float)
     known = known @ rotation.T + origin
     away = np.linalg.norm(hands[:, None] - known[None], axis=2).min(axis=1) >= args.away

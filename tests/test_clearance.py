@@ -429,3 +429,58 @@ def test_a_scene_is_drawn_in_rerun():
     data = memory.drain_as_bytes()
     for kind in ("spheres", "boxes", "capsules", "planes"):
         assert f"scene/obstacles/{kind}".encode() in data
+
+
+def _mesh_distances(arm: ArmModel, links: tuple[str, str], postures: np.ndarray) -> np.ndarray:
+    """The least distance (P,) m of two links' collision meshes at postures (P, n) rad.
+
+    pinocchio's GeometryModel of the URDF on the arm's model and coal's distance of every
+    pair of the two links' shapes: independent of the capsules and of the bisection.
+    """
+    geom = pin.buildGeomFromUrdf(
+        arm.model, str(arm.urdf_path), pin.COLLISION, str(ROBOTS_DIR.parent.parent)
+    )
+    objects = geom.geometryObjects
+    side = [
+        [k for k, g in enumerate(objects) if arm.model.frames[g.parentFrame].name == link]
+        for link in links
+    ]
+    for a in side[0]:
+        for b in side[1]:
+            geom.addCollisionPair(pin.CollisionPair(a, b))
+    data, gdata = arm.model.createData(), geom.createData()
+    out = []
+    for q in postures:
+        pin.computeDistances(arm.model, data, geom, gdata, q)
+        out.append(min(r.min_distance for r in gdata.distanceResults))
+    return np.array(out)
+
+
+@pytest.mark.slow
+def test_a_pair_the_joint_limits_keep_apart_is_left_out_and_a_real_contact_is_not(tmp_path):
+    """TALOS's forearm and gripper motor: capsules near 20 mm, meshes proved apart; not the torso.
+
+    The bisection's verdicts are checked against coal on the meshes at random postures
+    within the limits: the pair proved apart never comes nearer than the clearance, the pair
+    refuted does at some posture. ``self_pairs`` leaves out the first only with the proof.
+    """
+    from primopt.scene import apart
+
+    urdf, _, _ = HUMANOIDS["talos"]
+    arm = ArmModel(ROBOTS_DIR / urdf, "gripper_right_base_link")  # the arm, torso locked
+    bodies = ArmBodies.of(arm)
+    links = [c.link for c in bodies.capsules]
+    index = {name: k for k, name in enumerate(links)}
+    forearm = (index["arm_right_5_link"], index["gripper_right_motor_single_link"])
+    torso = (index["arm_right_3_link"], index["torso_2_link"])
+    meshes = apart.MeshDistance(bodies)
+    assert apart.proved_apart(bodies, *forearm, 0.02, meshes)
+    assert not apart.proved_apart(bodies, *torso, 0.02, meshes)
+    postures = np.random.default_rng(0).uniform(arm.lower, arm.upper, (300, arm.n))
+    assert _mesh_distances(arm, ("arm_right_5_link", links[forearm[1]]), postures).min() >= 0.02
+    assert _mesh_distances(arm, ("arm_right_3_link", "torso_2_link"), postures).min() < 0.02
+    lower_arm = (index["arm_right_4_link"], index["torso_2_link"])  # 4 joints: not tried
+    without = bodies.self_pairs(arm.rest_posture, 0.02, prove_apart=False)
+    assert forearm in without and lower_arm in without  # the capsules alone check both
+    with_proof = bodies.self_pairs(arm.rest_posture, 0.02)
+    assert forearm not in with_proof and lower_arm in with_proof
