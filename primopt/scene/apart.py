@@ -130,9 +130,7 @@ def _hull(shape: coal.CollisionGeometry) -> coal.CollisionGeometry:
     return shape.convex
 
 
-def proved_apart(
-    bodies: ArmBodies, i: int, j: int, clearance: float, meshes: MeshDistance
-) -> bool:
+def proved_apart(bodies: ArmBodies, i: int, j: int, clearance: float, meshes: MeshDistance) -> bool:
     """Whether capsules i and j's meshes stay ``clearance`` m apart at every posture.
 
     The bisection of the module docstring over the joints between them; False when the
