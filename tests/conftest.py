@@ -84,8 +84,34 @@ E2E_FIXTURES = {"hrp2_db", "small_grid", "arm_grid", "adl001_forward"}
 DATASET_FIXTURES = {"adl001_forward"}
 
 
+#: The rest tier's longest files, in the order they start (docs/benchmarks.md, "The test
+#: suite"); the other files follow in their usual order. Under ``-n 2 --dist loadfile`` each
+#: process takes whole files in collection order, one more as soon as two tests of its own are
+#: left: the long ones go first, the short ones fill the end. test_reach builds the session's
+#: J = 30 database, which most files read, while the other process runs the demo and the
+#: install, which read no session database.
+FIRST_FILES = (
+    "test_reach.py",
+    "test_demo.py",
+    "test_install.py",
+)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Keep :data:`FIRST_FILES`' order: xdist would reorder the files by their test counts.
+
+    pytest-xdist's loadscope/loadfile reorder (on by default) sends the files with the most
+    tests first, which leaves the demo's and the install's one or two long tests to the end.
+    """
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Mark ``e2e`` (and ``dataset``) the tests whose fixtures build with the command."""
+    """Put :data:`FIRST_FILES` first; mark ``e2e`` (and ``dataset``) the tests whose fixtures
+    build with the command."""
+    rank = {name: i for i, name in enumerate(FIRST_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: files stay whole
     for item in items:
         used = set(getattr(item, "fixturenames", ()))
         if used & E2E_FIXTURES:
