@@ -141,7 +141,7 @@ def test_links_are_never_followed(cache, tmp_path):
 @pytest.fixture(scope="module")
 def small(small_grid, tmp_path_factory):
     """A real small database (built by build-db) and primitives extracted from it."""
-    db = small_grid(20)
+    db = small_grid(30)
     prims = tmp_path_factory.mktemp("hostile") / "p.h5"
     run = primopt("extract", str(db), str(prims), "--k-max", "10")
     assert run.returncode == 0, run.stderr
@@ -454,7 +454,7 @@ def test_a_journal_that_is_a_plain_file_is_one_line(small, tmp_path):
     db, _ = small
     target = copy(db, tmp_path / "db.h5")
     (tmp_path / "db.h5.journal").write_text("not a folder")
-    run = primopt("build-db", target, "--grid", "small", "--samples", 20, "--resume", "--quiet")
+    run = primopt("build-db", target, "--grid", "small", "--samples", 30, "--resume", "--quiet")
     refused(run, "db.h5.journal", "not a folder")
     assert target.read_bytes() == db.read_bytes()
 
@@ -1178,13 +1178,14 @@ def test_nothing_on_sys_path_of_a_local_cluster_is_writable_by_others():
 def test_build_db_never_imports_from_a_shared_dask_scratch_folder(tmp_path, short_tmp):
     mark = tmp_path / "mark"
     tmpdir = shared_scratch(short_tmp, mark)
-    out = tmp_path / "db.h5"
+    out, targets = tmp_path / "db.h5", tmp_path / "targets.json"
+    targets.write_text(json.dumps([[0.35, -0.15, -0.08], [0.35, 0.05, -0.2]]))  # 4 movements
     env = {**os.environ, "TMPDIR": str(tmpdir)}
-    args = ["--grid", "small", "--samples", 20, "--workers", 2, "--quiet"]
+    args = ["--targets", targets, "--samples", 20, "--workers", 2, "--quiet"]
     run = primopt("build-db", out, *args, env=env, timeout=300)
     assert not mark.exists(), mark.read_text()
     assert run.returncode == 0, run.stderr[-3000:]
-    assert len(read_database(out).index) == 16
+    assert len(read_database(out).index) == 4  # every movement stored
     # nothing of the build was left in, or made beside, the planted folder
     assert sorted(p.name for p in tmpdir.iterdir()) == ["dask-scratch-space"]
     assert sorted(p.name for p in (tmpdir / "dask-scratch-space").iterdir()) == sorted(

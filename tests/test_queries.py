@@ -19,7 +19,7 @@ from primopt.synthesis.build import dask_client
 
 @pytest.fixture(scope="module")
 def source(small_grid, tmp_path_factory):
-    db = small_grid(20)
+    db = small_grid(30)
     prims = tmp_path_factory.mktemp("queries") / "p.h5"
     save_primitives(extract([db], k_max=10), prims)
     return db, prims

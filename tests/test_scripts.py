@@ -13,6 +13,8 @@ from scriptfiles import SCRIPTS
 from scriptfiles import load_script as load
 from toydb import build_small
 
+from primopt.tasks.grids import grid
+
 
 @pytest.mark.slow
 def test_bench_synthesis_tiny(capsys):
@@ -33,7 +35,7 @@ def test_bench_synthesis_stage_form_is_the_same_nlp():
     along other iterates, J = 15 not within 1000 iterations)."""
     from primopt.movement import Task
     from primopt.synthesis.ocp import SynthesisConfig, Synthesizer
-    from primopt.tasks.grids import REST_POSTURE, grid
+    from primopt.tasks.grids import REST_POSTURE
 
     bench = load("bench_synthesis")
     config = SynthesisConfig()
@@ -52,8 +54,9 @@ def test_bench_synthesis_stage_form_is_the_same_nlp():
 
 @pytest.mark.e2e
 def test_multistart_check_tiny(tmp_path):
-    out = tmp_path / "db.h5"
-    build_small(out, samples=20, sequence="chain")
+    out, targets = tmp_path / "db.h5", tmp_path / "targets.json"
+    targets.write_text(json.dumps(grid("small").points[:2].tolist()))  # a chain of 3 movements
+    build_small(out, samples=20, sequence="chain", targets=targets)
     check = subprocess.run(
         [
             sys.executable,

@@ -75,8 +75,17 @@ def write_db(
     return disp
 
 
-def build_small(out: Path, *, samples: int, sequence: str = "pairs", workers: int = 1) -> None:
-    """Build a real database of the ``small`` grid with ``primopt build-db`` (a subprocess)."""
-    args = ["--grid", "small", "--sequence", sequence, "--samples", samples, "--workers", workers]
+def build_small(
+    out: Path,
+    *,
+    samples: int,
+    sequence: str = "pairs",
+    workers: int = 1,
+    targets: Path | None = None,
+) -> None:
+    """Build a real database of the ``small`` grid (or of ``targets``, a JSON file of X,Y,Z
+    points, m) with ``primopt build-db`` (a subprocess)."""
+    args = ["--targets", targets] if targets is not None else ["--grid", "small"]
+    args += ["--sequence", sequence, "--samples", samples, "--workers", workers]
     run = primopt("build-db", out, *args, "--quiet")
     assert run.returncode == 0, run.stderr
