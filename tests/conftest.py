@@ -5,6 +5,7 @@ import fcntl
 import importlib.metadata
 import json
 import os
+import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -80,7 +81,7 @@ SKEW_URDF = """<?xml version="1.0"?>
 
 #: Session fixtures that run ``primopt`` in a subprocess (a Dask build, an import): a test
 #: that uses one, even through another fixture, is end-to-end; the last needs the recordings.
-E2E_FIXTURES = {"hrp2_db", "small_grid", "arm_grid", "adl001_forward"}
+E2E_FIXTURES = {"hrp2_db", "small_grid", "arm_grid", "adl001_forward", "demo_run"}
 DATASET_FIXTURES = {"adl001_forward"}
 
 
@@ -204,6 +205,44 @@ def adl001_forward(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict
 
     folder = built_once(tmp_path_factory, "adl001", build)
     return folder / "human.h5", json.loads((folder / "summary.json").read_text())
+
+
+#: The participants of the demo's human stage here: two, so that it fits leave-one-out too.
+DEMO_PARTICIPANTS = ("ADL001", "ADL002")
+
+
+def two_participants(folder: Path) -> Path:
+    """A UE-ADL folder of :data:`DEMO_PARTICIPANTS` alone (their rows, their recordings)."""
+    folder.mkdir(exist_ok=True)
+    header, *rows = (UE_ADL / "subjects.csv").read_text().splitlines(keepends=True)
+    kept = [r for r in rows if r.split(",", 1)[0] in DEMO_PARTICIPANTS]
+    (folder / "subjects.csv").write_text("".join([header, *kept]))
+    for name in DEMO_PARTICIPANTS:
+        if not (folder / name).is_symlink():
+            (folder / name).symlink_to(UE_ADL / name, target_is_directory=True)
+    return folder
+
+
+@pytest.fixture(scope="session")
+def demo_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    """``primopt demo --quiet`` run once: its output folder and its ``returncode``, ``stdout``
+    and ``stderr``; its human stage on :data:`DEMO_PARTICIPANTS` when the recordings are at
+    hand. test_demo checks the outputs, test_install's demo resumes its robot database. A run
+    that fails or times out is recorded as it is (a non-zero or None ``returncode``), not
+    run again for the next test."""
+
+    def build(folder: Path) -> None:
+        recorded = (UE_ADL / "subjects.csv").is_file()
+        dataset = ["--dataset", two_participants(folder / "ue-adl")] if recorded else []
+        try:
+            run = primopt("demo", "--out", folder / "demo", *dataset, "--quiet")
+            result = {"returncode": run.returncode, "stdout": run.stdout, "stderr": run.stderr}
+        except subprocess.TimeoutExpired as error:
+            result = {"returncode": None, "stdout": "", "stderr": f"timed out: {error}"}
+        (folder / "run.json").write_text(json.dumps(result))
+
+    folder = built_once(tmp_path_factory, "demo", build)
+    return folder / "demo", json.loads((folder / "run.json").read_text())
 
 
 @pytest.fixture(scope="session")

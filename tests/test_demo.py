@@ -6,33 +6,16 @@ import json
 from pathlib import Path
 
 import pytest
-from clirun import primopt
-from conftest import UE_ADL
-
-#: The participants of the demo's human stage here: two, so that it fits leave-one-out too.
-DEMO_PARTICIPANTS = ("ADL001", "ADL002")
-
-
-def two_participants(folder: Path) -> Path:
-    """A UE-ADL folder of :data:`DEMO_PARTICIPANTS` alone (their rows, their recordings)."""
-    folder.mkdir()
-    header, *rows = (UE_ADL / "subjects.csv").read_text().splitlines(keepends=True)
-    kept = [r for r in rows if r.split(",", 1)[0] in DEMO_PARTICIPANTS]
-    (folder / "subjects.csv").write_text("".join([header, *kept]))
-    for name in DEMO_PARTICIPANTS:
-        (folder / name).symlink_to(UE_ADL / name, target_is_directory=True)
-    return folder
+from conftest import DEMO_PARTICIPANTS, UE_ADL
 
 
 @pytest.mark.e2e
-def test_demo_end_to_end(tmp_path):
+def test_demo_end_to_end(demo_run):
     """The demo; its human stage on two participants when the recordings are at hand."""
-    out = tmp_path / "demo"
+    out, run = demo_run  # primopt demo --out OUT [--dataset TWO_PARTICIPANTS] --quiet
     recorded = (UE_ADL / "subjects.csv").is_file()
-    dataset = ["--dataset", two_participants(tmp_path / "ue-adl")] if recorded else []
-    run = primopt("demo", "--out", str(out), *dataset, "--quiet")
-    assert run.returncode == 0, run.stderr
-    assert "robot database" in run.stdout and "reach query" in run.stdout
+    assert run["returncode"] == 0, run["stderr"]
+    assert "robot database" in run["stdout"] and "reach query" in run["stdout"]
     summary = json.loads((out / "summary.json").read_text())
     human = summary["human_database"]
     if recorded:  # every trial of the two people read, each movement labelled with its person

@@ -5,9 +5,9 @@ installed with its core dependencies only (from the package registry; pip's cach
 second run fast) into a venv that does not see the system's site packages, and every
 ``primopt`` command is called once with the venv's own ``primopt`` executable on small
 inputs, each checked for what it promises (exit code, the file it writes read back, the keys
-of its JSON). ``replay`` needs the ``robot`` extra: the core install answers it with one line
-naming the extra and exit code 2. A command of ``primopt --help`` missing from the smoke list
-fails the test.
+of its JSON); the demo resumes the robot database of the session's own demo run. ``replay``
+needs the ``robot`` extra: the core install answers it with one line naming the extra and exit
+code 2. A command of ``primopt --help`` missing from the smoke list fails the test.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import csv
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import time
@@ -79,7 +80,7 @@ def venv(tmp_path_factory) -> Path:
     return root / "venv"
 
 
-def test_every_command_runs_from_a_core_install(venv, tmp_path, request):
+def test_every_command_runs_from_a_core_install(venv, demo_run, tmp_path, request):
     python, exe = venv / "bin" / "python", venv / "bin" / "primopt"
     started = time.perf_counter()
     timings: dict[str, float] = {}
@@ -112,8 +113,9 @@ def test_every_command_runs_from_a_core_install(venv, tmp_path, request):
     assert synth["status"] == "Solve_Succeeded" and len(synth["q"]) == 20
 
     db = tmp_path / "db.h5"
+    # compiled (its default), where synthesize above solved uncompiled
     build = ok_json("build-db", db, "--grid", "small", "--samples", "20", "--workers", "1",
-                    "--no-compile", "--quiet")  # fmt: skip
+                    "--quiet")  # fmt: skip
     assert build["complete"] is True
     info = ok_json("db", "info", db)
     assert {"movements", "converged", "samples", "model_sha256"} <= set(info)
@@ -169,6 +171,13 @@ def test_every_command_runs_from_a_core_install(venv, tmp_path, request):
     assert header[:2] == ["movement", "time"] and len(rows) == 2 * 201  # 2 s at 100 Hz, each
     assert {row[0] for row in rows} == {"0", "1"}
 
+    # the demo resumes the robot database of the session's demo (conftest ``demo_run``: the
+    # same 16 movements, J = 100, compiled) and runs every other stage itself; the core
+    # install's solves, compiled or not, are synthesize's and build-db's above
+    demo_out, demo_run_result = demo_run
+    assert demo_run_result["returncode"] == 0, demo_run_result["stderr"]
+    (tmp_path / "demo").mkdir()
+    shutil.copy(demo_out / "robot_small.h5", tmp_path / "demo")
     demo = ok_json("demo", "--out", tmp_path / "demo", "--workers", "1", "--quiet", timeout=400)
     assert {"robot_database", "primitives", "reach", "rerun_files", "figures"} <= set(demo)
     assert all(Path(f).is_file() for f in [*demo["rerun_files"].values(), *demo["figures"]])
