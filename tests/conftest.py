@@ -90,11 +90,16 @@ DATASET_FIXTURES = {"adl001_forward"}
 #: process takes whole files in collection order, one more as soon as two tests of its own are
 #: left: the long ones go first, the short ones fill the end. test_reach builds the session's
 #: J = 30 database, which most files read, while the other process runs the demo and the
-#: install, which read no session database.
+#: install, which read no session database but the demo's; then the others of several minutes.
 FIRST_FILES = (
     "test_reach.py",
     "test_demo.py",
     "test_install.py",
+    "test_orientation.py",
+    "test_own_arm.py",
+    "test_balance.py",
+    "test_hostile.py",
+    "test_mocap.py",
 )
 
 
