@@ -5,7 +5,7 @@ installed with its core dependencies only (from the package registry; pip's cach
 second run fast) into a venv that does not see the system's site packages, and every
 ``primopt`` command is called once with the venv's own ``primopt`` executable on small
 inputs, each checked for what it promises (exit code, the file it writes read back, the keys
-of its JSON); the demo resumes the robot database of the session's own demo run. ``replay``
+of its JSON); the demo resumes the session's own demo's robot database, less a movement. ``replay``
 needs the ``robot`` extra: the core install answers it with one line naming the extra and exit
 code 2. A command of ``primopt --help`` missing from the smoke list fails the test.
 """
@@ -16,7 +16,6 @@ import csv
 import json
 import os
 import re
-import shutil
 import subprocess
 import sys
 import time
@@ -113,9 +112,8 @@ def test_every_command_runs_from_a_core_install(venv, demo_run, tmp_path, reques
     assert synth["status"] == "Solve_Succeeded" and len(synth["q"]) == 20
 
     db = tmp_path / "db.h5"
-    # compiled (its default), where synthesize above solved uncompiled
     build = ok_json("build-db", db, "--grid", "small", "--samples", "20", "--workers", "1",
-                    "--quiet")  # fmt: skip
+                    "--no-compile", "--quiet")  # fmt: skip
     assert build["complete"] is True
     info = ok_json("db", "info", db)
     assert {"movements", "converged", "samples", "model_sha256"} <= set(info)
@@ -172,14 +170,15 @@ def test_every_command_runs_from_a_core_install(venv, demo_run, tmp_path, reques
     assert {row[0] for row in rows} == {"0", "1"}
 
     # the demo resumes the robot database of the session's demo (conftest ``demo_run``: the
-    # same 16 movements, J = 100, compiled) and runs every other stage itself; the core
-    # install's solves, compiled or not, are synthesize's and build-db's above
+    # same 16 movements, J = 100) less its last movement, which it solves (compiled) on its
+    # LocalCluster, and runs every other stage itself
     demo_out, demo_run_result = demo_run
     assert demo_run_result["returncode"] == 0, demo_run_result["stderr"]
     (tmp_path / "demo").mkdir()
-    shutil.copy(demo_out / "robot_small.h5", tmp_path / "demo")
+    _all_but_the_last(demo_out / "robot_small.h5", tmp_path / "demo" / "robot_small.h5")
     demo = ok_json("demo", "--out", tmp_path / "demo", "--workers", "1", "--quiet", timeout=400)
     assert {"robot_database", "primitives", "reach", "rerun_files", "figures"} <= set(demo)
+    assert demo["robot_database"]["converged"] == demo["robot_database"]["movements"] == 16
     assert all(Path(f).is_file() for f in [*demo["rerun_files"].values(), *demo["figures"]])
     assert (tmp_path / "demo" / "summary.json").is_file()
 
@@ -206,6 +205,20 @@ def test_import_mocap_and_bench_human_from_a_core_install(venv, tmp_path):
                "--participants", "ADL001", "--quiet")  # fmt: skip
     last = json.loads(bench.stdout.splitlines()[-1])
     assert last["k"] == 4 and set(last["summary"]) == {"oracle", "ik-min-jerk", "recorded"}
+
+
+def _all_but_the_last(source: Path, out: Path) -> None:
+    """A copy of the database ``source`` without its last movement (one a resume solves)."""
+    from primopt.database import DatabaseWriter, read_database
+
+    db = read_database(source)
+    attrs = {key: db.attrs[key] for key in ("source", "model_name", "model_sha256")}
+    samples, n_joints = int(db.attrs["samples"]), int(db.attrs["n_joints"])
+    with DatabaseWriter.create(
+        out, plan=db.plan, attrs=attrs, params=db.params, samples=samples, n_joints=n_joints
+    ) as writer:
+        for k in range(db.movements - 1):
+            writer.write(int(db.index[k]), db.movement(k))
 
 
 def _callers(exe: Path, cwd: Path, timings: dict[str, float]) -> tuple:
