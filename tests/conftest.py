@@ -88,16 +88,19 @@ DATASET_FIXTURES = {"adl001_forward"}
 #: The rest tier's longest files, in the order they start (docs/benchmarks.md, "The test
 #: suite"); the other files follow in their usual order. Under ``-n 2 --dist loadfile`` each
 #: process takes whole files in collection order, one more as soon as two tests of its own are
-#: left: the long ones go first, the short ones fill the end. test_reach builds the session's
-#: J = 30 database, which most files read, while the other process runs the demo and the
-#: install, which read no session database but the demo's; then the others of several minutes.
+#: left: the long ones go first, the short ones fill the end. test_balance, the longest, on
+#: one process while test_reach builds the session's J = 30 database (which most files read)
+#: on the other; the demo and the install read no session database but the demo's.
 FIRST_FILES = (
+    "test_balance.py",
     "test_reach.py",
     "test_demo.py",
     "test_install.py",
+    "test_humanbench.py",
+    "test_scripts.py",
     "test_orientation.py",
+    "test_viz_balance.py",
     "test_own_arm.py",
-    "test_balance.py",
     "test_hostile.py",
     "test_mocap.py",
 )
