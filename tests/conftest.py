@@ -5,6 +5,7 @@ import fcntl
 import importlib.metadata
 import json
 import os
+import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -80,12 +81,46 @@ SKEW_URDF = """<?xml version="1.0"?>
 
 #: Session fixtures that run ``primopt`` in a subprocess (a Dask build, an import): a test
 #: that uses one, even through another fixture, is end-to-end; the last needs the recordings.
-E2E_FIXTURES = {"hrp2_db", "small_grid", "arm_grid", "adl001_forward"}
+E2E_FIXTURES = {"hrp2_db", "small_grid", "arm_grid", "adl001_forward", "demo_run"}
 DATASET_FIXTURES = {"adl001_forward"}
 
 
+#: The rest tier's longest files, in the order they start (docs/benchmarks.md, "The test
+#: suite"); the other files follow in their usual order. Under ``-n 2 --dist loadfile`` each
+#: process takes whole files in collection order, one more as soon as two tests of its own are
+#: left: the long ones go first, the short ones fill the end. test_balance, the longest, on
+#: one process while test_reach builds the session's J = 30 database (which most files read)
+#: on the other; the demo and the install read no session database but the demo's.
+FIRST_FILES = (
+    "test_balance.py",
+    "test_reach.py",
+    "test_demo.py",
+    "test_install.py",
+    "test_humanbench.py",
+    "test_scripts.py",
+    "test_orientation.py",
+    "test_viz_balance.py",
+    "test_own_arm.py",
+    "test_hostile.py",
+    "test_mocap.py",
+)
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Keep :data:`FIRST_FILES`' order: xdist would reorder the files by their test counts.
+
+    pytest-xdist's loadscope/loadfile reorder (on by default) sends the files with the most
+    tests first, which leaves the demo's and the install's one or two long tests to the end.
+    """
+    if hasattr(config.option, "loadscopereorder"):
+        config.option.loadscopereorder = False
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """Mark ``e2e`` (and ``dataset``) the tests whose fixtures build with the command."""
+    """Put :data:`FIRST_FILES` first; mark ``e2e`` (and ``dataset``) the tests whose fixtures
+    build with the command."""
+    rank = {name: i for i, name in enumerate(FIRST_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: files stay whole
     for item in items:
         used = set(getattr(item, "fixturenames", ()))
         if used & E2E_FIXTURES:
@@ -178,6 +213,44 @@ def adl001_forward(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict
 
     folder = built_once(tmp_path_factory, "adl001", build)
     return folder / "human.h5", json.loads((folder / "summary.json").read_text())
+
+
+#: The participants of the demo's human stage here: two, so that it fits leave-one-out too.
+DEMO_PARTICIPANTS = ("ADL001", "ADL002")
+
+
+def two_participants(folder: Path) -> Path:
+    """A UE-ADL folder of :data:`DEMO_PARTICIPANTS` alone (their rows, their recordings)."""
+    folder.mkdir(exist_ok=True)
+    header, *rows = (UE_ADL / "subjects.csv").read_text().splitlines(keepends=True)
+    kept = [r for r in rows if r.split(",", 1)[0] in DEMO_PARTICIPANTS]
+    (folder / "subjects.csv").write_text("".join([header, *kept]))
+    for name in DEMO_PARTICIPANTS:
+        if not (folder / name).is_symlink():
+            (folder / name).symlink_to(UE_ADL / name, target_is_directory=True)
+    return folder
+
+
+@pytest.fixture(scope="session")
+def demo_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    """``primopt demo --quiet`` run once: its output folder and its ``returncode``, ``stdout``
+    and ``stderr``; its human stage on :data:`DEMO_PARTICIPANTS` when the recordings are at
+    hand. test_demo checks the outputs, test_install's demo resumes its robot database. A run
+    that fails or times out is recorded as it is (a non-zero or None ``returncode``), not
+    run again for the next test."""
+
+    def build(folder: Path) -> None:
+        recorded = (UE_ADL / "subjects.csv").is_file()
+        dataset = ["--dataset", two_participants(folder / "ue-adl")] if recorded else []
+        try:
+            run = primopt("demo", "--out", folder / "demo", *dataset, "--quiet")
+            result = {"returncode": run.returncode, "stdout": run.stdout, "stderr": run.stderr}
+        except subprocess.TimeoutExpired as error:
+            result = {"returncode": None, "stdout": "", "stderr": f"timed out: {error}"}
+        (folder / "run.json").write_text(json.dumps(result))
+
+    folder = built_once(tmp_path_factory, "demo", build)
+    return folder / "demo", json.loads((folder / "run.json").read_text())
 
 
 @pytest.fixture(scope="session")
