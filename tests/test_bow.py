@@ -5,6 +5,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from bothsolvers import both_solvers_agree
 
 from primopt.errors import InputError
 from primopt.metrics import min_jerk_profile, path_ratio
@@ -94,20 +95,10 @@ def test_both_solvers_take_the_bowed_reference(small_grid):
     from primopt.arm import ArmModel
     from primopt.database import read_database
     from primopt.primitives import extract
-    from primopt.reach.reacher import Reacher
 
     out = small_grid(30)
     db, p = read_database(out), extract([out], k_max=8)
     fit = PathBow.of_paths(db.hand, "the grid")
-    common = {"k": 8, "reference": "prior", "reference_ratio": fit.parameters, "fallback": False}
     arm = ArmModel.bundled()
-    gn = Reacher(arm, p, ReachSettings(**common))
-    ipopt = Reacher(arm, p, ReachSettings(**common, solver="ipopt", ipopt_compile=False))
-    q0, target = db.q0[3], db.target[3] + np.array([0.03, -0.02, 0.01])
-    mean = gn.prior.mean(q0, target)
-    _, _, ref = ipopt.trajectory(mean, q0, target, mean)
-    np.testing.assert_allclose(gn.problem(q0, target, mean).ref, ref, atol=1e-12)
+    ref, q0, target, _ = both_solvers_agree(arm, db, p, {"reference_ratio": fit.parameters})
     assert path_ratio(ref) == pytest.approx(fit.ratio(np.linalg.norm(target - arm.hand(q0))))
-    a, b = gn.solve(q0, target), ipopt.solve(q0, target)
-    assert a.status == b.status == "ok"
-    assert a.cost == pytest.approx(b.cost, rel=1e-3)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from bothsolvers import both_solvers_agree
 
 from primopt.arm import ArmModel
 from primopt.database import read_database
@@ -91,17 +92,7 @@ def source(small_grid):
 def test_both_solvers_follow_the_retimed_reference(source):
     db, p = source
     pace = Pace.of_paths(db.hand, "the grid")
-    common = {"k": 8, "reference": "prior", "reference_timing": pace.profile, "fallback": False}
-    gn = Reacher(ARM, p, ReachSettings(**common))
-    ipopt = Reacher(ARM, p, ReachSettings(**common, solver="ipopt", ipopt_compile=False))
-    q0, target = db.q0[3], db.target[3] + np.array([0.03, -0.02, 0.01])
-    mean = gn.prior.mean(q0, target)
-    # the GN problem's reference is the Ipopt NLP's (its CasADi expression)
-    _, _, ref = ipopt.trajectory(mean, q0, target, mean)
-    np.testing.assert_allclose(gn.problem(q0, target, mean).ref, ref, atol=1e-12)
-    a, b = gn.solve(q0, target), ipopt.solve(q0, target)
-    assert a.status == b.status == "ok"
-    assert a.cost == pytest.approx(b.cost, rel=1e-3)
+    ref, q0, target, mean = both_solvers_agree(ARM, db, p, {"reference_timing": pace.profile})
     # the reference differs from the untimed one, so the setting reaches the solvers
     plain = Reacher(ARM, p, ReachSettings(k=8, reference="prior", fallback=False))
     assert np.max(np.abs(plain.problem(q0, target, mean).ref - ref)) > 1e-4

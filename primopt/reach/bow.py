@@ -14,7 +14,7 @@ movement's bow that gives it the ratio r(D) of its own distance
 :meth:`primopt.reach.objective.ReachObjective.matched_share`).
 
 May use: casadi, numpy, :mod:`primopt.database` (its type), :mod:`primopt.errors`,
-:mod:`primopt.metrics`.
+:mod:`primopt.metrics`, :mod:`primopt.reach.joint_range` (the source databases' paths).
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ import numpy as np
 
 from primopt.errors import InputError
 from primopt.metrics import path_ratio
+from primopt.reach.joint_range import source_paths
 
 if TYPE_CHECKING:
     from primopt.database import Database
@@ -96,12 +97,8 @@ class PathBow:
         ``found`` those that could be read (:func:`primopt.reach.joint_range.source_databases`);
         None when there are none.
         """
-        if not found:
-            return None
-        hand = np.concatenate([db.hand[db.converged] for db, _ in found])
-        return cls.of_paths(
-            hand, f"{len(hand)} source movements of {', '.join(n for _, n in found)}"
-        )
+        paths = source_paths(found, "hand")
+        return None if paths is None else cls.of_paths(*paths)
 
     @property
     def parameters(self) -> tuple[float, float, float, float]:

@@ -60,10 +60,8 @@ class JointRange:
         ``found`` those that could be read (:func:`source_databases`); None when there are none
         (no range is then imposed).
         """
-        if not found:
-            return None
-        q = np.concatenate([db.q[db.converged] for db, _ in found])
-        return cls.of_paths(q, f"{len(q)} source movements of {', '.join(n for _, n in found)}")
+        paths = source_paths(found, "q")
+        return None if paths is None else cls.of_paths(*paths)
 
     @property
     def lower(self) -> np.ndarray:
@@ -93,3 +91,15 @@ def source_databases(sources: list[dict[str, object]]) -> list[tuple[Database, s
         if np.any(db.converged):
             found.append((db, path.rsplit("/", 1)[-1]))
     return found
+
+
+def source_paths(found: list[tuple[Database, str]], of: str) -> tuple[np.ndarray, str] | None:
+    """The source databases' converged paths ``of`` and where they came from, or None.
+
+    ``of`` ``"q"`` (M, n, J) rad or ``"hand"`` (M, 3, J) m; ``found`` the databases that could
+    be read (:func:`source_databases`); None when there are none.
+    """
+    if not found:
+        return None
+    paths = np.concatenate([getattr(db, of)[db.converged] for db, _ in found])
+    return paths, f"{len(paths)} source movements of {', '.join(n for _, n in found)}"

@@ -8,7 +8,8 @@ sample: the reference is re-timed along its own arc length to it
 (:attr:`primopt.reach.reacher.ReachSettings.reference_timing`,
 :attr:`primopt.reach.objective.ReachObjective.timing`).
 
-May use: numpy, :mod:`primopt.database` (its type), :mod:`primopt.errors`.
+May use: numpy, :mod:`primopt.database` (its type), :mod:`primopt.errors`,
+:mod:`primopt.reach.joint_range` (the source databases' paths).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from primopt.errors import InputError
+from primopt.reach.joint_range import source_paths
 
 if TYPE_CHECKING:
     from primopt.database import Database
@@ -66,12 +68,8 @@ class Pace:
         ``found`` those that could be read (:func:`primopt.reach.joint_range.source_databases`);
         None when there are none.
         """
-        if not found:
-            return None
-        hand = np.concatenate([db.hand[db.converged] for db, _ in found])
-        return cls.of_paths(
-            hand, f"{len(hand)} source movements of {', '.join(n for _, n in found)}"
-        )
+        paths = source_paths(found, "hand")
+        return None if paths is None else cls.of_paths(*paths)
 
     def at(self, samples: int) -> np.ndarray:
         """The profile at ``samples`` evenly spaced normalised times (linear interpolation)."""
