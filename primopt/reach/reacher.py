@@ -1026,7 +1026,8 @@ class Reacher:
 
         A first GN solve already has the rows of the path at ``x0`` where it comes near its
         bounds without entering an obstacle (:meth:`ClearanceRows.first`; else none; Ipopt's
-        first solve is free: its NLP with rows costs several free solves). With ``hold`` (a
+        first solve is free: its NLP with rows costs several free solves); if those rows end
+        ``infeasible``, the first solve is made again free. With ``hold`` (a
         detour start), the first solve already has the rows of every point and pair
         linearised at ``x0`` (:meth:`ClearanceRows.hold_all`), and so every round.
 
@@ -1043,10 +1044,13 @@ class Reacher:
         if clearance is None:
             return once(q0, target, par, m, x0, orientation, duration=duration)
         start, columns = self.data.mean + q0, clearance.check.columns
-        rows = ClearanceRows(
-            self.capsules, clearance.asked, clearance.pairs, start, self.data.phi, columns
-        )
-        first = None
+
+        def fresh() -> ClearanceRows:
+            return ClearanceRows(
+                self.capsules, clearance.asked, clearance.pairs, start, self.data.phi, columns
+            )
+
+        rows, first = fresh(), None
         if hold:
             rows.hold_all()
             first = rows.rows(x0, self.limit_rows(q0))
@@ -1054,6 +1058,12 @@ class Reacher:
             first = rows.first(x0, self.limit_rows(q0))
         result = once(q0, target, par, m, x0, orientation, first, duration)
         iterations = result.iterations
+        if first is not None and not hold and result.status == "infeasible":
+            # the start path's rows held the answer off its target (a self pair near at the
+            # start, with the balance rows): solved free, then in rounds, as without them
+            rows = fresh()
+            result = once(q0, target, par, m, x0, orientation, None, duration)
+            iterations += result.iterations
         best = result = clearance.judged(result, rows)
         before = np.inf  # the final error of the round before, m
         for _ in range(CLEARANCE_ROUNDS):
