@@ -208,8 +208,8 @@ def test_a_movement_the_check_finds_too_near_is_not_converged(reach_task, monkey
     keep = OptimumClearance(HRP2, AskedClearance(far, 0.02))
     real = PathCheck.nearest
 
-    def near(self, path):
-        found, own = real(self, path)
+    def near(self, path, closed=None):
+        found, own = real(self, path, closed)
         assert found.distance_m > 4.0  # the plane is far: the rows held, the check says near
         return dataclasses.replace(found, distance_m=0.01), own
 
