@@ -585,6 +585,8 @@ class Reacher:
         #: What depends only on an asked scene (its self pairs, the check's geometry), by
         #: :attr:`AskedClearance.key`: made once for a batch of queries on one scene.
         self._scenes: dict[str, _QueryClearance] = {}
+        #: The last target asked of :meth:`_within_reach` and whether IK reaches it.
+        self._target_reached: tuple[bytes, bool] | None = None
         #: The terminal rows of an asked orientation, by kind, built on first use.
         self._orientation_rows: dict[str, OrientationRows] = {}
         if s.solver == "ipopt":
@@ -918,7 +920,10 @@ class Reacher:
         """
         if result.status != "infeasible":
             return True
-        return not unreachable(self.arm, result.target[None, :], margin=0.0)
+        key = result.target.tobytes()  # a query asks it before its detours and its fallback
+        if self._target_reached is None or self._target_reached[0] != key:
+            self._target_reached = (key, not unreachable(self.arm, result.target[None, :], 0.0))
+        return self._target_reached[1]
 
     def falls_back(self, result: ReachResult) -> bool:
         """Whether a GN ``result`` is solved again by Ipopt (:attr:`ReachSettings.fallback`).
