@@ -55,6 +55,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -331,14 +332,29 @@ def feedforward(robot: FullRobot, arm: ArmModel, trajectory: Trajectory) -> np.n
 
     pinocchio's ``rnea`` on the whole URDF (the chain's rows), plus the joints' damping.
     """
-    rows = [robot.model.joints[robot.model.getJointId(name)].idx_v for name in arm.joint_names]
+    rows = _velocity_rows(robot, arm.joint_names)
+    taus = [tau[rows] for _, tau in whole_body_torques(robot, arm, trajectory)]
+    return np.array(taus) + np.asarray(trajectory.qd) * arm.damping
+
+
+def _velocity_rows(robot: FullRobot, names: tuple[str, ...] | list[str]) -> list[int]:
+    """The rows of the joints ``names`` in the whole robot's velocity vector."""
+    return [robot.model.joints[robot.model.getJointId(name)].idx_v for name in names]
+
+
+def whole_body_torques(
+    robot: FullRobot, arm: ArmModel, trajectory: Trajectory
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Per sample, the whole robot's configuration and its ``rnea`` (nv,), the pelvis still.
+
+    The chain's joints move as ``trajectory`` says; every other joint is still.
+    """
+    rows = _velocity_rows(robot, arm.joint_names)
     v, a = np.zeros(robot.model.nv), np.zeros(robot.model.nv)
-    out = []
     for q, qd, qdd in zip(trajectory.q, trajectory.qd, trajectory.qdd, strict=True):
         v[rows], a[rows] = qd, qdd
-        tau = pin.rnea(robot.model, robot.data, robot.configuration(q), v, a)
-        out.append(np.asarray(tau)[rows])
-    return np.array(out) + np.asarray(trajectory.qd) * arm.damping
+        q_full = robot.configuration(q)
+        yield q_full, np.array(pin.rnea(robot.model, robot.data, q_full, v, a))
 
 
 def contact_forces(
@@ -394,15 +410,9 @@ def leg_feedforward(
     carry the rest, ``tau_legs = (M a + h)_legs - sum_p J_p,legs' f_p``. (The chain's rows
     need no contact term: no foot hangs from them; they are :func:`feedforward`'s.)
     """
-    model = robot.model
-    rows = [model.joints[model.getJointId(name)].idx_v for name in arm.joint_names]
-    legs_v = [model.joints[model.getJointId(name)].idx_v for name in leg_names]
-    v, a = np.zeros(model.nv), np.zeros(model.nv)
+    legs_v = _velocity_rows(robot, leg_names)
     out = []
-    for q, qd, qdd in zip(trajectory.q, trajectory.qd, trajectory.qdd, strict=True):
-        v[rows], a[rows] = qd, qdd
-        q_full = robot.configuration(q)
-        tau = np.array(pin.rnea(model, robot.data, q_full, v, a))
+    for q_full, tau in whole_body_torques(robot, arm, trajectory):
         for jac, force in contact_forces(robot, soles, q_full, tau[:6]):
             tau -= jac.T @ force
         out.append(tau[legs_v])
