@@ -121,7 +121,14 @@ from primopt.movement import CONVERGED_STATUSES, as_vector, check_duration
 from primopt.primitives import Primitives
 from primopt.reach.bow import PathBow
 from primopt.reach.capsules import CapsuleKinematics
-from primopt.reach.clearance import AGREE_M, AskedClearance, ClearanceRows, PathCheck, require_clear
+from primopt.reach.clearance import (
+    AGREE_M,
+    AskedClearance,
+    ClearanceRows,
+    PairColumns,
+    PathCheck,
+    require_clear,
+)
 from primopt.reach.clearance import MAX_ROWS as CLEARANCE_MAX_ROWS
 from primopt.reach.clearance import ROUNDS as CLEARANCE_ROUNDS
 from primopt.reach.defaults import PRIOR_WEIGHTS
@@ -956,6 +963,7 @@ class Reacher:
         target: np.ndarray,
         asked: AskedClearance,
         self_pairs: list[tuple[int, int]] = (),
+        columns: PairColumns | None = None,
     ) -> np.ndarray:
         """Weights (S, K) of source movements whose own path from ``q0`` keeps the clearance.
 
@@ -966,13 +974,14 @@ class Reacher:
         ``asked`` clearance's obstacles and ``self_pairs``) meets its clearance bound by the
         closed forms (:meth:`primopt.reach.clearance.ClearanceRows.met`). The database's
         clear movements are real ways around the scene's obstacles, which the rounds from the
-        free answer (pushed out from inside them) may not find.
+        free answer (pushed out from inside them) may not find. ``columns`` the scene's
+        :class:`primopt.reach.clearance.PairColumns` when already made (else made here).
         """
         p, k = self.primitives, self.settings.k
         if self.settings.detour_starts == 0:
             return np.zeros((0, k))
         rows = ClearanceRows(
-            self.capsules, asked, list(self_pairs), self.data.mean + q0, self.data.phi
+            self.capsules, asked, list(self_pairs), self.data.mean + q0, self.data.phi, columns
         )
         d = self._task_distances(q0, target)
         order = np.argsort(np.where(np.isfinite(d), d, np.inf), kind="stable")
@@ -996,7 +1005,8 @@ class Reacher:
         """
         iterations = result.iterations
         query = asked["clearance"]
-        for x0 in self.detour_starts(q0, target, query.asked, query.pairs):
+        starts = self.detour_starts(q0, target, query.asked, query.pairs, query.check.columns)
+        for x0 in starts:
             other = self._attempt(q0, target, par, m, x0, hold=True, **asked)
             iterations += other.iterations
             if _better(other, result):
