@@ -56,6 +56,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=3)
     parser.add_argument("--out", required=True, help="the tasks file to write")
     args = parser.parse_args()
+    if not (np.isfinite(args.clearance) and args.clearance >= 0):
+        parser.error(f"--clearance {args.clearance}: a distance >= 0 m")
     whole = humanoid(args.model, args.tip_frame, "torso+arm")
     rotation, origin = to_pelvis(whole)
     hands = balanced_hands(whole, args.target_margin, args.draws, args.seed, args.clearance)
