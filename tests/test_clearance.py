@@ -12,6 +12,7 @@ import argparse
 import importlib.metadata
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import coal
 import numpy as np
@@ -34,7 +35,7 @@ from primopt.reach.clearance import (
     feasible_fraction,
     resampling,
 )
-from primopt.reach.reacher import Reacher, ReachSettings
+from primopt.reach.reacher import Reacher, ReachResult, ReachSettings, _better
 from primopt.scene import ArmBodies, load_scene
 
 HRP2 = ArmModel.bundled()
@@ -598,3 +599,40 @@ def test_a_pair_the_joint_limits_keep_apart_is_left_out_and_a_real_contact_is_no
     assert forearm in without and lower_arm in without  # the capsules alone check both
     with_proof = bodies.self_pairs(arm.rest_posture, 0.02)
     assert forearm not in with_proof and lower_arm in with_proof
+
+
+def _answer(status: str, final_m: float, least_m: float | None) -> ReachResult:
+    """A reach answer with a final error and (when not None) a checked least self distance."""
+    path = np.zeros((2, 3))
+    checked = None
+    if least_m is not None:
+        checked = {"clearance_m": 0.02, "min_clearance_m": None, "min_self_clearance_m": least_m}
+    numbers = dict(final_error_m=final_m, max_path_error_m=final_m, solve_ms=0.0, iterations=1)
+    paths = dict(alpha=np.zeros(1), q=path, hand=path, reference=path)
+    return ReachResult(
+        status,
+        1,
+        **numbers,
+        **paths,
+        joint_limit_margin_rad=0.1,
+        solver_status="x",
+        clearance=checked,
+    )
+
+
+def test_a_colliding_answer_is_not_kept_over_a_clear_one():
+    through = _answer("failed", 1e-10, -0.0508)  # the hand on the target, through the torso
+    short = _answer("failed", 1e-9, 0.0195)  # the hand on the target, 0.5 mm short
+    clear = _answer("infeasible", 0.03, 0.021)  # 3 cm short of the target, clear
+    assert _better(short, through) and not _better(through, short)
+    assert _better(clear, short) and _better(clear, through)
+    assert _better(_answer("ok", 0.0, 0.02), clear)
+    assert _better(_answer("infeasible", 0.01, 0.025), clear)  # both clear: the final error
+    # nothing asked: the status, then the final error, as before
+    assert _better(_answer("infeasible", 0.1, None), _answer("failed", 0.0, None))
+    assert _better(_answer("failed", 0.0, None), _answer("infeasible", 0.1, None), False)
+    # the second start's answer is kept only when better by that rule
+    reacher = SimpleNamespace(_nearest=lambda q0, target: np.zeros(1))
+    answers = iter([short, through])
+    kept = Reacher._starts(reacher, lambda *a, **k: next(answers), 0, 0, 0, 0, 0, True, {})
+    assert kept is short and kept.iterations == 2

@@ -413,6 +413,19 @@ class ReachResult:
     balance: dict[str, float] | None = None
     limits: str | None = None
 
+    @property
+    def clearance_shortfall_m(self) -> float:
+        """How far (m) the checked least distance comes nearer than the asked clearance.
+
+        0 when it keeps it or nothing is asked (no ``clearance``); obstacles and the body
+        alike (``min_clearance_m``, ``min_self_clearance_m``).
+        """
+        if self.clearance is None:
+            return 0.0
+        found = [self.clearance.get(k) for k in ("min_clearance_m", "min_self_clearance_m")]
+        least = min((d for d in found if d is not None), default=float("inf"))
+        return max(0.0, float(self.clearance["clearance_m"]) - least)
+
     def to_dict(self) -> dict[str, object]:
         """Plain-data form (the CLI's JSON keys).
 
@@ -822,7 +835,8 @@ class Reacher:
 
         From ``warm`` if given, else from :meth:`warm_start`. With a prior, a result that is
         not ``ok`` from the prior mean is solved again from the nearest source task's
-        weights, and the better of the two kept (``ok``, else the smaller final error): the
+        weights, and the better of the two kept (``ok``, else the one that keeps an asked
+        clearance or comes less short of it, else the smaller final error): the
         restoration of a target far from the prior's movement can end in a local minimum of
         the terminal error (a reachable target then declared out of reach: seen on Table I
         queries, docs/benchmarks.md). With a clearance, an answer still not ``ok`` is solved
@@ -831,7 +845,8 @@ class Reacher:
         kept. A GN answer still ``failed``, or ``infeasible`` on a
         target the arm reaches (:meth:`falls_back`), then falls back on the Ipopt path from
         the same starts (:attr:`ReachSettings.fallback`), whose answer is kept when it is
-        better by the same rule (``ok``, else not ``failed``, else the smaller final error).
+        better by the same rule (``ok``, else the clearance kept or less short of it, else not
+        ``failed``, else the smaller final error).
         ``solve_ms`` and ``iterations`` count every attempt.
         """
         q0 = self.arm.check_posture("q0", q0)
@@ -890,7 +905,8 @@ class Reacher:
 
         The query (``asked``: its keywords of :meth:`solve`) is solved again by a copy of this
         reacher without the range (its compiled parts shared); its answer is kept when better
-        (``ok``, else the smaller final error).
+        (``ok``, else the clearance kept or less short of it, else the better status, else
+        the smaller final error).
         """
         if result.status == "ok":
             return replace(result, limits="joint range")
@@ -952,7 +968,7 @@ class Reacher:
         if retry and result.status != "ok":
             again = attempt(q0, target, par, m, self._nearest(q0, target), **asked)
             iterations = result.iterations + again.iterations
-            if again.status == "ok" or again.final_error_m < result.final_error_m:
+            if _better(again, result, by_status=False):
                 result = again
             result.iterations = iterations
         return result
@@ -1000,7 +1016,8 @@ class Reacher:
         From each of :meth:`detour_starts`, the settings' solver in rounds whose first solve
         already holds every point and pair on its side of the obstacles
         (:meth:`primopt.reach.clearance.ClearanceRows.hold_all`), until one is ``ok``; the
-        better answer kept (``ok``, else the better status, else the smaller final error),
+        better answer kept (``ok``, else the clearance kept or less short of it, else the
+        better status, else the smaller final error),
         its solver marked ``(detour)``.
         """
         iterations = result.iterations
@@ -1385,14 +1402,22 @@ class _QueryClearance:
 _RANK = {"ok": 0, "infeasible": 1, "failed": 2}
 
 
-def _better(other: ReachResult, result: ReachResult) -> bool:
+def _better(other: ReachResult, result: ReachResult, by_status: bool = True) -> bool:
     """Whether ``other`` is a better answer than ``result``.
 
-    ``ok``, else ``infeasible``, else ``failed``; at the same status, the smaller final error.
+    ``ok`` first; of two answers not ``ok``, the one that keeps the asked clearance, or of
+    two that do not, the one less short of it (:attr:`ReachResult.clearance_shortfall_m`:
+    an answer through the body is no answer, however near its hand ends); then (with
+    ``by_status``) ``infeasible`` before ``failed``; then the smaller final error.
     """
-    return _RANK[other.status] < _RANK[result.status] or (
-        other.status == result.status and other.final_error_m < result.final_error_m
-    )
+
+    def rank(answer: ReachResult) -> tuple[float, ...]:
+        if answer.status == "ok":
+            return (0.0,)
+        status = float(_RANK[answer.status]) if by_status else 1.0
+        return (1.0, answer.clearance_shortfall_m, status, answer.final_error_m)
+
+    return rank(other) < rank(result)
 
 
 def _check_layout(arm: ArmModel, primitives: Primitives) -> None:
