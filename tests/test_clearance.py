@@ -636,3 +636,44 @@ def test_a_colliding_answer_is_not_kept_over_a_clear_one():
     answers = iter([short, through])
     kept = Reacher._starts(reacher, lambda *a, **k: next(answers), 0, 0, 0, 0, 0, True, {})
     assert kept is short and kept.iterations == 2
+
+
+@pytest.mark.slow
+def test_a_self_pair_moves_apart_only_by_the_joints_between_its_links():
+    """G1's torso+arm: a pair's distance changes by at most its pair reach along a motion.
+
+    Along random linear joint motions, the closed-form distance of every self pair changes by
+    at most ``|dq| @ pair_reach`` (the joints between the two links; those that carry both do
+    not move them apart), which is smaller than the two capsules' reaches added (the former
+    margin) for the torso and the shoulder, the waist's joints carrying both.
+    """
+    from primopt.arm import ArmSpec
+    from primopt.scene.distance import capsule_capsule
+
+    urdf = ROBOTS_DIR / "g1_description/urdf/g1_29dof_rev_1_0.urdf"
+    arm = ArmSpec.resolve(str(urdf), tip_frame="right_wrist_yaw_link", chain="torso+arm").load()
+    bodies = ArmBodies.of(arm)
+    pairs = bodies.self_pairs(arm.rest_posture, 0.02, prove_apart=False)
+    rng = np.random.default_rng(1)
+    start = rng.uniform(arm.lower, arm.upper, (40, arm.n))
+    step = rng.normal(0.0, 0.3, (40, arm.n))
+    along = np.linspace(0.0, 1.0, 6)
+    path = (start[:, None] + along[None, :, None] * step[:, None]).reshape(-1, arm.n)
+    ends = bodies.path_ends(path).reshape(40, len(along), -1, 2, 3)
+    for i, j in pairs:
+        d = capsule_capsule(
+            ends[:, :, i, 0].reshape(-1, 3),
+            ends[:, :, i, 1].reshape(-1, 3),
+            bodies.radius[i],
+            ends[:, :, j, 0].reshape(-1, 3),
+            ends[:, :, j, 1].reshape(-1, 3),
+            bodies.radius[j],
+        ).distance.reshape(40, len(along))
+        bound = np.abs(step) @ bodies.pair_reach(i, j)  # (40,) over the whole motion
+        assert np.all(np.abs(d - d[:, :1]) <= along * bound[:, None] + 1e-9)
+        assert np.all(bodies.pair_reach(i, j) <= bodies.reach[i] + bodies.reach[j])
+    links = [c.link for c in bodies.capsules]
+    pair = (links.index("torso_link"), links.index("right_shoulder_roll_link"))
+    assert pair in pairs
+    waist = [arm.joint_names.index(n) for n in arm.joint_names if n.startswith("waist")]
+    assert np.all(bodies.pair_reach(*pair)[waist] == 0) and np.all(bodies.reach[pair[1], waist] > 0)

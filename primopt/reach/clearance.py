@@ -13,7 +13,9 @@ weights, re-linearised in rounds (sequential convex programming, as TrajOpt):
   dq, by at most ``L = sum_h |dq_h| rho_Ch`` (rho_Ch the chain's length from joint h to the
   capsule, :attr:`primopt.scene.ArmBodies.reach`), so it stays within L / 2 of one of the
   interval's two ends; a distance of c + L / 2 at both ends keeps c all along (the distance
-  is 1-Lipschitz in the capsule's points; for a self pair the two capsules' L add up). Each
+  is 1-Lipschitz in the capsule's points; for a self pair, L of the deeper capsule relative
+  to the other: the joints between them only, :meth:`primopt.scene.ArmBodies.pair_reach`,
+  since the joints that carry both do not change their distance). Each
   point asks ``d >= c + max(L_before, L_after) / 2`` (+ :data:`INSIDE_M`);
 - **rows**: a point and pair nearer than :data:`ACTIVE_M` beyond its bound joins the working
   set; each round linearises every pair of the set at the current weights,
@@ -213,12 +215,19 @@ class PairColumns:
     def motion(self, path: np.ndarray) -> np.ndarray:
         """How far (P-1, Q) m each pair's points move at most along each interval of ``path``.
 
-        ``L = sum_h |dq_h| rho_Ch`` of the first capsule, plus the second's for a self pair
-        (:attr:`primopt.scene.ArmBodies.reach`; the joint path linear in between).
+        ``L = sum_h |dq_h| rho_Ch`` of the moving capsule for an obstacle
+        (:attr:`primopt.scene.ArmBodies.reach`), of one capsule relative to the other for a
+        self pair (:meth:`primopt.scene.ArmBodies.pair_reach`: the joints between them only);
+        the joint path linear in between.
         """
-        steps = np.abs(np.diff(path, axis=0)) @ self.bodies.reach.T  # (P-1, C)
-        second = np.where(self.second >= 0, steps[:, np.maximum(self.second, 0)], 0.0)
-        return steps[:, self.first] + second
+        return np.abs(np.diff(path, axis=0)) @ self.reach.T
+
+    @functools.cached_property
+    def reach(self) -> np.ndarray:
+        """(Q, n) m: each pair's reach from each joint (:meth:`motion`'s rho)."""
+        bodies = self.bodies
+        own = [bodies.pair_reach(i, j) for i, j in self.pairs]
+        return np.vstack([bodies.reach[self.first[: len(self.first) - len(own)]], *own])
 
     def contacts(self, path: np.ndarray, far: np.ndarray | None = None) -> Contacts:
         """The :class:`Contacts` of every pair at postures ``path`` (P, n) rad.

@@ -15,7 +15,8 @@ the Jacobian of a point fixed on a capsule, with which the distances of
 self-collision pairs (:meth:`ArmBodies.self_pairs`) and, for the margin between samples, each
 capsule's reach from each joint (:attr:`ArmBodies.reach`): the chain's length from the joint's
 origin to the capsule's farthest end, which bounds how far a point of the capsule moves per
-radian of that joint at any posture.
+radian of that joint at any posture; for a self pair, the reach of one capsule relative to the
+other (:meth:`ArmBodies.pair_reach`: from the joints between them only).
 
 May use: numpy, pinocchio, coal (pinocchio's geometry), the standard library,
 :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.jsonsafe` (bounded reads),
@@ -35,7 +36,7 @@ import pinocchio as pin
 from primopt.arm import ArmModel
 from primopt.errors import InputError
 from primopt.jsonsafe import read_bounded
-from primopt.scene.apart import kept_apart
+from primopt.scene.apart import joints_between, kept_apart
 from primopt.scene.distance import capsule_capsule
 
 #: Radius of the capsule of a moving link without collision geometry, m.
@@ -221,6 +222,23 @@ class ArmBodies:
                 out[c, model.joints[j].idx_q] = length
                 length += float(np.linalg.norm(model.jointPlacements[j].translation))
                 j = model.parents[j]
+        return out
+
+    def pair_reach(self, i: int, j: int) -> np.ndarray:
+        """(n,) m: how far capsule i's points move relative to capsule j's per radian of each joint.
+
+        The deeper capsule's :attr:`reach` from the joints between the two on the chain
+        (:func:`primopt.scene.apart.joints_between`), 0 from the joints that move both together:
+        the two capsules' distance is the same in the frame of the other, which those joints
+        only carry along. A locked capsule's partner keeps its whole reach. Two capsules on two
+        branches (none on a serial arm): both reaches added.
+        """
+        span = joints_between(self, i, j)
+        if span is None:
+            return self.reach[i] + self.reach[j]
+        deep = i if self.capsules[i].joint >= self.capsules[j].joint else j
+        out = np.zeros(self.arm.n)
+        out[span] = self.reach[deep, span]
         return out
 
     def ends(self, q: np.ndarray) -> np.ndarray:

@@ -12,7 +12,8 @@ points' joint angles, written in CasADi from the closed forms
   every interval between consecutive collocation points k, k + 1, the distance at both ends
   ``d(q_k) >= c + L_k / 2 + INSIDE_M`` and ``d(q_k+1) >= c + L_k / 2 + INSIDE_M``, with
   ``L_k = sum_h |q_k+1,h - q_k,h| rho_Ch`` (rho the capsule's reach from joint h,
-  :attr:`primopt.scene.ArmBodies.reach`; the two capsules' add up for a self pair): the
+  :attr:`primopt.scene.ArmBodies.reach`; for a self pair one capsule's relative to the
+  other, from the joints between them, :meth:`primopt.scene.ArmBodies.pair_reach`): the
   reach's margin between points (:mod:`primopt.reach.clearance`), so that the joint path
   linear between the points keeps c all along. The start posture's own rows are left out
   (it does not move; it is pre-checked, :func:`primopt.reach.clearance.require_clear`).
@@ -142,7 +143,7 @@ class OptimumClearance:
         for i, j in self.pairs:
             gap = segment_segment(*ends[i], *ends[j])
             out.append(gap - bodies.radius[i] - bodies.radius[j])
-            reach.append(bodies.reach[i] + bodies.reach[j])
+            reach.append(bodies.pair_reach(i, j))
         reach = np.array(reach).reshape(-1, self.arm.n)
         return ca.Function("clearance_distances", [q], [ca.vertcat(*out)]), reach
 
