@@ -627,6 +627,7 @@ def test_a_colliding_answer_is_not_kept_over_a_clear_one():
     assert _better(short, through) and not _better(through, short)
     assert _better(clear, short) and _better(clear, through)
     assert _better(_answer("ok", 0.0, 0.02), clear)
+    assert _better(_answer("ok", 1e-6, 0.02), _answer("ok", 2e-6, 0.03))  # the final error
     assert _better(_answer("infeasible", 0.01, 0.025), clear)  # both clear: the final error
     # nothing asked: the status, then the final error, as before
     assert _better(_answer("infeasible", 0.1, None), _answer("failed", 0.0, None))

@@ -1412,10 +1412,9 @@ def _better(other: ReachResult, result: ReachResult, by_status: bool = True) -> 
     """
 
     def rank(answer: ReachResult) -> tuple[float, ...]:
-        if answer.status == "ok":
-            return (0.0,)
-        status = float(_RANK[answer.status]) if by_status else 1.0
-        return (1.0, answer.clearance_shortfall_m, status, answer.final_error_m)
+        ok = answer.status == "ok"
+        status = _RANK[answer.status] if by_status or ok else 1
+        return (not ok, answer.clearance_shortfall_m, status, answer.final_error_m)
 
     return rank(other) < rank(result)
 
