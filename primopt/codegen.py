@@ -14,6 +14,12 @@ The libraries are code that runs as the user, so they live only in a private per
   file owned by this user, not writable by others, whose digest matches that file;
 - nothing is ever written to, or loaded from, a shared temporary folder.
 
+A caller that cannot wait (a reach query's Ipopt fallback, whose whole-body NLP takes gcc
+minutes) asks with ``wait=False``: the C is generated at once and gcc runs in the background,
+one library at a time, while the caller evaluates uncompiled; :func:`built` gives the library
+once it is installed. At exit the background gcc processes are killed (with the compiler
+processes they started: each runs in its own process group) and their folders removed.
+
 When the folder is not private, gcc is missing or a build fails, :func:`library` says why once
 per process (a :class:`RuntimeWarning`) and returns None: the caller then evaluates the same
 functions in CasADi's virtual machine. May use: casadi, the standard library.
@@ -21,14 +27,19 @@ functions in CasADi's virtual machine. May use: casadi, the standard library.
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import os
+import queue
 import shutil
+import signal
 import stat
 import subprocess
 import tempfile
+import threading
 import warnings
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
@@ -142,6 +153,7 @@ def library(
     cflags: Sequence[str] = ("-O2",),
     options: dict[str, object] | None = None,
     one_file: bool = False,
+    wait: bool = True,
 ) -> str | None:
     """Path of the verified shared library of ``functions``, built once per ``key``.
 
@@ -161,11 +173,17 @@ def library(
     one_file
         One C file for all functions (small sets), else one per function, compiled by
         parallel gcc processes.
+    wait
+        False: a library not built yet is not waited for. Its C is generated now and gcc
+        builds it in the background (one library at a time, in this process's build
+        thread); this call returns None and :func:`built` gives the path once it is
+        installed. The caller evaluates the functions uncompiled meanwhile.
 
     Returns
     -------
     str or None
-        The library path, or None (with a warning, once per reason) when it cannot be built.
+        The library path, or None (with a warning, once per reason) when it cannot be built
+        (or, ``wait`` False, is not built yet).
     """
     folder, problem = ready_folder()
     if folder is None:
@@ -177,65 +195,151 @@ def library(
     if shutil.which("gcc") is None:
         warn_once(f"no gcc on PATH: evaluating {what} uncompiled")
         return None
-    try:
-        _build(folder, lib, functions, cflags, dict(options or {}), one_file)
-    except (OSError, subprocess.SubprocessError) as exc:
-        detail = (getattr(exc, "stderr", None) or b"").decode(errors="replace")
-        detail = " ".join(detail.split())[:300]  # gcc's lines as one: a warning is one line
-        warn_once(f"cannot compile {what} ({exc} {detail}); evaluating it uncompiled")
+    if not wait:
+        if key not in _builds:
+            _builds[key] = None
+            tmp = tempfile.mkdtemp(dir=folder, prefix=".build-")
+            sources = _generate(tmp, functions, dict(options or {}), one_file)
+            _background().put(_Build(key, lib, tmp, sources, tuple(cflags), what))
         return None
-    problem = verified(lib)
-    if problem:
-        warn_once(f"{problem}: evaluating {what} uncompiled")
-        return None
-    return str(lib)
+    with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as tmp:
+        sources = _generate(tmp, functions, dict(options or {}), one_file)
+        return _install(_Build(key, lib, tmp, sources, tuple(cflags), what))
 
 
-def _build(
-    folder: Path,
-    lib: Path,
-    functions: Sequence[ca.Function],
-    cflags: Sequence[str],
-    options: dict[str, object],
-    one_file: bool,
-) -> None:
-    """Generate, compile and link in a fresh private folder, then install by rename.
+def built(key: str) -> str | None:
+    """Path of the library of ``key`` once its background build is installed, else None.
+
+    None while gcc runs and when the build failed (said once as a warning by the build).
+    """
+    return _builds.get(key)
+
+
+@dataclass
+class _Build:
+    """One library to build: its C files (and objects) in the private folder ``tmp``."""
+
+    key: str
+    lib: Path
+    tmp: str
+    sources: list[tuple[str, str]]  # (C file, object file)
+    cflags: tuple[str, ...]
+    what: str
+
+
+#: Background builds by key: None while queued or building (or failed), else the path.
+_builds: dict[str, str | None] = {}
+_queue: queue.Queue[_Build] | None = None
+#: The gcc processes running now (killed with their children at exit or on a timeout).
+_running: list[subprocess.Popen] = []
+#: The background build in progress (none or one).
+_current: list[_Build] = []
+
+
+def _background() -> queue.Queue[_Build]:
+    """The queue of this process's build thread, started on first use."""
+    global _queue
+    if _queue is None:
+        _queue = queue.Queue()
+        threading.Thread(target=_builder, args=(_queue,), daemon=True).start()
+        atexit.register(_stop)
+    return _queue
+
+
+def _builder(jobs: queue.Queue[_Build]) -> None:
+    """Build the queued libraries one after the other, each from its own folder."""
+    while True:
+        build = jobs.get()
+        _current[:] = [build]
+        try:
+            _builds[build.key] = _install(build)
+        finally:
+            shutil.rmtree(build.tmp, ignore_errors=True)
+            _current.clear()
+
+
+def _stop() -> None:
+    """At exit: stop the background gcc processes and remove the folders of unbuilt libraries."""
+    for job in list(_running):
+        _kill(job)
+    waiting = list(_current)
+    while _queue is not None and not _queue.empty():
+        waiting.append(_queue.get_nowait())
+    for build in waiting:
+        shutil.rmtree(build.tmp, ignore_errors=True)
+
+
+def _kill(job: subprocess.Popen) -> None:
+    """Kill gcc and the compiler processes it started (its own process group)."""
+    if job.poll() is None:
+        try:
+            os.killpg(job.pid, signal.SIGKILL)
+        except OSError:
+            pass
+        job.wait()
+
+
+def _generate(
+    tmp: str, functions: Sequence[ca.Function], options: dict[str, object], one_file: bool
+) -> list[tuple[str, str]]:
+    """Write the C of ``functions`` into ``tmp``; the (C file, object file) pairs."""
+    options = {"with_header": False, **options}
+    groups = [list(functions)] if one_file else [[f] for f in functions]
+    sources = []
+    for i, group in enumerate(groups):
+        gen = ca.CodeGenerator(f"f{i}.c", options)
+        for f in group:
+            gen.add(f)
+        gen.generate(tmp + os.sep)
+        sources.append((os.path.join(tmp, f"f{i}.c"), os.path.join(tmp, f"f{i}.o")))
+    return sources
+
+
+def _install(build: _Build) -> str | None:
+    """Compile and link ``build``, then install it by rename; its path, or None (warned).
 
     Workers racing to build the same library are safe: each builds in its own folder and
     every rename installs a complete library and its digest.
     """
-    options = {"with_header": False, **options}
-    jobs: list[subprocess.Popen] = []
-    with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as tmp:
-        groups = [list(functions)] if one_file else [[f] for f in functions]
-        objects = []
-        try:
-            for i, group in enumerate(groups):
-                gen = ca.CodeGenerator(f"f{i}.c", options)
-                for f in group:
-                    gen.add(f)
-                gen.generate(tmp + os.sep)
-                source, obj = os.path.join(tmp, f"f{i}.c"), os.path.join(tmp, f"f{i}.o")
-                command = ["gcc", "-c", "-fPIC", *cflags, source, "-o", obj]
-                jobs.append(subprocess.Popen(command, stderr=subprocess.PIPE))
-                objects.append(obj)
-            failed = b""
-            for job in jobs:
-                _, err = job.communicate(timeout=600)
-                failed += err if job.returncode else b""
-            if failed:
-                raise subprocess.CalledProcessError(1, "gcc", stderr=failed)
-        finally:
-            for job in jobs:
-                if job.poll() is None:
-                    job.kill()
-                    job.wait()
-        out = Path(tmp) / "lib.so"
+    try:
+        _compile(build)
+        out = Path(build.tmp) / "lib.so"
+        objects = [obj for _, obj in build.sources]
         command = ["gcc", "-shared", *objects, "-o", str(out), "-lm"]
         subprocess.run(command, check=True, capture_output=True, timeout=600)
         os.chmod(out, 0o700)
-        digest = Path(tmp) / "lib.sha256"
+        digest = Path(build.tmp) / "lib.sha256"
         digest.write_text(_digest(out) + "\n")
         # the digest first: a library is never installed without the digest of its build
-        os.replace(digest, lib.with_name(lib.name + ".sha256"))
-        os.replace(out, lib)
+        os.replace(digest, build.lib.with_name(build.lib.name + ".sha256"))
+        os.replace(out, build.lib)
+    except (OSError, subprocess.SubprocessError) as exc:
+        detail = (getattr(exc, "stderr", None) or b"").decode(errors="replace")
+        detail = " ".join(detail.split())[:300]  # gcc's lines as one: a warning is one line
+        warn_once(f"cannot compile {build.what} ({exc} {detail}); evaluating it uncompiled")
+        return None
+    problem = verified(build.lib)
+    if problem:
+        warn_once(f"{problem}: evaluating {build.what} uncompiled")
+        return None
+    return str(build.lib)
+
+
+def _compile(build: _Build) -> None:
+    """Run gcc on every C file of ``build`` in parallel, each in its own process group."""
+    jobs: list[subprocess.Popen] = []
+    try:
+        for source, obj in build.sources:
+            command = ["gcc", "-c", "-fPIC", *build.cflags, source, "-o", obj]
+            jobs.append(subprocess.Popen(command, stderr=subprocess.PIPE, start_new_session=True))
+            _running.append(jobs[-1])
+        failed = b""
+        for job in jobs:
+            _, err = job.communicate(timeout=600)
+            failed += err if job.returncode else b""
+        if failed:
+            raise subprocess.CalledProcessError(1, "gcc", stderr=failed)
+    finally:
+        for job in jobs:
+            _kill(job)
+            _running.remove(job)

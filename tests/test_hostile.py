@@ -1658,3 +1658,45 @@ def test_extract_k_max_above_the_rank_names_the_valid_range(small, tmp_path):
     run = primopt("extract", small[0], tmp_path / "p.h5", "--k-max", 50)
     refused(run, "k_max: got 50", "in [1, 16]")
     assert not (tmp_path / "p.h5").exists()
+
+
+def _built(key: str, seconds: float = 120.0) -> str | None:
+    """The background build of ``key`` once installed (None after ``seconds``)."""
+    deadline = time.monotonic() + seconds
+    while codegen.built(key) is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return codegen.built(key)
+
+
+def test_a_background_build_is_not_waited_for(cache):
+    """``wait=False``: None at once, the verified library once gcc has built it."""
+    key = "hostile_square_background"
+    assert codegen.library(key, [square()], what="a test", one_file=True, wait=False) is None
+    lib = _built(key)
+    assert lib is not None and Path(lib).parent == cache and codegen.verified(Path(lib)) is None
+    assert codegen.library(key, [square()], what="a test", one_file=True, wait=False) == lib
+    f = ca.external("hostile_square", lib)
+    np.testing.assert_array_equal(np.array(f([1.0, 2.0, 3.0])).ravel(), [1.0, 4.0, 9.0])
+    assert not list(cache.glob(".build-*"))  # its build folder is gone
+
+
+def test_the_exit_stops_a_background_build(cache):
+    """A process that exits while gcc builds in the background leaves no gcc, no folder."""
+    script = (
+        "import casadi as ca\n"
+        "from primopt import codegen\n"
+        "x = ca.SX.sym('x', 200)\n"
+        "y = x\n"
+        "for i in range(300):\n"
+        "    y = ca.sin(y * (i + 1.5)) + ca.cos(y[::-1])\n"
+        "f = ca.Function('slow_build', [x], [y])\n"
+        "assert codegen.library('slow_build', [f], what='a test', wait=False) is None\n"
+        "import time; time.sleep(0.5)\n"
+        "assert codegen.built('slow_build') is None\n"
+    )
+    env = {**os.environ, "PRIMOPT_CACHE": str(cache)}
+    run = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, timeout=120)
+    assert run.returncode == 0, run.stderr.decode()
+    assert not list(cache.glob(".build-*")) and not list(cache.glob("*.so"))
+    gcc = subprocess.run(["pgrep", "-f", str(cache)], capture_output=True, text=True)
+    assert gcc.stdout.strip() == ""  # no compiler left running on its files

@@ -653,3 +653,26 @@ def test_the_uncompiled_gn_model_is_the_compiled_one(source, objective, monkeypa
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
     for a, b in zip(plain.objective(x), compiled.objective(x), strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.slow
+def test_the_ipopt_path_does_not_wait_for_gcc(source, tmp_path, monkeypatch):
+    """The first Ipopt reach runs uncompiled while gcc builds; later ones load the library."""
+    import time
+
+    from primopt import codegen
+
+    monkeypatch.setenv("PRIMOPT_CACHE", str(tmp_path / "cache"))
+    _, db, p = source
+    reacher = Reacher(ARM, p, ReachSettings(k=15, solver="ipopt"))
+    first = reacher.solve(db.q0[3], db.target[3] + 0.03)
+    nlp = reacher._nlp
+    assert not nlp.compiled and nlp._building  # nothing was waited for
+    deadline = time.monotonic() + 300
+    while any(codegen.built(key) is None for key, *_ in nlp._building.values()):
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    again = reacher.solve(db.q0[3], db.target[3] + 0.03)
+    assert not nlp._building and len(nlp.compiled) == len(nlp._sizes)
+    assert first.status == again.status == "ok"
+    np.testing.assert_allclose(again.alpha, first.alpha, rtol=1e-8, atol=1e-10)

@@ -186,6 +186,7 @@ class ReachNLP:
         #: The shared libraries in use (one per working-set size; empty when uncompiled).
         self.compiled: list[str] = []
         self._solvers = {}
+        self._building: dict[int, tuple[str, str, dict]] = {}  # size: (key, name, options)
         for size in self._sizes:
             rows = ca.MX.sym("rows", size, k)  # the working rows, a parameter
             p_all = ca.vertcat(par, ca.vec(rows))
@@ -198,8 +199,23 @@ class ReachNLP:
                 ["triu_hess_gamma_x_x"],
             )
             nlp = {"x": x, "p": p_all, "f": cost, "g": ca.vertcat(rows @ x, *terminal)}
-            self._solvers[size], library = _solver(f"reach_{size}", nlp, hess_lag, opts, compile)
+            name = f"reach_{size}"
+            self._solvers[size], library, key = _solver(name, nlp, hess_lag, opts, compile)
             if library is not None:
+                self.compiled.append(library)
+            elif key is not None:
+                self._building[size] = (key, name, opts)
+
+    def _load_built(self) -> None:
+        """Solve with the compiled NLP of each working-set size whose library is built now."""
+        for size, (key, name, opts) in list(self._building.items()):
+            library = codegen.built(key)
+            if library is None:
+                continue
+            del self._building[size]
+            solver = _loaded(name, library, opts)
+            if solver is not None:
+                self._solvers[size] = solver
                 self.compiled.append(library)
 
     def solve(
@@ -222,6 +238,7 @@ class ReachNLP:
         unbounded, the CoM rows alone).
         """
         x0 = np.asarray(x0, dtype=float)
+        self._load_built()
         if (pose is None) != (self.orientation_rows == 0):
             rows_built = f"{self.orientation_rows} orientation rows"
             raise InputError("pose", pose, f"the parameters of an NLP built with {rows_built}")
@@ -347,28 +364,37 @@ CFLAGS = ("-O1",)
 
 def _solver(
     name: str, nlp: dict[str, ca.MX], hess_lag: ca.Function, opts: dict, compile: bool
-) -> tuple[ca.Function, str | None]:
-    """The Ipopt solver of ``nlp`` with the Hessian ``hess_lag``, and its library if compiled.
+) -> tuple[ca.Function, str | None, str | None]:
+    """The Ipopt solver of ``nlp`` with the Hessian ``hess_lag``, its library, its build key.
 
     Compiled: every function the Ipopt interface calls, generated as C once per key (CasADi's
     version, the flags, the serialized NLP and Hessian) in the private cache of
-    :mod:`primopt.codegen` (a few seconds of gcc), then loaded by Ipopt.
+    :mod:`primopt.codegen`, then loaded by Ipopt. A library not built yet is not waited for:
+    gcc builds it in the background (a whole-body NLP's takes minutes) and the solver is
+    CasADi's evaluation until then (the library None, the key that :func:`codegen.built`
+    gives it by).
     """
     solver = ca.nlpsol(name, "ipopt", nlp, {**opts, "hess_lag": hess_lag})
     if not compile:
-        return solver, None
+        return solver, None, None
     oracle = ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
     parts = [ca.__version__, " ".join(CFLAGS), oracle.serialize(), hess_lag.serialize()]
     parts += sorted(solver.get_function())
-    key = hashlib.sha256("\n".join(parts).encode()).hexdigest()[:24]
+    key = "reach_nlp_" + hashlib.sha256("\n".join(parts).encode()).hexdigest()[:24]
     functions = [solver.oracle()] + [solver.get_function(f) for f in solver.get_function()]
     library = codegen.library(
-        f"reach_nlp_{key}", functions, what="the reach NLP", cflags=CFLAGS, one_file=True
+        key, functions, what="the reach NLP", cflags=CFLAGS, one_file=True, wait=False
     )
     if library is None:
-        return solver, None
+        return solver, None, key
+    compiled = _loaded(name, library, opts)
+    return (solver, None, None) if compiled is None else (compiled, library, None)
+
+
+def _loaded(name: str, library: str, opts: dict) -> ca.Function | None:
+    """Ipopt on the compiled NLP of ``library``; None (warned once) if it cannot load."""
     try:
-        return ca.nlpsol(name, "ipopt", library, opts), library
+        return ca.nlpsol(name, "ipopt", library, opts)
     except RuntimeError as exc:
         codegen.warn_once(f"cannot load {library} ({exc}); solving the reach NLP uncompiled")
-        return solver, None
+        return None
