@@ -272,3 +272,55 @@ def test_the_callback_reports_every_iteration_and_the_trace_keeps_them():
     # without a callback or trace the same answer and an empty trace
     plain = solver.solve(problem, np.array([2.0, -1.0]))
     assert plain.trace == [] and np.array_equal(plain.x, out.x)
+
+
+class OnSphere(Linear):
+    """Linear residuals with one curved equation, c = |x|^2 - radius^2 (its curvature 2 lam I)."""
+
+    def __init__(self, a, b, rows, lower, upper, radius, curved):
+        super().__init__(a, b, rows, lower, upper)
+        self.radius, self.curved, self.equalities = radius, curved, 1
+
+    def residuals(self, x):
+        return (self.a @ x - self.b).reshape(-1, 2), np.array([x @ x - self.radius**2])
+
+    def jacobians(self, x):
+        res, c = self.residuals(x)
+        return res, self.a.reshape(-1, 2, self.size), c, 2.0 * x[None, :]
+
+    def equation_curvature(self, x, lam):
+        if not self.curved:
+            return None
+        return max(2.0 * float(lam[0]), 0.0) * np.eye(self.size)
+
+
+@pytest.mark.parametrize("model_start", [False, True])
+def test_the_equations_curvature_and_the_model_start_keep_the_answer(model_start):
+    """A curved equation: SLSQP's optimum, with and without its curvature and either start.
+
+    The target of the residuals lies far outside the sphere, so the equation's multiplier is
+    large: without its curvature Gauss-Newton's SQP converges linearly; with it, in fewer
+    iterations. A start outside the rows is moved in by the model's step or the least step.
+    """
+    rng = np.random.default_rng(7)
+    k = 5
+    a = rng.normal(size=(12, k))
+    b = 5.0 * a @ rng.normal(size=k)
+    rows = np.eye(k)[:2]
+    lower, upper = np.full(2, -0.3), np.full(2, 0.3)
+    cons = [
+        {"type": "eq", "fun": lambda x: x @ x - 1.0},
+        {"type": "ineq", "fun": lambda x: np.r_[rows @ x - lower, upper - rows @ x]},
+    ]
+    start = np.full(k, 0.5)  # outside the rows
+    ref = minimize(lambda x: np.sum((a @ x - b) ** 2), start, constraints=cons, tol=1e-14)
+    assert ref.success
+    solver = GaussNewton(GaussNewtonOptions(tol=1e-12))
+    iterations = {}
+    for curved in (False, True):
+        problem = OnSphere(a, b, rows, lower, upper, 1.0, curved)
+        out = solver.solve(problem, start, model_start=model_start)
+        assert out.status == "converged"
+        np.testing.assert_allclose(out.x, ref.x, atol=1e-6)
+        iterations[curved] = out.iterations
+    assert iterations[True] < iterations[False]

@@ -149,15 +149,22 @@ class Nearest:
         return {"sample": self.sample, "time": self.time, "link": self.link, "obstacle": self.other}
 
 
+@functools.lru_cache(maxsize=16)
 def resampling(samples: int, substeps: int) -> np.ndarray:
-    """The weights W (P, J) of the points ``j + s / substeps`` of a J-sample linear path."""
+    """The weights W (P, J) of the points ``j + s / substeps`` of a J-sample linear path.
+
+    Made once per size (read-only).
+    """
     if samples == 1:
-        return np.ones((1, 1))
+        w = np.ones((1, 1))
+        w.flags.writeable = False
+        return w
     t = np.arange((samples - 1) * substeps + 1) / substeps  # fractional samples
     j = np.minimum(t.astype(int), samples - 2)
     rows = np.arange(len(t))
     w = np.zeros((len(t), samples))
     w[rows, j], w[rows, j + 1] = 1.0 - (t - j), t - j
+    w.flags.writeable = False
     return w
 
 
@@ -447,8 +454,10 @@ def feasible_fraction(
 
     Each s a feasibility QP (the least step, DAQP): s = 0 always has d = 0, and a step of s
     scaled down serves every smaller s (the rows and limits are convex), so the first s that
-    has one is the largest of the series.
+    has one is the largest of the series. 1 without a QP when no row misses any distance.
     """
+    if not np.any(missing > 0):
+        return 1.0  # no share to take: nothing is missing
     lim, lo, hi = limits
     at = lim @ alpha
     stacked = np.vstack([rows, lim])

@@ -114,10 +114,14 @@ def box_signed_distance(
     local = (p - center) @ rotation
     q = np.abs(local) - half
     outside = np.maximum(q, 0.0)
-    out_norm = np.linalg.norm(outside, axis=1)
-    inside = np.minimum(q.max(axis=1), 0.0)
+    o0, o1, o2 = outside.T  # one coordinate at a time: reductions over an axis of 3 are slow
+    out_norm = np.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
+    q0, q1, q2 = q.T
+    top = np.maximum(q0, q1)
+    inside = np.minimum(np.maximum(top, q2), 0.0)
     sign = np.where(local < 0.0, -1.0, 1.0)
-    face = np.eye(3)[np.argmax(q, axis=1)] * sign
+    nearest = np.where(q2 > top, 2, np.where(q1 > q0, 1, 0))  # the first largest, as argmax
+    face = np.eye(3)[nearest] * sign
     grad_local = np.where(
         (out_norm > _EPS)[:, None], sign * outside / np.maximum(out_norm, _EPS)[:, None], face
     )
@@ -147,13 +151,16 @@ def _segment_box(a: np.ndarray, b: np.ndarray, ob: Obstacle) -> np.ndarray:
     kinks = np.hstack([np.zeros((n, 1)), np.ones((n, 1)), *faces])
     kinks = np.sort(np.clip(np.nan_to_num(kinks, nan=0.0, posinf=0.0, neginf=0.0), 0, 1), axis=1)
     # the outside piece between two face crossings: sum over the outside coordinates of
-    # (s_i x_i(t) - h_i)^2, least at t = -sum d_i (a_i - s_i h_i) / sum d_i^2
+    # (s_i x_i(t) - h_i)^2, least at t = -sum d_i (a_i - s_i h_i) / sum d_i^2 (one coordinate
+    # at a time: numpy's reductions over a last axis of 3 are slow)
     mid = 0.5 * (kinks[:, 1:] + kinks[:, :-1])  # (N, 7)
-    x = lo_a[:, None, :] + mid[:, :, None] * step[:, None, :]  # (N, 7, 3)
-    out = np.abs(x) > half
-    target = lo_a[:, None, :] - np.sign(x) * half
-    num = -(out * step[:, None, :] * target).sum(axis=2)
-    den = (out * step[:, None, :] ** 2).sum(axis=2)
+    num, den = np.zeros_like(mid), np.zeros_like(mid)
+    for i in range(3):
+        x = lo_a[:, i, None] + mid * step[:, i, None]  # (N, 7)
+        out = np.abs(x) > half[i]
+        target = lo_a[:, i, None] - np.sign(x) * half[i]
+        num -= out * step[:, i, None] * target
+        den += out * step[:, i, None] ** 2
     with np.errstate(divide="ignore", invalid="ignore"):
         least = np.where(den > _EPS, num / den, mid)
     least = np.clip(least, kinks[:, :-1], kinks[:, 1:])
@@ -196,9 +203,12 @@ def _inside_candidates(lo_a: np.ndarray, step: np.ndarray, half: np.ndarray) -> 
 
 def _box_sdf(lo_a: np.ndarray, step: np.ndarray, t: np.ndarray, half: np.ndarray) -> np.ndarray:
     """The box's signed distance (N, M) at the segments' points of parameters t (N, M)."""
-    points = lo_a[:, None, :] + t[:, :, None] * step[:, None, :]
-    q = np.abs(points) - half
-    return np.linalg.norm(np.maximum(q, 0.0), axis=2) + np.minimum(q.max(axis=2), 0.0)
+    outside, inside = np.zeros(t.shape), np.full(t.shape, -np.inf)
+    for i in range(3):  # one coordinate at a time (as _segment_box)
+        q = np.abs(lo_a[:, i, None] + t * step[:, i, None]) - half[i]
+        outside += np.maximum(q, 0.0) ** 2
+        np.maximum(inside, q, out=inside)
+    return np.sqrt(outside) + np.minimum(inside, 0.0)
 
 
 def _box_contact(
@@ -260,5 +270,6 @@ def capsule_obstacle(
     height_b = b @ d["normal"] - d["offset"]
     p = np.where((height_a <= height_b)[:, None], a, b)
     height = np.minimum(height_a, height_b)
-    normal = np.broadcast_to(d["normal"], p.shape).copy()
+    normal = np.empty_like(p)
+    normal[:] = d["normal"]
     return Contact(height - radius, p, p - height[:, None] * normal, normal)
