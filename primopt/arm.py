@@ -456,22 +456,6 @@ class ArmModel:
             return self.data.oMf[self.tip_id].translation.copy()
         return np.array([self.hand(qj) for qj in q])
 
-    def hand_curvature(self, q: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """``d^2 (w . hand) / d q^2`` (n, n) at ``q`` (n,) rad, m/rad^2; ``w`` (3,) weights.
-
-        From pinocchio's frame Jacobian of the tip (its columns J_k = d hand / d q_k and the
-        joints' angular columns w_k, world axes, zero off the tip's chain): along a serial
-        chain ``d^2 hand / d q_i d q_k = w_min(i,k) x J_max(i,k)``.
-        """
-        jac = pin.computeFrameJacobian(
-            self.model, self.data, np.asarray(q, dtype=float), self.tip_id, pin.LOCAL_WORLD_ALIGNED
-        )
-        w0, w1, w2 = (float(v) for v in w)
-        cross = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])  # w x .
-        turn = (cross @ jac[3:]).T @ jac[:3]  # [i, k]: (w x w_i) . J_k = w . (w_i x J_k)
-        upper = np.arange(self.n)[:, None] <= np.arange(self.n)[None, :]  # i <= k
-        return np.where(upper, turn, turn.T)
-
     # ---------------------------------------------------------------- symbolic (CasADi)
     @cached_property
     def fk(self) -> ca.Function:

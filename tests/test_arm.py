@@ -116,23 +116,6 @@ def test_jacobian_matches_central_differences_of_pinocchio_fk(which, skew_urdf):
         np.testing.assert_allclose(np.array(arm.jacobian(q)), fd, rtol=0, atol=1e-8)
 
 
-@pytest.mark.parametrize("which", ["hrp2", "skew"])
-def test_hand_curvature_is_casadis_hessian_of_the_weighted_hand(which, skew_urdf):
-    """pinocchio's chain rule for d^2 (w . hand) / dq^2 against CasADi's symbolic Hessian."""
-    import casadi as ca
-
-    path, tip = (HRP2_URDF, "palm") if which == "hrp2" else (skew_urdf, "tool")
-    arm = ArmModel(path, tip)
-    q_sym, w_sym = ca.SX.sym("q", arm.n), ca.SX.sym("w", 3)
-    hessian = ca.Function("h", [q_sym, w_sym], [ca.hessian(ca.dot(w_sym, arm.fk(q_sym)), q_sym)[0]])
-    rng = np.random.default_rng(5)
-    for _ in range(10):
-        q, w = rng.uniform(arm.lower, arm.upper), rng.normal(size=3)
-        ref = np.array(hessian(q, w))
-        assert np.abs(ref).max() > 1e-3
-        np.testing.assert_allclose(arm.hand_curvature(q, w), ref, rtol=0, atol=1e-12)
-
-
 # ------------------------------------------------------------------------------ reduced models
 
 

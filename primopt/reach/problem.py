@@ -165,9 +165,6 @@ class ReachProblem(ResidualProblem):
         standing robot's CoM margins linearised
         (:meth:`primopt.balance.rows.BalanceRows.linear_rows`) and its ZMP margins
         (:meth:`primopt.balance.standing.StandingBalance.zmp_linear_rows`), or None.
-    curvature
-        Whether :meth:`equation_curvature` gives the hand rows' curvature (else None: the
-        Gauss-Newton model alone).
     """
 
     def __init__(
@@ -180,7 +177,6 @@ class ReachProblem(ResidualProblem):
         rows: OrientationRows | None = None,
         clearance: tuple[np.ndarray, np.ndarray] | None = None,
         extra_rows: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
-        curvature: bool = False,
     ) -> None:
         if data.points is None or data.model is None:
             raise InputError("data", "without its compiled parts", "a Gauss-Newton reacher's")
@@ -200,8 +196,7 @@ class ReachProblem(ResidualProblem):
         self.block_weights = data.block_weights
         self.prior = objective.quadratic_prior(prior_mean)
         self._points, self._basis, self._phi = data.points, data.basis, data.phi
-        self._n, self._arm = data.arm.n, data.arm
-        self._curved = curvature
+        self._n = data.arm.n
         self._compiled, self._mean = data.model, prior_mean
         self.start = data.mean + q0  # (J, n)
         if objective.reference == "prior":
@@ -229,26 +224,6 @@ class ReachProblem(ResidualProblem):
         jr = jac @ phi  # (J, 3, K): d r_j / d alpha
         c, cjac = self._with_pose(x, res[-1, :e].copy(), jr[-1, :e].copy())
         return res, jr, c, cjac
-
-    def equation_curvature(self, x: np.ndarray, lam: np.ndarray) -> np.ndarray | None:
-        """The hand position rows' curvature ``sum_i lam_i d^2 c_i / d x^2`` (K, K) at x, PSD.
-
-        ``Phi_J' H+ Phi_J`` with H = ``d^2 (lam . hand) / d q^2`` at the last posture
-        (:meth:`primopt.arm.ArmModel.hand_curvature`; q is linear in x) and H+ its
-        positive part; the orientation rows' curvature left out. None unless asked (``curvature``): the
-        reacher asks it of its rounds of clearance rows, where the rows push the path
-        against its target and the multipliers are large (docs/benchmarks.md).
-        """
-        e = self._position_rows
-        if e == 0 or not self._curved:
-            return None
-        w = np.zeros(3)
-        w[:e] = lam[:e]
-        values, vectors = np.linalg.eigh(self._arm.hand_curvature(self.end_posture(x), w))
-        if not values[-1] > 0.0:
-            return None
-        root = (vectors * np.sqrt(np.maximum(values, 0.0))).T @ self._phi[-1]  # (n, K)
-        return root.T @ root
 
     def end_posture(self, x: np.ndarray) -> np.ndarray:
         """The last posture q_J (n,) rad of weights x (K,)."""

@@ -105,7 +105,6 @@ May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
 from __future__ import annotations
 
 import copy
-import functools
 import time
 from dataclasses import dataclass, replace
 
@@ -763,7 +762,6 @@ class Reacher:
         clearance: tuple[np.ndarray, np.ndarray] | None = None,
         balanced_at: np.ndarray | None = None,
         duration: float | None = None,
-        curvature: bool = False,
     ) -> ReachProblem:
         """The GN problem of one query (:class:`ReachProblem`; needs ``solver="gn"``).
 
@@ -772,9 +770,7 @@ class Reacher:
         ``clearance`` clearance rows (A, lower) m, or None;
         ``balanced_at`` (K,) the weights at which the balance rows are linearised (with a
         balance; None: without its rows): the CoM rows at samples 2..J and, with a
-        ``duration`` (s), the ZMP rows along the spline through the samples; ``curvature``
-        whether the problem gives its hand rows' curvature
-        (:meth:`ReachProblem.equation_curvature`).
+        ``duration`` (s), the ZMP rows along the spline through the samples.
         """
         if self.settings.solver != "gn":
             raise InputError("solver", self.settings.solver, "gn (the GN problem's data)")
@@ -791,15 +787,7 @@ class Reacher:
                 zmp = self.balance.zmp_linear_rows(postures, self.data.phi, balanced_at, duration)
                 extra = joined_rows(extra, zmp)
         return ReachProblem(
-            self.data,
-            q0,
-            target,
-            prior_mean,
-            orientation,
-            rows,
-            clearance,
-            extra_rows=extra,
-            curvature=curvature,
+            self.data, q0, target, prior_mean, orientation, rows, clearance, extra_rows=extra
         )
 
     def solve(
@@ -1056,9 +1044,7 @@ class Reacher:
         first solve is free: its NLP with rows costs several free solves); if those rows end
         ``infeasible``, the first solve is made again free. With ``hold`` (a
         detour start), the first solve already has the rows of every point and pair
-        linearised at ``x0`` (:meth:`ClearanceRows.hold_all`), and so every round. GN's rounds
-        (but a detour's) are second-order (:meth:`_gn_attempt`): a round's start violates its
-        new rows, and its rows push the path against the target.
+        linearised at ``x0`` (:meth:`ClearanceRows.hold_all`), and so every round.
 
         Each answer is judged (:meth:`_QueryClearance.judged`: checked by
         :class:`primopt.reach.clearance.PathCheck`, not ``ok`` if it comes nearer than the
@@ -1072,10 +1058,6 @@ class Reacher:
         """
         if clearance is None:
             return once(q0, target, par, m, x0, orientation, duration=duration)
-        gn = once == self._gn_attempt
-        again = once  # a round's solve: GN's second-order but on a detour (docs/benchmarks.md)
-        if gn and not hold:
-            once = again = functools.partial(self._gn_attempt, second_order=True)
         start, columns = self.data.mean + q0, clearance.check.columns
 
         def fresh() -> ClearanceRows:
@@ -1087,7 +1069,7 @@ class Reacher:
         if hold:
             rows.hold_all()
             first = rows.rows(x0, self.limit_rows(q0))
-        elif gn:
+        elif once == self._gn_attempt:
             first = rows.first(x0, self.limit_rows(q0))
         result = once(q0, target, par, m, x0, orientation, first, duration)
         iterations = result.iterations
@@ -1148,21 +1130,15 @@ class Reacher:
         orientation: HandOrientation | None = None,
         extra: tuple[np.ndarray, np.ndarray] | None = None,
         duration: float | None = None,
-        second_order: bool = False,
     ) -> ReachResult:
         """One GN solve from weights ``x0``; ``extra`` clearance rows (A, lower) or None.
 
         ``duration`` (s) that of the ZMP rows with a balance, or None (the CoM rows alone).
-        With ``second_order`` (the rounds of clearance rows), the hand rows' curvature in the
-        QP's Hessian when there are clearance rows (:meth:`ReachProblem.equation_curvature`)
-        and a start outside the rows moved in by the model's step (``model_start`` of
-        :meth:`primopt.solvers.GaussNewton.solve`).
         """
         balanced_at = None if self.balance is None else x0
-        curved = {"curvature": second_order and extra is not None}
-        problem = self.problem(q0, target, m, orientation, extra, balanced_at, duration, **curved)
+        problem = self.problem(q0, target, m, orientation, extra, balanced_at, duration)
         cap = None if self.balance is None else ROUND_MAX_ITER
-        out = self.gauss_newton.solve(problem, x0, max_iter=cap, model_start=second_order)
+        out = self.gauss_newton.solve(problem, x0, max_iter=cap)
         iterations = out.iterations
         for last in range(BALANCE_ROUNDS - 2, -1, -1):  # the margins linearised at the answer
             q = problem.postures(out.x)
@@ -1170,10 +1146,8 @@ class Reacher:
                 self._rows_margin(q, duration) >= 0 and out.status != "max_iter"
             ):
                 break
-            problem = self.problem(q0, target, m, orientation, extra, out.x, duration, **curved)
-            out = self.gauss_newton.solve(
-                problem, out.x, max_iter=cap if last else None, model_start=second_order
-            )
+            problem = self.problem(q0, target, m, orientation, extra, out.x, duration)
+            out = self.gauss_newton.solve(problem, out.x, max_iter=cap if last else None)
             iterations += out.iterations
         out = replace(out, iterations=iterations)
         q = problem.postures(out.x)  # the same numbers without the SX virtual machine

@@ -12,18 +12,13 @@ the distances' own curvature (:attr:`~primopt.solvers.problem.Model.full_hess`) 
 rejected. The step is accepted on the ratio of actual to
 predicted decrease of the merit ``f + rho |c|`` (with a second-order correction of c against
 the Maratos effect) and ``mu`` (Levenberg damping, Nielsen's update) adapts to it. The rows
-are linear, so every iterate stays inside them (a start outside is first moved in: by the
-least step, or by the model's step there, ``model_start``); a step
+are linear, so every iterate stays inside them (a start outside is first projected); a step
 shorter than the distance from the iterate to the nearest row bound is the equations' KKT
 step alone, with no row to check (that distance is carried across accepted steps). Once
 the objective is stationary the remaining equation error is removed by Newton steps on c
 alone (the polish). When the linearised equations cannot be met inside the rows, a
 restoration phase minimises |c|^2 inside them: if it cannot meet them the result (the closest
 found) is ``converged_elastic``.
-
-A problem that gives its equations' curvature (:meth:`ResidualProblem.equation_curvature`,
-weighted by the last step's multipliers, made PSD) has it added to the QP's Hessian: the
-Lagrangian's, as SQP's.
 
 Statuses: ``converged``, ``converged_elastic`` (stationary at the closest point to c = 0),
 ``max_iter``, ``step_rejected``, ``stalled`` (no predicted descent left with c not met) and
@@ -228,18 +223,14 @@ class GaussNewton:
         callback: Callable[[Iteration], None] | None = None,
         trace: bool = False,
         max_iter: int | None = None,
-        model_start: bool = False,
     ) -> SolverResult:
         """Solve ``problem`` from x0 (K,): its :class:`SolverResult`.
 
         ``callback`` receives each :class:`Iteration`; with ``trace`` they are also kept in
         the result's ``trace``; ``max_iter`` this solve's iteration limit (None: the
-        options'). A start outside the rows is first moved inside them: with
-        ``model_start`` by the model's step there (:meth:`_Run._model_start`: the
-        equations linearised, the objective's model least), else (or if that has none) by
-        the least step.
+        options').
         """
-        return _Run(self, problem, callback, trace).run(x0, max_iter, model_start)
+        return _Run(self, problem, callback, trace).run(x0, max_iter)
 
 
 class _Run:
@@ -255,10 +246,6 @@ class _Run:
         self.eye = np.eye(self.k)
         # the problem keeps ResidualProblem's model: it is assembled here from its Jacobians
         self._own_model = type(problem).model is ResidualProblem.model
-        # the problem gives its equations' curvature (the Lagrangian's Hessian)
-        self._curvature = self.exact and (
-            type(problem).equation_curvature is not ResidualProblem.equation_curvature
-        )
         self.prior_hess = None
         if self._own_model and problem.prior is not None:
             self.prior_hess = np.diag(2.0 * problem.prior.scale)
@@ -291,23 +278,6 @@ class _Run:
             terms = self._terms[1]  # the residuals' terms at the accepted trial point
         return gauss_newton_model(self.p, x, self.prior_hess, terms)
 
-    def _curved(self, model: Model, x: np.ndarray, lam: np.ndarray | None) -> Model:
-        """``model`` with the equations' curvature at x in its Hessians (the Lagrangian's).
-
-        ``lam`` (E,) the equations' multipliers of the step that reached x; the curvature
-        ``sum_i lam_i d^2 c_i / d x^2`` (made PSD) of a problem that gives it
-        (:meth:`ResidualProblem.equation_curvature`): SQP's Hessian, where Gauss-Newton's
-        model leaves the equations' curvature out (with large multipliers it then converges
-        linearly, the iterates sliding along the curved equations).
-        """
-        if not self._curvature or lam is None or not len(lam):
-            return model
-        plus = self.p.equation_curvature(x, lam)
-        if plus is None:
-            return model
-        full = None if model.full_hess is None else model.full_hess + plus
-        return model._replace(hess=model.hess + plus, full_hess=full)
-
     def merit(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         if not self._own_objective:
             return self.p.objective(x)
@@ -327,34 +297,13 @@ class _Run:
         return SolverResult(x, status, it, self.trace)
 
     # ------------------------------------------------------------------------ the loop
-    def _model_start(self, x: np.ndarray, slack) -> tuple[np.ndarray, np.ndarray] | None:
-        """A step from a start x outside the rows to a point inside them, or None.
-
-        The model's step at x (the equations linearised, little damping) inside the rows:
-        a point inside them where the objective's model is least and the equations nearly
-        met, instead of the nearest point (which may lie far up the objective); when the
-        linearised equations cannot be met inside the rows, the nearest point in the
-        model's metric (the least ``d' H d``); None if neither is found.
-        """
-        model = self.model(x)
-        hess = _Damping(1e-8).damped(model.hess, self.eye)
-        if self.exact:
-            d = self.qp.daqp(hess, model.grad, slack, model.cjac, -model.c)
-            if d is not None:
-                return d
-        return self.qp.daqp(hess, np.zeros(self.k), slack, None, None)
-
-    def run(
-        self, x: np.ndarray, max_iter: int | None = None, model_start: bool = False
-    ) -> SolverResult:
+    def run(self, x: np.ndarray, max_iter: int | None = None) -> SolverResult:
         o = self.o
         x = np.array(x, dtype=float)
         ax = self.rows @ x
         if np.any(ax < self.lower - o.row_tol) or np.any(ax > self.upper + o.row_tol):
             slack = (self.lower - ax, self.upper - ax)
-            d = self._model_start(x, slack) if model_start else None
-            if d is None:
-                d = self.qp.daqp(np.eye(self.k), np.zeros(self.k), slack, None, None)
+            d = self.qp.daqp(np.eye(self.k), np.zeros(self.k), slack, None, None)
             if d is None:
                 return self.result(x, "limits_infeasible", 0)
             x = x + d[0]
@@ -441,7 +390,7 @@ class _Run:
                 self._room -= (1.0 + 1e-9) * length + self._room_slack
                 self._room_at = trial
             x = trial
-            cost, c, hess, grad, cjac, full_hess = self._curved(self.model(x), x, lam)
+            cost, c, hess, grad, cjac, full_hess = self.model(x)
             full = full and full_hess is not None
         return self.result(x, status, it)
 

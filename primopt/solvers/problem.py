@@ -115,16 +115,6 @@ class ResidualProblem(ABC):
         """
         return gauss_newton_model(self, x)
 
-    def equation_curvature(self, x: np.ndarray, lam: np.ndarray) -> np.ndarray | None:
-        """The equations' curvature ``sum_i lam_i d^2 c_i / d x^2`` at x, made PSD, or None.
-
-        ``lam`` (E,) the equations' multipliers of the last step; a positive semidefinite
-        (K, K) (the curvature with its negative part dropped, so that the QP stays convex).
-        With it the solver's QP Hessian is the Lagrangian's, as SQP's; None (the default):
-        the Gauss-Newton model alone, the equations' curvature left out.
-        """
-        return None
-
 
 def block_terms(problem: ResidualProblem, res: np.ndarray) -> tuple[float, np.ndarray]:
     """The residuals' part of the objective and the Gauss-Newton weight of each block.
