@@ -259,7 +259,15 @@ def test_human_model_of_a_new_person_and_a_reach_on_it(small, tmp_path):
         "--q0=0.1,0.3,0.2,1.2,0.4,0", "--target=" + ",".join(map(str, target)),
     )  # fmt: skip
     assert reach.returncode == 0, reach.stderr
-    assert json.loads(reach.stdout)["status"] == "ok"
+    answer = json.loads(reach.stdout)
+    assert answer["status"] == "ok"
+    # the floor of its path ratio: the three people's 10 % at the reach's distance, kept
+    from primopt.reach.bow import PathBow
+
+    least = PathBow.of_paths(read_database(small[0]).hand, "people", quantile=10)
+    distance = np.linalg.norm(target - arm.hand(np.array([0.1, 0.3, 0.2, 1.2, 0.4, 0])))
+    assert answer["path_ratio_floor"] == pytest.approx(least.ratio(distance))
+    assert answer["likeness"]["path_ratio"]["value"] >= 0.999 * answer["path_ratio_floor"]
 
 
 def test_end_bias_share_splits_each_group_mean_from_the_scatter():

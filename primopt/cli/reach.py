@@ -165,8 +165,9 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
     :data:`primopt.reach.defaults.HUMAN_REFERENCE_BOW` when their databases are not
     readable), w = 0.1 m (paper objective), :data:`primopt.reach.prior.RECORDED_SCALES`, the
     joint range the recorded people used (:class:`primopt.reach.joint_range.JointRange`) and,
-    for that reference, their pace (:class:`primopt.reach.pace.Pace`; the fit, the range and
-    the pace when their databases are readable); others the paper's line.
+    for that reference, their pace (:class:`primopt.reach.pace.Pace`) and the floor of the
+    answer's path ratio at its distance, their 10 % trend (:mod:`primopt.reach.floor`; the
+    fits, the range and the pace when their databases are readable); others the paper's line.
     """
     from primopt.reach.defaults import HUMAN_PRIOR_WEIGHT, HUMAN_REFERENCE_BOW
     from primopt.reach.prior import RECORDED_SCALES
@@ -177,11 +178,12 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
     if weight is None and human and reference == "prior" and args.objective == "paper":
         weight = HUMAN_PRIOR_WEIGHT
     scales = args.prior_scales or (RECORDED_SCALES if human else None)
-    joint_range = timing = ratio = None
+    joint_range = timing = ratio = floor = None
     bow = 1.0
     if human:
         from primopt.reach.bow import PathBow
         from primopt.reach.joint_range import JointRange, source_databases
+        from primopt.reach.likeness import PERCENTILES
         from primopt.reach.pace import Pace
 
         found = source_databases(primitives.sources)  # read once for the range, pace and bow
@@ -191,12 +193,15 @@ def _reach_defaults(args: argparse.Namespace, primitives: object) -> dict[str, o
             pace, fit = Pace.from_databases(found), PathBow.from_databases(found)
             timing = None if pace is None else pace.profile
             ratio = None if fit is None else fit.parameters
+            least = PathBow.from_databases(found, quantile=PERCENTILES[0])
+            floor = None if least is None else least.parameters
             bow = HUMAN_REFERENCE_BOW if fit is None else 1.0
     return {
         "reference": reference,
         "reference_bow": bow,
         "reference_ratio": ratio,
         "reference_timing": timing,
+        "path_ratio_floor": floor,
         "prior_weight": weight,
         "prior_scales": scales,
         "joint_range": joint_range,

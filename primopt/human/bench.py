@@ -501,7 +501,7 @@ def _folds(
     from primopt.reach.baselines import ProMPBaseline
     from primopt.reach.bow import PathBow
     from primopt.reach.joint_range import JointRange
-    from primopt.reach.likeness import LikenessRanges, measures, report
+    from primopt.reach.likeness import PERCENTILES, LikenessRanges, measures, report
     from primopt.reach.pace import Pace
     from primopt.reach.prior import WeightPrior
     from primopt.reach.reacher import ReachSettings
@@ -525,12 +525,17 @@ def _folds(
         pace = Pace.of_paths(db.hand[train], f"{len(train)} training movements").profile
         # and how much they bow at a distance (in place of the one share HUMAN_REFERENCE_BOW)
         bow = PathBow.of_paths(db.hand[train], f"{len(train)} training movements").parameters
+        # and their 10 % at a distance, the least path ratio of an answer
+        least = PathBow.of_paths(
+            db.hand[train], f"{len(train)} training movements", quantile=PERCENTILES[0]
+        ).parameters
         settings = {
             "human": ReachSettings(
                 **common,
                 reference="prior",
                 reference_ratio=bow,
                 reference_timing=pace,
+                path_ratio_floor=least,
                 prior_weight=prior_weight,
                 prior_scales=scales,
                 start_offset=start_offset,

@@ -13,6 +13,11 @@ movement's bow that gives it the ratio r(D) of its own distance
 (:attr:`primopt.reach.reacher.ReachSettings.reference_ratio`,
 :meth:`primopt.reach.objective.ReachObjective.matched_share`).
 
+Fitted at a ``quantile`` q (%), the same trend is moved to the q-th percentile of the paths'
+residuals of log(r - 1): ``c exp(e_q) D^b``, the ratio that q % of the paths bow less than
+at their distance. The 10 % trend is the floor of the human-like reach's answers
+(:attr:`primopt.reach.reacher.ReachSettings.path_ratio_floor`).
+
 May use: casadi, numpy, :mod:`primopt.database` (its type), :mod:`primopt.errors`,
 :mod:`primopt.metrics`, :mod:`primopt.reach.joint_range` (the source databases' paths).
 """
@@ -73,8 +78,14 @@ class PathBow:
         object.__setattr__(self, "exponent", float(self.exponent))
 
     @classmethod
-    def of_paths(cls, hand: np.ndarray, origin: str) -> PathBow:
-        """The fit over hand paths ``hand`` (M, 3, J) m (paths shorter than 1 mm skipped)."""
+    def of_paths(cls, hand: np.ndarray, origin: str, quantile: float | None = None) -> PathBow:
+        """The fit over hand paths ``hand`` (M, 3, J) m (paths shorter than 1 mm skipped).
+
+        ``quantile`` q in (0, 100): the trend moved to the q-th percentile of the residuals
+        (the module docstring); None: the least-squares trend.
+        """
+        if quantile is not None and not (isinstance(quantile, int | float) and 0 < quantile < 100):
+            raise InputError("quantile", quantile, "a percentile in (0, 100), or None")
         hand = np.asarray(hand, dtype=float)
         if hand.ndim != 3 or hand.shape[1] != 3 or not np.all(np.isfinite(hand)):
             raise InputError("hand", hand.shape, "finite hand paths (M, 3, J), m")
@@ -85,20 +96,25 @@ class PathBow:
         d = distance[keep]
         r = np.array([path_ratio(h.T) for h in hand[keep]])
         design = np.stack([np.ones_like(d), np.log(d)], axis=1)
-        (log_c, b), *_ = np.linalg.lstsq(design, np.log(np.maximum(r - 1, _MIN_EXCESS)), rcond=None)
+        excess = np.log(np.maximum(r - 1, _MIN_EXCESS))
+        (log_c, b), *_ = np.linalg.lstsq(design, excess, rcond=None)
+        if quantile is not None:
+            log_c += float(np.percentile(excess - design @ [log_c, b], quantile))
         fit = cls(float(np.exp(log_c)), float(b), (float(d.min()), float(d.max())), origin=origin)
         rms = float(np.sqrt(np.mean((fit.ratio(d) - r) ** 2)))
         return cls(fit.scale, fit.exponent, fit.distance_range_m, rms, len(d), origin)
 
     @classmethod
-    def from_databases(cls, found: list[tuple[Database, str]]) -> PathBow | None:
+    def from_databases(
+        cls, found: list[tuple[Database, str]], quantile: float | None = None
+    ) -> PathBow | None:
         """The fit over the converged movements of the source databases a primitives file lists.
 
         ``found`` those that could be read (:func:`primopt.reach.joint_range.source_databases`);
-        None when there are none.
+        None when there are none. ``quantile`` as in :meth:`of_paths`.
         """
         paths = source_paths(found, "hand")
-        return None if paths is None else cls.of_paths(*paths)
+        return None if paths is None else cls.of_paths(*paths, quantile=quantile)
 
     @property
     def parameters(self) -> tuple[float, float, float, float]:
@@ -106,11 +122,11 @@ class PathBow:
         return (self.scale, self.exponent, *self.distance_range_m)
 
     @classmethod
-    def of_parameters(cls, parameters: tuple[float, ...]) -> PathBow:
-        """The fit of :attr:`parameters` (an :class:`InputError` for a bad tuple)."""
+    def of_parameters(cls, parameters: tuple[float, ...], name: str = "reference_ratio") -> PathBow:
+        """The fit of :attr:`parameters` (an :class:`InputError` naming ``name`` if bad)."""
         values = tuple(parameters)
         if len(values) != 4:
-            raise InputError("reference_ratio", values, "(c, b, lowest D m, highest D m)")
+            raise InputError(name, values, "(c, b, lowest D m, highest D m)")
         return cls(values[0], values[1], (values[2], values[3]))
 
     def ratio(self, distance):

@@ -91,12 +91,18 @@ A narrower joint range (:attr:`ReachSettings.joint_range`, :mod:`primopt.reach.j
 for a human model the range the recorded people used) joins the limit rows of both solvers;
 a query not ``ok`` inside it is answered again within the arm's limits alone.
 
+A least path ratio (:attr:`ReachSettings.path_ratio_floor`, :mod:`primopt.reach.floor`: for
+a human model the recorded people's 10 % at the reach's distance): an ``ok`` answer whose hand
+path is shorter than it is solved again from itself with the floor's row linearised at it,
+in rounds, and the last ``ok`` answer kept.
+
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
 :mod:`primopt.reach.clearance`, :mod:`primopt.reach.capsules`, :mod:`primopt.reach.kinematics`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
 :mod:`primopt.reach.orientation`, :mod:`primopt.handpose`, :mod:`primopt.reach.defaults`,
 :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`, :mod:`primopt.tasks.placement`,
 :mod:`primopt.reach.joint_range`, :mod:`primopt.reach.pace`, :mod:`primopt.reach.bow`,
+:mod:`primopt.reach.floor`,
 :mod:`primopt.balance` (the CoM and ZMP rows, their check, the pre-check),
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
@@ -105,6 +111,7 @@ May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
 from __future__ import annotations
 
 import copy
+import functools
 import time
 from dataclasses import dataclass, replace
 
@@ -132,6 +139,8 @@ from primopt.reach.clearance import (
 from primopt.reach.clearance import MAX_ROWS as CLEARANCE_MAX_ROWS
 from primopt.reach.clearance import ROUNDS as CLEARANCE_ROUNDS
 from primopt.reach.defaults import PRIOR_WEIGHTS
+from primopt.reach.floor import ROUNDS as FLOOR_ROUNDS
+from primopt.reach.floor import RatioFloor
 from primopt.reach.ipopt import ReachNLP
 from primopt.reach.joint_range import JointRange
 from primopt.reach.kinematics import ReachKinematics, ReachModel
@@ -237,6 +246,13 @@ class ReachSettings:
         resampled to the primitives' samples), or None: the reference keeps its own timing.
         For recorded people (the CLI's default on their primitives) the median pace of their
         measured hand paths (docs/reach.md).
+    path_ratio_floor
+        The least path ratio of an answer at its straight distance D, as
+        :attr:`primopt.reach.bow.PathBow.parameters` of a trend r(D) = 1 + c D^b: an ``ok``
+        answer whose hand path is shorter than r(D) D is solved again with that length as a
+        row (:mod:`primopt.reach.floor`), where the target allows; None: no floor. For
+        recorded people (the CLI's default on their primitives, with ``reference="prior"``)
+        the 10 % trend of their measured hand paths (docs/reach.md).
     start_offset
         Fit the prior with the primitives' groups when they carry two or more
         (:attr:`primopt.primitives.Primitives.groups`, the people of recorded sources), so that
@@ -303,6 +319,7 @@ class ReachSettings:
     reference_bow: float = 1.0
     reference_ratio: tuple[float, float, float, float] | None = None
     reference_timing: tuple[float, ...] | None = None
+    path_ratio_floor: tuple[float, float, float, float] | None = None
     prior_scales: tuple[float, float, float] | None = None
     start_offset: bool = True
     fallback: bool = True
@@ -330,6 +347,9 @@ class ReachSettings:
             if self.reference_bow != 1:
                 raise InputError("reference_bow", self.reference_bow, "1 with reference_ratio")
             object.__setattr__(self, "reference_ratio", ratio.parameters)
+        if self.path_ratio_floor is not None:
+            floor = PathBow.of_parameters(self.path_ratio_floor, "path_ratio_floor")
+            object.__setattr__(self, "path_ratio_floor", floor.parameters)
         if self.reference == "prior" and self.prior != "task":
             raise InputError("reference", self.reference, "min-jerk without a prior")
         if self.prior_weight is None:
@@ -386,7 +406,9 @@ class ReachResult:
     (:meth:`Reacher.check_balance`), its ``zmp_margin_m`` (m; docs/balance.md); else None.
     ``limits`` with a :attr:`ReachSettings.joint_range`: ``joint range`` (the answer was
     solved inside it) or ``arm`` (not ``ok`` inside it: solved within the arm's limits
-    alone); else None.
+    alone); else None. ``path_ratio_floor`` with a :attr:`ReachSettings.path_ratio_floor`:
+    the floor's ratio at the query's straight distance (the ``likeness`` block has the
+    answer's own); else None.
     """
 
     status: str
@@ -412,6 +434,7 @@ class ReachResult:
     clearance: dict[str, object] | None = None
     balance: dict[str, float] | None = None
     limits: str | None = None
+    path_ratio_floor: float | None = None
 
     def to_dict(self) -> dict[str, object]:
         """Plain-data form (the CLI's JSON keys).
@@ -450,6 +473,9 @@ class ReachResult:
             "solver": self.solver,
             **(self.balance or {}),
             **({} if self.limits is None else {"limits": self.limits}),
+            **(
+                {} if self.path_ratio_floor is None else {"path_ratio_floor": self.path_ratio_floor}
+            ),
         }
         if self.clearance is not None:
             out |= self.clearance
@@ -550,6 +576,12 @@ class Reacher:
         q, ref = self._path(alpha, par)
         hand = arm.fk.map(j)(q)  # (3, J)
         self._trajectory = ca.Function("trajectory", [alpha, par], [q.T, hand.T, ref.T])
+        #: The least path ratio's rows (:class:`RatioFloor`), or None.
+        self.floor = None
+        if s.path_ratio_floor is not None:
+            path = lambda a, x: arm.fk.map(j)(self._path(a, x)[0])  # noqa: E731
+            floor = PathBow.of_parameters(s.path_ratio_floor)
+            self.floor = RatioFloor(floor, path, k, par.size1())
         # joint limits at the row samples: row i n + h is joint h at row_samples[i], linear
         # in alpha; the bounds of a query subtract q1
         moving = self.row_samples
@@ -670,7 +702,7 @@ class Reacher:
         key = (None if orientation is None else orientation.kind, clearance)
         if key not in self._pose_nlps:
             rows = None if orientation is None else self.orientation_rows(orientation.kind)
-            extra = CLEARANCE_MAX_ROWS if clearance else 0
+            extra = CLEARANCE_MAX_ROWS + FLOOR_ROUNDS if clearance else 0  # and the floor rows
             self._pose_nlps[key] = self._build_ipopt(max_iter, rows, extra)
         return self._pose_nlps[key]
 
@@ -1025,14 +1057,54 @@ class Reacher:
         ``duration`` (s, a balance's), the ZMP rows over it.
         """
         once = self._ipopt_attempt if self.settings.solver == "ipopt" else self._gn_attempt
-        return self._cleared(once, q0, target, par, m, x0, orientation, clearance, duration, hold)
+        return self._cleared(
+            self._floored(once), q0, target, par, m, x0, orientation, clearance, duration, hold
+        )
 
     def _fallback_attempt(
         self, q0, target, par, m, x0, orientation=None, clearance=None, duration=None
     ) -> ReachResult:
         """One solve by the Ipopt path (GN's fallback), in rounds of clearance rows if asked."""
-        once = self._ipopt_attempt
+        once = self._floored(self._ipopt_attempt)
         return self._cleared(once, q0, target, par, m, x0, orientation, clearance, duration)
+
+    def _floored(self, once):
+        """``once`` (a solve of :meth:`_attempt`'s signature), with the path ratio's floor.
+
+        Without a floor, ``once`` itself. With one, an ``ok`` answer whose hand path is
+        shorter than the floor's length (:meth:`RatioFloor.goal`) is solved again from its
+        weights with the floor's row linearised at them after the ``extra`` rows and the rows
+        of the rounds before, at most :data:`primopt.reach.floor.ROUNDS` times while each
+        answer is ``ok`` and short; the last ``ok`` answer is kept (the first one if none of
+        the rounds is), with the floor's ratio.
+        """
+        floor = self.floor
+        if floor is None:
+            return once
+
+        @functools.wraps(once)
+        def attempt(q0, target, par, m, x0, orientation=None, extra=None, duration=None):
+            result = once(q0, target, par, m, x0, orientation, extra, duration)
+            start = self.arm.hand(q0)
+            goal = floor.goal(start, target)
+            iterations, trial = result.iterations, result
+            rows = (np.zeros((0, self.settings.k)), np.zeros(0)) if extra is None else extra
+            for _ in range(FLOOR_ROUNDS):
+                if trial.status != "ok" or floor.met(trial.hand, goal):
+                    break
+                # the rows of the rounds before are kept: the length is not linear in the
+                # weights, and a round's answer can meet its row on the other side of the bow
+                a, lower = floor.row(trial.alpha, par, goal)
+                rows = (np.vstack([rows[0], a]), np.concatenate([rows[1], lower]))
+                trial = once(q0, target, par, m, trial.alpha, orientation, rows, duration)
+                iterations += trial.iterations
+                if trial.status == "ok":
+                    result = trial
+            distance = float(np.linalg.norm(target - start))
+            ratio = float(floor.bow.ratio(distance))
+            return replace(result, iterations=iterations, path_ratio_floor=ratio)
+
+        return attempt
 
     def _cleared(
         self, once, q0, target, par, m, x0, orientation, clearance, duration=None, hold=False
@@ -1069,7 +1141,7 @@ class Reacher:
         if hold:
             rows.hold_all()
             first = rows.rows(x0, self.limit_rows(q0))
-        elif once == self._gn_attempt:
+        elif getattr(once, "__wrapped__", once) == self._gn_attempt:  # floored or not
             first = rows.first(x0, self.limit_rows(q0))
         result = once(q0, target, par, m, x0, orientation, first, duration)
         iterations = result.iterations
