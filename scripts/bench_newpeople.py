@@ -148,11 +148,15 @@ def _outside_by_measure(answers: list[dict]) -> dict[str, dict[str, int]]:
 
 
 def bench(
-    primitives_path: str | Path, out: str | Path, fractions: tuple[float, ...] = FRACTIONS
+    primitives_path: str | Path,
+    out: str | Path,
+    fractions: tuple[float, ...] = FRACTIONS,
+    people: tuple[tuple[str, float, float, str], ...] = PEOPLE,
 ) -> list[dict]:
     """Run every person, side and limit variant; return one row per (person, side, limits).
 
-    ``fractions``: the target distances kept (a subset of :data:`FRACTIONS`, 9 targets each).
+    ``fractions``: the target distances kept (a subset of :data:`FRACTIONS`, 9 targets each);
+    ``people``: the people run (a subset of :data:`PEOPLE`).
     """
     primitives_path, out = Path(primitives_path), Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -160,7 +164,7 @@ def bench(
     recorded = recorded_ranges(primitives)
     q0 = np.median(primitives.task_q0, axis=0)
     rows = []
-    for code, height, mass, sex in PEOPLE:
+    for code, height, mass, sex in people:
         person = new_person(height, mass, sex, code=code)
         for side in ("right", "left"):
             length = sum(s.length_m for s in arm_segments(person, side))

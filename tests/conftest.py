@@ -81,24 +81,28 @@ SKEW_URDF = """<?xml version="1.0"?>
 
 #: Session fixtures that run ``primopt`` in a subprocess (a Dask build, an import): a test
 #: that uses one, even through another fixture, is end-to-end; the last needs the recordings.
-E2E_FIXTURES = {"hrp2_db", "small_grid", "arm_grid", "adl001_forward", "demo_run"}
-DATASET_FIXTURES = {"adl001_forward"}
+E2E_FIXTURES = {"hrp2_db", "small_grid", "arm_grid", "adl001_forward", "demo_run", "three_people"}
+DATASET_FIXTURES = {"adl001_forward", "three_people"}
 
 
 #: The rest tier's longest files, in the order they start (docs/benchmarks.md, "The test
 #: suite"); the other files follow in their usual order. Under ``-n 2 --dist loadfile`` each
 #: process takes whole files in collection order, one more as soon as two tests of its own are
-#: left: the long ones go first, the short ones fill the end. test_balance, the longest, on
-#: one process while test_reach builds the session's J = 30 database (which most files read)
-#: on the other; the demo and the install read no session database but the demo's.
+#: left: the long ones go first, the short ones fill the end. test_balance_reach (its TALOS
+#: whole-body database) on one process while test_reach builds the session's J = 30 database
+#: (which most files read) on the other; the demo and the install read no session database but
+#: the demo's. A concept's tests apart in two files (test_humanbench and test_human_reach,
+#: test_balance_reach and test_balance) let the two processes share it.
 FIRST_FILES = (
-    "test_balance.py",
+    "test_balance_reach.py",
     "test_reach.py",
     "test_demo.py",
     "test_install.py",
     "test_humanbench.py",
+    "test_human_reach.py",
     "test_scripts.py",
     "test_orientation.py",
+    "test_balance.py",
     "test_viz_balance.py",
     "test_own_arm.py",
     "test_hostile.py",
@@ -213,6 +217,26 @@ def adl001_forward(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict
 
     folder = built_once(tmp_path_factory, "adl001", build)
     return folder / "human.h5", json.loads((folder / "summary.json").read_text())
+
+
+#: The participants of the people's reaches and benchmark (test_humanbench, test_human_reach).
+THREE_PEOPLE = ("ADL001", "ADL002", "ADL003")
+
+
+@pytest.fixture(scope="module")
+def three_people(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """15 forward right-arm reaches of :data:`THREE_PEOPLE`, and their primitives file (each
+    module its own: the import takes seconds, and the tests write beside it)."""
+    from primopt.human.importer import import_mocap
+
+    if not UE_ADL.is_dir():
+        pytest.skip("UE-ADL recordings not present")
+    folder = tmp_path_factory.mktemp("people")
+    out = folder / "people.h5"
+    import_mocap(UE_ADL, out, subjects=list(THREE_PEOPLE), tasks=("forward",), arm="right")
+    prims = folder / "people_p.h5"
+    assert primopt("extract", str(out), str(prims), "--k-max", "8").returncode == 0
+    return out, prims
 
 
 #: The participants of the demo's human stage here: two, so that it fits leave-one-out too.

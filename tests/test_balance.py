@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import importlib.metadata
 import json
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -266,76 +265,6 @@ def test_the_command_refuses_a_bad_margin_and_reports_the_margins():
     assert out["com_margin_m"] >= DEFAULT_BALANCE_MARGIN_M - 1e-6 and out["zmp_margin_m"] > 0
 
 
-@pytest.fixture(scope="module")
-def whole_body_primitives(tmp_path_factory):
-    """Primitives of a small TALOS torso+arm database (3 targets, J = 11), built by the CLI."""
-    folder = tmp_path_factory.mktemp("whole_body")
-    targets = folder / "targets.json"
-    targets.write_text(json.dumps([[0.6, -0.17, 0.36], [0.6, 0.17, 0.36], [0.6, -0.17, 0.15]]))
-    db, prims = folder / "wb.h5", folder / "wb_p.h5"
-    arm = ["--model", TALOS, "--tip-frame", "gripper_right_base_link", "--chain", "torso+arm"]
-    build = primopt(
-        "build-db", db, *arm, "--targets", targets, "--samples", "11", "--workers", "1",
-        "--no-compile", "--quiet", "--json",
-    )  # fmt: skip
-    assert build.returncode == 0, build.stderr
-    summary = json.loads(build.stdout)
-    assert summary["complete"] and summary["failed"] == 0
-    run = primopt("extract", db, prims, "--k-max", "6")
-    assert run.returncode == 0, run.stderr
-    return prims
-
-
-@pytest.mark.e2e
-@pytest.mark.slow
-@pytest.mark.parametrize("solver", ["gn", "ipopt"])
-def test_a_reach_keeps_the_asked_margin(whole_body_primitives, talos, solver):
-    """Both solvers keep the CoM margin the unbalanced answer does not (pinocchio's check)."""
-    from primopt.primitives import load_primitives
-    from primopt.reach.reacher import Reacher, ReachSettings
-
-    primitives = load_primitives(whole_body_primitives)
-    q0, target, margin = talos.rest_posture, np.array([0.7, -0.15, 0.2]), 0.06
-    free = Reacher(talos, primitives, ReachSettings(k=6, solver=solver)).solve(q0, target)
-    reacher = Reacher(talos, primitives, ReachSettings(k=6, solver=solver, balance_margin=margin))
-    kept = reacher.solve(q0, target)
-    assert free.status == "ok" and kept.status == "ok", (free.status, kept.status)
-
-    def lowest(q):
-        com = np.array([reference_com(TALOS, talos, qj) for qj in q])
-        return float(
-            reacher.balance.support.margin(com[:, :2] - reacher.balance.support.origin[:2]).min()
-        )
-
-    assert lowest(free.q) < margin - 0.002  # the rows have work to do
-    assert lowest(kept.q) >= margin - 1e-6
-    assert kept.balance["com_margin_m"] == pytest.approx(lowest(kept.q), abs=1e-12)
-    assert kept.final_error_m <= 1e-4
-    rushed = replace(kept, balance=dict(kept.balance))
-    reacher.check_balance(kept, 1.0)
-    assert kept.balance["zmp_margin_m"] > 0 and kept.status == "ok"
-    reacher.check_balance(rushed, 0.1)  # the same path in 0.1 s: the ZMP leaves the feet
-    assert rushed.balance["zmp_margin_m"] < 0 and rushed.status == "failed"
-    with pytest.raises(InputError, match="CoM margin"):
-        Reacher(talos, primitives, ReachSettings(k=6, solver=solver, balance_margin=0.08)).solve(
-            q0, target
-        )
-
-
-@pytest.mark.e2e
-@pytest.mark.slow
-def test_the_reach_command_reports_the_margins(whole_body_primitives, talos):
-    q0 = ",".join(map(str, np.round(talos.rest_posture, 4)))
-    query = ["reach", "--primitives", whole_body_primitives, "--q0", q0, "--k", "6"]
-    run = primopt(*query, "--target", "0.7,-0.15,0.2", "--balance-margin", "0.06", "--json")
-    assert run.returncode == 0, run.stderr
-    out = json.loads(run.stdout)
-    assert out["status"] == "ok" and out["balance_margin_m"] == 0.06
-    assert out["com_margin_m"] >= 0.06 - 1e-6 and out["zmp_margin_m"] > 0
-    bad = primopt(*query, "--target", "0.7,-0.15,0.2", "--balance-margin", "-1")
-    assert bad.returncode == 2 and "[0, 0.1050) m" in bad.stderr and not bad.stdout
-
-
 #: A start of TALOS's whole-body database that ended ``Infeasible_Problem_Detected`` before
 #: the guess's end posture had other IK seeds: the torso turned, the arm far across
 #: (``arm_right_4`` at -1.81 rad), rad; and its low far-side target, m in the pelvis frame.
@@ -434,33 +363,6 @@ def test_the_ipopt_zmp_rows_hessian_is_casadis(talos, talos_balance):
         assert np.abs(expected).max() > 1e-3
         tol = 1e-9 * np.abs(expected).max()
         np.testing.assert_allclose(np.array(ours(*args)), expected, atol=tol)
-
-
-@pytest.mark.e2e
-@pytest.mark.slow
-@pytest.mark.parametrize("solver", ["gn", "ipopt"])
-def test_a_reach_with_its_duration_keeps_the_zmp_margin(whole_body_primitives, talos, solver):
-    """With the duration, the ZMP rows keep the margin the CoM rows alone do not (check.py)."""
-    from primopt.primitives import load_primitives
-    from primopt.reach.reacher import Reacher, ReachSettings
-
-    primitives = load_primitives(whole_body_primitives)
-    q0, target, margin = talos.rest_posture, np.array([0.7, -0.15, 0.2]), 0.06
-    settings = ReachSettings(k=6, solver=solver, balance_margin=margin, ipopt_compile=False)
-    reacher = Reacher(talos, primitives, settings)
-    com_only = reacher.solve(q0, target)
-    reacher.check_balance(com_only, 1.0)
-    kept = reacher.solve(q0, target, duration=1.0)
-    assert com_only.status == "ok" and kept.status == "ok", (com_only.status, kept.status)
-    assert com_only.balance["zmp_margin_m"] < margin - 1e-3  # the ZMP rows have work to do
-    # the rows hold the margin on the spline export executes, the check's grid: the check
-    # (pinocchio, on the spline export repairs where it crosses a limit) keeps it
-    assert kept.balance["zmp_margin_m"] >= margin - 1e-5
-    assert kept.balance["com_margin_m"] >= margin - 1e-6 and kept.final_error_m <= 1e-4
-    t = np.linspace(0.0, 1.0, len(kept.q))
-    assert kept.balance == reacher.balance.report(t, kept.q).to_dict()  # pinocchio's check
-    with pytest.raises(InputError, match="inverse kinematics with balance"):
-        reacher.solve(q0, np.array([0.9, -0.2, 0.0]), duration=1.0)  # the pre-check's
 
 
 def test_the_balanced_pre_check_refuses_a_target_reached_only_off_balance(talos, talos_balance):

@@ -320,7 +320,8 @@ def test_hrp2_reaches_the_asked_orientation_exactly(hrp2_source, kind):
 @pytest.mark.parametrize("kind", ["orientation", "approach"])
 def test_the_ipopt_path_reaches_the_asked_orientation(hrp2_source, kind):
     arm, db, p = hrp2_source
-    reacher = Reacher(arm, p, ReachSettings(k=15, solver="ipopt"))
+    # uncompiled: the same iterates, without a gcc run for each of the orientation NLPs
+    reacher = Reacher(arm, p, ReachSettings(k=15, solver="ipopt", ipopt_compile=False))
     tasks = grasp_tasks(arm, db, np.random.default_rng(9))[:6]
     results = check_answers(arm, reacher, tasks, kind)
     assert all(r.solver == "ipopt" for r in results)

@@ -139,8 +139,11 @@ def test_bench_newpeople_tiny(adl001_forward, tmp_path):
 
     primitives = tmp_path / "p.h5"
     save_primitives(extract([adl001_forward[0]], k_max=5), primitives)
-    rows = load("bench_newpeople").bench(primitives, tmp_path / "out", fractions=(0.7,))
-    assert len(rows) == 8 and all(r["answers"] == 9 for r in rows)
+    bench = load("bench_newpeople")
+    # one person (both arms, both limits): each person's model is compiled on its first reach
+    rows = bench.bench(primitives, tmp_path / "out", fractions=(0.7,), people=bench.PEOPLE[:1])
+    assert len(rows) == 4 and all(r["answers"] == 9 for r in rows)
+    assert {(r["person"], r["side"]) for r in rows} == {("f158", "right"), ("f158", "left")}
     for r in rows:
         if r["limits"] == "anatomical":  # whatever their status: inside the anatomical ranges
             assert r["outside_anatomical"] == 0 and r["hyperextended"] == 0
@@ -151,9 +154,16 @@ def test_bench_newpeople_tiny(adl001_forward, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.e2e
-def test_hostile_rerun_tiny(tmp_path, capsys):
-    """Three cases of the battery: each classified from what the command did."""
+def test_hostile_rerun_tiny(tmp_path, capsys, small_grid):
+    """Three cases of the battery: each classified from what the command did.
+
+    Its fixture database is a copy of the session's (the battery builds one only when its
+    work folder has none): the cases read it, none depends on how it was built."""
+    import shutil
+
     rerun = load("hostile_rerun")
+    (tmp_path / "fixtures").mkdir()
+    shutil.copy2(small_grid(30), tmp_path / "fixtures" / "db.h5")
     names = r"^(db info: empty file|export r\.json \.\.\. r\.json|extract under ulimit -f)$"
     results, counts = rerun.rerun(tmp_path, names=names, progress=False)
     assert {o.case.name for o in results} == {
