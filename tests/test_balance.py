@@ -2,6 +2,7 @@
 
 Every number is checked against an independent reference: pinocchio's ``centerOfMass`` and
 ``rnea`` on the full URDF (free-flyer root), finite differences, the sole boxes of the URDF.
+The reaches on a whole-body database are in test_balance_reach.py.
 """
 
 from __future__ import annotations
