@@ -353,6 +353,10 @@ class ArmModel:
                 f"limit {upper[h]} rad"
             )
         self.lower, self.upper = lower, upper
+        velocity = np.array(model.velocityLimit, dtype=float)
+        velocity[~(velocity > 0)] = np.inf
+        #: The URDF's joint velocity limits (n,), rad/s; inf where it gives none (0 or missing).
+        self.velocity_limit = velocity
         _check_inertials(text, set(self.joint_names), label)
         _check_joint_inertia(model, np.clip(0.0, lower, upper), self.joint_names, label)
         if said:  # about links the arm does not move (the checks above passed): one line

@@ -202,6 +202,52 @@ def dense_maps(count: int, per_interval: int) -> tuple[np.ndarray, np.ndarray]:
     return s, np.stack(maps)
 
 
+def hull_maps(count: int, split: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Linear maps of ``count`` equally spaced samples to bounds of their unrepaired path.
+
+    Each piece of the path (the spline of :func:`dense_maps`, split in ``split`` equal
+    sub-pieces) is a quintic in Bernstein form: it lies between the least and the largest of
+    its 6 Bernstein coefficients, and its phase velocity (a quartic) between those of its 5.
+    The coefficients are linear in the samples q (``count``, n). Returns ``position``
+    (P, ``count``): ``position @ q`` the coefficients of q that are not the value at a sample
+    (rad); and ``velocity`` (V, ``count``): those of dq/ds, each piece's first four and the
+    last one (rad per unit phase; the path's velocity in time is dq/ds / T for a duration
+    T). Keeping every value of them within bounds keeps the continuous path within them:
+    a sufficient condition, exact at the samples, tighter with ``split``.
+    """
+    from scipy.interpolate import BPoly
+
+    if not (isinstance(count, int) and count >= 2):
+        raise InputError("count", count, "an integer >= 2 (samples)")
+    if not (isinstance(split, int) and split >= 1):
+        raise InputError("split", split, "a positive integer")
+    path = JointPath(np.linspace(0.0, 1.0, count), np.eye(count))
+    u = np.arange(split) / split
+    s = np.r_[(path.knots[:-1, None] + np.diff(path.knots)[:, None] * u).ravel(), 1.0]
+    # the same quintic on every sub-piece: a quintic is its value, slope and curvature at ends
+    pieces = BPoly.from_derivatives(s, np.stack([path.spline(s, nu=d) for d in range(3)], axis=1))
+    inner = np.ones(len(s) - 1, dtype=bool)  # whether a sub-piece starts between samples
+    inner[::split] = False
+    coefficients = pieces.c  # (6, pieces, count)
+    position = np.r_[coefficients[1:5].transpose(1, 0, 2).reshape(-1, count), coefficients[0, inner]]
+    slopes = pieces.derivative().c  # (5, pieces, count)
+    velocity = np.r_[slopes[:4].transpose(1, 0, 2).reshape(-1, count), slopes[4, -1:]]
+    return position, velocity
+
+
+def shortest_durations(peak: np.ndarray, limit: np.ndarray, order: int = 1) -> np.ndarray:
+    """The shortest duration (s) per joint (n,) at which a path keeps its limits of ``order``.
+
+    ``peak`` (n,) the path's peak |d^order q / ds^order| over the phase (:meth:`JointPath.peaks`'s
+    ``velocity`` for order 1, ``acceleration`` for 2), ``limit`` (n,) the limits in time
+    (rad/s, rad/s^2; inf: none): run in T s the peak in time is peak / T**order, so
+    T = (peak / limit) ** (1 / order); 0 where there is no limit.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(np.isinf(limit), 0.0, np.asarray(peak, dtype=float) / limit)
+    return ratio ** (1.0 / order)
+
+
 def _piece_extrema(curve: Any) -> tuple[np.ndarray, np.ndarray]:
     """The lowest and highest value of each piece of a scalar ``PPoly`` (m,), exactly."""
     x = curve.x

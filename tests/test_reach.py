@@ -450,7 +450,9 @@ def test_ipopt_rounds_add_the_limit_rows_the_first_working_set_left_out(source, 
         late = reacher.solve(q0, target)
         monkeypatch.setattr(reach_ipopt, "SCREEN_RAD", np.inf)  # every row from the start
         full = reacher.solve(q0, target)
-        assert outcomes[-1].rounds == 1 and outcomes[-1].rows == len(reacher.data.rows)
+        # every bounded row: no duration, so the spline's velocity rows are unbounded
+        bounded = reacher.limit_row_count - reacher.data.path.velocity_rows
+        assert outcomes[-1].rounds == 1 and outcomes[-1].rows == bounded
         assert_status_explained(late, target, reacher.settings)
         assert late.status == full.status
         assert late.joint_limit_margin_rad >= 0.0, (i, late.solver_status)

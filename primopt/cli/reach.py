@@ -103,6 +103,7 @@ def cmd_reach(args: argparse.Namespace) -> int:
                 f"limit margin {result.joint_limit_margin_rad:.3f} rad{_balance_text(result)}"
             )
         worst = 0 if result.status == "ok" else 1
+        _warn_limits(logged[0], "")
         worst = max(worst, _warn_unlike(logged[0], "", args.strict))
     else:
         worst, logged = _reach_batch(reacher, items, args)
@@ -242,6 +243,17 @@ def _warn_unlike(answer: dict[str, object], where: str, strict: bool) -> int:
     return 1 if strict else 0
 
 
+def _warn_limits(answer: dict[str, object], where: str) -> None:
+    """One line on stderr for an answer not ``ok`` because of a joint limit on its path.
+
+    Its ``limits_failure`` (the joint, its speed and limit, the shortest duration that keeps
+    them: :mod:`primopt.reach.path_limits`), whatever ``--quiet`` or ``--json`` say.
+    """
+    failure = answer.get("limits_failure")
+    if answer.get("status") != "ok" and failure:
+        print(f"primopt: error: {where}{failure}", file=sys.stderr)
+
+
 def _reach_batch(
     reacher: object, items: list[object], args: argparse.Namespace
 ) -> tuple[int, list[dict[str, object]]]:
@@ -277,6 +289,7 @@ def _reach_batch(
                 logged.append(answer)
             sys.stdout.write(line + "\n")
             where = f"{args.tasks}[{answer.get('index')}]: "
+            _warn_limits(answer, where)
             worst = max(worst, _warn_unlike(answer, where, args.strict))
     bad = {status: n for status, n in sorted(counts.items()) if status != "ok"}
     if bad:  # one line whatever the output: a batch's failures are never quiet

@@ -11,7 +11,7 @@ clearance rows of obstacles (linear, re-linearised by the reacher) join the limi
 
 May use: numpy, :mod:`primopt.arm`, :mod:`primopt.errors`, :mod:`primopt.solvers`,
 :mod:`primopt.reach.kinematics`, :mod:`primopt.reach.objective`,
-:mod:`primopt.reach.orientation`, :mod:`primopt.handpose`.
+:mod:`primopt.reach.orientation`, :mod:`primopt.handpose`, :mod:`primopt.reach.path_limits`.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from primopt.handpose import HandOrientation
 from primopt.reach.kinematics import ReachKinematics, ReachModel
 from primopt.reach.objective import ReachObjective
 from primopt.reach.orientation import OrientationRows
+from primopt.reach.path_limits import PathRows
 from primopt.solvers import Model, ResidualProblem
 
 
@@ -82,6 +83,13 @@ class ReachData:
         start posture; None: the arm's limits alone.
     range_row_lower, range_row_upper
         The range's bounds as rows (as ``row_lower``, ``row_upper``); None without a range.
+    path
+        The limits on the spline export runs through the samples (:class:`PathRows`: the
+        position limits between samples, the velocity limits at a query's duration), rows
+        after the sample rows (:meth:`path_rows`); None: none.
+    speed_limits
+        Whether the velocity rows of :attr:`path` are bounded (False: left unbounded, the
+        same rows; a reacher that answers without them to say why an answer is not ``ok``).
     points
         The compiled hand (and its Jacobian) at the J samples; None for an Ipopt reacher.
     model
@@ -104,6 +112,8 @@ class ReachData:
     joint_range: np.ndarray | None = None
     range_row_lower: np.ndarray | None = None
     range_row_upper: np.ndarray | None = None
+    path: PathRows | None = None
+    speed_limits: bool = True
 
     @property
     def size(self) -> int:
@@ -129,6 +139,19 @@ class ReachData:
             lower = np.maximum(lower, self.range_row_lower.reshape(-1, n) + below)
             upper = np.minimum(upper, self.range_row_upper.reshape(-1, n) + above)
         return self.rows, (lower - q0).reshape(-1), (upper - q0).reshape(-1)
+
+    def path_rows(
+        self, q0: np.ndarray, duration: float | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`limit_rows` and then :attr:`path`'s rows for a movement of ``duration`` s.
+
+        ``duration`` None (or :attr:`speed_limits` off): the velocity rows unbounded.
+        """
+        rows = self.limit_rows(q0)
+        if self.path is None:
+            return rows
+        speed = duration if self.speed_limits else None
+        return joined_rows(rows, (self.path.rows, *self.path.bounds(q0, speed)))
 
 
 class ReachProblem(ResidualProblem):
@@ -160,6 +183,9 @@ class ReachProblem(ResidualProblem):
     clearance
         The clearance rows (A (R, K), lower (R,)) m, ``A alpha >= lower``
         (:class:`primopt.reach.clearance.ClearanceRows`), after the limit rows; or None.
+    duration
+        The movement's duration (s), that of the velocity rows of ``data.path``
+        (:meth:`ReachData.path_rows`); None: those rows unbounded.
     extra_rows
         More linear rows on the weights after the joint limits' (A, lower, upper): a
         standing robot's CoM margins linearised
@@ -177,6 +203,7 @@ class ReachProblem(ResidualProblem):
         rows: OrientationRows | None = None,
         clearance: tuple[np.ndarray, np.ndarray] | None = None,
         extra_rows: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+        duration: float | None = None,
     ) -> None:
         if data.points is None or data.model is None:
             raise InputError("data", "without its compiled parts", "a Gauss-Newton reacher's")
@@ -191,7 +218,7 @@ class ReachProblem(ResidualProblem):
                 raise InputError("rows", rows, f"the {orientation.kind} rows of the arm")
             self._pose = (rows, orientation.parameters)
             self.equalities += orientation.rows
-        limits = joined_rows(data.limit_rows(q0), clearance)
+        limits = joined_rows(data.path_rows(q0, duration), clearance)
         self.rows, self.lower, self.upper = joined_rows(limits, extra_rows)
         self.block_weights = data.block_weights
         self.prior = objective.quadratic_prior(prior_mean)

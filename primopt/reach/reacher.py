@@ -94,6 +94,7 @@ a query not ``ok`` inside it is answered again within the arm's limits alone.
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
 :mod:`primopt.reach.clearance`, :mod:`primopt.reach.capsules`, :mod:`primopt.reach.kinematics`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
+:mod:`primopt.reach.path_limits`,
 :mod:`primopt.reach.orientation`, :mod:`primopt.handpose`, :mod:`primopt.reach.defaults`,
 :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`, :mod:`primopt.tasks.placement`,
 :mod:`primopt.reach.joint_range`, :mod:`primopt.reach.pace`, :mod:`primopt.reach.bow`,
@@ -139,6 +140,7 @@ from primopt.reach.likeness import LikenessRanges, report
 from primopt.reach.objective import OBJECTIVES, REFERENCES, ReachObjective, check_terms
 from primopt.reach.orientation import OrientationRows
 from primopt.reach.pace import Pace, check_profile
+from primopt.reach.path_limits import PathRows, path_check
 from primopt.reach.prior import DEFAULT_SCALES, WeightPrior
 from primopt.reach.problem import ReachData, ReachProblem, joined_rows
 from primopt.scene.bodies import ArmBodies
@@ -412,6 +414,7 @@ class ReachResult:
     clearance: dict[str, object] | None = None
     balance: dict[str, float] | None = None
     limits: str | None = None
+    path_limits: dict[str, object] | None = None
 
     def to_dict(self) -> dict[str, object]:
         """Plain-data form (the CLI's JSON keys).
@@ -450,6 +453,7 @@ class ReachResult:
             "solver": self.solver,
             **(self.balance or {}),
             **({} if self.limits is None else {"limits": self.limits}),
+            **(self.path_limits or {}),
         }
         if self.clearance is not None:
             out |= self.clearance
@@ -570,6 +574,9 @@ class Reacher:
             row_lower=np.tile(arm.lower + _INSIDE, len(moving)) - mean_rows,
             row_upper=np.tile(arm.upper - _INSIDE, len(moving)) - mean_rows,
         )
+        data = replace(data, path=PathRows(arm, data.phi, data.mean))
+        #: The number of joint limit rows of a query: the samples' and the spline's.
+        self.limit_row_count = len(data.rows) + len(data.path.rows)
         if s.joint_range is not None:
             bounds = np.array(s.joint_range)
             data = replace(
@@ -606,6 +613,8 @@ class Reacher:
         self._ranges: LikenessRanges | None = None
         #: The copy of this reacher without the joint range, on the first query it needs.
         self._wide: Reacher | None = None
+        #: The copy without the velocity limits (:meth:`_why_not`), on the first it needs.
+        self._free: Reacher | None = None
 
     def _path(self, alpha, par):
         """Postures q (n, J) rad and reference path g (3, J) m as CasADi expressions (SX or MX).
@@ -643,7 +652,7 @@ class Reacher:
             self._phi_k,
             objective=self.objective,
             exact_target=self.settings.exact_target,
-            n_rows=self.arm.n * len(self.row_samples) + extra_rows,
+            n_rows=self.limit_row_count + extra_rows,
             max_iter=max_iter,
             compile=self.settings.ipopt_compile,
             orientation=orientation,
@@ -682,7 +691,7 @@ class Reacher:
         # a step may overshoot a limit row by half of the _INSIDE margin (then it is shortened)
         options = GaussNewtonOptions(max_iter=s.max_iter, tol=s.gn_tol, overshoot=0.5 * _INSIDE)
         self.gauss_newton = GaussNewton(options)
-        self.gauss_newton.prepare(s.k, data.rows.shape[0], data.equalities)
+        self.gauss_newton.prepare(s.k, self.limit_row_count, data.equalities)
         return replace(data, points=points, model=model)
 
     # ------------------------------------------------------------------------------ queries
@@ -770,7 +779,9 @@ class Reacher:
         ``clearance`` clearance rows (A, lower) m, or None;
         ``balanced_at`` (K,) the weights at which the balance rows are linearised (with a
         balance; None: without its rows): the CoM rows at samples 2..J and, with a
-        ``duration`` (s), the ZMP rows along the spline through the samples.
+        ``duration`` (s), the ZMP rows along the spline through the samples. ``duration``
+        also bounds the joint velocity rows on that spline (:class:`PathRows`; None: they
+        are unbounded).
         """
         if self.settings.solver != "gn":
             raise InputError("solver", self.settings.solver, "gn (the GN problem's data)")
@@ -787,7 +798,15 @@ class Reacher:
                 zmp = self.balance.zmp_linear_rows(postures, self.data.phi, balanced_at, duration)
                 extra = joined_rows(extra, zmp)
         return ReachProblem(
-            self.data, q0, target, prior_mean, orientation, rows, clearance, extra_rows=extra
+            self.data,
+            q0,
+            target,
+            prior_mean,
+            orientation,
+            rows,
+            clearance,
+            extra_rows=extra,
+            duration=duration,
         )
 
     def solve(
@@ -848,7 +867,7 @@ class Reacher:
             self.balance.check_start(q0)
         start = time.perf_counter()  # from the pre-check, the prior mean or the nearest task on
         asked: dict[str, object] = {} if orientation is None else {"orientation": orientation}
-        if duration is not None and self.balance is not None:
+        if duration is not None:
             asked["duration"] = duration
         if clearance is not None and clearance.active:
             asked["clearance"] = self._query_clearance(clearance, q0, target)
@@ -880,9 +899,44 @@ class Reacher:
                 clearance=clearance,
                 duration=duration,
             )
+        if result.status != "ok" and duration is not None:
+            result = self._why_not(
+                result, q0, target, warm, orientation=orientation, clearance=clearance,
+                duration=duration,
+            )
         if self.settings.likeness:
             result.likeness = self.likeness(result)
         result.solve_ms = 1e3 * (time.perf_counter() - start)
+        return result
+
+    def _why_not(self, result: ReachResult, q0, target, warm, **asked) -> ReachResult:
+        """``result`` (not ``ok``), saying so when the velocity limits are why.
+
+        The query (``asked``: its keywords of :meth:`solve`) is solved again by a copy of this
+        reacher whose velocity rows are unbounded (its compiled parts shared). Its answer
+        ``ok`` but for the velocity limits: ``result`` is kept and its ``limits_failure``
+        names the joint that breaks its limit, its speed, the limit and the shortest duration
+        that keeps them (:meth:`primopt.reach.path_limits.LimitsCheck.failure`); its answer
+        ``ok`` within them (the rows held the solver off it): that answer. Nothing for an arm
+        without velocity limits.
+        """
+        path = self.data.path
+        if not self.data.speed_limits or path is None or path.velocity_rows == 0:
+            return result
+        if self._free is None:
+            self._free = copy.copy(self)
+            self._free.data = replace(self.data, speed_limits=False)
+            self._free._wide = None
+        other = self._free.solve(q0, target, warm, **asked)
+        iterations = result.iterations + other.iterations
+        if other.status == "ok":
+            failure = other.path_limits["limits_failure"]
+            if failure is None:
+                result = other
+            else:
+                said = f"no answer keeps the joint velocity limits: without them, {failure}"
+                result.path_limits = {**result.path_limits, "limits_failure": said}
+        result.iterations = iterations
         return result
 
     def _within_arm_limits(self, result: ReachResult, q0, target, warm, **asked) -> ReachResult:
@@ -896,6 +950,7 @@ class Reacher:
             return replace(result, limits="joint range")
         if self._wide is None:
             self._wide = copy.copy(self)
+            self._wide._free = None
             self._wide.data = replace(
                 self.data, joint_range=None, range_row_lower=None, range_row_upper=None
             )
@@ -1174,7 +1229,7 @@ class Reacher:
         """
         nlp = self._nlp_for(orientation, self.settings.fallback_max_iter, extra is not None)
         pose = {} if orientation is None else {"pose": orientation.parameters}
-        rows = joined_rows(self.limit_rows(q0), extra)
+        rows = joined_rows(self.data.path_rows(q0, duration), extra)
         out = nlp.solve(par, x0, *rows, **pose, duration=duration)
         converged = out.status in CONVERGED_STATUSES
         unreachable = out.status in ("Infeasible_Problem_Detected", "Restoration_Failed")
@@ -1208,8 +1263,15 @@ class Reacher:
             lowest = com_margin(self.balance.robot, self.balance.support, q)
             balance = {"com_margin_m": lowest, "balance_margin_m": self.balance.margin}
             balanced = lowest >= self.balance.margin - MARGIN_TOL_M
+        path, kept = None, True
+        if duration is not None:  # the spline export runs, by its extrema, not the rows
+            checked = path_check(self.arm, q, duration)
+            path = {**checked.to_dict(), "limits_failure": checked.failure()}
+            kept = checked.position_ok and (checked.velocity_ok or not self.data.speed_limits)
         return ReachResult(
-            status=self.status(converged, unreachable, final, margin, oriented and balanced),
+            status=self.status(
+                converged, unreachable, final, margin, oriented and balanced and kept
+            ),
             k=self.settings.k,
             final_error_m=final,
             max_path_error_m=float(np.max(np.linalg.norm(hand - ref, axis=1))),
@@ -1229,6 +1291,7 @@ class Reacher:
             orientation=orientation,
             final_orientation_error_rad=angle,
             balance=balance,
+            path_limits=path,
         )
 
     @property

@@ -290,9 +290,8 @@ def arm_limits(arm: ArmModel, max_acc: Sequence[float] | None = None) -> Limits:
     A URDF velocity or effort of 0 (or less) means no limit (inf). ``max_acc``: one
     acceleration limit (rad/s^2) for every joint, or one per joint; None: no limit.
     """
-    velocity = np.asarray(arm.model.velocityLimit, dtype=float).copy()
+    velocity = arm.velocity_limit.copy()
     effort = np.asarray(arm.model.effortLimit, dtype=float).copy()
-    velocity[~(velocity > 0)] = np.inf
     effort[~(effort > 0)] = np.inf
     if max_acc is None:
         acceleration = np.full(arm.n, np.inf)

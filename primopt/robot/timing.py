@@ -37,6 +37,7 @@ from primopt.jointpath import DENSE_PER_INTERVAL as DENSE_PER_INTERVAL
 from primopt.jointpath import POSITION_ATOL as POSITION_ATOL
 from primopt.jointpath import JointPath as JointPath
 from primopt.jointpath import periods as periods
+from primopt.jointpath import shortest_durations
 
 #: Tolerance of a limit check: a peak breaks its limit by more than
 #: ``LIMIT_RTOL * max(1, |limit|)`` (round-off of the exact fit is not a violation).
@@ -201,11 +202,8 @@ def fit(
     duration does not depend on ``rate``: fits at two rates differ by less than the longer
     period. Position limits do not depend on time (they are reported, not fitted).
     """
-    with np.errstate(divide="ignore", invalid="ignore"):
-        by_v = np.where(np.isinf(limits.velocity), 0.0, peaks["velocity"] / limits.velocity)
-        by_a = np.where(
-            np.isinf(limits.acceleration), 0.0, np.sqrt(peaks["acceleration"] / limits.acceleration)
-        )
+    by_v = shortest_durations(peaks["velocity"], limits.velocity)
+    by_a = shortest_durations(peaks["acceleration"], limits.acceleration, order=2)
     by_effort = effort.shortest(limits.effort)
     if by_effort is None:
         still = effort.still()
@@ -253,12 +251,9 @@ def shortest_duration(peaks: dict[str, np.ndarray], limits: Limits) -> float:
     ``|qd| = velocity / T <= v_max`` and ``|qdd| = acceleration / T**2 <= a_max`` for every
     joint; ``peaks`` is :meth:`JointPath.peaks`. Returns 0 for a path that does not move.
     """
-    with np.errstate(divide="ignore", invalid="ignore"):
-        by_velocity = np.where(np.isinf(limits.velocity), 0.0, peaks["velocity"] / limits.velocity)
-        by_acc = np.where(
-            np.isinf(limits.acceleration), 0.0, peaks["acceleration"] / limits.acceleration
-        )
-    return float(max(np.max(by_velocity, initial=0.0), math.sqrt(np.max(by_acc, initial=0.0))))
+    by_velocity = shortest_durations(peaks["velocity"], limits.velocity)
+    by_acc = shortest_durations(peaks["acceleration"], limits.acceleration, order=2)
+    return float(max(np.max(by_velocity, initial=0.0), np.max(by_acc, initial=0.0)))
 
 
 def _check(peak: np.ndarray, limit: np.ndarray, atol: float = 0.0) -> np.ndarray:
