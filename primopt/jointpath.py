@@ -115,8 +115,9 @@ class JointPath:
             return  # the samples themselves break it: reported, no interpolant can help
         data = self.knot_data[:, :, h].copy()
         rests: set[int] = set()
+        curve = self._joint(h)  # the spline as it is, until a repair changes it
         while True:
-            piece_min, piece_max = _piece_extrema(self._hermite(data))
+            piece_min, piece_max = _piece_extrema(curve)
             high = np.flatnonzero(piece_max > upper + POSITION_ATOL)
             low = np.flatnonzero(piece_min < lower - POSITION_ATOL)
             if high.size == 0 and low.size == 0:
@@ -127,6 +128,7 @@ class JointPath:
                 k = first if first not in rests else ends[0] + ends[1] - first
                 rests.add(k)
                 data[k, 1:] = 0.0
+            curve = self._hermite(data)
         if rests:
             self._repaired[h] = [int(k) for k in sorted(rests)]
             self.knot_data[:, :, h] = data

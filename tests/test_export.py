@@ -292,8 +292,16 @@ def test_placeholder_limits_are_named_in_one_warning_line(tmp_path):
 
 
 def test_a_reach_answer_on_a_position_limit_exports(hrp2_db, tmp_path):
-    """A real reach answer held by R_SHOULDER_R's upper limit: its quintic spline overshoots."""
+    """A real reach answer held by R_SHOULDER_R's upper limit: its spline keeps the limit.
+
+    The reach's rows keep the spline between samples inside the limits; with the sample
+    rows alone, the same query's spline overshoots, and export repairs it.
+    """
+    from dataclasses import replace
+
     from primopt.arm import ArmModel as Arm
+    from primopt.primitives import load_primitives
+    from primopt.reach.reacher import Reacher, ReachSettings
     from primopt.robot.timing import POSITION_ATOL, JointPath
 
     primitives = tmp_path / "p.h5"
@@ -302,11 +310,25 @@ def test_a_reach_answer_on_a_position_limit_exports(hrp2_db, tmp_path):
     q0, target = "-0.1882,0.1645,-0.3558,-0.4514,-0.1882,-0.0767", "0.2582,-0.0303,-0.3244"
     run = primopt("reach", "--primitives", primitives, "--q0", q0, "--target", target, "--json")
     assert run.returncode == 0, run.stderr
-    answer.write_text(run.stdout)
-    q = np.array(json.loads(run.stdout)["q"])
+    reached = json.loads(run.stdout)
+    q = np.array(reached["q"])
     arm = Arm.bundled()
     plain = JointPath(np.linspace(0, 1, len(q)), q).peaks()
-    assert plain["max"][1] > arm.upper[1] + POSITION_ATOL  # the case: it touches the limit
+    assert q[:, 1].max() > arm.upper[1] - 1e-4  # the case: it presses against the limit
+    assert plain["max"][1] <= arm.upper[1] + POSITION_ATOL  # and its spline keeps it
+    assert reached["path_repaired_joints"] == [] and reached["path_limit_margin_rad"] >= 0
+    answer.write_text(run.stdout)
+    _, (kept,) = export(answer, Timing(rate=100))
+    assert kept.report["within_limits"] and kept.report["repaired_joints"] == {}
+    # the sample rows alone (the reach before its spline rows): the spline overshoots
+    reacher = Reacher(arm, load_primitives(primitives), ReachSettings(k=8))
+    reacher.data = replace(reacher.data, path=None)
+    start, goal = (np.array(v.split(","), dtype=float) for v in (q0, target))
+    bare = reacher.solve(start, goal)
+    q = bare.q
+    plain = JointPath(np.linspace(0, 1, len(q)), q).peaks()
+    assert bare.status == "ok" and plain["max"][1] > arm.upper[1] + POSITION_ATOL
+    answer.write_text(json.dumps({**bare.to_dict(), "duration": 1.0, "model": arm.identity()}))
     out = tmp_path / "out.csv"
     run = primopt("export", answer, "--rate", 100, out, "--json")
     assert run.returncode == 0, run.stderr
