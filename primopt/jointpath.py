@@ -231,7 +231,9 @@ def hull_maps(count: int, split: int = 1) -> tuple[np.ndarray, np.ndarray]:
     inner = np.ones(len(s) - 1, dtype=bool)  # whether a sub-piece starts between samples
     inner[::split] = False
     coefficients = pieces.c  # (6, pieces, count)
-    position = np.r_[coefficients[1:5].transpose(1, 0, 2).reshape(-1, count), coefficients[0, inner]]
+    position = np.r_[
+        coefficients[1:5].transpose(1, 0, 2).reshape(-1, count), coefficients[0, inner]
+    ]
     slopes = pieces.derivative().c  # (5, pieces, count)
     velocity = np.r_[slopes[:4].transpose(1, 0, 2).reshape(-1, count), slopes[4, -1:]]
     return position, velocity

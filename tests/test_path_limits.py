@@ -130,7 +130,7 @@ def test_position_rows_keep_the_spline_inside_the_limits_between_samples(hrp2, s
     """A start on a joint limit: without the rows the spline crosses it between samples."""
     arm, (db, p) = ArmModel.bundled(), hrp2
     rng = np.random.default_rng(3)
-    for i in range(6):  # the sixth of these queries (test_reach's pressing queries)
+    for _ in range(6):  # the sixth of these queries (test_reach's pressing queries)
         k, h = int(rng.integers(len(db.q0))), int(rng.integers(arm.n))
         target = db.target[k] + rng.uniform(-0.05, 0.05, 3)
     q0 = db.q0[k].copy()
@@ -144,7 +144,10 @@ def test_position_rows_keep_the_spline_inside_the_limits_between_samples(hrp2, s
         return float(max(np.max(arm.lower - peaks["min"]), np.max(peaks["max"] - arm.upper)))
 
     slow = 5.0  # s: a duration the velocity limits do not bind
-    without, within = bare.solve(q0, target, duration=slow), reacher.solve(q0, target, duration=slow)
+    without, within = (
+        bare.solve(q0, target, duration=slow),
+        reacher.solve(q0, target, duration=slow),
+    )
     assert without.status == within.status == "ok"
     assert crossing(without) > POSITION_ATOL  # export would repair its spline
     assert without.path_limits["path_repaired_joints"]

@@ -1,4 +1,4 @@
-"""The joint limits on the path a robot runs: velocities at the asked duration, angles between samples.
+"""The joint limits on the path a robot runs: velocities at a duration, angles between samples.
 
 A reach answer is J joint samples over its duration T; what export and replay run is the
 quintic spline through them from rest to rest (:class:`primopt.jointpath.JointPath`). The
@@ -36,9 +36,10 @@ import numpy as np
 from primopt.arm import ArmModel
 from primopt.jointpath import POSITION_ATOL, JointPath, hull_maps, shortest_durations
 
-#: Sub-pieces of each piece of the spline whose Bernstein coefficients are rows (the bound
-#: tightens as its square).
-HULL_SPLIT = 2
+#: Sub-pieces of each piece of the spline whose Bernstein coefficients are rows, for the
+#: position and for the velocity rows (the bound tightens as the square of the count; the
+#: position rows bind only where a path presses against a limit).
+POSITION_SPLIT, VELOCITY_SPLIT = 1, 2
 #: The rows are imposed this far inside their limits (rad; rad per unit phase), so that an
 #: answer that meets them within a solver's tolerance keeps the limits.
 INSIDE = 1e-7
@@ -62,7 +63,8 @@ class PathRows:
     """
 
     def __init__(self, arm: ArmModel, phi: np.ndarray, mean: np.ndarray) -> None:
-        position, velocity = hull_maps(int(phi.shape[0]), HULL_SPLIT)
+        position = hull_maps(int(phi.shape[0]), POSITION_SPLIT)[0]
+        velocity = hull_maps(int(phi.shape[0]), VELOCITY_SPLIT)[1]
         bounded = np.isfinite(arm.lower) & np.isfinite(arm.upper)
         limited = np.isfinite(arm.velocity_limit)
         k, n = phi.shape[2], arm.n
@@ -125,7 +127,9 @@ class LimitsCheck:
     def ratio(self) -> np.ndarray:
         """Peak speed over its limit per joint (n,) (0 without a limit)."""
         with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(np.isinf(self.velocity_limit), 0.0, self.peak_velocity / self.velocity_limit)
+            return np.where(
+                np.isinf(self.velocity_limit), 0.0, self.peak_velocity / self.velocity_limit
+            )
 
     @property
     def worst(self) -> int:
@@ -181,8 +185,14 @@ def path_check(arm: ArmModel, q: np.ndarray, duration: float) -> LimitsCheck:
     margin (rad) to the position limits over the continuous path, the joints export's spline
     repairs, and the shortest duration (s) within the velocity limits.
     """
-    path = JointPath(np.linspace(0.0, duration, len(q)), q, arm.lower, arm.upper)
+    t = np.linspace(0.0, duration, len(q))
+    path = JointPath(t, q)
     peaks = path.peaks()
+    if np.any(peaks["min"] < arm.lower - POSITION_ATOL) or np.any(
+        peaks["max"] > arm.upper + POSITION_ATOL
+    ):
+        path = JointPath(t, q, arm.lower, arm.upper)  # what export runs: the spline repaired
+        peaks = path.peaks()
     with np.errstate(invalid="ignore"):
         margin = np.minimum(peaks["min"] - arm.lower, arm.upper - peaks["max"])
     names = tuple(arm.joint_names)
@@ -193,5 +203,7 @@ def path_check(arm: ArmModel, q: np.ndarray, duration: float) -> LimitsCheck:
         margin_rad=float(np.min(margin)),
         repaired=tuple(names[int(h)] for h in path.repaired),
         joint_names=names,
-        shortest_s=float(np.max(shortest_durations(peaks["velocity"], arm.velocity_limit), initial=0.0)),
+        shortest_s=float(
+            np.max(shortest_durations(peaks["velocity"], arm.velocity_limit), initial=0.0)
+        ),
     )

@@ -901,7 +901,12 @@ class Reacher:
             )
         if result.status != "ok" and duration is not None:
             result = self._why_not(
-                result, q0, target, warm, orientation=orientation, clearance=clearance,
+                result,
+                q0,
+                target,
+                warm,
+                orientation=orientation,
+                clearance=clearance,
                 duration=duration,
             )
         if self.settings.likeness:
