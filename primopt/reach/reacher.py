@@ -87,6 +87,15 @@ every sample (``com_margin_m``), and, over its duration (given, or
 :meth:`Reacher.check_balance` once known), if its zero-moment point stays inside the
 polygon (``zmp_margin_m``; docs/balance.md).
 
+The path a robot runs is the spline through the samples (:mod:`primopt.jointpath`): its
+joint position limits between samples and, for a query with its duration, the URDF's joint
+velocity limits join the limit rows of both solvers (:class:`PathRows`: linear rows on the
+Bernstein coefficients of its pieces, exact bounds of the continuous path). An answer is
+``ok`` only if the spline's own extrema keep them (:func:`path_check`, JSON ``velocity_*``,
+``path_limit_margin_rad``); one that cannot keep the velocity limits at its duration is
+``infeasible`` with a ``limits_failure`` naming the joint, its speed, its limit and the
+shortest duration that would hold (:meth:`Reacher._why_not`).
+
 A narrower joint range (:attr:`ReachSettings.joint_range`, :mod:`primopt.reach.joint_range`:
 for a human model the range the recorded people used) joins the limit rows of both solvers;
 a query not ``ok`` inside it is answered again within the arm's limits alone.
@@ -389,6 +398,10 @@ class ReachResult:
     ``limits`` with a :attr:`ReachSettings.joint_range`: ``joint range`` (the answer was
     solved inside it) or ``arm`` (not ``ok`` inside it: solved within the arm's limits
     alone); else None.
+    ``path_limits`` with a duration: the check of the spline the robot runs
+    (:meth:`primopt.reach.path_limits.LimitsCheck.to_dict`: ``velocity_worst_joint``,
+    ``velocity_ratio``, ``path_limit_margin_rad``, ...) and ``limits_failure`` (one line, or
+    None); else None.
     """
 
     status: str
