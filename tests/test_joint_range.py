@@ -9,7 +9,7 @@ from primopt.arm import ArmModel
 from primopt.errors import InputError
 from primopt.metrics import min_jerk_profile
 from primopt.primitives import fit
-from primopt.reach.joint_range import RANGE_MARGIN_RAD, JointRange
+from primopt.reach.joint_range import RANGE_MARGIN_RAD, WIDER_MARGIN_RAD, JointRange
 from primopt.reach.reacher import Reacher, ReachSettings
 
 ARM = ArmModel.bundled()
@@ -83,7 +83,7 @@ def test_the_limit_rows_keep_the_range_and_widen_it_to_a_start_outside():
 
 
 @pytest.mark.slow
-def test_answers_stay_in_the_range_where_the_target_allows_else_within_the_arm_limits():
+def test_answers_stay_in_the_range_where_the_target_allows_else_wider_else_the_arm_limits():
     q0 = _q0()
     used = tuple(zip(q0 - 0.15, q0 + 0.15, strict=True))
     settings = ReachSettings(k=6, prior="none", joint_range=used, fallback=False)
@@ -93,8 +93,15 @@ def test_answers_stay_in_the_range_where_the_target_allows_else_within_the_arm_l
     assert inside.status == "ok" and inside.limits == "joint range"
     assert inside.to_dict()["limits"] == "joint range"
     assert np.all(inside.q >= q0 - 0.15 - 1e-9) and np.all(inside.q <= q0 + 0.15 + 1e-9)
+    mid = q0.copy()
+    mid[0] += 0.2  # the shoulder 0.2 rad away: beyond the range, inside it widened
+    wider = reacher.solve(q0, ARM.hand(mid))
+    assert wider.status == "ok" and wider.limits == "wider joint range"
+    assert np.linalg.norm(ARM.hand(wider.q[-1]) - ARM.hand(mid)) <= settings.final_tol_m
+    assert np.any(np.abs(wider.q - q0) > 0.15 + 1e-6)
+    assert np.all(np.abs(wider.q - q0) <= 0.15 + WIDER_MARGIN_RAD + 1e-9)
     far = q0.copy()
-    far[0] += 0.6  # the shoulder 0.6 rad away: not inside the range
+    far[0] += 0.6  # the shoulder 0.6 rad away: not inside the range, nor widened
     outside = reacher.solve(q0, ARM.hand(far))
     assert outside.status == "ok" and outside.limits == "arm"
     # independently: pinocchio's hand of the last posture on the target, joints beyond the

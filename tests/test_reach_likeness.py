@@ -233,5 +233,5 @@ def test_reach_on_recorded_primitives_reports_likeness_and_strict_exits_1(adl001
     low = np.minimum(db.q.min(axis=(0, 2)) - np.radians(5.0), db.q0[0]) - 1e-9
     high = np.maximum(db.q.max(axis=(0, 2)) + np.radians(5.0), db.q0[0]) + 1e-9
     inside = bool(np.all(q >= low) and np.all(q <= high))
-    assert answer["limits"] in ("joint range", "arm")
-    assert inside or answer["limits"] == "arm"
+    assert answer["limits"] in ("joint range", "wider joint range", "arm")
+    assert inside or answer["limits"] != "joint range"

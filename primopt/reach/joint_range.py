@@ -5,8 +5,9 @@ was never recorded, the prior's cheapest correction of a hand far from the prior
 can bend a joint beyond anything people did (the wrist extended to its anatomical limit,
 ``docs/benchmarks.md``). A :class:`JointRange` is the range of each joint over the source
 movements, widened by :data:`RANGE_MARGIN_RAD`: the reacher keeps every sample inside it (as
-rows on the weights, beside the arm's limits) where the target allows, and answers within the
-arm's limits alone a query it cannot answer ``ok`` inside it
+rows on the weights, beside the arm's limits) where the target allows; a query it cannot
+answer ``ok`` inside it, it answers inside the range widened by :data:`WIDER_MARGIN_RAD`
+more, and failing that within the arm's limits alone
 (:attr:`primopt.reach.reacher.ReachSettings.joint_range`).
 
 May use: numpy, :mod:`primopt.errors`, :mod:`primopt.database`.
@@ -26,6 +27,10 @@ if TYPE_CHECKING:
 
 #: How far beyond the recorded range a joint may go, rad (5 deg).
 RANGE_MARGIN_RAD = float(np.radians(5.0))
+#: How much further the range is widened, rad, for a query not ``ok`` inside it, before the
+#: arm's limits alone (5 deg: with :data:`RANGE_MARGIN_RAD`, the recorded angles +-10 deg,
+#: the bound the human benchmarks hold an answer's joints to).
+WIDER_MARGIN_RAD = float(np.radians(5.0))
 
 
 @dataclass(frozen=True)

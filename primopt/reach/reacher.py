@@ -152,7 +152,7 @@ from primopt.reach.defaults import PRIOR_WEIGHTS
 from primopt.reach.floor import ROUNDS as FLOOR_ROUNDS
 from primopt.reach.floor import RatioFloor
 from primopt.reach.ipopt import ReachNLP
-from primopt.reach.joint_range import JointRange
+from primopt.reach.joint_range import WIDER_MARGIN_RAD, JointRange
 from primopt.reach.kinematics import ReachKinematics, ReachModel
 from primopt.reach.likeness import LikenessRanges, report
 from primopt.reach.objective import OBJECTIVES, REFERENCES, ReachObjective, check_terms
@@ -308,7 +308,9 @@ class ReachSettings:
         (:class:`primopt.reach.joint_range.JointRange`'s ``bounds``: the range the recorded
         people used, for a human model), or None. Every sample is kept inside it (widened to
         include the start posture) where the target allows; a query not ``ok`` inside it is
-        answered again within the arm's limits alone (:attr:`ReachResult.limits`).
+        answered again inside it widened by
+        :data:`~primopt.reach.joint_range.WIDER_MARGIN_RAD`, then within the arm's limits
+        alone (:attr:`ReachResult.limits`).
     gn_tol
         ``gn``: stationarity tolerance, the objective decrease predicted by the next step
         relative to the objective. The problem has flat valleys (the arm is redundant for the
@@ -416,8 +418,9 @@ class ReachResult:
     answer's ``com_margin_m`` and, once its duration is known
     (:meth:`Reacher.check_balance`), its ``zmp_margin_m`` (m; docs/balance.md); else None.
     ``limits`` with a :attr:`ReachSettings.joint_range`: ``joint range`` (the answer was
-    solved inside it) or ``arm`` (not ``ok`` inside it: solved within the arm's limits
-    alone); else None. ``path_ratio_floor`` with a :attr:`ReachSettings.path_ratio_floor`:
+    solved inside it), ``wider joint range`` (not ``ok`` inside it: solved inside it widened
+    by :data:`~primopt.reach.joint_range.WIDER_MARGIN_RAD`) or ``arm`` (within the arm's
+    limits alone); else None. ``path_ratio_floor`` with a :attr:`ReachSettings.path_ratio_floor`:
     the floor's ratio at the query's straight distance (the ``likeness`` block has the
     answer's own); else None.
     ``path_limits`` with a duration: the check of the spline the robot runs
@@ -669,8 +672,9 @@ class Reacher:
             self.data = self._build_gn(data)
         #: The likeness report's recorded ranges (:class:`LikenessRanges`), on first use.
         self._ranges: LikenessRanges | None = None
-        #: The copy of this reacher without the joint range, on the first query it needs.
-        self._wide: Reacher | None = None
+        #: The copies of this reacher with a wider joint range (:meth:`_stages`), on the
+        #: first query that needs them; [] for such a copy.
+        self._wide: list[tuple[str, Reacher]] | None = None
         #: The copy without the velocity limits (:meth:`_why_not`), on the first it needs.
         self._free: Reacher | None = None
 
@@ -991,7 +995,7 @@ class Reacher:
         if self._free is None:
             self._free = copy.copy(self)
             self._free.data = replace(self.data, speed_limits=False)
-            self._free._wide = None
+            self._free._wide = [] if self._wide == [] else None  # a stage's copy: none either
         other = self._free.solve(q0, target, warm, **asked)
         iterations = result.iterations + other.iterations
         if other.status == "ok":
@@ -1005,29 +1009,46 @@ class Reacher:
         return result
 
     def _within_arm_limits(self, result: ReachResult, q0, target, warm, **asked) -> ReachResult:
-        """``result`` (solved inside the joint range) or, if not ``ok``, the arm limits' answer.
+        """``result`` (solved inside the joint range) or, if not ``ok``, a wider stage's answer.
 
-        The query (``asked``: its keywords of :meth:`solve`) is solved again by a copy of this
-        reacher without the range (its compiled parts shared); its answer is kept when better
-        (``ok``, else the clearance kept or less short of it, else the better status, else
-        the smaller final error).
+        The query (``asked``: its keywords of :meth:`solve`) is solved again by copies of this
+        reacher (their compiled parts shared), the range widened by
+        :data:`~primopt.reach.joint_range.WIDER_MARGIN_RAD`, then the arm's limits alone,
+        until one answers ``ok``; the better answer is kept at each (``ok``, else the
+        clearance kept or less short of it, else the better status, else the smaller final
+        error) and ``limits`` names its stage: ``joint range``, ``wider joint range``, ``arm``.
         """
-        if result.status == "ok":
-            return replace(result, limits="joint range")
-        if self._wide is None:
-            self._wide = copy.copy(self)
-            self._wide._free = None
-            self._wide.data = replace(
-                self.data, joint_range=None, range_row_lower=None, range_row_upper=None
-            )
-        other = self._wide.solve(q0, target, warm, **asked)
-        iterations = result.iterations + other.iterations
-        if _better(other, result):
-            result = replace(other, limits="arm")
-        else:
-            result = replace(result, limits="joint range")
+        result = replace(result, limits="joint range")
+        iterations = result.iterations
+        for limits, stage in self._stages() if result.status != "ok" else []:
+            other = stage.solve(q0, target, warm, **asked)
+            iterations += other.iterations
+            if _better(other, result):
+                result = replace(other, limits=limits)
+            if result.status == "ok":
+                break
         result.iterations = iterations
         return result
+
+    def _stages(self) -> list[tuple[str, Reacher]]:
+        """The copies of :meth:`_within_arm_limits` by their ``limits`` name, made once."""
+        if self._wide is None:
+            d, wider = self.data, WIDER_MARGIN_RAD
+            stages = {
+                "wider joint range": replace(
+                    d,
+                    joint_range=d.joint_range + np.array([-wider, wider]),
+                    range_row_lower=d.range_row_lower - wider,
+                    range_row_upper=d.range_row_upper + wider,
+                ),
+                "arm": replace(d, joint_range=None, range_row_lower=None, range_row_upper=None),
+            }
+            self._wide = []
+            for limits, data in stages.items():
+                stage = copy.copy(self)
+                stage._free, stage._wide, stage.data = None, [], data  # no stage of its own
+                self._wide.append((limits, stage))
+        return self._wide
 
     def require_balanced(self, q0: np.ndarray, target: np.ndarray, x0: np.ndarray) -> None:
         """The pre-check with balance of a query from ``q0`` (n,) rad to ``target`` (3,) m.
