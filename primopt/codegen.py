@@ -196,15 +196,15 @@ def library(
         warn_once(f"no gcc on PATH: evaluating {what} uncompiled")
         return None
     if not wait:
-        if key not in _builds:
-            _builds[key] = None
+        if str(lib) not in _builds:
+            _builds[str(lib)] = None
             tmp = tempfile.mkdtemp(dir=folder, prefix=".build-")
             sources = _generate(tmp, functions, dict(options or {}), one_file)
-            _background().put(_Build(key, lib, tmp, sources, tuple(cflags), what))
+            _background().put(_Build(lib, tmp, sources, tuple(cflags), what))
         return None
     with tempfile.TemporaryDirectory(dir=folder, prefix=".build-") as tmp:
         sources = _generate(tmp, functions, dict(options or {}), one_file)
-        return _install(_Build(key, lib, tmp, sources, tuple(cflags), what))
+        return _install(_Build(lib, tmp, sources, tuple(cflags), what))
 
 
 def built(key: str) -> str | None:
@@ -212,14 +212,13 @@ def built(key: str) -> str | None:
 
     None while gcc runs and when the build failed (said once as a warning by the build).
     """
-    return _builds.get(key)
+    return _builds.get(str(cache_dir() / f"{key}.so"))
 
 
 @dataclass
 class _Build:
     """One library to build: its C files (and objects) in the private folder ``tmp``."""
 
-    key: str
     lib: Path
     tmp: str
     sources: list[tuple[str, str]]  # (C file, object file)
@@ -227,13 +226,16 @@ class _Build:
     what: str
 
 
-#: Background builds by key: None while queued or building (or failed), else the path.
+#: Background builds by library path: None while queued or building (or failed), else the
+#: path.
 _builds: dict[str, str | None] = {}
 _queue: queue.Queue[_Build] | None = None
 #: The gcc processes running now (killed with their children at exit or on a timeout).
 _running: list[subprocess.Popen] = []
 #: The background build in progress (none or one).
 _current: list[_Build] = []
+#: Set at exit: a build stopped then fails without a warning.
+_stopping = threading.Event()
 
 
 def _background() -> queue.Queue[_Build]:
@@ -252,7 +254,7 @@ def _builder(jobs: queue.Queue[_Build]) -> None:
         build = jobs.get()
         _current[:] = [build]
         try:
-            _builds[build.key] = _install(build)
+            _builds[str(build.lib)] = _install(build)
         finally:
             shutil.rmtree(build.tmp, ignore_errors=True)
             _current.clear()
@@ -260,6 +262,7 @@ def _builder(jobs: queue.Queue[_Build]) -> None:
 
 def _stop() -> None:
     """At exit: stop the background gcc processes and remove the folders of unbuilt libraries."""
+    _stopping.set()
     for job in list(_running):
         _kill(job)
     waiting = list(_current)
@@ -316,7 +319,8 @@ def _install(build: _Build) -> str | None:
     except (OSError, subprocess.SubprocessError) as exc:
         detail = (getattr(exc, "stderr", None) or b"").decode(errors="replace")
         detail = " ".join(detail.split())[:300]  # gcc's lines as one: a warning is one line
-        warn_once(f"cannot compile {build.what} ({exc} {detail}); evaluating it uncompiled")
+        if not _stopping.is_set():
+            warn_once(f"cannot compile {build.what} ({exc} {detail}); evaluating it uncompiled")
         return None
     problem = verified(build.lib)
     if problem:
