@@ -82,7 +82,7 @@ def test_an_answer_line_is_its_answer_as_one_compact_json_line(source):
             continue
         # the line holds what the reacher answers to the same task, solved again here
         item = items[i]
-        result = reacher.solve(item["q0"], item["target"]).to_dict()
+        result = reacher.solve(item["q0"], item["target"], duration=got["duration_s"]).to_dict()
         assert set(got) == {"index", *result, "duration", "duration_s", "duration_source", "model"}
         assert got["duration"] == 1.0 and got["model"] == arm.identity()
         # robot primitives carry no duration model: a task without a duration gets 1 s

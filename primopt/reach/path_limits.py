@@ -81,8 +81,8 @@ class PathRows:
         self._joint_pos = np.tile(np.arange(n), len(position))[self._pos]
         self._sum = np.repeat(position.sum(axis=1), n)[self._pos]  # 1 up to round-off
         self._pos_const = (position @ mean).ravel()[self._pos]
-        self._pos_lower = arm.lower[self._joint_pos] + INSIDE - self._pos_const
-        self._pos_upper = arm.upper[self._joint_pos] - INSIDE - self._pos_const
+        self._pos_lower = arm.lower[self._joint_pos] + INSIDE
+        self._pos_upper = arm.upper[self._joint_pos] - INSIDE
         self._vel_const = (velocity @ mean).ravel()[self._vel]
         self._vel_limit = np.tile(arm.velocity_limit, len(velocity))[self._vel]
 
@@ -96,14 +96,19 @@ class PathRows:
 
         ``lower <= rows @ alpha <= upper``; ``duration`` None: the velocity rows unbounded.
         """
-        start = self._sum * q0[self._joint_pos]
+        q = q0[self._joint_pos]
+        start = self._sum * q + self._pos_const
+        # widened to hold the start (as the sample rows are): a start on a limit, whose
+        # rest-to-rest copy keeps the first piece there, is accepted
+        lower = np.minimum(self._pos_lower, q) - start
+        upper = np.maximum(self._pos_upper, q) - start
         if duration is None:
             reach = np.full(self.velocity_rows, np.inf)
         else:
             reach = np.maximum(self._vel_limit * duration - INSIDE, 0.0)
         return (
-            np.concatenate([self._pos_lower - start, -reach - self._vel_const]),
-            np.concatenate([self._pos_upper - start, reach - self._vel_const]),
+            np.concatenate([lower, -reach - self._vel_const]),
+            np.concatenate([upper, reach - self._vel_const]),
         )
 
 
