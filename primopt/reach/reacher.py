@@ -953,26 +953,11 @@ class Reacher:
             if _better(other, result):
                 result = replace(other, solver="ipopt (fallback)")
             result.iterations = iterations
-        if self.data.joint_range is not None:
-            result = self._within_arm_limits(
-                result,
-                q0,
-                target,
-                warm,
-                orientation=orientation,
-                clearance=clearance,
-                duration=duration,
-            )
+        again = {"orientation": orientation, "clearance": clearance, "duration": duration}
+        if self.data.joint_range is not None:  # the query solved again by wider stages
+            result = self._within_arm_limits(result, q0, target, warm, **again)
         if result.status != "ok" and duration is not None:
-            result = self._why_not(
-                result,
-                q0,
-                target,
-                warm,
-                orientation=orientation,
-                clearance=clearance,
-                duration=duration,
-            )
+            result = self._why_not(result, q0, target, warm, **again)
         if self.settings.likeness:
             result.likeness = self.likeness(result)
         result.solve_ms = 1e3 * (time.perf_counter() - start)
