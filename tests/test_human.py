@@ -48,6 +48,9 @@ def test_urdf_loads_and_its_segment_lengths_are_subjects_csv(subjects, tmp_path)
             path, sha = write_human_urdf(subject, side, BasePlacement.identity(), tmp_path)
             arm = human_arm(path)
             assert arm.n == 6 and len(sha) == 64
+            # no velocity limit, neither in the file (0: none) nor on the arm (no path rows)
+            assert not np.any(pin.buildModelFromUrdf(str(path)).velocityLimit)
+            assert np.all(np.isinf(arm.velocity_limit))
             placements = [arm.model.jointPlacements[j].translation for j in range(1, 7)]
             assert placements[3][0] == pytest.approx(
                 float(rows[participant][f"{side}_upper_arm_mm"]) / 1000

@@ -568,7 +568,7 @@ def human_urdf(
             f'    <origin xyz="{_numbers(xyz)}" rpy="0 0 0"/>'
             f'<axis xyz="{" ".join(map(str, axis))}"/>',
             f'    <limit lower="{float(lower)!r}" upper="{float(upper)!r}" effort="100"'
-            ' velocity="10"/>',
+            ' velocity="0"/>',  # no velocity limit: people have none of a URDF's kind
             "  </joint>",
         ]
     lines += [
@@ -676,6 +676,7 @@ def human_arm(urdf: str | Path, name: str | None = None) -> ArmModel:
         a model written before it, with fitted elbow and wrist frame rotations.
     """
     arm = ArmModel(urdf, TIP_FRAME, base_frame=BASE_FRAME, name=name)
+    arm.velocity_limit = np.full(arm.n, np.inf)  # older models carried a placeholder 10 rad/s
     errors = convention_errors(arm.model, TIP_FRAME)
     if errors:
         raise DatabaseError(
