@@ -111,3 +111,19 @@ def test_answers_stay_in_the_range_where_the_target_allows_else_wider_else_the_a
     assert np.all(outside.q >= ARM.lower - 1e-9) and np.all(outside.q <= ARM.upper + 1e-9)
     plain = Reacher(ARM, _primitives(), ReachSettings(k=6, prior="none")).solve(q0, near)
     assert plain.limits is None and "limits" not in plain.to_dict()
+
+
+def test_reachability_inside_a_joint_range_is_that_of_its_box():
+    """A target the arm reaches only outside a range is unreachable inside it (and not
+    beyond it); one reached by a posture inside the range is reachable inside it."""
+    from primopt.tasks.placement import unreachable
+
+    rest = ARM.rest_posture
+    box = np.stack([rest - 0.05, rest + 0.05], axis=1)
+    inside = ARM.hand(rest + 0.03)  # pinocchio's FK of a posture inside the box
+    far_q = np.clip(rest + 0.8, ARM.lower + 0.1, ARM.upper - 0.1)
+    far = ARM.hand(far_q)
+    assert np.linalg.norm(far - inside) > 0.1  # the case is real
+    points = np.stack([inside, far])
+    assert unreachable(ARM, points, 0.0) == []
+    assert unreachable(ARM, points, 0.0, box=box) == [1]

@@ -1032,6 +1032,7 @@ class Reacher:
             for limits, data in stages.items():
                 stage = copy.copy(self)
                 stage._free, stage._wide, stage.data = None, [], data  # no stage of its own
+                stage._target_reached = None  # its own limits
                 self._wide.append((limits, stage))
         return self._wide
 
@@ -1049,14 +1050,17 @@ class Reacher:
     def _within_reach(self, result: ReachResult) -> bool:
         """Whether ``result``'s target may be reached: not ``infeasible``, or reached by IK.
 
-        Inverse kinematics inside the joint limits (:func:`unreachable`, the CLI's pre-check);
-        a target out of the arm's reach is not tried again.
+        Inverse kinematics inside the joint limits, narrowed to the joint range if any
+        (:func:`unreachable`, the CLI's pre-check): a target out of the arm's reach (or out of
+        the range's: a wider stage answers it) is not tried again.
         """
         if result.status != "infeasible":
             return True
         key = result.target.tobytes()  # a query asks it before its detours and its fallback
         if self._target_reached is None or self._target_reached[0] != key:
-            self._target_reached = (key, not unreachable(self.arm, result.target[None, :], 0.0))
+            box = self.data.joint_range
+            far = unreachable(self.arm, result.target[None, :], 0.0, box=box)
+            self._target_reached = (key, not far)
         return self._target_reached[1]
 
     def falls_back(self, result: ReachResult) -> bool:

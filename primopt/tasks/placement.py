@@ -24,13 +24,14 @@ The rules, in units of the reach radius R (HRP-2: R = 0.60 m, the numbers of its
   across (centred when side = 0); ``small``: the 2 x 2 grid at 0.583 R forward, rows -0.133 and
   -0.333 R, columns 0.25 R toward the side and 0.083 R across;
 - the automatic rest posture: :func:`primopt.workspace.automatic_rest_posture`.
-May use: numpy, :mod:`primopt.arm`, :mod:`primopt.workspace`, :mod:`primopt.ik`,
+May use: numpy, pinocchio, :mod:`primopt.arm`, :mod:`primopt.workspace`, :mod:`primopt.ik`,
 :mod:`primopt.tasks.grids`, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
 from primopt.arm import BUNDLED, ArmModel
 from primopt.errors import InputError, ModelError
@@ -67,21 +68,34 @@ _COLUMN_UNIT = 1.0 / 12.0
 
 
 def unreachable(
-    arm: ArmModel, points: np.ndarray, margin: float = TARGET_MARGIN, *, first: bool = False
+    arm: ArmModel,
+    points: np.ndarray,
+    margin: float = TARGET_MARGIN,
+    *,
+    first: bool = False,
+    box: np.ndarray | None = None,
 ) -> list[int]:
     """Indices of ``points`` (P, 3) m that no posture inside the limits (with ``margin``) reaches.
 
     Each point is tried by inverse kinematics from the rest posture, mid-range and a few
     deterministic random postures; tolerance 1 mm. ``first``: stop at the first one.
+    ``box`` (n, 2) rad: the limits narrowed to it (a reach's joint range).
     """
     rng = np.random.default_rng(1)
-    lo = np.where(np.isfinite(arm.lower), arm.lower, -np.pi) + margin
-    hi = np.where(np.isfinite(arm.upper), arm.upper, np.pi) - margin
+    model = arm.model
+    if box is not None:
+        model = pin.Model(arm.model)
+        model.lowerPositionLimit[:] = np.maximum(model.lowerPositionLimit, box[:, 0])
+        model.upperPositionLimit[:] = np.minimum(model.upperPositionLimit, box[:, 1])
+    lo = np.asarray(model.lowerPositionLimit, dtype=float) + margin
+    hi = np.asarray(model.upperPositionLimit, dtype=float) - margin
+    lo = np.where(np.isfinite(arm.lower), lo, -np.pi)
+    hi = np.where(np.isfinite(arm.upper), hi, np.pi)
     seeds = np.vstack([arm.rest_posture, 0.5 * (lo + hi), rng.uniform(lo, hi, (6, arm.n))])
     seeds = np.clip(seeds, lo, hi)
     bad = []
     for i, p in enumerate(np.asarray(points, dtype=float)):
-        if not reachable(arm.model, arm.tip_id, p, seeds, margin, tol=1e-3).converged:
+        if not reachable(model, arm.tip_id, p, seeds, margin, tol=1e-3).converged:
             bad.append(i)
             if first:
                 break
