@@ -88,8 +88,10 @@ class IKResult:
         object.__setattr__(self, "angle_error_rad", float(self.angle_error_rad))
 
 
-def _bounds(model: pin.Model, margin: float) -> tuple[np.ndarray, np.ndarray]:
-    """Return the joint limits shrunk by ``margin``, each of shape (n,), rad."""
+def _bounds(
+    model: pin.Model, margin: float, box: tuple[np.ndarray, np.ndarray] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Return the joint limits (within ``box``, when given) shrunk by ``margin``, (n,) rad each."""
     if model.nq != model.nv:
         raise ModelError(
             f"inverse kinematics needs one coordinate per joint velocity, got nq={model.nq} "
@@ -97,6 +99,13 @@ def _bounds(model: pin.Model, margin: float) -> tuple[np.ndarray, np.ndarray]:
         )
     lower = np.asarray(model.lowerPositionLimit, dtype=float)
     upper = np.asarray(model.upperPositionLimit, dtype=float)
+    if box is not None:
+        pair = np.asarray(box, dtype=float)
+        if pair.shape != (2, model.nq) or np.any(np.isnan(pair)) or np.any(pair[0] > pair[1]):
+            raise InputError("bounds", np.shape(box), f"(lower, upper) of {model.nq} joints, rad")
+        lower, upper = np.maximum(lower, pair[0]), np.minimum(upper, pair[1])
+        if np.any(lower >= upper):
+            raise InputError("bounds", pair.tolist(), "a box of positive width within the limits")
     if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(lower < upper)):
         raise ModelError(f"the model needs finite joint limits lower < upper, got {lower}, {upper}")
     if not (np.isfinite(margin) and margin >= 0.0):
@@ -160,6 +169,7 @@ def solve_ik(
     margin: float = 0.0,
     tol: float = 1e-6,
     max_iter: int = 200,
+    bounds: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> IKResult:
     """Find a posture that brings a frame to a target position inside the joint limits.
 
@@ -183,6 +193,9 @@ def solve_ik(
         target.
     max_iter
         Largest number of steps.
+    bounds
+        A box (lower (n,), upper (n,)) rad the posture is also kept in (its intersection
+        with the joint limits, then shrunk by ``margin``), or None: the joint limits alone.
 
     Returns
     -------
@@ -194,13 +207,13 @@ def solve_ik(
     ------
     InputError
         If ``target`` or ``q_init`` have the wrong size or are not finite, or ``margin``,
-        ``tol`` or ``max_iter`` are out of range.
+        ``tol``, ``max_iter`` or ``bounds`` are out of range.
     ModelError
         If the model has no frame ``frame_id``, joints without a single coordinate, or
         infinite joint limits.
     """
     frame_id, lower, upper, target, q_home = _problem(
-        model, frame_id, target, q_init, margin, max_iter
+        model, frame_id, target, q_init, margin, max_iter, bounds
     )
     if not (np.isfinite(tol) and tol > 0.0):
         raise InputError("tol", tol, "a finite distance > 0 m")
@@ -231,14 +244,15 @@ def _problem(
     q_init: np.ndarray,
     margin: float,
     max_iter: int,
+    bounds: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """The checked inputs of one solve.
+    """The checked inputs of one solve (``bounds``: :func:`solve_ik`'s box, or None).
 
     Returns the frame id, the lower and upper bounds (n,) rad, the target (3,) m and the
     initial posture (n,) rad clipped into the bounds.
     """
     frame_id = _check_frame(model, frame_id)
-    lower, upper = _bounds(model, margin)
+    lower, upper = _bounds(model, margin, bounds)
     target = as_vector("target", target, 3)
     q_home = np.clip(as_vector("q_init", q_init, model.nq), lower, upper)
     if isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer) or max_iter < 1:
@@ -403,12 +417,13 @@ def reachable(
     *,
     tol: float = 1e-6,
     max_iter: int = 200,
+    bounds: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> IKResult:
     """Solve the inverse kinematics from several initial postures and return the best result.
 
     Parameters
     ----------
-    model, frame_id, target, margin, tol, max_iter
+    model, frame_id, target, margin, tol, max_iter, bounds
         As in :func:`solve_ik`.
     q_seeds
         Initial postures tried in order, shape (S, n), rad, S >= 1.
@@ -430,7 +445,7 @@ def reachable(
         model,
         q_seeds,
         lambda seed: solve_ik(
-            model, frame_id, target, seed, margin=margin, tol=tol, max_iter=max_iter
+            model, frame_id, target, seed, margin=margin, tol=tol, max_iter=max_iter, bounds=bounds
         ),
     )
 

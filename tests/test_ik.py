@@ -122,6 +122,42 @@ def test_result_is_read_only(model, palm):
         result.q[0] = 1.0
 
 
+def test_a_box_keeps_the_posture_inside_it_and_reaches_targets_inside_it(model, palm):
+    rng = np.random.default_rng(4)
+    lower, upper = limits(model)
+    for _ in range(20):
+        q_true = rng.uniform(lower + 0.3, upper - 0.3)
+        box = (q_true - rng.uniform(0.02, 0.3, model.nq), q_true + rng.uniform(0.02, 0.3, model.nq))
+        target = fk(model, palm, q_true)
+        result = reachable(model, palm, target, rng.uniform(*box, (4, model.nq)), bounds=box)
+        assert result.converged
+        assert np.linalg.norm(fk(model, palm, result.q) - target) <= 1e-6  # pinocchio's FK
+        assert np.all(result.q >= box[0]) and np.all(result.q <= box[1])
+    # a target reached only beyond the box: not converged, the posture still inside it
+    q_mid = 0.5 * (lower + upper)
+    box = (q_mid - 0.01, q_mid + 0.01)
+    far = fk(model, palm, q_mid + 0.5)
+    inside = solve_ik(model, palm, far, q_mid, bounds=box)
+    assert not inside.converged and inside.error_m > 0.01
+    assert np.all(inside.q >= box[0]) and np.all(inside.q <= box[1])
+    assert solve_ik(model, palm, far, q_mid + 0.4).converged  # the joint limits alone
+
+
+@pytest.mark.parametrize(
+    "box",
+    [
+        (np.zeros(5), np.ones(5)),  # another arm's
+        (np.ones(6), np.zeros(6)),  # lower above upper
+        (np.full(6, np.nan), np.ones(6)),
+        (np.full(6, 10.0), np.full(6, 11.0)),  # beyond the joint limits
+    ],
+    ids=["size", "order", "nan", "outside"],
+)
+def test_bad_boxes_raise_input_error(model, palm, box):
+    with pytest.raises(InputError, match="bounds"):
+        solve_ik(model, palm, TARGET, Q_INIT, bounds=box)
+
+
 @pytest.mark.parametrize(
     ("target", "q_init", "options"),
     [

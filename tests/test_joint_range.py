@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from primopt.arm import ArmModel
@@ -111,3 +112,50 @@ def test_answers_stay_in_the_range_where_the_target_allows_else_wider_else_the_a
     assert np.all(outside.q >= ARM.lower - 1e-9) and np.all(outside.q <= ARM.upper + 1e-9)
     plain = Reacher(ARM, _primitives(), ReachSettings(k=6, prior="none")).solve(q0, near)
     assert plain.limits is None and "limits" not in plain.to_dict()
+
+
+def _fingertip(q: np.ndarray) -> np.ndarray:
+    """The hand of posture ``q`` by pinocchio's FK of the model (not the reacher's CasADi)."""
+    data = ARM.model.createData()
+    pin.framesForwardKinematics(ARM.model, data, q)
+    return data.oMf[ARM.tip_id].translation.copy()
+
+
+@pytest.mark.slow
+def test_the_range_start_ends_inside_the_range_on_the_target():
+    q0 = _q0()
+    used = tuple(zip(q0 - 0.15, q0 + 0.15, strict=True))
+    settings = ReachSettings(k=6, prior="none", joint_range=used)
+    reacher = Reacher(ARM, _primitives(), settings)
+    lower, upper = reacher.data.end_bounds(q0)
+    np.testing.assert_allclose(lower, np.maximum(ARM.lower, q0 - 0.15) + 1e-7, atol=1e-12)
+    np.testing.assert_allclose(upper, np.minimum(ARM.upper, q0 + 0.15) - 1e-7, atol=1e-12)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        target = _fingertip(q0 + rng.uniform(-0.14, 0.14, ARM.n))
+        x0 = rng.normal(0.0, 0.2, 6)
+        alpha = reacher.range_start(q0, target, x0)
+        end = reacher.postures(q0, alpha)[-1]
+        assert np.all(end >= lower) and np.all(end <= upper)
+        assert np.linalg.norm(_fingertip(end) - target) <= settings.final_tol_m
+    far = q0.copy()
+    far[0] += 0.6  # the shoulder 0.6 rad away: no posture inside the range on the target
+    assert reacher.range_start(q0, _fingertip(far), np.zeros(6)) is None
+
+
+@pytest.mark.slow
+def test_a_target_the_usual_starts_miss_inside_the_range_is_found_from_the_range_start(
+    monkeypatch,
+):
+    q0 = _q0()
+    used = tuple(zip(q0 - 0.15, q0 + 0.15, strict=True))
+    # 12 iterations: too few from the nearest task's weights, enough from the range start's
+    settings = ReachSettings(k=6, prior="none", joint_range=used, fallback=False, max_iter=12)
+    reacher = Reacher(ARM, _primitives(), settings)
+    target = _fingertip(q0 + 0.14 * np.array([1, -1, 1, -1, 1, -1]))
+    found = reacher.solve(q0, target)
+    assert found.status == "ok" and found.limits == "joint range"
+    assert np.linalg.norm(_fingertip(found.q[-1]) - target) <= settings.final_tol_m
+    assert np.all(found.q >= q0 - 0.15) and np.all(found.q <= q0 + 0.15)
+    monkeypatch.setattr(reacher, "range_start", lambda *_: None)  # the usual starts alone
+    assert reacher.solve(q0, target).status != "ok"

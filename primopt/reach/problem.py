@@ -140,6 +140,16 @@ class ReachData:
             upper = np.minimum(upper, self.range_row_upper.reshape(-1, n) + above)
         return self.rows, (lower - q0).reshape(-1), (upper - q0).reshape(-1)
 
+    def end_bounds(self, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The box (lower (n,), upper (n,)) rad of the end posture for start ``q0`` (n,) rad.
+
+        :meth:`limit_rows`' bounds of the last sample (the last row sample), as postures.
+        """
+        n = self.arm.n
+        _, lower, upper = self.limit_rows(q0)
+        end = q0 + self.mean[-1]
+        return lower[-n:] + end, upper[-n:] + end
+
     def path_rows(
         self, q0: np.ndarray, duration: float | None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

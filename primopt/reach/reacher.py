@@ -112,7 +112,7 @@ May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
 :mod:`primopt.reach.orientation`, :mod:`primopt.handpose`, :mod:`primopt.reach.defaults`,
 :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`, :mod:`primopt.tasks.placement`,
 :mod:`primopt.reach.joint_range`, :mod:`primopt.reach.pace`, :mod:`primopt.reach.bow`,
-:mod:`primopt.reach.floor`,
+:mod:`primopt.reach.floor`, :mod:`primopt.ik` (the joint range's start),
 :mod:`primopt.balance` (the CoM and ZMP rows, their check, the pre-check),
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
@@ -133,6 +133,7 @@ from primopt.balance.check import MARGIN_TOL_M, com_margin
 from primopt.balance.standing import StandingBalance
 from primopt.errors import DatabaseError, InputError
 from primopt.handpose import HandOrientation, orientation_error, require_pose
+from primopt.ik import reachable
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, as_vector, check_duration
 from primopt.primitives import Primitives
@@ -195,6 +196,10 @@ DETOUR_CANDIDATES = 64
 #: A detour's rounds go on from an answer short of the target while each ends nearer it
 #: than this share of the round before's final error.
 DETOUR_PROGRESS = 0.9
+
+#: Random postures inside the end posture's box (a fixed seed) that seed the inverse
+#: kinematics of :meth:`Reacher.range_start`, after the starts' end postures, q0 and its middle.
+RANGE_IK_SEEDS = 6
 
 #: Joint limits are imposed this far inside (rad), so that a converged result never has a
 #: negative margin after a solver's constraint tolerance.
@@ -944,11 +949,14 @@ class Reacher:
             firsts = np.vstack([self.postures(q0, x0)[-1], q0])
             require_pose(self.arm, target, orientation, orientation.target_name, firsts)
         retry = warm is None and m is not None
-        result = self._starts(self._attempt, q0, target, par, m, x0, retry, asked)
+        boxed = warm is None and self.data.joint_range is not None
+        result = self._starts(self._attempt, q0, target, par, m, x0, retry, asked, boxed)
         if "clearance" in asked and result.status != "ok" and self._within_reach(result):
             result = self._detours(result, q0, target, par, m, asked)
         if self.falls_back(result):
-            other = self._starts(self._fallback_attempt, q0, target, par, m, x0, retry, asked)
+            other = self._starts(
+                self._fallback_attempt, q0, target, par, m, x0, retry, asked, boxed
+            )
             iterations = result.iterations + other.iterations
             if _better(other, result):
                 result = replace(other, solver="ipopt (fallback)")
@@ -1070,19 +1078,60 @@ class Reacher:
             return False
         return result.status in ("infeasible", "failed") and self._within_reach(result)
 
-    def _starts(self, attempt, q0, target, par, m, x0, retry: bool, asked: dict) -> ReachResult:
+    def _starts(
+        self, attempt, q0, target, par, m, x0, retry: bool, asked: dict, boxed: bool = False
+    ) -> ReachResult:
         """``attempt`` from ``x0`` and, if ``retry`` and not ``ok``, from the nearest task.
 
-        ``asked`` the attempt's ``orientation``, ``clearance`` and ``duration`` keywords.
+        Then, if ``boxed`` and still not ``ok``, from :meth:`range_start` (when inverse
+        kinematics finds a posture in the joint range on the target). ``asked`` the
+        attempt's ``orientation``, ``clearance`` and ``duration`` keywords.
         """
         result = attempt(q0, target, par, m, x0, **asked)
-        if retry and result.status != "ok":
-            again = attempt(q0, target, par, m, self._nearest(q0, target), **asked)
+        others = [lambda: self._nearest(q0, target)] if retry else []
+        if boxed:
+            others.append(lambda: self.range_start(q0, target, x0))
+        for start in others:
+            x = None if result.status == "ok" else start()
+            if x is None:
+                continue
+            again = attempt(q0, target, par, m, x, **asked)
             iterations = result.iterations + again.iterations
             if _better(again, result, by_status=False):
                 result = again
             result.iterations = iterations
         return result
+
+    def range_start(self, q0: np.ndarray, target: np.ndarray, x0: np.ndarray) -> np.ndarray | None:
+        """Weights (K,) near ``x0`` whose end posture is one inside the range on ``target``.
+
+        Inverse kinematics of the hand on ``target`` (3,) m (:func:`primopt.ik.reachable`,
+        damped least squares clamped to a box) inside the end posture's bounds from start
+        ``q0`` (n,) rad (:meth:`ReachData.end_bounds`: the arm's limits and the joint range
+        widened to q0), seeded from the end postures of the movements of ``x0`` (K,) and of
+        the nearest task, q0, the box's middle and :data:`RANGE_IK_SEEDS` random postures in
+        it; its posture q* made the end of ``x0``'s movement by the least change of the
+        weights in the prior's metric (w / v_k, unit without a prior): least squares on the
+        end sample's rows of the primitives. None when no seed's posture reaches the target
+        within ``final_tol_m``.
+        """
+        lower, upper = self.data.end_bounds(q0)
+        ends = [self.postures(q0, x)[-1] for x in (x0, self._nearest(q0, target))]
+        random = np.random.default_rng(0).uniform(lower, upper, (RANGE_IK_SEEDS, self.arm.n))
+        seeds = np.clip(np.vstack([*ends, q0, 0.5 * (lower + upper), random]), lower, upper)
+        ik = reachable(
+            self.arm.model,
+            self.arm.tip_id,
+            target,
+            seeds,
+            tol=self.settings.final_tol_m,
+            bounds=(lower, upper),
+        )
+        if not ik.converged:
+            return None
+        scale = np.ones(self.settings.k) if self.prior is None else self.prior_scale**-0.5
+        step = np.linalg.lstsq(self.data.phi[-1] * scale, ik.q - ends[0], rcond=None)[0]
+        return x0 + scale * step
 
     def detour_starts(
         self,
