@@ -5,8 +5,9 @@ was never recorded, the prior's cheapest correction of a hand far from the prior
 can bend a joint beyond anything people did (the wrist extended to its anatomical limit,
 ``docs/benchmarks.md``). A :class:`JointRange` is the range of each joint over the source
 movements, widened by :data:`RANGE_MARGIN_RAD`: the reacher keeps every sample inside it (as
-rows on the weights, beside the arm's limits) where the target allows; a query it cannot
-answer ``ok`` inside it, it answers inside the range widened by :data:`WIDER_MARGIN_RAD`
+rows on the weights, beside the arm's limits) where the target allows (also from a start
+ending on the target inside it, :meth:`primopt.reach.reacher.Reacher.range_start`); a query it
+cannot answer ``ok`` inside it, it answers inside the range widened by :data:`WIDER_MARGIN_RAD`
 more, and failing that within the arm's limits alone
 (:attr:`primopt.reach.reacher.ReachSettings.joint_range`).
 

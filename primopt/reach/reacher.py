@@ -98,7 +98,9 @@ shortest duration that would hold (:meth:`Reacher._why_not`).
 
 A narrower joint range (:attr:`ReachSettings.joint_range`, :mod:`primopt.reach.joint_range`:
 for a human model the range the recorded people used) joins the limit rows of both solvers;
-a query not ``ok`` inside it is answered again within the arm's limits alone.
+a query the usual starts do not answer ``ok`` inside it is solved again from a start ending
+on the target inside it (:meth:`Reacher.range_start`, by inverse kinematics in the box),
+then inside it widened (the same starts), then within the arm's limits alone.
 
 A least path ratio (:attr:`ReachSettings.path_ratio_floor`, :mod:`primopt.reach.floor`: for
 a human model the recorded people's 10 % at the reach's distance): an ``ok`` answer whose hand
@@ -312,8 +314,9 @@ class ReachSettings:
         A range of the joints narrower than the arm's limits, per joint (lower, upper) rad
         (:class:`primopt.reach.joint_range.JointRange`'s ``bounds``: the range the recorded
         people used, for a human model), or None. Every sample is kept inside it (widened to
-        include the start posture) where the target allows; a query not ``ok`` inside it is
-        answered again inside it widened by
+        include the start posture) where the target allows (from :meth:`Reacher.range_start`
+        too when the usual starts miss); a query not ``ok`` inside it is answered again inside
+        it widened by
         :data:`~primopt.reach.joint_range.WIDER_MARGIN_RAD`, then within the arm's limits
         alone (:attr:`ReachResult.limits`).
     gn_tol
@@ -915,12 +918,14 @@ class Reacher:
         queries, docs/benchmarks.md). With a clearance, an answer still not ``ok`` is solved
         again from the detour starts (:meth:`detour_starts`, :attr:`ReachSettings.detour_starts`:
         clear source movements, the rows of every point held from the first solve), the better
-        kept. A GN answer still ``failed``, or ``infeasible`` on a
+        kept. A GN answer still
+        ``failed``, or ``infeasible`` on a
         target the arm reaches (:meth:`falls_back`), then falls back on the Ipopt path from
         the same starts (:attr:`ReachSettings.fallback`), whose answer is kept when it is
         better by the same rule (``ok``, else the clearance kept or less short of it, else not
-        ``failed``, else the smaller final error).
-        ``solve_ms`` and ``iterations`` count every attempt.
+        ``failed``, else the smaller final error). With a joint range, an answer still not
+        ``ok`` is solved once more from :meth:`range_start` (unless ``warm`` is given), the
+        better kept. ``solve_ms`` and ``iterations`` count every attempt.
         """
         q0 = self.arm.check_posture("q0", q0)
         target = as_vector("target", target, 3)
@@ -949,18 +954,17 @@ class Reacher:
             firsts = np.vstack([self.postures(q0, x0)[-1], q0])
             require_pose(self.arm, target, orientation, orientation.target_name, firsts)
         retry = warm is None and m is not None
-        boxed = warm is None and self.data.joint_range is not None
-        result = self._starts(self._attempt, q0, target, par, m, x0, retry, asked, boxed)
+        result = self._starts(self._attempt, q0, target, par, m, x0, retry, asked)
         if "clearance" in asked and result.status != "ok" and self._within_reach(result):
             result = self._detours(result, q0, target, par, m, asked)
         if self.falls_back(result):
-            other = self._starts(
-                self._fallback_attempt, q0, target, par, m, x0, retry, asked, boxed
-            )
+            other = self._starts(self._fallback_attempt, q0, target, par, m, x0, retry, asked)
             iterations = result.iterations + other.iterations
             if _better(other, result):
                 result = replace(other, solver="ipopt (fallback)")
             result.iterations = iterations
+        if result.status != "ok" and warm is None and self.data.joint_range is not None:
+            result = self._from_range_start(result, q0, target, par, m, x0, asked)
         again = {"orientation": orientation, "clearance": clearance, "duration": duration}
         if self.data.joint_range is not None:  # the query solved again by wider stages
             result = self._within_arm_limits(result, q0, target, warm, **again)
@@ -1078,28 +1082,35 @@ class Reacher:
             return False
         return result.status in ("infeasible", "failed") and self._within_reach(result)
 
-    def _starts(
-        self, attempt, q0, target, par, m, x0, retry: bool, asked: dict, boxed: bool = False
-    ) -> ReachResult:
+    def _starts(self, attempt, q0, target, par, m, x0, retry: bool, asked: dict) -> ReachResult:
         """``attempt`` from ``x0`` and, if ``retry`` and not ``ok``, from the nearest task.
 
-        Then, if ``boxed`` and still not ``ok``, from :meth:`range_start` (when inverse
-        kinematics finds a posture in the joint range on the target). ``asked`` the
-        attempt's ``orientation``, ``clearance`` and ``duration`` keywords.
+        ``asked`` the attempt's ``orientation``, ``clearance`` and ``duration`` keywords.
         """
         result = attempt(q0, target, par, m, x0, **asked)
-        others = [lambda: self._nearest(q0, target)] if retry else []
-        if boxed:
-            others.append(lambda: self.range_start(q0, target, x0))
-        for start in others:
-            x = None if result.status == "ok" else start()
-            if x is None:
-                continue
-            again = attempt(q0, target, par, m, x, **asked)
+        if retry and result.status != "ok":
+            again = attempt(q0, target, par, m, self._nearest(q0, target), **asked)
             iterations = result.iterations + again.iterations
             if _better(again, result, by_status=False):
                 result = again
             result.iterations = iterations
+        return result
+
+    def _from_range_start(self, result, q0, target, par, m, x0, asked: dict) -> ReachResult:
+        """``result`` (not ``ok`` inside the joint range), or the answer from :meth:`range_start`.
+
+        One attempt of the settings' solver from it when inverse kinematics finds a posture
+        inside the range on the target, the better answer kept (``ok``, else the clearance
+        kept or less short of it, else the smaller final error).
+        """
+        x = self.range_start(q0, target, x0)
+        if x is None:
+            return result
+        other = self._attempt(q0, target, par, m, x, **asked)
+        iterations = result.iterations + other.iterations
+        if _better(other, result, by_status=False):
+            result = other
+        result.iterations = iterations
         return result
 
     def range_start(self, q0: np.ndarray, target: np.ndarray, x0: np.ndarray) -> np.ndarray | None:
