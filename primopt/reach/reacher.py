@@ -918,8 +918,7 @@ class Reacher:
         queries, docs/benchmarks.md). With a clearance, an answer still not ``ok`` is solved
         again from the detour starts (:meth:`detour_starts`, :attr:`ReachSettings.detour_starts`:
         clear source movements, the rows of every point held from the first solve), the better
-        kept. A GN answer still
-        ``failed``, or ``infeasible`` on a
+        kept. A GN answer still ``failed``, or ``infeasible`` on a
         target the arm reaches (:meth:`falls_back`), then falls back on the Ipopt path from
         the same starts (:attr:`ReachSettings.fallback`), whose answer is kept when it is
         better by the same rule (``ok``, else the clearance kept or less short of it, else not
