@@ -98,7 +98,9 @@ shortest duration that would hold (:meth:`Reacher._why_not`).
 
 A narrower joint range (:attr:`ReachSettings.joint_range`, :mod:`primopt.reach.joint_range`:
 for a human model the range the recorded people used) joins the limit rows of both solvers;
-a query not ``ok`` inside it is answered again within the arm's limits alone.
+a query the usual starts do not answer ``ok`` inside it is solved again from a start ending
+on the target inside it (:meth:`Reacher.range_start`, by inverse kinematics in the box),
+then inside it widened (the same starts), then within the arm's limits alone.
 
 A least path ratio (:attr:`ReachSettings.path_ratio_floor`, :mod:`primopt.reach.floor`: for
 a human model the recorded people's 10 % at the reach's distance): an ``ok`` answer whose hand
@@ -112,7 +114,7 @@ May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
 :mod:`primopt.reach.orientation`, :mod:`primopt.handpose`, :mod:`primopt.reach.defaults`,
 :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`, :mod:`primopt.tasks.placement`,
 :mod:`primopt.reach.joint_range`, :mod:`primopt.reach.pace`, :mod:`primopt.reach.bow`,
-:mod:`primopt.reach.floor`,
+:mod:`primopt.reach.floor`, :mod:`primopt.ik` (the joint range's start),
 :mod:`primopt.balance` (the CoM and ZMP rows, their check, the pre-check),
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
@@ -133,6 +135,7 @@ from primopt.balance.check import MARGIN_TOL_M, com_margin
 from primopt.balance.standing import StandingBalance
 from primopt.errors import DatabaseError, InputError
 from primopt.handpose import HandOrientation, orientation_error, require_pose
+from primopt.ik import reachable
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, as_vector, check_duration
 from primopt.primitives import Primitives
@@ -195,6 +198,10 @@ DETOUR_CANDIDATES = 64
 #: A detour's rounds go on from an answer short of the target while each ends nearer it
 #: than this share of the round before's final error.
 DETOUR_PROGRESS = 0.9
+
+#: Random postures inside the end posture's box (a fixed seed) that seed the inverse
+#: kinematics of :meth:`Reacher.range_start`, after the starts' end postures, q0 and its middle.
+RANGE_IK_SEEDS = 6
 
 #: Joint limits are imposed this far inside (rad), so that a converged result never has a
 #: negative margin after a solver's constraint tolerance.
@@ -307,8 +314,9 @@ class ReachSettings:
         A range of the joints narrower than the arm's limits, per joint (lower, upper) rad
         (:class:`primopt.reach.joint_range.JointRange`'s ``bounds``: the range the recorded
         people used, for a human model), or None. Every sample is kept inside it (widened to
-        include the start posture) where the target allows; a query not ``ok`` inside it is
-        answered again inside it widened by
+        include the start posture) where the target allows (from :meth:`Reacher.range_start`
+        too when the usual starts miss); a query not ``ok`` inside it is answered again inside
+        it widened by
         :data:`~primopt.reach.joint_range.WIDER_MARGIN_RAD`, then within the arm's limits
         alone (:attr:`ReachResult.limits`).
     gn_tol
@@ -914,8 +922,9 @@ class Reacher:
         target the arm reaches (:meth:`falls_back`), then falls back on the Ipopt path from
         the same starts (:attr:`ReachSettings.fallback`), whose answer is kept when it is
         better by the same rule (``ok``, else the clearance kept or less short of it, else not
-        ``failed``, else the smaller final error).
-        ``solve_ms`` and ``iterations`` count every attempt.
+        ``failed``, else the smaller final error). With a joint range, an answer still not
+        ``ok`` is solved once more from :meth:`range_start` (unless ``warm`` is given), the
+        better kept. ``solve_ms`` and ``iterations`` count every attempt.
         """
         q0 = self.arm.check_posture("q0", q0)
         target = as_vector("target", target, 3)
@@ -953,6 +962,8 @@ class Reacher:
             if _better(other, result):
                 result = replace(other, solver="ipopt (fallback)")
             result.iterations = iterations
+        if result.status != "ok" and warm is None and self.data.joint_range is not None:
+            result = self._from_range_start(result, q0, target, par, m, x0, asked)
         again = {"orientation": orientation, "clearance": clearance, "duration": duration}
         if self.data.joint_range is not None:  # the query solved again by wider stages
             result = self._within_arm_limits(result, q0, target, warm, **again)
@@ -1087,6 +1098,54 @@ class Reacher:
                 result = again
             result.iterations = iterations
         return result
+
+    def _from_range_start(self, result, q0, target, par, m, x0, asked: dict) -> ReachResult:
+        """``result`` (not ``ok`` inside the joint range), or the answer from :meth:`range_start`.
+
+        One attempt of the settings' solver from it when inverse kinematics finds a posture
+        inside the range on the target, the better answer kept (``ok``, else the clearance
+        kept or less short of it, else the smaller final error).
+        """
+        x = self.range_start(q0, target, x0)
+        if x is None:
+            return result
+        other = self._attempt(q0, target, par, m, x, **asked)
+        iterations = result.iterations + other.iterations
+        if _better(other, result, by_status=False):
+            result = other
+        result.iterations = iterations
+        return result
+
+    def range_start(self, q0: np.ndarray, target: np.ndarray, x0: np.ndarray) -> np.ndarray | None:
+        """Weights (K,) near ``x0`` whose end posture is one inside the range on ``target``.
+
+        Inverse kinematics of the hand on ``target`` (3,) m (:func:`primopt.ik.reachable`,
+        damped least squares clamped to a box) inside the end posture's bounds from start
+        ``q0`` (n,) rad (:meth:`ReachData.end_bounds`: the arm's limits and the joint range
+        widened to q0), seeded from the end postures of the movements of ``x0`` (K,) and of
+        the nearest task, q0, the box's middle and :data:`RANGE_IK_SEEDS` random postures in
+        it; its posture q* made the end of ``x0``'s movement by the least change of the
+        weights in the prior's metric (w / v_k, unit without a prior): least squares on the
+        end sample's rows of the primitives. None when no seed's posture reaches the target
+        within ``final_tol_m``.
+        """
+        lower, upper = self.data.end_bounds(q0)
+        ends = [self.postures(q0, x)[-1] for x in (x0, self._nearest(q0, target))]
+        random = np.random.default_rng(0).uniform(lower, upper, (RANGE_IK_SEEDS, self.arm.n))
+        seeds = np.clip(np.vstack([*ends, q0, 0.5 * (lower + upper), random]), lower, upper)
+        ik = reachable(
+            self.arm.model,
+            self.arm.tip_id,
+            target,
+            seeds,
+            tol=self.settings.final_tol_m,
+            bounds=(lower, upper),
+        )
+        if not ik.converged:
+            return None
+        scale = np.ones(self.settings.k) if self.prior is None else self.prior_scale**-0.5
+        step = np.linalg.lstsq(self.data.phi[-1] * scale, ik.q - ends[0], rcond=None)[0]
+        return x0 + scale * step
 
     def detour_starts(
         self,

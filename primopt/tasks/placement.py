@@ -24,14 +24,13 @@ The rules, in units of the reach radius R (HRP-2: R = 0.60 m, the numbers of its
   across (centred when side = 0); ``small``: the 2 x 2 grid at 0.583 R forward, rows -0.133 and
   -0.333 R, columns 0.25 R toward the side and 0.083 R across;
 - the automatic rest posture: :func:`primopt.workspace.automatic_rest_posture`.
-May use: numpy, pinocchio, :mod:`primopt.arm`, :mod:`primopt.workspace`, :mod:`primopt.ik`,
+May use: numpy, :mod:`primopt.arm`, :mod:`primopt.workspace`, :mod:`primopt.ik`,
 :mod:`primopt.tasks.grids`, :mod:`primopt.errors`.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 
 from primopt.arm import BUNDLED, ArmModel
 from primopt.errors import InputError, ModelError
@@ -82,20 +81,18 @@ def unreachable(
     ``box`` (n, 2) rad: the limits narrowed to it (a reach's joint range).
     """
     rng = np.random.default_rng(1)
-    model = arm.model
-    if box is not None:
-        model = pin.Model(arm.model)
-        model.lowerPositionLimit[:] = np.maximum(model.lowerPositionLimit, box[:, 0])
-        model.upperPositionLimit[:] = np.minimum(model.upperPositionLimit, box[:, 1])
-    lo = np.asarray(model.lowerPositionLimit, dtype=float) + margin
-    hi = np.asarray(model.upperPositionLimit, dtype=float) - margin
-    lo = np.where(np.isfinite(arm.lower), lo, -np.pi)
-    hi = np.where(np.isfinite(arm.upper), hi, np.pi)
+    lo = np.where(np.isfinite(arm.lower), arm.lower, -np.pi) + margin
+    hi = np.where(np.isfinite(arm.upper), arm.upper, np.pi) - margin
+    bounds = None
+    if box is not None:  # the limits narrowed to the box (solve_ik's bounds)
+        bounds = (box[:, 0], box[:, 1])
+        lo, hi = np.maximum(lo, box[:, 0] + margin), np.minimum(hi, box[:, 1] - margin)
     seeds = np.vstack([arm.rest_posture, 0.5 * (lo + hi), rng.uniform(lo, hi, (6, arm.n))])
     seeds = np.clip(seeds, lo, hi)
     bad = []
     for i, p in enumerate(np.asarray(points, dtype=float)):
-        if not reachable(model, arm.tip_id, p, seeds, margin, tol=1e-3).converged:
+        found = reachable(arm.model, arm.tip_id, p, seeds, margin, tol=1e-3, bounds=bounds)
+        if not found.converged:
             bad.append(i)
             if first:
                 break
