@@ -134,11 +134,8 @@ def test_recorded_ranges_counts_the_samples_outside(adl001_forward):
     assert ("elbow_flexion" in model["widened"]) == (row["samples_below"] > 0)
 
 
-def test_bench_newpeople_tiny(adl001_forward, tmp_path):
-    from primopt.primitives import extract, save_primitives
-
-    primitives = tmp_path / "p.h5"
-    save_primitives(extract([adl001_forward[0]], k_max=5), primitives)
+def test_bench_newpeople_tiny(three_people, tmp_path):
+    primitives = three_people[1]  # three people's 15 reaches: a prior that refuses few
     bench = load("bench_newpeople")
     # one person (both arms, both limits): each person's model is compiled on its first reach
     rows = bench.bench(primitives, tmp_path / "out", fractions=(0.7,), people=bench.PEOPLE[:1])
