@@ -120,14 +120,14 @@ def test_reachability_inside_a_joint_range_is_that_of_its_box():
     from primopt.tasks.placement import unreachable
 
     rest = ARM.rest_posture
-    box = np.stack([rest - 0.05, rest + 0.05], axis=1)
+    box = (rest - 0.05, rest + 0.05)
     inside = ARM.hand(rest + 0.03)  # pinocchio's FK of a posture inside the box
     far_q = np.clip(rest + 0.8, ARM.lower + 0.1, ARM.upper - 0.1)
     far = ARM.hand(far_q)
     assert np.linalg.norm(far - inside) > 0.1  # the case is real
     points = np.stack([inside, far])
     assert unreachable(ARM, points, 0.0) == []
-    assert unreachable(ARM, points, 0.0, box=box) == [1]
+    assert unreachable(ARM, points, 0.0, bounds=box) == [1]
 
 
 def _fingertip(q: np.ndarray) -> np.ndarray:

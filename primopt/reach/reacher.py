@@ -1061,16 +1061,18 @@ class Reacher:
     def _within_reach(self, result: ReachResult) -> bool:
         """Whether ``result``'s target may be reached: not ``infeasible``, or reached by IK.
 
-        Inverse kinematics inside the joint limits, narrowed to the joint range if any
-        (:func:`unreachable`, the CLI's pre-check): a target out of the arm's reach (or out of
-        the range's: a wider stage answers it) is not tried again.
+        Inverse kinematics inside the joint limits (:func:`unreachable`, the CLI's pre-check),
+        with a joint range inside the end posture's box that the solvers' rows give
+        (:meth:`ReachData.end_bounds`, as :meth:`range_start`'s): a target out of the arm's
+        reach (or out of the range's: a wider stage answers it) is not tried again.
         """
         if result.status != "infeasible":
             return True
-        key = result.target.tobytes()  # a query asks it before its detours and its fallback
+        # a query asks it before its detours and its fallback
+        key = result.target.tobytes() + result.q0.tobytes()
         if self._target_reached is None or self._target_reached[0] != key:
-            box = self.data.joint_range
-            far = unreachable(self.arm, result.target[None, :], 0.0, box=box)
+            box = None if self.data.joint_range is None else self.data.end_bounds(result.q0)
+            far = unreachable(self.arm, result.target[None, :], 0.0, bounds=box)
             self._target_reached = (key, not far)
         return self._target_reached[1]
 

@@ -72,21 +72,20 @@ def unreachable(
     margin: float = TARGET_MARGIN,
     *,
     first: bool = False,
-    box: np.ndarray | None = None,
+    bounds: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> list[int]:
     """Indices of ``points`` (P, 3) m that no posture inside the limits (with ``margin``) reaches.
 
     Each point is tried by inverse kinematics from the rest posture, mid-range and a few
     deterministic random postures; tolerance 1 mm. ``first``: stop at the first one.
-    ``box`` (n, 2) rad: the limits narrowed to it (a reach's joint range).
+    ``bounds`` (lower (n,), upper (n,)) rad: the limits narrowed to that box (as
+    :func:`primopt.ik.solve_ik`'s; a reach's joint range).
     """
     rng = np.random.default_rng(1)
     lo = np.where(np.isfinite(arm.lower), arm.lower, -np.pi) + margin
     hi = np.where(np.isfinite(arm.upper), arm.upper, np.pi) - margin
-    bounds = None
-    if box is not None:  # the limits narrowed to the box (solve_ik's bounds)
-        bounds = (box[:, 0], box[:, 1])
-        lo, hi = np.maximum(lo, box[:, 0] + margin), np.minimum(hi, box[:, 1] - margin)
+    if bounds is not None:  # the seeds inside the box too
+        lo, hi = np.maximum(lo, bounds[0] + margin), np.minimum(hi, bounds[1] - margin)
     seeds = np.vstack([arm.rest_posture, 0.5 * (lo + hi), rng.uniform(lo, hi, (6, arm.n))])
     seeds = np.clip(seeds, lo, hi)
     bad = []
