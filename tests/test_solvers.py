@@ -225,6 +225,74 @@ def test_steps_out_of_reach_of_every_row_skip_the_row_checks_with_the_same_answe
     assert fast[0].x[0] == pytest.approx(1.5, abs=1e-8)  # the binding row was pressed
 
 
+class Sphere(ResidualProblem):
+    """min |x|^2 on the sphere |x - p| = R: x* = p (1 - R / |p|), multiplier (|p| - R) / R."""
+
+    def __init__(self, p, radius, rows=None, lower=None, upper=None):
+        self.p, self.radius, self.size = p, radius, len(p)
+        self.loss, self.block_weights, self.equalities = "squared", np.ones(len(p) // 2), 1
+        self.rows = np.eye(self.size) if rows is None else rows
+        self.lower = np.full(len(self.rows), -100.0) if lower is None else lower
+        self.upper = np.full(len(self.rows), 100.0) if upper is None else upper
+
+    def residuals(self, x):
+        return x.reshape(-1, 2), np.array([(x - self.p) @ (x - self.p) - self.radius**2])
+
+    def jacobians(self, x):
+        res, c = self.residuals(x)
+        return res, np.eye(self.size).reshape(-1, 2, self.size), c, 2.0 * (x - self.p)[None, :]
+
+
+def test_the_equations_curvature_ends_the_slide_along_a_curved_equation():
+    """A large multiplier on a curved equation (about 13 here) and Gauss-Newton's Hessian,
+    which leaves its curvature out, slide along it at a linear rate; the secant estimate of
+    that curvature (``secant``) reaches the closed-form optimum tighter in fewer iterations."""
+    p = np.array([9.0, -6.0, 7.5, 4.5])
+    problem = Sphere(p, 1.0)
+    ref = p * (1.0 - 1.0 / np.linalg.norm(p))
+    x0 = 0.1 * p - np.array([0.0, 0.0, 0.0, 1.0])
+    runs = {
+        on: GaussNewton(GaussNewtonOptions(tol=1e-12, secant=on)).solve(problem, x0)
+        for on in (False, True)
+    }
+    assert all(out.status == "converged" for out in runs.values())
+    assert 2 * runs[True].iterations < runs[False].iterations
+    np.testing.assert_allclose(runs[True].x, ref, atol=1e-7)
+    assert np.abs(runs[True].x - ref).max() < np.abs(runs[False].x - ref).max()
+
+
+def test_a_start_outside_the_rows_enters_them_by_the_models_step():
+    """A start outside its rows moves in by the model's QP step there (objective and
+    equation linearised), not the least move: on the sphere problem with a row x_0 >= 2
+    the entry lands nearer the optimum than the least move does, and the solve ends on
+    the optimum inside the row (SLSQP's)."""
+    p = np.array([6.0, -4.0, 5.0, 3.0])
+    rows = np.vstack([np.eye(4), [1.0, 0.0, 0.0, 0.0]])
+    lower, upper = np.r_[np.full(4, -100.0), 5.5], np.r_[np.full(4, 100.0), np.inf]
+    problem = Sphere(p, 1.0, rows, lower, upper)
+    x0 = np.array([0.0, 0.0, 0.0, 0.0])
+    out = GaussNewton(GaussNewtonOptions(tol=1e-12)).solve(problem, x0, trace=True)
+    assert out.status == "converged"
+
+    def f(x):
+        return x @ x
+
+    sphere = {"type": "eq", "fun": lambda x: problem.residuals(x)[1]}
+    row = {"type": "ineq", "fun": lambda x: x[0] - 5.5}
+    ref = minimize(
+        f,
+        np.array([5.5, -3.0, 4.0, 2.0]),
+        constraints=[sphere, row],
+        method="SLSQP",
+        options={"ftol": 1e-14, "maxiter": 500},
+    ).x
+    np.testing.assert_allclose(out.x, ref, atol=1e-6)
+    least = x0.copy()
+    least[0] = 5.5  # the least move inside the row
+    first = out.trace[0]
+    assert first.constraint < np.abs(problem.residuals(least)[1]).max()
+
+
 def test_rows_that_admit_no_point_are_reported():
     rng = np.random.default_rng(4)
     a, b = random_problem(rng, k=3)

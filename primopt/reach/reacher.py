@@ -758,8 +758,13 @@ class Reacher:
         s = self.settings
         points = ReachKinematics(self.arm, self.primitives.samples)
         model = ReachModel(self.arm, data.phi, data.block_weights, self.objective)
-        # a step may overshoot a limit row by half of the _INSIDE margin (then it is shortened)
-        options = GaussNewtonOptions(max_iter=s.max_iter, tol=s.gn_tol, overshoot=0.5 * _INSIDE)
+        # a step may overshoot a limit row by half of the _INSIDE margin (then it is shortened);
+        # the equations' secant curvature with a prior only: without one the objective is flat
+        # along some weights and the secant's estimate slowed GN down there and stopped it
+        # short of Ipopt's optimum (docs/benchmarks.md)
+        options = GaussNewtonOptions(
+            max_iter=s.max_iter, tol=s.gn_tol, overshoot=0.5 * _INSIDE, secant=s.prior != "none"
+        )
         self.gauss_newton = GaussNewton(options)
         self.gauss_newton.prepare(s.k, self.limit_row_count, data.equalities)
         return replace(data, points=points, model=model)

@@ -95,6 +95,7 @@ class GaussNewtonOptions:
     row_tol: float = 1e-10
     overshoot: float = 5e-8
     full_from: float = 1e-2
+    secant: bool = __import__("os").environ.get("SEC", "1") == "1"
 
 
 @dataclass(frozen=True)
@@ -183,6 +184,31 @@ class _Damping:
         """An accepted step of ``ratio`` actual to predicted decrease: damp less."""
         self.mu *= max(1.0 / 3.0, 1.0 - (2.0 * ratio - 1.0) ** 3)
         self.nu = 2.0
+
+
+class _Secant:
+    """A quasi-Newton estimate (K, K) of the equations' curvature ``sum_i lambda_i d2 c_i``.
+
+    Gauss-Newton's Hessian leaves that term of the Lagrangian's out; where the multipliers
+    are large (rows pushing the path against its target) its steps slide along the curved
+    equations at a linear rate. Each accepted step s updates the estimate by BFGS on the
+    secant ``y = (C(x + s) - C(x))' lambda`` (the structured secant of Dennis, Gay and
+    Welsch), skipped where ``s' y`` is not positive: it stays positive semidefinite.
+    """
+
+    def __init__(self, k: int) -> None:
+        self.m = np.zeros((k, k))
+
+    def update(self, s: np.ndarray, y: np.ndarray) -> None:
+        """BFGS on the step s (K,) and the change y (K,) of the equations' gradient term."""
+        sy = float(s @ y)
+        if not sy > 1e-10 * _norm(s) * _norm(y):
+            return
+        ms = self.m @ s
+        sms = float(s @ ms)
+        if sms > 0.0:
+            self.m -= np.outer(ms, ms) / sms
+        self.m += np.outer(y, y) / sy
 
 
 class GaussNewton:
@@ -302,20 +328,21 @@ class _Run:
         x = np.array(x, dtype=float)
         ax = self.rows @ x
         if np.any(ax < self.lower - o.row_tol) or np.any(ax > self.upper + o.row_tol):
-            slack = (self.lower - ax, self.upper - ax)
-            d = self.qp.daqp(np.eye(self.k), np.zeros(self.k), slack, None, None)
+            d = self._enter(x, (self.lower - ax, self.upper - ax))
             if d is None:
                 return self.result(x, "limits_infeasible", 0)
-            x = x + d[0]
+            x = x + d
         cost, c, hess, grad, cjac, full_hess = self.model(x)
         rho, status, it, restorations, calm = 0.0, "max_iter", 0, 0, 0
         damping = _Damping(1e-8, floor=1e-12)
         max_iter, tol = max_iter or o.max_iter, o.tol
         full = False  # the steps use the loss's full curvature (Model.full_hess)
+        curve = _Secant(self.k) if self.exact and o.secant else None
         while it < max_iter:
             it += 1
             mu = damping.mu
-            qp_hess = damping.damped(full_hess if full else hess, self.eye)
+            base = full_hess if full else hess
+            qp_hess = damping.damped(base if curve is None else base + curve.m, self.eye)
             step = self._step(qp_hess, grad, cjac, c, x) if mu <= 1e6 else None
             if step is None:
                 # the linearised equations cannot be met inside the rows, or only by steps
@@ -332,6 +359,7 @@ class _Run:
                     break
                 cost, c, hess, grad, cjac, full_hess = self.model(x)
                 damping, full = _Damping(1e-8, floor=1e-12), False
+                curve = _Secant(self.k) if curve is not None else None
                 continue
             d, lam = step
             if not self.exact:
@@ -390,9 +418,30 @@ class _Run:
                 self._room -= (1.0 + 1e-9) * length + self._room_slack
                 self._room_at = trial
             x = trial
+            before = cjac
             cost, c, hess, grad, cjac, full_hess = self.model(x)
             full = full and full_hess is not None
+            if curve is not None:
+                curve.update(d, (cjac - before).T @ lam)
         return self.result(x, status, it)
+
+    def _enter(self, x: np.ndarray, slack) -> np.ndarray | None:
+        """A step d (K,) from a start x outside the rows to inside them; None if none is.
+
+        The model's QP step at x (its objective and equations linearised) inside the rows:
+        the least step in the identity metric can land far up the objective's valley (a
+        round of new rows whose start misses them); else the model's step without the
+        equations; else the least step.
+        """
+        cost, c, hess, grad, cjac, _ = self.model(x)
+        qp_hess = _Damping(1e-8).damped(hess, self.eye)
+        tries = [(qp_hess, grad, cjac, -c)] if self.exact else []
+        tries += [(qp_hess, grad, None, None), (self.eye, np.zeros(self.k), None, None)]
+        for h, g, ceq, beq in tries:
+            d = self.qp.daqp(h, g, slack, ceq, beq)
+            if d is not None:
+                return d[0]
+        return None
 
     def _restore(self, x, budget: int, it: int) -> tuple[np.ndarray, bool, int]:
         """Minimise |c|^2 inside the rows (Levenberg-Marquardt): the closest point.
