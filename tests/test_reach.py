@@ -464,6 +464,58 @@ def test_ipopt_rounds_add_the_limit_rows_the_first_working_set_left_out(source, 
     assert pressed >= 3  # the queries did press against the limits
 
 
+def test_an_infeasible_ipopt_round_is_the_last(source, monkeypatch):
+    """A working set Ipopt finds infeasible ends the rounds: all the rows would be, too."""
+    import primopt.reach.ipopt as reach_ipopt
+
+    _, db, p = source
+    reacher = Reacher(ARM, p, ReachSettings(k=15, solver="ipopt"))
+    outcomes, solve = [], reacher._nlp.solve
+
+    def spied(*args, **kwargs):
+        outcomes.append(solve(*args, **kwargs))
+        return outcomes[-1]
+
+    monkeypatch.setattr(reacher._nlp, "solve", spied)
+    for target in ([2.0, 0.0, 0.0], [0.0, 0.0, 0.0]):  # beyond the arm, and its shoulder
+        monkeypatch.setattr(reach_ipopt, "SCREEN_RAD", -np.inf)  # no row in the first round
+        few = reacher.solve(db.q0[0], target)
+        # every bounded row: no duration, so the spline's velocity rows are unbounded
+        bounded = reacher.limit_row_count - reacher.data.path.velocity_rows
+        # the round that found its rows infeasible was the last, before the one with all
+        assert outcomes[-1].status == reach_ipopt.INFEASIBLE
+        assert outcomes[-1].rounds < reach_ipopt.ROUNDS and outcomes[-1].rows < bounded
+        monkeypatch.setattr(reach_ipopt, "SCREEN_RAD", np.inf)  # every row from the start
+        every = reacher.solve(db.q0[0], target)
+        assert outcomes[-1].rounds == 1 and outcomes[-1].rows == bounded
+        assert few.status == every.status == "infeasible", (few.solver_status, every.solver_status)
+        assert every.solver_status in IPOPT_UNREACHABLE
+
+
+def test_ipopt_stops_a_round_whose_iterate_stalled():
+    """The iteration callback asks Ipopt to stop after STALL_ITERS steps that move nothing."""
+    from primopt.reach.ipopt import STALL_ITERS, STALL_STEP, _StallWatch
+
+    watch = _StallWatch("stall_test", 2, 1, 1)
+
+    def told(x) -> bool:
+        return bool(watch(x, 0.0, 0.0, [0.0, 0.0], 0.0, 0.0))
+
+    x = np.array([3.0, -1.0])
+    assert not any(told(x + [0.01 * i, 0.0]) for i in range(5))  # moving
+    last = x + [0.04, 0.0]  # the last iterate; then steps of 0.9 STALL_STEP |x| (|x| about 3)
+    tiny = np.array([0.0, 0.9 * STALL_STEP * 3.0])
+    assert not any(told(last + tiny * (i % 2)) for i in range(1, STALL_ITERS))
+    assert not watch.stalled  # STALL_ITERS - 1 still steps: not yet
+    assert told(last + tiny * (STALL_ITERS % 2)) and watch.stalled
+    watch.reset()  # a new solve: its first iterate has no step
+    assert not watch.stalled and not told(last)
+    assert not any(told(last) for _ in range(1, STALL_ITERS))
+    moved = last + 1.2 * tiny / 0.9  # a step of 1.2 STALL_STEP |x|: the count starts anew
+    assert not any(told(moved) for _ in range(STALL_ITERS))
+    assert told(moved) and watch.stalled
+
+
 @pytest.mark.parametrize("objective", ["paper", "squared"])
 @pytest.mark.parametrize("prior", ["task", "none"])
 def test_gn_derivatives_match_finite_differences(source, objective, prior):

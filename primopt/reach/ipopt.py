@@ -29,7 +29,15 @@ it is:
   solves again from the warm start (from the first round's solution, outside the limits,
   its restoration phase could fail); the last of ``ROUNDS`` rounds has every row. The answer meets
   every row; it is a KKT point of the NLP with the working rows whose other rows are
-  inactive, so a KKT point of the whole NLP (the other multipliers zero).
+  inactive, so a KKT point of the whole NLP (the other multipliers zero). A round that
+  Ipopt ends infeasible (:data:`INFEASIBLE`: its restoration phase converged to a stationary
+  point of the infeasibility) is the last: its working rows are some of the rows, and the
+  NLP with all of them has fewer points that meet them, none if its rows have none.
+- **A stalled round stops** (:data:`STALLED`, :class:`_StallWatch`): an iterate that moves
+  less than :data:`STALL_STEP` in :data:`STALL_ITERS` iterations in a row is where Ipopt
+  would stay until its iteration limit (seen on targets outside a joint range: the
+  fraction-to-the-boundary rule cuts every step to ~1e-12 of its direction while the
+  multipliers grow without bound, hundreds of iterations that change nothing).
 - **No second-order corrections** (``max_soc`` 0): with them Ipopt wandered for tens of
   iterations along corrections that traded path error for terminal error (measured in
   docs/reach.md).
@@ -68,6 +76,14 @@ SLOTS = (4, 32, 128)
 ROUNDS = 3
 #: Ipopt's convergence tolerance (its ``tol``).
 TOL = 1e-10
+#: Ipopt's status of a local infeasibility: a round that ends so is the last one.
+INFEASIBLE = "Infeasible_Problem_Detected"
+#: A round is stopped when its iterate moves less than this (relative to its largest weight)
+STALL_STEP = 1e-6
+#: in this many Ipopt iterations in a row (:class:`_StallWatch`).
+STALL_ITERS = 50
+#: The status of a round so stopped (``failed``, as Ipopt's iteration limit).
+STALLED = "Stalled"
 
 
 @dataclass(frozen=True)
@@ -187,6 +203,7 @@ class ReachNLP:
         self.compiled: list[str] = []
         self._solvers = {}
         self._building: dict[int, tuple[str, str, dict]] = {}  # size: (key, name, options)
+        self._watches: dict[int, _StallWatch] = {}  # size: its solver's iteration callback
         for size in self._sizes:
             rows = ca.MX.sym("rows", size, k)  # the working rows, a parameter
             p_all = ca.vertcat(par, ca.vec(rows))
@@ -200,11 +217,14 @@ class ReachNLP:
             )
             nlp = {"x": x, "p": p_all, "f": cost, "g": ca.vertcat(rows @ x, *terminal)}
             name = f"reach_{size}"
-            self._solvers[size], library, key = _solver(name, nlp, hess_lag, opts, compile)
+            watch = _StallWatch(f"{name}_stall", k, nlp["g"].numel(), p_all.numel())
+            self._watches[size] = watch
+            watched = {**opts, "iteration_callback": watch}
+            self._solvers[size], library, key = _solver(name, nlp, hess_lag, watched, compile)
             if library is not None:
                 self.compiled.append(library)
             elif key is not None:
-                self._building[size] = (key, name, opts)
+                self._building[size] = (key, name, watched)
 
     def _load_built(self) -> None:
         """Solve with the compiled NLP of each working-set size whose library is built now."""
@@ -261,7 +281,8 @@ class ReachNLP:
             lbg, ubg = np.full(size, -np.inf), np.full(size, np.inf)
             slots[: len(working)] = rows[working]
             lbg[: len(working)], ubg[: len(working)] = lower[working], upper[working]
-            solver = self._solvers[size]
+            solver, watch = self._solvers[size], self._watches[size]
+            watch.reset()
             sol = solver(
                 x0=x0,
                 p=np.concatenate([par, slots.reshape(-1, order="F")]),
@@ -269,15 +290,15 @@ class ReachNLP:
                 ubg=np.concatenate([ubg, end_upper]),
             )
             stats = solver.stats()
+            status = STALLED if watch.stalled else str(stats["return_status"])
             x = np.array(sol["x"]).ravel()
             iterations += int(stats["iter_count"])
-            if len(working) == len(rows):
+            if len(working) == len(rows) or status == INFEASIBLE:
                 break
             missing = np.setdiff1d(self._near(rows, lower, upper, x, MARGIN_RAD), working)
             if len(missing) == 0:
                 break
             working = np.union1d(working, missing)
-        status = str(stats["return_status"])
         return IpoptOutcome(x, status, iterations, rounds, len(working))
 
     @staticmethod
@@ -287,6 +308,52 @@ class ReachNLP:
         """Indices of the rows within ``margin`` (rad) of a bound at x (or past it)."""
         value = rows @ x
         return np.flatnonzero((value - lower < margin) | (upper - value < margin))
+
+
+class _StallWatch(ca.Callback):
+    """Ipopt's iteration callback of one solver: it stops a solve whose iterate stalled.
+
+    Called with the iterate (:func:`casadi.nlpsol_out`: x (K,), f, g, the multipliers) after
+    every iteration; it asks Ipopt to stop (``stalled`` then True) once x has moved less than
+    :data:`STALL_STEP` (relative to its largest weight, at least 1) in each of the last
+    :data:`STALL_ITERS` iterations. ``n_x``, ``n_g``, ``n_p``: its solver's sizes of x, g, p.
+    """
+
+    def __init__(self, name: str, n_x: int, n_g: int, n_p: int) -> None:
+        ca.Callback.__init__(self)
+        self._sizes = {"x": n_x, "f": 1, "g": n_g, "lam_x": n_x, "lam_g": n_g, "lam_p": n_p}
+        self.reset()
+        self.construct(name, {})
+
+    def reset(self) -> None:
+        """Forget the iterates before: called before each solve."""
+        self._last: np.ndarray | None = None
+        self._still, self.stalled = 0, False
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "stop"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return ca.Sparsity.dense(self._sizes[ca.nlpsol_out(i)], 1)
+
+    def eval(self, arg: list) -> list[int]:
+        x = np.array(arg[0]).ravel()
+        if self._last is not None:
+            step = np.max(np.abs(x - self._last), initial=0.0)
+            still = step <= STALL_STEP * max(1.0, np.max(np.abs(x), initial=0.0))
+            self._still = self._still + 1 if still else 0
+        self._last = x
+        self.stalled = self._still >= STALL_ITERS
+        return [int(self.stalled)]
 
 
 def _terminal_hessian(arm: ArmModel, q_end: ca.MX, phi_end: np.ndarray, lam_c: ca.MX) -> ca.MX:
