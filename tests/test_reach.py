@@ -464,34 +464,6 @@ def test_ipopt_rounds_add_the_limit_rows_the_first_working_set_left_out(source, 
     assert pressed >= 3  # the queries did press against the limits
 
 
-def test_an_infeasible_ipopt_round_is_the_last(source, monkeypatch):
-    """A working set Ipopt finds infeasible ends the rounds: all the rows would be, too."""
-    import primopt.reach.ipopt as reach_ipopt
-
-    _, db, p = source
-    reacher = Reacher(ARM, p, ReachSettings(k=15, solver="ipopt"))
-    outcomes, solve = [], reacher._nlp.solve
-
-    def spied(*args, **kwargs):
-        outcomes.append(solve(*args, **kwargs))
-        return outcomes[-1]
-
-    monkeypatch.setattr(reacher._nlp, "solve", spied)
-    for target in ([2.0, 0.0, 0.0], [0.0, 0.0, 0.0]):  # beyond the arm, and its shoulder
-        monkeypatch.setattr(reach_ipopt, "SCREEN_RAD", -np.inf)  # no row in the first round
-        few = reacher.solve(db.q0[0], target)
-        # every bounded row: no duration, so the spline's velocity rows are unbounded
-        bounded = reacher.limit_row_count - reacher.data.path.velocity_rows
-        # the round that found its rows infeasible was the last, before the one with all
-        assert outcomes[-1].status == reach_ipopt.INFEASIBLE
-        assert outcomes[-1].rounds < reach_ipopt.ROUNDS and outcomes[-1].rows < bounded
-        monkeypatch.setattr(reach_ipopt, "SCREEN_RAD", np.inf)  # every row from the start
-        every = reacher.solve(db.q0[0], target)
-        assert outcomes[-1].rounds == 1 and outcomes[-1].rows == bounded
-        assert few.status == every.status == "infeasible", (few.solver_status, every.solver_status)
-        assert every.solver_status in IPOPT_UNREACHABLE
-
-
 def test_ipopt_stops_a_round_whose_iterate_stalled():
     """The iteration callback asks Ipopt to stop after STALL_ITERS steps that move nothing."""
     from primopt.reach.ipopt import STALL_ITERS, STALL_STEP, _StallWatch

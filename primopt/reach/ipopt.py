@@ -29,10 +29,7 @@ it is:
   solves again from the warm start (from the first round's solution, outside the limits,
   its restoration phase could fail); the last of ``ROUNDS`` rounds has every row. The answer meets
   every row; it is a KKT point of the NLP with the working rows whose other rows are
-  inactive, so a KKT point of the whole NLP (the other multipliers zero). A round that
-  Ipopt ends infeasible (:data:`INFEASIBLE`: its restoration phase converged to a stationary
-  point of the infeasibility) is the last: its working rows are some of the rows, and the
-  NLP with all of them has fewer points that meet them, none if its rows have none.
+  inactive, so a KKT point of the whole NLP (the other multipliers zero).
 - **A stalled round stops** (:data:`STALLED`, :class:`_StallWatch`): an iterate that moves
   less than :data:`STALL_STEP` in :data:`STALL_ITERS` iterations in a row is where Ipopt
   would stay until its iteration limit (seen on targets outside a joint range: the
@@ -76,8 +73,6 @@ SLOTS = (4, 32, 128)
 ROUNDS = 3
 #: Ipopt's convergence tolerance (its ``tol``).
 TOL = 1e-10
-#: Ipopt's status of a local infeasibility: a round that ends so is the last one.
-INFEASIBLE = "Infeasible_Problem_Detected"
 #: A round is stopped when its iterate moves less than this (relative to its largest weight)
 STALL_STEP = 1e-6
 #: in this many Ipopt iterations in a row (:class:`_StallWatch`).
@@ -293,7 +288,7 @@ class ReachNLP:
             status = STALLED if watch.stalled else str(stats["return_status"])
             x = np.array(sol["x"]).ravel()
             iterations += int(stats["iter_count"])
-            if len(working) == len(rows) or status == INFEASIBLE:
+            if len(working) == len(rows):
                 break
             missing = np.setdiff1d(self._near(rows, lower, upper, x, MARGIN_RAD), working)
             if len(missing) == 0:

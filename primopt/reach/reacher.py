@@ -154,7 +154,7 @@ from primopt.reach.clearance import ROUNDS as CLEARANCE_ROUNDS
 from primopt.reach.defaults import PRIOR_WEIGHTS
 from primopt.reach.floor import ROUNDS as FLOOR_ROUNDS
 from primopt.reach.floor import RatioFloor
-from primopt.reach.ipopt import INFEASIBLE, ReachNLP
+from primopt.reach.ipopt import ReachNLP
 from primopt.reach.joint_range import WIDER_MARGIN_RAD, JointRange
 from primopt.reach.kinematics import ReachKinematics, ReachModel
 from primopt.reach.likeness import LikenessRanges, report
@@ -1410,7 +1410,7 @@ class Reacher:
         rows = joined_rows(self.data.path_rows(q0, duration), extra)
         out = nlp.solve(par, x0, *rows, **pose, duration=duration)
         converged = out.status in CONVERGED_STATUSES
-        unreachable = out.status in (INFEASIBLE, "Restoration_Failed")
+        unreachable = out.status in ("Infeasible_Problem_Detected", "Restoration_Failed")
         q, hand, ref = (np.array(a) for a in self._trajectory(out.x, par))
         paths = (q, hand, ref)
         return self._result(
