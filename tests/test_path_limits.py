@@ -127,14 +127,14 @@ def hrp2(small_grid):
 @pytest.mark.slow
 @pytest.mark.parametrize("solver", ["gn", "ipopt"])
 def test_position_rows_keep_the_spline_inside_the_limits_between_samples(hrp2, solver):
-    """A start on a joint limit: without the rows the spline crosses it between samples."""
+    """A start on a joint limit: without the rows the spline crosses it between samples.
+
+    The query: the first of test_reach's pressing queries (a start put on a joint's lower
+    limit) whose answer without the rows crosses a limit between samples (the sixth for both
+    solvers when this was written; GN's curvature term moved that one's answer without the
+    rows off the limit, and the second crosses by 0.2 mrad)."""
     arm, (db, p) = ArmModel.bundled(), hrp2
     rng = np.random.default_rng(3)
-    for _ in range(6):  # the sixth of these queries (test_reach's pressing queries)
-        k, h = int(rng.integers(len(db.q0))), int(rng.integers(arm.n))
-        target = db.target[k] + rng.uniform(-0.05, 0.05, 3)
-    q0 = db.q0[k].copy()
-    q0[h] = arm.lower[h]
     reacher = Reacher(arm, p, ReachSettings(k=8, solver=solver, ipopt_compile=False))
     bare = copy.copy(reacher)
     bare.data = replace(reacher.data, path=None)  # the sample rows alone
@@ -144,12 +144,18 @@ def test_position_rows_keep_the_spline_inside_the_limits_between_samples(hrp2, s
         return float(max(np.max(arm.lower - peaks["min"]), np.max(peaks["max"] - arm.upper)))
 
     slow = 5.0  # s: a duration the velocity limits do not bind
-    without, within = (
-        bare.solve(q0, target, duration=slow),
-        reacher.solve(q0, target, duration=slow),
-    )
-    assert without.status == within.status == "ok"
-    assert crossing(without) > POSITION_ATOL  # export would repair its spline
+    for _ in range(12):
+        k, h = int(rng.integers(len(db.q0))), int(rng.integers(arm.n))
+        target = db.target[k] + rng.uniform(-0.05, 0.05, 3)
+        q0 = db.q0[k].copy()
+        q0[h] = arm.lower[h]
+        without = bare.solve(q0, target, duration=slow)
+        if without.status == "ok" and crossing(without) > POSITION_ATOL:
+            break  # export would repair its spline
+    else:
+        pytest.fail("none of the queries crosses a limit between samples without the rows")
+    within = reacher.solve(q0, target, duration=slow)
+    assert within.status == "ok"
     assert without.path_limits["path_repaired_joints"]
     assert crossing(within) <= POSITION_ATOL
     assert within.path_limits["path_repaired_joints"] == []
