@@ -11,8 +11,12 @@ accepted step decreases the merit by less than ``full_from`` of the objective, t
 the distances' own curvature (:attr:`~primopt.solvers.problem.Model.full_hess`) until one is
 rejected. The step is accepted on the ratio of actual to
 predicted decrease of the merit ``f + rho |c|`` (with a second-order correction of c against
-the Maratos effect) and ``mu`` (Levenberg damping, Nielsen's update) adapts to it. The rows
-are linear, so every iterate stays inside them (a start outside is first projected); a step
+the Maratos effect) and ``mu`` (Levenberg damping, Nielsen's update) adapts to it. The QP's
+Hessian also holds a secant estimate of the equations' curvature ``sum_i lambda_i d2 c_i``
+(BFGS on the change of the equations' gradients along each accepted step, the structured
+secant of Dennis, Gay and Welsch), the part of the Lagrangian's Hessian Gauss-Newton leaves
+out. The rows are linear, so every iterate stays inside them (a start outside first takes
+the model's QP step into them); a step
 shorter than the distance from the iterate to the nearest row bound is the equations' KKT
 step alone, with no row to check (that distance is carried across accepted steps). Once
 the objective is stationary the remaining equation error is removed by Newton steps on c
@@ -85,6 +89,11 @@ class GaussNewtonOptions:
         use the loss's full curvature (:attr:`Model.full_hess`) instead of the reweighting's
         (a majoriser: linear convergence near a solution); a rejected full step goes back to
         the reweighting's. 0: never.
+    secant
+        Whether the QP's Hessian also holds a secant (BFGS) estimate of the equations'
+        curvature ``sum_i lambda_i d2 c_i`` (:class:`_Secant`), which Gauss-Newton's leaves
+        out: without it the steps slide along curved equations with large multipliers at a
+        linear rate.
     """
 
     max_iter: int = 500
@@ -95,7 +104,7 @@ class GaussNewtonOptions:
     row_tol: float = 1e-10
     overshoot: float = 5e-8
     full_from: float = 1e-2
-    secant: bool = __import__("os").environ.get("SEC", "1") == "1"
+    secant: bool = True
 
 
 @dataclass(frozen=True)
