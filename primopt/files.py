@@ -41,7 +41,7 @@ if TYPE_CHECKING:
 
 #: Kinds of primopt files.
 KINDS = ("database", "primitives", "reach")
-#: The keys every reach result has (:meth:`primopt.reach.reacher.ReachResult.to_dict`).
+#: The keys every reach result has (:meth:`primopt.reach.result.ReachResult.to_dict`).
 REACH_KEYS = ("q", "hand", "reference")
 
 #: Reach results in memory: one result (a dict or an object with ``to_dict``) or a list.
@@ -97,7 +97,7 @@ def read_reach_results(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
     """The reach results of a JSON file: one object, a list of objects or JSON lines.
 
     Raises DatabaseError if the file is missing or holds no reach result (the keys q, hand
-    and reference of :meth:`primopt.reach.reacher.ReachResult.to_dict`).
+    and reference of :meth:`primopt.reach.result.ReachResult.to_dict`).
     """
     path = Path(path)
     try:

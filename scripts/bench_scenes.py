@@ -54,7 +54,7 @@ dropped), ``ok_of_reachable`` and ``ok_reachable_share``; ``--reachable-cache FI
 the verdicts by "task:scene" (for the same tasks and scenes: with ``--scene-primitives`` the
 scenes are made around the free answers of those primitives, so that primitives of a bigger
 database answer the same scenes). ``--detour-starts N`` the reach's
-:attr:`primopt.reach.reacher.ReachSettings.detour_starts` (0: none).
+:attr:`primopt.reach.settings.ReachSettings.detour_starts` (0: none).
 
     OPENBLAS_NUM_THREADS=1 python scripts/bench_scenes.py \
         --database out/robots/hrp2.h5 --primitives out/robots/hrp2_p.h5 --k 15 \

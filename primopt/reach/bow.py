@@ -10,13 +10,13 @@ distance D (m) from the path's start to its end, by least squares on logarithms:
 Outside the fitted distances it holds the value at the nearest one (as the duration model,
 :mod:`primopt.durations`). The human-like reach's reference takes the share of the prior
 movement's bow that gives it the ratio r(D) of its own distance
-(:attr:`primopt.reach.reacher.ReachSettings.reference_ratio`,
+(:attr:`primopt.reach.settings.ReachSettings.reference_ratio`,
 :meth:`primopt.reach.objective.ReachObjective.matched_share`).
 
 Fitted at a ``quantile`` q (%), the same trend is moved to the q-th percentile of the paths'
 residuals of log(r - 1): ``c exp(e_q) D^b``, the ratio that q % of the paths bow less than
 at their distance. The 10 % trend is the floor of the human-like reach's answers
-(:attr:`primopt.reach.reacher.ReachSettings.path_ratio_floor`).
+(:attr:`primopt.reach.settings.ReachSettings.path_ratio_floor`).
 
 May use: casadi, numpy, :mod:`primopt.database` (its type), :mod:`primopt.errors`,
 :mod:`primopt.metrics`, :mod:`primopt.reach.joint_range` (the source databases' paths).

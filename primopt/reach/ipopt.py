@@ -108,7 +108,7 @@ class ReachNLP:
         The objective's terms (:class:`primopt.reach.objective.ReachObjective`, its NLP
         form): its kind, eps and the prior's w / v_k (K,) (None without a prior).
     exact_target
-        As :class:`primopt.reach.reacher.ReachSettings`.
+        As :class:`primopt.reach.settings.ReachSettings`.
     n_rows
         Number of limit rows of a query (their data come with each solve).
     max_iter

@@ -9,7 +9,7 @@ rows on the weights, beside the arm's limits) where the target allows (also from
 ending on the target inside it, :meth:`primopt.reach.reacher.Reacher.range_start`); a query it
 cannot answer ``ok`` inside it, it answers inside the range widened by :data:`WIDER_MARGIN_RAD`
 more, and failing that within the arm's limits alone
-(:attr:`primopt.reach.reacher.ReachSettings.joint_range`).
+(:attr:`primopt.reach.settings.ReachSettings.joint_range`).
 
 May use: numpy, :mod:`primopt.errors`, :mod:`primopt.database`.
 """

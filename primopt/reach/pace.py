@@ -5,7 +5,7 @@ spread along the minimum-jerk profile: far from the recorded targets the two tim
 and their sum peaks early or late (``docs/benchmarks.md``). A :class:`Pace` is the median,
 over recorded hand paths, of the fraction of the path's length covered at each normalised
 sample: the reference is re-timed along its own arc length to it
-(:attr:`primopt.reach.reacher.ReachSettings.reference_timing`,
+(:attr:`primopt.reach.settings.ReachSettings.reference_timing`,
 :attr:`primopt.reach.objective.ReachObjective.timing`).
 
 May use: numpy, :mod:`primopt.database` (its type), :mod:`primopt.errors`,

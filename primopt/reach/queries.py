@@ -5,7 +5,7 @@ orientation of the hand, ``"orientation": [w, x, y, z]`` or ``"approach": [x, y,
 ``"orientation_tolerance_deg"`` (:mod:`primopt.handpose`), and obstacles with a
 clearance, ``"obstacles"`` (a scene file or its object), ``"clearance"``, ``"self_collision"``,
 ``"srdf"`` (:mod:`primopt.reach.clearance`); its answer is the result's
-JSON (:meth:`primopt.reach.reacher.ReachResult.to_dict` plus ``duration`` and ``duration_s``
+JSON (:meth:`primopt.reach.result.ReachResult.to_dict` plus ``duration`` and ``duration_s``
 (the same seconds), ``duration_source``, ``model`` and ``index``; a task without a duration
 gets the primitives' duration model's, :func:`primopt.durations.reach_duration`)
 or ``{"index", "status": "error", "error"}`` for a bad task (wrong shape or value, a target

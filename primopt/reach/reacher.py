@@ -107,6 +107,10 @@ a human model the recorded people's 10 % at the reach's distance): an ``ok`` ans
 path is shorter than it is solved again from itself with the floor's row linearised at it,
 in rounds, and the last ``ok`` answer kept.
 
+A reacher is built with :class:`ReachSettings` (:mod:`primopt.reach.settings`) and answers
+with :class:`ReachResult` (:mod:`primopt.reach.result`, which also says which of two answers
+is kept); both are served from here too.
+
 May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
 :mod:`primopt.reach.clearance`, :mod:`primopt.reach.capsules`, :mod:`primopt.reach.kinematics`,
 :mod:`primopt.reach.ipopt`, :mod:`primopt.reach.objective`, :mod:`primopt.reach.problem`,
@@ -114,7 +118,8 @@ May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
 :mod:`primopt.reach.orientation`, :mod:`primopt.handpose`, :mod:`primopt.reach.defaults`,
 :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`, :mod:`primopt.tasks.placement`,
 :mod:`primopt.reach.joint_range`, :mod:`primopt.reach.pace`, :mod:`primopt.reach.bow`,
-:mod:`primopt.reach.floor`, :mod:`primopt.ik` (the joint range's start),
+:mod:`primopt.reach.floor`, :mod:`primopt.reach.settings`, :mod:`primopt.reach.result`,
+:mod:`primopt.ik` (the joint range's start),
 :mod:`primopt.balance` (the CoM and ZMP rows, their check, the pre-check),
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
@@ -155,15 +160,18 @@ from primopt.reach.defaults import PRIOR_WEIGHTS
 from primopt.reach.floor import ROUNDS as FLOOR_ROUNDS
 from primopt.reach.floor import RatioFloor
 from primopt.reach.ipopt import ReachNLP
-from primopt.reach.joint_range import WIDER_MARGIN_RAD, JointRange
+from primopt.reach.joint_range import WIDER_MARGIN_RAD
 from primopt.reach.kinematics import ReachKinematics, ReachModel
 from primopt.reach.likeness import LikenessRanges, report
-from primopt.reach.objective import OBJECTIVES, REFERENCES, ReachObjective, check_terms
+from primopt.reach.objective import OBJECTIVES, REFERENCES, ReachObjective
 from primopt.reach.orientation import OrientationRows
-from primopt.reach.pace import Pace, check_profile
+from primopt.reach.pace import Pace
 from primopt.reach.path_limits import PathRows, path_check
 from primopt.reach.prior import DEFAULT_SCALES, WeightPrior
 from primopt.reach.problem import ReachData, ReachProblem, joined_rows
+from primopt.reach.result import RANK, ReachResult
+from primopt.reach.result import better as _better
+from primopt.reach.settings import PRIORS, SOLVERS, ReachSettings
 from primopt.scene.bodies import ArmBodies
 from primopt.solvers import CONVERGED, UNREACHABLE, GaussNewton, GaussNewtonOptions
 from primopt.tasks.placement import unreachable
@@ -181,9 +189,6 @@ __all__ = [
     "ReachSettings",
     "Reacher",
 ]
-
-SOLVERS = ("gn", "ipopt")
-PRIORS = ("none", "task")
 
 #: Gauss-Newton solves of a balanced query at most (the CoM margins linearised anew each).
 BALANCE_ROUNDS = 4
@@ -206,323 +211,6 @@ RANGE_IK_SEEDS = 6
 #: Joint limits are imposed this far inside (rad), so that a converged result never has a
 #: negative margin after a solver's constraint tolerance.
 _INSIDE = 1e-7
-
-
-@dataclass(frozen=True)
-class ReachSettings:
-    """Settings of a reach query.
-
-    Parameters
-    ----------
-    k
-        Number of primitives K.
-    objective
-        ``paper`` (sum of distances, smoothed by ``eps``) or ``squared``.
-    exact_target
-        Impose f(q_J) = H_f as a hard constraint.
-    eps
-        Smoothing of the paper's distances, m.
-    final_tol_m
-        Largest final hand error (m) of a result with status ``ok`` when ``exact_target``.
-    max_iter
-        Iteration limit of the solver (``ipopt``: of each round, :mod:`primopt.reach.ipopt`).
-    solver
-        ``gn`` (constrained Gauss-Newton, the default: the faster, docs/benchmarks.md) or
-        ``ipopt`` (the exact-Hessian reference).
-    prior
-        ``task`` (the default): add the learned prior of the weights given the task
-        (:mod:`primopt.reach.prior`), ``prior_weight * sum_k (alpha_k - m_k)^2 / v_k``, which pins
-        the arm's self-motions near the energy-optimal source movements; the warm start is
-        then the prior mean m. ``none``: the paper's objective alone, unchanged.
-    prior_weight
-        w, in the objective's units (m for ``paper``, m^2 for ``squared``); ``None`` for
-        the objective's default (:data:`PRIOR_WEIGHTS`).
-    reference
-        The hand path g the objective measures distances to: ``min-jerk`` (the paper's: the
-        minimum-jerk straight path from H_1 to H_f) or ``prior`` (the hand path of the prior
-        mean's movement, its end error spread along the minimum-jerk profile,
-        ``g_j = f(q_j(m)) + s(tau_j) (H_f - f(q_J(m)))``: the bowed path and timing of the
-        energy-optimal source movements; needs ``prior="task"``).
-    reference_bow
-        The share of the ``prior`` reference's departure from its own minimum-jerk chord
-        that it keeps, in [0, 1] (:attr:`primopt.reach.objective.ReachObjective.bow`): 1 the
-        prior movement's hand path as it is; for recorded people
-        :data:`primopt.reach.defaults.HUMAN_REFERENCE_BOW` (the CLI's default on their
-        primitives when their source databases cannot be read), how much people's measured
-        fingertip departs from its chord over what the model's hand does at their recorded
-        angles (docs/reach.md).
-    reference_ratio
-        The recorded people's path ratio at a reach distance, as
-        :attr:`primopt.reach.bow.PathBow.parameters` (c, b, lowest D m, highest D m): the
-        ``prior`` reference keeps the share of its bow that gives it the ratio
-        r(D) = 1 + c D^b of its own straight distance D, in place of ``reference_bow`` (which
-        must be 1); None keeps ``reference_bow``. For recorded people (the CLI's default on
-        their primitives) the fit over their measured hand paths (docs/reach.md).
-    reference_timing
-        The covered fraction of its own length at which the reference is at each normalised
-        sample, nondecreasing from 0 to 1 (:class:`primopt.reach.pace.Pace`'s ``profile``,
-        resampled to the primitives' samples), or None: the reference keeps its own timing.
-        For recorded people (the CLI's default on their primitives) the median pace of their
-        measured hand paths (docs/reach.md).
-    path_ratio_floor
-        The least path ratio of an answer at its straight distance D, as
-        :attr:`primopt.reach.bow.PathBow.parameters` of a trend r(D) = 1 + c D^b: an ``ok``
-        answer whose hand path is shorter than r(D) D is solved again with that length as a
-        row (:mod:`primopt.reach.floor`), where the target allows; None: no floor. For
-        recorded people (the CLI's default on their primitives, with ``reference="prior"``)
-        the 10 % trend of their measured hand paths (docs/reach.md).
-    start_offset
-        Fit the prior with the primitives' groups when they carry two or more
-        (:attr:`primopt.primitives.Primitives.groups`, the people of recorded sources), so that
-        its mean carries a person's start-posture offset (:class:`primopt.reach.prior.StartOffset`);
-        without groups (robot primitives) it changes nothing.
-    prior_scales
-        The prior's kernel length scales and noise ratio (l_q rad, l_x m, s); ``None`` for
-        :data:`primopt.reach.prior.DEFAULT_SCALES` (chosen on the paper database). Recorded human
-        data are noisier: :data:`primopt.reach.prior.RECORDED_SCALES` (docs/reach.md).
-    fallback
-        ``gn``: a query whose Gauss-Newton answer is ``failed`` (the solver stopped
-        otherwise than converged or out of reach: ``max_iter``, ``stalled``,
-        ``step_rejected``), or ``infeasible`` for a target the arm reaches inside its joint
-        limits (:func:`primopt.tasks.placement.unreachable`, the inverse-kinematics check by
-        which the CLI refuses targets out of reach: GN's restoration stopped in a local
-        minimum of the terminal error, often on a limit), is solved again by the Ipopt path
-        before giving up, from the same starts; the answer says which solver gave it
-        (:attr:`ReachResult.solver`). Built once per reacher, on the first fallback. An
-        ``infeasible`` answer for a target out of the arm's reach does not fall back.
-    fallback_max_iter
-        Ipopt's iteration limit of each round of the fallback (``max_iter`` is GN's).
-    detour_starts
-        With a clearance: a query whose rounds end not ``ok`` is solved again (before the
-        Ipopt fallback) from the weights of at most this many source movements whose own
-        path from the query's start keeps the clearance, nearest task first, each solve's
-        rows holding every point on its side of the obstacles
-        (:meth:`Reacher.detour_starts`); 0: none.
-    ipopt_compile
-        Compile the Ipopt path's NLP functions (:class:`primopt.reach.ipopt.ReachNLP`'s
-        ``compile``: the same iterates, faster ones, after a one-off gcc run per distinct
-        NLP); off, CasADi evaluates them (no compile: for a reacher that rarely falls back).
-    balance_margin
-        A standing robot's balance: the whole robot's CoM kept this far (m) inside its feet's
-        support polygon at every sample (:mod:`primopt.balance`; its range, from the
-        polygon, checked when the reacher is built); None: no balance rows.
-    likeness
-        Attach the human-likeness report (:mod:`primopt.reach.likeness`) to every answer,
-        against the ranges of the primitives' recorded source movements (the CLI sets it for
-        primitives of recorded people).
-    joint_range
-        A range of the joints narrower than the arm's limits, per joint (lower, upper) rad
-        (:class:`primopt.reach.joint_range.JointRange`'s ``bounds``: the range the recorded
-        people used, for a human model), or None. Every sample is kept inside it (widened to
-        include the start posture) where the target allows (from :meth:`Reacher.range_start`
-        too when the usual starts miss); a query not ``ok`` inside it is answered again inside
-        it widened by
-        :data:`~primopt.reach.joint_range.WIDER_MARGIN_RAD`, then within the arm's limits
-        alone (:attr:`ReachResult.limits`).
-    gn_tol
-        ``gn``: stationarity tolerance, the objective decrease predicted by the next step
-        relative to the objective. The problem has flat valleys (the arm is redundant for the
-        hand path): how closely each tolerance matches Ipopt's cost, and in how many
-        iterations, is measured in docs/benchmarks.md.
-    """
-
-    k: int = 20
-    objective: str = "paper"
-    exact_target: bool = True
-    eps: float = 1e-4
-    final_tol_m: float = 1e-4
-    max_iter: int = 500
-    solver: str = "gn"
-    gn_tol: float = 1e-6
-    prior: str = "task"
-    prior_weight: float | None = None
-    reference: str = "min-jerk"
-    reference_bow: float = 1.0
-    reference_ratio: tuple[float, float, float, float] | None = None
-    reference_timing: tuple[float, ...] | None = None
-    path_ratio_floor: tuple[float, float, float, float] | None = None
-    prior_scales: tuple[float, float, float] | None = None
-    start_offset: bool = True
-    fallback: bool = True
-    fallback_max_iter: int = 500
-    detour_starts: int = 16
-    ipopt_compile: bool = True
-    likeness: bool = False
-    balance_margin: float | None = None
-    joint_range: tuple[tuple[float, float], ...] | None = None
-
-    def __post_init__(self) -> None:
-        if not (isinstance(self.k, int) and self.k >= 1):
-            raise InputError("k", self.k, "a positive number of primitives")
-        check_terms(self.objective, self.eps, self.reference)
-        if self.solver not in SOLVERS:
-            raise InputError("solver", self.solver, f"one of {', '.join(SOLVERS)}")
-        if not (np.isfinite(self.gn_tol) and 0 < self.gn_tol < 1):
-            raise InputError("gn_tol", self.gn_tol, "a relative tolerance in (0, 1)")
-        if self.prior not in PRIORS:
-            raise InputError("prior", self.prior, f"one of {', '.join(PRIORS)}")
-        if not (isinstance(self.reference_bow, int | float) and 0 <= self.reference_bow <= 1):
-            raise InputError("reference_bow", self.reference_bow, "a share in [0, 1]")
-        if self.reference_ratio is not None:
-            ratio = PathBow.of_parameters(self.reference_ratio)
-            if self.reference_bow != 1:
-                raise InputError("reference_bow", self.reference_bow, "1 with reference_ratio")
-            object.__setattr__(self, "reference_ratio", ratio.parameters)
-        if self.path_ratio_floor is not None:
-            floor = PathBow.of_parameters(self.path_ratio_floor, "path_ratio_floor")
-            object.__setattr__(self, "path_ratio_floor", floor.parameters)
-        if self.reference == "prior" and self.prior != "task":
-            raise InputError("reference", self.reference, "min-jerk without a prior")
-        if self.prior_weight is None:
-            object.__setattr__(self, "prior_weight", PRIOR_WEIGHTS[self.objective])
-        elif not (np.isfinite(self.prior_weight) and self.prior_weight > 0):
-            raise InputError("prior_weight", self.prior_weight, "a positive weight")
-        if not (isinstance(self.max_iter, int) and self.max_iter >= 1):
-            raise InputError("max_iter", self.max_iter, "a positive iteration limit")
-        if not (isinstance(self.detour_starts, int) and self.detour_starts >= 0):
-            raise InputError("detour_starts", self.detour_starts, "a number of starts >= 0")
-        if not (isinstance(self.fallback_max_iter, int) and self.fallback_max_iter >= 1):
-            raise InputError(
-                "fallback_max_iter", self.fallback_max_iter, "a positive iteration limit"
-            )
-        if self.prior_scales is not None:
-            scales = tuple(self.prior_scales)
-            if len(scales) != 3 or not all(
-                isinstance(v, int | float) and np.isfinite(v) and v > 0 for v in scales
-            ):
-                raise InputError(
-                    "prior_scales", self.prior_scales, "three positive numbers (l_q rad, l_x m, s)"
-                )
-            object.__setattr__(self, "prior_scales", tuple(float(v) for v in scales))
-        if self.joint_range is not None:
-            object.__setattr__(self, "joint_range", JointRange(self.joint_range).bounds)
-        if self.reference_timing is not None:
-            timing = check_profile(self.reference_timing, "reference_timing")
-            object.__setattr__(self, "reference_timing", tuple(timing.tolist()))
-
-
-@dataclass
-class ReachResult:
-    """The movement found for one query (JSON-ready through :meth:`to_dict`).
-
-    ``status`` is ``ok``, ``infeasible`` (target outside the reachable set under the limits:
-    the closest result found is returned) or ``failed`` (the solver stopped otherwise).
-    ``q0`` (n,) rad and ``target`` (3,) m the query; ``q`` (J, n) rad, ``hand`` (J, 3) m,
-    ``reference`` (J, 3) m the reference path (minimum-jerk or the prior's); ``cost``
-    the objective E of the result (m for ``paper``, m^2 for ``squared``), ``prior_cost``
-    the prior's term (0 without a prior): the solver minimises their sum. ``solver`` the
-    path that gave the answer: ``gn``, ``ipopt`` or ``ipopt (fallback)`` (GN failed, or was
-    infeasible on a target the arm reaches: :attr:`ReachSettings.fallback`). ``likeness``
-    the human-likeness report (:func:`primopt.reach.likeness.report`) when the settings ask
-    for it, else None.
-    ``orientation`` the asked end orientation (:class:`HandOrientation`) or None, and
-    ``final_orientation_error_rad`` the angle (rad) of the end orientation from it, by
-    pinocchio's forward kinematics of the last posture (for an approach: of the tip's z axis
-    from the direction); None without. ``clearance`` with an asked clearance: its JSON keys
-    (``clearance_m``, ``self_collision``, ``min_clearance_m`` and ``min_clearance_at``,
-    ``min_self_clearance_m`` and ``min_self_clearance_at``: the checked least distances, m,
-    and where: sample, time in [0, 1], link, obstacle or other link), else None.
-    ``balance`` with a standing robot's balance: the asked ``balance_margin_m``, the
-    answer's ``com_margin_m`` and, once its duration is known
-    (:meth:`Reacher.check_balance`), its ``zmp_margin_m`` (m; docs/balance.md); else None.
-    ``limits`` with a :attr:`ReachSettings.joint_range`: ``joint range`` (the answer was
-    solved inside it), ``wider joint range`` (not ``ok`` inside it: solved inside it widened
-    by :data:`~primopt.reach.joint_range.WIDER_MARGIN_RAD`) or ``arm`` (within the arm's
-    limits alone); else None. ``path_ratio_floor`` with a :attr:`ReachSettings.path_ratio_floor`:
-    the floor's ratio at the query's straight distance (the ``likeness`` block has the
-    answer's own); else None.
-    ``path_limits`` with a duration: the check of the spline the robot runs
-    (:meth:`primopt.reach.path_limits.LimitsCheck.to_dict`: ``velocity_worst_joint``,
-    ``velocity_ratio``, ``path_limit_margin_rad``, ...) and ``limits_failure`` (one line, or
-    None); else None.
-    """
-
-    status: str
-    k: int
-    final_error_m: float
-    max_path_error_m: float
-    solve_ms: float
-    iterations: int
-    alpha: np.ndarray
-    q: np.ndarray
-    hand: np.ndarray
-    reference: np.ndarray
-    joint_limit_margin_rad: float
-    solver_status: str
-    cost: float = float("nan")
-    prior_cost: float = 0.0
-    q0: np.ndarray | None = None
-    target: np.ndarray | None = None
-    solver: str = "gn"
-    likeness: dict[str, object] | None = None
-    orientation: HandOrientation | None = None
-    final_orientation_error_rad: float | None = None
-    clearance: dict[str, object] | None = None
-    balance: dict[str, float] | None = None
-    limits: str | None = None
-    path_ratio_floor: float | None = None
-    path_limits: dict[str, object] | None = None
-
-    @property
-    def clearance_shortfall_m(self) -> float:
-        """How far (m) the checked least distance comes nearer than the asked clearance.
-
-        0 when it keeps it or nothing is asked (no ``clearance``); obstacles and the body
-        alike (``min_clearance_m``, ``min_self_clearance_m``).
-        """
-        if self.clearance is None:
-            return 0.0
-        found = [self.clearance.get(k) for k in ("min_clearance_m", "min_self_clearance_m")]
-        least = min((d for d in found if d is not None), default=float("inf"))
-        return max(0.0, float(self.clearance["clearance_m"]) - least)
-
-    def to_dict(self) -> dict[str, object]:
-        """Plain-data form (the CLI's JSON keys).
-
-        The query's ``q0`` (n,) rad and ``target`` (3,) m come first, when known;
-        with an asked orientation, ``orientation`` (w, x, y, z) or ``approach`` (x, y, z), its
-        ``orientation_tolerance_rad`` and ``final_orientation_error_rad`` (with an approach also
-        as ``final_approach_error_rad``) after ``target``; the clearance keys after ``solver``;
-        ``likeness`` last, when there is one.
-        """
-        task = {
-            name: value.tolist()
-            for name, value in (("q0", self.q0), ("target", self.target))
-            if value is not None
-        }
-        if self.orientation is not None:
-            task |= self.orientation.to_dict()
-            task["final_orientation_error_rad"] = self.final_orientation_error_rad
-            if self.orientation.kind == "approach":
-                task["final_approach_error_rad"] = self.final_orientation_error_rad
-        out = task | {
-            "status": self.status,
-            "k": self.k,
-            "final_error_m": self.final_error_m,
-            "max_path_error_m": self.max_path_error_m,
-            "solve_ms": self.solve_ms,
-            "iterations": self.iterations,
-            "alpha": self.alpha.tolist(),
-            "q": self.q.tolist(),
-            "hand": self.hand.tolist(),
-            "reference": self.reference.tolist(),
-            "joint_limit_margin_rad": self.joint_limit_margin_rad,
-            "solver_status": self.solver_status,
-            "cost": self.cost,
-            "prior_cost": self.prior_cost,
-            "solver": self.solver,
-            **(self.balance or {}),
-            **({} if self.limits is None else {"limits": self.limits}),
-            **(
-                {} if self.path_ratio_floor is None else {"path_ratio_floor": self.path_ratio_floor}
-            ),
-            **(self.path_limits or {}),
-        }
-        if self.clearance is not None:
-            out |= self.clearance
-        if self.likeness is not None:
-            out["likeness"] = self.likeness
-        return out
 
 
 class Reacher:
@@ -1329,7 +1017,7 @@ class Reacher:
             trial = once(q0, target, par, m, result.alpha, orientation, extra, duration)
             result = clearance.judged(trial, rows)
             iterations += result.iterations
-            if _RANK[result.status] < _RANK[best.status] or (
+            if RANK[result.status] < RANK[best.status] or (
                 result.status == best.status
                 and clearance.nearest(result, rows) > clearance.nearest(best, rows)
             ):
@@ -1625,27 +1313,6 @@ class _QueryClearance:
         if result.status == "ok" and not clear:
             result.status = "failed"
         return result
-
-
-#: Order of the statuses, best first (which of two answers to keep).
-_RANK = {"ok": 0, "infeasible": 1, "failed": 2}
-
-
-def _better(other: ReachResult, result: ReachResult, by_status: bool = True) -> bool:
-    """Whether ``other`` is a better answer than ``result``.
-
-    ``ok`` first; of two answers not ``ok``, the one that keeps the asked clearance, or of
-    two that do not, the one less short of it (:attr:`ReachResult.clearance_shortfall_m`:
-    an answer through the body is no answer, however near its hand ends); then (with
-    ``by_status``) ``infeasible`` before ``failed``; then the smaller final error.
-    """
-
-    def rank(answer: ReachResult) -> tuple[float, ...]:
-        ok = answer.status == "ok"
-        status = _RANK[answer.status] if by_status or ok else 1
-        return (not ok, answer.clearance_shortfall_m, status, answer.final_error_m)
-
-    return rank(other) < rank(result)
 
 
 def _check_layout(arm: ArmModel, primitives: Primitives) -> None:
