@@ -254,9 +254,9 @@ def test_a_clear_source_movement_is_a_detour_start(hrp2_source, monkeypatch):
     clearance (checked here by coal, 10x dense); one solve from one, its rows holding every
     point on its side of the sphere, is ``ok`` and clear by coal.
     """
-    import primopt.reach.reacher as reacher_module
+    import primopt.reach.rounds as rounds_module
 
-    monkeypatch.setattr(reacher_module, "CLEARANCE_ROUNDS", 0)
+    monkeypatch.setattr(rounds_module, "CLEARANCE_ROUNDS", 0)
     db, p = hrp2_source
     q0, target = db.q0[11], HRP2.hand(db.q[11][:, -1])
     plain = Reacher(HRP2, p, ReachSettings(k=15, fallback=False, detour_starts=0))

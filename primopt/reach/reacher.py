@@ -68,7 +68,8 @@ robot's own body (:class:`AskedClearance`): linear rows on the weights, re-linea
 rounds, join the limit rows of both solvers (:mod:`primopt.reach.clearance`); rounds that end
 not ``ok`` are tried again from source movements whose own path keeps the clearance
 (:meth:`Reacher.detour_starts`); an answer is
-``ok`` only when coal's distances on a dense resampling of it keep the clearance.
+``ok`` only when coal's distances on a dense resampling of it keep the clearance. The rounds
+and the detour starts are in :mod:`primopt.reach.rounds`.
 
 A standing robot's balance (:attr:`ReachSettings.balance_margin`, :mod:`primopt.balance`):
 the whole robot's CoM margins to its feet's support polygon ``m(q_j) >= M`` at samples
@@ -119,7 +120,7 @@ May use: casadi, numpy, :mod:`primopt.solvers`, :mod:`primopt.scene`,
 :mod:`primopt.reach.prior`, :mod:`primopt.reach.likeness`, :mod:`primopt.tasks.placement`,
 :mod:`primopt.reach.joint_range`, :mod:`primopt.reach.pace`, :mod:`primopt.reach.bow`,
 :mod:`primopt.reach.floor`, :mod:`primopt.reach.settings`, :mod:`primopt.reach.result`,
-:mod:`primopt.ik` (the joint range's start),
+:mod:`primopt.reach.rounds` (the clearance rounds), :mod:`primopt.ik` (the joint range's start),
 :mod:`primopt.balance` (the CoM and ZMP rows, their check, the pre-check),
 :mod:`primopt.arm`, :mod:`primopt.primitives`, :mod:`primopt.metrics`, :mod:`primopt.movement`,
 :mod:`primopt.errors`.
@@ -130,7 +131,7 @@ from __future__ import annotations
 import copy
 import functools
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -144,18 +145,11 @@ from primopt.ik import reachable
 from primopt.metrics import min_jerk_profile
 from primopt.movement import CONVERGED_STATUSES, as_vector, check_duration
 from primopt.primitives import Primitives
+from primopt.reach import rounds
 from primopt.reach.bow import PathBow
 from primopt.reach.capsules import CapsuleKinematics
-from primopt.reach.clearance import (
-    AGREE_M,
-    AskedClearance,
-    ClearanceRows,
-    PairColumns,
-    PathCheck,
-    require_clear,
-)
 from primopt.reach.clearance import MAX_ROWS as CLEARANCE_MAX_ROWS
-from primopt.reach.clearance import ROUNDS as CLEARANCE_ROUNDS
+from primopt.reach.clearance import AskedClearance
 from primopt.reach.defaults import PRIOR_WEIGHTS
 from primopt.reach.floor import ROUNDS as FLOOR_ROUNDS
 from primopt.reach.floor import RatioFloor
@@ -169,8 +163,12 @@ from primopt.reach.pace import Pace
 from primopt.reach.path_limits import PathRows, path_check
 from primopt.reach.prior import DEFAULT_SCALES, WeightPrior
 from primopt.reach.problem import ReachData, ReachProblem, joined_rows
-from primopt.reach.result import RANK, ReachResult
+from primopt.reach.result import ReachResult
 from primopt.reach.result import better as _better
+from primopt.reach.rounds import DETOUR_CANDIDATES as DETOUR_CANDIDATES
+from primopt.reach.rounds import DETOUR_PROGRESS as DETOUR_PROGRESS
+from primopt.reach.rounds import SCENES_KEPT as SCENES_KEPT
+from primopt.reach.rounds import QueryClearance
 from primopt.reach.settings import PRIORS, SOLVERS, ReachSettings
 from primopt.scene.bodies import ArmBodies
 from primopt.solvers import CONVERGED, UNREACHABLE, GaussNewton, GaussNewtonOptions
@@ -195,14 +193,6 @@ BALANCE_ROUNDS = 4
 #: Iteration limit of a balanced query's Gauss-Newton solves but the last: rows linearised
 #: far from the answer are linearised again sooner (docs/benchmarks.md).
 ROUND_MAX_ITER = 100
-#: Asked scenes whose self pairs and check are kept (the most recent ones).
-SCENES_KEPT = 4
-
-#: Source movements looked at (nearest task first) for detour starts at most.
-DETOUR_CANDIDATES = 64
-#: A detour's rounds go on from an answer short of the target while each ends nearer it
-#: than this share of the round before's final error.
-DETOUR_PROGRESS = 0.9
 
 #: Random postures inside the end posture's box (a fixed seed) that seed the inverse
 #: kinematics of :meth:`Reacher.range_start`, after the starts' end postures, q0 and its middle.
@@ -355,7 +345,7 @@ class Reacher:
         self._capsules: CapsuleKinematics | None = None
         #: What depends only on an asked scene (its self pairs, the check's geometry), by
         #: :attr:`AskedClearance.key`: made once for a batch of queries on one scene.
-        self._scenes: dict[str, _QueryClearance] = {}
+        self._scenes: dict[str, QueryClearance] = {}
         #: The last target asked of :meth:`_within_reach` and whether IK reaches it.
         self._target_reached: tuple[bytes, bool] | None = None
         #: The terminal rows of an asked orientation, by kind, built on first use.
@@ -648,7 +638,7 @@ class Reacher:
         retry = warm is None and m is not None
         result = self._starts(self._attempt, q0, target, par, m, x0, retry, asked)
         if "clearance" in asked and result.status != "ok" and self._within_reach(result):
-            result = self._detours(result, q0, target, par, m, asked)
+            result = rounds.detours(self, result, q0, target, par, m, asked)
         if self.falls_back(result):
             other = self._starts(self._fallback_attempt, q0, target, par, m, x0, retry, asked)
             iterations = result.iterations + other.iterations
@@ -842,77 +832,23 @@ class Reacher:
         step = np.linalg.lstsq(self.data.phi[-1] * scale, ik.q - ends[0], rcond=None)[0]
         return x0 + scale * step
 
-    def detour_starts(
-        self,
-        q0: np.ndarray,
-        target: np.ndarray,
-        asked: AskedClearance,
-        self_pairs: list[tuple[int, int]] = (),
-        columns: PairColumns | None = None,
-    ) -> np.ndarray:
-        """Weights (S, K) of source movements whose own path from ``q0`` keeps the clearance.
-
-        The source movements of the primitives (their weights, from the query's start ``q0``
-        (n,) rad) nearest the query's task (to ``target`` (3,) m) first (the distance of
-        :meth:`warm_start`), at most :data:`DETOUR_CANDIDATES` looked at and
-        :attr:`ReachSettings.detour_starts` kept: those whose every point and pair (the
-        ``asked`` clearance's obstacles and ``self_pairs``) meets its clearance bound by the
-        closed forms (:meth:`primopt.reach.clearance.ClearanceRows.met`). The database's
-        clear movements are real ways around the scene's obstacles, which the rounds from the
-        free answer (pushed out from inside them) may not find. ``columns`` the scene's
-        :class:`primopt.reach.clearance.PairColumns` when already made (else made here).
-        """
-        p, k = self.primitives, self.settings.k
-        if self.settings.detour_starts == 0:
-            return np.zeros((0, k))
-        rows = ClearanceRows(
-            self.capsules, asked, list(self_pairs), self.data.mean + q0, self.data.phi, columns
-        )
-        d = self._task_distances(q0, target)
-        order = np.argsort(np.where(np.isfinite(d), d, np.inf), kind="stable")
-        found = []
-        for i in order[:DETOUR_CANDIDATES]:
-            alpha = np.array(p.coefficients[i, :k], dtype=float)
-            if np.all(np.isfinite(alpha)) and rows.met(alpha):
-                found.append(alpha)
-                if len(found) == self.settings.detour_starts:
-                    break
-        return np.array(found).reshape(-1, k)
-
-    def _detours(self, result: ReachResult, q0, target, par, m, asked: dict) -> ReachResult:
-        """``result`` (not ``ok`` with a clearance), or a better answer from a detour start.
-
-        From each of :meth:`detour_starts`, the settings' solver in rounds whose first solve
-        already holds every point and pair on its side of the obstacles
-        (:meth:`primopt.reach.clearance.ClearanceRows.hold_all`), until one is ``ok``; the
-        better answer kept (``ok``, else the clearance kept or less short of it, else the
-        better status, else the smaller final error),
-        its solver marked ``(detour)``.
-        """
-        iterations = result.iterations
-        query = asked["clearance"]
-        starts = self.detour_starts(q0, target, query.asked, query.pairs, query.check.columns)
-        for x0 in starts:
-            other = self._attempt(q0, target, par, m, x0, hold=True, **asked)
-            iterations += other.iterations
-            if _better(other, result):
-                result = replace(other, solver=f"{other.solver} (detour)")
-            if result.status == "ok":
-                break
-        result.iterations = iterations
-        return result
+    def detour_starts(self, q0, target, asked, self_pairs=(), columns=None) -> np.ndarray:
+        """Weights (S, K) of clear source movements (:func:`primopt.reach.rounds.detour_starts`)."""
+        return rounds.detour_starts(self, q0, target, asked, self_pairs, columns)
 
     def _attempt(
         self, q0, target, par, m, x0, orientation=None, clearance=None, duration=None, hold=False
     ) -> ReachResult:
         """One solve from weights ``x0`` by the settings' solver (``solve_ms`` left unset).
 
-        With ``clearance`` (a :class:`_QueryClearance`), in rounds of clearance rows; with
-        ``duration`` (s, a balance's), the ZMP rows over it.
+        With ``clearance`` (a :class:`~primopt.reach.rounds.QueryClearance`), in rounds of
+        clearance rows (:func:`primopt.reach.rounds.cleared`); with ``duration`` (s, a
+        balance's), the ZMP rows over it.
         """
         once = self._ipopt_attempt if self.settings.solver == "ipopt" else self._gn_attempt
-        return self._cleared(
-            self._floored(once), q0, target, par, m, x0, orientation, clearance, duration, hold
+        floored = self._floored(once)
+        return rounds.cleared(
+            self, floored, q0, target, par, m, x0, orientation, clearance, duration, hold
         )
 
     def _fallback_attempt(
@@ -920,7 +856,7 @@ class Reacher:
     ) -> ReachResult:
         """One solve by the Ipopt path (GN's fallback), in rounds of clearance rows if asked."""
         once = self._floored(self._ipopt_attempt)
-        return self._cleared(once, q0, target, par, m, x0, orientation, clearance, duration)
+        return rounds.cleared(self, once, q0, target, par, m, x0, orientation, clearance, duration)
 
     def _floored(self, once):
         """``once`` (a solve of :meth:`_attempt`'s signature), with the path ratio's floor.
@@ -959,92 +895,6 @@ class Reacher:
             return replace(result, iterations=iterations, path_ratio_floor=ratio)
 
         return attempt
-
-    def _cleared(
-        self, once, q0, target, par, m, x0, orientation, clearance, duration=None, hold=False
-    ) -> ReachResult:
-        """``once`` from ``x0``, then again with clearance rows until an answer is ``ok``.
-
-        A first GN solve already has the rows of the path at ``x0`` where it comes near its
-        bounds without entering an obstacle (:meth:`ClearanceRows.first`; else none; Ipopt's
-        first solve is free: its NLP with rows costs several free solves); if those rows end
-        ``infeasible``, the first solve is made again free. With ``hold`` (a
-        detour start), the first solve already has the rows of every point and pair
-        linearised at ``x0`` (:meth:`ClearanceRows.hold_all`), and so every round.
-
-        Each answer is judged (:meth:`_QueryClearance.judged`: checked by
-        :class:`primopt.reach.clearance.PathCheck`, not ``ok`` if it comes nearer than the
-        clearance, unless the rows' closed forms already say so; the answer kept is always
-        checked); while it is not ``ok`` (nor ``infeasible``, unless its hand is on the
-        target: a solver that found its linearised rows infeasible, Ipopt's restoration, may
-        still end on a point that meets them), a
-        round linearises the rows at its weights and solves from them
-        (:class:`primopt.reach.clearance.ClearanceRows`). The best answer of the rounds is
-        kept (``ok``, else the least infringing).
-        """
-        if clearance is None:
-            return once(q0, target, par, m, x0, orientation, duration=duration)
-        start, columns = self.data.mean + q0, clearance.check.columns
-
-        def fresh() -> ClearanceRows:
-            return ClearanceRows(
-                self.capsules, clearance.asked, clearance.pairs, start, self.data.phi, columns
-            )
-
-        rows, first = fresh(), None
-        if hold:
-            rows.hold_all()
-            first = rows.rows(x0, self.limit_rows(q0))
-        elif getattr(once, "__wrapped__", once) == self._gn_attempt:  # floored or not
-            first = rows.first(x0, self.limit_rows(q0))
-        result = once(q0, target, par, m, x0, orientation, first, duration)
-        iterations = result.iterations
-        if first is not None and not hold and result.status == "infeasible":
-            # the start path's rows held the answer off its target (a self pair near at the
-            # start, with the balance rows): solved free, then in rounds, as without them
-            rows = fresh()
-            result = once(q0, target, par, m, x0, orientation, None, duration)
-            iterations += result.iterations
-        best = result = clearance.judged(result, rows)
-        before = np.inf  # the final error of the round before, m
-        for _ in range(CLEARANCE_ROUNDS):
-            if not self._another_round(result, rows, before, hold):
-                break
-            extra = rows.rows(result.alpha, self.limit_rows(q0))
-            if extra is None:
-                break
-            before = result.final_error_m
-            trial = once(q0, target, par, m, result.alpha, orientation, extra, duration)
-            result = clearance.judged(trial, rows)
-            iterations += result.iterations
-            if RANK[result.status] < RANK[best.status] or (
-                result.status == best.status
-                and clearance.nearest(result, rows) > clearance.nearest(best, rows)
-            ):
-                best = result
-        best.iterations = iterations
-        return best if best.clearance is not None else clearance.checked(best)
-
-    def _another_round(
-        self, result: ReachResult, rows: ClearanceRows, before: float, hold: bool
-    ) -> bool:
-        """Whether the rounds of :meth:`_cleared` go on from a judged ``result``.
-
-        Not after an ``ok``. After an ``infeasible`` answer whose hand is on the target (its
-        solver found the linearised rows infeasible, as Ipopt's restoration does, yet ended on
-        a point that meets them), yes. After another ``infeasible`` one, or one whose points
-        all meet their bounds: only on a detour (``hold``) whose answer came nearer the
-        target than the round before (``before``, m), by a factor :data:`DETOUR_PROGRESS`:
-        rows linearised at a path far from the target hold only near it, and each round
-        moves the path on. Else yes.
-        """
-        if result.status == "ok":
-            return False
-        if result.status == "infeasible" and result.final_error_m <= self.settings.final_tol_m:
-            return True
-        if result.status == "infeasible" or rows.met(result.alpha):
-            return hold and result.final_error_m < DETOUR_PROGRESS * before
-        return True
 
     def _gn_attempt(
         self,
@@ -1179,26 +1029,9 @@ class Reacher:
             self._capsules = CapsuleKinematics(self.bodies)
         return self._capsules
 
-    def _query_clearance(self, asked: AskedClearance, q0, target) -> _QueryClearance:
-        """The clearance of one query: its pre-check, self pairs and the answer's check.
-
-        The pairs and the check are the scene's (made on its first query, the last
-        :data:`SCENES_KEPT` scenes kept); the pre-check is the query's.
-        """
-        key = asked.key
-        scene = self._scenes.pop(key, None)
-        if scene is None:
-            pairs = []
-            if asked.self_collision:
-                rest = self.arm.rest_posture
-                pairs = self.bodies.self_pairs(rest, asked.clearance_m, asked.disabled)
-            scene = _QueryClearance(asked, pairs, PathCheck(self.capsules, asked, pairs))
-            while len(self._scenes) >= SCENES_KEPT:
-                self._scenes.pop(next(iter(self._scenes)))
-        self._scenes[key] = scene  # the most recent last
-        columns = scene.check.columns
-        require_clear(self.capsules, asked, scene.pairs, q0, target, columns=columns)
-        return replace(scene, asked=asked)
+    def _query_clearance(self, asked: AskedClearance, q0, target) -> QueryClearance:
+        """The clearance of one query (:func:`primopt.reach.rounds.query_clearance`)."""
+        return rounds.query_clearance(self._scenes, self.capsules, self.arm, asked, q0, target)
 
     def _rows_margin(self, q: np.ndarray, duration: float | None = None) -> float:
         """How far (m) the balance rows' margins of ``q`` (J, n) rad exceed the asked.
@@ -1267,52 +1100,6 @@ class Reacher:
         if unreachable or (converged and margin >= 0):
             return "infeasible"
         return "failed"
-
-
-@dataclass(frozen=True, eq=False)
-class _QueryClearance:
-    """One query's asked clearance, its self-collision pairs and the check of its answers."""
-
-    asked: AskedClearance
-    pairs: list[tuple[int, int]]
-    check: PathCheck
-
-    def nearest(self, result: ReachResult, rows: ClearanceRows) -> float:
-        """The least distance (m) of a judged result, obstacles and body alike.
-
-        Coal's of a checked result, else the rows' closed forms at their points.
-        """
-        if result.clearance is None:
-            _, dist, _, _ = rows.at(result.alpha)
-            return float(dist[1:].min())
-        found = [result.clearance[k] for k in ("min_clearance_m", "min_self_clearance_m")]
-        return min((d for d in found if d is not None), default=np.inf)
-
-    def judged(self, result: ReachResult, rows: ClearanceRows) -> ReachResult:
-        """``result`` :meth:`checked`, unless the rows' points already come too near.
-
-        The rows' closed-form distances at their points (a subset of the check's
-        resampling) nearer than the clearance (by more than :data:`AGREE_M`) mean the check
-        could not find it clear: an ``ok`` is ``failed``, its ``clearance`` None, and the
-        check is left to the end (:meth:`checked` on the answer kept).
-        """
-        _, dist, _, _ = rows.at(result.alpha)
-        if dist.size == 0 or dist[1:].min() >= self.asked.clearance_m - AGREE_M:
-            return self.checked(result, dist)
-        if result.status == "ok":
-            result.status = "failed"
-        result.clearance = None  # not checked yet
-        return result
-
-    def checked(self, result: ReachResult, closed: np.ndarray | None = None) -> ReachResult:
-        """``result`` with its checked clearances; an ``ok`` that comes nearer is ``failed``.
-
-        ``closed`` the rows' closed forms at its weights (:meth:`ClearanceRows.at`) or None.
-        """
-        result.clearance, clear = self.check.report(self.asked, result.q, closed)
-        if result.status == "ok" and not clear:
-            result.status = "failed"
-        return result
 
 
 def _check_layout(arm: ArmModel, primitives: Primitives) -> None:
