@@ -678,3 +678,33 @@ def test_a_self_pair_moves_apart_only_by_the_joints_between_its_links():
     assert pair in pairs
     waist = [arm.joint_names.index(n) for n in arm.joint_names if n.startswith("waist")]
     assert np.all(bodies.pair_reach(*pair)[waist] == 0) and np.all(bodies.reach[pair[1], waist] > 0)
+
+
+def test_the_kept_distances_are_those_made_anew(monkeypatch):
+    """After the working set grows, the distances kept of other weights are made again.
+
+    Beyond its bound and :data:`ACTIVE_M` a box's distance may be a lower bound only; once its
+    point and pair join the working set (rows at a path near the box) it is exact, and the
+    distances kept of a path far from the box before then must not be its bounds.
+    """
+    bodies = ArmBodies.of(HRP2)
+    kinematics = CapsuleKinematics(bodies)
+    rng = np.random.default_rng(3)
+    j, k = 6, 4
+    start = HRP2.rest_posture + rng.normal(0, 0.05, (j, HRP2.n))
+    phi = rng.normal(0, 0.02, (j, HRP2.n, k))
+    phi[0] = 0.0
+    near, away = np.zeros(k), np.full(k, 2.0)
+    hand = bodies.ends(start[-1])[bodies.moving[-1]].mean(axis=0)
+    box = {"boxes": [{"center": (hand + [0.0, 0.0, 0.08]).tolist(), "size": [0.04] * 3}]}
+    asked = AskedClearance(load_scene(box), 0.02)
+    limits = (np.zeros((0, k)), np.zeros(0), np.zeros(0))
+    monkeypatch.setattr(clearance, "feasible_fraction", lambda *a: 1.0)  # the whole distances
+    rows = ClearanceRows(kinematics, asked, [], start, phi)
+    bounds = rows.at(away)[1].copy()  # kept, beyond ACTIVE_M: lower bounds
+    assert rows.rows(near, limits) is not None
+    fresh = ClearanceRows(kinematics, asked, [], start, phi)
+    fresh._working[:] = rows._working
+    made = fresh.at(away)[1]
+    assert np.any(made != bounds)  # the working set's distances are exact now, not bounds
+    assert np.array_equal(rows.at(away)[1], made)

@@ -84,6 +84,8 @@ AGREE_M = 1e-5
 CHECK_BAND_M = 1e-3
 #: Largest clearance asked, m.
 MAX_CLEARANCE_M = 1.0
+#: Weights whose distances :meth:`ClearanceRows.at` keeps (a round's answer and the best's).
+KEPT_AT = 4
 
 
 @dataclass(frozen=True, eq=False)
@@ -310,19 +312,28 @@ class ClearanceRows:
         self._dphi = np.einsum("pj,jnk->pnk", w, phi)  # (P, n, K)
         #: (P, Q) the points and pairs of the working rows
         self._working = np.zeros((len(self._start), len(self.columns.first)), dtype=bool)
-        self._last: tuple[bytes, tuple] | None = None
+        self._kept: dict[bytes, tuple] = {}
 
     def postures(self, alpha: np.ndarray) -> np.ndarray:
         """The postures (P, n) rad at the rows' points for weights alpha (K,)."""
         return self._start + self._dphi @ alpha
 
     def at(self, alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, Contacts]:
-        """The postures (P, n) and :meth:`distances` at weights alpha (K,), the last kept."""
+        """The postures (P, n) and :meth:`distances` at weights alpha (K,).
+
+        Those of the last :data:`KEPT_AT` weights are kept (the rounds ask of each answer,
+        of the best one so far and of the next round's start), while the working set stays
+        the same (:meth:`rows`).
+        """
         key = alpha.tobytes()
-        if self._last is None or self._last[0] != key:
+        found = self._kept.pop(key, None)
+        if found is None:
             path = self.postures(alpha)
-            self._last = (key, (path, *self.distances(path)))
-        return self._last[1]
+            found = (path, *self.distances(path))
+            while len(self._kept) >= KEPT_AT:
+                self._kept.pop(next(iter(self._kept)))
+        self._kept[key] = found  # the most recent last
+        return found
 
     def distances(self, path: np.ndarray) -> tuple[np.ndarray, np.ndarray, Contacts]:
         """Distances (P, Q) m and bounds (P, Q) m of every point and pair, and the contacts.
@@ -348,7 +359,7 @@ class ClearanceRows:
         detour (:meth:`primopt.reach.reacher.Reacher.solve`).
         """
         self._working[1:] = True
-        self._last = None
+        self._kept.clear()
 
     def met(self, alpha: np.ndarray) -> bool:
         """Whether every point and pair meets its bound at weights alpha (K,)."""
@@ -424,7 +435,10 @@ class ClearanceRows:
             return None
         slack = dist - bound
         slack[0] = np.inf
-        self._working |= slack < ACTIVE_M
+        joining = (slack < ACTIVE_M) & ~self._working
+        if joining.any():  # other weights' distances of these may be lower bounds: not kept
+            self._working |= joining
+            self._kept = {alpha.tobytes(): self._kept[alpha.tobytes()]}
         if not self._working.any():
             return None
         points, pairs = self.working(slack).T
