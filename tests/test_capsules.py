@@ -17,6 +17,7 @@ from primopt.reach.capsules import BATCH, CapsuleKinematics
 from primopt.reach.clearance import (
     CHECK_SUBSTEPS,
     AskedClearance,
+    ClearanceRows,
     PairColumns,
     PathCheck,
     resampling,
@@ -126,5 +127,10 @@ def test_the_culled_check_finds_coal_s_least_distance(kinematics):
             continue
         seen[kind] += 1
         found, _ = check.nearest(path)
+        assert found.distance_m == pytest.approx(least, abs=1e-9)
+        # given the rows' closed forms of the same path (exact up to the clearance and
+        # ACTIVE_M, lower bounds beyond), as the reacher gives them
+        rows = ClearanceRows(kinematics, asked, [], path, np.zeros((len(path), HRP2.n, 1)))
+        found, _ = check.nearest(path, rows.at(np.zeros(1))[1])
         assert found.distance_m == pytest.approx(least, abs=1e-9)
     assert seen == {"through": 2, "clear": 2}

@@ -609,12 +609,14 @@ class PathCheck:
         every = CHECK_SUBSTEPS // SUBSTEPS  # dense points per interval of the coarse points
         coarse = dense[::every]
         c = self._clearance
+        exact = c + ACTIVE_M  # the closed forms given are exact up to here at least
         if closed is None:
+            exact = c + CHECK_BAND_M
             closed = self.columns.contacts(
-                coarse, np.full((len(coarse), len(self.columns.first)), c + CHECK_BAND_M)
+                coarse, np.full((len(coarse), len(self.columns.first)), exact)
             ).distance
         if self.columns.bounded and any(
-            kind.any() and closed[:, kind].min() > c + CHECK_BAND_M for kind in self._kinds
+            kind.any() and closed[:, kind].min() > exact for kind in self._kinds
         ):
             closed = self.columns.contacts(coarse).distance  # all far: the least one exact
         lowest = np.minimum(closed[1:], closed[:-1]) - 0.5 * self.columns.motion(coarse)

@@ -128,8 +128,11 @@ def box_signed_distance(
     return out_norm + inside, grad_local @ rotation.T
 
 
-def _segment_box(a: np.ndarray, b: np.ndarray, ob: Obstacle) -> np.ndarray:
-    """The parameter t (N,) of the segments' point of least signed distance to box ``ob``.
+def _segment_box(lo_a: np.ndarray, step: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """The parameter t (N,) of the segments' point of least signed distance to a box.
+
+    ``lo_a`` (N, 3) m the segments' starts and ``step`` (N, 3) m their directions in the box's
+    axes (its centre the origin), ``half`` (3,) m its half sizes.
 
     Along a segment x(t) = a + t (b - a) (box axes, centred) the signed distance is convex and
     piecewise smooth, so its least value is at an end, a kink or a stationary point of a
@@ -141,13 +144,9 @@ def _segment_box(a: np.ndarray, b: np.ndarray, ob: Obstacle) -> np.ndarray:
     outside the box does not enter it (it would cross a face there, at distance 0): the
     inside candidates are evaluated only for the others.
     """
-    d = ob.data
-    lo_a = (a - d["center"]) @ d["rotation"]  # (N, 3)
-    step = (b - a) @ d["rotation"]
-    half = d["half"]
     with np.errstate(divide="ignore", invalid="ignore"):
         faces = [(sign * half - lo_a) / step for sign in (-1.0, 1.0)]
-    n = len(a)
+    n = len(lo_a)
     kinks = np.hstack([np.zeros((n, 1)), np.ones((n, 1)), *faces])
     kinks = np.sort(np.clip(np.nan_to_num(kinks, nan=0.0, posinf=0.0, neginf=0.0), 0, 1), axis=1)
     # the outside piece between two face crossings: sum over the outside coordinates of
@@ -225,19 +224,26 @@ def _box_contact(
     of :func:`_segment_box`.
     """
     d = ob.data
+    lo_a = (a - d["center"]) @ d["rotation"]  # (N, 3) in the box's axes, its centre at 0
+    step = (b - a) @ d["rotation"]
     t = np.full(len(a), 0.5)
     exact = np.ones(len(a), dtype=bool)
     slack = np.zeros(len(a))
     if far is not None:
-        middle, half = 0.5 * (a + b), 0.5 * np.linalg.norm(b - a, axis=1)
-        sdf, _ = box_signed_distance(middle, d["center"], d["half"], d["rotation"])
-        near = a + closest_to_point(a, b, d["center"][None, :])[:, None] * (b - a)
-        ball = np.linalg.norm(near - d["center"], axis=1) - np.linalg.norm(d["half"])
-        lower = np.maximum(sdf - half, ball)
+        s0, s1, s2 = step.T  # one coordinate at a time (as _segment_box)
+        l0, l1, l2 = lo_a.T
+        length2 = s0 * s0 + s1 * s1 + s2 * s2
+        sdf = _box_sdf(lo_a, step, t[:, None], d["half"])[:, 0]  # at the middle
+        with np.errstate(divide="ignore", invalid="ignore"):
+            centre = -(l0 * s0 + l1 * s1 + l2 * s2) / length2  # nearest the box's centre
+        centre = np.clip(np.where(length2 > _EPS, centre, 0.0), 0.0, 1.0)
+        n0, n1, n2 = l0 + centre * s0, l1 + centre * s1, l2 + centre * s2
+        ball = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2) - np.linalg.norm(d["half"])
+        lower = np.maximum(sdf - 0.5 * np.sqrt(length2), ball)
         exact = lower - radius <= far
         slack = np.where(exact, 0.0, sdf - lower)
     if exact.any():
-        t[exact] = _segment_box(a[exact], b[exact], ob)
+        t[exact] = _segment_box(lo_a[exact], step[exact], d["half"])
     p = a + t[:, None] * (b - a)
     sdf, normal = box_signed_distance(p, d["center"], d["half"], d["rotation"])
     return Contact(sdf - slack - radius, p, p - sdf[:, None] * normal, normal)
