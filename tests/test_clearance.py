@@ -708,3 +708,34 @@ def test_the_kept_distances_are_those_made_anew(monkeypatch):
     made = fresh.at(away)[1]
     assert np.any(made != bounds)  # the working set's distances are exact now, not bounds
     assert np.array_equal(rows.at(away)[1], made)
+
+
+@pytest.mark.parametrize("ok_at", [None, ("first", 1), ("every", 0)])
+def test_the_detour_starts_are_tried_with_each_hold_in_turn(ok_at):
+    """Every start with only its first solve holding all rows, then with every round holding.
+
+    The first ``ok`` answer ends the detours; with none, every start is tried both ways and
+    the better answer kept (here the nearest the target).
+    """
+    import primopt.reach.rounds as rounds_module
+
+    starts = np.zeros((3, 1))
+    tried = []
+
+    def attempt(q0, target, par, m, x0, hold="", **asked):
+        tried.append((hold, len(tried) % len(starts)))
+        status = "ok" if (hold, tried[-1][1]) == ok_at else "infeasible"
+        return _answer(status, 0.0 if status == "ok" else 0.01 * len(tried), 0.03)
+
+    reacher = SimpleNamespace(detour_starts=lambda *a: starts, _attempt=attempt)
+    query = SimpleNamespace(asked=None, pairs=[], check=SimpleNamespace(columns=None))
+    first = _answer("infeasible", 1.0, 0.03)
+    result = rounds_module.detours(reacher, first, None, None, None, None, {"clearance": query})
+    holds = [(hold, i) for hold in rounds_module.HOLDS for i in range(len(starts))]
+    assert rounds_module.HOLDS == ("first", "every")
+    if ok_at is None:
+        assert tried == holds and result.status == "infeasible"
+        assert result.final_error_m == 0.01 and result.solver.endswith("(detour)")
+    else:
+        assert tried == holds[: holds.index(ok_at) + 1] and result.status == "ok"
+    assert result.iterations == 1 + len(tried)

@@ -837,13 +837,14 @@ class Reacher:
         return rounds.detour_starts(self, q0, target, asked, self_pairs, columns)
 
     def _attempt(
-        self, q0, target, par, m, x0, orientation=None, clearance=None, duration=None, hold=False
+        self, q0, target, par, m, x0, orientation=None, clearance=None, duration=None, hold=""
     ) -> ReachResult:
         """One solve from weights ``x0`` by the settings' solver (``solve_ms`` left unset).
 
         With ``clearance`` (a :class:`~primopt.reach.rounds.QueryClearance`), in rounds of
-        clearance rows (:func:`primopt.reach.rounds.cleared`); with ``duration`` (s, a
-        balance's), the ZMP rows over it.
+        clearance rows (:func:`primopt.reach.rounds.cleared`, ``hold`` one of
+        :data:`primopt.reach.rounds.HOLDS` for a detour start, "" otherwise); with
+        ``duration`` (s, a balance's), the ZMP rows over it.
         """
         once = self._ipopt_attempt if self.settings.solver == "ipopt" else self._gn_attempt
         floored = self._floored(once)

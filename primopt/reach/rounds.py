@@ -43,6 +43,10 @@ DETOUR_CANDIDATES = 64
 #: A detour's rounds go on from an answer short of the target while each ends nearer it
 #: than this share of the round before's final error.
 DETOUR_PROGRESS = 0.9
+#: How a detour start's rounds hold the path on its side of the obstacles, tried in turn:
+#: ``first`` its first solve holds every point and pair, its rounds only those near each
+#: answer; ``every`` every round holds them all (:func:`cleared`).
+HOLDS = ("first", "every")
 
 
 @dataclass(frozen=True, eq=False)
@@ -121,7 +125,7 @@ def query_clearance(
 
 
 def cleared(
-    reacher, once, q0, target, par, m, x0, orientation, clearance, duration=None, hold=False
+    reacher, once, q0, target, par, m, x0, orientation, clearance, duration=None, hold=""
 ) -> ReachResult:
     """``once`` from ``x0``, then again with clearance rows until an answer is ``ok``.
 
@@ -133,8 +137,12 @@ def cleared(
     bounds without entering an obstacle (:meth:`ClearanceRows.first`; else none; Ipopt's
     first solve is free: its NLP with rows costs several free solves); if those rows end
     ``infeasible``, the first solve is made again free. With ``hold`` (a
-    detour start), the first solve already has the rows of every point and pair
-    linearised at ``x0`` (:meth:`ClearanceRows.hold_all`), and so every round.
+    detour start, one of :data:`HOLDS`; "" none), the first solve already has the rows of
+    every point and pair linearised at ``x0`` (:meth:`ClearanceRows.hold_all`): a plane of
+    each obstacle at every point keeps the clear start's path on its side; with ``every``
+    every round has them too (linearised again at its start), with ``first`` a round has the
+    rows near its start only (:data:`primopt.reach.clearance.ACTIVE_M`), which leave the
+    points far from the obstacles free to move on to the target.
 
     Each answer is judged (:meth:`QueryClearance.judged`: checked by
     :class:`primopt.reach.clearance.PathCheck`, not ``ok`` if it comes nearer than the
@@ -170,6 +178,8 @@ def cleared(
         result = once(q0, target, par, m, x0, orientation, None, duration)
         iterations += result.iterations
     best = result = clearance.judged(result, rows)
+    if hold == "first":
+        rows = fresh()  # the rounds: the rows near each answer only
     before = np.inf  # the final error of the round before, m
     for _ in range(CLEARANCE_ROUNDS):
         if not _another_round(result, rows, before, hold, reacher.settings.final_tol_m):
@@ -257,19 +267,23 @@ def detours(reacher, result: ReachResult, q0, target, par, m, asked: dict) -> Re
 
     From each of :func:`detour_starts`, ``reacher``'s solver in rounds whose first solve
     already holds every point and pair on its side of the obstacles
-    (:meth:`primopt.reach.clearance.ClearanceRows.hold_all`), until one is ``ok``; the
-    better answer kept (``ok``, else the clearance kept or less short of it, else the
-    better status, else the smaller final error),
-    its solver marked ``(detour)``.
+    (:meth:`primopt.reach.clearance.ClearanceRows.hold_all`), until one is ``ok``: first
+    with only the first solve holding them all, then (none ``ok``) with every round holding
+    them (:data:`HOLDS`); the better answer kept (``ok``, else the clearance kept or less
+    short of it, else the better status, else the smaller final error), its solver marked
+    ``(detour)``.
     """
     iterations = result.iterations
     query = asked["clearance"]
     starts = reacher.detour_starts(q0, target, query.asked, query.pairs, query.check.columns)
-    for x0 in starts:
-        other = reacher._attempt(q0, target, par, m, x0, hold=True, **asked)
-        iterations += other.iterations
-        if better(other, result):
-            result = replace(other, solver=f"{other.solver} (detour)")
+    for hold in HOLDS if len(starts) else ():
+        for x0 in starts:
+            other = reacher._attempt(q0, target, par, m, x0, hold=hold, **asked)
+            iterations += other.iterations
+            if better(other, result):
+                result = replace(other, solver=f"{other.solver} (detour)")
+            if result.status == "ok":
+                break
         if result.status == "ok":
             break
     result.iterations = iterations
