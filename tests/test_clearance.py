@@ -129,7 +129,12 @@ def test_the_rows_are_the_distances_linearised(monkeypatch):
     _, dist, bound, _ = rows.at(alpha)
     keys = [tuple(key) for key in rows.working(dist - bound)]
     assert len(keys) == len(lower)
-    assert np.allclose(a_rows @ alpha - lower, [dist[key] - bound[key] for key in keys], atol=1e-12)
+    # out of the obstacles the linearised distance; inside, at least that much is asked
+    value, want = a_rows @ alpha - lower, np.array([dist[key] - bound[key] for key in keys])
+    out = np.array([dist[key] >= 0 for key in keys])
+    assert out.sum() > 10 and (~out).sum() > 10
+    assert np.allclose(value[out], want[out], atol=1e-12)
+    assert np.all(value[~out] <= want[~out] + 1e-12)
     h = 1e-6
     for m in range(k):
         step = np.zeros(k)

@@ -11,7 +11,7 @@ from primopt.arm import ArmModel
 from primopt.errors import InputError
 from primopt.scene import ArmBodies, capsule_capsule, capsule_obstacle, load_scene
 from primopt.scene.bodies import disabled_pairs, fit_capsule
-from primopt.scene.distance import box_signed_distance
+from primopt.scene.distance import box_signed_distance, exit_distance
 
 SCENE = {
     "spheres": [{"center": [0.3, 0.1, 0.2], "radius": 0.05}],
@@ -166,6 +166,35 @@ def test_a_box_distance_beyond_far_is_a_lower_bound_and_exact_within():
     assert near.sum() > 30 and (~near).sum() > 30
     assert np.allclose(bounded[near], exact[near], atol=1e-12)
     assert np.all(bounded[~near & (bounded != exact)] > far[~near & (bounded != exact)])
+
+
+@pytest.mark.parametrize("kind", ["sphere", "box"])
+def test_the_exit_distance_is_where_the_ray_leaves_the_obstacle(kind):
+    """From inside, along a direction: the surface at the exit, inside all the way before it.
+
+    Against the obstacle's closed-form signed distance (checked against coal above) sampled
+    along the ray; at least the depth.
+    """
+    rng = np.random.default_rng(4)
+    ob = next(ob for ob in load_scene(SCENE).obstacles if ob.kind == kind)
+    d = ob.data
+    if kind == "sphere":
+        way = rng.normal(size=(50, 3))
+        way /= np.linalg.norm(way, axis=1, keepdims=True)
+        inside = d["center"] + 0.9 * d["radius"] * rng.uniform(0, 1, (50, 1)) * way
+    else:
+        inside = d["center"] + (rng.uniform(-0.9, 0.9, (50, 3)) * d["half"]) @ d["rotation"].T
+    zero = np.zeros(1)
+    for p in inside:
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        out = exit_distance(ob, p[None, :], direction)[0]
+        ray = p + np.linspace(0.0, out, 200)[:, None] * direction
+        sdf = capsule_obstacle(ray, ray, zero, ob).distance
+        assert abs(sdf[-1]) <= 1e-12 and np.all(sdf[:-1] < 1e-12)
+        assert out >= -sdf[0] - 1e-12  # at least the depth
+    plane = next(ob for ob in load_scene(SCENE).obstacles if ob.kind == "plane")
+    assert exit_distance(plane, inside[:1], direction) is None
 
 
 def test_distance_derivatives_match_finite_differences():

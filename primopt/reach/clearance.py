@@ -59,7 +59,7 @@ from primopt.errors import InputError
 from primopt.reach.capsules import CapsuleKinematics
 from primopt.reach.defaults import CLEARANCE_M
 from primopt.scene.bodies import ArmBodies, disabled_pairs
-from primopt.scene.distance import capsule_capsule, capsule_obstacle
+from primopt.scene.distance import capsule_capsule, capsule_obstacle, exit_distance
 from primopt.scene.scene import Obstacle, Scene, load_scene
 from primopt.solvers.qp import DenseDAQP
 
@@ -84,6 +84,9 @@ AGREE_M = 1e-5
 CHECK_BAND_M = 1e-3
 #: Largest clearance asked, m.
 MAX_CLEARANCE_M = 1.0
+#: A point inside an obstacle is asked out along its detour direction by the distance that
+#: takes it out along it, at most this many times its depth (:meth:`ClearanceRows._detour`).
+EXIT_DEPTHS = 1.5
 #: Weights whose distances :meth:`ClearanceRows.at` keeps (a round's answer and the best's).
 KEPT_AT = 4
 
@@ -392,8 +395,10 @@ class ClearanceRows:
         order = np.argsort(slack[self._working], kind="stable")[:MAX_ROWS]
         return keys[order]
 
-    def _detour(self, path: np.ndarray, dist: np.ndarray, contacts: Contacts) -> np.ndarray:
-        """The rows' normals (P, Q, 3): the distances', but one sideways push inside an obstacle.
+    def _detour(
+        self, path: np.ndarray, dist: np.ndarray, contacts: Contacts
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The rows' normals (P, Q, 3) and distances: one sideways push inside an obstacle.
 
         The points of a path through an obstacle have normals toward its nearest faces, which
         disagree along the path (back on the entry side, forward on the exit side) and with
@@ -401,13 +406,17 @@ class ClearanceRows:
         a pair's points all take one direction:
         the sum of their normals less its component along the capsule's travel (its middle
         from the path's first point to its last), unit; the path is pushed out around the
-        obstacle, and its rows linearise the distances again once out.
+        obstacle, and its rows linearise the distances again once out. Moved along that
+        direction a point deep inside leaves a box or a sphere only after its exit distance
+        along it, not its depth (the nearest face's distance, which the linearised distance
+        would ask): the distances returned (P, Q) m ask that (:meth:`_exit`), so a round's
+        answer ends less short of it.
         """
         normal = contacts.normal
         inside = (dist < 0) & self.columns.around
         if not inside.any():
-            return normal
-        normal = normal.copy()
+            return normal, dist
+        normal, dist = normal.copy(), dist.copy()
         middles = self.columns.kinematics.path_ends(path[[0, -1]]).mean(axis=2)  # (2, C, 3)
         for q in np.flatnonzero(inside.any(axis=0)):
             travel = middles[1, self.columns.first[q]] - middles[0, self.columns.first[q]]
@@ -415,8 +424,31 @@ class ClearanceRows:
             side = normal[inside[:, q], q].sum(axis=0)
             side -= (side @ travel) * travel
             if np.linalg.norm(side) > 1e-9:
-                normal[inside[:, q], q] = side / np.linalg.norm(side)
-        return normal
+                side /= np.linalg.norm(side)
+                normal[inside[:, q], q] = side
+                dist[:, q] = self._exit(q, dist[:, q], contacts.point[:, q], inside[:, q], side)
+        return normal, dist
+
+    def _exit(
+        self, q: int, dist: np.ndarray, point: np.ndarray, inside: np.ndarray, side: np.ndarray
+    ) -> np.ndarray:
+        """Pair q's distances (P,) m, a point's whose axis is inside: its exit along ``side``.
+
+        A witness ``point`` (P, 3) m on the capsule's axis inside the obstacle (its depth
+        ``-(dist + radius)`` > 0) leaves it along ``side`` (3,) unit after the exit distance
+        (:func:`primopt.scene.distance.exit_distance`; >= the depth), the motion the rows ask of
+        it, at most :data:`EXIT_DEPTHS` times the depth; the others' distances as they are.
+        """
+        ob = self.columns.obstacles[q // len(self.columns.bodies.moving)]
+        radius = self.columns.bodies.radius[self.columns.first[q]]
+        deep = inside & (-dist - radius > 0)
+        out = exit_distance(ob, point[deep], side) if deep.any() else None
+        if out is None:
+            return dist
+        depth = -dist[deep] - radius
+        dist = dist.copy()
+        dist[deep] = -np.clip(out, depth, EXIT_DEPTHS * depth) - radius
+        return dist
 
     def rows(
         self, alpha: np.ndarray, limits: tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -443,7 +475,8 @@ class ClearanceRows:
             return None
         points, pairs = self.working(slack).T
         kin, columns = self.columns.kinematics, self.columns
-        normal = self._detour(path, dist, contacts)[points, pairs]  # (R, 3)
+        normal, dist = self._detour(path, dist, contacts)
+        normal = normal[points, pairs]  # (R, 3)
         unique, at = np.unique(points, return_inverse=True)
         jac = kin.point_jacobians(
             path[unique], columns.first[pairs], contacts.point[points, pairs], at

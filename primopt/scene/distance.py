@@ -279,3 +279,27 @@ def capsule_obstacle(
     normal = np.empty_like(p)
     normal[:] = d["normal"]
     return Contact(height - radius, p, p - height[:, None] * normal, normal)
+
+
+def exit_distance(ob: Obstacle, p: np.ndarray, direction: np.ndarray) -> np.ndarray | None:
+    """How far (N,) m points p (N, 3) inside obstacle ``ob`` travel along ``direction`` to leave it.
+
+    ``direction`` (3,) unit. A box: the least slab exit ``(s_i h_i - x_i) / d_i`` over its axes
+    (x, d in its axes, s_i the sign of d_i); a sphere: the ray's far root. At least the
+    points' depth (the distance to the nearest face or the surface). None for a capsule or a
+    half-space (not computed here).
+    """
+    d = ob.data
+    if ob.kind == "box":
+        x = (p - d["center"]) @ d["rotation"]
+        u = direction @ d["rotation"]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (np.sign(u) * d["half"] - x) / u
+        t = np.where(np.abs(u) > _EPS, t, np.inf)
+        return np.maximum(t.min(axis=1), 0.0)
+    if ob.kind == "sphere":
+        rel = p - d["center"]
+        b = rel @ direction
+        c = np.einsum("ij,ij->i", rel, rel) - d["radius"] ** 2
+        return np.maximum(-b + np.sqrt(np.maximum(b * b - c, 0.0)), 0.0)
+    return None
