@@ -19,6 +19,7 @@ May use: numpy, :mod:`primopt.arm` (its type), :mod:`primopt.reach.capsules` (it
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -276,14 +277,11 @@ def detours(reacher, result: ReachResult, q0, target, par, m, asked: dict) -> Re
     iterations = result.iterations
     query = asked["clearance"]
     starts = reacher.detour_starts(q0, target, query.asked, query.pairs, query.check.columns)
-    for hold in HOLDS if len(starts) else ():
-        for x0 in starts:
-            other = reacher._attempt(q0, target, par, m, x0, hold=hold, **asked)
-            iterations += other.iterations
-            if better(other, result):
-                result = replace(other, solver=f"{other.solver} (detour)")
-            if result.status == "ok":
-                break
+    for hold, x0 in itertools.product(HOLDS, starts):
+        other = reacher._attempt(q0, target, par, m, x0, hold=hold, **asked)
+        iterations += other.iterations
+        if better(other, result):
+            result = replace(other, solver=f"{other.solver} (detour)")
         if result.status == "ok":
             break
     result.iterations = iterations

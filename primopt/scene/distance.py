@@ -230,16 +230,11 @@ def _box_contact(
     exact = np.ones(len(a), dtype=bool)
     slack = np.zeros(len(a))
     if far is not None:
-        s0, s1, s2 = step.T  # one coordinate at a time (as _segment_box)
-        l0, l1, l2 = lo_a.T
-        length2 = s0 * s0 + s1 * s1 + s2 * s2
+        half = 0.5 * np.linalg.norm(b - a, axis=1)
         sdf = _box_sdf(lo_a, step, t[:, None], d["half"])[:, 0]  # at the middle
-        with np.errstate(divide="ignore", invalid="ignore"):
-            centre = -(l0 * s0 + l1 * s1 + l2 * s2) / length2  # nearest the box's centre
-        centre = np.clip(np.where(length2 > _EPS, centre, 0.0), 0.0, 1.0)
-        n0, n1, n2 = l0 + centre * s0, l1 + centre * s1, l2 + centre * s2
-        ball = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2) - np.linalg.norm(d["half"])
-        lower = np.maximum(sdf - 0.5 * np.sqrt(length2), ball)
+        near = a + closest_to_point(a, b, d["center"][None, :])[:, None] * (b - a)
+        ball = np.linalg.norm(near - d["center"], axis=1) - np.linalg.norm(d["half"])
+        lower = np.maximum(sdf - half, ball)
         exact = lower - radius <= far
         slack = np.where(exact, 0.0, sdf - lower)
     if exact.any():
